@@ -1,0 +1,147 @@
+//! The regularized Stokeslet of the paper (Hernandez-Ortiz et al. 2007; Yu & Graham 2021, eq. 8),
+//! viscosity 1:
+//!
+//! `G_k(x) = erf(s) / (8 pi r) (I + x̂ x̂) + k e^(-s^2) / (4 pi^1.5) (I - x̂ x̂)`, `s = k r`,
+//!
+//! written as `a(r) I + b'(r) x x^T` with
+//! `a = erf(s)/(8 pi r) + k e^(-s^2)/(4 pi^1.5)` and `b' = [erf(s)/(8 pi r) - k e^(-s^2)/(4 pi^1.5)] / r^2`.
+//!
+//! Branches (each tested for continuity at its switch point):
+//! * `r = 0`: the self mobility `k / (2 pi^1.5) I`.
+//! * `0 < s < 0.5`: Maclaurin series, since `b'` cancels catastrophically
+//!   (`erf(s)/s - e^(-s^2) ~ 2 s^2 / 3`):
+//!   `a = k/(4 pi^1.5) sum_{n>=0} (-1)^n s^(2n) (2n+2) / (n! (2n+1))`,
+//!   `b' = k^3/(4 pi^1.5) sum_{n>=1} (-1)^(n+1) 2n s^(2n-2) / (n! (2n+1))`.
+//! * `0.5 <= s < S_FAR`: the closed form with `libm::erf` and `libm::exp`.
+//! * `s >= S_FAR = sqrt(40) = 6.32`: the Oseen tensor. There `G_k - G` is at most
+//!   `erfc(s) + 2/sqrt(pi) s e^(-s^2) < 3e-17` relative (below round-off), so no erf/exp is
+//!   evaluated. The notes' `k r >= 6` leaves `1.6e-15` from the exponential term.
+
+use crate::direct::{accumulate_pairs, PairKernel};
+use crate::oseen::Oseen;
+use crate::{iso_plus_dyad, Kernel, Mat3, Scaling, Sources, Vec3, INV_8PI};
+
+/// `s^2 = (k r)^2` at and beyond which `G_k` is evaluated as the Oseen tensor.
+pub const S_FAR2: f64 = 40.0;
+/// `s = k r` below which the series is used.
+pub const S_SERIES: f64 = 0.5;
+const INV_4PI15: f64 = 0.044_896_311_238_000_16; // 1 / (4 pi^1.5)
+
+/// The regularized Stokeslet with parameter `kappa` (the paper's `kappa l_min = 2.1842`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Regularized {
+    pub kappa: f64,
+}
+
+impl Regularized {
+    /// # Panics
+    /// If `kappa` is not finite and positive.
+    pub fn new(kappa: f64) -> Self {
+        assert!(kappa.is_finite() && kappa > 0.0, "regularized Stokeslet: kappa must be finite and > 0, got {kappa}");
+        Regularized { kappa }
+    }
+
+    /// The coefficients `(a, b')` of `G_k = a I + b' x x^T` at squared distance `r2`.
+    #[inline]
+    pub fn coefficients(&self, r2: f64) -> (f64, f64) {
+        let k = self.kappa;
+        let s2 = k * k * r2;
+        if r2 == 0.0 {
+            return (k * 2.0 * INV_4PI15, 0.0);
+        }
+        if s2 >= S_FAR2 {
+            let inv_r = 1.0 / r2.sqrt();
+            return (INV_8PI * inv_r, INV_8PI * inv_r * inv_r * inv_r);
+        }
+        if s2 < S_SERIES * S_SERIES {
+            // term_n = (-1)^n s^(2n) / n!
+            let mut term = 1.0;
+            let mut sa = 0.0;
+            let mut sb = 0.0;
+            for n in 0..16u32 {
+                let nf = n as f64;
+                sa += term * (2.0 * nf + 2.0) / (2.0 * nf + 1.0);
+                // b' series: sum_{n>=1} (-1)^(n+1) 2n s^(2n-2) / (n! (2n+1)); with
+                // term_{n} = (-1)^n s^(2n)/n!, s^(2n-2)(-1)^(n+1)/n! = -term_n / s^2; use term_{n-1}.
+                let next = term * (-s2) / (nf + 1.0); // term_{n+1}
+                let m = nf + 1.0; // index of the b' term built from term_{n}: (-1)^(m+1) s^(2m-2)/m! = term_n / m
+                sb += term / m * 2.0 * m / (2.0 * m + 1.0);
+                term = next;
+            }
+            return (k * INV_4PI15 * sa, k * k * k * INV_4PI15 * sb);
+        }
+        let r = r2.sqrt();
+        let e1 = libm::erf(k * r) * INV_8PI / r;
+        let e2 = k * libm::exp(-s2) * INV_4PI15;
+        (e1 + e2, (e1 - e2) / r2)
+    }
+
+    /// The deviation bound `erfc(s) + 2/sqrt(pi) s e^(-s^2)` of `G_k` from Oseen, relative.
+    pub fn relative_deviation_from_oseen(s: f64) -> f64 {
+        libm::erfc(s) + std::f64::consts::FRAC_2_SQRT_PI * s * libm::exp(-s * s)
+    }
+}
+
+impl PairKernel for Regularized {
+    #[inline(always)]
+    fn regular(&self, dx: f64, dy: f64, dz: f64, fx: f64, fy: f64, fz: f64) -> (f64, f64, f64, f64) {
+        let r2 = dx * dx + dy * dy + dz * dz;
+        let k2 = self.kappa * self.kappa;
+        let special = k2 * r2 < S_FAR2;
+        let inv_r = 1.0 / (if special { 1.0 } else { r2 }).sqrt();
+        let inv_r = if special { 0.0 } else { inv_r };
+        let a = INV_8PI * inv_r;
+        let b = (fx * dx + fy * dy + fz * dz) * a * inv_r * inv_r;
+        (a * fx + b * dx, a * fy + b * dy, a * fz + b * dz, if special { 1.0 } else { 0.0 })
+    }
+    #[inline(never)]
+    fn special(&self, dx: f64, dy: f64, dz: f64, fx: f64, fy: f64, fz: f64) -> (f64, f64, f64) {
+        let (a, b) = self.coefficients(dx * dx + dy * dy + dz * dz);
+        let b = b * (fx * dx + fy * dy + fz * dz);
+        (a * fx + b * dx, a * fy + b * dy, a * fz + b * dz)
+    }
+}
+
+impl Kernel for Regularized {
+    type Far = Oseen;
+    fn name(&self) -> &'static str {
+        "regularized"
+    }
+    fn tensor(&self, d: Vec3) -> Mat3 {
+        let (a, b) = self.coefficients(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        iso_plus_dyad(a, b, d)
+    }
+    fn self_mobility(&self) -> f64 {
+        2.0 * self.kappa * INV_4PI15
+    }
+    fn scaling(&self) -> Scaling {
+        Scaling::LengthScale { length: 1.0 / self.kappa }
+    }
+    fn far_kernel(&self) -> Oseen {
+        Oseen
+    }
+    /// Smallest `r` with `erfc(k r) + 2/sqrt(pi) k r e^(-(k r)^2) <= rtol` (bisection), capped
+    /// below by the radius where the kernel switches to the Oseen formula when `rtol` is below
+    /// round-off.
+    fn far_field_radius(&self, rtol: f64) -> f64 {
+        if rtol <= 3e-17 {
+            return S_FAR2.sqrt() / self.kappa;
+        }
+        let (mut lo, mut hi) = (0.70710678, S_FAR2.sqrt()); // deviation decreases for s > 1/sqrt(2)
+        if Self::relative_deviation_from_oseen(lo) <= rtol {
+            return lo / self.kappa;
+        }
+        for _ in 0..80 {
+            let mid = 0.5 * (lo + hi);
+            if Self::relative_deviation_from_oseen(mid) > rtol {
+                lo = mid
+            } else {
+                hi = mid
+            }
+        }
+        hi / self.kappa
+    }
+    fn accumulate(&self, targets: &[Vec3], src: Sources<'_>, out: &mut [Vec3]) {
+        accumulate_pairs(self, targets, src, out)
+    }
+}
