@@ -1,1 +1,38 @@
-fn main(){}
+//! The `lamina` command line: `run`, `eval`, `mesh`, `bench`.
+
+mod cli;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "lamina", version, about = "Elastic sheets in Stokes flow: FEM membrane + regularized Stokeslets + FMM")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a simulation (the built-in default scene when no SCENE.toml is given).
+    Run(cli::run::Args),
+    /// Evaluate velocities from points and forces given as .npy files.
+    Eval(cli::eval::Args),
+    /// Write a mesh for inspection and print its quality.
+    Mesh(cli::mesh::Args),
+    /// Benchmarks that write CSV (e.g. `lamina bench fmm`).
+    Bench(cli::bench::Args),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Run(a) => cli::run::main(a),
+        Command::Eval(a) => cli::eval::main(a),
+        Command::Mesh(a) => cli::mesh::main(a),
+        Command::Bench(a) => cli::bench::main(a),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
