@@ -61,3 +61,27 @@ impl Mobility for DirectMobility {
         Ok(())
     }
 }
+
+/// Which evaluation backend a scene asks for.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Backend {
+    /// The O(N^2) direct sum.
+    Direct,
+    /// The kernel-independent FMM at the requested relative tolerance.
+    Fmm,
+    /// Direct below the measured crossover size, FMM above.
+    Auto,
+}
+
+/// Build the mobility operator for a kernel, a backend and (for the FMM) a relative tolerance.
+pub fn build_mobility(kernel: KernelSpec, backend: Backend, tol: f64) -> Result<Box<dyn Mobility>, MobilityError> {
+    kernel.validate().map_err(MobilityError::Backend)?;
+    let _ = tol;
+    match backend {
+        Backend::Direct => Ok(Box::new(DirectMobility::new(kernel))),
+        // FMM backend lands with the lamina-fmm crate (issue 4); until then auto == direct.
+        Backend::Auto => Ok(Box::new(DirectMobility::new(kernel))),
+        Backend::Fmm => Err(MobilityError::Backend("the FMM backend is not built yet".into())),
+    }
+}
