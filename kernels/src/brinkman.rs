@@ -28,7 +28,7 @@ pub const R_SERIES: f64 = 0.5;
 /// `R` beyond which the exponential is dropped.
 pub const R_DIPOLE: f64 = 60.0;
 const INV_4PI: f64 = 1.0 / (4.0 * std::f64::consts::PI);
-const INV_4PI15: f64 = 0.044_896_311_238_000_16;
+const INV_4PI15: f64 = 0.044_896_780_531_291_64;
 
 /// The Brinkmanlet with screening parameter `alpha` and the self term of a regularized
 /// Stokeslet with parameter `self_kappa`.

@@ -154,7 +154,7 @@ pub(crate) fn iso_plus_dyad(a: f64, b: f64, d: Vec3) -> Mat3 {
     let mut m = [[0.0; 3]; 3];
     for i in 0..3 {
         for j in 0..3 {
-            m[i][j] = b * d[i] * d[j];
+            m[i][j] = b * (d[i] * d[j]);
         }
         m[i][i] += a;
     }

@@ -25,7 +25,7 @@ use crate::{iso_plus_dyad, Kernel, Mat3, Scaling, Sources, Vec3, INV_8PI};
 pub const S_FAR2: f64 = 40.0;
 /// `s = k r` below which the series is used.
 pub const S_SERIES: f64 = 0.5;
-const INV_4PI15: f64 = 0.044_896_311_238_000_16; // 1 / (4 pi^1.5)
+const INV_4PI15: f64 = 0.044_896_780_531_291_64; // 1 / (4 pi^1.5)
 
 /// The regularized Stokeslet with parameter `kappa` (the paper's `kappa l_min = 2.1842`).
 #[derive(Clone, Copy, Debug, PartialEq)]
