@@ -1,1 +1,499 @@
-//! (in progress)
+//! Scenes: everything a run needs, read from TOML with a documented default for every key.
+//!
+//! Unknown keys are errors (`deny_unknown_fields`), so a typo never silently falls back to a
+//! default. A scene file may be empty: it then means [`Scene::default`]. Command-line overrides
+//! (`--set key=value`, dotted keys, the value parsed as TOML or else taken as a string) are applied
+//! to the parsed TOML before it is checked, so they obey the same rules as the file.
+//!
+//! ```toml
+//! # every key with its default
+//! name = ""            # free-form label, copied to the manifest
+//! ca = 0.2             # capillary number Ca = eta epsdot a / G (> 0)
+//! c = 0.0              # Yeoh cubic coefficient (0: neo-Hookean; >= 0)
+//! kb = 1e-3            # bending modulus K_B / (a^2 G) (>= 0); k_b = 3 sqrt(3)/2 K_B (physics.md)
+//!
+//! [sheet]
+//! shape = "disc"       # disc (radius 1) | square (edge 2) | rectangle (1 x 2)
+//! resolution = 20      # default: the paper's mesh (disc 20 rings, square 32, rectangle 16 cells)
+//! # mesh = "sheet.msh" # a Gmsh / OBJ file instead of a generated shape (relative to the scene file)
+//!
+//! [init]
+//! # from = "runs/a"    # start from that run's final state (checkpoint.json; same mesh required)
+//! stretch = [1.0, 1.0, 1.0]  # scale x, y, z of the initial positions (first)
+//! rotate = [0.0, 0.0, 0.0]   # then rotate, degrees, about x, then y, then z (fixed axes)
+//! noise = 0.0          # then add a deterministic random displacement of this amplitude
+//!                      # (in units of l_min, each component uniform in [-noise, noise])
+//! seed = 1             # seed of that noise
+//!
+//! [flow]
+//! kind = "planar"      # planar [x,0,-z] | biaxial [x/2,y/2,-z] | uniaxial [-x/2,-y/2,z] | shear [y,0,0]
+//! rate = 1.0           # strain rate in units of epsdot (> 0)
+//!
+//! [hydro]
+//! kernel = "regularized"   # regularized (the paper's blob) | brinkman (screened, Sec. 3.3)
+//! kappa_lmin = 2.1842  # kappa = kappa_lmin / l_min unless kappa is given
+//! # kappa = 43.7      # regularization parameter (also the Brinkman self term's kappa)
+//! alpha = 1.0          # Brinkman screening parameter (kernel = "brinkman" only)
+//! backend = "direct"   # direct | fmm | auto
+//! tol = 1e-6           # FMM relative tolerance
+//!
+//! [time]
+//! method = "rk4"       # rk4 (fixed step) | bs32 (Bogacki-Shampine 3(2)) | dp54 (Dormand-Prince 5(4))
+//! # dt = 5e-4         # rk4 step; default the paper's rule min(dt_factor Ca l_min, dt_max)
+//! dt_factor = 0.1
+//! dt_max = 5e-4
+//! rtol = 1e-6          # adaptive methods: error tolerance per node,
+//! atol = 1e-9          #   |err_i| <= atol + rtol |x_i|
+//! # h_init = 1e-4     # adaptive methods: first trial step (default: the rk4 step)
+//!
+//! [stop]
+//! t_max = 100.0        # end time
+//! steady_tol = 1e-4    # steady when the largest node speed relative to the imposed flow
+//!                      # at the sheet's size is below this (0 disables) ...
+//! steady_window = 1.0  # ... and l changed by less than steady_tol (relative) over this time
+//! max_stretch = 20.0   # outcome "unbounded" once l exceeds max_stretch * (l at the start)
+//!
+//! [output]
+//! every = 0.05         # observables.csv row interval (time units)
+//! frames_every = 0.5   # ParaView frame interval (0: first and last only)
+//! checkpoint_every = 1.0   # checkpoint interval (0: at the end only)
+//! ```
+
+use crate::flow::{Flow, FlowKind};
+use crate::mesh::{Mesh, Shape};
+use crate::mobility::Backend;
+use lamina_kernels::KernelSpec;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The paper's `kappa l_min`.
+pub const KAPPA_LMIN: f64 = 2.1842;
+
+/// Errors in a scene: reading, parsing, unknown keys, out-of-range values.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error("{path}: cannot read scene: {source}")]
+    Io { path: PathBuf, #[source] source: std::io::Error },
+    #[error("{origin}: {msg}")]
+    Parse { origin: String, msg: String },
+    #[error("--set {0}: expected KEY=VALUE, e.g. --set ca=0.3 or --set flow.kind=biaxial")]
+    Override(String),
+    #[error("--set {key}: {msg}")]
+    OverridePath { key: String, msg: String },
+    #[error("scene: {0}")]
+    Invalid(String),
+}
+
+/// A complete scene (see the module documentation for keys and defaults).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scene {
+    pub name: String,
+    pub ca: f64,
+    pub c: f64,
+    pub kb: f64,
+    pub sheet: SheetSpec,
+    pub init: InitSpec,
+    pub flow: FlowSpec,
+    pub hydro: HydroSpec,
+    pub time: TimeSpec,
+    pub stop: StopSpec,
+    pub output: OutputSpec,
+}
+
+impl Default for Scene {
+    fn default() -> Self {
+        Scene {
+            name: String::new(),
+            ca: 0.2,
+            c: 0.0,
+            kb: 1e-3,
+            sheet: SheetSpec::default(),
+            init: InitSpec::default(),
+            flow: FlowSpec::default(),
+            hydro: HydroSpec::default(),
+            time: TimeSpec::default(),
+            stop: StopSpec::default(),
+            output: OutputSpec::default(),
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SheetSpec {
+    pub shape: Shape,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub resolution: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mesh: Option<PathBuf>,
+}
+
+impl Default for SheetSpec {
+    fn default() -> Self {
+        SheetSpec { shape: Shape::Disc, resolution: None, mesh: None }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InitSpec {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub from: Option<PathBuf>,
+    pub stretch: [f64; 3],
+    pub rotate: [f64; 3],
+    pub noise: f64,
+    pub seed: u64,
+}
+
+impl Default for InitSpec {
+    fn default() -> Self {
+        InitSpec { from: None, stretch: [1.0; 3], rotate: [0.0; 3], noise: 0.0, seed: 1 }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FlowSpec {
+    pub kind: FlowKind,
+    pub rate: f64,
+}
+
+impl Default for FlowSpec {
+    fn default() -> Self {
+        FlowSpec { kind: FlowKind::Planar, rate: 1.0 }
+    }
+}
+
+/// Which hydrodynamic kernel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum KernelKind {
+    /// The paper's regularized Stokeslet.
+    Regularized,
+    /// The Brinkmanlet between nodes, the regularized Stokeslet's self term.
+    Brinkman,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HydroSpec {
+    pub kernel: KernelKind,
+    pub kappa_lmin: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kappa: Option<f64>,
+    pub alpha: f64,
+    pub backend: Backend,
+    pub tol: f64,
+}
+
+impl Default for HydroSpec {
+    fn default() -> Self {
+        HydroSpec {
+            kernel: KernelKind::Regularized,
+            kappa_lmin: KAPPA_LMIN,
+            kappa: None,
+            alpha: 1.0,
+            backend: Backend::Direct,
+            tol: 1e-6,
+        }
+    }
+}
+
+/// Time integration method.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Classical fixed-step fourth-order Runge-Kutta (the paper's).
+    Rk4,
+    /// Bogacki-Shampine 3(2), adaptive (PI controller).
+    Bs32,
+    /// Dormand-Prince 5(4), adaptive (PI controller).
+    Dp54,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TimeSpec {
+    pub method: Method,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dt: Option<f64>,
+    pub dt_factor: f64,
+    pub dt_max: f64,
+    pub rtol: f64,
+    pub atol: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub h_init: Option<f64>,
+}
+
+impl Default for TimeSpec {
+    fn default() -> Self {
+        TimeSpec { method: Method::Rk4, dt: None, dt_factor: 0.1, dt_max: 5e-4, rtol: 1e-6, atol: 1e-9, h_init: None }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StopSpec {
+    pub t_max: f64,
+    pub steady_tol: f64,
+    pub steady_window: f64,
+    pub max_stretch: f64,
+}
+
+impl Default for StopSpec {
+    fn default() -> Self {
+        StopSpec { t_max: 100.0, steady_tol: 1e-4, steady_window: 1.0, max_stretch: 20.0 }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputSpec {
+    pub every: f64,
+    pub frames_every: f64,
+    pub checkpoint_every: f64,
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        OutputSpec { every: 0.05, frames_every: 0.5, checkpoint_every: 1.0 }
+    }
+}
+
+/// Parse one `KEY=VALUE` override into a dotted key and a TOML value (a bare word that is not
+/// valid TOML, such as `biaxial`, is taken as a string).
+pub fn parse_override(s: &str) -> Result<(Vec<String>, toml::Value), SceneError> {
+    let (k, v) = s.split_once('=').ok_or_else(|| SceneError::Override(s.to_string()))?;
+    let key: Vec<String> = k.trim().split('.').map(|p| p.trim().to_string()).collect();
+    if key.iter().any(|p| p.is_empty()) {
+        return Err(SceneError::Override(s.to_string()));
+    }
+    let v = v.trim();
+    let value = match toml::from_str::<toml::Table>(&format!("v = {v}")) {
+        Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(v.to_string())),
+        Err(_) => toml::Value::String(v.to_string()),
+    };
+    Ok((key, value))
+}
+
+/// Set a dotted key in a TOML table, creating intermediate tables.
+fn set_path(table: &mut toml::Table, key: &[String], value: toml::Value, raw: &str) -> Result<(), SceneError> {
+    let (last, head) = key.split_last().expect("non-empty key");
+    let mut t = table;
+    for part in head {
+        let entry = t.entry(part.clone()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        t = match entry {
+            toml::Value::Table(tt) => tt,
+            _ => {
+                return Err(SceneError::OverridePath {
+                    key: raw.to_string(),
+                    msg: format!("`{part}` is a value, not a section"),
+                })
+            }
+        };
+    }
+    t.insert(last.clone(), value);
+    Ok(())
+}
+
+/// Paths inside a scene file are relative to the file's folder.
+fn rebase_paths(table: &mut toml::Table, base: &Path) {
+    for (section, key) in [("init", "from"), ("sheet", "mesh")] {
+        if let Some(toml::Value::Table(t)) = table.get_mut(section) {
+            if let Some(toml::Value::String(p)) = t.get_mut(key) {
+                let pb = PathBuf::from(&*p);
+                if pb.is_relative() && !base.as_os_str().is_empty() {
+                    *p = base.join(pb).to_string_lossy().into_owned();
+                }
+            }
+        }
+    }
+}
+
+impl Scene {
+    /// Parse a scene from TOML text (`origin` names it in messages), apply overrides, check it.
+    pub fn from_toml_str(text: &str, origin: &str, overrides: &[String]) -> Result<Scene, SceneError> {
+        let table: toml::Table =
+            toml::from_str(text).map_err(|e| SceneError::Parse { origin: origin.to_string(), msg: e.to_string() })?;
+        Self::from_table(table, origin, overrides)
+    }
+
+    fn from_table(mut table: toml::Table, origin: &str, overrides: &[String]) -> Result<Scene, SceneError> {
+        for o in overrides {
+            let (key, value) = parse_override(o)?;
+            set_path(&mut table, &key, value, o)?;
+        }
+        let what = if overrides.is_empty() { origin.to_string() } else { format!("{origin} with --set overrides") };
+        let scene: Scene = Scene::deserialize(toml::Value::Table(table))
+            .map_err(|e| SceneError::Parse { origin: what, msg: e.to_string().trim_end().to_string() })?;
+        scene.validate()?;
+        Ok(scene)
+    }
+
+    /// Read a scene file (paths inside are taken relative to its folder), apply overrides, check.
+    pub fn from_file(path: &Path, overrides: &[String]) -> Result<Scene, SceneError> {
+        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Io { path: path.to_path_buf(), source: e })?;
+        let origin = path.display().to_string();
+        let mut table: toml::Table =
+            toml::from_str(&text).map_err(|e| SceneError::Parse { origin: origin.clone(), msg: e.to_string() })?;
+        rebase_paths(&mut table, path.parent().unwrap_or(Path::new("")));
+        Self::from_table(table, &origin, overrides)
+    }
+
+    /// The built-in scene of `lamina run` without a scene file: the defaults, i.e. the paper's
+    /// disc at Ca = 0.2 in planar extension, on a coarser mesh (10 rings, 221 nodes) so that it
+    /// reaches its steady state in well under a minute on two cores.
+    pub fn builtin(overrides: &[String]) -> Result<Scene, SceneError> {
+        let mut table = toml::Table::new();
+        let mut sheet = toml::Table::new();
+        sheet.insert("resolution".into(), toml::Value::Integer(10));
+        table.insert("sheet".into(), toml::Value::Table(sheet));
+        table.insert("name".into(), toml::Value::String("built-in default: disc, planar extension, Ca = 0.2".into()));
+        Self::from_table(table, "built-in scene", overrides)
+    }
+
+    /// Check ranges; messages name the key.
+    pub fn validate(&self) -> Result<(), SceneError> {
+        fn pos(key: &str, v: f64) -> Result<(), SceneError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(SceneError::Invalid(format!("{key} must be finite and > 0, got {v}")))
+            }
+        }
+        fn nonneg(key: &str, v: f64) -> Result<(), SceneError> {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(SceneError::Invalid(format!("{key} must be finite and >= 0, got {v}")))
+            }
+        }
+        pos("ca", self.ca)?;
+        nonneg("c", self.c)?;
+        nonneg("kb", self.kb)?;
+        if let Some(r) = self.sheet.resolution {
+            if r == 0 {
+                return Err(SceneError::Invalid("sheet.resolution must be at least 1".into()));
+            }
+        }
+        for (i, s) in self.init.stretch.iter().enumerate() {
+            pos(&format!("init.stretch[{i}]"), *s)?;
+        }
+        for (i, a) in self.init.rotate.iter().enumerate() {
+            if !a.is_finite() {
+                return Err(SceneError::Invalid(format!("init.rotate[{i}] must be finite, got {a}")));
+            }
+        }
+        nonneg("init.noise", self.init.noise)?;
+        pos("flow.rate", self.flow.rate)?;
+        pos("hydro.kappa_lmin", self.hydro.kappa_lmin)?;
+        if let Some(k) = self.hydro.kappa {
+            pos("hydro.kappa", k)?;
+        }
+        pos("hydro.alpha", self.hydro.alpha)?;
+        pos("hydro.tol", self.hydro.tol)?;
+        if let Some(dt) = self.time.dt {
+            pos("time.dt", dt)?;
+        }
+        pos("time.dt_factor", self.time.dt_factor)?;
+        pos("time.dt_max", self.time.dt_max)?;
+        pos("time.rtol", self.time.rtol)?;
+        nonneg("time.atol", self.time.atol)?;
+        if let Some(h) = self.time.h_init {
+            pos("time.h_init", h)?;
+        }
+        pos("stop.t_max", self.stop.t_max)?;
+        nonneg("stop.steady_tol", self.stop.steady_tol)?;
+        nonneg("stop.steady_window", self.stop.steady_window)?;
+        if !(self.stop.max_stretch.is_finite() && self.stop.max_stretch > 1.0) {
+            return Err(SceneError::Invalid(format!("stop.max_stretch must be finite and > 1, got {}", self.stop.max_stretch)));
+        }
+        pos("output.every", self.output.every)?;
+        nonneg("output.frames_every", self.output.frames_every)?;
+        nonneg("output.checkpoint_every", self.output.checkpoint_every)?;
+        Ok(())
+    }
+
+    /// Build the rest mesh the scene names.
+    pub fn build_mesh(&self) -> Result<Mesh, crate::mesh::MeshError> {
+        let mesh = match &self.sheet.mesh {
+            Some(p) => Mesh::from_file(p)?,
+            None => Mesh::generate(self.sheet.shape, self.resolution())?,
+        };
+        mesh.validate()?;
+        Ok(mesh)
+    }
+
+    /// The mesh resolution (the shape's default unless given).
+    pub fn resolution(&self) -> usize {
+        self.sheet.resolution.unwrap_or_else(|| self.sheet.shape.default_resolution())
+    }
+
+    /// Fill every derived default from the rest mesh's `l_min`: resolution, `kappa`, `dt`, `h_init`.
+    /// The result is what the manifest records ("fully resolved").
+    pub fn resolve(&mut self, l_min: f64) {
+        if self.sheet.mesh.is_none() {
+            self.sheet.resolution = Some(self.resolution());
+        }
+        if self.hydro.kappa.is_none() {
+            self.hydro.kappa = Some(self.hydro.kappa_lmin / l_min);
+        }
+        let paper_dt = (self.time.dt_factor * self.ca * l_min).min(self.time.dt_max);
+        if self.time.dt.is_none() {
+            self.time.dt = Some(paper_dt);
+        }
+        if self.time.method != Method::Rk4 && self.time.h_init.is_none() {
+            self.time.h_init = Some(self.time.dt.unwrap_or(paper_dt));
+        }
+    }
+
+    /// The kernel (after [`Scene::resolve`]; before it, `kappa` falls back to `kappa_lmin`).
+    pub fn kernel(&self) -> KernelSpec {
+        let kappa = self.hydro.kappa.unwrap_or(self.hydro.kappa_lmin);
+        match self.hydro.kernel {
+            KernelKind::Regularized => KernelSpec::Regularized { kappa },
+            KernelKind::Brinkman => KernelSpec::Brinkman { alpha: self.hydro.alpha, self_kappa: kappa },
+        }
+    }
+
+    /// The imposed flow.
+    pub fn flow(&self) -> Flow {
+        Flow::new(self.flow.kind, self.flow.rate)
+    }
+
+    /// The constitutive law.
+    pub fn law(&self) -> crate::material::Law {
+        if self.c == 0.0 {
+            crate::material::Law::NeoHookean
+        } else {
+            crate::material::Law::Yeoh { c: self.c }
+        }
+    }
+
+    /// The scene as TOML text (for `--print-scene` and the run folder's `scene.toml`).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_else(|e| format!("# cannot write scene as TOML: {e}\n"))
+    }
+
+    /// A 64-bit FNV-1a hash of the scene that identifies a trajectory: every key except
+    /// `stop.*` and `output.*` (so a run can be resumed with a larger `t_max`) and `name`.
+    pub fn trajectory_hash(&self) -> String {
+        let mut s = self.clone();
+        s.name = String::new();
+        s.stop = StopSpec::default();
+        s.output = OutputSpec::default();
+        let text = serde_json::to_string(&s).unwrap_or_default();
+        format!("{:016x}", fnv1a(text.as_bytes()))
+    }
+}
+
+/// 64-bit FNV-1a.
+pub fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= *b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}

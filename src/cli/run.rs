@@ -1,9 +1,158 @@
-//! `lamina run` (in progress).
+//! `lamina run [SCENE.toml] [--out DIR] [--threads N] [--set KEY=VALUE]... [--resume] [--force]`
+//!
+//! Without a scene it runs the built-in default ([`lamina::scene::Scene::builtin`]: the paper's
+//! disc at Ca = 0.2 in planar extension on a 10-ring mesh, to its steady state). Outputs go to
+//! `--out` (default `runs/<scene name>-<UTC date-time>`); see `lamina::output` for the folder's
+//! contents and rules. Exit status 0 for the outcomes `steady`, `unbounded`, `t_max`; 1 for
+//! `failed` and for errors before the run starts.
+
+use anyhow::Context;
+use lamina::output::{run_scene, Outcome, Progress, RunOptions};
+use lamina::scene::Scene;
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::Instant;
 
 /// Arguments of `lamina run`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// Scene file (TOML). Without it, the built-in default scene (or, with --resume, the run
+    /// folder's scene.toml).
+    pub scene: Option<PathBuf>,
+    /// Output folder (default runs/<scene>-<date-time>).
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Override a scene key, e.g. --set ca=0.3 --set flow.kind=biaxial (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Continue the run in --out from its latest checkpoint.
+    #[arg(long)]
+    pub resume: bool,
+    /// Overwrite the lamina files in a non-empty --out folder.
+    #[arg(long, conflicts_with = "resume")]
+    pub force: bool,
+    /// Print the fully resolved scene as TOML and exit.
+    #[arg(long)]
+    pub print_scene: bool,
+    /// No progress output.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
 
-pub fn main(_a: Args) -> anyhow::Result<()> {
-    anyhow::bail!("lamina run: not implemented yet")
+/// `YYYYmmdd-HHMMSS` in UTC.
+fn utc_stamp() -> String {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    let days = (secs / 86400) as i64;
+    let rem = secs % 86400;
+    // civil-from-days (H. Hinnant)
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + if m <= 2 { 1 } else { 0 };
+    format!("{y:04}{m:02}{d:02}-{:02}{:02}{:02}", rem / 3600, (rem % 3600) / 60, rem % 60)
+}
+
+pub fn main(a: Args) -> anyhow::Result<()> {
+    let scene = match (&a.scene, a.resume, &a.out) {
+        (Some(p), _, _) => Scene::from_file(p, &a.set)?,
+        (None, true, Some(out)) => {
+            let p = out.join("scene.toml");
+            Scene::from_file(&p, &a.set).with_context(|| format!("--resume without a scene reads {}", p.display()))?
+        }
+        (None, true, None) => anyhow::bail!("--resume needs --out DIR (the run folder to continue)"),
+        (None, false, _) => Scene::builtin(&a.set)?,
+    };
+    if a.print_scene {
+        let mut s = scene.clone();
+        let mesh = s.build_mesh()?;
+        s.resolve(mesh.l_min());
+        print!("{}", s.to_toml());
+        return Ok(());
+    }
+    let threads = super::init_threads(a.threads)?;
+    let out = match &a.out {
+        Some(o) => o.clone(),
+        None => {
+            let stem = a.scene.as_ref().and_then(|p| p.file_stem()).map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "default".into());
+            PathBuf::from("runs").join(format!("{stem}-{}", utc_stamp()))
+        }
+    };
+    let opts = RunOptions { out: out.clone(), resume: a.resume, force: a.force };
+
+    let tty = std::io::stderr().is_terminal() && !a.quiet;
+    let quiet = a.quiet;
+    let bar = if tty {
+        let b = indicatif::ProgressBar::new(1000);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {msg}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        Some(b)
+    } else {
+        None
+    };
+    let start = Instant::now();
+    let mut t_max = 1.0;
+    let mut t0 = 0.0;
+    let mut on_progress = |p: Progress<'_>| match p {
+        Progress::Start { t0: s, t_max: tm, n_nodes, describe } => {
+            t_max = tm;
+            t0 = s;
+            if !quiet {
+                eprintln!(
+                    "lamina run: {} nodes, {describe}, {threads} threads, t = {s} .. {tm}, output in {}",
+                    n_nodes,
+                    out.display()
+                );
+            }
+        }
+        Progress::Row(o) => {
+            if let Some(b) = &bar {
+                let frac = ((o.t - t0) / (t_max - t0).max(1e-300)).clamp(0.0, 1.0);
+                b.set_position((frac * 1000.0) as u64);
+                b.set_message(format!("t = {:.3}  l = {:.4}  resid = {:.2e}  steps {}", o.t, o.l, o.resid, o.step));
+            }
+        }
+        Progress::Checkpoint(o) => {
+            if bar.is_none() && !quiet {
+                eprintln!(
+                    "[{:>7.1} s] t = {:.3}  l = {:.5}  area = {:.4}  resid = {:.3e}  steps {}",
+                    start.elapsed().as_secs_f64(),
+                    o.t,
+                    o.l,
+                    o.area,
+                    o.resid,
+                    o.step
+                );
+            }
+        }
+    };
+    let summary = run_scene(scene, &opts, &mut on_progress)?;
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    let dir = summary.out.display();
+    println!(
+        "outcome: {} ({})\n  t = {:.4}, l = {:.5}, steps {} ({} rejected), wall time {:.1} s\n  outputs in {dir}/: observables.csv, sheet.pvd (ParaView), manifest.json, checkpoint.json",
+        summary.outcome.as_str(),
+        summary.message,
+        summary.t,
+        summary.last.l,
+        summary.steps,
+        summary.rejected_steps,
+        summary.wall_time_s
+    );
+    if summary.outcome == Outcome::Failed {
+        anyhow::bail!("the run failed: {} (everything up to the failure is in {dir})", summary.message);
+    }
+    Ok(())
 }
