@@ -81,7 +81,7 @@ impl Brinkman {
 
 impl PairKernel for Brinkman {
     #[inline(always)]
-    fn regular(&self, dx: f64, dy: f64, dz: f64, fx: f64, fy: f64, fz: f64) -> (f64, f64, f64, f64) {
+    fn regular(&self, dx: f64, dy: f64, dz: f64, fx: f64, fy: f64, fz: f64) -> (f64, f64, f64, bool) {
         let r2 = dx * dx + dy * dy + dz * dz;
         let al = self.alpha;
         let special = al * al * r2 < R_SERIES * R_SERIES;
@@ -97,7 +97,7 @@ impl PairKernel for Brinkman {
         let pre = if special { 0.0 } else { pre };
         let a = c_ * pre;
         let b = (2.0 * a_ - c_) * pre / r2s * (fx * dx + fy * dy + fz * dz);
-        (a * fx + b * dx, a * fy + b * dy, a * fz + b * dz, if special { 1.0 } else { 0.0 })
+        (a * fx + b * dx, a * fy + b * dy, a * fz + b * dz, special)
     }
     #[inline(never)]
     fn special(&self, dx: f64, dy: f64, dz: f64, fx: f64, fy: f64, fz: f64) -> (f64, f64, f64) {

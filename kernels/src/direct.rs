@@ -92,8 +92,8 @@ impl SourcesBuf {
 /// for the pairs it does not cover, and an exact scalar formula for those.
 pub(crate) trait PairKernel: Sync {
     /// Velocity from one source on one target, `d = x_t - x_s`, for a regular pair; also
-    /// returns 1.0 when the pair is special (then the returned velocity must be 0).
-    fn regular(&self, dx: f64, dy: f64, dz: f64, fx: f64, fy: f64, fz: f64) -> (f64, f64, f64, f64);
+    /// returns true when the pair is special (then the returned velocity must be 0).
+    fn regular(&self, dx: f64, dy: f64, dz: f64, fx: f64, fy: f64, fz: f64) -> (f64, f64, f64, bool);
     /// Exact velocity for a special pair.
     fn special(&self, dx: f64, dy: f64, dz: f64, fx: f64, fy: f64, fz: f64) -> (f64, f64, f64);
 }
@@ -118,19 +118,19 @@ fn target_sum<P: PairKernel>(p: &P, t: Vec3, s: &Sources<'_>) -> Vec3 {
         let fxs = &s.fx[j0..j0 + LANES];
         let fys = &s.fy[j0..j0 + LANES];
         let fzs = &s.fz[j0..j0 + LANES];
-        let mut nspecial = [0.0f64; LANES];
+        let mut any = false;
         for l in 0..LANES {
             let (u, v, w, sp) = p.regular(t[0] - xs[l], t[1] - ys[l], t[2] - zs[l], fxs[l], fys[l], fzs[l]);
             ax[l] += u;
             ay[l] += v;
             az[l] += w;
-            nspecial[l] = sp;
+            any |= sp;
         }
-        let any: f64 = nspecial.iter().sum();
-        if any > 0.0 {
+        if any {
             for l in 0..LANES {
-                if nspecial[l] > 0.0 {
-                    let (u, v, w) = p.special(t[0] - xs[l], t[1] - ys[l], t[2] - zs[l], fxs[l], fys[l], fzs[l]);
+                let (dx, dy, dz) = (t[0] - xs[l], t[1] - ys[l], t[2] - zs[l]);
+                if p.regular(dx, dy, dz, 0.0, 0.0, 0.0).3 {
+                    let (u, v, w) = p.special(dx, dy, dz, fxs[l], fys[l], fzs[l]);
                     ax[l] += u;
                     ay[l] += v;
                     az[l] += w;
@@ -143,7 +143,7 @@ fn target_sum<P: PairKernel>(p: &P, t: Vec3, s: &Sources<'_>) -> Vec3 {
         let l = j - nfull;
         let (dx, dy, dz) = (t[0] - s.x[j], t[1] - s.y[j], t[2] - s.z[j]);
         let (u, v, w, sp) = p.regular(dx, dy, dz, s.fx[j], s.fy[j], s.fz[j]);
-        let (u, v, w) = if sp > 0.0 { p.special(dx, dy, dz, s.fx[j], s.fy[j], s.fz[j]) } else { (u, v, w) };
+        let (u, v, w) = if sp { p.special(dx, dy, dz, s.fx[j], s.fy[j], s.fz[j]) } else { (u, v, w) };
         ax[l] += u;
         ay[l] += v;
         az[l] += w;

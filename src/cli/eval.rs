@@ -1,9 +1,148 @@
-//! `lamina eval` (in progress).
+//! `lamina eval`: velocities `u(t_i) = sum_j G(t_i - x_j) F_j` from `.npy` points and forces.
+//!
+//! Targets default to the points themselves (then the self term `j = i` is the kernel's
+//! `G(0)`: `kappa / (2 pi^1.5) I` for the regularized kernels, skipped for Oseen).
+
+use anyhow::{bail, Context, Result};
+use lamina::mobility::{build_mobility, Backend};
+use lamina::npy;
+use lamina_kernels::{KernelSpec, SourcesBuf, Vec3};
+use std::path::PathBuf;
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum KernelArg {
+    Oseen,
+    Regularized,
+    Brinkman,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum BackendArg {
+    Direct,
+    Fmm,
+    Auto,
+}
 
 /// Arguments of `lamina eval`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// The Green's function.
+    #[arg(long, value_enum)]
+    kernel: KernelArg,
+    /// Regularization parameter kappa (regularized kernel; for brinkman, the self term's kappa).
+    #[arg(long)]
+    kappa: Option<f64>,
+    /// Brinkman screening parameter alpha.
+    #[arg(long)]
+    alpha: Option<f64>,
+    /// Source points, N x 3 float64 .npy.
+    #[arg(long)]
+    points: PathBuf,
+    /// Forces at the sources, N x 3 float64 .npy.
+    #[arg(long)]
+    forces: PathBuf,
+    /// Target points, M x 3 float64 .npy (default: the source points).
+    #[arg(long)]
+    targets: Option<PathBuf>,
+    /// Output velocities, M x 3 float64 .npy.
+    #[arg(long)]
+    out: PathBuf,
+    /// Threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Evaluation backend.
+    #[arg(long, value_enum, default_value = "direct")]
+    backend: BackendArg,
+    /// Relative tolerance of the FMM backend.
+    #[arg(long, default_value_t = 1e-6)]
+    tol: f64,
+}
 
-pub fn main(_a: Args) -> anyhow::Result<()> {
-    anyhow::bail!("lamina eval: not implemented yet")
+fn positive(name: &str, v: Option<f64>, kernel: &str) -> Result<f64> {
+    match v {
+        None => bail!("--kernel {kernel} needs --{name}"),
+        Some(v) if !(v.is_finite() && v > 0.0) => bail!("--{name} must be finite and > 0, got {v}"),
+        Some(v) => Ok(v),
+    }
+}
+
+fn check_finite(what: &str, path: &std::path::Path, v: &[Vec3]) -> Result<()> {
+    if let Some(i) = v.iter().position(|p| !p.iter().all(|x| x.is_finite())) {
+        bail!("{}: {what} row {i} is not finite: {:?}", path.display(), v[i]);
+    }
+    Ok(())
+}
+
+/// The kernel named by the arguments, with its parameters checked.
+pub fn kernel_spec(kernel: KernelArg, kappa: Option<f64>, alpha: Option<f64>) -> Result<KernelSpec> {
+    Ok(match kernel {
+        KernelArg::Oseen => KernelSpec::Oseen,
+        KernelArg::Regularized => KernelSpec::Regularized { kappa: positive("kappa", kappa, "regularized")? },
+        KernelArg::Brinkman => KernelSpec::Brinkman {
+            alpha: positive("alpha", alpha, "brinkman")?,
+            self_kappa: positive("kappa", kappa, "brinkman (the regularized self term)")?,
+        },
+    })
+}
+
+pub fn main(a: Args) -> Result<()> {
+    let threads = super::init_threads(a.threads)?;
+    let spec = kernel_spec(a.kernel, a.kappa, a.alpha)?;
+    if !(a.tol.is_finite() && a.tol > 0.0 && a.tol < 1.0) {
+        bail!("--tol must be in (0, 1), got {}", a.tol);
+    }
+    let points = npy::read_vec3(&a.points)?;
+    let forces = npy::read_vec3(&a.forces)?;
+    if points.len() != forces.len() {
+        bail!("{} has {} rows but {} has {}", a.points.display(), points.len(), a.forces.display(), forces.len());
+    }
+    check_finite("point", &a.points, &points)?;
+    check_finite("force", &a.forces, &forces)?;
+    let targets = match &a.targets {
+        Some(t) => {
+            let v = npy::read_vec3(t)?;
+            check_finite("target", t, &v)?;
+            Some(v)
+        }
+        None => None,
+    };
+    // Check that the output can be written before computing.
+    let out_dir = a.out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+    if !out_dir.is_dir() {
+        bail!("output folder {} does not exist", out_dir.display());
+    }
+    let t0 = std::time::Instant::now();
+    let backend = match a.backend {
+        BackendArg::Direct => Backend::Direct,
+        BackendArg::Fmm => Backend::Fmm,
+        BackendArg::Auto => Backend::Auto,
+    };
+    let velocities = match &targets {
+        None => {
+            let mut mob = build_mobility(spec, backend, a.tol)?;
+            let mut out = vec![[0.0; 3]; points.len()];
+            mob.apply(&points, &forces, &mut out)?;
+            out
+        }
+        Some(t) => {
+            if !matches!(backend, Backend::Direct | Backend::Auto) {
+                bail!("--targets is only supported with --backend direct for now");
+            }
+            let src = SourcesBuf::from_aos(&points, &forces);
+            let mut out = vec![[0.0; 3]; t.len()];
+            spec.accumulate(t, src.view(), &mut out, true);
+            out
+        }
+    };
+    let secs = t0.elapsed().as_secs_f64();
+    npy::write_vec3(&a.out, &velocities).with_context(|| format!("writing {}", a.out.display()))?;
+    eprintln!(
+        "lamina eval: {} targets x {} sources, {:?}, {:?} backend, {threads} threads, {secs:.3} s -> {}",
+        velocities.len(),
+        points.len(),
+        spec,
+        backend,
+        a.out.display()
+    );
+    Ok(())
 }

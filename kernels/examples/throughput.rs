@@ -1,0 +1,33 @@
+//! Quick single-run throughput check of the direct sums (pairs per second), serial and
+//! threaded: `cargo run --release -p lamina-kernels --example throughput -- [N]`.
+//! The criterion benches in `benches/kernels.rs` are the reference measurement.
+use lamina_kernels::*;
+use rand::{Rng, SeedableRng};
+
+fn main() {
+    let n: usize = std::env::args().nth(1).map(|s| s.parse().expect("N")).unwrap_or(10_000);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let mut p = Vec::new();
+    while p.len() < n {
+        let (x, y): (f64, f64) = (rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0));
+        if x * x + y * y <= 1.0 {
+            p.push([x, y, rng.gen_range(-1e-3..1e-3)]);
+        }
+    }
+    let f: Vec<Vec3> = (0..n).map(|_| [rng.gen_range(-1.0..1.0), 0.5, 0.1]).collect();
+    let src = SourcesBuf::from_aos(&p, &f);
+    let kappa = 2.1842 / (std::f64::consts::PI / n as f64).sqrt();
+    println!("simd: {}, N = {n}, kappa = {kappa:.1}", direct_simd_level());
+    for k in [KernelSpec::Oseen, KernelSpec::Regularized { kappa: 1e7 }, KernelSpec::Regularized { kappa }, KernelSpec::Brinkman { alpha: 10.0, self_kappa: kappa }] {
+        for par in [false, true] {
+            let mut out = vec![[0.0; 3]; n];
+            let reps = (3e8 / (n * n) as f64).ceil() as usize;
+            let t = std::time::Instant::now();
+            for _ in 0..reps {
+                k.accumulate(&p, src.view(), &mut out, par);
+            }
+            let s = t.elapsed().as_secs_f64();
+            println!("{:<60} par={par:<5} {:.3e} pairs/s", format!("{k:?}"), (reps * n * n) as f64 / s);
+        }
+    }
+}
