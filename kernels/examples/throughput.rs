@@ -16,9 +16,14 @@ fn main() {
     }
     let f: Vec<Vec3> = (0..n).map(|_| [rng.gen_range(-1.0..1.0), 0.5, 0.1]).collect();
     let src = SourcesBuf::from_aos(&p, &f);
-    let kappa = 2.1842 / (std::f64::consts::PI / n as f64).sqrt();
+    let kappa: f64 = std::env::args().nth(2).map(|s| s.parse().expect("kappa")).unwrap_or(2.1842 / (std::f64::consts::PI / n as f64).sqrt());
     println!("simd: {}, N = {n}, kappa = {kappa:.1}", direct_simd_level());
-    for k in [KernelSpec::Oseen, KernelSpec::Regularized { kappa: 1e7 }, KernelSpec::Regularized { kappa }, KernelSpec::Brinkman { alpha: 10.0, self_kappa: kappa }] {
+    for k in [KernelSpec::Oseen, KernelSpec::Regularized { kappa }, KernelSpec::Brinkman { alpha: 10.0, self_kappa: kappa }] {
+        if let Ok(only) = std::env::var("ONLY") {
+            if !format!("{k:?}").to_lowercase().starts_with(&only) {
+                continue;
+            }
+        }
         for par in [false, true] {
             let mut out = vec![[0.0; 3]; n];
             let reps = (3e8 / (n * n) as f64).ceil() as usize;

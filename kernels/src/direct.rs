@@ -96,59 +96,98 @@ pub(crate) trait PairKernel: Sync {
     fn regular(&self, dx: f64, dy: f64, dz: f64, fx: f64, fy: f64, fz: f64) -> (f64, f64, f64, bool);
     /// Exact velocity for a special pair.
     fn special(&self, dx: f64, dy: f64, dz: f64, fx: f64, fy: f64, fz: f64) -> (f64, f64, f64);
+
+    /// Add the special pairs `idx` (indices into `s`, ascending) to the lane sums (pair `m` of
+    /// the list goes to lane `m % LANES`). The default visits them one by one with
+    /// [`PairKernel::special`]; a kernel may override it with a branch-free batched version.
+    #[inline(always)]
+    fn special_list(&self, t: Vec3, s: &Sources<'_>, idx: &[usize], acc: &mut Lanes) {
+        for (m, &j) in idx.iter().enumerate() {
+            let (u, v, w) = self.special(t[0] - s.x[j], t[1] - s.y[j], t[2] - s.z[j], s.fx[j], s.fy[j], s.fz[j]);
+            acc.x[m % LANES] += u;
+            acc.y[m % LANES] += v;
+            acc.z[m % LANES] += w;
+        }
+    }
+}
+
+/// One chunk of `LANES` sources.
+pub(crate) struct Chunk<'a> {
+    pub x: &'a [f64; LANES],
+    pub y: &'a [f64; LANES],
+    pub z: &'a [f64; LANES],
+    pub fx: &'a [f64; LANES],
+    pub fy: &'a [f64; LANES],
+    pub fz: &'a [f64; LANES],
+}
+
+/// Per-lane partial sums of one target's velocity.
+pub(crate) struct Lanes {
+    pub x: [f64; LANES],
+    pub y: [f64; LANES],
+    pub z: [f64; LANES],
 }
 
 /// Sources per chunk of the inner loop (also the number of partial-sum lanes).
-const LANES: usize = 16;
+pub(crate) const LANES: usize = 16;
 
-/// The velocity at one target. Sums run over fixed lanes in a fixed order, then lanes are
-/// added in order: the result depends only on the inputs, never on threads.
+/// The velocity at one target. Regular pairs are summed over fixed lanes in a fixed order;
+/// special pairs are collected (in index order) into `special` and evaluated afterwards in
+/// batches; then the lanes are added in a fixed order: the result depends only on the inputs,
+/// never on threads.
 #[inline(always)]
-fn target_sum<P: PairKernel>(p: &P, t: Vec3, s: &Sources<'_>) -> Vec3 {
+fn target_sum<P: PairKernel>(p: &P, t: Vec3, s: &Sources<'_>, special: &mut Vec<usize>) -> Vec3 {
     let n = s.len();
-    let mut ax = [0.0f64; LANES];
-    let mut ay = [0.0f64; LANES];
-    let mut az = [0.0f64; LANES];
+    let mut acc = Lanes { x: [0.0f64; LANES], y: [0.0f64; LANES], z: [0.0f64; LANES] };
+    let mut count = 0usize;
     let nfull = n - n % LANES;
     let mut j0 = 0;
     while j0 < nfull {
-        let xs = &s.x[j0..j0 + LANES];
-        let ys = &s.y[j0..j0 + LANES];
-        let zs = &s.z[j0..j0 + LANES];
-        let fxs = &s.fx[j0..j0 + LANES];
-        let fys = &s.fy[j0..j0 + LANES];
-        let fzs = &s.fz[j0..j0 + LANES];
+        let c = Chunk { x: arr(s.x, j0), y: arr(s.y, j0), z: arr(s.z, j0), fx: arr(s.fx, j0), fy: arr(s.fy, j0), fz: arr(s.fz, j0) };
         let mut any = false;
         for l in 0..LANES {
-            let (u, v, w, sp) = p.regular(t[0] - xs[l], t[1] - ys[l], t[2] - zs[l], fxs[l], fys[l], fzs[l]);
-            ax[l] += u;
-            ay[l] += v;
-            az[l] += w;
+            let (u, v, w, sp) = p.regular(t[0] - c.x[l], t[1] - c.y[l], t[2] - c.z[l], c.fx[l], c.fy[l], c.fz[l]);
+            acc.x[l] += u;
+            acc.y[l] += v;
+            acc.z[l] += w;
             any |= sp;
         }
         if any {
+            // branch-free compaction of the special indices of this chunk
+            if special.len() < count + LANES {
+                special.resize(count + LANES, 0);
+            }
             for l in 0..LANES {
-                let (dx, dy, dz) = (t[0] - xs[l], t[1] - ys[l], t[2] - zs[l]);
-                if p.regular(dx, dy, dz, 0.0, 0.0, 0.0).3 {
-                    let (u, v, w) = p.special(dx, dy, dz, fxs[l], fys[l], fzs[l]);
-                    ax[l] += u;
-                    ay[l] += v;
-                    az[l] += w;
-                }
+                special[count] = j0 + l;
+                count += p.regular(t[0] - c.x[l], t[1] - c.y[l], t[2] - c.z[l], 0.0, 0.0, 0.0).3 as usize;
             }
         }
         j0 += LANES;
     }
     for j in nfull..n {
         let l = j - nfull;
-        let (dx, dy, dz) = (t[0] - s.x[j], t[1] - s.y[j], t[2] - s.z[j]);
-        let (u, v, w, sp) = p.regular(dx, dy, dz, s.fx[j], s.fy[j], s.fz[j]);
-        let (u, v, w) = if sp { p.special(dx, dy, dz, s.fx[j], s.fy[j], s.fz[j]) } else { (u, v, w) };
-        ax[l] += u;
-        ay[l] += v;
-        az[l] += w;
+        let (u, v, w, sp) = p.regular(t[0] - s.x[j], t[1] - s.y[j], t[2] - s.z[j], s.fx[j], s.fy[j], s.fz[j]);
+        if sp {
+            if special.len() <= count {
+                special.resize(count + 1, 0);
+            }
+            special[count] = j;
+            count += 1;
+        } else {
+            acc.x[l] += u;
+            acc.y[l] += v;
+            acc.z[l] += w;
+        }
     }
-    [lane_sum(&ax), lane_sum(&ay), lane_sum(&az)]
+    if count > 0 {
+        p.special_list(t, s, &special[..count], &mut acc);
+    }
+    [lane_sum(&acc.x), lane_sum(&acc.y), lane_sum(&acc.z)]
+}
+
+#[inline(always)]
+fn arr(v: &[f64], j0: usize) -> &[f64; LANES] {
+    v[j0..j0 + LANES].try_into().unwrap()
 }
 
 /// Pairwise sum of the lanes in a fixed order.
@@ -164,8 +203,9 @@ fn lane_sum(a: &[f64; LANES]) -> f64 {
 
 #[inline(always)]
 fn block_generic<P: PairKernel>(p: &P, targets: &[Vec3], s: &Sources<'_>, out: &mut [Vec3]) {
+    let mut special = Vec::with_capacity(256);
     for (t, o) in targets.iter().zip(out.iter_mut()) {
-        let u = target_sum(p, *t, s);
+        let u = target_sum(p, *t, s, &mut special);
         o[0] += u[0];
         o[1] += u[1];
         o[2] += u[2];

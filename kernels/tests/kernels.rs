@@ -426,3 +426,37 @@ fn scaling_is_reported() {
         }
     }
 }
+
+#[test]
+fn erfcx_chebyshev_is_accurate() {
+    use lamina_kernels::series::{erfcx_cheb, ERFCX_A, ERFCX_B};
+    let mut worst = 0.0f64;
+    for i in 0..=5000 {
+        let s = ERFCX_A + (ERFCX_B - ERFCX_A) * i as f64 / 5000.0;
+        // compare erfc = e^(-s^2) erfcx with libm's erfc
+        let a = (-s * s).exp() * erfcx_cheb(s);
+        let b = libm::erfc(s);
+        worst = worst.max(((a - b) / b).abs());
+    }
+    assert!(worst < 3e-15, "erfc via erfcx_cheb: worst relative error {worst}");
+}
+
+#[test]
+fn batched_special_pairs_match_scalar_formula() {
+    // Many special pairs per target (large kappa r range covered), against the scalar tensor.
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let k = 25.0;
+    let n = 331;
+    let p: Vec<Vec3> = (0..n).map(|_| scale(random_unit(&mut rng), rng.gen_range(0.0..0.4))).collect();
+    let f: Vec<Vec3> = (0..n).map(|_| random_unit(&mut rng)).collect();
+    let spec = KernelSpec::Regularized { kappa: k };
+    let reference = naive(&spec, &p, &p, &f);
+    let mut out = vec![[0.0; 3]; n];
+    spec.accumulate(&p, SourcesBuf::from_aos(&p, &f).view(), &mut out, false);
+    for (a, b) in out.iter().zip(&reference) {
+        let nb = (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt();
+        for i in 0..3 {
+            assert!((a[i] - b[i]).abs() < 1e-14 * nb * (n as f64).sqrt(), "{a:?} vs {b:?}");
+        }
+    }
+}
