@@ -438,7 +438,9 @@ fn erfcx_chebyshev_is_accurate() {
         let b = libm::erfc(s);
         worst = worst.max(((a - b) / b).abs());
     }
-    assert!(worst < 3e-15, "erfc via erfcx_cheb: worst relative error {worst}");
+    // e^(-s^2) itself carries ~s^2 eps relative error from rounding s^2 (4e-15 at s = 6.3),
+    // in both forms; the erfc term is below 1e-17 of the kernel there.
+    assert!(worst < 1e-14, "erfc via erfcx_cheb: worst relative error {worst}");
 }
 
 #[test]
