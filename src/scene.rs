@@ -14,7 +14,7 @@
 //!
 //! [sheet]
 //! shape = "disc"       # disc (radius 1) | square (edge 2) | rectangle (1 x 2)
-//! resolution = 20      # default: the paper's mesh (disc 20 rings, square 32, rectangle 16 cells)
+//! # resolution = 20    # default: the paper's mesh (disc 20 rings, square 32, rectangle 16 cells)
 //! # mesh = "sheet.msh" # a Gmsh / OBJ file instead of a generated shape (relative to the scene file)
 //!
 //! [init]

@@ -71,6 +71,8 @@ pub struct System {
     pub flow: Flow,
     pub mobility: Box<dyn Mobility>,
     pub ca: f64,
+    /// The bending constant `k_b` (bending is skipped when it is 0).
+    pub k_b: f64,
     force: Vec<Vec3>,
     n: usize,
 }
@@ -82,7 +84,7 @@ impl System {
         let membrane = Membrane::new(mesh, law)?;
         let bending = Bending::new(mesh, k_b);
         let n = mesh.nodes.len();
-        Ok(System { membrane, bending, flow, mobility, ca, force: vec![[0.0; 3]; n], n })
+        Ok(System { membrane, bending, flow, mobility, ca, k_b, force: vec![[0.0; 3]; n], n })
     }
 
     /// Compute the nodal forces on the fluid `F = (F_membrane + F_bending) / Ca` at `x` into the
@@ -95,7 +97,7 @@ impl System {
             *f = [0.0; 3];
         }
         let elastic_energy = self.membrane.add_forces(x, &mut self.force)?;
-        let bending_energy = self.bending.add_forces(x, &mut self.force);
+        let bending_energy = if self.k_b != 0.0 { self.bending.add_forces(x, &mut self.force) } else { 0.0 };
         let s = 1.0 / self.ca;
         for (i, f) in self.force.iter_mut().enumerate() {
             f[0] *= s;

@@ -1,0 +1,241 @@
+//! Scenes: defaults, documentation, unknown keys, bad values, overrides, resolution, hashing.
+
+use lamina::flow::FlowKind;
+use lamina::mesh::Shape;
+use lamina::scene::{KernelKind, Method, Scene, SceneError, KAPPA_LMIN};
+
+fn parse(text: &str) -> Result<Scene, SceneError> {
+    Scene::from_toml_str(text, "test.toml", &[])
+}
+
+fn parse_set(text: &str, sets: &[&str]) -> Result<Scene, SceneError> {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    Scene::from_toml_str(text, "test.toml", &sets)
+}
+
+#[test]
+fn empty_scene_is_the_default() {
+    assert_eq!(parse("").unwrap(), Scene::default());
+    let d = Scene::default();
+    assert_eq!(d.ca, 0.2);
+    assert_eq!(d.c, 0.0);
+    assert_eq!(d.kb, 1e-3);
+    assert_eq!(d.sheet.shape, Shape::Disc);
+    assert_eq!(d.flow.kind, FlowKind::Planar);
+    assert_eq!(d.hydro.kernel, KernelKind::Regularized);
+    assert_eq!(d.hydro.kappa_lmin, KAPPA_LMIN);
+    assert_eq!(d.time.method, Method::Rk4);
+}
+
+/// The TOML block in `scene.rs`'s module documentation lists every key with its default: it must
+/// parse (no unknown keys) and equal `Scene::default()`.
+#[test]
+fn documented_defaults_match_the_code() {
+    let src = include_str!("../src/scene.rs");
+    let mut in_block = false;
+    let mut block = String::new();
+    for line in src.lines() {
+        let Some(doc) = line.strip_prefix("//!") else { continue };
+        let doc = doc.strip_prefix(' ').unwrap_or(doc);
+        if doc.starts_with("```toml") {
+            in_block = true;
+            continue;
+        }
+        if in_block && doc.starts_with("```") {
+            break;
+        }
+        if in_block {
+            block.push_str(doc);
+            block.push('\n');
+        }
+    }
+    assert!(block.contains("[hydro]") && block.contains("max_stretch"), "doc block not found:\n{block}");
+    let s = parse(&block).unwrap_or_else(|e| panic!("documented scene does not parse: {e}\n{block}"));
+    assert_eq!(s, Scene::default());
+    // and the commented-out optional keys are valid keys too
+    let uncommented: String = block
+        .lines()
+        .map(|l| match l.strip_prefix("# ") {
+            Some(rest) if rest.contains(" = ") && !rest.starts_with(' ') => rest.to_string(),
+            _ => l.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    parse(&uncommented).unwrap_or_else(|e| panic!("documented optional keys do not parse: {e}\n{uncommented}"));
+}
+
+#[test]
+fn unknown_keys_are_errors() {
+    for (text, key) in [
+        ("cax = 0.3", "cax"),
+        ("[flow]\nkind = \"planar\"\nstrain = 1.0", "strain"),
+        ("[sheet]\nshap = \"disc\"", "shap"),
+        ("[nonsense]\na = 1", "nonsense"),
+        ("[time]\nmethod = \"rk4\"\nstep = 0.1", "step"),
+    ] {
+        let e = parse(text).unwrap_err().to_string();
+        assert!(e.contains("unknown field") && e.contains(key), "{text:?}: {e}");
+        assert!(e.starts_with("test.toml"), "message names the file: {e}");
+    }
+}
+
+#[test]
+fn unknown_enum_values_are_errors() {
+    let e = parse("[flow]\nkind = \"elongational\"").unwrap_err().to_string();
+    assert!(e.contains("elongational") && e.contains("planar"), "{e}");
+    let e = parse("[hydro]\nkernel = \"stokeslet\"").unwrap_err().to_string();
+    assert!(e.contains("stokeslet"), "{e}");
+    let e = parse("[time]\nmethod = \"euler\"").unwrap_err().to_string();
+    assert!(e.contains("euler"), "{e}");
+}
+
+#[test]
+fn malformed_toml_is_an_error_with_a_position() {
+    let e = parse("ca = 0.2\n[flow\nkind = 1").unwrap_err();
+    assert!(matches!(e, SceneError::Parse { .. }));
+    let msg = e.to_string();
+    assert!(msg.contains("line 2") || msg.contains("2:"), "{msg}");
+    let e = parse("ca = \"fast\"").unwrap_err().to_string();
+    assert!(e.contains("ca") || e.contains("invalid type"), "{e}");
+}
+
+#[test]
+fn out_of_range_values_are_errors_naming_the_key() {
+    for (text, key) in [
+        ("ca = -0.1", "ca"),
+        ("ca = 0.0", "ca"),
+        ("ca = nan", "ca"),
+        ("c = -1e-5", "c"),
+        ("kb = -1", "kb"),
+        ("[sheet]\nresolution = 0", "sheet.resolution"),
+        ("[flow]\nrate = 0", "flow.rate"),
+        ("[hydro]\nkappa = -3", "hydro.kappa"),
+        ("[hydro]\nalpha = 0", "hydro.alpha"),
+        ("[time]\ndt = 0", "time.dt"),
+        ("[time]\nrtol = -1", "time.rtol"),
+        ("[stop]\nt_max = -1", "stop.t_max"),
+        ("[stop]\nmax_stretch = 1.0", "stop.max_stretch"),
+        ("[output]\nevery = 0", "output.every"),
+        ("[init]\nstretch = [1.0, 0.0, 1.0]", "init.stretch"),
+    ] {
+        let e = parse(text).unwrap_err();
+        assert!(matches!(e, SceneError::Invalid(_)), "{text}: {e}");
+        assert!(e.to_string().contains(key), "{text}: {e}");
+    }
+    let e = parse("[sheet]\nresolution = -3").unwrap_err().to_string();
+    assert!(e.contains("resolution") || e.contains("invalid value"), "{e}");
+}
+
+#[test]
+fn overrides_apply_and_are_checked() {
+    let s = parse_set(
+        "ca = 0.1",
+        &[
+            "ca=0.3",
+            "flow.kind=biaxial",
+            "hydro.kernel = brinkman",
+            "hydro.alpha=10",
+            "sheet.resolution=6",
+            "init.rotate=[90, 0, 0]",
+            "time.method=\"dp54\"",
+            "name=sweep point 3",
+        ],
+    )
+    .unwrap();
+    assert_eq!(s.ca, 0.3);
+    assert_eq!(s.flow.kind, FlowKind::Biaxial);
+    assert_eq!(s.hydro.kernel, KernelKind::Brinkman);
+    assert_eq!(s.hydro.alpha, 10.0);
+    assert_eq!(s.sheet.resolution, Some(6));
+    assert_eq!(s.init.rotate, [90.0, 0.0, 0.0]);
+    assert_eq!(s.time.method, Method::Dp54);
+    assert_eq!(s.name, "sweep point 3");
+
+    let e = parse_set("", &["cq=0.3"]).unwrap_err().to_string();
+    assert!(e.contains("unknown field") && e.contains("cq"), "{e}");
+    let e = parse_set("", &["ca"]).unwrap_err().to_string();
+    assert!(e.contains("KEY=VALUE"), "{e}");
+    let e = parse_set("ca = 0.1", &["ca.x=1"]).unwrap_err().to_string();
+    assert!(e.contains("not a section"), "{e}");
+    let e = parse_set("", &["ca.x=1"]).unwrap_err().to_string();
+    assert!(e.contains("invalid type") && e.contains("ca"), "{e}");
+    let e = parse_set("", &["ca=-2"]).unwrap_err().to_string();
+    assert!(e.contains("ca must be"), "{e}");
+    let e = parse_set("", &["flow.kind=sideways"]).unwrap_err().to_string();
+    assert!(e.contains("sideways"), "{e}");
+}
+
+#[test]
+fn builtin_scene_is_coarse_default() {
+    let s = Scene::builtin(&[]).unwrap();
+    assert_eq!(s.sheet.resolution, Some(10));
+    assert_eq!(s.ca, Scene::default().ca);
+    let s = Scene::builtin(&["ca=0.3".to_string()]).unwrap();
+    assert_eq!(s.ca, 0.3);
+}
+
+#[test]
+fn resolve_fills_kappa_dt_and_resolution() {
+    let mut s = parse("ca = 0.2").unwrap();
+    s.resolve(0.05);
+    assert_eq!(s.sheet.resolution, Some(20));
+    assert!((s.hydro.kappa.unwrap() - KAPPA_LMIN / 0.05).abs() < 1e-12);
+    // 0.1 * 0.2 * 0.05 = 1e-3, capped at 5e-4
+    assert_eq!(s.time.dt, Some(5e-4));
+    let mut s = parse("ca = 0.01").unwrap();
+    s.resolve(0.05);
+    assert!((s.time.dt.unwrap() - 0.1 * 0.01 * 0.05).abs() < 1e-15);
+    // explicit values win
+    let mut s = parse("[hydro]\nkappa = 7.0\n[time]\ndt = 1e-3").unwrap();
+    s.resolve(0.05);
+    assert_eq!(s.hydro.kappa, Some(7.0));
+    assert_eq!(s.time.dt, Some(1e-3));
+    // Brinkman: the self term takes the scene's kappa
+    let mut s = parse("[hydro]\nkernel = \"brinkman\"\nalpha = 5.0").unwrap();
+    s.resolve(0.1);
+    match s.kernel() {
+        lamina::kernels::KernelSpec::Brinkman { alpha, self_kappa } => {
+            assert_eq!(alpha, 5.0);
+            assert!((self_kappa - KAPPA_LMIN / 0.1).abs() < 1e-12);
+        }
+        k => panic!("{k:?}"),
+    }
+}
+
+#[test]
+fn resolved_scene_round_trips_through_toml() {
+    let mut s = parse_set("", &["c=2e-5", "init.from=/some/run", "time.method=bs32"]).unwrap();
+    s.resolve(0.05);
+    let text = s.to_toml();
+    let back = parse(&text).unwrap_or_else(|e| panic!("{e}\n{text}"));
+    assert_eq!(back, s);
+    assert_eq!(back.trajectory_hash(), s.trajectory_hash());
+}
+
+#[test]
+fn trajectory_hash_ignores_stop_output_and_name_only() {
+    let a = parse("").unwrap();
+    let b = parse_set("", &["stop.t_max=7", "output.every=0.2", "name=x", "stop.steady_tol=0"]).unwrap();
+    assert_eq!(a.trajectory_hash(), b.trajectory_hash());
+    for set in ["ca=0.21", "flow.kind=biaxial", "time.dt=1e-4", "init.noise=0.1", "hydro.kappa_lmin=2"] {
+        let c = parse_set("", &[set]).unwrap();
+        assert_ne!(a.trajectory_hash(), c.trajectory_hash(), "{set}");
+    }
+}
+
+#[test]
+fn paths_in_a_scene_file_are_relative_to_it() {
+    let dir = std::env::temp_dir().join(format!("lamina-scene-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("s.toml");
+    std::fs::write(&p, "[init]\nfrom = \"runs/a\"\n").unwrap();
+    let s = Scene::from_file(&p, &[]).unwrap();
+    assert_eq!(s.init.from.as_deref(), Some(dir.join("runs/a").as_path()));
+    // an override is taken as given (relative to the working directory)
+    let s = Scene::from_file(&p, &["init.from=elsewhere".to_string()]).unwrap();
+    assert_eq!(s.init.from.as_deref(), Some(std::path::Path::new("elsewhere")));
+    let e = Scene::from_file(&dir.join("missing.toml"), &[]).unwrap_err().to_string();
+    assert!(e.contains("missing.toml") && e.contains("cannot read"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
