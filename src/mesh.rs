@@ -603,7 +603,7 @@ impl Mesh {
                 "node {i} belongs to no triangle (unused nodes are not allowed; Mesh::drop_unused_nodes removes them)"
             )));
         }
-        if let Some((i, j, d)) = closest_pair(&self.nodes) {
+        if let Some((i, j, d)) = closest_pair_hint(&self.nodes, self.shortest_edge()) {
             if d == 0.0 {
                 return Err(MeshError::Invalid(format!(
                     "nodes {i} and {j} are at the same position {:?}",
@@ -677,7 +677,18 @@ impl Mesh {
     /// Minimum node-to-node distance of the rest mesh over all pairs (not just edges), as the
     /// paper's `l_min`. Grid-based, about linear in the number of nodes.
     pub fn l_min(&self) -> f64 {
-        closest_pair(&self.nodes).map(|p| p.2).unwrap_or(f64::INFINITY)
+        closest_pair_hint(&self.nodes, self.shortest_edge()).map(|p| p.2).unwrap_or(f64::INFINITY)
+    }
+
+    /// Length of the shortest edge (an upper bound of `l_min`); `None` without triangles.
+    fn shortest_edge(&self) -> Option<f64> {
+        let n = self.nodes.len();
+        self.tris
+            .par_iter()
+            .flat_map_iter(|t| (0..3).map(move |k| (t[k], t[(k + 1) % 3])))
+            .filter(|&(a, b)| a < n && b < n)
+            .map(|(a, b)| norm(sub(self.nodes[a], self.nodes[b])))
+            .min_by(|a, b| a.total_cmp(b))
     }
 
     /// Total area of the rest mesh.
@@ -835,10 +846,16 @@ pub fn tri_angles(x: &[Vec3], t: [usize; 3]) -> [f64; 3] {
     a
 }
 
-/// The closest pair of points `(i, j, distance)` with `i < j`, or `None` for fewer than two
-/// points. Uses a uniform grid with cells of the size of a provisional distance, so it is
-/// about linear in the number of points for mesh-like point sets.
+/// The closest pair of points `(i, j, distance)` with `i < j` (ties: the smallest `(i, j)`),
+/// or `None` for fewer than two points or non-finite coordinates. Uses a uniform grid
+/// (hashed cells), about linear in the number of points for mesh-like point sets.
 pub fn closest_pair(x: &[Vec3]) -> Option<(usize, usize, f64)> {
+    closest_pair_hint(x, None)
+}
+
+/// [`closest_pair`] with a known upper bound on the answer (e.g. the shortest mesh edge),
+/// which makes one grid pass enough.
+pub fn closest_pair_hint(x: &[Vec3], upper: Option<f64>) -> Option<(usize, usize, f64)> {
     let n = x.len();
     if n < 2 {
         return None;
@@ -858,61 +875,22 @@ pub fn closest_pair(x: &[Vec3]) -> Option<(usize, usize, f64)> {
     if ext == 0.0 {
         return Some((0, 1, 0.0));
     }
-    // Provisional cell size: the spacing of n points spread over the bounding box (its
-    // occupied dimensions), then refined by the best distance found so far among
-    // grid neighbours.
-    let dims: Vec<f64> = (0..3).map(|d| hi[d] - lo[d]).filter(|&l| l > 1e-12 * ext).collect();
-    let vol: f64 = dims.iter().product();
-    let mut h = (vol / n as f64).powf(1.0 / dims.len() as f64);
-    if !(h > 0.0 && h.is_finite()) {
-        h = ext / n as f64;
-    }
-    loop {
-        let key = |p: &Vec3| -> [i64; 3] {
-            [
-                ((p[0] - lo[0]) / h).floor() as i64,
-                ((p[1] - lo[1]) / h).floor() as i64,
-                ((p[2] - lo[2]) / h).floor() as i64,
-            ]
-        };
-        let mut by_key: Vec<([i64; 3], usize)> = x.iter().enumerate().map(|(i, p)| (key(p), i)).collect();
-        by_key.par_sort_unstable();
-        let mut cells: HashMap<[i64; 3], (usize, usize)> = HashMap::with_capacity(n);
-        let mut s = 0;
-        while s < n {
-            let mut e = s + 1;
-            while e < n && by_key[e].0 == by_key[s].0 {
-                e += 1;
+    let mut h = match upper {
+        Some(u) if u > 0.0 && u.is_finite() => u.max(1e-9 * ext),
+        _ => {
+            // The spacing of n points spread over the occupied dimensions of the box.
+            let dims: Vec<f64> = (0..3).map(|d| hi[d] - lo[d]).filter(|&l| l > 1e-12 * ext).collect();
+            let vol: f64 = dims.iter().product();
+            let h = (vol / n as f64).powf(1.0 / dims.len() as f64);
+            if h > 0.0 && h.is_finite() {
+                h
+            } else {
+                ext / n as f64
             }
-            cells.insert(by_key[s].0, (s, e));
-            s = e;
         }
-        // For every point, the nearest other point within the 27 neighbouring cells.
-        let best = (0..n)
-            .into_par_iter()
-            .map(|a| {
-                let (ka, ia) = by_key[a];
-                let mut b = (f64::INFINITY, usize::MAX, usize::MAX);
-                for dx in -1..=1 {
-                    for dy in -1..=1 {
-                        for dz in -1..=1 {
-                            if let Some(&(s, e)) = cells.get(&[ka[0] + dx, ka[1] + dy, ka[2] + dz]) {
-                                for &(_, ib) in &by_key[s..e] {
-                                    if ib != ia {
-                                        let d = norm(sub(x[ia], x[ib]));
-                                        let (i, j) = (ia.min(ib), ia.max(ib));
-                                        if (d, i, j) < b {
-                                            b = (d, i, j);
-                                        }
-                                    }
-                                }
-                            }
-                        }
-                    }
-                }
-                b
-            })
-            .reduce(|| (f64::INFINITY, usize::MAX, usize::MAX), |p, q| if q < p { q } else { p });
+    };
+    loop {
+        let best = grid_pass(x, lo, h);
         // Any pair closer than h lies in neighbouring cells, so a best distance <= h is exact;
         // with h >= ext every pair is a neighbour.
         if best.0 <= h || h >= ext {
@@ -921,6 +899,96 @@ pub fn closest_pair(x: &[Vec3]) -> Option<(usize, usize, f64)> {
         // Nothing within one cell: grow the cells (terminates: the box is finite).
         h = (4.0 * h).min(ext);
     }
+}
+
+/// A small multiplicative hasher for the integer cell keys (the default SipHash is several
+/// times slower here, and no untrusted keys are involved).
+#[derive(Default, Clone, Copy)]
+struct CellHasher(u64);
+impl std::hash::Hasher for CellHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
+    fn write_i64(&mut self, v: i64) {
+        self.write_u64(v as u64)
+    }
+}
+
+/// Closest pair among points in the same or neighbouring cells of size `h`: `(d, i, j)`.
+fn grid_pass(x: &[Vec3], lo: Vec3, h: f64) -> (f64, usize, usize) {
+    let n = x.len();
+    let key = |p: &Vec3| -> [i64; 3] {
+        [
+            ((p[0] - lo[0]) / h).floor() as i64,
+            ((p[1] - lo[1]) / h).floor() as i64,
+            ((p[2] - lo[2]) / h).floor() as i64,
+        ]
+    };
+    let mut by_key: Vec<([i64; 3], usize)> = x.par_iter().enumerate().map(|(i, p)| (key(p), i)).collect();
+    by_key.par_sort_unstable();
+    let mut runs: Vec<(usize, usize)> = Vec::new();
+    let mut s = 0;
+    while s < n {
+        let mut e = s + 1;
+        while e < n && by_key[e].0 == by_key[s].0 {
+            e += 1;
+        }
+        runs.push((s, e));
+        s = e;
+    }
+    let mut cells: HashMap<[i64; 3], (usize, usize), std::hash::BuildHasherDefault<CellHasher>> =
+        HashMap::with_capacity_and_hasher(runs.len(), Default::default());
+    for &(s, e) in &runs {
+        cells.insert(by_key[s].0, (s, e));
+    }
+    // The 13 neighbour offsets that are lexicographically positive: each pair of cells once.
+    let mut offs = Vec::with_capacity(13);
+    for dx in -1i64..=1 {
+        for dy in -1i64..=1 {
+            for dz in -1i64..=1 {
+                if (dx, dy, dz) > (0, 0, 0) {
+                    offs.push([dx, dy, dz]);
+                }
+            }
+        }
+    }
+    let none = (f64::INFINITY, usize::MAX, usize::MAX);
+    let better = |b: &mut (f64, usize, usize), ia: usize, ib: usize| {
+        let d = norm(sub(x[ia], x[ib]));
+        let c = (d, ia.min(ib), ia.max(ib));
+        if c < *b {
+            *b = c;
+        }
+    };
+    runs.par_iter()
+        .map(|&(s, e)| {
+            let mut b = none;
+            let k = by_key[s].0;
+            for a in s..e {
+                for c in a + 1..e {
+                    better(&mut b, by_key[a].1, by_key[c].1);
+                }
+            }
+            for o in &offs {
+                if let Some(&(s2, e2)) = cells.get(&[k[0] + o[0], k[1] + o[1], k[2] + o[2]]) {
+                    for a in s..e {
+                        for c in s2..e2 {
+                            better(&mut b, by_key[a].1, by_key[c].1);
+                        }
+                    }
+                }
+            }
+            b
+        })
+        .reduce(|| none, |p, q| if q < p { q } else { p })
 }
 
 /// The rotation matrix of `angle` radians about `axis` (right-handed, Rodrigues' formula);

@@ -373,3 +373,31 @@ fn results_are_bitwise_identical_for_any_thread_count() {
         }
     });
 }
+
+/// Timing on a 1e6-node disc: `cargo test --release --test elastic -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn perf_large_mesh() {
+    let t = std::time::Instant::now();
+    let mesh = Mesh::disc(700).unwrap();
+    println!("mesh {} nodes {} tris: {:.3} s", mesh.nodes.len(), mesh.tris.len(), t.elapsed().as_secs_f64());
+    let t = std::time::Instant::now();
+    mesh.validate().unwrap();
+    println!("validate {:.3} s", t.elapsed().as_secs_f64());
+    let t = std::time::Instant::now();
+    println!("l_min {} in {:.3} s", mesh.l_min(), t.elapsed().as_secs_f64());
+    let t = std::time::Instant::now();
+    let m = Membrane::new(&mesh, Law::Yeoh { c: 1e-4 }).unwrap();
+    let b = Bending::new(&mesh, 1e-3);
+    println!("setup {:.3} s", t.elapsed().as_secs_f64());
+    let x = deform(&mesh.nodes, 1, 1e-5);
+    let mut f = vec![[0.0; 3]; x.len()];
+    for _ in 0..2 {
+        let t = std::time::Instant::now();
+        m.add_forces(&x, &mut f).unwrap();
+        let tm = t.elapsed().as_secs_f64();
+        let t = std::time::Instant::now();
+        b.add_forces(&x, &mut f);
+        println!("membrane {:.4} s, bending {:.4} s ({} threads)", tm, t.elapsed().as_secs_f64(), rayon::current_num_threads());
+    }
+}
