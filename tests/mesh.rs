@@ -475,3 +475,36 @@ fn validate_names_the_problem() {
     let m = Mesh { nodes: vec![[f64::NAN, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], tris: vec![[0, 1, 2]] };
     check(m, "non-finite");
 }
+
+#[test]
+fn lamina_mesh_command() {
+    let exe = env!("CARGO_BIN_EXE_lamina");
+    let dir = tmpdir("cli");
+    let out = std::process::Command::new(exe)
+        .args(["mesh", "--shape", "square", "--json", "--out"])
+        .arg(dir.join("sq.vtp"))
+        .arg("--out")
+        .arg(dir.join("sq.obj"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let q: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(q["n_nodes"], 1089);
+    assert_eq!(q["n_tris"], 2048);
+    assert_eq!(q["min_angle_deg"], 45.0);
+    assert!(dir.join("sq.vtp").exists());
+    let back = Mesh::from_file(&dir.join("sq.obj")).unwrap();
+    assert_eq!(back.tris.len(), 2048);
+    // Read it back with --input; human-readable report.
+    let out = std::process::Command::new(exe).args(["mesh", "--input"]).arg(dir.join("sq.obj")).output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("min angle") && text.contains("1089"), "{text}");
+    // Errors: odd resolution, missing file.
+    let out = std::process::Command::new(exe).args(["mesh", "--shape", "rectangle", "--resolution", "7"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("even"));
+    let out = std::process::Command::new(exe).args(["mesh", "--input", "/nonexistent/x.msh"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("x.msh"));
+}
