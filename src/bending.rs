@@ -178,7 +178,7 @@ impl Bending {
         let mut own;
         let mut guard = self.scratch.try_lock();
         let buf: &mut Vec<[Vec3; 4]> = match guard.as_mut() {
-            Ok(g) => &mut **g,
+            Ok(g) => g,
             Err(_) => {
                 own = Vec::new();
                 &mut own

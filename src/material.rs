@@ -202,7 +202,7 @@ impl Membrane {
             let la = dot(a, a).sqrt();
             let nrm = cross(a, b);
             let ln = dot(nrm, nrm).sqrt();
-            if !(la > 0.0 && ln > 1e-12 * la * la) || !ln.is_finite() {
+            if !(la > 0.0 && ln > 1e-12 * la * la && ln.is_finite()) {
                 return Err(MeshError::Invalid(format!("triangle {ti} {t:?} has zero rest area")));
             }
             let e1 = [a[0] / la, a[1] / la, a[2] / la];
@@ -305,7 +305,7 @@ impl Membrane {
         if !j2.is_finite() {
             return Err(ElementError::NonFinite { tri: ti, nodes: t, what: "positions" });
         }
-        if !(j2 >= MIN_AREA_RATIO * MIN_AREA_RATIO) {
+        if j2 < MIN_AREA_RATIO * MIN_AREA_RATIO {
             return Err(ElementError::Degenerate { tri: ti, nodes: t, ratio: j2.max(0.0).sqrt() });
         }
         let inv_j2 = 1.0 / j2;
@@ -366,7 +366,7 @@ impl Membrane {
         let mut own;
         let mut guard = self.scratch.try_lock();
         let buf: &mut Vec<TriOut> = match guard.as_mut() {
-            Ok(g) => &mut **g,
+            Ok(g) => g,
             Err(_) => {
                 own = Vec::new();
                 &mut own

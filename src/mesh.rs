@@ -1204,8 +1204,8 @@ fn parse_msh(path: &Path, text: &str) -> Result<(Vec<Vec3>, Vec<[usize; 3]>), Me
                     for _ in 0..count {
                         tk.usize("element tag")?;
                         let mut t = [0usize; 3];
-                        for k in 0..nn {
-                            t[k] = tk.usize("node tag")?;
+                        for v in t.iter_mut().take(nn) {
+                            *v = tk.usize("node tag")?;
                         }
                         if etype == 2 {
                             tri_tags.push((t, tk.line));

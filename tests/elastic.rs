@@ -307,7 +307,7 @@ fn element_errors_name_the_triangle() {
     x[5] = [0.3, 0.5, 0.0];
     let err = m.energy(&x).unwrap_err();
     assert!(matches!(err, ElementError::Inverted { tri: 0, .. }), "{err}");
-    assert!(m.add_forces(&x, &mut vec![[0.0; 3]; 6]).is_err());
+    assert!(m.add_forces(&x, &mut [[0.0; 3]; 6]).is_err());
     let mut m2 = m.clone();
     m2.set_inversion_check(false);
     m2.energy(&x).unwrap();
