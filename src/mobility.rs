@@ -74,14 +74,121 @@ pub enum Backend {
     Auto,
 }
 
+/// The FMM backend (`lamina_fmm::Fmm`): keeps its octree between calls while every node stays
+/// inside its leaf box (time steps and RK stages move nodes a little), rebuilds it otherwise.
+#[derive(Debug)]
+pub struct FmmMobility {
+    fmm: lamina_fmm::Fmm,
+    /// Statistics of the last evaluation.
+    pub last: lamina_fmm::Stats,
+}
+
+impl FmmMobility {
+    pub fn new(kernel: KernelSpec, tol: f64) -> Result<Self, MobilityError> {
+        let opts = lamina_fmm::FmmOptions { tol, ..Default::default() };
+        let fmm = lamina_fmm::Fmm::new(kernel, opts).map_err(|e| MobilityError::Backend(e.to_string()))?;
+        Ok(FmmMobility { fmm, last: Default::default() })
+    }
+}
+
+impl Mobility for FmmMobility {
+    fn describe(&self) -> String {
+        format!(
+            "fmm (tol {:e}, order {}, leaf {}), {:?}",
+            self.fmm.options().tol,
+            self.fmm.order(),
+            self.fmm.leaf_size(),
+            self.fmm.kernel()
+        )
+    }
+    fn apply(&mut self, x: &[Vec3], f: &[Vec3], out: &mut [Vec3]) -> Result<(), MobilityError> {
+        check_inputs(x, f, out)?;
+        self.last = self.fmm.evaluate(x, f, out).map_err(|e| MobilityError::Backend(e.to_string()))?;
+        Ok(())
+    }
+}
+
+/// `auto`: the direct sum below [`FMM_CROSSOVER`] nodes, the FMM above (decided per call, so a
+/// mesh that is refined switches backend).
+#[derive(Debug)]
+pub struct AutoMobility {
+    direct: DirectMobility,
+    fmm: FmmMobility,
+    crossover: usize,
+}
+
+/// Node count above which the FMM beats the direct sum (measured by `lamina bench fmm`, tolerance
+/// 1e-6, disc points, 2 threads; see README "FMM backend"). Tighter tolerances move it up.
+pub const FMM_CROSSOVER: usize = 8000;
+
+/// The crossover for a tolerance: the FMM's cost grows with the order, the direct sum's does not.
+pub fn fmm_crossover(tol: f64) -> usize {
+    let digits = (-tol.log10()).clamp(3.0, 12.0);
+    (FMM_CROSSOVER as f64 * (1.0 + 0.5 * (digits - 6.0)).max(0.5)) as usize
+}
+
+impl Mobility for AutoMobility {
+    fn describe(&self) -> String {
+        format!("auto (direct below {} nodes, else {})", self.crossover, self.fmm.describe())
+    }
+    fn apply(&mut self, x: &[Vec3], f: &[Vec3], out: &mut [Vec3]) -> Result<(), MobilityError> {
+        if x.len() < self.crossover {
+            self.direct.apply(x, f, out)
+        } else {
+            self.fmm.apply(x, f, out)
+        }
+    }
+}
+
 /// Build the mobility operator for a kernel, a backend and (for the FMM) a relative tolerance.
 pub fn build_mobility(kernel: KernelSpec, backend: Backend, tol: f64) -> Result<Box<dyn Mobility>, MobilityError> {
     kernel.validate().map_err(MobilityError::Backend)?;
-    let _ = tol;
     match backend {
         Backend::Direct => Ok(Box::new(DirectMobility::new(kernel))),
-        // FMM backend lands with the lamina-fmm crate (issue 4); until then auto == direct.
-        Backend::Auto => Ok(Box::new(DirectMobility::new(kernel))),
-        Backend::Fmm => Err(MobilityError::Backend("the FMM backend is not built yet".into())),
+        Backend::Auto => Ok(Box::new(AutoMobility {
+            direct: DirectMobility::new(kernel),
+            fmm: FmmMobility::new(kernel, tol)?,
+            crossover: fmm_crossover(tol),
+        })),
+        Backend::Fmm => Ok(Box::new(FmmMobility::new(kernel, tol)?)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cloud(n: usize) -> (Vec<Vec3>, Vec<Vec3>) {
+        let x: Vec<Vec3> = (0..n).map(|i| {
+            let t = i as f64 * 0.61803398875;
+            let r = (i as f64 / n as f64).sqrt();
+            [r * (6.2831853 * t).cos(), r * (6.2831853 * t).sin(), 0.05 * (3.0 * t).sin()]
+        }).collect();
+        let f: Vec<Vec3> = (0..n).map(|i| [(i as f64).sin(), (i as f64 * 0.3).cos(), 0.2]).collect();
+        (x, f)
+    }
+
+    #[test]
+    fn fmm_backend_matches_direct() {
+        let (x, f) = cloud(3000);
+        for k in [KernelSpec::Oseen, KernelSpec::Regularized { kappa: 30.0 }] {
+            let mut d = build_mobility(k, Backend::Direct, 1e-6).unwrap();
+            let mut m = build_mobility(k, Backend::Fmm, 1e-5).unwrap();
+            let (mut ud, mut um) = (vec![[0.0; 3]; x.len()], vec![[0.0; 3]; x.len()]);
+            d.apply(&x, &f, &mut ud).unwrap();
+            m.apply(&x, &f, &mut um).unwrap();
+            let (l2, _) = lamina_fmm::rel_errors(&um, &ud);
+            assert!(l2 <= 1e-5, "{k:?}: {l2}");
+            assert!(m.describe().starts_with("fmm"));
+        }
+    }
+
+    #[test]
+    fn fmm_backend_rejects_bad_input() {
+        assert!(build_mobility(KernelSpec::Oseen, Backend::Fmm, 0.0).is_err());
+        let mut m = build_mobility(KernelSpec::Oseen, Backend::Fmm, 1e-6).unwrap();
+        let mut out = vec![[0.0; 3]; 2];
+        assert!(m.apply(&[[0.0; 3]; 2], &[[0.0; 3]; 1], &mut out).is_err());
+        assert!(m.apply(&[[f64::NAN, 0.0, 0.0], [0.0; 3]], &[[0.0; 3]; 2], &mut out).is_err());
     }
 }

@@ -1,1 +1,269 @@
-pub fn placeholder() {}
+//! # lamina-fmm: a kernel-independent octree FMM for 3x3 Stokes-type kernels
+//!
+//! After Ying, Biros & Zorin, *A kernel-independent adaptive fast multipole algorithm in two and
+//! three dimensions*, J. Comput. Phys. 196 (2004). Far fields are represented by equivalent
+//! densities on cube surfaces, fitted by kernel evaluations only, so the same code serves every
+//! kernel of `lamina-kernels`:
+//!
+//! * [`KernelSpec::Oseen`]: homogeneous of degree -1, one operator set scaled per level;
+//! * [`KernelSpec::Regularized`]: the regularized near field (U list) is summed directly with the
+//!   regularized kernel, self term included; the far field uses the Oseen tensor. The tree never
+//!   creates a box narrower than `far_field_radius(tol / 10)` (where `G_k` equals the Oseen tensor
+//!   to `tol / 10`), and every far-field pair is separated by at least one width of the smaller
+//!   box, so no pair closer than that radius is left to the far field;
+//! * [`KernelSpec::Brinkman`]: not scale-invariant, so its check-to-equivalent operators are built
+//!   per level; no interaction is skipped.
+//!
+//! ```no_run
+//! use lamina_fmm::{Fmm, FmmOptions};
+//! use lamina_kernels::KernelSpec;
+//! let pts = vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]];
+//! let f = vec![[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+//! let mut u = vec![[0.0; 3]; 2];
+//! let mut fmm = Fmm::new(KernelSpec::Oseen, FmmOptions { tol: 1e-6, ..Default::default() }).unwrap();
+//! let stats = fmm.evaluate(&pts, &f, &mut u).unwrap();
+//! ```
+//!
+//! Accuracy: the requested relative tolerance picks the surface order `p` (points per cube edge)
+//! and the leaf size from [`calibration`], a table measured against the direct sum (see
+//! `validation/fmm/`).
+
+pub mod engine;
+pub mod ops;
+pub mod tree;
+
+use engine::Engine;
+use lamina_kernels::{Brinkman, Kernel, KernelSpec, Oseen, Regularized, Vec3};
+pub use tree::{Tree, TreeParams};
+
+/// Errors of the FMM.
+#[derive(Debug, thiserror::Error)]
+pub enum FmmError {
+    #[error("fmm: {0} sources but {1} forces")]
+    Length(usize, usize),
+    #[error("fmm: {0} targets but an output of length {1}")]
+    OutLength(usize, usize),
+    #[error("fmm: non-finite value in {what} at index {index}")]
+    NonFinite { what: &'static str, index: usize },
+    #[error("fmm: tolerance must be in [1e-12, 0.1], got {0}")]
+    Tolerance(f64),
+    #[error("fmm: {0}")]
+    Options(String),
+}
+
+/// FMM options: a relative tolerance, and optional overrides of what the calibration picks.
+#[derive(Clone, Copy, Debug)]
+pub struct FmmOptions {
+    /// Requested relative L2 error of the velocities against the direct sum (1e-3 to 1e-10 are
+    /// calibrated).
+    pub tol: f64,
+    /// Override the surface order (points per cube edge, 2 to 16).
+    pub order: Option<usize>,
+    /// Override the leaf size (points per leaf before a split).
+    pub leaf_size: Option<usize>,
+    /// Deepest tree level (at most 21).
+    pub max_depth: u32,
+}
+
+impl Default for FmmOptions {
+    fn default() -> Self {
+        FmmOptions { tol: 1e-6, order: None, leaf_size: None, max_depth: 21 }
+    }
+}
+
+/// What one evaluation did and how long each pass took (seconds).
+#[derive(Clone, Debug, Default)]
+pub struct Stats {
+    pub n_sources: usize,
+    pub n_targets: usize,
+    pub order: usize,
+    pub leaf_size: usize,
+    pub levels: usize,
+    pub boxes: usize,
+    pub leaves: usize,
+    pub m2l_pairs: usize,
+    pub p2p_pairs: usize,
+    pub tree_reused: bool,
+    pub t_setup: f64,
+    pub t_up: f64,
+    pub t_down: f64,
+    pub t_leaf: f64,
+    pub t_total: f64,
+}
+
+/// One row of the calibration table: tolerances down to `tol` use order `p` and `leaf_size`.
+#[derive(Clone, Copy, Debug)]
+pub struct Calibration {
+    pub tol: f64,
+    pub p: usize,
+    pub leaf_size: usize,
+}
+
+/// The calibrated table (`validation/fmm/calibration.csv`, `lamina bench fmm --calibrate`):
+/// the smallest order whose measured relative L2 error stayed below `tol / 2` on every point set
+/// tried, and the leaf size that minimised the run time at 1e5 disc points.
+pub const CALIBRATION: &[Calibration] = &[
+    Calibration { tol: 1e-3, p: 5, leaf_size: 128 },
+    Calibration { tol: 1e-4, p: 6, leaf_size: 160 },
+    Calibration { tol: 1e-5, p: 7, leaf_size: 192 },
+    Calibration { tol: 1e-6, p: 8, leaf_size: 256 },
+    Calibration { tol: 1e-7, p: 9, leaf_size: 320 },
+    Calibration { tol: 1e-8, p: 10, leaf_size: 384 },
+    Calibration { tol: 1e-9, p: 11, leaf_size: 448 },
+    Calibration { tol: 1e-10, p: 12, leaf_size: 512 },
+];
+
+/// The calibration row for a tolerance (the first row with `row.tol <= tol`, the last for
+/// tighter tolerances).
+pub fn calibration(tol: f64) -> Calibration {
+    *CALIBRATION.iter().find(|c| c.tol <= tol * (1.0 + 1e-9)).unwrap_or(CALIBRATION.last().unwrap())
+}
+
+enum Inner {
+    Oseen(Engine<Oseen>),
+    Regularized(Engine<Regularized>),
+    Brinkman(Engine<Brinkman>),
+}
+
+/// The FMM for one kernel and tolerance. Keeps its tree between evaluations while every point
+/// stays inside its leaf box; operators are cached process-wide.
+pub struct Fmm {
+    spec: KernelSpec,
+    opts: FmmOptions,
+    inner: Inner,
+}
+
+impl std::fmt::Debug for Fmm {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Fmm({:?}, tol {:e}, p {}, leaf {})", self.spec, self.opts.tol, self.order(), self.leaf_size())
+    }
+}
+
+fn check_finite(what: &'static str, a: &[Vec3]) -> Result<(), FmmError> {
+    match a.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+        Some(index) => Err(FmmError::NonFinite { what, index }),
+        None => Ok(()),
+    }
+}
+
+impl Fmm {
+    pub fn new(kernel: KernelSpec, opts: FmmOptions) -> Result<Fmm, FmmError> {
+        kernel.validate().map_err(FmmError::Options)?;
+        if !(opts.tol.is_finite() && (1e-12..=0.1).contains(&opts.tol)) {
+            return Err(FmmError::Tolerance(opts.tol));
+        }
+        let cal = calibration(opts.tol);
+        let p = opts.order.unwrap_or(cal.p);
+        if !(2..=16).contains(&p) {
+            return Err(FmmError::Options(format!("order must be in 2..=16, got {p}")));
+        }
+        let leaf_size = opts.leaf_size.unwrap_or(cal.leaf_size);
+        if leaf_size == 0 {
+            return Err(FmmError::Options("leaf size must be at least 1".into()));
+        }
+        let mut params = TreeParams { leaf_size, max_depth: opts.max_depth.min(tree::KEY_LEVELS), min_width: 0.0 };
+        let inner = match kernel {
+            KernelSpec::Oseen => Inner::Oseen(Engine::new(Oseen, p, params)),
+            KernelSpec::Regularized { kappa } => {
+                let k = Regularized::new(kappa);
+                params.min_width = k.far_field_radius(0.1 * opts.tol);
+                Inner::Regularized(Engine::new(k, p, params))
+            }
+            KernelSpec::Brinkman { alpha, self_kappa } => Inner::Brinkman(Engine::new(Brinkman::new(alpha, self_kappa), p, params)),
+        };
+        Ok(Fmm { spec: kernel, opts, inner })
+    }
+
+    pub fn kernel(&self) -> KernelSpec {
+        self.spec
+    }
+    pub fn options(&self) -> FmmOptions {
+        self.opts
+    }
+    pub fn order(&self) -> usize {
+        match &self.inner {
+            Inner::Oseen(e) => e.p,
+            Inner::Regularized(e) => e.p,
+            Inner::Brinkman(e) => e.p,
+        }
+    }
+    pub fn leaf_size(&self) -> usize {
+        self.params().leaf_size
+    }
+    pub fn params(&self) -> TreeParams {
+        match &self.inner {
+            Inner::Oseen(e) => e.params,
+            Inner::Regularized(e) => e.params,
+            Inner::Brinkman(e) => e.params,
+        }
+    }
+    /// The current tree, if one was built.
+    pub fn tree(&self) -> Option<&Tree> {
+        match &self.inner {
+            Inner::Oseen(e) => e.tree(),
+            Inner::Regularized(e) => e.tree(),
+            Inner::Brinkman(e) => e.tree(),
+        }
+    }
+    /// Forget the tree: the next evaluation builds a fresh one.
+    pub fn reset(&mut self) {
+        match &mut self.inner {
+            Inner::Oseen(e) => e.reset(),
+            Inner::Regularized(e) => e.reset(),
+            Inner::Brinkman(e) => e.reset(),
+        }
+    }
+
+    /// `out[i] = sum_j G(points[i] - points[j]) forces[j]` (self term as the kernel defines it;
+    /// `out` is overwritten).
+    pub fn evaluate(&mut self, points: &[Vec3], forces: &[Vec3], out: &mut [Vec3]) -> Result<Stats, FmmError> {
+        self.run(points, forces, None, out)
+    }
+
+    /// `out[t] = sum_s G(targets[t] - sources[s]) forces[s]` for separate targets.
+    pub fn evaluate_targets(&mut self, sources: &[Vec3], forces: &[Vec3], targets: &[Vec3], out: &mut [Vec3]) -> Result<Stats, FmmError> {
+        self.run(sources, forces, Some(targets), out)
+    }
+
+    fn run(&mut self, sources: &[Vec3], forces: &[Vec3], targets: Option<&[Vec3]>, out: &mut [Vec3]) -> Result<Stats, FmmError> {
+        if sources.len() != forces.len() {
+            return Err(FmmError::Length(sources.len(), forces.len()));
+        }
+        let tg = targets.unwrap_or(sources);
+        if tg.len() != out.len() {
+            return Err(FmmError::OutLength(tg.len(), out.len()));
+        }
+        check_finite("sources", sources)?;
+        check_finite("forces", forces)?;
+        if targets.is_some() {
+            check_finite("targets", tg)?;
+        }
+        if tg.is_empty() {
+            return Ok(Stats::default());
+        }
+        if sources.is_empty() {
+            out.iter_mut().for_each(|o| *o = [0.0; 3]);
+            return Ok(Stats { n_targets: tg.len(), ..Default::default() });
+        }
+        Ok(match &mut self.inner {
+            Inner::Oseen(e) => e.evaluate(sources, forces, tg, out),
+            Inner::Regularized(e) => e.evaluate(sources, forces, tg, out),
+            Inner::Brinkman(e) => e.evaluate(sources, forces, tg, out),
+        })
+    }
+}
+
+/// Relative L2 and max errors of `a` against the reference `b`: `(|a - b|_2 / |b|_2,
+/// max_i |a_i - b_i| / max_i |b_i|)`.
+pub fn rel_errors(a: &[Vec3], b: &[Vec3]) -> (f64, f64) {
+    let (mut num, mut den, mut mx, mut mb) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for (x, y) in a.iter().zip(b) {
+        let d2 = (0..3).map(|k| (x[k] - y[k]).powi(2)).sum::<f64>();
+        let b2 = (0..3).map(|k| y[k] * y[k]).sum::<f64>();
+        num += d2;
+        den += b2;
+        mx = mx.max(d2.sqrt());
+        mb = mb.max(b2.sqrt());
+    }
+    (if den > 0.0 { (num / den).sqrt() } else { num.sqrt() }, if mb > 0.0 { mx / mb } else { mx })
+}

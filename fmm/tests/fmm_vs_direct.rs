@@ -1,0 +1,229 @@
+//! The FMM against the direct sum: every kernel, several point sets, degenerate sets,
+//! determinism across thread counts, tree reuse. Small N and small leaves, so every list
+//! (U, V, W, X) and pass runs and trees are several levels deep.
+
+use lamina_fmm::{rel_errors, Fmm, FmmError, FmmOptions};
+use lamina_kernels::{KernelSpec, SourcesBuf, Vec3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn rng(seed: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed)
+}
+
+fn forces(n: usize, seed: u64) -> Vec<Vec3> {
+    let mut r = rng(seed);
+    (0..n).map(|_| [r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0)]).collect()
+}
+
+fn disc(n: usize, seed: u64) -> Vec<Vec3> {
+    let mut r = rng(seed);
+    (0..n)
+        .map(|_| loop {
+            let (x, y): (f64, f64) = (r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0));
+            if x * x + y * y < 1.0 {
+                break [x, y, 0.0];
+            }
+        })
+        .collect()
+}
+
+fn wrinkled(n: usize, seed: u64) -> Vec<Vec3> {
+    disc(n, seed).into_iter().map(|[x, y, _]| [3.0 * x, 0.3 * y, 0.1 * (12.0 * x).sin()]).collect()
+}
+
+fn cloud(n: usize, seed: u64) -> Vec<Vec3> {
+    let mut r = rng(seed);
+    (0..n).map(|_| [r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0)]).collect()
+}
+
+fn clustered(n: usize, seed: u64) -> Vec<Vec3> {
+    // a broad Gaussian-ish cloud plus a tight cluster: depths differ a lot -> W and X lists
+    let mut r = rng(seed);
+    (0..n)
+        .map(|i| {
+            let s = if i % 3 == 0 { 1e-3 } else { 0.5 };
+            let c = if i % 3 == 0 { [0.3, 0.2, 0.1] } else { [0.0; 3] };
+            [0, 1, 2].map(|d| c[d] + s * (r.gen_range(-1.0f64..1.0).powi(3)))
+        })
+        .collect()
+}
+
+fn two_sheets(n: usize, seed: u64) -> Vec<Vec3> {
+    disc(n, seed).into_iter().enumerate().map(|(i, [x, y, z])| if i % 2 == 0 { [x, y, z] } else { [x + 40.0, y, z + 5.0] }).collect()
+}
+
+fn direct(k: KernelSpec, src: &[Vec3], f: &[Vec3], tgt: &[Vec3]) -> Vec<Vec3> {
+    let mut out = vec![[0.0; 3]; tgt.len()];
+    k.accumulate(tgt, SourcesBuf::from_aos(src, f).view(), &mut out, true);
+    out
+}
+
+fn check(k: KernelSpec, pts: &[Vec3], tol: f64, leaf: usize) -> (f64, Fmm) {
+    let f = forces(pts.len(), 7);
+    let mut fmm = Fmm::new(k, FmmOptions { tol, leaf_size: Some(leaf), ..Default::default() }).unwrap();
+    let mut u = vec![[0.0; 3]; pts.len()];
+    fmm.evaluate(pts, &f, &mut u).unwrap();
+    let d = direct(k, pts, &f, pts);
+    let (l2, _) = rel_errors(&u, &d);
+    assert!(l2 <= tol, "{k:?}, {} points: relative L2 error {l2:e} > tol {tol:e}", pts.len());
+    (l2, fmm)
+}
+
+const OSEEN: KernelSpec = KernelSpec::Oseen;
+const REG: KernelSpec = KernelSpec::Regularized { kappa: 40.0 };
+const BRINK: KernelSpec = KernelSpec::Brinkman { alpha: 4.0, self_kappa: 40.0 };
+
+#[test]
+fn oseen_point_sets() {
+    for (name, pts) in [("disc", disc(2000, 1)), ("wrinkled", wrinkled(2000, 2)), ("cloud", cloud(1500, 3)), ("clustered", clustered(2000, 4)), ("two sheets", two_sheets(2000, 5))] {
+        let (_, fmm) = check(OSEEN, &pts, 1e-4, 24);
+        let t = fmm.tree().unwrap();
+        assert!(t.depth() >= 4, "{name}: depth {}", t.depth());
+    }
+}
+
+#[test]
+fn clustered_set_exercises_all_lists() {
+    let pts = clustered(2000, 4);
+    let (_, fmm) = check(OSEEN, &pts, 1e-4, 24);
+    let l = &fmm.tree().unwrap().lists;
+    let count = |v: &Vec<Vec<u32>>| v.iter().map(|x| x.len()).sum::<usize>();
+    assert!(count(&l.u) > 0 && count(&l.v) > 0 && count(&l.w) > 0 && count(&l.x) > 0, "U {} V {} W {} X {}", count(&l.u), count(&l.v), count(&l.w), count(&l.x));
+}
+
+#[test]
+fn regularized_matches_regularized_direct_sum() {
+    for pts in [disc(2000, 11), clustered(1500, 12), wrinkled(1500, 13)] {
+        let (_, fmm) = check(REG, &pts, 1e-4, 24);
+        // near-field guarantee: no box narrower than the radius where G_k = Oseen to tol/10
+        let t = fmm.tree().unwrap();
+        let rmin = fmm.params().min_width;
+        assert!(rmin > 0.0);
+        for n in &t.nodes {
+            assert!(2.0 * n.half >= rmin * (1.0 - 1e-12) || n.level == 0);
+        }
+    }
+    // dense points, wide blob: the guarantee caps the tree, the result still matches
+    let (_, fmm) = check(KernelSpec::Regularized { kappa: 3.0 }, &disc(1500, 14), 1e-5, 16);
+    assert!(fmm.tree().unwrap().depth() <= 2);
+}
+
+#[test]
+fn brinkman_point_sets() {
+    for pts in [disc(1500, 21), cloud(1200, 22), clustered(1500, 23)] {
+        check(BRINK, &pts, 1e-4, 24);
+    }
+    check(KernelSpec::Brinkman { alpha: 40.0, self_kappa: 80.0 }, &disc(1500, 24), 1e-4, 24);
+}
+
+#[test]
+fn tighter_tolerance_is_met() {
+    check(OSEEN, &disc(2500, 31), 1e-6, 40);
+    check(REG, &wrinkled(2000, 32), 1e-6, 40);
+}
+
+#[test]
+fn separate_targets() {
+    let src = disc(1500, 41);
+    let tgt = cloud(700, 42);
+    let f = forces(src.len(), 43);
+    for k in [OSEEN, REG, BRINK] {
+        let mut fmm = Fmm::new(k, FmmOptions { tol: 1e-4, leaf_size: Some(24), ..Default::default() }).unwrap();
+        let mut u = vec![[0.0; 3]; tgt.len()];
+        fmm.evaluate_targets(&src, &f, &tgt, &mut u).unwrap();
+        let (l2, _) = rel_errors(&u, &direct(k, &src, &f, &tgt));
+        assert!(l2 <= 1e-4, "{k:?}: {l2}");
+    }
+}
+
+#[test]
+fn degenerate_point_sets() {
+    for k in [OSEEN, REG, BRINK] {
+        let mut fmm = Fmm::new(k, FmmOptions { tol: 1e-6, leaf_size: Some(8), ..Default::default() }).unwrap();
+        let sets: Vec<Vec<Vec3>> = vec![
+            vec![[0.3, -0.2, 1.0]],
+            vec![[1.0, 2.0, 3.0]; 50],
+            (0..300).map(|i| [i as f64 * 0.01, 2.0 * i as f64 * 0.01, -(i as f64) * 0.01]).collect(),
+            (0..300).map(|i| if i < 150 { [1e-9 * i as f64, 0.0, 0.0] } else { [1e6, 1e-9 * i as f64, 0.0] }).collect(),
+            (0..200).map(|i| [1e8 + (i % 10) as f64 * 1e-3, (i / 10) as f64 * 1e-3, 0.0]).collect(),
+        ];
+        for pts in sets {
+            let f = forces(pts.len(), 3);
+            let mut u = vec![[0.0; 3]; pts.len()];
+            fmm.evaluate(&pts, &f, &mut u).unwrap();
+            let d = direct(k, &pts, &f, &pts);
+            let (l2, _) = rel_errors(&u, &d);
+            assert!(l2 <= 1e-6, "{k:?} {} points: {l2}", pts.len());
+        }
+    }
+}
+
+#[test]
+fn bad_input_is_an_error() {
+    assert!(matches!(Fmm::new(OSEEN, FmmOptions { tol: 0.0, ..Default::default() }), Err(FmmError::Tolerance(_))));
+    assert!(Fmm::new(OSEEN, FmmOptions { tol: f64::NAN, ..Default::default() }).is_err());
+    assert!(Fmm::new(KernelSpec::Regularized { kappa: -1.0 }, FmmOptions::default()).is_err());
+    assert!(Fmm::new(OSEEN, FmmOptions { leaf_size: Some(0), ..Default::default() }).is_err());
+    let mut fmm = Fmm::new(OSEEN, FmmOptions::default()).unwrap();
+    let mut out = vec![[0.0; 3]; 2];
+    assert!(matches!(fmm.evaluate(&[[0.0; 3]; 2], &[[0.0; 3]; 3], &mut out), Err(FmmError::Length(2, 3))));
+    assert!(matches!(fmm.evaluate(&[[0.0; 3]; 3], &[[0.0; 3]; 3], &mut out), Err(FmmError::OutLength(3, 2))));
+    assert!(matches!(fmm.evaluate(&[[0.0, f64::INFINITY, 0.0], [0.0; 3]], &[[0.0; 3]; 2], &mut out), Err(FmmError::NonFinite { .. })));
+    assert!(matches!(fmm.evaluate(&[[0.0; 3]; 2], &[[f64::NAN, 0.0, 0.0], [0.0; 3]], &mut out), Err(FmmError::NonFinite { .. })));
+    let mut empty: Vec<Vec3> = vec![];
+    fmm.evaluate(&[], &[], &mut empty).unwrap();
+}
+
+fn run_with_threads(n: usize, k: KernelSpec, pts: &[Vec3], f: &[Vec3]) -> Vec<Vec3> {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap();
+    pool.install(|| {
+        let mut fmm = Fmm::new(k, FmmOptions { tol: 1e-4, leaf_size: Some(24), ..Default::default() }).unwrap();
+        let mut u = vec![[0.0; 3]; pts.len()];
+        fmm.evaluate(pts, f, &mut u).unwrap();
+        u
+    })
+}
+
+#[test]
+fn deterministic_across_thread_counts() {
+    let pts = clustered(1500, 51);
+    let f = forces(pts.len(), 52);
+    for k in [OSEEN, BRINK] {
+        let a = run_with_threads(1, k, &pts, &f);
+        for n in [2, 8] {
+            let b = run_with_threads(n, k, &pts, &f);
+            assert!(a.iter().zip(&b).all(|(x, y)| x == y), "{k:?}: {n} threads differ from 1");
+        }
+    }
+}
+
+#[test]
+fn reused_tree_equals_fresh_build() {
+    let pts = wrinkled(2000, 61);
+    let f = forces(pts.len(), 62);
+    let opts = FmmOptions { tol: 1e-4, leaf_size: Some(24), ..Default::default() };
+    let mut fmm = Fmm::new(REG, opts).unwrap();
+    let mut u1 = vec![[0.0; 3]; pts.len()];
+    let s1 = fmm.evaluate(&pts, &f, &mut u1).unwrap();
+    assert!(!s1.tree_reused);
+    // same points, new forces: tree reused, identical to a fresh FMM
+    let g = forces(pts.len(), 63);
+    let s2 = fmm.evaluate(&pts, &g, &mut u1).unwrap();
+    assert!(s2.tree_reused);
+    let mut u2 = vec![[0.0; 3]; pts.len()];
+    Fmm::new(REG, opts).unwrap().evaluate(&pts, &g, &mut u2).unwrap();
+    assert_eq!(u1, u2);
+    // tiny moves: tree still reused, result still within tolerance
+    let moved: Vec<Vec3> = pts.iter().enumerate().map(|(i, p)| [p[0] + 1e-7 * (i as f64).sin(), p[1], p[2] + 1e-7]).collect();
+    let s3 = fmm.evaluate(&moved, &g, &mut u1).unwrap();
+    assert!(s3.tree_reused);
+    let (l2, _) = rel_errors(&u1, &direct(REG, &moved, &g, &moved));
+    assert!(l2 <= 1e-4, "{l2}");
+    // a big move: rebuilt
+    let far: Vec<Vec3> = moved.iter().map(|p| [p[0] * 2.0, p[1], p[2]]).collect();
+    let s4 = fmm.evaluate(&far, &g, &mut u1).unwrap();
+    assert!(!s4.tree_reused);
+    let (l2, _) = rel_errors(&u1, &direct(REG, &far, &g, &far));
+    assert!(l2 <= 1e-4, "{l2}");
+}
