@@ -577,11 +577,14 @@ pub fn run_scene_with(
         o.resid = resid;
         Ok(o)
     };
-    let frame = |sim: &System, x: &[Vec3], v: &[Vec3], k: usize, t: f64, frames: &mut Vec<(f64, String)>| -> Result<(), RunError> {
-        let name = format!("frames/frame_{k:05}.vtp");
+    // Frame files are numbered in order of writing (a frame at the time of the last one replaces it).
+    let frame = |sim: &System, x: &[Vec3], v: &[Vec3], t: f64, frames: &mut Vec<(f64, String)>| -> Result<(), RunError> {
+        if frames.last().map(|(tl, _)| *tl == t).unwrap_or(false) {
+            frames.pop();
+        }
+        let name = format!("frames/frame_{:05}.vtp", frames.len());
         let stretch = sim.membrane.stretches(x);
         write_vtp(&dir.join(&name), x, &mesh.tris, v, sim.force(), &stretch)?;
-        frames.retain(|(_, f)| f != &name);
         frames.push((t, name));
         write_pvd(&dir.join("sheet.pvd"), frames)
     };
@@ -611,6 +614,9 @@ pub fn run_scene_with(
         let is_frame = at(t_frame);
         let is_ck = at(t_ck);
         if is_row || is_frame || is_ck {
+            if scene.flow.recenter {
+                sim.recenter();
+            }
             match measure(&mut sim, &mut v) {
                 Ok(o) => last = o,
                 Err(e) => {
@@ -658,7 +664,7 @@ pub fn run_scene_with(
         }
         if is_frame {
             let x = sim.x.clone();
-            frame(&sim.sys, &x, &v, next_frame as usize, sim.t, &mut frames)?;
+            frame(&sim.sys, &x, &v, sim.t, &mut frames)?;
             last_frame_t = sim.t;
             next_frame += 1;
         }
@@ -687,12 +693,19 @@ pub fn run_scene_with(
         if !ok {
             v.iter_mut().for_each(|p| *p = [f64::NAN; 3]);
         }
-        let k = next_frame as usize;
-        if frame(&sim.sys, &x, &v, k, sim.t, &mut frames).is_ok() {
-            next_frame += 1;
-        }
+        let _ = frame(&sim.sys, &x, &v, sim.t, &mut frames);
     }
     if !already_finished {
+        // A resumed run must not repeat events at the final time (bitwise continuation).
+        while row_time(next_row) <= sim.t + tol_t {
+            next_row += 1;
+        }
+        while frame_time(next_frame) <= sim.t + tol_t {
+            next_frame += 1;
+        }
+        while ck_time(next_ck) <= sim.t + tol_t {
+            next_ck += 1;
+        }
         let ck = make_checkpoint(&sim, &scene_hash, &mhash, next_row, next_frame, next_ck, &frames, &l_history, true);
         write_json(&dir.join("checkpoint.json"), &ck)?;
     }

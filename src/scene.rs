@@ -28,6 +28,10 @@
 //! [flow]
 //! kind = "planar"      # planar [x,0,-z] | biaxial [x/2,y/2,-z] | uniaxial [-x/2,-y/2,z] | shear [y,0,0]
 //! rate = 1.0           # strain rate in units of epsdot (> 0)
+//! recenter = true      # move the sheet's node centroid back to the origin at every output
+//!                      # time. The shape's evolution is translation invariant (a shift c adds
+//!                      # the uniform L c to the flow), but the stagnation point is unstable: an
+//!                      # off-centre sheet drifts away exponentially and positions lose digits.
 //!
 //! [hydro]
 //! kernel = "regularized"   # regularized (the paper's blob) | brinkman (screened, Sec. 3.3)
@@ -157,11 +161,12 @@ impl Default for InitSpec {
 pub struct FlowSpec {
     pub kind: FlowKind,
     pub rate: f64,
+    pub recenter: bool,
 }
 
 impl Default for FlowSpec {
     fn default() -> Self {
-        FlowSpec { kind: FlowKind::Planar, rate: 1.0 }
+        FlowSpec { kind: FlowKind::Planar, rate: 1.0, recenter: true }
     }
 }
 

@@ -419,6 +419,32 @@ impl Simulation {
         Simulation { sys, stepper, x, t, steps: 0, rejected: 0, l_min, prev }
     }
 
+    /// Translate the sheet so that its node centroid is at the origin (see `flow.recenter`);
+    /// returns the shift applied. The adaptive stepper's stored first stage is dropped.
+    pub fn recenter(&mut self) -> Vec3 {
+        let n = self.x.len().max(1) as f64;
+        let mut c = [0.0; 3];
+        for p in &self.x {
+            for k in 0..3 {
+                c[k] += p[k];
+            }
+        }
+        for ck in c.iter_mut() {
+            *ck /= n;
+        }
+        if c != [0.0; 3] {
+            for p in self.x.iter_mut() {
+                for k in 0..3 {
+                    p[k] -= c[k];
+                }
+            }
+            if let Stepper::Erk(e) = &mut self.stepper {
+                e.invalidate();
+            }
+        }
+        c
+    }
+
     /// Step until `t == t_target` exactly (the last step is shortened to land on it; a fixed
     /// step within a relative `1e-6` of the remainder is stretched to it instead of leaving a
     /// sliver). On error the state is that of the last completed step.

@@ -455,3 +455,45 @@ fn output_folder_rules() {
     std::fs::remove_dir_all(&out).ok();
     std::fs::remove_dir_all(&empty).ok();
 }
+
+#[test]
+fn disc_started_in_the_xz_plane_flips_into_the_xy_plane() {
+    // the paper's Fig. 2 (Ca = 0.2, K_B = 1e-3), coarse: a slightly perturbed disc in the x-z
+    // plane turns until its normal is along z
+    let (out, s) = run(
+        "flip",
+        &["sheet.resolution=6", "time.method=bs32", "init.rotate=[90, 0, 0]", "init.noise=0.01", "stop.t_max=20", "output.every=0.5"],
+    );
+    assert_eq!(s.outcome, Outcome::TMax, "{}", s.message);
+    let rows = read_observables(&out.join("observables.csv")).unwrap();
+    assert!(rows[0].normal_angle > 89.0, "{}", rows[0].normal_angle);
+    let last = rows.last().unwrap();
+    assert!(last.normal_angle < 5.0, "did not flip: normal at {} degrees", last.normal_angle);
+    // (on this coarse mesh the compressed disc folds along x on the way and unfolds only slowly;
+    // at 14 rings it ends flat with ly ~ 1.8, like a disc started in the x-y plane)
+    assert!(last.lz < 0.5, "{last:?}");
+    // recentering keeps the sheet at the stagnation point despite the asymmetric start
+    assert!(last.vmax < 10.0, "drifting: vmax = {}", last.vmax);
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn shear_never_counts_as_steady() {
+    let (out, s) = run("shear", &["ca=0.1", "kb=0", "flow.kind=shear", "time.method=bs32", "stop.t_max=8"]);
+    assert_eq!(s.outcome, Outcome::TMax, "{}", s.message);
+    assert!(s.last.resid > 1e-2, "rotation is not a steady state: resid {}", s.last.resid);
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn brinkman_screening_runs_and_changes_the_steady_state() {
+    let (o1, a) = run("stokes", &["ca=0.1", "kb=0", "time.method=bs32", "stop.t_max=30"]);
+    let (o2, b) = run("brinkman", &["ca=0.1", "kb=0", "time.method=bs32", "stop.t_max=30", "hydro.kernel=brinkman", "hydro.alpha=10"]);
+    assert_eq!(a.outcome, Outcome::Steady);
+    assert_eq!(b.outcome, Outcome::Steady, "{}", b.message);
+    assert!(manifest(&o2).kernel.contains("Brinkman"));
+    assert!((a.last.l - b.last.l).abs() > 1e-3, "screening should matter: {} vs {}", a.last.l, b.last.l);
+    for o in [o1, o2] {
+        std::fs::remove_dir_all(&o).ok();
+    }
+}

@@ -119,7 +119,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             if let Some(b) = &bar {
                 let frac = ((o.t - t0) / (t_max - t0).max(1e-300)).clamp(0.0, 1.0);
                 b.set_position((frac * 1000.0) as u64);
-                b.set_message(format!("t = {:.3}  l = {:.4}  resid = {:.2e}  steps {}", o.t, o.l, o.resid, o.step));
+                b.set_message(format!("t {:.3}  l {:.4}  resid {:.1e}", o.t, o.l, o.resid));
             }
         }
         Progress::Checkpoint(o) => {
