@@ -265,7 +265,7 @@ const PAR_BLOCK: usize = 32;
 pub const PAR_MIN_PAIRS: usize = 1 << 17;
 
 /// Threaded accumulation: targets split over the rayon pool; bitwise equal to the serial sum.
-pub(crate) fn par_over_targets<K: Kernel + ?Sized>(k: &K, targets: &[Vec3], s: Sources<'_>, out: &mut [Vec3]) {
+pub(crate) fn par_over_targets<K: Kernel>(k: &K, targets: &[Vec3], s: Sources<'_>, out: &mut [Vec3]) {
     s.check();
     assert_eq!(targets.len(), out.len(), "one output per target");
     if targets.len().saturating_mul(s.len()) < PAR_MIN_PAIRS || rayon::current_num_threads() == 1 {

@@ -215,7 +215,7 @@ impl Kernel for Regularized {
         if rtol <= 3e-17 {
             return S_FAR2.sqrt() / self.kappa;
         }
-        let (mut lo, mut hi) = (0.70710678, S_FAR2.sqrt()); // deviation decreases for s > 1/sqrt(2)
+        let (mut lo, mut hi) = (std::f64::consts::FRAC_1_SQRT_2, S_FAR2.sqrt()); // deviation decreases for s > 1/sqrt(2)
         if Self::relative_deviation_from_oseen(lo) <= rtol {
             return lo / self.kappa;
         }

@@ -1,4 +1,5 @@
 //! Small numerical building blocks with their validity ranges.
+#![allow(clippy::excessive_precision)]
 
 /// `e^x` for `x` in `[-708, 0]`, written so that the compiler vectorizes it (no table, no call):
 /// Cody-Waite reduction `x = n ln2 + r`, `|r| <= ln2 / 2`, a degree-13 Taylor polynomial for
