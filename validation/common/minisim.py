@@ -62,6 +62,12 @@ def interior_edges(t):
     return np.array(out)
 
 
+def scatter(f, idx, vals):
+    n = len(f)
+    for c in range(3):
+        f[:, c] += np.bincount(idx, weights=vals[:, c], minlength=n)
+
+
 class Sheet:
     def __init__(self, x0, tris, ca, c=0.0, kb_hat=1e-3, flow="planar", kappa_lmin=2.1842):
         self.X0 = x0.copy()
@@ -104,9 +110,9 @@ class Sheet:
         f2 = -self.A0[:, None] * np.einsum("tkj,tj->tk", P, self.Dminv[:, 0, :])
         f3 = -self.A0[:, None] * np.einsum("tkj,tj->tk", P, self.Dminv[:, 1, :])
         f = np.zeros_like(x)
-        np.add.at(f, t[:, 1], f2)
-        np.add.at(f, t[:, 2], f3)
-        np.add.at(f, t[:, 0], -f2 - f3)
+        scatter(f, t[:, 1], f2)
+        scatter(f, t[:, 2], f3)
+        scatter(f, t[:, 0], -f2 - f3)
         W = 0.5 * (I1 - 3) + self.c * (I1 - 3) ** 3
         return f, float(np.sum(self.A0 * W))
 
@@ -131,7 +137,7 @@ class Sheet:
         f4 = b12 * cr(xi, x23) + b22 * cr(ze, x23)
         f = np.zeros_like(x)
         for i, fi in enumerate((f1, f2, f3, f4)):
-            np.add.at(f, e[:, i], fi)
+            scatter(f, e[:, i], fi)
         return f, float(np.sum(self.kb * (1 - cos)))
 
     def force(self, x):
@@ -140,7 +146,31 @@ class Sheet:
         return (fm + fb) / self.ca
 
     def velocity(self, x):
-        return self.vinf(x) + stokeslet.velocity(x, x, self.force(x), self.k)
+        return self.vinf(x) + mobility_apply(x, self.force(x), self.k)
+
+
+def mobility_apply(x, F, k):
+    """Fast sum_j G_k(x_i - x_j) F_j (same result as stokeslet.velocity(x, x, F, k))."""
+    dx = x[:, None, 0] - x[None, :, 0]
+    dy = x[:, None, 1] - x[None, :, 1]
+    dz = x[:, None, 2] - x[None, :, 2]
+    r2 = dx * dx + dy * dy + dz * dz
+    near = r2 < (6.0 / k) ** 2
+    r = np.sqrt(r2)
+    with np.errstate(divide="ignore"):
+        inv = np.where(r > 0, 1.0 / r, 0.0)
+    A = inv / (8 * np.pi)
+    B = A * inv * inv
+    rn = r[near]
+    An, Bn = stokeslet.coeffs(rn, k)
+    A[near] = An
+    B[near] = Bn
+    w = B * (dx * F[None, :, 0] + dy * F[None, :, 1] + dz * F[None, :, 2])
+    out = A @ F
+    out[:, 0] += np.einsum("ij,ij->i", w, dx)
+    out[:, 1] += np.einsum("ij,ij->i", w, dy)
+    out[:, 2] += np.einsum("ij,ij->i", w, dz)
+    return out
 
 
 def main():
