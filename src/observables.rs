@@ -24,7 +24,10 @@
 //! * `e_elastic`, `e_bending`: membrane and bending energies.
 //! * `vmax`: the largest node speed; `resid`: the steady-state residual, the largest node speed
 //!   relative to the mean node velocity, over `rate * R_max` (`R_max` the largest distance of a
-//!   node from the centroid); see `output::run_scene` for the steady criterion.
+//!   node from the centroid); see `output` for the steady criterion.
+//! * `dipole_xx`, `dipole_yy`, `dipole_zz`, `dipole_xy`: the first moment of the nodal forces on
+//!   the fluid about the centroid, `sum_i (x_i - c)_a F_i,b` (units `eta epsdot a^3`; the force
+//!   dipole / stresslet; a rigid disc of radius 1 in biaxial flow has `dipole_xx = -16/3`).
 
 use crate::{Mat3, Vec3};
 
@@ -53,12 +56,17 @@ pub struct Observables {
     pub e_bending: f64,
     pub vmax: f64,
     pub resid: f64,
+    pub dipole_xx: f64,
+    pub dipole_yy: f64,
+    pub dipole_zz: f64,
+    pub dipole_xy: f64,
 }
 
 /// Column names, in row order.
 pub const COLUMNS: &[&str] = &[
     "t", "step", "h", "l", "lx", "ly", "lz", "dmax", "area", "area_ratio", "theta", "tilt", "normal_angle",
     "anisotropy", "mirror_x", "mirror_y", "mirror_z", "deflection", "e_elastic", "e_bending", "vmax", "resid",
+    "dipole_xx", "dipole_yy", "dipole_zz", "dipole_xy",
 ];
 
 impl Observables {
@@ -68,7 +76,7 @@ impl Observables {
     }
 
     /// The values in [`COLUMNS`] order.
-    pub fn values(&self) -> [f64; 22] {
+    pub fn values(&self) -> [f64; 26] {
         [
             self.t,
             self.step as f64,
@@ -92,6 +100,10 @@ impl Observables {
             self.e_bending,
             self.vmax,
             self.resid,
+            self.dipole_xx,
+            self.dipole_yy,
+            self.dipole_zz,
+            self.dipole_xy,
         ]
     }
 
@@ -141,6 +153,10 @@ impl Observables {
             e_bending: v[19],
             vmax: v[20],
             resid: v[21],
+            dipole_xx: v[22],
+            dipole_yy: v[23],
+            dipole_zz: v[24],
+            dipole_xy: v[25],
         })
     }
 }
@@ -315,6 +331,26 @@ pub fn max_pair_distance(x: &[Vec3]) -> f64 {
         })
         .reduce(|| 0.0, f64::max);
     d2.sqrt()
+}
+
+/// `[xx, yy, zz, xy]` of `sum_i (x_i - c) F_i^T` (`c` the node centroid; ordered sums).
+pub fn force_dipole(x: &[Vec3], f: &[Vec3]) -> [f64; 4] {
+    let n = x.len().max(1) as f64;
+    let mut c = [0.0; 3];
+    for p in x {
+        for k in 0..3 {
+            c[k] += p[k] / n;
+        }
+    }
+    let mut d = [0.0; 4];
+    for (p, g) in x.iter().zip(f) {
+        let u = sub(*p, c);
+        d[0] += u[0] * g[0];
+        d[1] += u[1] * g[1];
+        d[2] += u[2] * g[2];
+        d[3] += u[0] * g[1];
+    }
+    d
 }
 
 /// `(vmax, resid)`: the largest node speed and the steady-state residual (see module docs).

@@ -575,6 +575,11 @@ pub fn run_scene_with(
         let (vmax, resid) = observables::speeds(&x, v, flow.speed_scale());
         o.vmax = vmax;
         o.resid = resid;
+        let dp = observables::force_dipole(&x, sim.sys.force());
+        o.dipole_xx = dp[0];
+        o.dipole_yy = dp[1];
+        o.dipole_zz = dp[2];
+        o.dipole_xy = dp[3];
         Ok(o)
     };
     // Frame files are numbered in order of writing (a frame at the time of the last one replaces it).

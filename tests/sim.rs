@@ -497,3 +497,14 @@ fn brinkman_screening_runs_and_changes_the_steady_state() {
         std::fs::remove_dir_all(&o).ok();
     }
 }
+
+#[test]
+fn stiff_disc_in_biaxial_flow_has_about_the_rigid_force_dipole() {
+    // Ca = 0.01: nearly rigid; the analytic rigid disc has sum x F_x = -16/3 (physics.md). A
+    // coarse point-force discretization is off by O(h); just check sign and magnitude.
+    let (out, s) = run("dipole", &["ca=0.01", "kb=0", "flow.kind=biaxial", "sheet.resolution=6", "time.method=bs32", "stop.t_max=2"]);
+    let d = s.last.dipole_xx;
+    assert!(d < -16.0 / 3.0 * 0.7 && d > -16.0 / 3.0 * 1.3, "dipole_xx = {d} (rigid: {})", -16.0 / 3.0);
+    assert!((s.last.dipole_xx - s.last.dipole_yy).abs() < 1e-9 * d.abs(), "{:?}", s.last);
+    std::fs::remove_dir_all(&out).ok();
+}
