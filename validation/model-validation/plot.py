@@ -88,7 +88,10 @@ def main():
         e10 = np.array([abs(float(x["vp_rel_err(r=10)"])) for x in esumm])
         eS = np.array([abs(float(x["Sxx_rel_err"])) for x in esumm])
         ax[2].loglog(h, 100 * e10, "^", ms=9, mfc="none", color="C3", label=r"lamina Ca=0.01: $|v_p|$ at r=10")
-        ax[2].loglog(h, 100 * eS, "o", ms=9, mfc="none", color="C4", label=r"lamina Ca=0.01: $\sum x F_x$")
+        eSm = np.array([abs(float(x["Sxx_rel_err_vs_m^3"])) for x in esumm])
+        ax[2].loglog(h, 100 * eS, "o", ms=9, mfc="none", color="C4", label=r"lamina Ca=0.01: $\sum x F_x$ vs $-16/3$")
+        ax[2].loglog(h, 100 * eSm, "D", ms=9, mfc="none", color="C5",
+                     label=r"lamina Ca=0.01: $\sum x F_x$ vs $-16/3\,m^3$ (m: deformed rim radius)")
     ax[2].set_xlabel("h = l_min (disc radius 1)")
     ax[2].set_ylabel("|relative error| [%]")
     ax[2].set_title("convergence with mesh refinement")
