@@ -8,7 +8,10 @@
 //! Stokeslet). Each box's sums run serially in a fixed order; threads only split boxes, so results
 //! do not depend on the thread count.
 
+use crate::fftm2l::{build_tables, hadamard_acc, tv_index, FftPlan, C64};
 use crate::ops::{box_surface, c2e_for, unit_surface, C2E, R_INNER, R_OUTER};
+use lamina_kernels::Scaling;
+use std::collections::HashMap;
 use crate::tree::{Tree, TreeParams};
 use crate::Stats;
 use lamina_kernels::{Kernel, Sources, SourcesBuf, Vec3};
@@ -72,6 +75,15 @@ pub struct Engine<K: Kernel> {
     dn: EqSet,
     src: SourcesBuf,
     tgt: Vec<Vec3>,
+    src_orig: SourcesBuf,
+    tgt_orig: Vec<Vec3>,
+    shift: Vec3,
+    plan: FftPlan,
+    /// M2L kernel tables: key 0 for a homogeneous far kernel (unit box), else the box half-width
+    /// bits; 343 slots indexed by [`tv_index`].
+    tables: HashMap<u64, Vec<Option<Vec<C64>>>>,
+    /// Half spectra of the upward equivalent densities (3 * plan.h per box).
+    upf: Vec<C64>,
 }
 
 impl<K: Kernel> Engine<K> {
@@ -90,6 +102,12 @@ impl<K: Kernel> Engine<K> {
             dn: EqSet::default(),
             src: SourcesBuf::default(),
             tgt: Vec::new(),
+            src_orig: SourcesBuf::default(),
+            tgt_orig: Vec::new(),
+            shift: [0.0; 3],
+            plan: FftPlan::new(p),
+            tables: HashMap::new(),
+            upf: Vec::new(),
         }
     }
 
@@ -102,16 +120,66 @@ impl<K: Kernel> Engine<K> {
         self.tree = None;
     }
 
+    /// Build the M2L kernel tables for every transfer vector in the current tree's V lists.
+    fn prepare_tables(&mut self) {
+        let tree = self.tree.as_ref().unwrap();
+        let homog = matches!(self.far.scaling(), Scaling::Homogeneous { .. });
+        for l in 2..tree.depth() {
+            let r = tree.level_range(l);
+            if r.is_empty() {
+                continue;
+            }
+            let hw = tree.nodes[r.start].half;
+            let key = if homog { 0 } else { hw.to_bits() };
+            let slots = self.tables.entry(key).or_insert_with(|| vec![None; 343]);
+            let mut needed = vec![false; 343];
+            for b in r {
+                for &v in &tree.lists.v[b] {
+                    let (bn, vn) = (&tree.nodes[b], &tree.nodes[v as usize]);
+                    let t = [0, 1, 2].map(|d| bn.anchor[d] as i32 - vn.anchor[d] as i32);
+                    let i = tv_index(t);
+                    if slots[i].is_none() {
+                        needed[i] = true;
+                    }
+                }
+            }
+            let needed: Vec<usize> = (0..343).filter(|&i| needed[i]).collect();
+            if needed.is_empty() {
+                continue;
+            }
+            let built = build_tables(&self.plan, &self.far, &needed, if homog { 1.0 } else { hw }, R_INNER);
+            for (i, t) in built {
+                slots[i] = Some(t);
+            }
+        }
+        // the tables of other box sizes (a previous tree) are kept: a tree rebuilt after a small
+        // move usually has the same root size
+        if !homog && self.tables.len() > 64 {
+            self.tables.clear();
+            self.prepare_tables();
+        }
+    }
+
     /// `out[t] = sum_s G(targets[t] - sources[s]) forces[s]`; `targets` may be `sources` itself.
     pub fn evaluate(&mut self, sources: &[Vec3], forces: &[Vec3], targets: &[Vec3], out: &mut [Vec3]) -> Stats {
         let t0 = Instant::now();
         let same = std::ptr::eq(sources, targets);
-        let reuse = match &self.tree {
-            Some(t) => self.same_points == same && t.still_fits(sources, targets),
-            None => false,
-        };
+        // Work in coordinates relative to the root centre: kernels are translation invariant, and
+        // surfaces far from the origin would otherwise lose digits.
+        let shifted = |pts: &[Vec3], c: Vec3| -> Vec<Vec3> { pts.iter().map(|p| [p[0] - c[0], p[1] - c[1], p[2] - c[2]]).collect() };
+        let mut reuse = false;
+        let (mut xs, mut xt) = (Vec::new(), Vec::new());
+        if let Some(t) = &self.tree {
+            xs = shifted(sources, self.shift);
+            xt = if same { Vec::new() } else { shifted(targets, self.shift) };
+            reuse = self.same_points == same && t.still_fits(&xs, if same { &xs } else { &xt });
+        }
         if !reuse {
-            let tree = Tree::build(sources, if same { sources } else { targets }, self.params);
+            let (lo, side) = crate::tree::root_cube(sources, targets);
+            self.shift = [0, 1, 2].map(|d| lo[d] + 0.5 * side);
+            xs = shifted(sources, self.shift);
+            xt = if same { Vec::new() } else { shifted(targets, self.shift) };
+            let tree = Tree::build(&xs, if same { &xs } else { &xt }, self.params);
             self.c2e = (0..tree.depth())
                 .map(|l| {
                     let h = 0.5 * tree.side / (1u64 << l) as f64;
@@ -120,10 +188,31 @@ impl<K: Kernel> Engine<K> {
                 .collect();
             self.up.init(&tree, &self.unit, R_INNER);
             self.dn.init(&tree, &self.unit, R_OUTER);
+            self.upf = vec![C64::new(0.0, 0.0); tree.nodes.len() * 3 * self.plan.h];
             self.tree = Some(tree);
             self.same_points = same;
+            self.prepare_tables();
         }
+        let (orig_sources, orig_targets) = (sources, targets);
+        let (sources, targets): (&[Vec3], &[Vec3]) = (&xs, if same { &xs } else { &xt });
         let tree = self.tree.as_ref().unwrap();
+        // P2P uses the caller's coordinates (exact differences for close pairs, whatever the
+        // offset); the far field and the tree use the shifted ones.
+        let s = &mut self.src_orig;
+        for v in [&mut s.x, &mut s.y, &mut s.z, &mut s.fx, &mut s.fy, &mut s.fz] {
+            v.clear();
+        }
+        for &i in &tree.src_perm {
+            let (p, f) = (orig_sources[i], forces[i]);
+            s.x.push(p[0]);
+            s.y.push(p[1]);
+            s.z.push(p[2]);
+            s.fx.push(f[0]);
+            s.fy.push(f[1]);
+            s.fz.push(f[2]);
+        }
+        self.tgt_orig.clear();
+        self.tgt_orig.extend(tree.tgt_perm.iter().map(|&i| orig_targets[i]));
         // sorted sources (SoA) and targets
         let s = &mut self.src;
         for v in [&mut s.x, &mut s.y, &mut s.z, &mut s.fx, &mut s.fy, &mut s.fz] {
@@ -161,7 +250,7 @@ impl<K: Kernel> Engine<K> {
                 .filter(|&b| tree.nodes[b].nsrc() > 0)
                 .map_init(
                     || (Vec::new(), Vec::new()),
-                    |(pts, chk): &mut (Vec<Vec3>, Vec<Vec3>), b| {
+                    |(pts, chk): &mut (Vec<Vec3>, Vec<Vec3>), b| -> (usize, Vec<f64>) {
                         let node = &tree.nodes[b];
                         box_surface(unit, &node.center, R_OUTER, node.half, pts);
                         chk.clear();
@@ -181,6 +270,23 @@ impl<K: Kernel> Engine<K> {
                     },
                 )
                 .collect();
+            // half spectra of the new densities, for the FFT M2L
+            let plan = &self.plan;
+            let hsz = 3 * plan.h;
+            let specs: Vec<Vec<C64>> = res
+                .par_iter()
+                .map_init(
+                    || (Vec::new(), Vec::new()),
+                    |(work, line), (_, eq)| {
+                        let mut sp = vec![C64::new(0.0, 0.0); hsz];
+                        plan.forward_density(eq, &mut sp, work, line);
+                        sp
+                    },
+                )
+                .collect();
+            for ((b, _), sp) in res.iter().zip(specs) {
+                self.upf[b * hsz..(b + 1) * hsz].copy_from_slice(&sp);
+            }
             self.up.store(res, n);
         }
         let t_up = t1.elapsed().as_secs_f64();
@@ -191,6 +297,16 @@ impl<K: Kernel> Engine<K> {
         for l in 2..nl {
             let (ops, scale) = (&self.c2e[l].0, self.c2e[l].1);
             let (up, dn) = (&self.up, &self.dn);
+            let plan = &self.plan;
+            let hsz = 3 * plan.h;
+            let upf = &self.upf;
+            let homog = matches!(far.scaling(), Scaling::Homogeneous { .. });
+            let hw = tree.nodes[tree.level_start[l]].half;
+            let (table, tscale) = match far.scaling() {
+                Scaling::Homogeneous { degree } => (&self.tables[&0], hw.powi(degree)),
+                Scaling::LengthScale { .. } => (&self.tables[&hw.to_bits()], 1.0),
+            };
+            let _ = homog;
             let res: Vec<(usize, Vec<f64>)> = tree
                 .level_range(l)
                 .into_par_iter()
@@ -206,11 +322,23 @@ impl<K: Kernel> Engine<K> {
                         far.accumulate(&pts, dn.slice(pa, n), &mut chk);
                         any = true;
                     }
+                    let mut acc: Vec<C64> = Vec::new();
                     for &v in &tree.lists.v[b] {
-                        if up.has[v as usize] {
-                            far.accumulate(&pts, up.slice(v as usize, n), &mut chk);
+                        let v = v as usize;
+                        if up.has[v] {
+                            if acc.is_empty() {
+                                acc = vec![C64::new(0.0, 0.0); hsz];
+                            }
+                            let vn = &tree.nodes[v];
+                            let t = [0, 1, 2].map(|d| node.anchor[d] as i32 - vn.anchor[d] as i32);
+                            let kt = table[tv_index(t)].as_ref().expect("M2L table built for every V-list transfer vector");
+                            hadamard_acc(kt, &upf[v * hsz..(v + 1) * hsz], &mut acc, plan.h);
                             any = true;
                         }
+                    }
+                    if !acc.is_empty() {
+                        let (mut work, mut line) = (Vec::new(), Vec::new());
+                        plan.inverse_add(&acc, tscale, &mut chk, &mut work, &mut line);
                     }
                     for &a in &tree.lists.x[b] {
                         let an = &tree.nodes[a as usize];
@@ -237,12 +365,15 @@ impl<K: Kernel> Engine<K> {
         let kernel = &self.kernel;
         let (up, dn) = (&self.up, &self.dn);
         let tgt = &self.tgt;
+        let tgt_orig = &self.tgt_orig;
+        let src_orig = self.src_orig.view();
         let leaves: Vec<usize> = (0..tree.nodes.len()).filter(|&b| tree.nodes[b].leaf && tree.nodes[b].ntgt() > 0).collect();
         let res: Vec<(usize, Vec<Vec3>, usize)> = leaves
             .par_iter()
             .map(|&b| {
                 let node = &tree.nodes[b];
                 let tg = &tgt[node.tgt.clone()];
+                let tgo = &tgt_orig[node.tgt.clone()];
                 let mut o = vec![[0.0; 3]; tg.len()];
                 if dn.has[b] {
                     far.accumulate(tg, dn.slice(b, n), &mut o);
@@ -256,7 +387,7 @@ impl<K: Kernel> Engine<K> {
                 for &u in &tree.lists.u[b] {
                     let un = &tree.nodes[u as usize];
                     if un.nsrc() > 0 {
-                        kernel.accumulate(tg, srcv.slice(un.src.clone()), &mut o);
+                        kernel.accumulate(tgo, src_orig.slice(un.src.clone()), &mut o);
                         pairs += un.nsrc() * tg.len();
                     }
                 }

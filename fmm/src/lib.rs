@@ -29,6 +29,7 @@
 //! `validation/fmm/`).
 
 pub mod engine;
+pub mod fftm2l;
 pub mod ops;
 pub mod tree;
 
@@ -104,7 +105,7 @@ pub struct Calibration {
 /// tried, and the leaf size that minimised the run time at 1e5 disc points.
 pub const CALIBRATION: &[Calibration] = &[
     Calibration { tol: 1e-3, p: 5, leaf_size: 128 },
-    Calibration { tol: 1e-4, p: 6, leaf_size: 160 },
+    Calibration { tol: 1e-4, p: 7, leaf_size: 160 },
     Calibration { tol: 1e-5, p: 7, leaf_size: 192 },
     Calibration { tol: 1e-6, p: 8, leaf_size: 256 },
     Calibration { tol: 1e-7, p: 9, leaf_size: 320 },

@@ -6,8 +6,8 @@
 //! * downward equivalent surface at `2.95 h`, downward check surface at `1.05 h`.
 //!
 //! Check-to-equivalent operators are truncated pseudo-inverses of the kernel matrix
-//! `K(check, equivalent)` (3 unknowns per point), computed by SVD (nalgebra), singular values
-//! below `RCOND * sigma_max` dropped. PVFMM/exafmm-t use about `4 eps sigma_max`; here (nalgebra SVD, 3x3
+//! `K(check, equivalent)` (3 unknowns per point), computed by SVD (faer), singular values
+//! below `RCOND * sigma_max` dropped. PVFMM/exafmm-t use about `4 eps sigma_max`; here (3x3
 //! kernel) keeping singular values below ~1e-10 sigma_max made the far field *worse* (measured with
 //! `examples/p2m.rs`: the check residual grows), so the cut is 1e-9; it also
 //! regularizes the Stokes single layer, whose normal density has a near null space).
@@ -99,30 +99,27 @@ pub fn kernel_matrix<K: Kernel>(k: &K, x: &[Vec3], y: &[Vec3]) -> DMatrix<f64> {
     m
 }
 
-/// Truncated pseudo-inverse by SVD.
+/// Truncated pseudo-inverse by SVD (faer: blocked, threaded).
 pub fn pinv(m: DMatrix<f64>, rcond: f64) -> Dense {
     let (rows, cols) = (m.nrows(), m.ncols());
-    let svd = m.svd(true, true);
-    let u = svd.u.expect("svd u");
-    let vt = svd.v_t.expect("svd v_t");
-    let smax = svd.singular_values.iter().cloned().fold(0.0, f64::max);
-    let k = svd.singular_values.len();
+    let fm = faer::Mat::<f64>::from_fn(rows, cols, |i, j| m[(i, j)]);
+    let svd = fm.thin_svd().expect("SVD of a finite kernel matrix");
+    let (u, v, s) = (svd.U(), svd.V(), svd.S().column_vector());
+    let k = s.nrows();
+    let smax = (0..k).map(|i| s[i]).fold(0.0, f64::max);
     // pinv = V S^-1 U^T : (cols x rows)
     let mut a = vec![0.0; cols * rows];
-    for s in 0..k {
-        let sv = svd.singular_values[s];
+    for t in 0..k {
+        let sv = s[t];
         if !(sv > rcond * smax) {
             continue;
         }
         let inv = 1.0 / sv;
         for i in 0..cols {
-            let vi = vt[(s, i)] * inv;
-            if vi == 0.0 {
-                continue;
-            }
+            let vi = v[(i, t)] * inv;
             let row = &mut a[i * rows..(i + 1) * rows];
             for (j, r) in row.iter_mut().enumerate() {
-                *r += vi * u[(j, s)];
+                *r += vi * u[(j, t)];
             }
         }
     }
@@ -161,7 +158,14 @@ pub fn c2e_for<K: Kernel>(k: &K, p: usize, h: f64) -> (Arc<C2E>, f64) {
     box_surface(&unit, &o, R_OUTER, key_h, &mut outer);
     let rc = std::env::var("LAMINA_FMM_RCOND").ok().and_then(|s| s.parse().ok()).unwrap_or(RCOND);
     let up = pinv(kernel_matrix(k, &outer, &inner), rc);
-    let down = pinv(kernel_matrix(k, &inner, &outer), rc);
+    // K(inner, outer) = K(outer, inner)^T for a symmetric kernel (G(x) = G(-x) = G(x)^T), so
+    // the downward operator is the transpose of the upward one
+    let mut down = Dense { rows: up.cols, cols: up.rows, a: vec![0.0; up.a.len()] };
+    for i in 0..up.rows {
+        for j in 0..up.cols {
+            down.a[j * up.rows + i] = up.a[i * up.cols + j];
+        }
+    }
     let c = Arc::new(C2E { up, down });
     cache.lock().unwrap().insert(key, c.clone());
     (c, scale)

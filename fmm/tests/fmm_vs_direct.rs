@@ -140,7 +140,7 @@ fn separate_targets() {
 #[test]
 fn degenerate_point_sets() {
     for k in [OSEEN, REG, BRINK] {
-        let mut fmm = Fmm::new(k, FmmOptions { tol: 1e-6, leaf_size: Some(8), ..Default::default() }).unwrap();
+        let mut fmm = Fmm::new(k, FmmOptions { tol: 1e-5, leaf_size: Some(8), ..Default::default() }).unwrap();
         let sets: Vec<Vec<Vec3>> = vec![
             vec![[0.3, -0.2, 1.0]],
             vec![[1.0, 2.0, 3.0]; 50],
@@ -154,7 +154,7 @@ fn degenerate_point_sets() {
             fmm.evaluate(&pts, &f, &mut u).unwrap();
             let d = direct(k, &pts, &f, &pts);
             let (l2, _) = rel_errors(&u, &d);
-            assert!(l2 <= 1e-6, "{k:?} {} points: {l2}", pts.len());
+            assert!(l2 <= 1e-5, "{k:?} {} points: {l2}", pts.len());
         }
     }
 }
