@@ -14,7 +14,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 RUNS = [("prestretch_ca0.40", "prestretch, Ca = 0.40, from rest", "C7"),
         ("compact_ca0.33", "Ca = 0.33, start from rest (compact)", "C0"),
-        ("stretched_ca0.33", "Ca = 0.33, start from the prestretched state", "C3")]
+        ("stretched_ca0.33", "Ca = 0.33, start from the prestretched state", "C3"),
+        ("stretched_ca0.33_7b2fd0a", "same, lamina 7b2fd0a (no recentring: failed on the x drift)", "C1"),
+        ("compact_ca0.33_cont", "Ca = 0.33 compact, continued (fc24e4c, recentred)", "C9")]
 
 
 def main():
@@ -23,6 +25,7 @@ def main():
     fig, ax = plt.subplots(1, 2, figsize=(12, 4.6))
     summary = []
     t_pre = 0.0
+    t_compact = 0.0
     for name, label, col in RUNS:
         d = os.path.join(HERE, "runs", name)
         if not os.path.exists(os.path.join(d, "observables.csv")):
@@ -38,6 +41,10 @@ def main():
         # the stretched start's own clock starts at 0 (or at the prestretch's end time, if lamina
         # continues the clock from init.from); plot it after the prestretch either way
         t_plot = t + (t_pre if name.startswith("stretched") and t[0] < 0.5 * t_pre else 0.0)
+        if name == "compact_ca0.33_cont":
+            t_plot = t + t_compact
+        if name == "compact_ca0.33":
+            t_compact = t[-1]
         ax[0].plot(t_plot, l, color=col, label=f"{label}: {outcome}")
         ax[1].semilogy(t_plot, obs["resid"], color=col, label=label)
         summary.append([name, man.get("scene", {}).get("ca"), outcome, f"{t[0]:.4g}", f"{t[-1]:.4g}",

@@ -36,6 +36,27 @@ def read_vtp(path):
     return x, arr("velocity"), arr("force")
 
 
+def lamina_eval(x, F, k, targets):
+    """The same sum with `lamina eval` (independent of stokeslet.py); None when no binary."""
+    import shutil
+    import subprocess
+    import tempfile
+    exe = os.environ.get("LAMINA") or shutil.which("lamina")
+    if not exe:
+        cand = os.path.join(os.environ.get("CARGO_TARGET_DIR", "target"), "release", "lamina")
+        exe = cand if os.path.exists(cand) else None
+    if not exe:
+        return None
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, a in (("p", x), ("f", F), ("t", targets)):
+            np.save(os.path.join(tmp, name + ".npy"), np.ascontiguousarray(a, dtype=np.float64))
+        subprocess.check_call([exe, "eval", "--kernel", "regularized", "--kappa", repr(k), "--points",
+                               os.path.join(tmp, "p.npy"), "--forces", os.path.join(tmp, "f.npy"), "--targets",
+                               os.path.join(tmp, "t.npy"), "--out", os.path.join(tmp, "v.npy"), "--threads", "1"],
+                              stdout=subprocess.DEVNULL)
+        return np.load(os.path.join(tmp, "v.npy"))
+
+
 def last_frame(run_dir):
     pvd = open(os.path.join(run_dir, "sheet.pvd")).read()
     items = re.findall(r'timestep="([^"]+)"[^>]*file="([^"]+)"', pvd)
@@ -65,6 +86,8 @@ def main():
         m = rim.max()  # deformed disc radius (the rim ring; biaxial keeps it circular)
         up = stokeslet.velocity(analytic.line_points(R_LINE), x, F, k)
         nn = np.linalg.norm(up, axis=1)
+        ul = lamina_eval(x, F, k, analytic.line_points(R_LINE))
+        eval_diff = float(np.max(np.abs(ul - up)) / np.max(np.abs(up))) if ul is not None else float("nan")
         ua1 = np.linalg.norm(analytic.u_pert(analytic.line_points(R_LINE)), axis=1)
         uam = m * np.linalg.norm(analytic.u_pert(analytic.line_points(R_LINE) / m), axis=1)
         S = float(np.sum(x[:, 0] * F[:, 0]))
@@ -83,7 +106,7 @@ def main():
                           f"{m:.6f}", f"{S:.6f}", f"{(S - S_a) / S_a:.5f}", f"{(S - S_a * m**3) / (S_a * m**3):.5f}",
                           f"{(uz2 - uz2_1) / uz2_1:.5f}", f"{(uz2 - uz2_m) / uz2_m:.5f}",
                           f"{(nn[i10] - ua1[i10]) / ua1[i10]:.5f}", f"{(nn[i10] - uam[i10]) / uam[i10]:.5f}",
-                          f"{np.abs(v).max():.3e}", f"{obs['resid'][-1]:.3e}", f"{post.wall_time(man):.1f}"])
+                          f"{np.abs(v).max():.3e}", f"{obs['resid'][-1]:.3e}", f"{eval_diff:.2e}", f"{post.wall_time(man):.1f}"])
         print(summ_rows[-1])
     with open(os.path.join(HERE, "elastic_profiles.csv"), "w", newline="") as f:
         w = csv.writer(f)
@@ -94,7 +117,8 @@ def main():
         w = csv.writer(f)
         w.writerow(["rings", "N", "h=l_min", "kappa", "outcome", "t_end", "rim_radius_m",
                     "Sxx=sum_xFx", "Sxx_rel_err", "Sxx_rel_err_vs_m^3", "uz_rel_err(Z=2)", "uz_rel_err_m(Z=2)",
-                    "vp_rel_err(r=10)", "vp_rel_err_m(r=10)", "max_node_speed", "resid_end", "wall_s"])
+                    "vp_rel_err(r=10)", "vp_rel_err_m(r=10)", "max_node_speed", "resid_end",
+                    "numpy_vs_lamina_eval_max_rel_diff", "wall_s"])
         w.writerows(summ_rows)
 
 

@@ -19,6 +19,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 RUN = os.path.join(HERE, "runs", "square_ca0.1_rot10")
+# continuation from RUN's final state (lamina fc24e4c, which recentres the sheet; RUN itself,
+# lamina 7b2fd0a, failed at t = 42.6 when the unstable x-translation of the centroid grew)
+CONT = RUN + "_cont"
 
 
 def wrap90(a):
@@ -31,6 +34,9 @@ def main():
     res = os.path.join(HERE, "results")
     os.makedirs(res, exist_ok=True)
     fr = frames(RUN)
+    t_off = fr[-1][0] if fr else 0.0
+    fr_c = [(t + t_off, x, tri) for t, x, tri in frames(CONT)][1:]
+    fr = fr + fr_c
     if not fr:
         print("no frames in", RUN)
         return
@@ -56,6 +62,14 @@ def main():
     post.thin_copy(RUN, os.path.join(res, "observables.csv"))
     post.copy_manifest(RUN, os.path.join(res, "manifest.json"))
     obs = post.read_observables(RUN)
+    if os.path.exists(os.path.join(CONT, "observables.csv")):
+        post.thin_copy(CONT, os.path.join(res, "observables_cont.csv"))
+        post.copy_manifest(CONT, os.path.join(res, "manifest_cont.json"))
+        oc = post.read_observables(CONT)
+        obs = {k: np.concatenate([obs[k], oc[k] + (t_off if k == "t" else 0.0)]) for k in ("t", "l", "ly")}
+        mc = post.read_manifest(CONT)
+        man = dict(man, outcome=f"{man.get('outcome')} at t = {t_off:g} (x drift), continued: "
+                   f"{mc.get('outcome', 'running') if mc.get('status') == 'finished' else 'running'}")
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.4))
     ax[0].plot(rows[:, 0], rows[:, 1], "o-", ms=3, label="diagonal nearest x")
     ax[0].plot(rows[:, 0], rows[:, 2], "s-", ms=3, label="other diagonal")
@@ -71,11 +85,12 @@ def main():
     ax[1].legend()
     ax[1].set_title(f"outcome: {man.get('outcome', 'running')}")
     for (t, x, tri), st in ((fr[0], "C0"), (fr[-1], "C3")):
+        x = x - x.mean(axis=0)  # centred (the 7b2fd0a run drifted along x)
         ax[2].triplot(x[:, 0], x[:, 1], tri, color=st, lw=0.2)
         ax[2].plot([], [], color=st, label=f"t = {t:g}")
     ax[2].set_aspect("equal")
     ax[2].legend()
-    ax[2].set_title("initial and last frame (x-y)")
+    ax[2].set_title("initial and last frame, centred (x-y)")
     fig.tight_layout()
     fig.savefig(os.path.join(res, "square_orientation.png"), dpi=110)
     print("last:", rows[-1], man.get("outcome"), man.get("wall_time_s"))
