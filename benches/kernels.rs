@@ -3,6 +3,8 @@
 //! the regularized kernel uses the paper's rule kappa = 2.1842 / h with h = sqrt(pi / N), the
 //! mean spacing of such points; Brinkman alpha = 10 (self kappa as above).
 //!
+//! Sources are Morton-ordered (`SourcesBuf::from_aos_sorted`), as `lamina eval` does.
+//!
 //! `cargo bench --bench kernels` (throughput is reported as elements = pairs).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
@@ -27,7 +29,7 @@ fn bench(c: &mut Criterion) {
     g.sample_size(10);
     for &n in &[1000usize, 10_000] {
         let (p, f) = disc_points(n, 1);
-        let src = SourcesBuf::from_aos(&p, &f);
+        let src = SourcesBuf::from_aos_sorted(&p, &f);
         let kappa = 2.1842 / (std::f64::consts::PI / n as f64).sqrt();
         let kernels = [
             ("oseen", KernelSpec::Oseen),

@@ -15,7 +15,7 @@ fn main() {
         }
     }
     let f: Vec<Vec3> = (0..n).map(|_| [rng.gen_range(-1.0..1.0), 0.5, 0.1]).collect();
-    let src = SourcesBuf::from_aos(&p, &f);
+    let src = if std::env::var_os("UNSORTED").is_some() { SourcesBuf::from_aos(&p, &f) } else { SourcesBuf::from_aos_sorted(&p, &f) };
     let kappa: f64 = std::env::args().nth(2).map(|s| s.parse().expect("kappa")).unwrap_or(2.1842 / (std::f64::consts::PI / n as f64).sqrt());
     println!("simd: {}, N = {n}, kappa = {kappa:.1}", direct_simd_level());
     for k in [KernelSpec::Oseen, KernelSpec::Regularized { kappa }, KernelSpec::Brinkman { alpha: 10.0, self_kappa: kappa }] {
@@ -28,11 +28,27 @@ fn main() {
             let mut out = vec![[0.0; 3]; n];
             let reps = (3e8 / (n * n) as f64).ceil() as usize;
             let t = std::time::Instant::now();
+            let c0 = thread_cpu_ns();
             for _ in 0..reps {
                 k.accumulate(&p, src.view(), &mut out, par);
             }
             let s = t.elapsed().as_secs_f64();
-            println!("{:<60} par={par:<5} {:.3e} pairs/s", format!("{k:?}"), (reps * n * n) as f64 / s);
+            let cpu = (thread_cpu_ns() - c0) as f64 * 1e-9;
+            let pairs = (reps * n * n) as f64;
+            if par {
+                println!("{:<60} par=true  {:.3e} pairs/s (wall)", format!("{k:?}"), pairs / s);
+            } else {
+                println!("{:<60} serial    {:.3e} pairs/s (wall), {:.3e} pairs per CPU-second", format!("{k:?}"), pairs / s, pairs / cpu);
+            }
         }
     }
+}
+
+/// Nanoseconds this thread has run on a CPU (Linux schedstat); 0 elsewhere. Unlike wall time,
+/// it does not count time spent waiting for a core on a loaded machine.
+fn thread_cpu_ns() -> u64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().and_then(|v| v.parse().ok()))
+        .unwrap_or(0)
 }

@@ -67,6 +67,18 @@ impl SourcesBuf {
         s.set(points, forces);
         s
     }
+    /// As [`SourcesBuf::from_aos`], with the sources reordered along a Morton (Z-order) curve of
+    /// their bounding box. A sum over sources does not depend on their order beyond round-off;
+    /// spatial order groups each target's near pairs (those needing the special formula) into
+    /// few chunks of the inner loop, which is what makes the regularized sum fast on unordered
+    /// point sets. The order is deterministic (ties broken by index).
+    pub fn from_aos_sorted(points: &[Vec3], forces: &[Vec3]) -> Self {
+        let order = morton_order(points);
+        let p: Vec<Vec3> = order.iter().map(|&i| points[i]).collect();
+        let f: Vec<Vec3> = order.iter().map(|&i| forces[i]).collect();
+        Self::from_aos(&p, &f)
+    }
+
     /// Refill from points and forces, reusing the allocations.
     pub fn set(&mut self, points: &[Vec3], forces: &[Vec3]) {
         assert_eq!(points.len(), forces.len(), "points and forces must have the same length");
@@ -86,6 +98,44 @@ impl SourcesBuf {
     pub fn view(&self) -> Sources<'_> {
         Sources { x: &self.x, y: &self.y, z: &self.z, fx: &self.fx, fy: &self.fy, fz: &self.fz }
     }
+}
+
+/// Indices of `points` sorted along a Morton curve of their bounding box (21 bits per axis);
+/// non-finite coordinates sort last.
+pub fn morton_order(points: &[Vec3]) -> Vec<usize> {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in points {
+        for d in 0..3 {
+            if p[d].is_finite() {
+                lo[d] = lo[d].min(p[d]);
+                hi[d] = hi[d].max(p[d]);
+            }
+        }
+    }
+    let span = (0..3).map(|d| hi[d] - lo[d]).fold(0.0f64, f64::max);
+    let scale = if span > 0.0 { ((1u64 << 21) - 1) as f64 / span } else { 0.0 };
+    let spread = |mut v: u64| {
+        v &= 0x1f_ffff;
+        v = (v | v << 32) & 0x1f00000000ffff;
+        v = (v | v << 16) & 0x1f0000ff0000ff;
+        v = (v | v << 8) & 0x100f00f00f00f00f;
+        v = (v | v << 4) & 0x10c30c30c30c30c3;
+        (v | v << 2) & 0x1249249249249249
+    };
+    let mut keyed: Vec<(u64, usize)> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            if !p.iter().all(|v| v.is_finite()) {
+                return (u64::MAX, i);
+            }
+            let q = |d: usize| ((p[d] - lo[d]) * scale) as u64;
+            (spread(q(0)) | spread(q(1)) << 1 | spread(q(2)) << 2, i)
+        })
+        .collect();
+    keyed.sort_unstable();
+    keyed.into_iter().map(|(_, i)| i).collect()
 }
 
 /// One kernel as the inner loop sees it: a branch-free "regular" formula that vectorizes, a flag

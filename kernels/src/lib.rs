@@ -36,7 +36,7 @@ mod regularized;
 pub mod series;
 
 pub use brinkman::Brinkman;
-pub use direct::{accumulate_dyn, simd_level as direct_simd_level, Sources, SourcesBuf};
+pub use direct::{accumulate_dyn, morton_order, simd_level as direct_simd_level, Sources, SourcesBuf};
 pub use oseen::Oseen;
 pub use regularized::Regularized;
 

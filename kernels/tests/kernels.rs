@@ -462,3 +462,23 @@ fn batched_special_pairs_match_scalar_formula() {
         }
     }
 }
+
+#[test]
+fn morton_sorted_sources_give_the_same_sum() {
+    let (p, f) = cloud(500, 12);
+    let k = KernelSpec::Regularized { kappa: 30.0 };
+    let mut a = vec![[0.0; 3]; p.len()];
+    let mut b = vec![[0.0; 3]; p.len()];
+    k.accumulate(&p, SourcesBuf::from_aos(&p, &f).view(), &mut a, false);
+    k.accumulate(&p, SourcesBuf::from_aos_sorted(&p, &f).view(), &mut b, false);
+    for (x, y) in a.iter().zip(&b) {
+        for i in 0..3 {
+            assert!((x[i] - y[i]).abs() < 1e-13 * (1.0 + y[i].abs()), "{x:?} vs {y:?}");
+        }
+    }
+    let order = morton_order(&p);
+    let mut seen = order.clone();
+    seen.sort();
+    assert_eq!(seen, (0..p.len()).collect::<Vec<_>>(), "a permutation");
+    assert_ne!(order, (0..p.len()).collect::<Vec<_>>(), "random points get reordered");
+}

@@ -128,7 +128,7 @@ pub fn main(a: Args) -> Result<()> {
             if !matches!(backend, Backend::Direct | Backend::Auto) {
                 bail!("--targets is only supported with --backend direct for now");
             }
-            let src = SourcesBuf::from_aos(&points, &forces);
+            let src = SourcesBuf::from_aos_sorted(&points, &forces);
             let mut out = vec![[0.0; 3]; t.len()];
             spec.accumulate(t, src.view(), &mut out, true);
             out
