@@ -45,15 +45,16 @@ def main():
             t_plot = t + t_compact
         if name == "compact_ca0.33":
             t_compact = t[-1]
-        ax[0].plot(t_plot, l, color=col, label=f"{label}: {outcome}")
-        ax[1].semilogy(t_plot, obs["resid"], color=col, label=label)
+        sty = dict(ls="--", lw=1.0, zorder=3) if "7b2fd0a" in name else dict(lw=2.0)
+        ax[0].plot(t_plot, l, color=col, label=f"{label}: {outcome}", **sty)
+        ax[1].semilogy(t_plot, obs["resid"], color=col, label=label, **sty)
         summary.append([name, man.get("scene", {}).get("ca"), outcome, f"{t[0]:.4g}", f"{t[-1]:.4g}",
                         f"{l[0]:.4f}", f"{l[-1]:.4f}", f"{obs['resid'][-1]:.3e}",
                         f"{post.wall_time(man) or float('nan'):.1f}"])
     ax[0].set_xlabel(r"t  [1/$\dot\epsilon$] (stretched start: after the prestretch)")
     ax[0].set_ylabel("stretched length l (extent along x)")
     ax[0].set_title("Yeoh disc c = 2e-5, planar extension (paper Fig. 8d: bistable at Ca = 0.33)")
-    ax[0].legend(fontsize=8)
+    ax[0].legend(fontsize=8, loc="center right")
     ax[1].axhline(1e-4, color="k", lw=0.5, ls="--")
     ax[1].set_xlabel("t")
     ax[1].set_ylabel("steady-state residual")
