@@ -1,9 +1,429 @@
-//! `lamina bench` (in progress).
+//! `lamina bench fmm`: FMM against the direct sum, time per evaluation and measured error.
+//!
+//! * `lamina bench fmm` (sweep): for each N and tolerance, points on the unit disc (z = 0),
+//!   random forces; times the FMM (first evaluation = tree + operators; then the best of
+//!   `--repeat` evaluations on the kept tree) and the direct sum, and measures the relative L2
+//!   and max errors of the FMM against the direct sum. Above `--direct-max` points the direct sum
+//!   runs on `--check` random targets only: its time is scaled up by `N / check` (column
+//!   `direct_estimated = 1`) and the errors are measured on those targets. Writes a CSV, the
+//!   crossover N per tolerance, an SVG plot of time against error, and (with `--points-dir`) the
+//!   points and forces as raw little-endian f64 files for `benches/fmm3d_compare.py`.
+//! * `lamina bench fmm --calibrate`: for each surface order p, the measured error on every point
+//!   set (disc, the paper's meshes, stretched and wrinkled sheets, clustered points, two sheets far
+//!   apart, a random 3-D cloud) and every kernel; the calibration table picks, per tolerance, the
+//!   smallest p whose worst error is at most half the tolerance.
+
+use anyhow::{bail, Context, Result};
+use lamina_fmm::{rel_errors, Fmm, FmmOptions};
+use lamina_kernels::{KernelSpec, SourcesBuf, Vec3};
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
 
 /// Arguments of `lamina bench`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// What to benchmark (only `fmm`).
+    #[arg(default_value = "fmm")]
+    pub what: String,
+    /// Point counts (comma separated).
+    #[arg(long, value_delimiter = ',', default_values_t = vec![1000usize, 3000, 10000, 30000, 100000, 1000000])]
+    pub sizes: Vec<usize>,
+    /// Requested tolerances (comma separated).
+    #[arg(long, value_delimiter = ',', default_values_t = vec![1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10])]
+    pub tols: Vec<f64>,
+    /// Kernel: oseen, regularized (kappa from --kappa) or brinkman (--alpha, --kappa).
+    #[arg(long, default_value = "oseen")]
+    pub kernel: String,
+    #[arg(long, default_value_t = 50.0)]
+    pub kappa: f64,
+    #[arg(long, default_value_t = 2.0)]
+    pub alpha: f64,
+    /// Above this N the direct sum runs on `--check` targets only (time extrapolated).
+    #[arg(long, default_value_t = 30000)]
+    pub direct_max: usize,
+    /// Targets on which errors are measured (and the direct sum timed) above `--direct-max`.
+    #[arg(long, default_value_t = 4000)]
+    pub check: usize,
+    /// Timed FMM evaluations per case (best kept).
+    #[arg(long, default_value_t = 2)]
+    pub repeat: usize,
+    /// Skip FMM cases whose first evaluation would exceed this many seconds (estimated).
+    #[arg(long, default_value_t = 120.0)]
+    pub max_seconds: f64,
+    /// Output CSV.
+    #[arg(long, default_value = "validation/fmm/bench.csv")]
+    pub out: PathBuf,
+    /// Output plot (SVG) of run time against measured error.
+    #[arg(long, default_value = "validation/fmm/bench.svg")]
+    pub plot: PathBuf,
+    /// Write points/forces (raw f64 LE, x y z interleaved) per N here, for the fmm3d script.
+    #[arg(long)]
+    pub points_dir: Option<PathBuf>,
+    /// Calibration mode (see module docs); writes `--out` as the calibration CSV.
+    #[arg(long)]
+    pub calibrate: bool,
+    /// Orders tried in calibration mode.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![4usize, 5, 6, 7, 8, 9, 10, 11, 12])]
+    pub orders: Vec<usize>,
+    /// Points per set in calibration mode.
+    #[arg(long, default_value_t = 12000)]
+    pub calib_n: usize,
+    /// Leaf size in calibration mode (small: deep trees, every list used).
+    #[arg(long, default_value_t = 64)]
+    pub calib_leaf: usize,
+    /// Random seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
 
-pub fn main(_a: Args) -> anyhow::Result<()> {
-    anyhow::bail!("lamina bench: not implemented yet")
+/// A small deterministic generator (SplitMix64), so that the points do not depend on crates.
+pub struct Rng(u64);
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Rng(seed.wrapping_mul(0x9E3779B97F4A7C15) ^ 0xD1B54A32D192ED03)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [-1, 1).
+    pub fn sym(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    }
+}
+
+pub fn disc_points(n: usize, rng: &mut Rng) -> Vec<Vec3> {
+    (0..n)
+        .map(|_| loop {
+            let (x, y) = (rng.sym(), rng.sym());
+            if x * x + y * y < 1.0 {
+                break [x, y, 0.0];
+            }
+        })
+        .collect()
+}
+
+pub fn random_forces(n: usize, rng: &mut Rng) -> Vec<Vec3> {
+    (0..n).map(|_| [rng.sym(), rng.sym(), rng.sym()]).collect()
+}
+
+/// The calibration point sets.
+pub fn point_sets(n: usize, seed: u64) -> Vec<(String, Vec<Vec3>)> {
+    let mut rng = Rng::new(seed);
+    let mut sets = Vec::new();
+    sets.push(("disc".to_string(), disc_points(n, &mut rng)));
+    for shape in [lamina::mesh::Shape::Disc, lamina::mesh::Shape::Square, lamina::mesh::Shape::Rectangle] {
+        if let Ok(m) = lamina::mesh::Mesh::generate(shape, shape.default_resolution()) {
+            sets.push((format!("paper_{}", shape.name()), m.nodes));
+        }
+    }
+    // a fine paper-style disc mesh
+    if let Ok(m) = lamina::mesh::Mesh::generate(lamina::mesh::Shape::Disc, 60) {
+        sets.push(("mesh_disc_60rings".to_string(), m.nodes));
+    }
+    let d = disc_points(n, &mut rng);
+    sets.push(("stretched".to_string(), d.iter().map(|p| [4.0 * p[0], 0.25 * p[1], 0.0]).collect()));
+    sets.push(("wrinkled".to_string(), d.iter().map(|p| [2.0 * p[0], 0.5 * p[1], 0.08 * (15.0 * p[0]).sin()]).collect()));
+    sets.push((
+        "folded".to_string(),
+        d.iter().map(|p| if p[0] > 0.0 { [p[0], p[1], 0.0] } else { [0.0, p[1], -p[0] * 0.3] }).collect(),
+    ));
+    sets.push((
+        "clustered".to_string(),
+        (0..n)
+            .map(|i| {
+                let (s, c) = if i % 3 == 0 { (2e-3, [0.3, -0.2, 0.0]) } else { (1.0, [0.0; 3]) };
+                let mut p = [0.0; 3];
+                for (k, pk) in p.iter_mut().enumerate() {
+                    *pk = c[k] + s * rng.sym().powi(3);
+                }
+                p
+            })
+            .collect(),
+    ));
+    sets.push((
+        "two_sheets_far".to_string(),
+        d.iter().enumerate().map(|(i, p)| if i % 2 == 0 { *p } else { [p[0] + 50.0, p[1] + 20.0, 3.0] }).collect(),
+    ));
+    sets.push(("cloud3d".to_string(), (0..n).map(|_| [rng.sym(), rng.sym(), rng.sym()]).collect()));
+    sets
+}
+
+pub fn kernel_of(a: &Args) -> Result<KernelSpec> {
+    let k = match a.kernel.as_str() {
+        "oseen" => KernelSpec::Oseen,
+        "regularized" => KernelSpec::Regularized { kappa: a.kappa },
+        "brinkman" => KernelSpec::Brinkman { alpha: a.alpha, self_kappa: a.kappa },
+        other => bail!("unknown kernel {other:?} (oseen, regularized, brinkman)"),
+    };
+    k.validate().map_err(|e| anyhow::anyhow!(e))?;
+    Ok(k)
+}
+
+/// Direct sum at `targets` (indices into `pts`).
+fn direct_at(k: KernelSpec, pts: &[Vec3], f: &[Vec3], idx: &[usize]) -> (Vec<Vec3>, f64) {
+    let buf = SourcesBuf::from_aos(pts, f);
+    let tg: Vec<Vec3> = idx.iter().map(|&i| pts[i]).collect();
+    let mut out = vec![[0.0; 3]; tg.len()];
+    let t = Instant::now();
+    k.accumulate(&tg, buf.view(), &mut out, true);
+    (out, t.elapsed().as_secs_f64())
+}
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .unwrap_or_else(|| "unknown cpu".into());
+    let avx512 = {
+        #[cfg(target_arch = "x86_64")]
+        {
+            is_x86_feature_detected!("avx512f")
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            false
+        }
+    };
+    format!("{cpu}; {} threads{}", rayon::current_num_threads(), if avx512 { "; AVX-512" } else { "" })
+}
+
+pub fn main(a: Args) -> Result<()> {
+    if a.what != "fmm" {
+        bail!("lamina bench: unknown benchmark {:?} (available: fmm)", a.what);
+    }
+    super::init_threads(a.threads)?;
+    if let Some(dir) = a.out.parent() {
+        if !dir.as_os_str().is_empty() {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+    }
+    if a.calibrate {
+        return calibrate(&a);
+    }
+    sweep(&a)
+}
+
+fn calibrate(a: &Args) -> Result<()> {
+    let mut w = std::fs::File::create(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    writeln!(w, "kernel,points,n,order,leaf,rel_l2,rel_max,t_eval_s")?;
+    let kernels = [
+        ("oseen", KernelSpec::Oseen),
+        ("regularized_k50", KernelSpec::Regularized { kappa: 50.0 }),
+        ("brinkman_a2", KernelSpec::Brinkman { alpha: 2.0, self_kappa: 50.0 }),
+    ];
+    let sets = point_sets(a.calib_n, a.seed);
+    let mut rng = Rng::new(a.seed + 7);
+    for (name, pts) in &sets {
+        let f = random_forces(pts.len(), &mut rng);
+        let idx: Vec<usize> = (0..pts.len()).collect();
+        for (kname, k) in kernels {
+            let (d, _) = direct_at(k, pts, &f, &idx);
+            for &p in &a.orders {
+                let mut fmm = Fmm::new(k, FmmOptions { tol: 1e-6, order: Some(p), leaf_size: Some(a.calib_leaf), ..Default::default() })?;
+                let mut u = vec![[0.0; 3]; pts.len()];
+                let st = fmm.evaluate(pts, &f, &mut u)?;
+                let (l2, mx) = rel_errors(&u, &d);
+                writeln!(w, "{kname},{name},{},{p},{},{l2:.3e},{mx:.3e},{:.4}", pts.len(), a.calib_leaf, st.t_total)?;
+                eprintln!("{kname:16} {name:18} n {:6} p {p:2}: relL2 {l2:.2e} max {mx:.2e}", pts.len());
+                w.flush()?;
+            }
+        }
+    }
+    eprintln!("wrote {}", a.out.display());
+    Ok(())
+}
+
+struct Row {
+    imp: String,
+    n: usize,
+    tol: f64,
+    order: usize,
+    leaf: usize,
+    t_first: f64,
+    t_eval: f64,
+    l2: f64,
+    mx: f64,
+    estimated: bool,
+}
+
+fn sweep(a: &Args) -> Result<()> {
+    let k = kernel_of(a)?;
+    let mach = machine();
+    let mut rows: Vec<Row> = Vec::new();
+    let mut w = std::fs::File::create(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    writeln!(w, "impl,kernel,points,n,tol,order,leaf,t_first_s,t_eval_s,rel_l2,rel_max,err_targets,direct_estimated,machine")?;
+    for &n in &a.sizes {
+        if n == 0 {
+            bail!("--sizes: N must be positive");
+        }
+        let mut rng = Rng::new(a.seed ^ n as u64);
+        let pts = disc_points(n, &mut rng);
+        let f = random_forces(n, &mut rng);
+        if let Some(dir) = &a.points_dir {
+            std::fs::create_dir_all(dir)?;
+            let dump = |name: &str, v: &[Vec3]| -> Result<()> {
+                let bytes: Vec<u8> = v.iter().flat_map(|p| p.iter().flat_map(|x| x.to_le_bytes())).collect();
+                std::fs::write(dir.join(format!("{name}_{n}.f64")), bytes)?;
+                Ok(())
+            };
+            dump("points", &pts)?;
+            dump("forces", &f)?;
+        }
+        let estimated = n > a.direct_max;
+        let idx: Vec<usize> = if estimated {
+            let step = n as f64 / a.check as f64;
+            (0..a.check).map(|i| ((i as f64 + 0.5) * step) as usize).collect()
+        } else {
+            (0..n).collect()
+        };
+        let (d, td) = direct_at(k, &pts, &f, &idx);
+        let td_full = td * n as f64 / idx.len() as f64;
+        let r = Row { imp: "direct".into(), n, tol: 0.0, order: 0, leaf: 0, t_first: td_full, t_eval: td_full, l2: 0.0, mx: 0.0, estimated };
+        writeln!(w, "direct,{},disc,{n},,,,{:.5},{:.5},0,0,{},{},{mach}", a.kernel, td_full, td_full, idx.len(), estimated as u8)?;
+        rows.push(r);
+        for &tol in &a.tols {
+            let mut fmm = Fmm::new(k, FmmOptions { tol, ..Default::default() })?;
+            // rough cost model from the smaller runs: skip what would take too long
+            if let Some(prev) = rows.iter().rev().find(|r| r.imp == "lamina_fmm" && r.tol == tol) {
+                let est = prev.t_eval * n as f64 / prev.n as f64;
+                if est > a.max_seconds {
+                    eprintln!("skip n {n} tol {tol:e}: estimated {est:.0} s > --max-seconds");
+                    continue;
+                }
+            }
+            let mut u = vec![[0.0; 3]; n];
+            let t0 = Instant::now();
+            fmm.evaluate(&pts, &f, &mut u)?;
+            let t_first = t0.elapsed().as_secs_f64();
+            let mut best = f64::INFINITY;
+            for _ in 0..a.repeat.max(1) {
+                let t = Instant::now();
+                fmm.evaluate(&pts, &f, &mut u)?;
+                best = best.min(t.elapsed().as_secs_f64());
+            }
+            let us: Vec<Vec3> = idx.iter().map(|&i| u[i]).collect();
+            let (l2, mx) = rel_errors(&us, &d);
+            eprintln!(
+                "n {n:8} tol {tol:.0e}: fmm {best:8.4} s (first {t_first:7.3} s, p {}, leaf {}) relL2 {l2:.2e} max {mx:.2e} | direct {td_full:8.3} s{}",
+                fmm.order(),
+                fmm.leaf_size(),
+                if estimated { " (est)" } else { "" }
+            );
+            writeln!(
+                w,
+                "lamina_fmm,{},disc,{n},{tol:e},{},{},{t_first:.5},{best:.5},{l2:.3e},{mx:.3e},{},{},{mach}",
+                a.kernel,
+                fmm.order(),
+                fmm.leaf_size(),
+                idx.len(),
+                estimated as u8
+            )?;
+            w.flush()?;
+            rows.push(Row { imp: "lamina_fmm".into(), n, tol, order: fmm.order(), leaf: fmm.leaf_size(), t_first, t_eval: best, l2, mx, estimated });
+        }
+    }
+    // crossover: smallest N in the sweep where the FMM beats the direct sum, per tolerance
+    let cpath = a.out.with_file_name(format!("{}_crossover.csv", a.out.file_stem().unwrap_or_default().to_string_lossy()));
+    let mut cw = std::fs::File::create(&cpath)?;
+    writeln!(cw, "tol,crossover_n_interpolated,first_n_faster")?;
+    for &tol in &a.tols {
+        let mut pairs: Vec<(usize, f64, f64)> = Vec::new();
+        for r in rows.iter().filter(|r| r.imp == "lamina_fmm" && r.tol == tol) {
+            if let Some(d) = rows.iter().find(|x| x.imp == "direct" && x.n == r.n) {
+                pairs.push((r.n, r.t_eval, d.t_eval));
+            }
+        }
+        let first = pairs.iter().find(|p| p.1 < p.2).map(|p| p.0);
+        // log-log interpolation of the ratio t_fmm / t_direct between the bracketing sizes
+        let mut cross = None;
+        for wdw in pairs.windows(2) {
+            let (n0, f0, d0) = wdw[0];
+            let (n1, f1, d1) = wdw[1];
+            let (r0, r1) = ((f0 / d0).ln(), (f1 / d1).ln());
+            if r0 >= 0.0 && r1 < 0.0 {
+                let s = r0 / (r0 - r1);
+                cross = Some(((n0 as f64).ln() + s * ((n1 as f64).ln() - (n0 as f64).ln())).exp());
+            }
+        }
+        writeln!(cw, "{tol:e},{},{}", cross.map(|c| format!("{c:.0}")).unwrap_or_default(), first.map(|c| c.to_string()).unwrap_or_default())?;
+        eprintln!("tol {tol:.0e}: crossover N ~ {}", cross.map(|c| format!("{c:.0}")).unwrap_or("-".into()));
+    }
+    let _ = rows.iter().map(|r| (r.order, r.leaf, r.t_first, r.estimated)).count();
+    write_plot(&a.plot, &rows, &a.kernel)?;
+    eprintln!("wrote {}, {}, {}", a.out.display(), cpath.display(), a.plot.display());
+    Ok(())
+}
+
+/// Time per evaluation against measured relative L2 error, one series per N (log-log), SVG.
+pub fn write_plot(path: &PathBuf, rows: &[Row], kernel: &str) -> Result<()> {
+    let pts: Vec<&Row> = rows.iter().filter(|r| r.imp == "lamina_fmm" && r.l2 > 0.0).collect();
+    if pts.is_empty() {
+        return Ok(());
+    }
+    let (w, h, ml, mb, mt, mr) = (760.0, 520.0, 70.0, 50.0, 30.0, 150.0);
+    let lx = |e: f64| e.max(1e-16).log10();
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for r in &pts {
+        x0 = x0.min(lx(r.l2).floor());
+        x1 = x1.max(lx(r.l2).ceil());
+        y0 = y0.min(r.t_eval.log10().floor());
+        y1 = y1.max(r.t_eval.log10().ceil());
+    }
+    for r in rows.iter().filter(|r| r.imp == "direct") {
+        y0 = y0.min(r.t_eval.log10().floor());
+        y1 = y1.max(r.t_eval.log10().ceil());
+    }
+    if x1 <= x0 {
+        x1 = x0 + 1.0;
+    }
+    if y1 <= y0 {
+        y1 = y0 + 1.0;
+    }
+    let px = |x: f64| ml + (x - x0) / (x1 - x0) * (w - ml - mr);
+    let py = |y: f64| h - mb - (y - y0) / (y1 - y0) * (h - mb - mt);
+    let mut s = String::new();
+    s += &format!("<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n");
+    s += &format!("<text x=\"{}\" y=\"18\" text-anchor=\"middle\">lamina FMM ({kernel}, unit-disc points): time per evaluation vs measured error</text>\n", (w - mr + ml) / 2.0);
+    for xi in (x0 as i32)..=(x1 as i32) {
+        let x = px(xi as f64);
+        s += &format!("<line x1=\"{x}\" y1=\"{}\" x2=\"{x}\" y2=\"{}\" stroke=\"#ddd\"/><text x=\"{x}\" y=\"{}\" text-anchor=\"middle\">1e{xi}</text>\n", mt, h - mb, h - mb + 16.0);
+    }
+    for yi in (y0 as i32)..=(y1 as i32) {
+        let y = py(yi as f64);
+        s += &format!("<line x1=\"{ml}\" y1=\"{y}\" x2=\"{}\" y2=\"{y}\" stroke=\"#ddd\"/><text x=\"{}\" y=\"{}\" text-anchor=\"end\">1e{yi} s</text>\n", w - mr, ml - 4.0, y + 4.0);
+    }
+    s += &format!("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">relative L2 error vs direct sum</text>\n", (w - mr + ml) / 2.0, h - 12.0);
+    let colors = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f"];
+    let mut ns: Vec<usize> = pts.iter().map(|r| r.n).collect();
+    ns.sort();
+    ns.dedup();
+    for (ci, n) in ns.iter().enumerate() {
+        let c = colors[ci % colors.len()];
+        let mut series: Vec<&&Row> = pts.iter().filter(|r| r.n == *n).collect();
+        series.sort_by(|a, b| b.l2.partial_cmp(&a.l2).unwrap());
+        let path: Vec<String> = series.iter().map(|r| format!("{:.1},{:.1}", px(lx(r.l2)), py(r.t_eval.log10()))).collect();
+        s += &format!("<polyline points=\"{}\" fill=\"none\" stroke=\"{c}\" stroke-width=\"1.5\"/>\n", path.join(" "));
+        for r in &series {
+            s += &format!("<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"3\" fill=\"{c}\"><title>N {} tol {:e} p {} relL2 {:.2e} t {:.3} s</title></circle>\n", px(lx(r.l2)), py(r.t_eval.log10()), r.n, r.tol, r.order, r.l2, r.t_eval);
+        }
+        if let Some(d) = rows.iter().find(|r| r.imp == "direct" && r.n == *n) {
+            let y = py(d.t_eval.log10());
+            s += &format!("<line x1=\"{ml}\" y1=\"{y:.1}\" x2=\"{}\" y2=\"{y:.1}\" stroke=\"{c}\" stroke-dasharray=\"4,3\"/>\n", w - mr);
+        }
+        let ly = mt + 20.0 + 18.0 * ci as f64;
+        s += &format!("<circle cx=\"{}\" cy=\"{ly}\" r=\"4\" fill=\"{c}\"/><text x=\"{}\" y=\"{}\">N = {n}</text>\n", w - mr + 15.0, w - mr + 25.0, ly + 4.0);
+    }
+    let ly = mt + 20.0 + 18.0 * ns.len() as f64;
+    s += &format!("<line x1=\"{}\" y1=\"{ly}\" x2=\"{}\" y2=\"{ly}\" stroke=\"black\" stroke-dasharray=\"4,3\"/><text x=\"{}\" y=\"{}\">direct sum</text>\n", w - mr + 8.0, w - mr + 22.0, w - mr + 25.0, ly + 4.0);
+    s += "</svg>\n";
+    std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
 }
