@@ -435,9 +435,18 @@ impl Scene {
         self.sheet.resolution.unwrap_or_else(|| self.sheet.shape.default_resolution())
     }
 
-    /// Fill every derived default from the rest mesh's `l_min`: resolution, `kappa`, `dt`, `h_init`.
+    /// Fill every derived default from the rest mesh's `l_min`: resolution, `kappa`, `dt`, `h_init`;
+    /// make `init.from` and `sheet.mesh` absolute.
     /// The result is what the manifest records ("fully resolved").
     pub fn resolve(&mut self, l_min: f64) {
+        // paths become absolute, so the resolved scene (and its hash) reads the same from anywhere
+        for p in [&mut self.init.from, &mut self.sheet.mesh].into_iter().flatten() {
+            if p.is_relative() {
+                if let Ok(a) = std::path::absolute(&*p) {
+                    *p = a;
+                }
+            }
+        }
         if self.sheet.mesh.is_none() {
             self.sheet.resolution = Some(self.resolution());
         }

@@ -90,6 +90,12 @@ fn overrides_threads_and_resume_from_the_command_line() {
     let rows = std::fs::read_to_string(out.join("observables.csv")).unwrap();
     let last_t: f64 = rows.lines().last().unwrap().split(',').next().unwrap().parse().unwrap();
     assert_eq!(last_t, 1.5);
+    // init.from with a path relative to the working directory; that run resumes without a scene
+    let from = d.join("from");
+    let o = lamina(&["run", s, "--out", "from", "--set", "init.from=t2", "--set", "stop.t_max=0.5"], &d);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = lamina(&["run", "--resume", "--out", from.to_str().unwrap(), "--set", "stop.t_max=0.8"], &d);
+    assert!(o.status.success(), "{}", text(&o));
     // --print-scene shows the resolved scene
     let o = lamina(&["run", s, "--print-scene", "--set", "flow.kind=biaxial"], &d);
     assert!(o.status.success());

@@ -508,3 +508,36 @@ fn stiff_disc_in_biaxial_flow_has_about_the_rigid_force_dipole() {
     assert!((s.last.dipole_xx - s.last.dipole_yy).abs() < 1e-9 * d.abs(), "{:?}", s.last);
     std::fs::remove_dir_all(&out).ok();
 }
+
+#[test]
+fn resume_after_a_crash_drops_rows_past_the_checkpoint() {
+    let sets = ["ca=0.15", "kb=0", "time.method=bs32", "output.checkpoint_every=0.5", "stop.steady_tol=0"];
+    let mut full: Vec<&str> = sets.to_vec();
+    full.push("stop.t_max=1.5");
+    let (o_full, _) = run("crash-full", &full);
+    // a run "killed" at t ~ 1.2: checkpoint at 1.0, rows beyond it, manifest still running
+    let mut part: Vec<&str> = sets.to_vec();
+    part.push("stop.t_max=1.0");
+    let (o_part, _) = run("crash-part", &part);
+    let csv = o_part.join("observables.csv");
+    let mut text = std::fs::read_to_string(&csv).unwrap();
+    let last = text.lines().last().unwrap().to_string();
+    for t in ["1.05e0", "1.1e0", "1.15e0"] {
+        let fake: Vec<&str> = std::iter::once(t).chain(last.split(',').skip(1)).collect();
+        text.push_str(&fake.join(","));
+        text.push('\n');
+    }
+    std::fs::write(&csv, text).unwrap();
+    let man = o_part.join("manifest.json");
+    let m = std::fs::read_to_string(&man).unwrap().replace("\"finished\"", "\"running\"");
+    std::fs::write(&man, m).unwrap();
+    let opts = RunOptions { out: o_part.clone(), resume: true, force: false };
+    run_scene(scene(&full), &opts, &mut |_| {}).unwrap();
+    let a = read_observables(&o_full.join("observables.csv")).unwrap();
+    let b = read_observables(&o_part.join("observables.csv")).unwrap();
+    assert_eq!(a, b);
+    assert_eq!(manifest(&o_part).status, "finished");
+    for o in [o_full, o_part] {
+        std::fs::remove_dir_all(&o).ok();
+    }
+}
