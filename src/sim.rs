@@ -34,7 +34,7 @@ pub enum SimError {
     Mobility(#[from] MobilityError),
     #[error(transparent)]
     Mesh(#[from] MeshError),
-    #[error("unstable step: a node moved {dist:.3e} in one step of {h:.3e}, more than half the shortest rest edge ({l_min:.3e}); reduce time.dt or use an adaptive method (time.method = \"bs32\")")]
+    #[error("unstable step: in one step of {h:.3e} a node's displacement departed from h * (its velocity) by {dist:.3e}, more than a quarter of the shortest rest edge ({l_min:.3e}); reduce time.dt or use an adaptive method (time.method = \"bs32\")")]
     Unstable { dist: f64, h: f64, l_min: f64 },
     #[error("step size fell to {h:.3e} (below {h_min:.1e}): the adaptive stepper cannot make progress; last problem: {last}")]
     StepUnderflow { h: f64, h_min: f64, last: String },
@@ -163,6 +163,11 @@ pub struct Rk4 {
 impl Rk4 {
     pub fn new(n: usize) -> Rk4 {
         Rk4 { k: std::array::from_fn(|_| vec![[0.0; 3]; n]), tmp: vec![[0.0; 3]; n] }
+    }
+
+    /// The velocity at the start of the last step.
+    pub fn k1(&self) -> &[Vec3] {
+        &self.k[0]
     }
 
     /// Advance `x` by `h` in place (unchanged on error).
@@ -456,12 +461,16 @@ impl Simulation {
                     let h = if remaining <= *dt * (1.0 + 1e-6) { remaining } else { *dt };
                     self.prev.copy_from_slice(&self.x);
                     rk.step(&mut self.sys, &mut self.x, h)?;
+                    // Instability check: a smooth solution departs from its first-order prediction
+                    // x + h v(x) by O(h^2); an unstable mode by O(the whole displacement). Fast but
+                    // smooth motion (a long stretched sheet, a drifting one) does not trigger it.
                     let mut dmax: f64 = 0.0;
-                    for (a, b) in self.x.iter().zip(&self.prev) {
-                        let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+                    let k1 = rk.k1();
+                    for ((a, b), v) in self.x.iter().zip(&self.prev).zip(k1) {
+                        let d = ((a[0] - b[0] - h * v[0]).powi(2) + (a[1] - b[1] - h * v[1]).powi(2) + (a[2] - b[2] - h * v[2]).powi(2)).sqrt();
                         dmax = dmax.max(d);
                     }
-                    if dmax > 0.5 * self.l_min {
+                    if dmax > 0.25 * self.l_min {
                         self.x.copy_from_slice(&self.prev);
                         return Err(SimError::Unstable { dist: dmax, h, l_min: self.l_min });
                     }

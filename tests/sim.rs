@@ -541,3 +541,16 @@ fn resume_after_a_crash_drops_rows_past_the_checkpoint() {
         std::fs::remove_dir_all(&o).ok();
     }
 }
+
+#[test]
+fn fast_smooth_motion_is_not_mistaken_for_instability() {
+    // without recentering, a perturbed disc drifts away along x exponentially (the stagnation
+    // point is unstable): nodes move far more than an edge per step, smoothly
+    let (out, s) = run(
+        "drift",
+        &["ca=0.1", "kb=0", "flow.recenter=false", "init.noise=0.1", "time.dt_max=2e-3", "stop.t_max=12", "stop.steady_tol=0", "output.every=1"],
+    );
+    assert_eq!(s.outcome, Outcome::TMax, "{}", s.message);
+    assert!(s.last.vmax * 2e-3 > 1.0, "the scenario should move nodes > 1 per step: vmax = {}", s.last.vmax);
+    std::fs::remove_dir_all(&out).ok();
+}
