@@ -29,6 +29,9 @@
 //!   the fluid about the centroid, `sum_i (x_i - c)_a F_i,b` (units `eta epsdot a^3`; the force
 //!   dipole / stresslet; a rigid disc of radius 1 in biaxial flow has `dipole_xx = -16/3`).
 
+// Index loops over the 3 coordinates read more clearly than iterator chains here.
+#![allow(clippy::needless_range_loop)]
+
 use crate::{Mat3, Vec3};
 
 /// One row of measurements.

@@ -16,6 +16,9 @@
 //!   the sheet's size); a step is accepted when it is `<= 1`. A stage that meets an inverted or
 //!   degenerate triangle or a non-finite value rejects the step and retries with a quarter of it.
 
+// Index loops over the 3 coordinates read more clearly than iterator chains here.
+#![allow(clippy::needless_range_loop)]
+
 use crate::bending::Bending;
 use crate::flow::Flow;
 use crate::material::{ElementError, Law, Membrane};
@@ -60,6 +63,10 @@ pub struct Diagnostics {
 pub trait Rhs {
     /// Number of nodes.
     fn len(&self) -> usize;
+    /// No nodes.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
     /// `out = f(x)`.
     fn eval(&mut self, x: &[Vec3], out: &mut [Vec3]) -> Result<(), SimError>;
 }
