@@ -119,3 +119,19 @@ fn a_failed_run_exits_1_and_keeps_its_outputs() {
     assert!(out.join("observables.csv").exists() && out.join("sheet.pvd").exists() && out.join("checkpoint.json").exists());
     std::fs::remove_dir_all(&d).ok();
 }
+
+#[test]
+fn builtin_scene_reaches_its_steady_state() {
+    // the README's first command, with the adaptive stepper to keep the test short (the default
+    // RK4 run takes ~20 s on 2 cores and ends in the same state)
+    let d = tmpdir("builtin");
+    let out = d.join("o");
+    let o = lamina(&["run", "--out", out.to_str().unwrap(), "--set", "time.method=bs32"], &d);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("outcome: steady"), "{}", text(&o));
+    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(m["scene"]["sheet"]["resolution"].as_u64(), Some(10));
+    let l = m["last"]["l"].as_f64().unwrap();
+    assert!((l - 2.62).abs() < 0.01, "steady l = {l}");
+    std::fs::remove_dir_all(&d).ok();
+}
