@@ -194,12 +194,31 @@ impl FftPlan {
 }
 
 /// `acc += K_t . q` per frequency (3x3 symmetric, 6 components interleaved), half spectrum.
-#[inline]
+/// Compiled for AVX2+FMA too, chosen at run time.
 pub fn hadamard_acc(kt: &[C64], q: &[C64], acc: &mut [C64], h: usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if crate::ops::simd_ok() {
+            // SAFETY: the features were detected at run time on this CPU.
+            return unsafe { hadamard_avx2(kt, q, acc, h) };
+        }
+    }
+    hadamard_generic(kt, q, acc, h)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn hadamard_avx2(kt: &[C64], q: &[C64], acc: &mut [C64], h: usize) {
+    hadamard_generic(kt, q, acc, h)
+}
+
+#[inline(always)]
+fn hadamard_generic(kt: &[C64], q: &[C64], acc: &mut [C64], h: usize) {
     let (q0, rest) = q.split_at(h);
     let (q1, q2) = rest.split_at(h);
     let (a0, rest) = acc.split_at_mut(h);
     let (a1, a2) = rest.split_at_mut(h);
+    let kt = &kt[..6 * h];
     for f in 0..h {
         let k = &kt[6 * f..6 * f + 6];
         let (x, y, z) = (q0[f], q1[f], q2[f]);

@@ -61,26 +61,57 @@ pub struct Dense {
 }
 
 impl Dense {
-    /// `y = s * A x` (overwrites `y`).
+    /// `y = s * A x` (overwrites `y`). Compiled for AVX2+FMA too, chosen at run time.
     pub fn matvec(&self, x: &[f64], s: f64, y: &mut [f64]) {
         debug_assert_eq!(x.len(), self.cols);
-        for (r, yi) in y.iter_mut().enumerate().take(self.rows) {
-            let row = &self.a[r * self.cols..(r + 1) * self.cols];
-            let mut acc = [0.0f64; 4];
-            let n4 = self.cols / 4 * 4;
-            for j in (0..n4).step_by(4) {
-                acc[0] += row[j] * x[j];
-                acc[1] += row[j + 1] * x[j + 1];
-                acc[2] += row[j + 2] * x[j + 2];
-                acc[3] += row[j + 3] * x[j + 3];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if simd_ok() {
+                // SAFETY: the features were detected at run time on this CPU.
+                return unsafe { matvec_avx2(self, x, s, y) };
             }
-            let mut t = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-            for j in n4..self.cols {
-                t += row[j] * x[j];
-            }
-            *yi = s * t;
         }
+        matvec_generic(self, x, s, y)
     }
+}
+
+/// AVX2 + FMA available (checked once).
+pub fn simd_ok() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        static OK: OnceLock<bool> = OnceLock::new();
+        *OK.get_or_init(|| is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"))
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+#[inline(always)]
+fn matvec_generic(m: &Dense, x: &[f64], s: f64, y: &mut [f64]) {
+    const L: usize = 8;
+    for (r, yi) in y.iter_mut().enumerate().take(m.rows) {
+        let row = &m.a[r * m.cols..(r + 1) * m.cols];
+        let mut acc = [0.0f64; L];
+        let nl = m.cols / L * L;
+        for (rc, xc) in row[..nl].chunks_exact(L).zip(x[..nl].chunks_exact(L)) {
+            for l in 0..L {
+                acc[l] += rc[l] * xc[l];
+            }
+        }
+        let mut t = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+        for j in nl..m.cols {
+            t += row[j] * x[j];
+        }
+        *yi = s * t;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn matvec_avx2(m: &Dense, x: &[f64], s: f64, y: &mut [f64]) {
+    matvec_generic(m, x, s, y)
 }
 
 /// Kernel matrix `K[3i + a, 3j + b] = G(x_i - y_j)[a][b]`.

@@ -72,6 +72,9 @@ pub struct Args {
     /// Leaf size in calibration mode (small: deep trees, every list used).
     #[arg(long, default_value_t = 64)]
     pub calib_leaf: usize,
+    /// Kernels in calibration mode (comma separated: oseen, regularized, brinkman).
+    #[arg(long, value_delimiter = ',', default_values_t = vec!["oseen".to_string(), "regularized".to_string(), "brinkman".to_string()])]
+    pub calib_kernels: Vec<String>,
     /// Random seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -225,6 +228,9 @@ fn calibrate(a: &Args) -> Result<()> {
         let f = random_forces(pts.len(), &mut rng);
         let idx: Vec<usize> = (0..pts.len()).collect();
         for (kname, k) in kernels {
+            if !a.calib_kernels.iter().any(|c| kname.starts_with(c.as_str())) {
+                continue;
+            }
             let (d, _) = direct_at(k, pts, &f, &idx);
             for &p in &a.orders {
                 let mut fmm = Fmm::new(k, FmmOptions { tol: 1e-6, order: Some(p), leaf_size: Some(a.calib_leaf), ..Default::default() })?;
@@ -363,7 +369,7 @@ fn sweep(a: &Args) -> Result<()> {
 }
 
 /// Time per evaluation against measured relative L2 error, one series per N (log-log), SVG.
-pub fn write_plot(path: &PathBuf, rows: &[Row], kernel: &str) -> Result<()> {
+fn write_plot(path: &PathBuf, rows: &[Row], kernel: &str) -> Result<()> {
     let pts: Vec<&Row> = rows.iter().filter(|r| r.imp == "lamina_fmm" && r.l2 > 0.0).collect();
     if pts.is_empty() {
         return Ok(());
@@ -412,7 +418,7 @@ pub fn write_plot(path: &PathBuf, rows: &[Row], kernel: &str) -> Result<()> {
         let path: Vec<String> = series.iter().map(|r| format!("{:.1},{:.1}", px(lx(r.l2)), py(r.t_eval.log10()))).collect();
         s += &format!("<polyline points=\"{}\" fill=\"none\" stroke=\"{c}\" stroke-width=\"1.5\"/>\n", path.join(" "));
         for r in &series {
-            s += &format!("<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"3\" fill=\"{c}\"><title>N {} tol {:e} p {} relL2 {:.2e} t {:.3} s</title></circle>\n", px(lx(r.l2)), py(r.t_eval.log10()), r.n, r.tol, r.order, r.l2, r.t_eval);
+            s += &format!("<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"3\" fill=\"{c}\"><title>N {} tol {:e} p {} relL2 {:.2e} max {:.2e} t {:.3} s</title></circle>\n", px(lx(r.l2)), py(r.t_eval.log10()), r.n, r.tol, r.order, r.l2, r.mx, r.t_eval);
         }
         if let Some(d) = rows.iter().find(|r| r.imp == "direct" && r.n == *n) {
             let y = py(d.t_eval.log10());
