@@ -67,7 +67,7 @@ def main():
     ax[1].axhline(0, color="k", lw=0.5)
     ax[1].set_xlabel("r")
     ax[1].set_ylabel(r"relative error of $|\mathbf{v}_p|$ [%]")
-    ax[1].set_ylim(-10, 10)
+    ax[1].set_ylim(-6, 6)
     ax[1].set_title(r"error vs analytic ($\kappa\, l_{min}$ = 2.1842)")
     ax[1].legend(fontsize=7)
     if summ:
