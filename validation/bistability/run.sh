@@ -12,7 +12,7 @@ for s in "${steps[@]}"; do
     prestretch) "$LAMINA" run "$scene" --out "$here/runs/prestretch_ca0.40" --threads 1 --set ca=0.40 --set stop.t_max=40 ;;
     compact)    "$LAMINA" run "$scene" --out "$here/runs/compact_ca0.33" --threads 1 --set ca=0.33 ;;
     stretched)  "$LAMINA" run "$scene" --out "$here/runs/stretched_ca0.33" --threads 1 --set ca=0.33 \
-                  --set init.from="$here/runs/prestretch_ca0.40" ;;
+                  --set init.from="$here/runs/prestretch_ca0.40" --set stop.t_max=40 ;;
     post)       python3 "$here/postprocess.py" ;;
     *) echo "unknown step $s" >&2; exit 2 ;;
   esac
