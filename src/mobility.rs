@@ -145,6 +145,8 @@ pub fn build_mobility(kernel: KernelSpec, backend: Backend, tol: f64) -> Result<
     kernel.validate().map_err(MobilityError::Backend)?;
     match backend {
         Backend::Direct => Ok(Box::new(DirectMobility::new(kernel))),
+        // tighter than the FMM can deliver: auto means the direct sum
+        Backend::Auto if tol < lamina_fmm::MIN_TOL => Ok(Box::new(DirectMobility::new(kernel))),
         Backend::Auto => Ok(Box::new(AutoMobility {
             direct: DirectMobility::new(kernel),
             fmm: FmmMobility::new(kernel, tol)?,

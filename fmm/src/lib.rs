@@ -46,8 +46,10 @@ pub enum FmmError {
     OutLength(usize, usize),
     #[error("fmm: non-finite value in {what} at index {index}")]
     NonFinite { what: &'static str, index: usize },
-    #[error("fmm: tolerance must be in [1e-12, 0.1], got {0}")]
+    #[error("fmm: tolerance must be in (0, 0.1], got {0}")]
     Tolerance(f64),
+    #[error("fmm: tolerance {0:e} is below the calibrated floor 3e-8 (double-precision surface fits limit the FMM to about 1e-8); use the direct sum, or set an explicit order")]
+    TooTight(f64),
     #[error("fmm: {0}")]
     Options(String),
 }
@@ -100,19 +102,26 @@ pub struct Calibration {
     pub leaf_size: usize,
 }
 
-/// The calibrated table (`validation/fmm/calibration.csv`, `lamina bench fmm --calibrate`):
-/// the smallest order whose measured relative L2 error stayed below `tol / 2` on every point set
-/// tried, and the leaf size that minimised the run time at 1e5 disc points.
+/// The calibrated table (`validation/fmm/calibration.csv`, made by `lamina bench fmm --calibrate`):
+/// for each tolerance the smallest order whose worst measured relative L2 error over every point
+/// set and kernel tried (disc, the paper's meshes, a 60-ring disc mesh, stretched, wrinkled and
+/// folded sheets, clustered points, two sheets far apart, a 3-D cloud; leaf size 48, so trees are
+/// deep) stayed below the tolerance. Worst errors measured: p 6: 7.3e-5, p 7: 4.8e-6, p 9: 1.3e-7,
+/// p 10: 4.2e-8, p 11: 1.5e-8 (p 8: 1.0e-6, too close to 1e-6). Leaf sizes grow with the order
+/// (the far-field work per box grows like p^3 to p^4, the near field does not).
 pub const CALIBRATION: &[Calibration] = &[
-    Calibration { tol: 1e-3, p: 5, leaf_size: 128 },
-    Calibration { tol: 1e-4, p: 7, leaf_size: 160 },
-    Calibration { tol: 1e-5, p: 7, leaf_size: 192 },
-    Calibration { tol: 1e-6, p: 8, leaf_size: 256 },
-    Calibration { tol: 1e-7, p: 9, leaf_size: 320 },
-    Calibration { tol: 1e-8, p: 10, leaf_size: 384 },
-    Calibration { tol: 1e-9, p: 11, leaf_size: 448 },
-    Calibration { tol: 1e-10, p: 12, leaf_size: 512 },
+    Calibration { tol: 1e-3, p: 6, leaf_size: 256 },
+    Calibration { tol: 1e-4, p: 7, leaf_size: 384 },
+    Calibration { tol: 1e-5, p: 7, leaf_size: 384 },
+    Calibration { tol: 1e-6, p: 9, leaf_size: 512 },
+    Calibration { tol: 1e-7, p: 10, leaf_size: 640 },
+    Calibration { tol: MIN_TOL, p: 11, leaf_size: 768 },
 ];
+
+/// The tightest tolerance the calibration supports. Below it the double-precision pseudo-inverse
+/// of the surface fits (singular values cut at 1e-9 of the largest, see [`ops`]) limits the
+/// accuracy to about 1e-8, so tighter requests are refused rather than silently missed.
+pub const MIN_TOL: f64 = 3e-8;
 
 /// The calibration row for a tolerance (the first row with `row.tol <= tol`, the last for
 /// tighter tolerances).
@@ -150,8 +159,11 @@ fn check_finite(what: &'static str, a: &[Vec3]) -> Result<(), FmmError> {
 impl Fmm {
     pub fn new(kernel: KernelSpec, opts: FmmOptions) -> Result<Fmm, FmmError> {
         kernel.validate().map_err(FmmError::Options)?;
-        if !(opts.tol.is_finite() && (1e-12..=0.1).contains(&opts.tol)) {
+        if !(opts.tol.is_finite() && opts.tol <= 0.1 && opts.tol > 0.0) {
             return Err(FmmError::Tolerance(opts.tol));
+        }
+        if opts.tol < MIN_TOL * (1.0 - 1e-12) && opts.order.is_none() {
+            return Err(FmmError::TooTight(opts.tol));
         }
         let cal = calibration(opts.tol);
         let p = opts.order.unwrap_or(cal.p);
