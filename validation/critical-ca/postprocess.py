@@ -29,9 +29,24 @@ def main():
         post.copy_manifest(d, os.path.join(res, f"manifest_ca{ca:.3f}.json"))
         t, l, resid = obs["t"], obs["l"], obs["resid"]
         outcome = man.get("outcome", "running") if man.get("status") == "finished" else "running"
+        wall = post.wall_time(man)
+        cont = os.path.join(HERE, "runs", f"cont_ca{ca:g}")  # continuation from the final state
+        if os.path.exists(os.path.join(cont, "observables.csv")):
+            oc = post.read_observables(cont)
+            mc = post.read_manifest(cont)
+            post.thin_copy(cont, os.path.join(res, f"observables_ca{ca:.3f}_cont.csv"))
+            post.copy_manifest(cont, os.path.join(res, f"manifest_ca{ca:.3f}_cont.json"))
+            t = np.concatenate([t, oc["t"][1:] + t[-1]])
+            l = np.concatenate([l, oc["l"][1:]])
+            resid = np.concatenate([resid, oc["resid"][1:]])
+            obs = dict(obs, ly=np.concatenate([obs["ly"], oc["ly"][1:]]),
+                       step=np.concatenate([obs["step"], oc["step"][1:] + obs["step"][-1]]))
+            oc_out = mc.get("outcome", "running") if mc.get("status") == "finished" else "running"
+            outcome = f"{outcome}, continued: {oc_out}"
+            wall = (wall or 0.0) + (post.wall_time(mc) or 0.0)
         rows.append(dict(ca=ca, outcome=outcome, t_end=t[-1], l_end=l[-1], resid_end=resid[-1],
                          ly_end=obs["ly"][-1], steps=int(obs["step"][-1]),
-                         wall_s=post.wall_time(man), message=man.get("message", "")))
+                         wall_s=wall, message=man.get("message", "")))
         c = f"C{i}"
         ax[0].plot(t, l, color=c, label=f"Ca = {ca:g}: {outcome}")
         ax[1].semilogy(t, resid, color=c, label=f"Ca = {ca:g}")
@@ -52,6 +67,29 @@ def main():
                     f"{r['resid_end']:.3e},{r['steps']},{r['wall_s'] if r['wall_s'] is None else round(r['wall_s'], 1)}\n")
     for r in rows:
         print(r)
+    decay_rates(rows, res)
+
+
+def decay_rates(rows, res):
+    """For each steady run, the exponential decay rate of the steady-state residual over its last
+    decade before the stop (1e-3 > resid > 1e-4): the slowest relaxation rate, which goes to zero
+    at the saddle-node Ca_c."""
+    out = []
+    for r in rows:
+        if not r["outcome"].startswith("steady"):
+            continue
+        obs = post.read_observables(os.path.join(HERE, "runs", f"ca_{r['ca']:g}"))
+        t, re = obs["t"], obs["resid"]
+        m = (re < 1e-3) & (re > 1e-4)
+        if m.sum() < 5:
+            continue
+        lam = -np.polyfit(t[m], np.log(re[m]), 1)[0]
+        out.append((r["ca"], lam, r["l_end"]))
+    with open(os.path.join(res, "decay_rates.csv"), "w") as f:
+        f.write("ca,residual_decay_rate,l_steady\n")
+        for ca, lam, l in out:
+            f.write(f"{ca:g},{lam:.5f},{l:.5f}\n")
+    print("residual decay rates of the steady runs:", out)
 
 
 if __name__ == "__main__":
