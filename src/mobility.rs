@@ -117,14 +117,26 @@ pub struct AutoMobility {
     crossover: usize,
 }
 
-/// Node count above which the FMM beats the direct sum (measured by `lamina bench fmm`, tolerance
-/// 1e-6, disc points, 2 threads; see README "FMM backend"). Tighter tolerances move it up.
-pub const FMM_CROSSOVER: usize = 8000;
+/// Node count above which the FMM beats the direct sum at tolerance 1e-6 (measured by
+/// `lamina bench fmm`, unit-disc points, 2 threads; `validation/fmm/bench_crossover.csv`).
+pub const FMM_CROSSOVER: usize = 24000;
 
-/// The crossover for a tolerance: the FMM's cost grows with the order, the direct sum's does not.
+/// The measured crossover for a tolerance (log-interpolated between the measured points
+/// 1e-3: 11.6k, 1e-4: 14.7k, 1e-5: 14.6k, 1e-6: 24.4k, 1e-7: 41k; tighter: 80k).
 pub fn fmm_crossover(tol: f64) -> usize {
-    let digits = (-tol.log10()).clamp(3.0, 12.0);
-    (FMM_CROSSOVER as f64 * (1.0 + 0.5 * (digits - 6.0)).max(0.5)) as usize
+    const TABLE: [(f64, f64); 6] = [(3.0, 11600.0), (4.0, 14700.0), (5.0, 14700.0), (6.0, 24400.0), (7.0, 41000.0), (7.6, 80000.0)];
+    let d = -tol.log10();
+    if !d.is_finite() || d <= TABLE[0].0 {
+        return TABLE[0].1 as usize;
+    }
+    for w in TABLE.windows(2) {
+        let ((d0, n0), (d1, n1)) = (w[0], w[1]);
+        if d <= d1 {
+            let s = (d - d0) / (d1 - d0);
+            return (n0.ln() + s * (n1.ln() - n0.ln())).exp() as usize;
+        }
+    }
+    TABLE[5].1 as usize
 }
 
 impl Mobility for AutoMobility {
