@@ -187,9 +187,8 @@ fn run_with_threads(n: usize, k: KernelSpec, pts: &[Vec3], f: &[Vec3]) -> Vec<Ve
 
 #[test]
 fn deterministic_across_thread_counts() {
-    let pts = clustered(1500, 51);
-    let f = forces(pts.len(), 52);
-    for k in [OSEEN, BRINK] {
+    for (k, pts) in [(OSEEN, clustered(1500, 51)), (BRINK, disc(1200, 53))] {
+        let f = forces(pts.len(), 52);
         let a = run_with_threads(1, k, &pts, &f);
         for n in [2, 8] {
             let b = run_with_threads(n, k, &pts, &f);
