@@ -163,6 +163,8 @@ fn degenerate_point_sets() {
 fn bad_input_is_an_error() {
     assert!(matches!(Fmm::new(OSEEN, FmmOptions { tol: 0.0, ..Default::default() }), Err(FmmError::Tolerance(_))));
     assert!(Fmm::new(OSEEN, FmmOptions { tol: f64::NAN, ..Default::default() }).is_err());
+    // below the calibrated floor: refused, not silently missed
+    assert!(matches!(Fmm::new(OSEEN, FmmOptions { tol: 1e-10, ..Default::default() }), Err(FmmError::TooTight(_))));
     assert!(Fmm::new(KernelSpec::Regularized { kappa: -1.0 }, FmmOptions::default()).is_err());
     assert!(Fmm::new(OSEEN, FmmOptions { leaf_size: Some(0), ..Default::default() }).is_err());
     let mut fmm = Fmm::new(OSEEN, FmmOptions::default()).unwrap();
