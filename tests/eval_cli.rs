@@ -55,6 +55,19 @@ fn eval_matches_library_and_reports_bad_input() {
     k.accumulate(&pts, src.view(), &mut expect, false);
     assert_eq!(v, expect, "CLI result differs from the serial library sum");
 
+    // FMM backend with separate targets, against the direct sum
+    let tg: Vec<[f64; 3]> = (0..20).map(|i| [0.1 * i as f64 - 1.0, 0.3, -0.2]).collect();
+    let t = write(&d, "t.npy", &tg);
+    let (vd, vf) = (d.join("vd.npy").display().to_string(), d.join("vf.npy").display().to_string());
+    for (backend, o) in [("direct", &vd), ("fmm", &vf)] {
+        let st = lamina().args(["eval", "--kernel", "oseen", "--points", &p, "--forces", &f, "--targets", &t, "--out", o, "--backend", backend, "--tol", "1e-6"]).status().unwrap();
+        assert!(st.success(), "{backend}");
+    }
+    let (a, b) = (lamina::npy::read_vec3(Path::new(&vd)).unwrap(), lamina::npy::read_vec3(Path::new(&vf)).unwrap());
+    let num: f64 = a.iter().zip(&b).map(|(x, y)| (0..3).map(|i| (x[i] - y[i]).powi(2)).sum::<f64>()).sum();
+    let den: f64 = a.iter().map(|x| x.iter().map(|v| v * v).sum::<f64>()).sum();
+    assert!((num / den).sqrt() < 1e-6, "fmm vs direct at separate targets: {}", (num / den).sqrt());
+
     let fail = |args: &[&str], needle: &str| {
         let o = lamina().args(args).output().unwrap();
         assert!(!o.status.success(), "{args:?} should fail");

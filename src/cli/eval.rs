@@ -125,12 +125,19 @@ pub fn main(a: Args) -> Result<()> {
             out
         }
         Some(t) => {
-            if !matches!(backend, Backend::Direct | Backend::Auto) {
-                bail!("--targets is only supported with --backend direct for now");
-            }
-            let src = SourcesBuf::from_aos_sorted(&points, &forces);
             let mut out = vec![[0.0; 3]; t.len()];
-            spec.accumulate(t, src.view(), &mut out, true);
+            let use_fmm = match backend {
+                Backend::Fmm => true,
+                Backend::Auto => a.tol >= lamina_fmm::MIN_TOL && points.len().max(t.len()) >= lamina::mobility::fmm_crossover(a.tol),
+                Backend::Direct => false,
+            };
+            if use_fmm {
+                let mut fmm = lamina_fmm::Fmm::new(spec, lamina_fmm::FmmOptions { tol: a.tol, ..Default::default() })?;
+                fmm.evaluate_targets(&points, &forces, t, &mut out)?;
+            } else {
+                let src = SourcesBuf::from_aos_sorted(&points, &forces);
+                spec.accumulate(t, src.view(), &mut out, true);
+            }
             out
         }
     };
