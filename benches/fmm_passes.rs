@@ -11,11 +11,13 @@ use lamina_fmm::{Fmm, FmmOptions};
 use lamina_kernels::{Kernel, KernelSpec, Oseen, SourcesBuf, Vec3};
 
 fn disc(n: usize) -> Vec<Vec3> {
-    (0..n).map(|i| {
-        let r = ((i as f64 + 0.5) / n as f64).sqrt();
-        let t = i as f64 * 2.399963229728653;
-        [r * t.cos(), r * t.sin(), 0.0]
-    }).collect()
+    (0..n)
+        .map(|i| {
+            let r = ((i as f64 + 0.5) / n as f64).sqrt();
+            let t = i as f64 * 2.399963229728653;
+            [r * t.cos(), r * t.sin(), 0.0]
+        })
+        .collect()
 }
 
 fn passes(c: &mut Criterion) {
@@ -45,7 +47,9 @@ fn passes(c: &mut Criterion) {
                 acc
             })
         });
-        c.bench_function(&format!("fft_forward_density_p{p}"), |b| b.iter(|| plan.forward_density(&q, &mut spec, &mut work, &mut line)));
+        c.bench_function(&format!("fft_forward_density_p{p}"), |b| {
+            b.iter(|| plan.forward_density(&q, &mut spec, &mut work, &mut line))
+        });
         let (ops, _) = c2e_for(&Oseen, p, 1.0);
         let mut y = vec![0.0; 3 * n];
         c.bench_function(&format!("check_to_equivalent_p{p}"), |b| b.iter(|| ops.up.matvec(&q, 1.0, &mut y)));

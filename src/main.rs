@@ -5,7 +5,11 @@ mod cli;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "lamina", version, about = "Elastic sheets in Stokes flow: FEM membrane + regularized Stokeslets + FMM")]
+#[command(
+    name = "lamina",
+    version,
+    about = "Elastic sheets in Stokes flow: FEM membrane + regularized Stokeslets + FMM"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -303,8 +303,7 @@ impl Mesh {
             return Err(MeshError::Resolution {
                 shape,
                 resolution: cells,
-                reason: "the mirror-symmetric (union-jack) pattern needs an even number of cells, at least 2"
-                    .into(),
+                reason: "the mirror-symmetric (union-jack) pattern needs an even number of cells, at least 2".into(),
             });
         }
         Ok(())
@@ -354,37 +353,26 @@ impl Mesh {
     /// Read a triangulated sheet from a Gmsh `.msh` (4.1 ASCII) or `.obj` file, chosen by the
     /// extension (module docs for what is accepted and the clean-up applied).
     pub fn from_file(path: &Path) -> Result<Mesh, MeshError> {
-        let ext = path
-            .extension()
-            .and_then(|e| e.to_str())
-            .map(|e| e.to_ascii_lowercase())
-            .unwrap_or_default();
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| MeshError::Io { path: path.to_path_buf(), source })?;
+        let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).unwrap_or_default();
+        let text =
+            std::fs::read_to_string(path).map_err(|source| MeshError::Io { path: path.to_path_buf(), source })?;
         let (nodes, tris) = match ext.as_str() {
             "msh" => parse_msh(path, &text)?,
             "obj" => parse_obj(path, &text)?,
             _ => {
                 return Err(MeshError::File {
                     path: path.to_path_buf(),
-                    msg: format!(
-                        "unknown mesh file extension '{ext}': expected .msh (Gmsh 4.1 ASCII) or .obj"
-                    ),
+                    msg: format!("unknown mesh file extension '{ext}': expected .msh (Gmsh 4.1 ASCII) or .obj"),
                 })
             }
         };
         if tris.is_empty() {
-            return Err(MeshError::File {
-                path: path.to_path_buf(),
-                msg: "no triangles in the file".into(),
-            });
+            return Err(MeshError::File { path: path.to_path_buf(), msg: "no triangles in the file".into() });
         }
         let mut mesh = Mesh { nodes, tris };
         mesh.drop_unused_nodes();
-        mesh.orient_consistently()
-            .map_err(|e| MeshError::File { path: path.to_path_buf(), msg: e.to_string() })?;
-        mesh.validate()
-            .map_err(|e| MeshError::File { path: path.to_path_buf(), msg: e.to_string() })?;
+        mesh.orient_consistently().map_err(|e| MeshError::File { path: path.to_path_buf(), msg: e.to_string() })?;
+        mesh.validate().map_err(|e| MeshError::File { path: path.to_path_buf(), msg: e.to_string() })?;
         Ok(mesh)
     }
 
@@ -800,7 +788,9 @@ impl Mesh {
         for p in &self.nodes {
             let _ = writeln!(s, "{:e} {:e} {:e}", p[0], p[1], p[2]);
         }
-        s.push_str("</DataArray>\n</Points>\n<Polys>\n<DataArray type=\"Int64\" Name=\"connectivity\" format=\"ascii\">\n");
+        s.push_str(
+            "</DataArray>\n</Points>\n<Polys>\n<DataArray type=\"Int64\" Name=\"connectivity\" format=\"ascii\">\n",
+        );
         for t in &self.tris {
             let _ = writeln!(s, "{} {} {}", t[0], t[1], t[2]);
         }
@@ -926,11 +916,7 @@ impl std::hash::Hasher for CellHasher {
 fn grid_pass(x: &[Vec3], lo: Vec3, h: f64) -> (f64, usize, usize) {
     let n = x.len();
     let key = |p: &Vec3| -> [i64; 3] {
-        [
-            ((p[0] - lo[0]) / h).floor() as i64,
-            ((p[1] - lo[1]) / h).floor() as i64,
-            ((p[2] - lo[2]) / h).floor() as i64,
-        ]
+        [((p[0] - lo[0]) / h).floor() as i64, ((p[1] - lo[1]) / h).floor() as i64, ((p[2] - lo[2]) / h).floor() as i64]
     };
     let mut by_key: Vec<([i64; 3], usize)> = x.par_iter().enumerate().map(|(i, p)| (key(p), i)).collect();
     by_key.par_sort_unstable();
@@ -1119,8 +1105,7 @@ fn parse_msh(path: &Path, text: &str) -> Result<(Vec<Vec3>, Vec<[usize; 3]>), Me
         match section {
             "$MeshFormat" => {
                 let v = tk.next("format version")?;
-                let version: f64 =
-                    v.parse().map_err(|_| tk.err(format!("cannot read the format version '{v}'")))?;
+                let version: f64 = v.parse().map_err(|_| tk.err(format!("cannot read the format version '{v}'")))?;
                 if !(4.1..4.2).contains(&version) {
                     return Err(tk.err(format!(
                         "Gmsh format version {v} is not supported: only 4.1 ASCII (save with Mesh.MshFileVersion = 4.1, or `gmsh -format msh41`)"
@@ -1165,7 +1150,9 @@ fn parse_msh(path: &Path, text: &str) -> Result<(Vec<Vec3>, Vec<[usize; 3]>), Me
                     }
                 }
                 if nodes.len() != total {
-                    return Err(tk.err(format!("the header announces {total} nodes but the blocks hold {}", nodes.len())));
+                    return Err(
+                        tk.err(format!("the header announces {total} nodes but the blocks hold {}", nodes.len()))
+                    );
                 }
                 tk.expect_end("$EndNodes")?;
                 seen_nodes = true;
@@ -1231,7 +1218,10 @@ fn parse_msh(path: &Path, text: &str) -> Result<(Vec<Vec3>, Vec<[usize; 3]>), Me
         }
     }
     if !seen_format {
-        return Err(MeshError::File { path: path.to_path_buf(), msg: "not a Gmsh file: no $MeshFormat section".into() });
+        return Err(MeshError::File {
+            path: path.to_path_buf(),
+            msg: "not a Gmsh file: no $MeshFormat section".into(),
+        });
     }
     if !seen_elements {
         return Err(MeshError::File { path: path.to_path_buf(), msg: "no $Elements section".into() });
@@ -1265,11 +1255,10 @@ fn parse_obj(path: &Path, text: &str) -> Result<(Vec<Vec3>, Vec<[usize; 3]>), Me
                 let mut p = [0.0; 3];
                 for (d, name) in ["x", "y", "z"].iter().enumerate() {
                     let t = it.next().ok_or_else(|| perr(line, format!("vertex has no {name} coordinate")))?;
-                    p[d] = t
-                        .parse::<f64>()
-                        .ok()
-                        .filter(|v| v.is_finite())
-                        .ok_or_else(|| perr(line, format!("vertex {name} coordinate '{t}' is not a finite number")))?;
+                    p[d] =
+                        t.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
+                            perr(line, format!("vertex {name} coordinate '{t}' is not a finite number"))
+                        })?;
                 }
                 nodes.push(p);
             }
@@ -1278,7 +1267,10 @@ fn parse_obj(path: &Path, text: &str) -> Result<(Vec<Vec3>, Vec<[usize; 3]>), Me
                 if refs.len() != 3 {
                     return Err(perr(
                         line,
-                        format!("face with {} vertices: only triangles are supported (triangulate before export)", refs.len()),
+                        format!(
+                            "face with {} vertices: only triangles are supported (triangulate before export)",
+                            refs.len()
+                        ),
                     ));
                 }
                 let mut f = [0i64; 3];

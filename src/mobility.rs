@@ -124,7 +124,8 @@ pub const FMM_CROSSOVER: usize = 24000;
 /// The measured crossover for a tolerance (log-interpolated between the measured points
 /// 1e-3: 11.6k, 1e-4: 14.7k, 1e-5: 14.6k, 1e-6: 24.4k, 1e-7: 41k; tighter: 80k).
 pub fn fmm_crossover(tol: f64) -> usize {
-    const TABLE: [(f64, f64); 6] = [(3.0, 11600.0), (4.0, 14700.0), (5.0, 14700.0), (6.0, 24400.0), (7.0, 41000.0), (7.6, 80000.0)];
+    const TABLE: [(f64, f64); 6] =
+        [(3.0, 11600.0), (4.0, 14700.0), (5.0, 14700.0), (6.0, 24400.0), (7.0, 41000.0), (7.6, 80000.0)];
     let d = -tol.log10();
     if !d.is_finite() || d <= TABLE[0].0 {
         return TABLE[0].1 as usize;
@@ -173,11 +174,13 @@ mod tests {
     use super::*;
 
     fn cloud(n: usize) -> (Vec<Vec3>, Vec<Vec3>) {
-        let x: Vec<Vec3> = (0..n).map(|i| {
-            let t = i as f64 * 0.61803398875;
-            let r = (i as f64 / n as f64).sqrt();
-            [r * (6.2831853 * t).cos(), r * (6.2831853 * t).sin(), 0.05 * (3.0 * t).sin()]
-        }).collect();
+        let x: Vec<Vec3> = (0..n)
+            .map(|i| {
+                let t = i as f64 * 0.61803398875;
+                let r = (i as f64 / n as f64).sqrt();
+                [r * (6.2831853 * t).cos(), r * (6.2831853 * t).sin(), 0.05 * (3.0 * t).sin()]
+            })
+            .collect();
         let f: Vec<Vec3> = (0..n).map(|i| [(i as f64).sin(), (i as f64 * 0.3).cos(), 0.2]).collect();
         (x, f)
     }

@@ -67,9 +67,32 @@ pub struct Observables {
 
 /// Column names, in row order.
 pub const COLUMNS: &[&str] = &[
-    "t", "step", "h", "l", "lx", "ly", "lz", "dmax", "area", "area_ratio", "theta", "tilt", "normal_angle",
-    "anisotropy", "mirror_x", "mirror_y", "mirror_z", "deflection", "e_elastic", "e_bending", "vmax", "resid",
-    "dipole_xx", "dipole_yy", "dipole_zz", "dipole_xy",
+    "t",
+    "step",
+    "h",
+    "l",
+    "lx",
+    "ly",
+    "lz",
+    "dmax",
+    "area",
+    "area_ratio",
+    "theta",
+    "tilt",
+    "normal_angle",
+    "anisotropy",
+    "mirror_x",
+    "mirror_y",
+    "mirror_z",
+    "deflection",
+    "e_elastic",
+    "e_bending",
+    "vmax",
+    "resid",
+    "dipole_xx",
+    "dipole_yy",
+    "dipole_zz",
+    "dipole_xy",
 ];
 
 impl Observables {
@@ -311,10 +334,13 @@ pub fn measure_shape(x: &[Vec3], tris: &[[usize; 3]], rest_area: f64, axis: usiz
     o.mirror_z = mir[2];
 
     let n = [e3[0], e3[1], e3[2]];
-    o.deflection = x.iter().map(|p| {
-        let u = sub(*p, c);
-        (u[0] * n[0] + u[1] * n[1] + u[2] * n[2]).abs()
-    }).fold(0.0, f64::max);
+    o.deflection = x
+        .iter()
+        .map(|p| {
+            let u = sub(*p, c);
+            (u[0] * n[0] + u[1] * n[1] + u[2] * n[2]).abs()
+        })
+        .fold(0.0, f64::max);
     o
 }
 

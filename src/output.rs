@@ -61,7 +61,11 @@ pub enum RunError {
     #[error("{path}: {msg}")]
     Folder { path: PathBuf, msg: String },
     #[error("{path}: {source}")]
-    Io { path: PathBuf, #[source] source: std::io::Error },
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
     #[error("{path}: {msg}")]
     Checkpoint { path: PathBuf, msg: String },
 }
@@ -202,7 +206,10 @@ pub fn read_checkpoint(dir_or_file: &Path) -> Result<Checkpoint, RunError> {
     let ck: Checkpoint = serde_json::from_str(&text)
         .map_err(|e| RunError::Checkpoint { path: path.clone(), msg: format!("not a valid checkpoint: {e}") })?;
     if ck.format != CHECKPOINT_FORMAT || ck.version != 1 {
-        return Err(RunError::Checkpoint { path, msg: format!("unknown checkpoint format {} v{}", ck.format, ck.version) });
+        return Err(RunError::Checkpoint {
+            path,
+            msg: format!("unknown checkpoint format {} v{}", ck.format, ck.version),
+        });
     }
     Ok(ck)
 }
@@ -233,7 +240,10 @@ pub fn prepare_folder(opts: &RunOptions) -> Result<(), RunError> {
     let non_empty = std::fs::read_dir(dir).map_err(io_err(dir))?.next().is_some();
     if opts.resume {
         if !dir.join("checkpoint.json").exists() {
-            return Err(RunError::Folder { path: dir.clone(), msg: "--resume: no checkpoint.json here to resume from".into() });
+            return Err(RunError::Folder {
+                path: dir.clone(),
+                msg: "--resume: no checkpoint.json here to resume from".into(),
+            });
         }
     } else if non_empty {
         if opts.force {
@@ -319,10 +329,20 @@ fn initial_positions(scene: &Scene, mesh: &Mesh, l_min: f64) -> Result<Vec<Vec3>
 }
 
 /// Write one ASCII VTK PolyData frame.
-pub fn write_vtp(path: &Path, x: &[Vec3], tris: &[[usize; 3]], v: &[Vec3], f: &[Vec3], stretch: &[[f64; 2]]) -> Result<(), RunError> {
+pub fn write_vtp(
+    path: &Path,
+    x: &[Vec3],
+    tris: &[[usize; 3]],
+    v: &[Vec3],
+    f: &[Vec3],
+    stretch: &[[f64; 2]],
+) -> Result<(), RunError> {
     use std::fmt::Write as _;
     let mut s = String::with_capacity(x.len() * 120 + tris.len() * 80);
-    let _ = writeln!(s, "<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"0.1\" byte_order=\"LittleEndian\">\n<PolyData>");
+    let _ = writeln!(
+        s,
+        "<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"0.1\" byte_order=\"LittleEndian\">\n<PolyData>"
+    );
     let _ = writeln!(s, "<Piece NumberOfPoints=\"{}\" NumberOfPolys=\"{}\">", x.len(), tris.len());
     let vec3 = |s: &mut String, name: &str, a: &[Vec3]| {
         let _ = writeln!(s, "<DataArray type=\"Float64\" Name=\"{name}\" NumberOfComponents=\"3\" format=\"ascii\">");
@@ -396,7 +416,11 @@ fn unix_now() -> u64 {
 
 /// Run a scene into `opts.out` (see the module docs). Setup problems are errors; a run that
 /// fails part way returns `Ok` with outcome `Failed` and its message.
-pub fn run_scene(scene: Scene, opts: &RunOptions, progress: &mut dyn FnMut(Progress<'_>)) -> Result<RunSummary, RunError> {
+pub fn run_scene(
+    scene: Scene,
+    opts: &RunOptions,
+    progress: &mut dyn FnMut(Progress<'_>),
+) -> Result<RunSummary, RunError> {
     run_scene_with(scene, opts, None, progress)
 }
 
@@ -434,7 +458,10 @@ pub fn run_scene_with(
             });
         }
         if ck.mesh_hash != mhash || ck.x.len() != mesh.nodes.len() {
-            return Err(RunError::Checkpoint { path: dir.join("checkpoint.json"), msg: "--resume: the mesh differs".into() });
+            return Err(RunError::Checkpoint {
+                path: dir.join("checkpoint.json"),
+                msg: "--resume: the mesh differs".into(),
+            });
         }
     }
     let x0 = match &resume_ck {
@@ -466,7 +493,10 @@ pub fn run_scene_with(
     let mut sim = Simulation::new(sys, stepper, x0, t0, l_min);
     let rest_area = observables::area(&mesh.nodes, &mesh.tris);
     let l_rest = {
-        let (lo, hi) = mesh.nodes.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p[axis]), hi.max(p[axis])));
+        let (lo, hi) = mesh
+            .nodes
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p[axis]), hi.max(p[axis])));
         hi - lo
     };
 
@@ -531,9 +561,8 @@ pub fn run_scene_with(
         }
     }
     std::fs::write(&csv_path, &csv_text).map_err(io_err(&csv_path))?;
-    let mut csv = std::io::BufWriter::new(
-        std::fs::OpenOptions::new().append(true).open(&csv_path).map_err(io_err(&csv_path))?,
-    );
+    let mut csv =
+        std::io::BufWriter::new(std::fs::OpenOptions::new().append(true).open(&csv_path).map_err(io_err(&csv_path))?);
     if resume_ck.is_some() {
         write_pvd(&dir.join("sheet.pvd"), &frames)?;
     }
@@ -546,7 +575,15 @@ pub fn run_scene_with(
     let ce = scene.output.checkpoint_every;
     let tol_t = 1e-9 * every;
     let row_time = |k: u64| k as f64 * every;
-    let frame_time = |k: u64| if fe > 0.0 { k as f64 * fe } else if k == 0 { 0.0 } else { f64::INFINITY };
+    let frame_time = |k: u64| {
+        if fe > 0.0 {
+            k as f64 * fe
+        } else if k == 0 {
+            0.0
+        } else {
+            f64::INFINITY
+        }
+    };
     let ck_time = |k: u64| if ce > 0.0 { k as f64 * ce } else { f64::INFINITY };
     // skip output times before the start (a resumed run's counters are already right)
     if resume_ck.is_none() {
@@ -583,16 +620,17 @@ pub fn run_scene_with(
         Ok(o)
     };
     // Frame files are numbered in order of writing (a frame at the time of the last one replaces it).
-    let frame = |sim: &System, x: &[Vec3], v: &[Vec3], t: f64, frames: &mut Vec<(f64, String)>| -> Result<(), RunError> {
-        if frames.last().map(|(tl, _)| *tl == t).unwrap_or(false) {
-            frames.pop();
-        }
-        let name = format!("frames/frame_{:05}.vtp", frames.len());
-        let stretch = sim.membrane.stretches(x);
-        write_vtp(&dir.join(&name), x, &mesh.tris, v, sim.force(), &stretch)?;
-        frames.push((t, name));
-        write_pvd(&dir.join("sheet.pvd"), frames)
-    };
+    let frame =
+        |sim: &System, x: &[Vec3], v: &[Vec3], t: f64, frames: &mut Vec<(f64, String)>| -> Result<(), RunError> {
+            if frames.last().map(|(tl, _)| *tl == t).unwrap_or(false) {
+                frames.pop();
+            }
+            let name = format!("frames/frame_{:05}.vtp", frames.len());
+            let stretch = sim.membrane.stretches(x);
+            write_vtp(&dir.join(&name), x, &mesh.tris, v, sim.force(), &stretch)?;
+            frames.push((t, name));
+            write_pvd(&dir.join("sheet.pvd"), frames)
+        };
 
     if already_finished {
         outcome = prev_manifest.as_ref().and_then(|m| m.outcome).or(Some(Outcome::TMax));
@@ -644,7 +682,11 @@ pub fn run_scene_with(
                 message = format!("at t = {:.6}: non-finite stretched length", sim.t);
             } else if last.l > scene.stop.max_stretch * l_rest {
                 outcome = Some(Outcome::Unbounded);
-                message = format!("l = {:.4} exceeds stop.max_stretch * l_rest = {:.4}", last.l, scene.stop.max_stretch * l_rest);
+                message = format!(
+                    "l = {:.4} exceeds stop.max_stretch * l_rest = {:.4}",
+                    last.l,
+                    scene.stop.max_stretch * l_rest
+                );
             } else if scene.stop.steady_tol > 0.0 && last.resid < scene.stop.steady_tol {
                 let w = scene.stop.steady_window;
                 let past = l_history.iter().rev().find(|(t, _)| *t <= last.t - w + tol_t);
@@ -675,7 +717,8 @@ pub fn run_scene_with(
         }
         if is_ck && outcome.is_none() {
             next_ck += 1;
-            let ck = make_checkpoint(&sim, &scene_hash, &mhash, next_row, next_frame, next_ck, &frames, &l_history, false);
+            let ck =
+                make_checkpoint(&sim, &scene_hash, &mhash, next_row, next_frame, next_ck, &frames, &l_history, false);
             csv.flush().map_err(io_err(&csv_path))?;
             write_json(&dir.join("checkpoint.json"), &ck)?;
             manifest.t = sim.t;

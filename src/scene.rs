@@ -77,7 +77,11 @@ pub const KAPPA_LMIN: f64 = 2.1842;
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
     #[error("{path}: cannot read scene: {source}")]
-    Io { path: PathBuf, #[source] source: std::io::Error },
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
     #[error("{origin}: {msg}")]
     Parse { origin: String, msg: String },
     #[error("--set {0}: expected KEY=VALUE, e.g. --set ca=0.3 or --set flow.kind=biaxial")]
@@ -412,7 +416,10 @@ impl Scene {
         nonneg("stop.steady_tol", self.stop.steady_tol)?;
         nonneg("stop.steady_window", self.stop.steady_window)?;
         if !(self.stop.max_stretch.is_finite() && self.stop.max_stretch > 1.0) {
-            return Err(SceneError::Invalid(format!("stop.max_stretch must be finite and > 1, got {}", self.stop.max_stretch)));
+            return Err(SceneError::Invalid(format!(
+                "stop.max_stretch must be finite and > 1, got {}",
+                self.stop.max_stretch
+            )));
         }
         pos("output.every", self.output.every)?;
         nonneg("output.frames_every", self.output.frames_every)?;

@@ -46,7 +46,10 @@ pub enum SimError {
 impl SimError {
     /// Whether an adaptive stepper may retry with a smaller step.
     pub fn is_recoverable(&self) -> bool {
-        matches!(self, SimError::Element(_) | SimError::NonFinite { .. } | SimError::Mobility(MobilityError::NonFinite { .. }))
+        matches!(
+            self,
+            SimError::Element(_) | SimError::NonFinite { .. } | SimError::Mobility(MobilityError::NonFinite { .. })
+        )
     }
 }
 
@@ -87,7 +90,14 @@ pub struct System {
 impl System {
     /// Build from the rest mesh, the law, the bending constant `k_b` (not `K_B`), the flow, the
     /// mobility and `Ca`.
-    pub fn new(mesh: &Mesh, law: Law, k_b: f64, flow: Flow, mobility: Box<dyn Mobility>, ca: f64) -> Result<System, SimError> {
+    pub fn new(
+        mesh: &Mesh,
+        law: Law,
+        k_b: f64,
+        flow: Flow,
+        mobility: Box<dyn Mobility>,
+        ca: f64,
+    ) -> Result<System, SimError> {
         let membrane = Membrane::new(mesh, law)?;
         let bending = Bending::new(mesh, k_b);
         let n = mesh.nodes.len();
@@ -98,7 +108,11 @@ impl System {
     /// internal buffer (see [`System::force`]); returns the energies.
     pub fn compute_forces(&mut self, x: &[Vec3]) -> Result<Diagnostics, SimError> {
         if x.len() != self.n {
-            return Err(SimError::Mesh(MeshError::Invalid(format!("{} positions for a mesh of {} nodes", x.len(), self.n))));
+            return Err(SimError::Mesh(MeshError::Invalid(format!(
+                "{} positions for a mesh of {} nodes",
+                x.len(),
+                self.n
+            ))));
         }
         for f in self.force.iter_mut() {
             *f = [0.0; 3];
@@ -363,7 +377,8 @@ impl Erk {
             match self.attempt(rhs, x, h) {
                 Ok(err) if err <= 1.0 => {
                     let e = err.max(1e-10);
-                    let fac = (SAFETY * e.powf(-0.7 / self.tab.q) * self.err_prev.powf(0.4 / self.tab.q)).clamp(FAC_MIN, FAC_MAX);
+                    let fac = (SAFETY * e.powf(-0.7 / self.tab.q) * self.err_prev.powf(0.4 / self.tab.q))
+                        .clamp(FAC_MIN, FAC_MAX);
                     let proposal = h * fac;
                     self.h = if clipped { self.h.max(proposal) } else { proposal };
                     self.err_prev = e.max(1e-4);
@@ -474,7 +489,10 @@ impl Simulation {
                     let mut dmax: f64 = 0.0;
                     let k1 = rk.k1();
                     for ((a, b), v) in self.x.iter().zip(&self.prev).zip(k1) {
-                        let d = ((a[0] - b[0] - h * v[0]).powi(2) + (a[1] - b[1] - h * v[1]).powi(2) + (a[2] - b[2] - h * v[2]).powi(2)).sqrt();
+                        let d = ((a[0] - b[0] - h * v[0]).powi(2)
+                            + (a[1] - b[1] - h * v[1]).powi(2)
+                            + (a[2] - b[2] - h * v[2]).powi(2))
+                        .sqrt();
                         dmax = dmax.max(d);
                     }
                     if dmax > 0.25 * self.l_min {

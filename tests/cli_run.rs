@@ -18,7 +18,8 @@ fn text(o: &Output) -> String {
     format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
 }
 
-const COARSE: &str = "kb = 0.0\n[sheet]\nresolution = 4\n[time]\nmethod = \"bs32\"\n[stop]\nt_max = 1.0\n[output]\nframes_every = 0.0\n";
+const COARSE: &str =
+    "kb = 0.0\n[sheet]\nresolution = 4\n[time]\nmethod = \"bs32\"\n[stop]\nt_max = 1.0\n[output]\nframes_every = 0.0\n";
 
 #[test]
 fn bad_scenes_give_clear_errors_and_exit_1() {
@@ -72,11 +73,13 @@ fn overrides_threads_and_resume_from_the_command_line() {
         assert!(o.status.success(), "{}", text(&o));
         let msg = text(&o);
         assert!(msg.contains("outcome: t_max") && msg.contains(out.to_str().unwrap()), "{msg}");
-        let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+        let m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
         assert_eq!(m["threads"].as_u64().unwrap().to_string(), n);
         assert_eq!(m["scene"]["ca"].as_f64(), Some(0.25));
         assert_eq!(m["outcome"].as_str(), Some("t_max"));
-        let ck: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("checkpoint.json")).unwrap()).unwrap();
+        let ck: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("checkpoint.json")).unwrap()).unwrap();
         states.push(ck["x"].clone());
     }
     assert_eq!(states[0], states[1], "results depend on the thread count");
@@ -108,15 +111,19 @@ fn overrides_threads_and_resume_from_the_command_line() {
 fn a_failed_run_exits_1_and_keeps_its_outputs() {
     let d = tmpdir("failed");
     let scene = d.join("s.toml");
-    std::fs::write(&scene, "ca = 0.05\nkb = 0.0\n[sheet]\nresolution = 4\n[time]\ndt = 0.2\n[stop]\nt_max = 20.0\n").unwrap();
+    std::fs::write(&scene, "ca = 0.05\nkb = 0.0\n[sheet]\nresolution = 4\n[time]\ndt = 0.2\n[stop]\nt_max = 20.0\n")
+        .unwrap();
     let out = d.join("o");
     let o = lamina(&["run", scene.to_str().unwrap(), "--out", out.to_str().unwrap()], &d);
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     assert!(text(&o).contains("the run failed"), "{}", text(&o));
-    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(m["outcome"].as_str(), Some("failed"));
     assert!(!m["message"].as_str().unwrap().is_empty());
-    assert!(out.join("observables.csv").exists() && out.join("sheet.pvd").exists() && out.join("checkpoint.json").exists());
+    assert!(
+        out.join("observables.csv").exists() && out.join("sheet.pvd").exists() && out.join("checkpoint.json").exists()
+    );
     std::fs::remove_dir_all(&d).ok();
 }
 
@@ -129,7 +136,8 @@ fn builtin_scene_reaches_its_steady_state() {
     let o = lamina(&["run", "--out", out.to_str().unwrap(), "--set", "time.method=bs32"], &d);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("outcome: steady"), "{}", text(&o));
-    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(m["scene"]["sheet"]["resolution"].as_u64(), Some(10));
     let l = m["last"]["l"].as_f64().unwrap();
     assert!((l - 2.62).abs() < 0.01, "steady l = {l}");

@@ -43,7 +43,11 @@ fn fd_check(energy: &dyn Fn(&[Vec3]) -> f64, force: &[Vec3], x: &[Vec3], nodes: 
             y[i][d] = x0;
             let g = -(ep - em) / (2.0 * h);
             let err = (g - force[i][d]).abs();
-            assert!(err <= tol * fmax, "node {i} dim {d}: FD {g:.12e} vs force {:.12e} (err {err:e}, fmax {fmax:e})", force[i][d]);
+            assert!(
+                err <= tol * fmax,
+                "node {i} dim {d}: FD {g:.12e} vs force {:.12e} (err {err:e}, fmax {fmax:e})",
+                force[i][d]
+            );
         }
     }
 }
@@ -115,7 +119,11 @@ fn rigid_motions_give_zero_force() {
     // Exactly flat: zero energy, forces zero to rounding, no 0/0.
     let mut f = vec![[0.0; 3]; x.len()];
     assert_eq!(b.add_forces(&mesh.nodes, &mut f), 0.0);
-    assert!(f.iter().flatten().all(|v| v.is_finite() && v.abs() < 1e-14), "{:?}", f.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs())));
+    assert!(
+        f.iter().flatten().all(|v| v.is_finite() && v.abs() < 1e-14),
+        "{:?}",
+        f.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()))
+    );
 }
 
 /// Homogeneous stretch `(x, y) -> (l1 x, l2 y)` of the square `[-1, 1]^2`: interior nodes
@@ -224,7 +232,9 @@ fn bending_force_is_minus_the_energy_gradient() {
         assert!(sf.iter().chain(&st).all(|v| v.abs() < 1e-13 * scale), "{sf:?} {st:?}");
     }
     // Near-flat: the force is smooth through t = 0 (linear in the small out-of-plane bump).
-    let bump = |a: f64| -> Vec<Vec3> { mesh.nodes.iter().map(|p| [p[0], p[1], a * (1.0 - p[0] * p[0] - p[1] * p[1])]).collect() };
+    let bump = |a: f64| -> Vec<Vec3> {
+        mesh.nodes.iter().map(|p| [p[0], p[1], a * (1.0 - p[0] * p[0] - p[1] * p[1])]).collect()
+    };
     let f_of = |a: f64| {
         let mut f = vec![[0.0; 3]; mesh.nodes.len()];
         b.add_forces(&bump(a), &mut f);
@@ -296,7 +306,14 @@ fn element_errors_name_the_triangle() {
     // Inverted: a triangle folded over all its neighbours. Fold the three flaps of a
     // 4-triangle patch onto the central triangle.
     let patch = Mesh {
-        nodes: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.5, -0.5, 0.0], [0.8, 0.8, 0.0], [-0.5, 0.5, 0.0]],
+        nodes: vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.5, -0.5, 0.0],
+            [0.8, 0.8, 0.0],
+            [-0.5, 0.5, 0.0],
+        ],
         tris: vec![[0, 1, 2], [0, 3, 1], [1, 4, 2], [2, 5, 0]],
     };
     patch.validate().unwrap();
@@ -339,7 +356,10 @@ fn results_are_bitwise_identical_for_any_thread_count() {
     let r1 = run(1);
     for t in [2, 3, 5, 8] {
         let r = run(t);
-        assert!(r.0.iter().zip(&r1.0).all(|(a, b)| a.iter().zip(b).all(|(u, v)| u.to_bits() == v.to_bits())), "{t} threads");
+        assert!(
+            r.0.iter().zip(&r1.0).all(|(a, b)| a.iter().zip(b).all(|(u, v)| u.to_bits() == v.to_bits())),
+            "{t} threads"
+        );
         assert_eq!(r.1.to_bits(), r1.1.to_bits());
         assert_eq!(r.2.to_bits(), r1.2.to_bits());
         assert_eq!(r.3.to_bits(), r1.3.to_bits());
@@ -398,6 +418,11 @@ fn perf_large_mesh() {
         let tm = t.elapsed().as_secs_f64();
         let t = std::time::Instant::now();
         b.add_forces(&x, &mut f);
-        println!("membrane {:.4} s, bending {:.4} s ({} threads)", tm, t.elapsed().as_secs_f64(), rayon::current_num_threads());
+        println!(
+            "membrane {:.4} s, bending {:.4} s ({} threads)",
+            tm,
+            t.elapsed().as_secs_f64(),
+            rayon::current_num_threads()
+        );
     }
 }

@@ -41,12 +41,30 @@ fn npy_roundtrip_and_format_errors() {
 fn eval_matches_library_and_reports_bad_input() {
     let d = tmpdir("cli");
     let n = 64;
-    let pts: Vec<[f64; 3]> = (0..n).map(|i| [(i as f64 * 0.37).sin(), (i as f64 * 0.11).cos(), 0.01 * i as f64]).collect();
+    let pts: Vec<[f64; 3]> =
+        (0..n).map(|i| [(i as f64 * 0.37).sin(), (i as f64 * 0.11).cos(), 0.01 * i as f64]).collect();
     let frc: Vec<[f64; 3]> = (0..n).map(|i| [1.0, (i as f64).sin(), -0.5]).collect();
     let p = write(&d, "p.npy", &pts);
     let f = write(&d, "f.npy", &frc);
     let out = d.join("v.npy").display().to_string();
-    let st = lamina().args(["eval", "--kernel", "regularized", "--kappa", "40", "--points", &p, "--forces", &f, "--out", &out, "--threads", "2"]).status().unwrap();
+    let st = lamina()
+        .args([
+            "eval",
+            "--kernel",
+            "regularized",
+            "--kappa",
+            "40",
+            "--points",
+            &p,
+            "--forces",
+            &f,
+            "--out",
+            &out,
+            "--threads",
+            "2",
+        ])
+        .status()
+        .unwrap();
     assert!(st.success());
     let v = lamina::npy::read_vec3(Path::new(&out)).unwrap();
     let k = lamina_kernels::KernelSpec::Regularized { kappa: 40.0 };
@@ -60,7 +78,26 @@ fn eval_matches_library_and_reports_bad_input() {
     let t = write(&d, "t.npy", &tg);
     let (vd, vf) = (d.join("vd.npy").display().to_string(), d.join("vf.npy").display().to_string());
     for (backend, o) in [("direct", &vd), ("fmm", &vf)] {
-        let st = lamina().args(["eval", "--kernel", "oseen", "--points", &p, "--forces", &f, "--targets", &t, "--out", o, "--backend", backend, "--tol", "1e-6"]).status().unwrap();
+        let st = lamina()
+            .args([
+                "eval",
+                "--kernel",
+                "oseen",
+                "--points",
+                &p,
+                "--forces",
+                &f,
+                "--targets",
+                &t,
+                "--out",
+                o,
+                "--backend",
+                backend,
+                "--tol",
+                "1e-6",
+            ])
+            .status()
+            .unwrap();
         assert!(st.success(), "{backend}");
     }
     let (a, b) = (lamina::npy::read_vec3(Path::new(&vd)).unwrap(), lamina::npy::read_vec3(Path::new(&vf)).unwrap());
@@ -75,14 +112,26 @@ fn eval_matches_library_and_reports_bad_input() {
         assert!(err.contains(needle), "{args:?}: expected '{needle}' in: {err}");
     };
     fail(&["eval", "--kernel", "regularized", "--points", &p, "--forces", &f, "--out", &out], "needs --kappa");
-    fail(&["eval", "--kernel", "brinkman", "--kappa", "4", "--points", &p, "--forces", &f, "--out", &out], "needs --alpha");
-    fail(&["eval", "--kernel", "regularized", "--kappa=-3", "--points", &p, "--forces", &f, "--out", &out], "finite and > 0");
+    fail(
+        &["eval", "--kernel", "brinkman", "--kappa", "4", "--points", &p, "--forces", &f, "--out", &out],
+        "needs --alpha",
+    );
+    fail(
+        &["eval", "--kernel", "regularized", "--kappa=-3", "--points", &p, "--forces", &f, "--out", &out],
+        "finite and > 0",
+    );
     let short = write(&d, "short.npy", &frc[..10]);
     fail(&["eval", "--kernel", "oseen", "--points", &p, "--forces", &short, "--out", &out], "rows");
     let mut bad = pts.clone();
     bad[5][2] = f64::NAN;
     let nan = write(&d, "nan.npy", &bad);
     fail(&["eval", "--kernel", "oseen", "--points", &nan, "--forces", &f, "--out", &out], "row 5 is not finite");
-    fail(&["eval", "--kernel", "oseen", "--points", "/nonexistent.npy", "--forces", &f, "--out", &out], "nonexistent.npy");
-    fail(&["eval", "--kernel", "oseen", "--points", &p, "--forces", &f, "--out", "/nonexistent-dir/v.npy"], "does not exist");
+    fail(
+        &["eval", "--kernel", "oseen", "--points", "/nonexistent.npy", "--forces", &f, "--out", &out],
+        "nonexistent.npy",
+    );
+    fail(
+        &["eval", "--kernel", "oseen", "--points", &p, "--forces", &f, "--out", "/nonexistent-dir/v.npy"],
+        "does not exist",
+    );
 }

@@ -204,7 +204,10 @@ fn l_min_agrees_with_brute_force() {
         let mut best = f64::INFINITY;
         for i in 0..n {
             for j in i + 1..n {
-                let d = ((pts[i][0] - pts[j][0]).powi(2) + (pts[i][1] - pts[j][1]).powi(2) + (pts[i][2] - pts[j][2]).powi(2)).sqrt();
+                let d = ((pts[i][0] - pts[j][0]).powi(2)
+                    + (pts[i][1] - pts[j][1]).powi(2)
+                    + (pts[i][2] - pts[j][2]).powi(2))
+                .sqrt();
                 best = best.min(d);
             }
         }
@@ -396,7 +399,12 @@ fn bad_files_give_clear_errors() {
     expect_err(&dir, "trunc.msh", &MSH_SQUARE[..MSH_SQUARE.find("$EndNodes").unwrap()], &["end of file"]);
     expect_err(&dir, "quad.msh", &MSH_SQUARE.replace("2 1 2 4\n", "2 1 3 4\n"), &["quadrangle", "type 3"]);
     expect_err(&dir, "tag.msh", &MSH_SQUARE.replace("7 4 1 7", "7 4 1 99"), &[":36:", "99"]);
-    expect_err(&dir, "notris.msh", &MSH_SQUARE.replace("2 1 2 4\n4 1 2 7\n5 2 3 7\n6 3 4 7\n7 4 1 7\n", "2 1 2 0\n"), &["no triangles"]);
+    expect_err(
+        &dir,
+        "notris.msh",
+        &MSH_SQUARE.replace("2 1 2 4\n4 1 2 7\n5 2 3 7\n6 3 4 7\n7 4 1 7\n", "2 1 2 0\n"),
+        &["no triangles"],
+    );
     expect_err(&dir, "garbage.msh", "hello\n", &[":1:"]);
     expect_err(&dir, "quad.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n", &[":5:", "4 vertices"]);
     expect_err(&dir, "range.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 4\n", &[":4:", "out of range"]);
@@ -468,7 +476,14 @@ fn validate_names_the_problem() {
     assert!(msg.contains("degenerate") || msg.contains("same position"), "{msg}");
     // Coincident but topologically separate nodes: two triangles touching at a copied vertex.
     let m = Mesh {
-        nodes: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]],
+        nodes: vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 0.0],
+            [-1.0, 0.0, 0.0],
+            [0.0, -1.0, 0.0],
+        ],
         tris: vec![[0, 1, 2], [3, 4, 5]],
     };
     check(m, "same position");
@@ -501,7 +516,8 @@ fn lamina_mesh_command() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("min angle") && text.contains("1089"), "{text}");
     // Errors: odd resolution, missing file.
-    let out = std::process::Command::new(exe).args(["mesh", "--shape", "rectangle", "--resolution", "7"]).output().unwrap();
+    let out =
+        std::process::Command::new(exe).args(["mesh", "--shape", "rectangle", "--resolution", "7"]).output().unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("even"));
     let out = std::process::Command::new(exe).args(["mesh", "--input", "/nonexistent/x.msh"]).output().unwrap();

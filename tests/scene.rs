@@ -238,4 +238,3 @@ fn paths_in_a_scene_file_are_relative_to_it() {
     assert!(e.contains("missing.toml") && e.contains("cannot read"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }
-

@@ -315,10 +315,7 @@ fn biaxial_flow_keeps_a_disc_axisymmetric() {
 
 #[test]
 fn high_ca_neo_hookean_is_unbounded() {
-    let (out, s) = run(
-        "unbounded",
-        &["ca=1.0", "kb=0", "time.method=bs32", "stop.max_stretch=2.5", "stop.t_max=40"],
-    );
+    let (out, s) = run("unbounded", &["ca=1.0", "kb=0", "time.method=bs32", "stop.max_stretch=2.5", "stop.t_max=40"]);
     assert_eq!(s.outcome, Outcome::Unbounded, "{}", s.message);
     assert!(s.last.l > 5.0);
     assert_eq!(manifest(&out).outcome, Some(Outcome::Unbounded));
@@ -424,7 +421,11 @@ fn nan_mid_run_fails_with_a_message_and_keeps_the_outputs() {
 fn unstable_fixed_step_fails_cleanly() {
     let (out, s) = run("unstable", &["ca=0.05", "kb=0", "time.dt=0.2", "stop.t_max=20"]);
     assert_eq!(s.outcome, Outcome::Failed);
-    assert!(s.message.contains("unstable") || s.message.contains("triangle") || s.message.contains("non-finite"), "{}", s.message);
+    assert!(
+        s.message.contains("unstable") || s.message.contains("triangle") || s.message.contains("non-finite"),
+        "{}",
+        s.message
+    );
     assert!(s.message.contains("time.dt"), "the message says what to change: {}", s.message);
     assert_eq!(manifest(&out).outcome, Some(Outcome::Failed));
     std::fs::remove_dir_all(&out).ok();
@@ -462,7 +463,14 @@ fn disc_started_in_the_xz_plane_flips_into_the_xy_plane() {
     // plane turns until its normal is along z
     let (out, s) = run(
         "flip",
-        &["sheet.resolution=6", "time.method=bs32", "init.rotate=[90, 0, 0]", "init.noise=0.01", "stop.t_max=20", "output.every=0.5"],
+        &[
+            "sheet.resolution=6",
+            "time.method=bs32",
+            "init.rotate=[90, 0, 0]",
+            "init.noise=0.01",
+            "stop.t_max=20",
+            "output.every=0.5",
+        ],
     );
     assert_eq!(s.outcome, Outcome::TMax, "{}", s.message);
     let rows = read_observables(&out.join("observables.csv")).unwrap();
@@ -488,7 +496,10 @@ fn shear_never_counts_as_steady() {
 #[test]
 fn brinkman_screening_runs_and_changes_the_steady_state() {
     let (o1, a) = run("stokes", &["ca=0.1", "kb=0", "time.method=bs32", "stop.t_max=30"]);
-    let (o2, b) = run("brinkman", &["ca=0.1", "kb=0", "time.method=bs32", "stop.t_max=30", "hydro.kernel=brinkman", "hydro.alpha=10"]);
+    let (o2, b) = run(
+        "brinkman",
+        &["ca=0.1", "kb=0", "time.method=bs32", "stop.t_max=30", "hydro.kernel=brinkman", "hydro.alpha=10"],
+    );
     assert_eq!(a.outcome, Outcome::Steady);
     assert_eq!(b.outcome, Outcome::Steady, "{}", b.message);
     assert!(manifest(&o2).kernel.contains("Brinkman"));
@@ -502,7 +513,10 @@ fn brinkman_screening_runs_and_changes_the_steady_state() {
 fn stiff_disc_in_biaxial_flow_has_about_the_rigid_force_dipole() {
     // Ca = 0.01: nearly rigid; the analytic rigid disc has sum x F_x = -16/3 (physics.md). A
     // coarse point-force discretization is off by O(h); just check sign and magnitude.
-    let (out, s) = run("dipole", &["ca=0.01", "kb=0", "flow.kind=biaxial", "sheet.resolution=6", "time.method=bs32", "stop.t_max=2"]);
+    let (out, s) = run(
+        "dipole",
+        &["ca=0.01", "kb=0", "flow.kind=biaxial", "sheet.resolution=6", "time.method=bs32", "stop.t_max=2"],
+    );
     let d = s.last.dipole_xx;
     assert!(d < -16.0 / 3.0 * 0.7 && d > -16.0 / 3.0 * 1.3, "dipole_xx = {d} (rigid: {})", -16.0 / 3.0);
     assert!((s.last.dipole_xx - s.last.dipole_yy).abs() < 1e-9 * d.abs(), "{:?}", s.last);
@@ -548,7 +562,16 @@ fn fast_smooth_motion_is_not_mistaken_for_instability() {
     // point is unstable): nodes move far more than an edge per step, smoothly
     let (out, s) = run(
         "drift",
-        &["ca=0.1", "kb=0", "flow.recenter=false", "init.noise=0.1", "time.dt_max=2e-3", "stop.t_max=12", "stop.steady_tol=0", "output.every=1"],
+        &[
+            "ca=0.1",
+            "kb=0",
+            "flow.recenter=false",
+            "init.noise=0.1",
+            "time.dt_max=2e-3",
+            "stop.t_max=12",
+            "stop.steady_tol=0",
+            "output.every=1",
+        ],
     );
     assert_eq!(s.outcome, Outcome::TMax, "{}", s.message);
     assert!(s.last.vmax * 2e-3 > 1.0, "the scenario should move nodes > 1 per step: vmax = {}", s.last.vmax);

@@ -7,12 +7,32 @@ fn main() {
     let p: usize = args.get(2).map(|s| s.parse().unwrap()).unwrap_or(6);
     let leaf: usize = args.get(3).map(|s| s.parse().unwrap()).unwrap_or(100);
     let kern = args.get(4).map(|s| s.as_str()).unwrap_or("oseen");
-    let spec = match kern { "reg" => KernelSpec::Regularized { kappa: 50.0 }, "brink" => KernelSpec::Brinkman { alpha: 3.0, self_kappa: 50.0 }, _ => KernelSpec::Oseen };
+    let spec = match kern {
+        "reg" => KernelSpec::Regularized { kappa: 50.0 },
+        "brink" => KernelSpec::Brinkman { alpha: 3.0, self_kappa: 50.0 },
+        _ => KernelSpec::Oseen,
+    };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let cube = std::env::var("CUBE").is_ok();
-    let pts: Vec<[f64; 3]> = (0..n).map(|_| if cube { [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)] } else { loop { let x: f64 = rng.gen_range(-1.0..1.0); let y: f64 = rng.gen_range(-1.0..1.0); if x*x+y*y<1.0 { break [x, y, 0.0]; } } }).collect();
-    let f: Vec<[f64; 3]> = (0..n).map(|_| [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)]).collect();
-    let mut fmm = Fmm::new(spec, FmmOptions { tol: 1e-6, order: Some(p), leaf_size: Some(leaf), ..Default::default() }).unwrap();
+    let pts: Vec<[f64; 3]> = (0..n)
+        .map(|_| {
+            if cube {
+                [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)]
+            } else {
+                loop {
+                    let x: f64 = rng.gen_range(-1.0..1.0);
+                    let y: f64 = rng.gen_range(-1.0..1.0);
+                    if x * x + y * y < 1.0 {
+                        break [x, y, 0.0];
+                    }
+                }
+            }
+        })
+        .collect();
+    let f: Vec<[f64; 3]> =
+        (0..n).map(|_| [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)]).collect();
+    let mut fmm =
+        Fmm::new(spec, FmmOptions { tol: 1e-6, order: Some(p), leaf_size: Some(leaf), ..Default::default() }).unwrap();
     let mut u = vec![[0.0; 3]; n];
     let t = std::time::Instant::now();
     let st = fmm.evaluate(&pts, &f, &mut u).unwrap();

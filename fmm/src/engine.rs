@@ -10,12 +10,12 @@
 
 use crate::fftm2l::{build_tables, hadamard_acc, tv_index, FftPlan, C64};
 use crate::ops::{box_surface, c2e_for, unit_surface, C2E, R_INNER, R_OUTER};
-use lamina_kernels::Scaling;
-use std::collections::HashMap;
 use crate::tree::{Tree, TreeParams};
 use crate::Stats;
+use lamina_kernels::Scaling;
 use lamina_kernels::{Kernel, Sources, SourcesBuf, Vec3};
 use rayon::prelude::*;
+use std::collections::HashMap;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -166,7 +166,9 @@ impl<K: Kernel> Engine<K> {
         let same = std::ptr::eq(sources, targets);
         // Work in coordinates relative to the root centre: kernels are translation invariant, and
         // surfaces far from the origin would otherwise lose digits.
-        let shifted = |pts: &[Vec3], c: Vec3| -> Vec<Vec3> { pts.iter().map(|p| [p[0] - c[0], p[1] - c[1], p[2] - c[2]]).collect() };
+        let shifted = |pts: &[Vec3], c: Vec3| -> Vec<Vec3> {
+            pts.iter().map(|p| [p[0] - c[0], p[1] - c[1], p[2] - c[2]]).collect()
+        };
         let mut reuse = false;
         let (mut xs, mut xt) = (Vec::new(), Vec::new());
         if let Some(t) = &self.tree {
@@ -331,7 +333,8 @@ impl<K: Kernel> Engine<K> {
                             }
                             let vn = &tree.nodes[v];
                             let t = [0, 1, 2].map(|d| node.anchor[d] as i32 - vn.anchor[d] as i32);
-                            let kt = table[tv_index(t)].as_ref().expect("M2L table built for every V-list transfer vector");
+                            let kt =
+                                table[tv_index(t)].as_ref().expect("M2L table built for every V-list transfer vector");
                             hadamard_acc(kt, &upf[v * hsz..(v + 1) * hsz], &mut acc, plan.h);
                             any = true;
                         }
@@ -367,7 +370,8 @@ impl<K: Kernel> Engine<K> {
         let tgt = &self.tgt;
         let tgt_orig = &self.tgt_orig;
         let src_orig = self.src_orig.view();
-        let leaves: Vec<usize> = (0..tree.nodes.len()).filter(|&b| tree.nodes[b].leaf && tree.nodes[b].ntgt() > 0).collect();
+        let leaves: Vec<usize> =
+            (0..tree.nodes.len()).filter(|&b| tree.nodes[b].leaf && tree.nodes[b].ntgt() > 0).collect();
         let res: Vec<(usize, Vec<Vec3>, usize)> = leaves
             .par_iter()
             .map(|&b| {

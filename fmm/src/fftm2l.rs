@@ -50,7 +50,14 @@ impl FftPlan {
                 }
             }
         }
-        FftPlan { p, m, h: m * m * (m / 2 + 1), fwd: planner.plan_fft_forward(m), inv: planner.plan_fft_inverse(m), grid_of_surface }
+        FftPlan {
+            p,
+            m,
+            h: m * m * (m / 2 + 1),
+            fwd: planner.plan_fft_forward(m),
+            inv: planner.plan_fft_inverse(m),
+            grid_of_surface,
+        }
     }
 
     /// In-place 3-D FFT of an `m^3` array (`inverse`: unnormalized inverse). `line` is scratch:
@@ -62,7 +69,7 @@ impl FftPlan {
         line.resize(m3 + f.get_inplace_scratch_len(), C64::new(0.0, 0.0));
         let (buf, scratch) = line.split_at_mut(m3);
         f.process_with_scratch(a, scratch); // along z: contiguous lines
-        // along y: buf[(x, z, y)]
+                                            // along y: buf[(x, z, y)]
         for x in 0..m {
             for y in 0..m {
                 for z in 0..m {

@@ -182,7 +182,9 @@ impl Fmm {
                 params.min_width = k.far_field_radius(0.1 * opts.tol);
                 Inner::Regularized(Engine::new(k, p, params))
             }
-            KernelSpec::Brinkman { alpha, self_kappa } => Inner::Brinkman(Engine::new(Brinkman::new(alpha, self_kappa), p, params)),
+            KernelSpec::Brinkman { alpha, self_kappa } => {
+                Inner::Brinkman(Engine::new(Brinkman::new(alpha, self_kappa), p, params))
+            }
         };
         Ok(Fmm { spec: kernel, opts, inner })
     }
@@ -234,11 +236,23 @@ impl Fmm {
     }
 
     /// `out[t] = sum_s G(targets[t] - sources[s]) forces[s]` for separate targets.
-    pub fn evaluate_targets(&mut self, sources: &[Vec3], forces: &[Vec3], targets: &[Vec3], out: &mut [Vec3]) -> Result<Stats, FmmError> {
+    pub fn evaluate_targets(
+        &mut self,
+        sources: &[Vec3],
+        forces: &[Vec3],
+        targets: &[Vec3],
+        out: &mut [Vec3],
+    ) -> Result<Stats, FmmError> {
         self.run(sources, forces, Some(targets), out)
     }
 
-    fn run(&mut self, sources: &[Vec3], forces: &[Vec3], targets: Option<&[Vec3]>, out: &mut [Vec3]) -> Result<Stats, FmmError> {
+    fn run(
+        &mut self,
+        sources: &[Vec3],
+        forces: &[Vec3],
+        targets: Option<&[Vec3]>,
+        out: &mut [Vec3],
+    ) -> Result<Stats, FmmError> {
         if sources.len() != forces.len() {
             return Err(FmmError::Length(sources.len(), forces.len()));
         }

@@ -194,7 +194,8 @@ impl Tree {
                 }
                 // all points coincident (same full key): splitting never separates them
                 let first = if n.nsrc() > 0 { skeys[n.src.start] } else { tkeys[n.tgt.start] };
-                let same = skeys[n.src.clone()].iter().all(|&k| k == first) && tkeys[n.tgt.clone()].iter().all(|&k| k == first);
+                let same = skeys[n.src.clone()].iter().all(|&k| k == first)
+                    && tkeys[n.tgt.clone()].iter().all(|&k| k == first);
                 if same {
                     continue;
                 }

@@ -50,7 +50,11 @@ fn clustered(n: usize, seed: u64) -> Vec<Vec3> {
 }
 
 fn two_sheets(n: usize, seed: u64) -> Vec<Vec3> {
-    disc(n, seed).into_iter().enumerate().map(|(i, [x, y, z])| if i % 2 == 0 { [x, y, z] } else { [x + 40.0, y, z + 5.0] }).collect()
+    disc(n, seed)
+        .into_iter()
+        .enumerate()
+        .map(|(i, [x, y, z])| if i % 2 == 0 { [x, y, z] } else { [x + 40.0, y, z + 5.0] })
+        .collect()
 }
 
 fn direct(k: KernelSpec, src: &[Vec3], f: &[Vec3], tgt: &[Vec3]) -> Vec<Vec3> {
@@ -76,7 +80,13 @@ const BRINK: KernelSpec = KernelSpec::Brinkman { alpha: 4.0, self_kappa: 40.0 };
 
 #[test]
 fn oseen_point_sets() {
-    for (name, pts) in [("disc", disc(2000, 1)), ("wrinkled", wrinkled(2000, 2)), ("cloud", cloud(1500, 3)), ("clustered", clustered(2000, 4)), ("two sheets", two_sheets(2000, 5))] {
+    for (name, pts) in [
+        ("disc", disc(2000, 1)),
+        ("wrinkled", wrinkled(2000, 2)),
+        ("cloud", cloud(1500, 3)),
+        ("clustered", clustered(2000, 4)),
+        ("two sheets", two_sheets(2000, 5)),
+    ] {
         let (_, fmm) = check(OSEEN, &pts, 1e-4, 24);
         let t = fmm.tree().unwrap();
         assert!(t.depth() >= 4, "{name}: depth {}", t.depth());
@@ -89,7 +99,14 @@ fn clustered_set_exercises_all_lists() {
     let (_, fmm) = check(OSEEN, &pts, 1e-4, 24);
     let l = &fmm.tree().unwrap().lists;
     let count = |v: &Vec<Vec<u32>>| v.iter().map(|x| x.len()).sum::<usize>();
-    assert!(count(&l.u) > 0 && count(&l.v) > 0 && count(&l.w) > 0 && count(&l.x) > 0, "U {} V {} W {} X {}", count(&l.u), count(&l.v), count(&l.w), count(&l.x));
+    assert!(
+        count(&l.u) > 0 && count(&l.v) > 0 && count(&l.w) > 0 && count(&l.x) > 0,
+        "U {} V {} W {} X {}",
+        count(&l.u),
+        count(&l.v),
+        count(&l.w),
+        count(&l.x)
+    );
 }
 
 #[test]
@@ -171,8 +188,14 @@ fn bad_input_is_an_error() {
     let mut out = vec![[0.0; 3]; 2];
     assert!(matches!(fmm.evaluate(&[[0.0; 3]; 2], &[[0.0; 3]; 3], &mut out), Err(FmmError::Length(2, 3))));
     assert!(matches!(fmm.evaluate(&[[0.0; 3]; 3], &[[0.0; 3]; 3], &mut out), Err(FmmError::OutLength(3, 2))));
-    assert!(matches!(fmm.evaluate(&[[0.0, f64::INFINITY, 0.0], [0.0; 3]], &[[0.0; 3]; 2], &mut out), Err(FmmError::NonFinite { .. })));
-    assert!(matches!(fmm.evaluate(&[[0.0; 3]; 2], &[[f64::NAN, 0.0, 0.0], [0.0; 3]], &mut out), Err(FmmError::NonFinite { .. })));
+    assert!(matches!(
+        fmm.evaluate(&[[0.0, f64::INFINITY, 0.0], [0.0; 3]], &[[0.0; 3]; 2], &mut out),
+        Err(FmmError::NonFinite { .. })
+    ));
+    assert!(matches!(
+        fmm.evaluate(&[[0.0; 3]; 2], &[[f64::NAN, 0.0, 0.0], [0.0; 3]], &mut out),
+        Err(FmmError::NonFinite { .. })
+    ));
     let mut empty: Vec<Vec3> = vec![];
     fmm.evaluate(&[], &[], &mut empty).unwrap();
 }
@@ -216,7 +239,8 @@ fn reused_tree_equals_fresh_build() {
     Fmm::new(REG, opts).unwrap().evaluate(&pts, &g, &mut u2).unwrap();
     assert_eq!(u1, u2);
     // tiny moves: tree still reused, result still within tolerance
-    let moved: Vec<Vec3> = pts.iter().enumerate().map(|(i, p)| [p[0] + 1e-7 * (i as f64).sin(), p[1], p[2] + 1e-7]).collect();
+    let moved: Vec<Vec3> =
+        pts.iter().enumerate().map(|(i, p)| [p[0] + 1e-7 * (i as f64).sin(), p[1], p[2] + 1e-7]).collect();
     let s3 = fmm.evaluate(&moved, &g, &mut u1).unwrap();
     assert!(s3.tree_reused);
     let (l2, _) = rel_errors(&u1, &direct(REG, &moved, &g, &moved));

@@ -15,10 +15,19 @@ fn main() {
         }
     }
     let f: Vec<Vec3> = (0..n).map(|_| [rng.gen_range(-1.0..1.0), 0.5, 0.1]).collect();
-    let src = if std::env::var_os("UNSORTED").is_some() { SourcesBuf::from_aos(&p, &f) } else { SourcesBuf::from_aos_sorted(&p, &f) };
-    let kappa: f64 = std::env::args().nth(2).map(|s| s.parse().expect("kappa")).unwrap_or(2.1842 / (std::f64::consts::PI / n as f64).sqrt());
+    let src = if std::env::var_os("UNSORTED").is_some() {
+        SourcesBuf::from_aos(&p, &f)
+    } else {
+        SourcesBuf::from_aos_sorted(&p, &f)
+    };
+    let kappa: f64 = std::env::args()
+        .nth(2)
+        .map(|s| s.parse().expect("kappa"))
+        .unwrap_or(2.1842 / (std::f64::consts::PI / n as f64).sqrt());
     println!("simd: {}, N = {n}, kappa = {kappa:.1}", direct_simd_level());
-    for k in [KernelSpec::Oseen, KernelSpec::Regularized { kappa }, KernelSpec::Brinkman { alpha: 10.0, self_kappa: kappa }] {
+    for k in
+        [KernelSpec::Oseen, KernelSpec::Regularized { kappa }, KernelSpec::Brinkman { alpha: 10.0, self_kappa: kappa }]
+    {
         if let Ok(only) = std::env::var("ONLY") {
             if !format!("{k:?}").to_lowercase().starts_with(&only) {
                 continue;
@@ -38,7 +47,12 @@ fn main() {
             if par {
                 println!("{:<60} par=true  {:.3e} pairs/s (wall)", format!("{k:?}"), pairs / s);
             } else {
-                println!("{:<60} serial    {:.3e} pairs/s (wall), {:.3e} pairs per CPU-second", format!("{k:?}"), pairs / s, pairs / cpu);
+                println!(
+                    "{:<60} serial    {:.3e} pairs/s (wall), {:.3e} pairs per CPU-second",
+                    format!("{k:?}"),
+                    pairs / s,
+                    pairs / cpu
+                );
             }
         }
     }

@@ -43,7 +43,10 @@ impl Brinkman {
     /// If a parameter is not finite and positive.
     pub fn new(alpha: f64, self_kappa: f64) -> Self {
         assert!(alpha.is_finite() && alpha > 0.0, "Brinkmanlet: alpha must be finite and > 0, got {alpha}");
-        assert!(self_kappa.is_finite() && self_kappa > 0.0, "Brinkmanlet: self_kappa must be finite and > 0, got {self_kappa}");
+        assert!(
+            self_kappa.is_finite() && self_kappa > 0.0,
+            "Brinkmanlet: self_kappa must be finite and > 0, got {self_kappa}"
+        );
         Brinkman { alpha, self_kappa }
     }
 

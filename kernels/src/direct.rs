@@ -193,7 +193,14 @@ fn target_sum<P: PairKernel>(p: &P, t: Vec3, s: &Sources<'_>, special: &mut Vec<
     let nfull = n - n % LANES;
     let mut j0 = 0;
     while j0 < nfull {
-        let c = Chunk { x: arr(s.x, j0), y: arr(s.y, j0), z: arr(s.z, j0), fx: arr(s.fx, j0), fy: arr(s.fy, j0), fz: arr(s.fz, j0) };
+        let c = Chunk {
+            x: arr(s.x, j0),
+            y: arr(s.y, j0),
+            z: arr(s.z, j0),
+            fx: arr(s.fx, j0),
+            fy: arr(s.fy, j0),
+            fz: arr(s.fz, j0),
+        };
         let mut any = false;
         for l in 0..LANES {
             let (u, v, w, sp) = p.regular(t[0] - c.x[l], t[1] - c.y[l], t[2] - c.z[l], c.fx[l], c.fy[l], c.fz[l]);
@@ -279,7 +286,11 @@ pub fn simd_level() -> &'static str {
     #[cfg(target_arch = "x86_64")]
     {
         if std::env::var_os("LAMINA_NO_SIMD_DISPATCH").is_none() {
-            if is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("avx512dq") && is_x86_feature_detected!("avx512vl") && is_x86_feature_detected!("fma") {
+            if is_x86_feature_detected!("avx512f")
+                && is_x86_feature_detected!("avx512dq")
+                && is_x86_feature_detected!("avx512vl")
+                && is_x86_feature_detected!("fma")
+            {
                 return "avx512";
             }
             if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
@@ -321,9 +332,7 @@ pub(crate) fn par_over_targets<K: Kernel>(k: &K, targets: &[Vec3], s: Sources<'_
     if targets.len().saturating_mul(s.len()) < PAR_MIN_PAIRS || rayon::current_num_threads() == 1 {
         return k.accumulate(targets, s, out);
     }
-    out.par_chunks_mut(PAR_BLOCK)
-        .zip(targets.par_chunks(PAR_BLOCK))
-        .for_each(|(o, t)| k.accumulate(t, s, o));
+    out.par_chunks_mut(PAR_BLOCK).zip(targets.par_chunks(PAR_BLOCK)).for_each(|(o, t)| k.accumulate(t, s, o));
 }
 
 /// Accumulate with any kernel, serial or threaded.

@@ -129,9 +129,7 @@ impl KernelSpec {
     pub fn accumulate(&self, targets: &[Vec3], src: Sources<'_>, out: &mut [Vec3], par: bool) {
         match *self {
             KernelSpec::Oseen => accumulate_dyn(&Oseen, targets, src, out, par),
-            KernelSpec::Regularized { kappa } => {
-                accumulate_dyn(&Regularized::new(kappa), targets, src, out, par)
-            }
+            KernelSpec::Regularized { kappa } => accumulate_dyn(&Regularized::new(kappa), targets, src, out, par),
             KernelSpec::Brinkman { alpha, self_kappa } => {
                 accumulate_dyn(&Brinkman::new(alpha, self_kappa), targets, src, out, par)
             }

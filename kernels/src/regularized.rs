@@ -18,9 +18,9 @@
 //!   evaluated. The notes' `k r >= 6` leaves `1.6e-15` from the exponential term.
 
 use crate::direct::{accumulate_pairs, Lanes, PairKernel, LANES};
-use crate::Sources as Src;
-use crate::series::{erfcx_cheb, exp_neg};
 use crate::oseen::Oseen;
+use crate::series::{erfcx_cheb, exp_neg};
+use crate::Sources as Src;
 use crate::{iso_plus_dyad, Kernel, Mat3, Scaling, Sources, Vec3, INV_8PI};
 
 /// `s^2 = (k r)^2` at and beyond which `G_k` is evaluated as the Oseen tensor.

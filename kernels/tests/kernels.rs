@@ -41,7 +41,8 @@ fn vel<K: Kernel>(k: &K, x: Vec3, f: Vec3) -> Vec3 {
 fn blob_mass(k: f64, r: f64) -> f64 {
     let n = 4000;
     let h = r / n as f64;
-    let delta = |s: f64| k.powi(3) / std::f64::consts::PI.powf(1.5) * (-(k * s).powi(2)).exp() * (2.5 - (k * s).powi(2));
+    let delta =
+        |s: f64| k.powi(3) / std::f64::consts::PI.powf(1.5) * (-(k * s).powi(2)).exp() * (2.5 - (k * s).powi(2));
     let g = |s: f64| 4.0 * std::f64::consts::PI * s * s * delta(s);
     let mut sum = g(0.0) + g(r);
     for i in 1..n {
@@ -306,7 +307,8 @@ fn naive(k: &KernelSpec, t: &[Vec3], p: &[Vec3], f: &[Vec3]) -> Vec<Vec3> {
 
 fn cloud(n: usize, seed: u64) -> (Vec<Vec3>, Vec<Vec3>) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut p: Vec<Vec3> = (0..n).map(|_| [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-0.1..0.1)]).collect();
+    let mut p: Vec<Vec3> =
+        (0..n).map(|_| [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-0.1..0.1)]).collect();
     // near-coincident and exactly coincident pairs
     p[1] = [p[0][0] + 1e-9, p[0][1], p[0][2]];
     p[3] = p[2];
@@ -379,7 +381,8 @@ fn regularized_mobility_matrix_is_positive_definite() {
     for trial in 0..4 {
         let n = 120;
         let k = Regularized::new(rng.gen_range(5.0..60.0));
-        let mut p: Vec<Vec3> = (0..n).map(|_| [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-0.1..0.1)]).collect();
+        let mut p: Vec<Vec3> =
+            (0..n).map(|_| [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-0.1..0.1)]).collect();
         // clusters of near-coincident points: separations 1e-2/kappa .. 1e-1/kappa
         for i in 0..12 {
             let base = p[i * 7];

@@ -133,7 +133,10 @@ pub fn point_sets(n: usize, seed: u64) -> Vec<(String, Vec<Vec3>)> {
     }
     let d = disc_points(n, &mut rng);
     sets.push(("stretched".to_string(), d.iter().map(|p| [4.0 * p[0], 0.25 * p[1], 0.0]).collect()));
-    sets.push(("wrinkled".to_string(), d.iter().map(|p| [2.0 * p[0], 0.5 * p[1], 0.08 * (15.0 * p[0]).sin()]).collect()));
+    sets.push((
+        "wrinkled".to_string(),
+        d.iter().map(|p| [2.0 * p[0], 0.5 * p[1], 0.08 * (15.0 * p[0]).sin()]).collect(),
+    ));
     sets.push((
         "folded".to_string(),
         d.iter().map(|p| if p[0] > 0.0 { [p[0], p[1], 0.0] } else { [0.0, p[1], -p[0] * 0.3] }).collect(),
@@ -183,7 +186,11 @@ fn direct_at(k: KernelSpec, pts: &[Vec3], f: &[Vec3], idx: &[usize]) -> (Vec<Vec
 fn machine() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
         .unwrap_or_else(|| "unknown cpu".into());
     let avx512 = {
         #[cfg(target_arch = "x86_64")]
@@ -233,7 +240,10 @@ fn calibrate(a: &Args) -> Result<()> {
             }
             let (d, _) = direct_at(k, pts, &f, &idx);
             for &p in &a.orders {
-                let mut fmm = Fmm::new(k, FmmOptions { tol: 1e-6, order: Some(p), leaf_size: Some(a.calib_leaf), ..Default::default() })?;
+                let mut fmm = Fmm::new(
+                    k,
+                    FmmOptions { tol: 1e-6, order: Some(p), leaf_size: Some(a.calib_leaf), ..Default::default() },
+                )?;
                 let mut u = vec![[0.0; 3]; pts.len()];
                 let st = fmm.evaluate(pts, &f, &mut u)?;
                 let (l2, mx) = rel_errors(&u, &d);
@@ -265,7 +275,10 @@ fn sweep(a: &Args) -> Result<()> {
     let mach = machine();
     let mut rows: Vec<Row> = Vec::new();
     let mut w = std::fs::File::create(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    writeln!(w, "impl,kernel,points,n,tol,order,leaf,t_first_s,t_eval_s,rel_l2,rel_max,err_targets,direct_estimated,machine")?;
+    writeln!(
+        w,
+        "impl,kernel,points,n,tol,order,leaf,t_first_s,t_eval_s,rel_l2,rel_max,err_targets,direct_estimated,machine"
+    )?;
     for &n in &a.sizes {
         if n == 0 {
             bail!("--sizes: N must be positive");
@@ -292,8 +305,27 @@ fn sweep(a: &Args) -> Result<()> {
         };
         let (d, td) = direct_at(k, &pts, &f, &idx);
         let td_full = td * n as f64 / idx.len() as f64;
-        let r = Row { imp: "direct".into(), n, tol: 0.0, order: 0, leaf: 0, t_first: td_full, t_eval: td_full, l2: 0.0, mx: 0.0, estimated };
-        writeln!(w, "direct,{},disc,{n},,,,{:.5},{:.5},0,0,{},{},{mach}", a.kernel, td_full, td_full, idx.len(), estimated as u8)?;
+        let r = Row {
+            imp: "direct".into(),
+            n,
+            tol: 0.0,
+            order: 0,
+            leaf: 0,
+            t_first: td_full,
+            t_eval: td_full,
+            l2: 0.0,
+            mx: 0.0,
+            estimated,
+        };
+        writeln!(
+            w,
+            "direct,{},disc,{n},,,,{:.5},{:.5},0,0,{},{},{mach}",
+            a.kernel,
+            td_full,
+            td_full,
+            idx.len(),
+            estimated as u8
+        )?;
         rows.push(r);
         for &tol in &a.tols {
             let mut fmm = Fmm::new(k, FmmOptions { tol, ..Default::default() })?;
@@ -333,11 +365,23 @@ fn sweep(a: &Args) -> Result<()> {
                 estimated as u8
             )?;
             w.flush()?;
-            rows.push(Row { imp: "lamina_fmm".into(), n, tol, order: fmm.order(), leaf: fmm.leaf_size(), t_first, t_eval: best, l2, mx, estimated });
+            rows.push(Row {
+                imp: "lamina_fmm".into(),
+                n,
+                tol,
+                order: fmm.order(),
+                leaf: fmm.leaf_size(),
+                t_first,
+                t_eval: best,
+                l2,
+                mx,
+                estimated,
+            });
         }
     }
     // crossover: smallest N in the sweep where the FMM beats the direct sum, per tolerance
-    let cpath = a.out.with_file_name(format!("{}_crossover.csv", a.out.file_stem().unwrap_or_default().to_string_lossy()));
+    let cpath =
+        a.out.with_file_name(format!("{}_crossover.csv", a.out.file_stem().unwrap_or_default().to_string_lossy()));
     let mut cw = std::fs::File::create(&cpath)?;
     writeln!(cw, "tol,crossover_n_interpolated,first_n_faster")?;
     for &tol in &a.tols {
@@ -359,7 +403,12 @@ fn sweep(a: &Args) -> Result<()> {
                 cross = Some(((n0 as f64).ln() + s * ((n1 as f64).ln() - (n0 as f64).ln())).exp());
             }
         }
-        writeln!(cw, "{tol:e},{},{}", cross.map(|c| format!("{c:.0}")).unwrap_or_default(), first.map(|c| c.to_string()).unwrap_or_default())?;
+        writeln!(
+            cw,
+            "{tol:e},{},{}",
+            cross.map(|c| format!("{c:.0}")).unwrap_or_default(),
+            first.map(|c| c.to_string()).unwrap_or_default()
+        )?;
         eprintln!("tol {tol:.0e}: crossover N ~ {}", cross.map(|c| format!("{c:.0}")).unwrap_or("-".into()));
     }
     let _ = rows.iter().map(|r| (r.order, r.leaf, r.t_first, r.estimated)).count();
@@ -406,7 +455,11 @@ fn write_plot(path: &PathBuf, rows: &[Row], kernel: &str) -> Result<()> {
         let y = py(yi as f64);
         s += &format!("<line x1=\"{ml}\" y1=\"{y}\" x2=\"{}\" y2=\"{y}\" stroke=\"#ddd\"/><text x=\"{}\" y=\"{}\" text-anchor=\"end\">1e{yi} s</text>\n", w - mr, ml - 4.0, y + 4.0);
     }
-    s += &format!("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">relative L2 error vs direct sum</text>\n", (w - mr + ml) / 2.0, h - 12.0);
+    s += &format!(
+        "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">relative L2 error vs direct sum</text>\n",
+        (w - mr + ml) / 2.0,
+        h - 12.0
+    );
     let colors = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f"];
     let mut ns: Vec<usize> = pts.iter().map(|r| r.n).collect();
     ns.sort();
@@ -415,17 +468,26 @@ fn write_plot(path: &PathBuf, rows: &[Row], kernel: &str) -> Result<()> {
         let c = colors[ci % colors.len()];
         let mut series: Vec<&&Row> = pts.iter().filter(|r| r.n == *n).collect();
         series.sort_by(|a, b| b.l2.partial_cmp(&a.l2).unwrap());
-        let path: Vec<String> = series.iter().map(|r| format!("{:.1},{:.1}", px(lx(r.l2)), py(r.t_eval.log10()))).collect();
+        let path: Vec<String> =
+            series.iter().map(|r| format!("{:.1},{:.1}", px(lx(r.l2)), py(r.t_eval.log10()))).collect();
         s += &format!("<polyline points=\"{}\" fill=\"none\" stroke=\"{c}\" stroke-width=\"1.5\"/>\n", path.join(" "));
         for r in &series {
             s += &format!("<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"3\" fill=\"{c}\"><title>N {} tol {:e} p {} relL2 {:.2e} max {:.2e} t {:.3} s</title></circle>\n", px(lx(r.l2)), py(r.t_eval.log10()), r.n, r.tol, r.order, r.l2, r.mx, r.t_eval);
         }
         if let Some(d) = rows.iter().find(|r| r.imp == "direct" && r.n == *n) {
             let y = py(d.t_eval.log10());
-            s += &format!("<line x1=\"{ml}\" y1=\"{y:.1}\" x2=\"{}\" y2=\"{y:.1}\" stroke=\"{c}\" stroke-dasharray=\"4,3\"/>\n", w - mr);
+            s += &format!(
+                "<line x1=\"{ml}\" y1=\"{y:.1}\" x2=\"{}\" y2=\"{y:.1}\" stroke=\"{c}\" stroke-dasharray=\"4,3\"/>\n",
+                w - mr
+            );
         }
         let ly = mt + 20.0 + 18.0 * ci as f64;
-        s += &format!("<circle cx=\"{}\" cy=\"{ly}\" r=\"4\" fill=\"{c}\"/><text x=\"{}\" y=\"{}\">N = {n}</text>\n", w - mr + 15.0, w - mr + 25.0, ly + 4.0);
+        s += &format!(
+            "<circle cx=\"{}\" cy=\"{ly}\" r=\"4\" fill=\"{c}\"/><text x=\"{}\" y=\"{}\">N = {n}</text>\n",
+            w - mr + 15.0,
+            w - mr + 25.0,
+            ly + 4.0
+        );
     }
     let ly = mt + 20.0 + 18.0 * ns.len() as f64;
     s += &format!("<line x1=\"{}\" y1=\"{ly}\" x2=\"{}\" y2=\"{ly}\" stroke=\"black\" stroke-dasharray=\"4,3\"/><text x=\"{}\" y=\"{}\">direct sum</text>\n", w - mr + 8.0, w - mr + 22.0, w - mr + 25.0, ly + 4.0);

@@ -128,7 +128,9 @@ pub fn main(a: Args) -> Result<()> {
             let mut out = vec![[0.0; 3]; t.len()];
             let use_fmm = match backend {
                 Backend::Fmm => true,
-                Backend::Auto => a.tol >= lamina_fmm::MIN_TOL && points.len().max(t.len()) >= lamina::mobility::fmm_crossover(a.tol),
+                Backend::Auto => {
+                    a.tol >= lamina_fmm::MIN_TOL && points.len().max(t.len()) >= lamina::mobility::fmm_crossover(a.tol)
+                }
                 Backend::Direct => false,
             };
             if use_fmm {

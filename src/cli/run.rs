@@ -81,7 +81,12 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     let out = match &a.out {
         Some(o) => o.clone(),
         None => {
-            let stem = a.scene.as_ref().and_then(|p| p.file_stem()).map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "default".into());
+            let stem = a
+                .scene
+                .as_ref()
+                .and_then(|p| p.file_stem())
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "default".into());
             PathBuf::from("runs").join(format!("{stem}-{}", utc_stamp()))
         }
     };
