@@ -178,7 +178,7 @@ mod tests {
             .map(|i| {
                 let t = i as f64 * 0.61803398875;
                 let r = (i as f64 / n as f64).sqrt();
-                [r * (6.2831853 * t).cos(), r * (6.2831853 * t).sin(), 0.05 * (3.0 * t).sin()]
+                [r * (std::f64::consts::TAU * t).cos(), r * (std::f64::consts::TAU * t).sin(), 0.05 * (3.0 * t).sin()]
             })
             .collect();
         let f: Vec<Vec3> = (0..n).map(|i| [(i as f64).sin(), (i as f64 * 0.3).cos(), 0.2]).collect();
