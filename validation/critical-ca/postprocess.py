@@ -28,6 +28,8 @@ def main():
         post.thin_copy(d, os.path.join(res, f"observables_ca{ca:.3f}.csv"))
         post.copy_manifest(d, os.path.join(res, f"manifest_ca{ca:.3f}.json"))
         t, l, resid = obs["t"], obs["l"], obs["resid"]
+        if len(t) == 0:
+            continue
         outcome = man.get("outcome", "running") if man.get("status") == "finished" else "running"
         wall = post.wall_time(man)
         cont = os.path.join(HERE, "runs", f"cont_ca{ca:g}")  # continuation from the final state
