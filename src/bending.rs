@@ -36,6 +36,7 @@
 //! order: bitwise identical for every thread count.
 
 use crate::mesh::Mesh;
+use crate::vec3::{axpy2, cross, dot, sub};
 use crate::Vec3;
 use rayon::prelude::*;
 use std::sync::Mutex;
@@ -75,23 +76,6 @@ impl std::fmt::Debug for Bending {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Bending").field("k_b", &self.k_b).field("n_hinges", &self.hinges.len()).finish()
     }
-}
-
-#[inline]
-fn sub(a: Vec3, b: Vec3) -> Vec3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-#[inline]
-fn dot(a: Vec3, b: Vec3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-#[inline]
-fn cross(a: Vec3, b: Vec3) -> Vec3 {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-}
-#[inline]
-fn axpy2(a: f64, u: Vec3, b: f64, v: Vec3) -> Vec3 {
-    [a * u[0] + b * v[0], a * u[1] + b * v[1], a * u[2] + b * v[2]]
 }
 
 /// Forces on the four hinge nodes and the hinge energy, `t0 = 0`.

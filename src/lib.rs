@@ -28,6 +28,7 @@ pub mod observables;
 pub mod output;
 pub mod scene;
 pub mod sim;
+pub mod vec3;
 
 pub use lamina_kernels as kernels;
 pub use lamina_kernels::{Mat3, Vec3};

@@ -44,6 +44,7 @@
 //! for every thread count.
 
 use crate::mesh::{Mesh, MeshError};
+use crate::vec3::{cross, dot, sub};
 use crate::Vec3;
 use rayon::prelude::*;
 use std::sync::Mutex;
@@ -148,19 +149,6 @@ impl std::fmt::Debug for Membrane {
             .field("n_nodes", &self.n_nodes())
             .finish()
     }
-}
-
-#[inline]
-fn sub(a: Vec3, b: Vec3) -> Vec3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-#[inline]
-fn dot(a: Vec3, b: Vec3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-#[inline]
-fn cross(a: Vec3, b: Vec3) -> Vec3 {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 }
 
 /// Right Cauchy-Green tensor `(c00, c01, c11)` and the columns of `F` for one triangle.

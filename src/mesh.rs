@@ -56,6 +56,7 @@
 //! unused node (every node belongs to a triangle: a free node would carry no force and would
 //! also distort `l_min`, which sets the regularization); no two nodes at the same position.
 
+use crate::vec3::{cross, dot, norm, sub};
 use crate::{Mat3, Vec3};
 use rayon::prelude::*;
 use std::collections::HashMap;
@@ -160,23 +161,6 @@ pub struct MeshQuality {
     pub area: f64,
     /// Smallest triangle area.
     pub min_tri_area: f64,
-}
-
-#[inline]
-fn sub(a: Vec3, b: Vec3) -> Vec3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-#[inline]
-fn dot(a: Vec3, b: Vec3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-#[inline]
-fn cross(a: Vec3, b: Vec3) -> Vec3 {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-}
-#[inline]
-fn norm(a: Vec3) -> f64 {
-    dot(a, a).sqrt()
 }
 
 /// Twice the vector area of a triangle (`(x2 - x1) x (x3 - x1)`).

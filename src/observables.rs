@@ -32,6 +32,7 @@
 // Index loops over the 3 coordinates read more clearly than iterator chains here.
 #![allow(clippy::needless_range_loop)]
 
+use crate::vec3::{cross, norm, sub};
 use crate::{Mat3, Vec3};
 
 /// One row of measurements.
@@ -185,16 +186,6 @@ impl Observables {
             dipole_xy: v[25],
         })
     }
-}
-
-fn sub(a: Vec3, b: Vec3) -> Vec3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn cross(a: Vec3, b: Vec3) -> Vec3 {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-}
-fn norm(a: Vec3) -> f64 {
-    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
 }
 
 /// Total area of the triangles at positions `x`.
