@@ -44,7 +44,7 @@ def main():
             obs = dict(obs, ly=np.concatenate([obs["ly"], oc["ly"][1:]]),
                        step=np.concatenate([obs["step"], oc["step"][1:] + obs["step"][-1]]))
             oc_out = mc.get("outcome", "running") if mc.get("status") == "finished" else "running"
-            outcome = f"{outcome}, continued: {oc_out}"
+            outcome = f"{outcome}; continued: {oc_out}"
             wall = (wall or 0.0) + (post.wall_time(mc) or 0.0)
         rows.append(dict(ca=ca, outcome=outcome, t_end=t[-1], l_end=l[-1], resid_end=resid[-1],
                          ly_end=obs["ly"][-1], steps=int(obs["step"][-1]),
