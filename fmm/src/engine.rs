@@ -200,35 +200,11 @@ impl<K: Kernel> Engine<K> {
         let tree = self.tree.as_ref().unwrap();
         // P2P uses the caller's coordinates (exact differences for close pairs, whatever the
         // offset); the far field and the tree use the shifted ones.
-        let s = &mut self.src_orig;
-        for v in [&mut s.x, &mut s.y, &mut s.z, &mut s.fx, &mut s.fy, &mut s.fz] {
-            v.clear();
-        }
-        for &i in &tree.src_perm {
-            let (p, f) = (orig_sources[i], forces[i]);
-            s.x.push(p[0]);
-            s.y.push(p[1]);
-            s.z.push(p[2]);
-            s.fx.push(f[0]);
-            s.fy.push(f[1]);
-            s.fz.push(f[2]);
-        }
+        self.src_orig.set_permuted(orig_sources, forces, &tree.src_perm);
         self.tgt_orig.clear();
         self.tgt_orig.extend(tree.tgt_perm.iter().map(|&i| orig_targets[i]));
         // sorted sources (SoA) and targets
-        let s = &mut self.src;
-        for v in [&mut s.x, &mut s.y, &mut s.z, &mut s.fx, &mut s.fy, &mut s.fz] {
-            v.clear();
-        }
-        for &i in &tree.src_perm {
-            let (p, f) = (sources[i], forces[i]);
-            s.x.push(p[0]);
-            s.y.push(p[1]);
-            s.z.push(p[2]);
-            s.fx.push(f[0]);
-            s.fy.push(f[1]);
-            s.fz.push(f[2]);
-        }
+        self.src.set_permuted(sources, forces, &tree.src_perm);
         self.tgt.clear();
         self.tgt.extend(tree.tgt_perm.iter().map(|&i| targets[i]));
         let t_tree = t0.elapsed().as_secs_f64();

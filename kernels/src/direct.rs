@@ -79,6 +79,23 @@ impl SourcesBuf {
         Self::from_aos(&p, &f)
     }
 
+    /// Refill with the sources `points[perm[k]]`, `forces[perm[k]]` in the order of `perm`,
+    /// reusing the allocations.
+    pub fn set_permuted(&mut self, points: &[Vec3], forces: &[Vec3], perm: &[usize]) {
+        for v in [&mut self.x, &mut self.y, &mut self.z, &mut self.fx, &mut self.fy, &mut self.fz] {
+            v.clear();
+        }
+        for &i in perm {
+            let (p, f) = (points[i], forces[i]);
+            self.x.push(p[0]);
+            self.y.push(p[1]);
+            self.z.push(p[2]);
+            self.fx.push(f[0]);
+            self.fy.push(f[1]);
+            self.fz.push(f[2]);
+        }
+    }
+
     /// Refill from points and forces, reusing the allocations.
     pub fn set(&mut self, points: &[Vec3], forces: &[Vec3]) {
         assert_eq!(points.len(), forces.len(), "points and forces must have the same length");

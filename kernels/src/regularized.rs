@@ -156,11 +156,12 @@ impl PairKernel for Regularized {
 
 const SERIES_TERMS: usize = 14;
 /// `(-1)^n (2n+2) / (n! (2n+1))`, n = 0..13: the series of `a / (k / (4 pi^1.5))` in `s^2`.
-const SERIES_A: [f64; SERIES_TERMS] = series_a();
+const SERIES_A: [f64; SERIES_TERMS] = series_coefficients(2.0, 2.0, 1.0);
 /// `(-1)^n 2 / (n! (2n+3))`, n = 0..13: the series of `b' / (k^3 / (4 pi^1.5))` in `s^2`.
-const SERIES_B: [f64; SERIES_TERMS] = series_b();
+const SERIES_B: [f64; SERIES_TERMS] = series_coefficients(0.0, 2.0, 3.0);
 
-const fn series_a() -> [f64; SERIES_TERMS] {
+/// `c_n = (-1)^n (p n + q) / (n! (2n + d))`, n = 0..SERIES_TERMS-1.
+const fn series_coefficients(p: f64, q: f64, d: f64) -> [f64; SERIES_TERMS] {
     let mut c = [0.0; SERIES_TERMS];
     let mut fact = 1.0;
     let mut n = 0;
@@ -169,22 +170,7 @@ const fn series_a() -> [f64; SERIES_TERMS] {
             fact *= n as f64;
         }
         let sign = if n % 2 == 0 { 1.0 } else { -1.0 };
-        c[n] = sign * (2.0 * n as f64 + 2.0) / (fact * (2.0 * n as f64 + 1.0));
-        n += 1;
-    }
-    c
-}
-
-const fn series_b() -> [f64; SERIES_TERMS] {
-    let mut c = [0.0; SERIES_TERMS];
-    let mut fact = 1.0;
-    let mut n = 0;
-    while n < SERIES_TERMS {
-        if n > 0 {
-            fact *= n as f64;
-        }
-        let sign = if n % 2 == 0 { 1.0 } else { -1.0 };
-        c[n] = sign * 2.0 / (fact * (2.0 * n as f64 + 3.0));
+        c[n] = sign * (p * n as f64 + q) / (fact * (2.0 * n as f64 + d));
         n += 1;
     }
     c
