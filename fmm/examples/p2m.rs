@@ -13,7 +13,7 @@ fn main() {
     let mut exact = vec![[0.0; 3]; tg.len()];
     Oseen.accumulate(&tg, src.view(), &mut exact);
     for p in [5, 6, 7, 8, 9, 10, 11, 12] {
-        for rc in [1e-13, 1e-12, 1e-11, 1e-10, 1e-9, 1e-8] {
+        for rc in [1e-16, 1e-15, 1e-14, 1e-12, 1e-9] {
             let unit = unit_surface(p);
             let (mut inner, mut outer) = (vec![], vec![]);
             box_surface(&unit, &[0.0; 3], R_INNER, 1.0, &mut inner);
@@ -22,7 +22,7 @@ fn main() {
             let mut chk = vec![[0.0; 3]; unit.len()];
             Oseen.accumulate(&outer, src.view(), &mut chk);
             let mut eq = vec![0.0; 3 * unit.len()];
-            pi.matvec(chk.as_flattened(), 1.0, &mut eq);
+            pi.apply(chk.as_flattened(), 1.0, &mut eq, &mut Vec::new());
             let eqf: Vec<[f64; 3]> = eq.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
             let eb = SourcesBuf::from_aos(&inner, &eqf);
             let mut u = vec![[0.0; 3]; tg.len()];

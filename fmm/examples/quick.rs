@@ -40,6 +40,16 @@ fn main() {
     let t = std::time::Instant::now();
     let st2 = fmm.evaluate(&pts, &f, &mut u).unwrap();
     let tf2 = t.elapsed().as_secs_f64();
+    if std::env::var("NODIRECT").is_ok() {
+        for _ in 0..3 {
+            let st = fmm.evaluate(&pts, &f, &mut u).unwrap();
+            println!(
+                "again {:.3}s up {:.3} down {:.3} leaf {:.3} setup {:.3}",
+                st.t_total, st.t_up, st.t_down, st.t_leaf, st.t_setup
+            );
+        }
+        return;
+    }
     let nd = n.min(20000);
     let mut d = vec![[0.0; 3]; nd];
     let buf = SourcesBuf::from_aos(&pts, &f);

@@ -49,8 +49,10 @@ impl EqSet {
     fn slice(&self, b: usize, n: usize) -> Sources<'_> {
         self.buf.view().slice(b * n..(b + 1) * n)
     }
-    fn store(&mut self, results: Vec<(usize, Vec<f64>)>, n: usize) {
-        for (b, d) in results {
+    /// Densities `eq` (`3 n` per box, point-major) of the boxes `bs`.
+    fn store(&mut self, bs: &[usize], eq: &[f64], n: usize) {
+        for (i, &b) in bs.iter().enumerate() {
+            let d = &eq[i * 3 * n..(i + 1) * 3 * n];
             for j in 0..n {
                 self.buf.fx[b * n + j] = d[3 * j];
                 self.buf.fy[b * n + j] = d[3 * j + 1];
@@ -217,125 +219,119 @@ impl<K: Kernel> Engine<K> {
         self.up.has.iter_mut().for_each(|h| *h = false);
         self.dn.has.iter_mut().for_each(|h| *h = false);
 
-        // ---- upward pass: P2M at leaves, M2M at internal boxes, deepest level first (levels >= 2)
+        // ---- upward pass: P2M at leaves, M2M at internal boxes, deepest level first (levels >= 2):
+        // check potentials box by box (kernel evaluations), then one blocked check-to-equivalent
+        // product for the whole level
         let t1 = Instant::now();
+        let plan = &self.plan;
+        let hsz = 3 * plan.h;
         for l in (2..nl).rev() {
             let (ops, scale) = (&self.c2e[l].0, self.c2e[l].1);
             let up = &self.up;
-            let res: Vec<(usize, Vec<f64>)> = tree
-                .level_range(l)
-                .into_par_iter()
-                .filter(|&b| tree.nodes[b].nsrc() > 0)
-                .map_init(
-                    || (Vec::new(), Vec::new()),
-                    |(pts, chk): &mut (Vec<Vec3>, Vec<Vec3>), b| -> (usize, Vec<f64>) {
-                        let node = &tree.nodes[b];
-                        box_surface(unit, &node.center, R_OUTER, node.half, pts);
-                        chk.clear();
-                        chk.resize(n, [0.0; 3]);
-                        if node.leaf {
-                            far.accumulate(pts, srcv.slice(node.src.clone()), chk);
-                        } else {
-                            for c in node.child_iter() {
-                                if up.has[c] {
-                                    far.accumulate(pts, up.slice(c, n), chk);
-                                }
-                            }
+            let range = tree.level_range(l);
+            let bs: Vec<usize> = range.clone().filter(|&b| tree.nodes[b].nsrc() > 0).collect();
+            let mut chk = vec![[0.0; 3]; bs.len() * n];
+            chk.par_chunks_mut(n).zip(&bs).for_each_init(Vec::new, |pts, (chk, &b)| {
+                let node = &tree.nodes[b];
+                box_surface(unit, &node.center, R_OUTER, node.half, pts);
+                if node.leaf {
+                    far.accumulate(pts, srcv.slice(node.src.clone()), chk);
+                } else {
+                    for c in node.child_iter() {
+                        if up.has[c] {
+                            far.accumulate(pts, up.slice(c, n), chk);
                         }
-                        let mut eq = vec![0.0; 3 * n];
-                        ops.up.matvec(chk.as_flattened(), scale, &mut eq);
-                        (b, eq)
-                    },
-                )
-                .collect();
-            // half spectra of the new densities, for the FFT M2L
-            let plan = &self.plan;
-            let hsz = 3 * plan.h;
-            let specs: Vec<Vec<C64>> = res
-                .par_iter()
-                .map_init(
-                    || (Vec::new(), Vec::new()),
-                    |(work, line), (_, eq)| {
-                        let mut sp = vec![C64::new(0.0, 0.0); hsz];
-                        plan.forward_density(eq, &mut sp, work, line);
-                        sp
-                    },
-                )
-                .collect();
-            for ((b, _), sp) in res.iter().zip(specs) {
-                self.upf[b * hsz..(b + 1) * hsz].copy_from_slice(&sp);
+                    }
+                }
+            });
+            let mut eq = vec![0.0; bs.len() * 3 * n];
+            ops.up.apply_batch(chk.as_flattened(), scale, &mut eq);
+            drop(chk);
+            // half spectra of the new densities, for the FFT M2L, written in place
+            let mut pos = vec![u32::MAX; range.len()];
+            for (i, &b) in bs.iter().enumerate() {
+                pos[b - range.start] = i as u32;
             }
-            self.up.store(res, n);
+            self.upf[range.start * hsz..range.end * hsz].par_chunks_mut(hsz).zip(&pos).for_each_init(
+                || (Vec::new(), Vec::new()),
+                |(work, line), (sp, &i)| {
+                    if i != u32::MAX {
+                        let i = i as usize;
+                        plan.forward_density(&eq[i * 3 * n..(i + 1) * 3 * n], sp, work, line);
+                    }
+                },
+            );
+            self.up.store(&bs, &eq, n);
         }
         let t_up = t1.elapsed().as_secs_f64();
 
-        // ---- downward pass: L2L + M2L (V) + P2L (X) into the check potential, then solve
+        // ---- downward pass: L2L + M2L (V) + P2L (X) into the check potential, then one blocked
+        // check-to-equivalent product per level
         let t2 = Instant::now();
         let mut m2l = 0usize;
         for l in 2..nl {
             let (ops, scale) = (&self.c2e[l].0, self.c2e[l].1);
             let (up, dn) = (&self.up, &self.dn);
-            let plan = &self.plan;
-            let hsz = 3 * plan.h;
             let upf = &self.upf;
-            let homog = matches!(far.scaling(), Scaling::Homogeneous { .. });
             let hw = tree.nodes[tree.level_start[l]].half;
             let (table, tscale) = match far.scaling() {
                 Scaling::Homogeneous { degree } => (&self.tables[&0], hw.powi(degree)),
                 Scaling::LengthScale { .. } => (&self.tables[&hw.to_bits()], 1.0),
             };
-            let _ = homog;
-            let res: Vec<(usize, Vec<f64>)> = tree
-                .level_range(l)
-                .into_par_iter()
-                .filter(|&b| tree.nodes[b].ntgt() > 0)
-                .filter_map(|b| {
+            let bs: Vec<usize> = tree.level_range(l).filter(|&b| tree.nodes[b].ntgt() > 0).collect();
+            let mut chk = vec![[0.0; 3]; bs.len() * n];
+            let mut any = vec![false; bs.len()];
+            chk.par_chunks_mut(n).zip(any.par_iter_mut()).zip(&bs).for_each_init(
+                || (Vec::new(), Vec::new(), Vec::new(), Vec::new()),
+                |(pts, acc, work, line), ((chk, any), &b)| {
                     let node = &tree.nodes[b];
-                    let mut pts = Vec::new();
-                    box_surface(unit, &node.center, R_INNER, node.half, &mut pts);
-                    let mut chk = vec![[0.0; 3]; n];
-                    let mut any = false;
+                    box_surface(unit, &node.center, R_INNER, node.half, pts);
                     let pa = node.parent as usize;
                     if dn.has[pa] {
-                        far.accumulate(&pts, dn.slice(pa, n), &mut chk);
-                        any = true;
+                        far.accumulate(pts, dn.slice(pa, n), chk);
+                        *any = true;
                     }
-                    let mut acc: Vec<C64> = Vec::new();
+                    acc.clear();
                     for &v in &tree.lists.v[b] {
                         let v = v as usize;
                         if up.has[v] {
                             if acc.is_empty() {
-                                acc = vec![C64::new(0.0, 0.0); hsz];
+                                acc.resize(hsz, C64::new(0.0, 0.0));
                             }
                             let vn = &tree.nodes[v];
                             let t = [0, 1, 2].map(|d| node.anchor[d] as i32 - vn.anchor[d] as i32);
                             let kt =
                                 table[tv_index(t)].as_ref().expect("M2L table built for every V-list transfer vector");
-                            hadamard_acc(kt, &upf[v * hsz..(v + 1) * hsz], &mut acc, plan.h);
-                            any = true;
+                            hadamard_acc(kt, &upf[v * hsz..(v + 1) * hsz], acc, plan.h);
+                            *any = true;
                         }
                     }
                     if !acc.is_empty() {
-                        let (mut work, mut line) = (Vec::new(), Vec::new());
-                        plan.inverse_add(&acc, tscale, &mut chk, &mut work, &mut line);
+                        plan.inverse_add(acc, tscale, chk, work, line);
                     }
                     for &a in &tree.lists.x[b] {
                         let an = &tree.nodes[a as usize];
                         if an.nsrc() > 0 {
-                            far.accumulate(&pts, srcv.slice(an.src.clone()), &mut chk);
-                            any = true;
+                            far.accumulate(pts, srcv.slice(an.src.clone()), chk);
+                            *any = true;
                         }
                     }
-                    if !any {
-                        return None;
-                    }
-                    let mut eq = vec![0.0; 3 * n];
-                    ops.down.matvec(chk.as_flattened(), scale, &mut eq);
-                    Some((b, eq))
-                })
-                .collect();
+                },
+            );
+            let mut eq = vec![0.0; bs.len() * 3 * n];
+            ops.down.apply_batch(chk.as_flattened(), scale, &mut eq);
+            drop(chk);
             m2l += tree.level_range(l).map(|b| tree.lists.v[b].len()).sum::<usize>();
-            self.dn.store(res, n);
+            let (bs, eq): (Vec<usize>, Vec<f64>) = if any.iter().all(|&a| a) {
+                (bs, eq)
+            } else {
+                let keep: Vec<usize> = (0..bs.len()).filter(|&i| any[i]).collect();
+                (
+                    keep.iter().map(|&i| bs[i]).collect(),
+                    keep.iter().flat_map(|&i| eq[i * 3 * n..(i + 1) * 3 * n].to_vec()).collect(),
+                )
+            };
+            self.dn.store(&bs, &eq, n);
         }
         let t_down = t2.elapsed().as_secs_f64();
 

@@ -18,11 +18,14 @@
 
 use lamina_kernels::{Kernel, Scaling, Vec3};
 use nalgebra::DMatrix;
+use rayon::prelude::*;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
 
 pub const R_INNER: f64 = 1.05;
 pub const R_OUTER: f64 = 2.95;
+/// Vectors per blocked product in [`Pinv::apply_batch`].
+pub const BATCH: usize = 64;
 /// Relative singular-value cut of the pseudo-inverses.
 pub const RCOND: f64 = 1e-9;
 
@@ -130,40 +133,133 @@ pub fn kernel_matrix<K: Kernel>(k: &K, x: &[Vec3], y: &[Vec3]) -> DMatrix<f64> {
     m
 }
 
-/// Truncated pseudo-inverse by SVD (faer: blocked, threaded).
-pub fn pinv(m: DMatrix<f64>, rcond: f64) -> Dense {
+/// A truncated pseudo-inverse `V S^-1 U^T` kept as its two factors, applied as
+/// `y = (V S^-1) (U^T x)`.
+///
+/// Why two factors (PVFMM, exafmm-t): the check potential `x` is smooth, so its components along
+/// the small singular vectors are tiny. Applied as one explicitly formed matrix, whose entries are
+/// of size `1 / sigma_min`, round-off of size `eps |x| / sigma_min` lands on *every* mode of the
+/// result, the large ones included, and the fitted far field loses `eps * cond` (about 1e-8 at
+/// `cond` 1e8: the floor the single-matrix version hit). Applied in two steps, `U^T x` carries
+/// round-off `eps |x|` per mode; only the small modes are amplified, and those are the modes that
+/// barely radiate to the check surface. So singular values can be kept down to `RCOND * sigma_max`
+/// with `RCOND` near machine epsilon, and the fits reach 1e-11 and better.
+#[derive(Clone, Debug)]
+pub struct Pinv {
+    /// `U^T` restricted to the kept singular values (`rank x rows`).
+    pub first: Dense,
+    /// `V S^-1` (`cols x rank`).
+    pub second: Dense,
+}
+
+impl Pinv {
+    pub fn rank(&self) -> usize {
+        self.first.rows
+    }
+    /// `y = s * pinv x` (overwrites `y`); `tmp` is scratch.
+    pub fn apply(&self, x: &[f64], s: f64, y: &mut [f64], tmp: &mut Vec<f64>) {
+        tmp.resize(self.first.rows, 0.0);
+        self.first.matvec(x, 1.0, tmp);
+        self.second.matvec(tmp, s, y);
+    }
+    /// `Y = s * pinv X` for a batch of vectors stored one after another (`x`: `nvec * rows`,
+    /// `y`: `nvec * cols`), as blocked matrix-matrix products (faer) over fixed chunks of
+    /// [`BATCH`] vectors, chunks in parallel. Every chunk has the same shape (the last one is
+    /// zero-padded), so a vector's result depends neither on the thread count nor on the chunk
+    /// it falls in.
+    pub fn apply_batch(&self, x: &[f64], s: f64, y: &mut [f64]) {
+        use faer::linalg::matmul::matmul;
+        use faer::{Accum, MatMut, MatRef, Par};
+        let (k, rows, cols) = (self.rank(), self.first.cols, self.second.rows);
+        let nvec = x.len() / rows;
+        debug_assert_eq!(y.len(), nvec * cols);
+        let a1 = MatRef::from_row_major_slice(&self.first.a, k, rows);
+        let a2 = MatRef::from_row_major_slice(&self.second.a, cols, k);
+        y.par_chunks_mut(BATCH * cols).enumerate().for_each_init(
+            || (vec![0.0; BATCH * rows], vec![0.0; BATCH * k], vec![0.0; BATCH * cols]),
+            |(xb, tb, yb), (c, yc)| {
+                let xs = &x[c * BATCH * rows..((c + 1) * BATCH * rows).min(x.len())];
+                xb[..xs.len()].copy_from_slice(xs);
+                xb[xs.len()..].iter_mut().for_each(|v| *v = 0.0);
+                let xm = MatRef::from_column_major_slice(xb, rows, BATCH);
+                matmul(MatMut::from_column_major_slice_mut(tb, k, BATCH), Accum::Replace, a1, xm, 1.0, Par::Seq);
+                let tm = MatRef::from_column_major_slice(tb, k, BATCH);
+                matmul(MatMut::from_column_major_slice_mut(yb, cols, BATCH), Accum::Replace, a2, tm, s, Par::Seq);
+                yc.copy_from_slice(&yb[..yc.len()]);
+            },
+        );
+    }
+    /// The transposed pseudo-inverse `pinv(A^T) = U S^-1 V^T`, as two factors.
+    pub fn transpose(&self) -> Pinv {
+        // first' = V^T = S (V S^-1)^T, second' = U S^-1 = (U^T)^T S^-1; S from the column norms
+        let k = self.rank();
+        let (rows, cols) = (self.first.cols, self.second.rows);
+        let mut sig = vec![0.0; k];
+        for (t, sv) in sig.iter_mut().enumerate() {
+            let n2: f64 = (0..cols).map(|i| self.second.a[i * k + t].powi(2)).sum();
+            *sv = 1.0 / n2.sqrt();
+        }
+        let mut first = Dense { rows: k, cols, a: vec![0.0; k * cols] };
+        let mut second = Dense { rows, cols: k, a: vec![0.0; rows * k] };
+        for t in 0..k {
+            for i in 0..cols {
+                first.a[t * cols + i] = sig[t] * self.second.a[i * k + t];
+            }
+            for j in 0..rows {
+                second.a[j * k + t] = self.first.a[t * rows + j] / sig[t];
+            }
+        }
+        Pinv { first, second }
+    }
+    /// The explicitly formed matrix `V S^-1 U^T` (`cols x rows`), for operators composed once.
+    pub fn dense(&self) -> Dense {
+        let (k, rows, cols) = (self.rank(), self.first.cols, self.second.rows);
+        let mut a = vec![0.0; cols * rows];
+        for i in 0..cols {
+            let row = &mut a[i * rows..(i + 1) * rows];
+            for t in 0..k {
+                let v = self.second.a[i * k + t];
+                let u = &self.first.a[t * rows..(t + 1) * rows];
+                for (r, uj) in row.iter_mut().zip(u) {
+                    *r += v * uj;
+                }
+            }
+        }
+        Dense { rows: cols, cols: rows, a }
+    }
+}
+
+/// Truncated pseudo-inverse by SVD (faer: blocked, threaded), singular values below
+/// `rcond * sigma_max` dropped.
+pub fn pinv(m: DMatrix<f64>, rcond: f64) -> Pinv {
     let (rows, cols) = (m.nrows(), m.ncols());
     let fm = faer::Mat::<f64>::from_fn(rows, cols, |i, j| m[(i, j)]);
     let svd = fm.thin_svd().expect("SVD of a finite kernel matrix");
     let (u, v, s) = (svd.U(), svd.V(), svd.S().column_vector());
-    let k = s.nrows();
-    let smax = (0..k).map(|i| s[i]).fold(0.0, f64::max);
-    // pinv = V S^-1 U^T : (cols x rows)
-    let mut a = vec![0.0; cols * rows];
-    for t in 0..k {
-        let sv = s[t];
-        if !(sv > rcond * smax) {
-            continue;
+    let smax = (0..s.nrows()).map(|i| s[i]).fold(0.0, f64::max);
+    let kept: Vec<usize> = (0..s.nrows()).filter(|&t| s[t] > rcond * smax).collect();
+    let k = kept.len();
+    let mut first = Dense { rows: k, cols: rows, a: vec![0.0; k * rows] };
+    let mut second = Dense { rows: cols, cols: k, a: vec![0.0; cols * k] };
+    for (r, &t) in kept.iter().enumerate() {
+        for j in 0..rows {
+            first.a[r * rows + j] = u[(j, t)];
         }
-        let inv = 1.0 / sv;
+        let inv = 1.0 / s[t];
         for i in 0..cols {
-            let vi = v[(i, t)] * inv;
-            let row = &mut a[i * rows..(i + 1) * rows];
-            for (j, r) in row.iter_mut().enumerate() {
-                *r += vi * u[(j, t)];
-            }
+            second.a[i * k + r] = v[(i, t)] * inv;
         }
     }
-    Dense { rows: cols, cols: rows, a }
+    Pinv { first, second }
 }
 
 /// The check-to-equivalent operators for one box size.
 #[derive(Debug)]
 pub struct C2E {
     /// Upward: check potential on the 2.95 surface -> equivalent density on the 1.05 surface.
-    pub up: Dense,
+    pub up: Pinv,
     /// Downward: check potential on the 1.05 surface -> equivalent density on the 2.95 surface.
-    pub down: Dense,
+    pub down: Pinv,
 }
 
 type CacheKey = (String, usize, u64);
@@ -191,12 +287,7 @@ pub fn c2e_for<K: Kernel>(k: &K, p: usize, h: f64) -> (Arc<C2E>, f64) {
     let up = pinv(kernel_matrix(k, &outer, &inner), rc);
     // K(inner, outer) = K(outer, inner)^T for a symmetric kernel (G(x) = G(-x) = G(x)^T), so
     // the downward operator is the transpose of the upward one
-    let mut down = Dense { rows: up.cols, cols: up.rows, a: vec![0.0; up.a.len()] };
-    for i in 0..up.rows {
-        for j in 0..up.cols {
-            down.a[j * up.rows + i] = up.a[i * up.cols + j];
-        }
-    }
+    let down = up.transpose();
     let c = Arc::new(C2E { up, down });
     cache.lock().unwrap().insert(key, c.clone());
     (c, scale)

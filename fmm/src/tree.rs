@@ -264,7 +264,10 @@ impl Tree {
             perm.par_iter().zip(leaf.par_iter()).all(|(&i, &l)| {
                 let n = &self.nodes[l as usize];
                 let p = pts[i];
-                (0..3).all(|d| (p[d] - n.center[d]).abs() <= n.half)
+                // slack of a few ulps: a point on a box face (a flat sheet at z = 0 lies on the
+                // level-1 split plane) is assigned by its quantized key, and `center +- half`
+                // can miss it by rounding
+                (0..3).all(|d| (p[d] - n.center[d]).abs() <= n.half * (1.0 + 1e-12))
             })
         };
         fits(&self.src_perm, &self.src_leaf, sources) && fits(&self.tgt_perm, &self.tgt_leaf, targets)

@@ -252,3 +252,18 @@ fn reused_tree_equals_fresh_build() {
     let (l2, _) = rel_errors(&u1, &direct(REG, &far, &g, &far));
     assert!(l2 <= 1e-4, "{l2}");
 }
+
+/// A flat sheet at z = 0 lies exactly on the root cube's level-1 split plane; its tree must still
+/// be reused when the points do not move (regression: the closed-cube test missed face points by
+/// rounding, so every evaluation rebuilt the tree).
+#[test]
+fn flat_sheet_on_a_split_plane_reuses_its_tree() {
+    let pts = disc(3000, 71);
+    assert!(pts.iter().all(|p| p[2] == 0.0));
+    let f = forces(pts.len(), 72);
+    let mut fmm =
+        Fmm::new(KernelSpec::Oseen, FmmOptions { tol: 1e-4, leaf_size: Some(32), ..Default::default() }).unwrap();
+    let mut u = vec![[0.0; 3]; pts.len()];
+    assert!(!fmm.evaluate(&pts, &f, &mut u).unwrap().tree_reused);
+    assert!(fmm.evaluate(&pts, &f, &mut u).unwrap().tree_reused);
+}
