@@ -5,7 +5,7 @@
 //! `cargo bench --bench fmm_passes`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use lamina_fmm::fftm2l::{hadamard_acc, FftPlan, C64};
+use lamina_fmm::fftm2l::{hadamard_run, FftPlan, FREQ};
 use lamina_fmm::ops::{c2e_for, unit_surface};
 use lamina_fmm::{Fmm, FmmOptions};
 use lamina_kernels::{Kernel, KernelSpec, Oseen, SourcesBuf, Vec3};
@@ -37,13 +37,16 @@ fn passes(c: &mut Criterion) {
         let n = unit_surface(p).len();
         let q: Vec<f64> = (0..3 * n).map(|i| (i as f64 * 0.37).sin()).collect();
         let (mut work, mut line) = (Vec::new(), Vec::new());
-        let mut spec = vec![C64::new(0.0, 0.0); 3 * plan.h];
+        let mut spec = vec![0.0; plan.spec_len()];
         plan.forward_density(&q, &mut spec, &mut work, &mut line);
         let kt = plan.kernel_table(&Oseen, [2, 1, 0], 1.0, 1.05);
         c.bench_function(&format!("m2l_fft_hadamard_p{p}"), |b| {
             b.iter(|| {
-                let mut acc = vec![C64::new(0.0, 0.0); 3 * plan.h];
-                hadamard_acc(&kt, &spec, &mut acc, plan.h);
+                let mut acc = vec![0.0; plan.spec_len()];
+                for r in 0..plan.nruns {
+                    let (rl, tl) = (6 * FREQ, 12 * FREQ);
+                    hadamard_run(&kt[r * tl..(r + 1) * tl], &spec[r * rl..(r + 1) * rl], &mut acc[r * rl..(r + 1) * rl]);
+                }
                 acc
             })
         });

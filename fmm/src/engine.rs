@@ -8,7 +8,7 @@
 //! Stokeslet). Each box's sums run serially in a fixed order; threads only split boxes, so results
 //! do not depend on the thread count.
 
-use crate::fftm2l::{build_tables, hadamard_acc, tv_index, FftPlan, C64};
+use crate::fftm2l::{build_tables, hadamard_run, tv_index, FftPlan, FREQ};
 use crate::ops::{box_surface, c2e_for, unit_surface, C2E, R_INNER, R_OUTER};
 use crate::tree::{Tree, TreeParams};
 use crate::Stats;
@@ -63,6 +63,9 @@ impl EqSet {
     }
 }
 
+/// Target boxes per M2L group (fixed: results do not depend on the thread count).
+const M2L_GROUP: usize = 32;
+
 pub struct Engine<K: Kernel> {
     pub kernel: K,
     far: K::Far,
@@ -83,9 +86,9 @@ pub struct Engine<K: Kernel> {
     plan: FftPlan,
     /// M2L kernel tables: key 0 for a homogeneous far kernel (unit box), else the box half-width
     /// bits; 343 slots indexed by [`tv_index`].
-    tables: HashMap<u64, Vec<Option<Vec<C64>>>>,
-    /// Half spectra of the upward equivalent densities (3 * plan.h per box).
-    upf: Vec<C64>,
+    tables: HashMap<u64, Vec<Option<Vec<f64>>>>,
+    /// Spectra of the upward equivalent densities (`plan.spec_len()` per box).
+    upf: Vec<f64>,
 }
 
 impl<K: Kernel> Engine<K> {
@@ -192,7 +195,7 @@ impl<K: Kernel> Engine<K> {
                 .collect();
             self.up.init(&tree, &self.unit, R_INNER);
             self.dn.init(&tree, &self.unit, R_OUTER);
-            self.upf = vec![C64::new(0.0, 0.0); tree.nodes.len() * 3 * self.plan.h];
+            self.upf = vec![0.0; tree.nodes.len() * self.plan.spec_len()];
             self.tree = Some(tree);
             self.same_points = same;
             self.prepare_tables();
@@ -224,7 +227,7 @@ impl<K: Kernel> Engine<K> {
         // product for the whole level
         let t1 = Instant::now();
         let plan = &self.plan;
-        let hsz = 3 * plan.h;
+        let hsz = plan.spec_len();
         for l in (2..nl).rev() {
             let (ops, scale) = (&self.c2e[l].0, self.c2e[l].1);
             let up = &self.up;
@@ -281,43 +284,87 @@ impl<K: Kernel> Engine<K> {
             let bs: Vec<usize> = tree.level_range(l).filter(|&b| tree.nodes[b].ntgt() > 0).collect();
             let mut chk = vec![[0.0; 3]; bs.len() * n];
             let mut any = vec![false; bs.len()];
-            chk.par_chunks_mut(n).zip(any.par_iter_mut()).zip(&bs).for_each_init(
-                || (Vec::new(), Vec::new(), Vec::new(), Vec::new()),
-                |(pts, acc, work, line), ((chk, any), &b)| {
-                    let node = &tree.nodes[b];
-                    box_surface(unit, &node.center, R_INNER, node.half, pts);
-                    let pa = node.parent as usize;
-                    if dn.has[pa] {
-                        far.accumulate(pts, dn.slice(pa, n), chk);
+            // L2L (parent's downward density) and P2L (X list) by kernel evaluation
+            chk.par_chunks_mut(n).zip(any.par_iter_mut()).zip(&bs).for_each_init(Vec::new, |pts, ((chk, any), &b)| {
+                let node = &tree.nodes[b];
+                box_surface(unit, &node.center, R_INNER, node.half, pts);
+                let pa = node.parent as usize;
+                if dn.has[pa] {
+                    far.accumulate(pts, dn.slice(pa, n), chk);
+                    *any = true;
+                }
+                for &a in &tree.lists.x[b] {
+                    let an = &tree.nodes[a as usize];
+                    if an.nsrc() > 0 {
+                        far.accumulate(pts, srcv.slice(an.src.clone()), chk);
                         *any = true;
                     }
-                    acc.clear();
-                    for &v in &tree.lists.v[b] {
-                        let v = v as usize;
-                        if up.has[v] {
-                            if acc.is_empty() {
-                                acc.resize(hsz, C64::new(0.0, 0.0));
+                }
+            });
+            // M2L (V list) by FFT, targets in groups of M2L_GROUP (Morton order, so a group's
+            // sources overlap) and frequencies in runs of M2L_FREQ: a run's kernel tables and
+            // source spectra are reused from cache across the group
+            let pairs_of = |b: usize| -> Vec<(usize, usize)> {
+                let node = &tree.nodes[b];
+                tree.lists.v[b]
+                    .iter()
+                    .map(|&v| v as usize)
+                    .filter(|&v| up.has[v])
+                    .map(|v| {
+                        let vn = &tree.nodes[v];
+                        let t = [0, 1, 2].map(|d| node.anchor[d] as i32 - vn.anchor[d] as i32);
+                        (tv_index(t), v)
+                    })
+                    .collect()
+            };
+            let (nruns, rl, tl) = (plan.nruns, 6 * FREQ, 12 * FREQ);
+            for (g, gbs) in bs.chunks(M2L_GROUP).enumerate() {
+                let pairs: Vec<Vec<(usize, usize)>> = gbs.iter().map(|&b| pairs_of(b)).collect();
+                if pairs.iter().all(|p| p.is_empty()) {
+                    continue;
+                }
+                let kts: Vec<Vec<(&[f64], usize)>> = pairs
+                    .iter()
+                    .map(|pl| {
+                        pl.iter()
+                            .map(|&(ti, v)| {
+                                let kt = table[ti].as_ref().expect("M2L table built for every V-list transfer vector");
+                                (kt.as_slice(), v)
+                            })
+                            .collect()
+                    })
+                    .collect();
+                let gn = gbs.len();
+                // acc[run][box][6 FREQ]
+                let mut acc = vec![0.0; nruns * gn * rl];
+                acc.par_chunks_mut(gn * rl).enumerate().for_each(|(r, ar)| {
+                    for (i, pl) in kts.iter().enumerate() {
+                        let a = &mut ar[i * rl..(i + 1) * rl];
+                        for &(kt, v) in pl {
+                            hadamard_run(&kt[r * tl..(r + 1) * tl], &upf[v * hsz + r * rl..v * hsz + (r + 1) * rl], a);
+                        }
+                    }
+                });
+                let off = g * M2L_GROUP * n;
+                chk[off..off + gn * n]
+                    .par_chunks_mut(n)
+                    .zip(any[g * M2L_GROUP..g * M2L_GROUP + gn].par_iter_mut())
+                    .enumerate()
+                    .for_each_init(
+                        || (Vec::new(), Vec::new(), Vec::new()),
+                        |(spec, work, line): &mut (Vec<f64>, _, _), (i, (chk, any))| {
+                            if pairs[i].is_empty() {
+                                return;
                             }
-                            let vn = &tree.nodes[v];
-                            let t = [0, 1, 2].map(|d| node.anchor[d] as i32 - vn.anchor[d] as i32);
-                            let kt =
-                                table[tv_index(t)].as_ref().expect("M2L table built for every V-list transfer vector");
-                            hadamard_acc(kt, &upf[v * hsz..(v + 1) * hsz], acc, plan.h);
                             *any = true;
-                        }
-                    }
-                    if !acc.is_empty() {
-                        plan.inverse_add(acc, tscale, chk, work, line);
-                    }
-                    for &a in &tree.lists.x[b] {
-                        let an = &tree.nodes[a as usize];
-                        if an.nsrc() > 0 {
-                            far.accumulate(pts, srcv.slice(an.src.clone()), chk);
-                            *any = true;
-                        }
-                    }
-                },
-            );
+                            spec.resize(hsz, 0.0);
+                            for r in 0..nruns {
+                                spec[r * rl..(r + 1) * rl].copy_from_slice(&acc[(r * gn + i) * rl..(r * gn + i + 1) * rl]);
+                            }
+                            plan.inverse_add(spec, tscale, chk, work, line);
+                        },
+                    );
+            }
             let mut eq = vec![0.0; bs.len() * 3 * n];
             ops.down.apply_batch(chk.as_flattened(), scale, &mut eq);
             drop(chk);

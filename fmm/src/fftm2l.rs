@@ -8,6 +8,12 @@
 //! (3x3 per frequency). Inputs are real, so only the half spectrum `kz <= M/2` is stored and
 //! multiplied (Hermitian symmetry), and the full spectrum is rebuilt before the inverse transform.
 //!
+//! Layout of spectra ("run-major, split complex"): the `h` half-spectrum frequencies are cut into
+//! runs of [`FREQ`]; per run, a density spectrum stores 6 arrays of `FREQ` reals (re x, im x, re y,
+//! im y, re z, im z) and a kernel table 12 (re, im of xx, xy, xz, yy, yz, zz). The Hadamard product
+//! of one run is then a fixed-length loop over separate real arrays, which the compiler
+//! vectorizes fully, and a run's data (a few kB) stays in cache across the boxes that reuse it.
+//!
 //! Homogeneous kernels use one table of `K_t` (unit box, scaled by `h^degree`); kernels with a
 //! length scale get one table per level. Tables are built lazily for the transfer vectors in use.
 
@@ -19,6 +25,9 @@ use std::sync::Arc;
 
 pub type C64 = Complex<f64>;
 
+/// Frequencies per run of the spectral layout.
+pub const FREQ: usize = 64;
+
 /// Index of a transfer vector `t` in `[-3, 3]^3`.
 pub fn tv_index(t: [i32; 3]) -> usize {
     ((t[0] + 3) * 49 + (t[1] + 3) * 7 + (t[2] + 3)) as usize
@@ -29,6 +38,8 @@ pub struct FftPlan {
     pub m: usize,
     /// Half-spectrum size `m * m * (m / 2 + 1)`.
     pub h: usize,
+    /// Runs of [`FREQ`] frequencies (the last one zero-padded).
+    pub nruns: usize,
     fwd: Arc<dyn Fft<f64>>,
     inv: Arc<dyn Fft<f64>>,
     /// Surface point (in `ops::unit_surface` order) -> its grid index in the `m^3` grid.
@@ -54,6 +65,7 @@ impl FftPlan {
             p,
             m,
             h: m * m * (m / 2 + 1),
+            nruns: (m * m * (m / 2 + 1)).div_ceil(FREQ),
             fwd: planner.plan_fft_forward(m),
             inv: planner.plan_fft_inverse(m),
             grid_of_surface,
@@ -123,38 +135,61 @@ impl FftPlan {
         }
     }
 
-    /// Forward transforms of a 3-component density on the surface (point-major `3n`): writes
-    /// `3 * h` values (component-major).
-    pub fn forward_density(&self, q: &[f64], out: &mut [C64], work: &mut Vec<C64>, line: &mut Vec<C64>) {
+    /// Length (reals) of one density spectrum: `nruns * 6 * FREQ`.
+    pub fn spec_len(&self) -> usize {
+        self.nruns * 6 * FREQ
+    }
+
+    /// Length (reals) of one kernel table: `nruns * 12 * FREQ`.
+    pub fn table_len(&self) -> usize {
+        self.nruns * 12 * FREQ
+    }
+
+    /// Forward transforms of a 3-component density on the surface (point-major `3n`): writes the
+    /// run-major split spectrum (`spec_len` reals).
+    pub fn forward_density(&self, q: &[f64], out: &mut [f64], work: &mut Vec<C64>, line: &mut Vec<C64>) {
         let m3 = self.m * self.m * self.m;
-        work.resize(m3, C64::new(0.0, 0.0));
+        work.resize(m3 + self.h, C64::new(0.0, 0.0));
+        let (grid, hs) = work.split_at_mut(m3);
+        out.iter_mut().for_each(|v| *v = 0.0);
         for c in 0..3 {
-            work.iter_mut().for_each(|w| *w = C64::new(0.0, 0.0));
+            grid.iter_mut().for_each(|w| *w = C64::new(0.0, 0.0));
             for (s, &g) in self.grid_of_surface.iter().enumerate() {
-                work[g] = C64::new(q[3 * s + c], 0.0);
+                grid[g] = C64::new(q[3 * s + c], 0.0);
             }
-            self.fft3(work, false, line);
-            self.half(work, &mut out[c * self.h..(c + 1) * self.h]);
+            self.fft3(grid, false, line);
+            self.half(grid, hs);
+            for (f, v) in hs.iter().enumerate() {
+                let (r, k) = (f / FREQ, f % FREQ);
+                out[r * 6 * FREQ + 2 * c * FREQ + k] = v.re;
+                out[r * 6 * FREQ + (2 * c + 1) * FREQ + k] = v.im;
+            }
         }
     }
 
-    /// Inverse transforms of 3 half spectra; adds `scale * (result at surface nodes)` to `chk`.
-    pub fn inverse_add(&self, spec: &[C64], scale: f64, chk: &mut [Vec3], work: &mut Vec<C64>, line: &mut Vec<C64>) {
+    /// Inverse transforms of a run-major split spectrum (`spec_len` reals); adds
+    /// `scale * (result at surface nodes)` to `chk`.
+    pub fn inverse_add(&self, spec: &[f64], scale: f64, chk: &mut [Vec3], work: &mut Vec<C64>, line: &mut Vec<C64>) {
         let m3 = self.m * self.m * self.m;
-        work.resize(m3, C64::new(0.0, 0.0));
+        work.resize(m3 + self.h, C64::new(0.0, 0.0));
+        let (grid, hs) = work.split_at_mut(m3);
         let s = scale / m3 as f64;
         for c in 0..3 {
-            self.full(&spec[c * self.h..(c + 1) * self.h], work);
-            self.fft3(work, true, line);
+            for (f, v) in hs.iter_mut().enumerate() {
+                let (r, k) = (f / FREQ, f % FREQ);
+                *v = C64::new(spec[r * 6 * FREQ + 2 * c * FREQ + k], spec[r * 6 * FREQ + (2 * c + 1) * FREQ + k]);
+            }
+            self.full(hs, grid);
+            self.fft3(grid, true, line);
             for (i, &g) in self.grid_of_surface.iter().enumerate() {
-                chk[i][c] += s * work[g].re;
+                chk[i][c] += s * grid[g].re;
             }
         }
     }
 
     /// The transformed kernel for transfer vector `t` between boxes of half-width `hw`:
-    /// 6 unique components (xx, xy, xz, yy, yz, zz) interleaved per frequency (`6 * h`).
-    pub fn kernel_table<K: Kernel>(&self, k: &K, t: [i32; 3], hw: f64, r: f64) -> Vec<C64> {
+    /// 6 unique components (xx, xy, xz, yy, yz, zz), run-major split (`table_len` reals).
+    pub fn kernel_table<K: Kernel>(&self, k: &K, t: [i32; 3], hw: f64, r: f64) -> Vec<f64> {
         let (m, p) = (self.m, self.p as i64);
         let delta = 2.0 * r * hw / (self.p - 1) as f64;
         let m3 = m * m * m;
@@ -187,56 +222,80 @@ impl FftPlan {
             }
         }
         let mut line = Vec::new();
-        let mut out = vec![C64::new(0.0, 0.0); 6 * self.h];
+        let mut out = vec![0.0; self.table_len()];
         let mut hs = vec![C64::new(0.0, 0.0); self.h];
         for (c, comp) in comps.iter_mut().enumerate() {
             self.fft3(comp, false, &mut line);
             self.half(comp, &mut hs);
             for (f, v) in hs.iter().enumerate() {
-                out[6 * f + c] = *v;
+                let (r, k) = (f / FREQ, f % FREQ);
+                out[r * 12 * FREQ + 2 * c * FREQ + k] = v.re;
+                out[r * 12 * FREQ + (2 * c + 1) * FREQ + k] = v.im;
             }
         }
         out
     }
 }
 
-/// `acc += K_t . q` per frequency (3x3 symmetric, 6 components interleaved), half spectrum.
-/// Compiled for AVX2+FMA too, chosen at run time.
-pub fn hadamard_acc(kt: &[C64], q: &[C64], acc: &mut [C64], h: usize) {
+/// `acc += K_t . q` over one run of [`FREQ`] frequencies: `kt` is the run's table (`12 FREQ`
+/// reals), `q` and `acc` the run's density spectra (`6 FREQ` reals, see the module doc). Compiled
+/// for AVX-512 and AVX2+FMA too, chosen at run time.
+#[inline]
+pub fn hadamard_run(kt: &[f64], q: &[f64], acc: &mut [f64]) {
+    let kt: &[f64; 12 * FREQ] = kt[..12 * FREQ].try_into().unwrap();
+    let q: &[f64; 6 * FREQ] = q[..6 * FREQ].try_into().unwrap();
+    let acc: &mut [f64; 6 * FREQ] = (&mut acc[..6 * FREQ]).try_into().unwrap();
     #[cfg(target_arch = "x86_64")]
     {
-        if crate::ops::simd_ok() {
+        if crate::ops::avx512_ok() {
             // SAFETY: the features were detected at run time on this CPU.
-            return unsafe { hadamard_avx2(kt, q, acc, h) };
+            return unsafe { hadamard_avx512(kt, q, acc) };
+        }
+        if crate::ops::simd_ok() {
+            // SAFETY: as above.
+            return unsafe { hadamard_avx2(kt, q, acc) };
         }
     }
-    hadamard_generic(kt, q, acc, h)
+    hadamard_generic(kt, q, acc)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn hadamard_avx512(kt: &[f64; 12 * FREQ], q: &[f64; 6 * FREQ], acc: &mut [f64; 6 * FREQ]) {
+    hadamard_generic(kt, q, acc)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn hadamard_avx2(kt: &[C64], q: &[C64], acc: &mut [C64], h: usize) {
-    hadamard_generic(kt, q, acc, h)
+unsafe fn hadamard_avx2(kt: &[f64; 12 * FREQ], q: &[f64; 6 * FREQ], acc: &mut [f64; 6 * FREQ]) {
+    hadamard_generic(kt, q, acc)
 }
 
 #[inline(always)]
-fn hadamard_generic(kt: &[C64], q: &[C64], acc: &mut [C64], h: usize) {
-    let (q0, rest) = q.split_at(h);
-    let (q1, q2) = rest.split_at(h);
-    let (a0, rest) = acc.split_at_mut(h);
-    let (a1, a2) = rest.split_at_mut(h);
-    let kt = &kt[..6 * h];
-    for f in 0..h {
-        let k = &kt[6 * f..6 * f + 6];
-        let (x, y, z) = (q0[f], q1[f], q2[f]);
-        a0[f] += k[0] * x + k[1] * y + k[2] * z;
-        a1[f] += k[1] * x + k[3] * y + k[4] * z;
-        a2[f] += k[2] * x + k[4] * y + k[5] * z;
+fn hadamard_generic(kt: &[f64; 12 * FREQ], q: &[f64; 6 * FREQ], acc: &mut [f64; 6 * FREQ]) {
+    let k = |c: usize| &kt[c * FREQ..(c + 1) * FREQ];
+    let (k0r, k0i, k1r, k1i, k2r, k2i) = (k(0), k(1), k(2), k(3), k(4), k(5));
+    let (k3r, k3i, k4r, k4i, k5r, k5i) = (k(6), k(7), k(8), k(9), k(10), k(11));
+    let qq = |c: usize| &q[c * FREQ..(c + 1) * FREQ];
+    let (xr, xi, yr, yi, zr, zi) = (qq(0), qq(1), qq(2), qq(3), qq(4), qq(5));
+    let (a0, rest) = acc.split_at_mut(2 * FREQ);
+    let (a1, a2) = rest.split_at_mut(2 * FREQ);
+    let (a0r, a0i) = a0.split_at_mut(FREQ);
+    let (a1r, a1i) = a1.split_at_mut(FREQ);
+    let (a2r, a2i) = a2.split_at_mut(FREQ);
+    for f in 0..FREQ {
+        // row a of the symmetric 3x3 times (x, y, z), complex
+        a0r[f] += k0r[f] * xr[f] - k0i[f] * xi[f] + k1r[f] * yr[f] - k1i[f] * yi[f] + k2r[f] * zr[f] - k2i[f] * zi[f];
+        a0i[f] += k0r[f] * xi[f] + k0i[f] * xr[f] + k1r[f] * yi[f] + k1i[f] * yr[f] + k2r[f] * zi[f] + k2i[f] * zr[f];
+        a1r[f] += k1r[f] * xr[f] - k1i[f] * xi[f] + k3r[f] * yr[f] - k3i[f] * yi[f] + k4r[f] * zr[f] - k4i[f] * zi[f];
+        a1i[f] += k1r[f] * xi[f] + k1i[f] * xr[f] + k3r[f] * yi[f] + k3i[f] * yr[f] + k4r[f] * zi[f] + k4i[f] * zr[f];
+        a2r[f] += k2r[f] * xr[f] - k2i[f] * xi[f] + k4r[f] * yr[f] - k4i[f] * yi[f] + k5r[f] * zr[f] - k5i[f] * zi[f];
+        a2i[f] += k2r[f] * xi[f] + k2i[f] * xr[f] + k4r[f] * yi[f] + k4i[f] * yr[f] + k5r[f] * zi[f] + k5i[f] * zr[f];
     }
 }
 
 /// Kernel tables for the transfer vectors `needed`, built in parallel (deterministic).
-pub fn build_tables<K: Kernel>(plan: &FftPlan, k: &K, needed: &[usize], hw: f64, r: f64) -> Vec<(usize, Vec<C64>)> {
+pub fn build_tables<K: Kernel>(plan: &FftPlan, k: &K, needed: &[usize], hw: f64, r: f64) -> Vec<(usize, Vec<f64>)> {
     needed
         .par_iter()
         .map(|&i| {

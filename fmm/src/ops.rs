@@ -78,6 +78,19 @@ impl Dense {
     }
 }
 
+/// AVX-512F + FMA available (checked once).
+pub fn avx512_ok() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        static OK: OnceLock<bool> = OnceLock::new();
+        *OK.get_or_init(|| is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("fma"))
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 /// AVX2 + FMA available (checked once).
 pub fn simd_ok() -> bool {
     #[cfg(target_arch = "x86_64")]
