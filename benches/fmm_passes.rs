@@ -45,7 +45,11 @@ fn passes(c: &mut Criterion) {
                 let mut acc = vec![0.0; plan.spec_len()];
                 for r in 0..plan.nruns {
                     let (rl, tl) = (6 * FREQ, 12 * FREQ);
-                    hadamard_run(&kt[r * tl..(r + 1) * tl], &spec[r * rl..(r + 1) * rl], &mut acc[r * rl..(r + 1) * rl]);
+                    hadamard_run(
+                        &kt[r * tl..(r + 1) * tl],
+                        &spec[r * rl..(r + 1) * rl],
+                        &mut acc[r * rl..(r + 1) * rl],
+                    );
                 }
                 acc
             })

@@ -9,7 +9,7 @@
 //! do not depend on the thread count.
 
 use crate::fftm2l::{build_tables, hadamard_run, tv_index, FftPlan, FREQ};
-use crate::ops::{box_surface, c2e_for, unit_surface, C2E, R_INNER, R_OUTER};
+use crate::ops::{box_surface, c2e_for, translations_for, unit_surface, Translations, C2E, R_INNER, R_OUTER};
 use crate::tree::{Tree, TreeParams};
 use crate::Stats;
 use lamina_kernels::Scaling;
@@ -23,6 +23,8 @@ use std::time::Instant;
 #[derive(Default)]
 struct EqSet {
     buf: SourcesBuf,
+    /// The same densities point-major (`3 n` per box), the operand of the blocked translations.
+    dens: Vec<f64>,
     has: Vec<bool>,
 }
 
@@ -45,6 +47,7 @@ impl EqSet {
             }
         }
         self.has = vec![false; nb];
+        self.dens = vec![0.0; nb * 3 * n];
     }
     fn slice(&self, b: usize, n: usize) -> Sources<'_> {
         self.buf.view().slice(b * n..(b + 1) * n)
@@ -53,6 +56,7 @@ impl EqSet {
     fn store(&mut self, bs: &[usize], eq: &[f64], n: usize) {
         for (i, &b) in bs.iter().enumerate() {
             let d = &eq[i * 3 * n..(i + 1) * 3 * n];
+            self.dens[b * 3 * n..(b + 1) * 3 * n].copy_from_slice(d);
             for j in 0..n {
                 self.buf.fx[b * n + j] = d[3 * j];
                 self.buf.fy[b * n + j] = d[3 * j + 1];
@@ -76,6 +80,8 @@ pub struct Engine<K: Kernel> {
     same_points: bool,
     /// (operators, output scale) per level
     c2e: Vec<(Arc<C2E>, f64)>,
+    /// parent-child translations, indexed by the parent's level
+    trans: Vec<Arc<Translations>>,
     up: EqSet,
     dn: EqSet,
     src: SourcesBuf,
@@ -103,6 +109,7 @@ impl<K: Kernel> Engine<K> {
             tree: None,
             same_points: false,
             c2e: Vec::new(),
+            trans: Vec::new(),
             up: EqSet::default(),
             dn: EqSet::default(),
             src: SourcesBuf::default(),
@@ -193,6 +200,9 @@ impl<K: Kernel> Engine<K> {
                     c2e_for(&self.far, self.p, h)
                 })
                 .collect();
+            self.trans = (0..tree.depth())
+                .map(|l| translations_for(&self.far, self.p, 0.5 * tree.side / (1u64 << l) as f64))
+                .collect();
             self.up.init(&tree, &self.unit, R_INNER);
             self.dn.init(&tree, &self.unit, R_OUTER);
             self.upf = vec![0.0; tree.nodes.len() * self.plan.spec_len()];
@@ -233,23 +243,45 @@ impl<K: Kernel> Engine<K> {
             let up = &self.up;
             let range = tree.level_range(l);
             let bs: Vec<usize> = range.clone().filter(|&b| tree.nodes[b].nsrc() > 0).collect();
-            let mut chk = vec![[0.0; 3]; bs.len() * n];
-            chk.par_chunks_mut(n).zip(&bs).for_each_init(Vec::new, |pts, (chk, &b)| {
-                let node = &tree.nodes[b];
-                box_surface(unit, &node.center, R_OUTER, node.half, pts);
-                if node.leaf {
-                    far.accumulate(pts, srcv.slice(node.src.clone()), chk);
-                } else {
-                    for c in node.child_iter() {
-                        if up.has[c] {
-                            far.accumulate(pts, up.slice(c, n), chk);
-                        }
-                    }
-                }
-            });
             let mut eq = vec![0.0; bs.len() * 3 * n];
-            ops.up.apply_batch(chk.as_flattened(), scale, &mut eq);
-            drop(chk);
+            // P2M at leaves: sources on the check surface, then one blocked check-to-equivalent
+            let lv: Vec<usize> = (0..bs.len()).filter(|&i| tree.nodes[bs[i]].leaf).collect();
+            if !lv.is_empty() {
+                let mut chk = vec![[0.0; 3]; lv.len() * n];
+                chk.par_chunks_mut(n).zip(&lv).for_each_init(Vec::new, |pts, (chk, &i)| {
+                    let node = &tree.nodes[bs[i]];
+                    box_surface(unit, &node.center, R_OUTER, node.half, pts);
+                    far.accumulate(pts, srcv.slice(node.src.clone()), chk);
+                });
+                let mut le = vec![0.0; lv.len() * 3 * n];
+                ops.up.apply_batch(chk.as_flattened(), scale, &mut le);
+                for (j, &i) in lv.iter().enumerate() {
+                    eq[i * 3 * n..(i + 1) * 3 * n].copy_from_slice(&le[j * 3 * n..(j + 1) * 3 * n]);
+                }
+            }
+            // M2M at internal boxes: per child octant, one blocked product over the level
+            let tr = &self.trans[l];
+            for o in 0..8 {
+                let cols: Vec<(usize, usize)> = (0..bs.len())
+                    .filter_map(|i| {
+                        let c = tree.nodes[bs[i]].children[o];
+                        (!tree.nodes[bs[i]].leaf && c != u32::MAX && up.has[c as usize]).then_some((i, c as usize))
+                    })
+                    .collect();
+                if cols.is_empty() {
+                    continue;
+                }
+                let x: Vec<f64> =
+                    cols.iter().flat_map(|&(_, c)| up.dens[c * 3 * n..(c + 1) * 3 * n].iter().copied()).collect();
+                let mut y = vec![0.0; x.len()];
+                tr.m2m(far, o).apply_batch(&x, 1.0, &mut y, false);
+                for (j, &(i, _)) in cols.iter().enumerate() {
+                    eq[i * 3 * n..(i + 1) * 3 * n]
+                        .iter_mut()
+                        .zip(&y[j * 3 * n..(j + 1) * 3 * n])
+                        .for_each(|(e, v)| *e += v);
+                }
+            }
             // half spectra of the new densities, for the FFT M2L, written in place
             let mut pos = vec![u32::MAX; range.len()];
             for (i, &b) in bs.iter().enumerate() {
@@ -284,15 +316,10 @@ impl<K: Kernel> Engine<K> {
             let bs: Vec<usize> = tree.level_range(l).filter(|&b| tree.nodes[b].ntgt() > 0).collect();
             let mut chk = vec![[0.0; 3]; bs.len() * n];
             let mut any = vec![false; bs.len()];
-            // L2L (parent's downward density) and P2L (X list) by kernel evaluation
+            // P2L (X list) by kernel evaluation
             chk.par_chunks_mut(n).zip(any.par_iter_mut()).zip(&bs).for_each_init(Vec::new, |pts, ((chk, any), &b)| {
                 let node = &tree.nodes[b];
                 box_surface(unit, &node.center, R_INNER, node.half, pts);
-                let pa = node.parent as usize;
-                if dn.has[pa] {
-                    far.accumulate(pts, dn.slice(pa, n), chk);
-                    *any = true;
-                }
                 for &a in &tree.lists.x[b] {
                     let an = &tree.nodes[a as usize];
                     if an.nsrc() > 0 {
@@ -359,15 +386,54 @@ impl<K: Kernel> Engine<K> {
                             *any = true;
                             spec.resize(hsz, 0.0);
                             for r in 0..nruns {
-                                spec[r * rl..(r + 1) * rl].copy_from_slice(&acc[(r * gn + i) * rl..(r * gn + i + 1) * rl]);
+                                spec[r * rl..(r + 1) * rl]
+                                    .copy_from_slice(&acc[(r * gn + i) * rl..(r * gn + i + 1) * rl]);
                             }
                             plan.inverse_add(spec, tscale, chk, work, line);
                         },
                     );
             }
+            // check-to-equivalent for the boxes with far-field check potentials
             let mut eq = vec![0.0; bs.len() * 3 * n];
-            ops.down.apply_batch(chk.as_flattened(), scale, &mut eq);
+            let fv: Vec<usize> = (0..bs.len()).filter(|&i| any[i]).collect();
+            if !fv.is_empty() {
+                let x: Vec<f64> =
+                    fv.iter().flat_map(|&i| chk[i * n..(i + 1) * n].as_flattened().iter().copied()).collect();
+                let mut y = vec![0.0; x.len()];
+                ops.down.apply_batch(&x, scale, &mut y);
+                for (j, &i) in fv.iter().enumerate() {
+                    eq[i * 3 * n..(i + 1) * 3 * n].copy_from_slice(&y[j * 3 * n..(j + 1) * 3 * n]);
+                }
+            }
             drop(chk);
+            // L2L: per octant of the box in its parent, one blocked product over the level
+            let tr = &self.trans[l - 1];
+            let octant = |b: usize| -> usize {
+                let a = tree.nodes[b].anchor;
+                (((a[0] & 1) << 2) | ((a[1] & 1) << 1) | (a[2] & 1)) as usize
+            };
+            for o in 0..8 {
+                let cols: Vec<(usize, usize)> = (0..bs.len())
+                    .filter_map(|i| {
+                        let pa = tree.nodes[bs[i]].parent as usize;
+                        (octant(bs[i]) == o && dn.has[pa]).then_some((i, pa))
+                    })
+                    .collect();
+                if cols.is_empty() {
+                    continue;
+                }
+                let x: Vec<f64> =
+                    cols.iter().flat_map(|&(_, pa)| dn.dens[pa * 3 * n..(pa + 1) * 3 * n].iter().copied()).collect();
+                let mut y = vec![0.0; x.len()];
+                tr.l2l(far, o).apply_batch(&x, 1.0, &mut y, false);
+                for (j, &(i, _)) in cols.iter().enumerate() {
+                    eq[i * 3 * n..(i + 1) * 3 * n]
+                        .iter_mut()
+                        .zip(&y[j * 3 * n..(j + 1) * 3 * n])
+                        .for_each(|(e, v)| *e += v);
+                    any[i] = true;
+                }
+            }
             m2l += tree.level_range(l).map(|b| tree.lists.v[b].len()).sum::<usize>();
             let (bs, eq): (Vec<usize>, Vec<f64>) = if any.iter().all(|&a| a) {
                 (bs, eq)

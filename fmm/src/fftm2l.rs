@@ -256,23 +256,34 @@ pub fn hadamard_run(kt: &[f64], q: &[f64], acc: &mut [f64]) {
             return unsafe { hadamard_avx2(kt, q, acc) };
         }
     }
-    hadamard_generic(kt, q, acc)
+    hadamard_generic::<false>(kt, q, acc)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
 unsafe fn hadamard_avx512(kt: &[f64; 12 * FREQ], q: &[f64; 6 * FREQ], acc: &mut [f64; 6 * FREQ]) {
-    hadamard_generic(kt, q, acc)
+    hadamard_generic::<true>(kt, q, acc)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn hadamard_avx2(kt: &[f64; 12 * FREQ], q: &[f64; 6 * FREQ], acc: &mut [f64; 6 * FREQ]) {
-    hadamard_generic(kt, q, acc)
+    hadamard_generic::<true>(kt, q, acc)
+}
+
+/// `a * b + c`, fused where the caller was compiled with FMA (`FMA = true` only there: without
+/// the instruction `mul_add` is a slow library call).
+#[inline(always)]
+fn madd<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
+    if FMA {
+        a.mul_add(b, c)
+    } else {
+        a * b + c
+    }
 }
 
 #[inline(always)]
-fn hadamard_generic(kt: &[f64; 12 * FREQ], q: &[f64; 6 * FREQ], acc: &mut [f64; 6 * FREQ]) {
+fn hadamard_generic<const FMA: bool>(kt: &[f64; 12 * FREQ], q: &[f64; 6 * FREQ], acc: &mut [f64; 6 * FREQ]) {
     let k = |c: usize| &kt[c * FREQ..(c + 1) * FREQ];
     let (k0r, k0i, k1r, k1i, k2r, k2i) = (k(0), k(1), k(2), k(3), k(4), k(5));
     let (k3r, k3i, k4r, k4i, k5r, k5i) = (k(6), k(7), k(8), k(9), k(10), k(11));
@@ -283,14 +294,18 @@ fn hadamard_generic(kt: &[f64; 12 * FREQ], q: &[f64; 6 * FREQ], acc: &mut [f64; 
     let (a0r, a0i) = a0.split_at_mut(FREQ);
     let (a1r, a1i) = a1.split_at_mut(FREQ);
     let (a2r, a2i) = a2.split_at_mut(FREQ);
+    let m = madd::<FMA>;
     for f in 0..FREQ {
-        // row a of the symmetric 3x3 times (x, y, z), complex
-        a0r[f] += k0r[f] * xr[f] - k0i[f] * xi[f] + k1r[f] * yr[f] - k1i[f] * yi[f] + k2r[f] * zr[f] - k2i[f] * zi[f];
-        a0i[f] += k0r[f] * xi[f] + k0i[f] * xr[f] + k1r[f] * yi[f] + k1i[f] * yr[f] + k2r[f] * zi[f] + k2i[f] * zr[f];
-        a1r[f] += k1r[f] * xr[f] - k1i[f] * xi[f] + k3r[f] * yr[f] - k3i[f] * yi[f] + k4r[f] * zr[f] - k4i[f] * zi[f];
-        a1i[f] += k1r[f] * xi[f] + k1i[f] * xr[f] + k3r[f] * yi[f] + k3i[f] * yr[f] + k4r[f] * zi[f] + k4i[f] * zr[f];
-        a2r[f] += k2r[f] * xr[f] - k2i[f] * xi[f] + k4r[f] * yr[f] - k4i[f] * yi[f] + k5r[f] * zr[f] - k5i[f] * zi[f];
-        a2i[f] += k2r[f] * xi[f] + k2i[f] * xr[f] + k4r[f] * yi[f] + k4i[f] * yr[f] + k5r[f] * zi[f] + k5i[f] * zr[f];
+        // row a of the symmetric 3x3 times (x, y, z), complex: (kr + i ki)(qr + i qi)
+        let (x, xx, y, yy, z, zz) = (xr[f], xi[f], yr[f], yi[f], zr[f], zi[f]);
+        let row = |ar: f64, ai: f64, br: f64, bi: f64, cr: f64, ci: f64, sr: f64, si: f64| {
+            let re = m(ar, x, m(-ai, xx, m(br, y, m(-bi, yy, m(cr, z, m(-ci, zz, sr))))));
+            let im = m(ar, xx, m(ai, x, m(br, yy, m(bi, y, m(cr, zz, m(ci, z, si))))));
+            (re, im)
+        };
+        (a0r[f], a0i[f]) = row(k0r[f], k0i[f], k1r[f], k1i[f], k2r[f], k2i[f], a0r[f], a0i[f]);
+        (a1r[f], a1i[f]) = row(k1r[f], k1i[f], k3r[f], k3i[f], k4r[f], k4i[f], a1r[f], a1i[f]);
+        (a2r[f], a2i[f]) = row(k2r[f], k2i[f], k4r[f], k4i[f], k5r[f], k5i[f], a2r[f], a2i[f]);
     }
 }
 

@@ -6,11 +6,14 @@
 //! * downward equivalent surface at `2.95 h`, downward check surface at `1.05 h`.
 //!
 //! Check-to-equivalent operators are truncated pseudo-inverses of the kernel matrix
-//! `K(check, equivalent)` (3 unknowns per point), computed by SVD (faer), singular values
-//! below `RCOND * sigma_max` dropped. PVFMM/exafmm-t use about `4 eps sigma_max`; here (3x3
-//! kernel) keeping singular values below ~1e-10 sigma_max made the far field *worse* (measured with
-//! `examples/p2m.rs`: the check residual grows), so the cut is 1e-9; it also
-//! regularizes the Stokes single layer, whose normal density has a near null space).
+//! `K(check, equivalent)` (3 unknowns per point), computed by SVD (faer) and kept as two factors
+//! ([`Pinv`]); singular values below `rcond(p) * sigma_max` are dropped ([`rcond`]: 1e-9 at low
+//! order, where a looser cut keeps the equivalent density smooth between check points, down to
+//! 1e-14 at high order, where the cut is the error floor). The Stokes single layer's normal
+//! density (no flow outside) is the null space the cut removes.
+//!
+//! Parent-child translations (M2M, L2L) are composed once per octant into dense `3n x 3n`
+//! matrices ([`Translations`]) and applied to all boxes of a level as blocked products.
 //!
 //! Homogeneous kernels (`G(s x) = s^d G(x)`) use one operator set for the unit box, scaled by
 //! `h^-d`; kernels with a length scale get one set per box size. Both are cached process-wide,
@@ -24,10 +27,23 @@ use std::sync::{Arc, Mutex, OnceLock};
 
 pub const R_INNER: f64 = 1.05;
 pub const R_OUTER: f64 = 2.95;
+/// Tasks of the SVDs (fixed, see [`pinv`]).
+const SVD_TASKS: usize = 2;
 /// Vectors per blocked product in [`Pinv::apply_batch`].
 pub const BATCH: usize = 64;
-/// Relative singular-value cut of the pseudo-inverses.
-pub const RCOND: f64 = 1e-9;
+/// Relative singular-value cut of the pseudo-inverses, by surface order (measured with
+/// `examples/fitexp.rs` and whole-FMM runs against the direct sum, `validation/fmm/`): keeping
+/// more singular values lets the equivalent density oscillate between the check points, which
+/// costs accuracy at low order, while at high order the cut itself is the error floor.
+/// p <= 10: 1e-9; p 11, 12: 1e-12; p >= 13: 1e-14 (20k disc points, leaf 200: p 10 1.9e-8 with
+/// 1e-9 against 1.1e-7 with 1e-14; p 14 2.1e-11 with 1e-14 against 9.0e-10 with 1e-9).
+pub fn rcond(p: usize) -> f64 {
+    match p {
+        0..=10 => 1e-9,
+        11..=12 => 1e-12,
+        _ => 1e-14,
+    }
+}
 
 /// Points of the surface of the cube `[-1, 1]^3` with `p` points per edge, in a fixed order.
 pub fn unit_surface(p: usize) -> Vec<Vec3> {
@@ -75,6 +91,33 @@ impl Dense {
             }
         }
         matvec_generic(self, x, s, y)
+    }
+}
+
+impl Dense {
+    /// `Y (+)= s A X` for a batch of vectors stored one after another (`x`: `nvec * cols`, `y`:
+    /// `nvec * rows`), in fixed, zero-padded chunks of [`BATCH`] vectors (see
+    /// [`Pinv::apply_batch`]). `add`: accumulate into `y` instead of overwriting it.
+    pub fn apply_batch(&self, x: &[f64], s: f64, y: &mut [f64], add: bool) {
+        use faer::linalg::matmul::matmul;
+        use faer::{Accum, MatMut, MatRef, Par};
+        let a = MatRef::from_row_major_slice(&self.a, self.rows, self.cols);
+        let (rows, cols) = (self.rows, self.cols);
+        y.par_chunks_mut(BATCH * rows).enumerate().for_each_init(
+            || (vec![0.0; BATCH * cols], vec![0.0; BATCH * rows]),
+            |(xb, yb), (c, yc)| {
+                let xs = &x[c * BATCH * cols..((c + 1) * BATCH * cols).min(x.len())];
+                xb[..xs.len()].copy_from_slice(xs);
+                xb[xs.len()..].iter_mut().for_each(|v| *v = 0.0);
+                let xm = MatRef::from_column_major_slice(xb, cols, BATCH);
+                matmul(MatMut::from_column_major_slice_mut(yb, rows, BATCH), Accum::Replace, a, xm, s, Par::Seq);
+                if add {
+                    yc.iter_mut().zip(yb.iter()).for_each(|(o, v)| *o += v);
+                } else {
+                    yc.copy_from_slice(&yb[..yc.len()]);
+                }
+            },
+        );
     }
 }
 
@@ -247,8 +290,35 @@ impl Pinv {
 pub fn pinv(m: DMatrix<f64>, rcond: f64) -> Pinv {
     let (rows, cols) = (m.nrows(), m.ncols());
     let fm = faer::Mat::<f64>::from_fn(rows, cols, |i, j| m[(i, j)]);
-    let svd = fm.thin_svd().expect("SVD of a finite kernel matrix");
-    let (u, v, s) = (svd.U(), svd.V(), svd.S().column_vector());
+    // a fixed task count (not the pool's thread count): faer splits the work by it, so the
+    // factors are the same for any number of threads (tested)
+    let par = faer::Par::rayon(SVD_TASKS);
+    let size = rows.min(cols);
+    let (mut uu, mut vv, mut ss) = (
+        faer::Mat::<f64>::zeros(rows, size),
+        faer::Mat::<f64>::zeros(cols, size),
+        faer::diag::Diag::<f64>::zeros(size),
+    );
+    let thin = faer::linalg::svd::ComputeSvdVectors::Thin;
+    let mut mem = faer::dyn_stack::MemBuffer::new(faer::linalg::svd::svd_scratch::<f64>(
+        rows,
+        cols,
+        thin,
+        thin,
+        par,
+        Default::default(),
+    ));
+    faer::linalg::svd::svd(
+        fm.as_ref(),
+        ss.as_mut(),
+        Some(uu.as_mut()),
+        Some(vv.as_mut()),
+        par,
+        faer::dyn_stack::MemStack::new(&mut mem),
+        Default::default(),
+    )
+    .expect("SVD of a finite kernel matrix");
+    let (u, v, s) = (uu.as_ref(), vv.as_ref(), ss.column_vector());
     let smax = (0..s.nrows()).map(|i| s[i]).fold(0.0, f64::max);
     let kept: Vec<usize> = (0..s.nrows()).filter(|&t| s[t] > rcond * smax).collect();
     let k = kept.len();
@@ -278,6 +348,21 @@ pub struct C2E {
 type CacheKey = (String, usize, u64);
 static CACHE: OnceLock<Mutex<HashMap<CacheKey, Arc<C2E>>>> = OnceLock::new();
 
+/// The check-to-equivalent operators of a box of half-width `h` (not cached; see [`c2e_for`]).
+pub fn build_c2e<K: Kernel>(k: &K, p: usize, h: f64) -> C2E {
+    let unit = unit_surface(p);
+    let o = [0.0; 3];
+    let (mut inner, mut outer) = (Vec::new(), Vec::new());
+    box_surface(&unit, &o, R_INNER, h, &mut inner);
+    box_surface(&unit, &o, R_OUTER, h, &mut outer);
+    let rc = std::env::var("LAMINA_FMM_RCOND").ok().and_then(|s| s.parse().ok()).unwrap_or(rcond(p));
+    let up = pinv(kernel_matrix(k, &outer, &inner), rc);
+    // K(inner, outer) = K(outer, inner)^T for a symmetric kernel (G(x) = G(-x) = G(x)^T), so
+    // the downward operator is the transpose of the upward one
+    let down = up.transpose();
+    C2E { up, down }
+}
+
 /// Check-to-equivalent operators for a box of half-width `h`, and the factor to multiply their
 /// output by. Cached process-wide.
 pub fn c2e_for<K: Kernel>(k: &K, p: usize, h: f64) -> (Arc<C2E>, f64) {
@@ -291,17 +376,91 @@ pub fn c2e_for<K: Kernel>(k: &K, p: usize, h: f64) -> (Arc<C2E>, f64) {
     if let Some(c) = cache.lock().unwrap().get(&key) {
         return (c.clone(), scale);
     }
-    let unit = unit_surface(p);
-    let o = [0.0; 3];
-    let (mut inner, mut outer) = (Vec::new(), Vec::new());
-    box_surface(&unit, &o, R_INNER, key_h, &mut inner);
-    box_surface(&unit, &o, R_OUTER, key_h, &mut outer);
-    let rc = std::env::var("LAMINA_FMM_RCOND").ok().and_then(|s| s.parse().ok()).unwrap_or(RCOND);
-    let up = pinv(kernel_matrix(k, &outer, &inner), rc);
-    // K(inner, outer) = K(outer, inner)^T for a symmetric kernel (G(x) = G(-x) = G(x)^T), so
-    // the downward operator is the transpose of the upward one
-    let down = up.transpose();
-    let c = Arc::new(C2E { up, down });
+    let c = Arc::new(build_c2e(k, p, key_h));
     cache.lock().unwrap().insert(key, c.clone());
     (c, scale)
+}
+
+/// Octant `o` of a child box: offset sign per dimension (bit `2 - d` of `o`, as the tree numbers
+/// children).
+pub fn octant_offset(o: usize, h_child: f64) -> Vec3 {
+    [0, 1, 2].map(|d| if (o >> (2 - d)) & 1 == 1 { h_child } else { -h_child })
+}
+
+/// `s * pinv * kc` formed explicitly (`cols x kc.ncols()`, row-major): the columns of `kc` go
+/// through [`Pinv::apply_batch`] (two factors, fixed chunks), so the operator does not depend on
+/// the thread count.
+fn compose(pi: &Pinv, s: f64, kc: &DMatrix<f64>) -> Dense {
+    let (rows, cols, nk) = (pi.first.cols, pi.second.rows, kc.ncols());
+    assert_eq!(kc.nrows(), rows);
+    let mut y = vec![0.0; cols * nk];
+    pi.apply_batch(kc.as_slice(), s, &mut y); // column-major in, column-major out
+    let mut a = vec![0.0; cols * nk];
+    for j in 0..nk {
+        for i in 0..cols {
+            a[i * nk + j] = y[j * cols + i];
+        }
+    }
+    Dense { rows: cols, cols: nk, a }
+}
+
+/// Precomputed parent-child translations for one parent box size, built per octant on first use:
+/// * M2M: `parent_up_eq += M_o child_up_eq`, `M_o = UC2E_parent K(parent up check, child up eq)`;
+/// * L2L: `child_dn_eq += L_o parent_dn_eq`, `L_o = DC2E_child K(child dn check, parent dn eq)`.
+///
+/// For a homogeneous kernel both are scale invariant (the kernel's `h^d` and the pseudo-inverse's
+/// `h^-d` cancel), so one set serves every level; otherwise one set per parent size.
+pub struct Translations {
+    hp: f64,
+    p: usize,
+    m2m: [OnceLock<Dense>; 8],
+    l2l: [OnceLock<Dense>; 8],
+}
+
+impl Translations {
+    pub fn m2m<K: Kernel>(&self, k: &K, o: usize) -> &Dense {
+        self.m2m[o].get_or_init(|| {
+            let unit = unit_surface(self.p);
+            let (mut pchk, mut ceq) = (Vec::new(), Vec::new());
+            box_surface(&unit, &[0.0; 3], R_OUTER, self.hp, &mut pchk);
+            box_surface(&unit, &octant_offset(o, 0.5 * self.hp), R_INNER, 0.5 * self.hp, &mut ceq);
+            let (c2e, s) = c2e_for(k, self.p, self.hp);
+            compose(&c2e.up, s, &kernel_matrix(k, &pchk, &ceq))
+        })
+    }
+    pub fn l2l<K: Kernel>(&self, k: &K, o: usize) -> &Dense {
+        self.l2l[o].get_or_init(|| {
+            let unit = unit_surface(self.p);
+            let (mut cchk, mut peq) = (Vec::new(), Vec::new());
+            box_surface(&unit, &octant_offset(o, 0.5 * self.hp), R_INNER, 0.5 * self.hp, &mut cchk);
+            box_surface(&unit, &[0.0; 3], R_OUTER, self.hp, &mut peq);
+            let (c2e, s) = c2e_for(k, self.p, 0.5 * self.hp);
+            compose(&c2e.down, s, &kernel_matrix(k, &cchk, &peq))
+        })
+    }
+}
+
+static TCACHE: OnceLock<Mutex<HashMap<CacheKey, Arc<Translations>>>> = OnceLock::new();
+
+/// The parent-child translations for a parent of half-width `hp` (cached process-wide).
+pub fn translations_for<K: Kernel>(k: &K, p: usize, hp: f64) -> Arc<Translations> {
+    let key_h = match k.scaling() {
+        Scaling::Homogeneous { .. } => 1.0,
+        Scaling::LengthScale { .. } => hp,
+    };
+    let key = (format!("{k:?}"), p, key_h.to_bits());
+    let cache = TCACHE.get_or_init(|| Mutex::new(HashMap::new()));
+    cache
+        .lock()
+        .unwrap()
+        .entry(key)
+        .or_insert_with(|| {
+            Arc::new(Translations {
+                hp: key_h,
+                p,
+                m2m: std::array::from_fn(|_| OnceLock::new()),
+                l2l: std::array::from_fn(|_| OnceLock::new()),
+            })
+        })
+        .clone()
 }

@@ -267,3 +267,25 @@ fn flat_sheet_on_a_split_plane_reuses_its_tree() {
     assert!(!fmm.evaluate(&pts, &f, &mut u).unwrap().tree_reused);
     assert!(fmm.evaluate(&pts, &f, &mut u).unwrap().tree_reused);
 }
+
+/// The operators themselves (SVD, two-factor pseudo-inverse, composed M2M) do not depend on the
+/// thread count: built uncached inside a 1-thread and a 4-thread pool, they are bitwise equal.
+#[test]
+fn operators_do_not_depend_on_the_thread_count() {
+    use lamina_fmm::ops::build_c2e;
+    use lamina_kernels::Oseen;
+    let build = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let c = build_c2e(&Oseen, 8, 1.0);
+            let x: Vec<f64> = (0..c.up.first.cols * 70).map(|i| ((i * 7919) % 1000) as f64 / 1000.0 - 0.5).collect();
+            let mut out = vec![0.0; c.up.second.rows * 70];
+            c.up.apply_batch(&x, 1.0, &mut out);
+            (c.up.first.a, c.up.second.a, out)
+        })
+    };
+    let (a1, b1, o1) = build(1);
+    let (a4, b4, o4) = build(4);
+    assert!(a1 == a4 && b1 == b4, "SVD factors differ between 1 and 4 threads");
+    assert!(o1 == o4, "blocked products differ between 1 and 4 threads");
+}
