@@ -40,6 +40,18 @@ fn main() {
     let t = std::time::Instant::now();
     let st2 = fmm.evaluate(&pts, &f, &mut u).unwrap();
     let tf2 = t.elapsed().as_secs_f64();
+    if let Ok(list) = std::env::var("LEAVES") {
+        // leaf-size scan in one process (operators cached): best of 3 evaluations per leaf size
+        for leaf in list.split(',').map(|s| s.parse::<usize>().unwrap()) {
+            let mut fmm =
+                Fmm::new(spec, FmmOptions { tol: 1e-6, order: Some(p), leaf_size: Some(leaf), ..Default::default() })
+                    .unwrap();
+            let st0 = fmm.evaluate(&pts, &f, &mut u).unwrap();
+            let best = (0..3).map(|_| fmm.evaluate(&pts, &f, &mut u).unwrap().t_total).fold(f64::INFINITY, f64::min);
+            println!("scan,{kern},{n},{p},{leaf},{:.4},{best:.4},{}", st0.t_total, st0.leaves);
+        }
+        return;
+    }
     if std::env::var("NODIRECT").is_ok() {
         for _ in 0..3 {
             let st = fmm.evaluate(&pts, &f, &mut u).unwrap();

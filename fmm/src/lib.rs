@@ -48,7 +48,7 @@ pub enum FmmError {
     NonFinite { what: &'static str, index: usize },
     #[error("fmm: tolerance must be in (0, 0.1], got {0}")]
     Tolerance(f64),
-    #[error("fmm: tolerance {0:e} is below the calibrated floor 3e-8 (double-precision surface fits limit the FMM to about 1e-8); use the direct sum, or set an explicit order")]
+    #[error("fmm: tolerance {0:e} is below the calibrated floor 1e-10; use the direct sum, or set an explicit order")]
     TooTight(f64),
     #[error("fmm: {0}")]
     Options(String),
@@ -105,23 +105,40 @@ pub struct Calibration {
 /// The calibrated table (`validation/fmm/calibration.csv`, made by `lamina bench fmm --calibrate`):
 /// for each tolerance the smallest order whose worst measured relative L2 error over every point
 /// set and kernel tried (disc, the paper's meshes, a 60-ring disc mesh, stretched, wrinkled and
-/// folded sheets, clustered points, two sheets far apart, a 3-D cloud; leaf size 48, so trees are
-/// deep) stayed below the tolerance. Worst errors measured: p 6: 7.3e-5, p 7: 4.8e-6, p 9: 1.3e-7,
-/// p 10: 4.2e-8, p 11: 1.5e-8 (p 8: 1.0e-6, too close to 1e-6). Leaf sizes grow with the order
-/// (the far-field work per box grows like p^3 to p^4, the near field does not).
+/// folded sheets, clustered points, two sheets far apart, a 3-D cloud; Oseen and regularized;
+/// leaf size 48, so trees are deep) stayed below the tolerance. Worst errors measured: p 6:
+/// 7.3e-5, p 7: 4.8e-6, p 8: 1.0e-6 (too close to 1e-6), p 9: 1.3e-7, p 10: 4.2e-8, p 11: 4.8e-9,
+/// p 12: 1.3e-9, p 13: 1.5e-10, p 14: 5.1e-11; the worst set is always the structured 60-ring
+/// mesh. Leaf sizes: the fastest measured for 1e5 disc points (`validation/fmm/leaf_scan.csv`).
 pub const CALIBRATION: &[Calibration] = &[
-    Calibration { tol: 1e-3, p: 6, leaf_size: 256 },
-    Calibration { tol: 1e-4, p: 7, leaf_size: 384 },
-    Calibration { tol: 1e-5, p: 7, leaf_size: 384 },
-    Calibration { tol: 1e-6, p: 9, leaf_size: 512 },
-    Calibration { tol: 1e-7, p: 10, leaf_size: 640 },
-    Calibration { tol: MIN_TOL, p: 11, leaf_size: 768 },
+    Calibration { tol: 1e-3, p: 6, leaf_size: LEAF_P6 },
+    Calibration { tol: 1e-4, p: 7, leaf_size: LEAF_P7 },
+    Calibration { tol: 1e-5, p: 7, leaf_size: LEAF_P7 },
+    Calibration { tol: 1e-6, p: 9, leaf_size: LEAF_P9 },
+    Calibration { tol: 1e-7, p: 10, leaf_size: LEAF_P10 },
+    Calibration { tol: 1e-8, p: 11, leaf_size: LEAF_P11 },
+    Calibration { tol: 2e-9, p: 12, leaf_size: LEAF_P12 },
+    Calibration { tol: 1e-9, p: 13, leaf_size: LEAF_P13 },
+    Calibration { tol: MIN_TOL, p: 14, leaf_size: LEAF_P14 },
 ];
 
-/// The tightest tolerance the calibration supports. Below it the double-precision pseudo-inverse
-/// of the surface fits (singular values cut at 1e-9 of the largest, see [`ops`]) limits the
-/// accuracy to about 1e-8, so tighter requests are refused rather than silently missed.
-pub const MIN_TOL: f64 = 3e-8;
+/// Leaf sizes (sources + targets per leaf before a split, so about half as many points when they
+/// coincide), the fastest of 256..8192 for 1e5 unit-disc points on the 2-core development machine
+/// (`validation/fmm/leaf_scan.csv`, `LEAVES=... cargo run --release -p lamina-fmm --example quick
+/// 100000 P`). 2048 puts about 460 points in a leaf at 1e5 and 310 at 1e6 (a sheet's boxes hold 4x
+/// fewer points per level); at p 6 the far field is cheap enough for 4x smaller leaves.
+const LEAF_P6: usize = 512;
+const LEAF_P7: usize = 2048;
+const LEAF_P9: usize = 2048;
+const LEAF_P10: usize = 2048;
+const LEAF_P11: usize = 2048;
+const LEAF_P12: usize = 2048;
+const LEAF_P13: usize = 2048;
+const LEAF_P14: usize = 2048;
+
+/// The tightest tolerance the calibration supports (the range ends here; p 14 measured
+/// 5.1e-11 at worst). Tighter requests are refused rather than silently missed.
+pub const MIN_TOL: f64 = 1e-10;
 
 /// The calibration row for a tolerance (the first row with `row.tol <= tol`, the last for
 /// tighter tolerances).

@@ -138,6 +138,9 @@ fn brinkman_point_sets() {
 fn tighter_tolerance_is_met() {
     check(OSEEN, &disc(2500, 31), 1e-6, 40);
     check(REG, &wrinkled(2000, 32), 1e-6, 40);
+    // high accuracy (p 11, singular-value cut 1e-12): the old single-matrix pseudo-inverse
+    // saturated near 1e-8
+    check(OSEEN, &disc(2000, 33), 1e-8, 60);
 }
 
 #[test]
@@ -181,7 +184,7 @@ fn bad_input_is_an_error() {
     assert!(matches!(Fmm::new(OSEEN, FmmOptions { tol: 0.0, ..Default::default() }), Err(FmmError::Tolerance(_))));
     assert!(Fmm::new(OSEEN, FmmOptions { tol: f64::NAN, ..Default::default() }).is_err());
     // below the calibrated floor: refused, not silently missed
-    assert!(matches!(Fmm::new(OSEEN, FmmOptions { tol: 1e-10, ..Default::default() }), Err(FmmError::TooTight(_))));
+    assert!(matches!(Fmm::new(OSEEN, FmmOptions { tol: 1e-11, ..Default::default() }), Err(FmmError::TooTight(_))));
     assert!(Fmm::new(KernelSpec::Regularized { kappa: -1.0 }, FmmOptions::default()).is_err());
     assert!(Fmm::new(OSEEN, FmmOptions { leaf_size: Some(0), ..Default::default() }).is_err());
     let mut fmm = Fmm::new(OSEEN, FmmOptions::default()).unwrap();
