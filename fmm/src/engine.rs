@@ -1,12 +1,20 @@
-//! The KIFMM passes for one kernel type: P2M, M2M (upward); M2L, P2L, L2L (downward, into the
-//! downward check potential, then one check-to-equivalent solve per box); L2P, M2P, P2P (leaves).
+//! The KIFMM passes for one kernel type, level by level:
 //!
-//! Every translation is a kernel evaluation between point sets (equivalent densities are just
-//! sources), done by the kernels crate's vectorized `Kernel::accumulate`, followed by a dense
-//! check-to-equivalent matrix-vector product. The near field (P2P, U list) uses the full kernel;
-//! everything else the kernel's far field (`Kernel::far_kernel`: Oseen for the regularized
-//! Stokeslet). Each box's sums run serially in a fixed order; threads only split boxes, so results
-//! do not depend on the thread count.
+//! * upward (deepest level first): P2M at leaves (sources evaluated on the check surface, then
+//!   the check-to-equivalent pseudo-inverse), M2M at internal boxes (the precomputed per-octant
+//!   matrices of [`crate::ops::Translations`]); then each new density's FFT for the M2L;
+//! * downward (coarsest first): M2L (V list, FFT Hadamard products, targets in groups of
+//!   `M2L_GROUP` and frequencies in runs, see [`crate::fftm2l`]) and P2L (X list, kernel
+//!   evaluations) into the downward check potential, its check-to-equivalent, plus L2L
+//!   (per-octant matrices) from the parent;
+//! * leaves: L2P and M2P (W list) by kernel evaluation, P2P (U list) with the full kernel.
+//!
+//! All dense operators are applied to a whole level at once as blocked matrix products in fixed
+//! chunks ([`crate::ops::Pinv::apply_batch`], [`crate::ops::Dense::apply_batch`]). Kernel
+//! evaluations use the kernels crate's vectorized `Kernel::accumulate`; the near field (P2P) uses
+//! the full kernel, everything else the kernel's far field (`Kernel::far_kernel`: Oseen for the
+//! regularized Stokeslet). Every sum runs serially in a fixed order and threads only split boxes,
+//! frequency runs or fixed chunks, so results do not depend on the thread count (tested bitwise).
 
 use crate::fftm2l::{build_tables, hadamard_run, tv_index, FftPlan, FREQ};
 use crate::ops::{box_surface, c2e_for, translations_for, unit_surface, Translations, C2E, R_INNER, R_OUTER};

@@ -94,30 +94,61 @@ impl Dense {
     }
 }
 
-impl Dense {
-    /// `Y (+)= s A X` for a batch of vectors stored one after another (`x`: `nvec * cols`, `y`:
-    /// `nvec * rows`), in fixed, zero-padded chunks of [`BATCH`] vectors (see
-    /// [`Pinv::apply_batch`]). `add`: accumulate into `y` instead of overwriting it.
-    pub fn apply_batch(&self, x: &[f64], s: f64, y: &mut [f64], add: bool) {
-        use faer::linalg::matmul::matmul;
-        use faer::{Accum, MatMut, MatRef, Par};
-        let a = MatRef::from_row_major_slice(&self.a, self.rows, self.cols);
-        let (rows, cols) = (self.rows, self.cols);
-        y.par_chunks_mut(BATCH * rows).enumerate().for_each_init(
-            || (vec![0.0; BATCH * cols], vec![0.0; BATCH * rows]),
-            |(xb, yb), (c, yc)| {
-                let xs = &x[c * BATCH * cols..((c + 1) * BATCH * cols).min(x.len())];
+/// Rows of the matrix per task in [`gemm_batched`].
+const ROW_BLOCK: usize = 256;
+
+/// `Y = s A X` (`add`: `Y += s A X`) for `A` row-major `rows x cols` and a batch of vectors stored
+/// one after another (`x`: `nvec * cols`, `y`: `nvec * rows`). Tasks are (row block of `A`) x
+/// (chunk of vectors), each one sequential blocked product (faer); the chunk width depends only on
+/// `nvec` (at most [`BATCH`], zero-padded), so every output element is one fixed reduction, the
+/// same for any thread count. Row blocks keep both threads busy on a coarse level's few boxes.
+pub fn gemm_batched(a: &[f64], rows: usize, cols: usize, x: &[f64], s: f64, y: &mut [f64], add: bool) {
+    use faer::linalg::matmul::matmul;
+    use faer::{Accum, MatMut, MatRef, Par};
+    let nvec = x.len() / cols.max(1);
+    debug_assert_eq!(y.len(), nvec * rows);
+    if nvec == 0 {
+        return;
+    }
+    let w = BATCH.min(nvec.div_ceil(4) * 4);
+    let nchunks = nvec.div_ceil(w);
+    let nrb = rows.div_ceil(ROW_BLOCK);
+    let blocks: Vec<Vec<f64>> = (0..nchunks * nrb)
+        .into_par_iter()
+        .map_init(
+            || vec![0.0; w * cols],
+            |xb, t| {
+                let (c, rb) = (t / nrb, t % nrb);
+                let xs = &x[c * w * cols..((c + 1) * w * cols).min(x.len())];
                 xb[..xs.len()].copy_from_slice(xs);
                 xb[xs.len()..].iter_mut().for_each(|v| *v = 0.0);
-                let xm = MatRef::from_column_major_slice(xb, cols, BATCH);
-                matmul(MatMut::from_column_major_slice_mut(yb, rows, BATCH), Accum::Replace, a, xm, s, Par::Seq);
-                if add {
-                    yc.iter_mut().zip(yb.iter()).for_each(|(o, v)| *o += v);
-                } else {
-                    yc.copy_from_slice(&yb[..yc.len()]);
-                }
+                let (r0, r1) = (rb * ROW_BLOCK, ((rb + 1) * ROW_BLOCK).min(rows));
+                let am = MatRef::from_row_major_slice(&a[r0 * cols..r1 * cols], r1 - r0, cols);
+                let mut yb = vec![0.0; (r1 - r0) * w];
+                let xm = MatRef::from_column_major_slice(xb, cols, w);
+                matmul(MatMut::from_column_major_slice_mut(&mut yb, r1 - r0, w), Accum::Replace, am, xm, s, Par::Seq);
+                yb
             },
-        );
+        )
+        .collect();
+    y.par_chunks_mut(rows).enumerate().for_each(|(v, yv)| {
+        let (c, j) = (v / w, v % w);
+        for rb in 0..nrb {
+            let (r0, r1) = (rb * ROW_BLOCK, ((rb + 1) * ROW_BLOCK).min(rows));
+            let blk = &blocks[c * nrb + rb][j * (r1 - r0)..(j + 1) * (r1 - r0)];
+            if add {
+                yv[r0..r1].iter_mut().zip(blk).for_each(|(o, b)| *o += b);
+            } else {
+                yv[r0..r1].copy_from_slice(blk);
+            }
+        }
+    });
+}
+
+impl Dense {
+    /// `Y (+)= s A X` for a batch of vectors ([`gemm_batched`]).
+    pub fn apply_batch(&self, x: &[f64], s: f64, y: &mut [f64], add: bool) {
+        gemm_batched(&self.a, self.rows, self.cols, x, s, y, add)
     }
 }
 
@@ -219,31 +250,14 @@ impl Pinv {
         self.second.matvec(tmp, s, y);
     }
     /// `Y = s * pinv X` for a batch of vectors stored one after another (`x`: `nvec * rows`,
-    /// `y`: `nvec * cols`), as blocked matrix-matrix products (faer) over fixed chunks of
-    /// [`BATCH`] vectors, chunks in parallel. Every chunk has the same shape (the last one is
-    /// zero-padded), so a vector's result depends neither on the thread count nor on the chunk
-    /// it falls in.
+    /// `y`: `nvec * cols`): two [`gemm_batched`] products, so a vector's result does not depend
+    /// on the thread count.
     pub fn apply_batch(&self, x: &[f64], s: f64, y: &mut [f64]) {
-        use faer::linalg::matmul::matmul;
-        use faer::{Accum, MatMut, MatRef, Par};
         let (k, rows, cols) = (self.rank(), self.first.cols, self.second.rows);
         let nvec = x.len() / rows;
-        debug_assert_eq!(y.len(), nvec * cols);
-        let a1 = MatRef::from_row_major_slice(&self.first.a, k, rows);
-        let a2 = MatRef::from_row_major_slice(&self.second.a, cols, k);
-        y.par_chunks_mut(BATCH * cols).enumerate().for_each_init(
-            || (vec![0.0; BATCH * rows], vec![0.0; BATCH * k], vec![0.0; BATCH * cols]),
-            |(xb, tb, yb), (c, yc)| {
-                let xs = &x[c * BATCH * rows..((c + 1) * BATCH * rows).min(x.len())];
-                xb[..xs.len()].copy_from_slice(xs);
-                xb[xs.len()..].iter_mut().for_each(|v| *v = 0.0);
-                let xm = MatRef::from_column_major_slice(xb, rows, BATCH);
-                matmul(MatMut::from_column_major_slice_mut(tb, k, BATCH), Accum::Replace, a1, xm, 1.0, Par::Seq);
-                let tm = MatRef::from_column_major_slice(tb, k, BATCH);
-                matmul(MatMut::from_column_major_slice_mut(yb, cols, BATCH), Accum::Replace, a2, tm, s, Par::Seq);
-                yc.copy_from_slice(&yb[..yc.len()]);
-            },
-        );
+        let mut t = vec![0.0; nvec * k];
+        gemm_batched(&self.first.a, k, rows, x, 1.0, &mut t, false);
+        gemm_batched(&self.second.a, cols, k, &t, s, y, false);
     }
     /// The transposed pseudo-inverse `pinv(A^T) = U S^-1 V^T`, as two factors.
     pub fn transpose(&self) -> Pinv {
