@@ -104,6 +104,14 @@ impl Mobility for FmmMobility {
     fn apply(&mut self, x: &[Vec3], f: &[Vec3], out: &mut [Vec3]) -> Result<(), MobilityError> {
         check_inputs(x, f, out)?;
         self.last = self.fmm.evaluate(x, f, out).map_err(|e| MobilityError::Backend(e.to_string()))?;
+        if std::env::var_os("LAMINA_FMM_STATS").is_some() {
+            // diagnostic: one line per evaluation on stderr
+            let s = &self.last;
+            eprintln!(
+                "fmm: n {} reused {} boxes {} setup {:.4} up {:.4} down {:.4} leaf {:.4} total {:.4} s",
+                s.n_sources, s.tree_reused, s.boxes, s.t_setup, s.t_up, s.t_down, s.t_leaf, s.t_total
+            );
+        }
         Ok(())
     }
 }
@@ -119,13 +127,23 @@ pub struct AutoMobility {
 
 /// Node count above which the FMM beats the direct sum at tolerance 1e-6 (measured by
 /// `lamina bench fmm`, unit-disc points, 2 threads; `validation/fmm/bench_crossover.csv`).
-pub const FMM_CROSSOVER: usize = 24000;
+pub const FMM_CROSSOVER: usize = 6000;
 
-/// The measured crossover for a tolerance (log-interpolated between the measured points
-/// 1e-3: 11.6k, 1e-4: 14.7k, 1e-5: 14.6k, 1e-6: 24.4k, 1e-7: 41k; tighter: 80k).
+/// The measured crossover for a tolerance (`validation/fmm/bench_crossover.csv`, idle 2-core
+/// machine, 2026-12-13: log-interpolated between 1e-3: 3.1k, 1e-4/1e-5: 4.3k, 1e-6: 6.0k, 1e-7:
+/// 6.6k, 1e-8: 6.8k, 1e-9: 13.3k, 1e-10: 15.4k; the operator setup of the first evaluation, up to
+/// about 15 s at 1e-10, is not counted).
 pub fn fmm_crossover(tol: f64) -> usize {
-    const TABLE: [(f64, f64); 6] =
-        [(3.0, 11600.0), (4.0, 14700.0), (5.0, 14700.0), (6.0, 24400.0), (7.0, 41000.0), (7.6, 80000.0)];
+    const TABLE: [(f64, f64); 8] = [
+        (3.0, 3100.0),
+        (4.0, 4300.0),
+        (5.0, 4300.0),
+        (6.0, 6000.0),
+        (7.0, 6600.0),
+        (8.0, 6800.0),
+        (9.0, 13300.0),
+        (10.0, 15400.0),
+    ];
     let d = -tol.log10();
     if !d.is_finite() || d <= TABLE[0].0 {
         return TABLE[0].1 as usize;
@@ -137,7 +155,7 @@ pub fn fmm_crossover(tol: f64) -> usize {
             return (n0.ln() + s * (n1.ln() - n0.ln())).exp() as usize;
         }
     }
-    TABLE[5].1 as usize
+    TABLE[TABLE.len() - 1].1 as usize
 }
 
 impl Mobility for AutoMobility {

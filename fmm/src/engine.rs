@@ -480,13 +480,25 @@ impl<K: Kernel> Engine<K> {
                         far.accumulate(tg, up.slice(w as usize, n), &mut o);
                     }
                 }
-                let mut pairs = 0;
-                for &u in &tree.lists.u[b] {
-                    let un = &tree.nodes[u as usize];
-                    if un.nsrc() > 0 {
-                        kernel.accumulate(tgo, src_orig.slice(un.src.clone()), &mut o);
-                        pairs += un.nsrc() * tg.len();
+                // the U list's source ranges, sorted and merged where they touch (Morton order
+                // makes neighbours often contiguous): fewer, longer kernel calls
+                let mut ranges: Vec<std::ops::Range<usize>> = tree.lists.u[b]
+                    .iter()
+                    .map(|&u| tree.nodes[u as usize].src.clone())
+                    .filter(|r| !r.is_empty())
+                    .collect();
+                ranges.sort_by_key(|r| r.start);
+                let mut merged: Vec<std::ops::Range<usize>> = Vec::with_capacity(ranges.len());
+                for r in ranges {
+                    match merged.last_mut() {
+                        Some(m) if m.end == r.start => m.end = r.end,
+                        _ => merged.push(r),
                     }
+                }
+                let mut pairs = 0;
+                for r in merged {
+                    pairs += r.len() * tg.len();
+                    kernel.accumulate(tgo, src_orig.slice(r), &mut o);
                 }
                 (b, o, pairs)
             })

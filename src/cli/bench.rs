@@ -64,13 +64,13 @@ pub struct Args {
     #[arg(long)]
     pub calibrate: bool,
     /// Orders tried in calibration mode.
-    #[arg(long, value_delimiter = ',', default_values_t = vec![4usize, 5, 6, 7, 8, 9, 10, 11, 12])]
+    #[arg(long, value_delimiter = ',', default_values_t = vec![5usize, 6, 7, 8, 9, 10, 11, 12, 13, 14])]
     pub orders: Vec<usize>,
     /// Points per set in calibration mode.
-    #[arg(long, default_value_t = 12000)]
+    #[arg(long, default_value_t = 3000)]
     pub calib_n: usize,
     /// Leaf size in calibration mode (small: deep trees, every list used).
-    #[arg(long, default_value_t = 64)]
+    #[arg(long, default_value_t = 48)]
     pub calib_leaf: usize,
     /// Kernels in calibration mode (comma separated: oseen, regularized, brinkman).
     #[arg(long, value_delimiter = ',', default_values_t = vec!["oseen".to_string(), "regularized".to_string(), "brinkman".to_string()])]
