@@ -144,18 +144,54 @@ pub fn fmm_crossover(tol: f64) -> usize {
         (9.0, 13300.0),
         (10.0, 15400.0),
     ];
+    by_digits(&TABLE, tol) as usize
+}
+
+/// Log-interpolated lookup in a table of (digits = -log10 tol, value).
+fn by_digits(table: &[(f64, f64)], tol: f64) -> f64 {
     let d = -tol.log10();
-    if !d.is_finite() || d <= TABLE[0].0 {
-        return TABLE[0].1 as usize;
+    if !d.is_finite() || d <= table[0].0 {
+        return table[0].1;
     }
-    for w in TABLE.windows(2) {
-        let ((d0, n0), (d1, n1)) = (w[0], w[1]);
+    for w in table.windows(2) {
+        let ((d0, v0), (d1, v1)) = (w[0], w[1]);
         if d <= d1 {
             let s = (d - d0) / (d1 - d0);
-            return (n0.ln() + s * (n1.ln() - n0.ln())).exp() as usize;
+            return (v0.ln() + s * (v1.ln() - v0.ln())).exp();
         }
     }
-    TABLE[TABLE.len() - 1].1 as usize
+    table[table.len() - 1].1
+}
+
+/// A one-shot evaluation (`lamina eval --backend auto`): use the FMM only where its *first*
+/// evaluation, operators included, is expected to beat the direct sum. A simulation amortizes the
+/// operators over thousands of evaluations ([`fmm_crossover`]); one call does not: at 8000
+/// points and 1e-6 the FMM's first call took 1.05 s against the direct sum's 0.08 s.
+///
+/// Model (idle 2-core machine, `validation/fmm/bench.csv`): direct `n_t n_s / 1.2e9` s; FMM
+/// `setup(tol) + t_1e5(tol) max(n_t, n_s) / 1e5`, with `t_1e5` the measured time per evaluation
+/// of 1e5 disc points and `setup` twice the measured first evaluation of 1000 points (SVDs and
+/// M2L tables; the factor 2 covers the composed M2M/L2L matrices, built on first use). Both scale
+/// alike on other machines, so the decision does too.
+pub fn oneshot_prefers_fmm(n_targets: usize, n_sources: usize, tol: f64) -> bool {
+    const T_1E5: [(f64, f64); 8] = [
+        (3.0, 0.233),
+        (4.0, 0.342),
+        (5.0, 0.380),
+        (6.0, 0.433),
+        (7.0, 0.525),
+        (8.0, 0.624),
+        (9.0, 0.999),
+        (10.0, 1.03),
+    ];
+    const SETUP: [(f64, f64); 7] =
+        [(3.0, 0.13), (4.0, 0.25), (6.0, 0.84), (7.0, 1.56), (8.0, 3.65), (9.0, 11.7), (10.0, 19.3)];
+    if !(tol >= lamina_fmm::MIN_TOL) || n_targets.max(n_sources) < fmm_crossover(tol) {
+        return false;
+    }
+    let direct = n_targets as f64 * n_sources as f64 / 1.2e9;
+    let fmm = by_digits(&SETUP, tol) + by_digits(&T_1E5, tol) * n_targets.max(n_sources) as f64 / 1e5;
+    fmm < direct
 }
 
 impl Mobility for AutoMobility {

@@ -577,3 +577,21 @@ fn fast_smooth_motion_is_not_mistaken_for_instability() {
     assert!(s.last.vmax * 2e-3 > 1.0, "the scenario should move nodes > 1 per step: vmax = {}", s.last.vmax);
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// `lamina eval --backend auto` decides for one call: the FMM's operator setup counts, so a few
+/// thousand points stay on the direct sum even above the simulation crossover, while a million
+/// points go to the FMM; tolerances below the calibrated floor never do.
+#[test]
+fn one_shot_auto_counts_the_fmm_setup() {
+    use lamina::mobility::{fmm_crossover, oneshot_prefers_fmm};
+    assert!(fmm_crossover(1e-6) < 8000);
+    assert!(!oneshot_prefers_fmm(8000, 8000, 1e-6));
+    assert!(oneshot_prefers_fmm(1_000_000, 1_000_000, 1e-6));
+    assert!(oneshot_prefers_fmm(200_000, 200_000, 1e-10));
+    assert!(!oneshot_prefers_fmm(1_000_000, 1_000_000, 1e-11));
+    assert!(!oneshot_prefers_fmm(1_000_000, 1_000_000, f64::NAN));
+    // monotone in N at a fixed tolerance
+    let first = (1..200).map(|k| k * 1000).find(|&n| oneshot_prefers_fmm(n, n, 1e-6)).unwrap();
+    assert!((2 * fmm_crossover(1e-6)..100_000).contains(&first), "{first}");
+    assert!((first..200_000).step_by(1000).all(|n| oneshot_prefers_fmm(n, n, 1e-6)));
+}

@@ -119,6 +119,14 @@ pub fn main(a: Args) -> Result<()> {
     };
     let velocities = match &targets {
         None => {
+            // auto: decided for one call (the operators' setup counts), not for a simulation
+            let backend = match backend {
+                Backend::Auto if !lamina::mobility::oneshot_prefers_fmm(points.len(), points.len(), a.tol) => {
+                    Backend::Direct
+                }
+                Backend::Auto => Backend::Fmm,
+                b => b,
+            };
             let mut mob = build_mobility(spec, backend, a.tol)?;
             let mut out = vec![[0.0; 3]; points.len()];
             mob.apply(&points, &forces, &mut out)?;
@@ -128,9 +136,7 @@ pub fn main(a: Args) -> Result<()> {
             let mut out = vec![[0.0; 3]; t.len()];
             let use_fmm = match backend {
                 Backend::Fmm => true,
-                Backend::Auto => {
-                    a.tol >= lamina_fmm::MIN_TOL && points.len().max(t.len()) >= lamina::mobility::fmm_crossover(a.tol)
-                }
+                Backend::Auto => lamina::mobility::oneshot_prefers_fmm(t.len(), points.len(), a.tol),
                 Backend::Direct => false,
             };
             if use_fmm {
