@@ -75,6 +75,16 @@ impl EqSet {
     }
 }
 
+/// One leaf's results: far field (target order), own P2P sums and the shares of higher-numbered
+/// neighbours from mutual P2P (source order), P2P pair count.
+struct LeafOut {
+    b: usize,
+    far: Vec<Vec3>,
+    own: Vec<Vec3>,
+    shares: Vec<(usize, Vec<Vec3>)>,
+    pairs: usize,
+}
+
 /// Target boxes per M2L group (fixed: results do not depend on the thread count).
 const M2L_GROUP: usize = 32;
 
@@ -172,9 +182,10 @@ impl<K: Kernel> Engine<K> {
                 slots[i] = Some(t);
             }
         }
-        // the tables of other box sizes (a previous tree) are kept: a tree rebuilt after a small
-        // move usually has the same root size
-        if !homog && self.tables.len() > 64 {
+        // the tables of other box sizes (a previous tree) are kept: kernels with a length scale
+        // get power-of-two root cubes (`TreeParams::pow2_side`), so a tree rebuilt after the
+        // points moved usually meets the same sizes
+        if !homog && self.tables.len() > 24 {
             self.tables.clear();
             self.prepare_tables();
         }
@@ -465,7 +476,11 @@ impl<K: Kernel> Engine<K> {
         let src_orig = self.src_orig.view();
         let leaves: Vec<usize> =
             (0..tree.nodes.len()).filter(|&b| tree.nodes[b].leaf && tree.nodes[b].ntgt() > 0).collect();
-        let res: Vec<(usize, Vec<Vec3>, usize)> = leaves
+        // Sources = targets: each P2P pair of leaves (A, B) is evaluated once for both
+        // (`Kernel::accumulate_mutual`, by the lower-numbered leaf); B's share is kept and added
+        // after all leaves, in leaf order. Separate targets: one-way sums per leaf.
+        let mutual = self.same_points;
+        let res: Vec<LeafOut> = leaves
             .par_iter()
             .map(|&b| {
                 let node = &tree.nodes[b];
@@ -480,36 +495,81 @@ impl<K: Kernel> Engine<K> {
                         far.accumulate(tg, up.slice(w as usize, n), &mut o);
                     }
                 }
-                // the U list's source ranges, sorted and merged where they touch (Morton order
-                // makes neighbours often contiguous): fewer, longer kernel calls
-                let mut ranges: Vec<std::ops::Range<usize>> = tree.lists.u[b]
-                    .iter()
-                    .map(|&u| tree.nodes[u as usize].src.clone())
-                    .filter(|r| !r.is_empty())
-                    .collect();
-                ranges.sort_by_key(|r| r.start);
-                let mut merged: Vec<std::ops::Range<usize>> = Vec::with_capacity(ranges.len());
-                for r in ranges {
-                    match merged.last_mut() {
-                        Some(m) if m.end == r.start => m.end = r.end,
-                        _ => merged.push(r),
-                    }
-                }
                 let mut pairs = 0;
-                for r in merged {
-                    pairs += r.len() * tg.len();
-                    kernel.accumulate(tgo, src_orig.slice(r), &mut o);
+                if mutual {
+                    // in source order (src_perm): the far part above is in target order
+                    let sa = src_orig.slice(node.src.clone());
+                    let pa: Vec<Vec3> = (0..sa.len()).map(|i| [sa.x[i], sa.y[i], sa.z[i]]).collect();
+                    let mut q = vec![[0.0; 3]; sa.len()];
+                    let mut shares = Vec::new();
+                    for &u in &tree.lists.u[b] {
+                        let u = u as usize;
+                        let un = &tree.nodes[u];
+                        if un.nsrc() == 0 {
+                            continue;
+                        }
+                        pairs += un.nsrc() * sa.len();
+                        if u == b {
+                            kernel.accumulate(&pa, sa, &mut q);
+                        } else if u > b {
+                            let mut qb = vec![[0.0; 3]; un.nsrc()];
+                            kernel.accumulate_mutual(sa, src_orig.slice(un.src.clone()), &mut q, &mut qb);
+                            shares.push((u, qb));
+                        } else if !tree.lists.u[u].contains(&(b as u32)) {
+                            // (U lists are symmetric; kept correct should one not be)
+                            kernel.accumulate(&pa, src_orig.slice(un.src.clone()), &mut q);
+                        }
+                    }
+                    LeafOut { b, far: o, own: q, shares, pairs }
+                } else {
+                    // the U list's source ranges, sorted and merged where they touch (Morton
+                    // order makes neighbours often contiguous): fewer, longer kernel calls
+                    let mut ranges: Vec<std::ops::Range<usize>> = tree.lists.u[b]
+                        .iter()
+                        .map(|&u| tree.nodes[u as usize].src.clone())
+                        .filter(|r| !r.is_empty())
+                        .collect();
+                    ranges.sort_by_key(|r| r.start);
+                    let mut merged: Vec<std::ops::Range<usize>> = Vec::with_capacity(ranges.len());
+                    for r in ranges {
+                        match merged.last_mut() {
+                            Some(m) if m.end == r.start => m.end = r.end,
+                            _ => merged.push(r),
+                        }
+                    }
+                    for r in merged {
+                        pairs += r.len() * tg.len();
+                        kernel.accumulate(tgo, src_orig.slice(r), &mut o);
+                    }
+                    LeafOut { b, far: o, own: Vec::new(), shares: Vec::new(), pairs }
                 }
-                (b, o, pairs)
             })
             .collect();
         let mut p2p_pairs = 0;
-        for (b, o, pairs) in res {
-            let node = &tree.nodes[b];
-            for (k, v) in o.into_iter().enumerate() {
-                out[tree.tgt_perm[node.tgt.start + k]] = v;
+        for r in &res {
+            let node = &tree.nodes[r.b];
+            for (k, v) in r.far.iter().enumerate() {
+                out[tree.tgt_perm[node.tgt.start + k]] = *v;
             }
-            p2p_pairs += pairs;
+            p2p_pairs += r.pairs;
+        }
+        if mutual {
+            let mut add = |range: std::ops::Range<usize>, q: &[Vec3]| {
+                for (k, v) in q.iter().enumerate() {
+                    let o = &mut out[tree.src_perm[range.start + k]];
+                    o[0] += v[0];
+                    o[1] += v[1];
+                    o[2] += v[2];
+                }
+            };
+            for r in &res {
+                add(tree.nodes[r.b].src.clone(), &r.own);
+            }
+            for r in &res {
+                for (u, qb) in &r.shares {
+                    add(tree.nodes[*u].src.clone(), qb);
+                }
+            }
         }
         let t_leaf = t3.elapsed().as_secs_f64();
         Stats {

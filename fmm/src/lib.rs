@@ -191,7 +191,8 @@ impl Fmm {
         if leaf_size == 0 {
             return Err(FmmError::Options("leaf size must be at least 1".into()));
         }
-        let mut params = TreeParams { leaf_size, max_depth: opts.max_depth.min(tree::KEY_LEVELS), min_width: 0.0 };
+        let mut params =
+            TreeParams { leaf_size, max_depth: opts.max_depth.min(tree::KEY_LEVELS), min_width: 0.0, pow2_side: false };
         let inner = match kernel {
             KernelSpec::Oseen => Inner::Oseen(Engine::new(Oseen, p, params)),
             KernelSpec::Regularized { kappa } => {
@@ -200,6 +201,7 @@ impl Fmm {
                 Inner::Regularized(Engine::new(k, p, params))
             }
             KernelSpec::Brinkman { alpha, self_kappa } => {
+                params.pow2_side = true;
                 Inner::Brinkman(Engine::new(Brinkman::new(alpha, self_kappa), p, params))
             }
         };

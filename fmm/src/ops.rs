@@ -391,8 +391,17 @@ pub fn c2e_for<K: Kernel>(k: &K, p: usize, h: f64) -> (Arc<C2E>, f64) {
         return (c.clone(), scale);
     }
     let c = Arc::new(build_c2e(k, p, key_h));
-    cache.lock().unwrap().insert(key, c.clone());
+    let mut g = cache.lock().unwrap();
+    evict_unused(&mut g);
+    g.insert(key, c.clone());
     (c, scale)
+}
+
+/// How many box sizes have cached check-to-equivalent operators for kernel `k` and order `p`
+/// (one for a homogeneous kernel; for a kernel with a length scale, one per box size met).
+pub fn cached_sizes<K: Kernel>(k: &K, p: usize) -> usize {
+    let name = format!("{k:?}");
+    CACHE.get().map(|c| c.lock().unwrap().keys().filter(|(n, q, _)| *n == name && *q == p).count()).unwrap_or(0)
 }
 
 /// Octant `o` of a child box: offset sign per dimension (bit `2 - d` of `o`, as the tree numbers
@@ -456,6 +465,18 @@ impl Translations {
 
 static TCACHE: OnceLock<Mutex<HashMap<CacheKey, Arc<Translations>>>> = OnceLock::new();
 
+/// Most cached operator sets per cache before unused ones are dropped. Kernels with a length
+/// scale get one set per box size (at p 11 about 0.5 GB with the composed translations), so an
+/// unbounded cache grows with every new tree size; sets an engine still holds (an `Arc` beyond
+/// the cache's own) are always kept.
+const CACHE_MAX: usize = 24;
+
+fn evict_unused<T>(m: &mut HashMap<CacheKey, Arc<T>>) {
+    if m.len() >= CACHE_MAX {
+        m.retain(|_, v| Arc::strong_count(v) > 1);
+    }
+}
+
 /// The parent-child translations for a parent of half-width `hp` (cached process-wide).
 pub fn translations_for<K: Kernel>(k: &K, p: usize, hp: f64) -> Arc<Translations> {
     let key_h = match k.scaling() {
@@ -464,10 +485,11 @@ pub fn translations_for<K: Kernel>(k: &K, p: usize, hp: f64) -> Arc<Translations
     };
     let key = (format!("{k:?}"), p, key_h.to_bits());
     let cache = TCACHE.get_or_init(|| Mutex::new(HashMap::new()));
-    cache
-        .lock()
-        .unwrap()
-        .entry(key)
+    let mut g = cache.lock().unwrap();
+    if !g.contains_key(&key) {
+        evict_unused(&mut g);
+    }
+    g.entry(key)
         .or_insert_with(|| {
             Arc::new(Translations {
                 hp: key_h,

@@ -36,6 +36,11 @@ pub struct TreeParams {
     /// Do not create boxes narrower than this (0: no limit). For the regularized Stokeslet it is
     /// the radius beyond which the regularized kernel equals the Oseen tensor to the tolerance.
     pub min_width: f64,
+    /// Round the root cube's side up to a power of two. Kernels with a length scale (Brinkman)
+    /// need operators per box size; with power-of-two sizes, trees rebuilt as the points move
+    /// (a simulation) keep meeting the same few sizes, so their cached operators are reused
+    /// instead of rebuilt (and accumulated) at every rebuild.
+    pub pow2_side: bool,
 }
 
 /// One box of the octree.
@@ -161,6 +166,12 @@ impl Tree {
     /// Build the tree over `sources` and `targets` (they may be the same slice).
     pub fn build(sources: &[Vec3], targets: &[Vec3], params: TreeParams) -> Tree {
         let (lo, side) = root_cube(sources, targets);
+        let (lo, side) = if params.pow2_side {
+            let s2 = 2f64.powi(side.log2().ceil() as i32);
+            ([0, 1, 2].map(|d| lo[d] + 0.5 * side - 0.5 * s2), s2)
+        } else {
+            (lo, side)
+        };
         let (skeys, src_perm) = sorted_keys(sources, &lo, side);
         let (tkeys, tgt_perm) = if std::ptr::eq(sources, targets) {
             (skeys.clone(), src_perm.clone())

@@ -292,3 +292,29 @@ fn operators_do_not_depend_on_the_thread_count() {
     assert!(a1 == a4 && b1 == b4, "SVD factors differ between 1 and 4 threads");
     assert!(o1 == o4, "blocked products differ between 1 and 4 threads");
 }
+
+/// Brinkman operators are per box size. Trees rebuilt as the points move (a sheet stretching over
+/// a simulation) get power-of-two root cubes, so they meet the same few sizes: the operator cache
+/// stays small instead of growing at every rebuild, and the results stay within tolerance.
+#[test]
+fn brinkman_rebuilds_reuse_box_sizes() {
+    use lamina_kernels::{Brinkman, Kernel};
+    let spec = KernelSpec::Brinkman { alpha: 3.3, self_kappa: 40.0 };
+    let base = disc(1500, 81);
+    let f = forces(base.len(), 82);
+    let mut fmm = Fmm::new(spec, FmmOptions { tol: 1e-5, leaf_size: Some(40), ..Default::default() }).unwrap();
+    let mut u = vec![[0.0; 3]; base.len()];
+    let mut rebuilt = 0;
+    for k in 0..8 {
+        let s = 1.0 + 0.03 * k as f64;
+        let pts: Vec<Vec3> = base.iter().map(|p| [p[0] * s, p[1] / s, p[2]]).collect();
+        rebuilt += !fmm.evaluate(&pts, &f, &mut u).unwrap().tree_reused as usize;
+        if k == 7 {
+            let (l2, _) = rel_errors(&u, &direct(spec, &pts, &f, &pts));
+            assert!(l2 <= 1e-5, "{l2}");
+        }
+    }
+    assert!(rebuilt >= 7, "the stretch should rebuild the tree ({rebuilt} rebuilds)");
+    let sizes = lamina_fmm::ops::cached_sizes(&Brinkman::new(3.3, 40.0).far_kernel(), fmm.order());
+    assert!(sizes <= fmm.tree().unwrap().depth() + 2, "{sizes} cached box sizes after {rebuilt} rebuilds");
+}

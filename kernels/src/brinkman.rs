@@ -19,7 +19,7 @@
 //! * `R > 60`: `e^-R R^2 < 4e-23`, so the exponential is dropped: the potential dipole
 //!   `(3 x̂ x̂ - I) / (4 pi alpha^2 r^3)`, decaying as `r^-3`.
 
-use crate::direct::{accumulate_pairs, PairKernel};
+use crate::direct::{accumulate_pairs, mutual_pairs, PairKernel};
 use crate::series::exp_neg;
 use crate::{iso_plus_dyad, Kernel, Mat3, Scaling, Sources, Vec3};
 
@@ -133,5 +133,8 @@ impl Kernel for Brinkman {
     }
     fn accumulate(&self, targets: &[Vec3], src: Sources<'_>, out: &mut [Vec3]) {
         accumulate_pairs(self, targets, src, out)
+    }
+    fn accumulate_mutual(&self, a: Sources<'_>, b: Sources<'_>, out_a: &mut [Vec3], out_b: &mut [Vec3]) {
+        mutual_pairs(self, a, b, out_a, out_b)
     }
 }

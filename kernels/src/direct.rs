@@ -335,6 +335,136 @@ pub(crate) fn accumulate_pairs<P: PairKernel>(p: &P, targets: &[Vec3], s: Source
     block_generic(p, targets, &s, out)
 }
 
+/// Mutual sums between two disjoint point sets, each pair's geometry computed once:
+/// `out_a[i] += sum_j G(a_i - b_j) f_b[j]` and `out_b[j] += sum_i G(a_i - b_j) f_a[i]`
+/// (`G(-x) = G(x)`, so the second is the field of `a` at `b`). Both products come from two inlined
+/// calls of [`PairKernel::regular`] with the same separation, whose shared part (distance,
+/// reciprocal powers, exponentials) the compiler computes once. `out_a[i]` is summed exactly as
+/// [`accumulate_pairs`] sums it; `out_b[j]` over `i` in order. Serial and deterministic.
+#[inline(always)]
+fn mutual_generic<P: PairKernel>(p: &P, a: &Sources<'_>, b: &Sources<'_>, out_a: &mut [Vec3], out_b: &mut [Vec3]) {
+    let n = b.len();
+    let (mut bx, mut by, mut bz) = (vec![0.0f64; n], vec![0.0f64; n], vec![0.0f64; n]);
+    let mut special: Vec<usize> = Vec::with_capacity(64);
+    let nfull = n - n % LANES;
+    for i in 0..a.len() {
+        let t = [a.x[i], a.y[i], a.z[i]];
+        let (gx, gy, gz) = (a.fx[i], a.fy[i], a.fz[i]);
+        let mut acc = Lanes { x: [0.0f64; LANES], y: [0.0f64; LANES], z: [0.0f64; LANES] };
+        let mut count = 0usize;
+        let mut j0 = 0;
+        while j0 < nfull {
+            let c = Chunk {
+                x: arr(b.x, j0),
+                y: arr(b.y, j0),
+                z: arr(b.z, j0),
+                fx: arr(b.fx, j0),
+                fy: arr(b.fy, j0),
+                fz: arr(b.fz, j0),
+            };
+            let ox: &mut [f64; LANES] = (&mut bx[j0..j0 + LANES]).try_into().unwrap();
+            let oy: &mut [f64; LANES] = (&mut by[j0..j0 + LANES]).try_into().unwrap();
+            let oz: &mut [f64; LANES] = (&mut bz[j0..j0 + LANES]).try_into().unwrap();
+            let mut any = false;
+            for l in 0..LANES {
+                let (dx, dy, dz) = (t[0] - c.x[l], t[1] - c.y[l], t[2] - c.z[l]);
+                let (u, v, w, sp) = p.regular(dx, dy, dz, c.fx[l], c.fy[l], c.fz[l]);
+                let (u2, v2, w2, _) = p.regular(dx, dy, dz, gx, gy, gz);
+                acc.x[l] += u;
+                acc.y[l] += v;
+                acc.z[l] += w;
+                ox[l] += u2;
+                oy[l] += v2;
+                oz[l] += w2;
+                any |= sp;
+            }
+            if any {
+                if special.len() < count + LANES {
+                    special.resize(count + LANES, 0);
+                }
+                for l in 0..LANES {
+                    special[count] = j0 + l;
+                    count += p.regular(t[0] - c.x[l], t[1] - c.y[l], t[2] - c.z[l], 0.0, 0.0, 0.0).3 as usize;
+                }
+            }
+            j0 += LANES;
+        }
+        for j in nfull..n {
+            let l = j - nfull;
+            let (dx, dy, dz) = (t[0] - b.x[j], t[1] - b.y[j], t[2] - b.z[j]);
+            let (u, v, w, sp) = p.regular(dx, dy, dz, b.fx[j], b.fy[j], b.fz[j]);
+            if sp {
+                if special.len() <= count {
+                    special.resize(count + 1, 0);
+                }
+                special[count] = j;
+                count += 1;
+            } else {
+                let (u2, v2, w2, _) = p.regular(dx, dy, dz, gx, gy, gz);
+                acc.x[l] += u;
+                acc.y[l] += v;
+                acc.z[l] += w;
+                bx[j] += u2;
+                by[j] += v2;
+                bz[j] += w2;
+            }
+        }
+        if count > 0 {
+            p.special_list(t, b, &special[..count], &mut acc);
+            for &j in &special[..count] {
+                let (u2, v2, w2) = p.special(t[0] - b.x[j], t[1] - b.y[j], t[2] - b.z[j], gx, gy, gz);
+                bx[j] += u2;
+                by[j] += v2;
+                bz[j] += w2;
+            }
+        }
+        out_a[i][0] += lane_sum(&acc.x);
+        out_a[i][1] += lane_sum(&acc.y);
+        out_a[i][2] += lane_sum(&acc.z);
+    }
+    for (j, o) in out_b.iter_mut().enumerate() {
+        o[0] += bx[j];
+        o[1] += by[j];
+        o[2] += bz[j];
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
+unsafe fn mutual_avx512<P: PairKernel>(p: &P, a: &Sources<'_>, b: &Sources<'_>, oa: &mut [Vec3], ob: &mut [Vec3]) {
+    mutual_generic(p, a, b, oa, ob)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn mutual_avx2<P: PairKernel>(p: &P, a: &Sources<'_>, b: &Sources<'_>, oa: &mut [Vec3], ob: &mut [Vec3]) {
+    mutual_generic(p, a, b, oa, ob)
+}
+
+/// [`mutual_generic`], dispatched on CPU features like [`accumulate_pairs`].
+pub(crate) fn mutual_pairs<P: PairKernel>(
+    p: &P,
+    a: Sources<'_>,
+    b: Sources<'_>,
+    out_a: &mut [Vec3],
+    out_b: &mut [Vec3],
+) {
+    a.check();
+    b.check();
+    assert!(out_a.len() == a.len() && out_b.len() == b.len(), "one output per point");
+    #[cfg(target_arch = "x86_64")]
+    {
+        static LEVEL: std::sync::OnceLock<&'static str> = std::sync::OnceLock::new();
+        match *LEVEL.get_or_init(simd_level) {
+            // SAFETY: the features were detected at run time on this CPU.
+            "avx512" => return unsafe { mutual_avx512(p, &a, &b, out_a, out_b) },
+            "avx2" => return unsafe { mutual_avx2(p, &a, &b, out_a, out_b) },
+            _ => {}
+        }
+    }
+    mutual_generic(p, &a, &b, out_a, out_b)
+}
+
 /// Targets per parallel task.
 const PAR_BLOCK: usize = 32;
 

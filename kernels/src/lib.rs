@@ -90,6 +90,17 @@ pub trait Kernel: Send + Sync + Clone + std::fmt::Debug + 'static {
     /// `out[t] += sum_s G(targets[t] - src_s) f_s`, serial, sources in their given order.
     fn accumulate(&self, targets: &[Vec3], src: Sources<'_>, out: &mut [Vec3]);
 
+    /// Mutual sums between two disjoint point sets `a` and `b` (positions and forces):
+    /// `out_a[i] += sum_j G(a_i - b_j) f_b[j]`, `out_b[j] += sum_i G(b_j - a_i) f_a[i]`.
+    /// `out_a` is bitwise what [`Kernel::accumulate`] gives; the kernels of this crate compute
+    /// each pair's geometry once (about 1.5x faster than two calls). The default makes two calls.
+    fn accumulate_mutual(&self, a: Sources<'_>, b: Sources<'_>, out_a: &mut [Vec3], out_b: &mut [Vec3]) {
+        let pa: Vec<Vec3> = (0..a.len()).map(|i| [a.x[i], a.y[i], a.z[i]]).collect();
+        let pb: Vec<Vec3> = (0..b.len()).map(|j| [b.x[j], b.y[j], b.z[j]]).collect();
+        self.accumulate(&pa, b, out_a);
+        self.accumulate(&pb, a, out_b);
+    }
+
     /// As [`Kernel::accumulate`], with targets split across the current rayon pool. Bitwise
     /// identical to the serial result for every thread count.
     fn accumulate_par(&self, targets: &[Vec3], src: Sources<'_>, out: &mut [Vec3]) {

@@ -1,7 +1,7 @@
 //! The Oseen tensor (Stokeslet), viscosity 1: `G(x) = (I + x x^T / r^2) / (8 pi r)`.
 //! Homogeneous of degree -1. The self term (r = 0) is skipped: `G(0) := 0`.
 
-use crate::direct::{accumulate_pairs, PairKernel};
+use crate::direct::{accumulate_pairs, mutual_pairs, PairKernel};
 use crate::{iso_plus_dyad, Kernel, Mat3, Scaling, Sources, Vec3, INV_8PI};
 
 /// The Oseen tensor. Coincident target and source contribute nothing.
@@ -52,5 +52,8 @@ impl Kernel for Oseen {
     }
     fn accumulate(&self, targets: &[Vec3], src: Sources<'_>, out: &mut [Vec3]) {
         accumulate_pairs(self, targets, src, out)
+    }
+    fn accumulate_mutual(&self, a: Sources<'_>, b: Sources<'_>, out_a: &mut [Vec3], out_b: &mut [Vec3]) {
+        mutual_pairs(self, a, b, out_a, out_b)
     }
 }

@@ -17,7 +17,7 @@
 //!   `erfc(s) + 2/sqrt(pi) s e^(-s^2) < 3e-17` relative (below round-off), so no erf/exp is
 //!   evaluated. The notes' `k r >= 6` leaves `1.6e-15` from the exponential term.
 
-use crate::direct::{accumulate_pairs, Lanes, PairKernel, LANES};
+use crate::direct::{accumulate_pairs, mutual_pairs, Lanes, PairKernel, LANES};
 use crate::oseen::Oseen;
 use crate::series::{erfcx_cheb, exp_neg};
 use crate::Sources as Src;
@@ -217,5 +217,8 @@ impl Kernel for Regularized {
     }
     fn accumulate(&self, targets: &[Vec3], src: Sources<'_>, out: &mut [Vec3]) {
         accumulate_pairs(self, targets, src, out)
+    }
+    fn accumulate_mutual(&self, a: Sources<'_>, b: Sources<'_>, out_a: &mut [Vec3], out_b: &mut [Vec3]) {
+        mutual_pairs(self, a, b, out_a, out_b)
     }
 }
