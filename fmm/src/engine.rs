@@ -85,6 +85,11 @@ struct LeafOut {
     pairs: usize,
 }
 
+/// Largest leaf (points) for the mutual P2P: above it its second output no longer stays in L1
+/// and two one-way sums are faster (`examples/mutual.rs`, one thread: mutual 1.3x faster at 128
+/// points per leaf, 1.1-1.2x at 463, 0.8x at 1024).
+const MUTUAL_MAX: usize = 600;
+
 /// Target boxes per M2L group (fixed: results do not depend on the thread count).
 const M2L_GROUP: usize = 32;
 
@@ -513,7 +518,14 @@ impl<K: Kernel> Engine<K> {
                             kernel.accumulate(&pa, sa, &mut q);
                         } else if u > b {
                             let mut qb = vec![[0.0; 3]; un.nsrc()];
-                            kernel.accumulate_mutual(sa, src_orig.slice(un.src.clone()), &mut q, &mut qb);
+                            let sb = src_orig.slice(un.src.clone());
+                            if sa.len().max(sb.len()) <= MUTUAL_MAX {
+                                kernel.accumulate_mutual(sa, sb, &mut q, &mut qb);
+                            } else {
+                                let pb: Vec<Vec3> = (0..sb.len()).map(|j| [sb.x[j], sb.y[j], sb.z[j]]).collect();
+                                kernel.accumulate(&pa, sb, &mut q);
+                                kernel.accumulate(&pb, sa, &mut qb);
+                            }
                             shares.push((u, qb));
                         } else if !tree.lists.u[u].contains(&(b as u32)) {
                             // (U lists are symmetric; kept correct should one not be)
