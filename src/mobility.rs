@@ -127,22 +127,22 @@ pub struct AutoMobility {
 
 /// Node count above which the FMM beats the direct sum at tolerance 1e-6 (measured by
 /// `lamina bench fmm`, unit-disc points, 2 threads; `validation/fmm/bench_crossover.csv`).
-pub const FMM_CROSSOVER: usize = 6000;
+pub const FMM_CROSSOVER: usize = 4100;
 
 /// The measured crossover for a tolerance (`validation/fmm/bench_crossover.csv`, idle 2-core
-/// machine, 2026-12-13: log-interpolated between 1e-3: 3.1k, 1e-4/1e-5: 4.3k, 1e-6: 6.0k, 1e-7:
-/// 6.6k, 1e-8: 6.8k, 1e-9: 13.3k, 1e-10: 15.4k; the operator setup of the first evaluation, up to
-/// about 15 s at 1e-10, is not counted).
+/// machine, 2026-12-13: log-interpolated between 1e-3: 2.9k, 1e-4..1e-7: about 4k, 1e-8: 5.2k,
+/// 1e-9: 12.5k, 1e-10: 14.2k; the operator setup of the first evaluation, up to about 15 s at
+/// 1e-10, is not counted).
 pub fn fmm_crossover(tol: f64) -> usize {
     const TABLE: [(f64, f64); 8] = [
-        (3.0, 3100.0),
-        (4.0, 4300.0),
-        (5.0, 4300.0),
-        (6.0, 6000.0),
-        (7.0, 6600.0),
-        (8.0, 6800.0),
-        (9.0, 13300.0),
-        (10.0, 15400.0),
+        (3.0, 2900.0),
+        (4.0, 4100.0),
+        (5.0, 3900.0),
+        (6.0, 4100.0),
+        (7.0, 4000.0),
+        (8.0, 5200.0),
+        (9.0, 12500.0),
+        (10.0, 14200.0),
     ];
     by_digits(&TABLE, tol) as usize
 }
