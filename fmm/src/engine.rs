@@ -75,6 +75,17 @@ impl EqSet {
     }
 }
 
+/// One per-octant translation for a level: `eq[i] += op dens[src]` for every `(i, src)` in
+/// `cols` (densities of `len` reals), as one blocked product.
+fn translate_add(op: &crate::ops::Dense, cols: &[(usize, usize)], dens: &[f64], len: usize, eq: &mut [f64]) {
+    let x: Vec<f64> = cols.iter().flat_map(|&(_, c)| dens[c * len..(c + 1) * len].iter().copied()).collect();
+    let mut y = vec![0.0; x.len()];
+    op.apply_batch(&x, 1.0, &mut y, false);
+    for (j, &(i, _)) in cols.iter().enumerate() {
+        eq[i * len..(i + 1) * len].iter_mut().zip(&y[j * len..(j + 1) * len]).for_each(|(e, v)| *e += v);
+    }
+}
+
 /// One leaf's results: far field (target order), own P2P sums and the shares of higher-numbered
 /// neighbours from mutual P2P (source order), P2P pair count.
 struct LeafOut {
@@ -295,16 +306,7 @@ impl<K: Kernel> Engine<K> {
                 if cols.is_empty() {
                     continue;
                 }
-                let x: Vec<f64> =
-                    cols.iter().flat_map(|&(_, c)| up.dens[c * 3 * n..(c + 1) * 3 * n].iter().copied()).collect();
-                let mut y = vec![0.0; x.len()];
-                tr.m2m(far, o).apply_batch(&x, 1.0, &mut y, false);
-                for (j, &(i, _)) in cols.iter().enumerate() {
-                    eq[i * 3 * n..(i + 1) * 3 * n]
-                        .iter_mut()
-                        .zip(&y[j * 3 * n..(j + 1) * 3 * n])
-                        .for_each(|(e, v)| *e += v);
-                }
+                translate_add(tr.m2m(far, o), &cols, &up.dens, 3 * n, &mut eq);
             }
             // half spectra of the new densities, for the FFT M2L, written in place
             let mut pos = vec![u32::MAX; range.len()];
@@ -446,17 +448,8 @@ impl<K: Kernel> Engine<K> {
                 if cols.is_empty() {
                     continue;
                 }
-                let x: Vec<f64> =
-                    cols.iter().flat_map(|&(_, pa)| dn.dens[pa * 3 * n..(pa + 1) * 3 * n].iter().copied()).collect();
-                let mut y = vec![0.0; x.len()];
-                tr.l2l(far, o).apply_batch(&x, 1.0, &mut y, false);
-                for (j, &(i, _)) in cols.iter().enumerate() {
-                    eq[i * 3 * n..(i + 1) * 3 * n]
-                        .iter_mut()
-                        .zip(&y[j * 3 * n..(j + 1) * 3 * n])
-                        .for_each(|(e, v)| *e += v);
-                    any[i] = true;
-                }
+                translate_add(tr.l2l(far, o), &cols, &dn.dens, 3 * n, &mut eq);
+                cols.iter().for_each(|&(i, _)| any[i] = true);
             }
             m2l += tree.level_range(l).map(|b| tree.lists.v[b].len()).sum::<usize>();
             let (bs, eq): (Vec<usize>, Vec<f64>) = if any.iter().all(|&a| a) {

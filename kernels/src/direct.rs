@@ -210,14 +210,7 @@ fn target_sum<P: PairKernel>(p: &P, t: Vec3, s: &Sources<'_>, special: &mut Vec<
     let nfull = n - n % LANES;
     let mut j0 = 0;
     while j0 < nfull {
-        let c = Chunk {
-            x: arr(s.x, j0),
-            y: arr(s.y, j0),
-            z: arr(s.z, j0),
-            fx: arr(s.fx, j0),
-            fy: arr(s.fy, j0),
-            fz: arr(s.fz, j0),
-        };
+        let c = Chunk::at(s, j0);
         let mut any = false;
         for l in 0..LANES {
             let (u, v, w, sp) = p.regular(t[0] - c.x[l], t[1] - c.y[l], t[2] - c.z[l], c.fx[l], c.fy[l], c.fz[l]);
@@ -227,14 +220,7 @@ fn target_sum<P: PairKernel>(p: &P, t: Vec3, s: &Sources<'_>, special: &mut Vec<
             any |= sp;
         }
         if any {
-            // branch-free compaction of the special indices of this chunk
-            if special.len() < count + LANES {
-                special.resize(count + LANES, 0);
-            }
-            for l in 0..LANES {
-                special[count] = j0 + l;
-                count += p.regular(t[0] - c.x[l], t[1] - c.y[l], t[2] - c.z[l], 0.0, 0.0, 0.0).3 as usize;
-            }
+            count = compact_specials(p, t, &c, j0, special, count);
         }
         j0 += LANES;
     }
@@ -257,6 +243,43 @@ fn target_sum<P: PairKernel>(p: &P, t: Vec3, s: &Sources<'_>, special: &mut Vec<
         p.special_list(t, s, &special[..count], &mut acc);
     }
     [lane_sum(&acc.x), lane_sum(&acc.y), lane_sum(&acc.z)]
+}
+
+impl<'a> Chunk<'a> {
+    /// The chunk of sources `j0 .. j0 + LANES`.
+    #[inline(always)]
+    fn at(s: &Sources<'a>, j0: usize) -> Chunk<'a> {
+        Chunk {
+            x: arr(s.x, j0),
+            y: arr(s.y, j0),
+            z: arr(s.z, j0),
+            fx: arr(s.fx, j0),
+            fy: arr(s.fy, j0),
+            fz: arr(s.fz, j0),
+        }
+    }
+}
+
+/// Branch-free compaction of the special pairs of one chunk: appends their indices to
+/// `special` after the first `count`, returns the new count.
+#[inline(always)]
+fn compact_specials<P: PairKernel>(
+    p: &P,
+    t: Vec3,
+    c: &Chunk<'_>,
+    j0: usize,
+    special: &mut Vec<usize>,
+    count: usize,
+) -> usize {
+    let mut count = count;
+    if special.len() < count + LANES {
+        special.resize(count + LANES, 0);
+    }
+    for l in 0..LANES {
+        special[count] = j0 + l;
+        count += p.regular(t[0] - c.x[l], t[1] - c.y[l], t[2] - c.z[l], 0.0, 0.0, 0.0).3 as usize;
+    }
+    count
 }
 
 #[inline(always)]
@@ -354,14 +377,7 @@ fn mutual_generic<P: PairKernel>(p: &P, a: &Sources<'_>, b: &Sources<'_>, out_a:
         let mut count = 0usize;
         let mut j0 = 0;
         while j0 < nfull {
-            let c = Chunk {
-                x: arr(b.x, j0),
-                y: arr(b.y, j0),
-                z: arr(b.z, j0),
-                fx: arr(b.fx, j0),
-                fy: arr(b.fy, j0),
-                fz: arr(b.fz, j0),
-            };
+            let c = Chunk::at(b, j0);
             let ox: &mut [f64; LANES] = (&mut bx[j0..j0 + LANES]).try_into().unwrap();
             let oy: &mut [f64; LANES] = (&mut by[j0..j0 + LANES]).try_into().unwrap();
             let oz: &mut [f64; LANES] = (&mut bz[j0..j0 + LANES]).try_into().unwrap();
@@ -379,13 +395,7 @@ fn mutual_generic<P: PairKernel>(p: &P, a: &Sources<'_>, b: &Sources<'_>, out_a:
                 any |= sp;
             }
             if any {
-                if special.len() < count + LANES {
-                    special.resize(count + LANES, 0);
-                }
-                for l in 0..LANES {
-                    special[count] = j0 + l;
-                    count += p.regular(t[0] - c.x[l], t[1] - c.y[l], t[2] - c.z[l], 0.0, 0.0, 0.0).3 as usize;
-                }
+                count = compact_specials(p, t, &c, j0, &mut special, count);
             }
             j0 += LANES;
         }
