@@ -35,6 +35,7 @@
 //! precomputed node -> (hinge, slot) list in fixed order; energies summed in fixed chunks in
 //! order: bitwise identical for every thread count.
 
+use crate::dual::{seed, vaxpy2, vcross, vdot, vsub, Real, V3};
 use crate::mesh::Mesh;
 use crate::vec3::{axpy2, cross, dot, sub};
 use crate::Vec3;
@@ -231,4 +232,97 @@ pub fn hinge_energy(k_b: f64, x1: Vec3, x2: Vec3, x3: Vec3, x4: Vec3) -> f64 {
     }
     let d = [xi[0] / lxi - zeta[0] / lze, xi[1] / lxi - zeta[1] / lze, xi[2] / lxi - zeta[2] / lze];
     0.5 * k_b * dot(d, d)
+}
+
+/// [`hinge_forces`] over [`Real`] (forces only): with [`crate::dual::Dual`] positions it gives
+/// the forces' exact directional derivatives (the Hessian action of the bending energy).
+#[inline]
+pub fn hinge_forces_generic<S: Real>(k_b: f64, x: [V3<S>; 4]) -> [V3<S>; 4] {
+    let [x1, x2, x3, x4] = x;
+    let x21 = vsub(x2, x1);
+    let x31 = vsub(x3, x1);
+    let x34 = vsub(x3, x4);
+    let x24 = vsub(x2, x4);
+    let xi = vcross(x21, x31);
+    let zeta = vcross(x34, x24);
+    let lxi2 = vdot(xi, xi);
+    let lze2 = vdot(zeta, zeta);
+    let zero = S::cst(0.0);
+    if !(lxi2.val() > 0.0 && lze2.val() > 0.0) {
+        return [[zero; 3]; 4];
+    }
+    let lxi = lxi2.sqrt();
+    let lze = lze2.sqrt();
+    let cos_t = vdot(xi, zeta) / (lxi * lze);
+    let beta = S::cst(k_b);
+    let b11 = -beta * cos_t / lxi2;
+    let b12 = beta / (lxi * lze);
+    let b22 = -beta * cos_t / lze2;
+    let one = S::cst(1.0);
+    let x32 = vsub(x3, x2);
+    let x13 = vsub(x1, x3);
+    let x42 = vsub(x4, x2);
+    let x23 = vsub(x2, x3);
+    let f1 = vaxpy2(b11, vcross(xi, x32), b12, vcross(zeta, x32));
+    let a2 = vaxpy2(b11, vcross(xi, x13), b12, vcross(xi, x34));
+    let f2 = vaxpy2(one, a2, one, vaxpy2(b12, vcross(zeta, x13), b22, vcross(zeta, x34)));
+    let a3 = vaxpy2(b11, vcross(xi, x21), b12, vcross(xi, x42));
+    let f3 = vaxpy2(one, a3, one, vaxpy2(b12, vcross(zeta, x21), b22, vcross(zeta, x42)));
+    let f4 = vaxpy2(b12, vcross(xi, x23), b22, vcross(zeta, x23));
+    [f1, f2, f3, f4]
+}
+
+impl Bending {
+    /// `out += (dF_b/dx) w`, the exact directional derivative of the bending forces at `x`.
+    pub fn add_force_jvp(&self, x: &[Vec3], w: &[Vec3], out: &mut [Vec3]) {
+        if self.k_b == 0.0 {
+            return;
+        }
+        let nh = self.hinges.len();
+        let mut buf = vec![[[0.0; 3]; 4]; nh];
+        let k_b = self.k_b;
+        buf.par_chunks_mut(CHUNK).enumerate().for_each(|(ci, chunk)| {
+            for (k, slot) in chunk.iter_mut().enumerate() {
+                let h = self.hinges[ci * CHUNK + k];
+                let xd = std::array::from_fn(|a| seed(x[h[a]], w[h[a]]));
+                let f = hinge_forces_generic(k_b, xd);
+                *slot = std::array::from_fn(|a| std::array::from_fn(|q| f[a][q].d));
+            }
+        });
+        crate::material::gather(&self.node_start, &self.node_entries, &buf, out);
+    }
+
+    /// The hinge stiffness `dF_b/dx` at `x` as `(row, col, value)` triplets (global degrees of
+    /// freedom `3 node + component`), hinge by hinge in order.
+    pub fn stiffness_triplets(&self, x: &[Vec3]) -> Vec<(usize, usize, f64)> {
+        if self.k_b == 0.0 {
+            return Vec::new();
+        }
+        let k_b = self.k_b;
+        let per: Vec<Vec<(usize, usize, f64)>> = (0..self.hinges.len())
+            .into_par_iter()
+            .map(|hi| {
+                let h = self.hinges[hi];
+                let mut out = Vec::with_capacity(144);
+                for col in 0..12 {
+                    let xd = std::array::from_fn(|a| {
+                        let mut w = [0.0; 3];
+                        if a == col / 3 {
+                            w[col % 3] = 1.0;
+                        }
+                        seed(x[h[a]], w)
+                    });
+                    let f = hinge_forces_generic(k_b, xd);
+                    for row in 0..12 {
+                        let v = f[row / 3][row % 3].d;
+                        if v != 0.0 {
+                            out.push((3 * h[row / 3] + row % 3, 3 * h[col / 3] + col % 3, v));
+                        }
+                    }
+                }
+                out
+            })
+            .collect();
+        per.into_iter().flatten().collect()
+    }
 }

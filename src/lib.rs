@@ -19,6 +19,7 @@
 //! * [`npy`]: reading and writing `.npy` arrays.
 
 pub mod bending;
+pub mod dual;
 pub mod flow;
 pub mod material;
 pub mod mesh;
@@ -28,6 +29,8 @@ pub mod observables;
 pub mod output;
 pub mod scene;
 pub mod sim;
+pub mod solve;
+pub mod steady;
 pub mod vec3;
 
 pub use lamina_kernels as kernels;

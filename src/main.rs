@@ -25,6 +25,8 @@ enum Command {
     Mesh(cli::mesh::Args),
     /// Benchmarks that write CSV (e.g. `lamina bench fmm`).
     Bench(cli::bench::Args),
+    /// A steady state by Newton-Krylov (and its stability with --eigs N).
+    Steady(cli::steady::Args),
 }
 
 fn main() {
@@ -34,6 +36,7 @@ fn main() {
         Command::Eval(a) => cli::eval::main(a),
         Command::Mesh(a) => cli::mesh::main(a),
         Command::Bench(a) => cli::bench::main(a),
+        Command::Steady(a) => cli::steady::main(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

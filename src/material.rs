@@ -43,6 +43,7 @@
 //! order; energies are summed in fixed-size chunks in order. The result is bitwise identical
 //! for every thread count.
 
+use crate::dual::{seed, vdot, vsub, Real, V3};
 use crate::mesh::{Mesh, MeshError};
 use crate::vec3::{cross, dot, sub};
 use crate::Vec3;
@@ -496,4 +497,110 @@ pub fn tension(law: Law, l1: f64, l2: f64) -> f64 {
 /// Tension for a free uniaxial stretch (`T2 = 0`, hence `l2 = l1^-1/2`).
 pub fn uniaxial_tension(law: Law, l1: f64) -> f64 {
     tension(law, l1, 1.0 / l1.sqrt())
+}
+
+/// The nodal forces of one triangle over [`Real`] (the formulas of the module docs, without the
+/// failure checks): `[f1, f2, f3]` for current nodes `x`, rest data `dinv = Dm^-1`, `a0`, and the
+/// Yeoh coefficient `c`. With [`crate::dual::Dual`] positions it returns the forces' directional derivatives.
+#[inline]
+pub fn tri_forces_generic<S: Real>(dinv: [[f64; 2]; 2], a0: f64, c: f64, x: [V3<S>; 3]) -> [V3<S>; 3] {
+    let a = vsub(x[1], x[0]);
+    let b = vsub(x[2], x[0]);
+    let d = dinv;
+    let f0: V3<S> = std::array::from_fn(|k| a[k].scale(d[0][0]) + b[k].scale(d[1][0]));
+    let f1: V3<S> = std::array::from_fn(|k| a[k].scale(d[0][1]) + b[k].scale(d[1][1]));
+    let (c00, c01, c11) = (vdot(f0, f0), vdot(f0, f1), vdot(f1, f1));
+    let j2 = c00 * c11 - c01 * c01;
+    let one = S::cst(1.0);
+    let inv_j2 = one / j2;
+    let dd = c00 + c11 + inv_j2 - S::cst(3.0);
+    // 2 W' = 1 + 6 c (I1 - 3)^2
+    let dw2 = one + (dd * dd).scale(6.0 * c);
+    let k = inv_j2 * inv_j2;
+    let s00 = dw2 * (one - c11 * k);
+    let s01 = dw2 * (c01 * k);
+    let s11 = dw2 * (one - c00 * k);
+    let p0: V3<S> = std::array::from_fn(|q| f0[q] * s00 + f1[q] * s01);
+    let p1: V3<S> = std::array::from_fn(|q| f0[q] * s01 + f1[q] * s11);
+    let fa: V3<S> = std::array::from_fn(|q| -(p0[q].scale(d[0][0]) + p1[q].scale(d[0][1])).scale(a0));
+    let fb: V3<S> = std::array::from_fn(|q| -(p0[q].scale(d[1][0]) + p1[q].scale(d[1][1])).scale(a0));
+    let f_1: V3<S> = std::array::from_fn(|q| -fa[q] - fb[q]);
+    [f_1, fa, fb]
+}
+
+impl Membrane {
+    /// The triangles (node indices).
+    pub fn tris(&self) -> &[[usize; 3]] {
+        &self.tris
+    }
+
+    /// `out += (dF/dx) w`: the exact directional derivative of the membrane forces at `x` along
+    /// `w` (forward-mode dual numbers through [`tri_forces_generic`]; `G = 1`). The caller has
+    /// checked `x` with [`Membrane::add_forces`]; no failure checks here.
+    pub fn add_force_jvp(&self, x: &[Vec3], w: &[Vec3], out: &mut [Vec3]) {
+        let nt = self.tris.len();
+        let c = self.law.c();
+        let mut buf = vec![[[0.0; 3]; 3]; nt];
+        buf.par_chunks_mut(CHUNK).enumerate().for_each(|(ci, chunk)| {
+            for (k, slot) in chunk.iter_mut().enumerate() {
+                let ti = ci * CHUNK + k;
+                let t = self.tris[ti];
+                let r = &self.rest[ti];
+                let xd = [seed(x[t[0]], w[t[0]]), seed(x[t[1]], w[t[1]]), seed(x[t[2]], w[t[2]])];
+                let f = tri_forces_generic(r.dinv, r.a0, c, xd);
+                *slot = std::array::from_fn(|a| std::array::from_fn(|q| f[a][q].d));
+            }
+        });
+        gather(&self.node_start, &self.node_entries, &buf, out);
+    }
+
+    /// The element stiffness `dF/dx` of every triangle at `x` as `(row, col, value)` triplets in
+    /// global degrees of freedom (`3 node + component`), element by element in order.
+    pub fn stiffness_triplets(&self, x: &[Vec3]) -> Vec<(usize, usize, f64)> {
+        let c = self.law.c();
+        let per: Vec<Vec<(usize, usize, f64)>> = (0..self.tris.len())
+            .into_par_iter()
+            .map(|ti| {
+                let t = self.tris[ti];
+                let r = &self.rest[ti];
+                let mut out = Vec::with_capacity(81);
+                for col in 0..9 {
+                    let mut w = [[0.0; 3]; 3];
+                    w[col / 3][col % 3] = 1.0;
+                    let xd = [seed(x[t[0]], w[0]), seed(x[t[1]], w[1]), seed(x[t[2]], w[2])];
+                    let f = tri_forces_generic(r.dinv, r.a0, c, xd);
+                    for row in 0..9 {
+                        let v = f[row / 3][row % 3].d;
+                        if v != 0.0 {
+                            out.push((3 * t[row / 3] + row % 3, 3 * t[col / 3] + col % 3, v));
+                        }
+                    }
+                }
+                out
+            })
+            .collect();
+        per.into_iter().flatten().collect()
+    }
+}
+
+/// `out[i] += sum of buf[e][k]` over the node's (element, corner) entries, in their fixed order.
+pub(crate) fn gather<const K: usize>(
+    node_start: &[usize],
+    node_entries: &[(u32, u8)],
+    buf: &[[Vec3; K]],
+    out: &mut [Vec3],
+) {
+    let n = node_start.len() - 1;
+    out[..n].par_iter_mut().enumerate().for_each(|(i, o)| {
+        let mut acc = [0.0; 3];
+        for &(e, k) in &node_entries[node_start[i]..node_start[i + 1]] {
+            let f = buf[e as usize][k as usize];
+            acc[0] += f[0];
+            acc[1] += f[1];
+            acc[2] += f[2];
+        }
+        o[0] += acc[0];
+        o[1] += acc[1];
+        o[2] += acc[2];
+    });
 }

@@ -274,7 +274,7 @@ pub fn prepare_folder(opts: &RunOptions) -> Result<(), RunError> {
 }
 
 /// Initial positions: rest (or `init.from`'s state), then stretch, rotate, noise.
-fn initial_positions(scene: &Scene, mesh: &Mesh, l_min: f64) -> Result<Vec<Vec3>, RunError> {
+pub fn initial_positions(scene: &Scene, mesh: &Mesh, l_min: f64) -> Result<Vec<Vec3>, RunError> {
     let mut x = match &scene.init.from {
         Some(dir) => {
             let ck = read_checkpoint(dir)?;

@@ -3,6 +3,7 @@ pub mod bench;
 pub mod eval;
 pub mod mesh;
 pub mod run;
+pub mod steady;
 
 /// Set the rayon pool size once (0 or None: rayon's default, all cores).
 pub fn init_threads(threads: Option<usize>) -> anyhow::Result<usize> {

@@ -1,0 +1,203 @@
+//! `lamina steady [SCENE.toml] --out DIR [--set KEY=VALUE]... [--tol 1e-10] [--eigs N]`
+//!
+//! A steady state by Newton–Krylov from the scene's initial state (`init.*`, including
+//! `init.from`), see `lamina::solve::newton`. Writes the run folder of `lamina::steady` plus
+//! `newton.csv` (one row per accepted step: iteration, relative residual, GMRES iterations, ...)
+//! and, with `--eigs N`, the N rightmost eigenvalues of the Jacobian (shape subspace) in
+//! `eigenvalues.csv` and the manifest. `observables.csv` has two rows: the start (`step` 0) and
+//! the final state (`step` = Newton steps; `t` is 0 in both: no physical time passes).
+//! Exit status 0 for the outcomes `steady` and `no_steady`, 1 for errors.
+
+use anyhow::Context;
+use lamina::observables::Observables;
+use lamina::scene::Scene;
+use lamina::solve::eigs::{rightmost_eigenvalues, unstable_count, EigOptions};
+use lamina::solve::newton::{solve_steady, NewtonRecord, SteadyOptions};
+use lamina::steady::{prepare, Folder};
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Arguments of `lamina steady`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Scene file (TOML); without it the built-in default scene.
+    pub scene: Option<PathBuf>,
+    /// Output folder.
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Override a scene key (repeatable), as in `lamina run`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Overwrite the lamina files in a non-empty --out folder.
+    #[arg(long)]
+    pub force: bool,
+    /// Relative residual |G| / |v_inf| to reach.
+    #[arg(long, default_value_t = 1e-10)]
+    pub tol: f64,
+    /// Newton (pseudo-transient) steps allowed.
+    #[arg(long, default_value_t = 200)]
+    pub max_iter: usize,
+    /// First pseudo-time step.
+    #[arg(long, default_value_t = 0.1)]
+    pub dt0: f64,
+    /// Compute this many rightmost eigenvalues at the steady state (0: none).
+    #[arg(long, default_value_t = 0)]
+    pub eigs: usize,
+    /// No progress output.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+pub fn main(a: Args) -> anyhow::Result<()> {
+    if !(a.tol > 0.0 && a.tol < 1.0) {
+        anyhow::bail!("--tol {}: must be in (0, 1)", a.tol);
+    }
+    if !(a.dt0 > 0.0 && a.dt0.is_finite()) {
+        anyhow::bail!("--dt0 {}: must be a positive number", a.dt0);
+    }
+    let scene = match &a.scene {
+        Some(p) => Scene::from_file(p, &a.set)?,
+        None => Scene::builtin(&a.set)?,
+    };
+    let threads = super::init_threads(a.threads)?;
+    let wall = Instant::now();
+    let mut p = prepare(scene)?;
+    let mut folder = Folder::create(&a.out, a.force)?;
+    folder.write_text("scene.toml", &p.scene.to_toml())?;
+    let x0 = p.x0.clone();
+    let (o0, _) = p.measure(&x0).context("evaluating the initial state")?;
+    folder.frame(&mut p, &x0, 0.0)?;
+    let n = p.mesh.nodes.len();
+    if !a.quiet {
+        eprintln!(
+            "lamina steady: {n} nodes, {}, {threads} threads, Ca = {}, output in {}",
+            p.sys.mobility.describe(),
+            p.scene.ca,
+            a.out.display()
+        );
+    }
+    let opts = SteadyOptions {
+        tol: a.tol,
+        max_iter: a.max_iter,
+        dt0: a.dt0,
+        max_stretch: p.scene.stop.max_stretch,
+        l_rest: p.l_rest,
+        axis: p.axis,
+        m0: p.m0,
+        ..Default::default()
+    };
+    let npath = a.out.join("newton.csv");
+    let mut ncsv = std::io::BufWriter::new(
+        std::fs::File::create(&npath).with_context(|| format!("{}: cannot create", npath.display()))?,
+    );
+    writeln!(ncsv, "{}", NewtonRecord::CSV_HEADER)?;
+    let quiet = a.quiet;
+    let mut io_err: Option<std::io::Error> = None;
+    let mut on_iter = |r: &NewtonRecord| {
+        if let Err(e) = writeln!(ncsv, "{}", r.csv_row()).and_then(|_| ncsv.flush()) {
+            io_err.get_or_insert(e);
+        }
+        if !quiet {
+            eprintln!(
+                "  step {:>3}  residual {:.3e}  gmres {:>4}  dt {:.2e}  l {:.5}",
+                r.iter, r.residual, r.gmres_iters, r.dt, r.l
+            );
+        }
+    };
+    let phase = p.phase;
+    let res = solve_steady(&mut p.sys, &x0, phase, &opts, &mut on_iter);
+    drop(on_iter);
+    ncsv.flush()?;
+    if let Some(e) = io_err {
+        return Err(e).with_context(|| format!("{}: writing", npath.display()));
+    }
+    let (outcome, message, x, residual, lambda, iters, apps, gm) = match res {
+        Ok(r) => (
+            if r.converged { "steady" } else { "no_steady" },
+            r.reason.clone(),
+            r.x,
+            r.residual,
+            r.lambda,
+            r.history.len().saturating_sub(1),
+            r.mobility_applications,
+            r.gmres_iterations,
+        ),
+        Err(e) => ("no_steady", format!("the solver stopped: {e}"), x0.clone(), f64::NAN, 0.0, 0, 0, 0),
+    };
+    let (mut last, _) = p.measure(&x).context("evaluating the final state")?;
+    last.step = iters as u64;
+    folder.frame(&mut p, &x, iters as f64)?;
+    folder.checkpoint(&p, &x)?;
+    let mut csv = String::new();
+    csv.push_str(&Observables::csv_header());
+    csv.push('\n');
+    csv.push_str(&o0.csv_row());
+    csv.push('\n');
+    csv.push_str(&last.csv_row());
+    csv.push('\n');
+    folder.write_text("observables.csv", &csv)?;
+
+    // stability
+    let mut eig_json = serde_json::Value::Null;
+    let mut unstable = serde_json::Value::Null;
+    if a.eigs > 0 && outcome == "steady" {
+        let lp = p.sys.linearize(&x)?;
+        let t = phase.generator(&x);
+        let eo = EigOptions { count: a.eigs, m0: p.m0, kernel: Some(p.scene.kernel()), ..Default::default() };
+        let (eigs, st) = rightmost_eigenvalues(&mut p.sys, &lp, t.as_deref(), &eo)?;
+        let mut text = String::from("k,re,im,residual,neutral\n");
+        for (k, e) in eigs.iter().enumerate() {
+            text.push_str(&format!("{k},{:.10e},{:.10e},{:.3e},{}\n", e.re, e.im, e.residual, e.neutral));
+        }
+        folder.write_text("eigenvalues.csv", &text)?;
+        let nu = unstable_count(&eigs);
+        if !a.quiet {
+            eprintln!(
+                "  rightmost eigenvalues: {}",
+                eigs.iter().map(|e| format!("{:.5}{:+.5}i", e.re, e.im)).collect::<Vec<_>>().join(", ")
+            );
+        }
+        unstable = serde_json::json!(nu);
+        eig_json = serde_json::json!({ "values": eigs, "stats": st, "unstable": nu, "stable": nu == 0 });
+    }
+    let manifest = serde_json::json!({
+        "program": "lamina",
+        "version": env!("CARGO_PKG_VERSION"),
+        "command": "steady",
+        "status": "finished",
+        "outcome": outcome,
+        "message": message,
+        "scene": p.scene,
+        "scene_hash": p.scene.trajectory_hash(),
+        "threads": threads,
+        "kernel": p.sys.mobility.describe(),
+        "n_nodes": n,
+        "n_tris": p.mesh.tris.len(),
+        "l_min": p.l_min,
+        "l_rest": p.l_rest,
+        "residual": residual,
+        "tol": a.tol,
+        "lambda": lambda,
+        "phase": phase,
+        "newton_steps": iters,
+        "gmres_iterations": gm,
+        "mobility_applications": apps,
+        "eigenvalues": eig_json,
+        "unstable": unstable,
+        "wall_time_s": wall.elapsed().as_secs_f64(),
+        "last": last,
+    });
+    folder.write_json("manifest.json", &manifest)?;
+    println!(
+        "outcome: {outcome} ({message})\n  l = {:.6}, residual {:.3e}, {iters} Newton steps, {gm} GMRES iterations, {apps} mobility applications, wall time {:.2} s\n  outputs in {}/: newton.csv, observables.csv, sheet.pvd, manifest.json, checkpoint.json",
+        last.l,
+        residual,
+        wall.elapsed().as_secs_f64(),
+        a.out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,258 @@
+//! Linear stability: the rightmost eigenvalues of the Jacobian at a steady state.
+//!
+//! # Method
+//! Shift-invert Arnoldi (Saad, *Numerical Methods for Large Eigenvalue Problems*, 2nd ed., 4.3
+//! and 8.3): the eigenvalues `mu` of `S = (J_c - sigma I)^-1` largest in modulus are the
+//! eigenvalues `lambda = sigma + 1/mu` of `J_c` nearest the shift `sigma`. With `sigma` a little
+//! to the right of the imaginary axis those are the rightmost ones: the spectrum of `J` reaches
+//! from `O(1)` down to `-m0 k_b l^-4 / Ca`, and only a few modes sit near the axis. Each
+//! application of `S` is one GMRES solve with the preconditioner of [`super::precond`] (shift
+//! `a = sigma`), to a relative tolerance of 1e-10. The Hessenberg matrix's eigenpairs come from
+//! faer's dense eigensolver; the Arnoldi process is restarted explicitly from the combination of
+//! the wanted Ritz vectors until their residuals `|h_{m+1,m} y_m|` fall below `tol |mu|`.
+//!
+//! # The shape subspace
+//! Rigid translations decouple (`G(x + c) = G(x) + L c`): they carry the eigenvalues of the flow
+//! gradient `L` (`+1` along the extension axis of planar flow: the stagnation point is unstable
+//! for the sheet's *position*, not its shape). The stability of a shape is that of `J` on the
+//! quotient by translations, `J_c = P_c J P_c` on mean-free displacement fields (`P_c` removes the
+//! per-component mean), which is what is computed. A remaining neutral mode of a continuous
+//! symmetry (rotation about `z` in biaxial flow) shows as an eigenvalue near 0 whose eigenvector
+//! is the generator; it is flagged [`Eig::neutral`] and not counted as unstable.
+
+use super::jacobian::{JvpScratch, LinPoint};
+use super::krylov::{axpy, dot, gmres, norm, GmresOpts, LinOp, Precond};
+use super::precond::SparseLuPrecond;
+use crate::sim::{SimError, System};
+use crate::Vec3;
+
+/// One eigenvalue.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Eig {
+    pub re: f64,
+    pub im: f64,
+    /// Residual estimate relative to `|mu|`.
+    pub residual: f64,
+    /// The eigenvector is (to 1e-3) the generator of a continuous symmetry (not counted).
+    pub neutral: bool,
+}
+
+/// Settings.
+#[derive(Clone, Debug)]
+pub struct EigOptions {
+    pub count: usize,
+    pub sigma: f64,
+    /// Krylov dimension per restart.
+    pub krylov: usize,
+    pub restarts: usize,
+    pub tol: f64,
+    pub m0: f64,
+    /// The kernel, for the exact (direct-sum) geometric term of the Jacobian; `None`: central
+    /// differences of the mobility (any backend, linear only to ~1e-11).
+    pub kernel: Option<lamina_kernels::KernelSpec>,
+}
+
+impl Default for EigOptions {
+    fn default() -> Self {
+        EigOptions { count: 6, sigma: 0.05, krylov: 40, restarts: 6, tol: 1e-8, m0: 1.0, kernel: None }
+    }
+}
+
+/// What the eigensolver did.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct EigStats {
+    pub solves: usize,
+    pub gmres_iterations: usize,
+    pub mobility_applications: usize,
+    pub converged: bool,
+}
+
+/// Remove the per-component mean of a flat field.
+pub fn project_mean_free(v: &mut [f64]) {
+    let n = v.len() / 3;
+    if n == 0 {
+        return;
+    }
+    for k in 0..3 {
+        let mut m = 0.0;
+        for i in 0..n {
+            m += v[3 * i + k];
+        }
+        m /= n as f64;
+        for i in 0..n {
+            v[3 * i + k] -= m;
+        }
+    }
+}
+
+/// `sigma I - J_c` (mean-free in, mean-free out).
+struct Shifted<'a> {
+    sys: &'a mut System,
+    lp: &'a LinPoint,
+    sigma: f64,
+    scratch: JvpScratch,
+    w: Vec<Vec3>,
+    jw: Vec<Vec3>,
+    apps: usize,
+}
+
+impl LinOp for Shifted<'_> {
+    fn dim(&self) -> usize {
+        3 * self.lp.x.len()
+    }
+    fn apply(&mut self, x: &[f64], y: &mut [f64]) -> Result<(), SimError> {
+        self.w.as_flattened_mut().copy_from_slice(x);
+        project_mean_free(self.w.as_flattened_mut());
+        self.sys.jvp(self.lp, &self.w, &mut self.jw, &mut self.scratch)?;
+        self.apps += 3;
+        let jw = self.jw.as_flattened();
+        let wf = self.w.as_flattened();
+        for i in 0..y.len() {
+            y[i] = self.sigma * wf[i] - jw[i];
+        }
+        project_mean_free(y);
+        Ok(())
+    }
+}
+
+/// The preconditioner followed by the mean-free projection.
+struct Projected(SparseLuPrecond);
+impl Precond for Projected {
+    fn apply(&mut self, r: &[f64], z: &mut [f64]) {
+        z.copy_from_slice(r);
+        self.0.solve_in_place(z);
+        project_mean_free(z);
+    }
+}
+
+/// The rightmost eigenvalues of `J_c` at the linearization point `lp` (sorted by real part,
+/// largest first), and the generator `t` of a continuous symmetry, if any, to flag neutral modes.
+pub fn rightmost_eigenvalues(
+    sys: &mut System,
+    lp: &LinPoint,
+    symmetry: Option<&[f64]>,
+    opts: &EigOptions,
+) -> Result<(Vec<Eig>, EigStats), SimError> {
+    let n3 = 3 * lp.x.len();
+    let pc = SparseLuPrecond::new(sys, &lp.x, opts.m0, opts.sigma)
+        .map_err(|e| SimError::Mesh(crate::mesh::MeshError::Invalid(e.to_string())))?;
+    let mut pc = Projected(pc);
+    let mut op = Shifted {
+        sys,
+        lp,
+        sigma: opts.sigma,
+        scratch: match opts.kernel {
+            Some(k) => JvpScratch::exact(k),
+            None => JvpScratch::central(),
+        },
+        w: vec![[0.0; 3]; lp.x.len()],
+        jw: vec![[0.0; 3]; lp.x.len()],
+        apps: 0,
+    };
+    let mut stats = EigStats::default();
+    let m = opts.krylov.max(opts.count + 5).min(n3.saturating_sub(4).max(2));
+    let want = opts.count.min(m - 1).max(1);
+    // deterministic start vector
+    let mut v0: Vec<f64> = (0..n3).map(|i| ((i as f64 * 0.7548776662466927).fract() - 0.5) + 0.1).collect();
+    project_mean_free(&mut v0);
+    let gopts = GmresOpts { restart: 100, max_iter: 600, rtol: 1e-10, atol: 0.0 };
+    // inner solves count as good to this relative residual (the floor of round-off times the
+    // stiff operator's norm is about 1e-10)
+    const SOLVE_OK: f64 = 1e-8;
+    let mut best: Vec<Eig> = Vec::new();
+    for _restart in 0..=opts.restarts {
+        let s0 = norm(&v0);
+        let mut v: Vec<Vec<f64>> = vec![v0.iter().map(|x| x / s0).collect()];
+        let mut h = vec![vec![0.0; m]; m + 1];
+        let mut k_used = m;
+        let mut hmax = 0.0f64;
+        for j in 0..m {
+            // w = S v_j = -(sigma - J_c)^-1 v_j
+            let mut w = vec![0.0; n3];
+            let st = gmres(&mut op, &mut pc, &v[j], &mut w, &gopts)?;
+            stats.solves += 1;
+
+            stats.gmres_iterations += st.iters;
+            w.iter_mut().for_each(|x| *x = -*x);
+            for _pass in 0..2 {
+                for i in 0..=j {
+                    let c = dot(&w, &v[i]);
+                    h[i][j] += c;
+                    axpy(-c, &v[i], &mut w);
+                }
+            }
+            let hn = norm(&w);
+            h[j + 1][j] = hn;
+            hmax = hmax.max(hn).max((0..=j).fold(0.0f64, |m, i| m.max(h[i][j].abs())));
+            // the Krylov space is invariant to the accuracy of the inner solves: continuing
+            // would orthogonalize solve errors into the basis
+            if hn <= (1e3 * st.rel_res).max(1e-8) * hmax {
+                k_used = j + 1;
+                break;
+            }
+            v.push(w.iter().map(|x| x / hn).collect());
+        }
+        let k = k_used;
+        let hm = faer::Mat::<f64>::from_fn(k, k, |i, j| h[i][j]);
+        let evd = hm
+            .eigen()
+            .map_err(|e| SimError::Mesh(crate::mesh::MeshError::Invalid(format!("Hessenberg eigen: {e:?}"))))?;
+        let s = evd.S();
+        let u = evd.U();
+        let mut pairs: Vec<(usize, f64)> = (0..k).map(|i| (i, s[i].re.hypot(s[i].im))).collect();
+        pairs.sort_by(|a, b| b.1.partial_cmp(&a.1).unwrap_or(std::cmp::Ordering::Equal));
+        let hk1 = h[k][k - 1];
+        let mut eigs = Vec::new();
+        let mut all_conv = true;
+        let mut restart_vec = vec![0.0; n3];
+        for &(i, amu) in pairs.iter().take(want) {
+            let mu = s[i];
+            let ynorm: f64 = (0..k).map(|r| u[(r, i)].re.powi(2) + u[(r, i)].im.powi(2)).sum::<f64>().sqrt();
+            let last = u[(k - 1, i)];
+            let resid = hk1 * last.re.hypot(last.im) / ynorm.max(1e-300) / amu.max(1e-300);
+            if resid > opts.tol {
+                all_conv = false;
+            }
+            // lambda = sigma + 1/mu
+            let d = mu.re * mu.re + mu.im * mu.im;
+            let lre = opts.sigma + mu.re / d;
+            let lim = -mu.im / d;
+            // Ritz vector (real part) for the restart and the neutrality test
+            let mut xr = vec![0.0; n3];
+            for r in 0..k {
+                axpy(u[(r, i)].re, &v[r], &mut xr);
+            }
+            let mut neutral = false;
+            if let Some(t) = symmetry {
+                let mut tt = t.to_vec();
+                project_mean_free(&mut tt);
+                let nt = norm(&tt);
+                let nx = norm(&xr);
+                if nt > 0.0 && nx > 0.0 && lim == 0.0 {
+                    neutral = (dot(&tt, &xr) / (nt * nx)).abs() > 1.0 - 1e-3 && lre.abs() < 1e-4;
+                }
+            }
+            let nx = norm(&xr).max(1e-300);
+            axpy(1.0 / nx, &xr, &mut restart_vec);
+            eigs.push(Eig { re: lre, im: lim, residual: resid, neutral });
+        }
+        eigs.sort_by(|a, b| b.re.partial_cmp(&a.re).unwrap_or(std::cmp::Ordering::Equal));
+        best = eigs;
+        if all_conv {
+            stats.converged = true;
+            break;
+        }
+        project_mean_free(&mut restart_vec);
+        if norm(&restart_vec) == 0.0 {
+            break;
+        }
+        v0 = restart_vec;
+    }
+    stats.mobility_applications = op.apps;
+    Ok((best, stats))
+}
+
+/// The number of unstable (positive real part, not neutral) eigenvalues.
+pub fn unstable_count(eigs: &[Eig]) -> usize {
+    eigs.iter().filter(|e| e.re > 0.0 && !e.neutral).count()
+}

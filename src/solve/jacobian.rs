@@ -1,0 +1,213 @@
+//! The linearization of the right-hand side: `J w = dG/dx · w` for
+//! `G(x) = v_inf(x) + M(x) F(x) / Ca` (the steady-state residual; `dx/dt = G(x)`).
+//!
+//! `J w = L w + M(x) (K w) / Ca + (dM/dx · w) F / Ca`, with `L` the imposed velocity gradient
+//! and `K = dF/dx` the sparse force Jacobian (membrane and bending):
+//! * `K w` is exact: the element forces are differentiated in direction `w` with forward-mode dual
+//!   numbers (`crate::dual`, `Membrane::add_force_jvp`, `Bending::add_force_jvp`), and costs one
+//!   mobility application;
+//! * the geometric term `(dM/dx · w) F` is a one-sided difference of the mobility at fixed forces,
+//!   `[M(x + eps w) F - M(x) F] / eps`, with `eps = sqrt(macheps) max(1, |x|_inf) / |w|_inf`
+//!   (Knoll & Keyes 2004, eq. 11 form). `M(x) F` is cached at the linearization point, so it costs
+//!   one more application. Its truncation error is `eps/2 |d2M[w,w] F|`: about 1e-8 relative to the
+//!   term for the kernels' smoothness scale `1/kappa ~ l_min` (measured against central
+//!   differences in `tests/newton.rs`). With the FMM the tree and operators must stay frozen across
+//!   the two applications, so the difference is smooth.
+//!
+//! So a Jacobian-vector product costs two mobility applications and one dual-number pass over
+//! the elements.
+
+use crate::sim::{Diagnostics, SimError, System};
+use crate::Vec3;
+
+/// A linearization point: the state, its forces (already divided by Ca), `M F` and `G`.
+#[derive(Clone, Debug)]
+pub struct LinPoint {
+    pub x: Vec<Vec3>,
+    /// `F(x) / Ca`.
+    pub force: Vec<Vec3>,
+    /// `M(x) F(x) / Ca`.
+    pub u: Vec<Vec3>,
+    /// `G(x)`.
+    pub g: Vec<Vec3>,
+    pub diag: Diagnostics,
+}
+
+/// Work buffers of [`System::jvp`], and the difference it uses for the geometric term.
+#[derive(Default)]
+pub struct JvpScratch {
+    kw: Vec<Vec3>,
+    xe: Vec<Vec3>,
+    ue: Vec<Vec3>,
+    um: Vec<Vec3>,
+    /// Central instead of one-sided difference (one more mobility application).
+    pub central: bool,
+    /// Evaluate the geometric term exactly by the direct O(N^2) sum of the kernel's derivative
+    /// ([`geometric_direct`]) instead of a difference of mobility applications.
+    pub exact: Option<lamina_kernels::KernelSpec>,
+}
+
+impl JvpScratch {
+    /// Central differences for the geometric term: truncation `eps^2/6 |d3M| ~ 1e-11` relative
+    /// with `eps = macheps^(1/3)`, so the product is linear in `w` to about that level. Needed
+    /// where many products are combined with large coefficients (tight inner solves of the
+    /// eigensolver); the one-sided default (`~1e-8`) is enough for inexact Newton.
+    pub fn central() -> JvpScratch {
+        JvpScratch { central: true, ..Default::default() }
+    }
+
+    /// The geometric term by the exact direct sum of [`geometric_direct`]: the product is then
+    /// linear in `w` to round-off, which the eigensolver's tight inner solves need.
+    pub fn exact(kernel: lamina_kernels::KernelSpec) -> JvpScratch {
+        JvpScratch { exact: Some(kernel), ..Default::default() }
+    }
+}
+
+/// `(a, b)` of `G(d) = a I + b d d^T` at squared distance `r2 > 0`.
+#[inline]
+fn kernel_coefficients(k: &lamina_kernels::KernelSpec, r2: f64) -> (f64, f64) {
+    use lamina_kernels::KernelSpec as K;
+    match *k {
+        K::Oseen => {
+            let inv = 1.0 / r2.sqrt();
+            let a = inv / (8.0 * std::f64::consts::PI);
+            (a, a / r2)
+        }
+        K::Regularized { kappa } => lamina_kernels::Regularized::new(kappa).coefficients(r2),
+        K::Brinkman { alpha, self_kappa } => lamina_kernels::Brinkman::new(alpha, self_kappa).coefficients(r2),
+    }
+}
+
+/// `out = (dM/dx · w) f` by the direct sum over pairs, with `G(d) = a(r^2) I + b(r^2) d d^T`:
+///
+/// `dG[delta] f = 2 (d.delta) [a' f + b' d (d.f)] + b [delta (d.f) + d (delta.f)]`,
+/// `d = x_i - x_j`, `delta = w_i - w_j` (the self term is constant and drops out). `a'`, `b'`
+/// (derivatives in `r^2`) come from a central difference of the kernel's coefficient functions
+/// with relative step 1e-5 (truncation ~1e-10, round-off ~1e-11 relative): fixed numbers per
+/// pair, so the result is exactly linear in `w`. O(N^2) with about three coefficient evaluations
+/// per pair, threaded over targets (each sums its sources in order: thread-count independent).
+pub fn geometric_direct(k: &lamina_kernels::KernelSpec, x: &[Vec3], w: &[Vec3], f: &[Vec3], out: &mut [Vec3]) {
+    use rayon::prelude::*;
+    const H: f64 = 1e-5;
+    out.par_iter_mut().enumerate().for_each(|(i, o)| {
+        let mut acc = [0.0; 3];
+        for j in 0..x.len() {
+            if j == i {
+                continue;
+            }
+            let d = [x[i][0] - x[j][0], x[i][1] - x[j][1], x[i][2] - x[j][2]];
+            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            if r2 == 0.0 {
+                continue;
+            }
+            let dl = [w[i][0] - w[j][0], w[i][1] - w[j][1], w[i][2] - w[j][2]];
+            let (_, b) = kernel_coefficients(k, r2);
+            let (ap, bp) = kernel_coefficients(k, r2 * (1.0 + H));
+            let (am, bm) = kernel_coefficients(k, r2 * (1.0 - H));
+            let inv = 1.0 / (2.0 * H * r2);
+            let (da, db) = ((ap - am) * inv, (bp - bm) * inv);
+            let fj = f[j];
+            let ddl = d[0] * dl[0] + d[1] * dl[1] + d[2] * dl[2];
+            let df = d[0] * fj[0] + d[1] * fj[1] + d[2] * fj[2];
+            let dlf = dl[0] * fj[0] + dl[1] * fj[1] + dl[2] * fj[2];
+            for q in 0..3 {
+                acc[q] += 2.0 * ddl * (da * fj[q] + db * d[q] * df) + b * (dl[q] * df + d[q] * dlf);
+            }
+        }
+        *o = acc;
+    });
+}
+
+impl System {
+    /// Evaluate `G` at `x` and keep what the Jacobian needs.
+    pub fn linearize(&mut self, x: &[Vec3]) -> Result<LinPoint, SimError> {
+        let mut g = vec![[0.0; 3]; x.len()];
+        let diag = self.velocity(x, &mut g)?;
+        let force = self.force().to_vec();
+        let mut u = g.clone();
+        for (ui, xi) in u.iter_mut().zip(x) {
+            let v = self.flow.velocity(*xi);
+            for k in 0..3 {
+                ui[k] -= v[k];
+            }
+        }
+        Ok(LinPoint { x: x.to_vec(), force, u, g, diag })
+    }
+
+    /// `out = K w / Ca` (exact; `K = dF/dx` of membrane and bending).
+    pub fn force_jvp(&self, x: &[Vec3], w: &[Vec3], out: &mut [Vec3]) {
+        out.iter_mut().for_each(|o| *o = [0.0; 3]);
+        self.membrane.add_force_jvp(x, w, out);
+        if self.k_b != 0.0 {
+            self.bending.add_force_jvp(x, w, out);
+        }
+        let s = 1.0 / self.ca;
+        for o in out.iter_mut() {
+            for v in o.iter_mut() {
+                *v *= s;
+            }
+        }
+    }
+
+    /// `out = J w` at the linearization point `lp` (see the module docs).
+    pub fn jvp(&mut self, lp: &LinPoint, w: &[Vec3], out: &mut [Vec3], s: &mut JvpScratch) -> Result<(), SimError> {
+        let n = lp.x.len();
+        s.kw.resize(n, [0.0; 3]);
+        s.xe.resize(n, [0.0; 3]);
+        s.ue.resize(n, [0.0; 3]);
+        let wmax = w.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+        if wmax == 0.0 {
+            out.iter_mut().for_each(|o| *o = [0.0; 3]);
+            return Ok(());
+        }
+        // M (K w) / Ca
+        self.force_jvp(&lp.x, w, &mut s.kw);
+        self.mobility.apply(&lp.x, &s.kw, out)?;
+        if let Some(k) = s.exact {
+            geometric_direct(&k, &lp.x, w, &lp.force, &mut s.ue);
+            let l = self.flow.gradient();
+            for i in 0..n {
+                for q in 0..3 {
+                    let lw = l[q][0] * w[i][0] + l[q][1] * w[i][1] + l[q][2] * w[i][2];
+                    out[i][q] += s.ue[i][q] + lw;
+                }
+                if !out[i].iter().all(|v| v.is_finite()) {
+                    return Err(SimError::NonFinite { what: "Jacobian-vector product", node: i });
+                }
+            }
+            return Ok(());
+        }
+        // (dM/dx . w) F / Ca by a difference at fixed forces
+        let xmax = lp.x.iter().flatten().fold(1.0f64, |m, v| m.max(v.abs()));
+        let eps = if s.central { f64::EPSILON.cbrt() } else { f64::EPSILON.sqrt() } * xmax / wmax;
+        for i in 0..n {
+            for k in 0..3 {
+                s.xe[i][k] = lp.x[i][k] + eps * w[i][k];
+            }
+        }
+        self.mobility.apply(&s.xe, &lp.force, &mut s.ue)?;
+        if s.central {
+            s.um.resize(n, [0.0; 3]);
+            for i in 0..n {
+                for k in 0..3 {
+                    s.xe[i][k] = lp.x[i][k] - eps * w[i][k];
+                }
+            }
+            self.mobility.apply(&s.xe, &lp.force, &mut s.um)?;
+        }
+        let l = self.flow.gradient();
+        let inv = 1.0 / eps;
+        for i in 0..n {
+            for k in 0..3 {
+                let lw = l[k][0] * w[i][0] + l[k][1] * w[i][1] + l[k][2] * w[i][2];
+                let geo =
+                    if s.central { 0.5 * (s.ue[i][k] - s.um[i][k]) * inv } else { (s.ue[i][k] - lp.u[i][k]) * inv };
+                out[i][k] += geo + lw;
+            }
+            if !out[i].iter().all(|v| v.is_finite()) {
+                return Err(SimError::NonFinite { what: "Jacobian-vector product", node: i });
+            }
+        }
+        Ok(())
+    }
+}

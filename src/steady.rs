@@ -1,0 +1,215 @@
+//! The drivers of `lamina steady` and `lamina continue`: a scene becomes a [`Prepared`] problem
+//! (mesh, system, start state, phase condition), and the solvers of [`crate::solve`] write a run
+//! folder like `lamina run`'s: `scene.toml`, `manifest.json`, `observables.csv`, `sheet.pvd` with
+//! `frames/`, and `checkpoint.json` holding the final state (so `init.from` can start a run, a
+//! steady solve or a continuation from it).
+//!
+//! The scalar parameters a continuation can follow are [`PARAMS`]: `ca`, `c` (Yeoh), `kb`
+//! (bending modulus `K_B`) and `hydro.alpha` (Brinkman screening). Changing one rebuilds only the
+//! part of the system it enters (`Ca` is a number in the residual; `c` the membrane law; `kb`
+//! the bending; `alpha` the mobility).
+
+use crate::bending::{kb_from_bending_modulus, Bending};
+use crate::flow::Flow;
+use crate::material::{Law, Membrane};
+use crate::mesh::Mesh;
+use crate::mobility::build_mobility;
+use crate::observables::{self, Observables};
+use crate::output::{
+    initial_positions, mesh_hash, prepare_folder, write_pvd, write_vtp, Checkpoint, RunError, RunOptions,
+    CHECKPOINT_FORMAT,
+};
+use crate::scene::{KernelKind, Scene};
+use crate::sim::{SimError, System};
+use crate::solve::newton::Phase;
+use crate::solve::precond::self_mobility;
+use crate::Vec3;
+use std::path::{Path, PathBuf};
+
+/// Scene keys a continuation can follow.
+pub const PARAMS: &[&str] = &["ca", "c", "kb", "hydro.alpha"];
+
+/// A scene made ready for the solvers.
+pub struct Prepared {
+    /// The resolved scene (kappa and resolution filled in).
+    pub scene: Scene,
+    pub mesh: Mesh,
+    pub l_min: f64,
+    pub flow: Flow,
+    /// Extension axis (where `l` is measured).
+    pub axis: usize,
+    /// Rest extent along `axis`.
+    pub l_rest: f64,
+    pub rest_area: f64,
+    /// Self-mobility for the preconditioner.
+    pub m0: f64,
+    pub sys: System,
+    /// The scene's initial state (`init.*`).
+    pub x0: Vec<Vec3>,
+    pub phase: Phase,
+}
+
+/// Build the problem of a scene.
+pub fn prepare(mut scene: Scene) -> Result<Prepared, RunError> {
+    scene.validate()?;
+    let mesh = scene.build_mesh()?;
+    let l_min = mesh.l_min();
+    if !(l_min.is_finite() && l_min > 0.0) {
+        return Err(RunError::Mesh(crate::mesh::MeshError::Invalid(format!("shortest edge l_min = {l_min}"))));
+    }
+    scene.resolve(l_min);
+    let flow = scene.flow();
+    let phase =
+        Phase::for_flow(&flow).map_err(|m| RunError::Setup(SimError::Mesh(crate::mesh::MeshError::Invalid(m))))?;
+    let axis = flow.extension_axis();
+    let x0 = initial_positions(&scene, &mesh, l_min)?;
+    let mobility = build_mobility(scene.kernel(), scene.hydro.backend, scene.hydro.tol)?;
+    let k_b = kb_from_bending_modulus(scene.kb);
+    let sys = System::new(&mesh, scene.law(), k_b, flow, mobility, scene.ca)?;
+    let l_rest = crate::solve::newton::extent(&mesh.nodes, axis);
+    let rest_area = observables::area(&mesh.nodes, &mesh.tris);
+    let m0 = self_mobility(&scene.kernel(), l_min);
+    Ok(Prepared { scene, mesh, l_min, flow, axis, l_rest, rest_area, m0, sys, x0, phase })
+}
+
+/// The value of a continuation parameter in a scene.
+pub fn get_param(scene: &Scene, key: &str) -> Result<f64, String> {
+    match key {
+        "ca" => Ok(scene.ca),
+        "c" => Ok(scene.c),
+        "kb" => Ok(scene.kb),
+        "hydro.alpha" => Ok(scene.hydro.alpha),
+        _ => Err(format!("--param {key}: not a continuation parameter (one of {})", PARAMS.join(", "))),
+    }
+}
+
+impl Prepared {
+    /// Set a continuation parameter (see the module docs); rebuilds what depends on it.
+    pub fn set_param(&mut self, key: &str, value: f64) -> Result<(), String> {
+        if !value.is_finite() {
+            return Err(format!("{key} = {value} is not finite"));
+        }
+        match key {
+            "ca" => {
+                if value <= 0.0 {
+                    return Err(format!("ca = {value} must be > 0"));
+                }
+                self.scene.ca = value;
+                self.sys.ca = value;
+            }
+            "c" => {
+                if value < 0.0 {
+                    return Err(format!("c = {value} must be >= 0"));
+                }
+                self.scene.c = value;
+                let law = if value == 0.0 { Law::NeoHookean } else { Law::Yeoh { c: value } };
+                self.sys.membrane = Membrane::new(&self.mesh, law).map_err(|e| e.to_string())?;
+            }
+            "kb" => {
+                if value < 0.0 {
+                    return Err(format!("kb = {value} must be >= 0"));
+                }
+                self.scene.kb = value;
+                let k_b = kb_from_bending_modulus(value);
+                self.sys.bending = Bending::new(&self.mesh, k_b);
+                self.sys.k_b = k_b;
+            }
+            "hydro.alpha" => {
+                if self.scene.hydro.kernel != KernelKind::Brinkman {
+                    return Err("hydro.alpha is a continuation parameter only with hydro.kernel = \"brinkman\"".into());
+                }
+                if value <= 0.0 {
+                    return Err(format!("hydro.alpha = {value} must be > 0"));
+                }
+                self.scene.hydro.alpha = value;
+                self.sys.mobility = build_mobility(self.scene.kernel(), self.scene.hydro.backend, self.scene.hydro.tol)
+                    .map_err(|e| e.to_string())?;
+            }
+            _ => return Err(format!("{key}: not a continuation parameter (one of {})", PARAMS.join(", "))),
+        }
+        Ok(())
+    }
+
+    /// Observables of the state `x` (also evaluates `G` there; `resid` is the run's steady residual).
+    pub fn measure(&mut self, x: &[Vec3]) -> Result<(Observables, Vec<Vec3>), SimError> {
+        let mut v = vec![[0.0; 3]; x.len()];
+        let d = self.sys.velocity(x, &mut v)?;
+        let mut o = observables::measure_shape(x, &self.mesh.tris, self.rest_area, self.axis);
+        o.e_elastic = d.elastic_energy;
+        o.e_bending = d.bending_energy;
+        let (vmax, resid) = observables::speeds(x, &v, self.flow.speed_scale());
+        o.vmax = vmax;
+        o.resid = resid;
+        let dp = observables::force_dipole(x, self.sys.force());
+        o.dipole_xx = dp[0];
+        o.dipole_yy = dp[1];
+        o.dipole_zz = dp[2];
+        o.dipole_xy = dp[3];
+        Ok((o, v))
+    }
+}
+
+/// Frames, `sheet.pvd` and the final checkpoint of a solver's run folder.
+pub struct Folder {
+    pub dir: PathBuf,
+    pub frames: Vec<(f64, String)>,
+}
+
+impl Folder {
+    /// Create (or, with `force`, clear) the folder; refuses a non-empty one otherwise.
+    pub fn create(out: &Path, force: bool) -> Result<Folder, RunError> {
+        prepare_folder(&RunOptions { out: out.to_path_buf(), resume: false, force })?;
+        Ok(Folder { dir: out.to_path_buf(), frames: Vec::new() })
+    }
+
+    /// Write a frame of state `x` labelled `t` (a point index or pseudo-time).
+    pub fn frame(&mut self, p: &mut Prepared, x: &[Vec3], t: f64) -> Result<(), RunError> {
+        let mut v = vec![[0.0; 3]; x.len()];
+        if p.sys.velocity(x, &mut v).is_err() {
+            v.iter_mut().for_each(|q| *q = [f64::NAN; 3]);
+        }
+        let name = format!("frames/frame_{:05}.vtp", self.frames.len());
+        let stretch = p.sys.membrane.stretches(x);
+        write_vtp(&self.dir.join(&name), x, &p.mesh.tris, &v, p.sys.force(), &stretch)?;
+        self.frames.push((t, name));
+        write_pvd(&self.dir.join("sheet.pvd"), &self.frames)
+    }
+
+    /// A finished checkpoint holding `x`, so that `init.from` can start from it.
+    pub fn checkpoint(&self, p: &Prepared, x: &[Vec3]) -> Result<(), RunError> {
+        let ck = Checkpoint {
+            format: CHECKPOINT_FORMAT.into(),
+            version: 1,
+            scene_hash: p.scene.trajectory_hash(),
+            mesh_hash: mesh_hash(&p.mesh),
+            t: 0.0,
+            steps: 0,
+            rejected_steps: 0,
+            h: 0.0,
+            err_prev: 0.0,
+            next_row: 0,
+            next_frame: 0,
+            next_checkpoint: 0,
+            frames: self.frames.clone(),
+            l_history: Vec::new(),
+            finished: true,
+            x: x.to_vec(),
+        };
+        self.write_json("checkpoint.json", &ck)
+    }
+
+    /// Write a JSON file atomically.
+    pub fn write_json<T: serde::Serialize>(&self, name: &str, v: &T) -> Result<(), RunError> {
+        let path = self.dir.join(name);
+        let s = serde_json::to_string_pretty(v).map_err(|e| RunError::Io { path: path.clone(), source: e.into() })?;
+        self.write_text(name, &s)
+    }
+
+    /// Write a text file atomically (temporary file, then rename).
+    pub fn write_text(&self, name: &str, text: &str) -> Result<(), RunError> {
+        let path = self.dir.join(name);
+        let tmp = path.with_extension("tmp");
+        std::fs::write(&tmp, text).map_err(|source| RunError::Io { path: tmp.clone(), source })?;
+        std::fs::rename(&tmp, &path).map_err(|source| RunError::Io { path: path.clone(), source })
+    }
+}

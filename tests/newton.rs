@@ -1,0 +1,228 @@
+//! Newton–Krylov machinery: exact force derivatives, Jacobian-vector products against finite
+//! differences, steady states against time stepping, phase conditions, eigenvalues against a dense
+//! decomposition.
+
+use lamina::scene::Scene;
+use lamina::solve::eigs::{project_mean_free, rightmost_eigenvalues, EigOptions};
+use lamina::solve::jacobian::JvpScratch;
+use lamina::solve::newton::{solve_steady, Phase, SteadyOptions};
+use lamina::steady::{prepare, Prepared};
+use lamina::Vec3;
+
+fn prepared(sets: &[&str]) -> Prepared {
+    let mut all = vec!["sheet.resolution=4".to_string()];
+    all.extend(sets.iter().map(|s| s.to_string()));
+    prepare(Scene::from_toml_str("", "test", &all).unwrap()).unwrap()
+}
+
+/// A deformed, tilted, noisy state (bending and membrane both active; no symmetry).
+fn deformed(p: &Prepared) -> Vec<Vec3> {
+    p.mesh
+        .nodes
+        .iter()
+        .enumerate()
+        .map(|(i, q)| {
+            let s = (i as f64 * 0.618).fract() - 0.5;
+            [1.3 * q[0] + 0.01 * s, 0.85 * q[1] - 0.02 * s * s, 0.2 * q[0] * q[0] - 0.1 * q[1] + 0.015 * s]
+        })
+        .collect()
+}
+
+fn direction(n: usize, seed: f64) -> Vec<Vec3> {
+    (0..n)
+        .map(|i| {
+            let a = ((i as f64 + seed) * 0.754877666).fract() - 0.5;
+            let b = ((i as f64 + seed) * 0.569840291).fract() - 0.5;
+            let c = ((i as f64 + seed) * 0.438015846).fract() - 0.5;
+            [a, b, c]
+        })
+        .collect()
+}
+
+fn rel_diff(a: &[Vec3], b: &[Vec3]) -> f64 {
+    let mut num = 0.0;
+    let mut den = 0.0;
+    for (p, q) in a.iter().zip(b) {
+        for k in 0..3 {
+            num += (p[k] - q[k]).powi(2);
+            den += q[k].powi(2);
+        }
+    }
+    (num / den).sqrt()
+}
+
+#[test]
+fn force_derivatives_are_exact() {
+    for c in ["c=0", "c=0.01"] {
+        let p = prepared(&[c, "kb=0.01"]);
+        let x = deformed(&p);
+        let w = direction(x.len(), 1.0);
+        let mut kw = vec![[0.0; 3]; x.len()];
+        p.sys.force_jvp(&x, &w, &mut kw);
+        // central difference of the forces (4th order, Richardson)
+        let f = |s: f64| {
+            let xs: Vec<Vec3> =
+                x.iter().zip(&w).map(|(a, b)| [a[0] + s * b[0], a[1] + s * b[1], a[2] + s * b[2]]).collect();
+            let mut out = vec![[0.0; 3]; x.len()];
+            p.sys.membrane.add_forces(&xs, &mut out).unwrap();
+            p.sys.bending.add_forces(&xs, &mut out);
+            out
+        };
+        let h = 1e-4;
+        let (fp, fm, fp2, fm2) = (f(h), f(-h), f(2.0 * h), f(-2.0 * h));
+        let fd: Vec<Vec3> = (0..x.len())
+            .map(|i| {
+                std::array::from_fn(|k| (8.0 * (fp[i][k] - fm[i][k]) - (fp2[i][k] - fm2[i][k])) / (12.0 * h) / p.sys.ca)
+            })
+            .collect();
+        let e = rel_diff(&kw, &fd);
+        assert!(e < 1e-8, "{c}: force JVP vs differences: {e:e}");
+        // the assembled stiffness gives the same product
+        let mut trip = p.sys.membrane.stiffness_triplets(&x);
+        trip.extend(p.sys.bending.stiffness_triplets(&x));
+        let mut kw2 = vec![[0.0; 3]; x.len()];
+        for (r, col, v) in trip {
+            kw2[r / 3][r % 3] += v * w[col / 3][col % 3] / p.sys.ca;
+        }
+        assert!(rel_diff(&kw2, &kw) < 1e-13, "{c}: stiffness triplets");
+    }
+}
+
+#[test]
+fn jacobian_vector_product_matches_central_differences() {
+    for sets in [&["flow.kind=planar", "kb=0.01"][..], &["flow.kind=biaxial", "c=0.01"][..]] {
+        let mut p = prepared(sets);
+        let x = deformed(&p);
+        let w = direction(x.len(), 3.0);
+        let lp = p.sys.linearize(&x).unwrap();
+        let mut jw = vec![[0.0; 3]; x.len()];
+        p.sys.jvp(&lp, &w, &mut jw, &mut JvpScratch::default()).unwrap();
+        let mut g = |s: f64| {
+            let xs: Vec<Vec3> =
+                x.iter().zip(&w).map(|(a, b)| [a[0] + s * b[0], a[1] + s * b[1], a[2] + s * b[2]]).collect();
+            let mut out = vec![[0.0; 3]; x.len()];
+            p.sys.velocity(&xs, &mut out).unwrap();
+            out
+        };
+        let h = 1e-4;
+        let (gp, gm, gp2, gm2) = (g(h), g(-h), g(2.0 * h), g(-2.0 * h));
+        let fd: Vec<Vec3> = (0..x.len())
+            .map(|i| std::array::from_fn(|k| (8.0 * (gp[i][k] - gm[i][k]) - (gp2[i][k] - gm2[i][k])) / (12.0 * h)))
+            .collect();
+        let e = rel_diff(&jw, &fd);
+        assert!(e < 1e-6, "{sets:?}: JVP vs central differences: {e:e}");
+        // the exact geometric term agrees, and is linear in w to round-off
+        let mut je = vec![[0.0; 3]; x.len()];
+        let mut sx = JvpScratch::exact(p.scene.kernel());
+        p.sys.jvp(&lp, &w, &mut je, &mut sx).unwrap();
+        let e2 = rel_diff(&je, &fd);
+        assert!(e2 < 1e-7, "{sets:?}: exact JVP vs central differences: {e2:e}");
+        let w3: Vec<Vec3> = w.iter().map(|q| [1e3 * q[0], 1e3 * q[1], 1e3 * q[2]]).collect();
+        let mut je3 = vec![[0.0; 3]; x.len()];
+        p.sys.jvp(&lp, &w3, &mut je3, &mut sx).unwrap();
+        let je3s: Vec<Vec3> = je3.iter().map(|q| [1e-3 * q[0], 1e-3 * q[1], 1e-3 * q[2]]).collect();
+        assert!(rel_diff(&je3s, &je) < 1e-13, "exact JVP not linear");
+    }
+}
+
+#[test]
+fn newton_finds_the_time_stepped_steady_state() {
+    // time stepping to steady state
+    let out = std::env::temp_dir().join(format!("lamina-newton-ts-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let sets: Vec<String> = [
+        "sheet.resolution=4",
+        "ca=0.25",
+        "time.method=bs32",
+        "time.rtol=1e-9",
+        "time.atol=1e-12",
+        "stop.steady_tol=1e-7",
+        "output.frames_every=0",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let scene = Scene::from_toml_str("", "test", &sets).unwrap();
+    let opts = lamina::output::RunOptions { out: out.clone(), resume: false, force: false };
+    let s = lamina::output::run_scene(scene.clone(), &opts, &mut |_| {}).unwrap();
+    assert_eq!(s.outcome, lamina::output::Outcome::Steady, "{}", s.message);
+    // Newton from the same tilted start
+    let mut p = prepare(scene).unwrap();
+    let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, ..Default::default() };
+    let x0 = p.x0.clone();
+    let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
+    assert!(r.converged, "{}", r.reason);
+    assert!(r.residual <= 1e-10);
+    let (o, _) = p.measure(&r.x).unwrap();
+    assert!((o.l - s.last.l).abs() < 1e-5 * o.l, "newton l {} vs time stepping {}", o.l, s.last.l);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn phase_condition_recovers_a_translated_state() {
+    let mut p = prepared(&["ca=0.2"]);
+    let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, ..Default::default() };
+    let x0 = p.x0.clone();
+    let r = solve_steady(&mut p.sys, &x0, Phase::TranslateY, &so, &mut |_| {}).unwrap();
+    assert!(r.converged);
+    // shift along the neutral direction: Newton must converge at once, keeping the shift
+    let shifted: Vec<Vec3> = r.x.iter().map(|q| [q[0], q[1] + 0.37, q[2]]).collect();
+    let r2 = solve_steady(&mut p.sys, &shifted, Phase::TranslateY, &so, &mut |_| {}).unwrap();
+    assert!(r2.converged && r2.history.len() <= 2, "{} steps: {}", r2.history.len(), r2.reason);
+    let cy = r2.x.iter().map(|q| q[1]).sum::<f64>() / r2.x.len() as f64;
+    assert!((cy - 0.37).abs() < 1e-9, "centroid y {cy}");
+    assert!(r2.drift[1].abs() < 1e-9, "drift {:?}", r2.drift);
+    // a translation along x is not neutral: the state comes back to the stagnation point
+    let off: Vec<Vec3> = r.x.iter().map(|q| [q[0] + 0.05, q[1], q[2]]).collect();
+    let r3 = solve_steady(&mut p.sys, &off, Phase::TranslateY, &so, &mut |_| {}).unwrap();
+    assert!(r3.converged);
+    let cx = r3.x.iter().map(|q| q[0]).sum::<f64>() / r3.x.len() as f64;
+    assert!(cx.abs() < 1e-8, "centroid x {cx}");
+}
+
+#[test]
+fn eigenvalues_match_a_dense_decomposition() {
+    let mut p = prepared(&["ca=0.25", "sheet.resolution=3", "init.rotate=[10,0,0]"]);
+    let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, ..Default::default() };
+    let x0 = p.x0.clone();
+    let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
+    assert!(r.converged);
+    let lp = p.sys.linearize(&r.x).unwrap();
+    let n = r.x.len();
+    let n3 = 3 * n;
+    // dense J_c = P_c J P_c, translations sent to -1e3 so they are not among the rightmost
+    let mut cols = vec![vec![0.0; n3]; n3];
+    let mut s = JvpScratch::default();
+    for j in 0..n3 {
+        let mut e = vec![0.0; n3];
+        e[j] = 1.0;
+        project_mean_free(&mut e);
+        let w: Vec<Vec3> = (0..n).map(|i| [e[3 * i], e[3 * i + 1], e[3 * i + 2]]).collect();
+        let mut jw = vec![[0.0; 3]; n];
+        p.sys.jvp(&lp, &w, &mut jw, &mut s).unwrap();
+        let mut c: Vec<f64> = jw.iter().flatten().copied().collect();
+        project_mean_free(&mut c);
+        let mut ee = vec![0.0; n3];
+        ee[j] = 1.0;
+        for i in 0..n3 {
+            c[i] += -1e3 * (ee[i] - e[i]);
+        }
+        cols[j] = c;
+    }
+    let m = faer::Mat::<f64>::from_fn(n3, n3, |i, j| cols[j][i]);
+    let mut ev: Vec<(f64, f64)> = m.eigenvalues().unwrap().iter().map(|z| (z.re, z.im)).collect();
+    ev.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap());
+    let t = p.phase.generator(&r.x);
+    let eo = EigOptions { count: 4, m0: p.m0, kernel: Some(p.scene.kernel()), ..Default::default() };
+    let (eigs, _) = rightmost_eigenvalues(&mut p.sys, &lp, t.as_deref(), &eo).unwrap();
+    for (k, e) in eigs.iter().enumerate() {
+        let (re, im) = ev[k];
+        assert!(
+            (e.re - re).abs() < 1e-6 * (1.0 + re.abs()) && (e.im.abs() - im.abs()).abs() < 1e-6,
+            "eigenvalue {k}: arnoldi {} {} vs dense {re} {im}; dense rightmost {:?}",
+            e.re,
+            e.im,
+            &ev[..6]
+        );
+    }
+}
