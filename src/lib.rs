@@ -17,6 +17,7 @@
 //! * [`observables`]: per-step measurements written to `observables.csv`.
 //! * [`output`]: ParaView series, manifest, checkpoints.
 //! * [`npy`]: reading and writing `.npy` arrays.
+//! * [`plot`]: line plots as SVG (sweeps, phase diagrams, continuation branches, benchmarks).
 
 pub mod bending;
 pub mod flow;
@@ -26,6 +27,7 @@ pub mod mobility;
 pub mod npy;
 pub mod observables;
 pub mod output;
+pub mod plot;
 pub mod scene;
 pub mod sim;
 pub mod vec3;

@@ -1,4 +1,4 @@
-//! The `lamina` command line: `run`, `eval`, `mesh`, `bench`.
+//! The `lamina` command line: `run`, `sweep`, `collect`, `eval`, `mesh`, `bench`.
 
 mod cli;
 
@@ -19,6 +19,10 @@ struct Cli {
 enum Command {
     /// Run a simulation (the built-in default scene when no SCENE.toml is given).
     Run(cli::run::Args),
+    /// Run a grid of scene overrides, one run folder per case (resumable, shardable).
+    Sweep(cli::sweep::Args),
+    /// Gather run folders (sweeps, runs, continuation branches) into one CSV and SVG plots.
+    Collect(cli::collect::Args),
     /// Evaluate velocities from points and forces given as .npy files.
     Eval(cli::eval::Args),
     /// Write a mesh for inspection and print its quality.
@@ -31,6 +35,8 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(a) => cli::run::main(a),
+        Command::Sweep(a) => cli::sweep::main(a),
+        Command::Collect(a) => cli::collect::main(a),
         Command::Eval(a) => cli::eval::main(a),
         Command::Mesh(a) => cli::mesh::main(a),
         Command::Bench(a) => cli::bench::main(a),

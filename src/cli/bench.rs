@@ -266,7 +266,6 @@ struct Row {
     t_first: f64,
     t_eval: f64,
     l2: f64,
-    mx: f64,
     estimated: bool,
 }
 
@@ -314,7 +313,6 @@ fn sweep(a: &Args) -> Result<()> {
             t_first: td_full,
             t_eval: td_full,
             l2: 0.0,
-            mx: 0.0,
             estimated,
         };
         writeln!(
@@ -374,7 +372,6 @@ fn sweep(a: &Args) -> Result<()> {
                 t_first,
                 t_eval: best,
                 l2,
-                mx,
                 estimated,
             });
         }
@@ -417,81 +414,45 @@ fn sweep(a: &Args) -> Result<()> {
     Ok(())
 }
 
-/// Time per evaluation against measured relative L2 error, one series per N (log-log), SVG.
+/// Time per evaluation against measured relative L2 error, one series per N (log-log), SVG
+/// (drawn with [`lamina::plot`]); the direct sum's time per N is a dashed line of the same colour.
 fn write_plot(path: &PathBuf, rows: &[Row], kernel: &str) -> Result<()> {
+    use lamina::plot::{Plot, Series};
     let pts: Vec<&Row> = rows.iter().filter(|r| r.imp == "lamina_fmm" && r.l2 > 0.0).collect();
     if pts.is_empty() {
         return Ok(());
     }
-    let (w, h, ml, mb, mt, mr) = (760.0, 520.0, 70.0, 50.0, 30.0, 150.0);
-    let lx = |e: f64| e.max(1e-16).log10();
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for r in &pts {
-        x0 = x0.min(lx(r.l2).floor());
-        x1 = x1.max(lx(r.l2).ceil());
-        y0 = y0.min(r.t_eval.log10().floor());
-        y1 = y1.max(r.t_eval.log10().ceil());
-    }
-    for r in rows.iter().filter(|r| r.imp == "direct") {
-        y0 = y0.min(r.t_eval.log10().floor());
-        y1 = y1.max(r.t_eval.log10().ceil());
-    }
-    if x1 <= x0 {
-        x1 = x0 + 1.0;
-    }
-    if y1 <= y0 {
-        y1 = y0 + 1.0;
-    }
-    let px = |x: f64| ml + (x - x0) / (x1 - x0) * (w - ml - mr);
-    let py = |y: f64| h - mb - (y - y0) / (y1 - y0) * (h - mb - mt);
-    let mut s = String::new();
-    s += &format!("<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n");
-    s += &format!("<text x=\"{}\" y=\"18\" text-anchor=\"middle\">lamina FMM ({kernel}, unit-disc points): time per evaluation vs measured error</text>\n", (w - mr + ml) / 2.0);
-    for xi in (x0 as i32)..=(x1 as i32) {
-        let x = px(xi as f64);
-        s += &format!("<line x1=\"{x}\" y1=\"{}\" x2=\"{x}\" y2=\"{}\" stroke=\"#ddd\"/><text x=\"{x}\" y=\"{}\" text-anchor=\"middle\">1e{xi}</text>\n", mt, h - mb, h - mb + 16.0);
-    }
-    for yi in (y0 as i32)..=(y1 as i32) {
-        let y = py(yi as f64);
-        s += &format!("<line x1=\"{ml}\" y1=\"{y}\" x2=\"{}\" y2=\"{y}\" stroke=\"#ddd\"/><text x=\"{}\" y=\"{}\" text-anchor=\"end\">1e{yi} s</text>\n", w - mr, ml - 4.0, y + 4.0);
-    }
-    s += &format!(
-        "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">relative L2 error vs direct sum</text>\n",
-        (w - mr + ml) / 2.0,
-        h - 12.0
+    let mut plot = Plot::new(
+        format!("lamina FMM ({kernel}, unit-disc points): time per evaluation vs measured error"),
+        "relative L2 error vs direct sum",
+        "time per evaluation (s)",
     );
-    let colors = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f"];
+    plot.log_x = true;
+    plot.log_y = true;
+    let (e_lo, e_hi) = pts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| (a.min(r.l2), b.max(r.l2)));
     let mut ns: Vec<usize> = pts.iter().map(|r| r.n).collect();
     ns.sort();
     ns.dedup();
-    for (ci, n) in ns.iter().enumerate() {
-        let c = colors[ci % colors.len()];
+    for n in &ns {
+        let label = format!("N = {n}");
         let mut series: Vec<&&Row> = pts.iter().filter(|r| r.n == *n).collect();
-        series.sort_by(|a, b| b.l2.partial_cmp(&a.l2).unwrap());
-        let path: Vec<String> =
-            series.iter().map(|r| format!("{:.1},{:.1}", px(lx(r.l2)), py(r.t_eval.log10()))).collect();
-        s += &format!("<polyline points=\"{}\" fill=\"none\" stroke=\"{c}\" stroke-width=\"1.5\"/>\n", path.join(" "));
-        for r in &series {
-            s += &format!("<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"3\" fill=\"{c}\"><title>N {} tol {:e} p {} relL2 {:.2e} max {:.2e} t {:.3} s</title></circle>\n", px(lx(r.l2)), py(r.t_eval.log10()), r.n, r.tol, r.order, r.l2, r.mx, r.t_eval);
-        }
+        series.sort_by(|a, b| b.l2.total_cmp(&a.l2));
+        plot.series.push(Series {
+            label: label.clone(),
+            points: series.iter().map(|r| (r.l2, r.t_eval)).collect(),
+            dashed: false,
+            markers: true,
+        });
         if let Some(d) = rows.iter().find(|r| r.imp == "direct" && r.n == *n) {
-            let y = py(d.t_eval.log10());
-            s += &format!(
-                "<line x1=\"{ml}\" y1=\"{y:.1}\" x2=\"{}\" y2=\"{y:.1}\" stroke=\"{c}\" stroke-dasharray=\"4,3\"/>\n",
-                w - mr
-            );
+            plot.series.push(Series {
+                label,
+                points: vec![(e_lo, d.t_eval), (e_hi, d.t_eval)],
+                dashed: true,
+                markers: false,
+            });
         }
-        let ly = mt + 20.0 + 18.0 * ci as f64;
-        s += &format!(
-            "<circle cx=\"{}\" cy=\"{ly}\" r=\"4\" fill=\"{c}\"/><text x=\"{}\" y=\"{}\">N = {n}</text>\n",
-            w - mr + 15.0,
-            w - mr + 25.0,
-            ly + 4.0
-        );
     }
-    let ly = mt + 20.0 + 18.0 * ns.len() as f64;
-    s += &format!("<line x1=\"{}\" y1=\"{ly}\" x2=\"{}\" y2=\"{ly}\" stroke=\"black\" stroke-dasharray=\"4,3\"/><text x=\"{}\" y=\"{}\">direct sum</text>\n", w - mr + 8.0, w - mr + 22.0, w - mr + 25.0, ly + 4.0);
-    s += "</svg>\n";
-    std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))?;
+    plot.series.push(Series { label: "direct sum (dashed)".into(), points: vec![], dashed: true, markers: false });
+    plot.write_svg(path).with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }

@@ -1,8 +1,10 @@
 //! One file per subcommand.
 pub mod bench;
+pub mod collect;
 pub mod eval;
 pub mod mesh;
 pub mod run;
+pub mod sweep;
 
 /// Set the rayon pool size once (0 or None: rayon's default, all cores).
 pub fn init_threads(threads: Option<usize>) -> anyhow::Result<usize> {

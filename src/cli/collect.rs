@@ -1,0 +1,640 @@
+//! `lamina collect DIR [--out table.csv] [--plots DIR] [--keys k1,k2]`
+//!
+//! Gathers every run under DIR (searched recursively: `lamina sweep` folders, plain `lamina run`
+//! folders, `lamina continue` folders) into one CSV and draws the paper's figure types as SVG
+//! (with [`lamina::plot`]).
+//!
+//! ## The table (`--out`, default `DIR/table.csv`)
+//! One row per run folder, and one per point of a continuation branch. Columns:
+//! * `folder`: the run folder relative to DIR;
+//! * one column per swept scene key, under its own name (`ca`, `c`, `flow.kind`, ...), read from
+//!   the run's manifest (the fully resolved scene): the keys of every `sweep.json` found (in grid
+//!   order), the `param` of every continuation, and, among runs that belong to no sweep, every
+//!   scene key whose value differs between them (except `name`, `init.from` and the derived
+//!   `hydro.kappa`, `time.dt`, `time.h_init`); `--keys` gives the list instead;
+//! * `branch`: `up` / `down` (a hysteresis sweep, from its `sweep.json`), `none` (a plain sweep
+//!   or run), `continuation`;
+//! * `outcome` (`steady`, `unbounded`, `t_max`, `failed`; empty while running; for a
+//!   continuation point `stable` or `unstable`) and `status` (`finished` / `running`);
+//! * the final observables, the manifest's `last` block, under the names of `observables.csv`
+//!   (`t`, `step`, `h`, `l`, `lx`, ..., `dipole_xy`; see [`lamina::observables`]); for a
+//!   continuation point the columns of its `branch.csv` with those names;
+//! * `unstable` (continuation points: the number of unstable eigenvalues) and `wall_time_s`.
+//!
+//! ## The plots (in `--plots`, default the table's folder; `--no-plots` to skip)
+//! For each sweep (file names prefixed by the sweep's folder when DIR holds several):
+//! * `l_vs_KEY.svg`: the steady states' `l` against the hysteresis key (else the first grid
+//!   key), one curve per branch and per value of the other keys. Runs that did not end `steady`
+//!   are in the table, not on the curve (an `unbounded` run's `l` is only where it was stopped).
+//! * `phase.csv` (any sweep) and, with two grid keys, `phase_K1_K2.svg`: for each value of the
+//!   second key, `K1_c`, the smallest K1 whose up-branch (or plain) run ended `unbounded`, with
+//!   `K1_c_below`, the largest smaller K1 that ended `steady`; and `K1_s`, the smallest K1 whose
+//!   down-branch run ended in a *stretched* steady state, with `K1_s_below`, the largest smaller K1
+//!   on the down branch that did not. A down-branch steady state counts as stretched when the
+//!   up-branch run at the same parameters did not end steady, or ended steady with an `l` more
+//!   than 10% shorter. K1 is the hysteresis key (else the first grid key). The true critical
+//!   values lie in `(K1_c_below, K1_c]` and `(K1_s_below, K1_s]`.
+//!
+//! For continuation folders (`manifest.json` with `"command": "continue"` and `"param": KEY`,
+//! and `branch.csv` whose header starts `param,l,lx,ly,lz` and has an integer column `unstable`):
+//! `continue_l_vs_KEY.svg`, every branch of that parameter, stable stretches solid and unstable
+//! ones dashed (the polyline is split where the number of unstable eigenvalues changes from or
+//! to zero).
+
+use super::sweep::{safe_name, SweepFile};
+use anyhow::{bail, Context, Result};
+use lamina::observables::COLUMNS;
+use lamina::output::Manifest;
+use lamina::plot::{Plot, Series};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Arguments of `lamina collect`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Folder to search (recursively) for run folders.
+    pub dir: PathBuf,
+    /// The CSV table (default DIR/table.csv).
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Folder for the SVG plots and phase.csv (default: the table's folder).
+    #[arg(long)]
+    pub plots: Option<PathBuf>,
+    /// Scene keys to tabulate (comma separated; default: the swept ones).
+    #[arg(long, value_delimiter = ',')]
+    pub keys: Vec<String>,
+    /// Write only the table.
+    #[arg(long)]
+    pub no_plots: bool,
+}
+
+/// A continuation branch (`lamina continue`).
+struct Continuation {
+    rel: String,
+    param: String,
+    scene: serde_json::Value,
+    header: Vec<String>,
+    rows: Vec<Vec<f64>>,
+}
+
+struct Run {
+    rel: String,
+    manifest: Manifest,
+    scene: serde_json::Value,
+}
+
+#[derive(Default)]
+struct Found {
+    sweeps: Vec<(String, SweepFile)>,
+    runs: Vec<Run>,
+    continuations: Vec<Continuation>,
+    warnings: Vec<String>,
+}
+
+fn rel_of(root: &Path, p: &Path) -> String {
+    let r = p.strip_prefix(root).unwrap_or(p).to_string_lossy().replace('\\', "/");
+    if r.is_empty() {
+        ".".into()
+    } else {
+        r
+    }
+}
+
+fn read_continuation(dir: &Path, rel: String, m: &serde_json::Value) -> Result<Continuation> {
+    let param = m["param"]
+        .as_str()
+        .with_context(|| {
+            format!("{}: a continue manifest without a \"param\" string", dir.join("manifest.json").display())
+        })?
+        .to_string();
+    let p = dir.join("branch.csv");
+    let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap_or("").split(',').map(|s| s.trim().to_string()).collect();
+    if header.len() < 5 || header[..5] != ["param", "l", "lx", "ly", "lz"] {
+        bail!("{}: the header must start param,l,lx,ly,lz, got {}", p.display(), header.join(","));
+    }
+    if !header.iter().any(|h| h == "unstable") {
+        bail!("{}: no `unstable` column", p.display());
+    }
+    let mut rows = Vec::new();
+    for (i, l) in lines.enumerate() {
+        if l.trim().is_empty() {
+            continue;
+        }
+        let vals: Vec<f64> = l
+            .split(',')
+            .map(|s| {
+                let s = s.trim();
+                if s.is_empty() {
+                    Ok(f64::NAN)
+                } else {
+                    s.parse::<f64>()
+                }
+            })
+            .collect::<Result<_, _>>()
+            .map_err(|e| anyhow::anyhow!("{} line {}: {e}", p.display(), i + 2))?;
+        if vals.len() != header.len() {
+            bail!("{} line {}: {} values for {} columns", p.display(), i + 2, vals.len(), header.len());
+        }
+        rows.push(vals);
+    }
+    Ok(Continuation { rel, param, scene: m["scene"].clone(), header, rows })
+}
+
+fn walk(root: &Path, dir: &Path, found: &mut Found) -> Result<()> {
+    if dir.join("sweep.json").is_file() {
+        match SweepFile::read(dir) {
+            Ok(s) => found.sweeps.push((rel_of(root, dir), s)),
+            Err(e) => found.warnings.push(format!("{e:#}")),
+        }
+    }
+    let mp = dir.join("manifest.json");
+    if mp.is_file() {
+        let parsed: Result<serde_json::Value> = std::fs::read_to_string(&mp)
+            .with_context(|| format!("reading {}", mp.display()))
+            .and_then(|t| serde_json::from_str(&t).with_context(|| format!("{}: not JSON", mp.display())));
+        match parsed {
+            Ok(v) if v["command"].as_str() == Some("continue") => match read_continuation(dir, rel_of(root, dir), &v) {
+                Ok(c) => found.continuations.push(c),
+                Err(e) => found.warnings.push(format!("{e:#}")),
+            },
+            Ok(v) => match serde_json::from_value::<Manifest>(v.clone()) {
+                Ok(m) => found.runs.push(Run { rel: rel_of(root, dir), manifest: m, scene: v["scene"].clone() }),
+                Err(e) => found.warnings.push(format!("{}: not a lamina run manifest ({e})", mp.display())),
+            },
+            Err(e) => found.warnings.push(format!("{e:#}")),
+        }
+        return Ok(());
+    }
+    let mut subs: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("reading {}", dir.display()))?
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| p.is_dir() && p.file_name().map(|n| n != "frames").unwrap_or(false))
+        .collect();
+    subs.sort();
+    for s in subs {
+        walk(root, &s, found)?;
+    }
+    Ok(())
+}
+
+/// A scene value at a dotted key, as text (numbers in Rust's shortest round-trip form).
+fn lookup(scene: &serde_json::Value, key: &str) -> Option<String> {
+    let mut v = scene;
+    for part in key.split('.') {
+        v = v.get(part)?;
+    }
+    Some(match v {
+        serde_json::Value::Null => return None,
+        serde_json::Value::String(s) => s.clone(),
+        serde_json::Value::Number(n) => match n.as_i64() {
+            Some(i) => i.to_string(),
+            None => n.as_f64().map(|f| f.to_string()).unwrap_or_else(|| n.to_string()),
+        },
+        other => other.to_string(),
+    })
+}
+
+/// Every scalar (or array) leaf of a scene with its dotted key.
+fn flatten(v: &serde_json::Value, prefix: &str, out: &mut BTreeMap<String, String>) {
+    match v {
+        serde_json::Value::Object(m) => {
+            for (k, x) in m {
+                let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                flatten(x, &key, out);
+            }
+        }
+        serde_json::Value::Null => {}
+        other => {
+            out.insert(prefix.to_string(), lookup(other, "").unwrap_or_else(|| other.to_string()));
+        }
+    }
+}
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// One row of the table.
+struct Row {
+    folder: String,
+    keys: BTreeMap<String, String>,
+    branch: String,
+    outcome: String,
+    status: String,
+    obs: BTreeMap<String, f64>,
+    unstable: Option<i64>,
+    wall: Option<f64>,
+    /// Index of its sweep, if any.
+    sweep: Option<usize>,
+}
+
+fn fmt_num(v: f64) -> String {
+    if v.is_nan() {
+        String::new()
+    } else {
+        format!("{v}")
+    }
+}
+
+fn num(s: Option<&String>) -> Option<f64> {
+    s.and_then(|t| t.parse::<f64>().ok())
+}
+
+pub fn main(a: Args) -> Result<()> {
+    if !a.dir.is_dir() {
+        bail!("{}: not a folder", a.dir.display());
+    }
+    let mut found = Found::default();
+    walk(&a.dir, &a.dir, &mut found)?;
+    for w in &found.warnings {
+        eprintln!("warning: {w}");
+    }
+    if found.runs.is_empty() && found.continuations.is_empty() {
+        bail!("{}: no lamina run folders (manifest.json) found", a.dir.display());
+    }
+
+    // which sweep (and case) each run belongs to
+    let sweep_of = |rel: &str| -> Option<(usize, String)> {
+        found.sweeps.iter().enumerate().find_map(|(i, (srel, s))| {
+            let inner =
+                if srel == "." { Some(rel) } else { rel.strip_prefix(srel.as_str()).and_then(|r| r.strip_prefix('/')) };
+            inner.and_then(|inner| s.cases.iter().find(|c| c.folder == inner).map(|c| (i, c.branch.clone())))
+        })
+    };
+
+    // the key columns
+    let mut keys: Vec<String> = Vec::new();
+    let push_key = |k: &str, keys: &mut Vec<String>| {
+        if !keys.iter().any(|x| x == k) {
+            keys.push(k.to_string());
+        }
+    };
+    if !a.keys.is_empty() {
+        for k in &a.keys {
+            push_key(k.trim(), &mut keys);
+        }
+    } else {
+        for (_, s) in &found.sweeps {
+            for g in &s.grid {
+                push_key(&g.key, &mut keys);
+            }
+        }
+        for c in &found.continuations {
+            push_key(&c.param, &mut keys);
+        }
+        let loose: Vec<&Run> = found.runs.iter().filter(|r| sweep_of(&r.rel).is_none()).collect();
+        if loose.len() > 1 {
+            let flat: Vec<BTreeMap<String, String>> = loose
+                .iter()
+                .map(|r| {
+                    let mut m = BTreeMap::new();
+                    flatten(&r.scene, "", &mut m);
+                    m
+                })
+                .collect();
+            let mut all: Vec<&String> = flat.iter().flat_map(|m| m.keys()).collect();
+            all.sort();
+            all.dedup();
+            let skip = ["name", "init.from", "hydro.kappa", "time.dt", "time.h_init"];
+            for k in all {
+                if skip.contains(&k.as_str()) {
+                    continue;
+                }
+                let first = flat[0].get(k);
+                if flat.iter().any(|m| m.get(k) != first) {
+                    push_key(k, &mut keys);
+                }
+            }
+        }
+    }
+
+    let mut rows: Vec<Row> = Vec::new();
+    for r in &found.runs {
+        let (sweep, branch) = match sweep_of(&r.rel) {
+            Some((i, b)) => (Some(i), b),
+            None => (None, "none".to_string()),
+        };
+        let m = &r.manifest;
+        let mut obs = BTreeMap::new();
+        if let Some(o) = &m.last {
+            for (name, v) in COLUMNS.iter().zip(o.values()) {
+                obs.insert(name.to_string(), v);
+            }
+        }
+        rows.push(Row {
+            folder: r.rel.clone(),
+            keys: keys.iter().filter_map(|k| lookup(&r.scene, k).map(|v| (k.clone(), v))).collect(),
+            branch,
+            outcome: m.outcome.map(|o| o.as_str().to_string()).unwrap_or_default(),
+            status: m.status.clone(),
+            obs,
+            unstable: None,
+            wall: Some(m.wall_time_total_s),
+            sweep,
+        });
+    }
+    for c in &found.continuations {
+        let ui = c.header.iter().position(|h| h == "unstable").expect("checked");
+        for vals in &c.rows {
+            let mut k: BTreeMap<String, String> =
+                keys.iter().filter_map(|k| lookup(&c.scene, k).map(|v| (k.clone(), v))).collect();
+            k.insert(c.param.clone(), fmt_num(vals[0]));
+            let unstable = vals[ui];
+            let obs = c
+                .header
+                .iter()
+                .zip(vals)
+                .filter(|(h, _)| COLUMNS.contains(&h.as_str()))
+                .map(|(h, v)| (h.clone(), *v))
+                .collect();
+            rows.push(Row {
+                folder: c.rel.clone(),
+                keys: k,
+                branch: "continuation".into(),
+                outcome: if unstable.is_nan() {
+                    String::new()
+                } else if unstable > 0.0 {
+                    "unstable".into()
+                } else {
+                    "stable".into()
+                },
+                status: "finished".into(),
+                obs,
+                unstable: if unstable.is_finite() { Some(unstable as i64) } else { None },
+                wall: None,
+                sweep: None,
+            });
+        }
+    }
+
+    // the table
+    let out = a.out.clone().unwrap_or_else(|| a.dir.join("table.csv"));
+    let mut text = String::new();
+    let mut header: Vec<String> = vec!["folder".into()];
+    header.extend(keys.iter().cloned());
+    header.extend(["branch", "outcome", "status"].map(String::from));
+    header.extend(COLUMNS.iter().map(|c| c.to_string()));
+    header.extend(["unstable", "wall_time_s"].map(String::from));
+    text.push_str(&header.iter().map(|h| csv_field(h)).collect::<Vec<_>>().join(","));
+    text.push('\n');
+    for r in &rows {
+        let mut f: Vec<String> = vec![csv_field(&r.folder)];
+        for k in &keys {
+            f.push(csv_field(r.keys.get(k).map(|s| s.as_str()).unwrap_or("")));
+        }
+        f.push(r.branch.clone());
+        f.push(r.outcome.clone());
+        f.push(r.status.clone());
+        for c in COLUMNS {
+            f.push(r.obs.get(*c).map(|v| fmt_num(*v)).unwrap_or_default());
+        }
+        f.push(r.unstable.map(|u| u.to_string()).unwrap_or_default());
+        f.push(r.wall.map(fmt_num).unwrap_or_default());
+        text.push_str(&f.join(","));
+        text.push('\n');
+    }
+    if let Some(p) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(p).with_context(|| format!("creating {}", p.display()))?;
+    }
+    std::fs::write(&out, text).with_context(|| format!("writing {}", out.display()))?;
+    println!(
+        "wrote {} ({} rows: {} runs, {} continuation points; key columns: {})",
+        out.display(),
+        rows.len(),
+        found.runs.len(),
+        rows.len() - found.runs.len(),
+        if keys.is_empty() { "none".into() } else { keys.join(", ") }
+    );
+    if a.no_plots {
+        return Ok(());
+    }
+    let plots = a.plots.clone().unwrap_or_else(|| out.parent().map(Path::to_path_buf).unwrap_or_default());
+    std::fs::create_dir_all(&plots).with_context(|| format!("creating {}", plots.display()))?;
+    let mut written = Vec::new();
+    let several = found.sweeps.len() > 1;
+    for (si, (srel, s)) in found.sweeps.iter().enumerate() {
+        let prefix = if several { format!("{}_", safe_name(&srel.replace('/', "_"))) } else { String::new() };
+        let srows: Vec<&Row> = rows.iter().filter(|r| r.sweep == Some(si)).collect();
+        written.extend(sweep_plots(s, srel, &srows, &plots, &prefix)?);
+    }
+    written.extend(continuation_plots(&found.continuations, &plots)?);
+    for w in &written {
+        println!("wrote {}", w.display());
+    }
+    Ok(())
+}
+
+/// The key whose values are the x axis, and the others.
+fn sweep_axes(s: &SweepFile) -> (String, Vec<String>) {
+    let xk = s.hysteresis.clone().unwrap_or_else(|| s.grid[0].key.clone());
+    let others = s.grid.iter().map(|g| g.key.clone()).filter(|k| *k != xk).collect();
+    (xk, others)
+}
+
+fn sweep_plots(s: &SweepFile, srel: &str, rows: &[&Row], dir: &Path, prefix: &str) -> Result<Vec<PathBuf>> {
+    let mut written = Vec::new();
+    if s.grid.is_empty() {
+        return Ok(written);
+    }
+    let (xk, others) = sweep_axes(s);
+    let other_text = |r: &Row| -> String {
+        others
+            .iter()
+            .map(|k| format!("{k}={}", r.keys.get(k).map(|s| s.as_str()).unwrap_or("?")))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    // l against the x key, steady states
+    let mut groups: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    for r in rows {
+        let label = match (r.branch.as_str(), others.is_empty()) {
+            ("none", true) => "steady states".to_string(),
+            ("none", false) => other_text(r),
+            (b, true) => format!("{b}"),
+            (b, false) => format!("{b} {}", other_text(r)),
+        };
+        let gi = match groups.iter().position(|g| g.0 == label) {
+            Some(i) => i,
+            None => {
+                groups.push((label, vec![]));
+                groups.len() - 1
+            }
+        };
+        if r.outcome == "steady" {
+            if let (Some(x), Some(l)) = (num(r.keys.get(&xk)), r.obs.get("l")) {
+                groups[gi].1.push((x, *l));
+            }
+        }
+    }
+    let mut p = Plot::new(
+        format!("steady-state l against {xk} (sweep {srel})"),
+        xk.clone(),
+        "l (extent along the extension axis)",
+    );
+    for (label, mut pts) in groups {
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        p.series.push(Series { label, points: pts, dashed: false, markers: true });
+    }
+    let path = dir.join(format!("{prefix}l_vs_{}.svg", safe_name(&xk)));
+    p.write_svg(&path).with_context(|| format!("writing {}", path.display()))?;
+    written.push(path);
+
+    // critical values of the x key for each value of the others
+    let mut combos: Vec<String> = Vec::new();
+    for r in rows {
+        let t = other_text(r);
+        if !combos.contains(&t) {
+            combos.push(t);
+        }
+    }
+    let mut table = format!(
+        "{}{xk}_c_below,{xk}_c,{xk}_s_below,{xk}_s\n",
+        others.iter().map(|k| format!("{k},")).collect::<String>()
+    );
+    let mut phase: Vec<(Option<f64>, Option<f64>, Option<f64>)> = Vec::new();
+    for combo in &combos {
+        let mine: Vec<&&Row> = rows.iter().filter(|r| other_text(r) == *combo).collect();
+        let pick = |branch: &[&str]| -> Vec<(f64, &Row)> {
+            let mut v: Vec<(f64, &Row)> = mine
+                .iter()
+                .filter(|r| branch.contains(&r.branch.as_str()))
+                .filter_map(|r| num(r.keys.get(&xk)).map(|x| (x, **r)))
+                .collect();
+            v.sort_by(|a, b| a.0.total_cmp(&b.0));
+            v
+        };
+        let up = pick(&["up", "none"]);
+        let down = pick(&["down"]);
+        let c = up.iter().find(|(_, r)| r.outcome == "unbounded").map(|p| p.0);
+        let c_below =
+            up.iter().filter(|(x, r)| r.outcome == "steady" && c.map(|c| *x < c).unwrap_or(true)).map(|p| p.0).last();
+        let stretched = |x: f64, r: &Row| -> bool {
+            if r.outcome != "steady" {
+                return false;
+            }
+            match up.iter().find(|(xu, _)| *xu == x) {
+                Some((_, u)) if u.outcome == "steady" => match (r.obs.get("l"), u.obs.get("l")) {
+                    (Some(ld), Some(lu)) => *ld > 1.1 * lu,
+                    _ => false,
+                },
+                Some(_) => true,
+                None => false,
+            }
+        };
+        let s_ = down.iter().find(|(x, r)| stretched(*x, r)).map(|p| p.0);
+        let s_below = s_.and_then(|s| down.iter().filter(|(x, r)| *x < s && !stretched(*x, r)).map(|p| p.0).last());
+        let o = |v: Option<f64>| v.map(fmt_num).unwrap_or_default();
+        let combo_vals: String = others
+            .iter()
+            .map(|k| {
+                let r = mine[0];
+                format!("{},", csv_field(r.keys.get(k).map(|s| s.as_str()).unwrap_or("")))
+            })
+            .collect();
+        table.push_str(&format!("{combo_vals}{},{},{},{}\n", o(c_below), o(c), o(s_below), o(s_)));
+        let k2 = if others.len() == 1 { num(mine[0].keys.get(&others[0])) } else { None };
+        phase.push((k2, c, s_));
+    }
+    let path = dir.join(format!("{prefix}phase.csv"));
+    std::fs::write(&path, table).with_context(|| format!("writing {}", path.display()))?;
+    written.push(path);
+    if others.len() == 1 {
+        let k2 = &others[0];
+        let mut p = Plot::new(format!("critical {xk} against {k2} (sweep {srel})"), k2.clone(), xk.clone());
+        let mut cs: Vec<(f64, f64)> = phase.iter().filter_map(|(k, c, _)| Some((((*k)?), (*c)?))).collect();
+        let mut ss: Vec<(f64, f64)> = phase.iter().filter_map(|(k, _, s)| Some((((*k)?), (*s)?))).collect();
+        cs.sort_by(|a, b| a.0.total_cmp(&b.0));
+        ss.sort_by(|a, b| a.0.total_cmp(&b.0));
+        p.series.push(Series {
+            label: format!("{xk}_c (up: smallest unbounded)"),
+            points: cs,
+            dashed: false,
+            markers: true,
+        });
+        p.series.push(Series {
+            label: format!("{xk}_s (down: smallest stretched steady)"),
+            points: ss,
+            dashed: false,
+            markers: true,
+        });
+        let path = dir.join(format!("{prefix}phase_{}_{}.svg", safe_name(&xk), safe_name(k2)));
+        p.write_svg(&path).with_context(|| format!("writing {}", path.display()))?;
+        written.push(path);
+    }
+    Ok(written)
+}
+
+/// Split a branch into pieces of equal stability; each piece ends at the next piece's first
+/// point, so the curve stays connected. Returns (points, unstable).
+pub fn stability_pieces(points: &[(f64, f64, bool)]) -> Vec<(Vec<(f64, f64)>, bool)> {
+    let mut out: Vec<(Vec<(f64, f64)>, bool)> = Vec::new();
+    for &(x, y, u) in points {
+        match out.last_mut() {
+            Some((pts, pu)) if *pu == u => pts.push((x, y)),
+            Some((pts, _)) => {
+                pts.push((x, y));
+                out.push((vec![(x, y)], u));
+            }
+            None => out.push((vec![(x, y)], u)),
+        }
+    }
+    out
+}
+
+fn continuation_plots(conts: &[Continuation], dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut params: Vec<&str> = conts.iter().map(|c| c.param.as_str()).collect();
+    params.sort();
+    params.dedup();
+    let mut written = Vec::new();
+    for param in params {
+        let mut p = Plot::new(format!("continuation in {param}: l (solid stable, dashed unstable)"), param, "l");
+        for c in conts.iter().filter(|c| c.param == param) {
+            let ui = c.header.iter().position(|h| h == "unstable").expect("checked");
+            let pts: Vec<(f64, f64, bool)> = c.rows.iter().map(|r| (r[0], r[1], r[ui] > 0.0)).collect();
+            for (piece, unstable) in stability_pieces(&pts) {
+                p.series.push(Series { label: c.rel.clone(), points: piece, dashed: unstable, markers: false });
+            }
+        }
+        p.series.push(Series { label: "dashed: unstable".into(), points: vec![], dashed: true, markers: false });
+        let path = dir.join(format!("continue_l_vs_{}.svg", safe_name(param)));
+        p.write_svg(&path).with_context(|| format!("writing {}", path.display()))?;
+        written.push(path);
+    }
+    Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pieces_split_at_stability_changes_and_stay_connected() {
+        let pts = [(0.0, 1.0, false), (1.0, 2.0, false), (2.0, 3.0, true), (3.0, 4.0, true), (4.0, 5.0, false)];
+        let p = stability_pieces(&pts);
+        assert_eq!(p.len(), 3);
+        assert_eq!(p[0], (vec![(0.0, 1.0), (1.0, 2.0), (2.0, 3.0)], false));
+        assert_eq!(p[1], (vec![(2.0, 3.0), (3.0, 4.0), (4.0, 5.0)], true));
+        assert_eq!(p[2], (vec![(4.0, 5.0)], false));
+    }
+
+    #[test]
+    fn lookup_and_csv_quoting() {
+        let v: serde_json::Value = serde_json::json!({"ca": 0.3, "c": 2e-5, "sheet": {"resolution": 6, "shape": "disc"}, "init": {"from": null}});
+        assert_eq!(lookup(&v, "ca").as_deref(), Some("0.3"));
+        assert_eq!(lookup(&v, "c").as_deref(), Some("0.00002"));
+        assert_eq!(lookup(&v, "sheet.resolution").as_deref(), Some("6"));
+        assert_eq!(lookup(&v, "sheet.shape").as_deref(), Some("disc"));
+        assert_eq!(lookup(&v, "init.from"), None);
+        assert_eq!(lookup(&v, "nope.x"), None);
+        assert_eq!(csv_field("ca=0.30,c=0"), "\"ca=0.30,c=0\"");
+        assert_eq!(csv_field("a\"b"), "\"a\"\"b\"");
+        assert_eq!(csv_field("plain"), "plain");
+    }
+}

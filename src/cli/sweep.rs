@@ -1,0 +1,871 @@
+//! `lamina sweep [SCENE] [--set KEY=VALUE]... --grid KEY=VALUES... --out DIR`
+//!
+//! A grid of scene overrides, one self-contained run folder per case.
+//!
+//! * `--grid KEY=START:STOP:STEP` is an inclusive range (`ca=0.30:0.36:0.01` gives 7 values; the
+//!   count is `round((STOP - START) / STEP) + 1` when that quotient is within 1e-6 of an integer,
+//!   so float round-off neither drops nor adds the end point; values are written with the
+//!   decimals of START and STEP, `0.30, 0.31, ...`, so they are the decimal numbers asked for).
+//!   `--grid KEY=V1,V2,...` is a list (any TOML value, e.g. `c=0,2e-5,1e-4` or
+//!   `sheet.shape=disc,square`), taken as written. Several `--grid`s give the cartesian product,
+//!   the first one varying slowest. `--set` works as in `lamina run` and applies to every case.
+//! * Case folders are `DIR/KEY=VALUE,KEY=VALUE` (characters other than letters, digits and
+//!   `. _ - + =` become `_`), e.g. `runs/sweep/ca=0.30,c=2e-5`; with `--hysteresis` they are under
+//!   `DIR/up/` and `DIR/down/`. `DIR/sweep.json` records the scene, the overrides, the grid and
+//!   the case list (index, folder, branch, parameters, starting state, scheduling unit); running
+//!   the sweep again with a different grid, scene or `--set` into the same DIR is refused.
+//! * Each case runs as a child process of the same binary, `lamina run [SCENE] --out CASE
+//!   --threads T --set ...`, so cases are isolated; its output goes to `CASE/sweep.log`.
+//!   `--jobs N` runs N cases at a time with `--threads T` each (default `cores / N`); `N x T`
+//!   may not exceed the cores.
+//! * Resumable: a case whose `manifest.json` has status `finished` and an outcome is skipped
+//!   (a `failed` one too: delete its folder to run it again); one with a `checkpoint.json` but no
+//!   final outcome (killed) continues with `lamina run --resume`; others start afresh.
+//! * `--list` prints the cases (index, branch, state, folder, starting state) and runs nothing;
+//!   `--case K` runs case K only; `--shard I/N` runs the scheduling units with `unit % N == I`
+//!   (0-based). Without `--shard` and `--case`, `SLURM_ARRAY_TASK_ID - SLURM_ARRAY_TASK_MIN` and
+//!   `SLURM_ARRAY_TASK_COUNT` give the shard when set (a contiguous `--array=0-(N-1)`).
+//! * **Hysteresis** (`--hysteresis KEY`, KEY one of the grid keys, numeric): an up-sweep, every
+//!   case from the scene's own initial state (the compact rest shape, or whatever `init` says),
+//!   and a down-sweep in which each case starts from its upper neighbour's final state
+//!   (`init.from` = that folder): the top case of the down-sweep starts from the up-sweep's top
+//!   case. Pick a top KEY value past the critical point, so that this case ends stretched
+//!   (`unbounded`); a warning is printed when it ended `steady`. The down-sweep's cases therefore
+//!   run one after another along KEY; chains for different values of the other keys run in
+//!   parallel. Scheduling units: each up case is one, each down chain is one (so a shard runs a
+//!   whole chain). `--branch up|down` runs one branch only (a SLURM recipe runs the up branch as
+//!   one array and the down branch as a second array that depends on it). A case whose starting
+//!   state is not finished and not run by this invocation is left for later (exit status 1); one
+//!   whose starting state `failed` is not run.
+//!
+//! Exit status 0 when every selected case has finished with an outcome other than `failed`.
+
+use anyhow::{bail, Context, Result};
+use lamina::scene::Scene;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// Arguments of `lamina sweep`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Scene file (TOML); without it, the built-in default scene (as `lamina run`).
+    pub scene: Option<PathBuf>,
+    /// Override a scene key in every case (repeatable), as in `lamina run`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// A swept key: KEY=START:STOP:STEP (inclusive) or KEY=V1,V2,... (repeatable: the product).
+    #[arg(long = "grid", value_name = "KEY=VALUES")]
+    pub grid: Vec<String>,
+    /// The sweep folder.
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// Print the cases and their folders, run nothing.
+    #[arg(long)]
+    pub list: bool,
+    /// Run case K only (see --list).
+    #[arg(long, conflicts_with = "shard")]
+    pub case: Option<usize>,
+    /// Run shard I of N (0-based, I/N); default from SLURM_ARRAY_TASK_ID / SLURM_ARRAY_TASK_COUNT.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<String>,
+    /// Cases run at a time.
+    #[arg(long, default_value_t = 1)]
+    pub jobs: usize,
+    /// Threads per case (default: cores / jobs).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Hysteresis protocol along this grid key: an up-sweep and a down-sweep (see the docs).
+    #[arg(long, value_name = "KEY")]
+    pub hysteresis: Option<String>,
+    /// With --hysteresis: run only this branch (up or down).
+    #[arg(long, value_name = "up|down")]
+    pub branch: Option<String>,
+    /// Print only the summary.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// One swept key and its values as written (what `--set KEY=VALUE` receives).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GridAxis {
+    pub key: String,
+    pub spec: String,
+    pub values: Vec<String>,
+}
+
+/// One case of a sweep (an entry of `sweep.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CaseSpec {
+    pub index: usize,
+    /// Folder relative to the sweep folder.
+    pub folder: String,
+    /// `up`, `down` (hysteresis) or `none`.
+    pub branch: String,
+    /// (key, value as passed to --set), in grid order.
+    pub params: Vec<(String, String)>,
+    /// The folder (relative to the sweep folder) whose final state this case starts from.
+    pub init_from: Option<String>,
+    /// Scheduling unit (the case itself, or its down-sweep chain): `--shard` selects units.
+    pub unit: usize,
+}
+
+/// `sweep.json`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SweepFile {
+    pub program: String,
+    pub version: String,
+    pub command: String,
+    /// The scene file (absolute), or null for the built-in scene.
+    pub scene: Option<String>,
+    /// The base scene's trajectory hash (with the --set overrides).
+    pub scene_hash: String,
+    pub set: Vec<String>,
+    pub grid: Vec<GridAxis>,
+    pub hysteresis: Option<String>,
+    pub cases: Vec<CaseSpec>,
+}
+
+impl SweepFile {
+    /// Everything but program and version is equal.
+    fn same_sweep(&self, o: &SweepFile) -> bool {
+        self.scene == o.scene
+            && self.scene_hash == o.scene_hash
+            && self.set == o.set
+            && self.grid == o.grid
+            && self.hysteresis == o.hysteresis
+            && self.cases == o.cases
+    }
+
+    /// Read `DIR/sweep.json`.
+    pub fn read(dir: &Path) -> Result<SweepFile> {
+        let p = dir.join("sweep.json");
+        let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
+        serde_json::from_str(&text).with_context(|| format!("{}: not a lamina sweep.json", p.display()))
+    }
+}
+
+/// Decimal places of a number as written (`0.30` -> 2); None for exponent notation.
+fn decimals(text: &str) -> Option<usize> {
+    if text.contains(['e', 'E']) {
+        return None;
+    }
+    Some(text.split_once('.').map(|(_, f)| f.len()).unwrap_or(0))
+}
+
+/// Parse `KEY=START:STOP:STEP` or `KEY=V1,V2,...`.
+pub fn parse_grid(s: &str) -> Result<GridAxis> {
+    let (key, spec) = s.split_once('=').with_context(|| {
+        format!("--grid {s}: expected KEY=START:STOP:STEP or KEY=V1,V2,..., e.g. --grid ca=0.30:0.36:0.01")
+    })?;
+    let key = key.trim().to_string();
+    if key.is_empty() || key.split('.').any(|p| p.trim().is_empty()) {
+        bail!("--grid {s}: the key is empty or malformed");
+    }
+    let spec = spec.trim().to_string();
+    let values: Vec<String> = if spec.contains(':') && !spec.contains(',') {
+        let parts: Vec<&str> = spec.split(':').map(str::trim).collect();
+        if parts.len() != 3 {
+            bail!("--grid {s}: a range is START:STOP:STEP (three numbers), got {} parts", parts.len());
+        }
+        let num = |t: &str, what: &str| -> Result<f64> {
+            let v: f64 = t.parse().with_context(|| format!("--grid {s}: {what} `{t}` is not a number"))?;
+            if !v.is_finite() {
+                bail!("--grid {s}: {what} `{t}` is not finite");
+            }
+            Ok(v)
+        };
+        let (a, b, step) = (num(parts[0], "START")?, num(parts[1], "STOP")?, num(parts[2], "STEP")?);
+        if step <= 0.0 {
+            bail!("--grid {s}: STEP must be > 0, got {step}");
+        }
+        if b < a {
+            bail!("--grid {s}: STOP ({b}) is below START ({a})");
+        }
+        let q = (b - a) / step;
+        let n = if (q - q.round()).abs() < 1e-6 { q.round() } else { q.floor() };
+        if n > 100_000.0 {
+            bail!("--grid {s}: {} values is too many", n + 1.0);
+        }
+        let dec = match (decimals(parts[0]), decimals(parts[2])) {
+            (Some(x), Some(y)) => Some(x.max(y)),
+            _ => None,
+        };
+        (0..=n as usize)
+            .map(|k| {
+                let v = a + k as f64 * step;
+                match dec {
+                    Some(d) => format!("{v:.d$}"),
+                    None => {
+                        let r: f64 = format!("{v:.11e}").parse().unwrap_or(v);
+                        format!("{r:e}")
+                    }
+                }
+            })
+            .collect()
+    } else {
+        let v: Vec<String> = spec.split(',').map(|t| t.trim().to_string()).collect();
+        if v.iter().any(|t| t.is_empty()) {
+            bail!("--grid {s}: an empty value in the list");
+        }
+        v
+    };
+    let mut seen = std::collections::HashSet::new();
+    for v in &values {
+        if !seen.insert(v) {
+            bail!("--grid {s}: the value {v} is listed twice");
+        }
+    }
+    Ok(GridAxis { key, spec, values })
+}
+
+/// A safe folder-name piece: letters, digits and `. _ - + =` kept, everything else `_`.
+pub fn safe_name(s: &str) -> String {
+    s.chars().map(|c| if c.is_ascii_alphanumeric() || ".-_+=".contains(c) { c } else { '_' }).collect()
+}
+
+fn case_name(params: &[(String, String)]) -> String {
+    params.iter().map(|(k, v)| format!("{}={}", safe_name(k), safe_name(v))).collect::<Vec<_>>().join(",")
+}
+
+/// The cartesian product of the axes, first axis slowest.
+fn product(axes: &[GridAxis]) -> Vec<Vec<(String, String)>> {
+    let mut out: Vec<Vec<(String, String)>> = vec![vec![]];
+    for ax in axes {
+        let mut next = Vec::with_capacity(out.len() * ax.values.len());
+        for p in &out {
+            for v in &ax.values {
+                let mut q = p.clone();
+                q.push((ax.key.clone(), v.clone()));
+                next.push(q);
+            }
+        }
+        out = next;
+    }
+    out
+}
+
+/// The case list: the product (no hysteresis), or the up-sweep and the down-sweep.
+pub fn build_cases(axes: &[GridAxis], hysteresis: Option<&str>) -> Result<Vec<CaseSpec>> {
+    let Some(hk) = hysteresis else {
+        let cases: Vec<CaseSpec> = product(axes)
+            .into_iter()
+            .enumerate()
+            .map(|(i, p)| CaseSpec {
+                index: i,
+                folder: case_name(&p),
+                branch: "none".into(),
+                params: p,
+                init_from: None,
+                unit: i,
+            })
+            .collect();
+        check_unique(&cases)?;
+        return Ok(cases);
+    };
+    let hi = axes
+        .iter()
+        .position(|a| a.key == hk)
+        .with_context(|| format!("--hysteresis {hk}: not one of the --grid keys ({})", keys_of(axes)))?;
+    let mut num: Vec<(f64, String)> = Vec::new();
+    for v in &axes[hi].values {
+        let x: f64 = v.parse().map_err(|_| anyhow::anyhow!("--hysteresis {hk}: the value {v} is not a number"))?;
+        num.push((x, v.clone()));
+    }
+    num.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut up_axes = axes.to_vec();
+    up_axes[hi].values = num.iter().map(|p| p.1.clone()).collect();
+    let mut down_axes = up_axes.clone();
+    down_axes[hi].values.reverse();
+    let mut cases = Vec::new();
+    for p in product(&up_axes) {
+        let i = cases.len();
+        cases.push(CaseSpec {
+            index: i,
+            folder: format!("up/{}", case_name(&p)),
+            branch: "up".into(),
+            params: p,
+            init_from: None,
+            unit: i,
+        });
+    }
+    let n_up = cases.len();
+    // chains: the other keys' values
+    let mut chains: Vec<Vec<(String, String)>> = Vec::new();
+    for p in product(&down_axes) {
+        let others: Vec<(String, String)> = p.iter().filter(|(k, _)| k != hk).cloned().collect();
+        let chain = match chains.iter().position(|c| *c == others) {
+            Some(c) => c,
+            None => {
+                chains.push(others);
+                chains.len() - 1
+            }
+        };
+        let v = &p[hi].1;
+        let pos = down_axes[hi].values.iter().position(|x| x == v).expect("value of the axis");
+        let init_from = if pos == 0 {
+            format!("up/{}", case_name(&p))
+        } else {
+            let mut q = p.clone();
+            q[hi].1 = down_axes[hi].values[pos - 1].clone();
+            format!("down/{}", case_name(&q))
+        };
+        cases.push(CaseSpec {
+            index: cases.len(),
+            folder: format!("down/{}", case_name(&p)),
+            branch: "down".into(),
+            params: p,
+            init_from: Some(init_from),
+            unit: n_up + chain,
+        });
+    }
+    check_unique(&cases)?;
+    Ok(cases)
+}
+
+fn keys_of(axes: &[GridAxis]) -> String {
+    axes.iter().map(|a| a.key.as_str()).collect::<Vec<_>>().join(", ")
+}
+
+fn check_unique(cases: &[CaseSpec]) -> Result<()> {
+    let mut seen = std::collections::HashMap::new();
+    for c in cases {
+        if let Some(j) = seen.insert(c.folder.clone(), c.index) {
+            bail!(
+                "cases {j} and {} get the same folder name {} (values that differ only in characters replaced by _)",
+                c.index,
+                c.folder
+            );
+        }
+    }
+    Ok(())
+}
+
+/// The state of a case folder.
+#[derive(Clone, Debug, PartialEq)]
+pub enum CaseState {
+    New,
+    /// A checkpoint, no final outcome: resume.
+    Partial,
+    /// Finished with this outcome.
+    Finished(String),
+}
+
+impl CaseState {
+    fn describe(&self) -> String {
+        match self {
+            CaseState::New => "new".into(),
+            CaseState::Partial => "partial".into(),
+            CaseState::Finished(o) => format!("finished:{o}"),
+        }
+    }
+}
+
+/// Read a run folder's state from its manifest and checkpoint.
+pub fn case_state(dir: &Path) -> CaseState {
+    let m: Option<serde_json::Value> =
+        std::fs::read_to_string(dir.join("manifest.json")).ok().and_then(|s| serde_json::from_str(&s).ok());
+    if let Some(m) = &m {
+        if m["status"].as_str() == Some("finished") {
+            if let Some(o) = m["outcome"].as_str() {
+                return CaseState::Finished(o.to_string());
+            }
+        }
+    }
+    if dir.join("checkpoint.json").is_file() {
+        CaseState::Partial
+    } else {
+        CaseState::New
+    }
+}
+
+/// A TOML string literal (for `--set init.from=...`).
+fn toml_string(s: &str) -> String {
+    toml::Value::String(s.to_string()).to_string()
+}
+
+/// Parse `I/N`.
+fn parse_shard(s: &str, origin: &str) -> Result<(usize, usize)> {
+    let (i, n) = s.split_once('/').with_context(|| format!("{origin} {s}: expected I/N, e.g. 0/4"))?;
+    let i: usize = i.trim().parse().with_context(|| format!("{origin} {s}: I is not a non-negative integer"))?;
+    let n: usize = n.trim().parse().with_context(|| format!("{origin} {s}: N is not a positive integer"))?;
+    if n == 0 || i >= n {
+        bail!("{origin} {s}: need 0 <= I < N");
+    }
+    Ok((i, n))
+}
+
+fn shard_from_env() -> Result<Option<(usize, usize)>> {
+    let (Ok(id), Ok(count)) = (std::env::var("SLURM_ARRAY_TASK_ID"), std::env::var("SLURM_ARRAY_TASK_COUNT")) else {
+        return Ok(None);
+    };
+    let num = |name: &str, v: &str| -> Result<usize> {
+        v.trim().parse().with_context(|| format!("{name}={v}: not a non-negative integer"))
+    };
+    let id = num("SLURM_ARRAY_TASK_ID", &id)?;
+    let count = num("SLURM_ARRAY_TASK_COUNT", &count)?;
+    let min = match std::env::var("SLURM_ARRAY_TASK_MIN") {
+        Ok(m) => num("SLURM_ARRAY_TASK_MIN", &m)?,
+        Err(_) => 0,
+    };
+    let i = id.checked_sub(min).with_context(|| format!("SLURM_ARRAY_TASK_ID {id} < SLURM_ARRAY_TASK_MIN {min}"))?;
+    if count == 0 || i >= count {
+        bail!("SLURM_ARRAY_TASK_ID {id} - SLURM_ARRAY_TASK_MIN {min} is not below SLURM_ARRAY_TASK_COUNT {count}: use a contiguous array (--array=0-{})", count.max(1) - 1);
+    }
+    Ok(Some((i, count)))
+}
+
+/// Everything the sweep needs to run its cases.
+struct Plan {
+    dir: PathBuf,
+    scene: Option<PathBuf>,
+    set: Vec<String>,
+    cases: Vec<CaseSpec>,
+}
+
+impl Plan {
+    fn case_dir(&self, c: &CaseSpec) -> PathBuf {
+        self.dir.join(&c.folder)
+    }
+
+    /// The `--set` overrides of a case: the sweep's, the grid values, the starting state.
+    fn case_sets(&self, c: &CaseSpec) -> Vec<String> {
+        let mut s = self.set.clone();
+        for (k, v) in &c.params {
+            s.push(format!("{k}={v}"));
+        }
+        if let Some(f) = &c.init_from {
+            s.push(format!("init.from={}", toml_string(&self.dir.join(f).to_string_lossy())));
+        }
+        s
+    }
+
+    fn scene_of(&self, c: &CaseSpec) -> Result<Scene> {
+        let sets = self.case_sets(c);
+        let s = match &self.scene {
+            Some(p) => Scene::from_file(p, &sets),
+            None => Scene::builtin(&sets),
+        };
+        s.with_context(|| format!("case {} ({})", c.index, c.folder))
+    }
+}
+
+fn write_atomic(path: &Path, text: &str) -> Result<()> {
+    let tmp = path.with_extension(format!("tmp.{}", std::process::id()));
+    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+}
+
+pub fn main(a: Args) -> Result<()> {
+    if a.grid.is_empty() {
+        bail!("give at least one --grid KEY=VALUES, e.g. --grid ca=0.30:0.36:0.01 (a single run is `lamina run`)");
+    }
+    let mut axes: Vec<GridAxis> = Vec::new();
+    for g in &a.grid {
+        let ax = parse_grid(g)?;
+        if axes.iter().any(|x| x.key == ax.key) {
+            bail!("--grid {}: the key {} is swept twice", g, ax.key);
+        }
+        if let Some(s) = a.set.iter().find(|s| s.split_once('=').map(|(k, _)| k.trim()) == Some(ax.key.as_str())) {
+            bail!("--set {s} and --grid {g} both set {}", ax.key);
+        }
+        axes.push(ax);
+    }
+    if a.branch.is_some() && a.hysteresis.is_none() {
+        bail!("--branch needs --hysteresis KEY");
+    }
+    if let Some(b) = &a.branch {
+        if b != "up" && b != "down" {
+            bail!("--branch {b}: expected up or down");
+        }
+    }
+    if let Some(hk) = &a.hysteresis {
+        if a.set.iter().chain(a.grid.iter()).any(|s| s.trim_start().starts_with("init.from")) {
+            bail!("--hysteresis {hk}: the down-sweep sets init.from itself; do not --set or --grid it");
+        }
+    }
+    let cases = build_cases(&axes, a.hysteresis.as_deref())?;
+    let scene_abs = match &a.scene {
+        Some(p) => Some(std::path::absolute(p).with_context(|| format!("{}", p.display()))?),
+        None => None,
+    };
+    let dir = std::path::absolute(&a.out).with_context(|| format!("--out {}", a.out.display()))?;
+    let plan = Plan { dir: dir.clone(), scene: scene_abs.clone(), set: a.set.clone(), cases };
+    // Every case's scene is checked before anything runs (unknown keys, bad values).
+    let base = match &plan.scene {
+        Some(p) => Scene::from_file(p, &plan.set)?,
+        None => Scene::builtin(&plan.set)?,
+    };
+    for c in &plan.cases {
+        plan.scene_of(c)?;
+    }
+    let file = SweepFile {
+        program: "lamina".into(),
+        version: env!("CARGO_PKG_VERSION").into(),
+        command: "sweep".into(),
+        scene: scene_abs.as_ref().map(|p| p.to_string_lossy().into_owned()),
+        scene_hash: base.trajectory_hash(),
+        set: a.set.clone(),
+        grid: axes.clone(),
+        hysteresis: a.hysteresis.clone(),
+        cases: plan.cases.clone(),
+    };
+    let sweep_json = dir.join("sweep.json");
+    if sweep_json.exists() {
+        let old = SweepFile::read(&dir)?;
+        if !old.same_sweep(&file) {
+            bail!(
+                "{} holds a different sweep (scene, --set, --grid or --hysteresis differ); choose another --out",
+                sweep_json.display()
+            );
+        }
+    }
+
+    // Selection: --case, --shard, SLURM, --branch.
+    let shard = match (&a.shard, a.case) {
+        (Some(s), _) => Some(parse_shard(s, "--shard")?),
+        (None, None) => shard_from_env()?,
+        (None, Some(_)) => None,
+    };
+    let mut selected: Vec<usize> = match a.case {
+        Some(k) => {
+            if k >= plan.cases.len() {
+                bail!("--case {k}: the sweep has cases 0..{} (see --list)", plan.cases.len() - 1);
+            }
+            vec![k]
+        }
+        None => {
+            plan.cases.iter().filter(|c| shard.map(|(i, n)| c.unit % n == i).unwrap_or(true)).map(|c| c.index).collect()
+        }
+    };
+    if let Some(b) = &a.branch {
+        selected.retain(|&k| plan.cases[k].branch == *b);
+    }
+
+    if a.list {
+        println!(
+            "# {} cases in {}{}; {} selected",
+            plan.cases.len(),
+            dir.display(),
+            shard.map(|(i, n)| format!(", shard {i}/{n}")).unwrap_or_default(),
+            selected.len()
+        );
+        println!("# index\tunit\tbranch\tstate\tfolder\tstarts from");
+        for &k in &selected {
+            let c = &plan.cases[k];
+            println!(
+                "{}\t{}\t{}\t{}\t{}\t{}",
+                c.index,
+                c.unit,
+                c.branch,
+                case_state(&plan.case_dir(c)).describe(),
+                c.folder,
+                c.init_from.as_deref().unwrap_or("-")
+            );
+        }
+        return Ok(());
+    }
+
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    if a.jobs == 0 {
+        bail!("--jobs must be at least 1");
+    }
+    let threads = a.threads.unwrap_or((cores / a.jobs).max(1));
+    if threads == 0 {
+        bail!("--threads must be at least 1");
+    }
+    if a.jobs * threads > cores {
+        bail!(
+            "--jobs {} x --threads {threads} = {} exceeds the {cores} cores; lower --jobs or --threads",
+            a.jobs,
+            a.jobs * threads
+        );
+    }
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating the sweep folder {}", dir.display()))?;
+    let text = serde_json::to_string_pretty(&file)?;
+    write_atomic(&sweep_json, &text)?;
+    let exe = std::env::current_exe().context("cannot find the lamina executable to run the cases")?;
+    run_cases(&plan, &selected, &exe, a.jobs, threads, a.quiet)
+}
+
+/// What happened to one selected case in this invocation.
+#[derive(Clone, Debug, PartialEq)]
+enum Fate {
+    Skipped(String),
+    Ran(String),
+    Error(String),
+    NotRun(String),
+}
+
+fn run_cases(plan: &Plan, selected: &[usize], exe: &Path, jobs: usize, threads: usize, quiet: bool) -> Result<()> {
+    let by_folder: std::collections::HashMap<&str, usize> =
+        plan.cases.iter().map(|c| (c.folder.as_str(), c.index)).collect();
+    let mut fate: std::collections::BTreeMap<usize, Fate> = std::collections::BTreeMap::new();
+    let mut pending: Vec<usize> = Vec::new();
+    for &k in selected {
+        match case_state(&plan.case_dir(&plan.cases[k])) {
+            CaseState::Finished(o) => {
+                fate.insert(k, Fate::Skipped(o));
+            }
+            _ => pending.push(k),
+        }
+    }
+    let total = selected.len();
+    eprintln!(
+        "lamina sweep: {} cases selected of {} ({} already finished), {} at a time x {threads} threads, in {}",
+        total,
+        plan.cases.len(),
+        total - pending.len(),
+        jobs,
+        plan.dir.display()
+    );
+    let mut running: Vec<(usize, Child, Instant)> = Vec::new();
+    let mut done = total - pending.len();
+    loop {
+        // classify the pending cases
+        let mut ready = Vec::new();
+        let mut drop = Vec::new();
+        for &k in &pending {
+            let c = &plan.cases[k];
+            let Some(dep) = &c.init_from else {
+                ready.push(k);
+                continue;
+            };
+            let dep_dir = plan.dir.join(dep);
+            let dep_k = by_folder.get(dep.as_str()).copied();
+            match case_state(&dep_dir) {
+                CaseState::Finished(o) if o == "failed" => {
+                    drop.push((k, Fate::NotRun(format!("its starting state {dep} failed"))));
+                }
+                CaseState::Finished(_) => ready.push(k),
+                _ => {
+                    let in_play =
+                        dep_k.map(|d| pending.contains(&d) || running.iter().any(|r| r.0 == d)).unwrap_or(false);
+                    if !in_play {
+                        drop.push((k, Fate::NotRun(format!("its starting state {dep} has not finished (not run by this invocation); run again after it"))));
+                    }
+                }
+            }
+        }
+        let changed = !drop.is_empty();
+        for (k, f) in drop {
+            pending.retain(|&p| p != k);
+            if !quiet {
+                if let Fate::NotRun(m) = &f {
+                    eprintln!("not run: {}: {m}", plan.cases[k].folder);
+                }
+            }
+            fate.insert(k, f);
+        }
+        let mut started = 0;
+        for k in ready {
+            if running.len() >= jobs {
+                break;
+            }
+            let c = &plan.cases[k];
+            let cdir = plan.case_dir(c);
+            let resume = case_state(&cdir) == CaseState::Partial;
+            if let Some(dep) = c.init_from.as_deref().filter(|d| d.starts_with("up/")) {
+                if let CaseState::Finished(o) = case_state(&plan.dir.join(dep)) {
+                    if o != "unbounded" {
+                        eprintln!("warning: the down-sweep's top case {} starts from {dep}, which ended `{o}`, not stretched (`unbounded`); choose a top value past the critical point", c.folder);
+                    }
+                }
+            }
+            match spawn_case(plan, c, exe, threads, resume) {
+                Ok(child) => {
+                    if !quiet {
+                        eprintln!("start {}{}", c.folder, if resume { " (resuming from its checkpoint)" } else { "" });
+                    }
+                    running.push((k, child, Instant::now()));
+                    pending.retain(|&p| p != k);
+                    started += 1;
+                }
+                Err(e) => {
+                    pending.retain(|&p| p != k);
+                    fate.insert(k, Fate::Error(format!("{e:#}")));
+                    done += 1;
+                }
+            }
+        }
+        if running.is_empty() {
+            if pending.is_empty() {
+                break;
+            }
+            if started == 0 && !changed {
+                // nothing can start: should not happen (chains end at finished or dropped cases)
+                for k in pending.drain(..) {
+                    fate.insert(k, Fate::NotRun("its starting state could not be run".into()));
+                }
+                break;
+            }
+            continue;
+        }
+        // wait for a child
+        let mut finished_any = false;
+        while !finished_any {
+            let mut i = 0;
+            while i < running.len() {
+                match running[i].1.try_wait() {
+                    Ok(Some(status)) => {
+                        let (k, _, t0) = running.swap_remove(i);
+                        done += 1;
+                        finished_any = true;
+                        let c = &plan.cases[k];
+                        let cdir = plan.case_dir(c);
+                        let f = match case_state(&cdir) {
+                            CaseState::Finished(o) => Fate::Ran(o),
+                            _ => Fate::Error(format!(
+                                "lamina run exited with {status} without a final outcome (see {})",
+                                cdir.join("sweep.log").display()
+                            )),
+                        };
+                        if !quiet {
+                            let l = read_last_l(&cdir).map(|l| format!(", l = {l:.4}")).unwrap_or_default();
+                            match &f {
+                                Fate::Ran(o) => eprintln!(
+                                    "[{done}/{total}] {}: {o}{l} ({:.1} s)",
+                                    c.folder,
+                                    t0.elapsed().as_secs_f64()
+                                ),
+                                Fate::Error(m) => eprintln!("[{done}/{total}] {}: error: {m}", c.folder),
+                                _ => {}
+                            }
+                        }
+                        fate.insert(k, f);
+                    }
+                    Ok(None) => i += 1,
+                    Err(e) => {
+                        let (k, _, _) = running.swap_remove(i);
+                        done += 1;
+                        finished_any = true;
+                        fate.insert(k, Fate::Error(format!("waiting for the child: {e}")));
+                    }
+                }
+            }
+            if !finished_any {
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        }
+    }
+    // summary
+    let mut counts: std::collections::BTreeMap<String, usize> = std::collections::BTreeMap::new();
+    let mut bad = Vec::new();
+    for (k, f) in &fate {
+        let key = match f {
+            Fate::Skipped(o) => format!("{o} (finished before)"),
+            Fate::Ran(o) => o.clone(),
+            Fate::Error(_) => "error".into(),
+            Fate::NotRun(_) => "not run".into(),
+        };
+        *counts.entry(key).or_default() += 1;
+        match f {
+            Fate::Ran(o) | Fate::Skipped(o) if o == "failed" => bad.push(format!("{}: failed", plan.cases[*k].folder)),
+            Fate::Error(m) | Fate::NotRun(m) => bad.push(format!("{}: {m}", plan.cases[*k].folder)),
+            _ => {}
+        }
+    }
+    let summary: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
+    println!("sweep {}: {}", plan.dir.display(), summary.join(", "));
+    if !bad.is_empty() {
+        bail!("{} of {} cases did not finish cleanly:\n  {}", bad.len(), total, bad.join("\n  "));
+    }
+    Ok(())
+}
+
+fn read_last_l(dir: &Path) -> Option<f64> {
+    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).ok()?).ok()?;
+    m["last"]["l"].as_f64()
+}
+
+fn spawn_case(plan: &Plan, c: &CaseSpec, exe: &Path, threads: usize, resume: bool) -> Result<Child> {
+    let cdir = plan.case_dir(c);
+    std::fs::create_dir_all(&cdir).with_context(|| format!("creating {}", cdir.display()))?;
+    let log_path = cdir.join("sweep.log");
+    let log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&log_path)
+        .with_context(|| format!("opening {}", log_path.display()))?;
+    let log2 = log.try_clone().with_context(|| format!("opening {}", log_path.display()))?;
+    let mut cmd = Command::new(exe);
+    cmd.arg("run");
+    if let Some(s) = &plan.scene {
+        cmd.arg(s);
+    }
+    cmd.arg("--out").arg(&cdir).arg("--threads").arg(threads.to_string()).arg("--quiet");
+    for s in plan.case_sets(c) {
+        cmd.arg("--set").arg(s);
+    }
+    // A fresh start may overwrite the remains of a case killed before its first checkpoint
+    // (--force deletes only lamina's files; sweep.log stays).
+    cmd.arg(if resume { "--resume" } else { "--force" });
+    cmd.stdin(Stdio::null()).stdout(log).stderr(log2);
+    cmd.spawn().with_context(|| format!("starting {} for {}", exe.display(), c.folder))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranges_are_inclusive_and_keep_their_decimals() {
+        let g = parse_grid("ca=0.30:0.36:0.01").unwrap();
+        assert_eq!(g.values, ["0.30", "0.31", "0.32", "0.33", "0.34", "0.35", "0.36"]);
+        // 0.1 * 3 = 0.30000000000000004 and (0.7 - 0.1) / 0.2 = 2.9999999999999996
+        assert_eq!(parse_grid("x=0.1:0.7:0.2").unwrap().values, ["0.1", "0.3", "0.5", "0.7"]);
+        assert_eq!(parse_grid("x=0:1:0.3").unwrap().values, ["0.0", "0.3", "0.6", "0.9"]);
+        assert_eq!(parse_grid("x=1e-5:3e-5:1e-5").unwrap().values, ["1e-5", "2e-5", "3e-5"]);
+        assert_eq!(parse_grid("x=2:2:1").unwrap().values, ["2"]);
+        assert_eq!(parse_grid("c=0,2e-5,1e-4").unwrap().values, ["0", "2e-5", "1e-4"]);
+        for bad in
+            ["ca", "ca=", "=1,2", "ca=1:2", "ca=1:0:0.1", "ca=0:1:0", "ca=0:1:-1", "ca=a:1:0.1", "ca=1,,2", "ca=1,1"]
+        {
+            assert!(parse_grid(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn product_names_and_hysteresis_chains() {
+        let axes = [parse_grid("ca=0.30:0.32:0.01").unwrap(), parse_grid("c=0,2e-5").unwrap()];
+        let cs = build_cases(&axes, None).unwrap();
+        let names: Vec<&str> = cs.iter().map(|c| c.folder.as_str()).collect();
+        assert_eq!(
+            names,
+            ["ca=0.30,c=0", "ca=0.30,c=2e-5", "ca=0.31,c=0", "ca=0.31,c=2e-5", "ca=0.32,c=0", "ca=0.32,c=2e-5"]
+        );
+        let hs = build_cases(&axes, Some("ca")).unwrap();
+        assert_eq!(hs.len(), 12);
+        let down: Vec<(&str, &str, usize)> = hs
+            .iter()
+            .filter(|c| c.branch == "down")
+            .map(|c| (c.folder.as_str(), c.init_from.as_deref().unwrap(), c.unit))
+            .collect();
+        assert_eq!(
+            down,
+            [
+                ("down/ca=0.32,c=0", "up/ca=0.32,c=0", 6),
+                ("down/ca=0.32,c=2e-5", "up/ca=0.32,c=2e-5", 7),
+                ("down/ca=0.31,c=0", "down/ca=0.32,c=0", 6),
+                ("down/ca=0.31,c=2e-5", "down/ca=0.32,c=2e-5", 7),
+                ("down/ca=0.30,c=0", "down/ca=0.31,c=0", 6),
+                ("down/ca=0.30,c=2e-5", "down/ca=0.31,c=2e-5", 7),
+            ]
+        );
+        assert!(build_cases(&axes, Some("kb")).is_err());
+        let s = [parse_grid("sheet.shape=disc,square").unwrap()];
+        assert!(build_cases(&s, Some("sheet.shape")).is_err());
+        assert_eq!(safe_name("a/b c\"d"), "a_b_c_d");
+        let clash = [parse_grid("name=a/b,a_b").unwrap()];
+        assert!(build_cases(&clash, None).is_err());
+    }
+
+    #[test]
+    fn shards_parse() {
+        assert_eq!(parse_shard("1/4", "--shard").unwrap(), (1, 4));
+        for bad in ["4/4", "1", "a/2", "0/0"] {
+            assert!(parse_shard(bad, "--shard").is_err(), "{bad}");
+        }
+    }
+}
