@@ -233,6 +233,8 @@ struct Row {
     wall: Option<f64>,
     /// Index of its sweep, if any.
     sweep: Option<usize>,
+    /// The sweep's values as written on the command line (for labels).
+    params: BTreeMap<String, String>,
 }
 
 fn fmt_num(v: f64) -> String {
@@ -261,11 +263,13 @@ pub fn main(a: Args) -> Result<()> {
     }
 
     // which sweep (and case) each run belongs to
-    let sweep_of = |rel: &str| -> Option<(usize, String)> {
+    let sweep_of = |rel: &str| -> Option<(usize, String, Vec<(String, String)>)> {
         found.sweeps.iter().enumerate().find_map(|(i, (srel, s))| {
             let inner =
                 if srel == "." { Some(rel) } else { rel.strip_prefix(srel.as_str()).and_then(|r| r.strip_prefix('/')) };
-            inner.and_then(|inner| s.cases.iter().find(|c| c.folder == inner).map(|c| (i, c.branch.clone())))
+            inner.and_then(|inner| {
+                s.cases.iter().find(|c| c.folder == inner).map(|c| (i, c.branch.clone(), c.params.clone()))
+            })
         })
     };
 
@@ -317,9 +321,9 @@ pub fn main(a: Args) -> Result<()> {
 
     let mut rows: Vec<Row> = Vec::new();
     for r in &found.runs {
-        let (sweep, branch) = match sweep_of(&r.rel) {
-            Some((i, b)) => (Some(i), b),
-            None => (None, "none".to_string()),
+        let (sweep, branch, params) = match sweep_of(&r.rel) {
+            Some((i, b, p)) => (Some(i), b, p.into_iter().collect()),
+            None => (None, "none".to_string(), BTreeMap::new()),
         };
         let m = &r.manifest;
         let mut obs = BTreeMap::new();
@@ -338,6 +342,7 @@ pub fn main(a: Args) -> Result<()> {
             unstable: None,
             wall: Some(m.wall_time_total_s),
             sweep,
+            params,
         });
     }
     for c in &found.continuations {
@@ -370,6 +375,7 @@ pub fn main(a: Args) -> Result<()> {
                 unstable: if unstable.is_finite() { Some(unstable as i64) } else { None },
                 wall: None,
                 sweep: None,
+                params: BTreeMap::new(),
             });
         }
     }
@@ -447,7 +453,7 @@ fn sweep_plots(s: &SweepFile, srel: &str, rows: &[&Row], dir: &Path, prefix: &st
     let other_text = |r: &Row| -> String {
         others
             .iter()
-            .map(|k| format!("{k}={}", r.keys.get(k).map(|s| s.as_str()).unwrap_or("?")))
+            .map(|k| format!("{k}={}", r.params.get(k).or(r.keys.get(k)).map(|s| s.as_str()).unwrap_or("?")))
             .collect::<Vec<_>>()
             .join(" ")
     };
@@ -598,7 +604,10 @@ fn continuation_plots(conts: &[Continuation], dir: &Path) -> Result<Vec<PathBuf>
         for c in conts.iter().filter(|c| c.param == param) {
             let ui = c.header.iter().position(|h| h == "unstable").expect("checked");
             let pts: Vec<(f64, f64, bool)> = c.rows.iter().map(|r| (r[0], r[1], r[ui] > 0.0)).collect();
-            for (piece, unstable) in stability_pieces(&pts) {
+            let pieces = stability_pieces(&pts);
+            let n = pieces.len();
+            // a last piece of one point is already the end of the piece before it
+            for (piece, unstable) in pieces.into_iter().filter(|(q, _)| n == 1 || q.len() > 1) {
                 p.series.push(Series { label: c.rel.clone(), points: piece, dashed: unstable, markers: false });
             }
         }

@@ -1,0 +1,325 @@
+//! `lamina sweep` and `lamina collect` as a user calls them (tiny meshes, short runs).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn lamina(args: &[&str], cwd: &Path) -> Output {
+    lamina_env(args, cwd, &[])
+}
+
+fn lamina_env(args: &[&str], cwd: &Path, env: &[(&str, &str)]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_lamina"));
+    c.args(args).current_dir(cwd);
+    for v in ["SLURM_ARRAY_TASK_ID", "SLURM_ARRAY_TASK_COUNT", "SLURM_ARRAY_TASK_MIN"] {
+        c.env_remove(v);
+    }
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    c.output().expect("run lamina")
+}
+
+fn tmpdir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("lamina-sweep-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+fn json(p: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))).unwrap()
+}
+
+/// The listed folders (5th column of `--list`), in order.
+fn listed(o: &Output) -> Vec<String> {
+    String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| l.split('\t').nth(4).unwrap().to_string())
+        .collect()
+}
+
+const TINY: &str = "kb = 0.0\n[sheet]\nresolution = 4\n[time]\nmethod = \"bs32\"\n[stop]\nt_max = 1.0\n[output]\nframes_every = 0.0\ncheckpoint_every = 0.25\n";
+
+fn scene(d: &Path) -> String {
+    let p = d.join("s.toml");
+    std::fs::write(&p, TINY).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+#[test]
+fn list_names_the_product_and_selects_shards_and_cases() {
+    let d = tmpdir("list");
+    let s = scene(&d);
+    let out = d.join("sw");
+    let o = out.to_str().unwrap();
+    let base = ["sweep", &s, "--grid", "ca=0.20:0.22:0.01", "--grid", "c=0,1e-4", "--out", o, "--list"];
+    let r = lamina(&base, &d);
+    assert!(r.status.success(), "{}", text(&r));
+    let all = listed(&r);
+    assert_eq!(
+        all,
+        ["ca=0.20,c=0", "ca=0.20,c=1e-4", "ca=0.21,c=0", "ca=0.21,c=1e-4", "ca=0.22,c=0", "ca=0.22,c=1e-4"]
+    );
+    assert!(String::from_utf8_lossy(&r.stdout).contains("\tnew\t"), "{}", text(&r));
+    assert!(!out.exists(), "--list writes nothing");
+    // --shard I/N: units with unit % N == I
+    let r = lamina(&[&base[..], &["--shard", "1/4"]].concat(), &d);
+    assert_eq!(listed(&r), [all[1].clone(), all[5].clone()], "{}", text(&r));
+    // the same from the SLURM array variables (ID - MIN)
+    let env = [("SLURM_ARRAY_TASK_ID", "3"), ("SLURM_ARRAY_TASK_COUNT", "4"), ("SLURM_ARRAY_TASK_MIN", "2")];
+    let r = lamina_env(&base, &d, &env);
+    assert_eq!(listed(&r), [all[1].clone(), all[5].clone()], "{}", text(&r));
+    // --case K
+    let r = lamina(&[&base[..], &["--case", "3"]].concat(), &d);
+    assert_eq!(listed(&r), [all[3].clone()]);
+    // errors name the problem
+    for (extra, expect) in [
+        (vec!["--case", "6"], "--case 6"),
+        (vec!["--shard", "4/4"], "--shard 4/4"),
+        (vec!["--hysteresis", "kb"], "--hysteresis kb"),
+        (vec!["--grid", "ca=0.3"], "swept twice"),
+        (vec!["--set", "c=1"], "both set c"),
+        (vec!["--grid", "speed=1,2"], "unknown field `speed`"),
+    ] {
+        let r = lamina(&[&base[..], &extra[..]].concat(), &d);
+        assert_eq!(r.status.code(), Some(1), "{extra:?}: {}", text(&r));
+        assert!(text(&r).contains(expect), "{extra:?}: {}", text(&r));
+    }
+    let r = lamina(&["sweep", &s, "--grid", "ca=0.3:0.2:0.01", "--out", o], &d);
+    assert!(r.status.code() == Some(1) && text(&r).contains("STOP (0.2) is below START (0.3)"), "{}", text(&r));
+    let r = lamina(&["sweep", &s, "--grid", "ca=0.2,0.3", "--out", o, "--jobs", "100000", "--threads", "1"], &d);
+    assert!(r.status.code() == Some(1) && text(&r).contains("exceeds the"), "{}", text(&r));
+    assert!(!out.exists());
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn cases_run_are_skipped_when_finished_and_resume_when_interrupted() {
+    let d = tmpdir("run");
+    let s = scene(&d);
+    let out = d.join("sw");
+    let o = out.to_str().unwrap();
+    let args = ["sweep", &s, "--grid", "ca=0.2,0.25", "--out", o, "--jobs", "1", "--threads", "1"];
+    // Case 1 was started earlier and killed at t = 0.5: its folder holds a checkpoint at 0.5 and a
+    // manifest without an outcome (stop.t_max is not part of the trajectory, so this is the same run).
+    let c1 = out.join("ca=0.25");
+    let r = lamina(&["run", &s, "--out", c1.to_str().unwrap(), "--set", "ca=0.25", "--set", "stop.t_max=0.5"], &d);
+    assert!(r.status.success(), "{}", text(&r));
+    let mut m = json(&c1.join("manifest.json"));
+    m["status"] = "running".into();
+    m["outcome"] = serde_json::Value::Null;
+    std::fs::write(c1.join("manifest.json"), m.to_string()).unwrap();
+    let mut ck = json(&c1.join("checkpoint.json"));
+    ck["finished"] = false.into();
+    std::fs::write(c1.join("checkpoint.json"), ck.to_string()).unwrap();
+
+    let r = lamina(&args, &d);
+    assert!(r.status.success(), "{}", text(&r));
+    let msg = text(&r);
+    assert!(msg.contains("start ca=0.25 (resuming from its checkpoint)"), "{msg}");
+    assert!(msg.contains("2 t_max"), "{msg}");
+    let sw = json(&out.join("sweep.json"));
+    assert_eq!(sw["cases"].as_array().unwrap().len(), 2);
+    assert_eq!(sw["grid"][0]["values"], serde_json::json!(["0.2", "0.25"]));
+    let m0 = json(&out.join("ca=0.2/manifest.json"));
+    assert_eq!(m0["scene"]["ca"].as_f64(), Some(0.2));
+    assert_eq!(m0["outcome"].as_str(), Some("t_max"));
+    assert_eq!(m0["threads"].as_u64(), Some(1));
+    let m1 = json(&c1.join("manifest.json"));
+    assert_eq!((m1["resumed"].as_u64(), m1["t"].as_f64(), m1["outcome"].as_str()), (Some(1), Some(1.0), Some("t_max")));
+    // the resumed case continues bitwise where an uninterrupted run goes
+    let straight = d.join("straight");
+    let r = lamina(&["run", &s, "--out", straight.to_str().unwrap(), "--set", "ca=0.25", "--threads", "1"], &d);
+    assert!(r.status.success(), "{}", text(&r));
+    assert_eq!(json(&straight.join("checkpoint.json"))["x"], json(&c1.join("checkpoint.json"))["x"]);
+    let rows = std::fs::read_to_string(c1.join("observables.csv")).unwrap();
+    assert_eq!(rows, std::fs::read_to_string(straight.join("observables.csv")).unwrap());
+
+    // run again: both finished, nothing runs, nothing changes
+    let before = std::fs::read_to_string(out.join("ca=0.2/manifest.json")).unwrap();
+    let r = lamina(&args, &d);
+    assert!(r.status.success(), "{}", text(&r));
+    assert!(text(&r).contains("2 t_max (finished before)") && !text(&r).contains("start "), "{}", text(&r));
+    assert_eq!(before, std::fs::read_to_string(out.join("ca=0.2/manifest.json")).unwrap());
+    // a different grid into the same folder is refused
+    let r = lamina(&["sweep", &s, "--grid", "ca=0.2,0.3", "--out", o], &d);
+    assert!(r.status.code() == Some(1) && text(&r).contains("holds a different sweep"), "{}", text(&r));
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn hysteresis_down_sweep_starts_from_its_neighbour_and_collect_tabulates_it() {
+    let d = tmpdir("hyst");
+    let s = scene(&d);
+    let out = d.join("sw");
+    let o = out.to_str().unwrap();
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let jobs = if cores >= 2 { "2" } else { "1" };
+    let args = [
+        "sweep",
+        &s,
+        "--grid",
+        "ca=0.2:0.3:0.1",
+        "--grid",
+        "c=0,1e-4",
+        "--hysteresis",
+        "ca",
+        "--out",
+        o,
+        "--jobs",
+        jobs,
+        "--threads",
+        "1",
+    ];
+    let r = lamina(&[&args[..], &["--list"]].concat(), &d);
+    assert_eq!(
+        listed(&r),
+        [
+            "up/ca=0.2,c=0",
+            "up/ca=0.2,c=1e-4",
+            "up/ca=0.3,c=0",
+            "up/ca=0.3,c=1e-4",
+            "down/ca=0.3,c=0",
+            "down/ca=0.3,c=1e-4",
+            "down/ca=0.2,c=0",
+            "down/ca=0.2,c=1e-4"
+        ]
+    );
+    // the down branch alone cannot start before the up branch has finished
+    let r = lamina(&[&args[..], &["--branch", "down"]].concat(), &d);
+    assert_eq!(r.status.code(), Some(1), "{}", text(&r));
+    assert!(text(&r).contains("has not finished"), "{}", text(&r));
+    assert!(!out.join("down").exists(), "{}", text(&r));
+
+    let r = lamina(&args, &d);
+    assert!(r.status.success(), "{}", text(&r));
+    let msg = text(&r);
+    // the top value (0.3) is below the critical point here: the user is told
+    assert!(msg.contains("warning: the down-sweep's top case down/ca=0.3,c=0"), "{msg}");
+    for c in ["0", "1e-4"] {
+        let top = json(&out.join(format!("down/ca=0.3,c={c}/manifest.json")));
+        let low = json(&out.join(format!("down/ca=0.2,c={c}/manifest.json")));
+        let up_dir = std::path::absolute(out.join(format!("up/ca=0.3,c={c}"))).unwrap();
+        let nb_dir = std::path::absolute(out.join(format!("down/ca=0.3,c={c}"))).unwrap();
+        assert_eq!(top["scene"]["init"]["from"].as_str(), Some(up_dir.to_str().unwrap()));
+        assert_eq!(low["scene"]["init"]["from"].as_str(), Some(nb_dir.to_str().unwrap()));
+        assert!(json(&out.join(format!("up/ca=0.3,c={c}/manifest.json")))["scene"]["init"].get("from").is_none());
+        // each down case ran after its neighbour had finished: it starts at the neighbour's end
+        let first_l = |dir: &str| -> f64 {
+            let t = std::fs::read_to_string(out.join(dir).join("observables.csv")).unwrap();
+            t.lines().nth(1).unwrap().split(',').nth(3).unwrap().parse().unwrap()
+        };
+        let l_up = json(&out.join(format!("up/ca=0.3,c={c}/manifest.json")))["last"]["l"].as_f64().unwrap();
+        let l_top = top["last"]["l"].as_f64().unwrap();
+        assert!((first_l(&format!("down/ca=0.3,c={c}")) - l_up).abs() < 1e-9 * l_up);
+        assert!((first_l(&format!("down/ca=0.2,c={c}")) - l_top).abs() < 1e-9 * l_top);
+        let pos_done = msg.find(&format!("down/ca=0.3,c={c}: t_max")).unwrap();
+        let pos_start = msg.find(&format!("start down/ca=0.2,c={c}")).unwrap();
+        assert!(pos_done < pos_start, "{msg}");
+    }
+
+    // a continuation branch and a plain run next to the sweep
+    let cont = d.join("cont");
+    std::fs::create_dir_all(&cont).unwrap();
+    std::fs::write(
+        cont.join("manifest.json"),
+        r#"{"command": "continue", "param": "ca", "scene": {"ca": 0.3, "c": 2e-5}}"#,
+    )
+    .unwrap();
+    std::fs::write(
+        cont.join("branch.csv"),
+        "param,l,lx,ly,lz,resid,unstable\n0.30,4.0,4.0,2.0,0.1,1e-9,0\n0.32,4.5,4.5,2.0,0.1,1e-9,0\n0.33,6.0,6.0,1.9,0.1,1e-9,1\n0.31,9.0,9.0,1.8,0.1,1e-9,1\n0.32,12.0,12.0,1.7,0.1,1e-9,0\n",
+    )
+    .unwrap();
+    let plain = d.join("plain");
+    let r = lamina(&["run", &s, "--out", plain.to_str().unwrap(), "--set", "stop.t_max=0.2"], &d);
+    assert!(r.status.success(), "{}", text(&r));
+
+    let dd = d.to_str().unwrap();
+    let r = lamina(&["collect", dd, "--out", d.join("t/table.csv").to_str().unwrap()], &d);
+    assert!(r.status.success(), "{}", text(&r));
+    let table = std::fs::read_to_string(d.join("t/table.csv")).unwrap();
+    let mut lines = table.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(&header[..6], ["folder", "ca", "c", "branch", "outcome", "status"], "{table}");
+    for col in ["t", "l", "lx", "dmax", "resid", "dipole_xy", "unstable", "wall_time_s"] {
+        assert!(header.contains(&col), "{col}: {header:?}");
+    }
+    let rows: Vec<Vec<String>> = lines
+        .map(|l| {
+            // the folder is quoted when it holds a comma
+            let (f, rest) = if let Some(r) = l.strip_prefix('"') {
+                let (f, rest) = r.split_once("\",").unwrap();
+                (f.to_string(), rest)
+            } else {
+                let (f, rest) = l.split_once(',').unwrap();
+                (f.to_string(), rest)
+            };
+            std::iter::once(f).chain(rest.split(',').map(String::from)).collect()
+        })
+        .collect();
+    assert_eq!(rows.len(), 8 + 5 + 1, "{table}");
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let row = |folder: &str| rows.iter().find(|r| r[0] == folder).unwrap_or_else(|| panic!("{folder}: {table}"));
+    let r = row("sw/down/ca=0.2,c=1e-4");
+    assert_eq!((r[col("ca")].as_str(), r[col("c")].as_str(), r[col("branch")].as_str()), ("0.2", "0.0001", "down"));
+    assert_eq!(r[col("outcome")], "t_max");
+    let l: f64 = r[col("l")].parse().unwrap();
+    let ml = json(&out.join("down/ca=0.2,c=1e-4/manifest.json"))["last"]["l"].as_f64().unwrap();
+    assert_eq!(l, ml, "the final l, from the manifest");
+    assert_eq!(row("sw/up/ca=0.3,c=0")[col("branch")], "up");
+    assert_eq!(row("plain")[col("branch")], "none");
+    let conts: Vec<&Vec<String>> = rows.iter().filter(|r| r[0] == "cont").collect();
+    assert_eq!(conts.len(), 5);
+    assert_eq!(
+        conts.iter().map(|r| (r[col("ca")].as_str(), r[col("outcome")].as_str())).collect::<Vec<_>>(),
+        [("0.3", "stable"), ("0.32", "stable"), ("0.33", "unstable"), ("0.31", "unstable"), ("0.32", "stable")]
+    );
+    assert_eq!(conts[2][col("unstable")], "1");
+    assert_eq!(conts[1][col("lx")], "4.5");
+    // plots: l against ca (4 curves: up/down x c), the phase diagram, the continuation
+    let lsvg = std::fs::read_to_string(d.join("t/l_vs_ca.svg")).unwrap();
+    for label in ["up c=0", "down c=1e-4"] {
+        assert!(lsvg.contains(&format!(">{label}</text>")), "{label}: {lsvg}");
+    }
+    assert!(d.join("t/phase_ca_c.svg").is_file() && d.join("t/phase.csv").is_file());
+    let phase = std::fs::read_to_string(d.join("t/phase.csv")).unwrap();
+    assert_eq!(phase.lines().next(), Some("c,ca_c_below,ca_c,ca_s_below,ca_s"));
+    assert_eq!(phase.lines().count(), 3, "{phase}");
+    let csvg = std::fs::read_to_string(d.join("t/continue_l_vs_ca.svg")).unwrap();
+    // stable, unstable (to the last point): two lines, the second dashed (+ the legend key)
+    assert_eq!(csvg.matches("<polyline").count(), 2, "{csvg}");
+    assert_eq!(csvg.matches("stroke-dasharray").count(), 2, "{csvg}");
+
+    // plain run folders only: the differing keys are the columns
+    let pd = d.join("plain2");
+    for kb in ["0", "0.001"] {
+        let r = lamina(
+            &[
+                "run",
+                &s,
+                "--out",
+                pd.join(format!("kb{kb}")).to_str().unwrap(),
+                "--set",
+                &format!("kb={kb}"),
+                "--set",
+                "stop.t_max=0.1",
+            ],
+            &d,
+        );
+        assert!(r.status.success(), "{}", text(&r));
+    }
+    let r = lamina(&["collect", pd.to_str().unwrap(), "--no-plots"], &d);
+    assert!(r.status.success(), "{}", text(&r));
+    let t = std::fs::read_to_string(pd.join("table.csv")).unwrap();
+    assert!(t.starts_with("folder,kb,branch,outcome,"), "{t}");
+    assert!(t.contains("\nkb0,0,none,t_max,") && t.contains("\nkb0.001,0.001,none,t_max,"), "{t}");
+    let r = lamina(&["collect", d.join("nothing").to_str().unwrap()], &d);
+    assert_eq!(r.status.code(), Some(1));
+    std::fs::remove_dir_all(&d).ok();
+}
