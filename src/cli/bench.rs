@@ -257,16 +257,13 @@ fn calibrate(a: &Args) -> Result<()> {
     Ok(())
 }
 
+/// What the plot and the crossover need of a CSV row.
 struct Row {
     imp: String,
     n: usize,
     tol: f64,
-    order: usize,
-    leaf: usize,
-    t_first: f64,
     t_eval: f64,
     l2: f64,
-    estimated: bool,
 }
 
 fn sweep(a: &Args) -> Result<()> {
@@ -304,17 +301,7 @@ fn sweep(a: &Args) -> Result<()> {
         };
         let (d, td) = direct_at(k, &pts, &f, &idx);
         let td_full = td * n as f64 / idx.len() as f64;
-        let r = Row {
-            imp: "direct".into(),
-            n,
-            tol: 0.0,
-            order: 0,
-            leaf: 0,
-            t_first: td_full,
-            t_eval: td_full,
-            l2: 0.0,
-            estimated,
-        };
+        let r = Row { imp: "direct".into(), n, tol: 0.0, t_eval: td_full, l2: 0.0 };
         writeln!(
             w,
             "direct,{},disc,{n},,,,{:.5},{:.5},0,0,{},{},{mach}",
@@ -363,17 +350,7 @@ fn sweep(a: &Args) -> Result<()> {
                 estimated as u8
             )?;
             w.flush()?;
-            rows.push(Row {
-                imp: "lamina_fmm".into(),
-                n,
-                tol,
-                order: fmm.order(),
-                leaf: fmm.leaf_size(),
-                t_first,
-                t_eval: best,
-                l2,
-                estimated,
-            });
+            rows.push(Row { imp: "lamina_fmm".into(), n, tol, t_eval: best, l2 });
         }
     }
     // crossover: smallest N in the sweep where the FMM beats the direct sum, per tolerance
@@ -408,7 +385,6 @@ fn sweep(a: &Args) -> Result<()> {
         )?;
         eprintln!("tol {tol:.0e}: crossover N ~ {}", cross.map(|c| format!("{c:.0}")).unwrap_or("-".into()));
     }
-    let _ = rows.iter().map(|r| (r.order, r.leaf, r.t_first, r.estimated)).count();
     write_plot(&a.plot, &rows, &a.kernel)?;
     eprintln!("wrote {}, {}, {}", a.out.display(), cpath.display(), a.plot.display());
     Ok(())
@@ -416,7 +392,7 @@ fn sweep(a: &Args) -> Result<()> {
 
 /// Time per evaluation against measured relative L2 error, one series per N (log-log), SVG
 /// (drawn with [`lamina::plot`]); the direct sum's time per N is a dashed line of the same colour.
-fn write_plot(path: &PathBuf, rows: &[Row], kernel: &str) -> Result<()> {
+fn write_plot(path: &std::path::Path, rows: &[Row], kernel: &str) -> Result<()> {
     use lamina::plot::{Plot, Series};
     let pts: Vec<&Row> = rows.iter().filter(|r| r.imp == "lamina_fmm" && r.l2 > 0.0).collect();
     if pts.is_empty() {

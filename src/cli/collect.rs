@@ -263,7 +263,9 @@ pub fn main(a: Args) -> Result<()> {
     }
 
     // which sweep (and case) each run belongs to
-    let sweep_of = |rel: &str| -> Option<(usize, String, Vec<(String, String)>)> {
+    // (sweep index, branch, the case's values as written)
+    type CaseOf = (usize, String, Vec<(String, String)>);
+    let sweep_of = |rel: &str| -> Option<CaseOf> {
         found.sweeps.iter().enumerate().find_map(|(i, (srel, s))| {
             let inner =
                 if srel == "." { Some(rel) } else { rel.strip_prefix(srel.as_str()).and_then(|r| r.strip_prefix('/')) };
@@ -463,7 +465,7 @@ fn sweep_plots(s: &SweepFile, srel: &str, rows: &[&Row], dir: &Path, prefix: &st
         let label = match (r.branch.as_str(), others.is_empty()) {
             ("none", true) => "steady states".to_string(),
             ("none", false) => other_text(r),
-            (b, true) => format!("{b}"),
+            (b, true) => b.to_string(),
             (b, false) => format!("{b} {}", other_text(r)),
         };
         let gi = match groups.iter().position(|g| g.0 == label) {
@@ -519,8 +521,12 @@ fn sweep_plots(s: &SweepFile, srel: &str, rows: &[&Row], dir: &Path, prefix: &st
         let up = pick(&["up", "none"]);
         let down = pick(&["down"]);
         let c = up.iter().find(|(_, r)| r.outcome == "unbounded").map(|p| p.0);
-        let c_below =
-            up.iter().filter(|(x, r)| r.outcome == "steady" && c.map(|c| *x < c).unwrap_or(true)).map(|p| p.0).last();
+        let c_below = up
+            .iter()
+            .rev()
+            .filter(|(x, r)| r.outcome == "steady" && c.map(|c| *x < c).unwrap_or(true))
+            .map(|p| p.0)
+            .next();
         let stretched = |x: f64, r: &Row| -> bool {
             if r.outcome != "steady" {
                 return false;
@@ -535,7 +541,8 @@ fn sweep_plots(s: &SweepFile, srel: &str, rows: &[&Row], dir: &Path, prefix: &st
             }
         };
         let s_ = down.iter().find(|(x, r)| stretched(*x, r)).map(|p| p.0);
-        let s_below = s_.and_then(|s| down.iter().filter(|(x, r)| *x < s && !stretched(*x, r)).map(|p| p.0).last());
+        let s_below =
+            s_.and_then(|s| down.iter().rev().filter(|(x, r)| *x < s && !stretched(*x, r)).map(|p| p.0).next());
         let o = |v: Option<f64>| v.map(fmt_num).unwrap_or_default();
         let combo_vals: String = others
             .iter()
