@@ -612,14 +612,16 @@ fn run_cases(plan: &Plan, selected: &[usize], exe: &Path, jobs: usize, threads: 
         }
     }
     let total = selected.len();
-    eprintln!(
-        "lamina sweep: {} cases selected of {} ({} already finished), {} at a time x {threads} threads, in {}",
-        total,
-        plan.cases.len(),
-        total - pending.len(),
-        jobs,
-        plan.dir.display()
-    );
+    if !quiet {
+        eprintln!(
+            "lamina sweep: {} cases selected of {} ({} already finished), {} at a time x {threads} threads, in {}",
+            total,
+            plan.cases.len(),
+            total - pending.len(),
+            jobs,
+            plan.dir.display()
+        );
+    }
     let mut running: Vec<(usize, Child, Instant)> = Vec::new();
     let mut done = total - pending.len();
     loop {
