@@ -769,7 +769,8 @@ fn run_cases(plan: &Plan, selected: &[usize], exe: &Path, jobs: usize, threads: 
         }
     }
     let summary: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
-    println!("sweep {}: {}", plan.dir.display(), summary.join(", "));
+    let summary = if summary.is_empty() { "no case selected".to_string() } else { summary.join(", ") };
+    println!("sweep {}: {summary}", plan.dir.display());
     if !bad.is_empty() {
         bail!("{} of {} cases did not finish cleanly:\n  {}", bad.len(), total, bad.join("\n  "));
     }
