@@ -361,7 +361,22 @@ impl Plot {
             let longest = entries.iter().map(|(_, se)| se.label.chars().count()).max().unwrap_or(0) as f64;
             let bw = (40.0 + 7.0 * longest).min(pw * 0.6);
             let bh = 8.0 + 18.0 * entries.len() as f64;
-            let (bx, by) = (ml + pw - bw - 8.0, mt + 8.0);
+            // the corner with the fewest drawn points under the box (top right on a tie)
+            let drawn: Vec<(f64, f64)> =
+                self.series.iter().flat_map(|se| self.pieces(se)).flatten().map(|(x, y)| (px(x), py(y))).collect();
+            let corners = [
+                (ml + pw - bw - 8.0, mt + 8.0),
+                (ml + 8.0, mt + 8.0),
+                (ml + pw - bw - 8.0, mt + ph - bh - 8.0),
+                (ml + 8.0, mt + ph - bh - 8.0),
+            ];
+            let under = |(bx, by): (f64, f64)| {
+                drawn
+                    .iter()
+                    .filter(|(x, y)| *x >= bx - 4.0 && *x <= bx + bw + 4.0 && *y >= by - 4.0 && *y <= by + bh + 4.0)
+                    .count()
+            };
+            let (bx, by) = corners.iter().copied().min_by_key(|c| under(*c)).unwrap_or(corners[0]);
             let _ = writeln!(
                 s,
                 "<rect x=\"{bx:.1}\" y=\"{by:.1}\" width=\"{bw:.1}\" height=\"{bh:.1}\" fill=\"white\" fill-opacity=\"0.85\" stroke=\"#999\"/>"
@@ -499,6 +514,23 @@ mod tests {
         assert_eq!(count(&svg, "<circle"), 3);
         let c0 = COLORS[0];
         assert_eq!(count(&svg, &format!("stroke=\"{c0}\"")), 3, "both 'up' series and its legend entry share a colour");
+    }
+
+    #[test]
+    fn the_legend_avoids_the_data() {
+        // a rising curve fills the top right and the bottom left corners
+        let mut p = Plot::new("", "x", "y");
+        p.series.push(Series {
+            label: "rising".into(),
+            points: (0..=20).map(|i| (i as f64, i as f64)).collect(),
+            dashed: false,
+            markers: true,
+        });
+        let svg = p.to_svg(760, 520);
+        let rect = svg.lines().find(|l| l.contains("fill-opacity")).unwrap();
+        let x: f64 = rect.split("x=\"").nth(1).unwrap().split('"').next().unwrap().parse().unwrap();
+        let y: f64 = rect.split("y=\"").nth(1).unwrap().split('"').next().unwrap().parse().unwrap();
+        assert!(x < 200.0 && y < 100.0, "top left: {rect}");
     }
 
     #[test]

@@ -160,9 +160,12 @@ fn hysteresis_down_sweep_starts_from_its_neighbour_and_collect_tabulates_it() {
     let o = out.to_str().unwrap();
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     let jobs = if cores >= 2 { "2" } else { "1" };
+    // a tilted start for the up-sweep; the down-sweep must not tilt its inherited states again
     let args = [
         "sweep",
         &s,
+        "--set",
+        "init.rotate=[0.0, 0.0, 5.0]",
         "--grid",
         "ca=0.2:0.3:0.1",
         "--grid",
@@ -208,7 +211,10 @@ fn hysteresis_down_sweep_starts_from_its_neighbour_and_collect_tabulates_it() {
         let nb_dir = std::path::absolute(out.join(format!("down/ca=0.3,c={c}"))).unwrap();
         assert_eq!(top["scene"]["init"]["from"].as_str(), Some(up_dir.to_str().unwrap()));
         assert_eq!(low["scene"]["init"]["from"].as_str(), Some(nb_dir.to_str().unwrap()));
-        assert!(json(&out.join(format!("up/ca=0.3,c={c}/manifest.json")))["scene"]["init"].get("from").is_none());
+        let up = json(&out.join(format!("up/ca=0.3,c={c}/manifest.json")));
+        assert!(up["scene"]["init"].get("from").is_none());
+        assert_eq!(up["scene"]["init"]["rotate"], serde_json::json!([0.0, 0.0, 5.0]));
+        assert_eq!(low["scene"]["init"]["rotate"], serde_json::json!([0.0, 0.0, 0.0]));
         // each down case ran after its neighbour had finished: it starts at the neighbour's end
         let first_l = |dir: &str| -> f64 {
             let t = std::fs::read_to_string(out.join(dir).join("observables.csv")).unwrap();

@@ -439,6 +439,15 @@ pub fn main(a: Args) -> Result<()> {
     Ok(())
 }
 
+/// " (sweep DIR)" for a sweep below the collected folder, nothing for the folder itself.
+fn in_sweep(srel: &str) -> String {
+    if srel == "." {
+        String::new()
+    } else {
+        format!(" (sweep {srel})")
+    }
+}
+
 /// The key whose values are the x axis, and the others.
 fn sweep_axes(s: &SweepFile) -> (String, Vec<String>) {
     let xk = s.hysteresis.clone().unwrap_or_else(|| s.grid[0].key.clone());
@@ -482,7 +491,7 @@ fn sweep_plots(s: &SweepFile, srel: &str, rows: &[&Row], dir: &Path, prefix: &st
         }
     }
     let mut p = Plot::new(
-        format!("steady-state l against {xk} (sweep {srel})"),
+        format!("steady-state l against {xk}{}", in_sweep(srel)),
         xk.clone(),
         "l (extent along the extension axis)",
     );
@@ -560,7 +569,7 @@ fn sweep_plots(s: &SweepFile, srel: &str, rows: &[&Row], dir: &Path, prefix: &st
     written.push(path);
     if others.len() == 1 {
         let k2 = &others[0];
-        let mut p = Plot::new(format!("critical {xk} against {k2} (sweep {srel})"), k2.clone(), xk.clone());
+        let mut p = Plot::new(format!("critical {xk} against {k2}{}", in_sweep(srel)), k2.clone(), xk.clone());
         let mut cs: Vec<(f64, f64)> = phase.iter().filter_map(|(k, c, _)| Some((((*k)?), (*c)?))).collect();
         let mut ss: Vec<(f64, f64)> = phase.iter().filter_map(|(k, _, s)| Some((((*k)?), (*s)?))).collect();
         cs.sort_by(|a, b| a.0.total_cmp(&b.0));

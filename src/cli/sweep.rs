@@ -29,7 +29,9 @@
 //!   case from the scene's own initial state (the compact rest shape, or whatever `init` says),
 //!   and a down-sweep in which each case starts from its upper neighbour's final state
 //!   (`init.from` = that folder): the top case of the down-sweep starts from the up-sweep's top
-//!   case. Pick a top KEY value past the critical point, so that this case ends stretched
+//!   case. A down case starts from exactly that state: its `init.stretch`, `init.rotate` and
+//!   `init.noise` are reset (they describe the up-sweep's start and would be applied again).
+//!   Pick a top KEY value past the critical point, so that this case ends stretched
 //!   (`unbounded`); a warning is printed when it ended `steady`. The down-sweep's cases therefore
 //!   run one after another along KEY; chains for different values of the other keys run in
 //!   parallel. Scheduling units: each up case is one, each down chain is one (so a shard runs a
@@ -37,6 +39,8 @@
 //!   one array and the down branch as a second array that depends on it). A case whose starting
 //!   state is not finished and not run by this invocation is left for later (exit status 1); one
 //!   whose starting state `failed` is not run.
+//!
+//! Two sweeps must not run the same case at the same time (shards and `--case` never overlap).
 //!
 //! Exit status 0 when every selected case has finished with an outcome other than `failed`.
 
@@ -437,6 +441,11 @@ impl Plan {
         }
         if let Some(f) = &c.init_from {
             s.push(format!("init.from={}", toml_string(&self.dir.join(f).to_string_lossy())));
+            // exactly that state: the scene's initial stretch, rotation and noise are for the
+            // up-sweep's rest-shape start, and would otherwise be applied again to it
+            s.push("init.stretch=[1.0, 1.0, 1.0]".into());
+            s.push("init.rotate=[0.0, 0.0, 0.0]".into());
+            s.push("init.noise=0.0".into());
         }
         s
     }
