@@ -191,7 +191,7 @@ fn lookup(scene: &serde_json::Value, key: &str) -> Option<String> {
         serde_json::Value::String(s) => s.clone(),
         serde_json::Value::Number(n) => match n.as_i64() {
             Some(i) => i.to_string(),
-            None => n.as_f64().map(|f| f.to_string()).unwrap_or_else(|| n.to_string()),
+            None => n.as_f64().map(fmt_num).unwrap_or_else(|| n.to_string()),
         },
         other => other.to_string(),
     })
@@ -237,11 +237,16 @@ struct Row {
     params: BTreeMap<String, String>,
 }
 
+/// Shortest round-trip decimal text; exponent form below 1e-4 and from 1e15 in magnitude (so
+/// round-off such as 2.4e-11 stays short); NaN is an empty field.
 fn fmt_num(v: f64) -> String {
+    let a = v.abs();
     if v.is_nan() {
         String::new()
-    } else {
+    } else if v == 0.0 || (1e-4..1e15).contains(&a) || a.is_infinite() {
         format!("{v}")
+    } else {
+        format!("{v:e}")
     }
 }
 
@@ -653,7 +658,11 @@ mod tests {
     fn lookup_and_csv_quoting() {
         let v: serde_json::Value = serde_json::json!({"ca": 0.3, "c": 2e-5, "sheet": {"resolution": 6, "shape": "disc"}, "init": {"from": null}});
         assert_eq!(lookup(&v, "ca").as_deref(), Some("0.3"));
-        assert_eq!(lookup(&v, "c").as_deref(), Some("0.00002"));
+        assert_eq!(lookup(&v, "c").as_deref(), Some("2e-5"));
+        assert_eq!(fmt_num(-2.370435630063691e-11), "-2.370435630063691e-11");
+        assert_eq!(fmt_num(0.0001), "0.0001");
+        assert_eq!(fmt_num(11.350000000000001), "11.350000000000001");
+        assert_eq!(fmt_num(f64::NAN), "");
         assert_eq!(lookup(&v, "sheet.resolution").as_deref(), Some("6"));
         assert_eq!(lookup(&v, "sheet.shape").as_deref(), Some("disc"));
         assert_eq!(lookup(&v, "init.from"), None);
