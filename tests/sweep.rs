@@ -302,6 +302,35 @@ fn hysteresis_down_sweep_starts_from_its_neighbour_and_collect_tabulates_it() {
     assert_eq!(csvg.matches("<polyline").count(), 2, "{csvg}");
     assert_eq!(csvg.matches("stroke-dasharray").count(), 2, "{csvg}");
 
+    // The critical values, from outcomes set by hand (the tiny runs here all end at t_max):
+    // up: 0.2 steady (l = 3), 0.3 unbounded; down, c = 0: 0.3 stretched (14), 0.2 compact
+    // (3.1 < 1.1 x 3); down, c = 1e-4: 0.3 and 0.2 stretched (14, 10).
+    for (case, outcome, l) in [
+        ("up/ca=0.2,c=0", "steady", 3.0),
+        ("up/ca=0.3,c=0", "unbounded", 40.0),
+        ("down/ca=0.3,c=0", "steady", 14.0),
+        ("down/ca=0.2,c=0", "steady", 3.1),
+        ("up/ca=0.2,c=1e-4", "steady", 3.0),
+        ("up/ca=0.3,c=1e-4", "unbounded", 40.0),
+        ("down/ca=0.3,c=1e-4", "steady", 14.0),
+        ("down/ca=0.2,c=1e-4", "steady", 10.0),
+    ] {
+        let p = out.join(case).join("manifest.json");
+        let mut m = json(&p);
+        m["outcome"] = outcome.into();
+        m["last"]["l"] = l.into();
+        std::fs::write(&p, m.to_string()).unwrap();
+    }
+    let r = lamina(&["collect", o, "--out", d.join("t2/table.csv").to_str().unwrap()], &d);
+    assert!(r.status.success(), "{}", text(&r));
+    let phase = std::fs::read_to_string(d.join("t2/phase.csv")).unwrap();
+    assert_eq!(phase, "c,ca_c_below,ca_c,ca_s_below,ca_s\n0,0.2,0.3,0.2,0.3\n0.0001,0.2,0.3,,0.2\n");
+    let psvg = std::fs::read_to_string(d.join("t2/phase_ca_c.svg")).unwrap();
+    assert_eq!(psvg.matches("<polyline").count(), 2, "{psvg}");
+    let lsvg = std::fs::read_to_string(d.join("t2/l_vs_ca.svg")).unwrap();
+    // steady points: up 0.2 (x2), down 0.3 and 0.2 (x2): the up curves have one point each
+    assert_eq!(lsvg.matches("<polyline").count(), 2, "{lsvg}");
+
     // plain run folders only: the differing keys are the columns
     let pd = d.join("plain2");
     for kb in ["0", "0.001"] {
