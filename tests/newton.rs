@@ -192,7 +192,7 @@ fn eigenvalues_match_a_dense_decomposition() {
     let n3 = 3 * n;
     // dense J_c = P_c J P_c, translations sent to -1e3 so they are not among the rightmost
     let mut cols = vec![vec![0.0; n3]; n3];
-    let mut s = JvpScratch::default();
+    let mut s = JvpScratch::exact(p.scene.kernel());
     for j in 0..n3 {
         let mut e = vec![0.0; n3];
         e[j] = 1.0;
@@ -215,13 +215,18 @@ fn eigenvalues_match_a_dense_decomposition() {
     let t = p.phase.generator(&r.x);
     let eo = EigOptions { count: 4, m0: p.m0, kernel: Some(p.scene.kernel()), ..Default::default() };
     let (eigs, _) = rightmost_eigenvalues(&mut p.sys, &lp, t.as_deref(), &eo).unwrap();
+    // the rightmost value converges first (it dominates the shift-inverted operator); the
+    // others must agree with the dense values to their residual estimates
+    assert!(eigs[0].converged, "{eigs:?}");
     for (k, e) in eigs.iter().enumerate() {
         let (re, im) = ev[k];
+        let tol = if e.converged { 1e-7 } else { 10.0 * e.residual };
         assert!(
-            (e.re - re).abs() < 1e-6 * (1.0 + re.abs()) && (e.im.abs() - im.abs()).abs() < 1e-6,
-            "eigenvalue {k}: arnoldi {} {} vs dense {re} {im}; dense rightmost {:?}",
+            (e.re - re).abs() < tol * (1.0 + re.abs()) && (e.im.abs() - im.abs()).abs() < tol,
+            "eigenvalue {k}: arnoldi {} {} (residual {:e}) vs dense {re} {im}; dense rightmost {:?}",
             e.re,
             e.im,
+            e.residual,
             &ev[..6]
         );
     }

@@ -149,9 +149,12 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         let t = phase.generator(&x);
         let eo = EigOptions { count: a.eigs, m0: p.m0, kernel: Some(p.scene.kernel()), ..Default::default() };
         let (eigs, st) = rightmost_eigenvalues(&mut p.sys, &lp, t.as_deref(), &eo)?;
-        let mut text = String::from("k,re,im,residual,neutral\n");
+        let mut text = String::from("k,re,im,residual,neutral,converged\n");
         for (k, e) in eigs.iter().enumerate() {
-            text.push_str(&format!("{k},{:.10e},{:.10e},{:.3e},{}\n", e.re, e.im, e.residual, e.neutral));
+            text.push_str(&format!(
+                "{k},{:.10e},{:.10e},{:.3e},{},{}\n",
+                e.re, e.im, e.residual, e.neutral, e.converged
+            ));
         }
         folder.write_text("eigenvalues.csv", &text)?;
         let nu = unstable_count(&eigs);

@@ -35,6 +35,8 @@ pub struct Eig {
     pub residual: f64,
     /// The eigenvector is (to 1e-3) the generator of a continuous symmetry (not counted).
     pub neutral: bool,
+    /// `residual <= tol` (unconverged values are estimates only).
+    pub converged: bool,
 }
 
 /// Settings.
@@ -171,8 +173,12 @@ pub fn rightmost_eigenvalues(
             let mut w = vec![0.0; n3];
             let st = gmres(&mut op, &mut pc, &v[j], &mut w, &gopts)?;
             stats.solves += 1;
-
             stats.gmres_iterations += st.iters;
+            if !(st.rel_res <= SOLVE_OK) {
+                // an inaccurate solve would put its error into the basis: stop here
+                k_used = j.max(1);
+                break;
+            }
             w.iter_mut().for_each(|x| *x = -*x);
             for _pass in 0..2 {
                 for i in 0..=j {
@@ -234,7 +240,7 @@ pub fn rightmost_eigenvalues(
             }
             let nx = norm(&xr).max(1e-300);
             axpy(1.0 / nx, &xr, &mut restart_vec);
-            eigs.push(Eig { re: lre, im: lim, residual: resid, neutral });
+            eigs.push(Eig { re: lre, im: lim, residual: resid, neutral, converged: resid <= opts.tol });
         }
         eigs.sort_by(|a, b| b.re.partial_cmp(&a.re).unwrap_or(std::cmp::Ordering::Equal));
         best = eigs;
