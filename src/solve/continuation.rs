@@ -1,0 +1,488 @@
+//! Pseudo-arclength continuation of steady states in a scalar parameter, with fold location and
+//! stability along the branch.
+//!
+//! # Method (Keller 1977; Doedel, AUTO; Kuznetsov, *Elements of Applied Bifurcation Theory*,
+//! 10.2)
+//! A branch point is `z = (x, lam, p)`: a shape `x` (mean-free displacements as in
+//! [`super::newton`]; translations pinned exactly), the rotation drift `lam` where the flow has a
+//! rotational symmetry, and the parameter `p`. With the tangent `tau` at the last point `z_k`
+//! (`J tau_x + t tau_lam + G_p tau_p = 0`, unit length, oriented like the previous tangent),
+//! the predictor is `z_k + ds tau` and the corrector is Newton on
+//!
+//! `P_c G(x; p) + lam t = 0`,  `t.(x - x_ref) = 0`,  `<tau, z - z_k> - ds = 0`,
+//!
+//! with the inner product `<a, b> = a_x.b_x / N + a_lam b_lam + a_p b_p` (an RMS displacement per
+//! node against the parameter). Each Newton step is one bordered linear solve by GMRES with the
+//! block-eliminated bordered preconditioner (the sparse local `P` of [`super::precond`] plus a
+//! Schur complement for the borders). `G_p = dG/dp` is exact for `Ca` (`-M F / Ca`) and a
+//! one-sided difference of the residual otherwise (relative step 1e-6).
+//!
+//! # Step control
+//! A corrector that converges in at most 4 steps grows `ds` by 1.5 (up to `ds_max`); one that
+//! fails halves it and retries (down to `ds_min`).
+//!
+//! # Folds
+//! A fold (turning point) is where `tau_p` changes sign. It is located by bisection on the
+//! arclength from the last point before the sign change: each trial point is corrected and its
+//! tangent's `tau_p` evaluated, until the bracket in `p` is below `fold_tol` (1e-7 by default,
+//! so the fold parameter is known to better than 1e-6).
+//!
+//! # Stability
+//! With `eigs > 0`, the rightmost eigenvalues ([`super::eigs`]) are computed at every point and
+//! `unstable` counts those with positive real part. A change of `unstable` without a fold between
+//! two points is reported as a branch point candidate (a symmetry-breaking pitchfork on the
+//! paper's mirror-symmetric meshes), with the bracket in `p`.
+
+use super::eigs::{project_mean_free, rightmost_eigenvalues, unstable_count, Eig, EigOptions};
+use super::jacobian::{JvpScratch, LinPoint};
+use super::krylov::{dot, gmres, GmresOpts, LinOp, Precond};
+use super::newton::{pinning_shift, residual, Phase};
+use super::precond::SparseLuPrecond;
+use crate::sim::SimError;
+use crate::steady::Prepared;
+use crate::Vec3;
+
+/// Continuation settings.
+#[derive(Clone, Debug)]
+pub struct ContOptions {
+    pub param: String,
+    pub from: f64,
+    pub to: f64,
+    pub ds: f64,
+    pub ds_min: f64,
+    pub ds_max: f64,
+    pub max_points: usize,
+    /// Corrector tolerance on `|P_c G| / |v_inf|`.
+    pub tol: f64,
+    pub max_newton: usize,
+    /// Rightmost eigenvalues per point (0: none).
+    pub eigs: usize,
+    pub fold_tol: f64,
+    pub max_stretch: f64,
+}
+
+impl Default for ContOptions {
+    fn default() -> Self {
+        ContOptions {
+            param: "ca".into(),
+            from: 0.2,
+            to: 0.4,
+            ds: 0.01,
+            ds_min: 1e-6,
+            ds_max: 0.2,
+            max_points: 300,
+            tol: 1e-9,
+            max_newton: 8,
+            eigs: 3,
+            fold_tol: 1e-7,
+            max_stretch: 20.0,
+        }
+    }
+}
+
+/// A point of the branch (a continuation state).
+#[derive(Clone, Debug)]
+pub struct State {
+    pub x: Vec<Vec3>,
+    pub lam: f64,
+    pub p: f64,
+}
+
+/// A tangent, same layout as [`State`] (the x part is a displacement).
+#[derive(Clone, Debug)]
+pub struct Tangent {
+    pub x: Vec<f64>,
+    pub lam: f64,
+    pub p: f64,
+}
+
+/// One computed point.
+#[derive(Clone, Debug)]
+pub struct Point {
+    pub state: State,
+    pub tangent: Tangent,
+    pub residual: f64,
+    pub newton: usize,
+    pub gmres: usize,
+    pub eigs: Vec<Eig>,
+    pub unstable: Option<usize>,
+    pub ds: f64,
+    /// This point is a located fold.
+    pub fold: bool,
+}
+
+/// A special point.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Special {
+    pub param: f64,
+    pub l: f64,
+    pub kind: String,
+    /// Parameter bracket (for branch-point candidates).
+    pub bracket: [f64; 2],
+}
+
+/// The bordered Newton operator `[[-P_c J, -t, -P_c G_p], [t^T, 0, 0], [tau_x^T/N, tau_lam, tau_p]]`.
+struct ContOp<'a> {
+    prep: &'a mut Prepared,
+    lp: &'a LinPoint,
+    t: Option<&'a [f64]>,
+    gp: &'a [f64],
+    tau: &'a Tangent,
+    scratch: JvpScratch,
+    w: Vec<Vec3>,
+    jw: Vec<Vec3>,
+    apps: usize,
+}
+
+fn n_border(t: Option<&[f64]>) -> usize {
+    1 + usize::from(t.is_some())
+}
+
+impl LinOp for ContOp<'_> {
+    fn dim(&self) -> usize {
+        3 * self.lp.x.len() + n_border(self.t)
+    }
+    fn apply(&mut self, z: &[f64], y: &mut [f64]) -> Result<(), SimError> {
+        let n = self.lp.x.len();
+        let n3 = 3 * n;
+        self.w.as_flattened_mut().copy_from_slice(&z[..n3]);
+        project_mean_free(self.w.as_flattened_mut());
+        self.prep.sys.jvp(self.lp, &self.w, &mut self.jw, &mut self.scratch)?;
+        self.apps += 2;
+        let jw = self.jw.as_flattened();
+        let (ilam, ip) = match self.t {
+            Some(_) => (Some(n3), n3 + 1),
+            None => (None, n3),
+        };
+        let dp = z[ip];
+        for i in 0..n3 {
+            y[i] = -jw[i] - self.gp[i] * dp;
+        }
+        if let (Some(t), Some(il)) = (self.t, ilam) {
+            for i in 0..n3 {
+                y[i] -= t[i] * z[il];
+            }
+            y[il] = dot(t, &self.w.as_flattened()[..n3]);
+        }
+        project_mean_free(&mut y[..n3]);
+        let wf = self.w.as_flattened();
+        let mut s = dot(&self.tau.x, wf) / n as f64 + self.tau.p * dp;
+        if let Some(il) = ilam {
+            s += self.tau.lam * z[il];
+        }
+        y[ip] = s;
+        Ok(())
+    }
+}
+
+/// Block elimination of `[[P, B], [C, D]]` with `k` borders: `Z = P^-1 B`, `S = D - C Z`,
+/// `mu = S^-1 (s - C P^-1 r)`, `z = P^-1 r - Z mu`.
+struct BorderPc {
+    p: SparseLuPrecond,
+    z: Vec<Vec<f64>>,
+    c: Vec<Vec<f64>>,
+    sinv: Vec<Vec<f64>>,
+}
+
+impl BorderPc {
+    fn new(mut p: SparseLuPrecond, b: Vec<Vec<f64>>, c: Vec<Vec<f64>>, d: Vec<Vec<f64>>) -> BorderPc {
+        let k = b.len();
+        let z: Vec<Vec<f64>> = b
+            .into_iter()
+            .map(|mut col| {
+                project_mean_free(&mut col);
+                p.solve_in_place(&mut col);
+                project_mean_free(&mut col);
+                col
+            })
+            .collect();
+        let mut s = vec![vec![0.0; k]; k];
+        for i in 0..k {
+            for j in 0..k {
+                s[i][j] = d[i][j] - dot(&c[i], &z[j]);
+            }
+        }
+        BorderPc { p, z, c, sinv: invert_small(&s) }
+    }
+}
+
+/// Inverse of a 1x1 or 2x2 matrix (zero where singular).
+fn invert_small(s: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    match s.len() {
+        1 => vec![vec![if s[0][0] != 0.0 { 1.0 / s[0][0] } else { 0.0 }]],
+        2 => {
+            let det = s[0][0] * s[1][1] - s[0][1] * s[1][0];
+            if det == 0.0 {
+                return vec![vec![0.0; 2]; 2];
+            }
+            vec![vec![s[1][1] / det, -s[0][1] / det], vec![-s[1][0] / det, s[0][0] / det]]
+        }
+        _ => unreachable!("at most two borders"),
+    }
+}
+
+impl Precond for BorderPc {
+    fn apply(&mut self, r: &[f64], out: &mut [f64]) {
+        let n3 = self.p.dim();
+        let k = self.z.len();
+        out[..n3].copy_from_slice(&r[..n3]);
+        project_mean_free(&mut out[..n3]);
+        self.p.solve_in_place(&mut out[..n3]);
+        project_mean_free(&mut out[..n3]);
+        let rhs: Vec<f64> = (0..k).map(|i| r[n3 + i] - dot(&self.c[i], &out[..n3])).collect();
+        let mu: Vec<f64> = (0..k).map(|i| (0..k).map(|j| self.sinv[i][j] * rhs[j]).sum()).collect();
+        for j in 0..k {
+            for q in 0..n3 {
+                out[q] -= self.z[j][q] * mu[j];
+            }
+            out[n3 + j] = mu[j];
+        }
+    }
+}
+
+/// The continuation driver: owns the problem and the phase data.
+pub struct Continuation<'a> {
+    pub prep: &'a mut Prepared,
+    pub opts: ContOptions,
+    t: Option<Vec<f64>>,
+    x_ref: Vec<Vec3>,
+    pub mobility_applications: usize,
+}
+
+/// The weighted inner product of two tangents.
+fn tdot(a: &Tangent, b: &Tangent, n: usize) -> f64 {
+    dot(&a.x, &b.x) / n as f64 + a.lam * b.lam + a.p * b.p
+}
+
+impl<'a> Continuation<'a> {
+    pub fn new(prep: &'a mut Prepared, opts: ContOptions, x_ref: &[Vec3]) -> Continuation<'a> {
+        let t = prep.phase.border(x_ref);
+        Continuation { prep, opts, t, x_ref: x_ref.to_vec(), mobility_applications: 0 }
+    }
+
+    fn set_p(&mut self, p: f64) -> Result<(), SimError> {
+        self.prep.set_param(&self.opts.param, p).map_err(|m| SimError::Mesh(crate::mesh::MeshError::Invalid(m)))
+    }
+
+    /// `P_c dG/dp` at `(x, p)` (flat), given the residual there.
+    fn dgdp(&mut self, x: &[Vec3], p: f64, lp: &LinPoint) -> Result<Vec<f64>, SimError> {
+        let mut gp: Vec<f64> = if self.opts.param == "ca" {
+            lp.u.as_flattened().iter().map(|u| -u / p).collect()
+        } else {
+            let scale = match self.opts.param.as_str() {
+                "c" | "kb" => 1e-4,
+                _ => 1.0,
+            };
+            let h = 1e-6 * p.abs().max(scale);
+            self.set_p(p + h)?;
+            let l2 = self.prep.sys.linearize(x);
+            self.set_p(p)?;
+            let l2 = l2?;
+            self.mobility_applications += 1;
+            l2.g.as_flattened().iter().zip(lp.g.as_flattened()).map(|(a, b)| (a - b) / h).collect()
+        };
+        project_mean_free(&mut gp);
+        Ok(gp)
+    }
+
+    /// Solve the bordered system at `z` with the given last row (`tau`) and right-hand side.
+    #[allow(clippy::too_many_arguments)]
+    fn bordered_solve(
+        &mut self,
+        lp: &LinPoint,
+        gp: &[f64],
+        tau: &Tangent,
+        rhs: &[f64],
+        rtol: f64,
+    ) -> Result<(Vec<f64>, usize), SimError> {
+        let n = lp.x.len();
+        let n3 = 3 * n;
+        let t = self.t.clone();
+        let m0 = self.prep.m0;
+        let pc = SparseLuPrecond::new(&self.prep.sys, &lp.x, m0, 0.0)
+            .map_err(|e| SimError::Mesh(crate::mesh::MeshError::Invalid(e.to_string())))?;
+        // borders: columns B, rows C, corner D (P ~ -J: the preconditioner is -(L + m0/Ca K))
+        let mut b = Vec::new();
+        let mut c = Vec::new();
+        let k = n_border(t.as_deref());
+        let mut d = vec![vec![0.0; k]; k];
+        if let Some(t) = &t {
+            b.push(t.iter().map(|v| -v).collect::<Vec<f64>>());
+            c.push(t.clone());
+        }
+        b.push(gp.iter().map(|v| -v).collect());
+        c.push(tau.x.iter().map(|v| v / n as f64).collect());
+        if t.is_some() {
+            d[1][0] = tau.lam;
+            d[1][1] = tau.p;
+        } else {
+            d[0][0] = tau.p;
+        }
+        let mut bp = BorderPc::new(pc, b, c, d);
+        let mut zsol = vec![0.0; n3 + k];
+        let prep: &mut Prepared = self.prep;
+        let mut op = ContOp {
+            prep,
+            lp,
+            t: t.as_deref(),
+            gp,
+            tau,
+            scratch: JvpScratch::default(),
+            w: vec![[0.0; 3]; n],
+            jw: vec![[0.0; 3]; n],
+            apps: 0,
+        };
+        let gopts = GmresOpts { restart: 80, max_iter: 800, rtol, atol: 0.0 };
+        let st = gmres(&mut op, &mut bp, rhs, &mut zsol, &gopts)?;
+        self.mobility_applications += op.apps;
+        Ok((zsol, st.iters))
+    }
+
+    /// The unit tangent at a solution, oriented along `prev` (or with `tau_p` of sign `dir`).
+    pub fn tangent(&mut self, s: &State, prev: Option<&Tangent>, dir: f64) -> Result<(Tangent, usize), SimError> {
+        self.set_p(s.p)?;
+        let lp = self.prep.sys.linearize(&s.x)?;
+        self.mobility_applications += 1;
+        let gp = self.dgdp(&s.x, s.p, &lp)?;
+        let n = s.x.len();
+        let n3 = 3 * n;
+        let k = n_border(self.t.as_deref());
+        // last row: the previous tangent, or (0, 0, 1)
+        let row = match prev {
+            Some(t) => t.clone(),
+            None => Tangent { x: vec![0.0; n3], lam: 0.0, p: 1.0 },
+        };
+        let mut rhs = vec![0.0; n3 + k];
+        rhs[n3 + k - 1] = 1.0;
+        let (z, it) = self.bordered_solve(&lp, &gp, &row, &rhs, 1e-10)?;
+        let mut tx = z[..n3].to_vec();
+        project_mean_free(&mut tx);
+        let lam = if k == 2 { z[n3] } else { 0.0 };
+        let mut tau = Tangent { x: tx, lam, p: z[n3 + k - 1] };
+        let nn = tdot(&tau, &tau, n).sqrt();
+        let mut sgn = 1.0 / nn;
+        match prev {
+            Some(pv) if tdot(&tau, pv, n) < 0.0 => sgn = -sgn,
+            None if tau.p * dir < 0.0 => sgn = -sgn,
+            _ => {}
+        }
+        tau.x.iter_mut().for_each(|v| *v *= sgn);
+        tau.lam *= sgn;
+        tau.p *= sgn;
+        Ok((tau, it))
+    }
+
+    /// Correct the prediction `z_k + ds tau` onto the branch. `Ok(None)`: no convergence.
+    pub fn correct(&mut self, zk: &State, tau: &Tangent, ds: f64) -> Result<Option<(State, f64, usize, usize)>, SimError> {
+        let n = zk.x.len();
+        let n3 = 3 * n;
+        let k = n_border(self.t.as_deref());
+        let mut s = State {
+            x: zk.x.iter().enumerate().map(|(i, q)| std::array::from_fn(|c| q[c] + ds * tau.x[3 * i + c])).collect(),
+            lam: zk.lam + ds * tau.lam,
+            p: zk.p + ds * tau.p,
+        };
+        let mut gm_total = 0;
+        for it in 0..=self.opts.max_newton {
+            if !(s.p.is_finite()) || self.set_p(s.p).is_err() {
+                return Ok(None);
+            }
+            let t = self.t.clone();
+            let res = match residual(&mut self.prep.sys, &s.x, s.lam, t.as_deref(), &self.x_ref) {
+                Ok(r) => r,
+                Err(e) if e.is_recoverable() => return Ok(None),
+                Err(e) => return Err(e),
+            };
+            self.mobility_applications += 1;
+            // arclength residual
+            let dxs: Vec<f64> = (0..n3).map(|i| s.x[i / 3][i % 3] - zk.x[i / 3][i % 3]).collect();
+            let mut dxm = dxs.clone();
+            project_mean_free(&mut dxm);
+            let arc = dot(&tau.x, &dxm) / n as f64 + tau.lam * (s.lam - zk.lam) + tau.p * (s.p - zk.p) - ds;
+            let conv = res.rel <= self.opts.tol && arc.abs() <= 1e-10 * ds.abs().max(1e-12);
+            if conv {
+                // pin the translation exactly
+                let (c, _) = pinning_shift(&self.prep.flow, res.mean);
+                for q in s.x.iter_mut() {
+                    for j in 0..3 {
+                        q[j] += c[j];
+                    }
+                }
+                return Ok(Some((s, res.rel, it, gm_total)));
+            }
+            if it == self.opts.max_newton || !res.rel.is_finite() {
+                return Ok(None);
+            }
+            let gp = self.dgdp(&s.x, s.p, &res.lp)?;
+            let mut rhs = res.r.clone();
+            rhs.push(-arc);
+            let eta = (0.01 * res.rel.sqrt()).clamp(1e-9, 1e-3);
+            let (z, gi) = self.bordered_solve(&res.lp, &gp, tau, &rhs, eta)?;
+            gm_total += gi;
+            for i in 0..n {
+                for c in 0..3 {
+                    s.x[i][c] += z[3 * i + c];
+                }
+            }
+            if k == 2 {
+                s.lam += z[n3];
+            }
+            s.p += z[n3 + k - 1];
+            // keep the sheet at the stagnation point
+            let (c, _) = pinning_shift(&self.prep.flow, res.mean);
+            for q in s.x.iter_mut() {
+                for j in 0..3 {
+                    q[j] += c[j];
+                }
+            }
+        }
+        Ok(None)
+    }
+
+    /// Eigenvalues at a point.
+    pub fn stability(&mut self, s: &State) -> Result<(Vec<Eig>, Option<usize>), SimError> {
+        if self.opts.eigs == 0 {
+            return Ok((Vec::new(), None));
+        }
+        self.set_p(s.p)?;
+        let lp = self.prep.sys.linearize(&s.x)?;
+        let g = self.prep.phase.generator(&s.x);
+        let eo = EigOptions { count: self.opts.eigs, m0: self.prep.m0, kernel: Some(self.prep.scene.kernel()), ..Default::default() };
+        let (e, st) = rightmost_eigenvalues(&mut self.prep.sys, &lp, g.as_deref(), &eo)?;
+        self.mobility_applications += st.mobility_applications + 1;
+        let u = unstable_count(&e);
+        Ok((e, Some(u)))
+    }
+
+    /// Locate a fold between `a` (with tangent `ta`, `tau_p` of one sign) and the point at
+    /// arclength `ds` from it (opposite sign), by bisection on the arclength.
+    pub fn locate_fold(&mut self, a: &State, ta: &Tangent, ds: f64) -> Result<Option<(State, Tangent)>, SimError> {
+        let sign0 = ta.p.signum();
+        let (mut lo, mut hi) = (0.0, ds);
+        let mut best: Option<(State, Tangent)> = None;
+        let mut p_lo = a.p;
+        let mut p_hi = f64::NAN;
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            let Some((s, _, _, _)) = self.correct(a, ta, mid)? else { break };
+            let (t, _) = self.tangent(&s, Some(ta), 0.0)?;
+            if t.p.signum() == sign0 {
+                lo = mid;
+                p_lo = s.p;
+            } else {
+                hi = mid;
+                p_hi = s.p;
+            }
+            best = Some((s, t));
+            if (p_hi - p_lo).abs() < self.opts.fold_tol || (hi - lo) < 1e-12 {
+                break;
+            }
+        }
+        Ok(best)
+    }
+}
+
+/// The number of nodes' mean-free displacement, for callers.
+pub fn phase_for(prep: &Prepared) -> Phase {
+    prep.phase
+}
