@@ -90,6 +90,17 @@ impl Shape {
         }
     }
 
+    /// The node count of the generated mesh at `resolution` (as the generators count; no
+    /// check of the resolution's validity).
+    pub fn node_count(self, resolution: usize) -> u128 {
+        let r = resolution as u128;
+        match self {
+            Shape::Disc => 1 + 2 * r * (r + 1),
+            Shape::Square => (r + 1) * (r + 1),
+            Shape::Rectangle => (2 * r + 1) * (r + 1),
+        }
+    }
+
     /// Lower-case name (`disc`, `square`, `rectangle`).
     pub fn name(self) -> &'static str {
         match self {
@@ -121,13 +132,10 @@ pub enum MeshError {
     /// A generator was asked for a resolution it cannot build.
     #[error("{shape} mesh: resolution {resolution} is not allowed: {reason}")]
     Resolution { shape: Shape, resolution: usize, reason: String },
-    /// The file could not be opened, read or written.
-    #[error("{}: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    /// The file could not be opened, read or written (the cause is in the message, not a
+    /// `source`, so that `{:#}` does not print it twice).
+    #[error("{}: {err}", path.display())]
+    Io { path: PathBuf, err: std::io::Error },
     /// A syntax or content error at a given line (1-based) of a mesh file.
     #[error("{}:{line}: {msg}", path.display())]
     Parse { path: PathBuf, line: usize, msg: String },
@@ -177,8 +185,21 @@ fn check_count(shape: Shape, resolution: usize, n_nodes: u128) -> Result<(), Mes
             reason: format!("it would need {n_nodes} nodes, more than the limit {MAX_NODES}"),
         });
     }
-    Ok(())
+    crate::output::check_memory(
+        &format!("building it ({n_nodes} nodes)"),
+        n_nodes * MESH_BYTES_PER_NODE as u128,
+        crate::output::available_memory(),
+    )
+    .map_err(|reason| MeshError::Resolution { shape, resolution, reason })
 }
+
+/// About how many bytes building a generated mesh (with its edges and hinges) takes per node
+/// at its peak: measured as the peak RSS of `lamina mesh --resolution 400` (321201 nodes)
+/// divided by the node count, rounded up (see the README).
+pub const MESH_BYTES_PER_NODE: u64 = 600;
+
+/// Largest coordinate magnitude a mesh may have: squared distances must not overflow.
+pub const MAX_COORD: f64 = 1e100;
 
 impl Mesh {
     /// One of the paper's shapes at a given resolution (see the module docs; `resolution` is
@@ -339,7 +360,7 @@ impl Mesh {
     pub fn from_file(path: &Path) -> Result<Mesh, MeshError> {
         let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).unwrap_or_default();
         let text =
-            std::fs::read_to_string(path).map_err(|source| MeshError::Io { path: path.to_path_buf(), source })?;
+            std::fs::read_to_string(path).map_err(|source| MeshError::Io { path: path.to_path_buf(), err: source })?;
         let (nodes, tris) = match ext.as_str() {
             "msh" => parse_msh(path, &text)?,
             "obj" => parse_obj(path, &text)?,
@@ -515,6 +536,11 @@ impl Mesh {
             if !p.iter().all(|c| c.is_finite()) {
                 return Err(MeshError::Invalid(format!("node {i} has a non-finite coordinate {p:?}")));
             }
+            if !p.iter().all(|c| c.abs() <= MAX_COORD) {
+                return Err(MeshError::Invalid(format!(
+                    "node {i} at {p:?} is too far out: coordinates must be at most {MAX_COORD:e} in magnitude (lengths are computed from their squares)"
+                )));
+            }
         }
         for (ti, t) in self.tris.iter().enumerate() {
             for &v in t {
@@ -650,6 +676,17 @@ impl Mesh {
     /// paper's `l_min`. Grid-based, about linear in the number of nodes.
     pub fn l_min(&self) -> f64 {
         closest_pair_hint(&self.nodes, self.shortest_edge()).map(|p| p.2).unwrap_or(f64::INFINITY)
+    }
+
+    /// The median edge length (0 without triangles).
+    pub fn median_edge(&self) -> f64 {
+        let mut l: Vec<f64> = self.edges().iter().map(|e| norm(sub(self.nodes[e[1]], self.nodes[e[0]]))).collect();
+        if l.is_empty() {
+            return 0.0;
+        }
+        let mid = l.len() / 2;
+        let (_, m, _) = l.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
+        *m
     }
 
     /// Length of the shortest edge (an upper bound of `l_min`); `None` without triangles.
@@ -802,7 +839,7 @@ impl Mesh {
 }
 
 fn write_file(path: &Path, bytes: &[u8]) -> Result<(), MeshError> {
-    let io = |source| MeshError::Io { path: path.to_path_buf(), source };
+    let io = |source| MeshError::Io { path: path.to_path_buf(), err: source };
     let mut f = std::fs::File::create(path).map_err(io)?;
     f.write_all(bytes).map_err(io)?;
     Ok(())
@@ -873,6 +910,30 @@ pub fn closest_pair_hint(x: &[Vec3], upper: Option<f64>) -> Option<(usize, usize
         // Nothing within one cell: grow the cells (terminates: the box is finite).
         h = (4.0 * h).min(ext);
     }
+}
+
+/// Every pair of points closer than `radius` (`(i, j, distance)`, `i < j`, sorted by distance,
+/// then index), found with an R*-tree (`rstar`): near-coincident nodes such as the two sides of
+/// an unmerged crack. About `n log n` for mesh-like point sets and a radius below the spacing.
+pub fn close_node_pairs(x: &[Vec3], radius: f64) -> Vec<(usize, usize, f64)> {
+    use rstar::primitives::GeomWithData;
+    if !(radius > 0.0) || x.len() < 2 {
+        return Vec::new();
+    }
+    let tree = rstar::RTree::bulk_load(x.iter().enumerate().map(|(i, p)| GeomWithData::new(*p, i)).collect::<Vec<_>>());
+    let mut out: Vec<(usize, usize, f64)> = x
+        .par_iter()
+        .enumerate()
+        .flat_map_iter(|(i, p)| {
+            tree.locate_within_distance(*p, radius * radius)
+                .filter(move |g| g.data > i)
+                .map(move |g| (i, g.data, norm(sub(*p, *g.geom()))))
+                .filter(move |(_, _, d)| *d < radius)
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    out.sort_by(|a, b| a.2.total_cmp(&b.2).then(a.0.cmp(&b.0)).then(a.1.cmp(&b.1)));
+    out
 }
 
 /// A small multiplicative hasher for the integer cell keys (the default SipHash is several

@@ -8,8 +8,9 @@ use std::path::Path;
 /// Errors reading or writing `.npy` files; each names the file.
 #[derive(Debug, thiserror::Error)]
 pub enum NpyError {
-    #[error("{path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    /// The cause is in the message (not a `source`), so that `{:#}` does not print it twice.
+    #[error("{path}: {err}")]
+    Io { path: String, err: std::io::Error },
     #[error("{path}: not a .npy file ({what})")]
     Format { path: String, what: String },
     #[error("{path}: unsupported array: {what}")]
@@ -29,7 +30,7 @@ pub fn read_vec3(path: &Path) -> Result<Vec<[f64; 3]>, NpyError> {
 /// Read a float64 array of any shape: (shape, data in C order).
 pub fn read_f64(path: &Path) -> Result<(Vec<usize>, Vec<f64>), NpyError> {
     let p = path.display().to_string();
-    let io = |source| NpyError::Io { path: p.clone(), source };
+    let io = |err| NpyError::Io { path: p.clone(), err };
     let mut bytes = Vec::new();
     std::fs::File::open(path).map_err(io)?.read_to_end(&mut bytes).map_err(io)?;
     let fmt = |what: &str| NpyError::Format { path: p.clone(), what: what.to_string() };
@@ -75,10 +76,21 @@ pub fn read_f64(path: &Path) -> Result<(Vec<usize>, Vec<f64>), NpyError> {
         .map(|s| s.parse::<usize>())
         .collect::<Result<_, _>>()
         .map_err(|_| fmt("malformed shape"))?;
-    let count: usize = shape.iter().product();
+    // checked: a header may claim a shape whose byte count does not fit in usize (it would
+    // wrap, e.g. (2^61 + 1, 3) * 8 bytes = 24)
     let body = &bytes[hstart + hlen..];
-    if body.len() != count * 8 {
-        return Err(fmt(&format!("shape {shape:?} needs {} data bytes, file has {}", count * 8, body.len())));
+    let need = shape.iter().try_fold(8usize, |acc, &d| acc.checked_mul(d));
+    match need {
+        Some(need) if need == body.len() => {}
+        Some(need) => {
+            return Err(fmt(&format!("shape {shape:?} needs {need} data bytes, file has {}", body.len())));
+        }
+        None => {
+            return Err(fmt(&format!(
+                "shape {shape:?} is too large (its byte count overflows), file has {} data bytes",
+                body.len()
+            )));
+        }
     }
     let data = body.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect();
     Ok((shape, data))
@@ -112,7 +124,7 @@ pub fn write_f64(path: &Path, shape: &[usize], data: &[f64]) -> Result<(), NpyEr
         bytes.extend_from_slice(&x.to_le_bytes());
     }
     let tmp = path.with_extension("npy.tmp");
-    let io = |source| NpyError::Io { path: p.clone(), source };
+    let io = |err| NpyError::Io { path: p.clone(), err };
     std::fs::File::create(&tmp).and_then(|mut f| f.write_all(&bytes)).map_err(io)?;
     std::fs::rename(&tmp, path).map_err(io)?;
     Ok(())

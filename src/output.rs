@@ -45,6 +45,8 @@ use crate::Vec3;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Setup errors (before a run starts) and I/O errors while it runs.
@@ -60,18 +62,18 @@ pub enum RunError {
     Setup(#[from] SimError),
     #[error("{path}: {msg}")]
     Folder { path: PathBuf, msg: String },
-    #[error("{path}: {source}")]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    /// The cause is part of the message (not a `source`), so that `{:#}` does not print it twice.
+    #[error("{path}: {err}")]
+    Io { path: PathBuf, err: std::io::Error },
     #[error("{path}: {msg}")]
     Checkpoint { path: PathBuf, msg: String },
+    /// The initial state (init.*) cannot be run.
+    #[error("{0}")]
+    Init(String),
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
-    move |source| RunError::Io { path: path.to_path_buf(), source }
+    move |err| RunError::Io { path: path.to_path_buf(), err }
 }
 
 /// How a run ended.
@@ -82,6 +84,8 @@ pub enum Outcome {
     Unbounded,
     TMax,
     Failed,
+    /// Stopped by SIGINT / SIGTERM ([`RunOptions::interrupt`]); resumable.
+    Interrupted,
 }
 
 impl Outcome {
@@ -91,6 +95,7 @@ impl Outcome {
             Outcome::Unbounded => "unbounded",
             Outcome::TMax => "t_max",
             Outcome::Failed => "failed",
+            Outcome::Interrupted => "interrupted",
         }
     }
 }
@@ -101,6 +106,17 @@ pub struct RunOptions {
     pub out: PathBuf,
     pub resume: bool,
     pub force: bool,
+    /// Checked after every step: a non-zero value (the signal number, as
+    /// `signal_hook::flag::register_usize` stores it) stops the run cleanly with a checkpoint
+    /// and `status: "interrupted"`.
+    pub interrupt: Option<Arc<AtomicUsize>>,
+}
+
+impl RunOptions {
+    /// A fresh run into `out` (no resume, no force, no interrupt flag).
+    pub fn new(out: impl Into<PathBuf>) -> RunOptions {
+        RunOptions { out: out.into(), resume: false, force: false, interrupt: None }
+    }
 }
 
 /// What a run reports as it goes.
@@ -111,6 +127,8 @@ pub enum Progress<'a> {
     Row(&'a Observables),
     /// A checkpoint was written.
     Checkpoint(&'a Observables),
+    /// Something the user should know before a long run (huge step count, huge output).
+    Warning(&'a str),
 }
 
 /// The end of a run.
@@ -176,6 +194,16 @@ pub struct Checkpoint {
     pub l_history: Vec<(f64, f64)>,
     pub finished: bool,
     pub x: Vec<Vec3>,
+    /// Output events up to this time are done (absent: up to `t`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t_out: Option<f64>,
+    /// A run that stopped between two steps (at `t_out < t`): the state before the last step,
+    /// from which a resumed run interpolates that step's remaining outputs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prev: Option<(f64, Vec<Vec3>)>,
+    /// The last step taken (the `h` column).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub h_last: Option<f64>,
 }
 
 pub const CHECKPOINT_FORMAT: &str = "lamina-checkpoint";
@@ -221,7 +249,7 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunError> {
 }
 
 fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<(), RunError> {
-    let s = serde_json::to_string_pretty(v).map_err(|e| RunError::Io { path: path.to_path_buf(), source: e.into() })?;
+    let s = serde_json::to_string_pretty(v).map_err(|e| RunError::Io { path: path.to_path_buf(), err: e.into() })?;
     write_atomic(path, s.as_bytes())
 }
 
@@ -390,24 +418,35 @@ pub fn write_pvd(path: &Path, frames: &[(f64, String)]) -> Result<(), RunError> 
     write_atomic(path, s.as_bytes())
 }
 
-/// Read `observables.csv` back (header checked).
+/// Read `observables.csv` back (header checked). Every row must parse, except that a last line
+/// without its newline (cut off by a crash while it was being written) is dropped.
 pub fn read_observables(path: &Path) -> Result<Vec<Observables>, RunError> {
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+    let complete = text.ends_with('\n');
     let mut lines = text.lines();
     let header = lines.next().unwrap_or("");
     if header.trim() != Observables::csv_header() {
         return Err(RunError::Checkpoint { path: path.to_path_buf(), msg: "unexpected observables.csv header".into() });
     }
-    lines
-        .filter(|l| !l.trim().is_empty())
-        .enumerate()
-        .map(|(i, l)| {
-            Observables::from_csv_row(l).ok_or_else(|| RunError::Checkpoint {
-                path: path.to_path_buf(),
-                msg: format!("line {}: cannot parse", i + 2),
-            })
-        })
-        .collect()
+    let body: Vec<&str> = lines.collect();
+    let n = body.len();
+    let mut rows = Vec::with_capacity(n);
+    for (i, l) in body.iter().enumerate() {
+        if l.trim().is_empty() {
+            continue;
+        }
+        match Observables::from_csv_row(l) {
+            Some(o) => rows.push(o),
+            None if i + 1 == n && !complete => {}
+            None => {
+                return Err(RunError::Checkpoint {
+                    path: path.to_path_buf(),
+                    msg: format!("line {}: cannot parse as an observables row", i + 2),
+                })
+            }
+        }
+    }
+    Ok(rows)
 }
 
 fn unix_now() -> u64 {
@@ -424,6 +463,151 @@ pub fn run_scene(
     run_scene_with(scene, opts, None, progress)
 }
 
+/// Check what a checkpoint says before trusting it (it may have been edited by hand).
+fn validate_checkpoint(ck: &Checkpoint, path: &Path, n_nodes: usize) -> Result<(), RunError> {
+    let bad = |msg: String| Err(RunError::Checkpoint { path: path.to_path_buf(), msg });
+    if !(ck.t.is_finite() && ck.t >= 0.0) {
+        return bad(format!("t = {} (must be finite and >= 0)", ck.t));
+    }
+    if !(ck.h.is_finite() && ck.h > 0.0) {
+        return bad(format!("h = {} (must be finite and > 0)", ck.h));
+    }
+    if !(ck.err_prev.is_finite() && ck.err_prev >= 0.0) {
+        return bad(format!("err_prev = {} (must be finite and >= 0)", ck.err_prev));
+    }
+    if ck.x.len() != n_nodes {
+        return bad(format!("{} positions for a mesh of {n_nodes} nodes", ck.x.len()));
+    }
+    if let Some(i) = ck.x.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
+        return bad(format!("position of node {i} is not finite: {:?}", ck.x[i]));
+    }
+    if let Some(t_out) = ck.t_out {
+        if !(t_out.is_finite() && t_out >= 0.0 && t_out <= ck.t) {
+            return bad(format!("t_out = {t_out} (must be finite, >= 0 and <= t = {})", ck.t));
+        }
+    }
+    if let Some((tp, xp)) = &ck.prev {
+        if !(tp.is_finite() && *tp >= 0.0 && *tp < ck.t)
+            || xp.len() != n_nodes
+            || !xp.iter().flatten().all(|c| c.is_finite())
+        {
+            return bad("the previous step's state (prev) is inconsistent".into());
+        }
+    }
+    for (i, (t, f)) in ck.frames.iter().enumerate() {
+        let ok_name = f.len() == "frames/frame_00000.vtp".len()
+            && f.starts_with("frames/frame_")
+            && f.ends_with(".vtp")
+            && f["frames/frame_".len()..f.len() - 4].bytes().all(|b| b.is_ascii_digit());
+        if !ok_name {
+            return bad(format!("frame {i}: file {f:?} is not of the form frames/frame_NNNNN.vtp"));
+        }
+        if !(t.is_finite() && *t >= 0.0 && *t <= ck.t) {
+            return bad(format!("frame {i}: time {t} outside [0, t = {}]", ck.t));
+        }
+    }
+    if ck.l_history.iter().any(|(t, l)| !(t.is_finite() && *t <= ck.t && l.is_finite())) {
+        return bad("l_history holds a non-finite value or a time past t".into());
+    }
+    Ok(())
+}
+
+/// About how many bytes a run needs per node (positions, velocities, forces and the stepper's
+/// stages, the membrane's and the bending's per-element data, the sources of the direct sum).
+/// Measured: peak RSS of `lamina run` on a 20201-node disc (100 rings) with dp54, the stepper
+/// with the most stages, divided by the node count, rounded up (see the README).
+pub const RUN_BYTES_PER_NODE: u64 = 2500;
+
+/// The memory the system says is available (`MemAvailable` of /proc/meminfo), if it says.
+pub fn available_memory() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = s.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Refuse work whose estimated memory exceeds what is available.
+pub fn check_memory(what: &str, bytes: u128, available: Option<u64>) -> Result<(), String> {
+    if let Some(avail) = available {
+        if bytes > avail as u128 {
+            return Err(format!(
+                "{what} needs about {:.1} GB of memory, but only {:.1} GB are available",
+                bytes as f64 / 1e9,
+                avail as f64 / 1e9
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Rough size of the files a run writes: (observables rows, frames, bytes).
+pub fn estimated_output(scene: &Scene, n_nodes: usize, n_tris: usize) -> (f64, f64, f64) {
+    let t = scene.stop.t_max;
+    let rows = (t / scene.output.every).floor() + 2.0;
+    let frames = if scene.output.frames_every > 0.0 { (t / scene.output.frames_every).floor() + 2.0 } else { 2.0 };
+    // a row is 26 numbers of ~12 characters; a frame ~ 9 numbers per node and 6 per triangle
+    let bytes = rows * 320.0 + frames * (n_nodes as f64 * 9.0 * 13.0 + n_tris as f64 * 70.0);
+    (rows, frames, bytes)
+}
+
+/// Output sizes above this are refused (a mistyped `output.every = 1e-9`), above
+/// [`OUTPUT_WARN_BYTES`] warned about.
+pub const OUTPUT_MAX_BYTES: f64 = 100e9;
+pub const OUTPUT_WARN_BYTES: f64 = 1e9;
+/// Fixed-step runs needing more steps than this are warned about (with the count).
+pub const STEPS_WARN: f64 = 1e7;
+
+/// The output events of a run: rows, frames, checkpoints, and the end time.
+struct Events {
+    every: f64,
+    frames_every: f64,
+    checkpoint_every: f64,
+    t_max: f64,
+    tol: f64,
+    next_row: u64,
+    next_frame: u64,
+    next_ck: u64,
+}
+
+impl Events {
+    fn row_time(&self, k: u64) -> f64 {
+        k as f64 * self.every
+    }
+    fn frame_time(&self, k: u64) -> f64 {
+        if self.frames_every > 0.0 {
+            k as f64 * self.frames_every
+        } else if k == 0 {
+            0.0
+        } else {
+            f64::INFINITY
+        }
+    }
+    fn ck_time(&self, k: u64) -> f64 {
+        if self.checkpoint_every > 0.0 {
+            k as f64 * self.checkpoint_every
+        } else {
+            f64::INFINITY
+        }
+    }
+    /// The next event time.
+    fn next(&self) -> f64 {
+        self.row_time(self.next_row)
+            .min(self.frame_time(self.next_frame))
+            .min(self.ck_time(self.next_ck))
+            .min(self.t_max)
+    }
+}
+
+/// One step's ends for dense output: state and time before and after, derivatives when known.
+struct Interval<'a> {
+    t0: f64,
+    x0: &'a [Vec3],
+    f0: Option<&'a [Vec3]>,
+    t1: f64,
+    x1: &'a [Vec3],
+    f1: Option<&'a [Vec3]>,
+}
+
 /// As [`run_scene`], optionally with a caller-supplied mobility operator (tests, experiments).
 pub fn run_scene_with(
     mut scene: Scene,
@@ -433,24 +617,94 @@ pub fn run_scene_with(
 ) -> Result<RunSummary, RunError> {
     let wall = Instant::now();
     scene.validate()?;
+    if scene.sheet.mesh.is_none() {
+        let n = scene.sheet.shape.node_count(scene.resolution());
+        check_memory(
+            &format!("a run on a {} mesh of resolution {} ({n} nodes)", scene.sheet.shape, scene.resolution()),
+            n * RUN_BYTES_PER_NODE as u128,
+            available_memory(),
+        )
+        .map_err(|m| RunError::Scene(crate::scene::SceneError::Invalid(format!("sheet.resolution: {m}"))))?;
+    }
     let mesh = scene.build_mesh()?;
     let l_min = mesh.l_min();
     if !(l_min.is_finite() && l_min > 0.0) {
         return Err(RunError::Mesh(crate::mesh::MeshError::Invalid(format!("shortest edge l_min = {l_min}"))));
     }
+    let ratio = scene.sheet.min_edge_ratio.unwrap_or(crate::scene::MIN_EDGE_RATIO);
+    if ratio > 0.0 {
+        let median = mesh.median_edge();
+        let close = crate::mesh::close_node_pairs(&mesh.nodes, ratio * median);
+        if let Some(&(i, j, d)) = close.first() {
+            return Err(RunError::Mesh(crate::mesh::MeshError::Invalid(format!(
+                "nodes {i} and {j} are {d:.3e} apart, below sheet.min_edge_ratio = {ratio:e} times the median edge {median:.3e} \
+                 ({} such pairs; an unmerged crack or a tiny triangle?). l_min sets kappa and the time step, so this run would \
+                 take about {:.1e} times as many steps; merge the nodes, or set sheet.min_edge_ratio = 0 to run anyway",
+                close.len(),
+                median / d.max(f64::MIN_POSITIVE)
+            ))));
+        }
+    }
+    let mut warnings: Vec<String> = Vec::new();
     scene.resolve(l_min);
     let flow = scene.flow();
     let axis = flow.extension_axis();
     let scene_hash = scene.trajectory_hash();
     let mhash = mesh_hash(&mesh);
     let dir = opts.out.clone();
+    let n = mesh.nodes.len();
+    let dt = scene.time.dt.expect("resolved");
+    let t_max = scene.stop.t_max;
+    {
+        let (rows, frames, bytes) = estimated_output(&scene, n, mesh.tris.len());
+        let what = format!(
+            "output.every = {:e} and output.frames_every = {:e} to t_max = {t_max} would write about {rows:.2e} rows and {frames:.2e} frames ({:.1} GB)",
+            scene.output.every,
+            scene.output.frames_every,
+            bytes / 1e9
+        );
+        if bytes > OUTPUT_MAX_BYTES {
+            return Err(RunError::Scene(crate::scene::SceneError::Invalid(format!(
+                "{what}, more than {:.0} GB; raise the intervals",
+                OUTPUT_MAX_BYTES / 1e9
+            ))));
+        }
+        if bytes > OUTPUT_WARN_BYTES {
+            warnings.push(what);
+        }
+    }
+    if scene.time.method == Method::Rk4 && t_max / dt > STEPS_WARN {
+        warnings.push(format!(
+            "rk4 at time.dt = {dt:.3e} (l_min = {l_min:.3e}) needs about {:.2e} steps to t_max = {t_max}; an adaptive \
+             method (time.method = \"bs32\") may need far fewer",
+            t_max / dt
+        ));
+    }
 
     // Everything that can fail on user input is checked before the folder is touched.
+    let ck_path = dir.join("checkpoint.json");
+    let man_path = dir.join("manifest.json");
+    let csv_path = dir.join("observables.csv");
+    let prev_manifest: Option<Manifest> = if opts.resume {
+        std::fs::read_to_string(&man_path).ok().and_then(|s| serde_json::from_str(&s).ok())
+    } else {
+        None
+    };
+    if opts.resume && !ck_path.exists() {
+        let msg = match &prev_manifest {
+            Some(m) if m.scene.output.checkpoint_every == 0.0 => format!(
+                "--resume: this run (status \"{}\") has no checkpoint.json: it ran with output.checkpoint_every = 0, which writes a checkpoint only at its end, and it was killed before that. It cannot be resumed; start it again (--force)",
+                m.status
+            ),
+            _ => "--resume: no checkpoint.json here to resume from".into(),
+        };
+        return Err(RunError::Folder { path: dir.clone(), msg });
+    }
     let resume_ck = if opts.resume { Some(read_checkpoint(&dir)?) } else { None };
     if let Some(ck) = &resume_ck {
         if ck.scene_hash != scene_hash {
             return Err(RunError::Checkpoint {
-                path: dir.join("checkpoint.json"),
+                path: ck_path.clone(),
                 msg: format!(
                     "--resume: the scene differs from the one this run was started with (hash {} vs {}); only name, stop.* and output.* may change (see {}/scene.toml)",
                     ck.scene_hash, scene_hash, dir.display()
@@ -458,25 +712,84 @@ pub fn run_scene_with(
             });
         }
         if ck.mesh_hash != mhash || ck.x.len() != mesh.nodes.len() {
-            return Err(RunError::Checkpoint {
-                path: dir.join("checkpoint.json"),
-                msg: "--resume: the mesh differs".into(),
+            return Err(RunError::Checkpoint { path: ck_path.clone(), msg: "--resume: the mesh differs".into() });
+        }
+        validate_checkpoint(ck, &ck_path, n)?;
+        if ck.finished && ck.t_out.unwrap_or(ck.t) >= t_max {
+            // Nothing to do, and nothing is rewritten: the manifest keeps its record.
+            let m = prev_manifest.as_ref();
+            let last = m.and_then(|m| m.last.clone()).unwrap_or_default();
+            return Ok(RunSummary {
+                outcome: m.and_then(|m| m.outcome).unwrap_or(Outcome::TMax),
+                message: format!("already finished at t = {}; raise stop.t_max to continue", last.t),
+                out: dir,
+                t: last.t,
+                steps: ck.steps,
+                rejected_steps: ck.rejected_steps,
+                wall_time_s: 0.0,
+                last,
             });
         }
     }
+    // Rows of a resumed run up to the checkpoint's last output time are kept; an unreadable
+    // observables.csv is refused rather than losing them.
+    let old_rows: Vec<Observables> = match &resume_ck {
+        Some(ck) if csv_path.exists() => {
+            let t_keep = ck.t_out.unwrap_or(ck.t);
+            let rows = read_observables(&csv_path).map_err(|e| RunError::Checkpoint {
+                path: csv_path.clone(),
+                msg: format!(
+                    "--resume: {e}; the rows up to the checkpoint (t = {t_keep}) would be lost, so nothing was changed. Repair the file (or move it away to resume without those rows)"
+                ),
+            })?;
+            rows.into_iter().filter(|o| o.t <= t_keep * (1.0 + 1e-12)).collect()
+        }
+        _ => Vec::new(),
+    };
     let x0 = match &resume_ck {
         Some(ck) => ck.x.clone(),
         None => initial_positions(&scene, &mesh, l_min)?,
     };
+    let rest_area = observables::area(&mesh.nodes, &mesh.tris);
+    let l_rest = {
+        let (lo, hi) = mesh
+            .nodes
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p[axis]), hi.max(p[axis])));
+        hi - lo
+    };
+    if resume_ck.is_none() {
+        let l0 = observables::measure_shape(&x0, &mesh.tris, rest_area, axis).l;
+        if l0 > scene.stop.max_stretch * l_rest {
+            return Err(RunError::Init(format!(
+                "the initial state (init.stretch / init.from) has l = {l0:.4e}, already beyond stop.max_stretch * l_rest = {:.4e} (l_rest = {l_rest:.4}, the rest mesh's extent along the flow axis); raise stop.max_stretch",
+                scene.stop.max_stretch * l_rest
+            )));
+        }
+    }
     let mobility = match mobility {
         Some(m) => m,
         None => build_mobility(scene.kernel(), scene.hydro.backend, scene.hydro.tol)?,
     };
     let describe = mobility.describe();
     let k_b = crate::bending::kb_from_bending_modulus(scene.kb);
-    let sys = System::new(&mesh, scene.law(), k_b, flow, mobility, scene.ca)?;
-    let n = mesh.nodes.len();
-    let dt = scene.time.dt.expect("resolved");
+    let mut sys = System::new(&mesh, scene.law(), k_b, flow, mobility, scene.ca)?;
+    if resume_ck.is_none() {
+        // A bad initial state is the scene's fault, not the step's: say so before any step.
+        if let Err(e) = sys.compute_forces(&x0) {
+            let cause = match &e {
+                SimError::Element(el) => el.to_string(),
+                other => other.to_string(),
+            };
+            return Err(RunError::Init(format!(
+                "the initial state, before any step, is not valid: {cause}. It comes from init.stretch = {:?}, init.rotate = {:?}, init.noise = {} (in units of l_min){}; reduce init.noise or the stretch",
+                scene.init.stretch,
+                scene.init.rotate,
+                scene.init.noise,
+                scene.init.from.as_ref().map(|p| format!(", init.from = {}", p.display())).unwrap_or_default()
+            )));
+        }
+    }
     let stepper = match scene.time.method {
         Method::Rk4 => Stepper::Rk4 { rk: Rk4::new(n), dt },
         m => {
@@ -491,21 +804,8 @@ pub fn run_scene_with(
     };
     let t0 = resume_ck.as_ref().map(|c| c.t).unwrap_or(0.0);
     let mut sim = Simulation::new(sys, stepper, x0, t0, l_min);
-    let rest_area = observables::area(&mesh.nodes, &mesh.tris);
-    let l_rest = {
-        let (lo, hi) = mesh
-            .nodes
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p[axis]), hi.max(p[axis])));
-        hi - lo
-    };
 
     prepare_folder(opts)?;
-    let prev_manifest: Option<Manifest> = if opts.resume {
-        std::fs::read_to_string(dir.join("manifest.json")).ok().and_then(|s| serde_json::from_str(&s).ok())
-    } else {
-        None
-    };
     let started_unix = unix_now();
     let mut manifest = Manifest {
         program: "lamina".into(),
@@ -527,241 +827,413 @@ pub fn run_scene_with(
         wall_time_total_s: prev_manifest.as_ref().map(|m| m.wall_time_total_s).unwrap_or(0.0),
         started_unix,
         resumed: prev_manifest.as_ref().map(|m| m.resumed + 1).unwrap_or(0),
-        t: t0,
+        t: resume_ck.as_ref().map(|c| c.t_out.unwrap_or(c.t)).unwrap_or(0.0),
         steps: 0,
         rejected_steps: 0,
-        last: None,
+        last: prev_manifest.as_ref().and_then(|m| m.last.clone()),
     };
     let wall_before = manifest.wall_time_total_s;
-    let man_path = dir.join("manifest.json");
     write_json(&man_path, &manifest)?;
-    std::fs::write(dir.join("scene.toml"), scene.to_toml()).map_err(io_err(&dir.join("scene.toml")))?;
+    let scene_path = dir.join("scene.toml");
+    std::fs::write(&scene_path, scene.to_toml()).map_err(io_err(&scene_path))?;
 
-    // Observables file: new, or truncated to the checkpoint's time on resume.
-    let csv_path = dir.join("observables.csv");
+    // Observables file: new, or the kept rows of a resumed run.
     let mut frames: Vec<(f64, String)> = Vec::new();
     let mut l_history: Vec<(f64, f64)> = Vec::new();
-    let (mut next_row, mut next_frame, mut next_ck) = (0u64, 0u64, 1u64);
+    let mut ev = Events {
+        every: scene.output.every,
+        frames_every: scene.output.frames_every,
+        checkpoint_every: scene.output.checkpoint_every,
+        t_max,
+        tol: 1e-9 * scene.output.every,
+        next_row: 0,
+        next_frame: 0,
+        next_ck: 1,
+    };
     let mut csv_text = String::new();
     csv_text.push_str(&Observables::csv_header());
     csv_text.push('\n');
+    let mut last_h = sim.stepper.h();
     if let Some(ck) = &resume_ck {
+        last_h = ck.h_last.unwrap_or(ck.h);
         sim.steps = ck.steps;
         sim.rejected = ck.rejected_steps;
         frames = ck.frames.clone();
         l_history = ck.l_history.clone();
-        next_row = ck.next_row;
-        next_frame = ck.next_frame;
-        next_ck = ck.next_checkpoint;
-        if let Ok(old) = read_observables(&csv_path) {
-            for o in old.iter().filter(|o| o.t <= ck.t) {
-                csv_text.push_str(&o.csv_row());
-                csv_text.push('\n');
-            }
+        ev.next_row = ck.next_row;
+        ev.next_frame = ck.next_frame;
+        ev.next_ck = ck.next_checkpoint;
+        for o in &old_rows {
+            csv_text.push_str(&o.csv_row());
+            csv_text.push('\n');
         }
     }
-    std::fs::write(&csv_path, &csv_text).map_err(io_err(&csv_path))?;
+    write_atomic(&csv_path, csv_text.as_bytes())?;
     let mut csv =
         std::io::BufWriter::new(std::fs::OpenOptions::new().append(true).open(&csv_path).map_err(io_err(&csv_path))?);
     if resume_ck.is_some() {
         write_pvd(&dir.join("sheet.pvd"), &frames)?;
     }
 
-    let t_max = scene.stop.t_max;
-    progress(Progress::Start { t0, t_max, n_nodes: n, describe: &describe });
-
-    let every = scene.output.every;
-    let fe = scene.output.frames_every;
-    let ce = scene.output.checkpoint_every;
-    let tol_t = 1e-9 * every;
-    let row_time = |k: u64| k as f64 * every;
-    let frame_time = |k: u64| {
-        if fe > 0.0 {
-            k as f64 * fe
-        } else if k == 0 {
-            0.0
-        } else {
-            f64::INFINITY
-        }
-    };
-    let ck_time = |k: u64| if ce > 0.0 { k as f64 * ce } else { f64::INFINITY };
-    // skip output times before the start (a resumed run's counters are already right)
-    if resume_ck.is_none() {
-        next_row = 0;
-        next_frame = 0;
-        next_ck = 1;
+    for w in &warnings {
+        progress(Progress::Warning(w));
     }
+    progress(Progress::Start { t0: manifest.t, t_max, n_nodes: n, describe: &describe });
 
     let mut v = vec![[0.0; 3]; n];
-    let mut last = Observables::default();
+    let mut xe = vec![[0.0; 3]; n];
+    let mut last = manifest.last.clone().unwrap_or_default();
     let mut outcome: Option<Outcome> = None;
     let mut message = String::new();
     let mut last_frame_t = f64::NEG_INFINITY;
-    let already_finished = resume_ck.as_ref().map(|c| c.finished && c.t >= t_max).unwrap_or(false);
+    let mut t_out = manifest.t;
 
-    // Measure the current state; returns None (and sets the failure) when it cannot be evaluated.
-    let measure = |sim: &mut Simulation, v: &mut [Vec3]| -> Result<Observables, SimError> {
-        let x = sim.x.clone();
-        let d = sim.sys.velocity(&x, v)?;
-        let mut o = observables::measure_shape(&x, &mesh.tris, rest_area, axis);
-        o.t = sim.t;
-        o.step = sim.steps;
-        o.h = sim.stepper.h();
-        o.e_elastic = d.elastic_energy;
-        o.e_bending = d.bending_energy;
-        let (vmax, resid) = observables::speeds(&x, v, flow.speed_scale());
-        o.vmax = vmax;
-        o.resid = resid;
-        let dp = observables::force_dipole(&x, sim.sys.force());
-        o.dipole_xx = dp[0];
-        o.dipole_yy = dp[1];
-        o.dipole_zz = dp[2];
-        o.dipole_xy = dp[3];
-        Ok(o)
-    };
+    // Measure a state at time t.
+    let mut measure =
+        |sys: &mut System, x: &[Vec3], v: &mut [Vec3], t: f64, steps: u64, h: f64| -> Result<Observables, SimError> {
+            let d = sys.velocity(x, v)?;
+            let mut o = observables::measure_shape(x, &mesh.tris, rest_area, axis);
+            o.t = t;
+            o.step = steps;
+            o.h = h;
+            o.e_elastic = d.elastic_energy;
+            o.e_bending = d.bending_energy;
+            let (vmax, resid) = observables::speeds(x, v, flow.speed_scale());
+            o.vmax = vmax;
+            o.resid = resid;
+            let dp = observables::force_dipole(x, sys.force());
+            o.dipole_xx = dp[0];
+            o.dipole_yy = dp[1];
+            o.dipole_zz = dp[2];
+            o.dipole_xy = dp[3];
+            Ok(o)
+        };
     // Frame files are numbered in order of writing (a frame at the time of the last one replaces it).
-    let frame =
-        |sim: &System, x: &[Vec3], v: &[Vec3], t: f64, frames: &mut Vec<(f64, String)>| -> Result<(), RunError> {
+    let mut frame =
+        |sys: &System, x: &[Vec3], v: &[Vec3], t: f64, frames: &mut Vec<(f64, String)>| -> Result<(), RunError> {
             if frames.last().map(|(tl, _)| *tl == t).unwrap_or(false) {
                 frames.pop();
             }
             let name = format!("frames/frame_{:05}.vtp", frames.len());
-            let stretch = sim.membrane.stretches(x);
-            write_vtp(&dir.join(&name), x, &mesh.tris, v, sim.force(), &stretch)?;
+            let stretch = sys.membrane.stretches(x);
+            write_vtp(&dir.join(&name), x, &mesh.tris, v, sys.force(), &stretch)?;
             frames.push((t, name));
             write_pvd(&dir.join("sheet.pvd"), frames)
         };
 
-    if already_finished {
-        outcome = prev_manifest.as_ref().and_then(|m| m.outcome).or(Some(Outcome::TMax));
-        message = "already finished; raise stop.t_max to continue".into();
+    // Handle every output event in (iv.t0, iv.t1] (or at iv.t1 == iv.t0 for the start): the
+    // state at an event time is interpolated (cubic Hermite) from the step's ends, so output
+    // times never shorten a step. Returns whether a checkpoint is due.
+    #[allow(clippy::too_many_arguments)]
+    fn events_in(
+        iv: &Interval<'_>,
+        ev: &mut Events,
+        sim: &mut Simulation,
+        fbuf: &mut [Vec<Vec3>; 2],
+        xe: &mut [Vec3],
+        v: &mut [Vec3],
+        last_h: f64,
+        scene: &Scene,
+        l_rest: f64,
+        state: &mut LoopState<'_>,
+        measure: &mut dyn FnMut(&mut System, &[Vec3], &mut [Vec3], f64, u64, f64) -> Result<Observables, SimError>,
+        frame: &mut dyn FnMut(&System, &[Vec3], &[Vec3], f64, &mut Vec<(f64, String)>) -> Result<(), RunError>,
+        csv: &mut dyn Write,
+        csv_path: &Path,
+        progress: &mut dyn FnMut(Progress<'_>),
+    ) -> Result<bool, RunError> {
+        let mut ck_due = false;
+        let mut have_f = [iv.f0.is_some(), iv.f1.is_some()];
+        if let Some(f) = iv.f0 {
+            fbuf[0].copy_from_slice(f);
+        }
+        if let Some(f) = iv.f1 {
+            fbuf[1].copy_from_slice(f);
+        }
+        while state.outcome.is_none() {
+            let te = ev.next();
+            if te > iv.t1 + ev.tol {
+                break;
+            }
+            // te is the earliest pending event; every kind due within the tolerance fires now
+            let on_row = ev.row_time(ev.next_row) <= te + ev.tol;
+            let at_end = ev.t_max <= te + ev.tol;
+            let is_row = on_row || at_end;
+            let is_frame = ev.frame_time(ev.next_frame) <= te + ev.tol;
+            let is_ck = ev.ck_time(ev.next_ck) <= te + ev.tol;
+            if is_row || is_frame {
+                // the state at te
+                let h = iv.t1 - iv.t0;
+                if (iv.t1 - te).abs() <= ev.tol || h <= 0.0 {
+                    xe.copy_from_slice(iv.x1);
+                } else if (te - iv.t0).abs() <= ev.tol {
+                    xe.copy_from_slice(iv.x0);
+                } else {
+                    for (k, x) in [iv.x0, iv.x1].into_iter().enumerate() {
+                        if !have_f[k] {
+                            if let Err(e) = sim.sys.velocity(x, &mut fbuf[k]) {
+                                state.fail(te, &e);
+                                return Ok(ck_due);
+                            }
+                            have_f[k] = true;
+                        }
+                    }
+                    let theta = ((te - iv.t0) / h).clamp(0.0, 1.0);
+                    crate::sim::hermite(iv.x0, &fbuf[0], iv.x1, &fbuf[1], h, theta, xe);
+                }
+                match measure(&mut sim.sys, xe, v, te, sim.steps, last_h) {
+                    Ok(o) => *state.last = o,
+                    Err(e) => {
+                        state.fail(te, &e);
+                        return Ok(ck_due);
+                    }
+                }
+                *state.t_out = te;
+            }
+            let last = &*state.last;
+            if is_row {
+                writeln!(csv, "{}", last.csv_row()).map_err(io_err(csv_path))?;
+                state.l_history.push((last.t, last.l));
+                progress(Progress::Row(last));
+                if on_row {
+                    ev.next_row += 1;
+                }
+                // stop criteria
+                if !last.l.is_finite() {
+                    *state.outcome = Some(Outcome::Failed);
+                    *state.message = format!("at t = {te:.6}: non-finite stretched length");
+                } else if last.l > scene.stop.max_stretch * l_rest {
+                    *state.outcome = Some(Outcome::Unbounded);
+                    *state.message = format!(
+                        "l = {:.4} exceeds stop.max_stretch * l_rest = {:.4}",
+                        last.l,
+                        scene.stop.max_stretch * l_rest
+                    );
+                } else if scene.stop.steady_tol > 0.0 && last.resid < scene.stop.steady_tol {
+                    let w = scene.stop.steady_window;
+                    let past = state.l_history.iter().rev().find(|(t, _)| *t <= last.t - w + ev.tol);
+                    if let Some((_, lp)) = past {
+                        let rel = (last.l - lp).abs() / last.l;
+                        if rel < scene.stop.steady_tol {
+                            *state.outcome = Some(Outcome::Steady);
+                            *state.message = format!(
+                                "steady: resid = {:.3e} < {:.1e} and |dl|/l = {:.3e} over the last {} time units",
+                                last.resid, scene.stop.steady_tol, rel, w
+                            );
+                        }
+                    }
+                }
+                if state.outcome.is_none() && at_end {
+                    *state.outcome = Some(Outcome::TMax);
+                    *state.message = format!("reached t_max = {}", ev.t_max);
+                }
+                // keep only the history the steady check needs
+                let keep_from = last.t - scene.stop.steady_window - 2.0 * ev.every;
+                state.l_history.retain(|(t, _)| *t >= keep_from);
+            }
+            if is_frame {
+                frame(&sim.sys, xe, v, te, state.frames)?;
+                *state.last_frame_t = te;
+                ev.next_frame += 1;
+            }
+            if is_ck {
+                ev.next_ck += 1;
+                ck_due = true;
+            }
+        }
+        Ok(ck_due)
     }
+
+    let mut fbuf = [vec![[0.0; 3]; n], vec![[0.0; 3]; n]];
+    let mut x_prev = sim.x.clone();
+    let interrupted = |o: &RunOptions| o.interrupt.as_ref().map(|f| f.load(Ordering::SeqCst)).unwrap_or(0);
+
+    // The first interval: the start itself (a fresh run's t = 0 events), or the pending events
+    // of a resumed run's last step (a run that stopped between its last two steps).
+    {
+        let mut st = LoopState {
+            outcome: &mut outcome,
+            message: &mut message,
+            last: &mut last,
+            l_history: &mut l_history,
+            frames: &mut frames,
+            last_frame_t: &mut last_frame_t,
+            t_out: &mut t_out,
+        };
+        let x1 = sim.x.clone();
+        let prev = resume_ck.as_ref().and_then(|c| c.prev.clone());
+        let (t_a, x_a) = match &prev {
+            Some((tp, xp)) => (*tp, xp.as_slice()),
+            None => (sim.t, x1.as_slice()),
+        };
+        let iv = Interval { t0: t_a, x0: x_a, f0: None, t1: sim.t, x1: &x1, f1: None };
+        events_in(
+            &iv,
+            &mut ev,
+            &mut sim,
+            &mut fbuf,
+            &mut xe,
+            &mut v,
+            last_h,
+            &scene,
+            l_rest,
+            &mut st,
+            &mut measure,
+            &mut frame,
+            &mut csv,
+            &csv_path,
+            progress,
+        )?;
+    }
+    if outcome.is_none() && scene.flow.recenter {
+        if let Err(e) = sim.recenter_keeping_stages() {
+            outcome = Some(Outcome::Failed);
+            message = format!("at t = {:.6}: {e}", sim.t);
+        }
+    }
+    let mut stop_prev: Option<(f64, Vec<Vec3>)> = None;
     while outcome.is_none() {
-        // the next event time
-        let t_row = row_time(next_row);
-        let t_frame = frame_time(next_frame);
-        let t_ck = ck_time(next_ck);
-        let target = t_row.min(t_frame).min(t_ck).min(t_max);
-        if target > sim.t + tol_t {
-            if let Err(e) = sim.advance_to(target) {
+        x_prev.copy_from_slice(&sim.x);
+        let t_prev = sim.t;
+        match sim.step_once() {
+            Ok(h) => last_h = h,
+            Err(e) => {
                 outcome = Some(Outcome::Failed);
                 message = format!("at t = {:.6}: {e}", sim.t);
                 break;
             }
         }
-        let now = sim.t;
-        let at = |te: f64| (now - te).abs() <= tol_t || now > te;
-        let on_row = at(t_row);
-        let at_end = at(t_max);
-        let is_row = on_row || at_end;
-        let is_frame = at(t_frame);
-        let is_ck = at(t_ck);
-        if is_row || is_frame || is_ck {
-            if scene.flow.recenter {
-                sim.recenter();
+        let ck_due = if ev.next() <= sim.t + ev.tol {
+            let mut st = LoopState {
+                outcome: &mut outcome,
+                message: &mut message,
+                last: &mut last,
+                l_history: &mut l_history,
+                frames: &mut frames,
+                last_frame_t: &mut last_frame_t,
+                t_out: &mut t_out,
+            };
+            let x1 = sim.x.clone();
+            let (f0, f1) = match &sim.stepper {
+                Stepper::Rk4 { rk, .. } => (Some(rk.k1().to_vec()), None),
+                Stepper::Erk(e) => match e.end_derivatives() {
+                    Some((a, b)) => (Some(a.to_vec()), Some(b.to_vec())),
+                    None => (None, None),
+                },
+            };
+            let iv = Interval { t0: t_prev, x0: &x_prev, f0: f0.as_deref(), t1: sim.t, x1: &x1, f1: f1.as_deref() };
+            events_in(
+                &iv,
+                &mut ev,
+                &mut sim,
+                &mut fbuf,
+                &mut xe,
+                &mut v,
+                last_h,
+                &scene,
+                l_rest,
+                &mut st,
+                &mut measure,
+                &mut frame,
+                &mut csv,
+                &csv_path,
+                progress,
+            )?
+        } else {
+            false
+        };
+        if outcome.is_some() {
+            if t_out < sim.t {
+                stop_prev = Some((t_prev, x_prev.clone()));
             }
-            match measure(&mut sim, &mut v) {
-                Ok(o) => last = o,
-                Err(e) => {
-                    outcome = Some(Outcome::Failed);
-                    message = format!("at t = {:.6}: {e}", sim.t);
-                    break;
-                }
-            }
+            break;
         }
-        if is_row {
-            writeln!(csv, "{}", last.csv_row()).map_err(io_err(&csv_path))?;
-            l_history.push((last.t, last.l));
-            progress(Progress::Row(&last));
-            if on_row {
-                next_row += 1;
-            }
-            // stop criteria
-            if !last.l.is_finite() {
-                outcome = Some(Outcome::Failed);
-                message = format!("at t = {:.6}: non-finite stretched length", sim.t);
-            } else if last.l > scene.stop.max_stretch * l_rest {
-                outcome = Some(Outcome::Unbounded);
-                message = format!(
-                    "l = {:.4} exceeds stop.max_stretch * l_rest = {:.4}",
-                    last.l,
-                    scene.stop.max_stretch * l_rest
-                );
-            } else if scene.stop.steady_tol > 0.0 && last.resid < scene.stop.steady_tol {
-                let w = scene.stop.steady_window;
-                let past = l_history.iter().rev().find(|(t, _)| *t <= last.t - w + tol_t);
-                if let Some((_, lp)) = past {
-                    let rel = (last.l - lp).abs() / last.l;
-                    if rel < scene.stop.steady_tol {
-                        outcome = Some(Outcome::Steady);
-                        message = format!(
-                            "steady: resid = {:.3e} < {:.1e} and |dl|/l = {:.3e} over the last {} time units",
-                            last.resid, scene.stop.steady_tol, rel, w
-                        );
-                    }
-                }
-            }
-            if outcome.is_none() && at_end {
-                outcome = Some(Outcome::TMax);
-                message = format!("reached t_max = {t_max}");
-            }
-            // keep only the history the steady check needs
-            let keep_from = last.t - scene.stop.steady_window - 2.0 * every;
-            l_history.retain(|(t, _)| *t >= keep_from);
-        }
-        if is_frame {
-            let x = sim.x.clone();
-            frame(&sim.sys, &x, &v, sim.t, &mut frames)?;
-            last_frame_t = sim.t;
-            next_frame += 1;
-        }
-        if is_ck && outcome.is_none() {
-            next_ck += 1;
-            let ck =
-                make_checkpoint(&sim, &scene_hash, &mhash, next_row, next_frame, next_ck, &frames, &l_history, false);
+        let signal = interrupted(opts);
+        if ck_due || signal != 0 {
+            let ck = make_checkpoint(&sim, &scene_hash, &mhash, &ev, &frames, &l_history, false, None, None, last_h);
             csv.flush().map_err(io_err(&csv_path))?;
-            write_json(&dir.join("checkpoint.json"), &ck)?;
-            manifest.t = sim.t;
+            write_json(&ck_path, &ck)?;
+            manifest.t = t_out;
             manifest.steps = sim.steps;
             manifest.rejected_steps = sim.rejected;
             manifest.last = Some(last.clone());
             manifest.wall_time_s = wall.elapsed().as_secs_f64();
             manifest.wall_time_total_s = wall_before + manifest.wall_time_s;
+            if signal != 0 {
+                manifest.status = "interrupted".into();
+                manifest.message = format!(
+                    "interrupted by signal {signal} at t = {:.6} (step {}); the checkpoint holds that state: continue with lamina run --resume --out {}",
+                    sim.t,
+                    sim.steps,
+                    dir.display()
+                );
+                message = manifest.message.clone();
+            }
             write_json(&man_path, &manifest)?;
             progress(Progress::Checkpoint(&last));
+            if signal != 0 {
+                outcome = Some(Outcome::Interrupted);
+                break;
+            }
+        }
+        if scene.flow.recenter {
+            if let Err(e) = sim.recenter_keeping_stages() {
+                outcome = Some(Outcome::Failed);
+                message = format!("at t = {:.6}: {e}", sim.t);
+                break;
+            }
         }
     }
     let outcome = outcome.unwrap_or(Outcome::Failed);
     csv.flush().map_err(io_err(&csv_path))?;
+    if outcome == Outcome::Interrupted {
+        return Ok(RunSummary {
+            outcome,
+            message,
+            out: dir,
+            t: sim.t,
+            steps: sim.steps,
+            rejected_steps: sim.rejected,
+            wall_time_s: wall.elapsed().as_secs_f64(),
+            last,
+        });
+    }
 
-    // Final frame (of the last good state) unless one was just written.
-    if !already_finished && last_frame_t != sim.t {
-        let x = sim.x.clone();
-        let ok = sim.sys.velocity(&x, &mut v).is_ok();
-        if !ok {
-            v.iter_mut().for_each(|p| *p = [f64::NAN; 3]);
+    // Final frame unless one was just written: the last output state, or for a failure the
+    // last good state.
+    if outcome == Outcome::Failed {
+        if last_frame_t != sim.t {
+            let x = sim.x.clone();
+            if sim.sys.velocity(&x, &mut v).is_err() {
+                v.iter_mut().for_each(|p| *p = [f64::NAN; 3]);
+            }
+            let _ = frame(&sim.sys, &x, &v, sim.t, &mut frames);
         }
-        let _ = frame(&sim.sys, &x, &v, sim.t, &mut frames);
+    } else if last_frame_t != t_out {
+        let _ = frame(&sim.sys, &xe, &v, t_out, &mut frames);
     }
-    if !already_finished {
-        // A resumed run must not repeat events at the final time (bitwise continuation).
-        while row_time(next_row) <= sim.t + tol_t {
-            next_row += 1;
+    // A failed run's events up to its last good state are done; a stopped one keeps the
+    // state before its last step so that a resumed run can still produce the outputs of
+    // that step after the stop time.
+    if outcome == Outcome::Failed {
+        t_out = sim.t;
+        while ev.row_time(ev.next_row) <= sim.t + ev.tol {
+            ev.next_row += 1;
         }
-        while frame_time(next_frame) <= sim.t + tol_t {
-            next_frame += 1;
+        while ev.frame_time(ev.next_frame) <= sim.t + ev.tol {
+            ev.next_frame += 1;
         }
-        while ck_time(next_ck) <= sim.t + tol_t {
-            next_ck += 1;
-        }
-        let ck = make_checkpoint(&sim, &scene_hash, &mhash, next_row, next_frame, next_ck, &frames, &l_history, true);
-        write_json(&dir.join("checkpoint.json"), &ck)?;
     }
+    while ev.ck_time(ev.next_ck) <= t_out + ev.tol {
+        ev.next_ck += 1;
+    }
+    let ck = make_checkpoint(&sim, &scene_hash, &mhash, &ev, &frames, &l_history, true, Some(t_out), stop_prev, last_h);
+    write_json(&ck_path, &ck)?;
     let wall_s = wall.elapsed().as_secs_f64();
     manifest.status = "finished".into();
     manifest.outcome = Some(outcome);
     manifest.message = message.clone();
-    manifest.t = sim.t;
+    manifest.t = t_out;
     manifest.steps = sim.steps;
     manifest.rejected_steps = sim.rejected;
     manifest.last = Some(last.clone());
@@ -772,7 +1244,7 @@ pub fn run_scene_with(
         outcome,
         message,
         out: dir,
-        t: sim.t,
+        t: t_out,
         steps: sim.steps,
         rejected_steps: sim.rejected,
         wall_time_s: wall_s,
@@ -780,17 +1252,36 @@ pub fn run_scene_with(
     })
 }
 
+/// The mutable state the event handler updates.
+struct LoopState<'a> {
+    outcome: &'a mut Option<Outcome>,
+    message: &'a mut String,
+    last: &'a mut Observables,
+    l_history: &'a mut Vec<(f64, f64)>,
+    frames: &'a mut Vec<(f64, String)>,
+    last_frame_t: &'a mut f64,
+    t_out: &'a mut f64,
+}
+
+impl LoopState<'_> {
+    fn fail(&mut self, t: f64, e: &SimError) {
+        *self.outcome = Some(Outcome::Failed);
+        *self.message = format!("at t = {t:.6}: {e}");
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn make_checkpoint(
     sim: &Simulation,
     scene_hash: &str,
     mesh_hash: &str,
-    next_row: u64,
-    next_frame: u64,
-    next_checkpoint: u64,
+    ev: &Events,
     frames: &[(f64, String)],
     l_history: &[(f64, f64)],
     finished: bool,
+    t_out: Option<f64>,
+    prev: Option<(f64, Vec<Vec3>)>,
+    h_last: f64,
 ) -> Checkpoint {
     let (h, err_prev) = match &sim.stepper {
         Stepper::Rk4 { dt, .. } => (*dt, 0.0),
@@ -806,12 +1297,15 @@ fn make_checkpoint(
         rejected_steps: sim.rejected,
         h,
         err_prev,
-        next_row,
-        next_frame,
-        next_checkpoint,
+        next_row: ev.next_row,
+        next_frame: ev.next_frame,
+        next_checkpoint: ev.next_ck,
         frames: frames.to_vec(),
         l_history: l_history.to_vec(),
         finished,
         x: sim.x.clone(),
+        t_out,
+        prev,
+        h_last: Some(h_last),
     }
 }

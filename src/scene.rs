@@ -15,7 +15,11 @@
 //! [sheet]
 //! shape = "disc"       # disc (radius 1) | square (edge 2) | rectangle (1 x 2)
 //! # resolution = 20    # default: the paper's mesh (disc 20 rings, square 32, rectangle 16 cells)
-//! # mesh = "sheet.msh" # a Gmsh / OBJ file instead of a generated shape (relative to the scene file)
+//! # mesh = "sheet.msh" # a Gmsh / OBJ file instead of a generated shape (relative to the scene file);
+//!                      # then shape and resolution must not be given (they would be ignored)
+//! # min_edge_ratio = 1e-3  # refuse a mesh with two nodes closer than this times its median
+//!                      # edge (an unmerged crack, a tiny triangle: l_min sets kappa and the step);
+//!                      # 0 accepts any mesh
 //!
 //! [init]
 //! # from = "runs/a"    # start from that run's final state (checkpoint.json; same mesh required)
@@ -48,20 +52,29 @@
 //! dt_max = 5e-4
 //! rtol = 1e-6          # adaptive methods: error tolerance per node,
 //! atol = 1e-9          #   |err_i| <= atol + rtol |x_i|
-//! # h_init = 1e-4     # adaptive methods: first trial step (default: the rk4 step)
+//! # h_init = 1e-4     # adaptive methods only (an error with rk4): first trial step
+//!                      # (default: the rk4 step)
 //!
 //! [stop]
 //! t_max = 100.0        # end time
 //! steady_tol = 1e-4    # steady when the largest node speed relative to the imposed flow
 //!                      # at the sheet's size is below this (0 disables) ...
 //! steady_window = 1.0  # ... and l changed by less than steady_tol (relative) over this time
-//! max_stretch = 20.0   # outcome "unbounded" once l exceeds max_stretch * (l at the start)
+//! max_stretch = 20.0   # outcome "unbounded" once l exceeds max_stretch * l_rest (the rest
+//!                      # mesh's extent along the flow's axis); an initial state already beyond
+//!                      # it is an error
 //!
 //! [output]
 //! every = 0.05         # observables.csv row interval (time units)
 //! frames_every = 0.5   # ParaView frame interval (0: first and last only)
-//! checkpoint_every = 1.0   # checkpoint interval (0: at the end only)
+//! checkpoint_every = 1.0   # checkpoint interval (0: at the end only; a run killed by
+//!                      # kill -9 or a crash then cannot be resumed)
 //! ```
+//!
+//! Output times never change the trajectory: steps are never shortened to meet them (rows and
+//! frames between two steps are interpolated, see [`crate::output`]), so `output.*` is left out
+//! of the trajectory hash and may change on `--resume`. An output size estimate above 1 GB is
+//! warned about, above 100 GB refused.
 
 use crate::flow::{Flow, FlowKind};
 use crate::mesh::{Mesh, Shape};
@@ -73,15 +86,16 @@ use std::path::{Path, PathBuf};
 /// The paper's `kappa l_min`.
 pub const KAPPA_LMIN: f64 = 2.1842;
 
+/// Default of `sheet.min_edge_ratio`: node pairs closer than this times the median edge are
+/// refused. At 1e-3 such a mesh needs about 1000 times the steps of a clean one.
+pub const MIN_EDGE_RATIO: f64 = 1e-3;
+
 /// Errors in a scene: reading, parsing, unknown keys, out-of-range values.
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
-    #[error("{path}: cannot read scene: {source}")]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    /// The cause is in the message (not a `source`), so that `{:#}` does not print it twice.
+    #[error("{path}: cannot read scene: {err}")]
+    Io { path: PathBuf, err: std::io::Error },
     #[error("{origin}: {msg}")]
     Parse { origin: String, msg: String },
     #[error("--set {0}: expected KEY=VALUE, e.g. --set ca=0.3 or --set flow.kind=biaxial")]
@@ -135,11 +149,15 @@ pub struct SheetSpec {
     pub resolution: Option<usize>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mesh: Option<PathBuf>,
+    /// Default [`MIN_EDGE_RATIO`] (absent from the resolved scene unless given, so that the
+    /// trajectory hashes of earlier runs stay valid).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_edge_ratio: Option<f64>,
 }
 
 impl Default for SheetSpec {
     fn default() -> Self {
-        SheetSpec { shape: Shape::Disc, resolution: None, mesh: None }
+        SheetSpec { shape: Shape::Disc, resolution: None, mesh: None, min_edge_ratio: None }
     }
 }
 
@@ -342,7 +360,7 @@ impl Scene {
 
     /// Read a scene file (paths inside are taken relative to its folder), apply overrides, check.
     pub fn from_file(path: &Path, overrides: &[String]) -> Result<Scene, SceneError> {
-        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Io { path: path.to_path_buf(), source: e })?;
+        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Io { path: path.to_path_buf(), err: e })?;
         let origin = path.display().to_string();
         let mut table: toml::Table =
             toml::from_str(&text).map_err(|e| SceneError::Parse { origin: origin.clone(), msg: e.to_string() })?;
@@ -384,6 +402,31 @@ impl Scene {
         if let Some(r) = self.sheet.resolution {
             if r == 0 {
                 return Err(SceneError::Invalid("sheet.resolution must be at least 1".into()));
+            }
+        }
+        if let Some(m) = &self.sheet.mesh {
+            if let Some(r) = self.sheet.resolution {
+                return Err(SceneError::Invalid(format!(
+                    "sheet.resolution = {r} cannot be used with sheet.mesh = {} (the mesh file sets the resolution); remove one",
+                    m.display()
+                )));
+            }
+            if self.sheet.shape != SheetSpec::default().shape {
+                return Err(SceneError::Invalid(format!(
+                    "sheet.shape = \"{}\" cannot be used with sheet.mesh = {} (the mesh file sets the shape); remove one",
+                    self.sheet.shape,
+                    m.display()
+                )));
+            }
+        }
+        if let Some(r) = self.sheet.min_edge_ratio {
+            nonneg("sheet.min_edge_ratio", r)?;
+        }
+        if self.time.method == Method::Rk4 {
+            if let Some(h) = self.time.h_init {
+                return Err(SceneError::Invalid(format!(
+                    "time.h_init = {h} applies to the adaptive methods (bs32, dp54) only; rk4 takes fixed steps of time.dt"
+                )));
             }
         }
         for (i, s) in self.init.stretch.iter().enumerate() {

@@ -306,6 +306,38 @@ impl Erk {
         self.fsal_valid = false;
     }
 
+    /// After an accepted step of an FSAL pair: `(f(x_old), f(x_new))`, the derivatives at both
+    /// ends of the step (for dense output by cubic Hermite interpolation).
+    pub fn end_derivatives(&self) -> Option<(&[Vec3], &[Vec3])> {
+        if self.tab.fsal && self.fsal_valid {
+            Some((&self.k[self.k.len() - 1], &self.k[0]))
+        } else {
+            None
+        }
+    }
+
+    /// Make sure the first stage `f(x)` is stored (evaluate it if not).
+    pub fn prime<R: Rhs + ?Sized>(&mut self, rhs: &mut R, x: &[Vec3]) -> Result<(), SimError> {
+        if !self.fsal_valid {
+            rhs.eval(x, &mut self.k[0])?;
+            self.fsal_valid = true;
+        }
+        Ok(())
+    }
+
+    /// The state was translated by `-c` in a linear flow whose velocity at `c` is `dv`: the
+    /// stored first stage becomes `f(x) - dv` (exact in exact arithmetic; forces and the
+    /// mobility are translation invariant) instead of being evaluated again.
+    pub fn shift_first_stage(&mut self, dv: Vec3) {
+        if self.fsal_valid {
+            for k in self.k[0].iter_mut() {
+                k[0] -= dv[0];
+                k[1] -= dv[1];
+                k[2] -= dv[2];
+            }
+        }
+    }
+
     /// One attempt of size `h` from `x`: leaves the propagated solution in `self.tmp`, returns
     /// the scaled error norm.
     fn attempt<R: Rhs + ?Sized>(&mut self, rhs: &mut R, x: &[Vec3], h: f64) -> Result<f64, SimError> {
@@ -472,6 +504,68 @@ impl Simulation {
         c
     }
 
+    /// Take one step of the stepper's own size, never shortened for output times (so the
+    /// trajectory does not depend on them; outputs between steps come from
+    /// [`hermite`] interpolation). Returns the step taken. On error the state is unchanged.
+    /// `rk4`'s step is checked for instability as in [`Simulation::advance_to`].
+    pub fn step_once(&mut self) -> Result<f64, SimError> {
+        let h = match &mut self.stepper {
+            Stepper::Rk4 { rk, dt } => {
+                let h = *dt;
+                self.prev.copy_from_slice(&self.x);
+                rk.step(&mut self.sys, &mut self.x, h)?;
+                if let Err(e) = check_fixed_step(&self.x, &self.prev, rk.k1(), h, self.l_min) {
+                    self.x.copy_from_slice(&self.prev);
+                    return Err(e);
+                }
+                self.t += h;
+                h
+            }
+            Stepper::Erk(e) => {
+                let info = e.step(&mut self.sys, &mut self.x, f64::INFINITY)?;
+                self.rejected += info.rejected as u64;
+                self.t += info.h;
+                info.h
+            }
+        };
+        self.steps += 1;
+        Ok(h)
+    }
+
+    /// Translate the sheet so that its node centroid is at the origin, keeping an adaptive
+    /// stepper's stored first stage valid (evaluated first if needed, then shifted by the
+    /// imposed flow's velocity at the centroid: the flows are linear and the rest is
+    /// translation invariant). Deterministic: a run resumed from a checkpoint written just
+    /// before this call repeats it bit for bit. Returns the shift.
+    pub fn recenter_keeping_stages(&mut self) -> Result<Vec3, SimError> {
+        if let Stepper::Erk(e) = &mut self.stepper {
+            e.prime(&mut self.sys, &self.x)?;
+        }
+        let n = self.x.len().max(1) as f64;
+        let mut c = [0.0; 3];
+        for p in &self.x {
+            for k in 0..3 {
+                c[k] += p[k];
+            }
+        }
+        for ck in c.iter_mut() {
+            *ck /= n;
+        }
+        if c != [0.0; 3] {
+            for p in self.x.iter_mut() {
+                for k in 0..3 {
+                    p[k] -= c[k];
+                }
+            }
+            if let Stepper::Erk(e) = &mut self.stepper {
+                let mut dv = [[0.0; 3]];
+                self.sys.flow.add_velocity(&[c], &mut dv);
+                e.shift_first_stage(dv[0]);
+            }
+        }
+        Ok(c)
+    }
+
     /// Step until `t == t_target` exactly (the last step is shortened to land on it; a fixed
     /// step within a relative `1e-6` of the remainder is stretched to it instead of leaving a
     /// sliver). On error the state is that of the last completed step.
@@ -483,21 +577,9 @@ impl Simulation {
                     let h = if remaining <= *dt * (1.0 + 1e-6) { remaining } else { *dt };
                     self.prev.copy_from_slice(&self.x);
                     rk.step(&mut self.sys, &mut self.x, h)?;
-                    // Instability check: a smooth solution departs from its first-order prediction
-                    // x + h v(x) by O(h^2); an unstable mode by O(the whole displacement). Fast but
-                    // smooth motion (a long stretched sheet, a drifting one) does not trigger it.
-                    let mut dmax: f64 = 0.0;
-                    let k1 = rk.k1();
-                    for ((a, b), v) in self.x.iter().zip(&self.prev).zip(k1) {
-                        let d = ((a[0] - b[0] - h * v[0]).powi(2)
-                            + (a[1] - b[1] - h * v[1]).powi(2)
-                            + (a[2] - b[2] - h * v[2]).powi(2))
-                        .sqrt();
-                        dmax = dmax.max(d);
-                    }
-                    if dmax > 0.25 * self.l_min {
+                    if let Err(e) = check_fixed_step(&self.x, &self.prev, rk.k1(), h, self.l_min) {
                         self.x.copy_from_slice(&self.prev);
-                        return Err(SimError::Unstable { dist: dmax, h, l_min: self.l_min });
+                        return Err(e);
                     }
                     self.t = if h == remaining { t_target } else { self.t + h };
                 }
@@ -510,5 +592,41 @@ impl Simulation {
             self.steps += 1;
         }
         Ok(())
+    }
+}
+
+/// Instability check of a fixed step from `prev` (velocity `v` there) to `x`: a smooth solution
+/// departs from its first-order prediction `x + h v(x)` by O(h^2); an unstable mode by O(the
+/// whole displacement). Fast but smooth motion (a long stretched sheet, a drifting one) does
+/// not trigger it. Fails when the departure exceeds a quarter of the shortest rest edge.
+fn check_fixed_step(x: &[Vec3], prev: &[Vec3], v: &[Vec3], h: f64, l_min: f64) -> Result<(), SimError> {
+    let mut dmax: f64 = 0.0;
+    for ((a, b), v) in x.iter().zip(prev).zip(v) {
+        let d =
+            ((a[0] - b[0] - h * v[0]).powi(2) + (a[1] - b[1] - h * v[1]).powi(2) + (a[2] - b[2] - h * v[2]).powi(2))
+                .sqrt();
+        dmax = dmax.max(d);
+    }
+    if dmax > 0.25 * l_min {
+        return Err(SimError::Unstable { dist: dmax, h, l_min });
+    }
+    Ok(())
+}
+
+/// Dense output: the cubic Hermite interpolant at `theta = (t - t0) / h` in `[0, 1]` of a step
+/// of size `h` from `x0` (derivative `f0`) to `x1` (derivative `f1`), into `out`. Third-order
+/// accurate (local error O(h^4)), the order of `bs32` itself; for `rk4`/`dp54` the output
+/// between steps is one order less accurate than the steps. `theta = 0` and `1` give `x0`
+/// and `x1` exactly.
+pub fn hermite(x0: &[Vec3], f0: &[Vec3], x1: &[Vec3], f1: &[Vec3], h: f64, theta: f64, out: &mut [Vec3]) {
+    let t = theta;
+    let h00 = (1.0 + 2.0 * t) * (1.0 - t) * (1.0 - t);
+    let h10 = t * (1.0 - t) * (1.0 - t) * h;
+    let h01 = t * t * (3.0 - 2.0 * t);
+    let h11 = t * t * (t - 1.0) * h;
+    for i in 0..out.len() {
+        for c in 0..3 {
+            out[i][c] = h00 * x0[i][c] + h10 * f0[i][c] + h01 * x1[i][c] + h11 * f1[i][c];
+        }
     }
 }

@@ -26,7 +26,7 @@ fn scene(sets: &[&str]) -> Scene {
 
 fn run(tag: &str, sets: &[&str]) -> (PathBuf, lamina::output::RunSummary) {
     let out = tmpdir(tag);
-    let opts = RunOptions { out: out.clone(), resume: false, force: false };
+    let opts = RunOptions { out: out.clone(), resume: false, force: false, interrupt: None };
     let s = run_scene(scene(sets), &opts, &mut |_| {}).unwrap();
     (out, s)
 }
@@ -272,7 +272,7 @@ fn disc_at_low_ca_reaches_a_steady_state_longer_than_at_rest() {
     }
     // the checkpoint holds the final state; the ParaView series has the first and last frames
     let ck = read_checkpoint(&out).unwrap();
-    assert!(ck.finished && ck.t == s.t);
+    assert!(ck.finished && ck.t >= s.t && ck.t_out == Some(s.t));
     assert_eq!(ck.frames.len(), 2);
     let pvd = std::fs::read_to_string(out.join("sheet.pvd")).unwrap();
     assert!(pvd.contains("frames/frame_00000.vtp") && pvd.contains("frames/frame_00001.vtp"));
@@ -335,7 +335,7 @@ fn resume_continues_bitwise_and_init_from_starts_from_a_final_state() {
     half.push("stop.t_max=1");
     let (o_half, s_half) = run("half", &half);
     assert_eq!(s_half.outcome, Outcome::TMax);
-    let opts = RunOptions { out: o_half.clone(), resume: true, force: false };
+    let opts = RunOptions { out: o_half.clone(), resume: true, force: false, interrupt: None };
     let s_res = run_scene(scene(&full), &opts, &mut |_| {}).unwrap();
     assert_eq!(s_res.outcome, Outcome::TMax);
     let a = read_checkpoint(&o_full).unwrap();
@@ -350,7 +350,7 @@ fn resume_continues_bitwise_and_init_from_starts_from_a_final_state() {
     // resuming with a different physics scene is refused
     let mut other: Vec<&str> = full.clone();
     other.push("ca=0.2");
-    let opts = RunOptions { out: o_half.clone(), resume: true, force: false };
+    let opts = RunOptions { out: o_half.clone(), resume: true, force: false, interrupt: None };
     let e = run_scene(scene(&other), &opts, &mut |_| {}).unwrap_err().to_string();
     assert!(e.contains("scene differs"), "{e}");
 
@@ -363,7 +363,7 @@ fn resume_continues_bitwise_and_init_from_starts_from_a_final_state() {
     assert!(s_from.last.l < rows[0].l, "relaxes at lower Ca");
     // a different mesh is refused
     let out = tmpdir("from-bad");
-    let opts = RunOptions { out: out.clone(), resume: false, force: false };
+    let opts = RunOptions { out: out.clone(), resume: false, force: false, interrupt: None };
     let e = run_scene(scene(&["sheet.resolution=5", &from]), &opts, &mut |_| {}).unwrap_err().to_string();
     assert!(e.contains("mesh") && e.contains("differs"), "{e}");
     for o in [o_full, o_half, o_from, out] {
@@ -399,7 +399,7 @@ fn nan_mid_run_fails_with_a_message_and_keeps_the_outputs() {
     r.resolve(Mesh::generate(Shape::Disc, 4).unwrap().l_min());
     let inner = lamina::mobility::build_mobility(r.kernel(), r.hydro.backend, 1e-6).unwrap();
     let out = tmpdir("nan");
-    let opts = RunOptions { out: out.clone(), resume: false, force: false };
+    let opts = RunOptions { out: out.clone(), resume: false, force: false, interrupt: None };
     let mob = Box::new(NanAfter { inner, calls: 0, after: 4 * 1500 });
     let sum = run_scene_with(s, &opts, Some(mob), &mut |_| {}).unwrap();
     assert_eq!(sum.outcome, Outcome::Failed);
@@ -437,20 +437,20 @@ fn output_folder_rules() {
     let out = tmpdir("folder");
     std::fs::create_dir_all(&out).unwrap();
     std::fs::write(out.join("notes.txt"), "mine").unwrap();
-    let opts = RunOptions { out: out.clone(), resume: false, force: false };
+    let opts = RunOptions { out: out.clone(), resume: false, force: false, interrupt: None };
     let e = run_scene(scene(&["stop.t_max=0.1"]), &opts, &mut |_| {}).unwrap_err().to_string();
     assert!(e.contains("not empty") && e.contains("--force"), "{e}");
-    let opts = RunOptions { out: out.clone(), resume: false, force: true };
+    let opts = RunOptions { out: out.clone(), resume: false, force: true, interrupt: None };
     run_scene(scene(&["stop.t_max=0.1", "kb=0"]), &opts, &mut |_| {}).unwrap();
     assert!(out.join("notes.txt").exists(), "--force leaves other files alone");
     // --resume without a checkpoint
     let empty = tmpdir("folder-empty");
-    let opts = RunOptions { out: empty.clone(), resume: true, force: false };
+    let opts = RunOptions { out: empty.clone(), resume: true, force: false, interrupt: None };
     let e = run_scene(scene(&[]), &opts, &mut |_| {}).unwrap_err().to_string();
     assert!(e.contains("checkpoint"), "{e}");
     // unwritable: a path below a regular file
     let blocked = out.join("notes.txt").join("run");
-    let opts = RunOptions { out: blocked, resume: false, force: false };
+    let opts = RunOptions { out: blocked, resume: false, force: false, interrupt: None };
     let e = run_scene(scene(&[]), &opts, &mut |_| {}).unwrap_err().to_string();
     assert!(e.contains("cannot create the output folder"), "{e}");
     std::fs::remove_dir_all(&out).ok();
@@ -545,7 +545,7 @@ fn resume_after_a_crash_drops_rows_past_the_checkpoint() {
     let man = o_part.join("manifest.json");
     let m = std::fs::read_to_string(&man).unwrap().replace("\"finished\"", "\"running\"");
     std::fs::write(&man, m).unwrap();
-    let opts = RunOptions { out: o_part.clone(), resume: true, force: false };
+    let opts = RunOptions { out: o_part.clone(), resume: true, force: false, interrupt: None };
     run_scene(scene(&full), &opts, &mut |_| {}).unwrap();
     let a = read_observables(&o_full.join("observables.csv")).unwrap();
     let b = read_observables(&o_part.join("observables.csv")).unwrap();

@@ -74,7 +74,15 @@ impl Brinkman {
             let inv_r = 1.0 / r;
             return (c * INV_4PI * inv_r, d * INV_4PI * inv_r * inv_r * inv_r);
         }
-        let e = if rr > R_DIPOLE { 0.0 } else { libm::exp(-rr) };
+        if rr > R_DIPOLE {
+            // The dipole, A = 1, C = -1 exactly: (1 + R + R^2) e^-R is never formed, so an R^2
+            // that overflows (r beyond ~1e154) cannot make inf * 0 = NaN. The prefactor is built
+            // from 1/r so that it underflows to 0 (the true value) instead of dividing by inf.
+            let inv_r = 1.0 / r;
+            let pre = INV_4PI / (al * al) * inv_r * inv_r * inv_r;
+            return (-pre, 3.0 * pre * inv_r * inv_r);
+        }
+        let e = libm::exp(-rr);
         let a_ = 1.0 - (1.0 + rr) * e;
         let c_ = (1.0 + rr + rr * rr) * e - 1.0;
         let pre = INV_4PI / (al * al * r2 * r);
@@ -93,13 +101,17 @@ impl PairKernel for Brinkman {
         let rr = al * r;
         let far = rr > R_DIPOLE;
         let e = exp_neg(if far { -R_DIPOLE } else { -rr });
-        let e = if far { 0.0 } else { e };
-        let a_ = 1.0 - (1.0 + rr) * e;
-        let c_ = (1.0 + rr + rr * rr) * e - 1.0;
-        let pre = INV_4PI / (al * al * r2s * r);
+        // Far pairs take A = 1, C = -1 by selection, not by multiplying with e = 0: R^2
+        // overflows for r beyond ~1e154 and inf * 0 would be NaN.
+        let a_ = if far { 1.0 } else { 1.0 - (1.0 + rr) * e };
+        let c_ = if far { -1.0 } else { (1.0 + rr + rr * rr) * e - 1.0 };
+        // 1/r cubed rather than 1/(r2 r): r2 r overflows long before the contribution matters,
+        // and 1/inf then times an overflowing x.F would again be NaN.
+        let inv_r = 1.0 / r;
+        let pre = INV_4PI / (al * al) * inv_r * inv_r * inv_r;
         let pre = if special { 0.0 } else { pre };
         let a = c_ * pre;
-        let b = (2.0 * a_ - c_) * pre / r2s * (fx * dx + fy * dy + fz * dz);
+        let b = (2.0 * a_ - c_) * pre * inv_r * inv_r * (fx * dx + fy * dy + fz * dz);
         (a * fx + b * dx, a * fy + b * dy, a * fz + b * dz, special)
     }
     #[inline(never)]

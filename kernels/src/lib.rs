@@ -162,8 +162,12 @@ impl KernelSpec {
 pub(crate) fn iso_plus_dyad(a: f64, b: f64, d: Vec3) -> Mat3 {
     let mut m = [[0.0; 3]; 3];
     for i in 0..3 {
-        for j in 0..3 {
-            m[i][j] = b * (d[i] * d[j]);
+        // b = 0 (a dyad that underflowed, e.g. a Brinkman pair beyond r ~ 1e62) must not meet
+        // an overflowing d_i d_j (r beyond ~1e154): 0 * inf would be NaN.
+        if b != 0.0 {
+            for j in 0..3 {
+                m[i][j] = b * (d[i] * d[j]);
+            }
         }
         m[i][i] += a;
     }

@@ -520,3 +520,35 @@ fn mutual_sums_equal_two_one_way_sums() {
     check(&Regularized::new(200.0), &pa, &pb, &sa, &sb);
     check(&Brinkman::new(30.0, 200.0), &pa, &pb, &sa, &sb);
 }
+
+/// Issue 11, defect 2: one point far out (r^2 or r^3 overflowing) among unit-scale points.
+/// Every kernel's direct sum and tensor stay finite, and the unit-scale targets get the sum
+/// over the unit-scale sources alone (the far source's contribution is below 1e-300).
+#[test]
+fn a_point_at_1e154_and_beyond_keeps_every_sum_finite() {
+    let (p, f) = cloud(40, 21);
+    let near = SourcesBuf::from_aos(&p, &f);
+    for k in kernels_for_tests().into_iter().chain([KernelSpec::Brinkman { alpha: 2.0, self_kappa: 5.0 }]) {
+        let mut reference = vec![[0.0; 3]; p.len()];
+        k.accumulate(&p, near.view(), &mut reference, false);
+        for far in [1e103, 1e154, 2e154, 1e155, 1e200, 1e300] {
+            let mut q = p.clone();
+            q.push([far, 0.5 * far, 0.0]);
+            let mut g = f.clone();
+            g.push([1.0, -2.0, 0.5]);
+            let src = SourcesBuf::from_aos(&q, &g);
+            let mut out = vec![[0.0; 3]; q.len()];
+            k.accumulate(&q, src.view(), &mut out, false);
+            for (i, u) in out.iter().enumerate() {
+                assert!(u.iter().all(|c| c.is_finite()), "{k:?}, far point at {far:e}: target {i} gets {u:?}");
+            }
+            for (a, b) in out.iter().zip(&reference) {
+                for c in 0..3 {
+                    assert!((a[c] - b[c]).abs() <= 1e-12 * (1.0 + b[c].abs()), "{k:?} at {far:e}: {a:?} vs {b:?}");
+                }
+            }
+            let t = k.tensor([far, 0.5 * far, 0.0]);
+            assert!(t.iter().flatten().all(|c| c.is_finite()), "{k:?}: tensor at {far:e} is {t:?}");
+        }
+    }
+}

@@ -51,12 +51,14 @@ pub struct Args {
     /// Skip FMM cases whose first evaluation would exceed this many seconds (estimated).
     #[arg(long, default_value_t = 120.0)]
     pub max_seconds: f64,
-    /// Output CSV.
-    #[arg(long, default_value = "validation/fmm/bench.csv")]
+    /// Output CSV (written as OUT.partial and renamed when complete, so an existing file is
+    /// replaced only by a finished benchmark). The published results are written by naming
+    /// their file here.
+    #[arg(long, default_value = "runs/bench-fmm.csv")]
     pub out: PathBuf,
-    /// Output plot (SVG) of run time against measured error.
-    #[arg(long, default_value = "validation/fmm/bench.svg")]
-    pub plot: PathBuf,
+    /// Output plot (SVG) of run time against measured error (default: --out with .svg).
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
     /// Write points/forces (raw f64 LE, x y z interleaved) per N here, for the fmm3d script.
     #[arg(long)]
     pub points_dir: Option<PathBuf>,
@@ -205,10 +207,79 @@ fn machine() -> String {
     format!("{cpu}; {} threads{}", rayon::current_num_threads(), if avx512 { "; AVX-512" } else { "" })
 }
 
-pub fn main(a: Args) -> Result<()> {
+/// Check every argument before any file is opened.
+fn validate(a: &Args) -> Result<()> {
     if a.what != "fmm" {
         bail!("lamina bench: unknown benchmark {:?} (available: fmm)", a.what);
     }
+    kernel_of(a)?;
+    if a.calibrate {
+        if a.calib_n == 0 {
+            bail!("--calib-n must be at least 1");
+        }
+        if a.orders.is_empty() {
+            bail!("--orders: give at least one order");
+        }
+        for &p in &a.orders {
+            Fmm::new(
+                KernelSpec::Oseen,
+                FmmOptions { tol: 1e-6, order: Some(p), leaf_size: Some(a.calib_leaf), ..Default::default() },
+            )
+            .with_context(|| format!("--orders {p} / --calib-leaf {}", a.calib_leaf))?;
+        }
+        for k in &a.calib_kernels {
+            if !["oseen", "regularized", "brinkman"].contains(&k.as_str()) {
+                bail!("--calib-kernels: unknown kernel {k:?} (oseen, regularized, brinkman)");
+            }
+        }
+    } else {
+        if a.sizes.is_empty() {
+            bail!("--sizes: give at least one N");
+        }
+        if let Some(n) = a.sizes.iter().find(|&&n| n == 0) {
+            bail!("--sizes: N must be positive, got {n}");
+        }
+        if a.tols.is_empty() {
+            bail!("--tols: give at least one tolerance");
+        }
+        for &tol in &a.tols {
+            Fmm::new(kernel_of(a)?, FmmOptions { tol, ..Default::default() })
+                .with_context(|| format!("--tols {tol:e}"))?;
+        }
+        if a.check == 0 {
+            bail!("--check must be at least 1");
+        }
+        if !(a.max_seconds > 0.0) {
+            bail!("--max-seconds must be > 0, got {}", a.max_seconds);
+        }
+    }
+    Ok(())
+}
+
+/// A file written under a temporary name and renamed into place when complete.
+struct Staged {
+    tmp: PathBuf,
+    dest: PathBuf,
+}
+
+impl Staged {
+    fn create(dest: &std::path::Path) -> Result<(Staged, std::io::BufWriter<std::fs::File>)> {
+        let mut name = dest.file_name().unwrap_or_default().to_os_string();
+        name.push(".partial");
+        let tmp = dest.with_file_name(name);
+        let f = std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        Ok((Staged { tmp, dest: dest.to_path_buf() }, std::io::BufWriter::new(f)))
+    }
+    fn commit(self, mut w: std::io::BufWriter<std::fs::File>) -> Result<()> {
+        w.flush().with_context(|| format!("writing {}", self.tmp.display()))?;
+        drop(w);
+        std::fs::rename(&self.tmp, &self.dest)
+            .with_context(|| format!("renaming {} to {}", self.tmp.display(), self.dest.display()))
+    }
+}
+
+pub fn main(a: Args) -> Result<()> {
+    validate(&a)?;
     super::init_threads(a.threads)?;
     if let Some(dir) = a.out.parent() {
         if !dir.as_os_str().is_empty() {
@@ -222,7 +293,7 @@ pub fn main(a: Args) -> Result<()> {
 }
 
 fn calibrate(a: &Args) -> Result<()> {
-    let mut w = std::fs::File::create(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let (staged, mut w) = Staged::create(&a.out)?;
     writeln!(w, "kernel,points,n,order,leaf,rel_l2,rel_max,t_eval_s")?;
     let kernels = [
         ("oseen", KernelSpec::Oseen),
@@ -253,6 +324,7 @@ fn calibrate(a: &Args) -> Result<()> {
             }
         }
     }
+    staged.commit(w)?;
     eprintln!("wrote {}", a.out.display());
     Ok(())
 }
@@ -274,15 +346,12 @@ fn sweep(a: &Args) -> Result<()> {
     let k = kernel_of(a)?;
     let mach = machine();
     let mut rows: Vec<Row> = Vec::new();
-    let mut w = std::fs::File::create(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let (staged, mut w) = Staged::create(&a.out)?;
     writeln!(
         w,
         "impl,kernel,points,n,tol,order,leaf,t_first_s,t_eval_s,rel_l2,rel_max,err_targets,direct_estimated,machine"
     )?;
     for &n in &a.sizes {
-        if n == 0 {
-            bail!("--sizes: N must be positive");
-        }
         let mut rng = Rng::new(a.seed ^ n as u64);
         let pts = disc_points(n, &mut rng);
         let f = random_forces(n, &mut rng);
@@ -382,7 +451,7 @@ fn sweep(a: &Args) -> Result<()> {
     // crossover: smallest N in the sweep where the FMM beats the direct sum, per tolerance
     let cpath =
         a.out.with_file_name(format!("{}_crossover.csv", a.out.file_stem().unwrap_or_default().to_string_lossy()));
-    let mut cw = std::fs::File::create(&cpath)?;
+    let (cstaged, mut cw) = Staged::create(&cpath)?;
     writeln!(cw, "tol,crossover_n_interpolated,first_n_faster")?;
     for &tol in &a.tols {
         let mut pairs: Vec<(usize, f64, f64)> = Vec::new();
@@ -412,8 +481,11 @@ fn sweep(a: &Args) -> Result<()> {
         eprintln!("tol {tol:.0e}: crossover N ~ {}", cross.map(|c| format!("{c:.0}")).unwrap_or("-".into()));
     }
     let _ = rows.iter().map(|r| (r.order, r.leaf, r.t_first, r.estimated)).count();
-    write_plot(&a.plot, &rows, &a.kernel)?;
-    eprintln!("wrote {}, {}, {}", a.out.display(), cpath.display(), a.plot.display());
+    staged.commit(w)?;
+    cstaged.commit(cw)?;
+    let plot = a.plot.clone().unwrap_or_else(|| a.out.with_extension("svg"));
+    write_plot(&plot, &rows, &a.kernel)?;
+    eprintln!("wrote {}, {}, {}", a.out.display(), cpath.display(), plot.display());
     Ok(())
 }
 
@@ -492,6 +564,8 @@ fn write_plot(path: &PathBuf, rows: &[Row], kernel: &str) -> Result<()> {
     let ly = mt + 20.0 + 18.0 * ns.len() as f64;
     s += &format!("<line x1=\"{}\" y1=\"{ly}\" x2=\"{}\" y2=\"{ly}\" stroke=\"black\" stroke-dasharray=\"4,3\"/><text x=\"{}\" y=\"{}\">direct sum</text>\n", w - mr + 8.0, w - mr + 22.0, w - mr + 25.0, ly + 4.0);
     s += "</svg>\n";
-    std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))?;
+    let tmp = path.with_extension("svg.partial");
+    std::fs::write(&tmp, s).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
     Ok(())
 }

@@ -13,11 +13,11 @@ use std::path::PathBuf;
 /// Arguments of `lamina mesh`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Generated shape (ignored with --input).
+    /// Generated shape (not with --input).
     #[arg(long, value_enum, default_value_t = Shape::Disc, conflicts_with = "input")]
     pub shape: Shape,
     /// Resolution: rings (disc), cells per edge (square, even), cells on the short edge
-    /// (rectangle, even). Default: the paper's (20, 32, 16).
+    /// (rectangle, even). Default: the paper's (20, 32, 16). Not with --input.
     #[arg(long, conflicts_with = "input")]
     pub resolution: Option<usize>,
     /// Read a triangulated sheet instead (.msh Gmsh 4.1 ASCII, or .obj).

@@ -4,13 +4,18 @@
 //! disc at Ca = 0.2 in planar extension on a 10-ring mesh, to its steady state). Outputs go to
 //! `--out` (default `runs/<scene name>-<UTC date-time>`); see `lamina::output` for the folder's
 //! contents and rules. Exit status 0 for the outcomes `steady`, `unbounded`, `t_max`; 1 for
-//! `failed` and for errors before the run starts.
+//! `failed` and for errors before the run starts; 130 (SIGINT) or 143 (SIGTERM) for a run
+//! interrupted by that signal, which first writes a checkpoint and a manifest with `status:
+//! "interrupted"` (resume it with `--resume --out DIR`). A second SIGINT / SIGTERM while the
+//! first is being handled exits at once with status 1.
 
 use anyhow::Context;
 use lamina::output::{run_scene, Outcome, Progress, RunOptions};
 use lamina::scene::Scene;
 use std::io::IsTerminal;
 use std::path::PathBuf;
+use std::sync::atomic::AtomicUsize;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Arguments of `lamina run`.
@@ -28,8 +33,8 @@ pub struct Args {
     /// Override a scene key, e.g. --set ca=0.3 --set flow.kind=biaxial (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    /// Continue the run in --out from its latest checkpoint.
-    #[arg(long)]
+    /// Continue the run in --out (required) from its latest checkpoint.
+    #[arg(long, requires = "out")]
     pub resume: bool,
     /// Overwrite the lamina files in a non-empty --out folder.
     #[arg(long, conflicts_with = "resume")]
@@ -90,7 +95,25 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             PathBuf::from("runs").join(format!("{stem}-{}", utc_stamp()))
         }
     };
-    let opts = RunOptions { out: out.clone(), resume: a.resume, force: a.force };
+    let interrupt = Arc::new(AtomicUsize::new(0));
+    let signalled = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        // The first signal sets the flags (the run stops after its current step, writing a
+        // checkpoint); a second one finds `signalled` set and exits at once.
+        let install = || -> std::io::Result<()> {
+            signal_hook::flag::register_conditional_shutdown(sig, 1, Arc::clone(&signalled))?;
+            signal_hook::flag::register(sig, Arc::clone(&signalled))?;
+            signal_hook::flag::register_usize(sig, Arc::clone(&interrupt), sig as usize)?;
+            Ok(())
+        };
+        install().with_context(|| format!("installing the handler of signal {sig}"))?;
+    }
+    let opts = RunOptions { out: out.clone(), resume: a.resume, force: a.force, interrupt: Some(interrupt) };
+    if scene.output.checkpoint_every == 0.0 && !a.quiet {
+        eprintln!(
+            "note: output.checkpoint_every = 0: the only checkpoint is written at the end (or on SIGINT/SIGTERM); a run killed otherwise (kill -9, a crash, a power cut) cannot be resumed"
+        );
+    }
 
     let tty = std::io::stderr().is_terminal() && !a.quiet;
     let quiet = a.quiet;
@@ -127,6 +150,11 @@ pub fn main(a: Args) -> anyhow::Result<()> {
                 b.set_message(format!("t {:.3}  l {:.4}  resid {:.1e}", o.t, o.l, o.resid));
             }
         }
+        Progress::Warning(w) => {
+            if !quiet {
+                eprintln!("warning: {w}");
+            }
+        }
         Progress::Checkpoint(o) => {
             if bar.is_none() && !quiet {
                 eprintln!(
@@ -156,6 +184,11 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         summary.rejected_steps,
         summary.wall_time_s
     );
+    if summary.outcome == Outcome::Interrupted {
+        eprintln!("{}", summary.message);
+        let sig = opts.interrupt.as_ref().map(|f| f.load(std::sync::atomic::Ordering::SeqCst)).unwrap_or(0);
+        std::process::exit(128 + sig as i32);
+    }
     if summary.outcome == Outcome::Failed {
         anyhow::bail!("the run failed: {} (everything up to the failure is in {dir})", summary.message);
     }

@@ -1,0 +1,466 @@
+//! Issue 11: hostile inputs and faults. Each test fails without its fix (the defect number of
+//! the issue is in the test's comment).
+
+use lamina::mesh::{Mesh, Shape};
+use lamina::output::{read_checkpoint, read_observables, run_scene, Manifest, Outcome, RunOptions};
+use lamina::scene::Scene;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn tmpdir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("lamina-rel-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn scene(sets: &[&str]) -> Scene {
+    let mut all = vec!["sheet.resolution=4".to_string(), "output.frames_every=0".to_string(), "kb=0".to_string()];
+    all.extend(sets.iter().map(|s| s.to_string()));
+    Scene::from_toml_str("", "test", &all).unwrap()
+}
+
+fn run(out: &Path, sets: &[&str]) -> lamina::output::RunSummary {
+    run_scene(scene(sets), &RunOptions::new(out), &mut |_| {}).unwrap()
+}
+
+fn resume(out: &Path, sets: &[&str]) -> Result<lamina::output::RunSummary, lamina::output::RunError> {
+    let opts = RunOptions { resume: true, ..RunOptions::new(out) };
+    run_scene(scene(sets), &opts, &mut |_| {})
+}
+
+fn manifest(dir: &Path) -> Manifest {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap()
+}
+
+fn lamina(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_lamina")).args(args).current_dir(cwd).output().expect("run lamina")
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+const FAST: [&str; 3] = ["time.method=bs32", "stop.t_max=0.5", "stop.steady_tol=0"];
+
+/// Defect 3: `--resume` of a finished run leaves its manifest alone and reports its real end.
+#[test]
+fn resuming_a_finished_run_keeps_its_record() {
+    let out = tmpdir("finished");
+    let s = run(&out, &FAST);
+    assert_eq!(s.outcome, Outcome::TMax);
+    let before = std::fs::read_to_string(out.join("manifest.json")).unwrap();
+    let csv_before = std::fs::read_to_string(out.join("observables.csv")).unwrap();
+    let r = resume(&out, &FAST).unwrap();
+    assert_eq!(r.last.l, s.last.l, "reports the run's last l, not 0");
+    assert!(r.last.l > 1.0);
+    assert!(r.message.contains("already finished"), "{}", r.message);
+    assert_eq!(std::fs::read_to_string(out.join("manifest.json")).unwrap(), before, "manifest untouched");
+    assert_eq!(std::fs::read_to_string(out.join("observables.csv")).unwrap(), csv_before);
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// Defect 4: an unparsable observables.csv stops `--resume` (nothing changed); a last line cut
+/// off by a crash is dropped and the run goes on.
+#[test]
+fn resume_refuses_an_unreadable_observables_file() {
+    let out = tmpdir("csv");
+    let sets = ["time.method=bs32", "stop.t_max=0.6", "stop.steady_tol=0", "output.checkpoint_every=0.2"];
+    run(&out, &sets);
+    let csv = out.join("observables.csv");
+    let good = std::fs::read_to_string(&csv).unwrap();
+    let n_rows = good.lines().count() - 1;
+    // a mangled row in the middle
+    let mut lines: Vec<String> = good.lines().map(String::from).collect();
+    lines[3] = "garbage,1,2".into();
+    let bad = lines.join("\n") + "\n";
+    std::fs::write(&csv, &bad).unwrap();
+    let longer = ["time.method=bs32", "stop.t_max=1.0", "stop.steady_tol=0", "output.checkpoint_every=0.2"];
+    let e = resume(&out, &longer).unwrap_err().to_string();
+    assert!(e.contains("observables.csv") && e.contains("line 4") && e.contains("would be lost"), "{e}");
+    assert_eq!(std::fs::read_to_string(&csv).unwrap(), bad, "the file is kept as it was");
+    // a torn last line (no newline) is the tail of a crash: dropped, the run continues
+    let torn = good.clone() + "1.23e0,45,6.7";
+    std::fs::write(&csv, torn).unwrap();
+    resume(&out, &longer).unwrap();
+    let rows = read_observables(&csv).unwrap();
+    assert!(rows.len() > n_rows, "{} rows after resume, {n_rows} before", rows.len());
+    assert!(rows.windows(2).all(|w| w[1].t > w[0].t));
+    assert!((rows.last().unwrap().t - 1.0).abs() < 1e-12);
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// Defect 6: output times do not change the trajectory (rk4 and bs32): the same steps, the
+/// same final state bit for bit, whatever `output.every`; the `h` column is the step taken.
+#[test]
+fn output_interval_does_not_change_the_trajectory() {
+    for method in ["rk4", "bs32"] {
+        let mut finals = Vec::new();
+        for every in ["0.1", "0.02", "0.07"] {
+            let out = tmpdir(&format!("every-{method}-{every}"));
+            let m = format!("time.method={method}");
+            let e = format!("output.every={every}");
+            let sets = [m.as_str(), "time.dt=2e-3", "stop.t_max=0.7", "stop.steady_tol=0", e.as_str()];
+            let s = run(&out, &sets);
+            assert_eq!(s.outcome, Outcome::TMax, "{method} every {every}: {}", s.message);
+            let ck = read_checkpoint(&out).unwrap();
+            let rows = read_observables(&out.join("observables.csv")).unwrap();
+            let every: f64 = every.parse().unwrap();
+            for (k, r) in rows.iter().enumerate().take(rows.len() - 1) {
+                assert!((r.t - k as f64 * every).abs() < 1e-12, "row {k} at t = {}", r.t);
+            }
+            if method == "rk4" {
+                assert!(rows.iter().all(|r| r.h == 2e-3), "rk4 reports its real step");
+            }
+            finals.push((ck.x, ck.steps, rows.last().unwrap().l));
+            std::fs::remove_dir_all(&out).ok();
+        }
+        for f in &finals[1..] {
+            assert_eq!(f.1, finals[0].1, "{method}: step counts differ with output.every");
+            assert_eq!(f.0, finals[0].0, "{method}: final states differ with output.every");
+        }
+        // interpolated outputs are accurate: the final l at t_max from a grid point and from
+        // interpolation agree
+        for f in &finals[1..] {
+            assert!((f.2 - finals[0].2).abs() < 1e-6 * finals[0].2, "{method}: l {} vs {}", f.2, finals[0].2);
+        }
+    }
+}
+
+/// Defect 6, the other half: a resumed run with another output interval continues the same
+/// trajectory.
+#[test]
+fn resume_with_another_output_interval_continues_the_same_trajectory() {
+    let full = tmpdir("resume-every-full");
+    let base = ["time.method=rk4", "time.dt=2e-3", "stop.steady_tol=0", "output.checkpoint_every=0.3"];
+    let mut s_full: Vec<&str> = base.to_vec();
+    s_full.push("stop.t_max=0.9");
+    run(&full, &s_full);
+    let part = tmpdir("resume-every-part");
+    let mut s_part: Vec<&str> = base.to_vec();
+    s_part.push("stop.t_max=0.4");
+    run(&part, &s_part);
+    let mut s_more = s_full.clone();
+    s_more.push("output.every=0.03");
+    resume(&part, &s_more).unwrap();
+    let (a, b) = (read_checkpoint(&full).unwrap(), read_checkpoint(&part).unwrap());
+    assert_eq!(a.steps, b.steps);
+    assert_eq!(a.x, b.x);
+    for d in [full, part] {
+        std::fs::remove_dir_all(&d).ok();
+    }
+}
+
+/// Defect 7: two nodes 1e-13 apart (an unmerged crack) are refused before anything runs.
+#[test]
+fn near_coincident_nodes_are_refused_unless_asked() {
+    let d = tmpdir("crack");
+    std::fs::create_dir_all(&d).unwrap();
+    // a square of four triangles cut along x = 0 without merging the nodes there
+    let obj = "v -1 -1 0\nv 0 -1 0\nv 0 1 0\nv -1 1 0\nv 1e-13 -1 0\nv 1 -1 0\nv 1 1 0\nv 1e-13 1 0\n\
+               f 1 2 3\nf 1 3 4\nf 5 6 7\nf 5 7 8\n";
+    let mesh = d.join("crack.obj");
+    std::fs::write(&mesh, obj).unwrap();
+    let m = format!("sheet.mesh={}", mesh.display());
+    let sets = vec![m.clone(), "output.frames_every=0".into(), "kb=0".into(), "stop.t_max=1e-12".into()];
+    let sc = Scene::from_toml_str("", "test", &sets).unwrap();
+    let e = run_scene(sc.clone(), &RunOptions::new(d.join("o")), &mut |_| {}).unwrap_err().to_string();
+    assert!(e.contains("nodes") && e.contains("1.000e-13") && e.contains("sheet.min_edge_ratio"), "{e}");
+    assert!(!d.join("o").exists(), "refused before the folder is made");
+    // asked for: it runs (here for a few steps)
+    let mut sets = sets;
+    sets.push("sheet.min_edge_ratio=0".into());
+    let sc = Scene::from_toml_str("", "test", &sets).unwrap();
+    let mut warned = Vec::new();
+    let s = run_scene(sc, &RunOptions::new(d.join("o2")), &mut |p| {
+        if let lamina::output::Progress::Warning(w) = p {
+            warned.push(w.to_string());
+        }
+    })
+    .unwrap();
+    assert_eq!(s.outcome, Outcome::TMax, "{}", s.message);
+    // rk4 with t_max 100 would need ~1e16 steps: the run says so
+    let mut sets2: Vec<String> = vec![m, "sheet.min_edge_ratio=0".into(), "kb=0".into()];
+    sets2.push("stop.t_max=100".into());
+    let sc = Scene::from_toml_str("", "test", &sets2).unwrap();
+    let mut warned = Vec::new();
+    let opts = RunOptions {
+        interrupt: Some(std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(15))),
+        ..RunOptions::new(d.join("o3"))
+    };
+    let s = run_scene(sc, &opts, &mut |p| {
+        if let lamina::output::Progress::Warning(w) = p {
+            warned.push(w.to_string());
+        }
+    })
+    .unwrap();
+    assert_eq!(s.outcome, Outcome::Interrupted);
+    assert!(warned.iter().any(|w| w.contains("steps") && w.contains("e16")), "{warned:?}");
+    // the rstar query agrees with brute force
+    let disc = Mesh::generate(Shape::Disc, 6).unwrap();
+    let r = 0.5 * disc.l_min() + 0.6 * disc.median_edge();
+    let fast = lamina::mesh::close_node_pairs(&disc.nodes, r);
+    let mut slow = Vec::new();
+    for i in 0..disc.nodes.len() {
+        for j in i + 1..disc.nodes.len() {
+            let p = disc.nodes[i];
+            let q = disc.nodes[j];
+            let dd = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
+            if dd < r {
+                slow.push((i, j));
+            }
+        }
+    }
+    let mut f: Vec<(usize, usize)> = fast.iter().map(|p| (p.0, p.1)).collect();
+    f.sort();
+    assert_eq!(f, slow);
+    assert!(!f.is_empty());
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// Defect 8: an initial state that is already broken is blamed on init.*, not on the step.
+#[test]
+fn a_broken_initial_state_names_the_init_keys() {
+    let out = tmpdir("noise");
+    let e = run_scene(scene(&["init.noise=1"]), &RunOptions::new(&out), &mut |_| {}).unwrap_err().to_string();
+    assert!(e.contains("initial state") && e.contains("init.noise"), "{e}");
+    assert!(!e.contains("reduce time.dt"), "{e}");
+    assert!(!out.exists());
+}
+
+/// Defect 9: keys that would be ignored are refused.
+#[test]
+fn ignored_keys_are_refused() {
+    let d = tmpdir("ignored");
+    std::fs::create_dir_all(&d).unwrap();
+    Mesh::generate(Shape::Disc, 3).unwrap().write_obj(&d.join("m.obj")).unwrap();
+    let m = format!("sheet.mesh={}", d.join("m.obj").display());
+    for (extra, needle) in [("sheet.resolution=5", "sheet.resolution"), ("sheet.shape=square", "sheet.shape")] {
+        let e = Scene::from_toml_str("", "t", &[m.clone(), extra.to_string()]).unwrap_err().to_string();
+        assert!(e.contains(needle) && e.contains("sheet.mesh"), "{e}");
+    }
+    Scene::from_toml_str("", "t", &[m]).unwrap();
+    let e = Scene::from_toml_str("", "t", &["time.h_init=1e-4".into()]).unwrap_err().to_string();
+    assert!(e.contains("time.h_init") && e.contains("rk4"), "{e}");
+    Scene::from_toml_str("", "t", &["time.h_init=1e-4".into(), "time.method=bs32".into()]).unwrap();
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// Defect 10: a hand-edited checkpoint is checked before it is trusted.
+#[test]
+fn edited_checkpoints_are_refused() {
+    let out = tmpdir("ck");
+    let sets = ["time.method=bs32", "stop.t_max=0.4", "stop.steady_tol=0", "output.frames_every=0.2"];
+    run(&out, &sets);
+    let path = out.join("checkpoint.json");
+    let good = std::fs::read_to_string(&path).unwrap();
+    let ck: serde_json::Value = serde_json::from_str(&good).unwrap();
+    let longer = ["time.method=bs32", "stop.t_max=0.8", "stop.steady_tol=0", "output.frames_every=0.2"];
+    let edits: Vec<(&str, Box<dyn Fn(&mut serde_json::Value)>, &str)> = vec![
+        ("t", Box::new(|v| v["t"] = (-5.0).into()), "t = -5"),
+        ("h", Box::new(|v| v["h"] = 0.0.into()), "h = 0"),
+        ("frame ..", Box::new(|v| v["frames"][0][1] = "../../x".into()), "../../x"),
+        ("frame abs", Box::new(|v| v["frames"][0][1] = "/tmp/x".into()), "/tmp/x"),
+        ("x", Box::new(|v| v["x"].as_array_mut().unwrap().pop().map(|_| ()).unwrap_or(())), "mesh differs"),
+    ];
+    for (what, edit, needle) in edits {
+        let mut v = ck.clone();
+        edit(&mut v);
+        std::fs::write(&path, serde_json::to_string(&v).unwrap()).unwrap();
+        let e = resume(&out, &longer).unwrap_err().to_string();
+        assert!(e.contains(needle) && e.contains("checkpoint.json"), "{what}: {e}");
+    }
+    let pvd = std::fs::read_to_string(out.join("sheet.pvd")).unwrap();
+    assert!(!pvd.contains("../") && !pvd.contains("/tmp/x"));
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// Defect 11: a header whose byte count overflows is an error, not one row.
+#[test]
+fn npy_header_size_overflow_is_an_error() {
+    let d = tmpdir("npy");
+    std::fs::create_dir_all(&d).unwrap();
+    let p = d.join("big.npy");
+    let mut header = "{'descr': '<f8', 'fortran_order': False, 'shape': (2305843009213693953, 3), }".to_string();
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+    bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
+    bytes.extend_from_slice(header.as_bytes());
+    bytes.extend_from_slice(&[0u8; 24]);
+    std::fs::write(&p, bytes).unwrap();
+    let e = lamina::npy::read_vec3(&p).unwrap_err().to_string();
+    assert!(e.contains("big.npy") && e.contains("too large"), "{e}");
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// Defect 12: the smaller ones.
+#[test]
+fn smaller_defects() {
+    // a node at 1e300 is named as such
+    let m = Mesh { nodes: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1e300, 0.0]], tris: vec![[0, 1, 2]] };
+    let e = m.validate().unwrap_err().to_string();
+    assert!(e.contains("node 2") && e.contains("too far out"), "{e}");
+    // an initial stretch beyond max_stretch is a clear error (max_stretch is relative to the rest length)
+    let out = tmpdir("stretch");
+    let e =
+        run_scene(scene(&["init.stretch=[1e6, 1, 1]"]), &RunOptions::new(&out), &mut |_| {}).unwrap_err().to_string();
+    assert!(e.contains("stop.max_stretch") && e.contains("init.stretch"), "{e}");
+    assert!(!out.exists());
+    let d = tmpdir("cli12");
+    std::fs::create_dir_all(&d).unwrap();
+    // the cause of an I/O error is printed once
+    let o = lamina(&["run", "nope.toml"], &d);
+    assert_eq!(o.status.code(), Some(1));
+    let msg = text(&o);
+    assert_eq!(msg.matches("No such file").count(), 1, "{msg}");
+    let o = lamina(&["mesh", "--input", "nope.obj"], &d);
+    assert_eq!(text(&o).matches("No such file").count(), 1, "{}", text(&o));
+    // --resume needs --out
+    std::fs::write(d.join("s.toml"), "").unwrap();
+    let o = lamina(&["run", "s.toml", "--resume"], &d);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("--out"), "{}", text(&o));
+    assert!(!d.join("runs").exists(), "no fresh timestamped folder");
+    // mesh --help says what the code does
+    let o = lamina(&["mesh", "--help"], &d);
+    assert!(!text(&o).contains("ignored with --input"), "{}", text(&o));
+    let o = lamina(&["mesh", "--input", "x.obj", "--shape", "square"], &d);
+    assert_eq!(o.status.code(), Some(2));
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// Defect 13, first two bullets: memory and output size are estimated and refused.
+#[test]
+fn resources_are_estimated_before_running() {
+    let avail = lamina::output::available_memory();
+    let n = Shape::Disc.node_count(5000);
+    assert_eq!(n, 1 + 2 * 5000 * 5001);
+    assert_eq!(Shape::Disc.node_count(4) as usize, Mesh::generate(Shape::Disc, 4).unwrap().nodes.len());
+    assert_eq!(Shape::Square.node_count(8) as usize, Mesh::generate(Shape::Square, 8).unwrap().nodes.len());
+    assert_eq!(Shape::Rectangle.node_count(6) as usize, Mesh::generate(Shape::Rectangle, 6).unwrap().nodes.len());
+    let e = lamina::output::check_memory("x", 200e9 as u128, Some(24 << 30)).unwrap_err();
+    assert!(e.contains("200.0 GB") && e.contains("available"), "{e}");
+    assert!(lamina::output::check_memory("x", 1 << 20, Some(24 << 30)).is_ok());
+    if let Some(a) = avail {
+        if (n * lamina::output::RUN_BYTES_PER_NODE as u128) > a as u128 {
+            let out = tmpdir("res5000");
+            let e = run_scene(scene(&["sheet.resolution=5000"]), &RunOptions::new(&out), &mut |_| {})
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("sheet.resolution") && e.contains("GB of memory"), "{e}");
+        }
+    }
+    let out = tmpdir("every");
+    let e = run_scene(scene(&["output.every=1e-9"]), &RunOptions::new(&out), &mut |_| {}).unwrap_err().to_string();
+    assert!(e.contains("output.every") && e.contains("GB"), "{e}");
+    assert!(!out.exists());
+    let mut warned = Vec::new();
+    let sc = scene(&["output.every=1e-5", "output.checkpoint_every=0"]);
+    let opts = RunOptions {
+        interrupt: Some(std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(2))),
+        ..RunOptions::new(&out)
+    };
+    run_scene(sc, &opts, &mut |p| {
+        if let lamina::output::Progress::Warning(w) = p {
+            warned.push(w.to_string());
+        }
+    })
+    .unwrap();
+    assert!(warned.iter().any(|w| w.contains("output.every")), "{warned:?}");
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// Defect 5: `lamina bench fmm` checks its arguments before it opens --out, writes under a
+/// temporary name, and does not default to a committed file.
+#[test]
+fn bench_does_not_truncate_its_output_on_bad_arguments() {
+    let d = tmpdir("bench");
+    std::fs::create_dir_all(&d).unwrap();
+    let csv = d.join("bench.csv");
+    std::fs::write(&csv, "precious\n").unwrap();
+    for bad in [vec!["--sizes", "0"], vec!["--tols", "1e-30"], vec!["--tols", "0"], vec!["--check", "0"]] {
+        let mut args = vec!["bench", "fmm", "--out", csv.to_str().unwrap()];
+        args.extend(bad.iter());
+        let o = lamina(&args, &d);
+        assert_eq!(o.status.code(), Some(1), "{bad:?}: {}", text(&o));
+        assert_eq!(std::fs::read_to_string(&csv).unwrap(), "precious\n", "{bad:?}");
+    }
+    let o = lamina(
+        &["bench", "fmm", "--sizes", "200", "--tols", "1e-3", "--repeat", "1", "--out", csv.to_str().unwrap()],
+        &d,
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let t = std::fs::read_to_string(&csv).unwrap();
+    assert!(t.starts_with("impl,kernel") && t.contains("lamina_fmm"), "{t}");
+    assert!(!d.join("bench.csv.partial").exists());
+    let help = text(&lamina(&["bench", "--help"], &d));
+    assert!(!help.contains("validation/"), "{help}");
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// Clean interruption: SIGTERM writes a checkpoint and an "interrupted" manifest and exits
+/// non-zero; the resumed run ends exactly where an uninterrupted one does.
+#[test]
+fn sigterm_checkpoints_and_the_run_resumes_bitwise() {
+    let d = tmpdir("sigterm");
+    std::fs::create_dir_all(&d).unwrap();
+    let body = "kb = 0.0\n[sheet]\nresolution = 4\n[time]\nmethod = \"rk4\"\ndt = 2e-4\n[stop]\nt_max = 1000.0\nsteady_tol = 0.0\n[output]\nframes_every = 0.0\ncheckpoint_every = 0.0\n";
+    std::fs::write(d.join("s.toml"), body).unwrap();
+    let out = d.join("run");
+    let child = Command::new(env!("CARGO_BIN_EXE_lamina"))
+        .args(["run", "s.toml", "--out", out.to_str().unwrap(), "--threads", "1", "--quiet"])
+        .current_dir(&d)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // wait for a few rows
+    let t0 = std::time::Instant::now();
+    loop {
+        let rows = std::fs::read_to_string(out.join("observables.csv")).map(|s| s.lines().count()).unwrap_or(0);
+        if rows > 3 {
+            break;
+        }
+        assert!(t0.elapsed().as_secs() < 120, "the run did not start");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let st = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+    assert!(st.success());
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(143), "{}", text(&o));
+    assert!(text(&o).contains("--resume"), "{}", text(&o));
+    let m = manifest(&out);
+    assert_eq!(m.status, "interrupted");
+    assert!(m.message.contains("signal 15"), "{}", m.message);
+    let ck = read_checkpoint(&out).unwrap();
+    assert!(!ck.finished && ck.t > 0.0);
+    // resume to a little later, and compare with an uninterrupted run to the same time
+    let t_end = format!("stop.t_max={}", (ck.t / 0.05).ceil() * 0.05 + 0.1);
+    let o = lamina(&["run", "--resume", "--out", out.to_str().unwrap(), "--set", &t_end, "--threads", "1", "-q"], &d);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(manifest(&out).status, "finished");
+    let ref_out = d.join("ref");
+    let o = lamina(&["run", "s.toml", "--out", ref_out.to_str().unwrap(), "--set", &t_end, "--threads", "1", "-q"], &d);
+    assert!(o.status.success(), "{}", text(&o));
+    let (a, b) = (read_checkpoint(&out).unwrap(), read_checkpoint(&ref_out).unwrap());
+    assert_eq!(a.steps, b.steps);
+    assert_eq!(a.x, b.x, "the interrupted and resumed run differs from the uninterrupted one");
+    let ra = read_observables(&out.join("observables.csv")).unwrap();
+    let rb = read_observables(&ref_out.join("observables.csv")).unwrap();
+    assert_eq!(ra, rb);
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// A run killed without a chance to write (kill -9) with checkpoint_every = 0 says plainly
+/// that it cannot be resumed.
+#[test]
+fn a_killed_run_without_checkpoints_says_it_cannot_be_resumed() {
+    let out = tmpdir("kill9");
+    run(&out, &["time.method=bs32", "stop.t_max=0.2", "output.checkpoint_every=0"]);
+    std::fs::remove_file(out.join("checkpoint.json")).unwrap();
+    let e = resume(&out, &["time.method=bs32", "stop.t_max=0.4", "output.checkpoint_every=0"]).unwrap_err().to_string();
+    assert!(e.contains("cannot be resumed") && e.contains("checkpoint_every = 0"), "{e}");
+    std::fs::remove_dir_all(&out).ok();
+}
