@@ -193,10 +193,10 @@ fn check_count(shape: Shape, resolution: usize, n_nodes: u128) -> Result<(), Mes
     .map_err(|reason| MeshError::Resolution { shape, resolution, reason })
 }
 
-/// About how many bytes building a generated mesh (with its edges and hinges) takes per node
-/// at its peak: measured as the peak RSS of `lamina mesh --resolution 400` (321201 nodes)
-/// divided by the node count, rounded up (see the README).
-pub const MESH_BYTES_PER_NODE: u64 = 600;
+/// About how many bytes building a generated mesh (with its quality report) takes per node at
+/// its peak: `/usr/bin/time -v lamina mesh --resolution 400` (320801 nodes) peaks at 87 MB,
+/// 271 bytes per node with the program itself; rounded up.
+pub const MESH_BYTES_PER_NODE: u64 = 300;
 
 /// Largest coordinate magnitude a mesh may have: squared distances must not overflow.
 pub const MAX_COORD: f64 = 1e100;
@@ -1172,13 +1172,14 @@ fn parse_msh(path: &Path, text: &str) -> Result<(Vec<Vec3>, Vec<[usize; 3]>), Me
                 let total = tk.usize("number of nodes")?;
                 tk.usize("minimum node tag")?;
                 tk.usize("maximum node tag")?;
-                nodes.reserve(total);
+                // a header's counts are not trusted for allocation: the text bounds what it holds
+                nodes.reserve(total.min(text.len() / 6));
                 for _ in 0..blocks {
                     let dim = tk.usize("entity dimension")?;
                     tk.usize("entity tag")?;
                     let parametric = tk.usize("parametric flag")?;
                     let count = tk.usize("number of nodes in the block")?;
-                    let mut tags = Vec::with_capacity(count);
+                    let mut tags = Vec::with_capacity(count.min(text.len() / 2));
                     for _ in 0..count {
                         tags.push(tk.usize("node tag")?);
                     }

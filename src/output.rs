@@ -204,6 +204,17 @@ pub struct Checkpoint {
     /// The last step taken (the `h` column).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub h_last: Option<f64>,
+    /// A finished run whose last output lies between two steps: the state at `t_out` (what
+    /// `init.from` starts from; `x` is the state at `t`, what `--resume` continues).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub x_out: Option<Vec<Vec3>>,
+}
+
+impl Checkpoint {
+    /// The state at the run's last output time (its "final state").
+    pub fn final_state(&self) -> &[Vec3] {
+        self.x_out.as_deref().unwrap_or(&self.x)
+    }
 }
 
 pub const CHECKPOINT_FORMAT: &str = "lamina-checkpoint";
@@ -307,6 +318,10 @@ fn initial_positions(scene: &Scene, mesh: &Mesh, l_min: f64) -> Result<Vec<Vec3>
         Some(dir) => {
             let ck = read_checkpoint(dir)?;
             let mh = mesh_hash(mesh);
+            if ck.x.len() == mesh.nodes.len() {
+                let p = if dir.is_dir() { dir.join("checkpoint.json") } else { dir.clone() };
+                validate_checkpoint(&ck, &p, mesh.nodes.len())?;
+            }
             if ck.x.len() != mesh.nodes.len() || ck.mesh_hash != mh {
                 return Err(RunError::Checkpoint {
                     path: dir.clone(),
@@ -316,7 +331,7 @@ fn initial_positions(scene: &Scene, mesh: &Mesh, l_min: f64) -> Result<Vec<Vec3>
                     ),
                 });
             }
-            ck.x
+            ck.final_state().to_vec()
         }
         None => mesh.nodes.clone(),
     };
@@ -463,8 +478,10 @@ pub fn run_scene(
     run_scene_with(scene, opts, None, progress)
 }
 
-/// Check what a checkpoint says before trusting it (it may have been edited by hand).
-fn validate_checkpoint(ck: &Checkpoint, path: &Path, n_nodes: usize) -> Result<(), RunError> {
+/// Check what a checkpoint says before trusting it (it may have been edited by hand):
+/// finite non-negative times, a positive step, finite positions for `n_nodes` nodes, frame
+/// files of the form `frames/frame_NNNNN.vtp` (no other paths reach `sheet.pvd`).
+pub fn validate_checkpoint(ck: &Checkpoint, path: &Path, n_nodes: usize) -> Result<(), RunError> {
     let bad = |msg: String| Err(RunError::Checkpoint { path: path.to_path_buf(), msg });
     if !(ck.t.is_finite() && ck.t >= 0.0) {
         return bad(format!("t = {} (must be finite and >= 0)", ck.t));
@@ -482,7 +499,8 @@ fn validate_checkpoint(ck: &Checkpoint, path: &Path, n_nodes: usize) -> Result<(
         return bad(format!("position of node {i} is not finite: {:?}", ck.x[i]));
     }
     if let Some(t_out) = ck.t_out {
-        if !(t_out.is_finite() && t_out >= 0.0 && t_out <= ck.t) {
+        // an output within the event tolerance of the last step may lie a rounding above it
+        if !(t_out.is_finite() && t_out >= 0.0 && t_out <= ck.t + 1e-9 * ck.t.max(1.0)) {
             return bad(format!("t_out = {t_out} (must be finite, >= 0 and <= t = {})", ck.t));
         }
     }
@@ -492,6 +510,11 @@ fn validate_checkpoint(ck: &Checkpoint, path: &Path, n_nodes: usize) -> Result<(
             || !xp.iter().flatten().all(|c| c.is_finite())
         {
             return bad("the previous step's state (prev) is inconsistent".into());
+        }
+    }
+    if let Some(xo) = &ck.x_out {
+        if xo.len() != n_nodes || !xo.iter().flatten().all(|c| c.is_finite()) {
+            return bad("the final output state (x_out) is inconsistent".into());
         }
     }
     for (i, (t, f)) in ck.frames.iter().enumerate() {
@@ -514,8 +537,10 @@ fn validate_checkpoint(ck: &Checkpoint, path: &Path, n_nodes: usize) -> Result<(
 
 /// About how many bytes a run needs per node (positions, velocities, forces and the stepper's
 /// stages, the membrane's and the bending's per-element data, the sources of the direct sum).
-/// Measured: peak RSS of `lamina run` on a 20201-node disc (100 rings) with dp54, the stepper
-/// with the most stages, divided by the node count, rounded up (see the README).
+/// Measured: `/usr/bin/time -v lamina run --set sheet.resolution=100 --set time.method=dp54
+/// --set stop.t_max=2e-5` (20201 nodes, the stepper with the most stages, direct sum) peaks at
+/// 46.9 MB, 2.3 kB per node with the program itself; rounded up. The FMM backend needs more
+/// (its operators), so this is a lower bound there.
 pub const RUN_BYTES_PER_NODE: u64 = 2500;
 
 /// The memory the system says is available (`MemAvailable` of /proc/meminfo), if it says.
@@ -1227,7 +1252,11 @@ pub fn run_scene_with(
     while ev.ck_time(ev.next_ck) <= t_out + ev.tol {
         ev.next_ck += 1;
     }
-    let ck = make_checkpoint(&sim, &scene_hash, &mhash, &ev, &frames, &l_history, true, Some(t_out), stop_prev, last_h);
+    let mut ck =
+        make_checkpoint(&sim, &scene_hash, &mhash, &ev, &frames, &l_history, true, Some(t_out), stop_prev, last_h);
+    if outcome != Outcome::Failed && xe != sim.x {
+        ck.x_out = Some(xe.clone());
+    }
     write_json(&ck_path, &ck)?;
     let wall_s = wall.elapsed().as_secs_f64();
     manifest.status = "finished".into();
@@ -1307,5 +1336,6 @@ fn make_checkpoint(
         t_out,
         prev,
         h_last: Some(h_last),
+        x_out: None,
     }
 }

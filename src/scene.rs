@@ -353,8 +353,12 @@ impl Scene {
         }
         let what = if overrides.is_empty() { origin.to_string() } else { format!("{origin} with --set overrides") };
         let scene: Scene = Scene::deserialize(toml::Value::Table(table))
-            .map_err(|e| SceneError::Parse { origin: what, msg: e.to_string().trim_end().to_string() })?;
-        scene.validate()?;
+            .map_err(|e| SceneError::Parse { origin: what.clone(), msg: e.to_string().trim_end().to_string() })?;
+        // range errors name the scene they come from
+        scene.validate().map_err(|e| match e {
+            SceneError::Invalid(msg) => SceneError::Invalid(format!("{what}: {msg}")),
+            e => e,
+        })?;
         Ok(scene)
     }
 

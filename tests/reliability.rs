@@ -464,3 +464,69 @@ fn a_killed_run_without_checkpoints_says_it_cannot_be_resumed() {
     assert!(e.contains("cannot be resumed") && e.contains("checkpoint_every = 0"), "{e}");
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// Defect 2 through the command line, and defect 12's last bullet: a Brinkman evaluation with
+/// one point at 1e155 is finite; with separate targets `--kappa` is needed only when a target
+/// sits on a source.
+#[test]
+fn eval_brinkman_far_point_and_optional_kappa() {
+    let d = tmpdir("eval");
+    std::fs::create_dir_all(&d).unwrap();
+    let pts: Vec<[f64; 3]> = vec![[0.0, 0.0, 0.0], [0.5, 0.1, 0.0], [0.2, 0.7, 0.1], [1e155, 0.0, 0.0]];
+    let f: Vec<[f64; 3]> = vec![[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 1.0, 1.0]];
+    let tg: Vec<[f64; 3]> = vec![[0.3, 0.3, 0.3], [2.0, 0.0, 0.0]];
+    for (name, v) in [("p.npy", &pts), ("f.npy", &f), ("t.npy", &tg)] {
+        lamina::npy::write_vec3(&d.join(name), v).unwrap();
+    }
+    let o = lamina(
+        &[
+            "eval", "--kernel", "brinkman", "--alpha", "2", "--kappa", "5", "--points", "p.npy", "--forces", "f.npy",
+            "--out", "u.npy",
+        ],
+        &d,
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let u = lamina::npy::read_vec3(&d.join("u.npy")).unwrap();
+    assert!(u.iter().flatten().all(|c| c.is_finite()), "{u:?}");
+    let o = lamina(
+        &[
+            "eval",
+            "--kernel",
+            "brinkman",
+            "--alpha",
+            "2",
+            "--points",
+            "p.npy",
+            "--forces",
+            "f.npy",
+            "--targets",
+            "t.npy",
+            "--out",
+            "v.npy",
+        ],
+        &d,
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    lamina::npy::write_vec3(&d.join("t2.npy"), &[[0.3, 0.3, 0.3], [0.5, 0.1, 0.0]]).unwrap();
+    let o = lamina(
+        &[
+            "eval",
+            "--kernel",
+            "brinkman",
+            "--alpha",
+            "2",
+            "--points",
+            "p.npy",
+            "--forces",
+            "f.npy",
+            "--targets",
+            "t2.npy",
+            "--out",
+            "v.npy",
+        ],
+        &d,
+    );
+    assert_eq!(o.status.code(), Some(1));
+    assert!(text(&o).contains("target 1") && text(&o).contains("--kappa"), "{}", text(&o));
+    std::fs::remove_dir_all(&d).ok();
+}

@@ -61,7 +61,9 @@ fn documented_defaults_match_the_code() {
         })
         .collect::<Vec<_>>()
         .join("\n");
-    parse(&uncommented).unwrap_or_else(|e| panic!("documented optional keys do not parse: {e}\n{uncommented}"));
+    // (as keys: some exclude each other, e.g. sheet.mesh and sheet.resolution, which validate rejects)
+    let parsed: Result<Scene, _> = toml::from_str(&uncommented);
+    parsed.unwrap_or_else(|e| panic!("documented optional keys do not parse: {e}\n{uncommented}"));
 }
 
 #[test]

@@ -272,7 +272,8 @@ fn disc_at_low_ca_reaches_a_steady_state_longer_than_at_rest() {
     }
     // the checkpoint holds the final state; the ParaView series has the first and last frames
     let ck = read_checkpoint(&out).unwrap();
-    assert!(ck.finished && ck.t >= s.t && ck.t_out == Some(s.t));
+    // (the last step may end a rounding short of the output time it lands on)
+    assert!(ck.finished && ck.t >= s.t - 1e-9 && ck.t_out == Some(s.t));
     assert_eq!(ck.frames.len(), 2);
     let pvd = std::fs::read_to_string(out.join("sheet.pvd")).unwrap();
     assert!(pvd.contains("frames/frame_00000.vtp") && pvd.contains("frames/frame_00001.vtp"));
@@ -306,9 +307,12 @@ fn biaxial_flow_keeps_a_disc_axisymmetric() {
     let rows = read_observables(&out.join("observables.csv")).unwrap();
     let last = rows.last().unwrap();
     assert!(last.lx > 2.05, "{}", last.lx);
+    // Symmetric to the stepper's tolerance (rtol 1e-6). Not to rounding: near the steady state
+    // bs32's steps grow to its stability limit, where the asymmetric rounding noise grows
+    // until the error controller holds it (from 1e-16 at t = 1.5 to 4e-9 at t = 2.5 here).
     for r in &rows {
-        assert!(r.anisotropy < 1e-9, "t = {}: anisotropy {}", r.t, r.anisotropy);
-        assert!((r.lx - r.ly).abs() < 1e-9 * r.lx, "t = {}: {} vs {}", r.t, r.lx, r.ly);
+        assert!(r.anisotropy < 1e-6, "t = {}: anisotropy {}", r.t, r.anisotropy);
+        assert!((r.lx - r.ly).abs() < 1e-6 * r.lx, "t = {}: {} vs {}", r.t, r.lx, r.ly);
     }
     std::fs::remove_dir_all(&out).ok();
 }

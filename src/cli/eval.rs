@@ -87,7 +87,11 @@ pub fn kernel_spec(kernel: KernelArg, kappa: Option<f64>, alpha: Option<f64>) ->
 
 pub fn main(a: Args) -> Result<()> {
     let threads = super::init_threads(a.threads)?;
-    let spec = kernel_spec(a.kernel, a.kappa, a.alpha)?;
+    // Brinkman with separate targets: --kappa (the self term) matters only for a target that
+    // sits exactly on a source; it is required then, and otherwise any value serves.
+    let brinkman_needs_kappa = matches!(a.kernel, KernelArg::Brinkman) && a.kappa.is_none() && a.targets.is_some();
+    let kappa = if brinkman_needs_kappa { Some(1.0) } else { a.kappa };
+    let spec = kernel_spec(a.kernel, kappa, a.alpha)?;
     if !(a.tol.is_finite() && a.tol > 0.0 && a.tol < 1.0) {
         bail!("--tol must be in (0, 1), got {}", a.tol);
     }
@@ -102,6 +106,16 @@ pub fn main(a: Args) -> Result<()> {
         Some(t) => {
             let v = npy::read_vec3(t)?;
             check_finite("target", t, &v)?;
+            if brinkman_needs_kappa {
+                let bits = |p: &Vec3| p.map(|c| (c + 0.0).to_bits());
+                let src: std::collections::HashSet<[u64; 3]> = points.iter().map(bits).collect();
+                if let Some(i) = v.iter().position(|p| src.contains(&bits(p))) {
+                    bail!(
+                        "{}: target {i} coincides with a source, where the Brinkmanlet uses the regularized self term: give its --kappa",
+                        t.display()
+                    );
+                }
+            }
             Some(v)
         }
         None => None,
