@@ -37,9 +37,9 @@ pub enum SimError {
     Mobility(#[from] MobilityError),
     #[error(transparent)]
     Mesh(#[from] MeshError),
-    #[error("unstable step: in one step of {h:.3e} a node's displacement departed from h * (its velocity) by {dist:.3e}, more than a quarter of the shortest rest edge ({l_min:.3e}); reduce time.dt or use an adaptive method (time.method = \"bs32\")")]
+    #[error("unstable step: in one step of {h:.3e} a node's displacement departed from h * (its velocity) by {dist:.3e}, more than a quarter of the shortest rest edge ({l_min:.3e}); reduce time.dt or use an adaptive method (time.method = \"bs32\"); if that step collapses too (bending makes the stable explicit step shrink like l_min^3 once the sheet leaves its plane), use the stiffly stable time.method = \"imex\"")]
     Unstable { dist: f64, h: f64, l_min: f64 },
-    #[error("step size fell to {h:.3e} (below {h_min:.1e}): the adaptive stepper cannot make progress; last problem: {last}")]
+    #[error("step size fell to {h:.3e} (below {h_min:.1e}): the adaptive stepper cannot make progress; last problem: {last}. If the explicit step collapses on a fine mesh (stiff bending or membrane modes), use the stiffly stable time.method = \"imex\"")]
     StepUnderflow { h: f64, h_min: f64, last: String },
 }
 

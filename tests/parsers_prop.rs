@@ -32,11 +32,17 @@ fn file(ext: &str, bytes: &[u8]) -> PathBuf {
 /// Mutate a valid text: replace, delete or insert a few bytes / tokens.
 fn mutated(base: String) -> impl Strategy<Value = String> {
     let len = base.len().max(1);
-    prop::collection::vec((0..len, 0u8..4, any::<u8>(), "[ -~]{0,8}"), 1..6).prop_map(move |edits| {
+    prop::collection::vec((0..len, 0u8..5, any::<u8>(), "[ -~]{0,8}", any::<u64>()), 1..6).prop_map(move |edits| {
         let mut b = base.clone().into_bytes();
-        for (pos, kind, byte, s) in edits {
+        for (pos, kind, byte, s, big) in edits {
             let pos = pos.min(b.len());
             match kind {
+                // a number (a count, an index) replaced by an arbitrary one, up to 2^64 - 1
+                4 => {
+                    let start = b[..pos].iter().rposition(|c| c.is_ascii_whitespace()).map(|i| i + 1).unwrap_or(0);
+                    let end = b[pos..].iter().position(|c| c.is_ascii_whitespace()).map(|i| pos + i).unwrap_or(b.len());
+                    b.splice(start..end, big.to_string().into_bytes());
+                }
                 0 if pos < b.len() => b[pos] = byte,
                 1 if pos < b.len() => {
                     b.remove(pos);
