@@ -917,7 +917,7 @@ pub fn closest_pair_hint(x: &[Vec3], upper: Option<f64>) -> Option<(usize, usize
 /// an unmerged crack. About `n log n` for mesh-like point sets and a radius below the spacing.
 pub fn close_node_pairs(x: &[Vec3], radius: f64) -> Vec<(usize, usize, f64)> {
     use rstar::primitives::GeomWithData;
-    if !(radius > 0.0) || x.len() < 2 {
+    if radius.is_nan() || radius <= 0.0 || x.len() < 2 {
         return Vec::new();
     }
     let tree = rstar::RTree::bulk_load(x.iter().enumerate().map(|(i, p)| GeomWithData::new(*p, i)).collect::<Vec<_>>());

@@ -961,8 +961,8 @@ pub fn run_scene_with(
         scene: &Scene,
         l_rest: f64,
         state: &mut LoopState<'_>,
-        measure: &mut dyn FnMut(&mut System, &[Vec3], &mut [Vec3], f64, u64, f64) -> Result<Observables, SimError>,
-        frame: &mut dyn FnMut(&System, &[Vec3], &[Vec3], f64, &mut Vec<(f64, String)>) -> Result<(), RunError>,
+        measure: &mut MeasureFn<'_>,
+        frame: &mut FrameFn<'_>,
         csv: &mut dyn Write,
         csv_path: &Path,
         progress: &mut dyn FnMut(Progress<'_>),
@@ -1280,6 +1280,11 @@ pub fn run_scene_with(
         last,
     })
 }
+
+/// Measure a state: `(system, x, velocity out, t, steps, h)`.
+type MeasureFn<'a> = dyn FnMut(&mut System, &[Vec3], &mut [Vec3], f64, u64, f64) -> Result<Observables, SimError> + 'a;
+/// Write a frame: `(system, x, v, t, frames)`.
+type FrameFn<'a> = dyn FnMut(&System, &[Vec3], &[Vec3], f64, &mut Vec<(f64, String)>) -> Result<(), RunError> + 'a;
 
 /// The mutable state the event handler updates.
 struct LoopState<'a> {

@@ -169,7 +169,7 @@ proptest! {
                              (any::<u32>(), any::<u32>()).prop_map(|(a, b)| format!("({a}, {b}, 3)")), "[ -~]{0,10}"],
     ) {
         let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
-        while (10 + header.len() + 1) % 64 != 0 {
+        while (10 + header.len() + 1) & 63 != 0 {
             header.push(' ');
         }
         header.push('\n');

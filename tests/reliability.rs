@@ -255,7 +255,8 @@ fn edited_checkpoints_are_refused() {
     let good = std::fs::read_to_string(&path).unwrap();
     let ck: serde_json::Value = serde_json::from_str(&good).unwrap();
     let longer = ["time.method=bs32", "stop.t_max=0.8", "stop.steady_tol=0", "output.frames_every=0.2"];
-    let edits: Vec<(&str, Box<dyn Fn(&mut serde_json::Value)>, &str)> = vec![
+    type Edit = Box<dyn Fn(&mut serde_json::Value)>;
+    let edits: Vec<(&str, Edit, &str)> = vec![
         ("t", Box::new(|v| v["t"] = (-5.0).into()), "t = -5"),
         ("h", Box::new(|v| v["h"] = 0.0.into()), "h = 0"),
         ("frame ..", Box::new(|v| v["frames"][0][1] = "../../x".into()), "../../x"),
@@ -281,7 +282,7 @@ fn npy_header_size_overflow_is_an_error() {
     std::fs::create_dir_all(&d).unwrap();
     let p = d.join("big.npy");
     let mut header = "{'descr': '<f8', 'fortran_order': False, 'shape': (2305843009213693953, 3), }".to_string();
-    while (10 + header.len() + 1) % 64 != 0 {
+    while (10 + header.len() + 1) & 63 != 0 {
         header.push(' ');
     }
     header.push('\n');

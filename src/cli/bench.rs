@@ -329,6 +329,8 @@ fn calibrate(a: &Args) -> Result<()> {
     Ok(())
 }
 
+/// One measured case (some fields only document the case; the CSV rows are written directly).
+#[allow(dead_code)]
 struct Row {
     imp: String,
     n: usize,
@@ -480,7 +482,6 @@ fn sweep(a: &Args) -> Result<()> {
         )?;
         eprintln!("tol {tol:.0e}: crossover N ~ {}", cross.map(|c| format!("{c:.0}")).unwrap_or("-".into()));
     }
-    let _ = rows.iter().map(|r| (r.order, r.leaf, r.t_first, r.estimated)).count();
     staged.commit(w)?;
     cstaged.commit(cw)?;
     let plot = a.plot.clone().unwrap_or_else(|| a.out.with_extension("svg"));
