@@ -5,7 +5,7 @@
 //!   `lamina run --resume --out DIR` reads it when no scene is given.
 //! * `manifest.json`: program and version, the resolved scene and its hash, thread count, the
 //!   mesh quality, the kernel, wall time, the last observables, `status` (`"running"` while the
-//!   run goes, `"finished"` at the end) and `outcome` (`"steady" | "unbounded" | "t_max" |
+//!   run goes, `"finished"` at the end, `"interrupted"` after SIGINT/SIGTERM) and `outcome` (`"steady" | "unbounded" | "t_max" |
 //!   "failed"`, `null` while running) with a `message`. Written at the start, rewritten at
 //!   every checkpoint and at the end.
 //! * `observables.csv`: one row per output time (see [`crate::observables`] for the columns).
@@ -14,8 +14,22 @@
 //!   stretches) and `area_ratio`.
 //! * `checkpoint.json`: positions (shortest round-trip decimals, so bitwise exact), time, step
 //!   counters, the adaptive stepper's state, the output counters, the scene's trajectory hash
-//!   and a hash of the rest mesh; written atomically every `output.checkpoint_every` and at the
-//!   end (also after a failure: then it holds the last good state).
+//!   and a hash of the rest mesh; written atomically after the step that reaches a multiple of
+//!   `output.checkpoint_every`, on interruption, and at the end (also after a failure: then it
+//!   holds the last good state). It holds the state at its step (`t`); a run that stopped
+//!   between two steps also stores the time of its last output (`t_out`), the state there
+//!   (`x_out`, what `init.from` starts from) and the state before the last step (`prev`, so
+//!   that a resumed run produces that step's remaining outputs). Read back, every field is
+//!   checked ([`validate_checkpoint`]).
+//!
+//! ## Time stepping and output
+//! Steps are never shortened for an output time (nor for `t_max`): the state at an output time
+//! between two steps is the cubic Hermite interpolant of the states and velocities at the
+//! step's ends ([`crate::sim::hermite`], third order), so `output.*` cannot change the
+//! trajectory. The sheet is recentred after every step (when `flow.recenter`), keeping an
+//! adaptive stepper's first stage. Before anything is written the driver refuses a mesh with
+//! near-coincident nodes (`sheet.min_edge_ratio`), an initial state that is already broken or
+//! beyond `stop.max_stretch`, and a run whose estimated memory or output size is too large.
 //!
 //! ## Rules
 //! * A missing output folder is created. An existing non-empty one is refused unless `--resume`
@@ -25,7 +39,7 @@
 //! * `init.from = "DIR"` starts a new run (at t = 0) from DIR's `checkpoint.json` (its final state
 //!   once DIR has finished); the rest meshes must be identical.
 //!
-//! ## Stop criteria (checked at every output time)
+//! ## Stop criteria (checked at every observables row; they live here, not in `sim.rs`)
 //! * `steady`: `resid < stop.steady_tol` (the largest node speed relative to the mean node
 //!   velocity, over `rate * R_max`; so uniform translation does not count), and `l` changed by
 //!   less than `steady_tol` relative over the last `stop.steady_window` (needs that much run time).
@@ -35,6 +49,8 @@
 //! * `failed`: a non-finite value, an inverted or degenerate triangle, an unstable fixed step, or
 //!   an adaptive step size underflow. Everything written so far is kept; the final frame and the
 //!   checkpoint hold the last good state and the manifest the message.
+//! * interrupted ([`RunOptions::interrupt`] set): after the current step, a checkpoint and a
+//!   manifest with `status: "interrupted"`; resumable.
 
 use crate::mesh::Mesh;
 use crate::mobility::{build_mobility, Mobility};
