@@ -158,7 +158,7 @@ pub struct Folder {
 impl Folder {
     /// Create (or, with `force`, clear) the folder; refuses a non-empty one otherwise.
     pub fn create(out: &Path, force: bool) -> Result<Folder, RunError> {
-        prepare_folder(&RunOptions { out: out.to_path_buf(), resume: false, force })?;
+        prepare_folder(&RunOptions { force, ..RunOptions::new(out) })?;
         Ok(Folder { dir: out.to_path_buf(), frames: Vec::new() })
     }
 
@@ -194,6 +194,10 @@ impl Folder {
             l_history: Vec::new(),
             finished: true,
             x: x.to_vec(),
+            t_out: None,
+            prev: None,
+            h_last: None,
+            x_out: None,
         };
         self.write_json("checkpoint.json", &ck)
     }
@@ -201,7 +205,7 @@ impl Folder {
     /// Write a JSON file atomically.
     pub fn write_json<T: serde::Serialize>(&self, name: &str, v: &T) -> Result<(), RunError> {
         let path = self.dir.join(name);
-        let s = serde_json::to_string_pretty(v).map_err(|e| RunError::Io { path: path.clone(), source: e.into() })?;
+        let s = serde_json::to_string_pretty(v).map_err(|e| RunError::Io { path: path.clone(), err: e.into() })?;
         self.write_text(name, &s)
     }
 
@@ -209,7 +213,7 @@ impl Folder {
     pub fn write_text(&self, name: &str, text: &str) -> Result<(), RunError> {
         let path = self.dir.join(name);
         let tmp = path.with_extension("tmp");
-        std::fs::write(&tmp, text).map_err(|source| RunError::Io { path: tmp.clone(), source })?;
-        std::fs::rename(&tmp, &path).map_err(|source| RunError::Io { path: path.clone(), source })
+        std::fs::write(&tmp, text).map_err(|err| RunError::Io { path: tmp.clone(), err })?;
+        std::fs::rename(&tmp, &path).map_err(|err| RunError::Io { path: path.clone(), err })
     }
 }

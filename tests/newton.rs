@@ -143,7 +143,7 @@ fn newton_finds_the_time_stepped_steady_state() {
     .map(|s| s.to_string())
     .collect();
     let scene = Scene::from_toml_str("", "test", &sets).unwrap();
-    let opts = lamina::output::RunOptions { out: out.clone(), resume: false, force: false };
+    let opts = lamina::output::RunOptions::new(out.clone());
     let s = lamina::output::run_scene(scene.clone(), &opts, &mut |_| {}).unwrap();
     assert_eq!(s.outcome, lamina::output::Outcome::Steady, "{}", s.message);
     // Newton from the same tilted start
