@@ -57,7 +57,7 @@ fn passes(c: &mut Criterion) {
         c.bench_function(&format!("fft_forward_density_p{p}"), |b| {
             b.iter(|| plan.forward_density(&q, &mut spec, &mut work, &mut line))
         });
-        let (ops, _) = c2e_for(&Oseen, p, 1.0);
+        let (ops, _) = c2e_for(&Oseen, p, 1.0, None, &mut Default::default()).unwrap();
         let mut y = vec![0.0; 3 * n];
         c.bench_function(&format!("check_to_equivalent_p{p}"), |b| {
             b.iter(|| ops.up.apply(&q, 1.0, &mut y, &mut Vec::new()))

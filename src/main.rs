@@ -1,4 +1,4 @@
-//! The `lamina` command line: `run`, `eval`, `mesh`, `bench`.
+//! The `lamina` command line: `run`, `eval`, `mesh`, `bench`, `fmm`.
 
 mod cli;
 
@@ -13,6 +13,10 @@ use clap::{Parser, Subcommand};
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Folder of the FMM's on-disk operator cache, or `off` (default: $LAMINA_FMM_CACHE, else
+    /// $XDG_CACHE_HOME/lamina/fmm, else ~/.cache/lamina/fmm).
+    #[arg(long, global = true, value_name = "DIR|off")]
+    fmm_cache: Option<String>,
 }
 
 #[derive(Subcommand)]
@@ -25,15 +29,20 @@ enum Command {
     Mesh(cli::mesh::Args),
     /// Benchmarks that write CSV (e.g. `lamina bench fmm`).
     Bench(cli::bench::Args),
+    /// The FMM's on-disk operator cache: `lamina fmm precompute --tols ...`, `lamina fmm cache --clear`.
+    Fmm(cli::fmm::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
+    let cache = cli::fmm::resolve_cache(cli.fmm_cache.as_deref());
+    lamina::mobility::set_fmm_disk_cache(cache.clone());
     let result = match cli.command {
         Command::Run(a) => cli::run::main(a),
         Command::Eval(a) => cli::eval::main(a),
         Command::Mesh(a) => cli::mesh::main(a),
         Command::Bench(a) => cli::bench::main(a),
+        Command::Fmm(a) => cli::fmm::main(a, cache),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -13,6 +13,15 @@ pub enum MobilityError {
     NonFinite { what: &'static str, index: usize },
     #[error("mobility backend: {0}")]
     Backend(String),
+    /// The FMM failed; its error is the source (so it is printed once, as the cause).
+    #[error("FMM evaluation failed")]
+    Fmm(#[source] lamina_fmm::FmmError),
+}
+
+impl From<lamina_fmm::FmmError> for MobilityError {
+    fn from(e: lamina_fmm::FmmError) -> Self {
+        MobilityError::Fmm(e)
+    }
 }
 
 /// A matrix-free mobility operator.
@@ -21,6 +30,28 @@ pub trait Mobility: Send {
     fn describe(&self) -> String;
     /// `out[i] = sum_j G(x[i] - x[j]) f[j]` (overwrites `out`).
     fn apply(&mut self, x: &[Vec3], f: &[Vec3], out: &mut [Vec3]) -> Result<(), MobilityError>;
+    /// Several force vectors at the same positions: `outs[k] = M(x) fs[k]`. Each result is
+    /// bitwise what [`Mobility::apply`] gives for that force vector. The default loops; the FMM
+    /// shares its tree and operators.
+    fn apply_many(&mut self, x: &[Vec3], fs: &[&[Vec3]], outs: &mut [&mut [Vec3]]) -> Result<(), MobilityError> {
+        if fs.len() != outs.len() {
+            return Err(MobilityError::Backend(format!("{} force vectors but {} outputs", fs.len(), outs.len())));
+        }
+        for (f, out) in fs.iter().zip(outs.iter_mut()) {
+            self.apply(x, f, out)?;
+        }
+        Ok(())
+    }
+    /// Freeze the operator for finite differences: while frozen, the FMM keeps its tree, leaf
+    /// assignment and operators exactly (no rebuild) for positions that moved a little, so that
+    /// `(M(x + eps v) F - M(x) F) / eps` is a smooth difference quotient; positions that moved
+    /// too far (more than `lamina_fmm::engine::FROZEN_SLACK` leaf half-widths outside their
+    /// leaves) give an error. No-op for the direct sum.
+    fn set_frozen(&mut self, _frozen: bool) {}
+    /// Statistics of the last FMM evaluation, where there is one (for the caller to report).
+    fn fmm_stats(&self) -> Option<lamina_fmm::Stats> {
+        None
+    }
 }
 
 /// Check lengths and finiteness of the inputs of a mobility evaluation.
@@ -84,11 +115,39 @@ pub struct FmmMobility {
 }
 
 impl FmmMobility {
+    /// The FMM at tolerance `tol`, with the process-wide operator cache folder
+    /// ([`set_fmm_disk_cache`]) if one was set.
     pub fn new(kernel: KernelSpec, tol: f64) -> Result<Self, MobilityError> {
-        let opts = lamina_fmm::FmmOptions { tol, ..Default::default() };
-        let fmm = lamina_fmm::Fmm::new(kernel, opts).map_err(|e| MobilityError::Backend(e.to_string()))?;
+        Self::with_cache(kernel, tol, fmm_disk_cache())
+    }
+    /// The FMM at tolerance `tol` with an explicit operator cache folder (or none).
+    pub fn with_cache(
+        kernel: KernelSpec,
+        tol: f64,
+        disk_cache: Option<lamina_fmm::DiskCache>,
+    ) -> Result<Self, MobilityError> {
+        let opts = lamina_fmm::FmmOptions { tol, disk_cache, ..Default::default() };
+        let fmm = lamina_fmm::Fmm::new(kernel, opts)?;
         Ok(FmmMobility { fmm, last: Default::default() })
     }
+    /// The FMM itself.
+    pub fn fmm(&self) -> &lamina_fmm::Fmm {
+        &self.fmm
+    }
+}
+
+static FMM_DISK_CACHE: std::sync::RwLock<Option<lamina_fmm::DiskCache>> = std::sync::RwLock::new(None);
+
+/// Set the operator cache folder that FMM backends built from now on use (`None`: none, the
+/// default). The library never picks a folder nor reads the environment: the command line sets
+/// this from `--fmm-cache` / `$LAMINA_FMM_CACHE` / the user cache folder.
+pub fn set_fmm_disk_cache(cache: Option<lamina_fmm::DiskCache>) {
+    *FMM_DISK_CACHE.write().unwrap_or_else(|e| e.into_inner()) = cache;
+}
+
+/// The operator cache folder set by [`set_fmm_disk_cache`].
+pub fn fmm_disk_cache() -> Option<lamina_fmm::DiskCache> {
+    FMM_DISK_CACHE.read().unwrap_or_else(|e| e.into_inner()).clone()
 }
 
 impl Mobility for FmmMobility {
@@ -103,16 +162,24 @@ impl Mobility for FmmMobility {
     }
     fn apply(&mut self, x: &[Vec3], f: &[Vec3], out: &mut [Vec3]) -> Result<(), MobilityError> {
         check_inputs(x, f, out)?;
-        self.last = self.fmm.evaluate(x, f, out).map_err(|e| MobilityError::Backend(e.to_string()))?;
-        if std::env::var_os("LAMINA_FMM_STATS").is_some() {
-            // diagnostic: one line per evaluation on stderr
-            let s = &self.last;
-            eprintln!(
-                "fmm: n {} reused {} boxes {} setup {:.4} up {:.4} down {:.4} leaf {:.4} total {:.4} s",
-                s.n_sources, s.tree_reused, s.boxes, s.t_setup, s.t_up, s.t_down, s.t_leaf, s.t_total
-            );
-        }
+        self.last = self.fmm.evaluate(x, f, out)?;
         Ok(())
+    }
+    fn apply_many(&mut self, x: &[Vec3], fs: &[&[Vec3]], outs: &mut [&mut [Vec3]]) -> Result<(), MobilityError> {
+        if fs.len() != outs.len() {
+            return Err(MobilityError::Backend(format!("{} force vectors but {} outputs", fs.len(), outs.len())));
+        }
+        for (f, out) in fs.iter().zip(outs.iter()) {
+            check_inputs(x, f, out)?;
+        }
+        self.last = self.fmm.evaluate_many(x, fs, outs)?;
+        Ok(())
+    }
+    fn set_frozen(&mut self, frozen: bool) {
+        self.fmm.set_frozen(frozen)
+    }
+    fn fmm_stats(&self) -> Option<lamina_fmm::Stats> {
+        Some(self.last.clone())
     }
 }
 
@@ -123,6 +190,8 @@ pub struct AutoMobility {
     direct: DirectMobility,
     fmm: FmmMobility,
     crossover: usize,
+    /// Whether the last call went to the FMM.
+    fmm_last: bool,
 }
 
 /// Node count above which the FMM beats the direct sum at tolerance 1e-6 (measured by
@@ -166,14 +235,32 @@ fn by_digits(table: &[(f64, f64)], tol: f64) -> f64 {
 /// A one-shot evaluation (`lamina eval --backend auto`): use the FMM only where its *first*
 /// evaluation, operators included, is expected to beat the direct sum. A simulation amortizes the
 /// operators over thousands of evaluations ([`fmm_crossover`]); one call does not: at 8000
-/// points and 1e-6 the FMM's first call took 1.05 s against the direct sum's 0.08 s.
+/// points and 1e-6 the FMM's first call took 1.05 s against the direct sum's 0.08 s. Cold
+/// operators (no disk cache, or not yet in it); see [`oneshot_prefers_fmm_cached`].
+pub fn oneshot_prefers_fmm(n_targets: usize, n_sources: usize, tol: f64) -> bool {
+    oneshot_prefers_fmm_cached(n_targets, n_sources, tol, false)
+}
+
+/// As [`oneshot_prefers_fmm`], with the operators' state: `warm` when the on-disk cache holds
+/// them ([`fmm_operators_on_disk`]), so the first call loads them instead of computing them.
+pub fn oneshot_prefers_fmm_cached(n_targets: usize, n_sources: usize, tol: f64, warm: bool) -> bool {
+    if !(tol >= lamina_fmm::MIN_TOL) || n_targets.max(n_sources) < fmm_crossover(tol) {
+        return false;
+    }
+    let (direct, fmm) = oneshot_costs(n_targets, n_sources, tol, warm);
+    fmm < direct
+}
+
+/// Expected seconds of one evaluation `(direct, fmm)`, the FMM's operator set-up included.
 ///
 /// Model (idle 2-core machine, `validation/fmm/bench.csv`): direct `n_t n_s / 1.2e9` s; FMM
 /// `setup(tol) + t_1e5(tol) max(n_t, n_s) / 1e5`, with `t_1e5` the measured time per evaluation
 /// of 1e5 disc points and `setup` twice the measured first evaluation of 1000 points (SVDs and
-/// M2L tables; the factor 2 covers the composed M2M/L2L matrices, built on first use). Both scale
-/// alike on other machines, so the decision does too.
-pub fn oneshot_prefers_fmm(n_targets: usize, n_sources: usize, tol: f64) -> bool {
+/// M2L tables; the factor 2 covers the composed M2M/L2L matrices, built on first use). With the
+/// operators on disk (`warm`), `setup` is the time to read them: their size
+/// ([`fmm_operator_bytes`]) at the measured read rate [`DISK_READ_BYTES_PER_S`]. Both scale alike
+/// on other machines, so the decision does too.
+pub fn oneshot_costs(n_targets: usize, n_sources: usize, tol: f64, warm: bool) -> (f64, f64) {
     const T_1E5: [(f64, f64); 8] = [
         (3.0, 0.233),
         (4.0, 0.342),
@@ -186,12 +273,40 @@ pub fn oneshot_prefers_fmm(n_targets: usize, n_sources: usize, tol: f64) -> bool
     ];
     const SETUP: [(f64, f64); 7] =
         [(3.0, 0.13), (4.0, 0.25), (6.0, 0.84), (7.0, 1.56), (8.0, 3.65), (9.0, 11.7), (10.0, 19.3)];
-    if !(tol >= lamina_fmm::MIN_TOL) || n_targets.max(n_sources) < fmm_crossover(tol) {
-        return false;
-    }
     let direct = n_targets as f64 * n_sources as f64 / 1.2e9;
-    let fmm = by_digits(&SETUP, tol) + by_digits(&T_1E5, tol) * n_targets.max(n_sources) as f64 / 1e5;
-    fmm < direct
+    if !(tol >= lamina_fmm::MIN_TOL) {
+        return (direct, f64::INFINITY);
+    }
+    let setup = if warm {
+        fmm_operator_bytes(lamina_fmm::calibration(tol).p) as f64 / DISK_READ_BYTES_PER_S
+    } else {
+        by_digits(&SETUP, tol)
+    };
+    (direct, setup + by_digits(&T_1E5, tol) * n_targets.max(n_sources) as f64 / 1e5)
+}
+
+/// Measured rate of loading cached operator sets (bytes per second, file in the page cache,
+/// checksum included): see `validation/fmm/README.md`, "Operator cache".
+pub const DISK_READ_BYTES_PER_S: f64 = 1.0e9;
+
+/// Bytes of the Oseen far field's cached operator sets at order `p`: the check-to-equivalent
+/// factors (at most `2 (3n)^2` words, `n = 6 (p-1)^2 + 2` surface points), the 16 composed
+/// translations (`16 (3n)^2`) and the 316 M2L spectra (`12 m^2 (m/2 + 1)` words each, `m = 2p`).
+pub fn fmm_operator_bytes(p: usize) -> u64 {
+    let n3 = 3 * (6 * (p - 1) * (p - 1) + 2) as u64;
+    let m = 2 * p as u64;
+    8 * (18 * n3 * n3 + 316 * 12 * m * m * (m / 2 + 1))
+}
+
+/// Whether the process-wide operator cache folder ([`set_fmm_disk_cache`]) holds the operators an
+/// FMM for `kernel` at `tol` needs (always false for Brinkman, whose sets depend on the points).
+pub fn fmm_operators_on_disk(kernel: KernelSpec, tol: f64) -> bool {
+    match fmm_disk_cache() {
+        Some(c) if tol >= lamina_fmm::MIN_TOL => {
+            lamina_fmm::operators_on_disk(kernel, lamina_fmm::calibration(tol).p, &c)
+        }
+        _ => false,
+    }
 }
 
 impl Mobility for AutoMobility {
@@ -199,11 +314,26 @@ impl Mobility for AutoMobility {
         format!("auto (direct below {} nodes, else {})", self.crossover, self.fmm.describe())
     }
     fn apply(&mut self, x: &[Vec3], f: &[Vec3], out: &mut [Vec3]) -> Result<(), MobilityError> {
-        if x.len() < self.crossover {
-            self.direct.apply(x, f, out)
-        } else {
+        self.fmm_last = x.len() >= self.crossover;
+        if self.fmm_last {
             self.fmm.apply(x, f, out)
+        } else {
+            self.direct.apply(x, f, out)
         }
+    }
+    fn apply_many(&mut self, x: &[Vec3], fs: &[&[Vec3]], outs: &mut [&mut [Vec3]]) -> Result<(), MobilityError> {
+        self.fmm_last = x.len() >= self.crossover;
+        if self.fmm_last {
+            self.fmm.apply_many(x, fs, outs)
+        } else {
+            self.direct.apply_many(x, fs, outs)
+        }
+    }
+    fn set_frozen(&mut self, frozen: bool) {
+        self.fmm.set_frozen(frozen)
+    }
+    fn fmm_stats(&self) -> Option<lamina_fmm::Stats> {
+        self.fmm_last.then(|| self.fmm.last.clone())
     }
 }
 
@@ -218,6 +348,7 @@ pub fn build_mobility(kernel: KernelSpec, backend: Backend, tol: f64) -> Result<
             direct: DirectMobility::new(kernel),
             fmm: FmmMobility::new(kernel, tol)?,
             crossover: fmm_crossover(tol),
+            fmm_last: false,
         })),
         Backend::Fmm => Ok(Box::new(FmmMobility::new(kernel, tol)?)),
     }
@@ -252,6 +383,55 @@ mod tests {
             assert!(l2 <= 1e-5, "{k:?}: {l2}");
             assert!(m.describe().starts_with("fmm"));
         }
+    }
+
+    /// `apply_many` gives bitwise what k single `apply` calls give, for every backend, and the
+    /// FMM's error keeps its source.
+    #[test]
+    fn apply_many_equals_single_calls_bitwise() {
+        let (x, f0) = cloud(2500);
+        let fs: Vec<Vec<Vec3>> =
+            (0..3).map(|s| f0.iter().map(|v| [v[0] * (s as f64 + 1.0), v[1] - s as f64, v[2]]).collect()).collect();
+        let k = KernelSpec::Regularized { kappa: 30.0 };
+        for backend in [Backend::Direct, Backend::Fmm, Backend::Auto] {
+            let mut m = build_mobility(k, backend, 1e-4).unwrap();
+            let singles: Vec<Vec<Vec3>> = fs
+                .iter()
+                .map(|f| {
+                    let mut u = vec![[0.0; 3]; x.len()];
+                    build_mobility(k, backend, 1e-4).unwrap().apply(&x, f, &mut u).unwrap();
+                    u
+                })
+                .collect();
+            let mut outs = vec![vec![[0.0; 3]; x.len()]; fs.len()];
+            let frefs: Vec<&[Vec3]> = fs.iter().map(|f| f.as_slice()).collect();
+            let mut orefs: Vec<&mut [Vec3]> = outs.iter_mut().map(|o| o.as_mut_slice()).collect();
+            m.apply_many(&x, &frefs, &mut orefs).unwrap();
+            for (o, s) in outs.iter().zip(&singles) {
+                assert!(o.iter().zip(s).all(|(a, b)| (0..3).all(|c| a[c].to_bits() == b[c].to_bits())), "{backend:?}");
+            }
+            assert!(m.apply_many(&x, &frefs, &mut []).is_err());
+        }
+        let e = build_mobility(KernelSpec::Oseen, Backend::Fmm, 1e-11).err().expect("too tight");
+        assert!(std::error::Error::source(&e).is_some(), "the FMM error is kept as the source: {e:?}");
+    }
+
+    /// Through the trait: frozen, a small move keeps the tree (the FMM's statistics say so);
+    /// the direct backend ignores it.
+    #[test]
+    fn set_frozen_through_the_trait() {
+        let (x, f) = cloud(3000);
+        let moved: Vec<Vec3> = x.iter().map(|p| [p[0], p[1], p[2] + 1e-7]).collect();
+        let mut m = build_mobility(KernelSpec::Oseen, Backend::Fmm, 1e-4).unwrap();
+        let mut u = vec![[0.0; 3]; x.len()];
+        m.set_frozen(true);
+        m.apply(&x, &f, &mut u).unwrap();
+        m.apply(&moved, &f, &mut u).unwrap();
+        assert!(m.fmm_stats().unwrap().tree_reused);
+        let mut d = build_mobility(KernelSpec::Oseen, Backend::Direct, 1e-4).unwrap();
+        d.set_frozen(true);
+        d.apply(&moved, &f, &mut u).unwrap();
+        assert!(d.fmm_stats().is_none());
     }
 
     #[test]

@@ -401,7 +401,8 @@ impl Scene {
             pos("hydro.kappa", k)?;
         }
         pos("hydro.alpha", self.hydro.alpha)?;
-        pos("hydro.tol", self.hydro.tol)?;
+        // the one tolerance check, shared with the FMM and `lamina eval`
+        lamina_fmm::validate_tolerance(self.hydro.tol).map_err(|e| SceneError::Invalid(format!("hydro.tol: {e}")))?;
         if let Some(dt) = self.time.dt {
             pos("time.dt", dt)?;
         }

@@ -42,7 +42,7 @@ fn main() {
                 let (mut inner, mut outer) = (vec![], vec![]);
                 box_surface(&ue, &[0.0; 3], r_eq, 1.0, &mut inner);
                 box_surface(&uc, &[0.0; 3], r_ck, 1.0, &mut outer);
-                let pi = pinv(kernel_matrix(&Oseen, &outer, &inner), rc);
+                let pi = pinv(kernel_matrix(&Oseen, &outer, &inner), rc).unwrap();
                 let mut worst: f64 = 0.0;
                 for (src, _, tg) in &trials {
                     let mut exact = vec![[0.0; 3]; tg.len()];

@@ -18,7 +18,7 @@ fn main() {
             let (mut inner, mut outer) = (vec![], vec![]);
             box_surface(&unit, &[0.0; 3], R_INNER, 1.0, &mut inner);
             box_surface(&unit, &[0.0; 3], R_OUTER, 1.0, &mut outer);
-            let pi = pinv(kernel_matrix(&Oseen, &outer, &inner), rc);
+            let pi = pinv(kernel_matrix(&Oseen, &outer, &inner), rc).unwrap();
             let mut chk = vec![[0.0; 3]; unit.len()];
             Oseen.accumulate(&outer, src.view(), &mut chk);
             let mut eq = vec![0.0; 3 * unit.len()];

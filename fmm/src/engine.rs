@@ -16,10 +16,13 @@
 //! regularized Stokeslet). Every sum runs serially in a fixed order and threads only split boxes,
 //! frequency runs or fixed chunks, so results do not depend on the thread count (tested bitwise).
 
+use crate::cache::{DiskCache, OpKind};
 use crate::fftm2l::{build_tables, hadamard_run, tv_index, FftPlan, FREQ};
-use crate::ops::{box_surface, c2e_for, translations_for, unit_surface, Translations, C2E, R_INNER, R_OUTER};
+use crate::ops::{
+    box_surface, c2e_for, disk_key, translations_for, unit_surface, SetupStats, Translations, C2E, R_INNER, R_OUTER,
+};
 use crate::tree::{Tree, TreeParams};
-use crate::Stats;
+use crate::{FmmError, Stats};
 use lamina_kernels::Scaling;
 use lamina_kernels::{Kernel, Sources, SourcesBuf, Vec3};
 use rayon::prelude::*;
@@ -104,6 +107,17 @@ const MUTUAL_MAX: usize = 600;
 /// Target boxes per M2L group (fixed: results do not depend on the thread count).
 const M2L_GROUP: usize = 32;
 
+/// While frozen ([`Engine::set_frozen`]), how far a point may lie outside its leaf box, in units
+/// of the leaf's half-width. The upward equivalent surface sits at 1.05 half-widths, so a source
+/// up to 0.05 outside is still enclosed by it; 0.02 keeps a margin. A finite-difference step
+/// moves points by far less.
+pub const FROZEN_SLACK: f64 = 0.02;
+
+/// The V-list transfer vectors (offsets in `[-3, 3]^3` outside `[-1, 1]^3`): 316 of 343.
+fn all_transfer_vectors() -> Vec<usize> {
+    (0..343usize).filter(|&i| [i / 49, (i / 7) % 7, i % 7].iter().any(|&v| v.abs_diff(3) > 1)).collect()
+}
+
 pub struct Engine<K: Kernel> {
     pub kernel: K,
     far: K::Far,
@@ -129,10 +143,14 @@ pub struct Engine<K: Kernel> {
     tables: HashMap<u64, Vec<Option<Vec<f64>>>>,
     /// Spectra of the upward equivalent densities (`plan.spec_len()` per box).
     upf: Vec<f64>,
+    /// Operator sets are also kept here, when given.
+    disk: Option<DiskCache>,
+    /// Keep the tree whatever the points do (up to [`FROZEN_SLACK`]).
+    frozen: bool,
 }
 
 impl<K: Kernel> Engine<K> {
-    pub fn new(kernel: K, p: usize, params: TreeParams) -> Self {
+    pub fn new(kernel: K, p: usize, params: TreeParams, disk: Option<DiskCache>) -> Self {
         let far = kernel.far_kernel();
         Engine {
             kernel,
@@ -154,7 +172,18 @@ impl<K: Kernel> Engine<K> {
             plan: FftPlan::new(p),
             tables: HashMap::new(),
             upf: Vec::new(),
+            disk,
+            frozen: false,
         }
+    }
+
+    /// Freeze the tree: while frozen, evaluations keep the current tree, leaf assignment and
+    /// operators even when points left their leaf boxes (by at most [`FROZEN_SLACK`] leaf
+    /// half-widths; beyond that, and for another point count, an error). So the FMM is one fixed
+    /// linear map of smooth kernel evaluations, and `(M(x + eps v) F - M(x) F) / eps` is a smooth
+    /// difference quotient. Unfreezing lets the next evaluation rebuild as usual.
+    pub fn set_frozen(&mut self, frozen: bool) {
+        self.frozen = frozen;
     }
 
     pub fn tree(&self) -> Option<&Tree> {
@@ -166,10 +195,13 @@ impl<K: Kernel> Engine<K> {
         self.tree = None;
     }
 
-    /// Build the M2L kernel tables for every transfer vector in the current tree's V lists.
-    fn prepare_tables(&mut self) {
+    /// Build the M2L kernel tables for every transfer vector in the current tree's V lists (with
+    /// a disk cache: all 316 of a box size, loaded or built and stored).
+    fn prepare_tables(&mut self, st: &mut SetupStats) {
+        let t0 = Instant::now();
         let tree = self.tree.as_ref().unwrap();
         let homog = matches!(self.far.scaling(), Scaling::Homogeneous { .. });
+        let (tl, disk) = (self.plan.table_len(), self.disk.as_ref());
         for l in 2..tree.depth() {
             let r = tree.level_range(l);
             if r.is_empty() {
@@ -177,40 +209,74 @@ impl<K: Kernel> Engine<K> {
             }
             let hw = tree.nodes[r.start].half;
             let key = if homog { 0 } else { hw.to_bits() };
+            let kh = if homog { 1.0 } else { hw };
+            let fresh = !self.tables.contains_key(&key);
             let slots = self.tables.entry(key).or_insert_with(|| vec![None; 343]);
-            let mut needed = vec![false; 343];
-            for b in r {
-                for &v in &tree.lists.v[b] {
-                    let (bn, vn) = (&tree.nodes[b], &tree.nodes[v as usize]);
-                    let t = [0, 1, 2].map(|d| bn.anchor[d] as i32 - vn.anchor[d] as i32);
-                    let i = tv_index(t);
-                    if slots[i].is_none() {
-                        needed[i] = true;
+            let dk = disk_key(OpKind::M2L, &self.far, self.p, kh);
+            if fresh && disk.is_some() {
+                if let Some(d) = disk_load_tables(disk, &dk, tl, st) {
+                    for (i, t) in d {
+                        slots[i] = Some(t);
                     }
+                    st.loaded += 1;
+                    continue;
                 }
             }
-            let needed: Vec<usize> = (0..343).filter(|&i| needed[i]).collect();
+            let needed: Vec<usize> = if fresh && disk.is_some() {
+                all_transfer_vectors()
+            } else {
+                let mut needed = vec![false; 343];
+                for b in r {
+                    for &v in &tree.lists.v[b] {
+                        let (bn, vn) = (&tree.nodes[b], &tree.nodes[v as usize]);
+                        let t = [0, 1, 2].map(|d| bn.anchor[d] as i32 - vn.anchor[d] as i32);
+                        let i = tv_index(t);
+                        if slots[i].is_none() {
+                            needed[i] = true;
+                        }
+                    }
+                }
+                (0..343).filter(|&i| needed[i]).collect()
+            };
             if needed.is_empty() {
                 continue;
             }
-            let built = build_tables(&self.plan, &self.far, &needed, if homog { 1.0 } else { hw }, R_INNER);
+            let built = build_tables(&self.plan, &self.far, &needed, kh, R_INNER);
+            st.computed += 1;
             for (i, t) in built {
                 slots[i] = Some(t);
             }
+            if fresh && disk.is_some() {
+                let mut pl = Vec::with_capacity(2 + needed.len() * (1 + tl));
+                pl.push(tl as f64);
+                pl.push(needed.len() as f64);
+                for &i in &needed {
+                    pl.push(i as f64);
+                    pl.extend_from_slice(slots[i].as_ref().unwrap());
+                }
+                crate::ops::disk_store_pub(disk, &dk, &pl, st);
+            }
         }
+        st.t_m2l += t0.elapsed().as_secs_f64();
         // the tables of other box sizes (a previous tree) are kept: kernels with a length scale
         // get power-of-two root cubes (`TreeParams::pow2_side`), so a tree rebuilt after the
         // points moved usually meets the same sizes
         if !homog && self.tables.len() > 24 {
             self.tables.clear();
-            self.prepare_tables();
+            self.prepare_tables(st);
         }
     }
 
-    /// `out[t] = sum_s G(targets[t] - sources[s]) forces[s]`; `targets` may be `sources` itself.
-    pub fn evaluate(&mut self, sources: &[Vec3], forces: &[Vec3], targets: &[Vec3], out: &mut [Vec3]) -> Stats {
-        let t0 = Instant::now();
-        let same = std::ptr::eq(sources, targets);
+    /// Set up for these points: reuse the tree (points still in their leaves, or frozen), else
+    /// build a tree and get its operators. Returns the shifted sources and targets (targets empty
+    /// when they are the sources), whether the tree was reused, and the operator statistics.
+    #[allow(clippy::type_complexity)]
+    fn setup(
+        &mut self,
+        sources: &[Vec3],
+        targets: &[Vec3],
+        same: bool,
+    ) -> Result<(Vec<Vec3>, Vec<Vec3>, bool, SetupStats), FmmError> {
         // Work in coordinates relative to the root centre: kernels are translation invariant, and
         // surfaces far from the origin would otherwise lose digits.
         let shifted = |pts: &[Vec3], c: Vec3| -> Vec<Vec3> {
@@ -221,44 +287,131 @@ impl<K: Kernel> Engine<K> {
         if let Some(t) = &self.tree {
             xs = shifted(sources, self.shift);
             xt = if same { Vec::new() } else { shifted(targets, self.shift) };
-            reuse = self.same_points == same && t.still_fits(&xs, if same { &xs } else { &xt });
+            let tg = if same { &xs } else { &xt };
+            if self.frozen {
+                if self.same_points != same {
+                    return Err(FmmError::Frozen("the targets changed from the sources to others or back".into()));
+                }
+                match t.excursion(&xs, tg) {
+                    None => {
+                        return Err(FmmError::Frozen(format!(
+                            "{} sources and {} targets, but the frozen tree holds {} and {}",
+                            xs.len(),
+                            tg.len(),
+                            t.src_perm.len(),
+                            t.tgt_perm.len()
+                        )))
+                    }
+                    Some(e) if !(e <= FROZEN_SLACK) => {
+                        return Err(FmmError::Frozen(format!(
+                            "a point lies {e:.3e} leaf half-widths outside its leaf box (at most {FROZEN_SLACK} while \
+                             frozen); unfreeze to rebuild"
+                        )))
+                    }
+                    Some(_) => reuse = true,
+                }
+            } else {
+                reuse = self.same_points == same && t.still_fits(&xs, tg);
+            }
         }
+        let mut st = SetupStats::default();
         if !reuse {
             let (lo, side) = crate::tree::root_cube(sources, targets);
             self.shift = [0, 1, 2].map(|d| lo[d] + 0.5 * side);
             xs = shifted(sources, self.shift);
             xt = if same { Vec::new() } else { shifted(targets, self.shift) };
+            // drop the old tree first: should the operators fail, no half-updated state is kept
+            self.tree = None;
             let tree = Tree::build(&xs, if same { &xs } else { &xt }, self.params);
-            self.c2e = (0..tree.depth())
-                .map(|l| {
-                    let h = 0.5 * tree.side / (1u64 << l) as f64;
-                    c2e_for(&self.far, self.p, h)
-                })
-                .collect();
-            self.trans = (0..tree.depth())
-                .map(|l| translations_for(&self.far, self.p, 0.5 * tree.side / (1u64 << l) as f64))
-                .collect();
+            let disk = self.disk.as_ref();
+            let hs: Vec<f64> = (0..tree.depth()).map(|l| 0.5 * tree.side / (1u64 << l) as f64).collect();
+            self.c2e = hs.iter().map(|&h| c2e_for(&self.far, self.p, h, disk, &mut st)).collect::<Result<_, _>>()?;
+            // translations are used with parents at levels 2..depth-1 only (M2M into level >= 2,
+            // L2L from level >= 2): only those are built ahead (and kept on disk)
+            let used = 2..tree.depth().saturating_sub(1);
+            self.trans = hs
+                .iter()
+                .enumerate()
+                .map(|(l, &h)| translations_for(&self.far, self.p, h, disk.filter(|_| used.contains(&l)), &mut st))
+                .collect::<Result<_, _>>()?;
             self.up.init(&tree, &self.unit, R_INNER);
             self.dn.init(&tree, &self.unit, R_OUTER);
             self.upf = vec![0.0; tree.nodes.len() * self.plan.spec_len()];
             self.tree = Some(tree);
             self.same_points = same;
-            self.prepare_tables();
+            self.prepare_tables(&mut st);
         }
+        Ok((xs, xt, reuse, st))
+    }
+
+    /// `out[t] = sum_s G(targets[t] - sources[s]) forces[s]`; `targets` may be `sources` itself.
+    pub fn evaluate(
+        &mut self,
+        sources: &[Vec3],
+        forces: &[Vec3],
+        targets: &[Vec3],
+        out: &mut [Vec3],
+    ) -> Result<Stats, FmmError> {
+        self.evaluate_many(sources, &[forces], targets, &mut [out])
+    }
+
+    /// Several force vectors on the same points: one set-up (tree, shifted coordinates,
+    /// operators), then the passes per force vector. Each result is bitwise the one a single
+    /// [`Engine::evaluate`] gives. The statistics sum the passes over the force vectors.
+    pub fn evaluate_many(
+        &mut self,
+        sources: &[Vec3],
+        forces: &[&[Vec3]],
+        targets: &[Vec3],
+        outs: &mut [&mut [Vec3]],
+    ) -> Result<Stats, FmmError> {
+        let t0 = Instant::now();
+        let same = std::ptr::eq(sources, targets);
+        let (xs, xt, reuse, ops) = self.setup(sources, targets, same)?;
+        let tree = self.tree.as_ref().unwrap();
         let (orig_sources, orig_targets) = (sources, targets);
-        let (sources, targets): (&[Vec3], &[Vec3]) = (&xs, if same { &xs } else { &xt });
+        let targets: &[Vec3] = if same { &xs } else { &xt };
+        self.tgt_orig.clear();
+        self.tgt_orig.extend(tree.tgt_perm.iter().map(|&i| orig_targets[i]));
+        self.tgt.clear();
+        self.tgt.extend(tree.tgt_perm.iter().map(|&i| targets[i]));
+        let t_setup = t0.elapsed().as_secs_f64();
+        let mut stats = Stats { tree_reused: reuse, t_setup, ops, ..Default::default() };
+        for (f, out) in forces.iter().zip(outs.iter_mut()) {
+            let s = self.passes(orig_sources, &xs, f, out)?;
+            stats.t_up += s.t_up;
+            stats.t_down += s.t_down;
+            stats.t_leaf += s.t_leaf;
+            stats.m2l_pairs = s.m2l_pairs;
+            stats.p2p_pairs = s.p2p_pairs;
+            stats.levels = s.levels;
+            stats.boxes = s.boxes;
+            stats.leaves = s.leaves;
+        }
+        stats.n_sources = sources.len();
+        stats.n_targets = targets.len();
+        stats.order = self.p;
+        stats.leaf_size = self.params.leaf_size;
+        stats.t_total = t0.elapsed().as_secs_f64();
+        Ok(stats)
+    }
+
+    /// The passes for one force vector on the set-up tree (`xs`: shifted sources).
+    fn passes(
+        &mut self,
+        orig_sources: &[Vec3],
+        xs: &[Vec3],
+        forces: &[Vec3],
+        out: &mut [Vec3],
+    ) -> Result<Stats, FmmError> {
+        let sources = xs;
         let tree = self.tree.as_ref().unwrap();
         // P2P uses the caller's coordinates (exact differences for close pairs, whatever the
         // offset); the far field and the tree use the shifted ones.
         self.src_orig.set_permuted(orig_sources, forces, &tree.src_perm);
-        self.tgt_orig.clear();
-        self.tgt_orig.extend(tree.tgt_perm.iter().map(|&i| orig_targets[i]));
-        // sorted sources (SoA) and targets
+        // sorted sources (SoA)
         self.src.set_permuted(sources, forces, &tree.src_perm);
-        self.tgt.clear();
-        self.tgt.extend(tree.tgt_perm.iter().map(|&i| targets[i]));
-        let t_tree = t0.elapsed().as_secs_f64();
-
+        let t0 = Instant::now();
         let n = self.unit.len();
         let nl = tree.depth();
         let far = &self.far;
@@ -306,7 +459,7 @@ impl<K: Kernel> Engine<K> {
                 if cols.is_empty() {
                     continue;
                 }
-                translate_add(tr.m2m(far, o), &cols, &up.dens, 3 * n, &mut eq);
+                translate_add(tr.m2m(far, o)?, &cols, &up.dens, 3 * n, &mut eq);
             }
             // half spectra of the new densities, for the FFT M2L, written in place
             let mut pos = vec![u32::MAX; range.len()];
@@ -448,7 +601,7 @@ impl<K: Kernel> Engine<K> {
                 if cols.is_empty() {
                     continue;
                 }
-                translate_add(tr.l2l(far, o), &cols, &dn.dens, 3 * n, &mut eq);
+                translate_add(tr.l2l(far, o)?, &cols, &dn.dens, 3 * n, &mut eq);
                 cols.iter().for_each(|&(i, _)| any[i] = true);
             }
             m2l += tree.level_range(l).map(|b| tree.lists.v[b].len()).sum::<usize>();
@@ -577,22 +730,62 @@ impl<K: Kernel> Engine<K> {
             }
         }
         let t_leaf = t3.elapsed().as_secs_f64();
-        Stats {
+        // a safety net: far-field operators of absurd box sizes must fail loudly, not silently
+        if let Some(index) = out.iter().position(|v| !v.iter().all(|x| x.is_finite())) {
+            return Err(FmmError::NonFinite { what: "result", index });
+        }
+        Ok(Stats {
             n_sources: sources.len(),
-            n_targets: targets.len(),
-            order: self.p,
-            leaf_size: self.params.leaf_size,
             levels: nl,
             boxes: tree.nodes.len(),
             leaves: leaves.len(),
             m2l_pairs: m2l,
             p2p_pairs,
-            tree_reused: reuse,
-            t_setup: t_tree,
             t_up,
             t_down,
             t_leaf,
             t_total: t0.elapsed().as_secs_f64(),
-        }
+            ..Default::default()
+        })
     }
+}
+
+/// Load a set of M2L tables from disk: `(slot, table)` pairs, checked for shape.
+fn disk_load_tables(
+    disk: Option<&DiskCache>,
+    key: &crate::cache::OpKey,
+    tl: usize,
+    st: &mut SetupStats,
+) -> Option<Vec<(usize, Vec<f64>)>> {
+    let d = match disk?.load(key) {
+        crate::cache::Load::Hit(d) => d,
+        crate::cache::Load::Miss => return None,
+        crate::cache::Load::Rejected(why) => {
+            st.notes.push(why);
+            return None;
+        }
+    };
+    let parse = || -> Option<Vec<(usize, Vec<f64>)>> {
+        if *d.first()? != tl as f64 {
+            return None;
+        }
+        let cnt = *d.get(1)?;
+        if !(cnt >= 0.0 && cnt <= 343.0 && cnt.fract() == 0.0) || d.len() != 2 + cnt as usize * (1 + tl) {
+            return None;
+        }
+        let mut v = Vec::with_capacity(cnt as usize);
+        for c in d[2..].chunks_exact(1 + tl) {
+            let i = c[0];
+            if !(i >= 0.0 && i < 343.0 && i.fract() == 0.0) {
+                return None;
+            }
+            v.push((i as usize, c[1..].to_vec()));
+        }
+        Some(v)
+    };
+    let r = parse();
+    if r.is_none() {
+        st.notes.push(format!("{}: payload has the wrong shape; recomputed", key.file_name()));
+    }
+    r
 }

@@ -28,13 +28,16 @@
 //! and the leaf size from [`calibration`], a table measured against the direct sum (see
 //! `validation/fmm/`).
 
+pub mod cache;
 pub mod engine;
 pub mod fftm2l;
 pub mod ops;
 pub mod tree;
 
+pub use cache::DiskCache;
 use engine::Engine;
 use lamina_kernels::{Brinkman, Kernel, KernelSpec, Oseen, Regularized, Vec3};
+pub use ops::SetupStats;
 pub use tree::{Tree, TreeParams};
 
 /// Errors of the FMM.
@@ -52,10 +55,28 @@ pub enum FmmError {
     TooTight(f64),
     #[error("fmm: {0}")]
     Options(String),
+    /// Operators could not be built (e.g. an SVD that fails for a box far beyond the kernel's
+    /// length scale).
+    #[error("fmm: {0}")]
+    Operators(String),
+    /// A frozen tree ([`Fmm::set_frozen`]) cannot serve these points.
+    #[error("fmm: frozen tree: {0}")]
+    Frozen(String),
 }
 
-/// FMM options: a relative tolerance, and optional overrides of what the calibration picks.
-#[derive(Clone, Copy, Debug)]
+/// The one check of a requested FMM tolerance (the CLI and scenes use it too): finite and in
+/// `(0, 0.1]`. Whether the calibration reaches it ([`MIN_TOL`]) is checked by [`Fmm::new`].
+pub fn validate_tolerance(tol: f64) -> Result<(), FmmError> {
+    if tol.is_finite() && tol > 0.0 && tol <= 0.1 {
+        Ok(())
+    } else {
+        Err(FmmError::Tolerance(tol))
+    }
+}
+
+/// FMM options: a relative tolerance, optional overrides of what the calibration picks, and
+/// where to keep operators on disk.
+#[derive(Clone, Debug)]
 pub struct FmmOptions {
     /// Requested relative L2 error of the velocities against the direct sum (1e-3 to 1e-10 are
     /// calibrated).
@@ -66,11 +87,13 @@ pub struct FmmOptions {
     pub leaf_size: Option<usize>,
     /// Deepest tree level (at most 21).
     pub max_depth: u32,
+    /// An on-disk operator cache ([`cache`]); `None`: operators live in this process only.
+    pub disk_cache: Option<DiskCache>,
 }
 
 impl Default for FmmOptions {
     fn default() -> Self {
-        FmmOptions { tol: 1e-6, order: None, leaf_size: None, max_depth: 21 }
+        FmmOptions { tol: 1e-6, order: None, leaf_size: None, max_depth: 21, disk_cache: None }
     }
 }
 
@@ -92,6 +115,9 @@ pub struct Stats {
     pub t_down: f64,
     pub t_leaf: f64,
     pub t_total: f64,
+    /// Where the operators of a new tree came from and what they cost (part of `t_setup`;
+    /// all zero when the tree was reused).
+    pub ops: SetupStats,
 }
 
 /// One row of the calibration table: tolerances down to `tol` use order `p` and `leaf_size`.
@@ -176,9 +202,7 @@ fn check_finite(what: &'static str, a: &[Vec3]) -> Result<(), FmmError> {
 impl Fmm {
     pub fn new(kernel: KernelSpec, opts: FmmOptions) -> Result<Fmm, FmmError> {
         kernel.validate().map_err(FmmError::Options)?;
-        if !(opts.tol.is_finite() && opts.tol <= 0.1 && opts.tol > 0.0) {
-            return Err(FmmError::Tolerance(opts.tol));
-        }
+        validate_tolerance(opts.tol)?;
         if opts.tol < MIN_TOL * (1.0 - 1e-12) && opts.order.is_none() {
             return Err(FmmError::TooTight(opts.tol));
         }
@@ -193,16 +217,17 @@ impl Fmm {
         }
         let mut params =
             TreeParams { leaf_size, max_depth: opts.max_depth.min(tree::KEY_LEVELS), min_width: 0.0, pow2_side: false };
+        let disk = opts.disk_cache.clone();
         let inner = match kernel {
-            KernelSpec::Oseen => Inner::Oseen(Engine::new(Oseen, p, params)),
+            KernelSpec::Oseen => Inner::Oseen(Engine::new(Oseen, p, params, disk)),
             KernelSpec::Regularized { kappa } => {
                 let k = Regularized::new(kappa);
                 params.min_width = k.far_field_radius(0.1 * opts.tol);
-                Inner::Regularized(Engine::new(k, p, params))
+                Inner::Regularized(Engine::new(k, p, params, disk))
             }
             KernelSpec::Brinkman { alpha, self_kappa } => {
                 params.pow2_side = true;
-                Inner::Brinkman(Engine::new(Brinkman::new(alpha, self_kappa), p, params))
+                Inner::Brinkman(Engine::new(Brinkman::new(alpha, self_kappa), p, params, disk))
             }
         };
         Ok(Fmm { spec: kernel, opts, inner })
@@ -211,8 +236,8 @@ impl Fmm {
     pub fn kernel(&self) -> KernelSpec {
         self.spec
     }
-    pub fn options(&self) -> FmmOptions {
-        self.opts
+    pub fn options(&self) -> &FmmOptions {
+        &self.opts
     }
     pub fn order(&self) -> usize {
         match &self.inner {
@@ -245,6 +270,54 @@ impl Fmm {
             Inner::Oseen(e) => e.reset(),
             Inner::Regularized(e) => e.reset(),
             Inner::Brinkman(e) => e.reset(),
+        }
+    }
+
+    /// Freeze (or unfreeze) the tree, for finite differences: while frozen, evaluations keep the
+    /// tree, leaf assignment and operators of the last one even when the points moved (by at
+    /// most [`engine::FROZEN_SLACK`] leaf half-widths outside their leaves; beyond that, or for
+    /// another point count, [`FmmError::Frozen`]). The first evaluation after freezing builds a
+    /// tree if there is none.
+    pub fn set_frozen(&mut self, frozen: bool) {
+        match &mut self.inner {
+            Inner::Oseen(e) => e.set_frozen(frozen),
+            Inner::Regularized(e) => e.set_frozen(frozen),
+            Inner::Brinkman(e) => e.set_frozen(frozen),
+        }
+    }
+
+    /// Several force vectors on the same points (targets = sources): `outs[k][i] = sum_j
+    /// G(points[i] - points[j]) forces[k][j]`. The tree, shifted coordinates and operators are
+    /// set up once; each result is bitwise what [`Fmm::evaluate`] gives for that force vector.
+    /// The statistics sum the passes over the force vectors.
+    pub fn evaluate_many(
+        &mut self,
+        points: &[Vec3],
+        forces: &[&[Vec3]],
+        outs: &mut [&mut [Vec3]],
+    ) -> Result<Stats, FmmError> {
+        if forces.len() != outs.len() {
+            return Err(FmmError::Options(format!("{} force vectors but {} outputs", forces.len(), outs.len())));
+        }
+        for (f, o) in forces.iter().zip(outs.iter()) {
+            if f.len() != points.len() {
+                return Err(FmmError::Length(points.len(), f.len()));
+            }
+            if o.len() != points.len() {
+                return Err(FmmError::OutLength(points.len(), o.len()));
+            }
+        }
+        check_finite("sources", points)?;
+        for f in forces {
+            check_finite("forces", f)?;
+        }
+        if points.is_empty() || forces.is_empty() {
+            return Ok(Stats::default());
+        }
+        match &mut self.inner {
+            Inner::Oseen(e) => e.evaluate_many(points, forces, points, outs),
+            Inner::Regularized(e) => e.evaluate_many(points, forces, points, outs),
+            Inner::Brinkman(e) => e.evaluate_many(points, forces, points, outs),
         }
     }
 
@@ -291,12 +364,61 @@ impl Fmm {
             out.iter_mut().for_each(|o| *o = [0.0; 3]);
             return Ok(Stats { n_targets: tg.len(), ..Default::default() });
         }
-        Ok(match &mut self.inner {
+        match &mut self.inner {
             Inner::Oseen(e) => e.evaluate(sources, forces, tg, out),
             Inner::Regularized(e) => e.evaluate(sources, forces, tg, out),
             Inner::Brinkman(e) => e.evaluate(sources, forces, tg, out),
-        })
+        }
     }
+}
+
+/// Whether `disk` holds every operator set a kernel needs at an order (checked by header, not
+/// checksum): for a homogeneous far kernel (Oseen, regularized) the unit box's three sets; a
+/// kernel with a length scale (Brinkman) needs sets per box size, which depend on the points, so
+/// it reports `false`. For the cost model of a one-shot evaluation.
+pub fn operators_on_disk(kernel: KernelSpec, p: usize, disk: &DiskCache) -> bool {
+    fn homog<K: Kernel>(k: &K, p: usize, disk: &DiskCache) -> bool {
+        use cache::OpKind::*;
+        matches!(k.scaling(), lamina_kernels::Scaling::Homogeneous { .. })
+            && [C2E, Translations, M2L].iter().all(|&kind| disk.contains(&ops::disk_key(kind, k, p, 1.0)))
+    }
+    match kernel {
+        KernelSpec::Oseen | KernelSpec::Regularized { .. } => homog(&Oseen, p, disk),
+        KernelSpec::Brinkman { .. } => false,
+    }
+}
+
+/// Fill `disk` with the operator sets of a kernel at an order (for a homogeneous far kernel:
+/// the unit box's check-to-equivalent operators, translations and M2L spectra; for Brinkman, the
+/// sets of the box sizes a tree over `extent` (the side of the points' bounding cube) meets).
+/// Returns where the sets came from.
+pub fn precompute(kernel: KernelSpec, p: usize, disk: &DiskCache, extent: f64) -> Result<SetupStats, FmmError> {
+    // the regularized kernel's far field is the Oseen tensor's: the same sets
+    let kernel = match kernel {
+        KernelSpec::Regularized { .. } => KernelSpec::Oseen,
+        k => k,
+    };
+    let opts = FmmOptions {
+        tol: 1e-3,
+        order: Some(p),
+        leaf_size: Some(1),
+        disk_cache: Some(disk.clone()),
+        ..Default::default()
+    };
+    let mut fmm = Fmm::new(kernel, opts)?;
+    // a small regular cloud spanning `extent`, leaf size 1 so that the tree has several levels
+    // (and, for Brinkman, every box size down to the cloud's spacing / 4)
+    let m = 6;
+    let pts: Vec<Vec3> = (0..m * m * m)
+        .map(|i| {
+            let (a, b, c) = (i / (m * m), (i / m) % m, i % m);
+            [a, b, c].map(|v| extent * (v as f64 + 0.5) / m as f64 - 0.5 * extent)
+        })
+        .collect();
+    let f = vec![[1.0, 0.0, 0.0]; pts.len()];
+    let mut out = vec![[0.0; 3]; pts.len()];
+    let st = fmm.evaluate(&pts, &f, &mut out)?;
+    Ok(st.ops)
 }
 
 /// Relative L2 and max errors of `a` against the reference `b`: `(|a - b|_2 / |b|_2,

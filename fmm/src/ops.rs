@@ -17,7 +17,8 @@
 //!
 //! Homogeneous kernels (`G(s x) = s^d G(x)`) use one operator set for the unit box, scaled by
 //! `h^-d`; kernels with a length scale get one set per box size. Both are cached process-wide,
-//! keyed by kernel parameters, `p` and (when needed) the box size.
+//! keyed by value (kernel name and parameters, `p` and, when needed, the box size), and on disk
+//! when the caller gives a [`crate::cache::DiskCache`].
 
 use lamina_kernels::{Kernel, Scaling, Vec3};
 use nalgebra::DMatrix;
@@ -28,7 +29,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 pub const R_INNER: f64 = 1.05;
 pub const R_OUTER: f64 = 2.95;
 /// Tasks of the SVDs (fixed, see [`pinv`]).
-const SVD_TASKS: usize = 2;
+pub const SVD_TASKS: usize = 2;
 /// Vectors per blocked product in [`Pinv::apply_batch`].
 pub const BATCH: usize = 64;
 /// Relative singular-value cut of the pseudo-inverses, by surface order (measured with
@@ -300,9 +301,14 @@ impl Pinv {
 }
 
 /// Truncated pseudo-inverse by SVD (faer: blocked, threaded), singular values below
-/// `rcond * sigma_max` dropped.
-pub fn pinv(m: DMatrix<f64>, rcond: f64) -> Pinv {
+/// `rcond * sigma_max` dropped. Fails (rather than panics) on a matrix with non-finite entries or
+/// an SVD that does not converge, e.g. for a box so large that the kernel's values over- or
+/// underflow.
+pub fn pinv(m: DMatrix<f64>, rcond: f64) -> Result<Pinv, String> {
     let (rows, cols) = (m.nrows(), m.ncols());
+    if let Some(v) = m.iter().find(|v| !v.is_finite()) {
+        return Err(format!("the kernel matrix has a non-finite entry ({v})"));
+    }
     let fm = faer::Mat::<f64>::from_fn(rows, cols, |i, j| m[(i, j)]);
     // a fixed task count (not the pool's thread count): faer splits the work by it, so the
     // factors are the same for any number of threads (tested)
@@ -331,9 +337,12 @@ pub fn pinv(m: DMatrix<f64>, rcond: f64) -> Pinv {
         faer::dyn_stack::MemStack::new(&mut mem),
         Default::default(),
     )
-    .expect("SVD of a finite kernel matrix");
+    .map_err(|e| format!("the SVD of the kernel matrix failed ({e:?})"))?;
     let (u, v, s) = (uu.as_ref(), vv.as_ref(), ss.column_vector());
     let smax = (0..s.nrows()).map(|i| s[i]).fold(0.0, f64::max);
+    if !(smax.is_finite() && smax > 0.0) {
+        return Err(format!("the kernel matrix's largest singular value is {smax}"));
+    }
     let kept: Vec<usize> = (0..s.nrows()).filter(|&t| s[t] > rcond * smax).collect();
     let k = kept.len();
     let mut first = Dense { rows: k, cols: rows, a: vec![0.0; k * rows] };
@@ -347,7 +356,10 @@ pub fn pinv(m: DMatrix<f64>, rcond: f64) -> Pinv {
             second.a[i * k + r] = v[(i, t)] * inv;
         }
     }
-    Pinv { first, second }
+    if first.a.iter().chain(&second.a).any(|v| !v.is_finite()) {
+        return Err("the pseudo-inverse has non-finite entries".into());
+    }
+    Ok(Pinv { first, second })
 }
 
 /// The check-to-equivalent operators for one box size.
@@ -359,49 +371,241 @@ pub struct C2E {
     pub down: Pinv,
 }
 
-type CacheKey = (String, usize, u64);
+/// Where one engine set-up's operators came from, and what they cost (seconds). Sets found in
+/// the process-wide cache count in none of the three.
+#[derive(Clone, Debug, Default)]
+pub struct SetupStats {
+    /// Time getting check-to-equivalent operators (SVDs, or loading them).
+    pub t_c2e: f64,
+    /// Time getting composed M2M/L2L translations (computed eagerly only with a disk cache;
+    /// without one they are composed on first use, inside the upward and downward passes).
+    pub t_translations: f64,
+    /// Time getting M2L kernel spectra.
+    pub t_m2l: f64,
+    /// Sets loaded from the disk cache.
+    pub loaded: usize,
+    /// Sets computed.
+    pub computed: usize,
+    /// Sets written to the disk cache.
+    pub stored: usize,
+    /// Why disk files were rejected (and recomputed) or could not be written.
+    pub notes: Vec<String>,
+}
+
+impl SetupStats {
+    pub fn add(&mut self, o: &SetupStats) {
+        self.t_c2e += o.t_c2e;
+        self.t_translations += o.t_translations;
+        self.t_m2l += o.t_m2l;
+        self.loaded += o.loaded;
+        self.computed += o.computed;
+        self.stored += o.stored;
+        self.notes.extend(o.notes.iter().cloned());
+    }
+}
+
+/// Process-wide cache key, by value: kernel name, parameter bits, order, box half-width bits.
+type CacheKey = (&'static str, [u64; 2], usize, u64);
 static CACHE: OnceLock<Mutex<HashMap<CacheKey, Arc<C2E>>>> = OnceLock::new();
 
+fn cache_key<K: Kernel>(k: &K, p: usize, h: f64) -> CacheKey {
+    let q = k.parameters();
+    (k.name(), [q[0].to_bits(), q[1].to_bits()], p, h.to_bits())
+}
+
+/// The disk key of a set.
+pub fn disk_key<K: Kernel>(kind: crate::cache::OpKind, k: &K, p: usize, h: f64) -> crate::cache::OpKey {
+    crate::cache::OpKey { kind, kernel: k.name(), params: k.parameters(), p, h }
+}
+
+/// The half-width operators are built for: 1 for a homogeneous kernel (scaled), else `h`.
+pub fn key_width<K: Kernel>(k: &K, h: f64) -> f64 {
+    match k.scaling() {
+        Scaling::Homogeneous { .. } => 1.0,
+        Scaling::LengthScale { .. } => h,
+    }
+}
+
+/// Look a set up on disk: `Some(payload)` on a hit; a rejected file is noted.
+fn disk_load(
+    disk: Option<&crate::cache::DiskCache>,
+    key: &crate::cache::OpKey,
+    st: &mut SetupStats,
+) -> Option<Vec<f64>> {
+    match disk?.load(key) {
+        crate::cache::Load::Hit(d) => Some(d),
+        crate::cache::Load::Miss => None,
+        crate::cache::Load::Rejected(why) => {
+            st.notes.push(why);
+            None
+        }
+    }
+}
+
+/// Store a set on disk (when given), noting failures in `st`.
+pub fn disk_store_pub(
+    disk: Option<&crate::cache::DiskCache>,
+    key: &crate::cache::OpKey,
+    payload: &[f64],
+    st: &mut SetupStats,
+) {
+    disk_store(disk, key, payload, st)
+}
+
+fn disk_store(disk: Option<&crate::cache::DiskCache>, key: &crate::cache::OpKey, payload: &[f64], st: &mut SetupStats) {
+    if let Some(d) = disk {
+        match d.store(key, payload) {
+            Ok(true) => st.stored += 1,
+            Ok(false) => st.notes.push(format!(
+                "{}: not stored, larger than the cache bound of {} bytes",
+                key.file_name(),
+                d.max_bytes()
+            )),
+            Err(e) => st.notes.push(format!("{}: could not be stored: {e}", d.dir().join(key.file_name()).display())),
+        }
+    }
+}
+
+/// Reads a payload written as a sequence of `[rows, cols, rows * cols values]` blocks.
+struct Reader<'a> {
+    d: &'a [f64],
+    at: usize,
+}
+
+impl Reader<'_> {
+    fn dense(&mut self) -> Option<Dense> {
+        let (r, c) = (*self.d.get(self.at)?, *self.d.get(self.at + 1)?);
+        if !(r >= 0.0 && c >= 0.0 && r.fract() == 0.0 && c.fract() == 0.0 && r * c < 1e12) {
+            return None;
+        }
+        let (rows, cols) = (r as usize, c as usize);
+        let a = self.d.get(self.at + 2..self.at + 2 + rows * cols)?.to_vec();
+        self.at += 2 + rows * cols;
+        Some(Dense { rows, cols, a })
+    }
+    fn done(&self) -> bool {
+        self.at == self.d.len()
+    }
+}
+
+fn push_dense(out: &mut Vec<f64>, m: &Dense) {
+    out.push(m.rows as f64);
+    out.push(m.cols as f64);
+    out.extend_from_slice(&m.a);
+}
+
+/// Decode a C2E payload (the upward pseudo-inverse's two factors), checking the shapes.
+fn decode_c2e(d: &[f64], n3: usize) -> Option<Pinv> {
+    let mut r = Reader { d, at: 0 };
+    let (first, second) = (r.dense()?, r.dense()?);
+    let ok = r.done() && first.cols == n3 && second.rows == n3 && first.rows == second.cols && first.rows > 0;
+    ok.then_some(Pinv { first, second })
+}
+
 /// The check-to-equivalent operators of a box of half-width `h` (not cached; see [`c2e_for`]).
-pub fn build_c2e<K: Kernel>(k: &K, p: usize, h: f64) -> C2E {
+pub fn build_c2e<K: Kernel>(k: &K, p: usize, h: f64) -> Result<C2E, crate::FmmError> {
     let unit = unit_surface(p);
     let o = [0.0; 3];
     let (mut inner, mut outer) = (Vec::new(), Vec::new());
     box_surface(&unit, &o, R_INNER, h, &mut inner);
     box_surface(&unit, &o, R_OUTER, h, &mut outer);
-    let rc = std::env::var("LAMINA_FMM_RCOND").ok().and_then(|s| s.parse().ok()).unwrap_or(rcond(p));
-    let up = pinv(kernel_matrix(k, &outer, &inner), rc);
+    let up = pinv(kernel_matrix(k, &outer, &inner), rcond(p)).map_err(|why| {
+        crate::FmmError::Operators(format!(
+            "{} kernel at order {p}: no check-to-equivalent operator for boxes of half-width {h:e}: {why} (are the \
+             points spread over a range far beyond the kernel's length scale?)",
+            k.name()
+        ))
+    })?;
     // K(inner, outer) = K(outer, inner)^T for a symmetric kernel (G(x) = G(-x) = G(x)^T), so
     // the downward operator is the transpose of the upward one
     let down = up.transpose();
-    C2E { up, down }
+    Ok(C2E { up, down })
 }
 
 /// Check-to-equivalent operators for a box of half-width `h`, and the factor to multiply their
-/// output by. Cached process-wide.
-pub fn c2e_for<K: Kernel>(k: &K, p: usize, h: f64) -> (Arc<C2E>, f64) {
-    let (key_h, scale) = match k.scaling() {
+/// output by. Cached process-wide, and on disk when `disk` is given.
+pub fn c2e_for<K: Kernel>(
+    k: &K,
+    p: usize,
+    h: f64,
+    disk: Option<&crate::cache::DiskCache>,
+    st: &mut SetupStats,
+) -> Result<(Arc<C2E>, f64), crate::FmmError> {
+    let scale = match k.scaling() {
         // K_h = h^d K_1, so pinv(K_h) = h^-d pinv(K_1)
-        Scaling::Homogeneous { degree } => (1.0, h.powi(-degree)),
-        Scaling::LengthScale { .. } => (h, 1.0),
+        Scaling::Homogeneous { degree } => h.powi(-degree),
+        Scaling::LengthScale { .. } => 1.0,
     };
-    let key = (format!("{k:?}"), p, key_h.to_bits());
+    let key_h = key_width(k, h);
+    let key = cache_key(k, p, key_h);
     let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
-    if let Some(c) = cache.lock().unwrap().get(&key) {
-        return (c.clone(), scale);
+    let dk = disk_key(crate::cache::OpKind::C2E, k, p, key_h);
+    let known = cache.lock().unwrap().get(&key).cloned();
+    if let Some(c) = known {
+        // computed earlier in this process: make sure the disk has it too
+        if disk.is_some_and(|d| !d.contains(&dk)) {
+            store_c2e(disk, &dk, &c, st);
+        }
+        return Ok((c, scale));
     }
-    let c = Arc::new(build_c2e(k, p, key_h));
+    let t = std::time::Instant::now();
+    let n3 = 3 * unit_surface(p).len();
+    let loaded = disk_load(disk, &dk, st).and_then(|d| {
+        let r = decode_c2e(&d, n3);
+        if r.is_none() {
+            st.notes.push(format!("{}: payload has the wrong shape; recomputed", dk.file_name()));
+        }
+        r
+    });
+    let c = match loaded {
+        Some(up) => {
+            st.loaded += 1;
+            let down = up.transpose();
+            C2E { up, down }
+        }
+        None => {
+            let c = build_c2e(k, p, key_h)?;
+            st.computed += 1;
+            store_c2e(disk, &dk, &c, st);
+            c
+        }
+    };
+    st.t_c2e += t.elapsed().as_secs_f64();
+    let c = Arc::new(c);
     let mut g = cache.lock().unwrap();
     evict_unused(&mut g);
-    g.insert(key, c.clone());
-    (c, scale)
+    let c = g.entry(key).or_insert(c).clone();
+    Ok((c, scale))
+}
+
+fn store_c2e(disk: Option<&crate::cache::DiskCache>, dk: &crate::cache::OpKey, c: &C2E, st: &mut SetupStats) {
+    if disk.is_some() {
+        let mut pl = Vec::with_capacity(4 + c.up.first.a.len() + c.up.second.a.len());
+        push_dense(&mut pl, &c.up.first);
+        push_dense(&mut pl, &c.up.second);
+        disk_store(disk, dk, &pl, st);
+    }
+}
+
+/// Drop the process-wide operator caches (sets that engines still hold stay alive with them):
+/// for tests and measurements of a cold or disk-warm start within one process.
+pub fn clear_process_caches() {
+    if let Some(c) = CACHE.get() {
+        c.lock().unwrap().clear();
+    }
+    if let Some(c) = TCACHE.get() {
+        c.lock().unwrap().clear();
+    }
 }
 
 /// How many box sizes have cached check-to-equivalent operators for kernel `k` and order `p`
 /// (one for a homogeneous kernel; for a kernel with a length scale, one per box size met).
 pub fn cached_sizes<K: Kernel>(k: &K, p: usize) -> usize {
-    let name = format!("{k:?}");
-    CACHE.get().map(|c| c.lock().unwrap().keys().filter(|(n, q, _)| *n == name && *q == p).count()).unwrap_or(0)
+    let (name, q, _, _) = cache_key(k, p, 1.0);
+    CACHE
+        .get()
+        .map(|c| c.lock().unwrap().keys().filter(|(n, a, r, _)| *n == name && *a == q && *r == p).count())
+        .unwrap_or(0)
 }
 
 /// Octant `o` of a child box: offset sign per dimension (bit `2 - d` of `o`, as the tree numbers
@@ -427,9 +631,12 @@ fn compose(pi: &Pinv, s: f64, kc: &DMatrix<f64>) -> Dense {
     Dense { rows: cols, cols: nk, a }
 }
 
-/// Precomputed parent-child translations for one parent box size, built per octant on first use:
+/// Precomputed parent-child translations for one parent box size:
 /// * M2M: `parent_up_eq += M_o child_up_eq`, `M_o = UC2E_parent K(parent up check, child up eq)`;
 /// * L2L: `child_dn_eq += L_o parent_dn_eq`, `L_o = DC2E_child K(child dn check, parent dn eq)`.
+///
+/// Without a disk cache each octant's matrix is built on first use (a flat sheet needs only
+/// half of them); with one, all 16 are built (or loaded) at once and stored.
 ///
 /// For a homogeneous kernel both are scale invariant (the kernel's `h^d` and the pseudo-inverse's
 /// `h^-d` cancel), so one set serves every level; otherwise one set per parent size.
@@ -441,25 +648,41 @@ pub struct Translations {
 }
 
 impl Translations {
-    pub fn m2m<K: Kernel>(&self, k: &K, o: usize) -> &Dense {
-        self.m2m[o].get_or_init(|| {
-            let unit = unit_surface(self.p);
-            let (mut pchk, mut ceq) = (Vec::new(), Vec::new());
-            box_surface(&unit, &[0.0; 3], R_OUTER, self.hp, &mut pchk);
-            box_surface(&unit, &octant_offset(o, 0.5 * self.hp), R_INNER, 0.5 * self.hp, &mut ceq);
-            let (c2e, s) = c2e_for(k, self.p, self.hp);
-            compose(&c2e.up, s, &kernel_matrix(k, &pchk, &ceq))
-        })
+    fn build_m2m<K: Kernel>(&self, k: &K, o: usize) -> Result<Dense, crate::FmmError> {
+        let unit = unit_surface(self.p);
+        let (mut pchk, mut ceq) = (Vec::new(), Vec::new());
+        box_surface(&unit, &[0.0; 3], R_OUTER, self.hp, &mut pchk);
+        box_surface(&unit, &octant_offset(o, 0.5 * self.hp), R_INNER, 0.5 * self.hp, &mut ceq);
+        let (c2e, s) = c2e_for(k, self.p, self.hp, None, &mut SetupStats::default())?;
+        Ok(compose(&c2e.up, s, &kernel_matrix(k, &pchk, &ceq)))
     }
-    pub fn l2l<K: Kernel>(&self, k: &K, o: usize) -> &Dense {
-        self.l2l[o].get_or_init(|| {
-            let unit = unit_surface(self.p);
-            let (mut cchk, mut peq) = (Vec::new(), Vec::new());
-            box_surface(&unit, &octant_offset(o, 0.5 * self.hp), R_INNER, 0.5 * self.hp, &mut cchk);
-            box_surface(&unit, &[0.0; 3], R_OUTER, self.hp, &mut peq);
-            let (c2e, s) = c2e_for(k, self.p, 0.5 * self.hp);
-            compose(&c2e.down, s, &kernel_matrix(k, &cchk, &peq))
-        })
+    fn build_l2l<K: Kernel>(&self, k: &K, o: usize) -> Result<Dense, crate::FmmError> {
+        let unit = unit_surface(self.p);
+        let (mut cchk, mut peq) = (Vec::new(), Vec::new());
+        box_surface(&unit, &octant_offset(o, 0.5 * self.hp), R_INNER, 0.5 * self.hp, &mut cchk);
+        box_surface(&unit, &[0.0; 3], R_OUTER, self.hp, &mut peq);
+        let (c2e, s) = c2e_for(k, self.p, 0.5 * self.hp, None, &mut SetupStats::default())?;
+        Ok(compose(&c2e.down, s, &kernel_matrix(k, &cchk, &peq)))
+    }
+    /// The M2M matrix of child octant `o` (built on first use).
+    pub fn m2m<K: Kernel>(&self, k: &K, o: usize) -> Result<&Dense, crate::FmmError> {
+        if let Some(d) = self.m2m[o].get() {
+            return Ok(d);
+        }
+        let d = self.build_m2m(k, o)?;
+        Ok(self.m2m[o].get_or_init(|| d))
+    }
+    /// The L2L matrix of child octant `o` (built on first use).
+    pub fn l2l<K: Kernel>(&self, k: &K, o: usize) -> Result<&Dense, crate::FmmError> {
+        if let Some(d) = self.l2l[o].get() {
+            return Ok(d);
+        }
+        let d = self.build_l2l(k, o)?;
+        Ok(self.l2l[o].get_or_init(|| d))
+    }
+    /// Whether all 16 matrices are built.
+    fn complete(&self) -> bool {
+        self.m2m.iter().chain(&self.l2l).all(|c| c.get().is_some())
     }
 }
 
@@ -477,26 +700,80 @@ fn evict_unused<T>(m: &mut HashMap<CacheKey, Arc<T>>) {
     }
 }
 
-/// The parent-child translations for a parent of half-width `hp` (cached process-wide).
-pub fn translations_for<K: Kernel>(k: &K, p: usize, hp: f64) -> Arc<Translations> {
-    let key_h = match k.scaling() {
-        Scaling::Homogeneous { .. } => 1.0,
-        Scaling::LengthScale { .. } => hp,
-    };
-    let key = (format!("{k:?}"), p, key_h.to_bits());
+/// The parent-child translations for a parent of half-width `hp` (cached process-wide). With a
+/// disk cache, all 16 matrices are loaded, or built and stored, before this returns.
+pub fn translations_for<K: Kernel>(
+    k: &K,
+    p: usize,
+    hp: f64,
+    disk: Option<&crate::cache::DiskCache>,
+    st: &mut SetupStats,
+) -> Result<Arc<Translations>, crate::FmmError> {
+    let key_h = key_width(k, hp);
+    let key = cache_key(k, p, key_h);
     let cache = TCACHE.get_or_init(|| Mutex::new(HashMap::new()));
-    let mut g = cache.lock().unwrap();
-    if !g.contains_key(&key) {
-        evict_unused(&mut g);
-    }
-    g.entry(key)
-        .or_insert_with(|| {
-            Arc::new(Translations {
-                hp: key_h,
-                p,
-                m2m: std::array::from_fn(|_| OnceLock::new()),
-                l2l: std::array::from_fn(|_| OnceLock::new()),
+    let tr = {
+        let mut g = cache.lock().unwrap();
+        if !g.contains_key(&key) {
+            evict_unused(&mut g);
+        }
+        g.entry(key)
+            .or_insert_with(|| {
+                Arc::new(Translations {
+                    hp: key_h,
+                    p,
+                    m2m: std::array::from_fn(|_| OnceLock::new()),
+                    l2l: std::array::from_fn(|_| OnceLock::new()),
+                })
             })
-        })
-        .clone()
+            .clone()
+    };
+    let dk = disk_key(crate::cache::OpKind::Translations, k, p, key_h);
+    if disk.is_none() || (tr.complete() && disk.is_some_and(|d| d.contains(&dk))) {
+        return Ok(tr);
+    }
+    let t = std::time::Instant::now();
+    let n3 = 3 * unit_surface(p).len();
+    let mut loaded = false;
+    if tr.complete() {
+        // built earlier in this process (lazily): only the disk lacks it
+    } else if let Some(d) = disk_load(disk, &dk, st) {
+        let mut r = Reader { d: &d, at: 0 };
+        let ms: Option<Vec<Dense>> = (0..16).map(|_| r.dense().filter(|m| m.rows == n3 && m.cols == n3)).collect();
+        match ms {
+            Some(ms) if r.done() => {
+                for (i, m) in ms.into_iter().enumerate() {
+                    let cell = if i < 8 { &tr.m2m[i] } else { &tr.l2l[i - 8] };
+                    let _ = cell.set(m);
+                }
+                st.loaded += 1;
+                loaded = true;
+            }
+            _ => st.notes.push(format!("{}: payload has the wrong shape; recomputed", dk.file_name())),
+        }
+    }
+    if !loaded {
+        // the operators of both sizes first (they may come from disk themselves; their time
+        // counts as check-to-equivalent time, not here)
+        let t_in = std::time::Instant::now();
+        c2e_for(k, p, key_h, disk, st)?;
+        c2e_for(k, p, 0.5 * key_h, disk, st)?;
+        st.t_translations -= t_in.elapsed().as_secs_f64();
+        let was_complete = tr.complete();
+        let built: Result<Vec<()>, crate::FmmError> = (0..16)
+            .into_par_iter()
+            .map(|i| if i < 8 { tr.m2m(k, i).map(|_| ()) } else { tr.l2l(k, i - 8).map(|_| ()) })
+            .collect();
+        if !was_complete {
+            st.computed += 1;
+        }
+        built?;
+        let mut pl = Vec::with_capacity(16 * (2 + n3 * n3));
+        for m in tr.m2m.iter().chain(&tr.l2l) {
+            push_dense(&mut pl, m.get().expect("built above"));
+        }
+        disk_store(disk, &dk, &pl, st);
+    }
+    st.t_translations += t.elapsed().as_secs_f64();
+    Ok(tr)
 }

@@ -265,6 +265,27 @@ impl Tree {
         self.level_start[l]..self.level_start[l + 1]
     }
 
+    /// How far the points lie outside their leaf boxes: the largest `max_d |p_d - c_d| / h - 1`
+    /// over all points (`c`, `h`: the leaf's centre and half-width; at most 0 when every point is
+    /// inside). `None` when the point counts differ from the tree's. An exact maximum, so the
+    /// same for any thread count.
+    pub fn excursion(&self, sources: &[Vec3], targets: &[Vec3]) -> Option<f64> {
+        if sources.len() != self.src_perm.len() || targets.len() != self.tgt_perm.len() {
+            return None;
+        }
+        let worst = |perm: &[usize], leaf: &[u32], pts: &[Vec3]| -> f64 {
+            perm.par_iter()
+                .zip(leaf.par_iter())
+                .map(|(&i, &l)| {
+                    let n = &self.nodes[l as usize];
+                    let p = pts[i];
+                    (0..3).map(|d| (p[d] - n.center[d]).abs() / n.half - 1.0).fold(f64::NEG_INFINITY, f64::max)
+                })
+                .reduce(|| f64::NEG_INFINITY, f64::max)
+        };
+        Some(worst(&self.src_perm, &self.src_leaf, sources).max(worst(&self.tgt_perm, &self.tgt_leaf, targets)))
+    }
+
     /// True when every point (in the sorted order this tree assigned) is still inside the closed
     /// cube of its leaf: then the tree and its lists stay valid for the new positions.
     pub fn still_fits(&self, sources: &[Vec3], targets: &[Vec3]) -> bool {

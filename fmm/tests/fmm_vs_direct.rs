@@ -230,7 +230,7 @@ fn reused_tree_equals_fresh_build() {
     let pts = wrinkled(2000, 61);
     let f = forces(pts.len(), 62);
     let opts = FmmOptions { tol: 1e-4, leaf_size: Some(24), ..Default::default() };
-    let mut fmm = Fmm::new(REG, opts).unwrap();
+    let mut fmm = Fmm::new(REG, opts.clone()).unwrap();
     let mut u1 = vec![[0.0; 3]; pts.len()];
     let s1 = fmm.evaluate(&pts, &f, &mut u1).unwrap();
     assert!(!s1.tree_reused);
@@ -280,7 +280,7 @@ fn operators_do_not_depend_on_the_thread_count() {
     let build = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| {
-            let c = build_c2e(&Oseen, 8, 1.0);
+            let c = build_c2e(&Oseen, 8, 1.0).unwrap();
             let x: Vec<f64> = (0..c.up.first.cols * 70).map(|i| ((i * 7919) % 1000) as f64 / 1000.0 - 0.5).collect();
             let mut out = vec![0.0; c.up.second.rows * 70];
             c.up.apply_batch(&x, 1.0, &mut out);

@@ -115,6 +115,9 @@ impl Kernel for Brinkman {
     fn name(&self) -> &'static str {
         "brinkman"
     }
+    fn parameters(&self) -> [f64; 2] {
+        [self.alpha, self.self_kappa]
+    }
     fn tensor(&self, d: Vec3) -> Mat3 {
         let (a, b) = self.coefficients(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
         iso_plus_dyad(a, b, d)

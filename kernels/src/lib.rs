@@ -71,6 +71,11 @@ pub trait Kernel: Send + Sync + Clone + std::fmt::Debug + 'static {
     /// A short name (`"oseen"`, `"regularized"`, `"brinkman"`).
     fn name(&self) -> &'static str;
 
+    /// The kernel's parameters by value (unused slots 0): with [`Kernel::name`] they identify
+    /// the kernel, e.g. as the key of cached FMM operators. Oseen: `[0, 0]`; regularized:
+    /// `[kappa, 0]`; Brinkman: `[alpha, self_kappa]`.
+    fn parameters(&self) -> [f64; 2];
+
     /// The tensor `G(d)` for displacement `d = x_target - x_source`.
     fn tensor(&self, d: Vec3) -> Mat3;
 

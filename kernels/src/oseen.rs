@@ -30,6 +30,9 @@ impl Kernel for Oseen {
     fn name(&self) -> &'static str {
         "oseen"
     }
+    fn parameters(&self) -> [f64; 2] {
+        [0.0, 0.0]
+    }
     fn tensor(&self, d: Vec3) -> Mat3 {
         let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
         if r2 == 0.0 {

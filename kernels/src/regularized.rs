@@ -181,6 +181,9 @@ impl Kernel for Regularized {
     fn name(&self) -> &'static str {
         "regularized"
     }
+    fn parameters(&self) -> [f64; 2] {
+        [self.kappa, 0.0]
+    }
     fn tensor(&self, d: Vec3) -> Mat3 {
         let (a, b) = self.coefficients(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
         iso_plus_dyad(a, b, d)

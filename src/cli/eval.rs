@@ -56,6 +56,32 @@ pub struct Args {
     /// Relative tolerance of the FMM backend.
     #[arg(long, default_value_t = 1e-6)]
     tol: f64,
+    /// Print the FMM's statistics (passes, operator set-up) to stderr; also LAMINA_FMM_STATS=1.
+    #[arg(long)]
+    fmm_stats: bool,
+}
+
+/// One line of FMM statistics.
+pub fn stats_line(s: &lamina_fmm::Stats) -> String {
+    format!(
+        "fmm: n {} p {} reused {} boxes {} setup {:.4} (operators: svd {:.4} translations {:.4} m2l {:.4}; {} loaded, {} \
+         computed, {} stored) up {:.4} down {:.4} leaf {:.4} total {:.4} s",
+        s.n_sources,
+        s.order,
+        s.tree_reused,
+        s.boxes,
+        s.t_setup,
+        s.ops.t_c2e,
+        s.ops.t_translations,
+        s.ops.t_m2l,
+        s.ops.loaded,
+        s.ops.computed,
+        s.ops.stored,
+        s.t_up,
+        s.t_down,
+        s.t_leaf,
+        s.t_total
+    )
 }
 
 fn positive(name: &str, v: Option<f64>, kernel: &str) -> Result<f64> {
@@ -88,9 +114,8 @@ pub fn kernel_spec(kernel: KernelArg, kappa: Option<f64>, alpha: Option<f64>) ->
 pub fn main(a: Args) -> Result<()> {
     let threads = super::init_threads(a.threads)?;
     let spec = kernel_spec(a.kernel, a.kappa, a.alpha)?;
-    if !(a.tol.is_finite() && a.tol > 0.0 && a.tol < 1.0) {
-        bail!("--tol must be in (0, 1), got {}", a.tol);
-    }
+    lamina_fmm::validate_tolerance(a.tol).context("--tol")?;
+    let show_stats = a.fmm_stats || std::env::var_os("LAMINA_FMM_STATS").is_some();
     let points = npy::read_vec3(&a.points)?;
     let forces = npy::read_vec3(&a.forces)?;
     if points.len() != forces.len() {
@@ -117,31 +142,54 @@ pub fn main(a: Args) -> Result<()> {
         BackendArg::Fmm => Backend::Fmm,
         BackendArg::Auto => Backend::Auto,
     };
+    let n_targets = targets.as_ref().map_or(points.len(), |t| t.len());
+    // auto: decided for one call (the operators' setup counts, cold or from the disk cache), not
+    // for a simulation; --backend fmm where the direct sum is expected to be faster says so once
+    let warm = lamina::mobility::fmm_operators_on_disk(spec, a.tol);
+    let (t_direct, t_fmm) = lamina::mobility::oneshot_costs(n_targets, points.len(), a.tol, warm);
+    let backend = match backend {
+        Backend::Auto if lamina::mobility::oneshot_prefers_fmm_cached(n_targets, points.len(), a.tol, warm) => {
+            Backend::Fmm
+        }
+        Backend::Auto => Backend::Direct,
+        Backend::Fmm if t_direct < t_fmm => {
+            eprintln!(
+                "note: --backend fmm on {n_targets} targets x {} sources: the direct sum is expected to be faster \
+                 (about {t_direct:.2} s against {t_fmm:.2} s with {} operators); --backend auto picks it",
+                points.len(),
+                if warm { "cached" } else { "uncached" }
+            );
+            Backend::Fmm
+        }
+        b => b,
+    };
     let velocities = match &targets {
         None => {
-            // auto: decided for one call (the operators' setup counts), not for a simulation
-            let backend = match backend {
-                Backend::Auto if !lamina::mobility::oneshot_prefers_fmm(points.len(), points.len(), a.tol) => {
-                    Backend::Direct
-                }
-                Backend::Auto => Backend::Fmm,
-                b => b,
-            };
             let mut mob = build_mobility(spec, backend, a.tol)?;
             let mut out = vec![[0.0; 3]; points.len()];
             mob.apply(&points, &forces, &mut out)?;
+            if let Some(s) = mob.fmm_stats() {
+                s.ops.notes.iter().for_each(|n| eprintln!("note: {n}"));
+                if show_stats {
+                    eprintln!("{}", stats_line(&s));
+                }
+            }
             out
         }
         Some(t) => {
             let mut out = vec![[0.0; 3]; t.len()];
-            let use_fmm = match backend {
-                Backend::Fmm => true,
-                Backend::Auto => lamina::mobility::oneshot_prefers_fmm(t.len(), points.len(), a.tol),
-                Backend::Direct => false,
-            };
-            if use_fmm {
-                let mut fmm = lamina_fmm::Fmm::new(spec, lamina_fmm::FmmOptions { tol: a.tol, ..Default::default() })?;
-                fmm.evaluate_targets(&points, &forces, t, &mut out)?;
+            if backend == Backend::Fmm {
+                let opts = lamina_fmm::FmmOptions {
+                    tol: a.tol,
+                    disk_cache: lamina::mobility::fmm_disk_cache(),
+                    ..Default::default()
+                };
+                let mut fmm = lamina_fmm::Fmm::new(spec, opts)?;
+                let s = fmm.evaluate_targets(&points, &forces, t, &mut out)?;
+                s.ops.notes.iter().for_each(|n| eprintln!("note: {n}"));
+                if show_stats {
+                    eprintln!("{}", stats_line(&s));
+                }
             } else {
                 let src = SourcesBuf::from_aos_sorted(&points, &forces);
                 spec.accumulate(t, src.view(), &mut out, true);

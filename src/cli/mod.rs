@@ -1,6 +1,7 @@
 //! One file per subcommand.
 pub mod bench;
 pub mod eval;
+pub mod fmm;
 pub mod mesh;
 pub mod run;
 

@@ -1,0 +1,141 @@
+//! `lamina fmm precompute --tols 1e-6,1e-9` and `lamina fmm cache [--clear]`: the FMM's on-disk
+//! operator cache (`lamina_fmm::cache`).
+//!
+//! The folder is, in order: the global flag `--fmm-cache DIR`, the environment variable
+//! `LAMINA_FMM_CACHE`, `$XDG_CACHE_HOME/lamina/fmm`, `$HOME/.cache/lamina/fmm`. The value `off`
+//! (flag or variable) disables the cache. Every FMM evaluation of the command line (`eval`, `run`,
+//! `bench`) uses the same folder; the library itself only uses a folder its caller passes.
+
+use anyhow::{bail, Context, Result};
+use lamina_fmm::DiskCache;
+use std::path::PathBuf;
+
+/// Arguments of `lamina fmm`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(clap::Subcommand, Debug)]
+pub enum Command {
+    /// Compute the operator sets of the given tolerances and store them in the cache folder.
+    Precompute(PrecomputeArgs),
+    /// Show the cache folder and its size, or empty it.
+    Cache(CacheArgs),
+}
+
+/// Arguments of `lamina fmm precompute`.
+#[derive(clap::Args, Debug)]
+pub struct PrecomputeArgs {
+    /// Tolerances, comma-separated (each picks an order from the calibration).
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub tols: Vec<f64>,
+    /// The kernel (oseen and regularized share the Oseen far field's sets).
+    #[arg(long, value_enum, default_value = "oseen")]
+    pub kernel: super::eval::KernelArg,
+    /// Regularization parameter (regularized; for brinkman, the self term's).
+    #[arg(long)]
+    pub kappa: Option<f64>,
+    /// Brinkman screening parameter.
+    #[arg(long)]
+    pub alpha: Option<f64>,
+    /// Brinkman only: the side of the region the points will span (its operators are per box
+    /// size, so they depend on it).
+    #[arg(long, default_value_t = 2.0)]
+    pub extent: f64,
+    /// Threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// Arguments of `lamina fmm cache`.
+#[derive(clap::Args, Debug)]
+pub struct CacheArgs {
+    /// Remove every cached operator set.
+    #[arg(long)]
+    pub clear: bool,
+}
+
+/// The operator cache folder the command line uses: `flag`, else `$LAMINA_FMM_CACHE`, else
+/// `$XDG_CACHE_HOME/lamina/fmm`, else `$HOME/.cache/lamina/fmm`; `off` disables it.
+pub fn resolve_cache(flag: Option<&str>) -> Option<DiskCache> {
+    let env = |k: &str| std::env::var_os(k).filter(|v| !v.is_empty());
+    let chosen: Option<PathBuf> = match flag {
+        Some(f) => Some(PathBuf::from(f)),
+        None => env("LAMINA_FMM_CACHE").map(PathBuf::from),
+    };
+    if let Some(c) = chosen {
+        let s = c.to_string_lossy().to_ascii_lowercase();
+        return if s == "off" || s == "none" { None } else { Some(DiskCache::new(c)) };
+    }
+    let base =
+        env("XDG_CACHE_HOME").map(PathBuf::from).or_else(|| env("HOME").map(|h| PathBuf::from(h).join(".cache")))?;
+    Some(DiskCache::new(base.join("lamina").join("fmm")))
+}
+
+fn gib(b: u64) -> f64 {
+    b as f64 / (1u64 << 30) as f64
+}
+
+pub fn main(a: Args, cache: Option<DiskCache>) -> Result<()> {
+    let Some(cache) = cache else {
+        bail!("the FMM operator cache is off (--fmm-cache off or LAMINA_FMM_CACHE=off)");
+    };
+    match a.command {
+        Command::Cache(c) => {
+            if c.clear {
+                let (n, bytes) = cache.clear().with_context(|| format!("clearing {}", cache.dir().display()))?;
+                println!("removed {n} operator sets ({:.3} GiB) from {}", gib(bytes), cache.dir().display());
+            } else {
+                let (n, bytes) = cache.usage();
+                println!(
+                    "{}: {n} operator sets, {:.3} GiB (bound {:.1} GiB)",
+                    cache.dir().display(),
+                    gib(bytes),
+                    gib(cache.max_bytes())
+                );
+            }
+            Ok(())
+        }
+        Command::Precompute(p) => {
+            let threads = super::init_threads(p.threads)?;
+            let kernel = super::eval::kernel_spec(p.kernel, p.kappa, p.alpha)?;
+            if !(p.extent.is_finite() && p.extent > 0.0) {
+                bail!("--extent must be finite and > 0, got {}", p.extent);
+            }
+            let mut orders: Vec<usize> = Vec::new();
+            for &tol in &p.tols {
+                lamina_fmm::validate_tolerance(tol).with_context(|| format!("--tols {tol}"))?;
+                if tol < lamina_fmm::MIN_TOL * (1.0 - 1e-12) {
+                    bail!("--tols {tol:e}: below the calibrated floor {:e}", lamina_fmm::MIN_TOL);
+                }
+                let ord = lamina_fmm::calibration(tol).p;
+                if !orders.contains(&ord) {
+                    orders.push(ord);
+                }
+            }
+            for ord in orders {
+                let t0 = std::time::Instant::now();
+                let st = lamina_fmm::precompute(kernel, ord, &cache, p.extent)?;
+                println!(
+                    "order {ord}: {} sets computed, {} loaded, {} stored in {:.2} s (SVD {:.2} s, translations {:.2} s, \
+                     M2L spectra {:.2} s), {threads} threads",
+                    st.computed,
+                    st.loaded,
+                    st.stored,
+                    t0.elapsed().as_secs_f64(),
+                    st.t_c2e,
+                    st.t_translations,
+                    st.t_m2l
+                );
+                for n in &st.notes {
+                    println!("  note: {n}");
+                }
+            }
+            let (n, bytes) = cache.usage();
+            println!("{}: {n} operator sets, {:.3} GiB", cache.dir().display(), gib(bytes));
+            Ok(())
+        }
+    }
+}
