@@ -3,8 +3,11 @@
 use std::path::Path;
 use std::process::Command;
 
+/// The binary, with the FMM's operator cache off (tests must not fill the user's cache folder).
 fn lamina() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_lamina"))
+    let mut c = Command::new(env!("CARGO_BIN_EXE_lamina"));
+    c.env("LAMINA_FMM_CACHE", "off");
+    c
 }
 
 fn write(dir: &Path, name: &str, v: &[[f64; 3]]) -> String {
@@ -134,4 +137,57 @@ fn eval_matches_library_and_reports_bad_input() {
         &["eval", "--kernel", "oseen", "--points", &p, "--forces", &f, "--out", "/nonexistent-dir/v.npy"],
         "does not exist",
     );
+}
+
+/// `lamina fmm precompute` fills the folder given by `--fmm-cache`, `lamina fmm cache` reports it,
+/// an evaluation uses it (bitwise the same result as without), `--clear` empties it; `--backend
+/// fmm` on a tiny input says once that the direct sum is faster; one tolerance check.
+#[test]
+fn fmm_operator_cache_commands() {
+    let d = tmpdir("fmmcache");
+    let cache = d.join("cache");
+    let cache_s = cache.display().to_string();
+    let o = lamina().args(["--fmm-cache", &cache_s, "fmm", "precompute", "--tols", "1e-3"]).output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{out} {}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("order 6") && out.contains("3 stored"), "{out}");
+    let files = std::fs::read_dir(&cache).unwrap().count();
+    assert_eq!(files, 3);
+    // the environment variable names the folder too
+    let o = lamina().env("LAMINA_FMM_CACHE", &cache).args(["fmm", "cache"]).output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success() && out.contains("3 operator sets"), "{out}");
+
+    let n = 3000;
+    let pts: Vec<[f64; 3]> =
+        (0..n).map(|i| [(i as f64 * 0.37).sin(), (i as f64 * 0.71).cos(), 0.001 * i as f64]).collect();
+    let frc: Vec<[f64; 3]> = (0..n).map(|i| [1.0, (i as f64).sin(), 0.5]).collect();
+    let (p, f) = (write(&d, "p.npy", &pts), write(&d, "f.npy", &frc));
+    let (warm, none) = (d.join("warm.npy").display().to_string(), d.join("none.npy").display().to_string());
+    let base = ["eval", "--kernel", "oseen", "--points", &p, "--forces", &f, "--backend", "fmm", "--tol", "1e-3"];
+    let o = lamina().args(base).args(["--out", &warm, "--fmm-cache", &cache_s, "--fmm-stats"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert_eq!(err.matches("the direct sum is expected to be faster").count(), 1, "{err}");
+    assert!(err.contains(" loaded, 0 computed") && !err.contains(" 0 loaded"), "operators from the cache: {err}");
+    let o = lamina().args(base).args(["--out", &none]).output().unwrap();
+    assert!(o.status.success());
+    assert_eq!(std::fs::read(&warm).unwrap(), std::fs::read(&none).unwrap(), "cached and uncached results differ");
+
+    let o = lamina().args(["--fmm-cache", &cache_s, "fmm", "cache", "--clear"]).output().unwrap();
+    assert!(o.status.success() && String::from_utf8_lossy(&o.stdout).contains("removed 3"));
+    assert_eq!(std::fs::read_dir(&cache).unwrap().count(), 0);
+    let o = lamina().args(["fmm", "cache"]).output().unwrap();
+    assert!(!o.status.success(), "cache off: nothing to show");
+
+    // one tolerance check, its cause printed once
+    let o = lamina()
+        .args(["eval", "--kernel", "oseen", "--points", &p, "--forces", &f, "--backend", "fmm", "--tol", "0.5"])
+        .args(["--out", &none])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert_eq!(err.matches("(0, 0.1]").count(), 1, "{err}");
+    let _ = std::fs::remove_dir_all(&d);
 }

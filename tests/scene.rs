@@ -111,6 +111,8 @@ fn out_of_range_values_are_errors_naming_the_key() {
         ("[flow]\nrate = 0", "flow.rate"),
         ("[hydro]\nkappa = -3", "hydro.kappa"),
         ("[hydro]\nalpha = 0", "hydro.alpha"),
+        ("[hydro]\ntol = 0.5", "hydro.tol"),
+        ("[hydro]\ntol = 0", "hydro.tol"),
         ("[time]\ndt = 0", "time.dt"),
         ("[time]\nrtol = -1", "time.rtol"),
         ("[stop]\nt_max = -1", "stop.t_max"),
