@@ -285,9 +285,11 @@ pub fn oneshot_costs(n_targets: usize, n_sources: usize, tol: f64, warm: bool) -
     (direct, setup + by_digits(&T_1E5, tol) * n_targets.max(n_sources) as f64 / 1e5)
 }
 
-/// Measured rate of loading cached operator sets (bytes per second, file in the page cache,
-/// checksum included): see `validation/fmm/README.md`, "Operator cache".
-pub const DISK_READ_BYTES_PER_S: f64 = 1.0e9;
+/// Rate of loading cached operator sets, bytes per second, file in the page cache, checksum
+/// included: 3.1e8 to 5.4e8 measured on the shared 2-core machine (`cargo run --release -p
+/// lamina-fmm --example cache_load -- DIR 9`; `validation/fmm/README.md`, "Operator cache");
+/// the low end is used.
+pub const DISK_READ_BYTES_PER_S: f64 = 3.0e8;
 
 /// Bytes of the Oseen far field's cached operator sets at order `p`: the check-to-equivalent
 /// factors (at most `2 (3n)^2` words, `n = 6 (p-1)^2 + 2` surface points), the 16 composed
