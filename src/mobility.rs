@@ -244,7 +244,7 @@ pub fn oneshot_prefers_fmm(n_targets: usize, n_sources: usize, tol: f64) -> bool
 /// As [`oneshot_prefers_fmm`], with the operators' state: `warm` when the on-disk cache holds
 /// them ([`fmm_operators_on_disk`]), so the first call loads them instead of computing them.
 pub fn oneshot_prefers_fmm_cached(n_targets: usize, n_sources: usize, tol: f64, warm: bool) -> bool {
-    if !(tol >= lamina_fmm::MIN_TOL) || n_targets.max(n_sources) < fmm_crossover(tol) {
+    if tol.is_nan() || tol < lamina_fmm::MIN_TOL || n_targets.max(n_sources) < fmm_crossover(tol) {
         return false;
     }
     let (direct, fmm) = oneshot_costs(n_targets, n_sources, tol, warm);
@@ -274,7 +274,7 @@ pub fn oneshot_costs(n_targets: usize, n_sources: usize, tol: f64, warm: bool) -
     const SETUP: [(f64, f64); 7] =
         [(3.0, 0.13), (4.0, 0.25), (6.0, 0.84), (7.0, 1.56), (8.0, 3.65), (9.0, 11.7), (10.0, 19.3)];
     let direct = n_targets as f64 * n_sources as f64 / 1.2e9;
-    if !(tol >= lamina_fmm::MIN_TOL) {
+    if tol.is_nan() || tol < lamina_fmm::MIN_TOL {
         return (direct, f64::INFINITY);
     }
     let setup = if warm {

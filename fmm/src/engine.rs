@@ -302,7 +302,7 @@ impl<K: Kernel> Engine<K> {
                             t.tgt_perm.len()
                         )))
                     }
-                    Some(e) if !(e <= FROZEN_SLACK) => {
+                    Some(e) if e > FROZEN_SLACK => {
                         return Err(FmmError::Frozen(format!(
                             "a point lies {e:.3e} leaf half-widths outside its leaf box (at most {FROZEN_SLACK} while \
                              frozen); unfreeze to rebuild"
@@ -770,13 +770,13 @@ fn disk_load_tables(
             return None;
         }
         let cnt = *d.get(1)?;
-        if !(cnt >= 0.0 && cnt <= 343.0 && cnt.fract() == 0.0) || d.len() != 2 + cnt as usize * (1 + tl) {
+        if !((0.0..=343.0).contains(&cnt) && cnt.fract() == 0.0) || d.len() != 2 + cnt as usize * (1 + tl) {
             return None;
         }
         let mut v = Vec::with_capacity(cnt as usize);
         for c in d[2..].chunks_exact(1 + tl) {
             let i = c[0];
-            if !(i >= 0.0 && i < 343.0 && i.fract() == 0.0) {
+            if !((0.0..343.0).contains(&i) && i.fract() == 0.0) {
                 return None;
             }
             v.push((i as usize, c[1..].to_vec()));

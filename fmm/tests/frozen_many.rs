@@ -62,7 +62,7 @@ fn evaluate_many_equals_single_calls_bitwise() {
             assert_eq!(bits(o), bits(s), "{k:?}: evaluate_many differs from a single call");
         }
         // mismatched lengths are errors, not panics
-        let mut short = vec![[0.0; 3]; 3];
+        let mut short = [[0.0; 3]; 3];
         assert!(many.evaluate_many(&x, &frefs[..1], &mut [&mut short[..]]).is_err());
         assert!(many.evaluate_many(&x, &frefs, &mut []).is_err());
     }
