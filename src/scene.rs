@@ -39,7 +39,7 @@
 //! # kappa = 43.7      # regularization parameter (also the Brinkman self term's kappa)
 //! alpha = 1.0          # Brinkman screening parameter (kernel = "brinkman" only)
 //! backend = "direct"   # direct | fmm | auto
-//! tol = 1e-6           # FMM relative tolerance
+//! tol = 1e-6           # FMM relative tolerance, in (0, 0.1] (the FMM's own check)
 //!
 //! [time]
 //! method = "rk4"       # rk4 (fixed step) | bs32 (Bogacki-Shampine 3(2)) | dp54 (Dormand-Prince 5(4))

@@ -47,7 +47,9 @@ fn no_cache_cold_cache_and_warm_cache_are_bitwise_identical() {
         clear_process_caches();
         let (u_cold, st_cold) = run(k, p, Some(&disk), &x, &f);
         assert!(st_cold.ops.stored >= 3, "{k:?}: a cold run stores its sets: {:?}", st_cold.ops);
-        assert_eq!(st_cold.ops.loaded, 0, "{k:?}");
+        // (a set it stored may be loaded back when a test running beside it drops the process
+        // caches in between, so `loaded` is not checked here)
+        assert!(st_cold.ops.computed >= 3, "{k:?}: {:?}", st_cold.ops);
         let (n, bytes) = disk.usage();
         assert!(n >= 3 && bytes > 0, "{k:?}: {n} files");
         clear_process_caches();
@@ -87,7 +89,7 @@ fn corrupt_truncated_and_foreign_files_are_recomputed() {
     std::fs::write(&files[2], b"not an operator file at all").unwrap();
     clear_process_caches();
     let (u, st) = run(k, p, Some(&disk), &x, &f);
-    assert_eq!(st.ops.loaded, 0, "{:?}", st.ops);
+    assert!(st.ops.computed >= 3, "{:?}", st.ops);
     assert_eq!(st.ops.notes.len(), 3, "every bad file is reported: {:?}", st.ops.notes);
     assert!(st.ops.notes.iter().any(|n| n.contains("checksum")), "{:?}", st.ops.notes);
     assert_eq!(bits(&u), bits(&u_ref), "recomputed operators give the same result");
