@@ -2,6 +2,7 @@
 pub mod bench;
 pub mod collect;
 pub mod eval;
+pub mod fmm;
 pub mod mesh;
 pub mod run;
 pub mod steady;
