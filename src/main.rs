@@ -35,6 +35,8 @@ enum Command {
     Bench(cli::bench::Args),
     /// A steady state by Newton-Krylov (and its stability with --eigs N).
     Steady(cli::steady::Args),
+    /// Follow a branch of steady states in a parameter (pseudo-arclength, folds, stability).
+    Continue(cli::cont::Args),
     /// The FMM's on-disk operator cache: `lamina fmm precompute --tols ...`, `lamina fmm cache --clear`.
     Fmm(cli::fmm::Args),
 }
@@ -51,6 +53,7 @@ fn main() {
         Command::Mesh(a) => cli::mesh::main(a),
         Command::Bench(a) => cli::bench::main(a),
         Command::Steady(a) => cli::steady::main(a),
+        Command::Continue(a) => cli::cont::main(a),
         Command::Fmm(a) => cli::fmm::main(a, cache),
     };
     if let Err(e) = result {

@@ -231,3 +231,37 @@ fn eigenvalues_match_a_dense_decomposition() {
         );
     }
 }
+
+#[test]
+fn continuation_passes_a_fold_and_locates_it() {
+    let out = std::env::temp_dir().join(format!("lamina-cont-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let st = std::process::Command::new(env!("CARGO_BIN_EXE_lamina"))
+        .args(["continue", "--param", "ca", "--from", "0.3", "--to", "0.45", "--ds", "0.05", "--max-points", "14"])
+        .args(["--eigs", "0", "-q", "--set", "sheet.resolution=4", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let folds = m["folds"].as_array().unwrap();
+    assert_eq!(folds.len(), 1, "{m}");
+    let ca_f = folds[0]["param"].as_f64().unwrap();
+    assert!(ca_f > 0.3 && ca_f < 0.45, "fold at {ca_f}");
+    // the branch turns back: later points have a smaller Ca and a longer sheet
+    let csv = std::fs::read_to_string(out.join("branch.csv")).unwrap();
+    let rows: Vec<Vec<f64>> =
+        csv.lines().skip(1).map(|l| l.split(',').take(2).map(|v| v.parse().unwrap()).collect()).collect();
+    let last = rows.last().unwrap();
+    assert!(last[0] < ca_f - 1e-3 && last[1] > folds[0]["l"].as_f64().unwrap(), "{last:?}");
+    // an independent check of the fold: Newton from rest converges just below it and finds no
+    // steady state (the sheet runs away) just above it
+    for (ca, expect) in [(ca_f - 0.004, true), (ca_f + 0.01, false)] {
+        let mut p = prepared(&[&format!("ca={ca}")]);
+        let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, max_iter: 120, ..Default::default() };
+        let x0 = p.x0.clone();
+        let conv = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).map(|r| r.converged && r.x.iter().all(|q| q[0].abs() < 4.0)).unwrap_or(false);
+        assert_eq!(conv, expect, "Ca = {ca}, fold {ca_f}: steady state found = {conv}");
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}

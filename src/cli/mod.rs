@@ -1,5 +1,6 @@
 //! One file per subcommand.
 pub mod bench;
+pub mod cont;
 pub mod collect;
 pub mod eval;
 pub mod fmm;

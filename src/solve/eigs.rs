@@ -157,10 +157,10 @@ pub fn rightmost_eigenvalues(
     // deterministic start vector
     let mut v0: Vec<f64> = (0..n3).map(|i| ((i as f64 * 0.7548776662466927).fract() - 0.5) + 0.1).collect();
     project_mean_free(&mut v0);
-    let gopts = GmresOpts { restart: 100, max_iter: 600, rtol: 1e-10, atol: 0.0 };
+    let gopts = GmresOpts { restart: 100, max_iter: 1500, rtol: 1e-10, atol: 0.0 };
     // inner solves count as good to this relative residual (the floor of round-off times the
     // stiff operator's norm is about 1e-10)
-    const SOLVE_OK: f64 = 1e-8;
+    const SOLVE_OK: f64 = 1e-7;
     let mut best: Vec<Eig> = Vec::new();
     for _restart in 0..=opts.restarts {
         let s0 = norm(&v0);
@@ -168,6 +168,7 @@ pub fn rightmost_eigenvalues(
         let mut h = vec![vec![0.0; m]; m + 1];
         let mut k_used = m;
         let mut hmax = 0.0f64;
+        let mut inaccurate = false;
         for j in 0..m {
             // w = S v_j = -(sigma - J_c)^-1 v_j
             let mut w = vec![0.0; n3];
@@ -175,8 +176,10 @@ pub fn rightmost_eigenvalues(
             stats.solves += 1;
             stats.gmres_iterations += st.iters;
             if !(st.rel_res <= SOLVE_OK) {
-                // an inaccurate solve would put its error into the basis: stop here
-                k_used = j.max(1);
+                // an inaccurate solve would put its error into the basis: stop here, and do not
+                // trust residual estimates of this basis
+                inaccurate = true;
+                k_used = j;
                 break;
             }
             w.iter_mut().for_each(|x| *x = -*x);
@@ -199,6 +202,11 @@ pub fn rightmost_eigenvalues(
             v.push(w.iter().map(|x| x / hn).collect());
         }
         let k = k_used;
+        if k == 0 {
+            return Err(SimError::Mesh(crate::mesh::MeshError::Invalid(
+                "eigenvalues: the first shift-invert solve did not converge".into(),
+            )));
+        }
         let hm = faer::Mat::<f64>::from_fn(k, k, |i, j| h[i][j]);
         let evd = hm
             .eigen()
@@ -216,6 +224,7 @@ pub fn rightmost_eigenvalues(
             let ynorm: f64 = (0..k).map(|r| u[(r, i)].re.powi(2) + u[(r, i)].im.powi(2)).sum::<f64>().sqrt();
             let last = u[(k - 1, i)];
             let resid = hk1 * last.re.hypot(last.im) / ynorm.max(1e-300) / amu.max(1e-300);
+            let resid = if inaccurate && k < 2 { f64::INFINITY } else { resid };
             if resid > opts.tol {
                 all_conv = false;
             }

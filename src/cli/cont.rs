@@ -1,0 +1,283 @@
+//! `lamina continue [SCENE.toml] --param ca --from A --to B --out DIR [--ds DS] [--eigs N]`
+//!
+//! Follows a branch of steady states in a scene key (`ca`, `c`, `kb`, `hydro.alpha`) by
+//! pseudo-arclength continuation (`lamina::solve::continuation`): a Newton steady state at
+//! `--from` (from the scene's initial state), then steps towards `--to` through folds, until the
+//! parameter leaves `[from, to]`, `--max-points` is reached, or the sheet stretches beyond
+//! `stop.max_stretch`. Writes `branch.csv` (one row per point: `param, l, lx, ly, lz, dmax, area,
+//! e_elastic, e_bending, unstable, eig0_re, eig0_im, ...`), `manifest.json` (`"folds"`,
+//! `"branch_points"`), a frame per point in `sheet.pvd`, `branch.svg` (l against the parameter,
+//! stable solid, unstable dashed) and `checkpoint.json` (the last point).
+
+use anyhow::Context;
+use lamina::plot::{Plot, Series};
+use lamina::scene::Scene;
+use lamina::solve::continuation::{ContOptions, Continuation, Point, Special, State};
+use lamina::solve::newton::{extent, solve_steady, SteadyOptions};
+use lamina::steady::{get_param, prepare, Folder};
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Arguments of `lamina continue`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Scene file (TOML); without it the built-in default scene.
+    pub scene: Option<PathBuf>,
+    /// The scene key to follow: ca, c, kb or hydro.alpha.
+    #[arg(long)]
+    pub param: String,
+    /// Start value (default: the scene's).
+    #[arg(long)]
+    pub from: Option<f64>,
+    /// End value.
+    #[arg(long)]
+    pub to: f64,
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// First arclength step.
+    #[arg(long, default_value_t = 0.02)]
+    pub ds: f64,
+    /// Largest arclength step.
+    #[arg(long, default_value_t = 0.3)]
+    pub ds_max: f64,
+    #[arg(long, default_value_t = 200)]
+    pub max_points: usize,
+    /// Rightmost eigenvalues per point (0: no stability).
+    #[arg(long, default_value_t = 3)]
+    pub eigs: usize,
+    #[arg(long)]
+    pub threads: Option<usize>,
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    #[arg(long)]
+    pub force: bool,
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+pub fn main(a: Args) -> anyhow::Result<()> {
+    let mut scene = match &a.scene {
+        Some(p) => Scene::from_file(p, &a.set)?,
+        None => Scene::builtin(&a.set)?,
+    };
+    let p0 = get_param(&scene, &a.param).map_err(anyhow::Error::msg)?;
+    let from = a.from.unwrap_or(p0);
+    if !(from.is_finite() && a.to.is_finite() && from != a.to) {
+        anyhow::bail!("--from {from} --to {}: need two different finite values", a.to);
+    }
+    if !(a.ds > 0.0 && a.ds_max >= a.ds) {
+        anyhow::bail!("--ds {} --ds-max {}: need 0 < ds <= ds_max", a.ds, a.ds_max);
+    }
+    let set_from = format!("{}={from}", a.param);
+    let mut sets = a.set.clone();
+    sets.push(set_from);
+    scene = match &a.scene {
+        Some(p) => Scene::from_file(p, &sets)?,
+        None => Scene::builtin(&sets)?,
+    };
+    let threads = super::init_threads(a.threads)?;
+    let wall = Instant::now();
+    let mut p = prepare(scene)?;
+    let mut folder = Folder::create(&a.out, a.force)?;
+    folder.write_text("scene.toml", &p.scene.to_toml())?;
+    let (axis, l_rest, max_stretch) = (p.axis, p.l_rest, p.scene.stop.max_stretch);
+    let dir = (a.to - from).signum();
+    let lo = from.min(a.to);
+    let hi = from.max(a.to);
+    if !a.quiet {
+        eprintln!(
+            "lamina continue: {} nodes, {} from {from} to {}, {threads} threads, output in {}",
+            p.mesh.nodes.len(),
+            a.param,
+            a.to,
+            a.out.display()
+        );
+    }
+    // the first point: a steady state at `from`
+    let so = SteadyOptions { l_rest, axis, m0: p.m0, max_stretch, ..Default::default() };
+    let x0 = p.x0.clone();
+    let phase = p.phase;
+    let r = solve_steady(&mut p.sys, &x0, phase, &so, &mut |_| {})?;
+    if !r.converged {
+        anyhow::bail!("no steady state at {} = {from} to start from: {}", a.param, r.reason);
+    }
+    let x_ref = r.x.clone();
+    let opts = ContOptions {
+        param: a.param.clone(),
+        from,
+        to: a.to,
+        ds: a.ds,
+        ds_max: a.ds_max,
+        max_points: a.max_points,
+        eigs: a.eigs,
+        max_stretch,
+        ..Default::default()
+    };
+    let mut cols: Vec<String> =
+        ["param", "l", "lx", "ly", "lz", "dmax", "area", "e_elastic", "e_bending", "unstable"].iter().map(|s| s.to_string()).collect();
+    for k in 0..a.eigs {
+        cols.push(format!("eig{k}_re"));
+        cols.push(format!("eig{k}_im"));
+    }
+    cols.extend(["residual", "ds", "newton", "gmres", "fold"].iter().map(|s| s.to_string()));
+    let bpath = a.out.join("branch.csv");
+    let mut bcsv = std::io::BufWriter::new(std::fs::File::create(&bpath).with_context(|| format!("{}", bpath.display()))?);
+    writeln!(bcsv, "{}", cols.join(","))?;
+
+    let mut points: Vec<Point> = Vec::new();
+    let mut folds: Vec<Special> = Vec::new();
+    let mut bps: Vec<Special> = Vec::new();
+    let message;
+    let param = a.param.clone();
+    let quiet = a.quiet;
+    {
+        let mut cont = Continuation::new(&mut p, opts.clone(), &x_ref);
+        let s0 = State { x: r.x.clone(), lam: r.lambda, p: from };
+        let (t0, _) = cont.tangent(&s0, None, dir)?;
+        let (e0, u0) = cont.stability(&s0)?;
+        points.push(Point { state: s0, tangent: t0, residual: r.residual, newton: r.history.len(), gmres: r.gmres_iterations, eigs: e0, unstable: u0, ds: 0.0, fold: false });
+        let mut ds = a.ds;
+        loop {
+            if points.len() >= a.max_points {
+                message = format!("reached --max-points {}", a.max_points);
+                break;
+            }
+            let last = points.last().expect("one point").clone();
+            let Some((s, res, nit, gm)) = cont.correct(&last.state, &last.tangent, ds)? else {
+                ds *= 0.5;
+                if ds < opts.ds_min {
+                    message = format!("the corrector failed down to ds = {ds:.2e} at {param} = {:.6}", last.state.p);
+                    break;
+                }
+                continue;
+            };
+            let (t, _) = cont.tangent(&s, Some(&last.tangent), dir)?;
+            // a fold between last and s?
+            if t.p.signum() != last.tangent.p.signum() && last.tangent.p != 0.0 {
+                if let Some((fs, ft)) = cont.locate_fold(&last.state, &last.tangent, ds)? {
+                    let l = extent(&fs.x, axis);
+                    if !quiet {
+                        eprintln!("  fold at {param} = {:.8}, l = {l:.5}", fs.p);
+                    }
+                    folds.push(Special { param: fs.p, l, kind: "fold".into(), bracket: [fs.p, fs.p] });
+                    let (e, u) = cont.stability(&fs)?;
+                    points.push(Point { state: fs, tangent: ft, residual: res, newton: 0, gmres: 0, eigs: e, unstable: u, ds, fold: true });
+                }
+            }
+            let (e, u) = cont.stability(&s)?;
+            let prev_u = points.last().and_then(|q| q.unstable);
+            if let (Some(a0), Some(b0)) = (prev_u, u) {
+                let folded = points.last().map(|q| q.fold).unwrap_or(false);
+                if a0 != b0 && !folded {
+                    let l = extent(&s.x, axis);
+                    bps.push(Special { param: s.p, l, kind: "branch_point_candidate".into(), bracket: [points.last().unwrap().state.p, s.p] });
+                }
+            }
+            let l = extent(&s.x, axis);
+            if !quiet {
+                eprintln!("  {param} = {:.6}  l = {l:.5}  newton {nit}  gmres {gm}  ds {ds:.3e}  unstable {:?}", s.p, u);
+            }
+            let outside = s.p < lo - 1e-12 || s.p > hi + 1e-12;
+            points.push(Point { state: s, tangent: t, residual: res, newton: nit, gmres: gm, eigs: e, unstable: u, ds, fold: false });
+            if outside {
+                message = format!("{param} left [{lo}, {hi}]");
+                break;
+            }
+            if l > max_stretch * l_rest {
+                message = format!("l = {l:.3} exceeds stop.max_stretch * l_rest");
+                break;
+            }
+            if nit <= 4 {
+                ds = (ds * 1.5).min(a.ds_max);
+            }
+        }
+    }
+    // outputs
+    let mut plot_pts: Vec<(f64, f64, bool)> = Vec::new();
+    for (k, pt) in points.iter().enumerate() {
+        p.set_param(&param, pt.state.p).map_err(anyhow::Error::msg)?;
+        let (o, _) = p.measure(&pt.state.x)?;
+        let mut row = vec![
+            format!("{:.10}", pt.state.p),
+            format!("{:.8}", o.l),
+            format!("{:.8}", o.lx),
+            format!("{:.8}", o.ly),
+            format!("{:.8}", o.lz),
+            format!("{:.8}", o.dmax),
+            format!("{:.8}", o.area),
+            format!("{:.8e}", o.e_elastic),
+            format!("{:.8e}", o.e_bending),
+            pt.unstable.map(|u| u.to_string()).unwrap_or_default(),
+        ];
+        for q in 0..a.eigs {
+            match pt.eigs.get(q) {
+                Some(e) => {
+                    row.push(format!("{:.8e}", e.re));
+                    row.push(format!("{:.8e}", e.im));
+                }
+                None => {
+                    row.push(String::new());
+                    row.push(String::new());
+                }
+            }
+        }
+        row.extend([format!("{:.3e}", pt.residual), format!("{:.4e}", pt.ds), pt.newton.to_string(), pt.gmres.to_string(), u8::from(pt.fold).to_string()]);
+        writeln!(bcsv, "{}", row.join(","))?;
+        folder.frame(&mut p, &pt.state.x, k as f64)?;
+        plot_pts.push((pt.state.p, o.l, pt.unstable.map(|u| u > 0).unwrap_or(false)));
+    }
+    bcsv.flush()?;
+    if let Some(lastp) = points.last() {
+        folder.checkpoint(&p, &lastp.state.x)?;
+    }
+    // plot: split where the stability changes
+    let mut plot = Plot { title: format!("steady states: l against {param}"), xlabel: param.clone(), ylabel: "l".into(), series: Vec::new(), log_x: false, log_y: false };
+    let mut cur: Vec<(f64, f64)> = Vec::new();
+    let mut cur_unst = plot_pts.first().map(|q| q.2).unwrap_or(false);
+    for &(x, y, un) in &plot_pts {
+        if un != cur_unst && !cur.is_empty() {
+            let lastpt = *cur.last().unwrap();
+            plot.series.push(Series { label: if cur_unst { "unstable".into() } else { "stable".into() }, points: std::mem::take(&mut cur), dashed: cur_unst, markers: false });
+            cur.push(lastpt);
+            cur_unst = un;
+        }
+        cur.push((x, y));
+    }
+    if !cur.is_empty() {
+        plot.series.push(Series { label: if cur_unst { "unstable".into() } else { "stable".into() }, points: cur, dashed: cur_unst, markers: false });
+    }
+    for f in &folds {
+        plot.series.push(Series { label: "fold".into(), points: vec![(f.param, f.l)], dashed: false, markers: true });
+    }
+    plot.write_svg(&a.out.join("branch.svg")).with_context(|| "branch.svg")?;
+    let manifest = serde_json::json!({
+        "program": "lamina",
+        "version": env!("CARGO_PKG_VERSION"),
+        "command": "continue",
+        "status": "finished",
+        "param": param,
+        "from": from,
+        "to": a.to,
+        "message": message,
+        "scene": p.scene,
+        "n_nodes": p.mesh.nodes.len(),
+        "points": points.len(),
+        "folds": folds,
+        "branch_points": bps,
+        "eigs": a.eigs,
+        "threads": threads,
+        "wall_time_s": wall.elapsed().as_secs_f64(),
+    });
+    folder.write_json("manifest.json", &manifest)?;
+    println!(
+        "continue: {} points, {} fold(s){}, {} branch point candidate(s); {message}; wall time {:.1} s\n  outputs in {}/: branch.csv, branch.svg, sheet.pvd, manifest.json",
+        points.len(),
+        folds.len(),
+        folds.iter().map(|f| format!(" at {} = {:.7}", param, f.param)).collect::<String>(),
+        bps.len(),
+        wall.elapsed().as_secs_f64(),
+        a.out.display()
+    );
+    Ok(())
+}
