@@ -243,7 +243,8 @@ fn continuation_passes_a_fold_and_locates_it() {
         .output()
         .unwrap();
     assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
-    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
     let folds = m["folds"].as_array().unwrap();
     assert_eq!(folds.len(), 1, "{m}");
     let ca_f = folds[0]["param"].as_f64().unwrap();
@@ -260,7 +261,9 @@ fn continuation_passes_a_fold_and_locates_it() {
         let mut p = prepared(&[&format!("ca={ca}")]);
         let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, max_iter: 120, ..Default::default() };
         let x0 = p.x0.clone();
-        let conv = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).map(|r| r.converged && r.x.iter().all(|q| q[0].abs() < 4.0)).unwrap_or(false);
+        let conv = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {})
+            .map(|r| r.converged && r.x.iter().all(|q| q[0].abs() < 4.0))
+            .unwrap_or(false);
         assert_eq!(conv, expect, "Ca = {ca}, fold {ca_f}: steady state found = {conv}");
     }
     let _ = std::fs::remove_dir_all(&out);

@@ -114,15 +114,18 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         max_stretch,
         ..Default::default()
     };
-    let mut cols: Vec<String> =
-        ["param", "l", "lx", "ly", "lz", "dmax", "area", "e_elastic", "e_bending", "unstable"].iter().map(|s| s.to_string()).collect();
+    let mut cols: Vec<String> = ["param", "l", "lx", "ly", "lz", "dmax", "area", "e_elastic", "e_bending", "unstable"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
     for k in 0..a.eigs {
         cols.push(format!("eig{k}_re"));
         cols.push(format!("eig{k}_im"));
     }
     cols.extend(["residual", "ds", "newton", "gmres", "fold"].iter().map(|s| s.to_string()));
     let bpath = a.out.join("branch.csv");
-    let mut bcsv = std::io::BufWriter::new(std::fs::File::create(&bpath).with_context(|| format!("{}", bpath.display()))?);
+    let mut bcsv =
+        std::io::BufWriter::new(std::fs::File::create(&bpath).with_context(|| format!("{}", bpath.display()))?);
     writeln!(bcsv, "{}", cols.join(","))?;
 
     let mut points: Vec<Point> = Vec::new();
@@ -136,7 +139,17 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         let s0 = State { x: r.x.clone(), lam: r.lambda, p: from };
         let (t0, _) = cont.tangent(&s0, None, dir)?;
         let (e0, u0) = cont.stability(&s0)?;
-        points.push(Point { state: s0, tangent: t0, residual: r.residual, newton: r.history.len(), gmres: r.gmres_iterations, eigs: e0, unstable: u0, ds: 0.0, fold: false });
+        points.push(Point {
+            state: s0,
+            tangent: t0,
+            residual: r.residual,
+            newton: r.history.len(),
+            gmres: r.gmres_iterations,
+            eigs: e0,
+            unstable: u0,
+            ds: 0.0,
+            fold: false,
+        });
         let mut ds = a.ds;
         loop {
             if points.len() >= a.max_points {
@@ -162,7 +175,17 @@ pub fn main(a: Args) -> anyhow::Result<()> {
                     }
                     folds.push(Special { param: fs.p, l, kind: "fold".into(), bracket: [fs.p, fs.p] });
                     let (e, u) = cont.stability(&fs)?;
-                    points.push(Point { state: fs, tangent: ft, residual: res, newton: 0, gmres: 0, eigs: e, unstable: u, ds, fold: true });
+                    points.push(Point {
+                        state: fs,
+                        tangent: ft,
+                        residual: res,
+                        newton: 0,
+                        gmres: 0,
+                        eigs: e,
+                        unstable: u,
+                        ds,
+                        fold: true,
+                    });
                 }
             }
             let (e, u) = cont.stability(&s)?;
@@ -171,15 +194,33 @@ pub fn main(a: Args) -> anyhow::Result<()> {
                 let folded = points.last().map(|q| q.fold).unwrap_or(false);
                 if a0 != b0 && !folded {
                     let l = extent(&s.x, axis);
-                    bps.push(Special { param: s.p, l, kind: "branch_point_candidate".into(), bracket: [points.last().unwrap().state.p, s.p] });
+                    bps.push(Special {
+                        param: s.p,
+                        l,
+                        kind: "branch_point_candidate".into(),
+                        bracket: [points.last().unwrap().state.p, s.p],
+                    });
                 }
             }
             let l = extent(&s.x, axis);
             if !quiet {
-                eprintln!("  {param} = {:.6}  l = {l:.5}  newton {nit}  gmres {gm}  ds {ds:.3e}  unstable {:?}", s.p, u);
+                eprintln!(
+                    "  {param} = {:.6}  l = {l:.5}  newton {nit}  gmres {gm}  ds {ds:.3e}  unstable {:?}",
+                    s.p, u
+                );
             }
             let outside = s.p < lo - 1e-12 || s.p > hi + 1e-12;
-            points.push(Point { state: s, tangent: t, residual: res, newton: nit, gmres: gm, eigs: e, unstable: u, ds, fold: false });
+            points.push(Point {
+                state: s,
+                tangent: t,
+                residual: res,
+                newton: nit,
+                gmres: gm,
+                eigs: e,
+                unstable: u,
+                ds,
+                fold: false,
+            });
             if outside {
                 message = format!("{param} left [{lo}, {hi}]");
                 break;
@@ -222,7 +263,13 @@ pub fn main(a: Args) -> anyhow::Result<()> {
                 }
             }
         }
-        row.extend([format!("{:.3e}", pt.residual), format!("{:.4e}", pt.ds), pt.newton.to_string(), pt.gmres.to_string(), u8::from(pt.fold).to_string()]);
+        row.extend([
+            format!("{:.3e}", pt.residual),
+            format!("{:.4e}", pt.ds),
+            pt.newton.to_string(),
+            pt.gmres.to_string(),
+            u8::from(pt.fold).to_string(),
+        ]);
         writeln!(bcsv, "{}", row.join(","))?;
         folder.frame(&mut p, &pt.state.x, k as f64)?;
         plot_pts.push((pt.state.p, o.l, pt.unstable.map(|u| u > 0).unwrap_or(false)));
@@ -232,20 +279,37 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         folder.checkpoint(&p, &lastp.state.x)?;
     }
     // plot: split where the stability changes
-    let mut plot = Plot { title: format!("steady states: l against {param}"), xlabel: param.clone(), ylabel: "l".into(), series: Vec::new(), log_x: false, log_y: false };
+    let mut plot = Plot {
+        title: format!("steady states: l against {param}"),
+        xlabel: param.clone(),
+        ylabel: "l".into(),
+        series: Vec::new(),
+        log_x: false,
+        log_y: false,
+    };
     let mut cur: Vec<(f64, f64)> = Vec::new();
     let mut cur_unst = plot_pts.first().map(|q| q.2).unwrap_or(false);
     for &(x, y, un) in &plot_pts {
         if un != cur_unst && !cur.is_empty() {
             let lastpt = *cur.last().unwrap();
-            plot.series.push(Series { label: if cur_unst { "unstable".into() } else { "stable".into() }, points: std::mem::take(&mut cur), dashed: cur_unst, markers: false });
+            plot.series.push(Series {
+                label: if cur_unst { "unstable".into() } else { "stable".into() },
+                points: std::mem::take(&mut cur),
+                dashed: cur_unst,
+                markers: false,
+            });
             cur.push(lastpt);
             cur_unst = un;
         }
         cur.push((x, y));
     }
     if !cur.is_empty() {
-        plot.series.push(Series { label: if cur_unst { "unstable".into() } else { "stable".into() }, points: cur, dashed: cur_unst, markers: false });
+        plot.series.push(Series {
+            label: if cur_unst { "unstable".into() } else { "stable".into() },
+            points: cur,
+            dashed: cur_unst,
+            markers: false,
+        });
     }
     for f in &folds {
         plot.series.push(Series { label: "fold".into(), points: vec![(f.param, f.l)], dashed: false, markers: true });

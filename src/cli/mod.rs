@@ -1,7 +1,7 @@
 //! One file per subcommand.
 pub mod bench;
-pub mod cont;
 pub mod collect;
+pub mod cont;
 pub mod eval;
 pub mod fmm;
 pub mod mesh;

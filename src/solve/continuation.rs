@@ -373,7 +373,12 @@ impl<'a> Continuation<'a> {
     }
 
     /// Correct the prediction `z_k + ds tau` onto the branch. `Ok(None)`: no convergence.
-    pub fn correct(&mut self, zk: &State, tau: &Tangent, ds: f64) -> Result<Option<(State, f64, usize, usize)>, SimError> {
+    pub fn correct(
+        &mut self,
+        zk: &State,
+        tau: &Tangent,
+        ds: f64,
+    ) -> Result<Option<(State, f64, usize, usize)>, SimError> {
         let n = zk.x.len();
         let n3 = 3 * n;
         let k = n_border(self.t.as_deref());
@@ -447,7 +452,12 @@ impl<'a> Continuation<'a> {
         self.set_p(s.p)?;
         let lp = self.prep.sys.linearize(&s.x)?;
         let g = self.prep.phase.generator(&s.x);
-        let eo = EigOptions { count: self.opts.eigs, m0: self.prep.m0, kernel: Some(self.prep.scene.kernel()), ..Default::default() };
+        let eo = EigOptions {
+            count: self.opts.eigs,
+            m0: self.prep.m0,
+            kernel: Some(self.prep.scene.kernel()),
+            ..Default::default()
+        };
         let (e, st) = rightmost_eigenvalues(&mut self.prep.sys, &lp, g.as_deref(), &eo)?;
         self.mobility_applications += st.mobility_applications + 1;
         let u = unstable_count(&e);
