@@ -7,6 +7,7 @@ fn main() {
     let r_eq: f64 = args.get(1).map(|s| s.parse().unwrap()).unwrap_or(R_INNER);
     let r_ck: f64 = args.get(2).map(|s| s.parse().unwrap()).unwrap_or(R_OUTER);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    #[allow(clippy::type_complexity)]
     let trials: Vec<(SourcesBuf, Vec<[f64; 3]>, Vec<[f64; 3]>)> = (0..6)
         .map(|_| {
             let n = 300;

@@ -365,6 +365,7 @@ pub(crate) fn accumulate_pairs<P: PairKernel>(p: &P, targets: &[Vec3], s: Source
 /// reciprocal powers, exponentials) the compiler computes once. `out_a[i]` is summed exactly as
 /// [`accumulate_pairs`] sums it; `out_b[j]` over `i` in order. Serial and deterministic.
 #[inline(always)]
+#[allow(clippy::needless_range_loop)]
 fn mutual_generic<P: PairKernel>(p: &P, a: &Sources<'_>, b: &Sources<'_>, out_a: &mut [Vec3], out_b: &mut [Vec3]) {
     let n = b.len();
     let (mut bx, mut by, mut bz) = (vec![0.0f64; n], vec![0.0f64; n], vec![0.0f64; n]);

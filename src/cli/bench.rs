@@ -249,7 +249,7 @@ fn validate(a: &Args) -> Result<()> {
         if a.check == 0 {
             bail!("--check must be at least 1");
         }
-        if !(a.max_seconds > 0.0) {
+        if a.max_seconds.is_nan() || a.max_seconds <= 0.0 {
             bail!("--max-seconds must be > 0, got {}", a.max_seconds);
         }
     }

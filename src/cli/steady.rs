@@ -110,7 +110,6 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     };
     let phase = p.phase;
     let res = solve_steady(&mut p.sys, &x0, phase, &opts, &mut on_iter);
-    drop(on_iter);
     ncsv.flush()?;
     if let Some(e) = io_err {
         return Err(e).with_context(|| format!("{}: writing", npath.display()));

@@ -175,7 +175,7 @@ pub fn rightmost_eigenvalues(
             let st = gmres(&mut op, &mut pc, &v[j], &mut w, &gopts)?;
             stats.solves += 1;
             stats.gmres_iterations += st.iters;
-            if !(st.rel_res <= SOLVE_OK) {
+            if st.rel_res.is_nan() || st.rel_res > SOLVE_OK {
                 // an inaccurate solve would put its error into the basis: stop here, and do not
                 // trust residual estimates of this basis
                 inaccurate = true;
