@@ -23,8 +23,9 @@
 //! iteration is Newton's. A step that makes an element invalid or raises the residual more than
 //! [`REJECT_GROWTH`]-fold is retried with a quarter of `dt`. The linear systems are solved with
 //! right-preconditioned GMRES ([`super::krylov`], preconditioner [`super::precond`]) to a relative
-//! tolerance `eta = clamp(0.01 sqrt(rel), 1e-6, 1e-2)` (inexact Newton, Eisenstat–Walker type),
-//! so convergence is superlinear.
+//! tolerance `eta = clamp(0.01 sqrt(rel), 1e-4, 1e-2)` (inexact Newton, Eisenstat–Walker type; the
+//! floor 1e-4 keeps GMRES above the ~1e-6 linearity floor of the one-sided difference),
+//! so convergence is superlinear until the floor, then linear with a factor of about 1e-4 per step.
 //!
 //! # Convergence
 //! `rel = |R|_2 / |v_inf(x)|_2 <= tol` (default 1e-10). A state whose extent along the extension
@@ -477,7 +478,7 @@ fn solve_steady_inner(
             let pc = SparseLuPrecond::new(sys, &x, opts.m0, a)
                 .map_err(|e| SimError::Mesh(crate::mesh::MeshError::Invalid(e.to_string())))?;
             let mut bp = BorderedPrecond::new(pc, t);
-            let eta = (0.01 * res.rel.sqrt()).clamp(1e-6, 1e-2);
+            let eta = (0.01 * res.rel.sqrt()).clamp(1e-4, 1e-2);
             let gopts = GmresOpts { restart: opts.restart, max_iter: opts.max_krylov, rtol: eta, atol: 0.0 };
             let mut dz = vec![0.0; n3 + usize::from(t.is_some())];
             let (st, apps) = {
