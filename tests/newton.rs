@@ -268,3 +268,20 @@ fn continuation_passes_a_fold_and_locates_it() {
     }
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn jacobian_through_the_fmm_matches_the_direct_one() {
+    // a frozen FMM tree makes the difference of the geometric term smooth: its error is the
+    // FMM tolerance, not the tolerance divided by the difference step
+    let sets = ["sheet.resolution=14", "kb=0.01"];
+    let mut pd = prepared(&sets);
+    let mut pf = prepared(&[sets[0], sets[1], "hydro.backend=fmm", "hydro.tol=1e-6"]);
+    let x = deformed(&pd);
+    let w = direction(x.len(), 5.0);
+    let (ld, lf) = (pd.sys.linearize(&x).unwrap(), pf.sys.linearize(&x).unwrap());
+    let (mut jd, mut jf) = (vec![[0.0; 3]; x.len()], vec![[0.0; 3]; x.len()]);
+    pd.sys.jvp(&ld, &w, &mut jd, &mut JvpScratch::default()).unwrap();
+    pf.sys.jvp(&lf, &w, &mut jf, &mut JvpScratch::default()).unwrap();
+    let e = rel_diff(&jf, &jd);
+    assert!(e < 1e-4, "FMM JVP vs direct JVP: {e:e}");
+}

@@ -185,7 +185,14 @@ impl System {
                 s.xe[i][k] = lp.x[i][k] + eps * w[i][k];
             }
         }
-        self.mobility.apply(&s.xe, &lp.force, &mut s.ue)?;
+        // the FMM keeps its tree and operators across the difference (a rebuild would put a jump
+        // of the size of the tolerance into it)
+        self.mobility.set_frozen(true);
+        let r1 = self.mobility.apply(&s.xe, &lp.force, &mut s.ue);
+        if let Err(e) = r1 {
+            self.mobility.set_frozen(false);
+            return Err(e.into());
+        }
         if s.central {
             s.um.resize(n, [0.0; 3]);
             for i in 0..n {
@@ -193,8 +200,13 @@ impl System {
                     s.xe[i][k] = lp.x[i][k] - eps * w[i][k];
                 }
             }
-            self.mobility.apply(&s.xe, &lp.force, &mut s.um)?;
+            let r2 = self.mobility.apply(&s.xe, &lp.force, &mut s.um);
+            if let Err(e) = r2 {
+                self.mobility.set_frozen(false);
+                return Err(e.into());
+            }
         }
+        self.mobility.set_frozen(false);
         let l = self.flow.gradient();
         let inv = 1.0 / eps;
         for i in 0..n {
