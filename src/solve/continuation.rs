@@ -36,7 +36,7 @@
 use super::eigs::{project_mean_free, rightmost_eigenvalues, unstable_count, Eig, EigOptions};
 use super::jacobian::{JvpScratch, LinPoint};
 use super::krylov::{dot, gmres, GmresOpts, LinOp, Precond};
-use super::newton::{pinning_shift, residual, Phase};
+use super::newton::{pinning_shift, residual, shift, Phase};
 use super::precond::SparseLuPrecond;
 use crate::sim::SimError;
 use crate::steady::Prepared;
@@ -408,11 +408,7 @@ impl<'a> Continuation<'a> {
             if conv {
                 // pin the translation exactly
                 let (c, _) = pinning_shift(&self.prep.flow, res.mean);
-                for q in s.x.iter_mut() {
-                    for j in 0..3 {
-                        q[j] += c[j];
-                    }
-                }
+                shift(&mut s.x, c);
                 return Ok(Some((s, res.rel, it, gm_total)));
             }
             if it == self.opts.max_newton || !res.rel.is_finite() {
@@ -435,11 +431,7 @@ impl<'a> Continuation<'a> {
             s.p += z[n3 + k - 1];
             // keep the sheet at the stagnation point
             let (c, _) = pinning_shift(&self.prep.flow, res.mean);
-            for q in s.x.iter_mut() {
-                for j in 0..3 {
-                    q[j] += c[j];
-                }
-            }
+            shift(&mut s.x, c);
         }
         Ok(None)
     }

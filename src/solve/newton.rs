@@ -102,6 +102,15 @@ impl Phase {
     }
 }
 
+/// Translate every node by `c`.
+pub fn shift(x: &mut [Vec3], c: Vec3) {
+    for q in x.iter_mut() {
+        for k in 0..3 {
+            q[k] += c[k];
+        }
+    }
+}
+
 /// Node centroid.
 pub fn centroid(x: &[Vec3]) -> Vec3 {
     let mut c = [0.0; 3];
@@ -414,11 +423,7 @@ fn solve_steady_inner(
     applications += 1;
     let (c0, _) = pinning_shift(&flow, res.mean);
     if c0 != [0.0; 3] {
-        for q in x.iter_mut() {
-            for k in 0..3 {
-                q[k] += c0[k];
-            }
-        }
+        shift(&mut x, c0);
         res = residual(sys, &x, lam, t, &x_ref)?;
         applications += 1;
     }
@@ -519,11 +524,7 @@ fn solve_steady_inner(
                     // pin the translation exactly (the shape residual does not change)
                     let (c, _) = pinning_shift(&flow, rn.mean);
                     if c != [0.0; 3] {
-                        for q in xn.iter_mut() {
-                            for k in 0..3 {
-                                q[k] += c[k];
-                            }
-                        }
+                        shift(&mut xn, c);
                         rn = residual(sys, &xn, lamn, t, &x_ref)?;
                         applications += 1;
                     }
