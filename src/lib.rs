@@ -13,7 +13,9 @@
 //! * [`flow`]: imposed flows (planar, biaxial, uniaxial extension; simple shear).
 //! * [`mobility`]: the hydrodynamic operator, direct or FMM.
 //! * [`scene`]: TOML scenes with documented defaults.
-//! * [`sim`]: right-hand side and time stepping (RK4, adaptive embedded RK), stop criteria.
+//! * [`sim`]: the right-hand side (`System`), the stepper a scene asks for, the simulation state.
+//! * [`integrate`]: the steppers: RK4, adaptive embedded RK, the stiffly stable Rosenbrock-W `imex`.
+//! * [`solve`]: Krylov, Newton steady states, continuation, eigenvalues.
 //! * [`observables`]: per-step measurements written to `observables.csv`.
 //! * [`output`]: ParaView series, manifest, checkpoints.
 //! * [`npy`]: reading and writing `.npy` arrays.
@@ -22,6 +24,7 @@
 pub mod bending;
 pub mod dual;
 pub mod flow;
+pub mod integrate;
 pub mod material;
 pub mod mesh;
 pub mod mobility;

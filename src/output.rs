@@ -56,7 +56,7 @@ use crate::mesh::Mesh;
 use crate::mobility::{build_mobility, Mobility};
 use crate::observables::{self, Observables};
 use crate::scene::{fnv1a, Method, Scene};
-use crate::sim::{Erk, Rk4, SimError, Simulation, Stepper, System, BS32, DP54};
+use crate::sim::{Erk, Rk4, Rosenbrock, SheetImplicit, SimError, Simulation, Stepper, System, BS32, DP54, ROS34PW2};
 use crate::Vec3;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
@@ -188,6 +188,9 @@ pub struct Manifest {
     pub steps: u64,
     pub rejected_steps: u64,
     pub last: Option<Observables>,
+    /// The implicit stepper's work (`time.method = "imex"`), of this invocation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub implicit: Option<crate::sim::ImplicitWork>,
 }
 
 /// The checkpoint (`checkpoint.json`).
@@ -224,6 +227,10 @@ pub struct Checkpoint {
     /// `init.from` starts from; `x` is the state at `t`, what `--resume` continues).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub x_out: Option<Vec<Vec3>>,
+    /// The implicit stepper's factorization state (`time.method = "imex"`), so that a resumed
+    /// run refactorizes exactly where the uninterrupted one would have kept its factorization.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub implicit: Option<crate::integrate::rosenbrock::LinReuse>,
 }
 
 impl Checkpoint {
@@ -687,7 +694,34 @@ pub fn run_scene_with(
         }
     }
     let mut warnings: Vec<String> = Vec::new();
+    let dt_given = scene.time.dt.is_some();
     scene.resolve(l_min);
+    if scene.time.method == Method::Rk4 && !dt_given && scene.time.stability_limit {
+        // the paper's rule ignores bending: cap it at RK4's stability limit of the stiffest mode
+        let paper = scene.time.dt.expect("resolved");
+        let k_b = crate::bending::kb_from_bending_modulus(scene.kb);
+        let m0 = crate::solve::precond::self_mobility(&scene.kernel(), l_min);
+        let membrane = crate::material::Membrane::new(&mesh, scene.law()).map_err(SimError::from)?;
+        let bending = crate::bending::Bending::new(&mesh, k_b);
+        let rate = crate::integrate::explicit::stiffest_rate(
+            &membrane,
+            (k_b != 0.0).then_some(&bending),
+            &mesh.nodes,
+            m0,
+            scene.ca,
+        );
+        let limit = 0.9 * crate::integrate::explicit::RK4_REAL_STABILITY / rate;
+        if limit < paper {
+            warnings.push(format!(
+                "rk4: the paper's step rule gives time.dt = {paper:.3e}, above RK4's stability limit for the \
+                 stiffest elastic/bending mode of this mesh ({:.3e} = 2.785 / {rate:.3e}); using 0.9 x that, \
+                 {limit:.3e}. time.stability_limit = false restores the paper's rule; time.method = \"imex\" takes \
+                 steps set by the tolerance instead",
+                limit / 0.9
+            ));
+            scene.time.dt = Some(limit);
+        }
+    }
     let flow = scene.flow();
     let axis = flow.extension_axis();
     let scene_hash = scene.trajectory_hash();
@@ -831,18 +865,25 @@ pub fn run_scene_with(
             )));
         }
     }
-    let stepper = match scene.time.method {
+    let h_init = scene.time.h_init.unwrap_or(dt);
+    let mut stepper = match scene.time.method {
         Method::Rk4 => Stepper::Rk4 { rk: Rk4::new(n), dt },
+        Method::Imex => {
+            let ros = Rosenbrock::new(&ROS34PW2, n, h_init, scene.time.rtol, scene.time.atol);
+            let m0 = crate::solve::precond::self_mobility(&scene.kernel(), l_min);
+            Stepper::Imex { ros: Box::new(ros), lin: Box::new(SheetImplicit::new(n, m0)) }
+        }
         m => {
             let tab = if m == Method::Bs32 { &BS32 } else { &DP54 };
-            let mut e = Erk::new(tab, n, scene.time.h_init.unwrap_or(dt), scene.time.rtol, scene.time.atol);
-            if let Some(ck) = &resume_ck {
-                e.h = ck.h;
-                e.err_prev = ck.err_prev;
-            }
-            Stepper::Erk(e)
+            Stepper::Erk(Erk::new(tab, n, h_init, scene.time.rtol, scene.time.atol))
         }
     };
+    if let Some(ck) = &resume_ck {
+        stepper.set_controller(ck.h, ck.err_prev);
+        if let Some(st) = &ck.implicit {
+            stepper.restore_reuse(st.clone());
+        }
+    }
     let t0 = resume_ck.as_ref().map(|c| c.t).unwrap_or(0.0);
     let mut sim = Simulation::new(sys, stepper, x0, t0, l_min);
 
@@ -872,6 +913,7 @@ pub fn run_scene_with(
         steps: 0,
         rejected_steps: 0,
         last: prev_manifest.as_ref().and_then(|m| m.last.clone()),
+        implicit: None,
     };
     let wall_before = manifest.wall_time_total_s;
     write_json(&man_path, &manifest)?;
@@ -1155,12 +1197,9 @@ pub fn run_scene_with(
                 t_out: &mut t_out,
             };
             let x1 = sim.x.clone();
-            let (f0, f1) = match &sim.stepper {
-                Stepper::Rk4 { rk, .. } => (Some(rk.k1().to_vec()), None),
-                Stepper::Erk(e) => match e.end_derivatives() {
-                    Some((a, b)) => (Some(a.to_vec()), Some(b.to_vec())),
-                    None => (None, None),
-                },
+            let (f0, f1) = {
+                let (a, b) = sim.stepper.end_derivatives();
+                (a.map(|v| v.to_vec()), b.map(|v| v.to_vec()))
             };
             let iv = Interval { t0: t_prev, x0: &x_prev, f0: f0.as_deref(), t1: sim.t, x1: &x1, f1: f1.as_deref() };
             events_in(
@@ -1282,6 +1321,7 @@ pub fn run_scene_with(
     manifest.steps = sim.steps;
     manifest.rejected_steps = sim.rejected;
     manifest.last = Some(last.clone());
+    manifest.implicit = sim.stepper.implicit_work();
     manifest.wall_time_s = wall_s;
     manifest.wall_time_total_s = wall_before + wall_s;
     write_json(&man_path, &manifest)?;
@@ -1333,10 +1373,7 @@ fn make_checkpoint(
     prev: Option<(f64, Vec<Vec3>)>,
     h_last: f64,
 ) -> Checkpoint {
-    let (h, err_prev) = match &sim.stepper {
-        Stepper::Rk4 { dt, .. } => (*dt, 0.0),
-        Stepper::Erk(e) => (e.h, e.err_prev),
-    };
+    let (h, err_prev) = sim.stepper.controller();
     Checkpoint {
         format: CHECKPOINT_FORMAT.into(),
         version: 1,
@@ -1358,5 +1395,6 @@ fn make_checkpoint(
         prev,
         h_last: Some(h_last),
         x_out: None,
+        implicit: sim.stepper.reuse_state(),
     }
 }

@@ -47,9 +47,11 @@
 //!
 //! [time]
 //! method = "rk4"       # rk4 (fixed step) | bs32 (Bogacki-Shampine 3(2)) | dp54 (Dormand-Prince 5(4))
-//! # dt = 5e-4         # rk4 step; default the paper's rule min(dt_factor Ca l_min, dt_max)
-//! dt_factor = 0.1
-//! dt_max = 5e-4
+//!                      # | imex (stiffly stable Rosenbrock-W 3(2): fine meshes, bending, near-steady)
+//! # dt = 5e-4         # rk4 step; default the paper's rule min(dt_factor Ca l_min, dt_max),
+//! dt_factor = 0.1      #   capped at 0.9 x the explicit stability limit of the stiffest
+//! dt_max = 5e-4        #   elastic/bending mode unless stability_limit = false
+//! stability_limit = true
 //! rtol = 1e-6          # adaptive methods: error tolerance per node,
 //! atol = 1e-9          #   |err_i| <= atol + rtol |x_i|
 //! # h_init = 1e-4     # adaptive methods only (an error with rk4): first trial step
@@ -237,6 +239,9 @@ pub enum Method {
     Bs32,
     /// Dormand-Prince 5(4), adaptive (PI controller).
     Dp54,
+    /// Stiffly stable linearly implicit Rosenbrock-W (ROS34PW2), adaptive; elastic and bending
+    /// response implicit (`crate::integrate::rosenbrock`).
+    Imex,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -251,11 +256,24 @@ pub struct TimeSpec {
     pub atol: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub h_init: Option<f64>,
+    /// `rk4` without `time.dt`: also cap the step at the explicit stability limit of the
+    /// stiffest elastic/bending mode (`crate::integrate::explicit::stiffest_rate`); `false` keeps
+    /// the paper's rule exactly.
+    pub stability_limit: bool,
 }
 
 impl Default for TimeSpec {
     fn default() -> Self {
-        TimeSpec { method: Method::Rk4, dt: None, dt_factor: 0.1, dt_max: 5e-4, rtol: 1e-6, atol: 1e-9, h_init: None }
+        TimeSpec {
+            method: Method::Rk4,
+            dt: None,
+            dt_factor: 0.1,
+            dt_max: 5e-4,
+            rtol: 1e-6,
+            atol: 1e-9,
+            h_init: None,
+            stability_limit: true,
+        }
     }
 }
 
@@ -429,7 +447,7 @@ impl Scene {
         if self.time.method == Method::Rk4 {
             if let Some(h) = self.time.h_init {
                 return Err(SceneError::Invalid(format!(
-                    "time.h_init = {h} applies to the adaptive methods (bs32, dp54) only; rk4 takes fixed steps of time.dt"
+                    "time.h_init = {h} applies to the adaptive methods (bs32, dp54, imex) only; rk4 takes fixed steps of time.dt"
                 )));
             }
         }

@@ -8,13 +8,9 @@
 //! The flows are steady, so the system is autonomous.
 //!
 //! ## Steppers
-//! Generic over [`Rhs`] and allocation-free per step (buffers are owned and reused):
-//! * [`Rk4`]: classical fixed-step RK4 (the paper's), step `dt = min(0.1 Ca l_min, 5e-4)` by default.
-//! * [`Erk`]: embedded explicit Runge-Kutta pairs with a PI step-size controller (Hairer-Wanner
-//!   II, IV.2): Bogacki-Shampine 3(2) and Dormand-Prince 5(4), both FSAL. The error of a step is
-//!   `max_i |x_i - x̂_i| / (atol + rtol R)` with `R = max_i |x_i|` (positions are judged against
-//!   the sheet's size); a step is accepted when it is `<= 1`. A stage that meets an inverted or
-//!   degenerate triangle or a non-finite value rejects the step and retries with a quarter of it.
+//! The steppers live in [`crate::integrate`] (re-exported here): [`Rk4`], [`Erk`] (`bs32`,
+//! `dp54`) and the stiffly stable [`Rosenbrock`] (`imex`). [`Stepper`] is the one a scene asks
+//! for, [`Simulation`] the state and its step counters.
 
 // Index loops over the 3 coordinates read more clearly than iterator chains here.
 #![allow(clippy::needless_range_loop)]
@@ -25,6 +21,9 @@ use crate::material::{ElementError, Law, Membrane};
 use crate::mesh::{Mesh, MeshError};
 use crate::mobility::{Mobility, MobilityError};
 use crate::Vec3;
+
+pub use crate::integrate::explicit::{hermite, Erk, Rk4, StepInfo, Tableau, BS32, DP54};
+pub use crate::integrate::rosenbrock::{Rosenbrock, SheetImplicit, ROS34PW2};
 
 /// Why a right-hand side evaluation or a step failed.
 #[derive(Debug, thiserror::Error)]
@@ -41,6 +40,10 @@ pub enum SimError {
     Unstable { dist: f64, h: f64, l_min: f64 },
     #[error("step size fell to {h:.3e} (below {h_min:.1e}): the adaptive stepper cannot make progress; last problem: {last}. If the explicit step collapses on a fine mesh (stiff bending or membrane modes), use the stiffly stable time.method = \"imex\"")]
     StepUnderflow { h: f64, h_min: f64, last: String },
+    #[error("implicit stepper: {0}")]
+    Linear(String),
+    #[error("unstable step: the largest node speed grew from {from:.3e} at t = {t0:.6} to {to:.3e} at t = {t1:.6}, a rate of {rate:.3e} per unit time, far above any physical rate of this model (O(1) in units of the strain rate): a mode the fixed step cannot resolve is growing. Reduce time.dt (the default rk4 step respects the stiffest mode's stability limit; an explicit time.dt overrides it), use an adaptive method (time.method = \"bs32\"), or the stiffly stable time.method = \"imex\"")]
+    Growth { from: f64, to: f64, t0: f64, t1: f64, rate: f64 },
 }
 
 impl SimError {
@@ -160,293 +163,30 @@ impl Rhs for System {
     }
 }
 
-#[inline]
-fn axpy_into(out: &mut [Vec3], x: &[Vec3], terms: &[(f64, &[Vec3])]) {
-    for i in 0..out.len() {
-        let mut v = x[i];
-        for (c, k) in terms {
-            if *c != 0.0 {
-                v[0] += c * k[i][0];
-                v[1] += c * k[i][1];
-                v[2] += c * k[i][2];
-            }
-        }
-        out[i] = v;
-    }
-}
-
-/// Classical fourth-order Runge-Kutta with a fixed step.
-pub struct Rk4 {
-    k: [Vec<Vec3>; 4],
-    tmp: Vec<Vec3>,
-}
-
-impl Rk4 {
-    pub fn new(n: usize) -> Rk4 {
-        Rk4 { k: std::array::from_fn(|_| vec![[0.0; 3]; n]), tmp: vec![[0.0; 3]; n] }
-    }
-
-    /// The velocity at the start of the last step.
-    pub fn k1(&self) -> &[Vec3] {
-        &self.k[0]
-    }
-
-    /// Advance `x` by `h` in place (unchanged on error).
-    pub fn step<R: Rhs + ?Sized>(&mut self, rhs: &mut R, x: &mut [Vec3], h: f64) -> Result<(), SimError> {
-        let [k1, k2, k3, k4] = &mut self.k;
-        rhs.eval(x, k1)?;
-        axpy_into(&mut self.tmp, x, &[(0.5 * h, k1)]);
-        rhs.eval(&self.tmp, k2)?;
-        axpy_into(&mut self.tmp, x, &[(0.5 * h, k2)]);
-        rhs.eval(&self.tmp, k3)?;
-        axpy_into(&mut self.tmp, x, &[(h, k3)]);
-        rhs.eval(&self.tmp, k4)?;
-        let h6 = h / 6.0;
-        for i in 0..x.len() {
-            for c in 0..3 {
-                x[i][c] += h6 * (k1[i][c] + 2.0 * k2[i][c] + 2.0 * k3[i][c] + k4[i][c]);
-            }
-        }
-        Ok(())
-    }
-}
-
-/// The Butcher tableau of an embedded explicit pair (FSAL: the last stage is at the new point).
-pub struct Tableau {
-    pub name: &'static str,
-    pub c: &'static [f64],
-    /// Lower-triangular `a` rows (row `s` has `s` entries).
-    pub a: &'static [&'static [f64]],
-    /// Weights of the propagated solution.
-    pub b: &'static [f64],
-    /// Weights of the embedded (error) solution.
-    pub bhat: &'static [f64],
-    /// `min(p, p̂) + 1`, the exponent denominator of the controller.
-    pub q: f64,
-    /// First same as last: `b` equals the last row of `a` and `c_last = 1`.
-    pub fsal: bool,
-}
-
-/// Bogacki-Shampine 3(2), FSAL, 4 stages (3 new evaluations per accepted step).
-pub const BS32: Tableau = Tableau {
-    name: "bs32",
-    c: &[0.0, 0.5, 0.75, 1.0],
-    a: &[&[], &[0.5], &[0.0, 0.75], &[2.0 / 9.0, 1.0 / 3.0, 4.0 / 9.0]],
-    b: &[2.0 / 9.0, 1.0 / 3.0, 4.0 / 9.0, 0.0],
-    bhat: &[7.0 / 24.0, 0.25, 1.0 / 3.0, 0.125],
-    q: 3.0,
-    fsal: true,
-};
-
-/// Dormand-Prince 5(4), FSAL, 7 stages (6 new evaluations per accepted step).
-pub const DP54: Tableau = Tableau {
-    name: "dp54",
-    c: &[0.0, 0.2, 0.3, 0.8, 8.0 / 9.0, 1.0, 1.0],
-    a: &[
-        &[],
-        &[0.2],
-        &[3.0 / 40.0, 9.0 / 40.0],
-        &[44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0],
-        &[19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0],
-        &[9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0],
-        &[35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0],
-    ],
-    b: &[35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0, 0.0],
-    bhat: &[5179.0 / 57600.0, 0.0, 7571.0 / 16695.0, 393.0 / 640.0, -92097.0 / 339200.0, 187.0 / 2100.0, 1.0 / 40.0],
-    q: 5.0,
-    fsal: true,
-};
-
-/// Outcome of one accepted adaptive step.
-#[derive(Clone, Copy, Debug)]
-pub struct StepInfo {
-    /// The step actually taken.
-    pub h: f64,
-    /// Rejected attempts before it.
-    pub rejected: u32,
-}
-
-/// An embedded explicit Runge-Kutta stepper with a PI controller.
-pub struct Erk {
-    pub tab: &'static Tableau,
-    pub rtol: f64,
-    pub atol: f64,
-    /// The next trial step.
-    pub h: f64,
-    /// The previous accepted error (PI controller memory), at least 1e-4.
-    pub err_prev: f64,
-    /// Smallest step before giving up.
-    pub h_min: f64,
-    k: Vec<Vec<Vec3>>,
-    tmp: Vec<Vec3>,
-    fsal_valid: bool,
-}
-
-const SAFETY: f64 = 0.9;
-const FAC_MIN: f64 = 0.2;
-const FAC_MAX: f64 = 5.0;
-
-impl Erk {
-    pub fn new(tab: &'static Tableau, n: usize, h: f64, rtol: f64, atol: f64) -> Erk {
-        Erk {
-            tab,
-            rtol,
-            atol,
-            h,
-            err_prev: 1e-4,
-            h_min: 1e-12,
-            k: (0..tab.c.len()).map(|_| vec![[0.0; 3]; n]).collect(),
-            tmp: vec![[0.0; 3]; n],
-            fsal_valid: false,
-        }
-    }
-
-    /// Forget the stored first stage (call after changing `x` from outside).
-    pub fn invalidate(&mut self) {
-        self.fsal_valid = false;
-    }
-
-    /// After an accepted step of an FSAL pair: `(f(x_old), f(x_new))`, the derivatives at both
-    /// ends of the step (for dense output by cubic Hermite interpolation).
-    pub fn end_derivatives(&self) -> Option<(&[Vec3], &[Vec3])> {
-        if self.tab.fsal && self.fsal_valid {
-            Some((&self.k[self.k.len() - 1], &self.k[0]))
-        } else {
-            None
-        }
-    }
-
-    /// Make sure the first stage `f(x)` is stored (evaluate it if not).
-    pub fn prime<R: Rhs + ?Sized>(&mut self, rhs: &mut R, x: &[Vec3]) -> Result<(), SimError> {
-        if !self.fsal_valid {
-            rhs.eval(x, &mut self.k[0])?;
-            self.fsal_valid = true;
-        }
-        Ok(())
-    }
-
-    /// The state was translated by `-c` in a linear flow whose velocity at `c` is `dv`: the
-    /// stored first stage becomes `f(x) - dv` (exact in exact arithmetic; forces and the
-    /// mobility are translation invariant) instead of being evaluated again.
-    pub fn shift_first_stage(&mut self, dv: Vec3) {
-        if self.fsal_valid {
-            for k in self.k[0].iter_mut() {
-                k[0] -= dv[0];
-                k[1] -= dv[1];
-                k[2] -= dv[2];
-            }
-        }
-    }
-
-    /// One attempt of size `h` from `x`: leaves the propagated solution in `self.tmp`, returns
-    /// the scaled error norm.
-    fn attempt<R: Rhs + ?Sized>(&mut self, rhs: &mut R, x: &[Vec3], h: f64) -> Result<f64, SimError> {
-        let s = self.tab.c.len();
-        if !(self.tab.fsal && self.fsal_valid) {
-            rhs.eval(x, &mut self.k[0])?;
-            self.fsal_valid = true;
-        }
-        for st in 1..s {
-            let row = self.tab.a[st];
-            let (done, rest) = self.k.split_at_mut(st);
-            for i in 0..x.len() {
-                let mut v = x[i];
-                for (j, a) in row.iter().enumerate() {
-                    if *a != 0.0 {
-                        let kj = &done[j][i];
-                        v[0] += h * a * kj[0];
-                        v[1] += h * a * kj[1];
-                        v[2] += h * a * kj[2];
-                    }
-                }
-                self.tmp[i] = v;
-            }
-            rhs.eval(&self.tmp, &mut rest[0])?;
-        }
-        // propagated solution (for FSAL it is the last stage's argument, already in tmp)
-        if !self.tab.fsal {
-            for i in 0..x.len() {
-                let mut v = x[i];
-                for (j, b) in self.tab.b.iter().enumerate() {
-                    v[0] += h * b * self.k[j][i][0];
-                    v[1] += h * b * self.k[j][i][1];
-                    v[2] += h * b * self.k[j][i][2];
-                }
-                self.tmp[i] = v;
-            }
-        }
-        let r = x.iter().map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt()).fold(0.0, f64::max);
-        let scale = self.atol + self.rtol * r;
-        let mut err: f64 = 0.0;
-        for i in 0..x.len() {
-            let mut e = [0.0; 3];
-            for j in 0..s {
-                let d = self.tab.b[j] - self.tab.bhat[j];
-                if d != 0.0 {
-                    e[0] += h * d * self.k[j][i][0];
-                    e[1] += h * d * self.k[j][i][1];
-                    e[2] += h * d * self.k[j][i][2];
-                }
-            }
-            let en = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt() / scale;
-            err = err.max(en);
-        }
-        if !err.is_finite() {
-            return Err(SimError::NonFinite { what: "error estimate", node: 0 });
-        }
-        Ok(err)
-    }
-
-    /// Take one accepted step of at most `h_max` (retrying smaller ones as needed); `x` is updated.
-    pub fn step<R: Rhs + ?Sized>(&mut self, rhs: &mut R, x: &mut [Vec3], h_max: f64) -> Result<StepInfo, SimError> {
-        let mut rejected = 0u32;
-        loop {
-            let clipped = self.h >= h_max;
-            let h = self.h.min(h_max);
-            if h < self.h_min {
-                return Err(SimError::StepUnderflow { h, h_min: self.h_min, last: "error estimate too large".into() });
-            }
-            match self.attempt(rhs, x, h) {
-                Ok(err) if err <= 1.0 => {
-                    let e = err.max(1e-10);
-                    let fac = (SAFETY * e.powf(-0.7 / self.tab.q) * self.err_prev.powf(0.4 / self.tab.q))
-                        .clamp(FAC_MIN, FAC_MAX);
-                    let proposal = h * fac;
-                    self.h = if clipped { self.h.max(proposal) } else { proposal };
-                    self.err_prev = e.max(1e-4);
-                    x.copy_from_slice(&self.tmp);
-                    if self.tab.fsal {
-                        let last = self.k.len() - 1;
-                        self.k.swap(0, last);
-                        self.fsal_valid = true;
-                    } else {
-                        self.fsal_valid = false;
-                    }
-                    return Ok(StepInfo { h, rejected });
-                }
-                Ok(err) => {
-                    rejected += 1;
-                    let fac = (SAFETY * err.powf(-1.0 / self.tab.q)).clamp(FAC_MIN, 1.0);
-                    self.h = h * fac;
-                }
-                Err(e) if e.is_recoverable() => {
-                    rejected += 1;
-                    // x is unchanged, so k[0] (already evaluated at x) stays valid
-                    self.h = h * 0.25;
-                    if self.h < self.h_min {
-                        return Err(SimError::StepUnderflow { h: self.h, h_min: self.h_min, last: e.to_string() });
-                    }
-                }
-                Err(e) => return Err(e),
-            }
-        }
-    }
+/// What the implicit stepper did (for the manifest): right-hand sides, linear solves, GMRES
+/// iterations (each one mobility application), preconditioner factorizations.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ImplicitWork {
+    pub attempts: u64,
+    pub rhs_evals: u64,
+    pub linear_solves: u64,
+    pub gmres_iterations: u64,
+    pub linear_failures: u64,
+    pub factorizations: u64,
 }
 
 /// The time stepper a scene asks for.
 pub enum Stepper {
-    Rk4 { rk: Rk4, dt: f64 },
+    Rk4 {
+        rk: Rk4,
+        dt: f64,
+    },
     Erk(Erk),
+    /// The linearly implicit Rosenbrock-W stepper and the sheet's implicit part.
+    Imex {
+        ros: Box<Rosenbrock>,
+        lin: Box<SheetImplicit>,
+    },
 }
 
 impl Stepper {
@@ -455,6 +195,73 @@ impl Stepper {
         match self {
             Stepper::Rk4 { dt, .. } => *dt,
             Stepper::Erk(e) => e.h,
+            Stepper::Imex { ros, .. } => ros.h,
+        }
+    }
+
+    /// The implicit stepper's factorization state, for a checkpoint.
+    pub fn reuse_state(&self) -> Option<crate::integrate::rosenbrock::LinReuse> {
+        match self {
+            Stepper::Imex { lin, .. } => lin.reuse_state(),
+            _ => None,
+        }
+    }
+
+    /// Restore [`Stepper::reuse_state`] from a checkpoint.
+    pub fn restore_reuse(&mut self, st: crate::integrate::rosenbrock::LinReuse) {
+        if let Stepper::Imex { lin, .. } = self {
+            lin.restore(st);
+        }
+    }
+
+    /// The implicit stepper's counters (`None` for the explicit ones).
+    pub fn implicit_work(&self) -> Option<ImplicitWork> {
+        match self {
+            Stepper::Imex { ros, lin } => Some(ImplicitWork {
+                attempts: ros.stats.attempts,
+                rhs_evals: ros.stats.f_evals,
+                linear_solves: ros.stats.solves,
+                gmres_iterations: ros.stats.lin_iters,
+                linear_failures: ros.stats.lin_failures,
+                factorizations: lin.stats.factorizations,
+            }),
+            _ => None,
+        }
+    }
+
+    /// `(h, err_prev)`: the step controller's state, for checkpoints.
+    pub fn controller(&self) -> (f64, f64) {
+        match self {
+            Stepper::Rk4 { dt, .. } => (*dt, 0.0),
+            Stepper::Erk(e) => (e.h, e.err_prev),
+            Stepper::Imex { ros, .. } => (ros.h, ros.err_prev),
+        }
+    }
+
+    /// Restore the step controller's state from a checkpoint (no-op for `rk4`).
+    pub fn set_controller(&mut self, h: f64, err_prev: f64) {
+        match self {
+            Stepper::Rk4 { .. } => {}
+            Stepper::Erk(e) => {
+                e.h = h;
+                e.err_prev = err_prev;
+            }
+            Stepper::Imex { ros, .. } => {
+                ros.h = h;
+                ros.err_prev = err_prev;
+            }
+        }
+    }
+
+    /// `(f(x_old), f(x_new))` of the last accepted step where the stepper has them (dense output).
+    pub fn end_derivatives(&self) -> (Option<&[Vec3]>, Option<&[Vec3]>) {
+        match self {
+            Stepper::Rk4 { rk, .. } => (Some(rk.k1()), None),
+            Stepper::Erk(e) => match e.end_derivatives() {
+                Some((a, b)) => (Some(a), Some(b)),
+                None => (None, None),
+            },
+            Stepper::Imex { ros, .. } => (ros.start_derivative(), None),
         }
     }
 }
@@ -470,12 +277,66 @@ pub struct Simulation {
     /// Shortest rest edge, for the instability check of fixed steps.
     pub l_min: f64,
     prev: Vec<Vec3>,
+    /// The node-speed growth check of fixed explicit steps.
+    pub growth: GrowthCheck,
+}
+
+/// A fixed explicit step that is unstable for some mode lets that mode grow geometrically,
+/// by a factor `|R(h lambda)| > 1` per step, while every physical rate here is O(1) in units of
+/// the strain rate (the fastest physical growth, compressive buckling, is ~0.3 for the paper's
+/// sheets). So the check watches the largest node speed `vmax` at the start of each step over
+/// the last [`GrowthCheck::WINDOW`] steps: when it has grown by at least [`GrowthCheck::FACTOR`]
+/// from the window's minimum (taken no smaller than a floor of 1% of the imposed flow's speed
+/// at the sheet's initial radius, so round-off near a steady state cannot trigger it) at a rate
+/// above [`GrowthCheck::RATE`] per unit time, the run stops. The unstable-step check (a step's
+/// departure from its first-order prediction) misses a mode that grows from round-off over
+/// many steps; this one does not (`validation/fine-mesh`: RK4 at 1e-4 on 100 rings, vmax 1 -> 29
+/// by t = 0.002, a rate of ~1700).
+#[derive(Clone, Debug, Default)]
+pub struct GrowthCheck {
+    hist: std::collections::VecDeque<(f64, f64)>,
+    /// The speed floor (set from the initial state).
+    pub floor: f64,
+}
+
+impl GrowthCheck {
+    pub const WINDOW: usize = 64;
+    pub const FACTOR: f64 = 4.0;
+    pub const RATE: f64 = 100.0;
+
+    /// Observe the node speeds `v` at the start of a step at time `t`.
+    pub fn observe(&mut self, t: f64, v: &[Vec3]) -> Result<(), SimError> {
+        let vmax = v.iter().map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt()).fold(0.0, f64::max);
+        if self.hist.len() == Self::WINDOW {
+            self.hist.pop_front();
+        }
+        let (mut t_min, mut v_min) = (t, vmax.max(self.floor));
+        for &(tt, vv) in &self.hist {
+            if vv.max(self.floor) < v_min {
+                t_min = tt;
+                v_min = vv.max(self.floor);
+            }
+        }
+        self.hist.push_back((t, vmax));
+        if vmax >= Self::FACTOR * v_min && t > t_min {
+            let rate = (vmax / v_min).ln() / (t - t_min);
+            if rate > Self::RATE {
+                return Err(SimError::Growth { from: v_min, to: vmax, t0: t_min, t1: t, rate });
+            }
+        }
+        Ok(())
+    }
 }
 
 impl Simulation {
     pub fn new(sys: System, stepper: Stepper, x: Vec<Vec3>, t: f64, l_min: f64) -> Simulation {
         let prev = x.clone();
-        Simulation { sys, stepper, x, t, steps: 0, rejected: 0, l_min, prev }
+        let mut growth = GrowthCheck::default();
+        let r0 = x.iter().map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt()).fold(0.0, f64::max);
+        let mut v0 = [[0.0; 3]];
+        sys.flow.add_velocity(&[[r0, r0, r0]], &mut v0);
+        growth.floor = 0.01 * (v0[0][0].powi(2) + v0[0][1].powi(2) + v0[0][2].powi(2)).sqrt().max(r0 * 1e-3);
+        Simulation { sys, stepper, x, t, steps: 0, rejected: 0, l_min, prev, growth }
     }
 
     /// Translate the sheet so that its node centroid is at the origin (see `flow.recenter`);
@@ -497,8 +358,10 @@ impl Simulation {
                     p[k] -= c[k];
                 }
             }
-            if let Stepper::Erk(e) = &mut self.stepper {
-                e.invalidate();
+            match &mut self.stepper {
+                Stepper::Erk(e) => e.invalidate(),
+                Stepper::Imex { ros, .. } => ros.invalidate(),
+                Stepper::Rk4 { .. } => {}
             }
         }
         c
@@ -514,7 +377,9 @@ impl Simulation {
                 let h = *dt;
                 self.prev.copy_from_slice(&self.x);
                 rk.step(&mut self.sys, &mut self.x, h)?;
-                if let Err(e) = check_fixed_step(&self.x, &self.prev, rk.k1(), h, self.l_min) {
+                if let Err(e) = check_fixed_step(&self.x, &self.prev, rk.k1(), h, self.l_min)
+                    .and_then(|_| self.growth.observe(self.t, rk.k1()))
+                {
                     self.x.copy_from_slice(&self.prev);
                     return Err(e);
                 }
@@ -523,6 +388,12 @@ impl Simulation {
             }
             Stepper::Erk(e) => {
                 let info = e.step(&mut self.sys, &mut self.x, f64::INFINITY)?;
+                self.rejected += info.rejected as u64;
+                self.t += info.h;
+                info.h
+            }
+            Stepper::Imex { ros, lin } => {
+                let info = ros.step(&mut lin.bind(&mut self.sys), &mut self.x, f64::INFINITY)?;
                 self.rejected += info.rejected as u64;
                 self.t += info.h;
                 info.h
@@ -557,10 +428,15 @@ impl Simulation {
                     p[k] -= c[k];
                 }
             }
-            if let Stepper::Erk(e) = &mut self.stepper {
-                let mut dv = [[0.0; 3]];
-                self.sys.flow.add_velocity(&[c], &mut dv);
-                e.shift_first_stage(dv[0]);
+            match &mut self.stepper {
+                Stepper::Erk(e) => {
+                    let mut dv = [[0.0; 3]];
+                    self.sys.flow.add_velocity(&[c], &mut dv);
+                    e.shift_first_stage(dv[0]);
+                }
+                // it evaluates f at the start of every step itself
+                Stepper::Imex { ros, .. } => ros.invalidate(),
+                Stepper::Rk4 { .. } => {}
             }
         }
         Ok(c)
@@ -577,7 +453,9 @@ impl Simulation {
                     let h = if remaining <= *dt * (1.0 + 1e-6) { remaining } else { *dt };
                     self.prev.copy_from_slice(&self.x);
                     rk.step(&mut self.sys, &mut self.x, h)?;
-                    if let Err(e) = check_fixed_step(&self.x, &self.prev, rk.k1(), h, self.l_min) {
+                    if let Err(e) = check_fixed_step(&self.x, &self.prev, rk.k1(), h, self.l_min)
+                        .and_then(|_| self.growth.observe(self.t, rk.k1()))
+                    {
                         self.x.copy_from_slice(&self.prev);
                         return Err(e);
                     }
@@ -585,6 +463,11 @@ impl Simulation {
                 }
                 Stepper::Erk(e) => {
                     let info = e.step(&mut self.sys, &mut self.x, remaining)?;
+                    self.rejected += info.rejected as u64;
+                    self.t = if info.h >= remaining { t_target } else { self.t + info.h };
+                }
+                Stepper::Imex { ros, lin } => {
+                    let info = ros.step(&mut lin.bind(&mut self.sys), &mut self.x, remaining)?;
                     self.rejected += info.rejected as u64;
                     self.t = if info.h >= remaining { t_target } else { self.t + info.h };
                 }
@@ -611,22 +494,4 @@ fn check_fixed_step(x: &[Vec3], prev: &[Vec3], v: &[Vec3], h: f64, l_min: f64) -
         return Err(SimError::Unstable { dist: dmax, h, l_min });
     }
     Ok(())
-}
-
-/// Dense output: the cubic Hermite interpolant at `theta = (t - t0) / h` in `[0, 1]` of a step
-/// of size `h` from `x0` (derivative `f0`) to `x1` (derivative `f1`), into `out`. Third-order
-/// accurate (local error O(h^4)), the order of `bs32` itself; for `rk4`/`dp54` the output
-/// between steps is one order less accurate than the steps. `theta = 0` and `1` give `x0`
-/// and `x1` exactly.
-pub fn hermite(x0: &[Vec3], f0: &[Vec3], x1: &[Vec3], f1: &[Vec3], h: f64, theta: f64, out: &mut [Vec3]) {
-    let t = theta;
-    let h00 = (1.0 + 2.0 * t) * (1.0 - t) * (1.0 - t);
-    let h10 = t * (1.0 - t) * (1.0 - t) * h;
-    let h01 = t * t * (3.0 - 2.0 * t);
-    let h11 = t * t * (t - 1.0) * h;
-    for i in 0..out.len() {
-        for c in 0..3 {
-            out[i][c] = h00 * x0[i][c] + h10 * f0[i][c] + h01 * x1[i][c] + h11 * f1[i][c];
-        }
-    }
 }

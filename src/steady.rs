@@ -198,6 +198,7 @@ impl Folder {
             prev: None,
             h_last: None,
             x_out: None,
+            implicit: None,
         };
         self.write_json("checkpoint.json", &ck)
     }

@@ -99,12 +99,37 @@ pub struct GmresStats {
 }
 
 /// Solve `A x = b` from the initial guess in `x` (restarted flexible GMRES, right-preconditioned).
+/// Convergence is confirmed on the true residual (one more application).
 pub fn gmres(
     a: &mut dyn LinOp,
     p: &mut dyn Precond,
     b: &[f64],
     x: &mut [f64],
     opts: &GmresOpts,
+) -> Result<GmresStats, SimError> {
+    gmres_impl(a, p, b, x, opts, false)
+}
+
+/// [`gmres`] for an operator that is linear to round-off (no differences inside): convergence
+/// is declared on the Givens residual estimate, which is then exact up to round-off, saving the
+/// confirming application.
+pub fn gmres_linear(
+    a: &mut dyn LinOp,
+    p: &mut dyn Precond,
+    b: &[f64],
+    x: &mut [f64],
+    opts: &GmresOpts,
+) -> Result<GmresStats, SimError> {
+    gmres_impl(a, p, b, x, opts, true)
+}
+
+fn gmres_impl(
+    a: &mut dyn LinOp,
+    p: &mut dyn Precond,
+    b: &[f64],
+    x: &mut [f64],
+    opts: &GmresOpts,
+    trust_estimate: bool,
 ) -> Result<GmresStats, SimError> {
     let n = a.dim();
     assert_eq!(b.len(), n);
@@ -123,12 +148,18 @@ pub fn gmres(
     let mut w = vec![0.0; n];
     let mut v: Vec<Vec<f64>> = Vec::with_capacity(m + 1);
     let mut z: Vec<Vec<f64>> = Vec::with_capacity(m);
+    let mut first = true;
     loop {
-        // r = b - A x
-        a.apply(x, &mut r)?;
-        for i in 0..n {
-            r[i] = b[i] - r[i];
+        // r = b - A x (no application for a zero initial guess: A 0 = 0)
+        if first && x.iter().all(|v| *v == 0.0) {
+            r.copy_from_slice(b);
+        } else {
+            a.apply(x, &mut r)?;
+            for i in 0..n {
+                r[i] = b[i] - r[i];
+            }
         }
+        first = false;
         let beta = norm(&r);
         st.rel_res = beta / bnorm;
         if beta <= target {
@@ -205,6 +236,10 @@ pub fn gmres(
         }
         if !y.iter().all(|v| v.is_finite()) {
             return Err(SimError::NonFinite { what: "GMRES update", node: 0 });
+        }
+        if trust_estimate && st.rel_res * bnorm <= target {
+            st.converged = true;
+            return Ok(st);
         }
         // the next pass computes the true residual: the estimate is exact only for an exactly
         // linear operator, and a Jacobian product by differences is linear only to ~1e-8
@@ -302,5 +337,39 @@ mod tests {
         let st = gmres(&mut Tri { n }, &mut Identity, &b, &mut x, &opts).unwrap();
         assert!(!st.converged);
         assert!(st.iters <= 5);
+    }
+
+    /// Counts applications.
+    struct Counted(Tri, usize);
+    impl LinOp for Counted {
+        fn dim(&self) -> usize {
+            self.0.n
+        }
+        fn apply(&mut self, x: &[f64], y: &mut [f64]) -> Result<(), SimError> {
+            self.1 += 1;
+            self.0.apply(x, y)
+        }
+    }
+
+    /// `gmres_linear` trusts the residual estimate: it meets the tolerance on the true residual
+    /// of a linear operator and saves the confirming application; a zero start costs none.
+    #[test]
+    fn gmres_linear_saves_applications() {
+        let n = 200;
+        let b: Vec<f64> = (0..n).map(|i| ((i * 5) % 11) as f64 - 5.0).collect();
+        let opts = GmresOpts { restart: 200, max_iter: 2000, rtol: 1e-10, atol: 0.0 };
+        let mut a1 = Counted(Tri { n }, 0);
+        let mut x1 = vec![0.0; n];
+        let s1 = gmres(&mut a1, &mut Jac, &b, &mut x1, &opts).unwrap();
+        let mut a2 = Counted(Tri { n }, 0);
+        let mut x2 = vec![0.0; n];
+        let s2 = gmres_linear(&mut a2, &mut Jac, &b, &mut x2, &opts).unwrap();
+        assert!(s1.converged && s2.converged);
+        assert_eq!(a1.1, s1.iters + 1, "gmres: iterations plus one confirming application");
+        assert_eq!(a2.1, s2.iters, "gmres_linear: iterations only");
+        let mut ax = vec![0.0; n];
+        Tri { n }.apply(&x2, &mut ax).unwrap();
+        let err: f64 = ax.iter().zip(&b).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+        assert!(err <= 1.01e-10 * norm(&b), "true residual {err}");
     }
 }
