@@ -46,8 +46,10 @@
 //! tol = 1e-6           # FMM relative tolerance, in (0, 0.1] (the FMM's own check)
 //!
 //! [time]
-//! method = "rk4"       # rk4 (fixed step) | bs32 (Bogacki-Shampine 3(2)) | dp54 (Dormand-Prince 5(4))
-//!                      # | imex (stiffly stable Rosenbrock-W 3(2): fine meshes, bending, near-steady)
+//! method = "bs32"      # bs32 (Bogacki-Shampine 3(2), adaptive; the default) | dp54 (Dormand-Prince
+//!                      # 5(4)) | imex (stiffly stable Rosenbrock-W 3(2): its step does not shrink
+//!                      # with the mesh; faster from about 28 rings out of plane, validation/imex)
+//!                      # | rk4 (fixed step: the paper's, for reproduction)
 //! # dt = 5e-4         # rk4 step; default the paper's rule min(dt_factor Ca l_min, dt_max),
 //! dt_factor = 0.1      #   capped at 0.9 x the explicit stability limit of the stiffest
 //! dt_max = 5e-4        #   elastic/bending mode unless stability_limit = false
@@ -265,7 +267,7 @@ pub struct TimeSpec {
 impl Default for TimeSpec {
     fn default() -> Self {
         TimeSpec {
-            method: Method::Rk4,
+            method: Method::Bs32,
             dt: None,
             dt_factor: 0.1,
             dt_max: 5e-4,

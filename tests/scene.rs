@@ -24,7 +24,7 @@ fn empty_scene_is_the_default() {
     assert_eq!(d.flow.kind, FlowKind::Planar);
     assert_eq!(d.hydro.kernel, KernelKind::Regularized);
     assert_eq!(d.hydro.kappa_lmin, KAPPA_LMIN);
-    assert_eq!(d.time.method, Method::Rk4);
+    assert_eq!(d.time.method, Method::Bs32);
 }
 
 /// The TOML block in `scene.rs`'s module documentation lists every key with its default: it must

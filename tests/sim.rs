@@ -398,7 +398,7 @@ impl Mobility for NanAfter {
 
 #[test]
 fn nan_mid_run_fails_with_a_message_and_keeps_the_outputs() {
-    let s = scene(&["ca=0.1", "kb=0", "stop.t_max=10", "output.checkpoint_every=0.25"]);
+    let s = scene(&["ca=0.1", "kb=0", "time.method=rk4", "stop.t_max=10", "output.checkpoint_every=0.25"]);
     let mut r = s.clone();
     r.resolve(Mesh::generate(Shape::Disc, 4).unwrap().l_min());
     let inner = lamina::mobility::build_mobility(r.kernel(), r.hydro.backend, 1e-6).unwrap();
@@ -423,7 +423,7 @@ fn nan_mid_run_fails_with_a_message_and_keeps_the_outputs() {
 
 #[test]
 fn unstable_fixed_step_fails_cleanly() {
-    let (out, s) = run("unstable", &["ca=0.05", "kb=0", "time.dt=0.2", "stop.t_max=20"]);
+    let (out, s) = run("unstable", &["ca=0.05", "kb=0", "time.method=rk4", "time.dt=0.2", "stop.t_max=20"]);
     assert_eq!(s.outcome, Outcome::Failed);
     assert!(
         s.message.contains("unstable") || s.message.contains("triangle") || s.message.contains("non-finite"),
