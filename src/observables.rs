@@ -390,3 +390,43 @@ pub fn speeds(x: &[Vec3], v: &[Vec3], rate: f64) -> (f64, f64) {
     let scale = rate * rmax;
     (vmax, if scale > 0.0 { dv / scale } else { f64::INFINITY })
 }
+
+/// The invariant subspaces of the dynamics that a state lies in, for the extensional flows
+/// (each of their velocity fields is mirror symmetric about the coordinate planes, and the
+/// forces and the mobility are equivariant under mirrors): a state that is flat at `z = 0`
+/// stays flat (no out-of-plane instability can grow), and a state mirror symmetric about
+/// `x = 0` or `y = 0` (as a set of nodes, the mesh included) keeps that symmetry (no
+/// symmetry-breaking instability can grow, except from round-off). A steady state reached from
+/// such a start may be a saddle of the full dynamics: it needs a perturbed start or the
+/// eigenvalues of `lamina steady --eigs` before it is called stable. Tolerance: `1e-12` of the
+/// sheet's size. Returns the names, e.g. `["z = 0 (flat)", "mirror x -> -x"]`.
+pub fn invariant_subspaces(x: &[Vec3]) -> Vec<&'static str> {
+    let r = x.iter().flat_map(|p| p.iter()).fold(0.0f64, |m, v| m.max(v.abs()));
+    if r == 0.0 || x.is_empty() {
+        return Vec::new();
+    }
+    let tol = 1e-12 * r;
+    let mut out = Vec::new();
+    if x.iter().all(|p| p[2].abs() <= tol) {
+        out.push("z = 0 (flat)");
+    }
+    // mirror symmetry as a set: sort the nodes and their images by a grid key and compare
+    let key = |p: &Vec3| -> [i64; 3] { std::array::from_fn(|k| (p[k] / (1e3 * tol)).round() as i64) };
+    let mut orig: Vec<[i64; 3]> = x.iter().map(key).collect();
+    orig.sort_unstable();
+    for (axis, name) in [(0usize, "mirror x -> -x"), (1, "mirror y -> -y")] {
+        let mut img: Vec<[i64; 3]> = x
+            .iter()
+            .map(|p| {
+                let mut q = *p;
+                q[axis] = -q[axis];
+                key(&q)
+            })
+            .collect();
+        img.sort_unstable();
+        if img == orig {
+            out.push(name);
+        }
+    }
+    out
+}

@@ -188,6 +188,10 @@ pub struct Manifest {
     pub steps: u64,
     pub rejected_steps: u64,
     pub last: Option<Observables>,
+    /// The invariant subspaces (flat, mirror symmetric) the start lies in
+    /// ([`observables::invariant_subspaces`]): a `steady` outcome then may be a saddle.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub invariant_start: Vec<String>,
     /// The implicit stepper's work (`time.method = "imex"`), of this invocation.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub implicit: Option<crate::sim::ImplicitWork>,
@@ -825,6 +829,8 @@ pub fn run_scene_with(
         Some(ck) => ck.x.clone(),
         None => initial_positions(&scene, &mesh, l_min)?,
     };
+    // invariant subspaces are kept by the dynamics, so the resumed state tells as well as the start
+    let invariant = observables::invariant_subspaces(&x0);
     let rest_area = observables::area(&mesh.nodes, &mesh.tris);
     let l_rest = {
         let (lo, hi) = mesh
@@ -913,6 +919,7 @@ pub fn run_scene_with(
         steps: 0,
         rejected_steps: 0,
         last: prev_manifest.as_ref().and_then(|m| m.last.clone()),
+        invariant_start: Vec::new(),
         implicit: None,
     };
     let wall_before = manifest.wall_time_total_s;
@@ -1265,6 +1272,20 @@ pub fn run_scene_with(
         }
     }
     let outcome = outcome.unwrap_or(Outcome::Failed);
+    if outcome == Outcome::Steady && !invariant.is_empty() {
+        message.push_str(&format!(
+            "; but the start lies in the invariant subspace(s) {} of the dynamics, so no instability out of them \
+             could grow: this may be a saddle. Perturb the start (init.noise, init.rotate) or check its \
+             eigenvalues (lamina steady --set init.from={} --eigs 4)",
+            invariant.join(", "),
+            dir.display()
+        ));
+        progress(Progress::Warning(&format!(
+            "steady state from a start in the invariant subspace(s) {}: it may be a saddle",
+            invariant.join(", ")
+        )));
+    }
+    manifest.invariant_start = invariant.iter().map(|s| s.to_string()).collect();
     csv.flush().map_err(io_err(&csv_path))?;
     if outcome == Outcome::Interrupted {
         return Ok(RunSummary {

@@ -111,8 +111,11 @@ fn overrides_threads_and_resume_from_the_command_line() {
 fn a_failed_run_exits_1_and_keeps_its_outputs() {
     let d = tmpdir("failed");
     let scene = d.join("s.toml");
-    std::fs::write(&scene, "ca = 0.05\nkb = 0.0\n[sheet]\nresolution = 4\n[time]\ndt = 0.2\n[stop]\nt_max = 20.0\n")
-        .unwrap();
+    std::fs::write(
+        &scene,
+        "ca = 0.05\nkb = 0.0\n[sheet]\nresolution = 4\n[time]\nmethod = \"rk4\"\ndt = 0.2\n[stop]\nt_max = 20.0\n",
+    )
+    .unwrap();
     let out = d.join("o");
     let o = lamina(&["run", scene.to_str().unwrap(), "--out", out.to_str().unwrap()], &d);
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));

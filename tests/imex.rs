@@ -113,7 +113,15 @@ fn imex_resume_is_bitwise() {
 fn growing_mode_of_a_fixed_step_stops_the_run() {
     let (o, s) = run(
         "growth",
-        &["sheet.resolution=10", "init.rotate=[30,15,0]", "ca=0.3", "kb=0.3", "time.dt=3e-4", "stop.t_max=0.3"],
+        &[
+            "sheet.resolution=10",
+            "init.rotate=[30,15,0]",
+            "ca=0.3",
+            "kb=0.3",
+            "time.method=rk4",
+            "time.dt=3e-4",
+            "stop.t_max=0.3",
+        ],
     );
     assert_eq!(s.outcome, Outcome::Failed);
     assert!(s.message.contains("node speed grew"), "{}", s.message);
@@ -127,7 +135,8 @@ fn growing_mode_of_a_fixed_step_stops_the_run() {
 /// the run is then stable; time.stability_limit = false keeps the paper's rule.
 #[test]
 fn rk4_default_step_respects_the_stability_limit() {
-    let sets = ["sheet.resolution=10", "init.rotate=[30,15,0]", "ca=0.3", "kb=0.3", "stop.t_max=0.05"];
+    let sets =
+        ["sheet.resolution=10", "init.rotate=[30,15,0]", "ca=0.3", "kb=0.3", "time.method=rk4", "stop.t_max=0.05"];
     let (o, s) = run("rk4-default", &sets);
     assert_eq!(s.outcome, Outcome::TMax, "{}", s.message);
     let m = manifest(&o);

@@ -179,7 +179,7 @@ fn near_coincident_nodes_are_refused_unless_asked() {
     .unwrap();
     assert_eq!(s.outcome, Outcome::TMax, "{}", s.message);
     // rk4 with t_max 100 would need ~1e16 steps: the run says so
-    let mut sets2: Vec<String> = vec![m, "sheet.min_edge_ratio=0".into(), "kb=0".into()];
+    let mut sets2: Vec<String> = vec![m, "sheet.min_edge_ratio=0".into(), "kb=0".into(), "time.method=rk4".into()];
     sets2.push("stop.t_max=100".into());
     let sc = Scene::from_toml_str("", "test", &sets2).unwrap();
     let mut warned = Vec::new();
@@ -239,7 +239,8 @@ fn ignored_keys_are_refused() {
         assert!(e.contains(needle) && e.contains("sheet.mesh"), "{e}");
     }
     Scene::from_toml_str("", "t", &[m]).unwrap();
-    let e = Scene::from_toml_str("", "t", &["time.h_init=1e-4".into()]).unwrap_err().to_string();
+    let e =
+        Scene::from_toml_str("", "t", &["time.h_init=1e-4".into(), "time.method=rk4".into()]).unwrap_err().to_string();
     assert!(e.contains("time.h_init") && e.contains("rk4"), "{e}");
     Scene::from_toml_str("", "t", &["time.h_init=1e-4".into(), "time.method=bs32".into()]).unwrap();
     std::fs::remove_dir_all(&d).ok();

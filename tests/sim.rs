@@ -246,7 +246,7 @@ fn observables_of_a_rest_disc() {
 
 #[test]
 fn disc_at_low_ca_reaches_a_steady_state_longer_than_at_rest() {
-    let (out, s) = run("steady", &["ca=0.1", "kb=0", "stop.t_max=30"]);
+    let (out, s) = run("steady", &["ca=0.1", "kb=0", "time.method=rk4", "stop.t_max=30"]);
     assert_eq!(s.outcome, Outcome::Steady, "{}", s.message);
     let m = manifest(&out);
     assert_eq!(m.status, "finished");
@@ -286,7 +286,7 @@ fn disc_at_low_ca_reaches_a_steady_state_longer_than_at_rest() {
 
 #[test]
 fn adaptive_and_rk4_agree_on_the_steady_state() {
-    let (o1, a) = run("agree-rk4", &["ca=0.1", "kb=0", "stop.t_max=30"]);
+    let (o1, a) = run("agree-rk4", &["ca=0.1", "kb=0", "stop.t_max=30", "time.method=rk4"]);
     let (o2, b) = run("agree-bs32", &["ca=0.1", "kb=0", "stop.t_max=30", "time.method=bs32"]);
     let (o3, c) = run("agree-dp54", &["ca=0.1", "kb=0", "stop.t_max=30", "time.method=dp54"]);
     for s in [&a, &b, &c] {
@@ -598,4 +598,33 @@ fn one_shot_auto_counts_the_fmm_setup() {
     let first = (1..200).map(|k| k * 1000).find(|&n| oneshot_prefers_fmm(n, n, 1e-6)).unwrap();
     assert!((2 * fmm_crossover(1e-6)..100_000).contains(&first), "{first}");
     assert!((first..200_000).step_by(1000).all(|n| oneshot_prefers_fmm(n, n, 1e-6)));
+}
+
+/// A steady state reached from a start in an invariant subspace (flat, mirror symmetric) says so;
+/// a perturbed start does not.
+#[test]
+fn steady_from_an_invariant_subspace_warns() {
+    let flat = Mesh::generate(Shape::Disc, 4).unwrap().nodes;
+    let names = observables::invariant_subspaces(&flat);
+    assert!(names.contains(&"z = 0 (flat)"), "{names:?}");
+    assert!(names.contains(&"mirror x -> -x") && names.contains(&"mirror y -> -y"), "{names:?}");
+    let mut tilted = flat.clone();
+    for p in tilted.iter_mut() {
+        p[2] = 0.1 * p[0] + 0.05 * p[1] * p[1];
+    }
+    let names = observables::invariant_subspaces(&tilted);
+    assert!(!names.contains(&"z = 0 (flat)") && !names.contains(&"mirror x -> -x"), "{names:?}");
+    assert!(names.contains(&"mirror y -> -y"), "z(x, y) above is even in y: {names:?}");
+
+    let (o, s) = run("inv-flat", &["ca=0.1", "time.method=bs32", "stop.t_max=50"]);
+    assert_eq!(s.outcome, Outcome::Steady, "{}", s.message);
+    assert!(s.message.contains("invariant subspace") && s.message.contains("z = 0"), "{}", s.message);
+    assert!(!manifest(&o).invariant_start.is_empty());
+    let (o2, s2) = run("inv-noisy", &["ca=0.1", "time.method=bs32", "stop.t_max=50", "init.noise=0.01"]);
+    assert_eq!(s2.outcome, Outcome::Steady, "{}", s2.message);
+    assert!(!s2.message.contains("invariant"), "{}", s2.message);
+    assert!(manifest(&o2).invariant_start.is_empty());
+    for d in [o, o2] {
+        std::fs::remove_dir_all(&d).ok();
+    }
 }

@@ -75,6 +75,8 @@ pub struct RosTableau {
 }
 
 /// ROS34PW2 (Rang & Angermann, BIT 45 (2005) 761, Table 4.2; also PETSc `TSROSWRA34PW2`).
+/// The digits are kept as published.
+#[allow(clippy::excessive_precision)]
 pub const ROS34PW2: RosTableau = RosTableau {
     name: "ros34pw2",
     s: 4,
