@@ -43,7 +43,13 @@
 //! * `steady`: `resid < stop.steady_tol` (the largest node speed relative to the mean node
 //!   velocity, over `rate * R_max`; so uniform translation does not count), and `l` changed by
 //!   less than `steady_tol` relative over the last `stop.steady_window` (needs that much run time).
-//!   A rotating sheet (shear) is never steady and ends at `t_max`.
+//!   A rotating sheet (shear) is never steady and ends at `t_max`. Rotation is accounted for: a
+//!   sheet turning at angular speed `omega` has `resid >= omega / rate`, so `steady` bounds the
+//!   turning rate by `steady_tol` (a square still turning towards its diagonal is not steady).
+//!   What no local criterion can tell from a steady state is a saddle that a start in an
+//!   invariant subspace (flat at z = 0, mirror symmetric: a sides-aligned square) reaches and
+//!   leaves only through round-off; the `steady` message then says so
+//!   ([`crate::observables::invariant_subspaces`]), and `lamina steady --eigs` decides.
 //! * `unbounded`: `l > stop.max_stretch * l_rest`, `l_rest` the rest mesh's extent along the axis.
 //! * `t_max`: the end time.
 //! * `failed`: a non-finite value, an inverted or degenerate triangle, an unstable fixed step, or
