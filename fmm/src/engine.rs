@@ -99,10 +99,29 @@ struct LeafOut {
     pairs: usize,
 }
 
-/// Largest leaf (points) for the mutual P2P: above it its second output no longer stays in L1
-/// and two one-way sums are faster (`examples/mutual.rs`, one thread: mutual 1.3x faster at 128
-/// points per leaf, 1.1-1.2x at 463, 0.8x at 1024).
-const MUTUAL_MAX: usize = 600;
+/// Points per block of a leaf's P2P with itself ([`self_two_way`]): blocks against themselves
+/// one-way, pairs of blocks two-way. The two-way loop's own block of its second set
+/// (`lamina_kernels` `MUTUAL_BLOCK`) has the same size.
+const SELF_BLOCK: usize = 128;
+
+/// A leaf's P2P with itself, `q[i] += sum_j G(a_i - a_j) f_j`, from one kernel evaluation per
+/// pair where it pays: the leaf in blocks of [`SELF_BLOCK`] points; each block with itself by the
+/// one-way sum, each pair of blocks `(i < j)` by [`Kernel::accumulate_mutual`], in a fixed order
+/// (block `i`, then its pairs with `j = i + 1, ...`), so the result depends on the inputs only.
+fn self_two_way<K: Kernel>(k: &K, pa: &[Vec3], sa: Sources<'_>, q: &mut [Vec3]) {
+    let n = pa.len();
+    let nb = n.div_ceil(SELF_BLOCK);
+    let range = |i: usize| i * SELF_BLOCK..((i + 1) * SELF_BLOCK).min(n);
+    for i in 0..nb {
+        let ri = range(i);
+        k.accumulate(&pa[ri.clone()], sa.slice(ri.clone()), &mut q[ri.clone()]);
+        for j in i + 1..nb {
+            let rj = range(j);
+            let (lo, hi) = q.split_at_mut(rj.start);
+            k.accumulate_mutual(sa.slice(ri.clone()), sa.slice(rj.clone()), &mut lo[ri.clone()], &mut hi[..rj.len()]);
+        }
+    }
+}
 
 /// Target boxes per M2L group (fixed: results do not depend on the thread count).
 const M2L_GROUP: usize = 32;
@@ -147,6 +166,8 @@ pub struct Engine<K: Kernel> {
     disk: Option<DiskCache>,
     /// Keep the tree whatever the points do (up to [`FROZEN_SLACK`]).
     frozen: bool,
+    /// Sources = targets: P2P from one kernel evaluation per pair (default); else one-way sums.
+    two_way: bool,
 }
 
 impl<K: Kernel> Engine<K> {
@@ -174,6 +195,7 @@ impl<K: Kernel> Engine<K> {
             upf: Vec::new(),
             disk,
             frozen: false,
+            two_way: true,
         }
     }
 
@@ -188,6 +210,13 @@ impl<K: Kernel> Engine<K> {
 
     pub fn tree(&self) -> Option<&Tree> {
         self.tree.as_ref()
+    }
+
+    /// Sources = targets: evaluate each P2P pair once for both points (default, `true`) or run
+    /// one-way sums per leaf (`false`, the reference the two-way pass is measured and tested
+    /// against). Both are deterministic; they differ by round-off.
+    pub fn set_p2p_two_way(&mut self, on: bool) {
+        self.two_way = on;
     }
 
     /// Drop the cached tree (the next evaluation builds a fresh one).
@@ -628,9 +657,11 @@ impl<K: Kernel> Engine<K> {
         let leaves: Vec<usize> =
             (0..tree.nodes.len()).filter(|&b| tree.nodes[b].leaf && tree.nodes[b].ntgt() > 0).collect();
         // Sources = targets: each P2P pair of leaves (A, B) is evaluated once for both
-        // (`Kernel::accumulate_mutual`, by the lower-numbered leaf); B's share is kept and added
-        // after all leaves, in leaf order. Separate targets: one-way sums per leaf.
-        let mutual = self.same_points;
+        // (`Kernel::accumulate_mutual`, by the lower-numbered leaf), a leaf with itself by
+        // `self_two_way`; B's share is kept and added after all leaves, in leaf order, so no two
+        // threads write one output and the sums' order is fixed. Separate targets (or two-way
+        // off): one-way sums per leaf.
+        let mutual = self.same_points && self.two_way;
         let res: Vec<LeafOut> = leaves
             .par_iter()
             .map(|&b| {
@@ -661,17 +692,10 @@ impl<K: Kernel> Engine<K> {
                         }
                         pairs += un.nsrc() * sa.len();
                         if u == b {
-                            kernel.accumulate(&pa, sa, &mut q);
+                            self_two_way(kernel, &pa, sa, &mut q);
                         } else if u > b {
                             let mut qb = vec![[0.0; 3]; un.nsrc()];
-                            let sb = src_orig.slice(un.src.clone());
-                            if sa.len().max(sb.len()) <= MUTUAL_MAX {
-                                kernel.accumulate_mutual(sa, sb, &mut q, &mut qb);
-                            } else {
-                                let pb: Vec<Vec3> = (0..sb.len()).map(|j| [sb.x[j], sb.y[j], sb.z[j]]).collect();
-                                kernel.accumulate(&pa, sb, &mut q);
-                                kernel.accumulate(&pb, sa, &mut qb);
-                            }
+                            kernel.accumulate_mutual(sa, src_orig.slice(un.src.clone()), &mut q, &mut qb);
                             shares.push((u, qb));
                         } else if !tree.lists.u[u].contains(&(b as u32)) {
                             // (U lists are symmetric; kept correct should one not be)

@@ -286,6 +286,18 @@ impl Fmm {
         }
     }
 
+    /// Sources = targets: evaluate each near-field (P2P) pair once for both of its points
+    /// (`true`, the default) or by one-way sums per leaf (`false`: the reference that the two-way
+    /// pass is measured and tested against). Either is deterministic and independent of the
+    /// thread count; they agree to round-off.
+    pub fn set_p2p_two_way(&mut self, on: bool) {
+        match &mut self.inner {
+            Inner::Oseen(e) => e.set_p2p_two_way(on),
+            Inner::Regularized(e) => e.set_p2p_two_way(on),
+            Inner::Brinkman(e) => e.set_p2p_two_way(on),
+        }
+    }
+
     /// Several force vectors on the same points (targets = sources): `outs[k][i] = sum_j
     /// G(points[i] - points[j]) forces[k][j]`. The tree, shifted coordinates and operators are
     /// set up once; each result is bitwise what [`Fmm::evaluate`] gives for that force vector.

@@ -318,3 +318,37 @@ fn brinkman_rebuilds_reuse_box_sizes() {
     let sizes = lamina_fmm::ops::cached_sizes(&Brinkman::new(3.3, 40.0).far_kernel(), fmm.order());
     assert!(sizes <= fmm.tree().unwrap().depth() + 2, "{sizes} cached box sizes after {rebuilt} rebuilds");
 }
+
+/// The two-way P2P (each near pair evaluated once for both points, `Fmm::set_p2p_two_way`)
+/// against the one-way sums on the same tree: equal to round-off (1e-13 of the largest
+/// velocity), and bitwise the same on 1 and 2 threads. Leaves of about 300 points, so a leaf's
+/// self interaction splits into blocks and the two-way loop runs over several blocks of its
+/// second leaf; the regularized kernel's and the Brinkmanlet's close pairs take their special
+/// paths in both directions.
+#[test]
+fn two_way_p2p_equals_one_way_and_does_not_depend_on_threads() {
+    for k in [OSEEN, KernelSpec::Regularized { kappa: 200.0 }, BRINK] {
+        let pts = wrinkled(6000, 71);
+        let f = forces(pts.len(), 72);
+        let run = |threads: usize, two_way: bool| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                let mut fmm =
+                    Fmm::new(k, FmmOptions { tol: 1e-4, leaf_size: Some(600), ..Default::default() }).unwrap();
+                fmm.set_p2p_two_way(two_way);
+                let mut u = vec![[0.0; 3]; pts.len()];
+                let st = fmm.evaluate(&pts, &f, &mut u).unwrap();
+                (u, st)
+            })
+        };
+        let (one, s1) = run(2, false);
+        let (two, s2) = run(2, true);
+        assert!(s2.leaves > 8 && s2.levels >= 3, "{k:?}: a tree of several levels ({} leaves)", s2.leaves);
+        assert_eq!(s1.p2p_pairs, s2.p2p_pairs, "{k:?}: both count the same pairs");
+        let scale = one.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+        let err = one.iter().flatten().zip(two.iter().flatten()).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+        assert!(err <= 1e-13 * scale, "{k:?}: two-way P2P off the one-way by {err:e} (scale {scale:e})");
+        let (two1, _) = run(1, true);
+        assert!(two1.iter().zip(&two).all(|(x, y)| x == y), "{k:?}: two-way P2P differs between 1 and 2 threads");
+    }
+}

@@ -358,15 +358,159 @@ pub(crate) fn accumulate_pairs<P: PairKernel>(p: &P, targets: &[Vec3], s: Source
     block_generic(p, targets, &s, out)
 }
 
-/// Mutual sums between two disjoint point sets, each pair's geometry computed once:
+/// Points of `b` per block of the two-way sum (a multiple of [`LANES`]). A block's positions and
+/// forces (6 x 8 bytes per point) and its second outputs (3 x 8) take 9 KB, so they stay in the
+/// 32 KB L1 while every point of `a` runs over the block; unblocked, `b` and its outputs left L1
+/// from about 450 points on.
+pub(crate) const MUTUAL_BLOCK: usize = 128;
+
+/// Rows of `a` per pass over a block: each load of a `b` chunk and each read-modify-write of its
+/// second outputs serves this many targets. 1: two rows measured no faster for Oseen and the
+/// regularized kernel and 7x slower for the Brinkmanlet (register spills; `fmm/examples/mutual.rs`,
+/// `validation/fmm/p2p_two_way.csv`).
+pub(crate) const MUTUAL_ROWS: usize = 1;
+
+/// Two-way sums between two disjoint point sets from one kernel evaluation per pair:
 /// `out_a[i] += sum_j G(a_i - b_j) f_b[j]` and `out_b[j] += sum_i G(a_i - b_j) f_a[i]`
-/// (`G(-x) = G(x)`, so the second is the field of `a` at `b`). Both products come from two inlined
-/// calls of [`PairKernel::regular`] with the same separation, whose shared part (distance,
-/// reciprocal powers, exponentials) the compiler computes once. `out_a[i]` is summed exactly as
-/// [`accumulate_pairs`] sums it; `out_b[j]` over `i` in order. Serial and deterministic.
+/// (`G(-x) = G(x)`, so the second is the field of `a` at `b`).
+///
+/// Both products of a pair come from two inlined calls of [`PairKernel::regular`] with the same
+/// separation; their shared part (distance, reciprocal powers, exponentials) is computed once
+/// (checked in the disassembly: one `vsqrtpd` and one `vdivpd` per 8 pairs of the AVX-512 Oseen
+/// loop, as in the one-way loop). `b` is taken in blocks of [`MUTUAL_BLOCK`] points and `a` in
+/// rows of [`MUTUAL_ROWS`] targets. Summation order, fixed by the inputs alone: `out_a[i]` gets
+/// one lane sum per block (lanes as in [`accumulate_pairs`]), blocks in order; `out_b[j]` sums
+/// over `i` in order. Equal to two one-way sums to round-off (tested at 1e-13 relative).
+/// Serial and deterministic.
+#[inline(always)]
+fn mutual_generic<P: PairKernel>(p: &P, a: &Sources<'_>, b: &Sources<'_>, out_a: &mut [Vec3], out_b: &mut [Vec3]) {
+    mutual_blocked::<P, MUTUAL_ROWS>(p, a, b, out_a, out_b)
+}
+
+#[inline(always)]
+fn mutual_blocked<P: PairKernel, const ROWS: usize>(
+    p: &P,
+    a: &Sources<'_>,
+    b: &Sources<'_>,
+    out_a: &mut [Vec3],
+    out_b: &mut [Vec3],
+) {
+    let mut special: [Vec<usize>; ROWS] = std::array::from_fn(|_| Vec::with_capacity(64));
+    let mut jb = 0;
+    while jb < b.len() {
+        let je = (jb + MUTUAL_BLOCK).min(b.len());
+        let bb = b.slice(jb..je);
+        let mut ob = [[0.0f64; MUTUAL_BLOCK]; 3];
+        let mut i = 0;
+        while i + ROWS <= a.len() {
+            mutual_rows::<P, ROWS>(p, a, i, &bb, &mut ob, &mut special, out_a);
+            i += ROWS;
+        }
+        while i < a.len() {
+            mutual_rows::<P, 1>(p, a, i, &bb, &mut ob, (&mut special[..1]).try_into().unwrap(), out_a);
+            i += 1;
+        }
+        for (j, o) in out_b[jb..je].iter_mut().enumerate() {
+            o[0] += ob[0][j];
+            o[1] += ob[1][j];
+            o[2] += ob[2][j];
+        }
+        jb = je;
+    }
+}
+
+/// `R` targets `a[i0..i0 + R]` against one block `b` (at most [`MUTUAL_BLOCK`] points): their
+/// sums over the block go to `out_a`, their fields at the block's points to `ob`.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)]
-fn mutual_generic<P: PairKernel>(p: &P, a: &Sources<'_>, b: &Sources<'_>, out_a: &mut [Vec3], out_b: &mut [Vec3]) {
+fn mutual_rows<P: PairKernel, const R: usize>(
+    p: &P,
+    a: &Sources<'_>,
+    i0: usize,
+    b: &Sources<'_>,
+    ob: &mut [[f64; MUTUAL_BLOCK]; 3],
+    special: &mut [Vec<usize>; R],
+    out_a: &mut [Vec3],
+) {
+    let m = b.len();
+    let nfull = m - m % LANES;
+    let t: [Vec3; R] = std::array::from_fn(|r| [a.x[i0 + r], a.y[i0 + r], a.z[i0 + r]]);
+    let g: [Vec3; R] = std::array::from_fn(|r| [a.fx[i0 + r], a.fy[i0 + r], a.fz[i0 + r]]);
+    let mut acc: [Lanes; R] = std::array::from_fn(|_| Lanes { x: [0.0; LANES], y: [0.0; LANES], z: [0.0; LANES] });
+    let mut count = [0usize; R];
+    let [obx, oby, obz] = ob;
+    let mut j0 = 0;
+    while j0 < nfull {
+        let c = Chunk::at(b, j0);
+        let ox: &mut [f64; LANES] = (&mut obx[j0..j0 + LANES]).try_into().unwrap();
+        let oy: &mut [f64; LANES] = (&mut oby[j0..j0 + LANES]).try_into().unwrap();
+        let oz: &mut [f64; LANES] = (&mut obz[j0..j0 + LANES]).try_into().unwrap();
+        let mut any = [false; R];
+        for l in 0..LANES {
+            for r in 0..R {
+                let (dx, dy, dz) = (t[r][0] - c.x[l], t[r][1] - c.y[l], t[r][2] - c.z[l]);
+                let (u, v, w, sp) = p.regular(dx, dy, dz, c.fx[l], c.fy[l], c.fz[l]);
+                let (u2, v2, w2, _) = p.regular(dx, dy, dz, g[r][0], g[r][1], g[r][2]);
+                acc[r].x[l] += u;
+                acc[r].y[l] += v;
+                acc[r].z[l] += w;
+                ox[l] += u2;
+                oy[l] += v2;
+                oz[l] += w2;
+                any[r] |= sp;
+            }
+        }
+        for r in 0..R {
+            if any[r] {
+                count[r] = compact_specials(p, t[r], &c, j0, &mut special[r], count[r]);
+            }
+        }
+        j0 += LANES;
+    }
+    for j in nfull..m {
+        let l = j - nfull;
+        for r in 0..R {
+            let (dx, dy, dz) = (t[r][0] - b.x[j], t[r][1] - b.y[j], t[r][2] - b.z[j]);
+            let (u, v, w, sp) = p.regular(dx, dy, dz, b.fx[j], b.fy[j], b.fz[j]);
+            if sp {
+                if special[r].len() <= count[r] {
+                    special[r].resize(count[r] + 1, 0);
+                }
+                special[r][count[r]] = j;
+                count[r] += 1;
+            } else {
+                let (u2, v2, w2, _) = p.regular(dx, dy, dz, g[r][0], g[r][1], g[r][2]);
+                acc[r].x[l] += u;
+                acc[r].y[l] += v;
+                acc[r].z[l] += w;
+                obx[j] += u2;
+                oby[j] += v2;
+                obz[j] += w2;
+            }
+        }
+    }
+    for r in 0..R {
+        let tr = t[r];
+        if count[r] > 0 {
+            p.special_list(tr, b, &special[r][..count[r]], &mut acc[r]);
+            for &j in &special[r][..count[r]] {
+                let (u2, v2, w2) = p.special(tr[0] - b.x[j], tr[1] - b.y[j], tr[2] - b.z[j], g[r][0], g[r][1], g[r][2]);
+                obx[j] += u2;
+                oby[j] += v2;
+                obz[j] += w2;
+            }
+        }
+        let o = &mut out_a[i0 + r];
+        o[0] += lane_sum(&acc[r].x);
+        o[1] += lane_sum(&acc[r].y);
+        o[2] += lane_sum(&acc[r].z);
+    }
+}
+
+/// The previous (unblocked, one row) two-way loop, kept for the comparison bench only.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)]
+fn mutual_old_generic<P: PairKernel>(p: &P, a: &Sources<'_>, b: &Sources<'_>, out_a: &mut [Vec3], out_b: &mut [Vec3]) {
     let n = b.len();
     let (mut bx, mut by, mut bz) = (vec![0.0f64; n], vec![0.0f64; n], vec![0.0f64; n]);
     let mut special: Vec<usize> = Vec::with_capacity(64);
@@ -474,6 +618,47 @@ pub(crate) fn mutual_pairs<P: PairKernel>(
         }
     }
     mutual_generic(p, &a, &b, out_a, out_b)
+}
+
+/// Comparison bench only: variant 0 the previous unblocked one-row two-way loop, 1 the blocked
+/// loop with one row, 2 with two rows (dispatched like [`mutual_pairs`]).
+#[doc(hidden)]
+pub fn mutual_variant(
+    spec: crate::KernelSpec,
+    variant: usize,
+    a: Sources<'_>,
+    b: Sources<'_>,
+    oa: &mut [Vec3],
+    ob: &mut [Vec3],
+) {
+    #[inline(always)]
+    fn run<P: PairKernel>(p: &P, v: usize, a: &Sources<'_>, b: &Sources<'_>, oa: &mut [Vec3], ob: &mut [Vec3]) {
+        match v {
+            0 => mutual_old_generic(p, a, b, oa, ob),
+            1 => mutual_blocked::<P, 1>(p, a, b, oa, ob),
+            _ => mutual_blocked::<P, 2>(p, a, b, oa, ob),
+        }
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
+    unsafe fn v512<P: PairKernel>(p: &P, v: usize, a: &Sources<'_>, b: &Sources<'_>, oa: &mut [Vec3], ob: &mut [Vec3]) {
+        run(p, v, a, b, oa, ob)
+    }
+    fn go<P: PairKernel>(p: &P, v: usize, a: &Sources<'_>, b: &Sources<'_>, oa: &mut [Vec3], ob: &mut [Vec3]) {
+        #[cfg(target_arch = "x86_64")]
+        if simd_level() == "avx512" {
+            // SAFETY: the features were detected at run time on this CPU.
+            return unsafe { v512(p, v, a, b, oa, ob) };
+        }
+        run(p, v, a, b, oa, ob)
+    }
+    match spec {
+        crate::KernelSpec::Oseen => go(&crate::Oseen, variant, &a, &b, oa, ob),
+        crate::KernelSpec::Regularized { kappa } => go(&crate::Regularized::new(kappa), variant, &a, &b, oa, ob),
+        crate::KernelSpec::Brinkman { alpha, self_kappa } => {
+            go(&crate::Brinkman::new(alpha, self_kappa), variant, &a, &b, oa, ob)
+        }
+    }
 }
 
 /// Targets per parallel task.

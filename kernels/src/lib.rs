@@ -36,7 +36,7 @@ mod regularized;
 pub mod series;
 
 pub use brinkman::Brinkman;
-pub use direct::{accumulate_dyn, morton_order, simd_level as direct_simd_level, Sources, SourcesBuf};
+pub use direct::{accumulate_dyn, morton_order, mutual_variant, simd_level as direct_simd_level, Sources, SourcesBuf};
 pub use oseen::Oseen;
 pub use regularized::Regularized;
 
@@ -97,8 +97,10 @@ pub trait Kernel: Send + Sync + Clone + std::fmt::Debug + 'static {
 
     /// Mutual sums between two disjoint point sets `a` and `b` (positions and forces):
     /// `out_a[i] += sum_j G(a_i - b_j) f_b[j]`, `out_b[j] += sum_i G(b_j - a_i) f_a[i]`.
-    /// `out_a` is bitwise what [`Kernel::accumulate`] gives; the kernels of this crate compute
-    /// each pair's geometry once (about 1.5x faster than two calls). The default makes two calls.
+    /// Equal to two [`Kernel::accumulate`] calls to round-off, and deterministic (a fixed
+    /// summation order). The kernels of this crate evaluate each pair once for both outputs, in
+    /// blocks of `b` that stay in L1 (1.3x to 1.6x the pairs per second of two one-way calls,
+    /// `validation/fmm/p2p_two_way.csv`). The default makes two calls.
     fn accumulate_mutual(&self, a: Sources<'_>, b: Sources<'_>, out_a: &mut [Vec3], out_b: &mut [Vec3]) {
         let pa: Vec<Vec3> = (0..a.len()).map(|i| [a.x[i], a.y[i], a.z[i]]).collect();
         let pb: Vec<Vec3> = (0..b.len()).map(|j| [b.x[j], b.y[j], b.z[j]]).collect();

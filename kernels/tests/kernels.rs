@@ -486,8 +486,8 @@ fn morton_sorted_sources_give_the_same_sum() {
     assert_ne!(order, (0..p.len()).collect::<Vec<_>>(), "random points get reordered");
 }
 
-/// `accumulate_mutual` equals two one-way sums: `out_a` bitwise, `out_b` to round-off (it sums
-/// over `a` in order instead of in lanes). The sets interleave, with pairs closer than every
+/// `accumulate_mutual` equals two one-way sums to round-off (1e-13 of the largest value; it sums
+/// `out_a` per block of `b` and `out_b` over `a` in order). The sets interleave, with pairs closer than every
 /// kernel's near-field switch and one coincident pair, so the special paths run both ways.
 #[test]
 fn mutual_sums_equal_two_one_way_sums() {
@@ -496,7 +496,8 @@ fn mutual_sums_equal_two_one_way_sums() {
         (0..n).map(|_| [rng.gen_range(-0.05..0.05), rng.gen_range(-0.05..0.05), rng.gen_range(-0.02..0.02)]).collect()
     };
     let mut pa = pts(53);
-    let mut pb = pts(70);
+    let mut pb = pts(300);
+    pb[260] = [pa[10][0] - 2e-4, pa[10][1], pa[10][2] + 1e-4]; // a near pair in the third block of b
     pb[7] = pa[3]; // coincident across the sets
     pb[8] = [pa[5][0] + 1e-4, pa[5][1], pa[5][2]];
     pa[9] = [pb[11][0], pb[11][1] + 3e-3, pb[11][2]];
@@ -510,10 +511,11 @@ fn mutual_sums_equal_two_one_way_sums() {
         let (mut oa, mut ob) = (vec![[0.0; 3]; pa.len()], vec![[0.0; 3]; pb.len()]);
         k.accumulate(pa, sb.view(), &mut oa);
         k.accumulate(pb, sa.view(), &mut ob);
-        assert_eq!(ma, oa, "{k:?}: out_a differs from the one-way sum");
-        let scale = ob.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
-        let err = mb.iter().flatten().zip(ob.iter().flatten()).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
-        assert!(err <= 1e-13 * scale, "{k:?}: out_b off by {err:e} (scale {scale:e})");
+        for (name, m, o) in [("out_a", &ma, &oa), ("out_b", &mb, &ob)] {
+            let scale = o.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+            let err = m.iter().flatten().zip(o.iter().flatten()).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+            assert!(err <= 1e-13 * scale, "{k:?}: {name} off by {err:e} (scale {scale:e})");
+        }
         assert!(mb.iter().flatten().all(|v| v.is_finite()));
     }
     check(&Oseen, &pa, &pb, &sa, &sb);
