@@ -123,6 +123,19 @@ fn self_two_way<K: Kernel>(k: &K, pa: &[Vec3], sa: Sources<'_>, q: &mut [Vec3]) 
     }
 }
 
+/// Whether M2M and L2L use translations composed once into dense matrices (a homogeneous far
+/// kernel: one set for every level, kept process-wide and on disk), or run by kernel evaluation
+/// (a kernel with a length scale: children's equivalent densities evaluated on the parent's
+/// check surface, the parent's on the children's, then the level's check-to-equivalent product,
+/// as in Ying, Biros & Zorin 2004). Composing one octant's matrix costs two `3n x 3n x 3n`
+/// products, as much as evaluating it for about `3n` boxes (2598 at p 13), and a kernel with a
+/// length scale needs a set per box size: 16 matrices of 54 MB per level at p 13 (the Brinkman
+/// set-up of minutes and gigabytes in issue 12). By evaluation, M2M and L2L cost `n^2` kernel
+/// pairs per child per evaluation instead (`n = 6 (p - 1)^2 + 2`).
+fn composed_translations<K: Kernel>(far: &K) -> bool {
+    matches!(far.scaling(), Scaling::Homogeneous { .. })
+}
+
 /// Target boxes per M2L group (fixed: results do not depend on the thread count).
 const M2L_GROUP: usize = 32;
 
@@ -145,9 +158,10 @@ pub struct Engine<K: Kernel> {
     unit: Vec<Vec3>,
     tree: Option<Tree>,
     same_points: bool,
-    /// (operators, output scale) per level
-    c2e: Vec<(Arc<C2E>, f64)>,
-    /// parent-child translations, indexed by the parent's level
+    /// (operators, output scale) per level; levels 0 and 1 have no far field and none
+    c2e: Vec<Option<(Arc<C2E>, f64)>>,
+    /// parent-child translations, indexed by the parent's level; empty when M2M and L2L run by
+    /// kernel evaluation ([`composed_translations`])
     trans: Vec<Arc<Translations>>,
     up: EqSet,
     dn: EqSet,
@@ -354,15 +368,24 @@ impl<K: Kernel> Engine<K> {
             let tree = Tree::build(&xs, if same { &xs } else { &xt }, self.params);
             let disk = self.disk.as_ref();
             let hs: Vec<f64> = (0..tree.depth()).map(|l| 0.5 * tree.side / (1u64 << l) as f64).collect();
-            self.c2e = hs.iter().map(|&h| c2e_for(&self.far, self.p, h, disk, &mut st)).collect::<Result<_, _>>()?;
-            // translations are used with parents at levels 2..depth-1 only (M2M into level >= 2,
-            // L2L from level >= 2): only those are built ahead (and kept on disk)
-            let used = 2..tree.depth().saturating_sub(1);
-            self.trans = hs
+            // the passes use levels >= 2 only (no box of levels 0 and 1 is well separated from
+            // another): a kernel with a length scale would pay an SVD for each of them
+            self.c2e = hs
                 .iter()
                 .enumerate()
-                .map(|(l, &h)| translations_for(&self.far, self.p, h, disk.filter(|_| used.contains(&l)), &mut st))
+                .map(|(l, &h)| (l >= 2).then(|| c2e_for(&self.far, self.p, h, disk, &mut st)).transpose())
                 .collect::<Result<_, _>>()?;
+            self.trans = if composed_translations(&self.far) {
+                // translations are used with parents at levels 2..depth-1 only (M2M into level
+                // >= 2, L2L from level >= 2): only those are built ahead (and kept on disk)
+                let used = 2..tree.depth().saturating_sub(1);
+                hs.iter()
+                    .enumerate()
+                    .map(|(l, &h)| translations_for(&self.far, self.p, h, disk.filter(|_| used.contains(&l)), &mut st))
+                    .collect::<Result<_, _>>()?
+            } else {
+                Vec::new()
+            };
             self.up.init(&tree, &self.unit, R_INNER);
             self.dn.init(&tree, &self.unit, R_OUTER);
             self.upf = vec![0.0; tree.nodes.len() * self.plan.spec_len()];
@@ -456,19 +479,28 @@ impl<K: Kernel> Engine<K> {
         let plan = &self.plan;
         let hsz = plan.spec_len();
         for l in (2..nl).rev() {
-            let (ops, scale) = (&self.c2e[l].0, self.c2e[l].1);
+            let (ops, scale) = self.c2e[l].as_ref().map(|(o, s)| (o, *s)).expect("operators for levels >= 2");
             let up = &self.up;
             let range = tree.level_range(l);
             let bs: Vec<usize> = range.clone().filter(|&b| tree.nodes[b].nsrc() > 0).collect();
             let mut eq = vec![0.0; bs.len() * 3 * n];
-            // P2M at leaves: sources on the check surface, then one blocked check-to-equivalent
-            let lv: Vec<usize> = (0..bs.len()).filter(|&i| tree.nodes[bs[i]].leaf).collect();
+            // P2M at leaves: sources on the check surface, then one blocked check-to-equivalent;
+            // without composed translations internal boxes too: their children's equivalent
+            // densities on the check surface (M2M by kernel evaluation, children in octant order)
+            let composed = !self.trans.is_empty();
+            let lv: Vec<usize> = (0..bs.len()).filter(|&i| tree.nodes[bs[i]].leaf || !composed).collect();
             if !lv.is_empty() {
                 let mut chk = vec![[0.0; 3]; lv.len() * n];
                 chk.par_chunks_mut(n).zip(&lv).for_each_init(Vec::new, |pts, (chk, &i)| {
                     let node = &tree.nodes[bs[i]];
                     box_surface(unit, &node.center, R_OUTER, node.half, pts);
-                    far.accumulate(pts, srcv.slice(node.src.clone()), chk);
+                    if node.leaf {
+                        far.accumulate(pts, srcv.slice(node.src.clone()), chk);
+                    } else {
+                        for &c in node.children.iter().filter(|&&c| c != u32::MAX && up.has[c as usize]) {
+                            far.accumulate(pts, up.slice(c as usize, n), chk);
+                        }
+                    }
                 });
                 let mut le = vec![0.0; lv.len() * 3 * n];
                 ops.up.apply_batch(chk.as_flattened(), scale, &mut le);
@@ -477,8 +509,8 @@ impl<K: Kernel> Engine<K> {
                 }
             }
             // M2M at internal boxes: per child octant, one blocked product over the level
-            let tr = &self.trans[l];
-            for o in 0..8 {
+            for o in (0..8).filter(|_| composed) {
+                let tr = &self.trans[l];
                 let cols: Vec<(usize, usize)> = (0..bs.len())
                     .filter_map(|i| {
                         let c = tree.nodes[bs[i]].children[o];
@@ -513,7 +545,7 @@ impl<K: Kernel> Engine<K> {
         let t2 = Instant::now();
         let mut m2l = 0usize;
         for l in 2..nl {
-            let (ops, scale) = (&self.c2e[l].0, self.c2e[l].1);
+            let (ops, scale) = self.c2e[l].as_ref().map(|(o, s)| (o, *s)).expect("operators for levels >= 2");
             let (up, dn) = (&self.up, &self.dn);
             let upf = &self.upf;
             let hw = tree.nodes[tree.level_start[l]].half;
@@ -524,7 +556,9 @@ impl<K: Kernel> Engine<K> {
             let bs: Vec<usize> = tree.level_range(l).filter(|&b| tree.nodes[b].ntgt() > 0).collect();
             let mut chk = vec![[0.0; 3]; bs.len() * n];
             let mut any = vec![false; bs.len()];
-            // P2L (X list) by kernel evaluation
+            // P2L (X list) by kernel evaluation; without composed translations also L2L: the
+            // parent's downward equivalent density on the check surface
+            let composed = !self.trans.is_empty();
             chk.par_chunks_mut(n).zip(any.par_iter_mut()).zip(&bs).for_each_init(Vec::new, |pts, ((chk, any), &b)| {
                 let node = &tree.nodes[b];
                 box_surface(unit, &node.center, R_INNER, node.half, pts);
@@ -534,6 +568,11 @@ impl<K: Kernel> Engine<K> {
                         far.accumulate(pts, srcv.slice(an.src.clone()), chk);
                         *any = true;
                     }
+                }
+                let pa = node.parent as usize;
+                if !composed && dn.has[pa] {
+                    far.accumulate(pts, dn.slice(pa, n), chk);
+                    *any = true;
                 }
             });
             // M2L (V list) by FFT, targets in groups of M2L_GROUP (Morton order, so a group's
@@ -615,12 +654,12 @@ impl<K: Kernel> Engine<K> {
             }
             drop(chk);
             // L2L: per octant of the box in its parent, one blocked product over the level
-            let tr = &self.trans[l - 1];
             let octant = |b: usize| -> usize {
                 let a = tree.nodes[b].anchor;
                 (((a[0] & 1) << 2) | ((a[1] & 1) << 1) | (a[2] & 1)) as usize
             };
-            for o in 0..8 {
+            for o in (0..8).filter(|_| composed) {
+                let tr = &self.trans[l - 1];
                 let cols: Vec<(usize, usize)> = (0..bs.len())
                     .filter_map(|i| {
                         let pa = tree.nodes[bs[i]].parent as usize;

@@ -11,8 +11,10 @@
 //!   creates a box narrower than `far_field_radius(tol / 10)` (where `G_k` equals the Oseen tensor
 //!   to `tol / 10`), and every far-field pair is separated by at least one width of the smaller
 //!   box, so no pair closer than that radius is left to the far field;
-//! * [`KernelSpec::Brinkman`]: not scale-invariant, so its check-to-equivalent operators are built
-//!   per level; no interaction is skipped.
+//! * [`KernelSpec::Brinkman`]: not scale-invariant, so its check-to-equivalent operators and M2L
+//!   tables are built per box size (levels 2 and deeper only); M2M and L2L run by kernel
+//!   evaluation instead of composed matrices (see `engine::composed_translations`); no
+//!   interaction is skipped.
 //!
 //! ```no_run
 //! use lamina_fmm::{Fmm, FmmOptions};

@@ -639,7 +639,8 @@ fn compose(pi: &Pinv, s: f64, kc: &DMatrix<f64>) -> Dense {
 /// half of them); with one, all 16 are built (or loaded) at once and stored.
 ///
 /// For a homogeneous kernel both are scale invariant (the kernel's `h^d` and the pseudo-inverse's
-/// `h^-d` cancel), so one set serves every level; otherwise one set per parent size.
+/// `h^-d` cancel), so one set serves every level. A kernel with a length scale would need one set
+/// per parent size; the engine does not compose them but evaluates M2M and L2L directly.
 pub struct Translations {
     hp: f64,
     p: usize,

@@ -19,7 +19,7 @@
 //! * `R > 60`: `e^-R R^2 < 4e-23`, so the exponential is dropped: the potential dipole
 //!   `(3 x̂ x̂ - I) / (4 pi alpha^2 r^3)`, decaying as `r^-3`.
 
-use crate::direct::{accumulate_pairs, mutual_pairs, PairKernel};
+use crate::direct::{accumulate_pairs, mutual_pairs, Lanes, PairKernel, LANES};
 use crate::series::exp_neg;
 use crate::{iso_plus_dyad, Kernel, Mat3, Scaling, Sources, Vec3};
 
@@ -120,6 +120,74 @@ impl PairKernel for Brinkman {
         let b = b * (fx * dx + fy * dy + fz * dz);
         (a * fx + b * dx, a * fy + b * dy, a * fz + b * dz)
     }
+
+    /// Batched, branch-free (vectorizing) evaluation of the special pairs (`R < 0.5`), `LANES` at a
+    /// time: the series of [`Brinkman::coefficients`] as polynomials in `R` ([`SERIES_C`],
+    /// [`SERIES_D`], Horner), the coincident pair (`r = 0`) selected to the self mobility. Where
+    /// `alpha` times the extent of the points is below 0.5 every pair is special (issue 12's
+    /// `alpha = 0.001` on a unit disc), so this is then the whole direct sum. Agrees with
+    /// [`Brinkman::coefficients`] to round-off (tested against the tensor).
+    #[inline(always)]
+    fn special_list(&self, t: Vec3, s: &Sources<'_>, idx: &[usize], acc: &mut Lanes) {
+        let (al, selfm) = (self.alpha, self.self_mobility());
+        for batch in idx.chunks(LANES) {
+            let mut c = [[0.0f64; LANES]; 6];
+            let mut used = [false; LANES];
+            for (l, &j) in batch.iter().enumerate() {
+                c[0][l] = t[0] - s.x[j];
+                c[1][l] = t[1] - s.y[j];
+                c[2][l] = t[2] - s.z[j];
+                c[3][l] = s.fx[j];
+                c[4][l] = s.fy[j];
+                c[5][l] = s.fz[j];
+                used[l] = true;
+            }
+            for l in 0..LANES {
+                let (dx, dy, dz) = (c[0][l], c[1][l], c[2][l]);
+                let r2 = dx * dx + dy * dy + dz * dz;
+                let zero = r2 == 0.0;
+                let r = (if zero { 1.0 } else { r2 }).sqrt();
+                let rr = al * r;
+                let mut pc = SERIES_C[SERIES_TERMS - 1];
+                let mut pd = SERIES_D[SERIES_TERMS - 1];
+                for m in (0..SERIES_TERMS - 1).rev() {
+                    pc = pc * rr + SERIES_C[m];
+                    pd = pd * rr + SERIES_D[m];
+                }
+                let inv_r = 1.0 / r;
+                let a = if zero { selfm } else { pc * INV_4PI * inv_r };
+                let b = if zero { 0.0 } else { pd * INV_4PI * inv_r * inv_r * inv_r };
+                let (a, b) = if used[l] { (a, b) } else { (0.0, 0.0) };
+                let b = b * (c[3][l] * dx + c[4][l] * dy + c[5][l] * dz);
+                acc.x[l] += a * c[3][l] + b * dx;
+                acc.y[l] += a * c[4][l] + b * dy;
+                acc.z[l] += a * c[5][l] + b * dz;
+            }
+        }
+    }
+}
+
+/// Terms of the near-field series (`n = 2 .. 2 + SERIES_TERMS - 1`, as in
+/// [`Brinkman::coefficients`]; at `R < 0.5` the last term is below `0.5^23 / 25! ~ 1e-32`).
+const SERIES_TERMS: usize = 24;
+/// `C / R^2 = sum_m SERIES_C[m] R^m`, `SERIES_C[m] = (-1)^m (m + 1)^2 / (m + 2)!` (`n = m + 2`).
+const SERIES_C: [f64; SERIES_TERMS] = series(0);
+/// `(2A - C) / R^2 = sum_m SERIES_D[m] R^m`, `SERIES_D[m] = (-1)^m (m + 1)(1 - m) / (m + 2)!`.
+const SERIES_D: [f64; SERIES_TERMS] = series(1);
+
+const fn series(which: usize) -> [f64; SERIES_TERMS] {
+    let mut c = [0.0; SERIES_TERMS];
+    let mut fact = 2.0; // (m + 2)!
+    let mut m = 0;
+    while m < SERIES_TERMS {
+        let mf = m as f64;
+        let sign = if m % 2 == 0 { 1.0 } else { -1.0 };
+        let num = if which == 0 { (mf + 1.0) * (mf + 1.0) } else { (mf + 1.0) * (1.0 - mf) };
+        c[m] = sign * num / fact;
+        fact *= mf + 3.0;
+        m += 1;
+    }
+    c
 }
 
 impl Kernel for Brinkman {

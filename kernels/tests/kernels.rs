@@ -322,6 +322,9 @@ fn kernels_for_tests() -> Vec<KernelSpec> {
         KernelSpec::Regularized { kappa: 30.0 },
         KernelSpec::Brinkman { alpha: 0.7, self_kappa: 30.0 },
         KernelSpec::Brinkman { alpha: 100.0, self_kappa: 30.0 },
+        // every pair in the near-field series (the batched `special_list`), as on a unit sheet
+        // with issue 12's alpha = 0.001
+        KernelSpec::Brinkman { alpha: 0.001, self_kappa: 30.0 },
     ]
 }
 
