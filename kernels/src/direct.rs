@@ -363,6 +363,7 @@ pub(crate) fn accumulate_pairs<P: PairKernel>(p: &P, targets: &[Vec3], s: Source
 /// 32 KB L1 while every point of `a` runs over the block; unblocked, `b` and its outputs left L1
 /// from about 450 points on.
 pub(crate) const MUTUAL_BLOCK: usize = 128;
+const _: () = assert!(MUTUAL_BLOCK % LANES == 0, "the padded last chunk must fit in the block");
 
 /// Rows of `a` per pass over a block: each load of a `b` chunk and each read-modify-write of its
 /// second outputs serves this many targets. 1: two rows measured no faster for Oseen and the
@@ -433,15 +434,39 @@ fn mutual_rows<P: PairKernel, const R: usize>(
     out_a: &mut [Vec3],
 ) {
     let m = b.len();
-    let nfull = m - m % LANES;
     let t: [Vec3; R] = std::array::from_fn(|r| [a.x[i0 + r], a.y[i0 + r], a.z[i0 + r]]);
     let g: [Vec3; R] = std::array::from_fn(|r| [a.fx[i0 + r], a.fy[i0 + r], a.fz[i0 + r]]);
     let mut acc: [Lanes; R] = std::array::from_fn(|_| Lanes { x: [0.0; LANES], y: [0.0; LANES], z: [0.0; LANES] });
     let mut count = [0usize; R];
+    // The last, partial chunk runs through the same vectorized body, padded to LANES with
+    // zero-force copies of the block's last point: their contributions to `acc` are exact zeros
+    // (or flagged special and dropped below), their second outputs land in `ob` beyond `m`
+    // (`MUTUAL_BLOCK` is a multiple of LANES) and are never read. A scalar tail would cost small
+    // leaves (50 points: 12% of the pairs) about as much as the vectorized rest.
+    let mut pad = [[0.0f64; LANES]; 6];
+    let rem = m % LANES;
+    if rem > 0 {
+        let (src, last) = ([b.x, b.y, b.z, b.fx, b.fy, b.fz], m - 1);
+        for (k, (pk, sk)) in pad.iter_mut().zip(src).enumerate() {
+            for (l, v) in pk.iter_mut().enumerate() {
+                *v = if l < rem {
+                    sk[m - rem + l]
+                } else if k < 3 {
+                    sk[last]
+                } else {
+                    0.0
+                };
+            }
+        }
+    }
     let [obx, oby, obz] = ob;
     let mut j0 = 0;
-    while j0 < nfull {
-        let c = Chunk::at(b, j0);
+    while j0 < m {
+        let c = if j0 + LANES <= m {
+            Chunk::at(b, j0)
+        } else {
+            Chunk { x: &pad[0], y: &pad[1], z: &pad[2], fx: &pad[3], fy: &pad[4], fz: &pad[5] }
+        };
         let ox: &mut [f64; LANES] = (&mut obx[j0..j0 + LANES]).try_into().unwrap();
         let oy: &mut [f64; LANES] = (&mut oby[j0..j0 + LANES]).try_into().unwrap();
         let oz: &mut [f64; LANES] = (&mut obz[j0..j0 + LANES]).try_into().unwrap();
@@ -463,31 +488,13 @@ fn mutual_rows<P: PairKernel, const R: usize>(
         for r in 0..R {
             if any[r] {
                 count[r] = compact_specials(p, t[r], &c, j0, &mut special[r], count[r]);
+                // padding lanes come last in the chunk: drop them
+                while count[r] > 0 && special[r][count[r] - 1] >= m {
+                    count[r] -= 1;
+                }
             }
         }
         j0 += LANES;
-    }
-    for j in nfull..m {
-        let l = j - nfull;
-        for r in 0..R {
-            let (dx, dy, dz) = (t[r][0] - b.x[j], t[r][1] - b.y[j], t[r][2] - b.z[j]);
-            let (u, v, w, sp) = p.regular(dx, dy, dz, b.fx[j], b.fy[j], b.fz[j]);
-            if sp {
-                if special[r].len() <= count[r] {
-                    special[r].resize(count[r] + 1, 0);
-                }
-                special[r][count[r]] = j;
-                count[r] += 1;
-            } else {
-                let (u2, v2, w2, _) = p.regular(dx, dy, dz, g[r][0], g[r][1], g[r][2]);
-                acc[r].x[l] += u;
-                acc[r].y[l] += v;
-                acc[r].z[l] += w;
-                obx[j] += u2;
-                oby[j] += v2;
-                obz[j] += w2;
-            }
-        }
     }
     for r in 0..R {
         let tr = t[r];
