@@ -2,12 +2,14 @@
 //!
 //! * upward (deepest level first): P2M at leaves (sources evaluated on the check surface, then
 //!   the check-to-equivalent pseudo-inverse), M2M at internal boxes (the precomputed per-octant
-//!   matrices of [`crate::ops::Translations`]); then each new density's FFT for the M2L;
+//!   matrices of [`crate::ops::Translations`] for a homogeneous far kernel, else by kernel
+//!   evaluation, see [`composed_translations`]); then each new density's FFT for the M2L;
 //! * downward (coarsest first): M2L (V list, FFT Hadamard products, targets in groups of
 //!   `M2L_GROUP` and frequencies in runs, see [`crate::fftm2l`]) and P2L (X list, kernel
 //!   evaluations) into the downward check potential, its check-to-equivalent, plus L2L
-//!   (per-octant matrices) from the parent;
-//! * leaves: L2P and M2P (W list) by kernel evaluation, P2P (U list) with the full kernel.
+//!   (per-octant matrices, or by kernel evaluation like M2M) from the parent;
+//! * leaves: L2P and M2P (W list) by kernel evaluation, P2P (U list) with the full kernel, each
+//!   pair of neighbouring leaves evaluated once for both when sources are the targets.
 //!
 //! All dense operators are applied to a whole level at once as blocked matrix products in fixed
 //! chunks ([`crate::ops::Pinv::apply_batch`], [`crate::ops::Dense::apply_batch`]). Kernel
@@ -98,6 +100,14 @@ struct LeafOut {
     shares: Vec<(usize, Vec<Vec3>)>,
     pairs: usize,
 }
+
+/// Smallest leaf (points, of the smaller of the two) whose P2P with a neighbour runs two-way.
+/// Measured on whole evaluations (`validation/fmm/p2p_scan.csv`, 1e5 disc points, loaded
+/// machine; leaf-pass speed-up of two-way over one-way): leaves of 54 points on average 0.75x
+/// and 0.88x (two runs), 126 points 1.21x and 1.00x, 212 points 1.15x and 1.16x, 463 points 1.39x
+/// and 1.24x. Between two leaves of 54 points the two-way path's per-call work outweighs the
+/// kernel evaluations it saves.
+const TWO_WAY_MIN: usize = 128;
 
 /// Points per block of a leaf's P2P with itself ([`self_two_way`]): blocks against themselves
 /// one-way, pairs of blocks two-way. The two-way loop's own block of its second set
@@ -732,6 +742,10 @@ impl<K: Kernel> Engine<K> {
                         pairs += un.nsrc() * sa.len();
                         if u == b {
                             self_two_way(kernel, &pa, sa, &mut q);
+                        } else if sa.len().min(un.nsrc()) < TWO_WAY_MIN {
+                            // small leaves: each side one-way (the condition is symmetric, so
+                            // the other leaf does the same)
+                            kernel.accumulate(&pa, src_orig.slice(un.src.clone()), &mut q);
                         } else if u > b {
                             let mut qb = vec![[0.0; 3]; un.nsrc()];
                             kernel.accumulate_mutual(sa, src_orig.slice(un.src.clone()), &mut q, &mut qb);

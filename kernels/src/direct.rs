@@ -363,7 +363,7 @@ pub(crate) fn accumulate_pairs<P: PairKernel>(p: &P, targets: &[Vec3], s: Source
 /// 32 KB L1 while every point of `a` runs over the block; unblocked, `b` and its outputs left L1
 /// from about 450 points on.
 pub(crate) const MUTUAL_BLOCK: usize = 128;
-const _: () = assert!(MUTUAL_BLOCK % LANES == 0, "the padded last chunk must fit in the block");
+const _: () = assert!(MUTUAL_BLOCK.is_multiple_of(LANES), "the padded last chunk must fit in the block");
 
 /// Rows of `a` per pass over a block: each load of a `b` chunk and each read-modify-write of its
 /// second outputs serves this many targets. 1: two rows measured no faster for Oseen and the
