@@ -2,12 +2,14 @@
 //!
 //! * upward (deepest level first): P2M at leaves (sources evaluated on the check surface, then
 //!   the check-to-equivalent pseudo-inverse), M2M at internal boxes (the precomputed per-octant
-//!   matrices of [`crate::ops::Translations`]); then each new density's FFT for the M2L;
+//!   matrices of [`crate::ops::Translations`] for a homogeneous far kernel, else by kernel
+//!   evaluation, see [`composed_translations`]); then each new density's FFT for the M2L;
 //! * downward (coarsest first): M2L (V list, FFT Hadamard products, targets in groups of
 //!   `M2L_GROUP` and frequencies in runs, see [`crate::fftm2l`]) and P2L (X list, kernel
 //!   evaluations) into the downward check potential, its check-to-equivalent, plus L2L
-//!   (per-octant matrices) from the parent;
-//! * leaves: L2P and M2P (W list) by kernel evaluation, P2P (U list) with the full kernel.
+//!   (per-octant matrices, or by kernel evaluation like M2M) from the parent;
+//! * leaves: L2P and M2P (W list) by kernel evaluation, P2P (U list) with the full kernel, each
+//!   pair of neighbouring leaves evaluated once for both when sources are the targets.
 //!
 //! All dense operators are applied to a whole level at once as blocked matrix products in fixed
 //! chunks ([`crate::ops::Pinv::apply_batch`], [`crate::ops::Dense::apply_batch`]). Kernel
@@ -99,10 +101,50 @@ struct LeafOut {
     pairs: usize,
 }
 
-/// Largest leaf (points) for the mutual P2P: above it its second output no longer stays in L1
-/// and two one-way sums are faster (`examples/mutual.rs`, one thread: mutual 1.3x faster at 128
-/// points per leaf, 1.1-1.2x at 463, 0.8x at 1024).
-const MUTUAL_MAX: usize = 600;
+/// Smallest leaf (points, of the smaller of the two) whose P2P with a neighbour runs two-way.
+/// Measured on whole evaluations (`validation/fmm/p2p_scan.csv`, 1e5 disc points, loaded
+/// machine; leaf-pass speed-up of two-way over one-way): leaves of 54 points on average 0.75x
+/// and 0.88x (two runs), 126 points 1.21x and 1.00x, 212 points 1.15x and 1.16x, 463 points 1.39x
+/// and 1.24x. Between two leaves of 54 points the two-way path's per-call work outweighs the
+/// kernel evaluations it saves.
+const TWO_WAY_MIN: usize = 128;
+
+/// Points per block of a leaf's P2P with itself ([`self_two_way`]): blocks against themselves
+/// one-way, pairs of blocks two-way. The two-way loop's own block of its second set
+/// (`lamina_kernels` `MUTUAL_BLOCK`) has the same size.
+const SELF_BLOCK: usize = 128;
+
+/// A leaf's P2P with itself, `q[i] += sum_j G(a_i - a_j) f_j`, from one kernel evaluation per
+/// pair where it pays: the leaf in blocks of [`SELF_BLOCK`] points; each block with itself by the
+/// one-way sum, each pair of blocks `(i < j)` by [`Kernel::accumulate_mutual`], in a fixed order
+/// (block `i`, then its pairs with `j = i + 1, ...`), so the result depends on the inputs only.
+fn self_two_way<K: Kernel>(k: &K, pa: &[Vec3], sa: Sources<'_>, q: &mut [Vec3]) {
+    let n = pa.len();
+    let nb = n.div_ceil(SELF_BLOCK);
+    let range = |i: usize| i * SELF_BLOCK..((i + 1) * SELF_BLOCK).min(n);
+    for i in 0..nb {
+        let ri = range(i);
+        k.accumulate(&pa[ri.clone()], sa.slice(ri.clone()), &mut q[ri.clone()]);
+        for j in i + 1..nb {
+            let rj = range(j);
+            let (lo, hi) = q.split_at_mut(rj.start);
+            k.accumulate_mutual(sa.slice(ri.clone()), sa.slice(rj.clone()), &mut lo[ri.clone()], &mut hi[..rj.len()]);
+        }
+    }
+}
+
+/// Whether M2M and L2L use translations composed once into dense matrices (a homogeneous far
+/// kernel: one set for every level, kept process-wide and on disk), or run by kernel evaluation
+/// (a kernel with a length scale: children's equivalent densities evaluated on the parent's
+/// check surface, the parent's on the children's, then the level's check-to-equivalent product,
+/// as in Ying, Biros & Zorin 2004). Composing one octant's matrix costs two `3n x 3n x 3n`
+/// products, as much as evaluating it for about `3n` boxes (2598 at p 13), and a kernel with a
+/// length scale needs a set per box size: 16 matrices of 54 MB per level at p 13 (the Brinkman
+/// set-up of minutes and gigabytes in issue 12). By evaluation, M2M and L2L cost `n^2` kernel
+/// pairs per child per evaluation instead (`n = 6 (p - 1)^2 + 2`).
+fn composed_translations<K: Kernel>(far: &K) -> bool {
+    matches!(far.scaling(), Scaling::Homogeneous { .. })
+}
 
 /// Target boxes per M2L group (fixed: results do not depend on the thread count).
 const M2L_GROUP: usize = 32;
@@ -126,9 +168,10 @@ pub struct Engine<K: Kernel> {
     unit: Vec<Vec3>,
     tree: Option<Tree>,
     same_points: bool,
-    /// (operators, output scale) per level
-    c2e: Vec<(Arc<C2E>, f64)>,
-    /// parent-child translations, indexed by the parent's level
+    /// (operators, output scale) per level; levels 0 and 1 have no far field and none
+    c2e: Vec<Option<(Arc<C2E>, f64)>>,
+    /// parent-child translations, indexed by the parent's level; empty when M2M and L2L run by
+    /// kernel evaluation ([`composed_translations`])
     trans: Vec<Arc<Translations>>,
     up: EqSet,
     dn: EqSet,
@@ -147,6 +190,8 @@ pub struct Engine<K: Kernel> {
     disk: Option<DiskCache>,
     /// Keep the tree whatever the points do (up to [`FROZEN_SLACK`]).
     frozen: bool,
+    /// Sources = targets: P2P from one kernel evaluation per pair (default); else one-way sums.
+    two_way: bool,
 }
 
 impl<K: Kernel> Engine<K> {
@@ -174,6 +219,7 @@ impl<K: Kernel> Engine<K> {
             upf: Vec::new(),
             disk,
             frozen: false,
+            two_way: true,
         }
     }
 
@@ -188,6 +234,13 @@ impl<K: Kernel> Engine<K> {
 
     pub fn tree(&self) -> Option<&Tree> {
         self.tree.as_ref()
+    }
+
+    /// Sources = targets: evaluate each P2P pair once for both points (default, `true`) or run
+    /// one-way sums per leaf (`false`, the reference the two-way pass is measured and tested
+    /// against). Both are deterministic; they differ by round-off.
+    pub fn set_p2p_two_way(&mut self, on: bool) {
+        self.two_way = on;
     }
 
     /// Drop the cached tree (the next evaluation builds a fresh one).
@@ -325,15 +378,24 @@ impl<K: Kernel> Engine<K> {
             let tree = Tree::build(&xs, if same { &xs } else { &xt }, self.params);
             let disk = self.disk.as_ref();
             let hs: Vec<f64> = (0..tree.depth()).map(|l| 0.5 * tree.side / (1u64 << l) as f64).collect();
-            self.c2e = hs.iter().map(|&h| c2e_for(&self.far, self.p, h, disk, &mut st)).collect::<Result<_, _>>()?;
-            // translations are used with parents at levels 2..depth-1 only (M2M into level >= 2,
-            // L2L from level >= 2): only those are built ahead (and kept on disk)
-            let used = 2..tree.depth().saturating_sub(1);
-            self.trans = hs
+            // the passes use levels >= 2 only (no box of levels 0 and 1 is well separated from
+            // another): a kernel with a length scale would pay an SVD for each of them
+            self.c2e = hs
                 .iter()
                 .enumerate()
-                .map(|(l, &h)| translations_for(&self.far, self.p, h, disk.filter(|_| used.contains(&l)), &mut st))
+                .map(|(l, &h)| (l >= 2).then(|| c2e_for(&self.far, self.p, h, disk, &mut st)).transpose())
                 .collect::<Result<_, _>>()?;
+            self.trans = if composed_translations(&self.far) {
+                // translations are used with parents at levels 2..depth-1 only (M2M into level
+                // >= 2, L2L from level >= 2): only those are built ahead (and kept on disk)
+                let used = 2..tree.depth().saturating_sub(1);
+                hs.iter()
+                    .enumerate()
+                    .map(|(l, &h)| translations_for(&self.far, self.p, h, disk.filter(|_| used.contains(&l)), &mut st))
+                    .collect::<Result<_, _>>()?
+            } else {
+                Vec::new()
+            };
             self.up.init(&tree, &self.unit, R_INNER);
             self.dn.init(&tree, &self.unit, R_OUTER);
             self.upf = vec![0.0; tree.nodes.len() * self.plan.spec_len()];
@@ -427,19 +489,28 @@ impl<K: Kernel> Engine<K> {
         let plan = &self.plan;
         let hsz = plan.spec_len();
         for l in (2..nl).rev() {
-            let (ops, scale) = (&self.c2e[l].0, self.c2e[l].1);
+            let (ops, scale) = self.c2e[l].as_ref().map(|(o, s)| (o, *s)).expect("operators for levels >= 2");
             let up = &self.up;
             let range = tree.level_range(l);
             let bs: Vec<usize> = range.clone().filter(|&b| tree.nodes[b].nsrc() > 0).collect();
             let mut eq = vec![0.0; bs.len() * 3 * n];
-            // P2M at leaves: sources on the check surface, then one blocked check-to-equivalent
-            let lv: Vec<usize> = (0..bs.len()).filter(|&i| tree.nodes[bs[i]].leaf).collect();
+            // P2M at leaves: sources on the check surface, then one blocked check-to-equivalent;
+            // without composed translations internal boxes too: their children's equivalent
+            // densities on the check surface (M2M by kernel evaluation, children in octant order)
+            let composed = !self.trans.is_empty();
+            let lv: Vec<usize> = (0..bs.len()).filter(|&i| tree.nodes[bs[i]].leaf || !composed).collect();
             if !lv.is_empty() {
                 let mut chk = vec![[0.0; 3]; lv.len() * n];
                 chk.par_chunks_mut(n).zip(&lv).for_each_init(Vec::new, |pts, (chk, &i)| {
                     let node = &tree.nodes[bs[i]];
                     box_surface(unit, &node.center, R_OUTER, node.half, pts);
-                    far.accumulate(pts, srcv.slice(node.src.clone()), chk);
+                    if node.leaf {
+                        far.accumulate(pts, srcv.slice(node.src.clone()), chk);
+                    } else {
+                        for &c in node.children.iter().filter(|&&c| c != u32::MAX && up.has[c as usize]) {
+                            far.accumulate(pts, up.slice(c as usize, n), chk);
+                        }
+                    }
                 });
                 let mut le = vec![0.0; lv.len() * 3 * n];
                 ops.up.apply_batch(chk.as_flattened(), scale, &mut le);
@@ -448,8 +519,8 @@ impl<K: Kernel> Engine<K> {
                 }
             }
             // M2M at internal boxes: per child octant, one blocked product over the level
-            let tr = &self.trans[l];
-            for o in 0..8 {
+            for o in (0..8).filter(|_| composed) {
+                let tr = &self.trans[l];
                 let cols: Vec<(usize, usize)> = (0..bs.len())
                     .filter_map(|i| {
                         let c = tree.nodes[bs[i]].children[o];
@@ -484,7 +555,7 @@ impl<K: Kernel> Engine<K> {
         let t2 = Instant::now();
         let mut m2l = 0usize;
         for l in 2..nl {
-            let (ops, scale) = (&self.c2e[l].0, self.c2e[l].1);
+            let (ops, scale) = self.c2e[l].as_ref().map(|(o, s)| (o, *s)).expect("operators for levels >= 2");
             let (up, dn) = (&self.up, &self.dn);
             let upf = &self.upf;
             let hw = tree.nodes[tree.level_start[l]].half;
@@ -495,7 +566,9 @@ impl<K: Kernel> Engine<K> {
             let bs: Vec<usize> = tree.level_range(l).filter(|&b| tree.nodes[b].ntgt() > 0).collect();
             let mut chk = vec![[0.0; 3]; bs.len() * n];
             let mut any = vec![false; bs.len()];
-            // P2L (X list) by kernel evaluation
+            // P2L (X list) by kernel evaluation; without composed translations also L2L: the
+            // parent's downward equivalent density on the check surface
+            let composed = !self.trans.is_empty();
             chk.par_chunks_mut(n).zip(any.par_iter_mut()).zip(&bs).for_each_init(Vec::new, |pts, ((chk, any), &b)| {
                 let node = &tree.nodes[b];
                 box_surface(unit, &node.center, R_INNER, node.half, pts);
@@ -505,6 +578,11 @@ impl<K: Kernel> Engine<K> {
                         far.accumulate(pts, srcv.slice(an.src.clone()), chk);
                         *any = true;
                     }
+                }
+                let pa = node.parent as usize;
+                if !composed && dn.has[pa] {
+                    far.accumulate(pts, dn.slice(pa, n), chk);
+                    *any = true;
                 }
             });
             // M2L (V list) by FFT, targets in groups of M2L_GROUP (Morton order, so a group's
@@ -586,12 +664,12 @@ impl<K: Kernel> Engine<K> {
             }
             drop(chk);
             // L2L: per octant of the box in its parent, one blocked product over the level
-            let tr = &self.trans[l - 1];
             let octant = |b: usize| -> usize {
                 let a = tree.nodes[b].anchor;
                 (((a[0] & 1) << 2) | ((a[1] & 1) << 1) | (a[2] & 1)) as usize
             };
-            for o in 0..8 {
+            for o in (0..8).filter(|_| composed) {
+                let tr = &self.trans[l - 1];
                 let cols: Vec<(usize, usize)> = (0..bs.len())
                     .filter_map(|i| {
                         let pa = tree.nodes[bs[i]].parent as usize;
@@ -628,9 +706,11 @@ impl<K: Kernel> Engine<K> {
         let leaves: Vec<usize> =
             (0..tree.nodes.len()).filter(|&b| tree.nodes[b].leaf && tree.nodes[b].ntgt() > 0).collect();
         // Sources = targets: each P2P pair of leaves (A, B) is evaluated once for both
-        // (`Kernel::accumulate_mutual`, by the lower-numbered leaf); B's share is kept and added
-        // after all leaves, in leaf order. Separate targets: one-way sums per leaf.
-        let mutual = self.same_points;
+        // (`Kernel::accumulate_mutual`, by the lower-numbered leaf), a leaf with itself by
+        // `self_two_way`; B's share is kept and added after all leaves, in leaf order, so no two
+        // threads write one output and the sums' order is fixed. Separate targets (or two-way
+        // off): one-way sums per leaf.
+        let mutual = self.same_points && self.two_way;
         let res: Vec<LeafOut> = leaves
             .par_iter()
             .map(|&b| {
@@ -661,17 +741,14 @@ impl<K: Kernel> Engine<K> {
                         }
                         pairs += un.nsrc() * sa.len();
                         if u == b {
-                            kernel.accumulate(&pa, sa, &mut q);
+                            self_two_way(kernel, &pa, sa, &mut q);
+                        } else if sa.len().min(un.nsrc()) < TWO_WAY_MIN {
+                            // small leaves: each side one-way (the condition is symmetric, so
+                            // the other leaf does the same)
+                            kernel.accumulate(&pa, src_orig.slice(un.src.clone()), &mut q);
                         } else if u > b {
                             let mut qb = vec![[0.0; 3]; un.nsrc()];
-                            let sb = src_orig.slice(un.src.clone());
-                            if sa.len().max(sb.len()) <= MUTUAL_MAX {
-                                kernel.accumulate_mutual(sa, sb, &mut q, &mut qb);
-                            } else {
-                                let pb: Vec<Vec3> = (0..sb.len()).map(|j| [sb.x[j], sb.y[j], sb.z[j]]).collect();
-                                kernel.accumulate(&pa, sb, &mut q);
-                                kernel.accumulate(&pb, sa, &mut qb);
-                            }
+                            kernel.accumulate_mutual(sa, src_orig.slice(un.src.clone()), &mut q, &mut qb);
                             shares.push((u, qb));
                         } else if !tree.lists.u[u].contains(&(b as u32)) {
                             // (U lists are symmetric; kept correct should one not be)

@@ -11,8 +11,10 @@
 //!   creates a box narrower than `far_field_radius(tol / 10)` (where `G_k` equals the Oseen tensor
 //!   to `tol / 10`), and every far-field pair is separated by at least one width of the smaller
 //!   box, so no pair closer than that radius is left to the far field;
-//! * [`KernelSpec::Brinkman`]: not scale-invariant, so its check-to-equivalent operators are built
-//!   per level; no interaction is skipped.
+//! * [`KernelSpec::Brinkman`]: not scale-invariant, so its check-to-equivalent operators and M2L
+//!   tables are built per box size (levels 2 and deeper only); M2M and L2L run by kernel
+//!   evaluation instead of composed matrices (see `engine::composed_translations`); no
+//!   interaction is skipped.
 //!
 //! ```no_run
 //! use lamina_fmm::{Fmm, FmmOptions};
@@ -283,6 +285,18 @@ impl Fmm {
             Inner::Oseen(e) => e.set_frozen(frozen),
             Inner::Regularized(e) => e.set_frozen(frozen),
             Inner::Brinkman(e) => e.set_frozen(frozen),
+        }
+    }
+
+    /// Sources = targets: evaluate each near-field (P2P) pair once for both of its points
+    /// (`true`, the default) or by one-way sums per leaf (`false`: the reference that the two-way
+    /// pass is measured and tested against). Either is deterministic and independent of the
+    /// thread count; they agree to round-off.
+    pub fn set_p2p_two_way(&mut self, on: bool) {
+        match &mut self.inner {
+            Inner::Oseen(e) => e.set_p2p_two_way(on),
+            Inner::Regularized(e) => e.set_p2p_two_way(on),
+            Inner::Brinkman(e) => e.set_p2p_two_way(on),
         }
     }
 
