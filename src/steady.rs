@@ -130,6 +130,67 @@ impl Prepared {
         Ok(())
     }
 
+    /// The material-rotation generator at the state `x`, for a generated disc (whose rest state
+    /// is invariant under rotations about z); `None` for other sheets.
+    ///
+    /// Rotating the material labels of a steady state, `x(X) -> x(R_theta X)`, gives another
+    /// steady state of the continuum model (same shape, same stresses): an exactly neutral
+    /// in-plane mode with generator `g(X) = (dx/dX) (z x X)`. The paper's mesh (rings of `4k`
+    /// nodes) keeps only the 90-degree rotations, so the discrete mode is near-neutral (a small
+    /// eigenvalue of either sign, a mesh artefact, not a change of shape). `g` is the area-weighted
+    /// nodal average of the per-triangle deformation gradient applied to `z x X`, made mean-free
+    /// and of unit length.
+    pub fn material_rotation_generator(&self, x: &[Vec3]) -> Option<Vec<f64>> {
+        if self.scene.sheet.shape != crate::mesh::Shape::Disc || self.scene.sheet.mesh.is_some() {
+            return None;
+        }
+        let rest = &self.mesh.nodes;
+        let n = rest.len();
+        if x.len() != n {
+            return None;
+        }
+        let mut g = vec![0.0; 3 * n];
+        let mut w = vec![0.0; n];
+        for t in &self.mesh.tris {
+            let [a, b, c] = *t;
+            let e1 = [rest[b][0] - rest[a][0], rest[b][1] - rest[a][1]];
+            let e2 = [rest[c][0] - rest[a][0], rest[c][1] - rest[a][1]];
+            let det = e1[0] * e2[1] - e2[0] * e1[1];
+            if det == 0.0 {
+                continue;
+            }
+            let area = 0.5 * det.abs();
+            // [e1 e2]^-1
+            let inv = [[e2[1] / det, -e2[0] / det], [-e1[1] / det, e1[0] / det]];
+            for q in [a, b, c] {
+                let r = [-rest[q][1], rest[q][0]];
+                // (dX-frame coefficients of r) then F r = [f1 f2] inv r
+                let s0 = inv[0][0] * r[0] + inv[0][1] * r[1];
+                let s1 = inv[1][0] * r[0] + inv[1][1] * r[1];
+                for k in 0..3 {
+                    let f1 = x[b][k] - x[a][k];
+                    let f2 = x[c][k] - x[a][k];
+                    g[3 * q + k] += area * (f1 * s0 + f2 * s1);
+                }
+                w[q] += area;
+            }
+        }
+        for q in 0..n {
+            if w[q] > 0.0 {
+                for k in 0..3 {
+                    g[3 * q + k] /= w[q];
+                }
+            }
+        }
+        crate::solve::eigs::project_mean_free(&mut g);
+        let s = g.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !(s > 0.0 && s.is_finite()) {
+            return None;
+        }
+        g.iter_mut().for_each(|v| *v /= s);
+        Some(g)
+    }
+
     /// Observables of the state `x` (also evaluates `G` there; `resid` is the run's steady residual).
     pub fn measure(&mut self, x: &[Vec3]) -> Result<(Observables, Vec<Vec3>), SimError> {
         let mut v = vec![[0.0; 3]; x.len()];
@@ -176,7 +237,13 @@ impl Folder {
     }
 
     /// A finished checkpoint holding `x`, so that `init.from` can start from it.
+    ///
+    /// It must pass [`crate::output::validate_checkpoint`] as `init.from` reads it: time `t = 0`,
+    /// a positive step `h` (the scene's rk4 step; a solver has none, and a run started from
+    /// here takes its own), and no frames (their "times" are iteration or point numbers, past
+    /// `t`; the frames are listed in `sheet.pvd`).
     pub fn checkpoint(&self, p: &Prepared, x: &[Vec3]) -> Result<(), RunError> {
+        let h = p.scene.time.dt.filter(|d| d.is_finite() && *d > 0.0).unwrap_or(p.scene.time.dt_max);
         let ck = Checkpoint {
             format: CHECKPOINT_FORMAT.into(),
             version: 1,
@@ -185,12 +252,12 @@ impl Folder {
             t: 0.0,
             steps: 0,
             rejected_steps: 0,
-            h: 0.0,
+            h,
             err_prev: 0.0,
             next_row: 0,
             next_frame: 0,
             next_checkpoint: 0,
-            frames: self.frames.clone(),
+            frames: Vec::new(),
             l_history: Vec::new(),
             finished: true,
             x: x.to_vec(),

@@ -285,3 +285,63 @@ fn jacobian_through_the_fmm_matches_the_direct_one() {
     let e = rel_diff(&jf, &jd);
     assert!(e < 1e-4, "FMM JVP vs direct JVP: {e:e}");
 }
+
+#[test]
+fn a_steady_checkpoint_starts_a_run() {
+    // `lamina steady` and `lamina continue` write checkpoint.json so that `init.from` can start
+    // a time-stepped run from a solver's state. Their checkpoints used to hold h = 0 and frames
+    // labelled by iteration number (past t = 0), which `init.from` refused.
+    let mut p = prepared(&["ca=0.25"]);
+    let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, ..Default::default() };
+    let x0 = p.x0.clone();
+    let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
+    assert!(r.converged);
+    let dir = std::env::temp_dir().join(format!("lamina-test-steady-ck-{}", std::process::id()));
+    let mut folder = lamina::steady::Folder::create(&dir, true).unwrap();
+    folder.frame(&mut p, &x0, 0.0).unwrap();
+    folder.frame(&mut p, &r.x, r.history.len() as f64).unwrap();
+    folder.checkpoint(&p, &r.x).unwrap();
+    let from = format!("init.from={:?}", dir.to_str().unwrap());
+    let q = prepare(Scene::from_toml_str("", "test", &["sheet.resolution=4".to_string(), from]).unwrap());
+    let _ = std::fs::remove_dir_all(&dir);
+    let q = q.unwrap_or_else(|e| panic!("init.from a steady checkpoint: {e}"));
+    assert!(rel_diff(&q.x0, &r.x) < 1e-14, "{}", rel_diff(&q.x0, &r.x));
+}
+
+#[test]
+fn eigenvectors_of_a_flat_state_are_in_or_out_of_plane() {
+    // on a flat sheet (z = 0) the out-of-plane displacements are an invariant subspace of J:
+    // each eigenvector lies in it or in its complement, and out_of_plane says which
+    let mut p = prepared(&["ca=0.25"]);
+    let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, ..Default::default() };
+    let x0 = p.x0.clone();
+    let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
+    assert!(r.converged);
+    assert!(r.x.iter().all(|q| q[2].abs() < 1e-14));
+    let lp = p.sys.linearize(&r.x).unwrap();
+    let eo = EigOptions {
+        count: 6,
+        m0: p.m0,
+        kernel: Some(p.scene.kernel()),
+        material_rotation: p.material_rotation_generator(&r.x),
+        ..Default::default()
+    };
+    let (eigs, _) = rightmost_eigenvalues(&mut p.sys, &lp, None, &eo).unwrap();
+    // the disc's material rotation (rest state rotated under the deformed shape): neutral in
+    // the continuum, near-neutral on the mesh; the eigenvalue nearest zero, in plane
+    let rot = eigs.iter().max_by(|a, b| a.material_rotation.partial_cmp(&b.material_rotation).unwrap()).unwrap();
+    assert!(rot.material_rotation > 0.9 && rot.out_of_plane < 1e-8, "{eigs:?}");
+    assert!(eigs.iter().all(|e| e.re.abs() >= rot.re.abs()) && rot.re.abs() < 0.05, "{eigs:?}");
+    assert_eq!(lamina::solve::eigs::unstable_shape_count(&eigs), 0, "{eigs:?}");
+    // (an unconverged Ritz vector mixes the two subspaces by about its residual)
+    for e in eigs.iter().filter(|e| e.residual < 1e-5) {
+        assert!(e.out_of_plane < 1e-6 || e.out_of_plane > 1.0 - 1e-6, "{eigs:?}");
+    }
+    assert!(eigs.iter().any(|e| e.out_of_plane > 0.5), "no out-of-plane mode among {eigs:?}");
+    assert!(eigs.iter().any(|e| e.out_of_plane < 0.5), "no in-plane mode among {eigs:?}");
+    // the rigid tilts (z = a x + b y: no elastic force to first order) move with the flow's
+    // v_z = -z: eigenvalue -1, out of plane
+    for e in eigs.iter().filter(|e| (e.re + 1.0).abs() < 1e-6) {
+        assert!(e.out_of_plane > 0.5, "{e:?}");
+    }
+}

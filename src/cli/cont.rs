@@ -5,7 +5,11 @@
 //! `--from` (from the scene's initial state), then steps towards `--to` through folds, until the
 //! parameter leaves `[from, to]`, `--max-points` is reached, or the sheet stretches beyond
 //! `stop.max_stretch`. Writes `branch.csv` (one row per point: `param, l, lx, ly, lz, dmax, area,
-//! e_elastic, e_bending, unstable, eig0_re, eig0_im, ...`), `manifest.json` (`"folds"`,
+//! e_elastic, e_bending, unstable`, then with `--eigs N > 0` `unstable_in_plane` (the unstable
+//! eigenvectors mostly in the x-y plane), `unstable_shape` (those, less the disc's near-neutral
+//! material-rotation mode: see `Prepared::material_rotation_generator`) and per eigenvalue
+//! `eigK_re, eigK_im, eigK_oop` (out-of-plane share of the eigenvector), `eigK_rot` (overlap with
+//! the material rotation); then `residual, ds, newton, gmres, fold`), `manifest.json` (`"folds"`,
 //! `"branch_points"`), a frame per point in `sheet.pvd`, `branch.svg` (l against the parameter,
 //! stable solid, unstable dashed) and `checkpoint.json` (the last point).
 
@@ -13,6 +17,7 @@ use anyhow::Context;
 use lamina::plot::{Plot, Series};
 use lamina::scene::Scene;
 use lamina::solve::continuation::{ContOptions, Continuation, Point, Special, State};
+use lamina::solve::eigs::{unstable_in_plane_count, unstable_shape_count};
 use lamina::solve::newton::{extent, solve_steady, SteadyOptions};
 use lamina::steady::{get_param, prepare, Folder};
 use std::io::Write;
@@ -118,9 +123,15 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         .iter()
         .map(|s| s.to_string())
         .collect();
+    if a.eigs > 0 {
+        cols.push("unstable_in_plane".into());
+        cols.push("unstable_shape".into());
+    }
     for k in 0..a.eigs {
         cols.push(format!("eig{k}_re"));
         cols.push(format!("eig{k}_im"));
+        cols.push(format!("eig{k}_oop"));
+        cols.push(format!("eig{k}_rot"));
     }
     cols.extend(["residual", "ds", "newton", "gmres", "fold"].iter().map(|s| s.to_string()));
     let bpath = a.out.join("branch.csv");
@@ -205,8 +216,16 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             let l = extent(&s.x, axis);
             if !quiet {
                 eprintln!(
-                    "  {param} = {:.6}  l = {l:.5}  newton {nit}  gmres {gm}  ds {ds:.3e}  unstable {:?}",
-                    s.p, u
+                    "  {param} = {:.6}  l = {l:.5}  newton {nit}  gmres {gm}  ds {ds:.3e}  unstable {:?}  eigs {}",
+                    s.p,
+                    u,
+                    e.iter()
+                        .map(|v| format!(
+                            "{:.5}{:+.5}i(z {:.2} rot {:.2})",
+                            v.re, v.im, v.out_of_plane, v.material_rotation
+                        ))
+                        .collect::<Vec<_>>()
+                        .join(" ")
                 );
             }
             let outside = s.p < lo - 1e-12 || s.p > hi + 1e-12;
@@ -251,15 +270,23 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             format!("{:.8e}", o.e_bending),
             pt.unstable.map(|u| u.to_string()).unwrap_or_default(),
         ];
+        if a.eigs > 0 {
+            let has = pt.unstable.is_some();
+            row.push(if has { unstable_in_plane_count(&pt.eigs).to_string() } else { String::new() });
+            row.push(if has { unstable_shape_count(&pt.eigs).to_string() } else { String::new() });
+        }
         for q in 0..a.eigs {
             match pt.eigs.get(q) {
                 Some(e) => {
                     row.push(format!("{:.8e}", e.re));
                     row.push(format!("{:.8e}", e.im));
+                    row.push(format!("{:.3}", e.out_of_plane));
+                    row.push(format!("{:.3}", e.material_rotation));
                 }
                 None => {
-                    row.push(String::new());
-                    row.push(String::new());
+                    for _ in 0..4 {
+                        row.push(String::new());
+                    }
                 }
             }
         }

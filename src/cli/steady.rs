@@ -146,13 +146,19 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     if a.eigs > 0 && outcome == "steady" {
         let lp = p.sys.linearize(&x)?;
         let t = phase.generator(&x);
-        let eo = EigOptions { count: a.eigs, m0: p.m0, kernel: Some(p.scene.kernel()), ..Default::default() };
+        let eo = EigOptions {
+            count: a.eigs,
+            m0: p.m0,
+            kernel: Some(p.scene.kernel()),
+            material_rotation: p.material_rotation_generator(&x),
+            ..Default::default()
+        };
         let (eigs, st) = rightmost_eigenvalues(&mut p.sys, &lp, t.as_deref(), &eo)?;
-        let mut text = String::from("k,re,im,residual,neutral,converged\n");
+        let mut text = String::from("k,re,im,residual,neutral,converged,out_of_plane,material_rotation\n");
         for (k, e) in eigs.iter().enumerate() {
             text.push_str(&format!(
-                "{k},{:.10e},{:.10e},{:.3e},{},{}\n",
-                e.re, e.im, e.residual, e.neutral, e.converged
+                "{k},{:.10e},{:.10e},{:.3e},{},{},{:.6},{:.6}\n",
+                e.re, e.im, e.residual, e.neutral, e.converged, e.out_of_plane, e.material_rotation
             ));
         }
         folder.write_text("eigenvalues.csv", &text)?;
@@ -160,7 +166,15 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         if !a.quiet {
             eprintln!(
                 "  rightmost eigenvalues: {}",
-                eigs.iter().map(|e| format!("{:.5}{:+.5}i", e.re, e.im)).collect::<Vec<_>>().join(", ")
+                eigs.iter()
+                    .map(|e| {
+                        format!(
+                            "{:.5}{:+.5}i (out of plane {:.2}, material rotation {:.2})",
+                            e.re, e.im, e.out_of_plane, e.material_rotation
+                        )
+                    })
+                    .collect::<Vec<_>>()
+                    .join(", ")
             );
         }
         unstable = serde_json::json!(nu);

@@ -448,6 +448,7 @@ impl<'a> Continuation<'a> {
             count: self.opts.eigs,
             m0: self.prep.m0,
             kernel: Some(self.prep.scene.kernel()),
+            material_rotation: self.prep.material_rotation_generator(&s.x),
             ..Default::default()
         };
         let (e, st) = rightmost_eigenvalues(&mut self.prep.sys, &lp, g.as_deref(), &eo)?;

@@ -37,6 +37,14 @@ pub struct Eig {
     pub neutral: bool,
     /// `residual <= tol` (unconverged values are estimates only).
     pub converged: bool,
+    /// The share of the eigenvector's squared norm in its z components (real and imaginary
+    /// parts): 1 for an out-of-plane mode of a sheet in the x-y plane, 0 for an in-plane one
+    /// (on a flat sheet the two subspaces are invariant and the share is 0 or 1 to round-off).
+    pub out_of_plane: f64,
+    /// `|cos|` of the angle between the eigenvector (complex: the largest over its span) and
+    /// [`EigOptions::material_rotation`] (0 without one): near 1 for the disc's near-neutral
+    /// material-rotation mode ([`crate::steady::Prepared::material_rotation_generator`]).
+    pub material_rotation: f64,
 }
 
 /// Settings.
@@ -52,11 +60,23 @@ pub struct EigOptions {
     /// The kernel, for the exact (direct-sum) geometric term of the Jacobian; `None`: central
     /// differences of the mobility (any backend, linear only to ~1e-11).
     pub kernel: Option<lamina_kernels::KernelSpec>,
+    /// The material-rotation generator (mean-free, unit length), to measure each eigenvector's
+    /// overlap with it ([`Eig::material_rotation`]).
+    pub material_rotation: Option<Vec<f64>>,
 }
 
 impl Default for EigOptions {
     fn default() -> Self {
-        EigOptions { count: 6, sigma: 0.05, krylov: 40, restarts: 6, tol: 1e-8, m0: 1.0, kernel: None }
+        EigOptions {
+            count: 6,
+            sigma: 0.05,
+            krylov: 40,
+            restarts: 6,
+            tol: 1e-8,
+            m0: 1.0,
+            kernel: None,
+            material_rotation: None,
+        }
     }
 }
 
@@ -200,6 +220,13 @@ pub fn rightmost_eigenvalues(
                 break;
             }
             v.push(w.iter().map(|x| x / hn).collect());
+            // early exit: the wanted Ritz values of the leading (j+1) x (j+1) Hessenberg
+            // block already meet the tolerance (checked every 4 steps; same test as below)
+            let kk = j + 1;
+            if kk < m && kk >= (want + 4).max(12) && kk % 4 == 0 && ritz_converged(&h, kk, want, opts.tol) {
+                k_used = kk;
+                break;
+            }
         }
         let k = k_used;
         if k == 0 {
@@ -249,7 +276,40 @@ pub fn rightmost_eigenvalues(
             }
             let nx = norm(&xr).max(1e-300);
             axpy(1.0 / nx, &xr, &mut restart_vec);
-            eigs.push(Eig { re: lre, im: lim, residual: resid, neutral, converged: resid <= opts.tol });
+            let mut xi = vec![0.0; n3];
+            for r in 0..k {
+                axpy(u[(r, i)].im, &v[r], &mut xi);
+            }
+            let (mut zz, mut all) = (0.0, 0.0);
+            for q in 0..n3 {
+                let a2 = xr[q] * xr[q] + xi[q] * xi[q];
+                all += a2;
+                if q % 3 == 2 {
+                    zz += a2;
+                }
+            }
+            let out_of_plane = if all > 0.0 { zz / all } else { 0.0 };
+            let material_rotation = match &opts.material_rotation {
+                Some(g) if all > 0.0 => {
+                    let gn = norm(g);
+                    let (cr, ci) = (dot(&xr, g), dot(&xi, g));
+                    if gn > 0.0 {
+                        (cr * cr + ci * ci).sqrt() / (all.sqrt() * gn)
+                    } else {
+                        0.0
+                    }
+                }
+                _ => 0.0,
+            };
+            eigs.push(Eig {
+                re: lre,
+                im: lim,
+                residual: resid,
+                neutral,
+                converged: resid <= opts.tol,
+                out_of_plane,
+                material_rotation,
+            });
         }
         eigs.sort_by(|a, b| b.re.partial_cmp(&a.re).unwrap_or(std::cmp::Ordering::Equal));
         best = eigs;
@@ -267,7 +327,37 @@ pub fn rightmost_eigenvalues(
     Ok((best, stats))
 }
 
+/// Whether the `want` Ritz values of largest modulus of the leading `k x k` block of the
+/// Hessenberg matrix `h` (with `h[k][k-1]` the next subdiagonal entry) have residual estimates
+/// `|h_{k+1,k} y_k| / |y| / |mu|` at most `tol`.
+fn ritz_converged(h: &[Vec<f64>], k: usize, want: usize, tol: f64) -> bool {
+    let hm = faer::Mat::<f64>::from_fn(k, k, |i, j| h[i][j]);
+    let Ok(evd) = hm.eigen() else { return false };
+    let s = evd.S();
+    let u = evd.U();
+    let mut pairs: Vec<(usize, f64)> = (0..k).map(|i| (i, s[i].re.hypot(s[i].im))).collect();
+    pairs.sort_by(|a, b| b.1.partial_cmp(&a.1).unwrap_or(std::cmp::Ordering::Equal));
+    let hk1 = h[k][k - 1];
+    pairs.iter().take(want).all(|&(i, amu)| {
+        let ynorm: f64 = (0..k).map(|r| u[(r, i)].re.powi(2) + u[(r, i)].im.powi(2)).sum::<f64>().sqrt();
+        let last = u[(k - 1, i)];
+        hk1 * last.re.hypot(last.im) / ynorm.max(1e-300) / amu.max(1e-300) <= tol
+    })
+}
+
 /// The number of unstable (positive real part, not neutral) eigenvalues.
 pub fn unstable_count(eigs: &[Eig]) -> usize {
     eigs.iter().filter(|e| e.re > 0.0 && !e.neutral).count()
+}
+
+/// The number of unstable in-plane eigenvalues (those of [`unstable_count`] whose eigenvector
+/// lies mostly in the x-y plane, `out_of_plane < 0.5`).
+pub fn unstable_in_plane_count(eigs: &[Eig]) -> usize {
+    eigs.iter().filter(|e| e.re > 0.0 && !e.neutral && e.out_of_plane < 0.5).count()
+}
+
+/// The number of unstable in-plane eigenvalues that change the shape: those of
+/// [`unstable_in_plane_count`] that are not the material-rotation mode (`material_rotation < 0.5`).
+pub fn unstable_shape_count(eigs: &[Eig]) -> usize {
+    eigs.iter().filter(|e| e.re > 0.0 && !e.neutral && e.out_of_plane < 0.5 && e.material_rotation < 0.5).count()
 }
