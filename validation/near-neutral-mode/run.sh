@@ -31,4 +31,12 @@ tail -n 1 "$W/ts_ca0.30.err" >> "$R/ts_ca0.30.txt"
 # the material-rotation amplitude in the frames (t = 0, 25, ..., 250)
 python3 validation/near-neutral-mode/rotation_mode.py "$W/steady_ca0.30/frames/frame_00000.vtp" \
   "$W/steady_ca0.30/checkpoint.json" "$W"/ts_ca0.30/frames/frame_*.vtp > "$R/rotation_mode.csv"
+# the rightmost eigenvalue (the material rotation) on other meshes
+for r in 10 14 28; do
+  $T $B steady --set ca=0.30 --set sheet.resolution=$r --eigs 1 --threads 1 --force --out "$W/steady_eigs1_ca0.30_r$r" \
+    > "$W/steady_eigs1_ca0.30_r$r.txt" 2>&1
+  mkdir -p "$R/mesh/r$r"
+  cp "$W/steady_eigs1_ca0.30_r$r/eigenvalues.csv" "$W/steady_eigs1_ca0.30_r$r/manifest.json" "$R/mesh/r$r/"
+  grep -v "step " "$W/steady_eigs1_ca0.30_r$r.txt" > "$R/mesh/r$r/steady.txt"
+done
 python3 validation/near-neutral-mode/postprocess.py
