@@ -21,10 +21,15 @@ T="/usr/bin/time -f wall_s=%e,maxrss_kb=%M"
 S="--set sheet.resolution=20 --threads 1 --force"
 $T $B continue --param ca --from 0.2 --to 0.45 --ds 0.02 --ds-max 0.3 --max-points 80 --eigs 0 \
   --set c=2e-5 $S --out "$W/c2e-5" > "$W/c2e-5.txt" 2> "$W/c2e-5.log"
-$T $B steady --set c=2e-5 --set ca=0.33 --eigs 3 $S --out "$W/steady_ca0.33_rest" > "$W/steady_ca0.33_rest.txt" 2>&1
+$T $B steady --set c=2e-5 --set ca=0.33 $S --out "$W/steady_ca0.33_rest" > "$W/steady_ca0.33_rest.txt" 2>&1
 $T $B steady --set c=2e-5 --set ca=0.40 $S --out "$W/steady_ca0.40_rest" > "$W/steady_ca0.40_rest.txt" 2>&1
-$T $B steady --set c=2e-5 --set ca=0.33 --eigs 3 --set init.from="$W/steady_ca0.40_rest" $S \
+$T $B steady --set c=2e-5 --set ca=0.33 --set init.from="$W/steady_ca0.40_rest" $S \
   --out "$W/steady_ca0.33_stretched" > "$W/steady_ca0.33_stretched.txt" 2>&1
+# their eigenvalues (Newton restarts at the converged state: 0 steps)
+$T $B steady --set c=2e-5 --set ca=0.33 --eigs 3 --set init.from="$W/steady_ca0.33_stretched" $S \
+  --out "$W/eigs_ca0.33_stretched" > "$W/eigs_ca0.33_stretched.txt" 2>&1
+$T $B steady --set c=2e-5 --set ca=0.33 --eigs 3 --set init.from="$W/steady_ca0.33_rest" $S \
+  --out "$W/eigs_ca0.33_compact" > "$W/eigs_ca0.33_compact.txt" 2>&1
 $T $B continue --param ca --from 0.2 --to 0.45 --ds 0.02 --ds-max 0.3 --max-points 80 --eigs 0 \
   --set c=1e-4 $S --out "$W/c1e-4" > "$W/c1e-4.txt" 2> "$W/c1e-4.log"
 $T $B continue --param ca --from 0.2 --to 0.45 --ds 0.02 --ds-max 0.3 --max-points 80 --eigs 3 \
@@ -34,7 +39,7 @@ for c in c2e-5 c1e-4 c2e-5_r10; do
   mkdir -p "$R/$c"
   cp "$W/$c/branch.csv" "$W/$c/branch.svg" "$W/$c/manifest.json" "$W/$c.txt" "$W/$c.log" "$R/$c/"
 done
-for s in steady_ca0.33_rest steady_ca0.40_rest steady_ca0.33_stretched; do
+for s in steady_ca0.33_rest steady_ca0.40_rest steady_ca0.33_stretched eigs_ca0.33_compact eigs_ca0.33_stretched; do
   mkdir -p "$R/$s"
   cp "$W/$s/manifest.json" "$W/$s/newton.csv" "$W/$s.txt" "$R/$s/"
   if [ -f "$W/$s/eigenvalues.csv" ]; then cp "$W/$s/eigenvalues.csv" "$R/$s/"; fi
