@@ -29,11 +29,14 @@
 //!
 //! # Stability
 //! With `eigs > 0`, the rightmost eigenvalues ([`super::eigs`]) are computed at every point and
-//! `unstable` counts those with positive real part. A change of `unstable` without a fold between
+//! `unstable` counts those with positive real part that deform the sheet
+//! ([`super::eigs::unstable_deforming_count`]: the disc's near-neutral material-rotation mode, a
+//! rotation of the material under an unchanged shape, is left out; it made spurious branch-point
+//! candidates). A change of `unstable` without a fold between
 //! two points is reported as a branch point candidate (a symmetry-breaking pitchfork on the
 //! paper's mirror-symmetric meshes), with the bracket in `p`.
 
-use super::eigs::{project_mean_free, rightmost_eigenvalues, unstable_count, Eig, EigOptions};
+use super::eigs::{project_mean_free, rightmost_eigenvalues, unstable_deforming_count, Eig, EigOptions};
 use super::jacobian::{JvpScratch, LinPoint};
 use super::krylov::{dot, gmres, GmresOpts, LinOp, Precond};
 use super::newton::{pinning_shift, residual, shift, Phase};
@@ -453,7 +456,7 @@ impl<'a> Continuation<'a> {
         };
         let (e, st) = rightmost_eigenvalues(&mut self.prep.sys, &lp, g.as_deref(), &eo)?;
         self.mobility_applications += st.mobility_applications + 1;
-        let u = unstable_count(&e);
+        let u = unstable_deforming_count(&e);
         Ok((e, Some(u)))
     }
 

@@ -350,6 +350,14 @@ pub fn unstable_count(eigs: &[Eig]) -> usize {
     eigs.iter().filter(|e| e.re > 0.0 && !e.neutral).count()
 }
 
+/// The number of unstable eigenvalues that deform the sheet: those of [`unstable_count`] that
+/// are not the disc's material-rotation mode (`material_rotation < 0.5`; a rotation of the
+/// material under an unchanged shape, near-neutral and mesh-made: `validation/near-neutral-mode`).
+/// Out-of-plane modes count (buckling). This is what branch stability and branch points use.
+pub fn unstable_deforming_count(eigs: &[Eig]) -> usize {
+    eigs.iter().filter(|e| e.re > 0.0 && !e.neutral && e.material_rotation < 0.5).count()
+}
+
 /// The number of unstable in-plane eigenvalues (those of [`unstable_count`] whose eigenvector
 /// lies mostly in the x-y plane, `out_of_plane < 0.5`).
 pub fn unstable_in_plane_count(eigs: &[Eig]) -> usize {
