@@ -22,6 +22,9 @@ mkdir -p "$RUNS" "$R"
 common() { # rings
   echo --set ca=0.3 --set sheet.resolution=$1 --set output.frames_every=0
 }
+# From 56 rings (FMM, hydro.tol = 1e-6) Newton stalls at a relative residual ~9e-9 (the FMM's
+# error), so those runs ask for 1e-8 instead of the default 1e-10.
+ntol() { if [[ $1 -ge 56 ]]; then echo --tol 1e-8; fi; }
 backend_for() { if [[ $1 -ge 56 ]]; then echo fmm; else echo direct; fi; }
 
 timed() { # case stage rings backend -- command...
@@ -52,27 +55,34 @@ run_case() {
         --set hydro.backend=$b --set time.method=imex --set time.rtol=1e-4 --set init.rotate=[30,15,0] \
         --set stop.t_max=12 --set output.every=1
       keep "$RUNS/$c-imex" "$R/$c/imex"
-      timed "$c" newton "$n" "$b" -- $L steady -q --threads "$T" --dt0 1e6 --out "$RUNS/$c-newton" --force \
+      timed "$c" newton "$n" "$b" -- $L steady -q --threads "$T" $(ntol "$n") --dt0 1e6 --out "$RUNS/$c-newton" --force \
         $(common "$n") --set hydro.backend=$b --set init.from="$RUNS/$c-imex"
       keep "$RUNS/$c-newton" "$R/$c/newton" ;;
     rest|kfix|restfmm)
       local extra=""
       [[ $kind == kfix ]] && extra="--set hydro.kappa=43.684"
       [[ $kind == restfmm ]] && b=fmm
-      timed "$c" newton "$n" "$b" -- $L steady -q --threads "$T" --out "$RUNS/$c" --force $(common "$n") \
+      timed "$c" newton "$n" "$b" -- $L steady -q --threads "$T" $(ntol "$n") --out "$RUNS/$c" --force $(common "$n") \
         --set hydro.backend=$b $extra
       keep "$RUNS/$c" "$R/$c/newton" ;;
     eigtilt|eigrest)
-      # the rightmost eigenvalues at the converged state of tilt-N / rest-N (Newton restarts there)
-      local from=$RUNS/tilt-$n-newton; [[ $kind == eigrest ]] && from=$RUNS/rest-$n
-      timed "$c" eigs "$n" "$b" -- $L steady -q --threads "$T" --eigs 4 --out "$RUNS/$c" --force \
-        $(common "$n") --set hydro.backend=$b --set init.from="$from"
+      # the rightmost eigenvalues at the state of tilt-N / rest-N: the Newton solve is repeated
+      # (a steady run's folder can't be init.from: "checkpoint.json: h = 0 (must be finite and > 0)")
+      local from=(--dt0 1e6 --set init.from="$RUNS/tilt-$n-imex"); [[ $kind == eigrest ]] && from=()
+      timed "$c" eigs "$n" "$b" -- $L steady -q --threads "$T" $(ntol "$n") --eigs 4 --out "$RUNS/$c" --force \
+        $(common "$n") --set hydro.backend=$b "${from[@]}"
       keep "$RUNS/$c" "$R/$c/newton" ;;
     long)
       # the tilted imex run continued to t = 3000 (no steady stop): where does it settle?
       timed "$c" imex "$n" "$b" -- $L run -q --threads "$T" --out "$RUNS/$c" --force $(common "$n") \
         --set hydro.backend=$b --set time.method=imex --set time.rtol=1e-4 --set init.rotate=[30,15,0] \
         --set stop.t_max=3000 --set stop.steady_tol=0 --set output.every=10
+      keep "$RUNS/$c" "$R/$c/imex" ;;
+    imexstep)
+      # cost per imex step on the tilted start (t = 0..1), for the scaling estimate of item 5
+      timed "$c" imex "$n" "$b" -- $L run -q --threads "$T" --out "$RUNS/$c" --force $(common "$n") \
+        --set hydro.backend=$b --set time.method=imex --set time.rtol=1e-4 --set init.rotate=[30,15,0] \
+        --set stop.t_max=1 --set output.every=0.25
       keep "$RUNS/$c" "$R/$c/imex" ;;
     *) echo "unknown case $c"; exit 2 ;;
   esac
@@ -81,7 +91,8 @@ run_case() {
 cases=("$@")
 if [[ ${#cases[@]} -eq 0 ]]; then
   cases=(tilt-10 tilt-14 rest-10 rest-14 rest-20 rest-28 rest-40 kfix-10 kfix-14 kfix-20 kfix-28 kfix-40
-         restfmm-40 tilt-20 tilt-28 rest-56)
+         restfmm-40 tilt-20 tilt-28 rest-56 eigtilt-14 eigrest-14 long-10 long-14 rest-80
+         imexstep-40 imexstep-56 imexstep-80)
 fi
 for c in "${cases[@]}"; do run_case "$c"; done
 python3 validation/mesh-convergence/table.py "$R" > validation/mesh-convergence/results/table.md
