@@ -154,6 +154,29 @@ def main():
                     e = abs(qr - q[2])
                     out.append(f"| {k} | {mesh} | {p:.2f} | {fmt(qr, 9)} | {e:.1e} | {e / abs(qr):.1e} |")
             out.append("")
+    # the mesh-orientation error: from rest minus tilted, on the meshes that have both
+    rest = {c["rings"]: c for c in cases.values() if c["kind"] == "rest"}
+    tilt = {c["rings"]: c for c in cases.values() if c["kind"] == "tilt"}
+    both = sorted(set(rest) & set(tilt))
+    if both:
+        out.append("### Difference rest-N minus tilt-N (the mesh-orientation error)\n")
+        out.append("| rings | " + " | ".join(f"d {k}" for k in QUANTITIES) + " | tilt mirror_x |")
+        out.append("|" + "---|" * (len(QUANTITIES) + 2))
+        for n in both:
+            out.append(f"| {n} | " + " | ".join(f"{rest[n]['final'][k] - tilt[n]['final'][k]:.4e}" for k in QUANTITIES)
+                       + f" | {tilt[n]['final']['mirror_x']:.1e} |")
+        out.append("")
+        out.append("Order of that difference from two consecutive meshes, log(d1/d2)/log(n2/n1):\n")
+        out.append("| meshes | " + " | ".join(QUANTITIES) + " |")
+        out.append("|" + "---|" * (len(QUANTITIES) + 1))
+        for a, b in zip(both, both[1:]):
+            cells = []
+            for k in QUANTITIES:
+                d1 = rest[a]["final"][k] - tilt[a]["final"][k]
+                d2 = rest[b]["final"][k] - tilt[b]["final"][k]
+                cells.append(f"{math.log(d1 / d2) / math.log(b / a):.2f}" if d1 * d2 > 0 else "sign change")
+            out.append(f"| {a}/{b} | " + " | ".join(cells) + " |")
+        out.append("")
     # timings
     if tim:
         out.append("### Wall times (loaded machine; threads and 1-minute load average at start per line)\n")
