@@ -342,22 +342,8 @@ impl Simulation {
     /// Translate the sheet so that its node centroid is at the origin (see `flow.recenter`);
     /// returns the shift applied. The adaptive stepper's stored first stage is dropped.
     pub fn recenter(&mut self) -> Vec3 {
-        let n = self.x.len().max(1) as f64;
-        let mut c = [0.0; 3];
-        for p in &self.x {
-            for k in 0..3 {
-                c[k] += p[k];
-            }
-        }
-        for ck in c.iter_mut() {
-            *ck /= n;
-        }
+        let c = subtract_centroid(&mut self.x);
         if c != [0.0; 3] {
-            for p in self.x.iter_mut() {
-                for k in 0..3 {
-                    p[k] -= c[k];
-                }
-            }
             match &mut self.stepper {
                 Stepper::Erk(e) => e.invalidate(),
                 Stepper::Imex { ros, .. } => ros.invalidate(),
@@ -412,22 +398,8 @@ impl Simulation {
         if let Stepper::Erk(e) = &mut self.stepper {
             e.prime(&mut self.sys, &self.x)?;
         }
-        let n = self.x.len().max(1) as f64;
-        let mut c = [0.0; 3];
-        for p in &self.x {
-            for k in 0..3 {
-                c[k] += p[k];
-            }
-        }
-        for ck in c.iter_mut() {
-            *ck /= n;
-        }
+        let c = subtract_centroid(&mut self.x);
         if c != [0.0; 3] {
-            for p in self.x.iter_mut() {
-                for k in 0..3 {
-                    p[k] -= c[k];
-                }
-            }
             match &mut self.stepper {
                 Stepper::Erk(e) => {
                     let mut dv = [[0.0; 3]];
@@ -476,6 +448,28 @@ impl Simulation {
         }
         Ok(())
     }
+}
+
+/// Subtract the node centroid from `x` (in place, when it is not exactly zero); returns it.
+fn subtract_centroid(x: &mut [Vec3]) -> Vec3 {
+    let n = x.len().max(1) as f64;
+    let mut c = [0.0; 3];
+    for p in x.iter() {
+        for k in 0..3 {
+            c[k] += p[k];
+        }
+    }
+    for ck in c.iter_mut() {
+        *ck /= n;
+    }
+    if c != [0.0; 3] {
+        for p in x.iter_mut() {
+            for k in 0..3 {
+                p[k] -= c[k];
+            }
+        }
+    }
+    c
 }
 
 /// Instability check of a fixed step from `prev` (velocity `v` there) to `x`: a smooth solution
