@@ -286,6 +286,58 @@ fn jacobian_through_the_fmm_matches_the_direct_one() {
     assert!(e < 1e-4, "FMM JVP vs direct JVP: {e:e}");
 }
 
+/// A coarse rectangle (91 nodes), Yeoh c = 7e-5: its symmetric stretched branch loses
+/// stability to an in-plane mirror-breaking mode near Ca = 0.2095 (a pitchfork; `kb` raised to
+/// 0.05 so that no out-of-plane mode of this coarse mesh is unstable: on a flat state in-plane
+/// eigenvalues do not depend on `kb`). The branch point is located, the tilted branch is entered
+/// along the critical eigenvector and followed.
+#[test]
+fn continuation_switches_branches_at_a_pitchfork() {
+    let out = std::env::temp_dir().join(format!("lamina-bp-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let st = std::process::Command::new(env!("CARGO_BIN_EXE_lamina"))
+        .args(["continue", "--param", "ca", "--from", "0.207", "--to", "0.216", "--ds", "0.1", "--max-points", "4"])
+        .args(["--eigs", "3", "-q", "--threads", "1", "--out"])
+        .arg(&out)
+        .args(["--set", "sheet.shape=rectangle", "--set", "sheet.resolution=6", "--set", "c=7e-5", "--set", "kb=0.05"])
+        .output()
+        .unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let bps: Vec<&serde_json::Value> =
+        m["branch_points"].as_array().unwrap().iter().filter(|b| b["kind"] == "branch_point").collect();
+    assert_eq!(bps.len(), 1, "{m}");
+    let bp = bps[0];
+    let (ca_b, mu) = (bp["param"].as_f64().unwrap(), bp["eigenvalue"].as_f64().unwrap());
+    let br = [bp["bracket"][0].as_f64().unwrap(), bp["bracket"][1].as_f64().unwrap()];
+    assert!(ca_b > br[0] && ca_b < br[1], "branch point {ca_b} outside its bracket {br:?}");
+    assert!(mu.abs() < 1e-4, "critical eigenvalue {mu} at the branch point");
+    assert_eq!(bp["switched_to"].as_u64(), Some(1), "{bp}");
+    // rows by branch: (ca, unstable, mirror_y, branch_point)
+    let csv = std::fs::read_to_string(out.join("branch.csv")).unwrap();
+    let head: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let (ic, iu, im, ib, ibp) = (col("param"), col("unstable"), col("mirror_y"), col("branch"), col("branch_point"));
+    let rows: Vec<Vec<&str>> = csv.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let num = |r: &Vec<&str>, i: usize| r[i].parse::<f64>().unwrap();
+    let main: Vec<&Vec<&str>> = rows.iter().filter(|r| r[ib] == "0" && r[ibp] == "0").collect();
+    let new: Vec<&Vec<&str>> = rows.iter().filter(|r| r[ib] == "1").collect();
+    assert!(new.len() >= 2, "{csv}");
+    for r in &main {
+        assert!(num(r, im) < 1e-8, "the first branch is mirror symmetric: {r:?}");
+        // stable before the branch point, unstable after
+        let expect = if num(r, ic) < ca_b { 0.0 } else { 1.0 };
+        assert_eq!(num(r, iu), expect, "{r:?}");
+    }
+    for r in &new {
+        assert!(num(r, im) > 1e-3, "the new branch breaks the mirror symmetry: {r:?}");
+        assert!(num(r, ic) > ca_b, "supercritical: the tilted branch lies beyond the branch point: {r:?}");
+        assert_eq!(num(r, iu), 0.0, "the tilted branch is stable: {r:?}");
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
 #[test]
 fn a_steady_checkpoint_starts_a_run() {
     // `lamina steady` and `lamina continue` write checkpoint.json so that `init.from` can start

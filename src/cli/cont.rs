@@ -9,14 +9,25 @@
 //! eigenvectors mostly in the x-y plane), `unstable_shape` (those, less the disc's near-neutral
 //! material-rotation mode: see `Prepared::material_rotation_generator`) and per eigenvalue
 //! `eigK_re, eigK_im, eigK_oop` (out-of-plane share of the eigenvector), `eigK_rot` (overlap with
-//! the material rotation); then `residual, ds, newton, gmres, fold`), `manifest.json` (`"folds"`,
-//! `"branch_points"`), a frame per point in `sheet.pvd`, `branch.svg` (l against the parameter,
-//! stable solid, unstable dashed) and `checkpoint.json` (the last point).
+//! the material rotation); then `residual, ds, newton, gmres, fold, branch, branch_point`, and
+//! the asymmetries `mirror_x, mirror_y, mirror_z` (`lamina::observables`; the tilted rectangle
+//! of the paper's Fig. 10 has `mirror_y > 0`)),
+//! `manifest.json` (`"folds"`, `"branch_points"`), a frame per point in `sheet.pvd`, `branch.svg`
+//! (l against the parameter, stable solid, unstable dashed) and `checkpoint.json` (the last
+//! point).
+//!
+//! Branch points: with `--eigs N > 0`, a change of the unstable count without a fold is located
+//! (`Continuation::locate_branch_point`: the crossing eigenvalue by regula falsi) and written
+//! as a `branch_point` row (`branch_point = 1`; `kind: "branch_point"` in the manifest, with the
+//! critical eigenvalue), or kept as a `branch_point_candidate` when no real eigenvalue crossing
+//! is found. At each located one, up to `--branches` in all, the new branch is entered along the
+//! critical eigenvector (`Continuation::switch_branch`) and followed like the first; its rows
+//! have `branch = 1, 2, ...` (in the order found), and each branch gets up to `--max-points`.
 
 use anyhow::Context;
 use lamina::plot::{Plot, Series};
 use lamina::scene::Scene;
-use lamina::solve::continuation::{ContOptions, Continuation, Point, Special, State};
+use lamina::solve::continuation::{sign_change, ContOptions, Continuation, Point, Special, State};
 use lamina::solve::eigs::{unstable_in_plane_count, unstable_shape_count};
 use lamina::solve::newton::{extent, solve_steady, SteadyOptions};
 use lamina::steady::{get_param, prepare, Folder};
@@ -46,8 +57,13 @@ pub struct Args {
     /// Largest arclength step.
     #[arg(long, default_value_t = 0.3)]
     pub ds_max: f64,
+    /// Points per branch, at most.
     #[arg(long, default_value_t = 200)]
     pub max_points: usize,
+    /// Branches to follow, at most: the first, and one more for each located branch point
+    /// (symmetry-breaking pitchfork) switched at (needs `--eigs` > 0). 1: no switching.
+    #[arg(long, default_value_t = 2)]
+    pub branches: usize,
     /// Rightmost eigenvalues per point (0: no stability).
     #[arg(long, default_value_t = 3)]
     pub eigs: usize,
@@ -81,6 +97,9 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         Some(p) => Scene::from_file(p, &sets)?,
         None => Scene::builtin(&sets)?,
     };
+    if a.branches == 0 {
+        anyhow::bail!("--branches 0: need at least 1 (the first branch)");
+    }
     let threads = super::init_threads(a.threads)?;
     let wall = Instant::now();
     let mut p = prepare(scene)?;
@@ -133,7 +152,11 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         cols.push(format!("eig{k}_oop"));
         cols.push(format!("eig{k}_rot"));
     }
-    cols.extend(["residual", "ds", "newton", "gmres", "fold"].iter().map(|s| s.to_string()));
+    cols.extend(
+        ["residual", "ds", "newton", "gmres", "fold", "branch", "branch_point", "mirror_x", "mirror_y", "mirror_z"]
+            .iter()
+            .map(|s| s.to_string()),
+    );
     let bpath = a.out.join("branch.csv");
     let mut bcsv =
         std::io::BufWriter::new(std::fs::File::create(&bpath).with_context(|| format!("{}", bpath.display()))?);
@@ -142,15 +165,24 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     let mut points: Vec<Point> = Vec::new();
     let mut folds: Vec<Special> = Vec::new();
     let mut bps: Vec<Special> = Vec::new();
-    let message;
+    let mut messages: Vec<String> = Vec::new();
     let param = a.param.clone();
     let quiet = a.quiet;
+    let lim = Limits {
+        lo,
+        hi,
+        max_points: a.max_points,
+        max_stretch: max_stretch * l_rest,
+        ds_max: a.ds_max,
+        ds_min: opts.ds_min,
+        axis,
+    };
     {
         let mut cont = Continuation::new(&mut p, opts.clone(), &x_ref);
         let s0 = State { x: r.x.clone(), lam: r.lambda, p: from };
         let (t0, _) = cont.tangent(&s0, None, dir)?;
         let (e0, u0) = cont.stability(&s0)?;
-        points.push(Point {
+        let first = Point {
             state: s0,
             tangent: t0,
             residual: r.residual,
@@ -160,101 +192,114 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             unstable: u0,
             ds: 0.0,
             fold: false,
-        });
-        let mut ds = a.ds;
-        loop {
-            if points.len() >= a.max_points {
-                message = format!("reached --max-points {}", a.max_points);
-                break;
-            }
-            let last = points.last().expect("one point").clone();
-            let Some((s, res, nit, gm)) = cont.correct(&last.state, &last.tangent, ds)? else {
-                ds *= 0.5;
-                if ds < opts.ds_min {
-                    message = format!("the corrector failed down to ds = {ds:.2e} at {param} = {:.6}", last.state.p);
-                    break;
-                }
-                continue;
-            };
-            let (t, _) = cont.tangent(&s, Some(&last.tangent), dir)?;
-            // a fold between last and s?
-            if t.p.signum() != last.tangent.p.signum() && last.tangent.p != 0.0 {
-                if let Some((fs, ft)) = cont.locate_fold(&last.state, &last.tangent, ds)? {
-                    let l = extent(&fs.x, axis);
-                    if !quiet {
-                        eprintln!("  fold at {param} = {:.8}, l = {l:.5}", fs.p);
+            branch: 0,
+            branch_point: false,
+        };
+        // branches still to follow (first in, first out), and the number created so far
+        let mut todo: Vec<(Point, f64)> = vec![(first, a.ds)];
+        let mut created = 1;
+        while let Some((first, ds0)) = todo.pop() {
+            let branch = first.branch;
+            let mut f = follow(&mut cont, first, ds0, &lim, &param, quiet)?;
+            messages.push(if branch == 0 { f.message.clone() } else { format!("branch {branch}: {}", f.message) });
+            folds.append(&mut f.folds);
+            let base = points.len();
+            points.append(&mut f.points);
+            // branch points: locate each candidate, switch at the first ones (up to --branches)
+            for (k, ds) in f.candidates {
+                let (pa, pb) = (&points[base + k], &points[base + k + 1]);
+                let mut sp = Special {
+                    param: pb.state.p,
+                    l: extent(&pb.state.x, axis),
+                    kind: "branch_point_candidate".into(),
+                    bracket: [pa.state.p, pb.state.p],
+                    branch,
+                    eigenvalue: None,
+                    switched_to: None,
+                };
+                let pair = sign_change(&pa.eigs, &pb.eigs);
+                let located = match pair {
+                    Some((i, j)) => {
+                        let (sa, ta, ea, eb) =
+                            (pa.state.clone(), pa.tangent.clone(), pa.eigs[i].clone(), pb.eigs[j].clone());
+                        cont.locate_branch_point(&sa, &ta, ds, &ea, &eb)?
                     }
-                    folds.push(Special { param: fs.p, l, kind: "fold".into(), bracket: [fs.p, fs.p] });
-                    let (e, u) = cont.stability(&fs)?;
-                    points.push(Point {
-                        state: fs,
-                        tangent: ft,
-                        residual: res,
-                        newton: 0,
-                        gmres: 0,
-                        eigs: e,
-                        unstable: u,
-                        ds,
-                        fold: true,
-                    });
+                    None => None,
+                };
+                let Some(bp) = located else {
+                    if !quiet {
+                        eprintln!("  branch point candidate between {param} = {:.6} and {:.6}: no eigenvalue crossing located", sp.bracket[0], sp.bracket[1]);
+                    }
+                    bps.push(sp);
+                    continue;
+                };
+                sp.kind = "branch_point".into();
+                sp.param = bp.state.p;
+                sp.l = extent(&bp.state.x, axis);
+                sp.eigenvalue = Some(bp.eig.re);
+                if !quiet {
+                    eprintln!(
+                        "  branch point at {param} = {:.8}, l = {:.5}, critical eigenvalue {:.3e} (z {:.2}), {} secant steps",
+                        bp.state.p, sp.l, bp.eig.re, bp.eig.out_of_plane, bp.iterations
+                    );
                 }
-            }
-            let (e, u) = cont.stability(&s)?;
-            let prev_u = points.last().and_then(|q| q.unstable);
-            if let (Some(a0), Some(b0)) = (prev_u, u) {
-                let folded = points.last().map(|q| q.fold).unwrap_or(false);
-                if a0 != b0 && !folded {
-                    let l = extent(&s.x, axis);
-                    bps.push(Special {
-                        param: s.p,
-                        l,
-                        kind: "branch_point_candidate".into(),
-                        bracket: [points.last().unwrap().state.p, s.p],
-                    });
+                let u = unstable_count_of(&bp.eigs);
+                points.push(Point {
+                    state: bp.state.clone(),
+                    tangent: bp.tangent.clone(),
+                    residual: bp.residual,
+                    newton: 0,
+                    gmres: 0,
+                    eigs: bp.eigs.clone(),
+                    unstable: Some(u),
+                    ds,
+                    fold: false,
+                    branch,
+                    branch_point: true,
+                });
+                let next = created;
+                if next < a.branches {
+                    match cont.switch_branch(&bp, a.ds)? {
+                        Some((s, t, res, nit, gm)) => {
+                            let (e, u) = cont.stability(&s)?;
+                            if !quiet {
+                                eprintln!(
+                                    "  switched onto branch {next} at {param} = {:.8}, l = {:.5}",
+                                    s.p,
+                                    extent(&s.x, axis)
+                                );
+                            }
+                            sp.switched_to = Some(next);
+                            created += 1;
+                            let pt = Point {
+                                state: s,
+                                tangent: t,
+                                residual: res,
+                                newton: nit,
+                                gmres: gm,
+                                eigs: e,
+                                unstable: u,
+                                ds: a.ds,
+                                fold: false,
+                                branch: next,
+                                branch_point: false,
+                            };
+                            todo.insert(0, (pt, a.ds));
+                        }
+                        None => {
+                            if !quiet {
+                                eprintln!("  branch switching at {param} = {:.8} failed (corrector)", bp.state.p);
+                            }
+                        }
+                    }
                 }
-            }
-            let l = extent(&s.x, axis);
-            if !quiet {
-                eprintln!(
-                    "  {param} = {:.6}  l = {l:.5}  newton {nit}  gmres {gm}  ds {ds:.3e}  unstable {:?}  eigs {}",
-                    s.p,
-                    u,
-                    e.iter()
-                        .map(|v| format!(
-                            "{:.5}{:+.5}i(z {:.2} rot {:.2})",
-                            v.re, v.im, v.out_of_plane, v.material_rotation
-                        ))
-                        .collect::<Vec<_>>()
-                        .join(" ")
-                );
-            }
-            let outside = s.p < lo - 1e-12 || s.p > hi + 1e-12;
-            points.push(Point {
-                state: s,
-                tangent: t,
-                residual: res,
-                newton: nit,
-                gmres: gm,
-                eigs: e,
-                unstable: u,
-                ds,
-                fold: false,
-            });
-            if outside {
-                message = format!("{param} left [{lo}, {hi}]");
-                break;
-            }
-            if l > max_stretch * l_rest {
-                message = format!("l = {l:.3} exceeds stop.max_stretch * l_rest");
-                break;
-            }
-            if nit <= 4 {
-                ds = (ds * 1.5).min(a.ds_max);
+                bps.push(sp);
             }
         }
     }
+    let message = messages.join("; ");
     // outputs
-    let mut plot_pts: Vec<(f64, f64, bool)> = Vec::new();
+    let mut plot_pts: Vec<(f64, f64, bool, usize)> = Vec::new();
     for (k, pt) in points.iter().enumerate() {
         p.set_param(&param, pt.state.p).map_err(anyhow::Error::msg)?;
         let (o, _) = p.measure(&pt.state.x)?;
@@ -296,10 +341,17 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             pt.newton.to_string(),
             pt.gmres.to_string(),
             u8::from(pt.fold).to_string(),
+            pt.branch.to_string(),
+            u8::from(pt.branch_point).to_string(),
+            format!("{:.4e}", o.mirror_x),
+            format!("{:.4e}", o.mirror_y),
+            format!("{:.4e}", o.mirror_z),
         ]);
         writeln!(bcsv, "{}", row.join(","))?;
         folder.frame(&mut p, &pt.state.x, k as f64)?;
-        plot_pts.push((pt.state.p, o.l, pt.unstable.map(|u| u > 0).unwrap_or(false)));
+        if !pt.branch_point {
+            plot_pts.push((pt.state.p, o.l, pt.unstable.map(|u| u > 0).unwrap_or(false), pt.branch));
+        }
     }
     bcsv.flush()?;
     if let Some(lastp) = points.last() {
@@ -314,28 +366,43 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         log_x: false,
         log_y: false,
     };
+    // one line per branch and stability segment
+    let label = |b: usize, un: bool| {
+        let st = if un { "unstable" } else { "stable" };
+        if b == 0 {
+            st.to_string()
+        } else {
+            format!("branch {b}, {st}")
+        }
+    };
     let mut cur: Vec<(f64, f64)> = Vec::new();
-    let mut cur_unst = plot_pts.first().map(|q| q.2).unwrap_or(false);
-    for &(x, y, un) in &plot_pts {
-        if un != cur_unst && !cur.is_empty() {
+    let (mut cur_unst, mut cur_b) = plot_pts.first().map(|q| (q.2, q.3)).unwrap_or((false, 0));
+    for &(x, y, un, b) in &plot_pts {
+        if (un != cur_unst || b != cur_b) && !cur.is_empty() {
             let lastpt = *cur.last().unwrap();
             plot.series.push(Series {
-                label: if cur_unst { "unstable".into() } else { "stable".into() },
+                label: label(cur_b, cur_unst),
                 points: std::mem::take(&mut cur),
                 dashed: cur_unst,
                 markers: false,
             });
-            cur.push(lastpt);
+            if b == cur_b {
+                cur.push(lastpt);
+            }
             cur_unst = un;
+            cur_b = b;
         }
         cur.push((x, y));
     }
     if !cur.is_empty() {
+        plot.series.push(Series { label: label(cur_b, cur_unst), points: cur, dashed: cur_unst, markers: false });
+    }
+    for b in bps.iter().filter(|b| b.kind == "branch_point") {
         plot.series.push(Series {
-            label: if cur_unst { "unstable".into() } else { "stable".into() },
-            points: cur,
-            dashed: cur_unst,
-            markers: false,
+            label: "branch point".into(),
+            points: vec![(b.param, b.l)],
+            dashed: false,
+            markers: true,
         });
     }
     for f in &folds {
@@ -371,4 +438,148 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         a.out.display()
     );
     Ok(())
+}
+
+/// What ends a branch.
+struct Limits {
+    lo: f64,
+    hi: f64,
+    max_points: usize,
+    /// Largest `l` (`stop.max_stretch * l_rest`).
+    max_stretch: f64,
+    ds_max: f64,
+    ds_min: f64,
+    axis: usize,
+}
+
+/// One followed branch: its points (the first included), its folds, its branch point candidates
+/// (index of the point before the change of `unstable`, and the arclength to the next) and why
+/// it ended.
+struct Followed {
+    points: Vec<Point>,
+    folds: Vec<Special>,
+    candidates: Vec<(usize, f64)>,
+    message: String,
+}
+
+/// Unstable deforming eigenvalues (as [`Continuation::stability`] counts them).
+fn unstable_count_of(e: &[lamina::solve::eigs::Eig]) -> usize {
+    lamina::solve::eigs::unstable_deforming_count(e)
+}
+
+/// Follow a branch from `first` (already computed) with first step `ds`, through folds, until a
+/// limit of `lim` ends it.
+fn follow(
+    cont: &mut Continuation,
+    first: Point,
+    ds: f64,
+    lim: &Limits,
+    param: &str,
+    quiet: bool,
+) -> anyhow::Result<Followed> {
+    let branch = first.branch;
+    let axis = lim.axis;
+    let mut points = vec![first];
+    let mut folds = Vec::new();
+    let mut candidates = Vec::new();
+    let mut ds = ds;
+    let message;
+    loop {
+        if points.len() >= lim.max_points {
+            message = format!("reached --max-points {}", lim.max_points);
+            break;
+        }
+        let last = points.last().expect("one point").clone();
+        let Some((s, res, nit, gm)) = cont.correct(&last.state, &last.tangent, ds)? else {
+            ds *= 0.5;
+            if ds < lim.ds_min {
+                message = format!("the corrector failed down to ds = {ds:.2e} at {param} = {:.6}", last.state.p);
+                break;
+            }
+            continue;
+        };
+        let (t, _) = cont.tangent(&s, Some(&last.tangent), 0.0)?;
+        // a fold between last and s?
+        let mut folded = false;
+        if t.p.signum() != last.tangent.p.signum() && last.tangent.p != 0.0 {
+            if let Some((fs, ft)) = cont.locate_fold(&last.state, &last.tangent, ds)? {
+                let l = extent(&fs.x, axis);
+                if !quiet {
+                    eprintln!("  fold at {param} = {:.8}, l = {l:.5}", fs.p);
+                }
+                folds.push(Special {
+                    param: fs.p,
+                    l,
+                    kind: "fold".into(),
+                    bracket: [fs.p, fs.p],
+                    branch,
+                    eigenvalue: None,
+                    switched_to: None,
+                });
+                let (e, u) = cont.stability(&fs)?;
+                points.push(Point {
+                    state: fs,
+                    tangent: ft,
+                    residual: res,
+                    newton: 0,
+                    gmres: 0,
+                    eigs: e,
+                    unstable: u,
+                    ds,
+                    fold: true,
+                    branch,
+                    branch_point: false,
+                });
+                folded = true;
+            }
+        }
+        let (e, u) = cont.stability(&s)?;
+        if let (Some(a0), Some(b0)) = (last.unstable, u) {
+            if a0 != b0 && !folded {
+                candidates.push((points.len() - 1, ds));
+            }
+        }
+        let l = extent(&s.x, axis);
+        if !quiet {
+            eprintln!(
+                "  {}{param} = {:.6}  l = {l:.5}  newton {nit}  gmres {gm}  ds {ds:.3e}  unstable {:?}  eigs {}",
+                if branch > 0 { format!("[branch {branch}] ") } else { String::new() },
+                s.p,
+                u,
+                e.iter()
+                    .map(|v| format!(
+                        "{:.5}{:+.5}i(z {:.2} rot {:.2})",
+                        v.re, v.im, v.out_of_plane, v.material_rotation
+                    ))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            );
+        }
+        let outside = s.p < lim.lo - 1e-12 || s.p > lim.hi + 1e-12;
+        points.push(Point {
+            state: s,
+            tangent: t,
+            residual: res,
+            newton: nit,
+            gmres: gm,
+            eigs: e,
+            unstable: u,
+            ds,
+            fold: false,
+            branch,
+            branch_point: false,
+        });
+        if outside {
+            message = format!("{param} left [{}, {}]", lim.lo, lim.hi);
+            break;
+        }
+        if l > lim.max_stretch {
+            message = format!("l = {l:.3} exceeds stop.max_stretch * l_rest");
+            break;
+        }
+        if nit <= 4 {
+            ds = (ds * 1.5).min(lim.ds_max);
+        }
+    }
+    Ok(Followed { points, folds, candidates, message })
 }

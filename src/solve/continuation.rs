@@ -35,8 +35,23 @@
 //! candidates). A change of `unstable` without a fold between
 //! two points is reported as a branch point candidate (a symmetry-breaking pitchfork on the
 //! paper's mirror-symmetric meshes), with the bracket in `p`.
+//!
+//! # Branch points and branch switching (Keller 1977; Doedel, Keller & Kernevez 1991, II.4;
+//! Kuznetsov 10.2.2)
+//! At a simple branch point a real eigenvalue `mu` of `J_c` crosses zero while `tau_p` keeps
+//! its sign. It is located by the Illinois variant of regula falsi on the arclength: from the
+//! point before the crossing, each trial is one corrector and one eigenvalue solve, and the
+//! critical eigenvalue is followed by eigenvector overlap ([`sign_change`]). It stops when
+//! `|mu|` is below `1e-3` of its values at the bracket's ends, the `p` bracket is below
+//! `fold_tol`, or after 8 trials. The new branch leaves the branch point along the critical
+//! eigenvector `phi` (the kernel of `J_c` there, which for a pitchfork on a mirror-symmetric
+//! mesh is antisymmetric): the corrector is run from `z_b` with the tangent `(phi, 0, 0)` and
+//! arclength `eps` (the first step `--ds`), so the constraint `<phi, x - x_b> = eps` excludes the
+//! old branch, whose states have no `phi` component to first order. The parameter is free: on a
+//! pitchfork `p - p_b = O(eps^2)`. The new branch is then followed like the first.
 
 use super::eigs::{project_mean_free, rightmost_eigenvalues, unstable_deforming_count, Eig, EigOptions};
+
 use super::jacobian::{JvpScratch, LinPoint};
 use super::krylov::{dot, gmres, GmresOpts, LinOp, Precond};
 use super::newton::{pinning_shift, residual, shift, Phase};
@@ -112,6 +127,10 @@ pub struct Point {
     pub ds: f64,
     /// This point is a located fold.
     pub fold: bool,
+    /// The branch it lies on (0: the first; 1, 2, ...: switched onto at branch points).
+    pub branch: usize,
+    /// This point is a located branch point.
+    pub branch_point: bool,
 }
 
 /// A special point.
@@ -122,6 +141,58 @@ pub struct Special {
     pub kind: String,
     /// Parameter bracket (for branch-point candidates).
     pub bracket: [f64; 2],
+    /// The branch it lies on (0: the first).
+    #[serde(default)]
+    pub branch: usize,
+    /// A located branch point: the critical eigenvalue there (near 0).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub eigenvalue: Option<f64>,
+    /// A located branch point: the branch switched onto from it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub switched_to: Option<usize>,
+}
+
+/// A branch point located on a branch ([`Continuation::locate_branch_point`]).
+#[derive(Clone, Debug)]
+pub struct BranchPoint {
+    pub state: State,
+    pub tangent: Tangent,
+    /// The critical eigenpair (its eigenvalue is the one that changed sign).
+    pub eig: Eig,
+    /// All eigenvalues computed there.
+    pub eigs: Vec<Eig>,
+    pub residual: f64,
+    /// Secant steps taken (each one corrector and one eigenvalue solve).
+    pub iterations: usize,
+}
+
+/// The real, deforming eigenvalue that changed sign between two points' spectra `ea` and `eb`,
+/// as indices `(i, j)`: the pair of real eigenvalues of opposite signs whose eigenvectors overlap
+/// most (`|cos| >= 0.5`). Neutral modes and the material rotation are left out, as in
+/// [`unstable_deforming_count`].
+pub fn sign_change(ea: &[Eig], eb: &[Eig]) -> Option<(usize, usize)> {
+    let real = |e: &Eig| e.im.abs() <= 1e-6 * e.re.abs().max(1e-3) && !e.neutral && e.material_rotation < 0.5;
+    let mut best: Option<(usize, usize, f64)> = None;
+    for (i, a) in ea.iter().enumerate() {
+        for (j, b) in eb.iter().enumerate() {
+            if !(real(a) && real(b)) || a.re * b.re >= 0.0 || a.vector.len() != b.vector.len() {
+                continue;
+            }
+            let c = dot(&a.vector, &b.vector).abs();
+            if c >= 0.5 && best.map(|q| c > q.2).unwrap_or(true) {
+                best = Some((i, j, c));
+            }
+        }
+    }
+    best.map(|(i, j, _)| (i, j))
+}
+
+/// The eigenpair of `es` whose vector overlaps `v` most.
+fn best_match<'e>(es: &'e [Eig], v: &[f64]) -> Option<(&'e Eig, f64)> {
+    es.iter()
+        .filter(|e| e.vector.len() == v.len())
+        .map(|e| (e, dot(&e.vector, v).abs()))
+        .max_by(|a, b| a.1.partial_cmp(&b.1).unwrap_or(std::cmp::Ordering::Equal))
 }
 
 /// The bordered Newton operator `[[-P_c J, -t, -P_c G_p], [t^T, 0, 0], [tau_x^T/N, tau_lam, tau_p]]`.
@@ -485,6 +556,101 @@ impl<'a> Continuation<'a> {
             }
         }
         Ok(best)
+    }
+
+    /// Locate the branch point between `a` (tangent `ta`, eigenvalues `ea`) and the point at
+    /// arclength `ds` from it (eigenvalues `eb`), where the eigenpair `(ia, jb)` of
+    /// [`sign_change`] crossed zero. `Ok(None)`: a corrector failed, or the eigenvalue followed
+    /// by overlap no longer exists (a spurious candidate).
+    pub fn locate_branch_point(
+        &mut self,
+        a: &State,
+        ta: &Tangent,
+        ds: f64,
+        ea: &Eig,
+        eb: &Eig,
+    ) -> Result<Option<BranchPoint>, SimError> {
+        if self.opts.eigs == 0 {
+            return Ok(None);
+        }
+        let (mut s_lo, mut f_lo) = (0.0, ea.re);
+        let (mut s_hi, mut f_hi) = (ds, eb.re);
+        let (mut p_lo, mut p_hi) = (a.p, f64::NAN);
+        let scale = ea.re.abs().min(eb.re.abs()).max(1e-12);
+        let mut phi = ea.vector.clone();
+        let mut best: Option<BranchPoint> = None;
+        let mut side = 0i32;
+        for it in 1..=8 {
+            let sm = (s_lo * f_hi - s_hi * f_lo) / (f_hi - f_lo);
+            let sm = if sm.is_finite() && sm > s_lo && sm < s_hi { sm } else { 0.5 * (s_lo + s_hi) };
+            let Some((s, res, _, _)) = self.correct(a, ta, sm)? else { return Ok(best) };
+            let (t, _) = self.tangent(&s, Some(ta), 0.0)?;
+            let (es, _) = self.stability(&s)?;
+            let Some((e, c)) = best_match(&es, &phi) else { return Ok(best) };
+            if c < 0.5 || e.im.abs() > 1e-6 * e.re.abs().max(1e-3) {
+                return Ok(best);
+            }
+            let (mu, v) = (e.re, e.vector.clone());
+            let e = e.clone();
+            let better = best.as_ref().map(|b| mu.abs() < b.eig.re.abs()).unwrap_or(true);
+            let p_now = s.p;
+            if better {
+                best = Some(BranchPoint { state: s, tangent: t, eig: e, eigs: es, residual: res, iterations: it });
+            }
+            phi = v;
+            // Illinois: halve the retained end's value when the same end is kept twice
+            if mu * f_lo > 0.0 {
+                s_lo = sm;
+                f_lo = mu;
+                p_lo = p_now;
+                if side == -1 {
+                    f_hi *= 0.5;
+                }
+                side = -1;
+            } else {
+                s_hi = sm;
+                f_hi = mu;
+                p_hi = p_now;
+                if side == 1 {
+                    f_lo *= 0.5;
+                }
+                side = 1;
+            }
+            if mu.abs() <= 1e-3 * scale || (p_hi - p_lo).abs() < self.opts.fold_tol {
+                break;
+            }
+        }
+        Ok(best)
+    }
+
+    /// Step off the branch point `bp` onto the branch that leaves it along the critical
+    /// eigenvector: the corrector from `bp` with the tangent `(phi, 0, 0)` and arclength `eps`
+    /// (halved up to three times if it fails). Returns the first point of the new branch, its
+    /// tangent (oriented away from `bp`), the residual, and the Newton and GMRES counts.
+    #[allow(clippy::type_complexity)]
+    pub fn switch_branch(
+        &mut self,
+        bp: &BranchPoint,
+        eps: f64,
+    ) -> Result<Option<(State, Tangent, f64, usize, usize)>, SimError> {
+        let n = bp.state.x.len();
+        let mut phi = bp.eig.vector.clone();
+        project_mean_free(&mut phi);
+        let nphi = (dot(&phi, &phi) / n as f64).sqrt();
+        if !(nphi > 0.0) {
+            return Ok(None);
+        }
+        phi.iter_mut().for_each(|v| *v /= nphi);
+        let tb = Tangent { x: phi, lam: 0.0, p: 0.0 };
+        let mut e = eps;
+        for _ in 0..4 {
+            if let Some((s, res, nit, gm)) = self.correct(&bp.state, &tb, e)? {
+                let (t, _) = self.tangent(&s, Some(&tb), 0.0)?;
+                return Ok(Some((s, t, res, nit, gm)));
+            }
+            e *= 0.5;
+        }
+        Ok(None)
     }
 }
 

@@ -45,6 +45,10 @@ pub struct Eig {
     /// [`EigOptions::material_rotation`] (0 without one): near 1 for the disc's near-neutral
     /// material-rotation mode ([`crate::steady::Prepared::material_rotation_generator`]).
     pub material_rotation: f64,
+    /// The eigenvector's real part (mean-free, unit 2-norm; flat `3N`), e.g. the direction of
+    /// a new branch at a branch point ([`super::continuation`]). Not serialized.
+    #[serde(skip)]
+    pub vector: Vec<f64>,
 }
 
 /// Settings.
@@ -223,7 +227,7 @@ pub fn rightmost_eigenvalues(
             // early exit: the wanted Ritz values of the leading (j+1) x (j+1) Hessenberg
             // block already meet the tolerance (checked every 4 steps; same test as below)
             let kk = j + 1;
-            if kk < m && kk >= (want + 4).max(12) && kk % 4 == 0 && ritz_converged(&h, kk, want, opts.tol) {
+            if kk < m && kk >= (want + 4).max(12) && kk % 4 == 0 && ritz_converged(&h, kk, want, opts.tol, opts.sigma) {
                 k_used = kk;
                 break;
             }
@@ -240,14 +244,14 @@ pub fn rightmost_eigenvalues(
             .map_err(|e| SimError::Mesh(crate::mesh::MeshError::Invalid(format!("Hessenberg eigen: {e:?}"))))?;
         let s = evd.S();
         let u = evd.U();
-        let mut pairs: Vec<(usize, f64)> = (0..k).map(|i| (i, s[i].re.hypot(s[i].im))).collect();
-        pairs.sort_by(|a, b| b.1.partial_cmp(&a.1).unwrap_or(std::cmp::Ordering::Equal));
+        let pairs = wanted_order(&(0..k).map(|i| (s[i].re, s[i].im)).collect::<Vec<_>>(), opts.sigma);
         let hk1 = h[k][k - 1];
         let mut eigs = Vec::new();
         let mut all_conv = true;
         let mut restart_vec = vec![0.0; n3];
-        for &(i, amu) in pairs.iter().take(want) {
+        for &i in pairs.iter().take(want) {
             let mu = s[i];
+            let amu = mu.re.hypot(mu.im);
             let ynorm: f64 = (0..k).map(|r| u[(r, i)].re.powi(2) + u[(r, i)].im.powi(2)).sum::<f64>().sqrt();
             let last = u[(k - 1, i)];
             let resid = hk1 * last.re.hypot(last.im) / ynorm.max(1e-300) / amu.max(1e-300);
@@ -309,6 +313,15 @@ pub fn rightmost_eigenvalues(
                 converged: resid <= opts.tol,
                 out_of_plane,
                 material_rotation,
+                vector: {
+                    let mut v = xr;
+                    project_mean_free(&mut v);
+                    let nv = norm(&v);
+                    if nv > 0.0 {
+                        v.iter_mut().for_each(|q| *q /= nv);
+                    }
+                    v
+                },
             });
         }
         eigs.sort_by(|a, b| b.re.partial_cmp(&a.re).unwrap_or(std::cmp::Ordering::Equal));
@@ -327,18 +340,36 @@ pub fn rightmost_eigenvalues(
     Ok((best, stats))
 }
 
+/// The indices of the Ritz values `mu` of `S = (J_c - sigma I)^-1` in the order wanted: first
+/// those with `Re lambda > 0` (`lambda = sigma + 1/mu`; the Cayley transform
+/// `(lambda + sigma) / (lambda - sigma) = 1 + 2 sigma mu` exceeds 1 in modulus), then the rest;
+/// within each group by `|mu|`, largest first (nearest `sigma`, the shift-invert order). Ranking
+/// by `|mu|` alone is by the distance to `sigma`: it put `-0.49` before `+0.80` on a coarse
+/// rectangle, so an unstable pair was missed with 3 wanted. Ranking by the Cayley modulus alone
+/// puts far-left eigenvalues (`-75`, modulus near 1) before near-axis stable ones. The Krylov
+/// space is the same for every order (`C = I + 2 sigma S`); only the selection changes.
+fn wanted_order(mu: &[(f64, f64)], sigma: f64) -> Vec<usize> {
+    let unstable = |i: usize| (1.0 + 2.0 * sigma * mu[i].0).hypot(2.0 * sigma * mu[i].1) > 1.0;
+    let modulus = |i: usize| mu[i].0.hypot(mu[i].1);
+    let mut idx: Vec<usize> = (0..mu.len()).collect();
+    idx.sort_by(|&a, &b| {
+        unstable(b).cmp(&unstable(a)).then(modulus(b).partial_cmp(&modulus(a)).unwrap_or(std::cmp::Ordering::Equal))
+    });
+    idx
+}
+
 /// Whether the `want` Ritz values of largest modulus of the leading `k x k` block of the
 /// Hessenberg matrix `h` (with `h[k][k-1]` the next subdiagonal entry) have residual estimates
 /// `|h_{k+1,k} y_k| / |y| / |mu|` at most `tol`.
-fn ritz_converged(h: &[Vec<f64>], k: usize, want: usize, tol: f64) -> bool {
+fn ritz_converged(h: &[Vec<f64>], k: usize, want: usize, tol: f64, sigma: f64) -> bool {
     let hm = faer::Mat::<f64>::from_fn(k, k, |i, j| h[i][j]);
     let Ok(evd) = hm.eigen() else { return false };
     let s = evd.S();
     let u = evd.U();
-    let mut pairs: Vec<(usize, f64)> = (0..k).map(|i| (i, s[i].re.hypot(s[i].im))).collect();
-    pairs.sort_by(|a, b| b.1.partial_cmp(&a.1).unwrap_or(std::cmp::Ordering::Equal));
+    let pairs = wanted_order(&(0..k).map(|i| (s[i].re, s[i].im)).collect::<Vec<_>>(), sigma);
     let hk1 = h[k][k - 1];
-    pairs.iter().take(want).all(|&(i, amu)| {
+    pairs.iter().take(want).all(|&i| {
+        let amu = s[i].re.hypot(s[i].im);
         let ynorm: f64 = (0..k).map(|r| u[(r, i)].re.powi(2) + u[(r, i)].im.powi(2)).sum::<f64>().sqrt();
         let last = u[(k - 1, i)];
         hk1 * last.re.hypot(last.im) / ynorm.max(1e-300) / amu.max(1e-300) <= tol
