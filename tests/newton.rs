@@ -396,4 +396,19 @@ fn eigenvectors_of_a_flat_state_are_in_or_out_of_plane() {
     for e in eigs.iter().filter(|e| (e.re + 1.0).abs() < 1e-6) {
         assert!(e.out_of_plane > 0.5, "{e:?}");
     }
+    // restricted to the in-plane subspace: the in-plane eigenvalues of the full computation,
+    // in the same order, and nothing out of plane
+    let full_in: Vec<f64> = eigs.iter().filter(|e| e.out_of_plane < 0.5 && e.converged).map(|e| e.re).collect();
+    let eo_in = EigOptions { count: 3, in_plane: true, ..eo.clone() };
+    let (ein, _) = rightmost_eigenvalues(&mut p.sys, &lp, None, &eo_in).unwrap();
+    assert!(ein.iter().all(|e| e.out_of_plane == 0.0), "{ein:?}");
+    for (a, b) in ein.iter().zip(&full_in) {
+        assert!((a.re - b).abs() < 1e-7 * (1.0 + b.abs()), "in-plane {ein:?} vs full {eigs:?}");
+    }
+    assert!(!full_in.is_empty());
+    // and refused away from a flat state
+    let mut xt = r.x.clone();
+    xt[0][2] = 1e-3;
+    let lpt = p.sys.linearize(&xt).unwrap();
+    assert!(rightmost_eigenvalues(&mut p.sys, &lpt, None, &eo_in).is_err());
 }

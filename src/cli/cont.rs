@@ -67,6 +67,12 @@ pub struct Args {
     /// Rightmost eigenvalues per point (0: no stability).
     #[arg(long, default_value_t = 3)]
     pub eigs: usize,
+    /// In-plane eigenvalues only: for a branch of flat states (z = 0 exactly, e.g. from a flat
+    /// start), where in- and out-of-plane modes decouple; follows an in-plane branch point when
+    /// out-of-plane modes crowd the rightmost eigenvalues. Out-of-plane stability is then not
+    /// computed, and `unstable` counts in-plane modes only.
+    #[arg(long)]
+    pub eigs_in_plane: bool,
     #[arg(long)]
     pub threads: Option<usize>,
     #[arg(long = "set", value_name = "KEY=VALUE")]
@@ -135,6 +141,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         ds_max: a.ds_max,
         max_points: a.max_points,
         eigs: a.eigs,
+        eigs_in_plane: a.eigs_in_plane,
         max_stretch,
         ..Default::default()
     };
@@ -424,6 +431,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         "folds": folds,
         "branch_points": bps,
         "eigs": a.eigs,
+        "eigs_in_plane": a.eigs_in_plane,
         "threads": threads,
         "wall_time_s": wall.elapsed().as_secs_f64(),
     });

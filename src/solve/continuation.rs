@@ -77,6 +77,8 @@ pub struct ContOptions {
     pub eigs: usize,
     pub fold_tol: f64,
     pub max_stretch: f64,
+    /// In-plane eigenvalues only ([`EigOptions::in_plane`]; flat branches only).
+    pub eigs_in_plane: bool,
 }
 
 impl Default for ContOptions {
@@ -94,6 +96,7 @@ impl Default for ContOptions {
             eigs: 3,
             fold_tol: 1e-7,
             max_stretch: 20.0,
+            eigs_in_plane: false,
         }
     }
 }
@@ -523,6 +526,7 @@ impl<'a> Continuation<'a> {
             m0: self.prep.m0,
             kernel: Some(self.prep.scene.kernel()),
             material_rotation: self.prep.material_rotation_generator(&s.x),
+            in_plane: self.opts.eigs_in_plane,
             ..Default::default()
         };
         let (e, st) = rightmost_eigenvalues(&mut self.prep.sys, &lp, g.as_deref(), &eo)?;

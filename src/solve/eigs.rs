@@ -67,6 +67,13 @@ pub struct EigOptions {
     /// The material-rotation generator (mean-free, unit length), to measure each eigenvector's
     /// overlap with it ([`Eig::material_rotation`]).
     pub material_rotation: Option<Vec<f64>>,
+    /// Restrict to in-plane displacements (z components zero). Valid only at a flat state
+    /// (every node at z = 0): there the mirror symmetry `z -> -z` makes the in-plane and the
+    /// out-of-plane displacements invariant subspaces of `J`, so the spectrum splits into the two.
+    /// Used to follow an in-plane branch point (the rectangle's mirror-breaking pitchfork) when
+    /// out-of-plane modes crowd the rightmost eigenvalues; the out-of-plane ones are then not
+    /// computed (nor counted).
+    pub in_plane: bool,
 }
 
 impl Default for EigOptions {
@@ -80,6 +87,7 @@ impl Default for EigOptions {
             m0: 1.0,
             kernel: None,
             material_rotation: None,
+            in_plane: false,
         }
     }
 }
@@ -141,14 +149,23 @@ impl LinOp for Shifted<'_> {
     }
 }
 
-/// The preconditioner followed by the mean-free projection.
-struct Projected(SparseLuPrecond);
+/// The preconditioner followed by the mean-free projection (and, in-plane, the removal of the z
+/// components).
+struct Projected(SparseLuPrecond, bool);
 impl Precond for Projected {
     fn apply(&mut self, r: &[f64], z: &mut [f64]) {
         z.copy_from_slice(r);
         self.0.solve_in_place(z);
         project_mean_free(z);
+        if self.1 {
+            zero_z(z);
+        }
     }
+}
+
+/// Set the z components of a flat `3N` field to zero.
+fn zero_z(v: &mut [f64]) {
+    v.iter_mut().skip(2).step_by(3).for_each(|q| *q = 0.0);
 }
 
 /// The rightmost eigenvalues of `J_c` at the linearization point `lp` (sorted by real part,
@@ -162,7 +179,12 @@ pub fn rightmost_eigenvalues(
     let n3 = 3 * lp.x.len();
     let pc = SparseLuPrecond::new(sys, &lp.x, opts.m0, opts.sigma)
         .map_err(|e| SimError::Mesh(crate::mesh::MeshError::Invalid(e.to_string())))?;
-    let mut pc = Projected(pc);
+    if opts.in_plane && lp.x.iter().any(|q| q[2] != 0.0) {
+        return Err(SimError::Mesh(crate::mesh::MeshError::Invalid(
+            "in-plane eigenvalues need a flat state (every node at z = 0)".into(),
+        )));
+    }
+    let mut pc = Projected(pc, opts.in_plane);
     let mut op = Shifted {
         sys,
         lp,
@@ -181,6 +203,9 @@ pub fn rightmost_eigenvalues(
     // deterministic start vector
     let mut v0: Vec<f64> = (0..n3).map(|i| ((i as f64 * 0.7548776662466927).fract() - 0.5) + 0.1).collect();
     project_mean_free(&mut v0);
+    if opts.in_plane {
+        zero_z(&mut v0);
+    }
     let gopts = GmresOpts { restart: 100, max_iter: 1500, rtol: 1e-10, atol: 0.0 };
     // inner solves count as good to this relative residual (the floor of round-off times the
     // stiff operator's norm is about 1e-10)
@@ -207,6 +232,9 @@ pub fn rightmost_eigenvalues(
                 break;
             }
             w.iter_mut().for_each(|x| *x = -*x);
+            if opts.in_plane {
+                zero_z(&mut w);
+            }
             for _pass in 0..2 {
                 for i in 0..=j {
                     let c = dot(&w, &v[i]);
