@@ -641,7 +641,7 @@ impl<'a> Continuation<'a> {
         let mut phi = bp.eig.vector.clone();
         project_mean_free(&mut phi);
         let nphi = (dot(&phi, &phi) / n as f64).sqrt();
-        if !(nphi > 0.0) {
+        if nphi.is_nan() || nphi <= 0.0 {
             return Ok(None);
         }
         phi.iter_mut().for_each(|v| *v /= nphi);
