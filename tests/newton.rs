@@ -412,3 +412,31 @@ fn eigenvectors_of_a_flat_state_are_in_or_out_of_plane() {
     let lpt = p.sys.linearize(&xt).unwrap();
     assert!(rightmost_eigenvalues(&mut p.sys, &lpt, None, &eo_in).is_err());
 }
+
+/// Newton converges to an *unstable* steady state from a start displaced along its unstable
+/// mode. Pseudo-transient continuation alone follows pseudo-time like physical time and drifts
+/// away along the growing mode (its residual rises, SER shrinks the step); the switch to pure
+/// Newton (residual below `newton_switch`, or rising on `RISING_STEPS` steps) brings it back.
+/// The coarse rectangle's symmetric stretched state beyond its pitchfork (in-plane eigenvalue
+/// about +0.04) is the unstable state.
+#[test]
+fn newton_converges_to_an_unstable_state_from_its_unstable_side() {
+    let mut p = prepared(&["sheet.shape=rectangle", "sheet.resolution=6", "c=7e-5", "kb=0.05", "ca=0.2128"]);
+    let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, ..Default::default() };
+    let x0 = p.x0.clone();
+    let a = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
+    assert!(a.converged, "{}", a.reason);
+    let lp = p.sys.linearize(&a.x).unwrap();
+    let eo = EigOptions { count: 2, m0: p.m0, kernel: Some(p.scene.kernel()), in_plane: true, ..Default::default() };
+    let (e, _) = rightmost_eigenvalues(&mut p.sys, &lp, None, &eo).unwrap();
+    assert!(e[0].re > 0.01 && e[0].converged, "the symmetric state is unstable: {e:?}");
+    // displace along the unstable eigenvector (1e-4 of its largest nodal amplitude)
+    let v = &e[0].vector;
+    let vmax = v.iter().fold(0.0f64, |m, q| m.max(q.abs()));
+    let start: Vec<Vec3> =
+        a.x.iter().enumerate().map(|(i, q)| std::array::from_fn(|c| q[c] + 1e-4 * v[3 * i + c] / vmax)).collect();
+    let b = solve_steady(&mut p.sys, &start, p.phase, &so, &mut |_| {}).unwrap();
+    assert!(b.converged, "{}", b.reason);
+    let d = rel_diff(&b.x, &a.x);
+    assert!(d < 1e-8, "converged to another state (relative distance {d:e}): {}", b.reason);
+}

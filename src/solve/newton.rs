@@ -21,7 +21,15 @@
 //! relaxation (stiff modes are damped for any `dt`). `dt` grows by the residual ratio
 //! (`dt_{k+1} = dt_k |R_{k-1}| / |R_k|`, at most x10 per step) until `I/dt` is negligible and the
 //! iteration is Newton's. A step that makes an element invalid or raises the residual more than
-//! [`REJECT_GROWTH`]-fold is retried with a quarter of `dt`. The linear systems are solved with
+//! [`REJECT_GROWTH`]-fold is retried with a quarter of `dt`.
+//!
+//! Pseudo-time follows physical time, so near an *unstable* steady state (even a weakly unstable
+//! one: the disc's material-rotation mode, `+0.004`) it drifts away along the growing mode: the
+//! residual then rises slowly, SER shrinks `dt`, and the iteration never converges (measured: a
+//! stretched Yeoh disc started from its time-stepped state, residual 7e-8 rising to 8e-7 over 200
+//! steps). So the iteration switches to pure Newton (`dt = dt_newton`) once the residual is below
+//! `newton_switch` (1e-6), or has risen on [`RISING_STEPS`] consecutive steps below 1e-3: Newton
+//! converges to a steady state whatever its stability, `J` being regular there. The linear systems are solved with
 //! right-preconditioned GMRES ([`super::krylov`], preconditioner [`super::precond`]) to a relative
 //! tolerance `eta = clamp(0.01 sqrt(rel), 1e-4, 1e-2)` (inexact Newton, Eisenstat–Walker type; the
 //! floor 1e-4 keeps GMRES above the ~1e-6 linearity floor of the one-sided difference),
@@ -123,6 +131,10 @@ pub fn centroid(x: &[Vec3]) -> Vec3 {
     [c[0] / n, c[1] / n, c[2] / n]
 }
 
+/// Consecutive steps with a rising residual (below 1e-3) after which pseudo-transient
+/// continuation hands over to pure Newton.
+pub const RISING_STEPS: usize = 3;
+
 /// Settings of the steady solver.
 #[derive(Clone, Debug)]
 pub struct SteadyOptions {
@@ -134,6 +146,8 @@ pub struct SteadyOptions {
     pub dt0: f64,
     /// Largest pseudo-time step before the iteration counts as pure Newton (`I/dt` dropped).
     pub dt_newton: f64,
+    /// Relative residual below which the iteration is pure Newton.
+    pub newton_switch: f64,
     /// GMRES restart length and iteration cap per linear solve.
     pub restart: usize,
     pub max_krylov: usize,
@@ -152,6 +166,7 @@ impl Default for SteadyOptions {
             max_iter: 200,
             dt0: 0.1,
             dt_newton: 1e8,
+            newton_switch: 1e-6,
             restart: 80,
             max_krylov: 800,
             max_stretch: 20.0,
@@ -475,6 +490,7 @@ fn solve_steady_inner(
         );
     }
     let mut rel_prev = res.rel;
+    let mut rising = 0usize;
     for iter in 1..=opts.max_iter {
         let mut rejected = 0usize;
         loop {
@@ -545,9 +561,18 @@ fn solve_steady_inner(
                     };
                     on_iter(&rec);
                     history.push(rec);
-                    // switched evolution relaxation
+                    // switched evolution relaxation, and the switch to Newton
                     let ratio = (rel_prev / res.rel).clamp(0.25, 10.0);
-                    dt = if newton { dt } else { dt * ratio };
+                    rising = if res.rel > rel_prev { rising + 1 } else { 0 };
+                    let to_newton =
+                        res.rel <= opts.newton_switch || (rising >= RISING_STEPS && res.rel < 1e-3);
+                    dt = if newton {
+                        dt
+                    } else if to_newton {
+                        opts.dt_newton
+                    } else {
+                        dt * ratio
+                    };
                     rel_prev = res.rel;
                     break;
                 }
