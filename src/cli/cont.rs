@@ -173,6 +173,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     let mut folds: Vec<Special> = Vec::new();
     let mut bps: Vec<Special> = Vec::new();
     let mut messages: Vec<String> = Vec::new();
+    let mobility_applications;
     let param = a.param.clone();
     let quiet = a.quiet;
     let lim = Limits {
@@ -303,6 +304,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
                 bps.push(sp);
             }
         }
+        mobility_applications = cont.mobility_applications;
     }
     let message = messages.join("; ");
     // outputs
@@ -432,6 +434,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         "branch_points": bps,
         "eigs": a.eigs,
         "eigs_in_plane": a.eigs_in_plane,
+        "mobility_applications": mobility_applications,
         "threads": threads,
         "wall_time_s": wall.elapsed().as_secs_f64(),
     });

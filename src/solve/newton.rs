@@ -564,8 +564,7 @@ fn solve_steady_inner(
                     // switched evolution relaxation, and the switch to Newton
                     let ratio = (rel_prev / res.rel).clamp(0.25, 10.0);
                     rising = if res.rel > rel_prev { rising + 1 } else { 0 };
-                    let to_newton =
-                        res.rel <= opts.newton_switch || (rising >= RISING_STEPS && res.rel < 1e-3);
+                    let to_newton = res.rel <= opts.newton_switch || (rising >= RISING_STEPS && res.rel < 1e-3);
                     dt = if newton {
                         dt
                     } else if to_newton {

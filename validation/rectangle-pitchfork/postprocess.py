@@ -100,14 +100,23 @@ def main():
     fig.savefig(os.path.join(RES, "pitchfork.png"), dpi=100)
     d = os.path.join(RES, "transient")
     if os.path.isdir(d):
-        o = rows(os.path.join(d, "observables.csv"))
-        man = json.load(open(os.path.join(d, "manifest.json")))
-        t = [float(r["t"]) for r in o]
-        l = [float(r["l"]) for r in o]
-        my = [float(r["mirror_y"]) for r in o]
-        lz = [float(r["lz"]) for r in o]
-        out.append("transient (Ca = 0.24 from rest): outcome %s at t = %.2f, l = %.4f, mirror_y = %.3e, lz = %.3e" % (
-            man.get("outcome"), t[-1], l[-1], my[-1], lz[-1]))
+        t, l, my, lz = [], [], [], []
+        t0 = 0.0
+        for part in ("transient", "transient2"):
+            dp = os.path.join(RES, part)
+            if not os.path.isdir(dp):
+                continue
+            o = rows(os.path.join(dp, "observables.csv"))
+            man = json.load(open(os.path.join(dp, "manifest.json")))
+            for r in o[1 if t else 0:]:
+                t.append(t0 + float(r["t"]))
+                l.append(float(r["l"]))
+                my.append(float(r["mirror_y"]))
+                lz.append(float(r["lz"]))
+            out.append("%s (Ca = 0.24, %s): outcome %s at t = %.2f, l = %.4f, mirror_y = %.3e, lz = %.3e" % (
+                part, "from rest" if part == "transient" else "continued from its last state",
+                man.get("outcome"), t[-1], l[-1], my[-1], lz[-1]))
+            t0 = t[-1]
         for q in range(0, len(t), max(1, len(t) // 15)):
             out.append("  t = %7.2f  l = %.4f  mirror_y = %.3e  lz = %.3e" % (t[q], l[q], my[q], lz[q]))
         f2, a2 = plt.subplots(1, 2, figsize=(11, 4))

@@ -7,7 +7,7 @@
 #     README), the mirror-breaking branch point located and the tilted branch followed;
 #  2. the out-of-plane stability of the flat compact state at Ca = 0.19 and 0.2054 by time
 #     stepping from the Newton state with a seeded perturbation (init.noise = 1e-4 l_min);
-#  3. the transient of Fig. 10a: from rest (perturbed, init.noise = 0.01) at Ca = 0.24.
+#  3. the transient of Fig. 10a: from rest (perturbed, init.noise = 0.01 l_min) at Ca = 0.24.
 # From the repository root:  bash validation/rectangle-pitchfork/run.sh
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -40,4 +40,11 @@ $T $B run $S --set ca=0.24 --set init.noise=0.01 --set stop.t_max=150 --set outp
   --set output.frames_every=20 --out "$W/transient" > "$W/transient.txt" 2>&1
 mkdir -p "$R/transient"
 cp "$W/transient/observables.csv" "$W/transient/manifest.json" "$W/transient.txt" "$R/transient/"
+# 3b. the steady criterion stopped it at t = 50 while mirror_y was still growing: continue from its
+# last state (time restarts at 0) with the steady stop off
+# shellcheck disable=SC2086
+$T $B run $S --set ca=0.24 --set init.from="$W/transient" --set stop.t_max=100 --set stop.steady_tol=1e-12 \
+  --set output.every=0.5 --set output.frames_every=20 --out "$W/transient2" > "$W/transient2.txt" 2>&1
+mkdir -p "$R/transient2"
+cp "$W/transient2/observables.csv" "$W/transient2/manifest.json" "$W/transient2.txt" "$R/transient2/"
 python3 validation/rectangle-pitchfork/postprocess.py

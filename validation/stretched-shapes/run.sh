@@ -22,9 +22,12 @@ cases=(
 )
 for c in "${cases[@]}"; do
   name=${c%%|*}; args=${c#*|}
-  # shellcheck disable=SC2086
-  $T $B run $args --set c=5e-5 --set init.noise=0.05 --set stop.t_max=200 --set output.every=1 \
-    --set output.frames_every=10 --threads 1 --force --out "$W/run_$name" > "$W/run_$name.txt" 2>&1
+  # (SKIP_RUN=1: only the Newton polish, from the existing time-stepped runs)
+  if [ -z "${SKIP_RUN:-}" ]; then
+    # shellcheck disable=SC2086
+    $T $B run $args --set c=5e-5 --set init.noise=0.05 --set stop.t_max=200 --set output.every=1 \
+      --set output.frames_every=10 --threads 1 --force --out "$W/run_$name" > "$W/run_$name.txt" 2>&1
+  fi
   # shellcheck disable=SC2086
   $T $B steady $args --set c=5e-5 --set init.from="$W/run_$name" --eigs 4 --threads 1 --force \
     --out "$W/steady_$name" > "$W/steady_$name.txt" 2>&1
