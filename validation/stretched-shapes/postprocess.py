@@ -38,7 +38,7 @@ def read_vtp(path):
 
 def main():
     rows = []
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2))
+    fig, axes = plt.subplots(3, 1, figsize=(11, 7.5))
     for ax, (name, ca) in zip(axes, CASES):
         d = os.path.join(RES, name)
         if not os.path.isdir(d):
@@ -73,7 +73,7 @@ def main():
         x, tri = read_vtp(os.path.join(d, "final.vtp"))
         ax.triplot(x[:, 0], x[:, 1], tri, lw=0.3, color="k")
         ax.set_aspect("equal")
-        ax.set_title("%s, Ca = %.2f: l = %.3f, mirror_y = %.1e" % (name, ca, row["l"] or float("nan"), row["mirror_y"] or 0))
+        ax.set_title("%s, Ca = %.2f: l = %.3f, mirror_y = %.1e, lz = %.1e" % (name, ca, row["l"] or float("nan"), row["mirror_y"] or 0, row["lz"] or 0), fontsize=10)
         ax.set_xlabel("x")
         ax.set_ylabel("y")
     fig.suptitle("Stretched steady states, Yeoh c = 5e-5, planar extension (paper Fig. 6)")
