@@ -132,6 +132,14 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     if !r.converged {
         anyhow::bail!("no steady state at {} = {from} to start from: {}", a.param, r.reason);
     }
+    if a.eigs_in_plane && r.x.iter().any(|q| q[2] != 0.0) {
+        anyhow::bail!(
+            "--eigs-in-plane needs a flat branch (every node at z = 0), but the steady state at {} = {from} is not flat \
+             (largest |z| {:.3e}): start flat (no init.rotate out of the plane, no init.noise) or drop --eigs-in-plane",
+            a.param,
+            r.x.iter().fold(0.0f64, |m, q| m.max(q[2].abs()))
+        );
+    }
     let x_ref = r.x.clone();
     let opts = ContOptions {
         param: a.param.clone(),
