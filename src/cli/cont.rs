@@ -28,7 +28,7 @@ use anyhow::Context;
 use lamina::plot::{Plot, Series};
 use lamina::scene::Scene;
 use lamina::solve::continuation::{sign_change, ContOptions, Continuation, Point, Special, State};
-use lamina::solve::eigs::{unstable_in_plane_count, unstable_shape_count};
+use lamina::solve::eigs::{unstable_deforming_count, unstable_in_plane_count, unstable_shape_count};
 use lamina::solve::newton::{extent, solve_steady, SteadyOptions};
 use lamina::steady::{get_param, prepare, Folder};
 use std::io::Write;
@@ -259,7 +259,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
                         bp.state.p, sp.l, bp.eig.re, bp.eig.out_of_plane, bp.iterations
                     );
                 }
-                let u = unstable_count_of(&bp.eigs);
+                let u = unstable_deforming_count(&bp.eigs);
                 points.push(Point {
                     state: bp.state.clone(),
                     tangent: bp.tangent.clone(),
@@ -479,11 +479,6 @@ struct Followed {
     folds: Vec<Special>,
     candidates: Vec<(usize, f64)>,
     message: String,
-}
-
-/// Unstable deforming eigenvalues (as [`Continuation::stability`] counts them).
-fn unstable_count_of(e: &[lamina::solve::eigs::Eig]) -> usize {
-    lamina::solve::eigs::unstable_deforming_count(e)
 }
 
 /// Follow a branch from `first` (already computed) with first step `ds`, through folds, until a
