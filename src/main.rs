@@ -44,7 +44,7 @@ enum Command {
 fn main() {
     let cli = Cli::parse();
     let cache = cli::fmm::resolve_cache(cli.fmm_cache.as_deref());
-    lamina::mobility::set_fmm_disk_cache(cache.clone());
+    lamina::model::mobility::set_fmm_disk_cache(cache.clone());
     let result = match cli.command {
         Command::Run(a) => cli::run::main(a),
         Command::Sweep(a) => cli::sweep::main(a),

@@ -38,7 +38,8 @@
 //!                      # off-centre sheet drifts away exponentially and positions lose digits.
 //!
 //! [hydro]
-//! kernel = "regularized"   # regularized (the paper's blob) | brinkman (screened, Sec. 3.3)
+//! kernel = "regularized"   # regularized (the paper's blob) | brinkman (screened, Sec. 3.3);
+//!                          # (oseen, the singular tensor, is for `lamina eval` only)
 //! kappa_lmin = 2.1842  # kappa = kappa_lmin / l_min unless kappa is given
 //! # kappa = 43.7      # regularization parameter (also the Brinkman self term's kappa)
 //! alpha = 1.0          # Brinkman screening parameter (kernel = "brinkman" only)
@@ -76,13 +77,13 @@
 //! ```
 //!
 //! Output times never change the trajectory: steps are never shortened to meet them (rows and
-//! frames between two steps are interpolated, see [`crate::output`]), so `output.*` is left out
+//! frames between two steps are interpolated, see [`crate::run::driver`]), so `output.*` is left out
 //! of the trajectory hash and may change on `--resume`. An output size estimate above 1 GB is
 //! warned about, above 100 GB refused.
 
-use crate::flow::{Flow, FlowKind};
-use crate::mesh::{Mesh, Shape};
-use crate::mobility::Backend;
+use crate::model::flow::{Flow, FlowKind};
+use crate::model::mesh::{Mesh, Shape};
+use crate::model::mobility::Backend;
 use lamina_kernels::KernelSpec;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -196,10 +197,16 @@ impl Default for FlowSpec {
     }
 }
 
-/// Which hydrodynamic kernel.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// Which Green's function: the one kernel name of scenes (`hydro.kernel`) and of the command
+/// line (`lamina eval --kernel`, `lamina fmm precompute --kernel`); its parameters live beside it
+/// (`hydro.kappa`, `hydro.alpha`; `--kappa`, `--alpha`) and [`lamina_kernels::KernelSpec`] is
+/// the pair.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum KernelKind {
+    /// The singular Oseen tensor: `lamina eval` and the FMM only. A scene refuses it: a node
+    /// has no self mobility under it (its `G(0)` is infinite).
+    Oseen,
     /// The paper's regularized Stokeslet.
     Regularized,
     /// The Brinkmanlet between nodes, the regularized Stokeslet's self term.
@@ -468,6 +475,11 @@ impl Scene {
             pos("hydro.kappa", k)?;
         }
         pos("hydro.alpha", self.hydro.alpha)?;
+        if self.hydro.kernel == KernelKind::Oseen {
+            return Err(SceneError::Invalid(
+                "hydro.kernel = \"oseen\": the singular Oseen tensor gives a node no self mobility (G(0) is infinite); use \"regularized\" (the paper's) or \"brinkman\"".into(),
+            ));
+        }
         // the one tolerance check, shared with the FMM and `lamina eval`
         lamina_fmm::validate_tolerance(self.hydro.tol).map_err(|e| SceneError::Invalid(format!("hydro.tol: {e}")))?;
         if let Some(dt) = self.time.dt {
@@ -496,7 +508,7 @@ impl Scene {
     }
 
     /// Build the rest mesh the scene names.
-    pub fn build_mesh(&self) -> Result<Mesh, crate::mesh::MeshError> {
+    pub fn build_mesh(&self) -> Result<Mesh, crate::model::mesh::MeshError> {
         let mesh = match &self.sheet.mesh {
             Some(p) => Mesh::from_file(p)?,
             None => Mesh::generate(self.sheet.shape, self.resolution())?,
@@ -541,6 +553,7 @@ impl Scene {
     pub fn kernel(&self) -> KernelSpec {
         let kappa = self.hydro.kappa.unwrap_or(self.hydro.kappa_lmin);
         match self.hydro.kernel {
+            KernelKind::Oseen => KernelSpec::Oseen,
             KernelKind::Regularized => KernelSpec::Regularized { kappa },
             KernelKind::Brinkman => KernelSpec::Brinkman { alpha: self.hydro.alpha, self_kappa: kappa },
         }
@@ -552,11 +565,11 @@ impl Scene {
     }
 
     /// The constitutive law.
-    pub fn law(&self) -> crate::material::Law {
+    pub fn law(&self) -> crate::model::material::Law {
         if self.c == 0.0 {
-            crate::material::Law::NeoHookean
+            crate::model::material::Law::NeoHookean
         } else {
-            crate::material::Law::Yeoh { c: self.c }
+            crate::model::material::Law::Yeoh { c: self.c }
         }
     }
 

@@ -1,9 +1,9 @@
 //! Membrane and bending forces: gradients, invariances, analytic stretches, errors,
 //! determinism.
 
-use lamina::bending::{hinge_energy, hinge_forces, kb_from_bending_modulus, Bending};
-use lamina::material::{tension, uniaxial_tension, ElementError, Law, Membrane};
-use lamina::mesh::{rotated, Mesh};
+use lamina::model::bending::{hinge_energy, hinge_forces, kb_from_bending_modulus, Bending};
+use lamina::model::material::{tension, uniaxial_tension, ElementError, Law, Membrane};
+use lamina::model::mesh::{rotated, Mesh};
 use lamina::Vec3;
 use rand::{Rng, SeedableRng};
 

@@ -12,7 +12,7 @@ fn lamina() -> Command {
 
 fn write(dir: &Path, name: &str, v: &[[f64; 3]]) -> String {
     let p = dir.join(name);
-    lamina::npy::write_vec3(&p, v).unwrap();
+    lamina::io::npy::write_vec3(&p, v).unwrap();
     p.display().to_string()
 }
 
@@ -27,16 +27,16 @@ fn npy_roundtrip_and_format_errors() {
     let d = tmpdir("npy");
     let v = vec![[1.0, -2.5, 3.0e-300], [f64::MAX, 0.0, -0.0]];
     let p = d.join("a.npy");
-    lamina::npy::write_vec3(&p, &v).unwrap();
-    assert_eq!(lamina::npy::read_vec3(&p).unwrap(), v);
+    lamina::io::npy::write_vec3(&p, &v).unwrap();
+    assert_eq!(lamina::io::npy::read_vec3(&p).unwrap(), v);
     std::fs::write(d.join("junk.npy"), b"not numpy").unwrap();
-    let e = lamina::npy::read_vec3(&d.join("junk.npy")).unwrap_err().to_string();
+    let e = lamina::io::npy::read_vec3(&d.join("junk.npy")).unwrap_err().to_string();
     assert!(e.contains("junk.npy") && e.contains("magic"), "{e}");
     // truncated data
     let mut bytes = std::fs::read(&p).unwrap();
     bytes.truncate(bytes.len() - 3);
     std::fs::write(d.join("short.npy"), bytes).unwrap();
-    let e = lamina::npy::read_vec3(&d.join("short.npy")).unwrap_err().to_string();
+    let e = lamina::io::npy::read_vec3(&d.join("short.npy")).unwrap_err().to_string();
     assert!(e.contains("data bytes"), "{e}");
 }
 
@@ -69,7 +69,7 @@ fn eval_matches_library_and_reports_bad_input() {
         .status()
         .unwrap();
     assert!(st.success());
-    let v = lamina::npy::read_vec3(Path::new(&out)).unwrap();
+    let v = lamina::io::npy::read_vec3(Path::new(&out)).unwrap();
     let k = lamina_kernels::KernelSpec::Regularized { kappa: 40.0 };
     let src = lamina_kernels::SourcesBuf::from_aos(&pts, &frc);
     let mut expect = vec![[0.0; 3]; n];
@@ -103,7 +103,8 @@ fn eval_matches_library_and_reports_bad_input() {
             .unwrap();
         assert!(st.success(), "{backend}");
     }
-    let (a, b) = (lamina::npy::read_vec3(Path::new(&vd)).unwrap(), lamina::npy::read_vec3(Path::new(&vf)).unwrap());
+    let (a, b) =
+        (lamina::io::npy::read_vec3(Path::new(&vd)).unwrap(), lamina::io::npy::read_vec3(Path::new(&vf)).unwrap());
     let num: f64 = a.iter().zip(&b).map(|(x, y)| (0..3).map(|i| (x[i] - y[i]).powi(2)).sum::<f64>()).sum();
     let den: f64 = a.iter().map(|x| x.iter().map(|v| v * v).sum::<f64>()).sum();
     assert!((num / den).sqrt() < 1e-6, "fmm vs direct at separate targets: {}", (num / den).sqrt());

@@ -1,7 +1,8 @@
 //! The stiffly stable stepper (`time.method = "imex"`) and the explicit steppers' safety checks,
 //! end to end on coarse meshes, from tilted starts (a flat start at z = 0 never engages bending).
 
-use lamina::output::{read_checkpoint, read_observables, run_scene, Manifest, Outcome, RunOptions, RunSummary};
+use lamina::io::folder::{read_checkpoint, read_observables, Manifest};
+use lamina::run::driver::{run_scene, Outcome, RunOptions, RunSummary};
 use lamina::scene::Scene;
 use std::path::{Path, PathBuf};
 

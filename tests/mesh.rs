@@ -1,6 +1,6 @@
 //! Meshes: counts, quality, symmetry, topology helpers, readers and writers, errors.
 
-use lamina::mesh::{closest_pair, rotated, tri_normal, Mesh, MeshError, Shape};
+use lamina::model::mesh::{closest_pair, rotated, tri_normal, Mesh, MeshError, Shape};
 use lamina::Vec3;
 use rand::{Rng, SeedableRng};
 use std::collections::{HashMap, HashSet};

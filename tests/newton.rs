@@ -2,11 +2,11 @@
 //! differences, steady states against time stepping, phase conditions, eigenvalues against a dense
 //! decomposition.
 
+use lamina::run::steady::{prepare, Prepared};
 use lamina::scene::Scene;
 use lamina::solve::eigs::{project_mean_free, rightmost_eigenvalues, EigOptions};
 use lamina::solve::jacobian::JvpScratch;
 use lamina::solve::newton::{solve_steady, Phase, SteadyOptions};
-use lamina::steady::{prepare, Prepared};
 use lamina::Vec3;
 
 fn prepared(sets: &[&str]) -> Prepared {
@@ -143,9 +143,9 @@ fn newton_finds_the_time_stepped_steady_state() {
     .map(|s| s.to_string())
     .collect();
     let scene = Scene::from_toml_str("", "test", &sets).unwrap();
-    let opts = lamina::output::RunOptions::new(out.clone());
-    let s = lamina::output::run_scene(scene.clone(), &opts, &mut |_| {}).unwrap();
-    assert_eq!(s.outcome, lamina::output::Outcome::Steady, "{}", s.message);
+    let opts = lamina::run::driver::RunOptions::new(out.clone());
+    let s = lamina::run::driver::run_scene(scene.clone(), &opts, &mut |_| {}).unwrap();
+    assert_eq!(s.outcome, lamina::run::driver::Outcome::Steady, "{}", s.message);
     // Newton from the same tilted start
     let mut p = prepare(scene).unwrap();
     let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, ..Default::default() };
@@ -349,7 +349,7 @@ fn a_steady_checkpoint_starts_a_run() {
     let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
     assert!(r.converged);
     let dir = std::env::temp_dir().join(format!("lamina-test-steady-ck-{}", std::process::id()));
-    let mut folder = lamina::steady::Folder::create(&dir, true).unwrap();
+    let mut folder = lamina::run::steady::Folder::create(&dir, true).unwrap();
     folder.frame(&mut p, &x0, 0.0).unwrap();
     folder.frame(&mut p, &r.x, r.history.len() as f64).unwrap();
     folder.checkpoint(&p, &r.x).unwrap();

@@ -3,8 +3,8 @@
 //! the problem. The case count is bounded (64 per property; `PROPTEST_CASES` overrides) so
 //! that CI stays fast.
 
-use lamina::mesh::{Mesh, Shape};
-use lamina::output::{read_checkpoint, validate_checkpoint};
+use lamina::io::folder::{read_checkpoint, validate_checkpoint};
+use lamina::model::mesh::{Mesh, Shape};
 use lamina::scene::Scene;
 use proptest::prelude::*;
 use std::path::PathBuf;
@@ -187,7 +187,7 @@ proptest! {
             b.truncate(cut);
         }
         let p = file("npy", &b);
-        match lamina::npy::read_vec3(&p) {
+        match lamina::io::npy::read_vec3(&p) {
             Ok(v) => prop_assert!(v.len() * 24 <= b.len()),
             Err(e) => {
                 let m = e.to_string();

@@ -1,8 +1,9 @@
 //! Issue 11: hostile inputs and faults. Each test fails without its fix (the defect number of
 //! the issue is in the test's comment).
 
-use lamina::mesh::{Mesh, Shape};
-use lamina::output::{read_checkpoint, read_observables, run_scene, Manifest, Outcome, RunOptions};
+use lamina::io::folder::{read_checkpoint, read_observables, Manifest};
+use lamina::model::mesh::{Mesh, Shape};
+use lamina::run::driver::{run_scene, Outcome, RunOptions};
 use lamina::scene::Scene;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -19,11 +20,11 @@ fn scene(sets: &[&str]) -> Scene {
     Scene::from_toml_str("", "test", &all).unwrap()
 }
 
-fn run(out: &Path, sets: &[&str]) -> lamina::output::RunSummary {
+fn run(out: &Path, sets: &[&str]) -> lamina::run::driver::RunSummary {
     run_scene(scene(sets), &RunOptions::new(out), &mut |_| {}).unwrap()
 }
 
-fn resume(out: &Path, sets: &[&str]) -> Result<lamina::output::RunSummary, lamina::output::RunError> {
+fn resume(out: &Path, sets: &[&str]) -> Result<lamina::run::driver::RunSummary, lamina::run::driver::RunError> {
     let opts = RunOptions { resume: true, ..RunOptions::new(out) };
     run_scene(scene(sets), &opts, &mut |_| {})
 }
@@ -172,7 +173,7 @@ fn near_coincident_nodes_are_refused_unless_asked() {
     let sc = Scene::from_toml_str("", "test", &sets).unwrap();
     let mut warned = Vec::new();
     let s = run_scene(sc, &RunOptions::new(d.join("o2")), &mut |p| {
-        if let lamina::output::Progress::Warning(w) = p {
+        if let lamina::run::driver::Progress::Warning(w) = p {
             warned.push(w.to_string());
         }
     })
@@ -188,7 +189,7 @@ fn near_coincident_nodes_are_refused_unless_asked() {
         ..RunOptions::new(d.join("o3"))
     };
     let s = run_scene(sc, &opts, &mut |p| {
-        if let lamina::output::Progress::Warning(w) = p {
+        if let lamina::run::driver::Progress::Warning(w) = p {
             warned.push(w.to_string());
         }
     })
@@ -198,7 +199,7 @@ fn near_coincident_nodes_are_refused_unless_asked() {
     // the rstar query agrees with brute force
     let disc = Mesh::generate(Shape::Disc, 6).unwrap();
     let r = 0.5 * disc.l_min() + 0.6 * disc.median_edge();
-    let fast = lamina::mesh::close_node_pairs(&disc.nodes, r);
+    let fast = lamina::model::mesh::close_node_pairs(&disc.nodes, r);
     let mut slow = Vec::new();
     for i in 0..disc.nodes.len() {
         for j in i + 1..disc.nodes.len() {
@@ -292,7 +293,7 @@ fn npy_header_size_overflow_is_an_error() {
     bytes.extend_from_slice(header.as_bytes());
     bytes.extend_from_slice(&[0u8; 24]);
     std::fs::write(&p, bytes).unwrap();
-    let e = lamina::npy::read_vec3(&p).unwrap_err().to_string();
+    let e = lamina::io::npy::read_vec3(&p).unwrap_err().to_string();
     assert!(e.contains("big.npy") && e.contains("too large"), "{e}");
     std::fs::remove_dir_all(&d).ok();
 }
@@ -336,17 +337,17 @@ fn smaller_defects() {
 /// Defect 13, first two bullets: memory and output size are estimated and refused.
 #[test]
 fn resources_are_estimated_before_running() {
-    let avail = lamina::output::available_memory();
+    let avail = lamina::run::driver::available_memory();
     let n = Shape::Disc.node_count(5000);
     assert_eq!(n, 1 + 2 * 5000 * 5001);
     assert_eq!(Shape::Disc.node_count(4) as usize, Mesh::generate(Shape::Disc, 4).unwrap().nodes.len());
     assert_eq!(Shape::Square.node_count(8) as usize, Mesh::generate(Shape::Square, 8).unwrap().nodes.len());
     assert_eq!(Shape::Rectangle.node_count(6) as usize, Mesh::generate(Shape::Rectangle, 6).unwrap().nodes.len());
-    let e = lamina::output::check_memory("x", 200e9 as u128, Some(24 << 30)).unwrap_err();
+    let e = lamina::run::driver::check_memory("x", 200e9 as u128, Some(24 << 30)).unwrap_err();
     assert!(e.contains("200.0 GB") && e.contains("available"), "{e}");
-    assert!(lamina::output::check_memory("x", 1 << 20, Some(24 << 30)).is_ok());
+    assert!(lamina::run::driver::check_memory("x", 1 << 20, Some(24 << 30)).is_ok());
     if let Some(a) = avail {
-        if (n * lamina::output::RUN_BYTES_PER_NODE as u128) > a as u128 {
+        if (n * lamina::run::driver::RUN_BYTES_PER_NODE as u128) > a as u128 {
             let out = tmpdir("res5000");
             let e = run_scene(scene(&["sheet.resolution=5000"]), &RunOptions::new(&out), &mut |_| {})
                 .unwrap_err()
@@ -365,7 +366,7 @@ fn resources_are_estimated_before_running() {
         ..RunOptions::new(&out)
     };
     run_scene(sc, &opts, &mut |p| {
-        if let lamina::output::Progress::Warning(w) = p {
+        if let lamina::run::driver::Progress::Warning(w) = p {
             warned.push(w.to_string());
         }
     })
@@ -478,7 +479,7 @@ fn eval_brinkman_far_point_and_optional_kappa() {
     let f: Vec<[f64; 3]> = vec![[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 1.0, 1.0]];
     let tg: Vec<[f64; 3]> = vec![[0.3, 0.3, 0.3], [2.0, 0.0, 0.0]];
     for (name, v) in [("p.npy", &pts), ("f.npy", &f), ("t.npy", &tg)] {
-        lamina::npy::write_vec3(&d.join(name), v).unwrap();
+        lamina::io::npy::write_vec3(&d.join(name), v).unwrap();
     }
     let o = lamina(
         &[
@@ -488,7 +489,7 @@ fn eval_brinkman_far_point_and_optional_kappa() {
         &d,
     );
     assert!(o.status.success(), "{}", text(&o));
-    let u = lamina::npy::read_vec3(&d.join("u.npy")).unwrap();
+    let u = lamina::io::npy::read_vec3(&d.join("u.npy")).unwrap();
     assert!(u.iter().flatten().all(|c| c.is_finite()), "{u:?}");
     let o = lamina(
         &[
@@ -509,7 +510,7 @@ fn eval_brinkman_far_point_and_optional_kappa() {
         &d,
     );
     assert!(o.status.success(), "{}", text(&o));
-    lamina::npy::write_vec3(&d.join("t2.npy"), &[[0.3, 0.3, 0.3], [0.5, 0.1, 0.0]]).unwrap();
+    lamina::io::npy::write_vec3(&d.join("t2.npy"), &[[0.3, 0.3, 0.3], [0.5, 0.1, 0.0]]).unwrap();
     let o = lamina(
         &[
             "eval",

@@ -1,7 +1,7 @@
 //! Scenes: defaults, documentation, unknown keys, bad values, overrides, resolution, hashing.
 
-use lamina::flow::FlowKind;
-use lamina::mesh::Shape;
+use lamina::model::flow::FlowKind;
+use lamina::model::mesh::Shape;
 use lamina::scene::{KernelKind, Method, Scene, SceneError, KAPPA_LMIN};
 
 fn parse(text: &str) -> Result<Scene, SceneError> {
@@ -89,6 +89,14 @@ fn unknown_enum_values_are_errors() {
     assert!(e.contains("stokeslet"), "{e}");
     let e = parse("[time]\nmethod = \"euler\"").unwrap_err().to_string();
     assert!(e.contains("euler"), "{e}");
+}
+
+#[test]
+fn oseen_kernel_is_refused_by_a_scene_with_the_reason() {
+    // the one kernel enum names oseen (for `lamina eval`), but a sheet needs a self mobility
+    let e = parse("[hydro]\nkernel = \"oseen\"").unwrap_err().to_string();
+    assert!(e.contains("hydro.kernel") && e.contains("self mobility"), "{e}");
+    assert!(parse("[hydro]\nkernel = \"brinkman\"").is_ok());
 }
 
 #[test]

@@ -1,12 +1,14 @@
 //! Flows, steppers, the right-hand side, and short end-to-end runs on coarse meshes.
 
-use lamina::flow::{Flow, FlowKind};
-use lamina::mesh::{Mesh, Shape};
-use lamina::mobility::{Mobility, MobilityError};
-use lamina::observables;
-use lamina::output::{read_checkpoint, read_observables, run_scene, run_scene_with, Manifest, Outcome, RunOptions};
+use lamina::integrate::explicit::{Erk, Rk4, BS32, DP54};
+use lamina::io::folder::{read_checkpoint, read_observables, Manifest};
+use lamina::model::flow::{Flow, FlowKind};
+use lamina::model::mesh::{Mesh, Shape};
+use lamina::model::mobility::{Mobility, MobilityError};
+use lamina::model::observables;
+use lamina::model::system::{Rhs, SimError};
+use lamina::run::driver::{run_scene, run_scene_with, Outcome, RunOptions};
 use lamina::scene::Scene;
-use lamina::sim::{Erk, Rhs, Rk4, SimError, BS32, DP54};
 use lamina::Vec3;
 use std::path::PathBuf;
 
@@ -24,7 +26,7 @@ fn scene(sets: &[&str]) -> Scene {
     Scene::from_toml_str("", "test", &all).unwrap()
 }
 
-fn run(tag: &str, sets: &[&str]) -> (PathBuf, lamina::output::RunSummary) {
+fn run(tag: &str, sets: &[&str]) -> (PathBuf, lamina::run::driver::RunSummary) {
     let out = tmpdir(tag);
     let opts = RunOptions { out: out.clone(), resume: false, force: false, interrupt: None };
     let s = run_scene(scene(sets), &opts, &mut |_| {}).unwrap();
@@ -179,9 +181,9 @@ fn sheet_at_rest_moves_with_the_imposed_flow() {
     let s = scene(&[]);
     let mut s2 = s.clone();
     s2.resolve(mesh.l_min());
-    let mob = lamina::mobility::build_mobility(s2.kernel(), s2.hydro.backend, 1e-6).unwrap();
+    let mob = lamina::model::mobility::build_mobility(s2.kernel(), s2.hydro.backend, 1e-6).unwrap();
     let flow = s2.flow();
-    let mut sys = lamina::sim::System::new(&mesh, s2.law(), 0.0, flow, mob, s2.ca).unwrap();
+    let mut sys = lamina::model::system::System::new(&mesh, s2.law(), 0.0, flow, mob, s2.ca).unwrap();
     let mut v = vec![[0.0; 3]; mesh.nodes.len()];
     let d = sys.velocity(&mesh.nodes, &mut v).unwrap();
     assert!(d.elastic_energy.abs() < 1e-14);
@@ -401,7 +403,7 @@ fn nan_mid_run_fails_with_a_message_and_keeps_the_outputs() {
     let s = scene(&["ca=0.1", "kb=0", "time.method=rk4", "stop.t_max=10", "output.checkpoint_every=0.25"]);
     let mut r = s.clone();
     r.resolve(Mesh::generate(Shape::Disc, 4).unwrap().l_min());
-    let inner = lamina::mobility::build_mobility(r.kernel(), r.hydro.backend, 1e-6).unwrap();
+    let inner = lamina::model::mobility::build_mobility(r.kernel(), r.hydro.backend, 1e-6).unwrap();
     let out = tmpdir("nan");
     let opts = RunOptions { out: out.clone(), resume: false, force: false, interrupt: None };
     let mob = Box::new(NanAfter { inner, calls: 0, after: 4 * 1500 });
@@ -587,7 +589,7 @@ fn fast_smooth_motion_is_not_mistaken_for_instability() {
 /// points go to the FMM; tolerances below the calibrated floor never do.
 #[test]
 fn one_shot_auto_counts_the_fmm_setup() {
-    use lamina::mobility::{fmm_crossover, oneshot_prefers_fmm};
+    use lamina::model::mobility::{fmm_crossover, oneshot_prefers_fmm};
     assert!(fmm_crossover(1e-6) < 8000);
     assert!(!oneshot_prefers_fmm(8000, 8000, 1e-6));
     assert!(oneshot_prefers_fmm(1_000_000, 1_000_000, 1e-6));

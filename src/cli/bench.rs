@@ -124,13 +124,15 @@ pub fn point_sets(n: usize, seed: u64) -> Vec<(String, Vec<Vec3>)> {
     let mut rng = Rng::new(seed);
     let mut sets = Vec::new();
     sets.push(("disc".to_string(), disc_points(n, &mut rng)));
-    for shape in [lamina::mesh::Shape::Disc, lamina::mesh::Shape::Square, lamina::mesh::Shape::Rectangle] {
-        if let Ok(m) = lamina::mesh::Mesh::generate(shape, shape.default_resolution()) {
+    for shape in
+        [lamina::model::mesh::Shape::Disc, lamina::model::mesh::Shape::Square, lamina::model::mesh::Shape::Rectangle]
+    {
+        if let Ok(m) = lamina::model::mesh::Mesh::generate(shape, shape.default_resolution()) {
             sets.push((format!("paper_{}", shape.name()), m.nodes));
         }
     }
     // a fine paper-style disc mesh
-    if let Ok(m) = lamina::mesh::Mesh::generate(lamina::mesh::Shape::Disc, 60) {
+    if let Ok(m) = lamina::model::mesh::Mesh::generate(lamina::model::mesh::Shape::Disc, 60) {
         sets.push(("mesh_disc_60rings".to_string(), m.nodes));
     }
     let d = disc_points(n, &mut rng);
@@ -463,9 +465,9 @@ fn sweep(a: &Args) -> Result<()> {
 }
 
 /// Time per evaluation against measured relative L2 error, one series per N (log-log), SVG
-/// (drawn with [`lamina::plot`]); the direct sum's time per N is a dashed line of the same colour.
+/// (drawn with [`lamina::io::plot`]); the direct sum's time per N is a dashed line of the same colour.
 fn write_plot(path: &std::path::Path, rows: &[Row], kernel: &str) -> Result<()> {
-    use lamina::plot::{Plot, Series};
+    use lamina::io::plot::{Plot, Series};
     let pts: Vec<&Row> = rows.iter().filter(|r| r.imp == "lamina_fmm" && r.l2 > 0.0).collect();
     if pts.is_empty() {
         return Ok(());

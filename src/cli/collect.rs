@@ -2,7 +2,7 @@
 //!
 //! Gathers every run under DIR (searched recursively: `lamina sweep` folders, plain `lamina run`
 //! folders, `lamina continue` folders) into one CSV and draws the paper's figure types as SVG
-//! (with [`lamina::plot`]).
+//! (with [`lamina::io::plot`]).
 //!
 //! ## The table (`--out`, default `DIR/table.csv`)
 //! One row per run folder, and one per point of a continuation branch. Columns:
@@ -17,7 +17,7 @@
 //! * `outcome` (`steady`, `unbounded`, `t_max`, `failed`; empty while running; for a
 //!   continuation point `stable` or `unstable`) and `status` (`finished` / `running`);
 //! * the final observables, the manifest's `last` block, under the names of `observables.csv`
-//!   (`t`, `step`, `h`, `l`, `lx`, ..., `dipole_xy`; see [`lamina::observables`]); for a
+//!   (`t`, `step`, `h`, `l`, `lx`, ..., `dipole_xy`; see [`lamina::model::observables`]); for a
 //!   continuation point the columns of its `branch.csv` with those names;
 //! * `unstable` (continuation points: the number of unstable eigenvalues) and `wall_time_s`.
 //!
@@ -43,9 +43,9 @@
 
 use super::sweep::{safe_name, SweepFile};
 use anyhow::{bail, Context, Result};
-use lamina::observables::COLUMNS;
-use lamina::output::Manifest;
-use lamina::plot::{Plot, Series};
+use lamina::io::folder::Manifest;
+use lamina::io::plot::{Plot, Series};
+use lamina::model::observables::COLUMNS;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 

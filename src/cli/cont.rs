@@ -10,7 +10,7 @@
 //! material-rotation mode: see `Prepared::material_rotation_generator`) and per eigenvalue
 //! `eigK_re, eigK_im, eigK_oop` (out-of-plane share of the eigenvector), `eigK_rot` (overlap with
 //! the material rotation); then `residual, ds, newton, gmres, fold, branch, branch_point`, and
-//! the asymmetries `mirror_x, mirror_y, mirror_z` (`lamina::observables`; the tilted rectangle
+//! the asymmetries `mirror_x, mirror_y, mirror_z` (`lamina::model::observables`; the tilted rectangle
 //! of the paper's Fig. 10 has `mirror_y > 0`)),
 //! `manifest.json` (`"folds"`, `"branch_points"`), a frame per point in `sheet.pvd`, `branch.svg`
 //! (l against the parameter, stable solid, unstable dashed) and `checkpoint.json` (the last
@@ -25,12 +25,12 @@
 //! have `branch = 1, 2, ...` (in the order found), and each branch gets up to `--max-points`.
 
 use anyhow::Context;
-use lamina::plot::{Plot, Series};
+use lamina::io::plot::{Plot, Series};
+use lamina::run::steady::{get_param, prepare, Folder};
 use lamina::scene::Scene;
 use lamina::solve::continuation::{sign_change, ContOptions, Continuation, Point, Special, State};
 use lamina::solve::eigs::{unstable_deforming_count, unstable_in_plane_count, unstable_shape_count};
 use lamina::solve::newton::{extent, solve_steady, SteadyOptions};
-use lamina::steady::{get_param, prepare, Folder};
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;

@@ -4,17 +4,11 @@
 //! `G(0)`: `kappa / (2 pi^1.5) I` for the regularized kernels, skipped for Oseen).
 
 use anyhow::{bail, Context, Result};
-use lamina::mobility::{build_mobility, Backend};
-use lamina::npy;
+use lamina::io::npy;
+use lamina::model::mobility::{build_mobility, Backend};
+use lamina::scene::KernelKind;
 use lamina_kernels::{KernelSpec, SourcesBuf, Vec3};
 use std::path::PathBuf;
-
-#[derive(clap::ValueEnum, Clone, Copy, Debug)]
-pub enum KernelArg {
-    Oseen,
-    Regularized,
-    Brinkman,
-}
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
 pub enum BackendArg {
@@ -28,7 +22,7 @@ pub enum BackendArg {
 pub struct Args {
     /// The Green's function.
     #[arg(long, value_enum)]
-    kernel: KernelArg,
+    kernel: KernelKind,
     /// Regularization parameter kappa (regularized kernel; for brinkman, the self term's kappa).
     #[arg(long)]
     kappa: Option<f64>,
@@ -100,11 +94,11 @@ fn check_finite(what: &str, path: &std::path::Path, v: &[Vec3]) -> Result<()> {
 }
 
 /// The kernel named by the arguments, with its parameters checked.
-pub fn kernel_spec(kernel: KernelArg, kappa: Option<f64>, alpha: Option<f64>) -> Result<KernelSpec> {
+pub fn kernel_spec(kernel: KernelKind, kappa: Option<f64>, alpha: Option<f64>) -> Result<KernelSpec> {
     Ok(match kernel {
-        KernelArg::Oseen => KernelSpec::Oseen,
-        KernelArg::Regularized => KernelSpec::Regularized { kappa: positive("kappa", kappa, "regularized")? },
-        KernelArg::Brinkman => KernelSpec::Brinkman {
+        KernelKind::Oseen => KernelSpec::Oseen,
+        KernelKind::Regularized => KernelSpec::Regularized { kappa: positive("kappa", kappa, "regularized")? },
+        KernelKind::Brinkman => KernelSpec::Brinkman {
             alpha: positive("alpha", alpha, "brinkman")?,
             self_kappa: positive("kappa", kappa, "brinkman (the regularized self term)")?,
         },
@@ -115,7 +109,7 @@ pub fn main(a: Args) -> Result<()> {
     let threads = super::init_threads(a.threads)?;
     // Brinkman with separate targets: --kappa (the self term) matters only for a target that
     // sits exactly on a source; it is required then, and otherwise any value serves.
-    let brinkman_needs_kappa = matches!(a.kernel, KernelArg::Brinkman) && a.kappa.is_none() && a.targets.is_some();
+    let brinkman_needs_kappa = matches!(a.kernel, KernelKind::Brinkman) && a.kappa.is_none() && a.targets.is_some();
     let kappa = if brinkman_needs_kappa { Some(1.0) } else { a.kappa };
     let spec = kernel_spec(a.kernel, kappa, a.alpha)?;
     lamina_fmm::validate_tolerance(a.tol).context("--tol")?;
@@ -159,10 +153,10 @@ pub fn main(a: Args) -> Result<()> {
     let n_targets = targets.as_ref().map_or(points.len(), |t| t.len());
     // auto: decided for one call (the operators' setup counts, cold or from the disk cache), not
     // for a simulation; --backend fmm where the direct sum is expected to be faster says so once
-    let warm = lamina::mobility::fmm_operators_on_disk(spec, a.tol);
-    let (t_direct, t_fmm) = lamina::mobility::oneshot_costs(n_targets, points.len(), a.tol, warm);
+    let warm = lamina::model::mobility::fmm_operators_on_disk(spec, a.tol);
+    let (t_direct, t_fmm) = lamina::model::mobility::oneshot_costs(n_targets, points.len(), a.tol, warm);
     let backend = match backend {
-        Backend::Auto if lamina::mobility::oneshot_prefers_fmm_cached(n_targets, points.len(), a.tol, warm) => {
+        Backend::Auto if lamina::model::mobility::oneshot_prefers_fmm_cached(n_targets, points.len(), a.tol, warm) => {
             Backend::Fmm
         }
         Backend::Auto => Backend::Direct,
@@ -195,7 +189,7 @@ pub fn main(a: Args) -> Result<()> {
             if backend == Backend::Fmm {
                 let opts = lamina_fmm::FmmOptions {
                     tol: a.tol,
-                    disk_cache: lamina::mobility::fmm_disk_cache(),
+                    disk_cache: lamina::model::mobility::fmm_disk_cache(),
                     ..Default::default()
                 };
                 let mut fmm = lamina_fmm::Fmm::new(spec, opts)?;

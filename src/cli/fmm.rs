@@ -33,7 +33,7 @@ pub struct PrecomputeArgs {
     pub tols: Vec<f64>,
     /// The kernel (oseen and regularized share the Oseen far field's sets).
     #[arg(long, value_enum, default_value = "oseen")]
-    pub kernel: super::eval::KernelArg,
+    pub kernel: lamina::scene::KernelKind,
     /// Regularization parameter (regularized; for brinkman, the self term's).
     #[arg(long)]
     pub kappa: Option<f64>,

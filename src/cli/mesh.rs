@@ -7,7 +7,7 @@
 //! ```
 
 use anyhow::Context;
-use lamina::mesh::{Mesh, MeshQuality, Shape};
+use lamina::model::mesh::{Mesh, MeshQuality, Shape};
 use std::path::PathBuf;
 
 /// Arguments of `lamina mesh`.

@@ -2,7 +2,7 @@
 //!
 //! Without a scene it runs the built-in default ([`lamina::scene::Scene::builtin`]: the paper's
 //! disc at Ca = 0.2 in planar extension on a 10-ring mesh, to its steady state). Outputs go to
-//! `--out` (default `runs/<scene name>-<UTC date-time>`); see `lamina::output` for the folder's
+//! `--out` (default `runs/<scene name>-<UTC date-time>`); see `lamina::run::driver` for the folder's
 //! contents and rules. Exit status 0 for the outcomes `steady`, `unbounded`, `t_max`; 1 for
 //! `failed` and for errors before the run starts; 130 (SIGINT) or 143 (SIGTERM) for a run
 //! interrupted by that signal, which first writes a checkpoint and a manifest with `status:
@@ -10,7 +10,7 @@
 //! first is being handled exits at once with status 1.
 
 use anyhow::Context;
-use lamina::output::{run_scene, Outcome, Progress, RunOptions};
+use lamina::run::driver::{run_scene, Outcome, Progress, RunOptions};
 use lamina::scene::Scene;
 use std::io::IsTerminal;
 use std::path::PathBuf;

@@ -1,7 +1,7 @@
 //! `lamina steady [SCENE.toml] --out DIR [--set KEY=VALUE]... [--tol 1e-10] [--eigs N]`
 //!
 //! A steady state by Newton–Krylov from the scene's initial state (`init.*`, including
-//! `init.from`), see `lamina::solve::newton`. Writes the run folder of `lamina::steady` plus
+//! `init.from`), see `lamina::solve::newton`. Writes the run folder of `lamina::run::steady` plus
 //! `newton.csv` (one row per accepted step: iteration, relative residual, GMRES iterations, ...)
 //! and, with `--eigs N`, the N rightmost eigenvalues of the Jacobian (shape subspace) in
 //! `eigenvalues.csv` and the manifest. `observables.csv` has two rows: the start (`step` 0) and
@@ -9,11 +9,11 @@
 //! Exit status 0 for the outcomes `steady` and `no_steady`, 1 for errors.
 
 use anyhow::Context;
-use lamina::observables::Observables;
+use lamina::model::observables::Observables;
+use lamina::run::steady::{prepare, Folder};
 use lamina::scene::Scene;
 use lamina::solve::eigs::{rightmost_eigenvalues, unstable_count, EigOptions};
 use lamina::solve::newton::{solve_steady, NewtonRecord, SteadyOptions};
-use lamina::steady::{prepare, Folder};
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;

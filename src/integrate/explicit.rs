@@ -11,7 +11,7 @@
 //! Their stable step shrinks like `l_min` (membrane) and `l_min^3` (bending, once the sheet
 //! leaves its plane); the stiffly stable alternative is [`super::rosenbrock`].
 
-use crate::sim::{Rhs, SimError};
+use crate::model::system::{Rhs, SimError};
 use crate::Vec3;
 
 #[inline]
@@ -329,8 +329,8 @@ pub const RK4_REAL_STABILITY: f64 = 2.785;
 /// bending stiffness of out-of-plane displacements, so the rate covers a sheet that leaves its
 /// plane (membrane rates `~ l_min^-1`, bending `~ k_b l_min^-3`).
 pub fn stiffest_rate(
-    membrane: &crate::material::Membrane,
-    bending: Option<&crate::bending::Bending>,
+    membrane: &crate::model::material::Membrane,
+    bending: Option<&crate::model::bending::Bending>,
     x: &[Vec3],
     m0: f64,
     ca: f64,

@@ -1,4 +1,4 @@
-//! Time integration of `dx/dt = f(x)` (the [`crate::sim::Rhs`]): the explicit steppers and the
+//! Time integration of `dx/dt = f(x)` (the [`crate::model::system::Rhs`]): the explicit steppers and the
 //! stiffly stable linearly implicit one.
 //!
 //! * [`explicit`]: `rk4` (fixed step, the paper's), `bs32` and `dp54` (embedded pairs, PI

@@ -51,7 +51,7 @@
 //! by `rtol`/`atol`, not by the mesh: measured in `validation/imex/`.
 
 use crate::integrate::explicit::StepInfo;
-use crate::sim::{Rhs, SimError, System};
+use crate::model::system::{Rhs, SimError, System};
 use crate::solve::krylov::{gmres_linear, GmresOpts, LinOp, Precond};
 use crate::solve::precond::SparseLuPrecond;
 use crate::Vec3;
@@ -599,6 +599,18 @@ impl LinearlyImplicit for SheetStep<'_> {
     fn refresh(&mut self) {
         self.lin.pc = None;
     }
+}
+
+/// What the implicit stepper did (for the manifest): right-hand sides, linear solves, GMRES
+/// iterations (each one mobility application), preconditioner factorizations.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ImplicitWork {
+    pub attempts: u64,
+    pub rhs_evals: u64,
+    pub linear_solves: u64,
+    pub gmres_iterations: u64,
+    pub linear_failures: u64,
+    pub factorizations: u64,
 }
 
 #[cfg(test)]

@@ -56,8 +56,8 @@ use super::jacobian::{JvpScratch, LinPoint};
 use super::krylov::{dot, gmres, GmresOpts, LinOp, Precond};
 use super::newton::{pinning_shift, residual, shift, Phase};
 use super::precond::SparseLuPrecond;
-use crate::sim::SimError;
-use crate::steady::Prepared;
+use crate::model::system::SimError;
+use crate::run::steady::Prepared;
 use crate::Vec3;
 
 /// Continuation settings.
@@ -338,7 +338,7 @@ impl<'a> Continuation<'a> {
     }
 
     fn set_p(&mut self, p: f64) -> Result<(), SimError> {
-        self.prep.set_param(&self.opts.param, p).map_err(|m| SimError::Mesh(crate::mesh::MeshError::Invalid(m)))
+        self.prep.set_param(&self.opts.param, p).map_err(|m| SimError::Mesh(crate::model::mesh::MeshError::Invalid(m)))
     }
 
     /// `P_c dG/dp` at `(x, p)` (flat), given the residual there.
@@ -377,7 +377,7 @@ impl<'a> Continuation<'a> {
         let t = self.t.clone();
         let m0 = self.prep.m0;
         let pc = SparseLuPrecond::new(&self.prep.sys, &lp.x, m0, 0.0)
-            .map_err(|e| SimError::Mesh(crate::mesh::MeshError::Invalid(e.to_string())))?;
+            .map_err(|e| SimError::Mesh(crate::model::mesh::MeshError::Invalid(e.to_string())))?;
         // borders: columns B, rows C, corner D (P ~ -J: the preconditioner is -(L + m0/Ca K))
         let mut b = Vec::new();
         let mut c = Vec::new();

@@ -23,7 +23,7 @@
 use super::jacobian::{JvpScratch, LinPoint};
 use super::krylov::{axpy, dot, gmres, norm, GmresOpts, LinOp, Precond};
 use super::precond::SparseLuPrecond;
-use crate::sim::{SimError, System};
+use crate::model::system::{SimError, System};
 use crate::Vec3;
 
 /// One eigenvalue.
@@ -43,7 +43,7 @@ pub struct Eig {
     pub out_of_plane: f64,
     /// `|cos|` of the angle between the eigenvector (complex: the largest over its span) and
     /// [`EigOptions::material_rotation`] (0 without one): near 1 for the disc's near-neutral
-    /// material-rotation mode ([`crate::steady::Prepared::material_rotation_generator`]).
+    /// material-rotation mode ([`crate::run::steady::Prepared::material_rotation_generator`]).
     pub material_rotation: f64,
     /// The eigenvector's real part (mean-free, unit 2-norm; flat `3N`), e.g. the direction of
     /// a new branch at a branch point ([`super::continuation`]). Not serialized.
@@ -178,9 +178,9 @@ pub fn rightmost_eigenvalues(
 ) -> Result<(Vec<Eig>, EigStats), SimError> {
     let n3 = 3 * lp.x.len();
     let pc = SparseLuPrecond::new(sys, &lp.x, opts.m0, opts.sigma)
-        .map_err(|e| SimError::Mesh(crate::mesh::MeshError::Invalid(e.to_string())))?;
+        .map_err(|e| SimError::Mesh(crate::model::mesh::MeshError::Invalid(e.to_string())))?;
     if opts.in_plane && lp.x.iter().any(|q| q[2] != 0.0) {
-        return Err(SimError::Mesh(crate::mesh::MeshError::Invalid(
+        return Err(SimError::Mesh(crate::model::mesh::MeshError::Invalid(
             "in-plane eigenvalues need a flat state (every node at z = 0)".into(),
         )));
     }
@@ -262,14 +262,14 @@ pub fn rightmost_eigenvalues(
         }
         let k = k_used;
         if k == 0 {
-            return Err(SimError::Mesh(crate::mesh::MeshError::Invalid(
+            return Err(SimError::Mesh(crate::model::mesh::MeshError::Invalid(
                 "eigenvalues: the first shift-invert solve did not converge".into(),
             )));
         }
         let hm = faer::Mat::<f64>::from_fn(k, k, |i, j| h[i][j]);
         let evd = hm
             .eigen()
-            .map_err(|e| SimError::Mesh(crate::mesh::MeshError::Invalid(format!("Hessenberg eigen: {e:?}"))))?;
+            .map_err(|e| SimError::Mesh(crate::model::mesh::MeshError::Invalid(format!("Hessenberg eigen: {e:?}"))))?;
         let s = evd.S();
         let u = evd.U();
         let pairs = wanted_order(&(0..k).map(|i| (s[i].re, s[i].im)).collect::<Vec<_>>(), opts.sigma);

@@ -4,7 +4,7 @@
 //! `J w = L w + M(x) (K w) / Ca + (dM/dx · w) F / Ca`, with `L` the imposed velocity gradient
 //! and `K = dF/dx` the sparse force Jacobian (membrane and bending):
 //! * `K w` is exact: the element forces are differentiated in direction `w` with forward-mode dual
-//!   numbers (`crate::dual`, `Membrane::add_force_jvp`, `Bending::add_force_jvp`), and costs one
+//!   numbers (`crate::model::dual`, `Membrane::add_force_jvp`, `Bending::add_force_jvp`), and costs one
 //!   mobility application;
 //! * the geometric term `(dM/dx · w) F` is a one-sided difference of the mobility at fixed forces,
 //!   `[M(x + eps w) F - M(x) F] / eps`, with `eps = sqrt(macheps) max(1, |x|_inf) / |w|_inf`
@@ -17,7 +17,7 @@
 //! So a Jacobian-vector product costs two mobility applications and one dual-number pass over
 //! the elements.
 
-use crate::sim::{Diagnostics, SimError, System};
+use crate::model::system::{Diagnostics, SimError, System};
 use crate::Vec3;
 
 /// A linearization point: the state, its forces (already divided by Ca), `M F` and `G`.

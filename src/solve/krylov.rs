@@ -15,7 +15,7 @@
 //! bitwise independent of the thread count; only the operator and the preconditioner run threaded,
 //! and those are deterministic themselves.
 
-use crate::sim::SimError;
+use crate::model::system::SimError;
 
 /// A matrix-free linear operator `y = A x` on `R^dim`.
 pub trait LinOp {

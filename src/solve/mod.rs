@@ -1,5 +1,5 @@
 //! Solvers above the operator: Krylov methods, Newton steady states, linear stability and
-//! continuation. They see the sheet only through [`crate::sim::System`] (the residual
+//! continuation. They see the sheet only through [`crate::model::system::System`] (the residual
 //! `G(x) = v_inf + M F / Ca`) and its Jacobian action ([`jacobian`]), so any mobility backend
 //! works underneath.
 pub mod continuation;

@@ -43,8 +43,8 @@ use super::eigs::project_mean_free;
 use super::jacobian::{JvpScratch, LinPoint};
 use super::krylov::{dot, gmres, norm, GmresOpts, LinOp, Precond};
 use super::precond::SparseLuPrecond;
-use crate::flow::{Flow, FlowKind};
-use crate::sim::{SimError, System};
+use crate::model::flow::{Flow, FlowKind};
+use crate::model::system::{SimError, System};
 use crate::Vec3;
 use std::time::Instant;
 
@@ -497,7 +497,7 @@ fn solve_steady_inner(
             let newton = dt >= opts.dt_newton;
             let a = if newton { 0.0 } else { 1.0 / dt };
             let pc = SparseLuPrecond::new(sys, &x, opts.m0, a)
-                .map_err(|e| SimError::Mesh(crate::mesh::MeshError::Invalid(e.to_string())))?;
+                .map_err(|e| SimError::Mesh(crate::model::mesh::MeshError::Invalid(e.to_string())))?;
             let mut bp = BorderedPrecond::new(pc, t);
             let eta = (0.01 * res.rel.sqrt()).clamp(1e-4, 1e-2);
             let gopts = GmresOpts { restart: opts.restart, max_iter: opts.max_krylov, rtol: eta, atol: 0.0 };

@@ -19,7 +19,7 @@
 //! those directions exactly.
 
 use super::krylov::Precond;
-use crate::sim::System;
+use crate::model::system::System;
 use crate::Vec3;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::sparse::linalg::lu::{factorize_symbolic_lu, LuRef, NumericLu, SymbolicLu};

@@ -35,8 +35,8 @@
 //! precomputed node -> (hinge, slot) list in fixed order; energies summed in fixed chunks in
 //! order: bitwise identical for every thread count.
 
-use crate::dual::{seed, vaxpy2, vcross, vdot, vsub, Real, V3};
-use crate::mesh::Mesh;
+use crate::model::dual::{seed, vaxpy2, vcross, vdot, vsub, Real, V3};
+use crate::model::mesh::Mesh;
 use crate::vec3::{axpy2, cross, dot, sub};
 use crate::Vec3;
 use rayon::prelude::*;
@@ -234,7 +234,7 @@ pub fn hinge_energy(k_b: f64, x1: Vec3, x2: Vec3, x3: Vec3, x4: Vec3) -> f64 {
     0.5 * k_b * dot(d, d)
 }
 
-/// [`hinge_forces`] over [`Real`] (forces only): with [`crate::dual::Dual`] positions it gives
+/// [`hinge_forces`] over [`Real`] (forces only): with [`crate::model::dual::Dual`] positions it gives
 /// the forces' exact directional derivatives (the Hessian action of the bending energy).
 #[inline]
 pub fn hinge_forces_generic<S: Real>(k_b: f64, x: [V3<S>; 4]) -> [V3<S>; 4] {
@@ -289,7 +289,7 @@ impl Bending {
                 *slot = std::array::from_fn(|a| std::array::from_fn(|q| f[a][q].d));
             }
         });
-        crate::material::gather(&self.node_start, &self.node_entries, &buf, out);
+        crate::model::material::gather(&self.node_start, &self.node_entries, &buf, out);
     }
 
     /// The hinge stiffness `dF_b/dx` at `x` as `(row, col, value)` triplets (global degrees of

@@ -43,8 +43,8 @@
 //! order; energies are summed in fixed-size chunks in order. The result is bitwise identical
 //! for every thread count.
 
-use crate::dual::{seed, vdot, vsub, Real, V3};
-use crate::mesh::{Mesh, MeshError};
+use crate::model::dual::{seed, vdot, vsub, Real, V3};
+use crate::model::mesh::{Mesh, MeshError};
 use crate::vec3::{cross, dot, sub};
 use crate::Vec3;
 use rayon::prelude::*;
@@ -501,7 +501,7 @@ pub fn uniaxial_tension(law: Law, l1: f64) -> f64 {
 
 /// The nodal forces of one triangle over [`Real`] (the formulas of the module docs, without the
 /// failure checks): `[f1, f2, f3]` for current nodes `x`, rest data `dinv = Dm^-1`, `a0`, and the
-/// Yeoh coefficient `c`. With [`crate::dual::Dual`] positions it returns the forces' directional derivatives.
+/// Yeoh coefficient `c`. With [`crate::model::dual::Dual`] positions it returns the forces' directional derivatives.
 #[inline]
 pub fn tri_forces_generic<S: Real>(dinv: [[f64; 2]; 2], a0: f64, c: f64, x: [V3<S>; 3]) -> [V3<S>; 3] {
     let a = vsub(x[1], x[0]);

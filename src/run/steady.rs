@@ -9,18 +9,18 @@
 //! part of the system it enters (`Ca` is a number in the residual; `c` the membrane law; `kb`
 //! the bending; `alpha` the mobility).
 
-use crate::bending::{kb_from_bending_modulus, Bending};
-use crate::flow::Flow;
-use crate::material::{Law, Membrane};
-use crate::mesh::Mesh;
-use crate::mobility::build_mobility;
-use crate::observables::{self, Observables};
-use crate::output::{
-    initial_positions, mesh_hash, prepare_folder, write_pvd, write_vtp, Checkpoint, RunError, RunOptions,
-    CHECKPOINT_FORMAT,
+use crate::io::folder::{
+    mesh_hash, prepare_folder, write_atomic, write_json, write_pvd, write_vtp, Checkpoint, CHECKPOINT_FORMAT,
 };
+use crate::model::bending::{kb_from_bending_modulus, Bending};
+use crate::model::flow::Flow;
+use crate::model::material::{Law, Membrane};
+use crate::model::mesh::Mesh;
+use crate::model::mobility::build_mobility;
+use crate::model::observables::{self, Observables};
+use crate::model::system::{SimError, System};
+use crate::run::driver::{initial_positions, RunError};
 use crate::scene::{KernelKind, Scene};
-use crate::sim::{SimError, System};
 use crate::solve::newton::Phase;
 use crate::solve::precond::self_mobility;
 use crate::Vec3;
@@ -55,12 +55,12 @@ pub fn prepare(mut scene: Scene) -> Result<Prepared, RunError> {
     let mesh = scene.build_mesh()?;
     let l_min = mesh.l_min();
     if !(l_min.is_finite() && l_min > 0.0) {
-        return Err(RunError::Mesh(crate::mesh::MeshError::Invalid(format!("shortest edge l_min = {l_min}"))));
+        return Err(RunError::Mesh(crate::model::mesh::MeshError::Invalid(format!("shortest edge l_min = {l_min}"))));
     }
     scene.resolve(l_min);
     let flow = scene.flow();
-    let phase =
-        Phase::for_flow(&flow).map_err(|m| RunError::Setup(SimError::Mesh(crate::mesh::MeshError::Invalid(m))))?;
+    let phase = Phase::for_flow(&flow)
+        .map_err(|m| RunError::Setup(SimError::Mesh(crate::model::mesh::MeshError::Invalid(m))))?;
     let axis = flow.extension_axis();
     let x0 = initial_positions(&scene, &mesh, l_min)?;
     let mobility = build_mobility(scene.kernel(), scene.hydro.backend, scene.hydro.tol)?;
@@ -141,7 +141,7 @@ impl Prepared {
     /// nodal average of the per-triangle deformation gradient applied to `z x X`, made mean-free
     /// and of unit length.
     pub fn material_rotation_generator(&self, x: &[Vec3]) -> Option<Vec<f64>> {
-        if self.scene.sheet.shape != crate::mesh::Shape::Disc || self.scene.sheet.mesh.is_some() {
+        if self.scene.sheet.shape != crate::model::mesh::Shape::Disc || self.scene.sheet.mesh.is_some() {
             return None;
         }
         let rest = &self.mesh.nodes;
@@ -219,7 +219,7 @@ pub struct Folder {
 impl Folder {
     /// Create (or, with `force`, clear) the folder; refuses a non-empty one otherwise.
     pub fn create(out: &Path, force: bool) -> Result<Folder, RunError> {
-        prepare_folder(&RunOptions { force, ..RunOptions::new(out) })?;
+        prepare_folder(out, false, force)?;
         Ok(Folder { dir: out.to_path_buf(), frames: Vec::new() })
     }
 
@@ -233,12 +233,12 @@ impl Folder {
         let stretch = p.sys.membrane.stretches(x);
         write_vtp(&self.dir.join(&name), x, &p.mesh.tris, &v, p.sys.force(), &stretch)?;
         self.frames.push((t, name));
-        write_pvd(&self.dir.join("sheet.pvd"), &self.frames)
+        Ok(write_pvd(&self.dir.join("sheet.pvd"), &self.frames)?)
     }
 
     /// A finished checkpoint holding `x`, so that `init.from` can start from it.
     ///
-    /// It must pass [`crate::output::validate_checkpoint`] as `init.from` reads it: time `t = 0`,
+    /// It must pass [`crate::io::folder::validate_checkpoint`] as `init.from` reads it: time `t = 0`,
     /// a positive step `h` (the scene's rk4 step; a solver has none, and a run started from
     /// here takes its own), and no frames (their "times" are iteration or point numbers, past
     /// `t`; the frames are listed in `sheet.pvd`).
@@ -272,16 +272,11 @@ impl Folder {
 
     /// Write a JSON file atomically.
     pub fn write_json<T: serde::Serialize>(&self, name: &str, v: &T) -> Result<(), RunError> {
-        let path = self.dir.join(name);
-        let s = serde_json::to_string_pretty(v).map_err(|e| RunError::Io { path: path.clone(), err: e.into() })?;
-        self.write_text(name, &s)
+        Ok(write_json(&self.dir.join(name), v)?)
     }
 
     /// Write a text file atomically (temporary file, then rename).
     pub fn write_text(&self, name: &str, text: &str) -> Result<(), RunError> {
-        let path = self.dir.join(name);
-        let tmp = path.with_extension("tmp");
-        std::fs::write(&tmp, text).map_err(|err| RunError::Io { path: tmp.clone(), err })?;
-        std::fs::rename(&tmp, &path).map_err(|err| RunError::Io { path: path.clone(), err })
+        Ok(write_atomic(&self.dir.join(name), text.as_bytes())?)
     }
 }

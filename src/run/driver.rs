@@ -8,7 +8,7 @@
 //!   run goes, `"finished"` at the end, `"interrupted"` after SIGINT/SIGTERM) and `outcome` (`"steady" | "unbounded" | "t_max" |
 //!   "failed"`, `null` while running) with a `message`. Written at the start, rewritten at
 //!   every checkpoint and at the end.
-//! * `observables.csv`: one row per output time (see [`crate::observables`] for the columns).
+//! * `observables.csv`: one row per output time (see [`crate::model::observables`] for the columns).
 //! * `sheet.pvd` + `frames/frame_NNNNN.vtp`: a ParaView time series (ASCII VTK PolyData) with
 //!   node `velocity` and `force` (on the fluid) and per-triangle `stretch1 >= stretch2` (principal
 //!   stretches) and `area_ratio`.
@@ -25,7 +25,7 @@
 //! ## Time stepping and output
 //! Steps are never shortened for an output time (nor for `t_max`): the state at an output time
 //! between two steps is the cubic Hermite interpolant of the states and velocities at the
-//! step's ends ([`crate::sim::hermite`], third order), so `output.*` cannot change the
+//! step's ends ([`crate::integrate::explicit::hermite`], third order), so `output.*` cannot change the
 //! trajectory. The sheet is recentred after every step (when `flow.recenter`), keeping an
 //! adaptive stepper's first stage. Before anything is written the driver refuses a mesh with
 //! near-coincident nodes (`sheet.min_edge_ratio`), an initial state that is already broken or
@@ -39,7 +39,7 @@
 //! * `init.from = "DIR"` starts a new run (at t = 0) from DIR's `checkpoint.json` (its final state
 //!   once DIR has finished); the rest meshes must be identical.
 //!
-//! ## Stop criteria (checked at every observables row; they live here, not in `sim.rs`)
+//! ## Stop criteria (checked at every observables row; they live here, not in `run::simulation`)
 //! * `steady`: `resid < stop.steady_tol` (the largest node speed relative to the mean node
 //!   velocity, over `rate * R_max`; so uniform translation does not count), and `l` changed by
 //!   less than `steady_tol` relative over the last `stop.steady_window` (needs that much run time).
@@ -49,7 +49,7 @@
 //!   What no local criterion can tell from a steady state is a saddle that a start in an
 //!   invariant subspace (flat at z = 0, mirror symmetric: a sides-aligned square) reaches and
 //!   leaves only through round-off; the `steady` message then says so
-//!   ([`crate::observables::invariant_subspaces`]), and `lamina steady --eigs` decides.
+//!   ([`crate::model::observables::invariant_subspaces`]), and `lamina steady --eigs` decides.
 //! * `unbounded`: `l > stop.max_stretch * l_rest`, `l_rest` the rest mesh's extent along the axis.
 //! * `t_max`: the end time.
 //! * `failed`: a non-finite value, an inverted or degenerate triangle, an unstable fixed step, or
@@ -58,13 +58,21 @@
 //! * interrupted ([`RunOptions::interrupt`] set): after the current step, a checkpoint and a
 //!   manifest with `status: "interrupted"`; resumable.
 
-use crate::mesh::Mesh;
-use crate::mobility::{build_mobility, Mobility};
-use crate::observables::{self, Observables};
-use crate::scene::{fnv1a, Method, Scene};
-use crate::sim::{Erk, Rk4, Rosenbrock, SheetImplicit, SimError, Simulation, Stepper, System, BS32, DP54, ROS34PW2};
+use crate::integrate::explicit::{Erk, Rk4, BS32, DP54};
+use crate::integrate::rosenbrock::{Rosenbrock, SheetImplicit, ROS34PW2};
+pub use crate::io::folder::Outcome;
+use crate::io::folder::{
+    io_err, mesh_hash, prepare_folder, read_checkpoint, read_observables, validate_checkpoint, write_atomic,
+    write_json, write_pvd, write_vtp, Checkpoint, FolderError, Manifest, CHECKPOINT_FORMAT,
+};
+use crate::model::mesh::Mesh;
+use crate::model::mobility::{build_mobility, Mobility};
+use crate::model::observables::{self, Observables};
+use crate::model::system::{SimError, System};
+use crate::run::simulation::{Simulation, Stepper};
+use crate::scene::{Method, Scene};
 use crate::Vec3;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -77,49 +85,17 @@ pub enum RunError {
     #[error(transparent)]
     Scene(#[from] crate::scene::SceneError),
     #[error(transparent)]
-    Mesh(#[from] crate::mesh::MeshError),
+    Mesh(#[from] crate::model::mesh::MeshError),
     #[error("hydrodynamics: {0}")]
-    Mobility(#[from] crate::mobility::MobilityError),
+    Mobility(#[from] crate::model::mobility::MobilityError),
     #[error("setting up the sheet: {0}")]
     Setup(#[from] SimError),
-    #[error("{path}: {msg}")]
-    Folder { path: PathBuf, msg: String },
-    /// The cause is part of the message (not a `source`), so that `{:#}` does not print it twice.
-    #[error("{path}: {err}")]
-    Io { path: PathBuf, err: std::io::Error },
-    #[error("{path}: {msg}")]
-    Checkpoint { path: PathBuf, msg: String },
+    /// The run folder's files (manifest, checkpoint, observables, frames).
+    #[error(transparent)]
+    Folder(#[from] FolderError),
     /// The initial state (init.*) cannot be run.
     #[error("{0}")]
     Init(String),
-}
-
-fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
-    move |err| RunError::Io { path: path.to_path_buf(), err }
-}
-
-/// How a run ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Outcome {
-    Steady,
-    Unbounded,
-    TMax,
-    Failed,
-    /// Stopped by SIGINT / SIGTERM ([`RunOptions::interrupt`]); resumable.
-    Interrupted,
-}
-
-impl Outcome {
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            Outcome::Steady => "steady",
-            Outcome::Unbounded => "unbounded",
-            Outcome::TMax => "t_max",
-            Outcome::Failed => "failed",
-            Outcome::Interrupted => "interrupted",
-        }
-    }
 }
 
 /// Options of a run that are not part of the scene.
@@ -166,185 +142,6 @@ pub struct RunSummary {
     pub last: Observables,
 }
 
-/// The manifest (`manifest.json`).
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct Manifest {
-    pub program: String,
-    pub version: String,
-    pub status: String,
-    pub outcome: Option<Outcome>,
-    pub message: String,
-    pub scene: Scene,
-    pub scene_hash: String,
-    pub mesh_hash: String,
-    pub threads: usize,
-    pub kernel: String,
-    pub n_nodes: usize,
-    pub n_tris: usize,
-    pub mesh: serde_json::Value,
-    pub l_min: f64,
-    pub l_rest: f64,
-    /// Wall time of this invocation.
-    pub wall_time_s: f64,
-    /// Wall time of all invocations (resumed runs add up).
-    pub wall_time_total_s: f64,
-    pub started_unix: u64,
-    pub resumed: u32,
-    pub t: f64,
-    pub steps: u64,
-    pub rejected_steps: u64,
-    pub last: Option<Observables>,
-    /// The invariant subspaces (flat, mirror symmetric) the start lies in
-    /// ([`observables::invariant_subspaces`]): a `steady` outcome then may be a saddle.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub invariant_start: Vec<String>,
-    /// The implicit stepper's work (`time.method = "imex"`), of this invocation.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub implicit: Option<crate::sim::ImplicitWork>,
-}
-
-/// The checkpoint (`checkpoint.json`).
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct Checkpoint {
-    pub format: String,
-    pub version: u32,
-    pub scene_hash: String,
-    pub mesh_hash: String,
-    pub t: f64,
-    pub steps: u64,
-    pub rejected_steps: u64,
-    /// Adaptive stepper: next trial step and controller memory.
-    pub h: f64,
-    pub err_prev: f64,
-    pub next_row: u64,
-    pub next_frame: u64,
-    pub next_checkpoint: u64,
-    pub frames: Vec<(f64, String)>,
-    pub l_history: Vec<(f64, f64)>,
-    pub finished: bool,
-    pub x: Vec<Vec3>,
-    /// Output events up to this time are done (absent: up to `t`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub t_out: Option<f64>,
-    /// A run that stopped between two steps (at `t_out < t`): the state before the last step,
-    /// from which a resumed run interpolates that step's remaining outputs.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub prev: Option<(f64, Vec<Vec3>)>,
-    /// The last step taken (the `h` column).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub h_last: Option<f64>,
-    /// A finished run whose last output lies between two steps: the state at `t_out` (what
-    /// `init.from` starts from; `x` is the state at `t`, what `--resume` continues).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub x_out: Option<Vec<Vec3>>,
-    /// The implicit stepper's factorization state (`time.method = "imex"`), so that a resumed
-    /// run refactorizes exactly where the uninterrupted one would have kept its factorization.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub implicit: Option<crate::integrate::rosenbrock::LinReuse>,
-}
-
-impl Checkpoint {
-    /// The state at the run's last output time (its "final state").
-    pub fn final_state(&self) -> &[Vec3] {
-        self.x_out.as_deref().unwrap_or(&self.x)
-    }
-}
-
-pub const CHECKPOINT_FORMAT: &str = "lamina-checkpoint";
-
-/// A hash of the rest mesh (node coordinates' bits and triangles).
-pub fn mesh_hash(mesh: &Mesh) -> String {
-    let mut bytes = Vec::with_capacity(mesh.nodes.len() * 24 + mesh.tris.len() * 24);
-    for p in &mesh.nodes {
-        for c in p {
-            bytes.extend_from_slice(&c.to_bits().to_le_bytes());
-        }
-    }
-    for t in &mesh.tris {
-        for i in t {
-            bytes.extend_from_slice(&(*i as u64).to_le_bytes());
-        }
-    }
-    format!("{:016x}", fnv1a(&bytes))
-}
-
-/// Read `DIR/checkpoint.json` (or a checkpoint file given directly).
-pub fn read_checkpoint(dir_or_file: &Path) -> Result<Checkpoint, RunError> {
-    let path = if dir_or_file.is_dir() { dir_or_file.join("checkpoint.json") } else { dir_or_file.to_path_buf() };
-    let text = std::fs::read_to_string(&path).map_err(|e| RunError::Checkpoint {
-        path: path.clone(),
-        msg: format!("cannot read checkpoint ({e}); is this a lamina run folder?"),
-    })?;
-    let ck: Checkpoint = serde_json::from_str(&text)
-        .map_err(|e| RunError::Checkpoint { path: path.clone(), msg: format!("not a valid checkpoint: {e}") })?;
-    if ck.format != CHECKPOINT_FORMAT || ck.version != 1 {
-        return Err(RunError::Checkpoint {
-            path,
-            msg: format!("unknown checkpoint format {} v{}", ck.format, ck.version),
-        });
-    }
-    Ok(ck)
-}
-
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunError> {
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes).map_err(io_err(&tmp))?;
-    std::fs::rename(&tmp, path).map_err(io_err(path))
-}
-
-fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<(), RunError> {
-    let s = serde_json::to_string_pretty(v).map_err(|e| RunError::Io { path: path.to_path_buf(), err: e.into() })?;
-    write_atomic(path, s.as_bytes())
-}
-
-/// Files a run writes (deleted by `--force`).
-const RUN_FILES: &[&str] = &["manifest.json", "observables.csv", "checkpoint.json", "sheet.pvd", "scene.toml"];
-
-/// Prepare the output folder: create it, enforce the empty / `--resume` / `--force` rule, and
-/// check it can be written.
-pub fn prepare_folder(opts: &RunOptions) -> Result<(), RunError> {
-    let dir = &opts.out;
-    if dir.exists() && !dir.is_dir() {
-        return Err(RunError::Folder { path: dir.clone(), msg: "exists and is not a folder".into() });
-    }
-    std::fs::create_dir_all(dir)
-        .map_err(|e| RunError::Folder { path: dir.clone(), msg: format!("cannot create the output folder: {e}") })?;
-    let non_empty = std::fs::read_dir(dir).map_err(io_err(dir))?.next().is_some();
-    if opts.resume {
-        if !dir.join("checkpoint.json").exists() {
-            return Err(RunError::Folder {
-                path: dir.clone(),
-                msg: "--resume: no checkpoint.json here to resume from".into(),
-            });
-        }
-    } else if non_empty {
-        if opts.force {
-            for f in RUN_FILES {
-                let p = dir.join(f);
-                if p.exists() {
-                    std::fs::remove_file(&p).map_err(io_err(&p))?;
-                }
-            }
-            let frames = dir.join("frames");
-            if frames.is_dir() {
-                std::fs::remove_dir_all(&frames).map_err(io_err(&frames))?;
-            }
-        } else {
-            return Err(RunError::Folder {
-                path: dir.clone(),
-                msg: "the output folder is not empty; pass --resume to continue that run, --force to overwrite it, or choose another --out".into(),
-            });
-        }
-    }
-    let probe = dir.join(".lamina-write-test");
-    std::fs::write(&probe, b"x")
-        .map_err(|e| RunError::Folder { path: dir.clone(), msg: format!("the output folder is not writable: {e}") })?;
-    let _ = std::fs::remove_file(&probe);
-    std::fs::create_dir_all(dir.join("frames"))
-        .map_err(|e| RunError::Folder { path: dir.clone(), msg: format!("cannot create frames/: {e}") })?;
-    Ok(())
-}
-
 /// Initial positions: rest (or `init.from`'s state), then stretch, rotate, noise.
 pub fn initial_positions(scene: &Scene, mesh: &Mesh, l_min: f64) -> Result<Vec<Vec3>, RunError> {
     let mut x = match &scene.init.from {
@@ -356,13 +153,13 @@ pub fn initial_positions(scene: &Scene, mesh: &Mesh, l_min: f64) -> Result<Vec<V
                 validate_checkpoint(&ck, &p, mesh.nodes.len())?;
             }
             if ck.x.len() != mesh.nodes.len() || ck.mesh_hash != mh {
-                return Err(RunError::Checkpoint {
+                return Err(FolderError::Checkpoint {
                     path: dir.clone(),
                     msg: format!(
                         "init.from: that run's mesh ({} nodes, hash {}) differs from this scene's ({} nodes, hash {}); use the same sheet.shape and sheet.resolution",
                         ck.x.len(), ck.mesh_hash, mesh.nodes.len(), mh
                     ),
-                });
+                }.into());
             }
             ck.final_state().to_vec()
         }
@@ -404,99 +201,6 @@ pub fn initial_positions(scene: &Scene, mesh: &Mesh, l_min: f64) -> Result<Vec<V
     Ok(x)
 }
 
-/// Write one ASCII VTK PolyData frame.
-pub fn write_vtp(
-    path: &Path,
-    x: &[Vec3],
-    tris: &[[usize; 3]],
-    v: &[Vec3],
-    f: &[Vec3],
-    stretch: &[[f64; 2]],
-) -> Result<(), RunError> {
-    use std::fmt::Write as _;
-    let mut s = String::with_capacity(x.len() * 120 + tris.len() * 80);
-    let _ = writeln!(
-        s,
-        "<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"0.1\" byte_order=\"LittleEndian\">\n<PolyData>"
-    );
-    let _ = writeln!(s, "<Piece NumberOfPoints=\"{}\" NumberOfPolys=\"{}\">", x.len(), tris.len());
-    let vec3 = |s: &mut String, name: &str, a: &[Vec3]| {
-        let _ = writeln!(s, "<DataArray type=\"Float64\" Name=\"{name}\" NumberOfComponents=\"3\" format=\"ascii\">");
-        for p in a {
-            let _ = writeln!(s, "{:e} {:e} {:e}", p[0], p[1], p[2]);
-        }
-        let _ = writeln!(s, "</DataArray>");
-    };
-    let _ = writeln!(s, "<PointData Vectors=\"velocity\">");
-    vec3(&mut s, "velocity", v);
-    vec3(&mut s, "force", f);
-    let _ = writeln!(s, "</PointData>\n<CellData Scalars=\"stretch1\">");
-    for (k, name) in ["stretch1", "stretch2"].iter().enumerate() {
-        let _ = writeln!(s, "<DataArray type=\"Float64\" Name=\"{name}\" format=\"ascii\">");
-        for st in stretch {
-            let _ = writeln!(s, "{:e}", st[k]);
-        }
-        let _ = writeln!(s, "</DataArray>");
-    }
-    let _ = writeln!(s, "<DataArray type=\"Float64\" Name=\"area_ratio\" format=\"ascii\">");
-    for st in stretch {
-        let _ = writeln!(s, "{:e}", st[0] * st[1]);
-    }
-    let _ = writeln!(s, "</DataArray>\n</CellData>\n<Points>");
-    vec3(&mut s, "points", x);
-    let _ = writeln!(s, "</Points>\n<Polys>\n<DataArray type=\"Int64\" Name=\"connectivity\" format=\"ascii\">");
-    for t in tris {
-        let _ = writeln!(s, "{} {} {}", t[0], t[1], t[2]);
-    }
-    let _ = writeln!(s, "</DataArray>\n<DataArray type=\"Int64\" Name=\"offsets\" format=\"ascii\">");
-    for i in 0..tris.len() {
-        let _ = writeln!(s, "{}", 3 * (i + 1));
-    }
-    let _ = writeln!(s, "</DataArray>\n</Polys>\n</Piece>\n</PolyData>\n</VTKFile>");
-    write_atomic(path, s.as_bytes())
-}
-
-/// Write the ParaView collection for the given frames.
-pub fn write_pvd(path: &Path, frames: &[(f64, String)]) -> Result<(), RunError> {
-    let mut s = String::from("<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\" byte_order=\"LittleEndian\">\n<Collection>\n");
-    for (t, f) in frames {
-        s.push_str(&format!("<DataSet timestep=\"{t:e}\" group=\"\" part=\"0\" file=\"{f}\"/>\n"));
-    }
-    s.push_str("</Collection>\n</VTKFile>\n");
-    write_atomic(path, s.as_bytes())
-}
-
-/// Read `observables.csv` back (header checked). Every row must parse, except that a last line
-/// without its newline (cut off by a crash while it was being written) is dropped.
-pub fn read_observables(path: &Path) -> Result<Vec<Observables>, RunError> {
-    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
-    let complete = text.ends_with('\n');
-    let mut lines = text.lines();
-    let header = lines.next().unwrap_or("");
-    if header.trim() != Observables::csv_header() {
-        return Err(RunError::Checkpoint { path: path.to_path_buf(), msg: "unexpected observables.csv header".into() });
-    }
-    let body: Vec<&str> = lines.collect();
-    let n = body.len();
-    let mut rows = Vec::with_capacity(n);
-    for (i, l) in body.iter().enumerate() {
-        if l.trim().is_empty() {
-            continue;
-        }
-        match Observables::from_csv_row(l) {
-            Some(o) => rows.push(o),
-            None if i + 1 == n && !complete => {}
-            None => {
-                return Err(RunError::Checkpoint {
-                    path: path.to_path_buf(),
-                    msg: format!("line {}: cannot parse as an observables row", i + 2),
-                })
-            }
-        }
-    }
-    Ok(rows)
-}
-
 fn unix_now() -> u64 {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0)
 }
@@ -509,63 +213,6 @@ pub fn run_scene(
     progress: &mut dyn FnMut(Progress<'_>),
 ) -> Result<RunSummary, RunError> {
     run_scene_with(scene, opts, None, progress)
-}
-
-/// Check what a checkpoint says before trusting it (it may have been edited by hand):
-/// finite non-negative times, a positive step, finite positions for `n_nodes` nodes, frame
-/// files of the form `frames/frame_NNNNN.vtp` (no other paths reach `sheet.pvd`).
-pub fn validate_checkpoint(ck: &Checkpoint, path: &Path, n_nodes: usize) -> Result<(), RunError> {
-    let bad = |msg: String| Err(RunError::Checkpoint { path: path.to_path_buf(), msg });
-    if !(ck.t.is_finite() && ck.t >= 0.0) {
-        return bad(format!("t = {} (must be finite and >= 0)", ck.t));
-    }
-    if !(ck.h.is_finite() && ck.h > 0.0) {
-        return bad(format!("h = {} (must be finite and > 0)", ck.h));
-    }
-    if !(ck.err_prev.is_finite() && ck.err_prev >= 0.0) {
-        return bad(format!("err_prev = {} (must be finite and >= 0)", ck.err_prev));
-    }
-    if ck.x.len() != n_nodes {
-        return bad(format!("{} positions for a mesh of {n_nodes} nodes", ck.x.len()));
-    }
-    if let Some(i) = ck.x.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
-        return bad(format!("position of node {i} is not finite: {:?}", ck.x[i]));
-    }
-    if let Some(t_out) = ck.t_out {
-        // an output within the event tolerance of the last step may lie a rounding above it
-        if !(t_out.is_finite() && t_out >= 0.0 && t_out <= ck.t + 1e-9 * ck.t.max(1.0)) {
-            return bad(format!("t_out = {t_out} (must be finite, >= 0 and <= t = {})", ck.t));
-        }
-    }
-    if let Some((tp, xp)) = &ck.prev {
-        if !(tp.is_finite() && *tp >= 0.0 && *tp < ck.t)
-            || xp.len() != n_nodes
-            || !xp.iter().flatten().all(|c| c.is_finite())
-        {
-            return bad("the previous step's state (prev) is inconsistent".into());
-        }
-    }
-    if let Some(xo) = &ck.x_out {
-        if xo.len() != n_nodes || !xo.iter().flatten().all(|c| c.is_finite()) {
-            return bad("the final output state (x_out) is inconsistent".into());
-        }
-    }
-    for (i, (t, f)) in ck.frames.iter().enumerate() {
-        let ok_name = f.len() == "frames/frame_00000.vtp".len()
-            && f.starts_with("frames/frame_")
-            && f.ends_with(".vtp")
-            && f["frames/frame_".len()..f.len() - 4].bytes().all(|b| b.is_ascii_digit());
-        if !ok_name {
-            return bad(format!("frame {i}: file {f:?} is not of the form frames/frame_NNNNN.vtp"));
-        }
-        if !(t.is_finite() && *t >= 0.0 && *t <= ck.t) {
-            return bad(format!("frame {i}: time {t} outside [0, t = {}]", ck.t));
-        }
-    }
-    if ck.l_history.iter().any(|(t, l)| !(t.is_finite() && *t <= ck.t && l.is_finite())) {
-        return bad("l_history holds a non-finite value or a time past t".into());
-    }
-    Ok(())
 }
 
 /// About how many bytes a run needs per node (positions, velocities, forces and the stepper's
@@ -687,14 +334,14 @@ pub fn run_scene_with(
     let mesh = scene.build_mesh()?;
     let l_min = mesh.l_min();
     if !(l_min.is_finite() && l_min > 0.0) {
-        return Err(RunError::Mesh(crate::mesh::MeshError::Invalid(format!("shortest edge l_min = {l_min}"))));
+        return Err(RunError::Mesh(crate::model::mesh::MeshError::Invalid(format!("shortest edge l_min = {l_min}"))));
     }
     let ratio = scene.sheet.min_edge_ratio.unwrap_or(crate::scene::MIN_EDGE_RATIO);
     if ratio > 0.0 {
         let median = mesh.median_edge();
-        let close = crate::mesh::close_node_pairs(&mesh.nodes, ratio * median);
+        let close = crate::model::mesh::close_node_pairs(&mesh.nodes, ratio * median);
         if let Some(&(i, j, d)) = close.first() {
-            return Err(RunError::Mesh(crate::mesh::MeshError::Invalid(format!(
+            return Err(RunError::Mesh(crate::model::mesh::MeshError::Invalid(format!(
                 "nodes {i} and {j} are {d:.3e} apart, below sheet.min_edge_ratio = {ratio:e} times the median edge {median:.3e} \
                  ({} such pairs; an unmerged crack or a tiny triangle?). l_min sets kappa and the time step, so this run would \
                  take about {:.1e} times as many steps; merge the nodes, or set sheet.min_edge_ratio = 0 to run anyway",
@@ -709,10 +356,10 @@ pub fn run_scene_with(
     if scene.time.method == Method::Rk4 && !dt_given && scene.time.stability_limit {
         // the paper's rule ignores bending: cap it at RK4's stability limit of the stiffest mode
         let paper = scene.time.dt.expect("resolved");
-        let k_b = crate::bending::kb_from_bending_modulus(scene.kb);
+        let k_b = crate::model::bending::kb_from_bending_modulus(scene.kb);
         let m0 = crate::solve::precond::self_mobility(&scene.kernel(), l_min);
-        let membrane = crate::material::Membrane::new(&mesh, scene.law()).map_err(SimError::from)?;
-        let bending = crate::bending::Bending::new(&mesh, k_b);
+        let membrane = crate::model::material::Membrane::new(&mesh, scene.law()).map_err(SimError::from)?;
+        let bending = crate::model::bending::Bending::new(&mesh, k_b);
         let rate = crate::integrate::explicit::stiffest_rate(
             &membrane,
             (k_b != 0.0).then_some(&bending),
@@ -783,21 +430,23 @@ pub fn run_scene_with(
             ),
             _ => "--resume: no checkpoint.json here to resume from".into(),
         };
-        return Err(RunError::Folder { path: dir.clone(), msg });
+        return Err(FolderError::Folder { path: dir.clone(), msg }.into());
     }
     let resume_ck = if opts.resume { Some(read_checkpoint(&dir)?) } else { None };
     if let Some(ck) = &resume_ck {
         if ck.scene_hash != scene_hash {
-            return Err(RunError::Checkpoint {
+            return Err(FolderError::Checkpoint {
                 path: ck_path.clone(),
                 msg: format!(
                     "--resume: the scene differs from the one this run was started with (hash {} vs {}); only name, stop.* and output.* may change (see {}/scene.toml)",
                     ck.scene_hash, scene_hash, dir.display()
                 ),
-            });
+            }.into());
         }
         if ck.mesh_hash != mhash || ck.x.len() != mesh.nodes.len() {
-            return Err(RunError::Checkpoint { path: ck_path.clone(), msg: "--resume: the mesh differs".into() });
+            return Err(
+                FolderError::Checkpoint { path: ck_path.clone(), msg: "--resume: the mesh differs".into() }.into()
+            );
         }
         validate_checkpoint(ck, &ck_path, n)?;
         if ck.finished && ck.t_out.unwrap_or(ck.t) >= t_max {
@@ -821,7 +470,7 @@ pub fn run_scene_with(
     let old_rows: Vec<Observables> = match &resume_ck {
         Some(ck) if csv_path.exists() => {
             let t_keep = ck.t_out.unwrap_or(ck.t);
-            let rows = read_observables(&csv_path).map_err(|e| RunError::Checkpoint {
+            let rows = read_observables(&csv_path).map_err(|e| FolderError::Checkpoint {
                 path: csv_path.clone(),
                 msg: format!(
                     "--resume: {e}; the rows up to the checkpoint (t = {t_keep}) would be lost, so nothing was changed. Repair the file (or move it away to resume without those rows)"
@@ -859,7 +508,7 @@ pub fn run_scene_with(
         None => build_mobility(scene.kernel(), scene.hydro.backend, scene.hydro.tol)?,
     };
     let describe = mobility.describe();
-    let k_b = crate::bending::kb_from_bending_modulus(scene.kb);
+    let k_b = crate::model::bending::kb_from_bending_modulus(scene.kb);
     let mut sys = System::new(&mesh, scene.law(), k_b, flow, mobility, scene.ca)?;
     if resume_ck.is_none() {
         // A bad initial state is the scene's fault, not the step's: say so before any step.
@@ -899,7 +548,7 @@ pub fn run_scene_with(
     let t0 = resume_ck.as_ref().map(|c| c.t).unwrap_or(0.0);
     let mut sim = Simulation::new(sys, stepper, x0, t0, l_min);
 
-    prepare_folder(opts)?;
+    prepare_folder(&opts.out, opts.resume, opts.force)?;
     let started_unix = unix_now();
     let mut manifest = Manifest {
         program: "lamina".into(),
@@ -1014,7 +663,7 @@ pub fn run_scene_with(
             let stretch = sys.membrane.stretches(x);
             write_vtp(&dir.join(&name), x, &mesh.tris, v, sys.force(), &stretch)?;
             frames.push((t, name));
-            write_pvd(&dir.join("sheet.pvd"), frames)
+            Ok(write_pvd(&dir.join("sheet.pvd"), frames)?)
         };
 
     // Handle every output event in (iv.t0, iv.t1] (or at iv.t1 == iv.t0 for the start): the
@@ -1075,7 +724,7 @@ pub fn run_scene_with(
                         }
                     }
                     let theta = ((te - iv.t0) / h).clamp(0.0, 1.0);
-                    crate::sim::hermite(iv.x0, &fbuf[0], iv.x1, &fbuf[1], h, theta, xe);
+                    crate::integrate::explicit::hermite(iv.x0, &fbuf[0], iv.x1, &fbuf[1], h, theta, xe);
                 }
                 match measure(&mut sim.sys, xe, v, te, sim.steps, last_h) {
                     Ok(o) => *state.last = o,

@@ -1,0 +1,360 @@
+//! The run folder: `manifest.json`, `checkpoint.json`, `observables.csv`, the frames and
+//! `sheet.pvd`, written atomically (temporary file + rename) so that a crash never leaves a torn
+//! manifest or checkpoint; the rule for reusing a folder (empty, `--resume`, `--force`); and the
+//! checks a checkpoint passes before it is trusted (it may have been edited by hand).
+
+use crate::io::vtk::{pvd_xml, Array, PolyData};
+use crate::model::mesh::Mesh;
+use crate::model::observables::Observables;
+use crate::scene::{fnv1a, Scene};
+use crate::Vec3;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// How a run ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    Steady,
+    Unbounded,
+    TMax,
+    Failed,
+    /// Stopped by SIGINT / SIGTERM ([`crate::run::driver::RunOptions::interrupt`]); resumable.
+    Interrupted,
+}
+
+impl Outcome {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Outcome::Steady => "steady",
+            Outcome::Unbounded => "unbounded",
+            Outcome::TMax => "t_max",
+            Outcome::Failed => "failed",
+            Outcome::Interrupted => "interrupted",
+        }
+    }
+}
+
+/// Errors of the run folder's files.
+#[derive(Debug, thiserror::Error)]
+pub enum FolderError {
+    #[error("{path}: {msg}")]
+    Folder { path: PathBuf, msg: String },
+    /// The cause is part of the message (not a `source`), so that `{:#}` does not print it twice.
+    #[error("{path}: {err}")]
+    Io { path: PathBuf, err: std::io::Error },
+    #[error("{path}: {msg}")]
+    Checkpoint { path: PathBuf, msg: String },
+}
+
+/// Map an I/O error to [`FolderError::Io`] at `path`.
+pub fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> FolderError + '_ {
+    move |err| FolderError::Io { path: path.to_path_buf(), err }
+}
+
+/// The manifest (`manifest.json`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Manifest {
+    pub program: String,
+    pub version: String,
+    pub status: String,
+    pub outcome: Option<Outcome>,
+    pub message: String,
+    pub scene: Scene,
+    pub scene_hash: String,
+    pub mesh_hash: String,
+    pub threads: usize,
+    pub kernel: String,
+    pub n_nodes: usize,
+    pub n_tris: usize,
+    pub mesh: serde_json::Value,
+    pub l_min: f64,
+    pub l_rest: f64,
+    /// Wall time of this invocation.
+    pub wall_time_s: f64,
+    /// Wall time of all invocations (resumed runs add up).
+    pub wall_time_total_s: f64,
+    pub started_unix: u64,
+    pub resumed: u32,
+    pub t: f64,
+    pub steps: u64,
+    pub rejected_steps: u64,
+    pub last: Option<Observables>,
+    /// The invariant subspaces (flat, mirror symmetric) the start lies in
+    /// ([`crate::model::observables::invariant_subspaces`]): a `steady` outcome then may be a saddle.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub invariant_start: Vec<String>,
+    /// The implicit stepper's work (`time.method = "imex"`), of this invocation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub implicit: Option<crate::integrate::rosenbrock::ImplicitWork>,
+}
+
+/// The checkpoint (`checkpoint.json`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Checkpoint {
+    pub format: String,
+    pub version: u32,
+    pub scene_hash: String,
+    pub mesh_hash: String,
+    pub t: f64,
+    pub steps: u64,
+    pub rejected_steps: u64,
+    /// Adaptive stepper: next trial step and controller memory.
+    pub h: f64,
+    pub err_prev: f64,
+    pub next_row: u64,
+    pub next_frame: u64,
+    pub next_checkpoint: u64,
+    pub frames: Vec<(f64, String)>,
+    pub l_history: Vec<(f64, f64)>,
+    pub finished: bool,
+    pub x: Vec<Vec3>,
+    /// Output events up to this time are done (absent: up to `t`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t_out: Option<f64>,
+    /// A run that stopped between two steps (at `t_out < t`): the state before the last step,
+    /// from which a resumed run interpolates that step's remaining outputs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prev: Option<(f64, Vec<Vec3>)>,
+    /// The last step taken (the `h` column).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub h_last: Option<f64>,
+    /// A finished run whose last output lies between two steps: the state at `t_out` (what
+    /// `init.from` starts from; `x` is the state at `t`, what `--resume` continues).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub x_out: Option<Vec<Vec3>>,
+    /// The implicit stepper's factorization state (`time.method = "imex"`), so that a resumed
+    /// run refactorizes exactly where the uninterrupted one would have kept its factorization.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub implicit: Option<crate::integrate::rosenbrock::LinReuse>,
+}
+
+impl Checkpoint {
+    /// The state at the run's last output time (its "final state").
+    pub fn final_state(&self) -> &[Vec3] {
+        self.x_out.as_deref().unwrap_or(&self.x)
+    }
+}
+
+pub const CHECKPOINT_FORMAT: &str = "lamina-checkpoint";
+
+/// A hash of the rest mesh (node coordinates' bits and triangles).
+pub fn mesh_hash(mesh: &Mesh) -> String {
+    let mut bytes = Vec::with_capacity(mesh.nodes.len() * 24 + mesh.tris.len() * 24);
+    for p in &mesh.nodes {
+        for c in p {
+            bytes.extend_from_slice(&c.to_bits().to_le_bytes());
+        }
+    }
+    for t in &mesh.tris {
+        for i in t {
+            bytes.extend_from_slice(&(*i as u64).to_le_bytes());
+        }
+    }
+    format!("{:016x}", fnv1a(&bytes))
+}
+
+/// Read `DIR/checkpoint.json` (or a checkpoint file given directly).
+pub fn read_checkpoint(dir_or_file: &Path) -> Result<Checkpoint, FolderError> {
+    let path = if dir_or_file.is_dir() { dir_or_file.join("checkpoint.json") } else { dir_or_file.to_path_buf() };
+    let text = std::fs::read_to_string(&path).map_err(|e| FolderError::Checkpoint {
+        path: path.clone(),
+        msg: format!("cannot read checkpoint ({e}); is this a lamina run folder?"),
+    })?;
+    let ck: Checkpoint = serde_json::from_str(&text)
+        .map_err(|e| FolderError::Checkpoint { path: path.clone(), msg: format!("not a valid checkpoint: {e}") })?;
+    if ck.format != CHECKPOINT_FORMAT || ck.version != 1 {
+        return Err(FolderError::Checkpoint {
+            path,
+            msg: format!("unknown checkpoint format {} v{}", ck.format, ck.version),
+        });
+    }
+    Ok(ck)
+}
+
+/// Write `bytes` to `path` through a temporary file and a rename, so that a reader never sees
+/// a partial file.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FolderError> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).map_err(io_err(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io_err(path))
+}
+
+/// [`write_atomic`] of pretty-printed JSON.
+pub fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<(), FolderError> {
+    let s = serde_json::to_string_pretty(v).map_err(|e| FolderError::Io { path: path.to_path_buf(), err: e.into() })?;
+    write_atomic(path, s.as_bytes())
+}
+
+/// Files a run writes (deleted by `--force`).
+const RUN_FILES: &[&str] = &["manifest.json", "observables.csv", "checkpoint.json", "sheet.pvd", "scene.toml"];
+
+/// Prepare the output folder: create it, enforce the empty / `--resume` / `--force` rule, and
+/// check it can be written.
+pub fn prepare_folder(dir: &Path, resume: bool, force: bool) -> Result<(), FolderError> {
+    let dir = &dir.to_path_buf();
+    if dir.exists() && !dir.is_dir() {
+        return Err(FolderError::Folder { path: dir.clone(), msg: "exists and is not a folder".into() });
+    }
+    std::fs::create_dir_all(dir)
+        .map_err(|e| FolderError::Folder { path: dir.clone(), msg: format!("cannot create the output folder: {e}") })?;
+    let non_empty = std::fs::read_dir(dir).map_err(io_err(dir))?.next().is_some();
+    if resume {
+        if !dir.join("checkpoint.json").exists() {
+            return Err(FolderError::Folder {
+                path: dir.clone(),
+                msg: "--resume: no checkpoint.json here to resume from".into(),
+            });
+        }
+    } else if non_empty {
+        if force {
+            for f in RUN_FILES {
+                let p = dir.join(f);
+                if p.exists() {
+                    std::fs::remove_file(&p).map_err(io_err(&p))?;
+                }
+            }
+            let frames = dir.join("frames");
+            if frames.is_dir() {
+                std::fs::remove_dir_all(&frames).map_err(io_err(&frames))?;
+            }
+        } else {
+            return Err(FolderError::Folder {
+                path: dir.clone(),
+                msg: "the output folder is not empty; pass --resume to continue that run, --force to overwrite it, or choose another --out".into(),
+            });
+        }
+    }
+    let probe = dir.join(".lamina-write-test");
+    std::fs::write(&probe, b"x").map_err(|e| FolderError::Folder {
+        path: dir.clone(),
+        msg: format!("the output folder is not writable: {e}"),
+    })?;
+    let _ = std::fs::remove_file(&probe);
+    std::fs::create_dir_all(dir.join("frames"))
+        .map_err(|e| FolderError::Folder { path: dir.clone(), msg: format!("cannot create frames/: {e}") })?;
+    Ok(())
+}
+
+/// Write one simulation frame: positions, the node `velocity` and `force`, and per triangle the
+/// principal stretches `stretch1`, `stretch2` and their product `area_ratio` (ASCII `.vtp`).
+pub fn write_vtp(
+    path: &Path,
+    x: &[Vec3],
+    tris: &[[usize; 3]],
+    v: &[Vec3],
+    f: &[Vec3],
+    stretch: &[[f64; 2]],
+) -> Result<(), FolderError> {
+    let s1: Vec<f64> = stretch.iter().map(|s| s[0]).collect();
+    let s2: Vec<f64> = stretch.iter().map(|s| s[1]).collect();
+    let area: Vec<f64> = stretch.iter().map(|s| s[0] * s[1]).collect();
+    let pd = PolyData {
+        points: x,
+        tris,
+        point_data: vec![Array::vec3("velocity", v), Array::vec3("force", f)],
+        cell_data: vec![
+            Array::scalar("stretch1", &s1),
+            Array::scalar("stretch2", &s2),
+            Array::scalar("area_ratio", &area),
+        ],
+    };
+    pd.check().map_err(|msg| FolderError::Folder { path: path.to_path_buf(), msg })?;
+    write_atomic(path, pd.to_xml().as_bytes())
+}
+
+/// Write the ParaView collection for the given frames.
+pub fn write_pvd(path: &Path, frames: &[(f64, String)]) -> Result<(), FolderError> {
+    write_atomic(path, pvd_xml(frames).as_bytes())
+}
+
+/// Read `observables.csv` back (header checked). Every row must parse, except that a last line
+/// without its newline (cut off by a crash while it was being written) is dropped.
+pub fn read_observables(path: &Path) -> Result<Vec<Observables>, FolderError> {
+    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+    let complete = text.ends_with('\n');
+    let mut lines = text.lines();
+    let header = lines.next().unwrap_or("");
+    if header.trim() != Observables::csv_header() {
+        return Err(FolderError::Checkpoint {
+            path: path.to_path_buf(),
+            msg: "unexpected observables.csv header".into(),
+        });
+    }
+    let body: Vec<&str> = lines.collect();
+    let n = body.len();
+    let mut rows = Vec::with_capacity(n);
+    for (i, l) in body.iter().enumerate() {
+        if l.trim().is_empty() {
+            continue;
+        }
+        match Observables::from_csv_row(l) {
+            Some(o) => rows.push(o),
+            None if i + 1 == n && !complete => {}
+            None => {
+                return Err(FolderError::Checkpoint {
+                    path: path.to_path_buf(),
+                    msg: format!("line {}: cannot parse as an observables row", i + 2),
+                })
+            }
+        }
+    }
+    Ok(rows)
+}
+
+/// Check what a checkpoint says before trusting it (it may have been edited by hand):
+/// finite non-negative times, a positive step, finite positions for `n_nodes` nodes, frame
+/// files of the form `frames/frame_NNNNN.vtp` (no other paths reach `sheet.pvd`).
+pub fn validate_checkpoint(ck: &Checkpoint, path: &Path, n_nodes: usize) -> Result<(), FolderError> {
+    let bad = |msg: String| Err(FolderError::Checkpoint { path: path.to_path_buf(), msg });
+    if !(ck.t.is_finite() && ck.t >= 0.0) {
+        return bad(format!("t = {} (must be finite and >= 0)", ck.t));
+    }
+    if !(ck.h.is_finite() && ck.h > 0.0) {
+        return bad(format!("h = {} (must be finite and > 0)", ck.h));
+    }
+    if !(ck.err_prev.is_finite() && ck.err_prev >= 0.0) {
+        return bad(format!("err_prev = {} (must be finite and >= 0)", ck.err_prev));
+    }
+    if ck.x.len() != n_nodes {
+        return bad(format!("{} positions for a mesh of {n_nodes} nodes", ck.x.len()));
+    }
+    if let Some(i) = ck.x.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
+        return bad(format!("position of node {i} is not finite: {:?}", ck.x[i]));
+    }
+    if let Some(t_out) = ck.t_out {
+        // an output within the event tolerance of the last step may lie a rounding above it
+        if !(t_out.is_finite() && t_out >= 0.0 && t_out <= ck.t + 1e-9 * ck.t.max(1.0)) {
+            return bad(format!("t_out = {t_out} (must be finite, >= 0 and <= t = {})", ck.t));
+        }
+    }
+    if let Some((tp, xp)) = &ck.prev {
+        if !(tp.is_finite() && *tp >= 0.0 && *tp < ck.t)
+            || xp.len() != n_nodes
+            || !xp.iter().flatten().all(|c| c.is_finite())
+        {
+            return bad("the previous step's state (prev) is inconsistent".into());
+        }
+    }
+    if let Some(xo) = &ck.x_out {
+        if xo.len() != n_nodes || !xo.iter().flatten().all(|c| c.is_finite()) {
+            return bad("the final output state (x_out) is inconsistent".into());
+        }
+    }
+    for (i, (t, f)) in ck.frames.iter().enumerate() {
+        let ok_name = f.len() == "frames/frame_00000.vtp".len()
+            && f.starts_with("frames/frame_")
+            && f.ends_with(".vtp")
+            && f["frames/frame_".len()..f.len() - 4].bytes().all(|b| b.is_ascii_digit());
+        if !ok_name {
+            return bad(format!("frame {i}: file {f:?} is not of the form frames/frame_NNNNN.vtp"));
+        }
+        if !(t.is_finite() && *t >= 0.0 && *t <= ck.t) {
+            return bad(format!("frame {i}: time {t} outside [0, t = {}]", ck.t));
+        }
+    }
+    if ck.l_history.iter().any(|(t, l)| !(t.is_finite() && *t <= ck.t && l.is_finite())) {
+        return bad("l_history holds a non-finite value or a time past t".into());
+    }
+    Ok(())
+}
