@@ -16,9 +16,11 @@
 //!   state, and the set-up of steady-state and continuation problems.
 //! * [`io`]: VTK output, the run folder (manifest, checkpoint), mesh files, `.npy`, SVG plots.
 //! * [`scene`]: TOML scenes with documented defaults.
+//! * [`limits`]: memory checks before large work.
 
 pub mod integrate;
 pub mod io;
+pub mod limits;
 pub mod model;
 pub mod run;
 pub mod scene;

@@ -337,15 +337,15 @@ fn smaller_defects() {
 /// Defect 13, first two bullets: memory and output size are estimated and refused.
 #[test]
 fn resources_are_estimated_before_running() {
-    let avail = lamina::run::driver::available_memory();
+    let avail = lamina::limits::available_memory();
     let n = Shape::Disc.node_count(5000);
     assert_eq!(n, 1 + 2 * 5000 * 5001);
     assert_eq!(Shape::Disc.node_count(4) as usize, Mesh::generate(Shape::Disc, 4).unwrap().nodes.len());
     assert_eq!(Shape::Square.node_count(8) as usize, Mesh::generate(Shape::Square, 8).unwrap().nodes.len());
     assert_eq!(Shape::Rectangle.node_count(6) as usize, Mesh::generate(Shape::Rectangle, 6).unwrap().nodes.len());
-    let e = lamina::run::driver::check_memory("x", 200e9 as u128, Some(24 << 30)).unwrap_err();
+    let e = lamina::limits::check_memory("x", 200e9 as u128, Some(24 << 30)).unwrap_err();
     assert!(e.contains("200.0 GB") && e.contains("available"), "{e}");
-    assert!(lamina::run::driver::check_memory("x", 1 << 20, Some(24 << 30)).is_ok());
+    assert!(lamina::limits::check_memory("x", 1 << 20, Some(24 << 30)).is_ok());
     if let Some(a) = avail {
         if (n * lamina::run::driver::RUN_BYTES_PER_NODE as u128) > a as u128 {
             let out = tmpdir("res5000");

@@ -5,9 +5,9 @@
 
 use anyhow::{bail, Context, Result};
 use lamina::io::npy;
-use lamina::model::mobility::{build_mobility, Backend};
+use lamina::model::mobility::{build_mobility, Backend, Bound};
 use lamina::scene::KernelKind;
-use lamina_kernels::{KernelSpec, SourcesBuf, Vec3};
+use lamina_kernels::{KernelSpec, Vec3};
 use std::path::PathBuf;
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
@@ -171,40 +171,20 @@ pub fn main(a: Args) -> Result<()> {
         }
         b => b,
     };
-    let velocities = match &targets {
-        None => {
-            let mut mob = build_mobility(spec, backend, a.tol)?;
-            let mut out = vec![[0.0; 3]; points.len()];
-            mob.apply(&points, &forces, &mut out)?;
-            if let Some(s) = mob.fmm_stats() {
-                s.ops.notes.iter().for_each(|n| eprintln!("note: {n}"));
-                if show_stats {
-                    eprintln!("{}", stats_line(&s));
-                }
-            }
-            out
-        }
-        Some(t) => {
-            let mut out = vec![[0.0; 3]; t.len()];
-            if backend == Backend::Fmm {
-                let opts = lamina_fmm::FmmOptions {
-                    tol: a.tol,
-                    disk_cache: lamina::model::mobility::fmm_disk_cache(),
-                    ..Default::default()
-                };
-                let mut fmm = lamina_fmm::Fmm::new(spec, opts)?;
-                let s = fmm.evaluate_targets(&points, &forces, t, &mut out)?;
-                s.ops.notes.iter().for_each(|n| eprintln!("note: {n}"));
-                if show_stats {
-                    eprintln!("{}", stats_line(&s));
-                }
-            } else {
-                let src = SourcesBuf::from_aos_sorted(&points, &forces);
-                spec.accumulate(t, src.view(), &mut out, true);
-            }
-            out
-        }
+    // one path for both cases: the mobility bound to the sources (and the targets, if given)
+    let mut mob = build_mobility(spec, backend, a.tol)?;
+    let op = match &targets {
+        None => Bound::new(mob.as_mut(), &points)?,
+        Some(t) => Bound::with_targets(mob.as_mut(), &points, t)?,
     };
+    let mut velocities = vec![[0.0; 3]; op.n_targets()];
+    op.apply(&forces, &mut velocities)?;
+    if let Some(s) = op.fmm_stats() {
+        s.ops.notes.iter().for_each(|n| eprintln!("note: {n}"));
+        if show_stats {
+            eprintln!("{}", stats_line(&s));
+        }
+    }
     let secs = t0.elapsed().as_secs_f64();
     npy::write_vec3(&a.out, &velocities).with_context(|| format!("writing {}", a.out.display()))?;
     eprintln!(

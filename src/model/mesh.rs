@@ -183,10 +183,10 @@ fn check_count(shape: Shape, resolution: usize, n_nodes: u128) -> Result<(), Mes
             reason: format!("it would need {n_nodes} nodes, more than the limit {MAX_NODES}"),
         });
     }
-    crate::run::driver::check_memory(
+    crate::limits::check_memory(
         &format!("building it ({n_nodes} nodes)"),
         n_nodes * MESH_BYTES_PER_NODE as u128,
-        crate::run::driver::available_memory(),
+        crate::limits::available_memory(),
     )
     .map_err(|reason| MeshError::Resolution { shape, resolution, reason })
 }

@@ -42,6 +42,13 @@ pub trait Mobility: Send {
         }
         Ok(())
     }
+    /// Velocities at separate targets: `out[t] = sum_s G(targets[t] - x[s]) f[s]` (a target
+    /// that coincides with a source gets the kernel's self term `G(0)`; none for Oseen).
+    /// The default refuses (a backend that only knows its own nodes).
+    fn apply_at(&mut self, x: &[Vec3], f: &[Vec3], targets: &[Vec3], out: &mut [Vec3]) -> Result<(), MobilityError> {
+        let _ = (x, f, targets, out);
+        Err(MobilityError::Backend(format!("{} cannot evaluate at separate targets", self.describe())))
+    }
     /// Freeze the operator for finite differences: while frozen, the FMM keeps its tree, leaf
     /// assignment and operators exactly (no rebuild) for positions that moved a little, so that
     /// `(M(x + eps v) F - M(x) F) / eps` is a smooth difference quotient; positions that moved
@@ -54,12 +61,119 @@ pub trait Mobility: Send {
     }
 }
 
+/// The mobility bound to fixed positions: `M(x)` as one linear operator, applied to one or
+/// several force vectors through `&self` (the Krylov solvers' and a Python binding's view).
+///
+/// Binding checks the positions once (finite; targets too, when given). The backend keeps what it
+/// built for them between applications: the FMM its octree, leaf assignment and operators (the
+/// positions do not move, so it never rebuilds), hence every application is the same linear map,
+/// bit for bit, and `apply_many` shares the tree across the force vectors. With separate
+/// `targets` it evaluates `sum_s G(t - x_s) f_s` there (`lamina eval --targets`).
+///
+/// ```
+/// use lamina::model::mobility::{build_mobility, Backend, Bound};
+/// use lamina::kernels::KernelSpec;
+/// let mut m = build_mobility(KernelSpec::Regularized { kappa: 40.0 }, Backend::Direct, 1e-6).unwrap();
+/// let x = vec![[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]];
+/// let op = Bound::new(m.as_mut(), &x).unwrap();
+/// let (mut u, mut w) = (vec![[0.0; 3]; 2], vec![[0.0; 3]; 2]);
+/// op.apply(&[[1.0, 0.0, 0.0], [0.0, 0.0, 0.0]], &mut u).unwrap();
+/// op.apply(&[[2.0, 0.0, 0.0], [0.0, 0.0, 0.0]], &mut w).unwrap();
+/// assert_eq!(w[1][0], 2.0 * u[1][0]); // linear
+/// ```
+pub struct Bound<'a> {
+    op: std::cell::RefCell<&'a mut dyn Mobility>,
+    x: &'a [Vec3],
+    targets: Option<&'a [Vec3]>,
+}
+
+impl<'a> Bound<'a> {
+    /// Bind `op` to the positions `x` (targets = sources, self terms included).
+    pub fn new(op: &'a mut dyn Mobility, x: &'a [Vec3]) -> Result<Bound<'a>, MobilityError> {
+        finite("positions", x)?;
+        Ok(Bound { op: std::cell::RefCell::new(op), x, targets: None })
+    }
+    /// Bind `op` to sources `x` and separate evaluation points `targets`.
+    pub fn with_targets(
+        op: &'a mut dyn Mobility,
+        x: &'a [Vec3],
+        targets: &'a [Vec3],
+    ) -> Result<Bound<'a>, MobilityError> {
+        finite("positions", x)?;
+        finite("targets", targets)?;
+        Ok(Bound { op: std::cell::RefCell::new(op), x, targets: Some(targets) })
+    }
+    /// Number of sources (the length of a force vector).
+    pub fn n_sources(&self) -> usize {
+        self.x.len()
+    }
+    /// Number of evaluation points (the length of an output).
+    pub fn n_targets(&self) -> usize {
+        self.targets.map_or(self.x.len(), |t| t.len())
+    }
+    /// `out = M f`.
+    pub fn apply(&self, f: &[Vec3], out: &mut [Vec3]) -> Result<(), MobilityError> {
+        let mut op = self.op.borrow_mut();
+        match self.targets {
+            None => op.apply(self.x, f, out),
+            Some(t) => op.apply_at(self.x, f, t, out),
+        }
+    }
+    /// `outs[k] = M fs[k]`; the FMM shares its tree and passes' geometry across them.
+    pub fn apply_many(&self, fs: &[&[Vec3]], outs: &mut [&mut [Vec3]]) -> Result<(), MobilityError> {
+        match self.targets {
+            None => self.op.borrow_mut().apply_many(self.x, fs, outs),
+            Some(_) => {
+                if fs.len() != outs.len() {
+                    return Err(MobilityError::Backend(format!(
+                        "{} force vectors but {} outputs",
+                        fs.len(),
+                        outs.len()
+                    )));
+                }
+                fs.iter().zip(outs.iter_mut()).try_for_each(|(f, o)| self.apply(f, o))
+            }
+        }
+    }
+    /// Statistics of the last FMM evaluation, where there is one.
+    pub fn fmm_stats(&self) -> Option<lamina_fmm::Stats> {
+        self.op.borrow().fmm_stats()
+    }
+    /// The backend's description.
+    pub fn describe(&self) -> String {
+        self.op.borrow().describe()
+    }
+}
+
+fn finite(what: &'static str, a: &[Vec3]) -> Result<(), MobilityError> {
+    match a.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+        Some(index) => Err(MobilityError::NonFinite { what, index }),
+        None => Ok(()),
+    }
+}
+
 /// Check lengths and finiteness of the inputs of a mobility evaluation.
 pub fn check_inputs(x: &[Vec3], f: &[Vec3], out: &[Vec3]) -> Result<(), MobilityError> {
     if x.len() != f.len() || out.len() != x.len() {
         return Err(MobilityError::Length(x.len(), f.len()));
     }
     for (what, arr) in [("positions", x), ("forces", f)] {
+        if let Some(i) = arr.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+            return Err(MobilityError::NonFinite { what, index: i });
+        }
+    }
+    Ok(())
+}
+
+/// Check the inputs of an evaluation at separate targets.
+pub fn check_targets(x: &[Vec3], f: &[Vec3], targets: &[Vec3], out: &[Vec3]) -> Result<(), MobilityError> {
+    if x.len() != f.len() {
+        return Err(MobilityError::Length(x.len(), f.len()));
+    }
+    if out.len() != targets.len() {
+        return Err(MobilityError::Backend(format!("{} targets but an output of length {}", targets.len(), out.len())));
+    }
+    for (what, arr) in [("positions", x), ("forces", f), ("targets", targets)] {
         if let Some(i) = arr.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
             return Err(MobilityError::NonFinite { what, index: i });
         }
@@ -89,6 +203,15 @@ impl Mobility for DirectMobility {
         self.buf.set(x, f);
         out.iter_mut().for_each(|o| *o = [0.0; 3]);
         self.kernel.accumulate(x, self.buf.view(), out, true);
+        Ok(())
+    }
+    fn apply_at(&mut self, x: &[Vec3], f: &[Vec3], targets: &[Vec3], out: &mut [Vec3]) -> Result<(), MobilityError> {
+        check_targets(x, f, targets, out)?;
+        // sources in Morton order: a target's near pairs then fall into few chunks of the
+        // inner loop (see `SourcesBuf::from_aos_sorted`), which matters for unordered targets
+        let src = SourcesBuf::from_aos_sorted(x, f);
+        out.iter_mut().for_each(|o| *o = [0.0; 3]);
+        self.kernel.accumulate(targets, src.view(), out, true);
         Ok(())
     }
 }
@@ -173,6 +296,11 @@ impl Mobility for FmmMobility {
             check_inputs(x, f, out)?;
         }
         self.last = self.fmm.evaluate_many(x, fs, outs)?;
+        Ok(())
+    }
+    fn apply_at(&mut self, x: &[Vec3], f: &[Vec3], targets: &[Vec3], out: &mut [Vec3]) -> Result<(), MobilityError> {
+        check_targets(x, f, targets, out)?;
+        self.last = self.fmm.evaluate_targets(x, f, targets, out)?;
         Ok(())
     }
     fn set_frozen(&mut self, frozen: bool) {
@@ -331,6 +459,14 @@ impl Mobility for AutoMobility {
             self.direct.apply_many(x, fs, outs)
         }
     }
+    fn apply_at(&mut self, x: &[Vec3], f: &[Vec3], targets: &[Vec3], out: &mut [Vec3]) -> Result<(), MobilityError> {
+        self.fmm_last = x.len().max(targets.len()) >= self.crossover;
+        if self.fmm_last {
+            self.fmm.apply_at(x, f, targets, out)
+        } else {
+            self.direct.apply_at(x, f, targets, out)
+        }
+    }
     fn set_frozen(&mut self, frozen: bool) {
         self.fmm.set_frozen(frozen)
     }
@@ -416,6 +552,68 @@ mod tests {
         }
         let e = build_mobility(KernelSpec::Oseen, Backend::Fmm, 1e-11).err().expect("too tight");
         assert!(std::error::Error::source(&e).is_some(), "the FMM error is kept as the source: {e:?}");
+    }
+
+    /// A bound operator is one linear map: repeated applications are bitwise equal, a bound
+    /// FMM keeps its tree, `apply_many` equals single applications, and the targets path
+    /// (`lamina eval --targets`) agrees with the direct sum and, at the nodes themselves, with
+    /// the plain operator.
+    #[test]
+    fn bound_operator_is_one_linear_map_and_serves_targets() {
+        let (x, f) = cloud(3000);
+        let g: Vec<Vec3> = f.iter().map(|v| [v[1], -v[0], 0.5 * v[2]]).collect();
+        let k = KernelSpec::Regularized { kappa: 30.0 };
+        let bits =
+            |a: &[Vec3], b: &[Vec3]| a.iter().zip(b).all(|(p, q)| (0..3).all(|c| p[c].to_bits() == q[c].to_bits()));
+        let mut reference = vec![[0.0; 3]; x.len()];
+        build_mobility(k, Backend::Direct, 1e-6).unwrap().apply(&x, &f, &mut reference).unwrap();
+        for backend in [Backend::Direct, Backend::Fmm] {
+            let mut m = build_mobility(k, backend, 1e-6).unwrap();
+            let op = Bound::new(m.as_mut(), &x).unwrap();
+            let (mut u1, mut u2, mut ug) = (vec![[0.0; 3]; x.len()], vec![[0.0; 3]; x.len()], vec![[0.0; 3]; x.len()]);
+            op.apply(&f, &mut u1).unwrap();
+            op.apply(&g, &mut ug).unwrap();
+            op.apply(&f, &mut u2).unwrap();
+            assert!(bits(&u1, &u2), "{backend:?}: the same force twice");
+            if backend == Backend::Fmm {
+                assert!(op.fmm_stats().unwrap().tree_reused, "a bound FMM never rebuilds");
+            }
+            let (l2, _) = lamina_fmm::rel_errors(&u1, &reference);
+            assert!(l2 <= 1e-6, "{backend:?}: {l2}");
+            let mut outs = vec![vec![[0.0; 3]; x.len()]; 2];
+            let mut orefs: Vec<&mut [Vec3]> = outs.iter_mut().map(|o| o.as_mut_slice()).collect();
+            op.apply_many(&[&f, &g], &mut orefs).unwrap();
+            assert!(bits(&outs[0], &u1) && bits(&outs[1], &ug), "{backend:?}: apply_many");
+        }
+        // separate targets: a grid above the cloud, and the nodes themselves
+        let t: Vec<Vec3> =
+            (0..400).map(|i| [-1.0 + (i % 20) as f64 * 0.1, -1.0 + (i / 20) as f64 * 0.1, 0.3]).collect();
+        let mut direct_t = vec![[0.0; 3]; t.len()];
+        let mut d = build_mobility(k, Backend::Direct, 1e-6).unwrap();
+        Bound::with_targets(d.as_mut(), &x, &t).unwrap().apply(&f, &mut direct_t).unwrap();
+        let mut brute = vec![[0.0; 3]; t.len()];
+        let src = SourcesBuf::from_aos(&x, &f);
+        k.accumulate(&t, src.view(), &mut brute, false);
+        let (l2, _) = lamina_fmm::rel_errors(&direct_t, &brute);
+        assert!(l2 < 1e-13, "direct targets: {l2}");
+        let mut m = build_mobility(k, Backend::Fmm, 1e-6).unwrap();
+        let op = Bound::with_targets(m.as_mut(), &x, &t).unwrap();
+        assert_eq!((op.n_sources(), op.n_targets()), (x.len(), t.len()));
+        let mut fmm_t = vec![[0.0; 3]; t.len()];
+        op.apply(&f, &mut fmm_t).unwrap();
+        let (l2, _) = lamina_fmm::rel_errors(&fmm_t, &direct_t);
+        assert!(l2 <= 1e-6, "fmm targets: {l2}");
+        let mut at_nodes = vec![[0.0; 3]; x.len()];
+        Bound::with_targets(d.as_mut(), &x, &x).unwrap().apply(&f, &mut at_nodes).unwrap();
+        let (l2, _) = lamina_fmm::rel_errors(&at_nodes, &reference);
+        assert!(l2 < 1e-13, "targets = nodes: {l2}");
+        // bad input is an error naming it, not a panic
+        let mut bad = x.clone();
+        bad[7][1] = f64::NAN;
+        let e = Bound::new(d.as_mut(), &bad).err().expect("NaN position");
+        assert!(e.to_string().contains("positions") && e.to_string().contains('7'), "{e}");
+        let op = Bound::with_targets(d.as_mut(), &x, &t).unwrap();
+        assert!(op.apply(&f, &mut vec![[0.0; 3]; 3]).is_err());
     }
 
     /// Through the trait: frozen, a small move keeps the tree (the FMM's statistics say so);

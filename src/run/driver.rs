@@ -65,6 +65,7 @@ use crate::io::folder::{
     io_err, mesh_hash, prepare_folder, read_checkpoint, read_observables, validate_checkpoint, write_atomic,
     write_json, write_pvd, write_vtp, Checkpoint, FolderError, Manifest, CHECKPOINT_FORMAT,
 };
+use crate::limits::{available_memory, check_memory};
 use crate::model::mesh::Mesh;
 use crate::model::mobility::{build_mobility, Mobility};
 use crate::model::observables::{self, Observables};
@@ -222,28 +223,6 @@ pub fn run_scene(
 /// 46.9 MB, 2.3 kB per node with the program itself; rounded up. The FMM backend needs more
 /// (its operators), so this is a lower bound there.
 pub const RUN_BYTES_PER_NODE: u64 = 2500;
-
-/// The memory the system says is available (`MemAvailable` of /proc/meminfo), if it says.
-pub fn available_memory() -> Option<u64> {
-    let s = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = s.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
-}
-
-/// Refuse work whose estimated memory exceeds what is available.
-pub fn check_memory(what: &str, bytes: u128, available: Option<u64>) -> Result<(), String> {
-    if let Some(avail) = available {
-        if bytes > avail as u128 {
-            return Err(format!(
-                "{what} needs about {:.1} GB of memory, but only {:.1} GB are available",
-                bytes as f64 / 1e9,
-                avail as f64 / 1e9
-            ));
-        }
-    }
-    Ok(())
-}
 
 /// Rough size of the files a run writes: (observables rows, frames, bytes).
 pub fn estimated_output(scene: &Scene, n_nodes: usize, n_tris: usize) -> (f64, f64, f64) {
