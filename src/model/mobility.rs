@@ -613,7 +613,7 @@ mod tests {
         let e = Bound::new(d.as_mut(), &bad).err().expect("NaN position");
         assert!(e.to_string().contains("positions") && e.to_string().contains('7'), "{e}");
         let op = Bound::with_targets(d.as_mut(), &x, &t).unwrap();
-        assert!(op.apply(&f, &mut vec![[0.0; 3]; 3]).is_err());
+        assert!(op.apply(&f, &mut [[0.0; 3]; 3]).is_err());
     }
 
     /// Through the trait: frozen, a small move keeps the tree (the FMM's statistics say so);
