@@ -64,7 +64,8 @@
 //! t_max = 100.0        # end time
 //! steady_tol = 1e-4    # steady when the largest node speed relative to the imposed flow
 //!                      # at the sheet's size is below this (0 disables) ...
-//! steady_window = 1.0  # ... and l changed by less than steady_tol (relative) over this time
+//! steady_window = 1.0  # ... and l changed by less than steady_tol (relative) over this time,
+//!                      # and no symmetry measure (mirror_x/y/z, lz/l) grew by more than that
 //! max_stretch = 20.0   # outcome "unbounded" once l exceeds max_stretch * l_rest (the rest
 //!                      # mesh's extent along the flow's axis); an initial state already beyond
 //!                      # it is an error

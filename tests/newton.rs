@@ -440,3 +440,52 @@ fn newton_converges_to_an_unstable_state_from_its_unstable_side() {
     let d = rel_diff(&b.x, &a.x);
     assert!(d < 1e-8, "converged to another state (relative distance {d:e}): {}", b.reason);
 }
+
+/// A continuation writes each point as it is accepted: killed part way, its folder holds the
+/// rows, frames and a checkpoint of the points computed so far (the manifest says `running`),
+/// and `init.from` can start from that checkpoint.
+#[test]
+fn a_killed_continuation_keeps_its_points() {
+    let out = std::env::temp_dir().join(format!("lamina-cont-kill-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_lamina"))
+        .args(["continue", "--param", "ca", "--from", "0.1", "--to", "0.3", "--ds", "0.01", "--ds-max", "0.01"])
+        .args(["--max-points", "400", "--eigs", "0", "-q", "--threads", "1", "--out"])
+        .arg(&out)
+        .args(["--set", "sheet.resolution=6"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let csv = out.join("branch.csv");
+    let rows =
+        |p: &std::path::Path| std::fs::read_to_string(p).map(|t| t.lines().count().saturating_sub(1)).unwrap_or(0);
+    let t0 = std::time::Instant::now();
+    while rows(&csv) < 3 && t0.elapsed().as_secs() < 120 {
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let _ = child.kill();
+    let finished = child.wait().unwrap().success();
+    assert!(!finished, "the continuation finished before it was killed: make it longer");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let n = text.lines().count() - 1;
+    assert!(n >= 3, "{n} rows after the kill:\n{text}");
+    for l in text.lines().skip(1) {
+        let ca: f64 = l.split(',').next().unwrap().parse().expect("a complete row");
+        assert!((0.1..=0.3).contains(&ca), "{l}");
+    }
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(m["status"], "running", "{m}");
+    let pvd = std::fs::read_to_string(out.join("sheet.pvd")).unwrap();
+    assert!(pvd.matches("<DataSet").count() >= n, "{pvd}");
+    let ck = lamina::io::folder::read_checkpoint(&out).unwrap();
+    lamina::io::folder::validate_checkpoint(&ck, &out.join("checkpoint.json"), ck.x.len()).unwrap();
+    let s = Scene::from_toml_str("", "t", &["sheet.resolution=6".into(), format!("init.from={}", out.display())]);
+    let p = prepare(s.unwrap()).unwrap();
+    assert_eq!(p.x0.len(), ck.x.len());
+    std::fs::remove_dir_all(&out).ok();
+}

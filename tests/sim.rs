@@ -630,3 +630,36 @@ fn steady_from_an_invariant_subspace_warns() {
         std::fs::remove_dir_all(&d).ok();
     }
 }
+
+/// A slowly unstable state is not `steady`. The coarse rectangle (6 cells, c = 7e-5,
+/// kb = 0.05) at Ca = 0.216 is past its pitchfork (`tests/newton.rs`): the symmetric compact
+/// state is a saddle whose mirror-breaking mode grows slowly from the seeded noise. Before the
+/// growth test the stop rule fired on that saddle (t = 38, l = 8.488, mirror_y ~ 1e-6: speeds
+/// and l settle long before the mode shows); now the run goes on to the tilted state.
+#[test]
+fn a_slowly_growing_mode_is_not_steady() {
+    let (o, s) = run(
+        "slow-mode",
+        &[
+            "sheet.shape=rectangle",
+            "sheet.resolution=6",
+            "c=7e-5",
+            "kb=0.05",
+            "ca=0.216",
+            "init.noise=0.01",
+            "time.method=imex",
+            "stop.t_max=400",
+            "output.every=0.5",
+        ],
+    );
+    assert_eq!(s.outcome, Outcome::Steady, "{}", s.message);
+    assert!(s.last.mirror_y > 5e-3, "stopped on the symmetric saddle: mirror_y = {} at t = {}", s.last.mirror_y, s.t);
+    assert!(s.last.l > 9.0, "l = {}", s.last.l);
+    std::fs::remove_dir_all(&o).ok();
+    // the rule itself: growth above the floor blocks, decay and round-off do not
+    use lamina::run::driver::{growing_departure, SYMMETRY_FLOOR};
+    assert_eq!(growing_departure(&[0.0, 4.7e-6, 0.0, 0.0], &[0.0, 5.4e-6, 0.0, 0.0], 1e-4), Some(1));
+    assert_eq!(growing_departure(&[0.0, 5.4e-6, 0.0, 0.0], &[0.0, 4.7e-6, 0.0, 0.0], 1e-4), None);
+    assert_eq!(growing_departure(&[0.0; 4], &[0.0, 0.0, SYMMETRY_FLOOR * 0.5, 0.0], 1e-4), None);
+    assert_eq!(growing_departure(&[0.1; 4], &[0.1 * (1.0 + 1e-6); 4], 1e-4), None);
+}

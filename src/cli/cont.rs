@@ -26,7 +26,7 @@
 
 use anyhow::Context;
 use lamina::io::plot::{Plot, Series};
-use lamina::run::steady::{get_param, prepare, Folder};
+use lamina::run::steady::{get_param, prepare, Folder, Prepared};
 use lamina::scene::Scene;
 use lamina::solve::continuation::{sign_change, ContOptions, Continuation, Point, Special, State};
 use lamina::solve::eigs::{unstable_deforming_count, unstable_in_plane_count, unstable_shape_count};
@@ -176,12 +176,40 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     let mut bcsv =
         std::io::BufWriter::new(std::fs::File::create(&bpath).with_context(|| format!("{}", bpath.display()))?);
     writeln!(bcsv, "{}", cols.join(","))?;
+    bcsv.flush()?;
+    // a manifest from the start, so a killed run's folder says what it was
+    let manifest_of =
+        |status: &str, message: &str, n: usize, folds: &[Special], bps: &[Special], apps: usize, p: &Prepared| {
+            serde_json::json!({
+                "program": "lamina",
+                "version": env!("CARGO_PKG_VERSION"),
+                "command": "continue",
+                "status": status,
+                "param": a.param,
+                "from": from,
+                "to": a.to,
+                "message": message,
+                "scene": p.scene,
+                "n_nodes": p.mesh.nodes.len(),
+                "points": n,
+                "folds": folds,
+                "branch_points": bps,
+                "eigs": a.eigs,
+                "eigs_in_plane": a.eigs_in_plane,
+                "mobility_applications": apps,
+                "threads": threads,
+                "wall_time_s": wall.elapsed().as_secs_f64(),
+            })
+        };
+    folder.write_json("manifest.json", &manifest_of("running", "", 0, &[], &[], 0, &p))?;
+    let mut out =
+        Rows { csv: bcsv, folder: &mut folder, eigs: a.eigs, param: a.param.clone(), plot_pts: Vec::new(), n: 0 };
 
     let mut points: Vec<Point> = Vec::new();
     let mut folds: Vec<Special> = Vec::new();
     let mut bps: Vec<Special> = Vec::new();
     let mut messages: Vec<String> = Vec::new();
-    let mobility_applications;
+    let mut mobility_applications = 0;
     let param = a.param.clone();
     let quiet = a.quiet;
     let lim = Limits {
@@ -193,7 +221,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         ds_min: opts.ds_min,
         axis,
     };
-    {
+    let computed = (|| -> anyhow::Result<()> {
         let mut cont = Continuation::new(&mut p, opts.clone(), &x_ref);
         let s0 = State { x: r.x.clone(), lam: r.lambda, p: from };
         let (t0, _) = cont.tangent(&s0, None, dir)?;
@@ -211,19 +239,19 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             branch: 0,
             branch_point: false,
         };
+        // every point is written (row, frame, checkpoint) as it is accepted
+        out.emit(cont.prep, &first)?;
         // branches still to follow (first in, first out), and the number created so far
         let mut todo: Vec<(Point, f64)> = vec![(first, a.ds)];
         let mut created = 1;
         while let Some((first, ds0)) = todo.pop() {
             let branch = first.branch;
-            let mut f = follow(&mut cont, first, ds0, &lim, &param, quiet)?;
+            points.push(first);
+            let f = follow(&mut cont, &mut points, &mut out, &mut folds, ds0, &lim, quiet)?;
             messages.push(if branch == 0 { f.message.clone() } else { format!("branch {branch}: {}", f.message) });
-            folds.append(&mut f.folds);
-            let base = points.len();
-            points.append(&mut f.points);
             // branch points: locate each candidate, switch at the first ones (up to --branches)
             for (k, ds) in f.candidates {
-                let (pa, pb) = (&points[base + k], &points[base + k + 1]);
+                let (pa, pb) = (&points[k], &points[k + 1]);
                 let mut sp = Special {
                     param: pb.state.p,
                     l: extent(&pb.state.x, axis),
@@ -260,7 +288,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
                     );
                 }
                 let u = unstable_deforming_count(&bp.eigs);
-                points.push(Point {
+                let bpt = Point {
                     state: bp.state.clone(),
                     tangent: bp.tangent.clone(),
                     residual: bp.residual,
@@ -272,7 +300,9 @@ pub fn main(a: Args) -> anyhow::Result<()> {
                     fold: false,
                     branch,
                     branch_point: true,
-                });
+                };
+                out.emit(cont.prep, &bpt)?;
+                points.push(bpt);
                 let next = created;
                 if next < a.branches {
                     match cont.switch_branch(&bp, a.ds)? {
@@ -300,6 +330,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
                                 branch: next,
                                 branch_point: false,
                             };
+                            out.emit(cont.prep, &pt)?;
                             todo.insert(0, (pt, a.ds));
                         }
                         None => {
@@ -313,68 +344,19 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             }
         }
         mobility_applications = cont.mobility_applications;
+        Ok(())
+    })();
+    let mut message = messages.join("; ");
+    if let Err(e) = &computed {
+        message = if message.is_empty() { format!("failed: {e:#}") } else { format!("{message}; failed: {e:#}") };
     }
-    let message = messages.join("; ");
-    // outputs
-    let mut plot_pts: Vec<(f64, f64, bool, usize)> = Vec::new();
-    for (k, pt) in points.iter().enumerate() {
-        p.set_param(&param, pt.state.p).map_err(anyhow::Error::msg)?;
-        let (o, _) = p.measure(&pt.state.x)?;
-        let mut row = vec![
-            format!("{:.10}", pt.state.p),
-            format!("{:.8}", o.l),
-            format!("{:.8}", o.lx),
-            format!("{:.8}", o.ly),
-            format!("{:.8}", o.lz),
-            format!("{:.8}", o.dmax),
-            format!("{:.8}", o.area),
-            format!("{:.8e}", o.e_elastic),
-            format!("{:.8e}", o.e_bending),
-            pt.unstable.map(|u| u.to_string()).unwrap_or_default(),
-        ];
-        if a.eigs > 0 {
-            let has = pt.unstable.is_some();
-            row.push(if has { unstable_in_plane_count(&pt.eigs).to_string() } else { String::new() });
-            row.push(if has { unstable_shape_count(&pt.eigs).to_string() } else { String::new() });
-        }
-        for q in 0..a.eigs {
-            match pt.eigs.get(q) {
-                Some(e) => {
-                    row.push(format!("{:.8e}", e.re));
-                    row.push(format!("{:.8e}", e.im));
-                    row.push(format!("{:.3}", e.out_of_plane));
-                    row.push(format!("{:.3}", e.material_rotation));
-                }
-                None => {
-                    for _ in 0..4 {
-                        row.push(String::new());
-                    }
-                }
-            }
-        }
-        row.extend([
-            format!("{:.3e}", pt.residual),
-            format!("{:.4e}", pt.ds),
-            pt.newton.to_string(),
-            pt.gmres.to_string(),
-            u8::from(pt.fold).to_string(),
-            pt.branch.to_string(),
-            u8::from(pt.branch_point).to_string(),
-            format!("{:.4e}", o.mirror_x),
-            format!("{:.4e}", o.mirror_y),
-            format!("{:.4e}", o.mirror_z),
-        ]);
-        writeln!(bcsv, "{}", row.join(","))?;
-        folder.frame(&mut p, &pt.state.x, k as f64)?;
-        if !pt.branch_point {
-            plot_pts.push((pt.state.p, o.l, pt.unstable.map(|u| u > 0).unwrap_or(false), pt.branch));
-        }
-    }
-    bcsv.flush()?;
-    if let Some(lastp) = points.last() {
-        folder.checkpoint(&p, &lastp.state.x)?;
-    }
-    // plot: split where the stability changes
+    // one run of points per branch, in the order they were found
+    let mut plot_pts = std::mem::take(&mut out.plot_pts);
+    plot_pts.sort_by_key(|q| q.3);
+    let n_points = out.n;
+    drop(out);
+    let _ = points; // every point is already in branch.csv, sheet.pvd and checkpoint.json
+                    // plot: split where the stability changes
     let mut plot = Plot {
         title: format!("steady states: l against {param}"),
         xlabel: param.clone(),
@@ -426,30 +408,13 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         plot.series.push(Series { label: "fold".into(), points: vec![(f.param, f.l)], dashed: false, markers: true });
     }
     plot.write_svg(&a.out.join("branch.svg")).with_context(|| "branch.svg")?;
-    let manifest = serde_json::json!({
-        "program": "lamina",
-        "version": env!("CARGO_PKG_VERSION"),
-        "command": "continue",
-        "status": "finished",
-        "param": param,
-        "from": from,
-        "to": a.to,
-        "message": message,
-        "scene": p.scene,
-        "n_nodes": p.mesh.nodes.len(),
-        "points": points.len(),
-        "folds": folds,
-        "branch_points": bps,
-        "eigs": a.eigs,
-        "eigs_in_plane": a.eigs_in_plane,
-        "mobility_applications": mobility_applications,
-        "threads": threads,
-        "wall_time_s": wall.elapsed().as_secs_f64(),
-    });
+    let status = if computed.is_ok() { "finished" } else { "failed" };
+    let manifest = manifest_of(status, &message, n_points, &folds, &bps, mobility_applications, &p);
     folder.write_json("manifest.json", &manifest)?;
+    computed?;
     println!(
         "continue: {} points, {} fold(s){}, {} branch point candidate(s); {message}; wall time {:.1} s\n  outputs in {}/: branch.csv, branch.svg, sheet.pvd, manifest.json",
-        points.len(),
+        n_points,
         folds.len(),
         folds.iter().map(|f| format!(" at {} = {:.7}", param, f.param)).collect::<String>(),
         bps.len(),
@@ -471,35 +436,108 @@ struct Limits {
     axis: usize,
 }
 
-/// One followed branch: its points (the first included), its folds, its branch point candidates
-/// (index of the point before the change of `unstable`, and the arclength to the next) and why
-/// it ended.
+/// One followed branch: its branch point candidates (index in `points` of the point before the
+/// change of `unstable`, and the arclength to the next) and why it ended.
 struct Followed {
-    points: Vec<Point>,
-    folds: Vec<Special>,
     candidates: Vec<(usize, f64)>,
     message: String,
 }
 
-/// Follow a branch from `first` (already computed) with first step `ds`, through folds, until a
-/// limit of `lim` ends it.
+/// The outputs of a continuation, written as each point is accepted: a `branch.csv` row
+/// (flushed), a frame in `sheet.pvd`, and `checkpoint.json` holding that point. A run that
+/// fails or is killed keeps every point it computed.
+struct Rows<'f> {
+    csv: std::io::BufWriter<std::fs::File>,
+    folder: &'f mut Folder,
+    eigs: usize,
+    param: String,
+    /// (param, l, unstable, branch) of every point but branch points, for `branch.svg`.
+    plot_pts: Vec<(f64, f64, bool, usize)>,
+    n: usize,
+}
+
+impl Rows<'_> {
+    fn emit(&mut self, p: &mut Prepared, pt: &Point) -> anyhow::Result<()> {
+        p.set_param(&self.param, pt.state.p).map_err(anyhow::Error::msg)?;
+        let (o, _) = p.measure(&pt.state.x)?;
+        let mut row = vec![
+            format!("{:.10}", pt.state.p),
+            format!("{:.8}", o.l),
+            format!("{:.8}", o.lx),
+            format!("{:.8}", o.ly),
+            format!("{:.8}", o.lz),
+            format!("{:.8}", o.dmax),
+            format!("{:.8}", o.area),
+            format!("{:.8e}", o.e_elastic),
+            format!("{:.8e}", o.e_bending),
+            pt.unstable.map(|u| u.to_string()).unwrap_or_default(),
+        ];
+        if self.eigs > 0 {
+            let has = pt.unstable.is_some();
+            row.push(if has { unstable_in_plane_count(&pt.eigs).to_string() } else { String::new() });
+            row.push(if has { unstable_shape_count(&pt.eigs).to_string() } else { String::new() });
+        }
+        for q in 0..self.eigs {
+            match pt.eigs.get(q) {
+                Some(e) => {
+                    row.push(format!("{:.8e}", e.re));
+                    row.push(format!("{:.8e}", e.im));
+                    row.push(format!("{:.3}", e.out_of_plane));
+                    row.push(format!("{:.3}", e.material_rotation));
+                }
+                None => {
+                    for _ in 0..4 {
+                        row.push(String::new());
+                    }
+                }
+            }
+        }
+        row.extend([
+            format!("{:.3e}", pt.residual),
+            format!("{:.4e}", pt.ds),
+            pt.newton.to_string(),
+            pt.gmres.to_string(),
+            u8::from(pt.fold).to_string(),
+            pt.branch.to_string(),
+            u8::from(pt.branch_point).to_string(),
+            format!("{:.4e}", o.mirror_x),
+            format!("{:.4e}", o.mirror_y),
+            format!("{:.4e}", o.mirror_z),
+        ]);
+        writeln!(self.csv, "{}", row.join(","))?;
+        self.csv.flush()?;
+        self.folder.frame(p, &pt.state.x, self.n as f64)?;
+        self.folder.checkpoint(p, &pt.state.x)?;
+        if !pt.branch_point {
+            self.plot_pts.push((pt.state.p, o.l, pt.unstable.map(|u| u > 0).unwrap_or(false), pt.branch));
+        }
+        self.n += 1;
+        Ok(())
+    }
+}
+
+/// Follow a branch from its first point (already computed, the last of `points`) with first
+/// step `ds`, through folds (appended to `folds`), until a limit of `lim` ends it. Each point
+/// is appended to `points` and written by `out` as it is accepted.
 fn follow(
     cont: &mut Continuation,
-    first: Point,
+    points: &mut Vec<Point>,
+    out: &mut Rows,
+    folds: &mut Vec<Special>,
     ds: f64,
     lim: &Limits,
-    param: &str,
     quiet: bool,
 ) -> anyhow::Result<Followed> {
+    let first = points.last().expect("the first point").clone();
     let branch = first.branch;
     let axis = lim.axis;
-    let mut points = vec![first];
-    let mut folds = Vec::new();
+    let param = out.param.clone();
+    let start = points.len() - 1;
     let mut candidates = Vec::new();
     let mut ds = ds;
     let message;
     loop {
-        if points.len() >= lim.max_points {
+        if points.len() - start >= lim.max_points {
             message = format!("reached --max-points {}", lim.max_points);
             break;
         }
@@ -531,7 +569,7 @@ fn follow(
                     switched_to: None,
                 });
                 let (e, u) = cont.stability(&fs)?;
-                points.push(Point {
+                let fp = Point {
                     state: fs,
                     tangent: ft,
                     residual: res,
@@ -543,7 +581,9 @@ fn follow(
                     fold: true,
                     branch,
                     branch_point: false,
-                });
+                };
+                out.emit(cont.prep, &fp)?;
+                points.push(fp);
                 folded = true;
             }
         }
@@ -570,7 +610,7 @@ fn follow(
             );
         }
         let outside = s.p < lim.lo - 1e-12 || s.p > lim.hi + 1e-12;
-        points.push(Point {
+        let np = Point {
             state: s,
             tangent: t,
             residual: res,
@@ -582,7 +622,9 @@ fn follow(
             fold: false,
             branch,
             branch_point: false,
-        });
+        };
+        out.emit(cont.prep, &np)?;
+        points.push(np);
         if outside {
             message = format!("{param} left [{}, {}]", lim.lo, lim.hi);
             break;
@@ -595,5 +637,5 @@ fn follow(
             ds = (ds * 1.5).min(lim.ds_max);
         }
     }
-    Ok(Followed { points, folds, candidates, message })
+    Ok(Followed { candidates, message })
 }

@@ -107,6 +107,10 @@ pub struct Checkpoint {
     pub next_checkpoint: u64,
     pub frames: Vec<(f64, String)>,
     pub l_history: Vec<(f64, f64)>,
+    /// The symmetry measures at the same rows (`run::driver::symmetry_measures`); absent in
+    /// checkpoints older than the growth test, which then waits one window after a resume.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sym_history: Vec<(f64, [f64; 4])>,
     pub finished: bool,
     pub x: Vec<Vec3>,
     /// Output events up to this time are done (absent: up to `t`).
@@ -355,6 +359,9 @@ pub fn validate_checkpoint(ck: &Checkpoint, path: &Path, n_nodes: usize) -> Resu
     }
     if ck.l_history.iter().any(|(t, l)| !(t.is_finite() && *t <= ck.t && l.is_finite())) {
         return bad("l_history holds a non-finite value or a time past t".into());
+    }
+    if ck.sym_history.iter().any(|(t, m)| !(t.is_finite() && *t <= ck.t && m.iter().all(|v| v.is_finite()))) {
+        return bad("sym_history holds a non-finite value or a time past t".into());
     }
     Ok(())
 }

@@ -43,6 +43,10 @@
 //! * `steady`: `resid < stop.steady_tol` (the largest node speed relative to the mean node
 //!   velocity, over `rate * R_max`; so uniform translation does not count), and `l` changed by
 //!   less than `steady_tol` relative over the last `stop.steady_window` (needs that much run time).
+//!   and no departure from an invariant subspace (`mirror_x`, `mirror_y`, `mirror_z`, `lz / l`,
+//!   [`symmetry_measures`]) grew by more than `steady_tol` relative over that window (above a
+//!   round-off floor, [`SYMMETRY_FLOOR`]): a slowly unstable state is left along a mode that
+//!   starts small, too slow for the speed test to see ([`growing_departure`]).
 //!   A rotating sheet (shear) is never steady and ends at `t_max`. Rotation is accounted for: a
 //!   sheet turning at angular speed `omega` has `resid >= omega / rate`, so `steady` bounds the
 //!   turning rate by `steady_tol` (a square still turning towards its diagonal is not steady).
@@ -563,7 +567,7 @@ pub fn run_scene_with(
 
     // Observables file: new, or the kept rows of a resumed run.
     let mut frames: Vec<(f64, String)> = Vec::new();
-    let mut l_history: Vec<(f64, f64)> = Vec::new();
+    let mut hist = History::default();
     let mut ev = Events {
         every: scene.output.every,
         frames_every: scene.output.frames_every,
@@ -583,7 +587,7 @@ pub fn run_scene_with(
         sim.steps = ck.steps;
         sim.rejected = ck.rejected_steps;
         frames = ck.frames.clone();
-        l_history = ck.l_history.clone();
+        hist = History { l: ck.l_history.clone(), sym: ck.sym_history.clone() };
         ev.next_row = ck.next_row;
         ev.next_frame = ck.next_frame;
         ev.next_ck = ck.next_checkpoint;
@@ -717,7 +721,8 @@ pub fn run_scene_with(
             let last = &*state.last;
             if is_row {
                 writeln!(csv, "{}", last.csv_row()).map_err(io_err(csv_path))?;
-                state.l_history.push((last.t, last.l));
+                state.hist.l.push((last.t, last.l));
+                state.hist.sym.push((last.t, symmetry_measures(last)));
                 progress(Progress::Row(last));
                 if on_row {
                     ev.next_row += 1;
@@ -735,10 +740,12 @@ pub fn run_scene_with(
                     );
                 } else if scene.stop.steady_tol > 0.0 && last.resid < scene.stop.steady_tol {
                     let w = scene.stop.steady_window;
-                    let past = state.l_history.iter().rev().find(|(t, _)| *t <= last.t - w + ev.tol);
-                    if let Some((_, lp)) = past {
+                    let past = state.hist.l.iter().rev().find(|(t, _)| *t <= last.t - w + ev.tol);
+                    let past_sym = state.hist.sym.iter().rev().find(|(t, _)| *t <= last.t - w + ev.tol);
+                    if let (Some((_, lp)), Some((_, sp))) = (past, past_sym) {
                         let rel = (last.l - lp).abs() / last.l;
-                        if rel < scene.stop.steady_tol {
+                        let growing = growing_departure(sp, &symmetry_measures(last), scene.stop.steady_tol);
+                        if rel < scene.stop.steady_tol && growing.is_none() {
                             *state.outcome = Some(Outcome::Steady);
                             *state.message = format!(
                                 "steady: resid = {:.3e} < {:.1e} and |dl|/l = {:.3e} over the last {} time units",
@@ -753,7 +760,8 @@ pub fn run_scene_with(
                 }
                 // keep only the history the steady check needs
                 let keep_from = last.t - scene.stop.steady_window - 2.0 * ev.every;
-                state.l_history.retain(|(t, _)| *t >= keep_from);
+                state.hist.l.retain(|(t, _)| *t >= keep_from);
+                state.hist.sym.retain(|(t, _)| *t >= keep_from);
             }
             if is_frame {
                 frame(&sim.sys, xe, v, te, state.frames)?;
@@ -779,7 +787,7 @@ pub fn run_scene_with(
             outcome: &mut outcome,
             message: &mut message,
             last: &mut last,
-            l_history: &mut l_history,
+            hist: &mut hist,
             frames: &mut frames,
             last_frame_t: &mut last_frame_t,
             t_out: &mut t_out,
@@ -832,7 +840,7 @@ pub fn run_scene_with(
                 outcome: &mut outcome,
                 message: &mut message,
                 last: &mut last,
-                l_history: &mut l_history,
+                hist: &mut hist,
                 frames: &mut frames,
                 last_frame_t: &mut last_frame_t,
                 t_out: &mut t_out,
@@ -871,7 +879,7 @@ pub fn run_scene_with(
         }
         let signal = interrupted(opts);
         if ck_due || signal != 0 {
-            let ck = make_checkpoint(&sim, &scene_hash, &mhash, &ev, &frames, &l_history, false, None, None, last_h);
+            let ck = make_checkpoint(&sim, &scene_hash, &mhash, &ev, &frames, &hist, false, None, None, last_h);
             csv.flush().map_err(io_err(&csv_path))?;
             write_json(&ck_path, &ck)?;
             manifest.t = t_out;
@@ -962,8 +970,7 @@ pub fn run_scene_with(
     while ev.ck_time(ev.next_ck) <= t_out + ev.tol {
         ev.next_ck += 1;
     }
-    let mut ck =
-        make_checkpoint(&sim, &scene_hash, &mhash, &ev, &frames, &l_history, true, Some(t_out), stop_prev, last_h);
+    let mut ck = make_checkpoint(&sim, &scene_hash, &mhash, &ev, &frames, &hist, true, Some(t_out), stop_prev, last_h);
     if outcome != Outcome::Failed && xe != sim.x {
         ck.x_out = Some(xe.clone());
     }
@@ -997,12 +1004,44 @@ type MeasureFn<'a> = dyn FnMut(&mut System, &[Vec3], &mut [Vec3], f64, u64, f64)
 /// Write a frame: `(system, x, v, t, frames)`.
 type FrameFn<'a> = dyn FnMut(&System, &[Vec3], &[Vec3], f64, &mut Vec<(f64, String)>) -> Result<(), RunError> + 'a;
 
+/// What the steady test looks back on: `l` and the [`symmetry_measures`] at the output rows of
+/// the last `stop.steady_window` (kept in the checkpoint, so a resumed run decides as the
+/// uninterrupted one would).
+#[derive(Default)]
+struct History {
+    l: Vec<(f64, f64)>,
+    sym: Vec<(f64, [f64; 4])>,
+}
+
+/// Departures from the invariant subspaces (mirror symmetry about the three coordinate planes,
+/// flatness): `mirror_x`, `mirror_y`, `mirror_z` and `lz / l`, all dimensionless.
+pub fn symmetry_measures(o: &Observables) -> [f64; 4] {
+    [o.mirror_x, o.mirror_y, o.mirror_z, if o.l > 0.0 { o.lz / o.l } else { 0.0 }]
+}
+
+/// Below this a symmetry measure is round-off (or a start in the invariant subspace, which the
+/// `steady` message flags separately): its growth is not watched.
+pub const SYMMETRY_FLOOR: f64 = 1e-10;
+
+/// The first symmetry measure (index into [`symmetry_measures`]) that grew by more than `tol`
+/// relative over the window, from `past` to `now`, and is above [`SYMMETRY_FLOOR`].
+///
+/// Why: a slowly unstable state is left along a mode that starts small. Its speed is its
+/// amplitude times its growth rate, far below the approach's, so the node-speed and `l` tests
+/// pass while the mode grows (`validation/rectangle-pitchfork`: `mirror_y` doubling every 5 time
+/// units at 5e-6 when the old test said `steady` at t = 50). Every symmetry-breaking mode of
+/// these sheets shows in one of the measures; growth only is tested, since a measure decaying
+/// to zero (a stable symmetric state) changes by a large relative amount forever.
+pub fn growing_departure(past: &[f64; 4], now: &[f64; 4], tol: f64) -> Option<usize> {
+    (0..4).find(|&k| now[k] > SYMMETRY_FLOOR && now[k] - past[k] > tol * now[k])
+}
+
 /// The mutable state the event handler updates.
 struct LoopState<'a> {
     outcome: &'a mut Option<Outcome>,
     message: &'a mut String,
     last: &'a mut Observables,
-    l_history: &'a mut Vec<(f64, f64)>,
+    hist: &'a mut History,
     frames: &'a mut Vec<(f64, String)>,
     last_frame_t: &'a mut f64,
     t_out: &'a mut f64,
@@ -1022,7 +1061,7 @@ fn make_checkpoint(
     mesh_hash: &str,
     ev: &Events,
     frames: &[(f64, String)],
-    l_history: &[(f64, f64)],
+    hist: &History,
     finished: bool,
     t_out: Option<f64>,
     prev: Option<(f64, Vec<Vec3>)>,
@@ -1043,7 +1082,8 @@ fn make_checkpoint(
         next_frame: ev.next_frame,
         next_checkpoint: ev.next_ck,
         frames: frames.to_vec(),
-        l_history: l_history.to_vec(),
+        l_history: hist.l.clone(),
+        sym_history: hist.sym.clone(),
         finished,
         x: sim.x.clone(),
         t_out,

@@ -259,6 +259,7 @@ impl Folder {
             next_checkpoint: 0,
             frames: Vec::new(),
             l_history: Vec::new(),
+            sym_history: Vec::new(),
             finished: true,
             x: x.to_vec(),
             t_out: None,
