@@ -242,6 +242,19 @@ fn hysteresis_down_sweep_starts_from_its_neighbour_and_collect_tabulates_it() {
         "param,l,lx,ly,lz,resid,unstable\n0.30,4.0,4.0,2.0,0.1,1e-9,0\n0.32,4.5,4.5,2.0,0.1,1e-9,0\n0.33,6.0,6.0,1.9,0.1,1e-9,1\n0.31,9.0,9.0,1.8,0.1,1e-9,1\n0.32,12.0,12.0,1.7,0.1,1e-9,0\n",
     )
     .unwrap();
+    // one with a switched branch, still running
+    let cont2 = d.join("cont2");
+    std::fs::create_dir_all(&cont2).unwrap();
+    std::fs::write(
+        cont2.join("manifest.json"),
+        r#"{"command": "continue", "status": "running", "param": "c", "scene": {"ca": 0.2, "c": 7e-5}}"#,
+    )
+    .unwrap();
+    std::fs::write(
+        cont2.join("branch.csv"),
+        "param,l,lx,ly,lz,unstable,branch,branch_point\n7e-5,5.0,5.0,2,0,0,0,0\n8e-5,6.0,6.0,2,0,1,0,0\n7.5e-5,5.5,5.5,2,0,0,0,1\n7.6e-5,5.9,5.9,2,0,1,1,0\n8e-5,6.5,6.5,2,0,1,1,0\n",
+    )
+    .unwrap();
     let plain = d.join("plain");
     let r = lamina(&["run", &s, "--out", plain.to_str().unwrap(), "--set", "stop.t_max=0.2"], &d);
     assert!(r.status.success(), "{}", text(&r));
@@ -269,7 +282,7 @@ fn hysteresis_down_sweep_starts_from_its_neighbour_and_collect_tabulates_it() {
             std::iter::once(f).chain(rest.split(',').map(String::from)).collect()
         })
         .collect();
-    assert_eq!(rows.len(), 8 + 5 + 1, "{table}");
+    assert_eq!(rows.len(), 8 + 5 + 5 + 1, "{table}");
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
     let row = |folder: &str| rows.iter().find(|r| r[0] == folder).unwrap_or_else(|| panic!("{folder}: {table}"));
     let r = row("sw/down/ca=0.2,c=1e-4");
@@ -288,6 +301,21 @@ fn hysteresis_down_sweep_starts_from_its_neighbour_and_collect_tabulates_it() {
     );
     assert_eq!(conts[2][col("unstable")], "1");
     assert_eq!(conts[1][col("lx")], "4.5");
+    let c2: Vec<(&str, &str, &str)> = rows
+        .iter()
+        .filter(|r| r[0] == "cont2")
+        .map(|r| (r[col("branch")].as_str(), r[col("outcome")].as_str(), r[col("status")].as_str()))
+        .collect();
+    assert_eq!(
+        c2,
+        [
+            ("continuation", "stable", "running"),
+            ("continuation", "unstable", "running"),
+            ("continuation", "branch_point", "running"),
+            ("continuation_branch_1", "unstable", "running"),
+            ("continuation_branch_1", "unstable", "running"),
+        ]
+    );
     // plots: l against ca (4 curves: up/down x c), the phase diagram, the continuation
     let lsvg = std::fs::read_to_string(d.join("t/l_vs_ca.svg")).unwrap();
     for label in ["up c=0", "down c=1e-4"] {
@@ -301,6 +329,10 @@ fn hysteresis_down_sweep_starts_from_its_neighbour_and_collect_tabulates_it() {
     // stable, unstable (to the last point): two lines, the second dashed (+ the legend key)
     assert_eq!(csvg.matches("<polyline").count(), 2, "{csvg}");
     assert_eq!(csvg.matches("stroke-dasharray").count(), 2, "{csvg}");
+    // the switched branch is its own curve, the branch point a marker
+    let bsvg = std::fs::read_to_string(d.join("t/continue_l_vs_c.svg")).unwrap();
+    assert!(bsvg.contains(">cont2 branch 1</text>") && bsvg.contains(">cont2 branch points</text>"), "{bsvg}");
+    assert_eq!(bsvg.matches("<polyline").count(), 2, "branch 0 (one stable piece) and branch 1: {bsvg}");
 
     // The critical values, from outcomes set by hand (the tiny runs here all end at t_max):
     // up: 0.2 steady (l = 3), 0.3 unbounded; down, c = 0: 0.3 stretched (14), 0.2 compact

@@ -13,9 +13,12 @@
 //!   scene key whose value differs between them (except `name`, `init.from` and the derived
 //!   `hydro.kappa`, `time.dt`, `time.h_init`); `--keys` gives the list instead;
 //! * `branch`: `up` / `down` (a hysteresis sweep, from its `sweep.json`), `none` (a plain sweep
-//!   or run), `continuation`;
+//!   or run), `continuation` (its first branch) and `continuation_branch_K` (the branch that
+//!   `lamina continue` switched onto at its K-th branch point: the `branch` column of
+//!   `branch.csv`);
 //! * `outcome` (`steady`, `unbounded`, `t_max`, `failed`; empty while running; for a
-//!   continuation point `stable` or `unstable`) and `status` (`finished` / `running`);
+//!   continuation point `stable`, `unstable`, or `branch_point` for a located branch point) and
+//!   `status` (`finished` / `running` / `failed`, for a continuation its manifest's);
 //! * the final observables, the manifest's `last` block, under the names of `observables.csv`
 //!   (`t`, `step`, `h`, `l`, `lx`, ..., `dipole_xy`; see [`lamina::model::observables`]); for a
 //!   continuation point the columns of its `branch.csv` with those names;
@@ -75,6 +78,22 @@ struct Continuation {
     scene: serde_json::Value,
     header: Vec<String>,
     rows: Vec<Vec<f64>>,
+    /// The manifest's `status` (`running` while it computes, `failed`, `finished`).
+    status: String,
+}
+
+impl Continuation {
+    fn col(&self, name: &str) -> Option<usize> {
+        self.header.iter().position(|h| h == name)
+    }
+    /// The branch of row `r` (0 without a `branch` column).
+    fn branch(&self, r: &[f64]) -> usize {
+        self.col("branch").map(|i| r[i]).filter(|b| b.is_finite() && *b >= 0.0).map_or(0, |b| b as usize)
+    }
+    /// Whether row `r` is a located branch point (not a point of a branch's curve).
+    fn is_branch_point(&self, r: &[f64]) -> bool {
+        self.col("branch_point").is_some_and(|i| r[i] == 1.0)
+    }
 }
 
 struct Run {
@@ -139,7 +158,8 @@ fn read_continuation(dir: &Path, rel: String, m: &serde_json::Value) -> Result<C
         }
         rows.push(vals);
     }
-    Ok(Continuation { rel, param, scene: m["scene"].clone(), header, rows })
+    let status = m["status"].as_str().unwrap_or("finished").to_string();
+    Ok(Continuation { rel, param, scene: m["scene"].clone(), header, rows, status })
 }
 
 fn walk(root: &Path, dir: &Path, found: &mut Found) -> Result<()> {
@@ -369,15 +389,20 @@ pub fn main(a: Args) -> Result<()> {
             rows.push(Row {
                 folder: c.rel.clone(),
                 keys: k,
-                branch: "continuation".into(),
-                outcome: if unstable.is_nan() {
+                branch: match c.branch(vals) {
+                    0 => "continuation".into(),
+                    b => format!("continuation_branch_{b}"),
+                },
+                outcome: if c.is_branch_point(vals) {
+                    "branch_point".into()
+                } else if unstable.is_nan() {
                     String::new()
                 } else if unstable > 0.0 {
                     "unstable".into()
                 } else {
                     "stable".into()
                 },
-                status: "finished".into(),
+                status: c.status.clone(),
                 obs,
                 unstable: if unstable.is_finite() { Some(unstable as i64) } else { None },
                 wall: None,
@@ -623,13 +648,34 @@ fn continuation_plots(conts: &[Continuation], dir: &Path) -> Result<Vec<PathBuf>
     for param in params {
         let mut p = Plot::new(format!("continuation in {param}: l (solid stable, dashed unstable)"), param, "l");
         for c in conts.iter().filter(|c| c.param == param) {
-            let ui = c.header.iter().position(|h| h == "unstable").expect("checked");
-            let pts: Vec<(f64, f64, bool)> = c.rows.iter().map(|r| (r[0], r[1], r[ui] > 0.0)).collect();
-            let pieces = stability_pieces(&pts);
-            let n = pieces.len();
-            // a last piece of one point is already the end of the piece before it
-            for (piece, unstable) in pieces.into_iter().filter(|(q, _)| n == 1 || q.len() > 1) {
-                p.series.push(Series { label: c.rel.clone(), points: piece, dashed: unstable, markers: false });
+            let ui = c.col("unstable").expect("checked");
+            let mut branches: Vec<usize> = c.rows.iter().map(|r| c.branch(r)).collect();
+            branches.sort_unstable();
+            branches.dedup();
+            // one curve per branch, in file order; branch points are markers, not curve points
+            for b in branches {
+                let pts: Vec<(f64, f64, bool)> = c
+                    .rows
+                    .iter()
+                    .filter(|r| c.branch(r) == b && !c.is_branch_point(r))
+                    .map(|r| (r[0], r[1], r[ui] > 0.0))
+                    .collect();
+                let label = if b == 0 { c.rel.clone() } else { format!("{} branch {b}", c.rel) };
+                let pieces = stability_pieces(&pts);
+                let n = pieces.len();
+                // a last piece of one point is already the end of the piece before it
+                for (piece, unstable) in pieces.into_iter().filter(|(q, _)| n == 1 || q.len() > 1) {
+                    p.series.push(Series { label: label.clone(), points: piece, dashed: unstable, markers: false });
+                }
+            }
+            let bp: Vec<(f64, f64)> = c.rows.iter().filter(|r| c.is_branch_point(r)).map(|r| (r[0], r[1])).collect();
+            if !bp.is_empty() {
+                p.series.push(Series {
+                    label: format!("{} branch points", c.rel),
+                    points: bp,
+                    dashed: false,
+                    markers: true,
+                });
             }
         }
         p.series.push(Series { label: "dashed: unstable".into(), points: vec![], dashed: true, markers: false });

@@ -28,7 +28,7 @@ use anyhow::Context;
 use lamina::io::plot::{Plot, Series};
 use lamina::run::steady::{get_param, prepare, Folder, Prepared};
 use lamina::scene::Scene;
-use lamina::solve::continuation::{sign_change, ContOptions, Continuation, Point, Special, State};
+use lamina::solve::continuation::{sign_changes, ContOptions, Continuation, Point, Special, State};
 use lamina::solve::eigs::{unstable_deforming_count, unstable_in_plane_count, unstable_shape_count};
 use lamina::solve::newton::{extent, solve_steady, SteadyOptions};
 use std::io::Write;
@@ -251,96 +251,102 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             messages.push(if branch == 0 { f.message.clone() } else { format!("branch {branch}: {}", f.message) });
             // branch points: locate each candidate, switch at the first ones (up to --branches)
             for (k, ds) in f.candidates {
-                let (pa, pb) = (&points[k], &points[k + 1]);
-                let mut sp = Special {
-                    param: pb.state.p,
-                    l: extent(&pb.state.x, axis),
-                    kind: "branch_point_candidate".into(),
-                    bracket: [pa.state.p, pb.state.p],
-                    branch,
-                    eigenvalue: None,
-                    switched_to: None,
-                };
-                let pair = sign_change(&pa.eigs, &pb.eigs);
-                let located = match pair {
-                    Some((i, j)) => {
-                        let (sa, ta, ea, eb) =
-                            (pa.state.clone(), pa.tangent.clone(), pa.eigs[i].clone(), pb.eigs[j].clone());
-                        cont.locate_branch_point(&sa, &ta, ds, &ea, &eb)?
-                    }
-                    None => None,
-                };
-                let Some(bp) = located else {
+                // every real eigenvalue that changed sign in the interval: two pitchforks can fall
+                // between two points (the paper-mesh rectangle has a second one 0.0014 past the first)
+                let pairs = sign_changes(&points[k].eigs, &points[k + 1].eigs);
+                let jobs: Vec<Option<(usize, usize)>> =
+                    if pairs.is_empty() { vec![None] } else { pairs.into_iter().map(Some).collect() };
+                for pair in jobs {
+                    let (pa, pb) = (&points[k], &points[k + 1]);
+                    let mut sp = Special {
+                        param: pb.state.p,
+                        l: extent(&pb.state.x, axis),
+                        kind: "branch_point_candidate".into(),
+                        bracket: [pa.state.p, pb.state.p],
+                        branch,
+                        eigenvalue: None,
+                        switched_to: None,
+                    };
+                    let located = match pair {
+                        Some((i, j)) => {
+                            let (sa, ta, ea, eb) =
+                                (pa.state.clone(), pa.tangent.clone(), pa.eigs[i].clone(), pb.eigs[j].clone());
+                            cont.locate_branch_point(&sa, &ta, ds, &ea, &eb)?
+                        }
+                        None => None,
+                    };
+                    let Some(bp) = located else {
+                        if !quiet {
+                            eprintln!("  branch point candidate between {param} = {:.6} and {:.6}: no eigenvalue crossing located", sp.bracket[0], sp.bracket[1]);
+                        }
+                        bps.push(sp);
+                        continue;
+                    };
+                    sp.kind = "branch_point".into();
+                    sp.param = bp.state.p;
+                    sp.l = extent(&bp.state.x, axis);
+                    sp.eigenvalue = Some(bp.eig.re);
                     if !quiet {
-                        eprintln!("  branch point candidate between {param} = {:.6} and {:.6}: no eigenvalue crossing located", sp.bracket[0], sp.bracket[1]);
-                    }
-                    bps.push(sp);
-                    continue;
-                };
-                sp.kind = "branch_point".into();
-                sp.param = bp.state.p;
-                sp.l = extent(&bp.state.x, axis);
-                sp.eigenvalue = Some(bp.eig.re);
-                if !quiet {
-                    eprintln!(
+                        eprintln!(
                         "  branch point at {param} = {:.8}, l = {:.5}, critical eigenvalue {:.3e} (z {:.2}), {} secant steps",
                         bp.state.p, sp.l, bp.eig.re, bp.eig.out_of_plane, bp.iterations
                     );
-                }
-                let u = unstable_deforming_count(&bp.eigs);
-                let bpt = Point {
-                    state: bp.state.clone(),
-                    tangent: bp.tangent.clone(),
-                    residual: bp.residual,
-                    newton: 0,
-                    gmres: 0,
-                    eigs: bp.eigs.clone(),
-                    unstable: Some(u),
-                    ds,
-                    fold: false,
-                    branch,
-                    branch_point: true,
-                };
-                out.emit(cont.prep, &bpt)?;
-                points.push(bpt);
-                let next = created;
-                if next < a.branches {
-                    match cont.switch_branch(&bp, a.ds)? {
-                        Some((s, t, res, nit, gm)) => {
-                            let (e, u) = cont.stability(&s)?;
-                            if !quiet {
-                                eprintln!(
-                                    "  switched onto branch {next} at {param} = {:.8}, l = {:.5}",
-                                    s.p,
-                                    extent(&s.x, axis)
-                                );
+                    }
+                    let u = unstable_deforming_count(&bp.eigs);
+                    let bpt = Point {
+                        state: bp.state.clone(),
+                        tangent: bp.tangent.clone(),
+                        residual: bp.residual,
+                        newton: 0,
+                        gmres: 0,
+                        eigs: bp.eigs.clone(),
+                        unstable: Some(u),
+                        ds,
+                        fold: false,
+                        branch,
+                        branch_point: true,
+                    };
+                    out.emit(cont.prep, &bpt)?;
+                    points.push(bpt);
+                    let next = created;
+                    if next < a.branches {
+                        match cont.switch_branch(&bp, a.ds)? {
+                            Some((s, t, res, nit, gm)) => {
+                                let (e, u) = cont.stability(&s)?;
+                                if !quiet {
+                                    eprintln!(
+                                        "  switched onto branch {next} at {param} = {:.8}, l = {:.5}",
+                                        s.p,
+                                        extent(&s.x, axis)
+                                    );
+                                }
+                                sp.switched_to = Some(next);
+                                created += 1;
+                                let pt = Point {
+                                    state: s,
+                                    tangent: t,
+                                    residual: res,
+                                    newton: nit,
+                                    gmres: gm,
+                                    eigs: e,
+                                    unstable: u,
+                                    ds: a.ds,
+                                    fold: false,
+                                    branch: next,
+                                    branch_point: false,
+                                };
+                                out.emit(cont.prep, &pt)?;
+                                todo.insert(0, (pt, a.ds));
                             }
-                            sp.switched_to = Some(next);
-                            created += 1;
-                            let pt = Point {
-                                state: s,
-                                tangent: t,
-                                residual: res,
-                                newton: nit,
-                                gmres: gm,
-                                eigs: e,
-                                unstable: u,
-                                ds: a.ds,
-                                fold: false,
-                                branch: next,
-                                branch_point: false,
-                            };
-                            out.emit(cont.prep, &pt)?;
-                            todo.insert(0, (pt, a.ds));
-                        }
-                        None => {
-                            if !quiet {
-                                eprintln!("  branch switching at {param} = {:.8} failed (corrector)", bp.state.p);
+                            None => {
+                                if !quiet {
+                                    eprintln!("  branch switching at {param} = {:.8} failed (corrector)", bp.state.p);
+                                }
                             }
                         }
                     }
+                    bps.push(sp);
                 }
-                bps.push(sp);
             }
         }
         mobility_applications = cont.mobility_applications;

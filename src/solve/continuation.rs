@@ -174,20 +174,39 @@ pub struct BranchPoint {
 /// most (`|cos| >= 0.5`). Neutral modes and the material rotation are left out, as in
 /// [`unstable_deforming_count`].
 pub fn sign_change(ea: &[Eig], eb: &[Eig]) -> Option<(usize, usize)> {
+    sign_changes(ea, eb).first().copied()
+}
+
+/// Every real, deforming eigenvalue that changed sign between `ea` and `eb`, as disjoint index
+/// pairs `(i, j)`, best overlap first: the pairs of [`sign_change`]'s kind, matched greedily by
+/// overlap so that each eigenvalue is used once. More than one when several eigenvalues cross
+/// in the same interval (two branch points between two continuation points).
+pub fn sign_changes(ea: &[Eig], eb: &[Eig]) -> Vec<(usize, usize)> {
     let real = |e: &Eig| e.im.abs() <= 1e-6 * e.re.abs().max(1e-3) && !e.neutral && e.material_rotation < 0.5;
-    let mut best: Option<(usize, usize, f64)> = None;
+    let mut cand: Vec<(usize, usize, f64)> = Vec::new();
     for (i, a) in ea.iter().enumerate() {
         for (j, b) in eb.iter().enumerate() {
             if !(real(a) && real(b)) || a.re * b.re >= 0.0 || a.vector.len() != b.vector.len() {
                 continue;
             }
             let c = dot(&a.vector, &b.vector).abs();
-            if c >= 0.5 && best.map(|q| c > q.2).unwrap_or(true) {
-                best = Some((i, j, c));
+            if c >= 0.5 {
+                cand.push((i, j, c));
             }
         }
     }
-    best.map(|(i, j, _)| (i, j))
+    // best overlap first; ties by index, so the order is deterministic
+    cand.sort_by(|x, y| y.2.partial_cmp(&x.2).unwrap_or(std::cmp::Ordering::Equal).then((x.0, x.1).cmp(&(y.0, y.1))));
+    let (mut used_a, mut used_b) = (vec![false; ea.len()], vec![false; eb.len()]);
+    let mut out = Vec::new();
+    for (i, j, _) in cand {
+        if !used_a[i] && !used_b[j] {
+            used_a[i] = true;
+            used_b[j] = true;
+            out.push((i, j));
+        }
+    }
+    out
 }
 
 /// The eigenpair of `es` whose vector overlaps `v` most.
@@ -661,4 +680,42 @@ impl<'a> Continuation<'a> {
 /// The number of nodes' mean-free displacement, for callers.
 pub fn phase_for(prep: &Prepared) -> Phase {
     prep.phase
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn eig(re: f64, v: [f64; 3]) -> Eig {
+        Eig {
+            re,
+            im: 0.0,
+            residual: 0.0,
+            neutral: false,
+            converged: true,
+            out_of_plane: 0.0,
+            material_rotation: 0.0,
+            vector: v.to_vec(),
+        }
+    }
+
+    /// Two eigenvalues crossing in one interval give two disjoint pairs, matched by their
+    /// eigenvectors (not by position in the list); one that keeps its sign, a complex pair and
+    /// the material rotation give none.
+    #[test]
+    fn sign_changes_finds_every_crossing_by_eigenvector() {
+        let ea = [eig(-0.01, [1.0, 0.0, 0.0]), eig(-0.02, [0.0, 1.0, 0.0]), eig(-0.5, [0.0, 0.0, 1.0])];
+        // in eb the two crossing modes come in the other order, slightly rotated
+        let (c, s) = (0.995f64, 0.0998f64);
+        let eb = [eig(0.03, [s, c, 0.0]), eig(0.01, [c, -s, 0.0]), eig(-0.4, [0.0, 0.0, 1.0])];
+        assert_eq!(sign_changes(&ea, &eb), vec![(0, 1), (1, 0)]);
+        assert_eq!(sign_change(&ea, &eb), Some((0, 1)));
+        let mut rot = eb.clone();
+        rot[1].material_rotation = 0.9;
+        let mut cplx = eb.clone();
+        cplx[0].im = 0.2;
+        assert_eq!(sign_changes(&ea, &rot), vec![(1, 0)]);
+        assert_eq!(sign_changes(&ea, &cplx), vec![(0, 1)]);
+        assert!(sign_changes(&ea, &ea).is_empty());
+    }
 }
