@@ -6,6 +6,7 @@ use lamina::scene::Scene;
 use lamina::solve::eigs::{project_mean_free, rightmost_eigenvalues, EigOptions};
 use lamina::solve::jacobian::JvpScratch;
 use lamina::solve::newton::{solve_steady, Phase, SteadyOptions};
+use lamina::solve::precond::SparseLuPrecond;
 use lamina::steady::{prepare, Prepared};
 use lamina::Vec3;
 
@@ -155,7 +156,48 @@ fn newton_finds_the_time_stepped_steady_state() {
     assert!(r.residual <= 1e-10);
     let (o, _) = p.measure(&r.x).unwrap();
     assert!((o.l - s.last.l).abs() < 1e-5 * o.l, "newton l {} vs time stepping {}", o.l, s.last.l);
+    // one factorization per step, on one kept symbolic LU (the pattern does not change)
+    assert!(r.factorizations.factorizations >= r.history.len() - 1, "{:?}", r.factorizations);
+    assert_eq!(r.factorizations.symbolic, 1, "{:?}", r.factorizations);
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// `SparseLuPrecond::refactor` on a kept symbolic LU gives bitwise the fresh factorization: new
+/// values and shift on the same pattern, and across a pattern change (the flat rest mesh has no
+/// out-of-plane couplings, a deformed state has).
+#[test]
+fn refactorization_on_a_kept_symbolic_lu_is_bitwise_a_fresh_one() {
+    let p = prepared(&["c=0.01", "kb=0.01"]);
+    let x1 = deformed(&p);
+    let d = direction(x1.len(), 3.0);
+    let x2: Vec<Vec3> =
+        x1.iter().zip(&d).map(|(a, b)| [a[0] + 0.02 * b[0], a[1] + 0.02 * b[1], a[2] + 0.02 * b[2]]).collect();
+    let flat = p.mesh.nodes.clone();
+    assert!(flat.iter().all(|q| q[2] == 0.0));
+    let r = direction(x1.len(), 7.0).as_flattened().to_vec();
+    let solve = |pc: &mut SparseLuPrecond| {
+        let mut z = r.clone();
+        pc.solve_in_place(&mut z);
+        z
+    };
+    let bits = |z: &[f64]| z.iter().map(|v| v.to_bits()).collect::<Vec<u64>>();
+    let fresh = |x: &[Vec3], a: f64| solve(&mut SparseLuPrecond::new(&p.sys, x, p.m0, a).unwrap());
+    let (z1, z2) = (fresh(&x1, 0.5), fresh(&x2, 2.0));
+    // the values do change
+    let dz = z1.iter().zip(&z2).map(|(a, b)| (a - b).abs()).fold(0.0f64, f64::max);
+    assert!(dz > 1e-3 * z1.iter().fold(0.0f64, |m, v| m.max(v.abs())), "{dz:e}");
+    let mut pc = SparseLuPrecond::new(&p.sys, &x1, p.m0, 0.5).unwrap();
+    assert!(bits(&solve(&mut pc)) == bits(&z1));
+    pc.refactor(&p.sys, &x2, p.m0, 2.0).unwrap();
+    assert_eq!((pc.reuse.factorizations, pc.reuse.symbolic), (2, 1), "{:?}", pc.reuse);
+    assert!(bits(&solve(&mut pc)) == bits(&z2), "same pattern: refactorization differs from a fresh one");
+    // a pattern change (to the flat mesh and back) gets fresh symbolic factorizations
+    pc.refactor(&p.sys, &flat, p.m0, 1.0).unwrap();
+    assert_eq!(pc.reuse.symbolic, 2, "{:?}", pc.reuse);
+    assert!(bits(&solve(&mut pc)) == bits(&fresh(&flat, 1.0)), "flat: refactorization differs from a fresh one");
+    pc.refactor(&p.sys, &x1, p.m0, 0.5).unwrap();
+    assert_eq!((pc.reuse.factorizations, pc.reuse.symbolic), (4, 3), "{:?}", pc.reuse);
+    assert!(bits(&solve(&mut pc)) == bits(&z1), "back: refactorization differs from a fresh one");
 }
 
 #[test]

@@ -568,7 +568,12 @@ impl LinearlyImplicit for SheetStep<'_> {
             }
         };
         if stale {
-            let pc = SparseLuPrecond::new(self.sys, x, l.m0, a).map_err(|e| SimError::Linear(e.to_string()))?;
+            // refactorize on the kept pattern and symbolic LU (bitwise a fresh factorization)
+            let pc = match l.pc.take() {
+                Some(mut pc) => pc.refactor(self.sys, x, l.m0, a).map(|_| pc),
+                None => SparseLuPrecond::new(self.sys, x, l.m0, a),
+            }
+            .map_err(|e| SimError::Linear(e.to_string()))?;
             l.pc = Some(pc);
             l.x_f.clear();
             l.x_f.extend_from_slice(x);

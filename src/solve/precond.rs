@@ -11,7 +11,9 @@
 //! Brinkman self term), `a = 1/dt` for pseudo-transient or implicit steps (`a = 0`: Newton), and
 //! `K = dF/dx` assembled from the exact element stiffnesses (dual numbers). `P` is factorized once
 //! per Newton step with a sparse LU with partial pivoting (faer, COLAMD ordering, sequential so the
-//! result does not depend on the thread count) and applied by triangular solves.
+//! result does not depend on the thread count) and applied by triangular solves. Refactorizations
+//! on the same pattern ([`SparseLuPrecond::refactor`]) reuse the assembly order and the symbolic
+//! factorization, with bitwise the same result.
 //!
 //! For the near-neutral directions of `P` (a rigid translation along the flow's neutral axis is
 //! in the null space of `L` and of `K`), `a` is kept at least [`MIN_SHIFT`] times the self-mobility
@@ -23,11 +25,15 @@ use crate::sim::System;
 use crate::Vec3;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::sparse::linalg::lu::{factorize_symbolic_lu, LuRef, NumericLu, SymbolicLu};
-use faer::sparse::{SparseColMat, Triplet};
+use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par};
 
 /// Smallest diagonal shift, relative to `|L|` (keeps `P` invertible on rigid translations).
 pub const MIN_SHIFT: f64 = 1e-6;
+
+/// Element-stiffness entries below this fraction of the largest are dropped from `P` (round-off;
+/// see [`drop_roundoff`]).
+pub const DROP_TOL: f64 = 1e-13;
 
 /// Errors building the preconditioner.
 #[derive(Debug, thiserror::Error)]
@@ -37,56 +43,228 @@ pub enum PrecondError {
 }
 
 /// `P^-1` by a sparse LU factorization.
+///
+/// # Reuse across factorizations
+/// The Newton loop and the implicit stepper refactorize `P` at every step with new values on the
+/// same mesh, so [`SparseLuPrecond::refactor`] keeps what depends only on the sparsity pattern:
+/// * the triplet -> CSC assembly order (faer's `Argsort`) and the CSC pattern, reused when the
+///   triplets come in the same `(row, col)` sequence as last time. `try_new_from_triplets` is
+///   exactly `try_new_from_indices` followed by `new_from_argsort` (faer 0.24,
+///   `sparse/csc/mod.rs`), and the order, hence the summation of duplicates, depends only on the
+///   index sequence, so the assembled matrix is bitwise the one a fresh assembly gives;
+/// * the symbolic LU (`factorize_symbolic_lu`: COLAMD column ordering, column elimination tree,
+///   column counts of `A^T A`, the simplicial/supernodal choice and the supernodal structure), reused
+///   when the CSC pattern is identical. In faer 0.24 (`sparse/linalg/lu.rs`) it reads only the
+///   pattern, never the values, and the supernodal structure is the one of `A^T A`, which bounds
+///   `L` and `U` for *any* row pivot sequence (George & Ng 1987), so the numeric LU with partial
+///   pivoting (`factorize_numeric_lu`; pivots chosen afresh from the new values, the simplicial path
+///   recomputes its structure anyway) is valid and, the ordering being the same, bitwise the one of
+///   a fresh symbolic factorization.
+///
+/// The pattern is not fixed by the mesh alone: the element stiffnesses leave out entries that are
+/// exactly zero (a flat sheet at rest has no out-of-plane stiffness), so the first factorization
+/// from rest has a smaller pattern than the next. A changed triplet sequence is reassembled; a
+/// changed CSC pattern (or size) gets a fresh symbolic factorization; a numeric failure on a reused
+/// symbolic is retried once on a fresh one. [`SparseLuPrecond::reuse`] counts what happened.
 pub struct SparseLuPrecond {
     symbolic: SymbolicLu<usize>,
     numeric: NumericLu<usize, f64>,
     n: usize,
     stack: MemBuffer,
+    /// The `(row, col)` sequence of the triplets last assembled.
+    pattern: Vec<(usize, usize)>,
+    /// Its CSC pattern and value order.
+    csc: SymbolicSparseColMat<usize>,
+    argsort: Argsort<usize>,
+    /// Scratch of the numeric factorization.
+    numeric_buf: MemBuffer,
+    pub reuse: ReuseStats,
+}
+
+/// What [`SparseLuPrecond::refactor`] could reuse, summed over the calls.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ReuseStats {
+    /// Factorizations (the first included).
+    pub factorizations: usize,
+    /// Fresh symbolic factorizations (the first included).
+    pub symbolic: usize,
+    /// Triplet -> CSC assemblies that had to sort (the first included).
+    pub assemblies: usize,
+}
+
+/// The triplets of `a I - L - (m0/Ca) K` at `x`, with the shift adjusted as in the module docs.
+fn triplets(sys: &System, x: &[Vec3], m0: f64, a: f64) -> Vec<(usize, usize, f64)> {
+    let mut trip = sys.membrane.stiffness_triplets(x);
+    drop_roundoff(&mut trip);
+    if sys.k_b != 0.0 {
+        let mut b = sys.bending.stiffness_triplets(x);
+        drop_roundoff(&mut b);
+        trip.extend(b);
+    }
+    let c = -m0 / sys.ca;
+    for t in trip.iter_mut() {
+        t.2 *= c;
+    }
+    let l = sys.flow.gradient();
+    let lnorm = l.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs())).max(1.0);
+    let mut a = a.max(MIN_SHIFT * lnorm);
+    // P is exactly singular on a rigid translation when a equals an eigenvalue of L: nudge
+    if (0..3).any(|k| (a - l[k][k]).abs() < 1e-3 * lnorm) {
+        a += 2e-3 * lnorm;
+    }
+    for i in 0..x.len() {
+        for r in 0..3 {
+            for q in 0..3 {
+                let v = if r == q { a - l[r][q] } else { -l[r][q] };
+                // keep the diagonal in the pattern even when it is zero
+                if v != 0.0 || r == q {
+                    trip.push((3 * i + r, 3 * i + q, v));
+                }
+            }
+        }
+    }
+    trip
+}
+
+/// Drop the element-stiffness entries at round-off level, `|v| <= DROP_TOL max |v|` (the maximum
+/// over the same source: membrane or bending), keeping the order of the rest.
+///
+/// The dual-number stiffnesses leave out exact zeros only; entries that vanish analytically but
+/// not in floating point come and go from one state to the next. Measured on the paper mesh in
+/// planar extension (841 nodes, flat sheet): about 4,500 of 44,000 distinct entries, all in-plane
+/// bending entries of a flat sheet, at most 6.7e-16 against a largest entry of 24, changed at
+/// every Newton step, so the pattern (and with it the COLAMD ordering and the symbolic LU) changed
+/// at every step. Dropped, they change `P` by a round-off amount and the pattern stays that of the
+/// genuinely nonzero entries, so refactorizations can reuse the symbolic factorization.
+fn drop_roundoff(trip: &mut Vec<(usize, usize, f64)>) {
+    let vmax = trip.iter().fold(0.0f64, |m, t| m.max(t.2.abs()));
+    let cut = DROP_TOL * vmax;
+    trip.retain(|t| t.2.abs() > cut);
+}
+
+fn pattern_of(trip: &[(usize, usize, f64)]) -> Vec<(usize, usize)> {
+    trip.iter().map(|t| (t.0, t.1)).collect()
+}
+
+fn same_pattern(trip: &[(usize, usize, f64)], pattern: &[(usize, usize)]) -> bool {
+    trip.len() == pattern.len() && trip.iter().zip(pattern).all(|(t, p)| t.0 == p.0 && t.1 == p.1)
+}
+
+/// The CSC pattern and value order of a triplet sequence.
+fn assemble_pattern(
+    n: usize,
+    trip: &[(usize, usize, f64)],
+) -> Result<(SymbolicSparseColMat<usize>, Argsort<usize>), PrecondError> {
+    let idx: Vec<Pair<usize, usize>> = trip.iter().map(|t| Pair { row: t.0, col: t.1 }).collect();
+    SymbolicSparseColMat::<usize>::try_new_from_indices(n, n, &idx)
+        .map_err(|e| PrecondError::Factor(format!("assembly: {e:?}")))
+}
+
+fn fill(
+    csc: &SymbolicSparseColMat<usize>,
+    argsort: &Argsort<usize>,
+    trip: &[(usize, usize, f64)],
+) -> Result<SparseColMat<usize, f64>, PrecondError> {
+    let vals: Vec<f64> = trip.iter().map(|t| t.2).collect();
+    SparseColMat::<usize, f64>::new_from_argsort(csc.clone(), argsort, &vals)
+        .map_err(|e| PrecondError::Factor(format!("assembly: {e:?}")))
+}
+
+fn symbolic_of(csc: &SymbolicSparseColMat<usize>) -> Result<(SymbolicLu<usize>, MemBuffer), PrecondError> {
+    let symbolic = factorize_symbolic_lu(csc.as_ref(), Default::default())
+        .map_err(|e| PrecondError::Factor(format!("symbolic LU: {e:?}")))?;
+    let buf = MemBuffer::try_new(symbolic.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default()))
+        .map_err(|e| PrecondError::Factor(format!("memory: {e:?}")))?;
+    Ok((symbolic, buf))
+}
+
+fn numeric_of(
+    symbolic: &SymbolicLu<usize>,
+    numeric: &mut NumericLu<usize, f64>,
+    mat: &SparseColMat<usize, f64>,
+    buf: &mut MemBuffer,
+) -> Result<(), PrecondError> {
+    symbolic
+        .factorize_numeric_lu(numeric, mat.as_ref(), Par::Seq, MemStack::new(buf), Default::default())
+        .map(|_| ())
+        .map_err(|e| PrecondError::Factor(format!("numeric LU: {e:?}")))
 }
 
 impl SparseLuPrecond {
     /// Factorize `a I - L - (m0/Ca) K` at the state `x` of `sys`.
     pub fn new(sys: &System, x: &[Vec3], m0: f64, a: f64) -> Result<SparseLuPrecond, PrecondError> {
         let n = 3 * x.len();
-        let mut trip = sys.membrane.stiffness_triplets(x);
-        if sys.k_b != 0.0 {
-            trip.extend(sys.bending.stiffness_triplets(x));
-        }
-        let c = -m0 / sys.ca;
-        let l = sys.flow.gradient();
-        let lnorm = l.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs())).max(1.0);
-        let mut a = a.max(MIN_SHIFT * lnorm);
-        // P is exactly singular on a rigid translation when a equals an eigenvalue of L: nudge
-        if (0..3).any(|k| (a - l[k][k]).abs() < 1e-3 * lnorm) {
-            a += 2e-3 * lnorm;
-        }
-        let mut t: Vec<Triplet<usize, usize, f64>> =
-            trip.into_iter().map(|(r, cc, v)| Triplet::new(r, cc, c * v)).collect();
-        for i in 0..x.len() {
-            for r in 0..3 {
-                for q in 0..3 {
-                    let v = if r == q { a - l[r][q] } else { -l[r][q] };
-                    // keep the diagonal in the pattern even when it is zero
-                    if v != 0.0 || r == q {
-                        t.push(Triplet::new(3 * i + r, 3 * i + q, v));
-                    }
-                }
-            }
-        }
-        let mat = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &t)
-            .map_err(|e| PrecondError::Factor(format!("assembly: {e:?}")))?;
-        let symbolic = factorize_symbolic_lu(mat.symbolic(), Default::default())
-            .map_err(|e| PrecondError::Factor(format!("symbolic LU: {e:?}")))?;
+        let trip = triplets(sys, x, m0, a);
+        Self::fresh(n, trip)
+    }
+
+    fn fresh(n: usize, trip: Vec<(usize, usize, f64)>) -> Result<SparseLuPrecond, PrecondError> {
+        let (csc, argsort) = assemble_pattern(n, &trip)?;
+        let mat = fill(&csc, &argsort, &trip)?;
+        let (symbolic, mut numeric_buf) = symbolic_of(&csc)?;
         let mut numeric = NumericLu::<usize, f64>::new();
-        let par = Par::Seq;
-        let mut buf = MemBuffer::try_new(symbolic.factorize_numeric_lu_scratch::<f64>(par, Default::default()))
+        numeric_of(&symbolic, &mut numeric, &mat, &mut numeric_buf)?;
+        let stack = MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq))
             .map_err(|e| PrecondError::Factor(format!("memory: {e:?}")))?;
-        symbolic
-            .factorize_numeric_lu(&mut numeric, mat.as_ref(), par, MemStack::new(&mut buf), Default::default())
-            .map_err(|e| PrecondError::Factor(format!("numeric LU: {e:?}")))?;
-        let stack = MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(1, par))
-            .map_err(|e| PrecondError::Factor(format!("memory: {e:?}")))?;
-        Ok(SparseLuPrecond { symbolic, numeric, n, stack })
+        Ok(SparseLuPrecond {
+            symbolic,
+            numeric,
+            n,
+            stack,
+            pattern: pattern_of(&trip),
+            csc,
+            argsort,
+            numeric_buf,
+            reuse: ReuseStats { factorizations: 1, symbolic: 1, assemblies: 1 },
+        })
+    }
+
+    /// Refactorize at a new state `x` and shift `a` (same system), reusing the assembly order and
+    /// the symbolic factorization where the pattern allows (see the type's docs). The result is
+    /// bitwise the one of [`SparseLuPrecond::new`] with the same arguments. On an error the
+    /// preconditioner must not be used.
+    pub fn refactor(&mut self, sys: &System, x: &[Vec3], m0: f64, a: f64) -> Result<(), PrecondError> {
+        let n = 3 * x.len();
+        let trip = triplets(sys, x, m0, a);
+        let mut stats = self.reuse;
+        stats.factorizations += 1;
+        if n != self.n {
+            *self = Self::fresh(n, trip)?;
+            stats.symbolic += 1;
+            stats.assemblies += 1;
+            self.reuse = stats;
+            return Ok(());
+        }
+        let mut symbolic_reused = true;
+        if !same_pattern(&trip, &self.pattern) {
+            let (csc, argsort) = assemble_pattern(n, &trip)?;
+            stats.assemblies += 1;
+            symbolic_reused = csc.col_ptr() == self.csc.col_ptr() && csc.row_idx() == self.csc.row_idx();
+            self.pattern = pattern_of(&trip);
+            self.csc = csc;
+            self.argsort = argsort;
+        }
+        let mat = fill(&self.csc, &self.argsort, &trip)?;
+        if !symbolic_reused {
+            let (symbolic, buf) = symbolic_of(&self.csc)?;
+            self.symbolic = symbolic;
+            self.numeric_buf = buf;
+            self.stack = MemBuffer::try_new(self.symbolic.solve_in_place_scratch::<f64>(1, Par::Seq))
+                .map_err(|e| PrecondError::Factor(format!("memory: {e:?}")))?;
+            stats.symbolic += 1;
+        }
+        match numeric_of(&self.symbolic, &mut self.numeric, &mat, &mut self.numeric_buf) {
+            Ok(()) => {}
+            Err(_) if symbolic_reused => {
+                // not expected with faer 0.24 (its symbolic reads only the pattern): start afresh
+                *self = Self::fresh(n, trip)?;
+                stats.symbolic += 1;
+                stats.assemblies += 1;
+            }
+            Err(e) => return Err(e),
+        }
+        self.reuse = stats;
+        Ok(())
     }
 
     /// Solve `P z = r` in place.
