@@ -18,9 +18,9 @@
 //! relaxation")
 //! Each step solves `[[I/dt - J, -t], [t^T, 0]] [dx; dlam] = [R; -phi]`, i.e. one linearly
 //! implicit Euler step of `dx/dt = G` of size `dt`, which from a rest state follows the physical
-//! relaxation (stiff modes are damped for any `dt`). `dt` grows by the residual ratio
-//! (`dt_{k+1} = dt_k (|R_{k-1}| / |R_k|)^2`, at most x10 per step; the square: [`SER_EXPONENT`]) until `I/dt` is negligible and the
-//! iteration is Newton's. A step that makes an element invalid or raises the residual more than
+//! relaxation (stiff modes are damped for any `dt`). `dt` grows by the squared residual ratio
+//! (`dt_{k+1} = dt_k (|R_{k-1}| / |R_k|)^2`, at most x10 per step; [`SER_EXPONENT`]) until `I/dt`
+//! is negligible and the iteration is Newton's. A step that makes an element invalid or raises the residual more than
 //! [`REJECT_GROWTH`]-fold is retried with a quarter of `dt`.
 //!
 //! Pseudo-time follows physical time, so near an *unstable* steady state (even a weakly unstable
@@ -136,8 +136,9 @@ pub fn centroid(x: &[Vec3]) -> Vec3 {
 /// planar extension, Ca = 0.2, 0.25, 0.3, 0.33): `p = 2` takes 7, 8, 9, 10 steps and 1088 mobility
 /// applications in all against 9, 11, 13, 16 and 1262 with `p = 1` (`p = 1.5`: 1212), to the same
 /// states; above the critical Ca (0.36, 0.4) both still stretch past `max_stretch` ("no steady
-/// state"), and between the folds of the `c = 2e-5` S-curve (Ca = 0.32, 0.33) both reach the lower
-/// branch. A residual ratio near 1 (slow physical relaxation) gives the same `dt` either way.
+/// state", though at Ca = 0.36 after 757 applications instead of 353), and between the folds of
+/// the `c = 2e-5` S-curve (Ca = 0.32, 0.33) both reach the lower branch. A residual ratio near 1
+/// (slow physical relaxation) gives nearly the same `dt` either way (validation/newton/README.md).
 pub const SER_EXPONENT: i32 = 2;
 
 /// Consecutive steps with a rising residual (below 1e-3) after which pseudo-transient

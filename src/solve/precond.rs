@@ -32,7 +32,7 @@ use faer::{Conj, MatMut, Par};
 pub const MIN_SHIFT: f64 = 1e-6;
 
 /// Element-stiffness entries below this fraction of the largest are dropped from `P` (round-off;
-/// see [`drop_roundoff`]).
+/// see `drop_roundoff`).
 pub const DROP_TOL: f64 = 1e-13;
 
 /// Errors building the preconditioner.
