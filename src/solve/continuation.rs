@@ -343,6 +343,9 @@ pub struct Continuation<'a> {
     t: Option<Vec<f64>>,
     x_ref: Vec<Vec3>,
     pub mobility_applications: usize,
+    /// The last bordered solve's preconditioner, refactorized on its kept pattern and symbolic
+    /// LU for the next ([`SparseLuPrecond::refactor`]: the pattern depends on the mesh only).
+    pc_kept: Option<SparseLuPrecond>,
 }
 
 /// The weighted inner product of two tangents.
@@ -353,7 +356,7 @@ fn tdot(a: &Tangent, b: &Tangent, n: usize) -> f64 {
 impl<'a> Continuation<'a> {
     pub fn new(prep: &'a mut Prepared, opts: ContOptions, x_ref: &[Vec3]) -> Continuation<'a> {
         let t = prep.phase.border(x_ref);
-        Continuation { prep, opts, t, x_ref: x_ref.to_vec(), mobility_applications: 0 }
+        Continuation { prep, opts, t, x_ref: x_ref.to_vec(), mobility_applications: 0, pc_kept: None }
     }
 
     fn set_p(&mut self, p: f64) -> Result<(), SimError> {
@@ -395,8 +398,11 @@ impl<'a> Continuation<'a> {
         let n3 = 3 * n;
         let t = self.t.clone();
         let m0 = self.prep.m0;
-        let pc = SparseLuPrecond::new(&self.prep.sys, &lp.x, m0, 0.0)
-            .map_err(|e| SimError::Mesh(crate::model::mesh::MeshError::Invalid(e.to_string())))?;
+        let pc = match self.pc_kept.take() {
+            Some(mut pc) => pc.refactor(&self.prep.sys, &lp.x, m0, 0.0).map(|_| pc),
+            None => SparseLuPrecond::new(&self.prep.sys, &lp.x, m0, 0.0),
+        }
+        .map_err(|e| SimError::Mesh(crate::model::mesh::MeshError::Invalid(e.to_string())))?;
         // borders: columns B, rows C, corner D (P ~ -J: the preconditioner is -(L + m0/Ca K))
         let mut b = Vec::new();
         let mut c = Vec::new();
@@ -429,9 +435,10 @@ impl<'a> Continuation<'a> {
             apps: 0,
         };
         let gopts = GmresOpts { restart: 80, max_iter: 800, rtol, atol: 0.0 };
-        let st = gmres(&mut op, &mut bp, rhs, &mut zsol, &gopts)?;
+        let st = gmres(&mut op, &mut bp, rhs, &mut zsol, &gopts);
         self.mobility_applications += op.apps;
-        Ok((zsol, st.iters))
+        self.pc_kept = Some(bp.p);
+        Ok((zsol, st?.iters))
     }
 
     /// The unit tangent at a solution, oriented along `prev` (or with `tau_p` of sign `dir`).
