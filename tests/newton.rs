@@ -512,6 +512,7 @@ fn a_killed_continuation_keeps_its_points() {
     let _ = child.kill();
     let finished = child.wait().unwrap().success();
     assert!(!finished, "the continuation finished before it was killed: make it longer");
+    // (SIGKILL: no chance to clean up; SIGTERM below)
     let text = std::fs::read_to_string(&csv).unwrap();
     let n = text.lines().count() - 1;
     assert!(n >= 3, "{n} rows after the kill:\n{text}");
@@ -529,5 +530,40 @@ fn a_killed_continuation_keeps_its_points() {
     let s = Scene::from_toml_str("", "t", &["sheet.resolution=6".into(), format!("init.from={}", out.display())]);
     let p = prepare(s.unwrap()).unwrap();
     assert_eq!(p.x0.len(), ck.x.len());
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// SIGTERM stops a continuation after its current point: the manifest says `interrupted` and
+/// lists the points written, and the exit status is 128 + 15.
+#[test]
+fn a_terminated_continuation_says_interrupted() {
+    let out = std::env::temp_dir().join(format!("lamina-cont-term-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_lamina"))
+        .args(["continue", "--param", "ca", "--from", "0.1", "--to", "0.3", "--ds", "0.01", "--ds-max", "0.01"])
+        .args(["--max-points", "400", "--eigs", "0", "-q", "--threads", "1", "--out"])
+        .arg(&out)
+        .args(["--set", "sheet.resolution=6"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let csv = out.join("branch.csv");
+    let rows =
+        |p: &std::path::Path| std::fs::read_to_string(p).map(|t| t.lines().count().saturating_sub(1)).unwrap_or(0);
+    let t0 = std::time::Instant::now();
+    while rows(&csv) < 2 && t0.elapsed().as_secs() < 120 && child.try_wait().unwrap().is_none() {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let st = std::process::Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+    assert!(st.success());
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(128 + 15), "{}", String::from_utf8_lossy(&o.stderr));
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(m["status"], "interrupted", "{m}");
+    let n = m["points"].as_u64().unwrap() as usize;
+    assert!(n >= 2 && n == rows(&csv), "manifest {n} points, branch.csv {}", rows(&csv));
+    assert!(m["message"].as_str().unwrap().contains("interrupted by signal 15"), "{m}");
     std::fs::remove_dir_all(&out).ok();
 }

@@ -107,6 +107,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         anyhow::bail!("--branches 0: need at least 1 (the first branch)");
     }
     let threads = super::init_threads(a.threads)?;
+    let interrupt = super::install_interrupt()?;
     let wall = Instant::now();
     let mut p = prepare(scene)?;
     let mut folder = Folder::create(&a.out, a.force)?;
@@ -220,6 +221,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         ds_max: a.ds_max,
         ds_min: opts.ds_min,
         axis,
+        interrupt: &interrupt,
     };
     let computed = (|| -> anyhow::Result<()> {
         let mut cont = Continuation::new(&mut p, opts.clone(), &x_ref);
@@ -245,12 +247,19 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         let mut todo: Vec<(Point, f64)> = vec![(first, a.ds)];
         let mut created = 1;
         while let Some((first, ds0)) = todo.pop() {
+            if lim.interrupt.load(std::sync::atomic::Ordering::SeqCst) != 0 {
+                messages.push(format!("interrupted: branch {} and later not followed", first.branch));
+                break;
+            }
             let branch = first.branch;
             points.push(first);
             let f = follow(&mut cont, &mut points, &mut out, &mut folds, ds0, &lim, quiet)?;
             messages.push(if branch == 0 { f.message.clone() } else { format!("branch {branch}: {}", f.message) });
             // branch points: locate each candidate, switch at the first ones (up to --branches)
             for (k, ds) in f.candidates {
+                if lim.interrupt.load(std::sync::atomic::Ordering::SeqCst) != 0 {
+                    break;
+                }
                 // every real eigenvalue that changed sign in the interval: two pitchforks can fall
                 // between two points (the paper-mesh rectangle has a second one 0.0014 past the first)
                 let pairs = sign_changes(&points[k].eigs, &points[k + 1].eigs);
@@ -414,10 +423,19 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         plot.series.push(Series { label: "fold".into(), points: vec![(f.param, f.l)], dashed: false, markers: true });
     }
     plot.write_svg(&a.out.join("branch.svg")).with_context(|| "branch.svg")?;
-    let status = if computed.is_ok() { "finished" } else { "failed" };
+    let sig = interrupt.load(std::sync::atomic::Ordering::SeqCst);
+    let status = match (&computed, sig) {
+        (Err(_), _) => "failed",
+        (Ok(()), 0) => "finished",
+        (Ok(()), _) => "interrupted",
+    };
     let manifest = manifest_of(status, &message, n_points, &folds, &bps, mobility_applications, &p);
     folder.write_json("manifest.json", &manifest)?;
     computed?;
+    if sig != 0 {
+        eprintln!("continue: interrupted by signal {sig} after {n_points} points; they are in {}", a.out.display());
+        std::process::exit(128 + sig as i32);
+    }
     println!(
         "continue: {} points, {} fold(s){}, {} branch point candidate(s); {message}; wall time {:.1} s\n  outputs in {}/: branch.csv, branch.svg, sheet.pvd, manifest.json",
         n_points,
@@ -431,7 +449,9 @@ pub fn main(a: Args) -> anyhow::Result<()> {
 }
 
 /// What ends a branch.
-struct Limits {
+struct Limits<'i> {
+    /// Set by SIGINT / SIGTERM: stop after the current point.
+    interrupt: &'i std::sync::atomic::AtomicUsize,
     lo: f64,
     hi: f64,
     max_points: usize,
@@ -543,6 +563,11 @@ fn follow(
     let mut ds = ds;
     let message;
     loop {
+        let sig = lim.interrupt.load(std::sync::atomic::Ordering::SeqCst);
+        if sig != 0 {
+            message = format!("interrupted by signal {sig}");
+            break;
+        }
         if points.len() - start >= lim.max_points {
             message = format!("reached --max-points {}", lim.max_points);
             break;

@@ -14,8 +14,6 @@ use lamina::run::driver::{run_scene, Outcome, Progress, RunOptions};
 use lamina::scene::Scene;
 use std::io::IsTerminal;
 use std::path::PathBuf;
-use std::sync::atomic::AtomicUsize;
-use std::sync::Arc;
 use std::time::Instant;
 
 /// Arguments of `lamina run`.
@@ -95,19 +93,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             PathBuf::from("runs").join(format!("{stem}-{}", utc_stamp()))
         }
     };
-    let interrupt = Arc::new(AtomicUsize::new(0));
-    let signalled = Arc::new(std::sync::atomic::AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        // The first signal sets the flags (the run stops after its current step, writing a
-        // checkpoint); a second one finds `signalled` set and exits at once.
-        let install = || -> std::io::Result<()> {
-            signal_hook::flag::register_conditional_shutdown(sig, 1, Arc::clone(&signalled))?;
-            signal_hook::flag::register(sig, Arc::clone(&signalled))?;
-            signal_hook::flag::register_usize(sig, Arc::clone(&interrupt), sig as usize)?;
-            Ok(())
-        };
-        install().with_context(|| format!("installing the handler of signal {sig}"))?;
-    }
+    let interrupt = super::install_interrupt()?;
     let opts = RunOptions { out: out.clone(), resume: a.resume, force: a.force, interrupt: Some(interrupt) };
     if scene.output.checkpoint_every == 0.0 && !a.quiet {
         eprintln!(
