@@ -14,7 +14,9 @@
 //! of the paper's Fig. 10 has `mirror_y > 0`)),
 //! `manifest.json` (`"folds"`, `"branch_points"`), a frame per point in `sheet.pvd`, `branch.svg`
 //! (l against the parameter, stable solid, unstable dashed) and `checkpoint.json` (the last
-//! point).
+//! point), all written as each point is accepted: a failed or killed continuation keeps its
+//! points (manifest `status`: `running`, then `finished`, `failed` or, after SIGINT / SIGTERM,
+//! which stop it after the current point, `interrupted`).
 //!
 //! Branch points: with `--eigs N > 0`, a change of the unstable count without a fold is located
 //! (`Continuation::locate_branch_point`: the crossing eigenvalue by regula falsi) and written
