@@ -14,8 +14,8 @@
 //! of the paper's Fig. 10 has `mirror_y > 0`)),
 //! `manifest.json` (`"folds"`, `"branch_points"`), a frame per point in `sheet.pvd`, `branch.svg`
 //! (l against the parameter, stable solid, unstable dashed) and `checkpoint.json` (the last
-//! point), all written as each point is accepted: a failed or killed continuation keeps its
-//! points (manifest `status`: `running`, then `finished`, `failed` or, after SIGINT / SIGTERM,
+//! point). The rows, frames and checkpoint are written as each point is accepted (`branch.svg`
+//! and the final manifest at the end): a failed or killed continuation keeps its points (manifest `status`: `running`, then `finished`, `failed` or, after SIGINT / SIGTERM,
 //! which stop it after the current point, `interrupted`).
 //!
 //! Branch points: with `--eigs N > 0`, a change of the unstable count without a fold is located
