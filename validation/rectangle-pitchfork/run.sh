@@ -47,4 +47,10 @@ $T $B run $S --set ca=0.24 --set init.from="$W/transient" --set stop.t_max=100 -
   --set output.every=0.5 --set output.frames_every=20 --out "$W/transient2" > "$W/transient2.txt" 2>&1
 mkdir -p "$R/transient2"
 cp "$W/transient2/observables.csv" "$W/transient2/manifest.json" "$W/transient2.txt" "$R/transient2/"
+# 3c. the same transient in one run with the growth-aware steady test (no stop on the plateau)
+# shellcheck disable=SC2086
+$T $B run $S --set ca=0.24 --set init.noise=0.01 --set time.method=imex --set stop.t_max=150 \
+  --set output.every=0.5 --set output.frames_every=20 --out "$W/transient_imex" > "$W/transient_imex.txt" 2>&1
+mkdir -p "$R/transient_imex"
+cp "$W/transient_imex/observables.csv" "$W/transient_imex/manifest.json" "$W/transient_imex.txt" "$R/transient_imex/"
 python3 validation/rectangle-pitchfork/postprocess.py
