@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# Paper Fig. 14 (fig:res_alpha): the Yeoh square (c = 1e-4, K_B = 1e-3, paper mesh: 32 cells per
+# edge, 1089 nodes, given explicitly) with the node-node interactions screened by the Brinkmanlet
+# (hydro.kernel = brinkman, screening hydro.alpha, self term the regularized one), planar
+# (diagonal on x, init.rotate=[0,0,45]) and biaxial extension (mesh default orientation).
+# Each case: the steady branch l(Ca) by `lamina continue --param ca` from the flat rest state,
+# folds located (manifest.json), no eigenvalues (--eigs 0), direct sum.
+# alpha = 0 (the regularized Stokeslet) is ../square-bistability/results/c1e-4 (planar) and the
+# case reg_biaxial here. The Ca range of each case is set from where its transition lies (a
+# probe at alpha = 10, Ca = 0.15 was already stretched, l = 23).
+# From the repository root:  bash validation/brinkman-alpha/run.sh   (ONLY="a10_planar" for a subset)
+# (LAMINA=path/to/lamina to use a built binary; WORK=folder for the full run folders.)
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+if [ -z "${LAMINA:-}" ]; then cargo build --release --quiet; fi
+B=${LAMINA:-./target/release/lamina}
+W=${WORK:-runs/brinkman-alpha}
+R=validation/brinkman-alpha/results
+mkdir -p "$W" "$R"
+export RAYON_NUM_THREADS=1
+T="/usr/bin/time -f wall_s=%e,maxrss_kb=%M"
+S="--set sheet.shape=square --set sheet.resolution=32 --set c=1e-4 --threads 1 --force --eigs 0 --ds 0.02 --ds-max 0.5 --max-points 60"
+P="--set init.rotate=[0,0,45]"
+K="--set hydro.kernel=brinkman"
+cases=(
+  "a10_planar|--from 0.02 --to 0.15 $P $K --set hydro.alpha=10"
+  "a100_planar|--from 0.005 --to 0.1 $P $K --set hydro.alpha=100"
+  "a1_planar|--from 0.05 --to 0.25 $P $K --set hydro.alpha=1"
+  "reg_biaxial|--from 0.2 --to 0.4 --set flow.kind=biaxial"
+  "a10_biaxial|--from 0.02 --to 0.25 --set flow.kind=biaxial $K --set hydro.alpha=10"
+  "a100_biaxial|--from 0.005 --to 0.15 --set flow.kind=biaxial $K --set hydro.alpha=100"
+  "a1_biaxial|--from 0.05 --to 0.45 --set flow.kind=biaxial $K --set hydro.alpha=1"
+)
+for c in "${cases[@]}"; do
+  name=${c%%|*}; args=${c#*|}
+  if [ -n "${ONLY:-}" ] && [[ " $ONLY " != *" $name "* ]]; then continue; fi
+  # shellcheck disable=SC2086
+  $T $B continue --param ca $args $S --out "$W/$name" > "$W/$name.txt" 2> "$W/$name.log" || echo "$name failed" >&2
+  mkdir -p "$R/$name"
+  cp "$W/$name/branch.csv" "$W/$name/branch.svg" "$W/$name/manifest.json" "$W/$name.log" "$R/$name/" || true
+done
+python3 validation/brinkman-alpha/postprocess.py
