@@ -16,7 +16,7 @@ spec = importlib.util.spec_from_file_location("sqb", os.path.join(HERE, "..", "s
 sqb = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(sqb)
 
-dirs = sorted(glob.glob(os.path.join(R, "*_planar")) + glob.glob(os.path.join(R, "*_biaxial")))
+dirs = sorted(glob.glob(os.path.join(R, "*_planar")) + glob.glob(os.path.join(R, "*_biaxial")) + glob.glob(os.path.join(R, "*_fine")))
 dirs.append(os.path.join(HERE, "..", "square-bistability", "results", "c1e-4"))
 rows = []
 for d in dirs:
@@ -26,7 +26,7 @@ for d in dirs:
     b = sqb.branch(d)
     sc = m["scene"]
     alpha = sc["hydro"]["alpha"] if sc["hydro"]["kernel"] == "brinkman" else 0.0
-    r = dict(flow=sc["flow"]["kind"], alpha=alpha, kernel=sc["hydro"]["kernel"], ca_c="", l_c="", ca_s="", l_s="", width="",
+    r = dict(case=os.path.basename(os.path.normpath(d)), flow=sc["flow"]["kind"], alpha=alpha, kernel=sc["hydro"]["kernel"], ca_c="", l_c="", ca_s="", l_s="", width="",
              points=len(b["param"]), ca_first=b["param"][0], l_first=b["l"][0], ca_last=b["param"][-1], l_last=b["l"][-1],
              lz_max=float(np.nanmax(np.abs(b["lz"]))), wall_s=sqb.wall(d), source=os.path.relpath(d, HERE),
              message=m.get("message", ""), status=m.get("status", ""))
@@ -40,7 +40,7 @@ for d in dirs:
     # monotone in Ca along the whole branch (no fold): dCa > 0 at every step
     r["monotone"] = bool(np.all(np.diff(b["param"]) > 0))
     rows.append(r)
-rows.sort(key=lambda r: (r["flow"], r["alpha"]))
+rows.sort(key=lambda r: (r["flow"], r["alpha"], r["case"]))
 
 with open(os.path.join(R, "alpha.csv"), "w", newline="") as f:
     w = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
@@ -53,11 +53,11 @@ def fmt(v, p="%.6f"):
 
 
 with open(os.path.join(R, "alpha.md"), "w") as f:
-    f.write("| flow | alpha | Ca_c (l) | Ca_s (l) | window Ca_c - Ca_s | Ca monotone | points | first (Ca, l) | last (Ca, l) | max abs lz | wall s | end |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|---|\n")
+    f.write("| case | flow | alpha | Ca_c (l) | Ca_s (l) | window Ca_c - Ca_s | Ca monotone | points | first (Ca, l) | last (Ca, l) | max abs lz | wall s | end |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
     for r in rows:
-        f.write("| %s | %s | %s (%s) | %s (%s) | %s | %s | %d | %.4f, %.3f | %.4f, %.3f | %.1e | %.0f | %s |\n" % (
-            r["flow"], "0 (regularized)" if r["alpha"] == 0 else "%g" % r["alpha"], fmt(r["ca_c"]), fmt(r["l_c"], "%.3f"),
+        f.write("| %s | %s | %s | %s (%s) | %s (%s) | %s | %s | %d | %.4f, %.3f | %.4f, %.3f | %.1e | %.0f | %s |\n" % (
+            r["case"], r["flow"], "0 (regularized)" if r["alpha"] == 0 else "%g" % r["alpha"], fmt(r["ca_c"]), fmt(r["l_c"], "%.3f"),
             fmt(r["ca_s"]), fmt(r["l_s"], "%.3f"), fmt(r["width"], "%.5f"), "yes" if r["monotone"] else "no", r["points"],
             r["ca_first"], r["l_first"], r["ca_last"], r["l_last"], r["lz_max"], r["wall_s"], r["message"]))
 print(open(os.path.join(R, "alpha.md")).read())
@@ -70,7 +70,7 @@ for flow in ("planar", "biaxial"):
     for i, r in enumerate(sel):
         b = sqb.branch(os.path.join(HERE, r["source"]))
         col = sqb.COLORS[i % len(sqb.COLORS)]
-        series.append(("alpha = %s" % ("0 (reg.)" if r["alpha"] == 0 else "%g" % r["alpha"]), b["param"], b["l"], col, False))
+        series.append(("alpha = %s%s" % ("0 (reg.)" if r["alpha"] == 0 else "%g" % r["alpha"], " fine" if r["case"].endswith("fine") else ""), b["param"], b["l"], col, False))
         for k in ("c", "s"):
             if r["ca_" + k] != "":
                 marks.append((r["ca_" + k], r["l_" + k], col, ""))

@@ -8,6 +8,8 @@
 # alpha = 0 (the regularized Stokeslet) is ../square-bistability/results/c1e-4 (planar) and the
 # case reg_biaxial here. The Ca range of each case is set from where its transition lies (a
 # probe at alpha = 10, Ca = 0.15 was already stretched, l = 23).
+# a10_planar_fine: alpha = 10 again around its near-vertical rise (0.0644 < Ca < 0.0645 at the
+# coarse steps) with 5 times smaller steps, to see whether a narrow fold pair was stepped over.
 # From the repository root:  bash validation/brinkman-alpha/run.sh   (ONLY="a10_planar" for a subset)
 # (LAMINA=path/to/lamina to use a built binary; WORK=folder for the full run folders.)
 set -euo pipefail
@@ -19,17 +21,18 @@ R=validation/brinkman-alpha/results
 mkdir -p "$W" "$R"
 export RAYON_NUM_THREADS=1
 T="/usr/bin/time -f wall_s=%e,maxrss_kb=%M"
-S="--set sheet.shape=square --set sheet.resolution=32 --set c=1e-4 --threads 1 --force --eigs 0 --ds 0.02 --ds-max 0.5 --max-points 60"
+S="--set sheet.shape=square --set sheet.resolution=32 --set c=1e-4 --threads 1 --force --eigs 0 --ds 0.02 --max-points 60"
 P="--set init.rotate=[0,0,45]"
 K="--set hydro.kernel=brinkman"
 cases=(
-  "a10_planar|--from 0.02 --to 0.15 $P $K --set hydro.alpha=10"
-  "a100_planar|--from 0.005 --to 0.1 $P $K --set hydro.alpha=100"
-  "a1_planar|--from 0.05 --to 0.25 $P $K --set hydro.alpha=1"
-  "reg_biaxial|--from 0.2 --to 0.4 --set flow.kind=biaxial"
-  "a10_biaxial|--from 0.02 --to 0.25 --set flow.kind=biaxial $K --set hydro.alpha=10"
-  "a100_biaxial|--from 0.005 --to 0.15 --set flow.kind=biaxial $K --set hydro.alpha=100"
-  "a1_biaxial|--from 0.05 --to 0.45 --set flow.kind=biaxial $K --set hydro.alpha=1"
+  "a10_planar|--from 0.02 --to 0.15 $P $K --set hydro.alpha=10 --ds-max 0.5"
+  "a100_planar|--from 0.005 --to 0.1 $P $K --set hydro.alpha=100 --ds-max 0.5"
+  "a1_planar|--from 0.08 --to 0.22 $P $K --set hydro.alpha=1 --ds-max 0.5"
+  "reg_biaxial|--from 0.2 --to 0.4 --set flow.kind=biaxial --ds-max 0.5"
+  "a10_biaxial|--from 0.02 --to 0.25 --set flow.kind=biaxial $K --set hydro.alpha=10 --ds-max 0.5"
+  "a100_biaxial|--from 0.005 --to 0.15 --set flow.kind=biaxial $K --set hydro.alpha=100 --ds-max 0.5"
+  "a10_planar_fine|--from 0.062 --to 0.067 $P $K --set hydro.alpha=10 --ds-max 0.1"
+  "a1_biaxial|--from 0.05 --to 0.45 --set flow.kind=biaxial $K --set hydro.alpha=1 --ds-max 0.5"
 )
 for c in "${cases[@]}"; do
   name=${c%%|*}; args=${c#*|}
