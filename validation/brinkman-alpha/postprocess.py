@@ -39,6 +39,11 @@ for d in dirs:
         r["message"] += "; %d folds" % len(folds)
     # monotone in Ca along the whole branch (no fold): dCa > 0 at every step
     r["monotone"] = bool(np.all(np.diff(b["param"]) > 0))
+    # the steepest secant of the sampled branch: smallest dCa/dl between consecutive points
+    # (negative on a branch with folds), and the Ca, l at its middle: where the transition is
+    sl = np.diff(b["param"]) / np.diff(b["l"])
+    k = int(np.argmin(sl))
+    r["min_dca_dl"], r["ca_steep"], r["l_steep"] = float(sl[k]), float(b["param"][k:k + 2].mean()), float(b["l"][k:k + 2].mean())
     rows.append(r)
 rows.sort(key=lambda r: (r["flow"], r["alpha"], r["case"]))
 
@@ -53,12 +58,12 @@ def fmt(v, p="%.6f"):
 
 
 with open(os.path.join(R, "alpha.md"), "w") as f:
-    f.write("| case | flow | alpha | Ca_c (l) | Ca_s (l) | window Ca_c - Ca_s | Ca monotone | points | first (Ca, l) | last (Ca, l) | max abs lz | wall s | end |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
+    f.write("| case | flow | alpha | Ca_c (l) | Ca_s (l) | window Ca_c - Ca_s | Ca monotone | steepest secant dCa/dl (at Ca, l) | points | first (Ca, l) | last (Ca, l) | max abs lz | wall s | end |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
     for r in rows:
-        f.write("| %s | %s | %s | %s (%s) | %s (%s) | %s | %s | %d | %.4f, %.3f | %.4f, %.3f | %.1e | %.0f | %s |\n" % (
+        f.write("| %s | %s | %s | %s (%s) | %s (%s) | %s | %s | %.2e (%.4f, %.2f) | %d | %.4f, %.3f | %.4f, %.3f | %.1e | %.0f | %s |\n" % (
             r["case"], r["flow"], "0 (regularized)" if r["alpha"] == 0 else "%g" % r["alpha"], fmt(r["ca_c"]), fmt(r["l_c"], "%.3f"),
-            fmt(r["ca_s"]), fmt(r["l_s"], "%.3f"), fmt(r["width"], "%.5f"), "yes" if r["monotone"] else "no", r["points"],
+            fmt(r["ca_s"]), fmt(r["l_s"], "%.3f"), fmt(r["width"], "%.5f"), "yes" if r["monotone"] else "no", r["min_dca_dl"], r["ca_steep"], r["l_steep"], r["points"],
             r["ca_first"], r["l_first"], r["ca_last"], r["l_last"], r["lz_max"], r["wall_s"], r["message"]))
 print(open(os.path.join(R, "alpha.md")).read())
 
