@@ -22,9 +22,9 @@ S="--set sheet.shape=square --set sheet.resolution=32 --set init.rotate=[0,0,45]
 # the folds (smaller steps, so that two close folds are not stepped over)
 cases=(
   "1e-4|--from 0.15 --to 0.30 --ds-max 0.4"
-  "2e-4|--from 0.18 --to 0.26 --ds-max 0.3"
+  "2e-4|--from 0.19 --to 0.25 --ds-max 0.3"
   "5e-5|--from 0.18 --to 0.24 --ds-max 0.4"
-  "3e-4|--from 0.18 --to 0.26 --ds-max 0.3"
+  "3e-4|--from 0.19 --to 0.25 --ds-max 0.3"
 )
 for cs in "${cases[@]}"; do
   c=${cs%%|*}; args=${cs#*|}
