@@ -104,6 +104,10 @@ if __name__ == "__main__":
             r["width"] = r["ca_c"] - r["ca_s"]
         if len(folds) > 2:
             r["message"] += "; %d folds" % len(folds)
+        # the steepest secant between consecutive computed points (negative where it folds back)
+        sl = np.diff(b["param"]) / np.diff(b["l"])
+        k = int(np.argmin(sl))
+        r["min_dca_dl"], r["ca_steep"] = float(sl[k]), float(b["param"][k:k + 2].mean())
         rows.append(r)
     rows.sort(key=lambda r: r["c"])
     nh = None
@@ -122,13 +126,13 @@ if __name__ == "__main__":
         return p % v if v != "" else "—"
 
     with open(os.path.join(R, "phase.md"), "w") as f:
-        f.write("| c | Ca_c (l) | Ca_s (l) | Ca_c - Ca_s | points | last point (Ca, l) | max abs lz | wall s | end |\n|---|---|---|---|---|---|---|---|---|\n")
+        f.write("| c | Ca_c (l) | Ca_s (l) | Ca_c - Ca_s | steepest secant dCa/dl (at Ca) | points | last point (Ca, l) | max abs lz | wall s | end |\n|---|---|---|---|---|---|---|---|---|---|\n")
         if nh:
-            f.write("| 0 | %.7f (%.3f) | — | — | | | | | ../critical-ca-shapes/results/square_planar |\n" % (nh["param"], nh["l"]))
+            f.write("| 0 | %.7f (%.3f) | — | — | | | | | | ../critical-ca-shapes/results/square_planar |\n" % (nh["param"], nh["l"]))
         for r in rows:
-            f.write("| %g | %s (%s) | %s (%s) | %s | %d | %.4f, %.3f | %.1e | %.0f | %s |\n" % (
+            f.write("| %g | %s (%s) | %s (%s) | %s | %.2e (%.4f) | %d | %.4f, %.3f | %.1e | %.0f | %s |\n" % (
                 r["c"], fmt(r["ca_c"]), fmt(r["l_c"], "%.3f"), fmt(r["ca_s"]), fmt(r["l_s"], "%.3f"),
-                fmt(r["width"], "%.5f"), r["points"], r["ca_last"], r["l_last"], r["lz_max"], r["wall_s"], r["message"]))
+                fmt(r["width"], "%.5f"), r["min_dca_dl"], r["ca_steep"], r["points"], r["ca_last"], r["l_last"], r["lz_max"], r["wall_s"], r["message"]))
     print(open(os.path.join(R, "phase.md")).read())
 
     series, marks = [], []
@@ -146,7 +150,7 @@ if __name__ == "__main__":
     if bi:
         ser = [("Ca_c", ([0.0] if nh else []) + [r["c"] for r in bi], ([nh["param"]] if nh else []) + [r["ca_c"] for r in bi], COLORS[0], False),
                ("Ca_s", [r["c"] for r in bi], [r["ca_s"] for r in bi], COLORS[1], False)]
-        mk = [(r["c"], r["ca_c"] if r["ca_c"] != "" else r["ca_last"], "black", "no fold") for r in rows if r["ca_s"] == "" and r["ca_c"] == ""]
+        mk = [(r["c"], r["ca_steep"], "black", "no fold (steepest rise)") for r in rows if r["ca_s"] == "" and r["ca_c"] == ""]
         svg_plot(os.path.join(R, "phase.svg"), ser, "c (Yeoh)", "Ca", "Yeoh square, planar: bistable between Ca_s and Ca_c (lamina)", mk)
 
     # where the bistability ends: the window's zero, extrapolated from the two largest bistable c,
