@@ -29,7 +29,7 @@ cases=(
   "a100_planar|--from 0.005 --to 0.1 $P $K --set hydro.alpha=100 --ds-max 0.5"
   "a1_planar|--from 0.08 --to 0.22 $P $K --set hydro.alpha=1 --ds-max 0.5"
   "reg_biaxial|--from 0.26 --to 0.36 --set flow.kind=biaxial --ds-max 0.5"
-  "a10_biaxial|--from 0.02 --to 0.25 --set flow.kind=biaxial $K --set hydro.alpha=10 --ds-max 0.5"
+  "a10_biaxial|--from 0.05 --to 0.15 --set flow.kind=biaxial $K --set hydro.alpha=10 --ds-max 0.5"
   "a100_biaxial|--from 0.005 --to 0.1 --set flow.kind=biaxial $K --set hydro.alpha=100 --ds-max 0.5"
   "a10_planar_fine|--from 0.062 --to 0.067 $P $K --set hydro.alpha=10 --ds-max 0.1"
   "a1_biaxial|--from 0.05 --to 0.45 --set flow.kind=biaxial $K --set hydro.alpha=1 --ds-max 0.5"
