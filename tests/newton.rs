@@ -483,32 +483,40 @@ fn newton_converges_to_an_unstable_state_from_its_unstable_side() {
     assert!(d < 1e-8, "converged to another state (relative distance {d:e}): {}", b.reason);
 }
 
+/// Rows of a `branch.csv` so far (0 while it does not exist).
+fn branch_rows(p: &std::path::Path) -> usize {
+    std::fs::read_to_string(p).map(|t| t.lines().count().saturating_sub(1)).unwrap_or(0)
+}
+
+/// A long continuation of the coarse disc into `out` (400 points of ds 0.01), started in the
+/// background, and returned once `branch.csv` has `rows` rows (or the child ended, or 120 s).
+fn long_continuation(out: &std::path::Path, rows: usize) -> std::process::Child {
+    let _ = std::fs::remove_dir_all(out);
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_lamina"))
+        .args(["continue", "--param", "ca", "--from", "0.1", "--to", "0.3", "--ds", "0.01", "--ds-max", "0.01"])
+        .args(["--max-points", "400", "--eigs", "0", "-q", "--threads", "1", "--out"])
+        .arg(out)
+        .args(["--set", "sheet.resolution=6"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let csv = out.join("branch.csv");
+    let t0 = std::time::Instant::now();
+    while branch_rows(&csv) < rows && t0.elapsed().as_secs() < 120 && child.try_wait().unwrap().is_none() {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    child
+}
+
 /// A continuation writes each point as it is accepted: killed part way, its folder holds the
 /// rows, frames and a checkpoint of the points computed so far (the manifest says `running`),
 /// and `init.from` can start from that checkpoint.
 #[test]
 fn a_killed_continuation_keeps_its_points() {
     let out = std::env::temp_dir().join(format!("lamina-cont-kill-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_lamina"))
-        .args(["continue", "--param", "ca", "--from", "0.1", "--to", "0.3", "--ds", "0.01", "--ds-max", "0.01"])
-        .args(["--max-points", "400", "--eigs", "0", "-q", "--threads", "1", "--out"])
-        .arg(&out)
-        .args(["--set", "sheet.resolution=6"])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = long_continuation(&out, 3);
     let csv = out.join("branch.csv");
-    let rows =
-        |p: &std::path::Path| std::fs::read_to_string(p).map(|t| t.lines().count().saturating_sub(1)).unwrap_or(0);
-    let t0 = std::time::Instant::now();
-    while rows(&csv) < 3 && t0.elapsed().as_secs() < 120 {
-        if child.try_wait().unwrap().is_some() {
-            break;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    }
     let _ = child.kill();
     let finished = child.wait().unwrap().success();
     assert!(!finished, "the continuation finished before it was killed: make it longer");
@@ -538,23 +546,8 @@ fn a_killed_continuation_keeps_its_points() {
 #[test]
 fn a_terminated_continuation_says_interrupted() {
     let out = std::env::temp_dir().join(format!("lamina-cont-term-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_lamina"))
-        .args(["continue", "--param", "ca", "--from", "0.1", "--to", "0.3", "--ds", "0.01", "--ds-max", "0.01"])
-        .args(["--max-points", "400", "--eigs", "0", "-q", "--threads", "1", "--out"])
-        .arg(&out)
-        .args(["--set", "sheet.resolution=6"])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = long_continuation(&out, 2);
     let csv = out.join("branch.csv");
-    let rows =
-        |p: &std::path::Path| std::fs::read_to_string(p).map(|t| t.lines().count().saturating_sub(1)).unwrap_or(0);
-    let t0 = std::time::Instant::now();
-    while rows(&csv) < 2 && t0.elapsed().as_secs() < 120 && child.try_wait().unwrap().is_none() {
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    }
     let st = std::process::Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
     assert!(st.success());
     let o = child.wait_with_output().unwrap();
@@ -563,7 +556,7 @@ fn a_terminated_continuation_says_interrupted() {
         serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(m["status"], "interrupted", "{m}");
     let n = m["points"].as_u64().unwrap() as usize;
-    assert!(n >= 2 && n == rows(&csv), "manifest {n} points, branch.csv {}", rows(&csv));
+    assert!(n >= 2 && n == branch_rows(&csv), "manifest {n} points, branch.csv {}", branch_rows(&csv));
     assert!(m["message"].as_str().unwrap().contains("interrupted by signal 15"), "{m}");
     std::fs::remove_dir_all(&out).ok();
 }
