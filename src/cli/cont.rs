@@ -532,10 +532,12 @@ impl Rows<'_> {
             format!("{:.4e}", o.mirror_y),
             format!("{:.4e}", o.mirror_z),
         ]);
-        writeln!(self.csv, "{}", row.join(","))?;
-        self.csv.flush()?;
+        // the frame and the checkpoint first, the row last: a run killed in between never has a
+        // row without its frame
         self.folder.frame(p, &pt.state.x, self.n as f64)?;
         self.folder.checkpoint(p, &pt.state.x)?;
+        writeln!(self.csv, "{}", row.join(","))?;
+        self.csv.flush()?;
         if !pt.branch_point {
             self.plot_pts.push((pt.state.p, o.l, pt.unstable.map(|u| u > 0).unwrap_or(false), pt.branch));
         }
