@@ -560,3 +560,81 @@ fn a_terminated_continuation_says_interrupted() {
     assert!(m["message"].as_str().unwrap().contains("interrupted by signal 15"), "{m}");
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// The coarse operator of the two-level preconditioner is the exact Jacobian: on a coarse mesh
+/// equal to the fine one (identity transfers), `A_c w = a w - J w` for mean-free `w`, with `J w`
+/// the Jacobian-vector product (exact geometric term), with and without the geometric term.
+#[test]
+fn the_coarse_operator_is_the_dense_jacobian() {
+    use lamina::solve::coarse::CoarseSpace;
+    let mut p = prepared(&["ca=0.25", "sheet.resolution=3", "c=1e-3"]);
+    let x = deformed(&p);
+    let n = x.len();
+    let space = CoarseSpace::new(&p.mesh, p.mesh.clone(), p.scene.kernel()).unwrap();
+    let lp = p.sys.linearize(&x).unwrap();
+    let a = 0.7;
+    for geometric in [true, false] {
+        let m = space.assemble(&p.sys, &x, a, geometric).unwrap();
+        let n3 = 3 * n;
+        let mut e = vec![0.0; n3];
+        for (k, v) in direction(n, 0.3).iter().flatten().enumerate() {
+            e[k] = *v;
+        }
+        project_mean_free(&mut e);
+        let w: Vec<Vec3> = e.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let mut s = JvpScratch::exact(p.scene.kernel());
+        let mut jw = vec![[0.0; 3]; n];
+        if geometric {
+            p.sys.jvp(&lp, &w, &mut jw, &mut s).unwrap();
+        } else {
+            // M K w / Ca + L w
+            let mut kw = vec![[0.0; 3]; n];
+            p.sys.force_jvp(&x, &w, &mut kw);
+            p.sys.mobility.apply(&x, &kw, &mut jw).unwrap();
+            let l = p.sys.flow.gradient();
+            for i in 0..n {
+                for q in 0..3 {
+                    jw[i][q] += l[q][0] * w[i][0] + l[q][1] * w[i][1] + l[q][2] * w[i][2];
+                }
+            }
+        }
+        let mut num = 0.0f64;
+        let mut den = 0.0f64;
+        for r in 0..n3 {
+            let mut y = 0.0;
+            for c in 0..n3 {
+                y += m[r + n3 * c] * e[c];
+            }
+            let want = a * e[r] - jw[r / 3][r % 3];
+            num = num.max((y - want).abs());
+            den = den.max(want.abs());
+        }
+        assert!(num < 1e-9 * den, "geometric {geometric}: |A_c w - (a w - J w)| = {num:e} of {den:e}");
+    }
+}
+
+/// The coarse correction changes the iteration count, not the answer: Newton from a tilted
+/// start on a 12-ring disc converges to the same state with and without it, in fewer GMRES
+/// iterations with it (a count, not a timing).
+#[test]
+fn the_coarse_correction_cuts_gmres_iterations_not_accuracy() {
+    let mut p = prepared(&["ca=0.3", "sheet.resolution=12", "init.rotate=[30,15,0]"]);
+    let coarse = p.coarse.clone();
+    assert!(coarse.is_some(), "a generated 12-ring disc gets a coarse space");
+    let x0 = p.x0.clone();
+    let mut runs = Vec::new();
+    for c in [None, coarse] {
+        let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, coarse: c, ..Default::default() };
+        let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
+        assert!(r.converged, "{}", r.reason);
+        runs.push(r);
+    }
+    let d = rel_diff(&runs[1].x, &runs[0].x);
+    assert!(d < 1e-8, "states differ by {d:e}");
+    assert!(
+        runs[1].gmres_iterations < runs[0].gmres_iterations,
+        "GMRES iterations: {} with the coarse correction, {} without",
+        runs[1].gmres_iterations,
+        runs[0].gmres_iterations
+    );
+}

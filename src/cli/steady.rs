@@ -88,6 +88,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         l_rest: p.l_rest,
         axis: p.axis,
         m0: p.m0,
+        coarse: p.coarse.clone(),
         ..Default::default()
     };
     let npath = a.out.join("newton.csv");
@@ -151,6 +152,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             m0: p.m0,
             kernel: Some(p.scene.kernel()),
             material_rotation: p.material_rotation_generator(&x),
+            coarse: p.coarse.clone(),
             ..Default::default()
         };
         let (eigs, st) = rightmost_eigenvalues(&mut p.sys, &lp, t.as_deref(), &eo)?;

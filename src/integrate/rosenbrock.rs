@@ -419,6 +419,11 @@ pub struct SheetLinStats {
 pub struct SheetImplicit {
     /// The self-mobility used by the preconditioner.
     pub m0: f64,
+    /// The preconditioner's coarse-mesh correction ([`crate::solve::coarse`]), if any. `lamina
+    /// run` attaches none: with `a = 1/(gamma h)` the shift dominates the smooth modes the coarse
+    /// level corrects, and it measured worse (tilted 20-ring disc, imex to t = 12: 550 GMRES
+    /// iterations with a 10-ring coarse mesh against 482 without).
+    pub coarse: Option<std::sync::Arc<crate::solve::coarse::CoarseSpace>>,
     pc: Option<SparseLuPrecond>,
     /// The state and shift the preconditioner was factorized with.
     x_f: Vec<Vec3>,
@@ -455,6 +460,7 @@ impl SheetImplicit {
     pub fn new(n: usize, m0: f64) -> SheetImplicit {
         SheetImplicit {
             m0,
+            coarse: None,
             pc: None,
             x_f: Vec::new(),
             a_f: 0.0,
@@ -548,8 +554,9 @@ impl LinearlyImplicit for SheetStep<'_> {
         let l = &mut *self.lin;
         if let Some(st) = l.pending.take() {
             if st.x.len() == x.len() {
-                let pc =
-                    SparseLuPrecond::new(self.sys, &st.x, l.m0, st.a).map_err(|e| SimError::Linear(e.to_string()))?;
+                let pc = SparseLuPrecond::new(self.sys, &st.x, l.m0, st.a)
+                    .map(|pc| pc.with_coarse(l.coarse.as_ref(), self.sys, &st.x, st.a, false))
+                    .map_err(|e| SimError::Linear(e.to_string()))?;
                 l.pc = Some(pc);
                 l.x_f = st.x;
                 l.a_f = st.a;
@@ -571,7 +578,8 @@ impl LinearlyImplicit for SheetStep<'_> {
             // refactorize on the kept pattern and symbolic LU (bitwise a fresh factorization)
             let pc = match l.pc.take() {
                 Some(mut pc) => pc.refactor(self.sys, x, l.m0, a).map(|_| pc),
-                None => SparseLuPrecond::new(self.sys, x, l.m0, a),
+                None => SparseLuPrecond::new(self.sys, x, l.m0, a)
+                    .map(|pc| pc.with_coarse(l.coarse.as_ref(), self.sys, x, a, false)),
             }
             .map_err(|e| SimError::Linear(e.to_string()))?;
             l.pc = Some(pc);

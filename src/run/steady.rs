@@ -21,10 +21,12 @@ use crate::model::observables::{self, Observables};
 use crate::model::system::{SimError, System};
 use crate::run::driver::{initial_positions, RunError};
 use crate::scene::{KernelKind, Scene};
+use crate::solve::coarse::CoarseSpace;
 use crate::solve::newton::Phase;
 use crate::solve::precond::self_mobility;
 use crate::Vec3;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// Scene keys a continuation can follow.
 pub const PARAMS: &[&str] = &["ca", "c", "kb", "hydro.alpha"];
@@ -47,6 +49,8 @@ pub struct Prepared {
     /// The scene's initial state (`init.*`).
     pub x0: Vec<Vec3>,
     pub phase: Phase,
+    /// The preconditioner's coarse-mesh correction ([`coarse_space`]).
+    pub coarse: Option<Arc<CoarseSpace>>,
 }
 
 /// Build the problem of a scene.
@@ -69,7 +73,60 @@ pub fn prepare(mut scene: Scene) -> Result<Prepared, RunError> {
     let l_rest = crate::solve::newton::extent(&mesh.nodes, axis);
     let rest_area = observables::area(&mesh.nodes, &mesh.tris);
     let m0 = self_mobility(&scene.kernel(), l_min);
-    Ok(Prepared { scene, mesh, l_min, flow, axis, l_rest, rest_area, m0, sys, x0, phase })
+    let coarse = coarse_space(&scene, &mesh, l_min);
+    Ok(Prepared { scene, mesh, l_min, flow, axis, l_rest, rest_area, m0, sys, x0, phase, coarse })
+}
+
+/// The coarse resolution for a generated mesh of `resolution` (`None`: no coarse level).
+///
+/// `LAMINA_COARSE` overrides it: `off`, or a coarse resolution. The default rule is measured in
+/// validation/newton/README.md ("Coarse correction").
+pub fn coarse_resolution(shape: crate::model::mesh::Shape, resolution: usize) -> Option<usize> {
+    use crate::model::mesh::Shape;
+    if let Ok(v) = std::env::var("LAMINA_COARSE") {
+        let v = v.trim();
+        if v == "off" {
+            return None;
+        }
+        if let Ok(r) = v.parse::<usize>() {
+            return (r > 0 && r < resolution).then_some(r);
+        }
+    }
+    // the finest coarse mesh with at most half the fine resolution and COARSE_MAX_NODES nodes
+    // (grids need an even number of cells)
+    let step = if shape == Shape::Disc { 1 } else { 2 };
+    let mut r = resolution / 2;
+    r -= r % step;
+    while r >= 4 && shape.node_count(r) > COARSE_MAX_NODES as u128 {
+        r -= step;
+    }
+    (r >= 4).then_some(r)
+}
+
+/// The largest coarse mesh of [`coarse_resolution`]'s rule: its dense operator (`3 n_c` square)
+/// is assembled and factorized at every fine factorization, `O(n_c^3)`: measured (loaded machine,
+/// one thread) 0.07 s at 221 nodes and 0.4 s at 545, against 65-87 GMRES iterations for the
+/// 40-ring steady state with 221 coarse nodes and 64 with 545 (validation/newton/README.md).
+pub const COARSE_MAX_NODES: usize = 300;
+
+/// The coarse-mesh correction of the preconditioner for a scene's generated mesh
+/// ([`crate::solve::coarse`]): the same shape at [`coarse_resolution`], with the kernel's
+/// regularization scaled to the coarse spacing. `None` for meshes read from files, and where it
+/// cannot be built.
+pub fn coarse_space(scene: &Scene, mesh: &Mesh, l_min: f64) -> Option<Arc<CoarseSpace>> {
+    if scene.sheet.mesh.is_some() {
+        return None;
+    }
+    let rc = coarse_resolution(scene.sheet.shape, scene.resolution())?;
+    let coarse = Mesh::generate(scene.sheet.shape, rc).ok()?;
+    let s = l_min / coarse.l_min();
+    use lamina_kernels::KernelSpec as K;
+    let kernel = match scene.kernel() {
+        K::Oseen => K::Oseen,
+        K::Regularized { kappa } => K::Regularized { kappa: kappa * s },
+        K::Brinkman { alpha, self_kappa } => K::Brinkman { alpha, self_kappa: self_kappa * s },
+    };
+    CoarseSpace::new(mesh, coarse, kernel).ok().map(Arc::new)
 }
 
 /// The value of a continuation parameter in a scene.

@@ -400,7 +400,10 @@ impl<'a> Continuation<'a> {
         let m0 = self.prep.m0;
         let pc = match self.pc_kept.take() {
             Some(mut pc) => pc.refactor(&self.prep.sys, &lp.x, m0, 0.0).map(|_| pc),
-            None => SparseLuPrecond::new(&self.prep.sys, &lp.x, m0, 0.0),
+            None => SparseLuPrecond::new(&self.prep.sys, &lp.x, m0, 0.0).map(|pc| {
+                let coarse = self.prep.coarse.clone();
+                pc.with_coarse(coarse.as_ref(), &self.prep.sys, &lp.x, 0.0, true)
+            }),
         }
         .map_err(|e| SimError::Mesh(crate::model::mesh::MeshError::Invalid(e.to_string())))?;
         // borders: columns B, rows C, corner D (P ~ -J: the preconditioner is -(L + m0/Ca K))
@@ -553,6 +556,7 @@ impl<'a> Continuation<'a> {
             kernel: Some(self.prep.scene.kernel()),
             material_rotation: self.prep.material_rotation_generator(&s.x),
             in_plane: self.opts.eigs_in_plane,
+            coarse: self.prep.coarse.clone(),
             ..Default::default()
         };
         let (e, st) = rightmost_eigenvalues(&mut self.prep.sys, &lp, g.as_deref(), &eo)?;

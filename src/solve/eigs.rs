@@ -74,6 +74,8 @@ pub struct EigOptions {
     /// out-of-plane modes crowd the rightmost eigenvalues; the out-of-plane ones are then not
     /// computed (nor counted).
     pub in_plane: bool,
+    /// The preconditioner's coarse-mesh correction ([`super::coarse`]), if any.
+    pub coarse: Option<std::sync::Arc<super::coarse::CoarseSpace>>,
 }
 
 impl Default for EigOptions {
@@ -88,6 +90,7 @@ impl Default for EigOptions {
             kernel: None,
             material_rotation: None,
             in_plane: false,
+            coarse: None,
         }
     }
 }
@@ -178,6 +181,7 @@ pub fn rightmost_eigenvalues(
 ) -> Result<(Vec<Eig>, EigStats), SimError> {
     let n3 = 3 * lp.x.len();
     let pc = SparseLuPrecond::new(sys, &lp.x, opts.m0, opts.sigma)
+        .map(|pc| pc.with_coarse(opts.coarse.as_ref(), sys, &lp.x, opts.sigma, true))
         .map_err(|e| SimError::Mesh(crate::model::mesh::MeshError::Invalid(e.to_string())))?;
     if opts.in_plane && lp.x.iter().any(|q| q[2] != 0.0) {
         return Err(SimError::Mesh(crate::model::mesh::MeshError::Invalid(

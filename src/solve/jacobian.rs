@@ -78,17 +78,38 @@ fn kernel_coefficients(k: &lamina_kernels::KernelSpec, r2: f64) -> (f64, f64) {
     }
 }
 
-/// `out = (dM/dx · w) f` by the direct sum over pairs, with `G(d) = a(r^2) I + b(r^2) d d^T`:
+/// The 3x3 block `T` of the geometric term for one pair: `dG(d)[delta] f = T delta`, with
+/// `G(d) = a(r^2) I + b(r^2) d d^T`, `d = x_i - x_j`, `delta = w_i - w_j`, `f = F_j`:
 ///
-/// `dG[delta] f = 2 (d.delta) [a' f + b' d (d.f)] + b [delta (d.f) + d (delta.f)]`,
-/// `d = x_i - x_j`, `delta = w_i - w_j` (the self term is constant and drops out). `a'`, `b'`
-/// (derivatives in `r^2`) come from a central difference of the kernel's coefficient functions
-/// with relative step 1e-5 (truncation ~1e-10, round-off ~1e-11 relative): fixed numbers per
-/// pair, so the result is exactly linear in `w`. O(N^2) with about three coefficient evaluations
-/// per pair, threaded over targets (each sums its sources in order: thread-count independent).
+/// `T = 2 [a' f + b' d (d.f)] d^T + b [(d.f) I + d f^T]`.
+///
+/// `a'`, `b'` (derivatives in `r^2`) come from a central difference of the kernel's coefficient
+/// functions with relative step 1e-5 (truncation ~1e-10, round-off ~1e-11 relative): fixed
+/// numbers per pair, so products with `T` are exactly linear in `delta`. `d` must be nonzero.
+pub fn geometric_block(k: &lamina_kernels::KernelSpec, d: Vec3, f: Vec3) -> [[f64; 3]; 3] {
+    const H: f64 = 1e-5;
+    let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    let (_, b) = kernel_coefficients(k, r2);
+    let (ap, bp) = kernel_coefficients(k, r2 * (1.0 + H));
+    let (am, bm) = kernel_coefficients(k, r2 * (1.0 - H));
+    let inv = 1.0 / (2.0 * H * r2);
+    let (da, db) = ((ap - am) * inv, (bp - bm) * inv);
+    let df = d[0] * f[0] + d[1] * f[1] + d[2] * f[2];
+    let mut t = [[0.0; 3]; 3];
+    for q in 0..3 {
+        let u = 2.0 * (da * f[q] + db * d[q] * df);
+        for c in 0..3 {
+            t[q][c] = u * d[c] + b * d[q] * f[c] + if q == c { b * df } else { 0.0 };
+        }
+    }
+    t
+}
+
+/// `out = (dM/dx · w) f` by the direct sum over pairs of [`geometric_block`] (the self term is
+/// constant and drops out). O(N^2) with about three coefficient evaluations per pair, threaded
+/// over targets (each sums its sources in order: thread-count independent).
 pub fn geometric_direct(k: &lamina_kernels::KernelSpec, x: &[Vec3], w: &[Vec3], f: &[Vec3], out: &mut [Vec3]) {
     use rayon::prelude::*;
-    const H: f64 = 1e-5;
     out.par_iter_mut().enumerate().for_each(|(i, o)| {
         let mut acc = [0.0; 3];
         for j in 0..x.len() {
@@ -101,17 +122,9 @@ pub fn geometric_direct(k: &lamina_kernels::KernelSpec, x: &[Vec3], w: &[Vec3], 
                 continue;
             }
             let dl = [w[i][0] - w[j][0], w[i][1] - w[j][1], w[i][2] - w[j][2]];
-            let (_, b) = kernel_coefficients(k, r2);
-            let (ap, bp) = kernel_coefficients(k, r2 * (1.0 + H));
-            let (am, bm) = kernel_coefficients(k, r2 * (1.0 - H));
-            let inv = 1.0 / (2.0 * H * r2);
-            let (da, db) = ((ap - am) * inv, (bp - bm) * inv);
-            let fj = f[j];
-            let ddl = d[0] * dl[0] + d[1] * dl[1] + d[2] * dl[2];
-            let df = d[0] * fj[0] + d[1] * fj[1] + d[2] * fj[2];
-            let dlf = dl[0] * fj[0] + dl[1] * fj[1] + dl[2] * fj[2];
+            let t = geometric_block(k, d, f[j]);
             for q in 0..3 {
-                acc[q] += 2.0 * ddl * (da * fj[q] + db * d[q] * df) + b * (dl[q] * df + d[q] * dlf);
+                acc[q] += t[q][0] * dl[0] + t[q][1] * dl[1] + t[q][2] * dl[2];
             }
         }
         *o = acc;

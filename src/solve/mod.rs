@@ -2,6 +2,7 @@
 //! continuation. They see the sheet only through [`crate::model::system::System`] (the residual
 //! `G(x) = v_inf + M F / Ca`) and its Jacobian action ([`jacobian`]), so any mobility backend
 //! works underneath.
+pub mod coarse;
 pub mod continuation;
 pub mod eigs;
 pub mod jacobian;

@@ -39,6 +39,7 @@
 //! `rel = |R|_2 / |v_inf(x)|_2 <= tol` (default 1e-10). A state whose extent along the extension
 //! axis exceeds `max_stretch` times its rest extent stops the solve with "no steady state".
 
+use super::coarse::CoarseSpace;
 use super::eigs::project_mean_free;
 use super::jacobian::{JvpScratch, LinPoint};
 use super::krylov::{dot, gmres, norm, GmresOpts, LinOp, Precond};
@@ -46,6 +47,7 @@ use super::precond::{ReuseStats, SparseLuPrecond};
 use crate::model::flow::{Flow, FlowKind};
 use crate::model::system::{SimError, System};
 use crate::Vec3;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// A step raising the residual by more than this factor is rejected.
@@ -167,6 +169,8 @@ pub struct SteadyOptions {
     pub axis: usize,
     /// Self-mobility of the preconditioner.
     pub m0: f64,
+    /// The coarse-mesh correction of the preconditioner ([`super::coarse`]), if any.
+    pub coarse: Option<Arc<CoarseSpace>>,
 }
 
 impl Default for SteadyOptions {
@@ -183,6 +187,7 @@ impl Default for SteadyOptions {
             l_rest: 2.0,
             axis: 0,
             m0: 1.0,
+            coarse: None,
         }
     }
 }
@@ -516,7 +521,8 @@ fn solve_steady_inner(
             let a = if newton { 0.0 } else { 1.0 / dt };
             let pc = match pc_kept.take() {
                 Some(mut pc) => pc.refactor(sys, &x, opts.m0, a).map(|_| pc),
-                None => SparseLuPrecond::new(sys, &x, opts.m0, a),
+                None => SparseLuPrecond::new(sys, &x, opts.m0, a)
+                    .map(|pc| pc.with_coarse(opts.coarse.as_ref(), sys, &x, a, true)),
             }
             .map_err(|e| SimError::Mesh(crate::model::mesh::MeshError::Invalid(e.to_string())))?;
             let mut bp = BorderedPrecond::new(pc, t);

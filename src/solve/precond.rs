@@ -20,6 +20,7 @@
 //! scale so that `P` stays invertible; the bordered phase conditions of the Newton solver handle
 //! those directions exactly.
 
+use super::coarse::{CoarseFactor, CoarseSpace};
 use super::krylov::Precond;
 use crate::model::system::System;
 use crate::Vec3;
@@ -27,6 +28,7 @@ use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::sparse::linalg::lu::{factorize_symbolic_lu, LuRef, NumericLu, SymbolicLu};
 use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par};
+use std::sync::Arc;
 
 /// Smallest diagonal shift, relative to `|L|` (keeps `P` invertible on rigid translations).
 pub const MIN_SHIFT: f64 = 1e-6;
@@ -67,6 +69,9 @@ pub enum PrecondError {
 /// changed CSC pattern (or size) gets a fresh symbolic factorization; a numeric failure on a reused
 /// symbolic is retried once on a fresh one. [`SparseLuPrecond::reuse`] counts what happened.
 pub struct SparseLuPrecond {
+    /// The coarse-mesh correction ([`super::coarse`]) and its factorization at the current state,
+    /// when attached ([`SparseLuPrecond::with_coarse`]); `None` factor: not usable at this state.
+    coarse: Option<(Arc<CoarseSpace>, bool, Option<CoarseFactor>)>,
     symbolic: SymbolicLu<usize>,
     numeric: NumericLu<usize, f64>,
     n: usize,
@@ -106,12 +111,7 @@ fn triplets(sys: &System, x: &[Vec3], m0: f64, a: f64) -> Vec<(usize, usize, f64
         t.2 *= c;
     }
     let l = sys.flow.gradient();
-    let lnorm = l.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs())).max(1.0);
-    let mut a = a.max(MIN_SHIFT * lnorm);
-    // P is exactly singular on a rigid translation when a equals an eigenvalue of L: nudge
-    if (0..3).any(|k| (a - l[k][k]).abs() < 1e-3 * lnorm) {
-        a += 2e-3 * lnorm;
-    }
+    let a = shifted(a, &l);
     for i in 0..x.len() {
         for r in 0..3 {
             for q in 0..3 {
@@ -124,6 +124,17 @@ fn triplets(sys: &System, x: &[Vec3], m0: f64, a: f64) -> Vec<(usize, usize, f64
         }
     }
     trip
+}
+
+/// The shift `a` of `P` kept away from the singular values: at least [`MIN_SHIFT`] `|L|`, and
+/// not at an eigenvalue of `L` (where `P` is exactly singular on a rigid translation).
+pub fn shifted(a: f64, l: &crate::Mat3) -> f64 {
+    let lnorm = l.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs())).max(1.0);
+    let mut a = a.max(MIN_SHIFT * lnorm);
+    if (0..3).any(|k| (a - l[k][k]).abs() < 1e-3 * lnorm) {
+        a += 2e-3 * lnorm;
+    }
+    a
 }
 
 /// Drop the element-stiffness entries at round-off level, `|v| <= DROP_TOL max |v|` (the maximum
@@ -207,6 +218,7 @@ impl SparseLuPrecond {
         let stack = MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq))
             .map_err(|e| PrecondError::Factor(format!("memory: {e:?}")))?;
         Ok(SparseLuPrecond {
+            coarse: None,
             symbolic,
             numeric,
             n,
@@ -224,12 +236,17 @@ impl SparseLuPrecond {
     /// bitwise the one of [`SparseLuPrecond::new`] with the same arguments. On an error the
     /// preconditioner must not be used.
     pub fn refactor(&mut self, sys: &System, x: &[Vec3], m0: f64, a: f64) -> Result<(), PrecondError> {
+        if let Some((space, geometric, f)) = &mut self.coarse {
+            *f = space.factor(sys, x, a, *geometric);
+        }
         let n = 3 * x.len();
         let trip = triplets(sys, x, m0, a);
         let mut stats = self.reuse;
         stats.factorizations += 1;
         if n != self.n {
+            let coarse = self.coarse.take();
             *self = Self::fresh(n, trip)?;
+            self.coarse = coarse;
             stats.symbolic += 1;
             stats.assemblies += 1;
             self.reuse = stats;
@@ -257,7 +274,9 @@ impl SparseLuPrecond {
             Ok(()) => {}
             Err(_) if symbolic_reused => {
                 // not expected with faer 0.24 (its symbolic reads only the pattern): start afresh
+                let coarse = self.coarse.take();
                 *self = Self::fresh(n, trip)?;
+                self.coarse = coarse;
                 stats.symbolic += 1;
                 stats.assemblies += 1;
             }
@@ -267,17 +286,61 @@ impl SparseLuPrecond {
         Ok(())
     }
 
-    /// Solve `P z = r` in place.
+    /// Attach a coarse-mesh correction, factorized at `x` with shift `a`, and kept up to date by
+    /// [`SparseLuPrecond::refactor`]; `geometric`: whether the operator preconditioned has the
+    /// geometric term `(dM/dx ·) F` (Newton, continuation, eigenvalues) or not (the implicit
+    /// stepper's `W`). Where the coarse operator cannot be factorized at a state the
+    /// preconditioner is the local one alone.
+    pub fn with_coarse(
+        mut self,
+        space: Option<&Arc<CoarseSpace>>,
+        sys: &System,
+        x: &[Vec3],
+        a: f64,
+        geometric: bool,
+    ) -> SparseLuPrecond {
+        if let Some(space) = space {
+            if space.n_fine() == x.len() {
+                let f = space.factor(sys, x, a, geometric);
+                self.coarse = Some((space.clone(), geometric, f));
+            }
+        }
+        self
+    }
+
+    /// Whether a coarse correction is in use at the current state.
+    pub fn has_coarse(&self) -> bool {
+        matches!(self.coarse, Some((_, _, Some(_))))
+    }
+
+    /// Solve `P z = r` in place (with the coarse correction when attached: then `z` is the
+    /// two-level approximation of `J^-1 r`, see [`super::coarse`]).
     pub fn solve_in_place(&mut self, z: &mut [f64]) {
         assert_eq!(z.len(), self.n);
-        let lu = LuRef::<'_, usize, f64>::new_unchecked(&self.symbolic, &self.numeric);
-        let rhs = MatMut::from_column_major_slice_mut(z, self.n, 1);
-        lu.solve_in_place_with_conj(Conj::No, rhs, Par::Seq, MemStack::new(&mut self.stack));
+        if let Some((space, _, Some(f))) = &self.coarse {
+            let r = z.to_vec();
+            let (symbolic, numeric, stack, n) = (&self.symbolic, &self.numeric, &mut self.stack, self.n);
+            space.apply(f, &r, z, |w| local_solve(symbolic, numeric, stack, n, w));
+            return;
+        }
+        local_solve(&self.symbolic, &self.numeric, &mut self.stack, self.n, z);
     }
 
     pub fn dim(&self) -> usize {
         self.n
     }
+}
+
+fn local_solve(
+    symbolic: &SymbolicLu<usize>,
+    numeric: &NumericLu<usize, f64>,
+    stack: &mut MemBuffer,
+    n: usize,
+    z: &mut [f64],
+) {
+    let lu = LuRef::<'_, usize, f64>::new_unchecked(symbolic, numeric);
+    let rhs = MatMut::from_column_major_slice_mut(z, n, 1);
+    lu.solve_in_place_with_conj(Conj::No, rhs, Par::Seq, MemStack::new(stack));
 }
 
 impl Precond for SparseLuPrecond {
