@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# Paper Fig. 13 (fig:resb_all_csh) a and c: the Yeoh disc (c = 1e-4) and rectangle (c = 1e-5) in
+# biaxial extensional flow (flow.kind = biaxial), K_B = 1e-3, the paper meshes given explicitly
+# (disc 20 rings, 841 nodes; rectangle 16 cells on the short edge, 561 nodes, long edge on x),
+# regularized Stokeslet, direct sum. (The square, Fig. 13b, c = 1e-4, is
+# ../brinkman-alpha/results/reg_biaxial.)
+# Each case: the steady branch l(Ca) by `lamina continue --param ca` from the flat rest state,
+# folds located (manifest.json):
+#   disc_c1e-4, rect_c1e-5:   no eigenvalues (--eigs 0), the whole S-curve;
+#   disc_c1e-4_eigs, rect_c1e-5_eigs: the same branch around the folds with the 2 rightmost in-plane
+#     eigenvalues per point (--eigs 2 --eigs-in-plane: the branch is flat, z = 0 exactly, so in-
+#     and out-of-plane modes decouple; out-of-plane stability is not computed) and branch
+#     switching at any located symmetry-breaking branch point (--branches 2, the default).
+# From the repository root:  bash validation/biaxial-bistability/run.sh   (ONLY="disc_c1e-4" for a subset)
+# (LAMINA=path/to/lamina to use a built binary; WORK=folder for the full run folders.)
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+if [ -z "${LAMINA:-}" ]; then cargo build --release --quiet; fi
+B=${LAMINA:-./target/release/lamina}
+W=${WORK:-runs/biaxial-bistability}
+R=validation/biaxial-bistability/results
+mkdir -p "$W" "$R"
+export RAYON_NUM_THREADS=1
+T="/usr/bin/time -f wall_s=%e,maxrss_kb=%M,load=%P"
+S="--set flow.kind=biaxial --threads 1 --force --ds 0.02 --ds-max 0.3"
+DISC="--set sheet.shape=disc --set sheet.resolution=20 --set c=1e-4"
+RECT="--set sheet.shape=rectangle --set sheet.resolution=16 --set c=1e-5"
+cases=(
+  "disc_c1e-4|--from 0.3 --to 0.5 --max-points 40 --eigs 0 $DISC"
+  "rect_c1e-5|--from 0.25 --to 0.5 --max-points 60 --eigs 0 $RECT"
+  "disc_c1e-4_eigs|--from 0.33 --to 0.42 --max-points 30 --eigs 2 --eigs-in-plane $DISC"
+  "rect_c1e-5_eigs|--from 0.37 --to 0.41 --max-points 30 --eigs 2 --eigs-in-plane $RECT"
+)
+for c in "${cases[@]}"; do
+  name=${c%%|*}; args=${c#*|}
+  if [ -n "${ONLY:-}" ] && [[ " $ONLY " != *" $name "* ]]; then continue; fi
+  # shellcheck disable=SC2086
+  $T $B continue --param ca $args $S --out "$W/$name" > "$W/$name.txt" 2> "$W/$name.log" || echo "$name failed" >&2
+  mkdir -p "$R/$name"
+  cp "$W/$name/branch.csv" "$W/$name/branch.svg" "$W/$name/manifest.json" "$W/$name.txt" "$W/$name.log" "$R/$name/" || true
+done
+python3 validation/biaxial-bistability/postprocess.py
