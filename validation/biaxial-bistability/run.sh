@@ -29,7 +29,7 @@ cases=(
   "disc_c1e-4|--from 0.3 --to 0.5 --max-points 40 --eigs 0 $DISC"
   "rect_c1e-5|--from 0.25 --to 0.5 --max-points 60 --eigs 0 $RECT"
   "disc_c1e-4_eigs|--from 0.33 --to 0.42 --max-points 30 --eigs 2 --eigs-in-plane $DISC"
-  "rect_c1e-5_eigs|--from 0.37 --to 0.41 --max-points 30 --eigs 2 --eigs-in-plane $RECT"
+  "rect_c1e-5_eigs|--from 0.385 --to 0.40 --max-points 30 --eigs 2 --eigs-in-plane $RECT"
 )
 for c in "${cases[@]}"; do
   name=${c%%|*}; args=${c#*|}
