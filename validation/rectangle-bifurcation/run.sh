@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Paper Fig. 10 b and d (fig:resp_rect_csh): the Yeoh rectangle (2 x 1, long edge along x) in
+# planar extension at c = 1e-5 (b) and c = 3e-4 (d), K_B = 1e-3, the paper mesh (16 cells on the
+# short edge, 561 nodes, given explicitly), regularized Stokeslet, direct sum. As
+# ../rectangle-pitchfork (c = 7e-5, Fig. 10c): the steady branch from the flat rest state by
+# `lamina continue --param ca` with the 2 rightmost in-plane eigenvalues per point
+# (--eigs 2 --eigs-in-plane: the branch is flat, z = 0 exactly; out-of-plane stability is not
+# computed, see ../rectangle-pitchfork section 2), folds and the mirror-breaking branch point
+# located, and the branch switched onto there followed (--branches 2); --max-points is per branch.
+# From the repository root:  bash validation/rectangle-bifurcation/run.sh   (ONLY="c1e-5" for a subset)
+# (LAMINA=path/to/lamina to use a built binary; WORK=folder for the full run folders.)
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+if [ -z "${LAMINA:-}" ]; then cargo build --release --quiet; fi
+B=${LAMINA:-./target/release/lamina}
+W=${WORK:-runs/rectangle-bifurcation}
+R=validation/rectangle-bifurcation/results
+mkdir -p "$W" "$R"
+export RAYON_NUM_THREADS=1
+T="/usr/bin/time -f wall_s=%e,maxrss_kb=%M,load=%P"
+S="--set sheet.shape=rectangle --set sheet.resolution=16 --threads 1 --force --ds 0.05 --ds-max 0.3"
+E="--eigs 2 --eigs-in-plane --branches 2"
+# *_noeigs: the symmetric branch alone, folds only (--eigs 0: no stability, no branch points),
+# cheap, to place the ranges of the eigenvalue runs
+cases=(
+  "c1e-5_noeigs|--from 0.18 --to 0.27 --max-points 60 --eigs 0 --set c=1e-5"
+  "c3e-4_noeigs|--from 0.18 --to 0.3 --max-points 60 --eigs 0 --set c=3e-4"
+  "c1e-5|--from 0.2 --to 0.24 --max-points 25 $E --set c=1e-5"
+  "c3e-4|--from 0.2 --to 0.28 --max-points 20 $E --set c=3e-4"
+)
+for c in "${cases[@]}"; do
+  name=${c%%|*}; args=${c#*|}
+  if [ -n "${ONLY:-}" ] && [[ " $ONLY " != *" $name "* ]]; then continue; fi
+  # shellcheck disable=SC2086
+  $T $B continue --param ca $args $S --out "$W/$name" > "$W/$name.txt" 2> "$W/$name.log" || echo "$name failed" >&2
+  mkdir -p "$R/$name"
+  cp "$W/$name/branch.csv" "$W/$name/branch.svg" "$W/$name/manifest.json" "$W/$name.txt" "$W/$name.log" "$R/$name/" || true
+done
+python3 validation/rectangle-bifurcation/postprocess.py
