@@ -60,7 +60,7 @@ for d in cases + refs:
     r = dict(case=os.path.relpath(d, R), shape=sc["sheet"]["shape"], res=sc["sheet"]["resolution"], c=sc["c"],
              points=len(b["param"]), eigs=m.get("eigs", 0),
              folds=" ".join("%.6f (l %.3f)" % (f["param"], f["l"]) for f in folds),
-             branch_points=" ".join("%.6f (l %.3f)" % (f["param"], f["l"]) for f in m.get("branch_points", [])),
+             branch_points=" ".join("%s %.6f (l %.3f)" % ("located" if f["kind"] == "branch_point" else "unlocated candidate", f["param"], f["l"]) for f in m.get("branch_points", [])),
              ca_first=b["param"][0], ca_last=b["param"][-1], l_last=b["l"][-1],
              lz_max=float(np.nanmax(np.abs(b["lz"]))), wall_s=wall(d), message=m.get("message", ""))
     if len(folds) >= 2:
