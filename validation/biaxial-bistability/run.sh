@@ -39,4 +39,21 @@ for c in "${cases[@]}"; do
   mkdir -p "$R/$name"
   cp "$W/$name/branch.csv" "$W/$name/branch.svg" "$W/$name/manifest.json" "$W/$name.txt" "$W/$name.log" "$R/$name/" || true
 done
+# The stretched rectangle's in-plane instability by time stepping: from the last point of
+# rect_c1e-5_eigs (Ca = 0.4061668634, l = 15.545, 2 unstable in-plane eigenvalues 0.258, 0.213)
+# with a seeded perturbation (init.noise = 1e-3 l_min), the steady stop off (t = 0..40); then
+# continued from its end state (time restarts at 0) to t = 150 with the default stop.
+if [ -z "${ONLY:-}" ] || [[ " $ONLY " == *" rect_biax_perturbed "* ]]; then
+  P="--set sheet.shape=rectangle --set sheet.resolution=16 --set c=1e-5 --set flow.kind=biaxial --set ca=0.4061668634 --set time.method=imex --set output.every=0.5 --threads 1 --force"
+  # shellcheck disable=SC2086
+  $T $B run $P --set init.from="$W/rect_c1e-5_eigs" --set init.noise=1e-3 --set stop.t_max=40 --set stop.steady_tol=1e-12 \
+    --set output.frames_every=20 --out "$W/rect_biax_perturbed" > "$W/rect_biax_perturbed.txt" 2>&1
+  # shellcheck disable=SC2086
+  $T $B run $P --set init.from="$W/rect_biax_perturbed" --set stop.t_max=150 --set output.frames_every=25 \
+    --out "$W/rect_biax_perturbed2" > "$W/rect_biax_perturbed2.txt" 2>&1
+  for d in rect_biax_perturbed rect_biax_perturbed2; do
+    mkdir -p "$R/$d"
+    cp "$W/$d/observables.csv" "$W/$d/manifest.json" "$W/$d.txt" "$R/$d/"
+  done
+fi
 python3 validation/biaxial-bistability/postprocess.py

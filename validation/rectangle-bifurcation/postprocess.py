@@ -71,8 +71,12 @@ except ImportError:
     print("matplotlib missing: no plot")
     raise SystemExit(0)
 
+noeigs = {c: b for (name, c, m, b) in data if name.endswith("_noeigs")}
+data = [x for x in data if not x[0].endswith("_noeigs")]
 fig, axs = plt.subplots(2, len(data), figsize=(5 * len(data), 8), squeeze=False)
 for j, (name, c, m, b) in enumerate(data):
+    if c in noeigs:
+        axs[0, j].plot(noeigs[c]["param"], noeigs[c]["l"], "--", color="0.6", label="symmetric, --eigs 0 (wider range)")
     for k in np.unique(b["branch"]):
         s = b["branch"] == k
         col = "k" if k == 0 else "tab:orange"
