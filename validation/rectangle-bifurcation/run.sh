@@ -18,15 +18,21 @@ R=validation/rectangle-bifurcation/results
 mkdir -p "$W" "$R"
 export RAYON_NUM_THREADS=1
 T="/usr/bin/time -f wall_s=%e,maxrss_kb=%M,load=%P"
-S="--set sheet.shape=rectangle --set sheet.resolution=16 --threads 1 --force --ds 0.05 --ds-max 0.3"
+S="--set sheet.shape=rectangle --set sheet.resolution=16 --threads 1 --force"
 E="--eigs 2 --eigs-in-plane --branches 2"
 # *_noeigs: the symmetric branch alone, folds only (--eigs 0: no stability, no branch points),
 # cheap, to place the ranges of the eigenvalue runs
 cases=(
-  "c1e-5_noeigs|--from 0.18 --to 0.27 --max-points 60 --eigs 0 --set c=1e-5"
-  "c3e-4_noeigs|--from 0.18 --to 0.3 --max-points 60 --eigs 0 --set c=3e-4"
-  "c1e-5|--from 0.2 --to 0.24 --max-points 25 $E --set c=1e-5"
-  "c3e-4|--from 0.2 --to 0.28 --max-points 20 $E --set c=3e-4"
+  "c1e-5_noeigs|--from 0.18 --to 0.27 --max-points 60 --eigs 0 --set c=1e-5 --ds 0.05 --ds-max 0.3"
+  "c3e-4_noeigs|--from 0.18 --to 0.3 --max-points 60 --eigs 0 --set c=3e-4 --ds 0.05 --ds-max 0.3"
+  "c1e-5|--from 0.2 --to 0.24 --max-points 25 $E --set c=1e-5 --ds 0.05 --ds-max 0.3"
+  "c3e-4|--from 0.2 --to 0.28 --max-points 20 $E --set c=3e-4 --ds 0.05 --ds-max 0.3"
+  # c1e-5 stepped over the pitchfork together with the fold (ds up to 0.3): the same branch near
+  # the fold with steps up to 0.06, in a narrow range (so that branch 0 ends soon and the branch
+  # point is located and switched onto); c3e-4_pitchfork the same around the expected branch
+  # point of c = 3e-4 (l ~ 6.4, as at c = 7e-5)
+  "c1e-5_pitchfork|--from 0.228 --to 0.2295 --max-points 12 $E --set c=1e-5 --ds 0.02 --ds-max 0.06"
+  "c3e-4_pitchfork|--from 0.245 --to 0.262 --max-points 8 $E --set c=3e-4 --ds 0.05 --ds-max 0.1"
 )
 for c in "${cases[@]}"; do
   name=${c%%|*}; args=${c#*|}
