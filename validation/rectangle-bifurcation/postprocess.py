@@ -75,14 +75,15 @@ noeigs = {c: b for (name, c, m, b) in data if name.endswith("_noeigs")}
 data = [x for x in data if not x[0].endswith("_noeigs")]
 fig, axs = plt.subplots(2, len(data), figsize=(5 * len(data), 8), squeeze=False)
 for j, (name, c, m, b) in enumerate(data):
-    if c in noeigs:
+    if c in noeigs and not name.endswith("_pitchfork"):
         axs[0, j].plot(noeigs[c]["param"], noeigs[c]["l"], "--", color="0.6", label="symmetric, --eigs 0 (wider range)")
     for k in np.unique(b["branch"]):
         s = b["branch"] == k
         col = "k" if k == 0 else "tab:orange"
         lab = "symmetric (branch 0)" if k == 0 else "tilted (branch %d)" % k
         for i, (key, ax) in enumerate([("l", axs[0, j]), ("mirror_y", axs[1, j])]):
-            ax.plot(b["param"][s], b[key][s], "-", color=col, label=lab if i == 0 else None)
+            ln = s & (b["branch_point"] != 1)  # the located branch point's row comes last: no line through it
+            ax.plot(b["param"][ln], b[key][ln], "-", color=col, label=lab if i == 0 else None)
             crit = (b["fold"] == 1) | (b["branch_point"] == 1)
             st = s & (b["unstable"] == 0) & ~crit
             un = s & (b["unstable"] > 0)
