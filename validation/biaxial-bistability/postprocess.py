@@ -47,7 +47,7 @@ def case(d):
     return m, b, folds
 
 
-cases = sorted(d for d in glob.glob(os.path.join(R, "*")) if os.path.exists(os.path.join(d, "manifest.json")))
+cases = sorted(d for d in glob.glob(os.path.join(R, "*")) if os.path.exists(os.path.join(d, "branch.csv")))
 refs = [os.path.join(V, "brinkman-alpha", "results", "reg_biaxial"),
         os.path.join(V, "critical-ca-shapes", "results", "disc_biaxial"),
         os.path.join(V, "critical-ca-shapes", "results", "rectangle_biaxial")]

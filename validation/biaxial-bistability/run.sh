@@ -30,6 +30,9 @@ cases=(
   "rect_c1e-5|--from 0.25 --to 0.5 --max-points 60 --eigs 0 $RECT"
   "disc_c1e-4_eigs|--from 0.33 --to 0.42 --max-points 30 --eigs 2 --eigs-in-plane $DISC"
   "rect_c1e-5_eigs|--from 0.385 --to 0.40 --max-points 30 --eigs 2 --eigs-in-plane $RECT"
+  # phase-diagram points (Fig. 13 d, f) at a second c, folds only, around the folds
+  "disc_c3e-4|--from 0.37 --to 0.45 --max-points 30 --eigs 0 --set sheet.shape=disc --set sheet.resolution=20 --set c=3e-4"
+  "rect_c3e-5|--from 0.38 --to 0.41 --max-points 30 --eigs 0 --set sheet.shape=rectangle --set sheet.resolution=16 --set c=3e-5"
 )
 for c in "${cases[@]}"; do
   name=${c%%|*}; args=${c#*|}
