@@ -589,10 +589,15 @@ fn follow(
         // a fold between last and s?
         let mut folded = false;
         if t.p.signum() != last.tangent.p.signum() && last.tangent.p != 0.0 {
-            if let Some((fs, ft)) = cont.locate_fold(&last.state, &last.tangent, ds)? {
+            let apps0 = cont.mobility_applications;
+            if let Some((fs, ft)) = cont.locate_fold(&last.state, &last.tangent, ds, &s, &t)? {
                 let l = extent(&fs.x, axis);
                 if !quiet {
-                    eprintln!("  fold at {param} = {:.8}, l = {l:.5}", fs.p);
+                    eprintln!(
+                        "  fold at {param} = {:.8}, l = {l:.5} ({} mobility applications)",
+                        fs.p,
+                        cont.mobility_applications - apps0
+                    );
                 }
                 folds.push(Special {
                     param: fs.p,

@@ -22,10 +22,13 @@
 //! fails halves it and retries (down to `ds_min`).
 //!
 //! # Folds
-//! A fold (turning point) is where `tau_p` changes sign. It is located by bisection on the
-//! arclength from the last point before the sign change: each trial point is corrected and its
-//! tangent's `tau_p` evaluated, until the bracket in `p` is below `fold_tol` (1e-7 by default,
-//! so the fold parameter is known to better than 1e-6).
+//! A fold (turning point) is where `tau_p` changes sign. It is located on the arclength from the
+//! last point before the sign change by Illinois regula falsi on `tau_p(s)` (smooth and simple
+//! through a fold): each trial point is corrected and its tangent's `tau_p` evaluated, until the
+//! bracket in `p` is below `fold_tol` (1e-7 by default, so the fold parameter is known to better
+//! than 1e-6), or after [`FOLD_TRIALS`] trials; the trial with the smallest `|tau_p|` is the
+//! fold. It replaced bisection, which needed about 25 trials per fold on the paper's S-curve
+//! (validation/newton/README.md, "Coarse correction and fold location").
 //!
 //! # Stability
 //! With `eigs > 0`, the rightmost eigenvalues ([`super::eigs`]) are computed at every point and
@@ -59,6 +62,16 @@ use super::precond::SparseLuPrecond;
 use crate::model::system::SimError;
 use crate::run::steady::Prepared;
 use crate::Vec3;
+
+/// Relative GMRES tolerance of the tangent's bordered solve. The Jacobian products difference
+/// the mobility one-sidedly (`~1e-8` relative, [`super::jacobian`]), so GMRES stagnates near that
+/// level: at 1e-10 every tangent ran to the 800-iteration cap, and on the 10-ring `c = 2e-5`
+/// S-curve the tangents were 90% of the 46440 mobility applications. At 1e-7 the run takes
+/// 19502 with the same folds to 8 digits (validation/newton/README.md).
+pub const TANGENT_RTOL: f64 = 1e-7;
+
+/// Trials of the fold location at most (module docs, "Folds").
+pub const FOLD_TRIALS: usize = 40;
 
 /// Continuation settings.
 #[derive(Clone, Debug)]
@@ -460,7 +473,7 @@ impl<'a> Continuation<'a> {
         };
         let mut rhs = vec![0.0; n3 + k];
         rhs[n3 + k - 1] = 1.0;
-        let (z, it) = self.bordered_solve(&lp, &gp, &row, &rhs, 1e-10)?;
+        let (z, it) = self.bordered_solve(&lp, &gp, &row, &rhs, TANGENT_RTOL)?;
         let mut tx = z[..n3].to_vec();
         project_mean_free(&mut tx);
         let lam = if k == 2 { z[n3] } else { 0.0 };
@@ -565,27 +578,54 @@ impl<'a> Continuation<'a> {
         Ok((e, Some(u)))
     }
 
-    /// Locate a fold between `a` (with tangent `ta`, `tau_p` of one sign) and the point at
-    /// arclength `ds` from it (opposite sign), by bisection on the arclength.
-    pub fn locate_fold(&mut self, a: &State, ta: &Tangent, ds: f64) -> Result<Option<(State, Tangent)>, SimError> {
-        let sign0 = ta.p.signum();
-        let (mut lo, mut hi) = (0.0, ds);
+    /// Locate a fold between `a` (with tangent `ta`, `tau_p` of one sign) and `b`, the point at
+    /// arclength `ds` from it (tangent `tb`, opposite sign), by Illinois regula falsi on the
+    /// arclength (module docs).
+    pub fn locate_fold(
+        &mut self,
+        a: &State,
+        ta: &Tangent,
+        ds: f64,
+        b: &State,
+        tb: &Tangent,
+    ) -> Result<Option<(State, Tangent)>, SimError> {
+        let (mut s_lo, mut f_lo, mut p_lo) = (0.0, ta.p, a.p);
+        let (mut s_hi, mut f_hi, mut p_hi) = (ds, tb.p, b.p);
         let mut best: Option<(State, Tangent)> = None;
-        let mut p_lo = a.p;
-        let mut p_hi = f64::NAN;
-        for _ in 0..60 {
-            let mid = 0.5 * (lo + hi);
-            let Some((s, _, _, _)) = self.correct(a, ta, mid)? else { break };
+        let mut side = 0i32;
+        // each trial is predicted from the bracket's lower end (the nearest solution on the
+        // near side of the fold), so its corrector starts close
+        let mut base: (State, Tangent) = (a.clone(), ta.clone());
+        for _ in 0..FOLD_TRIALS {
+            let sm = (s_lo * f_hi - s_hi * f_lo) / (f_hi - f_lo);
+            let sm = if sm.is_finite() && sm > s_lo && sm < s_hi { sm } else { 0.5 * (s_lo + s_hi) };
+            let Some((s, _, _, _)) = self.correct(&base.0, &base.1, sm - s_lo)? else { break };
             let (t, _) = self.tangent(&s, Some(ta), 0.0)?;
-            if t.p.signum() == sign0 {
-                lo = mid;
-                p_lo = s.p;
-            } else {
-                hi = mid;
-                p_hi = s.p;
+            let f = t.p;
+            let p_now = s.p;
+            let lower = f * f_lo > 0.0;
+            if lower {
+                base = (s.clone(), t.clone());
             }
-            best = Some((s, t));
-            if (p_hi - p_lo).abs() < self.opts.fold_tol || (hi - lo) < 1e-12 {
+            let better = best.as_ref().map(|(_, bt)| f.abs() < bt.p.abs()).unwrap_or(true);
+            if better {
+                best = Some((s, t));
+            }
+            // Illinois: halve the retained end's value when the same end is kept twice
+            if lower {
+                (s_lo, f_lo, p_lo) = (sm, f, p_now);
+                if side == -1 {
+                    f_hi *= 0.5;
+                }
+                side = -1;
+            } else {
+                (s_hi, f_hi, p_hi) = (sm, f, p_now);
+                if side == 1 {
+                    f_lo *= 0.5;
+                }
+                side = 1;
+            }
+            if (p_hi - p_lo).abs() < self.opts.fold_tol || (s_hi - s_lo) < 1e-12 || f == 0.0 {
                 break;
             }
         }
