@@ -64,11 +64,13 @@ use crate::run::steady::Prepared;
 use crate::Vec3;
 
 /// Relative GMRES tolerance of the tangent's bordered solve. The Jacobian products difference
-/// the mobility one-sidedly (`~1e-8` relative, [`super::jacobian`]), so GMRES stagnates near that
-/// level: at 1e-10 every tangent ran to the 800-iteration cap, and on the 10-ring `c = 2e-5`
-/// S-curve the tangents were 90% of the 46440 mobility applications. At 1e-7 the run takes
-/// 19502 with the same folds to 8 digits (validation/newton/README.md).
-pub const TANGENT_RTOL: f64 = 1e-7;
+/// the mobility one-sidedly (`~1e-8` relative, [`super::jacobian`]), so GMRES can stagnate above
+/// this: on the 10-ring `c = 2e-5` S-curve 26 tangents ran to the 800-iteration cap (90% of its
+/// 46440 mobility applications; 19502 at 1e-7, same folds to 8 digits). On the paper mesh,
+/// though, 1e-7 took more in all (61199 against 53567: less accurate tangents, longer
+/// correctors), so 1e-10 stays until a stagnation-aware stop is measured on both
+/// (validation/newton/README.md, "Coarse correction and fold location").
+pub const TANGENT_RTOL: f64 = 1e-10;
 
 /// Trials of the fold location at most (module docs, "Folds").
 pub const FOLD_TRIALS: usize = 40;
