@@ -10,7 +10,12 @@ import json
 import os
 import re
 
+import sys
+
 import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "common"))
+from post import read_branch  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 R = os.path.join(HERE, "results")
@@ -18,18 +23,7 @@ V = os.path.join(HERE, "..")
 
 
 def branch(d):
-    with open(os.path.join(d, "branch.csv")) as f:
-        rows = list(csv.DictReader(f))
-    out = {}
-    for k in rows[0]:
-        vals = []
-        for r in rows:
-            try:
-                vals.append(float(r[k]))
-            except ValueError:
-                vals.append(np.nan)
-        out[k] = np.array(vals)
-    return out
+    return read_branch(d)
 
 
 def wall(d):

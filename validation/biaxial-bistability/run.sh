@@ -34,14 +34,9 @@ cases=(
   "disc_c3e-4|--from 0.37 --to 0.45 --max-points 30 --eigs 0 --set sheet.shape=disc --set sheet.resolution=20 --set c=3e-4"
   "rect_c3e-5|--from 0.38 --to 0.41 --max-points 30 --eigs 0 --set sheet.shape=rectangle --set sheet.resolution=16 --set c=3e-5"
 )
-for c in "${cases[@]}"; do
-  name=${c%%|*}; args=${c#*|}
-  if [ -n "${ONLY:-}" ] && [[ " $ONLY " != *" $name "* ]]; then continue; fi
-  # shellcheck disable=SC2086
-  $T $B continue --param ca $args $S --out "$W/$name" > "$W/$name.txt" 2> "$W/$name.log" || echo "$name failed" >&2
-  mkdir -p "$R/$name"
-  cp "$W/$name/branch.csv" "$W/$name/branch.svg" "$W/$name/manifest.json" "$W/$name.txt" "$W/$name.log" "$R/$name/" || true
-done
+# shellcheck source=../common/continue_cases.sh
+source validation/common/continue_cases.sh
+run_continue_cases "${cases[@]}"
 # The stretched rectangle's in-plane instability by time stepping: from the last point of
 # rect_c1e-5_eigs (Ca = 0.4061668634, l = 15.545, 2 unstable in-plane eigenvalues 0.258, 0.213)
 # with a seeded perturbation (init.noise = 1e-3 l_min), the steady stop off (t = 0..40); then

@@ -43,6 +43,23 @@ def col(obs, *names):
     raise KeyError(f"none of {names} in observables columns {list(obs)}")
 
 
+def read_branch(run_dir):
+    """The columns of a `lamina continue` folder's branch.csv as float arrays (NaN where a cell
+    is not a number, e.g. an empty `unstable`)."""
+    with open(os.path.join(run_dir, "branch.csv")) as f:
+        rows = list(csv.DictReader(f))
+    out = {}
+    for k in rows[0]:
+        vals = []
+        for r in rows:
+            try:
+                vals.append(float(r[k]))
+            except ValueError:
+                vals.append(np.nan)
+        out[k] = np.array(vals)
+    return out
+
+
 def read_manifest(run_dir):
     p = os.path.join(run_dir, "manifest.json")
     if not os.path.exists(p):

@@ -9,24 +9,19 @@ import json
 import os
 import re
 
+import sys
+
 import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "common"))
+from post import read_branch  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 R = os.path.join(HERE, "results")
 
 
 def load(d):
-    rows = list(csv.DictReader(open(os.path.join(d, "branch.csv"))))
-    b = {}
-    for k in rows[0]:
-        v = []
-        for r in rows:
-            try:
-                v.append(float(r[k]))
-            except ValueError:
-                v.append(np.nan)
-        b[k] = np.array(v)
-    return json.load(open(os.path.join(d, "manifest.json"))), b
+    return json.load(open(os.path.join(d, "manifest.json"))), read_branch(d)
 
 
 def wall(d):

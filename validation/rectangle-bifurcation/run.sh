@@ -34,12 +34,7 @@ cases=(
   "c1e-5_pitchfork|--from 0.228 --to 0.2295 --max-points 12 $E --set c=1e-5 --ds 0.02 --ds-max 0.06"
   "c3e-4_pitchfork|--from 0.245 --to 0.262 --max-points 8 $E --set c=3e-4 --ds 0.05 --ds-max 0.1"
 )
-for c in "${cases[@]}"; do
-  name=${c%%|*}; args=${c#*|}
-  if [ -n "${ONLY:-}" ] && [[ " $ONLY " != *" $name "* ]]; then continue; fi
-  # shellcheck disable=SC2086
-  $T $B continue --param ca $args $S --out "$W/$name" > "$W/$name.txt" 2> "$W/$name.log" || echo "$name failed" >&2
-  mkdir -p "$R/$name"
-  cp "$W/$name/branch.csv" "$W/$name/branch.svg" "$W/$name/manifest.json" "$W/$name.txt" "$W/$name.log" "$R/$name/" || true
-done
+# shellcheck source=../common/continue_cases.sh
+source validation/common/continue_cases.sh
+run_continue_cases "${cases[@]}"
 python3 validation/rectangle-bifurcation/postprocess.py
