@@ -55,6 +55,12 @@ pub trait Mobility: Send {
     /// too far (more than `lamina_fmm::engine::FROZEN_SLACK` leaf half-widths outside their
     /// leaves) give an error. No-op for the direct sum.
     fn set_frozen(&mut self, _frozen: bool) {}
+    /// The kernel, where an application to `n` nodes is the exact direct sum (then the Jacobian's
+    /// geometric term can be summed exactly too, `crate::solve::jacobian::geometric_direct`, at
+    /// comparable O(N^2) cost); `None` for the FMM.
+    fn direct_kernel(&self, _n: usize) -> Option<KernelSpec> {
+        None
+    }
     /// Statistics of the last FMM evaluation, where there is one (for the caller to report).
     fn fmm_stats(&self) -> Option<lamina_fmm::Stats> {
         None
@@ -213,6 +219,9 @@ impl Mobility for DirectMobility {
         out.iter_mut().for_each(|o| *o = [0.0; 3]);
         self.kernel.accumulate(targets, src.view(), out, true);
         Ok(())
+    }
+    fn direct_kernel(&self, _n: usize) -> Option<KernelSpec> {
+        Some(self.kernel)
     }
 }
 
@@ -469,6 +478,13 @@ impl Mobility for AutoMobility {
     }
     fn set_frozen(&mut self, frozen: bool) {
         self.fmm.set_frozen(frozen)
+    }
+    fn direct_kernel(&self, n: usize) -> Option<KernelSpec> {
+        if n < self.crossover {
+            self.direct.direct_kernel(n)
+        } else {
+            None
+        }
     }
     fn fmm_stats(&self) -> Option<lamina_fmm::Stats> {
         self.fmm_last.then(|| self.fmm.last.clone())

@@ -56,20 +56,21 @@
 use super::eigs::{project_mean_free, rightmost_eigenvalues, unstable_deforming_count, Eig, EigOptions};
 
 use super::jacobian::{JvpScratch, LinPoint};
-use super::krylov::{dot, gmres, GmresOpts, LinOp, Precond};
+use super::krylov::{dot, gmres, gmres_linear, GmresOpts, LinOp, Precond};
 use super::newton::{pinning_shift, residual, shift, Phase};
 use super::precond::SparseLuPrecond;
 use crate::model::system::SimError;
 use crate::run::steady::Prepared;
 use crate::Vec3;
 
-/// Relative GMRES tolerance of the tangent's bordered solve. The Jacobian products difference
-/// the mobility one-sidedly (`~1e-8` relative, [`super::jacobian`]), so GMRES can stagnate above
-/// this: on the 10-ring `c = 2e-5` S-curve 26 tangents ran to the 800-iteration cap (90% of its
-/// 46440 mobility applications; 19502 at 1e-7, same folds to 8 digits). On the paper mesh,
-/// though, 1e-7 took more in all (61199 against 53567: less accurate tangents, longer
-/// correctors), so 1e-10 stays until a stagnation-aware stop is measured on both
-/// (validation/newton/README.md, "Coarse correction and fold location").
+/// Relative GMRES tolerance of the tangent's bordered solve. A one-sided difference in the
+/// Jacobian products (`~1e-8` relative, [`super::jacobian`]) cannot reach it: GMRES stagnated to
+/// its 800-iteration cap at nearly every point of the `c = 2e-5` S-curve (46440 mobility
+/// applications on 10 rings, 53567 on the paper mesh). So the tangent's products sum the
+/// geometric term exactly where the mobility is the direct sum ([`Continuation::tangent`]:
+/// linear to round-off: 3170 and 4280 applications, for the same folds to 8 digits;
+/// validation/newton/README.md, "Exact tangents"); with the FMM the one-sided difference stays
+/// and GMRES ends on stagnation ([`super::krylov::STALL_RATIO`]).
 pub const TANGENT_RTOL: f64 = 1e-10;
 
 /// Trials of the fold location at most (module docs, "Folds").
@@ -259,7 +260,7 @@ impl LinOp for ContOp<'_> {
         self.w.as_flattened_mut().copy_from_slice(&z[..n3]);
         project_mean_free(self.w.as_flattened_mut());
         self.prep.sys.jvp(self.lp, &self.w, &mut self.jw, &mut self.scratch)?;
-        self.apps += 2;
+        self.apps += self.scratch.mobility_applications();
         let jw = self.jw.as_flattened();
         let (ilam, ip) = match self.t {
             Some(_) => (Some(n3), n3 + 1),
@@ -408,6 +409,7 @@ impl<'a> Continuation<'a> {
         tau: &Tangent,
         rhs: &[f64],
         rtol: f64,
+        scratch: JvpScratch,
     ) -> Result<(Vec<f64>, usize), SimError> {
         let n = lp.x.len();
         let n3 = 3 * n;
@@ -447,16 +449,30 @@ impl<'a> Continuation<'a> {
             t: t.as_deref(),
             gp,
             tau,
-            scratch: JvpScratch::default(),
+            scratch,
             w: vec![[0.0; 3]; n],
             jw: vec![[0.0; 3]; n],
             apps: 0,
         };
         let gopts = GmresOpts { restart: 80, max_iter: 800, rtol, atol: 0.0 };
-        let st = gmres(&mut op, &mut bp, rhs, &mut zsol, &gopts);
+        let st = if op.scratch.exact.is_some() {
+            gmres_linear(&mut op, &mut bp, rhs, &mut zsol, &gopts)
+        } else {
+            gmres(&mut op, &mut bp, rhs, &mut zsol, &gopts)
+        };
         self.mobility_applications += op.apps;
         self.pc_kept = Some(bp.p);
         Ok((zsol, st?.iters))
+    }
+
+    /// The Jacobian products of the tangent's solve: the geometric term summed exactly where the
+    /// mobility is the direct sum (then the product is linear to round-off and GMRES reaches
+    /// [`TANGENT_RTOL`]), the one-sided difference otherwise (GMRES then stops on stagnation).
+    fn tangent_scratch(&self, n: usize) -> JvpScratch {
+        match self.prep.sys.mobility.direct_kernel(n) {
+            Some(k) => JvpScratch::exact(k),
+            None => JvpScratch::default(),
+        }
     }
 
     /// The unit tangent at a solution, oriented along `prev` (or with `tau_p` of sign `dir`).
@@ -475,7 +491,8 @@ impl<'a> Continuation<'a> {
         };
         let mut rhs = vec![0.0; n3 + k];
         rhs[n3 + k - 1] = 1.0;
-        let (z, it) = self.bordered_solve(&lp, &gp, &row, &rhs, TANGENT_RTOL)?;
+        let scratch = self.tangent_scratch(n);
+        let (z, it) = self.bordered_solve(&lp, &gp, &row, &rhs, TANGENT_RTOL, scratch)?;
         let mut tx = z[..n3].to_vec();
         project_mean_free(&mut tx);
         let lam = if k == 2 { z[n3] } else { 0.0 };
@@ -539,7 +556,9 @@ impl<'a> Continuation<'a> {
             let mut rhs = res.r.clone();
             rhs.push(-arc);
             let eta = (0.01 * res.rel.sqrt()).clamp(1e-9, 1e-3);
-            let (z, gi) = self.bordered_solve(&res.lp, &gp, tau, &rhs, eta)?;
+            // the corrector's inexact solves keep the cheaper one-sided product (the exact geometric
+            // sum costs more than a direct-sum application: 10-ring S-curve 12.3 s against 8.8 s)
+            let (z, gi) = self.bordered_solve(&res.lp, &gp, tau, &rhs, eta, JvpScratch::default())?;
             gm_total += gi;
             for i in 0..n {
                 for c in 0..3 {

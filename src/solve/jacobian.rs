@@ -56,6 +56,18 @@ impl JvpScratch {
         JvpScratch { central: true, ..Default::default() }
     }
 
+    /// Mobility applications per product: one for `M (K w)`, plus one (one-sided, `M(x) F`
+    /// cached) or two (central) for the geometric term's difference, none for the exact sum.
+    pub fn mobility_applications(&self) -> usize {
+        if self.exact.is_some() {
+            1
+        } else if self.central {
+            3
+        } else {
+            2
+        }
+    }
+
     /// The geometric term by the exact direct sum of [`geometric_direct`]: the product is then
     /// linear in `w` to round-off, which the eigensolver's tight inner solves need.
     pub fn exact(kernel: lamina_kernels::KernelSpec) -> JvpScratch {

@@ -99,7 +99,8 @@ pub struct GmresStats {
 }
 
 /// Solve `A x = b` from the initial guess in `x` (restarted flexible GMRES, right-preconditioned).
-/// Convergence is confirmed on the true residual (one more application).
+/// Convergence is confirmed on the true residual (one more application). A restart cycle that
+/// cuts the true residual by less than [`STALL_RATIO`] ends the solve unconverged (stagnation).
 pub fn gmres(
     a: &mut dyn LinOp,
     p: &mut dyn Precond,
@@ -122,6 +123,10 @@ pub fn gmres_linear(
 ) -> Result<GmresStats, SimError> {
     gmres_impl(a, p, b, x, opts, true)
 }
+
+/// A restart cycle that leaves the true residual above this fraction of its value at the cycle's
+/// start ends the solve, unconverged (stagnation; see [`gmres`]).
+pub const STALL_RATIO: f64 = 0.9;
 
 fn gmres_impl(
     a: &mut dyn LinOp,
@@ -149,6 +154,7 @@ fn gmres_impl(
     let mut v: Vec<Vec<f64>> = Vec::with_capacity(m + 1);
     let mut z: Vec<Vec<f64>> = Vec::with_capacity(m);
     let mut first = true;
+    let mut prev_beta: Option<f64> = None;
     loop {
         // r = b - A x (no application for a zero initial guess: A 0 = 0)
         if first && x.iter().all(|v| *v == 0.0) {
@@ -169,6 +175,16 @@ fn gmres_impl(
         if st.iters >= opts.max_iter {
             return Ok(st);
         }
+        // stagnation: a whole cycle that cut the true residual by less than STALL_RATIO. With a
+        // Jacobian product linear only to ~1e-8 (a one-sided difference) the residual cannot go
+        // much below that, and further cycles only spend applications (they did: tangent solves
+        // ran to their 800-iteration cap, validation/newton/README.md)
+        if let Some(pb) = prev_beta {
+            if beta > STALL_RATIO * pb {
+                return Ok(st);
+            }
+        }
+        prev_beta = Some(beta);
         v.clear();
         z.clear();
         v.push(r.iter().map(|ri| ri / beta).collect());
@@ -326,6 +342,44 @@ mod tests {
         let mut x = vec![0.0; n];
         let without = gmres(&mut Tri { n }, &mut Identity, &b, &mut x, &opts).unwrap().iters;
         assert!(with <= without, "{with} vs {without}");
+    }
+
+    /// `Tri` plus a perturbation of relative size 1e-8 that jumps with the last bits of `x` (as
+    /// the round-off of a Jacobian product by a difference does): no iteration gets below it.
+    struct Noisy {
+        n: usize,
+        applications: usize,
+    }
+    impl LinOp for Noisy {
+        fn dim(&self) -> usize {
+            self.n
+        }
+        fn apply(&mut self, x: &[f64], y: &mut [f64]) -> Result<(), SimError> {
+            self.applications += 1;
+            Tri { n: self.n }.apply(x, y)?;
+            let bits = x.iter().fold(0u64, |h, v| h.rotate_left(5) ^ v.to_bits());
+            let u = (bits.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 11) as f64 / (1u64 << 53) as f64;
+            y[0] += 1e-8 * norm(x) * (2.0 * u - 1.0);
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn gmres_stops_on_stagnation() {
+        let n = 200;
+        let b: Vec<f64> = (0..n).map(|i| ((i * 7) % 13) as f64 - 6.0).collect();
+        let opts = GmresOpts { restart: 20, max_iter: 2000, rtol: 1e-14, atol: 0.0 };
+        let mut x = vec![0.0; n];
+        let mut a = Noisy { n, applications: 0 };
+        let st = gmres(&mut a, &mut Jac, &b, &mut x, &opts).unwrap();
+        assert!(!st.converged, "{st:?}");
+        // it got as far as the perturbation allows, then stopped long before the cap
+        assert!(st.rel_res < 1e-7, "{st:?}");
+        assert!(st.iters <= opts.max_iter / 4, "{st:?}: ran on after stagnating");
+        // the same system without the perturbation converges to 1e-14
+        let mut x = vec![0.0; n];
+        let st = gmres(&mut Tri { n }, &mut Jac, &b, &mut x, &opts).unwrap();
+        assert!(st.converged, "{st:?}");
     }
 
     #[test]
