@@ -638,3 +638,45 @@ fn the_coarse_correction_cuts_gmres_iterations_not_accuracy() {
         runs[0].gmres_iterations
     );
 }
+
+/// Newton with the two-level preconditioner (coarse LU side by side with the local one, the
+/// coarse operator assembled in parallel) and a continuation with exact tangents give bitwise the
+/// same states on 1 and 2 threads, from a tilted start (bending and the geometric term active).
+#[test]
+fn steady_and_continuation_do_not_depend_on_the_thread_count() {
+    let base = std::env::temp_dir().join(format!("lamina-threads-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    let mut got = Vec::new();
+    for threads in ["1", "2"] {
+        let out = base.join(format!("steady-{threads}"));
+        let st = std::process::Command::new(env!("CARGO_BIN_EXE_lamina"))
+            .args(["steady", "-q", "--threads", threads, "--out"])
+            .arg(&out)
+            .args(["--set", "sheet.resolution=8", "--set", "ca=0.3", "--set", "init.rotate=[20, 10, 0]"])
+            .output()
+            .unwrap();
+        assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+        let cp = std::fs::read_to_string(out.join("checkpoint.json")).unwrap();
+        let out_c = base.join(format!("cont-{threads}"));
+        let st = std::process::Command::new(env!("CARGO_BIN_EXE_lamina"))
+            .args(["continue", "--param", "ca", "--from", "0.3", "--to", "0.32", "--ds", "0.01", "--max-points", "3"])
+            .args(["--eigs", "0", "-q", "--threads", threads, "--out"])
+            .arg(&out_c)
+            .args(["--set", "sheet.resolution=8", "--set", "c=2e-5"])
+            .output()
+            .unwrap();
+        assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+        let csv = std::fs::read_to_string(out_c.join("branch.csv")).unwrap();
+        let cols: Vec<String> = csv.lines().map(|l| l.split(',').take(9).collect::<Vec<_>>().join(",")).collect();
+        got.push((cp, cols));
+    }
+    let positions = |s: &str| {
+        let v: serde_json::Value = serde_json::from_str(s).unwrap();
+        v["x"].clone()
+    };
+    assert!(positions(&got[0].0).is_array(), "checkpoint without positions");
+    assert_eq!(positions(&got[0].0), positions(&got[1].0), "steady state differs between 1 and 2 threads");
+    assert!(got[0].1.len() >= 3, "{:?}", got[0].1);
+    assert_eq!(got[0].1, got[1].1, "branch differs between 1 and 2 threads");
+    let _ = std::fs::remove_dir_all(&base);
+}

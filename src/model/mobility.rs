@@ -25,7 +25,7 @@ impl From<lamina_fmm::FmmError> for MobilityError {
 }
 
 /// A matrix-free mobility operator.
-pub trait Mobility: Send {
+pub trait Mobility: Send + Sync {
     /// A short description (backend and kernel).
     fn describe(&self) -> String;
     /// `out[i] = sum_j G(x[i] - x[j]) f[j]` (overwrites `out`).

@@ -54,6 +54,7 @@ use crate::model::mesh::Mesh;
 use crate::model::system::System;
 use crate::Vec3;
 use lamina_kernels::KernelSpec;
+use rayon::prelude::*;
 
 /// Errors building a coarse space.
 #[derive(Debug, thiserror::Error)]
@@ -204,18 +205,20 @@ impl CoarseSpace {
             }
         }
         // dense mobility, column major (symmetric)
+        // (every parallel loop below writes its own columns, each in a fixed order: the result
+        // does not depend on the thread count)
         let mut mob = vec![0.0; n3 * n3];
-        for j in 0..nc {
+        mob.par_chunks_mut(3 * n3).enumerate().for_each(|(j, cols)| {
             for i in 0..nc {
                 let d = sub(xc[i], xc[j]);
                 let g = self.kernel.tensor(d);
                 for r in 0..3 {
                     for c in 0..3 {
-                        mob[(3 * i + r) + n3 * (3 * j + c)] = g[r][c];
+                        cols[(3 * i + r) + n3 * c] = g[r][c];
                     }
                 }
             }
-        }
+        });
         // J = M K / Ca + geometric + L
         let mut jac = vec![0.0; n3 * n3];
         let mut k = membrane.stiffness_triplets(&xc);
@@ -231,7 +234,7 @@ impl CoarseSpace {
             kd[r + n3 * c] += v * inv_ca;
         }
         drop(k);
-        for cn in 0..nc {
+        jac.par_chunks_mut(3 * n3).enumerate().for_each(|(cn, jcols)| {
             for jn in 0..nc {
                 let mut b = [[0.0; 3]; 3];
                 let mut any = false;
@@ -249,32 +252,50 @@ impl CoarseSpace {
                     &mob[n3 * (3 * jn + 1)..n3 * (3 * jn + 2)],
                     &mob[n3 * (3 * jn + 2)..n3 * (3 * jn + 3)],
                 );
-                for (p, col) in jac[n3 * (3 * cn)..n3 * (3 * cn + 3)].chunks_exact_mut(n3).enumerate() {
+                for (p, col) in jcols.chunks_exact_mut(n3).enumerate() {
                     let (b0, b1, b2) = (b[0][p], b[1][p], b[2][p]);
                     for ((o, x0), (x1, x2)) in col.iter_mut().zip(m0).zip(m1.iter().zip(m2)) {
                         *o += x0 * b0 + x1 * b1 + x2 * b2;
                     }
                 }
             }
-        }
+        });
         drop(kd);
-        for i in 0..nc {
-            for j in 0..nc {
-                if i == j || !geometric {
-                    continue;
-                }
-                let d = sub(xc[i], xc[j]);
-                if dot3(d, d) == 0.0 {
-                    continue;
-                }
-                let t = geometric_block(&self.kernel, d, force[j]);
-                for r in 0..3 {
-                    for c in 0..3 {
-                        jac[(3 * i + r) + n3 * (3 * i + c)] += t[r][c];
-                        jac[(3 * i + r) + n3 * (3 * j + c)] -= t[r][c];
+        if geometric {
+            // the pair blocks T(i, j) (row i), then per column block c: -T(i, c) off the diagonal
+            // and the row sum of T(c, .) on it
+            let t: Vec<Vec<[[f64; 3]; 3]>> = (0..nc)
+                .into_par_iter()
+                .map(|i| {
+                    (0..nc)
+                        .map(|j| {
+                            let d = sub(xc[i], xc[j]);
+                            if i == j || dot3(d, d) == 0.0 {
+                                [[0.0; 3]; 3]
+                            } else {
+                                geometric_block(&self.kernel, d, force[j])
+                            }
+                        })
+                        .collect()
+                })
+                .collect();
+            jac.par_chunks_mut(3 * n3).enumerate().for_each(|(cn, jcols)| {
+                for (i, ti) in t.iter().enumerate() {
+                    let tb = &ti[cn];
+                    for r in 0..3 {
+                        for c in 0..3 {
+                            jcols[(3 * i + r) + n3 * c] -= tb[r][c];
+                        }
                     }
                 }
-            }
+                for tb in &t[cn] {
+                    for r in 0..3 {
+                        for c in 0..3 {
+                            jcols[(3 * cn + r) + n3 * c] += tb[r][c];
+                        }
+                    }
+                }
+            });
         }
         let l = sys.flow.gradient();
         let a = super::precond::shifted(a, &l);
@@ -306,7 +327,9 @@ impl CoarseSpace {
     }
 
     /// `z = Pr A_c^-1 R r + Q P^-1 Q r` (module docs), with `local` solving `P z = r` in place.
-    pub fn apply(&self, f: &CoarseFactor, r: &[f64], z: &mut [f64], local: impl FnOnce(&mut [f64])) {
+    /// The coarse solve and the local one are independent and run side by side (`rayon::join`;
+    /// each is sequential, so the result does not depend on the thread count).
+    pub fn apply(&self, f: &CoarseFactor, r: &[f64], z: &mut [f64], local: impl FnOnce(&mut [f64]) + Send) {
         let nc = self.n_coarse();
         let mut rc = vec![0.0; 3 * nc];
         self.restrict(r, &mut rc);
@@ -315,15 +338,14 @@ impl CoarseSpace {
         for ((zi, ri), si) in z.iter_mut().zip(r).zip(&smooth) {
             *zi = ri - si;
         }
-        local(z);
-        // and keep only its rough part: the coarse solve owns the smooth one
+        rayon::join(|| local(z), || f.lu.solve_in_place(&mut rc));
+        // keep only the local solve's rough part: the coarse solve owns the smooth one
         let mut zc = vec![0.0; 3 * nc];
         self.restrict(z, &mut zc);
         self.prolong(&zc, &mut smooth);
         for (zi, si) in z.iter_mut().zip(&smooth) {
             *zi -= si;
         }
-        f.lu.solve_in_place(&mut rc);
         self.prolong(&rc, &mut smooth);
         for (zi, si) in z.iter_mut().zip(&smooth) {
             *zi += si;

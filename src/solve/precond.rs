@@ -236,9 +236,24 @@ impl SparseLuPrecond {
     /// bitwise the one of [`SparseLuPrecond::new`] with the same arguments. On an error the
     /// preconditioner must not be used.
     pub fn refactor(&mut self, sys: &System, x: &[Vec3], m0: f64, a: f64) -> Result<(), PrecondError> {
-        if let Some((space, geometric, f)) = &mut self.coarse {
-            *f = space.factor(sys, x, a, *geometric);
+        // the coarse factorization and the local one are independent (and each sequential): side
+        // by side
+        let mut coarse = self.coarse.take();
+        let (_, local) = rayon::join(
+            || {
+                if let Some((space, geometric, f)) = &mut coarse {
+                    *f = space.factor(sys, x, a, *geometric);
+                }
+            },
+            || self.refactor_local(sys, x, m0, a),
+        );
+        if self.coarse.is_none() {
+            self.coarse = coarse;
         }
+        local
+    }
+
+    fn refactor_local(&mut self, sys: &System, x: &[Vec3], m0: f64, a: f64) -> Result<(), PrecondError> {
         let n = 3 * x.len();
         let trip = triplets(sys, x, m0, a);
         let mut stats = self.reuse;
