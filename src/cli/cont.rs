@@ -128,7 +128,15 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         );
     }
     // the first point: a steady state at `from`
-    let so = SteadyOptions { l_rest, axis, m0: p.m0, max_stretch, ..Default::default() };
+    let so = SteadyOptions {
+        l_rest,
+        axis,
+        m0: p.m0,
+        max_stretch,
+        dt0: p.default_dt0(),
+        coarse: p.coarse.clone(),
+        ..Default::default()
+    };
     let x0 = p.x0.clone();
     let phase = p.phase;
     let r = solve_steady(&mut p.sys, &x0, phase, &so, &mut |_| {})?;

@@ -41,9 +41,9 @@ pub struct Args {
     /// Newton (pseudo-transient) steps allowed.
     #[arg(long, default_value_t = 200)]
     pub max_iter: usize,
-    /// First pseudo-time step.
-    #[arg(long, default_value_t = 0.1)]
-    pub dt0: f64,
+    /// First pseudo-time step (default: 0.3 from the flat rest state, 0.1 from any other start).
+    #[arg(long)]
+    pub dt0: Option<f64>,
     /// Compute this many rightmost eigenvalues at the steady state (0: none).
     #[arg(long, default_value_t = 0)]
     pub eigs: usize,
@@ -56,8 +56,10 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     if !(a.tol > 0.0 && a.tol < 1.0) {
         anyhow::bail!("--tol {}: must be in (0, 1)", a.tol);
     }
-    if !(a.dt0 > 0.0 && a.dt0.is_finite()) {
-        anyhow::bail!("--dt0 {}: must be a positive number", a.dt0);
+    if let Some(d) = a.dt0 {
+        if !(d > 0.0 && d.is_finite()) {
+            anyhow::bail!("--dt0 {d}: must be a positive number");
+        }
     }
     let scene = match &a.scene {
         Some(p) => Scene::from_file(p, &a.set)?,
@@ -83,7 +85,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     let opts = SteadyOptions {
         tol: a.tol,
         max_iter: a.max_iter,
-        dt0: a.dt0,
+        dt0: a.dt0.unwrap_or_else(|| p.default_dt0()),
         max_stretch: p.scene.stop.max_stretch,
         l_rest: p.l_rest,
         axis: p.axis,

@@ -141,6 +141,17 @@ pub fn get_param(scene: &Scene, key: &str) -> Result<f64, String> {
 }
 
 impl Prepared {
+    /// The first pseudo-time step of Newton from the scene's initial state:
+    /// [`crate::solve::newton::DT0_FROM_REST`] when that is the rest state (no `init.*` key set),
+    /// [`crate::solve::newton::DT0`] otherwise.
+    pub fn default_dt0(&self) -> f64 {
+        if self.scene.init == crate::scene::InitSpec::default() {
+            crate::solve::newton::DT0_FROM_REST
+        } else {
+            crate::solve::newton::DT0
+        }
+    }
+
     /// Set a continuation parameter (see the module docs); rebuilds what depends on it.
     pub fn set_param(&mut self, key: &str, value: f64) -> Result<(), String> {
         if !value.is_finite() {

@@ -50,6 +50,19 @@ use crate::Vec3;
 use std::sync::Arc;
 use std::time::Instant;
 
+/// The first pseudo-time step from the flat rest state. Measured (`lamina steady`, Newton steps
+/// and mobility applications, 2026-12-16; dt0 = 0.1 / 0.3 / 1): disc, 20 rings, Ca 0.1: 6/5/6
+/// steps (129/117/175 applications); Ca 0.3: 9/7/6 (171/151/133); Ca 0.335: 11/8/8
+/// (245/181/217); Ca 0.339 (next to the fold 0.33996): 12/9/9 (285/229/253); square (32) Ca 0.2,
+/// rectangle (16) Ca 0.225, biaxial disc Ca 0.385, Yeoh disc c = 2e-5 Ca 0.33 at 0.1 / 0.3: 169/169,
+/// 277/269, 163/141, 215/187. From any other start it is [`DT0`]: a tilted disc (Ca 0.3,
+/// `init.rotate = [30, 15, 0]`) took 18 steps (530 applications) at 0.1 and 56 (2387) at 0.3, the
+/// pseudo-time then skipping over the rotation back into the plane.
+pub const DT0_FROM_REST: f64 = 0.3;
+
+/// The first pseudo-time step from any start other than the rest state ([`DT0_FROM_REST`]).
+pub const DT0: f64 = 0.1;
+
 /// A step raising the residual by more than this factor is rejected.
 pub const REJECT_GROWTH: f64 = 10.0;
 
@@ -154,7 +167,7 @@ pub struct SteadyOptions {
     pub tol: f64,
     /// Newton / pseudo-transient steps allowed.
     pub max_iter: usize,
-    /// First pseudo-time step.
+    /// First pseudo-time step ([`DT0`]; [`DT0_FROM_REST`] from the flat rest state).
     pub dt0: f64,
     /// Largest pseudo-time step before the iteration counts as pure Newton (`I/dt` dropped).
     pub dt_newton: f64,
@@ -178,7 +191,7 @@ impl Default for SteadyOptions {
         SteadyOptions {
             tol: 1e-10,
             max_iter: 200,
-            dt0: 0.1,
+            dt0: DT0,
             dt_newton: 1e8,
             newton_switch: 1e-6,
             restart: 80,
