@@ -30,7 +30,7 @@ use anyhow::Context;
 use lamina::io::plot::{Plot, Series};
 use lamina::run::steady::{get_param, prepare, Folder, Prepared};
 use lamina::scene::Scene;
-use lamina::solve::continuation::{sign_changes, ContOptions, Continuation, Point, Special, State};
+use lamina::solve::continuation::{crossings_besides_fold, sign_changes, ContOptions, Continuation, Point, Special, State};
 use lamina::solve::eigs::{unstable_deforming_count, unstable_in_plane_count, unstable_shape_count};
 use lamina::solve::newton::{extent, solve_steady, SteadyOptions};
 use std::io::Write;
@@ -266,17 +266,20 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             let f = follow(&mut cont, &mut points, &mut out, &mut folds, ds0, &lim, quiet)?;
             messages.push(if branch == 0 { f.message.clone() } else { format!("branch {branch}: {}", f.message) });
             // branch points: locate each candidate, switch at the first ones (up to --branches)
-            for (k, ds) in f.candidates {
+            for Candidate { k, end, ds, fold_null } in f.candidates {
                 if lim.interrupt.load(std::sync::atomic::Ordering::SeqCst) != 0 {
                     break;
                 }
                 // every real eigenvalue that changed sign in the interval: two pitchforks can fall
                 // between two points (the paper-mesh rectangle has a second one 0.0014 past the first)
-                let pairs = sign_changes(&points[k].eigs, &points[k + 1].eigs);
+                let pairs = match &fold_null {
+                    Some(v) => crossings_besides_fold(&points[k].eigs, &points[end].eigs, v),
+                    None => sign_changes(&points[k].eigs, &points[end].eigs),
+                };
                 let jobs: Vec<Option<(usize, usize)>> =
                     if pairs.is_empty() { vec![None] } else { pairs.into_iter().map(Some).collect() };
                 for pair in jobs {
-                    let (pa, pb) = (&points[k], &points[k + 1]);
+                    let (pa, pb) = (&points[k], &points[end]);
                     let mut sp = Special {
                         param: pb.state.p,
                         l: extent(&pb.state.x, axis),
@@ -472,10 +475,22 @@ struct Limits<'i> {
     axis: usize,
 }
 
-/// One followed branch: its branch point candidates (index in `points` of the point before the
-/// change of `unstable`, and the arclength to the next) and why it ended.
+/// An interval of a followed branch where an eigenvalue may cross zero at a branch point.
+struct Candidate {
+    /// Index in `points` of the point before it and of the point after it (the next one, or the
+    /// one after a fold located inside the step).
+    k: usize,
+    end: usize,
+    /// Arclength from `points[k]` to `points[end]`.
+    ds: f64,
+    /// The fold's null vector (its tangent's shape part) when a fold lies inside: that crossing
+    /// is the fold's own and not a branch point.
+    fold_null: Option<Vec<f64>>,
+}
+
+/// One followed branch: its branch point candidates and why it ended.
 struct Followed {
-    candidates: Vec<(usize, f64)>,
+    candidates: Vec<Candidate>,
     message: String,
 }
 
@@ -637,8 +652,17 @@ fn follow(
         }
         let (e, u) = cont.stability(&s)?;
         if let (Some(a0), Some(b0)) = (last.unstable, u) {
+            let k = if folded { points.len() - 2 } else { points.len() - 1 };
             if a0 != b0 && !folded {
-                candidates.push((points.len() - 1, ds));
+                candidates.push(Candidate { k, end: k + 1, ds, fold_null: None });
+            } else if folded {
+                // a fold moves exactly one real eigenvalue through zero; any other crossing in the
+                // same step is a branch point (the Fig. 10b rectangle's pitchfork lies 1.2e-4 in
+                // Ca from its fold)
+                let null = &points[k + 1].tangent.x;
+                if !crossings_besides_fold(&last.eigs, &e, null).is_empty() {
+                    candidates.push(Candidate { k, end: k + 2, ds, fold_null: Some(null.clone()) });
+                }
             }
         }
         let l = extent(&s.x, axis);

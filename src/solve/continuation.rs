@@ -225,6 +225,36 @@ pub fn sign_changes(ea: &[Eig], eb: &[Eig]) -> Vec<(usize, usize)> {
     out
 }
 
+/// The crossings of [`sign_changes`] between `ea` and `eb` less the one a fold between them
+/// accounts for: at a fold exactly one real eigenvalue passes through zero, its eigenvector the
+/// fold's null vector `null` (the tangent's shape part there). The pair whose eigenvectors
+/// overlap `null` most (normalized, the mean of both ends) is dropped; the rest are branch-point
+/// crossings in the same step as the fold.
+pub fn crossings_besides_fold(ea: &[Eig], eb: &[Eig], null: &[f64]) -> Vec<(usize, usize)> {
+    let mut pairs = sign_changes(ea, eb);
+    let nn = dot(null, null).sqrt();
+    let overlap = |v: &[f64]| {
+        if v.len() != null.len() || nn == 0.0 {
+            return 0.0;
+        }
+        let vn = dot(v, v).sqrt();
+        if vn == 0.0 {
+            0.0
+        } else {
+            dot(v, null).abs() / (vn * nn)
+        }
+    };
+    let best = pairs
+        .iter()
+        .enumerate()
+        .map(|(q, &(i, j))| (q, 0.5 * (overlap(&ea[i].vector) + overlap(&eb[j].vector))))
+        .max_by(|a, b| a.1.partial_cmp(&b.1).unwrap_or(std::cmp::Ordering::Equal).then(b.0.cmp(&a.0)));
+    if let Some((q, _)) = best {
+        pairs.remove(q);
+    }
+    pairs
+}
+
 /// The eigenpair of `es` whose vector overlaps `v` most.
 fn best_match<'e>(es: &'e [Eig], v: &[f64]) -> Option<(&'e Eig, f64)> {
     es.iter()
@@ -774,6 +804,21 @@ mod tests {
     /// Two eigenvalues crossing in one interval give two disjoint pairs, matched by their
     /// eigenvectors (not by position in the list); one that keeps its sign, a complex pair and
     /// the material rotation give none.
+    #[test]
+    fn a_crossing_besides_a_folds_own_is_kept() {
+        // mode 0 is the fold's (its eigenvector is the fold tangent), mode 1 a pitchfork's
+        let ea = [eig(-0.01, [1.0, 0.0, 0.0]), eig(-0.02, [0.0, 1.0, 0.0]), eig(-0.5, [0.0, 0.0, 1.0])];
+        let eb = [eig(0.02, [0.0, 0.99, 0.14]), eig(0.01, [0.98, 0.2, 0.0]), eig(-0.4, [0.0, 0.0, 1.0])];
+        let null = [0.9, 0.1, 0.0];
+        assert_eq!(crossings_besides_fold(&ea, &eb, &null), vec![(1, 0)]);
+        // the fold's crossing alone: nothing left
+        let eb1 = [eb[1].clone(), eig(-0.03, [0.0, 1.0, 0.0]), eb[2].clone()];
+        assert_eq!(sign_changes(&ea, &eb1).len(), 1);
+        assert!(crossings_besides_fold(&ea, &eb1, &null).is_empty());
+        // no crossing at all
+        assert!(crossings_besides_fold(&ea, &ea, &null).is_empty());
+    }
+
     #[test]
     fn sign_changes_finds_every_crossing_by_eigenvector() {
         let ea = [eig(-0.01, [1.0, 0.0, 0.0]), eig(-0.02, [0.0, 1.0, 0.0]), eig(-0.5, [0.0, 0.0, 1.0])];
