@@ -78,6 +78,67 @@ impl Regularized {
         (e1 + e2, (e1 - e2) / r2)
     }
 
+    /// `(b', da/dq, db'/dq)` at `q = r^2 > 0`: the dyadic coefficient of [`Regularized::coefficients`]
+    /// and the derivatives of both coefficients in `q`, with one `erf` and one `exp` (the
+    /// Jacobian's geometric term needs them per pair). Same branches as `coefficients`:
+    /// * closed form, with `e1 = erf(s)/(8 pi r)`, `e2 = k e^(-s^2)/(4 pi^1.5)` (so
+    ///   `de1/dr = (e2 - e1)/r`, `de2/dr = -2 k^2 r e2`):
+    ///   `da/dq = (e2 - e1)/(2q) - k^2 e2`, `db'/dq = -3/2 (e1 - e2)/q^2 + k^2 e2 / q`;
+    /// * Oseen beyond `S_FAR2` (`e2` below round-off): `da/dq = -a/(2q)`, `db'/dq = -3 b'/(2q)`;
+    /// * below `S_SERIES` the series of `coefficients` differentiated term by term in
+    ///   `sigma = s^2 = k^2 q`: `da/dq = k^3/(4 pi^1.5) sum_n n A_n sigma^(n-1)`,
+    ///   `db'/dq = k^5/(4 pi^1.5) sum_n (n-1) B_n sigma^(n-2)`, with `A_n`, `B_n` the
+    ///   coefficients of `a` and `b'` there.
+    ///
+    /// Checked against central differences of `coefficients` in every branch (tests).
+    #[inline]
+    pub fn dyadic_and_derivatives(&self, q: f64) -> (f64, f64, f64) {
+        let k = self.kappa;
+        let s2 = k * k * q;
+        if s2 >= S_FAR2 {
+            let inv_r = 1.0 / q.sqrt();
+            let a = INV_8PI * inv_r;
+            let b = a * inv_r * inv_r;
+            let inv_q = 1.0 / q;
+            return (b, -0.5 * a * inv_q, -1.5 * b * inv_q);
+        }
+        if s2 < S_SERIES * S_SERIES {
+            // term_n = (-1)^n s^(2n) / n!; A_n s^(2n) = term_n (2n+2)/(2n+1),
+            // B_m s^(2m-2) = term_{m-1} / m * 2m/(2m+1) (m = n + 1), as in `coefficients`
+            let mut term = 1.0;
+            let (mut sb, mut da, mut db) = (0.0, 0.0, 0.0);
+            let inv_s2 = if s2 > 0.0 { 1.0 / s2 } else { 0.0 };
+            for n in 0..16u32 {
+                let nf = n as f64;
+                // n A_n sigma^(n-1) = n term_n (2n+2)/(2n+1) / sigma
+                if n > 0 {
+                    da += nf * term * (2.0 * nf + 2.0) / (2.0 * nf + 1.0) * inv_s2;
+                }
+                let m = nf + 1.0;
+                let bm = term / m * 2.0 * m / (2.0 * m + 1.0); // B_m sigma^(m-1)
+                sb += bm;
+                // (m-1) B_m sigma^(m-2) = n bm / sigma
+                if n > 0 {
+                    db += nf * bm * inv_s2;
+                }
+                term *= -s2 / (nf + 1.0);
+            }
+            if s2 == 0.0 {
+                // the sigma^0 terms alone (n = 1): A_1 = -4/3, B_2 = -4/10
+                da = -4.0 / 3.0;
+                db = -0.4;
+            }
+            let c = k * k * k * INV_4PI15;
+            return (c * sb, c * da, c * k * k * db);
+        }
+        let r = q.sqrt();
+        let e1 = libm::erf(k * r) * INV_8PI / r;
+        let e2 = k * libm::exp(-s2) * INV_4PI15;
+        let inv_q = 1.0 / q;
+        let k2e2 = k * k * e2;
+        ((e1 - e2) * inv_q, 0.5 * (e2 - e1) * inv_q - k2e2, (-1.5 * (e1 - e2) * inv_q + k2e2) * inv_q)
+    }
+
     /// The deviation bound `erfc(s) + 2/sqrt(pi) s e^(-s^2)` of `G_k` from Oseen, relative.
     pub fn relative_deviation_from_oseen(s: f64) -> f64 {
         libm::erfc(s) + std::f64::consts::FRAC_2_SQRT_PI * s * libm::exp(-s * s)

@@ -30,7 +30,9 @@ use anyhow::Context;
 use lamina::io::plot::{Plot, Series};
 use lamina::run::steady::{get_param, prepare, Folder, Prepared};
 use lamina::scene::Scene;
-use lamina::solve::continuation::{crossings_besides_fold, sign_changes, ContOptions, Continuation, Point, Special, State};
+use lamina::solve::continuation::{
+    crossings_besides_fold, sign_changes, ContOptions, Continuation, Point, Special, State,
+};
 use lamina::solve::eigs::{unstable_deforming_count, unstable_in_plane_count, unstable_shape_count};
 use lamina::solve::newton::{extent, solve_steady, SteadyOptions};
 use std::io::Write;

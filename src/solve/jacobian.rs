@@ -90,22 +90,43 @@ fn kernel_coefficients(k: &lamina_kernels::KernelSpec, r2: f64) -> (f64, f64) {
     }
 }
 
+/// `(b, a', b')` of `G(d) = a I + b d d^T` at `q = r^2 > 0`, the derivatives in `q`: closed form
+/// for Oseen (`a' = -a/(2q)`, `b' = -3b/(2q)`) and the regularized Stokeslet
+/// ([`lamina_kernels::Regularized::dyadic_and_derivatives`], one `erf` and one `exp`); for the
+/// Brinkmanlet a central difference of its coefficient functions with relative step 1e-5
+/// (truncation ~1e-10, round-off ~1e-11 relative). Fixed numbers per pair either way, so the
+/// geometric term is exactly linear in the displacement.
+#[inline]
+fn kernel_derivatives(k: &lamina_kernels::KernelSpec, q: f64) -> (f64, f64, f64) {
+    use lamina_kernels::KernelSpec as K;
+    match *k {
+        K::Oseen => {
+            let inv_r = 1.0 / q.sqrt();
+            let a = inv_r / (8.0 * std::f64::consts::PI);
+            let b = a / q;
+            (b, -0.5 * a / q, -1.5 * b / q)
+        }
+        K::Regularized { kappa } => lamina_kernels::Regularized { kappa }.dyadic_and_derivatives(q),
+        K::Brinkman { .. } => {
+            const H: f64 = 1e-5;
+            let (_, b) = kernel_coefficients(k, q);
+            let (ap, bp) = kernel_coefficients(k, q * (1.0 + H));
+            let (am, bm) = kernel_coefficients(k, q * (1.0 - H));
+            let inv = 1.0 / (2.0 * H * q);
+            (b, (ap - am) * inv, (bp - bm) * inv)
+        }
+    }
+}
+
 /// The 3x3 block `T` of the geometric term for one pair: `dG(d)[delta] f = T delta`, with
 /// `G(d) = a(r^2) I + b(r^2) d d^T`, `d = x_i - x_j`, `delta = w_i - w_j`, `f = F_j`:
 ///
-/// `T = 2 [a' f + b' d (d.f)] d^T + b [(d.f) I + d f^T]`.
+/// `T = 2 [a' f + b' d (d.f)] d^T + b [(d.f) I + d f^T]`,
 ///
-/// `a'`, `b'` (derivatives in `r^2`) come from a central difference of the kernel's coefficient
-/// functions with relative step 1e-5 (truncation ~1e-10, round-off ~1e-11 relative): fixed
-/// numbers per pair, so products with `T` are exactly linear in `delta`. `d` must be nonzero.
+/// `a'`, `b'` the derivatives in `r^2` ([`kernel_derivatives`]). `d` must be nonzero.
 pub fn geometric_block(k: &lamina_kernels::KernelSpec, d: Vec3, f: Vec3) -> [[f64; 3]; 3] {
-    const H: f64 = 1e-5;
     let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-    let (_, b) = kernel_coefficients(k, r2);
-    let (ap, bp) = kernel_coefficients(k, r2 * (1.0 + H));
-    let (am, bm) = kernel_coefficients(k, r2 * (1.0 - H));
-    let inv = 1.0 / (2.0 * H * r2);
-    let (da, db) = ((ap - am) * inv, (bp - bm) * inv);
+    let (b, da, db) = kernel_derivatives(k, r2);
     let df = d[0] * f[0] + d[1] * f[1] + d[2] * f[2];
     let mut t = [[0.0; 3]; 3];
     for q in 0..3 {
@@ -117,26 +138,51 @@ pub fn geometric_block(k: &lamina_kernels::KernelSpec, d: Vec3, f: Vec3) -> [[f6
     t
 }
 
-/// `out = (dM/dx · w) f` by the direct sum over pairs of [`geometric_block`] (the self term is
-/// constant and drops out). O(N^2) with about three coefficient evaluations per pair, threaded
-/// over targets (each sums its sources in order: thread-count independent).
+/// `out = (dM/dx · w) f` by the direct sum over pairs (the self term is constant and drops
+/// out): per pair `T delta = 2 [a' f + b' d (d.f)] (d.delta) + b [(d.f) delta + d (f.delta)]`
+/// ([`geometric_block`] applied without forming it). O(N^2) with one [`kernel_derivatives`]
+/// per pair, threaded over targets (each sums its sources in order: thread-count independent).
 pub fn geometric_direct(k: &lamina_kernels::KernelSpec, x: &[Vec3], w: &[Vec3], f: &[Vec3], out: &mut [Vec3]) {
+    use lamina_kernels::KernelSpec as K;
+    match *k {
+        K::Regularized { kappa } => {
+            let r = lamina_kernels::Regularized { kappa };
+            geometric_sum(x, w, f, out, |q| r.dyadic_and_derivatives(q))
+        }
+        _ => geometric_sum(x, w, f, out, |q| kernel_derivatives(k, q)),
+    }
+}
+
+fn geometric_sum<D: Fn(f64) -> (f64, f64, f64) + Sync>(
+    x: &[Vec3],
+    w: &[Vec3],
+    f: &[Vec3],
+    out: &mut [Vec3],
+    derivs: D,
+) {
     use rayon::prelude::*;
     out.par_iter_mut().enumerate().for_each(|(i, o)| {
         let mut acc = [0.0; 3];
+        let (xi, wi) = (x[i], w[i]);
         for j in 0..x.len() {
             if j == i {
                 continue;
             }
-            let d = [x[i][0] - x[j][0], x[i][1] - x[j][1], x[i][2] - x[j][2]];
+            let d = [xi[0] - x[j][0], xi[1] - x[j][1], xi[2] - x[j][2]];
             let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
             if r2 == 0.0 {
                 continue;
             }
-            let dl = [w[i][0] - w[j][0], w[i][1] - w[j][1], w[i][2] - w[j][2]];
-            let t = geometric_block(k, d, f[j]);
+            let dl = [wi[0] - w[j][0], wi[1] - w[j][1], wi[2] - w[j][2]];
+            let fj = f[j];
+            let (b, da, db) = derivs(r2);
+            let df = d[0] * fj[0] + d[1] * fj[1] + d[2] * fj[2];
+            let dd = d[0] * dl[0] + d[1] * dl[1] + d[2] * dl[2];
+            let fd = fj[0] * dl[0] + fj[1] * dl[1] + fj[2] * dl[2];
+            let (u, bdf, bfd) = (2.0 * dd, b * df, b * fd);
+            let dbdf = db * df;
             for q in 0..3 {
-                acc[q] += t[q][0] * dl[0] + t[q][1] * dl[1] + t[q][2] * dl[2];
+                acc[q] += u * (da * fj[q] + dbdf * d[q]) + bdf * dl[q] + bfd * d[q];
             }
         }
         *o = acc;
