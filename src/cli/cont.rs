@@ -18,7 +18,8 @@
 //! and the final manifest at the end): a failed or killed continuation keeps its points (manifest `status`: `running`, then `finished`, `failed` or, after SIGINT / SIGTERM,
 //! which stop it after the current point, `interrupted`).
 //!
-//! Branch points: with `--eigs N > 0`, a change of the unstable count without a fold is located
+//! Branch points: with `--eigs N > 0`, a change of the unstable count without a fold (or, in a
+//! step with a fold, a real eigenvalue crossing besides the fold's own) is located
 //! (`Continuation::locate_branch_point`: the crossing eigenvalue by regula falsi) and written
 //! as a `branch_point` row (`branch_point = 1`; `kind: "branch_point"` in the manifest, with the
 //! critical eigenvalue), or kept as a `branch_point_candidate` when no real eigenvalue crossing

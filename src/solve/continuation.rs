@@ -37,7 +37,10 @@
 //! rotation of the material under an unchanged shape, is left out; it made spurious branch-point
 //! candidates). A change of `unstable` without a fold between
 //! two points is reported as a branch point candidate (a symmetry-breaking pitchfork on the
-//! paper's mirror-symmetric meshes), with the bracket in `p`.
+//! paper's mirror-symmetric meshes), with the bracket in `p`. In a step that holds a fold, where
+//! exactly one real eigenvalue crosses zero at the fold itself, every other real crossing is a
+//! candidate too ([`crossings_besides_fold`]: the fold's crossing is the one whose eigenvectors
+//! overlap the fold's null vector, its tangent there).
 //!
 //! # Branch points and branch switching (Keller 1977; Doedel, Keller & Kernevez 1991, II.4;
 //! Kuznetsov 10.2.2)
