@@ -19,7 +19,7 @@
 //! * `R > 60`: `e^-R R^2 < 4e-23`, so the exponential is dropped: the potential dipole
 //!   `(3 x̂ x̂ - I) / (4 pi alpha^2 r^3)`, decaying as `r^-3`.
 
-use crate::direct::{accumulate_pairs, mutual_pairs, Lanes, PairKernel, LANES};
+use crate::direct::{accumulate_pairs, apply_batch, mutual_pairs, special_batch, Lanes, PairKernel, LANES};
 use crate::series::exp_neg;
 use crate::{iso_plus_dyad, Kernel, Mat3, Scaling, Sources, Vec3};
 
@@ -129,41 +129,58 @@ impl PairKernel for Brinkman {
     /// [`Brinkman::coefficients`] to round-off (tested against the tensor).
     #[inline(always)]
     fn special_list(&self, t: Vec3, s: &Sources<'_>, idx: &[usize], acc: &mut Lanes) {
-        let (al, selfm) = (self.alpha, self.self_mobility());
         for batch in idx.chunks(LANES) {
-            let mut c = [[0.0f64; LANES]; 6];
-            let mut used = [false; LANES];
-            for (l, &j) in batch.iter().enumerate() {
-                c[0][l] = t[0] - s.x[j];
-                c[1][l] = t[1] - s.y[j];
-                c[2][l] = t[2] - s.z[j];
-                c[3][l] = s.fx[j];
-                c[4][l] = s.fy[j];
-                c[5][l] = s.fz[j];
-                used[l] = true;
-            }
-            for l in 0..LANES {
-                let (dx, dy, dz) = (c[0][l], c[1][l], c[2][l]);
-                let r2 = dx * dx + dy * dy + dz * dz;
-                let zero = r2 == 0.0;
-                let r = (if zero { 1.0 } else { r2 }).sqrt();
-                let rr = al * r;
-                let mut pc = SERIES_C[SERIES_TERMS - 1];
-                let mut pd = SERIES_D[SERIES_TERMS - 1];
-                for m in (0..SERIES_TERMS - 1).rev() {
-                    pc = pc * rr + SERIES_C[m];
-                    pd = pd * rr + SERIES_D[m];
-                }
-                let inv_r = 1.0 / r;
-                let a = if zero { selfm } else { pc * INV_4PI * inv_r };
-                let b = if zero { 0.0 } else { pd * INV_4PI * inv_r * inv_r * inv_r };
-                let (a, b) = if used[l] { (a, b) } else { (0.0, 0.0) };
-                let b = b * (c[3][l] * dx + c[4][l] * dy + c[5][l] * dz);
-                acc.x[l] += a * c[3][l] + b * dx;
-                acc.y[l] += a * c[4][l] + b * dy;
-                acc.z[l] += a * c[5][l] + b * dz;
-            }
+            let (c, used) = special_batch(t, s, batch);
+            let (a, b) = self.batch_coefficients(&c, &used);
+            apply_batch(&c, &a, &b, acc, None);
         }
+    }
+
+    /// Both ways from one batched evaluation of the coefficients per pair.
+    #[inline(always)]
+    fn special_list_mutual(
+        &self,
+        t: Vec3,
+        g: Vec3,
+        s: &Sources<'_>,
+        idx: &[usize],
+        acc: &mut Lanes,
+        ob: [&mut [f64]; 3],
+    ) {
+        let mut ob = ob;
+        for batch in idx.chunks(LANES) {
+            let (c, used) = special_batch(t, s, batch);
+            let (a, b) = self.batch_coefficients(&c, &used);
+            apply_batch(&c, &a, &b, acc, Some((g, batch, &mut ob)));
+        }
+    }
+}
+
+impl Brinkman {
+    /// The coefficients `(a, b')` of the lanes of a batch of special pairs (0 for unused lanes;
+    /// the self mobility at `r = 0`), branch-free: the near-field series in `R = alpha r`.
+    #[inline(always)]
+    fn batch_coefficients(&self, c: &[[f64; LANES]; 6], used: &[bool; LANES]) -> ([f64; LANES], [f64; LANES]) {
+        let (al, selfm) = (self.alpha, self.self_mobility());
+        let (mut ra, mut rb) = ([0.0f64; LANES], [0.0f64; LANES]);
+        for l in 0..LANES {
+            let (dx, dy, dz) = (c[0][l], c[1][l], c[2][l]);
+            let r2 = dx * dx + dy * dy + dz * dz;
+            let zero = r2 == 0.0;
+            let r = (if zero { 1.0 } else { r2 }).sqrt();
+            let rr = al * r;
+            let mut pc = SERIES_C[SERIES_TERMS - 1];
+            let mut pd = SERIES_D[SERIES_TERMS - 1];
+            for m in (0..SERIES_TERMS - 1).rev() {
+                pc = pc * rr + SERIES_C[m];
+                pd = pd * rr + SERIES_D[m];
+            }
+            let inv_r = 1.0 / r;
+            let a = if zero { selfm } else { pc * INV_4PI * inv_r };
+            let b = if zero { 0.0 } else { pd * INV_4PI * inv_r * inv_r * inv_r };
+            (ra[l], rb[l]) = if used[l] { (a, b) } else { (0.0, 0.0) };
+        }
+        (ra, rb)
     }
 }
 

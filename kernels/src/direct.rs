@@ -176,6 +176,79 @@ pub(crate) trait PairKernel: Sync {
             acc.z[m % LANES] += w;
         }
     }
+
+    /// Both directions of the special pairs `idx` (ascending) between one target `t` carrying
+    /// force `g` and the sources `s`: `G(t - s_j) f_j` to the lane sums, as
+    /// [`PairKernel::special_list`], and `G(t - s_j) g` to `ob[c][j]` (component `c`), for the
+    /// two-way loop. The default makes the one-way batched call and a scalar pass with
+    /// [`PairKernel::special`]; a kernel with a batched form overrides it to evaluate each
+    /// pair's coefficients once for both outputs.
+    #[inline(always)]
+    fn special_list_mutual(
+        &self,
+        t: Vec3,
+        g: Vec3,
+        s: &Sources<'_>,
+        idx: &[usize],
+        acc: &mut Lanes,
+        ob: [&mut [f64]; 3],
+    ) {
+        self.special_list(t, s, idx, acc);
+        let [obx, oby, obz] = ob;
+        for &j in idx {
+            let (u, v, w) = self.special(t[0] - s.x[j], t[1] - s.y[j], t[2] - s.z[j], g[0], g[1], g[2]);
+            obx[j] += u;
+            oby[j] += v;
+            obz[j] += w;
+        }
+    }
+}
+
+/// A batch of at most [`LANES`] special pairs of one target: displacements `t - s_j` (rows 0-2)
+/// and source forces (rows 3-5), lane `l` holding pair `batch[l]`, and which lanes are used.
+#[inline(always)]
+pub(crate) fn special_batch(t: Vec3, s: &Sources<'_>, batch: &[usize]) -> ([[f64; LANES]; 6], [bool; LANES]) {
+    let mut c = [[0.0f64; LANES]; 6];
+    let mut used = [false; LANES];
+    for (l, &j) in batch.iter().enumerate() {
+        c[0][l] = t[0] - s.x[j];
+        c[1][l] = t[1] - s.y[j];
+        c[2][l] = t[2] - s.z[j];
+        c[3][l] = s.fx[j];
+        c[4][l] = s.fy[j];
+        c[5][l] = s.fz[j];
+        used[l] = true;
+    }
+    (c, used)
+}
+
+/// Apply per-lane coefficients `G = a I + b d d^T` of a batch ([`special_batch`]) both ways: to
+/// the source forces into `acc` (the one-way order of operations), and, when `g` is given, to the
+/// target's force `g` into `ob[c][batch[l]]`.
+#[inline(always)]
+pub(crate) fn apply_batch(
+    c: &[[f64; LANES]; 6],
+    a: &[f64; LANES],
+    b: &[f64; LANES],
+    acc: &mut Lanes,
+    back: Option<(Vec3, &[usize], &mut [&mut [f64]; 3])>,
+) {
+    for l in 0..LANES {
+        let (dx, dy, dz) = (c[0][l], c[1][l], c[2][l]);
+        let bf = b[l] * (c[3][l] * dx + c[4][l] * dy + c[5][l] * dz);
+        acc.x[l] += a[l] * c[3][l] + bf * dx;
+        acc.y[l] += a[l] * c[4][l] + bf * dy;
+        acc.z[l] += a[l] * c[5][l] + bf * dz;
+    }
+    if let Some((g, batch, ob)) = back {
+        for (l, &j) in batch.iter().enumerate() {
+            let (dx, dy, dz) = (c[0][l], c[1][l], c[2][l]);
+            let bg = b[l] * (g[0] * dx + g[1] * dy + g[2] * dz);
+            ob[0][j] += a[l] * g[0] + bg * dx;
+            ob[1][j] += a[l] * g[1] + bg * dy;
+            ob[2][j] += a[l] * g[2] + bg * dz;
+        }
+    }
 }
 
 /// One chunk of `LANES` sources.
@@ -497,15 +570,9 @@ fn mutual_rows<P: PairKernel, const R: usize>(
         j0 += LANES;
     }
     for r in 0..R {
-        let tr = t[r];
         if count[r] > 0 {
-            p.special_list(tr, b, &special[r][..count[r]], &mut acc[r]);
-            for &j in &special[r][..count[r]] {
-                let (u2, v2, w2) = p.special(tr[0] - b.x[j], tr[1] - b.y[j], tr[2] - b.z[j], g[r][0], g[r][1], g[r][2]);
-                obx[j] += u2;
-                oby[j] += v2;
-                obz[j] += w2;
-            }
+            let ob = [&mut obx[..], &mut oby[..], &mut obz[..]];
+            p.special_list_mutual(t[r], g[r], b, &special[r][..count[r]], &mut acc[r], ob);
         }
         let o = &mut out_a[i0 + r];
         o[0] += lane_sum(&acc[r].x);
@@ -691,5 +758,108 @@ pub fn accumulate_dyn<K: Kernel>(k: &K, targets: &[Vec3], s: Sources<'_>, out: &
         k.accumulate_par(targets, s, out)
     } else {
         k.accumulate(targets, s, out)
+    }
+}
+
+/// Points per block of the symmetric sum ([`accumulate_symmetric`]); a multiple of [`LANES`].
+pub const SYM_BLOCK: usize = 128;
+
+/// Below this many points [`accumulate_symmetric`] runs the one-way sum ([`accumulate_dyn`]).
+pub const SYM_MIN_POINTS: usize = 2 * SYM_BLOCK;
+
+/// The symmetric direct sum for targets = sources: `out[i] += sum_j G(points[i] - points[j]) f_j`
+/// with `points[i]` the position of source `i` (self pair `j = i` included: `G(0) f_i`, the
+/// kernel's self mobility, zero for Oseen), each off-diagonal pair's kernel evaluated once for
+/// both of its outputs. Threaded over the current rayon pool when `par`.
+///
+/// Scheme: the points are split into `nb` consecutive blocks of [`SYM_BLOCK`]. A diagonal block
+/// `(I, I)` is one one-way sum ([`Kernel::accumulate`], which counts the self term once, exactly
+/// as the one-way path); a block pair `I < J` is one two-way sum
+/// ([`Kernel::accumulate_mutual`], `a` = block `I`, `b` = block `J`). The tasks are scheduled in
+/// rounds: first all diagonal blocks, then the `nb - 1` (or `nb` for odd `nb`) rounds of the
+/// round-robin ("circle") tournament on `nb` blocks, in which every block meets every other once
+/// and no block appears twice within a round. The tasks of a round write disjoint blocks of
+/// `out`, so they run in parallel straight into `out`; no buffers (memory O(1) beyond the
+/// outputs, at every size).
+///
+/// Determinism: each task is serial with a summation order fixed by its inputs, the tasks of a
+/// round touch disjoint outputs, and the rounds run in a fixed order, so every `out[i]` receives
+/// the same contributions in the same order for every thread count, serial included (bitwise
+/// identical; tested on 1, 2 and 3 threads). The order differs from the one-way sum's, so the two
+/// agree to round-off only (tested at 1e-13 relative).
+///
+/// Below [`SYM_MIN_POINTS`] points this is the one-way sum.
+pub fn accumulate_symmetric<K: Kernel>(k: &K, points: &[Vec3], s: Sources<'_>, out: &mut [Vec3], par: bool) {
+    if s.len() < SYM_MIN_POINTS {
+        return accumulate_dyn(k, points, s, out, par);
+    }
+    accumulate_symmetric_blocked(k, points, s, out, par, SYM_BLOCK)
+}
+
+/// [`accumulate_symmetric`] with block size `block` and no size threshold (for tests and the
+/// block-size measurement).
+#[doc(hidden)]
+pub fn accumulate_symmetric_blocked<K: Kernel>(
+    k: &K,
+    points: &[Vec3],
+    s: Sources<'_>,
+    out: &mut [Vec3],
+    par: bool,
+    block: usize,
+) {
+    s.check();
+    let n = s.len();
+    assert!(points.len() == n && out.len() == n, "symmetric sum: one position and one output per source");
+    assert!(block > 0, "symmetric sum: block size must be positive");
+    if n == 0 {
+        return;
+    }
+    let par = par && n.saturating_mul(n) >= 2 * PAR_MIN_PAIRS && rayon::current_num_threads() > 1;
+    let range = |i: usize| i * block..((i + 1) * block).min(n);
+    let mut blocks: Vec<Option<&mut [Vec3]>> = out.chunks_mut(block).map(Some).collect();
+    let nb = blocks.len();
+    // the diagonal blocks, one-way: the self pair once
+    let diag = |(i, o): (usize, &mut Option<&mut [Vec3]>)| {
+        let r = range(i);
+        k.accumulate(&points[r.clone()], s.slice(r), o.as_deref_mut().expect("every block is home"))
+    };
+    if par {
+        blocks.par_iter_mut().enumerate().for_each(diag);
+    } else {
+        blocks.iter_mut().enumerate().for_each(diag);
+    }
+    // the off-diagonal pairs, round-robin: m (even) players, player m - 1 fixed, the others
+    // rotating; a pair with the dummy player nb (odd nb) is a bye
+    let m = nb + nb % 2;
+    let mut tasks: Vec<(usize, usize, &mut [Vec3], &mut [Vec3])> = Vec::with_capacity(m / 2);
+    for round in 0..m - 1 {
+        let pair = |q: usize| {
+            if q == 0 {
+                (round, m - 1)
+            } else {
+                ((round + q) % (m - 1), (round + m - 1 - q) % (m - 1))
+            }
+        };
+        for q in 0..m / 2 {
+            let (a, b) = pair(q);
+            let (i, j) = (a.min(b), a.max(b));
+            if j < nb {
+                let oi = blocks[i].take().expect("a block meets one other per round");
+                let oj = blocks[j].take().expect("a block meets one other per round");
+                tasks.push((i, j, oi, oj));
+            }
+        }
+        let two_way = |t: &mut (usize, usize, &mut [Vec3], &mut [Vec3])| {
+            k.accumulate_mutual(s.slice(range(t.0)), s.slice(range(t.1)), t.2, t.3)
+        };
+        if par {
+            tasks.par_iter_mut().for_each(two_way);
+        } else {
+            tasks.iter_mut().for_each(two_way);
+        }
+        for (i, j, oi, oj) in tasks.drain(..) {
+            blocks[i] = Some(oi);
+            blocks[j] = Some(oj);
+        }
     }
 }

@@ -36,7 +36,10 @@ mod regularized;
 pub mod series;
 
 pub use brinkman::Brinkman;
-pub use direct::{accumulate_dyn, morton_order, mutual_variant, simd_level as direct_simd_level, Sources, SourcesBuf};
+pub use direct::{
+    accumulate_dyn, accumulate_symmetric, accumulate_symmetric_blocked, morton_order, mutual_variant,
+    simd_level as direct_simd_level, Sources, SourcesBuf, SYM_BLOCK, SYM_MIN_POINTS,
+};
 pub use oseen::Oseen;
 pub use regularized::Regularized;
 
@@ -150,6 +153,41 @@ impl KernelSpec {
             KernelSpec::Regularized { kappa } => accumulate_dyn(&Regularized::new(kappa), targets, src, out, par),
             KernelSpec::Brinkman { alpha, self_kappa } => {
                 accumulate_dyn(&Brinkman::new(alpha, self_kappa), targets, src, out, par)
+            }
+        }
+    }
+
+    /// The symmetric direct sum for targets = sources, `out[i] += sum_j G(points[i] - points[j]) f_j`
+    /// (`points[i]` the position of source `i`, self terms included), each pair evaluated once
+    /// for both of its outputs; threaded when `par`, bitwise identical for every thread count.
+    /// See [`accumulate_symmetric`] for the scheme and its measured speed.
+    pub fn accumulate_symmetric(&self, points: &[Vec3], src: Sources<'_>, out: &mut [Vec3], par: bool) {
+        match *self {
+            KernelSpec::Oseen => accumulate_symmetric(&Oseen, points, src, out, par),
+            KernelSpec::Regularized { kappa } => accumulate_symmetric(&Regularized::new(kappa), points, src, out, par),
+            KernelSpec::Brinkman { alpha, self_kappa } => {
+                accumulate_symmetric(&Brinkman::new(alpha, self_kappa), points, src, out, par)
+            }
+        }
+    }
+
+    /// [`KernelSpec::accumulate_symmetric`] with block size `block` and no size threshold.
+    #[doc(hidden)]
+    pub fn accumulate_symmetric_blocked(
+        &self,
+        points: &[Vec3],
+        src: Sources<'_>,
+        out: &mut [Vec3],
+        par: bool,
+        block: usize,
+    ) {
+        match *self {
+            KernelSpec::Oseen => accumulate_symmetric_blocked(&Oseen, points, src, out, par, block),
+            KernelSpec::Regularized { kappa } => {
+                accumulate_symmetric_blocked(&Regularized::new(kappa), points, src, out, par, block)
+            }
+            KernelSpec::Brinkman { alpha, self_kappa } => {
+                accumulate_symmetric_blocked(&Brinkman::new(alpha, self_kappa), points, src, out, par, block)
             }
         }
     }

@@ -17,7 +17,7 @@
 //!   `erfc(s) + 2/sqrt(pi) s e^(-s^2) < 3e-17` relative (below round-off), so no erf/exp is
 //!   evaluated. The notes' `k r >= 6` leaves `1.6e-15` from the exponential term.
 
-use crate::direct::{accumulate_pairs, mutual_pairs, Lanes, PairKernel, LANES};
+use crate::direct::{accumulate_pairs, apply_batch, mutual_pairs, special_batch, Lanes, PairKernel, LANES};
 use crate::oseen::Oseen;
 use crate::series::{erfcx_cheb, exp_neg};
 use crate::Sources as Src;
@@ -110,47 +110,58 @@ impl PairKernel for Regularized {
     #[inline(always)]
     fn special_list(&self, t: Vec3, s: &Src<'_>, idx: &[usize], acc: &mut Lanes) {
         for batch in idx.chunks(LANES) {
-            let mut c = [[0.0f64; LANES]; 6];
-            let mut used = [false; LANES];
-            for (l, &j) in batch.iter().enumerate() {
-                c[0][l] = t[0] - s.x[j];
-                c[1][l] = t[1] - s.y[j];
-                c[2][l] = t[2] - s.z[j];
-                c[3][l] = s.fx[j];
-                c[4][l] = s.fy[j];
-                c[5][l] = s.fz[j];
-                used[l] = true;
-            }
-            let k = self.kappa;
-            let k2 = k * k;
-            let ca = k * INV_4PI15;
-            let cb = k * k2 * INV_4PI15;
-            for l in 0..LANES {
-                let (dx, dy, dz) = (c[0][l], c[1][l], c[2][l]);
-                let r2 = dx * dx + dy * dy + dz * dz;
-                let s2 = k2 * r2;
-                let series = s2 < S_SERIES * S_SERIES;
-                let mut pa = SERIES_A[SERIES_TERMS - 1];
-                let mut pb = SERIES_B[SERIES_TERMS - 1];
-                for j in (0..SERIES_TERMS - 1).rev() {
-                    pa = pa * s2 + SERIES_A[j];
-                    pb = pb * s2 + SERIES_B[j];
-                }
-                // closed form, on a safe argument for the lanes that do not use it
-                let r2c = if series { 0.25 / k2 } else { r2 };
-                let rc = r2c.sqrt();
-                let e = exp_neg(-(k2 * r2c));
-                let erf = 1.0 - e * erfcx_cheb(k * rc);
-                let e1 = erf * INV_8PI / rc;
-                let e2 = ca * e;
-                let (a, b) = if series { (ca * pa, cb * pb) } else { (e1 + e2, (e1 - e2) / r2c) };
-                let (a, b) = if used[l] { (a, b) } else { (0.0, 0.0) };
-                let b = b * (c[3][l] * dx + c[4][l] * dy + c[5][l] * dz);
-                acc.x[l] += a * c[3][l] + b * dx;
-                acc.y[l] += a * c[4][l] + b * dy;
-                acc.z[l] += a * c[5][l] + b * dz;
-            }
+            let (c, used) = special_batch(t, s, batch);
+            let (a, b) = self.batch_coefficients(&c, &used);
+            apply_batch(&c, &a, &b, acc, None);
         }
+    }
+
+    /// Both ways from one batched evaluation of the coefficients per pair.
+    #[inline(always)]
+    fn special_list_mutual(&self, t: Vec3, g: Vec3, s: &Src<'_>, idx: &[usize], acc: &mut Lanes, ob: [&mut [f64]; 3]) {
+        let mut ob = ob;
+        for batch in idx.chunks(LANES) {
+            let (c, used) = special_batch(t, s, batch);
+            let (a, b) = self.batch_coefficients(&c, &used);
+            apply_batch(&c, &a, &b, acc, Some((g, batch, &mut ob)));
+        }
+    }
+}
+
+impl Regularized {
+    /// The coefficients `(a, b')` of the lanes of a batch of special pairs (0 for unused lanes),
+    /// branch-free: both the series (`s < 0.5`: 14 terms, a polynomial in `s^2`) and the closed
+    /// form with `erf(s) = 1 - e^(-s^2) erfcx(s)` ([`erfcx_cheb`], [`exp_neg`]) are computed for
+    /// every lane and the right one selected.
+    #[inline(always)]
+    fn batch_coefficients(&self, c: &[[f64; LANES]; 6], used: &[bool; LANES]) -> ([f64; LANES], [f64; LANES]) {
+        let k = self.kappa;
+        let k2 = k * k;
+        let ca = k * INV_4PI15;
+        let cb = k * k2 * INV_4PI15;
+        let (mut ra, mut rb) = ([0.0f64; LANES], [0.0f64; LANES]);
+        for l in 0..LANES {
+            let (dx, dy, dz) = (c[0][l], c[1][l], c[2][l]);
+            let r2 = dx * dx + dy * dy + dz * dz;
+            let s2 = k2 * r2;
+            let series = s2 < S_SERIES * S_SERIES;
+            let mut pa = SERIES_A[SERIES_TERMS - 1];
+            let mut pb = SERIES_B[SERIES_TERMS - 1];
+            for j in (0..SERIES_TERMS - 1).rev() {
+                pa = pa * s2 + SERIES_A[j];
+                pb = pb * s2 + SERIES_B[j];
+            }
+            // closed form, on a safe argument for the lanes that do not use it
+            let r2c = if series { 0.25 / k2 } else { r2 };
+            let rc = r2c.sqrt();
+            let e = exp_neg(-(k2 * r2c));
+            let erf = 1.0 - e * erfcx_cheb(k * rc);
+            let e1 = erf * INV_8PI / rc;
+            let e2 = ca * e;
+            let (a, b) = if series { (ca * pa, cb * pb) } else { (e1 + e2, (e1 - e2) / r2c) };
+            (ra[l], rb[l]) = if used[l] { (a, b) } else { (0.0, 0.0) };
+        }
+        (ra, rb)
     }
 }
 

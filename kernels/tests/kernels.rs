@@ -557,3 +557,102 @@ fn a_point_at_1e154_and_beyond_keeps_every_sum_finite() {
         }
     }
 }
+
+fn rel_l2(a: &[Vec3], b: &[Vec3]) -> f64 {
+    let (mut num, mut den) = (0.0, 0.0);
+    for (x, y) in a.iter().zip(b) {
+        for i in 0..3 {
+            num += (x[i] - y[i]).powi(2);
+            den += y[i] * y[i];
+        }
+    }
+    (num / den).sqrt()
+}
+
+fn bitwise(a: &[Vec3], b: &[Vec3]) -> bool {
+    a.iter().zip(b).all(|(x, y)| (0..3).all(|i| x[i].to_bits() == y[i].to_bits()))
+}
+
+/// The symmetric sum (each pair once, both ways) equals the one-way sum to round-off, for every
+/// kernel, sizes below one block, not a multiple of the block, with even and odd block counts,
+/// and block sizes down to single points (every pair then a two-way pair of one-point blocks;
+/// block 3 puts `cloud`'s coincident pair 2, 3 into different blocks). At most one block it is
+/// the one-way sum itself, bitwise.
+#[test]
+fn symmetric_sum_equals_one_way_sum() {
+    for (n, seed) in [(4, 1), (5, 2), (100, 3), (128, 4), (203, 5), (300, 6), (777, 7), (1000, 8)] {
+        let (p, f) = cloud(n, seed);
+        let src = SourcesBuf::from_aos(&p, &f);
+        for k in kernels_for_tests() {
+            let mut oneway = vec![[0.0; 3]; n];
+            k.accumulate(&p, src.view(), &mut oneway, false);
+            let mut sym = vec![[0.0; 3]; n];
+            k.accumulate_symmetric(&p, src.view(), &mut sym, true);
+            let e = rel_l2(&sym, &oneway);
+            assert!(e < 1e-13, "{k:?} N={n}: relative L2 error {e:e}");
+            if n < SYM_MIN_POINTS {
+                assert!(bitwise(&sym, &oneway), "{k:?} N={n}: below the threshold it is the one-way sum");
+            }
+            for block in [1, 3, 16, 48, 128, 256] {
+                if n > 300 && block < 16 {
+                    continue;
+                }
+                let mut sym = vec![[0.0; 3]; n];
+                k.accumulate_symmetric_blocked(&p, src.view(), &mut sym, true, block);
+                let e = rel_l2(&sym, &oneway);
+                assert!(e < 1e-13, "{k:?} N={n} block {block}: relative L2 error {e:e}");
+                if n <= block {
+                    assert!(bitwise(&sym, &oneway), "{k:?} N={n} block {block}: one block is the one-way sum");
+                }
+            }
+        }
+    }
+}
+
+/// The self term `G(0) f_i` is counted exactly once: a single point gets `G(0) f`, and a point
+/// far from a second one gets its self term plus the pair's field (one-point blocks, so the
+/// pair runs through the two-way loop).
+#[test]
+fn symmetric_sum_counts_the_self_term_once() {
+    let f = [0.3, -1.2, 0.7];
+    for k in kernels_for_tests() {
+        let g0 = k.tensor([0.0; 3]);
+        let self_u: Vec3 = std::array::from_fn(|i| g0[i][0] * f[0] + g0[i][1] * f[1] + g0[i][2] * f[2]);
+        let one = SourcesBuf::from_aos(&[[0.1, 0.2, 0.3]], &[f]);
+        let mut u = vec![[0.0; 3]];
+        k.accumulate_symmetric_blocked(&[[0.1, 0.2, 0.3]], one.view(), &mut u, false, 1);
+        for i in 0..3 {
+            assert!((u[0][i] - self_u[i]).abs() <= 1e-15 * self_u[i].abs().max(1e-300), "{k:?}: {u:?} vs {self_u:?}");
+        }
+        let p = [[0.0, 0.0, 0.0], [0.02, 0.01, 0.0]];
+        let two = SourcesBuf::from_aos(&p, &[f, [0.0; 3]]);
+        let mut u = vec![[0.0; 3]; 2];
+        k.accumulate_symmetric_blocked(&p, two.view(), &mut u, false, 1);
+        let g = k.tensor([0.02, 0.01, 0.0]);
+        let pair: Vec3 = std::array::from_fn(|i| g[i][0] * f[0] + g[i][1] * f[1] + g[i][2] * f[2]);
+        for i in 0..3 {
+            assert!((u[0][i] - self_u[i]).abs() <= 1e-15 * self_u[i].abs().max(1e-300), "{k:?}: self {u:?}");
+            assert!((u[1][i] - pair[i]).abs() <= 1e-13 * pair[i].abs().max(1e-300), "{k:?}: pair {u:?} vs {pair:?}");
+        }
+    }
+}
+
+/// The symmetric sum is bitwise the same serial and on 1, 2 and 3 threads (even and odd block
+/// counts; the threaded path runs from 512 points on).
+#[test]
+fn symmetric_sum_is_bitwise_identical_for_1_2_3_threads() {
+    for (n, seed) in [(777, 11), (1000, 12)] {
+        let (p, f) = cloud(n, seed);
+        let src = SourcesBuf::from_aos(&p, &f);
+        for k in kernels_for_tests() {
+            let mut serial = vec![[0.0; 3]; n];
+            k.accumulate_symmetric(&p, src.view(), &mut serial, false);
+            for t in [1, 2, 3] {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(t).build().unwrap();
+                let mut out = vec![[0.0; 3]; n];
+                pool.install(|| k.accumulate_symmetric(&p, src.view(), &mut out, true));
+                assert!(bitwise(&out, &serial), "{k:?} N={n}: {t} threads differ from serial");
+            }
+        }
+    }
+}
