@@ -187,7 +187,11 @@ pub fn check_targets(x: &[Vec3], f: &[Vec3], targets: &[Vec3], out: &[Vec3]) -> 
     Ok(())
 }
 
-/// The direct sum, threaded over targets (deterministic for any thread count).
+/// The direct sum, threaded (deterministic for any thread count). At the nodes themselves
+/// ([`Mobility::apply`]) it is the symmetric sum `lamina_kernels::accumulate_symmetric`, each
+/// pair evaluated once for both nodes (1.1x to 1.3x the one-way sum at 841 to 9941 disc nodes,
+/// regularized kernel; see there); at separate targets ([`Mobility::apply_at`]) the one-way sum
+/// threaded over targets.
 #[derive(Debug)]
 pub struct DirectMobility {
     pub kernel: KernelSpec,
@@ -208,7 +212,9 @@ impl Mobility for DirectMobility {
         check_inputs(x, f, out)?;
         self.buf.set(x, f);
         out.iter_mut().for_each(|o| *o = [0.0; 3]);
-        self.kernel.accumulate(x, self.buf.view(), out, true);
+        // targets = sources: each pair's kernel once for both of its nodes (the one-way sum
+        // below `SYM_MIN_POINTS` nodes), thread-count independent
+        self.kernel.accumulate_symmetric(x, self.buf.view(), out, true);
         Ok(())
     }
     fn apply_at(&mut self, x: &[Vec3], f: &[Vec3], targets: &[Vec3], out: &mut [Vec3]) -> Result<(), MobilityError> {
