@@ -222,6 +222,10 @@ pub(crate) fn special_batch(t: Vec3, s: &Sources<'_>, batch: &[usize]) -> ([[f64
     (c, used)
 }
 
+/// The second direction of a batch in the two-way loop: the target's force, the batch's source
+/// indices and the outputs at the sources (one slice per component).
+pub(crate) type BackOutputs<'b, 'o> = (Vec3, &'b [usize], &'b mut [&'o mut [f64]; 3]);
+
 /// Apply per-lane coefficients `G = a I + b d d^T` of a batch ([`special_batch`]) both ways: to
 /// the source forces into `acc` (the one-way order of operations), and, when `g` is given, to the
 /// target's force `g` into `ob[c][batch[l]]`.
@@ -231,7 +235,7 @@ pub(crate) fn apply_batch(
     a: &[f64; LANES],
     b: &[f64; LANES],
     acc: &mut Lanes,
-    back: Option<(Vec3, &[usize], &mut [&mut [f64]; 3])>,
+    back: Option<BackOutputs<'_, '_>>,
 ) {
     for l in 0..LANES {
         let (dx, dy, dz) = (c[0][l], c[1][l], c[2][l]);
@@ -761,11 +765,16 @@ pub fn accumulate_dyn<K: Kernel>(k: &K, targets: &[Vec3], s: Sources<'_>, out: &
     }
 }
 
-/// Points per block of the symmetric sum ([`accumulate_symmetric`]); a multiple of [`LANES`].
+/// Points per block of the symmetric sum ([`accumulate_symmetric`]); a multiple of [`LANES`]
+/// (the two-way loop's block of `b`, [`MUTUAL_BLOCK`], so one task is one block pass). 64 was
+/// slower at every size measured (0.84x to 0.94x of 128 below 1000 points); 256 about equal
+/// serially but with fewer tasks per round to balance over threads.
 pub const SYM_BLOCK: usize = 128;
 
-/// Below this many points [`accumulate_symmetric`] runs the one-way sum ([`accumulate_dyn`]).
-pub const SYM_MIN_POINTS: usize = 2 * SYM_BLOCK;
+/// Below this many points [`accumulate_symmetric`] runs the one-way sum ([`accumulate_dyn`]):
+/// one-way / symmetric time measured 0.88 (145 points), 0.98 (313), 0.93 (481) and 1.01 to 1.04
+/// (841; block 128, the example of [`accumulate_symmetric`]), i.e. no gain below about 6 blocks.
+pub const SYM_MIN_POINTS: usize = 6 * SYM_BLOCK;
 
 /// The symmetric direct sum for targets = sources: `out[i] += sum_j G(points[i] - points[j]) f_j`
 /// with `points[i]` the position of source `i` (self pair `j = i` included: `G(0) f_i`, the
@@ -788,7 +797,19 @@ pub const SYM_MIN_POINTS: usize = 2 * SYM_BLOCK;
 /// identical; tested on 1, 2 and 3 threads). The order differs from the one-way sum's, so the two
 /// agree to round-off only (tested at 1e-13 relative).
 ///
-/// Below [`SYM_MIN_POINTS`] points this is the one-way sum.
+/// Below [`SYM_MIN_POINTS`] points this is the one-way sum (bitwise [`accumulate_dyn`]).
+///
+/// Measured (`cargo run --release -p lamina-kernels --example symmetric`, disc mesh nodes in ring
+/// order, regularized kernel with `kappa = 2.1842 / 0.05 = 43.7`, AVX-512, the shared 2-core
+/// machine under load 2.5 to 5, 2026-12-16; one-way time / symmetric time, medians of
+/// interleaved repetitions): 841 nodes 1.01x to 1.10x, 3281 nodes 1.14x to 1.16x, 9941 nodes
+/// 1.19x to 1.29x, on one thread and on two (the other core was busy: two threads were no faster
+/// than one for either sum, so the two-thread ratios are not a scaling measurement). Less than
+/// the 2x fewer evaluations: a two-way pair costs about 1.7x a one-way pair (`--kappa 10000`, no
+/// special pairs: 1.15x to 1.17x at 3281 nodes), and at `kappa = 43.7` about 2% of the pairs
+/// need the special (erf / series) formula, evaluated once per pair for both outputs
+/// ([`PairKernel::special_list_mutual`]; with the previous scalar second direction the symmetric
+/// sum was 0.8x to 0.95x of the one-way time).
 pub fn accumulate_symmetric<K: Kernel>(k: &K, points: &[Vec3], s: Sources<'_>, out: &mut [Vec3], par: bool) {
     if s.len() < SYM_MIN_POINTS {
         return accumulate_dyn(k, points, s, out, par);

@@ -24,7 +24,10 @@
 //! (series / erf) form are masked out of the vectorized far formula and handled in a scalar
 //! pass over the few chunks that contain one. Threaded sums split the *targets* across
 //! threads; each target's sum runs over all sources in the same fixed order, so results are
-//! bitwise identical for every thread count.
+//! bitwise identical for every thread count. For targets = sources, [`accumulate_symmetric`]
+//! evaluates each pair once for both of its points (block pairs through the two-way loop of
+//! [`Kernel::accumulate_mutual`], scheduled in round-robin rounds that write disjoint blocks:
+//! thread-count independent too).
 //!
 //! The vectorized loops are compiled several times (baseline x86-64, AVX2+FMA, AVX-512) and the
 //! best version is chosen at run time from the CPU's features; no `target-cpu=native` needed.

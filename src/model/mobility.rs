@@ -189,8 +189,8 @@ pub fn check_targets(x: &[Vec3], f: &[Vec3], targets: &[Vec3], out: &[Vec3]) -> 
 
 /// The direct sum, threaded (deterministic for any thread count). At the nodes themselves
 /// ([`Mobility::apply`]) it is the symmetric sum `lamina_kernels::accumulate_symmetric`, each
-/// pair evaluated once for both nodes (1.1x to 1.3x the one-way sum at 841 to 9941 disc nodes,
-/// regularized kernel; see there); at separate targets ([`Mobility::apply_at`]) the one-way sum
+/// pair evaluated once for both nodes (1.0x to 1.3x faster than the one-way sum at 841 to 9941
+/// disc nodes, regularized kernel; see there); at separate targets ([`Mobility::apply_at`]) the one-way sum
 /// threaded over targets.
 #[derive(Debug)]
 pub struct DirectMobility {
