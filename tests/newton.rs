@@ -356,6 +356,8 @@ fn continuation_switches_branches_at_a_pitchfork() {
     assert!(ca_b > br[0] && ca_b < br[1], "branch point {ca_b} outside its bracket {br:?}");
     assert!(mu.abs() < 1e-4, "critical eigenvalue {mu} at the branch point");
     assert_eq!(bp["switched_to"].as_u64(), Some(1), "{bp}");
+    // its location's cost is reported (at least one corrector and eigenvalue solve)
+    assert!(bp["mobility_applications"].as_u64().unwrap_or(0) > 0, "{bp}");
     // rows by branch: (ca, unstable, mirror_y, branch_point)
     let csv = std::fs::read_to_string(out.join("branch.csv")).unwrap();
     let head: Vec<&str> = csv.lines().next().unwrap().split(',').collect();

@@ -291,12 +291,16 @@ pub fn main(a: Args) -> anyhow::Result<()> {
                         branch,
                         eigenvalue: None,
                         switched_to: None,
+                        mobility_applications: None,
                     };
                     let located = match pair {
                         Some((i, j)) => {
                             let (sa, ta, ea, eb) =
                                 (pa.state.clone(), pa.tangent.clone(), pa.eigs[i].clone(), pb.eigs[j].clone());
-                            cont.locate_branch_point(&sa, &ta, ds, &ea, &eb)?
+                            let apps0 = cont.mobility_applications;
+                            let r = cont.locate_branch_point(&sa, &ta, ds, &ea, &eb)?;
+                            sp.mobility_applications = Some(cont.mobility_applications - apps0);
+                            r
                         }
                         None => None,
                     };
@@ -313,8 +317,8 @@ pub fn main(a: Args) -> anyhow::Result<()> {
                     sp.eigenvalue = Some(bp.eig.re);
                     if !quiet {
                         eprintln!(
-                        "  branch point at {param} = {:.8}, l = {:.5}, critical eigenvalue {:.3e} (z {:.2}), {} secant steps",
-                        bp.state.p, sp.l, bp.eig.re, bp.eig.out_of_plane, bp.iterations
+                        "  branch point at {param} = {:.8}, l = {:.5}, critical eigenvalue {:.3e} (z {:.2}), {} secant steps ({} mobility applications)",
+                        bp.state.p, sp.l, bp.eig.re, bp.eig.out_of_plane, bp.iterations, sp.mobility_applications.unwrap_or(0)
                     );
                     }
                     let u = unstable_deforming_count(&bp.eigs);
@@ -633,6 +637,7 @@ fn follow(
                     branch,
                     eigenvalue: None,
                     switched_to: None,
+                    mobility_applications: Some(cont.mobility_applications - apps0),
                 });
                 let (e, u) = cont.stability(&fs)?;
                 let fp = Point {

@@ -172,6 +172,9 @@ pub struct Special {
     /// A located branch point: the branch switched onto from it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub switched_to: Option<usize>,
+    /// Mobility applications its location took (folds, located branch points).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mobility_applications: Option<usize>,
 }
 
 /// A branch point located on a branch ([`Continuation::locate_branch_point`]).
