@@ -24,7 +24,8 @@ impl From<lamina_fmm::FmmError> for MobilityError {
     }
 }
 
-/// A matrix-free mobility operator.
+/// A matrix-free mobility operator. `Sync` so that a `&System` can be shared by work that runs
+/// side by side (the preconditioner's coarse and local factorizations, `solve::precond`).
 pub trait Mobility: Send + Sync {
     /// A short description (backend and kernel).
     fn describe(&self) -> String;
