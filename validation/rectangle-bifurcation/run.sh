@@ -33,6 +33,9 @@ cases=(
   # point of c = 3e-4 (l ~ 6.4, as at c = 7e-5)
   "c1e-5_pitchfork|--from 0.228 --to 0.2295 --max-points 12 $E --set c=1e-5 --ds 0.02 --ds-max 0.06"
   "c3e-4_pitchfork|--from 0.245 --to 0.262 --max-points 8 $E --set c=3e-4 --ds 0.05 --ds-max 0.1"
+  # c1e-5's own first 8 points again (same steps), with the branch point detection added after it:
+  # a real eigenvalue crossing besides the fold's own in the step that holds the fold (no switch)
+  "c1e-5_foldstep|--from 0.2 --to 0.24 --max-points 8 --eigs 2 --eigs-in-plane --branches 1 --set c=1e-5 --ds 0.05 --ds-max 0.3"
 )
 # shellcheck source=../common/continue_cases.sh
 source validation/common/continue_cases.sh
