@@ -33,10 +33,34 @@ cases=(
   # phase-diagram points (Fig. 13 d, f) at a second c, folds only, around the folds
   "disc_c3e-4|--from 0.37 --to 0.45 --max-points 30 --eigs 0 --set sheet.shape=disc --set sheet.resolution=20 --set c=3e-4"
   "rect_c3e-5|--from 0.38 --to 0.41 --max-points 30 --eigs 0 --set sheet.shape=rectangle --set sheet.resolution=16 --set c=3e-5"
+  # more phase-diagram points (Fig. 13 d, f), folds only
+  "rect_c2e-5|--from 0.38 --to 0.405 --max-points 30 --eigs 0 --set sheet.shape=rectangle --set sheet.resolution=16 --set c=2e-5"
+  "disc_c1e-3|--from 0.37 --to 0.45 --max-points 30 --eigs 0 --set sheet.shape=disc --set sheet.resolution=20 --set c=1e-3"
+  "disc_c6e-4|--from 0.37 --to 0.45 --max-points 30 --eigs 0 --set sheet.shape=disc --set sheet.resolution=20 --set c=6e-4"
+  "rect_c5e-6|--from 0.33 --to 0.405 --max-points 40 --eigs 0 --set sheet.shape=rectangle --set sheet.resolution=16 --set c=5e-6"
+  "disc_c2e-4|--from 0.34 --to 0.45 --max-points 30 --eigs 0 --set sheet.shape=disc --set sheet.resolution=20 --set c=2e-4"
+  "disc_c5e-5|--from 0.25 --to 0.45 --max-points 40 --eigs 0 --set sheet.shape=disc --set sheet.resolution=20 --set c=5e-5"
+  "disc_c2e-5|--from 0.2 --to 0.45 --max-points 40 --eigs 0 --set sheet.shape=disc --set sheet.resolution=20 --set c=2e-5"
+  "rect_c0|--from 0.2 --to 0.405 --max-points 40 --eigs 0 --set sheet.shape=rectangle --set sheet.resolution=16 --set c=0"
+  "disc_c4e-4|--from 0.37 --to 0.45 --max-points 30 --eigs 0 --set sheet.shape=disc --set sheet.resolution=20 --set c=4e-4"
+  "disc_c5e-4|--from 0.37 --to 0.45 --max-points 30 --eigs 0 --set sheet.shape=disc --set sheet.resolution=20 --set c=5e-4"
+  "rect_c1.5e-5|--from 0.38 --to 0.405 --max-points 30 --eigs 0 --set sheet.shape=rectangle --set sheet.resolution=16 --set c=1.5e-5"
+  "disc_c5.5e-4|--from 0.37 --to 0.45 --max-points 30 --eigs 0 --set sheet.shape=disc --set sheet.resolution=20 --set c=5.5e-4"
+  "rect_c1.75e-5|--from 0.38 --to 0.405 --max-points 30 --eigs 0 --set sheet.shape=rectangle --set sheet.resolution=16 --set c=1.75e-5"
+  "disc_c5.25e-4|--from 0.37 --to 0.45 --max-points 30 --eigs 0 --set sheet.shape=disc --set sheet.resolution=20 --set c=5.25e-4"
+  "rect_c1.875e-5|--from 0.38 --to 0.405 --max-points 30 --eigs 0 --set sheet.shape=rectangle --set sheet.resolution=16 --set c=1.875e-5"
+  "disc_c1e-5|--from 0.15 --to 0.45 --max-points 40 --eigs 0 --set sheet.shape=disc --set sheet.resolution=20 --set c=1e-5"
+  "disc_c0|--from 0.1 --to 0.45 --max-points 40 --eigs 0 --set sheet.shape=disc --set sheet.resolution=20 --set c=0"
 )
 # shellcheck source=../common/continue_cases.sh
 source validation/common/continue_cases.sh
 run_continue_cases "${cases[@]}"
+# Step-size check of "no fold" just above the end of bistability: the first c without folds,
+# again with 6 times smaller largest steps (--ds-max 0.05 instead of 0.3).
+S="--set flow.kind=biaxial --threads 1 --force --ds 0.02 --ds-max 0.05"
+run_continue_cases \
+  "rect_c1.875e-5_fine|--from 0.38 --to 0.401 --max-points 80 --eigs 0 --set sheet.shape=rectangle --set sheet.resolution=16 --set c=1.875e-5" \
+  "disc_c5.25e-4_fine|--from 0.37 --to 0.41 --max-points 60 --eigs 0 --set sheet.shape=disc --set sheet.resolution=20 --set c=5.25e-4"
 # The stretched rectangle's in-plane instability by time stepping: from the last point of
 # rect_c1e-5_eigs (Ca = 0.4061668634, l = 15.545, 2 unstable in-plane eigenvalues 0.258, 0.213)
 # with a seeded perturbation (init.noise = 1e-3 l_min), the steady stop off (t = 0..40); then
