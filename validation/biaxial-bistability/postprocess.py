@@ -113,6 +113,7 @@ for d in cases:
         p["_b"] = b
     phase.append(p)
 phase.sort(key=lambda p: (p["shape"], p["c"]))
+cstars = {}
 pkeys = ["shape", "c", "case", "ca_c", "l_c", "ca_s", "l_s", "window", "window_rel", "points", "ca_min", "ca_max",
          "l_min", "l_max", "min_secant", "wall_s", "message"]
 with open(os.path.join(R, "phase.csv"), "w", newline="") as f:
@@ -137,6 +138,7 @@ with open(os.path.join(R, "summary.md"), "a") as f:
         none = [p["c"] for p in phase if p["shape"] == shape and p["ca_c"] == "" and p["c"] > b2["c"]]
         q = (a["window"] / b2["window"]) ** (2.0 / 3.0)
         cstar = (q * b2["c"] - a["c"]) / (q - 1)
+        cstars[shape] = cstar
         f.write("| %s | %.4g (window %.3g) | %s | %.4g |\n" % (shape, b2["c"], b2["window"],
                                                               ("%.4g" % min(none)) if none else "-", cstar))
 print(open(os.path.join(R, "summary.md")).read())
@@ -200,6 +202,8 @@ for ax, shape, title in zip(axs, ["disc", "rectangle"], ["(d) disc (841 nodes)",
         k, b = p["_k"], p["_b"]
         ax.plot(p["c"], 0.5 * (b["param"][k] + b["param"][k + 1]), "kx", ms=9,
                 label="no fold (Ca at the flattest secant)" if i == 0 else None)
+    if shape in cstars:
+        ax.axvline(cstars[shape], color="grey", ls=":", label="c* = %.3g (cusp fit)" % cstars[shape])
     ax.set_title(title)
     ax.set_xlabel("Yeoh c")
     ax.set_ylabel("Ca")

@@ -11,6 +11,9 @@
 #     eigenvalues per point (--eigs 2 --eigs-in-plane: the branch is flat, z = 0 exactly, so in-
 #     and out-of-plane modes decouple; out-of-plane stability is not computed) and branch
 #     switching at any located symmetry-breaking branch point (--branches 2, the default).
+# Phase diagrams (Fig. 13 d, f): more fold-only cases (--eigs 0) at c = 0 .. 1e-3 (disc) and
+# c = 0 .. 3e-5 (rectangle), bracketing where the two folds merge, and two step-size checks
+# (*_fine, --ds-max 0.05) at the first c without folds; postprocess.py tabulates and plots them.
 # From the repository root:  bash validation/biaxial-bistability/run.sh   (ONLY="disc_c1e-4" for a subset)
 # (LAMINA=path/to/lamina to use a built binary; WORK=folder for the full run folders.)
 set -euo pipefail
