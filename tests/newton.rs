@@ -682,3 +682,27 @@ fn steady_and_continuation_do_not_depend_on_the_thread_count() {
     assert_eq!(got[0].1, got[1].1, "branch differs between 1 and 2 threads");
     let _ = std::fs::remove_dir_all(&base);
 }
+
+/// Biaxial flow: the rotation phase condition's section moves with the branch. With the section
+/// kept at the first point, this coarse Yeoh disc's continuation stalled on its stretched branch
+/// ("the corrector failed down to ds = 7e-7 at ca = 0.4458", before the range's end), as the
+/// paper-mesh disc did at Ca = 0.3035.
+#[test]
+fn biaxial_continuation_runs_the_whole_stretched_branch() {
+    let out = std::env::temp_dir().join(format!("lamina-biax-cont-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let st = std::process::Command::new(env!("CARGO_BIN_EXE_lamina"))
+        .args(["continue", "--param", "ca", "--from", "0.2", "--to", "0.45", "--max-points", "60", "--eigs", "0"])
+        .args(["--ds", "0.02", "--ds-max", "0.3", "-q", "--threads", "1", "--out"])
+        .arg(&out)
+        .args(["--set", "sheet.resolution=8", "--set", "c=2e-5", "--set", "flow.kind=biaxial"])
+        .output()
+        .unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(m["message"], "ca left [0.2, 0.45]", "{m}");
+    let folds = m["folds"].as_array().unwrap();
+    assert_eq!(folds.len(), 2, "{m}");
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -411,6 +411,20 @@ impl<'a> Continuation<'a> {
         Continuation { prep, opts, t, x_ref: x_ref.to_vec(), mobility_applications: 0, pc_kept: None }
     }
 
+    /// Move the rotation phase condition's section to `x`: `t = ` the generator at `x`, and
+    /// `t.(x' - x) = 0`. Each tangent and each corrector uses the section through its own base
+    /// point. A section kept at the first point loses transversality far along a branch: the
+    /// bordered system `[J, t; t^T, 0]` is singular where `t` meets the left null vector of
+    /// `J` at right angles, and on the biaxial Yeoh disc (c = 2e-5) the corrector failed for
+    /// every step above 1e-5 at Ca = 0.3035, l = 10.25, where a continuation started afresh (a
+    /// section there) went on at full steps (validation/biaxial-bistability, "Phase diagram").
+    fn set_reference(&mut self, x: &[Vec3]) {
+        if self.t.is_some() {
+            self.t = self.prep.phase.border(x);
+            self.x_ref = x.to_vec();
+        }
+    }
+
     fn set_p(&mut self, p: f64) -> Result<(), SimError> {
         self.prep.set_param(&self.opts.param, p).map_err(|m| SimError::Mesh(crate::model::mesh::MeshError::Invalid(m)))
     }
@@ -513,6 +527,7 @@ impl<'a> Continuation<'a> {
 
     /// The unit tangent at a solution, oriented along `prev` (or with `tau_p` of sign `dir`).
     pub fn tangent(&mut self, s: &State, prev: Option<&Tangent>, dir: f64) -> Result<(Tangent, usize), SimError> {
+        self.set_reference(&s.x);
         self.set_p(s.p)?;
         let lp = self.prep.sys.linearize(&s.x)?;
         self.mobility_applications += 1;
@@ -553,6 +568,7 @@ impl<'a> Continuation<'a> {
         tau: &Tangent,
         ds: f64,
     ) -> Result<Option<(State, f64, usize, usize)>, SimError> {
+        self.set_reference(&zk.x);
         let n = zk.x.len();
         let n3 = 3 * n;
         let k = n_border(self.t.as_deref());
