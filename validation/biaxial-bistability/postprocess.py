@@ -17,7 +17,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "common"))
-from post import read_branch  # noqa: E402
+from post import read_branch, write_rows_csv  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 R = os.path.join(HERE, "results")
@@ -72,11 +72,7 @@ for d in cases + refs:
 
 keys = ["case", "shape", "res", "c", "points", "eigs", "folds", "window", "branch_points", "ca_first", "ca_last",
         "l_last", "lz_max", "wall_s", "unstable_counts", "message"]
-with open(os.path.join(R, "summary.csv"), "w", newline="") as f:
-    w = csv.DictWriter(f, fieldnames=keys)
-    w.writeheader()
-    for r in rows:
-        w.writerow({k: r[k] for k in keys})
+write_rows_csv(os.path.join(R, "summary.csv"), keys, rows)
 with open(os.path.join(R, "summary.md"), "w") as f:
     f.write("| " + " | ".join(keys) + " |\n|" + "---|" * len(keys) + "\n")
     for r in rows:
@@ -116,11 +112,7 @@ phase.sort(key=lambda p: (p["shape"], p["c"]))
 cstars = {}
 pkeys = ["shape", "c", "case", "ca_c", "l_c", "ca_s", "l_s", "window", "window_rel", "points", "ca_min", "ca_max",
          "l_min", "l_max", "min_secant", "wall_s", "message"]
-with open(os.path.join(R, "phase.csv"), "w", newline="") as f:
-    w = csv.DictWriter(f, fieldnames=pkeys)
-    w.writeheader()
-    for p in phase:
-        w.writerow({k: p[k] for k in pkeys})
+write_rows_csv(os.path.join(R, "phase.csv"), pkeys, phase)
 with open(os.path.join(R, "summary.md"), "a") as f:
     f.write("\n## Phase diagram (Fig. 13 d, f): folds of the fold-only cases (also `phase.csv`)\n\n")
     f.write("| " + " | ".join(pkeys) + " |\n|" + "---|" * len(pkeys) + "\n")

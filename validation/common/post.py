@@ -101,3 +101,13 @@ def wall_time(man):
             if w is not None:
                 return w
     return None
+
+
+def write_rows_csv(path, keys, rows):
+    """Write `rows` (dicts) to a CSV with columns `keys`, in that order."""
+    import csv
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r[k] for k in keys})
