@@ -6,7 +6,6 @@ branches l(Ca) of `lamina continue` in results/*/, their folds (manifest.json) a
 the fold-only cases disc_c* and rect_c* (table in results/summary.md and results/phase.csv, plot
 results/phase.png). Writes results/summary.md, results/summary.csv, results/phase.csv,
 results/branches.png and results/phase.png (matplotlib; the plot is skipped if it is missing). python3 + numpy."""
-import csv
 import glob
 import json
 import os
