@@ -405,6 +405,47 @@ fn a_steady_checkpoint_starts_a_run() {
 }
 
 #[test]
+fn init_from_a_run_on_another_mesh_interpolates_its_state() {
+    // mesh sequencing: a steady state on 4 rings, carried to 6 rings, is a start from which pure
+    // Newton converges in a few steps to the 6-ring steady state found from rest
+    let mut p = prepared(&["ca=0.25"]);
+    let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, ..Default::default() };
+    let x0 = p.x0.clone();
+    let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
+    assert!(r.converged);
+    let dir = std::env::temp_dir().join(format!("lamina-test-seq-{}", std::process::id()));
+    let mut folder = lamina::run::steady::Folder::create(&dir, true).unwrap();
+    folder.write_text("scene.toml", &p.scene.to_toml()).unwrap();
+    folder.frame(&mut p, &r.x, 0.0).unwrap();
+    folder.checkpoint(&p, &r.x).unwrap();
+    let from = format!("init.from={:?}", dir.to_str().unwrap());
+    let six = ["sheet.resolution=6".to_string(), "ca=0.25".to_string()];
+    let q = prepare(Scene::from_toml_str("", "test", &[six[0].clone(), six[1].clone(), from.clone()]).unwrap());
+    // another outline is refused, naming it
+    let sq = prepare(
+        Scene::from_toml_str("", "test", &["sheet.shape=\"square\"".into(), "sheet.resolution=6".into(), from])
+            .unwrap(),
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut q = q.unwrap_or_else(|e| panic!("init.from a 4-ring run on 6 rings: {e}"));
+    let e = sq.err().expect("a disc's state onto a square");
+    assert!(e.to_string().contains("outline"), "{e}");
+    assert_eq!(q.x0.len(), 2 * 6 * 7 + 1);
+    let so6 = SteadyOptions { l_rest: q.l_rest, axis: q.axis, m0: q.m0, ..Default::default() };
+    let xs = q.x0.clone();
+    let seq = solve_steady(&mut q.sys, &xs, q.phase, &SteadyOptions { dt0: 1e6, ..so6.clone() }, &mut |_| {}).unwrap();
+    let mut q2 = prepare(Scene::from_toml_str("", "test", &six).unwrap()).unwrap();
+    let x2 = q2.x0.clone();
+    let so_rest = SteadyOptions { dt0: q2.default_dt0(), ..so6 };
+    let rest = solve_steady(&mut q2.sys, &x2, q2.phase, &so_rest, &mut |_| {}).unwrap();
+    assert!(seq.converged && rest.converged);
+    let steps = seq.history.len() - 1;
+    assert!(steps <= 4, "{steps} Newton steps from the interpolated state");
+    assert!(steps < rest.history.len() - 1);
+    assert!(rel_diff(&seq.x, &rest.x) < 1e-8, "{}", rel_diff(&seq.x, &rest.x));
+}
+
+#[test]
 fn eigenvectors_of_a_flat_state_are_in_or_out_of_plane() {
     // on a flat sheet (z = 0) the out-of-plane displacements are an invariant subspace of J:
     // each eigenvector lies in it or in its complement, and out_of_plane says which

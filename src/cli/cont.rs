@@ -35,7 +35,7 @@ use lamina::solve::continuation::{
     crossings_besides_fold, sign_changes, ContOptions, Continuation, Point, Special, State,
 };
 use lamina::solve::eigs::{unstable_deforming_count, unstable_in_plane_count, unstable_shape_count};
-use lamina::solve::newton::{extent, solve_steady, SteadyOptions};
+use lamina::solve::newton::{self, extent, residual_floor, solve_steady, SteadyOptions};
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -130,8 +130,11 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             a.out.display()
         );
     }
-    // the first point: a steady state at `from`
+    // the first point: a steady state at `from`; with the FMM, residuals are resolved only to
+    // about a tenth of its tolerance (`newton::FMM_RESIDUAL_FLOOR`)
+    let floor = residual_floor(p.sys.mobility.tolerance(p.mesh.nodes.len()));
     let so = SteadyOptions {
+        tol: newton::TOL.max(floor),
         l_rest,
         axis,
         m0: p.m0,
@@ -165,6 +168,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         eigs: a.eigs,
         eigs_in_plane: a.eigs_in_plane,
         max_stretch,
+        tol: ContOptions::default().tol.max(floor),
         ..Default::default()
     };
     let mut cols: Vec<String> = ["param", "l", "lx", "ly", "lz", "dmax", "area", "e_elastic", "e_bending", "unstable"]

@@ -13,7 +13,7 @@ use lamina::model::observables::Observables;
 use lamina::run::steady::{prepare, Folder};
 use lamina::scene::Scene;
 use lamina::solve::eigs::{rightmost_eigenvalues, unstable_count, EigOptions};
-use lamina::solve::newton::{solve_steady, NewtonRecord, SteadyOptions};
+use lamina::solve::newton::{self, residual_floor, solve_steady, NewtonRecord, SteadyOptions};
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -35,9 +35,10 @@ pub struct Args {
     /// Overwrite the lamina files in a non-empty --out folder.
     #[arg(long)]
     pub force: bool,
-    /// Relative residual |G| / |v_inf| to reach.
-    #[arg(long, default_value_t = 1e-10)]
-    pub tol: f64,
+    /// Relative residual |G| / |v_inf| to reach (default 1e-10; with the FMM at `hydro.tol` tau,
+    /// at least 0.1 tau, the accuracy the FMM resolves).
+    #[arg(long)]
+    pub tol: Option<f64>,
     /// Newton (pseudo-transient) steps allowed.
     #[arg(long, default_value_t = 200)]
     pub max_iter: usize,
@@ -53,8 +54,10 @@ pub struct Args {
 }
 
 pub fn main(a: Args) -> anyhow::Result<()> {
-    if !(a.tol > 0.0 && a.tol < 1.0) {
-        anyhow::bail!("--tol {}: must be in (0, 1)", a.tol);
+    if let Some(t) = a.tol {
+        if !(t > 0.0 && t < 1.0) {
+            anyhow::bail!("--tol {t}: must be in (0, 1)");
+        }
     }
     if let Some(d) = a.dt0 {
         if !(d > 0.0 && d.is_finite()) {
@@ -82,8 +85,24 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             a.out.display()
         );
     }
+    let floor = residual_floor(p.sys.mobility.tolerance(n));
+    let tol = match a.tol {
+        Some(t) => {
+            if t < floor && !a.quiet {
+                eprintln!(
+                    "warning: --tol {t:e} is below what {} resolves (about {floor:.0e}): Newton may stall there",
+                    p.sys.mobility.describe()
+                );
+            }
+            t
+        }
+        None => newton::TOL.max(floor),
+    };
+    if tol > newton::TOL && a.tol.is_none() && !a.quiet {
+        eprintln!("  tolerance {tol:.0e} (the FMM's accuracy; --tol to change)");
+    }
     let opts = SteadyOptions {
-        tol: a.tol,
+        tol,
         max_iter: a.max_iter,
         dt0: a.dt0.unwrap_or_else(|| p.default_dt0()),
         max_stretch: p.scene.stop.max_stretch,
@@ -200,7 +219,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         "l_min": p.l_min,
         "l_rest": p.l_rest,
         "residual": residual,
-        "tol": a.tol,
+        "tol": tol,
         "lambda": lambda,
         "phase": phase,
         "newton_steps": iters,

@@ -66,6 +66,12 @@ pub trait Mobility: Send + Sync {
     fn fmm_stats(&self) -> Option<lamina_fmm::Stats> {
         None
     }
+    /// The requested relative accuracy of an application to `n` nodes, where it is approximate
+    /// (the FMM's `hydro.tol`); `None` for the exact direct sum. Solvers use it to floor their
+    /// residual tolerances (`crate::solve::newton::residual_floor`).
+    fn tolerance(&self, _n: usize) -> Option<f64> {
+        None
+    }
 }
 
 /// The mobility bound to fixed positions: `M(x)` as one linear operator, applied to one or
@@ -325,6 +331,9 @@ impl Mobility for FmmMobility {
     fn fmm_stats(&self) -> Option<lamina_fmm::Stats> {
         Some(self.last.clone())
     }
+    fn tolerance(&self, _n: usize) -> Option<f64> {
+        Some(self.fmm.options().tol)
+    }
 }
 
 /// `auto`: the direct sum below [`FMM_CROSSOVER`] nodes, the FMM above (decided per call, so a
@@ -496,6 +505,13 @@ impl Mobility for AutoMobility {
     fn fmm_stats(&self) -> Option<lamina_fmm::Stats> {
         self.fmm_last.then(|| self.fmm.last.clone())
     }
+    fn tolerance(&self, n: usize) -> Option<f64> {
+        if n < self.crossover {
+            None
+        } else {
+            self.fmm.tolerance(n)
+        }
+    }
 }
 
 /// Build the mobility operator for a kernel, a backend and (for the FMM) a relative tolerance.
@@ -655,6 +671,23 @@ mod tests {
         d.set_frozen(true);
         d.apply(&moved, &f, &mut u).unwrap();
         assert!(d.fmm_stats().is_none());
+    }
+
+    /// Only an approximate application reports a tolerance: the FMM always, `auto` from its
+    /// crossover up, the direct sum never; the solvers' residual floor follows.
+    #[test]
+    fn tolerance_is_reported_where_the_application_is_approximate() {
+        let d = build_mobility(KernelSpec::Oseen, Backend::Direct, 1e-6).unwrap();
+        assert_eq!(d.tolerance(1_000_000), None);
+        let f = build_mobility(KernelSpec::Oseen, Backend::Fmm, 1e-6).unwrap();
+        assert_eq!(f.tolerance(10), Some(1e-6));
+        let a = build_mobility(KernelSpec::Oseen, Backend::Auto, 1e-6).unwrap();
+        let c = fmm_crossover(1e-6);
+        assert_eq!(a.tolerance(c - 1), None);
+        assert_eq!(a.tolerance(c), Some(1e-6));
+        assert_eq!(crate::solve::newton::residual_floor(a.tolerance(c - 1)), 0.0);
+        let fl = crate::solve::newton::residual_floor(a.tolerance(c));
+        assert!(fl > crate::solve::newton::TOL && fl < 1e-6, "{fl}");
     }
 
     #[test]

@@ -37,7 +37,9 @@
 //!   except for `name`, `stop.*` and `output.*`) or `--force` (its lamina files are deleted first;
 //!   other files are left alone). The folder is checked for writing before anything runs.
 //! * `init.from = "DIR"` starts a new run (at t = 0) from DIR's `checkpoint.json` (its final state
-//!   once DIR has finished); the rest meshes must be identical.
+//!   once DIR has finished). The rest meshes are identical, or DIR ran another mesh of the same
+//!   flat rest outline (another `sheet.resolution`): its state is then interpolated onto this mesh
+//!   (mesh sequencing, `transfer_from_run`), a starting point for `lamina steady`.
 //!
 //! ## Stop criteria (checked at every observables row; they live here, not in `run::simulation`)
 //! * `steady`: `resid < stop.steady_tol` (the largest node speed relative to the mean node
@@ -158,15 +160,21 @@ pub fn initial_positions(scene: &Scene, mesh: &Mesh, l_min: f64) -> Result<Vec<V
                 validate_checkpoint(&ck, &p, mesh.nodes.len())?;
             }
             if ck.x.len() != mesh.nodes.len() || ck.mesh_hash != mh {
-                return Err(FolderError::Checkpoint {
+                // another mesh of the same flat rest shape: carry the state over (mesh sequencing)
+                if let Some(x) = transfer_from_run(dir, &ck, mesh)? {
+                    x
+                } else {
+                    return Err(FolderError::Checkpoint {
                     path: dir.clone(),
                     msg: format!(
                         "init.from: that run's mesh ({} nodes, hash {}) differs from this scene's ({} nodes, hash {}); use the same sheet.shape and sheet.resolution",
                         ck.x.len(), ck.mesh_hash, mesh.nodes.len(), mh
                     ),
                 }.into());
+                }
+            } else {
+                ck.final_state().to_vec()
             }
-            ck.final_state().to_vec()
         }
         None => mesh.nodes.clone(),
     };
@@ -204,6 +212,31 @@ pub fn initial_positions(scene: &Scene, mesh: &Mesh, l_min: f64) -> Result<Vec<V
         }
     }
     Ok(x)
+}
+
+/// `init.from` a run on another mesh: where that run's `scene.toml` rebuilds a flat rest mesh
+/// of the same shape (the same `sheet.shape`, another `sheet.resolution`, or a mesh file of the same
+/// outline) whose checkpoint it matches, its final state carried to `mesh` by linear
+/// interpolation in the rest plane ([`crate::solve::coarse::transfer_state`]). `Ok(None)` when the
+/// run's mesh cannot be rebuilt or does not match its checkpoint (the caller reports the mismatch);
+/// an error when the meshes are not flat, not coplanar, or of another outline (a node of `mesh`
+/// far outside the other rest mesh).
+fn transfer_from_run(
+    dir: &std::path::Path,
+    ck: &crate::io::folder::Checkpoint,
+    mesh: &Mesh,
+) -> Result<Option<Vec<Vec3>>, RunError> {
+    let folder =
+        if dir.is_dir() { dir.to_path_buf() } else { dir.parent().map(|p| p.to_path_buf()).unwrap_or_default() };
+    let Ok(other) = Scene::from_file(&folder.join("scene.toml"), &[]) else { return Ok(None) };
+    let Ok(from) = other.build_mesh() else { return Ok(None) };
+    if from.nodes.len() != ck.x.len() || mesh_hash(&from) != ck.mesh_hash {
+        return Ok(None);
+    }
+    validate_checkpoint(ck, &folder.join("checkpoint.json"), from.nodes.len())?;
+    crate::solve::coarse::transfer_state(&from, ck.final_state(), mesh)
+        .map(Some)
+        .map_err(|e| RunError::Init(format!("init.from = {}: carrying its state to this mesh: {e}", dir.display())))
 }
 
 fn unix_now() -> u64 {

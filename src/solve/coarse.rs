@@ -87,27 +87,7 @@ impl CoarseSpace {
     /// The coarse space of `fine` (the rest mesh of the system) on the coarse rest mesh `coarse`,
     /// with the coarse mesh's kernel. Both rest meshes must be flat and lie in the same plane.
     pub fn new(fine: &Mesh, coarse: Mesh, kernel: KernelSpec) -> Result<CoarseSpace, CoarseError> {
-        let (origin, e1, e2) = plane_of(fine)?;
-        let tol = 1e-9 * (1.0 + extent(&fine.nodes));
-        let normal = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]];
-        for (name, m) in [("fine", fine), ("coarse", &coarse)] {
-            for (i, p) in m.nodes.iter().enumerate() {
-                let d = sub(*p, origin);
-                let off = dot3(d, normal);
-                if off.abs() > tol {
-                    return Err(CoarseError::Invalid(format!(
-                        "the {name} rest mesh is not flat (node {i} is {off:.3e} off the plane)"
-                    )));
-                }
-            }
-        }
-        let to2 = |p: Vec3| {
-            let d = sub(p, origin);
-            [dot3(d, e1), dot3(d, e2)]
-        };
-        let fine2: Vec<[f64; 2]> = fine.nodes.iter().map(|p| to2(*p)).collect();
-        let coarse2: Vec<[f64; 2]> = coarse.nodes.iter().map(|p| to2(*p)).collect();
-        let (p_idx, p_w) = locate(&fine2, &coarse2, &coarse.tris)?;
+        let (fine2, p_idx, p_w) = plane_transfer(fine, &coarse)?;
         let mut wf = vec![0.0; fine.nodes.len()];
         for t in &fine.tris {
             let a = tri_area2(fine2[t[0]], fine2[t[1]], fine2[t[2]]).abs() / 3.0;
@@ -466,6 +446,67 @@ fn bary(p: [f64; 2], a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> Option<[f64; 3]> 
     Some([l1, l2, 1.0 - l1 - l2])
 }
 
+/// Fine rest nodes in the plane of two flat rest meshes, and the linear interpolation from the
+/// coarse one (fine node `i` = `sum_k w[i][k]` coarse node `idx[i][k]`; see [`locate`]): the
+/// fine nodes as 2-D points, then `idx`, `w`.
+#[allow(clippy::type_complexity)]
+fn plane_transfer(fine: &Mesh, coarse: &Mesh) -> Result<(Vec<[f64; 2]>, Vec<[usize; 3]>, Vec<[f64; 3]>), CoarseError> {
+    let (origin, e1, e2) = plane_of(fine)?;
+    let tol = 1e-9 * (1.0 + extent(&fine.nodes));
+    let normal = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]];
+    for (name, m) in [("fine", fine), ("coarse", coarse)] {
+        for (i, p) in m.nodes.iter().enumerate() {
+            let d = sub(*p, origin);
+            let off = dot3(d, normal);
+            if off.abs() > tol {
+                return Err(CoarseError::Invalid(format!(
+                    "the {name} rest mesh is not flat (node {i} is {off:.3e} off the plane)"
+                )));
+            }
+        }
+    }
+    let to2 = |p: Vec3| {
+        let d = sub(p, origin);
+        [dot3(d, e1), dot3(d, e2)]
+    };
+    let fine2: Vec<[f64; 2]> = fine.nodes.iter().map(|p| to2(*p)).collect();
+    let coarse2: Vec<[f64; 2]> = coarse.nodes.iter().map(|p| to2(*p)).collect();
+    let (idx, w) = locate(&fine2, &coarse2, &coarse.tris)?;
+    Ok((fine2, idx, w))
+}
+
+/// A deformed state of one mesh carried to another mesh of the same flat rest shape (mesh
+/// sequencing: `init.from` a run on a coarser or finer mesh): each node of `to` takes the
+/// linear interpolation of `x_from` in the rest triangle of `from` that holds its rest position
+/// (the prolongation of [`CoarseSpace`]; a node outside every triangle of `from`, on a curved
+/// rim, takes the nearest triangle's weights, extrapolated). Exact for any affine deformation;
+/// for a smooth one the error is `O(h_from^2)` in positions and `O(h_from)` in strains, so the
+/// state is a starting point for a solve on `to`, not a converged state there. Errors when a rest
+/// mesh is not flat or the two do not lie in one plane.
+pub fn transfer_state(from: &Mesh, x_from: &[Vec3], to: &Mesh) -> Result<Vec<Vec3>, CoarseError> {
+    if x_from.len() != from.nodes.len() {
+        return Err(CoarseError::Invalid(format!(
+            "{} positions for a mesh of {} nodes",
+            x_from.len(),
+            from.nodes.len()
+        )));
+    }
+    let (_, idx, w) = plane_transfer(to, from)?;
+    Ok(idx
+        .iter()
+        .zip(&w)
+        .map(|(k, wk)| {
+            let mut p = [0.0; 3];
+            for a in 0..3 {
+                for q in 0..3 {
+                    p[q] += wk[a] * x_from[k[a]][q];
+                }
+            }
+            p
+        })
+        .collect())
+}
+
 /// For each fine point, the coarse triangle holding it and the weights; a point outside all
 /// triangles takes the one where its smallest weight is largest (nearest, extrapolated). A
 /// bucket grid over the coarse triangles' bounding boxes keeps it near-linear.
@@ -559,6 +600,41 @@ mod tests {
         for i in 0..n {
             assert!((b[i] - x[i]).abs() < 1e-12, "{i}: {} vs {}", b[i], x[i]);
         }
+    }
+
+    /// A state carried between meshes is exact for an affine deformation at every interior node
+    /// (and on the rim, where the disc's rim nodes are extrapolated, still affine-exact), both
+    /// ways (coarse to fine and fine to coarse); meshes off one plane are refused.
+    #[test]
+    fn transfer_state_is_exact_for_affine_deformations() {
+        let affine =
+            |p: &Vec3| [1.7 * p[0] + 0.2 * p[1] + 0.1, -0.3 * p[0] + 0.6 * p[1], 0.4 * p[0] - 0.25 * p[1] + 0.05];
+        for (a, b) in [(5, 13), (13, 5), (8, 8)] {
+            let (from, to) = (Mesh::disc(a).unwrap(), Mesh::disc(b).unwrap());
+            let x: Vec<Vec3> = from.nodes.iter().map(affine).collect();
+            let y = transfer_state(&from, &x, &to).unwrap();
+            assert_eq!(y.len(), to.nodes.len());
+            for (i, (q, p)) in y.iter().zip(&to.nodes).enumerate() {
+                let e = affine(p);
+                for k in 0..3 {
+                    assert!((q[k] - e[k]).abs() < 1e-12, "{a}->{b} node {i}: {q:?} vs {e:?}");
+                }
+            }
+        }
+        // a non-affine deformation is interpolated, not reproduced: the error is small, not zero
+        let (from, to) = (Mesh::disc(6).unwrap(), Mesh::disc(12).unwrap());
+        let bend = |p: &Vec3| [p[0], p[1], 0.3 * p[0] * p[0]];
+        let x: Vec<Vec3> = from.nodes.iter().map(bend).collect();
+        let y = transfer_state(&from, &x, &to).unwrap();
+        let err = y.iter().zip(&to.nodes).map(|(q, p)| (q[2] - bend(p)[2]).abs()).fold(0.0f64, f64::max);
+        assert!(err > 1e-4 && err < 0.3 * (1.0f64 / 6.0).powi(2), "{err}");
+        // wrong length, and a tilted rest mesh
+        assert!(transfer_state(&from, &x[1..], &to).is_err());
+        let mut tilted = to.clone();
+        for p in tilted.nodes.iter_mut() {
+            p[2] = 0.5 * p[0];
+        }
+        assert!(transfer_state(&from, &x, &tilted).is_err());
     }
 
     #[test]

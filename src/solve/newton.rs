@@ -28,7 +28,8 @@
 //! residual then rises slowly, SER shrinks `dt`, and the iteration never converges (measured: a
 //! stretched Yeoh disc started from its time-stepped state, residual 7e-8 rising to 8e-7 over 200
 //! steps). So the iteration switches to pure Newton (`dt = dt_newton`) once the residual is below
-//! `newton_switch` (1e-6), or has risen on [`RISING_STEPS`] consecutive steps below 1e-3: Newton
+//! `newton_switch` (1e-6), or has risen on [`RISING_STEPS`] consecutive steps below 1e-3, or has
+//! not halved in [`STAGNANT_STEPS`] steps below 1e-2 (SER cycling, `dt` never growing): Newton
 //! converges to a steady state whatever its stability, `J` being regular there. The linear systems are solved with
 //! right-preconditioned GMRES ([`super::krylov`], preconditioner [`super::precond`]) to a relative
 //! tolerance `eta = clamp(0.01 sqrt(rel), 1e-4, 1e-2)` (inexact Newton, Eisenstat–Walker type; the
@@ -62,6 +63,25 @@ pub const DT0_FROM_REST: f64 = 0.3;
 
 /// The first pseudo-time step from any start other than the rest state ([`DT0_FROM_REST`]).
 pub const DT0: f64 = 0.1;
+
+/// The default relative residual of a steady state (`lamina steady --tol`) where the mobility is
+/// exact (the direct sum).
+pub const TOL: f64 = 1e-10;
+
+/// With an approximate mobility (the FMM at relative accuracy `tau`, [`crate::model::mobility::Mobility::tolerance`])
+/// the residual `v_inf + M F / Ca` is known only to about `tau |M F / Ca| ~ tau |v_inf|`, so the
+/// default tolerance is `max(TOL, FMM_RESIDUAL_FLOOR * tau)` ([`residual_floor`]). Measured
+/// (validation/mesh-convergence, FMM at `tau = 1e-6`, disc at Ca 0.3): Newton's residual stalls at
+/// 9e-9 (56 rings) and 2.7e-8 (80 rings) and never reaches the direct sum's 1e-10; the FMM's
+/// measured errors are 5-20x below `tau` (validation/fmm). `0.1 tau` sits above those stalls and
+/// at about the level of the FMM's own error.
+pub const FMM_RESIDUAL_FLOOR: f64 = 0.1;
+
+/// The smallest relative residual worth asking for with a mobility of relative accuracy
+/// `tau` (`None`: exact): `FMM_RESIDUAL_FLOOR * tau`, or 0.
+pub fn residual_floor(tau: Option<f64>) -> f64 {
+    tau.map_or(0.0, |t| FMM_RESIDUAL_FLOOR * t)
+}
 
 /// A step raising the residual by more than this factor is rejected.
 pub const REJECT_GROWTH: f64 = 10.0;
@@ -160,6 +180,19 @@ pub const SER_EXPONENT: i32 = 2;
 /// continuation hands over to pure Newton.
 pub const RISING_STEPS: usize = 3;
 
+/// Steps without halving the residual (below [`STAGNANT_BELOW`]) after which pseudo-transient
+/// continuation hands over to pure Newton. Measured: a tilted 100-ring disc (Ca 0.3, FMM,
+/// `init.rotate = [30, 15, 0]`) came back to the plane by step 9 and then cycled for 6+ steps
+/// between residuals 3.6e-4 and 1.2e-3 with `dt` between 20 and 97 (SER raising `dt` after every
+/// fall, the next step rising again: never [`RISING_STEPS`] rises in a row), 40 s a step on one
+/// thread, while the slow in-plane rotation mode (eigenvalue about -0.001,
+/// validation/mesh-convergence) needs `dt` of order 1e3 to be damped.
+pub const STAGNANT_STEPS: usize = 5;
+
+/// Residual below which [`STAGNANT_STEPS`] applies (far from a steady state a slow physical
+/// relaxation is what pseudo-time is for).
+pub const STAGNANT_BELOW: f64 = 1e-2;
+
 /// Settings of the steady solver.
 #[derive(Clone, Debug)]
 pub struct SteadyOptions {
@@ -189,7 +222,7 @@ pub struct SteadyOptions {
 impl Default for SteadyOptions {
     fn default() -> Self {
         SteadyOptions {
-            tol: 1e-10,
+            tol: TOL,
             max_iter: 200,
             dt0: DT0,
             dt_newton: 1e8,
@@ -525,6 +558,8 @@ fn solve_steady_inner(
     }
     let mut rel_prev = res.rel;
     let mut rising = 0usize;
+    // the residual to halve, and the steps spent without halving it
+    let (mut rel_mark, mut stagnant) = (res.rel, 0usize);
     // the preconditioner, refactorized at each step on its kept pattern and symbolic LU
     let mut pc_kept: Option<SparseLuPrecond> = None;
     for iter in 1..=opts.max_iter {
@@ -606,7 +641,14 @@ fn solve_steady_inner(
                     // switched evolution relaxation, and the switch to Newton
                     let ratio = (rel_prev / res.rel).powi(SER_EXPONENT).clamp(0.25, 10.0);
                     rising = if res.rel > rel_prev { rising + 1 } else { 0 };
-                    let to_newton = res.rel <= opts.newton_switch || (rising >= RISING_STEPS && res.rel < 1e-3);
+                    if res.rel <= 0.5 * rel_mark {
+                        (rel_mark, stagnant) = (res.rel, 0);
+                    } else {
+                        stagnant += 1;
+                    }
+                    let to_newton = res.rel <= opts.newton_switch
+                        || (rising >= RISING_STEPS && res.rel < 1e-3)
+                        || (stagnant >= STAGNANT_STEPS && res.rel < STAGNANT_BELOW);
                     dt = if newton {
                         dt
                     } else if to_newton {

@@ -5,6 +5,7 @@
 #          rest-N      Newton from the flat rest state, kappa l_min = 2.1842 (default)
 #          kfix-N      Newton from the flat rest state, fixed kappa = 43.684 (the 20-ring value)
 #          restfmm-N   rest-N with hydro.backend = fmm (tol 1e-6)
+#          newton-N    Newton straight from init.rotate=[30,15,0] (no imex), default --dt0 (0.1)
 #   default: the cases of the README, in the order they were run.
 # Run folders go to runs/mesh-convergence/ (not committed); the small files are copied to
 # results/<case>/ and results/timings.csv gets one line per command. A case with results is skipped.
@@ -23,8 +24,10 @@ common() { # rings
   echo --set ca=0.3 --set sheet.resolution=$1 --set output.frames_every=0
 }
 # From 56 rings (FMM, hydro.tol = 1e-6) Newton stalls at a relative residual ~9e-9 (the FMM's
-# error), so those runs ask for 1e-8 instead of the default 1e-10.
-ntol() { if [[ $1 -ge 56 ]]; then echo --tol 1e-8; fi; }
+# error), so the 56-ring runs asked for 1e-8 instead of the default 1e-10. Since session 7
+# `lamina steady`'s default with the FMM is 0.1 * hydro.tol = 1e-7 (newton::FMM_RESIDUAL_FLOOR),
+# which the runs from 80 rings up use.
+ntol() { if [[ $1 -eq 56 ]]; then echo --tol 1e-8; fi; }
 backend_for() { if [[ $1 -ge 56 ]]; then echo fmm; else echo direct; fi; }
 
 timed() { # case stage rings backend -- command...
@@ -65,6 +68,10 @@ run_case() {
       timed "$c" newton "$n" "$b" -- $L steady -q --threads "$T" $(ntol "$n") --out "$RUNS/$c" --force $(common "$n") \
         --set hydro.backend=$b $extra
       keep "$RUNS/$c" "$R/$c/newton" ;;
+    newton)
+      timed "$c" newton "$n" "$b" -- $L steady -q --threads "$T" $(ntol "$n") --out "$RUNS/$c" --force \
+        $(common "$n") --set hydro.backend=$b --set init.rotate=[30,15,0]
+      keep "$RUNS/$c" "$R/$c/newton" ;;
     eigtilt|eigrest)
       # the rightmost eigenvalues at the state of tilt-N / rest-N: the Newton solve is repeated
       # (a steady run's folder can't be init.from: "checkpoint.json: h = 0 (must be finite and > 0)")
@@ -92,7 +99,8 @@ cases=("$@")
 if [[ ${#cases[@]} -eq 0 ]]; then
   cases=(tilt-10 tilt-14 rest-10 rest-14 rest-20 rest-28 rest-40 kfix-10 kfix-14 kfix-20 kfix-28 kfix-40
          restfmm-40 tilt-20 tilt-28 rest-56 eigtilt-14 eigrest-14 long-10 long-14 rest-80
-         imexstep-40 imexstep-56 imexstep-80)
+         imexstep-40 imexstep-56 imexstep-80
+         newton-100 rest-113 rest-160 newton-224)
 fi
 for c in "${cases[@]}"; do run_case "$c"; done
 python3 validation/mesh-convergence/table.py "$R" > validation/mesh-convergence/results/table.md

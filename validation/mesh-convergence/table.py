@@ -4,7 +4,8 @@
 Usage: python3 table.py RESULTS_DIR > table.md   (also writes RESULTS_DIR/summary.csv)
 
 Cases: tilt-N (imex from init.rotate=[30,15,0], then Newton), rest-N (Newton from rest,
-kappa l_min = 2.1842), kfix-N (Newton from rest, kappa = 43.684), restfmm-N (rest-N, FMM).
+kappa l_min = 2.1842), kfix-N (Newton from rest, kappa = 43.684), restfmm-N (rest-N, FMM),
+newton-N (Newton straight from the tilted start).
 For each series and quantity: the steady values, and for every three consecutive meshes the
 observed order p (h ~ 1/rings; the ratios are not exactly constant, so p solves
 (q1 - q2)/(q2 - q3) = (h1^p - h2^p)/(h2^p - h3^p) exactly; for a constant ratio r this is
@@ -25,6 +26,8 @@ SERIES = {
     "rest": "A-rest: kappa l_min = 2.1842, Newton from the flat rest state",
     "kfix": "B: fixed kappa = 43.684 (the 20-ring value), Newton from the flat rest state",
     "restfmm": "A-rest with hydro.backend = fmm (tol 1e-6)",
+    "seq": "A-seq: kappa l_min = 2.1842, mesh sequencing: Newton from the tilted start on the first mesh, then from the previous mesh's steady state (sequence.sh)",
+    "newton": "A-newton: kappa l_min = 2.1842, Newton straight from init.rotate=[30,15,0] (FMM tol 1e-6 from 56 rings)",
 }
 
 

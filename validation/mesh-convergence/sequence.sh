@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Mesh sequencing (issue 9 item 5): a steady state of a fine disc that has left the plane, reached
+# through a chain of meshes. The first level runs Newton straight from the tilted start
+# (init.rotate = [30, 15, 0]); each next level starts from the previous level's steady state,
+# interpolated onto its mesh (init.from a run on another sheet.resolution), with --dt0 1e6 (pure
+# Newton: the state is already near the steady one).
+# Usage: bash validation/mesh-convergence/sequence.sh 20 40 80 160 224
+# Backend: direct below 56 rings, fmm (hydro.tol = 1e-6) from 56 (then Newton's default tolerance
+# is 1e-7, newton::FMM_RESIDUAL_FLOOR). Environment: LAMINA (binary), THREADS (default 1).
+# Run folders: runs/mesh-convergence/seq-N; small files copied to results/seq-N/newton/; one line
+# per level in results/sequence_timings.csv.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+L=${LAMINA:-target/release/lamina}
+T=${THREADS:-1}
+export RAYON_NUM_THREADS=$T
+RUNS=runs/mesh-convergence
+R=validation/mesh-convergence/results
+mkdir -p "$RUNS" "$R"
+[[ -f $R/sequence_timings.csv ]] || echo "chain,rings,nodes,backend,from,wall_s,threads,load_1min_at_start,start_utc" > "$R/sequence_timings.csv"
+chain=$(IFS=-; echo "$*")
+prev=""
+for n in "$@"; do
+  b=direct; [[ $n -ge 56 ]] && b=fmm
+  if [[ -z $prev ]]; then start=(--set init.rotate=[30,15,0]); else start=(--dt0 1e6 --set init.from="$RUNS/seq-$prev"); fi
+  load=$(cut -d' ' -f1 /proc/loadavg); t0=$(date +%s.%N); su=$(date -u +%FT%TZ)
+  echo "== seq-$n ($b, from ${prev:-tilted start}, $su, load $load)"
+  $L steady -q --threads "$T" --out "$RUNS/seq-$n" --force --set ca=0.3 --set sheet.resolution="$n" \
+    --set output.frames_every=0 --set hydro.backend=$b "${start[@]}"
+  t1=$(date +%s.%N)
+  echo "$chain,$n,$((2*n*(n+1)+1)),$b,${prev:-tilted},$(python3 -c "print(f'{$t1-$t0:.1f}')"),$T,$load,$su" >> "$R/sequence_timings.csv"
+  mkdir -p "$R/seq-$n/newton"
+  for f in observables.csv newton.csv manifest.json scene.toml; do cp "$RUNS/seq-$n/$f" "$R/seq-$n/newton/"; done
+  prev=$n
+done
