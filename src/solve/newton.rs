@@ -661,6 +661,11 @@ fn solve_steady_inner(
                 }
                 None => {
                     rejected += 1;
+                    if newton {
+                        // a failed hand-over to Newton: pseudo-time gets STAGNANT_STEPS more
+                        // steps before the next one
+                        (rel_mark, stagnant) = (res.rel, 0);
+                    }
                     dt = if newton { opts.dt_newton.min(1e3) } else { dt * 0.25 };
                     if rejected > 12 || dt < 1e-10 {
                         return out(

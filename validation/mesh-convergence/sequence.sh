@@ -5,6 +5,8 @@
 # interpolated onto its mesh (init.from a run on another sheet.resolution), with --dt0 1e6 (pure
 # Newton: the state is already near the steady one).
 # Usage: bash validation/mesh-convergence/sequence.sh 20 40 80 160 224
+# START=rest: the first level from the flat rest state instead (the mirror-symmetric, weakly
+# unstable from-rest branch; cases restseq-N).
 # Backend: direct below 56 rings, fmm (hydro.tol = 1e-6) from 56 (then Newton's default tolerance
 # is 1e-7, newton::FMM_RESIDUAL_FLOOR). Environment: LAMINA (binary), THREADS (default 1).
 # Run folders: runs/mesh-convergence/seq-N; small files copied to results/seq-N/newton/; one line
@@ -12,6 +14,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 L=${LAMINA:-target/release/lamina}
+START=${START:-tilt}
+S=seq; [[ $START == rest ]] && S=restseq
 T=${THREADS:-1}
 export RAYON_NUM_THREADS=$T
 RUNS=runs/mesh-convergence
@@ -22,14 +26,18 @@ chain=$(IFS=-; echo "$*")
 prev=""
 for n in "$@"; do
   b=direct; [[ $n -ge 56 ]] && b=fmm
-  if [[ -z $prev ]]; then start=(--set init.rotate=[30,15,0]); else start=(--dt0 1e6 --set init.from="$RUNS/seq-$prev"); fi
+  if [[ -z $prev ]]; then
+    if [[ $START == rest ]]; then start=(); else start=(--set init.rotate=[30,15,0]); fi
+  else
+    start=(--dt0 1e6 --set init.from="$RUNS/$S-$prev")
+  fi
   load=$(cut -d' ' -f1 /proc/loadavg); t0=$(date +%s.%N); su=$(date -u +%FT%TZ)
-  echo "== seq-$n ($b, from ${prev:-tilted start}, $su, load $load)"
-  $L steady -q --threads "$T" --out "$RUNS/seq-$n" --force --set ca=0.3 --set sheet.resolution="$n" \
+  echo "== $S-$n ($b, from ${prev:-tilted start}, $su, load $load)"
+  $L steady -q --threads "$T" --out "$RUNS/$S-$n" --force --set ca=0.3 --set sheet.resolution="$n" \
     --set output.frames_every=0 --set hydro.backend=$b "${start[@]}"
   t1=$(date +%s.%N)
-  echo "$chain,$n,$((2*n*(n+1)+1)),$b,${prev:-tilted},$(python3 -c "print(f'{$t1-$t0:.1f}')"),$T,$load,$su" >> "$R/sequence_timings.csv"
-  mkdir -p "$R/seq-$n/newton"
-  for f in observables.csv newton.csv manifest.json scene.toml; do cp "$RUNS/seq-$n/$f" "$R/seq-$n/newton/"; done
+  echo "$S:$chain,$n,$((2*n*(n+1)+1)),$b,${prev:-$START},$(python3 -c "print(f'{$t1-$t0:.1f}')"),$T,$load,$su" >> "$R/sequence_timings.csv"
+  mkdir -p "$R/$S-$n/newton"
+  for f in observables.csv newton.csv manifest.json scene.toml; do cp "$RUNS/$S-$n/$f" "$R/$S-$n/newton/"; done
   prev=$n
 done

@@ -27,6 +27,7 @@ SERIES = {
     "kfix": "B: fixed kappa = 43.684 (the 20-ring value), Newton from the flat rest state",
     "restfmm": "A-rest with hydro.backend = fmm (tol 1e-6)",
     "seq": "A-seq: kappa l_min = 2.1842, mesh sequencing: Newton from the tilted start on the first mesh, then from the previous mesh's steady state (sequence.sh)",
+    "restseq": "A-restseq: kappa l_min = 2.1842, mesh sequencing from the flat rest state (START=rest sequence.sh)",
     "newton": "A-newton: kappa l_min = 2.1842, Newton straight from init.rotate=[30,15,0] (FMM tol 1e-6 from 56 rings)",
 }
 
