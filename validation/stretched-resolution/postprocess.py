@@ -1,0 +1,179 @@
+#!/usr/bin/env python3
+"""Both folds of the Yeoh c = 2e-5 disc (Ca_c: the compact branch turns; Ca_s: the stretched
+branch turns) against the mesh: results/r<N>/ of run.sh -> results/summary.csv (one row per mesh),
+results/differences.csv (each mesh against the paper mesh and against the previous mesh), the
+observed order from three meshes where they allow one, and the README table on stdout.
+
+When the full run folders are still there ($WORK, default runs/stretched-resolution), it also
+measures the stretched meshes from the frames (one per branch point, fold points included):
+results/r<N>/edges.csv with the longest edge h_max and kappa * h_max at every point.
+Python standard library only."""
+import csv
+import json
+import math
+import os
+import re
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+RES = os.path.join(HERE, "results")
+ROOT = os.path.abspath(os.path.join(HERE, "..", ".."))
+WORK = os.environ.get("WORK", os.path.join(ROOT, "runs", "stretched-resolution"))
+
+
+def floats(text):
+    return [float(x) for x in text.split()]
+
+
+def vtp_arrays(path):
+    t = open(path).read()
+    pts = floats(re.search(r'Name="points"[^>]*>(.*?)</DataArray>', t, re.S).group(1))
+    conn = [int(x) for x in re.search(r'Name="connectivity"[^>]*>(.*?)</DataArray>', t, re.S).group(1).split()]
+    s1 = floats(re.search(r'Name="stretch1"[^>]*>(.*?)</DataArray>', t, re.S).group(1))
+    return pts, conn, s1
+
+
+def edges_csv(n, man):
+    """kappa * (longest edge) at every branch point, from the frames (frame k = branch.csv row k)."""
+    fr = os.path.join(WORK, f"r{n}", "frames")
+    out = os.path.join(RES, f"r{n}", "edges.csv")
+    if not os.path.isdir(fr):
+        return
+    rows = list(csv.DictReader(open(os.path.join(RES, f"r{n}", "branch.csv"))))
+    files = sorted(f for f in os.listdir(fr) if f.endswith(".vtp"))
+    if len(files) != len(rows):
+        print(f"r{n}: {len(files)} frames for {len(rows)} branch rows: edges.csv not written")
+        return
+    kappa = man["scene"]["hydro"]["kappa"]
+    table = []
+    for r, f in zip(rows, files):
+        pts, conn, s1 = vtp_arrays(os.path.join(fr, f))
+        xs = pts[0::3]
+        lx = max(xs) - min(xs)
+        if abs(lx - float(r["l"])) > 1e-6 * lx:
+            print(f"r{n}: frame {f} has l = {lx}, branch row {r['l']}: edges.csv not written")
+            return
+        hmax = hxmax = 0.0
+        for k in range(0, len(conn), 3):
+            tri = conn[k:k + 3]
+            for a, b in ((tri[0], tri[1]), (tri[1], tri[2]), (tri[2], tri[0])):
+                d = [pts[3 * a + i] - pts[3 * b + i] for i in range(3)]
+                h = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
+                hmax = max(hmax, h)
+                hxmax = max(hxmax, abs(d[0]))
+        table.append({"param": r["param"], "l": r["l"], "fold": r["fold"], "h_max": f"{hmax:.6f}",
+                      "hx_max": f"{hxmax:.6f}", "kappa_h_max": f"{kappa * hmax:.4f}",
+                      "stretch1_max": f"{max(s1):.4f}"})
+    with open(out, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(table[0]))
+        w.writeheader()
+        w.writerows(table)
+
+
+def run_info(n):
+    d = os.path.join(RES, f"r{n}")
+    man = json.load(open(os.path.join(d, "manifest.json")))
+    mesh = json.load(open(os.path.join(d, f"r{n}.mesh.txt")))
+    txt = open(os.path.join(d, f"r{n}.txt")).read()
+    wall = re.search(r"wall_s=([0-9.]+)", txt)
+    up = open(os.path.join(d, f"r{n}.uptime")).read().split("\n")
+    load = re.search(r"load average: ([0-9.]+), ([0-9.]+), ([0-9.]+)", up[1])
+    folds = sorted(man["folds"], key=lambda x: x["l"])  # compact fold: smaller l
+    return man, mesh, (float(wall.group(1)) if wall else man["wall_time_s"]), up[0], load.group(1), folds
+
+
+def order(h, f):
+    """Observed order p from three meshes (spacings h, values f): (f1-f0)/(f2-f1) =
+    (h0^p - h1^p)/(h1^p - h2^p); None when the differences change sign."""
+    d1, d2 = f[1] - f[0], f[2] - f[1]
+    if d1 == 0 or d2 == 0 or d1 * d2 < 0:
+        return None
+    target = d1 / d2
+    g = lambda p: (h[0] ** p - h[1] ** p) / (h[1] ** p - h[2] ** p) - target  # noqa: E731
+    lo, hi = 1e-6, 12.0
+    if g(lo) * g(hi) > 0:
+        return None
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if g(lo) * g(mid) <= 0:
+            hi = mid
+        else:
+            lo = mid
+    return 0.5 * (lo + hi)
+
+
+def main():
+    rings = sorted(int(x[1:]) for x in os.listdir(RES)
+                   if re.fullmatch(r"r\d+", x) and os.path.exists(os.path.join(RES, x, "manifest.json")))
+    summ = []
+    for n in rings:
+        man, mesh, wall, start, load1, folds = run_info(n)
+        edges_csv(n, man)
+        kh_s = ""
+        ep = os.path.join(RES, f"r{n}", "edges.csv")
+        if os.path.exists(ep) and len(folds) == 2:
+            er = [r for r in csv.DictReader(open(ep)) if r["fold"] == "1"]
+            er.sort(key=lambda r: float(r["l"]))
+            if len(er) == 2:
+                kh_s = er[1]["kappa_h_max"]
+        row = {"rings": n, "nodes": man["n_nodes"], "elements": mesh["n_tris"], "l_min_rest": f"{mesh['l_min']:.6f}",
+               "kappa": f"{man['scene']['hydro']['kappa']:.4f}", "status": man["status"], "points": man["points"]}
+        names = ("c", "s")
+        for k, nm in enumerate(names):
+            fo = folds[k] if k < len(folds) else None
+            row[f"ca_{nm}"] = f"{fo['param']:.8f}" if fo else ""
+            row[f"l_{nm}"] = f"{fo['l']:.5f}" if fo else ""
+            row[f"mob_{nm}"] = fo.get("mobility_applications", "") if fo else ""
+        row.update({"kappa_h_max_at_s": kh_s, "mobility_applications": man.get("mobility_applications", ""),
+                    "wall_s": f"{wall:.1f}", "start_utc": start, "load1_at_start": load1, "message": man["message"]})
+        summ.append(row)
+    with open(os.path.join(RES, "summary.csv"), "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(summ[0]))
+        w.writeheader()
+        w.writerows(summ)
+
+    print("| rings | nodes | elements | Ca_c | l_c | Ca_s | l_s | kappa h_max at Ca_s | mobility applications (fold c / fold s / run) | wall (1 thread) | load at start |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in summ:
+        print(f"| {r['rings']} | {r['nodes']} | {r['elements']} | {r['ca_c']} | {r['l_c']} | {r['ca_s']} | {r['l_s']} | "
+              f"{r['kappa_h_max_at_s']} | {r['mob_c']} / {r['mob_s']} / {r['mobility_applications']} | {r['wall_s']} s | {r['load1_at_start']} |")
+
+    by = {r["rings"]: r for r in summ if r["ca_c"] and r["ca_s"]}
+    diffs = []
+    keys = ("ca_c", "l_c", "ca_s", "l_s")
+    prev = None
+    for n in sorted(by):
+        r = by[n]
+        if 20 in by and n != 20:
+            diffs.append({"rings": n, "against": 20, "elements_ratio": f"{r['elements'] / by[20]['elements']:.4f}",
+                          **{f"d_{k}": f"{float(r[k]) - float(by[20][k]):+.6f}" for k in keys}})
+        if prev is not None and prev != 20:
+            diffs.append({"rings": n, "against": prev, "elements_ratio": f"{r['elements'] / by[prev]['elements']:.4f}",
+                          **{f"d_{k}": f"{float(r[k]) - float(by[prev][k]):+.6f}" for k in keys}})
+        prev = n
+    if diffs:
+        with open(os.path.join(RES, "differences.csv"), "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(diffs[0]))
+            w.writeheader()
+            w.writerows(diffs)
+        print()
+        print("| mesh | against | elements ratio | dCa_c | dl_c | dCa_s | dl_s |")
+        print("|---|---|---|---|---|---|---|")
+        for d in diffs:
+            print(f"| {d['rings']} | {d['against']} | {d['elements_ratio']} | {d['d_ca_c']} | {d['d_l_c']} | {d['d_ca_s']} | {d['d_l_s']} |")
+    for tri in ((20, 21, 22), (20, 28, 40)):
+        if all(n in by for n in tri):
+            h = [1.0 / n for n in tri]
+            out = []
+            for k in keys:
+                f = [float(by[n][k]) for n in tri]
+                p = order(h, f)
+                if p is None:
+                    out.append(f"{k}: none (differences change sign or no order in (0, 12))")
+                else:
+                    ext = f[2] + (f[2] - f[1]) / ((h[1] / h[2]) ** p - 1)
+                    out.append(f"{k}: p = {p:.2f} (Richardson {ext:.6f})")
+            print(f"\nobserved order from {tri} rings (h = 1/rings): " + "; ".join(out))
+
+
+if __name__ == "__main__":
+    main()
