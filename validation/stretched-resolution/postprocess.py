@@ -32,16 +32,16 @@ def vtp_arrays(path):
     return pts, conn, s1
 
 
-def edges_csv(n, man):
+def edges_csv(name, man):
     """kappa * (longest edge) at every branch point, from the frames (frame k = branch.csv row k)."""
-    fr = os.path.join(WORK, f"r{n}", "frames")
-    out = os.path.join(RES, f"r{n}", "edges.csv")
+    fr = os.path.join(WORK, name, "frames")
+    out = os.path.join(RES, name, "edges.csv")
     if not os.path.isdir(fr):
         return
-    rows = list(csv.DictReader(open(os.path.join(RES, f"r{n}", "branch.csv"))))
+    rows = list(csv.DictReader(open(os.path.join(RES, name, "branch.csv"))))
     files = sorted(f for f in os.listdir(fr) if f.endswith(".vtp"))
     if len(files) != len(rows):
-        print(f"r{n}: {len(files)} frames for {len(rows)} branch rows: edges.csv not written")
+        print(f"{name}: {len(files)} frames for {len(rows)} branch rows: edges.csv not written")
         return
     kappa = man["scene"]["hydro"]["kappa"]
     table = []
@@ -50,7 +50,7 @@ def edges_csv(n, man):
         xs = pts[0::3]
         lx = max(xs) - min(xs)
         if abs(lx - float(r["l"])) > 1e-6 * lx:
-            print(f"r{n}: frame {f} has l = {lx}, branch row {r['l']}: edges.csv not written")
+            print(f"{name}: frame {f} has l = {lx}, branch row {r['l']}: edges.csv not written")
             return
         hmax = hxmax = 0.0
         for k in range(0, len(conn), 3):
@@ -69,13 +69,13 @@ def edges_csv(n, man):
         w.writerows(table)
 
 
-def run_info(n):
-    d = os.path.join(RES, f"r{n}")
+def run_info(name):
+    d = os.path.join(RES, name)
     man = json.load(open(os.path.join(d, "manifest.json")))
-    mesh = json.load(open(os.path.join(d, f"r{n}.mesh.txt")))
-    txt = open(os.path.join(d, f"r{n}.txt")).read()
+    mesh = json.load(open(os.path.join(d, f"{name}.mesh.txt")))
+    txt = open(os.path.join(d, f"{name}.txt")).read()
     wall = re.search(r"wall_s=([0-9.]+)", txt)
-    up = open(os.path.join(d, f"r{n}.uptime")).read().split("\n")
+    up = open(os.path.join(d, f"{name}.uptime")).read().split("\n")
     load = re.search(r"load average: ([0-9.]+), ([0-9.]+), ([0-9.]+)", up[1])
     folds = sorted(man["folds"], key=lambda x: x["l"])  # compact fold: smaller l
     return man, mesh, (float(wall.group(1)) if wall else man["wall_time_s"]), up[0], load.group(1), folds
@@ -101,24 +101,31 @@ def order(h, f):
     return 0.5 * (lo + hi)
 
 
+SERIES = {"": "kappa l_min = 2.1842 (default)", "_k20": "kappa = 43.684 fixed (the paper mesh's)"}
+
+
 def main():
-    rings = sorted(int(x[1:]) for x in os.listdir(RES)
-                   if re.fullmatch(r"r\d+", x) and os.path.exists(os.path.join(RES, x, "manifest.json")))
+    names = sorted((x for x in os.listdir(RES)
+                    if re.fullmatch(r"r\d+(_k20)?", x) and os.path.exists(os.path.join(RES, x, "manifest.json"))),
+                   key=lambda x: (x.endswith("_k20"), int(re.match(r"r(\d+)", x).group(1))))
     summ = []
-    for n in rings:
-        man, mesh, wall, start, load1, folds = run_info(n)
-        edges_csv(n, man)
+    for name in names:
+        n = int(re.match(r"r(\d+)", name).group(1))
+        suffix = name[len(f"r{n}"):]
+        man, mesh, wall, start, load1, folds = run_info(name)
+        edges_csv(name, man)
         kh_s = ""
-        ep = os.path.join(RES, f"r{n}", "edges.csv")
+        ep = os.path.join(RES, name, "edges.csv")
         if os.path.exists(ep) and len(folds) == 2:
             er = [r for r in csv.DictReader(open(ep)) if r["fold"] == "1"]
             er.sort(key=lambda r: float(r["l"]))
             if len(er) == 2:
                 kh_s = er[1]["kappa_h_max"]
-        row = {"rings": n, "nodes": man["n_nodes"], "elements": mesh["n_tris"], "l_min_rest": f"{mesh['l_min']:.6f}",
-               "kappa": f"{man['scene']['hydro']['kappa']:.4f}", "status": man["status"], "points": man["points"]}
-        names = ("c", "s")
-        for k, nm in enumerate(names):
+        row = {"run": name, "series": SERIES[suffix], "rings": n, "nodes": man["n_nodes"], "elements": mesh["n_tris"],
+               "l_min_rest": f"{mesh['l_min']:.6f}", "kappa": f"{man['scene']['hydro']['kappa']:.4f}",
+               "kappa_l_min": f"{man['scene']['hydro']['kappa'] * mesh['l_min']:.4f}",
+               "status": man["status"], "points": man["points"]}
+        for k, nm in enumerate(("c", "s")):
             fo = folds[k] if k < len(folds) else None
             row[f"ca_{nm}"] = f"{fo['param']:.8f}" if fo else ""
             row[f"l_{nm}"] = f"{fo['l']:.5f}" if fo else ""
@@ -131,37 +138,37 @@ def main():
         w.writeheader()
         w.writerows(summ)
 
-    print("| rings | nodes | elements | Ca_c | l_c | Ca_s | l_s | kappa h_max at Ca_s | mobility applications (fold c / fold s / run) | wall (1 thread) | load at start |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| rings | kappa (kappa l_min) | nodes | elements | Ca_c | l_c | Ca_s | l_s | kappa h_max at Ca_s | mobility applications (fold c / fold s / run) | points | wall (1 thread) | load at start |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in summ:
-        print(f"| {r['rings']} | {r['nodes']} | {r['elements']} | {r['ca_c']} | {r['l_c']} | {r['ca_s']} | {r['l_s']} | "
-              f"{r['kappa_h_max_at_s']} | {r['mob_c']} / {r['mob_s']} / {r['mobility_applications']} | {r['wall_s']} s | {r['load1_at_start']} |")
+        print(f"| {r['rings']} | {r['kappa']} ({r['kappa_l_min']}) | {r['nodes']} | {r['elements']} | {r['ca_c']} | {r['l_c']} | {r['ca_s']} | {r['l_s']} | "
+              f"{r['kappa_h_max_at_s']} | {r['mob_c']} / {r['mob_s']} / {r['mobility_applications']} | {r['points']} | {r['wall_s']} s | {r['load1_at_start']} |")
 
-    by = {r["rings"]: r for r in summ if r["ca_c"] and r["ca_s"]}
-    diffs = []
     keys = ("ca_c", "l_c", "ca_s", "l_s")
-    prev = None
-    for n in sorted(by):
-        r = by[n]
-        if 20 in by and n != 20:
-            diffs.append({"rings": n, "against": 20, "elements_ratio": f"{r['elements'] / by[20]['elements']:.4f}",
-                          **{f"d_{k}": f"{float(r[k]) - float(by[20][k]):+.6f}" for k in keys}})
-        if prev is not None and prev != 20:
-            diffs.append({"rings": n, "against": prev, "elements_ratio": f"{r['elements'] / by[prev]['elements']:.4f}",
-                          **{f"d_{k}": f"{float(r[k]) - float(by[prev][k]):+.6f}" for k in keys}})
-        prev = n
-    if diffs:
-        with open(os.path.join(RES, "differences.csv"), "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(diffs[0]))
-            w.writeheader()
-            w.writerows(diffs)
-        print()
-        print("| mesh | against | elements ratio | dCa_c | dl_c | dCa_s | dl_s |")
-        print("|---|---|---|---|---|---|---|")
-        for d in diffs:
-            print(f"| {d['rings']} | {d['against']} | {d['elements_ratio']} | {d['d_ca_c']} | {d['d_l_c']} | {d['d_ca_s']} | {d['d_l_s']} |")
-    for tri in ((20, 21, 22), (20, 28, 40)):
-        if all(n in by for n in tri):
+    done = {r["run"]: r for r in summ if r["ca_c"] and r["ca_s"]}
+    diffs = []
+    orders = []
+    for suffix in SERIES:
+        # the 20-ring run is the paper mesh in both series (kappa = 2.1842 / 0.05 = 43.684)
+        by = {int(re.match(r"r(\d+)", k).group(1)): v for k, v in done.items()
+              if k.endswith(suffix) and (suffix or not k.endswith("_k20"))}
+        if suffix and "r20" in done:
+            by[20] = done["r20"]
+        prev = None
+        for n in sorted(by):
+            r = by[n]
+            for ref in ((20,) if n != 20 else ()) + ((prev,) if prev is not None and prev != 20 else ()):
+                if ref not in by or (suffix and n == 20):
+                    continue
+                diffs.append({"series": SERIES[suffix], "rings": n, "against": ref,
+                              "elements_ratio": f"{r['elements'] / by[ref]['elements']:.4f}",
+                              **{f"d_{k}": f"{float(r[k]) - float(by[ref][k]):+.6f}" for k in keys},
+                              **{f"d_{k}_per_ln_rings": f"{(float(r[k]) - float(by[ref][k])) / math.log(n / ref):+.5f}"
+                                 for k in ("ca_c", "ca_s")}})
+            prev = n
+        for tri in ((20, 21, 22), (14, 20, 28), (20, 28, 40)):
+            if not all(n in by for n in tri):
+                continue
             h = [1.0 / n for n in tri]
             out = []
             for k in keys:
@@ -172,7 +179,21 @@ def main():
                 else:
                     ext = f[2] + (f[2] - f[1]) / ((h[1] / h[2]) ** p - 1)
                     out.append(f"{k}: p = {p:.2f} (Richardson {ext:.6f})")
-            print(f"\nobserved order from {tri} rings (h = 1/rings): " + "; ".join(out))
+            orders.append(f"{SERIES[suffix]}, {tri} rings (h = 1/rings): " + "; ".join(out))
+    if diffs:
+        with open(os.path.join(RES, "differences.csv"), "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(diffs[0]))
+            w.writeheader()
+            w.writerows(diffs)
+        print()
+        print("| series | mesh | against | elements ratio | dCa_c | dl_c | dCa_s | dl_s | dCa_c / dln(rings) | dCa_s / dln(rings) |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
+        for d in diffs:
+            print(f"| {d['series']} | {d['rings']} | {d['against']} | {d['elements_ratio']} | {d['d_ca_c']} | {d['d_l_c']} | {d['d_ca_s']} | {d['d_l_s']} | {d['d_ca_c_per_ln_rings']} | {d['d_ca_s_per_ln_rings']} |")
+    with open(os.path.join(RES, "orders.txt"), "w") as fh:
+        for o in orders:
+            fh.write(o + "\n")
+            print("\nobserved order, " + o)
 
 
 if __name__ == "__main__":
