@@ -157,7 +157,7 @@ def main():
         prev = None
         for n in sorted(by):
             r = by[n]
-            for ref in ((20,) if n != 20 else ()) + ((prev,) if prev is not None and prev != 20 else ()):
+            for ref in ((20,) if n != 20 else ()) + ((prev,) if prev is not None and 20 not in (n, prev) else ()):
                 if ref not in by or (suffix and n == 20):
                     continue
                 diffs.append({"series": SERIES[suffix], "rings": n, "against": ref,
