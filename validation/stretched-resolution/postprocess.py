@@ -75,10 +75,26 @@ def run_info(name):
     mesh = json.load(open(os.path.join(d, f"{name}.mesh.txt")))
     txt = open(os.path.join(d, f"{name}.txt")).read()
     wall = re.search(r"wall_s=([0-9.]+)", txt)
+    wall = float(wall.group(1)) if wall else None
     up = open(os.path.join(d, f"{name}.uptime")).read().split("\n")
     load = re.search(r"load average: ([0-9.]+), ([0-9.]+), ([0-9.]+)", up[1])
-    folds = sorted(man["folds"], key=lambda x: x["l"])  # compact fold: smaller l
-    return man, mesh, (float(wall.group(1)) if wall else man["wall_time_s"]), up[0], load.group(1), folds
+    folds = man["folds"]
+    if man["status"] != "finished":
+        # a run stopped before its end (see README): its manifest is the one written at the start,
+        # the folds are in the progress log
+        log = open(os.path.join(d, f"{name}.log")).read()
+        folds = [{"param": float(a), "l": float(b), "mobility_applications": int(c)} for a, b, c in
+                 re.findall(r"fold at ca = ([0-9.]+), l = ([0-9.]+) \((\d+) mobility applications\)", log)]
+        man = dict(man, points=log.count("  ca = "), mobility_applications="",
+                   message=f"stopped (partial): {man['status']}")
+        stop = os.path.join(d, f"{name}.stopped")
+        if not wall and os.path.exists(stop):
+            t0 = open(os.path.join(d, f"{name}.uptime")).read().split()[0]
+            t1 = open(stop).read().split()[0]
+            hms = lambda t: int(t[11:13]) * 3600 + int(t[14:16]) * 60 + int(t[17:19])  # noqa: E731
+            wall = float((hms(t1) - hms(t0)) % 86400)
+    folds = sorted(folds, key=lambda x: x["l"])  # compact fold: smaller l
+    return man, mesh, (wall if wall is not None else man["wall_time_s"]), up[0], load.group(1), folds
 
 
 def order(h, f):
