@@ -32,7 +32,7 @@ for n in "$@"; do
     start=(--dt0 1e6 --set init.from="$RUNS/$S-$prev")
   fi
   load=$(cut -d' ' -f1 /proc/loadavg); t0=$(date +%s.%N); su=$(date -u +%FT%TZ)
-  echo "== $S-$n ($b, from ${prev:-tilted start}, $su, load $load)"
+  echo "== $S-$n ($b, from ${prev:-the $START start}, $su, load $load)"
   $L steady -q --threads "$T" --out "$RUNS/$S-$n" --force --set ca=0.3 --set sheet.resolution="$n" \
     --set output.frames_every=0 --set hydro.backend=$b "${start[@]}"
   t1=$(date +%s.%N)
