@@ -7,26 +7,19 @@ import glob
 import json
 import math
 import os
+import sys
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "common"))
+from orders import observed_order  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 RES = os.path.join(HERE, "results")
 
 
 def order3(h, c):
-    """p with (c1 - c2) / (c2 - c3) = (h1^p - h2^p) / (h2^p - h3^p), by bisection."""
-    (h1, h2, h3), (c1, c2, c3) = h, c
-    q = (c1 - c2) / (c2 - c3)
-    g = lambda p: (h1 ** p - h2 ** p) / (h2 ** p - h3 ** p) - q  # noqa: E731
-    lo, hi = 0.05, 8.0
-    if g(lo) * g(hi) > 0:
-        return float("nan")
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if g(lo) * g(mid) <= 0:
-            hi = mid
-        else:
-            lo = mid
-    return 0.5 * (lo + hi)
+    """p with (c1 - c2) / (c2 - c3) = (h1^p - h2^p) / (h2^p - h3^p), by bisection; nan if none."""
+    p = observed_order(h, c, 0.05, 8.0)
+    return float("nan") if p is None else p
 
 
 def richardson(h, c, p):

@@ -19,6 +19,9 @@ import math
 import os
 import sys
 
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "common"))
+from orders import observed_order  # noqa: E402
+
 QUANTITIES = ["l", "e_elastic", "dipole_xx", "dipole_yy"]
 CHECKS = ["lz", "mirror_x", "mirror_y", "theta", "dipole_zz", "dipole_xy"]
 SERIES = {
@@ -84,24 +87,7 @@ def timings(results):
 
 def order(h, q):
     """Observed order from three values at h1 > h2 > h3; None if not monotone."""
-    d12, d23 = q[0] - q[1], q[1] - q[2]
-    if d12 == 0 or d23 == 0 or (d12 > 0) != (d23 > 0):
-        return None
-    ratio = d12 / d23
-
-    def f(p):
-        return (h[0] ** p - h[1] ** p) / (h[1] ** p - h[2] ** p) - ratio
-
-    lo, hi = 1e-3, 12.0
-    if f(lo) * f(hi) > 0:
-        return None
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if f(lo) * f(mid) <= 0:
-            hi = mid
-        else:
-            lo = mid
-    return 0.5 * (lo + hi)
+    return observed_order(h, q, 1e-3, 12.0)
 
 
 def fmt(x, digits=7):

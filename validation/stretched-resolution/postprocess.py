@@ -13,6 +13,10 @@ import json
 import math
 import os
 import re
+import sys
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "common"))
+from orders import observed_order  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 RES = os.path.join(HERE, "results")
@@ -98,23 +102,9 @@ def run_info(name):
 
 
 def order(h, f):
-    """Observed order p from three meshes (spacings h, values f): (f1-f0)/(f2-f1) =
-    (h0^p - h1^p)/(h1^p - h2^p); None when the differences change sign."""
-    d1, d2 = f[1] - f[0], f[2] - f[1]
-    if d1 == 0 or d2 == 0 or d1 * d2 < 0:
-        return None
-    target = d1 / d2
-    g = lambda p: (h[0] ** p - h[1] ** p) / (h[1] ** p - h[2] ** p) - target  # noqa: E731
-    lo, hi = 1e-6, 12.0
-    if g(lo) * g(hi) > 0:
-        return None
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if g(lo) * g(mid) <= 0:
-            hi = mid
-        else:
-            lo = mid
-    return 0.5 * (lo + hi)
+    """Observed order p from three meshes (spacings h, values f); None when the differences
+    change sign."""
+    return observed_order(h, f, 1e-6, 12.0)
 
 
 SERIES = {"": "kappa l_min = 2.1842 (default)", "_k20": "kappa = 43.684 fixed (the paper mesh's)"}
