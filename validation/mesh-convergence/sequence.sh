@@ -6,7 +6,8 @@
 # Newton: the state is already near the steady one).
 # Usage: bash validation/mesh-convergence/sequence.sh 20 40 80 160 224
 # START=rest: the first level from the flat rest state instead (the mirror-symmetric, weakly
-# unstable from-rest branch; cases restseq-N).
+# unstable from-rest branch; cases restseq-N). KAPPA=43.684: hydro.kappa fixed at that value
+# (the 20-ring default) instead of kappa l_min = 2.1842 (cases kseq-N, series B; with START=rest).
 # Backend: direct below 56 rings, fmm (hydro.tol = 1e-6) from 56 (then Newton's default tolerance
 # is 1e-7, newton::FMM_RESIDUAL_FLOOR). Environment: LAMINA (binary), THREADS (default 1).
 # Run folders: runs/mesh-convergence/seq-N; small files copied to results/seq-N/newton/; one line
@@ -16,6 +17,8 @@ cd "$(dirname "$0")/../.."
 L=${LAMINA:-target/release/lamina}
 START=${START:-tilt}
 S=seq; [[ $START == rest ]] && S=restseq
+KAPPA=${KAPPA:-}
+K=(); [[ -n $KAPPA ]] && { K=(--set hydro.kappa="$KAPPA"); S=kseq; }
 T=${THREADS:-1}
 export RAYON_NUM_THREADS=$T
 RUNS=runs/mesh-convergence
@@ -34,7 +37,7 @@ for n in "$@"; do
   load=$(cut -d' ' -f1 /proc/loadavg); t0=$(date +%s.%N); su=$(date -u +%FT%TZ)
   echo "== $S-$n ($b, from ${prev:-the $START start}, $su, load $load)"
   $L steady -q --threads "$T" --out "$RUNS/$S-$n" --force --set ca=0.3 --set sheet.resolution="$n" \
-    --set output.frames_every=0 --set hydro.backend=$b "${start[@]}"
+    --set output.frames_every=0 --set hydro.backend=$b "${K[@]}" "${start[@]}"
   t1=$(date +%s.%N)
   echo "$S:$chain,$n,$((2*n*(n+1)+1)),$b,${prev:-$START},$(python3 -c "print(f'{$t1-$t0:.1f}')"),$T,$load,$su" >> "$R/sequence_timings.csv"
   mkdir -p "$R/$S-$n/newton"

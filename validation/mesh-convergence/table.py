@@ -26,11 +26,12 @@ QUANTITIES = ["l", "e_elastic", "dipole_xx", "dipole_yy"]
 CHECKS = ["lz", "mirror_x", "mirror_y", "theta", "dipole_zz", "dipole_xy"]
 SERIES = {
     "tilt": "A-tilt: kappa l_min = 2.1842, imex from init.rotate=[30,15,0] to t=12, then Newton --dt0 1e6",
-    "rest": "A-rest: kappa l_min = 2.1842, Newton from the flat rest state",
+    "rest": "A-rest: kappa l_min = 2.1842, Newton from the flat rest state (80, 113, 160 rings: the A-restseq states)",
     "kfix": "B: fixed kappa = 43.684 (the 20-ring value), Newton from the flat rest state",
     "restfmm": "A-rest with hydro.backend = fmm (tol 1e-6)",
     "seq": "A-seq: kappa l_min = 2.1842, mesh sequencing: Newton from the tilted start on the first mesh, then from the previous mesh's steady state (sequence.sh)",
     "restseq": "A-restseq: kappa l_min = 2.1842, mesh sequencing from the flat rest state (START=rest sequence.sh)",
+    "kseq": "B-seq: fixed kappa = 43.684, mesh sequencing from the flat rest state (KAPPA=43.684 START=rest sequence.sh)",
     "newton": "A-newton: kappa l_min = 2.1842, Newton straight from init.rotate=[30,15,0] (FMM tol 1e-6 from 56 rings)",
 }
 
@@ -97,6 +98,13 @@ def fmt(x, digits=7):
 def main():
     results = sys.argv[1] if len(sys.argv) > 1 else os.path.join(os.path.dirname(__file__), "results")
     cases = load(results)
+    # the from-rest series continues with the sequenced from-rest states on the meshes that
+    # rest-N lacks (the same state: restseq-40 = rest-40 to all digits printed, restseq-80 =
+    # the stalled rest-80's l to 5e-8)
+    have = {c["rings"] for c in cases.values() if c["kind"] == "rest"}
+    for name, c in list(cases.items()):
+        if c["kind"] == "restseq" and c["rings"] not in have:
+            cases["rest-" + str(c["rings"]) + "-from-" + name] = dict(c, kind="rest")
     tim = timings(results)
     out = []
     summary = []
