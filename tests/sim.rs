@@ -367,12 +367,18 @@ fn resume_continues_bitwise_and_init_from_starts_from_a_final_state() {
     assert_eq!(rows[0].t, 0.0);
     assert_eq!(rows[0].l, ra.last().unwrap().l, "starts where the other run ended");
     assert!(s_from.last.l < rows[0].l, "relaxes at lower Ca");
-    // a different mesh is refused
+    // another resolution of the same outline starts from the interpolated state (mesh
+    // sequencing); another outline is refused, naming it
+    let (o_seq, _) = run("from-seq", &["sheet.resolution=5", "stop.t_max=0.1", &from]);
+    let rows = read_observables(&o_seq.join("observables.csv")).unwrap();
+    let l_end = ra.last().unwrap().l;
+    assert!((rows[0].l - l_end).abs() < 0.05 * l_end, "{} vs {l_end}", rows[0].l);
+    assert!(rows[0].l > 2.05, "starts stretched, not at rest: {}", rows[0].l);
     let out = tmpdir("from-bad");
     let opts = RunOptions { out: out.clone(), resume: false, force: false, interrupt: None };
-    let e = run_scene(scene(&["sheet.resolution=5", &from]), &opts, &mut |_| {}).unwrap_err().to_string();
-    assert!(e.contains("mesh") && e.contains("differs"), "{e}");
-    for o in [o_full, o_half, o_from, out] {
+    let e = run_scene(scene(&["sheet.shape=\"square\"", &from]), &opts, &mut |_| {}).unwrap_err().to_string();
+    assert!(e.contains("outline"), "{e}");
+    for o in [o_full, o_half, o_from, o_seq, out] {
         std::fs::remove_dir_all(&o).ok();
     }
 }
