@@ -8,12 +8,16 @@ fn main() {
     let leaf: usize = args.get(3).map(|s| s.parse().unwrap()).unwrap_or(100);
     let kern = args.get(4).map(|s| s.as_str()).unwrap_or("oseen");
     let spec = match kern {
-        "reg" => KernelSpec::Regularized { kappa: 50.0 },
+        "reg" => {
+            KernelSpec::Regularized { kappa: std::env::var("KAPPA").ok().and_then(|k| k.parse().ok()).unwrap_or(50.0) }
+        }
         "brink" => KernelSpec::Brinkman { alpha: 3.0, self_kappa: 50.0 },
         _ => KernelSpec::Oseen,
     };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let cube = std::env::var("CUBE").is_ok();
+    // SX: stretch the disc along x by this factor and squeeze y by its square root (a stretched sheet)
+    let sx: f64 = std::env::var("SX").ok().and_then(|k| k.parse().ok()).unwrap_or(1.0);
     let pts: Vec<[f64; 3]> = (0..n)
         .map(|_| {
             if cube {
@@ -23,7 +27,7 @@ fn main() {
                     let x: f64 = rng.gen_range(-1.0..1.0);
                     let y: f64 = rng.gen_range(-1.0..1.0);
                     if x * x + y * y < 1.0 {
-                        break [x, y, 0.0];
+                        break [x * sx, y / sx.sqrt(), 0.0];
                     }
                 }
             }
