@@ -645,6 +645,11 @@ fn run_cases(plan: &Plan, selected: &[usize], exe: &Path, jobs: usize, threads: 
             };
             let dep_dir = plan.dir.join(dep);
             let dep_k = by_folder.get(dep.as_str()).copied();
+            // a starting state whose run is still going (it may have written its final manifest
+            // and not yet exited) is not ready until that run has been reaped
+            if dep_k.is_some_and(|d| running.iter().any(|r| r.0 == d)) {
+                continue;
+            }
             match case_state(&dep_dir) {
                 CaseState::Finished(o) if o == "failed" => {
                     drop.push((k, Fate::NotRun(format!("its starting state {dep} failed"))));
