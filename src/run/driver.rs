@@ -236,7 +236,16 @@ fn transfer_from_run(
     validate_checkpoint(ck, &folder.join("checkpoint.json"), from.nodes.len())?;
     crate::solve::coarse::transfer_state(&from, ck.final_state(), mesh)
         .map(Some)
-        .map_err(|e| RunError::Init(format!("init.from = {}: carrying its state to this mesh: {e}", dir.display())))
+        .map_err(|e| {
+            RunError::Init(format!(
+                "init.from = {}: its rest mesh ({} nodes) and this scene's ({} nodes) are not one flat outline, so its state \
+                 cannot be carried over ({}); use the same sheet.shape (another sheet.resolution is fine)",
+                dir.display(),
+                from.nodes.len(),
+                mesh.nodes.len(),
+                e.to_string().trim_start_matches("coarse correction: ")
+            ))
+        })
 }
 
 fn unix_now() -> u64 {
