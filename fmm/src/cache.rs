@@ -45,7 +45,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 /// Version of the file format and of the operator definitions; bump it when either changes.
-pub const FORMAT_VERSION: u32 = 1;
+/// 2: the M2M/L2L of octants 1-7 are mirror images of octant 0's (`ops::reflect_translation`),
+/// equal to the composed ones of version 1 only to round-off, so version-1 files are recomputed
+/// rather than mixed with them.
+pub const FORMAT_VERSION: u32 = 2;
 const MAGIC: [u8; 8] = *b"LAMFMMOP";
 /// File extension of cached sets.
 pub const EXT: &str = "lfo";

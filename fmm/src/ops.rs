@@ -641,6 +641,10 @@ fn compose(pi: &Pinv, s: f64, kc: &DMatrix<f64>) -> Dense {
 /// For a homogeneous kernel both are scale invariant (the kernel's `h^d` and the pseudo-inverse's
 /// `h^-d` cancel), so one set serves every level. A kernel with a length scale would need one set
 /// per parent size; the engine does not compose them but evaluates M2M and L2L directly.
+///
+/// Only octant 0's pair is composed (two `3n x 3n x rank` products each); octants 1-7 are its
+/// mirror images ([`reflect_translation`]), which cuts the composition time 8x (it dominated the
+/// set-up: 158.7 of 208 s at p 13, `validation/fmm/setup_cost.csv`).
 pub struct Translations {
     hp: f64,
     p: usize,
@@ -650,6 +654,9 @@ pub struct Translations {
 
 impl Translations {
     fn build_m2m<K: Kernel>(&self, k: &K, o: usize) -> Result<Dense, crate::FmmError> {
+        if o != 0 {
+            return Ok(reflect_translation(self.m2m(k, 0)?, &surface_mirror(self.p, o), o));
+        }
         let unit = unit_surface(self.p);
         let (mut pchk, mut ceq) = (Vec::new(), Vec::new());
         box_surface(&unit, &[0.0; 3], R_OUTER, self.hp, &mut pchk);
@@ -658,6 +665,9 @@ impl Translations {
         Ok(compose(&c2e.up, s, &kernel_matrix(k, &pchk, &ceq)))
     }
     fn build_l2l<K: Kernel>(&self, k: &K, o: usize) -> Result<Dense, crate::FmmError> {
+        if o != 0 {
+            return Ok(reflect_translation(self.l2l(k, 0)?, &surface_mirror(self.p, o), o));
+        }
         let unit = unit_surface(self.p);
         let (mut cchk, mut peq) = (Vec::new(), Vec::new());
         box_surface(&unit, &octant_offset(o, 0.5 * self.hp), R_INNER, 0.5 * self.hp, &mut cchk);
@@ -685,6 +695,66 @@ impl Translations {
     fn complete(&self) -> bool {
         self.m2m.iter().chain(&self.l2l).all(|c| c.get().is_some())
     }
+}
+
+/// The mirror of [`unit_surface`] that takes octant 0 to octant `o`: `perm[a]` is the index of
+/// `R u_a`, `R` the reflection `x_d -> -x_d` in each dimension `d` where `o`'s offset
+/// ([`octant_offset`]) is positive. The surface grid is symmetric (`c(p-1-i) = -c(i)`), so `R`
+/// maps it onto itself; points are matched by their grid indices, not by rounding coordinates.
+pub fn surface_mirror(p: usize, o: usize) -> Vec<usize> {
+    let flip: [bool; 3] = [0, 1, 2].map(|d| (o >> (2 - d)) & 1 == 1);
+    let mut index = HashMap::new();
+    let mut grid = Vec::new();
+    for i in 0..p {
+        for j in 0..p {
+            for k in 0..p {
+                let ext = |a: usize| a == 0 || a == p - 1;
+                if ext(i) || ext(j) || ext(k) {
+                    index.insert([i, j, k], grid.len());
+                    grid.push([i, j, k]);
+                }
+            }
+        }
+    }
+    grid.iter()
+        .map(|g| {
+            let m: [usize; 3] = [0, 1, 2].map(|d| if flip[d] { p - 1 - g[d] } else { g[d] });
+            index[&m]
+        })
+        .collect()
+}
+
+/// Octant `o`'s translation from octant 0's, `m0`, by reflection.
+///
+/// Every kernel here is an isotropic tensor, `G(x) = a(r) I + b(r) x x^T`, so `G(R x) = R G(x) R`
+/// for a reflection `R` (`R^2 = I`). The parent's surfaces are invariant under `R` and the child's
+/// surfaces of octant `o` are the images of octant 0's, point `a` of one being the image of point
+/// `perm[a]` ([`surface_mirror`]) of the other; the pseudo-inverse of an `R`-invariant matrix is
+/// `R`-invariant. So, with `f_c = -1` for a reflected component `c` and `+1` otherwise,
+///
+/// `M_o[3a + c, 3b + d] = f_c f_d M_0[3 perm[a] + c, 3 perm[b] + d]`,
+///
+/// exactly in exact arithmetic; in floating point it differs from composing octant `o` directly by
+/// the round-off of the pseudo-inverse (test `reflected_translations_equal_composed_ones`). A
+/// signed permutation copies entries, so the result is deterministic.
+pub fn reflect_translation(m0: &Dense, perm: &[usize], o: usize) -> Dense {
+    let n = perm.len();
+    assert!(m0.rows == 3 * n && m0.cols == 3 * n, "translation of {} points: {} x {}", n, m0.rows, m0.cols);
+    let f: [f64; 3] = [0, 1, 2].map(|d| if (o >> (2 - d)) & 1 == 1 { -1.0 } else { 1.0 });
+    let cols = m0.cols;
+    let mut a = vec![0.0; m0.rows * cols];
+    for (ra, &pa) in perm.iter().enumerate() {
+        for c in 0..3 {
+            let src = &m0.a[(3 * pa + c) * cols..(3 * pa + c + 1) * cols];
+            let dst = &mut a[(3 * ra + c) * cols..(3 * ra + c + 1) * cols];
+            for (rb, &pb) in perm.iter().enumerate() {
+                for d in 0..3 {
+                    dst[3 * rb + d] = f[c] * f[d] * src[3 * pb + d];
+                }
+            }
+        }
+    }
+    Dense { rows: m0.rows, cols, a }
 }
 
 static TCACHE: OnceLock<Mutex<HashMap<CacheKey, Arc<Translations>>>> = OnceLock::new();
@@ -761,6 +831,10 @@ pub fn translations_for<K: Kernel>(
         c2e_for(k, p, 0.5 * key_h, disk, st)?;
         st.t_translations -= t_in.elapsed().as_secs_f64();
         let was_complete = tr.complete();
+        // octant 0's pair first (composed), then the mirror images (copies)
+        let (a, b) = rayon::join(|| tr.m2m(k, 0).map(|_| ()), || tr.l2l(k, 0).map(|_| ()));
+        a?;
+        b?;
         let built: Result<Vec<()>, crate::FmmError> = (0..16)
             .into_par_iter()
             .map(|i| if i < 8 { tr.m2m(k, i).map(|_| ()) } else { tr.l2l(k, i - 8).map(|_| ()) })
@@ -777,4 +851,86 @@ pub fn translations_for<K: Kernel>(
     }
     st.t_translations += t.elapsed().as_secs_f64();
     Ok(tr)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lamina_kernels::{Oseen, Regularized};
+
+    /// Octant `o`'s M2M and L2L composed directly (as before the reflection), for comparison.
+    fn composed<K: Kernel>(k: &K, p: usize, hp: f64, o: usize) -> (Dense, Dense) {
+        let unit = unit_surface(p);
+        let (mut pchk, mut ceq, mut cchk, mut peq) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        box_surface(&unit, &[0.0; 3], R_OUTER, hp, &mut pchk);
+        box_surface(&unit, &octant_offset(o, 0.5 * hp), R_INNER, 0.5 * hp, &mut ceq);
+        box_surface(&unit, &octant_offset(o, 0.5 * hp), R_INNER, 0.5 * hp, &mut cchk);
+        box_surface(&unit, &[0.0; 3], R_OUTER, hp, &mut peq);
+        let (up, s_up) = c2e_for(k, p, hp, None, &mut SetupStats::default()).unwrap();
+        let (dn, s_dn) = c2e_for(k, p, 0.5 * hp, None, &mut SetupStats::default()).unwrap();
+        (compose(&up.up, s_up, &kernel_matrix(k, &pchk, &ceq)), compose(&dn.down, s_dn, &kernel_matrix(k, &cchk, &peq)))
+    }
+
+    /// Deterministic numbers in [-1, 1).
+    fn lcg(state: &mut u64) -> f64 {
+        *state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (*state >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    }
+
+    /// Relative difference of the fields that the densities `a u` and `b u` make at `at`, the
+    /// densities living on `eq`.
+    fn field_difference<K: Kernel>(k: &K, at: &[Vec3], eq: &[Vec3], a: &Dense, b: &Dense, u: &[f64]) -> f64 {
+        let (mut da, mut db) = (vec![0.0; a.rows], vec![0.0; b.rows]);
+        a.matvec(u, 1.0, &mut da);
+        b.matvec(u, 1.0, &mut db);
+        let g = kernel_matrix(k, at, eq);
+        let fa = &g * nalgebra::DVector::from_vec(da);
+        let fb = &g * nalgebra::DVector::from_vec(db);
+        (fa - &fb).norm() / fb.norm()
+    }
+
+    /// Octants 1-7 by reflection against octants 1-7 composed: the fields of the translated
+    /// densities (outside the parent for M2M, inside the child for L2L) agree to round-off. (The
+    /// matrix entries themselves differ by up to ~1e-8 relative at p 6: the pseudo-inverse's
+    /// round-off along its near-null singular vectors, which barely radiate.)
+    fn check<K: Kernel>(k: &K, p: usize, hp: f64, tol: f64) {
+        let unit = unit_surface(p);
+        let (m0, l0) = composed(k, p, hp, 0);
+        let mut seed = 7u64;
+        let u: Vec<f64> = (0..3 * unit.len()).map(|_| lcg(&mut seed)).collect();
+        for o in 1..8 {
+            let perm = surface_mirror(p, o);
+            assert!(perm.iter().enumerate().all(|(a, &b)| perm[b] == a), "not an involution");
+            let (mo, lo) = composed(k, p, hp, o);
+            let (rm, rl) = (reflect_translation(&m0, &perm, o), reflect_translation(&l0, &perm, o));
+            // M2M: the parent's upward equivalent density, seen from a sphere of radius 4 hp
+            let far: Vec<Vec3> = (0..40)
+                .map(|_| {
+                    let v = [lcg(&mut seed), lcg(&mut seed), lcg(&mut seed)];
+                    let r = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt().max(1e-3);
+                    v.map(|x| 4.0 * hp * x / r)
+                })
+                .collect();
+            let mut peq = Vec::new();
+            box_surface(&unit, &[0.0; 3], R_INNER, hp, &mut peq);
+            let e_m = field_difference(k, &far, &peq, &rm, &mo, &u);
+            // L2L: the child's downward equivalent density, seen inside the child box
+            let (hc, off) = (0.5 * hp, octant_offset(o, 0.5 * hp));
+            let inside: Vec<Vec3> = (0..40).map(|_| [0, 1, 2].map(|d| off[d] + hc * lcg(&mut seed))).collect();
+            let mut ceq = Vec::new();
+            box_surface(&unit, &off, R_OUTER, hc, &mut ceq);
+            let e_l = field_difference(k, &inside, &ceq, &rl, &lo, &u);
+            assert!(e_m <= tol && e_l <= tol, "p {p} octant {o}: field differences M2M {e_m:e}, L2L {e_l:e}");
+            // not trivially so: octant o's field differs from octant 0's
+            let d0 = field_difference(k, &far, &peq, &m0, &mo, &u);
+            assert!(d0 > 1e-3, "p {p} octant {o}: M2M field equal to octant 0's ({d0:e})");
+        }
+    }
+
+    #[test]
+    fn reflected_translations_equal_composed_ones() {
+        check(&Oseen, 4, 1.0, 1e-12);
+        check(&Oseen, 6, 1.0, 1e-12);
+        check(&Regularized::new(5.0), 5, 0.5, 1e-12);
+    }
 }

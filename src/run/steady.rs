@@ -110,23 +110,48 @@ pub fn coarse_resolution(shape: crate::model::mesh::Shape, resolution: usize) ->
 pub const COARSE_MAX_NODES: usize = 300;
 
 /// The coarse-mesh correction of the preconditioner for a scene's generated mesh
-/// ([`crate::solve::coarse`]): the same shape at [`coarse_resolution`], with the kernel's
-/// regularization scaled to the coarse spacing. `None` for meshes read from files, and where it
-/// cannot be built.
+/// ([`crate::solve::coarse`]): the same shape at [`coarse_resolution`], with the regularization
+/// of [`coarse_kappa`]. `None` for meshes read from files, and where it cannot be built.
 pub fn coarse_space(scene: &Scene, mesh: &Mesh, l_min: f64) -> Option<Arc<CoarseSpace>> {
     if scene.sheet.mesh.is_some() {
         return None;
     }
     let rc = coarse_resolution(scene.sheet.shape, scene.resolution())?;
     let coarse = Mesh::generate(scene.sheet.shape, rc).ok()?;
-    let s = l_min / coarse.l_min();
+    let lc = coarse.l_min();
+    let kl = scene.hydro.kappa_lmin;
     use lamina_kernels::KernelSpec as K;
     let kernel = match scene.kernel() {
         K::Oseen => K::Oseen,
-        K::Regularized { kappa } => K::Regularized { kappa: kappa * s },
-        K::Brinkman { alpha, self_kappa } => K::Brinkman { alpha, self_kappa: self_kappa * s },
+        K::Regularized { kappa } => K::Regularized { kappa: coarse_kappa(kappa, l_min, lc, kl) },
+        K::Brinkman { alpha, self_kappa } => K::Brinkman { alpha, self_kappa: coarse_kappa(self_kappa, l_min, lc, kl) },
     };
     CoarseSpace::new(mesh, coarse, kernel).ok().map(Arc::new)
+}
+
+/// The coarse mesh's regularization `kappa_c` for a fine sheet with `kappa` on spacing `l_min`,
+/// the coarse spacing `l_min_c` and the scene's rule `kappa_lmin`.
+///
+/// A coarse node stands for a patch of fine nodes of size `l_min_c`, so to represent the smooth
+/// modes it needs the blob that the scene's rule gives its own spacing, `kappa_lmin / l_min_c`,
+/// unless the sheet's own blob is larger still: `kappa_c = min(kappa, kappa_lmin / l_min_c)`.
+/// With the default rule (`kappa = kappa_lmin / l_min`) that is the fine `kappa` scaled by
+/// `l_min / l_min_c`, which is what is returned then (bitwise the value used before this rule).
+///
+/// Why not always the scaled value: with `kappa` fixed while the mesh is refined
+/// (`hydro.kappa`, `kappa l_min` below the rule's), scaling keeps `kappa l_min` on the coarse
+/// mesh, so the coarse blob is `l_min_c / l_min` times the sheet's, the coarse mobility of the
+/// smooth modes too small, and the correction poor. Measured on the fixed-kappa disc
+/// (`kappa = 43.684`, Ca = 0.3, Newton from the 28-ring state, direct sum):
+/// validation/mesh-convergence/README.md, "Fixed kappa: the coarse level's blob".
+pub fn coarse_kappa(kappa: f64, l_min: f64, l_min_c: f64, kappa_lmin: f64) -> f64 {
+    let scaled = kappa * (l_min / l_min_c);
+    let own = (kappa_lmin / l_min_c).min(kappa);
+    if own > scaled * (1.0 + 1e-9) {
+        own
+    } else {
+        scaled
+    }
 }
 
 /// The value of a continuation parameter in a scene.
@@ -347,5 +372,34 @@ impl Folder {
     /// Write a text file atomically (temporary file, then rename).
     pub fn write_text(&self, name: &str, text: &str) -> Result<(), RunError> {
         Ok(write_atomic(&self.dir.join(name), text.as_bytes())?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::coarse_kappa;
+    use crate::scene::KAPPA_LMIN;
+
+    #[test]
+    fn the_coarse_blob_follows_the_rule_but_is_never_smaller_than_the_sheets() {
+        // 56 rings on the 11-ring coarse mesh, roughly (the 20-ring spacing is 0.05)
+        let (l, lc) = (0.05 * 20.0 / 56.0, 0.05 * 20.0 / 11.0);
+        // the default rule: the fine kappa scaled by l / lc, bitwise
+        let k = KAPPA_LMIN / l;
+        assert_eq!(coarse_kappa(k, l, lc, KAPPA_LMIN).to_bits(), (k * (l / lc)).to_bits());
+        // a fixed kappa below the rule on the fine mesh: the coarse mesh gets its own spacing's
+        // blob, not kappa scaled with the spacing (that blob would be 2.8x larger still)
+        let kfix = 43.684;
+        assert!(kfix * l < KAPPA_LMIN);
+        let kc = coarse_kappa(kfix, l, lc, KAPPA_LMIN);
+        assert!((kc - KAPPA_LMIN / lc).abs() < 1e-12 * kc, "{kc}");
+        assert!(kc > 2.0 * kfix * (l / lc));
+        // a sheet's blob larger than the coarse rule's: the sheet's
+        let kbig = 10.0;
+        assert!(kbig < KAPPA_LMIN / lc);
+        assert_eq!(coarse_kappa(kbig, l, lc, KAPPA_LMIN), kbig);
+        // a kappa above the rule (a smaller blob than the rule's on the fine mesh): scaled
+        let ksmall = 4.0 * KAPPA_LMIN / l;
+        assert_eq!(coarse_kappa(ksmall, l, lc, KAPPA_LMIN), ksmall * (l / lc));
     }
 }
