@@ -48,22 +48,27 @@ pub fn rcond(p: usize) -> f64 {
 
 /// Points of the surface of the cube `[-1, 1]^3` with `p` points per edge, in a fixed order.
 pub fn unit_surface(p: usize) -> Vec<Vec3> {
-    let mut pts = Vec::new();
     if p < 2 {
         return vec![[0.0; 3]];
     }
     let c = |i: usize| -1.0 + 2.0 * i as f64 / (p - 1) as f64;
+    surface_grid(p).into_iter().map(|g| g.map(c)).collect()
+}
+
+/// The grid indices `(i, j, k)` of [`unit_surface`]'s points, in its order.
+fn surface_grid(p: usize) -> Vec<[usize; 3]> {
+    let ext = |a: usize| a == 0 || a + 1 == p;
+    let mut grid = Vec::new();
     for i in 0..p {
         for j in 0..p {
             for k in 0..p {
-                let ext = |a: usize| a == 0 || a == p - 1;
                 if ext(i) || ext(j) || ext(k) {
-                    pts.push([c(i), c(j), c(k)]);
+                    grid.push([i, j, k]);
                 }
             }
         }
     }
-    pts
+    grid
 }
 
 /// Surface points of a box: `c + r h u`.
@@ -703,19 +708,8 @@ impl Translations {
 /// maps it onto itself; points are matched by their grid indices, not by rounding coordinates.
 pub fn surface_mirror(p: usize, o: usize) -> Vec<usize> {
     let flip: [bool; 3] = [0, 1, 2].map(|d| (o >> (2 - d)) & 1 == 1);
-    let mut index = HashMap::new();
-    let mut grid = Vec::new();
-    for i in 0..p {
-        for j in 0..p {
-            for k in 0..p {
-                let ext = |a: usize| a == 0 || a == p - 1;
-                if ext(i) || ext(j) || ext(k) {
-                    index.insert([i, j, k], grid.len());
-                    grid.push([i, j, k]);
-                }
-            }
-        }
-    }
+    let grid = surface_grid(p);
+    let index: HashMap<[usize; 3], usize> = grid.iter().enumerate().map(|(a, g)| (*g, a)).collect();
     grid.iter()
         .map(|g| {
             let m: [usize; 3] = [0, 1, 2].map(|d| if flip[d] { p - 1 - g[d] } else { g[d] });
