@@ -36,6 +36,19 @@ cases=(
   # c1e-5's own first 8 points again (same steps), with the branch point detection added after it:
   # a real eigenvalue crossing besides the fold's own in the step that holds the fold (no switch)
   "c1e-5_foldstep|--from 0.2 --to 0.24 --max-points 8 --eigs 2 --eigs-in-plane --branches 1 --set c=1e-5 --ds 0.05 --ds-max 0.3"
+  # c1e-5_pitchfork's tilted branch left its range [0.228, 0.2295] after 3 points, and a lower
+  # --from would bound the symmetric branch too (the range bounds every branch, and the middle
+  # branch runs down to Ca_{s,s} = 0.2165 at l = 13 and beyond: hours). So the tilted branch is
+  # followed as a branch of its own: from c1e-5_pitchfork's last point (its checkpoint, the third
+  # tilted point, at its exact Ca) towards lower Ca, through the tilted fold Ca_{s,a} and onto
+  # the stable tilted branch, which rises again (it ends at --max-points or back above the start)
+  "c1e-5_tilted|--from 0.2278146806966921 --to 0.19 --max-points 20 --eigs 2 --eigs-in-plane --branches 1 --set c=1e-5 --ds 0.05 --ds-max 0.3 --set init.from=$W/c1e-5_pitchfork"
+  # c = 7e-5 (../rectangle-pitchfork): a second in-plane eigenvalue crosses zero in the branch
+  # point's interval (0.034 at Ca = 0.2364, l = 6.87), not located there. The same branch in a
+  # narrow range around it with steps up to ds = 0.03 (l about 0.1 apart), both crossings located
+  # and switched onto (--branches 3: the first point of each new branch shows which mirror it
+  # breaks; the narrow range ends them soon)
+  "c7e-5_bp2|--from 0.2342 --to 0.2370 --max-points 12 --eigs 2 --eigs-in-plane --branches 3 --set c=7e-5 --ds 0.02 --ds-max 0.03"
 )
 # shellcheck source=../common/continue_cases.sh
 source validation/common/continue_cases.sh
