@@ -1,7 +1,8 @@
-"""Paper Fig. 10 b, d (rectangle, planar extension, Yeoh c = 1e-5 and 3e-4): the branches of
+"""Paper Fig. 10 b, d, e (rectangle, planar extension, Yeoh c = 1e-5, 3e-4 and more): the branches of
 `lamina continue` in results/c*/ (l and mirror_y against Ca, by branch; in-plane stable points
 as open circles, unstable as crosses; folds and branch points from manifest.json). c = 7e-5
-(Fig. 10c) is ../rectangle-pitchfork/results/branch, drawn for comparison. Writes
+(Fig. 10c) is ../rectangle-pitchfork/results/branch, drawn for comparison; a case named *_tilted
+follows a tilted branch from a tilted state (init.from), so its branch 0 is tilted. Writes
 results/summary.txt and results/branches.png (matplotlib; skipped if missing)."""
 import csv
 import glob
@@ -42,18 +43,27 @@ for d in dirs:
     m, b = load(d)
     name = os.path.relpath(d, R)
     c = m["scene"]["c"]
+    if name.endswith("_tilted"):
+        out.append("(%s: branch 0 is a tilted branch, started from a tilted state by init.from)" % name)
     out.append("%s (c = %g): %d points, %s, wall %.0f s" % (name, c, len(b["param"]), m.get("message"), wall(d)))
     for fo in m.get("folds", []):
         out.append("  fold on branch %s at Ca = %.7f, l = %.4f" % (fo.get("branch", 0), fo["param"], fo["l"]))
     for bp in m.get("branch_points", []):
-        out.append("  %s on branch %s at Ca = %.7f, l = %.4f, bracket %s, switched to %s" % (
-            bp.get("kind"), bp.get("branch", 0), bp["param"], bp["l"], bp.get("bracket"), bp.get("switched_to", bp.get("child"))))
+        ev = bp.get("eigenvalue")
+        out.append("  %s on branch %s at Ca = %.7f, l = %.4f, critical eigenvalue %s, bracket %s, switched to %s" % (
+            bp.get("kind"), bp.get("branch", 0), bp["param"], bp["l"], "-" if ev is None else "%.2e" % ev,
+            bp.get("bracket"), bp.get("switched_to", bp.get("child"))))
     for k in np.unique(b["branch"]):
         s = b["branch"] == k
         u = b["unstable"][s]
         out.append("  branch %d: %d points, Ca %.4f..%.4f, l %.3f..%.3f, max mirror_y %.3e, unstable in-plane counts %s" % (
             k, s.sum(), np.nanmin(b["param"][s]), np.nanmax(b["param"][s]), np.nanmin(b["l"][s]), np.nanmax(b["l"][s]),
             np.nanmax(b["mirror_y"][s]), " ".join("-" if np.isnan(x) else "%d" % x for x in u)))
+        if k > 0:
+            # the first point of a switched branch: which mirror symmetry the critical mode breaks
+            i = np.flatnonzero(s)[0]
+            out.append("    its first point: Ca = %.6f, l = %.4f, mirror_x %.3e, mirror_y %.3e, mirror_z %.3e" % (
+                b["param"][i], b["l"][i], b["mirror_x"][i], b["mirror_y"][i], b["mirror_z"][i]))
     data.append((name, c, m, b))
 open(os.path.join(R, "summary.txt"), "w").write("\n".join(out) + "\n")
 print("\n".join(out))
@@ -74,8 +84,10 @@ for j, (name, c, m, b) in enumerate(data):
         axs[0, j].plot(noeigs[c]["param"], noeigs[c]["l"], "--", color="0.6", label="symmetric, --eigs 0 (wider range)")
     for k in np.unique(b["branch"]):
         s = b["branch"] == k
-        col = "k" if k == 0 else "tab:orange"
-        lab = "symmetric (branch 0)" if k == 0 else "tilted (branch %d)" % k
+        # *_tilted: a tilted branch followed on its own (from a tilted point), so its branch 0 is tilted
+        tilted = k > 0 or name.endswith("_tilted")
+        col = "tab:orange" if tilted else "k"
+        lab = ("tilted (branch %d)" % k) if tilted else "symmetric (branch 0)"
         for i, (key, ax) in enumerate([("l", axs[0, j]), ("mirror_y", axs[1, j])]):
             ln = s & (b["branch_point"] != 1)  # the located branch point's row comes last: no line through it
             ax.plot(b["param"][ln], b[key][ln], "-", color=col, label=lab if i == 0 else None)

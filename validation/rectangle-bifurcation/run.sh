@@ -49,6 +49,9 @@ cases=(
   # and switched onto (--branches 3: the first point of each new branch shows which mirror it
   # breaks; the narrow range ends them soon)
   "c7e-5_bp2|--from 0.2342 --to 0.2370 --max-points 12 --eigs 2 --eigs-in-plane --branches 3 --set c=7e-5 --ds 0.02 --ds-max 0.03"
+  # Fig. 10e, one more c: c = 3e-5, the symmetric branch without eigenvalues first (is there
+  # still a fold? where is l ~ 6.4-6.5, the branch point's extent at the other c?)
+  "c3e-5_noeigs|--from 0.18 --to 0.3 --max-points 60 --eigs 0 --set c=3e-5 --ds 0.05 --ds-max 0.3"
 )
 # shellcheck source=../common/continue_cases.sh
 source validation/common/continue_cases.sh
