@@ -52,6 +52,16 @@ cases=(
   # Fig. 10e, one more c: c = 3e-5, the symmetric branch without eigenvalues first (is there
   # still a fold? where is l ~ 6.4-6.5, the branch point's extent at the other c?)
   "c3e-5_noeigs|--from 0.18 --to 0.3 --max-points 60 --eigs 0 --set c=3e-5 --ds 0.05 --ds-max 0.3"
+  # c3e-5_noeigs: still an S-curve, narrow (folds at Ca = 0.23133, l = 6.85, and 0.23084, l = 8.55).
+  # The branch points expected at l ~ 6.4-6.8 lie on the compact branch near its fold or on the
+  # middle branch: start on the compact branch at Ca = 0.2309 (above the lower fold, so that the
+  # middle branch ends at 0.2309 before it turns) with steps up to ds = 0.06; the first branch
+  # point switched onto (--branches 2), then its branch followed past its fold by c3e-5_tilted
+  "c3e-5_pitchfork|--from 0.2309 --to 0.2316 --max-points 16 $E --set c=3e-5 --ds 0.02 --ds-max 0.06"
+  # as c1e-5_tilted: c3e-5_pitchfork's tilted branch from its last point (its exact Ca)
+  "c3e-5_tilted|--from 0.2305180862193036 --to 0.19 --max-points 20 --eigs 2 --eigs-in-plane --branches 1 --set c=3e-5 --ds 0.05 --ds-max 0.3 --set init.from=$W/c3e-5_pitchfork"
+  # and c = 5e-5, between 3e-5 (an S-curve) and 7e-5 (monotone): does the symmetric fold survive?
+  "c5e-5_noeigs|--from 0.18 --to 0.3 --max-points 60 --eigs 0 --set c=5e-5 --ds 0.05 --ds-max 0.3"
 )
 # shellcheck source=../common/continue_cases.sh
 source validation/common/continue_cases.sh
