@@ -62,6 +62,10 @@ cases=(
   "c3e-5_tilted|--from 0.2305180862193036 --to 0.19 --max-points 20 --eigs 2 --eigs-in-plane --branches 1 --set c=3e-5 --ds 0.05 --ds-max 0.3 --set init.from=$W/c3e-5_pitchfork"
   # and c = 5e-5, between 3e-5 (an S-curve) and 7e-5 (monotone): does the symmetric fold survive?
   "c5e-5_noeigs|--from 0.18 --to 0.3 --max-points 60 --eigs 0 --set c=5e-5 --ds 0.05 --ds-max 0.3"
+  # c5e-5_noeigs: monotone (no fold at these steps); l = 6.39 at Ca = 0.2331. The branch point
+  # and the tilted fold as at c = 3e-5: a narrow range around l ~ 6.2-6.9, then c5e-5_tilted
+  "c5e-5_pitchfork|--from 0.2325 --to 0.2342 --max-points 12 $E --set c=5e-5 --ds 0.02 --ds-max 0.06"
+  "c5e-5_tilted|--from 0.23244027964268393 --to 0.19 --max-points 20 --eigs 2 --eigs-in-plane --branches 1 --set c=5e-5 --ds 0.05 --ds-max 0.3 --set init.from=$W/c5e-5_pitchfork"
 )
 # shellcheck source=../common/continue_cases.sh
 source validation/common/continue_cases.sh
