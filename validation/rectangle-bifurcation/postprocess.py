@@ -3,7 +3,8 @@
 as open circles, unstable as crosses; folds and branch points from manifest.json). c = 7e-5
 (Fig. 10c) is ../rectangle-pitchfork/results/branch, drawn for comparison; a case named *_tilted
 follows a tilted branch from a tilted state (init.from), so its branch 0 is tilted. Writes
-results/summary.txt and results/branches.png (matplotlib; skipped if missing)."""
+results/summary.txt, results/branches.png (one column per c) and results/phase.png (folds and
+branch points against c, cf. Fig. 10e) (matplotlib; skipped if missing)."""
 import csv
 import glob
 import json
@@ -76,34 +77,101 @@ except ImportError:
     print("matplotlib missing: no plot")
     raise SystemExit(0)
 
+def kind(b, s):
+    """What a branch (rows s, the located branch point's row left out) is, by its asymmetries:
+    symmetric (both mirrors kept), tilted (both broken: the tilt keeps only the half turn about
+    z) or mirror_y (y -> -y broken, x -> -x kept)."""
+    s = s & (b["branch_point"] != 1)
+    mx, my = np.nanmax(b["mirror_x"][s]), np.nanmax(b["mirror_y"][s])
+    if max(mx, my) < 1e-6:
+        return "symmetric"
+    return "tilted" if mx > 1e-6 else "mirror_y"
+
+
+COL = {"symmetric": "k", "tilted": "tab:orange", "mirror_y": "tab:green"}
 noeigs = {c: b for (name, c, m, b) in data if name.endswith("_noeigs")}
-data = [x for x in data if not x[0].endswith("_noeigs")]
-fig, axs = plt.subplots(2, len(data), figsize=(5 * len(data), 8), squeeze=False)
-for j, (name, c, m, b) in enumerate(data):
-    if c in noeigs and not name.endswith("_pitchfork"):
-        axs[0, j].plot(noeigs[c]["param"], noeigs[c]["l"], "--", color="0.6", label="symmetric, --eigs 0 (wider range)")
-    for k in np.unique(b["branch"]):
+cs = sorted({c for (name, c, m, b) in data if not name.endswith("_noeigs")})
+# one column per c: every case of that c drawn together (the located points of every run)
+fig, axs = plt.subplots(2, len(cs), figsize=(5 * len(cs), 8), squeeze=False)
+# the phase diagram (Fig. 10e): folds and branch points against c
+ph = {}
+for (name, c, m, b) in data:
+    kinds = {k: kind(b, b["branch"] == k) for k in np.unique(b["branch"])}
+    for fo in m.get("folds", []):
+        ph.setdefault(("fold", kinds[fo.get("branch", 0)]), set()).add((c, round(fo["param"], 7)))
+    for bp in m.get("branch_points", []):
+        if bp.get("kind") != "branch_point":
+            continue
+        t = bp.get("switched_to")
+        ph.setdefault(("bp", kinds[t] if t is not None else "unswitched"), set()).add((c, round(bp["param"], 7)))
+    if name.endswith("_noeigs"):
+        continue
+    j = cs.index(c)
+    ax0, ax1 = axs[0, j], axs[1, j]
+    if c in noeigs:
+        ax0.plot(noeigs[c]["param"], noeigs[c]["l"], "--", color="0.6", lw=0.8, label="symmetric, --eigs 0")
+    for k, kd in kinds.items():
         s = b["branch"] == k
-        # *_tilted: a tilted branch followed on its own (from a tilted point), so its branch 0 is tilted
-        tilted = k > 0 or name.endswith("_tilted")
-        col = "tab:orange" if tilted else "k"
-        lab = ("tilted (branch %d)" % k) if tilted else "symmetric (branch 0)"
-        for i, (key, ax) in enumerate([("l", axs[0, j]), ("mirror_y", axs[1, j])]):
+        for key, ax in [("l", ax0), ("mirror_y", ax1)]:
             ln = s & (b["branch_point"] != 1)  # the located branch point's row comes last: no line through it
-            ax.plot(b["param"][ln], b[key][ln], "-", color=col, label=lab if i == 0 else None)
+            ax.plot(b["param"][ln], b[key][ln], "-", color=COL[kd], lw=1, label=kd if key == "l" else None)
             crit = (b["fold"] == 1) | (b["branch_point"] == 1)
             st = s & (b["unstable"] == 0) & ~crit
             un = s & (b["unstable"] > 0)
-            ax.plot(b["param"][st], b[key][st], "o", mfc="none", color=col)
-            ax.plot(b["param"][un], b[key][un], "x", color=col)
+            ax.plot(b["param"][st], b[key][st], "o", mfc="none", color=COL[kd])
+            ax.plot(b["param"][un], b[key][un], "x", color=COL[kd])
     for fo in m.get("folds", []):
-        axs[0, j].plot(fo["param"], fo["l"], "rs")
+        ax0.plot(fo["param"], fo["l"], "rs")
     for bp in m.get("branch_points", []):
-        axs[0, j].plot(bp["param"], bp["l"], "b^")
-    axs[0, j].set_title("rectangle, planar, c = %g (%s)" % (c, name))
+        ax0.plot(bp["param"], bp["l"], "b^")
+for j, c in enumerate(cs):
+    axs[0, j].set_title("rectangle, planar, c = %g" % c)
     axs[0, j].set_ylabel("l")
     axs[1, j].set_ylabel("mirror_y")
     axs[1, j].set_xlabel("Ca")
-    axs[0, j].legend(fontsize=8, title="o stable, x unstable (in-plane); red folds, blue branch points", title_fontsize=7)
+    h, lab = axs[0, j].get_legend_handles_labels()
+    keep = [i for i in range(len(lab)) if lab[i] not in lab[:i]]
+    axs[0, j].legend([h[i] for i in keep], [lab[i] for i in keep], fontsize=8,
+                     title="o stable, x unstable (in-plane); red folds, blue branch points", title_fontsize=7)
 fig.tight_layout()
-fig.savefig(os.path.join(R, "branches.png"), dpi=100)
+fig.savefig(os.path.join(R, "branches.png"), dpi=80)
+
+fig, ax = plt.subplots(figsize=(6.5, 4.5))
+style = {
+    ("fold", "symmetric"): ("ks-", "symmetric folds (Ca_c, Ca_{s,s})"),
+    ("bp", "tilted"): ("b^-", "tilting branch point"),
+    ("fold", "tilted"): ("s-", "tilted fold Ca_{s,a}"),
+    ("bp", "mirror_y"): ("gv", "mirror_y branch point"),
+    ("fold", "mirror_y"): ("gs", "fold of the mirror_y branch"),
+    ("bp", "unswitched"): ("g1", "branch point not switched onto (mode not checked)"),
+}
+# an unswitched branch point that another run switched onto is that one
+known = [x for k in ph if k[0] == "bp" and k[1] != "unswitched" for x in ph[k]]
+ph[("bp", "unswitched")] = {(c, v) for (c, v) in ph.get(("bp", "unswitched"), set())
+                            if not any(c == c2 and abs(v - v2) < 1e-5 for c2, v2 in known)}
+for key, (fmt, lab) in style.items():
+    pts = sorted(ph.get(key, set()))
+    if key == ("fold", "symmetric"):
+        # the upper and the lower fold of each c, as two lines
+        for sel, name in [(max, "Ca_c"), (min, "Ca_{s,s}")]:
+            q = {}
+            for c, v in pts:
+                q.setdefault(c, []).append(v)
+            xy = [(c, sel(v)) for c, v in sorted(q.items()) if sel is max or max(v) - min(v) > 1e-4]
+            ax.plot([x for x, _ in xy], [y for _, y in xy], "ks-" if sel is max else "ko--", mfc="none", label="symmetric fold " + name)
+        continue
+    if fmt.startswith("s-"):
+        ax.plot([x for x, _ in pts], [y for _, y in pts], "s-", color="tab:orange", label=lab)
+    else:
+        # one value per c (the runs that locate the same point agree to 1e-6)
+        q = {}
+        for c, v in pts:
+            q.setdefault(c, v)
+        ax.plot(list(q), list(q.values()), fmt, label=lab)
+ax.set_xscale("log")
+ax.set_xlabel("c (Yeoh)")
+ax.set_ylabel("Ca")
+ax.set_title("rectangle, planar: folds and branch points (cf. Fig. 10e)", fontsize=10)
+ax.legend(fontsize=8)
+fig.tight_layout()
+fig.savefig(os.path.join(R, "phase.png"), dpi=100)

@@ -66,6 +66,14 @@ cases=(
   # and the tilted fold as at c = 3e-5: a narrow range around l ~ 6.2-6.9, then c5e-5_tilted
   "c5e-5_pitchfork|--from 0.2325 --to 0.2342 --max-points 12 $E --set c=5e-5 --ds 0.02 --ds-max 0.06"
   "c5e-5_tilted|--from 0.23244027964268393 --to 0.19 --max-points 20 --eigs 2 --eigs-in-plane --branches 1 --set c=5e-5 --ds 0.05 --ds-max 0.3 --set init.from=$W/c5e-5_pitchfork"
+  # c = 1.5e-4, between 7e-5 and 3e-4: the symmetric branch without eigenvalues first
+  "c1.5e-4_noeigs|--from 0.18 --to 0.3 --max-points 60 --eigs 0 --set c=1.5e-4 --ds 0.05 --ds-max 0.3"
+  # c3e-5_pitchfork: at its fold (l = 6.848) the two rightmost in-plane eigenvalues are already
+  # both positive (0.085, 0.031), one more than after its branch point (l = 6.465): a second
+  # crossing between l = 6.69 and the fold fell into the step that holds the fold and was not
+  # flagged. The same branch from Ca = 0.2313 (l ~ 6.65, past the first branch point) round the
+  # fold with steps up to ds = 0.02 (l about 0.07 apart), the crossing located and switched onto
+  "c3e-5_bp2|--from 0.2313 --to 0.23136 --max-points 14 $E --set c=3e-5 --ds 0.01 --ds-max 0.02"
 )
 # shellcheck source=../common/continue_cases.sh
 source validation/common/continue_cases.sh
