@@ -68,12 +68,20 @@ cases=(
   "c5e-5_tilted|--from 0.23244027964268393 --to 0.19 --max-points 20 --eigs 2 --eigs-in-plane --branches 1 --set c=5e-5 --ds 0.05 --ds-max 0.3 --set init.from=$W/c5e-5_pitchfork"
   # c = 1.5e-4, between 7e-5 and 3e-4: the symmetric branch without eigenvalues first
   "c1.5e-4_noeigs|--from 0.18 --to 0.3 --max-points 60 --eigs 0 --set c=1.5e-4 --ds 0.05 --ds-max 0.3"
+  # c1.5e-4_noeigs: monotone, l = 6.46 at Ca = 0.2422. As at c = 3e-4 the tilted fold is expected
+  # close below the branch point, so one run: from Ca = 0.232 (l ~ 5.3, below it) to 0.246
+  # (l ~ 6.9), steps up to ds = 0.06, the tilted branch bounded by the same range
+  "c1.5e-4|--from 0.232 --to 0.246 --max-points 16 $E --set c=1.5e-4 --ds 0.02 --ds-max 0.06"
   # c3e-5_pitchfork: at its fold (l = 6.848) the two rightmost in-plane eigenvalues are already
   # both positive (0.085, 0.031), one more than after its branch point (l = 6.465): a second
   # crossing between l = 6.69 and the fold fell into the step that holds the fold and was not
   # flagged. The same branch from Ca = 0.2313 (l ~ 6.65, past the first branch point) round the
   # fold with steps up to ds = 0.02 (l about 0.07 apart), the crossing located and switched onto
-  "c3e-5_bp2|--from 0.2313 --to 0.23136 --max-points 14 $E --set c=3e-5 --ds 0.01 --ds-max 0.02"
+  # (run first as c3e-5_bp2_eigs2 with 2 eigenvalues: the crossing, -0.0079 -> +0.0009 between
+  # l = 6.678 and 6.727, was flagged but "no eigenvalue crossing located"; the third eigenvalue,
+  # the fold's (-0.012 -> -0.005 there), is next to it. Again with 3 eigenvalues.)
+  "c3e-5_bp2_eigs2|--from 0.2313 --to 0.23136 --max-points 14 $E --set c=3e-5 --ds 0.01 --ds-max 0.02"
+  "c3e-5_bp2|--from 0.2313 --to 0.23136 --max-points 14 --eigs 3 --eigs-in-plane --branches 2 --set c=3e-5 --ds 0.01 --ds-max 0.02"
 )
 # shellcheck source=../common/continue_cases.sh
 source validation/common/continue_cases.sh
