@@ -234,8 +234,15 @@ pub fn sign_changes(ea: &[Eig], eb: &[Eig]) -> Vec<(usize, usize)> {
 /// The crossings of [`sign_changes`] between `ea` and `eb` less the one a fold between them
 /// accounts for: at a fold exactly one real eigenvalue passes through zero, its eigenvector the
 /// fold's null vector `null` (the tangent's shape part there). The pair whose eigenvectors
-/// overlap `null` most (normalized, the mean of both ends) is dropped; the rest are branch-point
-/// crossings in the same step as the fold.
+/// overlap `null` most (normalized, the mean of both ends) is dropped if that overlap is at least
+/// [`FOLD_MODE_OVERLAP`]; the rest are branch-point crossings in the same step as the fold.
+///
+/// The threshold matters when the fold's own eigenvalue is not among those computed (`--eigs`
+/// too small for it to be one of the rightmost): the only crossing seen is then a branch point's,
+/// and dropping the best-overlapping pair unconditionally dropped it (the paper-mesh rectangle
+/// at c = 3e-5 with 2 eigenvalues, validation/rectangle-bifurcation). A symmetry-breaking mode
+/// is orthogonal to the symmetric fold mode (overlap at round-off), a fold mode's ends overlap
+/// the null vector by far more than the threshold.
 pub fn crossings_besides_fold(ea: &[Eig], eb: &[Eig], null: &[f64]) -> Vec<(usize, usize)> {
     let mut pairs = sign_changes(ea, eb);
     let nn = dot(null, null).sqrt();
@@ -255,11 +262,17 @@ pub fn crossings_besides_fold(ea: &[Eig], eb: &[Eig], null: &[f64]) -> Vec<(usiz
         .enumerate()
         .map(|(q, &(i, j))| (q, 0.5 * (overlap(&ea[i].vector) + overlap(&eb[j].vector))))
         .max_by(|a, b| a.1.partial_cmp(&b.1).unwrap_or(std::cmp::Ordering::Equal).then(b.0.cmp(&a.0)));
-    if let Some((q, _)) = best {
-        pairs.remove(q);
+    if let Some((q, o)) = best {
+        if o >= FOLD_MODE_OVERLAP {
+            pairs.remove(q);
+        }
     }
     pairs
 }
+
+/// Least overlap (normalized, mean of the step's two ends) with the fold's null vector for a
+/// crossing to count as the fold's own in [`crossings_besides_fold`].
+pub const FOLD_MODE_OVERLAP: f64 = 0.3;
 
 /// The eigenpair of `es` whose vector overlaps `v` most.
 fn best_match<'e>(es: &'e [Eig], v: &[f64]) -> Option<(&'e Eig, f64)> {
@@ -839,6 +852,11 @@ mod tests {
         assert!(crossings_besides_fold(&ea, &eb1, &null).is_empty());
         // no crossing at all
         assert!(crossings_besides_fold(&ea, &ea, &null).is_empty());
+        // the fold's eigenvalue not computed: the one crossing seen is orthogonal to the fold's
+        // null vector, so it is a branch point's and is kept
+        let (ea2, eb2) = ([ea[1].clone(), ea[2].clone()], [eb[0].clone(), eb[2].clone()]);
+        assert_eq!(sign_changes(&ea2, &eb2), vec![(0, 0)]);
+        assert_eq!(crossings_besides_fold(&ea2, &eb2, &[1.0, 0.0, 0.0]), vec![(0, 0)]);
     }
 
     #[test]
