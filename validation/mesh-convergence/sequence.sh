@@ -8,6 +8,7 @@
 # START=rest: the first level from the flat rest state instead (the mirror-symmetric, weakly
 # unstable from-rest branch; cases restseq-N). KAPPA=43.684: hydro.kappa fixed at that value
 # (the 20-ring default) instead of kappa l_min = 2.1842 (cases kseq-N, series B; with START=rest).
+# SERIES=name: another case prefix (e.g. SERIES=k2seq KAPPA=21.842, series B2, the 10-ring value).
 # Backend: direct below 56 rings, fmm (hydro.tol = 1e-6) from 56 (then Newton's default tolerance
 # is 1e-7, newton::FMM_RESIDUAL_FLOOR). Environment: LAMINA (binary), THREADS (default 1).
 # Run folders: runs/mesh-convergence/seq-N; small files copied to results/seq-N/newton/; one line
@@ -19,6 +20,7 @@ START=${START:-tilt}
 S=seq; [[ $START == rest ]] && S=restseq
 KAPPA=${KAPPA:-}
 K=(); [[ -n $KAPPA ]] && { K=(--set hydro.kappa="$KAPPA"); S=kseq; }
+S=${SERIES:-$S}
 T=${THREADS:-1}
 export RAYON_NUM_THREADS=$T
 RUNS=runs/mesh-convergence

@@ -32,6 +32,7 @@ SERIES = {
     "seq": "A-seq: kappa l_min = 2.1842, mesh sequencing: Newton from the tilted start on the first mesh, then from the previous mesh's steady state (sequence.sh)",
     "restseq": "A-restseq: kappa l_min = 2.1842, mesh sequencing from the flat rest state (START=rest sequence.sh)",
     "kseq": "B-seq: fixed kappa = 43.684, mesh sequencing from the flat rest state (KAPPA=43.684 START=rest sequence.sh)",
+    "k2seq": "B2-seq: fixed kappa = 21.842 (the 10-ring value), mesh sequencing from the flat rest state (SERIES=k2seq KAPPA=21.842 START=rest sequence.sh)",
     "newton": "A-newton: kappa l_min = 2.1842, Newton straight from init.rotate=[30,15,0] (FMM tol 1e-6 from 56 rings)",
 }
 
