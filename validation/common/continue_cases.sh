@@ -5,7 +5,7 @@
 # $W/<name>.log) and its branch.csv, branch.svg, manifest.json and both logs are copied to
 # $R/<name>/. ONLY="name1 name2" runs a subset. A failed case is reported and the rest go on.
 # To stop a case early, signal the lamina process itself (`pkill -TERM -f "continue .*<name>"`):
-# it then writes the point in progress off, marks its manifest "interrupted" and exits. A SIGTERM
+# it stops after the point in progress, marks its manifest "interrupted" and exits. A SIGTERM
 # to the /usr/bin/time wrapper ends only the wrapper and leaves lamina running (checked
 # 2026-12-17: the manifest stayed "running" until lamina itself got the signal).
 run_continue_cases() {

@@ -13,10 +13,16 @@ R=validation/fold-convergence/results
 mkdir -p "$W" "$R"
 export RAYON_NUM_THREADS=1
 RINGS=${*:-10 14 20 28 40}
+# KAPPA=value: hydro.kappa fixed (cases k<value>-r<rings>, from Ca = FROM, default 0.2, since a
+# larger blob lowers the fold); default: kappa l_min = 2.1842 (cases r<rings>, from 0.32)
+K=(); P=r; F=0.32
+if [ -n "${KAPPA:-}" ]; then K=(--set hydro.kappa="$KAPPA"); P="k$KAPPA-r"; F=0.2; fi
+FROM=${FROM:-$F}
 for r in $RINGS; do
-  /usr/bin/time -f wall_s=%e,maxrss_kb=%M $B continue --param ca --from 0.32 --to 0.36 --ds 0.02 --max-points 16 --eigs 0 \
-    --set sheet.resolution=$r --threads 1 --force --out "$W/r$r" > "$W/r$r.txt" 2> "$W/r$r.log"
-  mkdir -p "$R/r$r"
-  cp "$W/r$r/branch.csv" "$W/r$r/manifest.json" "$W/r$r.txt" "$W/r$r.log" "$R/r$r/"
+  c=$P$r
+  /usr/bin/time -f wall_s=%e,maxrss_kb=%M $B continue --param ca --from "$FROM" --to 0.36 --ds 0.02 --max-points 16 --eigs 0 \
+    --set sheet.resolution=$r "${K[@]}" --threads 1 --force --out "$W/$c" > "$W/$c.txt" 2> "$W/$c.log"
+  mkdir -p "$R/$c"
+  cp "$W/$c/branch.csv" "$W/$c/manifest.json" "$W/$c.txt" "$W/$c.log" "$R/$c/"
 done
 python3 validation/fold-convergence/postprocess.py
