@@ -239,10 +239,13 @@ pub fn sign_changes(ea: &[Eig], eb: &[Eig]) -> Vec<(usize, usize)> {
 ///
 /// The threshold matters when the fold's own eigenvalue is not among those computed (`--eigs`
 /// too small for it to be one of the rightmost): the only crossing seen is then a branch point's,
-/// and dropping the best-overlapping pair unconditionally dropped it (the paper-mesh rectangle
-/// at c = 3e-5 with 2 eigenvalues, validation/rectangle-bifurcation). A symmetry-breaking mode
+/// and dropping the best-overlapping pair unconditionally dropped it. A symmetry-breaking mode
 /// is orthogonal to the symmetric fold mode (overlap at round-off), a fold mode's ends overlap
-/// the null vector by far more than the threshold.
+/// the null vector by far more than the threshold. (Found by reading the logic after the
+/// paper-mesh rectangle at c = 3e-5 with 2 eigenvalues missed a branch point in its fold step,
+/// validation/rectangle-bifurcation. Rerun with this rule that case is unchanged, 1 candidate:
+/// there the crossing is lost before, as its two ends' eigenvectors are not matched; `--eigs 3`
+/// finds it.)
 pub fn crossings_besides_fold(ea: &[Eig], eb: &[Eig], null: &[f64]) -> Vec<(usize, usize)> {
     let mut pairs = sign_changes(ea, eb);
     let nn = dot(null, null).sqrt();
