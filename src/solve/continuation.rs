@@ -244,7 +244,7 @@ pub fn sign_changes(ea: &[Eig], eb: &[Eig]) -> Vec<(usize, usize)> {
 /// the null vector by far more than the threshold. (Found by reading the logic after the
 /// paper-mesh rectangle at c = 3e-5 with 2 eigenvalues missed a branch point in its fold step,
 /// validation/rectangle-bifurcation. Rerun with this rule that case is unchanged, 1 candidate:
-/// there the crossing is lost before, as its two ends' eigenvectors are not matched; `--eigs 3`
+/// there the crossing is presumably lost earlier, its two ends' eigenvectors not matched; `--eigs 3`
 /// finds it.)
 pub fn crossings_besides_fold(ea: &[Eig], eb: &[Eig], null: &[f64]) -> Vec<(usize, usize)> {
     let mut pairs = sign_changes(ea, eb);
