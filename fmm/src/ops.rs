@@ -636,6 +636,28 @@ fn compose(pi: &Pinv, s: f64, kc: &DMatrix<f64>) -> Dense {
     Dense { rows: cols, cols: nk, a }
 }
 
+/// Octant `o`'s M2M for a parent of half-width `hp`, composed:
+/// `UC2E_parent K(parent up check, child up eq)`.
+fn composed_m2m<K: Kernel>(k: &K, p: usize, hp: f64, o: usize) -> Result<Dense, crate::FmmError> {
+    let unit = unit_surface(p);
+    let (mut pchk, mut ceq) = (Vec::new(), Vec::new());
+    box_surface(&unit, &[0.0; 3], R_OUTER, hp, &mut pchk);
+    box_surface(&unit, &octant_offset(o, 0.5 * hp), R_INNER, 0.5 * hp, &mut ceq);
+    let (c2e, s) = c2e_for(k, p, hp, None, &mut SetupStats::default())?;
+    Ok(compose(&c2e.up, s, &kernel_matrix(k, &pchk, &ceq)))
+}
+
+/// Octant `o`'s L2L for a parent of half-width `hp`, composed:
+/// `DC2E_child K(child dn check, parent dn eq)`.
+fn composed_l2l<K: Kernel>(k: &K, p: usize, hp: f64, o: usize) -> Result<Dense, crate::FmmError> {
+    let unit = unit_surface(p);
+    let (mut cchk, mut peq) = (Vec::new(), Vec::new());
+    box_surface(&unit, &octant_offset(o, 0.5 * hp), R_INNER, 0.5 * hp, &mut cchk);
+    box_surface(&unit, &[0.0; 3], R_OUTER, hp, &mut peq);
+    let (c2e, s) = c2e_for(k, p, 0.5 * hp, None, &mut SetupStats::default())?;
+    Ok(compose(&c2e.down, s, &kernel_matrix(k, &cchk, &peq)))
+}
+
 /// Precomputed parent-child translations for one parent box size:
 /// * M2M: `parent_up_eq += M_o child_up_eq`, `M_o = UC2E_parent K(parent up check, child up eq)`;
 /// * L2L: `child_dn_eq += L_o parent_dn_eq`, `L_o = DC2E_child K(child dn check, parent dn eq)`.
@@ -662,23 +684,13 @@ impl Translations {
         if o != 0 {
             return Ok(reflect_translation(self.m2m(k, 0)?, &surface_mirror(self.p, o), o));
         }
-        let unit = unit_surface(self.p);
-        let (mut pchk, mut ceq) = (Vec::new(), Vec::new());
-        box_surface(&unit, &[0.0; 3], R_OUTER, self.hp, &mut pchk);
-        box_surface(&unit, &octant_offset(o, 0.5 * self.hp), R_INNER, 0.5 * self.hp, &mut ceq);
-        let (c2e, s) = c2e_for(k, self.p, self.hp, None, &mut SetupStats::default())?;
-        Ok(compose(&c2e.up, s, &kernel_matrix(k, &pchk, &ceq)))
+        composed_m2m(k, self.p, self.hp, 0)
     }
     fn build_l2l<K: Kernel>(&self, k: &K, o: usize) -> Result<Dense, crate::FmmError> {
         if o != 0 {
             return Ok(reflect_translation(self.l2l(k, 0)?, &surface_mirror(self.p, o), o));
         }
-        let unit = unit_surface(self.p);
-        let (mut cchk, mut peq) = (Vec::new(), Vec::new());
-        box_surface(&unit, &octant_offset(o, 0.5 * self.hp), R_INNER, 0.5 * self.hp, &mut cchk);
-        box_surface(&unit, &[0.0; 3], R_OUTER, self.hp, &mut peq);
-        let (c2e, s) = c2e_for(k, self.p, 0.5 * self.hp, None, &mut SetupStats::default())?;
-        Ok(compose(&c2e.down, s, &kernel_matrix(k, &cchk, &peq)))
+        composed_l2l(k, self.p, self.hp, 0)
     }
     /// The M2M matrix of child octant `o` (built on first use).
     pub fn m2m<K: Kernel>(&self, k: &K, o: usize) -> Result<&Dense, crate::FmmError> {
@@ -854,15 +866,7 @@ mod tests {
 
     /// Octant `o`'s M2M and L2L composed directly (as before the reflection), for comparison.
     fn composed<K: Kernel>(k: &K, p: usize, hp: f64, o: usize) -> (Dense, Dense) {
-        let unit = unit_surface(p);
-        let (mut pchk, mut ceq, mut cchk, mut peq) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        box_surface(&unit, &[0.0; 3], R_OUTER, hp, &mut pchk);
-        box_surface(&unit, &octant_offset(o, 0.5 * hp), R_INNER, 0.5 * hp, &mut ceq);
-        box_surface(&unit, &octant_offset(o, 0.5 * hp), R_INNER, 0.5 * hp, &mut cchk);
-        box_surface(&unit, &[0.0; 3], R_OUTER, hp, &mut peq);
-        let (up, s_up) = c2e_for(k, p, hp, None, &mut SetupStats::default()).unwrap();
-        let (dn, s_dn) = c2e_for(k, p, 0.5 * hp, None, &mut SetupStats::default()).unwrap();
-        (compose(&up.up, s_up, &kernel_matrix(k, &pchk, &ceq)), compose(&dn.down, s_dn, &kernel_matrix(k, &cchk, &peq)))
+        (composed_m2m(k, p, hp, o).unwrap(), composed_l2l(k, p, hp, o).unwrap())
     }
 
     /// Deterministic numbers in [-1, 1).
