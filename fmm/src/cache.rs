@@ -4,7 +4,7 @@
 //! What is kept, one file per set ([`OpKind`]):
 //! * the upward check-to-equivalent pseudo-inverse of one box size (its two SVD factors; the
 //!   downward operator is its transpose, formed on load);
-//! * the 16 composed parent-child translations (8 M2M, 8 L2L) of one parent size;
+//! * the 16 parent-child translations (8 M2M, 8 L2L; octant 0 composed, 1-7 mirrored) of one parent size;
 //! * the 316 M2L kernel spectra (every V-list transfer vector) of one box size.
 //!
 //! Homogeneous kernels (Oseen, and the regularized kernel's Oseen far field) need one set of each
