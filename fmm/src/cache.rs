@@ -48,7 +48,9 @@ use std::sync::Arc;
 /// 2: the M2M/L2L of octants 1-7 are mirror images of octant 0's (`ops::reflect_translation`),
 /// equal to the composed ones of version 1 only to round-off, so version-1 files are recomputed
 /// rather than mixed with them.
-pub const FORMAT_VERSION: u32 = 2;
+/// 3: check-to-equivalent pseudo-inverses from the mirror-symmetry blocks (`ops::pinv_mirror`),
+/// equal to version 2's full SVDs only to round-off.
+pub const FORMAT_VERSION: u32 = 3;
 const MAGIC: [u8; 8] = *b"LAMFMMOP";
 /// File extension of cached sets.
 pub const EXT: &str = "lfo";

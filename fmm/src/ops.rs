@@ -367,6 +367,165 @@ pub fn pinv(m: DMatrix<f64>, rcond: f64) -> Result<Pinv, String> {
     Ok(Pinv { first, second })
 }
 
+/// One column of a symmetry-adapted basis: `(index, value)` pairs, at most 8.
+pub type SparseCol = Vec<(usize, f64)>;
+
+/// An orthonormal basis of `R^{3n}` (vector fields on [`unit_surface`]`(p)`) adapted to the
+/// mirror group `{x_d -> -x_d}^3` of the cube: `basis[chi]` spans the fields that transform by the
+/// character `chi` (bit `2 - d` set: odd under the reflection of dimension `d`).
+///
+/// The group acts by `(P_s v)[3 pi_s(a) + c] = f_s(c) v[3 a + c]`, `pi_s` the surface's mirror
+/// ([`surface_mirror`]) and `f_s(c) = -1` where `s` reflects component `c`. The projector on
+/// character `chi` is `(1/8) sum_s chi(s) P_s`; applied to the unit vector of point `a`,
+/// component `c` it gives `(1/8) sum_s (-1)^{popcount((chi ^ e_c) & s)} e_{3 pi_s(a) + c}`:
+/// zero or a vector of equal-magnitude entries on `a`'s orbit, component `c` only. One such
+/// vector per orbit, component and character (normalized) is an orthonormal basis of that
+/// character's space, and each index lies in at most one column of a character.
+pub fn mirror_basis(p: usize) -> Vec<Vec<SparseCol>> {
+    let n = unit_surface(p).len();
+    let perms: Vec<Vec<usize>> = (0..8).map(|s| if p < 2 { vec![0] } else { surface_mirror(p, s) }).collect();
+    let mut basis: Vec<Vec<SparseCol>> = vec![Vec::new(); 8];
+    let mut seen = vec![false; n];
+    for a in 0..n {
+        if seen[a] {
+            continue;
+        }
+        let orbit: Vec<usize> = {
+            let mut o: Vec<usize> = perms.iter().map(|pm| pm[a]).collect();
+            o.sort_unstable();
+            o.dedup();
+            o
+        };
+        orbit.iter().for_each(|&b| seen[b] = true);
+        for c in 0..3 {
+            let ec = 1usize << (2 - c);
+            for (chi, cols) in basis.iter_mut().enumerate() {
+                // integer coefficients on the orbit's points
+                let mut coef = vec![0i32; orbit.len()];
+                for (s, pm) in perms.iter().enumerate() {
+                    let sign = if ((chi ^ ec) & s).count_ones() % 2 == 0 { 1 } else { -1 };
+                    let at = orbit.binary_search(&pm[a]).expect("orbit holds every image");
+                    coef[at] += sign;
+                }
+                let norm2: i32 = coef.iter().map(|v| v * v).sum();
+                if norm2 == 0 {
+                    continue;
+                }
+                let inv = 1.0 / (norm2 as f64).sqrt();
+                let col: SparseCol = orbit
+                    .iter()
+                    .zip(&coef)
+                    .filter(|(_, &v)| v != 0)
+                    .map(|(&b, &v)| (3 * b + c, v as f64 * inv))
+                    .collect();
+                cols.push(col);
+            }
+        }
+    }
+    basis
+}
+
+/// The truncated pseudo-inverse of a kernel matrix `m = K(r_out S, r_in S)` between two scaled
+/// copies of [`unit_surface`]`(p)` (both centred at the origin), by the mirror symmetry.
+///
+/// Every kernel here is isotropic, `G(R x) = R G(x) R` for a reflection `R`, and both surfaces
+/// are invariant under the cube's three mirrors, so `m` commutes with their action and is block
+/// diagonal in [`mirror_basis`]: `m = sum_chi Q_chi B_chi Q_chi^T`, `B_chi = Q_chi^T m Q_chi`
+/// (about `3n/8` square). The SVD of `m` is the union of the blocks' SVDs (singular vectors
+/// `Q_chi U_chi`, `Q_chi V_chi`), so eight SVDs of an eighth of the size (64x less work) give the
+/// same pseudo-inverse to round-off; the cut `rcond * sigma_max` uses the largest singular value
+/// over all blocks, as [`pinv`] does. Kept triples are ordered by singular value (descending,
+/// ties by block and position), and each block's SVD is sequential, so the result does not
+/// depend on the thread count. Test `mirror_pinv_equals_the_full_svds`.
+pub fn pinv_mirror(m: &DMatrix<f64>, p: usize, rcond: f64) -> Result<Pinv, String> {
+    let n3 = m.nrows();
+    if m.ncols() != n3 || n3 != 3 * unit_surface(p).len() {
+        return Err(format!("pinv_mirror: a {} x {} matrix is not a kernel matrix of order {p}", m.nrows(), m.ncols()));
+    }
+    if let Some(v) = m.iter().find(|v| !v.is_finite()) {
+        return Err(format!("the kernel matrix has a non-finite entry ({v})"));
+    }
+    let basis = mirror_basis(p);
+    debug_assert_eq!(basis.iter().map(|b| b.len()).sum::<usize>(), n3);
+    // per block: (singular values, U_chi (column-major m x m), V_chi)
+    type Block = (Vec<f64>, faer::Mat<f64>, faer::Mat<f64>);
+    let blocks: Vec<Result<Block, String>> = basis
+        .par_iter()
+        .map(|q| {
+            let k = q.len();
+            // B = Q^T m Q, column by column: w = m q_b (q_b sparse), B[:, b] = Q^T w
+            let mut b = faer::Mat::<f64>::zeros(k, k);
+            let mut w = vec![0.0; n3];
+            for (jb, qb) in q.iter().enumerate() {
+                w.iter_mut().for_each(|v| *v = 0.0);
+                for &(j, x) in qb {
+                    let col = m.column(j);
+                    w.iter_mut().zip(col.iter()).for_each(|(wi, mij)| *wi += x * mij);
+                }
+                for (ia, qa) in q.iter().enumerate() {
+                    b[(ia, jb)] = qa.iter().map(|&(i, x)| x * w[i]).sum();
+                }
+            }
+            if k == 0 {
+                return Ok((Vec::new(), faer::Mat::zeros(0, 0), faer::Mat::zeros(0, 0)));
+            }
+            let (mut uu, mut vv, mut ss) =
+                (faer::Mat::<f64>::zeros(k, k), faer::Mat::<f64>::zeros(k, k), faer::diag::Diag::<f64>::zeros(k));
+            let thin = faer::linalg::svd::ComputeSvdVectors::Thin;
+            let par = faer::Par::Seq;
+            let mut mem = faer::dyn_stack::MemBuffer::new(faer::linalg::svd::svd_scratch::<f64>(
+                k,
+                k,
+                thin,
+                thin,
+                par,
+                Default::default(),
+            ));
+            faer::linalg::svd::svd(
+                b.as_ref(),
+                ss.as_mut(),
+                Some(uu.as_mut()),
+                Some(vv.as_mut()),
+                par,
+                faer::dyn_stack::MemStack::new(&mut mem),
+                Default::default(),
+            )
+            .map_err(|e| format!("the SVD of a symmetry block of the kernel matrix failed ({e:?})"))?;
+            let s = ss.column_vector();
+            Ok(((0..k).map(|i| s[i]).collect(), uu, vv))
+        })
+        .collect();
+    let blocks: Vec<Block> = blocks.into_iter().collect::<Result<_, _>>()?;
+    let smax = blocks.iter().flat_map(|b| b.0.iter().copied()).fold(0.0, f64::max);
+    if !(smax.is_finite() && smax > 0.0) {
+        return Err(format!("the kernel matrix's largest singular value is {smax}"));
+    }
+    let mut kept: Vec<(f64, usize, usize)> = blocks
+        .iter()
+        .enumerate()
+        .flat_map(|(chi, b)| b.0.iter().enumerate().filter(|(_, &s)| s > rcond * smax).map(move |(t, &s)| (s, chi, t)))
+        .collect();
+    kept.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
+    let k = kept.len();
+    let mut first = Dense { rows: k, cols: n3, a: vec![0.0; k * n3] };
+    let mut second = Dense { rows: n3, cols: k, a: vec![0.0; n3 * k] };
+    for (r, &(s, chi, t)) in kept.iter().enumerate() {
+        let (_, u, v) = &blocks[chi];
+        let inv = 1.0 / s;
+        // full singular vectors Q_chi u_t, Q_chi v_t: each index in at most one column of Q_chi
+        for (jb, qb) in basis[chi].iter().enumerate() {
+            for &(i, x) in qb {
+                first.a[r * n3 + i] = x * u[(jb, t)];
+                second.a[i * k + r] = x * v[(jb, t)] * inv;
+            }
+        }
+    }
+    if first.a.iter().chain(&second.a).any(|v| !v.is_finite()) {
+        return Err("the pseudo-inverse has non-finite entries".into());
+    }
+    Ok(Pinv { first, second })
+}
+
 /// The check-to-equivalent operators for one box size.
 #[derive(Debug)]
 pub struct C2E {
@@ -514,7 +673,7 @@ pub fn build_c2e<K: Kernel>(k: &K, p: usize, h: f64) -> Result<C2E, crate::FmmEr
     let (mut inner, mut outer) = (Vec::new(), Vec::new());
     box_surface(&unit, &o, R_INNER, h, &mut inner);
     box_surface(&unit, &o, R_OUTER, h, &mut outer);
-    let up = pinv(kernel_matrix(k, &outer, &inner), rcond(p)).map_err(|why| {
+    let up = pinv_mirror(&kernel_matrix(k, &outer, &inner), p, rcond(p)).map_err(|why| {
         crate::FmmError::Operators(format!(
             "{} kernel at order {p}: no check-to-equivalent operator for boxes of half-width {h:e}: {why} (are the \
              points spread over a range far beyond the kernel's length scale?)",
@@ -930,5 +1089,91 @@ mod tests {
         check(&Oseen, 4, 1.0, 1e-12);
         check(&Oseen, 6, 1.0, 1e-12);
         check(&Regularized::new(5.0), 5, 0.5, 1e-12);
+    }
+}
+
+#[cfg(test)]
+mod mirror_tests {
+    use super::*;
+    use lamina_kernels::{Brinkman, Oseen, Regularized};
+
+    fn lcg(state: &mut u64) -> f64 {
+        *state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (*state >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    }
+
+    /// Singular values of a pseudo-inverse's kept triples (`1 / |column of V S^-1|`), descending.
+    fn sigmas(pi: &Pinv) -> Vec<f64> {
+        let (k, cols) = (pi.rank(), pi.second.rows);
+        let mut s: Vec<f64> =
+            (0..k).map(|t| 1.0 / (0..cols).map(|i| pi.second.a[i * k + t].powi(2)).sum::<f64>().sqrt()).collect();
+        s.sort_by(|a, b| b.total_cmp(a));
+        s
+    }
+
+    fn check<K: Kernel>(k: &K, p: usize, h: f64, tol: f64) {
+        let unit = unit_surface(p);
+        let n3 = 3 * unit.len();
+        // the basis is orthonormal and complete
+        let basis = mirror_basis(p);
+        assert_eq!(basis.iter().map(|b| b.len()).sum::<usize>(), n3, "p {p}: basis size");
+        let mut dense = DMatrix::<f64>::zeros(n3, n3);
+        let mut j = 0;
+        for cols in &basis {
+            for c in cols {
+                for &(i, x) in c {
+                    dense[(i, j)] = x;
+                }
+                j += 1;
+            }
+        }
+        let gram = dense.transpose() * &dense;
+        let off = (gram - DMatrix::<f64>::identity(n3, n3)).abs().max();
+        assert!(off < 1e-14, "p {p}: basis not orthonormal ({off:e})");
+
+        let (mut inner, mut outer) = (Vec::new(), Vec::new());
+        box_surface(&unit, &[0.0; 3], R_INNER, h, &mut inner);
+        box_surface(&unit, &[0.0; 3], R_OUTER, h, &mut outer);
+        let m = kernel_matrix(k, &outer, &inner);
+        let full = pinv(m.clone(), rcond(p)).unwrap();
+        let blk = pinv_mirror(&m, p, rcond(p)).unwrap();
+        // the same singular values (the blocks' union is the whole spectrum)
+        let (sf, sb) = (sigmas(&full), sigmas(&blk));
+        assert!(sf.len().abs_diff(sb.len()) <= 1, "p {p}: ranks {} and {}", sf.len(), sb.len());
+        let smax = sf[0];
+        for (a, b) in sf.iter().zip(&sb) {
+            assert!((a - b).abs() <= 1e-11 * smax, "p {p}: singular values {a:e} and {b:e}");
+        }
+        // the same equivalent densities' far fields, for sources inside the box
+        let mut seed = 11u64;
+        let src: Vec<Vec3> = (0..30).map(|_| [0, 1, 2].map(|_| 0.9 * h * lcg(&mut seed))).collect();
+        let f: Vec<f64> = (0..3 * src.len()).map(|_| lcg(&mut seed)).collect();
+        let fv = nalgebra::DVector::from_vec(f);
+        let chk = &kernel_matrix(k, &outer, &src) * &fv;
+        let (mut xf, mut xb, mut tmp) = (vec![0.0; n3], vec![0.0; n3], Vec::new());
+        full.apply(chk.as_slice(), 1.0, &mut xf, &mut tmp);
+        blk.apply(chk.as_slice(), 1.0, &mut xb, &mut tmp);
+        let far: Vec<Vec3> = (0..40)
+            .map(|_| {
+                let v = [lcg(&mut seed), lcg(&mut seed), lcg(&mut seed)];
+                let r = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt().max(1e-3);
+                v.map(|x| 4.0 * h * x / r)
+            })
+            .collect();
+        let g = kernel_matrix(k, &far, &inner);
+        let (uf, ub) = (&g * nalgebra::DVector::from_vec(xf), &g * nalgebra::DVector::from_vec(xb));
+        let truth = &kernel_matrix(k, &far, &src) * &fv;
+        let d = (&uf - &ub).norm() / truth.norm();
+        let e = (&ub - &truth).norm() / truth.norm();
+        assert!(d <= tol, "p {p}: fields of the two pseudo-inverses differ by {d:e}");
+        assert!(e <= 1e-3, "p {p}: the fitted far field is off by {e:e}");
+    }
+
+    #[test]
+    fn mirror_pinv_equals_the_full_svds() {
+        check(&Oseen, 4, 1.0, 1e-10);
+        check(&Oseen, 7, 1.0, 1e-10);
+        check(&Regularized::new(5.0), 5, 0.5, 1e-10);
+        check(&Brinkman::new(2.0, 50.0), 6, 0.7, 1e-10);
     }
 }
