@@ -403,7 +403,7 @@ pub fn mirror_basis(p: usize) -> Vec<Vec<SparseCol>> {
                 // integer coefficients on the orbit's points
                 let mut coef = vec![0i32; orbit.len()];
                 for (s, pm) in perms.iter().enumerate() {
-                    let sign = if ((chi ^ ec) & s).count_ones() % 2 == 0 { 1 } else { -1 };
+                    let sign = if ((chi ^ ec) & s).count_ones().is_multiple_of(2) { 1 } else { -1 };
                     let at = orbit.binary_search(&pm[a]).expect("orbit holds every image");
                     coef[at] += sign;
                 }
