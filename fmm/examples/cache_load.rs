@@ -9,7 +9,7 @@ fn main() {
     let disk = DiskCache::new(&a[0]);
     let p: usize = a[1].parse().unwrap();
     println!("set,bytes,t_load_s,bytes_per_s");
-    for kind in [OpKind::C2E, OpKind::Translations, OpKind::M2L] {
+    for kind in [OpKind::C2E, OpKind::M2L] {
         let key = OpKey { kind, kernel: "oseen", params: [0.0, 0.0], p, h: 1.0 };
         for _ in 0..2 {
             let t = Instant::now();

@@ -1,5 +1,6 @@
-//! Where the FMM's operator setup time goes, per order: the check-to-equivalent SVD, the 16
-//! composed parent-child translations and the 316 M2L kernel tables (Oseen, unit box).
+//! Where the FMM's operator setup time goes, per order: the check-to-equivalent SVD, the
+//! parent-child translations (since 2026-12-17 two kernel matrices; before, 16 composed
+//! matrices) and the 316 M2L kernel tables (Oseen, unit box).
 //! `cargo run --release -p lamina-fmm --example setup_cost -- 9 13`
 use lamina_fmm::fftm2l::{build_tables, FftPlan};
 use lamina_fmm::ops::{c2e_for, translations_for, R_INNER};
@@ -14,12 +15,8 @@ fn main() {
         let (c, _) = c2e_for(&Oseen, p, 1.0, None, &mut Default::default()).unwrap();
         let t_svd = t.elapsed().as_secs_f64();
         let t = Instant::now();
-        let tr = translations_for(&Oseen, p, 1.0, None, &mut Default::default()).unwrap();
-        let mut bt = 0;
-        for o in 0..8 {
-            bt += tr.m2m(&Oseen, o).unwrap().a.len() * 8;
-            bt += tr.l2l(&Oseen, o).unwrap().a.len() * 8;
-        }
+        let tr = translations_for(&Oseen, p, &mut Default::default()).unwrap();
+        let bt = (tr.m2m0.a.len() + tr.l2l0.a.len()) * 8;
         let t_tr = t.elapsed().as_secs_f64();
         let plan = FftPlan::new(p);
         let needed: Vec<usize> = (0..343)

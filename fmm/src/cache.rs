@@ -4,11 +4,12 @@
 //! What is kept, one file per set ([`OpKind`]):
 //! * the upward check-to-equivalent pseudo-inverse of one box size (its two SVD factors; the
 //!   downward operator is its transpose, formed on load);
-//! * the 16 parent-child translations (8 M2M, 8 L2L; octant 0 composed, 1-7 mirrored) of one parent size;
 //! * the 316 M2L kernel spectra (every V-list transfer vector) of one box size.
 //!
 //! Homogeneous kernels (Oseen, and the regularized kernel's Oseen far field) need one set of each
 //! per order (the unit box); kernels with a length scale (Brinkman) one set per box size met.
+//! The parent-child translations are kernel matrices, built in milliseconds, and not kept (until
+//! format 3 they were 16 composed matrices per set, the cache's largest files: 172 MB at p 9).
 //!
 //! **Key, by value.** Format version, operator kind, the kernel's name and parameters (bit
 //! patterns), the order `p`, the box half-width (bit pattern; 1 for a homogeneous kernel), and a
@@ -49,7 +50,7 @@ use std::sync::Arc;
 /// equal to the composed ones of version 1 only to round-off, so version-1 files are recomputed
 /// rather than mixed with them.
 /// 3: check-to-equivalent pseudo-inverses from the mirror-symmetry blocks (`ops::pinv_mirror`),
-/// equal to version 2's full SVDs only to round-off.
+/// equal to version 2's full SVDs only to round-off; translations no longer stored.
 pub const FORMAT_VERSION: u32 = 3;
 const MAGIC: [u8; 8] = *b"LAMFMMOP";
 /// File extension of cached sets.
@@ -65,8 +66,6 @@ const MAX_KEY_LEN: usize = 4096;
 pub enum OpKind {
     /// The upward check-to-equivalent pseudo-inverse (two factors).
     C2E,
-    /// The 8 M2M and 8 L2L composed translations of a parent size.
-    Translations,
     /// The M2L kernel spectra of every V-list transfer vector.
     M2L,
 }
@@ -75,7 +74,6 @@ impl OpKind {
     fn tag(self) -> (&'static str, u8) {
         match self {
             OpKind::C2E => ("c2e", 1),
-            OpKind::Translations => ("m2m-l2l", 2),
             OpKind::M2L => ("m2l", 3),
         }
     }

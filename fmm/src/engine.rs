@@ -1,13 +1,14 @@
 //! The KIFMM passes for one kernel type, level by level:
 //!
-//! * upward (deepest level first): P2M at leaves (sources evaluated on the check surface, then
-//!   the check-to-equivalent pseudo-inverse), M2M at internal boxes (the precomputed per-octant
-//!   matrices of [`crate::ops::Translations`] for a homogeneous far kernel, else by kernel
-//!   evaluation, see [`composed_translations`]); then each new density's FFT for the M2L;
+//! * upward (deepest level first): the check potential of every box, P2M at leaves (sources
+//!   evaluated on the check surface) and M2M at internal boxes (the children's equivalent
+//!   densities through octant 0's kernel matrix and its mirrors, [`crate::ops::Translations`],
+//!   for a homogeneous far kernel, else by kernel evaluation, see [`stored_translations`]), then
+//!   the check-to-equivalent pseudo-inverse; then each new density's FFT for the M2L;
 //! * downward (coarsest first): M2L (V list, FFT Hadamard products, targets in groups of
-//!   `M2L_GROUP` and frequencies in runs, see [`crate::fftm2l`]) and P2L (X list, kernel
-//!   evaluations) into the downward check potential, its check-to-equivalent, plus L2L
-//!   (per-octant matrices, or by kernel evaluation like M2M) from the parent;
+//!   `M2L_GROUP` and frequencies in runs, see [`crate::fftm2l`]), P2L (X list, kernel
+//!   evaluations) and L2L from the parent (kernel matrix or kernel evaluation, like M2M) into the
+//!   downward check potential, then its check-to-equivalent;
 //! * leaves: L2P and M2P (W list) by kernel evaluation, P2P (U list) with the full kernel, each
 //!   pair of neighbouring leaves evaluated once for both when sources are the targets.
 //!
@@ -21,7 +22,8 @@
 use crate::cache::{DiskCache, OpKind};
 use crate::fftm2l::{build_tables, hadamard_run, tv_index, FftPlan, FREQ};
 use crate::ops::{
-    box_surface, c2e_for, disk_key, translations_for, unit_surface, SetupStats, Translations, C2E, R_INNER, R_OUTER,
+    box_surface, c2e_for, disk_key, mirror_apply, translations_for, unit_surface, Dense, SetupStats, Translations, C2E,
+    R_INNER, R_OUTER,
 };
 use crate::tree::{Tree, TreeParams};
 use crate::{FmmError, Stats};
@@ -80,14 +82,20 @@ impl EqSet {
     }
 }
 
-/// One per-octant translation for a level: `eq[i] += op dens[src]` for every `(i, src)` in
-/// `cols` (densities of `len` reals), as one blocked product.
-fn translate_add(op: &crate::ops::Dense, cols: &[(usize, usize)], dens: &[f64], len: usize, eq: &mut [f64]) {
-    let x: Vec<f64> = cols.iter().flat_map(|&(_, c)| dens[c * len..(c + 1) * len].iter().copied()).collect();
+/// A level's translations through octant 0's kernel matrix `k0` ([`Translations`]):
+/// `chk[i] += s P_o k0 P_o dens[src]` for every `(i, o, src)` in `cols` (fields of `3n` reals;
+/// `P_o` the mirror of octant `o`, [`mirror_apply`]), as one blocked product; the sums into `chk`
+/// run in `cols`' order, so the result does not depend on the thread count.
+fn translate_add(tr: &Translations, k0: &Dense, cols: &[(usize, usize, usize)], dens: &[f64], s: f64, chk: &mut [f64]) {
+    let len = k0.cols;
+    let mut x = vec![0.0; cols.len() * len];
+    x.par_chunks_mut(len).zip(cols).for_each(|(xj, &(_, o, c))| mirror_apply(&dens[c * len..(c + 1) * len], &tr.perms[o], o, xj));
     let mut y = vec![0.0; x.len()];
-    op.apply_batch(&x, 1.0, &mut y, false);
-    for (j, &(i, _)) in cols.iter().enumerate() {
-        eq[i * len..(i + 1) * len].iter_mut().zip(&y[j * len..(j + 1) * len]).for_each(|(e, v)| *e += v);
+    k0.apply_batch(&x, s, &mut y, false);
+    let mut z = vec![0.0; len];
+    for (j, &(i, o, _)) in cols.iter().enumerate() {
+        mirror_apply(&y[j * len..(j + 1) * len], &tr.perms[o], o, &mut z);
+        chk[i * len..(i + 1) * len].iter_mut().zip(&z).for_each(|(e, v)| *e += v);
     }
 }
 
@@ -133,16 +141,15 @@ fn self_two_way<K: Kernel>(k: &K, pa: &[Vec3], sa: Sources<'_>, q: &mut [Vec3]) 
     }
 }
 
-/// Whether M2M and L2L use translations composed once into dense matrices (a homogeneous far
-/// kernel: one set for every level, kept process-wide and on disk), or run by kernel evaluation
-/// (a kernel with a length scale: children's equivalent densities evaluated on the parent's
-/// check surface, the parent's on the children's, then the level's check-to-equivalent product,
-/// as in Ying, Biros & Zorin 2004). Composing one octant's matrix costs two `3n x 3n x 3n`
-/// products, as much as evaluating it for about `3n` boxes (2598 at p 13), and a kernel with a
-/// length scale needs a set per box size: 16 matrices of 54 MB per level at p 13 (the Brinkman
-/// set-up of minutes and gigabytes in issue 12). By evaluation, M2M and L2L cost `n^2` kernel
-/// pairs per child per evaluation instead (`n = 6 (p - 1)^2 + 2`).
-fn composed_translations<K: Kernel>(far: &K) -> bool {
+/// Whether M2M and L2L go through stored kernel matrices ([`Translations`]: a homogeneous far
+/// kernel, one pair for every level and octant), or run by kernel evaluation (a kernel with a
+/// length scale: children's equivalent densities evaluated on the parent's check surface, the
+/// parent's on the children's, as in Ying, Biros & Zorin 2004; a set per box size would be 2
+/// matrices of 54 MB per level at p 13). Either way the box's check-to-equivalent product follows.
+/// By evaluation M2M and L2L cost `n^2` kernel pairs per child per evaluation (`n = 6 (p - 1)^2 +
+/// 2`): measured at 1e5 disc points and p 9, 1.6x the stored matrices' upward and downward
+/// passes (2026-12-17, loaded machine).
+fn stored_translations<K: Kernel>(far: &K) -> bool {
     matches!(far.scaling(), Scaling::Homogeneous { .. })
 }
 
@@ -170,9 +177,9 @@ pub struct Engine<K: Kernel> {
     same_points: bool,
     /// (operators, output scale) per level; levels 0 and 1 have no far field and none
     c2e: Vec<Option<(Arc<C2E>, f64)>>,
-    /// parent-child translations, indexed by the parent's level; empty when M2M and L2L run by
-    /// kernel evaluation ([`composed_translations`])
-    trans: Vec<Arc<Translations>>,
+    /// parent-child translation matrices; `None` when M2M and L2L run by kernel evaluation
+    /// ([`stored_translations`])
+    trans: Option<Arc<Translations>>,
     up: EqSet,
     dn: EqSet,
     src: SourcesBuf,
@@ -206,7 +213,7 @@ impl<K: Kernel> Engine<K> {
             tree: None,
             same_points: false,
             c2e: Vec::new(),
-            trans: Vec::new(),
+            trans: None,
             up: EqSet::default(),
             dn: EqSet::default(),
             src: SourcesBuf::default(),
@@ -385,17 +392,8 @@ impl<K: Kernel> Engine<K> {
                 .enumerate()
                 .map(|(l, &h)| (l >= 2).then(|| c2e_for(&self.far, self.p, h, disk, &mut st)).transpose())
                 .collect::<Result<_, _>>()?;
-            self.trans = if composed_translations(&self.far) {
-                // translations are used with parents at levels 2..depth-1 only (M2M into level
-                // >= 2, L2L from level >= 2): only those are built ahead (and kept on disk)
-                let used = 2..tree.depth().saturating_sub(1);
-                hs.iter()
-                    .enumerate()
-                    .map(|(l, &h)| translations_for(&self.far, self.p, h, disk.filter(|_| used.contains(&l)), &mut st))
-                    .collect::<Result<_, _>>()?
-            } else {
-                Vec::new()
-            };
+            self.trans =
+                if stored_translations(&self.far) { Some(translations_for(&self.far, self.p, &mut st)?) } else { None };
             self.up.init(&tree, &self.unit, R_INNER);
             self.dn.init(&tree, &self.unit, R_OUTER);
             self.upf = vec![0.0; tree.nodes.len() * self.plan.spec_len()];
@@ -494,43 +492,39 @@ impl<K: Kernel> Engine<K> {
             let range = tree.level_range(l);
             let bs: Vec<usize> = range.clone().filter(|&b| tree.nodes[b].nsrc() > 0).collect();
             let mut eq = vec![0.0; bs.len() * 3 * n];
-            // P2M at leaves: sources on the check surface, then one blocked check-to-equivalent;
-            // without composed translations internal boxes too: their children's equivalent
-            // densities on the check surface (M2M by kernel evaluation, children in octant order)
-            let composed = !self.trans.is_empty();
-            let lv: Vec<usize> = (0..bs.len()).filter(|&i| tree.nodes[bs[i]].leaf || !composed).collect();
-            if !lv.is_empty() {
-                let mut chk = vec![[0.0; 3]; lv.len() * n];
-                chk.par_chunks_mut(n).zip(&lv).for_each_init(Vec::new, |pts, (chk, &i)| {
-                    let node = &tree.nodes[bs[i]];
+            // check potentials: P2M at leaves (sources on the check surface); M2M at internal
+            // boxes, their children's equivalent densities on the check surface (through the
+            // stored kernel matrix, or by kernel evaluation, children in octant order); then one
+            // blocked check-to-equivalent product for the level
+            let trans = self.trans.as_deref();
+            if !bs.is_empty() {
+                let mut chk = vec![[0.0; 3]; bs.len() * n];
+                chk.par_chunks_mut(n).zip(&bs).for_each_init(Vec::new, |pts, (chk, &b)| {
+                    let node = &tree.nodes[b];
                     box_surface(unit, &node.center, R_OUTER, node.half, pts);
                     if node.leaf {
                         far.accumulate(pts, srcv.slice(node.src.clone()), chk);
-                    } else {
+                    } else if trans.is_none() {
                         for &c in node.children.iter().filter(|&&c| c != u32::MAX && up.has[c as usize]) {
                             far.accumulate(pts, up.slice(c as usize, n), chk);
                         }
                     }
                 });
-                let mut le = vec![0.0; lv.len() * 3 * n];
-                ops.up.apply_batch(chk.as_flattened(), scale, &mut le);
-                for (j, &i) in lv.iter().enumerate() {
-                    eq[i * 3 * n..(i + 1) * 3 * n].copy_from_slice(&le[j * 3 * n..(j + 1) * 3 * n]);
+                if let (Some(tr), Scaling::Homogeneous { degree }) = (trans, far.scaling()) {
+                    let cols: Vec<(usize, usize, usize)> = (0..bs.len())
+                        .filter(|&i| !tree.nodes[bs[i]].leaf)
+                        .flat_map(|i| {
+                            let node = &tree.nodes[bs[i]];
+                            (0..8).filter_map(move |o| {
+                                let c = node.children[o];
+                                (c != u32::MAX && up.has[c as usize]).then_some((i, o, c as usize))
+                            })
+                        })
+                        .collect();
+                    let hp = tree.nodes[tree.level_start[l]].half;
+                    translate_add(tr, &tr.m2m0, &cols, &up.dens, hp.powi(degree), chk.as_flattened_mut());
                 }
-            }
-            // M2M at internal boxes: per child octant, one blocked product over the level
-            for o in (0..8).filter(|_| composed) {
-                let tr = &self.trans[l];
-                let cols: Vec<(usize, usize)> = (0..bs.len())
-                    .filter_map(|i| {
-                        let c = tree.nodes[bs[i]].children[o];
-                        (!tree.nodes[bs[i]].leaf && c != u32::MAX && up.has[c as usize]).then_some((i, c as usize))
-                    })
-                    .collect();
-                if cols.is_empty() {
-                    continue;
-                }
-                translate_add(tr.m2m(far, o)?, &cols, &up.dens, 3 * n, &mut eq);
+                ops.up.apply_batch(chk.as_flattened(), scale, &mut eq);
             }
             // half spectra of the new densities, for the FFT M2L, written in place
             let mut pos = vec![u32::MAX; range.len()];
@@ -566,9 +560,9 @@ impl<K: Kernel> Engine<K> {
             let bs: Vec<usize> = tree.level_range(l).filter(|&b| tree.nodes[b].ntgt() > 0).collect();
             let mut chk = vec![[0.0; 3]; bs.len() * n];
             let mut any = vec![false; bs.len()];
-            // P2L (X list) by kernel evaluation; without composed translations also L2L: the
+            // P2L (X list) by kernel evaluation; without stored translations also L2L: the
             // parent's downward equivalent density on the check surface
-            let composed = !self.trans.is_empty();
+            let trans = self.trans.as_deref();
             chk.par_chunks_mut(n).zip(any.par_iter_mut()).zip(&bs).for_each_init(Vec::new, |pts, ((chk, any), &b)| {
                 let node = &tree.nodes[b];
                 box_surface(unit, &node.center, R_INNER, node.half, pts);
@@ -580,7 +574,7 @@ impl<K: Kernel> Engine<K> {
                     }
                 }
                 let pa = node.parent as usize;
-                if !composed && dn.has[pa] {
+                if trans.is_none() && dn.has[pa] {
                     far.accumulate(pts, dn.slice(pa, n), chk);
                     *any = true;
                 }
@@ -650,6 +644,22 @@ impl<K: Kernel> Engine<K> {
                         },
                     );
             }
+            // L2L through the stored kernel matrix: the parent's downward equivalent density on
+            // the check surface, all boxes of the level as one blocked product
+            let octant = |b: usize| -> usize {
+                let a = tree.nodes[b].anchor;
+                (((a[0] & 1) << 2) | ((a[1] & 1) << 1) | (a[2] & 1)) as usize
+            };
+            if let (Some(tr), Scaling::Homogeneous { degree }) = (trans, far.scaling()) {
+                let cols: Vec<(usize, usize, usize)> = (0..bs.len())
+                    .filter_map(|i| {
+                        let pa = tree.nodes[bs[i]].parent as usize;
+                        dn.has[pa].then_some((i, octant(bs[i]), pa))
+                    })
+                    .collect();
+                cols.iter().for_each(|&(i, _, _)| any[i] = true);
+                translate_add(tr, &tr.l2l0, &cols, &dn.dens, (2.0 * hw).powi(degree), chk.as_flattened_mut());
+            }
             // check-to-equivalent for the boxes with far-field check potentials
             let mut eq = vec![0.0; bs.len() * 3 * n];
             let fv: Vec<usize> = (0..bs.len()).filter(|&i| any[i]).collect();
@@ -663,25 +673,6 @@ impl<K: Kernel> Engine<K> {
                 }
             }
             drop(chk);
-            // L2L: per octant of the box in its parent, one blocked product over the level
-            let octant = |b: usize| -> usize {
-                let a = tree.nodes[b].anchor;
-                (((a[0] & 1) << 2) | ((a[1] & 1) << 1) | (a[2] & 1)) as usize
-            };
-            for o in (0..8).filter(|_| composed) {
-                let tr = &self.trans[l - 1];
-                let cols: Vec<(usize, usize)> = (0..bs.len())
-                    .filter_map(|i| {
-                        let pa = tree.nodes[bs[i]].parent as usize;
-                        (octant(bs[i]) == o && dn.has[pa]).then_some((i, pa))
-                    })
-                    .collect();
-                if cols.is_empty() {
-                    continue;
-                }
-                translate_add(tr.l2l(far, o)?, &cols, &dn.dens, 3 * n, &mut eq);
-                cols.iter().for_each(|&(i, _)| any[i] = true);
-            }
             m2l += tree.level_range(l).map(|b| tree.lists.v[b].len()).sum::<usize>();
             let (bs, eq): (Vec<usize>, Vec<f64>) = if any.iter().all(|&a| a) {
                 (bs, eq)

@@ -13,7 +13,7 @@
 //!   box, so no pair closer than that radius is left to the far field;
 //! * [`KernelSpec::Brinkman`]: not scale-invariant, so its check-to-equivalent operators and M2L
 //!   tables are built per box size (levels 2 and deeper only); M2M and L2L run by kernel
-//!   evaluation instead of composed matrices (see `engine::composed_translations`); no
+//!   evaluation instead of stored kernel matrices (see `engine::stored_translations`); no
 //!   interaction is skipped.
 //!
 //! ```no_run
@@ -387,14 +387,14 @@ impl Fmm {
 }
 
 /// Whether `disk` holds every operator set a kernel needs at an order (checked by header, not
-/// checksum): for a homogeneous far kernel (Oseen, regularized) the unit box's three sets; a
+/// checksum): for a homogeneous far kernel (Oseen, regularized) the unit box's two sets (check-to-equivalent and M2L; the translations are kernel matrices, never stored); a
 /// kernel with a length scale (Brinkman) needs sets per box size, which depend on the points, so
 /// it reports `false`. For the cost model of a one-shot evaluation.
 pub fn operators_on_disk(kernel: KernelSpec, p: usize, disk: &DiskCache) -> bool {
     fn homog<K: Kernel>(k: &K, p: usize, disk: &DiskCache) -> bool {
         use cache::OpKind::*;
         matches!(k.scaling(), lamina_kernels::Scaling::Homogeneous { .. })
-            && [C2E, Translations, M2L].iter().all(|&kind| disk.contains(&ops::disk_key(kind, k, p, 1.0)))
+            && [C2E, M2L].iter().all(|&kind| disk.contains(&ops::disk_key(kind, k, p, 1.0)))
     }
     match kernel {
         KernelSpec::Oseen | KernelSpec::Regularized { .. } => homog(&Oseen, p, disk),
@@ -403,7 +403,7 @@ pub fn operators_on_disk(kernel: KernelSpec, p: usize, disk: &DiskCache) -> bool
 }
 
 /// Fill `disk` with the operator sets of a kernel at an order (for a homogeneous far kernel:
-/// the unit box's check-to-equivalent operators, translations and M2L spectra; for Brinkman, the
+/// the unit box's check-to-equivalent operators and M2L spectra; for Brinkman, the
 /// sets of the box sizes a tree over `extent` (the side of the points' bounding cube) meets).
 /// Returns where the sets came from.
 pub fn precompute(kernel: KernelSpec, p: usize, disk: &DiskCache, extent: f64) -> Result<SetupStats, FmmError> {

@@ -6,14 +6,17 @@
 //! * downward equivalent surface at `2.95 h`, downward check surface at `1.05 h`.
 //!
 //! Check-to-equivalent operators are truncated pseudo-inverses of the kernel matrix
-//! `K(check, equivalent)` (3 unknowns per point), computed by SVD (faer) and kept as two factors
+//! `K(check, equivalent)` (3 unknowns per point), computed by SVD (faer) of its eight
+//! mirror-symmetry blocks ([`pinv_mirror`]) and kept as two factors
 //! ([`Pinv`]); singular values below `rcond(p) * sigma_max` are dropped ([`rcond`]: 1e-9 at low
 //! order, where a looser cut keeps the equivalent density smooth between check points, down to
 //! 1e-14 at high order, where the cut is the error floor). The Stokes single layer's normal
 //! density (no flow outside) is the null space the cut removes.
 //!
-//! Parent-child translations (M2M, L2L) are composed once per octant into dense `3n x 3n`
-//! matrices ([`Translations`]) and applied to all boxes of a level as blocked products.
+//! Parent-child translations (M2M, L2L) of a homogeneous kernel are octant 0's kernel matrices
+//! ([`Translations`]), the other octants by reflection; a level's boxes go through them as
+//! blocked products into check potentials, which the boxes' check-to-equivalent products turn
+//! into equivalent densities.
 //!
 //! Homogeneous kernels (`G(s x) = s^d G(x)`) use one operator set for the unit box, scaled by
 //! `h^-d`; kernels with a length scale get one set per box size. Both are cached process-wide,
@@ -541,8 +544,7 @@ pub struct C2E {
 pub struct SetupStats {
     /// Time getting check-to-equivalent operators (SVDs, or loading them).
     pub t_c2e: f64,
-    /// Time getting composed M2M/L2L translations (computed eagerly only with a disk cache;
-    /// without one they are composed on first use, inside the upward and downward passes).
+    /// Time building the M2M/L2L kernel matrices ([`Translations`]; never on disk).
     pub t_translations: f64,
     /// Time getting M2L kernel spectra.
     pub t_m2l: f64,
@@ -778,99 +780,76 @@ pub fn octant_offset(o: usize, h_child: f64) -> Vec3 {
     [0, 1, 2].map(|d| if (o >> (2 - d)) & 1 == 1 { h_child } else { -h_child })
 }
 
-/// `s * pinv * kc` formed explicitly (`cols x kc.ncols()`, row-major): the columns of `kc` go
-/// through [`Pinv::apply_batch`] (two factors, fixed chunks), so the operator does not depend on
-/// the thread count.
-fn compose(pi: &Pinv, s: f64, kc: &DMatrix<f64>) -> Dense {
-    let (rows, cols, nk) = (pi.first.cols, pi.second.rows, kc.ncols());
-    assert_eq!(kc.nrows(), rows);
-    let mut y = vec![0.0; cols * nk];
-    pi.apply_batch(kc.as_slice(), s, &mut y); // column-major in, column-major out
-    let mut a = vec![0.0; cols * nk];
-    for j in 0..nk {
-        for i in 0..cols {
-            a[i * nk + j] = y[j * cols + i];
-        }
-    }
-    Dense { rows: cols, cols: nk, a }
+/// The parent-child translations of a homogeneous far kernel, as kernel matrices for a unit
+/// parent (half-width 1), octant 0 only:
+/// * M2M: the parent's upward check potential `+= K(parent up check, child up eq) child_up_eq`;
+/// * L2L: the child's downward check potential `+= K(child dn check, parent dn eq) parent_dn_eq`;
+///
+/// each followed by the box's own check-to-equivalent product, which the passes apply anyway
+/// (once per box, to the sum of all its check potentials: the children's or the parent's, the
+/// P2M or the M2L and P2L ones). Octant `o`'s matrix is octant 0's mirror image,
+/// `K_o = P_o K_0 P_o` with `P_o` the signed permutation of [`mirror_apply`] (every kernel here is
+/// isotropic; [`reflect_translation`], test `reflected_kernel_matrices_equal_direct_ones`), so one
+/// matrix per direction serves all octants and a level's children go through it as one blocked
+/// product. For a parent of half-width `h` the matrices scale by `h^d` (`G(s x) = s^d G(x)`).
+///
+/// Until 2026-12-17 the engine composed `M_o = UC2E K_o` and `L_o = DC2E K_o` into dense matrices
+/// (PVFMM's and exafmm-t's way): two `3n x rank x 3n` products per octant, 8.7 s of a 11.6 s set-up
+/// at p 13 once the pseudo-inverses came from symmetry blocks, and the largest files of the disk
+/// cache (172 MB at p 9, 864 MB at p 13). The kernel matrices cost `2 n^2` kernel evaluations and
+/// are never stored; the evaluation adds one check-to-equivalent product per internal box in the
+/// upward pass (the downward pass's is shared with the M2L).
+#[derive(Debug)]
+pub struct Translations {
+    /// `K(parent up check, child 0 up eq)`, unit parent (`3n x 3n`, row-major).
+    pub m2m0: Dense,
+    /// `K(child 0 dn check, parent dn eq)`, unit parent.
+    pub l2l0: Dense,
+    /// [`surface_mirror`]`(p, o)` for `o = 0..8`.
+    pub perms: Vec<Vec<usize>>,
 }
 
-/// Octant `o`'s M2M for a parent of half-width `hp`, composed:
-/// `UC2E_parent K(parent up check, child up eq)`.
-fn composed_m2m<K: Kernel>(k: &K, p: usize, hp: f64, o: usize) -> Result<Dense, crate::FmmError> {
+/// `y = P_o x` for a field of `3 n` reals on [`unit_surface`]: `y[3 a + c] = f_c x[3 perm[a] + c]`,
+/// `f_c = -1` for a component that octant `o` reflects (`perm` = [`surface_mirror`]`(p, o)`, an
+/// involution, so `P_o` is its own inverse).
+pub fn mirror_apply(x: &[f64], perm: &[usize], o: usize, y: &mut [f64]) {
+    let f: [f64; 3] = [0, 1, 2].map(|d| if (o >> (2 - d)) & 1 == 1 { -1.0 } else { 1.0 });
+    for (a, &pa) in perm.iter().enumerate() {
+        for c in 0..3 {
+            y[3 * a + c] = f[c] * x[3 * pa + c];
+        }
+    }
+}
+
+fn dense_of(m: &DMatrix<f64>) -> Dense {
+    let (rows, cols) = (m.nrows(), m.ncols());
+    let mut a = vec![0.0; rows * cols];
+    for i in 0..rows {
+        for j in 0..cols {
+            a[i * cols + j] = m[(i, j)];
+        }
+    }
+    Dense { rows, cols, a }
+}
+
+/// Octant `o`'s M2M kernel matrix for a parent of half-width `hp`:
+/// `K(parent up check, child o up eq)`.
+pub fn m2m_kernel_matrix<K: Kernel>(k: &K, p: usize, hp: f64, o: usize) -> Dense {
     let unit = unit_surface(p);
     let (mut pchk, mut ceq) = (Vec::new(), Vec::new());
     box_surface(&unit, &[0.0; 3], R_OUTER, hp, &mut pchk);
     box_surface(&unit, &octant_offset(o, 0.5 * hp), R_INNER, 0.5 * hp, &mut ceq);
-    let (c2e, s) = c2e_for(k, p, hp, None, &mut SetupStats::default())?;
-    Ok(compose(&c2e.up, s, &kernel_matrix(k, &pchk, &ceq)))
+    dense_of(&kernel_matrix(k, &pchk, &ceq))
 }
 
-/// Octant `o`'s L2L for a parent of half-width `hp`, composed:
-/// `DC2E_child K(child dn check, parent dn eq)`.
-fn composed_l2l<K: Kernel>(k: &K, p: usize, hp: f64, o: usize) -> Result<Dense, crate::FmmError> {
+/// Octant `o`'s L2L kernel matrix for a parent of half-width `hp`:
+/// `K(child o dn check, parent dn eq)`.
+pub fn l2l_kernel_matrix<K: Kernel>(k: &K, p: usize, hp: f64, o: usize) -> Dense {
     let unit = unit_surface(p);
     let (mut cchk, mut peq) = (Vec::new(), Vec::new());
     box_surface(&unit, &octant_offset(o, 0.5 * hp), R_INNER, 0.5 * hp, &mut cchk);
     box_surface(&unit, &[0.0; 3], R_OUTER, hp, &mut peq);
-    let (c2e, s) = c2e_for(k, p, 0.5 * hp, None, &mut SetupStats::default())?;
-    Ok(compose(&c2e.down, s, &kernel_matrix(k, &cchk, &peq)))
-}
-
-/// Precomputed parent-child translations for one parent box size:
-/// * M2M: `parent_up_eq += M_o child_up_eq`, `M_o = UC2E_parent K(parent up check, child up eq)`;
-/// * L2L: `child_dn_eq += L_o parent_dn_eq`, `L_o = DC2E_child K(child dn check, parent dn eq)`.
-///
-/// Without a disk cache each octant's matrix is built on first use (a flat sheet needs only
-/// half of them); with one, all 16 are built (or loaded) at once and stored.
-///
-/// For a homogeneous kernel both are scale invariant (the kernel's `h^d` and the pseudo-inverse's
-/// `h^-d` cancel), so one set serves every level. A kernel with a length scale would need one set
-/// per parent size; the engine does not compose them but evaluates M2M and L2L directly.
-///
-/// Only octant 0's pair is composed (two `3n x 3n x rank` products each); octants 1-7 are its
-/// mirror images ([`reflect_translation`]), which cuts the composition time 8x (it dominated the
-/// set-up: 158.7 of 208 s at p 13, `validation/fmm/setup_cost.csv`).
-pub struct Translations {
-    hp: f64,
-    p: usize,
-    m2m: [OnceLock<Dense>; 8],
-    l2l: [OnceLock<Dense>; 8],
-}
-
-impl Translations {
-    fn build_m2m<K: Kernel>(&self, k: &K, o: usize) -> Result<Dense, crate::FmmError> {
-        if o != 0 {
-            return Ok(reflect_translation(self.m2m(k, 0)?, &surface_mirror(self.p, o), o));
-        }
-        composed_m2m(k, self.p, self.hp, 0)
-    }
-    fn build_l2l<K: Kernel>(&self, k: &K, o: usize) -> Result<Dense, crate::FmmError> {
-        if o != 0 {
-            return Ok(reflect_translation(self.l2l(k, 0)?, &surface_mirror(self.p, o), o));
-        }
-        composed_l2l(k, self.p, self.hp, 0)
-    }
-    /// The M2M matrix of child octant `o` (built on first use).
-    pub fn m2m<K: Kernel>(&self, k: &K, o: usize) -> Result<&Dense, crate::FmmError> {
-        if let Some(d) = self.m2m[o].get() {
-            return Ok(d);
-        }
-        let d = self.build_m2m(k, o)?;
-        Ok(self.m2m[o].get_or_init(|| d))
-    }
-    /// The L2L matrix of child octant `o` (built on first use).
-    pub fn l2l<K: Kernel>(&self, k: &K, o: usize) -> Result<&Dense, crate::FmmError> {
-        if let Some(d) = self.l2l[o].get() {
-            return Ok(d);
-        }
-        let d = self.build_l2l(k, o)?;
-        Ok(self.l2l[o].get_or_init(|| d))
-    }
-    /// Whether all 16 matrices are built.
-    fn complete(&self) -> bool {
-        self.m2m.iter().chain(&self.l2l).all(|c| c.get().is_some())
-    }
+    dense_of(&kernel_matrix(k, &cchk, &peq))
 }
 
 /// The mirror of [`unit_surface`] that takes octant 0 to octant `o`: `perm[a]` is the index of
@@ -899,9 +878,9 @@ pub fn surface_mirror(p: usize, o: usize) -> Vec<usize> {
 ///
 /// `M_o[3a + c, 3b + d] = f_c f_d M_0[3 perm[a] + c, 3 perm[b] + d]`,
 ///
-/// exactly in exact arithmetic; in floating point it differs from composing octant `o` directly by
-/// the round-off of the pseudo-inverse (test `reflected_translations_equal_composed_ones`). A
-/// signed permutation copies entries, so the result is deterministic.
+/// for a composed translation `M_o = pinv K_o` as for the kernel matrix `K_o` itself (test
+/// `reflected_kernel_matrices_equal_direct_ones`). A signed permutation copies entries, so the
+/// result is deterministic. The passes apply it to vectors instead ([`mirror_apply`]).
 pub fn reflect_translation(m0: &Dense, perm: &[usize], o: usize) -> Dense {
     let n = perm.len();
     assert!(m0.rows == 3 * n && m0.cols == 3 * n, "translation of {} points: {} x {}", n, m0.rows, m0.cols);
@@ -925,7 +904,7 @@ pub fn reflect_translation(m0: &Dense, perm: &[usize], o: usize) -> Dense {
 static TCACHE: OnceLock<Mutex<HashMap<CacheKey, Arc<Translations>>>> = OnceLock::new();
 
 /// Most cached operator sets per cache before unused ones are dropped. Kernels with a length
-/// scale get one set per box size (at p 11 about 0.5 GB with the composed translations), so an
+/// scale get one set per box size (at p 11 about 0.1 GB), so an
 /// unbounded cache grows with every new tree size; sets an engine still holds (an `Arc` beyond
 /// the cache's own) are always kept.
 const CACHE_MAX: usize = 24;
@@ -936,97 +915,38 @@ fn evict_unused<T>(m: &mut HashMap<CacheKey, Arc<T>>) {
     }
 }
 
-/// The parent-child translations for a parent of half-width `hp` (cached process-wide). With a
-/// disk cache, all 16 matrices are loaded, or built and stored, before this returns.
-pub fn translations_for<K: Kernel>(
-    k: &K,
-    p: usize,
-    hp: f64,
-    disk: Option<&crate::cache::DiskCache>,
-    st: &mut SetupStats,
-) -> Result<Arc<Translations>, crate::FmmError> {
-    let key_h = key_width(k, hp);
-    let key = cache_key(k, p, key_h);
+/// The parent-child translation matrices of a homogeneous kernel at order `p` (cached
+/// process-wide; cheap to build, so never on disk). Fails for a kernel with a length scale, whose
+/// M2M and L2L run by kernel evaluation.
+pub fn translations_for<K: Kernel>(k: &K, p: usize, st: &mut SetupStats) -> Result<Arc<Translations>, crate::FmmError> {
+    if !matches!(k.scaling(), Scaling::Homogeneous { .. }) {
+        return Err(crate::FmmError::Operators(format!(
+            "{} kernel: stored translations need a homogeneous kernel",
+            k.name()
+        )));
+    }
+    let key = cache_key(k, p, 1.0);
     let cache = TCACHE.get_or_init(|| Mutex::new(HashMap::new()));
-    let tr = {
-        let mut g = cache.lock().unwrap();
-        if !g.contains_key(&key) {
-            evict_unused(&mut g);
-        }
-        g.entry(key)
-            .or_insert_with(|| {
-                Arc::new(Translations {
-                    hp: key_h,
-                    p,
-                    m2m: std::array::from_fn(|_| OnceLock::new()),
-                    l2l: std::array::from_fn(|_| OnceLock::new()),
-                })
-            })
-            .clone()
-    };
-    let dk = disk_key(crate::cache::OpKind::Translations, k, p, key_h);
-    if disk.is_none() || (tr.complete() && disk.is_some_and(|d| d.contains(&dk))) {
-        return Ok(tr);
+    if let Some(t) = cache.lock().unwrap().get(&key) {
+        return Ok(t.clone());
     }
     let t = std::time::Instant::now();
-    let n3 = 3 * unit_surface(p).len();
-    let mut loaded = false;
-    if tr.complete() {
-        // built earlier in this process (lazily): only the disk lacks it
-    } else if let Some(d) = disk_load(disk, &dk, st) {
-        let mut r = Reader { d: &d, at: 0 };
-        let ms: Option<Vec<Dense>> = (0..16).map(|_| r.dense().filter(|m| m.rows == n3 && m.cols == n3)).collect();
-        match ms {
-            Some(ms) if r.done() => {
-                for (i, m) in ms.into_iter().enumerate() {
-                    let cell = if i < 8 { &tr.m2m[i] } else { &tr.l2l[i - 8] };
-                    let _ = cell.set(m);
-                }
-                st.loaded += 1;
-                loaded = true;
-            }
-            _ => st.notes.push(format!("{}: payload has the wrong shape; recomputed", dk.file_name())),
-        }
+    let (m2m0, l2l0) = rayon::join(|| m2m_kernel_matrix(k, p, 1.0, 0), || l2l_kernel_matrix(k, p, 1.0, 0));
+    if m2m0.a.iter().chain(&l2l0.a).any(|v| !v.is_finite()) {
+        return Err(crate::FmmError::Operators(format!("{} kernel at order {p}: a non-finite translation entry", k.name())));
     }
-    if !loaded {
-        // the operators of both sizes first (they may come from disk themselves; their time
-        // counts as check-to-equivalent time, not here)
-        let t_in = std::time::Instant::now();
-        c2e_for(k, p, key_h, disk, st)?;
-        c2e_for(k, p, 0.5 * key_h, disk, st)?;
-        st.t_translations -= t_in.elapsed().as_secs_f64();
-        let was_complete = tr.complete();
-        // octant 0's pair first (composed), then the mirror images (copies)
-        let (a, b) = rayon::join(|| tr.m2m(k, 0).map(|_| ()), || tr.l2l(k, 0).map(|_| ()));
-        a?;
-        b?;
-        let built: Result<Vec<()>, crate::FmmError> = (0..16)
-            .into_par_iter()
-            .map(|i| if i < 8 { tr.m2m(k, i).map(|_| ()) } else { tr.l2l(k, i - 8).map(|_| ()) })
-            .collect();
-        if !was_complete {
-            st.computed += 1;
-        }
-        built?;
-        let mut pl = Vec::with_capacity(16 * (2 + n3 * n3));
-        for m in tr.m2m.iter().chain(&tr.l2l) {
-            push_dense(&mut pl, m.get().expect("built above"));
-        }
-        disk_store(disk, &dk, &pl, st);
-    }
+    let perms = (0..8).map(|o| surface_mirror(p, o)).collect();
+    let tr = Arc::new(Translations { m2m0, l2l0, perms });
     st.t_translations += t.elapsed().as_secs_f64();
-    Ok(tr)
+    let mut g = cache.lock().unwrap();
+    evict_unused(&mut g);
+    Ok(g.entry(key).or_insert(tr).clone())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use lamina_kernels::{Oseen, Regularized};
-
-    /// Octant `o`'s M2M and L2L composed directly (as before the reflection), for comparison.
-    fn composed<K: Kernel>(k: &K, p: usize, hp: f64, o: usize) -> (Dense, Dense) {
-        (composed_m2m(k, p, hp, o).unwrap(), composed_l2l(k, p, hp, o).unwrap())
-    }
+    use lamina_kernels::{Brinkman, Oseen, Regularized};
 
     /// Deterministic numbers in [-1, 1).
     fn lcg(state: &mut u64) -> f64 {
@@ -1034,61 +954,46 @@ mod tests {
         (*state >> 11) as f64 / (1u64 << 52) as f64 - 1.0
     }
 
-    /// Relative difference of the fields that the densities `a u` and `b u` make at `at`, the
-    /// densities living on `eq`.
-    fn field_difference<K: Kernel>(k: &K, at: &[Vec3], eq: &[Vec3], a: &Dense, b: &Dense, u: &[f64]) -> f64 {
-        let (mut da, mut db) = (vec![0.0; a.rows], vec![0.0; b.rows]);
-        a.matvec(u, 1.0, &mut da);
-        b.matvec(u, 1.0, &mut db);
-        let g = kernel_matrix(k, at, eq);
-        let fa = &g * nalgebra::DVector::from_vec(da);
-        let fb = &g * nalgebra::DVector::from_vec(db);
-        (fa - &fb).norm() / fb.norm()
-    }
-
-    /// Octants 1-7 by reflection against octants 1-7 composed: the fields of the translated
-    /// densities (outside the parent for M2M, inside the child for L2L) agree to round-off. (The
-    /// matrix entries themselves differ by up to ~1e-8 relative at p 6: the pseudo-inverse's
-    /// round-off along its near-null singular vectors, which barely radiate.)
-    fn check<K: Kernel>(k: &K, p: usize, hp: f64, tol: f64) {
-        let unit = unit_surface(p);
-        let (m0, l0) = composed(k, p, hp, 0);
+    /// Octants 1-7 of the M2M and L2L kernel matrices by reflection of octant 0's, against the
+    /// matrices evaluated directly: equal to round-off entry by entry, and the signed permutation
+    /// applied to vectors (`P_o K_0 P_o x`, as the passes do) equals `K_o x`.
+    fn check<K: Kernel>(k: &K, p: usize, hp: f64) {
+        let n3 = 3 * unit_surface(p).len();
+        let (m0, l0) = (m2m_kernel_matrix(k, p, hp, 0), l2l_kernel_matrix(k, p, hp, 0));
         let mut seed = 7u64;
-        let u: Vec<f64> = (0..3 * unit.len()).map(|_| lcg(&mut seed)).collect();
+        let x: Vec<f64> = (0..n3).map(|_| lcg(&mut seed)).collect();
         for o in 1..8 {
             let perm = surface_mirror(p, o);
             assert!(perm.iter().enumerate().all(|(a, &b)| perm[b] == a), "not an involution");
-            let (mo, lo) = composed(k, p, hp, o);
-            let (rm, rl) = (reflect_translation(&m0, &perm, o), reflect_translation(&l0, &perm, o));
-            // M2M: the parent's upward equivalent density, seen from a sphere of radius 4 hp
-            let far: Vec<Vec3> = (0..40)
-                .map(|_| {
-                    let v = [lcg(&mut seed), lcg(&mut seed), lcg(&mut seed)];
-                    let r = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt().max(1e-3);
-                    v.map(|x| 4.0 * hp * x / r)
-                })
-                .collect();
-            let mut peq = Vec::new();
-            box_surface(&unit, &[0.0; 3], R_INNER, hp, &mut peq);
-            let e_m = field_difference(k, &far, &peq, &rm, &mo, &u);
-            // L2L: the child's downward equivalent density, seen inside the child box
-            let (hc, off) = (0.5 * hp, octant_offset(o, 0.5 * hp));
-            let inside: Vec<Vec3> = (0..40).map(|_| [0, 1, 2].map(|d| off[d] + hc * lcg(&mut seed))).collect();
-            let mut ceq = Vec::new();
-            box_surface(&unit, &off, R_OUTER, hc, &mut ceq);
-            let e_l = field_difference(k, &inside, &ceq, &rl, &lo, &u);
-            assert!(e_m <= tol && e_l <= tol, "p {p} octant {o}: field differences M2M {e_m:e}, L2L {e_l:e}");
-            // not trivially so: octant o's field differs from octant 0's
-            let d0 = field_difference(k, &far, &peq, &m0, &mo, &u);
-            assert!(d0 > 1e-3, "p {p} octant {o}: M2M field equal to octant 0's ({d0:e})");
+            for (k0, ko) in [(&m0, m2m_kernel_matrix(k, p, hp, o)), (&l0, l2l_kernel_matrix(k, p, hp, o))] {
+                let big = ko.a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let r = reflect_translation(k0, &perm, o);
+                let d = r.a.iter().zip(&ko.a).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+                assert!(d <= 1e-14 * big, "p {p} octant {o}: reflected entries off by {d:e} (largest {big:e})");
+                // as vectors: P_o K_0 P_o x
+                let (mut px, mut y, mut z, mut w) = (vec![0.0; n3], vec![0.0; n3], vec![0.0; n3], vec![0.0; n3]);
+                mirror_apply(&x, &perm, o, &mut px);
+                k0.matvec(&px, 1.0, &mut y);
+                mirror_apply(&y, &perm, o, &mut z);
+                ko.matvec(&x, 1.0, &mut w);
+                let (dn, wn) = (
+                    z.iter().zip(&w).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt(),
+                    w.iter().map(|v| v * v).sum::<f64>().sqrt(),
+                );
+                assert!(dn <= 1e-13 * wn, "p {p} octant {o}: P K_0 P x off by {dn:e} of {wn:e}");
+                // not trivially so: octant o's matrix differs from octant 0's
+                let d0 = k0.a.iter().zip(&ko.a).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+                assert!(d0 > 1e-3 * big, "p {p} octant {o}: equal to octant 0's");
+            }
         }
     }
 
     #[test]
-    fn reflected_translations_equal_composed_ones() {
-        check(&Oseen, 4, 1.0, 1e-12);
-        check(&Oseen, 6, 1.0, 1e-12);
-        check(&Regularized::new(5.0), 5, 0.5, 1e-12);
+    fn reflected_kernel_matrices_equal_direct_ones() {
+        check(&Oseen, 4, 1.0);
+        check(&Oseen, 7, 1.0);
+        check(&Regularized::new(5.0), 5, 0.5);
+        check(&Brinkman::new(2.0, 50.0), 5, 0.5);
     }
 }
 

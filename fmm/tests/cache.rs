@@ -45,17 +45,19 @@ fn no_cache_cold_cache_and_warm_cache_are_bitwise_identical() {
         clear_process_caches();
         let (u_none, _) = run(k, p, None, &x, &f);
         clear_process_caches();
+        // Oseen: the unit box's check-to-equivalent and M2L sets; Brinkman: those of each box size
+        let sets = if matches!(k, KernelSpec::Oseen) { 2 } else { 3 };
         let (u_cold, st_cold) = run(k, p, Some(&disk), &x, &f);
-        assert!(st_cold.ops.stored >= 3, "{k:?}: a cold run stores its sets: {:?}", st_cold.ops);
+        assert!(st_cold.ops.stored >= sets, "{k:?}: a cold run stores its sets: {:?}", st_cold.ops);
         // (a set it stored may be loaded back when a test running beside it drops the process
         // caches in between, so `loaded` is not checked here)
-        assert!(st_cold.ops.computed >= 3, "{k:?}: {:?}", st_cold.ops);
+        assert!(st_cold.ops.computed >= sets, "{k:?}: {:?}", st_cold.ops);
         let (n, bytes) = disk.usage();
-        assert!(n >= 3 && bytes > 0, "{k:?}: {n} files");
+        assert!(n >= sets && bytes > 0, "{k:?}: {n} files");
         clear_process_caches();
         let (u_warm, st_warm) = run(k, p, Some(&disk), &x, &f);
         assert_eq!(st_warm.ops.computed, 0, "{k:?}: a warm run computes nothing: {:?}", st_warm.ops);
-        assert!(st_warm.ops.loaded >= 3, "{k:?}: {:?}", st_warm.ops);
+        assert!(st_warm.ops.loaded >= sets, "{k:?}: {:?}", st_warm.ops);
         assert!(st_warm.ops.notes.is_empty(), "{:?}", st_warm.ops.notes);
         // warm again within the process (process-wide sets, per-engine M2L spectra from disk)
         let (u_warm2, _) = run(k, p, Some(&disk), &x, &f);
@@ -75,30 +77,36 @@ fn corrupt_truncated_and_foreign_files_are_recomputed() {
     let disk = DiskCache::new(&dir);
     clear_process_caches();
     let (u_ref, st) = run(k, p, Some(&disk), &x, &f);
-    assert!(st.ops.stored >= 3);
+    assert!(st.ops.stored >= 2);
     let mut files: Vec<PathBuf> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
     files.sort();
-    assert_eq!(files.len(), 3, "{files:?}");
-    // one flipped bit in the payload, one truncated file, one foreign file under the name
+    assert_eq!(files.len(), 2, "{files:?}");
+    // one flipped bit in the payload, one truncated file
     let mut b = std::fs::read(&files[0]).unwrap();
     let mid = b.len() / 2;
     b[mid] ^= 0x10;
     std::fs::write(&files[0], &b).unwrap();
     let b = std::fs::read(&files[1]).unwrap();
     std::fs::write(&files[1], &b[..b.len() - 100]).unwrap();
-    std::fs::write(&files[2], b"not an operator file at all").unwrap();
     clear_process_caches();
     let (u, st) = run(k, p, Some(&disk), &x, &f);
-    assert!(st.ops.computed >= 3, "{:?}", st.ops);
-    assert_eq!(st.ops.notes.len(), 3, "every bad file is reported: {:?}", st.ops.notes);
+    assert!(st.ops.computed >= 2, "{:?}", st.ops);
+    assert_eq!(st.ops.notes.len(), 2, "every bad file is reported: {:?}", st.ops.notes);
     assert!(st.ops.notes.iter().any(|n| n.contains("checksum")), "{:?}", st.ops.notes);
     assert_eq!(bits(&u), bits(&u_ref), "recomputed operators give the same result");
+    // a foreign file under the name
+    std::fs::write(&files[1], b"not an operator file at all").unwrap();
+    clear_process_caches();
+    let (u, st) = run(k, p, Some(&disk), &x, &f);
+    assert_eq!(st.ops.notes.len(), 1, "the foreign file is reported: {:?}", st.ops.notes);
+    assert!(st.ops.computed >= 1, "{:?}", st.ops);
+    assert_eq!(bits(&u), bits(&u_ref));
     // and the files were rewritten whole
     clear_process_caches();
     let (u2, st2) = run(k, p, Some(&disk), &x, &f);
     assert_eq!(st2.ops.computed, 0, "{:?}", st2.ops);
     assert_eq!(bits(&u2), bits(&u_ref));
-    assert_eq!(disk.clear().unwrap().0, 3);
+    assert_eq!(disk.clear().unwrap().0, 2);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -108,7 +116,7 @@ fn operators_on_disk_reports_the_cache_state() {
     let disk = DiskCache::new(&dir);
     assert!(!lamina_fmm::operators_on_disk(KernelSpec::Oseen, 3, &disk));
     let st = lamina_fmm::precompute(KernelSpec::Regularized { kappa: 20.0 }, 3, &disk, 2.0).unwrap();
-    assert!(st.stored >= 3 || st.loaded >= 1, "{st:?}");
+    assert!(st.stored >= 2 || st.loaded >= 1, "{st:?}");
     assert!(lamina_fmm::operators_on_disk(KernelSpec::Oseen, 3, &disk));
     assert!(lamina_fmm::operators_on_disk(KernelSpec::Regularized { kappa: 3.0 }, 3, &disk));
     assert!(!lamina_fmm::operators_on_disk(KernelSpec::Oseen, 4, &disk));

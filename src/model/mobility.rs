@@ -448,12 +448,13 @@ pub fn oneshot_costs(n_targets: usize, n_sources: usize, tol: f64, warm: bool) -
 pub const DISK_READ_BYTES_PER_S: f64 = 3.0e8;
 
 /// Bytes of the Oseen far field's cached operator sets at order `p`: the check-to-equivalent
-/// factors (at most `2 (3n)^2` words, `n = 6 (p-1)^2 + 2` surface points), the 16
-/// translations (`16 (3n)^2`) and the 316 M2L spectra (`12 m^2 (m/2 + 1)` words each, `m = 2p`).
+/// factors (at most `2 (3n)^2` words, `n = 6 (p-1)^2 + 2` surface points) and the 316 M2L
+/// spectra (`12 m^2 (m/2 + 1)` words each, `m = 2p`). (The translations are kernel matrices,
+/// built on the fly and not stored, since cache format 3.)
 pub fn fmm_operator_bytes(p: usize) -> u64 {
     let n3 = 3 * (6 * (p - 1) * (p - 1) + 2) as u64;
     let m = 2 * p as u64;
-    8 * (18 * n3 * n3 + 316 * 12 * m * m * (m / 2 + 1))
+    8 * (2 * n3 * n3 + 316 * 12 * m * m * (m / 2 + 1))
 }
 
 /// Whether the process-wide operator cache folder ([`set_fmm_disk_cache`]) holds the operators an
