@@ -151,13 +151,13 @@ fn fmm_operator_cache_commands() {
     let o = lamina().args(["--fmm-cache", &cache_s, "fmm", "precompute", "--tols", "1e-3"]).output().unwrap();
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{out} {}", String::from_utf8_lossy(&o.stderr));
-    assert!(out.contains("order 6") && out.contains("3 stored"), "{out}");
+    assert!(out.contains("order 6") && out.contains("2 stored"), "{out}");
     let files = std::fs::read_dir(&cache).unwrap().count();
-    assert_eq!(files, 3);
+    assert_eq!(files, 2, "check-to-equivalent and M2L sets");
     // the environment variable names the folder too
     let o = lamina().env("LAMINA_FMM_CACHE", &cache).args(["fmm", "cache"]).output().unwrap();
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success() && out.contains("3 operator sets"), "{out}");
+    assert!(o.status.success() && out.contains("2 operator sets"), "{out}");
 
     let n = 3000;
     let pts: Vec<[f64; 3]> =

@@ -89,7 +89,9 @@ impl EqSet {
 fn translate_add(tr: &Translations, k0: &Dense, cols: &[(usize, usize, usize)], dens: &[f64], s: f64, chk: &mut [f64]) {
     let len = k0.cols;
     let mut x = vec![0.0; cols.len() * len];
-    x.par_chunks_mut(len).zip(cols).for_each(|(xj, &(_, o, c))| mirror_apply(&dens[c * len..(c + 1) * len], &tr.perms[o], o, xj));
+    x.par_chunks_mut(len)
+        .zip(cols)
+        .for_each(|(xj, &(_, o, c))| mirror_apply(&dens[c * len..(c + 1) * len], &tr.perms[o], o, xj));
     let mut y = vec![0.0; x.len()];
     k0.apply_batch(&x, s, &mut y, false);
     let mut z = vec![0.0; len];
@@ -147,8 +149,8 @@ fn self_two_way<K: Kernel>(k: &K, pa: &[Vec3], sa: Sources<'_>, q: &mut [Vec3]) 
 /// parent's on the children's, as in Ying, Biros & Zorin 2004; a set per box size would be 2
 /// matrices of 54 MB per level at p 13). Either way the box's check-to-equivalent product follows.
 /// By evaluation M2M and L2L cost `n^2` kernel pairs per child per evaluation (`n = 6 (p - 1)^2 +
-/// 2`): measured at 1e5 disc points and p 9, 1.6x the stored matrices' upward and downward
-/// passes (2026-12-17, loaded machine).
+/// 2`): measured at 1e5 disc points and p 9, about 1.5x the time of the upward and downward
+/// passes with stored matrices (2026-12-17, three runs each, loaded machine).
 fn stored_translations<K: Kernel>(far: &K) -> bool {
     matches!(far.scaling(), Scaling::Homogeneous { .. })
 }

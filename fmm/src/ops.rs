@@ -933,7 +933,10 @@ pub fn translations_for<K: Kernel>(k: &K, p: usize, st: &mut SetupStats) -> Resu
     let t = std::time::Instant::now();
     let (m2m0, l2l0) = rayon::join(|| m2m_kernel_matrix(k, p, 1.0, 0), || l2l_kernel_matrix(k, p, 1.0, 0));
     if m2m0.a.iter().chain(&l2l0.a).any(|v| !v.is_finite()) {
-        return Err(crate::FmmError::Operators(format!("{} kernel at order {p}: a non-finite translation entry", k.name())));
+        return Err(crate::FmmError::Operators(format!(
+            "{} kernel at order {p}: a non-finite translation entry",
+            k.name()
+        )));
     }
     let perms = (0..8).map(|o| surface_mirror(p, o)).collect();
     let tr = Arc::new(Translations { m2m0, l2l0, perms });

@@ -408,11 +408,14 @@ pub fn oneshot_prefers_fmm_cached(n_targets: usize, n_sources: usize, tol: f64, 
 ///
 /// Model (idle 2-core machine, `validation/fmm/bench.csv`): direct `n_t n_s / 1.2e9` s; FMM
 /// `setup(tol) + t_1e5(tol) max(n_t, n_s) / 1e5`, with `t_1e5` the measured time per evaluation
-/// of 1e5 disc points and `setup` 1.3 times the measured first evaluation of 1000 points (SVDs
-/// and M2L tables; the factor covers the M2M/L2L matrices, built on first use). It was 2 while all
-/// 16 translations were composed; since octants 1-7 are reflections of octant 0 they cost 0.2-0.37
-/// of the SVDs and M2L tables at p 6-11 (`validation/fmm/setup_reflect.csv`, loaded machine), so the
-/// table below is the old one times 0.65 (not re-measured idle). With the
+/// of 1e5 disc points and `setup` the operators' set-up. The set-up table was 1.3 times the
+/// measured first evaluation of 1000 points (SVDs and M2L tables, the factor for the composed
+/// M2M/L2L), then times 0.65 when octants 1-7 became reflections of octant 0; since 2026-12-17
+/// (pseudo-inverses from mirror-symmetry blocks, no composed translations) it is that table times
+/// the measured ratio of the whole operator set-up, new over old, at each order (`cargo run
+/// --release -p lamina-fmm --example setup_cost -- P` of both builds, alternated in one run:
+/// `validation/fmm/setup_mirror.csv`; 0.41, 0.54, 0.25, 0.17, 0.16, 0.118, 0.087 at p 6, 7, 9,
+/// 10, 11, 13, 14; loaded machine, not re-measured idle). With the
 /// operators on disk (`warm`), `setup` is the time to read them: their size
 /// ([`fmm_operator_bytes`]) at the measured read rate [`DISK_READ_BYTES_PER_S`]. Both scale alike
 /// on other machines, so the decision does too.
@@ -428,7 +431,7 @@ pub fn oneshot_costs(n_targets: usize, n_sources: usize, tol: f64, warm: bool) -
         (10.0, 1.03),
     ];
     const SETUP: [(f64, f64); 7] =
-        [(3.0, 0.085), (4.0, 0.16), (6.0, 0.55), (7.0, 1.0), (8.0, 2.4), (9.0, 7.6), (10.0, 12.5)];
+        [(3.0, 0.035), (4.0, 0.086), (6.0, 0.14), (7.0, 0.17), (8.0, 0.38), (9.0, 0.90), (10.0, 1.09)];
     let direct = n_targets as f64 * n_sources as f64 / 1.2e9;
     if tol.is_nan() || tol < lamina_fmm::MIN_TOL {
         return (direct, f64::INFINITY);
