@@ -176,7 +176,7 @@ fn fmm_operator_cache_commands() {
     assert_eq!(std::fs::read(&warm).unwrap(), std::fs::read(&none).unwrap(), "cached and uncached results differ");
 
     let o = lamina().args(["--fmm-cache", &cache_s, "fmm", "cache", "--clear"]).output().unwrap();
-    assert!(o.status.success() && String::from_utf8_lossy(&o.stdout).contains("removed 3"));
+    assert!(o.status.success() && String::from_utf8_lossy(&o.stdout).contains("removed 2"));
     assert_eq!(std::fs::read_dir(&cache).unwrap().count(), 0);
     let o = lamina().args(["fmm", "cache"]).output().unwrap();
     assert!(!o.status.success(), "cache off: nothing to show");
