@@ -69,6 +69,63 @@ for d in dirs:
 open(os.path.join(R, "summary.txt"), "w").write("\n".join(out) + "\n")
 print("\n".join(out))
 
+
+def fmt_eig(re_, im, oop):
+    z = "%.4f" % re_ if abs(im) < 1e-12 else "%.4f%+.4fi" % (re_, im)
+    return "%s (%s)" % (z, "out of plane" if oop > 0.5 else "in plane")
+
+
+# results/oop/: the out-of-plane stability of flat states (full spectrum, no --eigs-in-plane):
+# `lamina steady --eigs N` folders (eigenvalues.csv) and `lamina continue --eigs N` folders
+# (branch.csv, eigK_oop the out-of-plane share of eigenvector K); summary in results/oop/summary.txt
+oo = []
+for d in sorted(glob.glob(os.path.join(R, "oop", "*"))):
+    if not os.path.exists(os.path.join(d, "manifest.json")):
+        continue
+    m = json.load(open(os.path.join(d, "manifest.json")))
+    name, sc = os.path.basename(d), m["scene"]
+    if os.path.exists(os.path.join(d, "eigenvalues.csv")):
+        ev = list(csv.DictReader(open(os.path.join(d, "eigenvalues.csv"))))
+        ob = list(csv.DictReader(open(os.path.join(d, "observables.csv"))))[-1]
+        oo.append("%s (steady, c = %g): Ca = %r, l = %.4f, lz = %.2e, mirror_y %s, outcome %s, wall %.0f s" % (
+            name, sc["c"], sc["ca"], float(ob["l"]), float(ob["lz"]), ob.get("mirror_y", "-"), m.get("outcome"), wall(d)))
+        oo.append("  rightmost eigenvalues (full spectrum): " + ", ".join(
+            fmt_eig(float(e["re"]), float(e["im"]), float(e["out_of_plane"])) for e in ev))
+    elif os.path.exists(os.path.join(d, "observables.csv")) and "steps" in m:
+        # time stepping from a steady state with a seeded perturbation: the growth rate of lz
+        # (least squares on log lz over the outputs of the second half of the run with lz < 5e-3,
+        # the linear regime)
+        ob = list(csv.DictReader(open(os.path.join(d, "observables.csv"))))
+        t = np.array([float(x["t"]) for x in ob])
+        lz = np.array([float(x["lz"]) for x in ob])
+        my = np.array([float(x["mirror_y"]) for x in ob])
+        sel = (t >= t[-1] / 2) & (lz < 5e-3)
+        rate = np.polyfit(t[sel], np.log(lz[sel]), 1)[0]
+        oo.append("%s (run, c = %g, Ca = %r, init.noise %s): t = 0 .. %g, lz %.2e -> %.2e, fitted growth rate of lz "
+                  "(t = %g .. %g, lz < 5e-3) %.4f; l %.5f -> %.5f, mirror_y %.4e -> %.4e; wall %.0f s" % (
+                      name, sc["c"], sc["ca"], sc.get("init", {}).get("noise"), t[-1], lz[0], lz[-1], t[sel][0], t[sel][-1],
+                      rate, float(ob[0]["l"]), float(ob[-1]["l"]), my[0], my[-1], wall(d)))
+    elif os.path.exists(os.path.join(d, "branch.csv")):
+        b = read_branch(d)
+        oo.append("%s (continue, c = %g): %d points, %s, wall %.0f s" % (name, sc["c"], len(b["param"]), m.get("message"), wall(d)))
+        for fo in m.get("folds", []):
+            oo.append("  fold on branch %s at Ca = %.7f, l = %.4f" % (fo.get("branch", 0), fo["param"], fo["l"]))
+        for bp in m.get("branch_points", []):
+            ev = bp.get("eigenvalue")
+            oo.append("  %s at Ca = %.7f, l = %.4f, critical eigenvalue %s" % (
+                bp.get("kind"), bp["param"], bp["l"], "-" if ev is None else "%.2e" % ev))
+        ks = sorted(int(k[3:-3]) for k in b if re.fullmatch(r"eig\d+_re", k))
+        for i in range(len(b["param"])):
+            e = [fmt_eig(b["eig%d_re" % k][i], b["eig%d_im" % k][i], b["eig%d_oop" % k][i]) for k in ks
+                 if not np.isnan(b["eig%d_re" % k][i])]
+            oo.append("  Ca = %.6f, l = %.3f, mirror_y %.4f, unstable %s (in-plane %s): %s" % (
+                b["param"][i], b["l"][i], b["mirror_y"][i], "-" if np.isnan(b["unstable"][i]) else "%d" % b["unstable"][i],
+                "-" if np.isnan(b.get("unstable_in_plane", b["unstable"] * np.nan)[i]) else "%d" % b["unstable_in_plane"][i],
+                ", ".join(e) if e else "no eigenvalues"))
+if oo:
+    open(os.path.join(R, "oop", "summary.txt"), "w").write("\n".join(oo) + "\n")
+    print("\n".join(oo))
+
 try:
     import matplotlib
     matplotlib.use("Agg")

@@ -86,4 +86,101 @@ cases=(
 # shellcheck source=../common/continue_cases.sh
 source validation/common/continue_cases.sh
 run_continue_cases "${cases[@]}"
+
+# Out-of-plane stability of the flat branches (2026-12-17; results in results/oop/). Every case
+# above computes in-plane eigenvalues only. On a flat state (z = 0 exactly) in- and out-of-plane
+# displacements are invariant subspaces of the Jacobian, so the full spectrum (no --eigs-in-plane)
+# is their union; each eigenvalue's out-of-plane share (`out_of_plane` in eigenvalues.csv, `eigK_oop`
+# in branch.csv) says which it is (0 or 1 to round-off). These cases read the final checkpoint of
+# an earlier case in $W (init.from) at its final Ca (read from its manifest.json, all digits), so
+# they need it run first: c1e-5_tilted (so c1e-5_pitchfork), c3e-4. (c1e-5_tilted was run for
+# this by hand, its case's arguments with --from the last Ca of c1e-5_pitchfork run again with
+# main ab90e34's binary, 0.2278146807341827, from $W/c1e-5_pitchfork: see README.)
+R=validation/rectangle-bifurcation/results/oop
+mkdir -p "$R"
+lastca() { python3 -c 'import json,sys; print(repr(json.load(open(sys.argv[1]))["scene"]["ca"]))' "$W/$1/manifest.json"; }
+# `lamina steady --eigs N` from case $2's last point at its Ca (c = $3): Newton (already converged
+# there: 0-2 steps), then the N rightmost eigenvalues of the full spectrum
+# (or, with $5, at Ca = $5: Newton from that point to the state of the same branch there)
+run_steady_case() {
+  local name=$1 from=$2 c=$3 n=$4 ca=${5:-}
+  if [ -n "${ONLY:-}" ] && [[ " $ONLY " != *" $name "* ]]; then return 0; fi
+  [ -n "$ca" ] || ca=$(lastca "$from") || { echo "$name: no $W/$from/manifest.json" >&2; return 0; }
+  # shellcheck disable=SC2086
+  $T $B steady --eigs "$n" --set ca="$ca" --set c="$c" --set init.from="$W/$from" $S --out "$W/$name" \
+    > "$W/$name.txt" 2> "$W/$name.log" || echo "$name failed" >&2
+  mkdir -p "$R/$name"
+  cp "$W/$name/eigenvalues.csv" "$W/$name/manifest.json" "$W/$name/observables.csv" "$W/$name.txt" "$W/$name.log" "$R/$name/" || true
+}
+# c = 1e-5: the last point of c1e-5_tilted (stable tilted stretched state, in-plane -0.531)
+run_steady_case steady_c1e-5_tilted c1e-5_tilted 1e-5 4
+# c = 3e-4: the last point of the full-range run c3e-4 (its branch 1, the tilted branch past its
+# fold). Not c3e-4_pitchfork: run again with the binary of main ab90e34, its first Newton solve
+# (at Ca = 0.245 from the flat rest state) reached another flat symmetric state (l = 5.771, 2
+# unstable in-plane eigenvalues; the 2026-12-16 run: l = 5.838, stable), and that branch has no
+# branch point in the range (results/oop/c3e-4_pitchfork_s9)
+run_steady_case steady_c3e-4_tilted c3e-4 3e-4 4
+oop=()
+if [ -z "${ONLY:-}" ] || [[ " $ONLY " == *" c1e-5_tilted_oop "* ]]; then
+  # the stable tilted branch at c = 1e-5 back down towards its fold, 3 eigenvalues of the full
+  # spectrum per point (no --eigs-in-plane; --branches 1: a crossing is located, not switched onto)
+  # (run first with --ds 0.05 --max-points 4 as c1e-5_tilted_oop_short: l 19.39 -> 18.47 only)
+  oop+=("c1e-5_tilted_oop|--from $(lastca c1e-5_tilted) --to 0.19 --max-points 6 --eigs 3 --branches 1 --set c=1e-5 --ds 0.3 --ds-max 0.3 --set init.from=$W/c1e-5_tilted")
+fi
+if [ -z "${ONLY:-}" ] || [[ " $ONLY " == *" c1e-5_tilted_oop_short "* ]]; then
+  oop+=("c1e-5_tilted_oop_short|--from $(lastca c1e-5_tilted) --to 0.19 --max-points 4 --eigs 3 --branches 1 --set c=1e-5 --ds 0.05 --ds-max 0.3 --set init.from=$W/c1e-5_tilted")
+fi
+if [ -z "${ONLY:-}" ] || [[ " $ONLY " == *" c3e-4_tilted_oop "* ]]; then
+  # the same at c = 3e-4: c3e-4's tilted branch from its last point (Ca = 0.2807) back down
+  # towards its fold (Ca_{s,a} = 0.2518), 3 eigenvalues of the full spectrum per point
+  oop+=("c3e-4_tilted_oop|--from $(lastca c3e-4) --to 0.25 --max-points 6 --eigs 3 --branches 1 --set c=3e-4 --ds 0.3 --ds-max 0.3 --set init.from=$W/c3e-4")
+fi
+# the symmetric branch at c = 1e-5 without eigenvalues, to a point of the compact branch
+# (c1e-5_compact: it leaves [0.18, 0.222] on the compact branch at Ca = 0.2274, l = 5.40, below
+# Ca_c = 0.2292; meant to reach the stretched branch, run first under the name c1e-5_stretched,
+# as was its steady case) and up the compact branch, down the middle one and up the stretched one
+# (c1e-5_stretched: --to above Ca_c, so that it leaves the range on the stretched branch)
+oop+=("c1e-5_compact|--from 0.18 --to 0.222 --max-points 60 --eigs 0 --set c=1e-5 --ds 0.05 --ds-max 0.3")
+oop+=("c1e-5_stretched|--from 0.18 --to 0.2295 --max-points 60 --eigs 0 --set c=1e-5 --ds 0.05 --ds-max 0.3")
+run_continue_cases "${oop[@]}"
+run_steady_case steady_c1e-5_compact c1e-5_compact 1e-5 4
+run_steady_case steady_c1e-5_stretched c1e-5_stretched 1e-5 4
+# steady_c1e-5_stretched (Ca = 0.2303, l = 17.87) stopped with "the first shift-invert solve did
+# not converge" (GMRES at the shift 0.05, full spectrum); the same branch at a lower Ca instead
+run_steady_case steady_c1e-5_stretched_b c1e-5_stretched 1e-5 4 0.2243
+# the same, without the preconditioner's coarse-mesh correction (LAMINA_COARSE=off; the
+# eigenvalues are those of the same Jacobian, only the inner GMRES solves are preconditioned
+# differently)
+export LAMINA_COARSE=off
+run_steady_case steady_c1e-5_stretched_nocoarse c1e-5_stretched 1e-5 4
+unset LAMINA_COARSE
+# time stepping from two of the steady states above with a seeded perturbation (init.noise = 1e-4
+# l_min, in all three components, as ../rectangle-pitchfork's oop_* runs): lz grows at the
+# rightmost out-of-plane eigenvalue where that is positive, decays where not
+run_noise_case() {
+  local name=$1 from=$2 c=$3 tmax=$4 every=${5:-0.25} method=${6:-} ca
+  if [ -n "${ONLY:-}" ] && [[ " $ONLY " != *" $name "* ]]; then return 0; fi
+  ca=$(lastca "$from") || { echo "$name: no $W/$from/manifest.json" >&2; return 0; }
+  # shellcheck disable=SC2086
+  $T $B run $S ${method:+--set time.method=$method} --set ca="$ca" --set c="$c" --set init.from="$W/$from" --set init.noise=1e-4 \
+    --set stop.t_max="$tmax" --set stop.steady_tol=1e-12 --set output.every="$every" --out "$W/$name" \
+    > "$W/$name.txt" 2> "$W/$name.log" || echo "$name failed" >&2
+  mkdir -p "$R/$name"
+  cp "$W/$name/observables.csv" "$W/$name/manifest.json" "$W/$name.txt" "$W/$name.log" "$R/$name/" || true
+}
+run_noise_case noise_c3e-4_tilted steady_c3e-4_tilted 3e-4 4
+run_noise_case noise_c1e-5_tilted steady_c1e-5_tilted 1e-5 6
+run_noise_case noise_c1e-5_compact steady_c1e-5_compact 1e-5 2
+# noise_c1e-5_tilted: lz neither grows nor decays but oscillates (period about 2 in lz, at the
+# amplitude of the seed): finer output to resolve it, and more eigenvalues of the full spectrum
+# (the shift-invert selection ranks stable eigenvalues by their distance from the shift 0.05, so a
+# pair near the imaginary axis with a large imaginary part ranks behind -0.53 ... -1.22)
+run_noise_case noise_c1e-5_tilted_fine steady_c1e-5_tilted 1e-5 2 0.02
+run_steady_case steady_c1e-5_tilted_eigs8 c1e-5_tilted 1e-5 8
+# noise_c1e-5_tilted_fine: lz alternates from one output to the next (0.02 apart, about 20 bs32
+# steps): an oscillation faster than the outputs, at the seed's amplitude, not a slow mode. The
+# same with the implicit-explicit stepper (time.method = imex, as ../rectangle-pitchfork's
+# transient_imex)
+run_noise_case noise_c1e-5_tilted_imex steady_c1e-5_tilted 1e-5 6 0.25 imex
+R=validation/rectangle-bifurcation/results
 python3 validation/rectangle-bifurcation/postprocess.py
