@@ -135,6 +135,14 @@ if [ -z "${ONLY:-}" ] || [[ " $ONLY " == *" c3e-4_tilted_oop "* ]]; then
   # towards its fold (Ca_{s,a} = 0.2518), 3 eigenvalues of the full spectrum per point
   oop+=("c3e-4_tilted_oop|--from $(lastca c3e-4) --to 0.25 --max-points 6 --eigs 3 --branches 1 --set c=3e-4 --ds 0.3 --ds-max 0.3 --set init.from=$W/c3e-4")
 fi
+# (c3e-4_tilted_oop: its third point, with ds = 0.3 across the tilted fold's neighbourhood, landed
+# on the symmetric branch, Ca = 0.2462, l = 5.92, mirror_y 9e-15; stopped there.) A point of the
+# tilted branch nearer its fold instead: c3e-4's tilted branch from its last point down in small
+# steps without eigenvalues (it ends at the first point below Ca = 0.254, l ~ 7), then its
+# eigenvalues by steady_c3e-4_tilted_near_fold
+if [ -z "${ONLY:-}" ] || [[ " $ONLY " == *" c3e-4_tilted_down "* ]]; then
+  oop+=("c3e-4_tilted_down|--from $(lastca c3e-4) --to 0.254 --max-points 40 --eigs 0 --branches 1 --set c=3e-4 --ds 0.1 --ds-max 0.1 --set init.from=$W/c3e-4")
+fi
 # the symmetric branch at c = 1e-5 without eigenvalues, to a point of the compact branch
 # (c1e-5_compact: it leaves [0.18, 0.222] on the compact branch at Ca = 0.2274, l = 5.40, below
 # Ca_c = 0.2292; meant to reach the stretched branch, run first under the name c1e-5_stretched,
@@ -144,6 +152,7 @@ oop+=("c1e-5_compact|--from 0.18 --to 0.222 --max-points 60 --eigs 0 --set c=1e-
 oop+=("c1e-5_stretched|--from 0.18 --to 0.2295 --max-points 60 --eigs 0 --set c=1e-5 --ds 0.05 --ds-max 0.3")
 run_continue_cases "${oop[@]}"
 run_steady_case steady_c1e-5_compact c1e-5_compact 1e-5 4
+run_steady_case steady_c3e-4_tilted_near_fold c3e-4_tilted_down 3e-4 4
 run_steady_case steady_c1e-5_stretched c1e-5_stretched 1e-5 4
 # steady_c1e-5_stretched (Ca = 0.2303, l = 17.87) stopped with "the first shift-invert solve did
 # not converge" (GMRES at the shift 0.05, full spectrum); the same branch at a lower Ca instead
