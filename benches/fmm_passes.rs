@@ -60,7 +60,7 @@ fn passes(c: &mut Criterion) {
         let (ops, _) = c2e_for(&Oseen, p, 1.0, None, &mut Default::default()).unwrap();
         let mut y = vec![0.0; 3 * n];
         c.bench_function(&format!("check_to_equivalent_p{p}"), |b| {
-            b.iter(|| ops.up.apply(&q, 1.0, &mut y, &mut Vec::new()))
+            b.iter(|| ops.up.apply(&q, 1.0, &mut y))
         });
     }
     let pts = disc(20000);

@@ -32,7 +32,7 @@ fn case<K: Kernel>(name: &str, k: &K, p: usize, h: f64) {
     let n3 = 3 * unit.len();
     let (mut xf, mut xb, mut tmp) = (vec![0.0; n3], vec![0.0; n3], Vec::new());
     f.apply(chk.as_slice(), 1.0, &mut xf, &mut tmp);
-    b.apply(chk.as_slice(), 1.0, &mut xb, &mut tmp);
+    b.apply(chk.as_slice(), 1.0, &mut xb);
     let far: Vec<Vec3> = (0..50)
         .map(|i| {
             let a = i as f64 * 2.39996;

@@ -29,7 +29,7 @@ fn main() {
         let tabs = build_tables(&plan, &Oseen, &needed, 1.0, R_INNER);
         let t_tab = t.elapsed().as_secs_f64();
         let btab: usize = tabs.iter().map(|(_, v)| v.len() * 8).sum();
-        let bc = (c.up.first.a.len() + c.up.second.a.len()) * 8;
+        let bc = c.up.payload().len() * 8;
         println!("{p},{t_svd:.3},{t_tr:.3},{t_tab:.3},{bc},{bt},{btab}");
     }
 }

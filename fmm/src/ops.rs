@@ -428,6 +428,130 @@ pub fn mirror_basis(p: usize) -> Vec<Vec<SparseCol>> {
     basis
 }
 
+/// One block of a [`MirrorPinv`]: the block's basis and its truncated pseudo-inverse's factors.
+#[derive(Clone, Debug)]
+pub struct MirrorBlock {
+    /// The block's columns of [`mirror_basis`] (`m` of them).
+    pub basis: Vec<SparseCol>,
+    /// `U^T` of the block, kept singular vectors only (`r x m`).
+    pub ut: Dense,
+    /// `V S^-1` of the block (`m x r`).
+    pub w: Dense,
+}
+
+/// A truncated pseudo-inverse in the mirror-symmetry basis: `sum_chi Q_chi (V S^-1)_chi U_chi^T
+/// Q_chi^T` over the eight blocks of [`mirror_basis`], each kept as its two factors (why two
+/// factors: [`Pinv`]). Applying it costs about 1/8 of the dense factors' products: two products
+/// of an eighth of the size per block, plus the gather and scatter through `Q_chi` (at most 8
+/// entries per column).
+#[derive(Clone, Debug)]
+pub struct MirrorPinv {
+    /// `3n`, the length of the fields it maps.
+    pub n3: usize,
+    pub blocks: Vec<MirrorBlock>,
+}
+
+impl MirrorPinv {
+    /// Singular values kept, in all blocks.
+    pub fn rank(&self) -> usize {
+        self.blocks.iter().map(|b| b.ut.rows).sum()
+    }
+    /// The kept singular values (`1 / |column of V S^-1|`), block by block.
+    pub fn sigmas(&self) -> Vec<f64> {
+        self.blocks
+            .iter()
+            .flat_map(|b| {
+                let (m, r) = (b.w.rows, b.w.cols);
+                (0..r).map(move |t| 1.0 / (0..m).map(|i| b.w.a[i * r + t].powi(2)).sum::<f64>().sqrt())
+            })
+            .collect()
+    }
+    /// `Y = s * pinv X` for a batch of vectors stored one after another (`x`, `y`: `nvec * 3n`):
+    /// per block (in a fixed order) gather `Q^T x`, two [`gemm_batched`] products, scatter-add
+    /// `Q`; so a vector's result does not depend on the thread count.
+    pub fn apply_batch(&self, x: &[f64], s: f64, y: &mut [f64]) {
+        let n3 = self.n3;
+        let nvec = x.len() / n3.max(1);
+        debug_assert_eq!(y.len(), nvec * n3);
+        y.iter_mut().for_each(|v| *v = 0.0);
+        for b in &self.blocks {
+            let (r, m) = (b.ut.rows, b.ut.cols);
+            if r == 0 {
+                continue;
+            }
+            let mut xg = vec![0.0; nvec * m];
+            xg.par_chunks_mut(m).zip(x.par_chunks(n3)).for_each(|(g, xv)| {
+                for (gj, col) in g.iter_mut().zip(&b.basis) {
+                    *gj = col.iter().map(|&(i, q)| q * xv[i]).sum();
+                }
+            });
+            let mut t = vec![0.0; nvec * r];
+            gemm_batched(&b.ut.a, r, m, &xg, 1.0, &mut t, false);
+            gemm_batched(&b.w.a, m, r, &t, s, &mut xg, false);
+            y.par_chunks_mut(n3).zip(xg.par_chunks(m)).for_each(|(yv, g)| {
+                for (gj, col) in g.iter().zip(&b.basis) {
+                    for &(i, q) in col {
+                        yv[i] += q * gj;
+                    }
+                }
+            });
+        }
+    }
+    /// `y = s * pinv x` for one vector.
+    pub fn apply(&self, x: &[f64], s: f64, y: &mut [f64]) {
+        self.apply_batch(x, s, y)
+    }
+    /// The transposed pseudo-inverse `pinv(A^T) = U S^-1 V^T`, block by block (the basis is
+    /// orthogonal, so the blocks of `A^T` are the transposed blocks of `A`).
+    pub fn transpose(&self) -> MirrorPinv {
+        let blocks = self
+            .blocks
+            .iter()
+            .map(|b| {
+                let (r, m) = (b.ut.rows, b.ut.cols);
+                // ut' = V^T = S (V S^-1)^T, w' = U S^-1 = (U^T)^T S^-1; S from the column norms
+                let sig: Vec<f64> =
+                    (0..r).map(|t| 1.0 / (0..m).map(|i| b.w.a[i * r + t].powi(2)).sum::<f64>().sqrt()).collect();
+                let mut ut = Dense { rows: r, cols: m, a: vec![0.0; r * m] };
+                let mut w = Dense { rows: m, cols: r, a: vec![0.0; m * r] };
+                for t in 0..r {
+                    for i in 0..m {
+                        ut.a[t * m + i] = sig[t] * b.w.a[i * r + t];
+                        w.a[i * r + t] = b.ut.a[t * m + i] / sig[t];
+                    }
+                }
+                MirrorBlock { basis: b.basis.clone(), ut, w }
+            })
+            .collect();
+        MirrorPinv { n3: self.n3, blocks }
+    }
+    /// The disk payload: each block's two factors in block order.
+    pub fn payload(&self) -> Vec<f64> {
+        let mut pl = Vec::new();
+        for b in &self.blocks {
+            push_dense(&mut pl, &b.ut);
+            push_dense(&mut pl, &b.w);
+        }
+        pl
+    }
+    /// Decode [`MirrorPinv::payload`] for order `p`, checking every shape against the basis.
+    pub fn from_payload(d: &[f64], p: usize) -> Option<MirrorPinv> {
+        let basis = mirror_basis(p);
+        let n3 = 3 * unit_surface(p).len();
+        let mut rd = Reader { d, at: 0 };
+        let mut blocks = Vec::with_capacity(8);
+        for q in basis {
+            let (ut, w) = (rd.dense()?, rd.dense()?);
+            if ut.cols != q.len() || w.rows != q.len() || ut.rows != w.cols {
+                return None;
+            }
+            blocks.push(MirrorBlock { basis: q, ut, w });
+        }
+        let pi = MirrorPinv { n3, blocks };
+        (rd.done() && pi.rank() > 0).then_some(pi)
+    }
+}
+
 /// The truncated pseudo-inverse of a kernel matrix `m = K(r_out S, r_in S)` between two scaled
 /// copies of [`unit_surface`]`(p)` (both centred at the origin), by the mirror symmetry.
 ///
@@ -437,10 +561,9 @@ pub fn mirror_basis(p: usize) -> Vec<Vec<SparseCol>> {
 /// (about `3n/8` square). The SVD of `m` is the union of the blocks' SVDs (singular vectors
 /// `Q_chi U_chi`, `Q_chi V_chi`), so eight SVDs of an eighth of the size (64x less work) give the
 /// same pseudo-inverse to round-off; the cut `rcond * sigma_max` uses the largest singular value
-/// over all blocks, as [`pinv`] does. Kept triples are ordered by singular value (descending,
-/// ties by block and position), and each block's SVD is sequential, so the result does not
-/// depend on the thread count. Test `mirror_pinv_equals_the_full_svds`.
-pub fn pinv_mirror(m: &DMatrix<f64>, p: usize, rcond: f64) -> Result<Pinv, String> {
+/// over all blocks, as [`pinv`] does. Each block's SVD is sequential (blocks run in parallel), so
+/// the result does not depend on the thread count. Test `mirror_pinv_equals_the_full_svds`.
+pub fn pinv_mirror(m: &DMatrix<f64>, p: usize, rcond: f64) -> Result<MirrorPinv, String> {
     let n3 = m.nrows();
     if m.ncols() != n3 || n3 != 3 * unit_surface(p).len() {
         return Err(format!("pinv_mirror: a {} x {} matrix is not a kernel matrix of order {p}", m.nrows(), m.ncols()));
@@ -503,39 +626,36 @@ pub fn pinv_mirror(m: &DMatrix<f64>, p: usize, rcond: f64) -> Result<Pinv, Strin
     if !(smax.is_finite() && smax > 0.0) {
         return Err(format!("the kernel matrix's largest singular value is {smax}"));
     }
-    let mut kept: Vec<(f64, usize, usize)> = blocks
-        .iter()
-        .enumerate()
-        .flat_map(|(chi, b)| b.0.iter().enumerate().filter(|(_, &s)| s > rcond * smax).map(move |(t, &s)| (s, chi, t)))
-        .collect();
-    kept.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
-    let k = kept.len();
-    let mut first = Dense { rows: k, cols: n3, a: vec![0.0; k * n3] };
-    let mut second = Dense { rows: n3, cols: k, a: vec![0.0; n3 * k] };
-    for (r, &(s, chi, t)) in kept.iter().enumerate() {
-        let (_, u, v) = &blocks[chi];
-        let inv = 1.0 / s;
-        // full singular vectors Q_chi u_t, Q_chi v_t: each index in at most one column of Q_chi
-        for (jb, qb) in basis[chi].iter().enumerate() {
-            for &(i, x) in qb {
-                first.a[r * n3 + i] = x * u[(jb, t)];
-                second.a[i * k + r] = x * v[(jb, t)] * inv;
+    let cut = rcond * smax;
+    let mut out = Vec::with_capacity(8);
+    for ((sv, u, v), q) in blocks.iter().zip(basis) {
+        let m = q.len();
+        let kept: Vec<usize> = (0..sv.len()).filter(|&t| sv[t] > cut).collect();
+        let r = kept.len();
+        let mut ut = Dense { rows: r, cols: m, a: vec![0.0; r * m] };
+        let mut w = Dense { rows: m, cols: r, a: vec![0.0; m * r] };
+        for (c, &t) in kept.iter().enumerate() {
+            let inv = 1.0 / sv[t];
+            for i in 0..m {
+                ut.a[c * m + i] = u[(i, t)];
+                w.a[i * r + c] = v[(i, t)] * inv;
             }
         }
+        if ut.a.iter().chain(&w.a).any(|v| !v.is_finite()) {
+            return Err("the pseudo-inverse has non-finite entries".into());
+        }
+        out.push(MirrorBlock { basis: q, ut, w });
     }
-    if first.a.iter().chain(&second.a).any(|v| !v.is_finite()) {
-        return Err("the pseudo-inverse has non-finite entries".into());
-    }
-    Ok(Pinv { first, second })
+    Ok(MirrorPinv { n3, blocks: out })
 }
 
 /// The check-to-equivalent operators for one box size.
 #[derive(Debug)]
 pub struct C2E {
     /// Upward: check potential on the 2.95 surface -> equivalent density on the 1.05 surface.
-    pub up: Pinv,
+    pub up: MirrorPinv,
     /// Downward: check potential on the 1.05 surface -> equivalent density on the 2.95 surface.
-    pub down: Pinv,
+    pub down: MirrorPinv,
 }
 
 /// Where one engine set-up's operators came from, and what they cost (seconds). Sets found in
@@ -660,14 +780,6 @@ fn push_dense(out: &mut Vec<f64>, m: &Dense) {
     out.extend_from_slice(&m.a);
 }
 
-/// Decode a C2E payload (the upward pseudo-inverse's two factors), checking the shapes.
-fn decode_c2e(d: &[f64], n3: usize) -> Option<Pinv> {
-    let mut r = Reader { d, at: 0 };
-    let (first, second) = (r.dense()?, r.dense()?);
-    let ok = r.done() && first.cols == n3 && second.rows == n3 && first.rows == second.cols && first.rows > 0;
-    ok.then_some(Pinv { first, second })
-}
-
 /// The check-to-equivalent operators of a box of half-width `h` (not cached; see [`c2e_for`]).
 pub fn build_c2e<K: Kernel>(k: &K, p: usize, h: f64) -> Result<C2E, crate::FmmError> {
     let unit = unit_surface(p);
@@ -715,9 +827,8 @@ pub fn c2e_for<K: Kernel>(
         return Ok((c, scale));
     }
     let t = std::time::Instant::now();
-    let n3 = 3 * unit_surface(p).len();
     let loaded = disk_load(disk, &dk, st).and_then(|d| {
-        let r = decode_c2e(&d, n3);
+        let r = MirrorPinv::from_payload(&d, p);
         if r.is_none() {
             st.notes.push(format!("{}: payload has the wrong shape; recomputed", dk.file_name()));
         }
@@ -746,10 +857,7 @@ pub fn c2e_for<K: Kernel>(
 
 fn store_c2e(disk: Option<&crate::cache::DiskCache>, dk: &crate::cache::OpKey, c: &C2E, st: &mut SetupStats) {
     if disk.is_some() {
-        let mut pl = Vec::with_capacity(4 + c.up.first.a.len() + c.up.second.a.len());
-        push_dense(&mut pl, &c.up.first);
-        push_dense(&mut pl, &c.up.second);
-        disk_store(disk, dk, &pl, st);
+        disk_store(disk, dk, &c.up.payload(), st);
     }
 }
 
@@ -1046,7 +1154,9 @@ mod mirror_tests {
         let full = pinv(m.clone(), rcond(p)).unwrap();
         let blk = pinv_mirror(&m, p, rcond(p)).unwrap();
         // the same singular values (the blocks' union is the whole spectrum)
-        let (sf, sb) = (sigmas(&full), sigmas(&blk));
+        let mut sb = blk.sigmas();
+        sb.sort_by(|a, b| b.total_cmp(a));
+        let sf = sigmas(&full);
         assert!(sf.len().abs_diff(sb.len()) <= 1, "p {p}: ranks {} and {}", sf.len(), sb.len());
         let smax = sf[0];
         for (a, b) in sf.iter().zip(&sb) {
@@ -1060,7 +1170,31 @@ mod mirror_tests {
         let chk = &kernel_matrix(k, &outer, &src) * &fv;
         let (mut xf, mut xb, mut tmp) = (vec![0.0; n3], vec![0.0; n3], Vec::new());
         full.apply(chk.as_slice(), 1.0, &mut xf, &mut tmp);
-        blk.apply(chk.as_slice(), 1.0, &mut xb, &mut tmp);
+        blk.apply(chk.as_slice(), 1.0, &mut xb);
+        // the transpose is the downward operator: sources outside the box, their potential on the
+        // inner (check) surface, the equivalent density on the outer surface, its field inside
+        let out_src: Vec<Vec3> = (0..30)
+            .map(|_| {
+                let v = [lcg(&mut seed), lcg(&mut seed), lcg(&mut seed)];
+                let r = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt().max(1e-3);
+                v.map(|x| 4.0 * h * x / r)
+            })
+            .collect();
+        let dchk = &kernel_matrix(k, &inner, &out_src) * &fv;
+        let (mut yt, mut yf) = (vec![0.0; n3], vec![0.0; n3]);
+        blk.transpose().apply(dchk.as_slice(), 1.0, &mut yt);
+        full.transpose().apply(dchk.as_slice(), 1.0, &mut yf, &mut tmp);
+        let inside: Vec<Vec3> = (0..40).map(|_| [0, 1, 2].map(|_| 0.5 * h * lcg(&mut seed))).collect();
+        let gi = kernel_matrix(k, &inside, &outer);
+        let (vt, vf) = (&gi * nalgebra::DVector::from_vec(yt), &gi * nalgebra::DVector::from_vec(yf));
+        let dtruth = &kernel_matrix(k, &inside, &out_src) * &fv;
+        let dt = (&vt - &vf).norm() / dtruth.norm();
+        assert!(dt <= tol, "p {p}: downward fields of the two transposes differ by {dt:e}");
+        assert!((&vt - &dtruth).norm() / dtruth.norm() <= 1e-3, "p {p}: downward fit off");
+        let back = MirrorPinv::from_payload(&blk.payload(), p).expect("payload decodes");
+        let mut xr = vec![0.0; n3];
+        back.apply(chk.as_slice(), 1.0, &mut xr);
+        assert!(xr == xb, "p {p}: the decoded payload is not the same operator");
         let far: Vec<Vec3> = (0..40)
             .map(|_| {
                 let v = [lcg(&mut seed), lcg(&mut seed), lcg(&mut seed)];

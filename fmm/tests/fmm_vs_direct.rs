@@ -271,7 +271,7 @@ fn flat_sheet_on_a_split_plane_reuses_its_tree() {
     assert!(fmm.evaluate(&pts, &f, &mut u).unwrap().tree_reused);
 }
 
-/// The operators themselves (SVD, two-factor pseudo-inverse, composed M2M) do not depend on the
+/// The operators themselves (block SVDs, two-factor pseudo-inverses) do not depend on the
 /// thread count: built uncached inside a 1-thread and a 4-thread pool, they are bitwise equal.
 #[test]
 fn operators_do_not_depend_on_the_thread_count() {
@@ -281,10 +281,10 @@ fn operators_do_not_depend_on_the_thread_count() {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| {
             let c = build_c2e(&Oseen, 8, 1.0).unwrap();
-            let x: Vec<f64> = (0..c.up.first.cols * 70).map(|i| ((i * 7919) % 1000) as f64 / 1000.0 - 0.5).collect();
-            let mut out = vec![0.0; c.up.second.rows * 70];
+            let x: Vec<f64> = (0..c.up.n3 * 70).map(|i| ((i * 7919) % 1000) as f64 / 1000.0 - 0.5).collect();
+            let mut out = vec![0.0; c.up.n3 * 70];
             c.up.apply_batch(&x, 1.0, &mut out);
-            (c.up.first.a, c.up.second.a, out)
+            (c.up.payload(), c.down.payload(), out)
         })
     };
     let (a1, b1, o1) = build(1);
