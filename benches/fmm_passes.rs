@@ -59,9 +59,7 @@ fn passes(c: &mut Criterion) {
         });
         let (ops, _) = c2e_for(&Oseen, p, 1.0, None, &mut Default::default()).unwrap();
         let mut y = vec![0.0; 3 * n];
-        c.bench_function(&format!("check_to_equivalent_p{p}"), |b| {
-            b.iter(|| ops.up.apply(&q, 1.0, &mut y))
-        });
+        c.bench_function(&format!("check_to_equivalent_p{p}"), |b| b.iter(|| ops.up.apply(&q, 1.0, &mut y)));
     }
     let pts = disc(20000);
     let f: Vec<Vec3> = (0..pts.len()).map(|i| [(i as f64).sin(), (i as f64).cos(), 0.5]).collect();

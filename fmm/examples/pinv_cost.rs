@@ -1,8 +1,9 @@
 //! The check-to-equivalent pseudo-inverse by one full SVD (`ops::pinv`) against the eight
 //! mirror-symmetry blocks (`ops::pinv_mirror`), on the same kernel matrix, per order: wall time
 //! of each, the ranks kept, and the relative difference of the two operators applied to the
-//! check potential of random sources inside the box. Oseen unit box, and the Brinkmanlet
-//! (alpha 0.001) for a box of half-width 0.25. CSV on stdout.
+//! check potential of random sources inside the box; then the time to apply each to 256 vectors
+//! at once (best of 5). Oseen unit box, and the Brinkmanlet (alpha 0.001) for a box of
+//! half-width 0.25. CSV on stdout.
 //! `cargo run --release -p lamina-fmm --example pinv_cost -- 6 9 11 13`
 use lamina_fmm::ops::{box_surface, kernel_matrix, pinv, pinv_mirror, rcond, unit_surface, R_INNER, R_OUTER};
 use lamina_kernels::{Brinkman, Kernel, Oseen, Vec3};
@@ -44,12 +45,33 @@ fn case<K: Kernel>(name: &str, k: &K, p: usize, h: f64) {
     let g = kernel_matrix(k, &far, &inner);
     let (uf, ub) = (&g * nalgebra::DVector::from_vec(xf), &g * nalgebra::DVector::from_vec(xb));
     let d = (&uf - &ub).norm() / uf.norm();
-    println!("{name},{p},{n3},{t_full:.3},{t_mirror:.3},{:.1},{},{},{d:.2e}", t_full / t_mirror, f.rank(), b.rank());
+    // applying them: 256 vectors as one batch, best of 5 (the passes' use: a level's boxes)
+    let nv = 256;
+    let xs: Vec<f64> = (0..nv * n3).map(|i| ((i * 7919) % 1000) as f64 / 1000.0 - 0.5).collect();
+    let mut ys = vec![0.0; nv * n3];
+    let best = |g: &mut dyn FnMut()| {
+        (0..5)
+            .map(|_| {
+                let t = Instant::now();
+                g();
+                t.elapsed().as_secs_f64()
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let a_full = best(&mut || f.apply_batch(&xs, 1.0, &mut ys));
+    let a_mirror = best(&mut || b.apply_batch(&xs, 1.0, &mut ys));
+    println!(
+        "{name},{p},{n3},{t_full:.3},{t_mirror:.3},{:.1},{},{},{d:.2e},{a_full:.4},{a_mirror:.4},{:.1}",
+        t_full / t_mirror,
+        f.rank(),
+        b.rank(),
+        a_full / a_mirror
+    );
 }
 
 fn main() {
     let ps: Vec<usize> = std::env::args().skip(1).map(|s| s.parse().unwrap()).collect();
-    println!("kernel,p,size,t_full_svd,t_mirror_blocks,ratio,rank_full,rank_mirror,field_rel_diff");
+    println!("kernel,p,size,t_full_svd,t_mirror_blocks,ratio,rank_full,rank_mirror,field_rel_diff,t_apply256_full,t_apply256_mirror,apply_ratio");
     for p in ps {
         case("oseen", &Oseen, p, 1.0);
         case("brinkman_a0.001_h0.25", &Brinkman::new(0.001, 50.0), p, 0.25);
