@@ -308,19 +308,13 @@ impl Pinv {
     }
 }
 
-/// Truncated pseudo-inverse by SVD (faer: blocked, threaded), singular values below
-/// `rcond * sigma_max` dropped. Fails (rather than panics) on a matrix with non-finite entries or
-/// an SVD that does not converge, e.g. for a box so large that the kernel's values over- or
-/// underflow.
-pub fn pinv(m: DMatrix<f64>, rcond: f64) -> Result<Pinv, String> {
-    let (rows, cols) = (m.nrows(), m.ncols());
-    if let Some(v) = m.iter().find(|v| !v.is_finite()) {
-        return Err(format!("the kernel matrix has a non-finite entry ({v})"));
-    }
-    let fm = faer::Mat::<f64>::from_fn(rows, cols, |i, j| m[(i, j)]);
-    // a fixed task count (not the pool's thread count): faer splits the work by it, so the
-    // factors are the same for any number of threads (tested)
-    let par = faer::Par::rayon(SVD_TASKS);
+/// Singular values, `U` and `V` (columns) of a thin SVD.
+type SvdFactors = (Vec<f64>, faer::Mat<f64>, faer::Mat<f64>);
+
+/// Thin SVD of `a` (faer): singular values and the `U`, `V` factors (columns). `par` fixes the
+/// task count, so the result does not depend on the pool's threads.
+fn thin_svd(a: faer::MatRef<'_, f64>, par: faer::Par) -> Result<SvdFactors, String> {
+    let (rows, cols) = (a.nrows(), a.ncols());
     let size = rows.min(cols);
     let (mut uu, mut vv, mut ss) = (
         faer::Mat::<f64>::zeros(rows, size),
@@ -337,7 +331,7 @@ pub fn pinv(m: DMatrix<f64>, rcond: f64) -> Result<Pinv, String> {
         Default::default(),
     ));
     faer::linalg::svd::svd(
-        fm.as_ref(),
+        a,
         ss.as_mut(),
         Some(uu.as_mut()),
         Some(vv.as_mut()),
@@ -345,13 +339,31 @@ pub fn pinv(m: DMatrix<f64>, rcond: f64) -> Result<Pinv, String> {
         faer::dyn_stack::MemStack::new(&mut mem),
         Default::default(),
     )
-    .map_err(|e| format!("the SVD of the kernel matrix failed ({e:?})"))?;
-    let (u, v, s) = (uu.as_ref(), vv.as_ref(), ss.column_vector());
-    let smax = (0..s.nrows()).map(|i| s[i]).fold(0.0, f64::max);
+    .map_err(|e| format!("{e:?}"))?;
+    let s = ss.column_vector();
+    Ok(((0..size).map(|i| s[i]).collect(), uu, vv))
+}
+
+/// Truncated pseudo-inverse by SVD (faer: blocked, threaded), singular values below
+/// `rcond * sigma_max` dropped. Fails (rather than panics) on a matrix with non-finite entries or
+/// an SVD that does not converge, e.g. for a box so large that the kernel's values over- or
+/// underflow.
+pub fn pinv(m: DMatrix<f64>, rcond: f64) -> Result<Pinv, String> {
+    let (rows, cols) = (m.nrows(), m.ncols());
+    if let Some(v) = m.iter().find(|v| !v.is_finite()) {
+        return Err(format!("the kernel matrix has a non-finite entry ({v})"));
+    }
+    let fm = faer::Mat::<f64>::from_fn(rows, cols, |i, j| m[(i, j)]);
+    // a fixed task count (not the pool's thread count): faer splits the work by it, so the
+    // factors are the same for any number of threads (tested)
+    let par = faer::Par::rayon(SVD_TASKS);
+    let (sv, uu, vv) = thin_svd(fm.as_ref(), par).map_err(|e| format!("the SVD of the kernel matrix failed ({e})"))?;
+    let (u, v, s) = (uu.as_ref(), vv.as_ref(), &sv);
+    let smax = s.iter().copied().fold(0.0, f64::max);
     if !(smax.is_finite() && smax > 0.0) {
         return Err(format!("the kernel matrix's largest singular value is {smax}"));
     }
-    let kept: Vec<usize> = (0..s.nrows()).filter(|&t| s[t] > rcond * smax).collect();
+    let kept: Vec<usize> = (0..s.len()).filter(|&t| s[t] > rcond * smax).collect();
     let k = kept.len();
     let mut first = Dense { rows: k, cols: rows, a: vec![0.0; k * rows] };
     let mut second = Dense { rows: cols, cols: k, a: vec![0.0; cols * k] };
@@ -573,8 +585,8 @@ pub fn pinv_mirror(m: &DMatrix<f64>, p: usize, rcond: f64) -> Result<MirrorPinv,
     }
     let basis = mirror_basis(p);
     debug_assert_eq!(basis.iter().map(|b| b.len()).sum::<usize>(), n3);
-    // per block: (singular values, U_chi (column-major m x m), V_chi)
-    type Block = (Vec<f64>, faer::Mat<f64>, faer::Mat<f64>);
+    // per block: (singular values, U_chi (m x m), V_chi)
+    type Block = SvdFactors;
     let blocks: Vec<Result<Block, String>> = basis
         .par_iter()
         .map(|q| {
@@ -595,30 +607,8 @@ pub fn pinv_mirror(m: &DMatrix<f64>, p: usize, rcond: f64) -> Result<MirrorPinv,
             if k == 0 {
                 return Ok((Vec::new(), faer::Mat::zeros(0, 0), faer::Mat::zeros(0, 0)));
             }
-            let (mut uu, mut vv, mut ss) =
-                (faer::Mat::<f64>::zeros(k, k), faer::Mat::<f64>::zeros(k, k), faer::diag::Diag::<f64>::zeros(k));
-            let thin = faer::linalg::svd::ComputeSvdVectors::Thin;
-            let par = faer::Par::Seq;
-            let mut mem = faer::dyn_stack::MemBuffer::new(faer::linalg::svd::svd_scratch::<f64>(
-                k,
-                k,
-                thin,
-                thin,
-                par,
-                Default::default(),
-            ));
-            faer::linalg::svd::svd(
-                b.as_ref(),
-                ss.as_mut(),
-                Some(uu.as_mut()),
-                Some(vv.as_mut()),
-                par,
-                faer::dyn_stack::MemStack::new(&mut mem),
-                Default::default(),
-            )
-            .map_err(|e| format!("the SVD of a symmetry block of the kernel matrix failed ({e:?})"))?;
-            let s = ss.column_vector();
-            Ok(((0..k).map(|i| s[i]).collect(), uu, vv))
+            thin_svd(b.as_ref(), faer::Par::Seq)
+                .map_err(|e| format!("the SVD of a symmetry block of the kernel matrix failed ({e})"))
         })
         .collect();
     let blocks: Vec<Block> = blocks.into_iter().collect::<Result<_, _>>()?;
