@@ -7,8 +7,8 @@
 //!
 //! Check-to-equivalent operators are truncated pseudo-inverses of the kernel matrix
 //! `K(check, equivalent)` (3 unknowns per point), computed by SVD (faer) of its eight
-//! mirror-symmetry blocks ([`pinv_mirror`]) and kept as two factors
-//! ([`Pinv`]); singular values below `rcond(p) * sigma_max` are dropped ([`rcond`]: 1e-9 at low
+//! mirror-symmetry blocks ([`pinv_mirror`]) and kept per block as two factors
+//! ([`MirrorPinv`]; why two factors: [`Pinv`]); singular values below `rcond(p) * sigma_max` are dropped ([`rcond`]: 1e-9 at low
 //! order, where a looser cut keeps the equivalent density smooth between check points, down to
 //! 1e-14 at high order, where the cut is the error floor). The Stokes single layer's normal
 //! density (no flow outside) is the null space the cut removes.
