@@ -3,7 +3,7 @@
 //! * upward (deepest level first): the check potential of every box, P2M at leaves (sources
 //!   evaluated on the check surface) and M2M at internal boxes (the children's equivalent
 //!   densities through octant 0's kernel matrix and its mirrors, [`crate::ops::Translations`],
-//!   for a homogeneous far kernel, else by kernel evaluation, see [`stored_translations`]), then
+//!   for a homogeneous far kernel, else by kernel evaluation, see `stored_translations`), then
 //!   the check-to-equivalent pseudo-inverse; then each new density's FFT for the M2L;
 //! * downward (coarsest first): M2L (V list, FFT Hadamard products, targets in groups of
 //!   `M2L_GROUP` and frequencies in runs, see [`crate::fftm2l`]), P2L (X list, kernel
