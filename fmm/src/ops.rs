@@ -1108,6 +1108,17 @@ mod mirror_tests {
         (*state >> 11) as f64 / (1u64 << 52) as f64 - 1.0
     }
 
+    /// `n` points on the sphere of radius `r` about the origin, in random directions.
+    fn on_sphere(n: usize, r: f64, seed: &mut u64) -> Vec<Vec3> {
+        (0..n)
+            .map(|_| {
+                let v = [lcg(seed), lcg(seed), lcg(seed)];
+                let len = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt().max(1e-3);
+                v.map(|x| r * x / len)
+            })
+            .collect()
+    }
+
     /// Singular values of a pseudo-inverse's kept triples (`1 / |column of V S^-1|`), descending.
     fn sigmas(pi: &Pinv) -> Vec<f64> {
         let (k, cols) = (pi.rank(), pi.second.rows);
@@ -1163,13 +1174,7 @@ mod mirror_tests {
         blk.apply(chk.as_slice(), 1.0, &mut xb);
         // the transpose is the downward operator: sources outside the box, their potential on the
         // inner (check) surface, the equivalent density on the outer surface, its field inside
-        let out_src: Vec<Vec3> = (0..30)
-            .map(|_| {
-                let v = [lcg(&mut seed), lcg(&mut seed), lcg(&mut seed)];
-                let r = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt().max(1e-3);
-                v.map(|x| 4.0 * h * x / r)
-            })
-            .collect();
+        let out_src = on_sphere(30, 4.0 * h, &mut seed);
         let dchk = &kernel_matrix(k, &inner, &out_src) * &fv;
         let (mut yt, mut yf) = (vec![0.0; n3], vec![0.0; n3]);
         blk.transpose().apply(dchk.as_slice(), 1.0, &mut yt);
@@ -1185,13 +1190,7 @@ mod mirror_tests {
         let mut xr = vec![0.0; n3];
         back.apply(chk.as_slice(), 1.0, &mut xr);
         assert!(xr == xb, "p {p}: the decoded payload is not the same operator");
-        let far: Vec<Vec3> = (0..40)
-            .map(|_| {
-                let v = [lcg(&mut seed), lcg(&mut seed), lcg(&mut seed)];
-                let r = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt().max(1e-3);
-                v.map(|x| 4.0 * h * x / r)
-            })
-            .collect();
+        let far = on_sphere(40, 4.0 * h, &mut seed);
         let g = kernel_matrix(k, &far, &inner);
         let (uf, ub) = (&g * nalgebra::DVector::from_vec(xf), &g * nalgebra::DVector::from_vec(xb));
         let truth = &kernel_matrix(k, &far, &src) * &fv;
