@@ -1,24 +1,35 @@
 #!/usr/bin/env python3
-"""Run FMM3D's Stokes FMM (PyPI `fmm3dpy`) on the same points as `lamina bench fmm` and append
-its rows to the same CSV, then redraw the time-vs-error plot with both codes (PNG).
+"""Run FMM3D's Stokes FMM on the same points as `lamina bench fmm` and append its rows to the same
+CSV, then redraw the time-vs-error plot with both codes (PNG). Two FMM3D builds can be run:
+
+* the PyPI `fmm3dpy` 2.1.0 wheel (`--wheel`, the default when no `--fmm3d-lib` is given), 1 thread;
+* FMM3D built from the PyPI fmm3dpy 2.1.0 *sdist* by `benches/fmm3d_build.sh` (gfortran -O3
+  -march=native -fopenmp, optionally FAST_KER), loaded with ctypes from `--fmm3d-lib`, run on
+  `--threads` OpenMP threads (default 2). See validation/fmm/fmm3d_source.md.
 
 Usage (from the repository root):
 
-    pip install fmm3dpy==2.1.0 numpy matplotlib
+    pip install fmm3dpy==2.1.0 numpy matplotlib          # wheel rows (optional)
+    benches/fmm3d_build.sh --download                    # from-source library in /tmp/fmm3d-src
     lamina bench fmm --sizes 1000,10000,100000 --points-dir /tmp/lamina-pts \
         --out validation/fmm/bench.csv --plot validation/fmm/bench.svg
     python3 benches/fmm3d_compare.py --points-dir /tmp/lamina-pts --csv validation/fmm/bench.csv \
-        --png validation/fmm/bench.png
+        --png validation/fmm/bench.png --fmm3d-lib /tmp/fmm3d-src/libfmm3d_fastker.so --wheel
 
 Conventions (FMM3D): G = (I/r + x x^T/r^3) / (8 pi) -- the same Oseen tensor as lamina with
-viscosity 1 -- no self term; `stfmm3d(eps, sources, stoklet, ifppreg=1)` with (3, N) arrays;
-v2.1.0 returns `pot` with shape (1, 3, N) or (3, N). The errors are measured against lamina's
-direct sum on the same check targets as the lamina rows (`err_targets` of the direct row, taken
-as evenly spaced indices exactly as lamina does), computed here with `st3ddir` when N is small
-and with a numpy direct sum over the check targets otherwise.
+viscosity 1 -- no self term; stokeslets only, velocity at the sources (`ifppreg=1`), (3, N)
+arrays; the wheel's v2.1.0 `stfmm3d` returns `pot` with shape (1, 3, N) or (3, N). The library
+call is checked against the numpy direct sum on 300 random points before any timing. The errors
+are measured against a numpy direct sum on the same check targets as the lamina rows
+(`err_targets` of the direct row, taken as evenly spaced indices exactly as lamina does).
+Timing: `t_first_s` is the first call, `t_eval_s` the best of the `--repeat` - 1 further calls
+(FMM3D caches nothing between calls, so the two differ only by warm-up and noise).
+When the CSV has `run,build` columns, the lamina rows of `--run` (default: the run of the last
+`direct` row) are used and the FMM3D rows get the same `run`; `build` names the FMM3D build.
 """
 import argparse
 import csv
+import ctypes
 import os
 import time
 
@@ -46,6 +57,63 @@ def direct_at(p, f, idx):
     return out
 
 
+class Fmm3dLib:
+    """stfmm3d_ from a libfmm3d.so built from source (Fortran ABI: everything by reference,
+    integer*8). Stokeslets only, velocity at the sources, no targets."""
+
+    def __init__(self, path, threads):
+        self.lib = ctypes.CDLL(os.path.abspath(path))
+        self.lib.omp_set_num_threads(ctypes.c_int(threads))
+        self.threads = self.lib.omp_get_max_threads()
+        if self.threads != threads:
+            raise SystemExit(f"{path}: OpenMP gives {self.threads} threads, asked for {threads}")
+        self.lib.stfmm3d_.restype = None
+
+    def __call__(self, eps, p, f):
+        n = p.shape[0]
+        i8 = lambda v: ctypes.byref(ctypes.c_int64(v))
+        ptr = lambda a: a.ctypes.data_as(ctypes.c_void_p)
+        src = np.ascontiguousarray(p)      # (N,3) C order == Fortran source(3,N)
+        sto = np.ascontiguousarray(f)      # stoklet(nd=1,3,N)
+        pot = np.zeros((n, 3))
+        pre = np.zeros(n)
+        grad = np.zeros((n, 9))
+        dummy = np.zeros(9)
+        ier = ctypes.c_int64(0)
+        self.lib.stfmm3d_(i8(1), ctypes.byref(ctypes.c_double(eps)), i8(n), ptr(src),
+                          i8(1), ptr(sto), i8(0), ptr(dummy), ptr(dummy),     # stresslet off
+                          i8(0), ptr(dummy), ptr(dummy),                      # rotlet off
+                          i8(0), ptr(dummy), ptr(dummy),                      # doublet off
+                          i8(1), ptr(pot), ptr(pre), ptr(grad),
+                          i8(0), ptr(dummy), i8(0), ptr(dummy), ptr(dummy), ptr(dummy),
+                          ctypes.byref(ier))
+        if ier.value != 0:
+            raise RuntimeError(f"stfmm3d ier = {ier.value}")
+        return pot
+
+
+def wheel_call():
+    import fmm3dpy
+
+    def call(eps, p, f):
+        n = p.shape[0]
+        out = fmm3dpy.stfmm3d(eps=eps, sources=p.T.copy(), stoklet=f.T.copy(), ifppreg=1)
+        return np.asarray(out.pot).reshape(3, n).T
+    return call
+
+
+def self_check(call, name):
+    """The convention (kernel, 1/(8 pi), no self term, array layout) on 300 random points."""
+    rng = np.random.default_rng(7)
+    p = rng.random((300, 3))
+    f = rng.standard_normal((300, 3))
+    ref = direct_at(p, f, np.arange(300))
+    e = np.linalg.norm(call(1e-12, p, f) - ref) / np.linalg.norm(ref)
+    print(f"{name}: check on 300 random points at eps 1e-12: relL2 {e:.1e}")
+    if not e < 1e-9:
+        raise SystemExit(f"{name}: does not match the Oseen direct sum (relL2 {e:.1e})")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--points-dir", required=True)
@@ -53,12 +121,40 @@ def main():
     ap.add_argument("--png", default="validation/fmm/bench.png")
     ap.add_argument("--tols", default="1e-3,1e-6,1e-9")
     ap.add_argument("--max-n", type=int, default=100000)
+    ap.add_argument("--fmm3d-lib", help="libfmm3d.so built from source (benches/fmm3d_build.sh)")
+    ap.add_argument("--threads", type=int, default=2, help="OpenMP threads for --fmm3d-lib")
+    ap.add_argument("--fmm3d-impl", help="impl name of the --fmm3d-lib rows "
+                    "(default fmm3d_src_2.1.0[_fastker]_<threads>threads from the library's name)")
+    ap.add_argument("--fmm3d-build", default="fmm3dpy-2.1.0 sdist; gfortran -O3 -march=native -funroll-loops -fopenmp",
+                    help="how --fmm3d-lib was built (written to `build` and `machine`)")
+    ap.add_argument("--wheel", action="store_true", help="also run the fmm3dpy wheel (default when no --fmm3d-lib)")
+    ap.add_argument("--repeat", type=int, default=2, help="calls per case: the first, then the best of the rest")
+    ap.add_argument("--run", help="with a `run` column: the run whose lamina rows to use (default: last direct row's)")
+    ap.add_argument("--no-plot", action="store_true")
     args = ap.parse_args()
-    import fmm3dpy
+
+    impls = []  # (impl name, call, build, machine note)
+    if args.fmm3d_lib:
+        lib = Fmm3dLib(args.fmm3d_lib, args.threads)
+        fk = "fastker" in os.path.basename(args.fmm3d_lib)
+        name = args.fmm3d_impl or (f"fmm3d_src_2.1.0{'_fastker' if fk else ''}_{args.threads}thread"
+                                   f"{'s' if args.threads > 1 else ''}")
+        build = f"{args.fmm3d_build}{'; FAST_KER=ON' if fk else ''}"
+        self_check(lib, name)
+        impls.append((name, lib, build, f"{build}; {lib.threads} OpenMP threads"))
+    if args.wheel or not args.fmm3d_lib:
+        call = wheel_call()
+        self_check(call, "fmm3dpy_2.1.0_1thread")
+        impls.append(("fmm3dpy_2.1.0_1thread", call, "fmm3dpy 2.1.0 wheel", "fmm3dpy wheel"))
 
     rows = list(csv.DictReader(open(args.csv)))
     fieldnames = list(rows[0].keys())
-    directs = {int(r["n"]): r for r in rows if r["impl"] == "direct"}
+    has_run = "run" in fieldnames
+    run = None
+    if has_run:
+        run = args.run or [r["run"] for r in rows if r["impl"] == "direct"][-1]
+        print(f"lamina rows of run {run!r}")
+    directs = {int(r["n"]): r for r in rows if r["impl"] == "direct" and (run is None or r["run"] == run)}
     new = []
     for n in sorted(directs):
         if n > args.max_n or not os.path.exists(os.path.join(args.points_dir, f"points_{n}.f64")):
@@ -67,26 +163,38 @@ def main():
         m = int(directs[n]["err_targets"])
         idx = np.arange(n) if m == n else ((np.arange(m) + 0.5) * (n / m)).astype(np.int64)
         ref = direct_at(p, f, idx)
-        for tol in [float(t) for t in args.tols.split(",")]:
-            t0 = time.perf_counter()
-            out = fmm3dpy.stfmm3d(eps=tol, sources=p.T.copy(), stoklet=f.T.copy(), ifppreg=1)
-            t = time.perf_counter() - t0
-            pot = np.asarray(out.pot).reshape(3, n).T
-            e = pot[idx] - ref
-            l2 = np.linalg.norm(e) / np.linalg.norm(ref)
-            mx = np.max(np.linalg.norm(e, axis=1)) / np.max(np.linalg.norm(ref, axis=1))
-            print(f"fmm3d n {n:8d} eps {tol:.0e}: {t:8.3f} s relL2 {l2:.2e} max {mx:.2e}")
-            r = {k: "" for k in fieldnames}
-            r.update(impl="fmm3dpy_2.1.0_1thread", kernel="oseen", points="disc", n=n, tol=f"{tol:e}",
-                     t_first_s=f"{t:.5f}", t_eval_s=f"{t:.5f}", rel_l2=f"{l2:.3e}", rel_max=f"{mx:.3e}",
-                     err_targets=m, direct_estimated=directs[n]["direct_estimated"],
-                     machine=directs[n]["machine"] + "; fmm3dpy wheel")
-            new.append(r)
-    rows = [r for r in rows if not r["impl"].startswith("fmm3dpy")] + new
+        for name, call, build, note in impls:
+            for tol_s in args.tols.split(","):
+                tol = float(tol_s)
+                ts = []
+                for _ in range(max(1, args.repeat)):
+                    t0 = time.perf_counter()
+                    pot = call(tol, p, f)
+                    ts.append(time.perf_counter() - t0)
+                t_first, t_eval = ts[0], min(ts[1:]) if len(ts) > 1 else ts[0]
+                e = pot[idx] - ref
+                l2 = np.linalg.norm(e) / np.linalg.norm(ref)
+                mx = np.max(np.linalg.norm(e, axis=1)) / np.max(np.linalg.norm(ref, axis=1))
+                print(f"{name} n {n:8d} eps {tol:.0e}: first {t_first:8.3f} s, repeat {t_eval:8.3f} s, "
+                      f"relL2 {l2:.2e} max {mx:.2e} ({m} targets)")
+                r = {k: "" for k in fieldnames}
+                r.update(impl=name, kernel="oseen", points="disc", n=n, tol=tol_s.strip(),
+                         t_first_s=f"{t_first:.5f}", t_eval_s=f"{t_eval:.5f}", rel_l2=f"{l2:.3e}",
+                         rel_max=f"{mx:.3e}", err_targets=m, direct_estimated=directs[n]["direct_estimated"],
+                         machine=directs[n]["machine"] + "; " + note)
+                if has_run:
+                    r.update(run=run, build=build)
+                new.append(r)
+    key = lambda r: (r.get("run"), r["impl"], int(r["n"]), float(r["tol"]) if r["tol"] else None)
+    done = {key(r) for r in new}
+    rows = [r for r in rows if key(r) not in done] + new
     with open(args.csv, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=fieldnames)
         w.writeheader()
         w.writerows(rows)
+    print("wrote", args.csv)
+    if args.no_plot:
+        return
     try:
         import matplotlib
         matplotlib.use("Agg")
@@ -94,16 +202,22 @@ def main():
     except ImportError:
         print("matplotlib not available: no PNG")
         return
+    if has_run:
+        rows = [r for r in rows if r["run"] == run]
     fig, ax = plt.subplots(figsize=(8, 5.5))
     ns = sorted({int(r["n"]) for r in rows if r["impl"] != "direct"})
+    peers = sorted({r["impl"] for r in rows if r["impl"].startswith("fmm3d")})
+    styles = [("s", ":"), ("^", "-."), ("v", "--"), ("D", ":")]
     cmap = plt.get_cmap("tab10")
     for i, n in enumerate(ns):
-        for impl, mk, ls in [("lamina_fmm", "o", "-"), ("fmm3dpy_2.1.0_1thread", "s", ":")]:
+        for j, impl in enumerate(["lamina_fmm"] + peers):
+            mk, ls = ("o", "-") if j == 0 else styles[(j - 1) % len(styles)]
             sel = [r for r in rows if r["impl"] == impl and int(r["n"]) == n and float(r["rel_l2"]) > 0]
             if sel:
                 sel.sort(key=lambda r: float(r["rel_l2"]))
+                label = "lamina" if j == 0 else impl
                 ax.loglog([float(r["rel_l2"]) for r in sel], [float(r["t_eval_s"]) for r in sel], mk + ls,
-                          color=cmap(i), label=f"{'lamina' if impl == 'lamina_fmm' else 'FMM3D'} N={n}")
+                          color=cmap(i), label=f"{label} N={n}")
         if n in directs:
             ax.axhline(float(directs[n]["t_eval_s"]), color=cmap(i), ls="--", lw=0.8)
     ax.set_xlabel("relative L2 error vs direct sum")
@@ -113,7 +227,7 @@ def main():
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     fig.savefig(args.png, dpi=120)
-    print("wrote", args.csv, args.png)
+    print("wrote", args.png)
 
 
 if __name__ == "__main__":
