@@ -30,6 +30,7 @@ When the CSV has `run,build` columns, the lamina rows of `--run` (default: the r
 import argparse
 import csv
 import ctypes
+import hashlib
 import os
 import time
 
@@ -42,19 +43,48 @@ def load(points_dir, n):
     return p, f
 
 
-def direct_at(p, f, idx):
-    """Oseen sum at p[idx] from all points (self term skipped), numpy, in blocks."""
+def direct_at(p, f, idx, pairs=1 << 18):
+    """Oseen sum at p[idx] from all points (self term skipped), numpy, in blocks of at most
+    `pairs` target-source pairs (a few MB of temporaries, cache-sized, also at N = 1e6)."""
     out = np.zeros((len(idx), 3))
     inv8pi = 1.0 / (8.0 * np.pi)
-    for s in range(0, len(idx), 256):
-        t = p[idx[s:s + 256]]
-        d = t[:, None, :] - p[None, :, :]
-        r2 = np.einsum("ijk,ijk->ij", d, d)
-        with np.errstate(divide="ignore"):
-            ir = np.where(r2 > 0, 1.0 / np.sqrt(r2), 0.0)
-        df = np.einsum("ijk,jk->ij", d, f)
-        out[s:s + 256] = inv8pi * (ir @ f + np.einsum("ij,ijk->ik", df * ir ** 3, d))
-    return out
+    n = len(p)
+    px, py, pz = (np.ascontiguousarray(p[:, k]) for k in range(3))
+    fx, fy, fz = (np.ascontiguousarray(f[:, k]) for k in range(3))
+    bt = max(1, min(256, pairs // n))
+    bs = min(n, max(1, pairs // bt))
+    for s in range(0, len(idx), bt):
+        t = p[idx[s:s + bt]]
+        for a in range(0, n, bs):
+            sl = slice(a, a + bs)
+            dx = t[:, 0:1] - px[None, sl]
+            dy = t[:, 1:2] - py[None, sl]
+            dz = t[:, 2:3] - pz[None, sl]
+            r2 = dx * dx + dy * dy + dz * dz
+            with np.errstate(divide="ignore"):
+                ir = 1.0 / np.sqrt(r2)
+            ir[r2 == 0] = 0.0
+            df = (dx * fx[sl] + dy * fy[sl] + dz * fz[sl]) * (ir * ir * ir)
+            out[s:s + bt, 0] += ir @ fx[sl] + np.einsum("ij,ij->i", df, dx)
+            out[s:s + bt, 1] += ir @ fy[sl] + np.einsum("ij,ij->i", df, dy)
+            out[s:s + bt, 2] += ir @ fz[sl] + np.einsum("ij,ij->i", df, dz)
+    return inv8pi * out
+
+
+def reference(points_dir, p, f, idx):
+    """direct_at, cached in points_dir under a hash of the points, forces and targets."""
+    h = hashlib.sha1(p.tobytes() + f.tobytes() + idx.tobytes()).hexdigest()[:12]
+    path = os.path.join(points_dir, f"direct_{len(p)}_{len(idx)}_{h}.f64")
+    if os.path.exists(path):
+        return np.fromfile(path, dtype="<f8").reshape(len(idx), 3)
+    t0 = time.perf_counter()
+    ref = direct_at(p, f, idx)
+    print(f"numpy direct sum, n {len(p)} on {len(idx)} targets: {time.perf_counter() - t0:.1f} s (cached in {path})")
+    try:
+        ref.astype("<f8").tofile(path)
+    except OSError:
+        pass
+    return ref
 
 
 class Fmm3dLib:
@@ -162,7 +192,7 @@ def main():
         p, f = load(args.points_dir, n)
         m = int(directs[n]["err_targets"])
         idx = np.arange(n) if m == n else ((np.arange(m) + 0.5) * (n / m)).astype(np.int64)
-        ref = direct_at(p, f, idx)
+        ref = reference(args.points_dir, p, f, idx)
         for name, call, build, note in impls:
             for tol_s in args.tols.split(","):
                 tol = float(tol_s)
