@@ -60,7 +60,7 @@ if [ ! -f "$SDIST" ]; then
         echo "downloading $SDIST_URL -> $SDIST"
         curl -sSfL -o "$SDIST.part" "$SDIST_URL" && mv "$SDIST.part" "$SDIST"
     else
-        skip "sdist $SDIST missing; get it with --download, or: curl -LO $SDIST_URL (sha256 $SDIST_SHA256), or: pip download fmm3dpy==2.1.0 --no-binary :all: --no-deps --no-build-isolation"
+        skip "sdist $SDIST missing; get it with --download, or: curl -LO $SDIST_URL (sha256 $SDIST_SHA256); pip download --no-binary fails to keep it (meson-python metadata step)"
     fi
 fi
 echo "$SDIST_SHA256  $SDIST" | sha256sum -c --quiet - || { echo "sha256 mismatch for $SDIST" >&2; exit 1; }

@@ -92,6 +92,8 @@ class Fmm3dLib:
     integer*8). Stokeslets only, velocity at the sources, no targets."""
 
     def __init__(self, path, threads):
+        if not os.path.exists(path):
+            raise SystemExit(f"{path} not found: build it with benches/fmm3d_build.sh (see validation/fmm/fmm3d_source.md)")
         self.lib = ctypes.CDLL(os.path.abspath(path))
         self.lib.omp_set_num_threads(ctypes.c_int(threads))
         self.threads = self.lib.omp_get_max_threads()
