@@ -164,6 +164,24 @@ pub(crate) trait PairKernel: Sync {
     /// Exact velocity for a special pair.
     fn special(&self, dx: f64, dy: f64, dz: f64, fx: f64, fy: f64, fz: f64) -> (f64, f64, f64);
 
+    /// True for kernels whose regular pairs are exactly the Oseen tensor
+    /// `G = (I / r + d d^T / r^3) / (8 pi)` (Oseen, and the regularized Stokeslet beyond
+    /// `S_FAR`). Their chunks run through [`oseen_chunk`], which takes `1 / sqrt(r^2)` from an
+    /// [`InvSqrt`] strategy for all the chunk's lanes at once (on AVX-512 the 14-bit estimate
+    /// and two Newton steps instead of a square root and a division). [`oseen_chunk`] repeats
+    /// the operations of these kernels' [`PairKernel::regular`] in the same order, so with
+    /// [`ExactInvSqrt`] (baseline and AVX2 CPUs, or `LAMINA_EXACT_RSQRT=1`) the sums are the
+    /// per-pair ones bit for bit.
+    const OSEEN_REGULAR: bool = false;
+
+    /// For [`PairKernel::OSEEN_REGULAR`] kernels: whether the pair at squared distance `r2`
+    /// contributes nothing to the regular sum (`drop`) and whether it is special (then it must
+    /// also be dropped).
+    #[inline(always)]
+    fn oseen_guard(&self, _r2: f64) -> (bool, bool) {
+        (false, false)
+    }
+
     /// Add the special pairs `idx` (indices into `s`, ascending) to the lane sums (pair `m` of
     /// the list goes to lane `m % LANES`). The default visits them one by one with
     /// [`PairKernel::special`]; a kernel may override it with a branch-free batched version.
@@ -275,12 +293,146 @@ pub(crate) struct Lanes {
 /// Sources per chunk of the inner loop (also the number of partial-sum lanes).
 pub(crate) const LANES: usize = 16;
 
+/// How a chunk's lanes get `1 / sqrt(x)` ([`oseen_chunk`]).
+pub(crate) trait InvSqrt {
+    fn lanes(x: &[f64; LANES]) -> [f64; LANES];
+}
+
+/// `1.0 / x.sqrt()`, correctly rounded square root then division (every CPU).
+pub(crate) struct ExactInvSqrt;
+
+impl InvSqrt for ExactInvSqrt {
+    #[inline(always)]
+    fn lanes(x: &[f64; LANES]) -> [f64; LANES] {
+        std::array::from_fn(|l| 1.0 / x[l].sqrt())
+    }
+}
+
+/// AVX-512 only: `vrsqrt14pd` (relative error below `2^-14`, Intel's bound) refined by two
+/// Newton steps `y <- y + y (1/2 - (x/2) y^2)`, each of which squares the relative error
+/// (times 3/2): `2^-14 -> 4e-9 -> 3e-17`, so the result is the exact `1/sqrt(x)` to a few ulps
+/// (measured: max relative deviation from [`ExactInvSqrt`] 3.4e-16 over 2e6 values spread
+/// log-uniformly over 1e-320 .. 1e308, kernels test `rsqrt14_newton_is_accurate`). Valid for
+/// every positive `x`, subnormals included (scaled into the normal range first); `inf` gives
+/// `1/sqrt(f64::MAX)` ~ 7e-155 instead of 0, and NaN stays NaN (the callers pass 1.0 in place
+/// of 0). On Skylake-class cores the square
+/// root and the division (about 28 cycles of throughput per 8 lanes) dominated the Oseen pair
+/// loop; these are 1 estimate and 6 multiply-adds. Deterministic on a given CPU: the same
+/// inputs give the same bits on every run and thread count.
+#[cfg(target_arch = "x86_64")]
+pub(crate) struct Rsqrt14Newton;
+
+#[cfg(target_arch = "x86_64")]
+impl InvSqrt for Rsqrt14Newton {
+    #[inline(always)]
+    fn lanes(x: &[f64; LANES]) -> [f64; LANES] {
+        use std::arch::x86_64::*;
+        let mut y = [0.0f64; LANES];
+        for k in 0..LANES / 8 {
+            // SAFETY: only reached from the `#[target_feature(enable = "avx512f", ..)]` entry
+            // points, which run after the feature was detected; 8 in-bounds lanes per access.
+            // (Written with intrinsics: as plain lane loops the Newton steps were not vectorized.)
+            unsafe {
+                // min(MAX, x): an infinite r^2 gives 1/sqrt(MAX) ~ 7e-155 (effectively the
+                // exact 0) instead of a NaN from inf * 0 in the Newton step; a NaN stays NaN
+                // (`vminpd` returns its second operand when either is NaN).
+                let v = _mm512_min_pd(_mm512_set1_pd(f64::MAX), _mm512_loadu_pd(x.as_ptr().add(8 * k)));
+                // Subnormal x (the estimate is poor there, and x / 2 loses bits): scaled by
+                // 2^104 into the normal range, the result scaled back by 2^52.
+                let tiny = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(v, _mm512_set1_pd(f64::MIN_POSITIVE));
+                let v = _mm512_mask_mul_pd(v, tiny, v, _mm512_set1_pd(f64::from_bits((1023 + 104) << 52)));
+                let h = _mm512_mul_pd(v, _mm512_set1_pd(0.5));
+                let half = _mm512_set1_pd(0.5);
+                let mut r = _mm512_rsqrt14_pd(v);
+                for _ in 0..2 {
+                    let e = _mm512_fnmadd_pd(_mm512_mul_pd(h, r), r, half);
+                    r = _mm512_fmadd_pd(r, e, r);
+                }
+                let r = _mm512_mask_mul_pd(r, tiny, r, _mm512_set1_pd(f64::from_bits((1023 + 52) << 52)));
+                _mm512_storeu_pd(y.as_mut_ptr().add(8 * k), r);
+            }
+        }
+        y
+    }
+}
+
+/// [`Rsqrt14Newton`] on 16 values when this CPU has AVX-512 (None otherwise): for the
+/// accuracy test.
+#[doc(hidden)]
+pub fn inv_sqrt_fast_lanes(x: &[f64; LANES]) -> Option<[f64; LANES]> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
+        unsafe fn go(x: &[f64; LANES]) -> [f64; LANES] {
+            Rsqrt14Newton::lanes(x)
+        }
+        if simd_level() == "avx512" {
+            // SAFETY: the features were detected at run time on this CPU.
+            return Some(unsafe { go(x) });
+        }
+    }
+    let _ = x;
+    None
+}
+
+/// The regular pairs of one chunk of an [`PairKernel::OSEEN_REGULAR`] kernel, added to `acc`
+/// (and, when `back` is given, `G(d) g` to `back`'s lanes: the two-way loop's second output).
+/// Returns whether any pair of the chunk is special. The operations and their order are those
+/// of [`PairKernel::regular`], so with [`ExactInvSqrt`] the sums are bitwise the per-pair ones.
+#[inline(always)]
+#[allow(clippy::type_complexity)]
+pub(crate) fn oseen_chunk<P: PairKernel, R: InvSqrt>(
+    p: &P,
+    t: Vec3,
+    c: &Chunk<'_>,
+    acc: &mut Lanes,
+    back: Option<(Vec3, &mut [f64; LANES], &mut [f64; LANES], &mut [f64; LANES])>,
+) -> bool {
+    let mut d = [[0.0f64; LANES]; 3];
+    let mut r2g = [0.0f64; LANES];
+    let mut drop = [false; LANES];
+    let mut any = false;
+    for l in 0..LANES {
+        let (dx, dy, dz) = (t[0] - c.x[l], t[1] - c.y[l], t[2] - c.z[l]);
+        let r2 = dx * dx + dy * dy + dz * dz;
+        let (dr, sp) = p.oseen_guard(r2);
+        d[0][l] = dx;
+        d[1][l] = dy;
+        d[2][l] = dz;
+        r2g[l] = if dr { 1.0 } else { r2 };
+        drop[l] = dr;
+        any |= sp;
+    }
+    let inv = R::lanes(&r2g);
+    let mut a = [0.0f64; LANES];
+    let mut ir2 = [0.0f64; LANES];
+    for l in 0..LANES {
+        let inv_r = if drop[l] { 0.0 } else { inv[l] };
+        a[l] = crate::INV_8PI * inv_r;
+        ir2[l] = inv_r;
+        let b = (c.fx[l] * d[0][l] + c.fy[l] * d[1][l] + c.fz[l] * d[2][l]) * a[l] * inv_r * inv_r;
+        acc.x[l] += a[l] * c.fx[l] + b * d[0][l];
+        acc.y[l] += a[l] * c.fy[l] + b * d[1][l];
+        acc.z[l] += a[l] * c.fz[l] + b * d[2][l];
+    }
+    if let Some((g, ox, oy, oz)) = back {
+        for l in 0..LANES {
+            let inv_r = ir2[l];
+            let b = (g[0] * d[0][l] + g[1] * d[1][l] + g[2] * d[2][l]) * a[l] * inv_r * inv_r;
+            ox[l] += a[l] * g[0] + b * d[0][l];
+            oy[l] += a[l] * g[1] + b * d[1][l];
+            oz[l] += a[l] * g[2] + b * d[2][l];
+        }
+    }
+    any
+}
+
 /// The velocity at one target. Regular pairs are summed over fixed lanes in a fixed order;
 /// special pairs are collected (in index order) into `special` and evaluated afterwards in
 /// batches; then the lanes are added in a fixed order: the result depends only on the inputs,
 /// never on threads.
 #[inline(always)]
-fn target_sum<P: PairKernel>(p: &P, t: Vec3, s: &Sources<'_>, special: &mut Vec<usize>) -> Vec3 {
+fn target_sum<P: PairKernel, R: InvSqrt>(p: &P, t: Vec3, s: &Sources<'_>, special: &mut Vec<usize>) -> Vec3 {
     let n = s.len();
     let mut acc = Lanes { x: [0.0f64; LANES], y: [0.0f64; LANES], z: [0.0f64; LANES] };
     let mut count = 0usize;
@@ -289,12 +441,16 @@ fn target_sum<P: PairKernel>(p: &P, t: Vec3, s: &Sources<'_>, special: &mut Vec<
     while j0 < nfull {
         let c = Chunk::at(s, j0);
         let mut any = false;
-        for l in 0..LANES {
-            let (u, v, w, sp) = p.regular(t[0] - c.x[l], t[1] - c.y[l], t[2] - c.z[l], c.fx[l], c.fy[l], c.fz[l]);
-            acc.x[l] += u;
-            acc.y[l] += v;
-            acc.z[l] += w;
-            any |= sp;
+        if P::OSEEN_REGULAR {
+            any = oseen_chunk::<P, R>(p, t, &c, &mut acc, None);
+        } else {
+            for l in 0..LANES {
+                let (u, v, w, sp) = p.regular(t[0] - c.x[l], t[1] - c.y[l], t[2] - c.z[l], c.fx[l], c.fy[l], c.fz[l]);
+                acc.x[l] += u;
+                acc.y[l] += v;
+                acc.z[l] += w;
+                any |= sp;
+            }
         }
         if any {
             count = compact_specials(p, t, &c, j0, special, count);
@@ -376,10 +532,10 @@ fn lane_sum(a: &[f64; LANES]) -> f64 {
 }
 
 #[inline(always)]
-fn block_generic<P: PairKernel>(p: &P, targets: &[Vec3], s: &Sources<'_>, out: &mut [Vec3]) {
+fn block_generic<P: PairKernel, R: InvSqrt>(p: &P, targets: &[Vec3], s: &Sources<'_>, out: &mut [Vec3]) {
     let mut special = Vec::with_capacity(256);
     for (t, o) in targets.iter().zip(out.iter_mut()) {
-        let u = target_sum(p, *t, s, &mut special);
+        let u = target_sum::<P, R>(p, *t, s, &mut special);
         o[0] += u[0];
         o[1] += u[1];
         o[2] += u[2];
@@ -389,13 +545,17 @@ fn block_generic<P: PairKernel>(p: &P, targets: &[Vec3], s: &Sources<'_>, out: &
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
 unsafe fn block_avx512<P: PairKernel>(p: &P, targets: &[Vec3], s: &Sources<'_>, out: &mut [Vec3]) {
-    block_generic(p, targets, s, out)
+    if fast_inv_sqrt() {
+        block_generic::<P, Rsqrt14Newton>(p, targets, s, out)
+    } else {
+        block_generic::<P, ExactInvSqrt>(p, targets, s, out)
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn block_avx2<P: PairKernel>(p: &P, targets: &[Vec3], s: &Sources<'_>, out: &mut [Vec3]) {
-    block_generic(p, targets, s, out)
+    block_generic::<P, ExactInvSqrt>(p, targets, s, out)
 }
 
 /// The instruction set the direct sums use on this CPU (`"avx512"`, `"avx2"` or `"baseline"`).
@@ -418,6 +578,13 @@ pub fn simd_level() -> &'static str {
     "baseline"
 }
 
+/// Whether the AVX-512 loops take `1/sqrt` from [`Rsqrt14Newton`] (the default) rather than
+/// [`ExactInvSqrt`]; `LAMINA_EXACT_RSQRT=1` selects the exact one (for comparisons). Read once.
+pub fn fast_inv_sqrt() -> bool {
+    static FAST: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *FAST.get_or_init(|| std::env::var_os("LAMINA_EXACT_RSQRT").is_none_or(|v| v.is_empty() || v == "0"))
+}
+
 /// Serial accumulation `out[t] += sum_s G(targets[t] - s) f_s`, dispatched on CPU features.
 pub(crate) fn accumulate_pairs<P: PairKernel>(p: &P, targets: &[Vec3], s: Sources<'_>, out: &mut [Vec3]) {
     s.check();
@@ -432,7 +599,7 @@ pub(crate) fn accumulate_pairs<P: PairKernel>(p: &P, targets: &[Vec3], s: Source
             _ => {}
         }
     }
-    block_generic(p, targets, &s, out)
+    block_generic::<P, ExactInvSqrt>(p, targets, &s, out)
 }
 
 /// Points of `b` per block of the two-way sum (a multiple of [`LANES`]). A block's positions and
@@ -461,12 +628,18 @@ pub(crate) const MUTUAL_ROWS: usize = 1;
 /// over `i` in order. Equal to two one-way sums to round-off (tested at 1e-13 relative).
 /// Serial and deterministic.
 #[inline(always)]
-fn mutual_generic<P: PairKernel>(p: &P, a: &Sources<'_>, b: &Sources<'_>, out_a: &mut [Vec3], out_b: &mut [Vec3]) {
-    mutual_blocked::<P, MUTUAL_ROWS>(p, a, b, out_a, out_b)
+fn mutual_generic<P: PairKernel, R: InvSqrt>(
+    p: &P,
+    a: &Sources<'_>,
+    b: &Sources<'_>,
+    out_a: &mut [Vec3],
+    out_b: &mut [Vec3],
+) {
+    mutual_blocked::<P, R, MUTUAL_ROWS>(p, a, b, out_a, out_b)
 }
 
 #[inline(always)]
-fn mutual_blocked<P: PairKernel, const ROWS: usize>(
+fn mutual_blocked<P: PairKernel, R: InvSqrt, const ROWS: usize>(
     p: &P,
     a: &Sources<'_>,
     b: &Sources<'_>,
@@ -481,11 +654,11 @@ fn mutual_blocked<P: PairKernel, const ROWS: usize>(
         let mut ob = [[0.0f64; MUTUAL_BLOCK]; 3];
         let mut i = 0;
         while i + ROWS <= a.len() {
-            mutual_rows::<P, ROWS>(p, a, i, &bb, &mut ob, &mut special, out_a);
+            mutual_rows::<P, R, ROWS>(p, a, i, &bb, &mut ob, &mut special, out_a);
             i += ROWS;
         }
         while i < a.len() {
-            mutual_rows::<P, 1>(p, a, i, &bb, &mut ob, (&mut special[..1]).try_into().unwrap(), out_a);
+            mutual_rows::<P, R, 1>(p, a, i, &bb, &mut ob, (&mut special[..1]).try_into().unwrap(), out_a);
             i += 1;
         }
         for (j, o) in out_b[jb..je].iter_mut().enumerate() {
@@ -501,7 +674,7 @@ fn mutual_blocked<P: PairKernel, const ROWS: usize>(
 /// sums over the block go to `out_a`, their fields at the block's points to `ob`.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)]
-fn mutual_rows<P: PairKernel, const R: usize>(
+fn mutual_rows<P: PairKernel, Q: InvSqrt, const R: usize>(
     p: &P,
     a: &Sources<'_>,
     i0: usize,
@@ -548,18 +721,22 @@ fn mutual_rows<P: PairKernel, const R: usize>(
         let oy: &mut [f64; LANES] = (&mut oby[j0..j0 + LANES]).try_into().unwrap();
         let oz: &mut [f64; LANES] = (&mut obz[j0..j0 + LANES]).try_into().unwrap();
         let mut any = [false; R];
-        for l in 0..LANES {
-            for r in 0..R {
-                let (dx, dy, dz) = (t[r][0] - c.x[l], t[r][1] - c.y[l], t[r][2] - c.z[l]);
-                let (u, v, w, sp) = p.regular(dx, dy, dz, c.fx[l], c.fy[l], c.fz[l]);
-                let (u2, v2, w2, _) = p.regular(dx, dy, dz, g[r][0], g[r][1], g[r][2]);
-                acc[r].x[l] += u;
-                acc[r].y[l] += v;
-                acc[r].z[l] += w;
-                ox[l] += u2;
-                oy[l] += v2;
-                oz[l] += w2;
-                any[r] |= sp;
+        if P::OSEEN_REGULAR && R == 1 {
+            any[0] = oseen_chunk::<P, Q>(p, t[0], &c, &mut acc[0], Some((g[0], ox, oy, oz)));
+        } else {
+            for l in 0..LANES {
+                for r in 0..R {
+                    let (dx, dy, dz) = (t[r][0] - c.x[l], t[r][1] - c.y[l], t[r][2] - c.z[l]);
+                    let (u, v, w, sp) = p.regular(dx, dy, dz, c.fx[l], c.fy[l], c.fz[l]);
+                    let (u2, v2, w2, _) = p.regular(dx, dy, dz, g[r][0], g[r][1], g[r][2]);
+                    acc[r].x[l] += u;
+                    acc[r].y[l] += v;
+                    acc[r].z[l] += w;
+                    ox[l] += u2;
+                    oy[l] += v2;
+                    oz[l] += w2;
+                    any[r] |= sp;
+                }
             }
         }
         for r in 0..R {
@@ -665,13 +842,17 @@ fn mutual_old_generic<P: PairKernel>(p: &P, a: &Sources<'_>, b: &Sources<'_>, ou
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
 unsafe fn mutual_avx512<P: PairKernel>(p: &P, a: &Sources<'_>, b: &Sources<'_>, oa: &mut [Vec3], ob: &mut [Vec3]) {
-    mutual_generic(p, a, b, oa, ob)
+    if fast_inv_sqrt() {
+        mutual_generic::<P, Rsqrt14Newton>(p, a, b, oa, ob)
+    } else {
+        mutual_generic::<P, ExactInvSqrt>(p, a, b, oa, ob)
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn mutual_avx2<P: PairKernel>(p: &P, a: &Sources<'_>, b: &Sources<'_>, oa: &mut [Vec3], ob: &mut [Vec3]) {
-    mutual_generic(p, a, b, oa, ob)
+    mutual_generic::<P, ExactInvSqrt>(p, a, b, oa, ob)
 }
 
 /// [`mutual_generic`], dispatched on CPU features like [`accumulate_pairs`].
@@ -695,7 +876,7 @@ pub(crate) fn mutual_pairs<P: PairKernel>(
             _ => {}
         }
     }
-    mutual_generic(p, &a, &b, out_a, out_b)
+    mutual_generic::<P, ExactInvSqrt>(p, &a, &b, out_a, out_b)
 }
 
 /// Comparison bench only: variant 0 the previous unblocked one-row two-way loop, 1 the blocked
@@ -710,17 +891,28 @@ pub fn mutual_variant(
     ob: &mut [Vec3],
 ) {
     #[inline(always)]
-    fn run<P: PairKernel>(p: &P, v: usize, a: &Sources<'_>, b: &Sources<'_>, oa: &mut [Vec3], ob: &mut [Vec3]) {
+    fn run<P: PairKernel, R: InvSqrt>(
+        p: &P,
+        v: usize,
+        a: &Sources<'_>,
+        b: &Sources<'_>,
+        oa: &mut [Vec3],
+        ob: &mut [Vec3],
+    ) {
         match v {
             0 => mutual_old_generic(p, a, b, oa, ob),
-            1 => mutual_blocked::<P, 1>(p, a, b, oa, ob),
-            _ => mutual_blocked::<P, 2>(p, a, b, oa, ob),
+            1 => mutual_blocked::<P, R, 1>(p, a, b, oa, ob),
+            _ => mutual_blocked::<P, R, 2>(p, a, b, oa, ob),
         }
     }
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
     unsafe fn v512<P: PairKernel>(p: &P, v: usize, a: &Sources<'_>, b: &Sources<'_>, oa: &mut [Vec3], ob: &mut [Vec3]) {
-        run(p, v, a, b, oa, ob)
+        if fast_inv_sqrt() {
+            run::<P, Rsqrt14Newton>(p, v, a, b, oa, ob)
+        } else {
+            run::<P, ExactInvSqrt>(p, v, a, b, oa, ob)
+        }
     }
     fn go<P: PairKernel>(p: &P, v: usize, a: &Sources<'_>, b: &Sources<'_>, oa: &mut [Vec3], ob: &mut [Vec3]) {
         #[cfg(target_arch = "x86_64")]
@@ -728,7 +920,7 @@ pub fn mutual_variant(
             // SAFETY: the features were detected at run time on this CPU.
             return unsafe { v512(p, v, a, b, oa, ob) };
         }
-        run(p, v, a, b, oa, ob)
+        run::<P, ExactInvSqrt>(p, v, a, b, oa, ob)
     }
     match spec {
         crate::KernelSpec::Oseen => go(&crate::Oseen, variant, &a, &b, oa, ob),

@@ -40,8 +40,8 @@ pub mod series;
 
 pub use brinkman::Brinkman;
 pub use direct::{
-    accumulate_dyn, accumulate_symmetric, accumulate_symmetric_blocked, morton_order, mutual_variant,
-    simd_level as direct_simd_level, Sources, SourcesBuf, SYM_BLOCK, SYM_MIN_POINTS,
+    accumulate_dyn, accumulate_symmetric, accumulate_symmetric_blocked, fast_inv_sqrt, inv_sqrt_fast_lanes,
+    morton_order, mutual_variant, simd_level as direct_simd_level, Sources, SourcesBuf, SYM_BLOCK, SYM_MIN_POINTS,
 };
 pub use oseen::Oseen;
 pub use regularized::Regularized;

@@ -23,6 +23,12 @@ impl PairKernel for Oseen {
     fn special(&self, _: f64, _: f64, _: f64, _: f64, _: f64, _: f64) -> (f64, f64, f64) {
         (0.0, 0.0, 0.0)
     }
+    const OSEEN_REGULAR: bool = true;
+    /// Coincident points contribute nothing (no self term); no pair is special.
+    #[inline(always)]
+    fn oseen_guard(&self, r2: f64) -> (bool, bool) {
+        (r2 == 0.0, false)
+    }
 }
 
 impl Kernel for Oseen {

@@ -157,6 +157,14 @@ impl PairKernel for Regularized {
         let b = (fx * dx + fy * dy + fz * dz) * a * inv_r * inv_r;
         (a * fx + b * dx, a * fy + b * dy, a * fz + b * dz, special)
     }
+    const OSEEN_REGULAR: bool = true;
+    /// Pairs closer than `S_FAR / kappa` are special (series or closed form), dropped from the
+    /// Oseen sum.
+    #[inline(always)]
+    fn oseen_guard(&self, r2: f64) -> (bool, bool) {
+        let special = self.kappa * self.kappa * r2 < S_FAR2;
+        (special, special)
+    }
     #[inline(never)]
     fn special(&self, dx: f64, dy: f64, dz: f64, fx: f64, fy: f64, fz: f64) -> (f64, f64, f64) {
         let (a, b) = self.coefficients(dx * dx + dy * dy + dz * dz);

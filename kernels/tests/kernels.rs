@@ -656,3 +656,43 @@ fn symmetric_sum_is_bitwise_identical_for_1_2_3_threads() {
         }
     }
 }
+
+/// The AVX-512 reciprocal square root (estimate + two Newton steps) against `1 / sqrt(x)`: a few
+/// ulps over the whole positive range, subnormals included; `inf` gives a tiny finite value and
+/// NaN stays NaN. Skipped (with a message) on CPUs without AVX-512.
+#[test]
+fn rsqrt14_newton_is_accurate() {
+    let mut rng = ChaCha8Rng::seed_from_u64(77);
+    let mut x = [0.0f64; 16];
+    if inv_sqrt_fast_lanes(&x).is_none() {
+        eprintln!("no AVX-512 on this CPU: the fast reciprocal square root is not used, not tested");
+        return;
+    }
+    let mut worst = 0.0f64;
+    for _ in 0..125_000 {
+        for v in x.iter_mut() {
+            *v = 10f64.powf(rng.gen_range(-320.0..308.0));
+        }
+        let y = inv_sqrt_fast_lanes(&x).unwrap();
+        for (a, b) in x.iter().zip(&y) {
+            let e = 1.0 / a.sqrt();
+            if (b - e).abs() / e > 1e-15 && worst <= 1e-15 {
+                eprintln!("first bad: x = {a:e}: {b:e} vs {e:e}");
+            }
+            worst = worst.max((b - e).abs() / e);
+        }
+    }
+    assert!(worst < 1e-15, "worst relative deviation {worst:e}");
+    eprintln!("rsqrt14 + 2 Newton steps: worst relative deviation {worst:e} over 2e6 values");
+    let mut s = [1.0f64; 16];
+    s[0] = f64::INFINITY;
+    s[1] = f64::NAN;
+    s[2] = f64::MAX;
+    s[3] = f64::MIN_POSITIVE / 1024.0;
+    let y = inv_sqrt_fast_lanes(&s).unwrap();
+    assert!(y[0].is_finite() && y[0] >= 0.0 && y[0] < 1e-150, "inf -> {}", y[0]);
+    assert!(y[1].is_nan(), "NaN -> {}", y[1]);
+    assert!((y[2] * f64::MAX.sqrt() - 1.0).abs() < 1e-15, "MAX -> {}", y[2]);
+    assert!((y[3] * s[3].sqrt() - 1.0).abs() < 1e-15, "subnormal -> {}", y[3]);
+    assert!(y[4..].iter().all(|&v| v == 1.0), "1 -> {:?}", &y[4..]);
+}
