@@ -91,6 +91,25 @@ for d in sorted(glob.glob(os.path.join(R, "oop", "*"))):
             name, sc["c"], sc["ca"], float(ob["l"]), float(ob["lz"]), ob.get("mirror_y", "-"), m.get("outcome"), wall(d)))
         oo.append("  rightmost eigenvalues (full spectrum): " + ", ".join(
             fmt_eig(float(e["re"]), float(e["im"]), float(e["out_of_plane"])) for e in ev))
+    elif os.path.exists(os.path.join(d, "newton.csv")):
+        # `lamina steady` without eigenvalues: the state Newton reached
+        ob = list(csv.DictReader(open(os.path.join(d, "observables.csv"))))[-1]
+        oo.append("%s (steady, c = %g, init.noise %s): Ca = %r, outcome %s, %s Newton steps, l = %.6f, dmax = %.6f, area = %.6f, "
+                  "e_elastic = %.6f, lz = %.2e, mirror_x %.2e, mirror_y %.2e; wall %.0f s" % (
+                      name, sc["c"], sc.get("init", {}).get("noise"), sc["ca"], m.get("outcome"), m.get("newton_steps"),
+                      float(ob["l"]), float(ob["dmax"]), float(ob["area"]), float(ob["e_elastic"]), float(ob["lz"]),
+                      float(ob["mirror_x"]), float(ob["mirror_y"]), wall(d)))
+    elif os.path.exists(os.path.join(d, "observables.csv")) and "steps" in m and max(
+            abs(float(x["lz"])) for x in csv.DictReader(open(os.path.join(d, "observables.csv")))) == 0.0:
+        # time stepping of a flat state with an in-plane perturbation (z = 0 exactly): l, the
+        # mirror observables and the elastic energy at the start and the end
+        ob = list(csv.DictReader(open(os.path.join(d, "observables.csv"))))
+        f = lambda r, k: float(r[k])
+        oo.append("%s (run, flat, c = %g, Ca = %r, %s): t = 0 .. %g, l %.6f -> %.6f, e_elastic %.6f -> %.6f, "
+                  "mirror_x %.2e -> %.2e, mirror_y %.2e -> %.2e; wall %.0f s" % (
+                      name, sc["c"], sc["ca"], sc.get("time", {}).get("method"), f(ob[-1], "t"), f(ob[0], "l"), f(ob[-1], "l"),
+                      f(ob[0], "e_elastic"), f(ob[-1], "e_elastic"), f(ob[0], "mirror_x"), f(ob[-1], "mirror_x"),
+                      f(ob[0], "mirror_y"), f(ob[-1], "mirror_y"), wall(d)))
     elif os.path.exists(os.path.join(d, "observables.csv")) and "steps" in m:
         # time stepping from a steady state with a seeded perturbation: the growth rate of lz
         # (least squares on log lz over the outputs of the second half of the run with lz < 5e-3,

@@ -191,5 +191,139 @@ run_steady_case steady_c1e-5_tilted_eigs8 c1e-5_tilted 1e-5 8
 # same with the implicit-explicit stepper (time.method = imex, as ../rectangle-pitchfork's
 # transient_imex)
 run_noise_case noise_c1e-5_tilted_imex steady_c1e-5_tilted 1e-5 6 0.25 imex
+
+# Part 3 (2026-12-17, session 10; results in results/oop/; binary of main at session 10,
+# /work/bin/lamina-s10a). Needs the 2026-12-16 run folders of c3e-4_pitchfork and
+# c1e-5_pitchfork and of c1e-5 (with their frames/: one frame per continuation point, in
+# branch.csv's order) in $OLD (there: /work/runs-paper/rectp_<case>).
+OLD=${OLD:-/work/runs-paper}
+R=validation/rectangle-bifurcation/results/oop
+# ckpt_from_frame RUN I OUT: a folder OUT that init.from reads, its checkpoint.json the node
+# positions of RUN/frames/frame_<I>.vtp (continuation point I of RUN), RUN's checkpoint otherwise
+ckpt_from_frame() {
+  python3 - "$@" <<'PY'
+import json, os, re, shutil, sys
+run, i, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+txt = open(os.path.join(run, "frames", "frame_%05d.vtp" % i)).read()
+v = [float(s) for s in re.search(r'<Points>\s*<DataArray[^>]*>(.*?)</DataArray>', txt, re.S).group(1).split()]
+ck = json.load(open(os.path.join(run, "checkpoint.json")))
+assert len(v) == 3 * len(ck["x"])
+ck["x"] = [v[k:k + 3] for k in range(0, len(v), 3)]
+os.makedirs(out, exist_ok=True)
+json.dump(ck, open(os.path.join(out, "checkpoint.json"), "w"))
+shutil.copy(os.path.join(run, "scene.toml"), os.path.join(out, "scene.toml"))
+PY
+}
+# ckpt_inplane_noise BASE OUT AMP: BASE's final state plus uniform random noise of amplitude
+# AMP * l_min (l_min = 1/16) in x and y only (z untouched: a flat state stays exactly flat, and
+# both mirrors are broken), Python's random.Random(1)
+ckpt_inplane_noise() {
+  python3 - "$@" <<'PY'
+import json, os, random, shutil, sys
+base, out, amp = sys.argv[1], sys.argv[2], float(sys.argv[3])
+ck = json.load(open(os.path.join(base, "checkpoint.json")))
+rng = random.Random(1)
+for p in ck["x"]:
+    p[0] += amp / 16 * (2 * rng.random() - 1); p[1] += amp / 16 * (2 * rng.random() - 1)
+os.makedirs(out, exist_ok=True)
+json.dump(ck, open(os.path.join(out, "checkpoint.json"), "w"))
+shutil.copy(os.path.join(base, "scene.toml"), os.path.join(out, "scene.toml"))
+PY
+}
+ca_of_row() { python3 -c 'import csv,sys; print(list(csv.DictReader(open(sys.argv[1])))[int(sys.argv[2])]["param"])' "$1/branch.csv" "$2"; }
+# keep() NAME: the thinned copy of run folder $W/NAME in results/oop/NAME (no checkpoint, no frames)
+keep() {
+  mkdir -p "$R/$1"
+  for f in branch.csv branch.svg eigenvalues.csv newton.csv observables.csv manifest.json; do
+    [ -f "$W/$1/$f" ] && cp "$W/$1/$f" "$R/$1/"
+  done
+  cp "$W/$1.txt" "$W/$1.log" "$R/$1/" || true
+}
+part3() { [ -z "${ONLY:-}" ] || [[ " $ONLY " == *" $1 "* ]]; }
+# --- Task: the two flat symmetric states at c = 3e-4, Ca = 0.245 ---
+# A: point 0 of the 2026-12-16 c3e-4_pitchfork (l = 5.8384), Newton at its Ca (0 steps expected)
+if part3 s10_A_c3e-4_ca0.245; then
+  ckpt_from_frame "$OLD/rectp_c3e-4_pitchfork" 0 "$W/ckpt_c3e-4_pitchfork_s8_p0"
+  $T $B steady --set ca=0.245 --set c=3e-4 --set init.from="$W/ckpt_c3e-4_pitchfork_s8_p0" $S --out "$W/s10_A_c3e-4_ca0.245" \
+    > "$W/s10_A_c3e-4_ca0.245.txt" 2> "$W/s10_A_c3e-4_ca0.245.log" || echo "lamina failed" >&2; keep s10_A_c3e-4_ca0.245
+fi
+# B: Newton from the flat rest state (default --dt0 0.3), and with --dt0 0.1 and 1
+if part3 s10_rest_c3e-4_ca0.245; then
+  $T $B steady --set ca=0.245 --set c=3e-4 $S --out "$W/s10_rest_c3e-4_ca0.245" \
+    > "$W/s10_rest_c3e-4_ca0.245.txt" 2> "$W/s10_rest_c3e-4_ca0.245.log" || echo "lamina failed" >&2; keep s10_rest_c3e-4_ca0.245
+fi
+for d in 0.1 1; do
+  n=s10_rest_c3e-4_ca0.245_dt0_$d
+  if part3 $n; then
+    $T $B steady --dt0 $d --set ca=0.245 --set c=3e-4 $S --out "$W/$n" > "$W/$n.txt" 2> "$W/$n.log" || echo "lamina failed" >&2; keep $n
+  fi
+done
+# the in-plane eigenvalues at A and B (continue, one point: 4, and 8 at B)
+eig_ip() {  # eig_ip NAME FROM N
+  part3 "$1" || return 0
+  $T $B continue --param ca --from 0.245 --to 0.2451 --max-points 1 --eigs "$3" --eigs-in-plane --branches 1 --set c=3e-4 \
+    --ds 0.05 --ds-max 0.1 --set init.from="$W/$2" $S --out "$W/$1" > "$W/$1.txt" 2> "$W/$1.log" || echo "lamina failed" >&2; keep "$1"
+}
+eig_ip eigip_c3e-4_A ckpt_c3e-4_pitchfork_s8_p0 4
+eig_ip eigip_c3e-4_B s10_rest_c3e-4_ca0.245 4
+eig_ip eigip8_c3e-4_B s10_rest_c3e-4_ca0.245 8
+# perturbed starts: Newton from A and from B with init.noise = 1e-4 l_min (all three components)
+for s in A:s10_A_c3e-4_ca0.245 B:s10_rest_c3e-4_ca0.245; do
+  n=steady_c3e-4_${s%%:*}_noise
+  if part3 $n; then
+    $T $B steady --set ca=0.245 --set c=3e-4 --set init.from="$W/${s#*:}" --set init.noise=1e-4 $S --out "$W/$n" \
+      > "$W/$n.txt" 2> "$W/$n.log" || echo "lamina failed" >&2; keep $n
+  fi
+done
+# time stepping (imex) from B and from A with an in-plane perturbation (1e-2 l_min in x, y):
+# the states stay flat, the mirrors are broken
+for s in B:s10_rest_c3e-4_ca0.245:60 A:s10_A_c3e-4_ca0.245:30; do
+  IFS=: read -r k from tmax <<< "$s"; n=ipnoise_c3e-4_$k
+  if part3 $n; then
+    ckpt_inplane_noise "$W/$from" "$W/ckpt_${k}_ipnoise" 1e-2
+    $T $B run --set time.method=imex --set ca=0.245 --set c=3e-4 --set init.from="$W/ckpt_${k}_ipnoise" --set stop.t_max=$tmax \
+      --set stop.steady_tol=1e-12 --set output.every=0.5 $S --out "$W/$n" > "$W/$n.txt" 2> "$W/$n.log" || echo "lamina failed" >&2; keep $n
+  fi
+done
+# the symmetric branch from Ca = 0.2 with this binary (c3e-4's steps, no eigenvalues)
+if part3 c3e-4_to0.25_s10; then
+  $T $B continue --param ca --from 0.2 --to 0.25 --max-points 10 --eigs 0 --branches 1 --set c=3e-4 --ds 0.05 --ds-max 0.3 $S \
+    --out "$W/c3e-4_to0.25_s10" > "$W/c3e-4_to0.25_s10.txt" 2> "$W/c3e-4_to0.25_s10.log" || echo "lamina failed" >&2; keep c3e-4_to0.25_s10
+fi
+# Newton at Ca = 0.245 from that branch's point at Ca = 0.24618 (its frame 5)
+if part3 steady_c3e-4_from_cont; then
+  ckpt_from_frame "$W/c3e-4_to0.25_s10" 5 "$W/ckpt_c3e-4_to0.25_s10_p5"
+  $T $B steady --set ca=0.245 --set c=3e-4 --set init.from="$W/ckpt_c3e-4_to0.25_s10_p5" $S --out "$W/steady_c3e-4_from_cont" \
+    > "$W/steady_c3e-4_from_cont.txt" 2> "$W/steady_c3e-4_from_cont.log" || echo "lamina failed" >&2; keep steady_c3e-4_from_cont
+fi
+# --- Task: full spectra (6 rightmost) on the c = 1e-5 unstable tilted branch and the middle branch ---
+# the tilted branch again without eigenvalues (c1e-5_tilted's command, 15 points, --eigs 0) from
+# the 2026-12-16 c1e-5_pitchfork's last point, then `steady --eigs 6` at three of its points (their
+# Ca as branch.csv prints it, 10 decimals: Newton takes 1-2 steps)
+if part3 c1e-5_tilted_s10; then
+  $T $B continue --param ca --from 0.2278146806966921 --to 0.19 --max-points 15 --eigs 0 --branches 1 --set c=1e-5 --ds 0.05 \
+    --ds-max 0.3 --set init.from="$OLD/rectp_c1e-5_pitchfork" $S --out "$W/c1e-5_tilted_s10" \
+    > "$W/c1e-5_tilted_s10.txt" 2> "$W/c1e-5_tilted_s10.log" || echo "lamina failed" >&2; keep c1e-5_tilted_s10
+fi
+for i in 10 13 7 11 12; do
+  n=steady_c1e-5_tilted_unst_p$i
+  if part3 $n; then
+    ckpt_from_frame "$W/c1e-5_tilted_s10" $i "$W/ckpt_c1e-5_tilted_s10_p$i"
+    $T $B steady --eigs 6 --set ca="$(ca_of_row "$W/c1e-5_tilted_s10" $i)" --set c=1e-5 --set init.from="$W/ckpt_c1e-5_tilted_s10_p$i" $S \
+      --out "$W/$n" > "$W/$n.txt" 2> "$W/$n.log" || echo "lamina failed" >&2; keep $n
+  fi
+done
+# and the tilted branch's first point, next to the pitchfork: the 2026-12-16 c1e-5_pitchfork's last point itself
+if part3 steady_c1e-5_tilted_unst_p0; then
+  $T $B steady --eigs 6 --set ca=0.2278146806966921 --set c=1e-5 --set init.from="$OLD/rectp_c1e-5_pitchfork" $S \
+    --out "$W/steady_c1e-5_tilted_unst_p0" > "$W/steady_c1e-5_tilted_unst_p0.txt" 2> "$W/steady_c1e-5_tilted_unst_p0.log" \
+    || echo "lamina failed" >&2; keep steady_c1e-5_tilted_unst_p0
+fi
+# the middle symmetric branch: point 9 of the 2026-12-16 c1e-5 (Ca = 0.2235645, l = 8.763)
+if part3 steady_c1e-5_middle_p9; then
+  ckpt_from_frame "$OLD/rectp_c1e-5_eigs" 9 "$W/ckpt_c1e-5_middle_p9"
+  $T $B steady --eigs 6 --set ca="$(ca_of_row "$OLD/rectp_c1e-5_eigs" 9)" --set c=1e-5 --set init.from="$W/ckpt_c1e-5_middle_p9" $S \
+    --out "$W/steady_c1e-5_middle_p9" > "$W/steady_c1e-5_middle_p9.txt" 2> "$W/steady_c1e-5_middle_p9.log" || echo "lamina failed" >&2; keep steady_c1e-5_middle_p9
+fi
 R=validation/rectangle-bifurcation/results
 python3 validation/rectangle-bifurcation/postprocess.py
