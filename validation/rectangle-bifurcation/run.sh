@@ -319,6 +319,22 @@ if part3 steady_c1e-5_tilted_unst_p0; then
     --out "$W/steady_c1e-5_tilted_unst_p0" > "$W/steady_c1e-5_tilted_unst_p0.txt" 2> "$W/steady_c1e-5_tilted_unst_p0.log" \
     || echo "lamina failed" >&2; keep steady_c1e-5_tilted_unst_p0
 fi
+# time stepping (imex) from two of them with init.noise = 1e-4 l_min (all three components): lz
+# grows or decays at the rightmost out-of-plane eigenvalue
+for i in p10 p13; do
+  n=noise_c1e-5_tilted_unst_$i
+  if part3 $n; then
+    $T $B run $S --set time.method=imex --set ca="$(lastca steady_c1e-5_tilted_unst_$i)" --set c=1e-5 \
+      --set init.from="$W/steady_c1e-5_tilted_unst_$i" --set init.noise=1e-4 --set stop.t_max=6 --set stop.steady_tol=1e-12 \
+      --set output.every=0.25 --out "$W/$n" > "$W/$n.txt" 2> "$W/$n.log" || echo "lamina failed" >&2; keep $n
+  fi
+done
+# p0's Arnoldi run ended unconverged: again without the preconditioner's coarse-mesh correction
+if part3 steady_c1e-5_tilted_unst_p0_nocoarse; then
+  LAMINA_COARSE=off $T $B steady --eigs 6 --set ca=0.2278146806966921 --set c=1e-5 --set init.from="$OLD/rectp_c1e-5_pitchfork" $S \
+    --out "$W/steady_c1e-5_tilted_unst_p0_nocoarse" > "$W/steady_c1e-5_tilted_unst_p0_nocoarse.txt" \
+    2> "$W/steady_c1e-5_tilted_unst_p0_nocoarse.log" || echo "lamina failed" >&2; keep steady_c1e-5_tilted_unst_p0_nocoarse
+fi
 # the middle symmetric branch: point 9 of the 2026-12-16 c1e-5 (Ca = 0.2235645, l = 8.763)
 if part3 steady_c1e-5_middle_p9; then
   ckpt_from_frame "$OLD/rectp_c1e-5_eigs" 9 "$W/ckpt_c1e-5_middle_p9"
