@@ -90,7 +90,8 @@ for d in sorted(glob.glob(os.path.join(R, "oop", "*"))):
         oo.append("%s (steady, c = %g): Ca = %r, l = %.4f, lz = %.2e, mirror_y %s, outcome %s, wall %.0f s" % (
             name, sc["c"], sc["ca"], float(ob["l"]), float(ob["lz"]), ob.get("mirror_y", "-"), m.get("outcome"), wall(d)))
         oo.append("  rightmost eigenvalues (full spectrum): " + ", ".join(
-            fmt_eig(float(e["re"]), float(e["im"]), float(e["out_of_plane"])) for e in ev))
+            fmt_eig(float(e["re"]), float(e["im"]), float(e["out_of_plane"]))
+            + ("" if e.get("converged", "true") == "true" else " [not converged, residual %s]" % e["residual"]) for e in ev))
     elif os.path.exists(os.path.join(d, "newton.csv")):
         # `lamina steady` without eigenvalues: the state Newton reached
         ob = list(csv.DictReader(open(os.path.join(d, "observables.csv"))))[-1]

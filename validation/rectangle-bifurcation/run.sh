@@ -335,11 +335,35 @@ if part3 steady_c1e-5_tilted_unst_p0_nocoarse; then
     --out "$W/steady_c1e-5_tilted_unst_p0_nocoarse" > "$W/steady_c1e-5_tilted_unst_p0_nocoarse.txt" \
     2> "$W/steady_c1e-5_tilted_unst_p0_nocoarse.log" || echo "lamina failed" >&2; keep steady_c1e-5_tilted_unst_p0_nocoarse
 fi
+# p0 again with 10 eigenvalues (all converge: two nearly double out-of-plane pairs), and a noise run from it
+if part3 steady_c1e-5_tilted_unst_p0_eigs10; then
+  $T $B steady --eigs 10 --set ca=0.2278146806966921 --set c=1e-5 --set init.from="$OLD/rectp_c1e-5_pitchfork" $S \
+    --out "$W/steady_c1e-5_tilted_unst_p0_eigs10" > "$W/steady_c1e-5_tilted_unst_p0_eigs10.txt" \
+    2> "$W/steady_c1e-5_tilted_unst_p0_eigs10.log" || echo "lamina failed" >&2; keep steady_c1e-5_tilted_unst_p0_eigs10
+fi
+if part3 noise_c1e-5_tilted_unst_p0; then
+  $T $B run $S --set time.method=imex --set ca=0.2278146806966921 --set c=1e-5 --set init.from="$OLD/rectp_c1e-5_pitchfork" \
+    --set init.noise=1e-4 --set stop.t_max=1.6 --set stop.steady_tol=1e-12 --set output.every=0.05 --out "$W/noise_c1e-5_tilted_unst_p0" \
+    > "$W/noise_c1e-5_tilted_unst_p0.txt" 2> "$W/noise_c1e-5_tilted_unst_p0.log" || echo "lamina failed" >&2; keep noise_c1e-5_tilted_unst_p0
+fi
+# the out-of-plane crossing between p12 and p13: one continuation step from p12 (ds 0.3, as
+# c1e-5_tilted's step there) with 3 eigenvalues of the full spectrum, the crossing located
+# (--branches 1: not switched onto)
+if part3 c1e-5_tilted_unst_oopbp; then
+  $T $B continue --param ca --from 0.1972325009 --to 0.19 --max-points 3 --eigs 3 --branches 1 --set c=1e-5 --ds 0.3 --ds-max 0.3 \
+    --set init.from="$W/steady_c1e-5_tilted_unst_p12" $S --out "$W/c1e-5_tilted_unst_oopbp" > "$W/c1e-5_tilted_unst_oopbp.txt" \
+    2> "$W/c1e-5_tilted_unst_oopbp.log" || echo "lamina failed" >&2; keep c1e-5_tilted_unst_oopbp
+fi
 # the middle symmetric branch: point 9 of the 2026-12-16 c1e-5 (Ca = 0.2235645, l = 8.763)
 if part3 steady_c1e-5_middle_p9; then
   ckpt_from_frame "$OLD/rectp_c1e-5_eigs" 9 "$W/ckpt_c1e-5_middle_p9"
   $T $B steady --eigs 6 --set ca="$(ca_of_row "$OLD/rectp_c1e-5_eigs" 9)" --set c=1e-5 --set init.from="$W/ckpt_c1e-5_middle_p9" $S \
     --out "$W/steady_c1e-5_middle_p9" > "$W/steady_c1e-5_middle_p9.txt" 2> "$W/steady_c1e-5_middle_p9.log" || echo "lamina failed" >&2; keep steady_c1e-5_middle_p9
+fi
+if part3 noise_c1e-5_middle_p9; then
+  $T $B run $S --set time.method=imex --set ca=0.2235644997 --set c=1e-5 --set init.from="$W/steady_c1e-5_middle_p9" \
+    --set init.noise=1e-4 --set stop.t_max=1.6 --set stop.steady_tol=1e-12 --set output.every=0.05 --out "$W/noise_c1e-5_middle_p9" \
+    > "$W/noise_c1e-5_middle_p9.txt" 2> "$W/noise_c1e-5_middle_p9.log" || echo "lamina failed" >&2; keep noise_c1e-5_middle_p9
 fi
 R=validation/rectangle-bifurcation/results
 python3 validation/rectangle-bifurcation/postprocess.py
