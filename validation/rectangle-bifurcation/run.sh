@@ -296,6 +296,24 @@ if part3 steady_c3e-4_from_cont; then
   $T $B steady --set ca=0.245 --set c=3e-4 --set init.from="$W/ckpt_c3e-4_to0.25_s10_p5" $S --out "$W/steady_c3e-4_from_cont" \
     > "$W/steady_c3e-4_from_cont.txt" 2> "$W/steady_c3e-4_from_cont.log" || echo "lamina failed" >&2; keep steady_c3e-4_from_cont
 fi
+# B's branch followed (no eigenvalues) down from Ca = 0.245 (leaves [0.18, 0.245] at 0.120), on
+# from there to Ca ~ 0 (--from as typed, 0.1200516, against the checkpoint's 0.1200522: Newton's
+# first point is on the same branch), and up to 0.31
+if part3 c3e-4_B_down; then
+  $T $B continue --param ca --from 0.245 --to 0.18 --max-points 20 --eigs 0 --branches 1 --set c=3e-4 --ds 0.05 --ds-max 0.3 \
+    --set init.from="$W/s10_rest_c3e-4_ca0.245" $S --out "$W/c3e-4_B_down" > "$W/c3e-4_B_down.txt" 2> "$W/c3e-4_B_down.log" \
+    || echo "lamina failed" >&2; keep c3e-4_B_down
+fi
+if part3 c3e-4_B_up; then
+  $T $B continue --param ca --from 0.245 --to 0.31 --max-points 20 --eigs 0 --branches 1 --set c=3e-4 --ds 0.05 --ds-max 0.3 \
+    --set init.from="$W/s10_rest_c3e-4_ca0.245" $S --out "$W/c3e-4_B_up" > "$W/c3e-4_B_up.txt" 2> "$W/c3e-4_B_up.log" \
+    || echo "lamina failed" >&2; keep c3e-4_B_up
+fi
+if part3 c3e-4_B_down2; then
+  $T $B continue --param ca --from 0.1200516 --to 0.01 --max-points 20 --eigs 0 --branches 1 --set c=3e-4 --ds 0.05 --ds-max 0.3 \
+    --set init.from="$W/c3e-4_B_down" $S --out "$W/c3e-4_B_down2" > "$W/c3e-4_B_down2.txt" 2> "$W/c3e-4_B_down2.log" \
+    || echo "lamina failed" >&2; keep c3e-4_B_down2
+fi
 # --- Task: full spectra (6 rightmost) on the c = 1e-5 unstable tilted branch and the middle branch ---
 # the tilted branch again without eigenvalues (c1e-5_tilted's command, 15 points, --eigs 0) from
 # the 2026-12-16 c1e-5_pitchfork's last point, then `steady --eigs 6` at three of its points (their
