@@ -295,6 +295,10 @@ pub(crate) const LANES: usize = 16;
 
 /// How a chunk's lanes get `1 / sqrt(x)` ([`oseen_chunk`]).
 pub(crate) trait InvSqrt {
+    /// Whether [`oseen_chunk`] may fuse multiply-adds (only where FMA instructions are
+    /// enabled: elsewhere `mul_add` is a slow library call). The exact strategy keeps the
+    /// per-pair operations, unfused.
+    const FMA: bool = false;
     fn lanes(x: &[f64; LANES]) -> [f64; LANES];
 }
 
@@ -324,6 +328,7 @@ pub(crate) struct Rsqrt14Newton;
 
 #[cfg(target_arch = "x86_64")]
 impl InvSqrt for Rsqrt14Newton {
+    const FMA: bool = true;
     #[inline(always)]
     fn lanes(x: &[f64; LANES]) -> [f64; LANES] {
         use std::arch::x86_64::*;
@@ -404,6 +409,30 @@ pub(crate) fn oseen_chunk<P: PairKernel, R: InvSqrt>(
         any |= sp;
     }
     let inv = R::lanes(&r2g);
+    if R::FMA {
+        // The same sums with fused multiply-adds and `a / r^2` shared by both directions.
+        let mut a = [0.0f64; LANES];
+        let mut a3 = [0.0f64; LANES];
+        for l in 0..LANES {
+            let inv_r = if drop[l] { 0.0 } else { inv[l] };
+            a[l] = crate::INV_8PI * inv_r;
+            a3[l] = a[l] * inv_r * inv_r;
+            let (fx, fy, fz) = (c.fx[l], c.fy[l], c.fz[l]);
+            let b = fz.mul_add(d[2][l], fy.mul_add(d[1][l], fx * d[0][l])) * a3[l];
+            acc.x[l] = b.mul_add(d[0][l], a[l].mul_add(fx, acc.x[l]));
+            acc.y[l] = b.mul_add(d[1][l], a[l].mul_add(fy, acc.y[l]));
+            acc.z[l] = b.mul_add(d[2][l], a[l].mul_add(fz, acc.z[l]));
+        }
+        if let Some((g, ox, oy, oz)) = back {
+            for l in 0..LANES {
+                let b = g[2].mul_add(d[2][l], g[1].mul_add(d[1][l], g[0] * d[0][l])) * a3[l];
+                ox[l] = b.mul_add(d[0][l], a[l].mul_add(g[0], ox[l]));
+                oy[l] = b.mul_add(d[1][l], a[l].mul_add(g[1], oy[l]));
+                oz[l] = b.mul_add(d[2][l], a[l].mul_add(g[2], oz[l]));
+            }
+        }
+        return any;
+    }
     let mut a = [0.0f64; LANES];
     let mut ir2 = [0.0f64; LANES];
     for l in 0..LANES {
