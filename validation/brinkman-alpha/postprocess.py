@@ -63,7 +63,7 @@ with open(os.path.join(R, "alpha.md"), "w") as f:
     for r in rows:
         f.write("| %s | %s | %s | %s (%s) | %s (%s) | %s | %s | %.2e (%.4f, %.2f) | %d | %.4f, %.3f | %.4f, %.3f | %.1e | %.0f | %s |\n" % (
             r["case"], r["flow"], "0 (regularized)" if r["alpha"] == 0 else "%g" % r["alpha"], fmt(r["ca_c"]), fmt(r["l_c"], "%.3f"),
-            fmt(r["ca_s"]), fmt(r["l_s"], "%.3f"), fmt(r["width"], "%.5f"), "yes" if r["monotone"] else "no", r["min_dca_dl"], r["ca_steep"], r["l_steep"], r["points"],
+            fmt(r["ca_s"]), fmt(r["l_s"], "%.3f"), fmt(r["width"], "%.4g"), "yes" if r["monotone"] else "no", r["min_dca_dl"], r["ca_steep"], r["l_steep"], r["points"],
             r["ca_first"], r["l_first"], r["ca_last"], r["l_last"], r["lz_max"], r["wall_s"], r["message"]))
 print(open(os.path.join(R, "alpha.md")).read())
 
