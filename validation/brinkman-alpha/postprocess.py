@@ -16,7 +16,7 @@ spec = importlib.util.spec_from_file_location("sqb", os.path.join(HERE, "..", "s
 sqb = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(sqb)
 
-dirs = sorted(glob.glob(os.path.join(R, "*_planar")) + glob.glob(os.path.join(R, "*_biaxial")) + glob.glob(os.path.join(R, "*_fine")))
+dirs = sorted(glob.glob(os.path.join(R, "*_planar")) + glob.glob(os.path.join(R, "*_biaxial")) + glob.glob(os.path.join(R, "*_fine")) + glob.glob(os.path.join(R, "*_check")))
 dirs.append(os.path.join(HERE, "..", "square-bistability", "results", "c1e-4"))
 rows = []
 for d in dirs:
@@ -75,7 +75,7 @@ for flow in ("planar", "biaxial"):
     for i, r in enumerate(sel):
         b = sqb.branch(os.path.join(HERE, r["source"]))
         col = sqb.COLORS[i % len(sqb.COLORS)]
-        series.append(("alpha = %s%s" % ("0 (reg.)" if r["alpha"] == 0 else "%g" % r["alpha"], " fine" if r["case"].endswith("fine") else ""), b["param"], b["l"], col, False))
+        series.append(("alpha = %s%s" % ("0 (reg.)" if r["alpha"] == 0 else "%g" % r["alpha"], " fine" if r["case"].endswith("fine") else " check" if r["case"].endswith("check") else ""), b["param"], b["l"], col, False))
         for k in ("c", "s"):
             if r["ca_" + k] != "":
                 marks.append((r["ca_" + k], r["l_" + k], col, ""))

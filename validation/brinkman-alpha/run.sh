@@ -10,6 +10,8 @@
 # probe at alpha = 10, Ca = 0.15 was already stretched, l = 23).
 # a10_planar_fine: alpha = 10 again around its near-vertical rise (0.0644 < Ca < 0.0645 at the
 # coarse steps) with 5 times smaller steps, to see whether a narrow fold pair was stepped over.
+# a10_planar_check: the same around its two folds (0.06437 < Ca < 0.06439) with steps half as
+# large again (ds <= 0.05) from another start: the fold pair independent of the step sequence.
 # a1e-3_planar: the planar case of a1_planar with alpha = 1e-3 (lamina's Brinkman kernel near its
 # alpha -> 0 limit, the Oseen tensor between nodes, unregularized), Ca bracketing the alpha = 0
 # (regularized) folds: separates the unregularized near field from the screening at alpha = 1.
@@ -35,6 +37,7 @@ cases=(
   "a10_biaxial|--from 0.05 --to 0.15 --set flow.kind=biaxial $K --set hydro.alpha=10 --ds-max 0.5"
   "a100_biaxial|--from 0.005 --to 0.1 --set flow.kind=biaxial $K --set hydro.alpha=100 --ds-max 0.5"
   "a10_planar_fine|--from 0.062 --to 0.067 $P $K --set hydro.alpha=10 --ds-max 0.1"
+  "a10_planar_check|--from 0.0643 --to 0.0645 $P $K --set hydro.alpha=10 --ds-max 0.05"
   "a1e-3_planar|--from 0.17 --to 0.24 $P $K --set hydro.alpha=1e-3 --ds-max 0.5"
   "a1_biaxial|--from 0.05 --to 0.45 --set flow.kind=biaxial $K --set hydro.alpha=1 --ds-max 0.5"
 )
