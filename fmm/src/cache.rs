@@ -4,7 +4,9 @@
 //! What is kept, one file per set ([`OpKind`]):
 //! * the upward check-to-equivalent pseudo-inverse of one box size (its two SVD factors; the
 //!   downward operator is its transpose, formed on load);
-//! * the 316 M2L kernel spectra (every V-list transfer vector) of one box size.
+//! * the M2L kernel spectra of one box size: those of the 16 representatives of the 316 V-list
+//!   transfer vectors under the cube's 48 symmetries (the others are derived on load,
+//!   `fftm2l::derive_tables`; since format 4).
 //!
 //! Homogeneous kernels (Oseen, and the regularized kernel's Oseen far field) need one set of each
 //! per order (the unit box); kernels with a length scale (Brinkman) one set per box size met.
@@ -51,7 +53,10 @@ use std::sync::Arc;
 /// rather than mixed with them.
 /// 3: check-to-equivalent pseudo-inverses from the mirror-symmetry blocks (`ops::pinv_mirror`),
 /// equal to version 2's full SVDs only to round-off; translations no longer stored.
-pub const FORMAT_VERSION: u32 = 3;
+/// 4: an M2L set holds the tables of the 16 representatives of the V list under the cube's 48
+/// symmetries only; the other 300 are derived from them on load (`fftm2l::derive_table`), equal
+/// to version 3's evaluated tables only to round-off.
+pub const FORMAT_VERSION: u32 = 4;
 const MAGIC: [u8; 8] = *b"LAMFMMOP";
 /// File extension of cached sets.
 pub const EXT: &str = "lfo";

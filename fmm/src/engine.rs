@@ -20,7 +20,7 @@
 //! frequency runs or fixed chunks, so results do not depend on the thread count (tested bitwise).
 
 use crate::cache::{DiskCache, OpKind};
-use crate::fftm2l::{build_tables, hadamard_run, tv_index, FftPlan, FREQ};
+use crate::fftm2l::{build_tables, derive_tables, hadamard_run, representatives, tv_index, FftPlan, FREQ};
 use crate::ops::{
     box_surface, c2e_for, disk_key, mirror_apply, translations_for, unit_surface, Dense, SetupStats, Translations, C2E,
     R_INNER, R_OUTER,
@@ -258,7 +258,8 @@ impl<K: Kernel> Engine<K> {
     }
 
     /// Build the M2L kernel tables for every transfer vector in the current tree's V lists (with
-    /// a disk cache: all 316 of a box size, loaded or built and stored).
+    /// a disk cache: all 316 of a box size, loaded or built and stored; 16 evaluated, the rest
+    /// derived from the cube's symmetries, [`build_tables`]).
     fn prepare_tables(&mut self, st: &mut SetupStats) {
         let t0 = Instant::now();
         let tree = self.tree.as_ref().unwrap();
@@ -276,12 +277,21 @@ impl<K: Kernel> Engine<K> {
             let slots = self.tables.entry(key).or_insert_with(|| vec![None; 343]);
             let dk = disk_key(OpKind::M2L, &self.far, self.p, kh);
             if fresh && disk.is_some() {
+                // the file holds the representatives under the cube's symmetries only
                 if let Some(d) = disk_load_tables(disk, &dk, tl, st) {
-                    for (i, t) in d {
-                        slots[i] = Some(t);
+                    let all = all_transfer_vectors();
+                    match derive_tables(&self.plan, &d, &all) {
+                        Some(derived) if d.iter().map(|e| e.0).eq(representatives(&all)) => {
+                            for (i, t) in derived {
+                                slots[i] = Some(t);
+                            }
+                            st.loaded += 1;
+                            continue;
+                        }
+                        _ => {
+                            st.notes.push(format!("{}: not the representative M2L tables; recomputed", dk.file_name()))
+                        }
                     }
-                    st.loaded += 1;
-                    continue;
                 }
             }
             let needed: Vec<usize> = if fresh && disk.is_some() {
@@ -309,10 +319,13 @@ impl<K: Kernel> Engine<K> {
                 slots[i] = Some(t);
             }
             if fresh && disk.is_some() {
-                let mut pl = Vec::with_capacity(2 + needed.len() * (1 + tl));
+                // only the representatives (16 of 316): the others are derived on load, as here
+                // (a representative's table is its evaluated table, bit for bit)
+                let reps = representatives(&needed);
+                let mut pl = Vec::with_capacity(2 + reps.len() * (1 + tl));
                 pl.push(tl as f64);
-                pl.push(needed.len() as f64);
-                for &i in &needed {
+                pl.push(reps.len() as f64);
+                for &i in &reps {
                     pl.push(i as f64);
                     pl.extend_from_slice(slots[i].as_ref().unwrap());
                 }

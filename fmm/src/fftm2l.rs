@@ -309,13 +309,117 @@ fn hadamard_generic<const FMA: bool>(kt: &[f64; 12 * FREQ], q: &[f64; 6 * FREQ],
     }
 }
 
-/// Kernel tables for the transfer vectors `needed`, built in parallel (deterministic).
+/// The transfer vector of index `i` ([`tv_index`]).
+pub fn tv_of_index(i: usize) -> [i32; 3] {
+    [(i / 49) as i32 - 3, ((i / 7) % 7) as i32 - 3, (i % 7) as i32 - 3]
+}
+
+/// A signed axis permutation `S` of the cube's symmetry group (48 elements), stored as
+/// `S[a][perm[a]] = sign[a]` (one non-zero entry per row).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SignedPerm {
+    pub perm: [usize; 3],
+    pub sign: [i32; 3],
+}
+
+/// The canonical representative of `t` under the cube's symmetries, `t0` = the absolute values
+/// in descending order, and a signed permutation with `t = S t0`.
+pub fn canonical(t: [i32; 3]) -> ([i32; 3], SignedPerm) {
+    let mut t0 = t.map(|v| v.abs());
+    t0.sort_unstable_by(|a, b| b.cmp(a));
+    let mut used = [false; 3];
+    let mut perm = [0usize; 3];
+    for a in 0..3 {
+        let j = (0..3).find(|&j| !used[j] && t0[j] == t[a].abs()).expect("t0 holds |t|'s values");
+        used[j] = true;
+        perm[a] = j;
+    }
+    let sign = t.map(|v| if v < 0 { -1 } else { 1 });
+    (t0, SignedPerm { perm, sign })
+}
+
+impl FftPlan {
+    /// The table of `t = S t0` from the table of `t0`, without evaluating the kernel. For an
+    /// isotropic kernel (`G(S d) = S G(d) S^T` for every orthogonal `S`, as for the Oseen tensor,
+    /// the regularized Stokeslet and the Brinkmanlet), `K_t(o) = S K_t0(S^T o) S^T` on the grid
+    /// of offsets `o` (the padded grid is symmetric: offset `+-p` is empty in both), so for the
+    /// transforms `F_t(k) = S F_t0(S^T k) S^T` (substitute `o = S o'`, `k . S o' = S^T k . o'`),
+    /// with `F(-k) = conj F(k)` (real kernel arrays) where `S^T k` leaves the stored half
+    /// `k_z <= m/2`. Exact in exact arithmetic: the derived tables equal directly evaluated ones
+    /// to round-off (test `m2l_tables_from_the_cube_symmetry`).
+    pub fn derive_table(&self, t0_table: &[f64], s: SignedPerm) -> Vec<f64> {
+        let (m, mh) = (self.m, self.m / 2 + 1);
+        const COMP: [(usize, usize); 6] = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)];
+        let comp_of = |a: usize, b: usize| -> usize {
+            let (a, b) = (a.min(b), a.max(b));
+            COMP.iter().position(|&c| c == (a, b)).unwrap()
+        };
+        // per output component: the source component and its sign s_a s_b
+        let src: [(usize, f64); 6] = COMP.map(|(a, b)| (comp_of(s.perm[a], s.perm[b]), (s.sign[a] * s.sign[b]) as f64));
+        // inverse map: output axis a* with perm[a*] = j, so (S^T k)_j = sign[a*] k[a*]
+        let mut inv = [0usize; 3];
+        for a in 0..3 {
+            inv[s.perm[a]] = a;
+        }
+        let get = |tab: &[f64], f: usize, c: usize| -> (f64, f64) {
+            let (r, kk) = (f / FREQ, f % FREQ);
+            (tab[r * 12 * FREQ + 2 * c * FREQ + kk], tab[r * 12 * FREQ + (2 * c + 1) * FREQ + kk])
+        };
+        let mut out = vec![0.0; self.table_len()];
+        for kx in 0..m {
+            for ky in 0..m {
+                for kz in 0..mh {
+                    let k = [kx, ky, kz];
+                    let mut k0 = [0usize; 3];
+                    for j in 0..3 {
+                        let a = inv[j];
+                        k0[j] = if s.sign[a] < 0 { (m - k[a]) % m } else { k[a] };
+                    }
+                    let (k0, conj) = if k0[2] < mh { (k0, false) } else { (k0.map(|v| (m - v) % m), true) };
+                    let f0 = (k0[0] * m + k0[1]) * mh + k0[2];
+                    let f = (kx * m + ky) * mh + kz;
+                    let (r, kk) = (f / FREQ, f % FREQ);
+                    for (c, &(sc, sg)) in src.iter().enumerate() {
+                        let (re, im) = get(t0_table, f0, sc);
+                        out[r * 12 * FREQ + 2 * c * FREQ + kk] = sg * re;
+                        out[r * 12 * FREQ + (2 * c + 1) * FREQ + kk] = if conj { -sg * im } else { sg * im };
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Kernel tables for the transfer vectors `needed`, built in parallel (deterministic): the
+/// kernel is evaluated and transformed only for their canonical representatives under the
+/// cube's 48 symmetries (at most 16 of the 316 V-list vectors), the others are derived from
+/// those ([`FftPlan::derive_table`]). For the full V list at p 13 that is 16 evaluated tables
+/// instead of 316.
 pub fn build_tables<K: Kernel>(plan: &FftPlan, k: &K, needed: &[usize], hw: f64, r: f64) -> Vec<(usize, Vec<f64>)> {
+    let base: Vec<(usize, Vec<f64>)> =
+        representatives(needed).par_iter().map(|&i| (i, plan.kernel_table(k, tv_of_index(i), hw, r))).collect();
+    derive_tables(plan, &base, needed).expect("every representative was built")
+}
+
+/// The canonical representatives ([`canonical`]) of the transfer vectors `needed`, as sorted
+/// unique indices.
+pub fn representatives(needed: &[usize]) -> Vec<usize> {
+    let mut reps: Vec<usize> = needed.iter().map(|&i| tv_index(canonical(tv_of_index(i)).0)).collect();
+    reps.sort_unstable();
+    reps.dedup();
+    reps
+}
+
+/// The tables of `needed` from the tables of their representatives (`base`, `(index, table)`
+/// sorted by index), in parallel; `None` when a representative is missing from `base`.
+pub fn derive_tables(plan: &FftPlan, base: &[(usize, Vec<f64>)], needed: &[usize]) -> Option<Vec<(usize, Vec<f64>)>> {
     needed
         .par_iter()
         .map(|&i| {
-            let t = [(i / 49) as i32 - 3, ((i / 7) % 7) as i32 - 3, (i % 7) as i32 - 3];
-            (i, plan.kernel_table(k, t, hw, r))
+            let (t0, s) = canonical(tv_of_index(i));
+            let b = base.binary_search_by_key(&tv_index(t0), |e| e.0).ok()?;
+            Some((i, plan.derive_table(&base[b].1, s)))
         })
         .collect()
 }

@@ -415,10 +415,14 @@ pub fn oneshot_prefers_fmm_cached(n_targets: usize, n_sources: usize, tol: f64, 
 /// the measured ratio of the whole operator set-up, new over old, at each order (`cargo run
 /// --release -p lamina-fmm --example setup_cost -- P` of both builds, alternated in one run:
 /// `validation/fmm/setup_mirror.csv`; 0.41, 0.54, 0.25, 0.17, 0.16, 0.118, 0.087 at p 6, 7, 9,
-/// 10, 11, 13, 14; loaded machine, not re-measured idle). With the
+/// 10, 11, 13, 14; loaded machine, not re-measured idle); since the M2L tables come from the
+/// cube's symmetries (16 evaluated, 300 derived), times the measured ratio again
+/// (`validation/fmm/setup_m2lsym.csv`, the same example, alternated per order on the quiet
+/// Intel host: 0.62, 0.55, 0.72, 0.59, 0.64, 0.57, 0.67 at p 6, 7, 9, 10, 11, 13, 14). With the
 /// operators on disk (`warm`), `setup` is the time to read them: their size
-/// ([`fmm_operator_bytes`]) at the measured read rate [`DISK_READ_BYTES_PER_S`]. Both scale alike
-/// on other machines, so the decision does too.
+/// ([`fmm_operator_bytes`]) at the measured read rate [`DISK_READ_BYTES_PER_S`], plus deriving
+/// the 316 M2L tables from the 16 read ([`M2L_DERIVE_BYTES_PER_S`]). Both scale alike on other
+/// machines, so the decision does too.
 pub fn oneshot_costs(n_targets: usize, n_sources: usize, tol: f64, warm: bool) -> (f64, f64) {
     const T_1E5: [(f64, f64); 8] = [
         (3.0, 0.233),
@@ -431,13 +435,14 @@ pub fn oneshot_costs(n_targets: usize, n_sources: usize, tol: f64, warm: bool) -
         (10.0, 1.03),
     ];
     const SETUP: [(f64, f64); 7] =
-        [(3.0, 0.035), (4.0, 0.086), (6.0, 0.14), (7.0, 0.17), (8.0, 0.38), (9.0, 0.90), (10.0, 1.09)];
+        [(3.0, 0.022), (4.0, 0.047), (6.0, 0.10), (7.0, 0.10), (8.0, 0.24), (9.0, 0.51), (10.0, 0.73)];
     let direct = n_targets as f64 * n_sources as f64 / 1.2e9;
     if tol.is_nan() || tol < lamina_fmm::MIN_TOL {
         return (direct, f64::INFINITY);
     }
     let setup = if warm {
-        fmm_operator_bytes(lamina_fmm::calibration(tol).p) as f64 / DISK_READ_BYTES_PER_S
+        let p = lamina_fmm::calibration(tol).p;
+        fmm_operator_bytes(p) as f64 / DISK_READ_BYTES_PER_S + m2l_table_bytes(p, 316) as f64 / M2L_DERIVE_BYTES_PER_S
     } else {
         by_digits(&SETUP, tol)
     };
@@ -450,14 +455,25 @@ pub fn oneshot_costs(n_targets: usize, n_sources: usize, tol: f64, warm: bool) -
 /// the low end is used.
 pub const DISK_READ_BYTES_PER_S: f64 = 3.0e8;
 
+/// Rate of deriving M2L tables from their symmetry representatives (bytes of derived tables per
+/// second): 0.10 s for the 99 MB of p 9 and 0.27-0.36 s for the 287 MB of p 13 measured
+/// (`LAMINA_FMM_STATS=1 lamina eval`, warm cache, 1e5 points, quiet Intel host); the low end.
+pub const M2L_DERIVE_BYTES_PER_S: f64 = 8.0e8;
+
+/// Bytes of `count` M2L spectra at order `p` (`12 m^2 (m/2 + 1)` words each, `m = 2p`).
+pub fn m2l_table_bytes(p: usize, count: u64) -> u64 {
+    let m = 2 * p as u64;
+    8 * count * 12 * m * m * (m / 2 + 1)
+}
+
 /// Bytes of the Oseen far field's cached operator sets at order `p`: the check-to-equivalent
-/// factors (at most `2 (3n)^2` words, `n = 6 (p-1)^2 + 2` surface points) and the 316 M2L
-/// spectra (`12 m^2 (m/2 + 1)` words each, `m = 2p`). (The translations are kernel matrices,
-/// built on the fly and not stored, since cache format 3.)
+/// factors (two factors of the eight mirror-symmetry blocks of about `3n / 8` rows each: at most
+/// `(3n)^2 / 4` words, `n = 6 (p-1)^2 + 2` surface points) and the 16 M2L spectra of the V
+/// list's symmetry representatives. (The translations are kernel matrices, built on the fly and
+/// not stored, since cache format 3; the other 300 M2L tables are derived, since format 4.)
 pub fn fmm_operator_bytes(p: usize) -> u64 {
     let n3 = 3 * (6 * (p - 1) * (p - 1) + 2) as u64;
-    let m = 2 * p as u64;
-    8 * (2 * n3 * n3 + 316 * 12 * m * m * (m / 2 + 1))
+    8 * (n3 * n3 / 4) + m2l_table_bytes(p, 16)
 }
 
 /// Whether the process-wide operator cache folder ([`set_fmm_disk_cache`]) holds the operators an
