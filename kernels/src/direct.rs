@@ -319,10 +319,11 @@ impl InvSqrt for ExactInvSqrt {
 /// log-uniformly over 1e-320 .. 1e308, kernels test `rsqrt14_newton_is_accurate`). Valid for
 /// every positive `x`, subnormals included (scaled into the normal range first); `inf` gives
 /// `1/sqrt(f64::MAX)` ~ 7e-155 instead of 0, and NaN stays NaN (the callers pass 1.0 in place
-/// of 0). On Skylake-class cores the square
-/// root and the division (about 28 cycles of throughput per 8 lanes) dominated the Oseen pair
-/// loop; these are 1 estimate and 6 multiply-adds. Deterministic on a given CPU: the same
-/// inputs give the same bits on every run and thread count.
+/// of 0). On the Intel Xeon host of 2026-12-17 a zmm `vsqrtpd` costs about 20 cycles of
+/// throughput and a `vdivpd` about 6 (a C loop of independent operations), against 1 estimate
+/// and 6 multiply-adds here; the FMM's leaf pass at 1e5 points became 1.3x faster
+/// (`validation/fmm/README.md`, "Against FMM3D built from source"). Deterministic on a given
+/// CPU: the same inputs give the same bits on every run and thread count.
 #[cfg(target_arch = "x86_64")]
 pub(crate) struct Rsqrt14Newton;
 
