@@ -280,8 +280,9 @@ impl<K: Kernel> Engine<K> {
                 // the file holds the representatives under the cube's symmetries only
                 if let Some(d) = disk_load_tables(disk, &dk, tl, st) {
                     let all = all_transfer_vectors();
-                    match derive_tables(&self.plan, &d, &all) {
-                        Some(derived) if d.iter().map(|e| e.0).eq(representatives(&all)) => {
+                    let reps_ok = d.iter().map(|e| e.0).eq(representatives(&all));
+                    match if reps_ok { derive_tables(&self.plan, &d, &all) } else { None } {
+                        Some(derived) => {
                             for (i, t) in derived {
                                 slots[i] = Some(t);
                             }

@@ -293,6 +293,22 @@ pub(crate) struct Lanes {
 /// Sources per chunk of the inner loop (also the number of partial-sum lanes).
 pub(crate) const LANES: usize = 16;
 
+/// One regular pair of a [`PairKernel::OSEEN_REGULAR`] kernel, the per-pair form of
+/// [`oseen_chunk`] with [`ExactInvSqrt`] (the same operations in the same order): the Oseen
+/// tensor applied to `f`, or 0 when the kernel's [`PairKernel::oseen_guard`] drops the pair.
+/// Returns the velocity and whether the pair is special. Both kernels' `regular` are this, so
+/// the chunked and the per-pair paths classify every pair alike.
+#[inline(always)]
+pub(crate) fn oseen_pair<P: PairKernel>(p: &P, d: Vec3, f: Vec3) -> (f64, f64, f64, bool) {
+    let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    let (drop, special) = p.oseen_guard(r2);
+    let inv_r = 1.0 / (if drop { 1.0 } else { r2 }).sqrt();
+    let inv_r = if drop { 0.0 } else { inv_r };
+    let a = crate::INV_8PI * inv_r;
+    let b = (f[0] * d[0] + f[1] * d[1] + f[2] * d[2]) * a * inv_r * inv_r;
+    (a * f[0] + b * d[0], a * f[1] + b * d[1], a * f[2] + b * d[2], special)
+}
+
 /// How a chunk's lanes get `1 / sqrt(x)` ([`oseen_chunk`]).
 pub(crate) trait InvSqrt {
     /// Whether [`oseen_chunk`] may fuse multiply-adds (only where FMA instructions are

@@ -11,13 +11,7 @@ pub struct Oseen;
 impl PairKernel for Oseen {
     #[inline(always)]
     fn regular(&self, dx: f64, dy: f64, dz: f64, fx: f64, fy: f64, fz: f64) -> (f64, f64, f64, bool) {
-        let r2 = dx * dx + dy * dy + dz * dz;
-        let zero = r2 == 0.0;
-        let inv_r = 1.0 / (if zero { 1.0 } else { r2 }).sqrt();
-        let inv_r = if zero { 0.0 } else { inv_r };
-        let a = INV_8PI * inv_r;
-        let b = (fx * dx + fy * dy + fz * dz) * a * inv_r * inv_r;
-        (a * fx + b * dx, a * fy + b * dy, a * fz + b * dz, false)
+        crate::direct::oseen_pair(self, [dx, dy, dz], [fx, fy, fz])
     }
     #[inline(always)]
     fn special(&self, _: f64, _: f64, _: f64, _: f64, _: f64, _: f64) -> (f64, f64, f64) {

@@ -148,14 +148,7 @@ impl Regularized {
 impl PairKernel for Regularized {
     #[inline(always)]
     fn regular(&self, dx: f64, dy: f64, dz: f64, fx: f64, fy: f64, fz: f64) -> (f64, f64, f64, bool) {
-        let r2 = dx * dx + dy * dy + dz * dz;
-        let k2 = self.kappa * self.kappa;
-        let special = k2 * r2 < S_FAR2;
-        let inv_r = 1.0 / (if special { 1.0 } else { r2 }).sqrt();
-        let inv_r = if special { 0.0 } else { inv_r };
-        let a = INV_8PI * inv_r;
-        let b = (fx * dx + fy * dy + fz * dz) * a * inv_r * inv_r;
-        (a * fx + b * dx, a * fy + b * dy, a * fz + b * dz, special)
+        crate::direct::oseen_pair(self, [dx, dy, dz], [fx, fy, fz])
     }
     const OSEEN_REGULAR: bool = true;
     /// Pairs closer than `S_FAR / kappa` are special (series or closed form), dropped from the
