@@ -11,10 +11,16 @@ Usage (from the repository root):
 
     pip install fmm3dpy==2.1.0 numpy matplotlib          # wheel rows (optional)
     benches/fmm3d_build.sh --download                    # from-source library in /tmp/fmm3d-src
-    lamina bench fmm --sizes 1000,10000,100000 --points-dir /tmp/lamina-pts \
-        --out validation/fmm/bench.csv --plot validation/fmm/bench.svg
-    python3 benches/fmm3d_compare.py --points-dir /tmp/lamina-pts --csv validation/fmm/bench.csv \
-        --png validation/fmm/bench.png --fmm3d-lib /tmp/fmm3d-src/libfmm3d_fastker.so --wheel
+    lamina bench fmm --sizes 1000,10000,100000 --points-dir /tmp/lamina-pts --out runs/bench-fmm.csv
+    python3 benches/fmm3d_compare.py --points-dir /tmp/lamina-pts --csv runs/bench-fmm.csv \
+        --fmm3d-lib /tmp/fmm3d-src/libfmm3d_fastker.so --wheel
+
+`--points-dir` (the folder `lamina bench fmm --points-dir` wrote) and `--csv` (its `--out`) are
+required: nothing is read or written from a default place. The combined CSV goes to `--out`
+(default: back into `--csv`, which the caller named), the plot to `--png` (default: `--out` with
+`.png`); the published files in validation/fmm/ are rewritten only by naming them. Arguments and
+inputs are checked before FMM3D or numpy is loaded, and nothing is written when no size of the
+CSV has its points in `--points-dir`.
 
 Conventions (FMM3D): G = (I/r + x x^T/r^3) / (8 pi) -- the same Oseen tensor as lamina with
 viscosity 1 -- no self term; stokeslets only, velocity at the sources (`ifppreg=1`), (3, N)
@@ -32,9 +38,10 @@ import csv
 import ctypes
 import hashlib
 import os
+import sys
 import time
 
-import numpy as np
+np = None  # numpy, imported by main() once the arguments are checked
 
 
 def load(points_dir, n):
@@ -146,11 +153,19 @@ def self_check(call, name):
         raise SystemExit(f"{name}: does not match the Oseen direct sum (relL2 {e:.1e})")
 
 
+def fail(msg):
+    print(f"fmm3d_compare.py: error: {msg}", file=sys.stderr)
+    raise SystemExit(2)
+
+
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--points-dir", required=True)
-    ap.add_argument("--csv", default="validation/fmm/bench.csv")
-    ap.add_argument("--png", default="validation/fmm/bench.png")
+    global np
+    ap = argparse.ArgumentParser(description="FMM3D rows beside the lamina rows of a `lamina bench fmm` CSV")
+    ap.add_argument("--points-dir", required=True,
+                    help="the folder `lamina bench fmm --points-dir` wrote (points_N.f64, forces_N.f64)")
+    ap.add_argument("--csv", required=True, help="the CSV `lamina bench fmm --out` wrote (read)")
+    ap.add_argument("--out", help="the combined CSV (default: back into --csv)")
+    ap.add_argument("--png", help="the plot (default: --out with .png)")
     ap.add_argument("--tols", default="1e-3,1e-6,1e-9")
     ap.add_argument("--max-n", type=int, default=100000)
     ap.add_argument("--fmm3d-lib", help="libfmm3d.so built from source (benches/fmm3d_build.sh)")
@@ -164,6 +179,46 @@ def main():
     ap.add_argument("--run", help="with a `run` column: the run whose lamina rows to use (default: last direct row's)")
     ap.add_argument("--no-plot", action="store_true")
     args = ap.parse_args()
+    out = args.out or args.csv
+    png = args.png or os.path.splitext(out)[0] + ".png"
+
+    # the inputs, before anything is loaded or written
+    if not os.path.isdir(args.points_dir):
+        fail(f"--points-dir {args.points_dir}: no such folder (write it with `lamina bench fmm --points-dir DIR`)")
+    try:
+        with open(args.csv, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+    except OSError as e:
+        fail(f"--csv {args.csv}: {e.strerror}")
+    if not rows or not {"impl", "n", "err_targets"} <= set(rows[0].keys()):
+        fail(f"--csv {args.csv}: not a `lamina bench fmm` CSV (no rows, or no impl/n/err_targets columns)")
+    fieldnames = list(rows[0].keys())
+    has_run = "run" in fieldnames
+    run = None
+    if has_run:
+        runs = [r["run"] for r in rows if r["impl"] == "direct"]
+        run = args.run or (runs[-1] if runs else None)
+        print(f"lamina rows of run {run!r}")
+    directs = {int(r["n"]): r for r in rows if r["impl"] == "direct" and (run is None or r["run"] == run)}
+    if not directs:
+        fail(f"--csv {args.csv}: no `direct` rows{f' of run {run!r}' if has_run else ''}")
+    sizes = []
+    for n in sorted(directs):
+        if n > args.max_n:
+            continue
+        if all(os.path.exists(os.path.join(args.points_dir, f"{w}_{n}.f64")) for w in ("points", "forces")):
+            sizes.append(n)
+        else:
+            print(f"N = {n}: no points_{n}.f64 / forces_{n}.f64 in {args.points_dir}: skipped")
+    if not sizes:
+        fail(f"--points-dir {args.points_dir} holds the points of none of the CSV's sizes "
+             f"{sorted(directs)} (up to --max-n {args.max_n}): nothing to compare, nothing written")
+
+    try:
+        import numpy
+    except ImportError:
+        fail("numpy is needed (pip install numpy)")
+    np = numpy
 
     impls = []  # (impl name, call, build, machine note)
     if args.fmm3d_lib:
@@ -179,18 +234,8 @@ def main():
         self_check(call, "fmm3dpy_2.1.0_1thread")
         impls.append(("fmm3dpy_2.1.0_1thread", call, "fmm3dpy 2.1.0 wheel", "fmm3dpy wheel"))
 
-    rows = list(csv.DictReader(open(args.csv)))
-    fieldnames = list(rows[0].keys())
-    has_run = "run" in fieldnames
-    run = None
-    if has_run:
-        run = args.run or [r["run"] for r in rows if r["impl"] == "direct"][-1]
-        print(f"lamina rows of run {run!r}")
-    directs = {int(r["n"]): r for r in rows if r["impl"] == "direct" and (run is None or r["run"] == run)}
     new = []
-    for n in sorted(directs):
-        if n > args.max_n or not os.path.exists(os.path.join(args.points_dir, f"points_{n}.f64")):
-            continue
+    for n in sizes:
         p, f = load(args.points_dir, n)
         m = int(directs[n]["err_targets"])
         idx = np.arange(n) if m == n else ((np.arange(m) + 0.5) * (n / m)).astype(np.int64)
@@ -220,11 +265,13 @@ def main():
     key = lambda r: (r.get("run"), r["impl"], int(r["n"]), float(r["tol"]) if r["tol"] else None)
     done = {key(r) for r in new}
     rows = [r for r in rows if key(r) not in done] + new
-    with open(args.csv, "w", newline="") as fh:
+    tmp = out + ".partial"
+    with open(tmp, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=fieldnames)
         w.writeheader()
         w.writerows(rows)
-    print("wrote", args.csv)
+    os.replace(tmp, out)
+    print("wrote", out)
     if args.no_plot:
         return
     try:
@@ -258,8 +305,8 @@ def main():
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    fig.savefig(args.png, dpi=120)
-    print("wrote", args.png)
+    fig.savefig(png, dpi=120)
+    print("wrote", png)
 
 
 if __name__ == "__main__":

@@ -43,7 +43,10 @@ enum Command {
 
 fn main() {
     let cli = Cli::parse();
-    let cache = cli::fmm::resolve_cache(cli.fmm_cache.as_deref());
+    let cache = cli::fmm::resolve_cache(cli.fmm_cache.as_deref()).unwrap_or_else(|e| {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    });
     lamina::model::mobility::set_fmm_disk_cache(cache.clone());
     let result = match cli.command {
         Command::Run(a) => cli::run::main(a),

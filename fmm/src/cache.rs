@@ -30,10 +30,27 @@
 //! the final name, so a reader sees either a whole file or none (the data are not fsync'ed: after
 //! a power loss a truncated file fails its length or checksum test and is recomputed).
 //!
-//! **Bounded size.** Before a set is stored, the least recently used files (by modification time;
-//! a load touches its file) are removed until the folder's `.lfo` files and the new one fit in
-//! [`DiskCache::max_bytes`] (default [`DEFAULT_MAX_BYTES`]); a set larger than the bound is not
-//! stored.
+//! **Bounded size.** Before a set is stored, stale temporaries are removed (below), then the least
+//! recently used sets (by modification time; a load touches its file) until the folder's sets,
+//! the unfinished writes of other processes and the new set fit in [`DiskCache::max_bytes`]
+//! (default [`DEFAULT_MAX_BYTES`]); a set larger than the bound is not stored.
+//!
+//! **Only its own files.** The folder may hold other files (it may be a folder the user named):
+//! removal ([`DiskCache::clear`], eviction, stale-temporary cleaning) touches only files that are
+//! the cache's own by *both* name and content: a set is named `KERNEL-KIND-pP-HASH.lfo` (16 hex
+//! digits) and begins with the magic `LAMFMMOP` (any format version, so that older formats are
+//! cleared too); a temporary is named `.tmp-SETNAME-PID-N` and holds a prefix of a set's bytes
+//! (possibly none: a writer killed before its first flush). Anything else (`notes.txt`,
+//! `.tmp-mynotes`, a `thesis.lfo` of another program) is left alone and not counted.
+//! (A load still removes a file under its key's exact name that fails its checks: that name is
+//! the cache's slot, and the file would be replaced by the next store anyway.)
+//!
+//! **Stale temporaries.** A writer killed mid-write (`kill -9`, power loss) leaves its temporary.
+//! Temporaries count toward the bound, and one is *stale*, and removed by the next store or
+//! [`DiskCache::clear`], when it was last modified [`STALE_TMP_AGE`] ago, or (Linux) when the
+//! process named by its PID no longer exists and it was last modified [`DEAD_WRITER_AGE`] ago (a
+//! live writer modifies its file at every 1 MiB flushed, so a temporary of another machine
+//! sharing the folder, whose PID means nothing here, is not taken while it is being written).
 //!
 //! **Location.** The library never picks one: the caller passes a [`DiskCache`] in
 //! [`crate::FmmOptions::disk_cache`]. The `lamina` command line uses `$LAMINA_FMM_CACHE`, else
@@ -61,6 +78,11 @@ const MAGIC: [u8; 8] = *b"LAMFMMOP";
 /// File extension of cached sets.
 pub const EXT: &str = "lfo";
 const TMP_PREFIX: &str = ".tmp-";
+/// A temporary not modified for this long is stale (its writer died, or hung).
+pub const STALE_TMP_AGE: std::time::Duration = std::time::Duration::from_secs(3600);
+/// A temporary whose writer process is gone (Linux: no `/proc/PID`) and that was not modified
+/// for this long is stale.
+pub const DEAD_WRITER_AGE: std::time::Duration = std::time::Duration::from_secs(60);
 /// Default bound of a cache folder: 8 GiB (all calibrated orders of the Oseen far field, 1e-3 to
 /// 1e-10, take about 6 GiB).
 pub const DEFAULT_MAX_BYTES: u64 = 8 << 30;
@@ -183,6 +205,86 @@ pub struct DiskCache {
 
 static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 
+/// What a cache folder holds of the cache's own files ([`DiskCache::usage_detail`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Usage {
+    /// Operator sets and their bytes.
+    pub sets: usize,
+    pub set_bytes: u64,
+    /// Temporaries (writes in progress, or left by interrupted writers) and their bytes.
+    pub temps: usize,
+    pub temp_bytes: u64,
+    /// Of those, the stale ones (removed by the next store or [`DiskCache::clear`]).
+    pub stale_temps: usize,
+    pub stale_bytes: u64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum EntryKind {
+    Set,
+    Temp { stale: bool },
+}
+
+/// One of the cache's own files.
+struct Entry {
+    path: PathBuf,
+    len: u64,
+    modified: std::time::SystemTime,
+    kind: EntryKind,
+}
+
+/// The operator-kind tags of set names, this format's and older ones' (format 1-3 kept the
+/// translations as `m2m-l2l` sets).
+const KIND_TAGS: [&str; 3] = ["c2e", "m2l", "m2m-l2l"];
+
+/// Whether `name` has the form of a set's file name, `KERNEL-KIND-pP-HASH.lfo`
+/// ([`OpKey::file_name`]).
+fn is_set_name(name: &str) -> bool {
+    let Some(stem) = name.strip_suffix(&format!(".{EXT}")) else { return false };
+    let Some((rest, hash)) = stem.rsplit_once('-') else { return false };
+    let Some((rest, p)) = rest.rsplit_once('-') else { return false };
+    let hex = hash.len() == 16 && hash.bytes().all(|c| c.is_ascii_digit() || (b'a'..=b'f').contains(&c));
+    let order = p.strip_prefix('p').is_some_and(|d| !d.is_empty() && d.bytes().all(|c| c.is_ascii_digit()));
+    let kernel_kind = KIND_TAGS.iter().any(|tag| {
+        rest.strip_suffix(tag).and_then(|k| k.strip_suffix('-')).is_some_and(|k| {
+            !k.is_empty() && k.bytes().all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == b'_')
+        })
+    });
+    hex && order && kernel_kind
+}
+
+/// `Some(writer PID)` when `name` has the form of a temporary's name, `.tmp-SETNAME-PID-N`
+/// ([`DiskCache::store`]); the PID is `None` when it does not fit in a u32.
+fn parse_tmp_name(name: &str) -> Option<Option<u32>> {
+    let rest = name.strip_prefix(TMP_PREFIX)?;
+    let (rest, counter) = rest.rsplit_once('-')?;
+    let (set, pid) = rest.rsplit_once('-')?;
+    let digits = |s: &str| !s.is_empty() && s.bytes().all(|c| c.is_ascii_digit());
+    (digits(counter) && digits(pid) && is_set_name(set)).then(|| pid.parse().ok())
+}
+
+/// Whether the file begins as the cache's files do: the magic (a set), or a prefix of it, possibly
+/// empty (a temporary, whose writer may have been killed before its first flush).
+fn has_own_header(path: &Path, len: u64, temporary: bool) -> bool {
+    let Ok(mut f) = std::fs::File::open(path) else { return false };
+    let mut head = [0u8; 8];
+    let n = (len.min(8)) as usize;
+    if f.read_exact(&mut head[..n]).is_err() {
+        return false;
+    }
+    head[..n] == MAGIC[..n] && (temporary || n == 8)
+}
+
+/// Whether the process `pid` is known to be gone (Linux: no `/proc/PID`; elsewhere never known).
+fn writer_is_gone(pid: u32) -> bool {
+    if pid == std::process::id() {
+        return false;
+    }
+    cfg!(target_os = "linux")
+        && Path::new("/proc/self").exists()
+        && !Path::new(&format!("/proc/{pid}")).exists()
+}
+
 fn f64_bytes(v: &[f64]) -> &[u8] {
     // SAFETY: f64 has no padding and every byte pattern is a valid u8; the length is exact.
     unsafe { std::slice::from_raw_parts(v.as_ptr() as *const u8, std::mem::size_of_val(v)) }
@@ -213,48 +315,111 @@ impl DiskCache {
         self.dir.join(key.file_name())
     }
 
-    /// The cached sets: (path, bytes, modification time), oldest first.
-    fn entries(&self) -> Vec<(PathBuf, u64, std::time::SystemTime)> {
+    /// The cache's own files of the folder (see the module docs: by name and content): sets and
+    /// temporaries, sets oldest first.
+    fn scan(&self) -> Vec<Entry> {
         let Ok(rd) = std::fs::read_dir(&*self.dir) else { return Vec::new() };
-        let mut v: Vec<_> = rd
+        let now = std::time::SystemTime::now();
+        let mut v: Vec<Entry> = rd
             .filter_map(|e| e.ok())
-            .filter(|e| e.path().extension().is_some_and(|x| x == EXT))
             .filter_map(|e| {
+                let name = e.file_name();
+                let name = name.to_str()?;
+                let tmp = if is_set_name(name) {
+                    None
+                } else {
+                    Some(parse_tmp_name(name)?)
+                };
                 let m = e.metadata().ok()?;
-                m.is_file().then(|| (e.path(), m.len(), m.modified().unwrap_or(std::time::UNIX_EPOCH)))
+                if !m.is_file() || !has_own_header(&e.path(), m.len(), tmp.is_some()) {
+                    return None;
+                }
+                let modified = m.modified().unwrap_or(std::time::UNIX_EPOCH);
+                let kind = match tmp {
+                    None => EntryKind::Set,
+                    Some(pid) => {
+                        let age = now.duration_since(modified).unwrap_or_default();
+                        let dead = pid.is_some_and(|p| writer_is_gone(p)) && age >= DEAD_WRITER_AGE;
+                        EntryKind::Temp { stale: dead || age >= STALE_TMP_AGE }
+                    }
+                };
+                Some(Entry { path: e.path(), len: m.len(), modified, kind })
             })
             .collect();
-        v.sort_by(|a, b| a.2.cmp(&b.2).then_with(|| a.0.cmp(&b.0)));
+        v.sort_by(|a, b| a.modified.cmp(&b.modified).then_with(|| a.path.cmp(&b.path)));
         v
     }
 
-    /// Number of cached sets and their total size in bytes.
-    pub fn usage(&self) -> (usize, u64) {
-        let e = self.entries();
-        (e.len(), e.iter().map(|x| x.1).sum())
+    /// What the folder holds of the cache's own files.
+    pub fn usage_detail(&self) -> Usage {
+        let mut u = Usage::default();
+        for e in self.scan() {
+            match e.kind {
+                EntryKind::Set => {
+                    u.sets += 1;
+                    u.set_bytes += e.len;
+                }
+                EntryKind::Temp { stale } => {
+                    u.temps += 1;
+                    u.temp_bytes += e.len;
+                    if stale {
+                        u.stale_temps += 1;
+                        u.stale_bytes += e.len;
+                    }
+                }
+            }
+        }
+        u
     }
 
-    /// Remove every cached set (and stale temporary files) of this folder; other files are left
-    /// alone. Returns the number of sets removed and their bytes.
+    /// Number of cached sets, and the bytes the cache's files take (the sets and the temporaries
+    /// of unfinished or interrupted writes: what counts toward the bound).
+    pub fn usage(&self) -> (usize, u64) {
+        let u = self.usage_detail();
+        (u.sets, u.set_bytes + u.temp_bytes)
+    }
+
+    /// Remove the stale temporaries (module docs) of this folder. Returns their number and bytes.
+    pub fn clean_stale(&self) -> (usize, u64) {
+        let (mut n, mut bytes) = (0, 0);
+        for e in self.scan() {
+            if matches!(e.kind, EntryKind::Temp { stale: true }) && std::fs::remove_file(&e.path).is_ok() {
+                n += 1;
+                bytes += e.len;
+            }
+        }
+        (n, bytes)
+    }
+
+    /// Remove every cached set and every stale temporary of this folder (the temporary of a
+    /// write in progress is left to its writer); files that are not the cache's own (module
+    /// docs) are left alone. Returns the number of sets removed and the bytes removed (sets and
+    /// temporaries).
     pub fn clear(&self) -> std::io::Result<(usize, u64)> {
-        let rd = match std::fs::read_dir(&*self.dir) {
-            Ok(rd) => rd,
+        match std::fs::read_dir(&*self.dir) {
+            Ok(_) => {}
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((0, 0)),
             Err(e) => return Err(e),
-        };
+        }
         let (mut n, mut bytes) = (0, 0);
-        for e in rd {
-            let e = e?;
-            let name = e.file_name();
-            let name = name.to_string_lossy();
-            let is_set = e.path().extension().is_some_and(|x| x == EXT);
-            if is_set || name.starts_with(TMP_PREFIX) {
-                let len = e.metadata().map(|m| m.len()).unwrap_or(0);
-                std::fs::remove_file(e.path())?;
-                if is_set {
+        for e in self.scan() {
+            match e.kind {
+                EntryKind::Set => {
+                    match std::fs::remove_file(&e.path) {
+                        Ok(()) => {}
+                        // removed meanwhile (evicted or rejected by another process)
+                        Err(err) if err.kind() == std::io::ErrorKind::NotFound => continue,
+                        Err(err) => return Err(err),
+                    }
                     n += 1;
-                    bytes += len;
+                    bytes += e.len;
                 }
+                EntryKind::Temp { stale: true } => {
+                    if std::fs::remove_file(&e.path).is_ok() {
+                        bytes += e.len;
+                    }
+                }
+                EntryKind::Temp { stale: false } => {}
             }
         }
         Ok((n, bytes))
@@ -312,15 +477,18 @@ impl DiskCache {
         }
         std::fs::create_dir_all(&*self.dir)?;
         let path = self.path(key);
-        let mut entries = self.entries();
-        entries.retain(|e| e.0 != path);
-        let mut used: u64 = entries.iter().map(|e| e.1).sum();
-        for (p, len, _) in &entries {
+        self.clean_stale();
+        // the sets (oldest first) and the live temporaries of other writers count; only sets are
+        // evicted
+        let mut entries = self.scan();
+        entries.retain(|e| e.path != path && !matches!(e.kind, EntryKind::Temp { stale: true }));
+        let mut used: u64 = entries.iter().map(|e| e.len).sum();
+        for e in entries.iter().filter(|e| e.kind == EntryKind::Set) {
             if used + total <= self.max_bytes {
                 break;
             }
-            if std::fs::remove_file(p).is_ok() {
-                used -= len;
+            if std::fs::remove_file(&e.path).is_ok() {
+                used -= e.len;
             }
         }
         let tmp = self.dir.join(format!(
@@ -453,6 +621,129 @@ mod tests {
         assert!(!c.store(&key(9), &vec![0.0; 10_000]).unwrap());
         assert_eq!(c.clear().unwrap(), (2, 2 * one));
         let _ = std::fs::remove_dir_all(c.dir());
+    }
+
+    /// Files of other programs in the folder: never removed, evicted or counted (issue 24 item 2).
+    #[test]
+    fn foreign_files_are_left_alone() {
+        let data = vec![0.25f64; 1000];
+        let one = (8 * 1000 + 16 + 16 + key(2).bytes().len()) as u64;
+        let dir = tmpdir("foreign");
+        std::fs::create_dir_all(&dir).unwrap();
+        let foreign: Vec<(&str, &[u8])> = vec![
+            ("notes.txt", b"my notes"),
+            (".tmp-mynotes", b"draft"),
+            ("thesis.lfo", b"LaTeX output, not an operator set"),
+            // a set's name, another program's content
+            ("oseen-c2e-p7-0123456789abcdef.lfo", b"something else entirely"),
+            // lamina's magic under a name that is not the cache's
+            ("backup-of-a-set.lfo", b"LAMFMMOP\x04\x00\x00\x00"),
+            // a temporary's name around a name that is not a set's
+            (".tmp-thesis.lfo-123-0", b""),
+        ];
+        for (name, bytes) in &foreign {
+            std::fs::write(dir.join(name), bytes).unwrap();
+        }
+        let c = DiskCache::new(&dir).with_max_bytes(2 * one + 10);
+        assert_eq!(c.usage(), (0, 0), "foreign files are not counted");
+        for p in 2..6 {
+            assert!(c.store(&key(p), &data).unwrap());
+        }
+        assert_eq!(c.usage(), (2, 2 * one), "eviction kept two sets");
+        assert_eq!(c.clear().unwrap(), (2, 2 * one));
+        for (name, bytes) in &foreign {
+            assert_eq!(std::fs::read(dir.join(name)).unwrap(), *bytes, "{name} was touched");
+        }
+        let left: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(left.len(), foreign.len(), "{left:?}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn set_and_temporary_names() {
+        let k = key(6);
+        assert!(is_set_name(&k.file_name()));
+        let m = OpKey { kind: OpKind::M2L, kernel: "brinkman", params: [2.0, 5.0], p: 12, h: 0.25 };
+        assert!(is_set_name(&m.file_name()));
+        assert!(is_set_name("oseen-m2m-l2l-p9-00000000deadbeef.lfo"), "format 1-3 translation sets");
+        for bad in [
+            "thesis.lfo",
+            "oseen-c2e-p6-0123.lfo",
+            "oseen-c2e-p6-0123456789ABCDEF.lfo",
+            "oseen-xyz-p6-0123456789abcdef.lfo",
+            "-c2e-p6-0123456789abcdef.lfo",
+            "oseen-c2e-6-0123456789abcdef.lfo",
+            "oseen-c2e-p6-0123456789abcdef.lfo.bak",
+        ] {
+            assert!(!is_set_name(bad), "{bad}");
+        }
+        assert_eq!(parse_tmp_name(&format!(".tmp-{}-4242-7", k.file_name())), Some(Some(4242)));
+        assert_eq!(parse_tmp_name(&format!(".tmp-{}-99999999999-7", k.file_name())), Some(None));
+        assert_eq!(parse_tmp_name(".tmp-mynotes"), None);
+        assert_eq!(parse_tmp_name(&format!(".tmp-{}-12", k.file_name())), None);
+    }
+
+    /// A writer killed mid-write leaves a temporary: counted toward the bound, removed when
+    /// stale; a live writer's is kept (issue 24 item 3).
+    #[test]
+    fn stale_temporaries_are_counted_and_cleaned() {
+        use std::time::{Duration, SystemTime};
+        let dir = tmpdir("stale");
+        std::fs::create_dir_all(&dir).unwrap();
+        let c = DiskCache::new(&dir);
+        let mut partial = MAGIC.to_vec();
+        partial.extend([7u8; 4000]);
+        let make = |name: String, age: Duration| {
+            let p = dir.join(name);
+            std::fs::write(&p, &partial).unwrap();
+            let f = std::fs::File::options().write(true).open(&p).unwrap();
+            f.set_modified(SystemTime::now() - age).unwrap();
+            p
+        };
+        let me = std::process::id();
+        // old, whatever its PID
+        let old = make(format!(".tmp-{}-{me}-0", key(3).file_name()), Duration::from_secs(2 * 3600));
+        // a PID that cannot exist, not modified for 5 minutes
+        let dead = make(format!(".tmp-{}-4294967295-0", key(4).file_name()), Duration::from_secs(300));
+        // a live writer (this process), just written
+        let live = make(format!(".tmp-{}-{me}-1", key(5).file_name()), Duration::ZERO);
+        // an empty one (killed before its first flush), old
+        let empty = dir.join(format!(".tmp-{}-{me}-2", key(6).file_name()));
+        std::fs::write(&empty, b"").unwrap();
+        std::fs::File::options()
+            .write(true)
+            .open(&empty)
+            .unwrap()
+            .set_modified(SystemTime::now() - Duration::from_secs(7200))
+            .unwrap();
+        let n = partial.len() as u64;
+        let u = c.usage_detail();
+        assert_eq!((u.sets, u.temps, u.temp_bytes), (0, 4, 3 * n), "{u:?}");
+        assert_eq!((u.stale_temps, u.stale_bytes), (3, 2 * n), "{u:?}");
+        assert_eq!(c.usage(), (0, 3 * n), "temporaries count toward the bound");
+        // a store cleans the stale ones and counts the live one
+        let data = vec![1.0f64; 1000];
+        let one = (8 * 1000 + 16 + 16 + key(2).bytes().len()) as u64;
+        assert!(c.store(&key(2), &data).unwrap());
+        assert!(!old.exists() && !dead.exists() && !empty.exists() && live.exists());
+        assert_eq!(c.usage(), (1, one + n));
+        // the live temporary takes room: a bound of one set plus it leaves no room for a second set
+        let tight = DiskCache::new(&dir).with_max_bytes(one + n + one / 2);
+        assert!(tight.store(&key(7), &data).unwrap());
+        assert!(!tight.contains(&key(2)) && tight.contains(&key(7)), "the older set was evicted");
+        assert!(live.exists(), "a live writer's temporary is never evicted");
+        // --clear keeps a live write, removes the sets
+        assert_eq!(c.clear().unwrap(), (1, one));
+        assert!(live.exists());
+        std::fs::File::options()
+            .write(true)
+            .open(&live)
+            .unwrap()
+            .set_modified(SystemTime::now() - Duration::from_secs(3601))
+            .unwrap();
+        assert_eq!(c.clear().unwrap(), (0, n), "now stale");
+        assert!(!live.exists());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

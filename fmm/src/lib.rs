@@ -53,7 +53,11 @@ pub enum FmmError {
     NonFinite { what: &'static str, index: usize },
     #[error("fmm: tolerance must be in (0, 0.1], got {0}")]
     Tolerance(f64),
-    #[error("fmm: tolerance {0:e} is below the calibrated floor 1e-10; use the direct sum, or set an explicit order")]
+    /// A tolerance below [`MIN_TOL`] without an explicit [`FmmOptions::order`].
+    #[error(
+        "fmm: tolerance {0:e} is below the calibrated floor 1e-10: use the direct sum, or a tolerance of at least \
+         1e-10 (library callers may set FmmOptions::order, whose accuracy is then not calibrated)"
+    )]
     TooTight(f64),
     #[error("fmm: {0}")]
     Options(String),
@@ -64,6 +68,9 @@ pub enum FmmError {
     /// A frozen tree ([`Fmm::set_frozen`]) cannot serve these points.
     #[error("fmm: frozen tree: {0}")]
     Frozen(String),
+    /// [`precompute`] could not fill the operator cache.
+    #[error("fmm: operator cache: {0}")]
+    Cache(String),
 }
 
 /// The one check of a requested FMM tolerance (the CLI and scenes use it too): finite and in
@@ -403,14 +410,23 @@ pub fn operators_on_disk(kernel: KernelSpec, p: usize, disk: &DiskCache) -> bool
 }
 
 /// Fill `disk` with the operator sets of a kernel at an order (for a homogeneous far kernel:
-/// the unit box's check-to-equivalent operators and M2L spectra; for Brinkman, the
-/// sets of the box sizes a tree over `extent` (the side of the points' bounding cube) meets).
-/// Returns where the sets came from.
+/// the unit box's check-to-equivalent operators and M2L spectra, whatever `extent`; for
+/// Brinkman, the sets of the box sizes a tree over `extent` (the side of the points' bounding
+/// cube) meets). Returns where the sets came from.
+///
+/// Errors ([`FmmError::Cache`]) when a set could not be written to `disk` (a folder that cannot
+/// be created or written, a full disk), and ([`FmmError::Options`]) when `extent` is not finite
+/// and positive or gives a tree with no level that needs operators (an extent so small that the
+/// tree takes the points for coincident, below about 1e-300).
 pub fn precompute(kernel: KernelSpec, p: usize, disk: &DiskCache, extent: f64) -> Result<SetupStats, FmmError> {
-    // the regularized kernel's far field is the Oseen tensor's: the same sets
-    let kernel = match kernel {
-        KernelSpec::Regularized { .. } => KernelSpec::Oseen,
-        k => k,
+    if !(extent.is_finite() && extent > 0.0) {
+        return Err(FmmError::Options(format!("precompute: extent must be finite and > 0, got {extent:e}")));
+    }
+    // the regularized kernel's far field is the Oseen tensor's: the same sets, and a homogeneous
+    // kernel's sets are the unit box's whatever the extent
+    let (kernel, extent) = match kernel {
+        KernelSpec::Regularized { .. } | KernelSpec::Oseen => (KernelSpec::Oseen, 2.0),
+        k => (k, extent),
     };
     let opts = FmmOptions {
         tol: 1e-3,
@@ -432,6 +448,18 @@ pub fn precompute(kernel: KernelSpec, p: usize, disk: &DiskCache, extent: f64) -
     let f = vec![[1.0, 0.0, 0.0]; pts.len()];
     let mut out = vec![[0.0; 3]; pts.len()];
     let st = fmm.evaluate(&pts, &f, &mut out)?;
+    if st.levels < 3 {
+        return Err(FmmError::Options(format!(
+            "precompute: points spanning an extent of {extent:e} give a tree of {} level(s), none of which needs \
+             operators (the tree takes points closer than about 1e-300 for coincident); give the extent the points \
+             will span",
+            st.levels
+        )));
+    }
+    if st.ops.store_failures > 0 {
+        let why = st.ops.notes.iter().find(|n| n.contains("could not be stored")).cloned().unwrap_or_default();
+        return Err(FmmError::Cache(format!("could not store operator sets in {}: {why}", disk.dir().display())));
+    }
     Ok(st.ops)
 }
 

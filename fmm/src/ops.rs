@@ -664,7 +664,11 @@ pub struct SetupStats {
     pub computed: usize,
     /// Sets written to the disk cache.
     pub stored: usize,
-    /// Why disk files were rejected (and recomputed) or could not be written.
+    /// Sets that could not be written to the disk cache (an I/O error: a folder that cannot be
+    /// created or written, a full disk); each is also in `notes`.
+    pub store_failures: usize,
+    /// Why disk files were rejected (and recomputed) or could not be written (each distinct
+    /// reason once).
     pub notes: Vec<String>,
 }
 
@@ -676,7 +680,17 @@ impl SetupStats {
         self.loaded += o.loaded;
         self.computed += o.computed;
         self.stored += o.stored;
-        self.notes.extend(o.notes.iter().cloned());
+        self.store_failures += o.store_failures;
+        for n in &o.notes {
+            self.note(n.clone());
+        }
+    }
+    /// Record a note, unless the same one is already there (a set that cannot be stored is
+    /// retried at every level of a tree that uses it, with the same message).
+    pub fn note(&mut self, n: String) {
+        if !self.notes.contains(&n) {
+            self.notes.push(n);
+        }
     }
 }
 
@@ -732,12 +746,15 @@ fn disk_store(disk: Option<&crate::cache::DiskCache>, key: &crate::cache::OpKey,
     if let Some(d) = disk {
         match d.store(key, payload) {
             Ok(true) => st.stored += 1,
-            Ok(false) => st.notes.push(format!(
+            Ok(false) => st.note(format!(
                 "{}: not stored, larger than the cache bound of {} bytes",
                 key.file_name(),
                 d.max_bytes()
             )),
-            Err(e) => st.notes.push(format!("{}: could not be stored: {e}", d.dir().join(key.file_name()).display())),
+            Err(e) => {
+                st.store_failures += 1;
+                st.note(format!("{}: could not be stored: {e}", d.dir().join(key.file_name()).display()))
+            }
         }
     }
 }

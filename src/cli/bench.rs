@@ -6,7 +6,8 @@
 //!   and max errors of the FMM against the direct sum. Above `--direct-max` points the direct sum
 //!   runs on `--check` random targets only: its time is scaled up by `N / check` (column
 //!   `direct_estimated = 1`) and the errors are measured on those targets. Writes a CSV, the
-//!   crossover N per tolerance, an SVG plot of time against error, and (with `--points-dir`) the
+//!   crossover N per tolerance ([`crossover`]: the smallest N from which the FMM stays faster,
+//!   ignoring sizes where its tree has no far field), an SVG plot of time against error, and (with `--points-dir`) the
 //!   points and forces as raw little-endian f64 files for `benches/fmm3d_compare.py`.
 //! * `lamina bench fmm --calibrate`: for each surface order p, the measured error on every point
 //!   set (disc, the paper's meshes, stretched and wrinkled sheets, clustered points, two sheets far
@@ -338,6 +339,70 @@ struct Row {
     tol: f64,
     t_eval: f64,
     l2: f64,
+    /// An FMM row whose tree had no far field (one leaf, or no M2L pair): the direct sum by
+    /// another name, not a point of the crossover.
+    direct_only: bool,
+}
+
+/// One size's timings for [`crossover`].
+#[derive(Clone, Copy, Debug)]
+pub struct Timing {
+    pub n: usize,
+    pub t_fmm: f64,
+    pub t_direct: f64,
+    /// The FMM's tree had no far field (a single leaf, or no M2L pair): it computed the direct
+    /// sum, so the size says nothing about the crossover and is ignored.
+    pub direct_only: bool,
+}
+
+/// Where the FMM overtakes the direct sum, for one tolerance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Crossover {
+    /// The smallest measured N from which the FMM is faster at every larger measured N.
+    pub first_n_faster: Option<usize>,
+    /// The largest measured N below it where the direct sum was faster (`None`: the FMM was
+    /// faster at every size where it had a far field, so the crossover is at or below
+    /// `first_n_faster`).
+    pub last_n_slower: Option<usize>,
+    /// The crossover N, interpolated log-log in the time ratio between `last_n_slower` and
+    /// `first_n_faster`.
+    pub interpolated: Option<f64>,
+}
+
+/// The crossover of one tolerance from its timings (any order). Sizes where the FMM had no far
+/// field are ignored; a size where the FMM is faster but the direct sum wins again at a larger
+/// size does not count (the crossover is where the FMM *stays* faster).
+pub fn crossover(timings: &[Timing]) -> Crossover {
+    let mut t: Vec<Timing> =
+        timings.iter().copied().filter(|t| !t.direct_only && t.t_fmm > 0.0 && t.t_direct > 0.0).collect();
+    t.sort_by_key(|t| t.n);
+    let faster = |t: &Timing| t.t_fmm < t.t_direct;
+    let from = t.iter().rposition(|x| !faster(x)).map_or(0, |i| i + 1);
+    if from == t.len() {
+        return Crossover { first_n_faster: None, last_n_slower: t.last().map(|x| x.n), interpolated: None };
+    }
+    let hi = t[from];
+    let Some(lo) = from.checked_sub(1).map(|i| t[i]) else {
+        return Crossover { first_n_faster: Some(hi.n), last_n_slower: None, interpolated: None };
+    };
+    let (r0, r1) = ((lo.t_fmm / lo.t_direct).ln(), (hi.t_fmm / hi.t_direct).ln());
+    let s = r0 / (r0 - r1);
+    let (l0, l1) = ((lo.n as f64).ln(), (hi.n as f64).ln());
+    Crossover { first_n_faster: Some(hi.n), last_n_slower: Some(lo.n), interpolated: Some((l0 + s * (l1 - l0)).exp()) }
+}
+
+/// The crossover in words, as `lamina bench fmm` prints it.
+pub fn crossover_text(c: &Crossover, largest_n: Option<usize>) -> String {
+    match (c.first_n_faster, c.interpolated) {
+        (Some(first), Some(x)) => format!("crossover N ~ {x:.0} (the FMM is faster from N = {first} on)"),
+        (Some(first), None) => format!(
+            "crossover N <= {first} (the FMM is faster at every measured size where it has a far field)"
+        ),
+        (None, _) => match largest_n.or(c.last_n_slower) {
+            Some(n) => format!("no crossover up to N = {n} (the direct sum is faster at the largest size)"),
+            None => "no crossover (no size where the FMM has a far field)".to_string(),
+        },
+    }
 }
 
 fn sweep(a: &Args) -> Result<()> {
@@ -372,7 +437,7 @@ fn sweep(a: &Args) -> Result<()> {
         };
         let (d, td) = direct_at(k, &pts, &f, &idx);
         let td_full = td * n as f64 / idx.len() as f64;
-        let r = Row { imp: "direct".into(), n, tol: 0.0, t_eval: td_full, l2: 0.0 };
+        let r = Row { imp: "direct".into(), n, tol: 0.0, t_eval: td_full, l2: 0.0, direct_only: false };
         writeln!(
             w,
             "direct,{},disc,{n},,,,{:.5},{:.5},0,0,{},{},{mach}",
@@ -395,8 +460,9 @@ fn sweep(a: &Args) -> Result<()> {
             }
             let mut u = vec![[0.0; 3]; n];
             let t0 = Instant::now();
-            fmm.evaluate(&pts, &f, &mut u)?;
+            let st = fmm.evaluate(&pts, &f, &mut u)?;
             let t_first = t0.elapsed().as_secs_f64();
+            let direct_only = st.leaves <= 1 || st.m2l_pairs == 0;
             let mut best = f64::INFINITY;
             for _ in 0..a.repeat.max(1) {
                 let t = Instant::now();
@@ -421,40 +487,41 @@ fn sweep(a: &Args) -> Result<()> {
                 estimated as u8
             )?;
             w.flush()?;
-            rows.push(Row { imp: "lamina_fmm".into(), n, tol, t_eval: best, l2 });
+            rows.push(Row { imp: "lamina_fmm".into(), n, tol, t_eval: best, l2, direct_only });
         }
     }
-    // crossover: smallest N in the sweep where the FMM beats the direct sum, per tolerance
+    // crossover per tolerance: the smallest N from which the FMM stays faster ([`crossover`])
     let cpath =
         a.out.with_file_name(format!("{}_crossover.csv", a.out.file_stem().unwrap_or_default().to_string_lossy()));
     let (cstaged, mut cw) = Staged::create(&cpath)?;
-    writeln!(cw, "tol,crossover_n_interpolated,first_n_faster")?;
+    writeln!(cw, "tol,crossover_n_interpolated,first_n_faster,last_n_slower")?;
     for &tol in &a.tols {
-        let mut pairs: Vec<(usize, f64, f64)> = Vec::new();
+        let mut timings: Vec<Timing> = Vec::new();
         for r in rows.iter().filter(|r| r.imp == "lamina_fmm" && r.tol == tol) {
             if let Some(d) = rows.iter().find(|x| x.imp == "direct" && x.n == r.n) {
-                pairs.push((r.n, r.t_eval, d.t_eval));
+                timings.push(Timing { n: r.n, t_fmm: r.t_eval, t_direct: d.t_eval, direct_only: r.direct_only });
             }
         }
-        let first = pairs.iter().find(|p| p.1 < p.2).map(|p| p.0);
-        // log-log interpolation of the ratio t_fmm / t_direct between the bracketing sizes
-        let mut cross = None;
-        for wdw in pairs.windows(2) {
-            let (n0, f0, d0) = wdw[0];
-            let (n1, f1, d1) = wdw[1];
-            let (r0, r1) = ((f0 / d0).ln(), (f1 / d1).ln());
-            if r0 >= 0.0 && r1 < 0.0 {
-                let s = r0 / (r0 - r1);
-                cross = Some(((n0 as f64).ln() + s * ((n1 as f64).ln() - (n0 as f64).ln())).exp());
-            }
-        }
+        let c = crossover(&timings);
+        let opt = |v: Option<usize>| v.map(|c| c.to_string()).unwrap_or_default();
         writeln!(
             cw,
-            "{tol:e},{},{}",
-            cross.map(|c| format!("{c:.0}")).unwrap_or_default(),
-            first.map(|c| c.to_string()).unwrap_or_default()
+            "{tol:e},{},{},{}",
+            c.interpolated.map(|c| format!("{c:.0}")).unwrap_or_default(),
+            opt(c.first_n_faster),
+            opt(c.last_n_slower)
         )?;
-        eprintln!("tol {tol:.0e}: crossover N ~ {}", cross.map(|c| format!("{c:.0}")).unwrap_or("-".into()));
+        let ignored: Vec<String> = timings.iter().filter(|t| t.direct_only).map(|t| t.n.to_string()).collect();
+        let largest = timings.iter().filter(|t| !t.direct_only).map(|t| t.n).max();
+        eprintln!(
+            "tol {tol:.0e}: {}{}",
+            crossover_text(&c, largest),
+            if ignored.is_empty() {
+                String::new()
+            } else {
+                format!("; ignored N = {} (no far field: the direct sum)", ignored.join(", "))
+            }
+        );
     }
     staged.commit(w)?;
     cstaged.commit(cw)?;
@@ -505,4 +572,60 @@ fn write_plot(path: &std::path::Path, rows: &[Row], kernel: &str) -> Result<()> 
     plot.series.push(Series { label: "direct sum (dashed)".into(), points: vec![], dashed: true, markers: false });
     plot.write_svg(path).with_context(|| format!("writing {}", path.display()))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn t(n: usize, t_fmm: f64, t_direct: f64, direct_only: bool) -> Timing {
+        Timing { n, t_fmm, t_direct, direct_only }
+    }
+
+    /// Issue 24 item 16: at N = 1000 the FMM's tree is one leaf (the direct sum, "faster" by
+    /// noise); the crossover is where it stays faster with a far field, printed as a number.
+    #[test]
+    fn crossover_ignores_direct_only_sizes_and_needs_the_fmm_to_stay_faster() {
+        let ts = [
+            t(1000, 0.0013, 0.0014, true),
+            t(3000, 0.020, 0.012, false),
+            t(10000, 0.060, 0.130, false),
+            t(30000, 0.25, 1.17, false),
+        ];
+        let c = crossover(&ts);
+        assert_eq!(c.first_n_faster, Some(10000));
+        assert_eq!(c.last_n_slower, Some(3000));
+        let x = c.interpolated.unwrap();
+        assert!(x > 3000.0 && x < 10000.0, "{x}");
+        // ratio 5/3 at 3000 and 6/13 at 10000, log-log: exact value
+        let (r0, r1) = ((0.020f64 / 0.012).ln(), (0.060f64 / 0.130).ln());
+        let want = (3000f64.ln() + r0 / (r0 - r1) * (10000f64.ln() - 3000f64.ln())).exp();
+        assert!((x - want).abs() < 1e-9 * want, "{x} {want}");
+        let text = crossover_text(&c, Some(30000));
+        assert!(text.starts_with(&format!("crossover N ~ {want:.0}")), "{text}");
+        // the old rule: first N where the FMM was faster (1000, the single leaf), no interpolation
+        // when the first size was already "faster"
+        assert_ne!(c.first_n_faster, Some(1000));
+
+        // faster at a small size, slower again above: the crossover is the later one
+        let ts = [t(3000, 0.01, 0.02, false), t(10000, 0.2, 0.1, false), t(30000, 0.3, 1.0, false)];
+        let c = crossover(&ts);
+        assert_eq!((c.first_n_faster, c.last_n_slower), (Some(30000), Some(10000)));
+
+        // faster at every size with a far field: at or below the first such size
+        let ts = [t(30000, 0.3, 1.0, false), t(1000, 0.001, 0.002, true), t(10000, 0.05, 0.1, false)];
+        let c = crossover(&ts);
+        assert_eq!(c, Crossover { first_n_faster: Some(10000), last_n_slower: None, interpolated: None });
+        assert!(crossover_text(&c, Some(30000)).starts_with("crossover N <= 10000"));
+
+        // never faster
+        let ts = [t(1000, 0.01, 0.001, false), t(3000, 0.05, 0.01, false)];
+        let c = crossover(&ts);
+        assert_eq!(c.first_n_faster, None);
+        assert!(crossover_text(&c, Some(3000)).starts_with("no crossover up to N = 3000"));
+        // nothing but direct-only sizes
+        let c = crossover(&[t(1000, 0.001, 0.002, true)]);
+        assert_eq!(c, Crossover { first_n_faster: None, last_n_slower: None, interpolated: None });
+        assert!(crossover_text(&c, None).starts_with("no crossover (no size"));
+    }
 }

@@ -47,7 +47,8 @@ pub struct Args {
     /// Evaluation backend.
     #[arg(long, value_enum, default_value = "direct")]
     backend: BackendArg,
-    /// Relative tolerance of the FMM backend.
+    /// Relative tolerance of the FMM backend (1e-10 to 0.1; below 1e-10 `auto` uses the direct sum
+    /// and `fmm` is refused).
     #[arg(long, default_value_t = 1e-6)]
     tol: f64,
     /// Print the FMM's statistics (passes, operator set-up) to stderr; also LAMINA_FMM_STATS=1.
@@ -113,6 +114,15 @@ pub fn main(a: Args) -> Result<()> {
     let kappa = if brinkman_needs_kappa { Some(1.0) } else { a.kappa };
     let spec = kernel_spec(a.kernel, kappa, a.alpha)?;
     lamina_fmm::validate_tolerance(a.tol).context("--tol")?;
+    if matches!(a.backend, BackendArg::Fmm) && a.tol < lamina_fmm::MIN_TOL * (1.0 - 1e-12) {
+        bail!(
+            "--tol {:e} is below the FMM's calibrated floor {:e}: use --backend direct (the exact sum; --backend auto \
+             picks it at such tolerances), or --backend fmm with a --tol of at least {:e}",
+            a.tol,
+            lamina_fmm::MIN_TOL,
+            lamina_fmm::MIN_TOL
+        );
+    }
     let show_stats = a.fmm_stats || std::env::var_os("LAMINA_FMM_STATS").is_some();
     let points = npy::read_vec3(&a.points)?;
     let forces = npy::read_vec3(&a.forces)?;

@@ -41,9 +41,9 @@ pub struct PrecomputeArgs {
     #[arg(long)]
     pub alpha: Option<f64>,
     /// Brinkman only: the side of the region the points will span (its operators are per box
-    /// size, so they depend on it).
-    #[arg(long, default_value_t = 2.0)]
-    pub extent: f64,
+    /// size, so they depend on it; default 2). The Oseen far field's sets are the unit box's.
+    #[arg(long)]
+    pub extent: Option<f64>,
     /// Threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -52,26 +52,49 @@ pub struct PrecomputeArgs {
 /// Arguments of `lamina fmm cache`.
 #[derive(clap::Args, Debug)]
 pub struct CacheArgs {
-    /// Remove every cached operator set.
+    /// Remove every cached operator set (and the temporaries of interrupted writes); other
+    /// files in the folder are left alone.
     #[arg(long)]
     pub clear: bool,
 }
 
 /// The operator cache folder the command line uses: `flag`, else `$LAMINA_FMM_CACHE`, else
-/// `$XDG_CACHE_HOME/lamina/fmm`, else `$HOME/.cache/lamina/fmm`; `off` disables it.
-pub fn resolve_cache(flag: Option<&str>) -> Option<DiskCache> {
+/// `$XDG_CACHE_HOME/lamina/fmm`, else `$HOME/.cache/lamina/fmm`; `off` disables it. An empty
+/// `--fmm-cache ""` is refused (it would put the sets in the current folder); an empty variable
+/// counts as unset, as usual.
+pub fn resolve_cache(flag: Option<&str>) -> Result<Option<DiskCache>> {
     let env = |k: &str| std::env::var_os(k).filter(|v| !v.is_empty());
+    if flag.is_some_and(|f| f.trim().is_empty()) {
+        bail!(
+            "--fmm-cache: empty folder name (it would put the operator sets in the current folder); give a folder, \
+             or `off` to disable the cache"
+        );
+    }
     let chosen: Option<PathBuf> = match flag {
         Some(f) => Some(PathBuf::from(f)),
         None => env("LAMINA_FMM_CACHE").map(PathBuf::from),
     };
     if let Some(c) = chosen {
         let s = c.to_string_lossy().to_ascii_lowercase();
-        return if s == "off" || s == "none" { None } else { Some(DiskCache::new(c)) };
+        return Ok(if s == "off" || s == "none" { None } else { Some(DiskCache::new(c)) });
     }
-    let base =
-        env("XDG_CACHE_HOME").map(PathBuf::from).or_else(|| env("HOME").map(|h| PathBuf::from(h).join(".cache")))?;
-    Some(DiskCache::new(base.join("lamina").join("fmm")))
+    let base = env("XDG_CACHE_HOME").map(PathBuf::from).or_else(|| env("HOME").map(|h| PathBuf::from(h).join(".cache")));
+    Ok(base.map(|b| DiskCache::new(b.join("lamina").join("fmm"))))
+}
+
+/// Check before computing that operator sets can be written to the cache folder: create it and
+/// a probe file (named as the cache's temporaries, so that one left by a killed process is
+/// cleaned as stale), then remove the probe.
+fn check_writable(cache: &DiskCache) -> Result<()> {
+    let dir = cache.dir();
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("cannot create the operator cache folder {}", dir.display()))?;
+    let probe = dir.join(format!(".tmp-probe-c2e-p0-0000000000000000.lfo-{}-0", std::process::id()));
+    std::fs::File::create(&probe)
+        .and_then(|mut f| std::io::Write::write_all(&mut f, b"LAMFMMOP"))
+        .with_context(|| format!("cannot write to the operator cache folder {}", dir.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
 }
 
 fn gib(b: u64) -> f64 {
@@ -87,22 +110,44 @@ pub fn main(a: Args, cache: Option<DiskCache>) -> Result<()> {
             if c.clear {
                 let (n, bytes) = cache.clear().with_context(|| format!("clearing {}", cache.dir().display()))?;
                 println!("removed {n} operator sets ({:.3} GiB) from {}", gib(bytes), cache.dir().display());
+                let u = cache.usage_detail();
+                if u.temps > 0 {
+                    println!("  kept {} unfinished write(s) of running processes ({:.3} GiB)", u.temps, gib(u.temp_bytes));
+                }
             } else {
-                let (n, bytes) = cache.usage();
+                let u = cache.usage_detail();
                 println!(
-                    "{}: {n} operator sets, {:.3} GiB (bound {:.1} GiB)",
+                    "{}: {} operator sets, {:.3} GiB (bound {:.1} GiB)",
                     cache.dir().display(),
-                    gib(bytes),
+                    u.sets,
+                    gib(u.set_bytes + u.temp_bytes),
                     gib(cache.max_bytes())
                 );
+                if u.temps > 0 {
+                    println!(
+                        "  of which {} unfinished write(s), {:.3} GiB ({} stale, left by interrupted writers: removed by \
+                         the next store or --clear)",
+                        u.temps,
+                        gib(u.temp_bytes),
+                        u.stale_temps
+                    );
+                }
             }
             Ok(())
         }
         Command::Precompute(p) => {
             let threads = super::init_threads(p.threads)?;
             let kernel = super::eval::kernel_spec(p.kernel, p.kappa, p.alpha)?;
-            if !(p.extent.is_finite() && p.extent > 0.0) {
-                bail!("--extent must be finite and > 0, got {}", p.extent);
+            let extent = match (kernel, p.extent) {
+                (lamina_kernels::KernelSpec::Brinkman { .. }, e) => e.unwrap_or(2.0),
+                (_, Some(_)) => bail!(
+                    "--extent is for --kernel brinkman only: the Oseen far field's operator sets (also the regularized \
+                     kernel's) are the unit box's, whatever the points span"
+                ),
+                (_, None) => 2.0,
+            };
+            if !(extent.is_finite() && extent > 0.0) {
+                bail!("--extent must be finite and > 0, got {extent}");
             }
             let mut orders: Vec<usize> = Vec::new();
             for &tol in &p.tols {
@@ -115,9 +160,10 @@ pub fn main(a: Args, cache: Option<DiskCache>) -> Result<()> {
                     orders.push(ord);
                 }
             }
+            check_writable(&cache)?;
             for ord in orders {
                 let t0 = std::time::Instant::now();
-                let st = lamina_fmm::precompute(kernel, ord, &cache, p.extent)?;
+                let st = lamina_fmm::precompute(kernel, ord, &cache, extent)?;
                 println!(
                     "order {ord}: {} sets computed, {} loaded, {} stored in {:.2} s (SVD {:.2} s, translations {:.2} s, \
                      M2L spectra {:.2} s), {threads} threads",

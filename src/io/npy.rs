@@ -52,30 +52,66 @@ pub fn read_f64(path: &Path) -> Result<(Vec<usize>, Vec<f64>), NpyError> {
         return Err(fmt("truncated header"));
     }
     let header = std::str::from_utf8(&bytes[hstart..hstart + hlen]).map_err(|_| fmt("header is not text"))?;
-    let field = |key: &str| -> Option<&str> {
-        let i = header.find(&format!("'{key}'"))?;
-        let rest = &header[i + key.len() + 2..];
-        let rest = rest.trim_start().strip_prefix(':')?.trim_start();
-        Some(rest)
+    let dict = match parse_literal(header) {
+        Ok(Lit::Dict(d)) => d,
+        Ok(_) => return Err(fmt("the header is not a dict")),
+        Err(e) => return Err(fmt(&format!("malformed header ({e})"))),
     };
-    let descr = field("descr").ok_or_else(|| fmt("header has no 'descr'"))?;
-    let descr = descr.split(['\'', '"']).nth(1).unwrap_or("");
-    if descr != "<f8" && descr != "f8" && descr != "=f8" {
-        return Err(NpyError::Unsupported { path: p, what: format!("dtype '{descr}', expected float64 '<f8'") });
+    let mut descr = None;
+    let mut fortran = None;
+    let mut shape_lit = None;
+    for (k, v) in dict {
+        let Lit::Str(k) = k else { return Err(fmt("the header has a key that is not a string")) };
+        let slot = match k.as_str() {
+            "descr" => &mut descr,
+            "fortran_order" => &mut fortran,
+            "shape" => &mut shape_lit,
+            other => return Err(fmt(&format!("the header has an unexpected key '{other}'"))),
+        };
+        if slot.replace(v).is_some() {
+            return Err(fmt(&format!("the header has the key '{k}' twice")));
+        }
     }
-    let fortran = field("fortran_order").ok_or_else(|| fmt("header has no 'fortran_order'"))?;
-    if fortran.starts_with("True") {
-        return Err(NpyError::Unsupported { path: p, what: "Fortran order; save with np.ascontiguousarray".into() });
+    let unsupported = |what: String| NpyError::Unsupported { path: p.clone(), what };
+    match descr.ok_or_else(|| fmt("header has no 'descr'"))? {
+        Lit::Str(d) if d == "<f8" || d == "f8" || d == "=f8" => {}
+        Lit::Str(d) => return Err(unsupported(format!("dtype '{d}', expected float64 '<f8'"))),
+        Lit::List(fields) => {
+            let names: Vec<String> = fields
+                .iter()
+                .map(|f| match f {
+                    Lit::Tuple(t) => match t.first() {
+                        Some(Lit::Str(n)) => format!("'{n}'"),
+                        _ => "?".into(),
+                    },
+                    _ => "?".into(),
+                })
+                .collect();
+            return Err(unsupported(format!(
+                "structured dtype (record fields {}), expected a plain float64 '<f8' array; save \
+                 np.ascontiguousarray(a, dtype='<f8') of an (N, 3) float array",
+                names.join(", ")
+            )));
+        }
+        _ => return Err(fmt("'descr' is neither a dtype string nor a field list")),
     }
-    let shape_s = field("shape").ok_or_else(|| fmt("header has no 'shape'"))?;
-    let inner = shape_s.strip_prefix('(').and_then(|s| s.split(')').next()).ok_or_else(|| fmt("malformed shape"))?;
-    let shape: Vec<usize> = inner
-        .split(',')
-        .map(str::trim)
-        .filter(|s| !s.is_empty())
-        .map(|s| s.parse::<usize>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| fmt("malformed shape"))?;
+    match fortran.ok_or_else(|| fmt("header has no 'fortran_order'"))? {
+        Lit::Bool(false) => {}
+        Lit::Bool(true) => {
+            return Err(unsupported("Fortran order; save with np.ascontiguousarray".into()));
+        }
+        _ => return Err(fmt("'fortran_order' is not True or False")),
+    }
+    let shape: Vec<usize> = match shape_lit.ok_or_else(|| fmt("header has no 'shape'"))? {
+        Lit::Tuple(dims) => dims
+            .into_iter()
+            .map(|d| match d {
+                Lit::Int(v) => usize::try_from(v).map_err(|_| fmt("malformed shape")),
+                _ => Err(fmt("malformed shape")),
+            })
+            .collect::<Result<_, _>>()?,
+        _ => return Err(fmt("malformed shape")),
+    };
     // checked: a header may claim a shape whose byte count does not fit in usize (it would
     // wrap, e.g. (2^61 + 1, 3) * 8 bytes = 24)
     let body = &bytes[hstart + hlen..];
@@ -128,4 +164,144 @@ pub fn write_f64(path: &Path, shape: &[usize], data: &[f64]) -> Result<(), NpyEr
     std::fs::File::create(&tmp).and_then(|mut f| f.write_all(&bytes)).map_err(io)?;
     std::fs::rename(&tmp, path).map_err(io)?;
     Ok(())
+}
+
+/// A value of the Python literal subset a `.npy` header is written in (`repr` of a dict of
+/// strings, booleans, integers, tuples and lists).
+#[derive(Debug, Clone, PartialEq)]
+enum Lit {
+    Str(String),
+    Bool(bool),
+    None,
+    Int(i128),
+    Tuple(Vec<Lit>),
+    List(Vec<Lit>),
+    Dict(Vec<(Lit, Lit)>),
+}
+
+/// Parse the header text (a Python dict literal, followed by padding spaces and a newline).
+fn parse_literal(s: &str) -> Result<Lit, String> {
+    let mut p = LitParser { b: s.as_bytes(), i: 0 };
+    let v = p.value(0)?;
+    p.ws();
+    if p.i != p.b.len() {
+        return Err(format!("unexpected text after the dict at byte {}", p.i));
+    }
+    Ok(v)
+}
+
+struct LitParser<'a> {
+    b: &'a [u8],
+    i: usize,
+}
+
+impl LitParser<'_> {
+    fn ws(&mut self) {
+        while self.i < self.b.len() && self.b[self.i].is_ascii_whitespace() {
+            self.i += 1;
+        }
+    }
+    fn peek(&mut self) -> Option<u8> {
+        self.ws();
+        self.b.get(self.i).copied()
+    }
+    fn value(&mut self, depth: usize) -> Result<Lit, String> {
+        if depth > 32 {
+            return Err("nested too deeply".into());
+        }
+        let at = self.i;
+        match self.peek().ok_or("unexpected end")? {
+            q @ (b'\'' | b'"') => {
+                self.i += 1;
+                let start = self.i;
+                while self.i < self.b.len() && self.b[self.i] != q {
+                    if self.b[self.i] == b'\\' {
+                        return Err(format!("escape sequence in a string at byte {}", self.i));
+                    }
+                    self.i += 1;
+                }
+                if self.i == self.b.len() {
+                    return Err(format!("unterminated string at byte {at}"));
+                }
+                let v = String::from_utf8_lossy(&self.b[start..self.i]).into_owned();
+                self.i += 1;
+                Ok(Lit::Str(v))
+            }
+            b'{' => {
+                self.i += 1;
+                let mut items = Vec::new();
+                loop {
+                    if self.peek() == Some(b'}') {
+                        self.i += 1;
+                        return Ok(Lit::Dict(items));
+                    }
+                    let k = self.value(depth + 1)?;
+                    if self.peek() != Some(b':') {
+                        return Err(format!("expected ':' at byte {}", self.i));
+                    }
+                    self.i += 1;
+                    let v = self.value(depth + 1)?;
+                    items.push((k, v));
+                    match self.peek() {
+                        Some(b',') => self.i += 1,
+                        Some(b'}') => {}
+                        _ => return Err(format!("expected ',' or '}}' at byte {}", self.i)),
+                    }
+                }
+            }
+            open @ (b'(' | b'[') => {
+                let close = if open == b'(' { b')' } else { b']' };
+                self.i += 1;
+                let mut items = Vec::new();
+                let mut comma = false;
+                loop {
+                    if self.peek() == Some(close) {
+                        self.i += 1;
+                        // `(3)` is the integer 3 in Python; a tuple needs its comma
+                        return Ok(match (open, items.len(), comma) {
+                            (b'(', 1, false) => items.pop().unwrap(),
+                            (b'(', _, _) => Lit::Tuple(items),
+                            _ => Lit::List(items),
+                        });
+                    }
+                    items.push(self.value(depth + 1)?);
+                    comma = false;
+                    match self.peek() {
+                        Some(b',') => {
+                            self.i += 1;
+                            comma = true;
+                        }
+                        Some(c) if c == close => {}
+                        _ => return Err(format!("expected ',' or '{}' at byte {}", close as char, self.i)),
+                    }
+                }
+            }
+            c if c.is_ascii_digit() || c == b'-' || c == b'+' => {
+                let start = self.i;
+                self.i += 1;
+                while self.i < self.b.len() && (self.b[self.i].is_ascii_digit() || self.b[self.i] == b'_') {
+                    self.i += 1;
+                }
+                let t: String = String::from_utf8_lossy(&self.b[start..self.i]).replace('_', "");
+                // a shape dimension may be written `3L` by Python 2
+                if self.b.get(self.i) == Some(&b'L') {
+                    self.i += 1;
+                }
+                t.parse::<i128>().map(Lit::Int).map_err(|_| format!("malformed integer at byte {start}"))
+            }
+            c if c.is_ascii_alphabetic() => {
+                let start = self.i;
+                while self.i < self.b.len() && (self.b[self.i].is_ascii_alphanumeric() || self.b[self.i] == b'_') {
+                    self.i += 1;
+                }
+                match &self.b[start..self.i] {
+                    b"True" => Ok(Lit::Bool(true)),
+                    b"False" => Ok(Lit::Bool(false)),
+                    b"None" => Ok(Lit::None),
+                    w => Err(format!("unexpected word '{}' at byte {start}", String::from_utf8_lossy(w))),
+                }
+            }
+            c => Err(format!("unexpected '{}' at byte {}", c as char, self.i)),
+        }
+    }
 }
