@@ -24,7 +24,8 @@ fn fmm3d_compare_needs_its_inputs_and_writes_nothing_by_default() {
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(d.join("pts")).unwrap();
     let csv = d.join("bench.csv");
-    let text = "impl,kernel,points,n,tol,order,leaf,t_first_s,t_eval_s,rel_l2,rel_max,err_targets,direct_estimated,machine\n\
+    let text =
+        "impl,kernel,points,n,tol,order,leaf,t_first_s,t_eval_s,rel_l2,rel_max,err_targets,direct_estimated,machine\n\
                 direct,oseen,disc,1000,,,,0.00139,0.00139,0,0,1000,0,test\n";
     std::fs::write(&csv, text).unwrap();
     // the tracked file, as it is before the script runs (it must be left alone in every case)

@@ -267,7 +267,8 @@ fn fmm_operator_cache_commands() {
 #[test]
 fn tolerance_below_the_floor_names_the_remedy() {
     let d = tmpdir("tighttol");
-    let pts: Vec<[f64; 3]> = (0..40).map(|i| [(i as f64 * 0.37).sin(), (i as f64 * 0.11).cos(), 0.02 * i as f64]).collect();
+    let pts: Vec<[f64; 3]> =
+        (0..40).map(|i| [(i as f64 * 0.37).sin(), (i as f64 * 0.11).cos(), 0.02 * i as f64]).collect();
     let frc: Vec<[f64; 3]> = (0..40).map(|i| [1.0, (i as f64).sin(), -0.5]).collect();
     let (p, f) = (write(&d, "p.npy", &pts), write(&d, "f.npy", &frc));
     let out = d.join("v.npy").display().to_string();
@@ -362,15 +363,15 @@ fn fmm_precompute_refuses_what_it_cannot_store() {
     let o = lamina().current_dir(&d).args(["--fmm-cache", "", "fmm", "precompute", "--tols", "1e-3"]).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("--fmm-cache: empty"), "{err}");
-    let lfo = std::fs::read_dir(&d).unwrap().filter(|e| e.as_ref().unwrap().path().extension() == Some("lfo".as_ref())).count();
+    let lfo = std::fs::read_dir(&d)
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().path().extension() == Some("lfo".as_ref()))
+        .count();
     assert_eq!(lfo, 0, "nothing stored in the current folder");
     // extents: meaningless for the Oseen far field, and one that gives no tree for Brinkman
     let ok = d.join("cache").display().to_string();
     fail(&["--fmm-cache", &ok, "fmm", "precompute", "--tols", "1e-3", "--extent", "1e-300"], &["brinkman only"]);
-    fail(
-        &["--fmm-cache", &ok, "fmm", "precompute", "--tols", "1e-3", "--kernel", "brinkman"],
-        &["needs --alpha"],
-    );
+    fail(&["--fmm-cache", &ok, "fmm", "precompute", "--tols", "1e-3", "--kernel", "brinkman"], &["needs --alpha"]);
     let e = fail(
         &[
             "--fmm-cache",

@@ -280,9 +280,7 @@ fn writer_is_gone(pid: u32) -> bool {
     if pid == std::process::id() {
         return false;
     }
-    cfg!(target_os = "linux")
-        && Path::new("/proc/self").exists()
-        && !Path::new(&format!("/proc/{pid}")).exists()
+    cfg!(target_os = "linux") && Path::new("/proc/self").exists() && !Path::new(&format!("/proc/{pid}")).exists()
 }
 
 fn f64_bytes(v: &[f64]) -> &[u8] {
@@ -325,11 +323,7 @@ impl DiskCache {
             .filter_map(|e| {
                 let name = e.file_name();
                 let name = name.to_str()?;
-                let tmp = if is_set_name(name) {
-                    None
-                } else {
-                    Some(parse_tmp_name(name)?)
-                };
+                let tmp = if is_set_name(name) { None } else { Some(parse_tmp_name(name)?) };
                 let m = e.metadata().ok()?;
                 if !m.is_file() || !has_own_header(&e.path(), m.len(), tmp.is_some()) {
                     return None;

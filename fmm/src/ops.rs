@@ -664,8 +664,9 @@ pub struct SetupStats {
     pub computed: usize,
     /// Sets written to the disk cache.
     pub stored: usize,
-    /// Sets that could not be written to the disk cache (an I/O error: a folder that cannot be
-    /// created or written, a full disk); each is also in `notes`.
+    /// Failed writes to the disk cache (an I/O error: a folder that cannot be created or
+    /// written, a full disk; a set used at several levels is retried at each); the reasons are
+    /// in `notes`.
     pub store_failures: usize,
     /// Why disk files were rejected (and recomputed) or could not be written (each distinct
     /// reason once).

@@ -124,3 +124,38 @@ fn operators_on_disk_reports_the_cache_state() {
     assert!(!lamina_fmm::operators_on_disk(KernelSpec::Oseen, 3, &disk));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `precompute` that cannot store its sets is an error naming the folder, not an `Ok` with notes
+/// (issue 24 item 23), each reason noted once; an extent that gives no operators is refused (item
+/// 12), and a homogeneous kernel's sets do not depend on the extent.
+#[test]
+fn precompute_fails_when_nothing_can_be_stored() {
+    let dir = tmp("unstorable");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("a-file");
+    std::fs::write(&file, b"x").unwrap();
+    let under = DiskCache::new(file.join("cache"));
+    clear_process_caches();
+    let e = lamina_fmm::precompute(KernelSpec::Oseen, 3, &under, 2.0).unwrap_err();
+    assert!(matches!(e, lamina_fmm::FmmError::Cache(_)), "{e}");
+    assert!(e.to_string().contains(&*file.join("cache").to_string_lossy()), "{e}");
+    // the same failure seen through an evaluation: noted once per set, not once per level
+    let (x, f) = disc(1500);
+    let (_, st) = run(KernelSpec::Oseen, 3, Some(&under), &x, &f);
+    assert!(st.ops.store_failures >= 1, "{:?}", st.ops);
+    let mut notes = st.ops.notes.clone();
+    notes.dedup();
+    assert_eq!(notes.len(), st.ops.notes.len(), "{:?}", st.ops.notes);
+    // extents
+    let ok = DiskCache::new(dir.join("cache"));
+    let e = lamina_fmm::precompute(KernelSpec::Brinkman { alpha: 2.0, self_kappa: 5.0 }, 3, &ok, 1e-300).unwrap_err();
+    assert!(e.to_string().contains("coincident"), "{e}");
+    for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        assert!(lamina_fmm::precompute(KernelSpec::Oseen, 3, &ok, bad).is_err(), "{bad}");
+    }
+    clear_process_caches();
+    let st = lamina_fmm::precompute(KernelSpec::Oseen, 3, &ok, 1e-300).unwrap();
+    assert!(st.stored >= 2, "the unit box's sets whatever the extent: {st:?}");
+    assert!(lamina_fmm::operators_on_disk(KernelSpec::Oseen, 3, &ok));
+    let _ = std::fs::remove_dir_all(&dir);
+}

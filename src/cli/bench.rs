@@ -395,9 +395,9 @@ pub fn crossover(timings: &[Timing]) -> Crossover {
 pub fn crossover_text(c: &Crossover, largest_n: Option<usize>) -> String {
     match (c.first_n_faster, c.interpolated) {
         (Some(first), Some(x)) => format!("crossover N ~ {x:.0} (the FMM is faster from N = {first} on)"),
-        (Some(first), None) => format!(
-            "crossover N <= {first} (the FMM is faster at every measured size where it has a far field)"
-        ),
+        (Some(first), None) => {
+            format!("crossover N <= {first} (the FMM is faster at every measured size where it has a far field)")
+        }
         (None, _) => match largest_n.or(c.last_n_slower) {
             Some(n) => format!("no crossover up to N = {n} (the direct sum is faster at the largest size)"),
             None => "no crossover (no size where the FMM has a far field)".to_string(),

@@ -78,7 +78,8 @@ pub fn resolve_cache(flag: Option<&str>) -> Result<Option<DiskCache>> {
         let s = c.to_string_lossy().to_ascii_lowercase();
         return Ok(if s == "off" || s == "none" { None } else { Some(DiskCache::new(c)) });
     }
-    let base = env("XDG_CACHE_HOME").map(PathBuf::from).or_else(|| env("HOME").map(|h| PathBuf::from(h).join(".cache")));
+    let base =
+        env("XDG_CACHE_HOME").map(PathBuf::from).or_else(|| env("HOME").map(|h| PathBuf::from(h).join(".cache")));
     Ok(base.map(|b| DiskCache::new(b.join("lamina").join("fmm"))))
 }
 
@@ -112,7 +113,11 @@ pub fn main(a: Args, cache: Option<DiskCache>) -> Result<()> {
                 println!("removed {n} operator sets ({:.3} GiB) from {}", gib(bytes), cache.dir().display());
                 let u = cache.usage_detail();
                 if u.temps > 0 {
-                    println!("  kept {} unfinished write(s) of running processes ({:.3} GiB)", u.temps, gib(u.temp_bytes));
+                    println!(
+                        "  kept {} unfinished write(s) of running processes ({:.3} GiB)",
+                        u.temps,
+                        gib(u.temp_bytes)
+                    );
                 }
             } else {
                 let u = cache.usage_detail();
