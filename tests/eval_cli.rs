@@ -43,7 +43,7 @@ fn npy_roundtrip_and_format_errors() {
 /// A `.npy` file with the given header text (padded as NumPy does) and data bytes.
 fn npy_with_header(path: &Path, header: &str, data: &[u8]) {
     let mut h = header.to_string();
-    while (10 + h.len() + 1) % 64 != 0 {
+    while !(10 + h.len() + 1).is_multiple_of(64) {
         h.push(' ');
     }
     h.push('\n');

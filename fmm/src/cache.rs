@@ -333,7 +333,7 @@ impl DiskCache {
                     None => EntryKind::Set,
                     Some(pid) => {
                         let age = now.duration_since(modified).unwrap_or_default();
-                        let dead = pid.is_some_and(|p| writer_is_gone(p)) && age >= DEAD_WRITER_AGE;
+                        let dead = pid.is_some_and(writer_is_gone) && age >= DEAD_WRITER_AGE;
                         EntryKind::Temp { stale: dead || age >= STALE_TMP_AGE }
                     }
                 };
