@@ -514,7 +514,9 @@ fn brinkman_screening_runs_and_changes_the_steady_state() {
     );
     assert_eq!(a.outcome, Outcome::Steady);
     assert_eq!(b.outcome, Outcome::Steady, "{}", b.message);
-    assert!(manifest(&o2).kernel.contains("Brinkman"));
+    // the kernel as users read it, not Rust's Debug form (`Brinkman { alpha: 10.0, .. }`)
+    let k = manifest(&o2).kernel;
+    assert!(k.starts_with("direct sum, brinkman (alpha = 10, self kappa = ") && !k.contains('{'), "{k}");
     assert!((a.last.l - b.last.l).abs() > 1e-3, "screening should matter: {} vs {}", a.last.l, b.last.l);
     for o in [o1, o2] {
         std::fs::remove_dir_all(&o).ok();

@@ -129,6 +129,29 @@ pub enum KernelSpec {
     Brinkman { alpha: f64, self_kappa: f64 },
 }
 
+/// Six significant digits in the shortest form (`21.842`, `4.3684e-5`): kernel parameters as
+/// users read them in messages and manifests (the exact values are in the resolved scene).
+fn short(v: f64) -> String {
+    match format!("{v:.5e}").parse::<f64>() {
+        Ok(r) => format!("{r}"),
+        Err(_) => format!("{v}"),
+    }
+}
+
+/// `oseen`, `regularized (kappa = 21.842)`, `brinkman (alpha = 1, self kappa = 21.842)`: the
+/// scene's kernel names with their parameters, for messages and the manifest's `kernel` field.
+impl std::fmt::Display for KernelSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            KernelSpec::Oseen => write!(f, "oseen"),
+            KernelSpec::Regularized { kappa } => write!(f, "regularized (kappa = {})", short(kappa)),
+            KernelSpec::Brinkman { alpha, self_kappa } => {
+                write!(f, "brinkman (alpha = {}, self kappa = {})", short(alpha), short(self_kappa))
+            }
+        }
+    }
+}
+
 impl KernelSpec {
     /// Check the parameters: finite and positive.
     pub fn validate(&self) -> Result<(), String> {

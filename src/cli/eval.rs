@@ -188,11 +188,11 @@ pub fn main(a: Args) -> Result<()> {
     let secs = t0.elapsed().as_secs_f64();
     npy::write_vec3(&a.out, &velocities).with_context(|| format!("writing {}", a.out.display()))?;
     eprintln!(
-        "lamina eval: {} targets x {} sources, {:?}, {:?} backend, {threads} threads, {secs:.3} s -> {}",
+        "lamina eval: {} targets x {} sources, {}, {} backend, {threads} threads, {secs:.3} s -> {}",
         velocities.len(),
         points.len(),
         spec,
-        backend,
+        format!("{backend:?}").to_lowercase(),
         a.out.display()
     );
     Ok(())

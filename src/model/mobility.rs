@@ -213,7 +213,7 @@ impl DirectMobility {
 
 impl Mobility for DirectMobility {
     fn describe(&self) -> String {
-        format!("direct sum, {:?}", self.kernel)
+        format!("direct sum, {}", self.kernel)
     }
     fn apply(&mut self, x: &[Vec3], f: &[Vec3], out: &mut [Vec3]) -> Result<(), MobilityError> {
         check_inputs(x, f, out)?;
@@ -298,7 +298,7 @@ pub fn fmm_disk_cache() -> Option<lamina_fmm::DiskCache> {
 impl Mobility for FmmMobility {
     fn describe(&self) -> String {
         format!(
-            "fmm (tol {:e}, order {}, leaf {}), {:?}",
+            "fmm (tol {:e}, order {}, leaf {}), {}",
             self.fmm.options().tol,
             self.fmm.order(),
             self.fmm.leaf_size(),
