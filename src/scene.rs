@@ -1,7 +1,8 @@
 //! Scenes: everything a run needs, read from TOML with a documented default for every key.
 //!
 //! Unknown keys are errors (`deny_unknown_fields`), so a typo never silently falls back to a
-//! default. A scene file may be empty: it then means [`Scene::default`]. Command-line overrides
+//! default. A scene file may be empty: it then means [`Scene::default`], which is also the built-in
+//! scene of every command run without a scene file ([`Scene::builtin`]). Command-line overrides
 //! (`--set key=value`, dotted keys, the value parsed as TOML or else taken as a string) are applied
 //! to the parsed TOML before it is checked, so they obey the same rules as the file.
 //!
@@ -22,7 +23,11 @@
 //!                      # 0 accepts any mesh
 //!
 //! [init]
-//! # from = "runs/a"    # start from that run's final state (checkpoint.json; same mesh required)
+//! # from = "runs/a"    # start from that run's final state (checkpoint.json; the same mesh, or
+//!                      # the same shape at another resolution: interpolated); the run says which
+//!                      # state it took (time, status)
+//! # allow_unfinished = false  # true: accept an init.from run that has not finished (killed,
+//!                      # interrupted, running), starting from its latest checkpoint
 //! stretch = [1.0, 1.0, 1.0]  # scale x, y, z of the initial positions (first)
 //! rotate = [0.0, 0.0, 0.0]   # then rotate, degrees, about x, then y, then z (fixed axes)
 //! noise = 0.0          # then add a deterministic random displacement of this amplitude
@@ -77,6 +82,18 @@
 //!                      # kill -9 or a crash then cannot be resumed)
 //! ```
 //!
+//! ## Derived values
+//! `sheet.resolution` (the shape's default), `hydro.kappa` (`kappa_lmin / l_min`), `time.dt` (the
+//! paper's rule, capped for rk4) and `time.h_init` are derived from the rest mesh when not given
+//! ([`Scene::resolve`]). A written scene (`--print-scene`, a run folder's `scene.toml`) holds what
+//! the scene sets and the rules, the derived values only as comments ([`Scene::to_toml`]); the
+//! resolved values are in the manifest. Rerunning a written scene reproduces the run bitwise; with
+//! another `sheet.resolution` the derived values follow their rules. A derived value given beside
+//! its given rule must agree with it on the mesh, else the scene is refused
+//! ([`Scene::check_rules`]): `hydro.kappa` with `hydro.kappa_lmin`, and for rk4 `time.dt` with
+//! `time.dt_factor` / `time.dt_max` (as the `scene.toml` of earlier versions held them). Given
+//! alone, `hydro.kappa` and `time.dt` are fixed values.
+//!
 //! Output times never change the trajectory: steps are never shortened to meet them (rows and
 //! frames between two steps are interpolated, see [`crate::run::driver`]), so `output.*` is left out
 //! of the trajectory hash and may change on `--resume`. An output size estimate above 1 GB is
@@ -127,6 +144,27 @@ pub struct Scene {
     pub time: TimeSpec,
     pub stop: StopSpec,
     pub output: OutputSpec,
+    /// Where the values came from (not part of the scene's value: ignored by `==`, by
+    /// serialization and so by the trajectory hash).
+    #[serde(skip)]
+    pub origin: Origin,
+}
+
+/// Bookkeeping of a [`Scene`]: the dotted keys its file and `--set` gave (whatever their value),
+/// and the keys [`Scene::resolve`] derived from the mesh. [`Scene::to_toml`] writes the given
+/// keys, and the derived ones only as comments, so that a written scene read back is the same
+/// input; [`Scene::check_rules`] refuses a given derived value that contradicts its given rule.
+#[derive(Clone, Debug, Default)]
+pub struct Origin {
+    pub given: std::collections::BTreeSet<String>,
+    pub derived: std::collections::BTreeSet<String>,
+}
+
+impl PartialEq for Origin {
+    /// Always equal: two scenes with the same values are the same scene, however they were made.
+    fn eq(&self, _: &Origin) -> bool {
+        true
+    }
 }
 
 impl Default for Scene {
@@ -143,6 +181,7 @@ impl Default for Scene {
             time: TimeSpec::default(),
             stop: StopSpec::default(),
             output: OutputSpec::default(),
+            origin: Origin::default(),
         }
     }
 }
@@ -176,11 +215,15 @@ pub struct InitSpec {
     pub rotate: [f64; 3],
     pub noise: f64,
     pub seed: u64,
+    /// Accept an `init.from` run that has not finished (its latest checkpoint); absent from the
+    /// serialized scene unless true, so that the trajectory hashes of earlier runs stay valid.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub allow_unfinished: bool,
 }
 
 impl Default for InitSpec {
     fn default() -> Self {
-        InitSpec { from: None, stretch: [1.0; 3], rotate: [0.0; 3], noise: 0.0, seed: 1 }
+        InitSpec { from: None, stretch: [1.0; 3], rotate: [0.0; 3], noise: 0.0, seed: 1, allow_unfinished: false }
     }
 }
 
@@ -352,6 +395,55 @@ fn set_path(table: &mut toml::Table, key: &[String], value: toml::Value, raw: &s
     Ok(())
 }
 
+/// The dotted keys of a table's leaves (values and arrays; a section is not a leaf).
+fn leaf_keys(table: &toml::Table, prefix: &str, out: &mut std::collections::BTreeSet<String>) {
+    for (k, v) in table {
+        let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+        match v {
+            toml::Value::Table(t) => leaf_keys(t, &key, out),
+            _ => {
+                out.insert(key);
+            }
+        }
+    }
+}
+
+/// The value at a dotted key of a table.
+fn at<'a>(table: &'a toml::Table, key: &str) -> Option<&'a toml::Value> {
+    let mut parts = key.split('.');
+    let mut v = table.get(parts.next()?)?;
+    for p in parts {
+        v = v.as_table()?.get(p)?;
+    }
+    Some(v)
+}
+
+/// A TOML value as one line (strings quoted with the escapes TOML and JSON share).
+fn value_text(v: &toml::Value) -> String {
+    match v {
+        toml::Value::String(s) => serde_json::to_string(s).unwrap_or_else(|_| format!("{s:?}")),
+        toml::Value::Array(a) => format!("[{}]", a.iter().map(value_text).collect::<Vec<_>>().join(", ")),
+        // shortest round-trip decimals, exponent form for the small and the large (`1e-9`)
+        toml::Value::Float(f) if f.is_nan() => "nan".into(),
+        toml::Value::Float(f) if f.is_infinite() => (if *f > 0.0 { "inf" } else { "-inf" }).into(),
+        toml::Value::Float(f) if *f != 0.0 && !(1e-4..1e15).contains(&f.abs()) => format!("{f:e}"),
+        toml::Value::Float(f) if f.fract() == 0.0 => format!("{f:.1}"),
+        toml::Value::Float(f) => format!("{f}"),
+        other => other.to_string(),
+    }
+}
+
+/// How [`Scene::resolve`] derives a key, for the comment beside it in a written scene.
+fn derivation(key: &str) -> &'static str {
+    match key {
+        "sheet.resolution" => "the shape's default",
+        "hydro.kappa" => "hydro.kappa_lmin / l_min",
+        "time.dt" => "min(time.dt_factor * ca * l_min, time.dt_max), for rk4 capped at its stability limit",
+        "time.h_init" => "time.dt",
+        _ => "the mesh",
+    }
+}
+
 /// Paths inside a scene file are relative to the file's folder.
 fn rebase_paths(table: &mut toml::Table, base: &Path) {
     for (section, key) in [("init", "from"), ("sheet", "mesh")] {
@@ -380,8 +472,11 @@ impl Scene {
             set_path(&mut table, &key, value, o)?;
         }
         let what = if overrides.is_empty() { origin.to_string() } else { format!("{origin} with --set overrides") };
-        let scene: Scene = Scene::deserialize(toml::Value::Table(table))
+        let mut given = std::collections::BTreeSet::new();
+        leaf_keys(&table, "", &mut given);
+        let mut scene: Scene = Scene::deserialize(toml::Value::Table(table))
             .map_err(|e| SceneError::Parse { origin: what.clone(), msg: e.to_string().trim_end().to_string() })?;
+        scene.origin.given = given;
         // range errors name the scene they come from
         scene.validate().map_err(|e| match e {
             SceneError::Invalid(msg) => SceneError::Invalid(format!("{what}: {msg}")),
@@ -400,16 +495,11 @@ impl Scene {
         Self::from_table(table, &origin, overrides)
     }
 
-    /// The built-in scene of `lamina run` without a scene file: the defaults, i.e. the paper's
-    /// disc at Ca = 0.2 in planar extension, on a coarser mesh (10 rings, 221 nodes) so that it
-    /// reaches its steady state in well under a minute on two cores.
+    /// The built-in scene of `lamina run` (and `steady`, `continue`, `sweep`) without a scene
+    /// file: [`Scene::default`], exactly what an empty scene file gives (the paper's disc, 20
+    /// rings, at Ca = 0.2 in planar extension), with the overrides.
     pub fn builtin(overrides: &[String]) -> Result<Scene, SceneError> {
-        let mut table = toml::Table::new();
-        let mut sheet = toml::Table::new();
-        sheet.insert("resolution".into(), toml::Value::Integer(10));
-        table.insert("sheet".into(), toml::Value::Table(sheet));
-        table.insert("name".into(), toml::Value::String("built-in default: disc, planar extension, Ca = 0.2".into()));
-        Self::from_table(table, "built-in scene", overrides)
+        Self::from_table(toml::Table::new(), "built-in scene", overrides)
     }
 
     /// Check ranges; messages name the key.
@@ -523,7 +613,8 @@ impl Scene {
         self.sheet.resolution.unwrap_or_else(|| self.sheet.shape.default_resolution())
     }
 
-    /// Fill every derived default from the rest mesh's `l_min`: resolution, `kappa`, `dt`, `h_init`;
+    /// Fill every derived default from the rest mesh's `l_min`: resolution, `kappa`, `dt`, `h_init`
+    /// (recorded in [`Origin::derived`], so that [`Scene::to_toml`] writes them as comments only);
     /// make `init.from` and `sheet.mesh` absolute.
     /// The result is what the manifest records ("fully resolved").
     pub fn resolve(&mut self, l_min: f64) {
@@ -535,19 +626,67 @@ impl Scene {
                 }
             }
         }
-        if self.sheet.mesh.is_none() {
-            self.sheet.resolution = Some(self.resolution());
+        let derived = &mut self.origin.derived;
+        if self.sheet.mesh.is_none() && self.sheet.resolution.is_none() {
+            self.sheet.resolution = Some(self.sheet.shape.default_resolution());
+            derived.insert("sheet.resolution".into());
         }
         if self.hydro.kappa.is_none() {
             self.hydro.kappa = Some(self.hydro.kappa_lmin / l_min);
+            derived.insert("hydro.kappa".into());
         }
         let paper_dt = (self.time.dt_factor * self.ca * l_min).min(self.time.dt_max);
         if self.time.dt.is_none() {
             self.time.dt = Some(paper_dt);
+            derived.insert("time.dt".into());
         }
         if self.time.method != Method::Rk4 && self.time.h_init.is_none() {
             self.time.h_init = Some(self.time.dt.unwrap_or(paper_dt));
+            derived.insert("time.h_init".into());
         }
+    }
+
+    /// The paper's step rule `min(time.dt_factor * ca * l_min, time.dt_max)` (before the rk4
+    /// stability cap of the run driver).
+    pub fn paper_dt(&self, l_min: f64) -> f64 {
+        (self.time.dt_factor * self.ca * l_min).min(self.time.dt_max)
+    }
+
+    /// Whether the scene sets `key` itself: its file or `--set` gave it, or its value differs from
+    /// the default (a scene built in code).
+    pub fn sets(&self, key: &str) -> bool {
+        if self.origin.given.contains(key) {
+            return true;
+        }
+        let (Ok(mine), Ok(default)) = (toml::Table::try_from(self), toml::Table::try_from(Scene::default())) else {
+            return true;
+        };
+        at(&mine, key) != at(&default, key)
+    }
+
+    /// Refuse a given derived value that contradicts its given rule on this mesh (`l_min`):
+    /// `hydro.kappa` beside `hydro.kappa_lmin` (a scene.toml written by lamina before the written
+    /// scene left the derived values out held both; reused with another mesh it would silently
+    /// keep the old blob). Call before [`Scene::resolve`]. Given alone, `hydro.kappa` is a fixed
+    /// kappa, as documented. (The rk4 step's rule needs the stability cap: the run driver checks
+    /// `time.dt` against `time.dt_factor` / `time.dt_max` the same way.)
+    pub fn check_rules(&self, l_min: f64) -> Result<(), SceneError> {
+        if let Some(k) = self.hydro.kappa {
+            if self.sets("hydro.kappa_lmin") {
+                let rule = self.hydro.kappa_lmin / l_min;
+                if !agrees(k, rule) {
+                    return Err(SceneError::Invalid(format!(
+                        "hydro.kappa = {k} and hydro.kappa_lmin = {} disagree on this mesh: the rule gives kappa = \
+                         kappa_lmin / l_min = {rule} (l_min = {l_min}). A scene.toml or --print-scene output of an \
+                         earlier lamina held the resolved kappa beside its rule, so another sheet.resolution would \
+                         keep the old blob. Remove hydro.kappa to follow the rule (kappa scales with the mesh), or \
+                         hydro.kappa_lmin to fix kappa",
+                        self.hydro.kappa_lmin
+                    )));
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The kernel (after [`Scene::resolve`]; before it, `kappa` falls back to `kappa_lmin`).
@@ -574,9 +713,56 @@ impl Scene {
         }
     }
 
-    /// The scene as TOML text (for `--print-scene` and the run folder's `scene.toml`).
+    /// The scene as TOML text (for `--print-scene` and the run folder's `scene.toml`): every
+    /// key, those the scene sets ([`Scene::sets`]) as values and the others as comments with their
+    /// defaults; the values [`Scene::resolve`] derived from the mesh (`sheet.resolution`,
+    /// `hydro.kappa`, `time.dt`, `time.h_init`) only as comments naming their rule, so that the
+    /// text read back is the same input, and with another mesh the derived values follow their
+    /// rules. The resolved values are in the manifest (`manifest.json`, `scene`).
     pub fn to_toml(&self) -> String {
-        toml::to_string(self).unwrap_or_else(|e| format!("# cannot write scene as TOML: {e}\n"))
+        let (Ok(mine), Ok(default)) = (toml::Table::try_from(self), toml::Table::try_from(Scene::default())) else {
+            return toml::to_string(self).unwrap_or_else(|e| format!("# cannot write scene as TOML: {e}\n"));
+        };
+        // the keys in the order of the struct, then any the defaults lack (the optional ones)
+        let order_text = toml::to_string(&Scene::default()).unwrap_or_default();
+        let mut sections: Vec<(String, Vec<String>)> = vec![(String::new(), Vec::new())];
+        for line in order_text.lines() {
+            if let Some(sec) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+                sections.push((sec.to_string(), Vec::new()));
+            } else if let Some((k, _)) = line.split_once(" = ") {
+                sections.last_mut().expect("non-empty").1.push(k.to_string());
+            }
+        }
+        let mut out = String::from(
+            "# lamina scene. Uncommented: the keys this scene sets; commented: the defaults, and the values derived\n\
+             # from this mesh (read back, their rules derive them again, so another sheet.resolution gets its own;\n\
+             # a run records the resolved values in manifest.json). Every key is documented in src/scene.rs.\n",
+        );
+        for (sec, keys) in &mut sections {
+            let table = if sec.is_empty() { Some(&mine) } else { mine.get(sec.as_str()).and_then(|v| v.as_table()) };
+            let Some(table) = table else { continue };
+            for k in table.keys() {
+                if !table[k].is_table() && !keys.contains(k) {
+                    keys.push(k.clone());
+                }
+            }
+            if !sec.is_empty() {
+                out.push_str(&format!("\n[{sec}]\n"));
+            }
+            for k in keys.iter() {
+                let Some(v) = table.get(k) else { continue };
+                let key = if sec.is_empty() { k.clone() } else { format!("{sec}.{k}") };
+                let line = format!("{k} = {}", value_text(v));
+                if self.origin.derived.contains(&key) {
+                    out.push_str(&format!("# {line}   # derived: {}\n", derivation(&key)));
+                } else if self.origin.given.contains(&key) || at(&mine, &key) != at(&default, &key) {
+                    out.push_str(&format!("{line}\n"));
+                } else {
+                    out.push_str(&format!("# {line}\n"));
+                }
+            }
+        }
+        out
     }
 
     /// A 64-bit FNV-1a hash of the scene that identifies a trajectory: every key except
@@ -589,6 +775,17 @@ impl Scene {
         let text = serde_json::to_string(&s).unwrap_or_default();
         format!("{:016x}", fnv1a(text.as_bytes()))
     }
+}
+
+/// Two values of one derived quantity agree to round-off (a written value read back, or computed
+/// by the same rule).
+fn agrees(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * a.abs().max(b.abs())
+}
+
+/// Whether a given `time.dt` agrees with its rule value (see [`Scene::check_rules`]).
+pub fn dt_agrees(dt: f64, rule: f64) -> bool {
+    agrees(dt, rule)
 }
 
 /// 64-bit FNV-1a.

@@ -177,11 +177,23 @@ fn overrides_apply_and_are_checked() {
     assert!(e.contains("sideways"), "{e}");
 }
 
+/// One default scene (issue 24 item 7): no scene file and an empty one give the same scene,
+/// resolved on the same mesh, written as the same text.
 #[test]
-fn builtin_scene_is_coarse_default() {
-    let s = Scene::builtin(&[]).unwrap();
-    assert_eq!(s.sheet.resolution, Some(10));
-    assert_eq!(s.ca, Scene::default().ca);
+fn builtin_scene_is_the_empty_scene() {
+    let b = Scene::builtin(&[]).unwrap();
+    let e = parse("").unwrap();
+    assert_eq!(b, e);
+    assert_eq!(b.name, e.name);
+    let l = |s: &Scene| s.build_mesh().unwrap().l_min();
+    let (mut rb, mut re) = (b.clone(), e.clone());
+    rb.resolve(l(&b));
+    re.resolve(l(&e));
+    assert_eq!(rb, re);
+    assert_eq!(rb.sheet.resolution, Some(20));
+    assert_eq!(rb.hydro.kappa, re.hydro.kappa);
+    assert_eq!(rb.trajectory_hash(), re.trajectory_hash());
+    assert_eq!(rb.to_toml(), re.to_toml());
     let s = Scene::builtin(&["ca=0.3".to_string()]).unwrap();
     assert_eq!(s.ca, 0.3);
 }
@@ -216,12 +228,67 @@ fn resolve_fills_kappa_dt_and_resolution() {
 
 #[test]
 fn resolved_scene_round_trips_through_toml() {
-    let mut s = parse_set("", &["c=2e-5", "init.from=/some/run", "time.method=bs32"]).unwrap();
+    let mut s = parse_set("", &["c=2e-5", "init.from=/some/run", "time.method=bs32", "time.atol=1e-9"]).unwrap();
     s.resolve(0.05);
     let text = s.to_toml();
-    let back = parse(&text).unwrap_or_else(|e| panic!("{e}\n{text}"));
+    let mut back = parse(&text).unwrap_or_else(|e| panic!("{e}\n{text}"));
+    // read back, the derived values are derived again: the same resolved scene
+    assert_eq!(back.hydro.kappa, None, "{text}");
+    back.resolve(0.05);
     assert_eq!(back, s);
+    assert_eq!(back.hydro.kappa, s.hydro.kappa);
     assert_eq!(back.trajectory_hash(), s.trajectory_hash());
+    assert!(text.contains("\nc = 2e-5\n") && text.contains("\natol = 1e-9\n"), "{text}");
+}
+
+/// Issue 24 item 6: a written scene holds what the scene set and the rules, not the derived
+/// values, so reused with another mesh the blob follows the rule; an earlier version's scene.toml
+/// (the resolved values beside their rules) is accepted on its own mesh and refused on another.
+#[test]
+fn written_scene_holds_the_rules_not_the_derived_values() {
+    let mesh_l = |r: usize| lamina::model::mesh::Mesh::generate(Shape::Disc, r).unwrap().l_min();
+    let mut s = parse("[sheet]\nresolution = 4\n").unwrap();
+    s.check_rules(mesh_l(4)).unwrap();
+    s.resolve(mesh_l(4));
+    let text = s.to_toml();
+    for key in ["kappa", "dt", "h_init"] {
+        assert!(!text.lines().any(|l| l.starts_with(&format!("{key} = "))), "{key} written as a value:\n{text}");
+        assert!(text.lines().any(|l| l.starts_with(&format!("# {key} = ")) && l.contains("derived")), "{text}");
+    }
+    assert!(text.contains("\nresolution = 4\n") && text.contains("kappa_lmin = 2.1842"), "{text}");
+    // rerun unchanged: bitwise the same resolved scene
+    let mut again = parse(&text).unwrap();
+    again.check_rules(mesh_l(4)).unwrap();
+    again.resolve(mesh_l(4));
+    assert_eq!(again.hydro.kappa.unwrap().to_bits(), s.hydro.kappa.unwrap().to_bits());
+    assert_eq!(again.time.dt.unwrap().to_bits(), s.time.dt.unwrap().to_bits());
+    assert_eq!(again.trajectory_hash(), s.trajectory_hash());
+    // with another resolution, kappa follows the rule
+    let mut finer = parse_set(&text, &["sheet.resolution=8"]).unwrap();
+    finer.check_rules(mesh_l(8)).unwrap();
+    finer.resolve(mesh_l(8));
+    assert_eq!(finer.hydro.kappa, Some(KAPPA_LMIN / mesh_l(8)));
+    assert!((finer.hydro.kappa.unwrap() - 2.0 * s.hydro.kappa.unwrap()).abs() < 1e-9);
+    // an earlier version's scene.toml: the resolved scene as plain TOML
+    let old = toml::to_string(&s).unwrap();
+    assert!(old.contains("kappa = "), "{old}");
+    let o = parse(&old).unwrap();
+    o.check_rules(mesh_l(4)).unwrap();
+    let o = parse_set(&old, &["sheet.resolution=8"]).unwrap();
+    let e = o.check_rules(mesh_l(8)).unwrap_err().to_string();
+    assert!(e.contains("hydro.kappa") && e.contains("kappa_lmin") && e.contains("disagree"), "{e}");
+    // kappa given alone is a fixed kappa, on any mesh
+    let f = parse("[hydro]\nkappa = 30.0\n").unwrap();
+    f.check_rules(mesh_l(8)).unwrap();
+    let mut fr = f.clone();
+    fr.resolve(mesh_l(8));
+    assert_eq!(fr.hydro.kappa, Some(30.0));
+    assert!(fr.to_toml().contains("\nkappa = 30.0\n"), "{}", fr.to_toml());
+    // a scene built in code writes what differs from the defaults
+    let mut code = Scene::default();
+    code.ca = 0.3;
+    code.resolve(mesh_l(20));
+    assert_eq!(parse(&code.to_toml()).unwrap().ca, 0.3);
 }
 
 #[test]

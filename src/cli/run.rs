@@ -1,7 +1,8 @@
 //! `lamina run [SCENE.toml] [--out DIR] [--threads N] [--set KEY=VALUE]... [--resume] [--force]`
 //!
-//! Without a scene it runs the built-in default ([`lamina::scene::Scene::builtin`]: the paper's
-//! disc at Ca = 0.2 in planar extension on a 10-ring mesh, to its steady state). Outputs go to
+//! Without a scene it runs the built-in default ([`lamina::scene::Scene::builtin`], the same as an
+//! empty scene file: the paper's disc at Ca = 0.2 in planar extension on its 20-ring mesh, to its
+//! steady state). Outputs go to
 //! `--out` (default `runs/<scene name>-<UTC date-time>`); see `lamina::run::driver` for the folder's
 //! contents and rules. Exit status 0 for the outcomes `steady`, `unbounded`, `t_max`; 1 for
 //! `failed` and for errors before the run starts; 130 (SIGINT) or 143 (SIGTERM) for a run
@@ -37,7 +38,9 @@ pub struct Args {
     /// Overwrite the lamina files in a non-empty --out folder.
     #[arg(long, conflicts_with = "resume")]
     pub force: bool,
-    /// Print the fully resolved scene as TOML and exit.
+    /// Print the scene as TOML and exit: the keys it sets, the defaults as comments, and the
+    /// values derived from the mesh (kappa, dt, ...) as comments naming their rules; the file
+    /// reruns the same physics, and with another mesh the derived values follow their rules.
     #[arg(long)]
     pub print_scene: bool,
     /// No progress output.
@@ -76,6 +79,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     if a.print_scene {
         let mut s = scene.clone();
         let mesh = s.build_mesh()?;
+        s.check_rules(mesh.l_min())?;
         s.resolve(mesh.l_min());
         print!("{}", s.to_toml());
         return Ok(());
@@ -139,6 +143,11 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         Progress::Warning(w) => {
             if !quiet {
                 eprintln!("warning: {w}");
+            }
+        }
+        Progress::Note(n) => {
+            if !quiet {
+                eprintln!("note: {n}");
             }
         }
         Progress::Checkpoint(o) => {

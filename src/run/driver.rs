@@ -36,10 +36,14 @@
 //!   (continue from its checkpoint; the scene must have the same trajectory hash, i.e. be equal
 //!   except for `name`, `stop.*` and `output.*`) or `--force` (its lamina files are deleted first;
 //!   other files are left alone). The folder is checked for writing before anything runs.
-//! * `init.from = "DIR"` starts a new run (at t = 0) from DIR's `checkpoint.json` (its final state
-//!   once DIR has finished). The rest meshes are identical, or DIR ran another mesh of the same
-//!   flat rest outline (another `sheet.resolution`): its state is then interpolated onto this mesh
-//!   (mesh sequencing, `transfer_from_run`), a starting point for `lamina steady`.
+//! * `init.from = "DIR"` starts a new run (at t = 0) from DIR's final state (its `checkpoint.json`),
+//!   and says which (`Progress::Note`: the time, DIR's status and outcome). A DIR that has not
+//!   finished (killed, interrupted or still running: its checkpoint is a latest state, not a
+//!   final one) is refused unless `init.allow_unfinished = true`. The rest meshes are identical,
+//!   or DIR ran another mesh of the same flat rest outline (the same `sheet.shape`, another
+//!   `sheet.resolution`; for mesh files, each rest mesh within the other): its state is then
+//!   interpolated onto this mesh (mesh sequencing, `transfer_from_run`), a starting point for
+//!   `lamina steady`.
 //!
 //! ## Stop criteria (checked at every observables row; they live here, not in `run::simulation`)
 //! * `steady`: `resid < stop.steady_tol` (the largest node speed relative to the mean node
@@ -134,6 +138,8 @@ pub enum Progress<'a> {
     Checkpoint(&'a Observables),
     /// Something the user should know before a long run (huge step count, huge output).
     Warning(&'a str),
+    /// What the run starts from, where that is not the scene alone (the state `init.from` took).
+    Note(&'a str),
 }
 
 /// The end of a run.
@@ -151,9 +157,48 @@ pub struct RunSummary {
 
 /// Initial positions: rest (or `init.from`'s state), then stretch, rotate, noise.
 pub fn initial_positions(scene: &Scene, mesh: &Mesh, l_min: f64) -> Result<Vec<Vec3>, RunError> {
+    initial_state(scene, mesh, l_min).map(|(x, _)| x)
+}
+
+/// The state `init.from` takes from a run folder, in words: which state (its time), and the
+/// source's status and outcome from its manifest (read tolerantly: `lamina run`, `steady` and
+/// `continue` manifests differ). `Err` with the message when the source has not finished (its
+/// checkpoint is a killed or still running run's latest, not a final state) and
+/// `init.allow_unfinished` is not set.
+fn describe_source(dir: &std::path::Path, ck: &Checkpoint, allow_unfinished: bool) -> Result<String, RunError> {
+    let folder = if dir.is_dir() { dir.to_path_buf() } else { dir.parent().map(|p| p.to_path_buf()).unwrap_or_default() };
+    let m: serde_json::Value = std::fs::read_to_string(folder.join("manifest.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(serde_json::Value::Null);
+    let status = m["status"].as_str().unwrap_or(if ck.finished { "finished" } else { "unknown" }).to_string();
+    let outcome = m["outcome"].as_str().map(|o| format!(", outcome {o}")).unwrap_or_default();
+    let command = m["command"].as_str().map(|c| format!("lamina {c}, ")).unwrap_or_default();
+    let t = if ck.x_out.is_some() { ck.t_out.unwrap_or(ck.t) } else { ck.t };
+    if !ck.finished {
+        let what = format!(
+            "init.from = {}: that run has not finished ({command}status \"{status}\"{outcome}); its checkpoint holds the state at t = {t}, not a final state",
+            dir.display()
+        );
+        if !allow_unfinished {
+            return Err(RunError::Init(format!(
+                "{what}. Let it finish (a killed run: lamina run --resume --out {}), or set init.allow_unfinished = true to start from that state",
+                folder.display()
+            )));
+        }
+        return Ok(format!("{what}; started from it (init.allow_unfinished = true)"));
+    }
+    Ok(format!("init.from = {}: its final state, t = {t} ({command}status \"{status}\"{outcome})", dir.display()))
+}
+
+/// [`initial_positions`], and the line naming the state that `init.from` took (`None` without
+/// `init.from`).
+pub fn initial_state(scene: &Scene, mesh: &Mesh, l_min: f64) -> Result<(Vec<Vec3>, Option<String>), RunError> {
+    let mut note = None;
     let mut x = match &scene.init.from {
         Some(dir) => {
             let ck = read_checkpoint(dir)?;
+            note = Some(describe_source(dir, &ck, scene.init.allow_unfinished)?);
             let mh = mesh_hash(mesh);
             if ck.x.len() == mesh.nodes.len() {
                 let p = if dir.is_dir() { dir.join("checkpoint.json") } else { dir.clone() };
@@ -161,7 +206,7 @@ pub fn initial_positions(scene: &Scene, mesh: &Mesh, l_min: f64) -> Result<Vec<V
             }
             if ck.x.len() != mesh.nodes.len() || ck.mesh_hash != mh {
                 // another mesh of the same flat rest shape: carry the state over (mesh sequencing)
-                if let Some(x) = transfer_from_run(dir, &ck, mesh)? {
+                if let Some(x) = transfer_from_run(dir, &ck, scene, mesh)? {
                     x
                 } else {
                     return Err(FolderError::Checkpoint {
@@ -211,7 +256,7 @@ pub fn initial_positions(scene: &Scene, mesh: &Mesh, l_min: f64) -> Result<Vec<V
             }
         }
     }
-    Ok(x)
+    Ok((x, note))
 }
 
 /// `init.from` a run on another mesh: where that run's `scene.toml` rebuilds a flat rest mesh
@@ -221,9 +266,14 @@ pub fn initial_positions(scene: &Scene, mesh: &Mesh, l_min: f64) -> Result<Vec<V
 /// run's mesh cannot be rebuilt or does not match its checkpoint (the caller reports the mismatch);
 /// an error when the meshes are not flat, not coplanar, or of another outline (a node of `mesh`
 /// far outside the other rest mesh).
+///
+/// The outline test is symmetric: every node of either rest mesh lies within the other (a disc
+/// fits inside the square around it, so one direction alone took a square's state onto a disc).
+/// Two generated meshes must moreover have the same `sheet.shape`.
 fn transfer_from_run(
     dir: &std::path::Path,
     ck: &crate::io::folder::Checkpoint,
+    scene: &Scene,
     mesh: &Mesh,
 ) -> Result<Option<Vec<Vec3>>, RunError> {
     let folder =
@@ -234,6 +284,26 @@ fn transfer_from_run(
         return Ok(None);
     }
     validate_checkpoint(ck, &folder.join("checkpoint.json"), from.nodes.len())?;
+    let other_outline = |why: String| {
+        RunError::Init(format!(
+            "init.from = {}: its rest mesh ({} nodes, {}) and this scene's ({} nodes, {}) are not one flat outline, so its state \
+             cannot be carried over ({why}); use the same sheet.shape (another sheet.resolution is fine)",
+            dir.display(),
+            from.nodes.len(),
+            describe_sheet(&other),
+            mesh.nodes.len(),
+            describe_sheet(scene),
+        ))
+    };
+    if other.sheet.mesh.is_none() && scene.sheet.mesh.is_none() && other.sheet.shape != scene.sheet.shape {
+        return Err(other_outline(format!("sheet.shape \"{}\" against \"{}\"", other.sheet.shape, scene.sheet.shape)));
+    }
+    // the reverse direction: this mesh's outline must cover the other's too
+    if let Err(e) = crate::solve::coarse::transfer_state(mesh, &mesh.nodes, &from) {
+        let e = e.to_string();
+        let e = e.trim_start_matches("coarse correction: ");
+        return Err(other_outline(format!("its rest mesh reaches outside this scene's: {e}")));
+    }
     crate::solve::coarse::transfer_state(&from, ck.final_state(), mesh)
         .map(Some)
         .map_err(|e| {
@@ -246,6 +316,14 @@ fn transfer_from_run(
                 e.to_string().trim_start_matches("coarse correction: ")
             ))
         })
+}
+
+/// A scene's sheet in words: `disc, resolution 20` or `mesh file M`.
+fn describe_sheet(scene: &Scene) -> String {
+    match &scene.sheet.mesh {
+        Some(m) => format!("mesh file {}", m.display()),
+        None => format!("{}, resolution {}", scene.sheet.shape, scene.resolution()),
+    }
 }
 
 fn unix_now() -> u64 {
@@ -377,10 +455,16 @@ pub fn run_scene_with(
     }
     let mut warnings: Vec<String> = Vec::new();
     let dt_given = scene.time.dt.is_some();
+    // a given rk4 step beside its given rule (an earlier lamina's scene.toml) must be the rule's
+    let dt_check = dt_given
+        && scene.time.method == Method::Rk4
+        && (scene.sets("time.dt_factor") || scene.sets("time.dt_max"));
+    scene.check_rules(l_min)?;
     scene.resolve(l_min);
-    if scene.time.method == Method::Rk4 && !dt_given && scene.time.stability_limit {
+    let mut rule_dt = scene.paper_dt(l_min);
+    if scene.time.method == Method::Rk4 && (!dt_given || dt_check) && scene.time.stability_limit {
         // the paper's rule ignores bending: cap it at RK4's stability limit of the stiffest mode
-        let paper = scene.time.dt.expect("resolved");
+        let paper = rule_dt;
         let k_b = crate::model::bending::kb_from_bending_modulus(scene.kb);
         let m0 = crate::solve::precond::self_mobility(&scene.kernel(), l_min);
         let membrane = crate::model::material::Membrane::new(&mesh, scene.law()).map_err(SimError::from)?;
@@ -393,7 +477,8 @@ pub fn run_scene_with(
             scene.ca,
         );
         let limit = 0.9 * crate::integrate::explicit::RK4_REAL_STABILITY / rate;
-        if limit < paper {
+        rule_dt = paper.min(limit);
+        if limit < paper && !dt_given {
             warnings.push(format!(
                 "rk4: the paper's step rule gives time.dt = {paper:.3e}, above RK4's stability limit for the \
                  stiffest elastic/bending mode of this mesh ({:.3e} = 2.785 / {rate:.3e}); using 0.9 x that, \
@@ -402,6 +487,17 @@ pub fn run_scene_with(
                 limit / 0.9
             ));
             scene.time.dt = Some(limit);
+        }
+    }
+    if let (true, Some(dt)) = (dt_check, scene.time.dt) {
+        if !crate::scene::dt_agrees(dt, rule_dt) {
+            return Err(RunError::Scene(crate::scene::SceneError::Invalid(format!(
+                "time.dt = {dt} disagrees with its rule on this mesh: min(time.dt_factor * ca * l_min, time.dt_max){} \
+                 = {rule_dt} (l_min = {l_min}). A scene.toml or --print-scene output of an earlier lamina held the \
+                 resolved step beside its rule; remove time.dt to follow the rule, or time.dt_factor and \
+                 time.dt_max to fix the step",
+                if scene.time.stability_limit { ", capped at 0.9 x the stability limit," } else { "" }
+            ))));
         }
     }
     let flow = scene.flow();
@@ -505,9 +601,9 @@ pub fn run_scene_with(
         }
         _ => Vec::new(),
     };
-    let x0 = match &resume_ck {
-        Some(ck) => ck.x.clone(),
-        None => initial_positions(&scene, &mesh, l_min)?,
+    let (x0, init_note) = match &resume_ck {
+        Some(ck) => (ck.x.clone(), None),
+        None => initial_state(&scene, &mesh, l_min)?,
     };
     // invariant subspaces are kept by the dynamics, so the resumed state tells as well as the start
     let invariant = observables::invariant_subspaces(&x0);
@@ -645,6 +741,9 @@ pub fn run_scene_with(
         write_pvd(&dir.join("sheet.pvd"), &frames)?;
     }
 
+    if let Some(n) = &init_note {
+        progress(Progress::Note(n));
+    }
     for w in &warnings {
         progress(Progress::Warning(w));
     }

@@ -61,6 +61,7 @@ pub fn prepare(mut scene: Scene) -> Result<Prepared, RunError> {
     if !(l_min.is_finite() && l_min > 0.0) {
         return Err(RunError::Mesh(crate::model::mesh::MeshError::Invalid(format!("shortest edge l_min = {l_min}"))));
     }
+    scene.check_rules(l_min)?;
     scene.resolve(l_min);
     let flow = scene.flow();
     let phase = Phase::for_flow(&flow)
