@@ -132,11 +132,11 @@ fn a_failed_run_exits_1_and_keeps_its_outputs() {
 
 #[test]
 fn builtin_scene_reaches_its_steady_state() {
-    // the README's first command, with the adaptive stepper to keep the test short (the default
-    // RK4 run takes ~20 s on 2 cores and ends in the same state)
+    // the README's first command on a coarser mesh, to keep the test short (the default, the
+    // paper's 20 rings, takes ~20 s on 2 cores)
     let d = tmpdir("builtin");
     let out = d.join("o");
-    let o = lamina(&["run", "--out", out.to_str().unwrap(), "--set", "time.method=bs32"], &d);
+    let o = lamina(&["run", "--out", out.to_str().unwrap(), "--set", "sheet.resolution=10"], &d);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("outcome: steady"), "{}", text(&o));
     let m: serde_json::Value =
@@ -144,5 +144,161 @@ fn builtin_scene_reaches_its_steady_state() {
     assert_eq!(m["scene"]["sheet"]["resolution"].as_u64(), Some(10));
     let l = m["last"]["l"].as_f64().unwrap();
     assert!((l - 2.62).abs() < 0.01, "steady l = {l}");
+    // the kernel as users read it (issue 24 item 26), not Rust's Debug form
+    assert_eq!(m["kernel"].as_str(), Some("direct sum, regularized (kappa = 21.842)"));
+    std::fs::remove_dir_all(&d).ok();
+}
+
+fn manifest(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap()
+}
+
+fn final_x(dir: &Path) -> serde_json::Value {
+    let ck: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("checkpoint.json")).unwrap()).unwrap();
+    ck["x"].clone()
+}
+
+/// Issue 24 item 7: no scene file and an empty scene file are one default scene.
+#[test]
+fn no_scene_and_an_empty_scene_are_the_same_scene() {
+    let d = tmpdir("default");
+    std::fs::write(d.join("empty.toml"), "").unwrap();
+    let a = lamina(&["run", "--print-scene"], &d);
+    let b = lamina(&["run", "empty.toml", "--print-scene"], &d);
+    assert!(a.status.success() && b.status.success(), "{}{}", text(&a), text(&b));
+    assert_eq!(String::from_utf8_lossy(&a.stdout), String::from_utf8_lossy(&b.stdout));
+    assert!(String::from_utf8_lossy(&a.stdout).contains("# resolution = 20"), "{}", text(&a));
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// Issue 24 item 6: a run folder's scene.toml reruns the same physics bitwise; with another
+/// sheet.resolution kappa and dt follow their rules; an earlier version's scene.toml (the resolved
+/// values beside the rules) still resumes, and is refused with another mesh.
+#[test]
+fn a_saved_scene_reruns_the_same_physics_and_follows_the_rules_on_another_mesh() {
+    let d = tmpdir("saved");
+    let scene = d.join("s.toml");
+    std::fs::write(&scene, COARSE.replace("t_max = 1.0", "t_max = 0.3")).unwrap();
+    let run = |args: &[&str]| {
+        let o = lamina(args, &d);
+        assert!(o.status.success(), "{args:?}: {}", text(&o));
+        o
+    };
+    run(&["run", scene.to_str().unwrap(), "--out", "a", "--set", "ca=0.25"]);
+    let saved = std::fs::read_to_string(d.join("a/scene.toml")).unwrap();
+    for key in ["kappa", "dt", "h_init"] {
+        assert!(!saved.lines().any(|l| l.starts_with(&format!("{key} = "))), "{key} as a value:\n{saved}");
+    }
+    // the printed scene is the same text
+    let p = run(&["run", scene.to_str().unwrap(), "--print-scene", "--set", "ca=0.25"]);
+    assert_eq!(String::from_utf8_lossy(&p.stdout), saved);
+    // rerun from the saved scene: the same resolved scene and bitwise the same final state
+    run(&["run", "a/scene.toml", "--out", "b"]);
+    let (ma, mb) = (manifest(&d.join("a")), manifest(&d.join("b")));
+    assert_eq!(ma["scene"], mb["scene"]);
+    assert_eq!(ma["scene_hash"], mb["scene_hash"]);
+    assert_eq!(final_x(&d.join("a")), final_x(&d.join("b")));
+    // with another resolution: kappa = kappa_lmin / l_min on the new mesh, the step by its rule
+    run(&["run", "a/scene.toml", "--out", "c", "--set", "sheet.resolution=6", "--set", "stop.t_max=0.05"]);
+    let mc = manifest(&d.join("c"));
+    let (kappa, l_min) = (mc["scene"]["hydro"]["kappa"].as_f64().unwrap(), mc["l_min"].as_f64().unwrap());
+    assert!((kappa * l_min - 2.1842).abs() < 1e-12, "kappa {kappa} on l_min {l_min}");
+    assert_ne!(mc["scene"]["hydro"]["kappa"], ma["scene"]["hydro"]["kappa"]);
+    assert_eq!(mc["scene"]["time"]["dt"].as_f64(), Some((0.1 * 0.25 * l_min).min(5e-4)));
+    // an earlier version's folder: scene.toml held the resolved scene (the manifest's, as TOML)
+    let resolved: lamina::scene::Scene = serde_json::from_value(ma["scene"].clone()).unwrap();
+    let old = toml::to_string(&resolved).unwrap();
+    assert!(old.contains("kappa = ") && old.contains("kappa_lmin = "), "{old}");
+    std::fs::write(d.join("a/scene.toml"), &old).unwrap();
+    run(&["run", "--resume", "--out", "a", "--set", "stop.t_max=0.4"]);
+    assert_eq!(manifest(&d.join("a"))["t"].as_f64(), Some(0.4));
+    std::fs::write(d.join("old.toml"), &old).unwrap();
+    let o = lamina(&["run", "old.toml", "--out", "e", "--set", "sheet.resolution=6"], &d);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(text(&o).contains("hydro.kappa = ") && text(&o).contains("disagree"), "{}", text(&o));
+    assert!(!d.join("e").exists());
+    let o = lamina(&["run", "old.toml", "--print-scene", "--set", "sheet.resolution=6"], &d);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    // rk4: an earlier version's scene.toml held the step beside its rule too
+    // (at ca = 0.01 the paper's rule 0.1 ca l_min is below time.dt_max, so it follows the mesh)
+    let rk4 = COARSE.replace("bs32", "rk4").replace("t_max = 1.0", "t_max = 0.02").replace("kb = 0.0", "kb = 0.0\nca = 0.01");
+    std::fs::write(d.join("rk4.toml"), rk4).unwrap();
+    run(&["run", "rk4.toml", "--out", "r"]);
+    let mr = manifest(&d.join("r"));
+    let resolved: lamina::scene::Scene = serde_json::from_value(mr["scene"].clone()).unwrap();
+    let mut old = toml::to_string(&resolved).unwrap();
+    std::fs::write(d.join("rk4-old.toml"), &old).unwrap();
+    run(&["run", "rk4-old.toml", "--out", "r2"]);
+    assert_eq!(manifest(&d.join("r2"))["scene"]["time"]["dt"], mr["scene"]["time"]["dt"]);
+    old = old.lines().filter(|l| !l.starts_with("kappa = ")).collect::<Vec<_>>().join("\n");
+    std::fs::write(d.join("rk4-old.toml"), &old).unwrap();
+    let o = lamina(&["run", "rk4-old.toml", "--out", "r3", "--set", "sheet.resolution=6"], &d);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(text(&o).contains("time.dt = ") && text(&o).contains("disagrees"), "{}", text(&o));
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// Issue 24 item 9: init.from requires one outline both ways (a disc fits inside a square, which
+/// once let a square's state onto a disc); another resolution of the same shape is carried over.
+#[test]
+fn init_from_needs_the_same_shape_both_ways() {
+    let d = tmpdir("shape");
+    let scene = d.join("s.toml");
+    std::fs::write(&scene, COARSE.replace("t_max = 1.0", "t_max = 0.05")).unwrap();
+    let s = scene.to_str().unwrap();
+    for (name, sets) in [("disc", vec![]), ("square", vec!["--set", "sheet.shape=square"])] {
+        let o = lamina(&[&["run", s, "--out", name][..], &sets[..]].concat(), &d);
+        assert!(o.status.success(), "{}", text(&o));
+    }
+    for (from, shape) in [("square", "disc"), ("disc", "square")] {
+        let o = lamina(
+            &["run", s, "--out", &format!("{from}-to-{shape}"), "--set", &format!("init.from={from}"), "--set", &format!("sheet.shape={shape}")],
+            &d,
+        );
+        assert_eq!(o.status.code(), Some(1), "{from} -> {shape}: {}", text(&o));
+        assert!(text(&o).contains("not one flat outline") && text(&o).contains("sheet.shape"), "{}", text(&o));
+        assert!(!d.join(format!("{from}-to-{shape}")).exists());
+    }
+    // the same shape at another resolution is carried over (mesh sequencing)
+    let o = lamina(&["run", s, "--out", "finer", "--set", "init.from=disc", "--set", "sheet.resolution=6"], &d);
+    assert!(o.status.success(), "{}", text(&o));
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// Issue 24 item 10: init.from names the state it takes; a run that has not finished is refused
+/// unless init.allow_unfinished = true.
+#[test]
+fn init_from_names_its_state_and_refuses_an_unfinished_run() {
+    let d = tmpdir("unfinished");
+    let scene = d.join("s.toml");
+    std::fs::write(&scene, COARSE.replace("t_max = 1.0", "t_max = 0.2")).unwrap();
+    let s = scene.to_str().unwrap();
+    let o = lamina(&["run", s, "--out", "src"], &d);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = lamina(&["run", s, "--out", "a", "--set", "init.from=src"], &d);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("src: its final state, t = 0.2 (status \"finished\", outcome t_max)"), "{}", text(&o));
+    // the source as a killed run leaves it: status running, checkpoint not finished
+    let mut m = manifest(&d.join("src"));
+    m["status"] = "running".into();
+    m["outcome"] = serde_json::Value::Null;
+    std::fs::write(d.join("src/manifest.json"), m.to_string()).unwrap();
+    let mut ck: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("src/checkpoint.json")).unwrap()).unwrap();
+    ck["finished"] = false.into();
+    std::fs::write(d.join("src/checkpoint.json"), ck.to_string()).unwrap();
+    let o = lamina(&["run", s, "--out", "b", "--set", "init.from=src"], &d);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let t = text(&o);
+    assert!(t.contains("has not finished") && t.contains("\"running\"") && t.contains("init.allow_unfinished"), "{t}");
+    assert!(!d.join("b").exists());
+    let o = lamina(&["run", s, "--out", "b", "--set", "init.from=src", "--set", "init.allow_unfinished=true"], &d);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("note: init.from = ") && text(&o).contains("src: that run has not finished"), "{}", text(&o));
+    // the same rule for lamina steady
+    let o = lamina(&["steady", s, "--out", "st", "--set", "init.from=src", "-q"], &d);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(text(&o).contains("has not finished"), "{}", text(&o));
     std::fs::remove_dir_all(&d).ok();
 }
