@@ -1,8 +1,10 @@
 //! Run folders and the run driver.
 //!
 //! ## A run folder
-//! * `scene.toml`: the fully resolved scene (every default filled in, `kappa` and `dt` computed);
-//!   `lamina run --resume --out DIR` reads it when no scene is given.
+//! * `scene.toml`: the scene as set, the defaults and the values derived from the mesh (`kappa`,
+//!   `dt`, ...) as comments ([`Scene::to_toml`]); rerun it gives the same run, and with another
+//!   mesh the derived values follow their rules. `lamina run --resume --out DIR` reads it when no
+//!   scene is given (also the fully resolved `scene.toml` of earlier versions).
 //! * `manifest.json`: program and version, the resolved scene and its hash, thread count, the
 //!   mesh quality, the kernel, wall time, the last observables, `status` (`"running"` while the
 //!   run goes, `"finished"` at the end, `"interrupted"` after SIGINT/SIGTERM) and `outcome` (`"steady" | "unbounded" | "t_max" |
