@@ -296,15 +296,17 @@ fn hysteresis_down_sweep_starts_from_its_neighbour_and_collect_tabulates_it() {
     let conts: Vec<&Vec<String>> = rows.iter().filter(|r| r[0] == "cont").collect();
     assert_eq!(conts.len(), 5);
     assert_eq!(
-        conts.iter().map(|r| (r[col("ca")].as_str(), r[col("outcome")].as_str())).collect::<Vec<_>>(),
+        conts.iter().map(|r| (r[col("ca")].as_str(), r[col("stability")].as_str())).collect::<Vec<_>>(),
         [("0.3", "stable"), ("0.32", "stable"), ("0.33", "unstable"), ("0.31", "unstable"), ("0.32", "stable")]
     );
     assert_eq!(conts[2][col("unstable")], "1");
+    // stability has its own column: the outcome column is the continuation's (none here)
+    assert!(conts.iter().all(|r| r[col("outcome")].is_empty()), "{table}");
     assert_eq!(conts[1][col("lx")], "4.5");
     let c2: Vec<(&str, &str, &str)> = rows
         .iter()
         .filter(|r| r[0] == "cont2")
-        .map(|r| (r[col("branch")].as_str(), r[col("outcome")].as_str(), r[col("status")].as_str()))
+        .map(|r| (r[col("branch")].as_str(), r[col("stability")].as_str(), r[col("status")].as_str()))
         .collect();
     assert_eq!(
         c2,

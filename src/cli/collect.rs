@@ -1,8 +1,9 @@
 //! `lamina collect DIR [--out table.csv] [--plots DIR] [--keys k1,k2]`
 //!
 //! Gathers every run under DIR (searched recursively: `lamina sweep` folders, plain `lamina run`
-//! folders, `lamina continue` folders) into one CSV and draws the paper's figure types as SVG
-//! (with [`lamina::io::plot`]).
+//! folders, `lamina steady` folders, `lamina continue` folders) into one CSV and draws the paper's
+//! figure types as SVG (with [`lamina::io::plot`]). Manifests are read tolerantly: a field
+//! another version lacks or adds is no reason to skip a folder.
 //!
 //! ## The table (`--out`, default `DIR/table.csv`)
 //! One row per run folder, and one per point of a continuation branch. Columns:
@@ -11,24 +12,33 @@
 //!   the run's manifest (the fully resolved scene): the keys of every `sweep.json` found (in grid
 //!   order), the `param` of every continuation, and, among runs that belong to no sweep, every
 //!   scene key whose value differs between them (except `name`, `init.from` and the derived
-//!   `hydro.kappa`, `time.dt`, `time.h_init`); `--keys` gives the list instead;
+//!   `hydro.kappa`, `time.dt`, `time.h_init`); `--keys` gives the list instead (a key that is
+//!   no scene key is refused);
 //! * `branch`: `up` / `down` (a hysteresis sweep, from its `sweep.json`), `none` (a plain sweep
 //!   or run), `continuation` (its first branch) and `continuation_branch_K` (the branch that
 //!   `lamina continue` switched onto at its K-th branch point: the `branch` column of
 //!   `branch.csv`);
-//! * `outcome` (`steady`, `unbounded`, `t_max`, `failed`; empty while running; for a
-//!   continuation point `stable`, `unstable`, or `branch_point` for a located branch point) and
+//! * `outcome` (`steady`, `unbounded`, `t_max`, `failed`; `steady` / `no_steady` for a `lamina
+//!   steady` folder; empty while running; for a continuation point its manifest's, if any) and
 //!   `status` (`finished` / `running` / `failed`, for a continuation its manifest's);
 //! * the final observables, the manifest's `last` block, under the names of `observables.csv`
 //!   (`t`, `step`, `h`, `l`, `lx`, ..., `dipole_xy`; see [`lamina::model::observables`]); for a
 //!   continuation point the columns of its `branch.csv` with those names;
-//! * `unstable` (continuation points: the number of unstable eigenvalues) and `wall_time_s`.
+//! * `stability` (`stable` / `unstable` for a continuation point or a `lamina steady --eigs`
+//!   folder, `branch_point` for a located branch point), `unstable` (their number of unstable
+//!   eigenvalues) and `wall_time_s`.
+//!
+//! Rows of runs are ordered by sweep, branch (`up`, `down`, others) and then by the key columns,
+//! numbers as numbers (`c = 0, 2e-5, 1e-4`), text as text; continuation points follow in the
+//! order of their `branch.csv`.
 //!
 //! ## The plots (in `--plots`, default the table's folder; `--no-plots` to skip)
 //! For each sweep (file names prefixed by the sweep's folder when DIR holds several):
 //! * `l_vs_KEY.svg`: the steady states' `l` against the hysteresis key (else the first grid
 //!   key), one curve per branch and per value of the other keys. Runs that did not end `steady`
-//!   are in the table, not on the curve (an `unbounded` run's `l` is only where it was stopped).
+//!   are in the table, not on the curve (an `unbounded` run's `l` is only where it was stopped):
+//!   the curve breaks at a grid value without a steady state (a missing case too), rather than
+//!   joining its neighbours. Curves are in numeric order of the other keys' values.
 //! * `phase.csv` (any sweep) and, with two grid keys, `phase_K1_K2.svg`: for each value of the
 //!   second key, `K1_c`, the smallest K1 whose up-branch (or plain) run ended `unbounded`, with
 //!   `K1_c_below`, the largest smaller K1 that ended `steady`; and `K1_s`, the smallest K1 whose
@@ -36,17 +46,20 @@
 //!   on the down branch that did not. A down-branch steady state counts as stretched when the
 //!   up-branch run at the same parameters did not end steady, or ended steady with an `l` more
 //!   than 10% shorter. K1 is the hysteresis key (else the first grid key). The true critical
-//!   values lie in `(K1_c_below, K1_c]` and `(K1_s_below, K1_s]`.
+//!   values lie in `(K1_c_below, K1_c]` and `(K1_s_below, K1_s]`. Rows in numeric order of the
+//!   second key. The SVG's axis spans the second key's grid values, its lines break at a value
+//!   without a critical value; a second key with one value gets no SVG (one point is no diagram).
 //!
 //! For continuation folders (`manifest.json` with `"command": "continue"` and `"param": KEY`,
 //! and `branch.csv` whose header starts `param,l,lx,ly,lz` and has an integer column `unstable`):
 //! `continue_l_vs_KEY.svg`, every branch of that parameter, stable stretches solid and unstable
 //! ones dashed (the polyline is split where the number of unstable eigenvalues changes from or
-//! to zero).
+//! to zero), labelled by the folder (DIR's own name when DIR is the continuation folder) and
+//! `branch K` for a switched branch.
 
 use super::sweep::{safe_name, SweepFile};
 use anyhow::{bail, Context, Result};
-use lamina::io::folder::Manifest;
+use lamina::model::observables::Observables;
 use lamina::io::plot::{Plot, Series};
 use lamina::model::observables::COLUMNS;
 use std::collections::BTreeMap;
@@ -80,6 +93,10 @@ struct Continuation {
     rows: Vec<Vec<f64>>,
     /// The manifest's `status` (`running` while it computes, `failed`, `finished`).
     status: String,
+    /// The manifest's `outcome`, if it has one (how the continuation ended).
+    outcome: String,
+    /// The name in legends: the folder relative to DIR, or DIR's own name for DIR itself.
+    name: String,
 }
 
 impl Continuation {
@@ -96,10 +113,41 @@ impl Continuation {
     }
 }
 
+/// A run folder: `lamina run` or `lamina steady` (their manifests differ; read tolerantly).
 struct Run {
     rel: String,
-    manifest: Manifest,
     scene: serde_json::Value,
+    outcome: String,
+    status: String,
+    last: Option<Observables>,
+    wall: Option<f64>,
+    /// `lamina steady --eigs`: the number of unstable eigenvalues, and the verdict.
+    unstable: Option<i64>,
+    stability: String,
+}
+
+/// A `lamina run` or `lamina steady` manifest as a [`Run`]; `None` when it is neither (no
+/// `scene` object or no `status`). Fields a version lacks or adds are tolerated.
+fn read_run(rel: String, v: &serde_json::Value) -> Option<Run> {
+    if !v["scene"].is_object() || !v["status"].is_string() {
+        return None;
+    }
+    let unstable = v["unstable"].as_i64().or_else(|| v["eigenvalues"]["unstable"].as_i64());
+    let verdict = v["stable"].as_bool().or_else(|| v["eigenvalues"]["stable"].as_bool()).or(unstable.map(|u| u == 0));
+    Some(Run {
+        rel,
+        scene: v["scene"].clone(),
+        outcome: v["outcome"].as_str().unwrap_or("").to_string(),
+        status: v["status"].as_str().unwrap_or("").to_string(),
+        last: serde_json::from_value(v["last"].clone()).ok(),
+        wall: v["wall_time_total_s"].as_f64().or_else(|| v["wall_time_s"].as_f64()),
+        unstable,
+        stability: match verdict {
+            Some(true) => "stable".into(),
+            Some(false) => "unstable".into(),
+            None => String::new(),
+        },
+    })
 }
 
 #[derive(Default)]
@@ -117,6 +165,21 @@ fn rel_of(root: &Path, p: &Path) -> String {
     } else {
         r
     }
+}
+
+/// A folder's name in legends: `rel`, or for the collected folder itself (`.`) its own name.
+fn display_name(dir: &Path, rel: &str) -> String {
+    if rel != "." {
+        return rel.to_string();
+    }
+    let abs = std::path::absolute(dir).unwrap_or_else(|_| dir.to_path_buf());
+    abs.components()
+        .rev()
+        .find_map(|c| match c {
+            std::path::Component::Normal(n) => Some(n.to_string_lossy().into_owned()),
+            _ => None,
+        })
+        .unwrap_or_else(|| rel.to_string())
 }
 
 fn read_continuation(dir: &Path, rel: String, m: &serde_json::Value) -> Result<Continuation> {
@@ -159,7 +222,9 @@ fn read_continuation(dir: &Path, rel: String, m: &serde_json::Value) -> Result<C
         rows.push(vals);
     }
     let status = m["status"].as_str().unwrap_or("finished").to_string();
-    Ok(Continuation { rel, param, scene: m["scene"].clone(), header, rows, status })
+    let outcome = m["outcome"].as_str().unwrap_or("").to_string();
+    let name = display_name(dir, &rel);
+    Ok(Continuation { rel, param, scene: m["scene"].clone(), header, rows, status, outcome, name })
 }
 
 fn walk(root: &Path, dir: &Path, found: &mut Found) -> Result<()> {
@@ -179,9 +244,12 @@ fn walk(root: &Path, dir: &Path, found: &mut Found) -> Result<()> {
                 Ok(c) => found.continuations.push(c),
                 Err(e) => found.warnings.push(format!("{e:#}")),
             },
-            Ok(v) => match serde_json::from_value::<Manifest>(v.clone()) {
-                Ok(m) => found.runs.push(Run { rel: rel_of(root, dir), manifest: m, scene: v["scene"].clone() }),
-                Err(e) => found.warnings.push(format!("{}: not a lamina run manifest ({e})", mp.display())),
+            Ok(v) => match read_run(rel_of(root, dir), &v) {
+                Some(r) => found.runs.push(r),
+                None => found.warnings.push(format!(
+                    "{}: not a lamina run manifest (no \"scene\" object or \"status\")",
+                    mp.display()
+                )),
             },
             Err(e) => found.warnings.push(format!("{e:#}")),
         }
@@ -249,6 +317,8 @@ struct Row {
     outcome: String,
     status: String,
     obs: BTreeMap<String, f64>,
+    /// `stable` / `unstable` (a continuation point, a `steady --eigs` folder), `branch_point`.
+    stability: String,
     unstable: Option<i64>,
     wall: Option<f64>,
     /// Index of its sweep, if any.
@@ -268,6 +338,48 @@ fn fmt_num(v: f64) -> String {
     } else {
         format!("{v:e}")
     }
+}
+
+/// Order key values as numbers where both are numbers (0 < 2e-5 < 1e-4), else as text; numbers
+/// before text, a missing value last.
+fn cmp_values(a: &[Option<String>], b: &[Option<String>]) -> std::cmp::Ordering {
+    use std::cmp::Ordering;
+    for (x, y) in a.iter().zip(b) {
+        let o = match (x, y) {
+            (None, None) => Ordering::Equal,
+            (None, Some(_)) => Ordering::Greater,
+            (Some(_), None) => Ordering::Less,
+            (Some(x), Some(y)) => match (x.parse::<f64>(), y.parse::<f64>()) {
+                (Ok(p), Ok(q)) => p.total_cmp(&q),
+                (Ok(_), Err(_)) => Ordering::Less,
+                (Err(_), Ok(_)) => Ordering::Greater,
+                (Err(_), Err(_)) => x.cmp(y),
+            },
+        };
+        if o != Ordering::Equal {
+            return o;
+        }
+    }
+    a.len().cmp(&b.len())
+}
+
+/// Every dotted scene key: those of a scene with every optional key given, and those of the
+/// collected runs' scenes (a key of another version).
+fn known_keys(found: &Found) -> std::collections::BTreeSet<String> {
+    let mut s = lamina::scene::Scene::default();
+    s.resolve(1.0);
+    s.sheet.mesh = Some("m".into());
+    s.sheet.min_edge_ratio = Some(0.0);
+    s.init.from = Some("r".into());
+    s.init.allow_unfinished = true;
+    let mut flat = BTreeMap::new();
+    flatten(&serde_json::to_value(&s).unwrap_or_default(), "", &mut flat);
+    for sc in found.runs.iter().map(|r| &r.scene).chain(found.continuations.iter().map(|c| &c.scene)) {
+        flatten(sc, "", &mut flat);
+    }
+    let mut keys: std::collections::BTreeSet<String> = flat.into_keys().collect();
+    keys.extend(found.continuations.iter().map(|c| c.param.clone()));
+    keys
 }
 
 fn num(s: Option<&String>) -> Option<f64> {
@@ -308,8 +420,16 @@ pub fn main(a: Args) -> Result<()> {
         }
     };
     if !a.keys.is_empty() {
+        let known = known_keys(&found);
         for k in &a.keys {
-            push_key(k.trim(), &mut keys);
+            let k = k.trim();
+            if !known.contains(k) {
+                bail!(
+                    "--keys {k}: not a scene key (nor in any collected run's scene); the keys are those of \
+                     `lamina run --print-scene`, dotted: ca, c, kb, sheet.resolution, flow.kind, hydro.kappa, ..."
+                );
+            }
+            push_key(k, &mut keys);
         }
     } else {
         for (_, s) in &found.sweeps {
@@ -352,9 +472,8 @@ pub fn main(a: Args) -> Result<()> {
             Some((i, b, p)) => (Some(i), b, p.into_iter().collect()),
             None => (None, "none".to_string(), BTreeMap::new()),
         };
-        let m = &r.manifest;
         let mut obs = BTreeMap::new();
-        if let Some(o) = &m.last {
+        if let Some(o) = &r.last {
             for (name, v) in COLUMNS.iter().zip(o.values()) {
                 obs.insert(name.to_string(), v);
             }
@@ -363,15 +482,31 @@ pub fn main(a: Args) -> Result<()> {
             folder: r.rel.clone(),
             keys: keys.iter().filter_map(|k| lookup(&r.scene, k).map(|v| (k.clone(), v))).collect(),
             branch,
-            outcome: m.outcome.map(|o| o.as_str().to_string()).unwrap_or_default(),
-            status: m.status.clone(),
+            outcome: r.outcome.clone(),
+            status: r.status.clone(),
             obs,
-            unstable: None,
-            wall: Some(m.wall_time_total_s),
+            stability: r.stability.clone(),
+            unstable: r.unstable,
+            wall: r.wall,
             sweep,
             params,
         });
     }
+    // runs in numeric order of their keys (0, 2e-5, 1e-4; not as text), within a sweep's branch
+    let rank = |b: &str| match b {
+        "up" => 0,
+        "down" => 1,
+        _ => 2,
+    };
+    rows.sort_by(|x, y| {
+        let vals = |r: &Row| keys.iter().map(|k| r.keys.get(k).cloned()).collect::<Vec<_>>();
+        x.sweep
+            .unwrap_or(usize::MAX)
+            .cmp(&y.sweep.unwrap_or(usize::MAX))
+            .then(rank(&x.branch).cmp(&rank(&y.branch)))
+            .then_with(|| cmp_values(&vals(x), &vals(y)))
+            .then_with(|| x.folder.cmp(&y.folder))
+    });
     for c in &found.continuations {
         let ui = c.header.iter().position(|h| h == "unstable").expect("checked");
         for vals in &c.rows {
@@ -393,7 +528,8 @@ pub fn main(a: Args) -> Result<()> {
                     0 => "continuation".into(),
                     b => format!("continuation_branch_{b}"),
                 },
-                outcome: if c.is_branch_point(vals) {
+                outcome: c.outcome.clone(),
+                stability: if c.is_branch_point(vals) {
                     "branch_point".into()
                 } else if unstable.is_nan() {
                     String::new()
@@ -419,7 +555,7 @@ pub fn main(a: Args) -> Result<()> {
     header.extend(keys.iter().cloned());
     header.extend(["branch", "outcome", "status"].map(String::from));
     header.extend(COLUMNS.iter().map(|c| c.to_string()));
-    header.extend(["unstable", "wall_time_s"].map(String::from));
+    header.extend(["stability", "unstable", "wall_time_s"].map(String::from));
     text.push_str(&header.iter().map(|h| csv_field(h)).collect::<Vec<_>>().join(","));
     text.push('\n');
     for r in &rows {
@@ -433,6 +569,7 @@ pub fn main(a: Args) -> Result<()> {
         for c in COLUMNS {
             f.push(r.obs.get(*c).map(|v| fmt_num(*v)).unwrap_or_default());
         }
+        f.push(r.stability.clone());
         f.push(r.unstable.map(|u| u.to_string()).unwrap_or_default());
         f.push(r.wall.map(fmt_num).unwrap_or_default());
         text.push_str(&f.join(","));
@@ -498,8 +635,30 @@ fn sweep_plots(s: &SweepFile, srel: &str, rows: &[&Row], dir: &Path, prefix: &st
             .collect::<Vec<_>>()
             .join(" ")
     };
-    // l against the x key, steady states
-    let mut groups: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    // the values of a grid key, as numbers in numeric order (the cases a curve passes through)
+    let grid_values = |k: &str| -> Vec<f64> {
+        let mut v: Vec<f64> = s
+            .grid
+            .iter()
+            .filter(|g| g.key == k)
+            .flat_map(|g| g.values.iter().filter_map(|x| x.parse::<f64>().ok()))
+            .collect();
+        v.sort_by(f64::total_cmp);
+        v.dedup();
+        v
+    };
+    let xs = grid_values(&xk);
+    // l against the x key, steady states; one curve per branch and value of the other keys, in
+    // numeric order of those values
+    let other_vals = |r: &Row| -> Vec<Option<String>> {
+        others.iter().map(|k| r.params.get(k).or(r.keys.get(k)).cloned()).collect()
+    };
+    let rank = |b: &str| match b {
+        "up" => 0,
+        "down" => 1,
+        _ => 2,
+    };
+    let mut groups: Vec<(String, (usize, Vec<Option<String>>), Vec<(f64, f64)>)> = Vec::new();
     for r in rows {
         let label = match (r.branch.as_str(), others.is_empty()) {
             ("none", true) => "steady states".to_string(),
@@ -510,37 +669,39 @@ fn sweep_plots(s: &SweepFile, srel: &str, rows: &[&Row], dir: &Path, prefix: &st
         let gi = match groups.iter().position(|g| g.0 == label) {
             Some(i) => i,
             None => {
-                groups.push((label, vec![]));
+                groups.push((label, (rank(&r.branch), other_vals(r)), vec![]));
                 groups.len() - 1
             }
         };
         if r.outcome == "steady" {
             if let (Some(x), Some(l)) = (num(r.keys.get(&xk)), r.obs.get("l")) {
-                groups[gi].1.push((x, *l));
+                groups[gi].2.push((x, *l));
             }
         }
     }
+    groups.sort_by(|a, b| a.1 .0.cmp(&b.1 .0).then_with(|| cmp_values(&a.1 .1, &b.1 .1)));
     let mut p = Plot::new(
         format!("steady-state l against {xk}{}", in_sweep(srel)),
         xk.clone(),
         "l (extent along the extension axis)",
     );
-    for (label, mut pts) in groups {
-        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-        p.series.push(Series { label, points: pts, dashed: false, markers: true });
+    for (label, _, pts) in groups {
+        p.series.push(Series { label, points: with_gaps(pts, &xs), dashed: false, markers: true });
     }
     let path = dir.join(format!("{prefix}l_vs_{}.svg", safe_name(&xk)));
     p.write_svg(&path).with_context(|| format!("writing {}", path.display()))?;
     written.push(path);
 
-    // critical values of the x key for each value of the others
-    let mut combos: Vec<String> = Vec::new();
+    // critical values of the x key for each value of the others, in numeric order of those
+    let mut combo_keys: Vec<(String, Vec<Option<String>>)> = Vec::new();
     for r in rows {
         let t = other_text(r);
-        if !combos.contains(&t) {
-            combos.push(t);
+        if !combo_keys.iter().any(|c| c.0 == t) {
+            combo_keys.push((t, other_vals(r)));
         }
     }
+    combo_keys.sort_by(|a, b| cmp_values(&a.1, &b.1));
+    let combos: Vec<String> = combo_keys.into_iter().map(|c| c.0).collect();
     let mut table = format!(
         "{}{xk}_c_below,{xk}_c,{xk}_s_below,{xk}_s\n",
         others.iter().map(|k| format!("{k},")).collect::<String>()
@@ -597,22 +758,34 @@ fn sweep_plots(s: &SweepFile, srel: &str, rows: &[&Row], dir: &Path, prefix: &st
     let path = dir.join(format!("{prefix}phase.csv"));
     std::fs::write(&path, table).with_context(|| format!("writing {}", path.display()))?;
     written.push(path);
-    if others.len() == 1 {
+    // the phase diagram needs two values of the second key (one point is no diagram: its axis
+    // would be made up); its axis spans the grid's values, and a value without a critical value
+    // breaks the line there
+    let k2s = others.first().map(|k| grid_values(k)).unwrap_or_default();
+    if others.len() == 1 && k2s.len() < 2 {
+        println!(
+            "note: no phase_{}_{}.svg{}: {} has {} numeric value(s) in the grid (phase.csv has the critical values)",
+            safe_name(&xk),
+            safe_name(&others[0]),
+            in_sweep(srel),
+            others[0],
+            k2s.len()
+        );
+    }
+    if others.len() == 1 && k2s.len() >= 2 {
         let k2 = &others[0];
         let mut p = Plot::new(format!("critical {xk} against {k2}{}", in_sweep(srel)), k2.clone(), xk.clone());
-        let mut cs: Vec<(f64, f64)> = phase.iter().filter_map(|(k, c, _)| Some((((*k)?), (*c)?))).collect();
-        let mut ss: Vec<(f64, f64)> = phase.iter().filter_map(|(k, _, s)| Some((((*k)?), (*s)?))).collect();
-        cs.sort_by(|a, b| a.0.total_cmp(&b.0));
-        ss.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let cs: Vec<(f64, f64)> = phase.iter().filter_map(|(k, c, _)| Some((((*k)?), (*c)?))).collect();
+        let ss: Vec<(f64, f64)> = phase.iter().filter_map(|(k, _, s)| Some((((*k)?), (*s)?))).collect();
         p.series.push(Series {
             label: format!("{xk}_c (up: smallest unbounded)"),
-            points: cs,
+            points: with_gaps(cs, &k2s),
             dashed: false,
             markers: true,
         });
         p.series.push(Series {
             label: format!("{xk}_s (down: smallest stretched steady)"),
-            points: ss,
+            points: with_gaps(ss, &k2s),
             dashed: false,
             markers: true,
         });
@@ -621,6 +794,19 @@ fn sweep_plots(s: &SweepFile, srel: &str, rows: &[&Row], dir: &Path, prefix: &st
         written.push(path);
     }
     Ok(written)
+}
+
+/// A curve through the grid values `xs`: its points in numeric order, and `(x, NaN)` at each grid
+/// value without a point (a missing case, or one that did not end as the curve needs), so that the
+/// line breaks there instead of joining its neighbours, and the axis spans the grid.
+fn with_gaps(mut pts: Vec<(f64, f64)>, xs: &[f64]) -> Vec<(f64, f64)> {
+    for &x in xs {
+        if !pts.iter().any(|p| p.0 == x) {
+            pts.push((x, f64::NAN));
+        }
+    }
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    pts
 }
 
 /// Split a branch into pieces of equal stability; each piece ends at the next piece's first
@@ -660,7 +846,7 @@ fn continuation_plots(conts: &[Continuation], dir: &Path) -> Result<Vec<PathBuf>
                     .filter(|r| c.branch(r) == b && !c.is_branch_point(r))
                     .map(|r| (r[0], r[1], r[ui] > 0.0))
                     .collect();
-                let label = if b == 0 { c.rel.clone() } else { format!("{} branch {b}", c.rel) };
+                let label = if b == 0 { c.name.clone() } else { format!("{} branch {b}", c.name) };
                 let pieces = stability_pieces(&pts);
                 let n = pieces.len();
                 // a last piece of one point is already the end of the piece before it
@@ -671,7 +857,7 @@ fn continuation_plots(conts: &[Continuation], dir: &Path) -> Result<Vec<PathBuf>
             let bp: Vec<(f64, f64)> = c.rows.iter().filter(|r| c.is_branch_point(r)).map(|r| (r[0], r[1])).collect();
             if !bp.is_empty() {
                 p.series.push(Series {
-                    label: format!("{} branch points", c.rel),
+                    label: format!("{} branch points", c.name),
                     points: bp,
                     dashed: false,
                     markers: true,
