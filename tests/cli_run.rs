@@ -222,7 +222,8 @@ fn a_saved_scene_reruns_the_same_physics_and_follows_the_rules_on_another_mesh()
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     // rk4: an earlier version's scene.toml held the step beside its rule too
     // (at ca = 0.01 the paper's rule 0.1 ca l_min is below time.dt_max, so it follows the mesh)
-    let rk4 = COARSE.replace("bs32", "rk4").replace("t_max = 1.0", "t_max = 0.02").replace("kb = 0.0", "kb = 0.0\nca = 0.01");
+    let rk4 =
+        COARSE.replace("bs32", "rk4").replace("t_max = 1.0", "t_max = 0.02").replace("kb = 0.0", "kb = 0.0\nca = 0.01");
     std::fs::write(d.join("rk4.toml"), rk4).unwrap();
     run(&["run", "rk4.toml", "--out", "r"]);
     let mr = manifest(&d.join("r"));
@@ -253,7 +254,16 @@ fn init_from_needs_the_same_shape_both_ways() {
     }
     for (from, shape) in [("square", "disc"), ("disc", "square")] {
         let o = lamina(
-            &["run", s, "--out", &format!("{from}-to-{shape}"), "--set", &format!("init.from={from}"), "--set", &format!("sheet.shape={shape}")],
+            &[
+                "run",
+                s,
+                "--out",
+                &format!("{from}-to-{shape}"),
+                "--set",
+                &format!("init.from={from}"),
+                "--set",
+                &format!("sheet.shape={shape}"),
+            ],
             &d,
         );
         assert_eq!(o.status.code(), Some(1), "{from} -> {shape}: {}", text(&o));
@@ -295,7 +305,11 @@ fn init_from_names_its_state_and_refuses_an_unfinished_run() {
     assert!(!d.join("b").exists());
     let o = lamina(&["run", s, "--out", "b", "--set", "init.from=src", "--set", "init.allow_unfinished=true"], &d);
     assert!(o.status.success(), "{}", text(&o));
-    assert!(text(&o).contains("note: init.from = ") && text(&o).contains("src: that run has not finished"), "{}", text(&o));
+    assert!(
+        text(&o).contains("note: init.from = ") && text(&o).contains("src: that run has not finished"),
+        "{}",
+        text(&o)
+    );
     // the same rule for lamina steady
     let o = lamina(&["steady", s, "--out", "st", "--set", "init.from=src", "-q"], &d);
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));

@@ -66,7 +66,20 @@ fn numbers_sort_as_numbers_lines_break_at_missing_cases_and_the_phase_axis_spans
     let d = tmpdir("sweep");
     std::fs::write(d.join("s.toml"), TINY).unwrap();
     ok(lamina(
-        &["sweep", "s.toml", "--grid", "ca=0.2,0.25,0.3", "--grid", "c=0,2e-5,1e-4", "--out", "sw", "--jobs", "1", "--threads", "1"],
+        &[
+            "sweep",
+            "s.toml",
+            "--grid",
+            "ca=0.2,0.25,0.3",
+            "--grid",
+            "c=0,2e-5,1e-4",
+            "--out",
+            "sw",
+            "--jobs",
+            "1",
+            "--threads",
+            "1",
+        ],
         &d,
     ));
     let sw = d.join("sw");
@@ -106,7 +119,20 @@ fn numbers_sort_as_numbers_lines_break_at_missing_cases_and_the_phase_axis_spans
 
     // a second key with one value: no phase diagram of one point, and a note saying so
     ok(lamina(
-        &["sweep", "s.toml", "--grid", "ca=0.2,0.3", "--grid", "c=2e-5", "--out", "one", "--jobs", "1", "--threads", "1"],
+        &[
+            "sweep",
+            "s.toml",
+            "--grid",
+            "ca=0.2,0.3",
+            "--grid",
+            "c=2e-5",
+            "--out",
+            "one",
+            "--jobs",
+            "1",
+            "--threads",
+            "1",
+        ],
         &d,
     ));
     set_outcome(&d.join("one/ca=0.2,c=2e-5"), "steady", 3.0);
@@ -114,7 +140,10 @@ fn numbers_sort_as_numbers_lines_break_at_missing_cases_and_the_phase_axis_spans
     let o = ok(lamina(&["collect", "one"], &d));
     assert!(!d.join("one/phase_ca_c.svg").exists(), "{}", text(&o));
     assert!(text(&o).contains("note: no phase_ca_c.svg"), "{}", text(&o));
-    assert_eq!(std::fs::read_to_string(d.join("one/phase.csv")).unwrap(), "c,ca_c_below,ca_c,ca_s_below,ca_s\n2e-5,0.2,0.3,,\n");
+    assert_eq!(
+        std::fs::read_to_string(d.join("one/phase.csv")).unwrap(),
+        "c,ca_c_below,ca_c,ca_s_below,ca_s\n2e-5,0.2,0.3,,\n"
+    );
     std::fs::remove_dir_all(&d).ok();
 }
 

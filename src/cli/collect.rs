@@ -59,8 +59,8 @@
 
 use super::sweep::{safe_name, SweepFile};
 use anyhow::{bail, Context, Result};
-use lamina::model::observables::Observables;
 use lamina::io::plot::{Plot, Series};
+use lamina::model::observables::Observables;
 use lamina::model::observables::COLUMNS;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -246,10 +246,9 @@ fn walk(root: &Path, dir: &Path, found: &mut Found) -> Result<()> {
             },
             Ok(v) => match read_run(rel_of(root, dir), &v) {
                 Some(r) => found.runs.push(r),
-                None => found.warnings.push(format!(
-                    "{}: not a lamina run manifest (no \"scene\" object or \"status\")",
-                    mp.display()
-                )),
+                None => found
+                    .warnings
+                    .push(format!("{}: not a lamina run manifest (no \"scene\" object or \"status\")", mp.display())),
             },
             Err(e) => found.warnings.push(format!("{e:#}")),
         }

@@ -168,7 +168,8 @@ pub fn initial_positions(scene: &Scene, mesh: &Mesh, l_min: f64) -> Result<Vec<V
 /// checkpoint is a killed or still running run's latest, not a final state) and
 /// `init.allow_unfinished` is not set.
 fn describe_source(dir: &std::path::Path, ck: &Checkpoint, allow_unfinished: bool) -> Result<String, RunError> {
-    let folder = if dir.is_dir() { dir.to_path_buf() } else { dir.parent().map(|p| p.to_path_buf()).unwrap_or_default() };
+    let folder =
+        if dir.is_dir() { dir.to_path_buf() } else { dir.parent().map(|p| p.to_path_buf()).unwrap_or_default() };
     let m: serde_json::Value = std::fs::read_to_string(folder.join("manifest.json"))
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok())
@@ -458,9 +459,8 @@ pub fn run_scene_with(
     let mut warnings: Vec<String> = Vec::new();
     let dt_given = scene.time.dt.is_some();
     // a given rk4 step beside its given rule (an earlier lamina's scene.toml) must be the rule's
-    let dt_check = dt_given
-        && scene.time.method == Method::Rk4
-        && (scene.sets("time.dt_factor") || scene.sets("time.dt_max"));
+    let dt_check =
+        dt_given && scene.time.method == Method::Rk4 && (scene.sets("time.dt_factor") || scene.sets("time.dt_max"));
     scene.check_rules(l_min)?;
     scene.resolve(l_min);
     let mut rule_dt = scene.paper_dt(l_min);
