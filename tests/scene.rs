@@ -285,8 +285,7 @@ fn written_scene_holds_the_rules_not_the_derived_values() {
     assert_eq!(fr.hydro.kappa, Some(30.0));
     assert!(fr.to_toml().contains("\nkappa = 30.0\n"), "{}", fr.to_toml());
     // a scene built in code writes what differs from the defaults
-    let mut code = Scene::default();
-    code.ca = 0.3;
+    let mut code = Scene { ca: 0.3, ..Default::default() };
     code.resolve(mesh_l(20));
     assert_eq!(parse(&code.to_toml()).unwrap().ca, 0.3);
 }

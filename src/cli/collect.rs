@@ -657,7 +657,9 @@ fn sweep_plots(s: &SweepFile, srel: &str, rows: &[&Row], dir: &Path, prefix: &st
         "down" => 1,
         _ => 2,
     };
-    let mut groups: Vec<(String, (usize, Vec<Option<String>>), Vec<(f64, f64)>)> = Vec::new();
+    // (legend label, its order: branch rank and the other keys' values, the steady points)
+    type Group = (String, (usize, Vec<Option<String>>), Vec<(f64, f64)>);
+    let mut groups: Vec<Group> = Vec::new();
     for r in rows {
         let label = match (r.branch.as_str(), others.is_empty()) {
             ("none", true) => "steady states".to_string(),
