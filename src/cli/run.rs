@@ -46,7 +46,7 @@ pub struct Args {
 }
 
 /// `YYYYmmdd-HHMMSS` in UTC.
-fn utc_stamp() -> String {
+pub(super) fn utc_stamp() -> String {
     let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
     let days = (secs / 86400) as i64;
     let rem = secs % 86400;

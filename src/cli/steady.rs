@@ -1,18 +1,30 @@
-//! `lamina steady [SCENE.toml] --out DIR [--set KEY=VALUE]... [--tol 1e-10] [--eigs N]`
+//! `lamina steady [SCENE.toml] [--out DIR] [--set KEY=VALUE]... [--tol 1e-10] [--eigs N]`
 //!
 //! A steady state by Newton–Krylov from the scene's initial state (`init.*`, including
 //! `init.from`), see `lamina::solve::newton`. Writes the run folder of `lamina::run::steady` plus
 //! `newton.csv` (one row per accepted step: iteration, relative residual, GMRES iterations, ...)
 //! and, with `--eigs N`, the N rightmost eigenvalues of the Jacobian (shape subspace) in
-//! `eigenvalues.csv` and the manifest. `observables.csv` has two rows: the start (`step` 0) and
-//! the final state (`step` = Newton steps; `t` is 0 in both: no physical time passes).
+//! `eigenvalues.csv` and the manifest, with the stability verdict
+//! (`lamina::solve::eigs::Verdict`: `stable`, the `unstable` count, and the disc's mesh-made
+//! material-rotation mode apart as `rotation_mode`), the same definition as `lamina continue`'s
+//! `unstable`, printed as `stability: ...`. `observables.csv` has two rows: the start (`step` 0)
+//! and the final state (`step` = Newton steps; `t` is 0 in both: no physical time passes).
+//! `--out` defaults to `runs/<scene name>-steady-<UTC date-time>` (`default` without a scene), as
+//! `lamina run`'s.
+//!
+//! The manifest is written at the start (`status: "running"`) and at the end (`finished`). SIGINT
+//! or SIGTERM stop Newton before its next step: the last iterate is written (frame, checkpoint,
+//! observables), the eigenvalues are skipped, the manifest says `status: "interrupted"` and the
+//! exit status is 128 + the signal; the message names the command that goes on from that iterate
+//! (`init.from`; there is no `--resume`). A signal during the eigenvalue solve takes effect when
+//! it ends; a second signal exits at once with status 1.
 //! Exit status 0 for the outcomes `steady` and `no_steady`, 1 for errors.
 
 use anyhow::Context;
 use lamina::model::observables::Observables;
 use lamina::run::steady::{prepare, Folder};
 use lamina::scene::Scene;
-use lamina::solve::eigs::{rightmost_eigenvalues, unstable_count, EigOptions};
+use lamina::solve::eigs::{rightmost_eigenvalues, EigOptions, Verdict};
 use lamina::solve::newton::{self, residual_floor, solve_steady, NewtonRecord, SteadyOptions};
 use std::io::Write;
 use std::path::PathBuf;
@@ -23,9 +35,9 @@ use std::time::Instant;
 pub struct Args {
     /// Scene file (TOML); without it the built-in default scene.
     pub scene: Option<PathBuf>,
-    /// Output folder.
+    /// Output folder (default runs/<scene>-steady-<date-time>).
     #[arg(long, short)]
-    pub out: PathBuf,
+    pub out: Option<PathBuf>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -69,10 +81,36 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         None => Scene::builtin(&a.set)?,
     };
     let threads = super::init_threads(a.threads)?;
+    let out = match &a.out {
+        Some(o) => o.clone(),
+        None => {
+            let stem = a
+                .scene
+                .as_ref()
+                .and_then(|p| p.file_stem())
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "default".into());
+            PathBuf::from("runs").join(format!("{stem}-steady-{}", super::run::utc_stamp()))
+        }
+    };
+    let interrupt = super::install_interrupt()?;
     let wall = Instant::now();
     let mut p = prepare(scene)?;
-    let mut folder = Folder::create(&a.out, a.force)?;
+    let mut folder = Folder::create(&out, a.force)?;
     folder.write_text("scene.toml", &p.scene.to_toml())?;
+    // a manifest from the start, so that a killed solve's folder says what it was
+    folder.write_json(
+        "manifest.json",
+        &serde_json::json!({
+            "program": "lamina",
+            "version": env!("CARGO_PKG_VERSION"),
+            "command": "steady",
+            "status": "running",
+            "scene": p.scene,
+            "scene_hash": p.scene.trajectory_hash(),
+            "threads": threads,
+        }),
+    )?;
     let x0 = p.x0.clone();
     let (o0, _) = p.measure(&x0).context("evaluating the initial state")?;
     folder.frame(&mut p, &x0, 0.0)?;
@@ -82,7 +120,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             "lamina steady: {n} nodes, {}, {threads} threads, Ca = {}, output in {}",
             p.sys.mobility.describe(),
             p.scene.ca,
-            a.out.display()
+            out.display()
         );
     }
     let floor = residual_floor(p.sys.mobility.tolerance(n));
@@ -110,9 +148,10 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         axis: p.axis,
         m0: p.m0,
         coarse: p.coarse.clone(),
+        interrupt: Some(interrupt.clone()),
         ..Default::default()
     };
-    let npath = a.out.join("newton.csv");
+    let npath = out.join("newton.csv");
     let mut ncsv = std::io::BufWriter::new(
         std::fs::File::create(&npath).with_context(|| format!("{}: cannot create", npath.display()))?,
     );
@@ -165,7 +204,9 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     // stability
     let mut eig_json = serde_json::Value::Null;
     let mut unstable = serde_json::Value::Null;
-    if a.eigs > 0 && outcome == "steady" {
+    let mut verdict: Option<Verdict> = None;
+    let interrupted = || interrupt.load(std::sync::atomic::Ordering::SeqCst);
+    if a.eigs > 0 && outcome == "steady" && interrupted() == 0 {
         let lp = p.sys.linearize(&x)?;
         let t = phase.generator(&x);
         let eo = EigOptions {
@@ -185,7 +226,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             ));
         }
         folder.write_text("eigenvalues.csv", &text)?;
-        let nu = unstable_count(&eigs);
+        let v = Verdict::of(&eigs);
         if !a.quiet {
             eprintln!(
                 "  rightmost eigenvalues: {}",
@@ -200,14 +241,22 @@ pub fn main(a: Args) -> anyhow::Result<()> {
                     .join(", ")
             );
         }
-        unstable = serde_json::json!(nu);
-        eig_json = serde_json::json!({ "values": eigs, "stats": st, "unstable": nu, "stable": nu == 0 });
+        unstable = serde_json::json!(v.unstable);
+        eig_json = serde_json::json!({
+            "values": eigs,
+            "stats": st,
+            "unstable": v.unstable,
+            "stable": v.stable,
+            "rotation_mode": v.rotation_mode,
+        });
+        verdict = Some(v);
     }
+    let sig = interrupted();
     let manifest = serde_json::json!({
         "program": "lamina",
         "version": env!("CARGO_PKG_VERSION"),
         "command": "steady",
-        "status": "finished",
+        "status": if sig == 0 { "finished" } else { "interrupted" },
         "outcome": outcome,
         "message": message,
         "scene": p.scene,
@@ -227,16 +276,71 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         "mobility_applications": apps,
         "eigenvalues": eig_json,
         "unstable": unstable,
+        "stability": verdict,
         "wall_time_s": wall.elapsed().as_secs_f64(),
         "last": last,
     });
     folder.write_json("manifest.json", &manifest)?;
+    let stability = match &verdict {
+        Some(v) => format!("\n  stability ({} rightmost eigenvalues, eigenvalues.csv): {}", a.eigs, v.describe()),
+        None if a.eigs > 0 => "\n  stability: not computed (no steady state)".to_string(),
+        None => String::new(),
+    };
     println!(
-        "outcome: {outcome} ({message})\n  l = {:.6}, residual {:.3e}, {iters} Newton steps, {gm} GMRES iterations, {apps} mobility applications, wall time {:.2} s\n  outputs in {}/: newton.csv, observables.csv, sheet.pvd, manifest.json, checkpoint.json",
+        "outcome: {outcome} ({message})\n  l = {:.6}, residual {:.3e}, {iters} Newton steps, {gm} GMRES iterations, {apps} mobility applications, wall time {:.2} s{stability}\n  outputs in {}/: newton.csv, observables.csv, sheet.pvd, manifest.json, checkpoint.json",
         last.l,
         residual,
         wall.elapsed().as_secs_f64(),
-        a.out.display()
+        out.display()
     );
+    if sig != 0 {
+        eprintln!(
+            "steady: interrupted by signal {sig} after {iters} Newton steps; the last iterate is in {}/checkpoint.json. Go on from it with: {}",
+            out.display(),
+            go_on_command(&a, &p.scene, &out)
+        );
+        std::process::exit(128 + sig as i32);
+    }
     Ok(())
+}
+
+/// The command that starts a new steady solve from the state in the run folder `dir`: the same
+/// scene and `--set`s, `init.from = dir`, and the `init.*` perturbations that were applied to
+/// reach that state reset (`init.from` applies them again on top of it).
+fn go_on_command(a: &Args, scene: &Scene, dir: &std::path::Path) -> String {
+    let q = |s: &str| {
+        if !s.is_empty() && s.chars().all(|c| c.is_ascii_alphanumeric() || "-_./=:,+@%".contains(c)) {
+            s.to_string()
+        } else {
+            format!("'{}'", s.replace('\'', "'\\''"))
+        }
+    };
+    let mut cmd = vec!["lamina".to_string(), "steady".to_string()];
+    if let Some(s) = &a.scene {
+        cmd.push(q(&s.display().to_string()));
+    }
+    for s in a.set.iter().filter(|s| !s.trim_start().starts_with("init.")) {
+        cmd.push("--set".into());
+        cmd.push(q(s));
+    }
+    cmd.push("--set".into());
+    cmd.push(q(&format!("init.from={}", dir.display())));
+    let d = lamina::scene::InitSpec::default();
+    if scene.init.stretch != d.stretch {
+        cmd.push("--set".into());
+        cmd.push(q("init.stretch=[1, 1, 1]"));
+    }
+    if scene.init.rotate != d.rotate {
+        cmd.push("--set".into());
+        cmd.push(q("init.rotate=[0, 0, 0]"));
+    }
+    if scene.init.noise != d.noise {
+        cmd.push("--set".into());
+        cmd.push(q("init.noise=0"));
+    }
+    if a.eigs > 0 {
+        cmd.push("--eigs".into());
+        cmd.push(a.eigs.to_string());
+    }
+    cmd.join(" ")
 }

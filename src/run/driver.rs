@@ -957,11 +957,20 @@ pub fn run_scene_with(
     }
     let outcome = outcome.unwrap_or(Outcome::Failed);
     if outcome == Outcome::Steady && !invariant.is_empty() {
+        // the run's own scene, with the start's perturbations reset (init.from applies them again)
+        let mut reset = String::new();
+        if scene.init.stretch != [1.0; 3] {
+            reset.push_str(" --set 'init.stretch=[1, 1, 1]'");
+        }
+        if scene.init.rotate != [0.0; 3] {
+            reset.push_str(" --set 'init.rotate=[0, 0, 0]'");
+        }
         message.push_str(&format!(
             "; but the start lies in the invariant subspace(s) {} of the dynamics, so no instability out of them \
              could grow: this may be a saddle. Perturb the start (init.noise, init.rotate) or check its \
-             eigenvalues (lamina steady --set init.from={} --eigs 4)",
+             eigenvalues (lamina steady {}/scene.toml --set init.from={}{reset} --eigs 4)",
             invariant.join(", "),
+            dir.display(),
             dir.display()
         ));
         progress(Progress::Warning(&format!(

@@ -32,10 +32,10 @@
 //!
 //! # Stability
 //! With `eigs > 0`, the rightmost eigenvalues ([`super::eigs`]) are computed at every point and
-//! `unstable` counts those with positive real part that deform the sheet
-//! ([`super::eigs::unstable_deforming_count`]: the disc's near-neutral material-rotation mode, a
-//! rotation of the material under an unchanged shape, is left out; it made spurious branch-point
-//! candidates). A change of `unstable` without a fold between
+//! `unstable` is the count of the stability verdict [`super::eigs::Verdict`], the same as
+//! `lamina steady --eigs` prints: those with positive real part that deform the sheet (the
+//! disc's near-neutral material-rotation mode, a rotation of the material under an unchanged
+//! shape, is left out and reported apart; it made spurious branch-point candidates). A change of `unstable` without a fold between
 //! two points is reported as a branch point candidate (a symmetry-breaking pitchfork on the
 //! paper's mirror-symmetric meshes), with the bracket in `p`. In a step that holds a fold, where
 //! exactly one real eigenvalue crosses zero at the fold itself, every other real crossing is a
@@ -204,7 +204,7 @@ pub fn sign_change(ea: &[Eig], eb: &[Eig]) -> Option<(usize, usize)> {
 /// overlap so that each eigenvalue is used once. More than one when several eigenvalues cross
 /// in the same interval (two branch points between two continuation points).
 pub fn sign_changes(ea: &[Eig], eb: &[Eig]) -> Vec<(usize, usize)> {
-    let real = |e: &Eig| e.im.abs() <= 1e-6 * e.re.abs().max(1e-3) && !e.neutral && e.material_rotation < 0.5;
+    let real = |e: &Eig| e.im.abs() <= 1e-6 * e.re.abs().max(1e-3) && !e.neutral && !e.is_rotation_mode();
     let mut cand: Vec<(usize, usize, f64)> = Vec::new();
     for (i, a) in ea.iter().enumerate() {
         for (j, b) in eb.iter().enumerate() {

@@ -19,6 +19,11 @@
 //! per-component mean), which is what is computed. A remaining neutral mode of a continuous
 //! symmetry (rotation about `z` in biaxial flow) shows as an eigenvalue near 0 whose eigenvector
 //! is the generator; it is flagged [`Eig::neutral`] and not counted as unstable.
+//!
+//! # Stability
+//! [`Verdict`] is the one definition of a stable state (used by `lamina steady` and
+//! `lamina continue`): no unstable eigenvalue among the rightmost, leaving out neutral modes and
+//! the disc's mesh-made material-rotation mode, which is reported apart.
 
 use super::jacobian::{JvpScratch, LinPoint};
 use super::krylov::{axpy, dot, gmres, norm, GmresOpts, LinOp, Precond};
@@ -408,27 +413,118 @@ fn ritz_converged(h: &[Vec<f64>], k: usize, want: usize, tol: f64, sigma: f64) -
     })
 }
 
-/// The number of unstable (positive real part, not neutral) eigenvalues.
-pub fn unstable_count(eigs: &[Eig]) -> usize {
-    eigs.iter().filter(|e| e.re > 0.0 && !e.neutral).count()
+/// The overlap [`Eig::material_rotation`] (`|cos|` of the angle between the eigenvector and the
+/// material-rotation generator) at or above which an eigenpair is the disc's material-rotation
+/// mode. The mode itself has an overlap near 1 (0.99 and more on the default disc); the shape
+/// modes near it in the spectrum below 0.1, so the threshold of 0.5 separates them with room
+/// on either side (an eigenvector cannot overlap two orthogonal directions by more than
+/// `1/sqrt 2` each).
+pub const ROTATION_OVERLAP: f64 = 0.5;
+
+impl Eig {
+    /// This eigenpair is the material-rotation mode ([`ROTATION_OVERLAP`]).
+    pub fn is_rotation_mode(&self) -> bool {
+        self.material_rotation >= ROTATION_OVERLAP
+    }
+
+    /// Unstable in the sense of [`Verdict`]: positive real part, not the neutral mode of a
+    /// continuous symmetry of the flow, not the material-rotation mode.
+    pub fn is_unstable(&self) -> bool {
+        self.re > 0.0 && !self.neutral && !self.is_rotation_mode()
+    }
 }
 
-/// The number of unstable eigenvalues that deform the sheet: those of [`unstable_count`] that
-/// are not the disc's material-rotation mode (`material_rotation < 0.5`; a rotation of the
-/// material under an unchanged shape, near-neutral and mesh-made: `validation/near-neutral-mode`).
-/// Out-of-plane modes count (buckling). This is what branch stability and branch points use.
+/// The material-rotation mode of a spectrum, reported apart from the stability verdict.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
+pub struct RotationMode {
+    /// Its index in the spectrum (sorted by real part, largest first).
+    pub index: usize,
+    pub re: f64,
+    pub im: f64,
+    /// [`Eig::material_rotation`].
+    pub overlap: f64,
+}
+
+/// The stability verdict of a steady state: the one definition that `lamina steady --eigs` and
+/// `lamina continue` (every point's `unstable`) print and write.
+///
+/// **Unstable** eigenvalues are those of the computed rightmost ones with a positive real part,
+/// except
+/// - the neutral mode of a continuous symmetry of the flow ([`Eig::neutral`]: the rotation about
+///   `z` of biaxial and uniaxial flow, whose generator is known), and
+/// - the disc's **material-rotation mode** ([`Eig::is_rotation_mode`]: overlap at least
+///   [`ROTATION_OVERLAP`] with the generator of
+///   [`crate::run::steady::Prepared::material_rotation_generator`], the rotation of the material
+///   labels under an unchanged shape). The continuum model has it exactly neutral; the paper's
+///   mesh keeps only the 90-degree rotations, so the discrete mode has a small eigenvalue of
+///   either sign (+5.7e-3 on the default disc), a mesh artefact and not a change of shape
+///   (validation/near-neutral-mode). It is reported apart, in [`Verdict::rotation_mode`].
+///
+/// Out-of-plane modes count (buckling). The state is **stable** when none is unstable. Rigid
+/// translations are not in the spectrum at all (the shape subspace, module docs).
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
+pub struct Verdict {
+    pub stable: bool,
+    /// The number of unstable eigenvalues (complex pairs count twice).
+    pub unstable: usize,
+    /// Of those, the ones whose eigenvector lies mostly in the x-y plane (`out_of_plane < 0.5`).
+    pub unstable_in_plane: usize,
+    /// The material-rotation mode, when one is among the computed eigenvalues (the one of
+    /// largest overlap).
+    pub rotation_mode: Option<RotationMode>,
+}
+
+impl Verdict {
+    /// The verdict of the rightmost eigenvalues `eigs` (see the type's docs).
+    pub fn of(eigs: &[Eig]) -> Verdict {
+        let unstable = eigs.iter().filter(|e| e.is_unstable()).count();
+        let unstable_in_plane = eigs.iter().filter(|e| e.is_unstable() && e.out_of_plane < 0.5).count();
+        let rotation_mode = eigs
+            .iter()
+            .enumerate()
+            .filter(|(_, e)| e.is_rotation_mode())
+            .max_by(|a, b| a.1.material_rotation.total_cmp(&b.1.material_rotation).then(b.0.cmp(&a.0)))
+            .map(|(index, e)| RotationMode { index, re: e.re, im: e.im, overlap: e.material_rotation });
+        Verdict { stable: unstable == 0, unstable, unstable_in_plane, rotation_mode }
+    }
+
+    /// One line for people: `stable` or `unstable (N unstable eigenvalues)`, then the rotation
+    /// mode, when there is one.
+    pub fn describe(&self) -> String {
+        let mut s = if self.stable {
+            "stable".to_string()
+        } else {
+            format!("unstable ({} unstable eigenvalue{})", self.unstable, if self.unstable == 1 { "" } else { "s" })
+        };
+        if let Some(r) = &self.rotation_mode {
+            s.push_str(&format!(
+                "; material-rotation mode {:+.3e}{} (overlap {:.2}), a mesh artefact, not counted",
+                r.re,
+                if r.im != 0.0 { format!("{:+.3e}i", r.im) } else { String::new() },
+                r.overlap
+            ));
+        }
+        s
+    }
+}
+
+/// The number of unstable eigenvalues of [`Verdict`] (the material-rotation mode and neutral
+/// modes left out; out-of-plane modes count). This is what the stability of a steady state,
+/// branch stability and branch points use.
 pub fn unstable_deforming_count(eigs: &[Eig]) -> usize {
-    eigs.iter().filter(|e| e.re > 0.0 && !e.neutral && e.material_rotation < 0.5).count()
+    Verdict::of(eigs).unstable
 }
 
-/// The number of unstable in-plane eigenvalues (those of [`unstable_count`] whose eigenvector
-/// lies mostly in the x-y plane, `out_of_plane < 0.5`).
+/// The number of in-plane eigenvalues with a positive real part (not neutral; eigenvector mostly
+/// in the x-y plane, `out_of_plane < 0.5`), the material-rotation mode included: `branch.csv`'s
+/// `unstable_in_plane`. Not the stability verdict ([`Verdict`]).
 pub fn unstable_in_plane_count(eigs: &[Eig]) -> usize {
     eigs.iter().filter(|e| e.re > 0.0 && !e.neutral && e.out_of_plane < 0.5).count()
 }
 
 /// The number of unstable in-plane eigenvalues that change the shape: those of
-/// [`unstable_in_plane_count`] that are not the material-rotation mode (`material_rotation < 0.5`).
+/// [`unstable_in_plane_count`] that are not the material-rotation mode, i.e.
+/// [`Verdict::unstable_in_plane`].
 pub fn unstable_shape_count(eigs: &[Eig]) -> usize {
-    eigs.iter().filter(|e| e.re > 0.0 && !e.neutral && e.out_of_plane < 0.5 && e.material_rotation < 0.5).count()
+    Verdict::of(eigs).unstable_in_plane
 }

@@ -217,6 +217,10 @@ pub struct SteadyOptions {
     pub m0: f64,
     /// The coarse-mesh correction of the preconditioner ([`super::coarse`]), if any.
     pub coarse: Option<Arc<CoarseSpace>>,
+    /// A flag set (to the signal's number) by SIGINT / SIGTERM: checked before each step, a set
+    /// flag ends the solve with `converged: false` and the reason "interrupted by signal N",
+    /// keeping the last accepted iterate.
+    pub interrupt: Option<Arc<std::sync::atomic::AtomicUsize>>,
 }
 
 impl Default for SteadyOptions {
@@ -234,6 +238,7 @@ impl Default for SteadyOptions {
             axis: 0,
             m0: 1.0,
             coarse: None,
+            interrupt: None,
         }
     }
 }
@@ -563,6 +568,23 @@ fn solve_steady_inner(
     // the preconditioner, refactorized at each step on its kept pattern and symbolic LU
     let mut pc_kept: Option<SparseLuPrecond> = None;
     for iter in 1..=opts.max_iter {
+        let sig = opts.interrupt.as_ref().map_or(0, |f| f.load(std::sync::atomic::Ordering::SeqCst));
+        if sig != 0 {
+            return out(
+                false,
+                format!(
+                    "interrupted by signal {sig} after {} steps (relative residual {:.3e})",
+                    iter - 1,
+                    res.rel
+                ),
+                x,
+                res.rel,
+                lam,
+                history,
+                applications,
+                gmres_total,
+            );
+        }
         let mut rejected = 0usize;
         loop {
             let newton = dt >= opts.dt_newton;
