@@ -165,6 +165,38 @@ pub fn get_param(scene: &Scene, key: &str) -> Result<f64, String> {
     }
 }
 
+/// Whether `value` lies in the domain of the continuation parameter `key` for `scene`: `ca > 0`,
+/// `c >= 0` (0: neo-Hookean), `kb >= 0`, and `hydro.alpha > 0` only with the Brinkman kernel (the
+/// other kernels have no screening length). The message names the parameter and its domain.
+pub fn check_param(scene: &Scene, key: &str, value: f64) -> Result<(), String> {
+    if !PARAMS.contains(&key) {
+        return Err(format!("--param {key}: not a continuation parameter (one of {})", PARAMS.join(", ")));
+    }
+    if key == "hydro.alpha" && scene.hydro.kernel != KernelKind::Brinkman {
+        return Err(format!(
+            "hydro.alpha is a parameter only of the brinkman kernel (hydro.kernel = \"brinkman\"); this scene's kernel is {}",
+            format!("{:?}", scene.hydro.kernel).to_lowercase()
+        ));
+    }
+    if !value.is_finite() {
+        return Err(format!("{key} = {value} is not finite"));
+    }
+    let ok = match key {
+        "ca" | "hydro.alpha" => value > 0.0,
+        _ => value >= 0.0,
+    };
+    if !ok {
+        let domain = match key {
+            "ca" => "ca must be > 0 (the capillary number)",
+            "c" => "c must be >= 0 (the Yeoh coefficient; 0 is neo-Hookean)",
+            "kb" => "kb must be >= 0 (the bending modulus)",
+            _ => "hydro.alpha must be > 0 (the Brinkman screening)",
+        };
+        return Err(format!("{key} = {value}: {domain}"));
+    }
+    Ok(())
+}
+
 impl Prepared {
     /// The first pseudo-time step of Newton from the scene's initial state:
     /// [`crate::solve::newton::DT0_FROM_REST`] when that is the rest state (no `init.*` key set),
@@ -177,48 +209,32 @@ impl Prepared {
         }
     }
 
-    /// Set a continuation parameter (see the module docs); rebuilds what depends on it.
+    /// Set a continuation parameter (see the module docs); rebuilds what depends on it. A value
+    /// outside the parameter's domain ([`check_param`]) is refused.
     pub fn set_param(&mut self, key: &str, value: f64) -> Result<(), String> {
-        if !value.is_finite() {
-            return Err(format!("{key} = {value} is not finite"));
-        }
+        check_param(&self.scene, key, value)?;
         match key {
             "ca" => {
-                if value <= 0.0 {
-                    return Err(format!("ca = {value} must be > 0"));
-                }
                 self.scene.ca = value;
                 self.sys.ca = value;
             }
             "c" => {
-                if value < 0.0 {
-                    return Err(format!("c = {value} must be >= 0"));
-                }
                 self.scene.c = value;
                 let law = if value == 0.0 { Law::NeoHookean } else { Law::Yeoh { c: value } };
                 self.sys.membrane = Membrane::new(&self.mesh, law).map_err(|e| e.to_string())?;
             }
             "kb" => {
-                if value < 0.0 {
-                    return Err(format!("kb = {value} must be >= 0"));
-                }
                 self.scene.kb = value;
                 let k_b = kb_from_bending_modulus(value);
                 self.sys.bending = Bending::new(&self.mesh, k_b);
                 self.sys.k_b = k_b;
             }
             "hydro.alpha" => {
-                if self.scene.hydro.kernel != KernelKind::Brinkman {
-                    return Err("hydro.alpha is a continuation parameter only with hydro.kernel = \"brinkman\"".into());
-                }
-                if value <= 0.0 {
-                    return Err(format!("hydro.alpha = {value} must be > 0"));
-                }
                 self.scene.hydro.alpha = value;
                 self.sys.mobility = build_mobility(self.scene.kernel(), self.scene.hydro.backend, self.scene.hydro.tol)
                     .map_err(|e| e.to_string())?;
             }
-            _ => return Err(format!("{key}: not a continuation parameter (one of {})", PARAMS.join(", "))),
+            _ => unreachable!("check_param accepts only PARAMS"),
         }
         Ok(())
     }
@@ -314,6 +330,15 @@ impl Folder {
     pub fn create(out: &Path, force: bool) -> Result<Folder, RunError> {
         prepare_folder(out, false, force)?;
         Ok(Folder { dir: out.to_path_buf(), frames: Vec::new() })
+    }
+
+    /// Reopen the folder of an interrupted `lamina continue` to resume it: its first `frames`
+    /// frames (`frames/frame_K.vtp` labelled `K`, one per point) stand, later ones are written
+    /// over. Needs its `checkpoint.json`.
+    pub fn reopen(out: &Path, frames: usize) -> Result<Folder, RunError> {
+        prepare_folder(out, true, false)?;
+        let frames = (0..frames).map(|k| (k as f64, format!("frames/frame_{k:05}.vtp"))).collect();
+        Ok(Folder { dir: out.to_path_buf(), frames })
     }
 
     /// Write a frame of state `x` labelled `t` (a point index or pseudo-time).

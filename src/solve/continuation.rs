@@ -121,7 +121,7 @@ impl Default for ContOptions {
 }
 
 /// A point of the branch (a continuation state).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct State {
     pub x: Vec<Vec3>,
     pub lam: f64,
@@ -129,7 +129,7 @@ pub struct State {
 }
 
 /// A tangent, same layout as [`State`] (the x part is a displacement).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Tangent {
     pub x: Vec<f64>,
     pub lam: f64,
@@ -156,7 +156,7 @@ pub struct Point {
 }
 
 /// A special point.
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Special {
     pub param: f64,
     pub l: f64,
