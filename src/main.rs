@@ -14,7 +14,8 @@ struct Cli {
     #[command(subcommand)]
     command: Command,
     /// Folder of the FMM's on-disk operator cache, or `off` (default: $LAMINA_FMM_CACHE, else
-    /// $XDG_CACHE_HOME/lamina/fmm, else ~/.cache/lamina/fmm).
+    /// $XDG_CACHE_HOME/lamina/fmm, else ~/.cache/lamina/fmm). Refused by `mesh` and `collect`,
+    /// which use no FMM.
     #[arg(long, global = true, value_name = "DIR|off")]
     fmm_cache: Option<String>,
 }
@@ -43,6 +44,16 @@ enum Command {
 
 fn main() {
     let cli = Cli::parse();
+    // an option that would do nothing is refused rather than ignored
+    let no_fmm = match cli.command {
+        Command::Mesh(_) => Some("mesh"),
+        Command::Collect(_) => Some("collect"),
+        _ => None,
+    };
+    if let (Some(c), Some(_)) = (no_fmm, &cli.fmm_cache) {
+        eprintln!("error: --fmm-cache: `lamina {c}` uses no FMM, so it has no operator cache; drop the option");
+        std::process::exit(2);
+    }
     let cache = cli::fmm::resolve_cache(cli.fmm_cache.as_deref());
     lamina::model::mobility::set_fmm_disk_cache(cache.clone());
     let result = match cli.command {

@@ -262,7 +262,12 @@ impl Work {
         };
         let mut candidates = Vec::new();
         for c in s.candidates {
-            candidates.push(Candidate { a: c.a.restore(cont)?, b: c.b.restore(cont)?, ds: c.ds, fold_null: c.fold_null });
+            candidates.push(Candidate {
+                a: c.a.restore(cont)?,
+                b: c.b.restore(cont)?,
+                ds: c.ds,
+                fold_null: c.fold_null,
+            });
         }
         let mut todo = Vec::new();
         for (p, ds) in s.todo {
@@ -465,9 +470,8 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     let mut plot_pts = Vec::new();
     let bcsv = match &saved {
         None => {
-            let mut f = std::io::BufWriter::new(
-                std::fs::File::create(&bpath).with_context(|| format!("{}", bpath.display()))?,
-            );
+            let mut f =
+                std::io::BufWriter::new(std::fs::File::create(&bpath).with_context(|| format!("{}", bpath.display()))?);
             writeln!(f, "{header}")?;
             f.flush()?;
             f
@@ -490,7 +494,10 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             plot_pts = plot_points(&lines[..1 + s.rows]);
             folder.write_text("branch.csv", &kept)?;
             std::io::BufWriter::new(
-                std::fs::OpenOptions::new().append(true).open(&bpath).with_context(|| format!("{}", bpath.display()))?,
+                std::fs::OpenOptions::new()
+                    .append(true)
+                    .open(&bpath)
+                    .with_context(|| format!("{}", bpath.display()))?,
             )
         }
     };
@@ -607,7 +614,9 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     if sig != 0 {
         let rest = match (&work.current, work.candidates.len(), work.todo.len()) {
             (Some((pt, _, _)), _, _) => format!("branch {} not finished", pt.branch),
-            (None, c, _) if c > 0 => format!("{c} branch point candidate(s) of branch {} not located", work.cand_branch),
+            (None, c, _) if c > 0 => {
+                format!("{c} branch point candidate(s) of branch {} not located", work.cand_branch)
+            }
             (None, _, t) if t > 0 => format!("{t} branch(es) not followed"),
             _ => "nothing left".into(),
         };
@@ -727,10 +736,17 @@ fn read_saved(out: &std::path::Path, options: &Opts, scene_hash: &str) -> anyhow
     if let Ok(text) = std::fs::read_to_string(&mpath) {
         if let Ok(m) = serde_json::from_str::<serde_json::Value>(&text) {
             if m["command"].as_str().is_some_and(|c| c != "continue") {
-                anyhow::bail!("--resume: {} is a `lamina {}` folder, not a continuation", out.display(), m["command"].as_str().unwrap_or("?"));
+                anyhow::bail!(
+                    "--resume: {} is a `lamina {}` folder, not a continuation",
+                    out.display(),
+                    m["command"].as_str().unwrap_or("?")
+                );
             }
             if m["status"] == "finished" {
-                anyhow::bail!("--resume: the continuation in {} finished (manifest status \"finished\"): nothing to resume", out.display());
+                anyhow::bail!(
+                    "--resume: the continuation in {} finished (manifest status \"finished\"): nothing to resume",
+                    out.display()
+                );
             }
         }
     }
@@ -738,13 +754,23 @@ fn read_saved(out: &std::path::Path, options: &Opts, scene_hash: &str) -> anyhow
     let text = std::fs::read_to_string(&path).with_context(|| {
         format!("--resume: no {STATE_FILE} in {} to resume from (not a continuation folder, or its first point was not reached); start it again (--force)", out.display())
     })?;
-    let s: Saved = serde_json::from_str(&text).with_context(|| format!("--resume: {}: not a continuation state", path.display()))?;
+    let s: Saved = serde_json::from_str(&text)
+        .with_context(|| format!("--resume: {}: not a continuation state", path.display()))?;
     if s.format != STATE_FORMAT || s.version != 1 {
-        anyhow::bail!("--resume: {}: format {} version {}, expected {STATE_FORMAT} version 1", path.display(), s.format, s.version);
+        anyhow::bail!(
+            "--resume: {}: format {} version {}, expected {STATE_FORMAT} version 1",
+            path.display(),
+            s.format,
+            s.version
+        );
     }
     let d = options.differences(&s.options);
     if !d.is_empty() {
-        anyhow::bail!("--resume: the options differ from those of the continuation in {}: {}; resume with the same options", out.display(), d.join(", "));
+        anyhow::bail!(
+            "--resume: the options differ from those of the continuation in {}: {}; resume with the same options",
+            out.display(),
+            d.join(", ")
+        );
     }
     if s.scene_hash != scene_hash {
         anyhow::bail!(
@@ -761,7 +787,9 @@ fn read_saved(out: &std::path::Path, options: &Opts, scene_hash: &str) -> anyhow
 fn plot_points(lines: &[&str]) -> Vec<(f64, f64, bool, usize)> {
     let head: Vec<&str> = lines[0].split(',').collect();
     let col = |name: &str| head.iter().position(|h| *h == name);
-    let (Some(iu), Some(ib), Some(ibp)) = (col("unstable"), col("branch"), col("branch_point")) else { return Vec::new() };
+    let (Some(iu), Some(ib), Some(ibp)) = (col("unstable"), col("branch"), col("branch_point")) else {
+        return Vec::new();
+    };
     let mut pts = Vec::new();
     for l in &lines[1..] {
         let v: Vec<&str> = l.split(',').collect();
@@ -1122,7 +1150,11 @@ fn locate_and_switch(
                 Some((s, t, res, nit, gm)) => {
                     let (e, u) = cont.stability(&s)?;
                     if !quiet {
-                        eprintln!("  switched onto branch {next} at {param} = {:.8}, l = {:.5}", s.p, extent(&s.x, axis));
+                        eprintln!(
+                            "  switched onto branch {next} at {param} = {:.8}, l = {:.5}",
+                            s.p,
+                            extent(&s.x, axis)
+                        );
                     }
                     sp.switched_to = Some(next);
                     work.created += 1;

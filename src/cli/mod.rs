@@ -30,6 +30,16 @@ pub fn install_interrupt() -> anyhow::Result<std::sync::Arc<std::sync::atomic::A
     Ok(interrupt)
 }
 
+/// Print `line` to stderr on a line of its own while a progress bar may be drawn there: the
+/// bar is cleared, the line printed, the bar drawn again below it (a plain `eprintln!` would
+/// land on the bar's line). Every message printed while a bar is active goes through here.
+pub fn eprint_line(bar: Option<&indicatif::ProgressBar>, line: &str) {
+    match bar {
+        Some(b) => b.suspend(|| eprintln!("{line}")),
+        None => eprintln!("{line}"),
+    }
+}
+
 /// Set the rayon pool size once (0 or None: rayon's default, all cores).
 pub fn init_threads(threads: Option<usize>) -> anyhow::Result<usize> {
     if let Some(n) = threads {

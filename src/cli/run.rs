@@ -122,10 +122,13 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             t_max = tm;
             t0 = s;
             if !quiet {
-                eprintln!(
-                    "lamina run: {} nodes, {describe}, {threads} threads, t = {s} .. {tm}, output in {}",
-                    n_nodes,
-                    out.display()
+                super::eprint_line(
+                    bar.as_ref(),
+                    &format!(
+                        "lamina run: {} nodes, {describe}, {threads} threads, t = {s} .. {tm}, output in {}",
+                        n_nodes,
+                        out.display()
+                    ),
                 );
             }
         }
@@ -138,7 +141,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         }
         Progress::Warning(w) => {
             if !quiet {
-                eprintln!("warning: {w}");
+                super::eprint_line(bar.as_ref(), &format!("warning: {w}"));
             }
         }
         Progress::Checkpoint(o) => {

@@ -572,11 +572,7 @@ fn solve_steady_inner(
         if sig != 0 {
             return out(
                 false,
-                format!(
-                    "interrupted by signal {sig} after {} steps (relative residual {:.3e})",
-                    iter - 1,
-                    res.rel
-                ),
+                format!("interrupted by signal {sig} after {} steps (relative residual {:.3e})", iter - 1, res.rel),
                 x,
                 res.rel,
                 lam,
