@@ -1,11 +1,12 @@
-//! `lamina continue [SCENE.toml] --param ca --from A --to B --out DIR [--ds DS] [--eigs N]`
+//! `lamina continue [SCENE.toml] --param ca --from A --to B --out DIR [--ds DS] [--eigs N] [--resume]`
 //!
 //! Follows a branch of steady states in a scene key (`ca`, `c`, `kb`, `hydro.alpha`) by
 //! pseudo-arclength continuation (`lamina::solve::continuation`): a Newton steady state at
 //! `--from` (from the scene's initial state), then steps towards `--to` through folds, until the
 //! parameter leaves `[from, to]`, `--max-points` is reached, or the sheet stretches beyond
 //! `stop.max_stretch`. Writes `branch.csv` (one row per point: `param, l, lx, ly, lz, dmax, area,
-//! e_elastic, e_bending, unstable`, then with `--eigs N > 0` `unstable_in_plane` (the unstable
+//! e_elastic, e_bending, unstable` (the count of the stability verdict `lamina::solve::eigs::Verdict`,
+//! the same as `lamina steady --eigs` prints; empty without eigenvalues), then with `--eigs N > 0` `unstable_in_plane` (the unstable
 //! eigenvectors mostly in the x-y plane), `unstable_shape` (those, less the disc's near-neutral
 //! material-rotation mode: see `Prepared::material_rotation_generator`) and per eigenvalue
 //! `eigK_re, eigK_im, eigK_oop` (out-of-plane share of the eigenvector), `eigK_rot` (overlap with
@@ -17,6 +18,23 @@
 //! point). The rows, frames and checkpoint are written as each point is accepted (`branch.svg`
 //! and the final manifest at the end): a failed or killed continuation keeps its points (manifest `status`: `running`, then `finished`, `failed` or, after SIGINT / SIGTERM,
 //! which stop it after the current point, `interrupted`).
+//!
+//! Resume: after each point's row, `continue-state.json` is written (atomically): the options,
+//! the scene hash, the number of rows it covers, and where the continuation stands (the last
+//! point of the branch being followed with its tangent and next step, the branch point
+//! candidates not yet located, the branches still to follow, the folds and branch points so
+//! far). `--resume --out DIR` (the scene: the one given, or `DIR/scene.toml`) refuses other
+//! options or another scene, drops rows (and frames) written after the state (by a `kill -9`
+//! between the two), computes the saved points' eigenvalues again (the same: the solve is
+//! deterministic) and goes on, so the finished `branch.csv` is the uninterrupted one's.
+//!
+//! Refused before anything is written: step sizes that are not finite and positive, `--ds`
+//! below the corrector's smallest step (`ContOptions::ds_min`, 1e-6) or above `--ds-max`,
+//! `--ds-max` longer than the whole branch can be (the larger of `|to - from|` and
+//! `stop.max_stretch * l_rest`); `--from` / `--to` outside the parameter's domain
+//! (`lamina::run::steady::check_param`: `ca > 0`, `c >= 0`, `kb >= 0`, `hydro.alpha > 0` with the
+//! Brinkman kernel only); `--branches` above 1 with `--eigs 0` (branch points are found by
+//! eigenvalues; without `--branches`, `--eigs 0` follows one branch).
 //!
 //! Branch points: with `--eigs N > 0`, a change of the unstable count without a fold (or, in a
 //! step with a fold, a real eigenvalue crossing besides the fold's own) is located
