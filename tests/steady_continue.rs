@@ -267,6 +267,11 @@ fn a_terminated_steady_solve_says_interrupted_and_keeps_its_iterate() {
     // the checkpoint holds the last iterate, and init.from starts from it
     let ck = lamina::io::folder::read_checkpoint(&out).unwrap();
     lamina::io::folder::validate_checkpoint(&ck, &out.join("checkpoint.json"), ck.x.len()).unwrap();
+    // steady into its own folder again: the refusal names what works, not a --resume it lacks
+    let o = lamina().args(["steady", "--set", "sheet.resolution=8", "--out"]).arg(&out).output().unwrap();
+    assert!(!o.status.success(), "{}", text(&o));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("not empty") && e.contains("--force") && !e.contains("--resume"), "{e}");
     let _ = std::fs::remove_dir_all(&out);
 }
 

@@ -96,7 +96,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     let interrupt = super::install_interrupt()?;
     let wall = Instant::now();
     let mut p = prepare(scene)?;
-    let mut folder = Folder::create(&out, a.force)?;
+    let mut folder = Folder::create_without_resume(&out, a.force)?;
     folder.write_text("scene.toml", &p.scene.to_toml())?;
     // a manifest from the start, so that a killed solve's folder says what it was
     folder.write_json(

@@ -332,6 +332,20 @@ impl Folder {
         Ok(Folder { dir: out.to_path_buf(), frames: Vec::new() })
     }
 
+    /// [`Folder::create`] for a command that has no `--resume` (`lamina steady`): the refusal of
+    /// a non-empty folder names only what works (`--force`, another `--out`).
+    pub fn create_without_resume(out: &Path, force: bool) -> Result<Folder, RunError> {
+        match Folder::create(out, force) {
+            Err(RunError::Folder(crate::io::folder::FolderError::Folder { path, msg })) if msg.contains("--resume") => {
+                Err(RunError::Folder(crate::io::folder::FolderError::Folder {
+                    path,
+                    msg: "the output folder is not empty; pass --force to overwrite it, or choose another --out".into(),
+                }))
+            }
+            r => r,
+        }
+    }
+
     /// Reopen the folder of an interrupted `lamina continue` to resume it: its first `frames`
     /// frames (`frames/frame_K.vtp` labelled `K`, one per point) stand, later ones are written
     /// over. Needs its `checkpoint.json`.

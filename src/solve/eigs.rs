@@ -528,3 +528,48 @@ pub fn unstable_in_plane_count(eigs: &[Eig]) -> usize {
 pub fn unstable_shape_count(eigs: &[Eig]) -> usize {
     Verdict::of(eigs).unstable_in_plane
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{Eig, Verdict};
+
+    fn eig(re: f64, im: f64, oop: f64, rot: f64, neutral: bool) -> Eig {
+        Eig {
+            re,
+            im,
+            residual: 0.0,
+            neutral,
+            converged: true,
+            out_of_plane: oop,
+            material_rotation: rot,
+            vector: Vec::new(),
+        }
+    }
+
+    /// The verdict counts positive real parts, less neutral modes and the material-rotation mode,
+    /// which it reports apart; out-of-plane modes count.
+    #[test]
+    fn the_verdict_leaves_the_rotation_mode_out_and_reports_it() {
+        let e = [eig(5.7e-3, 0.0, 0.0, 0.999, false), eig(-0.3, 0.0, 1.0, 0.0, false)];
+        let v = Verdict::of(&e);
+        assert!(v.stable && v.unstable == 0, "{v:?}");
+        let r = v.rotation_mode.as_ref().unwrap();
+        assert_eq!((r.index, r.re), (0, 5.7e-3));
+        assert!(v.describe().starts_with("stable; material-rotation mode +5.700e-3"), "{}", v.describe());
+        // a buckling pair and an in-plane shape mode count; a neutral mode does not
+        let e = [
+            eig(0.2, 0.1, 0.9, 0.0, false),
+            eig(0.2, -0.1, 0.9, 0.0, false),
+            eig(0.05, 0.0, 0.0, 0.1, false),
+            eig(1e-9, 0.0, 0.0, 0.0, true),
+            eig(-2e-3, 0.0, 0.0, 0.98, false),
+        ];
+        let v = Verdict::of(&e);
+        assert_eq!((v.stable, v.unstable, v.unstable_in_plane), (false, 3, 1), "{v:?}");
+        assert_eq!(v.rotation_mode.as_ref().map(|r| r.index), Some(4));
+        assert!(v.describe().starts_with("unstable (3 unstable eigenvalues)"), "{}", v.describe());
+        // none computed: no verdict against stability, no rotation mode
+        let v = Verdict::of(&[]);
+        assert!(v.stable && v.rotation_mode.is_none());
+    }
+}
