@@ -80,7 +80,7 @@ fn steady_and_continue_give_one_stability_verdict_with_the_rotation_mode_apart()
     // the same state as the first point of a continuation
     let co = base.join("cont");
     let o = lamina()
-        .args(["continue", "--param", "ca", "--from", "0.2", "--to", "0.21", "--max-points", "1", "--eigs", "4"])
+        .args(["continue", "--param", "ca", "--from", "0.2", "--to", "0.21", "--max-points", "2", "--eigs", "4"])
         .args(["--threads", "1", "--set", "sheet.resolution=6", "--out"])
         .arg(&co)
         .output()
@@ -94,6 +94,9 @@ fn steady_and_continue_give_one_stability_verdict_with_the_rotation_mode_apart()
     // the continuation's first point saw the same rotation mode
     let rot_c: f64 = row[col("eig0_rot")].parse().unwrap();
     assert!(rot_c > 0.9, "{csv}");
+    // and printed its count as a number (it printed `unstable Some(0)`)
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("unstable 0 (rotation mode +") && !e.contains("Some("), "{e}");
     let _ = std::fs::remove_dir_all(&base);
 }
 
@@ -157,16 +160,19 @@ fn continue_refuses_parameters_outside_their_domain_up_front() {
         assert!(!e.contains("lamina continue:") && !e.contains("invalid mesh"), "{args:?}: {e}");
         assert!(!out.exists(), "{args:?}: the folder was written");
     }
-    // hydro.alpha with the Brinkman kernel is accepted (stops at once: one point)
+    // hydro.alpha with the Brinkman kernel is accepted (two points)
     let o = output_within(
         lamina()
-            .args(["continue", "--param", "hydro.alpha", "--from", "1", "--to", "1.1", "--max-points", "1"])
-            .args(["--eigs", "0", "-q", "--threads", "1", "--set", "sheet.resolution=4"])
+            .args(["continue", "--param", "hydro.alpha", "--from", "1", "--to", "1.1", "--max-points", "2"])
+            .args(["--eigs", "0", "--threads", "1", "--set", "sheet.resolution=4"])
             .args(["--set", "hydro.kernel=\"brinkman\"", "--set", "hydro.alpha=1", "--out"])
             .arg(&out),
         60,
     );
     assert!(o.status.success(), "{}", text(&o));
+    // without eigenvalues the count is unknown: `unstable ?`, not `unstable None`
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("unstable ?") && !e.contains("None"), "{e}");
     let _ = std::fs::remove_dir_all(&out);
 }
 

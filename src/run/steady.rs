@@ -351,7 +351,8 @@ impl Folder {
     /// over. Needs its `checkpoint.json`.
     pub fn reopen(out: &Path, frames: usize) -> Result<Folder, RunError> {
         prepare_folder(out, true, false)?;
-        let frames = (0..frames).map(|k| (k as f64, format!("frames/frame_{k:05}.vtp"))).collect();
+        let frames: Vec<(f64, String)> = (0..frames).map(|k| (k as f64, format!("frames/frame_{k:05}.vtp"))).collect();
+        write_pvd(&out.join("sheet.pvd"), &frames)?;
         Ok(Folder { dir: out.to_path_buf(), frames })
     }
 
