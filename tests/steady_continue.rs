@@ -356,6 +356,27 @@ fn a_terminated_continuation_resumes_to_the_same_branch() {
     let o = lamina().args(CONT).args(["--resume", "--out"]).arg(&out).output().unwrap();
     assert!(!o.status.success(), "{}", text(&o));
     assert!(String::from_utf8_lossy(&o.stderr).contains("nothing to resume"), "{}", text(&o));
+
+    // kill -9 (no chance to clean up; a row may be written after the last saved state): the
+    // resume drops what the state does not cover and gives the same branch
+    let killed = base.join("killed");
+    let mut child =
+        lamina().args(CONT).arg("--out").arg(&killed).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let csv = killed.join("branch.csv");
+    let t0 = Instant::now();
+    while rows(&csv) < 4 && t0.elapsed().as_secs() < 60 {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    assert!(!child.wait().unwrap().success(), "finished before the kill: make it longer");
+    assert_eq!(json(&killed.join("manifest.json"))["status"], "running");
+    let o = lamina().args(CONT).args(["--resume", "--out"]).arg(&killed).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(
+        std::fs::read_to_string(&csv).unwrap(),
+        std::fs::read_to_string(reference.join("branch.csv")).unwrap(),
+        "the branch resumed after kill -9 differs from the uninterrupted one"
+    );
     let _ = std::fs::remove_dir_all(&base);
 }
 
