@@ -49,7 +49,7 @@ pub struct Args {
 }
 
 /// `YYYYmmdd-HHMMSS` in UTC.
-fn utc_stamp() -> String {
+pub(super) fn utc_stamp() -> String {
     let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
     let days = (secs / 86400) as i64;
     let rem = secs % 86400;
@@ -126,10 +126,13 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             t_max = tm;
             t0 = s;
             if !quiet {
-                eprintln!(
-                    "lamina run: {} nodes, {describe}, {threads} threads, t = {s} .. {tm}, output in {}",
-                    n_nodes,
-                    out.display()
+                super::eprint_line(
+                    bar.as_ref(),
+                    &format!(
+                        "lamina run: {} nodes, {describe}, {threads} threads, t = {s} .. {tm}, output in {}",
+                        n_nodes,
+                        out.display()
+                    ),
                 );
             }
         }
@@ -142,7 +145,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         }
         Progress::Warning(w) => {
             if !quiet {
-                eprintln!("warning: {w}");
+                super::eprint_line(bar.as_ref(), &format!("warning: {w}"));
             }
         }
         Progress::Note(n) => {
