@@ -1,7 +1,8 @@
 //! The run folder: `manifest.json`, `checkpoint.json`, `observables.csv`, the frames and
 //! `sheet.pvd`, written atomically (temporary file + rename) so that a crash never leaves a torn
 //! manifest or checkpoint; the rule for reusing a folder (empty, `--resume`, `--force`); and the
-//! checks a checkpoint passes before it is trusted (it may have been edited by hand).
+//! checks a checkpoint passes before it is trusted (it may have been edited by hand); and the
+//! exclusive lock ([`FolderLock`]) a writer holds on its folder for as long as it writes it.
 
 use crate::io::vtk::{pvd_xml, Array, PolyData};
 use crate::model::mesh::Mesh;
@@ -45,6 +46,126 @@ pub enum FolderError {
     Io { path: PathBuf, err: std::io::Error },
     #[error("{path}: {msg}")]
     Checkpoint { path: PathBuf, msg: String },
+    /// Another process holds the folder's [`FolderLock`].
+    #[error("{path}: another process{} is writing this folder (it holds {LOCK_FILE}); wait for it to end, or stop it first{}", .pid.map(|p| format!(" (PID {p})")).unwrap_or_default(), .pid.map(|p| format!(" (kill {p})")).unwrap_or_default())]
+    Locked { path: PathBuf, pid: Option<u32> },
+}
+
+/// The lock file of a folder that a process writes ([`FolderLock`]).
+pub const LOCK_FILE: &str = ".lamina.lock";
+
+/// An exclusive (or shared) advisory lock on a folder, held for as long as the value lives.
+///
+/// Every process that writes a folder holds one, so that a second writer (a `lamina run
+/// --resume` or `--force` into a folder whose run is still going, a second `lamina sweep` into
+/// one sweep folder) is refused before it changes anything, instead of the two interleaving
+/// their files. It is `flock(2)` on `DIR/.lamina.lock` (created if missing, never deleted: a
+/// deleted lock file could be locked twice): the kernel releases it when the holder exits in
+/// any way (`kill -9` included), so a stale lock never blocks a resume. The holder's PID is
+/// written into the file, and a refusal ([`FolderError::Locked`]) names it. The file is opened
+/// close-on-exec, so child processes do not inherit the lock.
+///
+/// Use:
+/// ```no_run
+/// # use lamina::io::folder::FolderLock;
+/// # fn f(dir: &std::path::Path) -> Result<(), lamina::io::folder::FolderError> {
+/// let _lock = FolderLock::acquire(dir)?; // refused if another process writes dir
+/// // ... read, then write the folder's files ...
+/// # Ok(()) }
+/// // released when `_lock` is dropped (or the process ends)
+/// ```
+/// Take it before the folder's state is read (a checkpoint read before the lock may be
+/// replaced by the other writer), and before anything is deleted (`--force`). Advisory: only
+/// processes that take it are excluded. On network file systems `flock` is as reliable as the
+/// server's locking; on non-Unix systems no lock is taken (the file and PID are written).
+#[derive(Debug)]
+pub struct FolderLock {
+    file: std::fs::File,
+    path: PathBuf,
+}
+
+impl FolderLock {
+    /// Take the exclusive lock of `dir` (created with its parents if it does not exist), without
+    /// waiting: [`FolderError::Locked`] if another process holds it (exclusive or shared).
+    pub fn acquire(dir: &Path) -> Result<FolderLock, FolderError> {
+        Self::take(dir, true)
+    }
+
+    /// Take a shared lock of `dir`: any number of shared holders at once, but none while an
+    /// exclusive holder has it (and the other way round). `lamina sweep` takes it for a part of
+    /// a sweep (`--shard`, `--case`, `--branch`), whose runs are each locked exclusively, and
+    /// the exclusive lock for the whole sweep.
+    pub fn acquire_shared(dir: &Path) -> Result<FolderLock, FolderError> {
+        Self::take(dir, false)
+    }
+
+    fn take(dir: &Path, exclusive: bool) -> Result<FolderLock, FolderError> {
+        use std::io::{Read, Seek, Write};
+        if dir.exists() && !dir.is_dir() {
+            return Err(FolderError::Folder { path: dir.to_path_buf(), msg: "exists and is not a folder".into() });
+        }
+        std::fs::create_dir_all(dir).map_err(|e| FolderError::Folder {
+            path: dir.to_path_buf(),
+            msg: format!("cannot create the output folder: {e}"),
+        })?;
+        let path = dir.join(LOCK_FILE);
+        let mut file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .map_err(io_err(&path))?;
+        if !lock_file(&file, exclusive).map_err(io_err(&path))? {
+            let mut text = String::new();
+            let _ = file.read_to_string(&mut text);
+            return Err(FolderError::Locked { path: dir.to_path_buf(), pid: text.trim().parse().ok() });
+        }
+        let write_pid = |f: &mut std::fs::File| -> std::io::Result<()> {
+            f.set_len(0)?;
+            f.seek(std::io::SeekFrom::Start(0))?;
+            writeln!(f, "{}", std::process::id())
+        };
+        write_pid(&mut file).map_err(io_err(&path))?;
+        Ok(FolderLock { file, path })
+    }
+
+    /// The lock file (`DIR/.lamina.lock`).
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl Drop for FolderLock {
+    fn drop(&mut self) {
+        // still holding it: nobody else can have written the file
+        let _ = self.file.set_len(0);
+        // closing the file releases the lock
+    }
+}
+
+/// `flock(LOCK_EX or LOCK_SH | LOCK_NB)`: Ok(false) when another process holds it.
+#[cfg(unix)]
+fn lock_file(f: &std::fs::File, exclusive: bool) -> std::io::Result<bool> {
+    use std::os::unix::io::AsRawFd;
+    let op = if exclusive { libc::LOCK_EX } else { libc::LOCK_SH } | libc::LOCK_NB;
+    loop {
+        // SAFETY: flock on a valid, open file descriptor owned by `f`
+        if unsafe { libc::flock(f.as_raw_fd(), op) } == 0 {
+            return Ok(true);
+        }
+        let e = std::io::Error::last_os_error();
+        match e.raw_os_error() {
+            Some(libc::EWOULDBLOCK) => return Ok(false),
+            Some(libc::EINTR) => continue,
+            _ => return Err(e),
+        }
+    }
+}
+
+#[cfg(not(unix))]
+fn lock_file(_f: &std::fs::File, _exclusive: bool) -> std::io::Result<bool> {
+    Ok(true)
 }
 
 /// Map an I/O error to [`FolderError::Io`] at `path`.
@@ -191,7 +312,8 @@ pub fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<(), FolderError> {
 }
 
 /// Files a run writes (deleted by `--force`).
-const RUN_FILES: &[&str] = &["manifest.json", "observables.csv", "checkpoint.json", "sheet.pvd", "scene.toml"];
+const RUN_FILES: &[&str] =
+    &["manifest.json", "observables.csv", "checkpoint.json", "sheet.pvd", "scene.toml", "bounded.json"];
 
 /// Prepare the output folder: create it, enforce the empty / `--resume` / `--force` rule, and
 /// check it can be written.
@@ -202,7 +324,10 @@ pub fn prepare_folder(dir: &Path, resume: bool, force: bool) -> Result<(), Folde
     }
     std::fs::create_dir_all(dir)
         .map_err(|e| FolderError::Folder { path: dir.clone(), msg: format!("cannot create the output folder: {e}") })?;
-    let non_empty = std::fs::read_dir(dir).map_err(io_err(dir))?.next().is_some();
+    // the lock file of the writer (this process: take the lock first) does not count
+    let non_empty = std::fs::read_dir(dir)
+        .map_err(io_err(dir))?
+        .any(|e| e.map(|e| e.file_name() != LOCK_FILE).unwrap_or(true));
     if resume {
         if !dir.join("checkpoint.json").exists() {
             return Err(FolderError::Folder {

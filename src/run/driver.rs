@@ -69,7 +69,7 @@ use crate::integrate::rosenbrock::{Rosenbrock, SheetImplicit, ROS34PW2};
 pub use crate::io::folder::Outcome;
 use crate::io::folder::{
     io_err, mesh_hash, prepare_folder, read_checkpoint, read_observables, validate_checkpoint, write_atomic,
-    write_json, write_pvd, write_vtp, Checkpoint, FolderError, Manifest, CHECKPOINT_FORMAT,
+    write_json, write_pvd, write_vtp, Checkpoint, FolderError, FolderLock, Manifest, CHECKPOINT_FORMAT,
 };
 use crate::limits::{available_memory, check_memory};
 use crate::model::mesh::Mesh;
@@ -319,6 +319,21 @@ impl Events {
             f64::INFINITY
         }
     }
+    /// Mark every row, frame and checkpoint at or before `t` (within the tolerance) done.
+    /// Closed form, not one event at a time: an interval far below the time (a checkpoint
+    /// interval of 1e-300, say) must not loop for ever.
+    fn skip_past(&mut self, t: f64) {
+        let t = t + self.tol;
+        self.next_row = first_after(self.every, t, self.next_row);
+        self.next_ck = first_after(self.checkpoint_every, t, self.next_ck);
+        self.next_frame = if self.frames_every > 0.0 {
+            first_after(self.frames_every, t, self.next_frame)
+        } else if self.next_frame == 0 && t >= 0.0 {
+            1
+        } else {
+            self.next_frame
+        };
+    }
     /// The next event time.
     fn next(&self) -> f64 {
         self.row_time(self.next_row)
@@ -326,6 +341,27 @@ impl Events {
             .min(self.ck_time(self.next_ck))
             .min(self.t_max)
     }
+}
+
+/// The first `k >= k0` with `k * interval > t` (`k0` for an interval that is not positive and
+/// finite). From `floor(t / interval)`, corrected for round-off by a bounded number of steps:
+/// never a loop over the events themselves (`output.every = 1e308` or a tiny interval).
+fn first_after(interval: f64, t: f64, k0: u64) -> u64 {
+    if !(interval > 0.0 && interval.is_finite()) || !t.is_finite() {
+        return k0;
+    }
+    // `as` saturates: a quotient beyond u64 is u64::MAX, and a negative one 0
+    let mut k = ((t / interval).floor() as u64).max(k0);
+    for _ in 0..4 {
+        if k > k0 && (k - 1) as f64 * interval > t {
+            k -= 1;
+        } else if k as f64 * interval <= t && k < u64::MAX {
+            k += 1;
+        } else {
+            break;
+        }
+    }
+    k
 }
 
 /// One step's ends for dense output: state and time before and after, derivatives when known.
@@ -442,6 +478,9 @@ pub fn run_scene_with(
     let ck_path = dir.join("checkpoint.json");
     let man_path = dir.join("manifest.json");
     let csv_path = dir.join("observables.csv");
+    // The folder's lock first: a resume reads the folder's state, which another writer would
+    // change under it (a fresh run takes it below, before `--force` deletes anything).
+    let mut lock = if opts.resume && dir.is_dir() { Some(FolderLock::acquire(&dir)?) } else { None };
     let prev_manifest: Option<Manifest> = if opts.resume {
         std::fs::read_to_string(&man_path).ok().and_then(|s| serde_json::from_str(&s).ok())
     } else {
@@ -573,6 +612,11 @@ pub fn run_scene_with(
     let t0 = resume_ck.as_ref().map(|c| c.t).unwrap_or(0.0);
     let mut sim = Simulation::new(sys, stepper, x0, t0, l_min);
 
+    if lock.is_none() {
+        lock = Some(FolderLock::acquire(&dir)?);
+    }
+    // held until this function returns: every file below is written under it
+    let _lock = lock;
     prepare_folder(&opts.out, opts.resume, opts.force)?;
     let started_unix = unix_now();
     let mut manifest = Manifest {
@@ -615,7 +659,11 @@ pub fn run_scene_with(
         frames_every: scene.output.frames_every,
         checkpoint_every: scene.output.checkpoint_every,
         t_max,
-        tol: 1e-9 * scene.output.every,
+        // Events within this of each other, or of a step's end, are one. Relative to the row
+        // interval, but never above 1e-9 t_max: with `output.every` far above `t_max` (1e10
+        // with t_max = 50), a tolerance of the interval's size would end the run early and
+        // report t_max reached.
+        tol: 1e-9 * scene.output.every.min(t_max),
         next_row: 0,
         next_frame: 0,
         next_ck: 1,
@@ -629,6 +677,21 @@ pub fn run_scene_with(
         sim.steps = ck.steps;
         sim.rejected = ck.rejected_steps;
         frames = ck.frames.clone();
+        // Frames deleted since (a removed frames/ folder): sheet.pvd would list files that
+        // are not there. They cannot be recomputed, and the run itself (checkpoint, rows) is
+        // whole, so it goes on; the collection lists only the frames that exist, with a warning.
+        let missing: Vec<String> = frames.iter().filter(|(_, f)| !dir.join(f).is_file()).map(|(_, f)| f.clone()).collect();
+        if !missing.is_empty() {
+            frames.retain(|(_, f)| dir.join(f).is_file());
+            warnings.push(format!(
+                "--resume: {} of the {} frames that sheet.pvd listed are missing ({}{}); sheet.pvd now lists the {} that exist, and the run goes on",
+                missing.len(),
+                ck.frames.len(),
+                missing.iter().take(3).cloned().collect::<Vec<_>>().join(", "),
+                if missing.len() > 3 { ", ..." } else { "" },
+                frames.len()
+            ));
+        }
         hist = History { l: ck.l_history.clone(), sym: ck.sym_history.clone() };
         ev.next_row = ck.next_row;
         ev.next_frame = ck.next_frame;
@@ -657,6 +720,13 @@ pub fn run_scene_with(
     let mut message = String::new();
     let mut last_frame_t = f64::NEG_INFINITY;
     let mut t_out = manifest.t;
+    // a resumed run's checkpoint state, if within the bound, until a row replaces it
+    let mut bounded: Option<(f64, Vec<Vec3>)> = resume_ck
+        .as_ref()
+        .filter(|_| {
+            observables::measure_shape(&sim.x, &mesh.tris, rest_area, axis).l <= scene.stop.max_stretch * l_rest
+        })
+        .map(|_| (sim.t, sim.x.clone()));
 
     // Measure a state at time t.
     let mut measure =
@@ -681,10 +751,19 @@ pub fn run_scene_with(
     // Frame files are numbered in order of writing (a frame at the time of the last one replaces it).
     let mut frame =
         |sys: &System, x: &[Vec3], v: &[Vec3], t: f64, frames: &mut Vec<(f64, String)>| -> Result<(), RunError> {
-            if frames.last().map(|(tl, _)| *tl == t).unwrap_or(false) {
-                frames.pop();
-            }
-            let name = format!("frames/frame_{:05}.vtp", frames.len());
+            // the number after the last listed frame's (which is its index unless frames were
+            // dropped on resume: then a new frame must not overwrite one still listed)
+            let next_number = |frames: &[(f64, String)]| -> usize {
+                frames.last().and_then(|(_, f)| frame_number(f)).map(|k| k + 1).unwrap_or(frames.len())
+            };
+            let name = match frames.last() {
+                Some((tl, f)) if *tl == t => {
+                    let f = f.clone();
+                    frames.pop();
+                    f
+                }
+                _ => format!("frames/frame_{:05}.vtp", next_number(frames).max(frames.len())),
+            };
             let stretch = sys.membrane.stretches(x);
             write_vtp(&dir.join(&name), x, &mesh.tris, v, sys.force(), &stretch)?;
             frames.push((t, name));
@@ -780,7 +859,18 @@ pub fn run_scene_with(
                         last.l,
                         scene.stop.max_stretch * l_rest
                     );
-                } else if scene.stop.steady_tol > 0.0 && last.resid < scene.stop.steady_tol {
+                } else {
+                    // within the bound: the state a hysteresis down case starts from, should
+                    // this run end unbounded ([`BOUNDED_FILE`])
+                    match state.bounded.as_mut() {
+                        Some((tb, xb)) => {
+                            *tb = te;
+                            xb.copy_from_slice(xe);
+                        }
+                        None => *state.bounded = Some((te, xe.to_vec())),
+                    }
+                }
+                if state.outcome.is_none() && scene.stop.steady_tol > 0.0 && last.resid < scene.stop.steady_tol {
                     let w = scene.stop.steady_window;
                     let past = state.hist.l.iter().rev().find(|(t, _)| *t <= last.t - w + ev.tol);
                     let past_sym = state.hist.sym.iter().rev().find(|(t, _)| *t <= last.t - w + ev.tol);
@@ -811,7 +901,9 @@ pub fn run_scene_with(
                 ev.next_frame += 1;
             }
             if is_ck {
-                ev.next_ck += 1;
+                // one checkpoint after the step, however many multiples of the interval it
+                // passed (a tiny output.checkpoint_every must not loop over them)
+                ev.next_ck = first_after(ev.checkpoint_every, iv.t1.max(te) + ev.tol, ev.next_ck + 1);
                 ck_due = true;
             }
         }
@@ -833,6 +925,7 @@ pub fn run_scene_with(
             frames: &mut frames,
             last_frame_t: &mut last_frame_t,
             t_out: &mut t_out,
+            bounded: &mut bounded,
         };
         let x1 = sim.x.clone();
         let prev = resume_ck.as_ref().and_then(|c| c.prev.clone());
@@ -886,6 +979,7 @@ pub fn run_scene_with(
                 frames: &mut frames,
                 last_frame_t: &mut last_frame_t,
                 t_out: &mut t_out,
+                bounded: &mut bounded,
             };
             let x1 = sim.x.clone();
             let (f0, f1) = {
@@ -1002,21 +1096,27 @@ pub fn run_scene_with(
     // that step after the stop time.
     if outcome == Outcome::Failed {
         t_out = sim.t;
-        while ev.row_time(ev.next_row) <= sim.t + ev.tol {
-            ev.next_row += 1;
-        }
-        while ev.frame_time(ev.next_frame) <= sim.t + ev.tol {
-            ev.next_frame += 1;
-        }
-    }
-    while ev.ck_time(ev.next_ck) <= t_out + ev.tol {
-        ev.next_ck += 1;
+        ev.skip_past(sim.t);
+    } else {
+        ev.next_ck = first_after(ev.checkpoint_every, t_out + ev.tol, ev.next_ck);
     }
     let mut ck = make_checkpoint(&sim, &scene_hash, &mhash, &ev, &frames, &hist, true, Some(t_out), stop_prev, last_h);
     if outcome != Outcome::Failed && xe != sim.x {
         ck.x_out = Some(xe.clone());
     }
     write_json(&ck_path, &ck)?;
+    let bounded_path = dir.join(BOUNDED_FILE);
+    match (&bounded, outcome) {
+        (Some((tb, xb)), Outcome::Unbounded) => {
+            let mut b = make_checkpoint(&sim, &scene_hash, &mhash, &ev, &[], &History::default(), true, Some(*tb), None, last_h);
+            b.t = *tb;
+            b.x = xb.clone();
+            write_json(&bounded_path, &b)?;
+        }
+        // a resumed run that no longer ends unbounded (another stop.max_stretch)
+        _ if bounded_path.exists() => std::fs::remove_file(&bounded_path).map_err(io_err(&bounded_path))?,
+        _ => {}
+    }
     let wall_s = wall.elapsed().as_secs_f64();
     manifest.status = "finished".into();
     manifest.outcome = Some(outcome);
@@ -1039,6 +1139,19 @@ pub fn run_scene_with(
         wall_time_s: wall_s,
         last,
     })
+}
+
+/// What a run that ends `unbounded` writes besides its checkpoint: its last output state within
+/// `stop.max_stretch * l_rest` (the row before `l` crossed it), as a checkpoint file whose `t`
+/// and `x` are that row's (its counters are the run's end; it is not for `--resume`).
+/// `init.from = "DIR/bounded.json"` starts from it: a hysteresis down-sweep case whose upper
+/// neighbour ran away starts there, since its final state is beyond the bound that a start
+/// must respect.
+pub const BOUNDED_FILE: &str = "bounded.json";
+
+/// `N` of `frames/frame_NNNNN.vtp`.
+fn frame_number(name: &str) -> Option<usize> {
+    name.strip_prefix("frames/frame_")?.strip_suffix(".vtp")?.parse().ok()
 }
 
 /// Measure a state: `(system, x, velocity out, t, steps, h)`.
@@ -1087,6 +1200,8 @@ struct LoopState<'a> {
     frames: &'a mut Vec<(f64, String)>,
     last_frame_t: &'a mut f64,
     t_out: &'a mut f64,
+    /// The last output state within `stop.max_stretch` (time, positions).
+    bounded: &'a mut Option<(f64, Vec<Vec3>)>,
 }
 
 impl LoopState<'_> {
