@@ -45,7 +45,11 @@
 //! Exit status 0 when every selected case has finished with an outcome other than `failed`.
 
 use anyhow::{bail, Context, Result};
+use lamina::io::folder::{FolderError, FolderLock};
+use lamina::run::driver::BOUNDED_FILE;
 use lamina::scene::Scene;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -132,14 +136,61 @@ pub struct SweepFile {
 }
 
 impl SweepFile {
-    /// Everything but program and version is equal.
-    fn same_sweep(&self, o: &SweepFile) -> bool {
-        self.scene == o.scene
-            && self.scene_hash == o.scene_hash
-            && self.set == o.set
-            && self.grid == o.grid
-            && self.hysteresis == o.hysteresis
-            && self.cases == o.cases
+    /// Whether `new` (this invocation) may run in the folder of `self` (its `sweep.json`): the
+    /// same scene file, physics (`scene_hash`) and `--hysteresis`; the same `--set` except
+    /// `stop.t_max` and `output.*` (which change no trajectory); the same grid keys in the same
+    /// order, each with at least the values it had; and every recorded case still there with
+    /// the same folder, parameters and starting state (so a new value may not change the
+    /// starting state of a hysteresis case already recorded). Err names the first difference.
+    fn extends(&self, new: &SweepFile) -> std::result::Result<(), String> {
+        if self.scene != new.scene {
+            return Err(format!("the scene file differs ({:?} then, {:?} now)", self.scene, new.scene));
+        }
+        if self.hysteresis != new.hysteresis {
+            return Err(format!("--hysteresis differs ({:?} then, {:?} now)", self.hysteresis, new.hysteresis));
+        }
+        let kept = |set: &[String]| -> Vec<String> {
+            set.iter()
+                .filter(|s| {
+                    let k = s.split_once('=').map(|(k, _)| k.trim()).unwrap_or(s.trim());
+                    k != "stop.t_max" && !k.starts_with("output.")
+                })
+                .map(|s| s.trim().to_string())
+                .collect()
+        };
+        if kept(&self.set) != kept(&new.set) {
+            return Err(format!(
+                "--set differs beyond stop.t_max and output.* ({:?} then, {:?} now)",
+                self.set, new.set
+            ));
+        }
+        if self.scene_hash != new.scene_hash {
+            return Err("the scene's physics differs (its trajectory hash: the scene file was edited?)".into());
+        }
+        let keys = |g: &[GridAxis]| g.iter().map(|a| a.key.clone()).collect::<Vec<_>>();
+        if keys(&self.grid) != keys(&new.grid) {
+            return Err(format!("the --grid keys differ ({:?} then, {:?} now)", keys(&self.grid), keys(&new.grid)));
+        }
+        for (a, b) in self.grid.iter().zip(&new.grid) {
+            if let Some(v) = a.values.iter().find(|v| !b.values.contains(v)) {
+                return Err(format!("--grid {}: the value {v} of the recorded sweep is missing", a.key));
+            }
+        }
+        for c in &self.cases {
+            match new.cases.iter().find(|n| n.folder == c.folder) {
+                Some(n) if n.params == c.params && n.branch == c.branch && n.init_from == c.init_from => {}
+                Some(n) => {
+                    return Err(format!(
+                        "the case {} would start from {} instead of {} (a new value next to it in the hysteresis chain); delete that case's folder, and those after it in its chain, to rerun them",
+                        c.folder,
+                        n.init_from.as_deref().unwrap_or("its initial state"),
+                        c.init_from.as_deref().unwrap_or("its initial state")
+                    ))
+                }
+                None => return Err(format!("the recorded case {} is not in this grid", c.folder)),
+            }
+        }
+        Ok(())
     }
 
     /// Read `DIR/sweep.json`.
@@ -384,6 +435,50 @@ pub fn case_state(dir: &Path) -> CaseState {
     }
 }
 
+/// A finished case that ended at `t_max` before its scene's `stop.t_max` (raised since): it
+/// continues with `lamina run --resume`.
+fn extendable(plan: &Plan, c: &CaseSpec) -> bool {
+    let dir = plan.case_dir(c);
+    if case_state(&dir) != CaseState::Finished("t_max".into()) {
+        return false;
+    }
+    let Some(t) = std::fs::read_to_string(dir.join("manifest.json"))
+        .ok()
+        .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())
+        .and_then(|m| m["t"].as_f64())
+    else {
+        return false;
+    };
+    plan.scene_of(c).map(|s| t < s.stop.t_max * (1.0 - 1e-12)).unwrap_or(false)
+}
+
+/// Continuing a case (a raised `stop.t_max`) changes its final state: refused when a
+/// hysteresis case that started from that state has run already.
+fn refuse_stale_dependents(plan: &Plan) -> Result<()> {
+    for c in &plan.cases {
+        if !extendable(plan, c) {
+            continue;
+        }
+        for d in plan.cases.iter().filter(|d| d.init_from.as_deref() == Some(c.folder.as_str())) {
+            if case_state(&plan.case_dir(d)) != CaseState::New {
+                bail!(
+                    "stop.t_max was raised: {} would continue past its end (t_max), which changes the final state that {} started from. Delete {} and the cases after it in its chain to rerun them from the continued state, or keep stop.t_max",
+                    c.folder,
+                    d.folder,
+                    plan.case_dir(d).display()
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The last line of a case's `sweep.log` that starts with `error:` (why its run stopped).
+fn last_error(dir: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(dir.join("sweep.log")).ok()?;
+    text.lines().rev().find(|l| l.starts_with("error:")).map(|l| l.trim().to_string())
+}
+
 /// A TOML string literal (for `--set init.from=...`).
 fn toml_string(s: &str) -> String {
     toml::Value::String(s.to_string()).to_string()
@@ -440,7 +535,17 @@ impl Plan {
             s.push(format!("{k}={v}"));
         }
         if let Some(f) = &c.init_from {
-            s.push(format!("init.from={}", toml_string(&self.dir.join(f).to_string_lossy())));
+            // A starting case that ran away ended beyond stop.max_stretch, where no run may
+            // start: this one starts from its last state within the bound (BOUNDED_FILE), the
+            // most stretched state it had there.
+            let from = self.dir.join(f);
+            let bounded = from.join(BOUNDED_FILE);
+            let from = if case_state(&from) == CaseState::Finished("unbounded".into()) && bounded.is_file() {
+                bounded
+            } else {
+                from
+            };
+            s.push(format!("init.from={}", toml_string(&from.to_string_lossy())));
             // exactly that state: the scene's initial stretch, rotation and noise are for the
             // up-sweep's rest-shape start, and would otherwise be applied again to it
             s.push("init.stretch=[1.0, 1.0, 1.0]".into());
@@ -521,15 +626,19 @@ pub fn main(a: Args) -> Result<()> {
         cases: plan.cases.clone(),
     };
     let sweep_json = dir.join("sweep.json");
-    if sweep_json.exists() {
-        let old = SweepFile::read(&dir)?;
-        if !old.same_sweep(&file) {
-            bail!(
-                "{} holds a different sweep (scene, --set, --grid or --hysteresis differ); choose another --out",
-                sweep_json.display()
-            );
+    let check_recorded = || -> Result<()> {
+        if sweep_json.exists() {
+            let old = SweepFile::read(&dir)?;
+            if let Err(why) = old.extends(&file) {
+                bail!(
+                    "{} holds a different sweep: {why}. Into one folder, a sweep may only raise stop.t_max, change output.*, and add grid values; choose another --out",
+                    sweep_json.display()
+                );
+            }
         }
-    }
+        Ok(())
+    };
+    check_recorded()?;
 
     // Selection: --case, --shard, SLURM, --branch.
     let shard = match (&a.shard, a.case) {
@@ -591,11 +700,28 @@ pub fn main(a: Args) -> Result<()> {
             a.jobs * threads
         );
     }
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating the sweep folder {}", dir.display()))?;
+    // The sweep folder's lock (created with the folder): exclusive for the whole sweep, so a
+    // second sweep into this folder is refused; shared for a part of it (--shard, --case,
+    // --branch: the array tasks of one sweep run at once), whose cases are each locked by their
+    // own run. Held until the cases have been reaped.
+    let whole = a.case.is_none() && shard.is_none() && a.branch.is_none();
+    let lock = if whole { FolderLock::acquire(&dir) } else { FolderLock::acquire_shared(&dir) };
+    let _lock = lock.map_err(|e| match e {
+        FolderError::Locked { pid, .. } => anyhow::anyhow!(
+            "{}: {} lamina sweep{} is running in this folder; two sweeps into one folder would run the same cases at once. Wait for it to end or stop it first",
+            dir.display(),
+            if whole { "another" } else { "a whole-folder" },
+            pid.map(|p| format!(" (PID {p})")).unwrap_or_default(),
+        ),
+        e => e.into(),
+    })?;
+    check_recorded()?;
+    refuse_stale_dependents(&plan)?;
     let text = serde_json::to_string_pretty(&file)?;
     write_atomic(&sweep_json, &text)?;
     let exe = std::env::current_exe().context("cannot find the lamina executable to run the cases")?;
-    run_cases(&plan, &selected, &exe, a.jobs, threads, a.quiet)
+    let interrupt = super::install_interrupt()?;
+    run_cases(&plan, &selected, &exe, a.jobs, threads, a.quiet, &interrupt)
 }
 
 /// What happened to one selected case in this invocation.
@@ -605,15 +731,38 @@ enum Fate {
     Ran(String),
     Error(String),
     NotRun(String),
+    /// Stopped by the signal forwarded to it (resumable), or not started after the signal.
+    Interrupted(String),
 }
 
-fn run_cases(plan: &Plan, selected: &[usize], exe: &Path, jobs: usize, threads: usize, quiet: bool) -> Result<()> {
+/// Send `sig` to a child (it stops after its current step, with a checkpoint).
+fn forward(child: &Child, sig: usize) {
+    #[cfg(unix)]
+    // SAFETY: kill(2) on the PID of a child that has not been reaped yet (so not reused)
+    unsafe {
+        libc::kill(child.id() as libc::pid_t, sig as libc::c_int);
+    }
+    #[cfg(not(unix))]
+    let _ = (child, sig);
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_cases(
+    plan: &Plan,
+    selected: &[usize],
+    exe: &Path,
+    jobs: usize,
+    threads: usize,
+    quiet: bool,
+    interrupt: &Arc<AtomicUsize>,
+) -> Result<()> {
     let by_folder: std::collections::HashMap<&str, usize> =
         plan.cases.iter().map(|c| (c.folder.as_str(), c.index)).collect();
     let mut fate: std::collections::BTreeMap<usize, Fate> = std::collections::BTreeMap::new();
     let mut pending: Vec<usize> = Vec::new();
     for &k in selected {
         match case_state(&plan.case_dir(&plan.cases[k])) {
+            CaseState::Finished(_) if extendable(plan, &plan.cases[k]) => pending.push(k),
             CaseState::Finished(o) => {
                 fate.insert(k, Fate::Skipped(o));
             }
@@ -633,7 +782,25 @@ fn run_cases(plan: &Plan, selected: &[usize], exe: &Path, jobs: usize, threads: 
     }
     let mut running: Vec<(usize, Child, Instant)> = Vec::new();
     let mut done = total - pending.len();
+    let mut forwarded = 0usize;
     loop {
+        // SIGINT / SIGTERM: forwarded once to every running case, none started after it
+        let sig = interrupt.load(Ordering::SeqCst);
+        if sig != 0 && forwarded == 0 {
+            forwarded = sig;
+            if !quiet {
+                eprintln!(
+                    "lamina sweep: signal {sig}: stopping the {} running case(s) after their current step (each writes a checkpoint); run the same command again to continue",
+                    running.len()
+                );
+            }
+            for (_, child, _) in &running {
+                forward(child, sig);
+            }
+            for k in pending.drain(..) {
+                fate.insert(k, Fate::Interrupted("not started (the sweep was interrupted)".into()));
+            }
+        }
         // classify the pending cases
         let mut ready = Vec::new();
         let mut drop = Vec::new();
@@ -647,7 +814,8 @@ fn run_cases(plan: &Plan, selected: &[usize], exe: &Path, jobs: usize, threads: 
             let dep_k = by_folder.get(dep.as_str()).copied();
             // a starting state whose run is still going (it may have written its final manifest
             // and not yet exited) is not ready until that run has been reaped
-            if dep_k.is_some_and(|d| running.iter().any(|r| r.0 == d)) {
+            // (or is still to be run here: a finished case continued to a raised stop.t_max)
+            if dep_k.is_some_and(|d| running.iter().any(|r| r.0 == d) || pending.contains(&d)) {
                 continue;
             }
             match case_state(&dep_dir) {
@@ -681,7 +849,7 @@ fn run_cases(plan: &Plan, selected: &[usize], exe: &Path, jobs: usize, threads: 
             }
             let c = &plan.cases[k];
             let cdir = plan.case_dir(c);
-            let resume = case_state(&cdir) == CaseState::Partial;
+            let resume = case_state(&cdir) == CaseState::Partial || extendable(plan, c);
             if let Some(dep) = c.init_from.as_deref().filter(|d| d.starts_with("up/")) {
                 if let CaseState::Finished(o) = case_state(&plan.dir.join(dep)) {
                     if o != "unbounded" {
@@ -693,6 +861,16 @@ fn run_cases(plan: &Plan, selected: &[usize], exe: &Path, jobs: usize, threads: 
                 Ok(child) => {
                     if !quiet {
                         eprintln!("start {}{}", c.folder, if resume { " (resuming from its checkpoint)" } else { "" });
+                    }
+                    if !quiet && c.init_from.is_some() {
+                        let from = plan.case_sets(c).into_iter().find(|s| s.starts_with("init.from="));
+                        if let Some(f) = from.filter(|f| f.contains(BOUNDED_FILE)) {
+                            eprintln!(
+                                "  {} starts from {}: its upper neighbour ran past stop.max_stretch, so from its last state within it",
+                                c.folder,
+                                &f["init.from=".len()..]
+                            );
+                        }
                     }
                     running.push((k, child, Instant::now()));
                     pending.retain(|&p| p != k);
@@ -732,8 +910,12 @@ fn run_cases(plan: &Plan, selected: &[usize], exe: &Path, jobs: usize, threads: 
                         let cdir = plan.case_dir(c);
                         let f = match case_state(&cdir) {
                             CaseState::Finished(o) => Fate::Ran(o),
+                            _ if forwarded != 0 && status.code() == Some(128 + forwarded as i32) => {
+                                Fate::Interrupted("stopped by the signal, with a checkpoint (resumable)".into())
+                            }
                             _ => Fate::Error(format!(
-                                "lamina run exited with {status} without a final outcome (see {})",
+                                "lamina run exited with {status} without a final outcome{} (see {})",
+                                last_error(&cdir).map(|e| format!(": {e}")).unwrap_or_default(),
                                 cdir.join("sweep.log").display()
                             )),
                         };
@@ -746,6 +928,7 @@ fn run_cases(plan: &Plan, selected: &[usize], exe: &Path, jobs: usize, threads: 
                                     t0.elapsed().as_secs_f64()
                                 ),
                                 Fate::Error(m) => eprintln!("[{done}/{total}] {}: error: {m}", c.folder),
+                                Fate::Interrupted(m) => eprintln!("[{done}/{total}] {}: {m}", c.folder),
                                 _ => {}
                             }
                         }
@@ -761,6 +944,9 @@ fn run_cases(plan: &Plan, selected: &[usize], exe: &Path, jobs: usize, threads: 
                 }
             }
             if !finished_any {
+                if forwarded == 0 && interrupt.load(Ordering::SeqCst) != 0 {
+                    break; // forward it at the top of the loop
+                }
                 std::thread::sleep(Duration::from_millis(50));
             }
         }
@@ -774,6 +960,7 @@ fn run_cases(plan: &Plan, selected: &[usize], exe: &Path, jobs: usize, threads: 
             Fate::Ran(o) => o.clone(),
             Fate::Error(_) => "error".into(),
             Fate::NotRun(_) => "not run".into(),
+            Fate::Interrupted(_) => "interrupted".into(),
         };
         *counts.entry(key).or_default() += 1;
         match f {
@@ -785,6 +972,12 @@ fn run_cases(plan: &Plan, selected: &[usize], exe: &Path, jobs: usize, threads: 
     let summary: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
     let summary = if summary.is_empty() { "no case selected".to_string() } else { summary.join(", ") };
     println!("sweep {}: {summary}", plan.dir.display());
+    if forwarded != 0 {
+        eprintln!(
+            "lamina sweep: interrupted by signal {forwarded}; every case folder is resumable: run the same command again to continue"
+        );
+        std::process::exit(128 + forwarded as i32);
+    }
     if !bad.is_empty() {
         bail!("{} of {} cases did not finish cleanly:\n  {}", bad.len(), total, bad.join("\n  "));
     }
@@ -819,6 +1012,32 @@ fn spawn_case(plan: &Plan, c: &CaseSpec, exe: &Path, threads: usize, resume: boo
     // (--force deletes only lamina's files; sweep.log stays).
     cmd.arg(if resume { "--resume" } else { "--force" });
     cmd.stdin(Stdio::null()).stdout(log).stderr(log2);
+    // The child dies with the sweep: its own process group (a Ctrl-C at the terminal reaches
+    // the sweep alone, which forwards it once), and on Linux SIGTERM when the sweep dies in
+    // any way (kill -9 included), so that no case goes on writing unwatched, and a rerun
+    // never meets a case still being written (the case's lock would refuse it anyway).
+    #[cfg(unix)]
+    {
+        use std::os::unix::process::CommandExt;
+        cmd.process_group(0);
+        #[cfg(target_os = "linux")]
+        {
+            // SAFETY: getpid before the fork; prctl and getppid are async-signal-safe
+            let parent = unsafe { libc::getpid() };
+            unsafe {
+                cmd.pre_exec(move || {
+                    if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0) != 0 {
+                        return Err(std::io::Error::last_os_error());
+                    }
+                    // the sweep died between the fork and the prctl
+                    if libc::getppid() != parent {
+                        return Err(std::io::Error::other("the sweep exited"));
+                    }
+                    Ok(())
+                });
+            }
+        }
+    }
     cmd.spawn().with_context(|| format!("starting {} for {}", exe.display(), c.folder))
 }
 
