@@ -167,9 +167,12 @@ fn near_coincident_nodes_are_refused_unless_asked() {
     let e = run_scene(sc.clone(), &RunOptions::new(d.join("o")), &mut |_| {}).unwrap_err().to_string();
     assert!(e.contains("nodes") && e.contains("1.000e-13") && e.contains("sheet.min_edge_ratio"), "{e}");
     assert!(!d.join("o").exists(), "refused before the folder is made");
-    // asked for: it runs (here for a few steps)
+    // asked for: it runs (here for a few steps: rk4 at its stability limit; the adaptive
+    // default's step collapses on this crack, and the event tolerance no longer ends a run
+    // whose t_max is below it at t = 0, issue 24 item 8)
     let mut sets = sets;
     sets.push("sheet.min_edge_ratio=0".into());
+    sets.push("time.method=rk4".into());
     let sc = Scene::from_toml_str("", "test", &sets).unwrap();
     let mut warned = Vec::new();
     let s = run_scene(sc, &RunOptions::new(d.join("o2")), &mut |p| {
@@ -179,6 +182,7 @@ fn near_coincident_nodes_are_refused_unless_asked() {
     })
     .unwrap();
     assert_eq!(s.outcome, Outcome::TMax, "{}", s.message);
+    assert!(s.steps > 0 && s.t >= 1e-12, "{} steps to t = {}", s.steps, s.t);
     // rk4 with t_max 100 would need ~1e16 steps: the run says so
     let mut sets2: Vec<String> = vec![m, "sheet.min_edge_ratio=0".into(), "kb=0".into(), "time.method=rk4".into()];
     sets2.push("stop.t_max=100".into());
@@ -532,4 +536,157 @@ fn eval_brinkman_far_point_and_optional_kappa() {
     assert_eq!(o.status.code(), Some(1));
     assert!(text(&o).contains("target 1") && text(&o).contains("--kappa"), "{}", text(&o));
     std::fs::remove_dir_all(&d).ok();
+}
+
+/// Waits for `child` up to `secs` (a hang detector, not a timing test): kills it and panics
+/// if it is still running then.
+fn wait_or_kill(mut child: std::process::Child, secs: u64, what: &str) -> Output {
+    let t0 = std::time::Instant::now();
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            return child.wait_with_output().unwrap();
+        }
+        if t0.elapsed().as_secs() > secs {
+            let _ = child.kill();
+            let o = child.wait_with_output().unwrap();
+            panic!("{what}: still running after {secs} s (killed): {}", text(&o));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+}
+
+fn spawn_lamina(args: &[&str], cwd: &Path) -> std::process::Child {
+    Command::new(env!("CARGO_BIN_EXE_lamina"))
+        .args(args)
+        .current_dir(cwd)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Issue 24, items 4 and 8: an output interval far above t_max (1e308, 1e20, 1e10) neither
+/// hangs nor ends the run early: the last row is at t_max, and the manifest says so.
+#[test]
+fn huge_output_intervals_end_at_t_max() {
+    let d = tmpdir("huge-every");
+    std::fs::create_dir_all(&d).unwrap();
+    for every in ["1e308", "1e20", "1e10"] {
+        let out = d.join(every);
+        let args = [
+            "run",
+            "--out",
+            out.to_str().unwrap(),
+            "-q",
+            "--set",
+            "sheet.resolution=4",
+            "--set",
+            "kb=0",
+            "--set",
+            "time.method=\"bs32\"",
+            "--set",
+            "stop.steady_tol=0",
+            "--set",
+            "stop.t_max=2.5",
+            "--set",
+            "output.checkpoint_every=1",
+            "--set",
+            &format!("output.every={every}"),
+        ];
+        let o = wait_or_kill(spawn_lamina(&args, &d), 120, every);
+        assert!(o.status.success(), "{every}: {}", text(&o));
+        let rows = read_observables(&out.join("observables.csv")).unwrap();
+        assert_eq!(rows.len(), 2, "{every}: the start and t_max");
+        assert_eq!(rows[1].t, 2.5, "{every}");
+        let m = manifest(&out);
+        assert_eq!((m.status.as_str(), m.outcome, m.t), ("finished", Some(Outcome::TMax), 2.5), "{every}");
+        assert!(m.message.contains("t_max = 2.5"), "{every}: {}", m.message);
+    }
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// Issue 24, item 1: a run folder is locked while a process writes it. A second writer
+/// (`--resume`, `--force`) is refused, names the holder's PID and changes nothing; once the
+/// holder has stopped, the resume goes on.
+#[test]
+fn a_second_writer_is_refused_while_a_run_writes_its_folder() {
+    let d = tmpdir("lock");
+    std::fs::create_dir_all(&d).unwrap();
+    let body = "kb = 0.0\n[sheet]\nresolution = 4\n[time]\nmethod = \"rk4\"\ndt = 2e-4\n[stop]\nt_max = 1000.0\nsteady_tol = 0.0\n[output]\nframes_every = 0.0\ncheckpoint_every = 0.05\n";
+    std::fs::write(d.join("s.toml"), body).unwrap();
+    let out = d.join("run");
+    let o = out.to_str().unwrap();
+    let child = spawn_lamina(&["run", "s.toml", "--out", o, "--threads", "1", "--quiet"], &d);
+    let t0 = std::time::Instant::now();
+    while !out.join("checkpoint.json").exists() {
+        assert!(t0.elapsed().as_secs() < 120, "the run did not start");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let pid = child.id();
+    for extra in [&["--resume"][..], &["--force"][..], &[][..]] {
+        let r = lamina(&[&["run", "s.toml", "--out", o, "--threads", "1", "-q"][..], extra].concat(), &d);
+        assert_eq!(r.status.code(), Some(1), "{extra:?}: {}", text(&r));
+        let msg = text(&r);
+        assert!(msg.contains(&format!("PID {pid}")) && msg.contains("is writing this folder"), "{extra:?}: {msg}");
+    }
+    assert!(out.join("checkpoint.json").exists() && out.join("observables.csv").exists());
+    let st = Command::new("kill").args(["-TERM", &pid.to_string()]).status().unwrap();
+    assert!(st.success());
+    let r = wait_or_kill(child, 120, "the first run after SIGTERM");
+    assert_eq!(r.status.code(), Some(143), "{}", text(&r));
+    let ck = read_checkpoint(&out).unwrap();
+    let t_end = format!("stop.t_max={}", (ck.t / 0.05).ceil() * 0.05 + 0.05);
+    let r = lamina(&["run", "--resume", "--out", o, "--set", &t_end, "--threads", "1", "-q"], &d);
+    assert!(r.status.success(), "{}", text(&r));
+    let m = manifest(&out);
+    let rows = read_observables(&out.join("observables.csv")).unwrap();
+    assert_eq!(m.status, "finished");
+    assert_eq!(rows.last().unwrap().t, m.t);
+    for (k, row) in rows.iter().enumerate() {
+        assert!((row.t - k as f64 * 0.05).abs() < 1e-9, "row {k} at t = {}", row.t);
+    }
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// Issue 24, item 14: frames deleted before `--resume` are dropped from sheet.pvd with a
+/// warning; new frames do not overwrite the ones still listed.
+#[test]
+fn resume_drops_missing_frames_from_the_collection() {
+    let out = tmpdir("frames");
+    let sets = ["time.method=bs32", "stop.t_max=0.5", "stop.steady_tol=0", "output.frames_every=0.1"];
+    run(&out, &sets);
+    let ck = read_checkpoint(&out).unwrap();
+    assert!(ck.frames.len() >= 5, "{:?}", ck.frames);
+    // one frame lost, then the whole folder
+    std::fs::remove_file(out.join(&ck.frames[1].1)).unwrap();
+    let longer = ["time.method=bs32", "stop.t_max=0.7", "stop.steady_tol=0", "output.frames_every=0.1"];
+    let mut warnings = Vec::new();
+    let opts = RunOptions { resume: true, ..RunOptions::new(&out) };
+    run_scene(scene(&longer), &opts, &mut |p| {
+        if let lamina::run::driver::Progress::Warning(w) = p {
+            warnings.push(w.to_string())
+        }
+    })
+    .unwrap();
+    assert!(warnings.iter().any(|w| w.contains("1 of the") && w.contains(&ck.frames[1].1)), "{warnings:?}");
+    let check = |out: &Path| {
+        let pvd = std::fs::read_to_string(out.join("sheet.pvd")).unwrap();
+        let listed: Vec<&str> = pvd.split("file=\"").skip(1).map(|s| s.split('"').next().unwrap()).collect();
+        assert!(!listed.is_empty());
+        for f in &listed {
+            assert!(out.join(f).is_file(), "{f} listed but missing: {pvd}");
+        }
+        let mut uniq = listed.clone();
+        uniq.sort();
+        uniq.dedup();
+        assert_eq!(uniq.len(), listed.len(), "a file listed twice: {pvd}");
+        listed.len()
+    };
+    let n = check(&out);
+    assert_eq!(n, ck.frames.len() - 1 + 2, "the kept frames and those at 0.6 and 0.7");
+    std::fs::remove_dir_all(out.join("frames")).unwrap();
+    let longest = ["time.method=bs32", "stop.t_max=0.9", "stop.steady_tol=0", "output.frames_every=0.1"];
+    resume(&out, &longest).unwrap();
+    assert_eq!(check(&out), 2, "the frames at 0.8 and 0.9");
+    std::fs::remove_dir_all(&out).ok();
 }

@@ -390,3 +390,247 @@ fn hysteresis_down_sweep_starts_from_its_neighbour_and_collect_tabulates_it() {
     assert_eq!(r.status.code(), Some(1));
     std::fs::remove_dir_all(&d).ok();
 }
+
+fn spawn(args: &[&str], cwd: &Path) -> std::process::Child {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_lamina"));
+    c.args(args).current_dir(cwd);
+    for v in ["SLURM_ARRAY_TASK_ID", "SLURM_ARRAY_TASK_COUNT", "SLURM_ARRAY_TASK_MIN"] {
+        c.env_remove(v);
+    }
+    c.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap()
+}
+
+/// Whether a process runs (a zombie does not).
+fn alive(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(s) => s.rsplit_once(')').map(|(_, r)| !r.trim_start().starts_with('Z')).unwrap_or(false),
+        Err(_) => false,
+    }
+}
+
+/// Waits (a hang detector, not a timing test) until `cond` holds.
+fn wait_until(what: &str, mut cond: impl FnMut() -> bool) {
+    let t0 = std::time::Instant::now();
+    while !cond() {
+        assert!(t0.elapsed().as_secs() < 120, "{what}: still not after 120 s");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+/// The PID written into a folder's lock file by the process that holds it.
+fn holder(dir: &Path) -> Option<u32> {
+    std::fs::read_to_string(dir.join(".lamina.lock")).ok()?.trim().parse().ok()
+}
+
+/// A long case (rk4 on the tiny disc): about a thousand steps per second here.
+const LONG: &str = "kb = 0.0\n[sheet]\nresolution = 4\n[time]\nmethod = \"rk4\"\ndt = 2e-4\n[stop]\nt_max = 1000.0\nsteady_tol = 0.0\n[output]\nframes_every = 0.0\ncheckpoint_every = 0.05\n";
+
+/// Issue 24, item 1: a second sweep into a running sweep's folder is refused; SIGTERM to the
+/// sweep stops its cases (forwarded, waited for: none goes on) and leaves them resumable; the
+/// rerun (here with a lower stop.t_max, which a sweep may change) ends every case with all
+/// its rows, the last at t_max.
+#[test]
+fn a_stopped_sweep_stops_its_cases_and_a_second_sweep_is_refused() {
+    let d = tmpdir("sigterm");
+    std::fs::write(d.join("long.toml"), LONG).unwrap();
+    let out = d.join("sw");
+    let o = out.to_str().unwrap();
+    let args = ["sweep", "long.toml", "--grid", "ca=0.2,0.25", "--out", o, "--jobs", "1", "--threads", "1"];
+    let sweep = spawn(&args, &d);
+    let case = out.join("ca=0.2");
+    wait_until("the first case writes", || case.join("checkpoint.json").exists());
+    let child = holder(&case).expect("the case's run holds its folder's lock");
+    assert!(alive(child));
+    // a second sweep into the same folder, whole or a shard of it: refused, nothing started
+    for extra in [&[][..], &["--shard", "1/2"][..]] {
+        let r = lamina(&[&args[..], extra].concat(), &d);
+        assert_eq!(r.status.code(), Some(1), "{}", text(&r));
+        assert!(text(&r).contains(&format!("(PID {})", sweep.id())), "{}", text(&r));
+        assert!(text(&r).contains("lamina sweep"), "{}", text(&r));
+    }
+    assert!(!out.join("ca=0.25").exists());
+    let st = Command::new("kill").args(["-TERM", &sweep.id().to_string()]).status().unwrap();
+    assert!(st.success());
+    let r = sweep.wait_with_output().unwrap();
+    assert_eq!(r.status.code(), Some(143), "{}", text(&r));
+    assert!(text(&r).contains("run the same command again"), "{}", text(&r));
+    assert!(!alive(child), "the case's run outlived the sweep");
+    let m = json(&case.join("manifest.json"));
+    assert_eq!(m["status"].as_str(), Some("interrupted"), "{m}");
+    assert!(!out.join("ca=0.25").exists(), "no case starts after the signal");
+    // rerun: the stopped case resumes, the other starts
+    let ck = json(&case.join("checkpoint.json"));
+    let t_max = (ck["t"].as_f64().unwrap() / 0.05).ceil() * 0.05 + 0.05;
+    let set = format!("stop.t_max={t_max}");
+    let r = lamina(&[&args[..], &["--set", &set]].concat(), &d);
+    assert!(r.status.success(), "{}", text(&r));
+    assert!(text(&r).contains("start ca=0.2 (resuming from its checkpoint)"), "{}", text(&r));
+    for c in ["ca=0.2", "ca=0.25"] {
+        let m = json(&out.join(c).join("manifest.json"));
+        assert_eq!((m["status"].as_str(), m["outcome"].as_str()), (Some("finished"), Some("t_max")), "{c}");
+        let csv = std::fs::read_to_string(out.join(c).join("observables.csv")).unwrap();
+        let ts: Vec<f64> = csv.lines().skip(1).map(|l| l.split(',').next().unwrap().parse().unwrap()).collect();
+        for (k, t) in ts.iter().enumerate() {
+            assert!((t - k as f64 * 0.05).abs() < 1e-9, "{c}: row {k} at t = {t}");
+        }
+        assert!((ts.last().unwrap() - t_max).abs() < 1e-9 && ts.last() == m["t"].as_f64().as_ref(), "{c}: {ts:?}");
+    }
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// Issue 24, item 1: a sweep killed with SIGKILL takes its cases with it (they get SIGTERM,
+/// write a checkpoint and stop), so a rerun never meets a case still being written.
+#[test]
+fn the_cases_of_a_killed_sweep_stop() {
+    let d = tmpdir("kill9");
+    std::fs::write(d.join("long.toml"), LONG).unwrap();
+    let out = d.join("sw");
+    let args = ["sweep", "long.toml", "--grid", "ca=0.2", "--out", out.to_str().unwrap(), "--threads", "1"];
+    let mut sweep = spawn(&args, &d);
+    let case = out.join("ca=0.2");
+    wait_until("the case writes", || case.join("checkpoint.json").exists());
+    let child = holder(&case).expect("the case's run holds its folder's lock");
+    sweep.kill().unwrap();
+    sweep.wait().unwrap();
+    let t0 = std::time::Instant::now();
+    while alive(child) && t0.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    if alive(child) {
+        let _ = Command::new("kill").args(["-KILL", &child.to_string()]).status();
+        panic!("the case's run (PID {child}) outlived the killed sweep");
+    }
+    assert_eq!(json(&case.join("manifest.json"))["status"].as_str(), Some("interrupted"));
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// Issue 24, item 18: the README's hysteresis protocol with a top value whose case runs away
+/// (ends `unbounded` beyond stop.max_stretch, as the neo-Hookean disc does past Ca_c): the
+/// down-sweep starts from that case's last state within the bound (`bounded.json`) and both
+/// chains run to the end. (stop.max_stretch = 2 on the tiny disc: the top cases run away in
+/// about two time units.)
+#[test]
+fn hysteresis_runs_both_chains_when_the_top_case_runs_away() {
+    let d = tmpdir("hyst-unbounded");
+    let s = scene(&d);
+    let out = d.join("sw");
+    let o = out.to_str().unwrap();
+    let args = [
+        "sweep",
+        &s,
+        "--set",
+        "stop.max_stretch=2",
+        "--set",
+        "stop.t_max=5",
+        "--grid",
+        "ca=0.26:0.36:0.1",
+        "--grid",
+        "c=0,2e-5",
+        "--hysteresis",
+        "ca",
+        "--out",
+        o,
+        "--threads",
+        "1",
+    ];
+    let r = lamina(&args, &d);
+    assert!(r.status.success(), "{}", text(&r));
+    for c in ["0", "2e-5"] {
+        let up = out.join(format!("up/ca=0.36,c={c}"));
+        let top = json(&up.join("manifest.json"));
+        assert_eq!(top["outcome"].as_str(), Some("unbounded"), "{top}");
+        let bound = 2.0 * top["l_rest"].as_f64().unwrap();
+        assert!(top["last"]["l"].as_f64().unwrap() > bound);
+        // bounded.json: the last row within the bound
+        let b = lamina::io::folder::read_checkpoint(&up.join("bounded.json")).unwrap();
+        let rows = lamina::io::folder::read_observables(&up.join("observables.csv")).unwrap();
+        let within = rows.iter().rev().find(|o| o.l <= bound).unwrap();
+        assert_eq!(b.t, within.t);
+        for (case, from) in [
+            (format!("down/ca=0.36,c={c}"), up.join("bounded.json")),
+            (format!("down/ca=0.26,c={c}"), out.join(format!("down/ca=0.36,c={c}/bounded.json"))),
+        ] {
+            let m = json(&out.join(&case).join("manifest.json"));
+            assert_eq!(m["status"].as_str(), Some("finished"), "{case}: {m}");
+            let from = std::path::absolute(from).unwrap();
+            assert_eq!(m["scene"]["init"]["from"].as_str(), Some(from.to_str().unwrap()), "{case}");
+        }
+        // the lower down case retracts: it ends at t_max within the bound
+        let low = json(&out.join(format!("down/ca=0.26,c={c}/manifest.json")));
+        assert_eq!(low["outcome"].as_str(), Some("t_max"), "{low}");
+        let first =
+            lamina::io::folder::read_observables(&out.join(format!("down/ca=0.36,c={c}/observables.csv"))).unwrap();
+        assert_eq!(first[0].l, within.l, "the down-sweep's top case starts at that state");
+    }
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// Issue 24, item 19: a finished sweep is extended in place: a raised stop.t_max continues
+/// the cases that ended at t_max, and a new grid value adds its cases, leaving the finished
+/// ones alone. A change of physics, or a value that changes a recorded hysteresis case's
+/// start, is refused.
+#[test]
+fn a_finished_sweep_extends_by_t_max_and_new_values() {
+    let d = tmpdir("extend");
+    let s = scene(&d);
+    let out = d.join("sw");
+    let o = out.to_str().unwrap();
+    let base = ["sweep", &s, "--out", o, "--threads", "1", "--set", "stop.steady_tol=0"];
+    let r = lamina(&[&base[..], &["--grid", "ca=0.2", "--set", "stop.t_max=0.5"]].concat(), &d);
+    assert!(r.status.success(), "{}", text(&r));
+    let r = lamina(&[&base[..], &["--grid", "ca=0.2,0.25", "--set", "stop.t_max=1.0"]].concat(), &d);
+    assert!(r.status.success(), "{}", text(&r));
+    assert!(text(&r).contains("start ca=0.2 (resuming from its checkpoint)"), "{}", text(&r));
+    for c in ["ca=0.2", "ca=0.25"] {
+        let m = json(&out.join(c).join("manifest.json"));
+        assert_eq!((m["outcome"].as_str(), m["t"].as_f64()), (Some("t_max"), Some(1.0)), "{c}");
+        let rows = lamina::io::folder::read_observables(&out.join(c).join("observables.csv")).unwrap();
+        assert_eq!(rows.len(), 21, "{c}");
+        assert_eq!(rows.last().unwrap().t, 1.0);
+    }
+    assert_eq!(json(&out.join("sweep.json"))["grid"][0]["values"], serde_json::json!(["0.2", "0.25"]));
+    // nothing left to do
+    let before = std::fs::read_to_string(out.join("ca=0.2/manifest.json")).unwrap();
+    let r = lamina(&[&base[..], &["--grid", "ca=0.2,0.25", "--set", "stop.t_max=1.0"]].concat(), &d);
+    assert!(r.status.success() && text(&r).contains("2 t_max (finished before)"), "{}", text(&r));
+    assert_eq!(before, std::fs::read_to_string(out.join("ca=0.2/manifest.json")).unwrap());
+    // physics: refused, naming it
+    let r =
+        lamina(&[&base[..], &["--grid", "ca=0.2,0.25", "--set", "stop.t_max=1.0", "--set", "kb=1e-3"]].concat(), &d);
+    assert!(r.status.code() == Some(1) && text(&r).contains("--set differs"), "{}", text(&r));
+    // hysteresis: a raised t_max would change the state a down case started from
+    let h = d.join("h");
+    let ho = h.to_str().unwrap();
+    let hargs = ["sweep", &s, "--grid", "ca=0.2,0.25", "--hysteresis", "ca", "--out", ho, "--threads", "1"];
+    let r = lamina(&[&hargs[..], &["--set", "stop.t_max=0.3"]].concat(), &d);
+    assert!(r.status.success(), "{}", text(&r));
+    let r = lamina(&[&hargs[..], &["--set", "stop.t_max=0.4"]].concat(), &d);
+    assert!(r.status.code() == Some(1) && text(&r).contains("changes the final state that"), "{}", text(&r));
+    // a value above the top changes the down-sweep's top case's start
+    let r = lamina(
+        &["sweep", &s, "--grid", "ca=0.2,0.25,0.3", "--hysteresis", "ca", "--out", ho, "--set", "stop.t_max=0.3"],
+        &d,
+    );
+    assert!(r.status.code() == Some(1) && text(&r).contains("would start from"), "{}", text(&r));
+    // one below the bottom does not
+    let r = lamina(
+        &[
+            "sweep",
+            &s,
+            "--grid",
+            "ca=0.15,0.2,0.25",
+            "--hysteresis",
+            "ca",
+            "--out",
+            ho,
+            "--set",
+            "stop.t_max=0.3",
+            "--threads",
+            "1",
+        ],
+        &d,
+    );
+    assert!(r.status.success(), "{}", text(&r));
+    assert!(text(&r).contains("4 t_max (finished before)"), "{}", text(&r));
+    std::fs::remove_dir_all(&d).ok();
+}

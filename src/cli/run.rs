@@ -7,7 +7,9 @@
 //! `failed` and for errors before the run starts; 130 (SIGINT) or 143 (SIGTERM) for a run
 //! interrupted by that signal, which first writes a checkpoint and a manifest with `status:
 //! "interrupted"` (resume it with `--resume --out DIR`). A second SIGINT / SIGTERM while the
-//! first is being handled exits at once with status 1.
+//! first is being handled exits at once with status 1. While it runs, the folder is locked: a
+//! second `lamina run` into it (`--resume`, `--force` or fresh) is refused with the holder's
+//! PID ([`lamina::io::folder::FolderLock`]).
 
 use anyhow::Context;
 use lamina::run::driver::{run_scene, Outcome, Progress, RunOptions};

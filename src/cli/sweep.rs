@@ -12,8 +12,16 @@
 //! * Case folders are `DIR/KEY=VALUE,KEY=VALUE` (characters other than letters, digits and
 //!   `. _ - + =` become `_`), e.g. `runs/sweep/ca=0.30,c=2e-5`; with `--hysteresis` they are under
 //!   `DIR/up/` and `DIR/down/`. `DIR/sweep.json` records the scene, the overrides, the grid and
-//!   the case list (index, folder, branch, parameters, starting state, scheduling unit); running
-//!   the sweep again with a different grid, scene or `--set` into the same DIR is refused.
+//!   the case list (index, folder, branch, parameters, starting state, scheduling unit).
+//! * Extending: the same DIR takes the same scene and physics again, with `stop.t_max` and
+//!   `output.*` changed in `--set` and with new grid values (the keys, their order and the
+//!   recorded values stay). A case that ended `t_max` before a raised `stop.t_max` continues
+//!   (`lamina run --resume`); other finished cases are skipped; new values' cases run. Refused,
+//!   naming the difference: another scene file, another `--set` (beyond `stop.t_max` and
+//!   `output.*`), another physics, a recorded value left out, a new value that changes the
+//!   starting state of a recorded hysteresis case (one above the top of the down-sweep, or
+//!   between two values), and a raised `stop.t_max` that would continue a case whose final
+//!   state a hysteresis case has already started from (delete those to rerun them).
 //! * Each case runs as a child process of the same binary, `lamina run [SCENE] --out CASE
 //!   --threads T --set ...`, so cases are isolated; its output goes to `CASE/sweep.log`.
 //!   `--jobs N` runs N cases at a time with `--threads T` each (default `cores / N`); `N x T`
@@ -21,6 +29,17 @@
 //! * Resumable: a case whose `manifest.json` has status `finished` and an outcome is skipped
 //!   (a `failed` one too: delete its folder to run it again); one with a `checkpoint.json` but no
 //!   final outcome (killed) continues with `lamina run --resume`; others start afresh.
+//! * One sweep per folder: the sweep holds DIR's lock ([`lamina::io::folder::FolderLock`]),
+//!   exclusive when it runs the whole sweep, shared for a part (`--shard`, `--case`,
+//!   `--branch`, so the tasks of a SLURM array run at once); a second whole sweep, or a part
+//!   while a whole one runs, is refused naming the holder's PID. Each case's run locks its own
+//!   folder, so two parts that overlap never write one case at once (the second is refused).
+//! * Signals: SIGINT / SIGTERM are forwarded once to the running cases, which stop after their
+//!   current step with a checkpoint (`status: "interrupted"`); the sweep waits for them, starts
+//!   no other case and exits 130 / 143; running the same command again resumes them. A second
+//!   signal exits at once. The cases run in their own process group (a Ctrl-C at a terminal
+//!   reaches the sweep alone) and, on Linux, get SIGTERM when the sweep dies in any way
+//!   (`PR_SET_PDEATHSIG`: `kill -9` of the sweep stops them the same way).
 //! * `--list` prints the cases (index, branch, state, folder, starting state) and runs nothing;
 //!   `--case K` runs case K only; `--shard I/N` runs the scheduling units with `unit % N == I`
 //!   (0-based). Without `--shard` and `--case`, `SLURM_ARRAY_TASK_ID - SLURM_ARRAY_TASK_MIN` and
@@ -31,6 +50,13 @@
 //!   (`init.from` = that folder): the top case of the down-sweep starts from the up-sweep's top
 //!   case. A down case starts from exactly that state: its `init.stretch`, `init.rotate` and
 //!   `init.noise` are reset (they describe the up-sweep's start and would be applied again).
+//!   Where the starting case ran away (`unbounded`: its final state lies beyond
+//!   `stop.max_stretch`, where no run may start), the down case starts from that case's last
+//!   output state within the bound, its `bounded.json` ([`lamina::run::driver::BOUNDED_FILE`]):
+//!   the most stretched state the run had below the bound, so the down branch still starts
+//!   stretched, with every case under the same stop rules. If it stretches on it runs away
+//!   again (`unbounded`, after a short run), and the next lower case starts from its bounded
+//!   state in turn; the chain goes on down to where the sheet retracts.
 //!   Pick a top KEY value past the critical point, so that this case ends stretched
 //!   (`unbounded`); a warning is printed when it ended `steady`. The down-sweep's cases therefore
 //!   run one after another along KEY; chains for different values of the other keys run in
@@ -40,7 +66,7 @@
 //!   state is not finished and not run by this invocation is left for later (exit status 1); one
 //!   whose starting state `failed` is not run.
 //!
-//! Two sweeps must not run the same case at the same time (shards and `--case` never overlap).
+//! Shards and `--case` never overlap, and the locks refuse what would.
 //!
 //! Exit status 0 when every selected case has finished with an outcome other than `failed`.
 
@@ -48,11 +74,11 @@ use anyhow::{bail, Context, Result};
 use lamina::io::folder::{FolderError, FolderLock};
 use lamina::run::driver::BOUNDED_FILE;
 use lamina::scene::Scene;
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// Arguments of `lamina sweep`.

@@ -325,9 +325,8 @@ pub fn prepare_folder(dir: &Path, resume: bool, force: bool) -> Result<(), Folde
     std::fs::create_dir_all(dir)
         .map_err(|e| FolderError::Folder { path: dir.clone(), msg: format!("cannot create the output folder: {e}") })?;
     // the lock file of the writer (this process: take the lock first) does not count
-    let non_empty = std::fs::read_dir(dir)
-        .map_err(io_err(dir))?
-        .any(|e| e.map(|e| e.file_name() != LOCK_FILE).unwrap_or(true));
+    let non_empty =
+        std::fs::read_dir(dir).map_err(io_err(dir))?.any(|e| e.map(|e| e.file_name() != LOCK_FILE).unwrap_or(true));
     if resume {
         if !dir.join("checkpoint.json").exists() {
             return Err(FolderError::Folder {

@@ -21,6 +21,9 @@
 //!   (`x_out`, what `init.from` starts from) and the state before the last step (`prev`, so
 //!   that a resumed run produces that step's remaining outputs). Read back, every field is
 //!   checked ([`validate_checkpoint`]).
+//! * `bounded.json` ([`BOUNDED_FILE`]), only for an `unbounded` outcome: the last output state
+//!   within `stop.max_stretch`, a checkpoint file for `init.from` (a hysteresis down case).
+//! * `.lamina.lock`: the writer's lock ([`crate::io::folder::FolderLock`]) with its PID.
 //!
 //! ## Time stepping and output
 //! Steps are never shortened for an output time (nor for `t_max`): the state at an output time
@@ -36,6 +39,14 @@
 //!   (continue from its checkpoint; the scene must have the same trajectory hash, i.e. be equal
 //!   except for `name`, `stop.*` and `output.*`) or `--force` (its lamina files are deleted first;
 //!   other files are left alone). The folder is checked for writing before anything runs.
+//! * One writer at a time: the run holds the folder's exclusive lock
+//!   ([`crate::io::folder::FolderLock`]) from before it reads the folder (a resume) or deletes
+//!   anything (`--force`) until it returns; another `lamina run` into the folder (fresh,
+//!   `--resume` or `--force`) is refused, naming the holder's PID, and changes nothing.
+//! * Frames listed in the checkpoint but deleted since (a removed `frames/`) are dropped from
+//!   `sheet.pvd` on `--resume`, with a warning naming them; the run goes on (the frames cannot
+//!   be recomputed, and its state and rows are whole). New frames take numbers after the last
+//!   listed one, so none overwrites a listed frame.
 //! * `init.from = "DIR"` starts a new run (at t = 0) from DIR's `checkpoint.json` (its final state
 //!   once DIR has finished). The rest meshes are identical, or DIR ran another mesh of the same
 //!   flat rest outline (another `sheet.resolution`): its state is then interpolated onto this mesh
@@ -57,7 +68,11 @@
 //!   leaves only through round-off; the `steady` message then says so
 //!   ([`crate::model::observables::invariant_subspaces`]), and `lamina steady --eigs` decides.
 //! * `unbounded`: `l > stop.max_stretch * l_rest`, `l_rest` the rest mesh's extent along the axis.
-//! * `t_max`: the end time.
+//! * `t_max`: the end time. It is reached exactly (a row at `t_max`): output events within
+//!   `1e-9 min(output.every, t_max)` of each other or of a step's end are one, so an interval
+//!   far above `t_max` (`output.every = 1e10`) neither ends the run early nor, at 1e308, loops:
+//!   event counters advance in closed form (`first_after`), a step that passes several
+//!   checkpoint times writes one checkpoint, and a signal is honoured after every step.
 //! * `failed`: a non-finite value, an inverted or degenerate triangle, an unstable fixed step, or
 //!   an adaptive step size underflow. Everything written so far is kept; the final frame and the
 //!   checkpoint hold the last good state and the manifest the message.
@@ -680,7 +695,8 @@ pub fn run_scene_with(
         // Frames deleted since (a removed frames/ folder): sheet.pvd would list files that
         // are not there. They cannot be recomputed, and the run itself (checkpoint, rows) is
         // whole, so it goes on; the collection lists only the frames that exist, with a warning.
-        let missing: Vec<String> = frames.iter().filter(|(_, f)| !dir.join(f).is_file()).map(|(_, f)| f.clone()).collect();
+        let missing: Vec<String> =
+            frames.iter().filter(|(_, f)| !dir.join(f).is_file()).map(|(_, f)| f.clone()).collect();
         if !missing.is_empty() {
             frames.retain(|(_, f)| dir.join(f).is_file());
             warnings.push(format!(
@@ -1108,7 +1124,18 @@ pub fn run_scene_with(
     let bounded_path = dir.join(BOUNDED_FILE);
     match (&bounded, outcome) {
         (Some((tb, xb)), Outcome::Unbounded) => {
-            let mut b = make_checkpoint(&sim, &scene_hash, &mhash, &ev, &[], &History::default(), true, Some(*tb), None, last_h);
+            let mut b = make_checkpoint(
+                &sim,
+                &scene_hash,
+                &mhash,
+                &ev,
+                &[],
+                &History::default(),
+                true,
+                Some(*tb),
+                None,
+                last_h,
+            );
             b.t = *tb;
             b.x = xb.clone();
             write_json(&bounded_path, &b)?;
