@@ -362,7 +362,7 @@ impl Events {
 /// finite). From `floor(t / interval)`, corrected for round-off by a bounded number of steps:
 /// never a loop over the events themselves (`output.every = 1e308` or a tiny interval).
 fn first_after(interval: f64, t: f64, k0: u64) -> u64 {
-    if !(interval > 0.0 && interval.is_finite()) || !t.is_finite() {
+    if !(interval > 0.0 && interval.is_finite() && t.is_finite()) {
         return k0;
     }
     // `as` saturates: a quotient beyond u64 is u64::MAX, and a negative one 0
@@ -1140,6 +1140,8 @@ pub fn run_scene_with(
             b.x = xb.clone();
             write_json(&bounded_path, &b)?;
         }
+        // a resumed run that ran away before any row within the bound keeps the earlier file
+        (None, Outcome::Unbounded) => {}
         // a resumed run that no longer ends unbounded (another stop.max_stretch)
         _ if bounded_path.exists() => std::fs::remove_file(&bounded_path).map_err(io_err(&bounded_path))?,
         _ => {}
