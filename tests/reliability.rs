@@ -540,7 +540,8 @@ fn eval_brinkman_far_point_and_optional_kappa() {
 
 /// Waits for `child` up to `secs` (a hang detector, not a timing test): kills it and panics
 /// if it is still running then.
-fn wait_or_kill(mut child: std::process::Child, secs: u64, what: &str) -> Output {
+fn wait_or_kill(child: Guard, secs: u64, what: &str) -> Output {
+    let mut child = child.take();
     let t0 = std::time::Instant::now();
     loop {
         if child.try_wait().unwrap().is_some() {
@@ -555,13 +556,36 @@ fn wait_or_kill(mut child: std::process::Child, secs: u64, what: &str) -> Output
     }
 }
 
-fn spawn_lamina(args: &[&str], cwd: &Path) -> std::process::Child {
+/// A child process killed (and reaped) when the test ends early, so that a failing test
+/// leaves no long run behind.
+struct Guard(Option<std::process::Child>);
+
+impl Guard {
+    fn id(&self) -> u32 {
+        self.0.as_ref().unwrap().id()
+    }
+    fn take(mut self) -> std::process::Child {
+        self.0.take().unwrap()
+    }
+}
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        if let Some(c) = self.0.as_mut() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn spawn_lamina(args: &[&str], cwd: &Path) -> Guard {
     Command::new(env!("CARGO_BIN_EXE_lamina"))
         .args(args)
         .current_dir(cwd)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
+        .map(|c| Guard(Some(c)))
         .unwrap()
 }
 

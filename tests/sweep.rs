@@ -391,13 +391,35 @@ fn hysteresis_down_sweep_starts_from_its_neighbour_and_collect_tabulates_it() {
     std::fs::remove_dir_all(&d).ok();
 }
 
-fn spawn(args: &[&str], cwd: &Path) -> std::process::Child {
+/// A child process killed (and reaped) when the test ends early, so that a failing test
+/// leaves no long run behind.
+struct Guard(Option<std::process::Child>);
+
+impl Guard {
+    fn id(&self) -> u32 {
+        self.0.as_ref().unwrap().id()
+    }
+    fn take(mut self) -> std::process::Child {
+        self.0.take().unwrap()
+    }
+}
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        if let Some(c) = self.0.as_mut() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn spawn(args: &[&str], cwd: &Path) -> Guard {
     let mut c = Command::new(env!("CARGO_BIN_EXE_lamina"));
     c.args(args).current_dir(cwd);
     for v in ["SLURM_ARRAY_TASK_ID", "SLURM_ARRAY_TASK_COUNT", "SLURM_ARRAY_TASK_MIN"] {
         c.env_remove(v);
     }
-    c.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap()
+    Guard(Some(c.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap()))
 }
 
 /// Whether a process runs (a zombie does not).
@@ -451,7 +473,7 @@ fn a_stopped_sweep_stops_its_cases_and_a_second_sweep_is_refused() {
     assert!(!out.join("ca=0.25").exists());
     let st = Command::new("kill").args(["-TERM", &sweep.id().to_string()]).status().unwrap();
     assert!(st.success());
-    let r = sweep.wait_with_output().unwrap();
+    let r = sweep.take().wait_with_output().unwrap();
     assert_eq!(r.status.code(), Some(143), "{}", text(&r));
     assert!(text(&r).contains("run the same command again"), "{}", text(&r));
     assert!(!alive(child), "the case's run outlived the sweep");
@@ -486,12 +508,11 @@ fn the_cases_of_a_killed_sweep_stop() {
     std::fs::write(d.join("long.toml"), LONG).unwrap();
     let out = d.join("sw");
     let args = ["sweep", "long.toml", "--grid", "ca=0.2", "--out", out.to_str().unwrap(), "--threads", "1"];
-    let mut sweep = spawn(&args, &d);
+    let sweep = spawn(&args, &d);
     let case = out.join("ca=0.2");
     wait_until("the case writes", || case.join("checkpoint.json").exists());
     let child = holder(&case).expect("the case's run holds its folder's lock");
-    sweep.kill().unwrap();
-    sweep.wait().unwrap();
+    drop(sweep); // SIGKILL, and reaped
     let t0 = std::time::Instant::now();
     while alive(child) && t0.elapsed().as_secs() < 60 {
         std::thread::sleep(std::time::Duration::from_millis(20));
