@@ -314,5 +314,22 @@ fn init_from_names_its_state_and_refuses_an_unfinished_run() {
     let o = lamina(&["steady", s, "--out", "st", "--set", "init.from=src", "-q"], &d);
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     assert!(text(&o).contains("has not finished"), "{}", text(&o));
+    // and, told to take it, steady names the state it took, as run does
+    let o = lamina(
+        &[
+            "steady",
+            s,
+            "--out",
+            "st",
+            "--set",
+            "init.from=src",
+            "--set",
+            "init.allow_unfinished=true",
+            "--max-iter",
+            "1",
+        ],
+        &d,
+    );
+    assert!(text(&o).contains("src: that run has not finished"), "{}", text(&o));
     std::fs::remove_dir_all(&d).ok();
 }

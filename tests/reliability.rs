@@ -460,6 +460,41 @@ fn sigterm_checkpoints_and_the_run_resumes_bitwise() {
     std::fs::remove_dir_all(&d).ok();
 }
 
+/// Two SIGTERMs a moment apart (a batch system signalling every process of a job reaches a
+/// sweep's case directly and through the sweep's forwarding) are one stop request: the run
+/// still writes its checkpoint and an "interrupted" manifest. Before, the second signal exited
+/// at once with status 1 and left the manifest "running".
+#[test]
+fn a_duplicate_sigterm_still_stops_cleanly() {
+    let d = tmpdir("sigterm2");
+    std::fs::create_dir_all(&d).unwrap();
+    let body = "kb = 0.0\n[sheet]\nresolution = 4\n[time]\nmethod = \"rk4\"\ndt = 2e-4\n[stop]\nt_max = 1000.0\nsteady_tol = 0.0\n[output]\nframes_every = 0.0\ncheckpoint_every = 0.0\n";
+    std::fs::write(d.join("s.toml"), body).unwrap();
+    let out = d.join("run");
+    let child = Command::new(env!("CARGO_BIN_EXE_lamina"))
+        .args(["run", "s.toml", "--out", out.to_str().unwrap(), "--threads", "1", "--quiet"])
+        .current_dir(&d)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    while std::fs::read_to_string(out.join("observables.csv")).map(|s| s.lines().count()).unwrap_or(0) <= 3 {
+        assert!(t0.elapsed().as_secs() < 120, "the run did not start");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let pid = child.id().to_string();
+    let st = Command::new("sh").args(["-c", &format!("kill -TERM {pid}; kill -TERM {pid}")]).status().unwrap();
+    assert!(st.success());
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(143), "{}", text(&o));
+    let m = manifest(&out);
+    assert_eq!(m.status, "interrupted", "{}", text(&o));
+    let ck = read_checkpoint(&out).unwrap();
+    assert!(!ck.finished && ck.t > 0.0);
+    std::fs::remove_dir_all(&d).ok();
+}
+
 /// A run killed without a chance to write (kill -9) with checkpoint_every = 0 says plainly
 /// that it cannot be resumed.
 #[test]

@@ -270,6 +270,8 @@ fn a_terminated_steady_solve_says_interrupted_and_keeps_its_iterate() {
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(!e.contains("--resume"), "{e}");
     assert!(e.contains("init.from="), "{e}");
+    // the folder is unfinished, so init.from takes it only when told to (issue 24 item 10)
+    assert!(e.contains("init.allow_unfinished=true"), "{e}");
     // the checkpoint holds the last iterate, and init.from starts from it
     let ck = lamina::io::folder::read_checkpoint(&out).unwrap();
     lamina::io::folder::validate_checkpoint(&ck, &out.join("checkpoint.json"), ck.x.len()).unwrap();
@@ -400,5 +402,57 @@ fn a_warning_does_not_land_on_the_progress_bar_line() {
     let on_line = before[line_start..].replace("\x1b[2K", "");
     assert!(on_line.trim().is_empty(), "the warning follows {on_line:?} on its line");
     assert!(before.contains("resid"), "no progress bar was drawn before the warning: {s:?}");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// One writer per folder for the solver commands too (issue 24 item 1): while a `lamina steady`
+/// writes its folder, a second `steady --force`, a `continue --resume` and a `run --force` into
+/// it are refused, naming the holder's PID, and change nothing.
+#[test]
+fn a_second_writer_is_refused_while_steady_writes_its_folder() {
+    let out = tmp("steady-lock");
+    let mut child = lamina()
+        .args([
+            "steady",
+            "--threads",
+            "1",
+            "--dt0",
+            "1e-4",
+            "--max-iter",
+            "100000",
+            "--set",
+            "sheet.resolution=8",
+            "-q",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let csv = out.join("newton.csv");
+    let t0 = Instant::now();
+    while rows(&csv) < 2 && t0.elapsed().as_secs() < 60 {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(rows(&csv) >= 2, "the steady solve did not start");
+    let pid = child.id().to_string();
+    let before = std::fs::read_to_string(out.join("scene.toml")).unwrap();
+    let tries: [&[&str]; 3] = [
+        &["steady", "--force", "--set", "sheet.resolution=8", "-q"],
+        &["continue", "--param", "ca", "--to", "0.3", "--resume", "-q"],
+        &["run", "--force", "--set", "sheet.resolution=8", "-q"],
+    ];
+    for args in tries {
+        let o = output_within(lamina().args(args).arg("--out").arg(&out), 60);
+        let t = text(&o);
+        assert!(!o.status.success(), "{args:?}: {t}");
+        assert!(t.contains("another process") && t.contains(&pid), "{args:?} should name PID {pid}: {t}");
+    }
+    // the running solve's files are untouched
+    assert!(out.join("newton.csv").exists());
+    assert_eq!(std::fs::read_to_string(out.join("scene.toml")).unwrap(), before);
+    let _ = child.kill();
+    let _ = child.wait();
     let _ = std::fs::remove_dir_all(&out);
 }

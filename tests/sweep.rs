@@ -657,3 +657,29 @@ fn a_finished_sweep_extends_by_t_max_and_new_values() {
     assert!(text(&r).contains("4 t_max (finished before)"), "{}", text(&r));
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// The sweep's `--fmm-cache` reaches its cases (it was silently dropped: each case resolved its
+/// own default), and each case's `sweep.log` starts with the command line that ran it.
+#[test]
+fn the_operator_cache_is_passed_to_the_cases() {
+    let d = tmpdir("fmmcache");
+    let s = scene(&d);
+    let out = d.join("sw");
+    let cache = d.join("my-cache");
+    let r = lamina(
+        &["--fmm-cache", cache.to_str().unwrap(), "sweep", &s, "--grid", "ca=0.2", "--out", out.to_str().unwrap()],
+        &d,
+    );
+    assert!(r.status.success(), "{}", text(&r));
+    let log = std::fs::read_to_string(out.join("ca=0.2/sweep.log")).unwrap();
+    let first = log.lines().next().unwrap_or("");
+    assert!(first.starts_with("# ") && first.contains(" run "), "{log}");
+    assert!(first.contains(&format!("--fmm-cache {}", cache.display())), "{log}");
+    // and `off` stays off
+    let out2 = d.join("sw-off");
+    let r = lamina(&["sweep", &s, "--grid", "ca=0.2", "--out", out2.to_str().unwrap(), "--fmm-cache", "off"], &d);
+    assert!(r.status.success(), "{}", text(&r));
+    let log = std::fs::read_to_string(out2.join("ca=0.2/sweep.log")).unwrap();
+    assert!(log.lines().next().unwrap_or("").contains("--fmm-cache off"), "{log}");
+    std::fs::remove_dir_all(&d).ok();
+}

@@ -46,6 +46,7 @@
 //! have `branch = 1, 2, ...` (in the order found), and each branch gets up to `--max-points`.
 
 use anyhow::Context;
+use lamina::io::folder::FolderLock;
 use lamina::io::plot::{Plot, Series};
 use lamina::run::steady::{check_param, get_param, prepare, Folder, Prepared};
 use lamina::scene::Scene;
@@ -383,10 +384,12 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     };
     let scene_hash = p.scene.trajectory_hash();
     // on --resume: what the folder holds, checked before anything is written
+    // (under the folder's lock, taken first: another process may be writing it)
+    let lock = if a.resume && a.out.is_dir() { Some(FolderLock::acquire(&a.out)?) } else { None };
     let saved: Option<Saved> = if a.resume { Some(read_saved(&a.out, &options, &scene_hash)?) } else { None };
-    let mut folder = match &saved {
-        Some(s) => Folder::reopen(&a.out, s.rows)?,
-        None => Folder::create(&a.out, a.force)?,
+    let mut folder = match (&saved, lock) {
+        (Some(s), Some(lock)) => Folder::reopen(&a.out, s.rows, lock)?,
+        _ => Folder::create(&a.out, a.force)?,
     };
     if saved.is_none() {
         folder.write_text("scene.toml", &p.scene.to_toml())?;
@@ -406,6 +409,9 @@ pub fn main(a: Args) -> anyhow::Result<()> {
                 None => String::new(),
             }
         );
+        if let Some(note) = &p.init_note {
+            eprintln!("  {note}");
+        }
     }
     // the first point: a steady state at `from`; with the FMM, residuals are resolved only to
     // about a tenth of its tolerance (`newton::FMM_RESIDUAL_FLOOR`)

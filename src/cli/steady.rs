@@ -17,7 +17,8 @@
 //! observables), the eigenvalues are skipped, the manifest says `status: "interrupted"` and the
 //! exit status is 128 + the signal; the message names the command that goes on from that iterate
 //! (`init.from`; there is no `--resume`). A signal during the eigenvalue solve takes effect when
-//! it ends; a second signal exits at once with status 1.
+//! it ends; a second signal (more than a second after the first,
+//! `cli::DUPLICATE_SIGNAL_MS`) exits at once with status 128 + signal.
 //! Exit status 0 for the outcomes `steady` and `no_steady`, 1 for errors.
 
 use anyhow::Context;
@@ -122,6 +123,9 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             p.scene.ca,
             out.display()
         );
+        if let Some(note) = &p.init_note {
+            eprintln!("  {note}");
+        }
     }
     let floor = residual_floor(p.sys.mobility.tolerance(n));
     let tol = match a.tol {
@@ -325,6 +329,10 @@ fn go_on_command(a: &Args, scene: &Scene, dir: &std::path::Path) -> String {
     }
     cmd.push("--set".into());
     cmd.push(q(&format!("init.from={}", dir.display())));
+    // the folder holds an interrupted solve's last iterate, not a finished state: init.from
+    // refuses such a source unless told to take it
+    cmd.push("--set".into());
+    cmd.push("init.allow_unfinished=true".into());
     let d = lamina::scene::InitSpec::default();
     if scene.init.stretch != d.stretch {
         cmd.push("--set".into());

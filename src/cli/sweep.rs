@@ -22,8 +22,9 @@
 //!   starting state of a recorded hysteresis case (one above the top of the down-sweep, or
 //!   between two values), and a raised `stop.t_max` that would continue a case whose final
 //!   state a hysteresis case has already started from (delete those to rerun them).
-//! * Each case runs as a child process of the same binary, `lamina run [SCENE] --out CASE
-//!   --threads T --set ...`, so cases are isolated; its output goes to `CASE/sweep.log`.
+//! * Each case runs as a child process of the same binary, `lamina --fmm-cache C run [SCENE]
+//!   --out CASE --threads T --set ...` (C: the sweep's operator cache, or `off`), so cases are
+//!   isolated; its output goes to `CASE/sweep.log`, after a first line `# ` + that command.
 //!   `--jobs N` runs N cases at a time with `--threads T` each (default `cores / N`); `N x T`
 //!   may not exceed the cores.
 //! * Resumable: a case whose `manifest.json` has status `finished` and an outcome is skipped
@@ -1026,6 +1027,12 @@ fn spawn_case(plan: &Plan, c: &CaseSpec, exe: &Path, threads: usize, resume: boo
         .with_context(|| format!("opening {}", log_path.display()))?;
     let log2 = log.try_clone().with_context(|| format!("opening {}", log_path.display()))?;
     let mut cmd = Command::new(exe);
+    // the sweep's operator cache (its --fmm-cache, or the default it resolved), passed on
+    // explicitly: the cases use the cache the sweep was told to use
+    match lamina::model::mobility::fmm_disk_cache() {
+        Some(c) => cmd.arg("--fmm-cache").arg(c.dir()),
+        None => cmd.arg("--fmm-cache").arg("off"),
+    };
     cmd.arg("run");
     if let Some(s) = &plan.scene {
         cmd.arg(s);
@@ -1037,6 +1044,16 @@ fn spawn_case(plan: &Plan, c: &CaseSpec, exe: &Path, threads: usize, resume: boo
     // A fresh start may overwrite the remains of a case killed before its first checkpoint
     // (--force deletes only lamina's files; sweep.log stays).
     cmd.arg(if resume { "--resume" } else { "--force" });
+    // the case's command line first in its log: what ran, to rerun or inspect it by hand
+    {
+        use std::io::Write;
+        let mut line = format!("# {}", exe.display());
+        for a in cmd.get_args() {
+            line.push(' ');
+            line.push_str(&a.to_string_lossy());
+        }
+        writeln!(&log, "{line}").with_context(|| format!("writing {}", log_path.display()))?;
+    }
     cmd.stdin(Stdio::null()).stdout(log).stderr(log2);
     // The child dies with the sweep: its own process group (a Ctrl-C at the terminal reaches
     // the sweep alone, which forwards it once), and on Linux SIGTERM when the sweep dies in

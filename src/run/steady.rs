@@ -10,7 +10,8 @@
 //! the bending; `alpha` the mobility).
 
 use crate::io::folder::{
-    mesh_hash, prepare_folder, write_atomic, write_json, write_pvd, write_vtp, Checkpoint, CHECKPOINT_FORMAT,
+    mesh_hash, prepare_folder, write_atomic, write_json, write_pvd, write_vtp, Checkpoint, FolderLock,
+    CHECKPOINT_FORMAT,
 };
 use crate::model::bending::{kb_from_bending_modulus, Bending};
 use crate::model::flow::Flow;
@@ -19,7 +20,7 @@ use crate::model::mesh::Mesh;
 use crate::model::mobility::build_mobility;
 use crate::model::observables::{self, Observables};
 use crate::model::system::{SimError, System};
-use crate::run::driver::{initial_positions, RunError};
+use crate::run::driver::{initial_state, RunError};
 use crate::scene::{KernelKind, Scene};
 use crate::solve::coarse::CoarseSpace;
 use crate::solve::newton::Phase;
@@ -48,6 +49,9 @@ pub struct Prepared {
     pub sys: System,
     /// The scene's initial state (`init.*`).
     pub x0: Vec<Vec3>,
+    /// Which state `init.from` took, in words (time, the source's status and outcome); `None`
+    /// without `init.from`. The commands print it, as `lamina run` does.
+    pub init_note: Option<String>,
     pub phase: Phase,
     /// The preconditioner's coarse-mesh correction ([`coarse_space`]).
     pub coarse: Option<Arc<CoarseSpace>>,
@@ -67,7 +71,7 @@ pub fn prepare(mut scene: Scene) -> Result<Prepared, RunError> {
     let phase = Phase::for_flow(&flow)
         .map_err(|m| RunError::Setup(SimError::Mesh(crate::model::mesh::MeshError::Invalid(m))))?;
     let axis = flow.extension_axis();
-    let x0 = initial_positions(&scene, &mesh, l_min)?;
+    let (x0, init_note) = initial_state(&scene, &mesh, l_min)?;
     let mobility = build_mobility(scene.kernel(), scene.hydro.backend, scene.hydro.tol)?;
     let k_b = kb_from_bending_modulus(scene.kb);
     let sys = System::new(&mesh, scene.law(), k_b, flow, mobility, scene.ca)?;
@@ -75,7 +79,7 @@ pub fn prepare(mut scene: Scene) -> Result<Prepared, RunError> {
     let rest_area = observables::area(&mesh.nodes, &mesh.tris);
     let m0 = self_mobility(&scene.kernel(), l_min);
     let coarse = coarse_space(&scene, &mesh, l_min);
-    Ok(Prepared { scene, mesh, l_min, flow, axis, l_rest, rest_area, m0, sys, x0, phase, coarse })
+    Ok(Prepared { scene, mesh, l_min, flow, axis, l_rest, rest_area, m0, sys, x0, init_note, phase, coarse })
 }
 
 /// The coarse resolution for a generated mesh of `resolution` (`None`: no coarse level).
@@ -321,16 +325,23 @@ impl Prepared {
 }
 
 /// Frames, `sheet.pvd` and the final checkpoint of a solver's run folder.
+///
+/// It holds the folder's exclusive [`FolderLock`] for as long as it lives, so that a second
+/// `lamina steady` or `lamina continue` (or a `lamina run`) into the same folder is refused,
+/// naming this process's PID, instead of the two interleaving their files.
 pub struct Folder {
     pub dir: PathBuf,
     pub frames: Vec<(f64, String)>,
+    _lock: FolderLock,
 }
 
 impl Folder {
-    /// Create (or, with `force`, clear) the folder; refuses a non-empty one otherwise.
+    /// Create (or, with `force`, clear) the folder; refuses a non-empty one otherwise, and one
+    /// that another process writes (before anything is deleted).
     pub fn create(out: &Path, force: bool) -> Result<Folder, RunError> {
+        let lock = FolderLock::acquire(out)?;
         prepare_folder(out, false, force)?;
-        Ok(Folder { dir: out.to_path_buf(), frames: Vec::new() })
+        Ok(Folder { dir: out.to_path_buf(), frames: Vec::new(), _lock: lock })
     }
 
     /// [`Folder::create`] for a command that has no `--resume` (`lamina steady`): the refusal of
@@ -349,12 +360,13 @@ impl Folder {
 
     /// Reopen the folder of an interrupted `lamina continue` to resume it: its first `frames`
     /// frames (`frames/frame_K.vtp` labelled `K`, one per point) stand, later ones are written
-    /// over. Needs its `checkpoint.json`.
-    pub fn reopen(out: &Path, frames: usize) -> Result<Folder, RunError> {
+    /// over. Needs its `checkpoint.json`, and the folder's lock, taken by the caller before it
+    /// read the folder's state (a state read without it may be replaced by another writer).
+    pub fn reopen(out: &Path, frames: usize, lock: FolderLock) -> Result<Folder, RunError> {
         prepare_folder(out, true, false)?;
         let frames: Vec<(f64, String)> = (0..frames).map(|k| (k as f64, format!("frames/frame_{k:05}.vtp"))).collect();
         write_pvd(&out.join("sheet.pvd"), &frames)?;
-        Ok(Folder { dir: out.to_path_buf(), frames })
+        Ok(Folder { dir: out.to_path_buf(), frames, _lock: lock })
     }
 
     /// Write a frame of state `x` labelled `t` (a point index or pseudo-time).
