@@ -683,3 +683,45 @@ fn the_operator_cache_is_passed_to_the_cases() {
     assert!(log.lines().next().unwrap_or("").contains("--fmm-cache off"), "{log}");
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// A hysteresis top case that ended in a stretched steady state (a Yeoh sheet past its critical
+/// point) is what the protocol asks for: no warning, a note naming it. Only a compact steady
+/// top (its extent below `STRETCHED_EXTENT` rest extents) is warned about. (The warning came for
+/// every `steady` top, so the README's own `c = 2e-5` example warned wrongly.)
+#[test]
+fn a_stretched_steady_top_case_is_not_warned_about() {
+    let d = tmpdir("hyst-top");
+    let s = scene(&d);
+    let out = d.join("sw");
+    let o = out.to_str().unwrap();
+    let args = [
+        "sweep",
+        &s,
+        "--grid",
+        "ca=0.2:0.3:0.1",
+        "--grid",
+        "c=0,1e-4",
+        "--hysteresis",
+        "ca",
+        "--out",
+        o,
+        "--threads",
+        "1",
+    ];
+    let r = lamina(&[&args[..], &["--branch", "up"]].concat(), &d);
+    assert!(r.status.success(), "{}", text(&r));
+    // make up/ca=0.3,c=0 (a short run to t_max) read as a stretched steady state (5 l_rest)
+    let mp = out.join("up/ca=0.3,c=0/manifest.json");
+    let mut m = json(&mp);
+    m["outcome"] = "steady".into();
+    let l_rest = m["l_rest"].as_f64().unwrap();
+    m["last"]["l"] = (5.0 * l_rest).into();
+    std::fs::write(&mp, m.to_string()).unwrap();
+    let r = lamina(&[&args[..], &["--branch", "down"]].concat(), &d);
+    assert!(r.status.success(), "{}", text(&r));
+    let msg = text(&r);
+    assert!(!msg.contains("warning: the down-sweep's top case down/ca=0.3,c=0 "), "{msg}");
+    assert!(msg.contains("top case down/ca=0.3,c=0 starts from up/ca=0.3,c=0, a stretched steady state"), "{msg}");
+    assert!(msg.contains("warning: the down-sweep's top case down/ca=0.3,c=1e-4 "), "{msg}");
+    std::fs::remove_dir_all(&d).ok();
+}

@@ -59,7 +59,8 @@
 //!   again (`unbounded`, after a short run), and the next lower case starts from its bounded
 //!   state in turn; the chain goes on down to where the sheet retracts.
 //!   Pick a top KEY value past the critical point, so that this case ends stretched
-//!   (`unbounded`); a warning is printed when it ended `steady`. The down-sweep's cases therefore
+//!   (`unbounded`, or steady beyond [`STRETCHED_EXTENT`] rest extents: a stretched steady
+//!   state); a warning is printed when it ended otherwise (a compact steady state). The down-sweep's cases therefore
 //!   run one after another along KEY; chains for different values of the other keys run in
 //!   parallel. Scheduling units: each up case is one, each down chain is one (so a shard runs a
 //!   whole chain). `--branch up|down` runs one branch only (a SLURM recipe runs the up branch as
@@ -445,6 +446,21 @@ impl CaseState {
 }
 
 /// Read a run folder's state from its manifest and checkpoint.
+/// The extent along the extension axis, in rest extents, from which a steady top case of a
+/// hysteresis sweep counts as stretched (so that its down branch starts on the stretched
+/// branch). Compact steady states stay below about 2.6 `l_rest` (the paper's disc at its
+/// critical Ca: l = 5.13 with l_rest = 2), stretched ones lie above 5 `l_rest` (the Yeoh disc,
+/// c = 2e-5, Ca = 0.33: l = 14.3; README "Validation"); 4 lies between with room either side.
+/// Only the warning depends on it, never a result.
+pub const STRETCHED_EXTENT: f64 = 4.0;
+
+/// A finished case's final extent `l` and its rest extent `l_rest` (manifest `last.l`, `l_rest`).
+fn final_extent(dir: &Path) -> Option<(f64, f64)> {
+    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).ok()?).ok()?;
+    let (l, r) = (m["last"]["l"].as_f64()?, m["l_rest"].as_f64()?);
+    (l.is_finite() && r.is_finite() && r > 0.0).then_some((l, r))
+}
+
 pub fn case_state(dir: &Path) -> CaseState {
     let m: Option<serde_json::Value> =
         std::fs::read_to_string(dir.join("manifest.json")).ok().and_then(|s| serde_json::from_str(&s).ok());
@@ -880,7 +896,21 @@ fn run_cases(
             if let Some(dep) = c.init_from.as_deref().filter(|d| d.starts_with("up/")) {
                 if let CaseState::Finished(o) = case_state(&plan.dir.join(dep)) {
                     if o != "unbounded" {
-                        eprintln!("warning: the down-sweep's top case {} starts from {dep}, which ended `{o}`, not stretched (`unbounded`); choose a top value past the critical point", c.folder);
+                        let ext = final_extent(&plan.dir.join(dep));
+                        let at = ext.map(|(l, r)| format!(" at l = {l:.4} ({:.2} l_rest)", l / r)).unwrap_or_default();
+                        match ext {
+                            Some((l, r)) if o == "steady" && l >= STRETCHED_EXTENT * r => {
+                                if !quiet {
+                                    eprintln!("  the down-sweep's top case {} starts from {dep}, a stretched steady state{at}", c.folder);
+                                }
+                            }
+                            _ => eprintln!(
+                                "warning: the down-sweep's top case {} starts from {dep}, which ended `{o}`{at}, not stretched \
+                                 (`unbounded`, or steady beyond {STRETCHED_EXTENT} l_rest): the down branch may only repeat the up \
+                                 branch; choose a top value past the critical point",
+                                c.folder
+                            ),
+                        }
                     }
                 }
             }
