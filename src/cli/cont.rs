@@ -311,14 +311,14 @@ impl Work {
 fn check_steps(ds: f64, ds_max: f64, ds_min: f64, reach: f64) -> anyhow::Result<()> {
     for (name, v) in [("--ds", ds), ("--ds-max", ds_max)] {
         if !(v.is_finite() && v > 0.0) {
-            anyhow::bail!("{name} {v}: must be a finite positive number (an arclength step)");
+            anyhow::bail!("{name} {v:?}: must be a finite positive number (an arclength step)");
         }
     }
     if ds < ds_min {
         anyhow::bail!("--ds {ds:e}: below the smallest step the corrector halves down to ({ds_min:e})");
     }
     if ds > ds_max {
-        anyhow::bail!("--ds {ds} --ds-max {ds_max}: need ds <= ds_max");
+        anyhow::bail!("--ds {ds:?} --ds-max {ds_max:?}: need ds <= ds_max (raise --ds-max, or lower --ds)");
     }
     if ds_max > reach {
         anyhow::bail!(
