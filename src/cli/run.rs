@@ -51,6 +51,14 @@ pub struct Args {
 }
 
 /// `YYYYmmdd-HHMMSS` in UTC.
+/// The output folder of a command given no `--out`: `runs/<scene stem, or default><tag>-<UTC
+/// time>` (`tag`: `""` for `run`, `"-steady"` for `steady`).
+pub(super) fn default_out(scene: Option<&std::path::Path>, tag: &str) -> PathBuf {
+    let stem =
+        scene.and_then(|p| p.file_stem()).map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "default".into());
+    PathBuf::from("runs").join(format!("{stem}{tag}-{}", utc_stamp()))
+}
+
 pub(super) fn utc_stamp() -> String {
     let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
     let days = (secs / 86400) as i64;
@@ -87,18 +95,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         return Ok(());
     }
     let threads = super::init_threads(a.threads)?;
-    let out = match &a.out {
-        Some(o) => o.clone(),
-        None => {
-            let stem = a
-                .scene
-                .as_ref()
-                .and_then(|p| p.file_stem())
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_else(|| "default".into());
-            PathBuf::from("runs").join(format!("{stem}-{}", utc_stamp()))
-        }
-    };
+    let out = a.out.clone().unwrap_or_else(|| default_out(a.scene.as_deref(), ""));
     let interrupt = super::install_interrupt()?;
     let opts = RunOptions { out: out.clone(), resume: a.resume, force: a.force, interrupt: Some(interrupt) };
     if scene.output.checkpoint_every == 0.0 && !a.quiet {

@@ -82,18 +82,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         None => Scene::builtin(&a.set)?,
     };
     let threads = super::init_threads(a.threads)?;
-    let out = match &a.out {
-        Some(o) => o.clone(),
-        None => {
-            let stem = a
-                .scene
-                .as_ref()
-                .and_then(|p| p.file_stem())
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_else(|| "default".into());
-            PathBuf::from("runs").join(format!("{stem}-steady-{}", super::run::utc_stamp()))
-        }
-    };
+    let out = a.out.clone().unwrap_or_else(|| super::run::default_out(a.scene.as_deref(), "-steady"));
     let interrupt = super::install_interrupt()?;
     let wall = Instant::now();
     let mut p = prepare(scene)?;
