@@ -43,6 +43,14 @@ enum Command {
 }
 
 fn main() {
+    // A closed stdout (`lamina ... | head`) ends the process quietly, as it does any Unix
+    // filter, instead of a panic at the next print: Rust ignores SIGPIPE by default. A run
+    // stopped this way keeps what it wrote (manifest `running`, resumable from its checkpoint).
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE at start, before any thread exists
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     // an option that would do nothing is refused rather than ignored
     let no_fmm = match cli.command {

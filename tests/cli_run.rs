@@ -333,3 +333,22 @@ fn init_from_names_its_state_and_refuses_an_unfinished_run() {
     assert!(text(&o).contains("src: that run has not finished"), "{}", text(&o));
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// `lamina ... | head` (stdout closed before lamina writes): the process ends quietly, as a Unix
+/// filter does, instead of panicking with "failed printing to stdout: Broken pipe".
+#[cfg(unix)]
+#[test]
+fn a_closed_stdout_ends_quietly_without_a_panic() {
+    use std::os::unix::process::ExitStatusExt;
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_lamina"))
+        .args(["run", "--print-scene"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take()); // the reader goes away at once
+    let o = child.wait_with_output().unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!e.contains("panicked"), "{e}");
+    assert!(o.status.success() || o.status.signal() == Some(13), "{:?}: {e}", o.status);
+}

@@ -114,6 +114,7 @@ fn continue_refuses_step_sizes_that_are_not_finite_positive_and_ordered() {
         (&["--ds-max", "NaN"][..], "--ds-max NaN: must be a finite positive number"),
         (&["--ds", "1e-9"][..], "--ds 1e-9: below the smallest step"),
         (&["--ds", "0.5", "--ds-max", "0.1"][..], "need ds <= ds_max"),
+        (&["--ds", "1e300"][..], "--ds 1e300 --ds-max 0.3: need ds <= ds_max"),
     ] {
         let o = output_within(
             lamina()

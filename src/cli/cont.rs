@@ -308,17 +308,31 @@ impl Work {
 /// The arclength step options: finite, positive, `ds_min <= ds <= ds_max`, and `ds_max` no
 /// longer than the whole branch can be (`reach`: the larger of the parameter range and the
 /// largest RMS displacement before `stop.max_stretch` ends it).
+/// A number as a user typed it: plain in the usual range, exponent form for the very large or
+/// small (`1e300`, not 301 digits).
+fn short(v: f64) -> String {
+    if v != 0.0 && !(1e-4..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 fn check_steps(ds: f64, ds_max: f64, ds_min: f64, reach: f64) -> anyhow::Result<()> {
     for (name, v) in [("--ds", ds), ("--ds-max", ds_max)] {
         if !(v.is_finite() && v > 0.0) {
-            anyhow::bail!("{name} {v:?}: must be a finite positive number (an arclength step)");
+            anyhow::bail!("{name} {v}: must be a finite positive number (an arclength step)");
         }
     }
     if ds < ds_min {
         anyhow::bail!("--ds {ds:e}: below the smallest step the corrector halves down to ({ds_min:e})");
     }
     if ds > ds_max {
-        anyhow::bail!("--ds {ds:?} --ds-max {ds_max:?}: need ds <= ds_max (raise --ds-max, or lower --ds)");
+        anyhow::bail!(
+            "--ds {} --ds-max {}: need ds <= ds_max (raise --ds-max, or lower --ds)",
+            short(ds),
+            short(ds_max)
+        );
     }
     if ds_max > reach {
         anyhow::bail!(
