@@ -85,9 +85,10 @@
 //! ## Derived values
 //! `sheet.resolution` (the shape's default), `hydro.kappa` (`kappa_lmin / l_min`), `time.dt` (the
 //! paper's rule, capped for rk4) and `time.h_init` are derived from the rest mesh when not given
-//! ([`Scene::resolve`]). A written scene (`--print-scene`, a run folder's `scene.toml`) holds what
-//! the scene sets and the rules, the derived values only as comments ([`Scene::to_toml`]); the
-//! resolved values are in the manifest. Rerunning a written scene reproduces the run bitwise; with
+//! ([`Scene::resolve`]). A written scene (`--print-scene`, a run folder's `scene.toml`) holds every
+//! input value, defaults and rules included (pinned, so that a later lamina with other defaults
+//! reads the same scene; the shape's default `sheet.resolution` too), and the derived values only
+//! as comments ([`Scene::to_toml`]); the resolved values are in the manifest. Rerunning a written scene reproduces the run bitwise; with
 //! another `sheet.resolution` the derived values follow their rules. A derived value given beside
 //! its given rule must agree with it on the mesh, else the scene is refused
 //! ([`Scene::check_rules`]): `hydro.kappa` with `hydro.kappa_lmin`, and for rk4 `time.dt` with
@@ -151,8 +152,8 @@ pub struct Scene {
 }
 
 /// Bookkeeping of a [`Scene`]: the dotted keys its file and `--set` gave (whatever their value),
-/// and the keys [`Scene::resolve`] derived from the mesh. [`Scene::to_toml`] writes the given
-/// keys, and the derived ones only as comments, so that a written scene read back is the same
+/// and the keys [`Scene::resolve`] derived from the mesh. [`Scene::to_toml`] writes every input
+/// key, and the derived ones only as comments, so that a written scene read back is the same
 /// input; [`Scene::check_rules`] refuses a given derived value that contradicts its given rule.
 #[derive(Clone, Debug, Default)]
 pub struct Origin {
@@ -434,6 +435,16 @@ fn value_text(v: &toml::Value) -> String {
 }
 
 /// How [`Scene::resolve`] derives a key, for the comment beside it in a written scene.
+/// The derived key a rule key derives (`hydro.kappa_lmin` -> `hydro.kappa`; `time.dt_factor`,
+/// `time.dt_max` -> `time.dt`): where the derived key is given, its rule is not used.
+fn rule_of(key: &str) -> Option<&'static str> {
+    match key {
+        "hydro.kappa_lmin" => Some("hydro.kappa"),
+        "time.dt_factor" | "time.dt_max" => Some("time.dt"),
+        _ => None,
+    }
+}
+
 fn derivation(key: &str) -> &'static str {
     match key {
         "sheet.resolution" => "the shape's default",
@@ -714,11 +725,13 @@ impl Scene {
     }
 
     /// The scene as TOML text (for `--print-scene` and the run folder's `scene.toml`): every
-    /// key, those the scene sets ([`Scene::sets`]) as values and the others as comments with their
-    /// defaults; the values [`Scene::resolve`] derived from the mesh (`sheet.resolution`,
-    /// `hydro.kappa`, `time.dt`, `time.h_init`) only as comments naming their rule, so that the
-    /// text read back is the same input, and with another mesh the derived values follow their
-    /// rules. The resolved values are in the manifest (`manifest.json`, `scene`).
+    /// input key with its value, defaults included (marked `# default`, and the shape's default
+    /// `sheet.resolution`), so that a later lamina with other defaults reads the same scene; the
+    /// values [`Scene::resolve`] derived from the mesh (`hydro.kappa`, `time.dt`, `time.h_init`)
+    /// only as comments naming their rule, so that with another mesh they follow their rules;
+    /// and a default rule whose derived value is given (`hydro.kappa_lmin` beside a fixed
+    /// `hydro.kappa`) as a comment, since it is not used. Read back, the text is the same input.
+    /// The resolved values are in the manifest (`manifest.json`, `scene`).
     pub fn to_toml(&self) -> String {
         let (Ok(mine), Ok(default)) = (toml::Table::try_from(self), toml::Table::try_from(Scene::default())) else {
             return toml::to_string(self).unwrap_or_else(|e| format!("# cannot write scene as TOML: {e}\n"));
@@ -734,9 +747,10 @@ impl Scene {
             }
         }
         let mut out = String::from(
-            "# lamina scene. Uncommented: the keys this scene sets; commented: the defaults, and the values derived\n\
-             # from this mesh (read back, their rules derive them again, so another sheet.resolution gets its own;\n\
-             # a run records the resolved values in manifest.json). Every key is documented in src/scene.rs.\n",
+            "# lamina scene. Every input value, defaults included (marked `# default`: pinned, so this file means\n\
+             # the same to a later lamina); commented out: the values derived from this mesh (read back, their\n\
+             # rules derive them again, so another sheet.resolution gets its own; a run records the resolved\n\
+             # values in manifest.json), and rules a given value overrides. Keys are documented in src/scene.rs.\n",
         );
         for (sec, keys) in &mut sections {
             let table = if sec.is_empty() { Some(&mine) } else { mine.get(sec.as_str()).and_then(|v| v.as_table()) };
@@ -753,12 +767,21 @@ impl Scene {
                 let Some(v) = table.get(k) else { continue };
                 let key = if sec.is_empty() { k.clone() } else { format!("{sec}.{k}") };
                 let line = format!("{k} = {}", value_text(v));
-                if self.origin.derived.contains(&key) {
+                let is_default = at(&mine, &key) == at(&default, &key);
+                let unused_rule = rule_of(&key).filter(|d| {
+                    !self.origin.derived.contains(*d) && at(&mine, d).is_some() && !self.origin.given.contains(&key)
+                });
+                if key == "sheet.resolution" && self.origin.derived.contains(&key) {
+                    // the shape's default resolution, pinned like every other default
+                    out.push_str(&format!("{line}   # default for this shape\n"));
+                } else if self.origin.derived.contains(&key) {
                     out.push_str(&format!("# {line}   # derived: {}\n", derivation(&key)));
-                } else if self.origin.given.contains(&key) || at(&mine, &key) != at(&default, &key) {
-                    out.push_str(&format!("{line}\n"));
+                } else if let Some(d) = unused_rule.filter(|_| is_default) {
+                    out.push_str(&format!("# {line}   # unused: {d} is given\n"));
+                } else if is_default {
+                    out.push_str(&format!("{line}   # default\n"));
                 } else {
-                    out.push_str(&format!("# {line}\n"));
+                    out.push_str(&format!("{line}\n"));
                 }
             }
         }

@@ -168,7 +168,11 @@ fn no_scene_and_an_empty_scene_are_the_same_scene() {
     let b = lamina(&["run", "empty.toml", "--print-scene"], &d);
     assert!(a.status.success() && b.status.success(), "{}{}", text(&a), text(&b));
     assert_eq!(String::from_utf8_lossy(&a.stdout), String::from_utf8_lossy(&b.stdout));
-    assert!(String::from_utf8_lossy(&a.stdout).contains("# resolution = 20"), "{}", text(&a));
+    assert!(
+        String::from_utf8_lossy(&a.stdout).contains("\nresolution = 20   # default for this shape\n"),
+        "{}",
+        text(&a)
+    );
     std::fs::remove_dir_all(&d).ok();
 }
 

@@ -238,7 +238,25 @@ fn resolved_scene_round_trips_through_toml() {
     assert_eq!(back, s);
     assert_eq!(back.hydro.kappa, s.hydro.kappa);
     assert_eq!(back.trajectory_hash(), s.trajectory_hash());
-    assert!(text.contains("\nc = 2e-5\n") && text.contains("\natol = 1e-9\n"), "{text}");
+    assert!(text.contains("\nc = 2e-5\n") && text.contains("\natol = 1e-9   # default\n"), "{text}");
+    // every input value is pinned, defaults included, so a later default does not change the
+    // scene a file means; the derived ones are not
+    let table: toml::Table = text.parse().unwrap();
+    for (sec, key) in
+        [("stop", "t_max"), ("hydro", "kappa_lmin"), ("time", "dt_factor"), ("flow", "kind"), ("sheet", "resolution")]
+    {
+        assert!(table[sec].get(key).is_some(), "{sec}.{key} not pinned:\n{text}");
+    }
+    for (sec, key) in [("hydro", "kappa"), ("time", "dt"), ("time", "h_init")] {
+        assert!(table[sec].get(key).is_none(), "{sec}.{key} written as a value:\n{text}");
+    }
+    // a given kappa leaves its rule out (commented), so the file reads back without a conflict
+    let mut fixed = parse("[hydro]\nkappa = 30.0\n").unwrap();
+    fixed.resolve(0.05);
+    let t = fixed.to_toml();
+    assert!(t.contains("# kappa_lmin = 2.1842   # unused: hydro.kappa is given"), "{t}");
+    let again = parse(&t).unwrap();
+    again.check_rules(0.1).unwrap();
 }
 
 /// Issue 24 item 6: a written scene holds what the scene set and the rules, not the derived
