@@ -407,32 +407,34 @@ fn bench_does_not_truncate_its_output_on_bad_arguments() {
     std::fs::remove_dir_all(&d).ok();
 }
 
-/// Clean interruption: SIGTERM writes a checkpoint and an "interrupted" manifest and exits
-/// non-zero; the resumed run ends exactly where an uninterrupted one does.
-#[test]
-fn sigterm_checkpoints_and_the_run_resumes_bitwise() {
-    let d = tmpdir("sigterm");
-    std::fs::create_dir_all(&d).unwrap();
+/// A long rk4 run (`d/s.toml`, t_max = 1000, no checkpoints before the end) into `d/run`,
+/// returned once it has written a few rows.
+fn long_run_started(d: &Path) -> (std::process::Child, PathBuf) {
+    std::fs::create_dir_all(d).unwrap();
     let body = "kb = 0.0\n[sheet]\nresolution = 4\n[time]\nmethod = \"rk4\"\ndt = 2e-4\n[stop]\nt_max = 1000.0\nsteady_tol = 0.0\n[output]\nframes_every = 0.0\ncheckpoint_every = 0.0\n";
     std::fs::write(d.join("s.toml"), body).unwrap();
     let out = d.join("run");
     let child = Command::new(env!("CARGO_BIN_EXE_lamina"))
         .args(["run", "s.toml", "--out", out.to_str().unwrap(), "--threads", "1", "--quiet"])
-        .current_dir(&d)
+        .current_dir(d)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    // wait for a few rows
     let t0 = std::time::Instant::now();
-    loop {
-        let rows = std::fs::read_to_string(out.join("observables.csv")).map(|s| s.lines().count()).unwrap_or(0);
-        if rows > 3 {
-            break;
-        }
+    while std::fs::read_to_string(out.join("observables.csv")).map(|s| s.lines().count()).unwrap_or(0) <= 3 {
         assert!(t0.elapsed().as_secs() < 120, "the run did not start");
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
+    (child, out)
+}
+
+/// Clean interruption: SIGTERM writes a checkpoint and an "interrupted" manifest and exits
+/// non-zero; the resumed run ends exactly where an uninterrupted one does.
+#[test]
+fn sigterm_checkpoints_and_the_run_resumes_bitwise() {
+    let d = tmpdir("sigterm");
+    let (child, out) = long_run_started(&d);
     let st = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
     assert!(st.success());
     let o = child.wait_with_output().unwrap();
@@ -467,22 +469,7 @@ fn sigterm_checkpoints_and_the_run_resumes_bitwise() {
 #[test]
 fn a_duplicate_sigterm_still_stops_cleanly() {
     let d = tmpdir("sigterm2");
-    std::fs::create_dir_all(&d).unwrap();
-    let body = "kb = 0.0\n[sheet]\nresolution = 4\n[time]\nmethod = \"rk4\"\ndt = 2e-4\n[stop]\nt_max = 1000.0\nsteady_tol = 0.0\n[output]\nframes_every = 0.0\ncheckpoint_every = 0.0\n";
-    std::fs::write(d.join("s.toml"), body).unwrap();
-    let out = d.join("run");
-    let child = Command::new(env!("CARGO_BIN_EXE_lamina"))
-        .args(["run", "s.toml", "--out", out.to_str().unwrap(), "--threads", "1", "--quiet"])
-        .current_dir(&d)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let t0 = std::time::Instant::now();
-    while std::fs::read_to_string(out.join("observables.csv")).map(|s| s.lines().count()).unwrap_or(0) <= 3 {
-        assert!(t0.elapsed().as_secs() < 120, "the run did not start");
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    }
+    let (child, out) = long_run_started(&d);
     let pid = child.id().to_string();
     let st = Command::new("sh").args(["-c", &format!("kill -TERM {pid}; kill -TERM {pid}")]).status().unwrap();
     assert!(st.success());
