@@ -8,6 +8,9 @@ use lamina::scene::Scene;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+mod common;
+use common::Guard;
+
 fn tmpdir(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("lamina-rel-{}-{tag}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -575,28 +578,6 @@ fn wait_or_kill(child: Guard, secs: u64, what: &str) -> Output {
             panic!("{what}: still running after {secs} s (killed): {}", text(&o));
         }
         std::thread::sleep(std::time::Duration::from_millis(50));
-    }
-}
-
-/// A child process killed (and reaped) when the test ends early, so that a failing test
-/// leaves no long run behind.
-struct Guard(Option<std::process::Child>);
-
-impl Guard {
-    fn id(&self) -> u32 {
-        self.0.as_ref().unwrap().id()
-    }
-    fn take(mut self) -> std::process::Child {
-        self.0.take().unwrap()
-    }
-}
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        if let Some(c) = self.0.as_mut() {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
     }
 }
 

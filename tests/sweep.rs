@@ -3,6 +3,9 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+mod common;
+use common::Guard;
+
 fn lamina(args: &[&str], cwd: &Path) -> Output {
     lamina_env(args, cwd, &[])
 }
@@ -391,28 +394,6 @@ fn hysteresis_down_sweep_starts_from_its_neighbour_and_collect_tabulates_it() {
     let r = lamina(&["collect", d.join("nothing").to_str().unwrap()], &d);
     assert_eq!(r.status.code(), Some(1));
     std::fs::remove_dir_all(&d).ok();
-}
-
-/// A child process killed (and reaped) when the test ends early, so that a failing test
-/// leaves no long run behind.
-struct Guard(Option<std::process::Child>);
-
-impl Guard {
-    fn id(&self) -> u32 {
-        self.0.as_ref().unwrap().id()
-    }
-    fn take(mut self) -> std::process::Child {
-        self.0.take().unwrap()
-    }
-}
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        if let Some(c) = self.0.as_mut() {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
 }
 
 fn spawn(args: &[&str], cwd: &Path) -> Guard {
