@@ -9,18 +9,18 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use lamina_kernels::{KernelSpec, SourcesBuf, Vec3};
-use rand::{Rng, SeedableRng};
+use rand::{RngExt, SeedableRng};
 
 fn disc_points(n: usize, seed: u64) -> (Vec<Vec3>, Vec<Vec3>) {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut p = Vec::with_capacity(n);
     while p.len() < n {
-        let (x, y): (f64, f64) = (rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0));
+        let (x, y): (f64, f64) = (rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
         if x * x + y * y <= 1.0 {
-            p.push([x, y, rng.gen_range(-1e-3..1e-3)]);
+            p.push([x, y, rng.random_range(-1e-3..1e-3)]);
         }
     }
-    let f = (0..n).map(|_| [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)]).collect();
+    let f = (0..n).map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)]).collect();
     (p, f)
 }
 

@@ -5,7 +5,7 @@ use lamina::model::bending::{hinge_energy, hinge_forces, kb_from_bending_modulus
 use lamina::model::material::{tension, uniaxial_tension, ElementError, Law, Membrane};
 use lamina::model::mesh::{rotated, Mesh};
 use lamina::Vec3;
-use rand::{Rng, SeedableRng};
+use rand::{RngExt, SeedableRng};
 
 const LAWS: [Law; 4] = [Law::NeoHookean, Law::Yeoh { c: 1e-4 }, Law::Yeoh { c: 0.1 }, Law::Yeoh { c: 0.0 }];
 
@@ -21,9 +21,9 @@ fn deform(nodes: &[Vec3], seed: u64, noise: f64) -> Vec<Vec3> {
         .map(|p| {
             let (x, y) = (p[0], p[1]);
             [
-                1.6 * x + 0.3 * y + noise * r.gen_range(-1.0..1.0),
-                0.8 * y - 0.1 * x * x + noise * r.gen_range(-1.0..1.0),
-                0.3 * (x * x - y * y) + 0.2 * x + noise * r.gen_range(-1.0..1.0),
+                1.6 * x + 0.3 * y + noise * r.random_range(-1.0..1.0),
+                0.8 * y - 0.1 * x * x + noise * r.random_range(-1.0..1.0),
+                0.3 * (x * x - y * y) + 0.2 * x + noise * r.random_range(-1.0..1.0),
             ]
         })
         .collect()

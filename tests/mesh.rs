@@ -2,7 +2,7 @@
 
 use lamina::model::mesh::{closest_pair, rotated, tri_normal, Mesh, MeshError, Shape};
 use lamina::Vec3;
-use rand::{Rng, SeedableRng};
+use rand::{RngExt, SeedableRng};
 use std::collections::{HashMap, HashSet};
 use std::path::PathBuf;
 
@@ -196,10 +196,10 @@ fn hinges_follow_the_bending_convention() {
 fn l_min_agrees_with_brute_force() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
     for trial in 0..20 {
-        let n = rng.gen_range(2..400);
+        let n = rng.random_range(2..400);
         let flat = trial % 2 == 0;
         let pts: Vec<Vec3> = (0..n)
-            .map(|_| [rng.gen::<f64>() * 3.0, rng.gen::<f64>(), if flat { 0.0 } else { rng.gen::<f64>() * 0.1 }])
+            .map(|_| [rng.random::<f64>() * 3.0, rng.random::<f64>(), if flat { 0.0 } else { rng.random::<f64>() * 0.1 }])
             .collect();
         let mut best = f64::INFINITY;
         for i in 0..n {

@@ -5,7 +5,7 @@
 //! max error against the direct sum.
 use lamina_fmm::{rel_errors, Fmm, FmmOptions};
 use lamina_kernels::{KernelSpec, SourcesBuf, Vec3};
-use rand::{Rng, SeedableRng};
+use rand::{RngExt, SeedableRng};
 use std::time::Instant;
 
 fn main() {
@@ -19,13 +19,13 @@ fn main() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
     let src: Vec<Vec3> = (0..ns)
         .map(|_| loop {
-            let (x, y): (f64, f64) = (rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0));
+            let (x, y): (f64, f64) = (rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
             if x * x + y * y < 1.0 {
                 break [x, y, 0.0];
             }
         })
         .collect();
-    let f: Vec<Vec3> = (0..ns).map(|_| [0, 1, 2].map(|_| rng.gen_range(-1.0..1.0))).collect();
+    let f: Vec<Vec3> = (0..ns).map(|_| [0, 1, 2].map(|_| rng.random_range(-1.0..1.0))).collect();
     let tgt: Vec<Vec3> = (0..nt).map(|i| src[i * ns / nt]).map(|p| [p[0], p[1], 1e-3]).collect();
     let spec = KernelSpec::Brinkman { alpha, self_kappa: 50.0 };
     let mut fmm = Fmm::new(spec, FmmOptions { tol, order, ..Default::default() }).unwrap();

@@ -1,7 +1,7 @@
 //! Experiment: upward fit error against p, check-surface oversampling q - p, and the cut.
 use lamina_fmm::ops::*;
 use lamina_kernels::{Kernel, Oseen, SourcesBuf};
-use rand::{Rng, SeedableRng};
+use rand::{RngExt, SeedableRng};
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let r_eq: f64 = args.get(1).map(|s| s.parse().unwrap()).unwrap_or(R_INNER);
@@ -14,20 +14,20 @@ fn main() {
             let pts: Vec<[f64; 3]> = (0..n)
                 .map(|_| {
                     [
-                        rng.gen_range(-1.0..1.0),
-                        rng.gen_range(-1.0..1.0),
-                        rng.gen_range(-0.05..0.05) + rng.gen_range(-1.0..1.0) * 0.0,
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-0.05..0.05) + rng.random_range(-1.0..1.0) * 0.0,
                     ]
                 })
                 .collect();
             let f: Vec<[f64; 3]> = (0..n)
-                .map(|_| [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)])
+                .map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)])
                 .collect();
             // targets: faces of the cube |x|_inf = 2.95 (the closest M2L target points) and beyond
             let tg: Vec<[f64; 3]> = (0..400)
                 .map(|i| {
                     let s = 2.95 + 0.5 * (i % 4) as f64;
-                    let mut t = [rng.gen_range(-s..s), rng.gen_range(-s..s), rng.gen_range(-s..s)];
+                    let mut t = [rng.random_range(-s..s), rng.random_range(-s..s), rng.random_range(-s..s)];
                     t[i % 3] = if i % 2 == 0 { s } else { -s };
                     t
                 })

@@ -7,14 +7,14 @@
 //! `kernel,n,oneway_pairs_per_s,v0,v1,v2` (pairs: both directions counted, 2 n^2 per call), best
 //! of 5 interleaved trials of about 0.1 s each.
 use lamina_kernels::{mutual_variant, Kernel, KernelSpec, SourcesBuf, Vec3};
-use rand::{Rng, SeedableRng};
+use rand::{RngExt, SeedableRng};
 use std::time::Instant;
 
 fn run(spec: KernelSpec, n: usize) {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
     // two neighbouring leaves of a sheet: unit squares side by side, points near z = 0
     let mut pts = |dx: f64| -> Vec<Vec3> {
-        (0..n).map(|_| [rng.gen_range(0.0..1.0) + dx, rng.gen_range(0.0..1.0), rng.gen_range(-0.01..0.01)]).collect()
+        (0..n).map(|_| [rng.random_range(0.0..1.0) + dx, rng.random_range(0.0..1.0), rng.random_range(-0.01..0.01)]).collect()
     };
     let (pa, pb) = (pts(0.0), pts(1.0));
     let f: Vec<Vec3> = (0..n).map(|i| [(i as f64).sin(), (i as f64).cos(), 0.3]).collect();

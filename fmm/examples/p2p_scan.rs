@@ -5,7 +5,7 @@
 //! leaf-pass and total times of each as CSV.
 use lamina_fmm::{Fmm, FmmOptions};
 use lamina_kernels::{KernelSpec, Vec3};
-use rand::{Rng, SeedableRng};
+use rand::{RngExt, SeedableRng};
 
 fn main() {
     let a: Vec<String> = std::env::args().collect();
@@ -16,13 +16,13 @@ fn main() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let pts: Vec<Vec3> = (0..n)
         .map(|_| loop {
-            let (x, y): (f64, f64) = (rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0));
+            let (x, y): (f64, f64) = (rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
             if x * x + y * y < 1.0 {
                 break [x, y, 0.0];
             }
         })
         .collect();
-    let f: Vec<Vec3> = (0..n).map(|_| [0, 1, 2].map(|_| rng.gen_range(-1.0..1.0))).collect();
+    let f: Vec<Vec3> = (0..n).map(|_| [0, 1, 2].map(|_| rng.random_range(-1.0..1.0))).collect();
     println!(
         "n,p,leaf,leaves,p2p_pairs,leaf_oneway_s,leaf_twoway_s,total_oneway_s,total_twoway_s,leaf_ratio,total_ratio"
     );

@@ -1,6 +1,6 @@
 use lamina_fmm::{rel_errors, Fmm, FmmOptions};
 use lamina_kernels::{KernelSpec, SourcesBuf};
-use rand::{Rng, SeedableRng};
+use rand::{RngExt, SeedableRng};
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let n: usize = args.get(1).map(|s| s.parse().unwrap()).unwrap_or(5000);
@@ -21,11 +21,11 @@ fn main() {
     let pts: Vec<[f64; 3]> = (0..n)
         .map(|_| {
             if cube {
-                [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)]
+                [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)]
             } else {
                 loop {
-                    let x: f64 = rng.gen_range(-1.0..1.0);
-                    let y: f64 = rng.gen_range(-1.0..1.0);
+                    let x: f64 = rng.random_range(-1.0..1.0);
+                    let y: f64 = rng.random_range(-1.0..1.0);
                     if x * x + y * y < 1.0 {
                         break [x * sx, y / sx.sqrt(), 0.0];
                     }
@@ -34,7 +34,7 @@ fn main() {
         })
         .collect();
     let f: Vec<[f64; 3]> =
-        (0..n).map(|_| [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)]).collect();
+        (0..n).map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)]).collect();
     let mut fmm =
         Fmm::new(spec, FmmOptions { tol: 1e-6, order: Some(p), leaf_size: Some(leaf), ..Default::default() }).unwrap();
     let mut u = vec![[0.0; 3]; n];

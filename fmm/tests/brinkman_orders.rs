@@ -10,20 +10,20 @@
 
 use lamina_fmm::{rel_errors, Fmm, FmmOptions};
 use lamina_kernels::{KernelSpec, SourcesBuf, Vec3};
-use rand::{Rng, SeedableRng};
+use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 fn sheet(n: usize, seed: u64) -> (Vec<Vec3>, Vec<Vec3>) {
     let mut r = ChaCha8Rng::seed_from_u64(seed);
     let x: Vec<Vec3> = (0..n)
         .map(|_| loop {
-            let (x, y): (f64, f64) = (r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0));
+            let (x, y): (f64, f64) = (r.random_range(-1.0..1.0), r.random_range(-1.0..1.0));
             if x * x + y * y < 1.0 {
                 break [x, y, 0.05 * (6.0 * x).sin()];
             }
         })
         .collect();
-    let f = (0..n).map(|_| [0, 1, 2].map(|_| r.gen_range(-1.0..1.0))).collect();
+    let f = (0..n).map(|_| [0, 1, 2].map(|_| r.random_range(-1.0..1.0))).collect();
     (x, f)
 }
 

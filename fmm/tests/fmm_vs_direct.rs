@@ -4,7 +4,7 @@
 
 use lamina_fmm::{rel_errors, Fmm, FmmError, FmmOptions};
 use lamina_kernels::{KernelSpec, SourcesBuf, Vec3};
-use rand::{Rng, SeedableRng};
+use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 fn rng(seed: u64) -> ChaCha8Rng {
@@ -13,14 +13,14 @@ fn rng(seed: u64) -> ChaCha8Rng {
 
 fn forces(n: usize, seed: u64) -> Vec<Vec3> {
     let mut r = rng(seed);
-    (0..n).map(|_| [r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0)]).collect()
+    (0..n).map(|_| [r.random_range(-1.0..1.0), r.random_range(-1.0..1.0), r.random_range(-1.0..1.0)]).collect()
 }
 
 fn disc(n: usize, seed: u64) -> Vec<Vec3> {
     let mut r = rng(seed);
     (0..n)
         .map(|_| loop {
-            let (x, y): (f64, f64) = (r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0));
+            let (x, y): (f64, f64) = (r.random_range(-1.0..1.0), r.random_range(-1.0..1.0));
             if x * x + y * y < 1.0 {
                 break [x, y, 0.0];
             }
@@ -34,7 +34,7 @@ fn wrinkled(n: usize, seed: u64) -> Vec<Vec3> {
 
 fn cloud(n: usize, seed: u64) -> Vec<Vec3> {
     let mut r = rng(seed);
-    (0..n).map(|_| [r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0)]).collect()
+    (0..n).map(|_| [r.random_range(-1.0..1.0), r.random_range(-1.0..1.0), r.random_range(-1.0..1.0)]).collect()
 }
 
 fn clustered(n: usize, seed: u64) -> Vec<Vec3> {
@@ -44,7 +44,7 @@ fn clustered(n: usize, seed: u64) -> Vec<Vec3> {
         .map(|i| {
             let s = if i % 3 == 0 { 1e-3 } else { 0.5 };
             let c = if i % 3 == 0 { [0.3, 0.2, 0.1] } else { [0.0; 3] };
-            [0, 1, 2].map(|d| c[d] + s * (r.gen_range(-1.0f64..1.0).powi(3)))
+            [0, 1, 2].map(|d| c[d] + s * (r.random_range(-1.0f64..1.0).powi(3)))
         })
         .collect()
 }

@@ -2,19 +2,19 @@
 //! threaded: `cargo run --release -p lamina-kernels --example throughput -- [N]`.
 //! The criterion benches in `benches/kernels.rs` are the reference measurement.
 use lamina_kernels::*;
-use rand::{Rng, SeedableRng};
+use rand::{RngExt, SeedableRng};
 
 fn main() {
     let n: usize = std::env::args().nth(1).map(|s| s.parse().expect("N")).unwrap_or(10_000);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let mut p = Vec::new();
     while p.len() < n {
-        let (x, y): (f64, f64) = (rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0));
+        let (x, y): (f64, f64) = (rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
         if x * x + y * y <= 1.0 {
-            p.push([x, y, rng.gen_range(-1e-3..1e-3)]);
+            p.push([x, y, rng.random_range(-1e-3..1e-3)]);
         }
     }
-    let f: Vec<Vec3> = (0..n).map(|_| [rng.gen_range(-1.0..1.0), 0.5, 0.1]).collect();
+    let f: Vec<Vec3> = (0..n).map(|_| [rng.random_range(-1.0..1.0), 0.5, 0.1]).collect();
     let src = if std::env::var_os("UNSORTED").is_some() {
         SourcesBuf::from_aos(&p, &f)
     } else {

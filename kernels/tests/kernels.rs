@@ -2,7 +2,7 @@
 
 use lamina_kernels::series::{erf_over_s_series, exp_neg};
 use lamina_kernels::*;
-use rand::{Rng, SeedableRng};
+use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 fn rel_err(a: &Mat3, b: &Mat3) -> f64 {
@@ -19,7 +19,7 @@ fn rel_err(a: &Mat3, b: &Mat3) -> f64 {
 
 fn random_unit(rng: &mut ChaCha8Rng) -> Vec3 {
     loop {
-        let v: Vec3 = [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)];
+        let v: Vec3 = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
         let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
         if n > 0.1 && n < 1.0 {
             return [v[0] / n, v[1] / n, v[2] / n];
@@ -97,7 +97,7 @@ fn pde_residual<K: Kernel>(k: &K, x: Vec3, f: Vec3, alpha2: f64, mass: &dyn Fn(f
 fn oseen_solves_stokes() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     for _ in 0..20 {
-        let x = scale(random_unit(&mut rng), rng.gen_range(0.1..3.0));
+        let x = scale(random_unit(&mut rng), rng.random_range(0.1..3.0));
         let f = random_unit(&mut rng);
         let (res, div) = pde_residual(&Oseen, x, f, 0.0, &|_| 1.0, 0.0);
         assert!(res < 1e-7, "Oseen Stokes residual {res}");
@@ -150,7 +150,7 @@ fn symmetric_even_and_transposed() {
     ];
     for k in &kernels {
         for _ in 0..200 {
-            let x = scale(random_unit(&mut rng), 10f64.powf(rng.gen_range(-4.0..1.0)));
+            let x = scale(random_unit(&mut rng), 10f64.powf(rng.random_range(-4.0..1.0)));
             let g = k.tensor(x);
             let gm = k.tensor([-x[0], -x[1], -x[2]]);
             for i in 0..3 {
@@ -212,7 +212,7 @@ fn erf_series_matches_libm() {
 fn kappa_to_infinity_gives_oseen_and_far_field_radius_holds() {
     let mut rng = ChaCha8Rng::seed_from_u64(6);
     for _ in 0..50 {
-        let x = scale(random_unit(&mut rng), rng.gen_range(0.5..2.0));
+        let x = scale(random_unit(&mut rng), rng.random_range(0.5..2.0));
         let g = Regularized::new(1e4).tensor(x);
         assert!(rel_err(&g, &Oseen.tensor(x)) < 1e-15);
     }
@@ -238,7 +238,7 @@ fn brinkman_limits_and_switch() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     // alpha -> 0: Oseen, with first correction -4R/3 relative (physics.md).
     for _ in 0..20 {
-        let x = scale(random_unit(&mut rng), rng.gen_range(0.5..2.0));
+        let x = scale(random_unit(&mut rng), rng.random_range(0.5..2.0));
         let r = (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt();
         let alpha = 1e-7;
         let e = rel_err(&Brinkman::new(alpha, 1.0).tensor(x), &Oseen.tensor(x));
@@ -308,11 +308,11 @@ fn naive(k: &KernelSpec, t: &[Vec3], p: &[Vec3], f: &[Vec3]) -> Vec<Vec3> {
 fn cloud(n: usize, seed: u64) -> (Vec<Vec3>, Vec<Vec3>) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut p: Vec<Vec3> =
-        (0..n).map(|_| [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-0.1..0.1)]).collect();
+        (0..n).map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-0.1..0.1)]).collect();
     // near-coincident and exactly coincident pairs
     p[1] = [p[0][0] + 1e-9, p[0][1], p[0][2]];
     p[3] = p[2];
-    let f = (0..n).map(|_| [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)]).collect();
+    let f = (0..n).map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)]).collect();
     (p, f)
 }
 
@@ -383,14 +383,14 @@ fn regularized_mobility_matrix_is_positive_definite() {
     let mut rng = ChaCha8Rng::seed_from_u64(10);
     for trial in 0..4 {
         let n = 120;
-        let k = Regularized::new(rng.gen_range(5.0..60.0));
+        let k = Regularized::new(rng.random_range(5.0..60.0));
         let mut p: Vec<Vec3> =
-            (0..n).map(|_| [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-0.1..0.1)]).collect();
+            (0..n).map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-0.1..0.1)]).collect();
         // clusters of near-coincident points: separations 1e-2/kappa .. 1e-1/kappa
         for i in 0..12 {
             let base = p[i * 7];
             let d = random_unit(&mut rng);
-            let sep = rng.gen_range(0.01..0.1) / k.kappa;
+            let sep = rng.random_range(0.01..0.1) / k.kappa;
             p[i * 7 + 1] = [base[0] + sep * d[0], base[1] + sep * d[1], base[2] + sep * d[2]];
         }
         let mut m = nalgebra::DMatrix::<f64>::zeros(3 * n, 3 * n);
@@ -455,7 +455,7 @@ fn batched_special_pairs_match_scalar_formula() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let k = 25.0;
     let n = 331;
-    let p: Vec<Vec3> = (0..n).map(|_| scale(random_unit(&mut rng), rng.gen_range(0.0..0.4))).collect();
+    let p: Vec<Vec3> = (0..n).map(|_| scale(random_unit(&mut rng), rng.random_range(0.0..0.4))).collect();
     let f: Vec<Vec3> = (0..n).map(|_| random_unit(&mut rng)).collect();
     let spec = KernelSpec::Regularized { kappa: k };
     let reference = naive(&spec, &p, &p, &f);
@@ -496,7 +496,7 @@ fn morton_sorted_sources_give_the_same_sum() {
 fn mutual_sums_equal_two_one_way_sums() {
     let mut rng = ChaCha8Rng::seed_from_u64(91);
     let mut pts = |n: usize| -> Vec<Vec3> {
-        (0..n).map(|_| [rng.gen_range(-0.05..0.05), rng.gen_range(-0.05..0.05), rng.gen_range(-0.02..0.02)]).collect()
+        (0..n).map(|_| [rng.random_range(-0.05..0.05), rng.random_range(-0.05..0.05), rng.random_range(-0.02..0.02)]).collect()
     };
     let mut pa = pts(53);
     let mut pb = pts(300);
@@ -671,7 +671,7 @@ fn rsqrt14_newton_is_accurate() {
     let mut worst = 0.0f64;
     for _ in 0..125_000 {
         for v in x.iter_mut() {
-            *v = 10f64.powf(rng.gen_range(-320.0..308.0));
+            *v = 10f64.powf(rng.random_range(-320.0..308.0));
         }
         let y = inv_sqrt_fast_lanes(&x).unwrap();
         for (a, b) in x.iter().zip(&y) {
