@@ -20,7 +20,9 @@ fn disc_points(n: usize, seed: u64) -> (Vec<Vec3>, Vec<Vec3>) {
             p.push([x, y, rng.random_range(-1e-3..1e-3)]);
         }
     }
-    let f = (0..n).map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)]).collect();
+    let f = (0..n)
+        .map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)])
+        .collect();
     (p, f)
 }
 

@@ -199,7 +199,9 @@ fn l_min_agrees_with_brute_force() {
         let n = rng.random_range(2..400);
         let flat = trial % 2 == 0;
         let pts: Vec<Vec3> = (0..n)
-            .map(|_| [rng.random::<f64>() * 3.0, rng.random::<f64>(), if flat { 0.0 } else { rng.random::<f64>() * 0.1 }])
+            .map(|_| {
+                [rng.random::<f64>() * 3.0, rng.random::<f64>(), if flat { 0.0 } else { rng.random::<f64>() * 0.1 }]
+            })
             .collect();
         let mut best = f64::INFINITY;
         for i in 0..n {

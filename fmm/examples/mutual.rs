@@ -14,7 +14,9 @@ fn run(spec: KernelSpec, n: usize) {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
     // two neighbouring leaves of a sheet: unit squares side by side, points near z = 0
     let mut pts = |dx: f64| -> Vec<Vec3> {
-        (0..n).map(|_| [rng.random_range(0.0..1.0) + dx, rng.random_range(0.0..1.0), rng.random_range(-0.01..0.01)]).collect()
+        (0..n)
+            .map(|_| [rng.random_range(0.0..1.0) + dx, rng.random_range(0.0..1.0), rng.random_range(-0.01..0.01)])
+            .collect()
     };
     let (pa, pb) = (pts(0.0), pts(1.0));
     let f: Vec<Vec3> = (0..n).map(|i| [(i as f64).sin(), (i as f64).cos(), 0.3]).collect();

@@ -4,10 +4,12 @@ use rand::{RngExt, SeedableRng};
 fn main() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let n = 200;
-    let pts: Vec<[f64; 3]> =
-        (0..n).map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)]).collect();
-    let f: Vec<[f64; 3]> =
-        (0..n).map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)]).collect();
+    let pts: Vec<[f64; 3]> = (0..n)
+        .map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)])
+        .collect();
+    let f: Vec<[f64; 3]> = (0..n)
+        .map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)])
+        .collect();
     let src = SourcesBuf::from_aos(&pts, &f);
     let tg: Vec<[f64; 3]> = (0..50).map(|i| [3.0 + 0.05 * i as f64, 1.0, -0.5]).collect();
     let mut exact = vec![[0.0; 3]; tg.len()];

@@ -33,8 +33,9 @@ fn main() {
             }
         })
         .collect();
-    let f: Vec<[f64; 3]> =
-        (0..n).map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)]).collect();
+    let f: Vec<[f64; 3]> = (0..n)
+        .map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)])
+        .collect();
     let mut fmm =
         Fmm::new(spec, FmmOptions { tol: 1e-6, order: Some(p), leaf_size: Some(leaf), ..Default::default() }).unwrap();
     let mut u = vec![[0.0; 3]; n];

@@ -307,12 +307,15 @@ fn naive(k: &KernelSpec, t: &[Vec3], p: &[Vec3], f: &[Vec3]) -> Vec<Vec3> {
 
 fn cloud(n: usize, seed: u64) -> (Vec<Vec3>, Vec<Vec3>) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut p: Vec<Vec3> =
-        (0..n).map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-0.1..0.1)]).collect();
+    let mut p: Vec<Vec3> = (0..n)
+        .map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-0.1..0.1)])
+        .collect();
     // near-coincident and exactly coincident pairs
     p[1] = [p[0][0] + 1e-9, p[0][1], p[0][2]];
     p[3] = p[2];
-    let f = (0..n).map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)]).collect();
+    let f = (0..n)
+        .map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)])
+        .collect();
     (p, f)
 }
 
@@ -384,8 +387,9 @@ fn regularized_mobility_matrix_is_positive_definite() {
     for trial in 0..4 {
         let n = 120;
         let k = Regularized::new(rng.random_range(5.0..60.0));
-        let mut p: Vec<Vec3> =
-            (0..n).map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-0.1..0.1)]).collect();
+        let mut p: Vec<Vec3> = (0..n)
+            .map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-0.1..0.1)])
+            .collect();
         // clusters of near-coincident points: separations 1e-2/kappa .. 1e-1/kappa
         for i in 0..12 {
             let base = p[i * 7];
@@ -496,7 +500,9 @@ fn morton_sorted_sources_give_the_same_sum() {
 fn mutual_sums_equal_two_one_way_sums() {
     let mut rng = ChaCha8Rng::seed_from_u64(91);
     let mut pts = |n: usize| -> Vec<Vec3> {
-        (0..n).map(|_| [rng.random_range(-0.05..0.05), rng.random_range(-0.05..0.05), rng.random_range(-0.02..0.02)]).collect()
+        (0..n)
+            .map(|_| [rng.random_range(-0.05..0.05), rng.random_range(-0.05..0.05), rng.random_range(-0.02..0.02)])
+            .collect()
     };
     let mut pa = pts(53);
     let mut pb = pts(300);
