@@ -123,12 +123,12 @@ pub struct OpKey {
 /// A fingerprint of the numerical set-up the operators depend on besides the key.
 fn fingerprint() -> Vec<u8> {
     let mut b = Vec::new();
-    for v in [crate::ops::R_INNER, crate::ops::R_OUTER] {
+    for v in [crate::setup::R_INNER, crate::setup::R_OUTER] {
         b.extend(v.to_bits().to_le_bytes());
     }
-    b.extend((crate::ops::SVD_TASKS as u32).to_le_bytes());
-    b.push(crate::ops::simd_ok() as u8);
-    b.push(crate::ops::avx512_ok() as u8);
+    b.extend((crate::setup::SVD_TASKS as u32).to_le_bytes());
+    b.push(crate::setup::simd_ok() as u8);
+    b.push(crate::setup::avx512_ok() as u8);
     b.push(cfg!(target_endian = "little") as u8);
     b.extend(std::env::consts::ARCH.as_bytes());
     b
@@ -147,7 +147,7 @@ impl OpKey {
         }
         b.extend((self.p as u64).to_le_bytes());
         b.extend(self.h.to_bits().to_le_bytes());
-        b.extend(crate::ops::rcond(self.p).to_bits().to_le_bytes());
+        b.extend(crate::setup::rcond(self.p).to_bits().to_le_bytes());
         b.extend(fingerprint());
         b
     }

@@ -34,6 +34,7 @@ pub mod cache;
 pub mod engine;
 pub mod fftm2l;
 pub mod ops;
+pub mod setup;
 pub mod tree;
 
 pub use cache::DiskCache;

@@ -29,26 +29,10 @@ use rayon::prelude::*;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
 
-pub const R_INNER: f64 = 1.05;
-pub const R_OUTER: f64 = 2.95;
-/// Tasks of the SVDs (fixed, see [`pinv`]).
-pub const SVD_TASKS: usize = 2;
+pub use crate::setup::{avx512_ok, rcond, simd_ok, R_INNER, R_OUTER, SVD_TASKS};
+
 /// Vectors per blocked product in [`Pinv::apply_batch`].
 pub const BATCH: usize = 64;
-/// Relative singular-value cut of the pseudo-inverses, by surface order (measured with
-/// `examples/fitexp.rs` and whole-FMM runs against the direct sum, `validation/fmm/`): keeping
-/// more singular values lets the equivalent density oscillate between the check points, which
-/// costs accuracy at low order, while at high order the cut itself is the error floor.
-/// p <= 10: 1e-9; p 11, 12: 1e-12; p >= 13: 1e-14 (20k disc points, leaf 200: p 10 1.9e-8 with
-/// 1e-9 against 1.1e-7 with 1e-14; p 14 2.1e-11 with 1e-14 against 9.0e-10 with 1e-9).
-pub fn rcond(p: usize) -> f64 {
-    match p {
-        0..=10 => 1e-9,
-        11..=12 => 1e-12,
-        _ => 1e-14,
-    }
-}
-
 /// Points of the surface of the cube `[-1, 1]^3` with `p` points per edge, in a fixed order.
 pub fn unit_surface(p: usize) -> Vec<Vec3> {
     if p < 2 {
@@ -158,32 +142,6 @@ impl Dense {
     /// `Y (+)= s A X` for a batch of vectors ([`gemm_batched`]).
     pub fn apply_batch(&self, x: &[f64], s: f64, y: &mut [f64], add: bool) {
         gemm_batched(&self.a, self.rows, self.cols, x, s, y, add)
-    }
-}
-
-/// AVX-512F + FMA available (checked once).
-pub fn avx512_ok() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        static OK: OnceLock<bool> = OnceLock::new();
-        *OK.get_or_init(|| is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("fma"))
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
-
-/// AVX2 + FMA available (checked once).
-pub fn simd_ok() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        static OK: OnceLock<bool> = OnceLock::new();
-        *OK.get_or_init(|| is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"))
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
     }
 }
 

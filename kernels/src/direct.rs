@@ -809,6 +809,7 @@ fn mutual_rows<P: PairKernel, Q: InvSqrt, const R: usize>(
 }
 
 /// The previous (unblocked, one row) two-way loop, kept for the comparison bench only.
+#[cfg(feature = "bench-variants")]
 #[inline(always)]
 #[allow(clippy::needless_range_loop)]
 fn mutual_old_generic<P: PairKernel>(p: &P, a: &Sources<'_>, b: &Sources<'_>, out_a: &mut [Vec3], out_b: &mut [Vec3]) {
@@ -926,8 +927,10 @@ pub(crate) fn mutual_pairs<P: PairKernel>(
 }
 
 /// Comparison bench only: variant 0 the previous unblocked one-row two-way loop, 1 the blocked
-/// loop with one row, 2 with two rows (dispatched like [`mutual_pairs`]).
-#[doc(hidden)]
+/// loop with one row, 2 with two rows (dispatched like [`mutual_pairs`]). Not part of the API:
+/// only with the `bench-variants` feature (`cargo run --release -p lamina-fmm --example mutual
+/// --features bench-variants`).
+#[cfg(feature = "bench-variants")]
 pub fn mutual_variant(
     spec: crate::KernelSpec,
     variant: usize,
