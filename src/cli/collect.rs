@@ -190,9 +190,15 @@ fn read_continuation(dir: &Path, rel: String, m: &serde_json::Value) -> Result<C
         })?
         .to_string();
     let p = dir.join("branch.csv");
-    let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
-    let mut lines = text.lines();
-    let header: Vec<String> = lines.next().unwrap_or("").split(',').map(|s| s.trim().to_string()).collect();
+    // The csv crate (RFC 4180: quoted fields, CRLF), so that a branch.csv saved back by a
+    // spreadsheet still reads; empty cells are NaN.
+    let mut rd = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .flexible(true)
+        .from_path(&p)
+        .with_context(|| format!("reading {}", p.display()))?;
+    let header: Vec<String> =
+        rd.headers().with_context(|| format!("reading {}", p.display()))?.iter().map(str::to_string).collect();
     if header.len() < 5 || header[..5] != ["param", "l", "lx", "ly", "lz"] {
         bail!("{}: the header must start param,l,lx,ly,lz, got {}", p.display(), header.join(","));
     }
@@ -200,24 +206,19 @@ fn read_continuation(dir: &Path, rel: String, m: &serde_json::Value) -> Result<C
         bail!("{}: no `unstable` column", p.display());
     }
     let mut rows = Vec::new();
-    for (i, l) in lines.enumerate() {
-        if l.trim().is_empty() {
+    for rec in rd.records() {
+        let rec = rec.with_context(|| format!("reading {}", p.display()))?;
+        let line = rec.position().map_or(0, |q| q.line());
+        if rec.iter().all(str::is_empty) {
             continue;
         }
-        let vals: Vec<f64> = l
-            .split(',')
-            .map(|s| {
-                let s = s.trim();
-                if s.is_empty() {
-                    Ok(f64::NAN)
-                } else {
-                    s.parse::<f64>()
-                }
-            })
+        let vals: Vec<f64> = rec
+            .iter()
+            .map(|s| if s.is_empty() { Ok(f64::NAN) } else { s.parse::<f64>() })
             .collect::<Result<_, _>>()
-            .map_err(|e| anyhow::anyhow!("{} line {}: {e}", p.display(), i + 2))?;
+            .map_err(|e| anyhow::anyhow!("{} line {line}: {e}", p.display()))?;
         if vals.len() != header.len() {
-            bail!("{} line {}: {} values for {} columns", p.display(), i + 2, vals.len(), header.len());
+            bail!("{} line {line}: {} values for {} columns", p.display(), vals.len(), header.len());
         }
         rows.push(vals);
     }

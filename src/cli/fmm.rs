@@ -59,7 +59,8 @@ pub struct CacheArgs {
 }
 
 /// The operator cache folder the command line uses: `flag`, else `$LAMINA_FMM_CACHE`, else
-/// `$XDG_CACHE_HOME/lamina/fmm`, else `$HOME/.cache/lamina/fmm`; `off` disables it. An empty
+/// the platform's cache folder + `lamina/fmm` (Linux: `$XDG_CACHE_HOME/lamina/fmm`, else
+/// `$HOME/.cache/lamina/fmm`; macOS: `~/Library/Caches/lamina/fmm`); `off` disables it. An empty
 /// `--fmm-cache ""` is refused (it would put the sets in the current folder); an empty variable
 /// counts as unset, as usual.
 pub fn resolve_cache(flag: Option<&str>) -> Result<Option<DiskCache>> {
@@ -78,9 +79,10 @@ pub fn resolve_cache(flag: Option<&str>) -> Result<Option<DiskCache>> {
         let s = c.to_string_lossy().to_ascii_lowercase();
         return Ok(if s == "off" || s == "none" { None } else { Some(DiskCache::new(c)) });
     }
-    let base =
-        env("XDG_CACHE_HOME").map(PathBuf::from).or_else(|| env("HOME").map(|h| PathBuf::from(h).join(".cache")));
-    Ok(base.map(|b| DiskCache::new(b.join("lamina").join("fmm"))))
+    // the platform's cache folder (the dirs crate): on Linux `$XDG_CACHE_HOME` when it is an
+    // absolute path, else `$HOME/.cache`; on macOS `~/Library/Caches`; on Windows the local
+    // application data folder
+    Ok(dirs::cache_dir().map(|b| DiskCache::new(b.join("lamina").join("fmm"))))
 }
 
 /// Check before computing that operator sets can be written to the cache folder: create it and
