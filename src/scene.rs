@@ -352,11 +352,13 @@ pub struct OutputSpec {
     pub every: f64,
     pub frames_every: f64,
     pub checkpoint_every: f64,
+    /// The frames' encoding: `zlib` (compressed binary, the default) or `ascii`.
+    pub vtk_format: crate::io::vtk::VtkFormat,
 }
 
 impl Default for OutputSpec {
     fn default() -> Self {
-        OutputSpec { every: 0.05, frames_every: 0.5, checkpoint_every: 1.0 }
+        OutputSpec { every: 0.05, frames_every: 0.5, checkpoint_every: 1.0, vtk_format: Default::default() }
     }
 }
 

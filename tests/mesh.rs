@@ -370,10 +370,11 @@ fn writes_vtp() {
     let m = Mesh::disc(3).unwrap();
     let p = dir.join("d.vtp");
     m.write_vtp(&p).unwrap();
-    let s = std::fs::read_to_string(&p).unwrap();
+    let s = String::from_utf8_lossy(&std::fs::read(&p).unwrap()).into_owned();
     assert!(s.contains(&format!("NumberOfPoints=\"{}\"", m.nodes.len())));
     assert!(s.contains(&format!("NumberOfPolys=\"{}\"", m.tris.len())));
     assert!(s.contains("Name=\"connectivity\"") && s.contains("Name=\"offsets\""));
+    assert!(s.contains("compressor=\"vtkZLibDataCompressor\""));
     assert!(s.trim_end().ends_with("</VTKFile>"));
     // Generic writer by extension; unknown extension is an error.
     m.write(&dir.join("d.obj")).unwrap();

@@ -279,8 +279,8 @@ fn disc_at_low_ca_reaches_a_steady_state_longer_than_at_rest() {
     assert_eq!(ck.frames.len(), 2);
     let pvd = std::fs::read_to_string(out.join("sheet.pvd")).unwrap();
     assert!(pvd.contains("frames/frame_00000.vtp") && pvd.contains("frames/frame_00001.vtp"));
-    let vtp = std::fs::read_to_string(out.join("frames/frame_00001.vtp")).unwrap();
-    for name in ["velocity", "force", "stretch1", "stretch2", "connectivity"] {
+    let vtp = String::from_utf8_lossy(&std::fs::read(out.join("frames/frame_00001.vtp")).unwrap()).into_owned();
+    for name in ["velocity", "force", "stretch1", "stretch2", "connectivity", "normal", "mean_curvature", "tension1"] {
         assert!(vtp.contains(&format!("Name=\"{name}\"")), "{name}");
     }
     std::fs::remove_dir_all(&out).ok();

@@ -4,7 +4,7 @@
 //! checks a checkpoint passes before it is trusted (it may have been edited by hand); and the
 //! exclusive lock ([`FolderLock`]) a writer holds on its folder for as long as it writes it.
 
-use crate::io::vtk::{pvd_xml, Array, PolyData};
+use crate::io::vtk::{pvd_xml, Array, PolyData, VtkFormat};
 use crate::model::mesh::Mesh;
 use crate::model::observables::Observables;
 use crate::scene::{fnv1a, Scene};
@@ -364,31 +364,47 @@ pub fn prepare_folder(dir: &Path, resume: bool, force: bool) -> Result<(), Folde
     Ok(())
 }
 
-/// Write one simulation frame: positions, the node `velocity` and `force`, and per triangle the
-/// principal stretches `stretch1`, `stretch2` and their product `area_ratio` (ASCII `.vtp`).
-pub fn write_vtp(
+/// Write one frame of state `x` of `sys` (its forces are those of the last evaluation at `x`)
+/// in `format`: positions; per node `velocity` `v` and `force` (on the fluid), and the surface
+/// fields of [`crate::model::fields`] (`normal`, `mean_curvature`, `bending_energy_density`,
+/// `tension1`, `tension2`); per triangle the principal stretches `stretch1 >= stretch2`, their
+/// product `area_ratio` and the principal tensions `tension1 >= tension2`.
+pub fn write_frame(
     path: &Path,
+    sys: &crate::model::system::System,
     x: &[Vec3],
-    tris: &[[usize; 3]],
     v: &[Vec3],
-    f: &[Vec3],
-    stretch: &[[f64; 2]],
+    format: VtkFormat,
 ) -> Result<(), FolderError> {
+    let tris = sys.membrane.tris();
+    let stretch = sys.membrane.stretches(x);
+    let fields =
+        crate::model::fields::surface_fields(x, tris, sys.bending.hinges(), sys.k_b, sys.membrane.law(), &stretch);
     let s1: Vec<f64> = stretch.iter().map(|s| s[0]).collect();
     let s2: Vec<f64> = stretch.iter().map(|s| s[1]).collect();
     let area: Vec<f64> = stretch.iter().map(|s| s[0] * s[1]).collect();
     let pd = PolyData {
         points: x,
         tris,
-        point_data: vec![Array::vec3("velocity", v), Array::vec3("force", f)],
+        point_data: vec![
+            Array::vec3("velocity", v),
+            Array::vec3("force", sys.force()),
+            Array::vec3("normal", &fields.normal),
+            Array::scalar("mean_curvature", &fields.mean_curvature),
+            Array::scalar("bending_energy_density", &fields.bending_energy_density),
+            Array::scalar("tension1", &fields.tension1),
+            Array::scalar("tension2", &fields.tension2),
+        ],
         cell_data: vec![
             Array::scalar("stretch1", &s1),
             Array::scalar("stretch2", &s2),
             Array::scalar("area_ratio", &area),
+            Array::scalar("tension1", &fields.tri_tension1),
+            Array::scalar("tension2", &fields.tri_tension2),
         ],
     };
     pd.check().map_err(|msg| FolderError::Folder { path: path.to_path_buf(), msg })?;
-    write_atomic(path, pd.to_xml().as_bytes())
+    write_atomic(path, &pd.to_bytes(format))
 }
 
 /// Write the ParaView collection for the given frames.

@@ -71,7 +71,7 @@ impl Mesh {
         write_file(path, s.as_bytes())
     }
 
-    /// Write VTK XML PolyData (ASCII) of the rest mesh, with per-triangle `area` and
+    /// Write VTK XML PolyData (zlib-compressed binary, [`crate::io::vtk`]) of the rest mesh, with per-triangle `area` and
     /// `min_angle_deg` and per-node `boundary` (1 on the free edge).
     pub fn write_vtp(&self, path: &Path) -> Result<(), MeshError> {
         let mut boundary = vec![0u8; self.nodes.len()];
@@ -93,7 +93,7 @@ impl Mesh {
             point_data: vec![Array::flag("boundary", &boundary)],
             cell_data: vec![Array::scalar("area", &area), Array::scalar("min_angle_deg", &min_angle)],
         };
-        write_file(path, pd.to_xml().as_bytes())
+        write_file(path, &pd.to_bytes(crate::io::vtk::VtkFormat::Zlib))
     }
 
     /// Write by extension: `.vtp`, `.obj` or `.msh`.

@@ -9,11 +9,13 @@
 //! * [`flow`]: imposed flows (planar, biaxial, uniaxial extension; simple shear).
 //! * [`mobility`]: the hydrodynamic operator, direct or FMM, behind one trait.
 //! * [`system`]: the right-hand side and its errors.
+//! * [`fields`]: per-node output fields (normals, mean curvature, bending energy density, tensions).
 //! * [`observables`]: per-state measurements (extent, energies, symmetry measures).
 //! * [`dual`]: forward-mode dual numbers (exact element force derivatives).
 
 pub mod bending;
 pub mod dual;
+pub mod fields;
 pub mod flow;
 pub mod material;
 pub mod mesh;

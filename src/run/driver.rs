@@ -90,7 +90,7 @@ use crate::integrate::rosenbrock::{Rosenbrock, SheetImplicit, ROS34PW2};
 pub use crate::io::folder::Outcome;
 use crate::io::folder::{
     io_err, mesh_hash, prepare_folder, read_checkpoint, read_observables, validate_checkpoint, write_atomic,
-    write_json, write_pvd, write_vtp, Checkpoint, FolderError, FolderLock, Manifest, CHECKPOINT_FORMAT,
+    write_frame, write_json, write_pvd, Checkpoint, FolderError, FolderLock, Manifest, CHECKPOINT_FORMAT,
 };
 use crate::limits::{available_memory, check_memory};
 use crate::model::mesh::Mesh;
@@ -866,6 +866,7 @@ pub fn run_scene_with(
             Ok(o)
         };
     // Frame files are numbered in order of writing (a frame at the time of the last one replaces it).
+    let vtk_format = scene.output.vtk_format;
     let mut frame =
         |sys: &System, x: &[Vec3], v: &[Vec3], t: f64, frames: &mut Vec<(f64, String)>| -> Result<(), RunError> {
             // the number after the last listed frame's (which is its index unless frames were
@@ -881,8 +882,7 @@ pub fn run_scene_with(
                 }
                 _ => format!("frames/frame_{:05}.vtp", next_number(frames).max(frames.len())),
             };
-            let stretch = sys.membrane.stretches(x);
-            write_vtp(&dir.join(&name), x, &mesh.tris, v, sys.force(), &stretch)?;
+            write_frame(&dir.join(&name), sys, x, v, vtk_format)?;
             frames.push((t, name));
             Ok(write_pvd(&dir.join("sheet.pvd"), frames)?)
         };

@@ -10,7 +10,7 @@
 //! the bending; `alpha` the mobility).
 
 use crate::io::folder::{
-    mesh_hash, prepare_folder, write_atomic, write_json, write_pvd, write_vtp, Checkpoint, FolderLock,
+    mesh_hash, prepare_folder, write_atomic, write_frame, write_json, write_pvd, Checkpoint, FolderLock,
     CHECKPOINT_FORMAT,
 };
 use crate::model::bending::{kb_from_bending_modulus, Bending};
@@ -376,8 +376,7 @@ impl Folder {
             v.iter_mut().for_each(|q| *q = [f64::NAN; 3]);
         }
         let name = format!("frames/frame_{:05}.vtp", self.frames.len());
-        let stretch = p.sys.membrane.stretches(x);
-        write_vtp(&self.dir.join(&name), x, &p.mesh.tris, &v, p.sys.force(), &stretch)?;
+        write_frame(&self.dir.join(&name), &p.sys, x, &v, p.scene.output.vtk_format)?;
         self.frames.push((t, name));
         Ok(write_pvd(&self.dir.join("sheet.pvd"), &self.frames)?)
     }
