@@ -17,11 +17,13 @@
 //! * [`io`]: VTK output, the run folder (manifest, checkpoint), mesh files, `.npy`, SVG plots.
 //! * [`scene`]: TOML scenes with documented defaults.
 //! * [`limits`]: memory checks before large work.
+//! * [`provenance`]: version, commit, command line, host and times for every manifest.
 
 pub mod integrate;
 pub mod io;
 pub mod limits;
 pub mod model;
+pub mod provenance;
 pub mod run;
 pub mod scene;
 pub mod solve;

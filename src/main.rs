@@ -2,7 +2,7 @@
 
 mod cli;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 #[derive(Parser)]
 #[command(
@@ -51,7 +51,10 @@ fn main() {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
-    let cli = Cli::parse();
+    lamina::provenance::mark_start();
+    // `lamina --version`: the version, the commit it was built from and this machine's SIMD level
+    let version: &'static str = Box::leak(lamina::provenance::version_text().into_boxed_str());
+    let cli = Cli::from_arg_matches(&Cli::command().version(version).get_matches()).unwrap_or_else(|e| e.exit());
     // an option that would do nothing is refused rather than ignored
     let no_fmm = match cli.command {
         Command::Mesh(_) => Some("mesh"),

@@ -752,8 +752,10 @@ impl Scene {
             "# lamina scene. Every input value, defaults included (marked `# default`: pinned, so this file means\n\
              # the same to a later lamina); commented out: the values derived from this mesh (read back, their\n\
              # rules derive them again, so another sheet.resolution gets its own; a run records the resolved\n\
-             # values in manifest.json), and rules a given value overrides. Keys are documented in src/scene.rs.\n",
+             # values in manifest.json), and rules a given value overrides. Every key: `lamina scene keys`\n\
+             # (docs/scene-keys.md).\n",
         );
+        out.push_str(&format!("# written by {}\n", crate::provenance::header_line()));
         for (sec, keys) in &mut sections {
             let table = if sec.is_empty() { Some(&mine) } else { mine.get(sec.as_str()).and_then(|v| v.as_table()) };
             let Some(table) = table else { continue };

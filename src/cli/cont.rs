@@ -547,6 +547,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
                 "version": env!("CARGO_PKG_VERSION"),
                 "command": "continue",
                 "status": status,
+                "provenance": lamina::provenance::Provenance::capture(status != "running"),
                 "param": a.param,
                 "from": from,
                 "to": a.to,

@@ -99,6 +99,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             "scene": p.scene,
             "scene_hash": p.scene.trajectory_hash(),
             "threads": threads,
+            "provenance": lamina::provenance::Provenance::capture(false),
         }),
     )?;
     let x0 = p.x0.clone();
@@ -250,6 +251,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         "version": env!("CARGO_PKG_VERSION"),
         "command": "steady",
         "status": if sig == 0 { "finished" } else { "interrupted" },
+        "provenance": lamina::provenance::Provenance::capture(true),
         "outcome": outcome,
         "message": message,
         "scene": p.scene,

@@ -161,6 +161,10 @@ pub struct SweepFile {
     pub grid: Vec<GridAxis>,
     pub hysteresis: Option<String>,
     pub cases: Vec<CaseSpec>,
+    /// The invocation that wrote the file last (`lamina::provenance`; `threads` is each case's
+    /// `--threads`); not compared by [`SweepFile::extends`]. Absent in files of earlier versions.
+    #[serde(default)]
+    pub provenance: Option<lamina::provenance::Provenance>,
 }
 
 impl SweepFile {
@@ -667,6 +671,7 @@ pub fn main(a: Args) -> Result<()> {
         grid: axes.clone(),
         hysteresis: a.hysteresis.clone(),
         cases: plan.cases.clone(),
+        provenance: None,
     };
     let sweep_json = dir.join("sweep.json");
     let check_recorded = || -> Result<()> {
@@ -760,11 +765,20 @@ pub fn main(a: Args) -> Result<()> {
     })?;
     check_recorded()?;
     refuse_stale_dependents(&plan)?;
-    let text = serde_json::to_string_pretty(&file)?;
-    write_atomic(&sweep_json, &text)?;
+    let mut file = file;
+    let provenance = |ended: bool| {
+        let mut p = lamina::provenance::Provenance::capture(ended);
+        p.threads = threads;
+        Some(p)
+    };
+    file.provenance = provenance(false);
+    write_atomic(&sweep_json, &serde_json::to_string_pretty(&file)?)?;
     let exe = std::env::current_exe().context("cannot find the lamina executable to run the cases")?;
     let interrupt = super::install_interrupt()?;
-    run_cases(&plan, &selected, &exe, a.jobs, threads, a.quiet, &interrupt)
+    let result = run_cases(&plan, &selected, &exe, a.jobs, threads, a.quiet, &interrupt);
+    file.provenance = provenance(true);
+    write_atomic(&sweep_json, &serde_json::to_string_pretty(&file)?)?;
+    result
 }
 
 /// What happened to one selected case in this invocation.

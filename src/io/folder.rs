@@ -208,6 +208,10 @@ pub struct Manifest {
     /// The implicit stepper's work (`time.method = "imex"`), of this invocation.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub implicit: Option<crate::integrate::rosenbrock::ImplicitWork>,
+    /// Version, commit, command line, host, threads, start and end of the invocation that
+    /// wrote this manifest ([`crate::provenance`]; absent in manifests of earlier versions).
+    #[serde(default)]
+    pub provenance: Option<crate::provenance::Provenance>,
 }
 
 /// The checkpoint (`checkpoint.json`).

@@ -231,13 +231,15 @@ impl PolyData<'_> {
                 s.push_str("</DataArray>\n");
             }
         };
+        s.push_str("<?xml version=\"1.0\"?>\n");
+        let _ = writeln!(s, "<!-- written by {} -->", crate::provenance::header_line());
         if zlib {
             s.push_str(
-                "<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\" \
+                "<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\" \
                  header_type=\"UInt64\" compressor=\"vtkZLibDataCompressor\">\n<PolyData>\n",
             );
         } else {
-            s.push_str("<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"0.1\" byte_order=\"LittleEndian\">\n<PolyData>\n");
+            s.push_str("<VTKFile type=\"PolyData\" version=\"0.1\" byte_order=\"LittleEndian\">\n<PolyData>\n");
         }
         let _ = writeln!(
             s,

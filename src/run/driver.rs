@@ -758,6 +758,7 @@ pub fn run_scene_with(
         last: prev_manifest.as_ref().and_then(|m| m.last.clone()),
         invariant_start: Vec::new(),
         implicit: None,
+        provenance: Some(crate::provenance::Provenance::capture(false)),
     };
     let wall_before = manifest.wall_time_total_s;
     write_json(&man_path, &manifest)?;
@@ -1150,6 +1151,7 @@ pub fn run_scene_with(
                     dir.display()
                 );
                 message = manifest.message.clone();
+                manifest.provenance = Some(crate::provenance::Provenance::capture(true));
             }
             write_json(&man_path, &manifest)?;
             progress(Progress::Checkpoint(&last));
@@ -1267,6 +1269,7 @@ pub fn run_scene_with(
     manifest.implicit = sim.stepper.implicit_work();
     manifest.wall_time_s = wall_s;
     manifest.wall_time_total_s = wall_before + wall_s;
+    manifest.provenance = Some(crate::provenance::Provenance::capture(true));
     write_json(&man_path, &manifest)?;
     Ok(RunSummary {
         outcome,

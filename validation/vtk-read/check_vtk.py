@@ -65,7 +65,7 @@ def main():
     if not fs:
         raise SystemExit(f"{run}: no frames in sheet.pvd")
     for k, f in enumerate(fs):
-        head = f.read_bytes()[:400].decode("latin-1")
+        head = f.read_bytes()[:2000].decode("latin-1")
         pd = read(f)
         npts = int(head.split('NumberOfPoints="')[1].split('"')[0])
         ntri = int(head.split('NumberOfPolys="')[1].split('"')[0])
