@@ -1038,7 +1038,8 @@ fn follow(
         let l = extent(&s.x, axis);
         if !quiet {
             eprintln!(
-                "  {}{param} = {:.6}  l = {l:.5}  newton {nit}  gmres {gm}  ds {ds:.3e}  unstable {}{}  eigs {}",
+                "  point {:>3}  {}{param} = {:.6}  l = {l:.5}  newton {nit}  gmres {gm}  ds {ds:.3e}  unstable {}{}  eigs {}",
+                out.n + 1,
                 if branch > 0 { format!("[branch {branch}] ") } else { String::new() },
                 s.p,
                 u.map_or("?".to_string(), |u| u.to_string()),

@@ -5,6 +5,7 @@ pub mod cont;
 pub mod eval;
 pub mod fmm;
 pub mod mesh;
+pub mod progress;
 pub mod run;
 pub mod steady;
 pub mod sweep;

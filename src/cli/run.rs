@@ -15,7 +15,6 @@
 use anyhow::Context;
 use lamina::run::driver::{run_scene, Outcome, Progress, RunOptions};
 use lamina::scene::Scene;
-use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -91,58 +90,45 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         );
     }
 
-    let tty = std::io::stderr().is_terminal() && !a.quiet;
     let quiet = a.quiet;
-    let bar = if tty {
-        let b = indicatif::ProgressBar::new(1000);
-        b.set_style(
-            indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {msg}")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-                .progress_chars("=> "),
-        );
-        Some(b)
-    } else {
-        None
-    };
+    // progress towards the stop that will come: t_max, or the steady-state residual test
+    // (super::progress: fraction, ETA)
+    let steady_tol = scene.stop.steady_tol;
+    let mut display = super::progress::Display::new(quiet);
     let start = Instant::now();
     let mut t_max = 1.0;
     let mut t0 = 0.0;
+    let mut r0: f64 = 0.0;
+    let mut state = String::new();
     let mut on_progress = |p: Progress<'_>| match p {
         Progress::Start { t0: s, t_max: tm, n_nodes, describe } => {
             t_max = tm;
             t0 = s;
-            if !quiet {
-                super::eprint_line(
-                    bar.as_ref(),
-                    &format!(
-                        "lamina run: {} nodes, {describe}, {threads} threads, t = {s} .. {tm}, output in {}",
-                        n_nodes,
-                        out.display()
-                    ),
-                );
-            }
+            display.line(&format!(
+                "lamina run: {} nodes, {describe}, {threads} threads, t = {s} .. {tm}, output in {}",
+                n_nodes,
+                out.display()
+            ));
         }
         Progress::Row(o) => {
-            if let Some(b) = &bar {
-                let frac = ((o.t - t0) / (t_max - t0).max(1e-300)).clamp(0.0, 1.0);
-                b.set_position((frac * 1000.0) as u64);
-                b.set_message(format!("t {:.3}  l {:.4}  resid {:.1e}", o.t, o.l, o.resid));
-            }
+            let f_t = (o.t - t0) / (t_max - t0).max(1e-300);
+            r0 = r0.max(o.resid);
+            let f_r = super::progress::log_fraction(r0, o.resid, steady_tol);
+            let towards = match f_r {
+                Some(f) if f > f_t => format!("steady at resid {steady_tol:.0e}"),
+                _ => format!("t_max {t_max}"),
+            };
+            display.set(Some(f_t.max(f_r.unwrap_or(0.0))), "");
+            state = format!("towards {towards}{}", display.eta().map(|e| format!(", {e}")).unwrap_or_default());
+            let msg = format!("t {:.3}/{t_max}  l {:.4}  resid {:.1e}  {state}", o.t, o.l, o.resid);
+            display.set(None, &msg);
         }
-        Progress::Warning(w) => {
-            if !quiet {
-                super::eprint_line(bar.as_ref(), &format!("warning: {w}"));
-            }
-        }
-        Progress::Note(n) => {
-            if !quiet {
-                eprintln!("note: {n}");
-            }
-        }
+        Progress::Warning(w) => display.line(&format!("warning: {w}")),
+        Progress::Note(n) => display.line(&format!("note: {n}")),
         Progress::Checkpoint(o) => {
-            if bar.is_none() && !quiet {
+            if !display.has_bar() && !quiet {
                 eprintln!(
-                    "[{:>7.1} s] t = {:.3}  l = {:.5}  area = {:.4}  resid = {:.3e}  steps {}",
+                    "[{:>7.1} s] t = {:.3}  l = {:.5}  area = {:.4}  resid = {:.3e}  steps {}  ({state})",
                     start.elapsed().as_secs_f64(),
                     o.t,
                     o.l,
@@ -153,10 +139,9 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             }
         }
     };
-    let summary = run_scene(scene, &opts, &mut on_progress)?;
-    if let Some(b) = &bar {
-        b.finish_and_clear();
-    }
+    let summary = run_scene(scene, &opts, &mut on_progress);
+    display.finish();
+    let summary = summary?;
     let dir = summary.out.display();
     println!(
         "outcome: {} ({})\n  t = {:.4}, l = {:.5}, steps {} ({} rejected), wall time {:.1} s\n  outputs in {dir}/: observables.csv, sheet.pvd (ParaView), manifest.json, checkpoint.json",

@@ -150,21 +150,27 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         std::fs::File::create(&npath).with_context(|| format!("{}: cannot create", npath.display()))?,
     );
     writeln!(ncsv, "{}", NewtonRecord::CSV_HEADER)?;
-    let quiet = a.quiet;
     let mut io_err: Option<std::io::Error> = None;
+    // progress: a line per Newton step, and on a terminal a bar (the residual's way down to tol)
+    let mut display = super::progress::Display::new(a.quiet);
+    let mut r0: f64 = 0.0;
     let mut on_iter = |r: &NewtonRecord| {
         if let Err(e) = writeln!(ncsv, "{}", r.csv_row()).and_then(|_| ncsv.flush()) {
             io_err.get_or_insert(e);
         }
-        if !quiet {
-            eprintln!(
-                "  step {:>3}  residual {:.3e}  gmres {:>4}  dt {:.2e}  l {:.5}",
-                r.iter, r.residual, r.gmres_iters, r.dt, r.l
-            );
-        }
+        r0 = r0.max(r.residual);
+        display.set(
+            super::progress::log_fraction(r0, r.residual, tol),
+            &format!("Newton step {}  residual {:.2e} -> {tol:.0e}", r.iter, r.residual),
+        );
+        display.line(&format!(
+            "  step {:>3}  residual {:.3e}  gmres {:>4}  dt {:.2e}  l {:.5}",
+            r.iter, r.residual, r.gmres_iters, r.dt, r.l
+        ));
     };
     let phase = p.phase;
     let res = solve_steady(&mut p.sys, &x0, phase, &opts, &mut on_iter);
+    display.finish();
     ncsv.flush()?;
     if let Some(e) = io_err {
         return Err(e).with_context(|| format!("{}: writing", npath.display()));

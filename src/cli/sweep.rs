@@ -827,15 +827,18 @@ fn run_cases(
         }
     }
     let total = selected.len();
+    // progress: a line per event, and on a terminal a bar (cases done) with the counts
+    let mut display = super::progress::Display::new(quiet);
+    let mut failed = 0usize;
     if !quiet {
-        eprintln!(
+        display.line(&format!(
             "lamina sweep: {} cases selected of {} ({} already finished), {} at a time x {threads} threads, in {}",
             total,
             plan.cases.len(),
             total - pending.len(),
             jobs,
             plan.dir.display()
-        );
+        ));
     }
     let mut running: Vec<(usize, Child, Instant)> = Vec::new();
     let mut done = total - pending.len();
@@ -846,10 +849,10 @@ fn run_cases(
         if sig != 0 && forwarded == 0 {
             forwarded = sig;
             if !quiet {
-                eprintln!(
+                display.line(&format!(
                     "lamina sweep: signal {sig}: stopping the {} running case(s) after their current step (each writes a checkpoint); run the same command again to continue",
                     running.len()
-                );
+                ));
             }
             for (_, child, _) in &running {
                 forward(child, sig);
@@ -894,7 +897,7 @@ fn run_cases(
             pending.retain(|&p| p != k);
             if !quiet {
                 if let Fate::NotRun(m) = &f {
-                    eprintln!("not run: {}: {m}", plan.cases[k].folder);
+                    display.line(&format!("not run: {}: {m}", plan.cases[k].folder));
                 }
             }
             fate.insert(k, f);
@@ -915,15 +918,15 @@ fn run_cases(
                         match ext {
                             Some((l, r)) if o == "steady" && l >= STRETCHED_EXTENT * r => {
                                 if !quiet {
-                                    eprintln!("  the down-sweep's top case {} starts from {dep}, a stretched steady state{at}", c.folder);
+                                    display.line(&format!("  the down-sweep's top case {} starts from {dep}, a stretched steady state{at}", c.folder));
                                 }
                             }
-                            _ => eprintln!(
+                            _ => display.line(&format!(
                                 "warning: the down-sweep's top case {} starts from {dep}, which ended `{o}`{at}, not stretched \
                                  (`unbounded`, or steady beyond {STRETCHED_EXTENT} l_rest): the down branch may only repeat the up \
                                  branch; choose a top value past the critical point",
                                 c.folder
-                            ),
+                            )),
                         }
                     }
                 }
@@ -931,19 +934,25 @@ fn run_cases(
             match spawn_case(plan, c, exe, threads, resume) {
                 Ok(child) => {
                     if !quiet {
-                        eprintln!("start {}{}", c.folder, if resume { " (resuming from its checkpoint)" } else { "" });
+                        display.line(&format!(
+                            "start {}{}",
+                            c.folder,
+                            if resume { " (resuming from its checkpoint)" } else { "" }
+                        ));
                     }
                     if !quiet && c.init_from.is_some() {
                         let from = plan.case_sets(c).into_iter().find(|s| s.starts_with("init.from="));
                         if let Some(f) = from.filter(|f| f.contains(BOUNDED_FILE)) {
-                            eprintln!(
+                            display.line(&format!(
                                 "  {} starts from {}: its upper neighbour ran past stop.max_stretch, so from its last state within it",
                                 c.folder,
                                 &f["init.from=".len()..]
-                            );
+                            ));
                         }
                     }
                     running.push((k, child, Instant::now()));
+                    display
+                        .set(None, &format!("{done}/{total} cases done, {} running, {failed} failed", running.len()));
                     pending.retain(|&p| p != k);
                     started += 1;
                 }
@@ -990,19 +999,33 @@ fn run_cases(
                                 cdir.join("sweep.log").display()
                             )),
                         };
+                        if matches!(&f, Fate::Error(_)) || matches!(&f, Fate::Ran(o) if o == "failed") {
+                            failed += 1;
+                        }
                         if !quiet {
                             let l = read_last_l(&cdir).map(|l| format!(", l = {l:.4}")).unwrap_or_default();
+                            let counts = format!("[{done}/{total}, {} running, {failed} failed]", running.len());
                             match &f {
-                                Fate::Ran(o) => eprintln!(
-                                    "[{done}/{total}] {}: {o}{l} ({:.1} s)",
+                                Fate::Ran(o) => display.line(&format!(
+                                    "{counts} {}: {o}{l} ({:.1} s){}",
                                     c.folder,
-                                    t0.elapsed().as_secs_f64()
-                                ),
-                                Fate::Error(m) => eprintln!("[{done}/{total}] {}: error: {m}", c.folder),
-                                Fate::Interrupted(m) => eprintln!("[{done}/{total}] {}: {m}", c.folder),
+                                    t0.elapsed().as_secs_f64(),
+                                    // a failed run's reason, from its manifest
+                                    if o == "failed" {
+                                        failure_message(&cdir).map(|m| format!(": {m}")).unwrap_or_default()
+                                    } else {
+                                        String::new()
+                                    }
+                                )),
+                                Fate::Error(m) => display.line(&format!("{counts} {}: error: {m}", c.folder)),
+                                Fate::Interrupted(m) => display.line(&format!("{counts} {}: {m}", c.folder)),
                                 _ => {}
                             }
                         }
+                        display.set(
+                            Some(done as f64 / total.max(1) as f64),
+                            &format!("{done}/{total} cases done, {} running, {failed} failed", running.len()),
+                        );
                         fate.insert(k, f);
                     }
                     Ok(None) => i += 1,
@@ -1022,6 +1045,7 @@ fn run_cases(
             }
         }
     }
+    display.finish();
     // summary
     let mut counts: std::collections::BTreeMap<String, usize> = std::collections::BTreeMap::new();
     let mut bad = Vec::new();
@@ -1035,7 +1059,11 @@ fn run_cases(
         };
         *counts.entry(key).or_default() += 1;
         match f {
-            Fate::Ran(o) | Fate::Skipped(o) if o == "failed" => bad.push(format!("{}: failed", plan.cases[*k].folder)),
+            Fate::Ran(o) | Fate::Skipped(o) if o == "failed" => bad.push(format!(
+                "{}: failed{}",
+                plan.cases[*k].folder,
+                failure_message(&plan.case_dir(&plan.cases[*k])).map(|m| format!(": {m}")).unwrap_or_default()
+            )),
             Fate::Error(m) | Fate::NotRun(m) => bad.push(format!("{}: {m}", plan.cases[*k].folder)),
             _ => {}
         }
@@ -1044,15 +1072,21 @@ fn run_cases(
     let summary = if summary.is_empty() { "no case selected".to_string() } else { summary.join(", ") };
     println!("sweep {}: {summary}", plan.dir.display());
     if forwarded != 0 {
-        eprintln!(
+        display.line(&format!(
             "lamina sweep: interrupted by signal {forwarded}; every case folder is resumable: run the same command again to continue"
-        );
+        ));
         std::process::exit(128 + forwarded as i32);
     }
     if !bad.is_empty() {
         bail!("{} of {} cases did not finish cleanly:\n  {}", bad.len(), total, bad.join("\n  "));
     }
     Ok(())
+}
+
+/// The `message` of a case's manifest (why a failed run failed).
+fn failure_message(dir: &Path) -> Option<String> {
+    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).ok()?).ok()?;
+    m["message"].as_str().map(|s| s.to_string())
 }
 
 fn read_last_l(dir: &Path) -> Option<f64> {
