@@ -1,4 +1,5 @@
-//! `lamina bench fmm`: FMM against the direct sum, time per evaluation and measured error.
+//! `lamina bench fmm`: FMM against the direct sum, time per evaluation and measured error;
+//! `lamina bench vtk`: the size and write time of a frame, zlib against ascii ([`vtk`]).
 //!
 //! * `lamina bench fmm` (sweep): for each N and tolerance, points on the unit disc (z = 0),
 //!   random forces; times the FMM (first evaluation = tree + operators; then the best of
@@ -15,29 +16,47 @@
 //!   smallest p whose worst error is at most half the tolerance.
 
 use anyhow::{bail, Context, Result};
+use lamina::io::csv::num;
 use lamina_fmm::{rel_errors, Fmm, FmmOptions};
 use lamina_kernels::{KernelSpec, SourcesBuf, Vec3};
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
 
-/// Arguments of `lamina bench`.
+pub mod vtk;
+
+/// Arguments of `lamina bench`: the benchmark.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// What to benchmark (only `fmm`).
-    #[arg(default_value = "fmm")]
-    pub what: String,
+    #[command(subcommand)]
+    pub what: Bench,
+}
+
+/// The benchmarks.
+#[derive(clap::Subcommand, Debug)]
+pub enum Bench {
+    /// FMM against the direct sum: time per evaluation and error, CSV + crossover + SVG plot.
+    Fmm(FmmArgs),
+    /// VTK frames: size and write time of the zlib and ascii encodings, CSV.
+    Vtk(vtk::VtkArgs),
+}
+
+/// Arguments of `lamina bench fmm`.
+#[derive(clap::Args, Debug)]
+pub struct FmmArgs {
     /// Point counts (comma separated).
-    #[arg(long, value_delimiter = ',', default_values_t = vec![1000usize, 3000, 10000, 30000, 100000, 1000000])]
+    #[arg(long, value_delimiter = ',', default_value = "1000,3000,10000,30000,100000,1000000")]
     pub sizes: Vec<usize>,
     /// Requested tolerances (comma separated).
-    #[arg(long, value_delimiter = ',', default_values_t = vec![1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10])]
+    #[arg(long, value_delimiter = ',', default_value = "1e-3,1e-4,1e-5,1e-6,1e-7,1e-8,1e-9,1e-10")]
     pub tols: Vec<f64>,
     /// Kernel: oseen, regularized (kappa from --kappa) or brinkman (--alpha, --kappa).
     #[arg(long, default_value = "oseen")]
     pub kernel: String,
+    /// Regularization parameter of the regularized kernel (and the Brinkman self term).
     #[arg(long, default_value_t = 50.0)]
     pub kappa: f64,
+    /// Brinkman screening parameter.
     #[arg(long, default_value_t = 2.0)]
     pub alpha: f64,
     /// Above this N the direct sum runs on `--check` targets only (time extrapolated).
@@ -55,7 +74,7 @@ pub struct Args {
     /// Output CSV (written as OUT.partial and renamed when complete, so an existing file is
     /// replaced only by a finished benchmark). The published results are written by naming
     /// their file here.
-    #[arg(long, default_value = "runs/bench-fmm.csv")]
+    #[arg(short = 'o', long, default_value = "runs/bench-fmm.csv")]
     pub out: PathBuf,
     /// Output plot (SVG) of run time against measured error (default: --out with .svg).
     #[arg(long)]
@@ -67,7 +86,7 @@ pub struct Args {
     #[arg(long)]
     pub calibrate: bool,
     /// Orders tried in calibration mode.
-    #[arg(long, value_delimiter = ',', default_values_t = vec![5usize, 6, 7, 8, 9, 10, 11, 12, 13, 14])]
+    #[arg(long, value_delimiter = ',', default_value = "5,6,7,8,9,10,11,12,13,14")]
     pub orders: Vec<usize>,
     /// Points per set in calibration mode.
     #[arg(long, default_value_t = 3000)]
@@ -76,7 +95,7 @@ pub struct Args {
     #[arg(long, default_value_t = 48)]
     pub calib_leaf: usize,
     /// Kernels in calibration mode (comma separated: oseen, regularized, brinkman).
-    #[arg(long, value_delimiter = ',', default_values_t = vec!["oseen".to_string(), "regularized".to_string(), "brinkman".to_string()])]
+    #[arg(long, value_delimiter = ',', default_value = "oseen,regularized,brinkman")]
     pub calib_kernels: Vec<String>,
     /// Random seed.
     #[arg(long, default_value_t = 1)]
@@ -167,7 +186,7 @@ pub fn point_sets(n: usize, seed: u64) -> Vec<(String, Vec<Vec3>)> {
     sets
 }
 
-pub fn kernel_of(a: &Args) -> Result<KernelSpec> {
+pub fn kernel_of(a: &FmmArgs) -> Result<KernelSpec> {
     let k = match a.kernel.as_str() {
         "oseen" => KernelSpec::Oseen,
         "regularized" => KernelSpec::Regularized { kappa: a.kappa },
@@ -211,10 +230,7 @@ fn machine() -> String {
 }
 
 /// Check every argument before any file is opened.
-fn validate(a: &Args) -> Result<()> {
-    if a.what != "fmm" {
-        bail!("lamina bench: unknown benchmark {:?} (available: fmm)", a.what);
-    }
+fn validate(a: &FmmArgs) -> Result<()> {
     kernel_of(a)?;
     if a.calibrate {
         if a.calib_n == 0 {
@@ -282,6 +298,13 @@ impl Staged {
 }
 
 pub fn main(a: Args) -> Result<()> {
+    match a.what {
+        Bench::Fmm(a) => fmm_main(a),
+        Bench::Vtk(a) => vtk::main(a),
+    }
+}
+
+fn fmm_main(a: FmmArgs) -> Result<()> {
     validate(&a)?;
     super::init_threads(a.threads)?;
     if let Some(dir) = a.out.parent() {
@@ -295,7 +318,7 @@ pub fn main(a: Args) -> Result<()> {
     sweep(&a)
 }
 
-fn calibrate(a: &Args) -> Result<()> {
+fn calibrate(a: &FmmArgs) -> Result<()> {
     let (staged, mut w) = Staged::create(&a.out)?;
     writeln!(w, "kernel,points,n,order,leaf,rel_l2,rel_max,t_eval_s")?;
     let kernels = [
@@ -321,7 +344,15 @@ fn calibrate(a: &Args) -> Result<()> {
                 let mut u = vec![[0.0; 3]; pts.len()];
                 let st = fmm.evaluate(pts, &f, &mut u)?;
                 let (l2, mx) = rel_errors(&u, &d);
-                writeln!(w, "{kname},{name},{},{p},{},{l2:.3e},{mx:.3e},{:.4}", pts.len(), a.calib_leaf, st.t_total)?;
+                writeln!(
+                    w,
+                    "{kname},{name},{},{p},{},{},{},{}",
+                    pts.len(),
+                    a.calib_leaf,
+                    num(l2),
+                    num(mx),
+                    num(st.t_total)
+                )?;
                 eprintln!("{kname:16} {name:18} n {:6} p {p:2}: relL2 {l2:.2e} max {mx:.2e}", pts.len());
                 w.flush()?;
             }
@@ -405,7 +436,7 @@ pub fn crossover_text(c: &Crossover, largest_n: Option<usize>) -> String {
     }
 }
 
-fn sweep(a: &Args) -> Result<()> {
+fn sweep(a: &FmmArgs) -> Result<()> {
     let k = kernel_of(a)?;
     let mach = machine();
     let mut rows: Vec<Row> = Vec::new();
@@ -440,10 +471,10 @@ fn sweep(a: &Args) -> Result<()> {
         let r = Row { imp: "direct".into(), n, tol: 0.0, t_eval: td_full, l2: 0.0, direct_only: false };
         writeln!(
             w,
-            "direct,{},disc,{n},,,,{:.5},{:.5},0,0,{},{},{mach}",
+            "direct,{},disc,{n},,,,{},{},0,0,{},{},{mach}",
             a.kernel,
-            td_full,
-            td_full,
+            num(td_full),
+            num(td_full),
             idx.len(),
             estimated as u8
         )?;
@@ -479,10 +510,15 @@ fn sweep(a: &Args) -> Result<()> {
             );
             writeln!(
                 w,
-                "lamina_fmm,{},disc,{n},{tol:e},{},{},{t_first:.5},{best:.5},{l2:.3e},{mx:.3e},{},{},{mach}",
+                "lamina_fmm,{},disc,{n},{},{},{},{},{},{},{},{},{},{mach}",
                 a.kernel,
+                num(tol),
                 fmm.order(),
                 fmm.leaf_size(),
+                num(t_first),
+                num(best),
+                num(l2),
+                num(mx),
                 idx.len(),
                 estimated as u8
             )?;
@@ -506,7 +542,8 @@ fn sweep(a: &Args) -> Result<()> {
         let opt = |v: Option<usize>| v.map(|c| c.to_string()).unwrap_or_default();
         writeln!(
             cw,
-            "{tol:e},{},{},{}",
+            "{},{},{},{}",
+            num(tol),
             c.interpolated.map(|c| format!("{c:.0}")).unwrap_or_default(),
             opt(c.first_n_faster),
             opt(c.last_n_slower)

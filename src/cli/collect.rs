@@ -326,16 +326,12 @@ struct Row {
     params: BTreeMap<String, String>,
 }
 
-/// Shortest round-trip decimal text; exponent form below 1e-4 and from 1e15 in magnitude (so
-/// round-off such as 2.4e-11 stays short); NaN is an empty field.
+/// The CSV number format ([`lamina::io::csv::num`]); NaN (no value) is an empty field.
 fn fmt_num(v: f64) -> String {
-    let a = v.abs();
     if v.is_nan() {
         String::new()
-    } else if v == 0.0 || (1e-4..1e15).contains(&a) || a.is_infinite() {
-        format!("{v}")
     } else {
-        format!("{v:e}")
+        lamina::io::csv::num(v)
     }
 }
 

@@ -46,6 +46,7 @@
 //! have `branch = 1, 2, ...` (in the order found), and each branch gets up to `--max-points`.
 
 use anyhow::Context;
+use lamina::io::csv::num;
 use lamina::io::folder::FolderLock;
 use lamina::io::plot::{Plot, Series};
 use lamina::run::steady::{check_param, get_param, prepare, Folder, Prepared};
@@ -899,15 +900,15 @@ impl Rows<'_> {
         p.set_param(&self.param, pt.state.p).map_err(anyhow::Error::msg)?;
         let (o, _) = p.measure(&pt.state.x)?;
         let mut row = vec![
-            format!("{:.10}", pt.state.p),
-            format!("{:.8}", o.l),
-            format!("{:.8}", o.lx),
-            format!("{:.8}", o.ly),
-            format!("{:.8}", o.lz),
-            format!("{:.8}", o.dmax),
-            format!("{:.8}", o.area),
-            format!("{:.8e}", o.e_elastic),
-            format!("{:.8e}", o.e_bending),
+            num(pt.state.p),
+            num(o.l),
+            num(o.lx),
+            num(o.ly),
+            num(o.lz),
+            num(o.dmax),
+            num(o.area),
+            num(o.e_elastic),
+            num(o.e_bending),
             pt.unstable.map(|u| u.to_string()).unwrap_or_default(),
         ];
         if self.eigs > 0 {
@@ -918,10 +919,10 @@ impl Rows<'_> {
         for q in 0..self.eigs {
             match pt.eigs.get(q) {
                 Some(e) => {
-                    row.push(format!("{:.8e}", e.re));
-                    row.push(format!("{:.8e}", e.im));
-                    row.push(format!("{:.3}", e.out_of_plane));
-                    row.push(format!("{:.3}", e.material_rotation));
+                    row.push(num(e.re));
+                    row.push(num(e.im));
+                    row.push(num(e.out_of_plane));
+                    row.push(num(e.material_rotation));
                 }
                 None => {
                     for _ in 0..4 {
@@ -931,16 +932,16 @@ impl Rows<'_> {
             }
         }
         row.extend([
-            format!("{:.3e}", pt.residual),
-            format!("{:.4e}", pt.ds),
+            num(pt.residual),
+            num(pt.ds),
             pt.newton.to_string(),
             pt.gmres.to_string(),
             u8::from(pt.fold).to_string(),
             pt.branch.to_string(),
             u8::from(pt.branch_point).to_string(),
-            format!("{:.4e}", o.mirror_x),
-            format!("{:.4e}", o.mirror_y),
-            format!("{:.4e}", o.mirror_z),
+            num(o.mirror_x),
+            num(o.mirror_y),
+            num(o.mirror_z),
         ]);
         // the frame and the checkpoint first, the row last: a run killed in between never has a
         // row without its frame

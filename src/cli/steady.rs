@@ -22,6 +22,7 @@
 //! Exit status 0 for the outcomes `steady` and `no_steady`, 1 for errors.
 
 use anyhow::Context;
+use lamina::io::csv::num;
 use lamina::model::observables::Observables;
 use lamina::run::steady::{prepare, Folder};
 use lamina::scene::Scene;
@@ -221,8 +222,14 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         let mut text = String::from("k,re,im,residual,neutral,converged,out_of_plane,material_rotation\n");
         for (k, e) in eigs.iter().enumerate() {
             text.push_str(&format!(
-                "{k},{:.10e},{:.10e},{:.3e},{},{},{:.6},{:.6}\n",
-                e.re, e.im, e.residual, e.neutral, e.converged, e.out_of_plane, e.material_rotation
+                "{k},{},{},{},{},{},{},{}\n",
+                num(e.re),
+                num(e.im),
+                num(e.residual),
+                e.neutral,
+                e.converged,
+                num(e.out_of_plane),
+                num(e.material_rotation)
             ));
         }
         folder.write_text("eigenvalues.csv", &text)?;

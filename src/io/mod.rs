@@ -7,6 +7,7 @@
 //! * [`npy`]: reading and writing `.npy` arrays.
 //! * [`plot`]: line plots as SVG (sweeps, phase diagrams, continuation branches, benchmarks).
 
+pub mod csv;
 pub mod folder;
 pub mod mesh_files;
 pub mod npy;

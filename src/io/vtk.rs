@@ -158,10 +158,14 @@ fn active(arrays: &[Array<'_>]) -> String {
 }
 
 /// Compress `raw` as one appended array of the `zlib` encoding: the `UInt64` block header, then
-/// the zlib streams (see the module docs).
+/// the zlib streams (see the module docs), at zlib's default level 6 (level 1 was 10% larger
+/// and 2.3x faster on a frame's arrays, level 9 no smaller and 11x slower: Python's zlib, same
+/// data).
 pub fn zlib_blocks(raw: &[u8]) -> Vec<u8> {
+    use rayon::prelude::*;
+    // blocks are compressed independently (in parallel; the output is the same for any thread count)
     let blocks: Vec<Vec<u8>> = raw
-        .chunks(BLOCK_SIZE)
+        .par_chunks(BLOCK_SIZE)
         .map(|b| {
             let mut e =
                 flate2::write::ZlibEncoder::new(Vec::with_capacity(b.len() / 2), flate2::Compression::default());

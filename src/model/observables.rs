@@ -134,7 +134,7 @@ impl Observables {
         ]
     }
 
-    /// One CSV line (no newline); floats in shortest round-trip form.
+    /// One CSV line (no newline); floats in the CSV number format ([`crate::io::csv::num`]).
     pub fn csv_row(&self) -> String {
         let v = self.values();
         let mut s = String::with_capacity(400);
@@ -145,7 +145,7 @@ impl Observables {
             if i == 1 {
                 s.push_str(&self.step.to_string());
             } else {
-                s.push_str(&format!("{x:e}"));
+                s.push_str(&crate::io::csv::num(*x));
             }
         }
         s

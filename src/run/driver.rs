@@ -367,12 +367,17 @@ pub fn run_scene(
 pub const RUN_BYTES_PER_NODE: u64 = 2500;
 
 /// Rough size of the files a run writes: (observables rows, frames, bytes).
-pub fn estimated_output(scene: &Scene, n_nodes: usize, n_tris: usize) -> (f64, f64, f64) {
+pub fn estimated_output(scene: &Scene, n_nodes: usize, _n_tris: usize) -> (f64, f64, f64) {
     let t = scene.stop.t_max;
     let rows = (t / scene.output.every).floor() + 2.0;
     let frames = if scene.output.frames_every > 0.0 { (t / scene.output.frames_every).floor() + 2.0 } else { 2.0 };
-    // a row is 26 numbers of ~12 characters; a frame ~ 9 numbers per node and 6 per triangle
-    let bytes = rows * 320.0 + frames * (n_nodes as f64 * 9.0 * 13.0 + n_tris as f64 * 70.0);
+    // a row is 26 numbers of ~12 characters; a frame (point fields, two triangles per node with
+    // theirs) measured by `lamina bench vtk`: 84 B per node zlib, 558 B ascii (841-node disc)
+    let per_node = match scene.output.vtk_format {
+        crate::io::vtk::VtkFormat::Zlib => 90.0,
+        crate::io::vtk::VtkFormat::Ascii => 560.0,
+    };
+    let bytes = rows * 320.0 + frames * n_nodes as f64 * per_node;
     (rows, frames, bytes)
 }
 

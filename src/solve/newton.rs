@@ -264,18 +264,19 @@ pub struct NewtonRecord {
 impl NewtonRecord {
     pub const CSV_HEADER: &'static str = "iter,residual,gmres_iters,gmres_rel,dt,step,lambda,l,rejected,wall_s";
     pub fn csv_row(&self) -> String {
+        use crate::io::csv::num;
         format!(
-            "{},{:.6e},{},{:.3e},{:.6e},{:.6e},{:.6e},{:.8},{},{:.4}",
+            "{},{},{},{},{},{},{},{},{},{}",
             self.iter,
-            self.residual,
+            num(self.residual),
             self.gmres_iters,
-            self.gmres_rel,
-            self.dt,
-            self.step,
-            self.lambda,
-            self.l,
+            num(self.gmres_rel),
+            num(self.dt),
+            num(self.step),
+            num(self.lambda),
+            num(self.l),
             self.rejected,
-            self.wall_s
+            num(self.wall_s)
         )
     }
 }
