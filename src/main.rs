@@ -1,4 +1,4 @@
-//! The `lamina` command line: `run`, `steady`, `continue`, `sweep`, `collect`, `eval`, `mesh`, `bench`, `fmm`.
+//! The `lamina` command line: `run`, `steady`, `continue`, `sweep`, `collect`, `eval`, `mesh`, `bench`, `fmm`, `scene`.
 
 mod cli;
 
@@ -14,7 +14,7 @@ struct Cli {
     #[command(subcommand)]
     command: Command,
     /// Folder of the FMM's on-disk operator cache, or `off` (default: $LAMINA_FMM_CACHE, else
-    /// $XDG_CACHE_HOME/lamina/fmm, else ~/.cache/lamina/fmm). Refused by `mesh` and `collect`,
+    /// $XDG_CACHE_HOME/lamina/fmm, else ~/.cache/lamina/fmm). Refused by `mesh`, `collect` and `scene`,
     /// which use no FMM.
     #[arg(long, global = true, value_name = "DIR|off")]
     fmm_cache: Option<String>,
@@ -40,6 +40,8 @@ enum Command {
     Continue(cli::cont::Args),
     /// The FMM's on-disk operator cache: `lamina fmm precompute --tols ...`, `lamina fmm cache --clear`.
     Fmm(cli::fmm::Args),
+    /// Scene reference: `lamina scene keys` lists every key with its default and meaning.
+    Scene(cli::scene::Args),
 }
 
 fn main() {
@@ -59,6 +61,7 @@ fn main() {
     let no_fmm = match cli.command {
         Command::Mesh(_) => Some("mesh"),
         Command::Collect(_) => Some("collect"),
+        Command::Scene(_) => Some("scene"),
         _ => None,
     };
     if let (Some(c), Some(_)) = (no_fmm, &cli.fmm_cache) {
@@ -80,6 +83,7 @@ fn main() {
         Command::Steady(a) => cli::steady::main(a),
         Command::Continue(a) => cli::cont::main(a),
         Command::Fmm(a) => cli::fmm::main(a, cache),
+        Command::Scene(a) => cli::scene::main(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -6,81 +6,9 @@
 //! (`--set key=value`, dotted keys, the value parsed as TOML or else taken as a string) are applied
 //! to the parsed TOML before it is checked, so they obey the same rules as the file.
 //!
-//! ```toml
-//! # every key with its default
-//! name = ""            # free-form label, copied to the manifest
-//! ca = 0.2             # capillary number Ca = eta epsdot a / G (> 0)
-//! c = 0.0              # Yeoh cubic coefficient (0: neo-Hookean; >= 0)
-//! kb = 1e-3            # bending modulus K_B / (a^2 G) (>= 0); k_b = 3 sqrt(3)/2 K_B (physics.md)
-//!
-//! [sheet]
-//! shape = "disc"       # disc (radius 1) | square (edge 2) | rectangle (1 x 2)
-//! # resolution = 20    # default: the paper's mesh (disc 20 rings, square 32, rectangle 16 cells)
-//! # mesh = "sheet.msh" # a Gmsh / OBJ file instead of a generated shape (relative to the scene file);
-//!                      # then shape and resolution must not be given (they would be ignored)
-//! # min_edge_ratio = 1e-3  # refuse a mesh with two nodes closer than this times its median
-//!                      # edge (an unmerged crack, a tiny triangle: l_min sets kappa and the step);
-//!                      # 0 accepts any mesh
-//!
-//! [init]
-//! # from = "runs/a"    # start from that run's final state (checkpoint.json; the same mesh, or
-//!                      # the same shape at another resolution: interpolated); the run says which
-//!                      # state it took (time, status)
-//! # allow_unfinished = false  # true: accept an init.from run that has not finished (killed,
-//!                      # interrupted, running), starting from its latest checkpoint
-//! stretch = [1.0, 1.0, 1.0]  # scale x, y, z of the initial positions (first)
-//! rotate = [0.0, 0.0, 0.0]   # then rotate, degrees, about x, then y, then z (fixed axes)
-//! noise = 0.0          # then add a deterministic random displacement of this amplitude
-//!                      # (in units of l_min, each component uniform in [-noise, noise])
-//! seed = 1             # seed of that noise
-//!
-//! [flow]
-//! kind = "planar"      # planar [x,0,-z] | biaxial [x/2,y/2,-z] | uniaxial [-x/2,-y/2,z] | shear [y,0,0]
-//! rate = 1.0           # strain rate in units of epsdot (> 0)
-//! recenter = true      # move the sheet's node centroid back to the origin at every output
-//!                      # time. The shape's evolution is translation invariant (a shift c adds
-//!                      # the uniform L c to the flow), but the stagnation point is unstable: an
-//!                      # off-centre sheet drifts away exponentially and positions lose digits.
-//!
-//! [hydro]
-//! kernel = "regularized"   # regularized (the paper's blob) | brinkman (screened, Sec. 3.3);
-//!                          # (oseen, the singular tensor, is for `lamina eval` only)
-//! kappa_lmin = 2.1842  # kappa = kappa_lmin / l_min unless kappa is given
-//! # kappa = 43.7      # regularization parameter (also the Brinkman self term's kappa)
-//! alpha = 1.0          # Brinkman screening parameter (kernel = "brinkman" only)
-//! backend = "direct"   # direct | fmm | auto
-//! tol = 1e-6           # FMM relative tolerance, in (0, 0.1] (the FMM's own check)
-//!
-//! [time]
-//! method = "bs32"      # bs32 (Bogacki-Shampine 3(2), adaptive; the default) | dp54 (Dormand-Prince
-//!                      # 5(4)) | imex (stiffly stable Rosenbrock-W 3(2): its step does not shrink
-//!                      # with the mesh; faster from about 28 rings out of plane, validation/imex)
-//!                      # | rk4 (fixed step: the paper's, for reproduction)
-//! # dt = 5e-4         # rk4 step; default the paper's rule min(dt_factor Ca l_min, dt_max),
-//! dt_factor = 0.1      #   capped at 0.9 x the explicit stability limit of the stiffest
-//! dt_max = 5e-4        #   elastic/bending mode unless stability_limit = false
-//! stability_limit = true
-//! rtol = 1e-6          # adaptive methods: error tolerance per node,
-//! atol = 1e-9          #   |err_i| <= atol + rtol |x_i|
-//! # h_init = 1e-4     # adaptive methods only (an error with rk4): first trial step
-//!                      # (default: the rk4 step)
-//!
-//! [stop]
-//! t_max = 100.0        # end time
-//! steady_tol = 1e-4    # steady when the largest node speed relative to the imposed flow
-//!                      # at the sheet's size is below this (0 disables) ...
-//! steady_window = 1.0  # ... and l changed by less than steady_tol (relative) over this time,
-//!                      # and no symmetry measure (mirror_x/y/z, lz/l) grew by more than that
-//! max_stretch = 20.0   # outcome "unbounded" once l exceeds max_stretch * l_rest (the rest
-//!                      # mesh's extent along the flow's axis); an initial state already beyond
-//!                      # it is an error
-//!
-//! [output]
-//! every = 0.05         # observables.csv row interval (time units)
-//! frames_every = 0.5   # ParaView frame interval (0: first and last only)
-//! checkpoint_every = 1.0   # checkpoint interval (0: at the end only; a run killed by
-//!                      # kill -9 or a crash then cannot be resumed)
-//! ```
+//! Every key, its default and its meaning: [`KEYS`], printed by `lamina scene keys` and written
+//! into `docs/scene-keys.md` (`lamina scene keys --markdown`; a test checks that the file is the
+//! same text and that [`KEYS`] names every key of [`Scene`] with the code's default).
 //!
 //! ## Derived values
 //! `sheet.resolution` (the shape's default), `hydro.kappa` (`kappa_lmin / l_min`), `time.dt` (the
@@ -360,6 +288,115 @@ impl Default for OutputSpec {
     fn default() -> Self {
         OutputSpec { every: 0.05, frames_every: 0.5, checkpoint_every: 1.0, vtk_format: Default::default() }
     }
+}
+
+/// One scene key of the reference ([`KEYS`]).
+pub struct KeyDoc {
+    /// Dotted key (`section.key`, or `key` at the top level).
+    pub key: &'static str,
+    /// The default of a key [`Scene::default`] leaves out (optional or derived keys), in words;
+    /// `None`: the default is read from [`Scene::default`] (so it cannot drift).
+    pub absent: Option<&'static str>,
+    /// What it means: range, units, rules.
+    pub meaning: &'static str,
+}
+
+const fn k(key: &'static str, meaning: &'static str) -> KeyDoc {
+    KeyDoc { key, absent: None, meaning }
+}
+
+const fn opt(key: &'static str, absent: &'static str, meaning: &'static str) -> KeyDoc {
+    KeyDoc { key, absent: Some(absent), meaning }
+}
+
+/// The key reference: every scene key in file order, its default and meaning. The one source of
+/// `lamina scene keys` and `docs/scene-keys.md` ([`keys_text`], [`keys_markdown`]).
+pub const KEYS: &[KeyDoc] = &[
+    k("name", "free-form label, copied to the manifest"),
+    k("ca", "capillary number Ca = eta epsdot a / G (> 0)"),
+    k("c", "Yeoh cubic coefficient (0: neo-Hookean; >= 0)"),
+    k("kb", "bending modulus K_B / (a^2 G) (>= 0); the dihedral constant is k_b = 3 sqrt(3)/2 K_B (Yu & Graham 2021, after Fedosov et al. 2010)"),
+    k("sheet.shape", "disc (radius 1) | square (edge 2) | rectangle (1 x 2)"),
+    opt("sheet.resolution", "the shape's: disc 20 rings (841 nodes), square 32, rectangle 16 cells", "mesh resolution (>= 1)"),
+    opt("sheet.mesh", "none", "a Gmsh 4 ASCII or OBJ file instead of a generated shape (relative to the scene file); then sheet.shape and sheet.resolution must not be given"),
+    opt("sheet.min_edge_ratio", "1e-3", "refuse a mesh with two nodes closer than this times its median edge (an unmerged crack, a tiny triangle: l_min sets kappa and the step); 0 accepts any mesh"),
+    opt("init.from", "none", "start from that run's final state (its checkpoint.json; the same mesh, or the same shape at another resolution: interpolated); the run says which state it took"),
+    opt("init.allow_unfinished", "false", "true: accept an init.from run that has not finished (killed, interrupted, running), starting from its latest checkpoint"),
+    k("init.stretch", "scale x, y, z of the initial positions (first; each > 0)"),
+    k("init.rotate", "then rotate, degrees, about x, then y, then z (fixed axes)"),
+    k("init.noise", "then add a deterministic random displacement of this amplitude, in units of l_min (each component uniform in [-noise, noise]; >= 0)"),
+    k("init.seed", "seed of that noise"),
+    k("flow.kind", "planar [x,0,-z] | biaxial [x/2,y/2,-z] | uniaxial [-x/2,-y/2,z] | shear [y,0,0]"),
+    k("flow.rate", "strain rate in units of epsdot (> 0)"),
+    k("flow.recenter", "move the sheet's node centroid back to the origin after every step (the stagnation point is unstable: an off-centre sheet drifts away exponentially)"),
+    k("hydro.kernel", "regularized (the paper's blob) | brinkman (screened, paper Sec. 3.3); oseen is for lamina eval only"),
+    k("hydro.kappa_lmin", "kappa = kappa_lmin / l_min unless hydro.kappa is given (the paper's 2.1842)"),
+    opt("hydro.kappa", "derived: hydro.kappa_lmin / l_min", "regularization parameter of the blob (also the Brinkman self term's); given alone, a fixed value (> 0)"),
+    k("hydro.alpha", "Brinkman screening parameter (kernel = brinkman only; > 0)"),
+    k("hydro.backend", "direct | fmm | auto (the FMM above the measured crossover)"),
+    k("hydro.tol", "FMM relative tolerance, in (0, 0.1] (the FMM's own check; tighter than 1e-10 is refused)"),
+    k("time.method", "bs32 (Bogacki-Shampine 3(2), adaptive) | dp54 (Dormand-Prince 5(4)) | imex (stiffly stable Rosenbrock-W ROS34PW2: its step does not shrink with the mesh) | rk4 (fixed step: the paper's)"),
+    opt("time.dt", "derived: min(dt_factor Ca l_min, dt_max), for rk4 capped at 0.9 x its stability limit", "rk4 step (> 0)"),
+    k("time.dt_factor", "the paper's step rule: dt = min(dt_factor Ca l_min, dt_max) (> 0)"),
+    k("time.dt_max", "the rule's cap (> 0)"),
+    k("time.rtol", "adaptive methods: relative error tolerance per node, |err_i| <= atol + rtol |x_i| (> 0)"),
+    k("time.atol", "adaptive methods: absolute error tolerance (>= 0)"),
+    opt("time.h_init", "derived: time.dt", "adaptive methods only (an error with rk4): first trial step (> 0)"),
+    k("time.stability_limit", "rk4 without time.dt: cap the step at 0.9 x the explicit stability limit of the stiffest elastic/bending mode; false keeps the paper's rule"),
+    k("stop.t_max", "end time (> 0)"),
+    k("stop.steady_tol", "steady when the largest node speed relative to the imposed flow at the sheet's size is below this (0 disables) ..."),
+    k("stop.steady_window", "... and l changed by less than steady_tol (relative) over this time, and no symmetry measure (mirror_x/y/z, lz/l) grew by more than that"),
+    k("stop.max_stretch", "outcome unbounded once l exceeds max_stretch * l_rest (the rest mesh's extent along the flow's axis); > 1"),
+    k("output.every", "observables.csv row interval, time units (> 0)"),
+    k("output.frames_every", "ParaView frame interval (0: first and last only)"),
+    k("output.checkpoint_every", "checkpoint interval (0: at the end only; a run killed by kill -9 or a crash then cannot be resumed)"),
+    k("output.vtk_format", "frame encoding: zlib (compressed binary, VTK's vtkZLibDataCompressor) | ascii (text)"),
+];
+
+/// The default of a key as a scene file writes it (from [`Scene::default`]), or its
+/// [`KeyDoc::absent`] text.
+pub fn key_default(doc: &KeyDoc) -> String {
+    if let Some(a) = doc.absent {
+        return a.to_string();
+    }
+    toml::Table::try_from(Scene::default())
+        .ok()
+        .and_then(|t| at(&t, doc.key).map(value_text))
+        .unwrap_or_else(|| "(missing)".into())
+}
+
+/// The key reference as plain text (`lamina scene keys`).
+pub fn keys_text() -> String {
+    let mut s = String::from("Scene keys (TOML; `--set key=value` on the command line). Unknown keys are errors.\n");
+    let mut section = "";
+    for d in KEYS {
+        let sec = d.key.split_once('.').map(|(s, _)| s).unwrap_or("");
+        if sec != section {
+            s.push_str(&format!("\n[{sec}]\n"));
+            section = sec;
+        }
+        s.push_str(&format!("  {} = {}\n      {}\n", d.key, key_default(d), d.meaning));
+    }
+    s
+}
+
+/// The key reference as Markdown (`docs/scene-keys.md`, `lamina scene keys --markdown`).
+pub fn keys_markdown() -> String {
+    let mut s = String::from(
+        "# Scene keys\n\nGenerated by `lamina scene keys --markdown` from `lamina::scene::KEYS` (a test checks that \
+         this file is its output). A scene is TOML; each key can also be given as `--set key=value`. Unknown keys \
+         are errors; an empty scene is the default scene. Units: lengths in the sheet's size `a`, time in `1/epsdot`, \
+         stresses in the shear modulus `G`.\n\n| key | default | meaning |\n|---|---|---|\n",
+    );
+    for d in KEYS {
+        s.push_str(&format!(
+            "| `{}` | `{}` | {} |\n",
+            d.key,
+            key_default(d).replace('|', "\\|"),
+            d.meaning.replace('|', "\\|")
+        ));
+    }
+    s
 }
 
 /// Parse one `KEY=VALUE` override into a dotted key and a TOML value (a bare word that is not

@@ -27,43 +27,59 @@ fn empty_scene_is_the_default() {
     assert_eq!(d.time.method, Method::Bs32);
 }
 
-/// The TOML block in `scene.rs`'s module documentation lists every key with its default: it must
-/// parse (no unknown keys) and equal `Scene::default()`.
+/// The key reference (`lamina::scene::KEYS`, `lamina scene keys`) names every key of a scene,
+/// once, in file order, with the code's default; every key it names is a real key; and
+/// `docs/scene-keys.md` is exactly its Markdown (regenerate with `lamina scene keys --markdown -o
+/// docs/scene-keys.md`).
 #[test]
-fn documented_defaults_match_the_code() {
-    let src = include_str!("../src/scene.rs");
-    let mut in_block = false;
-    let mut block = String::new();
-    for line in src.lines() {
-        let Some(doc) = line.strip_prefix("//!") else { continue };
-        let doc = doc.strip_prefix(' ').unwrap_or(doc);
-        if doc.starts_with("```toml") {
-            in_block = true;
-            continue;
-        }
-        if in_block && doc.starts_with("```") {
-            break;
-        }
-        if in_block {
-            block.push_str(doc);
-            block.push('\n');
+fn key_reference_matches_the_code_and_the_docs() {
+    use lamina::scene::{key_default, keys_markdown, KEYS};
+    use std::collections::BTreeSet;
+    fn leaves(t: &toml::Table, prefix: &str, out: &mut Vec<String>) {
+        for (k, v) in t {
+            let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+            match v {
+                toml::Value::Table(t) => leaves(t, &key, out),
+                _ => out.push(key),
+            }
         }
     }
-    assert!(block.contains("[hydro]") && block.contains("max_stretch"), "doc block not found:\n{block}");
-    let s = parse(&block).unwrap_or_else(|e| panic!("documented scene does not parse: {e}\n{block}"));
-    assert_eq!(s, Scene::default());
-    // and the commented-out optional keys are valid keys too
-    let uncommented: String = block
-        .lines()
-        .map(|l| match l.strip_prefix("# ") {
-            Some(rest) if rest.contains(" = ") && !rest.starts_with(' ') => rest.to_string(),
-            _ => l.to_string(),
-        })
-        .collect::<Vec<_>>()
-        .join("\n");
-    // (as keys: some exclude each other, e.g. sheet.mesh and sheet.resolution, which validate rejects)
-    let parsed: Result<Scene, _> = toml::from_str(&uncommented);
-    parsed.unwrap_or_else(|e| panic!("documented optional keys do not parse: {e}\n{uncommented}"));
+    let mut default_keys = Vec::new();
+    leaves(&toml::Table::try_from(Scene::default()).unwrap(), "", &mut default_keys);
+    let documented: Vec<&str> = KEYS.iter().map(|d| d.key).collect();
+    assert_eq!(documented.iter().collect::<BTreeSet<_>>().len(), documented.len(), "a key listed twice");
+    for k in &default_keys {
+        let d = KEYS.iter().find(|d| d.key == k).unwrap_or_else(|| panic!("scene key {k} is not in KEYS"));
+        assert!(d.absent.is_none(), "{k} is in Scene::default(): its default must come from the code");
+        // the documented default, set explicitly, gives the default scene
+        let s = parse_set("", &[&format!("{k}={}", key_default(d))]).unwrap();
+        assert_eq!(s, Scene::default(), "{k} = {}", key_default(d));
+    }
+    // the optional keys (absent from the default) are keys too: a scene setting each parses as TOML
+    for d in KEYS.iter().filter(|d| d.absent.is_some()) {
+        let (sec, key) = d.key.split_once('.').unwrap();
+        let value = match d.key {
+            "sheet.mesh" | "init.from" => "\"x\"",
+            "init.allow_unfinished" => "true",
+            "sheet.resolution" => "10",
+            _ => "0.5",
+        };
+        let text = format!("[{sec}]\n{key} = {value}\n");
+        let r: Result<Scene, _> = toml::from_str(&text);
+        r.unwrap_or_else(|e| panic!("{}: not a scene key: {e}", d.key));
+        assert!(!d.meaning.is_empty() && !d.absent.unwrap().is_empty());
+    }
+    // in file order: the sections as the struct has them
+    let order: Vec<&str> = KEYS.iter().map(|d| d.key.split_once('.').map(|(s, _)| s).unwrap_or("")).collect();
+    let mut sections: Vec<&str> = order.clone();
+    sections.dedup();
+    assert_eq!(sections, ["", "sheet", "init", "flow", "hydro", "time", "stop", "output"]);
+    let docs = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/scene-keys.md")).unwrap();
+    assert_eq!(
+        docs,
+        keys_markdown(),
+        "docs/scene-keys.md is stale: lamina scene keys --markdown -o docs/scene-keys.md"
+    );
 }
 
 #[test]
@@ -333,4 +349,20 @@ fn paths_in_a_scene_file_are_relative_to_it() {
     let e = Scene::from_file(&dir.join("missing.toml"), &[]).unwrap_err().to_string();
     assert!(e.contains("missing.toml") && e.contains("cannot read"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The example scenes in `examples/` (the README's `scene.toml` among them) are valid scenes.
+#[test]
+fn example_scenes_parse() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let s = Scene::from_file(&p, &[]).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            s.build_mesh().unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            n += 1;
+        }
+    }
+    assert!(n >= 4 && dir.join("scene.toml").exists(), "{n} example scenes");
 }

@@ -236,7 +236,8 @@ fn kappa_to_infinity_gives_oseen_and_far_field_radius_holds() {
 #[test]
 fn brinkman_limits_and_switch() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
-    // alpha -> 0: Oseen, with first correction -4R/3 relative (physics.md).
+    // alpha -> 0: Oseen, with first correction -4R/3 relative (the series of the Brinkmanlet's
+    // coefficients, 2 - 4R/3 + ... and 1 - 4R/3 + ... in units of 1/(8 pi r)).
     for _ in 0..20 {
         let x = scale(random_unit(&mut rng), rng.gen_range(0.5..2.0));
         let r = (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt();

@@ -7,6 +7,7 @@ pub mod fmm;
 pub mod mesh;
 pub mod progress;
 pub mod run;
+pub mod scene;
 pub mod steady;
 pub mod sweep;
 

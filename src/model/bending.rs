@@ -2,7 +2,7 @@
 //! Caswell & Karniadakis (2010) and the paper,
 //! `E_b = sum over interior edges k_b [1 - cos(t - t0)]`, with `t0 = 0` (flat rest state).
 //!
-//! # Formula (checked in `shared/notes/physics.md`)
+//! # Formula (Fedosov, Caswell & Karniadakis 2010; checked as `-grad E` by finite differences in `tests/elastic.rs`)
 //! For a hinge with wing nodes 1 and 4 and shared edge 2-3, triangles (1,2,3) and (4,3,2)
 //! (both with the mesh's orientation), `xij = xi - xj`:
 //! `xi = x21 x x31`, `zeta = x34 x x24` (twice the triangles' vector areas),

@@ -1,6 +1,7 @@
 //! Imposed (undisturbed) linear flows `v_inf(x) = rate * L x`.
 //!
-//! Units (see `shared/notes/physics.md`): lengths in the sheet size `a`, time in `1/epsdot`, so
+//! Units (Yu & Graham 2021): lengths in the sheet size `a`, time in `1/epsdot`, forces in
+//! `eta epsdot a^2` (viscosity 1), so
 //! `rate = 1` reproduces the paper. The four flows, for `rate = 1`:
 //!
 //! | kind       | `v_inf(x, y, z)`       | extension axis (where `l` is measured) |

@@ -1,7 +1,7 @@
 //! In-plane (membrane) elasticity of linear triangles: neo-Hookean and Yeoh.
 //!
-//! # Formulation (Charrier, Shrivastava & Wu 1989; Pappu & Bagchi 2008; checked in
-//! `shared/notes/physics.md`)
+//! # Formulation (Charrier, Shrivastava & Wu 1989; Pappu & Bagchi 2008; the forces are checked
+//! as `-grad E` by finite differences in `tests/elastic.rs`)
 //! Each triangle deforms homogeneously. With rest nodes `X1, X2, X3` the rest frame is
 //! `e1 = (X2 - X1)/|X2 - X1|`, `n` the unit normal, `e2 = n x e1`, and
 //! `Dm = [[(X2-X1).e1, (X3-X1).e1], [(X2-X1).e2, (X3-X1).e2]]`, `A0 = det Dm / 2` (the rest
@@ -487,7 +487,7 @@ fn principal(c00: f64, c01: f64, c11: f64) -> [f64; 2] {
 
 /// Cauchy tension (force per current length, `G = 1`) along principal direction 1 for
 /// principal stretches `l1, l2`: `T1 = 1/(l1 l2) (l1^2 - 1/(l1 l2)^2) 2 W'`, with
-/// `2 W' = 1 + 6 c (I1 - 3)^2` (physics.md).
+/// `2 W' = 1 + 6 c (I1 - 3)^2` (the principal Cauchy stress of `S` above, `F S F^T / (l1 l2)`).
 pub fn tension(law: Law, l1: f64, l2: f64) -> f64 {
     let j = l1 * l2;
     let i1 = l1 * l1 + l2 * l2 + 1.0 / (j * j);

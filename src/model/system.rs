@@ -1,6 +1,6 @@
 //! The right-hand side of the sheet's equation of motion.
 //!
-//! ## Equation of motion (paper Sec. 2.3, `shared/notes/physics.md`)
+//! ## Equation of motion (Yu & Graham 2021, Sec. 2.3)
 //! `dX_i/dt = v_inf(X_i) + sum_j G(X_i - X_j) F_j` (self term `j = i` included), with the nodal
 //! force on the fluid `F = (F_membrane + F_bending) / Ca` (forces are computed with `G = 1`; in
 //! units of `eta epsdot a^2`). [`System::velocity`] evaluates it matrix-free; it is the one place

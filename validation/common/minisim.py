@@ -2,7 +2,8 @@
 as a cross-check of lamina at coarse resolution; not a replacement for `lamina run`).
 
 Disc mesh of the paper (centre + rings of 4 i nodes), Yeoh membrane force per linear triangle,
-dihedral bending, regularized-Stokeslet direct sum, RK4.  Units of physics.md.
+dihedral bending, regularized-Stokeslet direct sum, RK4.  Units of the paper (lengths in a, time in
+1/epsdot, forces in eta epsdot a^2).
 
     python3 minisim.py --rings 10 --flow planar --ca 0.32 --c 0 --tmax 20 --out run.csv
 """
