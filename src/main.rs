@@ -90,3 +90,81 @@ fn main() {
         std::process::exit(1);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every subcommand and every option has a help text, and every option named `out` (an
+    /// output is written) takes `-o` too.
+    #[test]
+    fn help_is_complete_and_out_is_o_everywhere() {
+        fn walk(cmd: &clap::Command, path: &str, missing: &mut Vec<String>) {
+            for a in cmd.get_arguments() {
+                let id = a.get_id().as_str();
+                if ["help", "version"].contains(&id) {
+                    continue;
+                }
+                if a.get_help().is_none() && a.get_long_help().is_none() {
+                    missing.push(format!("{path} --{id}: no help text"));
+                }
+                if id == "out" && a.get_short() != Some('o') {
+                    missing.push(format!("{path} --out: no -o"));
+                }
+            }
+            for s in cmd.get_subcommands() {
+                if s.get_name() == "help" {
+                    continue;
+                }
+                if s.get_about().is_none() {
+                    missing.push(format!("{path} {}: no about text", s.get_name()));
+                }
+                walk(s, &format!("{path} {}", s.get_name()), missing);
+            }
+        }
+        let mut missing = Vec::new();
+        let cmd = Cli::command();
+        cmd.clone().debug_assert();
+        walk(&cmd, "lamina", &mut missing);
+        assert!(missing.is_empty(), "{}", missing.join("\n"));
+    }
+
+    /// Every default value shown in `--help` is accepted by its own parser (`bench fmm --sizes`
+    /// showed `1000 3000 ...`, which its comma-delimited parser refused).
+    #[test]
+    fn defaults_parse() {
+        fn walk(cmd: &clap::Command, path: Vec<String>) {
+            for a in cmd.get_arguments() {
+                let d = a.get_default_values();
+                if d.is_empty() || !a.get_action().takes_values() || a.is_positional() {
+                    continue;
+                }
+                let v: Vec<String> = d.iter().map(|s| s.to_string_lossy().into_owned()).collect();
+                // several defaults are shown space separated, which a delimited list does not parse
+                assert!(v.len() == 1, "{path:?} --{}: defaults {v:?} shown as `{}`", a.get_id(), v.join(" "));
+                let mut argv: Vec<String> = vec!["lamina".into()];
+                argv.extend(path.iter().cloned());
+                // the value as shown in --help, one argument
+                argv.push(format!("--{}", a.get_long().unwrap()));
+                argv.push(v.join(","));
+                let required: Vec<_> = cmd.get_arguments().filter(|r| r.is_required_set() && !r.is_positional()).collect();
+                for r in required {
+                    argv.push(format!("--{}", r.get_long().unwrap()));
+                    argv.push("1".into());
+                }
+                if let Err(e) = Cli::try_parse_from(&argv) {
+                    assert!(
+                        !matches!(e.kind(), clap::error::ErrorKind::ValueValidation | clap::error::ErrorKind::InvalidValue),
+                        "{argv:?}: {e}"
+                    );
+                }
+            }
+            for s in cmd.get_subcommands() {
+                let mut p = path.clone();
+                p.push(s.get_name().to_string());
+                walk(s, p);
+            }
+        }
+        walk(&Cli::command(), vec![]);
+    }
+}

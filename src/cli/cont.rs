@@ -76,6 +76,8 @@ pub struct Args {
     /// End value.
     #[arg(long)]
     pub to: f64,
+    /// Output folder: branch.csv, branch.svg, sheet.pvd with a frame per point, manifest.json,
+    /// checkpoint.json, continue-state.json (required).
     #[arg(long, short)]
     pub out: PathBuf,
     /// First arclength step (finite, at least the corrector's smallest step 1e-6, at most
@@ -103,16 +105,20 @@ pub struct Args {
     /// computed, and `unstable` counts in-plane modes only.
     #[arg(long)]
     pub eigs_in_plane: bool,
+    /// Threads (default: all cores); results do not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Override a scene key (repeatable), e.g. --set c=2e-5 (see `lamina scene keys`).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Overwrite the lamina files in a non-empty --out folder.
     #[arg(long, conflicts_with = "resume")]
     pub force: bool,
     /// Go on with the interrupted (or killed) continuation in --out from its last accepted
     /// point, with the same options (refused if they or the scene differ).
     #[arg(long)]
     pub resume: bool,
+    /// No progress lines (errors and the final summary stay).
     #[arg(long, short)]
     pub quiet: bool,
 }

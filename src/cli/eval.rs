@@ -39,7 +39,7 @@ pub struct Args {
     #[arg(long)]
     targets: Option<PathBuf>,
     /// Output velocities, M x 3 float64 .npy.
-    #[arg(long)]
+    #[arg(short = 'o', long)]
     out: PathBuf,
     /// Threads (default: all cores).
     #[arg(long)]

@@ -24,7 +24,7 @@ pub struct Args {
     #[arg(long)]
     pub input: Option<PathBuf>,
     /// Write the mesh (.vtp, .obj or .msh by extension); may be repeated.
-    #[arg(long)]
+    #[arg(short = 'o', long)]
     pub out: Vec<PathBuf>,
     /// Rotate the written mesh about this axis through the origin, e.g. `1,0,0`.
     #[arg(long, value_parser = parse_axis, requires = "rotate_deg")]

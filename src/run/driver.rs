@@ -8,12 +8,15 @@
 //! * `manifest.json`: program and version, the resolved scene and its hash, thread count, the
 //!   mesh quality, the kernel, wall time, the last observables, `status` (`"running"` while the
 //!   run goes, `"finished"` at the end, `"interrupted"` after SIGINT/SIGTERM) and `outcome` (`"steady" | "unbounded" | "t_max" |
-//!   "failed"`, `null` while running) with a `message`. Written at the start, rewritten at
-//!   every checkpoint and at the end.
+//!   "failed"`, `null` while running) with a `message`, and the `provenance`
+//!   ([`crate::provenance`]: version, commit, command line, host, threads, start and end).
+//!   Written at the start, rewritten at every checkpoint and at the end.
 //! * `observables.csv`: one row per output time (see [`crate::model::observables`] for the columns).
-//! * `sheet.pvd` + `frames/frame_NNNNN.vtp`: a ParaView time series (ASCII VTK PolyData) with
-//!   node `velocity` and `force` (on the fluid) and per-triangle `stretch1 >= stretch2` (principal
-//!   stretches) and `area_ratio`.
+//! * `sheet.pvd` + `frames/frame_NNNNN.vtp`: a ParaView time series (VTK PolyData, zlib-compressed
+//!   binary or ascii by `output.vtk_format`, [`crate::io::vtk`]) with the fields of
+//!   [`crate::io::folder::write_frame`]: node `velocity`, `force` (on the fluid), `normal`,
+//!   `mean_curvature`, `bending_energy_density`, `tension1`, `tension2`, and per triangle
+//!   `stretch1 >= stretch2` (principal stretches), `area_ratio`, `tension1`, `tension2`.
 //! * `checkpoint.json`: positions (shortest round-trip decimals, so bitwise exact), time, step
 //!   counters, the adaptive stepper's state, the output counters, the scene's trajectory hash
 //!   and a hash of the rest mesh; written atomically after the step that reaches a multiple of
