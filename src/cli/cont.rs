@@ -46,6 +46,7 @@
 //! have `branch = 1, 2, ...` (in the order found), and each branch gets up to `--max-points`.
 
 use anyhow::Context;
+use lamina::io::csv::num;
 use lamina::io::folder::FolderLock;
 use lamina::io::plot::{Plot, Series};
 use lamina::run::steady::{check_param, get_param, prepare, Folder, Prepared};
@@ -75,6 +76,8 @@ pub struct Args {
     /// End value.
     #[arg(long)]
     pub to: f64,
+    /// Output folder: branch.csv, branch.svg, sheet.pvd with a frame per point, manifest.json,
+    /// checkpoint.json, continue-state.json (required).
     #[arg(long, short)]
     pub out: PathBuf,
     /// First arclength step (finite, at least the corrector's smallest step 1e-6, at most
@@ -102,16 +105,20 @@ pub struct Args {
     /// computed, and `unstable` counts in-plane modes only.
     #[arg(long)]
     pub eigs_in_plane: bool,
+    /// Threads (default: all cores); results do not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Override a scene key (repeatable), e.g. --set c=2e-5 (see `lamina scene keys`).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Overwrite the lamina files in a non-empty --out folder.
     #[arg(long, conflicts_with = "resume")]
     pub force: bool,
     /// Go on with the interrupted (or killed) continuation in --out from its last accepted
     /// point, with the same options (refused if they or the scene differ).
     #[arg(long)]
     pub resume: bool,
+    /// No progress lines (errors and the final summary stay).
     #[arg(long, short)]
     pub quiet: bool,
 }
@@ -547,6 +554,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
                 "version": env!("CARGO_PKG_VERSION"),
                 "command": "continue",
                 "status": status,
+                "provenance": lamina::provenance::Provenance::capture(status != "running"),
                 "param": a.param,
                 "from": from,
                 "to": a.to,
@@ -898,15 +906,15 @@ impl Rows<'_> {
         p.set_param(&self.param, pt.state.p).map_err(anyhow::Error::msg)?;
         let (o, _) = p.measure(&pt.state.x)?;
         let mut row = vec![
-            format!("{:.10}", pt.state.p),
-            format!("{:.8}", o.l),
-            format!("{:.8}", o.lx),
-            format!("{:.8}", o.ly),
-            format!("{:.8}", o.lz),
-            format!("{:.8}", o.dmax),
-            format!("{:.8}", o.area),
-            format!("{:.8e}", o.e_elastic),
-            format!("{:.8e}", o.e_bending),
+            num(pt.state.p),
+            num(o.l),
+            num(o.lx),
+            num(o.ly),
+            num(o.lz),
+            num(o.dmax),
+            num(o.area),
+            num(o.e_elastic),
+            num(o.e_bending),
             pt.unstable.map(|u| u.to_string()).unwrap_or_default(),
         ];
         if self.eigs > 0 {
@@ -917,10 +925,10 @@ impl Rows<'_> {
         for q in 0..self.eigs {
             match pt.eigs.get(q) {
                 Some(e) => {
-                    row.push(format!("{:.8e}", e.re));
-                    row.push(format!("{:.8e}", e.im));
-                    row.push(format!("{:.3}", e.out_of_plane));
-                    row.push(format!("{:.3}", e.material_rotation));
+                    row.push(num(e.re));
+                    row.push(num(e.im));
+                    row.push(num(e.out_of_plane));
+                    row.push(num(e.material_rotation));
                 }
                 None => {
                     for _ in 0..4 {
@@ -930,16 +938,16 @@ impl Rows<'_> {
             }
         }
         row.extend([
-            format!("{:.3e}", pt.residual),
-            format!("{:.4e}", pt.ds),
+            num(pt.residual),
+            num(pt.ds),
             pt.newton.to_string(),
             pt.gmres.to_string(),
             u8::from(pt.fold).to_string(),
             pt.branch.to_string(),
             u8::from(pt.branch_point).to_string(),
-            format!("{:.4e}", o.mirror_x),
-            format!("{:.4e}", o.mirror_y),
-            format!("{:.4e}", o.mirror_z),
+            num(o.mirror_x),
+            num(o.mirror_y),
+            num(o.mirror_z),
         ]);
         // the frame and the checkpoint first, the row last: a run killed in between never has a
         // row without its frame
@@ -1037,7 +1045,8 @@ fn follow(
         let l = extent(&s.x, axis);
         if !quiet {
             eprintln!(
-                "  {}{param} = {:.6}  l = {l:.5}  newton {nit}  gmres {gm}  ds {ds:.3e}  unstable {}{}  eigs {}",
+                "  point {:>3}  {}{param} = {:.6}  l = {l:.5}  newton {nit}  gmres {gm}  ds {ds:.3e}  unstable {}{}  eigs {}",
+                out.n + 1,
                 if branch > 0 { format!("[branch {branch}] ") } else { String::new() },
                 s.p,
                 u.map_or("?".to_string(), |u| u.to_string()),

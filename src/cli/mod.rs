@@ -5,7 +5,9 @@ pub mod cont;
 pub mod eval;
 pub mod fmm;
 pub mod mesh;
+pub mod progress;
 pub mod run;
+pub mod scene;
 pub mod steady;
 pub mod sweep;
 

@@ -22,6 +22,7 @@
 //! Exit status 0 for the outcomes `steady` and `no_steady`, 1 for errors.
 
 use anyhow::Context;
+use lamina::io::csv::num;
 use lamina::model::observables::Observables;
 use lamina::run::steady::{prepare, Folder};
 use lamina::scene::Scene;
@@ -99,6 +100,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             "scene": p.scene,
             "scene_hash": p.scene.trajectory_hash(),
             "threads": threads,
+            "provenance": lamina::provenance::Provenance::capture(false),
         }),
     )?;
     let x0 = p.x0.clone();
@@ -149,21 +151,27 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         std::fs::File::create(&npath).with_context(|| format!("{}: cannot create", npath.display()))?,
     );
     writeln!(ncsv, "{}", NewtonRecord::CSV_HEADER)?;
-    let quiet = a.quiet;
     let mut io_err: Option<std::io::Error> = None;
+    // progress: a line per Newton step, and on a terminal a bar (the residual's way down to tol)
+    let mut display = super::progress::Display::new(a.quiet);
+    let mut r0: f64 = 0.0;
     let mut on_iter = |r: &NewtonRecord| {
         if let Err(e) = writeln!(ncsv, "{}", r.csv_row()).and_then(|_| ncsv.flush()) {
             io_err.get_or_insert(e);
         }
-        if !quiet {
-            eprintln!(
-                "  step {:>3}  residual {:.3e}  gmres {:>4}  dt {:.2e}  l {:.5}",
-                r.iter, r.residual, r.gmres_iters, r.dt, r.l
-            );
-        }
+        r0 = r0.max(r.residual);
+        display.set(
+            super::progress::log_fraction(r0, r.residual, tol),
+            &format!("Newton step {}  residual {:.2e} -> {tol:.0e}", r.iter, r.residual),
+        );
+        display.line(&format!(
+            "  step {:>3}  residual {:.3e}  gmres {:>4}  dt {:.2e}  l {:.5}",
+            r.iter, r.residual, r.gmres_iters, r.dt, r.l
+        ));
     };
     let phase = p.phase;
     let res = solve_steady(&mut p.sys, &x0, phase, &opts, &mut on_iter);
+    display.finish();
     ncsv.flush()?;
     if let Some(e) = io_err {
         return Err(e).with_context(|| format!("{}: writing", npath.display()));
@@ -214,8 +222,14 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         let mut text = String::from("k,re,im,residual,neutral,converged,out_of_plane,material_rotation\n");
         for (k, e) in eigs.iter().enumerate() {
             text.push_str(&format!(
-                "{k},{:.10e},{:.10e},{:.3e},{},{},{:.6},{:.6}\n",
-                e.re, e.im, e.residual, e.neutral, e.converged, e.out_of_plane, e.material_rotation
+                "{k},{},{},{},{},{},{},{}\n",
+                num(e.re),
+                num(e.im),
+                num(e.residual),
+                e.neutral,
+                e.converged,
+                num(e.out_of_plane),
+                num(e.material_rotation)
             ));
         }
         folder.write_text("eigenvalues.csv", &text)?;
@@ -250,6 +264,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         "version": env!("CARGO_PKG_VERSION"),
         "command": "steady",
         "status": if sig == 0 { "finished" } else { "interrupted" },
+        "provenance": lamina::provenance::Provenance::capture(true),
         "outcome": outcome,
         "message": message,
         "scene": p.scene,
