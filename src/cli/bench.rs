@@ -36,7 +36,7 @@ pub struct Args {
 #[derive(clap::Subcommand, Debug)]
 pub enum Bench {
     /// FMM against the direct sum: time per evaluation and error, CSV + crossover + SVG plot.
-    Fmm(FmmArgs),
+    Fmm(Box<FmmArgs>),
     /// VTK frames: size and write time of the zlib and ascii encodings, CSV.
     Vtk(vtk::VtkArgs),
 }
@@ -299,7 +299,7 @@ impl Staged {
 
 pub fn main(a: Args) -> Result<()> {
     match a.what {
-        Bench::Fmm(a) => fmm_main(a),
+        Bench::Fmm(a) => fmm_main(*a),
         Bench::Vtk(a) => vtk::main(a),
     }
 }
