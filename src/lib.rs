@@ -29,3 +29,4 @@ pub mod vec3;
 
 pub use lamina_kernels as kernels;
 pub use lamina_kernels::{Mat3, Vec3};
+pub use model::param::ParamAxis;

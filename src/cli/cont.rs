@@ -48,13 +48,17 @@
 use anyhow::Context;
 use lamina::io::folder::FolderLock;
 use lamina::io::plot::{Plot, Series};
-use lamina::run::steady::{check_param, get_param, prepare, Folder, Prepared};
+use lamina::run::problem::SheetProblem;
+use lamina::run::steady::{check_param, get_param, prepare, Folder, ParamAxis, Prepared};
 use lamina::scene::Scene;
 use lamina::solve::continuation::{
-    crossings_besides_fold, sign_changes, ContOptions, Continuation, Point, Special, State, Tangent,
+    follow_branches, Candidate, ContOptions, Event, Observer, ObserverError, Point, PointKind, Progress, Special,
+    Start, State, Tangent,
 };
-use lamina::solve::eigs::{unstable_deforming_count, unstable_in_plane_count, unstable_shape_count, Verdict};
-use lamina::solve::newton::{self, extent, residual_floor, solve_steady, SteadyOptions};
+use lamina::solve::eigs::{unstable_in_plane_count, unstable_shape_count, Verdict};
+use lamina::solve::newton::{self, residual_floor, solve_steady, SteadyOptions};
+use lamina::solve::problem::SteadyProblem;
+use lamina::Vec3;
 use std::io::Write;
 use std::path::PathBuf;
 use std::sync::atomic::Ordering::SeqCst;
@@ -156,11 +160,19 @@ impl Opts {
 const STATE_FILE: &str = "continue-state.json";
 const STATE_FORMAT: &str = "lamina-continue-state";
 
+/// A state as [`STATE_FILE`] keeps it (node positions as triples).
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
+struct SavedState {
+    x: Vec<Vec3>,
+    lam: f64,
+    p: f64,
+}
+
 /// A point as [`STATE_FILE`] keeps it; its eigenvalues are computed again on resume (the same
 /// values: the eigensolver is deterministic).
 #[derive(Clone, serde::Serialize, serde::Deserialize)]
 struct SavedPoint {
-    state: State,
+    state: SavedState,
     tangent: Tangent,
     residual: f64,
     newton: usize,
@@ -172,7 +184,7 @@ struct SavedPoint {
 impl SavedPoint {
     fn of(p: &Point) -> SavedPoint {
         SavedPoint {
-            state: p.state.clone(),
+            state: SavedState { x: SheetProblem::positions(&p.state.x).to_vec(), lam: p.state.lam, p: p.state.p },
             tangent: p.tangent.clone(),
             residual: p.residual,
             newton: p.newton,
@@ -181,21 +193,21 @@ impl SavedPoint {
             branch: p.branch,
         }
     }
-    fn restore(self, cont: &mut Continuation) -> anyhow::Result<Point> {
-        let (eigs, unstable) = cont.stability(&self.state)?;
-        Ok(Point {
-            state: self.state,
+    /// The point, without its eigenvalues (the continuation computes them again).
+    fn restore(self) -> Point {
+        Point {
+            state: State { x: SheetProblem::flat(&self.state.x), lam: self.state.lam, p: self.state.p },
             tangent: self.tangent,
             residual: self.residual,
             newton: self.newton,
             gmres: self.gmres,
-            eigs,
-            unstable,
+            eigs: Vec::new(),
+            unstable: None,
             ds: self.ds,
             fold: false,
             branch: self.branch,
             branch_point: false,
-        })
+        }
     }
 }
 
@@ -228,38 +240,21 @@ struct Saved {
     todo: Vec<(SavedPoint, f64)>,
 }
 
-/// Where a continuation stands: what [`STATE_FILE`] saves.
-#[derive(Default)]
-struct Work {
-    /// The branch being followed: its last point, the next step, and its points so far.
-    current: Option<(Point, f64, usize)>,
-    /// Branch point candidates of the branch `cand_branch`, not yet located.
-    candidates: Vec<Candidate>,
-    cand_branch: usize,
-    /// Branches still to follow (first in, first out: inserted at 0, taken from the end).
-    todo: Vec<(Point, f64)>,
-    /// Branches created so far.
-    created: usize,
-    /// Why each followed branch ended.
-    messages: Vec<String>,
-    folds: Vec<Special>,
-    bps: Vec<Special>,
-}
-
-impl Work {
-    fn saved(&self, options: &Opts, scene_hash: &str, rows: usize) -> Saved {
+impl Saved {
+    /// Where the continuation `work` stands after the `rows` points written so far.
+    fn of(work: &Progress, options: &Opts, scene_hash: &str, rows: usize) -> Saved {
         Saved {
             format: STATE_FORMAT.into(),
             version: 1,
             options: options.clone(),
             scene_hash: scene_hash.into(),
             rows,
-            created: self.created,
-            messages: self.messages.clone(),
-            folds: self.folds.clone(),
-            bps: self.bps.clone(),
-            current: self.current.as_ref().map(|(p, ds, n)| (SavedPoint::of(p), *ds, *n)),
-            candidates: self
+            created: work.created,
+            messages: work.messages.clone(),
+            folds: work.folds.clone(),
+            bps: work.bps.clone(),
+            current: work.current.as_ref().map(|(p, ds, n)| (SavedPoint::of(p), *ds, *n)),
+            candidates: work
                 .candidates
                 .iter()
                 .map(|c| SavedCandidate {
@@ -269,39 +264,27 @@ impl Work {
                     fold_null: c.fold_null.clone(),
                 })
                 .collect(),
-            cand_branch: self.cand_branch,
-            todo: self.todo.iter().map(|(p, ds)| (SavedPoint::of(p), *ds)).collect(),
+            cand_branch: work.cand_branch,
+            todo: work.todo.iter().map(|(p, ds)| (SavedPoint::of(p), *ds)).collect(),
         }
     }
 
-    fn restore(s: Saved, cont: &mut Continuation) -> anyhow::Result<Work> {
-        let current = match s.current {
-            Some((p, ds, n)) => Some((p.restore(cont)?, ds, n)),
-            None => None,
-        };
-        let mut candidates = Vec::new();
-        for c in s.candidates {
-            candidates.push(Candidate {
-                a: c.a.restore(cont)?,
-                b: c.b.restore(cont)?,
-                ds: c.ds,
-                fold_null: c.fold_null,
-            });
+    /// The continuation's progress to resume from (its points' eigenvalues are computed again).
+    fn into_progress(self) -> Progress {
+        Progress {
+            current: self.current.map(|(p, ds, n)| (p.restore(), ds, n)),
+            candidates: self
+                .candidates
+                .into_iter()
+                .map(|c| Candidate { a: c.a.restore(), b: c.b.restore(), ds: c.ds, fold_null: c.fold_null })
+                .collect(),
+            cand_branch: self.cand_branch,
+            todo: self.todo.into_iter().map(|(p, ds)| (p.restore(), ds)).collect(),
+            created: self.created,
+            messages: self.messages,
+            folds: self.folds,
+            bps: self.bps,
         }
-        let mut todo = Vec::new();
-        for (p, ds) in s.todo {
-            todo.push((p.restore(cont)?, ds));
-        }
-        Ok(Work {
-            current,
-            candidates,
-            cand_branch: s.cand_branch,
-            todo,
-            created: s.created,
-            messages: s.messages,
-            folds: s.folds,
-            bps: s.bps,
-        })
     }
 }
 
@@ -343,156 +326,30 @@ fn check_steps(ds: f64, ds_max: f64, ds_min: f64, reach: f64) -> anyhow::Result<
     Ok(())
 }
 
-pub fn main(a: Args) -> anyhow::Result<()> {
-    let read_scene = |sets: &[String]| -> anyhow::Result<Scene> {
-        Ok(match (&a.scene, a.resume) {
-            (Some(p), _) => Scene::from_file(p, sets)?,
-            (None, true) => {
-                let p = a.out.join("scene.toml");
-                Scene::from_file(&p, sets).with_context(|| format!("--resume without a scene reads {}", p.display()))?
-            }
-            (None, false) => Scene::builtin(sets)?,
-        })
-    };
-    let scene = read_scene(&a.set)?;
-    let p0 = get_param(&scene, &a.param).map_err(anyhow::Error::msg)?;
-    let from = a.from.unwrap_or(p0);
-    if !(from.is_finite() && a.to.is_finite() && from != a.to) {
-        anyhow::bail!("--from {from} --to {}: need two different finite values", a.to);
-    }
-    // the whole range in the parameter's domain (c >= 0, ca > 0, ...), and hydro.alpha only
-    // with the Brinkman kernel
-    check_param(&scene, &a.param, from).map_err(|m| anyhow::anyhow!("--from {from}: {m}"))?;
-    check_param(&scene, &a.param, a.to).map_err(|m| anyhow::anyhow!("--to {}: {m}", a.to))?;
-    let ds_min = ContOptions::default().ds_min;
-    check_steps(a.ds, a.ds_max, ds_min, f64::INFINITY)?;
-    let branches = match a.branches {
-        Some(0) => anyhow::bail!("--branches 0: need at least 1 (the first branch)"),
-        Some(b) if b > 1 && a.eigs == 0 => anyhow::bail!(
-            "--branches {b} with --eigs 0: branch points are found by eigenvalues crossing zero, so switching \
-             needs them: give --eigs N (N > 0), or --branches 1"
-        ),
-        Some(b) => b,
-        None if a.eigs == 0 => 1,
-        None => 2,
-    };
-    let mut sets = a.set.clone();
-    sets.push(format!("{}={from}", a.param));
-    let scene = read_scene(&sets)?;
-    let threads = super::init_threads(a.threads)?;
-    let interrupt = super::install_interrupt()?;
-    let wall = Instant::now();
-    let mut p = prepare(scene)?;
-    let (axis, l_rest, max_stretch) = (p.axis, p.l_rest, p.scene.stop.max_stretch);
-    check_steps(a.ds, a.ds_max, ds_min, (a.to - from).abs().max(max_stretch * l_rest))?;
-    let options = Opts {
-        param: a.param.clone(),
-        from,
-        to: a.to,
-        ds: a.ds,
-        ds_max: a.ds_max,
-        max_points: a.max_points,
-        branches,
-        eigs: a.eigs,
-        eigs_in_plane: a.eigs_in_plane,
-    };
-    let scene_hash = p.scene.trajectory_hash();
-    // on --resume: what the folder holds, checked before anything is written
-    // (under the folder's lock, taken first: another process may be writing it)
-    let lock = if a.resume && a.out.is_dir() { Some(FolderLock::acquire(&a.out)?) } else { None };
-    let saved: Option<Saved> = if a.resume { Some(read_saved(&a.out, &options, &scene_hash)?) } else { None };
-    let mut folder = match (&saved, lock) {
-        (Some(s), Some(lock)) => Folder::reopen(&a.out, s.rows, lock)?,
-        _ => Folder::create(&a.out, a.force)?,
-    };
-    if saved.is_none() {
-        folder.write_text("scene.toml", &p.scene.to_toml())?;
-    }
-    let dir = (a.to - from).signum();
-    let lo = from.min(a.to);
-    let hi = from.max(a.to);
-    if !a.quiet {
-        eprintln!(
-            "lamina continue: {} nodes, {} from {from} to {}, {threads} threads, output in {}{}",
-            p.mesh.nodes.len(),
-            a.param,
-            a.to,
-            a.out.display(),
-            match &saved {
-                Some(s) => format!(", resumed after {} points", s.rows),
-                None => String::new(),
-            }
-        );
-        if let Some(note) = &p.init_note {
-            eprintln!("  {note}");
+/// The scene of this invocation with the `--set` values `sets`: the file given, or with
+/// `--resume` and none the folder's `scene.toml`, or the built-in one.
+fn read_scene(a: &Args, sets: &[String]) -> anyhow::Result<Scene> {
+    Ok(match (&a.scene, a.resume) {
+        (Some(p), _) => Scene::from_file(p, sets)?,
+        (None, true) => {
+            let p = a.out.join("scene.toml");
+            Scene::from_file(&p, sets).with_context(|| format!("--resume without a scene reads {}", p.display()))?
         }
-    }
-    // the first point: a steady state at `from`; with the FMM, residuals are resolved only to
-    // about a tenth of its tolerance (`newton::FMM_RESIDUAL_FLOOR`)
-    let floor = residual_floor(p.sys.mobility.tolerance(p.mesh.nodes.len()));
-    let first = if saved.is_none() {
-        let so = SteadyOptions {
-            tol: newton::TOL.max(floor),
-            l_rest,
-            axis,
-            m0: p.m0,
-            max_stretch,
-            dt0: p.default_dt0(),
-            coarse: p.coarse.clone(),
-            interrupt: Some(interrupt.clone()),
-            ..Default::default()
-        };
-        let x0 = p.x0.clone();
-        let phase = p.phase;
-        let r = solve_steady(&mut p.sys, &x0, phase, &so, &mut |_| {})?;
-        if !r.converged {
-            anyhow::bail!("no steady state at {} = {from} to start from: {}", a.param, r.reason);
-        }
-        if a.eigs_in_plane && r.x.iter().any(|q| q[2] != 0.0) {
-            anyhow::bail!(
-                "--eigs-in-plane needs a flat branch (every node at z = 0), but the steady state at {} = {from} is not flat \
-                 (largest |z| {:.3e}): start flat (no init.rotate out of the plane, no init.noise) or drop --eigs-in-plane",
-                a.param,
-                r.x.iter().fold(0.0f64, |m, q| m.max(q[2].abs()))
-            );
-        }
-        Some(r)
-    } else {
-        None
-    };
-    let x_ref = match (&first, &saved) {
-        (Some(r), _) => r.x.clone(),
-        (None, Some(s)) => s
-            .current
-            .as_ref()
-            .map(|c| c.0.state.x.clone())
-            .or_else(|| s.candidates.first().map(|c| c.a.state.x.clone()))
-            .or_else(|| s.todo.last().map(|t| t.0.state.x.clone()))
-            .unwrap_or_else(|| p.x0.clone()),
-        (None, None) => unreachable!(),
-    };
-    let opts = ContOptions {
-        param: a.param.clone(),
-        from,
-        to: a.to,
-        ds: a.ds,
-        ds_max: a.ds_max,
-        max_points: a.max_points,
-        eigs: a.eigs,
-        eigs_in_plane: a.eigs_in_plane,
-        max_stretch,
-        tol: ContOptions::default().tol.max(floor),
-        ..Default::default()
-    };
+        (None, false) => Scene::builtin(sets)?,
+    })
+}
+
+/// The columns of `branch.csv` (module docs).
+fn branch_header(eigs: usize) -> String {
     let mut cols: Vec<String> = ["param", "l", "lx", "ly", "lz", "dmax", "area", "e_elastic", "e_bending", "unstable"]
         .iter()
         .map(|s| s.to_string())
         .collect();
-    if a.eigs > 0 {
+    if eigs > 0 {
         cols.push("unstable_in_plane".into());
         cols.push("unstable_shape".into());
     }
-    for k in 0..a.eigs {
+    for k in 0..eigs {
         cols.push(format!("eig{k}_re"));
         cols.push(format!("eig{k}_im"));
         cols.push(format!("eig{k}_oop"));
@@ -503,184 +360,72 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             .iter()
             .map(|s| s.to_string()),
     );
-    let header = cols.join(",");
-    let bpath = a.out.join("branch.csv");
-    let mut plot_pts = Vec::new();
-    let bcsv = match &saved {
+    cols.join(",")
+}
+
+/// `branch.csv` opened for appending rows: written afresh with its header, or, on resume, cut
+/// to the rows of the saved state (a row written after it, by a run killed before it saved, is
+/// dropped: it is computed again); with the plot points of the kept rows.
+#[allow(clippy::type_complexity)]
+fn open_branch_csv(
+    folder: &Folder,
+    header: &str,
+    resume_rows: Option<usize>,
+) -> anyhow::Result<(std::io::BufWriter<std::fs::File>, Vec<(f64, f64, bool, usize)>)> {
+    let bpath = folder.dir.join("branch.csv");
+    match resume_rows {
         None => {
             let mut f =
                 std::io::BufWriter::new(std::fs::File::create(&bpath).with_context(|| format!("{}", bpath.display()))?);
             writeln!(f, "{header}")?;
             f.flush()?;
-            f
+            Ok((f, Vec::new()))
         }
-        Some(s) => {
-            // the rows of the saved state (a row written after it, by a run killed before it
-            // saved, is dropped: it is computed again)
+        Some(rows) => {
             let text = std::fs::read_to_string(&bpath).with_context(|| format!("--resume: {}", bpath.display()))?;
             let lines: Vec<&str> = text.lines().collect();
-            if lines.first().copied() != Some(header.as_str()) || lines.len() < 1 + s.rows {
+            if lines.first().copied() != Some(header) || lines.len() < 1 + rows {
                 anyhow::bail!(
                     "--resume: {} has {} rows and another header than this continuation writes, or fewer rows than its \
                      saved state ({}): it was changed; start again (--force)",
                     bpath.display(),
                     lines.len().saturating_sub(1),
-                    s.rows
+                    rows
                 );
             }
-            let kept = lines[..1 + s.rows].join("\n") + "\n";
-            plot_pts = plot_points(&lines[..1 + s.rows]);
+            let kept = lines[..1 + rows].join("\n") + "\n";
+            let plot_pts = plot_points(&lines[..1 + rows]);
             folder.write_text("branch.csv", &kept)?;
-            std::io::BufWriter::new(
+            let f = std::io::BufWriter::new(
                 std::fs::OpenOptions::new()
                     .append(true)
                     .open(&bpath)
                     .with_context(|| format!("{}", bpath.display()))?,
-            )
+            );
+            Ok((f, plot_pts))
         }
-    };
-    // a manifest from the start, so a killed run's folder says what it was
-    let manifest_of =
-        |status: &str, message: &str, n: usize, folds: &[Special], bps: &[Special], apps: usize, p: &Prepared| {
-            serde_json::json!({
-                "program": "lamina",
-                "version": env!("CARGO_PKG_VERSION"),
-                "command": "continue",
-                "status": status,
-                "param": a.param,
-                "from": from,
-                "to": a.to,
-                "options": options,
-                "message": message,
-                "scene": p.scene,
-                "scene_hash": scene_hash,
-                "n_nodes": p.mesh.nodes.len(),
-                "points": n,
-                "folds": folds,
-                "branch_points": bps,
-                "eigs": a.eigs,
-                "eigs_in_plane": a.eigs_in_plane,
-                "mobility_applications": apps,
-                "threads": threads,
-                "wall_time_s": wall.elapsed().as_secs_f64(),
-            })
-        };
-    let rows0 = saved.as_ref().map_or(0, |s| s.rows);
-    {
-        let (f, b) = saved.as_ref().map_or((&[][..], &[][..]), |s| (&s.folds[..], &s.bps[..]));
-        folder.write_json("manifest.json", &manifest_of("running", "", rows0, f, b, 0, &p))?;
     }
-    let mut out = Rows {
-        csv: bcsv,
-        folder: &mut folder,
-        eigs: a.eigs,
-        param: a.param.clone(),
-        plot_pts,
-        n: rows0,
-        options: options.clone(),
-        scene_hash: scene_hash.clone(),
-    };
+}
 
-    let mut work = Work::default();
-    let mut mobility_applications = 0;
-    let param = a.param.clone();
-    let quiet = a.quiet;
-    let lim = Limits {
-        lo,
-        hi,
-        max_points: a.max_points,
-        max_stretch: max_stretch * l_rest,
-        ds_max: a.ds_max,
-        ds_min: opts.ds_min,
-        axis,
-        interrupt: &interrupt,
-    };
-    let computed = (|| -> anyhow::Result<()> {
-        let mut cont = Continuation::new(&mut p, opts.clone(), &x_ref);
-        match (first, saved) {
-            (Some(r), _) => {
-                let s0 = State { x: r.x.clone(), lam: r.lambda, p: from };
-                let (t0, _) = cont.tangent(&s0, None, dir)?;
-                let (e0, u0) = cont.stability(&s0)?;
-                let first = Point {
-                    state: s0,
-                    tangent: t0,
-                    residual: r.residual,
-                    newton: r.history.len(),
-                    gmres: r.gmres_iterations,
-                    eigs: e0,
-                    unstable: u0,
-                    ds: 0.0,
-                    fold: false,
-                    branch: 0,
-                    branch_point: false,
-                };
-                // every point is written (row, frame, checkpoint, state) as it is accepted
-                out.emit(cont.prep, &first)?;
-                work.current = Some((first, a.ds, 1));
-                work.created = 1;
-                out.save(&work)?;
-            }
-            (None, Some(s)) => work = Work::restore(s, &mut cont)?,
-            (None, None) => unreachable!(),
-        }
-        let stop = || lim.interrupt.load(SeqCst) != 0;
-        loop {
-            if let Some(branch) = work.current.as_ref().map(|c| c.0.branch) {
-                let Some(m) = follow(&mut cont, &mut work, &mut out, &lim, quiet)? else { break };
-                work.messages.push(if branch == 0 { m } else { format!("branch {branch}: {m}") });
-                work.cand_branch = branch;
-                out.save(&work)?;
-            }
-            // branch points: locate each candidate, switch at the first ones (up to --branches)
-            while !work.candidates.is_empty() && !stop() {
-                let c = work.candidates.remove(0);
-                locate_and_switch(&mut cont, &mut work, &mut out, c, branches, a.ds, &lim, quiet)?;
-                out.save(&work)?;
-            }
-            if stop() {
-                break;
-            }
-            let Some((next, ds0)) = work.todo.pop() else { break };
-            work.current = Some((next, ds0, 1));
-            out.save(&work)?;
-        }
-        mobility_applications = cont.mobility_applications;
-        Ok(())
-    })();
-    let sig = interrupt.load(SeqCst);
-    if sig != 0 {
-        let rest = match (&work.current, work.candidates.len(), work.todo.len()) {
-            (Some((pt, _, _)), _, _) => format!("branch {} not finished", pt.branch),
-            (None, c, _) if c > 0 => {
-                format!("{c} branch point candidate(s) of branch {} not located", work.cand_branch)
-            }
-            (None, _, t) if t > 0 => format!("{t} branch(es) not followed"),
-            _ => "nothing left".into(),
-        };
-        work.messages.push(format!("interrupted by signal {sig}: {rest}"));
-    }
-    let mut message = work.messages.join("; ");
-    if let Err(e) = &computed {
-        message = if message.is_empty() { format!("failed: {e:#}") } else { format!("{message}; failed: {e:#}") };
-    }
-    let (folds, bps) = (std::mem::take(&mut work.folds), std::mem::take(&mut work.bps));
+/// `branch.svg`: l against the parameter, one line per branch and stability segment (stable
+/// solid, unstable dashed), branch points and folds marked.
+fn write_branch_plot(
+    path: &std::path::Path,
+    param: &str,
+    mut plot_pts: Vec<(f64, f64, bool, usize)>,
+    folds: &[Special],
+    bps: &[Special],
+) -> anyhow::Result<()> {
     // one run of points per branch, in the order they were found
-    let mut plot_pts = std::mem::take(&mut out.plot_pts);
     plot_pts.sort_by_key(|q| q.3);
-    let n_points = out.n;
-    drop(out);
-    // every point is already in branch.csv, sheet.pvd and checkpoint.json; the plot splits
-    // where the stability changes
     let mut plot = Plot {
         title: format!("steady states: l against {param}"),
-        xlabel: param.clone(),
+        xlabel: param.to_string(),
         ylabel: "l".into(),
         series: Vec::new(),
         log_x: false,
         log_y: false,
     };
-    // one line per branch and stability segment
     let label = |b: usize, un: bool| {
         let st = if un { "unstable" } else { "stable" };
         if b == 0 {
@@ -719,16 +464,229 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             markers: true,
         });
     }
-    for f in &folds {
+    for f in folds {
         plot.series.push(Series { label: "fold".into(), points: vec![(f.param, f.l)], dashed: false, markers: true });
     }
-    plot.write_svg(&a.out.join("branch.svg")).with_context(|| "branch.svg")?;
+    plot.write_svg(path).with_context(|| "branch.svg")
+}
+
+/// The branch count `--branches` asks for (default: 2 with eigenvalues, 1 without), refused
+/// where it would do nothing.
+fn branch_count(a: &Args) -> anyhow::Result<usize> {
+    Ok(match a.branches {
+        Some(0) => anyhow::bail!("--branches 0: need at least 1 (the first branch)"),
+        Some(b) if b > 1 && a.eigs == 0 => anyhow::bail!(
+            "--branches {b} with --eigs 0: branch points are found by eigenvalues crossing zero, so switching \
+             needs them: give --eigs N (N > 0), or --branches 1"
+        ),
+        Some(b) => b,
+        None if a.eigs == 0 => 1,
+        None => 2,
+    })
+}
+
+/// The steady state at `--from` that a fresh continuation starts from (Newton from the scene's
+/// initial state); with the FMM, residuals are resolved only to about a tenth of its tolerance
+/// (`newton::FMM_RESIDUAL_FLOOR`).
+fn first_state(
+    a: &Args,
+    p: &mut Prepared,
+    from: f64,
+    floor: f64,
+    interrupt: &std::sync::Arc<std::sync::atomic::AtomicUsize>,
+) -> anyhow::Result<Start> {
+    let so = SteadyOptions {
+        tol: newton::TOL.max(floor),
+        l_rest: p.l_rest,
+        axis: p.axis,
+        m0: p.m0,
+        max_stretch: p.scene.stop.max_stretch,
+        dt0: p.default_dt0(),
+        coarse: p.coarse.clone(),
+        interrupt: Some(interrupt.clone()),
+        ..Default::default()
+    };
+    let x0 = p.x0.clone();
+    let phase = p.phase;
+    let r = solve_steady(&mut p.sys, &x0, phase, &so, &mut |_| {})?;
+    if !r.converged {
+        anyhow::bail!("no steady state at {} = {from} to start from: {}", a.param, r.reason);
+    }
+    if a.eigs_in_plane && r.x.iter().any(|q| q[2] != 0.0) {
+        anyhow::bail!(
+            "--eigs-in-plane needs a flat branch (every node at z = 0), but the steady state at {} = {from} is not flat \
+             (largest |z| {:.3e}): start flat (no init.rotate out of the plane, no init.noise) or drop --eigs-in-plane",
+            a.param,
+            r.x.iter().fold(0.0f64, |m, q| m.max(q[2].abs()))
+        );
+    }
+    Ok(Start::Steady {
+        state: State { x: SheetProblem::flat(&r.x), lam: r.lambda, p: from },
+        residual: r.residual,
+        newton: r.history.len(),
+        gmres: r.gmres_iterations,
+    })
+}
+
+pub fn main(a: Args) -> anyhow::Result<()> {
+    let scene = read_scene(&a, &a.set)?;
+    let axis: ParamAxis = a.param.parse()?;
+    let p0 = get_param(&scene, axis);
+    let from = a.from.unwrap_or(p0);
+    if !(from.is_finite() && a.to.is_finite() && from != a.to) {
+        anyhow::bail!("--from {from} --to {}: need two different finite values", a.to);
+    }
+    // the whole range in the parameter's domain (c >= 0, ca > 0, ...), and hydro.alpha only
+    // with the Brinkman kernel
+    check_param(&scene, axis, from).map_err(|m| anyhow::anyhow!("--from {from}: {m}"))?;
+    check_param(&scene, axis, a.to).map_err(|m| anyhow::anyhow!("--to {}: {m}", a.to))?;
+    let ds_min = ContOptions::default().ds_min;
+    check_steps(a.ds, a.ds_max, ds_min, f64::INFINITY)?;
+    let branches = branch_count(&a)?;
+    let mut sets = a.set.clone();
+    sets.push(format!("{}={from}", a.param));
+    let scene = read_scene(&a, &sets)?;
+    let threads = super::init_threads(a.threads)?;
+    let interrupt = super::install_interrupt()?;
+    let wall = Instant::now();
+    let mut p = prepare(scene)?;
+    let (l_rest, max_stretch) = (p.l_rest, p.scene.stop.max_stretch);
+    check_steps(a.ds, a.ds_max, ds_min, (a.to - from).abs().max(max_stretch * l_rest))?;
+    let options = Opts {
+        param: a.param.clone(),
+        from,
+        to: a.to,
+        ds: a.ds,
+        ds_max: a.ds_max,
+        max_points: a.max_points,
+        branches,
+        eigs: a.eigs,
+        eigs_in_plane: a.eigs_in_plane,
+    };
+    let scene_hash = p.scene.trajectory_hash();
+    // on --resume: what the folder holds, checked before anything is written
+    // (under the folder's lock, taken first: another process may be writing it)
+    let lock = if a.resume && a.out.is_dir() { Some(FolderLock::acquire(&a.out)?) } else { None };
+    let saved: Option<Saved> = if a.resume { Some(read_saved(&a.out, &options, &scene_hash)?) } else { None };
+    let mut folder = match (&saved, lock) {
+        (Some(s), Some(lock)) => Folder::reopen(&a.out, s.rows, lock)?,
+        _ => Folder::create(&a.out, a.force)?,
+    };
+    if saved.is_none() {
+        folder.write_text("scene.toml", &p.scene.to_toml())?;
+    }
+    if !a.quiet {
+        eprintln!(
+            "lamina continue: {} nodes, {} from {from} to {}, {threads} threads, output in {}{}",
+            p.mesh.nodes.len(),
+            a.param,
+            a.to,
+            a.out.display(),
+            match &saved {
+                Some(s) => format!(", resumed after {} points", s.rows),
+                None => String::new(),
+            }
+        );
+        if let Some(note) = &p.init_note {
+            eprintln!("  {note}");
+        }
+    }
+    let floor = residual_floor(p.sys.mobility.tolerance(p.mesh.nodes.len()));
+    let resume_rows = saved.as_ref().map(|s| s.rows);
+    let rows0 = resume_rows.unwrap_or(0);
+    let (folds0, bps0) = saved.as_ref().map_or((Vec::new(), Vec::new()), |s| (s.folds.clone(), s.bps.clone()));
+    let start = match saved {
+        None => first_state(&a, &mut p, from, floor, &interrupt)?,
+        Some(s) => Start::Resume(s.into_progress()),
+    };
+    let opts = ContOptions {
+        from,
+        to: a.to,
+        ds: a.ds,
+        ds_max: a.ds_max,
+        max_points: a.max_points,
+        eigs: a.eigs,
+        max_size: max_stretch * l_rest,
+        branches,
+        tol: ContOptions::default().tol.max(floor),
+        ..Default::default()
+    };
+    let header = branch_header(a.eigs);
+    let (bcsv, plot_pts) = open_branch_csv(&folder, &header, resume_rows)?;
+    let manifest_of =
+        |status: &str, message: &str, n: usize, folds: &[Special], bps: &[Special], apps: usize, p: &Prepared| {
+            serde_json::json!({
+                "program": "lamina",
+                "version": env!("CARGO_PKG_VERSION"),
+                "command": "continue",
+                "status": status,
+                "param": a.param,
+                "from": from,
+                "to": a.to,
+                "options": options,
+                "message": message,
+                "scene": p.scene,
+                "scene_hash": scene_hash,
+                "n_nodes": p.mesh.nodes.len(),
+                "points": n,
+                "folds": folds,
+                "branch_points": bps,
+                "eigs": a.eigs,
+                "eigs_in_plane": a.eigs_in_plane,
+                "mobility_applications": apps,
+                "threads": threads,
+                "wall_time_s": wall.elapsed().as_secs_f64(),
+            })
+        };
+    // a manifest from the start, so a killed run's folder says what it was
+    folder.write_json("manifest.json", &manifest_of("running", "", rows0, &folds0, &bps0, 0, &p))?;
+    let mut problem = SheetProblem::new(p, axis)?;
+    problem.eigs_in_plane = a.eigs_in_plane;
+    let mut out = Rows {
+        csv: bcsv,
+        folder: &mut folder,
+        eigs: a.eigs,
+        param: a.param.clone(),
+        plot_pts,
+        n: rows0,
+        options: options.clone(),
+        scene_hash: scene_hash.clone(),
+        quiet: a.quiet,
+        interrupt: &interrupt,
+    };
+    let (set, computed) = match follow_branches(&mut problem, start, &opts, &mut out) {
+        Ok(set) => (set, Ok(())),
+        Err(e) => (*e.partial, Err(anyhow::Error::new(e.error))),
+    };
+    let sig = interrupt.load(SeqCst);
+    let mut messages = set.messages.clone();
+    if sig != 0 {
+        let rest = match (&set.rest.current, set.rest.candidates.len(), set.rest.todo.len()) {
+            (Some((pt, _, _)), _, _) => format!("branch {} not finished", pt.branch),
+            (None, c, _) if c > 0 => {
+                format!("{c} branch point candidate(s) of branch {} not located", set.rest.cand_branch)
+            }
+            (None, _, t) if t > 0 => format!("{t} branch(es) not followed"),
+            _ => "nothing left".into(),
+        };
+        messages.push(format!("interrupted by signal {sig}: {rest}"));
+    }
+    let mut message = messages.join("; ");
+    if let Err(e) = &computed {
+        message = if message.is_empty() { format!("failed: {e:#}") } else { format!("{message}; failed: {e:#}") };
+    }
+    let (folds, bps) = (set.folds, set.branch_points);
+    let plot_pts = std::mem::take(&mut out.plot_pts);
+    let n_points = out.n;
+    drop(out);
+    // every point is already in branch.csv, sheet.pvd and checkpoint.json
+    write_branch_plot(&a.out.join("branch.svg"), &a.param, plot_pts, &folds, &bps)?;
     let status = match (&computed, sig) {
         (Err(_), _) => "failed",
         (Ok(()), 0) => "finished",
         (Ok(()), _) => "interrupted",
     };
-    let manifest = manifest_of(status, &message, n_points, &folds, &bps, mobility_applications, &p);
+    let manifest = manifest_of(status, &message, n_points, &folds, &bps, set.applications, &problem.prep);
     folder.write_json("manifest.json", &manifest)?;
     computed?;
     if sig != 0 {
@@ -743,7 +701,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         "continue: {} points, {} fold(s){}, {} branch point candidate(s); {message}; wall time {:.1} s\n  outputs in {}/: branch.csv, branch.svg, sheet.pvd, manifest.json",
         n_points,
         folds.len(),
-        folds.iter().map(|f| format!(" at {} = {:.7}", param, f.param)).collect::<String>(),
+        folds.iter().map(|f| format!(" at {} = {:.7}", a.param, f.param)).collect::<String>(),
         bps.len(),
         wall.elapsed().as_secs_f64(),
         a.out.display()
@@ -843,37 +801,11 @@ fn plot_points(lines: &[&str]) -> Vec<(f64, f64, bool, usize)> {
     pts
 }
 
-/// What ends a branch.
-struct Limits<'i> {
-    /// Set by SIGINT / SIGTERM: stop after the current point.
-    interrupt: &'i std::sync::atomic::AtomicUsize,
-    lo: f64,
-    hi: f64,
-    max_points: usize,
-    /// Largest `l` (`stop.max_stretch * l_rest`).
-    max_stretch: f64,
-    ds_max: f64,
-    ds_min: f64,
-    axis: usize,
-}
-
-/// An interval of a followed branch where an eigenvalue may cross zero at a branch point.
-struct Candidate {
-    /// The point before it and the point after it (the next one, or the one after a fold
-    /// located inside the step).
-    a: Point,
-    b: Point,
-    /// Arclength from `a` to `b`.
-    ds: f64,
-    /// The fold's null vector (its tangent's shape part) when a fold lies inside: that crossing
-    /// is the fold's own and not a branch point.
-    fold_null: Option<Vec<f64>>,
-}
-
 /// The outputs of a continuation, written as each point is accepted: a `branch.csv` row
 /// (flushed), a frame in `sheet.pvd`, `checkpoint.json` holding that point, and (by
-/// [`Rows::save`]) the state a resume goes on from. A run that fails or is killed keeps every
-/// point it computed.
+/// [`Observer::progress`]) the state a resume goes on from. A run that fails or is killed keeps
+/// every point it computed. It also prints the progress lines (without `-q`) and stops the
+/// continuation after SIGINT / SIGTERM.
 struct Rows<'f> {
     csv: std::io::BufWriter<std::fs::File>,
     folder: &'f mut Folder,
@@ -884,19 +816,15 @@ struct Rows<'f> {
     n: usize,
     options: Opts,
     scene_hash: String,
+    quiet: bool,
+    /// Set by SIGINT / SIGTERM: stop after the current point.
+    interrupt: &'f std::sync::atomic::AtomicUsize,
 }
 
 impl Rows<'_> {
-    /// Write [`STATE_FILE`]: `work` after the `n` points written so far (atomically; after the
-    /// point's row, so that a row is never missing from a saved state).
-    fn save(&mut self, work: &Work) -> anyhow::Result<()> {
-        self.folder.write_json(STATE_FILE, &work.saved(&self.options, &self.scene_hash, self.n))?;
-        Ok(())
-    }
-
     fn emit(&mut self, p: &mut Prepared, pt: &Point) -> anyhow::Result<()> {
-        p.set_param(&self.param, pt.state.p).map_err(anyhow::Error::msg)?;
-        let (o, _) = p.measure(&pt.state.x)?;
+        let x = SheetProblem::positions(&pt.state.x);
+        let (o, _) = p.measure(x)?;
         let mut row = vec![
             format!("{:.10}", pt.state.p),
             format!("{:.8}", o.l),
@@ -943,8 +871,8 @@ impl Rows<'_> {
         ]);
         // the frame and the checkpoint first, the row last: a run killed in between never has a
         // row without its frame
-        self.folder.frame(p, &pt.state.x, self.n as f64)?;
-        self.folder.checkpoint(p, &pt.state.x)?;
+        self.folder.frame(p, x, self.n as f64)?;
+        self.folder.checkpoint(p, x)?;
         writeln!(self.csv, "{}", row.join(","))?;
         self.csv.flush()?;
         if !pt.branch_point {
@@ -955,93 +883,20 @@ impl Rows<'_> {
     }
 }
 
-/// Follow the branch of `work.current` (its last point, next step and points so far) through
-/// folds (appended to `work.folds`) until a limit of `lim` ends it: `Some(why)`, with
-/// `work.current` cleared and the branch point candidates in `work.candidates`; `None` when
-/// interrupted (`work.current` is then the last point). Each point is written by `out` as it is
-/// accepted, and the state saved.
-fn follow(
-    cont: &mut Continuation,
-    work: &mut Work,
-    out: &mut Rows,
-    lim: &Limits,
-    quiet: bool,
-) -> anyhow::Result<Option<String>> {
-    let (mut last, mut ds, mut count) = work.current.clone().expect("a branch to follow");
-    let branch = last.branch;
-    let axis = lim.axis;
-    let param = out.param.clone();
-    loop {
-        if lim.interrupt.load(SeqCst) != 0 {
-            return Ok(None);
-        }
-        if count >= lim.max_points {
-            work.current = None;
-            return Ok(Some(format!("reached --max-points {}", lim.max_points)));
-        }
-        let Some((s, res, nit, gm)) = cont.correct(&last.state, &last.tangent, ds)? else {
-            ds *= 0.5;
-            if ds < lim.ds_min {
-                work.current = None;
-                return Ok(Some(format!(
-                    "the corrector failed down to ds = {ds:.2e} at {param} = {:.6}",
-                    last.state.p
-                )));
-            }
-            continue;
-        };
-        let (t, _) = cont.tangent(&s, Some(&last.tangent), 0.0)?;
-        // a fold between last and s?
-        let mut fold_null = None;
-        if t.p.signum() != last.tangent.p.signum() && last.tangent.p != 0.0 {
-            let apps0 = cont.mobility_applications;
-            if let Some((fs, ft)) = cont.locate_fold(&last.state, &last.tangent, ds, &s, &t)? {
-                let l = extent(&fs.x, axis);
-                if !quiet {
-                    eprintln!(
-                        "  fold at {param} = {:.8}, l = {l:.5} ({} mobility applications)",
-                        fs.p,
-                        cont.mobility_applications - apps0
-                    );
-                }
-                work.folds.push(Special {
-                    param: fs.p,
-                    l,
-                    kind: "fold".into(),
-                    bracket: [fs.p, fs.p],
-                    branch,
-                    eigenvalue: None,
-                    switched_to: None,
-                    mobility_applications: Some(cont.mobility_applications - apps0),
-                });
-                let (e, u) = cont.stability(&fs)?;
-                fold_null = Some(ft.x.clone());
-                let fp = Point {
-                    state: fs,
-                    tangent: ft,
-                    residual: res,
-                    newton: 0,
-                    gmres: 0,
-                    eigs: e,
-                    unstable: u,
-                    ds,
-                    fold: true,
-                    branch,
-                    branch_point: false,
-                };
-                out.emit(cont.prep, &fp)?;
-                count += 1;
-            }
-        }
-        let (e, u) = cont.stability(&s)?;
-        let l = extent(&s.x, axis);
-        if !quiet {
+impl Observer<SheetProblem> for Rows<'_> {
+    fn point(&mut self, problem: &mut SheetProblem, pt: &Point, kind: PointKind) -> Result<(), ObserverError> {
+        if kind == PointKind::Regular && !self.quiet {
+            let (s, e, u, branch, param) = (&pt.state, &pt.eigs, pt.unstable, pt.branch, &self.param);
             eprintln!(
-                "  {}{param} = {:.6}  l = {l:.5}  newton {nit}  gmres {gm}  ds {ds:.3e}  unstable {}{}  eigs {}",
+                "  {}{param} = {:.6}  l = {:.5}  newton {}  gmres {}  ds {:.3e}  unstable {}{}  eigs {}",
                 if branch > 0 { format!("[branch {branch}] ") } else { String::new() },
                 s.p,
+                problem.size(&s.x),
+                pt.newton,
+                pt.gmres,
+                pt.ds,
                 u.map_or("?".to_string(), |u| u.to_string()),
-                match Verdict::of(&e).rotation_mode {
+                match Verdict::of(e).rotation_mode {
                     Some(r) => format!(" (rotation mode {:+.2e})", r.re),
                     None => String::new(),
                 },
@@ -1054,172 +909,46 @@ fn follow(
                     .join(" ")
             );
         }
-        let outside = s.p < lim.lo - 1e-12 || s.p > lim.hi + 1e-12;
-        let np = Point {
-            state: s,
-            tangent: t,
-            residual: res,
-            newton: nit,
-            gmres: gm,
-            eigs: e,
-            unstable: u,
-            ds,
-            fold: false,
-            branch,
-            branch_point: false,
-        };
-        if let (Some(a0), Some(b0)) = (last.unstable, np.unstable) {
-            match &fold_null {
-                None if a0 != b0 => {
-                    work.candidates.push(Candidate { a: last.clone(), b: np.clone(), ds, fold_null: None })
-                }
-                // a fold moves exactly one real eigenvalue through zero; any other crossing in the
-                // same step is a branch point (the Fig. 10b rectangle's pitchfork lies 1.2e-4 in
-                // Ca from its fold)
-                Some(null) if !crossings_besides_fold(&last.eigs, &np.eigs, null).is_empty() => work
-                    .candidates
-                    .push(Candidate { a: last.clone(), b: np.clone(), ds, fold_null: Some(null.clone()) }),
-                _ => {}
-            }
-        }
-        out.emit(cont.prep, &np)?;
-        count += 1;
-        if outside {
-            work.current = None;
-            return Ok(Some(format!("{param} left [{}, {}]", lim.lo, lim.hi)));
-        }
-        if l > lim.max_stretch {
-            work.current = None;
-            return Ok(Some(format!("l = {l:.3} exceeds stop.max_stretch * l_rest")));
-        }
-        if nit <= 4 {
-            ds = (ds * 1.5).min(lim.ds_max);
-        }
-        last = np;
-        work.current = Some((last.clone(), ds, count));
-        out.save(work)?;
+        Ok(self.emit(&mut problem.prep, pt)?)
     }
-}
 
-/// Locate the branch point(s) of the candidate `c` (of branch `work.cand_branch`), write each
-/// located one as a `branch_point` row, and switch onto the new branch there while fewer than
-/// `branches` exist (its first point, at arclength `ds` from the branch point, joins
-/// `work.todo`).
-#[allow(clippy::too_many_arguments)]
-fn locate_and_switch(
-    cont: &mut Continuation,
-    work: &mut Work,
-    out: &mut Rows,
-    c: Candidate,
-    branches: usize,
-    ds_switch: f64,
-    lim: &Limits,
-    quiet: bool,
-) -> anyhow::Result<()> {
-    let Candidate { a: pa, b: pb, ds, fold_null } = c;
-    let (axis, branch) = (lim.axis, work.cand_branch);
-    let param = out.param.clone();
-    // every real eigenvalue that changed sign in the interval: two pitchforks can fall between
-    // two points (the paper-mesh rectangle has a second one 0.0014 past the first)
-    let pairs = match &fold_null {
-        Some(v) => crossings_besides_fold(&pa.eigs, &pb.eigs, v),
-        None => sign_changes(&pa.eigs, &pb.eigs),
-    };
-    let jobs: Vec<Option<(usize, usize)>> =
-        if pairs.is_empty() { vec![None] } else { pairs.into_iter().map(Some).collect() };
-    for pair in jobs {
-        let mut sp = Special {
-            param: pb.state.p,
-            l: extent(&pb.state.x, axis),
-            kind: "branch_point_candidate".into(),
-            bracket: [pa.state.p, pb.state.p],
-            branch,
-            eigenvalue: None,
-            switched_to: None,
-            mobility_applications: None,
-        };
-        let located = match pair {
-            Some((i, j)) => {
-                let apps0 = cont.mobility_applications;
-                let r = cont.locate_branch_point(&pa.state, &pa.tangent, ds, &pa.eigs[i], &pb.eigs[j])?;
-                sp.mobility_applications = Some(cont.mobility_applications - apps0);
-                r
-            }
-            None => None,
-        };
-        let Some(bp) = located else {
-            if !quiet {
-                eprintln!(
-                    "  branch point candidate between {param} = {:.6} and {:.6}: no eigenvalue crossing located",
-                    sp.bracket[0], sp.bracket[1]
-                );
-            }
-            work.bps.push(sp);
-            continue;
-        };
-        sp.kind = "branch_point".into();
-        sp.param = bp.state.p;
-        sp.l = extent(&bp.state.x, axis);
-        sp.eigenvalue = Some(bp.eig.re);
-        if !quiet {
-            eprintln!(
+    /// Write [`STATE_FILE`]: `work` after the `n` points written so far (atomically; after the
+    /// point's row, so that a row is never missing from a saved state).
+    fn progress(&mut self, work: &Progress) -> Result<(), ObserverError> {
+        self.folder.write_json(STATE_FILE, &Saved::of(work, &self.options, &self.scene_hash, self.n))?;
+        Ok(())
+    }
+
+    fn event(&mut self, problem: &SheetProblem, event: &Event) {
+        if self.quiet {
+            return;
+        }
+        let param = &self.param;
+        match event {
+            Event::Fold(sp) => eprintln!(
+                "  fold at {param} = {:.8}, l = {:.5} ({} mobility applications)",
+                sp.param,
+                sp.l,
+                sp.mobility_applications.unwrap_or(0)
+            ),
+            Event::Candidate(sp) => eprintln!(
+                "  branch point candidate between {param} = {:.6} and {:.6}: no eigenvalue crossing located",
+                sp.bracket[0], sp.bracket[1]
+            ),
+            Event::BranchPoint(sp, bp) => eprintln!(
                 "  branch point at {param} = {:.8}, l = {:.5}, critical eigenvalue {:.3e} (z {:.2}), {} secant steps ({} mobility applications)",
                 bp.state.p, sp.l, bp.eig.re, bp.eig.out_of_plane, bp.iterations, sp.mobility_applications.unwrap_or(0)
-            );
+            ),
+            Event::Switched { branch, state } => eprintln!(
+                "  switched onto branch {branch} at {param} = {:.8}, l = {:.5}",
+                state.p,
+                problem.size(&state.x)
+            ),
+            Event::SwitchFailed { p } => eprintln!("  branch switching at {param} = {p:.8} failed (corrector)"),
         }
-        let u = unstable_deforming_count(&bp.eigs);
-        let bpt = Point {
-            state: bp.state.clone(),
-            tangent: bp.tangent.clone(),
-            residual: bp.residual,
-            newton: 0,
-            gmres: 0,
-            eigs: bp.eigs.clone(),
-            unstable: Some(u),
-            ds,
-            fold: false,
-            branch,
-            branch_point: true,
-        };
-        out.emit(cont.prep, &bpt)?;
-        let next = work.created;
-        if next < branches {
-            match cont.switch_branch(&bp, ds_switch)? {
-                Some((s, t, res, nit, gm)) => {
-                    let (e, u) = cont.stability(&s)?;
-                    if !quiet {
-                        eprintln!(
-                            "  switched onto branch {next} at {param} = {:.8}, l = {:.5}",
-                            s.p,
-                            extent(&s.x, axis)
-                        );
-                    }
-                    sp.switched_to = Some(next);
-                    work.created += 1;
-                    let pt = Point {
-                        state: s,
-                        tangent: t,
-                        residual: res,
-                        newton: nit,
-                        gmres: gm,
-                        eigs: e,
-                        unstable: u,
-                        ds: ds_switch,
-                        fold: false,
-                        branch: next,
-                        branch_point: false,
-                    };
-                    out.emit(cont.prep, &pt)?;
-                    work.todo.insert(0, (pt, ds_switch));
-                }
-                None => {
-                    if !quiet {
-                        eprintln!("  branch switching at {param} = {:.8} failed (corrector)", bp.state.p);
-                    }
-                }
-            }
-        }
-        work.bps.push(sp);
     }
-    Ok(())
+
+    fn stop(&self) -> bool {
+        self.interrupt.load(SeqCst) != 0
+    }
 }

@@ -19,4 +19,5 @@ pub mod material;
 pub mod mesh;
 pub mod mobility;
 pub mod observables;
+pub mod param;
 pub mod system;

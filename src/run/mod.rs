@@ -8,5 +8,6 @@
 //! * [`steady`]: a scene turned into a Newton/continuation problem, and its run folder.
 
 pub mod driver;
+pub mod problem;
 pub mod simulation;
 pub mod steady;

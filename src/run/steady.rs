@@ -4,7 +4,7 @@
 //! `frames/`, and `checkpoint.json` holding the final state (so `init.from` can start a run, a
 //! steady solve or a continuation from it).
 //!
-//! The scalar parameters a continuation can follow are [`PARAMS`]: `ca`, `c` (Yeoh), `kb`
+//! The scalar parameters a continuation can follow are [`ParamAxis`]: `ca`, `c` (Yeoh), `kb`
 //! (bending modulus `K_B`) and `hydro.alpha` (Brinkman screening). Changing one rebuilds only the
 //! part of the system it enters (`Ca` is a number in the residual; `c` the membrane law; `kb`
 //! the bending; `alpha` the mobility).
@@ -19,6 +19,7 @@ use crate::model::material::{Law, Membrane};
 use crate::model::mesh::Mesh;
 use crate::model::mobility::build_mobility;
 use crate::model::observables::{self, Observables};
+pub use crate::model::param::{ParamAxis, ParamError};
 use crate::model::system::{SimError, System};
 use crate::run::driver::{initial_state, RunError};
 use crate::scene::{KernelKind, Scene};
@@ -28,9 +29,6 @@ use crate::solve::precond::self_mobility;
 use crate::Vec3;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-
-/// Scene keys a continuation can follow.
-pub const PARAMS: &[&str] = &["ca", "c", "kb", "hydro.alpha"];
 
 /// A scene made ready for the solvers.
 pub struct Prepared {
@@ -160,46 +158,23 @@ pub fn coarse_kappa(kappa: f64, l_min: f64, l_min_c: f64, kappa_lmin: f64) -> f6
 }
 
 /// The value of a continuation parameter in a scene.
-pub fn get_param(scene: &Scene, key: &str) -> Result<f64, String> {
-    match key {
-        "ca" => Ok(scene.ca),
-        "c" => Ok(scene.c),
-        "kb" => Ok(scene.kb),
-        "hydro.alpha" => Ok(scene.hydro.alpha),
-        _ => Err(format!("--param {key}: not a continuation parameter (one of {})", PARAMS.join(", "))),
+pub fn get_param(scene: &Scene, axis: ParamAxis) -> f64 {
+    match axis {
+        ParamAxis::Ca => scene.ca,
+        ParamAxis::YeohC => scene.c,
+        ParamAxis::BendingModulus => scene.kb,
+        ParamAxis::BrinkmanAlpha => scene.hydro.alpha,
     }
 }
 
-/// Whether `value` lies in the domain of the continuation parameter `key` for `scene`: `ca > 0`,
+/// Whether `value` lies in the domain of the continuation parameter `axis` for `scene`: `ca > 0`,
 /// `c >= 0` (0: neo-Hookean), `kb >= 0`, and `hydro.alpha > 0` only with the Brinkman kernel (the
 /// other kernels have no screening length). The message names the parameter and its domain.
-pub fn check_param(scene: &Scene, key: &str, value: f64) -> Result<(), String> {
-    if !PARAMS.contains(&key) {
-        return Err(format!("--param {key}: not a continuation parameter (one of {})", PARAMS.join(", ")));
+pub fn check_param(scene: &Scene, axis: ParamAxis, value: f64) -> Result<(), ParamError> {
+    if axis == ParamAxis::BrinkmanAlpha && scene.hydro.kernel != KernelKind::Brinkman {
+        return Err(ParamError::NotBrinkman(format!("{:?}", scene.hydro.kernel).to_lowercase()));
     }
-    if key == "hydro.alpha" && scene.hydro.kernel != KernelKind::Brinkman {
-        return Err(format!(
-            "hydro.alpha is a parameter only of the brinkman kernel (hydro.kernel = \"brinkman\"); this scene's kernel is {}",
-            format!("{:?}", scene.hydro.kernel).to_lowercase()
-        ));
-    }
-    if !value.is_finite() {
-        return Err(format!("{key} = {value} is not finite"));
-    }
-    let ok = match key {
-        "ca" | "hydro.alpha" => value > 0.0,
-        _ => value >= 0.0,
-    };
-    if !ok {
-        let domain = match key {
-            "ca" => "ca must be > 0 (the capillary number)",
-            "c" => "c must be >= 0 (the Yeoh coefficient; 0 is neo-Hookean)",
-            "kb" => "kb must be >= 0 (the bending modulus)",
-            _ => "hydro.alpha must be > 0 (the Brinkman screening)",
-        };
-        return Err(format!("{key} = {value}: {domain}"));
-    }
-    Ok(())
+    axis.check(value)
 }
 
 impl Prepared {
@@ -216,30 +191,29 @@ impl Prepared {
 
     /// Set a continuation parameter (see the module docs); rebuilds what depends on it. A value
     /// outside the parameter's domain ([`check_param`]) is refused.
-    pub fn set_param(&mut self, key: &str, value: f64) -> Result<(), String> {
-        check_param(&self.scene, key, value)?;
-        match key {
-            "ca" => {
+    pub fn set_param(&mut self, axis: ParamAxis, value: f64) -> Result<(), ParamError> {
+        check_param(&self.scene, axis, value)?;
+        match axis {
+            ParamAxis::Ca => {
                 self.scene.ca = value;
                 self.sys.ca = value;
             }
-            "c" => {
+            ParamAxis::YeohC => {
                 self.scene.c = value;
                 let law = if value == 0.0 { Law::NeoHookean } else { Law::Yeoh { c: value } };
-                self.sys.membrane = Membrane::new(&self.mesh, law).map_err(|e| e.to_string())?;
+                self.sys.membrane = Membrane::new(&self.mesh, law).map_err(|e| ParamError::Rebuild(e.to_string()))?;
             }
-            "kb" => {
+            ParamAxis::BendingModulus => {
                 self.scene.kb = value;
                 let k_b = kb_from_bending_modulus(value);
                 self.sys.bending = Bending::new(&self.mesh, k_b);
                 self.sys.k_b = k_b;
             }
-            "hydro.alpha" => {
+            ParamAxis::BrinkmanAlpha => {
                 self.scene.hydro.alpha = value;
                 self.sys.mobility = build_mobility(self.scene.kernel(), self.scene.hydro.backend, self.scene.hydro.tol)
-                    .map_err(|e| e.to_string())?;
+                    .map_err(|e| ParamError::Rebuild(e.to_string()))?;
             }
-            _ => unreachable!("check_param accepts only PARAMS"),
         }
         Ok(())
     }

@@ -55,16 +55,21 @@
 //! arclength `eps` (the first step `--ds`), so the constraint `<phi, x - x_b> = eps` excludes the
 //! old branch, whose states have no `phi` component to first order. The parameter is free: on a
 //! pitchfork `p - p_b = O(eps^2)`. The new branch is then followed like the first.
+//!
+//! # The library call (after BifurcationKit.jl's split: a problem, its options, an algorithm)
+//! [`follow_branches`] takes a [`SteadyProblem`] (the sheet's is `crate::run::problem::SheetProblem`),
+//! the [`ContOptions`] and an [`Observer`], and returns the [`BranchSet`]: every point with its
+//! stability, the folds, the branch points and the switched branches. The observer sees each
+//! accepted point as it is accepted ([`Observer::point`]), where the continuation stands after
+//! it ([`Observer::progress`], what a resume needs: `lamina continue` writes its rows, frames,
+//! checkpoint and resume state there) and can stop it after the current point
+//! ([`Observer::stop`]). A stopped continuation goes on from its [`Progress`]
+//! ([`Start::Resume`]).
 
-use super::eigs::{project_mean_free, rightmost_eigenvalues, unstable_deforming_count, Eig, EigOptions};
-
-use super::jacobian::{JvpScratch, LinPoint};
+use super::eigs::Eig;
 use super::krylov::{dot, gmres, gmres_linear, GmresOpts, LinOp, Precond};
-use super::newton::{pinning_shift, residual, shift, Phase};
-use super::precond::SparseLuPrecond;
+use super::problem::{InnerSolve, SteadyProblem};
 use crate::model::system::SimError;
-use crate::run::steady::Prepared;
-use crate::Vec3;
 
 /// Relative GMRES tolerance of the tangent's bordered solve. A one-sided difference in the
 /// Jacobian products (`~1e-8` relative, [`super::jacobian`]) cannot reach it: GMRES stagnated to
@@ -79,31 +84,38 @@ pub const TANGENT_RTOL: f64 = 1e-10;
 /// Trials of the fold location at most (module docs, "Folds").
 pub const FOLD_TRIALS: usize = 40;
 
-/// Continuation settings.
+/// Continuation settings (the problem carries the parameter itself).
 #[derive(Clone, Debug)]
 pub struct ContOptions {
-    pub param: String,
+    /// Start value of the parameter (where the first steady state was found).
     pub from: f64,
+    /// End value: a branch ends where the parameter leaves `[from, to]`.
     pub to: f64,
+    /// First arclength step (also the step off a branch point onto a new branch).
     pub ds: f64,
+    /// Smallest step the corrector halves down to before a branch is given up.
     pub ds_min: f64,
+    /// Largest step.
     pub ds_max: f64,
+    /// Points per branch, at most.
     pub max_points: usize,
-    /// Corrector tolerance on `|P_c G| / |v_inf|`.
+    /// Corrector tolerance on the problem's relative residual ([`super::problem::Residual::rel`]).
     pub tol: f64,
+    /// Newton steps per corrector, at most.
     pub max_newton: usize,
-    /// Rightmost eigenvalues per point (0: none).
+    /// Rightmost eigenvalues per point (0: none; then no branch points are found).
     pub eigs: usize,
+    /// Fold and branch-point location: stop when the parameter bracket is below this.
     pub fold_tol: f64,
-    pub max_stretch: f64,
-    /// In-plane eigenvalues only ([`EigOptions::in_plane`]; flat branches only).
-    pub eigs_in_plane: bool,
+    /// A branch ends where [`SteadyProblem::size`] exceeds this.
+    pub max_size: f64,
+    /// Branches to follow at most: the first, and one more for each branch point switched at.
+    pub branches: usize,
 }
 
 impl Default for ContOptions {
     fn default() -> Self {
         ContOptions {
-            param: "ca".into(),
             from: 0.2,
             to: 0.4,
             ds: 0.01,
@@ -114,16 +126,17 @@ impl Default for ContOptions {
             max_newton: 8,
             eigs: 3,
             fold_tol: 1e-7,
-            max_stretch: 20.0,
-            eigs_in_plane: false,
+            max_size: f64::INFINITY,
+            branches: 1,
         }
     }
 }
 
-/// A point of the branch (a continuation state).
+/// A point of the branch (a continuation state): the unknowns `x` (flat), the phase
+/// condition's drift `lam` and the parameter `p`.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct State {
-    pub x: Vec<Vec3>,
+    pub x: Vec<f64>,
     pub lam: f64,
     pub p: f64,
 }
@@ -159,6 +172,7 @@ pub struct Point {
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Special {
     pub param: f64,
+    /// [`SteadyProblem::size`] there (the sheet's extent `l`).
     pub l: f64,
     pub kind: String,
     /// Parameter bracket (for branch-point candidates).
@@ -172,7 +186,7 @@ pub struct Special {
     /// A located branch point: the branch switched onto from it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub switched_to: Option<usize>,
-    /// Mobility applications its location took (folds, located branch points).
+    /// Operator applications its location took (folds, located branch points).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mobility_applications: Option<usize>,
 }
@@ -186,6 +200,8 @@ pub struct BranchPoint {
     pub eig: Eig,
     /// All eigenvalues computed there.
     pub eigs: Vec<Eig>,
+    /// The unstable count there ([`SteadyProblem::stability`]).
+    pub unstable: usize,
     pub residual: f64,
     /// Secant steps taken (each one corrector and one eigenvalue solve).
     pub iterations: usize,
@@ -285,35 +301,48 @@ fn best_match<'e>(es: &'e [Eig], v: &[f64]) -> Option<(&'e Eig, f64)> {
         .max_by(|a, b| a.1.partial_cmp(&b.1).unwrap_or(std::cmp::Ordering::Equal))
 }
 
-/// The bordered Newton operator `[[-P_c J, -t, -P_c G_p], [t^T, 0, 0], [tau_x^T/N, tau_lam, tau_p]]`.
-struct ContOp<'a> {
-    prep: &'a mut Prepared,
-    lp: &'a LinPoint,
+/// A real eigenvalue with eigenvector `vector` (no symmetry flags), for problems whose
+/// stability is computed densely (the analytic test problems).
+pub fn real_eig(re: f64, vector: Vec<f64>) -> Eig {
+    Eig {
+        re,
+        im: 0.0,
+        residual: 0.0,
+        neutral: false,
+        converged: true,
+        out_of_plane: 0.0,
+        material_rotation: 0.0,
+        vector,
+    }
+}
+
+/// The bordered Newton operator `[[-P J, -t, -P G_p], [t^T, 0, 0], [tau_x^T/d, tau_lam, tau_p]]`
+/// (`d`: [`SteadyProblem::x_divisor`]).
+struct ContOp<'a, P: SteadyProblem> {
+    problem: &'a mut P,
+    lin: &'a P::Lin,
     t: Option<&'a [f64]>,
     gp: &'a [f64],
     tau: &'a Tangent,
-    scratch: JvpScratch,
-    w: Vec<Vec3>,
-    jw: Vec<Vec3>,
-    apps: usize,
+    w: Vec<f64>,
+    jw: Vec<f64>,
+    nd: f64,
 }
 
 fn n_border(t: Option<&[f64]>) -> usize {
     1 + usize::from(t.is_some())
 }
 
-impl LinOp for ContOp<'_> {
+impl<P: SteadyProblem> LinOp for ContOp<'_, P> {
     fn dim(&self) -> usize {
-        3 * self.lp.x.len() + n_border(self.t)
+        self.w.len() + n_border(self.t)
     }
     fn apply(&mut self, z: &[f64], y: &mut [f64]) -> Result<(), SimError> {
-        let n = self.lp.x.len();
-        let n3 = 3 * n;
-        self.w.as_flattened_mut().copy_from_slice(&z[..n3]);
-        project_mean_free(self.w.as_flattened_mut());
-        self.prep.sys.jvp(self.lp, &self.w, &mut self.jw, &mut self.scratch)?;
-        self.apps += self.scratch.mobility_applications();
-        let jw = self.jw.as_flattened();
+        let n3 = self.w.len();
+        self.w.copy_from_slice(&z[..n3]);
+        self.problem.project(&mut self.w);
+        self.problem.jvp(self.lin, &self.w, &mut self.jw)?;
+        let jw = &self.jw;
         let (ilam, ip) = match self.t {
             Some(_) => (Some(n3), n3 + 1),
             None => (None, n3),
@@ -326,11 +355,10 @@ impl LinOp for ContOp<'_> {
             for i in 0..n3 {
                 y[i] -= t[i] * z[il];
             }
-            y[il] = dot(t, &self.w.as_flattened()[..n3]);
+            y[il] = dot(t, &self.w[..n3]);
         }
-        project_mean_free(&mut y[..n3]);
-        let wf = self.w.as_flattened();
-        let mut s = dot(&self.tau.x, wf) / n as f64 + self.tau.p * dp;
+        self.problem.project(&mut y[..n3]);
+        let mut s = dot(&self.tau.x, &self.w) / self.nd + self.tau.p * dp;
         if let Some(il) = ilam {
             s += self.tau.lam * z[il];
         }
@@ -341,22 +369,21 @@ impl LinOp for ContOp<'_> {
 
 /// Block elimination of `[[P, B], [C, D]]` with `k` borders: `Z = P^-1 B`, `S = D - C Z`,
 /// `mu = S^-1 (s - C P^-1 r)`, `z = P^-1 r - Z mu`.
-struct BorderPc {
-    p: SparseLuPrecond,
+struct BorderPc<Q: InnerSolve> {
+    p: Q,
+    n3: usize,
     z: Vec<Vec<f64>>,
     c: Vec<Vec<f64>>,
     sinv: Vec<Vec<f64>>,
 }
 
-impl BorderPc {
-    fn new(mut p: SparseLuPrecond, b: Vec<Vec<f64>>, c: Vec<Vec<f64>>, d: Vec<Vec<f64>>) -> BorderPc {
+impl<Q: InnerSolve> BorderPc<Q> {
+    fn new(mut p: Q, n3: usize, b: Vec<Vec<f64>>, c: Vec<Vec<f64>>, d: Vec<Vec<f64>>) -> BorderPc<Q> {
         let k = b.len();
         let z: Vec<Vec<f64>> = b
             .into_iter()
             .map(|mut col| {
-                project_mean_free(&mut col);
                 p.solve_in_place(&mut col);
-                project_mean_free(&mut col);
                 col
             })
             .collect();
@@ -366,7 +393,7 @@ impl BorderPc {
                 s[i][j] = d[i][j] - dot(&c[i], &z[j]);
             }
         }
-        BorderPc { p, z, c, sinv: invert_small(&s) }
+        BorderPc { p, n3, z, c, sinv: invert_small(&s) }
     }
 }
 
@@ -385,14 +412,12 @@ fn invert_small(s: &[Vec<f64>]) -> Vec<Vec<f64>> {
     }
 }
 
-impl Precond for BorderPc {
+impl<Q: InnerSolve> Precond for BorderPc<Q> {
     fn apply(&mut self, r: &[f64], out: &mut [f64]) {
-        let n3 = self.p.dim();
+        let n3 = self.n3;
         let k = self.z.len();
         out[..n3].copy_from_slice(&r[..n3]);
-        project_mean_free(&mut out[..n3]);
         self.p.solve_in_place(&mut out[..n3]);
-        project_mean_free(&mut out[..n3]);
         let rhs: Vec<f64> = (0..k).map(|i| r[n3 + i] - dot(&self.c[i], &out[..n3])).collect();
         let mu: Vec<f64> = (0..k).map(|i| (0..k).map(|j| self.sinv[i][j] * rhs[j]).sum()).collect();
         for j in 0..k {
@@ -404,27 +429,34 @@ impl Precond for BorderPc {
     }
 }
 
-/// The continuation driver: owns the problem and the phase data.
-pub struct Continuation<'a> {
-    pub prep: &'a mut Prepared,
+/// The continuation algorithm on a problem: tangents, correctors, fold and branch-point
+/// location, branch switching.
+pub struct Continuation<'a, P: SteadyProblem> {
+    pub problem: &'a mut P,
     pub opts: ContOptions,
     t: Option<Vec<f64>>,
-    x_ref: Vec<Vec3>,
-    pub mobility_applications: usize,
+    x_ref: Vec<f64>,
     /// The last bordered solve's preconditioner, refactorized on its kept pattern and symbolic
-    /// LU for the next ([`SparseLuPrecond::refactor`]: the pattern depends on the mesh only).
-    pc_kept: Option<SparseLuPrecond>,
+    /// LU for the next (the sheet: `SparseLuPrecond::refactor`, the pattern depends on the mesh
+    /// only).
+    pc_kept: Option<P::Pc>,
 }
 
 /// The weighted inner product of two tangents.
-fn tdot(a: &Tangent, b: &Tangent, n: usize) -> f64 {
-    dot(&a.x, &b.x) / n as f64 + a.lam * b.lam + a.p * b.p
+fn tdot(a: &Tangent, b: &Tangent, nd: f64) -> f64 {
+    dot(&a.x, &b.x) / nd + a.lam * b.lam + a.p * b.p
 }
 
-impl<'a> Continuation<'a> {
-    pub fn new(prep: &'a mut Prepared, opts: ContOptions, x_ref: &[Vec3]) -> Continuation<'a> {
-        let t = prep.phase.border(x_ref);
-        Continuation { prep, opts, t, x_ref: x_ref.to_vec(), mobility_applications: 0, pc_kept: None }
+impl<'a, P: SteadyProblem> Continuation<'a, P> {
+    /// The algorithm on `problem`, with the phase condition's section through `x_ref`.
+    pub fn new(problem: &'a mut P, opts: ContOptions, x_ref: &[f64]) -> Continuation<'a, P> {
+        let t = problem.phase_border(x_ref);
+        Continuation { problem, opts, t, x_ref: x_ref.to_vec(), pc_kept: None }
+    }
+
+    /// Operator applications so far ([`SteadyProblem::applications`]).
+    pub fn applications(&self) -> usize {
+        self.problem.applications()
     }
 
     /// Move the rotation phase condition's section to `x`: `t = ` the generator at `x`, and
@@ -434,62 +466,33 @@ impl<'a> Continuation<'a> {
     /// `J` at right angles, and on the biaxial Yeoh disc (c = 2e-5) the corrector failed for
     /// every step above 1e-5 at Ca = 0.3035, l = 10.25, where a continuation started afresh (a
     /// section there) went on at full steps (validation/biaxial-bistability, "Phase diagram").
-    fn set_reference(&mut self, x: &[Vec3]) {
+    fn set_reference(&mut self, x: &[f64]) {
         if self.t.is_some() {
-            self.t = self.prep.phase.border(x);
+            self.t = self.problem.phase_border(x);
             self.x_ref = x.to_vec();
         }
     }
 
     fn set_p(&mut self, p: f64) -> Result<(), SimError> {
-        self.prep.set_param(&self.opts.param, p).map_err(|m| SimError::Mesh(crate::model::mesh::MeshError::Invalid(m)))
+        self.problem.set_param(p)
     }
 
-    /// `P_c dG/dp` at `(x, p)` (flat), given the residual there.
-    fn dgdp(&mut self, x: &[Vec3], p: f64, lp: &LinPoint) -> Result<Vec<f64>, SimError> {
-        let mut gp: Vec<f64> = if self.opts.param == "ca" {
-            lp.u.as_flattened().iter().map(|u| -u / p).collect()
-        } else {
-            let scale = match self.opts.param.as_str() {
-                "c" | "kb" => 1e-4,
-                _ => 1.0,
-            };
-            let h = 1e-6 * p.abs().max(scale);
-            self.set_p(p + h)?;
-            let l2 = self.prep.sys.linearize(x);
-            self.set_p(p)?;
-            let l2 = l2?;
-            self.mobility_applications += 1;
-            l2.g.as_flattened().iter().zip(lp.g.as_flattened()).map(|(a, b)| (a - b) / h).collect()
-        };
-        project_mean_free(&mut gp);
-        Ok(gp)
-    }
-
-    /// Solve the bordered system at `z` with the given last row (`tau`) and right-hand side.
+    /// Solve the bordered system at `lin` with the given last row (`tau`) and right-hand side.
     #[allow(clippy::too_many_arguments)]
     fn bordered_solve(
         &mut self,
-        lp: &LinPoint,
+        lin: &P::Lin,
         gp: &[f64],
         tau: &Tangent,
         rhs: &[f64],
         rtol: f64,
-        scratch: JvpScratch,
+        exact: bool,
     ) -> Result<(Vec<f64>, usize), SimError> {
-        let n = lp.x.len();
-        let n3 = 3 * n;
+        let n3 = self.problem.dim();
+        let nd = self.problem.x_divisor();
         let t = self.t.clone();
-        let m0 = self.prep.m0;
-        let pc = match self.pc_kept.take() {
-            Some(mut pc) => pc.refactor(&self.prep.sys, &lp.x, m0, 0.0).map(|_| pc),
-            None => SparseLuPrecond::new(&self.prep.sys, &lp.x, m0, 0.0).map(|pc| {
-                let coarse = self.prep.coarse.clone();
-                pc.with_coarse(coarse.as_ref(), &self.prep.sys, &lp.x, 0.0, true)
-            }),
-        }
-        .map_err(|e| SimError::Mesh(crate::model::mesh::MeshError::Invalid(e.to_string())))?;
-        // borders: columns B, rows C, corner D (P ~ -J: the preconditioner is -(L + m0/Ca K))
+        let pc = self.problem.preconditioner(lin, self.pc_kept.take())?;
+        // borders: columns B, rows C, corner D (P ~ -J)
         let mut b = Vec::new();
         let mut c = Vec::new();
         let k = n_border(t.as_deref());
@@ -499,57 +502,46 @@ impl<'a> Continuation<'a> {
             c.push(t.clone());
         }
         b.push(gp.iter().map(|v| -v).collect());
-        c.push(tau.x.iter().map(|v| v / n as f64).collect());
+        c.push(tau.x.iter().map(|v| v / nd).collect());
         if t.is_some() {
             d[1][0] = tau.lam;
             d[1][1] = tau.p;
         } else {
             d[0][0] = tau.p;
         }
-        let mut bp = BorderPc::new(pc, b, c, d);
+        let mut bp = BorderPc::new(pc, n3, b, c, d);
         let mut zsol = vec![0.0; n3 + k];
-        let prep: &mut Prepared = self.prep;
+        let linear = self.problem.begin_products(exact);
         let mut op = ContOp {
-            prep,
-            lp,
+            problem: &mut *self.problem,
+            lin,
             t: t.as_deref(),
             gp,
             tau,
-            scratch,
-            w: vec![[0.0; 3]; n],
-            jw: vec![[0.0; 3]; n],
-            apps: 0,
+            w: vec![0.0; n3],
+            jw: vec![0.0; n3],
+            nd,
         };
         let gopts = GmresOpts { restart: 80, max_iter: 800, rtol, atol: 0.0 };
-        let st = if op.scratch.exact.is_some() {
+        let st = if linear {
             gmres_linear(&mut op, &mut bp, rhs, &mut zsol, &gopts)
         } else {
             gmres(&mut op, &mut bp, rhs, &mut zsol, &gopts)
         };
-        self.mobility_applications += op.apps;
         self.pc_kept = Some(bp.p);
         Ok((zsol, st?.iters))
     }
 
-    /// The Jacobian products of the tangent's solve: the geometric term summed exactly where the
-    /// mobility is the direct sum (then the product is linear to round-off and GMRES reaches
-    /// [`TANGENT_RTOL`]), the one-sided difference otherwise (GMRES then stops on stagnation).
-    fn tangent_scratch(&self, n: usize) -> JvpScratch {
-        match self.prep.sys.mobility.direct_kernel(n) {
-            Some(k) => JvpScratch::exact(k),
-            None => JvpScratch::default(),
-        }
-    }
-
     /// The unit tangent at a solution, oriented along `prev` (or with `tau_p` of sign `dir`).
+    /// Its products are the exact ones where the problem has them
+    /// ([`SteadyProblem::begin_products`], [`TANGENT_RTOL`]).
     pub fn tangent(&mut self, s: &State, prev: Option<&Tangent>, dir: f64) -> Result<(Tangent, usize), SimError> {
         self.set_reference(&s.x);
         self.set_p(s.p)?;
-        let lp = self.prep.sys.linearize(&s.x)?;
-        self.mobility_applications += 1;
-        let gp = self.dgdp(&s.x, s.p, &lp)?;
-        let n = s.x.len();
-        let n3 = 3 * n;
+        let lin = self.problem.linearize(&s.x)?;
+        let gp = self.problem.dgdp(&s.x, s.p, &lin)?;
+        let n3 = self.problem.dim();
+        let nd = self.problem.x_divisor();
         let k = n_border(self.t.as_deref());
         // last row: the previous tangent, or (0, 0, 1)
         let row = match prev {
@@ -558,16 +550,15 @@ impl<'a> Continuation<'a> {
         };
         let mut rhs = vec![0.0; n3 + k];
         rhs[n3 + k - 1] = 1.0;
-        let scratch = self.tangent_scratch(n);
-        let (z, it) = self.bordered_solve(&lp, &gp, &row, &rhs, TANGENT_RTOL, scratch)?;
+        let (z, it) = self.bordered_solve(&lin, &gp, &row, &rhs, TANGENT_RTOL, true)?;
         let mut tx = z[..n3].to_vec();
-        project_mean_free(&mut tx);
+        self.problem.project(&mut tx);
         let lam = if k == 2 { z[n3] } else { 0.0 };
         let mut tau = Tangent { x: tx, lam, p: z[n3 + k - 1] };
-        let nn = tdot(&tau, &tau, n).sqrt();
+        let nn = tdot(&tau, &tau, nd).sqrt();
         let mut sgn = 1.0 / nn;
         match prev {
-            Some(pv) if tdot(&tau, pv, n) < 0.0 => sgn = -sgn,
+            Some(pv) if tdot(&tau, pv, nd) < 0.0 => sgn = -sgn,
             None if tau.p * dir < 0.0 => sgn = -sgn,
             _ => {}
         }
@@ -578,6 +569,7 @@ impl<'a> Continuation<'a> {
     }
 
     /// Correct the prediction `z_k + ds tau` onto the branch. `Ok(None)`: no convergence.
+    /// Returns the state, its relative residual, and the Newton and GMRES counts.
     pub fn correct(
         &mut self,
         zk: &State,
@@ -585,11 +577,11 @@ impl<'a> Continuation<'a> {
         ds: f64,
     ) -> Result<Option<(State, f64, usize, usize)>, SimError> {
         self.set_reference(&zk.x);
-        let n = zk.x.len();
-        let n3 = 3 * n;
+        let n3 = self.problem.dim();
+        let nd = self.problem.x_divisor();
         let k = n_border(self.t.as_deref());
         let mut s = State {
-            x: zk.x.iter().enumerate().map(|(i, q)| std::array::from_fn(|c| q[c] + ds * tau.x[3 * i + c])).collect(),
+            x: zk.x.iter().zip(&tau.x).map(|(q, t)| q + ds * t).collect(),
             lam: zk.lam + ds * tau.lam,
             p: zk.p + ds * tau.p,
         };
@@ -599,74 +591,55 @@ impl<'a> Continuation<'a> {
                 return Ok(None);
             }
             let t = self.t.clone();
-            let res = match residual(&mut self.prep.sys, &s.x, s.lam, t.as_deref(), &self.x_ref) {
+            let res = match self.problem.residual(&s.x, s.lam, t.as_deref(), &self.x_ref) {
                 Ok(r) => r,
                 Err(e) if e.is_recoverable() => return Ok(None),
                 Err(e) => return Err(e),
             };
-            self.mobility_applications += 1;
             // arclength residual
-            let dxs: Vec<f64> = (0..n3).map(|i| s.x[i / 3][i % 3] - zk.x[i / 3][i % 3]).collect();
-            let mut dxm = dxs.clone();
-            project_mean_free(&mut dxm);
-            let arc = dot(&tau.x, &dxm) / n as f64 + tau.lam * (s.lam - zk.lam) + tau.p * (s.p - zk.p) - ds;
+            let mut dxm: Vec<f64> = s.x.iter().zip(&zk.x).map(|(a, b)| a - b).collect();
+            self.problem.project(&mut dxm);
+            let arc = dot(&tau.x, &dxm) / nd + tau.lam * (s.lam - zk.lam) + tau.p * (s.p - zk.p) - ds;
             let conv = res.rel <= self.opts.tol && arc.abs() <= 1e-10 * ds.abs().max(1e-12);
             if conv {
-                // pin the translation exactly
-                let (c, _) = pinning_shift(&self.prep.flow, res.mean);
-                shift(&mut s.x, c);
+                self.problem.pin(&mut s.x, &res.lin);
                 return Ok(Some((s, res.rel, it, gm_total)));
             }
             if it == self.opts.max_newton || !res.rel.is_finite() {
                 return Ok(None);
             }
-            let gp = self.dgdp(&s.x, s.p, &res.lp)?;
-            let mut rhs = res.r.clone();
+            let gp = self.problem.dgdp(&s.x, s.p, &res.lin)?;
+            let mut rhs = res.r;
             rhs.push(-arc);
             let eta = (0.01 * res.rel.sqrt()).clamp(1e-9, 1e-3);
-            // the corrector's inexact solves keep the cheaper one-sided product (the exact geometric
-            // sum costs more than a direct-sum application: 10-ring S-curve 12.3 s against 8.8 s)
-            let (z, gi) = self.bordered_solve(&res.lp, &gp, tau, &rhs, eta, JvpScratch::default())?;
+            // the corrector's inexact solves keep the cheaper products (the sheet: the one-sided
+            // difference; the exact geometric sum costs more than a direct-sum application:
+            // 10-ring S-curve 12.3 s against 8.8 s)
+            let (z, gi) = self.bordered_solve(&res.lin, &gp, tau, &rhs, eta, false)?;
             gm_total += gi;
-            for i in 0..n {
-                for c in 0..3 {
-                    s.x[i][c] += z[3 * i + c];
-                }
+            for (q, dz) in s.x.iter_mut().zip(&z[..n3]) {
+                *q += dz;
             }
             if k == 2 {
                 s.lam += z[n3];
             }
             s.p += z[n3 + k - 1];
             // keep the sheet at the stagnation point
-            let (c, _) = pinning_shift(&self.prep.flow, res.mean);
-            shift(&mut s.x, c);
+            self.problem.pin(&mut s.x, &res.lin);
         }
         Ok(None)
     }
 
-    /// Eigenvalues at a point.
+    /// Eigenvalues at a point, and the unstable count ([`SteadyProblem::stability`]); none with
+    /// `eigs = 0`. The continuation's one call into the eigenvalues.
     pub fn stability(&mut self, s: &State) -> Result<(Vec<Eig>, Option<usize>), SimError> {
         if self.opts.eigs == 0 {
             return Ok((Vec::new(), None));
         }
         self.set_p(s.p)?;
-        let lp = self.prep.sys.linearize(&s.x)?;
-        let g = self.prep.phase.generator(&s.x);
-        let eo = EigOptions {
-            count: self.opts.eigs,
-            m0: self.prep.m0,
-            kernel: Some(self.prep.scene.kernel()),
-            material_rotation: self.prep.material_rotation_generator(&s.x),
-            in_plane: self.opts.eigs_in_plane,
-            coarse: self.prep.coarse.clone(),
-            ..Default::default()
-        };
-        let (e, st) = rightmost_eigenvalues(&mut self.prep.sys, &lp, g.as_deref(), &eo)?;
-        self.mobility_applications += st.mobility_applications + 1;
-        let u = unstable_deforming_count(&e);
+        let (e, u) = self.problem.stability(&s.x, self.opts.eigs)?;
         Ok((e, Some(u)))
     }
-
     /// Locate a fold between `a` (with tangent `ta`, `tau_p` of one sign) and `b`, the point at
     /// arclength `ds` from it (tangent `tb`, opposite sign), by Illinois regula falsi on the
     /// arclength (module docs).
@@ -748,7 +721,7 @@ impl<'a> Continuation<'a> {
             let sm = if sm.is_finite() && sm > s_lo && sm < s_hi { sm } else { 0.5 * (s_lo + s_hi) };
             let Some((s, res, _, _)) = self.correct(a, ta, sm)? else { return Ok(best) };
             let (t, _) = self.tangent(&s, Some(ta), 0.0)?;
-            let (es, _) = self.stability(&s)?;
+            let (es, u) = self.stability(&s)?;
             let Some((e, c)) = best_match(&es, &phi) else { return Ok(best) };
             if c < 0.5 || e.im.abs() > 1e-6 * e.re.abs().max(1e-3) {
                 return Ok(best);
@@ -758,7 +731,15 @@ impl<'a> Continuation<'a> {
             let better = best.as_ref().map(|b| mu.abs() < b.eig.re.abs()).unwrap_or(true);
             let p_now = s.p;
             if better {
-                best = Some(BranchPoint { state: s, tangent: t, eig: e, eigs: es, residual: res, iterations: it });
+                best = Some(BranchPoint {
+                    state: s,
+                    tangent: t,
+                    eig: e,
+                    eigs: es,
+                    unstable: u.unwrap_or(0),
+                    residual: res,
+                    iterations: it,
+                });
             }
             phi = v;
             // Illinois: halve the retained end's value when the same end is kept twice
@@ -796,10 +777,9 @@ impl<'a> Continuation<'a> {
         bp: &BranchPoint,
         eps: f64,
     ) -> Result<Option<(State, Tangent, f64, usize, usize)>, SimError> {
-        let n = bp.state.x.len();
         let mut phi = bp.eig.vector.clone();
-        project_mean_free(&mut phi);
-        let nphi = (dot(&phi, &phi) / n as f64).sqrt();
+        self.problem.project(&mut phi);
+        let nphi = (dot(&phi, &phi) / self.problem.x_divisor()).sqrt();
         if nphi.is_nan() || nphi <= 0.0 {
             return Ok(None);
         }
@@ -817,9 +797,518 @@ impl<'a> Continuation<'a> {
     }
 }
 
-/// The number of nodes' mean-free displacement, for callers.
-pub fn phase_for(prep: &Prepared) -> Phase {
-    prep.phase
+/// What kind of accepted point [`Observer::point`] is given.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PointKind {
+    /// The first point of the first branch (the steady state the continuation starts from).
+    First,
+    /// A point of a branch, after a corrector step.
+    Regular,
+    /// A located fold (given before the step's own point).
+    Fold,
+    /// A located branch point.
+    BranchPoint,
+    /// The first point of a branch switched onto at a branch point.
+    Switched,
+}
+
+/// Notices of the continuation, for an observer to print.
+#[derive(Debug)]
+pub enum Event<'e> {
+    /// A fold was located (its point follows).
+    Fold(&'e Special),
+    /// A change of the unstable count whose eigenvalue crossing was not located: kept as a
+    /// `branch_point_candidate`.
+    Candidate(&'e Special),
+    /// A branch point was located (its point follows).
+    BranchPoint(&'e Special, &'e BranchPoint),
+    /// Branch `branch` was entered at `state` (its first point follows).
+    Switched { branch: usize, state: &'e State },
+    /// Switching at the branch point at parameter `p` failed (the corrector).
+    SwitchFailed { p: f64 },
+}
+
+/// An observer's error (writing its outputs); it ends the continuation.
+pub type ObserverError = Box<dyn std::error::Error + Send + Sync>;
+
+/// What a continuation reports to as it goes (module docs, "The library call").
+pub trait Observer<P: ?Sized> {
+    /// An accepted point; `problem` has the point's parameter set.
+    fn point(&mut self, problem: &mut P, pt: &Point, kind: PointKind) -> Result<(), ObserverError>;
+    /// Where the continuation stands, after each point and each located branch point: a
+    /// continuation stopped here goes on from it ([`Start::Resume`]).
+    fn progress(&mut self, _progress: &Progress) -> Result<(), ObserverError> {
+        Ok(())
+    }
+    /// A notice ([`Event`]).
+    fn event(&mut self, _problem: &P, _event: &Event) {}
+    /// Stop after the current point (checked before each step).
+    fn stop(&self) -> bool {
+        false
+    }
+}
+
+/// An observer that records nothing (the [`BranchSet`] holds every point).
+pub struct Quiet;
+impl<P: ?Sized> Observer<P> for Quiet {
+    fn point(&mut self, _: &mut P, _: &Point, _: PointKind) -> Result<(), ObserverError> {
+        Ok(())
+    }
+}
+
+/// An interval of a followed branch where an eigenvalue may cross zero at a branch point.
+#[derive(Clone, Debug)]
+pub struct Candidate {
+    /// The point before it and the point after it (the next one, or the one after a fold
+    /// located inside the step).
+    pub a: Point,
+    pub b: Point,
+    /// Arclength from `a` to `b`.
+    pub ds: f64,
+    /// The fold's null vector (its tangent's shape part) when a fold lies inside: that crossing
+    /// is the fold's own and not a branch point.
+    pub fold_null: Option<Vec<f64>>,
+}
+
+/// Where a continuation stands: what a resume needs.
+#[derive(Clone, Debug, Default)]
+pub struct Progress {
+    /// The branch being followed: its last point, the next step, and its points so far.
+    pub current: Option<(Point, f64, usize)>,
+    /// Branch point candidates of the branch `cand_branch`, not yet located.
+    pub candidates: Vec<Candidate>,
+    pub cand_branch: usize,
+    /// Branches still to follow (first in, first out: inserted at 0, taken from the end).
+    pub todo: Vec<(Point, f64)>,
+    /// Branches created so far.
+    pub created: usize,
+    /// Why each followed branch ended.
+    pub messages: Vec<String>,
+    pub folds: Vec<Special>,
+    pub bps: Vec<Special>,
+}
+
+impl Progress {
+    /// Every point it holds, in the order a resume computes their eigenvalues again.
+    fn points_mut(&mut self) -> impl Iterator<Item = &mut Point> {
+        self.current
+            .iter_mut()
+            .map(|c| &mut c.0)
+            .chain(self.candidates.iter_mut().flat_map(|c| [&mut c.a, &mut c.b]))
+            .chain(self.todo.iter_mut().map(|t| &mut t.0))
+    }
+
+    /// The state whose section the phase condition starts at: the current point's, else the
+    /// first candidate's, else the next branch's.
+    fn reference(&self) -> Option<&[f64]> {
+        self.current
+            .as_ref()
+            .map(|c| &c.0.state.x[..])
+            .or_else(|| self.candidates.first().map(|c| &c.a.state.x[..]))
+            .or_else(|| self.todo.last().map(|t| &t.0.state.x[..]))
+    }
+}
+
+/// Where [`follow_branches`] starts.
+pub enum Start {
+    /// At a steady state (at `options.from`), with what its Newton solve took.
+    Steady { state: State, residual: f64, newton: usize, gmres: usize },
+    /// From a stopped continuation's [`Progress`] (its points' eigenvalues are computed again:
+    /// the solve is deterministic, they are the same).
+    Resume(Progress),
+}
+
+/// The result of [`follow_branches`].
+#[derive(Clone, Debug, Default)]
+pub struct BranchSet {
+    /// Every point accepted in this call, in order (regular points, folds, branch points, the
+    /// first points of switched branches), each with its stability.
+    pub points: Vec<Point>,
+    /// Located folds (a resumed continuation's include those found before it stopped).
+    pub folds: Vec<Special>,
+    /// Branch points (`kind` `branch_point`, located, with `switched_to`) and candidates
+    /// (`branch_point_candidate`), those found before a resume included.
+    pub branch_points: Vec<Special>,
+    /// Why each followed branch ended (before a resume included).
+    pub messages: Vec<String>,
+    /// Branches created (the first and the switched ones).
+    pub branches: usize,
+    /// Stopped by the observer before the end; `rest` is where it stood.
+    pub interrupted: bool,
+    /// What was left to do when stopped (or when it failed).
+    pub rest: Progress,
+    /// Operator applications in this call.
+    pub applications: usize,
+}
+
+/// A continuation that failed: the error, and what it had computed.
+#[derive(Debug, thiserror::Error)]
+#[error("{error}")]
+pub struct ContError {
+    /// What failed.
+    pub error: ContFailure,
+    /// The points, folds and branch points found before.
+    pub partial: Box<BranchSet>,
+}
+
+/// What ended a continuation early.
+#[derive(Debug, thiserror::Error)]
+pub enum ContFailure {
+    /// The solver (a residual, a linear solve, the eigenvalues).
+    #[error(transparent)]
+    Solver(#[from] SimError),
+    /// The observer (its outputs).
+    #[error(transparent)]
+    Observer(ObserverError),
+}
+
+/// Follow the branches of `problem` from `start` (module docs): the first branch through its
+/// folds until a limit of `options` ends it, then, with eigenvalues, each branch-point
+/// candidate located and, up to `options.branches`, the branch that leaves it followed in turn.
+pub fn follow_branches<P: SteadyProblem, O: Observer<P>>(
+    problem: &mut P,
+    start: Start,
+    options: &ContOptions,
+    observer: &mut O,
+) -> Result<BranchSet, ContError> {
+    let apps0 = problem.applications();
+    let mut run = Run { progress: Progress::default(), points: Vec::new(), observer };
+    let x_ref: Vec<f64> = match &start {
+        Start::Steady { state, .. } => state.x.clone(),
+        Start::Resume(p) => p.reference().map(|x| x.to_vec()).unwrap_or_else(|| vec![0.0; problem.dim()]),
+    };
+    let mut cont = Continuation::new(problem, options.clone(), &x_ref);
+    let r = run.all(&mut cont, start);
+    let interrupted = run.observer.stop();
+    let Run { progress, points, .. } = run;
+    let set = BranchSet {
+        points,
+        folds: progress.folds.clone(),
+        branch_points: progress.bps.clone(),
+        messages: progress.messages.clone(),
+        branches: progress.created,
+        interrupted,
+        rest: progress,
+        applications: cont.applications() - apps0,
+    };
+    match r {
+        Ok(()) => Ok(set),
+        Err(error) => Err(ContError { error, partial: Box::new(set) }),
+    }
+}
+
+/// One call of [`follow_branches`]: where it stands, the points so far and the observer.
+struct Run<'o, O> {
+    progress: Progress,
+    points: Vec<Point>,
+    observer: &'o mut O,
+}
+
+impl<O> Run<'_, O> {
+    fn emit<P: SteadyProblem>(
+        &mut self,
+        cont: &mut Continuation<P>,
+        pt: Point,
+        kind: PointKind,
+    ) -> Result<(), ContFailure>
+    where
+        O: Observer<P>,
+    {
+        cont.problem.set_param(pt.state.p)?;
+        self.observer.point(cont.problem, &pt, kind).map_err(ContFailure::Observer)?;
+        self.points.push(pt);
+        Ok(())
+    }
+
+    fn save<P: SteadyProblem>(&mut self) -> Result<(), ContFailure>
+    where
+        O: Observer<P>,
+    {
+        self.observer.progress(&self.progress).map_err(ContFailure::Observer)
+    }
+
+    fn all<P: SteadyProblem>(&mut self, cont: &mut Continuation<P>, start: Start) -> Result<(), ContFailure>
+    where
+        O: Observer<P>,
+    {
+        match start {
+            Start::Steady { state, residual, newton, gmres } => {
+                let dir = (cont.opts.to - cont.opts.from).signum();
+                let (t0, _) = cont.tangent(&state, None, dir)?;
+                let (e0, u0) = cont.stability(&state)?;
+                let first = Point {
+                    state,
+                    tangent: t0,
+                    residual,
+                    newton,
+                    gmres,
+                    eigs: e0,
+                    unstable: u0,
+                    ds: 0.0,
+                    fold: false,
+                    branch: 0,
+                    branch_point: false,
+                };
+                self.emit(cont, first.clone(), PointKind::First)?;
+                self.progress.current = Some((first, cont.opts.ds, 1));
+                self.progress.created = 1;
+                self.save::<P>()?;
+            }
+            Start::Resume(mut p) => {
+                for pt in p.points_mut() {
+                    let (e, u) = cont.stability(&pt.state)?;
+                    pt.eigs = e;
+                    pt.unstable = u;
+                }
+                self.progress = p;
+            }
+        }
+        loop {
+            if let Some(branch) = self.progress.current.as_ref().map(|c| c.0.branch) {
+                let Some(m) = self.follow(cont)? else { break };
+                self.progress.messages.push(if branch == 0 { m } else { format!("branch {branch}: {m}") });
+                self.progress.cand_branch = branch;
+                self.save::<P>()?;
+            }
+            // branch points: locate each candidate, switch at the first ones (up to `branches`)
+            while !self.progress.candidates.is_empty() && !self.observer.stop() {
+                let c = self.progress.candidates.remove(0);
+                self.locate_and_switch(cont, c)?;
+                self.save::<P>()?;
+            }
+            if self.observer.stop() {
+                break;
+            }
+            let Some((next, ds0)) = self.progress.todo.pop() else { break };
+            self.progress.current = Some((next, ds0, 1));
+            self.save::<P>()?;
+        }
+        Ok(())
+    }
+
+    /// Follow the branch of `progress.current` (its last point, next step and points so far)
+    /// through folds (appended to `progress.folds`) until a limit ends it: `Some(why)`, with
+    /// `current` cleared and the branch point candidates in `progress.candidates`; `None` when
+    /// stopped (`current` is then the last point).
+    fn follow<P: SteadyProblem>(&mut self, cont: &mut Continuation<P>) -> Result<Option<String>, ContFailure>
+    where
+        O: Observer<P>,
+    {
+        let (mut last, mut ds, mut count) = self.progress.current.clone().expect("a branch to follow");
+        let branch = last.branch;
+        let param = cont.problem.param_name();
+        let (lo, hi) = (cont.opts.from.min(cont.opts.to), cont.opts.from.max(cont.opts.to));
+        let (max_points, ds_min, ds_max, max_size) =
+            (cont.opts.max_points, cont.opts.ds_min, cont.opts.ds_max, cont.opts.max_size);
+        loop {
+            if self.observer.stop() {
+                return Ok(None);
+            }
+            if count >= max_points {
+                self.progress.current = None;
+                return Ok(Some(format!("reached --max-points {max_points}")));
+            }
+            let Some((s, res, nit, gm)) = cont.correct(&last.state, &last.tangent, ds)? else {
+                ds *= 0.5;
+                if ds < ds_min {
+                    self.progress.current = None;
+                    return Ok(Some(format!(
+                        "the corrector failed down to ds = {ds:.2e} at {param} = {:.6}",
+                        last.state.p
+                    )));
+                }
+                continue;
+            };
+            let (t, _) = cont.tangent(&s, Some(&last.tangent), 0.0)?;
+            // a fold between last and s?
+            let mut fold_null = None;
+            if t.p.signum() != last.tangent.p.signum() && last.tangent.p != 0.0 {
+                let apps0 = cont.applications();
+                if let Some((fs, ft)) = cont.locate_fold(&last.state, &last.tangent, ds, &s, &t)? {
+                    let l = cont.problem.size(&fs.x);
+                    let sp = Special {
+                        param: fs.p,
+                        l,
+                        kind: "fold".into(),
+                        bracket: [fs.p, fs.p],
+                        branch,
+                        eigenvalue: None,
+                        switched_to: None,
+                        mobility_applications: Some(cont.applications() - apps0),
+                    };
+                    self.observer.event(cont.problem, &Event::Fold(&sp));
+                    self.progress.folds.push(sp);
+                    let (e, u) = cont.stability(&fs)?;
+                    fold_null = Some(ft.x.clone());
+                    let fp = Point {
+                        state: fs,
+                        tangent: ft,
+                        residual: res,
+                        newton: 0,
+                        gmres: 0,
+                        eigs: e,
+                        unstable: u,
+                        ds,
+                        fold: true,
+                        branch,
+                        branch_point: false,
+                    };
+                    self.emit(cont, fp, PointKind::Fold)?;
+                    count += 1;
+                }
+            }
+            let (e, u) = cont.stability(&s)?;
+            let l = cont.problem.size(&s.x);
+            let outside = s.p < lo - 1e-12 || s.p > hi + 1e-12;
+            let np = Point {
+                state: s,
+                tangent: t,
+                residual: res,
+                newton: nit,
+                gmres: gm,
+                eigs: e,
+                unstable: u,
+                ds,
+                fold: false,
+                branch,
+                branch_point: false,
+            };
+            if let (Some(a0), Some(b0)) = (last.unstable, np.unstable) {
+                match &fold_null {
+                    None if a0 != b0 => {
+                        self.progress.candidates.push(Candidate { a: last.clone(), b: np.clone(), ds, fold_null: None })
+                    }
+                    // a fold moves exactly one real eigenvalue through zero; any other crossing in
+                    // the same step is a branch point (the Fig. 10b rectangle's pitchfork lies
+                    // 1.2e-4 in Ca from its fold)
+                    Some(null) if !crossings_besides_fold(&last.eigs, &np.eigs, null).is_empty() => self
+                        .progress
+                        .candidates
+                        .push(Candidate { a: last.clone(), b: np.clone(), ds, fold_null: Some(null.clone()) }),
+                    _ => {}
+                }
+            }
+            self.emit(cont, np.clone(), PointKind::Regular)?;
+            count += 1;
+            if outside {
+                self.progress.current = None;
+                return Ok(Some(format!("{param} left [{lo}, {hi}]")));
+            }
+            if l > max_size {
+                self.progress.current = None;
+                return Ok(Some(format!(
+                    "{} = {l:.3} exceeds {}",
+                    cont.problem.size_name(),
+                    cont.problem.size_limit_name()
+                )));
+            }
+            if nit <= 4 {
+                ds = (ds * 1.5).min(ds_max);
+            }
+            last = np;
+            self.progress.current = Some((last.clone(), ds, count));
+            self.save::<P>()?;
+        }
+    }
+
+    /// Locate the branch point(s) of the candidate `c` (of branch `progress.cand_branch`), emit
+    /// each located one as a branch point, and switch onto the new branch there while fewer
+    /// than `options.branches` exist (its first point, at arclength `options.ds` from the branch
+    /// point, joins `progress.todo`).
+    fn locate_and_switch<P: SteadyProblem>(
+        &mut self,
+        cont: &mut Continuation<P>,
+        c: Candidate,
+    ) -> Result<(), ContFailure>
+    where
+        O: Observer<P>,
+    {
+        let Candidate { a: pa, b: pb, ds, fold_null } = c;
+        let branch = self.progress.cand_branch;
+        let (branches, ds_switch) = (cont.opts.branches, cont.opts.ds);
+        // every real eigenvalue that changed sign in the interval: two pitchforks can fall
+        // between two points (the paper-mesh rectangle has a second one 0.0014 past the first)
+        let pairs = match &fold_null {
+            Some(v) => crossings_besides_fold(&pa.eigs, &pb.eigs, v),
+            None => sign_changes(&pa.eigs, &pb.eigs),
+        };
+        let jobs: Vec<Option<(usize, usize)>> =
+            if pairs.is_empty() { vec![None] } else { pairs.into_iter().map(Some).collect() };
+        for pair in jobs {
+            let mut sp = Special {
+                param: pb.state.p,
+                l: cont.problem.size(&pb.state.x),
+                kind: "branch_point_candidate".into(),
+                bracket: [pa.state.p, pb.state.p],
+                branch,
+                eigenvalue: None,
+                switched_to: None,
+                mobility_applications: None,
+            };
+            let located = match pair {
+                Some((i, j)) => {
+                    let apps0 = cont.applications();
+                    let r = cont.locate_branch_point(&pa.state, &pa.tangent, ds, &pa.eigs[i], &pb.eigs[j])?;
+                    sp.mobility_applications = Some(cont.applications() - apps0);
+                    r
+                }
+                None => None,
+            };
+            let Some(bp) = located else {
+                self.observer.event(cont.problem, &Event::Candidate(&sp));
+                self.progress.bps.push(sp);
+                continue;
+            };
+            sp.kind = "branch_point".into();
+            sp.param = bp.state.p;
+            sp.l = cont.problem.size(&bp.state.x);
+            sp.eigenvalue = Some(bp.eig.re);
+            self.observer.event(cont.problem, &Event::BranchPoint(&sp, &bp));
+            let bpt = Point {
+                state: bp.state.clone(),
+                tangent: bp.tangent.clone(),
+                residual: bp.residual,
+                newton: 0,
+                gmres: 0,
+                eigs: bp.eigs.clone(),
+                unstable: Some(bp.unstable),
+                ds,
+                fold: false,
+                branch,
+                branch_point: true,
+            };
+            self.emit(cont, bpt, PointKind::BranchPoint)?;
+            let next = self.progress.created;
+            if next < branches {
+                match cont.switch_branch(&bp, ds_switch)? {
+                    Some((s, t, res, nit, gm)) => {
+                        let (e, u) = cont.stability(&s)?;
+                        self.observer.event(cont.problem, &Event::Switched { branch: next, state: &s });
+                        sp.switched_to = Some(next);
+                        self.progress.created += 1;
+                        let pt = Point {
+                            state: s,
+                            tangent: t,
+                            residual: res,
+                            newton: nit,
+                            gmres: gm,
+                            eigs: e,
+                            unstable: u,
+                            ds: ds_switch,
+                            fold: false,
+                            branch: next,
+                            branch_point: false,
+                        };
+                        self.emit(cont, pt.clone(), PointKind::Switched)?;
+                        self.progress.todo.insert(0, (pt, ds_switch));
+                    }
+                    None => self.observer.event(cont.problem, &Event::SwitchFailed { p: bp.state.p }),
+                }
+            }
+            self.progress.bps.push(sp);
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]

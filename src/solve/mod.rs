@@ -9,3 +9,4 @@ pub mod jacobian;
 pub mod krylov;
 pub mod newton;
 pub mod precond;
+pub mod problem;

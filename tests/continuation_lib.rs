@@ -1,0 +1,303 @@
+//! Continuation as a library call, in-process: small analytic problems with known folds, a
+//! known branch point and its switched branch, a stopped continuation resumed, and fold curves
+//! with a known cusp; and the sheet itself on a coarse mesh.
+
+use lamina::model::system::SimError;
+use lamina::solve::continuation::{
+    follow_branches, real_eig, BranchSet, ContOptions, Observer, ObserverError, Point, PointKind, Start, State,
+};
+use lamina::solve::eigs::Eig;
+use lamina::solve::problem::{InnerSolve, Residual, SteadyProblem};
+
+/// `dx/dt = G(x; p)` on `R^2` with an analytic Jacobian and `dG/dp`.
+struct Analytic {
+    g: fn(&[f64], f64) -> [f64; 2],
+    j: fn(&[f64], f64) -> [[f64; 2]; 2],
+    gp: fn(&[f64], f64) -> [f64; 2],
+    p: f64,
+    evals: usize,
+}
+
+/// No preconditioning.
+struct NoPc;
+impl InnerSolve for NoPc {
+    fn solve_in_place(&mut self, _v: &mut [f64]) {}
+}
+
+/// The eigenpairs of a real 2x2 matrix with real eigenvalues, rightmost first (unit vectors).
+fn eig2(m: [[f64; 2]; 2]) -> Vec<Eig> {
+    let tr = m[0][0] + m[1][1];
+    let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+    let disc = (0.25 * tr * tr - det).max(0.0).sqrt();
+    let mut out = Vec::new();
+    for l in [0.5 * tr + disc, 0.5 * tr - disc] {
+        // a null vector of m - l I: the larger of its rows' perpendiculars
+        let r0 = [m[0][0] - l, m[0][1]];
+        let r1 = [m[1][0], m[1][1] - l];
+        let (a, b) = if r0[0].hypot(r0[1]) >= r1[0].hypot(r1[1]) { (r0[0], r0[1]) } else { (r1[0], r1[1]) };
+        let v = if a.hypot(b) < 1e-14 { [1.0, 0.0] } else { [-b, a] };
+        let n = v[0].hypot(v[1]);
+        out.push(real_eig(l, vec![v[0] / n, v[1] / n]));
+    }
+    out
+}
+
+impl SteadyProblem for Analytic {
+    type Lin = Vec<f64>;
+    type Pc = NoPc;
+    fn dim(&self) -> usize {
+        2
+    }
+    fn param_name(&self) -> String {
+        "p".into()
+    }
+    fn param(&self) -> f64 {
+        self.p
+    }
+    fn set_param(&mut self, p: f64) -> Result<(), SimError> {
+        self.p = p;
+        Ok(())
+    }
+    fn linearize(&mut self, x: &[f64]) -> Result<Vec<f64>, SimError> {
+        self.evals += 1;
+        Ok(x.to_vec())
+    }
+    fn residual(
+        &mut self,
+        x: &[f64],
+        _lam: f64,
+        _t: Option<&[f64]>,
+        _x_ref: &[f64],
+    ) -> Result<Residual<Vec<f64>>, SimError> {
+        self.evals += 1;
+        let g = (self.g)(x, self.p);
+        Ok(Residual { lin: x.to_vec(), r: g.to_vec(), rel: g[0].hypot(g[1]) })
+    }
+    fn dgdp(&mut self, x: &[f64], p: f64, _lin: &Vec<f64>) -> Result<Vec<f64>, SimError> {
+        Ok((self.gp)(x, p).to_vec())
+    }
+    fn begin_products(&mut self, _exact: bool) -> bool {
+        true
+    }
+    fn jvp(&mut self, lin: &Vec<f64>, w: &[f64], out: &mut [f64]) -> Result<(), SimError> {
+        let m = (self.j)(lin, self.p);
+        out[0] = m[0][0] * w[0] + m[0][1] * w[1];
+        out[1] = m[1][0] * w[0] + m[1][1] * w[1];
+        Ok(())
+    }
+    fn preconditioner(&mut self, _lin: &Vec<f64>, _kept: Option<NoPc>) -> Result<NoPc, SimError> {
+        Ok(NoPc)
+    }
+    fn stability(&mut self, x: &[f64], count: usize) -> Result<(Vec<Eig>, usize), SimError> {
+        let mut e = eig2((self.j)(x, self.p));
+        e.truncate(count);
+        let u = e.iter().filter(|v| v.re > 0.0).count();
+        Ok((e, u))
+    }
+    fn applications(&self) -> usize {
+        self.evals
+    }
+}
+
+/// The S-curve `p = x^3 - 3x` (`G_0 = p - x^3 + 3x`) with a slaved stable `y = x^2 / 2`
+/// (`G_1 = x^2 - 2y`): folds at `p = 2` (x = -1) and `p = -2` (x = 1), unstable between them.
+fn s_curve(p: f64) -> Analytic {
+    Analytic {
+        g: |x, p| [p - x[0].powi(3) + 3.0 * x[0], x[0] * x[0] - 2.0 * x[1]],
+        j: |x, _| [[3.0 - 3.0 * x[0] * x[0], 0.0], [2.0 * x[0], -2.0]],
+        gp: |_, _| [1.0, 0.0],
+        p,
+        evals: 0,
+    }
+}
+
+/// The supercritical pitchfork `G_0 = p x - x^3` with `G_1 = x^2 - y`: the trivial branch loses
+/// stability at the branch point `p = 0`, where the branch `x^2 = p, y = p` leaves it (stable).
+fn pitchfork(p: f64) -> Analytic {
+    Analytic {
+        g: |x, p| [p * x[0] - x[0].powi(3), x[0] * x[0] - x[1]],
+        j: |x, p| [[p - 3.0 * x[0] * x[0], 0.0], [2.0 * x[0], -1.0]],
+        gp: |x, _| [x[0], 0.0],
+        p,
+        evals: 0,
+    }
+}
+
+/// Records each point and its kind; stops after `stop_after` points.
+#[derive(Default)]
+struct Record {
+    kinds: Vec<PointKind>,
+    ps: Vec<f64>,
+    stop_after: Option<usize>,
+    progress_calls: usize,
+}
+
+impl<P: SteadyProblem> Observer<P> for Record {
+    fn point(&mut self, problem: &mut P, pt: &Point, kind: PointKind) -> Result<(), ObserverError> {
+        // the problem is at the point's parameter
+        assert_eq!(problem.param(), pt.state.p);
+        self.kinds.push(kind);
+        self.ps.push(pt.state.p);
+        Ok(())
+    }
+    fn progress(&mut self, _: &lamina::solve::continuation::Progress) -> Result<(), ObserverError> {
+        self.progress_calls += 1;
+        Ok(())
+    }
+    fn stop(&self) -> bool {
+        self.stop_after.is_some_and(|n| self.kinds.len() >= n)
+    }
+}
+
+/// Newton on `G(., p) = 0` from `x` (analytic Jacobian).
+fn newton(pr: &Analytic, mut x: [f64; 2]) -> [f64; 2] {
+    for _ in 0..50 {
+        let g = (pr.g)(&x, pr.p);
+        let m = (pr.j)(&x, pr.p);
+        let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+        let dx0 = (g[0] * m[1][1] - g[1] * m[0][1]) / det;
+        let dx1 = (m[0][0] * g[1] - m[1][0] * g[0]) / det;
+        x = [x[0] - dx0, x[1] - dx1];
+    }
+    x
+}
+
+fn start(pr: &Analytic, x: [f64; 2]) -> Start {
+    let x = newton(pr, x);
+    Start::Steady { state: State { x: x.to_vec(), lam: 0.0, p: pr.p }, residual: 0.0, newton: 0, gmres: 0 }
+}
+
+fn opts(from: f64, to: f64) -> ContOptions {
+    ContOptions { from, to, ds: 0.1, ds_max: 0.3, eigs: 2, fold_tol: 1e-10, tol: 1e-12, ..Default::default() }
+}
+
+#[test]
+fn an_s_curve_passes_both_folds_at_their_known_parameters() {
+    let mut pr = s_curve(-3.0);
+    let st = start(&pr, [-2.0, 2.0]);
+    let mut rec = Record::default();
+    let set = follow_branches(&mut pr, st, &opts(-3.0, 3.0), &mut rec).unwrap();
+    assert_eq!(set.messages, vec!["p left [-3, 3]".to_string()], "{:?}", set.messages);
+    assert_eq!(set.folds.len(), 2, "{:?}", set.folds);
+    // in order along the branch: p = 2 at x = -1, then p = -2 at x = 1
+    assert!((set.folds[0].param - 2.0).abs() < 1e-8, "{:?}", set.folds[0]);
+    assert!((set.folds[1].param + 2.0).abs() < 1e-8, "{:?}", set.folds[1]);
+    let fold_pts: Vec<&Point> = set.points.iter().filter(|p| p.fold).collect();
+    assert_eq!(fold_pts.len(), 2);
+    assert!((fold_pts[0].state.x[0] + 1.0).abs() < 1e-4 && (fold_pts[1].state.x[0] - 1.0).abs() < 1e-4);
+    for f in &fold_pts {
+        assert!(f.tangent.p.abs() < 1e-4, "tau_p at the fold: {}", f.tangent.p);
+    }
+    assert!(set.branch_points.is_empty(), "{:?}", set.branch_points);
+    // every point on the curve; stable outside the folds, one unstable mode between them
+    for pt in &set.points {
+        let x = pt.state.x[0];
+        assert!((pt.state.p - (x.powi(3) - 3.0 * x)).abs() < 1e-9, "off the curve: {pt:?}");
+        assert!((pt.state.x[1] - 0.5 * x * x).abs() < 1e-9);
+        if (x.abs() - 1.0).abs() > 1e-3 {
+            assert_eq!(pt.unstable, Some(usize::from(x.abs() < 1.0)), "x = {x}");
+        }
+    }
+    // the observer saw every point, in order, the first one first
+    assert_eq!(rec.kinds.len(), set.points.len());
+    assert_eq!(rec.kinds[0], PointKind::First);
+    assert_eq!(rec.kinds.iter().filter(|k| **k == PointKind::Fold).count(), 2);
+    assert_eq!(rec.ps, set.points.iter().map(|p| p.state.p).collect::<Vec<_>>());
+    assert!(rec.progress_calls >= set.points.len() - 2);
+    assert!(!set.interrupted && set.applications > 0);
+}
+
+#[test]
+fn a_pitchfork_is_located_and_its_branch_followed() {
+    let mut pr = pitchfork(-0.5);
+    let st = start(&pr, [0.0, 0.0]);
+    let o = ContOptions { branches: 2, ds: 0.05, ..opts(-0.5, 0.5) };
+    let set = follow_branches(&mut pr, st, &o, &mut Record::default()).unwrap();
+    let bps: Vec<_> = set.branch_points.iter().filter(|b| b.kind == "branch_point").collect();
+    assert_eq!(bps.len(), 1, "{:?}", set.branch_points);
+    assert!(bps[0].param.abs() < 1e-8, "branch point at {}", bps[0].param);
+    assert!(bps[0].eigenvalue.unwrap().abs() < 1e-8);
+    assert_eq!(bps[0].switched_to, Some(1));
+    assert_eq!(set.branches, 2);
+    let (main, new): (Vec<&Point>, Vec<&Point>) = set.points.iter().partition(|p| p.branch == 0);
+    assert!(new.len() >= 3, "{new:?}");
+    for pt in main.iter().filter(|p| !p.branch_point) {
+        assert!(pt.state.x[0].abs() < 1e-12, "the trivial branch: {pt:?}");
+        if pt.state.p.abs() > 1e-6 {
+            assert_eq!(pt.unstable, Some(usize::from(pt.state.p > 0.0)), "{pt:?}");
+        }
+    }
+    for pt in &new {
+        let (x, p) = (pt.state.x[0], pt.state.p);
+        assert!(x.abs() > 1e-3 && p > 0.0, "{pt:?}");
+        assert!((x * x - p).abs() < 1e-9 && (pt.state.x[1] - p).abs() < 1e-9, "off x^2 = p: {pt:?}");
+        assert_eq!(pt.unstable, Some(0), "the new branch is stable: {pt:?}");
+    }
+    assert_eq!(set.messages.len(), 2, "{:?}", set.messages);
+    assert!(set.messages[1].starts_with("branch 1: "), "{:?}", set.messages);
+}
+
+/// Stopped after some points and resumed from its progress, a continuation gives the
+/// uninterrupted one's points, bitwise.
+#[test]
+fn a_stopped_continuation_resumes_to_the_same_points() {
+    let run = |stop: Option<usize>| -> (BranchSet, Record) {
+        let mut pr = pitchfork(-0.5);
+        let st = start(&pr, [0.0, 0.0]);
+        let o = ContOptions { branches: 2, ds: 0.05, ..opts(-0.5, 0.5) };
+        let mut rec = Record { stop_after: stop, ..Default::default() };
+        let set = follow_branches(&mut pr, st, &o, &mut rec).unwrap();
+        (set, rec)
+    };
+    let (full, _) = run(None);
+    for k in [3, 9, full.points.len() - 2] {
+        let (part, _) = run(Some(k));
+        // stopped before the next step: after the k-th point, or after the step that holds it
+        // (a step can give two points: a fold and its own, a branch point and the new branch's first)
+        assert!(part.interrupted && part.points.len() >= k && part.points.len() <= k + 1, "{k}: {}", part.points.len());
+        let mut pr = pitchfork(-0.5);
+        let o = ContOptions { branches: 2, ds: 0.05, ..opts(-0.5, 0.5) };
+        let rest = follow_branches(&mut pr, Start::Resume(part.rest.clone()), &o, &mut Record::default()).unwrap();
+        let got: Vec<(u64, u64, usize)> = part
+            .points
+            .iter()
+            .chain(&rest.points)
+            .map(|p| (p.state.p.to_bits(), p.state.x[0].to_bits(), p.branch))
+            .collect();
+        let want: Vec<(u64, u64, usize)> =
+            full.points.iter().map(|p| (p.state.p.to_bits(), p.state.x[0].to_bits(), p.branch)).collect();
+        assert_eq!(got, want, "stopped after {k}");
+        assert_eq!(rest.messages, full.messages);
+        assert_eq!(rest.branch_points.len(), full.branch_points.len());
+    }
+}
+
+/// The sheet through the same call, in-process: the coarse disc's fold in Ca (as
+/// `tests/newton.rs::continuation_passes_a_fold_and_locates_it` finds it by the command).
+#[test]
+fn the_sheet_continues_through_its_fold_in_process() {
+    use lamina::run::problem::SheetProblem;
+    use lamina::run::steady::prepare;
+    use lamina::solve::newton::{solve_steady, SteadyOptions};
+    let scene = lamina::scene::Scene::builtin(&["sheet.resolution=4".into(), "ca=0.3".into()]).unwrap();
+    let mut p = prepare(scene).unwrap();
+    let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, dt0: p.default_dt0(), ..Default::default() };
+    let x0 = p.x0.clone();
+    let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
+    assert!(r.converged);
+    let mut pr = SheetProblem::new(p, lamina::ParamAxis::Ca).unwrap();
+    let st = Start::Steady {
+        state: State { x: SheetProblem::flat(&r.x), lam: r.lambda, p: 0.3 },
+        residual: r.residual,
+        newton: 0,
+        gmres: 0,
+    };
+    let o = ContOptions { from: 0.3, to: 0.45, ds: 0.05, ds_max: 0.3, max_points: 14, eigs: 0, ..Default::default() };
+    let set = follow_branches(&mut pr, st, &o, &mut lamina::solve::continuation::Quiet).unwrap();
+    assert_eq!(set.folds.len(), 1, "{:?}", set.folds);
+    let ca_f = set.folds[0].param;
+    assert!(ca_f > 0.3 && ca_f < 0.45, "{ca_f}");
+    let last = set.points.last().unwrap();
+    assert!(last.state.p < ca_f - 1e-3 && pr.size(&last.state.x) > set.folds[0].l, "the branch turns back");
+    assert_eq!(set.messages, vec!["reached --max-points 14".to_string()]);
+}
