@@ -7,14 +7,17 @@ use lamina::solve::continuation::{
     follow_branches, real_eig, BranchSet, ContOptions, Observer, ObserverError, Point, PointKind, Start, State,
 };
 use lamina::solve::eigs::Eig;
-use lamina::solve::problem::{InnerSolve, Residual, SteadyProblem};
+use lamina::solve::fold_curve::{follow_fold_curve, FoldCurveOptions};
+use lamina::solve::problem::{InnerSolve, Residual, SteadyProblem, TwoParamProblem};
 
 /// `dx/dt = G(x; p)` on `R^2` with an analytic Jacobian and `dG/dp`.
 struct Analytic {
-    g: fn(&[f64], f64) -> [f64; 2],
-    j: fn(&[f64], f64) -> [[f64; 2]; 2],
-    gp: fn(&[f64], f64) -> [f64; 2],
+    g: fn(&[f64], f64, f64) -> [f64; 2],
+    j: fn(&[f64], f64, f64) -> [[f64; 2]; 2],
+    gp: fn(&[f64], f64, f64) -> [f64; 2],
     p: f64,
+    /// A second parameter (fold curves).
+    q: f64,
     evals: usize,
 }
 
@@ -70,17 +73,17 @@ impl SteadyProblem for Analytic {
         _x_ref: &[f64],
     ) -> Result<Residual<Vec<f64>>, SimError> {
         self.evals += 1;
-        let g = (self.g)(x, self.p);
+        let g = (self.g)(x, self.p, self.q);
         Ok(Residual { lin: x.to_vec(), r: g.to_vec(), rel: g[0].hypot(g[1]) })
     }
     fn dgdp(&mut self, x: &[f64], p: f64, _lin: &Vec<f64>) -> Result<Vec<f64>, SimError> {
-        Ok((self.gp)(x, p).to_vec())
+        Ok((self.gp)(x, p, self.q).to_vec())
     }
     fn begin_products(&mut self, _exact: bool) -> bool {
         true
     }
     fn jvp(&mut self, lin: &Vec<f64>, w: &[f64], out: &mut [f64]) -> Result<(), SimError> {
-        let m = (self.j)(lin, self.p);
+        let m = (self.j)(lin, self.p, self.q);
         out[0] = m[0][0] * w[0] + m[0][1] * w[1];
         out[1] = m[1][0] * w[0] + m[1][1] * w[1];
         Ok(())
@@ -89,7 +92,7 @@ impl SteadyProblem for Analytic {
         Ok(NoPc)
     }
     fn stability(&mut self, x: &[f64], count: usize) -> Result<(Vec<Eig>, usize), SimError> {
-        let mut e = eig2((self.j)(x, self.p));
+        let mut e = eig2((self.j)(x, self.p, self.q));
         e.truncate(count);
         let u = e.iter().filter(|v| v.re > 0.0).count();
         Ok((e, u))
@@ -99,14 +102,28 @@ impl SteadyProblem for Analytic {
     }
 }
 
+impl TwoParamProblem for Analytic {
+    fn param2_name(&self) -> String {
+        "q".into()
+    }
+    fn param2(&self) -> f64 {
+        self.q
+    }
+    fn set_param2(&mut self, v: f64) -> Result<(), SimError> {
+        self.q = v;
+        Ok(())
+    }
+}
+
 /// The S-curve `p = x^3 - 3x` (`G_0 = p - x^3 + 3x`) with a slaved stable `y = x^2 / 2`
 /// (`G_1 = x^2 - 2y`): folds at `p = 2` (x = -1) and `p = -2` (x = 1), unstable between them.
 fn s_curve(p: f64) -> Analytic {
     Analytic {
-        g: |x, p| [p - x[0].powi(3) + 3.0 * x[0], x[0] * x[0] - 2.0 * x[1]],
-        j: |x, _| [[3.0 - 3.0 * x[0] * x[0], 0.0], [2.0 * x[0], -2.0]],
-        gp: |_, _| [1.0, 0.0],
+        g: |x, p, _| [p - x[0].powi(3) + 3.0 * x[0], x[0] * x[0] - 2.0 * x[1]],
+        j: |x, _, _| [[3.0 - 3.0 * x[0] * x[0], 0.0], [2.0 * x[0], -2.0]],
+        gp: |_, _, _| [1.0, 0.0],
         p,
+        q: 0.0,
         evals: 0,
     }
 }
@@ -115,10 +132,11 @@ fn s_curve(p: f64) -> Analytic {
 /// stability at the branch point `p = 0`, where the branch `x^2 = p, y = p` leaves it (stable).
 fn pitchfork(p: f64) -> Analytic {
     Analytic {
-        g: |x, p| [p * x[0] - x[0].powi(3), x[0] * x[0] - x[1]],
-        j: |x, p| [[p - 3.0 * x[0] * x[0], 0.0], [2.0 * x[0], -1.0]],
-        gp: |x, _| [x[0], 0.0],
+        g: |x, p, _| [p * x[0] - x[0].powi(3), x[0] * x[0] - x[1]],
+        j: |x, p, _| [[p - 3.0 * x[0] * x[0], 0.0], [2.0 * x[0], -1.0]],
+        gp: |x, _, _| [x[0], 0.0],
         p,
+        q: 0.0,
         evals: 0,
     }
 }
@@ -152,8 +170,8 @@ impl<P: SteadyProblem> Observer<P> for Record {
 /// Newton on `G(., p) = 0` from `x` (analytic Jacobian).
 fn newton(pr: &Analytic, mut x: [f64; 2]) -> [f64; 2] {
     for _ in 0..50 {
-        let g = (pr.g)(&x, pr.p);
-        let m = (pr.j)(&x, pr.p);
+        let g = (pr.g)(&x, pr.p, pr.q);
+        let m = (pr.j)(&x, pr.p, pr.q);
         let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
         let dx0 = (g[0] * m[1][1] - g[1] * m[0][1]) / det;
         let dx1 = (m[0][0] * g[1] - m[1][0] * g[0]) / det;
@@ -300,4 +318,71 @@ fn the_sheet_continues_through_its_fold_in_process() {
     let last = set.points.last().unwrap();
     assert!(last.state.p < ca_f - 1e-3 && pr.size(&last.state.x) > set.folds[0].l, "the branch turns back");
     assert_eq!(set.messages, vec!["reached --max-points 14".to_string()]);
+}
+
+/// The cusp normal form `dx/dt = b + a x - x^3` (`p = b`, `q = a`; `G_1 = x^2 - y` slaved):
+/// for `a > 0` the branch in `b` has two folds, at `x = -+sqrt(a/3)`, on the fold curve
+/// `27 b^2 = 4 a^3`, which ends in the cusp `a = b = 0`: there bistability ends.
+fn cusp(b: f64, a: f64) -> Analytic {
+    Analytic {
+        g: |x, b, a| [b + a * x[0] - x[0].powi(3), x[0] * x[0] - x[1]],
+        j: |x, _, a| [[a - 3.0 * x[0] * x[0], 0.0], [2.0 * x[0], -1.0]],
+        gp: |_, _, _| [1.0, 0.0],
+        p: b,
+        q: a,
+        evals: 0,
+    }
+}
+
+/// From a fold found by a continuation in `b` at `a = 1`, the fold curve in `a` goes down to
+/// the cusp at `a = 0`, is located there, and comes back up along the other fold; every point
+/// lies on `27 b^2 = 4 a^3`.
+#[test]
+fn a_fold_curve_finds_the_cusp_of_the_normal_form() {
+    let mut pr = cusp(-1.0, 1.0);
+    let st = start(&pr, [-1.2, 1.4]);
+    let o = ContOptions { eigs: 0, ..opts(-1.0, 1.0) };
+    let set = follow_branches(&mut pr, st, &o, &mut Record::default()).unwrap();
+    assert_eq!(set.folds.len(), 2, "{:?}", set.folds);
+    let b_fold = 2.0 / (3.0 * 3f64.sqrt());
+    assert!((set.folds[0].param - b_fold).abs() < 1e-8, "{:?}", set.folds[0]);
+    let fold = set.points.iter().find(|p| p.fold).unwrap().clone();
+    pr.set_param2(1.0).unwrap();
+    let fo = FoldCurveOptions { from2: 1.0, to2: -0.5, ds: 0.05, ds_max: 0.2, ..Default::default() };
+    let mut seen = 0;
+    let curve = follow_fold_curve(&mut pr, &fold, &o, &fo, &mut |p, fp| {
+        assert_eq!((p.param(), p.param2()), (fp.state.p, fp.p2));
+        seen += 1;
+        true
+    })
+    .unwrap();
+    assert_eq!(seen, curve.points.len());
+    assert_eq!(
+        curve.cusps.len(),
+        1,
+        "{}: {:?}",
+        curve.message,
+        curve.points.iter().map(|p| (p.p2, p.state.p)).collect::<Vec<_>>()
+    );
+    let c = &curve.cusps[0].point;
+    assert!(
+        c.p2.abs() < 1e-6 && c.state.p.abs() < 1e-6 && c.state.x[0].abs() < 1e-3,
+        "cusp at a = {}, b = {}, x = {}",
+        c.p2,
+        c.state.p,
+        c.state.x[0]
+    );
+    assert!(curve.cusps[0].bracket2[0] <= c.p2 && c.p2 <= curve.cusps[0].bracket2[1]);
+    // on the fold curve, on both of its sides, and back out of [-0.5, 1] above a = 1
+    for fp in &curve.points {
+        let (a, b) = (fp.p2, fp.state.p);
+        assert!((27.0 * b * b - 4.0 * a.powi(3)).abs() < 1e-6, "off the fold curve: a = {a}, b = {b}");
+        assert!((3.0 * fp.state.x[0].powi(2) - a).abs() < 1e-6, "not a fold: {fp:?}");
+    }
+    assert!(curve.points.iter().any(|p| p.state.p > 0.1) && curve.points.iter().any(|p| p.state.p < -0.1));
+    assert!(curve.message.contains("left"), "{}", curve.message);
+    assert!(curve.points.last().unwrap().p2 > 1.0);
+    // the cusp test function changes sign at the cusp only
+    let ks: Vec<f64> = curve.points.iter().filter(|p| !p.cusp).map(|p| p.kappa).collect();
+    assert_eq!(ks.windows(2).filter(|w| w[0] * w[1] < 0.0).count(), 1, "{ks:?}");
 }

@@ -118,6 +118,29 @@ pub struct Args {
     pub resume: bool,
     #[arg(long, short)]
     pub quiet: bool,
+    /// Follow the fold curve in --param and --param2 from a fold of the first branch, through
+    /// its cusp (where two folds meet and bistability ends): writes fold_curve.csv,
+    /// fold_curve.svg and the cusp in manifest.json (see `lamina::solve::fold_curve`).
+    #[arg(long, conflicts_with = "resume")]
+    pub fold_curve: bool,
+    /// The fold curve's second parameter (ca, c, kb or hydro.alpha; not --param); it starts at
+    /// the scene's value (set it with --set).
+    #[arg(long, requires = "fold_curve")]
+    pub param2: Option<String>,
+    /// Where the fold curve's second parameter goes (it ends where the parameter leaves the
+    /// range between its start and --to2).
+    #[arg(long, requires = "fold_curve")]
+    pub to2: Option<f64>,
+    /// The fold curve's first step in its chart (the null-direction displacement, RMS per node,
+    /// against --param2 over the range |to2 - start|).
+    #[arg(long, default_value_t = 0.05)]
+    pub ds2: f64,
+    /// The fold curve's largest step.
+    #[arg(long, default_value_t = 0.2)]
+    pub ds2_max: f64,
+    /// Which fold of the first branch the fold curve starts from (0: the first met).
+    #[arg(long, default_value_t = 0)]
+    pub fold: usize,
 }
 
 /// The options a resumed continuation must share with the one it goes on with.
@@ -288,9 +311,6 @@ impl Saved {
     }
 }
 
-/// The arclength step options: finite, positive, `ds_min <= ds <= ds_max`, and `ds_max` no
-/// longer than the whole branch can be (`reach`: the larger of the parameter range and the
-/// largest RMS displacement before `stop.max_stretch` ends it).
 /// A number as a user typed it: plain in the usual range, exponent form for the very large or
 /// small (`1e300`, not 301 digits).
 fn short(v: f64) -> String {
@@ -301,6 +321,9 @@ fn short(v: f64) -> String {
     }
 }
 
+/// The arclength step options: finite, positive, `ds_min <= ds <= ds_max`, and `ds_max` no
+/// longer than the whole branch can be (`reach`: the larger of the parameter range and the
+/// largest RMS displacement before `stop.max_stretch` ends it).
 fn check_steps(ds: f64, ds_max: f64, ds_min: f64, reach: f64) -> anyhow::Result<()> {
     for (name, v) in [("--ds", ds), ("--ds-max", ds_max)] {
         if !(v.is_finite() && v > 0.0) {
@@ -328,7 +351,7 @@ fn check_steps(ds: f64, ds_max: f64, ds_min: f64, reach: f64) -> anyhow::Result<
 
 /// The scene of this invocation with the `--set` values `sets`: the file given, or with
 /// `--resume` and none the folder's `scene.toml`, or the built-in one.
-fn read_scene(a: &Args, sets: &[String]) -> anyhow::Result<Scene> {
+pub(super) fn read_scene(a: &Args, sets: &[String]) -> anyhow::Result<Scene> {
     Ok(match (&a.scene, a.resume) {
         (Some(p), _) => Scene::from_file(p, sets)?,
         (None, true) => {
@@ -488,7 +511,7 @@ fn branch_count(a: &Args) -> anyhow::Result<usize> {
 /// The steady state at `--from` that a fresh continuation starts from (Newton from the scene's
 /// initial state); with the FMM, residuals are resolved only to about a tenth of its tolerance
 /// (`newton::FMM_RESIDUAL_FLOOR`).
-fn first_state(
+pub(super) fn first_state(
     a: &Args,
     p: &mut Prepared,
     from: f64,
@@ -543,6 +566,9 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     let ds_min = ContOptions::default().ds_min;
     check_steps(a.ds, a.ds_max, ds_min, f64::INFINITY)?;
     let branches = branch_count(&a)?;
+    if a.fold_curve {
+        return super::fold_curve::main(&a, axis, from);
+    }
     let mut sets = a.set.clone();
     sets.push(format!("{}={from}", a.param));
     let scene = read_scene(&a, &sets)?;

@@ -4,6 +4,7 @@ pub mod collect;
 pub mod cont;
 pub mod eval;
 pub mod fmm;
+pub mod fold_curve;
 pub mod mesh;
 pub mod run;
 pub mod steady;

@@ -576,6 +576,19 @@ impl<'a, P: SteadyProblem> Continuation<'a, P> {
         tau: &Tangent,
         ds: f64,
     ) -> Result<Option<(State, f64, usize, usize)>, SimError> {
+        self.correct_with(zk, tau, ds, 1e-10 * ds.abs().max(1e-12))
+    }
+
+    /// [`Continuation::correct`] with the arclength condition met to `arc_tol` (absolute):
+    /// charts whose arclength may be 0 ([`super::fold_curve`]) need one that does not shrink with
+    /// it.
+    pub fn correct_with(
+        &mut self,
+        zk: &State,
+        tau: &Tangent,
+        ds: f64,
+        arc_tol: f64,
+    ) -> Result<Option<(State, f64, usize, usize)>, SimError> {
         self.set_reference(&zk.x);
         let n3 = self.problem.dim();
         let nd = self.problem.x_divisor();
@@ -600,7 +613,7 @@ impl<'a, P: SteadyProblem> Continuation<'a, P> {
             let mut dxm: Vec<f64> = s.x.iter().zip(&zk.x).map(|(a, b)| a - b).collect();
             self.problem.project(&mut dxm);
             let arc = dot(&tau.x, &dxm) / nd + tau.lam * (s.lam - zk.lam) + tau.p * (s.p - zk.p) - ds;
-            let conv = res.rel <= self.opts.tol && arc.abs() <= 1e-10 * ds.abs().max(1e-12);
+            let conv = res.rel <= self.opts.tol && arc.abs() <= arc_tol;
             if conv {
                 self.problem.pin(&mut s.x, &res.lin);
                 return Ok(Some((s, res.rel, it, gm_total)));
