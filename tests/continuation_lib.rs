@@ -275,7 +275,8 @@ fn a_stopped_continuation_resumes_to_the_same_points() {
         assert!(part.interrupted && part.points.len() >= k && part.points.len() <= k + 1, "{k}: {}", part.points.len());
         let mut pr = pitchfork(-0.5);
         let o = ContOptions { branches: 2, ds: 0.05, ..opts(-0.5, 0.5) };
-        let rest = follow_branches(&mut pr, Start::Resume(part.rest.clone()), &o, &mut Record::default()).unwrap();
+        let rest =
+            follow_branches(&mut pr, Start::Resume(Box::new(part.rest.clone())), &o, &mut Record::default()).unwrap();
         let got: Vec<(u64, u64, usize)> = part
             .points
             .iter()
@@ -296,14 +297,15 @@ fn a_stopped_continuation_resumes_to_the_same_points() {
 fn the_sheet_continues_through_its_fold_in_process() {
     use lamina::run::problem::SheetProblem;
     use lamina::run::steady::prepare;
-    use lamina::solve::newton::{solve_steady, SteadyOptions};
     let scene = lamina::scene::Scene::builtin(&["sheet.resolution=4".into(), "ca=0.3".into()]).unwrap();
-    let mut p = prepare(scene).unwrap();
-    let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, dt0: p.default_dt0(), ..Default::default() };
-    let x0 = p.x0.clone();
-    let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
-    assert!(r.converged);
-    let mut pr = SheetProblem::new(p, lamina::ParamAxis::Ca).unwrap();
+    let mut pr = SheetProblem::new(prepare(scene).unwrap(), lamina::ParamAxis::Ca).unwrap();
+    // the steady state at Ca = 0.3 with its stability: the compact branch, stable
+    let x0 = pr.prep.x0.clone();
+    let steady = pr.steady_state(&x0, &pr.steady_options(), 2).unwrap();
+    assert!(steady.result.converged, "{}", steady.result.reason);
+    assert_eq!(steady.unstable, Some(0), "{:?}", steady.eigs.iter().map(|e| e.re).collect::<Vec<_>>());
+    assert_eq!(steady.eigs.len(), 2);
+    let r = steady.result;
     let st = Start::Steady {
         state: State { x: SheetProblem::flat(&r.x), lam: r.lambda, p: 0.3 },
         residual: r.residual,
@@ -385,4 +387,80 @@ fn a_fold_curve_finds_the_cusp_of_the_normal_form() {
     // the cusp test function changes sign at the cusp only
     let ks: Vec<f64> = curve.points.iter().filter(|p| !p.cusp).map(|p| p.kappa).collect();
     assert_eq!(ks.windows(2).filter(|w| w[0] * w[1] < 0.0).count(), 1, "{ks:?}");
+}
+
+fn lamina_cli(args: &[&str], out: &std::path::Path) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_lamina")).args(args).arg("--out").arg(out).output().unwrap()
+}
+
+fn json(p: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+/// `lamina continue --fold-curve` on a coarse Yeoh disc (6 rings): the fold curve in (c, Ca)
+/// from the upper fold at c = 2e-5 passes a cusp and comes back along the lower fold, which it
+/// crosses at c = 2e-5 where a plain continuation finds that fold; plain continuations just
+/// below and above the cusp's c find two folds and none (the bistable window closes there).
+#[test]
+fn the_fold_curve_command_finds_where_the_discs_bistability_ends() {
+    let base = std::env::temp_dir().join(format!("lamina-fold-curve-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    let common = ["--eigs", "0", "-q", "--threads", "1", "--set", "sheet.resolution=6", "--ds", "0.02"];
+    let cont = |c: f64, out: &std::path::Path| -> Vec<f64> {
+        let cs = format!("c={c}");
+        let o = lamina_cli(
+            &[&["continue", "--param", "ca", "--from", "0.25", "--to", "0.5", "--set", &cs][..], &common].concat(),
+            out,
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        json(&out.join("manifest.json"))["folds"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f["param"].as_f64().unwrap())
+            .collect()
+    };
+    let fc = base.join("fc");
+    let args = ["continue", "--fold-curve", "--param", "ca", "--from", "0.25", "--to", "0.5", "--set", "c=2e-5"];
+    let o = lamina_cli(&[&args[..], &["--param2", "c", "--to2", "6e-5"], &common].concat(), &fc);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m = json(&fc.join("manifest.json"));
+    assert_eq!(m["status"], "finished", "{m}");
+    let cusps = m["cusps"].as_array().unwrap();
+    assert_eq!(cusps.len(), 1, "{m}");
+    let (c_star, ca_star) = (cusps[0]["param2"].as_f64().unwrap(), cusps[0]["param"].as_f64().unwrap());
+    let br = [cusps[0]["bracket2"][0].as_f64().unwrap(), cusps[0]["bracket2"][1].as_f64().unwrap()];
+    assert!(br[0] <= c_star && c_star <= br[1] && br[1] - br[0] < 1e-3 * c_star, "{br:?} {c_star}");
+    assert!(c_star > 2e-5 && c_star < 6e-5, "{c_star}");
+    assert!(fc.join("fold_curve.svg").exists() && fc.join("checkpoint.json").exists());
+    // rows: (c, ca); the curve's two ends at c = 2e-5 are the two folds of the S-curve there
+    let csv = std::fs::read_to_string(fc.join("fold_curve.csv")).unwrap();
+    let rows: Vec<(f64, f64)> = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').take(2).map(|s| s.parse().unwrap()).collect();
+            (v[0], v[1])
+        })
+        .collect();
+    let folds = cont(2e-5, &base.join("s"));
+    assert_eq!(folds.len(), 2, "{folds:?}");
+    assert!(
+        rows[0].0 == 2e-5 && (rows[0].1 - folds[0]).abs() < 1e-9,
+        "the curve starts at the first fold: {:?} {folds:?}",
+        rows[0]
+    );
+    let back = rows.windows(2).find(|w| w[0].0 >= 2e-5 && w[1].0 < 2e-5).expect("the curve comes back below c = 2e-5");
+    let ca_back = back[0].1 + (back[1].1 - back[0].1) * (2e-5 - back[0].0) / (back[1].0 - back[0].0);
+    assert!((ca_back - folds[1]).abs() < 2e-4, "the curve's other end {ca_back} against the second fold {}", folds[1]);
+    assert!(ca_star < folds[0] && ca_star > folds[1] - 0.01, "{ca_star} {folds:?}");
+    // below the cusp two folds, above none
+    assert_eq!(cont(0.9 * c_star, &base.join("below")).len(), 2);
+    assert_eq!(cont(1.1 * c_star, &base.join("above")).len(), 0);
+    // refused up front: no second parameter, the same parameter twice
+    let o = lamina_cli(&[&args[..], &["--to2", "6e-5"], &common].concat(), &base.join("bad"));
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("needs --param2"));
+    let o = lamina_cli(&[&args[..], &["--param2", "ca", "--to2", "0.4"], &common].concat(), &base.join("bad"));
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("two different parameters"));
+    let _ = std::fs::remove_dir_all(&base);
 }

@@ -623,7 +623,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     let (folds0, bps0) = saved.as_ref().map_or((Vec::new(), Vec::new()), |s| (s.folds.clone(), s.bps.clone()));
     let start = match saved {
         None => first_state(&a, &mut p, from, floor, &interrupt)?,
-        Some(s) => Start::Resume(s.into_progress()),
+        Some(s) => Start::Resume(Box::new(s.into_progress())),
     };
     let opts = ContOptions {
         from,

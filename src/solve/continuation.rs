@@ -928,7 +928,7 @@ pub enum Start {
     Steady { state: State, residual: f64, newton: usize, gmres: usize },
     /// From a stopped continuation's [`Progress`] (its points' eigenvalues are computed again:
     /// the solve is deterministic, they are the same).
-    Resume(Progress),
+    Resume(Box<Progress>),
 }
 
 /// The result of [`follow_branches`].
@@ -1073,7 +1073,7 @@ impl<O> Run<'_, O> {
                     pt.eigs = e;
                     pt.unstable = u;
                 }
-                self.progress = p;
+                self.progress = *p;
             }
         }
         loop {
