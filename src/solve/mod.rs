@@ -5,7 +5,9 @@
 pub mod coarse;
 pub mod continuation;
 pub mod eigs;
+pub mod fold_curve;
 pub mod jacobian;
 pub mod krylov;
 pub mod newton;
 pub mod precond;
+pub mod problem;
