@@ -73,6 +73,16 @@ fn main() {
         std::process::exit(1);
     });
     lamina::model::mobility::set_fmm_disk_cache(cache.clone());
+    // the preconditioner's coarse level, for comparisons (the library reads no environment)
+    if let Some(v) = std::env::var_os("LAMINA_COARSE") {
+        match lamina::run::steady::CoarseChoice::parse(&v.to_string_lossy()) {
+            Ok(c) => lamina::run::steady::set_coarse_choice(c),
+            Err(e) => {
+                eprintln!("error: LAMINA_COARSE = {e}");
+                std::process::exit(2);
+            }
+        }
+    }
     let result = match cli.command {
         Command::Run(a) => cli::run::main(a),
         Command::Sweep(a) => cli::sweep::main(a),
@@ -147,14 +157,18 @@ mod tests {
                 // the value as shown in --help, one argument
                 argv.push(format!("--{}", a.get_long().unwrap()));
                 argv.push(v.join(","));
-                let required: Vec<_> = cmd.get_arguments().filter(|r| r.is_required_set() && !r.is_positional()).collect();
+                let required: Vec<_> =
+                    cmd.get_arguments().filter(|r| r.is_required_set() && !r.is_positional()).collect();
                 for r in required {
                     argv.push(format!("--{}", r.get_long().unwrap()));
                     argv.push("1".into());
                 }
                 if let Err(e) = Cli::try_parse_from(&argv) {
                     assert!(
-                        !matches!(e.kind(), clap::error::ErrorKind::ValueValidation | clap::error::ErrorKind::InvalidValue),
+                        !matches!(
+                            e.kind(),
+                            clap::error::ErrorKind::ValueValidation | clap::error::ErrorKind::InvalidValue
+                        ),
                         "{argv:?}: {e}"
                     );
                 }

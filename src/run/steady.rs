@@ -80,20 +80,74 @@ pub fn prepare(mut scene: Scene) -> Result<Prepared, RunError> {
     Ok(Prepared { scene, mesh, l_min, flow, axis, l_rest, rest_area, m0, sys, x0, init_note, phase, coarse })
 }
 
+/// A process-wide choice of the preconditioner's coarse level, for comparisons (the converged
+/// states do not depend on it, only the GMRES iterations do): set by the command line from
+/// `LAMINA_COARSE` ([`CoarseChoice::parse`]); the library itself reads no environment.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CoarseChoice {
+    /// [`coarse_resolution`]'s rule.
+    Auto,
+    /// No coarse level.
+    Off,
+    /// This coarse resolution (used where it is below the fine one).
+    Resolution(usize),
+}
+
+impl CoarseChoice {
+    /// `off`, `auto` or a positive resolution.
+    pub fn parse(v: &str) -> Result<CoarseChoice, String> {
+        match v.trim() {
+            "off" => Ok(CoarseChoice::Off),
+            "auto" | "" => Ok(CoarseChoice::Auto),
+            t => match t.parse::<usize>() {
+                Ok(r) if r > 0 => Ok(CoarseChoice::Resolution(r)),
+                _ => Err(format!("{v:?}: expected `off`, `auto` or a positive coarse resolution")),
+            },
+        }
+    }
+}
+
+/// 0: auto, 1: off, r + 2: resolution r.
+static COARSE_CHOICE: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// Set the process's [`CoarseChoice`] (default [`CoarseChoice::Auto`]).
+pub fn set_coarse_choice(c: CoarseChoice) {
+    let v = match c {
+        CoarseChoice::Auto => 0,
+        CoarseChoice::Off => 1,
+        CoarseChoice::Resolution(r) => r.saturating_add(2),
+    };
+    COARSE_CHOICE.store(v, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// The process's [`CoarseChoice`].
+pub fn coarse_choice() -> CoarseChoice {
+    match COARSE_CHOICE.load(std::sync::atomic::Ordering::Relaxed) {
+        0 => CoarseChoice::Auto,
+        1 => CoarseChoice::Off,
+        v => CoarseChoice::Resolution(v - 2),
+    }
+}
+
 /// The coarse resolution for a generated mesh of `resolution` (`None`: no coarse level).
 ///
-/// `LAMINA_COARSE` overrides it: `off`, or a coarse resolution. The default rule is measured in
-/// validation/newton/README.md ("Coarse correction").
+/// [`coarse_choice`] overrides it (`LAMINA_COARSE=off` or `=N` on the command line). The default
+/// rule is measured in validation/newton/README.md ("Coarse correction").
 pub fn coarse_resolution(shape: crate::model::mesh::Shape, resolution: usize) -> Option<usize> {
+    coarse_resolution_with(coarse_choice(), shape, resolution)
+}
+
+/// [`coarse_resolution`] under a given choice.
+pub fn coarse_resolution_with(
+    choice: CoarseChoice,
+    shape: crate::model::mesh::Shape,
+    resolution: usize,
+) -> Option<usize> {
     use crate::model::mesh::Shape;
-    if let Ok(v) = std::env::var("LAMINA_COARSE") {
-        let v = v.trim();
-        if v == "off" {
-            return None;
-        }
-        if let Ok(r) = v.parse::<usize>() {
-            return (r > 0 && r < resolution).then_some(r);
-        }
+    match choice {
+        CoarseChoice::Off => return None,
+        CoarseChoice::Resolution(r) => return (r < resolution).then_some(r),
+        CoarseChoice::Auto => {}
     }
     // the finest coarse mesh with at most half the fine resolution and COARSE_MAX_NODES nodes
     // (grids need an even number of cells)
@@ -403,7 +457,7 @@ impl Folder {
 
 #[cfg(test)]
 mod tests {
-    use super::coarse_kappa;
+    use super::{coarse_choice, coarse_kappa, coarse_resolution_with, set_coarse_choice, CoarseChoice};
     use crate::scene::KAPPA_LMIN;
 
     #[test]
@@ -427,5 +481,28 @@ mod tests {
         // a kappa above the rule (a smaller blob than the rule's on the fine mesh): scaled
         let ksmall = 4.0 * KAPPA_LMIN / l;
         assert_eq!(coarse_kappa(ksmall, l, lc, KAPPA_LMIN), ksmall * (l / lc));
+    }
+
+    #[test]
+    fn coarse_choice_parses_and_overrides_the_rule() {
+        use crate::model::mesh::Shape;
+        assert_eq!(CoarseChoice::parse("off"), Ok(CoarseChoice::Off));
+        assert_eq!(CoarseChoice::parse(" 8 "), Ok(CoarseChoice::Resolution(8)));
+        assert_eq!(CoarseChoice::parse("auto"), Ok(CoarseChoice::Auto));
+        for bad in ["0", "-3", "of", "8.5"] {
+            assert!(CoarseChoice::parse(bad).is_err(), "{bad}");
+        }
+        let with = |c| coarse_resolution_with(c, Shape::Disc, 20);
+        assert_eq!(with(CoarseChoice::Auto), Some(10));
+        assert_eq!(with(CoarseChoice::Off), None);
+        assert_eq!(with(CoarseChoice::Resolution(6)), Some(6));
+        assert_eq!(
+            coarse_resolution_with(CoarseChoice::Resolution(6), Shape::Disc, 6),
+            None,
+            "below the fine one only"
+        );
+        // the process-wide value round-trips (left at its default)
+        set_coarse_choice(CoarseChoice::Auto);
+        assert_eq!(coarse_choice(), CoarseChoice::Auto);
     }
 }
