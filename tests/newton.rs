@@ -255,8 +255,8 @@ fn eigenvalues_match_a_dense_decomposition() {
     let mut ev: Vec<(f64, f64)> = m.eigenvalues().unwrap().iter().map(|z| (z.re, z.im)).collect();
     ev.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap());
     let t = p.phase.generator(&r.x);
-    let eo = EigOptions { count: 4, m0: p.m0, kernel: Some(p.scene.kernel()), ..Default::default() };
-    let (eigs, _) = rightmost_eigenvalues(&mut p.sys, &lp, t.as_deref(), &eo).unwrap();
+    let eo = EigOptions { count: 4, m0: p.m0, ..Default::default() };
+    let eigs = rightmost_eigenvalues(&mut p.sys, &lp, t.as_deref(), &eo).unwrap().eigs;
     // the rightmost value converges first (it dominates the shift-inverted operator); the
     // others must agree with the dense values to their residual estimates
     assert!(eigs[0].converged, "{eigs:?}");
@@ -459,11 +459,10 @@ fn eigenvectors_of_a_flat_state_are_in_or_out_of_plane() {
     let eo = EigOptions {
         count: 6,
         m0: p.m0,
-        kernel: Some(p.scene.kernel()),
         material_rotation: p.material_rotation_generator(&r.x),
         ..Default::default()
     };
-    let (eigs, _) = rightmost_eigenvalues(&mut p.sys, &lp, None, &eo).unwrap();
+    let eigs = rightmost_eigenvalues(&mut p.sys, &lp, None, &eo).unwrap().eigs;
     // the disc's material rotation (rest state rotated under the deformed shape): neutral in
     // the continuum, near-neutral on the mesh; the eigenvalue nearest zero, in plane
     let rot = eigs.iter().max_by(|a, b| a.material_rotation.partial_cmp(&b.material_rotation).unwrap()).unwrap();
@@ -485,7 +484,7 @@ fn eigenvectors_of_a_flat_state_are_in_or_out_of_plane() {
     // in the same order, and nothing out of plane
     let full_in: Vec<f64> = eigs.iter().filter(|e| e.out_of_plane < 0.5 && e.converged).map(|e| e.re).collect();
     let eo_in = EigOptions { count: 3, in_plane: true, ..eo.clone() };
-    let (ein, _) = rightmost_eigenvalues(&mut p.sys, &lp, None, &eo_in).unwrap();
+    let ein = rightmost_eigenvalues(&mut p.sys, &lp, None, &eo_in).unwrap().eigs;
     assert!(ein.iter().all(|e| e.out_of_plane == 0.0), "{ein:?}");
     for (a, b) in ein.iter().zip(&full_in) {
         assert!((a.re - b).abs() < 1e-7 * (1.0 + b.abs()), "in-plane {ein:?} vs full {eigs:?}");
@@ -512,8 +511,8 @@ fn newton_converges_to_an_unstable_state_from_its_unstable_side() {
     let a = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
     assert!(a.converged, "{}", a.reason);
     let lp = p.sys.linearize(&a.x).unwrap();
-    let eo = EigOptions { count: 2, m0: p.m0, kernel: Some(p.scene.kernel()), in_plane: true, ..Default::default() };
-    let (e, _) = rightmost_eigenvalues(&mut p.sys, &lp, None, &eo).unwrap();
+    let eo = EigOptions { count: 2, m0: p.m0, in_plane: true, ..Default::default() };
+    let e = rightmost_eigenvalues(&mut p.sys, &lp, None, &eo).unwrap().eigs;
     assert!(e[0].re > 0.01 && e[0].converged, "the symmetric state is unstable: {e:?}");
     // displace along the unstable eigenvector (1e-4 of its largest nodal amplitude)
     let v = &e[0].vector;

@@ -72,10 +72,11 @@ fn steady_and_continue_give_one_stability_verdict_with_the_rotation_mode_apart()
     assert_eq!(m["unstable"], 0, "{m}");
     // printed, with the rotation mode apart
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        out.contains("stability (4 rightmost eigenvalues, eigenvalues.csv): stable; material-rotation mode +"),
-        "{out}"
-    );
+    // (the count now says it is certain, and how it was obtained)
+    assert!(out.contains("outcome: steady, stable"), "{out}");
+    assert!(out.contains("of Newton): stable [certain: all ") && out.contains("; material-rotation mode +"), "{out}");
+    assert_eq!(v["verdict"], "stable", "{v}");
+    assert_eq!(v["certain"], true, "{v}");
 
     // the same state as the first point of a continuation
     let co = base.join("cont");

@@ -22,10 +22,12 @@
 //! Exit status 0 for the outcomes `steady` and `no_steady`, 1 for errors.
 
 use anyhow::Context;
+use lamina::model::mesh::StateQuality;
 use lamina::model::observables::Observables;
 use lamina::run::steady::{prepare, Folder};
 use lamina::scene::Scene;
 use lamina::solve::eigs::{rightmost_eigenvalues, EigOptions, Verdict};
+use lamina::Vec3;
 use lamina::solve::newton::{self, residual_floor, solve_steady, NewtonRecord, SteadyOptions};
 use std::io::Write;
 use std::path::PathBuf;
@@ -58,9 +60,19 @@ pub struct Args {
     /// First pseudo-time step (default: 0.3 from the flat rest state, 0.1 from any other start).
     #[arg(long)]
     pub dt0: Option<f64>,
-    /// Compute this many rightmost eigenvalues at the steady state (0: none).
-    #[arg(long, default_value_t = 0)]
+    /// Stability at the steady state: every eigenvalue right of --eig-threshold is computed,
+    /// and at least this many listed (0: no stability).
+    #[arg(long, default_value_t = 3)]
     pub eigs: usize,
+    /// The threshold of the stability computation: every eigenvalue with a larger real part is
+    /// computed (must be negative: the verdict needs all eigenvalues right of 0).
+    #[arg(long, default_value_t = lamina::solve::eigs::DEFAULT_THRESHOLD, allow_negative_numbers = true)]
+    pub eig_threshold: f64,
+    /// Write the N rightmost eigenvectors as point data on the final frame (`mode_K`: the
+    /// displacement field, real part, unit 2-norm; `mode_K_imag` for a complex pair;
+    /// `mode_K_growth_rate`: its eigenvalue's real part at every point), for ParaView.
+    #[arg(long, default_value_t = 0)]
+    pub modes: usize,
     /// No progress output.
     #[arg(long, short)]
     pub quiet: bool,
@@ -71,6 +83,12 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         if !(t > 0.0 && t < 1.0) {
             anyhow::bail!("--tol {t}: must be in (0, 1)");
         }
+    }
+    if !(a.eig_threshold < 0.0 && a.eig_threshold > -1e3) {
+        anyhow::bail!("--eig-threshold {}: must be a negative number (above -1000)", a.eig_threshold);
+    }
+    if a.modes > 0 && a.eigs == 0 {
+        anyhow::bail!("--modes {} with --eigs 0: modes need the eigenvalues (drop --eigs 0)", a.modes);
     }
     if let Some(d) = a.dt0 {
         if !(d > 0.0 && d.is_finite()) {
@@ -163,7 +181,9 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         }
     };
     let phase = p.phase;
+    let tn = Instant::now();
     let res = solve_steady(&mut p.sys, &x0, phase, &opts, &mut on_iter);
+    let newton_wall = tn.elapsed().as_secs_f64();
     ncsv.flush()?;
     if let Some(e) = io_err {
         return Err(e).with_context(|| format!("{}: writing", npath.display()));
@@ -194,40 +214,76 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     csv.push('\n');
     folder.write_text("observables.csv", &csv)?;
 
+    // element quality of the final state, beside it (a mesh-artefact state shows here)
+    let quality = StateQuality::of(&p.mesh.tris, &x);
+
     // stability
     let mut eig_json = serde_json::Value::Null;
     let mut unstable = serde_json::Value::Null;
     let mut verdict: Option<Verdict> = None;
+    let mut eig_wall = None;
     let interrupted = || interrupt.load(std::sync::atomic::Ordering::SeqCst);
     if a.eigs > 0 && outcome == "steady" && interrupted() == 0 {
+        let te = Instant::now();
         let lp = p.sys.linearize(&x)?;
         let t = phase.generator(&x);
         let eo = EigOptions {
-            count: a.eigs,
+            count: a.eigs.max(a.modes),
+            threshold: a.eig_threshold,
             m0: p.m0,
-            kernel: Some(p.scene.kernel()),
             material_rotation: p.material_rotation_generator(&x),
             coarse: p.coarse.clone(),
             ..Default::default()
         };
-        let (eigs, st) = rightmost_eigenvalues(&mut p.sys, &lp, t.as_deref(), &eo)?;
-        let mut text = String::from("k,re,im,residual,neutral,converged,out_of_plane,material_rotation\n");
+        let sp = rightmost_eigenvalues(&mut p.sys, &lp, t.as_deref(), &eo)?;
+        let eigs = &sp.eigs;
+        let mut text =
+            String::from("k,re,im,residual,ritz_residual,neutral,converged,out_of_plane,material_rotation\n");
         for (k, e) in eigs.iter().enumerate() {
             text.push_str(&format!(
-                "{k},{:.10e},{:.10e},{:.3e},{},{},{:.6},{:.6}\n",
-                e.re, e.im, e.residual, e.neutral, e.converged, e.out_of_plane, e.material_rotation
+                "{k},{:.10e},{:.10e},{:.3e},{:.3e},{},{},{:.6},{:.6}\n",
+                e.re, e.im, e.residual, e.ritz_residual, e.neutral, e.converged, e.out_of_plane, e.material_rotation
             ));
         }
         folder.write_text("eigenvalues.csv", &text)?;
-        let v = Verdict::of(&eigs);
+        if a.modes > 0 {
+            let k = a.modes.min(eigs.len());
+            let fields: Vec<(Vec<Vec3>, Vec<Vec3>, Vec<f64>)> = eigs[..k]
+                .iter()
+                .map(|e| {
+                    let to3 = |v: &[f64]| -> Vec<Vec3> {
+                        if v.len() == 3 * n {
+                            v.chunks(3).map(|c| [c[0], c[1], c[2]]).collect()
+                        } else {
+                            vec![[0.0; 3]; n]
+                        }
+                    };
+                    (to3(&e.vector), to3(&e.vector_im), vec![e.re; n])
+                })
+                .collect();
+            let names: Vec<[String; 3]> =
+                (0..k).map(|j| [format!("mode_{j}"), format!("mode_{j}_imag"), format!("mode_{j}_growth_rate")]).collect();
+            let mut extra = Vec::new();
+            for (j, (re, im, rate)) in fields.iter().enumerate() {
+                extra.push(lamina::io::vtk::Array::vec3(&names[j][0], re));
+                if eigs[j].im != 0.0 {
+                    extra.push(lamina::io::vtk::Array::vec3(&names[j][1], im));
+                }
+                extra.push(lamina::io::vtk::Array::scalar(&names[j][2], rate));
+            }
+            folder.rewrite_last_frame(&mut p, &x, extra)?;
+        }
+        let v = Verdict::of_spectrum(&sp);
         if !a.quiet {
             eprintln!(
-                "  rightmost eigenvalues: {}",
+                "  eigenvalues (every one right of {}, and at least {}): {}",
+                sp.threshold,
+                a.eigs,
                 eigs.iter()
                     .map(|e| {
                         format!(
-                            "{:.5}{:+.5}i (out of plane {:.2}, material rotation {:.2})",
-                            e.re, e.im, e.out_of_plane, e.material_rotation
+                            "{:.5}{:+.5}i (residual {:.1e}, out of plane {:.2}, material rotation {:.2})",
+                            e.re, e.im, e.residual, e.out_of_plane, e.material_rotation
                         )
                     })
                     .collect::<Vec<_>>()
@@ -235,12 +291,19 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             );
         }
         unstable = serde_json::json!(v.unstable);
+        let secs = te.elapsed().as_secs_f64();
+        eig_wall = Some(secs);
         eig_json = serde_json::json!({
             "values": eigs,
-            "stats": st,
+            "stats": sp.stats,
+            "certainty": sp.certainty,
+            "radius": if sp.radius.is_finite() { serde_json::json!(sp.radius) } else { serde_json::Value::Null },
+            "sigma": sp.sigma,
+            "threshold": sp.threshold,
             "unstable": v.unstable,
             "stable": v.stable,
             "rotation_mode": v.rotation_mode,
+            "wall_time_s": secs,
         });
         verdict = Some(v);
     }
@@ -270,20 +333,36 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         "eigenvalues": eig_json,
         "unstable": unstable,
         "stability": verdict,
+        "element_quality": quality,
+        "newton_wall_time_s": newton_wall,
+        "eigenvalues_wall_time_s": eig_wall,
         "wall_time_s": wall.elapsed().as_secs_f64(),
         "last": last,
     });
     folder.write_json("manifest.json", &manifest)?;
     let stability = match &verdict {
-        Some(v) => format!("\n  stability ({} rightmost eigenvalues, eigenvalues.csv): {}", a.eigs, v.describe()),
+        Some(v) => format!(
+            "\n  stability (eigenvalues.csv; {:.2} s beside {newton_wall:.2} s of Newton): {}",
+            eig_wall.unwrap_or(0.0),
+            v.describe()
+        ),
+        None if a.eigs > 0 && outcome == "steady" => "\n  stability: unknown (interrupted)".to_string(),
         None if a.eigs > 0 => "\n  stability: not computed (no steady state)".to_string(),
+        None if outcome == "steady" => "\n  stability: unknown (not computed: --eigs 0)".to_string(),
         None => String::new(),
     };
+    // a state with unstable modes is never printed as just "steady"
+    let shown = match (&verdict, outcome) {
+        (Some(v), "steady") => format!("steady, {}", v.verdict.as_str()),
+        (None, "steady") => "steady, stability unknown".to_string(),
+        _ => outcome.to_string(),
+    };
     println!(
-        "outcome: {outcome} ({message})\n  l = {:.6}, residual {:.3e}, {iters} Newton steps, {gm} GMRES iterations, {apps} mobility applications, wall time {:.2} s{stability}\n  outputs in {}/: newton.csv, observables.csv, sheet.pvd, manifest.json, checkpoint.json",
+        "outcome: {shown} ({message})\n  l = {:.6}, residual {:.3e}, {iters} Newton steps, {gm} GMRES iterations, {apps} mobility applications, wall time {:.2} s{stability}\n  {}\n  outputs in {}/: newton.csv, observables.csv, sheet.pvd, manifest.json, checkpoint.json",
         last.l,
         residual,
         wall.elapsed().as_secs_f64(),
+        quality.describe(),
         out.display()
     );
     if sig != 0 {
@@ -335,9 +414,16 @@ fn go_on_command(a: &Args, scene: &Scene, dir: &std::path::Path) -> String {
         cmd.push("--set".into());
         cmd.push(q("init.noise=0"));
     }
-    if a.eigs > 0 {
+    if a.eigs != 3 {
         cmd.push("--eigs".into());
         cmd.push(a.eigs.to_string());
+    }
+    if a.eig_threshold != lamina::solve::eigs::DEFAULT_THRESHOLD {
+        cmd.push(format!("--eig-threshold={}", a.eig_threshold));
+    }
+    if a.modes > 0 {
+        cmd.push("--modes".into());
+        cmd.push(a.modes.to_string());
     }
     cmd.join(" ")
 }

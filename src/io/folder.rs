@@ -374,13 +374,31 @@ pub fn write_vtp(
     f: &[Vec3],
     stretch: &[[f64; 2]],
 ) -> Result<(), FolderError> {
+    write_vtp_with(path, x, tris, v, f, stretch, Vec::new())
+}
+
+/// [`write_vtp`] with more point arrays after `velocity` and `force` (e.g. the eigenvectors of
+/// `lamina steady --modes`).
+pub fn write_vtp_with(
+    path: &Path,
+    x: &[Vec3],
+    tris: &[[usize; 3]],
+    v: &[Vec3],
+    f: &[Vec3],
+    stretch: &[[f64; 2]],
+    extra: Vec<Array<'_>>,
+) -> Result<(), FolderError> {
     let s1: Vec<f64> = stretch.iter().map(|s| s[0]).collect();
     let s2: Vec<f64> = stretch.iter().map(|s| s[1]).collect();
     let area: Vec<f64> = stretch.iter().map(|s| s[0] * s[1]).collect();
     let pd = PolyData {
         points: x,
         tris,
-        point_data: vec![Array::vec3("velocity", v), Array::vec3("force", f)],
+        point_data: {
+            let mut pd = vec![Array::vec3("velocity", v), Array::vec3("force", f)];
+            pd.extend(extra);
+            pd
+        },
         cell_data: vec![
             Array::scalar("stretch1", &s1),
             Array::scalar("stretch2", &s2),

@@ -717,6 +717,95 @@ impl Mesh {
     }
 }
 
+/// The element quality of a deformed state `x` of a mesh with triangles `tris`: what makes a
+/// mesh-artefact steady state recognisable (issue 25: Newton from rest can land on a state with
+/// a node folded into an edge).
+///
+/// * `min_angle_deg`, `max_angle_deg`: the extreme interior angles of the deformed triangles;
+/// * `folded_edges`: interior edges whose two triangles' normals (oriented by the node order,
+///   consistent on the meshes) have a negative dot product: a dihedral fold beyond 90 degrees;
+/// * `inverted_tris`: triangles whose normal points against the normals of all their
+///   neighbours (the test of the membrane's element check): flipped over in place;
+/// * `degenerate_tris`: triangles of zero area.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
+pub struct StateQuality {
+    pub min_angle_deg: f64,
+    pub max_angle_deg: f64,
+    pub folded_edges: usize,
+    pub inverted_tris: usize,
+    pub degenerate_tris: usize,
+}
+
+impl StateQuality {
+    /// Whether no element is folded, inverted or degenerate.
+    pub fn is_clean(&self) -> bool {
+        self.folded_edges == 0 && self.inverted_tris == 0 && self.degenerate_tris == 0
+    }
+
+    /// One line for people.
+    pub fn describe(&self) -> String {
+        let mut s = format!("elements: min angle {:.1} deg, max angle {:.1} deg", self.min_angle_deg, self.max_angle_deg);
+        if self.is_clean() {
+            s.push_str(", none folded or inverted");
+        } else {
+            s.push_str(&format!(
+                ", {} folded edge(s), {} inverted and {} degenerate triangle(s): possibly a mesh artefact",
+                self.folded_edges, self.inverted_tris, self.degenerate_tris
+            ));
+        }
+        s
+    }
+
+    /// The quality of the state `x` (see the type's docs).
+    pub fn of(tris: &[[usize; 3]], x: &[Vec3]) -> StateQuality {
+        let mut q = StateQuality {
+            min_angle_deg: f64::INFINITY,
+            max_angle_deg: 0.0,
+            folded_edges: 0,
+            inverted_tris: 0,
+            degenerate_tris: 0,
+        };
+        let normals: Vec<Vec3> = tris.iter().map(|t| tri_normal(x, *t)).collect();
+        for (t, nrm) in tris.iter().zip(&normals) {
+            if norm(*nrm) == 0.0 {
+                q.degenerate_tris += 1;
+                continue;
+            }
+            for a in tri_angles(x, *t) {
+                q.min_angle_deg = q.min_angle_deg.min(a.to_degrees());
+                q.max_angle_deg = q.max_angle_deg.max(a.to_degrees());
+            }
+        }
+        // triangle neighbours across edges (sorted edge keys: deterministic)
+        let mut by_edge: HashMap<(usize, usize), Vec<usize>> = HashMap::new();
+        for (ti, t) in tris.iter().enumerate() {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                by_edge.entry((a.min(b), a.max(b))).or_default().push(ti);
+            }
+        }
+        let mut nbr: Vec<Vec<usize>> = vec![Vec::new(); tris.len()];
+        for ts in by_edge.values() {
+            if let [a, b] = ts[..] {
+                nbr[a].push(b);
+                nbr[b].push(a);
+                if dot(normals[a], normals[b]) < 0.0 {
+                    q.folded_edges += 1;
+                }
+            }
+        }
+        for (ti, ns) in nbr.iter().enumerate() {
+            if !ns.is_empty() && ns.iter().all(|&u| dot(normals[ti], normals[u]) < 0.0) {
+                q.inverted_tris += 1;
+            }
+        }
+        if q.min_angle_deg == f64::INFINITY {
+            q.min_angle_deg = 0.0;
+        }
+        q
+    }
+}
+
 /// The three interior angles (radians) of triangle `t`, at its nodes in order.
 pub fn tri_angles(x: &[Vec3], t: [usize; 3]) -> [f64; 3] {
     let mut a = [0.0; 3];

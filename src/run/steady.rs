@@ -382,6 +382,23 @@ impl Folder {
         Ok(write_pvd(&self.dir.join("sheet.pvd"), &self.frames)?)
     }
 
+    /// Write the last frame (of state `x`) again, with more point arrays (`extra`, e.g. the
+    /// eigenvectors of `lamina steady --modes`); the frame list is unchanged.
+    pub fn rewrite_last_frame(
+        &mut self,
+        p: &mut Prepared,
+        x: &[Vec3],
+        extra: Vec<crate::io::vtk::Array<'_>>,
+    ) -> Result<(), RunError> {
+        let Some((_, name)) = self.frames.last() else { return Ok(()) };
+        let mut v = vec![[0.0; 3]; x.len()];
+        if p.sys.velocity(x, &mut v).is_err() {
+            v.iter_mut().for_each(|q| *q = [f64::NAN; 3]);
+        }
+        let stretch = p.sys.membrane.stretches(x);
+        Ok(crate::io::folder::write_vtp_with(&self.dir.join(name), x, &p.mesh.tris, &v, p.sys.force(), &stretch, extra)?)
+    }
+
     /// A finished checkpoint holding `x`, so that `init.from` can start from it.
     ///
     /// It must pass [`crate::io::folder::validate_checkpoint`] as `init.from` reads it: time `t = 0`,

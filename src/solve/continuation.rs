@@ -56,7 +56,7 @@
 //! old branch, whose states have no `phi` component to first order. The parameter is free: on a
 //! pitchfork `p - p_b = O(eps^2)`. The new branch is then followed like the first.
 
-use super::eigs::{project_mean_free, rightmost_eigenvalues, unstable_deforming_count, Eig, EigOptions};
+use super::eigs::{project_mean_free, rightmost_eigenvalues, Eig, EigOptions, Label, Verdict};
 
 use super::jacobian::{JvpScratch, LinPoint};
 use super::krylov::{dot, gmres, gmres_linear, GmresOpts, LinOp, Precond};
@@ -194,7 +194,7 @@ pub struct BranchPoint {
 /// The real, deforming eigenvalue that changed sign between two points' spectra `ea` and `eb`,
 /// as indices `(i, j)`: the pair of real eigenvalues of opposite signs whose eigenvectors overlap
 /// most (`|cos| >= 0.5`). Neutral modes and the material rotation are left out, as in
-/// [`unstable_deforming_count`].
+/// [`super::eigs::unstable_deforming_count`].
 pub fn sign_change(ea: &[Eig], eb: &[Eig]) -> Option<(usize, usize)> {
     sign_changes(ea, eb).first().copied()
 }
@@ -414,6 +414,9 @@ pub struct Continuation<'a> {
     /// The last bordered solve's preconditioner, refactorized on its kept pattern and symbolic
     /// LU for the next ([`SparseLuPrecond::refactor`]: the pattern depends on the mesh only).
     pc_kept: Option<SparseLuPrecond>,
+    /// The last eigenvalue solve's invariant subspace, the next one's warm start
+    /// ([`EigOptions::warm`]).
+    eig_warm: Option<std::sync::Arc<Vec<Vec<f64>>>>,
 }
 
 /// The weighted inner product of two tangents.
@@ -424,7 +427,7 @@ fn tdot(a: &Tangent, b: &Tangent, n: usize) -> f64 {
 impl<'a> Continuation<'a> {
     pub fn new(prep: &'a mut Prepared, opts: ContOptions, x_ref: &[Vec3]) -> Continuation<'a> {
         let t = prep.phase.border(x_ref);
-        Continuation { prep, opts, t, x_ref: x_ref.to_vec(), mobility_applications: 0, pc_kept: None }
+        Continuation { prep, opts, t, x_ref: x_ref.to_vec(), mobility_applications: 0, pc_kept: None, eig_warm: None }
     }
 
     /// Move the rotation phase condition's section to `x`: `t = ` the generator at `x`, and
@@ -655,16 +658,20 @@ impl<'a> Continuation<'a> {
         let eo = EigOptions {
             count: self.opts.eigs,
             m0: self.prep.m0,
-            kernel: Some(self.prep.scene.kernel()),
             material_rotation: self.prep.material_rotation_generator(&s.x),
             in_plane: self.opts.eigs_in_plane,
             coarse: self.prep.coarse.clone(),
+            warm: self.eig_warm.clone(),
             ..Default::default()
         };
-        let (e, st) = rightmost_eigenvalues(&mut self.prep.sys, &lp, g.as_deref(), &eo)?;
-        self.mobility_applications += st.mobility_applications + 1;
-        let u = unstable_deforming_count(&e);
-        Ok((e, Some(u)))
+        let sp = rightmost_eigenvalues(&mut self.prep.sys, &lp, g.as_deref(), &eo)?;
+        self.mobility_applications += sp.stats.mobility_applications + 1;
+        self.eig_warm = Some(sp.subspace.clone());
+        // the verdict's count; `None` (printed `?`) where no unstable one was found and the
+        // count is not certain
+        let v = Verdict::of_spectrum(&sp);
+        let u = if v.verdict == Label::Unknown { None } else { Some(v.unstable) };
+        Ok((sp.eigs, u))
     }
 
     /// Locate a fold between `a` (with tangent `ta`, `tau_p` of one sign) and `b`, the point at

@@ -1,15 +1,52 @@
-//! Linear stability: the rightmost eigenvalues of the Jacobian at a steady state.
+//! Linear stability: every eigenvalue of the Jacobian right of a threshold, at a steady state.
 //!
-//! # Method
-//! Shift-invert Arnoldi (Saad, *Numerical Methods for Large Eigenvalue Problems*, 2nd ed., 4.3
-//! and 8.3): the eigenvalues `mu` of `S = (J_c - sigma I)^-1` largest in modulus are the
-//! eigenvalues `lambda = sigma + 1/mu` of `J_c` nearest the shift `sigma`. With `sigma` a little
-//! to the right of the imaginary axis those are the rightmost ones: the spectrum of `J` reaches
-//! from `O(1)` down to `-m0 k_b l^-4 / Ca`, and only a few modes sit near the axis. Each
-//! application of `S` is one GMRES solve with the preconditioner of [`super::precond`] (shift
-//! `a = sigma`), to a relative tolerance of 1e-10. The Hessenberg matrix's eigenpairs come from
-//! faer's dense eigensolver; the Arnoldi process is restarted explicitly from the combination of
-//! the wanted Ritz vectors until their residuals `|h_{m+1,m} y_m|` fall below `tol |mu|`.
+//! # Method: shift-invert Krylov–Schur with a Cayley selection
+//! The operator is `S = (J_c - sigma I)^-1` (Saad, *Numerical Methods for Large Eigenvalue
+//! Problems*, 2nd ed., 4.3 and 8.3). Its Krylov spaces are those of the Cayley transform
+//! `C = (J_c - sigma I)^-1 (J_c - nu I) = I + (sigma - nu) S` (Meerbergen & Roose 1996, IMA J.
+//! Numer. Anal. 16), whose eigenvalues `theta = (lambda - nu) / (lambda - sigma)` lie outside the
+//! unit circle exactly when `Re lambda > (sigma + nu) / 2`: with `nu = 2 t - sigma` that is the
+//! half-plane right of the threshold `t` ([`EigOptions::threshold`], default -0.05). So the
+//! eigenvalues wanted are selected by `Re lambda > t` (the Cayley test), not by their distance from
+//! the shift: the old "k nearest `sigma`" list missed a large unstable pair (issue 25).
+//!
+//! Each application of `S` is one GMRES solve of `(sigma I - J_c) w = -v` with the preconditioner
+//! of [`super::precond`] (shift `a = sigma`) to a relative tolerance of 1e-10. The Arnoldi
+//! decomposition `S V_k = V_k H_k + h v_{k+1} e_k^T` is restarted Krylov–Schur fashion (Stewart
+//! 2001, SIAM J. Matrix Anal. Appl. 23; in the Ritz-vector form of Morgan 1996, Math. Comp. 65,
+//! which spans the same subspace): the kept Ritz vectors (all wanted ones, then the `guard`
+//! nearest the shift among the others) are orthonormalized into `Q`, `V_k Q` becomes the new
+//! basis, `T = Q^T H_k Q` its projected matrix and `h e_k^T Q` the coupling row to the next
+//! vector, and the Arnoldi process goes on from there. Converged Ritz vectors come first in `Q`,
+//! and their coupling entries (at most `tol |mu|`) are set to zero: they are **locked**, their
+//! values no longer move, and every new basis vector stays orthogonal to them. Ritz values are
+//! those of the small projected matrix (faer's dense eigensolver).
+//!
+//! # What is certain
+//! The count is **certain** when every Ritz value right of `t` has converged (Krylov residual
+//! `|h y_k| / |mu| <= tol`) *and* so have the `guard` (default 3) Ritz values nearest the shift
+//! among those left of `t`: Arnoldi on `S` resolves eigenvalues in the order of their distance
+//! from `sigma`, so every eigenvalue nearer `sigma` than the farthest of those is among the
+//! converged ones ([`Spectrum::radius`], reported). An eigenvalue right of `t` but farther than
+//! that radius from `sigma` could in principle be missed: the radius says how far the statement
+//! reaches. Otherwise (restarts exhausted, more than `max_wanted` eigenvalues right of `t`, an
+//! inner solve that failed) the count is a **lower bound** ([`Certainty`]). Each reported
+//! eigenpair also carries its residual with the true operator, `|J_c v - lambda v| / (|v|
+//! max(|lambda|, |t|))` (one or two more Jacobian products each; the floor `|t|` keeps the
+//! near-zero neutral modes' residuals finite). Tested against a dense eigendecomposition of the
+//! assembled `J_c` (tests/eigs_dense.rs, validation/eig-dense-check).
+//!
+//! # The geometric term
+//! `J` contains `(dM/dx . w) F / Ca` ([`super::jacobian`]). It goes through the scene's own
+//! mobility operator: summed exactly ([`super::jacobian::geometric_direct`]) where the mobility
+//! is the direct sum, and by a central difference of the (frozen) FMM where the scene uses the
+//! FMM, linear in `w` to about 1e-11 relative (the inner solves then use the checked GMRES).
+//!
+//! # Warm start
+//! Along a branch, [`EigOptions::warm`] takes the previous point's invariant subspace (the
+//! eigenvectors it converged, [`Spectrum::subspace`]): their sum, normalized, is the start vector,
+//! so the Krylov space contains near-eigenvectors of every previously found mode from its first
+//! few vectors on.
 //!
 //! # The shape subspace
 //! Rigid translations decouple (`G(x + c) = G(x) + L c`): they carry the eigenvalues of the flow
@@ -21,12 +58,13 @@
 //! is the generator; it is flagged [`Eig::neutral`] and not counted as unstable.
 //!
 //! # Stability
-//! [`Verdict`] is the one definition of a stable state (used by `lamina steady` and
-//! `lamina continue`): no unstable eigenvalue among the rightmost, leaving out neutral modes and
-//! the disc's mesh-made material-rotation mode, which is reported apart.
+//! [`Verdict`] is the one definition of a stable state (used by `lamina steady`, `lamina
+//! continue` and `lamina collect`): no unstable eigenvalue among those right of the threshold,
+//! leaving out neutral modes and the disc's mesh-made material-rotation mode, which are reported
+//! apart; `stable` only when the count is certain, `unknown` when it is a lower bound of 0.
 
 use super::jacobian::{JvpScratch, LinPoint};
-use super::krylov::{axpy, dot, gmres, norm, GmresOpts, LinOp, Precond};
+use super::krylov::{axpy, dot, gmres, gmres_linear, norm, GmresOpts, LinOp, Precond};
 use super::precond::SparseLuPrecond;
 use crate::model::system::{SimError, System};
 use crate::Vec3;
@@ -36,11 +74,14 @@ use crate::Vec3;
 pub struct Eig {
     pub re: f64,
     pub im: f64,
-    /// Residual estimate relative to `|mu|`.
+    /// The residual with the true operator, `|J_c v - lambda v| / (|v| max(|lambda|, |t|))`
+    /// (module docs; `t` the threshold).
     pub residual: f64,
+    /// The Krylov residual estimate `|h_{k+1,k} y_k| / (|y| |mu|)` of the shift-inverted pair.
+    pub ritz_residual: f64,
     /// The eigenvector is (to 1e-3) the generator of a continuous symmetry (not counted).
     pub neutral: bool,
-    /// `residual <= tol` (unconverged values are estimates only).
+    /// `ritz_residual <= tol` (unconverged values are estimates only).
     pub converged: bool,
     /// The share of the eigenvector's squared norm in its z components (real and imaginary
     /// parts): 1 for an out-of-plane mode of a sheet in the x-y plane, 0 for an in-plane one
@@ -54,21 +95,33 @@ pub struct Eig {
     /// a new branch at a branch point ([`super::continuation`]). Not serialized.
     #[serde(skip)]
     pub vector: Vec<f64>,
+    /// The eigenvector's imaginary part, same scale as `vector` (empty for a real eigenvalue).
+    /// Not serialized.
+    #[serde(skip)]
+    pub vector_im: Vec<f64>,
 }
 
 /// Settings.
 #[derive(Clone, Debug)]
 pub struct EigOptions {
+    /// Eigenvalues listed at least (every one right of `threshold` is computed anyway; when
+    /// fewer lie there, the converged ones nearest the shift fill the list).
     pub count: usize,
+    /// The half-plane `Re lambda > threshold` whose eigenvalues are all computed.
+    pub threshold: f64,
+    /// The shift (the pole of the Cayley transform).
     pub sigma: f64,
-    /// Krylov dimension per restart.
+    /// Krylov dimension before a restart (grown to fit the kept vectors).
     pub krylov: usize,
     pub restarts: usize,
+    /// Convergence of a Ritz pair: `ritz_residual <= tol`.
     pub tol: f64,
+    /// At most this many eigenvalues right of `threshold` (more: the count is a lower bound).
+    pub max_wanted: usize,
+    /// Converged eigenvalues left of `threshold` (the nearest the shift) needed for a certain
+    /// count (module docs).
+    pub guard: usize,
     pub m0: f64,
-    /// The kernel, for the exact (direct-sum) geometric term of the Jacobian; `None`: central
-    /// differences of the mobility (any backend, linear only to ~1e-11).
-    pub kernel: Option<lamina_kernels::KernelSpec>,
     /// The material-rotation generator (mean-free, unit length), to measure each eigenvector's
     /// overlap with it ([`Eig::material_rotation`]).
     pub material_rotation: Option<Vec<f64>>,
@@ -81,32 +134,93 @@ pub struct EigOptions {
     pub in_plane: bool,
     /// The preconditioner's coarse-mesh correction ([`super::coarse`]), if any.
     pub coarse: Option<std::sync::Arc<super::coarse::CoarseSpace>>,
+    /// A start subspace (e.g. the previous branch point's [`Spectrum::subspace`]); vectors of
+    /// another length are ignored.
+    pub warm: Option<std::sync::Arc<Vec<Vec<f64>>>>,
 }
 
 impl Default for EigOptions {
     fn default() -> Self {
         EigOptions {
-            count: 6,
+            count: 3,
+            threshold: DEFAULT_THRESHOLD,
             sigma: 0.05,
             krylov: 40,
-            restarts: 6,
+            restarts: 40,
             tol: 1e-8,
+            max_wanted: 60,
+            guard: 3,
             m0: 1.0,
-            kernel: None,
             material_rotation: None,
             in_plane: false,
             coarse: None,
+            warm: None,
         }
     }
 }
 
+/// The default threshold: every eigenvalue with `Re lambda > -0.05` is computed.
+pub const DEFAULT_THRESHOLD: f64 = -0.05;
+
 /// What the eigensolver did.
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct EigStats {
+    /// Shift-invert solves (applications of `S`).
     pub solves: usize,
     pub gmres_iterations: usize,
     pub mobility_applications: usize,
+    /// Krylov–Schur restarts.
+    pub restarts: usize,
+    /// Every Ritz pair kept converged.
     pub converged: bool,
+    /// The largest `|H Q - Q T|` of a restart relative to `|H|` (how far the kept Ritz vectors'
+    /// span was from invariant; round-off when small).
+    pub restart_deviation: f64,
+    /// Whether a warm start was used.
+    pub warm: bool,
+}
+
+/// How the count was obtained and whether it is certain (module docs, "What is certain").
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum Certainty {
+    /// Every eigenvalue right of the threshold converged, and `guard` left of it.
+    Certain,
+    /// Not all of them converged (or too many): the count is a lower bound.
+    LowerBound { reason: String },
+}
+
+/// The result of [`rightmost_eigenvalues`].
+#[derive(Clone, Debug)]
+pub struct Spectrum {
+    /// The computed eigenvalues, sorted by real part, largest first.
+    pub eigs: Vec<Eig>,
+    pub certainty: Certainty,
+    /// The threshold and shift used.
+    pub threshold: f64,
+    pub sigma: f64,
+    /// Every eigenvalue within this distance of `sigma` is among the converged ones (the
+    /// Arnoldi order; module docs): the nearest unconverged Ritz value's distance, or that of
+    /// the farthest converged one when all converged.
+    pub radius: f64,
+    pub stats: EigStats,
+    /// An orthonormal basis of the converged eigenvectors' span (real and imaginary parts), the
+    /// warm start of the next point of a branch ([`EigOptions::warm`]).
+    pub subspace: std::sync::Arc<Vec<Vec<f64>>>,
+}
+
+impl Spectrum {
+    /// One line on how the count was obtained.
+    pub fn how(&self) -> String {
+        let n = self.eigs.iter().filter(|e| e.re > self.threshold).count();
+        match &self.certainty {
+            Certainty::Certain => format!(
+                "certain: all {n} eigenvalues right of {} converged (shift-invert Krylov-Schur at {}, complete within {:.3} of it)",
+                self.threshold, self.sigma, self.radius
+            ),
+            Certainty::LowerBound { reason } => format!("lower bound: {reason}"),
+        }
+    }
 }
 
 /// Remove the per-component mean of a flat field.
@@ -138,19 +252,28 @@ struct Shifted<'a> {
     apps: usize,
 }
 
+impl Shifted<'_> {
+    /// `y = J_c x` (mean-free in and out).
+    fn jc(&mut self, x: &[f64], y: &mut [f64]) -> Result<(), SimError> {
+        self.w.as_flattened_mut().copy_from_slice(x);
+        project_mean_free(self.w.as_flattened_mut());
+        self.sys.jvp(self.lp, &self.w, &mut self.jw, &mut self.scratch)?;
+        self.apps += self.scratch.mobility_applications();
+        y.copy_from_slice(self.jw.as_flattened());
+        project_mean_free(y);
+        Ok(())
+    }
+}
+
 impl LinOp for Shifted<'_> {
     fn dim(&self) -> usize {
         3 * self.lp.x.len()
     }
     fn apply(&mut self, x: &[f64], y: &mut [f64]) -> Result<(), SimError> {
-        self.w.as_flattened_mut().copy_from_slice(x);
-        project_mean_free(self.w.as_flattened_mut());
-        self.sys.jvp(self.lp, &self.w, &mut self.jw, &mut self.scratch)?;
-        self.apps += 3;
-        let jw = self.jw.as_flattened();
+        self.jc(x, y)?;
         let wf = self.w.as_flattened();
         for i in 0..y.len() {
-            y[i] = self.sigma * wf[i] - jw[i];
+            y[i] = self.sigma * wf[i] - y[i];
         }
         project_mean_free(y);
         Ok(())
@@ -176,74 +299,192 @@ fn zero_z(v: &mut [f64]) {
     v.iter_mut().skip(2).step_by(3).for_each(|q| *q = 0.0);
 }
 
-/// The rightmost eigenvalues of `J_c` at the linearization point `lp` (sorted by real part,
-/// largest first), and the generator `t` of a continuous symmetry, if any, to flag neutral modes.
-pub fn rightmost_eigenvalues(
-    sys: &mut System,
-    lp: &LinPoint,
-    symmetry: Option<&[f64]>,
-    opts: &EigOptions,
-) -> Result<(Vec<Eig>, EigStats), SimError> {
-    let n3 = 3 * lp.x.len();
-    let pc = SparseLuPrecond::new(sys, &lp.x, opts.m0, opts.sigma)
-        .map(|pc| pc.with_coarse(opts.coarse.as_ref(), sys, &lp.x, opts.sigma, true))
-        .map_err(|e| SimError::Mesh(crate::model::mesh::MeshError::Invalid(e.to_string())))?;
-    if opts.in_plane && lp.x.iter().any(|q| q[2] != 0.0) {
-        return Err(SimError::Mesh(crate::model::mesh::MeshError::Invalid(
-            "in-plane eigenvalues need a flat state (every node at z = 0)".into(),
-        )));
+fn invalid(msg: String) -> SimError {
+    SimError::Mesh(crate::model::mesh::MeshError::Invalid(msg))
+}
+
+/// A Ritz pair of the projected matrix (one of a complex-conjugate pair: `im(mu) >= 0`).
+struct Ritz {
+    /// Eigenvalue of `S`.
+    mu: (f64, f64),
+    /// `lambda = sigma + 1/mu`.
+    lam: (f64, f64),
+    /// The small eigenvector, unit length (real and imaginary parts).
+    yr: Vec<f64>,
+    yi: Vec<f64>,
+    /// `|h_{k+1,k} y_k| / |mu|`.
+    resid: f64,
+    wanted: bool,
+}
+
+impl Ritz {
+    /// Eigenvalues this entry stands for: 2 for a complex pair.
+    fn mult(&self) -> usize {
+        if self.lam.1 != 0.0 {
+            2
+        } else {
+            1
+        }
     }
-    let mut pc = Projected(pc, opts.in_plane);
-    let mut op = Shifted {
-        sys,
-        lp,
-        sigma: opts.sigma,
-        scratch: match opts.kernel {
-            Some(k) => JvpScratch::exact(k),
-            None => JvpScratch::central(),
-        },
-        w: vec![[0.0; 3]; lp.x.len()],
-        jw: vec![[0.0; 3]; lp.x.len()],
-        apps: 0,
+    fn modulus(&self) -> f64 {
+        self.mu.0.hypot(self.mu.1)
+    }
+}
+
+/// The Ritz pairs of the leading `k x k` block of `h` (with `h[k][k-1]` the coupling to the next
+/// basis vector), in the wanted order: first those right of `t` by the modulus of the Cayley
+/// transform `theta = 1 + 2 (sigma - t) mu` (largest first), then the others by `|mu|` (nearest
+/// the shift first). A complex pair is one entry.
+fn ritz_pairs(h: &[Vec<f64>], k: usize, sigma: f64, t: f64) -> Result<Vec<Ritz>, SimError> {
+    let hm = faer::Mat::<f64>::from_fn(k, k, |i, j| h[i][j]);
+    let evd = hm.eigen().map_err(|e| invalid(format!("eigenvalues: projected matrix: {e:?}")))?;
+    let (s, u) = (evd.S(), evd.U());
+    let hk1 = h[k][k - 1].abs();
+    let mut out = Vec::new();
+    for i in 0..k {
+        let mu = (s[i].re, s[i].im);
+        if mu.1 < 0.0 {
+            continue;
+        }
+        let mut yr: Vec<f64> = (0..k).map(|r| u[(r, i)].re).collect();
+        let mut yi: Vec<f64> = (0..k).map(|r| u[(r, i)].im).collect();
+        if mu.1 == 0.0 {
+            yi.iter_mut().for_each(|q| *q = 0.0);
+        }
+        let yn = (dot(&yr, &yr) + dot(&yi, &yi)).sqrt().max(1e-300);
+        yr.iter_mut().for_each(|q| *q /= yn);
+        yi.iter_mut().for_each(|q| *q /= yn);
+        let amu = mu.0.hypot(mu.1).max(1e-300);
+        let resid = hk1 * yr[k - 1].hypot(yi[k - 1]) / amu;
+        let d = (mu.0 * mu.0 + mu.1 * mu.1).max(1e-300);
+        let lam = (sigma + mu.0 / d, if mu.1 == 0.0 { 0.0 } else { -mu.1 / d });
+        out.push(Ritz { mu, lam, yr, yi, resid, wanted: lam.0 > t });
+    }
+    let cayley = |r: &Ritz| (1.0 + 2.0 * (sigma - t) * r.mu.0).hypot(2.0 * (sigma - t) * r.mu.1);
+    out.sort_by(|a, b| {
+        b.wanted.cmp(&a.wanted).then_with(|| {
+            if a.wanted {
+                cayley(b).total_cmp(&cayley(a))
+            } else {
+                b.modulus().total_cmp(&a.modulus())
+            }
+        })
+    });
+    Ok(out)
+}
+
+/// The entries of `ritz` (in order) reported and kept: every wanted one (up to `max_wanted`
+/// eigenvalues), then others until `need` eigenvalues of them. Returns the indices, and the
+/// eigenvalues of each kind taken.
+fn selection(ritz: &[Ritz], need: usize, max_wanted: usize) -> (Vec<usize>, usize, usize) {
+    let mut idx = Vec::new();
+    let (mut nw, mut no) = (0, 0);
+    for (i, r) in ritz.iter().enumerate() {
+        if r.wanted {
+            if nw < max_wanted {
+                nw += r.mult();
+                idx.push(i);
+            }
+        } else if no < need {
+            no += r.mult();
+            idx.push(i);
+        }
+    }
+    (idx, nw, no)
+}
+
+/// Settings of the Krylov–Schur core [`krylov_schur`].
+#[derive(Clone, Debug)]
+pub struct KsSettings {
+    pub sigma: f64,
+    pub threshold: f64,
+    /// Basis size before a restart (grown to fit the kept vectors, up to `m_max`).
+    pub krylov: usize,
+    /// The largest basis (at most the dimension of the space).
+    pub m_max: usize,
+    pub restarts: usize,
+    pub tol: f64,
+    pub max_wanted: usize,
+    /// Eigenvalues left of the threshold to converge too (at least `guard`).
+    pub need: usize,
+    pub guard: usize,
+}
+
+/// One eigenpair of [`krylov_schur`]: `lambda`, its eigenvector `xr + i xi` (unit 2-norm) and
+/// the Krylov residual estimate.
+#[derive(Clone, Debug)]
+pub struct KsPair {
+    pub lam: (f64, f64),
+    pub xr: Vec<f64>,
+    pub xi: Vec<f64>,
+    pub ritz_residual: f64,
+}
+
+/// What [`krylov_schur`] found: the wanted pairs and the `need` others (a complex pair once,
+/// with `im > 0`), how certain, and its work.
+#[derive(Clone, Debug)]
+pub struct KsOutcome {
+    pub pairs: Vec<KsPair>,
+    pub certainty: Certainty,
+    /// [`Spectrum::radius`].
+    pub radius: f64,
+    pub solves: usize,
+    pub restarts: usize,
+    /// [`EigStats::restart_deviation`].
+    pub deviation: f64,
+}
+
+/// The application of `S = (A - sigma I)^-1` to `v` into `w`: `Ok(Ok(()))`, or `Ok(Err(why))`
+/// when the solve was not accurate.
+pub type ShiftInvert<'a> = dyn FnMut(&[f64], &mut [f64]) -> Result<Result<(), String>, SimError> + 'a;
+
+/// The Krylov–Schur iteration of the module docs on `S = (A - sigma I)^-1`, given as `apply`, from
+/// the start vector `v0` (in the subspace wanted; `project` maps a vector back into it and is
+/// applied to every new basis vector). `dim` is the dimension of that subspace.
+pub fn krylov_schur(
+    v0: Vec<f64>,
+    dim: usize,
+    ks: &KsSettings,
+    apply: &mut ShiftInvert<'_>,
+    project: &dyn Fn(&mut [f64]),
+) -> Result<KsOutcome, SimError> {
+    let n3 = v0.len();
+    let (sigma, t) = (ks.sigma, ks.threshold);
+    let m_max = ks.m_max.min(dim).max(1);
+    let mut m = ks.krylov.min(m_max);
+    let need = ks.need.max(ks.guard);
+    let nv = norm(&v0);
+    if !(nv > 0.0) {
+        return Err(invalid("eigenvalues: the start vector is zero".into()));
+    }
+    let mut v: Vec<Vec<f64>> = vec![v0.iter().map(|q| q / nv).collect()];
+    let mut h = vec![vec![0.0; m_max]; m_max + 1];
+    let mut kk = 0usize; // size of the kept (restarted) decomposition
+    let mut failure: Option<String> = None;
+    let mut invariant = false;
+    let (mut solves, mut restarts, mut deviation) = (0usize, 0usize, 0.0f64);
+    let is_done = |r: &[Ritz]| -> bool {
+        let (sel, nw, no) = selection(r, need, ks.max_wanted);
+        let n_wanted_all: usize = r.iter().filter(|e| e.wanted).map(|e| e.mult()).sum();
+        let others: usize = r.iter().filter(|e| !e.wanted).map(|e| e.mult()).sum();
+        n_wanted_all <= ks.max_wanted
+            && nw == n_wanted_all
+            && no >= need.min(others)
+            && sel.iter().all(|&i| r[i].resid <= ks.tol)
     };
-    let mut stats = EigStats::default();
-    let m = opts.krylov.max(opts.count + 5).min(n3.saturating_sub(4).max(2));
-    let want = opts.count.min(m - 1).max(1);
-    // deterministic start vector
-    let mut v0: Vec<f64> = (0..n3).map(|i| ((i as f64 * 0.7548776662466927).fract() - 0.5) + 0.1).collect();
-    project_mean_free(&mut v0);
-    if opts.in_plane {
-        zero_z(&mut v0);
-    }
-    let gopts = GmresOpts { restart: 100, max_iter: 1500, rtol: 1e-10, atol: 0.0 };
-    // inner solves count as good to this relative residual (the floor of round-off times the
-    // stiff operator's norm is about 1e-10)
-    const SOLVE_OK: f64 = 1e-7;
-    let mut best: Vec<Eig> = Vec::new();
-    for _restart in 0..=opts.restarts {
-        let s0 = norm(&v0);
-        let mut v: Vec<Vec<f64>> = vec![v0.iter().map(|x| x / s0).collect()];
-        let mut h = vec![vec![0.0; m]; m + 1];
-        let mut k_used = m;
-        let mut hmax = 0.0f64;
-        let mut inaccurate = false;
-        for j in 0..m {
-            // w = S v_j = -(sigma - J_c)^-1 v_j
+    let (ritz, k) = loop {
+        // expand the decomposition from kk to m vectors
+        let mut j = kk;
+        let mut early = None;
+        while j < m {
             let mut w = vec![0.0; n3];
-            let st = gmres(&mut op, &mut pc, &v[j], &mut w, &gopts)?;
-            stats.solves += 1;
-            stats.gmres_iterations += st.iters;
-            if st.rel_res.is_nan() || st.rel_res > SOLVE_OK {
-                // an inaccurate solve would put its error into the basis: stop here, and do not
-                // trust residual estimates of this basis
-                inaccurate = true;
-                k_used = j;
+            solves += 1;
+            if let Err(why) = apply(&v[j], &mut w)? {
+                failure = Some(why);
                 break;
             }
-            w.iter_mut().for_each(|x| *x = -*x);
-            if opts.in_plane {
-                zero_z(&mut w);
-            }
+            project(&mut w);
+            let w0 = norm(&w);
             for _pass in 0..2 {
                 for i in 0..=j {
                     let c = dot(&w, &v[i]);
@@ -253,164 +494,404 @@ pub fn rightmost_eigenvalues(
             }
             let hn = norm(&w);
             h[j + 1][j] = hn;
-            hmax = hmax.max(hn).max((0..=j).fold(0.0f64, |m, i| m.max(h[i][j].abs())));
-            // the Krylov space is invariant to the accuracy of the inner solves: continuing
-            // would orthogonalize solve errors into the basis
-            if hn <= (1e3 * st.rel_res).max(1e-8) * hmax {
-                k_used = j + 1;
+            j += 1;
+            // an invariant subspace (w in the span of the basis to round-off, or the whole space)
+            if hn <= 1e-12 * w0 || j >= dim {
+                h[j][j - 1] = 0.0;
+                invariant = true;
+                v.push(vec![0.0; n3]);
                 break;
             }
             v.push(w.iter().map(|x| x / hn).collect());
-            // early exit: the wanted Ritz values of the leading (j+1) x (j+1) Hessenberg
-            // block already meet the tolerance (checked every 4 steps; same test as below)
-            let kk = j + 1;
-            if kk < m && kk >= (want + 4).max(12) && kk % 4 == 0 && ritz_converged(&h, kk, want, opts.tol, opts.sigma) {
-                k_used = kk;
-                break;
+            if j < m && j >= kk + 5 && (j - kk) % 5 == 0 {
+                let r = ritz_pairs(&h, j, sigma, t)?;
+                if is_done(&r) {
+                    early = Some(r);
+                    break;
+                }
             }
         }
-        let k = k_used;
-        if k == 0 {
-            return Err(SimError::Mesh(crate::model::mesh::MeshError::Invalid(
-                "eigenvalues: the first shift-invert solve did not converge".into(),
+        if j == 0 {
+            return Err(invalid(format!(
+                "eigenvalues: the first shift-invert solve failed ({})",
+                failure.unwrap_or_default()
             )));
         }
-        let hm = faer::Mat::<f64>::from_fn(k, k, |i, j| h[i][j]);
-        let evd = hm
-            .eigen()
-            .map_err(|e| SimError::Mesh(crate::model::mesh::MeshError::Invalid(format!("Hessenberg eigen: {e:?}"))))?;
-        let s = evd.S();
-        let u = evd.U();
-        let pairs = wanted_order(&(0..k).map(|i| (s[i].re, s[i].im)).collect::<Vec<_>>(), opts.sigma);
+        let r = match early {
+            Some(r) => r,
+            None => ritz_pairs(&h, j, sigma, t)?,
+        };
+        if is_done(&r) || failure.is_some() || invariant || restarts >= ks.restarts {
+            break (r, j);
+        }
+        // Krylov–Schur restart (module docs): keep the selection, converged ones first
+        restarts += 1;
+        let (mut keep, _, _) = selection(&r, need + 4, ks.max_wanted);
+        keep.sort_by_key(|&i| if r[i].resid <= ks.tol { 0 } else { 1 });
+        let cols: usize = keep.iter().map(|&i| r[i].mult()).sum();
+        // room to expand: at least 10 new vectors per restart
+        m = m.max(cols + 10).min(m_max);
+        let k = j;
+        let mut q: Vec<Vec<f64>> = Vec::new();
+        let mut locked = 0usize;
+        let mut all_conv_so_far = true;
+        'entries: for &i in &keep {
+            let e = &r[i];
+            let conv = e.resid <= ks.tol;
+            let parts: Vec<&Vec<f64>> = if e.mult() == 2 { vec![&e.yr, &e.yi] } else { vec![&e.yr] };
+            if q.len() + parts.len() + 1 > m {
+                break 'entries;
+            }
+            for y in parts {
+                let mut c = y.clone();
+                let n0 = norm(&c);
+                for _pass in 0..2 {
+                    for qq in &q {
+                        let d = dot(&c, qq);
+                        axpy(-d, qq, &mut c);
+                    }
+                }
+                let nc = norm(&c);
+                if nc > 1e-8 * n0 && nc > 0.0 {
+                    c.iter_mut().for_each(|x| *x /= nc);
+                    q.push(c);
+                }
+            }
+            all_conv_so_far &= conv;
+            if all_conv_so_far {
+                locked = q.len();
+            }
+        }
+        let p = q.len();
+        if p == 0 {
+            break (r, j);
+        }
+        // T = Q^T H Q, b = h_{k+1,k} e_k^T Q
+        let hq: Vec<Vec<f64>> =
+            (0..p).map(|c| (0..k).map(|row| (0..k).map(|s| h[row][s] * q[c][s]).sum()).collect()).collect();
+        let mut tm = vec![vec![0.0; p]; p];
+        let (mut dev, mut hn2) = (0.0f64, 0.0f64);
+        for c in 0..p {
+            for rr in 0..p {
+                tm[rr][c] = dot(&q[rr], &hq[c]);
+            }
+            let mut e = hq[c].clone();
+            for rr in 0..p {
+                axpy(-tm[rr][c], &q[rr], &mut e);
+            }
+            dev = dev.max(norm(&e));
+            hn2 = hn2.max(norm(&hq[c]));
+        }
+        deviation = deviation.max(dev / hn2.max(1e-300));
         let hk1 = h[k][k - 1];
-        let mut eigs = Vec::new();
-        let mut all_conv = true;
-        let mut restart_vec = vec![0.0; n3];
-        for &i in pairs.iter().take(want) {
-            let mu = s[i];
-            let amu = mu.re.hypot(mu.im);
-            let ynorm: f64 = (0..k).map(|r| u[(r, i)].re.powi(2) + u[(r, i)].im.powi(2)).sum::<f64>().sqrt();
-            let last = u[(k - 1, i)];
-            let resid = hk1 * last.re.hypot(last.im) / ynorm.max(1e-300) / amu.max(1e-300);
-            let resid = if inaccurate && k < 2 { f64::INFINITY } else { resid };
-            if resid > opts.tol {
-                all_conv = false;
+        let mut b: Vec<f64> = (0..p).map(|c| hk1 * q[c][k - 1]).collect();
+        // lock the converged ones
+        for c in 0..locked {
+            b[c] = 0.0;
+            for row in tm.iter_mut().skip(locked) {
+                row[c] = 0.0;
             }
-            // lambda = sigma + 1/mu
-            let d = mu.re * mu.re + mu.im * mu.im;
-            let lre = opts.sigma + mu.re / d;
-            let lim = -mu.im / d;
-            // Ritz vector (real part) for the restart and the neutrality test
-            let mut xr = vec![0.0; n3];
-            for r in 0..k {
-                axpy(u[(r, i)].re, &v[r], &mut xr);
-            }
-            let mut neutral = false;
-            if let Some(t) = symmetry {
-                let mut tt = t.to_vec();
-                project_mean_free(&mut tt);
-                let nt = norm(&tt);
-                let nx = norm(&xr);
-                if nt > 0.0 && nx > 0.0 && lim == 0.0 {
-                    neutral = (dot(&tt, &xr) / (nt * nx)).abs() > 1.0 - 1e-3 && lre.abs() < 1e-4;
+        }
+        let mut nvs: Vec<Vec<f64>> = (0..p)
+            .map(|c| {
+                let mut x = vec![0.0; n3];
+                for s in 0..k {
+                    axpy(q[c][s], &v[s], &mut x);
                 }
+                x
+            })
+            .collect();
+        nvs.push(std::mem::take(&mut v[k]));
+        v = nvs;
+        for row in h.iter_mut() {
+            row.iter_mut().for_each(|x| *x = 0.0);
+        }
+        for rr in 0..p {
+            h[rr][..p].copy_from_slice(&tm[rr]);
+        }
+        h[p][..p].copy_from_slice(&b);
+        kk = p;
+    };
+    let (sel, nw, no) = selection(&ritz, need, ks.max_wanted);
+    let n_wanted_all: usize = ritz.iter().filter(|r| r.wanted).map(|r| r.mult()).sum();
+    let others: usize = ritz.iter().filter(|r| !r.wanted).map(|r| r.mult()).sum();
+    let conv = |i: usize| ritz[i].resid <= ks.tol;
+    let certainty = if let Some(f) = failure {
+        Certainty::LowerBound { reason: f }
+    } else if n_wanted_all > ks.max_wanted {
+        Certainty::LowerBound { reason: format!("more than {} eigenvalues right of {t} (max_wanted)", ks.max_wanted) }
+    } else if !sel.iter().filter(|&&i| ritz[i].wanted).all(|&i| conv(i)) {
+        let u = sel.iter().filter(|&&i| ritz[i].wanted && !conv(i)).count();
+        Certainty::LowerBound { reason: format!("{u} Ritz value(s) right of {t} unconverged after {restarts} restarts") }
+    } else if (no < ks.guard.min(others) && !invariant) || !sel.iter().all(|&i| conv(i)) {
+        Certainty::LowerBound {
+            reason: format!("the {} eigenvalues nearest the shift left of {t} did not all converge", ks.guard),
+        }
+    } else {
+        Certainty::Certain
+    };
+    let _ = nw;
+    let radius =
+        ritz.iter().filter(|r| r.resid > ks.tol).map(|r| 1.0 / r.modulus().max(1e-300)).fold(f64::INFINITY, f64::min);
+    let mut pairs = Vec::new();
+    for &i in &sel {
+        let e = &ritz[i];
+        let mut xr = vec![0.0; n3];
+        let mut xi = vec![0.0; n3];
+        for r in 0..k {
+            axpy(e.yr[r], &v[r], &mut xr);
+            if e.mult() == 2 {
+                axpy(e.yi[r], &v[r], &mut xi);
             }
-            let nx = norm(&xr).max(1e-300);
-            axpy(1.0 / nx, &xr, &mut restart_vec);
-            let mut xi = vec![0.0; n3];
-            for r in 0..k {
-                axpy(u[(r, i)].im, &v[r], &mut xi);
+        }
+        let nx = (dot(&xr, &xr) + dot(&xi, &xi)).sqrt().max(1e-300);
+        xr.iter_mut().for_each(|q| *q /= nx);
+        xi.iter_mut().for_each(|q| *q /= nx);
+        pairs.push(KsPair { lam: e.lam, xr, xi, ritz_residual: e.resid });
+    }
+    Ok(KsOutcome { pairs, certainty, radius, solves, restarts, deviation })
+}
+
+/// The eigenvalues of `J_c` at the linearization point `lp` right of [`EigOptions::threshold`]
+/// (and at least [`EigOptions::count`]), sorted by real part, largest first, with how certain
+/// the count is (module docs). `symmetry`: the generator of a continuous symmetry, if any, to
+/// flag neutral modes. This is the one eigensolver of `lamina steady` and `lamina continue`.
+pub fn rightmost_eigenvalues(
+    sys: &mut System,
+    lp: &LinPoint,
+    symmetry: Option<&[f64]>,
+    opts: &EigOptions,
+) -> Result<Spectrum, SimError> {
+    let n = lp.x.len();
+    let n3 = 3 * n;
+    if opts.in_plane && lp.x.iter().any(|q| q[2] != 0.0) {
+        return Err(invalid("in-plane eigenvalues need a flat state (every node at z = 0)".into()));
+    }
+    if !(opts.threshold < opts.sigma) || !opts.threshold.is_finite() || !opts.sigma.is_finite() {
+        return Err(invalid(format!(
+            "eigenvalues: the threshold {} must be a number left of the shift {}",
+            opts.threshold, opts.sigma
+        )));
+    }
+    // the geometric term through the scene's own operator (module docs)
+    let exact = sys.mobility.direct_kernel(n);
+    let mut op = Shifted {
+        sys,
+        lp,
+        sigma: opts.sigma,
+        scratch: match exact {
+            Some(k) => JvpScratch::exact(k),
+            None => JvpScratch::central(),
+        },
+        w: vec![[0.0; 3]; n],
+        jw: vec![[0.0; 3]; n],
+        apps: 0,
+    };
+    let t = opts.threshold;
+    let mut stats = EigStats::default();
+    // the dimension of the space (mean-free; in-plane: no z)
+    let dim = if opts.in_plane { 2 * n } else { 3 * n }.saturating_sub(3).max(1);
+    let prep = |v: &mut [f64]| {
+        project_mean_free(v);
+        if opts.in_plane {
+            zero_z(v);
+        }
+    };
+    // start vector: deterministic, plus the warm subspace
+    let mut v0: Vec<f64> = (0..n3).map(|i| ((i as f64 * 0.7548776662466927).fract() - 0.5) + 0.1).collect();
+    prep(&mut v0);
+    let nv = norm(&v0);
+    v0.iter_mut().for_each(|q| *q /= nv);
+    if let Some(w) = opts.warm.as_deref().filter(|w| !w.is_empty() && w.iter().all(|u| u.len() == n3)) {
+        let mut s = vec![0.0; n3];
+        for u in w {
+            let nu = norm(u);
+            if nu > 0.0 {
+                axpy(1.0 / nu, u, &mut s);
             }
-            let (mut zz, mut all) = (0.0, 0.0);
-            for q in 0..n3 {
-                let a2 = xr[q] * xr[q] + xi[q] * xi[q];
-                all += a2;
-                if q % 3 == 2 {
-                    zz += a2;
-                }
-            }
-            let out_of_plane = if all > 0.0 { zz / all } else { 0.0 };
-            let material_rotation = match &opts.material_rotation {
-                Some(g) if all > 0.0 => {
-                    let gn = norm(g);
-                    let (cr, ci) = (dot(&xr, g), dot(&xi, g));
-                    if gn > 0.0 {
-                        (cr * cr + ci * ci).sqrt() / (all.sqrt() * gn)
-                    } else {
-                        0.0
-                    }
-                }
-                _ => 0.0,
+        }
+        prep(&mut s);
+        let ns = norm(&s);
+        if ns > 0.0 {
+            v0.iter_mut().zip(&s).for_each(|(q, si)| *q = 0.1 * *q + si / ns);
+            stats.warm = true;
+        }
+    }
+    let gopts = GmresOpts { restart: 100, max_iter: 1500, rtol: 1e-10, atol: 0.0 };
+    // inner solves count as good to this relative residual (the floor of round-off times the
+    // stiff operator's norm is about 1e-10)
+    const SOLVE_OK: f64 = 1e-7;
+    // a shift that meets an eigenvalue (a solve that fails) is moved right, up to twice
+    let mut sigma = opts.sigma;
+    let mut attempt = 0;
+    let out = loop {
+        op.sigma = sigma;
+        let pc = SparseLuPrecond::new(op.sys, &lp.x, opts.m0, sigma)
+            .map(|pc| pc.with_coarse(opts.coarse.as_ref(), op.sys, &lp.x, sigma, true))
+            .map_err(|e| invalid(e.to_string()))?;
+        let mut pc = Projected(pc, opts.in_plane);
+        let ks = KsSettings {
+            sigma,
+            threshold: t,
+            krylov: opts.krylov.max(20),
+            m_max: dim.min(opts.krylov.max(20) * 5),
+            restarts: opts.restarts,
+            tol: opts.tol,
+            max_wanted: opts.max_wanted,
+            need: opts.guard.max(opts.count),
+            guard: opts.guard,
+        };
+        let (mut its, mut solves) = (0usize, 0usize);
+        let mut apply = |x: &[f64], w: &mut [f64]| -> Result<Result<(), String>, SimError> {
+            w.iter_mut().for_each(|q| *q = 0.0);
+            let st = if exact.is_some() {
+                gmres_linear(&mut op, &mut pc, x, w, &gopts)?
+            } else {
+                gmres(&mut op, &mut pc, x, w, &gopts)?
             };
-            eigs.push(Eig {
-                re: lre,
-                im: lim,
-                residual: resid,
-                neutral,
-                converged: resid <= opts.tol,
-                out_of_plane,
-                material_rotation,
-                vector: {
-                    let mut v = xr;
-                    project_mean_free(&mut v);
-                    let nv = norm(&v);
-                    if nv > 0.0 {
-                        v.iter_mut().for_each(|q| *q /= nv);
-                    }
-                    v
-                },
-            });
+            its += st.iters;
+            solves += 1;
+            if st.rel_res.is_nan() || st.rel_res > SOLVE_OK {
+                return Ok(Err(format!("a shift-invert solve at {sigma} reached only {:.1e}", st.rel_res)));
+            }
+            // w = S x = -(sigma - J_c)^-1 x
+            w.iter_mut().for_each(|q| *q = -*q);
+            Ok(Ok(()))
+        };
+        let r = krylov_schur(v0.clone(), dim, &ks, &mut apply, &prep);
+        stats.gmres_iterations += its;
+        stats.solves += solves;
+        let failed_early = match &r {
+            Err(_) => true,
+            Ok(o) => matches!(o.certainty, Certainty::LowerBound { .. }) && o.reason_is_solve(),
+        };
+        if failed_early && attempt < 2 {
+            attempt += 1;
+            sigma += 0.07 * attempt as f64;
+            continue;
         }
-        eigs.sort_by(|a, b| b.re.partial_cmp(&a.re).unwrap_or(std::cmp::Ordering::Equal));
-        best = eigs;
-        if all_conv {
-            stats.converged = true;
-            break;
+        break r?;
+    };
+    stats.restarts = out.restarts;
+    stats.restart_deviation = out.deviation;
+    stats.converged = out.pairs.iter().all(|p| p.ritz_residual <= opts.tol);
+    let mut eigs = Vec::new();
+    let mut subspace: Vec<Vec<f64>> = Vec::new();
+    let rot = opts.material_rotation.as_ref().filter(|g| g.len() == n3);
+    let sym = symmetry.filter(|s| s.len() == n3).map(|s| {
+        let mut tt = s.to_vec();
+        project_mean_free(&mut tt);
+        tt
+    });
+    let mut jx = vec![0.0; n3];
+    let mut jy = vec![0.0; n3];
+    for e in out.pairs {
+        let (xr, xi) = (e.xr, e.xi);
+        let complex = e.lam.1 != 0.0;
+        let (lr, li) = e.lam;
+        // the true residual |J_c x - lambda x| (complex x = xr + i xi, unit norm)
+        op.jc(&xr, &mut jx)?;
+        let mut rr2 = 0.0;
+        if complex {
+            op.jc(&xi, &mut jy)?;
+            for q in 0..n3 {
+                let a = jx[q] - (lr * xr[q] - li * xi[q]);
+                let b = jy[q] - (lr * xi[q] + li * xr[q]);
+                rr2 += a * a + b * b;
+            }
+        } else {
+            for q in 0..n3 {
+                let a = jx[q] - lr * xr[q];
+                rr2 += a * a;
+            }
         }
-        project_mean_free(&mut restart_vec);
-        if norm(&restart_vec) == 0.0 {
-            break;
+        let residual = rr2.sqrt() / lr.hypot(li).max(t.abs()).max(1e-300);
+        let all = (dot(&xr, &xr) + dot(&xi, &xi)).max(1e-300);
+        let zz: f64 = (0..n).map(|q| xr[3 * q + 2].powi(2) + xi[3 * q + 2].powi(2)).sum();
+        let out_of_plane = zz / all;
+        let material_rotation = match rot {
+            Some(g) => {
+                let gn = norm(g);
+                let (cr, ci) = (dot(&xr, g), dot(&xi, g));
+                if gn > 0.0 {
+                    (cr * cr + ci * ci).sqrt() / (gn * all.sqrt())
+                } else {
+                    0.0
+                }
+            }
+            None => 0.0,
+        };
+        let neutral = match &sym {
+            Some(tt) if !complex => {
+                let nt = norm(tt);
+                nt > 0.0 && (dot(tt, &xr) / (nt * norm(&xr).max(1e-300))).abs() > 1.0 - 1e-3 && lr.abs() < 1e-4
+            }
+            _ => false,
+        };
+        let converged = e.ritz_residual <= opts.tol;
+        if converged {
+            subspace.push(xr.clone());
+            if complex {
+                subspace.push(xi.clone());
+            }
         }
-        v0 = restart_vec;
+        // the real part alone, unit length (the branch direction of a real mode)
+        let nr = norm(&xr).max(1e-300);
+        let base = Eig {
+            re: lr,
+            im: li,
+            residual,
+            ritz_residual: e.ritz_residual,
+            neutral,
+            converged,
+            out_of_plane,
+            material_rotation,
+            vector: xr.iter().map(|q| q / nr).collect(),
+            vector_im: if complex { xi.iter().map(|q| q / nr).collect() } else { Vec::new() },
+        };
+        if complex {
+            let mut c = base.clone();
+            c.im = -li;
+            c.vector_im.iter_mut().for_each(|q| *q = -*q);
+            eigs.push(base);
+            eigs.push(c);
+        } else {
+            eigs.push(base);
+        }
+    }
+    eigs.sort_by(|a, b| b.re.total_cmp(&a.re).then(b.im.total_cmp(&a.im)));
+    // orthonormal warm-start basis
+    let mut basis: Vec<Vec<f64>> = Vec::new();
+    for mut u in subspace {
+        for _pass in 0..2 {
+            for b in &basis {
+                let d = dot(&u, b);
+                axpy(-d, b, &mut u);
+            }
+        }
+        let nu = norm(&u);
+        if nu > 1e-8 {
+            u.iter_mut().for_each(|q| *q /= nu);
+            basis.push(u);
+        }
     }
     stats.mobility_applications = op.apps;
-    Ok((best, stats))
-}
-
-/// The indices of the Ritz values `mu` of `S = (J_c - sigma I)^-1` in the order wanted: first
-/// those with `Re lambda > 0` (`lambda = sigma + 1/mu`; the Cayley transform
-/// `(lambda + sigma) / (lambda - sigma) = 1 + 2 sigma mu` exceeds 1 in modulus), then the rest;
-/// within each group by `|mu|`, largest first (nearest `sigma`, the shift-invert order). Ranking
-/// by `|mu|` alone is by the distance to `sigma`: it put `-0.49` before `+0.80` on a coarse
-/// rectangle, so an unstable pair was missed with 3 wanted. Ranking by the Cayley modulus alone
-/// puts far-left eigenvalues (`-75`, modulus near 1) before near-axis stable ones. The Krylov
-/// space is the same for every order (`C = I + 2 sigma S`); only the selection changes.
-fn wanted_order(mu: &[(f64, f64)], sigma: f64) -> Vec<usize> {
-    let unstable = |i: usize| (1.0 + 2.0 * sigma * mu[i].0).hypot(2.0 * sigma * mu[i].1) > 1.0;
-    let modulus = |i: usize| mu[i].0.hypot(mu[i].1);
-    let mut idx: Vec<usize> = (0..mu.len()).collect();
-    idx.sort_by(|&a, &b| {
-        unstable(b).cmp(&unstable(a)).then(modulus(b).partial_cmp(&modulus(a)).unwrap_or(std::cmp::Ordering::Equal))
-    });
-    idx
-}
-
-/// Whether the `want` Ritz values of largest modulus of the leading `k x k` block of the
-/// Hessenberg matrix `h` (with `h[k][k-1]` the next subdiagonal entry) have residual estimates
-/// `|h_{k+1,k} y_k| / |y| / |mu|` at most `tol`.
-fn ritz_converged(h: &[Vec<f64>], k: usize, want: usize, tol: f64, sigma: f64) -> bool {
-    let hm = faer::Mat::<f64>::from_fn(k, k, |i, j| h[i][j]);
-    let Ok(evd) = hm.eigen() else { return false };
-    let s = evd.S();
-    let u = evd.U();
-    let pairs = wanted_order(&(0..k).map(|i| (s[i].re, s[i].im)).collect::<Vec<_>>(), sigma);
-    let hk1 = h[k][k - 1];
-    pairs.iter().take(want).all(|&i| {
-        let amu = s[i].re.hypot(s[i].im);
-        let ynorm: f64 = (0..k).map(|r| u[(r, i)].re.powi(2) + u[(r, i)].im.powi(2)).sum::<f64>().sqrt();
-        let last = u[(k - 1, i)];
-        hk1 * last.re.hypot(last.im) / ynorm.max(1e-300) / amu.max(1e-300) <= tol
+    Ok(Spectrum {
+        eigs,
+        certainty: out.certainty,
+        threshold: t,
+        sigma,
+        radius: out.radius,
+        stats,
+        subspace: std::sync::Arc::new(basis),
     })
+}
+
+impl KsOutcome {
+    /// Whether it stopped on a failed inner solve.
+    fn reason_is_solve(&self) -> bool {
+        matches!(&self.certainty, Certainty::LowerBound { reason } if reason.contains("shift-invert solve"))
+    }
 }
 
 /// The overlap [`Eig::material_rotation`] (`|cos|` of the angle between the eigenvector and the
@@ -445,11 +926,35 @@ pub struct RotationMode {
     pub overlap: f64,
 }
 
-/// The stability verdict of a steady state: the one definition that `lamina steady --eigs` and
-/// `lamina continue` (every point's `unstable`) print and write.
+/// The three outcomes of a stability verdict.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Label {
+    /// No unstable eigenvalue, and the count is certain.
+    Stable,
+    /// At least one unstable eigenvalue (certain or not, those found are there).
+    Unstable,
+    /// None found, but the count is only a lower bound (or none was computed).
+    Unknown,
+}
+
+impl Label {
+    /// `stable`, `unstable` or `unknown`.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Label::Stable => "stable",
+            Label::Unstable => "unstable",
+            Label::Unknown => "unknown",
+        }
+    }
+}
+
+/// The stability verdict of a steady state: the one definition that `lamina steady`,
+/// `lamina continue` (every point's `unstable`) and `lamina collect` (its `stability` column)
+/// print and write.
 ///
-/// **Unstable** eigenvalues are those of the computed rightmost ones with a positive real part,
-/// except
+/// **Unstable** eigenvalues are those of the computed ones (every one right of the threshold,
+/// [`rightmost_eigenvalues`]) with a positive real part, except
 /// - the neutral mode of a continuous symmetry of the flow ([`Eig::neutral`]: the rotation about
 ///   `z` of biaxial and uniaxial flow, whose generator is known), and
 /// - the disc's **material-rotation mode** ([`Eig::is_rotation_mode`]: overlap at least
@@ -460,23 +965,56 @@ pub struct RotationMode {
 ///   either sign (+5.7e-3 on the default disc), a mesh artefact and not a change of shape
 ///   (validation/near-neutral-mode). It is reported apart, in [`Verdict::rotation_mode`].
 ///
-/// Out-of-plane modes count (buckling). The state is **stable** when none is unstable. Rigid
-/// translations are not in the spectrum at all (the shape subspace, module docs).
+/// Both kinds are identified by their eigenvector and reported apart (`neutral`,
+/// `rotation_mode`). Out-of-plane modes count (buckling). Rigid translations are not in the
+/// spectrum at all (the shape subspace, module docs). The verdict is **stable** when none is
+/// unstable and the count is certain ([`Certainty`]), **unstable** when one is, **unknown**
+/// otherwise.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
 pub struct Verdict {
+    /// `stable`, `unstable` or `unknown`.
+    #[serde(default = "unknown_label")]
+    pub verdict: Label,
+    /// `verdict == stable`.
     pub stable: bool,
     /// The number of unstable eigenvalues (complex pairs count twice).
     pub unstable: usize,
     /// Of those, the ones whose eigenvector lies mostly in the x-y plane (`out_of_plane < 0.5`).
     pub unstable_in_plane: usize,
+    /// Whether the count is certain to the solver's tolerance ([`Certainty::Certain`]).
+    #[serde(default)]
+    pub certain: bool,
+    /// How the count was obtained ([`Spectrum::how`]; empty for a verdict of bare eigenvalues).
+    #[serde(default)]
+    pub how: String,
+    /// The threshold: every eigenvalue right of it was computed.
+    #[serde(default)]
+    pub threshold: f64,
+    /// The neutral modes of a continuous symmetry among them (`[re, im]`), not counted.
+    #[serde(default)]
+    pub neutral: Vec<[f64; 2]>,
     /// The material-rotation mode, when one is among the computed eigenvalues (the one of
     /// largest overlap).
     pub rotation_mode: Option<RotationMode>,
 }
 
+fn unknown_label() -> Label {
+    Label::Unknown
+}
+
 impl Verdict {
-    /// The verdict of the rightmost eigenvalues `eigs` (see the type's docs).
+    /// The verdict of bare eigenvalues `eigs`, not known to be complete: `unstable` when one
+    /// is, else `unknown` (see [`Verdict::of_spectrum`] for the certain one).
     pub fn of(eigs: &[Eig]) -> Verdict {
+        Self::counted(eigs, false, String::new(), DEFAULT_THRESHOLD)
+    }
+
+    /// The verdict of a computed spectrum (see the type's docs).
+    pub fn of_spectrum(s: &Spectrum) -> Verdict {
+        Self::counted(&s.eigs, s.certainty == Certainty::Certain, s.how(), s.threshold)
+    }
+
+    fn counted(eigs: &[Eig], certain: bool, how: String, threshold: f64) -> Verdict {
         let unstable = eigs.iter().filter(|e| e.is_unstable()).count();
         let unstable_in_plane = eigs.iter().filter(|e| e.is_unstable() && e.out_of_plane < 0.5).count();
         let rotation_mode = eigs
@@ -485,17 +1023,43 @@ impl Verdict {
             .filter(|(_, e)| e.is_rotation_mode())
             .max_by(|a, b| a.1.material_rotation.total_cmp(&b.1.material_rotation).then(b.0.cmp(&a.0)))
             .map(|(index, e)| RotationMode { index, re: e.re, im: e.im, overlap: e.material_rotation });
-        Verdict { stable: unstable == 0, unstable, unstable_in_plane, rotation_mode }
+        let neutral = eigs.iter().filter(|e| e.neutral).map(|e| [e.re, e.im]).collect();
+        let verdict = if unstable > 0 {
+            Label::Unstable
+        } else if certain {
+            Label::Stable
+        } else {
+            Label::Unknown
+        };
+        Verdict {
+            verdict,
+            stable: verdict == Label::Stable,
+            unstable,
+            unstable_in_plane,
+            certain,
+            how,
+            threshold,
+            neutral,
+            rotation_mode,
+        }
     }
 
-    /// One line for people: `stable` or `unstable (N unstable eigenvalues)`, then the rotation
-    /// mode, when there is one.
+    /// One line for people: `stable`, `unstable (N unstable eigenvalues)` or `unknown (...)`,
+    /// whether the count is certain, then the modes reported apart.
     pub fn describe(&self) -> String {
-        let mut s = if self.stable {
-            "stable".to_string()
-        } else {
-            format!("unstable ({} unstable eigenvalue{})", self.unstable, if self.unstable == 1 { "" } else { "s" })
+        let mut s = match self.verdict {
+            Label::Stable => "stable".to_string(),
+            Label::Unstable => format!(
+                "unstable ({}{} unstable eigenvalue{})",
+                if self.certain { "" } else { "at least " },
+                self.unstable,
+                if self.unstable == 1 { "" } else { "s" }
+            ),
+            Label::Unknown => "unknown (no unstable eigenvalue found, but the count is not certain)".to_string(),
         };
+        if !self.how.is_empty() {
+            s.push_str(&format!(" [{}]", self.how));
+        }
         if let Some(r) = &self.rotation_mode {
             s.push_str(&format!(
                 "; material-rotation mode {:+.3e}{} (overlap {:.2}), a mesh artefact, not counted",
@@ -503,6 +1067,9 @@ impl Verdict {
                 if r.im != 0.0 { format!("{:+.3e}i", r.im) } else { String::new() },
                 r.overlap
             ));
+        }
+        if !self.neutral.is_empty() {
+            s.push_str(&format!("; {} neutral symmetry mode(s), not counted", self.neutral.len()));
         }
         s
     }
@@ -529,20 +1096,57 @@ pub fn unstable_shape_count(eigs: &[Eig]) -> usize {
     Verdict::of(eigs).unstable_in_plane
 }
 
+/// The full Jacobian `J_c` on the shape subspace, assembled column by column from Jacobian
+/// products (the geometric term exact where the mobility is the direct sum, a central
+/// difference of the FMM otherwise), and all its eigenvalues by faer's dense eigensolver
+/// (sorted by real part, largest first). The translations, which `J_c` maps to zero, are sent
+/// to `-1e3` first (`J_c - 1e3 (I - P_c)`), out of any threshold's way. For checks of
+/// [`rightmost_eigenvalues`]: `3N` products and an `O((3N)^3)` decomposition.
+pub fn dense_eigenvalues(sys: &mut System, lp: &LinPoint) -> Result<Vec<(f64, f64)>, SimError> {
+    let n = lp.x.len();
+    let n3 = 3 * n;
+    let mut s = match sys.mobility.direct_kernel(n) {
+        Some(k) => JvpScratch::exact(k),
+        None => JvpScratch::central(),
+    };
+    let mut m = faer::Mat::<f64>::zeros(n3, n3);
+    let mut w = vec![[0.0; 3]; n];
+    let mut jw = vec![[0.0; 3]; n];
+    for j in 0..n3 {
+        let mut e = vec![0.0; n3];
+        e[j] = 1.0;
+        project_mean_free(&mut e);
+        w.as_flattened_mut().copy_from_slice(&e);
+        sys.jvp(lp, &w, &mut jw, &mut s)?;
+        let c = jw.as_flattened_mut();
+        project_mean_free(c);
+        for i in 0..n3 {
+            let ident = if i == j { 1.0 } else { 0.0 };
+            m[(i, j)] = c[i] - 1e3 * (ident - e[i]);
+        }
+    }
+    let ev = m.eigenvalues().map_err(|e| invalid(format!("dense eigenvalues: {e:?}")))?;
+    let mut ev: Vec<(f64, f64)> = ev.iter().map(|z| (z.re, z.im)).collect();
+    ev.sort_by(|a, b| b.0.total_cmp(&a.0).then(b.1.total_cmp(&a.1)));
+    Ok(ev)
+}
+
 #[cfg(test)]
 mod tests {
-    use super::{Eig, Verdict};
+    use super::{Eig, Label, Verdict};
 
     fn eig(re: f64, im: f64, oop: f64, rot: f64, neutral: bool) -> Eig {
         Eig {
             re,
             im,
             residual: 0.0,
+            ritz_residual: 0.0,
             neutral,
             converged: true,
             out_of_plane: oop,
             material_rotation: rot,
             vector: Vec::new(),
+            vector_im: Vec::new(),
         }
     }
 
@@ -551,11 +1155,14 @@ mod tests {
     #[test]
     fn the_verdict_leaves_the_rotation_mode_out_and_reports_it() {
         let e = [eig(5.7e-3, 0.0, 0.0, 0.999, false), eig(-0.3, 0.0, 1.0, 0.0, false)];
+        // bare eigenvalues are not known to be complete: unknown, not stable
         let v = Verdict::of(&e);
-        assert!(v.stable && v.unstable == 0, "{v:?}");
+        assert!(!v.stable && v.unstable == 0 && v.verdict == Label::Unknown, "{v:?}");
+        let v = Verdict::counted(&e, true, "certain: test".into(), -0.05);
+        assert!(v.stable && v.unstable == 0 && v.verdict == Label::Stable, "{v:?}");
         let r = v.rotation_mode.as_ref().unwrap();
         assert_eq!((r.index, r.re), (0, 5.7e-3));
-        assert!(v.describe().starts_with("stable; material-rotation mode +5.700e-3"), "{}", v.describe());
+        assert!(v.describe().starts_with("stable [certain: test]; material-rotation mode +5.700e-3"), "{}", v.describe());
         // a buckling pair and an in-plane shape mode count; a neutral mode does not
         let e = [
             eig(0.2, 0.1, 0.9, 0.0, false),
@@ -567,9 +1174,10 @@ mod tests {
         let v = Verdict::of(&e);
         assert_eq!((v.stable, v.unstable, v.unstable_in_plane), (false, 3, 1), "{v:?}");
         assert_eq!(v.rotation_mode.as_ref().map(|r| r.index), Some(4));
-        assert!(v.describe().starts_with("unstable (3 unstable eigenvalues)"), "{}", v.describe());
-        // none computed: no verdict against stability, no rotation mode
+        assert!(v.describe().starts_with("unstable (at least 3 unstable eigenvalues)"), "{}", v.describe());
+        assert_eq!(v.neutral, vec![[1e-9, 0.0]]);
+        // none computed: unknown, no rotation mode
         let v = Verdict::of(&[]);
-        assert!(v.stable && v.rotation_mode.is_none());
+        assert!(!v.stable && v.verdict == Label::Unknown && v.rotation_mode.is_none());
     }
 }

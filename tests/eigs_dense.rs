@@ -1,0 +1,261 @@
+//! The stability eigensolver against a dense eigendecomposition of the full Jacobian (issue 25
+//! item 1): on several steady states of small meshes, every eigenvalue right of the threshold
+//! is found, to 1e-6, with the same unstable count, and the count says it is certain. Each test
+//! prints its row of the table of validation/eig-dense-check (run with `--nocapture`).
+
+use lamina::run::steady::{prepare, Prepared};
+use lamina::scene::Scene;
+use lamina::solve::eigs::{dense_eigenvalues, rightmost_eigenvalues, Certainty, EigOptions, Label, Verdict};
+use lamina::solve::newton::{solve_steady, SteadyOptions};
+use std::time::Instant;
+
+fn prepared(sets: &[&str]) -> Prepared {
+    let all: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    prepare(Scene::from_toml_str("", "test", &all).unwrap()).unwrap()
+}
+
+/// What one check found.
+struct Check {
+    n3: usize,
+    wanted: usize,
+    unstable_dense: usize,
+    verdict: Verdict,
+    max_err: f64,
+    max_residual: f64,
+}
+
+/// Newton to the steady state of `sets`, then the eigensolver and the dense decomposition;
+/// asserts the agreement (see the module docs) and prints a table row.
+fn check(name: &str, sets: &[&str]) -> Check {
+    let mut p = prepared(sets);
+    let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, ..Default::default() };
+    let x0 = p.x0.clone();
+    let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
+    assert!(r.converged, "{name}: {}", r.reason);
+    check_state(name, &mut p, &r.x)
+}
+
+fn check_state(name: &str, p: &mut Prepared, x: &[lamina::Vec3]) -> Check {
+    let lp = p.sys.linearize(x).unwrap();
+    let t0 = Instant::now();
+    let dense = dense_eigenvalues(&mut p.sys, &lp).unwrap();
+    let t_dense = t0.elapsed().as_secs_f64();
+    let eo = EigOptions { m0: p.m0, material_rotation: p.material_rotation_generator(x), ..Default::default() };
+    let g = p.phase.generator(x);
+    let t0 = Instant::now();
+    let sp = rightmost_eigenvalues(&mut p.sys, &lp, g.as_deref(), &eo).unwrap();
+    let t_ks = t0.elapsed().as_secs_f64();
+    let thr = eo.threshold;
+    assert_eq!(sp.certainty, Certainty::Certain, "{name}: {:?}", sp.certainty);
+    // every dense eigenvalue right of the threshold (a margin of 1e-4 for round-off at the line)
+    // is one of the computed ones, to 1e-6
+    let want: Vec<(f64, f64)> = dense.iter().copied().filter(|e| e.0 > thr + 1e-4).collect();
+    let mut max_err = 0.0f64;
+    for &(re, im) in &want {
+        let d = sp
+            .eigs
+            .iter()
+            .map(|e| (e.re - re).hypot(e.im - im) / (1.0 + re.hypot(im)))
+            .fold(f64::INFINITY, f64::min);
+        max_err = max_err.max(d);
+        assert!(d < 1e-6, "{name}: dense eigenvalue {re} {im} not found (nearest {d:e}) in {:?}", sp.eigs);
+    }
+    // and every computed one right of the threshold is a dense one
+    for e in sp.eigs.iter().filter(|e| e.re > thr + 1e-4) {
+        let d = dense.iter().map(|&(re, im)| (e.re - re).hypot(e.im - im) / (1.0 + re.hypot(im))).fold(f64::INFINITY, f64::min);
+        assert!(d < 1e-6, "{name}: computed {} {} is no dense eigenvalue (nearest {d:e})", e.re, e.im);
+        assert!(e.converged, "{name}: {e:?}");
+    }
+    // the same unstable count: raw positive real parts alike, and the verdict's count those less
+    // the modes it reports apart
+    // (a neutral mode is zero to round-off, of either sign: 1e-8 decides)
+    let unstable_dense = dense.iter().filter(|e| e.0 > 1e-8).count();
+    let raw = sp.eigs.iter().filter(|e| e.re > 1e-8).count();
+    assert_eq!(raw, unstable_dense, "{name}: {:?} vs dense {:?}", sp.eigs, &dense[..unstable_dense.min(12)]);
+    let v = Verdict::of_spectrum(&sp);
+    let apart = sp.eigs.iter().filter(|e| e.re > 1e-8 && (e.neutral || e.is_rotation_mode())).count();
+    assert_eq!(v.unstable, unstable_dense - apart, "{name}: {v:?}");
+    assert!(v.certain && v.verdict != Label::Unknown, "{name}: {v:?}");
+    let max_residual =
+        sp.eigs.iter().filter(|e| e.re > thr).map(|e| e.residual).fold(0.0f64, f64::max);
+    let rightmost = sp.eigs.first().map(|e| format!("{:.6}{:+.6}i", e.re, e.im)).unwrap_or_default();
+    println!(
+        "| {name} | {} | {} | {} | {} ({}) | {unstable_dense} | {rightmost} | {max_err:.1e} | {max_residual:.1e} | {} | {:.2} | {:.2} |",
+        lp.x.len(),
+        3 * lp.x.len(),
+        want.len(),
+        v.unstable,
+        v.verdict.as_str(),
+        sp.stats.solves,
+        t_ks,
+        t_dense
+    );
+    Check { n3: 3 * lp.x.len(), wanted: want.len(), unstable_dense, verdict: v, max_err, max_residual }
+}
+
+#[test]
+fn disc_planar_tilted() {
+    let c = check("disc, planar, Ca 0.25, tilted 10 deg, 4 rings", &["sheet.resolution=4", "ca=0.25", "init.rotate=[10,0,0]"]);
+    assert!(c.wanted > 0 && c.n3 > 0);
+}
+
+#[test]
+fn disc_planar_default() {
+    // the default disc: the material-rotation mode right of 0, reported apart
+    let c = check("disc, planar, Ca 0.2 (default), 6 rings", &["sheet.resolution=6"]);
+    assert!(c.verdict.rotation_mode.is_some(), "{:?}", c.verdict);
+    assert!(c.max_residual < 1e-4, "{}", c.max_residual);
+}
+
+#[test]
+fn square_planar() {
+    check("square, planar, Ca 0.2, 6 cells", &["sheet.shape=square", "sheet.resolution=6", "ca=0.2"]);
+}
+
+#[test]
+fn rectangle_unstable() {
+    // the coarse rectangle's symmetric stretched state beyond its pitchfork: unstable
+    let c = check(
+        "rectangle, Yeoh c 7e-5, kb 0.05, Ca 0.2128, 6 cells",
+        &["sheet.shape=rectangle", "sheet.resolution=6", "c=7e-5", "kb=0.05", "ca=0.2128"],
+    );
+    assert!(c.unstable_dense > 0 && c.verdict.verdict == Label::Unstable, "{:?}", c.verdict);
+}
+
+#[test]
+fn biaxial_disc() {
+    // biaxial flow: the rotation about z is a neutral mode, found by its eigenvector
+    let c = check("disc, biaxial, Ca 0.3, 5 rings", &["flow.kind=biaxial", "sheet.resolution=5", "ca=0.3"]);
+    assert!(c.max_err < 1e-6);
+}
+
+#[test]
+fn yeoh_disc() {
+    check("disc, Yeoh c 2e-5, Ca 0.3, 5 rings", &["sheet.resolution=5", "c=2e-5", "ca=0.3"]);
+}
+
+/// Too few restarts: the count is a lower bound, and says so (never "stable").
+#[test]
+fn an_unfinished_count_is_a_lower_bound() {
+    let mut p = prepared(&["sheet.resolution=5", "ca=0.25"]);
+    let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, ..Default::default() };
+    let x0 = p.x0.clone();
+    let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
+    let lp = p.sys.linearize(&r.x).unwrap();
+    let eo = EigOptions { krylov: 20, restarts: 0, tol: 1e-14, m0: p.m0, ..Default::default() };
+    let sp = rightmost_eigenvalues(&mut p.sys, &lp, None, &eo).unwrap();
+    assert!(matches!(sp.certainty, Certainty::LowerBound { .. }), "{:?}", sp.certainty);
+    let v = Verdict::of_spectrum(&sp);
+    assert!(!v.stable && !v.certain, "{v:?}");
+    assert!(sp.how().starts_with("lower bound"), "{}", sp.how());
+}
+
+/// The warm start from the previous state's invariant subspace finds the same spectrum at a
+/// nearby state in fewer shift-invert solves.
+#[test]
+fn a_warm_start_finds_the_same_eigenvalues_in_fewer_solves() {
+    let mut p = prepared(&["sheet.resolution=5", "ca=0.25"]);
+    let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, ..Default::default() };
+    let x0 = p.x0.clone();
+    let a = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
+    let la = p.sys.linearize(&a.x).unwrap();
+    let eo = EigOptions { m0: p.m0, ..Default::default() };
+    let sa = rightmost_eigenvalues(&mut p.sys, &la, None, &eo).unwrap();
+    // the next state of a branch: Ca + 0.005
+    let mut q = prepared(&["sheet.resolution=5", "ca=0.255"]);
+    let b = solve_steady(&mut q.sys, &a.x, q.phase, &so, &mut |_| {}).unwrap();
+    let lb = q.sys.linearize(&b.x).unwrap();
+    let cold = rightmost_eigenvalues(&mut q.sys, &lb, None, &eo).unwrap();
+    let warm = rightmost_eigenvalues(&mut q.sys, &lb, None, &EigOptions { warm: Some(sa.subspace.clone()), ..eo }).unwrap();
+    assert!(warm.stats.warm && !cold.stats.warm);
+    assert_eq!((&cold.certainty, &warm.certainty), (&Certainty::Certain, &Certainty::Certain));
+    let right = |s: &lamina::solve::eigs::Spectrum| -> Vec<(f64, f64)> {
+        s.eigs.iter().filter(|e| e.re > s.threshold + 1e-4).map(|e| (e.re, e.im)).collect()
+    };
+    let (rc, rw) = (right(&cold), right(&warm));
+    assert_eq!(rc.len(), rw.len(), "{rc:?} vs {rw:?}");
+    for (c, w) in rc.iter().zip(&rw) {
+        assert!((c.0 - w.0).abs() < 1e-7 && (c.1 - w.1).abs() < 1e-7, "{rc:?} vs {rw:?}");
+    }
+    println!("cold {} solves, warm {} solves", cold.stats.solves, warm.stats.solves);
+    assert!(warm.stats.solves < cold.stats.solves, "warm {} vs cold {}", warm.stats.solves, cold.stats.solves);
+}
+
+/// The Krylov–Schur core on a dense non-normal matrix of known spectrum: stiff (down to -1e4),
+/// with unstable eigenvalues far from the shift (4.2, a pair 0.5 +- 3i) and some just right of
+/// the threshold; every one right of it is found, and the count is certain.
+#[test]
+fn krylov_schur_finds_every_eigenvalue_right_of_the_threshold_of_a_known_matrix() {
+    use lamina::solve::eigs::{krylov_schur, KsSettings};
+    let n = 240;
+    // block upper-triangular B: 1x1 real and 2x2 rotation blocks on the diagonal, a coupling above
+    let mut b = faer::Mat::<f64>::zeros(n, n);
+    let mut known: Vec<(f64, f64)> = Vec::new();
+    let special: [(f64, f64); 7] = [(4.2, 0.0), (0.5, 3.0), (0.3, 0.0), (0.01, 0.0), (-0.03, 0.2), (-0.045, 0.0), (1.5, 0.0)];
+    let mut i = 0;
+    for &(re, im) in &special {
+        if im == 0.0 {
+            b[(i, i)] = re;
+            known.push((re, 0.0));
+            i += 1;
+        } else {
+            b[(i, i)] = re;
+            b[(i + 1, i + 1)] = re;
+            b[(i, i + 1)] = im;
+            b[(i + 1, i)] = -im;
+            known.push((re, im));
+            known.push((re, -im));
+            i += 2;
+        }
+    }
+    let rest = n - i;
+    for k in 0..rest {
+        let re = -0.06 - 1e4f64.powf(k as f64 / rest as f64) + 1.0;
+        b[(i, i)] = re.min(-0.06);
+        known.push((b[(i, i)], 0.0));
+        i += 1;
+    }
+    for r in 0..n {
+        for c in r + 2..(r + 5).min(n) {
+            b[(r, c)] += 0.3 * (((r * 7 + c * 13) % 11) as f64 / 11.0 - 0.5);
+        }
+    }
+    // an orthogonal similarity
+    let g = faer::Mat::<f64>::from_fn(n, n, |r, c| (((r * 31 + c * 17 + 3) % 97) as f64 / 97.0 - 0.5) + if r == c { 2.0 } else { 0.0 });
+    let q = g.qr().compute_Q();
+    let a = &q * &b * q.transpose();
+    let sigma = 0.05;
+    let shifted = &a - faer::Mat::<f64>::identity(n, n) * faer::Scale(sigma);
+    let lu = shifted.partial_piv_lu();
+    let mut apply = |x: &[f64], w: &mut [f64]| -> Result<Result<(), String>, lamina::model::system::SimError> {
+        let rhs = faer::Mat::<f64>::from_fn(n, 1, |r, _| x[r]);
+        let sol = faer::linalg::solvers::Solve::solve(&lu, &rhs);
+        for r in 0..n {
+            w[r] = sol[(r, 0)];
+        }
+        Ok(Ok(()))
+    };
+    let ks = KsSettings {
+        sigma,
+        threshold: -0.05,
+        krylov: 30,
+        m_max: 150,
+        restarts: 60,
+        tol: 1e-10,
+        max_wanted: 40,
+        need: 3,
+        guard: 3,
+    };
+    let v0: Vec<f64> = (0..n).map(|i| ((i as f64 * 0.7548776662466927).fract() - 0.5) + 0.1).collect();
+    let out = krylov_schur(v0, n, &ks, &mut apply, &|_| {}).unwrap();
+    let found: Vec<(f64, f64)> = out.pairs.iter().map(|p| p.lam).collect();
+    println!("{} solves, {} restarts, deviation {:e}: {found:?}", out.solves, out.restarts, out.deviation);
+    assert_eq!(out.certainty, Certainty::Certain);
+    for &(re, im) in known.iter().filter(|e| e.0 > -0.05 && e.1 >= 0.0) {
+        let d = found.iter().map(|f| (f.0 - re).hypot(f.1.abs() - im)).fold(f64::INFINITY, f64::min);
+        assert!(d < 1e-8, "{re} {im} not found: {found:?}");
+    }
+    for f in found.iter().filter(|f| f.0 > -0.05) {
+        assert!(known.iter().any(|k| (f.0 - k.0).hypot(f.1.abs() - k.1.abs()) < 1e-8), "spurious {f:?}");
+    }
+}
