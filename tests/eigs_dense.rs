@@ -40,7 +40,12 @@ fn check_state(name: &str, p: &mut Prepared, x: &[lamina::Vec3]) -> Check {
     let t0 = Instant::now();
     let dense = dense_eigenvalues(&mut p.sys, &lp).unwrap();
     let t_dense = t0.elapsed().as_secs_f64();
-    let eo = EigOptions { m0: p.m0, material_rotation: p.material_rotation_generator(x), ..Default::default() };
+    let eo = EigOptions {
+        m0: p.m0,
+        material_rotation: p.material_rotation_generator(x),
+        coarse: p.coarse.clone(),
+        ..Default::default()
+    };
     let g = p.phase.generator(x);
     let t0 = Instant::now();
     let sp = rightmost_eigenvalues(&mut p.sys, &lp, g.as_deref(), &eo).unwrap();

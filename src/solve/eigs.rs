@@ -717,7 +717,7 @@ pub fn rightmost_eigenvalues(
             stats.warm = true;
         }
     }
-    let gopts = GmresOpts { restart: 100, max_iter: 1500, rtol: 1e-10, atol: 0.0 };
+    let gopts = GmresOpts { restart: 150, max_iter: 1500, rtol: 1e-10, atol: 0.0 };
     // inner solves count as good to this relative residual (the floor of round-off times the
     // stiff operator's norm is about 1e-10)
     const SOLVE_OK: f64 = 1e-7;
@@ -744,12 +744,21 @@ pub fn rightmost_eigenvalues(
         let (mut its, mut solves) = (0usize, 0usize);
         let mut apply = |x: &[f64], w: &mut [f64]| -> Result<Result<(), String>, SimError> {
             w.iter_mut().for_each(|q| *q = 0.0);
-            let st = if exact.is_some() {
-                gmres_linear(&mut op, &mut pc, x, w, &gopts)?
-            } else {
-                gmres(&mut op, &mut pc, x, w, &gopts)?
-            };
-            its += st.iters;
+            // a solve that stagnates goes on from its iterate, twice at most (a new Krylov
+            // space often gets past a restart cycle's stall)
+            let mut st = Default::default();
+            for _ in 0..3 {
+                st = if exact.is_some() {
+                    gmres_linear(&mut op, &mut pc, x, w, &gopts)?
+                } else {
+                    gmres(&mut op, &mut pc, x, w, &gopts)?
+                };
+                its += st.iters;
+                if st.rel_res <= gopts.rtol.max(1e-9) || st.rel_res.is_nan() {
+                    break;
+                }
+            }
+            let st: super::krylov::GmresStats = st;
             solves += 1;
             if st.rel_res.is_nan() || st.rel_res > SOLVE_OK {
                 return Ok(Err(format!("a shift-invert solve at {sigma} reached only {:.1e}", st.rel_res)));
