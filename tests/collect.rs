@@ -170,7 +170,8 @@ fn steady_and_continuation_folders_are_collected() {
     assert_eq!(column(&table, "ca"), ["0.2", "0.3"], "{table}");
     let st = column(&table, "stability");
     assert!(st[0] == "stable" || st[0] == "unstable", "{table}");
-    assert_eq!(st[1], "");
+    // the verdict's own label is read (it was ignored: an empty cell)
+    assert_eq!(st[1], "unknown");
     assert!(!column(&table, "l")[0].is_empty(), "{table}");
 
     // a continuation folder, collected itself: legends name it, branches keep their index,

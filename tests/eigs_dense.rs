@@ -264,3 +264,19 @@ fn krylov_schur_finds_every_eigenvalue_right_of_the_threshold_of_a_known_matrix(
         assert!(known.iter().any(|k| (f.0 - k.0).hypot(f.1.abs() - k.1.abs()) < 1e-8), "spurious {f:?}");
     }
 }
+
+/// The paper meshes (not a test of the suite: minutes; run by validation/eig-dense-check/run.sh
+/// with `--ignored`): the states of validation/newton (20-ring disc, 841 nodes, `J_c` of size
+/// 2523) and of validation/rectangle-bifurcation (16-cell rectangle, 561 nodes), each from rest.
+#[test]
+#[ignore]
+fn paper_mesh_states() {
+    for ca in ["0.3", "0.32", "0.33", "0.335"] {
+        let name = format!("validation/newton: disc, 20 rings, Ca {ca}");
+        check(&name, &["sheet.resolution=20", &format!("ca={ca}")]);
+    }
+    for (c, ca) in [("1e-5", "0.22"), ("3e-4", "0.25"), ("3e-4", "0.2")] {
+        let name = format!("validation/rectangle-bifurcation: rectangle, 16 cells, c {c}, Ca {ca}");
+        check(&name, &["sheet.shape=rectangle", "sheet.resolution=16", &format!("c={c}"), &format!("ca={ca}")]);
+    }
+}

@@ -24,8 +24,9 @@
 //! * the final observables, the manifest's `last` block, under the names of `observables.csv`
 //!   (`t`, `step`, `h`, `l`, `lx`, ..., `dipole_xy`; see [`lamina::model::observables`]); for a
 //!   continuation point the columns of its `branch.csv` with those names;
-//! * `stability` (`stable` / `unstable` for a continuation point or a `lamina steady --eigs`
-//!   folder, `branch_point` for a located branch point), `unstable` (their number of unstable
+//! * `stability` (`stable` / `unstable` / `unknown` for a continuation point or a `lamina steady`
+//!   folder: the label of `lamina::solve::eigs::Verdict`, `stable` only where the count is
+//!   certain; `branch_point` for a located branch point), `unstable` (their number of unstable
 //!   eigenvalues) and `wall_time_s`.
 //!
 //! Rows of runs are ordered by sweep, branch (`up`, `down`, others) and then by the key columns,
@@ -133,6 +134,9 @@ fn read_run(rel: String, v: &serde_json::Value) -> Option<Run> {
         return None;
     }
     let unstable = v["unstable"].as_i64().or_else(|| v["eigenvalues"]["unstable"].as_i64());
+    // the verdict's own label (`lamina::solve::eigs::Verdict`: stable / unstable / unknown);
+    // older manifests have only `stable` and the count
+    let label = v["stability"]["verdict"].as_str().map(str::to_string);
     let verdict = v["stable"].as_bool().or_else(|| v["eigenvalues"]["stable"].as_bool()).or(unstable.map(|u| u == 0));
     Some(Run {
         rel,
@@ -142,10 +146,11 @@ fn read_run(rel: String, v: &serde_json::Value) -> Option<Run> {
         last: serde_json::from_value(v["last"].clone()).ok(),
         wall: v["wall_time_total_s"].as_f64().or_else(|| v["wall_time_s"].as_f64()),
         unstable,
-        stability: match verdict {
-            Some(true) => "stable".into(),
-            Some(false) => "unstable".into(),
-            None => String::new(),
+        stability: match (label, verdict) {
+            (Some(l), _) => l,
+            (None, Some(true)) => "stable".into(),
+            (None, Some(false)) => "unstable".into(),
+            (None, None) => String::new(),
         },
     })
 }

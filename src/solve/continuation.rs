@@ -838,11 +838,13 @@ mod tests {
             re,
             im: 0.0,
             residual: 0.0,
+            ritz_residual: 0.0,
             neutral: false,
             converged: true,
             out_of_plane: 0.0,
             material_rotation: 0.0,
             vector: v.to_vec(),
+            vector_im: Vec::new(),
         }
     }
 

@@ -137,6 +137,13 @@ pub struct EigOptions {
     /// A start subspace (e.g. the previous branch point's [`Spectrum::subspace`]); vectors of
     /// another length are ignored.
     pub warm: Option<std::sync::Arc<Vec<Vec<f64>>>>,
+    /// Sum the geometric term exactly ([`super::jacobian::geometric_direct`], O(N^2)) where the
+    /// mobility is the direct sum (the default), instead of the central difference of the
+    /// mobility operator (module docs, "The geometric term"). The difference costs three
+    /// mobility applications per product, against one plus the O(N^2) sum, but its inner solves
+    /// stalled above 1e-7 on some states (the tilted and the biaxial discs of
+    /// tests/eigs_dense.rs: 1e-5 at best).
+    pub exact_geometric: bool,
 }
 
 impl Default for EigOptions {
@@ -155,6 +162,7 @@ impl Default for EigOptions {
             in_plane: false,
             coarse: None,
             warm: None,
+            exact_geometric: true,
         }
     }
 }
@@ -674,7 +682,7 @@ pub fn rightmost_eigenvalues(
         )));
     }
     // the geometric term through the scene's own operator (module docs)
-    let exact = sys.mobility.direct_kernel(n);
+    let exact = if opts.exact_geometric { sys.mobility.direct_kernel(n) } else { None };
     let mut op = Shifted {
         sys,
         lp,

@@ -5,6 +5,7 @@
 pub mod coarse;
 pub mod continuation;
 pub mod eigs;
+pub mod hopf;
 pub mod jacobian;
 pub mod krylov;
 pub mod newton;
