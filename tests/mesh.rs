@@ -524,3 +524,28 @@ fn lamina_mesh_command() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("x.msh"));
 }
+
+/// The element quality of a deformed state (`lamina steady` prints it beside the state): a clean
+/// stretched state has no folded or inverted element; a node pushed across the opposite edge of
+/// its triangles folds them over (the mesh artefact of issue 25: a node folded into an edge).
+#[test]
+fn state_quality_finds_a_node_folded_across_an_edge() {
+    use lamina::model::mesh::StateQuality;
+    let m = Mesh::generate(Shape::Square, 4).unwrap();
+    let x: Vec<Vec3> = m.nodes.iter().map(|q| [1.5 * q[0], 0.8 * q[1], 0.0]).collect();
+    let q = StateQuality::of(&m.tris, &x);
+    assert!(q.is_clean(), "{q:?}");
+    assert!(q.min_angle_deg > 10.0 && q.max_angle_deg < 170.0, "{q:?}");
+    assert!(q.describe().contains("none folded or inverted"), "{}", q.describe());
+    // an interior node (of the most triangles) moved across to the far side of its neighbours
+    let mut count = vec![0usize; m.nodes.len()];
+    m.tris.iter().flatten().for_each(|&i| count[i] += 1);
+    let i = (0..m.nodes.len()).max_by_key(|&i| (count[i], std::cmp::Reverse(i))).unwrap();
+    let nb: Vec<usize> = m.tris.iter().filter(|t| t.contains(&i)).flatten().copied().filter(|&j| j != i).collect();
+    let far = nb.iter().copied().max_by(|&a, &b| (x[a][0] - x[i][0]).total_cmp(&(x[b][0] - x[i][0]))).unwrap();
+    let mut y = x.clone();
+    y[i][0] = x[far][0] + 0.5 * (x[far][0] - x[i][0]);
+    let q = StateQuality::of(&m.tris, &y);
+    assert!(!q.is_clean() && q.folded_edges > 0, "{q:?}");
+    assert!(q.describe().contains("possibly a mesh artefact"), "{}", q.describe());
+}

@@ -458,3 +458,53 @@ fn a_second_writer_is_refused_while_steady_writes_its_folder() {
     let _ = child.wait();
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// `lamina steady` gives every steady state a verdict by default (`--eigs 0` turns it off, and
+/// then says the stability is unknown), the element quality beside it, and with `--modes N` the
+/// eigenvectors as point data of the final frame.
+#[test]
+fn steady_gives_a_verdict_by_default_and_writes_modes() {
+    let base = tmp("modes");
+    let st = base.join("m");
+    let o = lamina()
+        .args(["steady", "--modes", "2", "--threads", "1", "--set", "sheet.resolution=4", "-q", "--out"])
+        .arg(&st)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("outcome: steady, stable") || out.contains("outcome: steady, unstable"), "{out}");
+    assert!(out.contains("elements: min angle"), "{out}");
+    let m = json(&st.join("manifest.json"));
+    assert!(m["element_quality"]["min_angle_deg"].as_f64().unwrap() > 0.0, "{m}");
+    assert_eq!(m["element_quality"]["folded_edges"], 0, "{m}");
+    assert!(m["eigenvalues_wall_time_s"].as_f64().is_some() && m["newton_wall_time_s"].as_f64().is_some(), "{m}");
+    assert_eq!(m["eigenvalues"]["certainty"]["kind"], "certain", "{m}");
+    // the final frame (frame 1) carries the two modes and their growth rates
+    let vtp = std::fs::read_to_string(st.join("frames/frame_00001.vtp")).unwrap();
+    for name in ["mode_0", "mode_1", "mode_0_growth_rate", "mode_1_growth_rate"] {
+        assert!(vtp.contains(&format!("Name=\"{name}\"")), "{name} missing");
+    }
+    let e0 = m["eigenvalues"]["values"][0]["re"].as_f64().unwrap();
+    assert!(vtp.contains(&format!("{e0:e}")), "the growth rate {e0:e} is not written");
+    // --eigs 0: no verdict, said so
+    let st0 = base.join("e0");
+    let o = lamina()
+        .args(["steady", "--eigs", "0", "--threads", "1", "--set", "sheet.resolution=4", "-q", "--out"])
+        .arg(&st0)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("outcome: steady, stability unknown") && out.contains("--eigs 0"), "{out}");
+    assert!(!st0.join("eigenvalues.csv").exists());
+    // --modes needs eigenvalues; a threshold must be negative
+    for (args, expect) in [
+        (&["--eigs", "0", "--modes", "1"][..], "--modes 1 with --eigs 0"),
+        (&["--eig-threshold", "0.1"][..], "--eig-threshold 0.1: must be a negative number"),
+    ] {
+        let o = lamina().arg("steady").args(args).args(["--out"]).arg(base.join("refused")).output().unwrap();
+        assert!(!o.status.success() && text(&o).contains(expect), "{args:?}: {}", text(&o));
+    }
+    let _ = std::fs::remove_dir_all(&base);
+}

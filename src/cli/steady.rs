@@ -1,13 +1,27 @@
-//! `lamina steady [SCENE.toml] [--out DIR] [--set KEY=VALUE]... [--tol 1e-10] [--eigs N]`
+//! `lamina steady [SCENE.toml] [--out DIR] [--set KEY=VALUE]... [--tol 1e-10] [--eigs 3]
+//! [--eig-threshold -0.05] [--modes N]`
 //!
 //! A steady state by Newton–Krylov from the scene's initial state (`init.*`, including
 //! `init.from`), see `lamina::solve::newton`. Writes the run folder of `lamina::run::steady` plus
-//! `newton.csv` (one row per accepted step: iteration, relative residual, GMRES iterations, ...)
-//! and, with `--eigs N`, the N rightmost eigenvalues of the Jacobian (shape subspace) in
-//! `eigenvalues.csv` and the manifest, with the stability verdict
-//! (`lamina::solve::eigs::Verdict`: `stable`, the `unstable` count, and the disc's mesh-made
-//! material-rotation mode apart as `rotation_mode`), the same definition as `lamina continue`'s
-//! `unstable`, printed as `stability: ...`. `observables.csv` has two rows: the start (`step` 0)
+//! `newton.csv` (one row per accepted step: iteration, relative residual, GMRES iterations, ...).
+//!
+//! Every steady state gets a stability verdict by default (`--eigs 0` turns it off): every
+//! eigenvalue of the Jacobian (shape subspace) right of `--eig-threshold` (and at least `--eigs`
+//! of them) by `lamina::solve::eigs::rightmost_eigenvalues`, in `eigenvalues.csv` (each with its
+//! residual with the true operator) and the manifest (`eigenvalues`: values, `certainty`, work,
+//! wall time), with the verdict (`lamina::solve::eigs::Verdict`: `stable` / `unstable` with the
+//! count / `unknown`, whether the count is certain and how it was obtained, neutral modes and the
+//! disc's mesh-made material-rotation mode apart as `rotation_mode`), the same definition as
+//! `lamina continue`'s `unstable` and `lamina collect`'s `stability`, printed as `stability: ...`.
+//! The outcome line says `steady, stable`, `steady, unstable` or `steady, unknown`: a state with
+//! unstable modes is never printed as just "steady". The element quality of the final state
+//! (`lamina::model::mesh::StateQuality`: extreme angles, folded and inverted triangles) is printed
+//! and written (`element_quality`) beside it, so a mesh-artefact state is recognisable. The
+//! manifest has `newton_wall_time_s` and `eigenvalues_wall_time_s`, the verdict's cost beside the
+//! solve's. `--modes N` writes the N rightmost eigenvectors on the final frame as point data
+//! (`mode_K`: the displacement field, real part; `mode_K_imag` for a complex pair;
+//! `mode_K_growth_rate`: the eigenvalue's real part at every point).
+//! `observables.csv` has two rows: the start (`step` 0)
 //! and the final state (`step` = Newton steps; `t` is 0 in both: no physical time passes).
 //! `--out` defaults to `runs/<scene name>-steady-<UTC date-time>` (`default` without a scene), as
 //! `lamina run`'s.

@@ -38,9 +38,13 @@
 //!
 //! # The geometric term
 //! `J` contains `(dM/dx . w) F / Ca` ([`super::jacobian`]). It goes through the scene's own
-//! mobility operator: summed exactly ([`super::jacobian::geometric_direct`]) where the mobility
-//! is the direct sum, and by a central difference of the (frozen) FMM where the scene uses the
-//! FMM, linear in `w` to about 1e-11 relative (the inner solves then use the checked GMRES).
+//! mobility operator: summed exactly where the mobility is the direct sum (its 3x3 blocks stored
+//! once per solve where they fit, [`super::jacobian::GeometricBlocks`], else
+//! [`super::jacobian::geometric_direct`] per product; [`EigOptions::exact_geometric`]), and by a
+//! central difference of the (frozen) FMM where the scene uses the FMM, linear in `w` to about
+//! 1e-11 relative (the inner solves then use the checked GMRES). A shift whose inner solves fail
+//! (near an eigenvalue, or a difference too nonlinear) is moved right (+0.07, then +0.14) and the
+//! solve started again.
 //!
 //! # Warm start
 //! Along a branch, [`EigOptions::warm`] takes the previous point's invariant subspace (the
@@ -688,7 +692,12 @@ pub fn rightmost_eigenvalues(
         lp,
         sigma: opts.sigma,
         scratch: match exact {
-            Some(k) => JvpScratch::exact(k),
+            // the geometric blocks stored once for the many products (where they fit)
+            Some(k) => {
+                let mut s = JvpScratch::exact(k);
+                s.blocks = super::jacobian::GeometricBlocks::new(&k, &lp.x, &lp.force).map(std::sync::Arc::new);
+                s
+            }
             None => JvpScratch::central(),
         },
         w: vec![[0.0; 3]; n],

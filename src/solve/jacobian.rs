@@ -45,6 +45,79 @@ pub struct JvpScratch {
     /// Evaluate the geometric term exactly by the direct O(N^2) sum of the kernel's derivative
     /// ([`geometric_direct`]) instead of a difference of mobility applications.
     pub exact: Option<lamina_kernels::KernelSpec>,
+    /// With `exact`: the geometric term's 3x3 blocks at the linearization point, stored
+    /// ([`GeometricBlocks`]), so that each product is a block sum without kernel evaluations.
+    pub blocks: Option<std::sync::Arc<GeometricBlocks>>,
+}
+
+/// The geometric term `(dM/dx . w) F` of one linearization point as stored 3x3 blocks: `T_ij =`
+/// [`geometric_block`]`(x_i - x_j, F_j)` for every ordered pair `i != j` (the same numbers as
+/// [`geometric_direct`] evaluates per product), so that `out_i = sum_j T_ij (w_i - w_j)` costs
+/// `18 N^2` flops and no kernel evaluation. Memory `72 N^2` bytes: [`GeometricBlocks::new`]
+/// refuses above [`GeometricBlocks::MAX_BYTES`]. For the many products of one eigenvalue solve.
+pub struct GeometricBlocks {
+    n: usize,
+    /// Row `i`: `T_ij` for `j = 0..n` (zero at `j = i`), row-major 3x3.
+    t: Vec<[f64; 9]>,
+    /// `sum_j T_ij`.
+    diag: Vec<[f64; 9]>,
+}
+
+impl GeometricBlocks {
+    /// The largest storage accepted (256 MiB: about 1900 nodes).
+    pub const MAX_BYTES: usize = 256 << 20;
+
+    /// The blocks at positions `x` with forces `f` (`None` above [`Self::MAX_BYTES`]). Threaded
+    /// over rows; each block depends only on its pair, so the result is thread-count independent.
+    pub fn new(k: &lamina_kernels::KernelSpec, x: &[Vec3], f: &[Vec3]) -> Option<GeometricBlocks> {
+        use rayon::prelude::*;
+        let n = x.len();
+        if n.checked_mul(n)?.checked_mul(72)? > Self::MAX_BYTES {
+            return None;
+        }
+        let mut t = vec![[0.0; 9]; n * n];
+        let mut diag = vec![[0.0; 9]; n];
+        t.par_chunks_mut(n.max(1)).zip(diag.par_iter_mut()).enumerate().for_each(|(i, (row, dg))| {
+            for j in 0..n {
+                if j == i {
+                    continue;
+                }
+                let d = [x[i][0] - x[j][0], x[i][1] - x[j][1], x[i][2] - x[j][2]];
+                if d[0] == 0.0 && d[1] == 0.0 && d[2] == 0.0 {
+                    continue;
+                }
+                let b = geometric_block(k, d, f[j]);
+                for q in 0..3 {
+                    for c in 0..3 {
+                        row[j][3 * q + c] = b[q][c];
+                        dg[3 * q + c] += b[q][c];
+                    }
+                }
+            }
+        });
+        Some(GeometricBlocks { n, t, diag })
+    }
+
+    /// `out = (dM/dx . w) F` (see the type's docs).
+    pub fn apply(&self, w: &[Vec3], out: &mut [Vec3]) {
+        use rayon::prelude::*;
+        let n = self.n;
+        out.par_iter_mut().enumerate().for_each(|(i, o)| {
+            let dg = &self.diag[i];
+            let wi = w[i];
+            let mut acc = [0.0; 3];
+            for q in 0..3 {
+                acc[q] = dg[3 * q] * wi[0] + dg[3 * q + 1] * wi[1] + dg[3 * q + 2] * wi[2];
+            }
+            let row = &self.t[i * n..(i + 1) * n];
+            for (tb, wj) in row.iter().zip(w) {
+                for q in 0..3 {
+                    acc[q] -= tb[3 * q] * wj[0] + tb[3 * q + 1] * wj[1] + tb[3 * q + 2] * wj[2];
+                }
+            }
+            *o = acc;
+        });
+    }
 }
 
 impl JvpScratch {
@@ -235,7 +308,10 @@ impl System {
         self.force_jvp(&lp.x, w, &mut s.kw);
         self.mobility.apply(&lp.x, &s.kw, out)?;
         if let Some(k) = s.exact {
-            geometric_direct(&k, &lp.x, w, &lp.force, &mut s.ue);
+            match &s.blocks {
+                Some(b) if b.n == n => b.apply(w, &mut s.ue),
+                _ => geometric_direct(&k, &lp.x, w, &lp.force, &mut s.ue),
+            }
             let l = self.flow.gradient();
             for i in 0..n {
                 for q in 0..3 {

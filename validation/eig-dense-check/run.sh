@@ -17,6 +17,6 @@ cargo test --release --test eigs_dense -- --nocapture --test-threads 1 2>&1 | te
 {
   echo "| state | nodes | dim J_c | eigenvalues right of -0.05 (dense) | unstable (verdict) | unstable (dense, Re > 0) | rightmost | max rel. difference to dense | max true residual | shift-invert solves | Krylov-Schur s | dense s |"
   echo "|---|---|---|---|---|---|---|---|---|---|---|---|"
-  grep -h '^| ' "$R/small.txt" "$R/paper.txt"
+  grep -ho '| .*|$' "$R/small.txt" "$R/paper.txt"
 } > "$R/table.md"
 cat "$R/table.md"
