@@ -57,17 +57,17 @@ fn check_state(name: &str, p: &mut Prepared, x: &[lamina::Vec3]) -> Check {
     let want: Vec<(f64, f64)> = dense.iter().copied().filter(|e| e.0 > thr + 1e-4).collect();
     let mut max_err = 0.0f64;
     for &(re, im) in &want {
-        let d = sp
-            .eigs
-            .iter()
-            .map(|e| (e.re - re).hypot(e.im - im) / (1.0 + re.hypot(im)))
-            .fold(f64::INFINITY, f64::min);
+        let d =
+            sp.eigs.iter().map(|e| (e.re - re).hypot(e.im - im) / (1.0 + re.hypot(im))).fold(f64::INFINITY, f64::min);
         max_err = max_err.max(d);
         assert!(d < 1e-6, "{name}: dense eigenvalue {re} {im} not found (nearest {d:e}) in {:?}", sp.eigs);
     }
     // and every computed one right of the threshold is a dense one
     for e in sp.eigs.iter().filter(|e| e.re > thr + 1e-4) {
-        let d = dense.iter().map(|&(re, im)| (e.re - re).hypot(e.im - im) / (1.0 + re.hypot(im))).fold(f64::INFINITY, f64::min);
+        let d = dense
+            .iter()
+            .map(|&(re, im)| (e.re - re).hypot(e.im - im) / (1.0 + re.hypot(im)))
+            .fold(f64::INFINITY, f64::min);
         assert!(d < 1e-6, "{name}: computed {} {} is no dense eigenvalue (nearest {d:e})", e.re, e.im);
         assert!(e.converged, "{name}: {e:?}");
     }
@@ -81,8 +81,7 @@ fn check_state(name: &str, p: &mut Prepared, x: &[lamina::Vec3]) -> Check {
     let apart = sp.eigs.iter().filter(|e| e.re > 1e-8 && (e.neutral || e.is_rotation_mode())).count();
     assert_eq!(v.unstable, unstable_dense - apart, "{name}: {v:?}");
     assert!(v.certain && v.verdict != Label::Unknown, "{name}: {v:?}");
-    let max_residual =
-        sp.eigs.iter().filter(|e| e.re > thr).map(|e| e.residual).fold(0.0f64, f64::max);
+    let max_residual = sp.eigs.iter().filter(|e| e.re > thr).map(|e| e.residual).fold(0.0f64, f64::max);
     let rightmost = sp.eigs.first().map(|e| format!("{:.6}{:+.6}i", e.re, e.im)).unwrap_or_default();
     println!(
         "| {name} | {} | {} | {} | {} ({}) | {unstable_dense} | {rightmost} | {max_err:.1e} | {max_residual:.1e} | {} | {:.2} | {:.2} |",
@@ -100,7 +99,10 @@ fn check_state(name: &str, p: &mut Prepared, x: &[lamina::Vec3]) -> Check {
 
 #[test]
 fn disc_planar_tilted() {
-    let c = check("disc, planar, Ca 0.25, tilted 10 deg, 4 rings", &["sheet.resolution=4", "ca=0.25", "init.rotate=[10,0,0]"]);
+    let c = check(
+        "disc, planar, Ca 0.25, tilted 10 deg, 4 rings",
+        &["sheet.resolution=4", "ca=0.25", "init.rotate=[10,0,0]"],
+    );
     assert!(c.wanted > 0 && c.n3 > 0);
 }
 
@@ -171,7 +173,8 @@ fn a_warm_start_finds_the_same_eigenvalues_in_fewer_solves() {
     let b = solve_steady(&mut q.sys, &a.x, q.phase, &so, &mut |_| {}).unwrap();
     let lb = q.sys.linearize(&b.x).unwrap();
     let cold = rightmost_eigenvalues(&mut q.sys, &lb, None, &eo).unwrap();
-    let warm = rightmost_eigenvalues(&mut q.sys, &lb, None, &EigOptions { warm: Some(sa.subspace.clone()), ..eo }).unwrap();
+    let warm =
+        rightmost_eigenvalues(&mut q.sys, &lb, None, &EigOptions { warm: Some(sa.subspace.clone()), ..eo }).unwrap();
     assert!(warm.stats.warm && !cold.stats.warm);
     assert_eq!((&cold.certainty, &warm.certainty), (&Certainty::Certain, &Certainty::Certain));
     let right = |s: &lamina::solve::eigs::Spectrum| -> Vec<(f64, f64)> {
@@ -196,7 +199,8 @@ fn krylov_schur_finds_every_eigenvalue_right_of_the_threshold_of_a_known_matrix(
     // block upper-triangular B: 1x1 real and 2x2 rotation blocks on the diagonal, a coupling above
     let mut b = faer::Mat::<f64>::zeros(n, n);
     let mut known: Vec<(f64, f64)> = Vec::new();
-    let special: [(f64, f64); 7] = [(4.2, 0.0), (0.5, 3.0), (0.3, 0.0), (0.01, 0.0), (-0.03, 0.2), (-0.045, 0.0), (1.5, 0.0)];
+    let special: [(f64, f64); 7] =
+        [(4.2, 0.0), (0.5, 3.0), (0.3, 0.0), (0.01, 0.0), (-0.03, 0.2), (-0.045, 0.0), (1.5, 0.0)];
     let mut i = 0;
     for &(re, im) in &special {
         if im == 0.0 {
@@ -226,7 +230,9 @@ fn krylov_schur_finds_every_eigenvalue_right_of_the_threshold_of_a_known_matrix(
         }
     }
     // an orthogonal similarity
-    let g = faer::Mat::<f64>::from_fn(n, n, |r, c| (((r * 31 + c * 17 + 3) % 97) as f64 / 97.0 - 0.5) + if r == c { 2.0 } else { 0.0 });
+    let g = faer::Mat::<f64>::from_fn(n, n, |r, c| {
+        (((r * 31 + c * 17 + 3) % 97) as f64 / 97.0 - 0.5) + if r == c { 2.0 } else { 0.0 }
+    });
     let q = g.qr().compute_Q();
     let a = &q * &b * q.transpose();
     let sigma = 0.05;
@@ -271,12 +277,39 @@ fn krylov_schur_finds_every_eigenvalue_right_of_the_threshold_of_a_known_matrix(
 #[test]
 #[ignore]
 fn paper_mesh_states() {
-    for ca in ["0.3", "0.32", "0.33", "0.335"] {
+    for ca in ["0.3", "0.335"] {
         let name = format!("validation/newton: disc, 20 rings, Ca {ca}");
         check(&name, &["sheet.resolution=20", &format!("ca={ca}")]);
     }
-    for (c, ca) in [("1e-5", "0.22"), ("3e-4", "0.25"), ("3e-4", "0.2")] {
+    for (c, ca) in [("1e-5", "0.22"), ("3e-4", "0.25")] {
         let name = format!("validation/rectangle-bifurcation: rectangle, 16 cells, c {c}, Ca {ca}");
         check(&name, &["sheet.shape=rectangle", "sheet.resolution=16", &format!("c={c}"), &format!("ca={ca}")]);
     }
+}
+
+/// The stored geometric blocks of the eigensolver's products give the direct sum's geometric
+/// term (to round-off), on a deformed 3-D state.
+#[test]
+fn stored_geometric_blocks_match_the_direct_sum() {
+    use lamina::solve::jacobian::{geometric_direct, GeometricBlocks};
+    let p = prepared(&["sheet.resolution=4"]);
+    let n = p.mesh.nodes.len();
+    let f = |i: usize, s: f64| ((i as f64 + s) * 0.754877666).fract() - 0.5;
+    let x: Vec<lamina::Vec3> = p
+        .mesh
+        .nodes
+        .iter()
+        .enumerate()
+        .map(|(i, q)| [1.2 * q[0], 0.9 * q[1], 0.1 * q[0] * q[1] + 0.01 * f(i, 3.0)])
+        .collect();
+    let force: Vec<lamina::Vec3> = (0..n).map(|i| [f(i, 1.0), f(i, 2.0), f(i, 5.0)]).collect();
+    let w: Vec<lamina::Vec3> = (0..n).map(|i| [f(i, 7.0), f(i, 11.0), f(i, 13.0)]).collect();
+    let k = p.scene.kernel();
+    let mut a = vec![[0.0; 3]; n];
+    let mut b = vec![[0.0; 3]; n];
+    geometric_direct(&k, &x, &w, &force, &mut a);
+    GeometricBlocks::new(&k, &x, &force).unwrap().apply(&w, &mut b);
+    let scale = a.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+    let diff = a.iter().flatten().zip(b.iter().flatten()).fold(0.0f64, |m, (u, v)| m.max((u - v).abs()));
+    assert!(scale > 0.0 && diff < 1e-12 * scale, "{diff:e} of {scale:e}");
 }

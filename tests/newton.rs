@@ -456,12 +456,8 @@ fn eigenvectors_of_a_flat_state_are_in_or_out_of_plane() {
     assert!(r.converged);
     assert!(r.x.iter().all(|q| q[2].abs() < 1e-14));
     let lp = p.sys.linearize(&r.x).unwrap();
-    let eo = EigOptions {
-        count: 6,
-        m0: p.m0,
-        material_rotation: p.material_rotation_generator(&r.x),
-        ..Default::default()
-    };
+    let eo =
+        EigOptions { count: 6, m0: p.m0, material_rotation: p.material_rotation_generator(&r.x), ..Default::default() };
     let eigs = rightmost_eigenvalues(&mut p.sys, &lp, None, &eo).unwrap().eigs;
     // the disc's material rotation (rest state rotated under the deformed shape): neutral in
     // the continuum, near-neutral on the mesh; the eigenvalue nearest zero, in plane

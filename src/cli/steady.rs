@@ -41,8 +41,8 @@ use lamina::model::observables::Observables;
 use lamina::run::steady::{prepare, Folder};
 use lamina::scene::Scene;
 use lamina::solve::eigs::{rightmost_eigenvalues, EigOptions, Verdict};
-use lamina::Vec3;
 use lamina::solve::newton::{self, residual_floor, solve_steady, NewtonRecord, SteadyOptions};
+use lamina::Vec3;
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -275,8 +275,9 @@ pub fn main(a: Args) -> anyhow::Result<()> {
                     (to3(&e.vector), to3(&e.vector_im), vec![e.re; n])
                 })
                 .collect();
-            let names: Vec<[String; 3]> =
-                (0..k).map(|j| [format!("mode_{j}"), format!("mode_{j}_imag"), format!("mode_{j}_growth_rate")]).collect();
+            let names: Vec<[String; 3]> = (0..k)
+                .map(|j| [format!("mode_{j}"), format!("mode_{j}_imag"), format!("mode_{j}_growth_rate")])
+                .collect();
             let mut extra = Vec::new();
             for (j, (re, im, rate)) in fields.iter().enumerate() {
                 extra.push(lamina::io::vtk::Array::vec3(&names[j][0], re));

@@ -744,7 +744,8 @@ impl StateQuality {
 
     /// One line for people.
     pub fn describe(&self) -> String {
-        let mut s = format!("elements: min angle {:.1} deg, max angle {:.1} deg", self.min_angle_deg, self.max_angle_deg);
+        let mut s =
+            format!("elements: min angle {:.1} deg, max angle {:.1} deg", self.min_angle_deg, self.max_angle_deg);
         if self.is_clean() {
             s.push_str(", none folded or inverted");
         } else {

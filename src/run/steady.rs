@@ -396,7 +396,15 @@ impl Folder {
             v.iter_mut().for_each(|q| *q = [f64::NAN; 3]);
         }
         let stretch = p.sys.membrane.stretches(x);
-        Ok(crate::io::folder::write_vtp_with(&self.dir.join(name), x, &p.mesh.tris, &v, p.sys.force(), &stretch, extra)?)
+        Ok(crate::io::folder::write_vtp_with(
+            &self.dir.join(name),
+            x,
+            &p.mesh.tris,
+            &v,
+            p.sys.force(),
+            &stretch,
+            extra,
+        )?)
     }
 
     /// A finished checkpoint holding `x`, so that `init.from` can start from it.

@@ -634,7 +634,9 @@ pub fn krylov_schur(
         Certainty::LowerBound { reason: format!("more than {} eigenvalues right of {t} (max_wanted)", ks.max_wanted) }
     } else if !sel.iter().filter(|&&i| ritz[i].wanted).all(|&i| conv(i)) {
         let u = sel.iter().filter(|&&i| ritz[i].wanted && !conv(i)).count();
-        Certainty::LowerBound { reason: format!("{u} Ritz value(s) right of {t} unconverged after {restarts} restarts") }
+        Certainty::LowerBound {
+            reason: format!("{u} Ritz value(s) right of {t} unconverged after {restarts} restarts"),
+        }
     } else if (no < ks.guard.min(others) && !invariant) || !sel.iter().all(|&i| conv(i)) {
         Certainty::LowerBound {
             reason: format!("the {} eigenvalues nearest the shift left of {t} did not all converge", ks.guard),
@@ -1132,7 +1134,11 @@ pub fn dense_eigenvalues(sys: &mut System, lp: &LinPoint) -> Result<Vec<(f64, f6
     let n = lp.x.len();
     let n3 = 3 * n;
     let mut s = match sys.mobility.direct_kernel(n) {
-        Some(k) => JvpScratch::exact(k),
+        Some(k) => {
+            let mut s = JvpScratch::exact(k);
+            s.blocks = super::jacobian::GeometricBlocks::new(&k, &lp.x, &lp.force).map(std::sync::Arc::new);
+            s
+        }
         None => JvpScratch::central(),
     };
     let mut m = faer::Mat::<f64>::zeros(n3, n3);
@@ -1188,7 +1194,11 @@ mod tests {
         assert!(v.stable && v.unstable == 0 && v.verdict == Label::Stable, "{v:?}");
         let r = v.rotation_mode.as_ref().unwrap();
         assert_eq!((r.index, r.re), (0, 5.7e-3));
-        assert!(v.describe().starts_with("stable [certain: test]; material-rotation mode +5.700e-3"), "{}", v.describe());
+        assert!(
+            v.describe().starts_with("stable [certain: test]; material-rotation mode +5.700e-3"),
+            "{}",
+            v.describe()
+        );
         // a buckling pair and an in-plane shape mode count; a neutral mode does not
         let e = [
             eig(0.2, 0.1, 0.9, 0.0, false),

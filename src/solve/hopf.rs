@@ -188,7 +188,9 @@ mod tests {
                 m[(k, k + 1)] = 0.2;
             }
         }
-        let g = faer::Mat::<f64>::from_fn(n, n, |r, c| (((r * 31 + c * 17 + 3) % 97) as f64 / 97.0 - 0.5) + if r == c { 2.0 } else { 0.0 });
+        let g = faer::Mat::<f64>::from_fn(n, n, |r, c| {
+            (((r * 31 + c * 17 + 3) % 97) as f64 / 97.0 - 0.5) + if r == c { 2.0 } else { 0.0 }
+        });
         let q = g.qr().compute_Q();
         let jac = &q * &m * q.transpose();
         let sigma = 0.05;
