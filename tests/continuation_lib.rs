@@ -91,11 +91,11 @@ impl SteadyProblem for Analytic {
     fn preconditioner(&mut self, _lin: &Vec<f64>, _kept: Option<NoPc>) -> Result<NoPc, SimError> {
         Ok(NoPc)
     }
-    fn stability(&mut self, x: &[f64], count: usize) -> Result<(Vec<Eig>, usize), SimError> {
+    fn stability(&mut self, x: &[f64], count: usize) -> Result<(Vec<Eig>, Option<usize>), SimError> {
         let mut e = eig2((self.j)(x, self.p, self.q));
         e.truncate(count);
         let u = e.iter().filter(|v| v.re > 0.0).count();
-        Ok((e, u))
+        Ok((e, Some(u)))
     }
     fn applications(&self) -> usize {
         self.evals

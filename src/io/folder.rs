@@ -380,6 +380,19 @@ pub fn write_frame(
     v: &[Vec3],
     format: VtkFormat,
 ) -> Result<(), FolderError> {
+    write_frame_with(path, sys, x, v, format, Vec::new())
+}
+
+/// [`write_frame`] with more point arrays after the standard ones (e.g. the eigenvectors of
+/// `lamina steady --modes`).
+pub fn write_frame_with(
+    path: &Path,
+    sys: &crate::model::system::System,
+    x: &[Vec3],
+    v: &[Vec3],
+    format: VtkFormat,
+    extra: Vec<Array<'_>>,
+) -> Result<(), FolderError> {
     let tris = sys.membrane.tris();
     let stretch = sys.membrane.stretches(x);
     let fields =
@@ -390,7 +403,8 @@ pub fn write_frame(
     let pd = PolyData {
         points: x,
         tris,
-        point_data: vec![
+        point_data: {
+            let mut pd = vec![
             Array::vec3("velocity", v),
             Array::vec3("force", sys.force()),
             Array::vec3("normal", &fields.normal),
@@ -398,7 +412,10 @@ pub fn write_frame(
             Array::scalar("bending_energy_density", &fields.bending_energy_density),
             Array::scalar("tension1", &fields.tension1),
             Array::scalar("tension2", &fields.tension2),
-        ],
+            ];
+            pd.extend(extra);
+            pd
+        },
         cell_data: vec![
             Array::scalar("stretch1", &s1),
             Array::scalar("stretch2", &s2),
