@@ -112,7 +112,8 @@ fn panic_message(p: Box<dyn std::any::Any + Send>) -> PyErr {
 /// Run `f` without the GIL, on `threads`' pool, panics caught. With `long`, on a helper thread
 /// while this one checks for Ctrl-C every [`POLL`]: on one, `stop` (if any) is set to
 /// [`SIGINT`] so that a solver ends at its next check, and once `f` has returned the
-/// `KeyboardInterrupt` is raised (what `f` computed is dropped; a run folder keeps it).
+/// `KeyboardInterrupt` is raised (what `f` computed is dropped; a run folder keeps it) -- with
+/// `stop`, the caller raises it, having seen the flag.
 fn compute<T: Send>(
     py: Python<'_>,
     threads: Option<usize>,
@@ -160,7 +161,11 @@ fn compute<T: Send>(
         })
     });
     if let Some(e) = interrupt {
-        return Err(e);
+        // a solver that was told to stop reports it itself (with how to go on)
+        let told = stop.is_some() && e.is_instance_of::<PyKeyboardInterrupt>(py);
+        if !told {
+            return Err(e);
+        }
     }
     res.map_err(panic_message)
 }

@@ -1,0 +1,138 @@
+"""The GIL is released during long calls, Ctrl-C raises KeyboardInterrupt, panics become errors."""
+
+import os
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import lamina
+from lamina import _lamina
+
+
+def long_args(n=12000):
+    r = np.random.default_rng(2)
+    return r.uniform(-1, 1, (n, 3)), r.standard_normal((n, 3))
+
+
+def test_gil_released_during_evaluate():
+    """A second Python thread keeps running while evaluate computes: it ticks throughout."""
+    x, f = long_args()
+    ticks = []
+    done = threading.Event()
+    span = {}
+
+    def work():
+        span["t0"] = time.perf_counter()
+        lamina.evaluate(x, f, kappa=10.0, backend="direct", threads=1)
+        span["t1"] = time.perf_counter()
+        done.set()
+
+    th = threading.Thread(target=work)
+    th.start()
+    while not done.is_set():
+        ticks.append(time.perf_counter())
+        time.sleep(0.001)
+    th.join()
+    t0, t1 = span["t0"], span["t1"]
+    assert t1 - t0 > 0.05, "the call was too short to tell"
+    inside = [t for t in ticks if t0 + 0.2 * (t1 - t0) < t < t0 + 0.8 * (t1 - t0)]
+    # with the GIL held, this thread could not tick at all in the middle of the call
+    assert len(inside) >= 10, (len(inside), t1 - t0)
+
+
+def test_gil_released_during_operator_apply_and_steady():
+    x, f = long_args(8000)
+    op = lamina.Operator(x, kappa=10.0, backend="direct", threads=1)
+    scene = lamina.Scene().set("sheet.resolution", 6)
+    for call in [lambda: op.apply(np.stack([f, f])), lambda: lamina.steady(scene, eigs=0, threads=1)]:
+        count = [0]
+        done = threading.Event()
+        span = {}
+
+        def work():
+            span["t0"] = time.perf_counter()
+            call()
+            span["t1"] = time.perf_counter()
+            done.set()
+
+        th = threading.Thread(target=work)
+        th.start()
+        stamps = []
+        while not done.is_set():
+            count[0] += 1
+            stamps.append(time.perf_counter())
+            time.sleep(0.001)
+        th.join()
+        t0, t1 = span["t0"], span["t1"]
+        mid = [t for t in stamps if t0 + 0.2 * (t1 - t0) < t < t0 + 0.8 * (t1 - t0)]
+        assert len(mid) >= 5, (len(mid), t1 - t0)
+
+
+def interrupt_after(seconds):
+    t = threading.Timer(seconds, lambda: os.kill(os.getpid(), signal.SIGINT))
+    t.start()
+    return t
+
+
+@pytest.mark.skipif(threading.current_thread() is not threading.main_thread(), reason="signals need the main thread")
+def test_ctrl_c_interrupts_evaluate():
+    x, f = long_args(16000)
+    t = interrupt_after(0.1)
+    start = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        lamina.evaluate(x, f, kappa=10.0, backend="direct", threads=1)
+    t.join()
+    assert time.perf_counter() - start > 0.1
+
+
+@pytest.mark.skipif(threading.current_thread() is not threading.main_thread(), reason="signals need the main thread")
+def test_ctrl_c_stops_steady_early():
+    """Newton stops at its next step: much sooner than the whole solve."""
+    scene = lamina.Scene().set("sheet.resolution", 8)
+    start = time.perf_counter()
+    full = lamina.steady(scene, eigs=0, threads=1)
+    t_full = time.perf_counter() - start
+    assert full.converged and full.newton_steps >= 3
+    t = interrupt_after(0.15 * t_full)
+    start = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        lamina.steady(scene, eigs=0, threads=1)
+    t.join()
+    assert time.perf_counter() - start < 0.8 * t_full
+
+
+@pytest.mark.skipif(threading.current_thread() is not threading.main_thread(), reason="signals need the main thread")
+def test_ctrl_c_leaves_run_resumable(tmp_path):
+    scene = lamina.Scene().set("sheet.resolution", 6).set("stop.t_max", 2.0).set("output.checkpoint_every", 0.05)
+    out = tmp_path / "run"
+    start = time.perf_counter()
+    full = lamina.run(scene, out=tmp_path / "full")
+    t_full = time.perf_counter() - start
+    t = interrupt_after(0.3 * t_full)
+    with pytest.raises(KeyboardInterrupt, match="resume=True"):
+        lamina.run(scene, out=out)
+    t.join()
+    import json
+
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["status"] == "interrupted"
+    resumed = lamina.run(scene, out=out, resume=True)
+    assert resumed.outcome == full.outcome
+    assert np.array_equal(resumed.x, full.x)
+
+
+@pytest.mark.parametrize("long", [False, True])
+def test_panic_becomes_runtime_error(long):
+    with pytest.raises(RuntimeError, match="internal error in lamina.*deliberate test panic"):
+        _lamina._panic_for_test(long)
+    # and the module still works afterwards
+    assert lamina.evaluate(np.zeros((1, 3)), np.ones((1, 3)), kappa=1.0).shape == (1, 3)
+
+
+def test_output_owns_rust_buffer_no_copy():
+    """The result is a view of the Rust buffer handed to numpy (base object), not a copy."""
+    u = lamina.evaluate(np.zeros((4, 3)), np.ones((4, 3)), kappa=1.0)
+    assert u.flags["C_CONTIGUOUS"] and u.flags["WRITEABLE"] and u.base is not None
