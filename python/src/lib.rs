@@ -141,19 +141,14 @@ fn compute<T: Send>(
                 r
             });
             let mut interrupt: Option<PyErr> = None;
-            loop {
-                match rx.recv_timeout(POLL) {
-                    Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
-                        if interrupt.is_none() {
-                            if let Err(e) = Python::attach(|py| py.check_signals()) {
-                                if let Some(s) = stop {
-                                    s.store(SIGINT, SeqCst);
-                                }
-                                interrupt = Some(e);
-                            }
+            while let Err(std::sync::mpsc::RecvTimeoutError::Timeout) = rx.recv_timeout(POLL) {
+                if interrupt.is_none() {
+                    if let Err(e) = Python::attach(|py| py.check_signals()) {
+                        if let Some(s) = stop {
+                            s.store(SIGINT, SeqCst);
                         }
+                        interrupt = Some(e);
                     }
-                    _ => break,
                 }
             }
             let res = h.join().unwrap_or_else(Err);
