@@ -100,7 +100,7 @@ def evaluate(
     (M, 3) float64 array
         The velocities (M = N without ``targets``).
     """
-    u, _ = _lamina.evaluate(points, forces, kernel, kappa, alpha, targets, backend, tol, threads)
+    u, _, _ = _lamina.evaluate(points, forces, kernel, kappa, alpha, targets, backend, tol, threads)
     return u
 
 

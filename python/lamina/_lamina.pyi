@@ -25,8 +25,9 @@ def evaluate(
     backend: str,
     tol: float,
     threads: Optional[int],
-) -> Tuple[npt.NDArray[np.float64], str]:
-    """Velocities (M, 3) and the backend used ("direct" or "fmm")."""
+) -> Tuple[npt.NDArray[np.float64], str, float]:
+    """Velocities (M, 3), the backend used ("direct" or "fmm") and the seconds spent in the
+    library (mobility set-up and application; the binding's overhead is the rest)."""
 
 def set_fmm_cache(path: Optional[PathLike]) -> None:
     """Set the FMM's on-disk operator cache folder (None: no cache). The default at import:
@@ -77,6 +78,8 @@ class _Operator:
     def apply(self, forces: ArrayLike) -> npt.NDArray[np.float64]:
         """(N, 3) -> (M, 3); (k, N, 3) -> (k, M, 3)."""
     def stats(self) -> Optional[Dict[str, Any]]: ...
+    @property
+    def last_seconds(self) -> float: ...
     @property
     def n_sources(self) -> int: ...
     @property

@@ -363,7 +363,7 @@ fn evaluate<'py>(
     backend: &str,
     tol: f64,
     threads: Option<usize>,
-) -> PyResult<(Bound<'py, PyAny>, String)> {
+) -> PyResult<(Bound<'py, PyAny>, String, f64)> {
     let (k, brinkman_needs_kappa) = kernel_args(kernel, kappa, alpha, backend, tol, targets.is_some())?;
     let pa = f64_array(points, "points")?;
     let fa = f64_array(forces, "forces")?;
@@ -401,7 +401,8 @@ fn evaluate<'py>(
     };
     let long = m.saturating_mul(x.len()) >= LONG_PAIRS;
     let (spec, tol) = (k.spec, k.tol);
-    let out = compute(py, threads, long, None, move || -> Result<Vec<f64>, MobilityError> {
+    let (out, secs) = compute(py, threads, long, None, move || -> Result<(Vec<f64>, f64), MobilityError> {
+        let t0 = std::time::Instant::now();
         let mut mobility = build_mobility(spec, backend, tol)?;
         let op = match t {
             None => MobBound::new(mobility.as_mut(), x)?,
@@ -409,10 +410,13 @@ fn evaluate<'py>(
         };
         let mut v = vec![0.0; 3 * m];
         op.apply(f, v.as_chunks_mut::<3>().0)?;
-        Ok(v)
+        // the FMM's tree and operators are freed inside the timed span (library work)
+        drop(op);
+        drop(mobility);
+        Ok((v, t0.elapsed().as_secs_f64()))
     })?
     .map_err(mobility_err)?;
-    Ok((to_numpy(py, out, &[m, 3])?, format!("{backend:?}").to_lowercase()))
+    Ok((to_numpy(py, out, &[m, 3])?, format!("{backend:?}").to_lowercase(), secs))
 }
 
 struct OpState {
@@ -429,6 +433,8 @@ struct Operator {
     n_targets: usize,
     describe: String,
     threads: Option<usize>,
+    /// Seconds inside the library of the last `apply` (the binding's overhead is the rest).
+    last_seconds: Mutex<f64>,
 }
 
 #[pymethods]
@@ -475,6 +481,7 @@ impl Operator {
             n_targets,
             describe,
             threads,
+            last_seconds: Mutex::new(0.0),
         })
     }
 
@@ -491,8 +498,9 @@ impl Operator {
         let m = self.n_targets;
         let long = k.saturating_mul(m).saturating_mul(n) >= LONG_PAIRS;
         let state = &self.state;
-        let out = compute(py, self.threads, long, None, move || -> Result<Vec<f64>, MobilityError> {
+        let (out, secs) = compute(py, self.threads, long, None, move || -> Result<(Vec<f64>, f64), MobilityError> {
             let mut st = state.lock().unwrap_or_else(|e| e.into_inner());
+            let t0 = std::time::Instant::now();
             let OpState { mobility, x, targets } = &mut *st;
             let op = match targets {
                 None => MobBound::new(mobility.as_mut(), x)?,
@@ -509,9 +517,10 @@ impl Operator {
                 let mut os: Vec<&mut [Vec3]> = outs.chunks_mut(m).collect();
                 op.apply_many(&fs, &mut os)?;
             }
-            Ok(v)
+            Ok((v, t0.elapsed().as_secs_f64()))
         })?
         .map_err(mobility_err)?;
+        *self.last_seconds.lock().unwrap_or_else(|e| e.into_inner()) = secs;
         let out_shape = if shape.len() == 3 { vec![k, m, 3] } else { vec![m, 3] };
         to_numpy(py, out, &out_shape)
     }
@@ -523,6 +532,12 @@ impl Operator {
             Some(s) if s.n_sources > 0 => Ok(Some(stats_dict(py, &s)?)),
             _ => Ok(None),
         }
+    }
+
+    /// Seconds the last `apply` spent in the library (binding, GIL and conversions excluded).
+    #[getter]
+    fn last_seconds(&self) -> f64 {
+        *self.last_seconds.lock().unwrap_or_else(|e| e.into_inner())
     }
 
     #[getter]
