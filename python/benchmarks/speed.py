@@ -87,27 +87,25 @@ def main():
     xs, fs1 = x[:100].copy(), f[:100].copy()
     for _ in range(100):
         _lamina.evaluate(xs, fs1, "regularized", kappa, None, None, "direct", 1e-6, None)
-    walls, inners = [], []
-    for _ in range(a.small_calls):
+    raw_over, raw_wall, pub_wall, op_over, op_wall, inners = [], [], [], [], [], []
+    ops = lamina.Operator(xs, kappa=kappa, backend="direct")
+    for _ in range(a.small_calls):  # interleaved, so that the machine's load hits all three alike
         t0 = time.perf_counter()
         _, _, inner = _lamina.evaluate(xs, fs1, "regularized", kappa, None, None, "direct", 1e-6, None)
-        walls.append(time.perf_counter() - t0)
+        w = time.perf_counter() - t0
+        raw_wall.append(w)
+        raw_over.append(w - inner)
         inners.append(inner)
-    small_eval = (statistics.median(walls), statistics.median(inners))
-    walls = []
-    for _ in range(a.small_calls):
         t0 = time.perf_counter()
         lamina.evaluate(xs, fs1, kappa=kappa, backend="direct")
-        walls.append(time.perf_counter() - t0)
-    small_public = statistics.median(walls)
-    ops = lamina.Operator(xs, kappa=kappa, backend="direct")
-    walls, inners = [], []
-    for _ in range(a.small_calls):
+        pub_wall.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
         ops.apply(fs1)
-        walls.append(time.perf_counter() - t0)
-        inners.append(ops._op.last_seconds)
-    small_op = (statistics.median(walls), statistics.median(inners))
+        w = time.perf_counter() - t0
+        op_wall.append(w)
+        op_over.append(w - ops._op.last_seconds)
+    med = statistics.median
+    wrapper = med(pub_wall) - med(raw_wall)
 
     print()
     print("| call | wall (s) | in the library (s) | binding overhead |")
@@ -116,11 +114,11 @@ def main():
         print(f"| {name} | {w:.3f} | {inner:.3f} | {(w - inner) / inner * 100:.2f} % ({(w - inner) * 1e3:.2f} ms) |")
     print(f"| FMM's own total of the repeated apply (`op.stats['t_total']`) | | {t_fmm:.3f} | |")
     print()
-    print("| 100 points, direct sum (median of %d calls) | wall (us) | in the library (us) | overhead (us) |" % a.small_calls)
-    print("|---|---|---|---|")
-    print(f"| `_lamina.evaluate` | {small_eval[0]*1e6:.1f} | {small_eval[1]*1e6:.1f} | {(small_eval[0]-small_eval[1])*1e6:.1f} |")
-    print(f"| `lamina.evaluate` (the Python wrapper too; library time of the line above) | {small_public*1e6:.1f} | {small_eval[1]*1e6:.1f} | {(small_public-small_eval[1])*1e6:.1f} |")
-    print(f"| `Operator.apply` | {small_op[0]*1e6:.1f} | {small_op[1]*1e6:.1f} | {(small_op[0]-small_op[1])*1e6:.1f} |")
+    print("| 100 points, direct sum (medians of %d interleaved calls) | wall (us) | binding overhead (us) |" % a.small_calls)
+    print("|---|---|---|")
+    print(f"| `_lamina.evaluate` (the extension; library time {med(inners)*1e6:.1f} us) | {med(raw_wall)*1e6:.1f} | {med(raw_over)*1e6:.1f} |")
+    print(f"| `lamina.evaluate` (plus the Python wrapper: {wrapper*1e6:.1f} us) | {med(pub_wall)*1e6:.1f} | {(med(raw_over)+wrapper)*1e6:.1f} |")
+    print(f"| `Operator.apply` | {med(op_wall)*1e6:.1f} | {med(op_over)*1e6:.1f} |")
 
     if a.cli:
         d = tempfile.mkdtemp(prefix="lamina-bench-")
