@@ -47,6 +47,8 @@ __all__ = [
     "SteadyState",
     "run",
     "RunResult",
+    "follow",
+    "BranchSet",
     "set_fmm_cache",
     "fmm_cache",
 ]
@@ -440,3 +442,98 @@ def run(
     if d["out"] is not None:
         d["out"] = os.fspath(d["out"])
     return RunResult(**d)
+
+
+@dataclass(frozen=True)
+class BranchSet:
+    """Branches of steady states (:func:`follow`), one entry per accepted point, in order.
+
+    Attributes
+    ----------
+    param_name : str
+        The parameter followed (``ca``, ``c``, ``kb`` or ``hydro.alpha``).
+    param, l : (P,) float64 arrays
+        The parameter and the extent along the extension axis at each point.
+    unstable : (P,) int64 array
+        The unstable count of the stability verdict (-1 where not computed: ``eigs=0``).
+    fold, branch_point : (P,) bool arrays
+        The point is a located fold / branch point.
+    branch : (P,) int64 array
+        The branch it lies on (0: the first; 1, 2, ...: switched onto at branch points).
+    residual, ds : (P,) float64 arrays; newton, gmres : (P,) int64 arrays
+        The corrector's work per point.
+    eigenvalues : (P, eigs) complex array
+        The rightmost eigenvalues per point (NaN where fewer were computed).
+    folds, branch_points : list of dict
+        The special points: param, l, kind, bracket, branch, eigenvalue, switched_to.
+    messages : list of str
+        Why each branch ended.
+    states : (P, N, 3) float64 array or None
+        The node positions at each point, with ``states=True``.
+    """
+
+    param_name: str
+    param: np.ndarray
+    l: np.ndarray  # noqa: E741
+    unstable: np.ndarray
+    fold: np.ndarray
+    branch_point: np.ndarray
+    branch: np.ndarray
+    residual: np.ndarray
+    ds: np.ndarray
+    newton: np.ndarray
+    gmres: np.ndarray
+    eigenvalues: np.ndarray
+    folds: List[Dict[str, Any]]
+    branch_points: List[Dict[str, Any]]
+    messages: List[str]
+    branches: int
+    mobility_applications: int
+    states: Optional[np.ndarray]
+
+
+def follow(
+    scene: Optional[Scene] = None,
+    param: str = "ca",
+    *,
+    start: Optional[float] = None,
+    stop: float,
+    ds: float = 0.02,
+    ds_max: float = 0.3,
+    max_points: int = 200,
+    eigs: int = 3,
+    branches: Optional[int] = None,
+    states: bool = False,
+    threads: Optional[int] = None,
+) -> BranchSet:
+    """Follow a branch of steady states in a parameter (``lamina continue``), without files.
+
+    Pseudo-arclength continuation from the steady state at ``param = start`` (default: the
+    scene's value) towards ``stop``, through folds (located to 1e-7 in the parameter), with the
+    stability (``eigs`` rightmost eigenvalues) per point; with ``eigs > 0`` branch points are
+    located and up to ``branches`` branches followed (default 2, or 1 with ``eigs=0``).
+
+    Parameters
+    ----------
+    scene : Scene, optional
+        Default: the built-in scene.
+    param : {"ca", "c", "kb", "hydro.alpha"}
+    start, stop : float
+        The parameter range (``ca > 0``, ``c >= 0``, ``kb >= 0``, ``hydro.alpha > 0``).
+    ds, ds_max : float
+        First and largest arclength step (``1e-6 <= ds <= ds_max``).
+    max_points : int
+        Points per branch, at most.
+    states : bool
+        Keep every point's node positions (``BranchSet.states``).
+    threads : int, optional
+        Threads of this call (default: all cores).
+    """
+    for name, v in [("eigs", eigs), ("max_points", max_points)]:
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
+    d = _lamina.follow(_scene(scene), param, start, stop, ds, ds_max, max_points, eigs, branches, states, threads)
+    d["eigenvalues"] = np.asarray(d.pop("eig_re")) + 1j * np.asarray(d.pop("eig_im"))
+    d["fold"] = np.asarray(d["fold"], dtype=bool)
+    d["branch_point"] = np.asarray(d["branch_point"], dtype=bool)
+    return BranchSet(**d)

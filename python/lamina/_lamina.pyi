@@ -60,6 +60,21 @@ def run(
 ) -> Dict[str, Any]:
     """The fields of lamina.RunResult."""
 
+def follow(
+    scene: _Scene,
+    param: str,
+    start: Optional[float],
+    stop: float,
+    ds: float,
+    ds_max: float,
+    max_points: int,
+    eigs: int,
+    branches: Optional[int],
+    states: bool,
+    threads: Optional[int],
+) -> Dict[str, Any]:
+    """The fields of lamina.BranchSet (eigenvalues as eig_re, eig_im (P, eigs) arrays)."""
+
 def _panic_for_test(long: bool) -> None:
     """Panics inside a computation (tests the panic guard: raises RuntimeError)."""
 

@@ -411,7 +411,6 @@ fn evaluate<'py>(
         let mut v = vec![0.0; 3 * m];
         op.apply(f, v.as_chunks_mut::<3>().0)?;
         // the FMM's tree and operators are freed inside the timed span (library work)
-        drop(op);
         drop(mobility);
         Ok((v, t0.elapsed().as_secs_f64()))
     })?
@@ -1041,6 +1040,263 @@ fn steady<'py>(
     Ok(d)
 }
 
+/// The continuation's observer of the binding: records each point's extent `l` (and its state
+/// when asked) and stops the continuation when Ctrl-C set the flag.
+struct FollowObserver {
+    interrupt: Arc<AtomicUsize>,
+    keep_states: bool,
+    l: Vec<f64>,
+    states: Vec<Vec<f64>>,
+}
+
+impl lamina::solve::continuation::Observer<lamina::run::problem::SheetProblem> for FollowObserver {
+    fn point(
+        &mut self,
+        problem: &mut lamina::run::problem::SheetProblem,
+        pt: &lamina::solve::continuation::Point,
+        _kind: lamina::solve::continuation::PointKind,
+    ) -> Result<(), lamina::solve::continuation::ObserverError> {
+        use lamina::solve::problem::SteadyProblem;
+        self.l.push(problem.size(&pt.state.x));
+        if self.keep_states {
+            self.states.push(pt.state.x.clone());
+        }
+        Ok(())
+    }
+    fn stop(&self) -> bool {
+        self.interrupt.load(SeqCst) != 0
+    }
+}
+
+/// The options of `follow`, checked as `lamina continue` checks its flags.
+struct FollowArgs {
+    axis: lamina::ParamAxis,
+    param: String,
+    from: f64,
+    to: f64,
+    ds: f64,
+    ds_max: f64,
+    max_points: usize,
+    eigs: usize,
+    branches: usize,
+}
+
+/// `lamina continue`'s step checks (`cli::cont::check_steps`).
+fn check_steps(ds: f64, ds_max: f64, ds_min: f64, reach: f64) -> Result<(), String> {
+    for (name, v) in [("ds", ds), ("ds_max", ds_max)] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(format!("{name} {v}: must be a finite positive number (an arclength step)"));
+        }
+    }
+    if ds < ds_min {
+        return Err(format!("ds {ds:e}: below the smallest step the corrector halves down to ({ds_min:e})"));
+    }
+    if ds > ds_max {
+        return Err(format!("ds {ds} ds_max {ds_max}: need ds <= ds_max (raise ds_max, or lower ds)"));
+    }
+    if ds_max > reach {
+        return Err(format!(
+            "ds_max {ds_max:e}: longer than the whole branch can be ({reach:.4}: the larger of |stop - start| and the \
+             RMS displacement stop.max_stretch * l_rest); use at most that"
+        ));
+    }
+    Ok(())
+}
+
+struct FollowOut {
+    set: lamina::solve::continuation::BranchSet,
+    failure: Option<String>,
+    obs: FollowObserver,
+    n_nodes: usize,
+}
+
+/// `lamina continue` without its files: the same scene (`param=start` set as `--set`), first
+/// steady state, options and `follow_branches` call as `src/cli/cont.rs`.
+/// Errors: `Err(Ok(m))` bad options (`ValueError`), `Err(Err(m))` a failure (`RuntimeError`).
+fn follow_core(scene: Scene, a: &FollowArgs, obs: FollowObserver) -> Result<FollowOut, Result<String, String>> {
+    use lamina::run::problem::SheetProblem;
+    use lamina::solve::continuation::{follow_branches, ContOptions, Start, State};
+    use lamina::solve::newton::{self, residual_floor, solve_steady, SteadyOptions};
+    let e = |e: &dyn std::error::Error| Err(chain(e));
+    let mut p = lamina::run::steady::prepare(scene).map_err(|x| Ok(chain(&x)))?;
+    let (l_rest, max_stretch) = (p.l_rest, p.scene.stop.max_stretch);
+    check_steps(a.ds, a.ds_max, ContOptions::default().ds_min, (a.to - a.from).abs().max(max_stretch * l_rest))
+        .map_err(Ok)?;
+    let floor = residual_floor(p.sys.mobility.tolerance(p.mesh.nodes.len()));
+    let so = SteadyOptions {
+        tol: newton::TOL.max(floor),
+        l_rest: p.l_rest,
+        axis: p.axis,
+        m0: p.m0,
+        max_stretch: p.scene.stop.max_stretch,
+        dt0: p.default_dt0(),
+        coarse: p.coarse.clone(),
+        interrupt: Some(obs.interrupt.clone()),
+        ..Default::default()
+    };
+    let x0 = p.x0.clone();
+    let phase = p.phase;
+    let r = solve_steady(&mut p.sys, &x0, phase, &so, &mut |_| {}).map_err(|x| e(&x))?;
+    if !r.converged {
+        if obs.interrupt.load(SeqCst) != 0 {
+            return Ok(FollowOut { set: Default::default(), failure: None, obs, n_nodes: 0 });
+        }
+        return Err(Err(format!("no steady state at {} = {} to start from: {}", a.param, a.from, r.reason)));
+    }
+    let start = Start::Steady {
+        state: State { x: SheetProblem::flat(&r.x), lam: r.lambda, p: a.from },
+        residual: r.residual,
+        newton: r.history.len(),
+        gmres: r.gmres_iterations,
+    };
+    let opts = ContOptions {
+        from: a.from,
+        to: a.to,
+        ds: a.ds,
+        ds_max: a.ds_max,
+        max_points: a.max_points,
+        eigs: a.eigs,
+        max_size: max_stretch * l_rest,
+        branches: a.branches,
+        tol: ContOptions::default().tol.max(floor),
+        ..Default::default()
+    };
+    let n_nodes = p.mesh.nodes.len();
+    let mut problem = SheetProblem::new(p, a.axis).map_err(|x| e(&x))?;
+    let mut obs = obs;
+    let (set, failure) = match follow_branches(&mut problem, start, &opts, &mut obs) {
+        Ok(set) => (set, None),
+        Err(err) => (*err.partial, Some(chain(&err.error))),
+    };
+    Ok(FollowOut { set, failure, obs, n_nodes })
+}
+
+fn special_dict<'py>(py: Python<'py>, s: &lamina::solve::continuation::Special) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("param", s.param)?;
+    d.set_item("l", s.l)?;
+    d.set_item("kind", s.kind.clone())?;
+    d.set_item("bracket", (s.bracket[0], s.bracket[1]))?;
+    d.set_item("branch", s.branch)?;
+    d.set_item("eigenvalue", s.eigenvalue)?;
+    d.set_item("switched_to", s.switched_to)?;
+    Ok(d)
+}
+
+/// `lamina.follow`: see python/lamina/__init__.py.
+#[pyfunction]
+#[pyo3(signature = (scene, param, start, stop, ds, ds_max, max_points, eigs, branches, states, threads))]
+#[allow(clippy::too_many_arguments)]
+fn follow<'py>(
+    py: Python<'py>,
+    scene: &PyScene,
+    param: &str,
+    start: Option<f64>,
+    stop: f64,
+    ds: f64,
+    ds_max: f64,
+    max_points: usize,
+    eigs: usize,
+    branches: Option<usize>,
+    states: bool,
+    threads: Option<usize>,
+) -> PyResult<Bound<'py, PyDict>> {
+    use lamina::run::steady::{check_param, get_param};
+    let axis: lamina::ParamAxis = param.parse().map_err(|e: lamina::run::steady::ParamError| value_err(chain(&e)))?;
+    let from = start.unwrap_or_else(|| get_param(&scene.scene, axis));
+    if !(from.is_finite() && stop.is_finite() && from != stop) {
+        return Err(value_err(format!("start {from} stop {stop}: need two different finite values")));
+    }
+    check_param(&scene.scene, axis, from).map_err(|e| value_err(format!("start {from}: {}", chain(&e))))?;
+    check_param(&scene.scene, axis, stop).map_err(|e| value_err(format!("stop {stop}: {}", chain(&e))))?;
+    check_steps(ds, ds_max, lamina::solve::continuation::ContOptions::default().ds_min, f64::INFINITY)
+        .map_err(value_err)?;
+    if max_points == 0 {
+        return Err(value_err("max_points must be at least 1"));
+    }
+    let branches = match branches {
+        Some(0) => return Err(value_err("branches=0: need at least 1 (the first branch)")),
+        Some(b) if b > 1 && eigs == 0 => {
+            return Err(value_err(format!(
+                "branches={b} with eigs=0: branch points are found by eigenvalues crossing zero, so switching needs \
+                 them: give eigs > 0, or branches=1"
+            )))
+        }
+        Some(b) => b,
+        None if eigs == 0 => 1,
+        None => 2,
+    };
+    let mut sets = scene.sets.clone();
+    sets.push(format!("{param}={from}"));
+    let sc = build_scene(&scene.base, &sets).map_err(scene_err)?;
+    let a = FollowArgs { axis, param: param.to_string(), from, to: stop, ds, ds_max, max_points, eigs, branches };
+    let flag = Arc::new(AtomicUsize::new(0));
+    let obs = FollowObserver { interrupt: flag.clone(), keep_states: states, l: Vec::new(), states: Vec::new() };
+    let r = compute(py, threads, true, Some(&flag), move || follow_core(sc, &a, obs))?.map_err(|m| match m {
+        Ok(bad) => value_err(bad),
+        Err(failure) => PyRuntimeError::new_err(failure),
+    })?;
+    if flag.load(SeqCst) != 0 {
+        return Err(PyKeyboardInterrupt::new_err(format!(
+            "lamina.follow interrupted after {} points",
+            r.set.points.len()
+        )));
+    }
+    if let Some(f) = &r.failure {
+        if r.set.points.is_empty() {
+            return Err(PyRuntimeError::new_err(f.clone()));
+        }
+    }
+    let pts = &r.set.points;
+    let d = PyDict::new(py);
+    let col = |f: &dyn Fn(&lamina::solve::continuation::Point) -> f64| -> Vec<f64> { pts.iter().map(f).collect() };
+    d.set_item("param", PyArray1::from_vec(py, col(&|p| p.state.p)))?;
+    d.set_item("l", PyArray1::from_vec(py, r.obs.l.clone()))?;
+    d.set_item(
+        "unstable",
+        PyArray1::from_vec(py, pts.iter().map(|p| p.unstable.map_or(-1, |u| u as i64)).collect::<Vec<i64>>()),
+    )?;
+    d.set_item("fold", pts.iter().map(|p| p.fold).collect::<Vec<bool>>())?;
+    d.set_item("branch_point", pts.iter().map(|p| p.branch_point).collect::<Vec<bool>>())?;
+    d.set_item("branch", PyArray1::from_vec(py, pts.iter().map(|p| p.branch as i64).collect::<Vec<i64>>()))?;
+    d.set_item("residual", PyArray1::from_vec(py, col(&|p| p.residual)))?;
+    d.set_item("ds", PyArray1::from_vec(py, col(&|p| p.ds)))?;
+    d.set_item("newton", PyArray1::from_vec(py, pts.iter().map(|p| p.newton as i64).collect::<Vec<i64>>()))?;
+    d.set_item("gmres", PyArray1::from_vec(py, pts.iter().map(|p| p.gmres as i64).collect::<Vec<i64>>()))?;
+    let ne = eigs;
+    let mut re = vec![f64::NAN; pts.len() * ne];
+    let mut im = vec![f64::NAN; pts.len() * ne];
+    for (i, p) in pts.iter().enumerate() {
+        for (k, e) in p.eigs.iter().take(ne).enumerate() {
+            re[i * ne + k] = e.re;
+            im[i * ne + k] = e.im;
+        }
+    }
+    d.set_item("eig_re", to_numpy(py, re, &[pts.len(), ne])?)?;
+    d.set_item("eig_im", to_numpy(py, im, &[pts.len(), ne])?)?;
+    let folds = r.set.folds.iter().map(|s| special_dict(py, s)).collect::<PyResult<Vec<_>>>()?;
+    d.set_item("folds", folds)?;
+    let bps = r.set.branch_points.iter().map(|s| special_dict(py, s)).collect::<PyResult<Vec<_>>>()?;
+    d.set_item("branch_points", bps)?;
+    let mut messages = r.set.messages.clone();
+    if let Some(f) = r.failure {
+        messages.push(format!("failed: {f}"));
+    }
+    d.set_item("messages", messages)?;
+    d.set_item("branches", r.set.branches)?;
+    d.set_item("mobility_applications", r.set.applications)?;
+    if states {
+        let n = r.n_nodes;
+        let flat: Vec<f64> = r.obs.states.into_iter().flatten().collect();
+        let k = if n == 0 { 0 } else { flat.len() / (3 * n) };
+        d.set_item("states", to_numpy(py, flat, &[k, n, 3])?)?;
+    } else {
+        d.set_item("states", py.None())?;
+    }
+    d.set_item("param_name", param)?;
+    Ok(d)
+}
+
 /// A temporary run folder, removed on drop (`lamina.run` without `out`).
 struct TempDir(PathBuf);
 
@@ -1180,6 +1436,7 @@ fn _lamina(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(mesh, m)?)?;
     m.add_function(wrap_pyfunction!(steady, m)?)?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
+    m.add_function(wrap_pyfunction!(follow, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_for_test, m)?)?;
     m.add_class::<Operator>()?;
     m.add_class::<PyScene>()?;

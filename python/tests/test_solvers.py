@@ -89,3 +89,43 @@ def test_run_equals_cli(lamina_bin, tmp_path):
         lamina.run(scene, out=tmp_path / "py")  # a finished run folder without force or resume
     with pytest.raises(ValueError, match="resume=True needs out"):
         lamina.run(scene, resume=True)
+
+
+def test_follow_through_a_fold_equals_cli(lamina_bin, tmp_path):
+    """The disc at resolution 4 has a fold in Ca between 0.3 and 0.45 (tests/continuation_lib.rs);
+    the branch, the fold and its parameter are bitwise `lamina continue`'s."""
+    out = tmp_path / "cli"
+    args = ["--param", "ca", "--from", "0.3", "--to", "0.45", "--ds", "0.05", "--ds-max", "0.3",
+            "--max-points", "14", "--eigs", "0"]
+    cli(lamina_bin, "continue", "--set", "sheet.resolution=4", *args, "--out", str(out), "-q")
+    scene = lamina.Scene().set("sheet.resolution", 4)
+    b = lamina.follow(scene, "ca", start=0.3, stop=0.45, ds=0.05, ds_max=0.3, max_points=14, eigs=0, states=True)
+    man = json.loads((out / "manifest.json").read_text())
+    assert len(b.folds) == len(man["folds"]) == 1
+    assert b.folds[0]["param"] == man["folds"][0]["param"] and 0.3 < b.folds[0]["param"] < 0.45
+    assert b.folds[0]["l"] == man["folds"][0]["l"]
+    assert b.fold.sum() == 1 and b.param[b.fold][0] == b.folds[0]["param"]
+    # through the fold: the parameter rises to it, then falls back
+    i = int(np.flatnonzero(b.fold)[0])
+    assert b.param[:i].max() < b.param[i] and b.param[i + 1:].max() < b.param[i]
+    assert np.all(np.diff(b.l) > 0)  # l grows along the S-curve's turn
+    rows = list(csv.DictReader((out / "branch.csv").open()))
+    assert len(rows) == len(b.param) == man["points"]
+    np.testing.assert_allclose(b.param, [float(r["param"]) for r in rows], rtol=1e-9)
+    np.testing.assert_allclose(b.l, [float(r["l"]) for r in rows], rtol=1e-9)
+    assert list(b.unstable) == [-1] * len(b.param)  # no eigenvalues asked for
+    assert b.states.shape == (len(b.param), 41, 3)
+    assert b.messages == [m for m in man["message"].split("; ") if m]
+
+
+@pytest.mark.parametrize(
+    "kw,message",
+    [(dict(param="cq"), "cq"), (dict(start=0.3, stop=0.3), "different"), (dict(ds=0.0), "ds"),
+     (dict(ds=0.5, ds_max=0.3), "ds_max"), (dict(stop=-1.0), "stop"), (dict(branches=0), "branches"),
+     (dict(branches=3, eigs=0), "eigs"), (dict(eigs=-1), "eigs"), (dict(ds_max=50.0), "ds_max")],
+)
+def test_follow_bad_options(kw, message):
+    args = dict(param="ca", start=0.3, stop=0.45)
+    args.update(kw)
+    with pytest.raises(ValueError, match=message):
+        lamina.follow(lamina.Scene().set("sheet.resolution", 3), **args)
