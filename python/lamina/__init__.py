@@ -1,7 +1,8 @@
 """lamina: soft elastic sheets in Stokes flow, from Python.
 
 The FMM and the Stokeslet kernels (:func:`evaluate`, :class:`Operator`), scenes
-(:class:`Scene`), meshes (:func:`mesh`) and the solvers (:func:`steady`, :func:`run`), with
+(:class:`Scene`), meshes (:func:`mesh`) and the solvers (:func:`steady`, :func:`run`,
+:func:`follow`), with
 numpy arrays in and out. Every call goes through the same library code as the ``lamina``
 command line, so that results are bitwise the command's for the same inputs.
 
@@ -446,7 +447,9 @@ def run(
 
 @dataclass(frozen=True)
 class BranchSet:
-    """Branches of steady states (:func:`follow`), one entry per accepted point, in order.
+    """Branches of steady states (:func:`follow`), one entry per accepted point, in the order
+    accepted (a located fold or branch point comes with the step that passed it: to draw a
+    branch as a line, take its points, ``branch == k``, by arclength or by ``l``).
 
     Attributes
     ----------
