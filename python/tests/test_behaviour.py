@@ -71,54 +71,86 @@ def test_gil_released_during_operator_apply_and_steady():
         assert len(mid) >= 5, (len(mid), t1 - t0)
 
 
-def interrupt_after(seconds):
-    t = threading.Timer(seconds, lambda: os.kill(os.getpid(), signal.SIGINT))
-    t.start()
-    return t
+class Interrupter:
+    """Sends SIGINT to this process once `ready()` holds (polled every 10 ms), only while the
+    call is still running, so that a call that ends early leaves no stray signal behind."""
+
+    def __init__(self, ready):
+        self.running = threading.Event()
+        self.sent = False
+        self.ready = ready
+        self.thread = threading.Thread(target=self._wait, daemon=True)
+
+    def _wait(self):
+        self.running.wait()
+        while self.running.is_set():
+            if self.ready():
+                if self.running.is_set():
+                    self.sent = True
+                    os.kill(os.getpid(), signal.SIGINT)
+                return
+            time.sleep(0.01)
+
+    def __enter__(self):
+        self.running.set()
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.running.clear()
+        self.thread.join()
+        return False
 
 
-@pytest.mark.skipif(threading.current_thread() is not threading.main_thread(), reason="signals need the main thread")
+def after(seconds):
+    t0 = time.perf_counter()
+    return lambda: time.perf_counter() - t0 > seconds
+
+
+main_only = pytest.mark.skipif(
+    threading.current_thread() is not threading.main_thread(), reason="signals need the main thread"
+)
+
+
+@main_only
 def test_ctrl_c_interrupts_evaluate():
     x, f = long_args(16000)
-    t = interrupt_after(0.1)
     start = time.perf_counter()
     with pytest.raises(KeyboardInterrupt):
-        lamina.evaluate(x, f, kappa=10.0, backend="direct", threads=1)
-    t.join()
-    assert time.perf_counter() - start > 0.1
+        with Interrupter(after(0.1)) as i:
+            lamina.evaluate(x, f, kappa=10.0, backend="direct", threads=1)
+    assert i.sent and time.perf_counter() - start > 0.1
 
 
-@pytest.mark.skipif(threading.current_thread() is not threading.main_thread(), reason="signals need the main thread")
+@main_only
 def test_ctrl_c_stops_steady_early():
-    """Newton stops at its next step: much sooner than the whole solve."""
+    """Newton stops at its next step: sooner than the whole solve."""
     scene = lamina.Scene().set("sheet.resolution", 8)
     start = time.perf_counter()
     full = lamina.steady(scene, eigs=0, threads=1)
     t_full = time.perf_counter() - start
     assert full.converged and full.newton_steps >= 3
-    t = interrupt_after(0.15 * t_full)
     start = time.perf_counter()
-    with pytest.raises(KeyboardInterrupt):
-        lamina.steady(scene, eigs=0, threads=1)
-    t.join()
-    assert time.perf_counter() - start < 0.8 * t_full
+    with pytest.raises(KeyboardInterrupt, match="lamina.steady interrupted"):
+        with Interrupter(after(0.1 * t_full)) as i:
+            lamina.steady(scene, eigs=0, threads=1)
+    assert i.sent and time.perf_counter() - start < 0.8 * t_full
 
 
-@pytest.mark.skipif(threading.current_thread() is not threading.main_thread(), reason="signals need the main thread")
+@main_only
 def test_ctrl_c_leaves_run_resumable(tmp_path):
-    scene = lamina.Scene().set("sheet.resolution", 6).set("stop.t_max", 2.0).set("output.checkpoint_every", 0.05)
-    out = tmp_path / "run"
-    start = time.perf_counter()
-    full = lamina.run(scene, out=tmp_path / "full")
-    t_full = time.perf_counter() - start
-    t = interrupt_after(0.3 * t_full)
-    with pytest.raises(KeyboardInterrupt, match="resume=True"):
-        lamina.run(scene, out=out)
-    t.join()
     import json
 
+    scene = lamina.Scene().set("sheet.resolution", 6).set("stop.t_max", 2.0).set("output.checkpoint_every", 0.05)
+    full = lamina.run(scene, out=tmp_path / "full")
+    out = tmp_path / "run"
+    # once the run has written its first periodic checkpoint, well before its end
+    with pytest.raises(KeyboardInterrupt, match="resume=True"):
+        with Interrupter(lambda: (out / "checkpoint.json").exists()) as i:
+            lamina.run(scene, out=out)
+    assert i.sent
     manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["status"] == "interrupted"
+    assert manifest["status"] == "interrupted" and manifest["t"] < 2.0
     resumed = lamina.run(scene, out=out, resume=True)
     assert resumed.outcome == full.outcome
     assert np.array_equal(resumed.x, full.x)
