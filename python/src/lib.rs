@@ -721,12 +721,12 @@ impl PyScene {
         let mut sets = self.sets.clone();
         sets.push(format!("{key}={text}"));
         let scene = build_scene(&self.base, &sets).map_err(|e| {
-            let err = scene_err(e);
-            if err.is_instance_of::<PyKeyError>(value.py()) {
+            let msg = chain(&e);
+            if msg.contains("unknown field") {
                 let keys = self.keys().unwrap_or_default().join(", ");
-                PyKeyError::new_err(format!("{key}: {} (the scene's keys: {keys})", err.value(value.py())))
+                PyKeyError::new_err(format!("{key}: {msg} (the scene's keys: {keys})"))
             } else {
-                err
+                scene_err(e)
             }
         })?;
         self.sets = sets;
