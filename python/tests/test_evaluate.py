@@ -220,3 +220,11 @@ def test_operator_bad_input():
         lamina.Operator(x, kernel="x")
     with pytest.raises(TypeError):
         lamina.evaluate(x, f, KAPPA)  # keyword-only options
+
+
+def test_operator_threads_do_not_change_results():
+    x, _ = rng_points(3000, seed=6)
+    fs = np.random.default_rng(3).standard_normal((2, 3000, 3))
+    a = lamina.Operator(x, kappa=KAPPA, backend="fmm", threads=1).apply(fs)
+    b = lamina.Operator(x, kappa=KAPPA, backend="fmm", threads=2).apply(fs)
+    assert np.array_equal(a, b)

@@ -129,3 +129,21 @@ def test_follow_bad_options(kw, message):
     args.update(kw)
     with pytest.raises(ValueError, match=message):
         lamina.follow(lamina.Scene().set("sheet.resolution", 3), **args)
+
+
+@pytest.mark.parametrize("backend", ["direct", "fmm"])
+def test_evaluate_equals_cli(lamina_bin, tmp_path, backend):
+    """lamina.evaluate is `lamina eval`, bit for bit (targets too)."""
+    r = np.random.default_rng(5)
+    x, f, t = r.uniform(-1, 1, (3000, 3)), r.standard_normal((3000, 3)), r.uniform(-1, 1, (500, 3))
+    for name, a in [("x", x), ("f", f), ("t", t)]:
+        np.save(tmp_path / f"{name}.npy", a)
+    common = ["--kernel", "regularized", "--kappa", "12.5", "--points", str(tmp_path / "x.npy"),
+              "--forces", str(tmp_path / "f.npy"), "--backend", backend, "--tol", "1e-6"]
+    cli(lamina_bin, "--fmm-cache", "off", "eval", *common, "--out", str(tmp_path / "u.npy"))
+    cli(lamina_bin, "--fmm-cache", "off", "eval", *common, "--targets", str(tmp_path / "t.npy"),
+        "--out", str(tmp_path / "ut.npy"))
+    u = lamina.evaluate(x, f, kappa=12.5, backend=backend, tol=1e-6)
+    ut = lamina.evaluate(x, f, kappa=12.5, targets=t, backend=backend, tol=1e-6)
+    assert np.array_equal(u, np.load(tmp_path / "u.npy"))
+    assert np.array_equal(ut, np.load(tmp_path / "ut.npy"))
