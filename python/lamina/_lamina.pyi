@@ -5,7 +5,7 @@ raw entry points it wraps, with positional arguments in the order it passes them
 """
 
 import os
-from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, List, Optional, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
