@@ -7,14 +7,17 @@ use lamina::solve::continuation::{
     follow_branches, real_eig, BranchSet, ContOptions, Observer, ObserverError, Point, PointKind, Start, State,
 };
 use lamina::solve::eigs::Eig;
-use lamina::solve::problem::{InnerSolve, Residual, SteadyProblem};
+use lamina::solve::fold_curve::{follow_fold_curve, FoldCurveOptions};
+use lamina::solve::problem::{InnerSolve, Residual, SteadyProblem, TwoParamProblem};
 
 /// `dx/dt = G(x; p)` on `R^2` with an analytic Jacobian and `dG/dp`.
 struct Analytic {
-    g: fn(&[f64], f64) -> [f64; 2],
-    j: fn(&[f64], f64) -> [[f64; 2]; 2],
-    gp: fn(&[f64], f64) -> [f64; 2],
+    g: fn(&[f64], f64, f64) -> [f64; 2],
+    j: fn(&[f64], f64, f64) -> [[f64; 2]; 2],
+    gp: fn(&[f64], f64, f64) -> [f64; 2],
     p: f64,
+    /// A second parameter (fold curves).
+    q: f64,
     evals: usize,
 }
 
@@ -70,17 +73,17 @@ impl SteadyProblem for Analytic {
         _x_ref: &[f64],
     ) -> Result<Residual<Vec<f64>>, SimError> {
         self.evals += 1;
-        let g = (self.g)(x, self.p);
+        let g = (self.g)(x, self.p, self.q);
         Ok(Residual { lin: x.to_vec(), r: g.to_vec(), rel: g[0].hypot(g[1]) })
     }
     fn dgdp(&mut self, x: &[f64], p: f64, _lin: &Vec<f64>) -> Result<Vec<f64>, SimError> {
-        Ok((self.gp)(x, p).to_vec())
+        Ok((self.gp)(x, p, self.q).to_vec())
     }
     fn begin_products(&mut self, _exact: bool) -> bool {
         true
     }
     fn jvp(&mut self, lin: &Vec<f64>, w: &[f64], out: &mut [f64]) -> Result<(), SimError> {
-        let m = (self.j)(lin, self.p);
+        let m = (self.j)(lin, self.p, self.q);
         out[0] = m[0][0] * w[0] + m[0][1] * w[1];
         out[1] = m[1][0] * w[0] + m[1][1] * w[1];
         Ok(())
@@ -89,7 +92,7 @@ impl SteadyProblem for Analytic {
         Ok(NoPc)
     }
     fn stability(&mut self, x: &[f64], count: usize) -> Result<(Vec<Eig>, usize), SimError> {
-        let mut e = eig2((self.j)(x, self.p));
+        let mut e = eig2((self.j)(x, self.p, self.q));
         e.truncate(count);
         let u = e.iter().filter(|v| v.re > 0.0).count();
         Ok((e, u))
@@ -99,14 +102,28 @@ impl SteadyProblem for Analytic {
     }
 }
 
+impl TwoParamProblem for Analytic {
+    fn param2_name(&self) -> String {
+        "q".into()
+    }
+    fn param2(&self) -> f64 {
+        self.q
+    }
+    fn set_param2(&mut self, v: f64) -> Result<(), SimError> {
+        self.q = v;
+        Ok(())
+    }
+}
+
 /// The S-curve `p = x^3 - 3x` (`G_0 = p - x^3 + 3x`) with a slaved stable `y = x^2 / 2`
 /// (`G_1 = x^2 - 2y`): folds at `p = 2` (x = -1) and `p = -2` (x = 1), unstable between them.
 fn s_curve(p: f64) -> Analytic {
     Analytic {
-        g: |x, p| [p - x[0].powi(3) + 3.0 * x[0], x[0] * x[0] - 2.0 * x[1]],
-        j: |x, _| [[3.0 - 3.0 * x[0] * x[0], 0.0], [2.0 * x[0], -2.0]],
-        gp: |_, _| [1.0, 0.0],
+        g: |x, p, _| [p - x[0].powi(3) + 3.0 * x[0], x[0] * x[0] - 2.0 * x[1]],
+        j: |x, _, _| [[3.0 - 3.0 * x[0] * x[0], 0.0], [2.0 * x[0], -2.0]],
+        gp: |_, _, _| [1.0, 0.0],
         p,
+        q: 0.0,
         evals: 0,
     }
 }
@@ -115,10 +132,11 @@ fn s_curve(p: f64) -> Analytic {
 /// stability at the branch point `p = 0`, where the branch `x^2 = p, y = p` leaves it (stable).
 fn pitchfork(p: f64) -> Analytic {
     Analytic {
-        g: |x, p| [p * x[0] - x[0].powi(3), x[0] * x[0] - x[1]],
-        j: |x, p| [[p - 3.0 * x[0] * x[0], 0.0], [2.0 * x[0], -1.0]],
-        gp: |x, _| [x[0], 0.0],
+        g: |x, p, _| [p * x[0] - x[0].powi(3), x[0] * x[0] - x[1]],
+        j: |x, p, _| [[p - 3.0 * x[0] * x[0], 0.0], [2.0 * x[0], -1.0]],
+        gp: |x, _, _| [x[0], 0.0],
         p,
+        q: 0.0,
         evals: 0,
     }
 }
@@ -152,8 +170,8 @@ impl<P: SteadyProblem> Observer<P> for Record {
 /// Newton on `G(., p) = 0` from `x` (analytic Jacobian).
 fn newton(pr: &Analytic, mut x: [f64; 2]) -> [f64; 2] {
     for _ in 0..50 {
-        let g = (pr.g)(&x, pr.p);
-        let m = (pr.j)(&x, pr.p);
+        let g = (pr.g)(&x, pr.p, pr.q);
+        let m = (pr.j)(&x, pr.p, pr.q);
         let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
         let dx0 = (g[0] * m[1][1] - g[1] * m[0][1]) / det;
         let dx1 = (m[0][0] * g[1] - m[1][0] * g[0]) / det;
@@ -257,7 +275,8 @@ fn a_stopped_continuation_resumes_to_the_same_points() {
         assert!(part.interrupted && part.points.len() >= k && part.points.len() <= k + 1, "{k}: {}", part.points.len());
         let mut pr = pitchfork(-0.5);
         let o = ContOptions { branches: 2, ds: 0.05, ..opts(-0.5, 0.5) };
-        let rest = follow_branches(&mut pr, Start::Resume(part.rest.clone()), &o, &mut Record::default()).unwrap();
+        let rest =
+            follow_branches(&mut pr, Start::Resume(Box::new(part.rest.clone())), &o, &mut Record::default()).unwrap();
         let got: Vec<(u64, u64, usize)> = part
             .points
             .iter()
@@ -278,14 +297,15 @@ fn a_stopped_continuation_resumes_to_the_same_points() {
 fn the_sheet_continues_through_its_fold_in_process() {
     use lamina::run::problem::SheetProblem;
     use lamina::run::steady::prepare;
-    use lamina::solve::newton::{solve_steady, SteadyOptions};
     let scene = lamina::scene::Scene::builtin(&["sheet.resolution=4".into(), "ca=0.3".into()]).unwrap();
-    let mut p = prepare(scene).unwrap();
-    let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, dt0: p.default_dt0(), ..Default::default() };
-    let x0 = p.x0.clone();
-    let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
-    assert!(r.converged);
-    let mut pr = SheetProblem::new(p, lamina::ParamAxis::Ca).unwrap();
+    let mut pr = SheetProblem::new(prepare(scene).unwrap(), lamina::ParamAxis::Ca).unwrap();
+    // the steady state at Ca = 0.3 with its stability: the compact branch, stable
+    let x0 = pr.prep.x0.clone();
+    let steady = pr.steady_state(&x0, &pr.steady_options(), 2).unwrap();
+    assert!(steady.result.converged, "{}", steady.result.reason);
+    assert_eq!(steady.unstable, Some(0), "{:?}", steady.eigs.iter().map(|e| e.re).collect::<Vec<_>>());
+    assert_eq!(steady.eigs.len(), 2);
+    let r = steady.result;
     let st = Start::Steady {
         state: State { x: SheetProblem::flat(&r.x), lam: r.lambda, p: 0.3 },
         residual: r.residual,
@@ -300,4 +320,147 @@ fn the_sheet_continues_through_its_fold_in_process() {
     let last = set.points.last().unwrap();
     assert!(last.state.p < ca_f - 1e-3 && pr.size(&last.state.x) > set.folds[0].l, "the branch turns back");
     assert_eq!(set.messages, vec!["reached --max-points 14".to_string()]);
+}
+
+/// The cusp normal form `dx/dt = b + a x - x^3` (`p = b`, `q = a`; `G_1 = x^2 - y` slaved):
+/// for `a > 0` the branch in `b` has two folds, at `x = -+sqrt(a/3)`, on the fold curve
+/// `27 b^2 = 4 a^3`, which ends in the cusp `a = b = 0`: there bistability ends.
+fn cusp(b: f64, a: f64) -> Analytic {
+    Analytic {
+        g: |x, b, a| [b + a * x[0] - x[0].powi(3), x[0] * x[0] - x[1]],
+        j: |x, _, a| [[a - 3.0 * x[0] * x[0], 0.0], [2.0 * x[0], -1.0]],
+        gp: |_, _, _| [1.0, 0.0],
+        p: b,
+        q: a,
+        evals: 0,
+    }
+}
+
+/// From a fold found by a continuation in `b` at `a = 1`, the fold curve in `a` goes down to
+/// the cusp at `a = 0`, is located there, and comes back up along the other fold; every point
+/// lies on `27 b^2 = 4 a^3`.
+#[test]
+fn a_fold_curve_finds_the_cusp_of_the_normal_form() {
+    let mut pr = cusp(-1.0, 1.0);
+    let st = start(&pr, [-1.2, 1.4]);
+    let o = ContOptions { eigs: 0, ..opts(-1.0, 1.0) };
+    let set = follow_branches(&mut pr, st, &o, &mut Record::default()).unwrap();
+    assert_eq!(set.folds.len(), 2, "{:?}", set.folds);
+    let b_fold = 2.0 / (3.0 * 3f64.sqrt());
+    assert!((set.folds[0].param - b_fold).abs() < 1e-8, "{:?}", set.folds[0]);
+    let fold = set.points.iter().find(|p| p.fold).unwrap().clone();
+    pr.set_param2(1.0).unwrap();
+    let fo = FoldCurveOptions { from2: 1.0, to2: -0.5, ds: 0.05, ds_max: 0.2, ..Default::default() };
+    let mut seen = 0;
+    let curve = follow_fold_curve(&mut pr, &fold, &o, &fo, &mut |p, fp| {
+        assert_eq!((p.param(), p.param2()), (fp.state.p, fp.p2));
+        seen += 1;
+        true
+    })
+    .unwrap();
+    assert_eq!(seen, curve.points.len());
+    assert_eq!(
+        curve.cusps.len(),
+        1,
+        "{}: {:?}",
+        curve.message,
+        curve.points.iter().map(|p| (p.p2, p.state.p)).collect::<Vec<_>>()
+    );
+    let c = &curve.cusps[0].point;
+    assert!(
+        c.p2.abs() < 1e-6 && c.state.p.abs() < 1e-6 && c.state.x[0].abs() < 1e-3,
+        "cusp at a = {}, b = {}, x = {}",
+        c.p2,
+        c.state.p,
+        c.state.x[0]
+    );
+    assert!(curve.cusps[0].bracket2[0] <= c.p2 && c.p2 <= curve.cusps[0].bracket2[1]);
+    // on the fold curve, on both of its sides, and back out of [-0.5, 1] above a = 1
+    for fp in &curve.points {
+        let (a, b) = (fp.p2, fp.state.p);
+        assert!((27.0 * b * b - 4.0 * a.powi(3)).abs() < 1e-6, "off the fold curve: a = {a}, b = {b}");
+        assert!((3.0 * fp.state.x[0].powi(2) - a).abs() < 1e-6, "not a fold: {fp:?}");
+    }
+    assert!(curve.points.iter().any(|p| p.state.p > 0.1) && curve.points.iter().any(|p| p.state.p < -0.1));
+    assert!(curve.message.contains("left"), "{}", curve.message);
+    assert!(curve.points.last().unwrap().p2 > 1.0);
+    // the cusp test function changes sign at the cusp only
+    let ks: Vec<f64> = curve.points.iter().filter(|p| !p.cusp).map(|p| p.kappa).collect();
+    assert_eq!(ks.windows(2).filter(|w| w[0] * w[1] < 0.0).count(), 1, "{ks:?}");
+}
+
+fn lamina_cli(args: &[&str], out: &std::path::Path) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_lamina")).args(args).arg("--out").arg(out).output().unwrap()
+}
+
+fn json(p: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+/// `lamina continue --fold-curve` on a coarse Yeoh disc (6 rings): the fold curve in (c, Ca)
+/// from the upper fold at c = 2e-5 passes a cusp and comes back along the lower fold, which it
+/// crosses at c = 2e-5 where a plain continuation finds that fold; plain continuations just
+/// below and above the cusp's c find two folds and none (the bistable window closes there).
+#[test]
+fn the_fold_curve_command_finds_where_the_discs_bistability_ends() {
+    let base = std::env::temp_dir().join(format!("lamina-fold-curve-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    let common = ["--eigs", "0", "-q", "--threads", "1", "--set", "sheet.resolution=6", "--ds", "0.02"];
+    let cont = |c: f64, out: &std::path::Path| -> Vec<f64> {
+        let cs = format!("c={c}");
+        let o = lamina_cli(
+            &[&["continue", "--param", "ca", "--from", "0.25", "--to", "0.5", "--set", &cs][..], &common].concat(),
+            out,
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        json(&out.join("manifest.json"))["folds"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f["param"].as_f64().unwrap())
+            .collect()
+    };
+    let fc = base.join("fc");
+    let args = ["continue", "--fold-curve", "--param", "ca", "--from", "0.25", "--to", "0.5", "--set", "c=2e-5"];
+    let o = lamina_cli(&[&args[..], &["--param2", "c", "--to2", "6e-5"], &common].concat(), &fc);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m = json(&fc.join("manifest.json"));
+    assert_eq!(m["status"], "finished", "{m}");
+    let cusps = m["cusps"].as_array().unwrap();
+    assert_eq!(cusps.len(), 1, "{m}");
+    let (c_star, ca_star) = (cusps[0]["param2"].as_f64().unwrap(), cusps[0]["param"].as_f64().unwrap());
+    let br = [cusps[0]["bracket2"][0].as_f64().unwrap(), cusps[0]["bracket2"][1].as_f64().unwrap()];
+    assert!(br[0] <= c_star && c_star <= br[1] && br[1] - br[0] < 1e-3 * c_star, "{br:?} {c_star}");
+    assert!(c_star > 2e-5 && c_star < 6e-5, "{c_star}");
+    assert!(fc.join("fold_curve.svg").exists() && fc.join("checkpoint.json").exists());
+    // rows: (c, ca); the curve's two ends at c = 2e-5 are the two folds of the S-curve there
+    let csv = std::fs::read_to_string(fc.join("fold_curve.csv")).unwrap();
+    let rows: Vec<(f64, f64)> = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').take(2).map(|s| s.parse().unwrap()).collect();
+            (v[0], v[1])
+        })
+        .collect();
+    let folds = cont(2e-5, &base.join("s"));
+    assert_eq!(folds.len(), 2, "{folds:?}");
+    assert!(
+        rows[0].0 == 2e-5 && (rows[0].1 - folds[0]).abs() < 1e-9,
+        "the curve starts at the first fold: {:?} {folds:?}",
+        rows[0]
+    );
+    let back = rows.windows(2).find(|w| w[0].0 >= 2e-5 && w[1].0 < 2e-5).expect("the curve comes back below c = 2e-5");
+    let ca_back = back[0].1 + (back[1].1 - back[0].1) * (2e-5 - back[0].0) / (back[1].0 - back[0].0);
+    assert!((ca_back - folds[1]).abs() < 2e-4, "the curve's other end {ca_back} against the second fold {}", folds[1]);
+    assert!(ca_star < folds[0] && ca_star > folds[1] - 0.01, "{ca_star} {folds:?}");
+    // below the cusp two folds, above none
+    assert_eq!(cont(0.9 * c_star, &base.join("below")).len(), 2);
+    assert_eq!(cont(1.1 * c_star, &base.join("above")).len(), 0);
+    // refused up front: no second parameter, the same parameter twice
+    let o = lamina_cli(&[&args[..], &["--to2", "6e-5"], &common].concat(), &base.join("bad"));
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("needs --param2"));
+    let o = lamina_cli(&[&args[..], &["--param2", "ca", "--to2", "0.4"], &common].concat(), &base.join("bad"));
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("two different parameters"));
+    let _ = std::fs::remove_dir_all(&base);
 }
