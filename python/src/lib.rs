@@ -913,14 +913,14 @@ fn steady_core(
         let eo = EigOptions {
             count: eigs,
             m0: p.m0,
-            kernel: Some(p.scene.kernel()),
             material_rotation: p.material_rotation_generator(&x),
             coarse: p.coarse.clone(),
             ..Default::default()
         };
-        let (values, _) = rightmost_eigenvalues(&mut p.sys, &lp, t.as_deref(), &eo).map_err(|x| e(&x))?;
-        let v = Verdict::of(&values);
-        eig = Some((values, v));
+        // as `lamina steady`: every eigenvalue right of the default threshold, at least `eigs`
+        let sp = rightmost_eigenvalues(&mut p.sys, &lp, t.as_deref(), &eo).map_err(|x| e(&x))?;
+        let v = Verdict::of_spectrum(&sp);
+        eig = Some((sp.eigs, v));
     }
     Ok(SteadyOut {
         outcome,
