@@ -443,6 +443,10 @@ fn the_fold_curve_command_finds_where_the_discs_bistability_ends() {
             (v[0], v[1])
         })
         .collect();
+    let cusp_rows: Vec<&str> = csv.lines().filter(|l| l.ends_with(",1")).collect();
+    assert_eq!(cusp_rows.len(), 1, "{csv}");
+    let v: Vec<f64> = cusp_rows[0].split(',').take(2).map(|s| s.parse().unwrap()).collect();
+    assert!((v[0] - c_star).abs() < 1e-9 * c_star && (v[1] - ca_star).abs() < 1e-9, "{v:?} {c_star} {ca_star}");
     let folds = cont(2e-5, &base.join("s"));
     assert_eq!(folds.len(), 2, "{folds:?}");
     assert!(
@@ -453,7 +457,6 @@ fn the_fold_curve_command_finds_where_the_discs_bistability_ends() {
     let back = rows.windows(2).find(|w| w[0].0 >= 2e-5 && w[1].0 < 2e-5).expect("the curve comes back below c = 2e-5");
     let ca_back = back[0].1 + (back[1].1 - back[0].1) * (2e-5 - back[0].0) / (back[1].0 - back[0].0);
     assert!((ca_back - folds[1]).abs() < 2e-4, "the curve's other end {ca_back} against the second fold {}", folds[1]);
-    assert!(ca_star < folds[0] && ca_star > folds[1] - 0.01, "{ca_star} {folds:?}");
     // below the cusp two folds, above none
     assert_eq!(cont(0.9 * c_star, &base.join("below")).len(), 2);
     assert_eq!(cont(1.1 * c_star, &base.join("above")).len(), 0);

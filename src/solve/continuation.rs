@@ -210,7 +210,7 @@ pub struct BranchPoint {
 /// The real, deforming eigenvalue that changed sign between two points' spectra `ea` and `eb`,
 /// as indices `(i, j)`: the pair of real eigenvalues of opposite signs whose eigenvectors overlap
 /// most (`|cos| >= 0.5`). Neutral modes and the material rotation are left out, as in
-/// [`unstable_deforming_count`].
+/// [`super::eigs::unstable_deforming_count`].
 pub fn sign_change(ea: &[Eig], eb: &[Eig]) -> Option<(usize, usize)> {
     sign_changes(ea, eb).first().copied()
 }

@@ -123,7 +123,7 @@ fn kernel_derivatives(k: &lamina_kernels::KernelSpec, q: f64) -> (f64, f64, f64)
 ///
 /// `T = 2 [a' f + b' d (d.f)] d^T + b [(d.f) I + d f^T]`,
 ///
-/// `a'`, `b'` the derivatives in `r^2` ([`kernel_derivatives`]). `d` must be nonzero.
+/// `a'`, `b'` the derivatives in `r^2` (`kernel_derivatives`). `d` must be nonzero.
 pub fn geometric_block(k: &lamina_kernels::KernelSpec, d: Vec3, f: Vec3) -> [[f64; 3]; 3] {
     let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
     let (b, da, db) = kernel_derivatives(k, r2);
@@ -140,7 +140,7 @@ pub fn geometric_block(k: &lamina_kernels::KernelSpec, d: Vec3, f: Vec3) -> [[f6
 
 /// `out = (dM/dx · w) f` by the direct sum over pairs (the self term is constant and drops
 /// out): per pair `T delta = 2 [a' f + b' d (d.f)] (d.delta) + b [(d.f) delta + d (f.delta)]`
-/// ([`geometric_block`] applied without forming it). O(N^2) with one [`kernel_derivatives`]
+/// ([`geometric_block`] applied without forming it). O(N^2) with one `kernel_derivatives`
 /// per pair, threaded over targets (each sums its sources in order: thread-count independent).
 pub fn geometric_direct(k: &lamina_kernels::KernelSpec, x: &[Vec3], w: &[Vec3], f: &[Vec3], out: &mut [Vec3]) {
     use lamina_kernels::KernelSpec as K;
