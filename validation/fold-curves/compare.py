@@ -9,7 +9,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 # (c, Ca_c, Ca_s) from the folders named
 PUBLISHED = {
     "disc": [(5e-5, 0.3435704, 0.3377175), (7e-5, 0.3455422, 0.3449499)],  # ../yeoh-phase-diagram
-    "square": [(1e-4, 0.21557, 0.20505), (2e-4, 0.21663, 0.21443)],  # ../square-bistability
+    "square": [(1e-4, 0.2155747, 0.2050466), (2e-4, 0.2166349, 0.2144319)],  # ../square-bistability
 }
 
 

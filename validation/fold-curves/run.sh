@@ -6,6 +6,8 @@
 # other fold. Paper meshes, K_B = 1e-3, regularized Stokeslet, direct sum, as in the fold-pair
 # runs it is compared with (../yeoh-phase-diagram, ../square-bistability, ../biaxial-bistability).
 # From the repository root:  bash validation/fold-curves/run.sh   (CASES="disc square" for a subset)
+# (the committed disc-ds2-0.15 and square results were stopped by SIGTERM once past their cusp and
+# back at the fold pairs' c; see README.md)
 # (LAMINA=path/to/lamina to use a built binary; WORK=folder for the full run folders.)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -19,7 +21,8 @@ T="/usr/bin/time -f wall_s=%e,maxrss_kb=%M"
 # name|arguments
 cases=(
   "disc|--from 0.3 --to 0.45 --ds 0.02 --ds-max 0.3 --set c=5e-5 --to2 1e-4 --set sheet.resolution=20"
-  "square|--from 0.19 --to 0.25 --ds 0.02 --ds-max 0.3 --set c=1e-4 --to2 4e-4 --set sheet.shape=square --set sheet.resolution=32 --set init.rotate=[0,0,45]"
+  "disc-ds2-0.15|--from 0.3 --to 0.45 --ds 0.02 --ds-max 0.3 --set c=5e-5 --to2 1e-4 --set sheet.resolution=20 --ds2 0.15 --ds2-max 0.3"
+  "square|--from 0.19 --to 0.25 --ds 0.02 --ds-max 0.3 --set c=1e-4 --to2 4e-4 --set sheet.shape=square --set sheet.resolution=32 --set init.rotate=[0,0,45] --ds2 0.15 --ds2-max 0.3"
 )
 for cs in "${cases[@]}"; do
   name=${cs%%|*}; args=${cs#*|}
