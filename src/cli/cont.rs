@@ -44,6 +44,11 @@
 //! is found. At each located one, up to `--branches` in all, the new branch is entered along the
 //! critical eigenvector (`Continuation::switch_branch`) and followed like the first; its rows
 //! have `branch = 1, 2, ...` (in the order found), and each branch gets up to `--max-points`.
+//!
+//! The continuation itself is the library's (`lamina::solve::continuation::follow_branches` on
+//! `lamina::run::problem::SheetProblem`); this file parses, and its `Rows` observer writes the rows,
+//! frames, checkpoint and resume state and prints. With `--fold-curve --param2 P2 --to2 C` the
+//! fold curve in two parameters and its cusp are computed instead (`super::fold_curve`).
 
 use anyhow::Context;
 use lamina::io::folder::FolderLock;
