@@ -147,14 +147,18 @@ mod tests {
                 // the value as shown in --help, one argument
                 argv.push(format!("--{}", a.get_long().unwrap()));
                 argv.push(v.join(","));
-                let required: Vec<_> = cmd.get_arguments().filter(|r| r.is_required_set() && !r.is_positional()).collect();
+                let required: Vec<_> =
+                    cmd.get_arguments().filter(|r| r.is_required_set() && !r.is_positional()).collect();
                 for r in required {
                     argv.push(format!("--{}", r.get_long().unwrap()));
                     argv.push("1".into());
                 }
                 if let Err(e) = Cli::try_parse_from(&argv) {
                     assert!(
-                        !matches!(e.kind(), clap::error::ErrorKind::ValueValidation | clap::error::ErrorKind::InvalidValue),
+                        !matches!(
+                            e.kind(),
+                            clap::error::ErrorKind::ValueValidation | clap::error::ErrorKind::InvalidValue
+                        ),
                         "{argv:?}: {e}"
                     );
                 }

@@ -951,7 +951,7 @@ impl Rows<'_> {
         ]);
         // the frame and the checkpoint first, the row last: a run killed in between never has a
         // row without its frame
-        self.folder.frame(p, &pt.state.x, self.n as f64)?;
+        self.folder.frame_with(p, &pt.state.x, self.n as f64, &[(self.param.as_str(), pt.state.p), ("l", o.l)])?;
         self.folder.checkpoint(p, &pt.state.x)?;
         writeln!(self.csv, "{}", row.join(","))?;
         self.csv.flush()?;

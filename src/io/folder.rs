@@ -372,13 +372,15 @@ pub fn prepare_folder(dir: &Path, resume: bool, force: bool) -> Result<(), Folde
 /// in `format`: positions; per node `velocity` `v` and `force` (on the fluid), and the surface
 /// fields of [`crate::model::fields`] (`normal`, `mean_curvature`, `bending_energy_density`,
 /// `tension1`, `tension2`); per triangle the principal stretches `stretch1 >= stretch2`, their
-/// product `area_ratio` and the principal tensions `tension1 >= tension2`.
+/// product `area_ratio` and the principal tensions `tension1 >= tension2`; `field` as the
+/// dataset's field data (`TimeValue`, a continuation point's parameter and `l`).
 pub fn write_frame(
     path: &Path,
     sys: &crate::model::system::System,
     x: &[Vec3],
     v: &[Vec3],
     format: VtkFormat,
+    field: &[(&str, f64)],
 ) -> Result<(), FolderError> {
     let tris = sys.membrane.tris();
     let stretch = sys.membrane.stretches(x);
@@ -406,6 +408,7 @@ pub fn write_frame(
             Array::scalar("tension1", &fields.tri_tension1),
             Array::scalar("tension2", &fields.tri_tension2),
         ],
+        field_data: field.to_vec(),
     };
     pd.check().map_err(|msg| FolderError::Folder { path: path.to_path_buf(), msg })?;
     write_atomic(path, &pd.to_bytes(format))

@@ -92,6 +92,7 @@ impl Mesh {
             tris: &self.tris,
             point_data: vec![Array::flag("boundary", &boundary)],
             cell_data: vec![Array::scalar("area", &area), Array::scalar("min_angle_deg", &min_angle)],
+            field_data: vec![],
         };
         write_file(path, &pd.to_bytes(crate::io::vtk::VtkFormat::Zlib))
     }

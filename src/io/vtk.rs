@@ -143,6 +143,9 @@ pub struct PolyData<'a> {
     pub tris: &'a [[usize; 3]],
     pub point_data: Vec<Array<'a>>,
     pub cell_data: Vec<Array<'a>>,
+    /// Values of the whole dataset (`<FieldData>`, one `Float64` each): a frame's `TimeValue`
+    /// (which ParaView shows as the time), a continuation point's parameter and `l`.
+    pub field_data: Vec<(&'a str, f64)>,
 }
 
 /// The `Vectors=".." Scalars=".."` attributes naming a data block's active arrays.
@@ -245,6 +248,14 @@ impl PolyData<'_> {
         } else {
             s.push_str("<VTKFile type=\"PolyData\" version=\"0.1\" byte_order=\"LittleEndian\">\n<PolyData>\n");
         }
+        let field: Vec<f64> = self.field_data.iter().map(|(_, v)| *v).collect();
+        if !field.is_empty() {
+            s.push_str("<FieldData>\n");
+            for (k, (name, _)) in self.field_data.iter().enumerate() {
+                array(&mut s, &Array::scalar(name, &field[k..k + 1]));
+            }
+            s.push_str("</FieldData>\n");
+        }
         let _ = writeln!(
             s,
             "<Piece NumberOfPoints=\"{}\" NumberOfVerts=\"0\" NumberOfLines=\"0\" NumberOfStrips=\"0\" NumberOfPolys=\"{}\">",
@@ -304,6 +315,7 @@ mod tests {
             tris: &tris,
             point_data: vec![Array::vec3("velocity", &v), Array::flag("boundary", &[1, 1, 1])],
             cell_data: vec![Array::scalar("area", &a)],
+            field_data: vec![("TimeValue", 0.5)],
         };
         pd.check().unwrap();
         let s = pd.to_xml();
@@ -311,12 +323,19 @@ mod tests {
         assert!(s.contains("<PointData Vectors=\"velocity\" Scalars=\"boundary\">"));
         assert!(s.contains("<CellData Scalars=\"area\">"));
         assert!(s.contains("1e-1 2e-1 3e-1"));
-        assert_eq!(s.matches("<DataArray").count(), 6);
+        assert_eq!(s.matches("<DataArray").count(), 7);
+        assert!(s.contains("<FieldData>\n<DataArray type=\"Float64\" Name=\"TimeValue\" format=\"ascii\">\n5e-1\n"));
         let z = pd.to_bytes(VtkFormat::Zlib);
         let zs = String::from_utf8_lossy(&z);
-        assert_eq!(zs.matches("format=\"appended\"").count(), 6);
+        assert_eq!(zs.matches("format=\"appended\"").count(), 7);
         assert!(zs.contains("compressor=\"vtkZLibDataCompressor\""));
-        let bad = PolyData { points: &pts, tris: &tris, point_data: vec![Array::scalar("x", &a)], cell_data: vec![] };
+        let bad = PolyData {
+            points: &pts,
+            tris: &tris,
+            point_data: vec![Array::scalar("x", &a)],
+            cell_data: vec![],
+            field_data: vec![],
+        };
         assert!(bad.check().is_err());
     }
 

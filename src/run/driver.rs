@@ -891,7 +891,7 @@ pub fn run_scene_with(
                 }
                 _ => format!("frames/frame_{:05}.vtp", next_number(frames).max(frames.len())),
             };
-            write_frame(&dir.join(&name), sys, x, v, vtk_format)?;
+            write_frame(&dir.join(&name), sys, x, v, vtk_format, &[("TimeValue", t)])?;
             frames.push((t, name));
             Ok(write_pvd(&dir.join("sheet.pvd"), frames)?)
         };

@@ -371,12 +371,22 @@ impl Folder {
 
     /// Write a frame of state `x` labelled `t` (a point index or pseudo-time).
     pub fn frame(&mut self, p: &mut Prepared, x: &[Vec3], t: f64) -> Result<(), RunError> {
+        self.frame_with(p, x, t, &[])
+    }
+
+    /// [`Folder::frame`] with values of the whole frame in its field data besides `TimeValue`
+    /// (`t`): a continuation point's parameter and `l`, e.g. `&[("ca", 0.31), ("l", 3.8)]`,
+    /// which ParaView shows in its information panel and can annotate. The branch's series is
+    /// `sheet.pvd`, one frame per call, labelled `t` (the point index, as the parameter may turn back).
+    pub fn frame_with(&mut self, p: &mut Prepared, x: &[Vec3], t: f64, fields: &[(&str, f64)]) -> Result<(), RunError> {
         let mut v = vec![[0.0; 3]; x.len()];
         if p.sys.velocity(x, &mut v).is_err() {
             v.iter_mut().for_each(|q| *q = [f64::NAN; 3]);
         }
         let name = format!("frames/frame_{:05}.vtp", self.frames.len());
-        write_frame(&self.dir.join(&name), &p.sys, x, &v, p.scene.output.vtk_format)?;
+        let mut field = vec![("TimeValue", t)];
+        field.extend_from_slice(fields);
+        write_frame(&self.dir.join(&name), &p.sys, x, &v, p.scene.output.vtk_format, &field)?;
         self.frames.push((t, name));
         Ok(write_pvd(&self.dir.join("sheet.pvd"), &self.frames)?)
     }

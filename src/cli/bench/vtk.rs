@@ -86,7 +86,7 @@ pub fn main(a: VtkArgs) -> Result<()> {
             let mut cpu = Vec::with_capacity(a.repeat);
             for _ in 0..a.repeat {
                 let (t, c) = (Instant::now(), cpu_seconds());
-                lamina::io::folder::write_frame(&path, &sys, &x, &v, fmt)?;
+                lamina::io::folder::write_frame(&path, &sys, &x, &v, fmt, &[("TimeValue", 1.0)])?;
                 times.push(t.elapsed().as_secs_f64());
                 cpu.push(cpu_seconds() - c);
             }
