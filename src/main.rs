@@ -151,7 +151,7 @@ mod tests {
                     cmd.get_arguments().filter(|r| r.is_required_set() && !r.is_positional()).collect();
                 for r in required {
                     argv.push(format!("--{}", r.get_long().unwrap()));
-                    argv.push("1".into());
+                    argv.push(r.get_possible_values().first().map(|p| p.get_name().to_string()).unwrap_or("1".into()));
                 }
                 if let Err(e) = Cli::try_parse_from(&argv) {
                     assert!(
