@@ -33,6 +33,8 @@ pub struct Args {
 }
 
 /// The benchmarks.
+// parsed once per process: the size difference of the variants does not matter
+#[allow(clippy::large_enum_variant)]
 #[derive(clap::Subcommand, Debug)]
 pub enum Bench {
     /// FMM against the direct sum: time per evaluation and error, CSV + crossover + SVG plot.
