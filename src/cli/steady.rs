@@ -98,7 +98,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             anyhow::bail!("--tol {t}: must be in (0, 1)");
         }
     }
-    if !(a.eig_threshold < 0.0 && a.eig_threshold > -1e3) {
+    if a.eig_threshold.is_nan() || a.eig_threshold >= 0.0 || a.eig_threshold <= -1e3 {
         anyhow::bail!("--eig-threshold {}: must be a negative number (above -1000)", a.eig_threshold);
     }
     if a.modes > 0 && a.eigs == 0 {

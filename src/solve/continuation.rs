@@ -647,7 +647,10 @@ impl<'a> Continuation<'a> {
         Ok(None)
     }
 
-    /// Eigenvalues at a point.
+    /// Eigenvalues at a point (every one right of the threshold, [`rightmost_eigenvalues`],
+    /// warm-started from the previous call's invariant subspace) and the verdict's unstable
+    /// count: `None` without eigenvalues, or where none unstable was found but the count is not
+    /// certain ([`Label::Unknown`]).
     pub fn stability(&mut self, s: &State) -> Result<(Vec<Eig>, Option<usize>), SimError> {
         if self.opts.eigs == 0 {
             return Ok((Vec::new(), None));

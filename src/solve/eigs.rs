@@ -466,7 +466,7 @@ pub fn krylov_schur(
     let mut m = ks.krylov.min(m_max);
     let need = ks.need.max(ks.guard);
     let nv = norm(&v0);
-    if !(nv > 0.0) {
+    if nv.is_nan() || nv <= 0.0 {
         return Err(invalid("eigenvalues: the start vector is zero".into()));
     }
     let mut v: Vec<Vec<f64>> = vec![v0.iter().map(|q| q / nv).collect()];
@@ -515,7 +515,7 @@ pub fn krylov_schur(
                 break;
             }
             v.push(w.iter().map(|x| x / hn).collect());
-            if j < m && j >= kk + 5 && (j - kk) % 5 == 0 {
+            if j < m && j >= kk + 5 && (j - kk).is_multiple_of(5) {
                 let r = ritz_pairs(&h, j, sigma, t)?;
                 if is_done(&r) {
                     early = Some(r);
@@ -681,7 +681,8 @@ pub fn rightmost_eigenvalues(
     if opts.in_plane && lp.x.iter().any(|q| q[2] != 0.0) {
         return Err(invalid("in-plane eigenvalues need a flat state (every node at z = 0)".into()));
     }
-    if !(opts.threshold < opts.sigma) || !opts.threshold.is_finite() || !opts.sigma.is_finite() {
+    if opts.threshold.is_nan() || opts.threshold >= opts.sigma || !opts.threshold.is_finite() || !opts.sigma.is_finite()
+    {
         return Err(invalid(format!(
             "eigenvalues: the threshold {} must be a number left of the shift {}",
             opts.threshold, opts.sigma
