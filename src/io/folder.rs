@@ -408,13 +408,13 @@ pub fn write_frame_with(
         tris,
         point_data: {
             let mut pd = vec![
-            Array::vec3("velocity", v),
-            Array::vec3("force", sys.force()),
-            Array::vec3("normal", &fields.normal),
-            Array::scalar("mean_curvature", &fields.mean_curvature),
-            Array::scalar("bending_energy_density", &fields.bending_energy_density),
-            Array::scalar("tension1", &fields.tension1),
-            Array::scalar("tension2", &fields.tension2),
+                Array::vec3("velocity", v),
+                Array::vec3("force", sys.force()),
+                Array::vec3("normal", &fields.normal),
+                Array::scalar("mean_curvature", &fields.mean_curvature),
+                Array::scalar("bending_energy_density", &fields.bending_energy_density),
+                Array::scalar("tension1", &fields.tension1),
+                Array::scalar("tension2", &fields.tension2),
             ];
             pd.extend(extra);
             pd

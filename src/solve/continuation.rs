@@ -645,8 +645,10 @@ impl<'a, P: SteadyProblem> Continuation<'a, P> {
         Ok(None)
     }
 
-    /// Eigenvalues at a point, and the unstable count ([`SteadyProblem::stability`]); none with
-    /// `eigs = 0`. The continuation's one call into the eigenvalues.
+    /// Eigenvalues at a point and the unstable count ([`SteadyProblem::stability`]: for the
+    /// sheet every eigenvalue right of the threshold, warm-started from the previous call's
+    /// invariant subspace): `None` without eigenvalues (`eigs = 0`), or where none unstable was
+    /// found but the count is not certain. The continuation's one call into the eigenvalues.
     pub fn stability(&mut self, s: &State) -> Result<(Vec<Eig>, Option<usize>), SimError> {
         if self.opts.eigs == 0 {
             return Ok((Vec::new(), None));
