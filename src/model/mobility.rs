@@ -72,6 +72,12 @@ pub trait Mobility: Send + Sync {
     fn tolerance(&self, _n: usize) -> Option<f64> {
         None
     }
+    /// The kernel this operator sums, exactly or approximately (`None` where the backend does not
+    /// say). The preconditioner's near-field part ([`crate::solve::precond::LocalPart`]) evaluates
+    /// it between neighbouring nodes.
+    fn kernel(&self) -> Option<KernelSpec> {
+        None
+    }
 }
 
 /// The mobility bound to fixed positions: `M(x)` as one linear operator, applied to one or
@@ -236,6 +242,9 @@ impl Mobility for DirectMobility {
     fn direct_kernel(&self, _n: usize) -> Option<KernelSpec> {
         Some(self.kernel)
     }
+    fn kernel(&self) -> Option<KernelSpec> {
+        Some(self.kernel)
+    }
 }
 
 /// Which evaluation backend a scene asks for.
@@ -333,6 +342,9 @@ impl Mobility for FmmMobility {
     }
     fn tolerance(&self, _n: usize) -> Option<f64> {
         Some(self.fmm.options().tol)
+    }
+    fn kernel(&self) -> Option<KernelSpec> {
+        Some(self.fmm.kernel())
     }
 }
 
@@ -527,6 +539,9 @@ impl Mobility for AutoMobility {
     }
     fn fmm_stats(&self) -> Option<lamina_fmm::Stats> {
         self.fmm_last.then(|| self.fmm.last.clone())
+    }
+    fn kernel(&self) -> Option<KernelSpec> {
+        self.direct.kernel()
     }
     fn tolerance(&self, n: usize) -> Option<f64> {
         if n < self.crossover {

@@ -7,5 +7,6 @@ pub mod continuation;
 pub mod eigs;
 pub mod jacobian;
 pub mod krylov;
+pub mod nearfield;
 pub mod newton;
 pub mod precond;

@@ -22,6 +22,7 @@
 
 use super::coarse::{CoarseFactor, CoarseSpace};
 use super::krylov::Precond;
+use super::nearfield::NearField;
 use crate::model::system::System;
 use crate::Vec3;
 use faer::dyn_stack::{MemBuffer, MemStack};
@@ -42,6 +43,66 @@ pub const DROP_TOL: f64 = 1e-13;
 pub enum PrecondError {
     #[error("preconditioner: {0}")]
     Factor(String),
+}
+
+/// The neighbourhood radius of [`LocalPart::NearField`] in units of the blob size `1/kappa`
+/// (measured: validation/precond/README.md).
+pub const NEAR_RADIUS: f64 = 3.0;
+
+/// The local part of the preconditioner: which approximation of the mobility it multiplies the
+/// stiffness with.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LocalPart {
+    /// `P = a I - L - (m0 / Ca) K`: the self mobility `m0` for every mode (the module docs).
+    SelfMobility,
+    /// `P = a I - L - Z^-1 K / Ca`, `Z ≈ M^-1` the sparse approximate inverse of the near-field
+    /// mobility over neighbourhoods of `radius / kappa` ([`super::nearfield`]), factorized as
+    /// `Q = Z (a I - L) - K / Ca` and applied as `P^-1 r = Q^-1 (Z r)`. Regularized Stokeslet
+    /// only.
+    NearField {
+        /// Neighbourhood radius in units of `1/kappa`.
+        radius: f64,
+    },
+}
+
+impl LocalPart {
+    /// The environment's choice, `LAMINA_PRECOND`: `self` ([`LocalPart::SelfMobility`]),
+    /// `near` ([`LocalPart::NearField`] with [`NEAR_RADIUS`]) or `near:R` (radius `R`);
+    /// `Ok(None)` when unset, an error naming the variable for any other value.
+    pub fn from_env() -> Result<Option<LocalPart>, PrecondError> {
+        let Ok(v) = std::env::var("LAMINA_PRECOND") else { return Ok(None) };
+        let v = v.trim();
+        let bad = || {
+            PrecondError::Factor(format!(
+                "LAMINA_PRECOND = {v:?}: expected `self`, `near` or `near:R` (R > 0, the neighbourhood radius in units of 1/kappa)"
+            ))
+        };
+        match v {
+            "self" => Ok(Some(LocalPart::SelfMobility)),
+            "near" => Ok(Some(LocalPart::NearField { radius: NEAR_RADIUS })),
+            _ => {
+                let r = v.strip_prefix("near:").ok_or_else(bad)?.parse::<f64>().map_err(|_| bad())?;
+                if r.is_finite() && r > 0.0 {
+                    Ok(Some(LocalPart::NearField { radius: r }))
+                } else {
+                    Err(bad())
+                }
+            }
+        }
+    }
+
+    /// The default for a system: `LAMINA_PRECOND` when set, else [`LocalPart::NearField`] for the
+    /// regularized Stokeslet and [`LocalPart::SelfMobility`] for the other kernels (and for a
+    /// backend that does not name its kernel).
+    pub fn default_for(sys: &System) -> Result<LocalPart, PrecondError> {
+        if let Some(p) = Self::from_env()? {
+            return Ok(p);
+        }
+        Ok(match sys.mobility.kernel() {
+            Some(lamina_kernels::KernelSpec::Regularized { .. }) => LocalPart::NearField { radius: NEAR_RADIUS },
+            _ => LocalPart::SelfMobility,
+        })
+    }
 }
 
 /// `P^-1` by a sparse LU factorization.
@@ -83,6 +144,9 @@ pub struct SparseLuPrecond {
     argsort: Argsort<usize>,
     /// Scratch of the numeric factorization.
     numeric_buf: MemBuffer,
+    /// The local part chosen at construction, and its near field (`Z`) where it has one.
+    local: LocalPart,
+    near: Option<NearField>,
     pub reuse: ReuseStats,
 }
 
@@ -99,17 +163,7 @@ pub struct ReuseStats {
 
 /// The triplets of `a I - L - (m0/Ca) K` at `x`, with the shift adjusted as in the module docs.
 fn triplets(sys: &System, x: &[Vec3], m0: f64, a: f64) -> Vec<(usize, usize, f64)> {
-    let mut trip = sys.membrane.stiffness_triplets(x);
-    drop_roundoff(&mut trip);
-    if sys.k_b != 0.0 {
-        let mut b = sys.bending.stiffness_triplets(x);
-        drop_roundoff(&mut b);
-        trip.extend(b);
-    }
-    let c = -m0 / sys.ca;
-    for t in trip.iter_mut() {
-        t.2 *= c;
-    }
+    let mut trip = stiffness(sys, x, -m0 / sys.ca);
     let l = sys.flow.gradient();
     let a = shifted(a, &l);
     for i in 0..x.len() {
@@ -124,6 +178,54 @@ fn triplets(sys: &System, x: &[Vec3], m0: f64, a: f64) -> Vec<(usize, usize, f64
         }
     }
     trip
+}
+
+/// The stiffness triplets `K` (round-off dropped), scaled by `c`.
+fn stiffness(sys: &System, x: &[Vec3], c: f64) -> Vec<(usize, usize, f64)> {
+    let mut trip = sys.membrane.stiffness_triplets(x);
+    drop_roundoff(&mut trip);
+    if sys.k_b != 0.0 {
+        let mut b = sys.bending.stiffness_triplets(x);
+        drop_roundoff(&mut b);
+        trip.extend(b);
+    }
+    for t in trip.iter_mut() {
+        t.2 *= c;
+    }
+    trip
+}
+
+/// The triplets of `Q = Z (a I - L) - K / Ca` ([`LocalPart::NearField`]), `Z` already at `x`.
+fn triplets_near(sys: &System, x: &[Vec3], near: &NearField, a: f64) -> Vec<(usize, usize, f64)> {
+    let l = sys.flow.gradient();
+    let a = shifted(a, &l);
+    let mut s = [[0.0; 3]; 3];
+    for r in 0..3 {
+        for q in 0..3 {
+            s[r][q] = if r == q { a - l[r][q] } else { -l[r][q] };
+        }
+    }
+    let mut trip = Vec::new();
+    near.triplets_times(&s, &mut trip);
+    trip.extend(stiffness(sys, x, -1.0 / sys.ca));
+    trip
+}
+
+/// The near field of `sys` at `x` for [`LocalPart::NearField`] (`None` for the self part).
+fn near_of(sys: &System, x: &[Vec3], local: LocalPart) -> Result<Option<NearField>, PrecondError> {
+    let LocalPart::NearField { radius } = local else { return Ok(None) };
+    let kernel = match sys.mobility.kernel() {
+        Some(k @ lamina_kernels::KernelSpec::Regularized { kappa }) => (k, kappa),
+        other => {
+            return Err(PrecondError::Factor(format!(
+                "the near-field local part needs the regularized Stokeslet (this mobility's kernel: {})",
+                other.map_or("not named".to_string(), |k| k.to_string())
+            )))
+        }
+    };
+    let mut nf = NearField::new(kernel.0, sys.membrane.tris(), x, radius / kernel.1);
+    nf.update(x).map_err(PrecondError::Factor)?;
+    Ok(Some(nf))
 }
 
 /// The shift `a` of `P` kept away from the singular values: at least [`MIN_SHIFT`] `|L|`, and
@@ -202,11 +304,42 @@ fn numeric_of(
 }
 
 impl SparseLuPrecond {
-    /// Factorize `a I - L - (m0/Ca) K` at the state `x` of `sys`.
+    /// Factorize the preconditioner at the state `x` of `sys` with the default local part
+    /// ([`LocalPart::default_for`]): `a I - L - (m0/Ca) K`, or its near-field form (which does
+    /// not use `m0`).
     pub fn new(sys: &System, x: &[Vec3], m0: f64, a: f64) -> Result<SparseLuPrecond, PrecondError> {
+        Self::with_local(sys, x, m0, a, LocalPart::default_for(sys)?)
+    }
+
+    /// [`SparseLuPrecond::new`] with the local part given.
+    pub fn with_local(
+        sys: &System,
+        x: &[Vec3],
+        m0: f64,
+        a: f64,
+        local: LocalPart,
+    ) -> Result<SparseLuPrecond, PrecondError> {
         let n = 3 * x.len();
-        let trip = triplets(sys, x, m0, a);
-        Self::fresh(n, trip)
+        let near = near_of(sys, x, local)?;
+        let trip = match &near {
+            Some(nf) => triplets_near(sys, x, nf, a),
+            None => triplets(sys, x, m0, a),
+        };
+        let mut p = Self::fresh(n, trip)?;
+        p.local = local;
+        p.near = near;
+        Ok(p)
+    }
+
+    /// The local part in use.
+    pub fn local_part(&self) -> LocalPart {
+        self.local
+    }
+
+    /// The near field's size where there is one: mean neighbourhood `|J_i|`, nonzero `3x3`
+    /// blocks of `Z`, and the nodes that fell back to their own block at the last update.
+    pub fn near_stats(&self) -> Option<(f64, usize, usize)> {
+        self.near.as_ref().map(|nf| (nf.mean_set(), nf.n_blocks(), nf.fallbacks))
     }
 
     fn fresh(n: usize, trip: Vec<(usize, usize, f64)>) -> Result<SparseLuPrecond, PrecondError> {
@@ -227,6 +360,8 @@ impl SparseLuPrecond {
             csc,
             argsort,
             numeric_buf,
+            local: LocalPart::SelfMobility,
+            near: None,
             reuse: ReuseStats { factorizations: 1, symbolic: 1, assemblies: 1 },
         })
     }
@@ -255,13 +390,28 @@ impl SparseLuPrecond {
 
     fn refactor_local(&mut self, sys: &System, x: &[Vec3], m0: f64, a: f64) -> Result<(), PrecondError> {
         let n = 3 * x.len();
-        let trip = triplets(sys, x, m0, a);
+        // the near field keeps its neighbourhoods on the same mesh (a pattern fixed by the mesh
+        // and the first state); its values follow the state
+        let local = self.local;
+        let mut near = self.near.take();
+        match &mut near {
+            Some(nf) if nf.n_nodes() == x.len() => nf.update(x).map_err(PrecondError::Factor)?,
+            _ => near = near_of(sys, x, local)?,
+        }
+        let trip = match &near {
+            Some(nf) => triplets_near(sys, x, nf, a),
+            None => triplets(sys, x, m0, a),
+        };
+        self.near = near;
         let mut stats = self.reuse;
         stats.factorizations += 1;
         if n != self.n {
             let coarse = self.coarse.take();
+            let near = self.near.take();
             *self = Self::fresh(n, trip)?;
             self.coarse = coarse;
+            self.local = local;
+            self.near = near;
             stats.symbolic += 1;
             stats.assemblies += 1;
             self.reuse = stats;
@@ -290,8 +440,11 @@ impl SparseLuPrecond {
             Err(_) if symbolic_reused => {
                 // not expected with faer 0.24 (its symbolic reads only the pattern): start afresh
                 let coarse = self.coarse.take();
+                let near = self.near.take();
                 *self = Self::fresh(n, trip)?;
                 self.coarse = coarse;
+                self.local = local;
+                self.near = near;
                 stats.symbolic += 1;
                 stats.assemblies += 1;
             }
@@ -332,13 +485,22 @@ impl SparseLuPrecond {
     /// two-level approximation of `J^-1 r`, see [`super::coarse`]).
     pub fn solve_in_place(&mut self, z: &mut [f64]) {
         assert_eq!(z.len(), self.n);
+        let (symbolic, numeric, stack, n, near) = (&self.symbolic, &self.numeric, &mut self.stack, self.n, &self.near);
+        // P^-1 w: the LU solve, after w <- Z w for the near-field part
+        let local = |w: &mut [f64]| {
+            if let Some(nf) = near {
+                let r = w.to_vec();
+                nf.apply(&r, w);
+            }
+            local_solve(symbolic, numeric, stack, n, w)
+        };
         if let Some((space, _, Some(f))) = &self.coarse {
             let r = z.to_vec();
-            let (symbolic, numeric, stack, n) = (&self.symbolic, &self.numeric, &mut self.stack, self.n);
-            space.apply(f, &r, z, |w| local_solve(symbolic, numeric, stack, n, w));
+            space.apply(f, &r, z, local);
             return;
         }
-        local_solve(&self.symbolic, &self.numeric, &mut self.stack, self.n, z);
+        let mut local = local;
+        local(z);
     }
 
     pub fn dim(&self) -> usize {
