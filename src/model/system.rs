@@ -82,6 +82,8 @@ pub struct System {
     pub k_b: f64,
     force: Vec<Vec3>,
     n: usize,
+    /// The rest positions of the mesh's nodes.
+    rest: Vec<Vec3>,
 }
 
 impl System {
@@ -98,7 +100,12 @@ impl System {
         let membrane = Membrane::new(mesh, law)?;
         let bending = Bending::new(mesh, k_b);
         let n = mesh.nodes.len();
-        Ok(System { membrane, bending, flow, mobility, ca, k_b, force: vec![[0.0; 3]; n], n })
+        Ok(System { membrane, bending, flow, mobility, ca, k_b, force: vec![[0.0; 3]; n], n, rest: mesh.nodes.clone() })
+    }
+
+    /// The rest positions of the nodes (the mesh the system was built on).
+    pub fn rest_nodes(&self) -> &[Vec3] {
+        &self.rest
     }
 
     /// Compute the nodal forces on the fluid `F = (F_membrane + F_bending) / Ca` at `x` into the

@@ -14,30 +14,39 @@
 //! of iterations per Newton step (validation/precond).
 //!
 //! # What
-//! `Z` is the factorized sparse approximate inverse (FSAI; Kolotilina & Yeremin, SIAM J. Matrix
-//! Anal. Appl. 14 (1993) 45) of the mobility matrix `M = [G(x_i - x_j)]` (symmetric positive
-//! definite for the regularized Stokeslet, whose blob has a positive Fourier transform), on
-//! neighbourhoods: for node `i` let `J_i` be the nodes `j < i` of its neighbourhood, then `i`
-//! itself; `M_i = M[J_i, J_i]` (`3 |J_i|` square, the exact kernel between the nodes at the
-//! current state) has the Cholesky factor `C_i`, and with `E` the last three columns of the
-//! identity, `W_i = C_i^-T E` (`3 |J_i| x 3`). Then
+//! `Z` is a weighted overlapping additive Schwarz inverse of the mobility matrix
+//! `M = [G(x_i - x_j)]` (symmetric positive definite for the regularized Stokeslet, whose blob
+//! has a positive Fourier transform) on one patch per node (Dryja & Widlund; as an
+//! approximate inverse: Benzi, J. Comput. Phys. 182 (2002) 418, sec. 5):
 //!
-//! `Z = sum_i W_i W_i^T`,
+//! `Z = sum_i R_i^T W_i M_i^-1 W_i R_i`,
 //!
-//! which is `G^T G` for the block lower-triangular `G` whose block row `i` is the last block row
-//! of `C_i^-1`: symmetric positive definite by construction, `G M G^T` has unit diagonal blocks
-//! where `J_i` holds every node `M` couples `i` to, and it minimizes the Kaporin condition
-//! number of `G M G^T` over that sparsity (the FSAI property). On a stationary lattice it is the
-//! linear-prediction (autoregressive) fit of the mobility's symbol, `1/s(xi) ≈ |g(xi)|^2`. With
-//! `M = m0 I` (a neighbourhood of one node) it is `I / m0`, the old local part.
+//! `R_i` the restriction to the patch `N_i` of node `i`, `M_i = M[N_i, N_i]` (`3 |N_i|` square,
+//! the exact kernel between the nodes at the current state, inverted by a dense Cholesky
+//! factorization) and `W_i` diagonal weights, `w_ij = phi(d_ij / rho_i) / sqrt(S_j)` with
+//! `phi(t) = 1 - t^2` (a bump vanishing at the patch's rim, where the local inverse is least
+//! accurate), `d_ij` the rest distance and `S_j = sum_i phi(d_ij / rho_i)^2` over the patches
+//! holding `j`, so that `sum_i w_ij^2 = 1`. Hence:
+//! * `Z` is symmetric positive definite (a sum of positive semidefinite terms, each node's own
+//!   weight positive);
+//! * with `M = m0 I` it is `I / m0`, the old local part, and a mode that `M` maps into one
+//!   patch's interior (mesh-scale modes when the blob is wide) gets close to `M^-1`;
+//! * it commutes with the mesh's symmetries (patches and weights are defined by distances, not
+//!   by the node numbering), so a mirror-symmetric state stays mirror-symmetric under inexact
+//!   Newton steps, as with the old part. (A factorized sparse approximate inverse, FSAI, cut
+//!   the iterations about as well but depends on the node order; it moved a 4-ring Newton
+//!   solve from rest onto the other, mesh-diagonal steady state.)
 //!
-//! The neighbourhood of `i`: its mesh neighbours (always), and every node reached from `i`
-//! through mesh edges within the distance `radius / kappa` of `x_i` at the first factorization
-//! (the pattern is kept for later states of the same mesh; the values follow the state).
-//! Validity: kernels with a finite, positive-definite self term whose mobility matrix is
-//! positive definite (the regularized Stokeslet); a local Cholesky that fails (round-off on an
-//! almost singular neighbourhood) falls back to the node's own block (`Z_ii += G(0)^-1`, the old
-//! part), counted in [`NearField::fallbacks`].
+//! The patch of `i`: every node reached from `i` through mesh edges within the rest distance
+//! `rho_i = max(radius / kappa, 1.25 l_i)` of it, `l_i` its longest rest edge (so the patch
+//! always holds the mesh neighbours, with a positive weight). So the pattern depends on the
+//! mesh only (a refactorization at another state reuses it and gives bitwise the fresh result);
+//! the values are the kernel's at the current state.
+//!
+//! Validity: kernels with a finite, positive self term whose mobility matrix is positive
+//! definite (the regularized Stokeslet). A patch whose Cholesky factorization fails (round-off
+//! on an almost singular patch) falls back to the node's own block (`Z_ii += w_ii^2 G(0)^-1`),
+//! counted in [`NearField::fallbacks`].
 
 use crate::Vec3;
 use lamina_kernels::KernelSpec;
@@ -54,18 +63,20 @@ const CHUNK: usize = 256;
 #[derive(Debug, Clone)]
 pub struct NearField {
     kernel: KernelSpec,
-    /// `J_i` (ascending, `i` last), flattened.
+    /// The patches `N_i` (ascending; members of positive weight only), flattened.
     set_start: Vec<usize>,
     set_nodes: Vec<u32>,
+    /// The weights `w_ij`, beside `set_nodes`.
+    set_w: Vec<f64>,
     /// Node-block CSR pattern of `Z`.
     row_start: Vec<usize>,
     cols: Vec<u32>,
-    /// For set `i`, the block index of each `(J_i[a], J_i[b])`, row-major, flattened.
+    /// For patch `i`, the block index of each `(N_i[a], N_i[b])`, row-major, flattened.
     pair_start: Vec<usize>,
     pair_idx: Vec<u32>,
     /// The `3x3` blocks of `Z`, in the CSR order.
     blocks: Vec<Mat3>,
-    /// Nodes whose local Cholesky failed at the last update (their own block only).
+    /// Patches whose Cholesky factorization failed at the last update (their own block only).
     pub fallbacks: usize,
 }
 
@@ -98,18 +109,26 @@ fn adjacency(n: usize, tris: &[[usize; 3]]) -> Vec<Vec<u32>> {
 }
 
 impl NearField {
-    /// The neighbourhoods of the mesh `tris` at the state `x` within `radius` (absolute length)
-    /// and the pattern of `Z`; the values are computed by [`NearField::update`].
+    /// The patches of the mesh `tris` with rest positions `x` for the radius `radius` (an
+    /// absolute length; module docs) and the pattern of `Z`; the values are computed by
+    /// [`NearField::update`].
     pub fn new(kernel: KernelSpec, tris: &[[usize; 3]], x: &[Vec3], radius: f64) -> NearField {
         let n = x.len();
         let adj = adjacency(n, tris);
-        let r2 = radius * radius;
-        let sets: Vec<Vec<u32>> = (0..n)
+        let rho: Vec<f64> = (0..n)
+            .map(|i| {
+                let l = adj[i].iter().fold(0.0f64, |m, &j| m.max(dist2(x[i], x[j as usize])));
+                radius.max(1.25 * l.sqrt())
+            })
+            .collect();
+        // patches with their bumps phi(d / rho_i)
+        let raw: Vec<Vec<(u32, f64)>> = (0..n)
             .into_par_iter()
             .map_init(
                 || (vec![usize::MAX; n], Vec::new()),
                 |(stamp, queue), i| {
-                    let mut found = Vec::new();
+                    let r2 = rho[i] * rho[i];
+                    let mut found = vec![(i as u32, 1.0)];
                     queue.clear();
                     stamp[i] = i;
                     queue.push(i as u32);
@@ -122,23 +141,28 @@ impl NearField {
                             if stamp[j] == i {
                                 continue;
                             }
-                            let near = dist2(x[j], x[i]) <= r2;
-                            if near || p == i {
-                                stamp[j] = i;
-                                found.push(j as u32);
-                                if near {
-                                    queue.push(j as u32);
-                                }
+                            stamp[j] = i;
+                            let d2 = dist2(x[j], x[i]);
+                            if d2 < r2 {
+                                found.push((j as u32, 1.0 - d2 / r2));
+                                queue.push(j as u32);
                             }
                         }
                     }
-                    let mut set: Vec<u32> = found.into_iter().filter(|&j| (j as usize) < i).collect();
-                    set.sort_unstable();
-                    set.push(i as u32);
-                    set
+                    found.sort_unstable_by_key(|e| e.0);
+                    found
                 },
             )
             .collect();
+        let mut norm = vec![0.0f64; n];
+        for set in &raw {
+            for &(j, phi) in set {
+                norm[j as usize] += phi * phi;
+            }
+        }
+        let sets: Vec<Vec<u32>> = raw.iter().map(|s| s.iter().map(|e| e.0).collect()).collect();
+        let set_w: Vec<f64> = raw.iter().flatten().map(|&(j, phi)| phi / norm[j as usize].sqrt()).collect();
+        drop(raw);
         let mut set_start = Vec::with_capacity(n + 1);
         set_start.push(0);
         let mut set_nodes = Vec::new();
@@ -178,7 +202,7 @@ impl NearField {
             pair_start.push(pair_idx.len());
         }
         let blocks = vec![[[0.0; 3]; 3]; cols.len()];
-        NearField { kernel, set_start, set_nodes, row_start, cols, pair_start, pair_idx, blocks, fallbacks: 0 }
+        NearField { kernel, set_start, set_nodes, set_w, row_start, cols, pair_start, pair_idx, blocks, fallbacks: 0 }
     }
 
     /// Nodes of the mesh.
@@ -191,7 +215,7 @@ impl NearField {
         self.cols.len()
     }
 
-    /// Mean neighbourhood size `|J_i|` (the node itself included).
+    /// Mean patch size `|N_i|` (the node itself included).
     pub fn mean_set(&self) -> f64 {
         self.set_nodes.len() as f64 / self.n_nodes().max(1) as f64
     }
@@ -208,36 +232,39 @@ impl NearField {
         let mut fallbacks = 0;
         for c0 in (0..n).step_by(CHUNK) {
             let c1 = (c0 + CHUNK).min(n);
-            let contrib: Vec<(Vec<Mat3>, bool)> = (c0..c1)
+            let contrib: Vec<Option<Vec<f64>>> = (c0..c1)
                 .into_par_iter()
                 .map(|i| {
-                    let set = &self.set_nodes[self.set_start[i]..self.set_start[i + 1]];
-                    match local_w(&self.kernel, set, x, self_block) {
-                        Some(w) => (w, false),
-                        None => (Vec::new(), true),
-                    }
+                    let (s0, s1) = (self.set_start[i], self.set_start[i + 1]);
+                    local_term(&self.kernel, &self.set_nodes[s0..s1], &self.set_w[s0..s1], x, self_block)
                 })
                 .collect();
-            for (i, (w, failed)) in (c0..c1).zip(contrib) {
-                let set = &self.set_nodes[self.set_start[i]..self.set_start[i + 1]];
+            for (i, t) in (c0..c1).zip(contrib) {
+                let (s0, s1) = (self.set_start[i], self.set_start[i + 1]);
+                let set = &self.set_nodes[s0..s1];
                 let m = set.len();
-                if failed {
+                let pairs = &self.pair_idx[self.pair_start[i]..self.pair_start[i + 1]];
+                let Some(t) = t else {
                     fallbacks += 1;
                     let inv = inverse3(self_block)
                         .ok_or_else(|| format!("near field: the self mobility of node {i} is not positive definite"))?;
-                    let k = self.pair_idx[self.pair_start[i] + (m - 1) * m + (m - 1)] as usize;
-                    add3(&mut self.blocks[k], &inv);
+                    let a = set.binary_search(&(i as u32)).expect("a patch holds its node");
+                    let w2 = self.set_w[s0 + a] * self.set_w[s0 + a];
+                    let blk = &mut self.blocks[pairs[a * m + a] as usize];
+                    for r in 0..3 {
+                        for c in 0..3 {
+                            blk[r][c] += w2 * inv[r][c];
+                        }
+                    }
                     continue;
-                }
-                let pairs = &self.pair_idx[self.pair_start[i]..self.pair_start[i + 1]];
+                };
+                let d = 3 * m;
                 for a in 0..m {
                     for b in 0..m {
-                        // W_a W_b^T
-                        let (wa, wb) = (&w[a], &w[b]);
                         let blk = &mut self.blocks[pairs[a * m + b] as usize];
                         for r in 0..3 {
                             for c in 0..3 {
-                                blk[r][c] += wa[r][0] * wb[c][0] + wa[r][1] * wb[c][1] + wa[r][2] * wb[c][2];
+                                blk[r][c] += t[(3 * a + r) * d + 3 * b + c];
                             }
                         }
                     }
@@ -282,14 +309,6 @@ impl NearField {
     }
 }
 
-fn add3(a: &mut Mat3, b: &Mat3) {
-    for r in 0..3 {
-        for c in 0..3 {
-            a[r][c] += b[r][c];
-        }
-    }
-}
-
 fn inverse3(m: Mat3) -> Option<Mat3> {
     let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
         + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
@@ -307,12 +326,13 @@ fn inverse3(m: Mat3) -> Option<Mat3> {
     Some(inv)
 }
 
-/// `W = C^-T E` for the Cholesky factor `C` of `M[J, J]` (module docs), as `|J|` blocks of
-/// `3x3` (row block `a` of `W`); `None` where the Cholesky factorization fails.
-fn local_w(kernel: &KernelSpec, set: &[u32], x: &[Vec3], self_block: Mat3) -> Option<Vec<Mat3>> {
+/// `W M[N, N]^-1 W` (row major, `3 |N|` square) for the patch `set` with weights `w`: with
+/// the Cholesky factor `M = C C^T`, `B = C^-1 W` and the term is `B^T B`. `None` where the
+/// Cholesky factorization fails.
+fn local_term(kernel: &KernelSpec, set: &[u32], w: &[f64], x: &[Vec3], self_block: Mat3) -> Option<Vec<f64>> {
     let m = set.len();
     let d = 3 * m;
-    // lower triangle of M[J, J], row major (d x d)
+    // lower triangle of M[N, N], row major (d x d)
     let mut a = vec![0.0; d * d];
     for (pa, &p) in set.iter().enumerate() {
         for (qa, &q) in set.iter().enumerate().take(pa + 1) {
@@ -346,24 +366,30 @@ fn local_w(kernel: &KernelSpec, set: &[u32], x: &[Vec3], self_block: Mat3) -> Op
             a[i * d + j] = s / cjj;
         }
     }
-    // W = C^-T E: solve C^T W = E (upper triangular), E = the last three identity columns
-    let mut w = vec![[[0.0; 3]; 3]; m];
-    let mut col = vec![0.0; d];
-    for e in 0..3 {
-        col.iter_mut().for_each(|v| *v = 0.0);
-        col[d - 3 + e] = 1.0;
-        for i in (0..d).rev() {
-            let mut s = col[i];
-            for k in i + 1..d {
-                s -= a[k * d + i] * col[k];
+    // B = C^-1 W, column by column (column c of W is w_c e_c): forward substitution from row c
+    let mut b = vec![0.0; d * d]; // column major: b[c * d + i]
+    for c in 0..d {
+        let col = &mut b[c * d..(c + 1) * d];
+        col[c] = w[c / 3] / a[c * d + c];
+        for i in c + 1..d {
+            let mut s = 0.0;
+            for k in c..i {
+                s -= a[i * d + k] * col[k];
             }
             col[i] = s / a[i * d + i];
         }
-        for i in 0..d {
-            w[i / 3][i % 3][e] = col[i];
+    }
+    // B^T B (columns of B are contiguous; B lower triangular: column c is zero above row c)
+    let mut t = vec![0.0; d * d];
+    for r in 0..d {
+        for c in 0..=r {
+            let (br, bc) = (&b[r * d..(r + 1) * d], &b[c * d..(c + 1) * d]);
+            let v: f64 = (r..d).map(|k| br[k] * bc[k]).sum();
+            t[r * d + c] = v;
+            t[c * d + r] = v;
         }
     }
-    Some(w)
+    Some(t)
 }
 
 #[cfg(test)]
@@ -371,33 +397,15 @@ mod tests {
     use super::*;
     use crate::model::mesh::Mesh;
 
-    fn dense_m(kernel: &KernelSpec, x: &[Vec3]) -> Vec<f64> {
-        let n3 = 3 * x.len();
-        let mut m = vec![0.0; n3 * n3];
-        for i in 0..x.len() {
-            for j in 0..x.len() {
-                let g = kernel.tensor(sub(x[i], x[j]));
-                for r in 0..3 {
-                    for c in 0..3 {
-                        m[(3 * i + r) * n3 + 3 * j + c] = g[r][c];
-                    }
-                }
-            }
-        }
-        m
-    }
-
-    /// `Z` is symmetric, `G M G^T` has unit diagonal blocks (so `tr(Z M) = 3 N`), `Z` with a
-    /// one-node neighbourhood is `I / m0`, and where the neighbourhood is the whole mesh `Z` is
-    /// `M^-1` exactly.
+    /// `Z` is symmetric positive definite, commutes with the mesh's mirror symmetry, and is
+    /// `I / m0` for nodes far apart; the Oseen tensor (no self term) is refused.
     #[test]
-    fn fsai_properties() {
-        let mesh = Mesh::disc(3).unwrap();
+    fn schwarz_inverse_properties() {
+        let mesh = Mesh::disc(4).unwrap();
         let x = mesh.nodes.clone();
         let n = x.len();
-        let kernel = KernelSpec::Regularized { kappa: 4.0 };
-        let m = dense_m(&kernel, &x);
         let n3 = 3 * n;
+        let kernel = KernelSpec::Regularized { kappa: 3.0 };
         let zdense = |nf: &NearField| {
             let mut z = vec![0.0; n3 * n3];
             for c in 0..n3 {
@@ -411,31 +419,50 @@ mod tests {
             }
             z
         };
-        // whole mesh: Z M = I
-        let mut nf = NearField::new(kernel, &mesh.tris, &x, 10.0);
+        let mut nf = NearField::new(kernel, &mesh.tris, &x, 0.6);
         nf.update(&x).unwrap();
         assert_eq!(nf.fallbacks, 0);
+        assert!(nf.mean_set() > 7.0 && nf.mean_set() < n as f64, "{}", nf.mean_set());
         let z = zdense(&nf);
+        let zmax = z.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        // symmetric
         for r in 0..n3 {
             for c in 0..n3 {
-                let zm: f64 = (0..n3).map(|k| z[r * n3 + k] * m[k * n3 + c]).sum();
-                let e = if r == c { 1.0 } else { 0.0 };
-                assert!((zm - e).abs() < 1e-8, "Z M at ({r},{c}) = {zm}");
+                assert!((z[r * n3 + c] - z[c * n3 + r]).abs() < 1e-12 * zmax, "({r},{c})");
             }
         }
-        // a local neighbourhood: symmetric, trace(Z M) = 3 N
-        let mut nf = NearField::new(kernel, &mesh.tris, &x, 0.01);
-        nf.update(&x).unwrap();
-        assert!(nf.mean_set() > 1.0 && nf.mean_set() < n as f64);
-        let z = zdense(&nf);
-        let mut tr = 0.0;
-        for r in 0..n3 {
-            for c in 0..n3 {
-                assert!((z[r * n3 + c] - z[c * n3 + r]).abs() < 1e-12 * z[r * n3 + r].abs());
-                tr += z[r * n3 + c] * m[c * n3 + r];
+        // positive definite: a dense Cholesky factorization succeeds
+        let mut a = z.clone();
+        for j in 0..n3 {
+            let s = a[j * n3 + j] - (0..j).map(|k| a[j * n3 + k] * a[j * n3 + k]).sum::<f64>();
+            assert!(s > 0.0, "Z is not positive definite (pivot {j}: {s:e})");
+            let cjj = s.sqrt();
+            a[j * n3 + j] = cjj;
+            for i in j + 1..n3 {
+                let s = a[i * n3 + j] - (0..j).map(|k| a[i * n3 + k] * a[j * n3 + k]).sum::<f64>();
+                a[i * n3 + j] = s / cjj;
             }
         }
-        assert!((tr - n3 as f64).abs() < 1e-9 * n3 as f64, "tr(Z M) = {tr}");
+        // the mirror x -> -x maps node i to node pi(i): Z(pi i, pi j) = S Z(i, j) S, S = diag(-1, 1, 1)
+        let pi: Vec<usize> = x
+            .iter()
+            .map(|p| {
+                (0..n).find(|&j| dist2(x[j], [-p[0], p[1], p[2]]) < 1e-20).expect("the disc mesh is mirror-symmetric")
+            })
+            .collect();
+        assert!(pi.iter().enumerate().any(|(i, &j)| i != j));
+        let sg = [-1.0, 1.0, 1.0];
+        for i in 0..n {
+            for j in 0..n {
+                for r in 0..3 {
+                    for c in 0..3 {
+                        let v = z[(3 * i + r) * n3 + 3 * j + c];
+                        let w = z[(3 * pi[i] + r) * n3 + 3 * pi[j] + c];
+                        assert!((w - sg[r] * sg[c] * v).abs() < 1e-9 * zmax, "({i},{j}) [{r}][{c}]: {w} vs {v}");
+                    }
+                }
+            }
+        }
         // far apart nodes: Z = I / m0
         let xf: Vec<Vec3> = x.iter().map(|p| [1e4 * p[0], 1e4 * p[1], p[2]]).collect();
         let mut nf = NearField::new(kernel, &mesh.tris, &xf, 1.0);

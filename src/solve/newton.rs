@@ -44,7 +44,7 @@ use super::coarse::CoarseSpace;
 use super::eigs::project_mean_free;
 use super::jacobian::{JvpScratch, LinPoint};
 use super::krylov::{dot, gmres, norm, GmresOpts, LinOp, Precond};
-use super::precond::{ReuseStats, SparseLuPrecond};
+use super::precond::{LocalPart, ReuseStats, SparseLuPrecond};
 use crate::model::flow::{Flow, FlowKind};
 use crate::model::system::{SimError, System};
 use crate::Vec3;
@@ -217,6 +217,8 @@ pub struct SteadyOptions {
     pub m0: f64,
     /// The coarse-mesh correction of the preconditioner ([`super::coarse`]), if any.
     pub coarse: Option<Arc<CoarseSpace>>,
+    /// The preconditioner's local part; `None`: [`LocalPart::default_for`] the system.
+    pub local: Option<LocalPart>,
     /// A flag set (to the signal's number) by SIGINT / SIGTERM: checked before each step, a set
     /// flag ends the solve with `converged: false` and the reason "interrupted by signal N",
     /// keeping the last accepted iterate.
@@ -238,6 +240,7 @@ impl Default for SteadyOptions {
             axis: 0,
             m0: 1.0,
             coarse: None,
+            local: None,
             interrupt: None,
         }
     }
@@ -587,8 +590,11 @@ fn solve_steady_inner(
             let a = if newton { 0.0 } else { 1.0 / dt };
             let pc = match pc_kept.take() {
                 Some(mut pc) => pc.refactor(sys, &x, opts.m0, a).map(|_| pc),
-                None => SparseLuPrecond::new(sys, &x, opts.m0, a)
-                    .map(|pc| pc.with_coarse(opts.coarse.as_ref(), sys, &x, a, true)),
+                None => match opts.local {
+                    Some(local) => SparseLuPrecond::with_local(sys, &x, opts.m0, a, local),
+                    None => SparseLuPrecond::new(sys, &x, opts.m0, a),
+                }
+                .map(|pc| pc.with_coarse(opts.coarse.as_ref(), sys, &x, a, true)),
             }
             .map_err(|e| SimError::Mesh(crate::model::mesh::MeshError::Invalid(e.to_string())))?;
             let mut bp = BorderedPrecond::new(pc, t);

@@ -70,7 +70,14 @@ impl LocalPart {
     /// `near` ([`LocalPart::NearField`] with [`NEAR_RADIUS`]) or `near:R` (radius `R`);
     /// `Ok(None)` when unset, an error naming the variable for any other value.
     pub fn from_env() -> Result<Option<LocalPart>, PrecondError> {
-        let Ok(v) = std::env::var("LAMINA_PRECOND") else { return Ok(None) };
+        match std::env::var("LAMINA_PRECOND") {
+            Ok(v) => Self::parse(&v).map(Some),
+            Err(_) => Ok(None),
+        }
+    }
+
+    /// Parse `self`, `near` or `near:R` (see [`LocalPart::from_env`]).
+    pub fn parse(v: &str) -> Result<LocalPart, PrecondError> {
         let v = v.trim();
         let bad = || {
             PrecondError::Factor(format!(
@@ -78,12 +85,12 @@ impl LocalPart {
             ))
         };
         match v {
-            "self" => Ok(Some(LocalPart::SelfMobility)),
-            "near" => Ok(Some(LocalPart::NearField { radius: NEAR_RADIUS })),
+            "self" => Ok(LocalPart::SelfMobility),
+            "near" => Ok(LocalPart::NearField { radius: NEAR_RADIUS }),
             _ => {
                 let r = v.strip_prefix("near:").ok_or_else(bad)?.parse::<f64>().map_err(|_| bad())?;
                 if r.is_finite() && r > 0.0 {
-                    Ok(Some(LocalPart::NearField { radius: r }))
+                    Ok(LocalPart::NearField { radius: r })
                 } else {
                     Err(bad())
                 }
@@ -223,7 +230,14 @@ fn near_of(sys: &System, x: &[Vec3], local: LocalPart) -> Result<Option<NearFiel
             )))
         }
     };
-    let mut nf = NearField::new(kernel.0, sys.membrane.tris(), x, radius / kernel.1);
+    if sys.rest_nodes().len() != x.len() {
+        return Err(PrecondError::Factor(format!(
+            "{} positions for a mesh of {} nodes",
+            x.len(),
+            sys.rest_nodes().len()
+        )));
+    }
+    let mut nf = NearField::new(kernel.0, sys.membrane.tris(), sys.rest_nodes(), radius / kernel.1);
     nf.update(x).map_err(PrecondError::Factor)?;
     Ok(Some(nf))
 }
@@ -390,8 +404,8 @@ impl SparseLuPrecond {
 
     fn refactor_local(&mut self, sys: &System, x: &[Vec3], m0: f64, a: f64) -> Result<(), PrecondError> {
         let n = 3 * x.len();
-        // the near field keeps its neighbourhoods on the same mesh (a pattern fixed by the mesh
-        // and the first state); its values follow the state
+        // the near field keeps its neighbourhoods (fixed by the rest mesh); its values follow
+        // the state
         let local = self.local;
         let mut near = self.near.take();
         match &mut near {
