@@ -7,7 +7,7 @@ use lamina::scene::Scene;
 use lamina::solve::eigs::{project_mean_free, rightmost_eigenvalues, EigOptions};
 use lamina::solve::jacobian::JvpScratch;
 use lamina::solve::newton::{solve_steady, Phase, SteadyOptions};
-use lamina::solve::precond::SparseLuPrecond;
+use lamina::solve::precond::{LocalPart, SparseLuPrecond};
 use lamina::Vec3;
 
 fn prepared(sets: &[&str]) -> Prepared {
@@ -181,12 +181,15 @@ fn refactorization_on_a_kept_symbolic_lu_is_bitwise_a_fresh_one() {
         z
     };
     let bits = |z: &[f64]| z.iter().map(|v| v.to_bits()).collect::<Vec<u64>>();
-    let fresh = |x: &[Vec3], a: f64| solve(&mut SparseLuPrecond::new(&p.sys, x, p.m0, a).unwrap());
+    // the self-mobility local part: the flat state's pattern lacks the out-of-plane couplings
+    // (the near-field part's pattern holds every 3x3 block of its node pairs: tests/precond.rs)
+    let local = LocalPart::SelfMobility;
+    let fresh = |x: &[Vec3], a: f64| solve(&mut SparseLuPrecond::with_local(&p.sys, x, p.m0, a, local).unwrap());
     let (z1, z2) = (fresh(&x1, 0.5), fresh(&x2, 2.0));
     // the values do change
     let dz = z1.iter().zip(&z2).map(|(a, b)| (a - b).abs()).fold(0.0f64, f64::max);
     assert!(dz > 1e-3 * z1.iter().fold(0.0f64, |m, v| m.max(v.abs())), "{dz:e}");
-    let mut pc = SparseLuPrecond::new(&p.sys, &x1, p.m0, 0.5).unwrap();
+    let mut pc = SparseLuPrecond::with_local(&p.sys, &x1, p.m0, 0.5, local).unwrap();
     assert!(bits(&solve(&mut pc)) == bits(&z1));
     pc.refactor(&p.sys, &x2, p.m0, 2.0).unwrap();
     assert_eq!((pc.reuse.factorizations, pc.reuse.symbolic), (2, 1), "{:?}", pc.reuse);

@@ -30,8 +30,8 @@ fn steady(p: &mut Prepared, local: LocalPart) -> SteadyResult {
 
 /// A fixed blob wider than the mesh spacing: 10 rings with `kappa = 7.8`, `kappa l_min = 0.78`
 /// (what `kappa = 43.684` is at 56 rings). Measured (this test's setting, `lamina steady`):
-/// the self-mobility part takes 3 6 9 29 59 63 80 GMRES iterations (249), the near field
-/// 2 3 4 10 24 27 27 (97), to the same state.
+/// the self-mobility part takes 3 6 9 29 59 63 80 GMRES iterations per Newton step (249), the
+/// near field 2 3 4 8 16 19 27 (79), to the same state (l = 3.09830959).
 #[test]
 fn the_near_field_cuts_gmres_iterations_at_a_fixed_blob_to_the_same_state() {
     let sets = ["sheet.resolution=10", "ca=0.2", "hydro.kappa=7.8", "output.frames_every=0"];
@@ -58,7 +58,8 @@ fn the_near_field_cuts_gmres_iterations_at_a_fixed_blob_to_the_same_state() {
 }
 
 /// Under the default rule (`kappa l_min = 2.1842`) the near field does not take more GMRES
-/// iterations than the self mobility.
+/// iterations than the self mobility (measured, 10 rings: 3 5 6 7 10 12 12 = 55 against
+/// 3 4 5 6 7 9 9 = 43).
 #[test]
 fn the_near_field_does_not_cost_iterations_under_the_default_rule() {
     let mut p = prepared(&["sheet.resolution=10", "ca=0.3", "output.frames_every=0"]);
@@ -109,6 +110,10 @@ fn near_field_refactorization_is_fresh_and_thread_count_independent() {
     let mut pc = SparseLuPrecond::with_local(&p.sys, &x1, p.m0, 1.0, local).unwrap();
     pc.refactor(&p.sys, &x2, p.m0, 0.3).unwrap();
     assert!(bits(&solve(&mut pc)) == bits(&z2), "refactorization differs from a fresh factorization");
+    // and at the flat rest state (fewer stiffness entries)
+    let flat = p.mesh.nodes.clone();
+    pc.refactor(&p.sys, &flat, p.m0, 1.0).unwrap();
+    assert!(bits(&solve(&mut pc)) == bits(&fresh(&flat, 1.0)), "flat: refactorization differs from a fresh one");
     // it differs from the self-mobility part
     let zs = solve(&mut SparseLuPrecond::with_local(&p.sys, &x2, p.m0, 0.3, LocalPart::SelfMobility).unwrap());
     assert!(bits(&zs) != bits(&z2));
