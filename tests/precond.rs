@@ -58,11 +58,17 @@ fn the_near_field_cuts_gmres_iterations_at_a_fixed_blob_to_the_same_state() {
 }
 
 /// Under the default rule (`kappa l_min = 2.1842`) the near field does not take more GMRES
-/// iterations than the self mobility (measured, 10 rings: 3 5 6 7 10 12 12 = 55 against
-/// 3 4 5 6 7 9 9 = 43).
+/// iterations than the self mobility (measured, 10 rings: self 55 = 3 5 6 7 10 12 12, near
+/// field 43 = 3 4 5 6 7 9 9), but the default there is the self mobility (cheaper per
+/// iteration); at a wider blob it is the near field.
 #[test]
 fn the_near_field_does_not_cost_iterations_under_the_default_rule() {
     let mut p = prepared(&["sheet.resolution=10", "ca=0.3", "output.frames_every=0"]);
+    if std::env::var("LAMINA_PRECOND").is_err() {
+        assert_eq!(LocalPart::default_for(&p.sys).unwrap(), LocalPart::SelfMobility);
+        let q = prepared(&["sheet.resolution=10", "hydro.kappa=7.8"]);
+        assert_eq!(LocalPart::default_for(&q.sys).unwrap(), LocalPart::NearField { radius: NEAR_RADIUS });
+    }
     let old = steady(&mut p, LocalPart::SelfMobility);
     let new = steady(&mut p, LocalPart::NearField { radius: NEAR_RADIUS });
     assert!(old.converged && new.converged);

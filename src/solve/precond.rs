@@ -15,6 +15,25 @@
 //! on the same pattern ([`SparseLuPrecond::refactor`]) reuse the assembly order and the symbolic
 //! factorization, with bitwise the same result.
 //!
+//! # The near-field local part ([`LocalPart::NearField`])
+//! `m0` is the mobility of a mesh-scale force pattern only while the blob is about one spacing
+//! wide (the default rule `kappa l_min = 2.1842`). With a wider blob (a fixed `kappa` on a finer
+//! mesh) the neighbours inside the blob move with the node, such a pattern's mobility falls far
+//! below `m0` (0.06 `m0` at `kappa l_min = 1.09`), `P` overestimates the stiff part by that
+//! factor and GMRES needs hundreds of iterations per Newton step. The near-field part replaces
+//! `m0 I` by `Z^-1`, `Z ≈ M^-1` a sparse approximate inverse of the exact mobility over patches
+//! of radius [`NEAR_RADIUS`]` / kappa` ([`super::nearfield`]):
+//!
+//! `P = a I - L - Z^-1 K / Ca = Z^-1 Q`,  `Q = Z (a I - L) - K / Ca`,
+//!
+//! so `Q` is sparse (the pattern of `Z`, pairs of nodes within two patch radii, and of `K`), is
+//! factorized like `P` above, and `P^-1 r = Q^-1 (Z r)`. With `Z = I / m0` it is `P / m0`. It is
+//! chosen where `kappa l_min < `[`NEAR_BELOW_KAPPA_LMIN`] ([`LocalPart::default_for`]), or by
+//! `LAMINA_PRECOND`. Measured (validation/precond/README.md, Newton by mesh sequencing): at
+//! `kappa = 43.684` it takes 12, 12 and 16 GMRES iterations per Newton step at 28, 40 and 56
+//! rings (`kappa l_min` 1.56, 1.09, 0.78; the default rule: 10 to 15), where the self part
+//! takes 16, 48 and 240-632.
+//!
 //! For the near-neutral directions of `P` (a rigid translation along the flow's neutral axis is
 //! in the null space of `L` and of `K`), `a` is kept at least [`MIN_SHIFT`] times the self-mobility
 //! scale so that `P` stays invertible; the bordered phase conditions of the Newton solver handle
@@ -45,9 +64,21 @@ pub enum PrecondError {
     Factor(String),
 }
 
-/// The neighbourhood radius of [`LocalPart::NearField`] in units of the blob size `1/kappa`
-/// (measured: validation/precond/README.md).
+/// The patch radius of [`LocalPart::NearField`] in units of the blob size `1/kappa`. Measured
+/// (validation/precond/README.md; fixed blob `kappa = 43.684`, 40 rings, Newton from the
+/// 28-ring state): radius 3 takes 9 9 11 12 GMRES iterations per Newton step in 24.8 s, radius 4
+/// 8 8 10 10 in 70 s (2 shared threads).
 pub const NEAR_RADIUS: f64 = 3.0;
+
+/// [`LocalPart::default_for`] takes the near field where `kappa l_min` is below this value
+/// (a blob wider than the default rule's `kappa l_min = 2.1842`). Measured (validation/precond,
+/// CPU seconds of `lamina steady` on 2 shared threads, disc, Ca = 0.3): under the default rule
+/// the near field saves GMRES iterations (20 rings from rest: 42 against 61) but costs more
+/// than it saves (1.11 s against 0.90 s); at `kappa l_min = 1.56` (`kappa = 43.684`, 28 rings)
+/// still 2.60 s against 1.72 s; at 1.09 (40 rings) it wins, 7.7 s against 14.5 s, and at 0.78
+/// (56 rings) it is the only one that converges in reasonable time (3 Newton steps, 49 GMRES
+/// iterations, against 240-632 per step).
+pub const NEAR_BELOW_KAPPA_LMIN: f64 = 1.3;
 
 /// The local part of the preconditioner: which approximation of the mobility it multiplies the
 /// stiffness with.
@@ -98,18 +129,37 @@ impl LocalPart {
         }
     }
 
-    /// The default for a system: `LAMINA_PRECOND` when set, else [`LocalPart::NearField`] for the
-    /// regularized Stokeslet and [`LocalPart::SelfMobility`] for the other kernels (and for a
-    /// backend that does not name its kernel).
+    /// The default for a system: `LAMINA_PRECOND` when set; else [`LocalPart::NearField`] for
+    /// the regularized Stokeslet with a blob wider than [`NEAR_BELOW_KAPPA_LMIN`] allows,
+    /// `kappa l_min < NEAR_BELOW_KAPPA_LMIN` (`l_min` the shortest rest edge), and
+    /// [`LocalPart::SelfMobility`] otherwise (the default blob rule `kappa l_min = 2.1842`, the
+    /// other kernels, a backend that does not name its kernel).
     pub fn default_for(sys: &System) -> Result<LocalPart, PrecondError> {
         if let Some(p) = Self::from_env()? {
             return Ok(p);
         }
         Ok(match sys.mobility.kernel() {
-            Some(lamina_kernels::KernelSpec::Regularized { .. }) => LocalPart::NearField { radius: NEAR_RADIUS },
+            Some(lamina_kernels::KernelSpec::Regularized { kappa })
+                if kappa * rest_l_min(sys) < NEAR_BELOW_KAPPA_LMIN =>
+            {
+                LocalPart::NearField { radius: NEAR_RADIUS }
+            }
             _ => LocalPart::SelfMobility,
         })
     }
+}
+
+/// The shortest rest edge of the system's mesh (`inf` without triangles).
+fn rest_l_min(sys: &System) -> f64 {
+    let x = sys.rest_nodes();
+    let mut m = f64::INFINITY;
+    for t in sys.membrane.tris() {
+        for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+            let d = [x[a][0] - x[b][0], x[a][1] - x[b][1], x[a][2] - x[b][2]];
+            m = m.min((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt());
+        }
+    }
+    m
 }
 
 /// `P^-1` by a sparse LU factorization.

@@ -14,7 +14,9 @@
 #                        blob rule) or kfix (hydro.kappa = 43.684); PC = self or near.
 #                        Backend: direct below 56 rings, fmm (hydro.tol = 1e-6) from 56.
 # Run folders go to runs/precond/; newton.csv, manifest.json and scene.toml are copied to
-# results/<chain>-<pc>-<N>/, and results/timings.csv gets one line per command.
+# results/<chain>-<pc>-<N>/, and results/timings.csv gets one line per command. A level whose
+# results and run folder exist is skipped (its run folder starts the next level), so a chain
+# can be extended: kfix:near:20,28,40,56,80 after kfix:near:20,28,40,56 runs only 80.
 # Environment: LAMINA (binary, default target/release/lamina), THREADS (default 2).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -53,7 +55,11 @@ for arg in "$@"; do
       for n in ${levels//,/ }; do
         b=direct; [[ $n -ge 56 ]] && b=fmm
         if [[ -z $prev ]]; then start=(); from=rest; else start=(--dt0 1e6 --set init.from="$RUNS/$chain-$pc-$prev"); from=$chain-$pc-$prev; fi
-        one "$chain" "$pc" "$n" "$b" "$from" "$RUNS/$chain-$pc-$n" -- "${K[@]}" "${start[@]}"
+        if [[ -f $R/$chain-$pc-$n/newton.csv && -d $RUNS/$chain-$pc-$n ]]; then
+          echo "skip $chain-$pc-$n (results exist; its run folder starts the next level)"
+        else
+          one "$chain" "$pc" "$n" "$b" "$from" "$RUNS/$chain-$pc-$n" -- "${K[@]}" "${start[@]}"
+        fi
         prev=$n
       done ;;
     *) echo "unknown case $arg"; exit 2 ;;

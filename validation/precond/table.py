@@ -18,6 +18,10 @@ for d in sorted(glob.glob(os.path.join(R, "*-*-*")), key=key):
         continue
     b = os.path.basename(d)
     chain, pc, n = b.split("-")[:3]
+    if chain == "base20":
+        n = "20"
+        chain = "rule"
+        rep = b
     with open(os.path.join(d, "newton.csv")) as f:
         h = list(csv.DictReader(f))
     steps = h[1:]
@@ -33,6 +37,8 @@ for d in sorted(glob.glob(os.path.join(R, "*-*-*")), key=key):
             tt = t
     tt = [t for t in times.values() if t["case"] == chain and t["precond"] == pc and int(t["rings"]) == n]
     tt = tt[-1] if tt else None
+    if b.startswith("base20"):
+        tt = None
     w = f"{float(tt['wall_s']):.1f}" if tt else ""
     u = f"{float(tt['user_s']):.1f}" if tt else ""
     rss = f"{int(tt['max_rss_kb'])/1024:.0f}" if tt else ""
