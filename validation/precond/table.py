@@ -4,9 +4,13 @@ import csv, glob, os, sys
 R = sys.argv[1]
 rows = []
 times = {}
+base20 = []
 with open(os.path.join(R, "timings.csv")) as f:
     for t in csv.DictReader(f):
-        times[(t["case"], t["precond"], t["rings"], t["from"])] = t
+        if t["case"] == "base20":
+            base20.append(t)
+        else:
+            times[(t["case"], t["precond"], t["rings"], t["from"])] = t
 print("| run | rings | kappa h | from | Newton steps | GMRES per step | total | per step | final residual | l | wall s | user s | max RSS MB | load |")
 print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 def key(d):
@@ -38,7 +42,10 @@ for d in sorted(glob.glob(os.path.join(R, "*-*-*")), key=key):
     tt = [t for t in times.values() if t["case"] == chain and t["precond"] == pc and int(t["rings"]) == n]
     tt = tt[-1] if tt else None
     if b.startswith("base20"):
-        tt = None
+        reps = [t for t in base20 if t["precond"] == pc]
+        k = int(b.rsplit("rep", 1)[1]) - 1
+        tt = reps[k] if k < len(reps) else None
+        frm = "rest"
     w = f"{float(tt['wall_s']):.1f}" if tt else ""
     u = f"{float(tt['user_s']):.1f}" if tt else ""
     rss = f"{int(tt['max_rss_kb'])/1024:.0f}" if tt else ""
