@@ -471,8 +471,10 @@ mod tests {
         let mut o = vec![0.0; n3];
         let e: Vec<f64> = (0..n3).map(|k| k as f64).collect();
         nf.apply(&e, &mut o);
+        // (the neighbours' couplings are ~6e-5 m0 at that distance)
+        let emax = (n3 - 1) as f64 / m0;
         for k in 0..n3 {
-            assert!((o[k] - e[k] / m0).abs() < 1e-3 * (1.0 + e[k] / m0), "{k}: {} vs {}", o[k], e[k] / m0);
+            assert!((o[k] - e[k] / m0).abs() < 1e-3 * emax, "{k}: {} vs {}", o[k], e[k] / m0);
         }
         // the Oseen tensor has no self term: refused with an error, not garbage
         let mut nf = NearField::new(KernelSpec::Oseen, &mesh.tris, &x, 0.5);
