@@ -44,7 +44,8 @@
 //! the values are the kernel's at the current state.
 //!
 //! Validity: kernels with a finite, positive self term whose mobility matrix is positive
-//! definite (the regularized Stokeslet). A patch whose Cholesky factorization fails (round-off
+//! definite (the regularized Stokeslet); measured effective down to `kappa l_min` about 0.8
+//! (validation/precond: GMRES stagnated at 0.55). A patch whose Cholesky factorization fails (round-off
 //! on an almost singular patch) falls back to the node's own block (`Z_ii += w_ii^2 G(0)^-1`),
 //! counted in [`NearField::fallbacks`].
 

@@ -31,8 +31,10 @@
 //! chosen where `kappa l_min < `[`NEAR_BELOW_KAPPA_LMIN`] ([`LocalPart::default_for`]), or by
 //! `LAMINA_PRECOND`. Measured (validation/precond/README.md, Newton by mesh sequencing): at
 //! `kappa = 43.684` it takes 12, 12 and 16 GMRES iterations per Newton step at 28, 40 and 56
-//! rings (`kappa l_min` 1.56, 1.09, 0.78; the default rule: 10 to 15), where the self part
-//! takes 16, 48 and 240-632.
+//! rings (`kappa l_min` 1.56, 1.09, 0.78; the default rule with the self part: 15, 16, 20),
+//! where the self part takes 16, 48 and 240-632. Validity: down to `kappa l_min` about 0.8; at
+//! 0.55 (80 rings) GMRES stagnated (a mesh-scale pattern's mobility is then about 1e-6 `m0`,
+//! beyond what a patch of 3 blob radii resolves).
 //!
 //! For the near-neutral directions of `P` (a rigid translation along the flow's neutral axis is
 //! in the null space of `L` and of `K`), `a` is kept at least [`MIN_SHIFT`] times the self-mobility
