@@ -9,6 +9,7 @@ pub mod fold_curve;
 pub mod hopf;
 pub mod jacobian;
 pub mod krylov;
+pub mod nearfield;
 pub mod newton;
 pub mod precond;
 pub mod problem;
