@@ -73,7 +73,17 @@ fn main() {
         std::process::exit(1);
     });
     lamina::model::mobility::set_fmm_disk_cache(cache.clone());
-    // the preconditioner's coarse level, for comparisons (the library reads no environment)
+    // the preconditioner's local part and coarse level, for comparisons (the library reads no
+    // environment)
+    if let Some(v) = std::env::var_os("LAMINA_PRECOND") {
+        match lamina::solve::precond::LocalPart::parse(&v.to_string_lossy()) {
+            Ok(p) => lamina::solve::precond::set_local_override(Some(p)),
+            Err(e) => {
+                eprintln!("error: {e}");
+                std::process::exit(2);
+            }
+        }
+    }
     if let Some(v) = std::env::var_os("LAMINA_COARSE") {
         match lamina::run::steady::CoarseChoice::parse(&v.to_string_lossy()) {
             Ok(c) => lamina::run::steady::set_coarse_choice(c),

@@ -64,7 +64,7 @@ fn the_near_field_cuts_gmres_iterations_at_a_fixed_blob_to_the_same_state() {
 #[test]
 fn the_near_field_does_not_cost_iterations_under_the_default_rule() {
     let mut p = prepared(&["sheet.resolution=10", "ca=0.3", "output.frames_every=0"]);
-    if std::env::var("LAMINA_PRECOND").is_err() {
+    if LocalPart::overridden().is_none() {
         assert_eq!(LocalPart::default_for(&p.sys).unwrap(), LocalPart::SelfMobility);
         let q = prepared(&["sheet.resolution=10", "hydro.kappa=7.8"]);
         assert_eq!(LocalPart::default_for(&q.sys).unwrap(), LocalPart::NearField { radius: NEAR_RADIUS });
@@ -155,7 +155,7 @@ fn selections_and_their_errors() {
     }
     let p = prepared(&["sheet.resolution=4", "hydro.kernel=\"brinkman\"", "hydro.alpha=2"]);
     let x = p.mesh.nodes.clone();
-    if std::env::var("LAMINA_PRECOND").is_err() {
+    if LocalPart::overridden().is_none() {
         assert_eq!(LocalPart::default_for(&p.sys).unwrap(), LocalPart::SelfMobility);
     }
     let e = SparseLuPrecond::with_local(&p.sys, &x, p.m0, 0.0, LocalPart::NearField { radius: 3.0 })

@@ -29,7 +29,7 @@
 //! so `Q` is sparse (the pattern of `Z`, pairs of nodes within two patch radii, and of `K`), is
 //! factorized like `P` above, and `P^-1 r = Q^-1 (Z r)`. With `Z = I / m0` it is `P / m0`. It is
 //! chosen where `kappa l_min < `[`NEAR_BELOW_KAPPA_LMIN`] ([`LocalPart::default_for`]), or by
-//! `LAMINA_PRECOND`. Measured (validation/precond/README.md, Newton by mesh sequencing): at
+//! [`set_local_override`] (the command line's `LAMINA_PRECOND`). Measured (validation/precond/README.md, Newton by mesh sequencing): at
 //! `kappa = 43.684` it takes 12, 12 and 16 GMRES iterations per Newton step at 28, 40 and 56
 //! rings (`kappa l_min` 1.56, 1.09, 0.78; the default rule with the self part: 15, 16, 20),
 //! where the self part takes 16, 48 and 240-632. Validity: down to `kappa l_min` about 0.8; at
@@ -98,18 +98,25 @@ pub enum LocalPart {
     },
 }
 
+static LOCAL_OVERRIDE: std::sync::Mutex<Option<LocalPart>> = std::sync::Mutex::new(None);
+
+/// Set (or with `None` clear) the process-wide [`LocalPart`] that [`LocalPart::default_for`]
+/// returns for every system: for comparisons (the converged states do not depend on it, only the
+/// GMRES iterations do). The command line sets it from `LAMINA_PRECOND`.
+pub fn set_local_override(p: Option<LocalPart>) {
+    *LOCAL_OVERRIDE.lock().unwrap_or_else(|e| e.into_inner()) = p;
+}
+
 impl LocalPart {
-    /// The environment's choice, `LAMINA_PRECOND`: `self` ([`LocalPart::SelfMobility`]),
-    /// `near` ([`LocalPart::NearField`] with [`NEAR_RADIUS`]) or `near:R` (radius `R`);
-    /// `Ok(None)` when unset, an error naming the variable for any other value.
-    pub fn from_env() -> Result<Option<LocalPart>, PrecondError> {
-        match std::env::var("LAMINA_PRECOND") {
-            Ok(v) => Self::parse(&v).map(Some),
-            Err(_) => Ok(None),
-        }
+    /// The process-wide choice set by [`set_local_override`] (the command line's
+    /// `LAMINA_PRECOND`; the library reads no environment), if any.
+    pub fn overridden() -> Option<LocalPart> {
+        *LOCAL_OVERRIDE.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// Parse `self`, `near` or `near:R` (see [`LocalPart::from_env`]).
+    /// Parse `self` ([`LocalPart::SelfMobility`]), `near` ([`LocalPart::NearField`] with
+    /// [`NEAR_RADIUS`]) or `near:R` (radius `R`, in units of `1/kappa`); the error names
+    /// `LAMINA_PRECOND`, where the command line takes the value from.
     pub fn parse(v: &str) -> Result<LocalPart, PrecondError> {
         let v = v.trim();
         let bad = || {
@@ -131,13 +138,13 @@ impl LocalPart {
         }
     }
 
-    /// The default for a system: `LAMINA_PRECOND` when set; else [`LocalPart::NearField`] for
+    /// The default for a system: [`LocalPart::overridden`] when set; else [`LocalPart::NearField`] for
     /// the regularized Stokeslet with a blob wider than [`NEAR_BELOW_KAPPA_LMIN`] allows,
     /// `kappa l_min < NEAR_BELOW_KAPPA_LMIN` (`l_min` the shortest rest edge), and
     /// [`LocalPart::SelfMobility`] otherwise (the default blob rule `kappa l_min = 2.1842`, the
     /// other kernels, a backend that does not name its kernel).
     pub fn default_for(sys: &System) -> Result<LocalPart, PrecondError> {
-        if let Some(p) = Self::from_env()? {
+        if let Some(p) = Self::overridden() {
             return Ok(p);
         }
         Ok(match sys.mobility.kernel() {
