@@ -304,7 +304,8 @@ fn the_sheet_continues_through_its_fold_in_process() {
     let steady = pr.steady_state(&x0, &pr.steady_options(), 2).unwrap();
     assert!(steady.result.converged, "{}", steady.result.reason);
     assert_eq!(steady.unstable, Some(0), "{:?}", steady.eigs.iter().map(|e| e.re).collect::<Vec<_>>());
-    assert_eq!(steady.eigs.len(), 2);
+    // at least the 2 asked for: every eigenvalue right of the threshold ([`EigOptions::threshold`])
+    assert!(steady.eigs.len() >= 2, "{}", steady.eigs.len());
     let r = steady.result;
     let st = Start::Steady {
         state: State { x: SheetProblem::flat(&r.x), lam: r.lambda, p: 0.3 },
