@@ -2,7 +2,7 @@
 
 use lamina::model::mesh::{closest_pair, rotated, tri_normal, Mesh, MeshError, Shape};
 use lamina::Vec3;
-use rand::{Rng, SeedableRng};
+use rand::{RngExt, SeedableRng};
 use std::collections::{HashMap, HashSet};
 use std::path::PathBuf;
 
@@ -196,10 +196,12 @@ fn hinges_follow_the_bending_convention() {
 fn l_min_agrees_with_brute_force() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
     for trial in 0..20 {
-        let n = rng.gen_range(2..400);
+        let n = rng.random_range(2..400);
         let flat = trial % 2 == 0;
         let pts: Vec<Vec3> = (0..n)
-            .map(|_| [rng.gen::<f64>() * 3.0, rng.gen::<f64>(), if flat { 0.0 } else { rng.gen::<f64>() * 0.1 }])
+            .map(|_| {
+                [rng.random::<f64>() * 3.0, rng.random::<f64>(), if flat { 0.0 } else { rng.random::<f64>() * 0.1 }]
+            })
             .collect();
         let mut best = f64::INFINITY;
         for i in 0..n {
@@ -370,10 +372,11 @@ fn writes_vtp() {
     let m = Mesh::disc(3).unwrap();
     let p = dir.join("d.vtp");
     m.write_vtp(&p).unwrap();
-    let s = std::fs::read_to_string(&p).unwrap();
+    let s = String::from_utf8_lossy(&std::fs::read(&p).unwrap()).into_owned();
     assert!(s.contains(&format!("NumberOfPoints=\"{}\"", m.nodes.len())));
     assert!(s.contains(&format!("NumberOfPolys=\"{}\"", m.tris.len())));
     assert!(s.contains("Name=\"connectivity\"") && s.contains("Name=\"offsets\""));
+    assert!(s.contains("compressor=\"vtkZLibDataCompressor\""));
     assert!(s.trim_end().ends_with("</VTKFile>"));
     // Generic writer by extension; unknown extension is an error.
     m.write(&dir.join("d.obj")).unwrap();
@@ -523,4 +526,29 @@ fn lamina_mesh_command() {
     let out = std::process::Command::new(exe).args(["mesh", "--input", "/nonexistent/x.msh"]).output().unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("x.msh"));
+}
+
+/// The element quality of a deformed state (`lamina steady` prints it beside the state): a clean
+/// stretched state has no folded or inverted element; a node pushed across the opposite edge of
+/// its triangles folds them over (the mesh artefact of issue 25: a node folded into an edge).
+#[test]
+fn state_quality_finds_a_node_folded_across_an_edge() {
+    use lamina::model::mesh::StateQuality;
+    let m = Mesh::generate(Shape::Square, 4).unwrap();
+    let x: Vec<Vec3> = m.nodes.iter().map(|q| [1.5 * q[0], 0.8 * q[1], 0.0]).collect();
+    let q = StateQuality::of(&m.tris, &x);
+    assert!(q.is_clean(), "{q:?}");
+    assert!(q.min_angle_deg > 10.0 && q.max_angle_deg < 170.0, "{q:?}");
+    assert!(q.describe().contains("none folded or inverted"), "{}", q.describe());
+    // an interior node (of the most triangles) moved across to the far side of its neighbours
+    let mut count = vec![0usize; m.nodes.len()];
+    m.tris.iter().flatten().for_each(|&i| count[i] += 1);
+    let i = (0..m.nodes.len()).max_by_key(|&i| (count[i], std::cmp::Reverse(i))).unwrap();
+    let nb: Vec<usize> = m.tris.iter().filter(|t| t.contains(&i)).flatten().copied().filter(|&j| j != i).collect();
+    let far = nb.iter().copied().max_by(|&a, &b| (x[a][0] - x[i][0]).total_cmp(&(x[b][0] - x[i][0]))).unwrap();
+    let mut y = x.clone();
+    y[i][0] = x[far][0] + 0.5 * (x[far][0] - x[i][0]);
+    let q = StateQuality::of(&m.tris, &y);
+    assert!(!q.is_clean() && q.folded_edges > 0, "{q:?}");
+    assert!(q.describe().contains("possibly a mesh artefact"), "{}", q.describe());
 }

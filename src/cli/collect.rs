@@ -24,8 +24,9 @@
 //! * the final observables, the manifest's `last` block, under the names of `observables.csv`
 //!   (`t`, `step`, `h`, `l`, `lx`, ..., `dipole_xy`; see [`lamina::model::observables`]); for a
 //!   continuation point the columns of its `branch.csv` with those names;
-//! * `stability` (`stable` / `unstable` for a continuation point or a `lamina steady --eigs`
-//!   folder, `branch_point` for a located branch point), `unstable` (their number of unstable
+//! * `stability` (`stable` / `unstable` / `unknown` for a continuation point or a `lamina steady`
+//!   folder: the label of `lamina::solve::eigs::Verdict`, `stable` only where the count is
+//!   certain; `branch_point` for a located branch point), `unstable` (their number of unstable
 //!   eigenvalues) and `wall_time_s`.
 //!
 //! Rows of runs are ordered by sweep, branch (`up`, `down`, others) and then by the key columns,
@@ -133,6 +134,9 @@ fn read_run(rel: String, v: &serde_json::Value) -> Option<Run> {
         return None;
     }
     let unstable = v["unstable"].as_i64().or_else(|| v["eigenvalues"]["unstable"].as_i64());
+    // the verdict's own label (`lamina::solve::eigs::Verdict`: stable / unstable / unknown);
+    // older manifests have only `stable` and the count
+    let label = v["stability"]["verdict"].as_str().map(str::to_string);
     let verdict = v["stable"].as_bool().or_else(|| v["eigenvalues"]["stable"].as_bool()).or(unstable.map(|u| u == 0));
     Some(Run {
         rel,
@@ -142,10 +146,11 @@ fn read_run(rel: String, v: &serde_json::Value) -> Option<Run> {
         last: serde_json::from_value(v["last"].clone()).ok(),
         wall: v["wall_time_total_s"].as_f64().or_else(|| v["wall_time_s"].as_f64()),
         unstable,
-        stability: match verdict {
-            Some(true) => "stable".into(),
-            Some(false) => "unstable".into(),
-            None => String::new(),
+        stability: match (label, verdict) {
+            (Some(l), _) => l,
+            (None, Some(true)) => "stable".into(),
+            (None, Some(false)) => "unstable".into(),
+            (None, None) => String::new(),
         },
     })
 }
@@ -190,9 +195,15 @@ fn read_continuation(dir: &Path, rel: String, m: &serde_json::Value) -> Result<C
         })?
         .to_string();
     let p = dir.join("branch.csv");
-    let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
-    let mut lines = text.lines();
-    let header: Vec<String> = lines.next().unwrap_or("").split(',').map(|s| s.trim().to_string()).collect();
+    // The csv crate (RFC 4180: quoted fields, CRLF), so that a branch.csv saved back by a
+    // spreadsheet still reads; empty cells are NaN.
+    let mut rd = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .flexible(true)
+        .from_path(&p)
+        .with_context(|| format!("reading {}", p.display()))?;
+    let header: Vec<String> =
+        rd.headers().with_context(|| format!("reading {}", p.display()))?.iter().map(str::to_string).collect();
     if header.len() < 5 || header[..5] != ["param", "l", "lx", "ly", "lz"] {
         bail!("{}: the header must start param,l,lx,ly,lz, got {}", p.display(), header.join(","));
     }
@@ -200,24 +211,19 @@ fn read_continuation(dir: &Path, rel: String, m: &serde_json::Value) -> Result<C
         bail!("{}: no `unstable` column", p.display());
     }
     let mut rows = Vec::new();
-    for (i, l) in lines.enumerate() {
-        if l.trim().is_empty() {
+    for rec in rd.records() {
+        let rec = rec.with_context(|| format!("reading {}", p.display()))?;
+        let line = rec.position().map_or(0, |q| q.line());
+        if rec.iter().all(str::is_empty) {
             continue;
         }
-        let vals: Vec<f64> = l
-            .split(',')
-            .map(|s| {
-                let s = s.trim();
-                if s.is_empty() {
-                    Ok(f64::NAN)
-                } else {
-                    s.parse::<f64>()
-                }
-            })
+        let vals: Vec<f64> = rec
+            .iter()
+            .map(|s| if s.is_empty() { Ok(f64::NAN) } else { s.parse::<f64>() })
             .collect::<Result<_, _>>()
-            .map_err(|e| anyhow::anyhow!("{} line {}: {e}", p.display(), i + 2))?;
+            .map_err(|e| anyhow::anyhow!("{} line {line}: {e}", p.display()))?;
         if vals.len() != header.len() {
-            bail!("{} line {}: {} values for {} columns", p.display(), i + 2, vals.len(), header.len());
+            bail!("{} line {line}: {} values for {} columns", p.display(), vals.len(), header.len());
         }
         rows.push(vals);
     }
@@ -326,16 +332,12 @@ struct Row {
     params: BTreeMap<String, String>,
 }
 
-/// Shortest round-trip decimal text; exponent form below 1e-4 and from 1e15 in magnitude (so
-/// round-off such as 2.4e-11 stays short); NaN is an empty field.
+/// The CSV number format ([`lamina::io::csv::num`]); NaN (no value) is an empty field.
 fn fmt_num(v: f64) -> String {
-    let a = v.abs();
     if v.is_nan() {
         String::new()
-    } else if v == 0.0 || (1e-4..1e15).contains(&a) || a.is_infinite() {
-        format!("{v}")
     } else {
-        format!("{v:e}")
+        lamina::io::csv::num(v)
     }
 }
 

@@ -44,8 +44,14 @@
 //! is found. At each located one, up to `--branches` in all, the new branch is entered along the
 //! critical eigenvector (`Continuation::switch_branch`) and followed like the first; its rows
 //! have `branch = 1, 2, ...` (in the order found), and each branch gets up to `--max-points`.
+//!
+//! The continuation itself is the library's (`lamina::solve::continuation::follow_branches` on
+//! `lamina::run::problem::SheetProblem`); this file parses, and its `Rows` observer writes the rows,
+//! frames, checkpoint and resume state and prints. With `--fold-curve --param2 P2 --to2 C` the
+//! fold curve in two parameters and its cusp are computed instead (`super::fold_curve`).
 
 use anyhow::Context;
+use lamina::io::csv::num;
 use lamina::io::folder::FolderLock;
 use lamina::io::plot::{Plot, Series};
 use lamina::run::problem::SheetProblem;
@@ -79,6 +85,8 @@ pub struct Args {
     /// End value.
     #[arg(long)]
     pub to: f64,
+    /// Output folder: branch.csv, branch.svg, sheet.pvd with a frame per point, manifest.json,
+    /// checkpoint.json, continue-state.json (required).
     #[arg(long, short)]
     pub out: PathBuf,
     /// First arclength step (finite, at least the corrector's smallest step 1e-6, at most
@@ -106,16 +114,20 @@ pub struct Args {
     /// computed, and `unstable` counts in-plane modes only.
     #[arg(long)]
     pub eigs_in_plane: bool,
+    /// Threads (default: all cores); results do not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Override a scene key (repeatable), e.g. --set c=2e-5 (see `lamina scene keys`).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Overwrite the lamina files in a non-empty --out folder.
     #[arg(long, conflicts_with = "resume")]
     pub force: bool,
     /// Go on with the interrupted (or killed) continuation in --out from its last accepted
     /// point, with the same options (refused if they or the scene differ).
     #[arg(long)]
     pub resume: bool,
+    /// No progress lines (errors and the final summary stay).
     #[arg(long, short)]
     pub quiet: bool,
     /// Follow the fold curve in --param and --param2 from a fold of the first branch, through
@@ -646,6 +658,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
                 "version": env!("CARGO_PKG_VERSION"),
                 "command": "continue",
                 "status": status,
+                "provenance": lamina::provenance::Provenance::capture(status != "running"),
                 "param": a.param,
                 "from": from,
                 "to": a.to,
@@ -852,15 +865,15 @@ impl Rows<'_> {
         let x = SheetProblem::positions(&pt.state.x);
         let (o, _) = p.measure(x)?;
         let mut row = vec![
-            format!("{:.10}", pt.state.p),
-            format!("{:.8}", o.l),
-            format!("{:.8}", o.lx),
-            format!("{:.8}", o.ly),
-            format!("{:.8}", o.lz),
-            format!("{:.8}", o.dmax),
-            format!("{:.8}", o.area),
-            format!("{:.8e}", o.e_elastic),
-            format!("{:.8e}", o.e_bending),
+            num(pt.state.p),
+            num(o.l),
+            num(o.lx),
+            num(o.ly),
+            num(o.lz),
+            num(o.dmax),
+            num(o.area),
+            num(o.e_elastic),
+            num(o.e_bending),
             pt.unstable.map(|u| u.to_string()).unwrap_or_default(),
         ];
         if self.eigs > 0 {
@@ -871,10 +884,10 @@ impl Rows<'_> {
         for q in 0..self.eigs {
             match pt.eigs.get(q) {
                 Some(e) => {
-                    row.push(format!("{:.8e}", e.re));
-                    row.push(format!("{:.8e}", e.im));
-                    row.push(format!("{:.3}", e.out_of_plane));
-                    row.push(format!("{:.3}", e.material_rotation));
+                    row.push(num(e.re));
+                    row.push(num(e.im));
+                    row.push(num(e.out_of_plane));
+                    row.push(num(e.material_rotation));
                 }
                 None => {
                     for _ in 0..4 {
@@ -884,20 +897,20 @@ impl Rows<'_> {
             }
         }
         row.extend([
-            format!("{:.3e}", pt.residual),
-            format!("{:.4e}", pt.ds),
+            num(pt.residual),
+            num(pt.ds),
             pt.newton.to_string(),
             pt.gmres.to_string(),
             u8::from(pt.fold).to_string(),
             pt.branch.to_string(),
             u8::from(pt.branch_point).to_string(),
-            format!("{:.4e}", o.mirror_x),
-            format!("{:.4e}", o.mirror_y),
-            format!("{:.4e}", o.mirror_z),
+            num(o.mirror_x),
+            num(o.mirror_y),
+            num(o.mirror_z),
         ]);
         // the frame and the checkpoint first, the row last: a run killed in between never has a
         // row without its frame
-        self.folder.frame(p, x, self.n as f64)?;
+        self.folder.frame_with(p, x, self.n as f64, &[(self.param.as_str(), pt.state.p), ("l", o.l)])?;
         self.folder.checkpoint(p, x)?;
         writeln!(self.csv, "{}", row.join(","))?;
         self.csv.flush()?;
@@ -914,7 +927,8 @@ impl Observer<SheetProblem> for Rows<'_> {
         if kind == PointKind::Regular && !self.quiet {
             let (s, e, u, branch, param) = (&pt.state, &pt.eigs, pt.unstable, pt.branch, &self.param);
             eprintln!(
-                "  {}{param} = {:.6}  l = {:.5}  newton {}  gmres {}  ds {:.3e}  unstable {}{}  eigs {}",
+                "  point {:>3}  {}{param} = {:.6}  l = {:.5}  newton {}  gmres {}  ds {:.3e}  unstable {}{}  eigs {}",
+                self.n + 1,
                 if branch > 0 { format!("[branch {branch}] ") } else { String::new() },
                 s.p,
                 problem.size(&s.x),

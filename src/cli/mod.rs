@@ -6,7 +6,9 @@ pub mod eval;
 pub mod fmm;
 pub mod fold_curve;
 pub mod mesh;
+pub mod progress;
 pub mod run;
+pub mod scene;
 pub mod steady;
 pub mod sweep;
 

@@ -1,6 +1,6 @@
 //! The right-hand side of the sheet's equation of motion.
 //!
-//! ## Equation of motion (paper Sec. 2.3, `shared/notes/physics.md`)
+//! ## Equation of motion (Yu & Graham 2021, Sec. 2.3)
 //! `dX_i/dt = v_inf(X_i) + sum_j G(X_i - X_j) F_j` (self term `j = i` included), with the nodal
 //! force on the fluid `F = (F_membrane + F_bending) / Ca` (forces are computed with `G = 1`; in
 //! units of `eta epsdot a^2`). [`System::velocity`] evaluates it matrix-free; it is the one place
@@ -82,6 +82,8 @@ pub struct System {
     pub k_b: f64,
     force: Vec<Vec3>,
     n: usize,
+    /// The rest positions of the mesh's nodes.
+    rest: Vec<Vec3>,
 }
 
 impl System {
@@ -98,7 +100,12 @@ impl System {
         let membrane = Membrane::new(mesh, law)?;
         let bending = Bending::new(mesh, k_b);
         let n = mesh.nodes.len();
-        Ok(System { membrane, bending, flow, mobility, ca, k_b, force: vec![[0.0; 3]; n], n })
+        Ok(System { membrane, bending, flow, mobility, ca, k_b, force: vec![[0.0; 3]; n], n, rest: mesh.nodes.clone() })
+    }
+
+    /// The rest positions of the nodes (the mesh the system was built on).
+    pub fn rest_nodes(&self) -> &[Vec3] {
+        &self.rest
     }
 
     /// Compute the nodal forces on the fluid `F = (F_membrane + F_bending) / Ca` at `x` into the

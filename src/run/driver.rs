@@ -8,12 +8,15 @@
 //! * `manifest.json`: program and version, the resolved scene and its hash, thread count, the
 //!   mesh quality, the kernel, wall time, the last observables, `status` (`"running"` while the
 //!   run goes, `"finished"` at the end, `"interrupted"` after SIGINT/SIGTERM) and `outcome` (`"steady" | "unbounded" | "t_max" |
-//!   "failed"`, `null` while running) with a `message`. Written at the start, rewritten at
-//!   every checkpoint and at the end.
+//!   "failed"`, `null` while running) with a `message`, and the `provenance`
+//!   ([`crate::provenance`]: version, commit, command line, host, threads, start and end).
+//!   Written at the start, rewritten at every checkpoint and at the end.
 //! * `observables.csv`: one row per output time (see [`crate::model::observables`] for the columns).
-//! * `sheet.pvd` + `frames/frame_NNNNN.vtp`: a ParaView time series (ASCII VTK PolyData) with
-//!   node `velocity` and `force` (on the fluid) and per-triangle `stretch1 >= stretch2` (principal
-//!   stretches) and `area_ratio`.
+//! * `sheet.pvd` + `frames/frame_NNNNN.vtp`: a ParaView time series (VTK PolyData, zlib-compressed
+//!   binary or ascii by `output.vtk_format`, [`crate::io::vtk`]) with the fields of
+//!   [`crate::io::folder::write_frame`]: node `velocity`, `force` (on the fluid), `normal`,
+//!   `mean_curvature`, `bending_energy_density`, `tension1`, `tension2`, and per triangle
+//!   `stretch1 >= stretch2` (principal stretches), `area_ratio`, `tension1`, `tension2`.
 //! * `checkpoint.json`: positions (shortest round-trip decimals, so bitwise exact), time, step
 //!   counters, the adaptive stepper's state, the output counters, the scene's trajectory hash
 //!   and a hash of the rest mesh; written atomically after the step that reaches a multiple of
@@ -90,7 +93,7 @@ use crate::integrate::rosenbrock::{Rosenbrock, SheetImplicit, ROS34PW2};
 pub use crate::io::folder::Outcome;
 use crate::io::folder::{
     io_err, mesh_hash, prepare_folder, read_checkpoint, read_observables, validate_checkpoint, write_atomic,
-    write_json, write_pvd, write_vtp, Checkpoint, FolderError, FolderLock, Manifest, CHECKPOINT_FORMAT,
+    write_frame, write_json, write_pvd, Checkpoint, FolderError, FolderLock, Manifest, CHECKPOINT_FORMAT,
 };
 use crate::limits::{available_memory, check_memory};
 use crate::model::mesh::Mesh;
@@ -367,12 +370,17 @@ pub fn run_scene(
 pub const RUN_BYTES_PER_NODE: u64 = 2500;
 
 /// Rough size of the files a run writes: (observables rows, frames, bytes).
-pub fn estimated_output(scene: &Scene, n_nodes: usize, n_tris: usize) -> (f64, f64, f64) {
+pub fn estimated_output(scene: &Scene, n_nodes: usize, _n_tris: usize) -> (f64, f64, f64) {
     let t = scene.stop.t_max;
     let rows = (t / scene.output.every).floor() + 2.0;
     let frames = if scene.output.frames_every > 0.0 { (t / scene.output.frames_every).floor() + 2.0 } else { 2.0 };
-    // a row is 26 numbers of ~12 characters; a frame ~ 9 numbers per node and 6 per triangle
-    let bytes = rows * 320.0 + frames * (n_nodes as f64 * 9.0 * 13.0 + n_tris as f64 * 70.0);
+    // a row is 26 numbers of ~12 characters; a frame (point fields, two triangles per node with
+    // theirs) measured by `lamina bench vtk`: 84 B per node zlib, 558 B ascii (841-node disc)
+    let per_node = match scene.output.vtk_format {
+        crate::io::vtk::VtkFormat::Zlib => 90.0,
+        crate::io::vtk::VtkFormat::Ascii => 560.0,
+    };
+    let bytes = rows * 320.0 + frames * n_nodes as f64 * per_node;
     (rows, frames, bytes)
 }
 
@@ -758,6 +766,7 @@ pub fn run_scene_with(
         last: prev_manifest.as_ref().and_then(|m| m.last.clone()),
         invariant_start: Vec::new(),
         implicit: None,
+        provenance: Some(crate::provenance::Provenance::capture(false)),
     };
     let wall_before = manifest.wall_time_total_s;
     write_json(&man_path, &manifest)?;
@@ -866,6 +875,7 @@ pub fn run_scene_with(
             Ok(o)
         };
     // Frame files are numbered in order of writing (a frame at the time of the last one replaces it).
+    let vtk_format = scene.output.vtk_format;
     let mut frame =
         |sys: &System, x: &[Vec3], v: &[Vec3], t: f64, frames: &mut Vec<(f64, String)>| -> Result<(), RunError> {
             // the number after the last listed frame's (which is its index unless frames were
@@ -881,8 +891,7 @@ pub fn run_scene_with(
                 }
                 _ => format!("frames/frame_{:05}.vtp", next_number(frames).max(frames.len())),
             };
-            let stretch = sys.membrane.stretches(x);
-            write_vtp(&dir.join(&name), x, &mesh.tris, v, sys.force(), &stretch)?;
+            write_frame(&dir.join(&name), sys, x, v, vtk_format, &[("TimeValue", t)])?;
             frames.push((t, name));
             Ok(write_pvd(&dir.join("sheet.pvd"), frames)?)
         };
@@ -1150,6 +1159,7 @@ pub fn run_scene_with(
                     dir.display()
                 );
                 message = manifest.message.clone();
+                manifest.provenance = Some(crate::provenance::Provenance::capture(true));
             }
             write_json(&man_path, &manifest)?;
             progress(Progress::Checkpoint(&last));
@@ -1267,6 +1277,7 @@ pub fn run_scene_with(
     manifest.implicit = sim.stepper.implicit_work();
     manifest.wall_time_s = wall_s;
     manifest.wall_time_total_s = wall_before + wall_s;
+    manifest.provenance = Some(crate::provenance::Provenance::capture(true));
     write_json(&man_path, &manifest)?;
     Ok(RunSummary {
         outcome,

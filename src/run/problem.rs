@@ -15,7 +15,7 @@
 use super::steady::Prepared;
 use crate::model::param::ParamAxis;
 use crate::model::system::SimError;
-use crate::solve::eigs::{project_mean_free, rightmost_eigenvalues, unstable_deforming_count, Eig, EigOptions};
+use crate::solve::eigs::{project_mean_free, rightmost_eigenvalues, Eig, EigOptions, Label, Verdict};
 use crate::solve::jacobian::{JvpScratch, LinPoint};
 use crate::solve::newton::{
     centroid, extent, pinning_shift, residual, shift, solve_steady, SteadyOptions, SteadyResult,
@@ -36,6 +36,9 @@ pub struct SheetProblem {
     pub eigs_in_plane: bool,
     scratch: JvpScratch,
     applications: usize,
+    /// The last eigenvalue solve's invariant subspace, the next one's warm start
+    /// ([`EigOptions::warm`]): along a branch the next point's rightmost modes are close.
+    eig_warm: Option<std::sync::Arc<Vec<Vec<f64>>>>,
 }
 
 /// The sheet's preconditioner: the sparse LU (with its coarse level), with the mean-free
@@ -79,6 +82,7 @@ impl SheetProblem {
             eigs_in_plane: false,
             scratch: JvpScratch::default(),
             applications: 0,
+            eig_warm: None,
         })
     }
 
@@ -140,8 +144,7 @@ impl SheetProblem {
         let phase = self.prep.phase;
         let result = solve_steady(&mut self.prep.sys, x0, phase, opts, &mut |_| {})?;
         let (eigs, unstable) = if eigs > 0 && result.converged {
-            let (e, u) = self.stability(result.x.as_flattened(), eigs)?;
-            (e, Some(u))
+            self.stability(result.x.as_flattened(), eigs)?
         } else {
             (Vec::new(), None)
         };
@@ -248,23 +251,27 @@ impl SteadyProblem for SheetProblem {
         .map_err(|e| invalid(e.to_string()))
     }
 
-    fn stability(&mut self, x: &[f64], count: usize) -> Result<(Vec<Eig>, usize), SimError> {
+    fn stability(&mut self, x: &[f64], count: usize) -> Result<(Vec<Eig>, Option<usize>), SimError> {
         let xs = nodes(x);
         let lp = self.prep.sys.linearize(xs)?;
         let g = self.prep.phase.generator(xs);
         let eo = EigOptions {
             count,
             m0: self.prep.m0,
-            kernel: Some(self.prep.scene.kernel()),
             material_rotation: self.prep.material_rotation_generator(xs),
             in_plane: self.eigs_in_plane,
             coarse: self.prep.coarse.clone(),
+            warm: self.eig_warm.clone(),
             ..Default::default()
         };
-        let (e, st) = rightmost_eigenvalues(&mut self.prep.sys, &lp, g.as_deref(), &eo)?;
-        self.applications += st.mobility_applications + 1;
-        let u = unstable_deforming_count(&e);
-        Ok((e, u))
+        let sp = rightmost_eigenvalues(&mut self.prep.sys, &lp, g.as_deref(), &eo)?;
+        self.applications += sp.stats.mobility_applications + 1;
+        self.eig_warm = Some(sp.subspace.clone());
+        // the verdict's count; `None` (printed `?`) where no unstable one was found and the
+        // count is not certain
+        let v = Verdict::of_spectrum(&sp);
+        let u = if v.verdict == Label::Unknown { None } else { Some(v.unstable) };
+        Ok((sp.eigs, u))
     }
 
     fn size(&self, x: &[f64]) -> f64 {

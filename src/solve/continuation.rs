@@ -210,7 +210,7 @@ pub struct BranchPoint {
 /// The real, deforming eigenvalue that changed sign between two points' spectra `ea` and `eb`,
 /// as indices `(i, j)`: the pair of real eigenvalues of opposite signs whose eigenvectors overlap
 /// most (`|cos| >= 0.5`). Neutral modes and the material rotation are left out, as in
-/// [`unstable_deforming_count`].
+/// [`super::eigs::unstable_deforming_count`].
 pub fn sign_change(ea: &[Eig], eb: &[Eig]) -> Option<(usize, usize)> {
     sign_changes(ea, eb).first().copied()
 }
@@ -308,11 +308,13 @@ pub fn real_eig(re: f64, vector: Vec<f64>) -> Eig {
         re,
         im: 0.0,
         residual: 0.0,
+        ritz_residual: 0.0,
         neutral: false,
         converged: true,
         out_of_plane: 0.0,
         material_rotation: 0.0,
         vector,
+        vector_im: Vec::new(),
     }
 }
 
@@ -643,15 +645,17 @@ impl<'a, P: SteadyProblem> Continuation<'a, P> {
         Ok(None)
     }
 
-    /// Eigenvalues at a point, and the unstable count ([`SteadyProblem::stability`]); none with
-    /// `eigs = 0`. The continuation's one call into the eigenvalues.
+    /// Eigenvalues at a point and the unstable count ([`SteadyProblem::stability`]: for the
+    /// sheet every eigenvalue right of the threshold, warm-started from the previous call's
+    /// invariant subspace): `None` without eigenvalues (`eigs = 0`), or where none unstable was
+    /// found but the count is not certain. The continuation's one call into the eigenvalues.
     pub fn stability(&mut self, s: &State) -> Result<(Vec<Eig>, Option<usize>), SimError> {
         if self.opts.eigs == 0 {
             return Ok((Vec::new(), None));
         }
         self.set_p(s.p)?;
         let (e, u) = self.problem.stability(&s.x, self.opts.eigs)?;
-        Ok((e, Some(u)))
+        Ok((e, u))
     }
     /// Locate a fold between `a` (with tangent `ta`, `tau_p` of one sign) and `b`, the point at
     /// arclength `ds` from it (tangent `tb`, opposite sign), by Illinois regula falsi on the
@@ -1333,11 +1337,13 @@ mod tests {
             re,
             im: 0.0,
             residual: 0.0,
+            ritz_residual: 0.0,
             neutral: false,
             converged: true,
             out_of_plane: 0.0,
             material_rotation: 0.0,
             vector: v.to_vec(),
+            vector_im: Vec::new(),
         }
     }
 

@@ -15,6 +15,27 @@
 //! on the same pattern ([`SparseLuPrecond::refactor`]) reuse the assembly order and the symbolic
 //! factorization, with bitwise the same result.
 //!
+//! # The near-field local part ([`LocalPart::NearField`])
+//! `m0` is the mobility of a mesh-scale force pattern only while the blob is about one spacing
+//! wide (the default rule `kappa l_min = 2.1842`). With a wider blob (a fixed `kappa` on a finer
+//! mesh) the neighbours inside the blob move with the node, such a pattern's mobility falls far
+//! below `m0` (0.06 `m0` at `kappa l_min = 1.09`), `P` overestimates the stiff part by that
+//! factor and GMRES needs hundreds of iterations per Newton step. The near-field part replaces
+//! `m0 I` by `Z^-1`, `Z ≈ M^-1` a sparse approximate inverse of the exact mobility over patches
+//! of radius [`NEAR_RADIUS`]` / kappa` ([`super::nearfield`]):
+//!
+//! `P = a I - L - Z^-1 K / Ca = Z^-1 Q`,  `Q = Z (a I - L) - K / Ca`,
+//!
+//! so `Q` is sparse (the pattern of `Z`, pairs of nodes within two patch radii, and of `K`), is
+//! factorized like `P` above, and `P^-1 r = Q^-1 (Z r)`. With `Z = I / m0` it is `P / m0`. It is
+//! chosen where `kappa l_min < `[`NEAR_BELOW_KAPPA_LMIN`] ([`LocalPart::default_for`]), or by
+//! [`set_local_override`] (the command line's `LAMINA_PRECOND`). Measured (validation/precond/README.md, Newton by mesh sequencing): at
+//! `kappa = 43.684` it takes 12, 12 and 16 GMRES iterations per Newton step at 28, 40 and 56
+//! rings (`kappa l_min` 1.56, 1.09, 0.78; the default rule with the self part: 15, 16, 20),
+//! where the self part takes 16, 48 and 240-632. Validity: down to `kappa l_min` about 0.8; at
+//! 0.55 (80 rings) GMRES stagnated (a mesh-scale pattern's mobility is then about 1e-6 `m0`,
+//! beyond what a patch of 3 blob radii resolves).
+//!
 //! For the near-neutral directions of `P` (a rigid translation along the flow's neutral axis is
 //! in the null space of `L` and of `K`), `a` is kept at least [`MIN_SHIFT`] times the self-mobility
 //! scale so that `P` stays invertible; the bordered phase conditions of the Newton solver handle
@@ -22,6 +43,7 @@
 
 use super::coarse::{CoarseFactor, CoarseSpace};
 use super::krylov::Precond;
+use super::nearfield::NearField;
 use crate::model::system::System;
 use crate::Vec3;
 use faer::dyn_stack::{MemBuffer, MemStack};
@@ -42,6 +64,111 @@ pub const DROP_TOL: f64 = 1e-13;
 pub enum PrecondError {
     #[error("preconditioner: {0}")]
     Factor(String),
+}
+
+/// The patch radius of [`LocalPart::NearField`] in units of the blob size `1/kappa`. Measured
+/// (validation/precond/README.md; fixed blob `kappa = 43.684`, 40 rings, Newton from the
+/// 28-ring state): radius 3 takes 9 9 11 12 GMRES iterations per Newton step in 24.8 s, radius 4
+/// 8 8 10 10 in 70 s (2 shared threads).
+pub const NEAR_RADIUS: f64 = 3.0;
+
+/// [`LocalPart::default_for`] takes the near field where `kappa l_min` is below this value
+/// (a blob wider than the default rule's `kappa l_min = 2.1842`). Measured (validation/precond,
+/// CPU seconds of `lamina steady` on 2 shared threads, disc, Ca = 0.3): under the default rule
+/// the near field saves GMRES iterations (20 rings from rest: 42 against 61) but costs more
+/// than it saves (1.11 s against 0.90 s); at `kappa l_min = 1.56` (`kappa = 43.684`, 28 rings)
+/// still 2.60 s against 1.72 s; at 1.09 (40 rings) it wins, 7.7 s against 14.5 s, and at 0.78
+/// (56 rings) it is the only one that converges in reasonable time (3 Newton steps, 49 GMRES
+/// iterations, against 240-632 per step).
+pub const NEAR_BELOW_KAPPA_LMIN: f64 = 1.3;
+
+/// The local part of the preconditioner: which approximation of the mobility it multiplies the
+/// stiffness with.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LocalPart {
+    /// `P = a I - L - (m0 / Ca) K`: the self mobility `m0` for every mode (the module docs).
+    SelfMobility,
+    /// `P = a I - L - Z^-1 K / Ca`, `Z ≈ M^-1` the sparse approximate inverse of the near-field
+    /// mobility over neighbourhoods of `radius / kappa` ([`super::nearfield`]), factorized as
+    /// `Q = Z (a I - L) - K / Ca` and applied as `P^-1 r = Q^-1 (Z r)`. Regularized Stokeslet
+    /// only.
+    NearField {
+        /// Neighbourhood radius in units of `1/kappa`.
+        radius: f64,
+    },
+}
+
+static LOCAL_OVERRIDE: std::sync::Mutex<Option<LocalPart>> = std::sync::Mutex::new(None);
+
+/// Set (or with `None` clear) the process-wide [`LocalPart`] that [`LocalPart::default_for`]
+/// returns for every system: for comparisons (the converged states do not depend on it, only the
+/// GMRES iterations do). The command line sets it from `LAMINA_PRECOND`.
+pub fn set_local_override(p: Option<LocalPart>) {
+    *LOCAL_OVERRIDE.lock().unwrap_or_else(|e| e.into_inner()) = p;
+}
+
+impl LocalPart {
+    /// The process-wide choice set by [`set_local_override`] (the command line's
+    /// `LAMINA_PRECOND`; the library reads no environment), if any.
+    pub fn overridden() -> Option<LocalPart> {
+        *LOCAL_OVERRIDE.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Parse `self` ([`LocalPart::SelfMobility`]), `near` ([`LocalPart::NearField`] with
+    /// [`NEAR_RADIUS`]) or `near:R` (radius `R`, in units of `1/kappa`); the error names
+    /// `LAMINA_PRECOND`, where the command line takes the value from.
+    pub fn parse(v: &str) -> Result<LocalPart, PrecondError> {
+        let v = v.trim();
+        let bad = || {
+            PrecondError::Factor(format!(
+                "LAMINA_PRECOND = {v:?}: expected `self`, `near` or `near:R` (R > 0, the neighbourhood radius in units of 1/kappa)"
+            ))
+        };
+        match v {
+            "self" => Ok(LocalPart::SelfMobility),
+            "near" => Ok(LocalPart::NearField { radius: NEAR_RADIUS }),
+            _ => {
+                let r = v.strip_prefix("near:").ok_or_else(bad)?.parse::<f64>().map_err(|_| bad())?;
+                if r.is_finite() && r > 0.0 {
+                    Ok(LocalPart::NearField { radius: r })
+                } else {
+                    Err(bad())
+                }
+            }
+        }
+    }
+
+    /// The default for a system: [`LocalPart::overridden`] when set; else [`LocalPart::NearField`] for
+    /// the regularized Stokeslet with a blob wider than [`NEAR_BELOW_KAPPA_LMIN`] allows,
+    /// `kappa l_min < NEAR_BELOW_KAPPA_LMIN` (`l_min` the shortest rest edge), and
+    /// [`LocalPart::SelfMobility`] otherwise (the default blob rule `kappa l_min = 2.1842`, the
+    /// other kernels, a backend that does not name its kernel).
+    pub fn default_for(sys: &System) -> Result<LocalPart, PrecondError> {
+        if let Some(p) = Self::overridden() {
+            return Ok(p);
+        }
+        Ok(match sys.mobility.kernel() {
+            Some(lamina_kernels::KernelSpec::Regularized { kappa })
+                if kappa * rest_l_min(sys) < NEAR_BELOW_KAPPA_LMIN =>
+            {
+                LocalPart::NearField { radius: NEAR_RADIUS }
+            }
+            _ => LocalPart::SelfMobility,
+        })
+    }
+}
+
+/// The shortest rest edge of the system's mesh (`inf` without triangles).
+fn rest_l_min(sys: &System) -> f64 {
+    let x = sys.rest_nodes();
+    let mut m = f64::INFINITY;
+    for t in sys.membrane.tris() {
+        for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+            let d = [x[a][0] - x[b][0], x[a][1] - x[b][1], x[a][2] - x[b][2]];
+            m = m.min((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt());
+        }
+    }
+    m
 }
 
 /// `P^-1` by a sparse LU factorization.
@@ -83,6 +210,9 @@ pub struct SparseLuPrecond {
     argsort: Argsort<usize>,
     /// Scratch of the numeric factorization.
     numeric_buf: MemBuffer,
+    /// The local part chosen at construction, and its near field (`Z`) where it has one.
+    local: LocalPart,
+    near: Option<NearField>,
     pub reuse: ReuseStats,
 }
 
@@ -99,17 +229,7 @@ pub struct ReuseStats {
 
 /// The triplets of `a I - L - (m0/Ca) K` at `x`, with the shift adjusted as in the module docs.
 fn triplets(sys: &System, x: &[Vec3], m0: f64, a: f64) -> Vec<(usize, usize, f64)> {
-    let mut trip = sys.membrane.stiffness_triplets(x);
-    drop_roundoff(&mut trip);
-    if sys.k_b != 0.0 {
-        let mut b = sys.bending.stiffness_triplets(x);
-        drop_roundoff(&mut b);
-        trip.extend(b);
-    }
-    let c = -m0 / sys.ca;
-    for t in trip.iter_mut() {
-        t.2 *= c;
-    }
+    let mut trip = stiffness(sys, x, -m0 / sys.ca);
     let l = sys.flow.gradient();
     let a = shifted(a, &l);
     for i in 0..x.len() {
@@ -124,6 +244,61 @@ fn triplets(sys: &System, x: &[Vec3], m0: f64, a: f64) -> Vec<(usize, usize, f64
         }
     }
     trip
+}
+
+/// The stiffness triplets `K` (round-off dropped), scaled by `c`.
+fn stiffness(sys: &System, x: &[Vec3], c: f64) -> Vec<(usize, usize, f64)> {
+    let mut trip = sys.membrane.stiffness_triplets(x);
+    drop_roundoff(&mut trip);
+    if sys.k_b != 0.0 {
+        let mut b = sys.bending.stiffness_triplets(x);
+        drop_roundoff(&mut b);
+        trip.extend(b);
+    }
+    for t in trip.iter_mut() {
+        t.2 *= c;
+    }
+    trip
+}
+
+/// The triplets of `Q = Z (a I - L) - K / Ca` ([`LocalPart::NearField`]), `Z` already at `x`.
+fn triplets_near(sys: &System, x: &[Vec3], near: &NearField, a: f64) -> Vec<(usize, usize, f64)> {
+    let l = sys.flow.gradient();
+    let a = shifted(a, &l);
+    let mut s = [[0.0; 3]; 3];
+    for r in 0..3 {
+        for q in 0..3 {
+            s[r][q] = if r == q { a - l[r][q] } else { -l[r][q] };
+        }
+    }
+    let mut trip = Vec::new();
+    near.triplets_times(&s, &mut trip);
+    trip.extend(stiffness(sys, x, -1.0 / sys.ca));
+    trip
+}
+
+/// The near field of `sys` at `x` for [`LocalPart::NearField`] (`None` for the self part).
+fn near_of(sys: &System, x: &[Vec3], local: LocalPart) -> Result<Option<NearField>, PrecondError> {
+    let LocalPart::NearField { radius } = local else { return Ok(None) };
+    let kernel = match sys.mobility.kernel() {
+        Some(k @ lamina_kernels::KernelSpec::Regularized { kappa }) => (k, kappa),
+        other => {
+            return Err(PrecondError::Factor(format!(
+                "the near-field local part needs the regularized Stokeslet (this mobility's kernel: {})",
+                other.map_or("not named".to_string(), |k| k.to_string())
+            )))
+        }
+    };
+    if sys.rest_nodes().len() != x.len() {
+        return Err(PrecondError::Factor(format!(
+            "{} positions for a mesh of {} nodes",
+            x.len(),
+            sys.rest_nodes().len()
+        )));
+    }
+    let mut nf = NearField::new(kernel.0, sys.membrane.tris(), sys.rest_nodes(), radius / kernel.1);
+    nf.update(x).map_err(PrecondError::Factor)?;
+    Ok(Some(nf))
 }
 
 /// The shift `a` of `P` kept away from the singular values: at least [`MIN_SHIFT`] `|L|`, and
@@ -202,11 +377,42 @@ fn numeric_of(
 }
 
 impl SparseLuPrecond {
-    /// Factorize `a I - L - (m0/Ca) K` at the state `x` of `sys`.
+    /// Factorize the preconditioner at the state `x` of `sys` with the default local part
+    /// ([`LocalPart::default_for`]): `a I - L - (m0/Ca) K`, or its near-field form (which does
+    /// not use `m0`).
     pub fn new(sys: &System, x: &[Vec3], m0: f64, a: f64) -> Result<SparseLuPrecond, PrecondError> {
+        Self::with_local(sys, x, m0, a, LocalPart::default_for(sys)?)
+    }
+
+    /// [`SparseLuPrecond::new`] with the local part given.
+    pub fn with_local(
+        sys: &System,
+        x: &[Vec3],
+        m0: f64,
+        a: f64,
+        local: LocalPart,
+    ) -> Result<SparseLuPrecond, PrecondError> {
         let n = 3 * x.len();
-        let trip = triplets(sys, x, m0, a);
-        Self::fresh(n, trip)
+        let near = near_of(sys, x, local)?;
+        let trip = match &near {
+            Some(nf) => triplets_near(sys, x, nf, a),
+            None => triplets(sys, x, m0, a),
+        };
+        let mut p = Self::fresh(n, trip)?;
+        p.local = local;
+        p.near = near;
+        Ok(p)
+    }
+
+    /// The local part in use.
+    pub fn local_part(&self) -> LocalPart {
+        self.local
+    }
+
+    /// The near field's size where there is one: mean neighbourhood `|J_i|`, nonzero `3x3`
+    /// blocks of `Z`, and the nodes that fell back to their own block at the last update.
+    pub fn near_stats(&self) -> Option<(f64, usize, usize)> {
+        self.near.as_ref().map(|nf| (nf.mean_set(), nf.n_blocks(), nf.fallbacks))
     }
 
     fn fresh(n: usize, trip: Vec<(usize, usize, f64)>) -> Result<SparseLuPrecond, PrecondError> {
@@ -227,6 +433,8 @@ impl SparseLuPrecond {
             csc,
             argsort,
             numeric_buf,
+            local: LocalPart::SelfMobility,
+            near: None,
             reuse: ReuseStats { factorizations: 1, symbolic: 1, assemblies: 1 },
         })
     }
@@ -255,13 +463,28 @@ impl SparseLuPrecond {
 
     fn refactor_local(&mut self, sys: &System, x: &[Vec3], m0: f64, a: f64) -> Result<(), PrecondError> {
         let n = 3 * x.len();
-        let trip = triplets(sys, x, m0, a);
+        // the near field keeps its neighbourhoods (fixed by the rest mesh); its values follow
+        // the state
+        let local = self.local;
+        let mut near = self.near.take();
+        match &mut near {
+            Some(nf) if nf.n_nodes() == x.len() => nf.update(x).map_err(PrecondError::Factor)?,
+            _ => near = near_of(sys, x, local)?,
+        }
+        let trip = match &near {
+            Some(nf) => triplets_near(sys, x, nf, a),
+            None => triplets(sys, x, m0, a),
+        };
+        self.near = near;
         let mut stats = self.reuse;
         stats.factorizations += 1;
         if n != self.n {
             let coarse = self.coarse.take();
+            let near = self.near.take();
             *self = Self::fresh(n, trip)?;
             self.coarse = coarse;
+            self.local = local;
+            self.near = near;
             stats.symbolic += 1;
             stats.assemblies += 1;
             self.reuse = stats;
@@ -290,8 +513,11 @@ impl SparseLuPrecond {
             Err(_) if symbolic_reused => {
                 // not expected with faer 0.24 (its symbolic reads only the pattern): start afresh
                 let coarse = self.coarse.take();
+                let near = self.near.take();
                 *self = Self::fresh(n, trip)?;
                 self.coarse = coarse;
+                self.local = local;
+                self.near = near;
                 stats.symbolic += 1;
                 stats.assemblies += 1;
             }
@@ -332,13 +558,22 @@ impl SparseLuPrecond {
     /// two-level approximation of `J^-1 r`, see [`super::coarse`]).
     pub fn solve_in_place(&mut self, z: &mut [f64]) {
         assert_eq!(z.len(), self.n);
+        let (symbolic, numeric, stack, n, near) = (&self.symbolic, &self.numeric, &mut self.stack, self.n, &self.near);
+        // P^-1 w: the LU solve, after w <- Z w for the near-field part
+        let local = |w: &mut [f64]| {
+            if let Some(nf) = near {
+                let r = w.to_vec();
+                nf.apply(&r, w);
+            }
+            local_solve(symbolic, numeric, stack, n, w)
+        };
         if let Some((space, _, Some(f))) = &self.coarse {
             let r = z.to_vec();
-            let (symbolic, numeric, stack, n) = (&self.symbolic, &self.numeric, &mut self.stack, self.n);
-            space.apply(f, &r, z, |w| local_solve(symbolic, numeric, stack, n, w));
+            space.apply(f, &r, z, local);
             return;
         }
-        local_solve(&self.symbolic, &self.numeric, &mut self.stack, self.n, z);
+        let mut local = local;
+        local(z);
     }
 
     pub fn dim(&self) -> usize {

@@ -106,10 +106,11 @@ pub trait SteadyProblem {
     /// The preconditioner at `lin`; `kept` is the previous one (to refactorize on its pattern).
     fn preconditioner(&mut self, lin: &Self::Lin, kept: Option<Self::Pc>) -> Result<Self::Pc, SimError>;
 
-    /// The rightmost `count` eigenvalues of the Jacobian at the solution `x` (the parameter
-    /// already set), and the number of unstable ones: the continuation's only call into
-    /// eigenvalues.
-    fn stability(&mut self, x: &[f64], count: usize) -> Result<(Vec<Eig>, usize), SimError>;
+    /// The rightmost eigenvalues of the Jacobian at the solution `x` (the parameter already
+    /// set; at least `count` of them), and the number of unstable ones: `None` where none was
+    /// found and the count is not certain (the sheet: [`super::eigs::Verdict`]'s `unknown`).
+    /// The continuation's only call into eigenvalues.
+    fn stability(&mut self, x: &[f64], count: usize) -> Result<(Vec<Eig>, Option<usize>), SimError>;
 
     /// A scalar measure of a state reported beside the parameter (the sheet: its extent `l`
     /// along the stretched axis); the largest norm component by default.
