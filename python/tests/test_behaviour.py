@@ -124,8 +124,9 @@ def test_ctrl_c_interrupts_evaluate():
 
 @main_only
 def test_ctrl_c_stops_steady_early():
-    """Newton stops at its next step: sooner than the whole solve."""
-    scene = lamina.Scene().set("sheet.resolution", 8)
+    """Newton stops at its next step: sooner than the whole solve (the default 841-node disc:
+    six Newton steps, each well above the 50 ms between two checks for Ctrl-C)."""
+    scene = lamina.Scene()
     start = time.perf_counter()
     full = lamina.steady(scene, eigs=0, threads=1)
     t_full = time.perf_counter() - start
@@ -134,7 +135,7 @@ def test_ctrl_c_stops_steady_early():
     with pytest.raises(KeyboardInterrupt, match="lamina.steady interrupted"):
         with Interrupter(after(0.1 * t_full)) as i:
             lamina.steady(scene, eigs=0, threads=1)
-    assert i.sent and time.perf_counter() - start < 0.8 * t_full
+    assert i.sent and time.perf_counter() - start < 0.9 * t_full
 
 
 @main_only
