@@ -624,8 +624,8 @@ pub fn simd_level() -> &'static str {
     "baseline"
 }
 
-/// Whether the AVX-512 loops take `1/sqrt` from [`Rsqrt14Newton`] (the default) rather than
-/// [`ExactInvSqrt`]; `LAMINA_EXACT_RSQRT=1` selects the exact one (for comparisons). Read once.
+/// Whether the AVX-512 loops take `1/sqrt` from `Rsqrt14Newton` (the default) rather than
+/// `ExactInvSqrt`; `LAMINA_EXACT_RSQRT=1` selects the exact one (for comparisons). Read once.
 pub fn fast_inv_sqrt() -> bool {
     static FAST: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *FAST.get_or_init(|| std::env::var_os("LAMINA_EXACT_RSQRT").is_none_or(|v| v.is_empty() || v == "0"))
@@ -1006,8 +1006,8 @@ pub fn accumulate_dyn<K: Kernel>(k: &K, targets: &[Vec3], s: Sources<'_>, out: &
     }
 }
 
-/// Points per block of the symmetric sum ([`accumulate_symmetric`]); a multiple of [`LANES`]
-/// (the two-way loop's block of `b`, [`MUTUAL_BLOCK`], so one task is one block pass). 64 was
+/// Points per block of the symmetric sum ([`accumulate_symmetric`]); a multiple of `LANES`
+/// (the two-way loop's block of `b`, `MUTUAL_BLOCK`, so one task is one block pass). 64 was
 /// slower at every size measured (0.84x to 0.94x of 128 below 1000 points); 256 about equal
 /// serially but with fewer tasks per round to balance over threads.
 pub const SYM_BLOCK: usize = 128;
@@ -1049,7 +1049,7 @@ pub const SYM_MIN_POINTS: usize = 6 * SYM_BLOCK;
 /// the 2x fewer evaluations: a two-way pair costs about 1.7x a one-way pair (`--kappa 10000`, no
 /// special pairs: 1.15x to 1.17x at 3281 nodes), and at `kappa = 43.7` about 2% of the pairs
 /// need the special (erf / series) formula, evaluated once per pair for both outputs
-/// ([`PairKernel::special_list_mutual`]; with the previous scalar second direction the symmetric
+/// (`PairKernel::special_list_mutual`; with the previous scalar second direction the symmetric
 /// sum was 0.8x to 0.95x of the one-way time).
 pub fn accumulate_symmetric<K: Kernel>(k: &K, points: &[Vec3], s: Sources<'_>, out: &mut [Vec3], par: bool) {
     if s.len() < SYM_MIN_POINTS {
