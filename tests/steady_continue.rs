@@ -467,7 +467,9 @@ fn steady_gives_a_verdict_by_default_and_writes_modes() {
     let base = tmp("modes");
     let st = base.join("m");
     let o = lamina()
-        .args(["steady", "--modes", "2", "--threads", "1", "--set", "sheet.resolution=4", "-q", "--out"])
+        .args(["steady", "--modes", "2", "--threads", "1", "--set", "sheet.resolution=4"])
+        // text frames, so that the growth rate can be read back below
+        .args(["--set", "output.vtk_format=ascii", "-q", "--out"])
         .arg(&st)
         .output()
         .unwrap();
