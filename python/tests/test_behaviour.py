@@ -92,6 +92,10 @@ class Interrupter:
             time.sleep(0.01)
 
     def __enter__(self):
+        # Python's own Ctrl-C handler, also where the process started with SIGINT ignored (a
+        # command started in the background by a non-interactive shell, `nohup ... &`): there
+        # Python keeps it ignored, and the signal would never reach the call
+        self.previous = signal.signal(signal.SIGINT, signal.default_int_handler)
         self.running.set()
         self.thread.start()
         return self
@@ -99,6 +103,7 @@ class Interrupter:
     def __exit__(self, *exc):
         self.running.clear()
         self.thread.join()
+        signal.signal(signal.SIGINT, self.previous)
         return False
 
 
