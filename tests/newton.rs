@@ -607,7 +607,7 @@ fn a_terminated_continuation_says_interrupted() {
 /// the Jacobian-vector product (exact geometric term), with and without the geometric term.
 #[test]
 fn the_coarse_operator_is_the_dense_jacobian() {
-    use lamina::solve::coarse::CoarseSpace;
+    use lamina::solve::precond::coarse::CoarseSpace;
     let mut p = prepared(&["ca=0.25", "sheet.resolution=3", "c=1e-3"]);
     let x = deformed(&p);
     let n = x.len();

@@ -1,4 +1,4 @@
-//! The preconditioner's near-field local part (`solve::precond::LocalPart`, `solve::nearfield`):
+//! The preconditioner's near-field local part (`solve::precond::LocalPart`, `solve::precond::nearfield`):
 //! it cuts GMRES iterations at a fixed blob and converges to the same steady state, its
 //! refactorization is bitwise a fresh factorization, its result does not depend on the thread
 //! count, and bad selections are refused with clear errors.

@@ -419,11 +419,11 @@ pub struct SheetLinStats {
 pub struct SheetImplicit {
     /// The self-mobility used by the preconditioner.
     pub m0: f64,
-    /// The preconditioner's coarse-mesh correction ([`crate::solve::coarse`]), if any. `lamina
+    /// The preconditioner's coarse-mesh correction ([`crate::solve::precond::coarse`]), if any. `lamina
     /// run` attaches none: with `a = 1/(gamma h)` the shift dominates the smooth modes the coarse
     /// level corrects, and it measured worse (tilted 20-ring disc, imex to t = 12: 550 GMRES
     /// iterations with a 10-ring coarse mesh against 482 without).
-    pub coarse: Option<std::sync::Arc<crate::solve::coarse::CoarseSpace>>,
+    pub coarse: Option<std::sync::Arc<crate::solve::precond::coarse::CoarseSpace>>,
     pc: Option<SparseLuPrecond>,
     /// The state and shift the preconditioner was factorized with.
     x_f: Vec<Vec3>,

@@ -12,6 +12,7 @@
 //! * [`fields`]: per-node output fields (normals, mean curvature, bending energy density, tensions).
 //! * [`observables`]: per-state measurements (extent, energies, symmetry measures).
 //! * [`dual`]: forward-mode dual numbers (exact element force derivatives).
+//! * [`transfer`]: fields and states carried between two meshes of one flat rest shape.
 
 pub mod bending;
 pub mod dual;
@@ -23,3 +24,4 @@ pub mod mobility;
 pub mod observables;
 pub mod param;
 pub mod system;
+pub mod transfer;

@@ -283,7 +283,7 @@ pub fn initial_state(scene: &Scene, mesh: &Mesh, l_min: f64) -> Result<(Vec<Vec3
 /// `init.from` a run on another mesh: where that run's `scene.toml` rebuilds a flat rest mesh
 /// of the same shape (the same `sheet.shape`, another `sheet.resolution`, or a mesh file of the same
 /// outline) whose checkpoint it matches, its final state carried to `mesh` by linear
-/// interpolation in the rest plane ([`crate::solve::coarse::transfer_state`]). `Ok(None)` when the
+/// interpolation in the rest plane ([`crate::model::transfer::transfer_state`]). `Ok(None)` when the
 /// run's mesh cannot be rebuilt or does not match its checkpoint (the caller reports the mismatch);
 /// an error when the meshes are not flat, not coplanar, or of another outline (a node of `mesh`
 /// far outside the other rest mesh).
@@ -320,12 +320,10 @@ fn transfer_from_run(
         return Err(other_outline(format!("sheet.shape \"{}\" against \"{}\"", other.sheet.shape, scene.sheet.shape)));
     }
     // the reverse direction: this mesh's outline must cover the other's too
-    if let Err(e) = crate::solve::coarse::transfer_state(mesh, &mesh.nodes, &from) {
-        let e = e.to_string();
-        let e = e.trim_start_matches("coarse correction: ");
+    if let Err(e) = crate::model::transfer::transfer_state(mesh, &mesh.nodes, &from) {
         return Err(other_outline(format!("its rest mesh reaches outside this scene's: {e}")));
     }
-    crate::solve::coarse::transfer_state(&from, ck.final_state(), mesh)
+    crate::model::transfer::transfer_state(&from, ck.final_state(), mesh)
         .map(Some)
         .map_err(|e| {
             RunError::Init(format!(
@@ -334,7 +332,7 @@ fn transfer_from_run(
                 dir.display(),
                 from.nodes.len(),
                 mesh.nodes.len(),
-                e.to_string().trim_start_matches("coarse correction: ")
+                e
             ))
         })
 }

@@ -23,8 +23,8 @@ pub use crate::model::param::{ParamAxis, ParamError};
 use crate::model::system::{SimError, System};
 use crate::run::driver::{initial_state, RunError};
 use crate::scene::{KernelKind, Scene};
-use crate::solve::coarse::CoarseSpace;
 use crate::solve::newton::Phase;
+use crate::solve::precond::coarse::CoarseSpace;
 use crate::solve::precond::self_mobility;
 use crate::Vec3;
 use std::path::{Path, PathBuf};
@@ -167,7 +167,7 @@ pub fn coarse_resolution_with(
 pub const COARSE_MAX_NODES: usize = 300;
 
 /// The coarse-mesh correction of the preconditioner for a scene's generated mesh
-/// ([`crate::solve::coarse`]): the same shape at [`coarse_resolution`], with the regularization
+/// ([`crate::solve::precond::coarse`]): the same shape at [`coarse_resolution`], with the regularization
 /// of [`coarse_kappa`]. `None` for meshes read from files, and where it cannot be built.
 pub fn coarse_space(scene: &Scene, mesh: &Mesh, l_min: f64) -> Option<Arc<CoarseSpace>> {
     if scene.sheet.mesh.is_some() {

@@ -2,14 +2,16 @@
 //! continuation. They see the sheet only through [`crate::model::system::System`] (the residual
 //! `G(x) = v_inf + M F / Ca`) and its Jacobian action ([`jacobian`]), so any mobility backend
 //! works underneath.
-pub mod coarse;
 pub mod continuation;
 pub mod eigs;
 pub mod fold_curve;
 pub mod hopf;
 pub mod jacobian;
 pub mod krylov;
-pub mod nearfield;
 pub mod newton;
 pub mod precond;
 pub mod problem;
+
+/// The coarse level's former path (`solve::coarse`), kept for `eigs.rs` until it names
+/// [`precond::coarse`].
+pub use precond::coarse;

@@ -40,7 +40,7 @@
 //! `rel = |R|_2 / |v_inf(x)|_2 <= tol` (default 1e-10). A state whose extent along the extension
 //! axis exceeds `max_stretch` times its rest extent stops the solve with "no steady state".
 
-use super::coarse::CoarseSpace;
+use super::precond::coarse::CoarseSpace;
 use super::eigs::project_mean_free;
 use super::jacobian::{JvpScratch, LinPoint};
 use super::krylov::{dot, gmres, norm, GmresOpts, LinOp, Precond};

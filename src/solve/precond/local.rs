@@ -1,49 +1,12 @@
-//! The local preconditioner of the Newton–Krylov and implicit solvers.
-//!
-//! The Jacobian is `J = L + M K / Ca + (dM/dx · ) F / Ca` (see [`super::jacobian`]). Its stiff
-//! part, which sets the condition number as the mesh is refined (membrane `~ l^-2`, bending
-//! `~ k_b l^-4`), is the local one: the self-mobility times the sparse force Jacobian. So the
-//! preconditioner is the sparse matrix
-//!
-//! `P = a I - L ⊗ I_N - (m0 / Ca) K`,
-//!
-//! with `m0` the self-mobility (the regularized Stokeslet's `G(0) = kappa / (2 pi^1.5)`, also the
-//! Brinkman self term), `a = 1/dt` for pseudo-transient or implicit steps (`a = 0`: Newton), and
-//! `K = dF/dx` assembled from the exact element stiffnesses (dual numbers). `P` is factorized once
-//! per Newton step with a sparse LU with partial pivoting (faer, COLAMD ordering, sequential so the
-//! result does not depend on the thread count) and applied by triangular solves. Refactorizations
-//! on the same pattern ([`SparseLuPrecond::refactor`]) reuse the assembly order and the symbolic
-//! factorization, with bitwise the same result.
-//!
-//! # The near-field local part ([`LocalPart::NearField`])
-//! `m0` is the mobility of a mesh-scale force pattern only while the blob is about one spacing
-//! wide (the default rule `kappa l_min = 2.1842`). With a wider blob (a fixed `kappa` on a finer
-//! mesh) the neighbours inside the blob move with the node, such a pattern's mobility falls far
-//! below `m0` (0.06 `m0` at `kappa l_min = 1.09`), `P` overestimates the stiff part by that
-//! factor and GMRES needs hundreds of iterations per Newton step. The near-field part replaces
-//! `m0 I` by `Z^-1`, `Z ≈ M^-1` a sparse approximate inverse of the exact mobility over patches
-//! of radius [`NEAR_RADIUS`]` / kappa` ([`super::nearfield`]):
-//!
-//! `P = a I - L - Z^-1 K / Ca = Z^-1 Q`,  `Q = Z (a I - L) - K / Ca`,
-//!
-//! so `Q` is sparse (the pattern of `Z`, pairs of nodes within two patch radii, and of `K`), is
-//! factorized like `P` above, and `P^-1 r = Q^-1 (Z r)`. With `Z = I / m0` it is `P / m0`. It is
-//! chosen where `kappa l_min < `[`NEAR_BELOW_KAPPA_LMIN`] ([`LocalPart::default_for`]), or by
-//! [`set_local_override`] (the command line's `LAMINA_PRECOND`). Measured (validation/precond/README.md, Newton by mesh sequencing): at
-//! `kappa = 43.684` it takes 12, 12 and 16 GMRES iterations per Newton step at 28, 40 and 56
-//! rings (`kappa l_min` 1.56, 1.09, 0.78; the default rule with the self part: 15, 16, 20),
-//! where the self part takes 16, 48 and 240-632. Validity: down to `kappa l_min` about 0.8; at
-//! 0.55 (80 rings) GMRES stagnated (a mesh-scale pattern's mobility is then about 1e-6 `m0`,
-//! beyond what a patch of 3 blob radii resolves).
-//!
-//! For the near-neutral directions of `P` (a rigid translation along the flow's neutral axis is
-//! in the null space of `L` and of `K`), `a` is kept at least [`MIN_SHIFT`] times the self-mobility
-//! scale so that `P` stays invertible; the bordered phase conditions of the Newton solver handle
-//! those directions exactly.
+//! The local level of the preconditioner: the sparse matrix `P` (or its near-field form `Q`)
+//! assembled from the exact element stiffnesses, factorized by a sparse LU and refactorized on
+//! its kept pattern; the coarse level ([`super::coarse`]) is attached to it (the module docs of
+//! [`super`] give the formulas).
 
 use super::coarse::{CoarseFactor, CoarseSpace};
-use super::krylov::Precond;
 use super::nearfield::NearField;
+use super::shift::shifted;
+use crate::solve::krylov::Precond;
 use crate::model::system::System;
 use crate::Vec3;
 use faer::dyn_stack::{MemBuffer, MemStack};
@@ -51,9 +14,6 @@ use faer::sparse::linalg::lu::{factorize_symbolic_lu, LuRef, NumericLu, Symbolic
 use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par};
 use std::sync::Arc;
-
-/// Smallest diagonal shift, relative to `|L|` (keeps `P` invertible on rigid translations).
-pub const MIN_SHIFT: f64 = 1e-6;
 
 /// Element-stiffness entries below this fraction of the largest are dropped from `P` (round-off;
 /// see `drop_roundoff`).
@@ -299,17 +259,6 @@ fn near_of(sys: &System, x: &[Vec3], local: LocalPart) -> Result<Option<NearFiel
     let mut nf = NearField::new(kernel.0, sys.membrane.tris(), sys.rest_nodes(), radius / kernel.1);
     nf.update(x).map_err(PrecondError::Factor)?;
     Ok(Some(nf))
-}
-
-/// The shift `a` of `P` kept away from the singular values: at least [`MIN_SHIFT`] `|L|`, and
-/// not at an eigenvalue of `L` (where `P` is exactly singular on a rigid translation).
-pub fn shifted(a: f64, l: &crate::Mat3) -> f64 {
-    let lnorm = l.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs())).max(1.0);
-    let mut a = a.max(MIN_SHIFT * lnorm);
-    if (0..3).any(|k| (a - l[k][k]).abs() < 1e-3 * lnorm) {
-        a += 2e-3 * lnorm;
-    }
-    a
 }
 
 /// Drop the element-stiffness entries at round-off level, `|v| <= DROP_TOL max |v|` (the maximum

@@ -1,4 +1,4 @@
-//! A coarse-mesh correction for the local preconditioner ([`super::precond`]): the second level
+//! A coarse-mesh correction for the local preconditioner ([`super::local`]): the second level
 //! of a two-level preconditioner.
 //!
 //! # Why
@@ -19,7 +19,7 @@
 //! `A_c = a I - (L + M_c K_c / Ca + G_c)`,
 //!
 //! `M_c` the dense mobility matrix, `K_c` the sparse force Jacobian, `G_c` the geometric term
-//! `(dM/dx ·) F` by the kernel's derivative (pair blocks of [`super::jacobian::geometric_block`]),
+//! `(dM/dx ·) F` by the kernel's derivative (pair blocks of [`crate::solve::jacobian::geometric_block`]),
 //! at the coarse state `X_c = R x` (the fine state restricted). The three exactly neutral rigid
 //! translations (the fine solvers project them out) are removed by a rank-3 update so `A_c` is
 //! invertible; it is factorized by a dense LU with partial pivoting (sequential: the result does
@@ -47,11 +47,13 @@
 //! the same tolerance with or without it, only in fewer iterations (measured in
 //! validation/newton/README.md, "Coarse correction").
 
-use super::jacobian::geometric_block;
+use super::shift::shifted;
 use crate::model::bending::Bending;
 use crate::model::material::Membrane;
 use crate::model::mesh::Mesh;
 use crate::model::system::System;
+use crate::model::transfer::{dot3, plane_transfer, sub, tri_area2, PlaneTransfer, TransferError};
+use crate::solve::jacobian::geometric_block;
 use crate::Vec3;
 use lamina_kernels::KernelSpec;
 use rayon::prelude::*;
@@ -59,8 +61,12 @@ use rayon::prelude::*;
 /// Errors building a coarse space.
 #[derive(Debug, thiserror::Error)]
 pub enum CoarseError {
+    /// The two rest meshes do not make one flat outline.
     #[error("coarse correction: {0}")]
-    Invalid(String),
+    Transfer(#[from] TransferError),
+    /// Some coarse node has no fine node in its triangles.
+    #[error("coarse correction: the coarse mass matrix is singular (a coarse node carries no fine node)")]
+    SingularMass,
 }
 
 /// The coarse mesh, its kernel and the transfer operators (fixed for a run).
@@ -87,7 +93,7 @@ impl CoarseSpace {
     /// The coarse space of `fine` (the rest mesh of the system) on the coarse rest mesh `coarse`,
     /// with the coarse mesh's kernel. Both rest meshes must be flat and lie in the same plane.
     pub fn new(fine: &Mesh, coarse: Mesh, kernel: KernelSpec) -> Result<CoarseSpace, CoarseError> {
-        let (fine2, p_idx, p_w) = plane_transfer(fine, &coarse)?;
+        let PlaneTransfer { fine: fine2, idx: p_idx, w: p_w } = plane_transfer(fine, &coarse)?;
         let mut wf = vec![0.0; fine.nodes.len()];
         for t in &fine.tris {
             let a = tri_area2(fine2[t[0]], fine2[t[1]], fine2[t[2]]).abs() / 3.0;
@@ -104,9 +110,7 @@ impl CoarseSpace {
                 }
             }
         }
-        let mass = DenseLu::new(m, nc).ok_or_else(|| {
-            CoarseError::Invalid("the coarse mass matrix is singular (a coarse node carries no fine node)".into())
-        })?;
+        let mass = DenseLu::new(m, nc).ok_or(CoarseError::SingularMass)?;
         Ok(CoarseSpace { mesh: coarse, kernel, p_idx, p_w, wf, mass })
     }
 
@@ -278,7 +282,7 @@ impl CoarseSpace {
             });
         }
         let l = sys.flow.gradient();
-        let a = super::precond::shifted(a, &l);
+        let a = shifted(a, &l);
         for i in 0..nc {
             for r in 0..3 {
                 for c in 0..3 {
@@ -383,202 +387,6 @@ impl DenseLu {
     }
 }
 
-fn sub(a: Vec3, b: Vec3) -> Vec3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn dot3(a: Vec3, b: Vec3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn extent(x: &[Vec3]) -> f64 {
-    let mut m = 0.0f64;
-    for p in x {
-        for v in p {
-            m = m.max(v.abs());
-        }
-    }
-    m
-}
-
-fn tri_area2(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> f64 {
-    0.5 * ((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
-}
-
-/// The plane of a flat mesh: a point and two orthonormal in-plane axes (from its largest
-/// triangle's normal).
-fn plane_of(m: &Mesh) -> Result<(Vec3, Vec3, Vec3), CoarseError> {
-    let mut best = (0.0, [0.0; 3]);
-    for t in &m.tris {
-        let (a, b, c) = (m.nodes[t[0]], m.nodes[t[1]], m.nodes[t[2]]);
-        let (u, v) = (sub(b, a), sub(c, a));
-        let n = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
-        let s = dot3(n, n);
-        if s > best.0 {
-            best = (s, n);
-        }
-    }
-    if best.0 == 0.0 {
-        return Err(CoarseError::Invalid("the rest mesh has no triangle of positive area".into()));
-    }
-    let s = best.0.sqrt();
-    let n = [best.1[0] / s, best.1[1] / s, best.1[2] / s];
-    // e1: the axis least aligned with n, made orthogonal
-    let k = (0..3).min_by(|&a, &b| n[a].abs().total_cmp(&n[b].abs())).unwrap_or(0);
-    let mut e1 = [0.0; 3];
-    e1[k] = 1.0;
-    let d = dot3(e1, n);
-    let e1 = sub(e1, [d * n[0], d * n[1], d * n[2]]);
-    let s1 = dot3(e1, e1).sqrt();
-    let e1 = [e1[0] / s1, e1[1] / s1, e1[2] / s1];
-    let e2 = [n[1] * e1[2] - n[2] * e1[1], n[2] * e1[0] - n[0] * e1[2], n[0] * e1[1] - n[1] * e1[0]];
-    Ok((m.nodes[0], e1, e2))
-}
-
-/// Barycentric weights of `p` in triangle `(a, b, c)`.
-fn bary(p: [f64; 2], a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> Option<[f64; 3]> {
-    let d = tri_area2(a, b, c);
-    if d == 0.0 {
-        return None;
-    }
-    let l1 = tri_area2(p, b, c) / d;
-    let l2 = tri_area2(a, p, c) / d;
-    Some([l1, l2, 1.0 - l1 - l2])
-}
-
-/// Fine rest nodes in the plane of two flat rest meshes, and the linear interpolation from the
-/// coarse one (fine node `i` = `sum_k w[i][k]` coarse node `idx[i][k]`; see [`locate`]): the
-/// fine nodes as 2-D points, then `idx`, `w`.
-#[allow(clippy::type_complexity)]
-fn plane_transfer(fine: &Mesh, coarse: &Mesh) -> Result<(Vec<[f64; 2]>, Vec<[usize; 3]>, Vec<[f64; 3]>), CoarseError> {
-    let (origin, e1, e2) = plane_of(fine)?;
-    let tol = 1e-9 * (1.0 + extent(&fine.nodes));
-    let normal = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]];
-    for (name, m) in [("fine", fine), ("coarse", coarse)] {
-        for (i, p) in m.nodes.iter().enumerate() {
-            let d = sub(*p, origin);
-            let off = dot3(d, normal);
-            if off.abs() > tol {
-                return Err(CoarseError::Invalid(format!(
-                    "the {name} rest mesh is not flat (node {i} is {off:.3e} off the plane)"
-                )));
-            }
-        }
-    }
-    let to2 = |p: Vec3| {
-        let d = sub(p, origin);
-        [dot3(d, e1), dot3(d, e2)]
-    };
-    let fine2: Vec<[f64; 2]> = fine.nodes.iter().map(|p| to2(*p)).collect();
-    let coarse2: Vec<[f64; 2]> = coarse.nodes.iter().map(|p| to2(*p)).collect();
-    let (idx, w) = locate(&fine2, &coarse2, &coarse.tris)?;
-    Ok((fine2, idx, w))
-}
-
-/// A deformed state of one mesh carried to another mesh of the same flat rest shape (mesh
-/// sequencing: `init.from` a run on a coarser or finer mesh): each node of `to` takes the
-/// linear interpolation of `x_from` in the rest triangle of `from` that holds its rest position
-/// (the prolongation of [`CoarseSpace`]; a node outside every triangle of `from`, on a curved
-/// rim, takes the nearest triangle's weights, extrapolated). Exact for any affine deformation;
-/// for a smooth one the error is `O(h_from^2)` in positions and `O(h_from)` in strains, so the
-/// state is a starting point for a solve on `to`, not a converged state there. Errors when a rest
-/// mesh is not flat or the two do not lie in one plane.
-pub fn transfer_state(from: &Mesh, x_from: &[Vec3], to: &Mesh) -> Result<Vec<Vec3>, CoarseError> {
-    if x_from.len() != from.nodes.len() {
-        return Err(CoarseError::Invalid(format!(
-            "{} positions for a mesh of {} nodes",
-            x_from.len(),
-            from.nodes.len()
-        )));
-    }
-    let (_, idx, w) = plane_transfer(to, from)?;
-    Ok(idx
-        .iter()
-        .zip(&w)
-        .map(|(k, wk)| {
-            let mut p = [0.0; 3];
-            for a in 0..3 {
-                for q in 0..3 {
-                    p[q] += wk[a] * x_from[k[a]][q];
-                }
-            }
-            p
-        })
-        .collect())
-}
-
-/// For each fine point, the coarse triangle holding it and the weights; a point outside all
-/// triangles takes the one where its smallest weight is largest (nearest, extrapolated). A
-/// bucket grid over the coarse triangles' bounding boxes keeps it near-linear.
-#[allow(clippy::type_complexity)]
-fn locate(
-    fine: &[[f64; 2]],
-    coarse: &[[f64; 2]],
-    tris: &[[usize; 3]],
-) -> Result<(Vec<[usize; 3]>, Vec<[f64; 3]>), CoarseError> {
-    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-    for p in coarse.iter().chain(fine) {
-        for k in 0..2 {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
-    let nb = ((tris.len() as f64).sqrt().ceil() as usize).max(1);
-    let size = [(hi[0] - lo[0]).max(1e-300) / nb as f64, (hi[1] - lo[1]).max(1e-300) / nb as f64];
-    let cell = |p: [f64; 2], k: usize| (((p[k] - lo[k]) / size[k]).floor().max(0.0) as usize).min(nb - 1);
-    let mut buckets: Vec<Vec<usize>> = vec![Vec::new(); nb * nb];
-    for (t, tri) in tris.iter().enumerate() {
-        let (mut a, mut b) = ([nb; 2], [0usize; 2]);
-        for &v in tri {
-            for k in 0..2 {
-                let c = cell(coarse[v], k);
-                a[k] = a[k].min(c);
-                b[k] = b[k].max(c);
-            }
-        }
-        for i in a[0]..=b[0] {
-            for j in a[1]..=b[1] {
-                buckets[i + nb * j].push(t);
-            }
-        }
-    }
-    let weights = |p: [f64; 2], t: usize| {
-        let tri = tris[t];
-        bary(p, coarse[tri[0]], coarse[tri[1]], coarse[tri[2]])
-    };
-    let mut idx = Vec::with_capacity(fine.len());
-    let mut wts = Vec::with_capacity(fine.len());
-    for (i, &p) in fine.iter().enumerate() {
-        let mut best: Option<(f64, usize, [f64; 3])> = None;
-        let consider = |t: usize, best: &mut Option<(f64, usize, [f64; 3])>| {
-            if let Some(w) = weights(p, t) {
-                let m = w[0].min(w[1]).min(w[2]);
-                if best.is_none_or(|b| m > b.0) {
-                    *best = Some((m, t, w));
-                }
-            }
-        };
-        for &t in &buckets[cell(p, 0) + nb * cell(p, 1)] {
-            consider(t, &mut best);
-        }
-        if best.is_none_or(|b| b.0 < -1e-12) {
-            for t in 0..tris.len() {
-                consider(t, &mut best);
-            }
-        }
-        let (m, t, w) =
-            best.ok_or_else(|| CoarseError::Invalid(format!("fine node {i}: no coarse triangle of positive area")))?;
-        if m < -0.5 {
-            return Err(CoarseError::Invalid(format!(
-                "fine node {i} lies far outside the coarse mesh (weight {m:.3}): not the same outline"
-            )));
-        }
-        idx.push(tris[t]);
-        wts.push(w);
-    }
-    Ok((idx, wts))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -600,41 +408,6 @@ mod tests {
         for i in 0..n {
             assert!((b[i] - x[i]).abs() < 1e-12, "{i}: {} vs {}", b[i], x[i]);
         }
-    }
-
-    /// A state carried between meshes is exact for an affine deformation at every interior node
-    /// (and on the rim, where the disc's rim nodes are extrapolated, still affine-exact), both
-    /// ways (coarse to fine and fine to coarse); meshes off one plane are refused.
-    #[test]
-    fn transfer_state_is_exact_for_affine_deformations() {
-        let affine =
-            |p: &Vec3| [1.7 * p[0] + 0.2 * p[1] + 0.1, -0.3 * p[0] + 0.6 * p[1], 0.4 * p[0] - 0.25 * p[1] + 0.05];
-        for (a, b) in [(5, 13), (13, 5), (8, 8)] {
-            let (from, to) = (Mesh::disc(a).unwrap(), Mesh::disc(b).unwrap());
-            let x: Vec<Vec3> = from.nodes.iter().map(affine).collect();
-            let y = transfer_state(&from, &x, &to).unwrap();
-            assert_eq!(y.len(), to.nodes.len());
-            for (i, (q, p)) in y.iter().zip(&to.nodes).enumerate() {
-                let e = affine(p);
-                for k in 0..3 {
-                    assert!((q[k] - e[k]).abs() < 1e-12, "{a}->{b} node {i}: {q:?} vs {e:?}");
-                }
-            }
-        }
-        // a non-affine deformation is interpolated, not reproduced: the error is small, not zero
-        let (from, to) = (Mesh::disc(6).unwrap(), Mesh::disc(12).unwrap());
-        let bend = |p: &Vec3| [p[0], p[1], 0.3 * p[0] * p[0]];
-        let x: Vec<Vec3> = from.nodes.iter().map(bend).collect();
-        let y = transfer_state(&from, &x, &to).unwrap();
-        let err = y.iter().zip(&to.nodes).map(|(q, p)| (q[2] - bend(p)[2]).abs()).fold(0.0f64, f64::max);
-        assert!(err > 1e-4 && err < 0.3 * (1.0f64 / 6.0).powi(2), "{err}");
-        // wrong length, and a tilted rest mesh
-        assert!(transfer_state(&from, &x[1..], &to).is_err());
-        let mut tilted = to.clone();
-        for p in tilted.nodes.iter_mut() {
-            p[2] = 0.5 * p[0];
-        }
-        assert!(transfer_state(&from, &x, &tilted).is_err());
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! The near-field mobility of the local preconditioner ([`super::precond`]): a sparse
+//! The near-field mobility of the local preconditioner ([`super::local`]): a sparse
 //! approximate inverse `Z ≈ M^-1` of the mobility over each node's neighbourhood.
 //!
 //! # Why
