@@ -11,6 +11,9 @@
 //! Their stable step shrinks like `l_min` (membrane) and `l_min^3` (bending, once the sheet
 //! leaves its plane); the stiffly stable alternative is [`super::rosenbrock`].
 
+pub use super::control::StepInfo;
+use super::control::{StepControl, Trial};
+use super::Stepper;
 use crate::model::system::{Rhs, SimError};
 use crate::Vec3;
 
@@ -65,6 +68,36 @@ impl Rk4 {
     }
 }
 
+/// [`Rk4`] with its fixed step `dt`, as a [`Stepper`]: each step is `dt`, or the rest up to
+/// `h_max` where that is within a relative `1e-6` of `dt` (stretched to land on it instead of
+/// leaving a sliver). Its checks (an unstable step, node-speed growth) are the caller's, on
+/// [`Stepper::fixed_start_velocity`].
+pub struct FixedRk4 {
+    pub rk: Rk4,
+    pub dt: f64,
+}
+
+impl<R: Rhs + ?Sized> Stepper<R> for FixedRk4 {
+    fn step(&mut self, rhs: &mut R, x: &mut [Vec3], h_max: f64) -> Result<StepInfo, SimError> {
+        let h = if h_max <= self.dt * (1.0 + 1e-6) { h_max } else { self.dt };
+        self.rk.step(rhs, x, h)?;
+        Ok(StepInfo { h, rejected: 0 })
+    }
+    fn h(&self) -> f64 {
+        self.dt
+    }
+    fn controller(&self) -> (f64, f64) {
+        (self.dt, 0.0)
+    }
+    fn set_controller(&mut self, _h: f64, _err_prev: f64) {}
+    fn end_derivatives(&self) -> (Option<&[Vec3]>, Option<&[Vec3]>) {
+        (Some(self.rk.k1()), None)
+    }
+    fn fixed_start_velocity(&self) -> Option<&[Vec3]> {
+        Some(self.rk.k1())
+    }
+}
+
 /// The Butcher tableau of an embedded explicit pair (FSAL: the last stage is at the new point).
 pub struct Tableau {
     pub name: &'static str,
@@ -111,34 +144,17 @@ pub const DP54: Tableau = Tableau {
     fsal: true,
 };
 
-/// Outcome of one accepted adaptive step.
-#[derive(Clone, Copy, Debug)]
-pub struct StepInfo {
-    /// The step actually taken.
-    pub h: f64,
-    /// Rejected attempts before it.
-    pub rejected: u32,
-}
-
 /// An embedded explicit Runge-Kutta stepper with a PI controller.
 pub struct Erk {
     pub tab: &'static Tableau,
     pub rtol: f64,
     pub atol: f64,
-    /// The next trial step.
-    pub h: f64,
-    /// The previous accepted error (PI controller memory), at least 1e-4.
-    pub err_prev: f64,
-    /// Smallest step before giving up.
-    pub h_min: f64,
+    /// The step control: next trial step, PI memory, smallest step ([`super::control`]).
+    pub ctl: StepControl,
     k: Vec<Vec<Vec3>>,
     tmp: Vec<Vec3>,
     fsal_valid: bool,
 }
-
-const SAFETY: f64 = 0.9;
-const FAC_MIN: f64 = 0.2;
-const FAC_MAX: f64 = 5.0;
 
 impl Erk {
     pub fn new(tab: &'static Tableau, n: usize, h: f64, rtol: f64, atol: f64) -> Erk {
@@ -146,9 +162,7 @@ impl Erk {
             tab,
             rtol,
             atol,
-            h,
-            err_prev: 1e-4,
-            h_min: 1e-12,
+            ctl: StepControl::new(h, tab.q, "error estimate too large"),
             k: (0..tab.c.len()).map(|_| vec![[0.0; 3]; n]).collect(),
             tmp: vec![[0.0; 3]; n],
             fsal_valid: false,
@@ -251,48 +265,57 @@ impl Erk {
         Ok(err)
     }
 
-    /// Take one accepted step of at most `h_max` (retrying smaller ones as needed); `x` is updated.
+    /// Take one accepted step of at most `h_max` (retrying smaller ones as needed, see
+    /// [`super::control`]); `x` is updated. A stage that meets an invalid state is retried with a
+    /// quarter of the step (`x` is unchanged, so the stored first stage stays valid).
     pub fn step<R: Rhs + ?Sized>(&mut self, rhs: &mut R, x: &mut [Vec3], h_max: f64) -> Result<StepInfo, SimError> {
-        let mut rejected = 0u32;
-        loop {
-            let clipped = self.h >= h_max;
-            let h = self.h.min(h_max);
-            if h < self.h_min {
-                return Err(SimError::StepUnderflow { h, h_min: self.h_min, last: "error estimate too large".into() });
-            }
-            match self.attempt(rhs, x, h) {
-                Ok(err) if err <= 1.0 => {
-                    let e = err.max(1e-10);
-                    let fac = (SAFETY * e.powf(-0.7 / self.tab.q) * self.err_prev.powf(0.4 / self.tab.q))
-                        .clamp(FAC_MIN, FAC_MAX);
-                    let proposal = h * fac;
-                    self.h = if clipped { self.h.max(proposal) } else { proposal };
-                    self.err_prev = e.max(1e-4);
-                    x.copy_from_slice(&self.tmp);
-                    if self.tab.fsal {
-                        let last = self.k.len() - 1;
-                        self.k.swap(0, last);
-                        self.fsal_valid = true;
-                    } else {
-                        self.fsal_valid = false;
-                    }
-                    return Ok(StepInfo { h, rejected });
+        let info = StepControl::step(
+            self,
+            |e| &mut e.ctl,
+            h_max,
+            |e, h| e.attempt(rhs, x, h).map(Trial::Error),
+            |e| {
+                if e.tab.fsal {
+                    let last = e.k.len() - 1;
+                    e.k.swap(0, last);
+                    e.fsal_valid = true;
+                } else {
+                    e.fsal_valid = false;
                 }
-                Ok(err) => {
-                    rejected += 1;
-                    let fac = (SAFETY * err.powf(-1.0 / self.tab.q)).clamp(FAC_MIN, 1.0);
-                    self.h = h * fac;
-                }
-                Err(e) if e.is_recoverable() => {
-                    rejected += 1;
-                    // x is unchanged, so k[0] (already evaluated at x) stays valid
-                    self.h = h * 0.25;
-                    if self.h < self.h_min {
-                        return Err(SimError::StepUnderflow { h: self.h, h_min: self.h_min, last: e.to_string() });
-                    }
-                }
-                Err(e) => return Err(e),
-            }
+            },
+        )?;
+        x.copy_from_slice(&self.tmp);
+        Ok(info)
+    }
+}
+
+impl<R: Rhs + ?Sized> Stepper<R> for Erk {
+    fn step(&mut self, rhs: &mut R, x: &mut [Vec3], h_max: f64) -> Result<StepInfo, SimError> {
+        Erk::step(self, rhs, x, h_max)
+    }
+    fn h(&self) -> f64 {
+        self.ctl.h
+    }
+    fn controller(&self) -> (f64, f64) {
+        (self.ctl.h, self.ctl.err_prev)
+    }
+    fn set_controller(&mut self, h: f64, err_prev: f64) {
+        self.ctl.h = h;
+        self.ctl.err_prev = err_prev;
+    }
+    fn invalidate(&mut self) {
+        Erk::invalidate(self);
+    }
+    fn prime(&mut self, rhs: &mut R, x: &[Vec3]) -> Result<(), SimError> {
+        Erk::prime(self, rhs, x)
+    }
+    fn translated(&mut self, dv: Vec3) {
+        self.shift_first_stage(dv);
+    }
+    fn end_derivatives(&self) -> (Option<&[Vec3]>, Option<&[Vec3]>) {
+        match Erk::end_derivatives(self) {
+            Some((a, b)) => (Some(a), Some(b)),
+            None => (None, None),
         }
     }
 }

@@ -50,7 +50,8 @@
 //! triangle, a non-finite value) reject the step and retry with a quarter of it. The step is set
 //! by `rtol`/`atol`, not by the mesh: measured in `validation/imex/`.
 
-use crate::integrate::explicit::StepInfo;
+use super::control::{StepControl, StepInfo, Trial};
+use super::Stepper;
 use crate::model::system::{Rhs, SimError, System};
 use crate::solve::krylov::{gmres_linear, GmresOpts, LinOp, Precond};
 use crate::solve::precond::SparseLuPrecond;
@@ -179,9 +180,6 @@ pub struct ImexStats {
 
 /// Fraction of the step's error scale allowed for the linear solves (module docs).
 pub const LIN_SAFETY: f64 = 0.05;
-const SAFETY: f64 = 0.9;
-const FAC_MIN: f64 = 0.2;
-const FAC_MAX: f64 = 5.0;
 
 enum Attempt {
     Err(f64),
@@ -194,12 +192,8 @@ pub struct Rosenbrock {
     co: Transformed,
     pub rtol: f64,
     pub atol: f64,
-    /// The next trial step.
-    pub h: f64,
-    /// The previous accepted error (PI controller memory), at least 1e-4.
-    pub err_prev: f64,
-    /// Smallest step before giving up.
-    pub h_min: f64,
+    /// The step control: next trial step, PI memory, smallest step ([`super::control`]).
+    pub ctl: StepControl,
     pub stats: ImexStats,
     u: Vec<Vec<Vec3>>,
     f: Vec<Vec3>,
@@ -220,9 +214,7 @@ impl Rosenbrock {
             co: transform(tab),
             rtol,
             atol,
-            h,
-            err_prev: 1e-4,
-            h_min: 1e-12,
+            ctl: StepControl::new(h, tab.q, "error estimate too large (implicit stepper)"),
             stats: ImexStats::default(),
             u: (0..tab.s).map(|_| vec![[0.0; 3]; n]).collect(),
             f: vec![[0.0; 3]; n],
@@ -346,64 +338,111 @@ impl Rosenbrock {
         }
     }
 
-    /// Take one accepted step of at most `h_max` (retrying smaller ones as needed).
+    /// Take one accepted step of at most `h_max` (retrying smaller ones as needed, see
+    /// [`super::control`]). A stage's linear solve that does not converge rejects the attempt:
+    /// the first time the preconditioner is refactorized ([`LinearlyImplicit::refresh`]) and the
+    /// same step retried, the next time the step is halved.
     pub fn step<R: LinearlyImplicit + ?Sized>(
         &mut self,
         rhs: &mut R,
         x: &mut [Vec3],
         h_max: f64,
     ) -> Result<StepInfo, SimError> {
-        let mut rejected = 0u32;
         let mut refreshed = false;
-        loop {
-            let clipped = self.h >= h_max;
-            let h = self.h.min(h_max);
-            if h < self.h_min {
-                return Err(SimError::StepUnderflow {
-                    h,
-                    h_min: self.h_min,
-                    last: "error estimate too large (implicit stepper)".into(),
-                });
-            }
-            match self.attempt(rhs, x, h) {
-                Ok(Attempt::Err(err)) if err <= 1.0 => {
-                    let e = err.max(1e-10);
-                    let q = self.tab.q;
-                    let fac = (SAFETY * e.powf(-0.7 / q) * self.err_prev.powf(0.4 / q)).clamp(FAC_MIN, FAC_MAX);
-                    let proposal = h * fac;
-                    self.h = if clipped { self.h.max(proposal) } else { proposal };
-                    self.err_prev = e.max(1e-4);
-                    std::mem::swap(&mut self.f_start, &mut self.f0);
-                    self.f_start_valid = true;
-                    self.f0_valid = false;
-                    x.copy_from_slice(&self.tmp);
-                    return Ok(StepInfo { h, rejected });
-                }
-                Ok(Attempt::Err(err)) => {
-                    rejected += 1;
-                    let fac = (SAFETY * err.powf(-1.0 / self.tab.q)).clamp(FAC_MIN, 1.0);
-                    self.h = h * fac;
-                }
-                Ok(Attempt::LinFail) => {
-                    rejected += 1;
-                    if !refreshed {
+        let info = StepControl::step(
+            self,
+            |r| &mut r.ctl,
+            h_max,
+            |r, h| {
+                Ok(match r.attempt(rhs, x, h)? {
+                    Attempt::Err(err) => Trial::Error(err),
+                    Attempt::LinFail if !refreshed => {
                         rhs.refresh();
                         refreshed = true;
-                    } else {
-                        self.h = h * 0.5;
+                        Trial::Again
+                    }
+                    Attempt::LinFail => {
                         refreshed = false;
+                        Trial::Shrink(0.5)
                     }
-                }
-                Err(e) if e.is_recoverable() => {
-                    rejected += 1;
-                    self.h = h * 0.25;
-                    if self.h < self.h_min {
-                        return Err(SimError::StepUnderflow { h: self.h, h_min: self.h_min, last: e.to_string() });
-                    }
-                }
-                Err(e) => return Err(e),
-            }
-        }
+                })
+            },
+            |r| {
+                std::mem::swap(&mut r.f_start, &mut r.f0);
+                r.f_start_valid = true;
+                r.f0_valid = false;
+            },
+        )?;
+        x.copy_from_slice(&self.tmp);
+        Ok(info)
+    }
+}
+
+impl<R: LinearlyImplicit + ?Sized> Stepper<R> for Rosenbrock {
+    fn step(&mut self, rhs: &mut R, x: &mut [Vec3], h_max: f64) -> Result<StepInfo, SimError> {
+        Rosenbrock::step(self, rhs, x, h_max)
+    }
+    fn h(&self) -> f64 {
+        self.ctl.h
+    }
+    fn controller(&self) -> (f64, f64) {
+        (self.ctl.h, self.ctl.err_prev)
+    }
+    fn set_controller(&mut self, h: f64, err_prev: f64) {
+        self.ctl.h = h;
+        self.ctl.err_prev = err_prev;
+    }
+    fn invalidate(&mut self) {
+        Rosenbrock::invalidate(self);
+    }
+    fn end_derivatives(&self) -> (Option<&[Vec3]>, Option<&[Vec3]>) {
+        (self.start_derivative(), None)
+    }
+}
+
+/// The sheet's implicit stepper: [`Rosenbrock`] on the sheet's [`System`] with its implicit part
+/// [`SheetImplicit`] (bound for each step), as a [`Stepper`] of the [`System`].
+pub struct SheetImex {
+    pub ros: Rosenbrock,
+    pub lin: SheetImplicit,
+}
+
+impl Stepper<System> for SheetImex {
+    fn step(&mut self, sys: &mut System, x: &mut [Vec3], h_max: f64) -> Result<StepInfo, SimError> {
+        self.ros.step(&mut self.lin.bind(sys), x, h_max)
+    }
+    fn h(&self) -> f64 {
+        self.ros.ctl.h
+    }
+    fn controller(&self) -> (f64, f64) {
+        (self.ros.ctl.h, self.ros.ctl.err_prev)
+    }
+    fn set_controller(&mut self, h: f64, err_prev: f64) {
+        self.ros.ctl.h = h;
+        self.ros.ctl.err_prev = err_prev;
+    }
+    fn invalidate(&mut self) {
+        self.ros.invalidate();
+    }
+    fn end_derivatives(&self) -> (Option<&[Vec3]>, Option<&[Vec3]>) {
+        (self.ros.start_derivative(), None)
+    }
+    fn implicit_work(&self) -> Option<ImplicitWork> {
+        let (ros, lin) = (&self.ros, &self.lin);
+        Some(ImplicitWork {
+            attempts: ros.stats.attempts,
+            rhs_evals: ros.stats.f_evals,
+            linear_solves: ros.stats.solves,
+            gmres_iterations: ros.stats.lin_iters,
+            linear_failures: ros.stats.lin_failures,
+            factorizations: lin.stats.factorizations,
+        })
+    }
+    fn reuse_state(&self) -> Option<LinReuse> {
+        self.lin.reuse_state()
+    }
+    fn restore_reuse(&mut self, st: LinReuse) {
+        self.lin.restore(st);
     }
 }
 

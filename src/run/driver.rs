@@ -88,8 +88,7 @@
 //! * interrupted ([`RunOptions::interrupt`] set): after the current step, a checkpoint and a
 //!   manifest with `status: "interrupted"`; resumable.
 
-use crate::integrate::explicit::{Erk, Rk4, BS32, DP54};
-use crate::integrate::rosenbrock::{Rosenbrock, SheetImplicit, ROS34PW2};
+use crate::integrate::explicit::{BS32, DP54};
 pub use crate::io::folder::Outcome;
 use crate::io::folder::{
     io_err, mesh_hash, prepare_folder, read_checkpoint, read_observables, validate_checkpoint, write_atomic,
@@ -711,15 +710,14 @@ pub fn run_scene_with(
     }
     let h_init = scene.time.h_init.unwrap_or(dt);
     let mut stepper = match scene.time.method {
-        Method::Rk4 => Stepper::Rk4 { rk: Rk4::new(n), dt },
+        Method::Rk4 => Stepper::rk4(n, dt),
         Method::Imex => {
-            let ros = Rosenbrock::new(&ROS34PW2, n, h_init, scene.time.rtol, scene.time.atol);
             let m0 = crate::solve::precond::self_mobility(&scene.kernel(), l_min);
-            Stepper::Imex { ros: Box::new(ros), lin: Box::new(SheetImplicit::new(n, m0)) }
+            Stepper::imex(n, h_init, scene.time.rtol, scene.time.atol, m0)
         }
         m => {
             let tab = if m == Method::Bs32 { &BS32 } else { &DP54 };
-            Stepper::Erk(Erk::new(tab, n, h_init, scene.time.rtol, scene.time.atol))
+            Stepper::embedded(tab, n, h_init, scene.time.rtol, scene.time.atol)
         }
     };
     if let Some(ck) = &resume_ck {

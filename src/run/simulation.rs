@@ -6,99 +6,49 @@
 // Index loops over the 3 coordinates read more clearly than iterator chains here.
 #![allow(clippy::needless_range_loop)]
 
-use crate::integrate::explicit::{Erk, Rk4};
-use crate::integrate::rosenbrock::{ImplicitWork, Rosenbrock, SheetImplicit};
+use crate::integrate::explicit::{Erk, FixedRk4, Rk4, Tableau};
+use crate::integrate::rosenbrock::{Rosenbrock, SheetImex, SheetImplicit, ROS34PW2};
+use crate::integrate::{StepInfo, Stepper as Integrator};
 use crate::model::system::{SimError, System};
 use crate::Vec3;
 
-/// The time stepper a scene asks for.
-pub enum Stepper {
-    Rk4 {
-        rk: Rk4,
-        dt: f64,
-    },
-    Erk(Erk),
-    /// The linearly implicit Rosenbrock-W stepper and the sheet's implicit part.
-    Imex {
-        ros: Box<Rosenbrock>,
-        lin: Box<SheetImplicit>,
-    },
-}
+/// The time stepper a scene asks for: any [`crate::integrate::Stepper`] of the sheet's
+/// [`System`], called through it (`Deref`).
+pub struct Stepper(Box<dyn Integrator<System>>);
 
 impl Stepper {
-    /// Step size used last or proposed next (for output).
-    pub fn h(&self) -> f64 {
-        match self {
-            Stepper::Rk4 { dt, .. } => *dt,
-            Stepper::Erk(e) => e.h,
-            Stepper::Imex { ros, .. } => ros.h,
-        }
+    /// A stepper of the sheet.
+    pub fn new(s: impl Integrator<System> + 'static) -> Stepper {
+        Stepper(Box::new(s))
     }
 
-    /// The implicit stepper's factorization state, for a checkpoint.
-    pub fn reuse_state(&self) -> Option<crate::integrate::rosenbrock::LinReuse> {
-        match self {
-            Stepper::Imex { lin, .. } => lin.reuse_state(),
-            _ => None,
-        }
+    /// `rk4` with the fixed step `dt` (`n` nodes).
+    pub fn rk4(n: usize, dt: f64) -> Stepper {
+        Stepper::new(FixedRk4 { rk: Rk4::new(n), dt })
     }
 
-    /// Restore [`Stepper::reuse_state`] from a checkpoint.
-    pub fn restore_reuse(&mut self, st: crate::integrate::rosenbrock::LinReuse) {
-        if let Stepper::Imex { lin, .. } = self {
-            lin.restore(st);
-        }
+    /// An embedded pair (`bs32`, `dp54`) from the trial step `h_init`.
+    pub fn embedded(tab: &'static Tableau, n: usize, h_init: f64, rtol: f64, atol: f64) -> Stepper {
+        Stepper::new(Erk::new(tab, n, h_init, rtol, atol))
     }
 
-    /// The implicit stepper's counters (`None` for the explicit ones).
-    pub fn implicit_work(&self) -> Option<ImplicitWork> {
-        match self {
-            Stepper::Imex { ros, lin } => Some(ImplicitWork {
-                attempts: ros.stats.attempts,
-                rhs_evals: ros.stats.f_evals,
-                linear_solves: ros.stats.solves,
-                gmres_iterations: ros.stats.lin_iters,
-                linear_failures: ros.stats.lin_failures,
-                factorizations: lin.stats.factorizations,
-            }),
-            _ => None,
-        }
+    /// `imex`: ROS34PW2 with the sheet's implicit part (`m0` the preconditioner's self-mobility).
+    pub fn imex(n: usize, h_init: f64, rtol: f64, atol: f64, m0: f64) -> Stepper {
+        let ros = Rosenbrock::new(&ROS34PW2, n, h_init, rtol, atol);
+        Stepper::new(SheetImex { ros, lin: SheetImplicit::new(n, m0) })
     }
+}
 
-    /// `(h, err_prev)`: the step controller's state, for checkpoints.
-    pub fn controller(&self) -> (f64, f64) {
-        match self {
-            Stepper::Rk4 { dt, .. } => (*dt, 0.0),
-            Stepper::Erk(e) => (e.h, e.err_prev),
-            Stepper::Imex { ros, .. } => (ros.h, ros.err_prev),
-        }
+impl std::ops::Deref for Stepper {
+    type Target = dyn Integrator<System>;
+    fn deref(&self) -> &Self::Target {
+        &*self.0
     }
+}
 
-    /// Restore the step controller's state from a checkpoint (no-op for `rk4`).
-    pub fn set_controller(&mut self, h: f64, err_prev: f64) {
-        match self {
-            Stepper::Rk4 { .. } => {}
-            Stepper::Erk(e) => {
-                e.h = h;
-                e.err_prev = err_prev;
-            }
-            Stepper::Imex { ros, .. } => {
-                ros.h = h;
-                ros.err_prev = err_prev;
-            }
-        }
-    }
-
-    /// `(f(x_old), f(x_new))` of the last accepted step where the stepper has them (dense output).
-    pub fn end_derivatives(&self) -> (Option<&[Vec3]>, Option<&[Vec3]>) {
-        match self {
-            Stepper::Rk4 { rk, .. } => (Some(rk.k1()), None),
-            Stepper::Erk(e) => match e.end_derivatives() {
-                Some((a, b)) => (Some(a), Some(b)),
-                None => (None, None),
-            },
-            Stepper::Imex { ros, .. } => (ros.start_derivative(), None),
-        }
+impl std::ops::DerefMut for Stepper {
+    fn deref_mut(&mut self) -> &mut Self::Target {
+        &mut *self.0
     }
 }
 
@@ -180,11 +130,7 @@ impl Simulation {
     pub fn recenter(&mut self) -> Vec3 {
         let c = subtract_centroid(&mut self.x);
         if c != [0.0; 3] {
-            match &mut self.stepper {
-                Stepper::Erk(e) => e.invalidate(),
-                Stepper::Imex { ros, .. } => ros.invalidate(),
-                Stepper::Rk4 { .. } => {}
-            }
+            self.stepper.invalidate();
         }
         c
     }
@@ -194,35 +140,30 @@ impl Simulation {
     /// [`crate::integrate::explicit::hermite`] interpolation). Returns the step taken. On error the state is unchanged.
     /// `rk4`'s step is checked for instability as in [`Simulation::advance_to`].
     pub fn step_once(&mut self) -> Result<f64, SimError> {
-        let h = match &mut self.stepper {
-            Stepper::Rk4 { rk, dt } => {
-                let h = *dt;
-                self.prev.copy_from_slice(&self.x);
-                rk.step(&mut self.sys, &mut self.x, h)?;
-                if let Err(e) = check_fixed_step(&self.x, &self.prev, rk.k1(), h, self.l_min)
-                    .and_then(|_| self.growth.observe(self.t, rk.k1()))
-                {
-                    self.x.copy_from_slice(&self.prev);
-                    return Err(e);
-                }
-                self.t += h;
-                h
+        let info = self.step_at_most(f64::INFINITY)?;
+        self.t += info.h;
+        Ok(info.h)
+    }
+
+    /// One step of at most `h_max` (counted; a fixed step checked: an unstable step and
+    /// node-speed growth undo it and fail). The time is the caller's to advance.
+    fn step_at_most(&mut self, h_max: f64) -> Result<StepInfo, SimError> {
+        let fixed = self.stepper.fixed_start_velocity().is_some();
+        if fixed {
+            self.prev.copy_from_slice(&self.x);
+        }
+        let info = self.stepper.step(&mut self.sys, &mut self.x, h_max)?;
+        if let Some(v) = self.stepper.fixed_start_velocity() {
+            if let Err(e) = check_fixed_step(&self.x, &self.prev, v, info.h, self.l_min)
+                .and_then(|_| self.growth.observe(self.t, v))
+            {
+                self.x.copy_from_slice(&self.prev);
+                return Err(e);
             }
-            Stepper::Erk(e) => {
-                let info = e.step(&mut self.sys, &mut self.x, f64::INFINITY)?;
-                self.rejected += info.rejected as u64;
-                self.t += info.h;
-                info.h
-            }
-            Stepper::Imex { ros, lin } => {
-                let info = ros.step(&mut lin.bind(&mut self.sys), &mut self.x, f64::INFINITY)?;
-                self.rejected += info.rejected as u64;
-                self.t += info.h;
-                info.h
-            }
-        };
+        }
+        self.rejected += info.rejected as u64;
         self.steps += 1;
-        Ok(h)
+        Ok(info)
     }
 
     /// Translate the sheet so that its node centroid is at the origin, keeping an adaptive
@@ -231,21 +172,14 @@ impl Simulation {
     /// translation invariant). Deterministic: a run resumed from a checkpoint written just
     /// before this call repeats it bit for bit. Returns the shift.
     pub fn recenter_keeping_stages(&mut self) -> Result<Vec3, SimError> {
-        if let Stepper::Erk(e) = &mut self.stepper {
-            e.prime(&mut self.sys, &self.x)?;
-        }
+        self.stepper.prime(&mut self.sys, &self.x)?;
         let c = subtract_centroid(&mut self.x);
         if c != [0.0; 3] {
-            match &mut self.stepper {
-                Stepper::Erk(e) => {
-                    let mut dv = [[0.0; 3]];
-                    self.sys.flow.add_velocity(&[c], &mut dv);
-                    e.shift_first_stage(dv[0]);
-                }
-                // it evaluates f at the start of every step itself
-                Stepper::Imex { ros, .. } => ros.invalidate(),
-                Stepper::Rk4 { .. } => {}
-            }
+            // an FSAL pair shifts its first stage; the implicit stepper evaluates f at the start
+            // of every step itself, and forgets it
+            let mut dv = [[0.0; 3]];
+            self.sys.flow.add_velocity(&[c], &mut dv);
+            self.stepper.translated(dv[0]);
         }
         Ok(c)
     }
@@ -256,31 +190,8 @@ impl Simulation {
     pub fn advance_to(&mut self, t_target: f64) -> Result<(), SimError> {
         while self.t < t_target {
             let remaining = t_target - self.t;
-            match &mut self.stepper {
-                Stepper::Rk4 { rk, dt } => {
-                    let h = if remaining <= *dt * (1.0 + 1e-6) { remaining } else { *dt };
-                    self.prev.copy_from_slice(&self.x);
-                    rk.step(&mut self.sys, &mut self.x, h)?;
-                    if let Err(e) = check_fixed_step(&self.x, &self.prev, rk.k1(), h, self.l_min)
-                        .and_then(|_| self.growth.observe(self.t, rk.k1()))
-                    {
-                        self.x.copy_from_slice(&self.prev);
-                        return Err(e);
-                    }
-                    self.t = if h == remaining { t_target } else { self.t + h };
-                }
-                Stepper::Erk(e) => {
-                    let info = e.step(&mut self.sys, &mut self.x, remaining)?;
-                    self.rejected += info.rejected as u64;
-                    self.t = if info.h >= remaining { t_target } else { self.t + info.h };
-                }
-                Stepper::Imex { ros, lin } => {
-                    let info = ros.step(&mut lin.bind(&mut self.sys), &mut self.x, remaining)?;
-                    self.rejected += info.rejected as u64;
-                    self.t = if info.h >= remaining { t_target } else { self.t + info.h };
-                }
-            }
-            self.steps += 1;
+            let info = self.step_at_most(remaining)?;
+            self.t = if info.h >= remaining { t_target } else { self.t + info.h };
         }
         Ok(())
     }
