@@ -135,9 +135,8 @@ impl CoarseSpace {
                 }
             }
         }
-        for q in 0..3 {
-            self.mass.solve_in_place(&mut b[q * nc..(q + 1) * nc]);
-        }
+        // the three components at once: b is the column-major nc x 3 right-hand side
+        self.mass.solve_in_place(&mut b);
         for c in 0..nc {
             for q in 0..3 {
                 out[3 * c + q] = b[q * nc + c];
@@ -337,53 +336,58 @@ impl CoarseSpace {
     }
 }
 
-/// A dense LU with partial pivoting (column major; sequential, faer's kernel).
+/// Pivots below this fraction of the largest (in modulus) make a coarse operator count as
+/// singular ([`DenseLu::new`]).
+const PIVOT_TOL: f64 = 1e-14;
+
+/// faer's dense LU with partial pivoting (`faer::linalg::lu::partial_pivoting`: the factorization
+/// in place and the permuted triangular solves), run sequentially (`Par::Seq`, not faer's global
+/// parallelism) so that the result does not depend on the thread count.
 #[derive(Debug)]
 struct DenseLu {
+    /// `L` (unit lower, below the diagonal) and `U` (upper) packed in one matrix.
     lu: faer::Mat<f64>,
-    /// `perm[i]`: the original row at position `i`.
-    perm: Vec<usize>,
+    /// The row permutation.
+    perm: faer::perm::Perm<usize>,
 }
 
 impl DenseLu {
+    /// Factorize the column-major `n x n` matrix `a`; `None` where a pivot is below
+    /// [`PIVOT_TOL`] times the largest one (or none is finite and positive).
     fn new(a: Vec<f64>, n: usize) -> Option<DenseLu> {
         use faer::dyn_stack::{MemBuffer, MemStack};
         use faer::linalg::lu::partial_pivoting::factor::{lu_in_place, lu_in_place_scratch};
         let mut lu = faer::Mat::<f64>::from_fn(n, n, |i, j| a[i + n * j]);
-        let mut perm = vec![0usize; n];
-        let mut perm_inv = vec![0usize; n];
+        let mut fwd = vec![0usize; n];
+        let mut bwd = vec![0usize; n];
         let mut buf = MemBuffer::new(lu_in_place_scratch::<usize, f64>(n, n, faer::Par::Seq, Default::default()));
-        lu_in_place(lu.as_mut(), &mut perm, &mut perm_inv, faer::Par::Seq, MemStack::new(&mut buf), Default::default());
+        lu_in_place(lu.as_mut(), &mut fwd, &mut bwd, faer::Par::Seq, MemStack::new(&mut buf), Default::default());
         let dmax = (0..n).fold(0.0f64, |m, i| m.max(lu[(i, i)].abs()));
-        if !(dmax.is_finite() && dmax > 0.0) || (0..n).any(|i| lu[(i, i)].abs() <= 1e-14 * dmax) {
+        if !(dmax.is_finite() && dmax > 0.0) || (0..n).any(|i| lu[(i, i)].abs() <= PIVOT_TOL * dmax) {
             return None;
         }
+        let perm = faer::perm::Perm::new_checked(fwd.into_boxed_slice(), bwd.into_boxed_slice(), n);
         Some(DenseLu { lu, perm })
     }
 
+    /// Solve `A x = b` in place for the `b.len() / n` right-hand sides of `b` (column major).
     fn solve_in_place(&self, b: &mut [f64]) {
-        let n = self.perm.len();
-        let mut y: Vec<f64> = self.perm.iter().map(|&p| b[p]).collect();
-        for j in 0..n {
-            let yj = y[j];
-            if yj != 0.0 {
-                let col = self.lu.col(j);
-                for i in j + 1..n {
-                    y[i] -= col[i] * yj;
-                }
-            }
-        }
-        for j in (0..n).rev() {
-            let col = self.lu.col(j);
-            y[j] /= col[j];
-            let yj = y[j];
-            if yj != 0.0 {
-                for i in 0..j {
-                    y[i] -= col[i] * yj;
-                }
-            }
-        }
-        b.copy_from_slice(&y);
+        use faer::dyn_stack::{MemBuffer, MemStack};
+        use faer::linalg::lu::partial_pivoting::solve::{solve_in_place_scratch, solve_in_place_with_conj};
+        let n = self.lu.nrows();
+        let k = b.len() / n;
+        let rhs = faer::MatMut::from_column_major_slice_mut(b, n, k);
+        let mut buf = MemBuffer::new(solve_in_place_scratch::<usize, f64>(n, k, faer::Par::Seq));
+        // the triangular solves read only their triangle of the packed factors
+        solve_in_place_with_conj(
+            self.lu.as_ref(),
+            self.lu.as_ref(),
+            self.perm.as_ref(),
+            faer::Conj::No,
+            rhs,
+            faer::Par::Seq,
+            MemStack::new(&mut buf),
+        );
     }
 }
 
@@ -391,23 +395,51 @@ impl DenseLu {
 mod tests {
     use super::*;
 
+    /// faer's dense LU solves a nonsymmetric system (sizes below and above faer's blocking, so
+    /// the packed factors are read by the blocked triangular solves too), several right-hand
+    /// sides at once as one by one, bitwise the same on 1 and 2 threads; a singular matrix is
+    /// refused.
     #[test]
     fn dense_lu_solves() {
-        let n = 7;
-        let a: Vec<f64> =
-            (0..n * n).map(|k| ((k * 37 % 11) as f64 - 5.0) + if k % (n + 1) == 0 { 3.0 } else { 0.0 }).collect();
-        let lu = DenseLu::new(a.clone(), n).unwrap();
-        let x: Vec<f64> = (0..n).map(|i| i as f64 - 2.5).collect();
-        let mut b = vec![0.0; n];
-        for i in 0..n {
-            for j in 0..n {
-                b[i] += a[i + n * j] * x[j];
+        for n in [7usize, 150] {
+            let a: Vec<f64> = (0..n * n)
+                .map(|k| ((k * 37 % 11) as f64 - 5.0) + if k % (n + 1) == 0 { 3.0 + n as f64 } else { 0.0 })
+                .collect();
+            let x: Vec<f64> = (0..2 * n).map(|i| i as f64 * 0.1 - 2.5).collect();
+            let mut b = vec![0.0; 2 * n];
+            for c in 0..2 {
+                for i in 0..n {
+                    for j in 0..n {
+                        b[c * n + i] += a[i + n * j] * x[c * n + j];
+                    }
+                }
             }
+            let solve = |threads: usize| {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                pool.install(|| {
+                    let lu = DenseLu::new(a.clone(), n).unwrap();
+                    let mut both = b.clone();
+                    lu.solve_in_place(&mut both);
+                    let mut one = b[n..].to_vec();
+                    lu.solve_in_place(&mut one);
+                    (both, one)
+                })
+            };
+            let (both, one) = solve(1);
+            for i in 0..2 * n {
+                assert!((both[i] - x[i]).abs() < 1e-10, "n = {n}, {i}: {} vs {}", both[i], x[i]);
+            }
+            for i in 0..n {
+                assert!((one[i] - x[n + i]).abs() < 1e-10, "n = {n}, {i}: {} vs {}", one[i], x[n + i]);
+            }
+            let (both2, one2) = solve(2);
+            assert!(both.iter().zip(&both2).all(|(p, q)| p.to_bits() == q.to_bits()), "n = {n}: threads");
+            assert!(one.iter().zip(&one2).all(|(p, q)| p.to_bits() == q.to_bits()), "n = {n}: threads");
         }
-        lu.solve_in_place(&mut b);
-        for i in 0..n {
-            assert!((b[i] - x[i]).abs() < 1e-12, "{i}: {} vs {}", b[i], x[i]);
-        }
+        // rank one: refused
+        let n = 5;
+        let a: Vec<f64> = (0..n * n).map(|k| ((k % n) + 1) as f64 * ((k / n) + 1) as f64).collect();
+        assert!(DenseLu::new(a, n).is_none());
     }
 
     #[test]
