@@ -6,7 +6,7 @@ use lamina::run::steady::{prepare, Prepared};
 use lamina::scene::Scene;
 use lamina::solve::eigs::{project_mean_free, rightmost_eigenvalues, EigOptions};
 use lamina::solve::jacobian::JvpScratch;
-use lamina::solve::newton::{solve_steady, Phase, SteadyOptions};
+use lamina::solve::newton::{solve_steady, Phase, PhaseError, SteadyOptions};
 use lamina::solve::precond::{LocalPart, SparseLuPrecond};
 use lamina::Vec3;
 
@@ -14,6 +14,25 @@ fn prepared(sets: &[&str]) -> Prepared {
     let mut all = vec!["sheet.resolution=4".to_string()];
     all.extend(sets.iter().map(|s| s.to_string()));
     prepare(Scene::from_toml_str("", "test", &all).unwrap()).unwrap()
+}
+
+/// Simple shear has no steady state: refused with a typed error (`RunError::Phase`) whose
+/// message names the flow, not an invalid mesh; a parameter outside its domain likewise
+/// (`SimError::Param`).
+#[test]
+fn steady_setup_errors_are_typed() {
+    let scene =
+        Scene::from_toml_str("", "test", &["sheet.resolution=4".to_string(), "flow.kind=\"shear\"".to_string()])
+            .unwrap();
+    let e = prepare(scene).err().expect("shear has no steady states");
+    assert!(matches!(e, lamina::run::driver::RunError::Phase(PhaseError::Shear)), "{e:?}");
+    let m = e.to_string();
+    assert!(m.contains("simple shear") && !m.contains("invalid mesh"), "{m}");
+    let mut p = lamina::run::problem::SheetProblem::new(prepared(&[]), lamina::ParamAxis::Ca).unwrap();
+    use lamina::solve::problem::SteadyProblem;
+    let e = p.set_param(-1.0).unwrap_err();
+    assert!(matches!(e, lamina::model::system::SimError::Param(_)), "{e:?}");
+    assert!(!e.to_string().contains("invalid mesh"), "{e}");
 }
 
 /// A deformed, tilted, noisy state (bending and membrane both active; no symmetry).

@@ -3,10 +3,11 @@
 //! refactorization is bitwise a fresh factorization, its result does not depend on the thread
 //! count, and bad selections are refused with clear errors.
 
+use lamina::model::system::SimError;
 use lamina::run::steady::{prepare, Prepared};
 use lamina::scene::Scene;
 use lamina::solve::newton::{solve_steady, SteadyOptions, SteadyResult};
-use lamina::solve::precond::{LocalPart, SparseLuPrecond, NEAR_RADIUS};
+use lamina::solve::precond::{LocalPart, PrecondError, SparseLuPrecond, NEAR_RADIUS};
 use lamina::Vec3;
 
 fn prepared(sets: &[&str]) -> Prepared {
@@ -167,7 +168,16 @@ fn selections_and_their_errors() {
     let x = p.mesh.nodes.clone();
     let e = SparseLuPrecond::with_local(&p.sys, &x[1..], p.m0, 0.0, LocalPart::NearField { radius: 3.0 })
         .err()
-        .expect("a state of the wrong length")
-        .to_string();
-    assert!(e.contains("positions for a mesh of"), "{e}");
+        .expect("a state of the wrong length");
+    assert!(matches!(e, PrecondError::Length { got, nodes } if got + 1 == nodes), "{e:?}");
+    assert!(e.to_string().contains("positions for a mesh of"), "{e}");
+    // a solver's preconditioner error crosses into the model's SimError typed (not as an
+    // "invalid mesh" message), and comes back out by downcasting
+    let msg = e.to_string();
+    let s: SimError = e.into();
+    assert_eq!(s.to_string(), msg);
+    match &s {
+        SimError::Precond(b) => assert!(matches!(b.downcast_ref::<PrecondError>(), Some(PrecondError::Length { .. }))),
+        other => panic!("{other:?}"),
+    }
 }

@@ -594,8 +594,7 @@ impl LinearlyImplicit for SheetStep<'_> {
         if let Some(st) = l.pending.take() {
             if st.x.len() == x.len() {
                 let pc = SparseLuPrecond::new(self.sys, &st.x, l.m0, st.a)
-                    .map(|pc| pc.with_coarse(l.coarse.as_ref(), self.sys, &st.x, st.a, false))
-                    .map_err(|e| SimError::Linear(e.to_string()))?;
+                    .map(|pc| pc.with_coarse(l.coarse.as_ref(), self.sys, &st.x, st.a, false))?;
                 l.pc = Some(pc);
                 l.x_f = st.x;
                 l.a_f = st.a;
@@ -619,8 +618,7 @@ impl LinearlyImplicit for SheetStep<'_> {
                 Some(mut pc) => pc.refactor(self.sys, x, l.m0, a).map(|_| pc),
                 None => SparseLuPrecond::new(self.sys, x, l.m0, a)
                     .map(|pc| pc.with_coarse(l.coarse.as_ref(), self.sys, x, a, false)),
-            }
-            .map_err(|e| SimError::Linear(e.to_string()))?;
+            }?;
             l.pc = Some(pc);
             l.x_f.clear();
             l.x_f.extend_from_slice(x);

@@ -24,7 +24,7 @@ pub enum ParamAxis {
 }
 
 /// A parameter name that is none of [`ParamAxis::ALL`], or a value outside its domain.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[derive(Debug, thiserror::Error)]
 pub enum ParamError {
     /// Not a continuation parameter.
     #[error("--param {0}: not a continuation parameter (one of ca, c, kb, hydro.alpha)")]
@@ -37,9 +37,15 @@ pub enum ParamError {
         "hydro.alpha is a parameter only of the brinkman kernel (hydro.kernel = \"brinkman\"); this scene's kernel is {0}"
     )]
     NotBrinkman(String),
-    /// Rebuilding the part of the system the parameter enters failed.
-    #[error("{0}")]
-    Rebuild(String),
+    /// A second parameter set on a problem that has none.
+    #[error("no second parameter (SheetProblem::with_second)")]
+    NoSecond,
+    /// Rebuilding the membrane for a new law failed.
+    #[error(transparent)]
+    Membrane(#[from] crate::model::mesh::MeshError),
+    /// Rebuilding the mobility for a new kernel failed.
+    #[error(transparent)]
+    Mobility(#[from] crate::model::mobility::MobilityError),
 }
 
 impl ParamAxis {
@@ -111,7 +117,7 @@ mod tests {
     #[test]
     fn names_round_trip_and_domains_are_checked() {
         for a in ParamAxis::ALL {
-            assert_eq!(a.key().parse::<ParamAxis>(), Ok(a));
+            assert_eq!(a.key().parse::<ParamAxis>().unwrap(), a);
             assert_eq!(a.to_string(), a.key());
         }
         assert!(matches!("nope".parse::<ParamAxis>(), Err(ParamError::Unknown(_))));

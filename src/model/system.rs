@@ -38,6 +38,14 @@ pub enum SimError {
     Linear(String),
     #[error("unstable step: the largest node speed grew from {from:.3e} at t = {t0:.6} to {to:.3e} at t = {t1:.6}, a rate of {rate:.3e} per unit time, far above any physical rate of this model (O(1) in units of the strain rate): a mode the fixed step cannot resolve is growing. Reduce time.dt (the default rk4 step respects the stiffest mode's stability limit; an explicit time.dt overrides it), use an adaptive method (time.method = \"bs32\"), or the stiffly stable time.method = \"imex\"")]
     Growth { from: f64, to: f64, t0: f64, t1: f64, rate: f64 },
+    /// A parameter value outside its domain, or a rebuild of the system it needs that failed.
+    #[error(transparent)]
+    Param(#[from] crate::model::param::ParamError),
+    /// A solver's preconditioner could not be built at this state: the solver's error
+    /// (`crate::solve::precond::PrecondError`, which converts into this), boxed because the
+    /// model knows no solver.
+    #[error(transparent)]
+    Precond(Box<dyn std::error::Error + Send + Sync>),
 }
 
 impl SimError {

@@ -120,6 +120,9 @@ pub enum RunError {
     Mobility(#[from] crate::model::mobility::MobilityError),
     #[error("setting up the sheet: {0}")]
     Setup(#[from] SimError),
+    /// The flow has no steady states of the kind `steady` and `continue` look for.
+    #[error(transparent)]
+    Phase(#[from] crate::solve::newton::PhaseError),
     /// The run folder's files (manifest, checkpoint, observables, frames).
     #[error(transparent)]
     Folder(#[from] FolderError),

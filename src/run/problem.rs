@@ -65,10 +65,6 @@ fn nodes_mut(x: &mut [f64]) -> &mut [Vec3] {
     v
 }
 
-fn invalid(m: String) -> SimError {
-    SimError::Mesh(crate::model::mesh::MeshError::Invalid(m))
-}
-
 impl SheetProblem {
     /// The problem of `prep` in `axis`, at the scene's value of it (checked against the scene:
     /// `hydro.alpha` needs the Brinkman kernel).
@@ -177,7 +173,7 @@ impl SteadyProblem for SheetProblem {
     }
 
     fn set_param(&mut self, p: f64) -> Result<(), SimError> {
-        self.prep.set_param(self.axis, p).map_err(|e| invalid(e.to_string()))
+        Ok(self.prep.set_param(self.axis, p)?)
     }
 
     fn phase_border(&self, x: &[f64]) -> Option<Vec<f64>> {
@@ -248,7 +244,7 @@ impl SteadyProblem for SheetProblem {
                 SheetPc(pc.with_coarse(coarse.as_ref(), &self.prep.sys, &lp.x, 0.0, true))
             }),
         }
-        .map_err(|e| invalid(e.to_string()))
+        .map_err(SimError::from)
     }
 
     fn stability(&mut self, x: &[f64], count: usize) -> Result<(Vec<Eig>, Option<usize>), SimError> {
@@ -301,7 +297,7 @@ impl TwoParamProblem for SheetProblem {
     }
 
     fn set_param2(&mut self, v: f64) -> Result<(), SimError> {
-        let a = self.axis2.ok_or_else(|| invalid("no second parameter (SheetProblem::with_second)".into()))?;
-        self.prep.set_param(a, v).map_err(|e| invalid(e.to_string()))
+        let a = self.axis2.ok_or(crate::model::param::ParamError::NoSecond)?;
+        Ok(self.prep.set_param(a, v)?)
     }
 }

@@ -66,8 +66,7 @@ pub fn prepare(mut scene: Scene) -> Result<Prepared, RunError> {
     scene.check_rules(l_min)?;
     scene.resolve(l_min);
     let flow = scene.flow();
-    let phase = Phase::for_flow(&flow)
-        .map_err(|m| RunError::Setup(SimError::Mesh(crate::model::mesh::MeshError::Invalid(m))))?;
+    let phase = Phase::for_flow(&flow)?;
     let axis = flow.extension_axis();
     let (x0, init_note) = initial_state(&scene, &mesh, l_min)?;
     let mobility = build_mobility(scene.kernel(), scene.hydro.backend, scene.hydro.tol)?;
@@ -255,7 +254,7 @@ impl Prepared {
             ParamAxis::YeohC => {
                 self.scene.c = value;
                 let law = if value == 0.0 { Law::NeoHookean } else { Law::Yeoh { c: value } };
-                self.sys.membrane = Membrane::new(&self.mesh, law).map_err(|e| ParamError::Rebuild(e.to_string()))?;
+                self.sys.membrane = Membrane::new(&self.mesh, law)?;
             }
             ParamAxis::BendingModulus => {
                 self.scene.kb = value;
@@ -265,8 +264,8 @@ impl Prepared {
             }
             ParamAxis::BrinkmanAlpha => {
                 self.scene.hydro.alpha = value;
-                self.sys.mobility = build_mobility(self.scene.kernel(), self.scene.hydro.backend, self.scene.hydro.tol)
-                    .map_err(|e| ParamError::Rebuild(e.to_string()))?;
+                self.sys.mobility =
+                    build_mobility(self.scene.kernel(), self.scene.hydro.backend, self.scene.hydro.tol)?;
             }
         }
         Ok(())

@@ -86,6 +86,16 @@ pub fn residual_floor(tau: Option<f64>) -> f64 {
 /// A step raising the residual by more than this factor is rejected.
 pub const REJECT_GROWTH: f64 = 10.0;
 
+/// A flow without steady states of the kind the steady solver looks for ([`Phase::for_flow`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum PhaseError {
+    /// Simple shear: a free sheet rotates.
+    #[error(
+        "simple shear has no steady states for a free sheet (it rotates: vorticity); steady/continue need an extensional flow"
+    )]
+    Shear,
+}
+
 /// The continuous symmetry removed by a phase condition.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -100,11 +110,11 @@ pub enum Phase {
 
 impl Phase {
     /// The phase condition a flow needs; `Err` for flows without steady states of this kind.
-    pub fn for_flow(flow: &Flow) -> Result<Phase, String> {
+    pub fn for_flow(flow: &Flow) -> Result<Phase, PhaseError> {
         match flow.kind {
             FlowKind::Planar => Ok(Phase::TranslateY),
             FlowKind::Biaxial | FlowKind::Uniaxial => Ok(Phase::RotateZ),
-            FlowKind::Shear => Err("simple shear has no steady states for a free sheet (it rotates: vorticity); steady/continue need an extensional flow".into()),
+            FlowKind::Shear => Err(PhaseError::Shear),
         }
     }
 
@@ -597,7 +607,7 @@ fn solve_steady_inner(
                 }
                 .map(|pc| pc.with_coarse(opts.coarse.as_ref(), sys, &x, a, true)),
             }
-            .map_err(|e| SimError::Mesh(crate::model::mesh::MeshError::Invalid(e.to_string())))?;
+            ?;
             let mut bp = BorderedPrecond::new(pc, t);
             let eta = (0.01 * res.rel.sqrt()).clamp(1e-4, 1e-2);
             let gopts = GmresOpts { restart: opts.restart, max_iter: opts.max_krylov, rtol: eta, atol: 0.0 };

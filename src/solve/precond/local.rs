@@ -4,10 +4,10 @@
 //! [`super`] give the formulas).
 
 use super::coarse::{CoarseFactor, CoarseSpace};
-use super::nearfield::NearField;
+use super::nearfield::{NearField, NearFieldError};
 use super::shift::shifted;
+use crate::model::system::{SimError, System};
 use crate::solve::krylov::Precond;
-use crate::model::system::System;
 use crate::Vec3;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::sparse::linalg::lu::{factorize_symbolic_lu, LuRef, NumericLu, SymbolicLu};
@@ -19,11 +19,45 @@ use std::sync::Arc;
 /// see `drop_roundoff`).
 pub const DROP_TOL: f64 = 1e-13;
 
-/// Errors building the preconditioner.
+/// Errors building the preconditioner (faer's own errors as the sources).
 #[derive(Debug, thiserror::Error)]
 pub enum PrecondError {
+    /// A value of `LAMINA_PRECOND` ([`LocalPart::parse`]) that names no local part.
+    #[error(
+        "preconditioner: LAMINA_PRECOND = {0:?}: expected `self`, `near` or `near:R` (R > 0, the neighbourhood radius in units of 1/kappa)"
+    )]
+    Parse(String),
+    /// [`LocalPart::NearField`] asked of a mobility whose kernel is not the regularized Stokeslet
+    /// (its name, or `not named`).
+    #[error("preconditioner: the near-field local part needs the regularized Stokeslet (this mobility's kernel: {0})")]
+    NearKernel(String),
+    /// A state whose length is not the mesh's node count.
+    #[error("preconditioner: {got} positions for a mesh of {nodes} nodes")]
+    Length { got: usize, nodes: usize },
+    /// The near field could not be computed at the state.
     #[error("preconditioner: {0}")]
-    Factor(String),
+    NearField(#[from] NearFieldError),
+    /// The triplets do not assemble into a sparse matrix.
+    #[error("preconditioner: assembly: {0:?}")]
+    Assembly(faer::sparse::CreationError),
+    /// The values do not fill the assembled pattern.
+    #[error("preconditioner: assembly: {0:?}")]
+    Fill(faer::sparse::FaerError),
+    /// The symbolic LU failed.
+    #[error("preconditioner: symbolic LU: {0:?}")]
+    Symbolic(faer::sparse::FaerError),
+    /// The numeric LU failed (a singular matrix).
+    #[error("preconditioner: numeric LU: {0:?}")]
+    Numeric(faer::sparse::linalg::LuError),
+    /// A scratch buffer could not be allocated.
+    #[error("preconditioner: memory: {0:?}")]
+    Memory(faer::dyn_stack::mem::AllocError),
+}
+
+impl From<PrecondError> for SimError {
+    fn from(e: PrecondError) -> SimError {
+        SimError::Precond(Box::new(e))
+    }
 }
 
 /// The patch radius of [`LocalPart::NearField`] in units of the blob size `1/kappa`. Measured
@@ -79,11 +113,7 @@ impl LocalPart {
     /// `LAMINA_PRECOND`, where the command line takes the value from.
     pub fn parse(v: &str) -> Result<LocalPart, PrecondError> {
         let v = v.trim();
-        let bad = || {
-            PrecondError::Factor(format!(
-                "LAMINA_PRECOND = {v:?}: expected `self`, `near` or `near:R` (R > 0, the neighbourhood radius in units of 1/kappa)"
-            ))
-        };
+        let bad = || PrecondError::Parse(v.to_string());
         match v {
             "self" => Ok(LocalPart::SelfMobility),
             "near" => Ok(LocalPart::NearField { radius: NEAR_RADIUS }),
@@ -242,22 +272,13 @@ fn near_of(sys: &System, x: &[Vec3], local: LocalPart) -> Result<Option<NearFiel
     let LocalPart::NearField { radius } = local else { return Ok(None) };
     let kernel = match sys.mobility.kernel() {
         Some(k @ lamina_kernels::KernelSpec::Regularized { kappa }) => (k, kappa),
-        other => {
-            return Err(PrecondError::Factor(format!(
-                "the near-field local part needs the regularized Stokeslet (this mobility's kernel: {})",
-                other.map_or("not named".to_string(), |k| k.to_string())
-            )))
-        }
+        other => return Err(PrecondError::NearKernel(other.map_or("not named".to_string(), |k| k.to_string()))),
     };
     if sys.rest_nodes().len() != x.len() {
-        return Err(PrecondError::Factor(format!(
-            "{} positions for a mesh of {} nodes",
-            x.len(),
-            sys.rest_nodes().len()
-        )));
+        return Err(PrecondError::Length { got: x.len(), nodes: sys.rest_nodes().len() });
     }
     let mut nf = NearField::new(kernel.0, sys.membrane.tris(), sys.rest_nodes(), radius / kernel.1);
-    nf.update(x).map_err(PrecondError::Factor)?;
+    nf.update(x)?;
     Ok(Some(nf))
 }
 
@@ -291,8 +312,7 @@ fn assemble_pattern(
     trip: &[(usize, usize, f64)],
 ) -> Result<(SymbolicSparseColMat<usize>, Argsort<usize>), PrecondError> {
     let idx: Vec<Pair<usize, usize>> = trip.iter().map(|t| Pair { row: t.0, col: t.1 }).collect();
-    SymbolicSparseColMat::<usize>::try_new_from_indices(n, n, &idx)
-        .map_err(|e| PrecondError::Factor(format!("assembly: {e:?}")))
+    SymbolicSparseColMat::<usize>::try_new_from_indices(n, n, &idx).map_err(PrecondError::Assembly)
 }
 
 fn fill(
@@ -301,15 +321,13 @@ fn fill(
     trip: &[(usize, usize, f64)],
 ) -> Result<SparseColMat<usize, f64>, PrecondError> {
     let vals: Vec<f64> = trip.iter().map(|t| t.2).collect();
-    SparseColMat::<usize, f64>::new_from_argsort(csc.clone(), argsort, &vals)
-        .map_err(|e| PrecondError::Factor(format!("assembly: {e:?}")))
+    SparseColMat::<usize, f64>::new_from_argsort(csc.clone(), argsort, &vals).map_err(PrecondError::Fill)
 }
 
 fn symbolic_of(csc: &SymbolicSparseColMat<usize>) -> Result<(SymbolicLu<usize>, MemBuffer), PrecondError> {
-    let symbolic = factorize_symbolic_lu(csc.as_ref(), Default::default())
-        .map_err(|e| PrecondError::Factor(format!("symbolic LU: {e:?}")))?;
+    let symbolic = factorize_symbolic_lu(csc.as_ref(), Default::default()).map_err(PrecondError::Symbolic)?;
     let buf = MemBuffer::try_new(symbolic.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default()))
-        .map_err(|e| PrecondError::Factor(format!("memory: {e:?}")))?;
+        .map_err(PrecondError::Memory)?;
     Ok((symbolic, buf))
 }
 
@@ -322,7 +340,7 @@ fn numeric_of(
     symbolic
         .factorize_numeric_lu(numeric, mat.as_ref(), Par::Seq, MemStack::new(buf), Default::default())
         .map(|_| ())
-        .map_err(|e| PrecondError::Factor(format!("numeric LU: {e:?}")))
+        .map_err(PrecondError::Numeric)
 }
 
 impl SparseLuPrecond {
@@ -370,8 +388,8 @@ impl SparseLuPrecond {
         let (symbolic, mut numeric_buf) = symbolic_of(&csc)?;
         let mut numeric = NumericLu::<usize, f64>::new();
         numeric_of(&symbolic, &mut numeric, &mat, &mut numeric_buf)?;
-        let stack = MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq))
-            .map_err(|e| PrecondError::Factor(format!("memory: {e:?}")))?;
+        let stack =
+            MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq)).map_err(PrecondError::Memory)?;
         Ok(SparseLuPrecond {
             coarse: None,
             symbolic,
@@ -417,7 +435,7 @@ impl SparseLuPrecond {
         let local = self.local;
         let mut near = self.near.take();
         match &mut near {
-            Some(nf) if nf.n_nodes() == x.len() => nf.update(x).map_err(PrecondError::Factor)?,
+            Some(nf) if nf.n_nodes() == x.len() => nf.update(x)?,
             _ => near = near_of(sys, x, local)?,
         }
         let trip = match &near {
@@ -454,7 +472,7 @@ impl SparseLuPrecond {
             self.symbolic = symbolic;
             self.numeric_buf = buf;
             self.stack = MemBuffer::try_new(self.symbolic.solve_in_place_scratch::<f64>(1, Par::Seq))
-                .map_err(|e| PrecondError::Factor(format!("memory: {e:?}")))?;
+                .map_err(PrecondError::Memory)?;
             stats.symbolic += 1;
         }
         match numeric_of(&self.symbolic, &mut self.numeric, &mat, &mut self.numeric_buf) {

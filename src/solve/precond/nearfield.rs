@@ -60,6 +60,17 @@ type Mat3 = [[f64; 3]; 3];
 /// count).
 const CHUNK: usize = 256;
 
+/// Why the near field cannot be computed at a state ([`NearField::update`]).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NearFieldError {
+    /// A state whose length is not the near field's node count.
+    #[error("near field: {got} positions for {nodes} nodes")]
+    Length { got: usize, nodes: usize },
+    /// A node's own block (its self mobility) is not invertible.
+    #[error("near field: the self mobility of node {node} is not positive definite")]
+    SelfBlock { node: usize },
+}
+
 /// The sparse approximate inverse `Z ≈ M^-1` of the near-field mobility (module docs).
 #[derive(Debug, Clone)]
 pub struct NearField {
@@ -223,10 +234,10 @@ impl NearField {
 
     /// Compute `Z` at the state `x` (same mesh). Errors where even a node's own block is not
     /// positive definite (a kernel without a positive self term).
-    pub fn update(&mut self, x: &[Vec3]) -> Result<(), String> {
+    pub fn update(&mut self, x: &[Vec3]) -> Result<(), NearFieldError> {
         let n = self.n_nodes();
         if x.len() != n {
-            return Err(format!("near field: {} positions for {} nodes", x.len(), n));
+            return Err(NearFieldError::Length { got: x.len(), nodes: n });
         }
         self.blocks.iter_mut().for_each(|b| *b = [[0.0; 3]; 3]);
         let self_block = self.kernel.tensor([0.0; 3]);
@@ -247,8 +258,7 @@ impl NearField {
                 let pairs = &self.pair_idx[self.pair_start[i]..self.pair_start[i + 1]];
                 let Some(t) = t else {
                     fallbacks += 1;
-                    let inv = inverse3(self_block)
-                        .ok_or_else(|| format!("near field: the self mobility of node {i} is not positive definite"))?;
+                    let inv = inverse3(self_block).ok_or(NearFieldError::SelfBlock { node: i })?;
                     let a = set.binary_search(&(i as u32)).expect("a patch holds its node");
                     let w2 = self.set_w[s0 + a] * self.set_w[s0 + a];
                     let blk = &mut self.blocks[pairs[a * m + a] as usize];
