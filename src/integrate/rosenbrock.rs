@@ -53,9 +53,11 @@
 use super::control::{StepControl, StepInfo, Trial};
 use super::Stepper;
 use crate::model::system::{Rhs, SimError, System};
-use crate::solve::krylov::{gmres_linear, GmresOpts, LinOp, Precond};
+use crate::solve::krylov::{gmres_linear, GmresOpts};
+use crate::solve::linop::{LinOp, Precond};
 use crate::solve::precond::SparseLuPrecond;
 use crate::Vec3;
+use std::cell::{Cell, RefCell};
 
 /// A Rosenbrock(-W) tableau in the standard form (HW IV.7 (7.4)).
 #[derive(Debug)]
@@ -554,27 +556,31 @@ impl Rhs for SheetStep<'_> {
     }
 }
 
+/// `W = a I - L - M(x) K(x) / Ca` at the step's start (module docs), applied through `&self`.
 struct WOp<'a> {
-    sys: &'a mut System,
+    sys: RefCell<&'a mut System>,
     x: &'a [Vec3],
     a: f64,
-    kw: &'a mut Vec<Vec3>,
-    mw: &'a mut Vec<Vec3>,
-    wv: &'a mut Vec<Vec3>,
-    apps: u64,
+    /// `K w`, `M K w`, `w` (scratch).
+    scratch: RefCell<(&'a mut Vec<Vec3>, &'a mut Vec<Vec3>, &'a mut Vec<Vec3>)>,
+    apps: Cell<u64>,
 }
 
 impl LinOp for WOp<'_> {
+    type Error = SimError;
     fn dim(&self) -> usize {
         3 * self.x.len()
     }
-    fn apply(&mut self, w: &[f64], y: &mut [f64]) -> Result<(), SimError> {
-        self.wv.as_flattened_mut().copy_from_slice(w);
-        self.sys.force_jvp(self.x, self.wv, self.kw);
-        self.sys.mobility.apply(self.x, self.kw, self.mw)?;
-        self.apps += 1;
-        let l = self.sys.flow.gradient();
-        for (p, (wi, mi)) in self.wv.iter().zip(self.mw.iter()).enumerate() {
+    fn apply(&self, w: &[f64], y: &mut [f64]) -> Result<(), SimError> {
+        let mut sys = self.sys.borrow_mut();
+        let mut scratch = self.scratch.borrow_mut();
+        let (kw, mw, wv) = &mut *scratch;
+        wv.as_flattened_mut().copy_from_slice(w);
+        sys.force_jvp(self.x, wv, kw);
+        sys.mobility.apply(self.x, kw, mw)?;
+        self.apps.set(self.apps.get() + 1);
+        let l = sys.flow.gradient();
+        for (p, (wi, mi)) in wv.iter().zip(mw.iter()).enumerate() {
             for q in 0..3 {
                 let lw = l[q][0] * wi[0] + l[q][1] * wi[1] + l[q][2] * wi[2];
                 let v = self.a * wi[q] - lw - mi[q];
@@ -635,10 +641,16 @@ impl LinearlyImplicit for SheetStep<'_> {
         let Some(pc) = l.pc.as_mut() else {
             return Err(SimError::Linear("solve before prepare".into()));
         };
-        let mut op = WOp { sys: self.sys, x: &l.x_lin, a: l.a, kw: &mut l.kw, mw: &mut l.mw, wv: &mut l.wv, apps: 0 };
+        let op = WOp {
+            sys: RefCell::new(&mut *self.sys),
+            x: &l.x_lin,
+            a: l.a,
+            scratch: RefCell::new((&mut l.kw, &mut l.mw, &mut l.wv)),
+            apps: Cell::new(0),
+        };
         let opts = GmresOpts { restart: 40, max_iter: 80, rtol: 0.0, atol: tol };
-        let st = gmres_linear(&mut op, pc as &mut dyn Precond, r.as_flattened(), u.as_flattened_mut(), &opts)?;
-        l.stats.mobility_apps += op.apps;
+        let st = gmres_linear(&op, pc as &mut dyn Precond, r.as_flattened(), u.as_flattened_mut(), &opts)?;
+        l.stats.mobility_apps += op.apps.get();
         if l.iters_fresh.is_none() {
             l.iters_fresh = Some(st.iters);
         }

@@ -67,9 +67,11 @@
 //! ([`Start::Resume`]).
 
 use super::eigs::Eig;
-use super::krylov::{dot, gmres, gmres_linear, GmresOpts, LinOp, Precond};
-use super::problem::{InnerSolve, SteadyProblem};
+use super::krylov::{dot, gmres, gmres_linear, GmresOpts};
+use super::linop::{Bordered, BorderedPrecond, LinOp, Subspace};
+use super::problem::SteadyProblem;
 use crate::model::system::SimError;
+use std::cell::RefCell;
 
 /// Relative GMRES tolerance of the tangent's bordered solve. A one-sided difference in the
 /// Jacobian products (`~1e-8` relative, [`super::jacobian`]) cannot reach it: GMRES stagnated to
@@ -318,117 +320,34 @@ pub fn real_eig(re: f64, vector: Vec<f64>) -> Eig {
     }
 }
 
-/// The bordered Newton operator `[[-P J, -t, -P G_p], [t^T, 0, 0], [tau_x^T/d, tau_lam, tau_p]]`
-/// (`d`: [`SteadyProblem::x_divisor`]).
-struct ContOp<'a, P: SteadyProblem> {
-    problem: &'a mut P,
+/// `-J` at `lin` on the problem's subspace: the first block of the continuation's bordered
+/// operator `[[-P J, -t, -P G_p], [t^T, 0, 0], [tau_x^T/d, tau_lam, tau_p]]`
+/// (`d`: [`SteadyProblem::x_divisor`]; [`Continuation::bordered_solve`]).
+struct NegJacobian<'a, P: SteadyProblem> {
+    problem: RefCell<&'a mut P>,
     lin: &'a P::Lin,
-    t: Option<&'a [f64]>,
-    gp: &'a [f64],
-    tau: &'a Tangent,
-    w: Vec<f64>,
-    jw: Vec<f64>,
-    nd: f64,
 }
 
-fn n_border(t: Option<&[f64]>) -> usize {
-    1 + usize::from(t.is_some())
-}
-
-impl<P: SteadyProblem> LinOp for ContOp<'_, P> {
+impl<P: SteadyProblem> LinOp for NegJacobian<'_, P> {
+    type Error = SimError;
     fn dim(&self) -> usize {
-        self.w.len() + n_border(self.t)
+        self.problem.borrow().dim()
     }
-    fn apply(&mut self, z: &[f64], y: &mut [f64]) -> Result<(), SimError> {
-        let n3 = self.w.len();
-        self.w.copy_from_slice(&z[..n3]);
-        self.problem.project(&mut self.w);
-        self.problem.jvp(self.lin, &self.w, &mut self.jw)?;
-        let jw = &self.jw;
-        let (ilam, ip) = match self.t {
-            Some(_) => (Some(n3), n3 + 1),
-            None => (None, n3),
-        };
-        let dp = z[ip];
-        for i in 0..n3 {
-            y[i] = -jw[i] - self.gp[i] * dp;
-        }
-        if let (Some(t), Some(il)) = (self.t, ilam) {
-            for i in 0..n3 {
-                y[i] -= t[i] * z[il];
-            }
-            y[il] = dot(t, &self.w[..n3]);
-        }
-        self.problem.project(&mut y[..n3]);
-        let mut s = dot(&self.tau.x, &self.w) / self.nd + self.tau.p * dp;
-        if let Some(il) = ilam {
-            s += self.tau.lam * z[il];
-        }
-        y[ip] = s;
+    fn apply(&self, w: &[f64], y: &mut [f64]) -> Result<(), SimError> {
+        self.problem.borrow_mut().jvp(self.lin, w, y)?;
+        y.iter_mut().for_each(|v| *v = -*v);
         Ok(())
     }
 }
 
-/// Block elimination of `[[P, B], [C, D]]` with `k` borders: `Z = P^-1 B`, `S = D - C Z`,
-/// `mu = S^-1 (s - C P^-1 r)`, `z = P^-1 r - Z mu`.
-struct BorderPc<Q: InnerSolve> {
-    p: Q,
-    n3: usize,
-    z: Vec<Vec<f64>>,
-    c: Vec<Vec<f64>>,
-    sinv: Vec<Vec<f64>>,
-}
-
-impl<Q: InnerSolve> BorderPc<Q> {
-    fn new(mut p: Q, n3: usize, b: Vec<Vec<f64>>, c: Vec<Vec<f64>>, d: Vec<Vec<f64>>) -> BorderPc<Q> {
-        let k = b.len();
-        let z: Vec<Vec<f64>> = b
-            .into_iter()
-            .map(|mut col| {
-                p.solve_in_place(&mut col);
-                col
-            })
-            .collect();
-        let mut s = vec![vec![0.0; k]; k];
-        for i in 0..k {
-            for j in 0..k {
-                s[i][j] = d[i][j] - dot(&c[i], &z[j]);
-            }
-        }
-        BorderPc { p, n3, z, c, sinv: invert_small(&s) }
+impl<P: SteadyProblem> Subspace for NegJacobian<'_, P> {
+    fn project(&self, v: &mut [f64]) {
+        self.problem.borrow().project(v);
     }
 }
 
-/// Inverse of a 1x1 or 2x2 matrix (zero where singular).
-fn invert_small(s: &[Vec<f64>]) -> Vec<Vec<f64>> {
-    match s.len() {
-        1 => vec![vec![if s[0][0] != 0.0 { 1.0 / s[0][0] } else { 0.0 }]],
-        2 => {
-            let det = s[0][0] * s[1][1] - s[0][1] * s[1][0];
-            if det == 0.0 {
-                return vec![vec![0.0; 2]; 2];
-            }
-            vec![vec![s[1][1] / det, -s[0][1] / det], vec![-s[1][0] / det, s[0][0] / det]]
-        }
-        _ => unreachable!("at most two borders"),
-    }
-}
-
-impl<Q: InnerSolve> Precond for BorderPc<Q> {
-    fn apply(&mut self, r: &[f64], out: &mut [f64]) {
-        let n3 = self.n3;
-        let k = self.z.len();
-        out[..n3].copy_from_slice(&r[..n3]);
-        self.p.solve_in_place(&mut out[..n3]);
-        let rhs: Vec<f64> = (0..k).map(|i| r[n3 + i] - dot(&self.c[i], &out[..n3])).collect();
-        let mu: Vec<f64> = (0..k).map(|i| (0..k).map(|j| self.sinv[i][j] * rhs[j]).sum()).collect();
-        for j in 0..k {
-            for q in 0..n3 {
-                out[q] -= self.z[j][q] * mu[j];
-            }
-            out[n3 + j] = mu[j];
-        }
-    }
+fn n_border(t: Option<&[f64]>) -> usize {
+    1 + usize::from(t.is_some())
 }
 
 /// The continuation algorithm on a problem: tangents, correctors, fold and branch-point
@@ -494,43 +413,31 @@ impl<'a, P: SteadyProblem> Continuation<'a, P> {
         let nd = self.problem.x_divisor();
         let t = self.t.clone();
         let pc = self.problem.preconditioner(lin, self.pc_kept.take())?;
-        // borders: columns B, rows C, corner D (P ~ -J)
-        let mut b = Vec::new();
-        let mut c = Vec::new();
         let k = n_border(t.as_deref());
-        let mut d = vec![vec![0.0; k]; k];
-        if let Some(t) = &t {
-            b.push(t.iter().map(|v| -v).collect::<Vec<f64>>());
-            c.push(t.clone());
-        }
-        b.push(gp.iter().map(|v| -v).collect());
-        c.push(tau.x.iter().map(|v| v / nd).collect());
-        if t.is_some() {
-            d[1][0] = tau.lam;
-            d[1][1] = tau.p;
-        } else {
-            d[0][0] = tau.p;
-        }
-        let mut bp = BorderPc::new(pc, n3, b, c, d);
-        let mut zsol = vec![0.0; n3 + k];
         let linear = self.problem.begin_products(exact);
-        let mut op = ContOp {
-            problem: &mut *self.problem,
-            lin,
-            t: t.as_deref(),
-            gp,
-            tau,
-            w: vec![0.0; n3],
-            jw: vec![0.0; n3],
-            nd,
+        // borders: the phase condition (column -t, row t), then the parameter (column -G_p, row
+        // tau_x / d, corner tau_lam, tau_p); P ~ -J
+        let mut op = Bordered::new(NegJacobian { problem: RefCell::new(&mut *self.problem), lin });
+        let gp_col = gp.iter().map(|v| -v).collect();
+        op = match &t {
+            Some(t) => op.border(t.iter().map(|v| -v).collect(), t.clone(), 1.0, vec![0.0], vec![]).border(
+                gp_col,
+                tau.x.clone(),
+                nd,
+                vec![tau.lam, tau.p],
+                vec![0.0],
+            ),
+            None => op.border(gp_col, tau.x.clone(), nd, vec![tau.p], vec![]),
         };
+        let mut bp = BorderedPrecond::of(pc, &op);
+        let mut zsol = vec![0.0; n3 + k];
         let gopts = GmresOpts { restart: 80, max_iter: 800, rtol, atol: 0.0 };
         let st = if linear {
-            gmres_linear(&mut op, &mut bp, rhs, &mut zsol, &gopts)
+            gmres_linear(&op, &mut bp, rhs, &mut zsol, &gopts)
         } else {
-            gmres(&mut op, &mut bp, rhs, &mut zsol, &gopts)
+            gmres(&op, &mut bp, rhs, &mut zsol, &gopts)
         };
-        self.pc_kept = Some(bp.p);
+        self.pc_kept = Some(bp.inner);
         Ok((zsol, st?.iters))
     }
 

@@ -15,24 +15,63 @@
 //! bitwise independent of the thread count; only the operator and the preconditioner run threaded,
 //! and those are deterministic themselves.
 
+pub use super::linop::{Identity, Precond};
 use crate::model::system::SimError;
 
-/// A matrix-free linear operator `y = A x` on `R^dim`.
-pub trait LinOp {
+/// A matrix-free linear operator `y = A x` on `R^dim` applied through `&mut self`: the form of
+/// the operators written before [`super::linop::LinOp`] (applied through `&self`, with its own
+/// error type). [`gmres`] takes either (through [`GmresOperator`]).
+pub trait LinOpMut {
     fn dim(&self) -> usize;
     fn apply(&mut self, x: &[f64], y: &mut [f64]) -> Result<(), SimError>;
 }
 
-/// A preconditioner: `z = P^-1 r`.
-pub trait Precond {
-    fn apply(&mut self, r: &[f64], z: &mut [f64]);
+/// The former name of [`LinOpMut`] (`super::eigs` implements it under this name).
+pub use LinOpMut as LinOp;
+
+/// GMRES met a non-finite update (its only error of its own); an operator's error type takes it
+/// in (`From`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("non-finite GMRES update")]
+pub struct NonFiniteUpdate;
+
+impl From<NonFiniteUpdate> for SimError {
+    fn from(_: NonFiniteUpdate) -> SimError {
+        SimError::NonFinite { what: "GMRES update", node: 0 }
+    }
 }
 
-/// No preconditioning.
-pub struct Identity;
-impl Precond for Identity {
-    fn apply(&mut self, r: &[f64], z: &mut [f64]) {
-        z.copy_from_slice(r);
+/// What [`gmres`] applies: `&A` for a [`super::linop::LinOp`] `A`, or `&mut A` for a
+/// [`LinOpMut`].
+pub trait GmresOperator {
+    /// The error of an application.
+    type Error: From<NonFiniteUpdate>;
+    /// The dimension.
+    fn dim(&self) -> usize;
+    /// `y = A x`.
+    fn apply(&mut self, x: &[f64], y: &mut [f64]) -> Result<(), Self::Error>;
+}
+
+impl<A: super::linop::LinOp + ?Sized> GmresOperator for &A
+where
+    A::Error: From<NonFiniteUpdate>,
+{
+    type Error = A::Error;
+    fn dim(&self) -> usize {
+        (**self).dim()
+    }
+    fn apply(&mut self, x: &[f64], y: &mut [f64]) -> Result<(), A::Error> {
+        (**self).apply(x, y)
+    }
+}
+
+impl<A: LinOpMut + ?Sized> GmresOperator for &mut A {
+    type Error = SimError;
+    fn dim(&self) -> usize {
+        (**self).dim()
+    }
+    fn apply(&mut self, x: &[f64], y: &mut [f64]) -> Result<(), SimError> {
+        (**self).apply(x, y)
     }
 }
 
@@ -101,26 +140,26 @@ pub struct GmresStats {
 /// Solve `A x = b` from the initial guess in `x` (restarted flexible GMRES, right-preconditioned).
 /// Convergence is confirmed on the true residual (one more application). A restart cycle that
 /// cuts the true residual by less than [`STALL_RATIO`] ends the solve unconverged (stagnation).
-pub fn gmres(
-    a: &mut dyn LinOp,
+pub fn gmres<A: GmresOperator>(
+    a: A,
     p: &mut dyn Precond,
     b: &[f64],
     x: &mut [f64],
     opts: &GmresOpts,
-) -> Result<GmresStats, SimError> {
+) -> Result<GmresStats, A::Error> {
     gmres_impl(a, p, b, x, opts, false)
 }
 
 /// [`gmres`] for an operator that is linear to round-off (no differences inside): convergence
 /// is declared on the Givens residual estimate, which is then exact up to round-off, saving the
 /// confirming application.
-pub fn gmres_linear(
-    a: &mut dyn LinOp,
+pub fn gmres_linear<A: GmresOperator>(
+    a: A,
     p: &mut dyn Precond,
     b: &[f64],
     x: &mut [f64],
     opts: &GmresOpts,
-) -> Result<GmresStats, SimError> {
+) -> Result<GmresStats, A::Error> {
     gmres_impl(a, p, b, x, opts, true)
 }
 
@@ -128,14 +167,14 @@ pub fn gmres_linear(
 /// start ends the solve, unconverged (stagnation; see [`gmres`]).
 pub const STALL_RATIO: f64 = 0.9;
 
-fn gmres_impl(
-    a: &mut dyn LinOp,
+fn gmres_impl<A: GmresOperator>(
+    mut a: A,
     p: &mut dyn Precond,
     b: &[f64],
     x: &mut [f64],
     opts: &GmresOpts,
     trust_estimate: bool,
-) -> Result<GmresStats, SimError> {
+) -> Result<GmresStats, A::Error> {
     let n = a.dim();
     assert_eq!(b.len(), n);
     assert_eq!(x.len(), n);
@@ -251,7 +290,7 @@ fn gmres_impl(
             axpy(*yj, &z[j], x);
         }
         if !y.iter().all(|v| v.is_finite()) {
-            return Err(SimError::NonFinite { what: "GMRES update", node: 0 });
+            return Err(NonFiniteUpdate.into());
         }
         if trust_estimate && st.rel_res * bnorm <= target {
             st.converged = true;

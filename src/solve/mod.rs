@@ -8,6 +8,7 @@ pub mod fold_curve;
 pub mod hopf;
 pub mod jacobian;
 pub mod krylov;
+pub mod linop;
 pub mod newton;
 pub mod precond;
 pub mod problem;

@@ -43,11 +43,13 @@
 use super::precond::coarse::CoarseSpace;
 use super::eigs::project_mean_free;
 use super::jacobian::{JvpScratch, LinPoint};
-use super::krylov::{dot, gmres, norm, GmresOpts, LinOp, Precond};
+use super::krylov::{gmres, norm, GmresOpts};
+use super::linop::{Bordered, BorderedPrecond, InnerSolve, LinOp, Subspace};
 use super::precond::{LocalPart, ReuseStats, SparseLuPrecond};
 use crate::model::flow::{Flow, FlowKind};
 use crate::model::system::{SimError, System};
 use crate::Vec3;
+use std::cell::{Cell, RefCell};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -314,102 +316,88 @@ pub struct SteadyResult {
     pub factorizations: ReuseStats,
 }
 
-/// The bordered (pseudo-transient) Newton operator `[[a I - J, -t], [t^T, 0]]`.
-pub struct BorderedJacobian<'a> {
-    pub sys: &'a mut System,
-    pub lp: &'a LinPoint,
-    pub t: Option<&'a [f64]>,
+/// The pseudo-transient Newton operator's first block `a I - J` on mean-free displacements
+/// (`J` the sheet's Jacobian at `lp`): the `A` of the bordered operator
+/// `[[a I - J, -t], [t^T, 0]]` ([`newton_operator`]).
+pub struct ShiftedJacobian<'a> {
+    sys: RefCell<&'a mut System>,
+    lp: &'a LinPoint,
+    /// The shift `a` (`1/dt`; 0 for pure Newton).
     pub a: f64,
-    pub scratch: JvpScratch,
-    pub applications: usize,
-    w: Vec<Vec3>,
-    jw: Vec<Vec3>,
+    scratch: RefCell<JvpScratch>,
+    applications: Cell<usize>,
+    w: RefCell<Vec<Vec3>>,
+    jw: RefCell<Vec<Vec3>>,
 }
 
-impl<'a> BorderedJacobian<'a> {
-    pub fn new(sys: &'a mut System, lp: &'a LinPoint, t: Option<&'a [f64]>, a: f64) -> Self {
+impl<'a> ShiftedJacobian<'a> {
+    /// `a I - J` at `lp`.
+    pub fn new(sys: &'a mut System, lp: &'a LinPoint, a: f64) -> Self {
         let n = lp.x.len();
-        BorderedJacobian {
-            sys,
+        ShiftedJacobian {
+            sys: RefCell::new(sys),
             lp,
-            t,
             a,
-            scratch: JvpScratch::default(),
-            applications: 0,
-            w: vec![[0.0; 3]; n],
-            jw: vec![[0.0; 3]; n],
+            scratch: RefCell::new(JvpScratch::default()),
+            applications: Cell::new(0),
+            w: RefCell::new(vec![[0.0; 3]; n]),
+            jw: RefCell::new(vec![[0.0; 3]; n]),
         }
+    }
+
+    /// Mobility applications so far (two per product: the one-sided difference).
+    pub fn applications(&self) -> usize {
+        self.applications.get()
     }
 }
 
-impl LinOp for BorderedJacobian<'_> {
+impl LinOp for ShiftedJacobian<'_> {
+    type Error = SimError;
     fn dim(&self) -> usize {
-        3 * self.lp.x.len() + usize::from(self.t.is_some())
+        3 * self.lp.x.len()
     }
-    fn apply(&mut self, x: &[f64], y: &mut [f64]) -> Result<(), SimError> {
-        let n3 = 3 * self.lp.x.len();
-        self.w.as_flattened_mut().copy_from_slice(&x[..n3]);
-        project_mean_free(self.w.as_flattened_mut());
-        self.sys.jvp(self.lp, &self.w, &mut self.jw, &mut self.scratch)?;
-        self.applications += 2;
-        let jw = self.jw.as_flattened();
-        let wf = self.w.as_flattened();
-        for i in 0..n3 {
-            y[i] = self.a * wf[i] - jw[i];
-        }
-        project_mean_free(&mut y[..n3]);
-        if let Some(t) = self.t {
-            let mu = x[n3];
-            for i in 0..n3 {
-                y[i] -= t[i] * mu;
-            }
-            y[n3] = dot(t, &x[..n3]);
+    fn apply(&self, x: &[f64], y: &mut [f64]) -> Result<(), SimError> {
+        let (mut w, mut jw) = (self.w.borrow_mut(), self.jw.borrow_mut());
+        w.as_flattened_mut().copy_from_slice(x);
+        self.sys.borrow_mut().jvp(self.lp, &w, &mut jw, &mut self.scratch.borrow_mut())?;
+        self.applications.set(self.applications.get() + 2);
+        for ((yi, wi), ji) in y.iter_mut().zip(w.as_flattened()).zip(jw.as_flattened()) {
+            *yi = self.a * wi - ji;
         }
         Ok(())
     }
 }
 
-/// The bordered preconditioner: `P^-1` of `[[P, -t], [t^T, 0]]` by block elimination.
-pub struct BorderedPrecond<'a> {
-    pub p: SparseLuPrecond,
-    t: Option<&'a [f64]>,
-    /// `P^-1 t` and `t . P^-1 t`.
-    pt: Vec<f64>,
-    tpt: f64,
-}
-
-impl<'a> BorderedPrecond<'a> {
-    pub fn new(mut p: SparseLuPrecond, t: Option<&'a [f64]>) -> Self {
-        let (pt, tpt) = match t {
-            Some(t) => {
-                let mut w = t.to_vec();
-                p.solve_in_place(&mut w);
-                project_mean_free(&mut w);
-                let s = dot(t, &w);
-                (w, s)
-            }
-            None => (Vec::new(), 0.0),
-        };
-        BorderedPrecond { p, t, pt, tpt }
+impl Subspace for ShiftedJacobian<'_> {
+    fn project(&self, v: &mut [f64]) {
+        project_mean_free(v);
     }
 }
 
-impl Precond for BorderedPrecond<'_> {
-    fn apply(&mut self, r: &[f64], z: &mut [f64]) {
-        let n3 = self.p.dim();
-        z[..n3].copy_from_slice(&r[..n3]);
-        project_mean_free(&mut z[..n3]);
-        self.p.solve_in_place(&mut z[..n3]);
-        project_mean_free(&mut z[..n3]);
-        if let Some(t) = self.t {
-            // [[P, -t], [t^T, 0]] [z; mu] = [r; s]: z = P^-1 r + mu P^-1 t, t.z = s
-            let s = r[n3];
-            let mu = if self.tpt != 0.0 { (s - dot(t, &z[..n3])) / self.tpt } else { 0.0 };
-            for i in 0..n3 {
-                z[i] += mu * self.pt[i];
-            }
-            z[n3] = mu;
-        }
+/// The bordered (pseudo-transient) Newton operator `[[a I - J, -t], [t^T, 0]]` on mean-free
+/// displacements (no border without a phase vector `t`).
+pub fn newton_operator<'a>(
+    sys: &'a mut System,
+    lp: &'a LinPoint,
+    t: Option<&[f64]>,
+    a: f64,
+) -> Bordered<ShiftedJacobian<'a>> {
+    let op = Bordered::new(ShiftedJacobian::new(sys, lp, a));
+    match t {
+        Some(t) => op.border(t.iter().map(|v| -v).collect(), t.to_vec(), 1.0, vec![0.0], vec![]),
+        None => op,
+    }
+}
+
+/// The sparse LU preconditioner with the mean-free projection before and after each solve: the
+/// inner solve of the bordered preconditioner ([`BorderedPrecond`]).
+pub struct MeanFreeLu(pub SparseLuPrecond);
+
+impl InnerSolve for MeanFreeLu {
+    fn solve_in_place(&mut self, v: &mut [f64]) {
+        project_mean_free(v);
+        self.0.solve_in_place(v);
+        project_mean_free(v);
     }
 }
 
@@ -608,17 +596,17 @@ fn solve_steady_inner(
                 .map(|pc| pc.with_coarse(opts.coarse.as_ref(), sys, &x, a, true)),
             }
             ?;
-            let mut bp = BorderedPrecond::new(pc, t);
             let eta = (0.01 * res.rel.sqrt()).clamp(1e-4, 1e-2);
             let gopts = GmresOpts { restart: opts.restart, max_iter: opts.max_krylov, rtol: eta, atol: 0.0 };
             let mut dz = vec![0.0; n3 + usize::from(t.is_some())];
-            let (st, apps) = {
-                let mut op = BorderedJacobian::new(sys, &res.lp, t, a);
-                let st = gmres(&mut op, &mut bp, &res.r, &mut dz, &gopts)?;
-                (st, op.applications)
+            let (st, apps, pc) = {
+                let op = newton_operator(sys, &res.lp, t, a);
+                let mut bp = BorderedPrecond::of(MeanFreeLu(pc), &op);
+                let st = gmres(&op, &mut bp, &res.r, &mut dz, &gopts)?;
+                (st, op.inner.applications(), bp.inner.0)
             };
-            *fact = bp.p.reuse;
-            pc_kept = Some(bp.p);
+            *fact = pc.reuse;
+            pc_kept = Some(pc);
             applications += apps;
             gmres_total += st.iters;
             // try the step (with backtracking when it is a pure Newton step)

@@ -32,12 +32,9 @@ pub struct Residual<L> {
     pub rel: f64,
 }
 
-/// A preconditioner solve `v <- P^-1 v`, `P ~ -J`, projections included (its result lies in the
-/// problem's subspace).
-pub trait InnerSolve {
-    /// Solve in place.
-    fn solve_in_place(&mut self, v: &mut [f64]);
-}
+/// A preconditioner solve `v <- P^-1 v` (here `P ~ -J`), projections included (its result lies
+/// in the problem's subspace).
+pub use super::linop::InnerSolve;
 
 /// A steady-state problem `G(x; p) = 0` (module docs).
 pub trait SteadyProblem {
