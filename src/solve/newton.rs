@@ -40,11 +40,11 @@
 //! `rel = |R|_2 / |v_inf(x)|_2 <= tol` (default 1e-10). A state whose extent along the extension
 //! axis exceeds `max_stretch` times its rest extent stops the solve with "no steady state".
 
-use super::precond::coarse::CoarseSpace;
 use super::eigs::project_mean_free;
 use super::jacobian::{JvpScratch, LinPoint};
-use super::krylov::{gmres, norm, GmresOpts};
+use super::krylov::{gmres, norm, GmresOpts, GmresStats};
 use super::linop::{Bordered, BorderedPrecond, InnerSolve, LinOp, Subspace};
+use super::precond::coarse::CoarseSpace;
 use super::precond::{LocalPart, ReuseStats, SparseLuPrecond};
 use crate::model::flow::{Flow, FlowKind};
 use crate::model::system::{SimError, System};
@@ -478,14 +478,220 @@ pub fn solve_steady(
     opts: &SteadyOptions,
     on_iter: &mut dyn FnMut(&NewtonRecord),
 ) -> Result<SteadyResult, SimError> {
-    let mut fact = ReuseStats::default();
-    let mut r = solve_steady_inner(sys, x0, phase, opts, on_iter, &mut fact)?;
-    r.factorizations = fact;
+    let mut r = solve_steady_inner(sys, x0, phase, opts, on_iter)?;
     if let Ok(lp) = sys.linearize(&r.x) {
         r.drift = pinning_shift(&sys.flow, centroid(&lp.g)).1;
         r.mobility_applications += 1;
     }
     Ok(r)
+}
+
+/// The iterate of the steady solve and what it has spent.
+struct Iterate<'o> {
+    opts: &'o SteadyOptions,
+    /// The phase condition's vector and section.
+    t: Option<Vec<f64>>,
+    x_ref: Vec<Vec3>,
+    x: Vec<Vec3>,
+    lam: f64,
+    res: Residual,
+    applications: usize,
+    gmres_total: usize,
+    history: Vec<NewtonRecord>,
+    /// The preconditioner, refactorized at each step on its kept pattern and symbolic LU.
+    pc_kept: Option<SparseLuPrecond>,
+    fact: ReuseStats,
+    wall: Instant,
+}
+
+impl<'o> Iterate<'o> {
+    /// The first iterate: `x0` pinned to the stagnation point, its residual recorded as step 0.
+    fn start(sys: &mut System, x0: &[Vec3], phase: Phase, opts: &'o SteadyOptions) -> Result<Iterate<'o>, SimError> {
+        let wall = Instant::now();
+        let x_ref = x0.to_vec();
+        let t = phase.border(&x_ref);
+        let mut x = x0.to_vec();
+        let lam = 0.0;
+        let mut applications = 1;
+        let mut res = residual(sys, &x, lam, t.as_deref(), &x_ref)?;
+        let (c0, _) = pinning_shift(&sys.flow, res.mean);
+        if c0 != [0.0; 3] {
+            shift(&mut x, c0);
+            res = residual(sys, &x, lam, t.as_deref(), &x_ref)?;
+            applications += 1;
+        }
+        let rec0 = NewtonRecord {
+            iter: 0,
+            residual: res.rel,
+            dt: 0.0,
+            l: extent(&x, opts.axis),
+            wall_s: wall.elapsed().as_secs_f64(),
+            ..Default::default()
+        };
+        Ok(Iterate {
+            opts,
+            t,
+            x_ref,
+            x,
+            lam,
+            res,
+            applications,
+            gmres_total: 0,
+            history: vec![rec0],
+            pc_kept: None,
+            fact: ReuseStats::default(),
+            wall,
+        })
+    }
+
+    /// The result as it stands.
+    fn finish(self, converged: bool, reason: String) -> SteadyResult {
+        SteadyResult {
+            x: self.x,
+            converged,
+            reason,
+            residual: self.res.rel,
+            lambda: self.lam,
+            drift: [0.0; 3],
+            history: self.history,
+            mobility_applications: self.applications,
+            gmres_iterations: self.gmres_total,
+            factorizations: self.fact,
+        }
+    }
+
+    /// The bordered linear step `[[a I - J, -t], [t^T, 0]] dz = R` by GMRES to the inexact
+    /// Newton tolerance (module docs), the preconditioner refactorized at the iterate.
+    fn linear_step(&mut self, sys: &mut System, a: f64) -> Result<(Vec<f64>, GmresStats), SimError> {
+        let opts = self.opts;
+        let x = &self.x;
+        let pc = match self.pc_kept.take() {
+            Some(mut pc) => pc.refactor(sys, x, opts.m0, a).map(|_| pc),
+            None => match opts.local {
+                Some(local) => SparseLuPrecond::with_local(sys, x, opts.m0, a, local),
+                None => SparseLuPrecond::new(sys, x, opts.m0, a),
+            }
+            .map(|pc| pc.with_coarse(opts.coarse.as_ref(), sys, x, a, true)),
+        }?;
+        let eta = (0.01 * self.res.rel.sqrt()).clamp(1e-4, 1e-2);
+        let gopts = GmresOpts { restart: opts.restart, max_iter: opts.max_krylov, rtol: eta, atol: 0.0 };
+        let mut dz = vec![0.0; 3 * x.len() + usize::from(self.t.is_some())];
+        let (st, apps, pc) = {
+            let op = newton_operator(sys, &self.res.lp, self.t.as_deref(), a);
+            let mut bp = BorderedPrecond::of(MeanFreeLu(pc), &op);
+            let st = gmres(&op, &mut bp, &self.res.r, &mut dz, &gopts)?;
+            (st, op.inner.applications(), bp.inner.0)
+        };
+        self.fact = pc.reuse;
+        self.pc_kept = Some(pc);
+        self.applications += apps;
+        self.gmres_total += st.iters;
+        Ok((dz, st))
+    }
+
+    /// Try the update `dz` (with backtracking when it is a pure Newton step): the new state,
+    /// drift, residual and step fraction, or `None` where every trial made an element invalid
+    /// or raised the residual too much.
+    #[allow(clippy::type_complexity)]
+    fn try_update(
+        &mut self,
+        sys: &mut System,
+        dz: &[f64],
+        newton: bool,
+    ) -> Result<Option<(Vec<Vec3>, f64, Residual, f64)>, SimError> {
+        let n3 = 3 * self.x.len();
+        let t = self.t.as_deref();
+        let mut alpha = 1.0;
+        for _ in 0..if newton { 4 } else { 1 } {
+            let mut xn = self.x.clone();
+            for (i, p) in xn.iter_mut().enumerate() {
+                for k in 0..3 {
+                    p[k] += alpha * dz[3 * i + k];
+                }
+            }
+            let lamn = if t.is_some() { self.lam + alpha * dz[n3] } else { 0.0 };
+            match residual(sys, &xn, lamn, t, &self.x_ref) {
+                Ok(rn) => {
+                    self.applications += 1;
+                    let grow = if newton { 1.0 } else { REJECT_GROWTH };
+                    if rn.rel.is_finite() && rn.rel <= grow * self.res.rel {
+                        return Ok(Some((xn, lamn, rn, alpha)));
+                    }
+                }
+                Err(e) if e.is_recoverable() => {}
+                Err(e) => return Err(e),
+            }
+            alpha *= 0.5;
+        }
+        Ok(None)
+    }
+
+    /// Take an accepted update, its translation pinned exactly (the shape residual does not
+    /// change).
+    fn accept(&mut self, sys: &mut System, mut xn: Vec<Vec3>, lamn: f64, mut rn: Residual) -> Result<(), SimError> {
+        let (c, _) = pinning_shift(&sys.flow, rn.mean);
+        if c != [0.0; 3] {
+            shift(&mut xn, c);
+            rn = residual(sys, &xn, lamn, self.t.as_deref(), &self.x_ref)?;
+            self.applications += 1;
+        }
+        self.x = xn;
+        self.lam = lamn;
+        self.res = rn;
+        Ok(())
+    }
+}
+
+/// The pseudo-time step: switched evolution relaxation, and the switch to pure Newton (module
+/// docs).
+struct PseudoTime {
+    dt: f64,
+    rel_prev: f64,
+    /// Consecutive rising residuals.
+    rising: usize,
+    /// The residual to halve, and the steps spent without halving it.
+    rel_mark: f64,
+    stagnant: usize,
+}
+
+impl PseudoTime {
+    fn new(dt0: f64, rel: f64) -> PseudoTime {
+        PseudoTime { dt: dt0, rel_prev: rel, rising: 0, rel_mark: rel, stagnant: 0 }
+    }
+
+    /// After an accepted step to the relative residual `rel`.
+    fn accepted(&mut self, rel: f64, newton: bool, opts: &SteadyOptions) {
+        let ratio = (self.rel_prev / rel).powi(SER_EXPONENT).clamp(0.25, 10.0);
+        self.rising = if rel > self.rel_prev { self.rising + 1 } else { 0 };
+        if rel <= 0.5 * self.rel_mark {
+            (self.rel_mark, self.stagnant) = (rel, 0);
+        } else {
+            self.stagnant += 1;
+        }
+        let to_newton = rel <= opts.newton_switch
+            || (self.rising >= RISING_STEPS && rel < 1e-3)
+            || (self.stagnant >= STAGNANT_STEPS && rel < STAGNANT_BELOW);
+        self.dt = if newton {
+            self.dt
+        } else if to_newton {
+            opts.dt_newton
+        } else {
+            self.dt * ratio
+        };
+        self.rel_prev = rel;
+    }
+
+    /// After a rejected step at the relative residual `rel` (`rejected` in a row): whether to
+    /// go on.
+    fn rejected(&mut self, rel: f64, newton: bool, opts: &SteadyOptions, rejected: usize) -> bool {
+        if newton {
+            // a failed hand-over to Newton: pseudo-time gets STAGNANT_STEPS more steps before
+            // the next one
+            (self.rel_mark, self.stagnant) = (rel, 0);
+        }
+        self.dt = if newton { opts.dt_newton.min(1e3) } else { self.dt * 0.25 };
+        !(rejected > 12 || self.dt < 1e-10)
+    }
 }
 
 fn solve_steady_inner(
@@ -494,245 +700,73 @@ fn solve_steady_inner(
     phase: Phase,
     opts: &SteadyOptions,
     on_iter: &mut dyn FnMut(&NewtonRecord),
-    fact: &mut ReuseStats,
 ) -> Result<SteadyResult, SimError> {
-    let wall = Instant::now();
-    let n = x0.len();
-    let n3 = 3 * n;
-    let x_ref = x0.to_vec();
-    let t_vec = phase.border(&x_ref);
-    let t = t_vec.as_deref();
-    let mut x = x0.to_vec();
-    let flow = sys.flow;
-    let mut lam = 0.0;
-    let mut applications = 0usize;
-    let mut gmres_total = 0usize;
-    let mut res = residual(sys, &x, lam, t, &x_ref)?;
-    applications += 1;
-    let (c0, _) = pinning_shift(&flow, res.mean);
-    if c0 != [0.0; 3] {
-        shift(&mut x, c0);
-        res = residual(sys, &x, lam, t, &x_ref)?;
-        applications += 1;
+    let mut it = Iterate::start(sys, x0, phase, opts)?;
+    on_iter(&it.history[0]);
+    if it.res.rel <= opts.tol {
+        let reason = format!("converged: relative residual {:.3e} <= {:.1e}", it.res.rel, opts.tol);
+        return Ok(it.finish(true, reason));
     }
-    let mut history = Vec::new();
-    let mut dt = opts.dt0;
-    #[allow(clippy::too_many_arguments)]
-    fn out(
-        converged: bool,
-        reason: String,
-        x: Vec<Vec3>,
-        rel: f64,
-        lam: f64,
-        history: Vec<NewtonRecord>,
-        apps: usize,
-        gm: usize,
-    ) -> Result<SteadyResult, SimError> {
-        Ok(SteadyResult {
-            x,
-            converged,
-            reason,
-            residual: rel,
-            lambda: lam,
-            drift: [0.0; 3],
-            history,
-            mobility_applications: apps,
-            gmres_iterations: gm,
-            factorizations: ReuseStats::default(),
-        })
-    }
-    let rec0 = NewtonRecord {
-        iter: 0,
-        residual: res.rel,
-        dt: 0.0,
-        l: extent(&x, opts.axis),
-        wall_s: wall.elapsed().as_secs_f64(),
-        ..Default::default()
-    };
-    on_iter(&rec0);
-    history.push(rec0);
-    if res.rel <= opts.tol {
-        return out(
-            true,
-            format!("converged: relative residual {:.3e} <= {:.1e}", res.rel, opts.tol),
-            x,
-            res.rel,
-            lam,
-            history,
-            applications,
-            gmres_total,
-        );
-    }
-    let mut rel_prev = res.rel;
-    let mut rising = 0usize;
-    // the residual to halve, and the steps spent without halving it
-    let (mut rel_mark, mut stagnant) = (res.rel, 0usize);
-    // the preconditioner, refactorized at each step on its kept pattern and symbolic LU
-    let mut pc_kept: Option<SparseLuPrecond> = None;
+    let n3 = 3 * x0.len();
+    let mut pt = PseudoTime::new(opts.dt0, it.res.rel);
     for iter in 1..=opts.max_iter {
         let sig = opts.interrupt.as_ref().map_or(0, |f| f.load(std::sync::atomic::Ordering::SeqCst));
         if sig != 0 {
-            return out(
-                false,
-                format!("interrupted by signal {sig} after {} steps (relative residual {:.3e})", iter - 1, res.rel),
-                x,
-                res.rel,
-                lam,
-                history,
-                applications,
-                gmres_total,
-            );
+            let reason =
+                format!("interrupted by signal {sig} after {} steps (relative residual {:.3e})", iter - 1, it.res.rel);
+            return Ok(it.finish(false, reason));
         }
         let mut rejected = 0usize;
         loop {
-            let newton = dt >= opts.dt_newton;
-            let a = if newton { 0.0 } else { 1.0 / dt };
-            let pc = match pc_kept.take() {
-                Some(mut pc) => pc.refactor(sys, &x, opts.m0, a).map(|_| pc),
-                None => match opts.local {
-                    Some(local) => SparseLuPrecond::with_local(sys, &x, opts.m0, a, local),
-                    None => SparseLuPrecond::new(sys, &x, opts.m0, a),
-                }
-                .map(|pc| pc.with_coarse(opts.coarse.as_ref(), sys, &x, a, true)),
-            }
-            ?;
-            let eta = (0.01 * res.rel.sqrt()).clamp(1e-4, 1e-2);
-            let gopts = GmresOpts { restart: opts.restart, max_iter: opts.max_krylov, rtol: eta, atol: 0.0 };
-            let mut dz = vec![0.0; n3 + usize::from(t.is_some())];
-            let (st, apps, pc) = {
-                let op = newton_operator(sys, &res.lp, t, a);
-                let mut bp = BorderedPrecond::of(MeanFreeLu(pc), &op);
-                let st = gmres(&op, &mut bp, &res.r, &mut dz, &gopts)?;
-                (st, op.inner.applications(), bp.inner.0)
-            };
-            *fact = pc.reuse;
-            pc_kept = Some(pc);
-            applications += apps;
-            gmres_total += st.iters;
-            // try the step (with backtracking when it is a pure Newton step)
-            let mut alpha = 1.0;
-            let mut accepted = None;
-            for _ in 0..if newton { 4 } else { 1 } {
-                let mut xn = x.clone();
-                for i in 0..n {
-                    for k in 0..3 {
-                        xn[i][k] += alpha * dz[3 * i + k];
-                    }
-                }
-                let lamn = if t.is_some() { lam + alpha * dz[n3] } else { 0.0 };
-                match residual(sys, &xn, lamn, t, &x_ref) {
-                    Ok(rn) => {
-                        applications += 1;
-                        let grow = if newton { 1.0 } else { REJECT_GROWTH };
-                        if rn.rel.is_finite() && rn.rel <= grow * res.rel {
-                            accepted = Some((xn, lamn, rn));
-                            break;
-                        }
-                    }
-                    Err(e) if e.is_recoverable() => {}
-                    Err(e) => return Err(e),
-                }
-                alpha *= 0.5;
-            }
-            match accepted {
-                Some((mut xn, lamn, mut rn)) => {
+            let newton = pt.dt >= opts.dt_newton;
+            let a = if newton { 0.0 } else { 1.0 / pt.dt };
+            let (dz, st) = it.linear_step(sys, a)?;
+            match it.try_update(sys, &dz, newton)? {
+                Some((xn, lamn, rn, alpha)) => {
                     let step = dz[..n3].iter().fold(0.0f64, |m, v| m.max(v.abs())) * alpha;
-                    // pin the translation exactly (the shape residual does not change)
-                    let (c, _) = pinning_shift(&flow, rn.mean);
-                    if c != [0.0; 3] {
-                        shift(&mut xn, c);
-                        rn = residual(sys, &xn, lamn, t, &x_ref)?;
-                        applications += 1;
-                    }
-                    x = xn;
-                    lam = lamn;
-                    res = rn;
+                    it.accept(sys, xn, lamn, rn)?;
                     let rec = NewtonRecord {
                         iter,
-                        residual: res.rel,
+                        residual: it.res.rel,
                         gmres_iters: st.iters,
                         gmres_rel: st.rel_res,
-                        dt: if newton { f64::INFINITY } else { dt },
+                        dt: if newton { f64::INFINITY } else { pt.dt },
                         step,
-                        lambda: lam,
-                        l: extent(&x, opts.axis),
+                        lambda: it.lam,
+                        l: extent(&it.x, opts.axis),
                         rejected,
-                        wall_s: wall.elapsed().as_secs_f64(),
+                        wall_s: it.wall.elapsed().as_secs_f64(),
                     };
                     on_iter(&rec);
-                    history.push(rec);
-                    // switched evolution relaxation, and the switch to Newton
-                    let ratio = (rel_prev / res.rel).powi(SER_EXPONENT).clamp(0.25, 10.0);
-                    rising = if res.rel > rel_prev { rising + 1 } else { 0 };
-                    if res.rel <= 0.5 * rel_mark {
-                        (rel_mark, stagnant) = (res.rel, 0);
-                    } else {
-                        stagnant += 1;
-                    }
-                    let to_newton = res.rel <= opts.newton_switch
-                        || (rising >= RISING_STEPS && res.rel < 1e-3)
-                        || (stagnant >= STAGNANT_STEPS && res.rel < STAGNANT_BELOW);
-                    dt = if newton {
-                        dt
-                    } else if to_newton {
-                        opts.dt_newton
-                    } else {
-                        dt * ratio
-                    };
-                    rel_prev = res.rel;
+                    it.history.push(rec);
+                    pt.accepted(it.res.rel, newton, opts);
                     break;
                 }
                 None => {
                     rejected += 1;
-                    if newton {
-                        // a failed hand-over to Newton: pseudo-time gets STAGNANT_STEPS more
-                        // steps before the next one
-                        (rel_mark, stagnant) = (res.rel, 0);
-                    }
-                    dt = if newton { opts.dt_newton.min(1e3) } else { dt * 0.25 };
-                    if rejected > 12 || dt < 1e-10 {
-                        return out(
-                            false,
-                            format!(
-                                "no progress: {rejected} rejected steps at iteration {iter} (relative residual {:.3e})",
-                                res.rel
-                            ),
-                            x,
-                            res.rel,
-                            lam,
-                            history,
-                            applications,
-                            gmres_total,
+                    if !pt.rejected(it.res.rel, newton, opts, rejected) {
+                        let reason = format!(
+                            "no progress: {rejected} rejected steps at iteration {iter} (relative residual {:.3e})",
+                            it.res.rel
                         );
+                        return Ok(it.finish(false, reason));
                     }
                 }
             }
         }
-        let l = extent(&x, opts.axis);
+        let l = extent(&it.x, opts.axis);
         if l > opts.max_stretch * opts.l_rest {
-            return out(false, format!("no steady state: the sheet stretched to l = {l:.4} > max_stretch * l_rest = {:.4} (Ca above the critical value?)", opts.max_stretch * opts.l_rest), x, res.rel, lam, history, applications, gmres_total);
-        }
-        if res.rel <= opts.tol {
-            return out(
-                true,
-                format!("converged: relative residual {:.3e} <= {:.1e} in {iter} steps", res.rel, opts.tol),
-                x,
-                res.rel,
-                lam,
-                history,
-                applications,
-                gmres_total,
+            let reason = format!(
+                "no steady state: the sheet stretched to l = {l:.4} > max_stretch * l_rest = {:.4} (Ca above the critical value?)",
+                opts.max_stretch * opts.l_rest
             );
+            return Ok(it.finish(false, reason));
+        }
+        if it.res.rel <= opts.tol {
+            let reason = format!("converged: relative residual {:.3e} <= {:.1e} in {iter} steps", it.res.rel, opts.tol);
+            return Ok(it.finish(true, reason));
         }
     }
-    out(
-        false,
-        format!("no convergence in {} steps (relative residual {:.3e})", opts.max_iter, res.rel),
-        x,
-        res.rel,
-        lam,
-        history,
-        applications,
-        gmres_total,
-    )
+    let reason = format!("no convergence in {} steps (relative residual {:.3e})", opts.max_iter, it.res.rel);
+    Ok(it.finish(false, reason))
 }
