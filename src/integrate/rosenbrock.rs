@@ -50,11 +50,14 @@
 //! triangle, a non-finite value) reject the step and retry with a quarter of it. The step is set
 //! by `rtol`/`atol`, not by the mesh: measured in `validation/imex/`.
 
-use crate::integrate::explicit::StepInfo;
+use super::control::{StepControl, StepInfo, Trial};
+use super::Stepper;
 use crate::model::system::{Rhs, SimError, System};
-use crate::solve::krylov::{gmres_linear, GmresOpts, LinOp, Precond};
+use crate::solve::krylov::{gmres_linear, GmresOpts};
+use crate::solve::linop::{LinOp, Precond};
 use crate::solve::precond::SparseLuPrecond;
 use crate::Vec3;
+use std::cell::{Cell, RefCell};
 
 /// A Rosenbrock(-W) tableau in the standard form (HW IV.7 (7.4)).
 #[derive(Debug)]
@@ -179,9 +182,6 @@ pub struct ImexStats {
 
 /// Fraction of the step's error scale allowed for the linear solves (module docs).
 pub const LIN_SAFETY: f64 = 0.05;
-const SAFETY: f64 = 0.9;
-const FAC_MIN: f64 = 0.2;
-const FAC_MAX: f64 = 5.0;
 
 enum Attempt {
     Err(f64),
@@ -194,12 +194,8 @@ pub struct Rosenbrock {
     co: Transformed,
     pub rtol: f64,
     pub atol: f64,
-    /// The next trial step.
-    pub h: f64,
-    /// The previous accepted error (PI controller memory), at least 1e-4.
-    pub err_prev: f64,
-    /// Smallest step before giving up.
-    pub h_min: f64,
+    /// The step control: next trial step, PI memory, smallest step ([`super::control`]).
+    pub ctl: StepControl,
     pub stats: ImexStats,
     u: Vec<Vec<Vec3>>,
     f: Vec<Vec3>,
@@ -220,9 +216,7 @@ impl Rosenbrock {
             co: transform(tab),
             rtol,
             atol,
-            h,
-            err_prev: 1e-4,
-            h_min: 1e-12,
+            ctl: StepControl::new(h, tab.q, "error estimate too large (implicit stepper)"),
             stats: ImexStats::default(),
             u: (0..tab.s).map(|_| vec![[0.0; 3]; n]).collect(),
             f: vec![[0.0; 3]; n],
@@ -346,64 +340,111 @@ impl Rosenbrock {
         }
     }
 
-    /// Take one accepted step of at most `h_max` (retrying smaller ones as needed).
+    /// Take one accepted step of at most `h_max` (retrying smaller ones as needed, see
+    /// [`super::control`]). A stage's linear solve that does not converge rejects the attempt:
+    /// the first time the preconditioner is refactorized ([`LinearlyImplicit::refresh`]) and the
+    /// same step retried, the next time the step is halved.
     pub fn step<R: LinearlyImplicit + ?Sized>(
         &mut self,
         rhs: &mut R,
         x: &mut [Vec3],
         h_max: f64,
     ) -> Result<StepInfo, SimError> {
-        let mut rejected = 0u32;
         let mut refreshed = false;
-        loop {
-            let clipped = self.h >= h_max;
-            let h = self.h.min(h_max);
-            if h < self.h_min {
-                return Err(SimError::StepUnderflow {
-                    h,
-                    h_min: self.h_min,
-                    last: "error estimate too large (implicit stepper)".into(),
-                });
-            }
-            match self.attempt(rhs, x, h) {
-                Ok(Attempt::Err(err)) if err <= 1.0 => {
-                    let e = err.max(1e-10);
-                    let q = self.tab.q;
-                    let fac = (SAFETY * e.powf(-0.7 / q) * self.err_prev.powf(0.4 / q)).clamp(FAC_MIN, FAC_MAX);
-                    let proposal = h * fac;
-                    self.h = if clipped { self.h.max(proposal) } else { proposal };
-                    self.err_prev = e.max(1e-4);
-                    std::mem::swap(&mut self.f_start, &mut self.f0);
-                    self.f_start_valid = true;
-                    self.f0_valid = false;
-                    x.copy_from_slice(&self.tmp);
-                    return Ok(StepInfo { h, rejected });
-                }
-                Ok(Attempt::Err(err)) => {
-                    rejected += 1;
-                    let fac = (SAFETY * err.powf(-1.0 / self.tab.q)).clamp(FAC_MIN, 1.0);
-                    self.h = h * fac;
-                }
-                Ok(Attempt::LinFail) => {
-                    rejected += 1;
-                    if !refreshed {
+        let info = StepControl::step(
+            self,
+            |r| &mut r.ctl,
+            h_max,
+            |r, h| {
+                Ok(match r.attempt(rhs, x, h)? {
+                    Attempt::Err(err) => Trial::Error(err),
+                    Attempt::LinFail if !refreshed => {
                         rhs.refresh();
                         refreshed = true;
-                    } else {
-                        self.h = h * 0.5;
+                        Trial::Again
+                    }
+                    Attempt::LinFail => {
                         refreshed = false;
+                        Trial::Shrink(0.5)
                     }
-                }
-                Err(e) if e.is_recoverable() => {
-                    rejected += 1;
-                    self.h = h * 0.25;
-                    if self.h < self.h_min {
-                        return Err(SimError::StepUnderflow { h: self.h, h_min: self.h_min, last: e.to_string() });
-                    }
-                }
-                Err(e) => return Err(e),
-            }
-        }
+                })
+            },
+            |r| {
+                std::mem::swap(&mut r.f_start, &mut r.f0);
+                r.f_start_valid = true;
+                r.f0_valid = false;
+            },
+        )?;
+        x.copy_from_slice(&self.tmp);
+        Ok(info)
+    }
+}
+
+impl<R: LinearlyImplicit + ?Sized> Stepper<R> for Rosenbrock {
+    fn step(&mut self, rhs: &mut R, x: &mut [Vec3], h_max: f64) -> Result<StepInfo, SimError> {
+        Rosenbrock::step(self, rhs, x, h_max)
+    }
+    fn h(&self) -> f64 {
+        self.ctl.h
+    }
+    fn controller(&self) -> (f64, f64) {
+        (self.ctl.h, self.ctl.err_prev)
+    }
+    fn set_controller(&mut self, h: f64, err_prev: f64) {
+        self.ctl.h = h;
+        self.ctl.err_prev = err_prev;
+    }
+    fn invalidate(&mut self) {
+        Rosenbrock::invalidate(self);
+    }
+    fn end_derivatives(&self) -> (Option<&[Vec3]>, Option<&[Vec3]>) {
+        (self.start_derivative(), None)
+    }
+}
+
+/// The sheet's implicit stepper: [`Rosenbrock`] on the sheet's [`System`] with its implicit part
+/// [`SheetImplicit`] (bound for each step), as a [`Stepper`] of the [`System`].
+pub struct SheetImex {
+    pub ros: Rosenbrock,
+    pub lin: SheetImplicit,
+}
+
+impl Stepper<System> for SheetImex {
+    fn step(&mut self, sys: &mut System, x: &mut [Vec3], h_max: f64) -> Result<StepInfo, SimError> {
+        self.ros.step(&mut self.lin.bind(sys), x, h_max)
+    }
+    fn h(&self) -> f64 {
+        self.ros.ctl.h
+    }
+    fn controller(&self) -> (f64, f64) {
+        (self.ros.ctl.h, self.ros.ctl.err_prev)
+    }
+    fn set_controller(&mut self, h: f64, err_prev: f64) {
+        self.ros.ctl.h = h;
+        self.ros.ctl.err_prev = err_prev;
+    }
+    fn invalidate(&mut self) {
+        self.ros.invalidate();
+    }
+    fn end_derivatives(&self) -> (Option<&[Vec3]>, Option<&[Vec3]>) {
+        (self.ros.start_derivative(), None)
+    }
+    fn implicit_work(&self) -> Option<ImplicitWork> {
+        let (ros, lin) = (&self.ros, &self.lin);
+        Some(ImplicitWork {
+            attempts: ros.stats.attempts,
+            rhs_evals: ros.stats.f_evals,
+            linear_solves: ros.stats.solves,
+            gmres_iterations: ros.stats.lin_iters,
+            linear_failures: ros.stats.lin_failures,
+            factorizations: lin.stats.factorizations,
+        })
+    }
+    fn reuse_state(&self) -> Option<LinReuse> {
+        self.lin.reuse_state()
+    }
+    fn restore_reuse(&mut self, st: LinReuse) {
+        self.lin.restore(st);
     }
 }
 
@@ -419,11 +460,11 @@ pub struct SheetLinStats {
 pub struct SheetImplicit {
     /// The self-mobility used by the preconditioner.
     pub m0: f64,
-    /// The preconditioner's coarse-mesh correction ([`crate::solve::coarse`]), if any. `lamina
+    /// The preconditioner's coarse-mesh correction ([`crate::solve::precond::coarse`]), if any. `lamina
     /// run` attaches none: with `a = 1/(gamma h)` the shift dominates the smooth modes the coarse
     /// level corrects, and it measured worse (tilted 20-ring disc, imex to t = 12: 550 GMRES
     /// iterations with a 10-ring coarse mesh against 482 without).
-    pub coarse: Option<std::sync::Arc<crate::solve::coarse::CoarseSpace>>,
+    pub coarse: Option<std::sync::Arc<crate::solve::precond::coarse::CoarseSpace>>,
     pc: Option<SparseLuPrecond>,
     /// The state and shift the preconditioner was factorized with.
     x_f: Vec<Vec3>,
@@ -515,27 +556,31 @@ impl Rhs for SheetStep<'_> {
     }
 }
 
+/// `W = a I - L - M(x) K(x) / Ca` at the step's start (module docs), applied through `&self`.
 struct WOp<'a> {
-    sys: &'a mut System,
+    sys: RefCell<&'a mut System>,
     x: &'a [Vec3],
     a: f64,
-    kw: &'a mut Vec<Vec3>,
-    mw: &'a mut Vec<Vec3>,
-    wv: &'a mut Vec<Vec3>,
-    apps: u64,
+    /// `K w`, `M K w`, `w` (scratch).
+    scratch: RefCell<(&'a mut Vec<Vec3>, &'a mut Vec<Vec3>, &'a mut Vec<Vec3>)>,
+    apps: Cell<u64>,
 }
 
 impl LinOp for WOp<'_> {
+    type Error = SimError;
     fn dim(&self) -> usize {
         3 * self.x.len()
     }
-    fn apply(&mut self, w: &[f64], y: &mut [f64]) -> Result<(), SimError> {
-        self.wv.as_flattened_mut().copy_from_slice(w);
-        self.sys.force_jvp(self.x, self.wv, self.kw);
-        self.sys.mobility.apply(self.x, self.kw, self.mw)?;
-        self.apps += 1;
-        let l = self.sys.flow.gradient();
-        for (p, (wi, mi)) in self.wv.iter().zip(self.mw.iter()).enumerate() {
+    fn apply(&self, w: &[f64], y: &mut [f64]) -> Result<(), SimError> {
+        let mut sys = self.sys.borrow_mut();
+        let mut scratch = self.scratch.borrow_mut();
+        let (kw, mw, wv) = &mut *scratch;
+        wv.as_flattened_mut().copy_from_slice(w);
+        sys.force_jvp(self.x, wv, kw);
+        sys.mobility.apply(self.x, kw, mw)?;
+        self.apps.set(self.apps.get() + 1);
+        let l = sys.flow.gradient();
+        for (p, (wi, mi)) in wv.iter().zip(mw.iter()).enumerate() {
             for q in 0..3 {
                 let lw = l[q][0] * wi[0] + l[q][1] * wi[1] + l[q][2] * wi[2];
                 let v = self.a * wi[q] - lw - mi[q];
@@ -555,8 +600,7 @@ impl LinearlyImplicit for SheetStep<'_> {
         if let Some(st) = l.pending.take() {
             if st.x.len() == x.len() {
                 let pc = SparseLuPrecond::new(self.sys, &st.x, l.m0, st.a)
-                    .map(|pc| pc.with_coarse(l.coarse.as_ref(), self.sys, &st.x, st.a, false))
-                    .map_err(|e| SimError::Linear(e.to_string()))?;
+                    .map(|pc| pc.with_coarse(l.coarse.as_ref(), self.sys, &st.x, st.a, false))?;
                 l.pc = Some(pc);
                 l.x_f = st.x;
                 l.a_f = st.a;
@@ -580,8 +624,7 @@ impl LinearlyImplicit for SheetStep<'_> {
                 Some(mut pc) => pc.refactor(self.sys, x, l.m0, a).map(|_| pc),
                 None => SparseLuPrecond::new(self.sys, x, l.m0, a)
                     .map(|pc| pc.with_coarse(l.coarse.as_ref(), self.sys, x, a, false)),
-            }
-            .map_err(|e| SimError::Linear(e.to_string()))?;
+            }?;
             l.pc = Some(pc);
             l.x_f.clear();
             l.x_f.extend_from_slice(x);
@@ -598,10 +641,16 @@ impl LinearlyImplicit for SheetStep<'_> {
         let Some(pc) = l.pc.as_mut() else {
             return Err(SimError::Linear("solve before prepare".into()));
         };
-        let mut op = WOp { sys: self.sys, x: &l.x_lin, a: l.a, kw: &mut l.kw, mw: &mut l.mw, wv: &mut l.wv, apps: 0 };
+        let op = WOp {
+            sys: RefCell::new(&mut *self.sys),
+            x: &l.x_lin,
+            a: l.a,
+            scratch: RefCell::new((&mut l.kw, &mut l.mw, &mut l.wv)),
+            apps: Cell::new(0),
+        };
         let opts = GmresOpts { restart: 40, max_iter: 80, rtol: 0.0, atol: tol };
-        let st = gmres_linear(&mut op, pc as &mut dyn Precond, r.as_flattened(), u.as_flattened_mut(), &opts)?;
-        l.stats.mobility_apps += op.apps;
+        let st = gmres_linear(&op, pc as &mut dyn Precond, r.as_flattened(), u.as_flattened_mut(), &opts)?;
+        l.stats.mobility_apps += op.apps.get();
         if l.iters_fresh.is_none() {
             l.iters_fresh = Some(st.iters);
         }

@@ -88,8 +88,7 @@
 //! * interrupted ([`RunOptions::interrupt`] set): after the current step, a checkpoint and a
 //!   manifest with `status: "interrupted"`; resumable.
 
-use crate::integrate::explicit::{Erk, Rk4, BS32, DP54};
-use crate::integrate::rosenbrock::{Rosenbrock, SheetImplicit, ROS34PW2};
+use crate::integrate::explicit::{BS32, DP54};
 pub use crate::io::folder::Outcome;
 use crate::io::folder::{
     io_err, mesh_hash, prepare_folder, read_checkpoint, read_observables, validate_checkpoint, write_atomic,
@@ -121,6 +120,9 @@ pub enum RunError {
     Mobility(#[from] crate::model::mobility::MobilityError),
     #[error("setting up the sheet: {0}")]
     Setup(#[from] SimError),
+    /// The flow has no steady states of the kind `steady` and `continue` look for.
+    #[error(transparent)]
+    Phase(#[from] crate::solve::newton::PhaseError),
     /// The run folder's files (manifest, checkpoint, observables, frames).
     #[error(transparent)]
     Folder(#[from] FolderError),
@@ -283,7 +285,7 @@ pub fn initial_state(scene: &Scene, mesh: &Mesh, l_min: f64) -> Result<(Vec<Vec3
 /// `init.from` a run on another mesh: where that run's `scene.toml` rebuilds a flat rest mesh
 /// of the same shape (the same `sheet.shape`, another `sheet.resolution`, or a mesh file of the same
 /// outline) whose checkpoint it matches, its final state carried to `mesh` by linear
-/// interpolation in the rest plane ([`crate::solve::coarse::transfer_state`]). `Ok(None)` when the
+/// interpolation in the rest plane ([`crate::model::transfer::transfer_state`]). `Ok(None)` when the
 /// run's mesh cannot be rebuilt or does not match its checkpoint (the caller reports the mismatch);
 /// an error when the meshes are not flat, not coplanar, or of another outline (a node of `mesh`
 /// far outside the other rest mesh).
@@ -320,12 +322,10 @@ fn transfer_from_run(
         return Err(other_outline(format!("sheet.shape \"{}\" against \"{}\"", other.sheet.shape, scene.sheet.shape)));
     }
     // the reverse direction: this mesh's outline must cover the other's too
-    if let Err(e) = crate::solve::coarse::transfer_state(mesh, &mesh.nodes, &from) {
-        let e = e.to_string();
-        let e = e.trim_start_matches("coarse correction: ");
+    if let Err(e) = crate::model::transfer::transfer_state(mesh, &mesh.nodes, &from) {
         return Err(other_outline(format!("its rest mesh reaches outside this scene's: {e}")));
     }
-    crate::solve::coarse::transfer_state(&from, ck.final_state(), mesh)
+    crate::model::transfer::transfer_state(&from, ck.final_state(), mesh)
         .map(Some)
         .map_err(|e| {
             RunError::Init(format!(
@@ -334,7 +334,7 @@ fn transfer_from_run(
                 dir.display(),
                 from.nodes.len(),
                 mesh.nodes.len(),
-                e.to_string().trim_start_matches("coarse correction: ")
+                e
             ))
         })
 }
@@ -713,15 +713,14 @@ pub fn run_scene_with(
     }
     let h_init = scene.time.h_init.unwrap_or(dt);
     let mut stepper = match scene.time.method {
-        Method::Rk4 => Stepper::Rk4 { rk: Rk4::new(n), dt },
+        Method::Rk4 => Stepper::rk4(n, dt),
         Method::Imex => {
-            let ros = Rosenbrock::new(&ROS34PW2, n, h_init, scene.time.rtol, scene.time.atol);
             let m0 = crate::solve::precond::self_mobility(&scene.kernel(), l_min);
-            Stepper::Imex { ros: Box::new(ros), lin: Box::new(SheetImplicit::new(n, m0)) }
+            Stepper::imex(n, h_init, scene.time.rtol, scene.time.atol, m0)
         }
         m => {
             let tab = if m == Method::Bs32 { &BS32 } else { &DP54 };
-            Stepper::Erk(Erk::new(tab, n, h_init, scene.time.rtol, scene.time.atol))
+            Stepper::embedded(tab, n, h_init, scene.time.rtol, scene.time.atol)
         }
     };
     if let Some(ck) = &resume_ck {
