@@ -472,7 +472,9 @@ impl<K: Kernel> Engine<K> {
         Ok(stats)
     }
 
-    /// The passes for one force vector on the set-up tree (`xs`: shifted sources).
+    /// The passes for one force vector on the set-up tree (`xs`: shifted sources): the upward
+    /// pass ([`Engine::upward_level`], deepest level first), the downward pass
+    /// ([`Engine::downward_level`], coarsest first) and the leaf pass ([`Engine::leaf_pass`]).
     fn passes(
         &mut self,
         orig_sources: &[Vec3],
@@ -488,75 +490,15 @@ impl<K: Kernel> Engine<K> {
         // sorted sources (SoA)
         self.src.set_permuted(sources, forces, &tree.src_perm);
         let t0 = Instant::now();
-        let n = self.unit.len();
         let nl = tree.depth();
-        let far = &self.far;
-        let unit = &self.unit;
-        let srcv = self.src.view();
+        let (boxes, n_sources) = (tree.nodes.len(), sources.len());
         self.up.has.iter_mut().for_each(|h| *h = false);
         self.dn.has.iter_mut().for_each(|h| *h = false);
 
-        // ---- upward pass: P2M at leaves, M2M at internal boxes, deepest level first (levels >= 2):
-        // check potentials box by box (kernel evaluations), then one blocked check-to-equivalent
-        // product for the whole level
+        // ---- upward pass: P2M at leaves, M2M at internal boxes, deepest level first (levels >= 2)
         let t1 = Instant::now();
-        let plan = &self.plan;
-        let hsz = plan.spec_len();
         for l in (2..nl).rev() {
-            let (ops, scale) = self.c2e[l].as_ref().map(|(o, s)| (o, *s)).expect("operators for levels >= 2");
-            let up = &self.up;
-            let range = tree.level_range(l);
-            let bs: Vec<usize> = range.clone().filter(|&b| tree.nodes[b].nsrc() > 0).collect();
-            let mut eq = vec![0.0; bs.len() * 3 * n];
-            // check potentials: P2M at leaves (sources on the check surface); M2M at internal
-            // boxes, their children's equivalent densities on the check surface (through the
-            // stored kernel matrix, or by kernel evaluation, children in octant order); then one
-            // blocked check-to-equivalent product for the level
-            let trans = self.trans.as_deref();
-            if !bs.is_empty() {
-                let mut chk = vec![[0.0; 3]; bs.len() * n];
-                chk.par_chunks_mut(n).zip(&bs).for_each_init(Vec::new, |pts, (chk, &b)| {
-                    let node = &tree.nodes[b];
-                    box_surface(unit, &node.center, R_OUTER, node.half, pts);
-                    if node.leaf {
-                        far.accumulate(pts, srcv.slice(node.src.clone()), chk);
-                    } else if trans.is_none() {
-                        for &c in node.children.iter().filter(|&&c| c != u32::MAX && up.has[c as usize]) {
-                            far.accumulate(pts, up.slice(c as usize, n), chk);
-                        }
-                    }
-                });
-                if let (Some(tr), Scaling::Homogeneous { degree }) = (trans, far.scaling()) {
-                    let cols: Vec<(usize, usize, usize)> = (0..bs.len())
-                        .filter(|&i| !tree.nodes[bs[i]].leaf)
-                        .flat_map(|i| {
-                            let node = &tree.nodes[bs[i]];
-                            (0..8).filter_map(move |o| {
-                                let c = node.children[o];
-                                (c != u32::MAX && up.has[c as usize]).then_some((i, o, c as usize))
-                            })
-                        })
-                        .collect();
-                    let hp = tree.nodes[tree.level_start[l]].half;
-                    translate_add(tr, &tr.m2m0, &cols, &up.dens, hp.powi(degree), chk.as_flattened_mut());
-                }
-                ops.up.apply_batch(chk.as_flattened(), scale, &mut eq);
-            }
-            // half spectra of the new densities, for the FFT M2L, written in place
-            let mut pos = vec![u32::MAX; range.len()];
-            for (i, &b) in bs.iter().enumerate() {
-                pos[b - range.start] = i as u32;
-            }
-            self.upf[range.start * hsz..range.end * hsz].par_chunks_mut(hsz).zip(&pos).for_each_init(
-                || (Vec::new(), Vec::new()),
-                |(work, line), (sp, &i)| {
-                    if i != u32::MAX {
-                        let i = i as usize;
-                        plan.forward_density(&eq[i * 3 * n..(i + 1) * 3 * n], sp, work, line);
-                    }
-                },
-            );
-            self.up.store(&bs, &eq, n);
+            self.upward_level(l);
         }
         let t_up = t1.elapsed().as_secs_f64();
 
@@ -565,228 +507,267 @@ impl<K: Kernel> Engine<K> {
         let t2 = Instant::now();
         let mut m2l = 0usize;
         for l in 2..nl {
-            let (ops, scale) = self.c2e[l].as_ref().map(|(o, s)| (o, *s)).expect("operators for levels >= 2");
-            let (up, dn) = (&self.up, &self.dn);
-            let upf = &self.upf;
-            let hw = tree.nodes[tree.level_start[l]].half;
-            let (table, tscale) = match far.scaling() {
-                Scaling::Homogeneous { degree } => (&self.tables[&0], hw.powi(degree)),
-                Scaling::LengthScale { .. } => (&self.tables[&hw.to_bits()], 1.0),
-            };
-            let bs: Vec<usize> = tree.level_range(l).filter(|&b| tree.nodes[b].ntgt() > 0).collect();
-            let mut chk = vec![[0.0; 3]; bs.len() * n];
-            let mut any = vec![false; bs.len()];
-            // P2L (X list) by kernel evaluation; without stored translations also L2L: the
-            // parent's downward equivalent density on the check surface
-            let trans = self.trans.as_deref();
-            chk.par_chunks_mut(n).zip(any.par_iter_mut()).zip(&bs).for_each_init(Vec::new, |pts, ((chk, any), &b)| {
-                let node = &tree.nodes[b];
-                box_surface(unit, &node.center, R_INNER, node.half, pts);
-                for &a in &tree.lists.x[b] {
-                    let an = &tree.nodes[a as usize];
-                    if an.nsrc() > 0 {
-                        far.accumulate(pts, srcv.slice(an.src.clone()), chk);
-                        *any = true;
-                    }
-                }
-                let pa = node.parent as usize;
-                if trans.is_none() && dn.has[pa] {
-                    far.accumulate(pts, dn.slice(pa, n), chk);
-                    *any = true;
-                }
-            });
-            // M2L (V list) by FFT, targets in groups of M2L_GROUP (Morton order, so a group's
-            // sources overlap) and frequencies in runs of M2L_FREQ: a run's kernel tables and
-            // source spectra are reused from cache across the group
-            let pairs_of = |b: usize| -> Vec<(usize, usize)> {
-                let node = &tree.nodes[b];
-                tree.lists.v[b]
-                    .iter()
-                    .map(|&v| v as usize)
-                    .filter(|&v| up.has[v])
-                    .map(|v| {
-                        let vn = &tree.nodes[v];
-                        let t = [0, 1, 2].map(|d| node.anchor[d] as i32 - vn.anchor[d] as i32);
-                        (tv_index(t), v)
-                    })
-                    .collect()
-            };
-            let (nruns, rl, tl) = (plan.nruns, 6 * FREQ, 12 * FREQ);
-            for (g, gbs) in bs.chunks(M2L_GROUP).enumerate() {
-                let pairs: Vec<Vec<(usize, usize)>> = gbs.iter().map(|&b| pairs_of(b)).collect();
-                if pairs.iter().all(|p| p.is_empty()) {
-                    continue;
-                }
-                let kts: Vec<Vec<(&[f64], usize)>> = pairs
-                    .iter()
-                    .map(|pl| {
-                        pl.iter()
-                            .map(|&(ti, v)| {
-                                let kt = table[ti].as_ref().expect("M2L table built for every V-list transfer vector");
-                                (kt.as_slice(), v)
-                            })
-                            .collect()
-                    })
-                    .collect();
-                let gn = gbs.len();
-                // acc[run][box][6 FREQ]
-                let mut acc = vec![0.0; nruns * gn * rl];
-                acc.par_chunks_mut(gn * rl).enumerate().for_each(|(r, ar)| {
-                    for (i, pl) in kts.iter().enumerate() {
-                        let a = &mut ar[i * rl..(i + 1) * rl];
-                        for &(kt, v) in pl {
-                            hadamard_run(&kt[r * tl..(r + 1) * tl], &upf[v * hsz + r * rl..v * hsz + (r + 1) * rl], a);
-                        }
-                    }
-                });
-                let off = g * M2L_GROUP * n;
-                chk[off..off + gn * n]
-                    .par_chunks_mut(n)
-                    .zip(any[g * M2L_GROUP..g * M2L_GROUP + gn].par_iter_mut())
-                    .enumerate()
-                    .for_each_init(
-                        || (Vec::new(), Vec::new(), Vec::new()),
-                        |(spec, work, line): &mut (Vec<f64>, _, _), (i, (chk, any))| {
-                            if pairs[i].is_empty() {
-                                return;
-                            }
-                            *any = true;
-                            spec.resize(hsz, 0.0);
-                            for r in 0..nruns {
-                                spec[r * rl..(r + 1) * rl]
-                                    .copy_from_slice(&acc[(r * gn + i) * rl..(r * gn + i + 1) * rl]);
-                            }
-                            plan.inverse_add(spec, tscale, chk, work, line);
-                        },
-                    );
-            }
-            // L2L through the stored kernel matrix: the parent's downward equivalent density on
-            // the check surface, all boxes of the level as one blocked product
-            let octant = |b: usize| -> usize {
-                let a = tree.nodes[b].anchor;
-                (((a[0] & 1) << 2) | ((a[1] & 1) << 1) | (a[2] & 1)) as usize
-            };
-            if let (Some(tr), Scaling::Homogeneous { degree }) = (trans, far.scaling()) {
-                let cols: Vec<(usize, usize, usize)> = (0..bs.len())
-                    .filter_map(|i| {
-                        let pa = tree.nodes[bs[i]].parent as usize;
-                        dn.has[pa].then_some((i, octant(bs[i]), pa))
-                    })
-                    .collect();
-                cols.iter().for_each(|&(i, _, _)| any[i] = true);
-                translate_add(tr, &tr.l2l0, &cols, &dn.dens, (2.0 * hw).powi(degree), chk.as_flattened_mut());
-            }
-            // check-to-equivalent for the boxes with far-field check potentials
-            let mut eq = vec![0.0; bs.len() * 3 * n];
-            let fv: Vec<usize> = (0..bs.len()).filter(|&i| any[i]).collect();
-            if !fv.is_empty() {
-                let x: Vec<f64> =
-                    fv.iter().flat_map(|&i| chk[i * n..(i + 1) * n].as_flattened().iter().copied()).collect();
-                let mut y = vec![0.0; x.len()];
-                ops.down.apply_batch(&x, scale, &mut y);
-                for (j, &i) in fv.iter().enumerate() {
-                    eq[i * 3 * n..(i + 1) * 3 * n].copy_from_slice(&y[j * 3 * n..(j + 1) * 3 * n]);
-                }
-            }
-            drop(chk);
-            m2l += tree.level_range(l).map(|b| tree.lists.v[b].len()).sum::<usize>();
-            let (bs, eq): (Vec<usize>, Vec<f64>) = if any.iter().all(|&a| a) {
-                (bs, eq)
-            } else {
-                let keep: Vec<usize> = (0..bs.len()).filter(|&i| any[i]).collect();
-                (
-                    keep.iter().map(|&i| bs[i]).collect(),
-                    keep.iter().flat_map(|&i| eq[i * 3 * n..(i + 1) * 3 * n].to_vec()).collect(),
-                )
-            };
-            self.dn.store(&bs, &eq, n);
+            m2l += self.downward_level(l);
         }
         let t_down = t2.elapsed().as_secs_f64();
 
         // ---- leaves: L2P + M2P (W) + P2P (U)
         let t3 = Instant::now();
-        let kernel = &self.kernel;
-        let (up, dn) = (&self.up, &self.dn);
-        let tgt = &self.tgt;
-        let tgt_orig = &self.tgt_orig;
-        let src_orig = self.src_orig.view();
+        let (leaves, p2p_pairs) = self.leaf_pass(out);
+        let t_leaf = t3.elapsed().as_secs_f64();
+        // a safety net: far-field operators of absurd box sizes must fail loudly, not silently
+        if let Some(index) = out.iter().position(|v| !v.iter().all(|x| x.is_finite())) {
+            return Err(FmmError::NonFinite { what: "result", index });
+        }
+        Ok(Stats {
+            n_sources,
+            levels: nl,
+            boxes,
+            leaves,
+            m2l_pairs: m2l,
+            p2p_pairs,
+            t_up,
+            t_down,
+            t_leaf,
+            t_total: t0.elapsed().as_secs_f64(),
+            ..Default::default()
+        })
+    }
+
+    /// The upward pass at level `l`: check potentials box by box (P2M at leaves, sources on the
+    /// check surface; M2M at internal boxes, their children's equivalent densities on the check
+    /// surface, through the stored kernel matrix or by kernel evaluation, children in octant
+    /// order), then one blocked check-to-equivalent product for the level, the new densities'
+    /// half spectra for the FFT M2L, and the densities stored.
+    fn upward_level(&mut self, l: usize) {
+        let tree = self.tree.as_ref().unwrap();
+        let n = self.unit.len();
+        let (far, unit) = (&self.far, &self.unit);
+        let srcv = self.src.view();
+        let plan = &self.plan;
+        let hsz = plan.spec_len();
+        let (ops, scale) = self.c2e[l].as_ref().map(|(o, s)| (o, *s)).expect("operators for levels >= 2");
+        let up = &self.up;
+        let range = tree.level_range(l);
+        let bs: Vec<usize> = range.clone().filter(|&b| tree.nodes[b].nsrc() > 0).collect();
+        let mut eq = vec![0.0; bs.len() * 3 * n];
+        let trans = self.trans.as_deref();
+        if !bs.is_empty() {
+            let mut chk = vec![[0.0; 3]; bs.len() * n];
+            chk.par_chunks_mut(n).zip(&bs).for_each_init(Vec::new, |pts, (chk, &b)| {
+                let node = &tree.nodes[b];
+                box_surface(unit, &node.center, R_OUTER, node.half, pts);
+                if node.leaf {
+                    far.accumulate(pts, srcv.slice(node.src.clone()), chk);
+                } else if trans.is_none() {
+                    for &c in node.children.iter().filter(|&&c| c != u32::MAX && up.has[c as usize]) {
+                        far.accumulate(pts, up.slice(c as usize, n), chk);
+                    }
+                }
+            });
+            if let (Some(tr), Scaling::Homogeneous { degree }) = (trans, far.scaling()) {
+                let cols: Vec<(usize, usize, usize)> = (0..bs.len())
+                    .filter(|&i| !tree.nodes[bs[i]].leaf)
+                    .flat_map(|i| {
+                        let node = &tree.nodes[bs[i]];
+                        (0..8).filter_map(move |o| {
+                            let c = node.children[o];
+                            (c != u32::MAX && up.has[c as usize]).then_some((i, o, c as usize))
+                        })
+                    })
+                    .collect();
+                let hp = tree.nodes[tree.level_start[l]].half;
+                translate_add(tr, &tr.m2m0, &cols, &up.dens, hp.powi(degree), chk.as_flattened_mut());
+            }
+            ops.up.apply_batch(chk.as_flattened(), scale, &mut eq);
+        }
+        // half spectra of the new densities, for the FFT M2L, written in place
+        let mut pos = vec![u32::MAX; range.len()];
+        for (i, &b) in bs.iter().enumerate() {
+            pos[b - range.start] = i as u32;
+        }
+        self.upf[range.start * hsz..range.end * hsz].par_chunks_mut(hsz).zip(&pos).for_each_init(
+            || (Vec::new(), Vec::new()),
+            |(work, line), (sp, &i)| {
+                if i != u32::MAX {
+                    let i = i as usize;
+                    plan.forward_density(&eq[i * 3 * n..(i + 1) * 3 * n], sp, work, line);
+                }
+            },
+        );
+        self.up.store(&bs, &eq, n);
+    }
+
+    /// The downward pass at level `l`: P2L (X list) by kernel evaluation, M2L (V list) by FFT
+    /// ([`Engine::m2l_level`]) and L2L from the parent (stored kernel matrix, or by kernel
+    /// evaluation) into the downward check potentials, then one blocked check-to-equivalent
+    /// product for the boxes that have one, whose densities are stored. Returns the level's
+    /// V-list pair count.
+    fn downward_level(&mut self, l: usize) -> usize {
+        let tree = self.tree.as_ref().unwrap();
+        let n = self.unit.len();
+        let (far, unit) = (&self.far, &self.unit);
+        let srcv = self.src.view();
+        let (ops, scale) = self.c2e[l].as_ref().map(|(o, s)| (o, *s)).expect("operators for levels >= 2");
+        let dn = &self.dn;
+        let hw = tree.nodes[tree.level_start[l]].half;
+        let bs: Vec<usize> = tree.level_range(l).filter(|&b| tree.nodes[b].ntgt() > 0).collect();
+        let mut chk = vec![[0.0; 3]; bs.len() * n];
+        let mut any = vec![false; bs.len()];
+        // P2L (X list) by kernel evaluation; without stored translations also L2L: the
+        // parent's downward equivalent density on the check surface
+        let trans = self.trans.as_deref();
+        chk.par_chunks_mut(n).zip(any.par_iter_mut()).zip(&bs).for_each_init(Vec::new, |pts, ((chk, any), &b)| {
+            let node = &tree.nodes[b];
+            box_surface(unit, &node.center, R_INNER, node.half, pts);
+            for &a in &tree.lists.x[b] {
+                let an = &tree.nodes[a as usize];
+                if an.nsrc() > 0 {
+                    far.accumulate(pts, srcv.slice(an.src.clone()), chk);
+                    *any = true;
+                }
+            }
+            let pa = node.parent as usize;
+            if trans.is_none() && dn.has[pa] {
+                far.accumulate(pts, dn.slice(pa, n), chk);
+                *any = true;
+            }
+        });
+        self.m2l_level(l, &bs, &mut chk, &mut any);
+        // L2L through the stored kernel matrix: the parent's downward equivalent density on
+        // the check surface, all boxes of the level as one blocked product
+        let octant = |b: usize| -> usize {
+            let a = tree.nodes[b].anchor;
+            (((a[0] & 1) << 2) | ((a[1] & 1) << 1) | (a[2] & 1)) as usize
+        };
+        if let (Some(tr), Scaling::Homogeneous { degree }) = (trans, far.scaling()) {
+            let cols: Vec<(usize, usize, usize)> = (0..bs.len())
+                .filter_map(|i| {
+                    let pa = tree.nodes[bs[i]].parent as usize;
+                    dn.has[pa].then_some((i, octant(bs[i]), pa))
+                })
+                .collect();
+            cols.iter().for_each(|&(i, _, _)| any[i] = true);
+            translate_add(tr, &tr.l2l0, &cols, &dn.dens, (2.0 * hw).powi(degree), chk.as_flattened_mut());
+        }
+        // check-to-equivalent for the boxes with far-field check potentials
+        let mut eq = vec![0.0; bs.len() * 3 * n];
+        let fv: Vec<usize> = (0..bs.len()).filter(|&i| any[i]).collect();
+        if !fv.is_empty() {
+            let x: Vec<f64> = fv.iter().flat_map(|&i| chk[i * n..(i + 1) * n].as_flattened().iter().copied()).collect();
+            let mut y = vec![0.0; x.len()];
+            ops.down.apply_batch(&x, scale, &mut y);
+            for (j, &i) in fv.iter().enumerate() {
+                eq[i * 3 * n..(i + 1) * 3 * n].copy_from_slice(&y[j * 3 * n..(j + 1) * 3 * n]);
+            }
+        }
+        drop(chk);
+        let m2l = tree.level_range(l).map(|b| tree.lists.v[b].len()).sum::<usize>();
+        let (bs, eq): (Vec<usize>, Vec<f64>) = if any.iter().all(|&a| a) {
+            (bs, eq)
+        } else {
+            let keep: Vec<usize> = (0..bs.len()).filter(|&i| any[i]).collect();
+            (
+                keep.iter().map(|&i| bs[i]).collect(),
+                keep.iter().flat_map(|&i| eq[i * 3 * n..(i + 1) * 3 * n].to_vec()).collect(),
+            )
+        };
+        self.dn.store(&bs, &eq, n);
+        m2l
+    }
+
+    /// M2L (V list) at level `l` by FFT into the check potentials `chk` of the boxes `bs` (`n`
+    /// points each), marking in `any` the boxes that received one: targets in groups of
+    /// [`M2L_GROUP`] (Morton order, so a group's sources overlap) and frequencies in runs of
+    /// `FREQ`, so a run's kernel tables and source spectra are reused from cache across the group.
+    fn m2l_level(&self, l: usize, bs: &[usize], chk: &mut [Vec3], any: &mut [bool]) {
+        let tree = self.tree.as_ref().unwrap();
+        let n = self.unit.len();
+        let (up, upf, plan) = (&self.up, &self.upf, &self.plan);
+        let hsz = plan.spec_len();
+        let hw = tree.nodes[tree.level_start[l]].half;
+        let (table, tscale) = match self.far.scaling() {
+            Scaling::Homogeneous { degree } => (&self.tables[&0], hw.powi(degree)),
+            Scaling::LengthScale { .. } => (&self.tables[&hw.to_bits()], 1.0),
+        };
+        let pairs_of = |b: usize| -> Vec<(usize, usize)> {
+            let node = &tree.nodes[b];
+            tree.lists.v[b]
+                .iter()
+                .map(|&v| v as usize)
+                .filter(|&v| up.has[v])
+                .map(|v| {
+                    let vn = &tree.nodes[v];
+                    let t = [0, 1, 2].map(|d| node.anchor[d] as i32 - vn.anchor[d] as i32);
+                    (tv_index(t), v)
+                })
+                .collect()
+        };
+        let (nruns, rl, tl) = (plan.nruns, 6 * FREQ, 12 * FREQ);
+        for (g, gbs) in bs.chunks(M2L_GROUP).enumerate() {
+            let pairs: Vec<Vec<(usize, usize)>> = gbs.iter().map(|&b| pairs_of(b)).collect();
+            if pairs.iter().all(|p| p.is_empty()) {
+                continue;
+            }
+            let kts: Vec<Vec<(&[f64], usize)>> = pairs
+                .iter()
+                .map(|pl| {
+                    pl.iter()
+                        .map(|&(ti, v)| {
+                            let kt = table[ti].as_ref().expect("M2L table built for every V-list transfer vector");
+                            (kt.as_slice(), v)
+                        })
+                        .collect()
+                })
+                .collect();
+            let gn = gbs.len();
+            // acc[run][box][6 FREQ]
+            let mut acc = vec![0.0; nruns * gn * rl];
+            acc.par_chunks_mut(gn * rl).enumerate().for_each(|(r, ar)| {
+                for (i, pl) in kts.iter().enumerate() {
+                    let a = &mut ar[i * rl..(i + 1) * rl];
+                    for &(kt, v) in pl {
+                        hadamard_run(&kt[r * tl..(r + 1) * tl], &upf[v * hsz + r * rl..v * hsz + (r + 1) * rl], a);
+                    }
+                }
+            });
+            let off = g * M2L_GROUP * n;
+            chk[off..off + gn * n]
+                .par_chunks_mut(n)
+                .zip(any[g * M2L_GROUP..g * M2L_GROUP + gn].par_iter_mut())
+                .enumerate()
+                .for_each_init(
+                    || (Vec::new(), Vec::new(), Vec::new()),
+                    |(spec, work, line): &mut (Vec<f64>, _, _), (i, (chk, any))| {
+                        if pairs[i].is_empty() {
+                            return;
+                        }
+                        *any = true;
+                        spec.resize(hsz, 0.0);
+                        for r in 0..nruns {
+                            spec[r * rl..(r + 1) * rl].copy_from_slice(&acc[(r * gn + i) * rl..(r * gn + i + 1) * rl]);
+                        }
+                        plan.inverse_add(spec, tscale, chk, work, line);
+                    },
+                );
+        }
+    }
+
+    /// The leaf pass: L2P and M2P (W list) by kernel evaluation, P2P (U list) with the full
+    /// kernel ([`Engine::leaf_out`] per leaf, in parallel), written into `out` in the caller's
+    /// order. Returns the leaf count and the P2P pair count.
+    ///
+    /// Sources = targets: each P2P pair of leaves (A, B) is evaluated once for both
+    /// (`Kernel::accumulate_mutual`, by the lower-numbered leaf), a leaf with itself by
+    /// `self_two_way`; B's share is kept and added after all leaves, in leaf order, so no two
+    /// threads write one output and the sums' order is fixed. Separate targets (or two-way
+    /// off): one-way sums per leaf.
+    fn leaf_pass(&self, out: &mut [Vec3]) -> (usize, usize) {
+        let tree = self.tree.as_ref().unwrap();
         let leaves: Vec<usize> =
             (0..tree.nodes.len()).filter(|&b| tree.nodes[b].leaf && tree.nodes[b].ntgt() > 0).collect();
-        // Sources = targets: each P2P pair of leaves (A, B) is evaluated once for both
-        // (`Kernel::accumulate_mutual`, by the lower-numbered leaf), a leaf with itself by
-        // `self_two_way`; B's share is kept and added after all leaves, in leaf order, so no two
-        // threads write one output and the sums' order is fixed. Separate targets (or two-way
-        // off): one-way sums per leaf.
         let mutual = self.same_points && self.two_way;
-        let res: Vec<LeafOut> = leaves
-            .par_iter()
-            .map(|&b| {
-                let node = &tree.nodes[b];
-                let tg = &tgt[node.tgt.clone()];
-                let tgo = &tgt_orig[node.tgt.clone()];
-                let mut o = vec![[0.0; 3]; tg.len()];
-                if dn.has[b] {
-                    far.accumulate(tg, dn.slice(b, n), &mut o);
-                }
-                for &w in &tree.lists.w[b] {
-                    if up.has[w as usize] {
-                        far.accumulate(tg, up.slice(w as usize, n), &mut o);
-                    }
-                }
-                let mut pairs = 0;
-                if mutual {
-                    // in source order (src_perm): the far part above is in target order
-                    let sa = src_orig.slice(node.src.clone());
-                    let pa: Vec<Vec3> = (0..sa.len()).map(|i| [sa.x[i], sa.y[i], sa.z[i]]).collect();
-                    let mut q = vec![[0.0; 3]; sa.len()];
-                    let mut shares = Vec::new();
-                    for &u in &tree.lists.u[b] {
-                        let u = u as usize;
-                        let un = &tree.nodes[u];
-                        if un.nsrc() == 0 {
-                            continue;
-                        }
-                        pairs += un.nsrc() * sa.len();
-                        if u == b {
-                            self_two_way(kernel, &pa, sa, &mut q);
-                        } else if sa.len().min(un.nsrc()) < TWO_WAY_MIN {
-                            // small leaves: each side one-way (the condition is symmetric, so
-                            // the other leaf does the same)
-                            kernel.accumulate(&pa, src_orig.slice(un.src.clone()), &mut q);
-                        } else if u > b {
-                            let mut qb = vec![[0.0; 3]; un.nsrc()];
-                            kernel.accumulate_mutual(sa, src_orig.slice(un.src.clone()), &mut q, &mut qb);
-                            shares.push((u, qb));
-                        } else if !tree.lists.u[u].contains(&(b as u32)) {
-                            // (U lists are symmetric; kept correct should one not be)
-                            kernel.accumulate(&pa, src_orig.slice(un.src.clone()), &mut q);
-                        }
-                    }
-                    LeafOut { b, far: o, own: q, shares, pairs }
-                } else {
-                    // the U list's source ranges, sorted and merged where they touch (Morton
-                    // order makes neighbours often contiguous): fewer, longer kernel calls
-                    let mut ranges: Vec<std::ops::Range<usize>> = tree.lists.u[b]
-                        .iter()
-                        .map(|&u| tree.nodes[u as usize].src.clone())
-                        .filter(|r| !r.is_empty())
-                        .collect();
-                    ranges.sort_by_key(|r| r.start);
-                    let mut merged: Vec<std::ops::Range<usize>> = Vec::with_capacity(ranges.len());
-                    for r in ranges {
-                        match merged.last_mut() {
-                            Some(m) if m.end == r.start => m.end = r.end,
-                            _ => merged.push(r),
-                        }
-                    }
-                    for r in merged {
-                        pairs += r.len() * tg.len();
-                        kernel.accumulate(tgo, src_orig.slice(r), &mut o);
-                    }
-                    LeafOut { b, far: o, own: Vec::new(), shares: Vec::new(), pairs }
-                }
-            })
-            .collect();
+        let res: Vec<LeafOut> = leaves.par_iter().map(|&b| self.leaf_out(b, mutual)).collect();
         let mut p2p_pairs = 0;
         for r in &res {
             let node = &tree.nodes[r.b];
@@ -813,24 +794,82 @@ impl<K: Kernel> Engine<K> {
                 }
             }
         }
-        let t_leaf = t3.elapsed().as_secs_f64();
-        // a safety net: far-field operators of absurd box sizes must fail loudly, not silently
-        if let Some(index) = out.iter().position(|v| !v.iter().all(|x| x.is_finite())) {
-            return Err(FmmError::NonFinite { what: "result", index });
+        (leaves.len(), p2p_pairs)
+    }
+
+    /// One leaf's far field (L2P, M2P) in target order and its P2P: `mutual` (sources = targets,
+    /// two-way) its own sums and the shares of higher-numbered neighbours in source order, else
+    /// one-way sums over its U list's merged source ranges into the far field.
+    fn leaf_out(&self, b: usize, mutual: bool) -> LeafOut {
+        let tree = self.tree.as_ref().unwrap();
+        let n = self.unit.len();
+        let (far, kernel) = (&self.far, &self.kernel);
+        let (up, dn) = (&self.up, &self.dn);
+        let src_orig = self.src_orig.view();
+        let node = &tree.nodes[b];
+        let tg = &self.tgt[node.tgt.clone()];
+        let tgo = &self.tgt_orig[node.tgt.clone()];
+        let mut o = vec![[0.0; 3]; tg.len()];
+        if dn.has[b] {
+            far.accumulate(tg, dn.slice(b, n), &mut o);
         }
-        Ok(Stats {
-            n_sources: sources.len(),
-            levels: nl,
-            boxes: tree.nodes.len(),
-            leaves: leaves.len(),
-            m2l_pairs: m2l,
-            p2p_pairs,
-            t_up,
-            t_down,
-            t_leaf,
-            t_total: t0.elapsed().as_secs_f64(),
-            ..Default::default()
-        })
+        for &w in &tree.lists.w[b] {
+            if up.has[w as usize] {
+                far.accumulate(tg, up.slice(w as usize, n), &mut o);
+            }
+        }
+        let mut pairs = 0;
+        if mutual {
+            // in source order (src_perm): the far part above is in target order
+            let sa = src_orig.slice(node.src.clone());
+            let pa: Vec<Vec3> = (0..sa.len()).map(|i| [sa.x[i], sa.y[i], sa.z[i]]).collect();
+            let mut q = vec![[0.0; 3]; sa.len()];
+            let mut shares = Vec::new();
+            for &u in &tree.lists.u[b] {
+                let u = u as usize;
+                let un = &tree.nodes[u];
+                if un.nsrc() == 0 {
+                    continue;
+                }
+                pairs += un.nsrc() * sa.len();
+                if u == b {
+                    self_two_way(kernel, &pa, sa, &mut q);
+                } else if sa.len().min(un.nsrc()) < TWO_WAY_MIN {
+                    // small leaves: each side one-way (the condition is symmetric, so
+                    // the other leaf does the same)
+                    kernel.accumulate(&pa, src_orig.slice(un.src.clone()), &mut q);
+                } else if u > b {
+                    let mut qb = vec![[0.0; 3]; un.nsrc()];
+                    kernel.accumulate_mutual(sa, src_orig.slice(un.src.clone()), &mut q, &mut qb);
+                    shares.push((u, qb));
+                } else if !tree.lists.u[u].contains(&(b as u32)) {
+                    // (U lists are symmetric; kept correct should one not be)
+                    kernel.accumulate(&pa, src_orig.slice(un.src.clone()), &mut q);
+                }
+            }
+            LeafOut { b, far: o, own: q, shares, pairs }
+        } else {
+            // the U list's source ranges, sorted and merged where they touch (Morton
+            // order makes neighbours often contiguous): fewer, longer kernel calls
+            let mut ranges: Vec<std::ops::Range<usize>> = tree.lists.u[b]
+                .iter()
+                .map(|&u| tree.nodes[u as usize].src.clone())
+                .filter(|r| !r.is_empty())
+                .collect();
+            ranges.sort_by_key(|r| r.start);
+            let mut merged: Vec<std::ops::Range<usize>> = Vec::with_capacity(ranges.len());
+            for r in ranges {
+                match merged.last_mut() {
+                    Some(m) if m.end == r.start => m.end = r.end,
+                    _ => merged.push(r),
+                }
+            }
+            for r in merged {
+                pairs += r.len() * tg.len();
+                kernel.accumulate(tgo, src_orig.slice(r), &mut o);
+            }
+            LeafOut { b, far: o, own: Vec::new(), shares: Vec::new(), pairs }
+        }
     }
 }
 
