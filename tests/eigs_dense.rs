@@ -287,6 +287,54 @@ fn paper_mesh_states() {
     }
 }
 
+/// The other states of validation/newton (not a test of the suite: minutes; run by
+/// validation/eig-dense-check/run.sh with `--ignored`): the 20-ring disc from rest at Ca = 0.32
+/// and 0.33 (its table of steady states against time stepping), and at Ca = 0.3 the 10-ring disc
+/// from rest (`results/iters_r10`, `results/coarse/rest-10-on`) and the 10- and 20-ring discs from
+/// the tilted start `init.rotate = [30, 15, 0]` (`results/coarse/tilt-10-on`, `tilt-20-on`). Newton
+/// runs with `lamina steady`'s options (first pseudo-time step, coarse level), and each state
+/// is checked to be the published one by its extent `l` (the `l` column of those runs'
+/// `newton.csv`, printed to 8 decimals; here to 1e-6) before its eigenvalues are compared.
+#[test]
+#[ignore]
+fn paper_mesh_states_newton() {
+    let states: [(&str, &[&str], f64); 5] = [
+        ("disc, 20 rings, Ca 0.32", &["sheet.resolution=20", "ca=0.32"], 3.84221719),
+        ("disc, 20 rings, Ca 0.33", &["sheet.resolution=20", "ca=0.33"], 4.17111115),
+        ("disc, 10 rings, Ca 0.3", &["sheet.resolution=10", "ca=0.3"], 3.47992437),
+        (
+            "disc, 10 rings, Ca 0.3, tilted start",
+            &["sheet.resolution=10", "ca=0.3", "init.rotate=[30,15,0]"],
+            3.44546985,
+        ),
+        (
+            "disc, 20 rings, Ca 0.3, tilted start",
+            &["sheet.resolution=20", "ca=0.3", "init.rotate=[30,15,0]"],
+            3.42948643,
+        ),
+    ];
+    for (what, sets, l_published) in states {
+        let name = format!("validation/newton: {what}");
+        let mut p = prepared(sets);
+        let so = SteadyOptions {
+            l_rest: p.l_rest,
+            axis: p.axis,
+            m0: p.m0,
+            dt0: p.default_dt0(),
+            max_stretch: p.scene.stop.max_stretch,
+            coarse: p.coarse.clone(),
+            ..Default::default()
+        };
+        let x0 = p.x0.clone();
+        let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
+        assert!(r.converged, "{name}: {}", r.reason);
+        let l = lamina::solve::newton::extent(&r.x, p.axis);
+        println!("{name}: l = {l:.8} (published {l_published}), {} Newton steps", r.history.len());
+        assert!((l - l_published).abs() < 1e-6, "{name}: l = {l} is not the published state's {l_published}");
+        check_state(&name, &mut p, &r.x);
+    }
+}
+
 /// The stored geometric blocks of the eigensolver's products give the direct sum's geometric
 /// term (to round-off), on a deformed 3-D state.
 #[test]

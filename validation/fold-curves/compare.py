@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """The fold curves of results/<case>/fold_curve.csv beside the fold pairs of the one-parameter
-continuations (../yeoh-phase-diagram, ../square-bistability): each published fold pair's c, and
+continuations (../yeoh-phase-diagram, ../square-bistability, ../biaxial-bistability): each published fold pair's c, and
 the fold curve's two sides interpolated (linearly between its points) at that c; and the cusp.
 Usage: python3 validation/fold-curves/compare.py [case ...]"""
 import csv, json, os, sys
@@ -10,6 +10,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 PUBLISHED = {
     "disc": [(5e-5, 0.3435704, 0.3377175), (7e-5, 0.3455422, 0.3449499)],  # ../yeoh-phase-diagram
     "square": [(1e-4, 0.2155747, 0.2050466), (2e-4, 0.2166349, 0.2144319)],  # ../square-bistability
+    # ../biaxial-bistability (phase diagram)
+    "biaxial-disc": [(4e-4, 0.3971814, 0.3931314), (5e-4, 0.3993103, 0.3989927)],
+    "biaxial-rect": [(1.5e-5, 0.3983017, 0.3973766), (1.75e-5, 0.3989054, 0.3988146)],
 }
 
 
@@ -22,7 +25,7 @@ def sides(rows, c):
     return out
 
 
-for case in sys.argv[1:] or ["disc", "square"]:
+for case in sys.argv[1:] or ["disc", "square", "biaxial-disc", "biaxial-rect"]:
     d = os.path.join(HERE, "results", case)
     if not os.path.exists(os.path.join(d, "fold_curve.csv")):
         print(f"{case}: no results")
