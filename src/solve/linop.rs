@@ -26,8 +26,26 @@
 //! (`a I - J` on the mean-free subspace, no border): it can be written as an `A` here, with its
 //! preconditioner as an [`InnerSolve`] under a [`BorderedPrecond`] with no border.
 
-use super::krylov::dot;
 use std::cell::RefCell;
+
+/// `sum a_i b_i`, sequential (fixed order).
+#[inline]
+pub fn dot(a: &[f64], b: &[f64]) -> f64 {
+    // four partial sums in a fixed pattern: vectorizable and still order-deterministic
+    let mut s = [0.0f64; 4];
+    let n4 = a.len() / 4 * 4;
+    for i in (0..n4).step_by(4) {
+        s[0] += a[i] * b[i];
+        s[1] += a[i + 1] * b[i + 1];
+        s[2] += a[i + 2] * b[i + 2];
+        s[3] += a[i + 3] * b[i + 3];
+    }
+    let mut t = (s[0] + s[1]) + (s[2] + s[3]);
+    for i in n4..a.len() {
+        t += a[i] * b[i];
+    }
+    t
+}
 
 /// A linear operator `y = A x` on `R^dim` (module docs).
 pub trait LinOp {
