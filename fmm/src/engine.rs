@@ -851,11 +851,8 @@ impl<K: Kernel> Engine<K> {
         } else {
             // the U list's source ranges, sorted and merged where they touch (Morton
             // order makes neighbours often contiguous): fewer, longer kernel calls
-            let mut ranges: Vec<std::ops::Range<usize>> = tree.lists.u[b]
-                .iter()
-                .map(|&u| tree.nodes[u as usize].src.clone())
-                .filter(|r| !r.is_empty())
-                .collect();
+            let mut ranges: Vec<std::ops::Range<usize>> =
+                tree.lists.u[b].iter().map(|&u| tree.nodes[u as usize].src.clone()).filter(|r| !r.is_empty()).collect();
             ranges.sort_by_key(|r| r.start);
             let mut merged: Vec<std::ops::Range<usize>> = Vec::with_capacity(ranges.len());
             for r in ranges {
