@@ -17,11 +17,45 @@ PUBLISHED = {
 
 
 def sides(rows, c):
-    """The fold curve's Ca where it crosses c, in order along the curve."""
+    """The fold curve's Ca where it crosses c, in order along the curve (linear interpolation
+    between the two points around c)."""
     out = []
     for a, b in zip(rows, rows[1:]):
         if (a[0] - c) * (b[0] - c) <= 0 and a[0] != b[0]:
             out.append(a[1] + (b[1] - a[1]) * (c - a[0]) / (b[0] - a[0]))
+    return out
+
+
+def sides_quadratic(rows, c):
+    """The same crossings by the quadratic through the two points around c and a third
+    neighbour on the same side of the curve (c monotone over the three: not across the cusp,
+    where c turns); None where there is no such neighbour."""
+    out = []
+    for i in range(len(rows) - 1):
+        a, b = rows[i], rows[i + 1]
+        if not ((a[0] - c) * (b[0] - c) <= 0 and a[0] != b[0]):
+            continue
+        best = None
+        for j in (i - 1, i + 2):
+            if j < 0 or j >= len(rows):
+                continue
+            tri = sorted([a, b, rows[j]], key=lambda r: r[0])
+            if j == i - 1:
+                mono = (rows[j][0] - a[0]) * (a[0] - b[0]) > 0
+            else:
+                mono = (a[0] - b[0]) * (b[0] - rows[j][0]) > 0
+            if not mono:
+                continue
+            spread = tri[2][0] - tri[0][0]
+            if best is None or spread < best[0]:
+                best = (spread, tri)
+        if best is None:
+            out.append(None)
+            continue
+        (x0, y0), (x1, y1), (x2, y2) = [(r[0], r[1]) for r in best[1]]
+        out.append(y0 * (c - x1) * (c - x2) / ((x0 - x1) * (x0 - x2))
+                   + y1 * (c - x0) * (c - x2) / ((x1 - x0) * (x1 - x2))
+                   + y2 * (c - x0) * (c - x1) / ((x2 - x0) * (x2 - x1)))
     return out
 
 
@@ -42,4 +76,6 @@ for case in sys.argv[1:] or ["disc", "square", "biaxial-disc", "biaxial-rect"]:
               f"Ca = {c['param']:.7f}, l = {c['l']:.4f}, kappa {c['kappa']:.2e}, {c['trials']} trials")
     for c, hi, lo in PUBLISHED.get(case, []):
         s = sides(curve, c)
-        print(f"  c = {c:g}: published folds {hi:.7f} / {lo:.7f}; fold curve " + " / ".join(f"{v:.7f}" for v in s))
+        q = sides_quadratic(curve, c)
+        print(f"  c = {c:g}: published folds {hi:.7f} / {lo:.7f}; fold curve " + " / ".join(f"{v:.7f}" for v in s)
+              + " (quadratic: " + " / ".join("-" if v is None else f"{v:.7f}" for v in q) + ")")

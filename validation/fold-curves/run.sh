@@ -38,3 +38,15 @@ for cs in "${cases[@]}"; do
   mkdir -p "$R/$name"
   cp "$W/$name/fold_curve.csv" "$W/$name/fold_curve.svg" "$W/$name/manifest.json" "$W/$name.log" "$W/$name.txt" "$R/$name/" || true
 done
+# Check of the biaxial disc's cusp (5.2514e-4) against ../biaxial-bistability's "no fold at
+# c = 5.25e-4" (steps of 0.11 in l there): a plain continuation at c = 5.25e-4 with steps of
+# 0.0045 in l, which finds the fold pair (window ~1e-7) that the fold curve puts there. It was
+# stopped by SIGTERM after its 49th point, past both folds (see README.md).
+name=biaxial-disc_c5.25e-4
+if [ -z "${CASES:-}" ] || [[ " $CASES " == *" $name "* ]]; then
+  $T $B continue --param ca --from 0.3998 --to 0.4002 --ds 0.002 --ds-max 0.002 --max-points 80 --eigs 0 \
+    --threads 1 --force --set flow.kind=biaxial --set sheet.resolution=20 --set c=5.25e-4 \
+    --out "$W/$name" > "$W/$name.txt" 2> "$W/$name.log" || echo "$name failed" >&2
+  mkdir -p "$R/$name"
+  cp "$W/$name/branch.csv" "$W/$name/manifest.json" "$W/$name.log" "$W/$name.txt" "$R/$name/" || true
+fi
