@@ -50,3 +50,16 @@ if [ -z "${CASES:-}" ] || [[ " $CASES " == *" $name "* ]]; then
   mkdir -p "$R/$name"
   cp "$W/$name/branch.csv" "$W/$name/manifest.json" "$W/$name.log" "$W/$name.txt" "$R/$name/" || true
 fi
+# Stability at the biaxial cusps: `lamina steady --eigs 6` (every eigenvalue right of -0.05) from
+# the fold curve's checkpoint (its cusp's state) at the cusp's (c, Ca), read from its manifest.
+for name in biaxial-disc biaxial-rect; do
+  if [ -n "${CASES:-}" ] && [[ " $CASES " != *" ${name}_cusp_eigs "* ]]; then continue; fi
+  read -r c ca <<< "$(python3 -c "import json,sys; q=json.load(open(sys.argv[1]))['cusps'][0]; print(repr(q['param2']), repr(q['param']))" "$W/$name/manifest.json")"
+  mesh="--set sheet.resolution=20"
+  [ "$name" = biaxial-rect ] && mesh="--set sheet.shape=rectangle --set sheet.resolution=16"
+  # shellcheck disable=SC2086
+  $T $B steady --threads 1 --force --eigs 6 --set flow.kind=biaxial $mesh --set c="$c" --set ca="$ca" \
+    --set init.from="$W/$name" --out "$W/${name}_cusp_eigs" > "$W/${name}_cusp_eigs.txt" 2> "$W/${name}_cusp_eigs.log" || echo "${name}_cusp_eigs failed" >&2
+  mkdir -p "$R/${name}_cusp_eigs"
+  cp "$W/${name}_cusp_eigs/eigenvalues.csv" "$W/${name}_cusp_eigs/manifest.json" "$W/${name}_cusp_eigs.txt" "$W/${name}_cusp_eigs.log" "$R/${name}_cusp_eigs/" || true
+done
