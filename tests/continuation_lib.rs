@@ -468,3 +468,79 @@ fn the_fold_curve_command_finds_where_the_discs_bistability_ends() {
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("two different parameters"));
     let _ = std::fs::remove_dir_all(&base);
 }
+
+/// The fold curve under the rotation phase condition: a biaxial Yeoh disc (6 rings), whose
+/// rotation about z is neutral, so every corrector and tangent of the curve carries the
+/// bordered phase condition. From the upper fold at c = 1e-4 the curve passes a cusp and comes
+/// back along the lower fold, which it crosses at c = 1e-4 where a plain continuation finds it;
+/// plain continuations just below and above the cusp's c find two folds and none
+/// (validation/fold-curves runs the same on the paper meshes).
+#[test]
+fn the_fold_curve_command_finds_the_cusp_of_a_biaxial_disc() {
+    let base = std::env::temp_dir().join(format!("lamina-fold-curve-biaxial-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    let common = [
+        "--eigs",
+        "0",
+        "-q",
+        "--threads",
+        "1",
+        "--set",
+        "sheet.resolution=6",
+        "--set",
+        "flow.kind=biaxial",
+        "--ds",
+        "0.02",
+    ];
+    let folds_at = |c: f64, out: &std::path::Path| -> Vec<f64> {
+        let cs = format!("c={c}");
+        let o = lamina_cli(
+            &[&["continue", "--param", "ca", "--from", "0.3", "--to", "0.5", "--set", &cs][..], &common].concat(),
+            out,
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        json(&out.join("manifest.json"))["folds"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f["param"].as_f64().unwrap())
+            .collect()
+    };
+    let fc = base.join("fc");
+    let args = ["continue", "--fold-curve", "--param", "ca", "--from", "0.3", "--to", "0.5", "--set", "c=1e-4"];
+    let o = lamina_cli(&[&args[..], &["--param2", "c", "--to2", "3e-4"], &common].concat(), &fc);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m = json(&fc.join("manifest.json"));
+    assert_eq!(m["status"], "finished", "{m}");
+    let cusps = m["cusps"].as_array().unwrap();
+    assert_eq!(cusps.len(), 1, "{m}");
+    let c_star = cusps[0]["param2"].as_f64().unwrap();
+    let br = [cusps[0]["bracket2"][0].as_f64().unwrap(), cusps[0]["bracket2"][1].as_f64().unwrap()];
+    assert!(br[0] <= c_star && c_star <= br[1], "{br:?} {c_star}");
+    assert!(c_star > 1e-4 && c_star < 2e-4, "{c_star}");
+    // rows: (c, ca, kappa) of the curve's points but the cusp
+    let csv = std::fs::read_to_string(fc.join("fold_curve.csv")).unwrap();
+    let pts: Vec<Vec<f64>> = csv
+        .lines()
+        .skip(1)
+        .filter(|l| !l.ends_with(",1"))
+        .map(|l| l.split(',').take(5).map(|s| s.parse().unwrap()).collect())
+        .collect();
+    let rows: Vec<(f64, f64)> = pts.iter().map(|v| (v[0], v[1])).collect();
+    // the cusp: kappa vanishes there (the locator stops at 1e-6 of its bracket's ends), it
+    // changes sign once along the curve, and the curve turns in c there
+    let k_min = pts.iter().map(|v| v[4].abs()).fold(f64::INFINITY, f64::min);
+    let k_star = cusps[0]["kappa"].as_f64().unwrap();
+    assert!(k_star.abs() <= 1e-6 * k_min, "kappa {k_star} at the cusp, {k_min} elsewhere");
+    assert_eq!(pts.windows(2).filter(|w| w[0][4] * w[1][4] < 0.0).count(), 1, "{csv}");
+    assert!(rows.iter().all(|r| r.0 <= c_star), "{csv}");
+    let folds = folds_at(1e-4, &base.join("s"));
+    assert_eq!(folds.len(), 2, "{folds:?}");
+    assert!((rows[0].1 - folds[0]).abs() < 1e-9, "the curve starts at the first fold: {:?} {folds:?}", rows[0]);
+    let back = rows.windows(2).find(|w| w[0].0 >= 1e-4 && w[1].0 < 1e-4).expect("the curve comes back below c = 1e-4");
+    let ca_back = back[0].1 + (back[1].1 - back[0].1) * (1e-4 - back[0].0) / (back[1].0 - back[0].0);
+    assert!((ca_back - folds[1]).abs() < 2e-4, "the curve's other end {ca_back} against the second fold {}", folds[1]);
+    assert_eq!(folds_at(0.9 * c_star, &base.join("below")).len(), 2);
+    assert_eq!(folds_at(1.1 * c_star, &base.join("above")).len(), 0);
+    let _ = std::fs::remove_dir_all(&base);
+}
