@@ -21,7 +21,7 @@ use crate::solve::newton::{
     centroid, extent, pinning_shift, residual, shift, solve_steady, SteadyOptions, SteadyResult,
 };
 use crate::solve::precond::SparseLuPrecond;
-use crate::solve::problem::{InnerSolve, Residual, SteadyProblem, TwoParamProblem};
+use crate::solve::problem::{Residual, SteadyProblem, TwoParamProblem};
 use crate::Vec3;
 
 /// The sheet's steady-state problem in the parameter `axis` (module docs).
@@ -42,16 +42,8 @@ pub struct SheetProblem {
 }
 
 /// The sheet's preconditioner: the sparse LU (with its coarse level), with the mean-free
-/// projection before and after each solve.
-pub struct SheetPc(pub SparseLuPrecond);
-
-impl InnerSolve for SheetPc {
-    fn solve_in_place(&mut self, v: &mut [f64]) {
-        project_mean_free(v);
-        self.0.solve_in_place(v);
-        project_mean_free(v);
-    }
-}
+/// projection before and after each solve (Newton's inner solve too).
+pub use crate::solve::newton::MeanFreeLu as SheetPc;
 
 fn nodes(x: &[f64]) -> &[Vec3] {
     let (v, rest) = x.as_chunks::<3>();

@@ -7,7 +7,7 @@ use super::coarse::{CoarseFactor, CoarseSpace};
 use super::nearfield::{NearField, NearFieldError};
 use super::shift::shifted;
 use crate::model::system::{SimError, System};
-use crate::solve::krylov::Precond;
+use crate::solve::linop::Precond;
 use crate::Vec3;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::sparse::linalg::lu::{factorize_symbolic_lu, LuRef, NumericLu, SymbolicLu};
