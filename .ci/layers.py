@@ -5,7 +5,8 @@ layer, and no two modules import each other, directly or through others.
 Reads the `crate::` and `super::` paths of every non-test source file of the three crates (the
 part of a file before its first `#[cfg(test)]`, comments removed; grouped `use crate::{a, b}`
 expanded) and maps each to the module it names (a file, or a folder's `mod.rs`). The command
-line (`src/main.rs`, `src/cli/`) is the top layer and may import anything, so it is not read.
+line (`src/cli/`, in the binary crate) is the top layer: it may import anything from the library,
+and only its circles are looked for.
 
     python3 .ci/layers.py          # prints the layer graph; exits 1 on a violation
 """
@@ -26,6 +27,8 @@ LAYERS = {
         ["io"],
         ["run"],
         ["lib"],
+        # the binary crate (src/main.rs): `crate::` there is the binary, `lamina::` the library
+        ["cli"],
     ],
     "fmm/src": [["setup", "tree"], ["cache"], ["ops"], ["fftm2l"], ["engine"], ["lib"]],
     "kernels/src": [["series"], ["direct"], ["oseen", "regularized", "brinkman"], ["lib"]],
@@ -61,7 +64,7 @@ def edges_of(root):
                 continue
             path = os.path.join(d, f)
             mod = module_of(root, path)
-            if root == "src" and (mod in ("main", "build") or mod == "cli" or mod.startswith("cli::")):
+            if root == "src" and mod in ("main", "build"):
                 continue
             if f == "build.rs":
                 continue
