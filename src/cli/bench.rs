@@ -23,6 +23,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
 
+pub mod drag;
 pub mod vtk;
 
 /// Arguments of `lamina bench`: the benchmark.
@@ -39,6 +40,8 @@ pub enum Bench {
     Fmm(Box<FmmArgs>),
     /// VTK frames: size and write time of the zlib and ascii encodings, CSV.
     Vtk(vtk::VtkArgs),
+    /// Rigid-disc drags (broadside, edgewise) against the exact 16 and 32/3 over a mesh series, CSV.
+    Drag(drag::DragArgs),
 }
 
 /// Arguments of `lamina bench fmm`.
@@ -301,6 +304,7 @@ pub fn main(a: Args) -> Result<()> {
     match a.what {
         Bench::Fmm(a) => fmm_main(*a),
         Bench::Vtk(a) => vtk::main(a),
+        Bench::Drag(a) => drag::main(a),
     }
 }
 

@@ -11,6 +11,7 @@
 //! * [`system`]: the right-hand side and its errors.
 //! * [`fields`]: per-node output fields (normals, mean curvature, bending energy density, tensions).
 //! * [`observables`]: per-state measurements (extent, energies, symmetry measures).
+//! * [`rigid`]: the rigid sheet's translation problem and drags (the exact disc drags as a check).
 //! * [`dual`]: forward-mode dual numbers (exact element force derivatives).
 
 pub mod bending;
@@ -22,4 +23,5 @@ pub mod mesh;
 pub mod mobility;
 pub mod observables;
 pub mod param;
+pub mod rigid;
 pub mod system;
