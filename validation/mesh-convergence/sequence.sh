@@ -9,6 +9,8 @@
 # unstable from-rest branch; cases restseq-N). KAPPA=43.684: hydro.kappa fixed at that value
 # (the 20-ring default) instead of kappa l_min = 2.1842 (cases kseq-N, series B; with START=rest).
 # SERIES=name: another case prefix (e.g. SERIES=k2seq KAPPA=21.842, series B2, the 10-ring value).
+# CA=value: another capillary number than 0.3 (e.g. SERIES=k2ca25seq KAPPA=21.842 CA=0.25, series
+# B2 below its fold: at kappa = 21.842 Ca_c falls below 0.3 from 20 rings on, ../fold-convergence).
 # Backend: direct below 56 rings, fmm (hydro.tol = 1e-6) from 56 (then Newton's default tolerance
 # is 1e-7, newton::FMM_RESIDUAL_FLOOR). Environment: LAMINA (binary), THREADS (default 1).
 # Run folders: runs/mesh-convergence/seq-N; small files copied to results/seq-N/newton/; one line
@@ -22,6 +24,9 @@ KAPPA=${KAPPA:-}
 K=(); [[ -n $KAPPA ]] && { K=(--set hydro.kappa="$KAPPA"); S=kseq; }
 S=${SERIES:-$S}
 T=${THREADS:-1}
+CA=${CA:-0.3}
+# EIGS=N: --eigs N for every level (default: lamina steady's own; EIGS=0 skips the stability part)
+E=(); [[ -n ${EIGS:-} ]] && E=(--eigs "$EIGS")
 export RAYON_NUM_THREADS=$T
 RUNS=runs/mesh-convergence
 R=validation/mesh-convergence/results
@@ -38,7 +43,7 @@ for n in "$@"; do
   fi
   load=$(cut -d' ' -f1 /proc/loadavg); t0=$(date +%s.%N); su=$(date -u +%FT%TZ)
   echo "== $S-$n ($b, from ${prev:-the $START start}, $su, load $load)"
-  $L steady -q --threads "$T" --out "$RUNS/$S-$n" --force --set ca=0.3 --set sheet.resolution="$n" \
+  $L steady -q --threads "$T" "${E[@]}" --out "$RUNS/$S-$n" --force --set ca="$CA" --set sheet.resolution="$n" \
     --set output.frames_every=0 --set hydro.backend=$b "${K[@]}" "${start[@]}"
   t1=$(date +%s.%N)
   echo "$S:$chain,$n,$((2*n*(n+1)+1)),$b,${prev:-$START},$(python3 -c "print(f'{$t1-$t0:.1f}')"),$T,$load,$su" >> "$R/sequence_timings.csv"

@@ -33,6 +33,8 @@ SERIES = {
     "restseq": "A-restseq: kappa l_min = 2.1842, mesh sequencing from the flat rest state (START=rest sequence.sh)",
     "kseq": "B-seq: fixed kappa = 43.684, mesh sequencing from the flat rest state (KAPPA=43.684 START=rest sequence.sh)",
     "k2seq": "B2-seq: fixed kappa = 21.842 (the 10-ring value), mesh sequencing from the flat rest state (SERIES=k2seq KAPPA=21.842 START=rest sequence.sh)",
+    "k2ca25seq": "B2-seq at Ca = 0.25: fixed kappa = 21.842 (the 10-ring value), below its fold at every mesh (Ca_c -> 0.286, ../fold-convergence), mesh sequencing from the flat rest state (SERIES=k2ca25seq KAPPA=21.842 START=rest CA=0.25 sequence.sh)",
+    "ca25seq": "A-restseq at Ca = 0.25: kappa l_min = 2.1842, mesh sequencing from the flat rest state, the blob-rule partner of B2 at Ca = 0.25 (SERIES=ca25seq START=rest CA=0.25 sequence.sh)",
     "newton": "A-newton: kappa l_min = 2.1842, Newton straight from init.rotate=[30,15,0] (FMM tol 1e-6 from 56 rings)",
 }
 
