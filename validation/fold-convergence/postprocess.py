@@ -40,7 +40,7 @@ def lsq(h, c, p):
 
 def main():
     rows = []
-    for d in glob.glob(os.path.join(RES, "r*")):
+    for d in glob.glob(os.path.join(RES, "r[0-9]*")):
         m = json.load(open(os.path.join(d, "manifest.json")))
         rings = int(os.path.basename(d)[1:])
         if not m["folds"]:
