@@ -33,10 +33,18 @@ def cases():
         if not m or not os.path.isfile(f):
             continue
         man = json.load(open(f))
-        if not man["folds"]:
-            print(f"{d}: no fold ({man['message']})", file=sys.stderr)
-            continue
-        fo = man["folds"][0]
+        if man["folds"]:
+            fo = man["folds"][0]
+        else:
+            # a run killed after its fold keeps its points in branch.csv (the manifest is written
+            # at the end): the located fold is the row with fold = 1
+            rows = list(csv.DictReader(open(os.path.join(RES, d, "branch.csv"))))
+            fr = [r for r in rows if r["fold"] == "1"]
+            if not fr:
+                print(f"{d}: no fold ({man.get('message', man['status'])})", file=sys.stderr)
+                continue
+            fo = {"param": float(fr[0]["param"]), "l": float(fr[0]["l"])}
+            man["points"] = len(rows)
         out.append({"case": d, "shape": m.group(1) or "disc", "fixed_kappa": m.group(2) is not None,
                     "resolution": int(m.group(3)), "nodes": man["n_nodes"],
                     "kappa": man["scene"]["hydro"]["kappa"], "ca_c": fo["param"], "l_fold": fo["l"],
