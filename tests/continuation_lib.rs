@@ -468,3 +468,144 @@ fn the_fold_curve_command_finds_where_the_discs_bistability_ends() {
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("two different parameters"));
     let _ = std::fs::remove_dir_all(&base);
 }
+
+/// The Brusselator `x' = a - (b + 1) x + x^2 y`, `y' = b x - x^2 y` with a slaved stable
+/// `z' = -z`, in the parameter `b`: the steady branch `(a, b / a, 0)` has the complex pair of
+/// `[[b - 1, a^2], [-b, -a^2]]`, which crosses the imaginary axis at the Hopf point
+/// `b = 1 + a^2` with frequency `omega = a` (Kuznetsov, Example 3.1 in its form of 3.4).
+struct Brusselator {
+    a: f64,
+    b: f64,
+    evals: usize,
+}
+
+impl Brusselator {
+    fn jac(&self, x: &[f64]) -> [[f64; 3]; 3] {
+        let (u, v) = (x[0], x[1]);
+        [[-(self.b + 1.0) + 2.0 * u * v, u * u, 0.0], [self.b - 2.0 * u * v, -u * u, 0.0], [0.0, 0.0, -1.0]]
+    }
+}
+
+impl SteadyProblem for Brusselator {
+    type Lin = Vec<f64>;
+    type Pc = NoPc;
+    fn dim(&self) -> usize {
+        3
+    }
+    fn param_name(&self) -> String {
+        "b".into()
+    }
+    fn param(&self) -> f64 {
+        self.b
+    }
+    fn set_param(&mut self, p: f64) -> Result<(), SimError> {
+        self.b = p;
+        Ok(())
+    }
+    fn linearize(&mut self, x: &[f64]) -> Result<Vec<f64>, SimError> {
+        self.evals += 1;
+        Ok(x.to_vec())
+    }
+    fn residual(
+        &mut self,
+        x: &[f64],
+        _lam: f64,
+        _t: Option<&[f64]>,
+        _x_ref: &[f64],
+    ) -> Result<Residual<Vec<f64>>, SimError> {
+        self.evals += 1;
+        let (u, v) = (x[0], x[1]);
+        let g = vec![self.a - (self.b + 1.0) * u + u * u * v, self.b * u - u * u * v, -x[2]];
+        let rel = g.iter().map(|q| q * q).sum::<f64>().sqrt();
+        Ok(Residual { lin: x.to_vec(), r: g, rel })
+    }
+    fn dgdp(&mut self, x: &[f64], _p: f64, _lin: &Vec<f64>) -> Result<Vec<f64>, SimError> {
+        Ok(vec![-x[0], x[0], 0.0])
+    }
+    fn begin_products(&mut self, _exact: bool) -> bool {
+        true
+    }
+    fn jvp(&mut self, lin: &Vec<f64>, w: &[f64], out: &mut [f64]) -> Result<(), SimError> {
+        let m = self.jac(lin);
+        for r in 0..3 {
+            out[r] = (0..3).map(|c| m[r][c] * w[c]).sum();
+        }
+        Ok(())
+    }
+    fn preconditioner(&mut self, _lin: &Vec<f64>, _kept: Option<NoPc>) -> Result<NoPc, SimError> {
+        Ok(NoPc)
+    }
+    /// The eigenvalues of the Jacobian in closed form (the 2x2 block's pair, or two real ones,
+    /// and -1), with eigenvectors.
+    fn stability(&mut self, x: &[f64], _count: usize) -> Result<(Vec<Eig>, Option<usize>), SimError> {
+        let m = self.jac(x);
+        let tr = m[0][0] + m[1][1];
+        let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+        let disc = 0.25 * tr * tr - det;
+        let mut e = Vec::new();
+        if disc < 0.0 {
+            let (mu, om) = (0.5 * tr, (-disc).sqrt());
+            for s in [1.0, -1.0] {
+                // (m00 - lambda) v0 + m01 v1 = 0: v = (m01, lambda - m00)
+                let (vr, vi) = (vec![m[0][1], mu - m[0][0], 0.0], vec![0.0, s * om, 0.0]);
+                let n = (vr.iter().chain(&vi).map(|q| q * q).sum::<f64>()).sqrt();
+                let mut ev = real_eig(mu, vr.iter().map(|q| q / n).collect());
+                ev.im = s * om;
+                ev.vector_im = vi.iter().map(|q| q / n).collect();
+                e.push(ev);
+            }
+        } else {
+            for l in [0.5 * tr + disc.sqrt(), 0.5 * tr - disc.sqrt()] {
+                let v = [m[0][1], l - m[0][0]];
+                let n = v[0].hypot(v[1]);
+                e.push(real_eig(l, vec![v[0] / n, v[1] / n, 0.0]));
+            }
+        }
+        e.push(real_eig(-1.0, vec![0.0, 0.0, 1.0]));
+        e.sort_by(|p, q| q.re.total_cmp(&p.re).then(q.im.total_cmp(&p.im)));
+        let u = e.iter().filter(|v| v.re > 0.0).count();
+        Ok((e, Some(u)))
+    }
+    fn applications(&self) -> usize {
+        self.evals
+    }
+}
+
+/// The Brusselator's Hopf point is found between two points of the branch and located to 1e-8,
+/// with its frequency; the stability change it makes is no branch point candidate. Without Hopf
+/// detection the change is (wrongly) a candidate and no Hopf point is reported.
+#[test]
+fn the_brusselator_hopf_point_is_found_along_its_branch() {
+    let a = 0.7;
+    let b_star = 1.0 + a * a;
+    let run = |hopf: bool| -> BranchSet {
+        let mut pr = Brusselator { a, b: 1.2, evals: 0 };
+        let start = Start::Steady {
+            state: State { x: vec![a, 1.2 / a, 0.0], lam: 0.0, p: 1.2 },
+            residual: 0.0,
+            newton: 0,
+            gmres: 0,
+        };
+        let o = ContOptions { hopf, eigs: 3, ds: 0.1, ds_max: 0.2, ..opts(1.2, 1.8) };
+        follow_branches(&mut pr, start, &o, &mut Record::default()).unwrap()
+    };
+    let set = run(true);
+    assert_eq!(set.hopf.len(), 1, "{:?}", set.hopf);
+    let h = &set.hopf[0];
+    assert!(h.located && h.direction == 1, "{h:?}");
+    assert!((h.param - b_star).abs() < 1e-8, "{h:?}");
+    assert!((h.omega - a).abs() < 1e-8 && h.eigenvalue[0].abs() < 1e-8, "{h:?}");
+    assert!(h.bracket[0] < b_star && h.bracket[1] > b_star, "{h:?}");
+    // the located state is the steady state there: (a, b* / a, 0)
+    let st = h.state.as_ref().unwrap();
+    assert!((st.x[0] - a).abs() < 1e-8 && (st.x[1] - b_star / a).abs() < 1e-8, "{st:?}");
+    // the point after the crossing
+    let pt = &set.points[h.point];
+    assert!(pt.state.p == h.bracket[1] && pt.unstable == Some(2), "{:?}", pt.state.p);
+    assert!(set.branch_points.is_empty(), "{:?}", set.branch_points);
+    // without Hopf detection: a candidate (no real crossing to locate), no Hopf point
+    let set = run(false);
+    assert!(set.hopf.is_empty());
+    assert_eq!(set.branch_points.len(), 1, "{:?}", set.branch_points);
+    assert_eq!(set.branch_points[0].kind, "branch_point_candidate");
+}

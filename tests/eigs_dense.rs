@@ -40,16 +40,34 @@ fn check_state(name: &str, p: &mut Prepared, x: &[lamina::Vec3]) -> Check {
     let t0 = Instant::now();
     let dense = dense_eigenvalues(&mut p.sys, &lp).unwrap();
     let t_dense = t0.elapsed().as_secs_f64();
+    // the inner solves by GMRES (the default), then by the LU of the assembled J_c
+    let c = check_solver(name, p, x, &lp, &dense, t_dense, false);
+    let d = check_solver(&format!("{name} (dense LU)"), p, x, &lp, &dense, t_dense, true);
+    assert_eq!((c.verdict.unstable, c.wanted), (d.verdict.unstable, d.wanted), "{name}");
+    c
+}
+
+fn check_solver(
+    name: &str,
+    p: &mut Prepared,
+    x: &[lamina::Vec3],
+    lp: &lamina::solve::jacobian::LinPoint,
+    dense: &[(f64, f64)],
+    t_dense: f64,
+    lu: bool,
+) -> Check {
     let eo = EigOptions {
         m0: p.m0,
         material_rotation: p.material_rotation_generator(x),
         coarse: p.coarse.clone(),
+        dense: lu,
         ..Default::default()
     };
     let g = p.phase.generator(x);
     let t0 = Instant::now();
-    let sp = rightmost_eigenvalues(&mut p.sys, &lp, g.as_deref(), &eo).unwrap();
+    let sp = rightmost_eigenvalues(&mut p.sys, lp, g.as_deref(), &eo).unwrap();
     let t_ks = t0.elapsed().as_secs_f64();
+    assert_eq!(sp.stats.dense, lu, "{name}");
     let thr = eo.threshold;
     assert_eq!(sp.certainty, Certainty::Certain, "{name}: {:?}", sp.certainty);
     // every dense eigenvalue right of the threshold (a margin of 1e-4 for round-off at the line)
@@ -95,6 +113,51 @@ fn check_state(name: &str, p: &mut Prepared, x: &[lamina::Vec3]) -> Check {
         t_dense
     );
     Check { n3: 3 * lp.x.len(), wanted: want.len(), unstable_dense, verdict: v, max_err, max_residual }
+}
+
+/// The assembled dense `J_c` ([`lamina::solve::dense_jc`]) is the matrix of the matrix-free
+/// product (exact geometric sum, both projected) to round-off, on a deformed 3-D state with
+/// bending; and its shifted LU solves to round-off.
+#[test]
+fn the_assembled_jacobian_is_the_product() {
+    use lamina::solve::dense_jc::DenseJc;
+    use lamina::solve::eigs::project_mean_free;
+    use lamina::solve::jacobian::JvpScratch;
+    let mut p = prepared(&["sheet.resolution=4", "kb=0.05", "c=2e-5"]);
+    let n = p.mesh.nodes.len();
+    let f = |i: usize, s: f64| ((i as f64 + s) * 0.754877666).fract() - 0.5;
+    let x: Vec<lamina::Vec3> = p
+        .mesh
+        .nodes
+        .iter()
+        .enumerate()
+        .map(|(i, q)| [1.2 * q[0], 0.9 * q[1], 0.1 * q[0] * q[1] + 0.01 * f(i, 3.0)])
+        .collect();
+    let lp = p.sys.linearize(&x).unwrap();
+    let d = DenseJc::assemble(&p.sys, &lp).expect("direct sum, small: assembled");
+    assert_eq!(d.dim(), 3 * n);
+    let mut w: Vec<f64> = (0..3 * n).map(|i| f(i, 7.0)).collect();
+    project_mean_free(&mut w);
+    let mut s = JvpScratch::exact(p.sys.mobility.direct_kernel(n).unwrap());
+    let wv: Vec<lamina::Vec3> = w.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let mut jw = vec![[0.0; 3]; n];
+    p.sys.jvp(&lp, &wv, &mut jw, &mut s).unwrap();
+    let mut a: Vec<f64> = jw.as_flattened().to_vec();
+    project_mean_free(&mut a);
+    let mut b = vec![0.0; 3 * n];
+    d.apply(&w, &mut b);
+    let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let diff = a.iter().zip(&b).fold(0.0f64, |m, (u, v)| m.max((u - v).abs()));
+    assert!(scale > 0.0 && diff < 1e-10 * scale, "{diff:e} of {scale:e}");
+    // the shifted LU
+    let mut lu = d.shifted_lu(0.05);
+    let mut z = vec![0.0; 3 * n];
+    let rel = lu.solve(&d, &w, &mut z);
+    assert!(rel < 1e-12, "{rel:e}");
+    // a non-direct mobility is refused (None), not assembled
+    let mut q = prepared(&["sheet.resolution=4", "hydro.backend=fmm"]);
+    let lq = q.sys.linearize(&q.x0.clone()).unwrap();
+    assert!(DenseJc::assemble(&q.sys, &lq).is_none());
 }
 
 #[test]

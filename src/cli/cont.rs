@@ -13,7 +13,8 @@
 //! the material rotation); then `residual, ds, newton, gmres, fold, branch, branch_point`, and
 //! the asymmetries `mirror_x, mirror_y, mirror_z` (`lamina::model::observables`; the tilted rectangle
 //! of the paper's Fig. 10 has `mirror_y > 0`)),
-//! `manifest.json` (`"folds"`, `"branch_points"`), a frame per point in `sheet.pvd`, `branch.svg`
+//! `manifest.json` (`"folds"`, `"branch_points"`, with eigenvalues `"hopf_points"`:
+//! `lamina::solve::continuation::HopfRecord`), a frame per point in `sheet.pvd`, `branch.svg`
 //! (l against the parameter, stable solid, unstable dashed) and `checkpoint.json` (the last
 //! point). The rows, frames and checkpoint are written as each point is accepted (`branch.svg`
 //! and the final manifest at the end): a failed or killed continuation keeps its points (manifest `status`: `running`, then `finished`, `failed` or, after SIGINT / SIGTERM,
@@ -58,8 +59,8 @@ use lamina::run::problem::SheetProblem;
 use lamina::run::steady::{check_param, get_param, prepare, Folder, ParamAxis, Prepared};
 use lamina::scene::Scene;
 use lamina::solve::continuation::{
-    follow_branches, Candidate, ContOptions, Event, Observer, ObserverError, Point, PointKind, Progress, Special,
-    Start, State, Tangent,
+    follow_branches, Candidate, ContOptions, Event, HopfRecord, Observer, ObserverError, Point, PointKind, Progress,
+    Special, Start, State, Tangent,
 };
 use lamina::solve::eigs::{unstable_in_plane_count, unstable_shape_count, Verdict};
 use lamina::solve::newton::{self, residual_floor, solve_steady, SteadyOptions};
@@ -268,6 +269,9 @@ struct Saved {
     messages: Vec<String>,
     folds: Vec<Special>,
     bps: Vec<Special>,
+    /// Hopf points so far.
+    #[serde(default)]
+    hopf: Vec<HopfRecord>,
     /// The branch being followed: its last point, the next step and its points so far.
     current: Option<(SavedPoint, f64, usize)>,
     candidates: Vec<SavedCandidate>,
@@ -288,6 +292,7 @@ impl Saved {
             messages: work.messages.clone(),
             folds: work.folds.clone(),
             bps: work.bps.clone(),
+            hopf: work.hopf.clone(),
             current: work.current.as_ref().map(|(p, ds, n)| (SavedPoint::of(p), *ds, *n)),
             candidates: work
                 .candidates
@@ -319,6 +324,7 @@ impl Saved {
             messages: self.messages,
             folds: self.folds,
             bps: self.bps,
+            hopf: self.hopf,
         }
     }
 }
@@ -725,7 +731,12 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         (Ok(()), 0) => "finished",
         (Ok(()), _) => "interrupted",
     };
-    let manifest = manifest_of(status, &message, n_points, &folds, &bps, set.applications, &problem.prep);
+    let mut manifest = manifest_of(status, &message, n_points, &folds, &bps, set.applications, &problem.prep);
+    // Hopf points (lamina::solve::continuation, "Hopf points"): with eigenvalues only
+    if a.eigs > 0 {
+        manifest["hopf_points"] = serde_json::to_value(&set.hopf)?;
+        manifest["stability"] = serde_json::to_value(&problem.stability_stats)?;
+    }
     folder.write_json("manifest.json", &manifest)?;
     computed?;
     if sig != 0 {
@@ -737,11 +748,20 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         std::process::exit(128 + sig as i32);
     }
     println!(
-        "continue: {} points, {} fold(s){}, {} branch point candidate(s); {message}; wall time {:.1} s\n  outputs in {}/: branch.csv, branch.svg, sheet.pvd, manifest.json",
+        "continue: {} points, {} fold(s){}, {} branch point candidate(s){}; {message}; wall time {:.1} s\n  outputs in {}/: branch.csv, branch.svg, sheet.pvd, manifest.json",
         n_points,
         folds.len(),
         folds.iter().map(|f| format!(" at {} = {:.7}", a.param, f.param)).collect::<String>(),
         bps.len(),
+        if a.eigs > 0 {
+            format!(
+                ", {} Hopf point(s){}",
+                set.hopf.len(),
+                set.hopf.iter().map(|h| format!(" at {} = {:.7} (omega {:.5})", a.param, h.param, h.omega)).collect::<String>()
+            )
+        } else {
+            String::new()
+        },
         wall.elapsed().as_secs_f64(),
         a.out.display()
     );
@@ -985,6 +1005,17 @@ impl Observer<SheetProblem> for Rows<'_> {
                 problem.size(&state.x)
             ),
             Event::SwitchFailed { p } => eprintln!("  branch switching at {param} = {p:.8} failed (corrector)"),
+            Event::Hopf(h) => eprintln!(
+                "  Hopf point {} {param} = {:.8}, l = {:.5}: pair {:.3e} +- {:.6}i (omega {:.6}), {} ({} mobility applications)",
+                if h.located { "at" } else { "(not located; secant estimate) near" },
+                h.param,
+                h.l,
+                h.eigenvalue[0],
+                h.eigenvalue[1],
+                h.omega,
+                if h.direction > 0 { "becoming unstable" } else { "becoming stable" },
+                h.mobility_applications
+            ),
         }
     }
 

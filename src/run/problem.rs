@@ -10,7 +10,8 @@
 //! ([`crate::solve::precond`]), refactorized on its kept pattern from one solve to the next.
 //! `dG/dp` is exact for `Ca` (`-M F / Ca`) and a one-sided difference of the residual otherwise
 //! (relative step 1e-6 against `max(|p|, ParamAxis::difference_scale)`). Stability is
-//! [`rightmost_eigenvalues`] and the count of [`crate::solve::eigs::Verdict`].
+//! [`rightmost_eigenvalues`] (its inner solves by the dense LU of `J_c` where the mobility is the
+//! direct sum and it fits, [`EigOptions::dense`]) and the count of [`crate::solve::eigs::Verdict`].
 
 use super::steady::Prepared;
 use crate::model::param::ParamAxis;
@@ -39,6 +40,26 @@ pub struct SheetProblem {
     /// The last eigenvalue solve's invariant subspace, the next one's warm start
     /// ([`EigOptions::warm`]): along a branch the next point's rightmost modes are close.
     eig_warm: Option<std::sync::Arc<Vec<Vec<f64>>>>,
+    /// What the stability calls ([`SteadyProblem::stability`]) did so far.
+    pub stability_stats: StabilityStats,
+}
+
+/// The work and certainty of a problem's stability calls, summed (`lamina continue` writes it in
+/// its manifest, `"stability"`).
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct StabilityStats {
+    /// Eigenvalue solves (every point of a branch, and the trials of fold, branch-point and Hopf
+    /// location).
+    pub calls: usize,
+    /// Those whose count was certain ([`crate::solve::eigs::Certainty::Certain`]).
+    pub certain: usize,
+    /// Those whose inner solves were by the dense LU ([`EigOptions::dense`]).
+    pub dense: usize,
+    /// Shift-invert solves, GMRES iterations, dense factorizations and mobility applications.
+    pub solves: usize,
+    pub gmres_iterations: usize,
+    pub factorizations: usize,
+    pub mobility_applications: usize,
 }
 
 /// The sheet's preconditioner: the sparse LU (with its coarse level), with the mean-free
@@ -83,6 +104,7 @@ impl SheetProblem {
             scratch: JvpScratch::default(),
             applications: 0,
             eig_warm: None,
+            stability_stats: StabilityStats::default(),
         })
     }
 
@@ -262,11 +284,23 @@ impl SteadyProblem for SheetProblem {
             in_plane: self.eigs_in_plane,
             coarse: self.prep.coarse.clone(),
             warm: self.eig_warm.clone(),
+            // the shift-invert solves by the LU of the dense J_c where the direct sum allows it:
+            // along a branch the GMRES solves made stability cost 9.7x the branch itself
+            // (crate::solve::eigs, "Inner solves")
+            dense: true,
             ..Default::default()
         };
         let sp = rightmost_eigenvalues(&mut self.prep.sys, &lp, g.as_deref(), &eo)?;
         self.applications += sp.stats.mobility_applications + 1;
         self.eig_warm = Some(sp.subspace.clone());
+        let st = &mut self.stability_stats;
+        st.calls += 1;
+        st.certain += usize::from(sp.certainty == crate::solve::eigs::Certainty::Certain);
+        st.dense += usize::from(sp.stats.dense);
+        st.solves += sp.stats.solves;
+        st.gmres_iterations += sp.stats.gmres_iterations;
+        st.factorizations += sp.stats.factorizations;
+        st.mobility_applications += sp.stats.mobility_applications + 1;
         // the verdict's count; `None` (printed `?`) where no unstable one was found and the
         // count is not certain
         let v = Verdict::of_spectrum(&sp);

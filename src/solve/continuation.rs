@@ -37,7 +37,8 @@
 //! disc's near-neutral material-rotation mode, a rotation of the material under an unchanged
 //! shape, is left out and reported apart; it made spurious branch-point candidates). A change of `unstable` without a fold between
 //! two points is reported as a branch point candidate (a symmetry-breaking pitchfork on the
-//! paper's mirror-symmetric meshes), with the bracket in `p`. In a step that holds a fold, where
+//! paper's mirror-symmetric meshes), with the bracket in `p`, unless the Hopf crossings of the
+//! interval account for it and no real eigenvalue changed sign (module docs, "Hopf points"). In a step that holds a fold, where
 //! exactly one real eigenvalue crosses zero at the fold itself, every other real crossing is a
 //! candidate too ([`crossings_besides_fold`]: the fold's crossing is the one whose eigenvectors
 //! overlap the fold's null vector, its tangent there).
@@ -56,6 +57,21 @@
 //! old branch, whose states have no `phi` component to first order. The parameter is free: on a
 //! pitchfork `p - p_b = O(eps^2)`. The new branch is then followed like the first.
 //!
+//! # Hopf points (Kuznetsov 3.4 and 10.2.3; [`super::hopf`])
+//! With eigenvalues (and [`ContOptions::hopf`], the default), the spectra of every two
+//! consecutive points of a branch are compared by [`hopf_crossings`]: a complex pair
+//! (`im > `[`IM_MIN`]) whose real part changed sign, matched by eigenvector overlap. Each crossing is
+//! located on the arclength from the point before it ([`Continuation::locate_hopf_point`]): the
+//! Illinois regula falsi of [`locate_hopf`] on `mu(s)`, the pair's real part at arclength `s`, each
+//! evaluation one corrector and one eigenvalue solve, the pair followed from one trial to the next
+//! as the complex pair nearest the linear interpolation of its values at the two ends (within
+//! [`MATCH`] of its size). It stops when `|mu| <= 1e-8 max(1, |lambda|)` (the eigenvalues' own
+//! accuracy, [`super::eigs::EigOptions::tol`]), the bracket is below `1e-9` of the step, or after
+//! [`HOPF_TRIALS`] evaluations. Each is recorded in [`BranchSet::hopf`] ([`HopfRecord`]: the
+//! parameter, frequency `omega`, the pair there and at the bracket's ends, the direction of the
+//! crossing), located or, where a corrector failed or the pair was lost, with the secant estimate
+//! (`located: false`). Hopf points are not rows of the branch (its states are in the records).
+//!
 //! # The library call (after BifurcationKit.jl's split: a problem, its options, an algorithm)
 //! [`follow_branches`] takes a [`SteadyProblem`] (the sheet's is `crate::run::problem::SheetProblem`),
 //! the [`ContOptions`] and an [`Observer`], and returns the [`BranchSet`]: every point with its
@@ -67,6 +83,7 @@
 //! ([`Start::Resume`]).
 
 use super::eigs::Eig;
+use super::hopf::{hopf_crossings, locate_hopf, HopfCrossing, IM_MIN, MATCH};
 use super::krylov::{dot, gmres, gmres_linear, GmresOpts, LinOp, Precond};
 use super::problem::{InnerSolve, SteadyProblem};
 use crate::model::system::SimError;
@@ -83,6 +100,10 @@ pub const TANGENT_RTOL: f64 = 1e-10;
 
 /// Trials of the fold location at most (module docs, "Folds").
 pub const FOLD_TRIALS: usize = 40;
+
+/// Evaluations (corrector and eigenvalues) of a Hopf point's location at most (module docs,
+/// "Hopf points").
+pub const HOPF_TRIALS: usize = 12;
 
 /// Continuation settings (the problem carries the parameter itself).
 #[derive(Clone, Debug)]
@@ -111,6 +132,8 @@ pub struct ContOptions {
     pub max_size: f64,
     /// Branches to follow at most: the first, and one more for each branch point switched at.
     pub branches: usize,
+    /// Detect and locate Hopf points (with `eigs > 0`; module docs, "Hopf points").
+    pub hopf: bool,
 }
 
 impl Default for ContOptions {
@@ -128,6 +151,7 @@ impl Default for ContOptions {
             fold_tol: 1e-7,
             max_size: f64::INFINITY,
             branches: 1,
+            hopf: true,
         }
     }
 }
@@ -189,6 +213,41 @@ pub struct Special {
     /// Operator applications its location took (folds, located branch points).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mobility_applications: Option<usize>,
+}
+
+/// A Hopf point found on a branch (module docs, "Hopf points").
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct HopfRecord {
+    /// The parameter: where it was located, or the secant estimate (`located: false`).
+    pub param: f64,
+    /// [`SteadyProblem::size`] there (at the point after the crossing when not located).
+    pub l: f64,
+    /// The branch it lies on (0: the first).
+    pub branch: usize,
+    /// The index, among the points of the [`follow_branches`] call that found it
+    /// ([`BranchSet::points`]), of the point after the crossing.
+    pub point: usize,
+    /// The parameters of the points before and after the crossing.
+    pub bracket: [f64; 2],
+    /// The frequency `omega` (the pair's imaginary part there, `> 0`).
+    pub omega: f64,
+    /// The pair's eigenvalue `[re, im]` there (`re` near 0 when located; the secant estimate
+    /// `[0, omega]` otherwise).
+    pub eigenvalue: [f64; 2],
+    /// The pair at the points before and after the crossing.
+    pub lambda_a: [f64; 2],
+    pub lambda_b: [f64; 2],
+    /// `+1`: the pair becomes unstable along the branch's direction; `-1`: it becomes stable.
+    pub direction: i32,
+    /// Located by [`Continuation::locate_hopf_point`] (else the secant estimate).
+    pub located: bool,
+    /// Evaluations (corrector and eigenvalues) of its location.
+    pub evaluations: usize,
+    /// Operator applications its location took.
+    pub mobility_applications: usize,
+    /// The located state (not serialized).
+    #[serde(skip)]
+    pub state: Option<State>,
 }
 
 /// A branch point located on a branch ([`Continuation::locate_branch_point`]).
@@ -784,6 +843,52 @@ impl<'a, P: SteadyProblem> Continuation<'a, P> {
         Ok(best)
     }
 
+    /// Locate the Hopf point of the crossing `c` between `a` (tangent `ta`) and the point at
+    /// arclength `ds` from it (module docs, "Hopf points"). Returns the located point of
+    /// [`locate_hopf`] (its abscissa `p` is the arclength from `a`), the state there and its
+    /// eigenvalues; `None` where the first corrector failed or the pair was lost at once.
+    #[allow(clippy::type_complexity)]
+    pub fn locate_hopf_point(
+        &mut self,
+        a: &State,
+        ta: &Tangent,
+        ds: f64,
+        c: &HopfCrossing,
+    ) -> Result<Option<(super::hopf::HopfPoint, State, Vec<Eig>)>, SimError> {
+        if self.opts.eigs == 0 {
+            return Ok(None);
+        }
+        // the crossing in the arclength from a
+        let arc = HopfCrossing { p_a: 0.0, p_b: ds, ..c.clone() };
+        let (la, lb) = (c.lambda_a, c.lambda_b);
+        let size = la.0.hypot(la.1).max(lb.0.hypot(lb.1));
+        let tol = 1e-8 * size.max(1.0);
+        let mut trials: Vec<(f64, State, Vec<Eig>)> = Vec::new();
+        let hp = locate_hopf(&arc, tol, 1e-9 * ds.abs(), HOPF_TRIALS, &mut |s| {
+            let Some((st, _, _, _)) = self.correct(a, ta, s)? else { return Ok(None) };
+            let (es, _) = self.stability(&st)?;
+            // the pair nearest the interpolation of its values at the ends
+            let w = s / ds;
+            let guess = (la.0 + w * (lb.0 - la.0), la.1 + w * (lb.1 - la.1));
+            let best = es
+                .iter()
+                .filter(|e| e.im > IM_MIN)
+                .map(|e| (e, (e.re - guess.0).hypot(e.im - guess.1)))
+                .min_by(|x, y| x.1.total_cmp(&y.1));
+            let Some((e, dist)) = best else { return Ok(None) };
+            if dist > MATCH * size {
+                return Ok(None);
+            }
+            let pair = (e.re, e.im);
+            trials.push((s, st, es));
+            Ok(Some(pair))
+        })?;
+        let Some(hp) = hp else { return Ok(None) };
+        let Some(k) = trials.iter().position(|t| t.0 == hp.p) else { return Ok(None) };
+        let (_, st, es) = trials.swap_remove(k);
+        Ok(Some((hp, st, es)))
+    }
+
     /// Step off the branch point `bp` onto the branch that leaves it along the critical
     /// eigenvector: the corrector from `bp` with the tangent `(phi, 0, 0)` and arclength `eps`
     /// (halved up to three times if it fails). Returns the first point of the new branch, its
@@ -843,6 +948,8 @@ pub enum Event<'e> {
     Switched { branch: usize, state: &'e State },
     /// Switching at the branch point at parameter `p` failed (the corrector).
     SwitchFailed { p: f64 },
+    /// A Hopf crossing was found (and located, or not: [`HopfRecord::located`]).
+    Hopf(&'e HopfRecord),
 }
 
 /// An observer's error (writing its outputs); it ends the continuation.
@@ -903,6 +1010,8 @@ pub struct Progress {
     pub messages: Vec<String>,
     pub folds: Vec<Special>,
     pub bps: Vec<Special>,
+    /// Hopf points found so far.
+    pub hopf: Vec<HopfRecord>,
 }
 
 impl Progress {
@@ -948,6 +1057,8 @@ pub struct BranchSet {
     pub branch_points: Vec<Special>,
     /// Why each followed branch ended (before a resume included).
     pub messages: Vec<String>,
+    /// Hopf points (those found before a resume included; module docs, "Hopf points").
+    pub hopf: Vec<HopfRecord>,
     /// Branches created (the first and the switched ones).
     pub branches: usize,
     /// Stopped by the observer before the end; `rest` is where it stood.
@@ -1003,6 +1114,7 @@ pub fn follow_branches<P: SteadyProblem, O: Observer<P>>(
         folds: progress.folds.clone(),
         branch_points: progress.bps.clone(),
         messages: progress.messages.clone(),
+        hopf: progress.hopf.clone(),
         branches: progress.created,
         interrupted,
         rest: progress,
@@ -1190,9 +1302,19 @@ impl<O> Run<'_, O> {
                 branch,
                 branch_point: false,
             };
+            // complex pairs crossing the imaginary axis: Hopf points, not branch points
+            let crossings = if cont.opts.hopf && cont.opts.eigs > 0 {
+                hopf_crossings(last.state.p, &last.eigs, np.state.p, &np.eigs)
+            } else {
+                Vec::new()
+            };
+            let hopf_net: i64 = crossings.iter().map(|c| 2 * i64::from(c.direction)).sum();
             if let (Some(a0), Some(b0)) = (last.unstable, np.unstable) {
+                // a change the Hopf crossings account for, with no real eigenvalue crossing zero,
+                // is no branch point candidate
+                let by_hopf = b0 as i64 - a0 as i64 == hopf_net && sign_changes(&last.eigs, &np.eigs).is_empty();
                 match &fold_null {
-                    None if a0 != b0 => {
+                    None if a0 != b0 && !by_hopf => {
                         self.progress.candidates.push(Candidate { a: last.clone(), b: np.clone(), ds, fold_null: None })
                     }
                     // a fold moves exactly one real eigenvalue through zero; any other crossing in
@@ -1204,6 +1326,11 @@ impl<O> Run<'_, O> {
                         .push(Candidate { a: last.clone(), b: np.clone(), ds, fold_null: Some(null.clone()) }),
                     _ => {}
                 }
+            }
+            if !crossings.is_empty() {
+                // the index np will have among this call's points
+                let index = self.points.len();
+                self.hopf_between(cont, &last, &np, ds, &crossings, index)?;
             }
             self.emit(cont, np.clone(), PointKind::Regular)?;
             count += 1;
@@ -1226,6 +1353,58 @@ impl<O> Run<'_, O> {
             self.progress.current = Some((last.clone(), ds, count));
             self.save::<P>()?;
         }
+    }
+
+    /// Record (and locate) the Hopf `crossings` ([`hopf_crossings`]) between the consecutive
+    /// points `a` and `b` (at arclength `ds` from `a`), `b` to be point `index` of this call
+    /// (module docs, "Hopf points").
+    fn hopf_between<P: SteadyProblem>(
+        &mut self,
+        cont: &mut Continuation<P>,
+        a: &Point,
+        b: &Point,
+        ds: f64,
+        crossings: &[HopfCrossing],
+        index: usize,
+    ) -> Result<(), ContFailure>
+    where
+        O: Observer<P>,
+    {
+        for c in crossings {
+            let apps0 = cont.applications();
+            let found = cont.locate_hopf_point(&a.state, &a.tangent, ds, c)?;
+            let mut h = HopfRecord {
+                param: c.p,
+                l: cont.problem.size(&b.state.x),
+                branch: b.branch,
+                point: index,
+                bracket: [a.state.p, b.state.p],
+                omega: c.omega,
+                eigenvalue: [0.0, c.omega],
+                lambda_a: [c.lambda_a.0, c.lambda_a.1],
+                lambda_b: [c.lambda_b.0, c.lambda_b.1],
+                direction: c.direction,
+                located: false,
+                evaluations: 0,
+                mobility_applications: 0,
+                state: None,
+            };
+            if let Some((hp, st, _)) = found {
+                h.param = st.p;
+                h.l = cont.problem.size(&st.x);
+                h.omega = hp.omega;
+                h.eigenvalue = [hp.mu, hp.omega];
+                h.located = true;
+                h.evaluations = hp.evaluations;
+                h.state = Some(st);
+            }
+            h.mobility_applications = cont.applications() - apps0;
+            self.observer.event(cont.problem, &Event::Hopf(&h));
+            self.progress.hopf.push(h);
+        }
+        // the problem back at b's parameter (the observer and the next step expect it)
+        cont.problem.set_param(b.state.p)?;
+        Ok(())
     }
 
     /// Locate the branch point(s) of the candidate `c` (of branch `progress.cand_branch`), emit

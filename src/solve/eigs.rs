@@ -46,6 +46,20 @@
 //! (near an eigenvalue, or a difference too nonlinear) is moved right (+0.07, then +0.14) and the
 //! solve started again.
 //!
+//! # Inner solves
+//! By default each application of `S` is the GMRES solve above (about 35 iterations, one
+//! mobility application each). With [`EigOptions::dense`] (the continuation's setting,
+//! `crate::run::problem::SheetProblem`), where the mobility is the direct sum and `J_c` fits
+//! ([`super::dense_jc::DenseJc::MAX_BYTES`], about 1900 nodes), `J_c` is assembled densely once
+//! per state from the same terms as the products ([`super::dense_jc`]: the pair evaluations of two
+//! mobility applications), `sigma I - J_c` is factorized (LU with partial pivoting, `(2/3)(3N)^3`
+//! flops, one per shift tried) and each application of `S` is two triangular solves, its
+//! residual checked against `J_c` (at most `1e-7` relative, as the GMRES solves). The Krylov–Schur
+//! iteration, its selection and its certainty are the same; the eigenvalues agree with the
+//! GMRES path's to the inner tolerance (round-off differs). The reported residuals stay those of
+//! the matrix-free product, which so checks the assembly. Otherwise (the FMM, larger meshes) the
+//! GMRES solves are used.
+//!
 //! # Warm start
 //! Along a branch, [`EigOptions::warm`] takes the previous point's invariant subspace (the
 //! eigenvectors it converged, [`Spectrum::subspace`]): their sum, normalized, is the start vector,
@@ -67,6 +81,7 @@
 //! leaving out neutral modes and the disc's mesh-made material-rotation mode, which are reported
 //! apart; `stable` only when the count is certain, `unknown` when it is a lower bound of 0.
 
+use super::dense_jc::DenseJc;
 use super::jacobian::{JvpScratch, LinPoint};
 use super::krylov::{axpy, dot, gmres, gmres_linear, norm, GmresOpts, LinOp, Precond};
 use super::precond::SparseLuPrecond;
@@ -148,6 +163,11 @@ pub struct EigOptions {
     /// stalled above 1e-7 on some states (the tilted and the biaxial discs of
     /// tests/eigs_dense.rs: 1e-5 at best).
     pub exact_geometric: bool,
+    /// Solve the shift-invert systems by the LU of the assembled dense `J_c`
+    /// ([`super::dense_jc`]) where the mobility is the direct sum and the matrix fits
+    /// ([`super::dense_jc::DenseJc::MAX_BYTES`]); elsewhere (and when `false`, the default)
+    /// by preconditioned GMRES (module docs, "Inner solves").
+    pub dense: bool,
 }
 
 impl Default for EigOptions {
@@ -167,6 +187,7 @@ impl Default for EigOptions {
             coarse: None,
             warm: None,
             exact_geometric: true,
+            dense: false,
         }
     }
 }
@@ -190,6 +211,10 @@ pub struct EigStats {
     pub restart_deviation: f64,
     /// Whether a warm start was used.
     pub warm: bool,
+    /// Whether the inner solves were by the LU of the dense `J_c` ([`EigOptions::dense`]).
+    pub dense: bool,
+    /// Dense LU factorizations (one per shift tried; 0 with GMRES).
+    pub factorizations: usize,
 }
 
 /// How the count was obtained and whether it is certain (module docs, "What is certain").
@@ -469,12 +494,15 @@ pub fn krylov_schur(
     if nv.is_nan() || nv <= 0.0 {
         return Err(invalid("eigenvalues: the start vector is zero".into()));
     }
-    let mut v: Vec<Vec<f64>> = vec![v0.iter().map(|q| q / nv).collect()];
-    let mut h = vec![vec![0.0; m_max]; m_max + 1];
-    let mut kk = 0usize; // size of the kept (restarted) decomposition
-    let mut failure: Option<String> = None;
-    let mut invariant = false;
-    let (mut solves, mut restarts, mut deviation) = (0usize, 0usize, 0.0f64);
+    let mut d = Decomposition {
+        v: vec![v0.iter().map(|q| q / nv).collect()],
+        h: vec![vec![0.0; m_max]; m_max + 1],
+        kk: 0,
+        failure: None,
+        invariant: false,
+        solves: 0,
+    };
+    let (mut restarts, mut deviation) = (0usize, 0.0f64);
     let is_done = |r: &[Ritz]| -> bool {
         let (sel, nw, no) = selection(r, need, ks.max_wanted);
         let n_wanted_all: usize = r.iter().filter(|e| e.wanted).map(|e| e.mult()).sum();
@@ -485,14 +513,89 @@ pub fn krylov_schur(
             && sel.iter().all(|&i| r[i].resid <= ks.tol)
     };
     let (ritz, k) = loop {
-        // expand the decomposition from kk to m vectors
+        let (j, early) = d.expand(m, dim, sigma, t, apply, project, &is_done)?;
+        if j == 0 {
+            return Err(invalid(format!(
+                "eigenvalues: the first shift-invert solve failed ({})",
+                d.failure.take().unwrap_or_default()
+            )));
+        }
+        let r = match early {
+            Some(r) => r,
+            None => ritz_pairs(&d.h, j, sigma, t)?,
+        };
+        if is_done(&r) || d.failure.is_some() || d.invariant || restarts >= ks.restarts {
+            break (r, j);
+        }
+        // Krylov–Schur restart (module docs): keep the selection, converged ones first
+        restarts += 1;
+        match d.restart(&r, j, &mut m, m_max, need, ks) {
+            Some(dev) => deviation = deviation.max(dev),
+            None => break (r, j),
+        }
+    };
+    let certainty = certainty_of(&ritz, ks, need, d.failure.take(), d.invariant, restarts);
+    let radius =
+        ritz.iter().filter(|r| r.resid > ks.tol).map(|r| 1.0 / r.modulus().max(1e-300)).fold(f64::INFINITY, f64::min);
+    let (sel, _, _) = selection(&ritz, need, ks.max_wanted);
+    let mut pairs = Vec::new();
+    for &i in &sel {
+        let e = &ritz[i];
+        let mut xr = vec![0.0; n3];
+        let mut xi = vec![0.0; n3];
+        for r in 0..k {
+            axpy(e.yr[r], &d.v[r], &mut xr);
+            if e.mult() == 2 {
+                axpy(e.yi[r], &d.v[r], &mut xi);
+            }
+        }
+        let nx = (dot(&xr, &xr) + dot(&xi, &xi)).sqrt().max(1e-300);
+        xr.iter_mut().for_each(|q| *q /= nx);
+        xi.iter_mut().for_each(|q| *q /= nx);
+        pairs.push(KsPair { lam: e.lam, xr, xi, ritz_residual: e.resid });
+    }
+    Ok(KsOutcome { pairs, certainty, radius, solves: d.solves, restarts, deviation })
+}
+
+/// The Arnoldi decomposition `S V_k = V_k H_k + h v_{k+1} e_k^T` of [`krylov_schur`]: the basis
+/// `v`, the projected matrix `h` (with the coupling row below it), the size `kk` of the kept
+/// part after the last restart, and what the expansion met.
+struct Decomposition {
+    v: Vec<Vec<f64>>,
+    h: Vec<Vec<f64>>,
+    kk: usize,
+    /// Why an inner solve failed, if one did.
+    failure: Option<String>,
+    /// The basis spans an invariant subspace (or the whole space).
+    invariant: bool,
+    /// Applications of `S` so far.
+    solves: usize,
+}
+
+impl Decomposition {
+    /// Expand from `kk` to `m` vectors (two-pass Gram–Schmidt), testing `is_done` on the Ritz
+    /// values every 5 new vectors. Returns the size reached and, if it stopped early because
+    /// `is_done`, those Ritz pairs.
+    #[allow(clippy::too_many_arguments)]
+    fn expand(
+        &mut self,
+        m: usize,
+        dim: usize,
+        sigma: f64,
+        t: f64,
+        apply: &mut ShiftInvert<'_>,
+        project: &dyn Fn(&mut [f64]),
+        is_done: &dyn Fn(&[Ritz]) -> bool,
+    ) -> Result<(usize, Option<Vec<Ritz>>), SimError> {
+        let n3 = self.v[0].len();
+        let kk = self.kk;
+        let (v, h) = (&mut self.v, &mut self.h);
         let mut j = kk;
-        let mut early = None;
         while j < m {
             let mut w = vec![0.0; n3];
-            solves += 1;
+            self.solves += 1;
             if let Err(why) = apply(&v[j], &mut w)? {
-                failure = Some(why);
+                self.failure = Some(why);
                 break;
             }
             project(&mut w);
@@ -510,74 +613,47 @@ pub fn krylov_schur(
             // an invariant subspace (w in the span of the basis to round-off, or the whole space)
             if hn <= 1e-12 * w0 || j >= dim {
                 h[j][j - 1] = 0.0;
-                invariant = true;
+                self.invariant = true;
                 v.push(vec![0.0; n3]);
                 break;
             }
             v.push(w.iter().map(|x| x / hn).collect());
             if j < m && j >= kk + 5 && (j - kk).is_multiple_of(5) {
-                let r = ritz_pairs(&h, j, sigma, t)?;
+                let r = ritz_pairs(&h[..], j, sigma, t)?;
                 if is_done(&r) {
-                    early = Some(r);
-                    break;
+                    return Ok((j, Some(r)));
                 }
             }
         }
-        if j == 0 {
-            return Err(invalid(format!(
-                "eigenvalues: the first shift-invert solve failed ({})",
-                failure.unwrap_or_default()
-            )));
-        }
-        let r = match early {
-            Some(r) => r,
-            None => ritz_pairs(&h, j, sigma, t)?,
-        };
-        if is_done(&r) || failure.is_some() || invariant || restarts >= ks.restarts {
-            break (r, j);
-        }
-        // Krylov–Schur restart (module docs): keep the selection, converged ones first
-        restarts += 1;
-        let (mut keep, _, _) = selection(&r, need + 4, ks.max_wanted);
+        Ok((j, None))
+    }
+
+    /// The Krylov–Schur restart of the module docs from the `j`-vector decomposition with Ritz
+    /// pairs `r`: the selection (plus 4) kept, converged ones first and locked, `m` grown to
+    /// leave at least 10 new vectors (up to `m_max`). Returns the deviation `|H Q - Q T| / |H|`
+    /// of the kept span, or `None` where nothing could be kept.
+    fn restart(
+        &mut self,
+        r: &[Ritz],
+        j: usize,
+        m: &mut usize,
+        m_max: usize,
+        need: usize,
+        ks: &KsSettings,
+    ) -> Option<f64> {
+        let n3 = self.v[0].len();
+        let (mut keep, _, _) = selection(r, need + 4, ks.max_wanted);
         keep.sort_by_key(|&i| if r[i].resid <= ks.tol { 0 } else { 1 });
         let cols: usize = keep.iter().map(|&i| r[i].mult()).sum();
         // room to expand: at least 10 new vectors per restart
-        m = m.max(cols + 10).min(m_max);
+        *m = (*m).max(cols + 10).min(m_max);
         let k = j;
-        let mut q: Vec<Vec<f64>> = Vec::new();
-        let mut locked = 0usize;
-        let mut all_conv_so_far = true;
-        'entries: for &i in &keep {
-            let e = &r[i];
-            let conv = e.resid <= ks.tol;
-            let parts: Vec<&Vec<f64>> = if e.mult() == 2 { vec![&e.yr, &e.yi] } else { vec![&e.yr] };
-            if q.len() + parts.len() + 1 > m {
-                break 'entries;
-            }
-            for y in parts {
-                let mut c = y.clone();
-                let n0 = norm(&c);
-                for _pass in 0..2 {
-                    for qq in &q {
-                        let d = dot(&c, qq);
-                        axpy(-d, qq, &mut c);
-                    }
-                }
-                let nc = norm(&c);
-                if nc > 1e-8 * n0 && nc > 0.0 {
-                    c.iter_mut().for_each(|x| *x /= nc);
-                    q.push(c);
-                }
-            }
-            all_conv_so_far &= conv;
-            if all_conv_so_far {
-                locked = q.len();
-            }
-        }
+        let (q, locked) = kept_basis(r, &keep, *m, ks.tol);
         let p = q.len();
         if p == 0 {
-            break (r, j);
+            return None;
         }
+        let h = &mut self.h;
         // T = Q^T H Q, b = h_{k+1,k} e_k^T Q
         let hq: Vec<Vec<f64>> =
             (0..p).map(|c| (0..k).map(|row| (0..k).map(|s| h[row][s] * q[c][s]).sum()).collect()).collect();
@@ -594,7 +670,6 @@ pub fn krylov_schur(
             dev = dev.max(norm(&e));
             hn2 = hn2.max(norm(&hq[c]));
         }
-        deviation = deviation.max(dev / hn2.max(1e-300));
         let hk1 = h[k][k - 1];
         let mut b: Vec<f64> = (0..p).map(|c| hk1 * q[c][k - 1]).collect();
         // lock the converged ones
@@ -604,6 +679,7 @@ pub fn krylov_schur(
                 row[c] = 0.0;
             }
         }
+        let v = &mut self.v;
         let mut nvs: Vec<Vec<f64>> = (0..p)
             .map(|c| {
                 let mut x = vec![0.0; n3];
@@ -614,7 +690,7 @@ pub fn krylov_schur(
             })
             .collect();
         nvs.push(std::mem::take(&mut v[k]));
-        v = nvs;
+        *v = nvs;
         for row in h.iter_mut() {
             row.iter_mut().for_each(|x| *x = 0.0);
         }
@@ -622,13 +698,63 @@ pub fn krylov_schur(
             h[rr][..p].copy_from_slice(&tm[rr]);
         }
         h[p][..p].copy_from_slice(&b);
-        kk = p;
-    };
-    let (sel, nw, no) = selection(&ritz, need, ks.max_wanted);
+        self.kk = p;
+        Some(dev / hn2.max(1e-300))
+    }
+}
+
+/// The orthonormalized small Ritz vectors of the entries `keep` of `r` (real and imaginary parts
+/// of a pair), at most `m - 1` of them, and how many lead that are converged (`resid <= tol`,
+/// all before them too): the columns of `Q` of the restart and the locked count.
+fn kept_basis(r: &[Ritz], keep: &[usize], m: usize, tol: f64) -> (Vec<Vec<f64>>, usize) {
+    let mut q: Vec<Vec<f64>> = Vec::new();
+    let mut locked = 0usize;
+    let mut all_conv_so_far = true;
+    for &i in keep {
+        let e = &r[i];
+        let conv = e.resid <= tol;
+        let parts: Vec<&Vec<f64>> = if e.mult() == 2 { vec![&e.yr, &e.yi] } else { vec![&e.yr] };
+        if q.len() + parts.len() + 1 > m {
+            break;
+        }
+        for y in parts {
+            let mut c = y.clone();
+            let n0 = norm(&c);
+            for _pass in 0..2 {
+                for qq in &q {
+                    let d = dot(&c, qq);
+                    axpy(-d, qq, &mut c);
+                }
+            }
+            let nc = norm(&c);
+            if nc > 1e-8 * n0 && nc > 0.0 {
+                c.iter_mut().for_each(|x| *x /= nc);
+                q.push(c);
+            }
+        }
+        all_conv_so_far &= conv;
+        if all_conv_so_far {
+            locked = q.len();
+        }
+    }
+    (q, locked)
+}
+
+/// The certainty of [`krylov_schur`]'s final Ritz pairs (module docs, "What is certain").
+fn certainty_of(
+    ritz: &[Ritz],
+    ks: &KsSettings,
+    need: usize,
+    failure: Option<String>,
+    invariant: bool,
+    restarts: usize,
+) -> Certainty {
+    let t = ks.threshold;
+    let (sel, _, no) = selection(ritz, need, ks.max_wanted);
     let n_wanted_all: usize = ritz.iter().filter(|r| r.wanted).map(|r| r.mult()).sum();
     let others: usize = ritz.iter().filter(|r| !r.wanted).map(|r| r.mult()).sum();
     let conv = |i: usize| ritz[i].resid <= ks.tol;
-    let certainty = if let Some(f) = failure {
+    if let Some(f) = failure {
         Certainty::LowerBound { reason: f }
     } else if n_wanted_all > ks.max_wanted {
         Certainty::LowerBound { reason: format!("more than {} eigenvalues right of {t} (max_wanted)", ks.max_wanted) }
@@ -643,27 +769,7 @@ pub fn krylov_schur(
         }
     } else {
         Certainty::Certain
-    };
-    let _ = nw;
-    let radius =
-        ritz.iter().filter(|r| r.resid > ks.tol).map(|r| 1.0 / r.modulus().max(1e-300)).fold(f64::INFINITY, f64::min);
-    let mut pairs = Vec::new();
-    for &i in &sel {
-        let e = &ritz[i];
-        let mut xr = vec![0.0; n3];
-        let mut xi = vec![0.0; n3];
-        for r in 0..k {
-            axpy(e.yr[r], &v[r], &mut xr);
-            if e.mult() == 2 {
-                axpy(e.yi[r], &v[r], &mut xi);
-            }
-        }
-        let nx = (dot(&xr, &xr) + dot(&xi, &xi)).sqrt().max(1e-300);
-        xr.iter_mut().for_each(|q| *q /= nx);
-        xi.iter_mut().for_each(|q| *q /= nx);
-        pairs.push(KsPair { lam: e.lam, xr, xi, ritz_residual: e.resid });
     }
-    Ok(KsOutcome { pairs, certainty, radius, solves, restarts, deviation })
 }
 
 /// The eigenvalues of `J_c` at the linearization point `lp` right of [`EigOptions::threshold`]
@@ -678,18 +784,11 @@ pub fn rightmost_eigenvalues(
 ) -> Result<Spectrum, SimError> {
     let n = lp.x.len();
     let n3 = 3 * n;
-    if opts.in_plane && lp.x.iter().any(|q| q[2] != 0.0) {
-        return Err(invalid("in-plane eigenvalues need a flat state (every node at z = 0)".into()));
-    }
-    if opts.threshold.is_nan() || opts.threshold >= opts.sigma || !opts.threshold.is_finite() || !opts.sigma.is_finite()
-    {
-        return Err(invalid(format!(
-            "eigenvalues: the threshold {} must be a number left of the shift {}",
-            opts.threshold, opts.sigma
-        )));
-    }
+    check_options(lp, opts)?;
     // the geometric term through the scene's own operator (module docs)
     let exact = if opts.exact_geometric { sys.mobility.direct_kernel(n) } else { None };
+    // the dense J_c and its LU where asked for and possible (module docs, "Inner solves")
+    let dense = if opts.dense { DenseJc::assemble(sys, lp) } else { None };
     let mut op = Shifted {
         sys,
         lp,
@@ -707,7 +806,6 @@ pub fn rightmost_eigenvalues(
         jw: vec![[0.0; 3]; n],
         apps: 0,
     };
-    let t = opts.threshold;
     let mut stats = EigStats::default();
     // the dimension of the space (mean-free; in-plane: no z)
     let dim = if opts.in_plane { 2 * n } else { 3 * n }.saturating_sub(3).max(1);
@@ -717,7 +815,51 @@ pub fn rightmost_eigenvalues(
             zero_z(v);
         }
     };
-    // start vector: deterministic, plus the warm subspace
+    let v0 = start_vector(n3, opts, &prep, &mut stats);
+    let (out, sigma) = match &dense {
+        Some(d) => {
+            stats.dense = true;
+            op.apps += DenseJc::APPLICATIONS;
+            with_shift_retries(opts, dim, &mut |ks| dense_shift_invert(d, ks, dim, &v0, &prep, &mut stats))?
+        }
+        None => with_shift_retries(opts, dim, &mut |ks| {
+            gmres_shift_invert(&mut op, opts, exact.is_some(), ks, dim, &v0, &prep, &mut stats)
+        })?,
+    };
+    stats.restarts = out.restarts;
+    stats.restart_deviation = out.deviation;
+    stats.converged = out.pairs.iter().all(|p| p.ritz_residual <= opts.tol);
+    let (certainty, radius) = (out.certainty.clone(), out.radius);
+    let (eigs, subspace) = eigenpairs(out, &mut op, symmetry, opts)?;
+    stats.mobility_applications = op.apps;
+    Ok(Spectrum {
+        eigs,
+        certainty,
+        threshold: opts.threshold,
+        sigma,
+        radius,
+        stats,
+        subspace: std::sync::Arc::new(orthonormal(subspace)),
+    })
+}
+
+/// Refuse options [`rightmost_eigenvalues`] cannot honour at `lp`.
+fn check_options(lp: &LinPoint, opts: &EigOptions) -> Result<(), SimError> {
+    if opts.in_plane && lp.x.iter().any(|q| q[2] != 0.0) {
+        return Err(invalid("in-plane eigenvalues need a flat state (every node at z = 0)".into()));
+    }
+    if opts.threshold.is_nan() || opts.threshold >= opts.sigma || !opts.threshold.is_finite() || !opts.sigma.is_finite()
+    {
+        return Err(invalid(format!(
+            "eigenvalues: the threshold {} must be a number left of the shift {}",
+            opts.threshold, opts.sigma
+        )));
+    }
+    Ok(())
+}
+
+/// The start vector: deterministic, plus the warm subspace ([`EigOptions::warm`]) when it fits.
+fn start_vector(n3: usize, opts: &EigOptions, prep: &dyn Fn(&mut [f64]), stats: &mut EigStats) -> Vec<f64> {
     let mut v0: Vec<f64> = (0..n3).map(|i| ((i as f64 * 0.7548776662466927).fract() - 0.5) + 0.1).collect();
     prep(&mut v0);
     let nv = norm(&v0);
@@ -737,22 +879,27 @@ pub fn rightmost_eigenvalues(
             stats.warm = true;
         }
     }
-    let gopts = GmresOpts { restart: 150, max_iter: 1500, rtol: 1e-10, atol: 0.0 };
-    // inner solves count as good to this relative residual (the floor of round-off times the
-    // stiff operator's norm is about 1e-10)
-    const SOLVE_OK: f64 = 1e-7;
-    // a shift that meets an eigenvalue (a solve that fails) is moved right, up to twice
+    v0
+}
+
+/// Inner solves count as good to this relative residual (the floor of round-off times the stiff
+/// operator's norm is about 1e-10).
+const SOLVE_OK: f64 = 1e-7;
+
+/// [`krylov_schur`] by `run` at the shift of `opts`, and where its inner solves fail (a shift
+/// that meets an eigenvalue) again with the shift moved right, up to twice (+0.07, then +0.14).
+/// Returns the outcome and the shift of the last run.
+fn with_shift_retries(
+    opts: &EigOptions,
+    dim: usize,
+    run: &mut dyn FnMut(&KsSettings) -> Result<KsOutcome, SimError>,
+) -> Result<(KsOutcome, f64), SimError> {
     let mut sigma = opts.sigma;
     let mut attempt = 0;
-    let out = loop {
-        op.sigma = sigma;
-        let pc = SparseLuPrecond::new(op.sys, &lp.x, opts.m0, sigma)
-            .map(|pc| pc.with_coarse(opts.coarse.as_ref(), op.sys, &lp.x, sigma, true))
-            .map_err(|e| invalid(e.to_string()))?;
-        let mut pc = Projected(pc, opts.in_plane);
+    loop {
         let ks = KsSettings {
             sigma,
-            threshold: t,
+            threshold: opts.threshold,
             krylov: opts.krylov.max(20),
             m_max: dim.min(opts.krylov.max(20) * 5),
             restarts: opts.restarts,
@@ -761,35 +908,7 @@ pub fn rightmost_eigenvalues(
             need: opts.guard.max(opts.count),
             guard: opts.guard,
         };
-        let (mut its, mut solves) = (0usize, 0usize);
-        let mut apply = |x: &[f64], w: &mut [f64]| -> Result<Result<(), String>, SimError> {
-            w.iter_mut().for_each(|q| *q = 0.0);
-            // a solve that stagnates goes on from its iterate, twice at most (a new Krylov
-            // space often gets past a restart cycle's stall)
-            let mut st = Default::default();
-            for _ in 0..3 {
-                st = if exact.is_some() {
-                    gmres_linear(&mut op, &mut pc, x, w, &gopts)?
-                } else {
-                    gmres(&mut op, &mut pc, x, w, &gopts)?
-                };
-                its += st.iters;
-                if st.rel_res <= gopts.rtol.max(1e-9) || st.rel_res.is_nan() {
-                    break;
-                }
-            }
-            let st: super::krylov::GmresStats = st;
-            solves += 1;
-            if st.rel_res.is_nan() || st.rel_res > SOLVE_OK {
-                return Ok(Err(format!("a shift-invert solve at {sigma} reached only {:.1e}", st.rel_res)));
-            }
-            // w = S x = -(sigma - J_c)^-1 x
-            w.iter_mut().for_each(|q| *q = -*q);
-            Ok(Ok(()))
-        };
-        let r = krylov_schur(v0.clone(), dim, &ks, &mut apply, &prep);
-        stats.gmres_iterations += its;
-        stats.solves += solves;
+        let r = run(&ks);
         let failed_early = match &r {
             Err(_) => true,
             Ok(o) => matches!(o.certainty, Certainty::LowerBound { .. }) && o.reason_is_solve(),
@@ -799,11 +918,104 @@ pub fn rightmost_eigenvalues(
             sigma += 0.07 * attempt as f64;
             continue;
         }
-        break r?;
+        return r.map(|o| (o, sigma));
+    }
+}
+
+/// One Krylov–Schur run at `ks.sigma` with the inner solves by preconditioned GMRES (module
+/// docs).
+#[allow(clippy::too_many_arguments)]
+fn gmres_shift_invert(
+    op: &mut Shifted<'_>,
+    opts: &EigOptions,
+    linear: bool,
+    ks: &KsSettings,
+    dim: usize,
+    v0: &[f64],
+    prep: &dyn Fn(&mut [f64]),
+    stats: &mut EigStats,
+) -> Result<KsOutcome, SimError> {
+    let sigma = ks.sigma;
+    let lp = op.lp;
+    let gopts = GmresOpts { restart: 150, max_iter: 1500, rtol: 1e-10, atol: 0.0 };
+    op.sigma = sigma;
+    let pc = SparseLuPrecond::new(op.sys, &lp.x, opts.m0, sigma)
+        .map(|pc| pc.with_coarse(opts.coarse.as_ref(), op.sys, &lp.x, sigma, true))
+        .map_err(|e| invalid(e.to_string()))?;
+    let mut pc = Projected(pc, opts.in_plane);
+    let (mut its, mut solves) = (0usize, 0usize);
+    let mut apply = |x: &[f64], w: &mut [f64]| -> Result<Result<(), String>, SimError> {
+        w.iter_mut().for_each(|q| *q = 0.0);
+        // a solve that stagnates goes on from its iterate, twice at most (a new Krylov
+        // space often gets past a restart cycle's stall)
+        let mut st = Default::default();
+        for _ in 0..3 {
+            st = if linear {
+                gmres_linear(&mut *op, &mut pc, x, w, &gopts)?
+            } else {
+                gmres(&mut *op, &mut pc, x, w, &gopts)?
+            };
+            its += st.iters;
+            if st.rel_res <= gopts.rtol.max(1e-9) || st.rel_res.is_nan() {
+                break;
+            }
+        }
+        let st: super::krylov::GmresStats = st;
+        solves += 1;
+        if st.rel_res.is_nan() || st.rel_res > SOLVE_OK {
+            return Ok(Err(format!("a shift-invert solve at {sigma} reached only {:.1e}", st.rel_res)));
+        }
+        // w = S x = -(sigma - J_c)^-1 x
+        w.iter_mut().for_each(|q| *q = -*q);
+        Ok(Ok(()))
     };
-    stats.restarts = out.restarts;
-    stats.restart_deviation = out.deviation;
-    stats.converged = out.pairs.iter().all(|p| p.ritz_residual <= opts.tol);
+    let r = krylov_schur(v0.to_vec(), dim, ks, &mut apply, prep);
+    stats.gmres_iterations += its;
+    stats.solves += solves;
+    r
+}
+
+/// One Krylov–Schur run at `ks.sigma` with the inner solves by the LU of the dense
+/// `sigma I - J_c` ([`DenseJc`]).
+fn dense_shift_invert(
+    d: &DenseJc,
+    ks: &KsSettings,
+    dim: usize,
+    v0: &[f64],
+    prep: &dyn Fn(&mut [f64]),
+    stats: &mut EigStats,
+) -> Result<KsOutcome, SimError> {
+    let sigma = ks.sigma;
+    let mut lu = d.shifted_lu(sigma);
+    stats.factorizations += 1;
+    let mut solves = 0usize;
+    let mut apply = |x: &[f64], w: &mut [f64]| -> Result<Result<(), String>, SimError> {
+        let rel = lu.solve(d, x, w);
+        solves += 1;
+        if !rel.is_finite() || rel > SOLVE_OK {
+            return Ok(Err(format!("a shift-invert solve at {sigma} reached only {rel:.1e} (dense LU)")));
+        }
+        // w = S x = -(sigma - J_c)^-1 x
+        w.iter_mut().for_each(|q| *q = -*q);
+        Ok(Ok(()))
+    };
+    let r = krylov_schur(v0.to_vec(), dim, ks, &mut apply, prep);
+    stats.solves += solves;
+    r
+}
+
+/// The reported eigenpairs of a Krylov–Schur outcome (true residuals, out-of-plane share,
+/// material-rotation overlap, neutral flag; a complex pair as both members), sorted by real part,
+/// and the converged eigenvectors (real and imaginary parts) for the warm-start subspace.
+fn eigenpairs(
+    out: KsOutcome,
+    op: &mut Shifted<'_>,
+    symmetry: Option<&[f64]>,
+    opts: &EigOptions,
+) -> Result<(Vec<Eig>, Vec<Vec<f64>>), SimError> {
+    let n = op.lp.x.len();
+    let n3 = 3 * n;
+    let t = opts.threshold;
     let mut eigs = Vec::new();
     let mut subspace: Vec<Vec<f64>> = Vec::new();
     let rot = opts.material_rotation.as_ref().filter(|g| g.len() == n3);
@@ -889,9 +1101,14 @@ pub fn rightmost_eigenvalues(
         }
     }
     eigs.sort_by(|a, b| b.re.total_cmp(&a.re).then(b.im.total_cmp(&a.im)));
-    // orthonormal warm-start basis
+    Ok((eigs, subspace))
+}
+
+/// An orthonormal basis of the span of `vs` (two Gram–Schmidt passes; nearly dependent vectors
+/// dropped).
+fn orthonormal(vs: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
     let mut basis: Vec<Vec<f64>> = Vec::new();
-    for mut u in subspace {
+    for mut u in vs {
         for _pass in 0..2 {
             for b in &basis {
                 let d = dot(&u, b);
@@ -904,16 +1121,7 @@ pub fn rightmost_eigenvalues(
             basis.push(u);
         }
     }
-    stats.mobility_applications = op.apps;
-    Ok(Spectrum {
-        eigs,
-        certainty: out.certainty,
-        threshold: t,
-        sigma,
-        radius: out.radius,
-        stats,
-        subspace: std::sync::Arc::new(basis),
-    })
+    basis
 }
 
 impl KsOutcome {

@@ -4,6 +4,7 @@
 //! works underneath.
 pub mod coarse;
 pub mod continuation;
+pub mod dense_jc;
 pub mod eigs;
 pub mod fold_curve;
 pub mod hopf;
