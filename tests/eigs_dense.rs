@@ -376,3 +376,68 @@ fn stored_geometric_blocks_match_the_direct_sum() {
     let diff = a.iter().flatten().zip(b.iter().flatten()).fold(0.0f64, |m, (u, v)| m.max((u - v).abs()));
     assert!(scale > 0.0 && diff < 1e-12 * scale, "{diff:e} of {scale:e}");
 }
+
+/// Hopf points in simple shear (issue 25 item 4; not a test of the suite: run by
+/// validation/hopf/run.sh with `--ignored`). A sheet in the x-y plane rotates (vorticity along z)
+/// and has no steady state (`lamina steady` refuses shear); the one steady state is the sheet at
+/// rest in the flow-vorticity (x-z) plane, where `[y, 0, 0]` vanishes, the same shape at every Ca.
+/// Its spectrum at several Ca (disc and square, 6 rings / 6 cells): every eigenvalue right of
+/// -0.05 by the Krylov-Schur solver (both inner solvers), checked against the dense
+/// decomposition, and the largest imaginary part among all eigenvalues (a Hopf point needs a
+/// complex pair crossing the imaginary axis).
+#[test]
+#[ignore]
+fn shear_flow_vorticity_sheet_spectrum() {
+    use lamina::model::flow::{Flow, FlowKind};
+    for (shape, res) in [("disc", "6"), ("square", "6")] {
+        for ca in [0.05, 0.1, 0.2, 0.4, 0.8, 1.6] {
+            let mut p =
+                prepared(&[&format!("sheet.shape={shape}"), &format!("sheet.resolution={res}"), &format!("ca={ca}")]);
+            // the rest shape turned into the x-z plane (a rigid rotation: no force), in shear
+            let x: Vec<lamina::Vec3> = p.x0.iter().map(|q| [q[0], 0.0, q[1]]).collect();
+            p.sys.flow = Flow::new(FlowKind::Shear, p.sys.flow.rate);
+            let lp = p.sys.linearize(&x).unwrap();
+            let g = lp.g.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+            assert!(g < 1e-12, "{shape} Ca {ca}: not at rest, |G| = {g:e}");
+            let dense = dense_eigenvalues(&mut p.sys, &lp).unwrap();
+            let im_max = dense.iter().map(|e| e.1.abs()).fold(0.0f64, f64::max);
+            // the rigid rotation within the plane (about y): the generator (z, 0, -x)
+            let mut rot: Vec<f64> = x.iter().flat_map(|q| [q[2], 0.0, -q[0]]).collect();
+            lamina::solve::eigs::project_mean_free(&mut rot);
+            let nr = rot.iter().map(|v| v * v).sum::<f64>().sqrt();
+            rot.iter_mut().for_each(|v| *v /= nr);
+            for lu in [false, true] {
+                let eo = EigOptions {
+                    m0: p.m0,
+                    count: 6,
+                    material_rotation: Some(rot.clone()),
+                    coarse: p.coarse.clone(),
+                    dense: lu,
+                    ..Default::default()
+                };
+                let sp = rightmost_eigenvalues(&mut p.sys, &lp, None, &eo).unwrap();
+                let right: Vec<(f64, f64)> = dense.iter().copied().filter(|e| e.0 > eo.threshold + 1e-4).collect();
+                for &(re, im) in &right {
+                    let d = sp
+                        .eigs
+                        .iter()
+                        .map(|e| (e.re - re).hypot(e.im - im) / (1.0 + re.hypot(im)))
+                        .fold(f64::INFINITY, f64::min);
+                    assert!(d < 1e-6, "{shape} Ca {ca}: dense {re} {im} not found ({d:e})");
+                }
+                let v = Verdict::of_spectrum(&sp);
+                println!(
+                    "shear | {shape} {res} | Ca {ca} | {} | {} nodes | dense: {} right of -0.05, max |im| of all {:.3e}, rightmost {} | verdict {} ({}) | listed {}",
+                    if lu { "dense LU" } else { "GMRES" },
+                    lp.x.len(),
+                    right.len(),
+                    im_max,
+                    dense.iter().take(4).map(|e| format!("{:.6}{:+.6}i", e.0, e.1)).collect::<Vec<_>>().join(" "),
+                    v.verdict.as_str(),
+                    sp.how(),
+                    sp.eigs.iter().take(6).map(|e| format!("{:.6}{:+.6}i(z {:.2} rot {:.2})", e.re, e.im, e.out_of_plane, e.material_rotation)).collect::<Vec<_>>().join(" ")
+                );
+            }
+        }
+    }
+}

@@ -2,9 +2,11 @@
 # Hopf points (issue 25 item 4): `lamina continue --eigs 6` (every eigenvalue right of -0.05, the
 # six rightmost listed) with Hopf detection (lamina::solve::continuation, "Hopf points") where a
 # sheet could flap or tumble:
-#  shear_*: simple shear [y, 0, 0]; the one steady state is the sheet in the flow-vorticity
-#    (x-z) plane, where the imposed flow vanishes (init.rotate = [90, 0, 0]): the rest shape at
-#    every Ca, its spectrum followed in Ca (disc and square, 10 rings / 10 cells);
+#  shear: simple shear [y, 0, 0], which `lamina steady/continue` refuse (no steady state for a
+#    sheet in the x-y plane: it rotates). Its one steady state is the sheet at rest in the
+#    flow-vorticity (x-z) plane, where the imposed flow vanishes, at every Ca; its spectrum at
+#    several Ca is the ignored test `shear_flow_vorticity_sheet_spectrum` of tests/eigs_dense.rs
+#    (Krylov-Schur against the dense decomposition, 6 rings / 6 cells);
 #  rect_biaxial: the rectangle in biaxial extension (c = 1e-5, 10 cells), whose stretched
 #    symmetric state breaks its mirrors and ends rotating (../biaxial-bistability): the whole
 #    S-curve with the spectrum at every point.
@@ -17,10 +19,12 @@ R=validation/hopf/results
 mkdir -p "$R"
 grep -m1 'model name' /proc/cpuinfo > "$R/cpu.txt"
 cases=(
-  "shear_disc|--from 0.05 --to 1.0 --set flow.kind=shear --set init.rotate=[90,0,0] --set sheet.resolution=10"
-  "shear_square|--from 0.05 --to 1.0 --set flow.kind=shear --set init.rotate=[90,0,0] --set sheet.shape=square --set sheet.resolution=10"
   "rect_biaxial|--from 0.25 --to 0.45 --max-points 80 --set flow.kind=biaxial --set sheet.shape=rectangle --set sheet.resolution=10 --set c=1e-5"
 )
+if [ -z "${ONLY:-}" ] || [ "$ONLY" = shear ]; then
+  cargo test --release --test eigs_dense shear_flow_vorticity_sheet_spectrum -- --ignored --nocapture \
+    --test-threads 1 > "$R/shear.txt" 2>&1 || echo "shear failed (see $R/shear.txt)"
+fi
 for c in "${cases[@]}"; do
   name=${c%%|*}
   args=${c#*|}
