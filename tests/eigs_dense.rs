@@ -441,3 +441,141 @@ fn shear_flow_vorticity_sheet_spectrum() {
         }
     }
 }
+
+/// The deflated second pass (lamina::solve::eigs, "Double eigenvalues") on a matrix with an
+/// exactly double eigenvalue 0.3, one copy in each of two decoupled blocks (a dense non-normal
+/// block of 156 with 4.2, 0.3, 1.5, 0.01, -0.02, -0.045 right of -0.05, and a 4x4 block with 0.3
+/// and stable ones), from a start vector that is zero on the second block: the first pass's Krylov
+/// space lies in the first block exactly (the LU and its solves keep the zeros), so it misses the
+/// second copy, as a single Krylov space misses the second copy of any exactly double eigenvalue
+/// in exact arithmetic. The deflated pass (fresh start) finds it, certain, with nothing spurious,
+/// and its eigenvector is recovered (true residual to 1e-9).
+#[test]
+fn the_deflated_pass_finds_the_second_copy_of_a_double_eigenvalue() {
+    use lamina::solve::eigs::{krylov_schur, krylov_schur_deflated, FirstPass, KsSettings};
+    let (n1, n) = (156, 160);
+    let special = [4.2, 0.3, 1.5, 0.01, -0.02, -0.045];
+    let mut b = faer::Mat::<f64>::zeros(n1, n1);
+    let mut known: Vec<f64> = special.to_vec();
+    for (i, &re) in special.iter().enumerate() {
+        b[(i, i)] = re;
+    }
+    for i in special.len()..n1 {
+        let k = (i - special.len()) as f64 / (n1 - special.len()) as f64;
+        b[(i, i)] = -0.06 - 1e3f64.powf(k) + 1.0;
+        known.push(b[(i, i)]);
+    }
+    for r in 0..n1 {
+        for c in r + 2..(r + 5).min(n1) {
+            b[(r, c)] += 0.3 * (((r * 7 + c * 13) % 11) as f64 / 11.0 - 0.5);
+        }
+    }
+    let g = faer::Mat::<f64>::from_fn(n1, n1, |r, c| {
+        (((r * 31 + c * 17 + 3) % 97) as f64 / 97.0 - 0.5) + if r == c { 2.0 } else { 0.0 }
+    });
+    let q = g.qr().compute_Q();
+    let a1 = &q * &b * q.transpose();
+    // the second block: upper triangular, 0.3 and three stable eigenvalues
+    let a2 = [[0.3, 0.2, 0.0, 0.1], [0.0, -0.5, 0.3, 0.0], [0.0, 0.0, -1.0, 0.2], [0.0, 0.0, 0.0, -2.0]];
+    known.extend([0.3, -0.5, -1.0, -2.0]);
+    let a = faer::Mat::<f64>::from_fn(n, n, |r, c| {
+        if r < n1 && c < n1 {
+            a1[(r, c)]
+        } else if r >= n1 && c >= n1 {
+            a2[r - n1][c - n1]
+        } else {
+            0.0
+        }
+    });
+    let sigma = 0.05;
+    let lu = (&a - faer::Mat::<f64>::identity(n, n) * faer::Scale(sigma)).partial_piv_lu();
+    let mut apply = |x: &[f64], w: &mut [f64]| -> Result<Result<(), String>, lamina::model::system::SimError> {
+        let rhs = faer::Mat::<f64>::from_fn(n, 1, |r, _| x[r]);
+        let sol = faer::linalg::solvers::Solve::solve(&lu, &rhs);
+        for r in 0..n {
+            w[r] = sol[(r, 0)];
+        }
+        Ok(Ok(()))
+    };
+    let ks = KsSettings {
+        sigma,
+        threshold: -0.05,
+        krylov: 30,
+        m_max: 120,
+        restarts: 60,
+        tol: 1e-10,
+        max_wanted: 40,
+        need: 3,
+        guard: 3,
+    };
+    let v0: Vec<f64> =
+        (0..n).map(|i| if i < n1 { ((i as f64 * 0.7548776662466927).fract() - 0.5) + 0.1 } else { 0.0 }).collect();
+    let v1: Vec<f64> = (0..n).map(|i| ((i as f64 * 0.5698402909980532).fract() - 0.5) + 0.05).collect();
+    let first = krylov_schur(v0.clone(), n, &ks, &mut apply, &|_| {}).unwrap();
+    let second = krylov_schur_deflated(&first, &v1, n, &ks, &mut apply, &|_| {}).unwrap().unwrap();
+    assert_eq!((&first.certainty, &second.certainty), (&Certainty::Certain, &Certainty::Certain));
+    let right = |o: &lamina::solve::eigs::KsOutcome| -> Vec<f64> {
+        o.pairs.iter().filter(|p| p.lam.0 > -0.05).map(|p| p.lam.0).collect()
+    };
+    let (r1, r2) = (right(&first), right(&second));
+    println!("first pass {r1:?} ({} solves), deflated pass {r2:?} ({} solves)", first.solves, second.solves);
+    // the first pass has one copy of 0.3 (its Krylov space is in the first block)
+    assert_eq!(r1.iter().filter(|&&x| (x - 0.3).abs() < 1e-8).count(), 1, "{r1:?}");
+    let all: Vec<f64> = r1.iter().chain(&r2).copied().collect();
+    for &k in known.iter().filter(|&&k| k > -0.05) {
+        let want = known.iter().filter(|&&x| x == k).count();
+        let got = all.iter().filter(|&&x| (x - k).abs() < 1e-8).count();
+        assert_eq!(got, want, "{k}: found {got} of {want} in {all:?}");
+    }
+    assert_eq!(all.len(), known.iter().filter(|&&k| k > -0.05).count(), "{all:?}");
+    // the second copy's eigenvector of A, recovered
+    let mut prod = |x: &[f64], y: &mut [f64]| -> Result<(), lamina::model::system::SimError> {
+        for r in 0..n {
+            y[r] = (0..n).map(|c| a[(r, c)] * x[c]).sum();
+        }
+        Ok(())
+    };
+    let fp = FirstPass::new(&first.pairs, &mut prod, ks.tol).unwrap();
+    let p2 = second.pairs.iter().find(|p| p.deflated && (p.lam.0 - 0.3).abs() < 1e-8).unwrap();
+    let (xr, _) = fp.eigenvector(&mut prod, p2).unwrap();
+    let mut ax = vec![0.0; n];
+    prod(&xr, &mut ax).unwrap();
+    let res = ax.iter().zip(&xr).map(|(y, x)| (y - 0.3 * x).powi(2)).sum::<f64>().sqrt();
+    let tail = xr[n1..].iter().map(|x| x * x).sum::<f64>().sqrt();
+    assert!(res < 1e-9 && tail > 0.1, "residual {res:e}, second-block share {tail}");
+}
+
+/// The deflated pass through the sheet's eigensolver: on the square (mirror and 90-degree
+/// symmetric, so double eigenvalues are possible), every eigenvalue right of the threshold with
+/// its dense multiplicity, nothing spurious added, the count certain, each reported eigenpair's
+/// true residual small.
+#[test]
+fn the_deflated_pass_gives_the_dense_multiplicities_on_the_square() {
+    let mut p = prepared(&["sheet.shape=square", "sheet.resolution=6", "ca=0.2"]);
+    let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, ..Default::default() };
+    let x0 = p.x0.clone();
+    let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
+    let lp = p.sys.linearize(&r.x).unwrap();
+    let dense = dense_eigenvalues(&mut p.sys, &lp).unwrap();
+    let thr = -0.05;
+    let want: Vec<(f64, f64)> = dense.iter().copied().filter(|e| e.0 > thr + 1e-4).collect();
+    for deflated_pass in [false, true] {
+        let eo = EigOptions { m0: p.m0, coarse: p.coarse.clone(), dense: true, deflated_pass, ..Default::default() };
+        let sp = rightmost_eigenvalues(&mut p.sys, &lp, None, &eo).unwrap();
+        let got: Vec<&lamina::solve::eigs::Eig> = sp.eigs.iter().filter(|e| e.re > thr + 1e-4).collect();
+        println!(
+            "deflated pass {deflated_pass}: {} of {} (dense) right of the threshold, {:?}, {} solves",
+            got.len(),
+            want.len(),
+            sp.certainty,
+            sp.stats.solves
+        );
+        if deflated_pass {
+            assert_eq!(sp.certainty, Certainty::Certain);
+            assert_eq!(got.len(), want.len(), "{:?} vs {want:?}", got.iter().map(|e| (e.re, e.im)).collect::<Vec<_>>());
+            for e in got {
+                assert!(e.residual < 1e-6, "{e:?}");
+            }
+        }
+    }
+}

@@ -60,6 +60,18 @@
 //! the matrix-free product, which so checks the assembly. Otherwise (the FMM, larger meshes) the
 //! GMRES solves are used.
 //!
+//! # Double eigenvalues
+//! A Krylov space from one start vector holds one direction of each eigenspace: the second copy
+//! of an exactly double (semisimple) eigenvalue, which symmetric meshes can have, is found only
+//! as far as round-off seeds it. With [`EigOptions::deflated_pass`] a second Krylov–Schur run
+//! follows on `P S P`, `P = I - Q Q^T`, `Q` an orthonormal basis of the converged eigenvectors
+//! (an invariant subspace of `S`; Saad, 4.2, Schur–Wielandt deflation), which has the other
+//! eigenvalues of `S` and not those found. Its eigenvalues right of the threshold join the list
+//! (the count is certain only when both runs' are); their eigenvectors are recovered by
+//! Rayleigh–Ritz of `J_c` on the span of `Q` and the deflated vector, and their residuals are
+//! the true operator's as for the others. Tested on a matrix with an exactly double eigenvalue
+//! (tests/eigs_dense.rs).
+//!
 //! # Warm start
 //! Along a branch, [`EigOptions::warm`] takes the previous point's invariant subspace (the
 //! eigenvectors it converged, [`Spectrum::subspace`]): their sum, normalized, is the start vector,
@@ -168,6 +180,10 @@ pub struct EigOptions {
     /// ([`super::dense_jc::DenseJc::MAX_BYTES`]); elsewhere (and when `false`, the default)
     /// by preconditioned GMRES (module docs, "Inner solves").
     pub dense: bool,
+    /// Run the deflated second pass (module docs, "Double eigenvalues"): finds the second copy
+    /// of an exactly double eigenvalue, which one Krylov space does not contain. Costs a second
+    /// Krylov–Schur run (cheap with [`EigOptions::dense`]).
+    pub deflated_pass: bool,
 }
 
 impl Default for EigOptions {
@@ -188,6 +204,7 @@ impl Default for EigOptions {
             warm: None,
             exact_geometric: true,
             dense: false,
+            deflated_pass: false,
         }
     }
 }
@@ -455,6 +472,10 @@ pub struct KsPair {
     pub xr: Vec<f64>,
     pub xi: Vec<f64>,
     pub ritz_residual: f64,
+    /// Found by the deflated second pass ([`krylov_schur_deflated`]): `xr + i xi` is then an
+    /// eigenvector of the deflated operator, orthogonal to the first pass's eigenvectors, not of
+    /// `S` itself.
+    pub deflated: bool,
 }
 
 /// What [`krylov_schur`] found: the wanted pairs and the `need` others (a complex pair once,
@@ -552,7 +573,7 @@ pub fn krylov_schur(
         let nx = (dot(&xr, &xr) + dot(&xi, &xi)).sqrt().max(1e-300);
         xr.iter_mut().for_each(|q| *q /= nx);
         xi.iter_mut().for_each(|q| *q /= nx);
-        pairs.push(KsPair { lam: e.lam, xr, xi, ritz_residual: e.resid });
+        pairs.push(KsPair { lam: e.lam, xr, xi, ritz_residual: e.resid, deflated: false });
     }
     Ok(KsOutcome { pairs, certainty, radius, solves: d.solves, restarts, deviation })
 }
@@ -772,6 +793,84 @@ fn certainty_of(
     }
 }
 
+/// The deflated second pass (module docs, "Double eigenvalues"): [`krylov_schur`] on
+/// `P S P`, `P = I - Q Q^T` with `Q` an orthonormal basis of the converged eigenvectors of
+/// `first` (an invariant subspace of `S`, so `P S P` has on the range of `P` the eigenvalues of
+/// `S` less those of `first`, Schur–Wielandt deflation), from `P v0`. Its pairs are the
+/// eigenvalues a single Krylov space missed (the second copy of an exactly double one); their
+/// vectors are eigenvectors of `P S P` (marked [`KsPair::deflated`]; [`FirstPass::eigenvector`]
+/// gives those of `S`). `start` should be another vector than the first pass's (whose
+/// Krylov space missed the copy); `None` when `Q` fills the space or holds `start`.
+pub fn krylov_schur_deflated(
+    first: &KsOutcome,
+    start: &[f64],
+    dim: usize,
+    ks: &KsSettings,
+    apply: &mut ShiftInvert<'_>,
+    project: &dyn Fn(&mut [f64]),
+) -> Result<Option<KsOutcome>, SimError> {
+    let conv: Vec<Vec<f64>> = first
+        .pairs
+        .iter()
+        .filter(|p| p.ritz_residual <= ks.tol)
+        .flat_map(|p| if p.lam.1 != 0.0 { vec![p.xr.clone(), p.xi.clone()] } else { vec![p.xr.clone()] })
+        .collect();
+    let q = orthonormal(conv);
+    if q.len() + 1 >= dim {
+        return Ok(None);
+    }
+    let deflate = |v: &mut [f64]| {
+        project(v);
+        for _pass in 0..2 {
+            for b in &q {
+                let d = dot(v, b);
+                axpy(-d, b, v);
+            }
+        }
+    };
+    let mut w = start.to_vec();
+    deflate(&mut w);
+    if norm(&w) <= 1e-8 * norm(start) {
+        return Ok(None);
+    }
+    let dim2 = dim - q.len();
+    let ks2 = KsSettings { m_max: ks.m_max.min(dim2), ..ks.clone() };
+    let mut out = krylov_schur(w, dim2, &ks2, apply, &deflate)?;
+    out.pairs.iter_mut().for_each(|p| p.deflated = true);
+    Ok(Some(out))
+}
+
+/// [`krylov_schur`], and with `deflate` the deflated second pass
+/// ([`krylov_schur_deflated`]) merged into it: its pairs right of the threshold added, the
+/// count certain only when both passes' are, the work summed.
+fn passes(
+    v0: &[f64],
+    dim: usize,
+    ks: &KsSettings,
+    apply: &mut ShiftInvert<'_>,
+    project: &dyn Fn(&mut [f64]),
+    deflate: bool,
+) -> Result<KsOutcome, SimError> {
+    let first = krylov_schur(v0.to_vec(), dim, ks, apply, project);
+    let mut first = match first {
+        Ok(f) if deflate && !f.reason_is_solve() => f,
+        other => return other,
+    };
+    // a fresh start (not the first pass's, which may be mostly the warm subspace)
+    let mut v1: Vec<f64> = (0..v0.len()).map(|i| ((i as f64 * 0.5698402909980532).fract() - 0.5) + 0.05).collect();
+    project(&mut v1);
+    let Some(second) = krylov_schur_deflated(&first, &v1, dim, ks, apply, project)? else { return Ok(first) };
+    first.solves += second.solves;
+    first.restarts += second.restarts;
+    first.deviation = first.deviation.max(second.deviation);
+    first.radius = first.radius.min(second.radius);
+    if let (Certainty::Certain, Certainty::LowerBound { reason }) = (&first.certainty, &second.certainty) {
+        first.certainty = Certainty::LowerBound { reason: format!("deflated second pass: {reason}") };
+    }
+    first.pairs.extend(second.pairs.into_iter().filter(|p| p.lam.0 > ks.threshold));
+    Ok(first)
+}
+
 /// The eigenvalues of `J_c` at the linearization point `lp` right of [`EigOptions::threshold`]
 /// (and at least [`EigOptions::count`]), sorted by real part, largest first, with how certain
 /// the count is (module docs). `symmetry`: the generator of a continuous symmetry, if any, to
@@ -820,7 +919,9 @@ pub fn rightmost_eigenvalues(
         Some(d) => {
             stats.dense = true;
             op.apps += DenseJc::APPLICATIONS;
-            with_shift_retries(opts, dim, &mut |ks| dense_shift_invert(d, ks, dim, &v0, &prep, &mut stats))?
+            with_shift_retries(opts, dim, &mut |ks| {
+                dense_shift_invert(d, opts.deflated_pass, ks, dim, &v0, &prep, &mut stats)
+            })?
         }
         None => with_shift_retries(opts, dim, &mut |ks| {
             gmres_shift_invert(&mut op, opts, exact.is_some(), ks, dim, &v0, &prep, &mut stats)
@@ -969,7 +1070,7 @@ fn gmres_shift_invert(
         w.iter_mut().for_each(|q| *q = -*q);
         Ok(Ok(()))
     };
-    let r = krylov_schur(v0.to_vec(), dim, ks, &mut apply, prep);
+    let r = passes(v0, dim, ks, &mut apply, prep, opts.deflated_pass);
     stats.gmres_iterations += its;
     stats.solves += solves;
     r
@@ -979,6 +1080,7 @@ fn gmres_shift_invert(
 /// `sigma I - J_c` ([`DenseJc`]).
 fn dense_shift_invert(
     d: &DenseJc,
+    deflate: bool,
     ks: &KsSettings,
     dim: usize,
     v0: &[f64],
@@ -999,7 +1101,7 @@ fn dense_shift_invert(
         w.iter_mut().for_each(|q| *q = -*q);
         Ok(Ok(()))
     };
-    let r = krylov_schur(v0.to_vec(), dim, ks, &mut apply, prep);
+    let r = passes(v0, dim, ks, &mut apply, prep, deflate);
     stats.solves += solves;
     r
 }
@@ -1026,8 +1128,16 @@ fn eigenpairs(
     });
     let mut jx = vec![0.0; n3];
     let mut jy = vec![0.0; n3];
+    let recovery = if out.pairs.iter().any(|p| p.deflated) {
+        Some(FirstPass::new(&out.pairs, &mut |x, y| op.jc(x, y), opts.tol)?)
+    } else {
+        None
+    };
     for e in out.pairs {
-        let (xr, xi) = (e.xr, e.xi);
+        let (xr, xi) = match &recovery {
+            Some(f) if e.deflated => f.eigenvector(&mut |x, y| op.jc(x, y), &e)?,
+            _ => (e.xr, e.xi),
+        };
         let complex = e.lam.1 != 0.0;
         let (lr, li) = e.lam;
         // the true residual |J_c x - lambda x| (complex x = xr + i xi, unit norm)
@@ -1102,6 +1212,102 @@ fn eigenpairs(
     }
     eigs.sort_by(|a, b| b.re.total_cmp(&a.re).then(b.im.total_cmp(&a.im)));
     Ok((eigs, subspace))
+}
+
+/// A product `y = A x` (the operator whose eigenvectors [`FirstPass`] recovers).
+pub type Product<'a> = dyn FnMut(&[f64], &mut [f64]) -> Result<(), SimError> + 'a;
+
+/// The first pass's converged eigenvectors, orthonormalized (`q`), and `A q`: the basis in
+/// which the eigenvectors of the deflated pass are recovered ([`FirstPass::eigenvector`]).
+pub struct FirstPass {
+    q: Vec<Vec<f64>>,
+    jq: Vec<Vec<f64>>,
+}
+
+impl FirstPass {
+    /// From the pairs of a first pass (those not [`KsPair::deflated`] with `ritz_residual <=
+    /// tol`) and the operator `a` (`J_c`).
+    pub fn new(pairs: &[KsPair], a: &mut Product<'_>, tol: f64) -> Result<FirstPass, SimError> {
+        let conv: Vec<Vec<f64>> = pairs
+            .iter()
+            .filter(|p| !p.deflated && p.ritz_residual <= tol)
+            .flat_map(|p| if p.lam.1 != 0.0 { vec![p.xr.clone(), p.xi.clone()] } else { vec![p.xr.clone()] })
+            .collect();
+        let q = orthonormal(conv);
+        let mut jq = Vec::with_capacity(q.len());
+        for v in &q {
+            let mut y = vec![0.0; v.len()];
+            a(v, &mut y)?;
+            jq.push(y);
+        }
+        Ok(FirstPass { q, jq })
+    }
+
+    /// The eigenvector of `J_c` for the deflated pass's pair `p`: Rayleigh–Ritz of `J_c` on the
+    /// span of `q` and `p`'s vector (an eigenvector of `P S P` is `P` of one of `S`, so that
+    /// span holds it), the Ritz pair nearest `p`'s eigenvalue with the largest weight on the new
+    /// directions (a double eigenvalue's first copy has none). Unit 2-norm, real and imaginary
+    /// parts.
+    pub fn eigenvector(&self, a: &mut Product<'_>, p: &KsPair) -> Result<(Vec<f64>, Vec<f64>), SimError> {
+        let complex = p.lam.1 != 0.0;
+        let mut w = self.q.clone();
+        let mut jw = self.jq.clone();
+        let k0 = w.len();
+        for part in if complex { vec![&p.xr, &p.xi] } else { vec![&p.xr] } {
+            let mut u = part.clone();
+            for _pass in 0..2 {
+                for b in &w {
+                    let d = dot(&u, b);
+                    axpy(-d, b, &mut u);
+                }
+            }
+            let nu = norm(&u);
+            if nu > 1e-10 {
+                u.iter_mut().for_each(|x| *x /= nu);
+                let mut y = vec![0.0; u.len()];
+                a(&u, &mut y)?;
+                w.push(u);
+                jw.push(y);
+            }
+        }
+        let k = w.len();
+        if k == k0 {
+            return Ok((p.xr.clone(), p.xi.clone()));
+        }
+        let h = faer::Mat::<f64>::from_fn(k, k, |r, c| dot(&w[r], &jw[c]));
+        let evd = h.eigen().map_err(|e| invalid(format!("eigenvalues: deflated pair: {e:?}")))?;
+        let (s, u) = (evd.S(), evd.U());
+        let (lr, li) = p.lam;
+        let score = |i: usize| {
+            let new: f64 = (k0..k).map(|r| u[(r, i)].re.powi(2) + u[(r, i)].im.powi(2)).sum();
+            ((s[i].re - lr).hypot(s[i].im - li), -new)
+        };
+        let best = (0..k)
+            .min_by(|&a, &b| {
+                let (da, na) = score(a);
+                let (db, nb) = score(b);
+                // nearest first; within round-off of the nearest, the most weight on the new part
+                if (da - db).abs() <= 1e-8 * (1.0 + lr.hypot(li)) {
+                    na.total_cmp(&nb).then(a.cmp(&b))
+                } else {
+                    da.total_cmp(&db)
+                }
+            })
+            .unwrap_or(0);
+        let n3 = w[0].len();
+        let (mut xr, mut xi) = (vec![0.0; n3], vec![0.0; n3]);
+        for r in 0..k {
+            axpy(u[(r, best)].re, &w[r], &mut xr);
+            axpy(u[(r, best)].im, &w[r], &mut xi);
+        }
+        if !complex {
+            xi.iter_mut().for_each(|x| *x = 0.0);
+        }
+        let nx = (dot(&xr, &xr) + dot(&xi, &xi)).sqrt().max(1e-300);
+        xr.iter_mut().for_each(|x| *x /= nx);
+        xi.iter_mut().for_each(|x| *x /= nx);
+        Ok((xr, xi))
+    }
 }
 
 /// An orthonormal basis of the span of `vs` (two Gram–Schmidt passes; nearly dependent vectors
