@@ -23,8 +23,8 @@ pub use crate::model::param::{ParamAxis, ParamError};
 use crate::model::system::{SimError, System};
 use crate::run::driver::{initial_state, RunError};
 use crate::scene::{KernelKind, Scene};
-use crate::solve::coarse::CoarseSpace;
 use crate::solve::newton::Phase;
+use crate::solve::precond::coarse::CoarseSpace;
 use crate::solve::precond::self_mobility;
 use crate::Vec3;
 use std::path::{Path, PathBuf};
@@ -66,8 +66,7 @@ pub fn prepare(mut scene: Scene) -> Result<Prepared, RunError> {
     scene.check_rules(l_min)?;
     scene.resolve(l_min);
     let flow = scene.flow();
-    let phase = Phase::for_flow(&flow)
-        .map_err(|m| RunError::Setup(SimError::Mesh(crate::model::mesh::MeshError::Invalid(m))))?;
+    let phase = Phase::for_flow(&flow)?;
     let axis = flow.extension_axis();
     let (x0, init_note) = initial_state(&scene, &mesh, l_min)?;
     let mobility = build_mobility(scene.kernel(), scene.hydro.backend, scene.hydro.tol)?;
@@ -167,7 +166,7 @@ pub fn coarse_resolution_with(
 pub const COARSE_MAX_NODES: usize = 300;
 
 /// The coarse-mesh correction of the preconditioner for a scene's generated mesh
-/// ([`crate::solve::coarse`]): the same shape at [`coarse_resolution`], with the regularization
+/// ([`crate::solve::precond::coarse`]): the same shape at [`coarse_resolution`], with the regularization
 /// of [`coarse_kappa`]. `None` for meshes read from files, and where it cannot be built.
 pub fn coarse_space(scene: &Scene, mesh: &Mesh, l_min: f64) -> Option<Arc<CoarseSpace>> {
     if scene.sheet.mesh.is_some() {
@@ -255,7 +254,7 @@ impl Prepared {
             ParamAxis::YeohC => {
                 self.scene.c = value;
                 let law = if value == 0.0 { Law::NeoHookean } else { Law::Yeoh { c: value } };
-                self.sys.membrane = Membrane::new(&self.mesh, law).map_err(|e| ParamError::Rebuild(e.to_string()))?;
+                self.sys.membrane = Membrane::new(&self.mesh, law)?;
             }
             ParamAxis::BendingModulus => {
                 self.scene.kb = value;
@@ -265,8 +264,8 @@ impl Prepared {
             }
             ParamAxis::BrinkmanAlpha => {
                 self.scene.hydro.alpha = value;
-                self.sys.mobility = build_mobility(self.scene.kernel(), self.scene.hydro.backend, self.scene.hydro.tol)
-                    .map_err(|e| ParamError::Rebuild(e.to_string()))?;
+                self.sys.mobility =
+                    build_mobility(self.scene.kernel(), self.scene.hydro.backend, self.scene.hydro.tol)?;
             }
         }
         Ok(())

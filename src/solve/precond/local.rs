@@ -1,50 +1,13 @@
-//! The local preconditioner of the Newton–Krylov and implicit solvers.
-//!
-//! The Jacobian is `J = L + M K / Ca + (dM/dx · ) F / Ca` (see [`super::jacobian`]). Its stiff
-//! part, which sets the condition number as the mesh is refined (membrane `~ l^-2`, bending
-//! `~ k_b l^-4`), is the local one: the self-mobility times the sparse force Jacobian. So the
-//! preconditioner is the sparse matrix
-//!
-//! `P = a I - L ⊗ I_N - (m0 / Ca) K`,
-//!
-//! with `m0` the self-mobility (the regularized Stokeslet's `G(0) = kappa / (2 pi^1.5)`, also the
-//! Brinkman self term), `a = 1/dt` for pseudo-transient or implicit steps (`a = 0`: Newton), and
-//! `K = dF/dx` assembled from the exact element stiffnesses (dual numbers). `P` is factorized once
-//! per Newton step with a sparse LU with partial pivoting (faer, COLAMD ordering, sequential so the
-//! result does not depend on the thread count) and applied by triangular solves. Refactorizations
-//! on the same pattern ([`SparseLuPrecond::refactor`]) reuse the assembly order and the symbolic
-//! factorization, with bitwise the same result.
-//!
-//! # The near-field local part ([`LocalPart::NearField`])
-//! `m0` is the mobility of a mesh-scale force pattern only while the blob is about one spacing
-//! wide (the default rule `kappa l_min = 2.1842`). With a wider blob (a fixed `kappa` on a finer
-//! mesh) the neighbours inside the blob move with the node, such a pattern's mobility falls far
-//! below `m0` (0.06 `m0` at `kappa l_min = 1.09`), `P` overestimates the stiff part by that
-//! factor and GMRES needs hundreds of iterations per Newton step. The near-field part replaces
-//! `m0 I` by `Z^-1`, `Z ≈ M^-1` a sparse approximate inverse of the exact mobility over patches
-//! of radius [`NEAR_RADIUS`]` / kappa` ([`super::nearfield`]):
-//!
-//! `P = a I - L - Z^-1 K / Ca = Z^-1 Q`,  `Q = Z (a I - L) - K / Ca`,
-//!
-//! so `Q` is sparse (the pattern of `Z`, pairs of nodes within two patch radii, and of `K`), is
-//! factorized like `P` above, and `P^-1 r = Q^-1 (Z r)`. With `Z = I / m0` it is `P / m0`. It is
-//! chosen where `kappa l_min < `[`NEAR_BELOW_KAPPA_LMIN`] ([`LocalPart::default_for`]), or by
-//! [`set_local_override`] (the command line's `LAMINA_PRECOND`). Measured (validation/precond/README.md, Newton by mesh sequencing): at
-//! `kappa = 43.684` it takes 12, 12 and 16 GMRES iterations per Newton step at 28, 40 and 56
-//! rings (`kappa l_min` 1.56, 1.09, 0.78; the default rule with the self part: 15, 16, 20),
-//! where the self part takes 16, 48 and 240-632. Validity: down to `kappa l_min` about 0.8; at
-//! 0.55 (80 rings) GMRES stagnated (a mesh-scale pattern's mobility is then about 1e-6 `m0`,
-//! beyond what a patch of 3 blob radii resolves).
-//!
-//! For the near-neutral directions of `P` (a rigid translation along the flow's neutral axis is
-//! in the null space of `L` and of `K`), `a` is kept at least [`MIN_SHIFT`] times the self-mobility
-//! scale so that `P` stays invertible; the bordered phase conditions of the Newton solver handle
-//! those directions exactly.
+//! The local level of the preconditioner: the sparse matrix `P` (or its near-field form `Q`)
+//! assembled from the exact element stiffnesses, factorized by a sparse LU and refactorized on
+//! its kept pattern; the coarse level ([`super::coarse`]) is attached to it (the module docs of
+//! [`super`] give the formulas).
 
 use super::coarse::{CoarseFactor, CoarseSpace};
-use super::krylov::Precond;
-use super::nearfield::NearField;
-use crate::model::system::System;
+use super::nearfield::{NearField, NearFieldError};
+use super::shift::shifted;
+use crate::model::system::{SimError, System};
+use crate::solve::krylov::Precond;
 use crate::Vec3;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::sparse::linalg::lu::{factorize_symbolic_lu, LuRef, NumericLu, SymbolicLu};
@@ -52,18 +15,49 @@ use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par};
 use std::sync::Arc;
 
-/// Smallest diagonal shift, relative to `|L|` (keeps `P` invertible on rigid translations).
-pub const MIN_SHIFT: f64 = 1e-6;
-
 /// Element-stiffness entries below this fraction of the largest are dropped from `P` (round-off;
 /// see `drop_roundoff`).
 pub const DROP_TOL: f64 = 1e-13;
 
-/// Errors building the preconditioner.
+/// Errors building the preconditioner (faer's own errors as the sources).
 #[derive(Debug, thiserror::Error)]
 pub enum PrecondError {
+    /// A value of `LAMINA_PRECOND` ([`LocalPart::parse`]) that names no local part.
+    #[error(
+        "preconditioner: LAMINA_PRECOND = {0:?}: expected `self`, `near` or `near:R` (R > 0, the neighbourhood radius in units of 1/kappa)"
+    )]
+    Parse(String),
+    /// [`LocalPart::NearField`] asked of a mobility whose kernel is not the regularized Stokeslet
+    /// (its name, or `not named`).
+    #[error("preconditioner: the near-field local part needs the regularized Stokeslet (this mobility's kernel: {0})")]
+    NearKernel(String),
+    /// A state whose length is not the mesh's node count.
+    #[error("preconditioner: {got} positions for a mesh of {nodes} nodes")]
+    Length { got: usize, nodes: usize },
+    /// The near field could not be computed at the state.
     #[error("preconditioner: {0}")]
-    Factor(String),
+    NearField(#[from] NearFieldError),
+    /// The triplets do not assemble into a sparse matrix.
+    #[error("preconditioner: assembly: {0:?}")]
+    Assembly(faer::sparse::CreationError),
+    /// The values do not fill the assembled pattern.
+    #[error("preconditioner: assembly: {0:?}")]
+    Fill(faer::sparse::FaerError),
+    /// The symbolic LU failed.
+    #[error("preconditioner: symbolic LU: {0:?}")]
+    Symbolic(faer::sparse::FaerError),
+    /// The numeric LU failed (a singular matrix).
+    #[error("preconditioner: numeric LU: {0:?}")]
+    Numeric(faer::sparse::linalg::LuError),
+    /// A scratch buffer could not be allocated.
+    #[error("preconditioner: memory: {0:?}")]
+    Memory(faer::dyn_stack::mem::AllocError),
+}
+
+impl From<PrecondError> for SimError {
+    fn from(e: PrecondError) -> SimError {
+        SimError::Precond(Box::new(e))
+    }
 }
 
 /// The patch radius of [`LocalPart::NearField`] in units of the blob size `1/kappa`. Measured
@@ -119,11 +113,7 @@ impl LocalPart {
     /// `LAMINA_PRECOND`, where the command line takes the value from.
     pub fn parse(v: &str) -> Result<LocalPart, PrecondError> {
         let v = v.trim();
-        let bad = || {
-            PrecondError::Factor(format!(
-                "LAMINA_PRECOND = {v:?}: expected `self`, `near` or `near:R` (R > 0, the neighbourhood radius in units of 1/kappa)"
-            ))
-        };
+        let bad = || PrecondError::Parse(v.to_string());
         match v {
             "self" => Ok(LocalPart::SelfMobility),
             "near" => Ok(LocalPart::NearField { radius: NEAR_RADIUS }),
@@ -282,34 +272,14 @@ fn near_of(sys: &System, x: &[Vec3], local: LocalPart) -> Result<Option<NearFiel
     let LocalPart::NearField { radius } = local else { return Ok(None) };
     let kernel = match sys.mobility.kernel() {
         Some(k @ lamina_kernels::KernelSpec::Regularized { kappa }) => (k, kappa),
-        other => {
-            return Err(PrecondError::Factor(format!(
-                "the near-field local part needs the regularized Stokeslet (this mobility's kernel: {})",
-                other.map_or("not named".to_string(), |k| k.to_string())
-            )))
-        }
+        other => return Err(PrecondError::NearKernel(other.map_or("not named".to_string(), |k| k.to_string()))),
     };
     if sys.rest_nodes().len() != x.len() {
-        return Err(PrecondError::Factor(format!(
-            "{} positions for a mesh of {} nodes",
-            x.len(),
-            sys.rest_nodes().len()
-        )));
+        return Err(PrecondError::Length { got: x.len(), nodes: sys.rest_nodes().len() });
     }
     let mut nf = NearField::new(kernel.0, sys.membrane.tris(), sys.rest_nodes(), radius / kernel.1);
-    nf.update(x).map_err(PrecondError::Factor)?;
+    nf.update(x)?;
     Ok(Some(nf))
-}
-
-/// The shift `a` of `P` kept away from the singular values: at least [`MIN_SHIFT`] `|L|`, and
-/// not at an eigenvalue of `L` (where `P` is exactly singular on a rigid translation).
-pub fn shifted(a: f64, l: &crate::Mat3) -> f64 {
-    let lnorm = l.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs())).max(1.0);
-    let mut a = a.max(MIN_SHIFT * lnorm);
-    if (0..3).any(|k| (a - l[k][k]).abs() < 1e-3 * lnorm) {
-        a += 2e-3 * lnorm;
-    }
-    a
 }
 
 /// Drop the element-stiffness entries at round-off level, `|v| <= DROP_TOL max |v|` (the maximum
@@ -342,8 +312,7 @@ fn assemble_pattern(
     trip: &[(usize, usize, f64)],
 ) -> Result<(SymbolicSparseColMat<usize>, Argsort<usize>), PrecondError> {
     let idx: Vec<Pair<usize, usize>> = trip.iter().map(|t| Pair { row: t.0, col: t.1 }).collect();
-    SymbolicSparseColMat::<usize>::try_new_from_indices(n, n, &idx)
-        .map_err(|e| PrecondError::Factor(format!("assembly: {e:?}")))
+    SymbolicSparseColMat::<usize>::try_new_from_indices(n, n, &idx).map_err(PrecondError::Assembly)
 }
 
 fn fill(
@@ -352,15 +321,13 @@ fn fill(
     trip: &[(usize, usize, f64)],
 ) -> Result<SparseColMat<usize, f64>, PrecondError> {
     let vals: Vec<f64> = trip.iter().map(|t| t.2).collect();
-    SparseColMat::<usize, f64>::new_from_argsort(csc.clone(), argsort, &vals)
-        .map_err(|e| PrecondError::Factor(format!("assembly: {e:?}")))
+    SparseColMat::<usize, f64>::new_from_argsort(csc.clone(), argsort, &vals).map_err(PrecondError::Fill)
 }
 
 fn symbolic_of(csc: &SymbolicSparseColMat<usize>) -> Result<(SymbolicLu<usize>, MemBuffer), PrecondError> {
-    let symbolic = factorize_symbolic_lu(csc.as_ref(), Default::default())
-        .map_err(|e| PrecondError::Factor(format!("symbolic LU: {e:?}")))?;
+    let symbolic = factorize_symbolic_lu(csc.as_ref(), Default::default()).map_err(PrecondError::Symbolic)?;
     let buf = MemBuffer::try_new(symbolic.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default()))
-        .map_err(|e| PrecondError::Factor(format!("memory: {e:?}")))?;
+        .map_err(PrecondError::Memory)?;
     Ok((symbolic, buf))
 }
 
@@ -373,7 +340,7 @@ fn numeric_of(
     symbolic
         .factorize_numeric_lu(numeric, mat.as_ref(), Par::Seq, MemStack::new(buf), Default::default())
         .map(|_| ())
-        .map_err(|e| PrecondError::Factor(format!("numeric LU: {e:?}")))
+        .map_err(PrecondError::Numeric)
 }
 
 impl SparseLuPrecond {
@@ -421,8 +388,8 @@ impl SparseLuPrecond {
         let (symbolic, mut numeric_buf) = symbolic_of(&csc)?;
         let mut numeric = NumericLu::<usize, f64>::new();
         numeric_of(&symbolic, &mut numeric, &mat, &mut numeric_buf)?;
-        let stack = MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq))
-            .map_err(|e| PrecondError::Factor(format!("memory: {e:?}")))?;
+        let stack =
+            MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq)).map_err(PrecondError::Memory)?;
         Ok(SparseLuPrecond {
             coarse: None,
             symbolic,
@@ -468,7 +435,7 @@ impl SparseLuPrecond {
         let local = self.local;
         let mut near = self.near.take();
         match &mut near {
-            Some(nf) if nf.n_nodes() == x.len() => nf.update(x).map_err(PrecondError::Factor)?,
+            Some(nf) if nf.n_nodes() == x.len() => nf.update(x)?,
             _ => near = near_of(sys, x, local)?,
         }
         let trip = match &near {
@@ -505,7 +472,7 @@ impl SparseLuPrecond {
             self.symbolic = symbolic;
             self.numeric_buf = buf;
             self.stack = MemBuffer::try_new(self.symbolic.solve_in_place_scratch::<f64>(1, Par::Seq))
-                .map_err(|e| PrecondError::Factor(format!("memory: {e:?}")))?;
+                .map_err(PrecondError::Memory)?;
             stats.symbolic += 1;
         }
         match numeric_of(&self.symbolic, &mut self.numeric, &mat, &mut self.numeric_buf) {
