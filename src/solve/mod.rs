@@ -3,6 +3,7 @@
 //! `G(x) = v_inf + M F / Ca`) and its Jacobian action ([`jacobian`]), so any mobility backend
 //! works underneath.
 pub mod continuation;
+pub mod dense_jc;
 pub mod eigs;
 pub mod fold_curve;
 pub mod hopf;
