@@ -16,7 +16,7 @@ fn main() {
         let t_svd = t.elapsed().as_secs_f64();
         let t = Instant::now();
         let tr = translations_for(&Oseen, p, &mut Default::default()).unwrap();
-        let bt = (tr.m2m0.a.len() + tr.l2l0.a.len()) * 8;
+        let bt = tr.m2m0.bytes() + tr.l2l0.bytes();
         let t_tr = t.elapsed().as_secs_f64();
         let plan = FftPlan::new(p);
         let needed: Vec<usize> = (0..343)

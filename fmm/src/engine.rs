@@ -4,9 +4,10 @@
 //!   evaluated on the check surface) and M2M at internal boxes (the children's equivalent
 //!   densities through octant 0's kernel matrix and its mirrors, [`crate::ops::Translations`],
 //!   for a homogeneous far kernel, else by kernel evaluation, see `stored_translations`), then
-//!   the check-to-equivalent pseudo-inverse; then each new density's FFT for the M2L;
+//!   the check-to-equivalent pseudo-inverse;
 //! * downward (coarsest first): M2L (V list, FFT Hadamard products, targets in groups of
-//!   `M2L_GROUP` and frequencies in runs, see [`crate::fftm2l`]), P2L (X list, kernel
+//!   `M2L_GROUP` and frequencies in runs, see [`crate::fftm2l`]; the sources' spectra are made
+//!   when a group first needs them and dropped after its last, see `Engine::m2l_level`), P2L (X list, kernel
 //!   evaluations) and L2L from the parent (kernel matrix or kernel evaluation, like M2M) into the
 //!   downward check potential, then its check-to-equivalent;
 //! * leaves: L2P and M2P (W list) by kernel evaluation, P2P (U list) with the full kernel, each
@@ -22,11 +23,11 @@
 use crate::cache::{DiskCache, OpKind};
 use crate::fftm2l::{build_tables, derive_tables, hadamard_run, representatives, tv_index, FftPlan, FREQ};
 use crate::ops::{
-    box_surface, c2e_for, disk_key, mirror_apply, translations_for, unit_surface, Dense, SetupStats, Translations, C2E,
-    R_INNER, R_OUTER,
+    box_surface, c2e_for, disk_key, mirror_apply, translations_for, unit_surface, AxisBlocked, Dense, SetupStats,
+    Translations, C2E, R_INNER, R_OUTER,
 };
 use crate::tree::{Tree, TreeParams};
-use crate::{FmmError, Stats};
+use crate::{FmmError, Phases, Stats};
 use lamina_kernels::Scaling;
 use lamina_kernels::{Kernel, Sources, SourcesBuf, Vec3};
 use rayon::prelude::*;
@@ -82,18 +83,30 @@ impl EqSet {
     }
 }
 
-/// A level's translations through octant 0's kernel matrix `k0` ([`Translations`]):
+/// A level's translations through octant 0's kernel matrix `k0` ([`Translations`], applied in
+/// its axis-permutation blocks, [`AxisBlocked`]):
 /// `chk[i] += s P_o k0 P_o dens[src]` for every `(i, o, src)` in `cols` (fields of `3n` reals;
 /// `P_o` the mirror of octant `o`, [`mirror_apply`]), as one blocked product; the sums into `chk`
 /// run in `cols`' order, so the result does not depend on the thread count.
-fn translate_add(tr: &Translations, k0: &Dense, cols: &[(usize, usize, usize)], dens: &[f64], s: f64, chk: &mut [f64]) {
-    let len = k0.cols;
+fn translate_add(
+    tr: &Translations,
+    k0: &AxisBlocked,
+    dense: Option<&Dense>,
+    cols: &[(usize, usize, usize)],
+    dens: &[f64],
+    s: f64,
+    chk: &mut [f64],
+) {
+    let len = k0.n3;
     let mut x = vec![0.0; cols.len() * len];
     x.par_chunks_mut(len)
         .zip(cols)
         .for_each(|(xj, &(_, o, c))| mirror_apply(&dens[c * len..(c + 1) * len], &tr.perms[o], o, xj));
     let mut y = vec![0.0; x.len()];
-    k0.apply_batch(&x, s, &mut y, false);
+    match dense {
+        Some(d) => d.apply_batch(&x, s, &mut y, false),
+        None => k0.apply_batch(&x, s, &mut y),
+    }
     let mut z = vec![0.0; len];
     for (j, &(i, o, _)) in cols.iter().enumerate() {
         mirror_apply(&y[j * len..(j + 1) * len], &tr.perms[o], o, &mut z);
@@ -109,6 +122,9 @@ struct LeafOut {
     own: Vec<Vec3>,
     shares: Vec<(usize, Vec<Vec3>)>,
     pairs: usize,
+    /// Thread time of the far field (L2P, M2P) and of the P2P, seconds.
+    t_far: f64,
+    t_p2p: f64,
 }
 
 /// Smallest leaf (points, of the smaller of the two) whose P2P with a neighbour runs two-way.
@@ -193,8 +209,6 @@ pub struct Engine<K: Kernel> {
     /// M2L kernel tables: key 0 for a homogeneous far kernel (unit box), else the box half-width
     /// bits; 343 slots indexed by [`tv_index`].
     tables: HashMap<u64, Vec<Option<Vec<f64>>>>,
-    /// Spectra of the upward equivalent densities (`plan.spec_len()` per box).
-    upf: Vec<f64>,
     /// Operator sets are also kept here, when given.
     disk: Option<DiskCache>,
     /// Keep the tree whatever the points do (up to [`FROZEN_SLACK`]).
@@ -225,7 +239,6 @@ impl<K: Kernel> Engine<K> {
             shift: [0.0; 3],
             plan: FftPlan::new(p),
             tables: HashMap::new(),
-            upf: Vec::new(),
             disk,
             frozen: false,
             two_way: true,
@@ -412,7 +425,6 @@ impl<K: Kernel> Engine<K> {
                 if stored_translations(&self.far) { Some(translations_for(&self.far, self.p, &mut st)?) } else { None };
             self.up.init(&tree, &self.unit, R_INNER);
             self.dn.init(&tree, &self.unit, R_OUTER);
-            self.upf = vec![0.0; tree.nodes.len() * self.plan.spec_len()];
             self.tree = Some(tree);
             self.same_points = same;
             self.prepare_tables(&mut st);
@@ -458,6 +470,7 @@ impl<K: Kernel> Engine<K> {
             stats.t_up += s.t_up;
             stats.t_down += s.t_down;
             stats.t_leaf += s.t_leaf;
+            stats.phases.add(&s.phases);
             stats.m2l_pairs = s.m2l_pairs;
             stats.p2p_pairs = s.p2p_pairs;
             stats.levels = s.levels;
@@ -497,8 +510,9 @@ impl<K: Kernel> Engine<K> {
 
         // ---- upward pass: P2M at leaves, M2M at internal boxes, deepest level first (levels >= 2)
         let t1 = Instant::now();
+        let mut ph = Phases::default();
         for l in (2..nl).rev() {
-            self.upward_level(l);
+            self.upward_level(l, &mut ph);
         }
         let t_up = t1.elapsed().as_secs_f64();
 
@@ -507,13 +521,13 @@ impl<K: Kernel> Engine<K> {
         let t2 = Instant::now();
         let mut m2l = 0usize;
         for l in 2..nl {
-            m2l += self.downward_level(l);
+            m2l += self.downward_level(l, &mut ph);
         }
         let t_down = t2.elapsed().as_secs_f64();
 
         // ---- leaves: L2P + M2P (W) + P2P (U)
         let t3 = Instant::now();
-        let (leaves, p2p_pairs) = self.leaf_pass(out);
+        let (leaves, p2p_pairs) = self.leaf_pass(out, &mut ph);
         let t_leaf = t3.elapsed().as_secs_f64();
         // a safety net: far-field operators of absurd box sizes must fail loudly, not silently
         if let Some(index) = out.iter().position(|v| !v.iter().all(|x| x.is_finite())) {
@@ -530,6 +544,7 @@ impl<K: Kernel> Engine<K> {
             t_down,
             t_leaf,
             t_total: t0.elapsed().as_secs_f64(),
+            phases: ph,
             ..Default::default()
         })
     }
@@ -537,22 +552,20 @@ impl<K: Kernel> Engine<K> {
     /// The upward pass at level `l`: check potentials box by box (P2M at leaves, sources on the
     /// check surface; M2M at internal boxes, their children's equivalent densities on the check
     /// surface, through the stored kernel matrix or by kernel evaluation, children in octant
-    /// order), then one blocked check-to-equivalent product for the level, the new densities'
-    /// half spectra for the FFT M2L, and the densities stored.
-    fn upward_level(&mut self, l: usize) {
+    /// order), then one blocked check-to-equivalent product for the level, and the densities
+    /// stored. (Their spectra for the FFT M2L are made in the downward pass, [`Engine::m2l_level`].)
+    fn upward_level(&mut self, l: usize, ph: &mut Phases) {
         let tree = self.tree.as_ref().unwrap();
         let n = self.unit.len();
         let (far, unit) = (&self.far, &self.unit);
         let srcv = self.src.view();
-        let plan = &self.plan;
-        let hsz = plan.spec_len();
         let (ops, scale) = self.c2e[l].as_ref().map(|(o, s)| (o, *s)).expect("operators for levels >= 2");
         let up = &self.up;
-        let range = tree.level_range(l);
-        let bs: Vec<usize> = range.clone().filter(|&b| tree.nodes[b].nsrc() > 0).collect();
+        let bs: Vec<usize> = tree.level_range(l).filter(|&b| tree.nodes[b].nsrc() > 0).collect();
         let mut eq = vec![0.0; bs.len() * 3 * n];
         let trans = self.trans.as_deref();
         if !bs.is_empty() {
+            let t = Instant::now();
             let mut chk = vec![[0.0; 3]; bs.len() * n];
             chk.par_chunks_mut(n).zip(&bs).for_each_init(Vec::new, |pts, (chk, &b)| {
                 let node = &tree.nodes[b];
@@ -565,6 +578,8 @@ impl<K: Kernel> Engine<K> {
                     }
                 }
             });
+            ph.p2m += t.elapsed().as_secs_f64();
+            let t = Instant::now();
             if let (Some(tr), Scaling::Homogeneous { degree }) = (trans, far.scaling()) {
                 let cols: Vec<(usize, usize, usize)> = (0..bs.len())
                     .filter(|&i| !tree.nodes[bs[i]].leaf)
@@ -577,24 +592,21 @@ impl<K: Kernel> Engine<K> {
                     })
                     .collect();
                 let hp = tree.nodes[tree.level_start[l]].half;
-                translate_add(tr, &tr.m2m0, &cols, &up.dens, hp.powi(degree), chk.as_flattened_mut());
+                translate_add(
+                    tr,
+                    &tr.m2m0,
+                    tr.dense.as_ref().map(|d| &d.0),
+                    &cols,
+                    &up.dens,
+                    hp.powi(degree),
+                    chk.as_flattened_mut(),
+                );
             }
+            ph.m2m += t.elapsed().as_secs_f64();
+            let t = Instant::now();
             ops.up.apply_batch(chk.as_flattened(), scale, &mut eq);
+            ph.up_c2e += t.elapsed().as_secs_f64();
         }
-        // half spectra of the new densities, for the FFT M2L, written in place
-        let mut pos = vec![u32::MAX; range.len()];
-        for (i, &b) in bs.iter().enumerate() {
-            pos[b - range.start] = i as u32;
-        }
-        self.upf[range.start * hsz..range.end * hsz].par_chunks_mut(hsz).zip(&pos).for_each_init(
-            || (Vec::new(), Vec::new()),
-            |(work, line), (sp, &i)| {
-                if i != u32::MAX {
-                    let i = i as usize;
-                    plan.forward_density(&eq[i * 3 * n..(i + 1) * 3 * n], sp, work, line);
-                }
-            },
-        );
         self.up.store(&bs, &eq, n);
     }
 
@@ -603,7 +615,7 @@ impl<K: Kernel> Engine<K> {
     /// evaluation) into the downward check potentials, then one blocked check-to-equivalent
     /// product for the boxes that have one, whose densities are stored. Returns the level's
     /// V-list pair count.
-    fn downward_level(&mut self, l: usize) -> usize {
+    fn downward_level(&mut self, l: usize, ph: &mut Phases) -> usize {
         let tree = self.tree.as_ref().unwrap();
         let n = self.unit.len();
         let (far, unit) = (&self.far, &self.unit);
@@ -617,6 +629,7 @@ impl<K: Kernel> Engine<K> {
         // P2L (X list) by kernel evaluation; without stored translations also L2L: the
         // parent's downward equivalent density on the check surface
         let trans = self.trans.as_deref();
+        let t = Instant::now();
         chk.par_chunks_mut(n).zip(any.par_iter_mut()).zip(&bs).for_each_init(Vec::new, |pts, ((chk, any), &b)| {
             let node = &tree.nodes[b];
             box_surface(unit, &node.center, R_INNER, node.half, pts);
@@ -633,7 +646,9 @@ impl<K: Kernel> Engine<K> {
                 *any = true;
             }
         });
-        self.m2l_level(l, &bs, &mut chk, &mut any);
+        ph.p2l += t.elapsed().as_secs_f64();
+        self.m2l_level(l, &bs, &mut chk, &mut any, ph);
+        let t = Instant::now();
         // L2L through the stored kernel matrix: the parent's downward equivalent density on
         // the check surface, all boxes of the level as one blocked product
         let octant = |b: usize| -> usize {
@@ -648,8 +663,18 @@ impl<K: Kernel> Engine<K> {
                 })
                 .collect();
             cols.iter().for_each(|&(i, _, _)| any[i] = true);
-            translate_add(tr, &tr.l2l0, &cols, &dn.dens, (2.0 * hw).powi(degree), chk.as_flattened_mut());
+            translate_add(
+                tr,
+                &tr.l2l0,
+                tr.dense.as_ref().map(|d| &d.1),
+                &cols,
+                &dn.dens,
+                (2.0 * hw).powi(degree),
+                chk.as_flattened_mut(),
+            );
         }
+        ph.l2l += t.elapsed().as_secs_f64();
+        let t = Instant::now();
         // check-to-equivalent for the boxes with far-field check potentials
         let mut eq = vec![0.0; bs.len() * 3 * n];
         let fv: Vec<usize> = (0..bs.len()).filter(|&i| any[i]).collect();
@@ -673,6 +698,7 @@ impl<K: Kernel> Engine<K> {
             )
         };
         self.dn.store(&bs, &eq, n);
+        ph.down_c2e += t.elapsed().as_secs_f64();
         m2l
     }
 
@@ -680,12 +706,20 @@ impl<K: Kernel> Engine<K> {
     /// points each), marking in `any` the boxes that received one: targets in groups of
     /// [`M2L_GROUP`] (Morton order, so a group's sources overlap) and frequencies in runs of
     /// `FREQ`, so a run's kernel tables and source spectra are reused from cache across the group.
-    fn m2l_level(&self, l: usize, bs: &[usize], chk: &mut [Vec3], any: &mut [bool]) {
+    ///
+    /// The sources' spectra (one forward FFT of each upward density) are made when a group first
+    /// needs them and dropped after the last group that uses them, so only a window of the
+    /// level's spectra is held at a time (in Morton order the groups' sources move with the
+    /// targets): at 1e6 disc points and p 13 the spectra of all boxes took 2 of the 3.3 GB. Each
+    /// spectrum is still made once, from the same density, and the sums run in the same order,
+    /// so the results are those of spectra made in the upward pass, bit for bit.
+    fn m2l_level(&self, l: usize, bs: &[usize], chk: &mut [Vec3], any: &mut [bool], ph: &mut Phases) {
         let tree = self.tree.as_ref().unwrap();
         let n = self.unit.len();
-        let (up, upf, plan) = (&self.up, &self.upf, &self.plan);
+        let (up, plan) = (&self.up, &self.plan);
         let hsz = plan.spec_len();
         let hw = tree.nodes[tree.level_start[l]].half;
+        let range = tree.level_range(l);
         let (table, tscale) = match self.far.scaling() {
             Scaling::Homogeneous { degree } => (&self.tables[&0], hw.powi(degree)),
             Scaling::LengthScale { .. } => (&self.tables[&hw.to_bits()], 1.0),
@@ -703,19 +737,53 @@ impl<K: Kernel> Engine<K> {
                 })
                 .collect()
         };
+        let groups: Vec<Vec<Vec<(usize, usize)>>> =
+            bs.chunks(M2L_GROUP).map(|g| g.iter().map(|&b| pairs_of(b)).collect()).collect();
+        // each group's distinct sources, and the last group that needs each source's spectrum
+        let srcs: Vec<Vec<usize>> = groups
+            .iter()
+            .map(|pg| {
+                let mut s: Vec<usize> = pg.iter().flatten().map(|&(_, v)| v).collect();
+                s.sort_unstable();
+                s.dedup();
+                s
+            })
+            .collect();
+        let mut last = vec![0usize; range.len()];
+        for (g, s) in srcs.iter().enumerate() {
+            s.iter().for_each(|&v| last[v - range.start] = g);
+        }
+        let mut spec: Vec<Option<Vec<f64>>> = vec![None; range.len()];
+        let mut spare: Vec<Vec<f64>> = Vec::new();
         let (nruns, rl, tl) = (plan.nruns, 6 * FREQ, 12 * FREQ);
         for (g, gbs) in bs.chunks(M2L_GROUP).enumerate() {
-            let pairs: Vec<Vec<(usize, usize)>> = gbs.iter().map(|&b| pairs_of(b)).collect();
+            let pairs = &groups[g];
             if pairs.iter().all(|p| p.is_empty()) {
                 continue;
             }
-            let kts: Vec<Vec<(&[f64], usize)>> = pairs
+            // forward transforms of the sources met for the first time
+            let t = Instant::now();
+            let mut fresh: Vec<(usize, Vec<f64>)> = srcs[g]
+                .iter()
+                .filter(|&&v| spec[v - range.start].is_none())
+                .map(|&v| (v, spare.pop().unwrap_or_else(|| vec![0.0; hsz])))
+                .collect();
+            fresh.par_iter_mut().for_each_init(
+                || (Vec::new(), Vec::new()),
+                |(work, line), (v, sp)| plan.forward_density(&up.dens[*v * 3 * n..(*v + 1) * 3 * n], sp, work, line),
+            );
+            for (v, sp) in fresh {
+                spec[v - range.start] = Some(sp);
+            }
+            ph.fft_fwd += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let kts: Vec<Vec<(&[f64], &[f64])>> = pairs
                 .iter()
                 .map(|pl| {
                     pl.iter()
                         .map(|&(ti, v)| {
                             let kt = table[ti].as_ref().expect("M2L table built for every V-list transfer vector");
-                            (kt.as_slice(), v)
+                            (kt.as_slice(), spec[v - range.start].as_deref().expect("spectrum made above"))
                         })
                         .collect()
                 })
@@ -726,11 +794,14 @@ impl<K: Kernel> Engine<K> {
             acc.par_chunks_mut(gn * rl).enumerate().for_each(|(r, ar)| {
                 for (i, pl) in kts.iter().enumerate() {
                     let a = &mut ar[i * rl..(i + 1) * rl];
-                    for &(kt, v) in pl {
-                        hadamard_run(&kt[r * tl..(r + 1) * tl], &upf[v * hsz + r * rl..v * hsz + (r + 1) * rl], a);
+                    for &(kt, sp) in pl {
+                        hadamard_run(&kt[r * tl..(r + 1) * tl], &sp[r * rl..(r + 1) * rl], a);
                     }
                 }
             });
+            drop(kts);
+            ph.m2l += t.elapsed().as_secs_f64();
+            let t = Instant::now();
             let off = g * M2L_GROUP * n;
             chk[off..off + gn * n]
                 .par_chunks_mut(n)
@@ -738,18 +809,25 @@ impl<K: Kernel> Engine<K> {
                 .enumerate()
                 .for_each_init(
                     || (Vec::new(), Vec::new(), Vec::new()),
-                    |(spec, work, line): &mut (Vec<f64>, _, _), (i, (chk, any))| {
+                    |(sum, work, line): &mut (Vec<f64>, _, _), (i, (chk, any))| {
                         if pairs[i].is_empty() {
                             return;
                         }
                         *any = true;
-                        spec.resize(hsz, 0.0);
+                        sum.resize(hsz, 0.0);
                         for r in 0..nruns {
-                            spec[r * rl..(r + 1) * rl].copy_from_slice(&acc[(r * gn + i) * rl..(r * gn + i + 1) * rl]);
+                            sum[r * rl..(r + 1) * rl].copy_from_slice(&acc[(r * gn + i) * rl..(r * gn + i + 1) * rl]);
                         }
-                        plan.inverse_add(spec, tscale, chk, work, line);
+                        plan.inverse_add(sum, tscale, chk, work, line);
                     },
                 );
+            ph.fft_inv += t.elapsed().as_secs_f64();
+            // spectra no later group needs
+            for &v in &srcs[g] {
+                if last[v - range.start] == g {
+                    spare.extend(spec[v - range.start].take());
+                }
+            }
         }
     }
 
@@ -762,7 +840,7 @@ impl<K: Kernel> Engine<K> {
     /// `self_two_way`; B's share is kept and added after all leaves, in leaf order, so no two
     /// threads write one output and the sums' order is fixed. Separate targets (or two-way
     /// off): one-way sums per leaf.
-    fn leaf_pass(&self, out: &mut [Vec3]) -> (usize, usize) {
+    fn leaf_pass(&self, out: &mut [Vec3], ph: &mut Phases) -> (usize, usize) {
         let tree = self.tree.as_ref().unwrap();
         let leaves: Vec<usize> =
             (0..tree.nodes.len()).filter(|&b| tree.nodes[b].leaf && tree.nodes[b].ntgt() > 0).collect();
@@ -775,6 +853,8 @@ impl<K: Kernel> Engine<K> {
                 out[tree.tgt_perm[node.tgt.start + k]] = *v;
             }
             p2p_pairs += r.pairs;
+            ph.leaf_far += r.t_far;
+            ph.p2p += r.t_p2p;
         }
         if mutual {
             let mut add = |range: std::ops::Range<usize>, q: &[Vec3]| {
@@ -809,6 +889,7 @@ impl<K: Kernel> Engine<K> {
         let node = &tree.nodes[b];
         let tg = &self.tgt[node.tgt.clone()];
         let tgo = &self.tgt_orig[node.tgt.clone()];
+        let t = Instant::now();
         let mut o = vec![[0.0; 3]; tg.len()];
         if dn.has[b] {
             far.accumulate(tg, dn.slice(b, n), &mut o);
@@ -818,6 +899,8 @@ impl<K: Kernel> Engine<K> {
                 far.accumulate(tg, up.slice(w as usize, n), &mut o);
             }
         }
+        let t_far = t.elapsed().as_secs_f64();
+        let t = Instant::now();
         let mut pairs = 0;
         if mutual {
             // in source order (src_perm): the far part above is in target order
@@ -847,15 +930,12 @@ impl<K: Kernel> Engine<K> {
                     kernel.accumulate(&pa, src_orig.slice(un.src.clone()), &mut q);
                 }
             }
-            LeafOut { b, far: o, own: q, shares, pairs }
+            LeafOut { b, far: o, own: q, shares, pairs, t_far, t_p2p: t.elapsed().as_secs_f64() }
         } else {
             // the U list's source ranges, sorted and merged where they touch (Morton
             // order makes neighbours often contiguous): fewer, longer kernel calls
-            let mut ranges: Vec<std::ops::Range<usize>> = tree.lists.u[b]
-                .iter()
-                .map(|&u| tree.nodes[u as usize].src.clone())
-                .filter(|r| !r.is_empty())
-                .collect();
+            let mut ranges: Vec<std::ops::Range<usize>> =
+                tree.lists.u[b].iter().map(|&u| tree.nodes[u as usize].src.clone()).filter(|r| !r.is_empty()).collect();
             ranges.sort_by_key(|r| r.start);
             let mut merged: Vec<std::ops::Range<usize>> = Vec::with_capacity(ranges.len());
             for r in ranges {
@@ -868,7 +948,7 @@ impl<K: Kernel> Engine<K> {
                 pairs += r.len() * tg.len();
                 kernel.accumulate(tgo, src_orig.slice(r), &mut o);
             }
-            LeafOut { b, far: o, own: Vec::new(), shares: Vec::new(), pairs }
+            LeafOut { b, far: o, own: Vec::new(), shares: Vec::new(), pairs, t_far, t_p2p: t.elapsed().as_secs_f64() }
         }
     }
 }

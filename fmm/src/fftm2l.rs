@@ -44,19 +44,22 @@ pub struct FftPlan {
     inv: Arc<dyn Fft<f64>>,
     /// Surface point (in `ops::unit_surface` order) -> its grid index in the `m^3` grid.
     pub grid_of_surface: Vec<usize>,
+    /// Surface point -> its grid coordinates `(i, j, k)`, each below `p`.
+    surface_ijk: Vec<[usize; 3]>,
 }
 
 impl FftPlan {
     pub fn new(p: usize) -> FftPlan {
         let m = 2 * p;
         let mut planner = FftPlanner::new();
-        let mut grid_of_surface = Vec::new();
+        let (mut grid_of_surface, mut surface_ijk) = (Vec::new(), Vec::new());
         for i in 0..p {
             for j in 0..p {
                 for k in 0..p {
                     let ext = |a: usize| a == 0 || a == p - 1;
                     if ext(i) || ext(j) || ext(k) {
                         grid_of_surface.push((i * m + j) * m + k);
+                        surface_ijk.push([i, j, k]);
                     }
                 }
             }
@@ -69,6 +72,7 @@ impl FftPlan {
             fwd: planner.plan_fft_forward(m),
             inv: planner.plan_fft_inverse(m),
             grid_of_surface,
+            surface_ijk,
         }
     }
 
@@ -147,7 +151,131 @@ impl FftPlan {
 
     /// Forward transforms of a 3-component density on the surface (point-major `3n`): writes the
     /// run-major split spectrum (`spec_len` reals).
+    ///
+    /// The 3-D transform of `FftPlan::fft3` (lines along z, then y, then x), pruned to the lines
+    /// that are not zero on input and that the half spectrum needs: the density lives on the
+    /// `p^3` corner of the `m^3 = (2p)^3` grid, so along z only the `p^2` lines with `x, y < p`
+    /// carry data; along y only those with `x < p`, and along x and y only `k_z <= m/2` is kept.
+    /// That is `p^2 + p (p + 1) + 2p (p + 1)` one-dimensional transforms per component instead
+    /// of `3 m^2` (2.8x fewer), each on the same data as in the full transform, so the spectrum
+    /// is the full transform's bit for bit (test `pruned_transforms_equal_the_full_ones`).
     pub fn forward_density(&self, q: &[f64], out: &mut [f64], work: &mut Vec<C64>, line: &mut Vec<C64>) {
+        let (m, p) = (self.m, self.p);
+        let mh = m / 2 + 1;
+        let z0 = C64::new(0.0, 0.0);
+        let (n1, n2, n3) = (p * p * m, p * mh * m, m * mh * m);
+        work.resize(n1 + n2 + n3, z0);
+        let (a1, rest) = work.split_at_mut(n1);
+        let (a2, a3) = rest.split_at_mut(n2);
+        let f = &self.fwd;
+        line.resize(f.get_inplace_scratch_len(), z0);
+        for c in 0..3 {
+            // along z: lines (x, y), x, y < p
+            a1.iter_mut().for_each(|w| *w = z0);
+            for (s, g) in self.surface_ijk.iter().enumerate() {
+                a1[(g[0] * p + g[1]) * m + g[2]] = C64::new(q[3 * s + c], 0.0);
+            }
+            f.process_with_scratch(a1, line);
+            // along y: lines (x, kz), x < p, kz <= m/2
+            for x in 0..p {
+                for kz in 0..mh {
+                    let l2 = &mut a2[(x * mh + kz) * m..(x * mh + kz + 1) * m];
+                    for (y, v) in l2.iter_mut().enumerate() {
+                        *v = if y < p { a1[(x * p + y) * m + kz] } else { z0 };
+                    }
+                }
+            }
+            f.process_with_scratch(a2, line);
+            // along x: lines (ky, kz), kz <= m/2
+            for ky in 0..m {
+                for kz in 0..mh {
+                    let l3 = &mut a3[(ky * mh + kz) * m..(ky * mh + kz + 1) * m];
+                    for (x, v) in l3.iter_mut().enumerate() {
+                        *v = if x < p { a2[(x * mh + kz) * m + ky] } else { z0 };
+                    }
+                }
+            }
+            f.process_with_scratch(a3, line);
+            for kx in 0..m {
+                for ky in 0..m {
+                    for kz in 0..mh {
+                        let v = a3[(ky * mh + kz) * m + kx];
+                        let fi = (kx * m + ky) * mh + kz;
+                        let (r, k) = (fi / FREQ, fi % FREQ);
+                        out[r * 6 * FREQ + 2 * c * FREQ + k] = v.re;
+                        out[r * 6 * FREQ + (2 * c + 1) * FREQ + k] = v.im;
+                    }
+                }
+            }
+        }
+        // the padding of the last run
+        for fi in self.h..self.nruns * FREQ {
+            let (r, k) = (fi / FREQ, fi % FREQ);
+            for c in 0..6 {
+                out[r * 6 * FREQ + c * FREQ + k] = 0.0;
+            }
+        }
+    }
+
+    /// Inverse transforms of a run-major split spectrum (`spec_len` reals); adds
+    /// `scale * (result at surface nodes)` to `chk`.
+    ///
+    /// The inverse of `FftPlan::fft3` on the Hermitian-completed spectrum (lines along z, then
+    /// y, then x), pruned to the lines whose results reach a surface node: all `m^2` along z,
+    /// then only `z < p` along y and `y, z < p` along x: `m^2 + m p + p^2` one-dimensional
+    /// transforms per component instead of `3 m^2` (1.7x fewer), each on the same data as in the
+    /// full transform, so the result is the full transform's bit for bit (test
+    /// `pruned_transforms_equal_the_full_ones`).
+    pub fn inverse_add(&self, spec: &[f64], scale: f64, chk: &mut [Vec3], work: &mut Vec<C64>, line: &mut Vec<C64>) {
+        let (m, p) = (self.m, self.p);
+        let m3 = m * m * m;
+        let z0 = C64::new(0.0, 0.0);
+        let (n2, n3) = (m * p * m, p * p * m);
+        work.resize(m3 + self.h + n2 + n3, z0);
+        let (grid, rest) = work.split_at_mut(m3);
+        let (hs, rest) = rest.split_at_mut(self.h);
+        let (a2, a3) = rest.split_at_mut(n2);
+        let f = &self.inv;
+        line.resize(f.get_inplace_scratch_len(), z0);
+        let s = scale / m3 as f64;
+        for c in 0..3 {
+            for (fi, v) in hs.iter_mut().enumerate() {
+                let (r, k) = (fi / FREQ, fi % FREQ);
+                *v = C64::new(spec[r * 6 * FREQ + 2 * c * FREQ + k], spec[r * 6 * FREQ + (2 * c + 1) * FREQ + k]);
+            }
+            self.full(hs, grid);
+            // along z: all lines (kx, ky)
+            f.process_with_scratch(grid, line);
+            // along y: lines (kx, z), z < p
+            for kx in 0..m {
+                for z in 0..p {
+                    let l2 = &mut a2[(kx * p + z) * m..(kx * p + z + 1) * m];
+                    for (ky, v) in l2.iter_mut().enumerate() {
+                        *v = grid[(kx * m + ky) * m + z];
+                    }
+                }
+            }
+            f.process_with_scratch(a2, line);
+            // along x: lines (y, z), y, z < p
+            for y in 0..p {
+                for z in 0..p {
+                    let l3 = &mut a3[(y * p + z) * m..(y * p + z + 1) * m];
+                    for (kx, v) in l3.iter_mut().enumerate() {
+                        *v = a2[(kx * p + z) * m + y];
+                    }
+                }
+            }
+            f.process_with_scratch(a3, line);
+            for (i, g) in self.surface_ijk.iter().enumerate() {
+                chk[i][c] += s * a3[(g[1] * p + g[2]) * m + g[0]].re;
+            }
+        }
+    }
+
+    /// The unpruned forward transform (every line of `FftPlan::fft3`), the reference of test
+    /// `pruned_transforms_equal_the_full_ones`.
+    #[doc(hidden)]
+    pub fn forward_density_full(&self, q: &[f64], out: &mut [f64], work: &mut Vec<C64>, line: &mut Vec<C64>) {
         let m3 = self.m * self.m * self.m;
         work.resize(m3 + self.h, C64::new(0.0, 0.0));
         let (grid, hs) = work.split_at_mut(m3);
@@ -167,9 +295,16 @@ impl FftPlan {
         }
     }
 
-    /// Inverse transforms of a run-major split spectrum (`spec_len` reals); adds
-    /// `scale * (result at surface nodes)` to `chk`.
-    pub fn inverse_add(&self, spec: &[f64], scale: f64, chk: &mut [Vec3], work: &mut Vec<C64>, line: &mut Vec<C64>) {
+    /// The unpruned inverse transform, the reference of test `pruned_transforms_equal_the_full_ones`.
+    #[doc(hidden)]
+    pub fn inverse_add_full(
+        &self,
+        spec: &[f64],
+        scale: f64,
+        chk: &mut [Vec3],
+        work: &mut Vec<C64>,
+        line: &mut Vec<C64>,
+    ) {
         let m3 = self.m * self.m * self.m;
         work.resize(m3 + self.h, C64::new(0.0, 0.0));
         let (grid, hs) = work.split_at_mut(m3);

@@ -128,6 +128,56 @@ pub struct Stats {
     /// Where the operators of a new tree came from and what they cost (part of `t_setup`;
     /// all zero when the tree was reused).
     pub ops: SetupStats,
+    /// Where the passes' time went, phase by phase.
+    pub phases: Phases,
+}
+
+/// The passes' time by phase (seconds). The upward and downward ones are the wall time of each
+/// level-wide parallel step, summed over levels (so `p2m + m2m + up_c2e` is about `t_up`, and
+/// the downward ones about `t_down`); the leaf pass's two are thread time summed over leaves
+/// (about `threads x t_leaf` together).
+#[derive(Clone, Debug, Default)]
+pub struct Phases {
+    /// P2M: sources on the leaves' upward check surfaces (and M2M by kernel evaluation, for a
+    /// kernel with a length scale).
+    pub p2m: f64,
+    /// M2M through the stored kernel matrix (blocked products).
+    pub m2m: f64,
+    /// Upward check-to-equivalent products.
+    pub up_c2e: f64,
+    /// Forward FFTs of the upward equivalent densities (for the M2L).
+    pub fft_fwd: f64,
+    /// P2L (X list) kernel evaluations (and L2L by kernel evaluation).
+    pub p2l: f64,
+    /// M2L Hadamard products.
+    pub m2l: f64,
+    /// Inverse FFTs of the M2L sums onto the downward check surfaces.
+    pub fft_inv: f64,
+    /// L2L through the stored kernel matrix (blocked products).
+    pub l2l: f64,
+    /// Downward check-to-equivalent products.
+    pub down_c2e: f64,
+    /// L2P and M2P (W list) kernel evaluations at the leaves' targets, thread seconds.
+    pub leaf_far: f64,
+    /// P2P (U list), thread seconds.
+    pub p2p: f64,
+}
+
+impl Phases {
+    /// Add another evaluation's phases.
+    pub fn add(&mut self, o: &Phases) {
+        self.p2m += o.p2m;
+        self.m2m += o.m2m;
+        self.up_c2e += o.up_c2e;
+        self.fft_fwd += o.fft_fwd;
+        self.p2l += o.p2l;
+        self.m2l += o.m2l;
+        self.fft_inv += o.fft_inv;
+        self.l2l += o.l2l;
+        self.down_c2e += o.down_c2e;
+        self.leaf_far += o.leaf_far;
+        self.p2p += o.p2p;
+    }
 }
 
 /// One row of the calibration table: tolerances down to `tol` use order `p` and `leaf_size`.

@@ -398,6 +398,194 @@ pub fn mirror_basis(p: usize) -> Vec<Vec<SparseCol>> {
     basis
 }
 
+/// The axis permutations `s` of the cube (the group S3): point `a` of [`unit_surface`]`(p)` to
+/// the point whose grid indices are `a`'s permuted (`g'[s[d]] = g[d]`), as index maps.
+fn axis_perms(p: usize) -> Vec<([usize; 3], Vec<usize>)> {
+    let grid = surface_grid(p);
+    let index: HashMap<[usize; 3], usize> = grid.iter().enumerate().map(|(a, g)| (*g, a)).collect();
+    [[0, 1, 2], [1, 0, 2], [2, 1, 0], [0, 2, 1], [1, 2, 0], [2, 0, 1]]
+        .iter()
+        .map(|&s| {
+            let map = grid
+                .iter()
+                .map(|g| {
+                    let mut h = [0usize; 3];
+                    for d in 0..3 {
+                        h[s[d]] = g[d];
+                    }
+                    index[&h]
+                })
+                .collect();
+            (s, map)
+        })
+        .collect()
+}
+
+/// An orthonormal basis of `R^{3n}` (vector fields on [`unit_surface`]`(p)`) adapted to the
+/// axis permutations of the cube (S3, acting on the points and on the components alike:
+/// `(R_s v)[3 pi_s(a) + s(c)] = v[3 a + c]`, a permutation of the `3n` indices), in four
+/// blocks: the trivial character A1, the sign character A2, and the two-dimensional E split by
+/// the transposition of x and y into its `+1` and `-1` eigenspaces. A matrix that commutes with
+/// every `R_s` is block diagonal in it (Schur; `R_xy` separates E's two halves). Per orbit of
+/// indices, the projected unit vectors (A1, A2: `sum_s chi(s) e_{R_s i}`; E+-: `(I +- R_xy)/2
+/// (2 I - R_c - R_c^2)/3`) are orthonormalized (Gram-Schmidt; at most 6 per orbit).
+pub fn axis_basis(p: usize) -> Vec<Vec<SparseCol>> {
+    let n = unit_surface(p).len();
+    let perms = axis_perms(p);
+    // index image of i = 3a + c under s
+    let img = |k: usize, i: usize| -> usize {
+        let (s, map) = &perms[k];
+        3 * map[i / 3] + s[i % 3]
+    };
+    let sign = |k: usize| -> f64 {
+        if [1, 2, 3].contains(&k) {
+            -1.0
+        } else {
+            1.0
+        }
+    };
+    let mut seen = vec![false; 3 * n];
+    let mut blocks: Vec<Vec<SparseCol>> = vec![Vec::new(); 4];
+    for i0 in 0..3 * n {
+        if seen[i0] {
+            continue;
+        }
+        let mut orbit: Vec<usize> = (0..6).map(|k| img(k, i0)).collect();
+        orbit.sort_unstable();
+        orbit.dedup();
+        orbit.iter().for_each(|&j| seen[j] = true);
+        let at = |j: usize| orbit.binary_search(&j).expect("the orbit holds every image");
+        let no = orbit.len();
+        // the group's action on the orbit: per element, orbit position -> position
+        let act: Vec<Vec<usize>> = (0..6).map(|k| orbit.iter().map(|&j| at(img(k, j))).collect()).collect();
+        let apply = |k: usize, v: &[f64]| -> Vec<f64> {
+            let mut w = vec![0.0; no];
+            for (q, &x) in v.iter().enumerate() {
+                w[act[k][q]] += x;
+            }
+            w
+        };
+        // (A1, A2, E+, E-) projections of each unit vector of the orbit
+        for (bi, block) in blocks.iter_mut().enumerate() {
+            let mut kept: Vec<Vec<f64>> = Vec::new();
+            for q in 0..no {
+                let mut e = vec![0.0; no];
+                e[q] = 1.0;
+                let v: Vec<f64> = match bi {
+                    0 | 1 => {
+                        let mut v = vec![0.0; no];
+                        for k in 0..6 {
+                            let ch = if bi == 0 { 1.0 } else { sign(k) };
+                            apply(k, &e).iter().zip(v.iter_mut()).for_each(|(a, b)| *b += ch * a);
+                        }
+                        v
+                    }
+                    _ => {
+                        // (2 I - R_c - R_c^2) e / 3, c = the 3-cycles (elements 4, 5)
+                        let (c1, c2) = (apply(4, &e), apply(5, &e));
+                        let pe: Vec<f64> = (0..no).map(|r| (2.0 * e[r] - c1[r] - c2[r]) / 3.0).collect();
+                        let t = apply(1, &pe);
+                        let sg = if bi == 2 { 1.0 } else { -1.0 };
+                        (0..no).map(|r| 0.5 * (pe[r] + sg * t[r])).collect()
+                    }
+                };
+                // Gram-Schmidt against the kept ones (twice, for orthogonality to round-off)
+                let mut v = v;
+                for _ in 0..2 {
+                    for u in &kept {
+                        let d: f64 = u.iter().zip(&v).map(|(a, b)| a * b).sum();
+                        v.iter_mut().zip(u).for_each(|(x, y)| *x -= d * y);
+                    }
+                }
+                let nv = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+                if nv > 1e-8 {
+                    v.iter_mut().for_each(|x| *x /= nv);
+                    kept.push(v);
+                }
+            }
+            for v in kept {
+                block.push(orbit.iter().zip(&v).filter(|(_, &x)| x.abs() > 1e-15).map(|(&j, &x)| (j, x)).collect());
+            }
+        }
+    }
+    blocks
+}
+
+/// A `3n x 3n` matrix that commutes with the axis permutations ([`axis_basis`]), kept as its
+/// four blocks `B_k = Q_k^T K Q_k`: octant 0's M2M and L2L kernel matrices (both surfaces are
+/// invariant under the axis permutations: the parent's is centred, octant 0's child lies on the
+/// diagonal). Applied as `K x = sum_k Q_k B_k Q_k^T x`: about `0.28` of the dense product's
+/// work (blocks of about `n/2`, `n/2`, `n` and `n` for `3n` unknowns).
+#[derive(Debug)]
+pub struct AxisBlocked {
+    pub n3: usize,
+    pub blocks: Vec<(Vec<SparseCol>, Dense)>,
+}
+
+impl AxisBlocked {
+    /// The blocks of `k` (`3n x 3n` row-major, commuting with the axis permutations).
+    pub fn new(k: &Dense, p: usize) -> AxisBlocked {
+        let n3 = k.rows;
+        let blocks = axis_basis(p)
+            .into_par_iter()
+            .map(|q| {
+                let m = q.len();
+                // K Q (n3 x m), then Q^T (K Q)
+                let mut kq = vec![0.0; n3 * m];
+                for (r, kr) in kq.chunks_mut(m.max(1)).enumerate() {
+                    let row = &k.a[r * n3..(r + 1) * n3];
+                    for (v, col) in kr.iter_mut().zip(&q) {
+                        *v = col.iter().map(|&(j, x)| x * row[j]).sum();
+                    }
+                }
+                let mut b = Dense { rows: m, cols: m, a: vec![0.0; m * m] };
+                for (ia, col) in q.iter().enumerate() {
+                    for &(i, x) in col {
+                        for jb in 0..m {
+                            b.a[ia * m + jb] += x * kq[i * m + jb];
+                        }
+                    }
+                }
+                (q, b)
+            })
+            .collect();
+        AxisBlocked { n3, blocks }
+    }
+    /// Bytes held by the blocks' matrices.
+    pub fn bytes(&self) -> usize {
+        self.blocks.iter().map(|(_, b)| 8 * b.a.len()).sum()
+    }
+    /// `Y = s K X` for a batch of vectors (`x`, `y`: `nvec * 3n`; `y` overwritten): per block
+    /// (fixed order) gather, one [`gemm_batched`] product, scatter-add; so a vector's result
+    /// does not depend on the thread count.
+    pub fn apply_batch(&self, x: &[f64], s: f64, y: &mut [f64]) {
+        let n3 = self.n3;
+        let nvec = x.len() / n3.max(1);
+        y.iter_mut().for_each(|v| *v = 0.0);
+        for (q, b) in &self.blocks {
+            let m = q.len();
+            if m == 0 {
+                continue;
+            }
+            let mut xg = vec![0.0; nvec * m];
+            xg.par_chunks_mut(m).zip(x.par_chunks(n3)).for_each(|(g, xv)| {
+                for (gj, col) in g.iter_mut().zip(q) {
+                    *gj = col.iter().map(|&(i, w)| w * xv[i]).sum();
+                }
+            });
+            let mut yg = vec![0.0; nvec * m];
+            gemm_batched(&b.a, m, m, &xg, s, &mut yg, false);
+            y.par_chunks_mut(n3).zip(yg.par_chunks(m)).for_each(|(yv, g)| {
+                for (gj, col) in g.iter().zip(q) {
+                    for &(i, w) in col {
+                        yv[i] += w * gj;
+                    }
+                }
+            });
+        }
+    }
+}
+
 /// One block of a [`MirrorPinv`]: the block's basis and its truncated pseudo-inverse's factors.
 #[derive(Clone, Debug)]
 pub struct MirrorBlock {
@@ -873,12 +1061,20 @@ pub fn octant_offset(o: usize, h_child: f64) -> Vec3 {
 /// cache (172 MB at p 9, 864 MB at p 13). The kernel matrices cost `2 n^2` kernel evaluations and
 /// are never stored; the evaluation adds one check-to-equivalent product per internal box in the
 /// upward pass (the downward pass's is shared with the M2L).
+///
+/// Since 2026-12-25 both matrices are kept and applied in the blocks of the axis permutations
+/// ([`AxisBlocked`]: octant 0's child lies on the parent's diagonal), about 0.28 of the dense
+/// products' work and memory.
 #[derive(Debug)]
 pub struct Translations {
-    /// `K(parent up check, child 0 up eq)`, unit parent (`3n x 3n`, row-major).
-    pub m2m0: Dense,
-    /// `K(child 0 dn check, parent dn eq)`, unit parent.
-    pub l2l0: Dense,
+    /// `K(parent up check, child 0 up eq)`, unit parent (`3n x 3n`), in axis blocks.
+    pub m2m0: AxisBlocked,
+    /// `K(child 0 dn check, parent dn eq)`, unit parent, in axis blocks.
+    pub l2l0: AxisBlocked,
+    /// The two matrices dense, only with `LAMINA_FMM_DENSE_TRANSLATIONS=1` (then the passes
+    /// apply them instead of the blocks: the comparison of `validation/fmm/README.md`, in one
+    /// binary).
+    pub dense: Option<(Dense, Dense)>,
     /// [`surface_mirror`]`(p, o)` for `o = 0..8`.
     pub perms: Vec<Vec<usize>>,
 }
@@ -1013,7 +1209,9 @@ pub fn translations_for<K: Kernel>(k: &K, p: usize, st: &mut SetupStats) -> Resu
         )));
     }
     let perms = (0..8).map(|o| surface_mirror(p, o)).collect();
-    let tr = Arc::new(Translations { m2m0, l2l0, perms });
+    let (mb, lb) = rayon::join(|| AxisBlocked::new(&m2m0, p), || AxisBlocked::new(&l2l0, p));
+    let dense = std::env::var_os("LAMINA_FMM_DENSE_TRANSLATIONS").is_some_and(|v| v == "1").then_some((m2m0, l2l0));
+    let tr = Arc::new(Translations { m2m0: mb, l2l0: lb, dense, perms });
     st.t_translations += t.elapsed().as_secs_f64();
     let mut g = cache.lock().unwrap();
     evict_unused(&mut g);

@@ -46,6 +46,13 @@ fn main() {
             let pairs = (reps * n * n) as f64;
             if par {
                 println!("{:<60} par=true  {:.3e} pairs/s (wall)", format!("{k:?}"), pairs / s);
+                // the two-way sum (each pair once for both points), serial: pairs counted both ways
+                let c0 = thread_cpu_ns();
+                for _ in 0..reps {
+                    k.accumulate_symmetric(&p, src.view(), &mut out, false);
+                }
+                let cpu = (thread_cpu_ns() - c0) as f64 * 1e-9;
+                println!("{:<60} two-way   {:.3e} pairs per CPU-second", format!("{k:?}"), pairs / cpu);
             } else {
                 println!(
                     "{:<60} serial    {:.3e} pairs/s (wall), {:.3e} pairs per CPU-second",

@@ -495,13 +495,18 @@ fn sweep(a: &FmmArgs) -> Result<()> {
             let t_first = t0.elapsed().as_secs_f64();
             let direct_only = st.leaves <= 1 || st.m2l_pairs == 0;
             let mut best = f64::INFINITY;
+            let mut best_st = st.clone();
             for _ in 0..a.repeat.max(1) {
                 let t = Instant::now();
-                fmm.evaluate(&pts, &f, &mut u)?;
-                best = best.min(t.elapsed().as_secs_f64());
+                let s = fmm.evaluate(&pts, &f, &mut u)?;
+                let dt = t.elapsed().as_secs_f64();
+                if dt < best {
+                    (best, best_st) = (dt, s);
+                }
             }
             let us: Vec<Vec3> = idx.iter().map(|&i| u[i]).collect();
             let (l2, mx) = rel_errors(&us, &d);
+            eprintln!("{}", phases_line(&best_st));
             eprintln!(
                 "n {n:8} tol {tol:.0e}: fmm {best:8.4} s (first {t_first:7.3} s, p {}, leaf {}) relL2 {l2:.2e} max {mx:.2e} | direct {td_full:8.3} s{}",
                 fmm.order(),
@@ -566,6 +571,31 @@ fn sweep(a: &FmmArgs) -> Result<()> {
     write_plot(&plot, &rows, &a.kernel)?;
     eprintln!("wrote {}, {}, {}", a.out.display(), cpath.display(), plot.display());
     Ok(())
+}
+
+/// The passes' time by phase of one evaluation ([`lamina_fmm::Phases`]), one line: the upward
+/// and downward phases in wall seconds, the leaf pass's two in thread seconds.
+pub fn phases_line(s: &lamina_fmm::Stats) -> String {
+    let p = &s.phases;
+    format!(
+        "  passes: up {:.4} (p2m {:.4} m2m {:.4} c2e {:.4}) down {:.4} (p2l {:.4} fft {:.4} m2l {:.4} ifft {:.4} l2l \
+         {:.4} c2e {:.4}) leaf {:.4} (thread s: far {:.4} p2p {:.4}; {:.3e} p2p pairs) s",
+        s.t_up,
+        p.p2m,
+        p.m2m,
+        p.up_c2e,
+        s.t_down,
+        p.p2l,
+        p.fft_fwd,
+        p.m2l,
+        p.fft_inv,
+        p.l2l,
+        p.down_c2e,
+        s.t_leaf,
+        p.leaf_far,
+        p.p2p,
+        s.p2p_pairs as f64
+    )
 }
 
 /// Time per evaluation against measured relative L2 error, one series per N (log-log), SVG
