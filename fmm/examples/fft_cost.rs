@@ -1,5 +1,6 @@
 //! The M2L's forward and inverse transforms, pruned (what the passes use) against the full
-//! 3-D transforms, per box and order, one thread, CPU time (load-independent):
+//! 3-D transforms, per box and order, one thread, CPU time (load-independent; each measurement long enough for
+//! the scheduler's CPU clock, best of 5 rounds):
 //! `cargo run --release -p lamina-fmm --example fft_cost -- [p ...]`; prints CSV
 //! `p,forward_full_us,forward_pruned_us,inverse_full_us,inverse_pruned_us` (best of 5 rounds).
 use lamina_fmm::fftm2l::FftPlan;
@@ -23,7 +24,8 @@ fn main() {
         let mut spec = vec![0.0; plan.spec_len()];
         let mut chk = vec![[0.0; 3]; n];
         let (mut work, mut line) = (Vec::new(), Vec::new());
-        let reps = (2000 / (p * p)).max(4);
+        // about 50 ms per measurement at p 13: the CPU clock of schedstat advances in scheduler ticks
+        let reps = (200_000 / (p * p * p)).max(20);
         let mut best = [f64::INFINITY; 4];
         for _ in 0..5 {
             for (k, b) in best.iter_mut().enumerate() {
