@@ -84,6 +84,10 @@ fn main() {
             }
         }
     }
+    // the FMM's dense translations instead of the axis blocks, for comparisons
+    if std::env::var_os("LAMINA_FMM_DENSE_TRANSLATIONS").is_some_and(|v| v == "1") {
+        lamina_fmm::ops::set_dense_translations(true);
+    }
     if let Some(v) = std::env::var_os("LAMINA_COARSE") {
         match lamina::run::steady::CoarseChoice::parse(&v.to_string_lossy()) {
             Ok(c) => lamina::run::steady::set_coarse_choice(c),

@@ -1071,7 +1071,7 @@ pub struct Translations {
     pub m2m0: AxisBlocked,
     /// `K(child 0 dn check, parent dn eq)`, unit parent, in axis blocks.
     pub l2l0: AxisBlocked,
-    /// The two matrices dense, only with `LAMINA_FMM_DENSE_TRANSLATIONS=1` (then the passes
+    /// The two matrices dense, only after [`set_dense_translations`]`(true)` (then the passes
     /// apply them instead of the blocks: the comparison of `validation/fmm/README.md`, in one
     /// binary).
     pub dense: Option<(Dense, Dense)>,
@@ -1210,12 +1210,25 @@ pub fn translations_for<K: Kernel>(k: &K, p: usize, st: &mut SetupStats) -> Resu
     }
     let perms = (0..8).map(|o| surface_mirror(p, o)).collect();
     let (mb, lb) = rayon::join(|| AxisBlocked::new(&m2m0, p), || AxisBlocked::new(&l2l0, p));
-    let dense = std::env::var_os("LAMINA_FMM_DENSE_TRANSLATIONS").is_some_and(|v| v == "1").then_some((m2m0, l2l0));
+    let dense = DENSE_TRANSLATIONS.load(std::sync::atomic::Ordering::Relaxed).then_some((m2m0, l2l0));
     let tr = Arc::new(Translations { m2m0: mb, l2l0: lb, dense, perms });
     st.t_translations += t.elapsed().as_secs_f64();
     let mut g = cache.lock().unwrap();
     evict_unused(&mut g);
     Ok(g.entry(key).or_insert(tr).clone())
+}
+
+/// Whether translations built from now on keep their dense matrices too and the passes use
+/// them instead of the axis blocks ([`set_dense_translations`]).
+static DENSE_TRANSLATIONS: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// For comparisons only: `true` makes the M2M/L2L translations built after this call apply
+/// their dense matrices (the code before the axis blocks, bitwise) instead of [`AxisBlocked`].
+/// Process-wide; the library reads no environment: `lamina` sets it from
+/// `LAMINA_FMM_DENSE_TRANSLATIONS=1`. Translations already built (and cached in the process)
+/// keep the form they were built with, so call it before the first evaluation.
+pub fn set_dense_translations(on: bool) {
+    DENSE_TRANSLATIONS.store(on, std::sync::atomic::Ordering::Relaxed);
 }
 
 #[cfg(test)]
