@@ -297,22 +297,29 @@ fn a_stopped_continuation_resumes_to_the_same_points() {
 fn the_sheet_continues_through_its_fold_in_process() {
     use lamina::run::problem::SheetProblem;
     use lamina::run::steady::prepare;
+    use lamina::run::steady_state::{solve_steady, SteadyStateOptions};
     let scene = lamina::scene::Scene::builtin(&["sheet.resolution=4".into(), "ca=0.3".into()]).unwrap();
-    let mut pr = SheetProblem::new(prepare(scene).unwrap(), lamina::ParamAxis::Ca).unwrap();
+    let mut prep = prepare(scene).unwrap();
     // the steady state at Ca = 0.3 with its stability: the compact branch, stable
-    let x0 = pr.prep.x0.clone();
-    let steady = pr.steady_state(&x0, &pr.steady_options(), 2).unwrap();
-    assert!(steady.result.converged, "{}", steady.result.reason);
-    assert_eq!(steady.unstable, Some(0), "{:?}", steady.eigs.iter().map(|e| e.re).collect::<Vec<_>>());
+    let so = SteadyStateOptions { eigs: 2, ..Default::default() };
+    let mut steps = 0;
+    let steady = solve_steady(&mut prep, &so, &mut |_| steps += 1).unwrap();
+    assert!(steady.converged, "{}", steady.message);
+    assert_eq!(steady.outcome(), "steady");
+    assert_eq!(steps, steady.newton_steps + 1, "every accepted step and the start are reported");
+    let stab = steady.stability.expect("asked for").unwrap();
+    let eigs = &stab.spectrum.eigs;
+    assert!(stab.verdict.stable && stab.verdict.unstable == 0, "{:?}", eigs.iter().map(|e| e.re).collect::<Vec<_>>());
     // at least the 2 asked for: every eigenvalue right of the threshold ([`EigOptions::threshold`])
-    assert!(steady.eigs.len() >= 2, "{}", steady.eigs.len());
-    let r = steady.result;
+    assert!(eigs.len() >= 2, "{}", eigs.len());
+    assert!(steady.last.resid < 1e-6 && steady.first.resid > 1e-3, "{} {}", steady.first.resid, steady.last.resid);
     let st = Start::Steady {
-        state: State { x: SheetProblem::flat(&r.x), lam: r.lambda, p: 0.3 },
-        residual: r.residual,
+        state: State { x: SheetProblem::flat(&steady.x), lam: steady.lambda, p: 0.3 },
+        residual: steady.residual,
         newton: 0,
         gmres: 0,
     };
+    let mut pr = SheetProblem::new(prep, lamina::ParamAxis::Ca).unwrap();
     let o = ContOptions { from: 0.3, to: 0.45, ds: 0.05, ds_max: 0.3, max_points: 14, eigs: 0, ..Default::default() };
     let set = follow_branches(&mut pr, st, &o, &mut lamina::solve::continuation::Quiet).unwrap();
     assert_eq!(set.folds.len(), 1, "{:?}", set.folds);

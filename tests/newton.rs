@@ -65,25 +65,27 @@ fn force_derivatives_are_exact() {
             let xs: Vec<Vec3> =
                 x.iter().zip(&w).map(|(a, b)| [a[0] + s * b[0], a[1] + s * b[1], a[2] + s * b[2]]).collect();
             let mut out = vec![[0.0; 3]; x.len()];
-            p.sys.membrane.add_forces(&xs, &mut out).unwrap();
-            p.sys.bending.add_forces(&xs, &mut out);
+            p.sys.membrane().add_forces(&xs, &mut out).unwrap();
+            p.sys.bending().add_forces(&xs, &mut out);
             out
         };
         let h = 1e-4;
         let (fp, fm, fp2, fm2) = (f(h), f(-h), f(2.0 * h), f(-2.0 * h));
         let fd: Vec<Vec3> = (0..x.len())
             .map(|i| {
-                std::array::from_fn(|k| (8.0 * (fp[i][k] - fm[i][k]) - (fp2[i][k] - fm2[i][k])) / (12.0 * h) / p.sys.ca)
+                std::array::from_fn(|k| {
+                    (8.0 * (fp[i][k] - fm[i][k]) - (fp2[i][k] - fm2[i][k])) / (12.0 * h) / p.sys.ca()
+                })
             })
             .collect();
         let e = rel_diff(&kw, &fd);
         assert!(e < 1e-8, "{c}: force JVP vs differences: {e:e}");
         // the assembled stiffness gives the same product
-        let mut trip = p.sys.membrane.stiffness_triplets(&x);
-        trip.extend(p.sys.bending.stiffness_triplets(&x));
+        let mut trip = p.sys.membrane().stiffness_triplets(&x);
+        trip.extend(p.sys.bending().stiffness_triplets(&x));
         let mut kw2 = vec![[0.0; 3]; x.len()];
         for (r, col, v) in trip {
-            kw2[r / 3][r % 3] += v * w[col / 3][col % 3] / p.sys.ca;
+            kw2[r / 3][r % 3] += v * w[col / 3][col % 3] / p.sys.ca();
         }
         assert!(rel_diff(&kw2, &kw) < 1e-13, "{c}: stiffness triplets");
     }
@@ -631,8 +633,8 @@ fn the_coarse_operator_is_the_dense_jacobian() {
             // M K w / Ca + L w
             let mut kw = vec![[0.0; 3]; n];
             p.sys.force_jvp(&x, &w, &mut kw);
-            p.sys.mobility.apply(&x, &kw, &mut jw).unwrap();
-            let l = p.sys.flow.gradient();
+            p.sys.mobility_mut().apply(&x, &kw, &mut jw).unwrap();
+            let l = p.sys.flow().gradient();
             for i in 0..n {
                 for q in 0..3 {
                     jw[i][q] += l[q][0] * w[i][0] + l[q][1] * w[i][1] + l[q][2] * w[i][2];

@@ -856,8 +856,9 @@ struct SteadyOut {
     interrupted: bool,
 }
 
-/// `lamina steady` without its files: the same preparation, options and solver calls as
-/// `src/cli/steady.rs`.
+/// `lamina steady` without its files: the library's steady state
+/// (`lamina::run::steady_state::solve_steady`), as `src/cli/steady.rs` calls it (every
+/// eigenvalue right of the default threshold, at least `eigs`).
 fn steady_core(
     scene: Scene,
     eigs: usize,
@@ -866,80 +867,40 @@ fn steady_core(
     dt0: Option<f64>,
     interrupt: Arc<AtomicUsize>,
 ) -> Result<SteadyOut, String> {
-    use lamina::solve::eigs::{rightmost_eigenvalues, EigOptions, Verdict};
-    use lamina::solve::newton::{self, residual_floor, solve_steady, SteadyOptions};
+    use lamina::run::steady_state::{solve_steady, SteadyStateOptions};
     let e = |e: &dyn std::error::Error| chain(e);
     let mut p = lamina::run::steady::prepare(scene).map_err(|x| e(&x))?;
-    let x0 = p.x0.clone();
-    let (first, _) = p.measure(&x0).map_err(|x| format!("evaluating the initial state: {}", e(&x)))?;
-    let n = p.mesh.nodes.len();
-    let floor = residual_floor(p.sys.mobility.tolerance(n));
-    let tol = tol.unwrap_or_else(|| newton::TOL.max(floor));
-    let opts = SteadyOptions {
-        tol,
-        max_iter,
-        dt0: dt0.unwrap_or_else(|| p.default_dt0()),
-        max_stretch: p.scene.stop.max_stretch,
-        l_rest: p.l_rest,
-        axis: p.axis,
-        m0: p.m0,
-        coarse: p.coarse.clone(),
-        interrupt: Some(interrupt.clone()),
-        ..Default::default()
-    };
+    let opts = SteadyStateOptions { tol, max_iter, dt0, eigs, interrupt: Some(interrupt), ..Default::default() };
     let mut history = Vec::new();
-    let phase = p.phase;
-    let res = solve_steady(&mut p.sys, &x0, phase, &opts, &mut |r| history.push(r.clone()));
-    let (outcome, message, x, residual, lambda, iters, apps, gm) = match res {
-        Ok(r) => (
-            if r.converged { "steady" } else { "no_steady" },
-            r.reason.clone(),
-            r.x,
-            r.residual,
-            r.lambda,
-            r.history.len().saturating_sub(1),
-            r.mobility_applications,
-            r.gmres_iterations,
-        ),
-        Err(err) => ("no_steady", format!("the solver stopped: {}", e(&err)), x0.clone(), f64::NAN, 0.0, 0, 0, 0),
+    let st = solve_steady(&mut p, &opts, &mut |r| history.push(r.clone())).map_err(|x| e(&x))?;
+    let eig = match st.stability {
+        Some(r) => {
+            let s = r.map_err(|x| e(&x))?;
+            Some((s.spectrum.eigs, s.verdict))
+        }
+        None => None,
     };
-    let (mut last, _) = p.measure(&x).map_err(|x| format!("evaluating the final state: {}", e(&x)))?;
-    last.step = iters as u64;
-    let interrupted = interrupt.load(SeqCst) != 0;
-    let mut eig = None;
-    if eigs > 0 && outcome == "steady" && !interrupted {
-        let lp = p.sys.linearize(&x).map_err(|x| e(&x))?;
-        let t = phase.generator(&x);
-        let eo = EigOptions {
-            count: eigs,
-            m0: p.m0,
-            material_rotation: p.material_rotation_generator(&x),
-            coarse: p.coarse.clone(),
-            ..Default::default()
-        };
-        // as `lamina steady`: every eigenvalue right of the default threshold, at least `eigs`
-        let sp = rightmost_eigenvalues(&mut p.sys, &lp, t.as_deref(), &eo).map_err(|x| e(&x))?;
-        let v = Verdict::of_spectrum(&sp);
-        eig = Some((sp.eigs, v));
-    }
     Ok(SteadyOut {
-        outcome,
-        message,
-        x,
-        residual,
-        lambda,
-        tol,
+        outcome: st.outcome(),
+        message: match &st.error {
+            Some(err) => format!("the solver stopped: {}", e(err)),
+            None => st.message,
+        },
+        x: st.x,
+        residual: st.residual,
+        lambda: st.lambda,
+        tol: st.tol,
         history,
-        newton_steps: iters,
-        gmres: gm,
-        apps,
-        first,
-        last,
+        newton_steps: st.newton_steps,
+        gmres: st.gmres_iterations,
+        apps: st.mobility_applications,
+        first: st.first,
+        last: st.last,
         eigs: eig,
-        describe: p.sys.mobility.describe(),
+        describe: p.sys.mobility().describe(),
         scene_toml: p.scene.to_toml(),
         mesh: p.mesh,
-        interrupted,
+        interrupted: st.interrupted,
     })
 }
 
@@ -1115,40 +1076,10 @@ struct FollowOut {
 /// Errors: `Err(Ok(m))` bad options (`ValueError`), `Err(Err(m))` a failure (`RuntimeError`).
 fn follow_core(scene: Scene, a: &FollowArgs, obs: FollowObserver) -> Result<FollowOut, Result<String, String>> {
     use lamina::run::problem::SheetProblem;
-    use lamina::solve::continuation::{follow_branches, ContOptions, Start, State};
-    use lamina::solve::newton::{self, residual_floor, solve_steady, SteadyOptions};
+    use lamina::run::steady_state::{first_state, FirstStateError};
+    use lamina::solve::continuation::{follow_branches, ContOptions};
     let e = |e: &dyn std::error::Error| Err(chain(e));
     let mut p = lamina::run::steady::prepare(scene).map_err(|x| Ok(chain(&x)))?;
-    let (l_rest, max_stretch) = (p.l_rest, p.scene.stop.max_stretch);
-    check_steps(a.ds, a.ds_max, ContOptions::default().ds_min, (a.to - a.from).abs().max(max_stretch * l_rest))
-        .map_err(Ok)?;
-    let floor = residual_floor(p.sys.mobility.tolerance(p.mesh.nodes.len()));
-    let so = SteadyOptions {
-        tol: newton::TOL.max(floor),
-        l_rest: p.l_rest,
-        axis: p.axis,
-        m0: p.m0,
-        max_stretch: p.scene.stop.max_stretch,
-        dt0: p.default_dt0(),
-        coarse: p.coarse.clone(),
-        interrupt: Some(obs.interrupt.clone()),
-        ..Default::default()
-    };
-    let x0 = p.x0.clone();
-    let phase = p.phase;
-    let r = solve_steady(&mut p.sys, &x0, phase, &so, &mut |_| {}).map_err(|x| e(&x))?;
-    if !r.converged {
-        if obs.interrupt.load(SeqCst) != 0 {
-            return Ok(FollowOut { set: Default::default(), failure: None, obs, n_nodes: 0 });
-        }
-        return Err(Err(format!("no steady state at {} = {} to start from: {}", a.param, a.from, r.reason)));
-    }
-    let start = Start::Steady {
-        state: State { x: SheetProblem::flat(&r.x), lam: r.lambda, p: a.from },
-        residual: r.residual,
-        newton: r.history.len(),
-        gmres: r.gmres_iterations,
-    };
     let opts = ContOptions {
         from: a.from,
         to: a.to,
@@ -1156,10 +1087,16 @@ fn follow_core(scene: Scene, a: &FollowArgs, obs: FollowObserver) -> Result<Foll
         ds_max: a.ds_max,
         max_points: a.max_points,
         eigs: a.eigs,
-        max_size: max_stretch * l_rest,
         branches: a.branches,
-        tol: ContOptions::default().tol.max(floor),
-        ..Default::default()
+        ..p.cont_options()
+    };
+    check_steps(a.ds, a.ds_max, opts.ds_min, (a.to - a.from).abs().max(opts.max_size)).map_err(Ok)?;
+    let start = match first_state(&mut p, &a.param, a.from, Some(obs.interrupt.clone())) {
+        Ok((start, _)) => start,
+        Err(FirstStateError::NoSteady { interrupted: true, .. }) => {
+            return Ok(FollowOut { set: Default::default(), failure: None, obs, n_nodes: 0 });
+        }
+        Err(x) => return e(&x),
     };
     let n_nodes = p.mesh.nodes.len();
     let mut problem = SheetProblem::new(p, a.axis).map_err(|x| e(&x))?;

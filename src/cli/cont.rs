@@ -62,7 +62,6 @@ use lamina::solve::continuation::{
     Start, State, Tangent,
 };
 use lamina::solve::eigs::{unstable_in_plane_count, unstable_shape_count, Verdict};
-use lamina::solve::newton::{self, residual_floor, solve_steady, SteadyOptions};
 use lamina::solve::problem::SteadyProblem;
 use lamina::Vec3;
 use std::io::Write;
@@ -520,47 +519,26 @@ fn branch_count(a: &Args) -> anyhow::Result<usize> {
     })
 }
 
-/// The steady state at `--from` that a fresh continuation starts from (Newton from the scene's
-/// initial state); with the FMM, residuals are resolved only to about a tenth of its tolerance
-/// (`newton::FMM_RESIDUAL_FLOOR`).
+/// The steady state at `--from` that a fresh continuation starts from
+/// ([`lamina::run::steady_state::first_state`]: Newton from the scene's initial state; with the
+/// FMM, residuals are resolved only to about a tenth of its tolerance,
+/// `newton::FMM_RESIDUAL_FLOOR`); with `--eigs-in-plane` it must be flat.
 pub(super) fn first_state(
     a: &Args,
     p: &mut Prepared,
     from: f64,
-    floor: f64,
     interrupt: &std::sync::Arc<std::sync::atomic::AtomicUsize>,
 ) -> anyhow::Result<Start> {
-    let so = SteadyOptions {
-        tol: newton::TOL.max(floor),
-        l_rest: p.l_rest,
-        axis: p.axis,
-        m0: p.m0,
-        max_stretch: p.scene.stop.max_stretch,
-        dt0: p.default_dt0(),
-        coarse: p.coarse.clone(),
-        interrupt: Some(interrupt.clone()),
-        ..Default::default()
-    };
-    let x0 = p.x0.clone();
-    let phase = p.phase;
-    let r = solve_steady(&mut p.sys, &x0, phase, &so, &mut |_| {})?;
-    if !r.converged {
-        anyhow::bail!("no steady state at {} = {from} to start from: {}", a.param, r.reason);
-    }
-    if a.eigs_in_plane && r.x.iter().any(|q| q[2] != 0.0) {
+    let (start, x) = lamina::run::steady_state::first_state(p, &a.param, from, Some(interrupt.clone()))?;
+    if a.eigs_in_plane && x.iter().any(|q| q[2] != 0.0) {
         anyhow::bail!(
             "--eigs-in-plane needs a flat branch (every node at z = 0), but the steady state at {} = {from} is not flat \
              (largest |z| {:.3e}): start flat (no init.rotate out of the plane, no init.noise) or drop --eigs-in-plane",
             a.param,
-            r.x.iter().fold(0.0f64, |m, q| m.max(q[2].abs()))
+            x.iter().fold(0.0f64, |m, q| m.max(q[2].abs()))
         );
     }
-    Ok(Start::Steady {
-        state: State { x: SheetProblem::flat(&r.x), lam: r.lambda, p: from },
-        residual: r.residual,
-        newton: r.history.len(),
-        gmres: r.gmres_iterations,
-    })
+    Ok(start)
 }
 
 pub fn main(a: Args) -> anyhow::Result<()> {
@@ -588,8 +566,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     let interrupt = super::install_interrupt()?;
     let wall = Instant::now();
     let mut p = prepare(scene)?;
-    let (l_rest, max_stretch) = (p.l_rest, p.scene.stop.max_stretch);
-    check_steps(a.ds, a.ds_max, ds_min, (a.to - from).abs().max(max_stretch * l_rest))?;
+    check_steps(a.ds, a.ds_max, ds_min, (a.to - from).abs().max(p.cont_options().max_size))?;
     let options = Opts {
         param: a.param.clone(),
         from,
@@ -629,12 +606,11 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             eprintln!("  {note}");
         }
     }
-    let floor = residual_floor(p.sys.mobility.tolerance(p.mesh.nodes.len()));
     let resume_rows = saved.as_ref().map(|s| s.rows);
     let rows0 = resume_rows.unwrap_or(0);
     let (folds0, bps0) = saved.as_ref().map_or((Vec::new(), Vec::new()), |s| (s.folds.clone(), s.bps.clone()));
     let start = match saved {
-        None => first_state(&a, &mut p, from, floor, &interrupt)?,
+        None => first_state(&a, &mut p, from, &interrupt)?,
         Some(s) => Start::Resume(Box::new(s.into_progress())),
     };
     let opts = ContOptions {
@@ -644,10 +620,8 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         ds_max: a.ds_max,
         max_points: a.max_points,
         eigs: a.eigs,
-        max_size: max_stretch * l_rest,
         branches,
-        tol: ContOptions::default().tol.max(floor),
-        ..Default::default()
+        ..p.cont_options()
     };
     let header = branch_header(a.eigs);
     let (bcsv, plot_pts) = open_branch_csv(&folder, &header, resume_rows)?;

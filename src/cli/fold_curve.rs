@@ -23,7 +23,6 @@ use lamina::run::problem::SheetProblem;
 use lamina::run::steady::{check_param, get_param, prepare, Folder, ParamAxis};
 use lamina::solve::continuation::{follow_branches, ContOptions, Event, Observer, ObserverError, Point, PointKind};
 use lamina::solve::fold_curve::{follow_fold_curve, FoldCurveOptions, FoldPoint};
-use lamina::solve::newton::residual_floor;
 use lamina::solve::problem::{SteadyProblem, TwoParamProblem};
 use std::io::Write;
 use std::sync::atomic::{AtomicUsize, Ordering::SeqCst};
@@ -117,11 +116,8 @@ pub fn main(a: &Args, axis: ParamAxis, from: f64) -> anyhow::Result<()> {
             a.out.display()
         );
     }
-    let floor = residual_floor(p.sys.mobility.tolerance(p.mesh.nodes.len()));
-    let (l_rest, max_stretch) = (p.l_rest, p.scene.stop.max_stretch);
-    let start = first_state(a, &mut p, from, floor, &interrupt)?;
+    let start = first_state(a, &mut p, from, &interrupt)?;
     let n_nodes = p.mesh.nodes.len();
-    let mut problem = SheetProblem::new(p, axis)?.with_second(axis2)?;
     let copts = ContOptions {
         from,
         to: a.to,
@@ -129,11 +125,10 @@ pub fn main(a: &Args, axis: ParamAxis, from: f64) -> anyhow::Result<()> {
         ds_max: a.ds_max,
         max_points: a.max_points,
         eigs: 0,
-        max_size: max_stretch * l_rest,
         branches: 1,
-        tol: ContOptions::default().tol.max(floor),
-        ..Default::default()
+        ..p.cont_options()
     };
+    let mut problem = SheetProblem::new(p, axis)?.with_second(axis2)?;
     let mut until = UntilFold { want: a.fold, folds: 0, quiet: a.quiet, param: a.param.clone(), interrupt: &interrupt };
     let set = follow_branches(&mut problem, start, &copts, &mut until).map_err(|e| anyhow::Error::new(e.error))?;
     let Some(fold) = set.points.iter().filter(|q| q.fold).nth(a.fold).cloned() else {

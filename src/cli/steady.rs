@@ -40,9 +40,9 @@ use lamina::io::csv::num;
 use lamina::model::mesh::StateQuality;
 use lamina::model::observables::Observables;
 use lamina::run::steady::{prepare, Folder};
+use lamina::run::steady_state::{solve_steady, Stability, SteadyState, SteadyStateOptions};
 use lamina::scene::Scene;
-use lamina::solve::eigs::{rightmost_eigenvalues, EigOptions, Verdict};
-use lamina::solve::newton::{self, residual_floor, solve_steady, NewtonRecord, SteadyOptions};
+use lamina::solve::newton::{self, NewtonRecord};
 use lamina::Vec3;
 use std::io::Write;
 use std::path::PathBuf;
@@ -93,7 +93,8 @@ pub struct Args {
     pub quiet: bool,
 }
 
-pub fn main(a: Args) -> anyhow::Result<()> {
+/// The flags' checks (before anything is read or written).
+fn check_args(a: &Args) -> anyhow::Result<()> {
     if let Some(t) = a.tol {
         if !(t > 0.0 && t < 1.0) {
             anyhow::bail!("--tol {t}: must be in (0, 1)");
@@ -110,6 +111,11 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             anyhow::bail!("--dt0 {d}: must be a positive number");
         }
     }
+    Ok(())
+}
+
+pub fn main(a: Args) -> anyhow::Result<()> {
+    check_args(&a)?;
     let scene = match &a.scene {
         Some(p) => Scene::from_file(p, &a.set)?,
         None => Scene::builtin(&a.set)?,
@@ -136,13 +142,12 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         }),
     )?;
     let x0 = p.x0.clone();
-    let (o0, _) = p.measure(&x0).context("evaluating the initial state")?;
     folder.frame(&mut p, &x0, 0.0)?;
     let n = p.mesh.nodes.len();
     if !a.quiet {
         eprintln!(
             "lamina steady: {n} nodes, {}, {threads} threads, Ca = {}, output in {}",
-            p.sys.mobility.describe(),
+            p.sys.mobility().describe(),
             p.scene.ca,
             out.display()
         );
@@ -150,42 +155,143 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             eprintln!("  {note}");
         }
     }
-    let floor = residual_floor(p.sys.mobility.tolerance(n));
-    let tol = match a.tol {
-        Some(t) => {
-            if t < floor && !a.quiet {
-                eprintln!(
-                    "warning: --tol {t:e} is below what {} resolves (about {floor:.0e}): Newton may stall there",
-                    p.sys.mobility.describe()
-                );
-            }
-            t
+    let floor = p.residual_floor();
+    if let (Some(t), false) = (a.tol, a.quiet) {
+        if t < floor {
+            eprintln!(
+                "warning: --tol {t:e} is below what {} resolves (about {floor:.0e}): Newton may stall there",
+                p.sys.mobility().describe()
+            );
         }
-        None => newton::TOL.max(floor),
+    }
+    let opts = SteadyStateOptions {
+        tol: a.tol,
+        max_iter: a.max_iter,
+        dt0: a.dt0,
+        eigs: if a.eigs > 0 { a.eigs.max(a.modes) } else { 0 },
+        eig_threshold: a.eig_threshold,
+        interrupt: Some(interrupt.clone()),
     };
+    let tol = opts.tol.unwrap_or_else(|| p.steady_options().tol);
     if tol > newton::TOL && a.tol.is_none() && !a.quiet {
         eprintln!("  tolerance {tol:.0e} (the FMM's accuracy; --tol to change)");
     }
-    let opts = SteadyOptions {
-        tol,
-        max_iter: a.max_iter,
-        dt0: a.dt0.unwrap_or_else(|| p.default_dt0()),
-        max_stretch: p.scene.stop.max_stretch,
-        l_rest: p.l_rest,
-        axis: p.axis,
-        m0: p.m0,
-        coarse: p.coarse.clone(),
-        interrupt: Some(interrupt.clone()),
-        ..Default::default()
+    let st = solve_with_log(&mut p, &opts, &out, a.quiet)?;
+    let x = &st.x;
+    folder.frame(&mut p, x, st.newton_steps as f64)?;
+    folder.checkpoint(&p, x)?;
+    let mut csv = String::new();
+    for line in [Observables::csv_header(), st.first.csv_row(), st.last.csv_row()] {
+        csv.push_str(&line);
+        csv.push('\n');
+    }
+    folder.write_text("observables.csv", &csv)?;
+
+    // element quality of the final state, beside it (a mesh-artefact state shows here)
+    let quality = StateQuality::of(&p.mesh.tris, x);
+    let (outcome, newton_wall) = (st.outcome(), st.newton_wall_time_s);
+    let stability = match st.stability {
+        Some(Ok(s)) => Some(s),
+        Some(Err(e)) => return Err(e.into()),
+        None => None,
     };
+    let eig_json = match &stability {
+        Some(s) => write_stability(&a, &mut folder, &mut p, x, s)?,
+        None => serde_json::Value::Null,
+    };
+    let verdict = stability.as_ref().map(|s| &s.verdict);
+    let eig_wall = stability.as_ref().map(|s| s.wall_time_s);
+    let sig = interrupt.load(std::sync::atomic::Ordering::SeqCst);
+    let manifest = serde_json::json!({
+        "program": "lamina",
+        "version": env!("CARGO_PKG_VERSION"),
+        "command": "steady",
+        "status": if sig == 0 { "finished" } else { "interrupted" },
+        "provenance": lamina::provenance::Provenance::capture(true),
+        "outcome": outcome,
+        "message": st.message,
+        "scene": p.scene,
+        "scene_hash": p.scene.trajectory_hash(),
+        "threads": threads,
+        "kernel": p.sys.mobility().describe(),
+        "n_nodes": n,
+        "n_tris": p.mesh.tris.len(),
+        "l_min": p.l_min,
+        "l_rest": p.l_rest,
+        "residual": st.residual,
+        "tol": st.tol,
+        "lambda": st.lambda,
+        "phase": p.phase,
+        "newton_steps": st.newton_steps,
+        "gmres_iterations": st.gmres_iterations,
+        "mobility_applications": st.mobility_applications,
+        "eigenvalues": eig_json,
+        "unstable": verdict.map_or(serde_json::Value::Null, |v| serde_json::json!(v.unstable)),
+        "stability": verdict,
+        "element_quality": quality,
+        "newton_wall_time_s": newton_wall,
+        "eigenvalues_wall_time_s": eig_wall,
+        "wall_time_s": wall.elapsed().as_secs_f64(),
+        "last": st.last,
+    });
+    folder.write_json("manifest.json", &manifest)?;
+    let stability = match verdict {
+        Some(v) => format!(
+            "\n  stability (eigenvalues.csv; {:.2} s beside {newton_wall:.2} s of Newton): {}",
+            eig_wall.unwrap_or(0.0),
+            v.describe()
+        ),
+        None if a.eigs > 0 && st.converged => "\n  stability: unknown (interrupted)".to_string(),
+        None if a.eigs > 0 => "\n  stability: not computed (no steady state)".to_string(),
+        None if st.converged => "\n  stability: unknown (not computed: --eigs 0)".to_string(),
+        None => String::new(),
+    };
+    // a state with unstable modes is never printed as just "steady"
+    let shown = match (verdict, outcome) {
+        (Some(v), "steady") => format!("steady, {}", v.verdict.as_str()),
+        (None, "steady") => "steady, stability unknown".to_string(),
+        _ => outcome.to_string(),
+    };
+    println!(
+        "outcome: {shown} ({})\n  l = {:.6}, residual {:.3e}, {} Newton steps, {} GMRES iterations, {} mobility applications, wall time {:.2} s{stability}\n  {}\n  outputs in {}/: newton.csv, observables.csv, sheet.pvd, manifest.json, checkpoint.json",
+        st.message,
+        st.last.l,
+        st.residual,
+        st.newton_steps,
+        st.gmres_iterations,
+        st.mobility_applications,
+        wall.elapsed().as_secs_f64(),
+        quality.describe(),
+        out.display()
+    );
+    if sig != 0 {
+        eprintln!(
+            "steady: interrupted by signal {sig} after {} Newton steps; the last iterate is in {}/checkpoint.json. Go on from it with: {}",
+            st.newton_steps,
+            out.display(),
+            go_on_command(&a, &p.scene, &out)
+        );
+        std::process::exit(128 + sig as i32);
+    }
+    Ok(())
+}
+
+/// [`solve_steady`] with its log: a `newton.csv` row per Newton step, and the progress (a line
+/// per step, and on a terminal a bar: the residual's way down to the tolerance).
+fn solve_with_log(
+    p: &mut lamina::run::steady::Prepared,
+    opts: &SteadyStateOptions,
+    out: &std::path::Path,
+    quiet: bool,
+) -> anyhow::Result<SteadyState> {
+    let tol = opts.tol.unwrap_or_else(|| p.steady_options().tol);
     let npath = out.join("newton.csv");
     let mut ncsv = std::io::BufWriter::new(
         std::fs::File::create(&npath).with_context(|| format!("{}: cannot create", npath.display()))?,
     );
     writeln!(ncsv, "{}", NewtonRecord::CSV_HEADER)?;
     let mut io_err: Option<std::io::Error> = None;
-    // progress: a line per Newton step, and on a terminal a bar (the residual's way down to tol)
-    let mut display = super::progress::Display::new(a.quiet);
+    let mut display = super::progress::Display::new(quiet);
     let mut r0: f64 = 0.0;
     let mut on_iter = |r: &NewtonRecord| {
         if let Err(e) = writeln!(ncsv, "{}", r.csv_row()).and_then(|_| ncsv.flush()) {
@@ -201,210 +307,93 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             r.iter, r.residual, r.gmres_iters, r.dt, r.l
         ));
     };
-    let phase = p.phase;
-    let tn = Instant::now();
-    let res = solve_steady(&mut p.sys, &x0, phase, &opts, &mut on_iter);
+    let st = solve_steady(p, opts, &mut on_iter);
     display.finish();
-    let newton_wall = tn.elapsed().as_secs_f64();
     ncsv.flush()?;
     if let Some(e) = io_err {
         return Err(e).with_context(|| format!("{}: writing", npath.display()));
     }
-    let (outcome, message, x, residual, lambda, iters, apps, gm) = match res {
-        Ok(r) => (
-            if r.converged { "steady" } else { "no_steady" },
-            r.reason.clone(),
-            r.x,
-            r.residual,
-            r.lambda,
-            r.history.len().saturating_sub(1),
-            r.mobility_applications,
-            r.gmres_iterations,
-        ),
-        Err(e) => ("no_steady", format!("the solver stopped: {e}"), x0.clone(), f64::NAN, 0.0, 0, 0, 0),
-    };
-    let (mut last, _) = p.measure(&x).context("evaluating the final state")?;
-    last.step = iters as u64;
-    folder.frame(&mut p, &x, iters as f64)?;
-    folder.checkpoint(&p, &x)?;
-    let mut csv = String::new();
-    csv.push_str(&Observables::csv_header());
-    csv.push('\n');
-    csv.push_str(&o0.csv_row());
-    csv.push('\n');
-    csv.push_str(&last.csv_row());
-    csv.push('\n');
-    folder.write_text("observables.csv", &csv)?;
+    Ok(st?)
+}
 
-    // element quality of the final state, beside it (a mesh-artefact state shows here)
-    let quality = StateQuality::of(&p.mesh.tris, &x);
-
-    // stability
-    let mut eig_json = serde_json::Value::Null;
-    let mut unstable = serde_json::Value::Null;
-    let mut verdict: Option<Verdict> = None;
-    let mut eig_wall = None;
-    let interrupted = || interrupt.load(std::sync::atomic::Ordering::SeqCst);
-    if a.eigs > 0 && outcome == "steady" && interrupted() == 0 {
-        let te = Instant::now();
-        let lp = p.sys.linearize(&x)?;
-        let t = phase.generator(&x);
-        let eo = EigOptions {
-            count: a.eigs.max(a.modes),
-            threshold: a.eig_threshold,
-            m0: p.m0,
-            material_rotation: p.material_rotation_generator(&x),
-            coarse: p.coarse.clone(),
-            ..Default::default()
-        };
-        let sp = rightmost_eigenvalues(&mut p.sys, &lp, t.as_deref(), &eo)?;
-        let eigs = &sp.eigs;
-        let mut text =
-            String::from("k,re,im,residual,ritz_residual,neutral,converged,out_of_plane,material_rotation\n");
-        for (k, e) in eigs.iter().enumerate() {
-            text.push_str(&format!(
-                "{k},{},{},{},{},{},{},{},{}\n",
-                num(e.re),
-                num(e.im),
-                num(e.residual),
-                num(e.ritz_residual),
-                e.neutral,
-                e.converged,
-                num(e.out_of_plane),
-                num(e.material_rotation)
-            ));
-        }
-        folder.write_text("eigenvalues.csv", &text)?;
-        if a.modes > 0 {
-            let k = a.modes.min(eigs.len());
-            let fields: Vec<(Vec<Vec3>, Vec<Vec3>, Vec<f64>)> = eigs[..k]
-                .iter()
-                .map(|e| {
-                    let to3 = |v: &[f64]| -> Vec<Vec3> {
-                        if v.len() == 3 * n {
-                            v.chunks(3).map(|c| [c[0], c[1], c[2]]).collect()
-                        } else {
-                            vec![[0.0; 3]; n]
-                        }
-                    };
-                    (to3(&e.vector), to3(&e.vector_im), vec![e.re; n])
-                })
-                .collect();
-            let names: Vec<[String; 3]> = (0..k)
-                .map(|j| [format!("mode_{j}"), format!("mode_{j}_imag"), format!("mode_{j}_growth_rate")])
-                .collect();
-            let mut extra = Vec::new();
-            for (j, (re, im, rate)) in fields.iter().enumerate() {
-                extra.push(lamina::io::vtk::Array::vec3(&names[j][0], re));
-                if eigs[j].im != 0.0 {
-                    extra.push(lamina::io::vtk::Array::vec3(&names[j][1], im));
-                }
-                extra.push(lamina::io::vtk::Array::scalar(&names[j][2], rate));
+/// `eigenvalues.csv`, the modes on the final frame (`--modes`), the printed eigenvalues, and
+/// the manifest's `eigenvalues` entry.
+fn write_stability(
+    a: &Args,
+    folder: &mut Folder,
+    p: &mut lamina::run::steady::Prepared,
+    x: &[Vec3],
+    s: &Stability,
+) -> anyhow::Result<serde_json::Value> {
+    let (sp, v) = (&s.spectrum, &s.verdict);
+    let eigs = &sp.eigs;
+    let n = x.len();
+    let mut text = String::from("k,re,im,residual,ritz_residual,neutral,converged,out_of_plane,material_rotation\n");
+    for (k, e) in eigs.iter().enumerate() {
+        text.push_str(&format!(
+            "{k},{},{},{},{},{},{},{},{}\n",
+            num(e.re),
+            num(e.im),
+            num(e.residual),
+            num(e.ritz_residual),
+            e.neutral,
+            e.converged,
+            num(e.out_of_plane),
+            num(e.material_rotation)
+        ));
+    }
+    folder.write_text("eigenvalues.csv", &text)?;
+    if a.modes > 0 {
+        let k = a.modes.min(eigs.len());
+        let to3 = |v: &[f64]| -> Vec<Vec3> {
+            if v.len() == 3 * n {
+                v.chunks(3).map(|c| [c[0], c[1], c[2]]).collect()
+            } else {
+                vec![[0.0; 3]; n]
             }
-            folder.rewrite_last_frame(&mut p, &x, extra)?;
+        };
+        let fields: Vec<(Vec<Vec3>, Vec<Vec3>, Vec<f64>)> =
+            eigs[..k].iter().map(|e| (to3(&e.vector), to3(&e.vector_im), vec![e.re; n])).collect();
+        let names: Vec<[String; 3]> =
+            (0..k).map(|j| [format!("mode_{j}"), format!("mode_{j}_imag"), format!("mode_{j}_growth_rate")]).collect();
+        let mut extra = Vec::new();
+        for (j, (re, im, rate)) in fields.iter().enumerate() {
+            extra.push(lamina::io::vtk::Array::vec3(&names[j][0], re));
+            if eigs[j].im != 0.0 {
+                extra.push(lamina::io::vtk::Array::vec3(&names[j][1], im));
+            }
+            extra.push(lamina::io::vtk::Array::scalar(&names[j][2], rate));
         }
-        let v = Verdict::of_spectrum(&sp);
-        if !a.quiet {
-            eprintln!(
-                "  eigenvalues (every one right of {}, and at least {}): {}",
-                sp.threshold,
-                a.eigs,
-                eigs.iter()
-                    .map(|e| {
-                        format!(
-                            "{:.5}{:+.5}i (residual {:.1e}, out of plane {:.2}, material rotation {:.2})",
-                            e.re, e.im, e.residual, e.out_of_plane, e.material_rotation
-                        )
-                    })
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            );
-        }
-        unstable = serde_json::json!(v.unstable);
-        let secs = te.elapsed().as_secs_f64();
-        eig_wall = Some(secs);
-        eig_json = serde_json::json!({
-            "values": eigs,
-            "stats": sp.stats,
-            "certainty": sp.certainty,
-            "radius": if sp.radius.is_finite() { serde_json::json!(sp.radius) } else { serde_json::Value::Null },
-            "sigma": sp.sigma,
-            "threshold": sp.threshold,
-            "unstable": v.unstable,
-            "stable": v.stable,
-            "rotation_mode": v.rotation_mode,
-            "wall_time_s": secs,
-        });
-        verdict = Some(v);
+        folder.rewrite_last_frame(p, x, extra)?;
     }
-    let sig = interrupted();
-    let manifest = serde_json::json!({
-        "program": "lamina",
-        "version": env!("CARGO_PKG_VERSION"),
-        "command": "steady",
-        "status": if sig == 0 { "finished" } else { "interrupted" },
-        "provenance": lamina::provenance::Provenance::capture(true),
-        "outcome": outcome,
-        "message": message,
-        "scene": p.scene,
-        "scene_hash": p.scene.trajectory_hash(),
-        "threads": threads,
-        "kernel": p.sys.mobility.describe(),
-        "n_nodes": n,
-        "n_tris": p.mesh.tris.len(),
-        "l_min": p.l_min,
-        "l_rest": p.l_rest,
-        "residual": residual,
-        "tol": tol,
-        "lambda": lambda,
-        "phase": phase,
-        "newton_steps": iters,
-        "gmres_iterations": gm,
-        "mobility_applications": apps,
-        "eigenvalues": eig_json,
-        "unstable": unstable,
-        "stability": verdict,
-        "element_quality": quality,
-        "newton_wall_time_s": newton_wall,
-        "eigenvalues_wall_time_s": eig_wall,
-        "wall_time_s": wall.elapsed().as_secs_f64(),
-        "last": last,
-    });
-    folder.write_json("manifest.json", &manifest)?;
-    let stability = match &verdict {
-        Some(v) => format!(
-            "\n  stability (eigenvalues.csv; {:.2} s beside {newton_wall:.2} s of Newton): {}",
-            eig_wall.unwrap_or(0.0),
-            v.describe()
-        ),
-        None if a.eigs > 0 && outcome == "steady" => "\n  stability: unknown (interrupted)".to_string(),
-        None if a.eigs > 0 => "\n  stability: not computed (no steady state)".to_string(),
-        None if outcome == "steady" => "\n  stability: unknown (not computed: --eigs 0)".to_string(),
-        None => String::new(),
-    };
-    // a state with unstable modes is never printed as just "steady"
-    let shown = match (&verdict, outcome) {
-        (Some(v), "steady") => format!("steady, {}", v.verdict.as_str()),
-        (None, "steady") => "steady, stability unknown".to_string(),
-        _ => outcome.to_string(),
-    };
-    println!(
-        "outcome: {shown} ({message})\n  l = {:.6}, residual {:.3e}, {iters} Newton steps, {gm} GMRES iterations, {apps} mobility applications, wall time {:.2} s{stability}\n  {}\n  outputs in {}/: newton.csv, observables.csv, sheet.pvd, manifest.json, checkpoint.json",
-        last.l,
-        residual,
-        wall.elapsed().as_secs_f64(),
-        quality.describe(),
-        out.display()
-    );
-    if sig != 0 {
+    if !a.quiet {
         eprintln!(
-            "steady: interrupted by signal {sig} after {iters} Newton steps; the last iterate is in {}/checkpoint.json. Go on from it with: {}",
-            out.display(),
-            go_on_command(&a, &p.scene, &out)
+            "  eigenvalues (every one right of {}, and at least {}): {}",
+            sp.threshold,
+            a.eigs,
+            eigs.iter()
+                .map(|e| {
+                    format!(
+                        "{:.5}{:+.5}i (residual {:.1e}, out of plane {:.2}, material rotation {:.2})",
+                        e.re, e.im, e.residual, e.out_of_plane, e.material_rotation
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join(", ")
         );
-        std::process::exit(128 + sig as i32);
     }
-    Ok(())
+    Ok(serde_json::json!({
+        "values": eigs,
+        "stats": sp.stats,
+        "certainty": sp.certainty,
+        "radius": if sp.radius.is_finite() { serde_json::json!(sp.radius) } else { serde_json::Value::Null },
+        "sigma": sp.sigma,
+        "threshold": sp.threshold,
+        "unstable": v.unstable,
+        "stable": v.stable,
+        "rotation_mode": v.rotation_mode,
+        "wall_time_s": s.wall_time_s,
+    }))
 }
 
 /// The command that starts a new steady solve from the state in the run folder `dir`: the same

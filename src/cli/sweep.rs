@@ -73,7 +73,7 @@
 //! Exit status 0 when every selected case has finished with an outcome other than `failed`.
 
 use anyhow::{bail, Context, Result};
-use lamina::io::folder::{FolderError, FolderLock};
+use lamina::io::folder::{write_atomic, FolderError, FolderLock};
 use lamina::run::driver::BOUNDED_FILE;
 use lamina::scene::Scene;
 use serde::{Deserialize, Serialize};
@@ -612,12 +612,6 @@ impl Plan {
     }
 }
 
-fn write_atomic(path: &Path, text: &str) -> Result<()> {
-    let tmp = path.with_extension(format!("tmp.{}", std::process::id()));
-    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
-}
-
 pub fn main(a: Args) -> Result<()> {
     if a.grid.is_empty() {
         bail!("give at least one --grid KEY=VALUES, e.g. --grid ca=0.30:0.36:0.01 (a single run is `lamina run`)");
@@ -772,12 +766,12 @@ pub fn main(a: Args) -> Result<()> {
         Some(p)
     };
     file.provenance = provenance(false);
-    write_atomic(&sweep_json, &serde_json::to_string_pretty(&file)?)?;
+    write_atomic(&sweep_json, serde_json::to_string_pretty(&file)?.as_bytes())?;
     let exe = std::env::current_exe().context("cannot find the lamina executable to run the cases")?;
     let interrupt = super::install_interrupt()?;
     let result = run_cases(&plan, &selected, &exe, a.jobs, threads, a.quiet, &interrupt);
     file.provenance = provenance(true);
-    write_atomic(&sweep_json, &serde_json::to_string_pretty(&file)?)?;
+    write_atomic(&sweep_json, serde_json::to_string_pretty(&file)?.as_bytes())?;
     result
 }
 

@@ -532,9 +532,9 @@ impl LinOp for WOp<'_> {
     fn apply(&mut self, w: &[f64], y: &mut [f64]) -> Result<(), SimError> {
         self.wv.as_flattened_mut().copy_from_slice(w);
         self.sys.force_jvp(self.x, self.wv, self.kw);
-        self.sys.mobility.apply(self.x, self.kw, self.mw)?;
+        self.sys.mobility_mut().apply(self.x, self.kw, self.mw)?;
         self.apps += 1;
-        let l = self.sys.flow.gradient();
+        let l = self.sys.flow().gradient();
         for (p, (wi, mi)) in self.wv.iter().zip(self.mw.iter()).enumerate() {
             for q in 0..3 {
                 let lw = l[q][0] * wi[0] + l[q][1] * wi[1] + l[q][2] * wi[2];

@@ -302,9 +302,11 @@ pub fn read_checkpoint(dir_or_file: &Path) -> Result<Checkpoint, FolderError> {
 }
 
 /// Write `bytes` to `path` through a temporary file and a rename, so that a reader never sees
-/// a partial file.
+/// a partial file. The temporary file (`NAME.tmp.PID`) is the writing process's own, so that two
+/// processes replacing one file (shards of a sweep updating its `sweep.json`) never write into
+/// each other's.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FolderError> {
-    let tmp = path.with_extension("tmp");
+    let tmp = path.with_extension(format!("tmp.{}", std::process::id()));
     std::fs::write(&tmp, bytes).map_err(io_err(&tmp))?;
     std::fs::rename(&tmp, path).map_err(io_err(path))
 }
@@ -396,10 +398,16 @@ pub fn write_frame_with(
     field: &[(&str, f64)],
     extra: Vec<Array<'_>>,
 ) -> Result<(), FolderError> {
-    let tris = sys.membrane.tris();
-    let stretch = sys.membrane.stretches(x);
-    let fields =
-        crate::model::fields::surface_fields(x, tris, sys.bending.hinges(), sys.k_b, sys.membrane.law(), &stretch);
+    let tris = sys.membrane().tris();
+    let stretch = sys.membrane().stretches(x);
+    let fields = crate::model::fields::surface_fields(
+        x,
+        tris,
+        sys.bending().hinges(),
+        sys.k_b(),
+        sys.membrane().law(),
+        &stretch,
+    );
     let s1: Vec<f64> = stretch.iter().map(|s| s[0]).collect();
     let s2: Vec<f64> = stretch.iter().map(|s| s[1]).collect();
     let area: Vec<f64> = stretch.iter().map(|s| s[0] * s[1]).collect();

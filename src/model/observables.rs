@@ -254,6 +254,34 @@ fn moments(x: &[Vec3], tris: &[[usize; 3]]) -> (f64, Vec3, Mat3, [[[f64; 3]; 3];
     (a_tot, c, s2, s3)
 }
 
+/// The extent of `x` along `axis`: `max - min` of that coordinate (`-inf` for no nodes). The
+/// rest mesh's is `l_rest`, the unit of `stop.max_stretch`; a state's is its `l`.
+pub fn extent(x: &[Vec3], axis: usize) -> f64 {
+    let (lo, hi) = x.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p[axis]), hi.max(p[axis])));
+    hi - lo
+}
+
+/// The node centroid (the origin for no nodes).
+pub fn centroid(x: &[Vec3]) -> Vec3 {
+    let mut c = [0.0; 3];
+    for p in x {
+        for k in 0..3 {
+            c[k] += p[k];
+        }
+    }
+    let n = x.len().max(1) as f64;
+    [c[0] / n, c[1] / n, c[2] / n]
+}
+
+/// Translate every node by `c`.
+pub fn shift(x: &mut [Vec3], c: Vec3) {
+    for q in x.iter_mut() {
+        for k in 0..3 {
+            q[k] += c[k];
+        }
+    }
+}
+
 /// Everything but `t`, `step`, `h`, energies and speeds (which the caller knows): the shape.
 pub fn measure_shape(x: &[Vec3], tris: &[[usize; 3]], rest_area: f64, axis: usize) -> Observables {
     let mut o = Observables::default();

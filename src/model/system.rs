@@ -17,6 +17,7 @@ use crate::model::flow::Flow;
 use crate::model::material::{ElementError, Law, Membrane};
 use crate::model::mesh::{Mesh, MeshError};
 use crate::model::mobility::{Mobility, MobilityError};
+use crate::model::param::{ParamAxis, ParamError};
 use crate::Vec3;
 
 /// Why a right-hand side evaluation or a step failed.
@@ -72,18 +73,21 @@ pub trait Rhs {
 }
 
 /// The sheet in its flow: the right-hand side of the equation of motion.
+///
+/// It owns its parameters, each with one meaning: `Ca` ([`System::ca`]; the forces on the fluid
+/// carry [`System::inv_ca`]), the membrane law ([`System::membrane`]), the bending constant
+/// `k_b` (not the bending modulus `K_B`; [`System::k_b`], held by [`System::bending`]), the
+/// flow and the mobility. The setters rebuild what a parameter enters, on the rest mesh the
+/// system was built on.
 pub struct System {
-    pub membrane: Membrane,
-    pub bending: Bending,
-    pub flow: Flow,
-    pub mobility: Box<dyn Mobility>,
-    pub ca: f64,
-    /// The bending constant `k_b` (bending is skipped when it is 0).
-    pub k_b: f64,
+    membrane: Membrane,
+    bending: Bending,
+    flow: Flow,
+    mobility: Box<dyn Mobility>,
+    ca: f64,
     force: Vec<Vec3>,
-    n: usize,
-    /// The rest positions of the mesh's nodes.
-    rest: Vec<Vec3>,
+    /// The rest mesh (the membrane and the bending are rebuilt on it).
+    mesh: Mesh,
 }
 
 impl System {
@@ -100,30 +104,99 @@ impl System {
         let membrane = Membrane::new(mesh, law)?;
         let bending = Bending::new(mesh, k_b);
         let n = mesh.nodes.len();
-        Ok(System { membrane, bending, flow, mobility, ca, k_b, force: vec![[0.0; 3]; n], n, rest: mesh.nodes.clone() })
+        Ok(System { membrane, bending, flow, mobility, ca, force: vec![[0.0; 3]; n], mesh: mesh.clone() })
     }
 
     /// The rest positions of the nodes (the mesh the system was built on).
     pub fn rest_nodes(&self) -> &[Vec3] {
-        &self.rest
+        &self.mesh.nodes
+    }
+
+    /// The capillary number `Ca`.
+    pub fn ca(&self) -> f64 {
+        self.ca
+    }
+
+    /// `1 / Ca`, the factor of the elastic forces in the forces on the fluid (the one place it
+    /// is computed).
+    pub fn inv_ca(&self) -> f64 {
+        1.0 / self.ca
+    }
+
+    /// Set `Ca` (`> 0` and finite, [`ParamAxis::Ca`]).
+    pub fn set_ca(&mut self, ca: f64) -> Result<(), ParamError> {
+        ParamAxis::Ca.check(ca)?;
+        self.ca = ca;
+        Ok(())
+    }
+
+    /// The bending constant `k_b` (bending is skipped when it is 0).
+    pub fn k_b(&self) -> f64 {
+        self.bending.k_b()
+    }
+
+    /// Set the bending constant `k_b` (`>= 0` and finite; not the modulus `K_B`,
+    /// [`crate::model::bending::kb_from_bending_modulus`]): the bending is rebuilt.
+    pub fn set_k_b(&mut self, k_b: f64) -> Result<(), ParamError> {
+        if !(k_b.is_finite() && k_b >= 0.0) {
+            return Err(ParamError::Domain(format!("the bending constant k_b = {k_b} must be finite and >= 0")));
+        }
+        self.bending = Bending::new(&self.mesh, k_b);
+        Ok(())
+    }
+
+    /// The membrane (its law: [`Membrane::law`]).
+    pub fn membrane(&self) -> &Membrane {
+        &self.membrane
+    }
+
+    /// Set the membrane law: the membrane is rebuilt on the rest mesh.
+    pub fn set_law(&mut self, law: Law) -> Result<(), MeshError> {
+        self.membrane = Membrane::new(&self.mesh, law)?;
+        Ok(())
+    }
+
+    /// The bending.
+    pub fn bending(&self) -> &Bending {
+        &self.bending
+    }
+
+    /// The imposed flow.
+    pub fn flow(&self) -> &Flow {
+        &self.flow
+    }
+
+    /// The mobility operator.
+    pub fn mobility(&self) -> &dyn Mobility {
+        self.mobility.as_ref()
+    }
+
+    /// The mobility operator, to apply (its applications take `&mut`).
+    pub fn mobility_mut(&mut self) -> &mut dyn Mobility {
+        self.mobility.as_mut()
+    }
+
+    /// Replace the mobility operator (another kernel or screening).
+    pub fn set_mobility(&mut self, mobility: Box<dyn Mobility>) {
+        self.mobility = mobility;
     }
 
     /// Compute the nodal forces on the fluid `F = (F_membrane + F_bending) / Ca` at `x` into the
     /// internal buffer (see [`System::force`]); returns the energies.
     pub fn compute_forces(&mut self, x: &[Vec3]) -> Result<Diagnostics, SimError> {
-        if x.len() != self.n {
+        if x.len() != self.force.len() {
             return Err(SimError::Mesh(MeshError::Invalid(format!(
                 "{} positions for a mesh of {} nodes",
                 x.len(),
-                self.n
+                self.force.len()
             ))));
         }
         for f in self.force.iter_mut() {
             *f = [0.0; 3];
         }
         let elastic_energy = self.membrane.add_forces(x, &mut self.force)?;
-        let bending_energy = if self.k_b != 0.0 { self.bending.add_forces(x, &mut self.force) } else { 0.0 };
-        let s = 1.0 / self.ca;
+        let bending_energy = if self.k_b() != 0.0 { self.bending.add_forces(x, &mut self.force) } else { 0.0 };
+        let s = self.inv_ca();
         for (i, f) in self.force.iter_mut().enumerate() {
             f[0] *= s;
             f[1] *= s;
@@ -157,7 +230,7 @@ impl System {
 
 impl Rhs for System {
     fn len(&self) -> usize {
-        self.n
+        self.force.len()
     }
     fn eval(&mut self, x: &[Vec3], out: &mut [Vec3]) -> Result<(), SimError> {
         self.velocity(x, out).map(|_| ())

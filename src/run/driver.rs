@@ -58,7 +58,7 @@
 //!   final one) is refused unless `init.allow_unfinished = true`. The rest meshes are identical,
 //!   or DIR ran another mesh of the same flat rest outline (the same `sheet.shape`, another
 //!   `sheet.resolution`; for mesh files, each rest mesh within the other): its state is then
-//!   interpolated onto this mesh (mesh sequencing, `transfer_from_run`), a starting point for
+//!   interpolated onto this mesh (mesh sequencing, [`crate::run::setup::initial_state`]), a starting point for
 //!   `lamina steady`.
 //!
 //! ## Stop criteria (checked at every observables row; they live here, not in `run::simulation`)
@@ -95,11 +95,10 @@ use crate::io::folder::{
     io_err, mesh_hash, prepare_folder, read_checkpoint, read_observables, validate_checkpoint, write_atomic,
     write_frame, write_json, write_pvd, Checkpoint, FolderError, FolderLock, Manifest, CHECKPOINT_FORMAT,
 };
-use crate::limits::{available_memory, check_memory};
-use crate::model::mesh::Mesh;
-use crate::model::mobility::{build_mobility, Mobility};
+use crate::model::mobility::Mobility;
 use crate::model::observables::{self, Observables};
 use crate::model::system::{SimError, System};
+use crate::run::setup::{self, Purpose, Sheet};
 use crate::run::simulation::{Simulation, Stepper};
 use crate::scene::{Method, Scene};
 use crate::Vec3;
@@ -173,178 +172,6 @@ pub struct RunSummary {
     pub rejected_steps: u64,
     pub wall_time_s: f64,
     pub last: Observables,
-}
-
-/// Initial positions: rest (or `init.from`'s state), then stretch, rotate, noise.
-pub fn initial_positions(scene: &Scene, mesh: &Mesh, l_min: f64) -> Result<Vec<Vec3>, RunError> {
-    initial_state(scene, mesh, l_min).map(|(x, _)| x)
-}
-
-/// The state `init.from` takes from a run folder, in words: which state (its time), and the
-/// source's status and outcome from its manifest (read tolerantly: `lamina run`, `steady` and
-/// `continue` manifests differ). `Err` with the message when the source has not finished (its
-/// checkpoint is a killed or still running run's latest, not a final state) and
-/// `init.allow_unfinished` is not set.
-fn describe_source(dir: &std::path::Path, ck: &Checkpoint, allow_unfinished: bool) -> Result<String, RunError> {
-    let folder =
-        if dir.is_dir() { dir.to_path_buf() } else { dir.parent().map(|p| p.to_path_buf()).unwrap_or_default() };
-    let m: serde_json::Value = std::fs::read_to_string(folder.join("manifest.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or(serde_json::Value::Null);
-    let status = m["status"].as_str().unwrap_or(if ck.finished { "finished" } else { "unknown" }).to_string();
-    let outcome = m["outcome"].as_str().map(|o| format!(", outcome {o}")).unwrap_or_default();
-    let command = m["command"].as_str().map(|c| format!("lamina {c}, ")).unwrap_or_default();
-    let t = if ck.x_out.is_some() { ck.t_out.unwrap_or(ck.t) } else { ck.t };
-    if !ck.finished {
-        let what = format!(
-            "init.from = {}: that run has not finished ({command}status \"{status}\"{outcome}); its checkpoint holds the state at t = {t}, not a final state",
-            dir.display()
-        );
-        if !allow_unfinished {
-            return Err(RunError::Init(format!(
-                "{what}. Let it finish (a killed run: lamina run --resume --out {}), or set init.allow_unfinished = true to start from that state",
-                folder.display()
-            )));
-        }
-        return Ok(format!("{what}; started from it (init.allow_unfinished = true)"));
-    }
-    Ok(format!("init.from = {}: its final state, t = {t} ({command}status \"{status}\"{outcome})", dir.display()))
-}
-
-/// [`initial_positions`], and the line naming the state that `init.from` took (`None` without
-/// `init.from`).
-pub fn initial_state(scene: &Scene, mesh: &Mesh, l_min: f64) -> Result<(Vec<Vec3>, Option<String>), RunError> {
-    let mut note = None;
-    let mut x = match &scene.init.from {
-        Some(dir) => {
-            let ck = read_checkpoint(dir)?;
-            note = Some(describe_source(dir, &ck, scene.init.allow_unfinished)?);
-            let mh = mesh_hash(mesh);
-            if ck.x.len() == mesh.nodes.len() {
-                let p = if dir.is_dir() { dir.join("checkpoint.json") } else { dir.clone() };
-                validate_checkpoint(&ck, &p, mesh.nodes.len())?;
-            }
-            if ck.x.len() != mesh.nodes.len() || ck.mesh_hash != mh {
-                // another mesh of the same flat rest shape: carry the state over (mesh sequencing)
-                if let Some(x) = transfer_from_run(dir, &ck, scene, mesh)? {
-                    x
-                } else {
-                    return Err(FolderError::Checkpoint {
-                    path: dir.clone(),
-                    msg: format!(
-                        "init.from: that run's mesh ({} nodes, hash {}) differs from this scene's ({} nodes, hash {}); use the same sheet.shape and sheet.resolution",
-                        ck.x.len(), ck.mesh_hash, mesh.nodes.len(), mh
-                    ),
-                }.into());
-                }
-            } else {
-                ck.final_state().to_vec()
-            }
-        }
-        None => mesh.nodes.clone(),
-    };
-    let s = scene.init.stretch;
-    for p in x.iter_mut() {
-        for k in 0..3 {
-            p[k] *= s[k];
-        }
-    }
-    let r = scene.init.rotate;
-    for (axis, deg) in r.iter().enumerate() {
-        if *deg != 0.0 {
-            let (sn, cs) = deg.to_radians().sin_cos();
-            let (i, j) = ((axis + 1) % 3, (axis + 2) % 3);
-            for p in x.iter_mut() {
-                let (a, b) = (p[i], p[j]);
-                p[i] = cs * a - sn * b;
-                p[j] = sn * a + cs * b;
-            }
-        }
-    }
-    if scene.init.noise > 0.0 {
-        let mut state = scene.init.seed ^ 0x9e37_79b9_7f4a_7c15;
-        let amp = scene.init.noise * l_min;
-        for p in x.iter_mut() {
-            for c in p.iter_mut() {
-                state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-                let mut z = state;
-                z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-                z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-                z ^= z >> 31;
-                let u = (z >> 11) as f64 / (1u64 << 53) as f64; // [0, 1)
-                *c += amp * (2.0 * u - 1.0);
-            }
-        }
-    }
-    Ok((x, note))
-}
-
-/// `init.from` a run on another mesh: where that run's `scene.toml` rebuilds a flat rest mesh
-/// of the same shape (the same `sheet.shape`, another `sheet.resolution`, or a mesh file of the same
-/// outline) whose checkpoint it matches, its final state carried to `mesh` by linear
-/// interpolation in the rest plane ([`crate::solve::coarse::transfer_state`]). `Ok(None)` when the
-/// run's mesh cannot be rebuilt or does not match its checkpoint (the caller reports the mismatch);
-/// an error when the meshes are not flat, not coplanar, or of another outline (a node of `mesh`
-/// far outside the other rest mesh).
-///
-/// The outline test is symmetric: every node of either rest mesh lies within the other (a disc
-/// fits inside the square around it, so one direction alone took a square's state onto a disc).
-/// Two generated meshes must moreover have the same `sheet.shape`.
-fn transfer_from_run(
-    dir: &std::path::Path,
-    ck: &crate::io::folder::Checkpoint,
-    scene: &Scene,
-    mesh: &Mesh,
-) -> Result<Option<Vec<Vec3>>, RunError> {
-    let folder =
-        if dir.is_dir() { dir.to_path_buf() } else { dir.parent().map(|p| p.to_path_buf()).unwrap_or_default() };
-    let Ok(other) = Scene::from_file(&folder.join("scene.toml"), &[]) else { return Ok(None) };
-    let Ok(from) = other.build_mesh() else { return Ok(None) };
-    if from.nodes.len() != ck.x.len() || mesh_hash(&from) != ck.mesh_hash {
-        return Ok(None);
-    }
-    validate_checkpoint(ck, &folder.join("checkpoint.json"), from.nodes.len())?;
-    let other_outline = |why: String| {
-        RunError::Init(format!(
-            "init.from = {}: its rest mesh ({} nodes, {}) and this scene's ({} nodes, {}) are not one flat outline, so its state \
-             cannot be carried over ({why}); use the same sheet.shape (another sheet.resolution is fine)",
-            dir.display(),
-            from.nodes.len(),
-            describe_sheet(&other),
-            mesh.nodes.len(),
-            describe_sheet(scene),
-        ))
-    };
-    if other.sheet.mesh.is_none() && scene.sheet.mesh.is_none() && other.sheet.shape != scene.sheet.shape {
-        return Err(other_outline(format!("sheet.shape \"{}\" against \"{}\"", other.sheet.shape, scene.sheet.shape)));
-    }
-    // the reverse direction: this mesh's outline must cover the other's too
-    if let Err(e) = crate::solve::coarse::transfer_state(mesh, &mesh.nodes, &from) {
-        let e = e.to_string();
-        let e = e.trim_start_matches("coarse correction: ");
-        return Err(other_outline(format!("its rest mesh reaches outside this scene's: {e}")));
-    }
-    crate::solve::coarse::transfer_state(&from, ck.final_state(), mesh)
-        .map(Some)
-        .map_err(|e| {
-            RunError::Init(format!(
-                "init.from = {}: its rest mesh ({} nodes) and this scene's ({} nodes) are not one flat outline, so its state \
-                 cannot be carried over ({}); use the same sheet.shape (another sheet.resolution is fine)",
-                dir.display(),
-                from.nodes.len(),
-                mesh.nodes.len(),
-                e.to_string().trim_start_matches("coarse correction: ")
-            ))
-        })
-}
-
-/// A scene's sheet in words: `disc, resolution 20` or `mesh file M`.
-fn describe_sheet(scene: &Scene) -> String {
-    match &scene.sheet.mesh {
-        Some(m) => format!("mesh file {}", m.display()),
-        None => format!("{}, resolution {}", scene.sheet.shape, scene.resolution()),
-    }
 }
 
 fn unix_now() -> u64 {
@@ -480,48 +307,19 @@ struct Interval<'a> {
 
 /// As [`run_scene`], optionally with a caller-supplied mobility operator (tests, experiments).
 pub fn run_scene_with(
-    mut scene: Scene,
+    scene: Scene,
     opts: &RunOptions,
     mobility: Option<Box<dyn Mobility>>,
     progress: &mut dyn FnMut(Progress<'_>),
 ) -> Result<RunSummary, RunError> {
     let wall = Instant::now();
-    scene.validate()?;
-    if scene.sheet.mesh.is_none() {
-        let n = scene.sheet.shape.node_count(scene.resolution());
-        check_memory(
-            &format!("a run on a {} mesh of resolution {} ({n} nodes)", scene.sheet.shape, scene.resolution()),
-            n * RUN_BYTES_PER_NODE as u128,
-            available_memory(),
-        )
-        .map_err(|m| RunError::Scene(crate::scene::SceneError::Invalid(format!("sheet.resolution: {m}"))))?;
-    }
-    let mesh = scene.build_mesh()?;
-    let l_min = mesh.l_min();
-    if !(l_min.is_finite() && l_min > 0.0) {
-        return Err(RunError::Mesh(crate::model::mesh::MeshError::Invalid(format!("shortest edge l_min = {l_min}"))));
-    }
-    let ratio = scene.sheet.min_edge_ratio.unwrap_or(crate::scene::MIN_EDGE_RATIO);
-    if ratio > 0.0 {
-        let median = mesh.median_edge();
-        let close = crate::model::mesh::close_node_pairs(&mesh.nodes, ratio * median);
-        if let Some(&(i, j, d)) = close.first() {
-            return Err(RunError::Mesh(crate::model::mesh::MeshError::Invalid(format!(
-                "nodes {i} and {j} are {d:.3e} apart, below sheet.min_edge_ratio = {ratio:e} times the median edge {median:.3e} \
-                 ({} such pairs; an unmerged crack or a tiny triangle?). l_min sets kappa and the time step, so this run would \
-                 take about {:.1e} times as many steps; merge the nodes, or set sheet.min_edge_ratio = 0 to run anyway",
-                close.len(),
-                median / d.max(f64::MIN_POSITIVE)
-            ))));
-        }
-    }
-    let mut warnings: Vec<String> = Vec::new();
+    // a step given in the scene (before the rules resolve it), and whether it must be its rule's:
+    // a given rk4 step beside its given rule (an earlier lamina's scene.toml)
     let dt_given = scene.time.dt.is_some();
-    // a given rk4 step beside its given rule (an earlier lamina's scene.toml) must be the rule's
     let dt_check =
         dt_given && scene.time.method == Method::Rk4 && (scene.sets("time.dt_factor") || scene.sets("time.dt_max"));
-    scene.check_rules(l_min)?;
-    scene.resolve(l_min);
+    let Sheet { mut scene, mesh, l_min, flow, axis, l_rest, rest_area } = Sheet::new(scene, Purpose::Run)?;
+    let mut warnings: Vec<String> = Vec::new();
     let mut rule_dt = scene.paper_dt(l_min);
     if scene.time.method == Method::Rk4 && (!dt_given || dt_check) && scene.time.stability_limit {
         // the paper's rule ignores bending: cap it at RK4's stability limit of the stiffest mode
@@ -561,8 +359,6 @@ pub fn run_scene_with(
             ))));
         }
     }
-    let flow = scene.flow();
-    let axis = flow.extension_axis();
     let scene_hash = scene.trajectory_hash();
     let mhash = mesh_hash(&mesh);
     let dir = opts.out.clone();
@@ -667,18 +463,10 @@ pub fn run_scene_with(
     };
     let (x0, init_note) = match &resume_ck {
         Some(ck) => (ck.x.clone(), None),
-        None => initial_state(&scene, &mesh, l_min)?,
+        None => setup::initial_state(&scene, &mesh, l_min)?,
     };
     // invariant subspaces are kept by the dynamics, so the resumed state tells as well as the start
     let invariant = observables::invariant_subspaces(&x0);
-    let rest_area = observables::area(&mesh.nodes, &mesh.tris);
-    let l_rest = {
-        let (lo, hi) = mesh
-            .nodes
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p[axis]), hi.max(p[axis])));
-        hi - lo
-    };
     if resume_ck.is_none() {
         let l0 = observables::measure_shape(&x0, &mesh.tris, rest_area, axis).l;
         if l0 > scene.stop.max_stretch * l_rest {
@@ -688,13 +476,8 @@ pub fn run_scene_with(
             )));
         }
     }
-    let mobility = match mobility {
-        Some(m) => m,
-        None => build_mobility(scene.kernel(), scene.hydro.backend, scene.hydro.tol)?,
-    };
-    let describe = mobility.describe();
-    let k_b = crate::model::bending::kb_from_bending_modulus(scene.kb);
-    let mut sys = System::new(&mesh, scene.law(), k_b, flow, mobility, scene.ca)?;
+    let mut sys = setup::system(&scene, &mesh, flow, mobility)?;
+    let describe = sys.mobility().describe();
     if resume_ck.is_none() {
         // A bad initial state is the scene's fault, not the step's: say so before any step.
         if let Err(e) = sys.compute_forces(&x0) {

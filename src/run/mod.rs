@@ -9,5 +9,7 @@
 
 pub mod driver;
 pub mod problem;
+pub mod setup;
 pub mod simulation;
 pub mod steady;
+pub mod steady_state;

@@ -13,13 +13,12 @@
 //! [`rightmost_eigenvalues`] and the count of [`crate::solve::eigs::Verdict`].
 
 use super::steady::Prepared;
+use crate::model::observables::{centroid, extent, shift};
 use crate::model::param::ParamAxis;
 use crate::model::system::SimError;
 use crate::solve::eigs::{project_mean_free, rightmost_eigenvalues, Eig, EigOptions, Label, Verdict};
 use crate::solve::jacobian::{JvpScratch, LinPoint};
-use crate::solve::newton::{
-    centroid, extent, pinning_shift, residual, shift, solve_steady, SteadyOptions, SteadyResult,
-};
+use crate::solve::newton::{pinning_shift, residual};
 use crate::solve::precond::SparseLuPrecond;
 use crate::solve::problem::{InnerSolve, Residual, SteadyProblem, TwoParamProblem};
 use crate::Vec3;
@@ -110,48 +109,6 @@ impl SheetProblem {
     }
 }
 
-/// A steady state of the sheet and its stability ([`SheetProblem::steady_state`]).
-pub struct SteadyState {
-    /// The Newton solve: the state, its residual, the iteration history and costs.
-    pub result: SteadyResult,
-    /// The rightmost eigenvalues (none when not asked for, or not converged).
-    pub eigs: Vec<Eig>,
-    /// The unstable count of [`crate::solve::eigs::Verdict`] (`None` without eigenvalues).
-    pub unstable: Option<usize>,
-}
-
-impl SheetProblem {
-    /// Newton's options for this scene: the default tolerance, its axis, rest extent,
-    /// self-mobility, stretch limit, first pseudo-time step and coarse level (those of
-    /// `lamina continue`'s first point, without the FMM residual floor).
-    pub fn steady_options(&self) -> SteadyOptions {
-        let p = &self.prep;
-        SteadyOptions {
-            l_rest: p.l_rest,
-            axis: p.axis,
-            m0: p.m0,
-            max_stretch: p.scene.stop.max_stretch,
-            dt0: p.default_dt0(),
-            coarse: p.coarse.clone(),
-            ..Default::default()
-        }
-    }
-
-    /// A steady state by Newton ([`solve_steady`]) from `x0` at the present parameter values,
-    /// with the `eigs` rightmost eigenvalues when `eigs > 0` and it converged (the same stability
-    /// call as the continuation's, [`SteadyProblem::stability`]).
-    pub fn steady_state(&mut self, x0: &[Vec3], opts: &SteadyOptions, eigs: usize) -> Result<SteadyState, SimError> {
-        let phase = self.prep.phase;
-        let result = solve_steady(&mut self.prep.sys, x0, phase, opts, &mut |_| {})?;
-        let (eigs, unstable) = if eigs > 0 && result.converged {
-            self.stability(result.x.as_flattened(), eigs)?
-        } else {
-            (Vec::new(), None)
-        };
-        Ok(SteadyState { result, eigs, unstable })
-    }
-}
-
 impl SteadyProblem for SheetProblem {
     type Lin = LinPoint;
     type Pc = SheetPc;
@@ -226,7 +183,7 @@ impl SteadyProblem for SheetProblem {
     fn begin_products(&mut self, exact: bool) -> bool {
         // the tangent's products: the geometric term summed exactly where the mobility is the
         // direct sum (linear to round-off), the one-sided difference otherwise
-        self.scratch = match (exact, self.prep.sys.mobility.direct_kernel(self.prep.mesh.nodes.len())) {
+        self.scratch = match (exact, self.prep.sys.mobility().direct_kernel(self.prep.mesh.nodes.len())) {
             (true, Some(k)) => JvpScratch::exact(k),
             _ => JvpScratch::default(),
         };

@@ -170,7 +170,7 @@ impl Simulation {
         let mut growth = GrowthCheck::default();
         let r0 = x.iter().map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt()).fold(0.0, f64::max);
         let mut v0 = [[0.0; 3]];
-        sys.flow.add_velocity(&[[r0, r0, r0]], &mut v0);
+        sys.flow().add_velocity(&[[r0, r0, r0]], &mut v0);
         growth.floor = 0.01 * (v0[0][0].powi(2) + v0[0][1].powi(2) + v0[0][2].powi(2)).sqrt().max(r0 * 1e-3);
         Simulation { sys, stepper, x, t, steps: 0, rejected: 0, l_min, prev, growth }
     }
@@ -239,7 +239,7 @@ impl Simulation {
             match &mut self.stepper {
                 Stepper::Erk(e) => {
                     let mut dv = [[0.0; 3]];
-                    self.sys.flow.add_velocity(&[c], &mut dv);
+                    self.sys.flow().add_velocity(&[c], &mut dv);
                     e.shift_first_stage(dv[0]);
                 }
                 // it evaluates f at the start of every step itself

@@ -13,15 +13,16 @@ use crate::io::folder::{
     mesh_hash, prepare_folder, write_atomic, write_frame, write_json, write_pvd, Checkpoint, FolderLock,
     CHECKPOINT_FORMAT,
 };
-use crate::model::bending::{kb_from_bending_modulus, Bending};
+use crate::model::bending::kb_from_bending_modulus;
 use crate::model::flow::Flow;
-use crate::model::material::{Law, Membrane};
+use crate::model::material::Law;
 use crate::model::mesh::Mesh;
 use crate::model::mobility::build_mobility;
 use crate::model::observables::{self, Observables};
 pub use crate::model::param::{ParamAxis, ParamError};
 use crate::model::system::{SimError, System};
-use crate::run::driver::{initial_state, RunError};
+use crate::run::driver::RunError;
+use crate::run::setup::{Purpose, Sheet};
 use crate::scene::{KernelKind, Scene};
 use crate::solve::coarse::CoarseSpace;
 use crate::solve::newton::Phase;
@@ -55,26 +56,16 @@ pub struct Prepared {
     pub coarse: Option<Arc<CoarseSpace>>,
 }
 
-/// Build the problem of a scene.
-pub fn prepare(mut scene: Scene) -> Result<Prepared, RunError> {
-    scene.validate()?;
-    let mesh = scene.build_mesh()?;
-    let l_min = mesh.l_min();
-    if !(l_min.is_finite() && l_min > 0.0) {
-        return Err(RunError::Mesh(crate::model::mesh::MeshError::Invalid(format!("shortest edge l_min = {l_min}"))));
-    }
-    scene.check_rules(l_min)?;
-    scene.resolve(l_min);
-    let flow = scene.flow();
-    let phase = Phase::for_flow(&flow)
+/// Build the problem of a scene: its sheet ([`Sheet::new`], [`Purpose::Solve`]), the phase
+/// condition of its flow, its initial state and system ([`crate::run::setup`]), the
+/// preconditioner's self-mobility and coarse level.
+pub fn prepare(scene: Scene) -> Result<Prepared, RunError> {
+    let sheet = Sheet::new(scene, Purpose::Solve)?;
+    let phase = Phase::for_flow(&sheet.flow)
         .map_err(|m| RunError::Setup(SimError::Mesh(crate::model::mesh::MeshError::Invalid(m))))?;
-    let axis = flow.extension_axis();
-    let (x0, init_note) = initial_state(&scene, &mesh, l_min)?;
-    let mobility = build_mobility(scene.kernel(), scene.hydro.backend, scene.hydro.tol)?;
-    let k_b = kb_from_bending_modulus(scene.kb);
-    let sys = System::new(&mesh, scene.law(), k_b, flow, mobility, scene.ca)?;
-    let l_rest = crate::solve::newton::extent(&mesh.nodes, axis);
-    let rest_area = observables::area(&mesh.nodes, &mesh.tris);
+    let (x0, init_note) = sheet.initial_state()?;
+    let sys = sheet.system(None)?;
+    let Sheet { scene, mesh, l_min, flow, axis, l_rest, rest_area } = sheet;
     let m0 = self_mobility(&scene.kernel(), l_min);
     let coarse = coarse_space(&scene, &mesh, l_min);
     Ok(Prepared { scene, mesh, l_min, flow, axis, l_rest, rest_area, m0, sys, x0, init_note, phase, coarse })
@@ -250,23 +241,22 @@ impl Prepared {
         match axis {
             ParamAxis::Ca => {
                 self.scene.ca = value;
-                self.sys.ca = value;
+                self.sys.set_ca(value)?;
             }
             ParamAxis::YeohC => {
                 self.scene.c = value;
                 let law = if value == 0.0 { Law::NeoHookean } else { Law::Yeoh { c: value } };
-                self.sys.membrane = Membrane::new(&self.mesh, law).map_err(|e| ParamError::Rebuild(e.to_string()))?;
+                self.sys.set_law(law).map_err(|e| ParamError::Rebuild(e.to_string()))?;
             }
             ParamAxis::BendingModulus => {
                 self.scene.kb = value;
-                let k_b = kb_from_bending_modulus(value);
-                self.sys.bending = Bending::new(&self.mesh, k_b);
-                self.sys.k_b = k_b;
+                self.sys.set_k_b(kb_from_bending_modulus(value))?;
             }
             ParamAxis::BrinkmanAlpha => {
                 self.scene.hydro.alpha = value;
-                self.sys.mobility = build_mobility(self.scene.kernel(), self.scene.hydro.backend, self.scene.hydro.tol)
+                let m = build_mobility(self.scene.kernel(), self.scene.hydro.backend, self.scene.hydro.tol)
                     .map_err(|e| ParamError::Rebuild(e.to_string()))?;
+                self.sys.set_mobility(m);
             }
         }
         Ok(())

@@ -171,14 +171,14 @@ impl CoarseSpace {
         let mut xc = vec![0.0; n3];
         self.restrict(x.as_flattened(), &mut xc);
         let xc: Vec<Vec3> = xc.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-        let membrane = Membrane::new(&self.mesh, sys.membrane.law()).ok()?;
+        let membrane = Membrane::new(&self.mesh, sys.membrane().law()).ok()?;
         let mut force = vec![[0.0; 3]; nc];
         membrane.add_forces(&xc, &mut force).ok()?;
-        let bending = (sys.k_b != 0.0).then(|| Bending::new(&self.mesh, sys.k_b));
+        let bending = (sys.k_b() != 0.0).then(|| Bending::new(&self.mesh, sys.k_b()));
         if let Some(b) = &bending {
             b.add_forces(&xc, &mut force);
         }
-        let inv_ca = 1.0 / sys.ca;
+        let inv_ca = sys.inv_ca();
         for f in force.iter_mut() {
             for v in f.iter_mut() {
                 *v *= inv_ca;
@@ -277,7 +277,7 @@ impl CoarseSpace {
                 }
             });
         }
-        let l = sys.flow.gradient();
+        let l = sys.flow().gradient();
         let a = super::precond::shifted(a, &l);
         for i in 0..nc {
             for r in 0..3 {

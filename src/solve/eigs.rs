@@ -689,7 +689,7 @@ pub fn rightmost_eigenvalues(
         )));
     }
     // the geometric term through the scene's own operator (module docs)
-    let exact = if opts.exact_geometric { sys.mobility.direct_kernel(n) } else { None };
+    let exact = if opts.exact_geometric { sys.mobility().direct_kernel(n) } else { None };
     let mut op = Shifted {
         sys,
         lp,
@@ -1134,7 +1134,7 @@ pub fn unstable_shape_count(eigs: &[Eig]) -> usize {
 pub fn dense_eigenvalues(sys: &mut System, lp: &LinPoint) -> Result<Vec<(f64, f64)>, SimError> {
     let n = lp.x.len();
     let n3 = 3 * n;
-    let mut s = match sys.mobility.direct_kernel(n) {
+    let mut s = match sys.mobility().direct_kernel(n) {
         Some(k) => {
             let mut s = JvpScratch::exact(k);
             s.blocks = super::jacobian::GeometricBlocks::new(&k, &lp.x, &lp.force).map(std::sync::Arc::new);

@@ -270,7 +270,7 @@ impl System {
         let force = self.force().to_vec();
         let mut u = g.clone();
         for (ui, xi) in u.iter_mut().zip(x) {
-            let v = self.flow.velocity(*xi);
+            let v = self.flow().velocity(*xi);
             for k in 0..3 {
                 ui[k] -= v[k];
             }
@@ -281,11 +281,11 @@ impl System {
     /// `out = K w / Ca` (exact; `K = dF/dx` of membrane and bending).
     pub fn force_jvp(&self, x: &[Vec3], w: &[Vec3], out: &mut [Vec3]) {
         out.iter_mut().for_each(|o| *o = [0.0; 3]);
-        self.membrane.add_force_jvp(x, w, out);
-        if self.k_b != 0.0 {
-            self.bending.add_force_jvp(x, w, out);
+        self.membrane().add_force_jvp(x, w, out);
+        if self.k_b() != 0.0 {
+            self.bending().add_force_jvp(x, w, out);
         }
-        let s = 1.0 / self.ca;
+        let s = self.inv_ca();
         for o in out.iter_mut() {
             for v in o.iter_mut() {
                 *v *= s;
@@ -306,13 +306,13 @@ impl System {
         }
         // M (K w) / Ca
         self.force_jvp(&lp.x, w, &mut s.kw);
-        self.mobility.apply(&lp.x, &s.kw, out)?;
+        self.mobility_mut().apply(&lp.x, &s.kw, out)?;
         if let Some(k) = s.exact {
             match &s.blocks {
                 Some(b) if b.n == n => b.apply(w, &mut s.ue),
                 _ => geometric_direct(&k, &lp.x, w, &lp.force, &mut s.ue),
             }
-            let l = self.flow.gradient();
+            let l = self.flow().gradient();
             for i in 0..n {
                 for q in 0..3 {
                     let lw = l[q][0] * w[i][0] + l[q][1] * w[i][1] + l[q][2] * w[i][2];
@@ -334,10 +334,10 @@ impl System {
         }
         // the FMM keeps its tree and operators across the difference (a rebuild would put a jump
         // of the size of the tolerance into it)
-        self.mobility.set_frozen(true);
-        let r1 = self.mobility.apply(&s.xe, &lp.force, &mut s.ue);
+        self.mobility_mut().set_frozen(true);
+        let r1 = self.mobility_mut().apply(&s.xe, &lp.force, &mut s.ue);
         if let Err(e) = r1 {
-            self.mobility.set_frozen(false);
+            self.mobility_mut().set_frozen(false);
             return Err(e.into());
         }
         if s.central {
@@ -347,14 +347,14 @@ impl System {
                     s.xe[i][k] = lp.x[i][k] - eps * w[i][k];
                 }
             }
-            let r2 = self.mobility.apply(&s.xe, &lp.force, &mut s.um);
+            let r2 = self.mobility_mut().apply(&s.xe, &lp.force, &mut s.um);
             if let Err(e) = r2 {
-                self.mobility.set_frozen(false);
+                self.mobility_mut().set_frozen(false);
                 return Err(e.into());
             }
         }
-        self.mobility.set_frozen(false);
-        let l = self.flow.gradient();
+        self.mobility_mut().set_frozen(false);
+        let l = self.flow().gradient();
         let inv = 1.0 / eps;
         for i in 0..n {
             for k in 0..3 {

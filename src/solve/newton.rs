@@ -145,26 +145,7 @@ impl Phase {
     }
 }
 
-/// Translate every node by `c`.
-pub fn shift(x: &mut [Vec3], c: Vec3) {
-    for q in x.iter_mut() {
-        for k in 0..3 {
-            q[k] += c[k];
-        }
-    }
-}
-
-/// Node centroid.
-pub fn centroid(x: &[Vec3]) -> Vec3 {
-    let mut c = [0.0; 3];
-    for p in x {
-        for k in 0..3 {
-            c[k] += p[k];
-        }
-    }
-    let n = x.len().max(1) as f64;
-    [c[0] / n, c[1] / n, c[2] / n]
-}
+use crate::model::observables::{centroid, extent, shift};
 
 /// The exponent `p` of the switched evolution relaxation, `dt_{k+1} = dt_k (|R_{k-1}| / |R_k|)^p`
 /// (Mulder & van Leer 1985 use `p` in 1..2). Measured on the paper mesh from rest (841 nodes,
@@ -403,12 +384,6 @@ impl Precond for BorderedPrecond<'_> {
     }
 }
 
-/// Extent of `x` along `axis`.
-pub fn extent(x: &[Vec3], axis: usize) -> f64 {
-    let (lo, hi) = x.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p[axis]), hi.max(p[axis])));
-    hi - lo
-}
-
 /// The residual of the shape problem `[P_c G + lam t; t.(x - x_ref)]`, its relative norm, and
 /// the mean of `G` (the rigid translation velocity).
 pub struct Residual {
@@ -436,7 +411,7 @@ pub fn residual(
     project_mean_free(&mut r);
     let mut vnorm2 = 0.0;
     for p in x {
-        let v = sys.flow.velocity(*p);
+        let v = sys.flow().velocity(*p);
         vnorm2 += v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
     }
     if let Some(t) = t {
@@ -484,7 +459,7 @@ pub fn solve_steady(
     let mut r = solve_steady_inner(sys, x0, phase, opts, on_iter, &mut fact)?;
     r.factorizations = fact;
     if let Ok(lp) = sys.linearize(&r.x) {
-        r.drift = pinning_shift(&sys.flow, centroid(&lp.g)).1;
+        r.drift = pinning_shift(sys.flow(), centroid(&lp.g)).1;
         r.mobility_applications += 1;
     }
     Ok(r)
@@ -505,7 +480,7 @@ fn solve_steady_inner(
     let t_vec = phase.border(&x_ref);
     let t = t_vec.as_deref();
     let mut x = x0.to_vec();
-    let flow = sys.flow;
+    let flow = *sys.flow();
     let mut lam = 0.0;
     let mut applications = 0usize;
     let mut gmres_total = 0usize;

@@ -147,7 +147,7 @@ impl LocalPart {
         if let Some(p) = Self::overridden() {
             return Ok(p);
         }
-        Ok(match sys.mobility.kernel() {
+        Ok(match sys.mobility().kernel() {
             Some(lamina_kernels::KernelSpec::Regularized { kappa })
                 if kappa * rest_l_min(sys) < NEAR_BELOW_KAPPA_LMIN =>
             {
@@ -162,7 +162,7 @@ impl LocalPart {
 fn rest_l_min(sys: &System) -> f64 {
     let x = sys.rest_nodes();
     let mut m = f64::INFINITY;
-    for t in sys.membrane.tris() {
+    for t in sys.membrane().tris() {
         for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
             let d = [x[a][0] - x[b][0], x[a][1] - x[b][1], x[a][2] - x[b][2]];
             m = m.min((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt());
@@ -229,8 +229,8 @@ pub struct ReuseStats {
 
 /// The triplets of `a I - L - (m0/Ca) K` at `x`, with the shift adjusted as in the module docs.
 fn triplets(sys: &System, x: &[Vec3], m0: f64, a: f64) -> Vec<(usize, usize, f64)> {
-    let mut trip = stiffness(sys, x, -m0 / sys.ca);
-    let l = sys.flow.gradient();
+    let mut trip = stiffness(sys, x, -m0 / sys.ca());
+    let l = sys.flow().gradient();
     let a = shifted(a, &l);
     for i in 0..x.len() {
         for r in 0..3 {
@@ -248,10 +248,10 @@ fn triplets(sys: &System, x: &[Vec3], m0: f64, a: f64) -> Vec<(usize, usize, f64
 
 /// The stiffness triplets `K` (round-off dropped), scaled by `c`.
 fn stiffness(sys: &System, x: &[Vec3], c: f64) -> Vec<(usize, usize, f64)> {
-    let mut trip = sys.membrane.stiffness_triplets(x);
+    let mut trip = sys.membrane().stiffness_triplets(x);
     drop_roundoff(&mut trip);
-    if sys.k_b != 0.0 {
-        let mut b = sys.bending.stiffness_triplets(x);
+    if sys.k_b() != 0.0 {
+        let mut b = sys.bending().stiffness_triplets(x);
         drop_roundoff(&mut b);
         trip.extend(b);
     }
@@ -263,7 +263,7 @@ fn stiffness(sys: &System, x: &[Vec3], c: f64) -> Vec<(usize, usize, f64)> {
 
 /// The triplets of `Q = Z (a I - L) - K / Ca` ([`LocalPart::NearField`]), `Z` already at `x`.
 fn triplets_near(sys: &System, x: &[Vec3], near: &NearField, a: f64) -> Vec<(usize, usize, f64)> {
-    let l = sys.flow.gradient();
+    let l = sys.flow().gradient();
     let a = shifted(a, &l);
     let mut s = [[0.0; 3]; 3];
     for r in 0..3 {
@@ -273,14 +273,14 @@ fn triplets_near(sys: &System, x: &[Vec3], near: &NearField, a: f64) -> Vec<(usi
     }
     let mut trip = Vec::new();
     near.triplets_times(&s, &mut trip);
-    trip.extend(stiffness(sys, x, -1.0 / sys.ca));
+    trip.extend(stiffness(sys, x, -sys.inv_ca()));
     trip
 }
 
 /// The near field of `sys` at `x` for [`LocalPart::NearField`] (`None` for the self part).
 fn near_of(sys: &System, x: &[Vec3], local: LocalPart) -> Result<Option<NearField>, PrecondError> {
     let LocalPart::NearField { radius } = local else { return Ok(None) };
-    let kernel = match sys.mobility.kernel() {
+    let kernel = match sys.mobility().kernel() {
         Some(k @ lamina_kernels::KernelSpec::Regularized { kappa }) => (k, kappa),
         other => {
             return Err(PrecondError::Factor(format!(
@@ -296,7 +296,7 @@ fn near_of(sys: &System, x: &[Vec3], local: LocalPart) -> Result<Option<NearFiel
             sys.rest_nodes().len()
         )));
     }
-    let mut nf = NearField::new(kernel.0, sys.membrane.tris(), sys.rest_nodes(), radius / kernel.1);
+    let mut nf = NearField::new(kernel.0, sys.membrane().tris(), sys.rest_nodes(), radius / kernel.1);
     nf.update(x).map_err(PrecondError::Factor)?;
     Ok(Some(nf))
 }
