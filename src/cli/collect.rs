@@ -60,6 +60,7 @@
 
 use super::sweep::{safe_name, SweepFile};
 use anyhow::{bail, Context, Result};
+use lamina::io::folder::ManifestView;
 use lamina::io::plot::{Plot, Series};
 use lamina::model::observables::Observables;
 use lamina::model::observables::COLUMNS;
@@ -128,23 +129,25 @@ struct Run {
 }
 
 /// A `lamina run` or `lamina steady` manifest as a [`Run`]; `None` when it is neither (no
-/// `scene` object or no `status`). Fields a version lacks or adds are tolerated.
-fn read_run(rel: String, v: &serde_json::Value) -> Option<Run> {
-    if !v["scene"].is_object() || !v["status"].is_string() {
+/// `scene` object or no `status`). Fields a version lacks or adds are tolerated
+/// ([`ManifestView`]).
+fn read_run(rel: String, v: &ManifestView) -> Option<Run> {
+    if v.scene.is_none() || v.status.is_none() {
         return None;
     }
-    let unstable = v["unstable"].as_i64().or_else(|| v["eigenvalues"]["unstable"].as_i64());
+    let eigs = v.eigenvalues.as_ref();
+    let unstable = v.unstable.or_else(|| eigs.and_then(|e| e.unstable));
     // the verdict's own label (`lamina::solve::eigs::Verdict`: stable / unstable / unknown);
     // older manifests have only `stable` and the count
-    let label = v["stability"]["verdict"].as_str().map(str::to_string);
-    let verdict = v["stable"].as_bool().or_else(|| v["eigenvalues"]["stable"].as_bool()).or(unstable.map(|u| u == 0));
+    let label = v.stability.as_ref().and_then(|s| s.verdict.clone());
+    let verdict = v.stable.or_else(|| eigs.and_then(|e| e.stable)).or(unstable.map(|u| u == 0));
     Some(Run {
         rel,
-        scene: v["scene"].clone(),
-        outcome: v["outcome"].as_str().unwrap_or("").to_string(),
-        status: v["status"].as_str().unwrap_or("").to_string(),
-        last: serde_json::from_value(v["last"].clone()).ok(),
-        wall: v["wall_time_total_s"].as_f64().or_else(|| v["wall_time_s"].as_f64()),
+        scene: v.scene_value(),
+        outcome: v.outcome.clone().unwrap_or_default(),
+        status: v.status.clone().unwrap_or_default(),
+        last: v.last.clone(),
+        wall: v.wall_time_total_s.or(v.wall_time_s),
         unstable,
         stability: match (label, verdict) {
             (Some(l), _) => l,
@@ -187,13 +190,10 @@ fn display_name(dir: &Path, rel: &str) -> String {
         .unwrap_or_else(|| rel.to_string())
 }
 
-fn read_continuation(dir: &Path, rel: String, m: &serde_json::Value) -> Result<Continuation> {
-    let param = m["param"]
-        .as_str()
-        .with_context(|| {
-            format!("{}: a continue manifest without a \"param\" string", dir.join("manifest.json").display())
-        })?
-        .to_string();
+fn read_continuation(dir: &Path, rel: String, m: &ManifestView) -> Result<Continuation> {
+    let param = m.param.clone().with_context(|| {
+        format!("{}: a continue manifest without a \"param\" string", dir.join("manifest.json").display())
+    })?;
     let p = dir.join("branch.csv");
     // The csv crate (RFC 4180: quoted fields, CRLF), so that a branch.csv saved back by a
     // spreadsheet still reads; empty cells are NaN.
@@ -227,10 +227,10 @@ fn read_continuation(dir: &Path, rel: String, m: &serde_json::Value) -> Result<C
         }
         rows.push(vals);
     }
-    let status = m["status"].as_str().unwrap_or("finished").to_string();
-    let outcome = m["outcome"].as_str().unwrap_or("").to_string();
+    let status = m.status.clone().unwrap_or_else(|| "finished".into());
+    let outcome = m.outcome.clone().unwrap_or_default();
     let name = display_name(dir, &rel);
-    Ok(Continuation { rel, param, scene: m["scene"].clone(), header, rows, status, outcome, name })
+    Ok(Continuation { rel, param, scene: m.scene_value(), header, rows, status, outcome, name })
 }
 
 fn walk(root: &Path, dir: &Path, found: &mut Found) -> Result<()> {
@@ -242,11 +242,11 @@ fn walk(root: &Path, dir: &Path, found: &mut Found) -> Result<()> {
     }
     let mp = dir.join("manifest.json");
     if mp.is_file() {
-        let parsed: Result<serde_json::Value> = std::fs::read_to_string(&mp)
+        let parsed: Result<ManifestView> = std::fs::read_to_string(&mp)
             .with_context(|| format!("reading {}", mp.display()))
-            .and_then(|t| serde_json::from_str(&t).with_context(|| format!("{}: not JSON", mp.display())));
+            .and_then(|t| ManifestView::parse(&t).with_context(|| format!("{}: not JSON", mp.display())));
         match parsed {
-            Ok(v) if v["command"].as_str() == Some("continue") => match read_continuation(dir, rel_of(root, dir), &v) {
+            Ok(v) if v.command.as_deref() == Some("continue") => match read_continuation(dir, rel_of(root, dir), &v) {
                 Ok(c) => found.continuations.push(c),
                 Err(e) => found.warnings.push(format!("{e:#}")),
             },

@@ -743,15 +743,11 @@ fn resume_command() -> String {
 fn read_saved(out: &std::path::Path, options: &Opts, scene_hash: &str) -> anyhow::Result<Saved> {
     let mpath = out.join("manifest.json");
     if let Ok(text) = std::fs::read_to_string(&mpath) {
-        if let Ok(m) = serde_json::from_str::<serde_json::Value>(&text) {
-            if m["command"].as_str().is_some_and(|c| c != "continue") {
-                anyhow::bail!(
-                    "--resume: {} is a `lamina {}` folder, not a continuation",
-                    out.display(),
-                    m["command"].as_str().unwrap_or("?")
-                );
+        if let Ok(m) = lamina::io::folder::ManifestView::parse(&text) {
+            if let Some(c) = m.command.as_deref().filter(|c| *c != "continue") {
+                anyhow::bail!("--resume: {} is a `lamina {c}` folder, not a continuation", out.display());
             }
-            if m["status"] == "finished" {
+            if m.status.as_deref() == Some("finished") {
                 anyhow::bail!(
                     "--resume: the continuation in {} finished (manifest status \"finished\"): nothing to resume",
                     out.display()

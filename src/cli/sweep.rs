@@ -73,7 +73,7 @@
 //! Exit status 0 when every selected case has finished with an outcome other than `failed`.
 
 use anyhow::{bail, Context, Result};
-use lamina::io::folder::{write_atomic, FolderError, FolderLock};
+use lamina::io::folder::{write_atomic, FolderError, FolderLock, ManifestView};
 use lamina::run::driver::BOUNDED_FILE;
 use lamina::scene::Scene;
 use serde::{Deserialize, Serialize};
@@ -460,18 +460,16 @@ pub const STRETCHED_EXTENT: f64 = 4.0;
 
 /// A finished case's final extent `l` and its rest extent `l_rest` (manifest `last.l`, `l_rest`).
 fn final_extent(dir: &Path) -> Option<(f64, f64)> {
-    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).ok()?).ok()?;
-    let (l, r) = (m["last"]["l"].as_f64()?, m["l_rest"].as_f64()?);
+    let m = ManifestView::read(dir)?;
+    let (l, r) = (m.last?.l, m.l_rest?);
     (l.is_finite() && r.is_finite() && r > 0.0).then_some((l, r))
 }
 
 pub fn case_state(dir: &Path) -> CaseState {
-    let m: Option<serde_json::Value> =
-        std::fs::read_to_string(dir.join("manifest.json")).ok().and_then(|s| serde_json::from_str(&s).ok());
-    if let Some(m) = &m {
-        if m["status"].as_str() == Some("finished") {
-            if let Some(o) = m["outcome"].as_str() {
-                return CaseState::Finished(o.to_string());
+    if let Some(m) = ManifestView::read(dir) {
+        if m.status.as_deref() == Some("finished") {
+            if let Some(o) = m.outcome {
+                return CaseState::Finished(o);
             }
         }
     }
@@ -489,11 +487,7 @@ fn extendable(plan: &Plan, c: &CaseSpec) -> bool {
     if case_state(&dir) != CaseState::Finished("t_max".into()) {
         return false;
     }
-    let Some(t) = std::fs::read_to_string(dir.join("manifest.json"))
-        .ok()
-        .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())
-        .and_then(|m| m["t"].as_f64())
-    else {
+    let Some(t) = ManifestView::read(&dir).and_then(|m| m.t) else {
         return false;
     };
     plan.scene_of(c).map(|s| t < s.stop.t_max * (1.0 - 1e-12)).unwrap_or(false)
@@ -1079,13 +1073,11 @@ fn run_cases(
 
 /// The `message` of a case's manifest (why a failed run failed).
 fn failure_message(dir: &Path) -> Option<String> {
-    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).ok()?).ok()?;
-    m["message"].as_str().map(|s| s.to_string())
+    ManifestView::read(dir)?.message
 }
 
 fn read_last_l(dir: &Path) -> Option<f64> {
-    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).ok()?).ok()?;
-    m["last"]["l"].as_f64()
+    Some(ManifestView::read(dir)?.last?.l)
 }
 
 fn spawn_case(plan: &Plan, c: &CaseSpec, exe: &Path, threads: usize, resume: bool) -> Result<Child> {

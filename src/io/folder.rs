@@ -214,6 +214,108 @@ pub struct Manifest {
     pub provenance: Option<crate::provenance::Provenance>,
 }
 
+/// Any run folder's `manifest.json` as its readers take it (`lamina collect`, `lamina sweep`,
+/// `init.from`, `lamina continue --resume`): `lamina run` writes a [`Manifest`], `lamina steady`
+/// and `lamina continue` more and other fields (their module docs); this is what they share and
+/// what the readers use, typed.
+///
+/// Every field is optional and unknown fields are ignored, so that the manifests of every
+/// command and of earlier versions read; a field whose value is not of its type (a `null`, an
+/// older layout) reads as absent rather than refusing the file.
+#[derive(Clone, Debug, Default, Deserialize)]
+pub struct ManifestView {
+    /// `steady` or `continue` (also `lamina continue --fold-curve`); absent for `lamina run`.
+    #[serde(default, deserialize_with = "lenient")]
+    pub command: Option<String>,
+    /// `running`, `finished`, `interrupted` (and `failed` for a continuation).
+    #[serde(default, deserialize_with = "lenient")]
+    pub status: Option<String>,
+    /// How it ended: a run's [`Outcome`], `steady` / `no_steady` for a steady solve.
+    #[serde(default, deserialize_with = "lenient")]
+    pub outcome: Option<String>,
+    /// The outcome's message (why a failed run failed).
+    #[serde(default, deserialize_with = "lenient")]
+    pub message: Option<String>,
+    /// The resolved scene, as JSON (its keys are looked up by name: a key of another version
+    /// is no reason to refuse the file).
+    #[serde(default, deserialize_with = "lenient")]
+    pub scene: Option<serde_json::Map<String, serde_json::Value>>,
+    /// The observables of the final (or last output) state.
+    #[serde(default, deserialize_with = "lenient")]
+    pub last: Option<Observables>,
+    /// A run's time reached (its last output time).
+    #[serde(default, deserialize_with = "lenient")]
+    pub t: Option<f64>,
+    /// The rest mesh's extent along the flow axis.
+    #[serde(default, deserialize_with = "lenient")]
+    pub l_rest: Option<f64>,
+    /// This invocation's wall time.
+    #[serde(default, deserialize_with = "lenient")]
+    pub wall_time_s: Option<f64>,
+    /// All invocations' wall time (a resumed run).
+    #[serde(default, deserialize_with = "lenient")]
+    pub wall_time_total_s: Option<f64>,
+    /// A continuation's parameter.
+    #[serde(default, deserialize_with = "lenient")]
+    pub param: Option<String>,
+    /// A steady solve's number of unstable eigenvalues.
+    #[serde(default, deserialize_with = "lenient")]
+    pub unstable: Option<i64>,
+    /// A steady solve's stability flag (older manifests).
+    #[serde(default, deserialize_with = "lenient")]
+    pub stable: Option<bool>,
+    /// A steady solve's eigenvalues: their `unstable` count and `stable` flag.
+    #[serde(default, deserialize_with = "lenient")]
+    pub eigenvalues: Option<EigenvaluesView>,
+    /// A steady solve's stability verdict: its label (`stable` / `unstable` / `unknown`).
+    #[serde(default, deserialize_with = "lenient")]
+    pub stability: Option<StabilityView>,
+}
+
+/// The `eigenvalues` block of a steady solve's manifest, as [`ManifestView`] reads it.
+#[derive(Clone, Debug, Default, Deserialize)]
+pub struct EigenvaluesView {
+    #[serde(default, deserialize_with = "lenient")]
+    pub unstable: Option<i64>,
+    #[serde(default, deserialize_with = "lenient")]
+    pub stable: Option<bool>,
+}
+
+/// The `stability` block (the verdict) of a steady solve's manifest, as [`ManifestView`] reads it.
+#[derive(Clone, Debug, Default, Deserialize)]
+pub struct StabilityView {
+    /// `stable`, `unstable` or `unknown`.
+    #[serde(default, deserialize_with = "lenient")]
+    pub verdict: Option<String>,
+}
+
+/// A value that does not parse as `T` reads as `None` ([`ManifestView`]).
+fn lenient<'de, D, T>(d: D) -> Result<Option<T>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: serde::de::DeserializeOwned,
+{
+    let v = serde_json::Value::deserialize(d)?;
+    Ok(serde_json::from_value(v).ok())
+}
+
+impl ManifestView {
+    /// Parse a manifest's text (an error only for text that is not a JSON object).
+    pub fn parse(text: &str) -> Result<ManifestView, serde_json::Error> {
+        serde_json::from_str(text)
+    }
+
+    /// The manifest of the run folder `dir`, if it has a readable one.
+    pub fn read(dir: &Path) -> Option<ManifestView> {
+        std::fs::read_to_string(dir.join("manifest.json")).ok().and_then(|t| ManifestView::parse(&t).ok())
+    }
+
+    /// The scene as a JSON value (`null` without one).
+    pub fn scene_value(&self) -> serde_json::Value {
+        self.scene.clone().map(serde_json::Value::Object).unwrap_or(serde_json::Value::Null)
+    }
+}
+
 /// The checkpoint (`checkpoint.json`).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Checkpoint {

@@ -16,7 +16,7 @@
 //! [`crate::run::steady::prepare`] the phase condition, the preconditioner's self-mobility and
 //! its coarse level.
 
-use crate::io::folder::{mesh_hash, read_checkpoint, validate_checkpoint, Checkpoint, FolderError};
+use crate::io::folder::{mesh_hash, read_checkpoint, validate_checkpoint, Checkpoint, FolderError, ManifestView};
 use crate::limits::{available_memory, check_memory};
 use crate::model::bending::kb_from_bending_modulus;
 use crate::model::flow::Flow;
@@ -142,13 +142,10 @@ pub fn initial_positions(scene: &Scene, mesh: &Mesh, l_min: f64) -> Result<Vec<V
 fn describe_source(dir: &std::path::Path, ck: &Checkpoint, allow_unfinished: bool) -> Result<String, RunError> {
     let folder =
         if dir.is_dir() { dir.to_path_buf() } else { dir.parent().map(|p| p.to_path_buf()).unwrap_or_default() };
-    let m: serde_json::Value = std::fs::read_to_string(folder.join("manifest.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or(serde_json::Value::Null);
-    let status = m["status"].as_str().unwrap_or(if ck.finished { "finished" } else { "unknown" }).to_string();
-    let outcome = m["outcome"].as_str().map(|o| format!(", outcome {o}")).unwrap_or_default();
-    let command = m["command"].as_str().map(|c| format!("lamina {c}, ")).unwrap_or_default();
+    let m = ManifestView::read(&folder).unwrap_or_default();
+    let status = m.status.unwrap_or_else(|| if ck.finished { "finished" } else { "unknown" }.to_string());
+    let outcome = m.outcome.map(|o| format!(", outcome {o}")).unwrap_or_default();
+    let command = m.command.map(|c| format!("lamina {c}, ")).unwrap_or_default();
     let t = if ck.x_out.is_some() { ck.t_out.unwrap_or(ck.t) } else { ck.t };
     if !ck.finished {
         let what = format!(
