@@ -872,8 +872,8 @@ fn steady_core(
     let mut p = lamina::run::steady::prepare(scene).map_err(|x| e(&x))?;
     let opts = SteadyStateOptions { tol, max_iter, dt0, eigs, interrupt: Some(interrupt), ..Default::default() };
     let mut history = Vec::new();
-    let st = solve_steady(&mut p, &opts, &mut |r| history.push(r.clone())).map_err(|x| e(&x))?;
-    let eig = match st.stability {
+    let mut st = solve_steady(&mut p, &opts, &mut |r| history.push(r.clone())).map_err(|x| e(&x))?;
+    let eig = match st.stability.take() {
         Some(r) => {
             let s = r.map_err(|x| e(&x))?;
             Some((s.spectrum.eigs, s.verdict))
@@ -1096,7 +1096,7 @@ fn follow_core(scene: Scene, a: &FollowArgs, obs: FollowObserver) -> Result<Foll
         Err(FirstStateError::NoSteady { interrupted: true, .. }) => {
             return Ok(FollowOut { set: Default::default(), failure: None, obs, n_nodes: 0 });
         }
-        Err(x) => return e(&x),
+        Err(x) => return Err(Err(chain(&x))),
     };
     let n_nodes = p.mesh.nodes.len();
     let mut problem = SheetProblem::new(p, a.axis).map_err(|x| e(&x))?;
