@@ -387,6 +387,21 @@ fn num(s: Option<&String>) -> Option<f64> {
     s.and_then(|t| t.parse::<f64>().ok())
 }
 
+/// Which sweep (its index in `found.sweeps`) a run folder belongs to, with its case's branch and
+/// values as written.
+type CaseOf = (usize, String, Vec<(String, String)>);
+
+/// The sweep, branch and case values of the run folder `rel` (relative to the collected folder).
+fn sweep_of(found: &Found, rel: &str) -> Option<CaseOf> {
+    found.sweeps.iter().enumerate().find_map(|(i, (srel, s))| {
+        let inner =
+            if srel == "." { Some(rel) } else { rel.strip_prefix(srel.as_str()).and_then(|r| r.strip_prefix('/')) };
+        inner.and_then(|inner| {
+            s.cases.iter().find(|c| c.folder == inner).map(|c| (i, c.branch.clone(), c.params.clone()))
+        })
+    })
+}
+
 pub fn main(a: Args) -> Result<()> {
     if !a.dir.is_dir() {
         bail!("{}: not a folder", a.dir.display());
@@ -399,30 +414,55 @@ pub fn main(a: Args) -> Result<()> {
     if found.runs.is_empty() && found.continuations.is_empty() {
         bail!("{}: no lamina run folders (manifest.json) found", a.dir.display());
     }
+    let keys = key_columns(&found, &a.keys)?;
+    let mut rows = run_rows(&found, &keys);
+    rows.extend(continuation_rows(&found, &keys));
 
-    // which sweep (and case) each run belongs to
-    // (sweep index, branch, the case's values as written)
-    type CaseOf = (usize, String, Vec<(String, String)>);
-    let sweep_of = |rel: &str| -> Option<CaseOf> {
-        found.sweeps.iter().enumerate().find_map(|(i, (srel, s))| {
-            let inner =
-                if srel == "." { Some(rel) } else { rel.strip_prefix(srel.as_str()).and_then(|r| r.strip_prefix('/')) };
-            inner.and_then(|inner| {
-                s.cases.iter().find(|c| c.folder == inner).map(|c| (i, c.branch.clone(), c.params.clone()))
-            })
-        })
-    };
+    // the table
+    let out = a.out.clone().unwrap_or_else(|| a.dir.join("table.csv"));
+    if let Some(p) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(p).with_context(|| format!("creating {}", p.display()))?;
+    }
+    std::fs::write(&out, table_text(&keys, &rows)).with_context(|| format!("writing {}", out.display()))?;
+    println!(
+        "wrote {} ({} rows: {} runs, {} continuation points; key columns: {})",
+        out.display(),
+        rows.len(),
+        found.runs.len(),
+        rows.len() - found.runs.len(),
+        if keys.is_empty() { "none".into() } else { keys.join(", ") }
+    );
+    if a.no_plots {
+        return Ok(());
+    }
+    let plots = a.plots.clone().unwrap_or_else(|| out.parent().map(Path::to_path_buf).unwrap_or_default());
+    std::fs::create_dir_all(&plots).with_context(|| format!("creating {}", plots.display()))?;
+    let mut written = Vec::new();
+    let several = found.sweeps.len() > 1;
+    for (si, (srel, s)) in found.sweeps.iter().enumerate() {
+        let prefix = if several { format!("{}_", safe_name(&srel.replace('/', "_"))) } else { String::new() };
+        let srows: Vec<&Row> = rows.iter().filter(|r| r.sweep == Some(si)).collect();
+        written.extend(sweep_plots(s, srel, &srows, &plots, &prefix)?);
+    }
+    written.extend(continuation_plots(&found.continuations, &plots)?);
+    for w in &written {
+        println!("wrote {}", w.display());
+    }
+    Ok(())
+}
 
-    // the key columns
+/// The key columns (module docs): `--keys` (each a scene key), or the swept keys, the
+/// continuations' parameters and the keys that differ between runs outside any sweep.
+fn key_columns(found: &Found, given: &[String]) -> Result<Vec<String>> {
     let mut keys: Vec<String> = Vec::new();
     let push_key = |k: &str, keys: &mut Vec<String>| {
         if !keys.iter().any(|x| x == k) {
             keys.push(k.to_string());
         }
     };
-    if !a.keys.is_empty() {
-        let known = known_keys(&found);
-        for k in &a.keys {
+    if !given.is_empty() {
+        let known = known_keys(found);
+        for k in given {
             let k = k.trim();
             if !known.contains(k) {
                 bail!(
@@ -432,44 +472,49 @@ pub fn main(a: Args) -> Result<()> {
             }
             push_key(k, &mut keys);
         }
-    } else {
-        for (_, s) in &found.sweeps {
-            for g in &s.grid {
-                push_key(&g.key, &mut keys);
+        return Ok(keys);
+    }
+    for (_, s) in &found.sweeps {
+        for g in &s.grid {
+            push_key(&g.key, &mut keys);
+        }
+    }
+    for c in &found.continuations {
+        push_key(&c.param, &mut keys);
+    }
+    let loose: Vec<&Run> = found.runs.iter().filter(|r| sweep_of(found, &r.rel).is_none()).collect();
+    if loose.len() > 1 {
+        let flat: Vec<BTreeMap<String, String>> = loose
+            .iter()
+            .map(|r| {
+                let mut m = BTreeMap::new();
+                flatten(&r.scene, "", &mut m);
+                m
+            })
+            .collect();
+        let mut all: Vec<&String> = flat.iter().flat_map(|m| m.keys()).collect();
+        all.sort();
+        all.dedup();
+        let skip = ["name", "init.from", "hydro.kappa", "time.dt", "time.h_init"];
+        for k in all {
+            if skip.contains(&k.as_str()) {
+                continue;
             }
-        }
-        for c in &found.continuations {
-            push_key(&c.param, &mut keys);
-        }
-        let loose: Vec<&Run> = found.runs.iter().filter(|r| sweep_of(&r.rel).is_none()).collect();
-        if loose.len() > 1 {
-            let flat: Vec<BTreeMap<String, String>> = loose
-                .iter()
-                .map(|r| {
-                    let mut m = BTreeMap::new();
-                    flatten(&r.scene, "", &mut m);
-                    m
-                })
-                .collect();
-            let mut all: Vec<&String> = flat.iter().flat_map(|m| m.keys()).collect();
-            all.sort();
-            all.dedup();
-            let skip = ["name", "init.from", "hydro.kappa", "time.dt", "time.h_init"];
-            for k in all {
-                if skip.contains(&k.as_str()) {
-                    continue;
-                }
-                let first = flat[0].get(k);
-                if flat.iter().any(|m| m.get(k) != first) {
-                    push_key(k, &mut keys);
-                }
+            let first = flat[0].get(k);
+            if flat.iter().any(|m| m.get(k) != first) {
+                push_key(k, &mut keys);
             }
         }
     }
+    Ok(keys)
+}
 
+/// The rows of the run folders, ordered by sweep, branch (`up`, `down`, others), then by the
+/// key columns in numeric order (0, 2e-5, 1e-4; not as text).
+fn run_rows(found: &Found, keys: &[String]) -> Vec<Row> {
     let mut rows: Vec<Row> = Vec::new();
     for r in &found.runs {
-        let (sweep, branch, params) = match sweep_of(&r.rel) {
+        let (sweep, branch, params) = match sweep_of(found, &r.rel) {
             Some((i, b, p)) => (Some(i), b, p.into_iter().collect()),
             None => (None, "none".to_string(), BTreeMap::new()),
         };
@@ -493,7 +538,6 @@ pub fn main(a: Args) -> Result<()> {
             params,
         });
     }
-    // runs in numeric order of their keys (0, 2e-5, 1e-4; not as text), within a sweep's branch
     let rank = |b: &str| match b {
         "up" => 0,
         "down" => 1,
@@ -508,6 +552,12 @@ pub fn main(a: Args) -> Result<()> {
             .then_with(|| cmp_values(&vals(x), &vals(y)))
             .then_with(|| x.folder.cmp(&y.folder))
     });
+    rows
+}
+
+/// The rows of the continuation points, in the order of their `branch.csv`.
+fn continuation_rows(found: &Found, keys: &[String]) -> Vec<Row> {
+    let mut rows = Vec::new();
     for c in &found.continuations {
         let ui = c.header.iter().position(|h| h == "unstable").expect("checked");
         for vals in &c.rows {
@@ -548,9 +598,11 @@ pub fn main(a: Args) -> Result<()> {
             });
         }
     }
+    rows
+}
 
-    // the table
-    let out = a.out.clone().unwrap_or_else(|| a.dir.join("table.csv"));
+/// The table's text (module docs, "The table").
+fn table_text(keys: &[String], rows: &[Row]) -> String {
     let mut text = String::new();
     let mut header: Vec<String> = vec!["folder".into()];
     header.extend(keys.iter().cloned());
@@ -559,9 +611,9 @@ pub fn main(a: Args) -> Result<()> {
     header.extend(["stability", "unstable", "wall_time_s"].map(String::from));
     text.push_str(&header.iter().map(|h| csv_field(h)).collect::<Vec<_>>().join(","));
     text.push('\n');
-    for r in &rows {
+    for r in rows {
         let mut f: Vec<String> = vec![csv_field(&r.folder)];
-        for k in &keys {
+        for k in keys {
             f.push(csv_field(r.keys.get(k).map(|s| s.as_str()).unwrap_or("")));
         }
         f.push(r.branch.clone());
@@ -576,35 +628,7 @@ pub fn main(a: Args) -> Result<()> {
         text.push_str(&f.join(","));
         text.push('\n');
     }
-    if let Some(p) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(p).with_context(|| format!("creating {}", p.display()))?;
-    }
-    std::fs::write(&out, text).with_context(|| format!("writing {}", out.display()))?;
-    println!(
-        "wrote {} ({} rows: {} runs, {} continuation points; key columns: {})",
-        out.display(),
-        rows.len(),
-        found.runs.len(),
-        rows.len() - found.runs.len(),
-        if keys.is_empty() { "none".into() } else { keys.join(", ") }
-    );
-    if a.no_plots {
-        return Ok(());
-    }
-    let plots = a.plots.clone().unwrap_or_else(|| out.parent().map(Path::to_path_buf).unwrap_or_default());
-    std::fs::create_dir_all(&plots).with_context(|| format!("creating {}", plots.display()))?;
-    let mut written = Vec::new();
-    let several = found.sweeps.len() > 1;
-    for (si, (srel, s)) in found.sweeps.iter().enumerate() {
-        let prefix = if several { format!("{}_", safe_name(&srel.replace('/', "_"))) } else { String::new() };
-        let srows: Vec<&Row> = rows.iter().filter(|r| r.sweep == Some(si)).collect();
-        written.extend(sweep_plots(s, srel, &srows, &plots, &prefix)?);
-    }
-    written.extend(continuation_plots(&found.continuations, &plots)?);
-    for w in &written {
-        println!("wrote {}", w.display());
-    }
-    Ok(())
+    text
 }
 
 /// " (sweep DIR)" for a sweep below the collected folder, nothing for the folder itself.
@@ -623,22 +647,33 @@ fn sweep_axes(s: &SweepFile) -> (String, Vec<String>) {
     (xk, others)
 }
 
-fn sweep_plots(s: &SweepFile, srel: &str, rows: &[&Row], dir: &Path, prefix: &str) -> Result<Vec<PathBuf>> {
-    let mut written = Vec::new();
-    if s.grid.is_empty() {
-        return Ok(written);
-    }
-    let (xk, others) = sweep_axes(s);
-    let other_text = |r: &Row| -> String {
-        others
+/// A sweep's axes for its plots: the x key (the hysteresis key, else the first grid key) and
+/// the others.
+struct SweepAxes<'s> {
+    s: &'s SweepFile,
+    xk: String,
+    others: Vec<String>,
+}
+
+impl SweepAxes<'_> {
+    /// The other keys' values of a row, as `k=v k2=v2` (a curve's label).
+    fn other_text(&self, r: &Row) -> String {
+        self.others
             .iter()
             .map(|k| format!("{k}={}", r.params.get(k).or(r.keys.get(k)).map(|s| s.as_str()).unwrap_or("?")))
             .collect::<Vec<_>>()
             .join(" ")
-    };
-    // the values of a grid key, as numbers in numeric order (the cases a curve passes through)
-    let grid_values = |k: &str| -> Vec<f64> {
-        let mut v: Vec<f64> = s
+    }
+
+    /// The other keys' values of a row (a curve's order).
+    fn other_vals(&self, r: &Row) -> Vec<Option<String>> {
+        self.others.iter().map(|k| r.params.get(k).or(r.keys.get(k)).cloned()).collect()
+    }
+
+    /// The values of a grid key, as numbers in numeric order (the cases a curve passes through).
+    fn grid_values(&self, k: &str) -> Vec<f64> {
+        let mut v: Vec<f64> = self
+            .s
             .grid
             .iter()
             .filter(|g| g.key == k)
@@ -647,13 +682,69 @@ fn sweep_plots(s: &SweepFile, srel: &str, rows: &[&Row], dir: &Path, prefix: &st
         v.sort_by(f64::total_cmp);
         v.dedup();
         v
-    };
-    let xs = grid_values(&xk);
-    // l against the x key, steady states; one curve per branch and value of the other keys, in
-    // numeric order of those values
-    let other_vals = |r: &Row| -> Vec<Option<String>> {
-        others.iter().map(|k| r.params.get(k).or(r.keys.get(k)).cloned()).collect()
-    };
+    }
+}
+
+fn sweep_plots(s: &SweepFile, srel: &str, rows: &[&Row], dir: &Path, prefix: &str) -> Result<Vec<PathBuf>> {
+    let mut written = Vec::new();
+    if s.grid.is_empty() {
+        return Ok(written);
+    }
+    let (xk, others) = sweep_axes(s);
+    let ax = SweepAxes { s, xk, others };
+    let xk = &ax.xk;
+    let p = l_plot(&ax, srel, rows);
+    let path = dir.join(format!("{prefix}l_vs_{}.svg", safe_name(xk)));
+    p.write_svg(&path).with_context(|| format!("writing {}", path.display()))?;
+    written.push(path);
+    let (table, phase) = phase_table(&ax, rows);
+    let path = dir.join(format!("{prefix}phase.csv"));
+    std::fs::write(&path, table).with_context(|| format!("writing {}", path.display()))?;
+    written.push(path);
+    // the phase diagram needs two values of the second key (one point is no diagram: its axis
+    // would be made up); its axis spans the grid's values, and a value without a critical value
+    // breaks the line there
+    let others = &ax.others;
+    let k2s = others.first().map(|k| ax.grid_values(k)).unwrap_or_default();
+    if others.len() == 1 && k2s.len() < 2 {
+        println!(
+            "note: no phase_{}_{}.svg{}: {} has {} numeric value(s) in the grid (phase.csv has the critical values)",
+            safe_name(xk),
+            safe_name(&others[0]),
+            in_sweep(srel),
+            others[0],
+            k2s.len()
+        );
+    }
+    if others.len() == 1 && k2s.len() >= 2 {
+        let k2 = &others[0];
+        let mut p = Plot::new(format!("critical {xk} against {k2}{}", in_sweep(srel)), k2.clone(), xk.clone());
+        let cs: Vec<(f64, f64)> = phase.iter().filter_map(|(k, c, _)| Some((((*k)?), (*c)?))).collect();
+        let ss: Vec<(f64, f64)> = phase.iter().filter_map(|(k, _, s)| Some((((*k)?), (*s)?))).collect();
+        p.series.push(Series {
+            label: format!("{xk}_c (up: smallest unbounded)"),
+            points: with_gaps(cs, &k2s),
+            dashed: false,
+            markers: true,
+        });
+        p.series.push(Series {
+            label: format!("{xk}_s (down: smallest stretched steady)"),
+            points: with_gaps(ss, &k2s),
+            dashed: false,
+            markers: true,
+        });
+        let path = dir.join(format!("{prefix}phase_{}_{}.svg", safe_name(xk), safe_name(k2)));
+        p.write_svg(&path).with_context(|| format!("writing {}", path.display()))?;
+        written.push(path);
+    }
+    Ok(written)
+}
+
+/// `l_vs_KEY.svg`: the steady states' `l` against the x key; one curve per branch and value of
+/// the other keys, in numeric order of those values.
+fn l_plot(ax: &SweepAxes<'_>, srel: &str, rows: &[&Row]) -> Plot {
+    let (xk, others) = (&ax.xk, &ax.others);
+    let xs = ax.grid_values(xk);
     let rank = |b: &str| match b {
         "up" => 0,
         "down" => 1,
@@ -665,19 +756,19 @@ fn sweep_plots(s: &SweepFile, srel: &str, rows: &[&Row], dir: &Path, prefix: &st
     for r in rows {
         let label = match (r.branch.as_str(), others.is_empty()) {
             ("none", true) => "steady states".to_string(),
-            ("none", false) => other_text(r),
+            ("none", false) => ax.other_text(r),
             (b, true) => b.to_string(),
-            (b, false) => format!("{b} {}", other_text(r)),
+            (b, false) => format!("{b} {}", ax.other_text(r)),
         };
         let gi = match groups.iter().position(|g| g.0 == label) {
             Some(i) => i,
             None => {
-                groups.push((label, (rank(&r.branch), other_vals(r)), vec![]));
+                groups.push((label, (rank(&r.branch), ax.other_vals(r)), vec![]));
                 groups.len() - 1
             }
         };
         if r.outcome == "steady" {
-            if let (Some(x), Some(l)) = (num(r.keys.get(&xk)), r.obs.get("l")) {
+            if let (Some(x), Some(l)) = (num(r.keys.get(xk)), r.obs.get("l")) {
                 groups[gi].2.push((x, *l));
             }
         }
@@ -691,16 +782,21 @@ fn sweep_plots(s: &SweepFile, srel: &str, rows: &[&Row], dir: &Path, prefix: &st
     for (label, _, pts) in groups {
         p.series.push(Series { label, points: with_gaps(pts, &xs), dashed: false, markers: true });
     }
-    let path = dir.join(format!("{prefix}l_vs_{}.svg", safe_name(&xk)));
-    p.write_svg(&path).with_context(|| format!("writing {}", path.display()))?;
-    written.push(path);
+    p
+}
 
-    // critical values of the x key for each value of the others, in numeric order of those
+/// A critical value's bracket of a phase row: (the second key's value, `K1_c`, `K1_s`).
+type PhaseRow = (Option<f64>, Option<f64>, Option<f64>);
+
+/// `phase.csv` (module docs): the critical values of the x key for each value of the other
+/// keys, in numeric order of those; with the rows of the phase diagram.
+fn phase_table(ax: &SweepAxes<'_>, rows: &[&Row]) -> (String, Vec<PhaseRow>) {
+    let (xk, others) = (&ax.xk, &ax.others);
     let mut combo_keys: Vec<(String, Vec<Option<String>>)> = Vec::new();
     for r in rows {
-        let t = other_text(r);
+        let t = ax.other_text(r);
         if !combo_keys.iter().any(|c| c.0 == t) {
-            combo_keys.push((t, other_vals(r)));
+            combo_keys.push((t, ax.other_vals(r)));
         }
     }
     combo_keys.sort_by(|a, b| cmp_values(&a.1, &b.1));
@@ -709,14 +805,14 @@ fn sweep_plots(s: &SweepFile, srel: &str, rows: &[&Row], dir: &Path, prefix: &st
         "{}{xk}_c_below,{xk}_c,{xk}_s_below,{xk}_s\n",
         others.iter().map(|k| format!("{k},")).collect::<String>()
     );
-    let mut phase: Vec<(Option<f64>, Option<f64>, Option<f64>)> = Vec::new();
+    let mut phase: Vec<PhaseRow> = Vec::new();
     for combo in &combos {
-        let mine: Vec<&&Row> = rows.iter().filter(|r| other_text(r) == *combo).collect();
+        let mine: Vec<&&Row> = rows.iter().filter(|r| ax.other_text(r) == *combo).collect();
         let pick = |branch: &[&str]| -> Vec<(f64, &Row)> {
             let mut v: Vec<(f64, &Row)> = mine
                 .iter()
                 .filter(|r| branch.contains(&r.branch.as_str()))
-                .filter_map(|r| num(r.keys.get(&xk)).map(|x| (x, **r)))
+                .filter_map(|r| num(r.keys.get(xk)).map(|x| (x, **r)))
                 .collect();
             v.sort_by(|a, b| a.0.total_cmp(&b.0));
             v
@@ -758,45 +854,7 @@ fn sweep_plots(s: &SweepFile, srel: &str, rows: &[&Row], dir: &Path, prefix: &st
         let k2 = if others.len() == 1 { num(mine[0].keys.get(&others[0])) } else { None };
         phase.push((k2, c, s_));
     }
-    let path = dir.join(format!("{prefix}phase.csv"));
-    std::fs::write(&path, table).with_context(|| format!("writing {}", path.display()))?;
-    written.push(path);
-    // the phase diagram needs two values of the second key (one point is no diagram: its axis
-    // would be made up); its axis spans the grid's values, and a value without a critical value
-    // breaks the line there
-    let k2s = others.first().map(|k| grid_values(k)).unwrap_or_default();
-    if others.len() == 1 && k2s.len() < 2 {
-        println!(
-            "note: no phase_{}_{}.svg{}: {} has {} numeric value(s) in the grid (phase.csv has the critical values)",
-            safe_name(&xk),
-            safe_name(&others[0]),
-            in_sweep(srel),
-            others[0],
-            k2s.len()
-        );
-    }
-    if others.len() == 1 && k2s.len() >= 2 {
-        let k2 = &others[0];
-        let mut p = Plot::new(format!("critical {xk} against {k2}{}", in_sweep(srel)), k2.clone(), xk.clone());
-        let cs: Vec<(f64, f64)> = phase.iter().filter_map(|(k, c, _)| Some((((*k)?), (*c)?))).collect();
-        let ss: Vec<(f64, f64)> = phase.iter().filter_map(|(k, _, s)| Some((((*k)?), (*s)?))).collect();
-        p.series.push(Series {
-            label: format!("{xk}_c (up: smallest unbounded)"),
-            points: with_gaps(cs, &k2s),
-            dashed: false,
-            markers: true,
-        });
-        p.series.push(Series {
-            label: format!("{xk}_s (down: smallest stretched steady)"),
-            points: with_gaps(ss, &k2s),
-            dashed: false,
-            markers: true,
-        });
-        let path = dir.join(format!("{prefix}phase_{}_{}.svg", safe_name(&xk), safe_name(k2)));
-        p.write_svg(&path).with_context(|| format!("writing {}", path.display()))?;
-        written.push(path);
-    }
-    Ok(written)
+    (table, phase)
 }
 
 /// A curve through the grid values `xs`: its points in numeric order, and `(x, NaN)` at each grid

@@ -58,8 +58,8 @@ use lamina::run::problem::SheetProblem;
 use lamina::run::steady::{check_param, get_param, prepare, Folder, ParamAxis, Prepared};
 use lamina::scene::Scene;
 use lamina::solve::continuation::{
-    follow_branches, Candidate, ContOptions, Event, Observer, ObserverError, Point, PointKind, Progress, Special,
-    Start, State, Tangent,
+    follow_branches, BranchSet, Candidate, ContOptions, Event, Observer, ObserverError, Point, PointKind, Progress,
+    Special, Start, State, Tangent,
 };
 use lamina::solve::eigs::{unstable_in_plane_count, unstable_shape_count, Verdict};
 use lamina::solve::problem::SteadyProblem;
@@ -169,6 +169,21 @@ struct Opts {
 }
 
 impl Opts {
+    /// The options of this invocation (the start value and branch count resolved).
+    fn of(a: &Args, from: f64, branches: usize) -> Opts {
+        Opts {
+            param: a.param.clone(),
+            from,
+            to: a.to,
+            ds: a.ds,
+            ds_max: a.ds_max,
+            max_points: a.max_points,
+            branches,
+            eigs: a.eigs,
+            eigs_in_plane: a.eigs_in_plane,
+        }
+    }
+
     /// The options that differ from `o`'s, as `--name new (was old)`.
     fn differences(&self, o: &Opts) -> Vec<String> {
         let mut d = Vec::new();
@@ -541,21 +556,50 @@ pub(super) fn first_state(
     Ok(start)
 }
 
-pub fn main(a: Args) -> anyhow::Result<()> {
-    let scene = read_scene(&a, &a.set)?;
+/// The flags' checks on the scene given: the parameter, the range in its domain, the steps
+/// and the branch count; returns the parameter, the start value and the branch count.
+fn check_args(a: &Args, scene: &Scene) -> anyhow::Result<(ParamAxis, f64, usize)> {
     let axis: ParamAxis = a.param.parse()?;
-    let p0 = get_param(&scene, axis);
+    let p0 = get_param(scene, axis);
     let from = a.from.unwrap_or(p0);
     if !(from.is_finite() && a.to.is_finite() && from != a.to) {
         anyhow::bail!("--from {from} --to {}: need two different finite values", a.to);
     }
     // the whole range in the parameter's domain (c >= 0, ca > 0, ...), and hydro.alpha only
     // with the Brinkman kernel
-    check_param(&scene, axis, from).map_err(|m| anyhow::anyhow!("--from {from}: {m}"))?;
-    check_param(&scene, axis, a.to).map_err(|m| anyhow::anyhow!("--to {}: {m}", a.to))?;
+    check_param(scene, axis, from).map_err(|m| anyhow::anyhow!("--from {from}: {m}"))?;
+    check_param(scene, axis, a.to).map_err(|m| anyhow::anyhow!("--to {}: {m}", a.to))?;
+    check_steps(a.ds, a.ds_max, ContOptions::default().ds_min, f64::INFINITY)?;
+    Ok((axis, from, branch_count(a)?))
+}
+
+/// The continuation's closing message: its own messages, what an interruption by `sig` left
+/// undone, and a failure.
+fn end_message(set: &BranchSet, sig: usize, computed: &anyhow::Result<()>) -> String {
+    let mut messages = set.messages.clone();
+    if sig != 0 {
+        let rest = match (&set.rest.current, set.rest.candidates.len(), set.rest.todo.len()) {
+            (Some((pt, _, _)), _, _) => format!("branch {} not finished", pt.branch),
+            (None, c, _) if c > 0 => {
+                format!("{c} branch point candidate(s) of branch {} not located", set.rest.cand_branch)
+            }
+            (None, _, t) if t > 0 => format!("{t} branch(es) not followed"),
+            _ => "nothing left".into(),
+        };
+        messages.push(format!("interrupted by signal {sig}: {rest}"));
+    }
+    let message = messages.join("; ");
+    match computed {
+        Err(e) if message.is_empty() => format!("failed: {e:#}"),
+        Err(e) => format!("{message}; failed: {e:#}"),
+        Ok(()) => message,
+    }
+}
+
+pub fn main(a: Args) -> anyhow::Result<()> {
+    let scene = read_scene(&a, &a.set)?;
+    let (axis, from, branches) = check_args(&a, &scene)?;
     let ds_min = ContOptions::default().ds_min;
-    check_steps(a.ds, a.ds_max, ds_min, f64::INFINITY)?;
-    let branches = branch_count(&a)?;
     if a.fold_curve {
         return super::fold_curve::main(&a, axis, from);
     }
@@ -567,17 +611,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     let wall = Instant::now();
     let mut p = prepare(scene)?;
     check_steps(a.ds, a.ds_max, ds_min, (a.to - from).abs().max(p.cont_options().max_size))?;
-    let options = Opts {
-        param: a.param.clone(),
-        from,
-        to: a.to,
-        ds: a.ds,
-        ds_max: a.ds_max,
-        max_points: a.max_points,
-        branches,
-        eigs: a.eigs,
-        eigs_in_plane: a.eigs_in_plane,
-    };
+    let options = Opts::of(&a, from, branches);
     let scene_hash = p.scene.trajectory_hash();
     // on --resume: what the folder holds, checked before anything is written
     // (under the folder's lock, taken first: another process may be writing it)
@@ -672,22 +706,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         Err(e) => (*e.partial, Err(anyhow::Error::new(e.error))),
     };
     let sig = interrupt.load(SeqCst);
-    let mut messages = set.messages.clone();
-    if sig != 0 {
-        let rest = match (&set.rest.current, set.rest.candidates.len(), set.rest.todo.len()) {
-            (Some((pt, _, _)), _, _) => format!("branch {} not finished", pt.branch),
-            (None, c, _) if c > 0 => {
-                format!("{c} branch point candidate(s) of branch {} not located", set.rest.cand_branch)
-            }
-            (None, _, t) if t > 0 => format!("{t} branch(es) not followed"),
-            _ => "nothing left".into(),
-        };
-        messages.push(format!("interrupted by signal {sig}: {rest}"));
-    }
-    let mut message = messages.join("; ");
-    if let Err(e) = &computed {
-        message = if message.is_empty() { format!("failed: {e:#}") } else { format!("{message}; failed: {e:#}") };
-    }
+    let message = end_message(&set, sig, &computed);
     let (folds, bps) = (set.folds, set.branch_points);
     let plot_pts = std::mem::take(&mut out.plot_pts);
     let n_points = out.n;

@@ -72,8 +72,18 @@ fn row(fp: &FoldPoint, l: f64) -> String {
     )
 }
 
-/// `lamina continue --fold-curve` (module docs); `axis` and `from` are checked by the caller.
-pub fn main(a: &Args, axis: ParamAxis, from: f64) -> anyhow::Result<()> {
+/// The fold curve's second parameter, checked: its name and axis, the scene (with `--param` set
+/// to `from`), where it starts (the scene's value) and where it goes (`--to2`).
+struct Second {
+    name2: String,
+    axis2: ParamAxis,
+    scene: lamina::scene::Scene,
+    from2: f64,
+    to2: f64,
+}
+
+/// The flags of `--fold-curve` checked ([`Second`]), and the steps of its chart.
+fn second_param(a: &Args, axis: ParamAxis, from: f64) -> anyhow::Result<Second> {
     if a.resume {
         anyhow::bail!("--fold-curve has no --resume: start it again (--force)");
     }
@@ -101,6 +111,59 @@ pub fn main(a: &Args, axis: ParamAxis, from: f64) -> anyhow::Result<()> {
     if a.ds2 > a.ds2_max {
         anyhow::bail!("--ds2 {} --ds2-max {}: need ds2 <= ds2_max", a.ds2, a.ds2_max);
     }
+    Ok(Second { name2: name2.to_string(), axis2, scene, from2, to2 })
+}
+
+/// `fold_curve.svg`: `--param` against `--param2`, the cusps marked.
+fn write_plot(
+    a: &Args,
+    name2: &str,
+    pts: Vec<(f64, f64)>,
+    curve: Option<&lamina::solve::fold_curve::FoldCurve>,
+) -> anyhow::Result<()> {
+    // the plot: param against param2, the cusp marked
+    let mut plot = Plot {
+        title: format!("fold curve: {} against {name2}", a.param),
+        xlabel: name2.to_string(),
+        ylabel: a.param.clone(),
+        series: vec![Series { label: "folds".into(), points: pts, dashed: false, markers: false }],
+        log_x: false,
+        log_y: false,
+    };
+    for c in curve.iter().flat_map(|c| &c.cusps) {
+        plot.series.push(Series {
+            label: "cusp".into(),
+            points: vec![(c.point.p2, c.point.state.p)],
+            dashed: false,
+            markers: true,
+        });
+    }
+    plot.write_svg(&a.out.join("fold_curve.svg")).context("fold_curve.svg")?;
+    Ok(())
+}
+
+/// The manifest's `cusps`: each cusp's parameters, extent, curvature, bracket and trials.
+fn cusps_json(curve: Option<&lamina::solve::fold_curve::FoldCurve>, problem: &SheetProblem) -> Vec<serde_json::Value> {
+    curve
+        .iter()
+        .flat_map(|c| &c.cusps)
+        .map(|c| {
+            serde_json::json!({
+                "param": c.point.state.p,
+                "param2": c.point.p2,
+                "l": problem.size(&c.point.state.x),
+                "kappa": c.point.kappa,
+                "bracket2": c.bracket2,
+                "trials": c.trials,
+            })
+        })
+        .collect()
+}
+
+/// `lamina continue --fold-curve` (module docs); `axis` and `from` are checked by the caller.
+pub fn main(a: &Args, axis: ParamAxis, from: f64) -> anyhow::Result<()> {
+    let Second { name2, axis2, scene, from2, to2 } = second_param(a, axis, from)?;
+    let name2 = name2.as_str();
     let threads = super::init_threads(a.threads)?;
     let interrupt = super::install_interrupt()?;
     let wall = Instant::now();
@@ -190,38 +253,8 @@ pub fn main(a: &Args, axis: ParamAxis, from: f64) -> anyhow::Result<()> {
         Ok(c) => ("finished", c.message.clone(), Some(c)),
         Err(e) => ("failed", format!("failed: {e:#}"), None),
     };
-    let cusps: Vec<serde_json::Value> = curve
-        .iter()
-        .flat_map(|c| &c.cusps)
-        .map(|c| {
-            serde_json::json!({
-                "param": c.point.state.p,
-                "param2": c.point.p2,
-                "l": problem.size(&c.point.state.x),
-                "kappa": c.point.kappa,
-                "bracket2": c.bracket2,
-                "trials": c.trials,
-            })
-        })
-        .collect();
-    // the plot: param against param2, the cusp marked
-    let mut plot = Plot {
-        title: format!("fold curve: {} against {name2}", a.param),
-        xlabel: name2.to_string(),
-        ylabel: a.param.clone(),
-        series: vec![Series { label: "folds".into(), points: pts, dashed: false, markers: false }],
-        log_x: false,
-        log_y: false,
-    };
-    for c in curve.iter().flat_map(|c| &c.cusps) {
-        plot.series.push(Series {
-            label: "cusp".into(),
-            points: vec![(c.point.p2, c.point.state.p)],
-            dashed: false,
-            markers: true,
-        });
-    }
-    plot.write_svg(&a.out.join("fold_curve.svg")).context("fold_curve.svg")?;
+    let cusps = cusps_json(curve.as_ref(), &problem);
+    write_plot(a, name2, pts, curve.as_ref())?;
     if let Some(c) = &curve {
         let last = c.cusps.first().map(|q| &q.point).or(c.points.last());
         if let Some(fp) = last {

@@ -125,36 +125,8 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     let interrupt = super::install_interrupt()?;
     let wall = Instant::now();
     let mut p = prepare(scene)?;
-    let mut folder = Folder::create_without_resume(&out, a.force)?;
-    folder.write_text("scene.toml", &p.scene.to_toml())?;
-    // a manifest from the start, so that a killed solve's folder says what it was
-    folder.write_json(
-        "manifest.json",
-        &serde_json::json!({
-            "program": "lamina",
-            "version": env!("CARGO_PKG_VERSION"),
-            "command": "steady",
-            "status": "running",
-            "scene": p.scene,
-            "scene_hash": p.scene.trajectory_hash(),
-            "threads": threads,
-            "provenance": lamina::provenance::Provenance::capture(false),
-        }),
-    )?;
-    let x0 = p.x0.clone();
-    folder.frame(&mut p, &x0, 0.0)?;
+    let mut folder = open_folder(&a, &mut p, &out, threads)?;
     let n = p.mesh.nodes.len();
-    if !a.quiet {
-        eprintln!(
-            "lamina steady: {n} nodes, {}, {threads} threads, Ca = {}, output in {}",
-            p.sys.mobility().describe(),
-            p.scene.ca,
-            out.display()
-        );
-        if let Some(note) = &p.init_note {
-            eprintln!("  {note}");
-        }
-    }
     let floor = p.residual_floor();
     if let (Some(t), false) = (a.tol, a.quiet) {
         if t < floor {
@@ -176,7 +148,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     if tol > newton::TOL && a.tol.is_none() && !a.quiet {
         eprintln!("  tolerance {tol:.0e} (the FMM's accuracy; --tol to change)");
     }
-    let st = solve_with_log(&mut p, &opts, &out, a.quiet)?;
+    let mut st = solve_with_log(&mut p, &opts, &out, a.quiet)?;
     let x = &st.x;
     folder.frame(&mut p, x, st.newton_steps as f64)?;
     folder.checkpoint(&p, x)?;
@@ -190,7 +162,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     // element quality of the final state, beside it (a mesh-artefact state shows here)
     let quality = StateQuality::of(&p.mesh.tris, x);
     let (outcome, newton_wall) = (st.outcome(), st.newton_wall_time_s);
-    let stability = match st.stability {
+    let stability = match st.stability.take() {
         Some(Ok(s)) => Some(s),
         Some(Err(e)) => return Err(e.into()),
         None => None,
@@ -235,6 +207,70 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         "last": st.last,
     });
     folder.write_json("manifest.json", &manifest)?;
+    print_summary(&a, &st, verdict, eig_wall, &quality, wall.elapsed().as_secs_f64(), &out);
+    if sig != 0 {
+        eprintln!(
+            "steady: interrupted by signal {sig} after {} Newton steps; the last iterate is in {}/checkpoint.json. Go on from it with: {}",
+            st.newton_steps,
+            out.display(),
+            go_on_command(&a, &p.scene, &out)
+        );
+        std::process::exit(128 + sig as i32);
+    }
+    Ok(())
+}
+
+/// The run folder at the start: `scene.toml`, a manifest (`status: "running"`, so that a killed
+/// solve's folder says what it was) and the first frame (the initial state); the header line.
+fn open_folder(
+    a: &Args,
+    p: &mut lamina::run::steady::Prepared,
+    out: &std::path::Path,
+    threads: usize,
+) -> anyhow::Result<Folder> {
+    let mut folder = Folder::create_without_resume(out, a.force)?;
+    folder.write_text("scene.toml", &p.scene.to_toml())?;
+    folder.write_json(
+        "manifest.json",
+        &serde_json::json!({
+            "program": "lamina",
+            "version": env!("CARGO_PKG_VERSION"),
+            "command": "steady",
+            "status": "running",
+            "scene": p.scene,
+            "scene_hash": p.scene.trajectory_hash(),
+            "threads": threads,
+            "provenance": lamina::provenance::Provenance::capture(false),
+        }),
+    )?;
+    let x0 = p.x0.clone();
+    folder.frame(p, &x0, 0.0)?;
+    if !a.quiet {
+        eprintln!(
+            "lamina steady: {} nodes, {}, {threads} threads, Ca = {}, output in {}",
+            p.mesh.nodes.len(),
+            p.sys.mobility().describe(),
+            p.scene.ca,
+            out.display()
+        );
+        if let Some(note) = &p.init_note {
+            eprintln!("  {note}");
+        }
+    }
+    Ok(folder)
+}
+
+/// The outcome lines: a state with unstable modes is never printed as just "steady".
+fn print_summary(
+    a: &Args,
+    st: &SteadyState,
+    verdict: Option<&lamina::solve::eigs::Verdict>,
+    eig_wall: Option<f64>,
+    quality: &StateQuality,
+    wall_s: f64,
+    out: &std::path::Path,
+) {
+    let (outcome, newton_wall) = (st.outcome(), st.newton_wall_time_s);
     let stability = match verdict {
         Some(v) => format!(
             "\n  stability (eigenvalues.csv; {:.2} s beside {newton_wall:.2} s of Newton): {}",
@@ -246,34 +282,22 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         None if st.converged => "\n  stability: unknown (not computed: --eigs 0)".to_string(),
         None => String::new(),
     };
-    // a state with unstable modes is never printed as just "steady"
     let shown = match (verdict, outcome) {
         (Some(v), "steady") => format!("steady, {}", v.verdict.as_str()),
         (None, "steady") => "steady, stability unknown".to_string(),
         _ => outcome.to_string(),
     };
     println!(
-        "outcome: {shown} ({})\n  l = {:.6}, residual {:.3e}, {} Newton steps, {} GMRES iterations, {} mobility applications, wall time {:.2} s{stability}\n  {}\n  outputs in {}/: newton.csv, observables.csv, sheet.pvd, manifest.json, checkpoint.json",
+        "outcome: {shown} ({})\n  l = {:.6}, residual {:.3e}, {} Newton steps, {} GMRES iterations, {} mobility applications, wall time {wall_s:.2} s{stability}\n  {}\n  outputs in {}/: newton.csv, observables.csv, sheet.pvd, manifest.json, checkpoint.json",
         st.message,
         st.last.l,
         st.residual,
         st.newton_steps,
         st.gmres_iterations,
         st.mobility_applications,
-        wall.elapsed().as_secs_f64(),
         quality.describe(),
         out.display()
     );
-    if sig != 0 {
-        eprintln!(
-            "steady: interrupted by signal {sig} after {} Newton steps; the last iterate is in {}/checkpoint.json. Go on from it with: {}",
-            st.newton_steps,
-            out.display(),
-            go_on_command(&a, &p.scene, &out)
-        );
-        std::process::exit(128 + sig as i32);
-    }
-    Ok(())
 }
 
 /// [`solve_steady`] with its log: a `newton.csv` row per Newton step, and the progress (a line

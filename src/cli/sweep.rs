@@ -606,7 +606,9 @@ impl Plan {
     }
 }
 
-pub fn main(a: Args) -> Result<()> {
+/// The grid axes of `--grid`, with the flags' checks against them (`--set`, `--branch`,
+/// `--hysteresis`).
+fn parse_axes(a: &Args) -> Result<Vec<GridAxis>> {
     if a.grid.is_empty() {
         bail!("give at least one --grid KEY=VALUES, e.g. --grid ca=0.30:0.36:0.01 (a single run is `lamina run`)");
     }
@@ -634,6 +636,86 @@ pub fn main(a: Args) -> Result<()> {
             bail!("--hysteresis {hk}: the down-sweep sets init.from itself; do not --set or --grid it");
         }
     }
+    Ok(axes)
+}
+
+/// A shard `(I, N)`: the cases whose unit is `I` modulo `N`.
+type Shard = (usize, usize);
+
+/// The cases this invocation runs (`--case`, `--shard` or SLURM's array task, `--branch`), and
+/// the shard.
+fn select(a: &Args, plan: &Plan) -> Result<(Option<Shard>, Vec<usize>)> {
+    let shard = match (&a.shard, a.case) {
+        (Some(s), _) => Some(parse_shard(s, "--shard")?),
+        (None, None) => shard_from_env()?,
+        (None, Some(_)) => None,
+    };
+    let mut selected: Vec<usize> = match a.case {
+        Some(k) => {
+            if k >= plan.cases.len() {
+                bail!("--case {k}: the sweep has cases 0..{} (see --list)", plan.cases.len() - 1);
+            }
+            vec![k]
+        }
+        None => {
+            plan.cases.iter().filter(|c| shard.map(|(i, n)| c.unit % n == i).unwrap_or(true)).map(|c| c.index).collect()
+        }
+    };
+    if let Some(b) = &a.branch {
+        selected.retain(|&k| plan.cases[k].branch == *b);
+    }
+
+    Ok((shard, selected))
+}
+
+/// `--list`: the selected cases, their folders, states and starting states.
+fn list(plan: &Plan, shard: Option<Shard>, selected: &[usize]) {
+    let dir = &plan.dir;
+    println!(
+        "# {} cases in {}{}; {} selected",
+        plan.cases.len(),
+        dir.display(),
+        shard.map(|(i, n)| format!(", shard {i}/{n}")).unwrap_or_default(),
+        selected.len()
+    );
+    println!("# index\tunit\tbranch\tstate\tfolder\tstarts from");
+    for &k in selected {
+        let c = &plan.cases[k];
+        println!(
+            "{}\t{}\t{}\t{}\t{}\t{}",
+            c.index,
+            c.unit,
+            c.branch,
+            case_state(&plan.case_dir(c)).describe(),
+            c.folder,
+            c.init_from.as_deref().unwrap_or("-")
+        );
+    }
+}
+
+/// The threads per case: `--threads`, or the cores shared by `--jobs`; refused above the
+/// cores.
+fn threads_per_case(a: &Args) -> Result<usize> {
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    if a.jobs == 0 {
+        bail!("--jobs must be at least 1");
+    }
+    let threads = a.threads.unwrap_or((cores / a.jobs).max(1));
+    if threads == 0 {
+        bail!("--threads must be at least 1");
+    }
+    if a.jobs * threads > cores {
+        bail!(
+            "--jobs {} x --threads {threads} = {} exceeds the {cores} cores; lower --jobs or --threads",
+            a.jobs,
+            a.jobs * threads
+        );
+    }
+    Ok(threads)
+}
+
+pub fn main(a: Args) -> Result<()> {
+    let axes = parse_axes(&a)?;
     let cases = build_cases(&axes, a.hysteresis.as_deref())?;
     let scene_abs = match &a.scene {
         Some(p) => Some(std::path::absolute(p).with_context(|| format!("{}", p.display()))?),
@@ -677,65 +759,14 @@ pub fn main(a: Args) -> Result<()> {
     check_recorded()?;
 
     // Selection: --case, --shard, SLURM, --branch.
-    let shard = match (&a.shard, a.case) {
-        (Some(s), _) => Some(parse_shard(s, "--shard")?),
-        (None, None) => shard_from_env()?,
-        (None, Some(_)) => None,
-    };
-    let mut selected: Vec<usize> = match a.case {
-        Some(k) => {
-            if k >= plan.cases.len() {
-                bail!("--case {k}: the sweep has cases 0..{} (see --list)", plan.cases.len() - 1);
-            }
-            vec![k]
-        }
-        None => {
-            plan.cases.iter().filter(|c| shard.map(|(i, n)| c.unit % n == i).unwrap_or(true)).map(|c| c.index).collect()
-        }
-    };
-    if let Some(b) = &a.branch {
-        selected.retain(|&k| plan.cases[k].branch == *b);
-    }
+    let (shard, selected) = select(&a, &plan)?;
 
     if a.list {
-        println!(
-            "# {} cases in {}{}; {} selected",
-            plan.cases.len(),
-            dir.display(),
-            shard.map(|(i, n)| format!(", shard {i}/{n}")).unwrap_or_default(),
-            selected.len()
-        );
-        println!("# index\tunit\tbranch\tstate\tfolder\tstarts from");
-        for &k in &selected {
-            let c = &plan.cases[k];
-            println!(
-                "{}\t{}\t{}\t{}\t{}\t{}",
-                c.index,
-                c.unit,
-                c.branch,
-                case_state(&plan.case_dir(c)).describe(),
-                c.folder,
-                c.init_from.as_deref().unwrap_or("-")
-            );
-        }
+        list(&plan, shard, &selected);
         return Ok(());
     }
 
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-    if a.jobs == 0 {
-        bail!("--jobs must be at least 1");
-    }
-    let threads = a.threads.unwrap_or((cores / a.jobs).max(1));
-    if threads == 0 {
-        bail!("--threads must be at least 1");
-    }
-    if a.jobs * threads > cores {
-        bail!(
-            "--jobs {} x --threads {threads} = {} exceeds the {cores} cores; lower --jobs or --threads",
-            a.jobs,
-            a.jobs * threads
-        );
-    }
+    let threads = threads_per_case(&a)?;
     // The sweep folder's lock (created with the folder): exclusive for the whole sweep, so a
     // second sweep into this folder is refused; shared for a part of it (--shard, --case,
     // --branch: the array tasks of one sweep run at once), whose cases are each locked by their
@@ -791,7 +822,6 @@ fn forward(child: &Child, sig: usize) {
     let _ = (child, sig);
 }
 
-#[allow(clippy::too_many_arguments)]
 fn run_cases(
     plan: &Plan,
     selected: &[usize],
@@ -801,69 +831,144 @@ fn run_cases(
     quiet: bool,
     interrupt: &Arc<AtomicUsize>,
 ) -> Result<()> {
-    let by_folder: std::collections::HashMap<&str, usize> =
-        plan.cases.iter().map(|c| (c.folder.as_str(), c.index)).collect();
-    let mut fate: std::collections::BTreeMap<usize, Fate> = std::collections::BTreeMap::new();
-    let mut pending: Vec<usize> = Vec::new();
-    for &k in selected {
-        match case_state(&plan.case_dir(&plan.cases[k])) {
-            CaseState::Finished(_) if extendable(plan, &plan.cases[k]) => pending.push(k),
-            CaseState::Finished(o) => {
-                fate.insert(k, Fate::Skipped(o));
-            }
-            _ => pending.push(k),
-        }
-    }
-    let total = selected.len();
-    // progress: a line per event, and on a terminal a bar (cases done) with the counts
-    let mut display = super::progress::Display::new(quiet);
-    let mut failed = 0usize;
-    if !quiet {
-        display.line(&format!(
-            "lamina sweep: {} cases selected of {} ({} already finished), {} at a time x {threads} threads, in {}",
-            total,
-            plan.cases.len(),
-            total - pending.len(),
-            jobs,
-            plan.dir.display()
-        ));
-    }
-    let mut running: Vec<(usize, Child, Instant)> = Vec::new();
-    let mut done = total - pending.len();
-    let mut forwarded = 0usize;
+    let mut s = Scheduler::new(plan, selected, exe, jobs, threads, quiet);
     loop {
         // SIGINT / SIGTERM: forwarded once to every running case, none started after it
         let sig = interrupt.load(Ordering::SeqCst);
-        if sig != 0 && forwarded == 0 {
-            forwarded = sig;
-            if !quiet {
-                display.line(&format!(
-                    "lamina sweep: signal {sig}: stopping the {} running case(s) after their current step (each writes a checkpoint); run the same command again to continue",
-                    running.len()
-                ));
+        if sig != 0 && s.forwarded == 0 {
+            s.forward_signal(sig);
+        }
+        let (ready, changed) = s.classify();
+        let started = s.start(ready);
+        if s.running.is_empty() {
+            if s.pending.is_empty() {
+                break;
             }
-            for (_, child, _) in &running {
-                forward(child, sig);
+            if started == 0 && !changed {
+                // nothing can start: should not happen (chains end at finished or dropped cases)
+                for k in s.pending.drain(..) {
+                    s.fate.insert(k, Fate::NotRun("its starting state could not be run".into()));
+                }
+                break;
             }
-            for k in pending.drain(..) {
-                fate.insert(k, Fate::Interrupted("not started (the sweep was interrupted)".into()));
+            continue;
+        }
+        s.wait(interrupt);
+    }
+    s.display.finish();
+    s.summary()
+}
+
+/// The cases of a sweep invocation as they run: those still to start (`pending`), the running
+/// children, and the fate of each; at most `jobs` at a time, a hysteresis case after the case
+/// whose state it starts from.
+struct Scheduler<'p> {
+    plan: &'p Plan,
+    exe: &'p Path,
+    jobs: usize,
+    threads: usize,
+    quiet: bool,
+    by_folder: std::collections::HashMap<&'p str, usize>,
+    fate: std::collections::BTreeMap<usize, Fate>,
+    pending: Vec<usize>,
+    running: Vec<(usize, Child, Instant)>,
+    /// Progress: a line per event, and on a terminal a bar (cases done) with the counts.
+    display: super::progress::Display,
+    total: usize,
+    done: usize,
+    failed: usize,
+    /// The signal forwarded to the running cases (0: none yet).
+    forwarded: usize,
+}
+
+impl<'p> Scheduler<'p> {
+    fn new(
+        plan: &'p Plan,
+        selected: &[usize],
+        exe: &'p Path,
+        jobs: usize,
+        threads: usize,
+        quiet: bool,
+    ) -> Scheduler<'p> {
+        let by_folder = plan.cases.iter().map(|c| (c.folder.as_str(), c.index)).collect();
+        let mut fate = std::collections::BTreeMap::new();
+        let mut pending: Vec<usize> = Vec::new();
+        for &k in selected {
+            match case_state(&plan.case_dir(&plan.cases[k])) {
+                CaseState::Finished(_) if extendable(plan, &plan.cases[k]) => pending.push(k),
+                CaseState::Finished(o) => {
+                    fate.insert(k, Fate::Skipped(o));
+                }
+                _ => pending.push(k),
             }
         }
-        // classify the pending cases
+        let total = selected.len();
+        let display = super::progress::Display::new(quiet);
+        if !quiet {
+            display.line(&format!(
+                "lamina sweep: {} cases selected of {} ({} already finished), {} at a time x {threads} threads, in {}",
+                total,
+                plan.cases.len(),
+                total - pending.len(),
+                jobs,
+                plan.dir.display()
+            ));
+        }
+        let done = total - pending.len();
+        Scheduler {
+            plan,
+            exe,
+            jobs,
+            threads,
+            quiet,
+            by_folder,
+            fate,
+            pending,
+            running: Vec::new(),
+            display,
+            total,
+            done,
+            failed: 0,
+            forwarded: 0,
+        }
+    }
+
+    /// Forward `sig` to every running case; none is started after it.
+    fn forward_signal(&mut self, sig: usize) {
+        self.forwarded = sig;
+        if !self.quiet {
+            self.display.line(&format!(
+                "lamina sweep: signal {sig}: stopping the {} running case(s) after their current step (each writes a checkpoint); run the same command again to continue",
+                self.running.len()
+            ));
+        }
+        for (_, child, _) in &self.running {
+            forward(child, sig);
+        }
+        for k in self.pending.drain(..) {
+            self.fate.insert(k, Fate::Interrupted("not started (the sweep was interrupted)".into()));
+        }
+    }
+
+    /// The pending cases that can start now (their starting state has finished); those whose
+    /// starting state failed or will not finish here are dropped. Returns the ready ones and
+    /// whether any was dropped.
+    fn classify(&mut self) -> (Vec<usize>, bool) {
+        let plan = self.plan;
         let mut ready = Vec::new();
         let mut drop = Vec::new();
-        for &k in &pending {
+        for &k in &self.pending {
             let c = &plan.cases[k];
             let Some(dep) = &c.init_from else {
                 ready.push(k);
                 continue;
             };
             let dep_dir = plan.dir.join(dep);
-            let dep_k = by_folder.get(dep.as_str()).copied();
+            let dep_k = self.by_folder.get(dep.as_str()).copied();
             // a starting state whose run is still going (it may have written its final manifest
             // and not yet exited) is not ready until that run has been reaped
             // (or is still to be run here: a finished case continued to a raised stop.t_max)
-            if dep_k.is_some_and(|d| running.iter().any(|r| r.0 == d) || pending.contains(&d)) {
+            if dep_k.is_some_and(|d| self.running.iter().any(|r| r.0 == d) || self.pending.contains(&d)) {
                 continue;
             }
             match case_state(&dep_dir) {
@@ -872,8 +977,9 @@ fn run_cases(
                 }
                 CaseState::Finished(_) => ready.push(k),
                 _ => {
-                    let in_play =
-                        dep_k.map(|d| pending.contains(&d) || running.iter().any(|r| r.0 == d)).unwrap_or(false);
+                    let in_play = dep_k
+                        .map(|d| self.pending.contains(&d) || self.running.iter().any(|r| r.0 == d))
+                        .unwrap_or(false);
                     if !in_play {
                         drop.push((k, Fate::NotRun(format!("its starting state {dep} has not finished (not run by this invocation); run again after it"))));
                     }
@@ -882,193 +988,214 @@ fn run_cases(
         }
         let changed = !drop.is_empty();
         for (k, f) in drop {
-            pending.retain(|&p| p != k);
-            if !quiet {
+            self.pending.retain(|&p| p != k);
+            if !self.quiet {
                 if let Fate::NotRun(m) = &f {
-                    display.line(&format!("not run: {}: {m}", plan.cases[k].folder));
+                    self.display.line(&format!("not run: {}: {m}", plan.cases[k].folder));
                 }
             }
-            fate.insert(k, f);
+            self.fate.insert(k, f);
         }
+        (ready, changed)
+    }
+
+    /// Start the `ready` cases while fewer than `jobs` run; returns how many started.
+    fn start(&mut self, ready: Vec<usize>) -> usize {
+        let plan = self.plan;
         let mut started = 0;
         for k in ready {
-            if running.len() >= jobs {
+            if self.running.len() >= self.jobs {
                 break;
             }
             let c = &plan.cases[k];
             let cdir = plan.case_dir(c);
             let resume = case_state(&cdir) == CaseState::Partial || extendable(plan, c);
-            if let Some(dep) = c.init_from.as_deref().filter(|d| d.starts_with("up/")) {
-                if let CaseState::Finished(o) = case_state(&plan.dir.join(dep)) {
-                    if o != "unbounded" {
-                        let ext = final_extent(&plan.dir.join(dep));
-                        let at = ext.map(|(l, r)| format!(" at l = {l:.4} ({:.2} l_rest)", l / r)).unwrap_or_default();
-                        match ext {
-                            Some((l, r)) if o == "steady" && l >= STRETCHED_EXTENT * r => {
-                                if !quiet {
-                                    display.line(&format!("  the down-sweep's top case {} starts from {dep}, a stretched steady state{at}", c.folder));
-                                }
-                            }
-                            _ => display.line(&format!(
-                                "warning: the down-sweep's top case {} starts from {dep}, which ended `{o}`{at}, not stretched \
-                                 (`unbounded`, or steady beyond {STRETCHED_EXTENT} l_rest): the down branch may only repeat the up \
-                                 branch; choose a top value past the critical point",
-                                c.folder
-                            )),
-                        }
-                    }
-                }
-            }
-            match spawn_case(plan, c, exe, threads, resume) {
+            self.check_down_start(c);
+            match spawn_case(plan, c, self.exe, self.threads, resume) {
                 Ok(child) => {
-                    if !quiet {
-                        display.line(&format!(
+                    if !self.quiet {
+                        self.display.line(&format!(
                             "start {}{}",
                             c.folder,
                             if resume { " (resuming from its checkpoint)" } else { "" }
                         ));
                     }
-                    if !quiet && c.init_from.is_some() {
+                    if !self.quiet && c.init_from.is_some() {
                         let from = plan.case_sets(c).into_iter().find(|s| s.starts_with("init.from="));
                         if let Some(f) = from.filter(|f| f.contains(BOUNDED_FILE)) {
-                            display.line(&format!(
+                            self.display.line(&format!(
                                 "  {} starts from {}: its upper neighbour ran past stop.max_stretch, so from its last state within it",
                                 c.folder,
                                 &f["init.from=".len()..]
                             ));
                         }
                     }
-                    running.push((k, child, Instant::now()));
-                    display
-                        .set(None, &format!("{done}/{total} cases done, {} running, {failed} failed", running.len()));
-                    pending.retain(|&p| p != k);
+                    self.running.push((k, child, Instant::now()));
+                    let msg = format!(
+                        "{}/{} cases done, {} running, {} failed",
+                        self.done,
+                        self.total,
+                        self.running.len(),
+                        self.failed
+                    );
+                    self.display.set(None, &msg);
+                    self.pending.retain(|&p| p != k);
                     started += 1;
                 }
                 Err(e) => {
-                    pending.retain(|&p| p != k);
-                    fate.insert(k, Fate::Error(format!("{e:#}")));
-                    done += 1;
+                    self.pending.retain(|&p| p != k);
+                    self.fate.insert(k, Fate::Error(format!("{e:#}")));
+                    self.done += 1;
                 }
             }
         }
-        if running.is_empty() {
-            if pending.is_empty() {
-                break;
-            }
-            if started == 0 && !changed {
-                // nothing can start: should not happen (chains end at finished or dropped cases)
-                for k in pending.drain(..) {
-                    fate.insert(k, Fate::NotRun("its starting state could not be run".into()));
-                }
-                break;
-            }
-            continue;
+        started
+    }
+
+    /// The down-sweep's top case starts from an up case: say whether that state is stretched
+    /// (a warning when it is not: the down branch may only repeat the up branch).
+    fn check_down_start(&self, c: &CaseSpec) {
+        let plan = self.plan;
+        let Some(dep) = c.init_from.as_deref().filter(|d| d.starts_with("up/")) else { return };
+        let CaseState::Finished(o) = case_state(&plan.dir.join(dep)) else { return };
+        if o == "unbounded" {
+            return;
         }
-        // wait for a child
+        let ext = final_extent(&plan.dir.join(dep));
+        let at = ext.map(|(l, r)| format!(" at l = {l:.4} ({:.2} l_rest)", l / r)).unwrap_or_default();
+        match ext {
+            Some((l, r)) if o == "steady" && l >= STRETCHED_EXTENT * r => {
+                if !self.quiet {
+                    self.display.line(&format!(
+                        "  the down-sweep's top case {} starts from {dep}, a stretched steady state{at}",
+                        c.folder
+                    ));
+                }
+            }
+            _ => self.display.line(&format!(
+                "warning: the down-sweep's top case {} starts from {dep}, which ended `{o}`{at}, not stretched \
+                 (`unbounded`, or steady beyond {STRETCHED_EXTENT} l_rest): the down branch may only repeat the up \
+                 branch; choose a top value past the critical point",
+                c.folder
+            )),
+        }
+    }
+
+    /// Wait until a running case ends (or a signal arrives, to be forwarded), and record it.
+    fn wait(&mut self, interrupt: &AtomicUsize) {
         let mut finished_any = false;
         while !finished_any {
             let mut i = 0;
-            while i < running.len() {
-                match running[i].1.try_wait() {
+            while i < self.running.len() {
+                match self.running[i].1.try_wait() {
                     Ok(Some(status)) => {
-                        let (k, _, t0) = running.swap_remove(i);
-                        done += 1;
+                        let (k, _, t0) = self.running.swap_remove(i);
+                        self.done += 1;
                         finished_any = true;
-                        let c = &plan.cases[k];
-                        let cdir = plan.case_dir(c);
-                        let f = match case_state(&cdir) {
-                            CaseState::Finished(o) => Fate::Ran(o),
-                            _ if forwarded != 0 && status.code() == Some(128 + forwarded as i32) => {
-                                Fate::Interrupted("stopped by the signal, with a checkpoint (resumable)".into())
-                            }
-                            _ => Fate::Error(format!(
-                                "lamina run exited with {status} without a final outcome{} (see {})",
-                                last_error(&cdir).map(|e| format!(": {e}")).unwrap_or_default(),
-                                cdir.join("sweep.log").display()
-                            )),
-                        };
-                        if matches!(&f, Fate::Error(_)) || matches!(&f, Fate::Ran(o) if o == "failed") {
-                            failed += 1;
-                        }
-                        if !quiet {
-                            let l = read_last_l(&cdir).map(|l| format!(", l = {l:.4}")).unwrap_or_default();
-                            let counts = format!("[{done}/{total}, {} running, {failed} failed]", running.len());
-                            match &f {
-                                Fate::Ran(o) => display.line(&format!(
-                                    "{counts} {}: {o}{l} ({:.1} s){}",
-                                    c.folder,
-                                    t0.elapsed().as_secs_f64(),
-                                    // a failed run's reason, from its manifest
-                                    if o == "failed" {
-                                        failure_message(&cdir).map(|m| format!(": {m}")).unwrap_or_default()
-                                    } else {
-                                        String::new()
-                                    }
-                                )),
-                                Fate::Error(m) => display.line(&format!("{counts} {}: error: {m}", c.folder)),
-                                Fate::Interrupted(m) => display.line(&format!("{counts} {}: {m}", c.folder)),
-                                _ => {}
-                            }
-                        }
-                        display.set(
-                            Some(done as f64 / total.max(1) as f64),
-                            &format!("{done}/{total} cases done, {} running, {failed} failed", running.len()),
-                        );
-                        fate.insert(k, f);
+                        self.reaped(k, status, t0);
                     }
                     Ok(None) => i += 1,
                     Err(e) => {
-                        let (k, _, _) = running.swap_remove(i);
-                        done += 1;
+                        let (k, _, _) = self.running.swap_remove(i);
+                        self.done += 1;
                         finished_any = true;
-                        fate.insert(k, Fate::Error(format!("waiting for the child: {e}")));
+                        self.fate.insert(k, Fate::Error(format!("waiting for the child: {e}")));
                     }
                 }
             }
             if !finished_any {
-                if forwarded == 0 && interrupt.load(Ordering::SeqCst) != 0 {
+                if self.forwarded == 0 && interrupt.load(Ordering::SeqCst) != 0 {
                     break; // forward it at the top of the loop
                 }
                 std::thread::sleep(Duration::from_millis(50));
             }
         }
     }
-    display.finish();
-    // summary
-    let mut counts: std::collections::BTreeMap<String, usize> = std::collections::BTreeMap::new();
-    let mut bad = Vec::new();
-    for (k, f) in &fate {
-        let key = match f {
-            Fate::Skipped(o) => format!("{o} (finished before)"),
-            Fate::Ran(o) => o.clone(),
-            Fate::Error(_) => "error".into(),
-            Fate::NotRun(_) => "not run".into(),
-            Fate::Interrupted(_) => "interrupted".into(),
-        };
-        *counts.entry(key).or_default() += 1;
-        match f {
-            Fate::Ran(o) | Fate::Skipped(o) if o == "failed" => bad.push(format!(
-                "{}: failed{}",
-                plan.cases[*k].folder,
-                failure_message(&plan.case_dir(&plan.cases[*k])).map(|m| format!(": {m}")).unwrap_or_default()
+
+    /// Case `k` ended with `status` (started at `t0`): its fate, from its manifest.
+    fn reaped(&mut self, k: usize, status: std::process::ExitStatus, t0: Instant) {
+        let c = &self.plan.cases[k];
+        let cdir = self.plan.case_dir(c);
+        let f = match case_state(&cdir) {
+            CaseState::Finished(o) => Fate::Ran(o),
+            _ if self.forwarded != 0 && status.code() == Some(128 + self.forwarded as i32) => {
+                Fate::Interrupted("stopped by the signal, with a checkpoint (resumable)".into())
+            }
+            _ => Fate::Error(format!(
+                "lamina run exited with {status} without a final outcome{} (see {})",
+                last_error(&cdir).map(|e| format!(": {e}")).unwrap_or_default(),
+                cdir.join("sweep.log").display()
             )),
-            Fate::Error(m) | Fate::NotRun(m) => bad.push(format!("{}: {m}", plan.cases[*k].folder)),
-            _ => {}
+        };
+        if matches!(&f, Fate::Error(_)) || matches!(&f, Fate::Ran(o) if o == "failed") {
+            self.failed += 1;
         }
+        let (done, total, failed) = (self.done, self.total, self.failed);
+        if !self.quiet {
+            let l = read_last_l(&cdir).map(|l| format!(", l = {l:.4}")).unwrap_or_default();
+            let counts = format!("[{done}/{total}, {} running, {failed} failed]", self.running.len());
+            match &f {
+                Fate::Ran(o) => self.display.line(&format!(
+                    "{counts} {}: {o}{l} ({:.1} s){}",
+                    c.folder,
+                    t0.elapsed().as_secs_f64(),
+                    // a failed run's reason, from its manifest
+                    if o == "failed" {
+                        failure_message(&cdir).map(|m| format!(": {m}")).unwrap_or_default()
+                    } else {
+                        String::new()
+                    }
+                )),
+                Fate::Error(m) => self.display.line(&format!("{counts} {}: error: {m}", c.folder)),
+                Fate::Interrupted(m) => self.display.line(&format!("{counts} {}: {m}", c.folder)),
+                _ => {}
+            }
+        }
+        let msg = format!("{done}/{total} cases done, {} running, {failed} failed", self.running.len());
+        self.display.set(Some(done as f64 / total.max(1) as f64), &msg);
+        self.fate.insert(k, f);
     }
-    let summary: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
-    let summary = if summary.is_empty() { "no case selected".to_string() } else { summary.join(", ") };
-    println!("sweep {}: {summary}", plan.dir.display());
-    if forwarded != 0 {
-        display.line(&format!(
-            "lamina sweep: interrupted by signal {forwarded}; every case folder is resumable: run the same command again to continue"
-        ));
-        std::process::exit(128 + forwarded as i32);
+
+    /// The summary line, and the exit: 128 + the signal after one, an error when a case did
+    /// not finish cleanly.
+    fn summary(&self) -> Result<()> {
+        let plan = self.plan;
+        let mut counts: std::collections::BTreeMap<String, usize> = std::collections::BTreeMap::new();
+        let mut bad = Vec::new();
+        for (k, f) in &self.fate {
+            let key = match f {
+                Fate::Skipped(o) => format!("{o} (finished before)"),
+                Fate::Ran(o) => o.clone(),
+                Fate::Error(_) => "error".into(),
+                Fate::NotRun(_) => "not run".into(),
+                Fate::Interrupted(_) => "interrupted".into(),
+            };
+            *counts.entry(key).or_default() += 1;
+            match f {
+                Fate::Ran(o) | Fate::Skipped(o) if o == "failed" => bad.push(format!(
+                    "{}: failed{}",
+                    plan.cases[*k].folder,
+                    failure_message(&plan.case_dir(&plan.cases[*k])).map(|m| format!(": {m}")).unwrap_or_default()
+                )),
+                Fate::Error(m) | Fate::NotRun(m) => bad.push(format!("{}: {m}", plan.cases[*k].folder)),
+                _ => {}
+            }
+        }
+        let summary: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
+        let summary = if summary.is_empty() { "no case selected".to_string() } else { summary.join(", ") };
+        println!("sweep {}: {summary}", plan.dir.display());
+        if self.forwarded != 0 {
+            self.display.line(&format!(
+                "lamina sweep: interrupted by signal {}; every case folder is resumable: run the same command again to continue",
+                self.forwarded
+            ));
+            std::process::exit(128 + self.forwarded as i32);
+        }
+        if !bad.is_empty() {
+            bail!("{} of {} cases did not finish cleanly:\n  {}", bad.len(), self.total, bad.join("\n  "));
+        }
+        Ok(())
     }
-    if !bad.is_empty() {
-        bail!("{} of {} cases did not finish cleanly:\n  {}", bad.len(), total, bad.join("\n  "));
-    }
-    Ok(())
 }
 
 /// The `message` of a case's manifest (why a failed run failed).

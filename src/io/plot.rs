@@ -212,6 +212,29 @@ fn to_axis(v: f64, log: bool) -> Option<f64> {
     }
 }
 
+/// The plot area of an SVG: the axes, the document's height, the left and top margins and the
+/// area's width and height (pixels).
+struct Area {
+    ax: Axis,
+    ay: Axis,
+    h: f64,
+    ml: f64,
+    mt: f64,
+    pw: f64,
+    ph: f64,
+}
+
+impl Area {
+    /// The pixel column of the axis value `v`.
+    fn px(&self, v: f64) -> f64 {
+        self.ml + self.ax.frac(v) * self.pw
+    }
+    /// The pixel row of the axis value `v`.
+    fn py(&self, v: f64) -> f64 {
+        self.mt + (1.0 - self.ay.frac(v)) * self.ph
+    }
+}
+
 impl Plot {
     /// A plot with a title and axis labels, no series, linear axes.
     pub fn new(title: impl Into<String>, xlabel: impl Into<String>, ylabel: impl Into<String>) -> Plot {
@@ -238,23 +261,51 @@ impl Plot {
         out
     }
 
-    /// The plot as an SVG document of `width` x `height` pixels.
+    /// The plot as an SVG document of `width` x `height` pixels: the frame (title, grid, ticks,
+    /// axis labels), the series (clipped to the plot area) and the legend.
     pub fn to_svg(&self, width: u32, height: u32) -> String {
         let (w, h) = (width.max(200) as f64, height.max(150) as f64);
         let xs = self.series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
         let ys = self.series.iter().flat_map(|s| s.points.iter().map(|p| p.1));
-        let ax = Axis::new(xs, self.log_x);
-        let ay = Axis::new(ys, self.log_y);
         let (ml, mr, mt, mb) = (72.0, 16.0, if self.title.is_empty() { 16.0 } else { 34.0 }, 48.0);
-        let (pw, ph) = (w - ml - mr, h - mt - mb);
-        let px = |v: f64| ml + ax.frac(v) * pw;
-        let py = |v: f64| mt + (1.0 - ay.frac(v)) * ph;
+        let area = Area {
+            ax: Axis::new(xs, self.log_x),
+            ay: Axis::new(ys, self.log_y),
+            h,
+            ml,
+            mt,
+            pw: w - ml - mr,
+            ph: h - mt - mb,
+        };
         let mut s = String::new();
         let _ = writeln!(
             s,
             "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" font-family=\"sans-serif\" font-size=\"12\">"
         );
         let _ = writeln!(s, "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>");
+        self.frame_svg(&area, &mut s);
+        // colours by label
+        let mut labels: Vec<&str> = vec![];
+        let mut color_idx: Vec<usize> = Vec::with_capacity(self.series.len());
+        for se in &self.series {
+            let i = match labels.iter().position(|l| *l == se.label.as_str()) {
+                Some(i) => i,
+                None => {
+                    labels.push(se.label.as_str());
+                    labels.len() - 1
+                }
+            };
+            color_idx.push(i);
+        }
+        self.series_svg(&area, &color_idx, &mut s);
+        self.legend_svg(&area, &labels, &mut s);
+        s.push_str("</svg>\n");
+        s
+    }
+
+    /// The title, the grid with its tick labels, the plot area's border and the axis labels.
+    fn frame_svg(&self, a: &Area, s: &mut String) {
+        let Area { ml, mt, pw, ph, h, .. } = *a;
         if !self.title.is_empty() {
             let _ = writeln!(
                 s,
@@ -264,8 +315,8 @@ impl Plot {
             );
         }
         // grid and ticks
-        for (v, label) in &ax.ticks {
-            let x = px(*v);
+        for (v, label) in &a.ax.ticks {
+            let x = a.px(*v);
             let _ = writeln!(
                 s,
                 "<line x1=\"{x:.1}\" y1=\"{mt:.1}\" x2=\"{x:.1}\" y2=\"{:.1}\" stroke=\"#e0e0e0\"/><text x=\"{x:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{}</text>",
@@ -274,8 +325,8 @@ impl Plot {
                 esc(label)
             );
         }
-        for (v, label) in &ay.ticks {
-            let y = py(*v);
+        for (v, label) in &a.ay.ticks {
+            let y = a.py(*v);
             let _ = writeln!(
                 s,
                 "<line x1=\"{ml:.1}\" y1=\"{y:.1}\" x2=\"{:.1}\" y2=\"{y:.1}\" stroke=\"#e0e0e0\"/><text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"end\">{}</text>",
@@ -303,31 +354,24 @@ impl Plot {
             mt + ph / 2.0,
             esc(&self.ylabel)
         );
-        // colours by label
-        let mut labels: Vec<&str> = vec![];
-        let mut color_idx: Vec<usize> = Vec::with_capacity(self.series.len());
-        for se in &self.series {
-            let i = match labels.iter().position(|l| *l == se.label.as_str()) {
-                Some(i) => i,
-                None => {
-                    labels.push(se.label.as_str());
-                    labels.len() - 1
-                }
-            };
-            color_idx.push(i);
-        }
+    }
+
+    /// The series, clipped to the plot area, in the colours `color_idx` (or `no data`).
+    fn series_svg(&self, a: &Area, color_idx: &[usize], s: &mut String) {
+        let Area { ml, mt, pw, ph, .. } = *a;
         let mut any = false;
         let _ = writeln!(
             s,
             "<clipPath id=\"plotarea\"><rect x=\"{ml:.1}\" y=\"{mt:.1}\" width=\"{pw:.1}\" height=\"{ph:.1}\"/></clipPath><g clip-path=\"url(#plotarea)\">"
         );
-        for (se, &ci) in self.series.iter().zip(&color_idx) {
+        for (se, &ci) in self.series.iter().zip(color_idx) {
             let c = COLORS[ci % COLORS.len()];
             let dash = if se.dashed { " stroke-dasharray=\"6,4\"" } else { "" };
             for piece in self.pieces(se) {
                 any = true;
                 if piece.len() >= 2 {
-                    let pts: Vec<String> = piece.iter().map(|&(x, y)| format!("{:.2},{:.2}", px(x), py(y))).collect();
+                    let pts: Vec<String> =
+                        piece.iter().map(|&(x, y)| format!("{:.2},{:.2}", a.px(x), a.py(y))).collect();
                     let _ = writeln!(
                         s,
                         "<polyline points=\"{}\" fill=\"none\" stroke=\"{c}\" stroke-width=\"1.6\"{dash}/>",
@@ -336,7 +380,8 @@ impl Plot {
                 }
                 if se.markers || piece.len() == 1 {
                     for &(x, y) in &piece {
-                        let _ = writeln!(s, "<circle cx=\"{:.2}\" cy=\"{:.2}\" r=\"3\" fill=\"{c}\"/>", px(x), py(y));
+                        let _ =
+                            writeln!(s, "<circle cx=\"{:.2}\" cy=\"{:.2}\" r=\"3\" fill=\"{c}\"/>", a.px(x), a.py(y));
                     }
                 }
             }
@@ -350,57 +395,61 @@ impl Plot {
                 mt + ph / 2.0
             );
         }
-        // legend: one entry per non-empty label, in the style of its first series
+    }
+
+    /// The legend: one entry per non-empty label (colour `k` for `labels[k]`), in the style of
+    /// its first series, in the corner of the plot area with the fewest drawn points under it.
+    fn legend_svg(&self, a: &Area, labels: &[&str], s: &mut String) {
+        let Area { ml, mt, pw, ph, .. } = *a;
         let entries: Vec<(usize, &Series)> = labels
             .iter()
             .enumerate()
             .filter(|(_, l)| !l.is_empty())
             .filter_map(|(i, l)| self.series.iter().find(|se| se.label == *l).map(|se| (i, se)))
             .collect();
-        if !entries.is_empty() {
-            let longest = entries.iter().map(|(_, se)| se.label.chars().count()).max().unwrap_or(0) as f64;
-            let bw = (40.0 + 7.0 * longest).min(pw * 0.6);
-            let bh = 8.0 + 18.0 * entries.len() as f64;
-            // the corner with the fewest drawn points under the box (top right on a tie)
-            let drawn: Vec<(f64, f64)> =
-                self.series.iter().flat_map(|se| self.pieces(se)).flatten().map(|(x, y)| (px(x), py(y))).collect();
-            let corners = [
-                (ml + pw - bw - 8.0, mt + 8.0),
-                (ml + 8.0, mt + 8.0),
-                (ml + pw - bw - 8.0, mt + ph - bh - 8.0),
-                (ml + 8.0, mt + ph - bh - 8.0),
-            ];
-            let under = |(bx, by): (f64, f64)| {
-                drawn
-                    .iter()
-                    .filter(|(x, y)| *x >= bx - 4.0 && *x <= bx + bw + 4.0 && *y >= by - 4.0 && *y <= by + bh + 4.0)
-                    .count()
-            };
-            let (bx, by) = corners.iter().copied().min_by_key(|c| under(*c)).unwrap_or(corners[0]);
-            let _ = writeln!(
-                s,
-                "<rect x=\"{bx:.1}\" y=\"{by:.1}\" width=\"{bw:.1}\" height=\"{bh:.1}\" fill=\"white\" fill-opacity=\"0.85\" stroke=\"#999\"/>"
-            );
-            for (k, (ci, se)) in entries.iter().enumerate() {
-                let c = COLORS[ci % COLORS.len()];
-                let y = by + 16.0 + 18.0 * k as f64;
-                let dash = if se.dashed { " stroke-dasharray=\"6,4\"" } else { "" };
-                let _ = write!(
-                    s,
-                    "<line x1=\"{:.1}\" y1=\"{:.1}\" x2=\"{:.1}\" y2=\"{:.1}\" stroke=\"{c}\" stroke-width=\"1.6\"{dash}/>",
-                    bx + 6.0,
-                    y - 4.0,
-                    bx + 30.0,
-                    y - 4.0
-                );
-                if se.markers {
-                    let _ = write!(s, "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"3\" fill=\"{c}\"/>", bx + 18.0, y - 4.0);
-                }
-                let _ = writeln!(s, "<text x=\"{:.1}\" y=\"{y:.1}\">{}</text>", bx + 36.0, esc(&se.label));
-            }
+        if entries.is_empty() {
+            return;
         }
-        s.push_str("</svg>\n");
-        s
+        let longest = entries.iter().map(|(_, se)| se.label.chars().count()).max().unwrap_or(0) as f64;
+        let bw = (40.0 + 7.0 * longest).min(pw * 0.6);
+        let bh = 8.0 + 18.0 * entries.len() as f64;
+        // the corner with the fewest drawn points under the box (top right on a tie)
+        let drawn: Vec<(f64, f64)> =
+            self.series.iter().flat_map(|se| self.pieces(se)).flatten().map(|(x, y)| (a.px(x), a.py(y))).collect();
+        let corners = [
+            (ml + pw - bw - 8.0, mt + 8.0),
+            (ml + 8.0, mt + 8.0),
+            (ml + pw - bw - 8.0, mt + ph - bh - 8.0),
+            (ml + 8.0, mt + ph - bh - 8.0),
+        ];
+        let under = |(bx, by): (f64, f64)| {
+            drawn
+                .iter()
+                .filter(|(x, y)| *x >= bx - 4.0 && *x <= bx + bw + 4.0 && *y >= by - 4.0 && *y <= by + bh + 4.0)
+                .count()
+        };
+        let (bx, by) = corners.iter().copied().min_by_key(|c| under(*c)).unwrap_or(corners[0]);
+        let _ = writeln!(
+            s,
+            "<rect x=\"{bx:.1}\" y=\"{by:.1}\" width=\"{bw:.1}\" height=\"{bh:.1}\" fill=\"white\" fill-opacity=\"0.85\" stroke=\"#999\"/>"
+        );
+        for (k, (ci, se)) in entries.iter().enumerate() {
+            let c = COLORS[ci % COLORS.len()];
+            let y = by + 16.0 + 18.0 * k as f64;
+            let dash = if se.dashed { " stroke-dasharray=\"6,4\"" } else { "" };
+            let _ = write!(
+                s,
+                "<line x1=\"{:.1}\" y1=\"{:.1}\" x2=\"{:.1}\" y2=\"{:.1}\" stroke=\"{c}\" stroke-width=\"1.6\"{dash}/>",
+                bx + 6.0,
+                y - 4.0,
+                bx + 30.0,
+                y - 4.0
+            );
+            if se.markers {
+                let _ = write!(s, "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"3\" fill=\"{c}\"/>", bx + 18.0, y - 4.0);
+            }
+            let _ = writeln!(s, "<text x=\"{:.1}\" y=\"{y:.1}\">{}</text>", bx + 36.0, esc(&se.label));
+        }
     }
 
     /// Write [`Plot::to_svg`] at 760 x 520 pixels.
