@@ -138,7 +138,7 @@ fn the_assembled_jacobian_is_the_product() {
     assert_eq!(d.dim(), 3 * n);
     let mut w: Vec<f64> = (0..3 * n).map(|i| f(i, 7.0)).collect();
     project_mean_free(&mut w);
-    let mut s = JvpScratch::exact(p.sys.mobility.direct_kernel(n).unwrap());
+    let mut s = JvpScratch::exact(p.sys.mobility().direct_kernel(n).unwrap());
     let wv: Vec<lamina::Vec3> = w.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
     let mut jw = vec![[0.0; 3]; n];
     p.sys.jvp(&lp, &wv, &mut jw, &mut s).unwrap();
@@ -391,7 +391,7 @@ fn paper_mesh_states_newton() {
         let x0 = p.x0.clone();
         let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
         assert!(r.converged, "{name}: {}", r.reason);
-        let l = lamina::solve::newton::extent(&r.x, p.axis);
+        let l = lamina::model::observables::extent(&r.x, p.axis);
         println!("{name}: l = {l:.8} (published {l_published}), {} Newton steps", r.history.len());
         assert!((l - l_published).abs() < 1e-6, "{name}: l = {l} is not the published state's {l_published}");
         check_state(&name, &mut p, &r.x);
@@ -443,7 +443,7 @@ fn shear_flow_vorticity_sheet_spectrum() {
                 prepared(&[&format!("sheet.shape={shape}"), &format!("sheet.resolution={res}"), &format!("ca={ca}")]);
             // the rest shape turned into the x-z plane (a rigid rotation: no force), in shear
             let x: Vec<lamina::Vec3> = p.x0.iter().map(|q| [q[0], 0.0, q[1]]).collect();
-            p.sys.flow = Flow::new(FlowKind::Shear, p.sys.flow.rate);
+            p.sys.set_flow(Flow::new(FlowKind::Shear, p.sys.flow().rate));
             let lp = p.sys.linearize(&x).unwrap();
             let g = lp.g.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
             assert!(g < 1e-12, "{shape} Ca {ca}: not at rest, |G| = {g:e}");

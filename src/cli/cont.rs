@@ -59,11 +59,10 @@ use lamina::run::problem::SheetProblem;
 use lamina::run::steady::{check_param, get_param, prepare, Folder, ParamAxis, Prepared};
 use lamina::scene::Scene;
 use lamina::solve::continuation::{
-    follow_branches, Candidate, ContOptions, Event, HopfRecord, Observer, ObserverError, Point, PointKind, Progress,
-    Special, Start, State, Tangent,
+    follow_branches, BranchSet, Candidate, ContOptions, Event, HopfRecord, Observer, ObserverError, Point, PointKind,
+    Progress, Special, Start, State, Tangent,
 };
 use lamina::solve::eigs::{unstable_in_plane_count, unstable_shape_count, Verdict};
-use lamina::solve::newton::{self, residual_floor, solve_steady, SteadyOptions};
 use lamina::solve::problem::SteadyProblem;
 use lamina::Vec3;
 use std::io::Write;
@@ -171,6 +170,21 @@ struct Opts {
 }
 
 impl Opts {
+    /// The options of this invocation (the start value and branch count resolved).
+    fn of(a: &Args, from: f64, branches: usize) -> Opts {
+        Opts {
+            param: a.param.clone(),
+            from,
+            to: a.to,
+            ds: a.ds,
+            ds_max: a.ds_max,
+            max_points: a.max_points,
+            branches,
+            eigs: a.eigs,
+            eigs_in_plane: a.eigs_in_plane,
+        }
+    }
+
     /// The options that differ from `o`'s, as `--name new (was old)`.
     fn differences(&self, o: &Opts) -> Vec<String> {
         let mut d = Vec::new();
@@ -526,64 +540,72 @@ fn branch_count(a: &Args) -> anyhow::Result<usize> {
     })
 }
 
-/// The steady state at `--from` that a fresh continuation starts from (Newton from the scene's
-/// initial state); with the FMM, residuals are resolved only to about a tenth of its tolerance
-/// (`newton::FMM_RESIDUAL_FLOOR`).
+/// The steady state at `--from` that a fresh continuation starts from
+/// ([`lamina::run::steady_state::first_state`]: Newton from the scene's initial state; with the
+/// FMM, residuals are resolved only to about a tenth of its tolerance,
+/// `newton::FMM_RESIDUAL_FLOOR`); with `--eigs-in-plane` it must be flat.
 pub(super) fn first_state(
     a: &Args,
     p: &mut Prepared,
     from: f64,
-    floor: f64,
     interrupt: &std::sync::Arc<std::sync::atomic::AtomicUsize>,
 ) -> anyhow::Result<Start> {
-    let so = SteadyOptions {
-        tol: newton::TOL.max(floor),
-        l_rest: p.l_rest,
-        axis: p.axis,
-        m0: p.m0,
-        max_stretch: p.scene.stop.max_stretch,
-        dt0: p.default_dt0(),
-        coarse: p.coarse.clone(),
-        interrupt: Some(interrupt.clone()),
-        ..Default::default()
-    };
-    let x0 = p.x0.clone();
-    let phase = p.phase;
-    let r = solve_steady(&mut p.sys, &x0, phase, &so, &mut |_| {})?;
-    if !r.converged {
-        anyhow::bail!("no steady state at {} = {from} to start from: {}", a.param, r.reason);
-    }
-    if a.eigs_in_plane && r.x.iter().any(|q| q[2] != 0.0) {
+    let (start, x) = lamina::run::steady_state::first_state(p, &a.param, from, Some(interrupt.clone()))?;
+    if a.eigs_in_plane && x.iter().any(|q| q[2] != 0.0) {
         anyhow::bail!(
             "--eigs-in-plane needs a flat branch (every node at z = 0), but the steady state at {} = {from} is not flat \
              (largest |z| {:.3e}): start flat (no init.rotate out of the plane, no init.noise) or drop --eigs-in-plane",
             a.param,
-            r.x.iter().fold(0.0f64, |m, q| m.max(q[2].abs()))
+            x.iter().fold(0.0f64, |m, q| m.max(q[2].abs()))
         );
     }
-    Ok(Start::Steady {
-        state: State { x: SheetProblem::flat(&r.x), lam: r.lambda, p: from },
-        residual: r.residual,
-        newton: r.history.len(),
-        gmres: r.gmres_iterations,
-    })
+    Ok(start)
 }
 
-pub fn main(a: Args) -> anyhow::Result<()> {
-    let scene = read_scene(&a, &a.set)?;
+/// The flags' checks on the scene given: the parameter, the range in its domain, the steps
+/// and the branch count; returns the parameter, the start value and the branch count.
+fn check_args(a: &Args, scene: &Scene) -> anyhow::Result<(ParamAxis, f64, usize)> {
     let axis: ParamAxis = a.param.parse()?;
-    let p0 = get_param(&scene, axis);
+    let p0 = get_param(scene, axis);
     let from = a.from.unwrap_or(p0);
     if !(from.is_finite() && a.to.is_finite() && from != a.to) {
         anyhow::bail!("--from {from} --to {}: need two different finite values", a.to);
     }
     // the whole range in the parameter's domain (c >= 0, ca > 0, ...), and hydro.alpha only
     // with the Brinkman kernel
-    check_param(&scene, axis, from).map_err(|m| anyhow::anyhow!("--from {from}: {m}"))?;
-    check_param(&scene, axis, a.to).map_err(|m| anyhow::anyhow!("--to {}: {m}", a.to))?;
+    check_param(scene, axis, from).map_err(|m| anyhow::anyhow!("--from {from}: {m}"))?;
+    check_param(scene, axis, a.to).map_err(|m| anyhow::anyhow!("--to {}: {m}", a.to))?;
+    check_steps(a.ds, a.ds_max, ContOptions::default().ds_min, f64::INFINITY)?;
+    Ok((axis, from, branch_count(a)?))
+}
+
+/// The continuation's closing message: its own messages, what an interruption by `sig` left
+/// undone, and a failure.
+fn end_message(set: &BranchSet, sig: usize, computed: &anyhow::Result<()>) -> String {
+    let mut messages = set.messages.clone();
+    if sig != 0 {
+        let rest = match (&set.rest.current, set.rest.candidates.len(), set.rest.todo.len()) {
+            (Some((pt, _, _)), _, _) => format!("branch {} not finished", pt.branch),
+            (None, c, _) if c > 0 => {
+                format!("{c} branch point candidate(s) of branch {} not located", set.rest.cand_branch)
+            }
+            (None, _, t) if t > 0 => format!("{t} branch(es) not followed"),
+            _ => "nothing left".into(),
+        };
+        messages.push(format!("interrupted by signal {sig}: {rest}"));
+    }
+    let message = messages.join("; ");
+    match computed {
+        Err(e) if message.is_empty() => format!("failed: {e:#}"),
+        Err(e) => format!("{message}; failed: {e:#}"),
+        Ok(()) => message,
+    }
+}
+
+pub fn main(a: Args) -> anyhow::Result<()> {
+    let scene = read_scene(&a, &a.set)?;
+    let (axis, from, branches) = check_args(&a, &scene)?;
     let ds_min = ContOptions::default().ds_min;
-    check_steps(a.ds, a.ds_max, ds_min, f64::INFINITY)?;
-    let branches = branch_count(&a)?;
     if a.fold_curve {
         return super::fold_curve::main(&a, axis, from);
     }
@@ -594,19 +616,8 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     let interrupt = super::install_interrupt()?;
     let wall = Instant::now();
     let mut p = prepare(scene)?;
-    let (l_rest, max_stretch) = (p.l_rest, p.scene.stop.max_stretch);
-    check_steps(a.ds, a.ds_max, ds_min, (a.to - from).abs().max(max_stretch * l_rest))?;
-    let options = Opts {
-        param: a.param.clone(),
-        from,
-        to: a.to,
-        ds: a.ds,
-        ds_max: a.ds_max,
-        max_points: a.max_points,
-        branches,
-        eigs: a.eigs,
-        eigs_in_plane: a.eigs_in_plane,
-    };
+    check_steps(a.ds, a.ds_max, ds_min, (a.to - from).abs().max(p.cont_options().max_size))?;
+    let options = Opts::of(&a, from, branches);
     let scene_hash = p.scene.trajectory_hash();
     // on --resume: what the folder holds, checked before anything is written
     // (under the folder's lock, taken first: another process may be writing it)
@@ -635,12 +646,11 @@ pub fn main(a: Args) -> anyhow::Result<()> {
             eprintln!("  {note}");
         }
     }
-    let floor = residual_floor(p.sys.mobility.tolerance(p.mesh.nodes.len()));
     let resume_rows = saved.as_ref().map(|s| s.rows);
     let rows0 = resume_rows.unwrap_or(0);
     let (folds0, bps0) = saved.as_ref().map_or((Vec::new(), Vec::new()), |s| (s.folds.clone(), s.bps.clone()));
     let start = match saved {
-        None => first_state(&a, &mut p, from, floor, &interrupt)?,
+        None => first_state(&a, &mut p, from, &interrupt)?,
         Some(s) => Start::Resume(Box::new(s.into_progress())),
     };
     let opts = ContOptions {
@@ -650,10 +660,8 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         ds_max: a.ds_max,
         max_points: a.max_points,
         eigs: a.eigs,
-        max_size: max_stretch * l_rest,
         branches,
-        tol: ContOptions::default().tol.max(floor),
-        ..Default::default()
+        ..p.cont_options()
     };
     let header = branch_header(a.eigs);
     let (bcsv, plot_pts) = open_branch_csv(&folder, &header, resume_rows)?;
@@ -704,22 +712,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         Err(e) => (*e.partial, Err(anyhow::Error::new(e.error))),
     };
     let sig = interrupt.load(SeqCst);
-    let mut messages = set.messages.clone();
-    if sig != 0 {
-        let rest = match (&set.rest.current, set.rest.candidates.len(), set.rest.todo.len()) {
-            (Some((pt, _, _)), _, _) => format!("branch {} not finished", pt.branch),
-            (None, c, _) if c > 0 => {
-                format!("{c} branch point candidate(s) of branch {} not located", set.rest.cand_branch)
-            }
-            (None, _, t) if t > 0 => format!("{t} branch(es) not followed"),
-            _ => "nothing left".into(),
-        };
-        messages.push(format!("interrupted by signal {sig}: {rest}"));
-    }
-    let mut message = messages.join("; ");
-    if let Err(e) = &computed {
-        message = if message.is_empty() { format!("failed: {e:#}") } else { format!("{message}; failed: {e:#}") };
-    }
+    let message = end_message(&set, sig, &computed);
     let (folds, bps) = (set.folds, set.branch_points);
     let plot_pts = std::mem::take(&mut out.plot_pts);
     let n_points = out.n;
@@ -789,15 +782,11 @@ fn resume_command() -> String {
 fn read_saved(out: &std::path::Path, options: &Opts, scene_hash: &str) -> anyhow::Result<Saved> {
     let mpath = out.join("manifest.json");
     if let Ok(text) = std::fs::read_to_string(&mpath) {
-        if let Ok(m) = serde_json::from_str::<serde_json::Value>(&text) {
-            if m["command"].as_str().is_some_and(|c| c != "continue") {
-                anyhow::bail!(
-                    "--resume: {} is a `lamina {}` folder, not a continuation",
-                    out.display(),
-                    m["command"].as_str().unwrap_or("?")
-                );
+        if let Ok(m) = lamina::io::folder::ManifestView::parse(&text) {
+            if let Some(c) = m.command.as_deref().filter(|c| *c != "continue") {
+                anyhow::bail!("--resume: {} is a `lamina {c}` folder, not a continuation", out.display());
             }
-            if m["status"] == "finished" {
+            if m.status.as_deref() == Some("finished") {
                 anyhow::bail!(
                     "--resume: the continuation in {} finished (manifest status \"finished\"): nothing to resume",
                     out.display()

@@ -577,9 +577,9 @@ impl LinOp for WOp<'_> {
         let (kw, mw, wv) = &mut *scratch;
         wv.as_flattened_mut().copy_from_slice(w);
         sys.force_jvp(self.x, wv, kw);
-        sys.mobility.apply(self.x, kw, mw)?;
+        sys.mobility_mut().apply(self.x, kw, mw)?;
         self.apps.set(self.apps.get() + 1);
-        let l = sys.flow.gradient();
+        let l = sys.flow().gradient();
         for (p, (wi, mi)) in wv.iter().zip(mw.iter()).enumerate() {
             for q in 0..3 {
                 let lw = l[q][0] * wi[0] + l[q][1] * wi[1] + l[q][2] * wi[2];

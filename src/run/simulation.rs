@@ -120,7 +120,7 @@ impl Simulation {
         let mut growth = GrowthCheck::default();
         let r0 = x.iter().map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt()).fold(0.0, f64::max);
         let mut v0 = [[0.0; 3]];
-        sys.flow.add_velocity(&[[r0, r0, r0]], &mut v0);
+        sys.flow().add_velocity(&[[r0, r0, r0]], &mut v0);
         growth.floor = 0.01 * (v0[0][0].powi(2) + v0[0][1].powi(2) + v0[0][2].powi(2)).sqrt().max(r0 * 1e-3);
         Simulation { sys, stepper, x, t, steps: 0, rejected: 0, l_min, prev, growth }
     }
@@ -178,7 +178,7 @@ impl Simulation {
             // an FSAL pair shifts its first stage; the implicit stepper evaluates f at the start
             // of every step itself, and forgets it
             let mut dv = [[0.0; 3]];
-            self.sys.flow.add_velocity(&[c], &mut dv);
+            self.sys.flow().add_velocity(&[c], &mut dv);
             self.stepper.translated(dv[0]);
         }
         Ok(c)

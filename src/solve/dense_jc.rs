@@ -59,13 +59,13 @@ impl DenseJc {
     /// the matrix is larger than [`Self::MAX_BYTES`].
     pub fn assemble(sys: &System, lp: &LinPoint) -> Option<DenseJc> {
         let n = lp.x.len();
-        let kernel = sys.mobility.direct_kernel(n)?;
+        let kernel = sys.mobility().direct_kernel(n)?;
         let n3 = 3 * n;
         if n == 0 || n3.checked_mul(n3)?.checked_mul(8)? > Self::MAX_BYTES {
             return None;
         }
         let k = stiffness_rows(sys, &lp.x);
-        let l = sys.flow.gradient();
+        let l = sys.flow().gradient();
         let (x, f) = (&lp.x, &lp.force);
         // row-major: node i's three rows are one chunk
         let mut rows = vec![0.0; n3 * n3];
@@ -185,15 +185,15 @@ impl ShiftedLu {
 /// The rows of `K / Ca` (membrane and bending, duplicates summed in their order): for each row,
 /// its `(column, value)` entries by column.
 fn stiffness_rows(sys: &System, x: &[crate::Vec3]) -> Vec<Vec<(usize, f64)>> {
-    let mut trip = sys.membrane.stiffness_triplets(x);
-    if sys.k_b != 0.0 {
-        trip.extend(sys.bending.stiffness_triplets(x));
+    let mut trip = sys.membrane().stiffness_triplets(x);
+    if sys.k_b() != 0.0 {
+        trip.extend(sys.bending().stiffness_triplets(x));
     }
     let mut rows: Vec<Vec<(usize, f64)>> = vec![Vec::new(); 3 * x.len()];
     for (r, c, v) in trip {
         rows[r].push((c, v));
     }
-    let s = 1.0 / sys.ca;
+    let s = sys.inv_ca();
     for row in rows.iter_mut() {
         // stable: equal columns keep their order, so the sums are deterministic
         row.sort_by_key(|e| e.0);

@@ -885,7 +885,7 @@ pub fn rightmost_eigenvalues(
     let n3 = 3 * n;
     check_options(lp, opts)?;
     // the geometric term through the scene's own operator (module docs)
-    let exact = if opts.exact_geometric { sys.mobility.direct_kernel(n) } else { None };
+    let exact = if opts.exact_geometric { sys.mobility().direct_kernel(n) } else { None };
     // the dense J_c and its LU where asked for and possible (module docs, "Inner solves")
     let dense = if opts.dense { DenseJc::assemble(sys, lp) } else { None };
     let mut op = Shifted {
@@ -1548,7 +1548,7 @@ pub fn unstable_shape_count(eigs: &[Eig]) -> usize {
 pub fn dense_eigenvalues(sys: &mut System, lp: &LinPoint) -> Result<Vec<(f64, f64)>, SimError> {
     let n = lp.x.len();
     let n3 = 3 * n;
-    let mut s = match sys.mobility.direct_kernel(n) {
+    let mut s = match sys.mobility().direct_kernel(n) {
         Some(k) => {
             let mut s = JvpScratch::exact(k);
             s.blocks = super::jacobian::GeometricBlocks::new(&k, &lp.x, &lp.force).map(std::sync::Arc::new);

@@ -157,26 +157,7 @@ impl Phase {
     }
 }
 
-/// Translate every node by `c`.
-pub fn shift(x: &mut [Vec3], c: Vec3) {
-    for q in x.iter_mut() {
-        for k in 0..3 {
-            q[k] += c[k];
-        }
-    }
-}
-
-/// Node centroid.
-pub fn centroid(x: &[Vec3]) -> Vec3 {
-    let mut c = [0.0; 3];
-    for p in x {
-        for k in 0..3 {
-            c[k] += p[k];
-        }
-    }
-    let n = x.len().max(1) as f64;
-    [c[0] / n, c[1] / n, c[2] / n]
-}
+use crate::model::observables::{centroid, extent, shift};
 
 /// The exponent `p` of the switched evolution relaxation, `dt_{k+1} = dt_k (|R_{k-1}| / |R_k|)^p`
 /// (Mulder & van Leer 1985 use `p` in 1..2). Measured on the paper mesh from rest (841 nodes,
@@ -401,12 +382,6 @@ impl InnerSolve for MeanFreeLu {
     }
 }
 
-/// Extent of `x` along `axis`.
-pub fn extent(x: &[Vec3], axis: usize) -> f64 {
-    let (lo, hi) = x.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p[axis]), hi.max(p[axis])));
-    hi - lo
-}
-
 /// The residual of the shape problem `[P_c G + lam t; t.(x - x_ref)]`, its relative norm, and
 /// the mean of `G` (the rigid translation velocity).
 pub struct Residual {
@@ -434,7 +409,7 @@ pub fn residual(
     project_mean_free(&mut r);
     let mut vnorm2 = 0.0;
     for p in x {
-        let v = sys.flow.velocity(*p);
+        let v = sys.flow().velocity(*p);
         vnorm2 += v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
     }
     if let Some(t) = t {
@@ -480,7 +455,7 @@ pub fn solve_steady(
 ) -> Result<SteadyResult, SimError> {
     let mut r = solve_steady_inner(sys, x0, phase, opts, on_iter)?;
     if let Ok(lp) = sys.linearize(&r.x) {
-        r.drift = pinning_shift(&sys.flow, centroid(&lp.g)).1;
+        r.drift = pinning_shift(sys.flow(), centroid(&lp.g)).1;
         r.mobility_applications += 1;
     }
     Ok(r)
@@ -514,7 +489,7 @@ impl<'o> Iterate<'o> {
         let lam = 0.0;
         let mut applications = 1;
         let mut res = residual(sys, &x, lam, t.as_deref(), &x_ref)?;
-        let (c0, _) = pinning_shift(&sys.flow, res.mean);
+        let (c0, _) = pinning_shift(sys.flow(), res.mean);
         if c0 != [0.0; 3] {
             shift(&mut x, c0);
             res = residual(sys, &x, lam, t.as_deref(), &x_ref)?;
@@ -629,7 +604,7 @@ impl<'o> Iterate<'o> {
     /// Take an accepted update, its translation pinned exactly (the shape residual does not
     /// change).
     fn accept(&mut self, sys: &mut System, mut xn: Vec<Vec3>, lamn: f64, mut rn: Residual) -> Result<(), SimError> {
-        let (c, _) = pinning_shift(&sys.flow, rn.mean);
+        let (c, _) = pinning_shift(sys.flow(), rn.mean);
         if c != [0.0; 3] {
             shift(&mut xn, c);
             rn = residual(sys, &xn, lamn, self.t.as_deref(), &self.x_ref)?;
