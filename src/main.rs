@@ -105,6 +105,7 @@ fn main() {
         Command::Mesh(a) => cli::mesh::main(a),
         Command::Bench(a) => cli::bench::main(a),
         Command::Steady(a) => cli::steady::main(a),
+        Command::Continue(a) if a.fold_curve => cli::fold_curve::run(a),
         Command::Continue(a) => cli::cont::main(a),
         Command::Fmm(a) => cli::fmm::main(a, cache),
         Command::Scene(a) => cli::scene::main(a),

@@ -564,7 +564,7 @@ pub(super) fn first_state(
 
 /// The flags' checks on the scene given: the parameter, the range in its domain, the steps
 /// and the branch count; returns the parameter, the start value and the branch count.
-fn check_args(a: &Args, scene: &Scene) -> anyhow::Result<(ParamAxis, f64, usize)> {
+pub(super) fn check_args(a: &Args, scene: &Scene) -> anyhow::Result<(ParamAxis, f64, usize)> {
     let axis: ParamAxis = a.param.parse()?;
     let p0 = get_param(scene, axis);
     let from = a.from.unwrap_or(p0);
@@ -606,9 +606,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     let scene = read_scene(&a, &a.set)?;
     let (axis, from, branches) = check_args(&a, &scene)?;
     let ds_min = ContOptions::default().ds_min;
-    if a.fold_curve {
-        return super::fold_curve::main(&a, axis, from);
-    }
+    debug_assert!(!a.fold_curve, "--fold-curve goes to cli::fold_curve::run");
     let mut sets = a.set.clone();
     sets.push(format!("{}={from}", a.param));
     let scene = read_scene(&a, &sets)?;
@@ -740,6 +738,21 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         );
         std::process::exit(128 + sig as i32);
     }
+    print_summary(&a, n_points, &folds, &bps, &set.hopf, &message, wall.elapsed().as_secs_f64());
+    Ok(())
+}
+
+/// The last line of a continuation: points, folds, branch points, Hopf points (with
+/// eigenvalues), the end message, the wall time and the outputs.
+fn print_summary(
+    a: &Args,
+    n_points: usize,
+    folds: &[Special],
+    bps: &[Special],
+    hopf: &[HopfRecord],
+    message: &str,
+    wall_s: f64,
+) {
     println!(
         "continue: {} points, {} fold(s){}, {} branch point candidate(s){}; {message}; wall time {:.1} s\n  outputs in {}/: branch.csv, branch.svg, sheet.pvd, manifest.json",
         n_points,
@@ -749,16 +762,15 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         if a.eigs > 0 {
             format!(
                 ", {} Hopf point(s){}",
-                set.hopf.len(),
-                set.hopf.iter().map(|h| format!(" at {} = {:.7} (omega {:.5})", a.param, h.param, h.omega)).collect::<String>()
+                hopf.len(),
+                hopf.iter().map(|h| format!(" at {} = {:.7} (omega {:.5})", a.param, h.param, h.omega)).collect::<String>()
             )
         } else {
             String::new()
         },
-        wall.elapsed().as_secs_f64(),
+        wall_s,
         a.out.display()
     );
-    Ok(())
 }
 
 /// This process's command line with `--resume` (and without `--force`), quoted for a shell.

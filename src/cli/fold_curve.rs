@@ -16,7 +16,7 @@
 //! point's). SIGINT / SIGTERM stop it after the current point (status `interrupted`); there is
 //! no `--resume`.
 
-use super::cont::{first_state, read_scene, Args};
+use super::cont::{check_args, first_state, read_scene, Args};
 use anyhow::Context;
 use lamina::io::plot::{Plot, Series};
 use lamina::run::problem::SheetProblem;
@@ -161,6 +161,14 @@ fn cusps_json(curve: Option<&lamina::solve::fold_curve::FoldCurve>, problem: &Sh
 }
 
 /// `lamina continue --fold-curve` (module docs); `axis` and `from` are checked by the caller.
+/// `lamina continue --fold-curve`: the parameters checked as `continue` checks them, then
+/// [`main`].
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let scene = read_scene(&a, &a.set)?;
+    let (axis, from, _) = check_args(&a, &scene)?;
+    main(&a, axis, from)
+}
+
 pub fn main(a: &Args, axis: ParamAxis, from: f64) -> anyhow::Result<()> {
     let Second { name2, axis2, scene, from2, to2 } = second_param(a, axis, from)?;
     let name2 = name2.as_str();

@@ -110,27 +110,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
-/// Setup errors (before a run starts) and I/O errors while it runs.
-#[derive(Debug, thiserror::Error)]
-pub enum RunError {
-    #[error(transparent)]
-    Scene(#[from] crate::scene::SceneError),
-    #[error(transparent)]
-    Mesh(#[from] crate::model::mesh::MeshError),
-    #[error("hydrodynamics: {0}")]
-    Mobility(#[from] crate::model::mobility::MobilityError),
-    #[error("setting up the sheet: {0}")]
-    Setup(#[from] SimError),
-    /// The flow has no steady states of the kind `steady` and `continue` look for.
-    #[error(transparent)]
-    Phase(#[from] crate::solve::newton::PhaseError),
-    /// The run folder's files (manifest, checkpoint, observables, frames).
-    #[error(transparent)]
-    Folder(#[from] FolderError),
-    /// The initial state (init.*) cannot be run.
-    #[error("{0}")]
-    Init(String),
-}
+pub use super::error::RunError;
 
 /// Options of a run that are not part of the scene.
 #[derive(Clone, Debug)]
@@ -192,13 +172,7 @@ pub fn run_scene(
     run_scene_with(scene, opts, None, progress)
 }
 
-/// About how many bytes a run needs per node (positions, velocities, forces and the stepper's
-/// stages, the membrane's and the bending's per-element data, the sources of the direct sum).
-/// Measured: `/usr/bin/time -v lamina run --set sheet.resolution=100 --set time.method=dp54
-/// --set stop.t_max=2e-5` (20201 nodes, the stepper with the most stages, direct sum) peaks at
-/// 46.9 MB, 2.3 kB per node with the program itself; rounded up. The FMM backend needs more
-/// (its operators), so this is a lower bound there.
-pub const RUN_BYTES_PER_NODE: u64 = 2500;
+pub use super::setup::RUN_BYTES_PER_NODE;
 
 /// Rough size of the files a run writes: (observables rows, frames, bytes).
 pub fn estimated_output(scene: &Scene, n_nodes: usize, _n_tris: usize) -> (f64, f64, f64) {
@@ -222,13 +196,7 @@ pub const OUTPUT_WARN_BYTES: f64 = 1e9;
 /// Fixed-step runs needing more steps than this are warned about (with the count).
 pub const STEPS_WARN: f64 = 1e7;
 
-/// What a run ending `unbounded` writes besides its checkpoint: its last output state within
-/// `stop.max_stretch * l_rest` (the row before `l` crossed it), as a checkpoint file whose `t`
-/// and `x` are that row's (its counters are the run's end; it is not for `--resume`).
-/// `init.from = "DIR/bounded.json"` starts from it: a hysteresis down-sweep case whose upper
-/// neighbour ran away starts there, since its final state is beyond the bound that a start
-/// must respect.
-pub const BOUNDED_FILE: &str = "bounded.json";
+pub use super::recorder::BOUNDED_FILE;
 
 /// As [`run_scene`], optionally with a caller-supplied mobility operator (tests, experiments).
 ///

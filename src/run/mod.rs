@@ -15,6 +15,7 @@
 //! * [`problem`]: the sheet as a `SteadyProblem` in a parameter.
 
 pub mod driver;
+mod error;
 mod events;
 pub mod problem;
 mod recorder;

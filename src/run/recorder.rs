@@ -11,7 +11,7 @@ use crate::io::folder::{
 use crate::io::vtk::VtkFormat;
 use crate::model::observables::Observables;
 use crate::model::system::System;
-use crate::run::driver::RunError;
+use crate::run::error::RunError;
 use crate::run::events::Events;
 use crate::run::simulation::Simulation;
 use crate::run::stop::History;
@@ -19,6 +19,14 @@ use crate::Vec3;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+/// What a run ending `unbounded` writes besides its checkpoint: its last output state within
+/// `stop.max_stretch * l_rest` (the row before `l` crossed it), as a checkpoint file whose `t`
+/// and `x` are that row's (its counters are the run's end; it is not for `--resume`).
+/// `init.from = "DIR/bounded.json"` starts from it: a hysteresis down-sweep case whose upper
+/// neighbour ran away starts there, since its final state is beyond the bound that a start
+/// must respect.
+pub const BOUNDED_FILE: &str = "bounded.json";
 
 /// What a run loop hands out: rows, frames and checkpoints.
 pub(super) trait Sink {
@@ -185,7 +193,7 @@ impl Recorder {
         Ok(write_json(&self.ck_path, ck)?)
     }
 
-    /// `bounded.json` ([`super::driver::BOUNDED_FILE`]) for an `unbounded` outcome: the last
+    /// `bounded.json` ([`BOUNDED_FILE`]) for an `unbounded` outcome: the last
     /// output state `(tb, xb)` within the bound; removed when the run no longer ends unbounded.
     pub fn write_bounded(
         &self,
@@ -193,7 +201,7 @@ impl Recorder {
         bounded: Option<&(f64, Vec<Vec3>)>,
         unbounded: bool,
     ) -> Result<(), RunError> {
-        let bounded_path = self.dir.join(super::driver::BOUNDED_FILE);
+        let bounded_path = self.dir.join(BOUNDED_FILE);
         match (bounded, unbounded) {
             (Some((tb, xb)), true) => {
                 let mut b = self.make_checkpoint(at, &[], &History::default(), true, Some(*tb), None);

@@ -24,9 +24,17 @@ use crate::model::mesh::{Mesh, MeshError};
 use crate::model::mobility::{build_mobility, Mobility};
 use crate::model::observables;
 use crate::model::system::System;
-use crate::run::driver::{RunError, RUN_BYTES_PER_NODE};
+use crate::run::error::RunError;
 use crate::scene::Scene;
 use crate::Vec3;
+
+/// About how many bytes a run needs per node (positions, velocities, forces and the stepper's
+/// stages, the membrane's and the bending's per-element data, the sources of the direct sum).
+/// Measured: `/usr/bin/time -v lamina run --set sheet.resolution=100 --set time.method=dp54
+/// --set stop.t_max=2e-5` (20201 nodes, the stepper with the most stages, direct sum) peaks at
+/// 46.9 MB, 2.3 kB per node with the program itself; rounded up. The FMM backend needs more
+/// (its operators), so this is a lower bound there.
+pub const RUN_BYTES_PER_NODE: u64 = 2500;
 
 /// What a sheet is set up for: which checks [`Sheet::new`] makes besides the common ones.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
