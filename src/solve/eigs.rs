@@ -1409,7 +1409,8 @@ impl Label {
 ///   (validation/near-neutral-mode). It is reported apart, in [`Verdict::rotation_mode`].
 ///
 /// Both kinds are identified by their eigenvector and reported apart (`neutral`,
-/// `rotation_mode`). Out-of-plane modes count (buckling). Rigid translations are not in the
+/// `rotation_mode`). A mode that is both (a flat disc in biaxial flow: the material rotation is
+/// then the flow's symmetry) is reported once, as neutral. Out-of-plane modes count (buckling). Rigid translations are not in the
 /// spectrum at all (the shape subspace, module docs). The verdict is **stable** when none is
 /// unstable and the count is certain ([`Certainty`]), **unstable** when one is, **unknown**
 /// otherwise.
@@ -1463,7 +1464,9 @@ impl Verdict {
         let rotation_mode = eigs
             .iter()
             .enumerate()
-            .filter(|(_, e)| e.is_rotation_mode())
+            // a neutral mode is a true symmetry (the rotation about z of an axisymmetric flow,
+            // whose eigenvector is the material rotation's too): reported once, as neutral
+            .filter(|(_, e)| e.is_rotation_mode() && !e.neutral)
             .max_by(|a, b| a.1.material_rotation.total_cmp(&b.1.material_rotation).then(b.0.cmp(&a.0)))
             .map(|(index, e)| RotationMode { index, re: e.re, im: e.im, overlap: e.material_rotation });
         let neutral = eigs.iter().filter(|e| e.neutral).map(|e| [e.re, e.im]).collect();
@@ -1627,6 +1630,11 @@ mod tests {
         assert_eq!(v.rotation_mode.as_ref().map(|r| r.index), Some(4));
         assert!(v.describe().starts_with("unstable (at least 3 unstable eigenvalues)"), "{}", v.describe());
         assert_eq!(v.neutral, vec![[1e-9, 0.0]]);
+        // biaxial flow: the rotation about z is a symmetry, and its eigenvector is the material
+        // rotation's: one neutral mode, not also a mesh-made rotation mode
+        let v = Verdict::counted(&[eig(1e-14, 0.0, 0.0, 1.0, true)], true, "certain: test".into(), -0.05);
+        assert!(v.stable && v.rotation_mode.is_none() && v.neutral.len() == 1, "{v:?}");
+        assert!(!v.describe().contains("material-rotation"), "{}", v.describe());
         // none computed: unknown, no rotation mode
         let v = Verdict::of(&[]);
         assert!(!v.stable && v.verdict == Label::Unknown && v.rotation_mode.is_none());
