@@ -7,7 +7,7 @@
 //!   resolved (`kappa`, the resolution, the step, [`Scene::resolve`]); the flow, its extension
 //!   axis, the rest extent `l_rest` along it ([`observables::extent`]) and the rest area.
 //! * [`initial_state`]: the start (`init.*`): the rest state or `init.from`'s state (mesh
-//!   sequencing onto another mesh of the same outline, [`transfer_from_run`]), then stretch,
+//!   sequencing onto another mesh of the same outline, `transfer_from_run`, through [`crate::model::transfer::transfer_state`]), then stretch,
 //!   rotate, noise.
 //! * [`system`]: the [`System`] of the scene on its mesh (law, bending constant, flow, mobility,
 //!   `Ca`).
