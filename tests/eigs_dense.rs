@@ -299,16 +299,7 @@ fn krylov_schur_finds_every_eigenvalue_right_of_the_threshold_of_a_known_matrix(
     let q = g.qr().compute_Q();
     let a = &q * &b * q.transpose();
     let sigma = 0.05;
-    let shifted = &a - faer::Mat::<f64>::identity(n, n) * faer::Scale(sigma);
-    let lu = shifted.partial_piv_lu();
-    let mut apply = |x: &[f64], w: &mut [f64]| -> Result<Result<(), String>, lamina::model::system::SimError> {
-        let rhs = faer::Mat::<f64>::from_fn(n, 1, |r, _| x[r]);
-        let sol = faer::linalg::solvers::Solve::solve(&lu, &rhs);
-        for r in 0..n {
-            w[r] = sol[(r, 0)];
-        }
-        Ok(Ok(()))
-    };
+    let mut apply = lamina::solve::eigs::dense_matrix_shift_invert(&a, sigma);
     let ks = KsSettings {
         sigma,
         threshold: -0.05,
@@ -536,15 +527,7 @@ fn the_deflated_pass_finds_the_second_copy_of_a_double_eigenvalue() {
         }
     });
     let sigma = 0.05;
-    let lu = (&a - faer::Mat::<f64>::identity(n, n) * faer::Scale(sigma)).partial_piv_lu();
-    let mut apply = |x: &[f64], w: &mut [f64]| -> Result<Result<(), String>, lamina::model::system::SimError> {
-        let rhs = faer::Mat::<f64>::from_fn(n, 1, |r, _| x[r]);
-        let sol = faer::linalg::solvers::Solve::solve(&lu, &rhs);
-        for r in 0..n {
-            w[r] = sol[(r, 0)];
-        }
-        Ok(Ok(()))
-    };
+    let mut apply = lamina::solve::eigs::dense_matrix_shift_invert(&a, sigma);
     let ks = KsSettings {
         sigma,
         threshold: -0.05,

@@ -496,6 +496,25 @@ pub struct KsOutcome {
 /// when the solve was not accurate.
 pub type ShiftInvert<'a> = dyn FnMut(&[f64], &mut [f64]) -> Result<Result<(), String>, SimError> + 'a;
 
+/// The shift-invert operator `w = (A - sigma I)^-1 x` of a small dense matrix `A`, as
+/// [`krylov_schur`] takes it: one LU with partial pivoting (faer), then a solve per application.
+/// For tests and small dense problems with a known spectrum.
+pub fn dense_matrix_shift_invert(
+    a: &faer::Mat<f64>,
+    sigma: f64,
+) -> impl FnMut(&[f64], &mut [f64]) -> Result<Result<(), String>, SimError> {
+    let n = a.nrows();
+    let lu = (a - faer::Mat::<f64>::identity(n, n) * faer::Scale(sigma)).partial_piv_lu();
+    move |x: &[f64], w: &mut [f64]| {
+        let rhs = faer::Mat::<f64>::from_fn(n, 1, |r, _| x[r]);
+        let sol = faer::linalg::solvers::Solve::solve(&lu, &rhs);
+        for (r, wr) in w.iter_mut().enumerate().take(n) {
+            *wr = sol[(r, 0)];
+        }
+        Ok(Ok(()))
+    }
+}
+
 /// The Krylov–Schur iteration of the module docs on `S = (A - sigma I)^-1`, given as `apply`, from
 /// the start vector `v0` (in the subspace wanted; `project` maps a vector back into it and is
 /// applied to every new basis vector). `dim` is the dimension of that subspace.

@@ -167,7 +167,7 @@ pub fn locate_hopf(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::solve::eigs::{krylov_schur, Certainty, KsSettings};
+    use crate::solve::eigs::{dense_matrix_shift_invert, krylov_schur, Certainty, KsSettings};
 
     /// The Brusselator `x' = a - (b + 1) x + x^2 y`, `y' = b x - x^2 y` at its fixed point
     /// `(a, b / a)` has the Jacobian `[[b - 1, a^2], [-b, -a^2]]`: a Hopf point at
@@ -194,15 +194,7 @@ mod tests {
         let q = g.qr().compute_Q();
         let jac = &q * &m * q.transpose();
         let sigma = 0.05;
-        let lu = (&jac - faer::Mat::<f64>::identity(n, n) * faer::Scale(sigma)).partial_piv_lu();
-        let mut apply = |x: &[f64], w: &mut [f64]| -> Result<Result<(), String>, SimError> {
-            let rhs = faer::Mat::<f64>::from_fn(n, 1, |r, _| x[r]);
-            let sol = faer::linalg::solvers::Solve::solve(&lu, &rhs);
-            for r in 0..n {
-                w[r] = sol[(r, 0)];
-            }
-            Ok(Ok(()))
-        };
+        let mut apply = dense_matrix_shift_invert(&jac, sigma);
         let ks = KsSettings {
             sigma,
             threshold: -0.25,
