@@ -26,6 +26,11 @@
 //! * `ascii`: the same document with every `DataArray` `format="ascii"`, floats in `{:e}` (the
 //!   shortest round-trip form, also bit for bit), for reading with a text editor or `grep`.
 //!
+//! Field data (`<FieldData>`: a frame's `TimeValue`, a continuation point's parameter, the
+//! eigenvalues of `lamina steady --modes`) is one `Float64` array per value, each with
+//! `NumberOfTuples="1"`: VTK's XML reader (`vtkXMLDataReader`, so ParaView) reads a field array
+//! without that attribute as empty (found by `validation/vtk-read/check_modes.py`).
+//!
 //! Frame sizes and write times of the two (`lamina bench vtk`) are in the README ("ParaView output").
 
 use crate::Vec3;
@@ -221,9 +226,14 @@ impl PolyData<'_> {
             self.points.len() * 40 * (1 + self.point_data.len()) + self.tris.len() * 60
         });
         let mut appended: Vec<u8> = Vec::new();
-        let mut array = |s: &mut String, a: &Array<'_>| {
+        // `tuples`: write `NumberOfTuples`, which VTK's reader needs for field data (without
+        // it `vtkXMLPolyDataReader` reads a field array as empty)
+        let mut array = |s: &mut String, a: &Array<'_>, tuples: bool| {
             let (ty, nc) = a.values.kind();
-            let comps = if nc > 1 { format!(" NumberOfComponents=\"{nc}\"") } else { String::new() };
+            let mut comps = if nc > 1 { format!(" NumberOfComponents=\"{nc}\"") } else { String::new() };
+            if tuples {
+                let _ = write!(comps, " NumberOfTuples=\"{}\"", a.values.len());
+            }
             if zlib {
                 let _ = writeln!(
                     s,
@@ -252,7 +262,7 @@ impl PolyData<'_> {
         if !field.is_empty() {
             s.push_str("<FieldData>\n");
             for (k, (name, _)) in self.field_data.iter().enumerate() {
-                array(&mut s, &Array::scalar(name, &field[k..k + 1]));
+                array(&mut s, &Array::scalar(name, &field[k..k + 1]), true);
             }
             s.push_str("</FieldData>\n");
         }
@@ -263,13 +273,13 @@ impl PolyData<'_> {
             self.tris.len()
         );
         let _ = writeln!(s, "<PointData{}>", active(&self.point_data));
-        self.point_data.iter().for_each(|a| array(&mut s, a));
+        self.point_data.iter().for_each(|a| array(&mut s, a, false));
         let _ = writeln!(s, "</PointData>\n<CellData{}>", active(&self.cell_data));
-        self.cell_data.iter().for_each(|a| array(&mut s, a));
+        self.cell_data.iter().for_each(|a| array(&mut s, a, false));
         s.push_str("</CellData>\n<Points>\n");
-        array(&mut s, &points[0]);
+        array(&mut s, &points[0], false);
         s.push_str("</Points>\n<Polys>\n");
-        polys.iter().for_each(|a| array(&mut s, a));
+        polys.iter().for_each(|a| array(&mut s, a, false));
         s.push_str("</Polys>\n</Piece>\n</PolyData>\n");
         let mut out = s.into_bytes();
         if zlib {
@@ -324,7 +334,9 @@ mod tests {
         assert!(s.contains("<CellData Scalars=\"area\">"));
         assert!(s.contains("1e-1 2e-1 3e-1"));
         assert_eq!(s.matches("<DataArray").count(), 7);
-        assert!(s.contains("<FieldData>\n<DataArray type=\"Float64\" Name=\"TimeValue\" format=\"ascii\">\n5e-1\n"));
+        assert!(s.contains(
+            "<FieldData>\n<DataArray type=\"Float64\" Name=\"TimeValue\" NumberOfTuples=\"1\" format=\"ascii\">\n5e-1\n"
+        ));
         let z = pd.to_bytes(VtkFormat::Zlib);
         let zs = String::from_utf8_lossy(&z);
         assert_eq!(zs.matches("format=\"appended\"").count(), 7);

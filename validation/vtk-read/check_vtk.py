@@ -6,7 +6,8 @@ uses) and check them.
 
 For every frame in RUN_DIR/sheet.pvd: VTK reads it without an error, its point and triangle
 counts match the file's header, the arrays lamina writes are all there with their component
-counts, and every value is finite (a frame that VTK cannot decode gives an error or garbage).
+counts, and every value is finite (a frame that VTK cannot decode gives an error or garbage);
+its field data are one value each, `TimeValue` the pvd's timestep.
 With ASCII_RUN_DIR (the same run with output.vtk_format = "ascii"), every array of every frame
 must be bitwise equal to the ASCII frame's. Exit status 0 when all checks pass.
 """
@@ -58,6 +59,11 @@ def frames(run):
     return [Path(run) / d.get("file") for d in pvd.iter("DataSet")]
 
 
+def timesteps(run):
+    pvd = ET.parse(Path(run) / "sheet.pvd").getroot()
+    return [float(d.get("timestep")) for d in pvd.iter("DataSet")]
+
+
 def main():
     run = sys.argv[1]
     other = sys.argv[2] if len(sys.argv) > 2 else None
@@ -71,6 +77,12 @@ def main():
         ntri = int(head.split('NumberOfPolys="')[1].split('"')[0])
         assert pd.GetNumberOfPoints() == npts, (f, pd.GetNumberOfPoints(), npts)
         assert pd.GetNumberOfCells() == ntri, (f, pd.GetNumberOfCells(), ntri)
+        fd = pd.GetFieldData()
+        for i in range(fd.GetNumberOfArrays()):
+            # VTK reads a field array without NumberOfTuples as empty
+            assert fd.GetArray(i).GetNumberOfTuples() == 1, f"{f}: field data {fd.GetArray(i).GetName()} not one value"
+        tv = fd.GetArray("TimeValue")
+        assert tv is not None and tv.GetValue(0) == timesteps(run)[k], f"{f}: TimeValue is not the pvd's timestep"
         a = arrays(pd)
         for names, kind, n in ((POINT, "point", npts), (CELL, "cell", ntri)):
             for name, nc in names.items():
