@@ -92,6 +92,15 @@ fn steady_and_continue_give_one_stability_verdict_with_the_rotation_mode_apart()
     let row: Vec<&str> = csv.lines().nth(1).unwrap().split(',').collect();
     let col = |n: &str| head.iter().position(|h| *h == n).unwrap();
     assert_eq!(row[col("unstable")], v["unstable"].to_string(), "{csv}");
+    // the same state, and the same eigenvalues to the last bit: both solve the shift-invert
+    // systems by the dense J_c's LU (steady used GMRES, 8e-12 apart)
+    let eigs = std::fs::read_to_string(st.join("eigenvalues.csv")).unwrap();
+    let last_obs = std::fs::read_to_string(st.join("observables.csv")).unwrap();
+    let l_steady = last_obs.lines().last().unwrap().split(',').nth(3).unwrap().to_string();
+    assert_eq!(row[col("l")], l_steady, "{csv}");
+    for (k, line) in eigs.lines().skip(1).take(4).enumerate() {
+        assert_eq!(row[col(&format!("eig{k}_re"))], line.split(',').nth(1).unwrap(), "eigenvalue {k}: {csv}\n{eigs}");
+    }
     // the continuation's first point saw the same rotation mode
     let rot_c: f64 = row[col("eig0_rot")].parse().unwrap();
     assert!(rot_c > 0.9, "{csv}");

@@ -229,6 +229,10 @@ fn stability(p: &mut Prepared, x: &[Vec3], count: usize, threshold: f64) -> Resu
         m0: p.m0,
         material_rotation: p.material_rotation_generator(x),
         coarse: p.coarse.clone(),
+        // the shift-invert solves by the LU of the dense J_c where the direct sum allows it, as
+        // along a branch (`crate::run::problem::SheetProblem::stability`), so `steady` and
+        // `continue` give the same eigenvalues on the same state (crate::solve::eigs, "Inner solves")
+        dense: true,
         ..Default::default()
     };
     let spectrum = rightmost_eigenvalues(&mut p.sys, &lp, t.as_deref(), &eo)?;

@@ -48,8 +48,8 @@
 //!
 //! # Inner solves
 //! By default each application of `S` is the GMRES solve above (about 35 iterations, one
-//! mobility application each). With [`EigOptions::dense`] (the continuation's setting,
-//! `crate::run::problem::SheetProblem`), where the mobility is the direct sum and `J_c` fits
+//! mobility application each). With [`EigOptions::dense`] (the setting of the continuation,
+//! `crate::run::problem::SheetProblem`, and of `lamina steady`, `crate::run::steady_state`), where the mobility is the direct sum and `J_c` fits
 //! ([`super::dense_jc::DenseJc::MAX_BYTES`], about 1900 nodes), `J_c` is assembled densely once
 //! per state from the same terms as the products ([`super::dense_jc`]: the pair evaluations of two
 //! mobility applications), `sigma I - J_c` is factorized (LU with partial pivoting, `(2/3)(3N)^3`
