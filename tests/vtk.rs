@@ -53,7 +53,7 @@ fn decode(path: &Path) -> BTreeMap<(String, String), Vec<f64>> {
         let j = rest.find('>').unwrap();
         let tag = &rest[..j];
         let name = tag.split_whitespace().next().unwrap();
-        if ["PointData", "CellData", "Points", "Polys"].contains(&name) {
+        if ["FieldData", "PointData", "CellData", "Points", "Polys"].contains(&name) {
             section = name.to_string();
         }
         if name != "DataArray" {
@@ -141,5 +141,95 @@ fn vtk_itself_reads_the_frames() {
     let o = Command::new("python3").arg(script).arg(&z).arg(&a).output().unwrap();
     let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
     assert!(o.status.success() && text.contains("all checks passed"), "{text}");
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// `lamina steady --eigs 4 --modes 3` on a 5-ring disc (61 nodes).
+fn steady_with_modes(dir: &Path) -> PathBuf {
+    let out = dir.join("steady");
+    let o = Command::new(env!("CARGO_BIN_EXE_lamina"))
+        .args(["steady", "-q", "--threads", "1", "--eigs", "4", "--modes", "3", "--out", out.to_str().unwrap()])
+        .args(["--set", "sheet.resolution=5"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    out
+}
+
+/// `lamina continue` over 3 points on a 4-ring disc, with eigenvalues.
+fn short_branch(dir: &Path) -> PathBuf {
+    let out = dir.join("branch");
+    let o = Command::new(env!("CARGO_BIN_EXE_lamina"))
+        .args(["continue", "-q", "--threads", "1", "--param", "ca", "--from", "0.1", "--to", "0.2"])
+        .args(["--max-points", "3", "--eigs", "2", "--set", "sheet.resolution=4", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    out
+}
+
+fn csv_rows(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let head = lines.next().unwrap().split(',').map(str::to_string).collect();
+    (head, lines.map(|l| l.split(',').map(str::to_string).collect()).collect())
+}
+
+fn col(head: &[String], name: &str) -> usize {
+    head.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name}"))
+}
+
+fn key(section: &str, name: &str) -> (String, String) {
+    (section.to_string(), name.to_string())
+}
+
+#[test]
+fn modes_and_branch_frames_hold_what_the_csv_files_say() {
+    let d = tmpdir("modes");
+    let st = steady_with_modes(&d);
+    let f = decode(&st.join("frames/frame_00001.vtp"));
+    let n = f[&key("Points", "points")].len() / 3;
+    let (head, rows) = csv_rows(&st.join("eigenvalues.csv"));
+    assert_eq!(f[&key("FieldData", "modes")], vec![3.0]);
+    for (k, row) in rows.iter().take(3).enumerate() {
+        let (re, im): (f64, f64) = (row[col(&head, "re")].parse().unwrap(), row[col(&head, "im")].parse().unwrap());
+        let v = &f[&key("PointData", &format!("mode_{k}"))];
+        assert_eq!(v.len(), 3 * n, "mode_{k}");
+        let norm = v.iter().map(|q| q * q).sum::<f64>().sqrt();
+        assert!((norm - 1.0).abs() < 1e-12, "mode_{k}: 2-norm {norm}");
+        assert_eq!(f[&key("FieldData", &format!("mode_{k}_growth_rate"))], vec![re]);
+        assert_eq!(f[&key("FieldData", &format!("mode_{k}_frequency"))], vec![im]);
+        assert!(f[&key("PointData", &format!("mode_{k}_growth_rate"))].iter().all(|r| *r == re));
+        assert_eq!(f.contains_key(&key("PointData", &format!("mode_{k}_imag"))), im != 0.0);
+    }
+    assert!(!f.contains_key(&key("PointData", "mode_3")), "--modes 3 wrote a fourth mode");
+    let br = short_branch(&d);
+    let (head, rows) = csv_rows(&br.join("branch.csv"));
+    let pvd = std::fs::read_to_string(br.join("sheet.pvd")).unwrap();
+    let files: Vec<&str> = pvd.lines().filter_map(|l| attr(l, "file")).collect();
+    assert_eq!(files.len(), rows.len(), "one frame per branch.csv row");
+    for (i, (file, row)) in files.iter().zip(&rows).enumerate() {
+        let g = decode(&br.join(file));
+        assert_eq!(g[&key("FieldData", "TimeValue")], vec![i as f64]);
+        assert_eq!(g[&key("FieldData", "ca")], vec![row[col(&head, "param")].parse::<f64>().unwrap()], "{file}");
+        assert_eq!(g[&key("FieldData", "l")], vec![row[col(&head, "l")].parse::<f64>().unwrap()], "{file}");
+    }
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn vtk_itself_reads_the_modes_and_the_branch_series() {
+    let has_vtk = Command::new("python3").args(["-c", "import vtk, numpy"]).output().is_ok_and(|o| o.status.success());
+    if !has_vtk {
+        eprintln!("skipped: python3 with the `vtk` module not found (pip install -r validation/requirements.txt)");
+        return;
+    }
+    let d = tmpdir("python-modes");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("validation/vtk-read/check_modes.py");
+    for (what, dir, extra) in [("steady", steady_with_modes(&d), Some("3")), ("branch", short_branch(&d), None)] {
+        let o = Command::new("python3").arg(&script).arg(what).arg(&dir).args(extra).output().unwrap();
+        let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+        assert!(o.status.success() && text.contains("all checks passed"), "{what}: {text}");
+    }
     std::fs::remove_dir_all(&d).ok();
 }

@@ -20,7 +20,9 @@
 //! manifest has `newton_wall_time_s` and `eigenvalues_wall_time_s`, the verdict's cost beside the
 //! solve's. `--modes N` writes the N rightmost eigenvectors on the final frame as point data
 //! (`mode_K`: the displacement field, real part; `mode_K_imag` for a complex pair;
-//! `mode_K_growth_rate`: the eigenvalue's real part at every point).
+//! `mode_K_growth_rate`: the eigenvalue's real part at every point) and their eigenvalues as
+//! field data (`mode_K_growth_rate`, `mode_K_frequency`, `mode_K_residual`, `mode_K_unstable`, ...:
+//! `write_modes`).
 //! `observables.csv` has two rows: the start (`step` 0)
 //! and the final state (`step` = Newton steps; `t` is 0 in both: no physical time passes).
 //! `--out` defaults to `runs/<scene name>-steady-<UTC date-time>` (`default` without a scene), as
@@ -85,7 +87,9 @@ pub struct Args {
     pub eig_threshold: f64,
     /// Write the N rightmost eigenvectors as point data on the final frame (`mode_K`: the
     /// displacement field, real part, unit 2-norm; `mode_K_imag` for a complex pair;
-    /// `mode_K_growth_rate`: its eigenvalue's real part at every point), for ParaView.
+    /// `mode_K_growth_rate`: its eigenvalue's real part at every point) and their eigenvalues
+    /// as field data (`mode_K_growth_rate`, `mode_K_frequency`, `mode_K_residual`,
+    /// `mode_K_unstable`), for ParaView.
     #[arg(long, default_value_t = 0)]
     pub modes: usize,
     /// No progress output.
@@ -340,6 +344,64 @@ fn solve_with_log(
     Ok(st?)
 }
 
+/// The eigenvectors `eigs` on the final frame (`--modes`), for ParaView: per mode `K` the point
+/// arrays `mode_K` (the real part, a 3-vector per node: the displacement field, mean-free, unit
+/// 2-norm over all `3N` components), `mode_K_imag` (the imaginary part on the same scale; complex
+/// pairs only) and `mode_K_growth_rate` (the eigenvalue's real part at every point, to colour by),
+/// and the field data `mode_K_growth_rate`, `mode_K_frequency` (real and imaginary part of the
+/// eigenvalue), `mode_K_residual`, `mode_K_unstable` (1 when the verdict counts it, 0 for a
+/// stable, neutral or material-rotation mode), `mode_K_out_of_plane`, `mode_K_material_rotation`
+/// (as in `eigenvalues.csv`) and `modes` (their number).
+fn write_modes(
+    folder: &mut Folder,
+    p: &mut lamina::run::steady::Prepared,
+    x: &[Vec3],
+    eigs: &[lamina::solve::eigs::Eig],
+) -> anyhow::Result<()> {
+    let n = x.len();
+    let to3 = |k: usize, what: &str, v: &[f64]| -> anyhow::Result<Vec<Vec3>> {
+        if v.len() != 3 * n {
+            anyhow::bail!("mode {k}: its {what} has {} values for {n} nodes (not written)", v.len());
+        }
+        Ok(v.chunks(3).map(|c| [c[0], c[1], c[2]]).collect())
+    };
+    let mut fields = Vec::with_capacity(eigs.len());
+    for (k, e) in eigs.iter().enumerate() {
+        let im = if e.im != 0.0 { Some(to3(k, "imaginary part", &e.vector_im)?) } else { None };
+        fields.push((to3(k, "eigenvector", &e.vector)?, im, vec![e.re; n]));
+    }
+    let names: Vec<[String; 3]> = (0..eigs.len())
+        .map(|k| [format!("mode_{k}"), format!("mode_{k}_imag"), format!("mode_{k}_growth_rate")])
+        .collect();
+    let mut extra = Vec::new();
+    for (k, (re, im, rate)) in fields.iter().enumerate() {
+        extra.push(lamina::io::vtk::Array::vec3(&names[k][0], re));
+        if let Some(im) = im {
+            extra.push(lamina::io::vtk::Array::vec3(&names[k][1], im));
+        }
+        extra.push(lamina::io::vtk::Array::scalar(&names[k][2], rate));
+    }
+    let keys: Vec<[String; 5]> = (0..eigs.len())
+        .map(|k| {
+            ["frequency", "residual", "unstable", "out_of_plane", "material_rotation"].map(|w| format!("mode_{k}_{w}"))
+        })
+        .collect();
+    let mut field: Vec<(&str, f64)> = vec![("modes", eigs.len() as f64)];
+    for (k, e) in eigs.iter().enumerate() {
+        let [f, r, u, z, m] = &keys[k];
+        field.push((&names[k][2], e.re));
+        field.extend([
+            (f.as_str(), e.im),
+            (r.as_str(), e.residual),
+            (u.as_str(), f64::from(u8::from(e.is_unstable()))),
+            (z.as_str(), e.out_of_plane),
+            (m.as_str(), e.material_rotation),
+        ]);
+    }
+    folder.rewrite_last_frame(p, x, &field, extra)?;
+    Ok(())
+}
+
 /// `eigenvalues.csv`, the modes on the final frame (`--modes`), the printed eigenvalues, and
 /// the manifest's `eigenvalues` entry.
 fn write_stability(
@@ -351,7 +413,6 @@ fn write_stability(
 ) -> anyhow::Result<serde_json::Value> {
     let (sp, v) = (&s.spectrum, &s.verdict);
     let eigs = &sp.eigs;
-    let n = x.len();
     let mut text = String::from("k,re,im,residual,ritz_residual,neutral,converged,out_of_plane,material_rotation\n");
     for (k, e) in eigs.iter().enumerate() {
         text.push_str(&format!(
@@ -368,27 +429,7 @@ fn write_stability(
     }
     folder.write_text("eigenvalues.csv", &text)?;
     if a.modes > 0 {
-        let k = a.modes.min(eigs.len());
-        let to3 = |v: &[f64]| -> Vec<Vec3> {
-            if v.len() == 3 * n {
-                v.chunks(3).map(|c| [c[0], c[1], c[2]]).collect()
-            } else {
-                vec![[0.0; 3]; n]
-            }
-        };
-        let fields: Vec<(Vec<Vec3>, Vec<Vec3>, Vec<f64>)> =
-            eigs[..k].iter().map(|e| (to3(&e.vector), to3(&e.vector_im), vec![e.re; n])).collect();
-        let names: Vec<[String; 3]> =
-            (0..k).map(|j| [format!("mode_{j}"), format!("mode_{j}_imag"), format!("mode_{j}_growth_rate")]).collect();
-        let mut extra = Vec::new();
-        for (j, (re, im, rate)) in fields.iter().enumerate() {
-            extra.push(lamina::io::vtk::Array::vec3(&names[j][0], re));
-            if eigs[j].im != 0.0 {
-                extra.push(lamina::io::vtk::Array::vec3(&names[j][1], im));
-            }
-            extra.push(lamina::io::vtk::Array::scalar(&names[j][2], rate));
-        }
-        folder.rewrite_last_frame(p, x, extra)?;
+        write_modes(folder, p, x, &eigs[..a.modes.min(eigs.len())])?;
     }
     if !a.quiet {
         eprintln!(

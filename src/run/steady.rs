@@ -408,11 +408,13 @@ impl Folder {
     }
 
     /// Write the last frame (of state `x`) again, with more point arrays (`extra`, e.g. the
-    /// eigenvectors of `lamina steady --modes`); the frame list is unchanged.
+    /// eigenvectors of `lamina steady --modes`) and field data (`fields`, after `TimeValue`);
+    /// the frame list is unchanged.
     pub fn rewrite_last_frame(
         &mut self,
         p: &mut Prepared,
         x: &[Vec3],
+        fields: &[(&str, f64)],
         extra: Vec<crate::io::vtk::Array<'_>>,
     ) -> Result<(), RunError> {
         let Some((t, name)) = self.frames.last() else { return Ok(()) };
@@ -420,13 +422,15 @@ impl Folder {
         if p.sys.velocity(x, &mut v).is_err() {
             v.iter_mut().for_each(|q| *q = [f64::NAN; 3]);
         }
+        let mut field = vec![("TimeValue", *t)];
+        field.extend_from_slice(fields);
         Ok(crate::io::folder::write_frame_with(
             &self.dir.join(name),
             &p.sys,
             x,
             &v,
             p.scene.output.vtk_format,
-            &[("TimeValue", *t)],
+            &field,
             extra,
         )?)
     }
