@@ -519,3 +519,57 @@ fn steady_gives_a_verdict_by_default_and_writes_modes() {
     }
     let _ = std::fs::remove_dir_all(&base);
 }
+
+/// A located Hopf point's state is saved as `hopf_K.json` (`Folder::save_hopf_states`, which
+/// `lamina continue` calls on its `BranchSet::hopf` and names in the manifest's `hopf_points`),
+/// a checkpoint that a later run starts from by `init.from`. No sheet scene with a Hopf point is
+/// known (validation/hopf), so the records here are made by hand.
+#[test]
+fn located_hopf_states_are_saved_for_init_from() {
+    use lamina::run::steady::{prepare, Folder};
+    use lamina::solve::continuation::{HopfRecord, State};
+    let dir = tmp("hopf-states");
+    let p = prepare(lamina::scene::Scene::builtin(&["sheet.resolution=4".to_string()]).unwrap()).unwrap();
+    let folder = Folder::create(&dir, true).unwrap();
+    // the rest disc stretched by 1.1 in the plane: a state no run starts from by itself
+    let x: Vec<f64> = p.mesh.nodes.iter().flat_map(|q| [1.1 * q[0], 1.1 * q[1], q[2]]).collect();
+    let rec = |located: bool, state: Option<State>| HopfRecord {
+        param: 0.2,
+        l: 0.0,
+        branch: 0,
+        point: 1,
+        bracket: [0.1, 0.3],
+        omega: 0.5,
+        eigenvalue: [0.0, 0.5],
+        lambda_a: [-0.1, 0.5],
+        lambda_b: [0.1, 0.5],
+        direction: 1,
+        located,
+        evaluations: 1,
+        mobility_applications: 1,
+        state,
+    };
+    let st = State { x, lam: 0.0, p: 0.2 };
+    // located with a state; the secant estimate (no state); not located but with one (not saved)
+    let hopf = [rec(true, Some(st.clone())), rec(false, None), rec(false, Some(st))];
+    let names = folder.save_hopf_states(&p, &hopf).unwrap();
+    assert_eq!(names, [Some("hopf_0.json".to_string()), None, None]);
+    assert!(!dir.join("hopf_2.json").exists());
+    drop(folder);
+    let first_l = |out: &Path, from: Option<&Path>| -> (f64, String) {
+        let mut cmd = lamina();
+        cmd.args(["steady", "--eigs", "0", "--max-iter", "1", "--threads", "1", "--set", "sheet.resolution=4"]);
+        if let Some(f) = from {
+            cmd.arg("--set").arg(format!("init.from=\"{}\"", f.display()));
+        }
+        let o = cmd.arg("--out").arg(out).output().unwrap();
+        let obs = std::fs::read_to_string(out.join("observables.csv")).unwrap();
+        let row: Vec<String> = obs.lines().nth(1).unwrap().split(',').map(str::to_string).collect();
+        (row[3].parse().unwrap(), text(&o))
+    };
+    let (l_rest, _) = first_l(&dir.join("rest"), None);
+    let (l_hopf, t) = first_l(&dir.join("later"), Some(&dir.join("hopf_0.json")));
+    assert!(t.contains("hopf_0.json: its final state"), "{t}");
+    assert!((l_hopf - 1.1 * l_rest).abs() < 1e-12 * l_rest, "started at l = {l_hopf}, rest {l_rest}: {t}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -14,7 +14,9 @@
 //! the asymmetries `mirror_x, mirror_y, mirror_z` (`lamina::model::observables`; the tilted rectangle
 //! of the paper's Fig. 10 has `mirror_y > 0`)),
 //! `manifest.json` (`"folds"`, `"branch_points"`, with eigenvalues `"hopf_points"`:
-//! `lamina::solve::continuation::HopfRecord`), a frame per point in `sheet.pvd`, `branch.svg`
+//! `lamina::solve::continuation::HopfRecord`, and `state`: the file `hopf_K.json` holding a
+//! located Hopf point's state, a checkpoint that `init.from` reads, `Folder::save_hopf_states`),
+//! a frame per point in `sheet.pvd`, `branch.svg`
 //! (l against the parameter, stable solid, unstable dashed) and `checkpoint.json` (the last
 //! point). The rows, frames and checkpoint are written as each point is accepted (`branch.svg`
 //! and the final manifest at the end): a failed or killed continuation keeps its points (manifest `status`: `running`, then `finished`, `failed` or, after SIGINT / SIGTERM,
@@ -723,9 +725,17 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         (Ok(()), _) => "interrupted",
     };
     let mut manifest = manifest_of(status, &message, n_points, &folds, &bps, set.applications, &problem.prep);
-    // Hopf points (lamina::solve::continuation, "Hopf points"): with eigenvalues only
+    // Hopf points (lamina::solve::continuation, "Hopf points"): with eigenvalues only; each
+    // located one's state saved as hopf_K.json, named in its entry's `state`
     if a.eigs > 0 {
-        manifest["hopf_points"] = serde_json::to_value(&set.hopf)?;
+        let states = folder.save_hopf_states(&problem.prep, &set.hopf)?;
+        let mut hopf = serde_json::to_value(&set.hopf)?;
+        if let Some(list) = hopf.as_array_mut() {
+            for (h, name) in list.iter_mut().zip(states) {
+                h["state"] = name.map_or(serde_json::Value::Null, serde_json::Value::String);
+            }
+        }
+        manifest["hopf_points"] = hopf;
         manifest["stability"] = serde_json::to_value(&problem.stability_stats)?;
     }
     folder.write_json("manifest.json", &manifest)?;

@@ -442,6 +442,12 @@ impl Folder {
     /// here takes its own), and no frames (their "times" are iteration or point numbers, past
     /// `t`; the frames are listed in `sheet.pvd`).
     pub fn checkpoint(&self, p: &Prepared, x: &[Vec3]) -> Result<(), RunError> {
+        self.checkpoint_as(p, x, "checkpoint.json")
+    }
+
+    /// [`Folder::checkpoint`] into the file `name` of the folder (e.g. `hopf_0.json`) instead of
+    /// `checkpoint.json`: a state that a later run starts from with `init.from = "DIR/name"`.
+    pub fn checkpoint_as(&self, p: &Prepared, x: &[Vec3], name: &str) -> Result<(), RunError> {
         let h = p.scene.time.dt.filter(|d| d.is_finite() && *d > 0.0).unwrap_or(p.scene.time.dt_max);
         let ck = Checkpoint {
             format: CHECKPOINT_FORMAT.into(),
@@ -467,7 +473,30 @@ impl Folder {
             x_out: None,
             implicit: None,
         };
-        self.write_json("checkpoint.json", &ck)
+        self.write_json(name, &ck)
+    }
+
+    /// The states of the located Hopf points `hopf` of a continuation (`lamina continue`, its
+    /// manifest's `hopf_points`), each as the checkpoint `hopf_K.json` (`K` its index in
+    /// `hopf`; [`Folder::checkpoint_as`]), so that a later run starts from it (`init.from`, with
+    /// the parameter set to the point's). A record without a state (not located, or one from
+    /// before a `--resume`, whose state was written then) writes nothing. Returns, per record,
+    /// the file's name where the folder has it.
+    pub fn save_hopf_states(
+        &self,
+        p: &Prepared,
+        hopf: &[crate::solve::continuation::HopfRecord],
+    ) -> Result<Vec<Option<String>>, RunError> {
+        let mut names = Vec::with_capacity(hopf.len());
+        for (k, h) in hopf.iter().enumerate() {
+            let name = format!("hopf_{k}.json");
+            if let Some(st) = h.state.as_ref().filter(|_| h.located) {
+                let x: Vec<Vec3> = st.x.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+                self.checkpoint_as(p, &x, &name)?;
+            }
+            names.push(self.dir.join(&name).is_file().then_some(name));
+        }
+        Ok(names)
     }
 
     /// Write a JSON file atomically.
