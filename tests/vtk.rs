@@ -213,6 +213,9 @@ fn modes_and_branch_frames_hold_what_the_csv_files_say() {
         assert_eq!(g[&key("FieldData", "TimeValue")], vec![i as f64]);
         assert_eq!(g[&key("FieldData", "ca")], vec![row[col(&head, "param")].parse::<f64>().unwrap()], "{file}");
         assert_eq!(g[&key("FieldData", "l")], vec![row[col(&head, "l")].parse::<f64>().unwrap()], "{file}");
+        assert_eq!(g[&key("FieldData", "branch")], vec![row[col(&head, "branch")].parse::<f64>().unwrap()]);
+        // with eigenvalues every point's count is known here (certain on this stable branch)
+        assert_eq!(g[&key("FieldData", "unstable")], vec![row[col(&head, "unstable")].parse::<f64>().unwrap()]);
     }
     std::fs::remove_dir_all(&d).ok();
 }

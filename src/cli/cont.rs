@@ -16,7 +16,8 @@
 //! `manifest.json` (`"folds"`, `"branch_points"`, with eigenvalues `"hopf_points"`:
 //! `lamina::solve::continuation::HopfRecord`, and `state`: the file `hopf_K.json` holding a
 //! located Hopf point's state, a checkpoint that `init.from` reads, `Folder::save_hopf_states`),
-//! a frame per point in `sheet.pvd`, `branch.svg`
+//! a frame per point in `sheet.pvd` (its "time" the point's index; field data the parameter,
+//! `l`, `branch` and, where known, `unstable`, as in the row), `branch.svg`
 //! (l against the parameter, stable solid, unstable dashed) and `checkpoint.json` (the last
 //! point). The rows, frames and checkpoint are written as each point is accepted (`branch.svg`
 //! and the final manifest at the end): a failed or killed continuation keeps its points (manifest `status`: `running`, then `finished`, `failed` or, after SIGINT / SIGTERM,
@@ -941,7 +942,12 @@ impl Rows<'_> {
         ]);
         // the frame and the checkpoint first, the row last: a run killed in between never has a
         // row without its frame
-        self.folder.frame_with(p, x, self.n as f64, &[(self.param.as_str(), pt.state.p), ("l", o.l)])?;
+        // the frame's field data: what ParaView shows while scrubbing along the branch
+        let mut fields = vec![(self.param.as_str(), pt.state.p), ("l", o.l), ("branch", pt.branch as f64)];
+        if let Some(u) = pt.unstable {
+            fields.push(("unstable", u as f64));
+        }
+        self.folder.frame_with(p, x, self.n as f64, &fields)?;
         self.folder.checkpoint(p, x)?;
         writeln!(self.csv, "{}", row.join(","))?;
         self.csv.flush()?;

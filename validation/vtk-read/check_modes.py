@@ -21,7 +21,8 @@ vtkXMLPolyDataReader, must hold for every mode k < K (field data `modes` = K, an
 Collection's DataSet entries, in the order of their `timestep`), every frame is opened with
 vtkXMLPolyDataReader; there must be one frame per row of branch.csv, the timesteps 0, 1, 2, ...
 (the point index), and each frame's field data `TimeValue` (= its timestep), the parameter (named
-as the manifest's `param`) and `l` bitwise equal to the row's `param` and `l` columns.
+as the manifest's `param`), `l`, `branch` and `unstable` (absent where the row's is empty)
+bitwise equal to the row's columns.
 
 Exit status 0 when all checks pass (the last line says "all checks passed").
 """
@@ -129,6 +130,9 @@ def branch(run):
         assert f.get("TimeValue") == t, f"{path}: TimeValue {f.get('TimeValue')} vs timestep {t}"
         assert f.get(param) == float(row["param"]), f"{path}: {param} = {f.get(param)!r}, branch.csv {row['param']}"
         assert f.get("l") == float(row["l"]), f"{path}: l = {f.get('l')!r}, branch.csv {row['l']}"
+        assert f.get("branch") == float(row["branch"]), f"{path}: branch {f.get('branch')!r}, branch.csv {row['branch']}"
+        want = float(row["unstable"]) if row["unstable"] != "" else None
+        assert f.get("unstable") == want, f"{path}: unstable {f.get('unstable')!r}, branch.csv {row['unstable']!r}"
     print(f"{run}: {len(frames)} frames, {param} from {rows[0]['param']} to {rows[-1]['param']}: equal to branch.csv")
     print(f"branch series read by VTK: all checks passed")
 
