@@ -218,3 +218,51 @@ fn an_unknown_key_is_refused() {
     assert!(t.starts_with("folder,ca,hydro.kappa,init.from,sheet.resolution,branch,"), "{t}");
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// Manifests of earlier versions, as committed in validation/ (a `lamina run`, a `lamina steady
+/// --eigs` and a `lamina continue` folder, none with the typed manifest's newer keys), are
+/// collected: their status, outcome, scene, final extent and stability read as they say.
+#[test]
+fn committed_manifests_of_earlier_versions_are_collected() {
+    let d = tmpdir("old");
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let copy = |from: &str, to: &str| {
+        let to = d.join("old").join(to);
+        std::fs::create_dir_all(to.parent().unwrap()).unwrap();
+        std::fs::copy(repo.join(from), &to).unwrap_or_else(|e| panic!("{from}: {e}"));
+    };
+    let run = "validation/critical-ca/results/xcheck/lamina_res10_ca0.32_manifest.json";
+    let steady = "validation/eig-recheck/results/nh_ca0.30/manifest.json";
+    let cont = "validation/yeoh-s-curve/results/c1e-4";
+    copy(run, "run/manifest.json");
+    copy(steady, "steady/manifest.json");
+    copy(&format!("{cont}/manifest.json"), "cont/manifest.json");
+    copy(&format!("{cont}/branch.csv"), "cont/branch.csv");
+    for f in [run, steady] {
+        assert!(json(&repo.join(f)).get("provenance").is_none(), "{f}: an old manifest (no provenance)");
+    }
+    let o = ok(lamina(&["collect", "old", "--no-plots"], &d));
+    assert!(!text(&o).contains("warning"), "{}", text(&o));
+    let table = std::fs::read_to_string(d.join("old/table.csv")).unwrap();
+    let rows: Vec<String> = column(&table, "folder");
+    for (name, f) in [("run", run), ("steady", steady)] {
+        let m = json(&repo.join(f));
+        let i = rows.iter().position(|r| r == name).unwrap_or_else(|| panic!("{name} not collected: {table}"));
+        assert_eq!(column(&table, "status")[i], m["status"].as_str().unwrap(), "{table}");
+        assert_eq!(column(&table, "outcome")[i], m["outcome"].as_str().unwrap(), "{table}");
+        assert_eq!(column(&table, "ca")[i].parse::<f64>().unwrap(), m["scene"]["ca"].as_f64().unwrap(), "{table}");
+        let l: f64 = column(&table, "l")[i].parse().unwrap();
+        assert!((l - m["last"]["l"].as_f64().unwrap()).abs() < 1e-9, "{table}");
+    }
+    // the steady solve's verdict: its unstable count in the old layout
+    let i = rows.iter().position(|r| r == "steady").unwrap();
+    let unstable = json(&repo.join(steady))["unstable"].as_u64().unwrap();
+    assert_eq!(column(&table, "stability")[i], if unstable == 0 { "stable" } else { "unstable" }, "{table}");
+    // the continuation's rows, one per branch.csv row, with its manifest's status
+    let n_rows = std::fs::read_to_string(repo.join(cont).join("branch.csv")).unwrap().lines().count() - 1;
+    let c: Vec<usize> = (0..rows.len()).filter(|&k| rows[k] == "cont").collect();
+    assert_eq!(c.len(), n_rows, "{table}");
+    let status = json(&repo.join(cont).join("manifest.json"))["status"].as_str().unwrap().to_string();
+    assert!(c.iter().all(|&k| column(&table, "status")[k] == status), "{table}");
+    std::fs::remove_dir_all(&d).ok();
+}

@@ -53,8 +53,9 @@
 
 use anyhow::Context;
 use lamina::io::csv::num;
-use lamina::io::folder::FolderLock;
+use lamina::io::folder::{FolderLock, Status};
 use lamina::io::plot::{Plot, Series};
+use lamina::run::manifest::{ContinueManifest, ContinueSection};
 use lamina::run::problem::SheetProblem;
 use lamina::run::steady::{check_param, get_param, prepare, Folder, ParamAxis, Prepared};
 use lamina::scene::Scene;
@@ -156,53 +157,20 @@ pub struct Args {
 }
 
 /// The options a resumed continuation must share with the one it goes on with.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-struct Opts {
-    param: String,
-    from: f64,
-    to: f64,
-    ds: f64,
-    ds_max: f64,
-    max_points: usize,
-    branches: usize,
-    eigs: usize,
-    eigs_in_plane: bool,
-}
+type Opts = lamina::run::manifest::BranchOptions;
 
-impl Opts {
-    /// The options of this invocation (the start value and branch count resolved).
-    fn of(a: &Args, from: f64, branches: usize) -> Opts {
-        Opts {
-            param: a.param.clone(),
-            from,
-            to: a.to,
-            ds: a.ds,
-            ds_max: a.ds_max,
-            max_points: a.max_points,
-            branches,
-            eigs: a.eigs,
-            eigs_in_plane: a.eigs_in_plane,
-        }
-    }
-
-    /// The options that differ from `o`'s, as `--name new (was old)`.
-    fn differences(&self, o: &Opts) -> Vec<String> {
-        let mut d = Vec::new();
-        let mut cmp = |name: &str, a: String, b: String| {
-            if a != b {
-                d.push(format!("--{name} {a} (was {b})"));
-            }
-        };
-        cmp("param", self.param.clone(), o.param.clone());
-        cmp("from", self.from.to_string(), o.from.to_string());
-        cmp("to", self.to.to_string(), o.to.to_string());
-        cmp("ds", self.ds.to_string(), o.ds.to_string());
-        cmp("ds-max", self.ds_max.to_string(), o.ds_max.to_string());
-        cmp("max-points", self.max_points.to_string(), o.max_points.to_string());
-        cmp("branches", self.branches.to_string(), o.branches.to_string());
-        cmp("eigs", self.eigs.to_string(), o.eigs.to_string());
-        cmp("eigs-in-plane", self.eigs_in_plane.to_string(), o.eigs_in_plane.to_string());
-        d
+/// The options of this invocation (the start value and branch count resolved).
+fn opts_of(a: &Args, from: f64, branches: usize) -> Opts {
+    Opts {
+        param: a.param.clone(),
+        from,
+        to: a.to,
+        ds: a.ds,
+        ds_max: a.ds_max,
+        max_points: a.max_points,
+        branches,
+        eigs: a.eigs,
+        eigs_in_plane: a.eigs_in_plane,
     }
 }
 
@@ -615,7 +583,7 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     let wall = Instant::now();
     let mut p = prepare(scene)?;
     check_steps(a.ds, a.ds_max, ds_min, (a.to - from).abs().max(p.cont_options().max_size))?;
-    let options = Opts::of(&a, from, branches);
+    let options = opts_of(&a, from, branches);
     let scene_hash = p.scene.trajectory_hash();
     // on --resume: what the folder holds, checked before anything is written
     // (under the folder's lock, taken first: another process may be writing it)
@@ -663,34 +631,39 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     };
     let header = branch_header(a.eigs);
     let (bcsv, plot_pts) = open_branch_csv(&folder, &header, resume_rows)?;
-    let manifest_of =
-        |status: &str, message: &str, n: usize, folds: &[Special], bps: &[Special], apps: usize, p: &Prepared| {
-            serde_json::json!({
-                "program": "lamina",
-                "version": env!("CARGO_PKG_VERSION"),
-                "command": "continue",
-                "status": status,
-                "provenance": lamina::provenance::Provenance::capture(status != "running"),
-                "param": a.param,
-                "from": from,
-                "to": a.to,
-                "options": options,
-                "message": message,
-                "scene": p.scene,
-                "scene_hash": scene_hash,
-                "n_nodes": p.mesh.nodes.len(),
-                "points": n,
-                "folds": folds,
-                "branch_points": bps,
-                "eigs": a.eigs,
-                "eigs_in_plane": a.eigs_in_plane,
-                "mobility_applications": apps,
-                "threads": threads,
-                "wall_time_s": wall.elapsed().as_secs_f64(),
-            })
+    let kernel = p.sys.mobility().describe();
+    let manifest_of = |status: Status,
+                       message: &str,
+                       n: usize,
+                       folds: &[Special],
+                       bps: &[Special],
+                       apps: usize,
+                       p: &Prepared| {
+        let section = ContinueSection {
+            param: a.param.clone(),
+            from,
+            to: a.to,
+            options: options.clone(),
+            message: message.to_string(),
+            n_nodes: p.mesh.nodes.len(),
+            points: n,
+            folds: folds.to_vec(),
+            branch_points: bps.to_vec(),
+            eigs: a.eigs,
+            eigs_in_plane: a.eigs_in_plane,
+            mobility_applications: apps,
+            wall_time_s: wall.elapsed().as_secs_f64(),
+            hopf_points: None,
+            stability: None,
         };
+        let mut m =
+            ContinueManifest::new(status, p.scene.clone(), threads, kernel.clone(), status != Status::Running, section);
+        // the hash of the scene the continuation started from (a resume checks it)
+        m.scene_hash = scene_hash.clone();
+        m
+    };
     // a manifest from the start, so a killed run's folder says what it was
-    folder.write_json("manifest.json", &manifest_of("running", "", rows0, &folds0, &bps0, 0, &p))?;
+    manifest_of(Status::Running, "", rows0, &folds0, &bps0, 0, &p).write(&a.out)?;
     let mut problem = SheetProblem::new(p, axis)?;
     problem.eigs_in_plane = a.eigs_in_plane;
     let mut out = Rows {
@@ -718,17 +691,17 @@ pub fn main(a: Args) -> anyhow::Result<()> {
     // every point is already in branch.csv, sheet.pvd and checkpoint.json
     write_branch_plot(&a.out.join("branch.svg"), &a.param, plot_pts, &folds, &bps)?;
     let status = match (&computed, sig) {
-        (Err(_), _) => "failed",
-        (Ok(()), 0) => "finished",
-        (Ok(()), _) => "interrupted",
+        (Err(_), _) => Status::Failed,
+        (Ok(()), 0) => Status::Finished,
+        (Ok(()), _) => Status::Interrupted,
     };
     let mut manifest = manifest_of(status, &message, n_points, &folds, &bps, set.applications, &problem.prep);
     // Hopf points (lamina::solve::continuation, "Hopf points"): with eigenvalues only
     if a.eigs > 0 {
-        manifest["hopf_points"] = serde_json::to_value(&set.hopf)?;
-        manifest["stability"] = serde_json::to_value(&problem.stability_stats)?;
+        manifest.hopf_points = Some(set.hopf.clone());
+        manifest.stability = Some(problem.stability_stats.clone());
     }
-    folder.write_json("manifest.json", &manifest)?;
+    manifest.write(&a.out)?;
     computed?;
     if sig != 0 {
         eprintln!(

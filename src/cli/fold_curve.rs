@@ -18,7 +18,9 @@
 
 use super::cont::{check_args, first_state, read_scene, Args};
 use anyhow::Context;
+use lamina::io::folder::Status;
 use lamina::io::plot::{Plot, Series};
+use lamina::run::manifest::{CuspRecord, FoldCurveManifest, FoldCurveSection, StartFold};
 use lamina::run::problem::SheetProblem;
 use lamina::run::steady::{check_param, get_param, prepare, Folder, ParamAxis};
 use lamina::solve::continuation::{follow_branches, ContOptions, Event, Observer, ObserverError, Point, PointKind};
@@ -143,19 +145,17 @@ fn write_plot(
 }
 
 /// The manifest's `cusps`: each cusp's parameters, extent, curvature, bracket and trials.
-fn cusps_json(curve: Option<&lamina::solve::fold_curve::FoldCurve>, problem: &SheetProblem) -> Vec<serde_json::Value> {
+fn cusps_of(curve: Option<&lamina::solve::fold_curve::FoldCurve>, problem: &SheetProblem) -> Vec<CuspRecord> {
     curve
         .iter()
         .flat_map(|c| &c.cusps)
-        .map(|c| {
-            serde_json::json!({
-                "param": c.point.state.p,
-                "param2": c.point.p2,
-                "l": problem.size(&c.point.state.x),
-                "kappa": c.point.kappa,
-                "bracket2": c.bracket2,
-                "trials": c.trials,
-            })
+        .map(|c| CuspRecord {
+            param: c.point.state.p,
+            param2: c.point.p2,
+            l: problem.size(&c.point.state.x),
+            kappa: c.point.kappa,
+            bracket2: c.bracket2,
+            trials: c.trials,
         })
         .collect()
 }
@@ -176,6 +176,7 @@ pub fn main(a: &Args, axis: ParamAxis, from: f64) -> anyhow::Result<()> {
     let interrupt = super::install_interrupt()?;
     let wall = Instant::now();
     let mut p = prepare(scene)?;
+    let scene_hash = p.scene.trajectory_hash();
     let folder = Folder::create(&a.out, a.force)?;
     folder.write_text("scene.toml", &p.scene.to_toml())?;
     if !a.quiet {
@@ -257,11 +258,11 @@ pub fn main(a: &Args, axis: ParamAxis, from: f64) -> anyhow::Result<()> {
     }
     let sig = interrupt.load(SeqCst);
     let (status, message, curve) = match curve {
-        Ok(c) if sig != 0 => ("interrupted", format!("interrupted by signal {sig}"), Some(c)),
-        Ok(c) => ("finished", c.message.clone(), Some(c)),
-        Err(e) => ("failed", format!("failed: {e:#}"), None),
+        Ok(c) if sig != 0 => (Status::Interrupted, format!("interrupted by signal {sig}"), Some(c)),
+        Ok(c) => (Status::Finished, c.message.clone(), Some(c)),
+        Err(e) => (Status::Failed, format!("failed: {e:#}"), None),
     };
-    let cusps = cusps_json(curve.as_ref(), &problem);
+    let cusps = cusps_of(curve.as_ref(), &problem);
     write_plot(a, name2, pts, curve.as_ref())?;
     if let Some(c) = &curve {
         let last = c.cusps.first().map(|q| &q.point).or(c.points.last());
@@ -271,34 +272,32 @@ pub fn main(a: &Args, axis: ParamAxis, from: f64) -> anyhow::Result<()> {
             folder.checkpoint(&problem.prep, SheetProblem::positions(&fp.state.x))?;
         }
     }
-    let manifest = serde_json::json!({
-        "program": "lamina",
-        "version": env!("CARGO_PKG_VERSION"),
-        "command": "continue",
-        "mode": "fold-curve",
-        "status": status,
-        "message": message,
-        "param": a.param,
-        "param2": name2,
-        "from": from,
-        "to": a.to,
-        "from2": from2,
-        "to2": to2,
-        "start_fold": { "param": fold.state.p, "param2": from2, "l": problem.size(&fold.state.x), "index": a.fold },
-        "cusps": cusps,
-        "points": curve.as_ref().map_or(0, |c| c.points.len()),
-        "mobility_applications": set.applications + curve.as_ref().map_or(0, |c| c.applications),
-        "scene": problem.prep.scene,
-        "n_nodes": n_nodes,
-        "threads": threads,
-        "wall_time_s": wall.elapsed().as_secs_f64(),
-    });
-    folder.write_json("manifest.json", &manifest)?;
+    let section = FoldCurveSection {
+        mode: FoldCurveSection::MODE.into(),
+        message: message.clone(),
+        param: a.param.clone(),
+        param2: name2.to_string(),
+        from,
+        to: a.to,
+        from2,
+        to2,
+        start_fold: StartFold { param: fold.state.p, param2: from2, l: problem.size(&fold.state.x), index: a.fold },
+        cusps,
+        points: curve.as_ref().map_or(0, |c| c.points.len()),
+        mobility_applications: set.applications + curve.as_ref().map_or(0, |c| c.applications),
+        n_nodes,
+        wall_time_s: wall.elapsed().as_secs_f64(),
+    };
+    let kernel = problem.prep.sys.mobility().describe();
+    let mut manifest = FoldCurveManifest::new(status, problem.prep.scene.clone(), threads, kernel, true, section);
+    // the hash of the scene the curve started from, as `lamina continue` writes it
+    manifest.scene_hash = scene_hash;
+    manifest.write(&a.out)?;
     if sig != 0 {
         eprintln!("continue --fold-curve: interrupted by signal {sig}; the points so far are in {}", a.out.display());
         std::process::exit(128 + sig as i32);
     }
-    if status == "failed" {
+    if status == Status::Failed {
         anyhow::bail!("continue --fold-curve {message}");
     }
     let c = curve.expect("a curve when not failed");

@@ -37,8 +37,10 @@
 
 use anyhow::Context;
 use lamina::io::csv::num;
+use lamina::io::folder::Status;
 use lamina::model::mesh::StateQuality;
 use lamina::model::observables::Observables;
+use lamina::run::manifest::{SteadyEigenvalues, SteadyManifest, SteadyResult};
 use lamina::run::steady::{prepare, Folder};
 use lamina::run::steady_state::{solve_steady, Stability, SteadyState, SteadyStateOptions};
 use lamina::scene::Scene;
@@ -168,45 +170,38 @@ pub fn main(a: Args) -> anyhow::Result<()> {
         None => None,
     };
     let eig_json = match &stability {
-        Some(s) => write_stability(&a, &mut folder, &mut p, x, s)?,
-        None => serde_json::Value::Null,
+        Some(s) => Some(write_stability(&a, &mut folder, &mut p, x, s)?),
+        None => None,
     };
     let verdict = stability.as_ref().map(|s| &s.verdict);
     let eig_wall = stability.as_ref().map(|s| s.wall_time_s);
     let sig = interrupt.load(std::sync::atomic::Ordering::SeqCst);
-    let manifest = serde_json::json!({
-        "program": "lamina",
-        "version": env!("CARGO_PKG_VERSION"),
-        "command": "steady",
-        "status": if sig == 0 { "finished" } else { "interrupted" },
-        "provenance": lamina::provenance::Provenance::capture(true),
-        "outcome": outcome,
-        "message": st.message,
-        "scene": p.scene,
-        "scene_hash": p.scene.trajectory_hash(),
-        "threads": threads,
-        "kernel": p.sys.mobility().describe(),
-        "n_nodes": n,
-        "n_tris": p.mesh.tris.len(),
-        "l_min": p.l_min,
-        "l_rest": p.l_rest,
-        "residual": st.residual,
-        "tol": st.tol,
-        "lambda": st.lambda,
-        "phase": p.phase,
-        "newton_steps": st.newton_steps,
-        "gmres_iterations": st.gmres_iterations,
-        "mobility_applications": st.mobility_applications,
-        "eigenvalues": eig_json,
-        "unstable": verdict.map_or(serde_json::Value::Null, |v| serde_json::json!(v.unstable)),
-        "stability": verdict,
-        "element_quality": quality,
-        "newton_wall_time_s": newton_wall,
-        "eigenvalues_wall_time_s": eig_wall,
-        "wall_time_s": wall.elapsed().as_secs_f64(),
-        "last": st.last,
-    });
-    folder.write_json("manifest.json", &manifest)?;
+    let result = SteadyResult {
+        outcome: outcome.to_string(),
+        message: st.message.clone(),
+        n_nodes: n,
+        n_tris: p.mesh.tris.len(),
+        l_min: p.l_min,
+        l_rest: p.l_rest,
+        residual: st.residual,
+        tol: st.tol,
+        lambda: st.lambda,
+        phase: p.phase,
+        newton_steps: st.newton_steps,
+        gmres_iterations: st.gmres_iterations,
+        mobility_applications: st.mobility_applications,
+        eigenvalues: eig_json,
+        unstable: verdict.map(|v| v.unstable),
+        stability: verdict.cloned(),
+        element_quality: quality.clone(),
+        newton_wall_time_s: newton_wall,
+        eigenvalues_wall_time_s: eig_wall,
+        wall_time_s: wall.elapsed().as_secs_f64(),
+        last: st.last.clone(),
+    };
+    let status = if sig == 0 { Status::Finished } else { Status::Interrupted };
+    SteadyManifest::new(status, p.scene.clone(), threads, p.sys.mobility().describe(), true, Some(result))
+        .write(&out)?;
     print_summary(&a, &st, verdict, eig_wall, &quality, wall.elapsed().as_secs_f64(), &out);
     if sig != 0 {
         eprintln!(
@@ -230,19 +225,8 @@ fn open_folder(
 ) -> anyhow::Result<Folder> {
     let mut folder = Folder::create_without_resume(out, a.force)?;
     folder.write_text("scene.toml", &p.scene.to_toml())?;
-    folder.write_json(
-        "manifest.json",
-        &serde_json::json!({
-            "program": "lamina",
-            "version": env!("CARGO_PKG_VERSION"),
-            "command": "steady",
-            "status": "running",
-            "scene": p.scene,
-            "scene_hash": p.scene.trajectory_hash(),
-            "threads": threads,
-            "provenance": lamina::provenance::Provenance::capture(false),
-        }),
-    )?;
+    SteadyManifest::new(Status::Running, p.scene.clone(), threads, p.sys.mobility().describe(), false, None)
+        .write(out)?;
     let x0 = p.x0.clone();
     folder.frame(p, &x0, 0.0)?;
     if !a.quiet {
@@ -348,7 +332,7 @@ fn write_stability(
     p: &mut lamina::run::steady::Prepared,
     x: &[Vec3],
     s: &Stability,
-) -> anyhow::Result<serde_json::Value> {
+) -> anyhow::Result<SteadyEigenvalues> {
     let (sp, v) = (&s.spectrum, &s.verdict);
     let eigs = &sp.eigs;
     let n = x.len();
@@ -406,18 +390,18 @@ fn write_stability(
                 .join(", ")
         );
     }
-    Ok(serde_json::json!({
-        "values": eigs,
-        "stats": sp.stats,
-        "certainty": sp.certainty,
-        "radius": if sp.radius.is_finite() { serde_json::json!(sp.radius) } else { serde_json::Value::Null },
-        "sigma": sp.sigma,
-        "threshold": sp.threshold,
-        "unstable": v.unstable,
-        "stable": v.stable,
-        "rotation_mode": v.rotation_mode,
-        "wall_time_s": s.wall_time_s,
-    }))
+    Ok(SteadyEigenvalues {
+        values: eigs.clone(),
+        stats: sp.stats.clone(),
+        certainty: sp.certainty.clone(),
+        radius: sp.radius.is_finite().then_some(sp.radius),
+        sigma: sp.sigma,
+        threshold: sp.threshold,
+        unstable: v.unstable,
+        stable: v.stable,
+        rotation_mode: v.rotation_mode.clone(),
+        wall_time_s: s.wall_time_s,
+    })
 }
 
 /// The command that starts a new steady solve from the state in the run folder `dir`: the same

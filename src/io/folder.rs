@@ -173,33 +173,176 @@ pub fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> FolderError + '_ {
     move |err| FolderError::Io { path: path.to_path_buf(), err }
 }
 
-/// The manifest (`manifest.json`).
+/// Which command wrote a manifest (its `"command"` key; absent for `lamina run`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Command {
+    /// `lamina steady`.
+    Steady,
+    /// `lamina continue`, with or without `--fold-curve` (the fold curve's section says `"mode":
+    /// "fold-curve"`).
+    Continue,
+}
+
+/// A manifest's `"status"`: `running` from the start (so that a killed command's folder says
+/// what it was), then how the command ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// The command is computing (or was killed).
+    Running,
+    /// It ended by its own rules (a run's [`Outcome`] says how).
+    Finished,
+    /// Stopped by SIGINT / SIGTERM; resumable.
+    Interrupted,
+    /// A continuation that stopped on an error (its points so far are kept).
+    Failed,
+}
+
+impl Status {
+    /// The name written in the manifest.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Status::Running => "running",
+            Status::Finished => "finished",
+            Status::Interrupted => "interrupted",
+            Status::Failed => "failed",
+        }
+    }
+}
+
+impl std::fmt::Display for Status {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl PartialEq<&str> for Status {
+    fn eq(&self, other: &&str) -> bool {
+        self.as_str() == *other
+    }
+}
+
+impl PartialEq<str> for Status {
+    fn eq(&self, other: &str) -> bool {
+        self.as_str() == other
+    }
+}
+
+/// The command-specific part of a [`Manifest`]: its fields sit beside the shared ones in the
+/// same JSON object (`#[serde(flatten)]`), and the type says which command wrote it.
+pub trait ManifestSection: Serialize {
+    /// The manifest's `"command"` (`None`: `lamina run`, whose manifests have never had one).
+    const COMMAND: Option<Command>;
+}
+
+/// Every command's `manifest.json`: the fields all share, then the command's own typed section
+/// `S` ([`ManifestSection`]), written by one writer ([`Manifest::write`], atomic).
+///
+/// * `lamina run`: `Manifest<`[`RunSection`]`>`, the default (`Manifest` alone), which
+///   `lamina run --resume` and `init.from` read back;
+/// * `lamina steady`, `lamina continue` and `lamina continue --fold-curve`: the sections in
+///   [`crate::run::manifest`], written only (their readers take [`ManifestView`]).
+///
+/// The section's fields read as the manifest's own (`m.t`, `m.steps`: [`std::ops::Deref`]).
+/// Readers of every command's manifests, and of earlier versions', use the tolerant
+/// [`ManifestView`] of the same file.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct Manifest {
+pub struct Manifest<S = RunSection> {
+    /// `lamina`.
     pub program: String,
+    /// The crate's version.
     pub version: String,
-    pub status: String,
-    pub outcome: Option<Outcome>,
-    pub message: String,
+    /// The command (absent for `lamina run`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub command: Option<Command>,
+    /// `running`, then how it ended.
+    pub status: Status,
+    /// Version, commit, command line, host, threads, start and end of the invocation that
+    /// wrote this manifest ([`crate::provenance`]; absent in manifests of earlier versions).
+    #[serde(default)]
+    pub provenance: Option<crate::provenance::Provenance>,
+    /// The resolved scene.
     pub scene: Scene,
+    /// Its hash ([`Scene::trajectory_hash`]).
     pub scene_hash: String,
-    pub mesh_hash: String,
+    /// The thread count.
     pub threads: usize,
+    /// The mobility, as users read it (`MobilityOp::describe`).
     pub kernel: String,
+    /// The command's own fields.
+    #[serde(flatten)]
+    pub section: S,
+}
+
+impl<S: ManifestSection> Manifest<S> {
+    /// The manifest of `scene` computed on `threads` threads with `kernel` (the mobility's
+    /// description): program, version, command and scene hash filled in; the provenance captured
+    /// now (`ended`: whether the command has ended).
+    pub fn new(status: Status, scene: Scene, threads: usize, kernel: String, ended: bool, section: S) -> Manifest<S> {
+        Manifest {
+            program: "lamina".into(),
+            version: env!("CARGO_PKG_VERSION").into(),
+            command: S::COMMAND,
+            status,
+            provenance: Some(crate::provenance::Provenance::capture(ended)),
+            scene_hash: scene.trajectory_hash(),
+            scene,
+            threads,
+            kernel,
+            section,
+        }
+    }
+
+    /// Write `DIR/manifest.json` (atomically: [`write_json`]).
+    pub fn write(&self, dir: &Path) -> Result<(), FolderError> {
+        write_json(&dir.join("manifest.json"), self)
+    }
+}
+
+impl<S> std::ops::Deref for Manifest<S> {
+    type Target = S;
+    fn deref(&self) -> &S {
+        &self.section
+    }
+}
+
+impl<S> std::ops::DerefMut for Manifest<S> {
+    fn deref_mut(&mut self) -> &mut S {
+        &mut self.section
+    }
+}
+
+/// `lamina run`'s section of the manifest.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RunSection {
+    /// How it ended (`None` while running).
+    pub outcome: Option<Outcome>,
+    /// The outcome's message (why a failed run failed).
+    pub message: String,
+    /// [`mesh_hash`] of the rest mesh.
+    pub mesh_hash: String,
+    /// Nodes and triangles of the mesh.
     pub n_nodes: usize,
     pub n_tris: usize,
+    /// The rest mesh's quality ([`crate::model::mesh::Mesh::quality`]).
     pub mesh: serde_json::Value,
+    /// The smallest edge and the extent along the flow axis of the rest mesh.
     pub l_min: f64,
     pub l_rest: f64,
     /// Wall time of this invocation.
     pub wall_time_s: f64,
     /// Wall time of all invocations (resumed runs add up).
     pub wall_time_total_s: f64,
+    /// When this invocation started (Unix seconds).
     pub started_unix: u64,
+    /// How many times it was resumed.
     pub resumed: u32,
+    /// The time reached (the last output time), steps taken and rejected.
     pub t: f64,
     pub steps: u64,
     pub rejected_steps: u64,
+    /// The observables of the last output.
     pub last: Option<Observables>,
     /// The invariant subspaces (flat, mirror symmetric) the start lies in
     /// ([`crate::model::observables::invariant_subspaces`]): a `steady` outcome then may be a saddle.
@@ -208,10 +351,10 @@ pub struct Manifest {
     /// The implicit stepper's work (`time.method = "imex"`), of this invocation.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub implicit: Option<crate::integrate::rosenbrock::ImplicitWork>,
-    /// Version, commit, command line, host, threads, start and end of the invocation that
-    /// wrote this manifest ([`crate::provenance`]; absent in manifests of earlier versions).
-    #[serde(default)]
-    pub provenance: Option<crate::provenance::Provenance>,
+}
+
+impl ManifestSection for RunSection {
+    const COMMAND: Option<Command> = None;
 }
 
 /// Any run folder's `manifest.json` as its readers take it (`lamina collect`, `lamina sweep`,

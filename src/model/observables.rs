@@ -60,10 +60,21 @@ pub struct Observables {
     pub e_bending: f64,
     pub vmax: f64,
     pub resid: f64,
+    /// The force dipole (module docs); NaN (not measured) when read from a manifest written
+    /// before it was recorded.
+    #[serde(default = "not_measured")]
     pub dipole_xx: f64,
+    #[serde(default = "not_measured")]
     pub dipole_yy: f64,
+    #[serde(default = "not_measured")]
     pub dipole_zz: f64,
+    #[serde(default = "not_measured")]
     pub dipole_xy: f64,
+}
+
+/// The value of a measurement a manifest of an earlier version does not have.
+fn not_measured() -> f64 {
+    f64::NAN
 }
 
 /// Column names, in row order.

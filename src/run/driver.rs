@@ -92,6 +92,7 @@ use crate::integrate::explicit::{BS32, DP54};
 pub use crate::io::folder::Outcome;
 use crate::io::folder::{
     mesh_hash, read_checkpoint, read_observables, validate_checkpoint, Checkpoint, FolderError, FolderLock, Manifest,
+    RunSection, Status,
 };
 use crate::model::mobility::Mobility;
 use crate::model::observables::{self, Observables};
@@ -465,17 +466,10 @@ impl RunPlan {
     fn manifest(&self, describe: &str) -> Manifest {
         let Sheet { scene, mesh, l_min, l_rest, .. } = &self.sheet;
         let prev = self.prev_manifest.as_ref();
-        Manifest {
-            program: "lamina".into(),
-            version: env!("CARGO_PKG_VERSION").into(),
-            status: "running".into(),
+        let section = RunSection {
             outcome: None,
             message: String::new(),
-            scene: scene.clone(),
-            scene_hash: self.scene_hash.clone(),
             mesh_hash: self.mesh_hash.clone(),
-            threads: rayon::current_num_threads(),
-            kernel: describe.to_string(),
             n_nodes: mesh.nodes.len(),
             n_tris: mesh.tris.len(),
             mesh: serde_json::to_value(mesh.quality()).unwrap_or(serde_json::Value::Null),
@@ -491,8 +485,17 @@ impl RunPlan {
             last: prev.and_then(|m| m.last.clone()),
             invariant_start: Vec::new(),
             implicit: None,
-            provenance: Some(crate::provenance::Provenance::capture(false)),
-        }
+        };
+        let m = Manifest::new(
+            Status::Running,
+            scene.clone(),
+            rayon::current_num_threads(),
+            describe.to_string(),
+            false,
+            section,
+        );
+        debug_assert_eq!(m.scene_hash, self.scene_hash);
+        m
     }
 }
 
@@ -894,7 +897,7 @@ impl<'a> RunLoop<'a> {
         rec.write_bounded(&at, self.bounded.as_ref(), outcome == Outcome::Unbounded)?;
         let sim = &self.sim;
         let m = &mut rec.manifest;
-        m.status = "finished".into();
+        m.status = Status::Finished;
         m.outcome = Some(outcome);
         m.message = self.message.clone();
         m.t = self.t_out;

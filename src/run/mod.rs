@@ -13,10 +13,13 @@
 //! * [`steady_state`]: the steady state of a scene, with its stability, as a library call; the
 //!   first state and options of a continuation.
 //! * [`problem`]: the sheet as a `SteadyProblem` in a parameter.
+//! * [`manifest`]: the typed manifest sections of `lamina steady`, `continue` and `continue
+//!   --fold-curve` (the shared manifest type and its writer: [`crate::io::folder::Manifest`]).
 
 pub mod driver;
 mod error;
 mod events;
+pub mod manifest;
 pub mod problem;
 mod recorder;
 pub mod setup;

@@ -67,7 +67,6 @@ pub(super) struct Resumed<'a> {
 pub(super) struct Recorder {
     dir: PathBuf,
     ck_path: PathBuf,
-    man_path: PathBuf,
     csv_path: PathBuf,
     csv: std::io::BufWriter<std::fs::File>,
     /// The manifest as last written.
@@ -104,10 +103,9 @@ impl Recorder {
         };
         prepare_folder(dir, resume, force)?;
         let ck_path = dir.join("checkpoint.json");
-        let man_path = dir.join("manifest.json");
         let csv_path = dir.join("observables.csv");
         let wall_before = manifest.wall_time_total_s;
-        write_json(&man_path, &manifest)?;
+        manifest.write(dir)?;
         let scene_path = dir.join("scene.toml");
         std::fs::write(&scene_path, manifest.scene.to_toml()).map_err(io_err(&scene_path))?;
         let mut frames: Vec<(f64, String)> = Vec::new();
@@ -147,7 +145,6 @@ impl Recorder {
         Ok(Recorder {
             dir: dir.to_path_buf(),
             ck_path,
-            man_path,
             csv_path,
             csv,
             vtk_format: manifest.scene.output.vtk_format,
@@ -261,7 +258,7 @@ impl Recorder {
         let wall_s = self.wall_time_s();
         self.manifest.wall_time_s = wall_s;
         self.manifest.wall_time_total_s = self.wall_before + wall_s;
-        Ok(write_json(&self.man_path, &self.manifest)?)
+        Ok(self.manifest.write(&self.dir)?)
     }
 }
 
@@ -309,7 +306,7 @@ impl Sink for Recorder {
         m.last = Some(at.last.clone());
         let mut interrupted = None;
         if signal != 0 {
-            m.status = "interrupted".into();
+            m.status = crate::io::folder::Status::Interrupted;
             m.message = format!(
                 "interrupted by signal {signal} at t = {:.6} (step {}); the checkpoint holds that state: continue with lamina run --resume --out {}",
                 at.sim.t,
