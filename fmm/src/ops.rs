@@ -302,24 +302,44 @@ fn thin_svd(a: faer::MatRef<'_, f64>, par: faer::Par) -> Result<SvdFactors, Stri
     Ok(((0..size).map(|i| s[i]).collect(), uu, vv))
 }
 
+/// Why a pseudo-inverse ([`pinv`], [`pinv_mirror`]) could not be formed.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum PinvError {
+    /// [`pinv_mirror`] was given a matrix of another size than a kernel matrix of order `p`.
+    #[error("pinv_mirror: a {rows} x {cols} matrix is not a kernel matrix of order {p}")]
+    Shape { rows: usize, cols: usize, p: usize },
+    /// The matrix has a non-finite entry (the kernel over- or underflowed).
+    #[error("the kernel matrix has a non-finite entry ({0})")]
+    NonFiniteEntry(f64),
+    /// faer's SVD failed (`what`: the matrix or a symmetry block of it; `why`: faer's error).
+    #[error("the SVD of {what} failed ({why})")]
+    Svd { what: &'static str, why: String },
+    /// The largest singular value is zero or not finite.
+    #[error("the kernel matrix's largest singular value is {0}")]
+    Spectrum(f64),
+    /// The factors came out non-finite.
+    #[error("the pseudo-inverse has non-finite entries")]
+    NonFiniteResult,
+}
+
 /// Truncated pseudo-inverse by SVD (faer: blocked, threaded), singular values below
 /// `rcond * sigma_max` dropped. Fails (rather than panics) on a matrix with non-finite entries or
 /// an SVD that does not converge, e.g. for a box so large that the kernel's values over- or
 /// underflow.
-pub fn pinv(m: DMatrix<f64>, rcond: f64) -> Result<Pinv, String> {
+pub fn pinv(m: DMatrix<f64>, rcond: f64) -> Result<Pinv, PinvError> {
     let (rows, cols) = (m.nrows(), m.ncols());
     if let Some(v) = m.iter().find(|v| !v.is_finite()) {
-        return Err(format!("the kernel matrix has a non-finite entry ({v})"));
+        return Err(PinvError::NonFiniteEntry(*v));
     }
     let fm = faer::Mat::<f64>::from_fn(rows, cols, |i, j| m[(i, j)]);
     // a fixed task count (not the pool's thread count): faer splits the work by it, so the
     // factors are the same for any number of threads (tested)
     let par = faer::Par::rayon(SVD_TASKS);
-    let (sv, uu, vv) = thin_svd(fm.as_ref(), par).map_err(|e| format!("the SVD of the kernel matrix failed ({e})"))?;
+    let (sv, uu, vv) = thin_svd(fm.as_ref(), par).map_err(|why| PinvError::Svd { what: "the kernel matrix", why })?;
     let (u, v, s) = (uu.as_ref(), vv.as_ref(), &sv);
     let smax = s.iter().copied().fold(0.0, f64::max);
     if !(smax.is_finite() && smax > 0.0) {
-        return Err(format!("the kernel matrix's largest singular value is {smax}"));
+        return Err(PinvError::Spectrum(smax));
     }
     let kept: Vec<usize> = (0..s.len()).filter(|&t| s[t] > rcond * smax).collect();
     let k = kept.len();
@@ -335,7 +355,7 @@ pub fn pinv(m: DMatrix<f64>, rcond: f64) -> Result<Pinv, String> {
         }
     }
     if first.a.iter().chain(&second.a).any(|v| !v.is_finite()) {
-        return Err("the pseudo-inverse has non-finite entries".into());
+        return Err(PinvError::NonFiniteResult);
     }
     Ok(Pinv { first, second })
 }
@@ -721,19 +741,19 @@ impl MirrorPinv {
 /// same pseudo-inverse to round-off; the cut `rcond * sigma_max` uses the largest singular value
 /// over all blocks, as [`pinv`] does. Each block's SVD is sequential (blocks run in parallel), so
 /// the result does not depend on the thread count. Test `mirror_pinv_equals_the_full_svds`.
-pub fn pinv_mirror(m: &DMatrix<f64>, p: usize, rcond: f64) -> Result<MirrorPinv, String> {
+pub fn pinv_mirror(m: &DMatrix<f64>, p: usize, rcond: f64) -> Result<MirrorPinv, PinvError> {
     let n3 = m.nrows();
     if m.ncols() != n3 || n3 != 3 * unit_surface(p).len() {
-        return Err(format!("pinv_mirror: a {} x {} matrix is not a kernel matrix of order {p}", m.nrows(), m.ncols()));
+        return Err(PinvError::Shape { rows: m.nrows(), cols: m.ncols(), p });
     }
     if let Some(v) = m.iter().find(|v| !v.is_finite()) {
-        return Err(format!("the kernel matrix has a non-finite entry ({v})"));
+        return Err(PinvError::NonFiniteEntry(*v));
     }
     let basis = mirror_basis(p);
     debug_assert_eq!(basis.iter().map(|b| b.len()).sum::<usize>(), n3);
     // per block: (singular values, U_chi (m x m), V_chi)
     type Block = SvdFactors;
-    let blocks: Vec<Result<Block, String>> = basis
+    let blocks: Vec<Result<Block, PinvError>> = basis
         .par_iter()
         .map(|q| {
             let k = q.len();
@@ -754,13 +774,13 @@ pub fn pinv_mirror(m: &DMatrix<f64>, p: usize, rcond: f64) -> Result<MirrorPinv,
                 return Ok((Vec::new(), faer::Mat::zeros(0, 0), faer::Mat::zeros(0, 0)));
             }
             thin_svd(b.as_ref(), faer::Par::Seq)
-                .map_err(|e| format!("the SVD of a symmetry block of the kernel matrix failed ({e})"))
+                .map_err(|why| PinvError::Svd { what: "a symmetry block of the kernel matrix", why })
         })
         .collect();
     let blocks: Vec<Block> = blocks.into_iter().collect::<Result<_, _>>()?;
     let smax = blocks.iter().flat_map(|b| b.0.iter().copied()).fold(0.0, f64::max);
     if !(smax.is_finite() && smax > 0.0) {
-        return Err(format!("the kernel matrix's largest singular value is {smax}"));
+        return Err(PinvError::Spectrum(smax));
     }
     let cut = rcond * smax;
     let mut out = Vec::with_capacity(8);
@@ -778,7 +798,7 @@ pub fn pinv_mirror(m: &DMatrix<f64>, p: usize, rcond: f64) -> Result<MirrorPinv,
             }
         }
         if ut.a.iter().chain(&w.a).any(|v| !v.is_finite()) {
-            return Err("the pseudo-inverse has non-finite entries".into());
+            return Err(PinvError::NonFiniteResult);
         }
         out.push(MirrorBlock { basis: q, ut, w });
     }
@@ -1385,6 +1405,22 @@ mod mirror_tests {
         let e = (&ub - &truth).norm() / truth.norm();
         assert!(d <= tol, "p {p}: fields of the two pseudo-inverses differ by {d:e}");
         assert!(e <= 1e-3, "p {p}: the fitted far field is off by {e:e}");
+    }
+
+    /// The pseudo-inverses fail with a typed error, whose message names the problem as the
+    /// operator set-up's error message quotes it.
+    #[test]
+    fn pinv_errors_are_typed() {
+        let mut m = DMatrix::<f64>::identity(6, 6);
+        m[(2, 3)] = f64::NAN;
+        let e = pinv(m.clone(), 1e-12).err().unwrap();
+        assert!(matches!(e, PinvError::NonFiniteEntry(v) if v.is_nan()), "{e:?}");
+        assert_eq!(e.to_string(), "the kernel matrix has a non-finite entry (NaN)");
+        let e = pinv(DMatrix::<f64>::zeros(4, 4), 1e-12).err().unwrap();
+        assert_eq!(e, PinvError::Spectrum(0.0));
+        let e = pinv_mirror(&m, 2, 1e-12).err().unwrap();
+        assert_eq!(e, PinvError::Shape { rows: 6, cols: 6, p: 2 });
+        assert_eq!(e.to_string(), "pinv_mirror: a 6 x 6 matrix is not a kernel matrix of order 2");
     }
 
     #[test]

@@ -190,8 +190,12 @@ mod tests {
             Err(SimError::StepUnderflow { last, .. }) => assert!(last.contains("stage"), "{last}"),
             other => panic!("{other:?}"),
         }
-        let (s, r) = run(1.0, f64::INFINITY, vec![Err(SimError::Linear("fatal".into()))]);
-        assert!(matches!(r, Err(SimError::Linear(_))));
+        use crate::model::system::LinearSolveError;
+        let (s, r) = run(1.0, f64::INFINITY, vec![Err(SimError::Linear(LinearSolveError::Unprepared))]);
+        assert!(matches!(r, Err(SimError::Linear(LinearSolveError::Unprepared))));
         assert_eq!(s.tried.len(), 1);
+        // the typed error's message is the one the run's failure message quotes
+        let e = SimError::Linear(LinearSolveError::NotConverged { h: 1e-3 });
+        assert_eq!(e.to_string(), "implicit stepper: a stage's linear solve did not converge at h = 1.000e-3");
     }
 }

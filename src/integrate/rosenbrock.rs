@@ -52,7 +52,7 @@
 
 use super::control::{StepControl, StepInfo, Trial};
 use super::Stepper;
-use crate::model::system::{Rhs, SimError, System};
+use crate::model::system::{LinearSolveError, Rhs, SimError, System};
 use crate::solve::krylov::{gmres_linear, GmresOpts};
 use crate::solve::linop::{LinOp, Precond};
 use crate::solve::precond::SparseLuPrecond;
@@ -334,9 +334,7 @@ impl Rosenbrock {
                 self.f0_valid = false;
                 Ok(e)
             }
-            Attempt::LinFail => {
-                Err(SimError::Linear(format!("a stage's linear solve did not converge at h = {h:.3e}")))
-            }
+            Attempt::LinFail => Err(SimError::Linear(LinearSolveError::NotConverged { h })),
         }
     }
 
@@ -639,7 +637,7 @@ impl LinearlyImplicit for SheetStep<'_> {
     fn solve(&mut self, r: &[Vec3], u: &mut [Vec3], tol: f64) -> Result<LinSolve, SimError> {
         let l = &mut *self.lin;
         let Some(pc) = l.pc.as_mut() else {
-            return Err(SimError::Linear("solve before prepare".into()));
+            return Err(SimError::Linear(LinearSolveError::Unprepared));
         };
         let op = WOp {
             sys: RefCell::new(&mut *self.sys),

@@ -35,8 +35,9 @@ pub enum SimError {
     Unstable { dist: f64, h: f64, l_min: f64 },
     #[error("step size fell to {h:.3e} (below {h_min:.1e}): the adaptive stepper cannot make progress; last problem: {last}. If the explicit step collapses on a fine mesh (stiff bending or membrane modes), use the stiffly stable time.method = \"imex\"")]
     StepUnderflow { h: f64, h_min: f64, last: String },
-    #[error("implicit stepper: {0}")]
-    Linear(String),
+    /// A linear solve of the linearly implicit stepper failed ([`LinearSolveError`]).
+    #[error(transparent)]
+    Linear(#[from] LinearSolveError),
     #[error("unstable step: the largest node speed grew from {from:.3e} at t = {t0:.6} to {to:.3e} at t = {t1:.6}, a rate of {rate:.3e} per unit time, far above any physical rate of this model (O(1) in units of the strain rate): a mode the fixed step cannot resolve is growing. Reduce time.dt (the default rk4 step respects the stiffest mode's stability limit; an explicit time.dt overrides it), use an adaptive method (time.method = \"bs32\"), or the stiffly stable time.method = \"imex\"")]
     Growth { from: f64, to: f64, t0: f64, t1: f64, rate: f64 },
     /// A parameter value outside its domain, or a rebuild of the system it needs that failed.
@@ -47,6 +48,23 @@ pub enum SimError {
     /// model knows no solver.
     #[error(transparent)]
     Precond(Box<dyn std::error::Error + Send + Sync>),
+    /// The eigensolver could not run or finish (`crate::solve::eigs::EigError`, which converts
+    /// into this), boxed for the same reason.
+    #[error(transparent)]
+    Eigen(Box<dyn std::error::Error + Send + Sync>),
+}
+
+/// Why a linear solve of a linearly implicit stepper (`crate::integrate::rosenbrock`) failed:
+/// [`SimError::Linear`]. Its message names the stepper and the step, so that a run's failure
+/// message (which shows the error's `Display` alone) says what failed.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum LinearSolveError {
+    /// A stage's solve did not converge at step `h` (a fixed step; an adaptive one retries).
+    #[error("implicit stepper: a stage's linear solve did not converge at h = {h:.3e}")]
+    NotConverged { h: f64 },
+    /// A solve before the operator was set up (`prepare`): a caller's error.
+    #[error("implicit stepper: solve before prepare")]
+    Unprepared,
 }
 
 impl SimError {

@@ -95,10 +95,12 @@
 
 use super::dense_jc::DenseJc;
 use super::jacobian::{JvpScratch, LinPoint};
-use super::krylov::{axpy, dot, gmres, gmres_linear, norm, GmresOpts, LinOp, Precond};
+use super::krylov::{axpy, dot, gmres, gmres_linear, norm, GmresOpts};
+use super::linop::{BorderedPrecond, InnerSolve, LinOp};
 use super::precond::SparseLuPrecond;
 use crate::model::system::{SimError, System};
 use crate::Vec3;
+use std::cell::RefCell;
 
 /// One eigenvalue.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -163,8 +165,8 @@ pub struct EigOptions {
     /// out-of-plane modes crowd the rightmost eigenvalues; the out-of-plane ones are then not
     /// computed (nor counted).
     pub in_plane: bool,
-    /// The preconditioner's coarse-mesh correction ([`super::coarse`]), if any.
-    pub coarse: Option<std::sync::Arc<super::coarse::CoarseSpace>>,
+    /// The preconditioner's coarse-mesh correction ([`super::precond::coarse`]), if any.
+    pub coarse: Option<std::sync::Arc<super::precond::coarse::CoarseSpace>>,
     /// A start subspace (e.g. the previous branch point's [`Spectrum::subspace`]); vectors of
     /// another length are ignored.
     pub warm: Option<std::sync::Arc<Vec<Vec<f64>>>>,
@@ -295,23 +297,30 @@ pub fn project_mean_free(v: &mut [f64]) {
     }
 }
 
-/// `sigma I - J_c` (mean-free in, mean-free out).
+/// `sigma I - J_c` (mean-free in, mean-free out): a [`LinOp`], applied through `&self` (the
+/// system, the JVP's scratch and the application count live in a cell, [`JcState`]).
 struct Shifted<'a> {
-    sys: &'a mut System,
     lp: &'a LinPoint,
     sigma: f64,
+    state: RefCell<JcState<'a>>,
+}
+
+/// What an application of `J_c` changes: the system's evaluation, the JVP's scratch, the
+/// mean-free input `w` and its product `jw`, and the mobility applications so far.
+struct JcState<'a> {
+    sys: &'a mut System,
     scratch: JvpScratch,
     w: Vec<Vec3>,
     jw: Vec<Vec3>,
     apps: usize,
 }
 
-impl Shifted<'_> {
-    /// `y = J_c x` (mean-free in and out).
-    fn jc(&mut self, x: &[f64], y: &mut [f64]) -> Result<(), SimError> {
+impl JcState<'_> {
+    /// `y = J_c x` at `lp` (mean-free in and out; `w` keeps the mean-free `x`).
+    fn apply(&mut self, lp: &LinPoint, x: &[f64], y: &mut [f64]) -> Result<(), SimError> {
         self.w.as_flattened_mut().copy_from_slice(x);
         project_mean_free(self.w.as_flattened_mut());
-        self.sys.jvp(self.lp, &self.w, &mut self.jw, &mut self.scratch)?;
+        self.sys.jvp(lp, &self.w, &mut self.jw, &mut self.scratch)?;
         self.apps += self.scratch.mobility_applications();
         y.copy_from_slice(self.jw.as_flattened());
         project_mean_free(y);
@@ -319,13 +328,27 @@ impl Shifted<'_> {
     }
 }
 
+impl Shifted<'_> {
+    /// `y = J_c x` (mean-free in and out).
+    fn jc(&self, x: &[f64], y: &mut [f64]) -> Result<(), SimError> {
+        self.state.borrow_mut().apply(self.lp, x, y)
+    }
+
+    /// The mobility applications so far.
+    fn apps(&self) -> usize {
+        self.state.borrow().apps
+    }
+}
+
 impl LinOp for Shifted<'_> {
+    type Error = SimError;
     fn dim(&self) -> usize {
         3 * self.lp.x.len()
     }
-    fn apply(&mut self, x: &[f64], y: &mut [f64]) -> Result<(), SimError> {
-        self.jc(x, y)?;
-        let wf = self.w.as_flattened();
+    fn apply(&self, x: &[f64], y: &mut [f64]) -> Result<(), SimError> {
+        let mut st = self.state.borrow_mut();
+        st.apply(self.lp, x, y)?;
+        let wf = st.w.as_flattened();
         for i in 0..y.len() {
             y[i] = self.sigma * wf[i] - y[i];
         }
@@ -334,12 +357,12 @@ impl LinOp for Shifted<'_> {
     }
 }
 
-/// The preconditioner followed by the mean-free projection (and, in-plane, the removal of the z
-/// components).
-struct Projected(SparseLuPrecond, bool);
-impl Precond for Projected {
-    fn apply(&mut self, r: &[f64], z: &mut [f64]) {
-        z.copy_from_slice(r);
+/// The sparse LU's solve followed by the mean-free projection (and, in-plane, the removal of the
+/// z components): the inner solve of the shift-invert operator's preconditioner, a
+/// [`BorderedPrecond`] with no border.
+struct ProjectedLu(SparseLuPrecond, bool);
+impl InnerSolve for ProjectedLu {
+    fn solve_in_place(&mut self, z: &mut [f64]) {
         self.0.solve_in_place(z);
         project_mean_free(z);
         if self.1 {
@@ -353,8 +376,39 @@ fn zero_z(v: &mut [f64]) {
     v.iter_mut().skip(2).step_by(3).for_each(|q| *q = 0.0);
 }
 
-fn invalid(msg: String) -> SimError {
-    SimError::Mesh(crate::model::mesh::MeshError::Invalid(msg))
+/// Why the eigensolver could not run or finish. It crosses into the model's error type as
+/// [`SimError::Eigen`] (boxed: the model knows no solver), and comes back out by downcasting.
+#[derive(Debug, thiserror::Error)]
+pub enum EigError {
+    /// [`EigOptions::in_plane`] at a state that is not flat.
+    #[error("in-plane eigenvalues need a flat state (every node at z = 0)")]
+    InPlaneNotFlat,
+    /// A threshold that is not a number left of the shift.
+    #[error("eigenvalues: the threshold {threshold} must be a number left of the shift {sigma}")]
+    Threshold { threshold: f64, sigma: f64 },
+    /// The start vector projected to zero.
+    #[error("eigenvalues: the start vector is zero")]
+    ZeroStart,
+    /// The first shift-invert solve failed (its reason).
+    #[error("eigenvalues: the first shift-invert solve failed ({0})")]
+    FirstSolve(String),
+    /// A dense eigendecomposition (faer's) failed: which matrix, and faer's error.
+    #[error("{what}: {why}")]
+    Dense { what: &'static str, why: String },
+    /// The shift-invert operator's preconditioner could not be built at the shift.
+    #[error(transparent)]
+    Precond(#[from] super::precond::PrecondError),
+}
+
+impl From<EigError> for SimError {
+    fn from(e: EigError) -> SimError {
+        SimError::Eigen(Box::new(e))
+    }
+}
+
+/// A failed dense eigendecomposition of `what`.
+fn dense_failed(what: &'static str, e: impl std::fmt::Debug) -> SimError {
+    EigError::Dense { what, why: format!("{e:?}") }.into()
 }
 
 /// A Ritz pair of the projected matrix (one of a complex-conjugate pair: `im(mu) >= 0`).
@@ -391,7 +445,7 @@ impl Ritz {
 /// the shift first). A complex pair is one entry.
 fn ritz_pairs(h: &[Vec<f64>], k: usize, sigma: f64, t: f64) -> Result<Vec<Ritz>, SimError> {
     let hm = faer::Mat::<f64>::from_fn(k, k, |i, j| h[i][j]);
-    let evd = hm.eigen().map_err(|e| invalid(format!("eigenvalues: projected matrix: {e:?}")))?;
+    let evd = hm.eigen().map_err(|e| dense_failed("eigenvalues: projected matrix", e))?;
     let (s, u) = (evd.S(), evd.U());
     let hk1 = h[k][k - 1].abs();
     let mut out = Vec::new();
@@ -532,7 +586,7 @@ pub fn krylov_schur(
     let need = ks.need.max(ks.guard);
     let nv = norm(&v0);
     if nv.is_nan() || nv <= 0.0 {
-        return Err(invalid("eigenvalues: the start vector is zero".into()));
+        return Err(EigError::ZeroStart.into());
     }
     let mut d = Decomposition {
         v: vec![v0.iter().map(|q| q / nv).collect()],
@@ -555,10 +609,7 @@ pub fn krylov_schur(
     let (ritz, k) = loop {
         let (j, early) = d.expand(m, dim, sigma, t, apply, project, &is_done)?;
         if j == 0 {
-            return Err(invalid(format!(
-                "eigenvalues: the first shift-invert solve failed ({})",
-                d.failure.take().unwrap_or_default()
-            )));
+            return Err(EigError::FirstSolve(d.failure.take().unwrap_or_default()).into());
         }
         let r = match early {
             Some(r) => r,
@@ -908,21 +959,23 @@ pub fn rightmost_eigenvalues(
     // the dense J_c and its LU where asked for and possible (module docs, "Inner solves")
     let dense = if opts.dense { DenseJc::assemble(sys, lp) } else { None };
     let mut op = Shifted {
-        sys,
         lp,
         sigma: opts.sigma,
-        scratch: match exact {
-            // the geometric blocks stored once for the many products (where they fit)
-            Some(k) => {
-                let mut s = JvpScratch::exact(k);
-                s.blocks = super::jacobian::GeometricBlocks::new(&k, &lp.x, &lp.force).map(std::sync::Arc::new);
-                s
-            }
-            None => JvpScratch::central(),
-        },
-        w: vec![[0.0; 3]; n],
-        jw: vec![[0.0; 3]; n],
-        apps: 0,
+        state: RefCell::new(JcState {
+            sys,
+            scratch: match exact {
+                // the geometric blocks stored once for the many products (where they fit)
+                Some(k) => {
+                    let mut s = JvpScratch::exact(k);
+                    s.blocks = super::jacobian::GeometricBlocks::new(&k, &lp.x, &lp.force).map(std::sync::Arc::new);
+                    s
+                }
+                None => JvpScratch::central(),
+            },
+            w: vec![[0.0; 3]; n],
+            jw: vec![[0.0; 3]; n],
+            apps: 0,
+        }),
     };
     let mut stats = EigStats::default();
     // the dimension of the space (mean-free; in-plane: no z)
@@ -937,7 +990,7 @@ pub fn rightmost_eigenvalues(
     let (out, sigma) = match &dense {
         Some(d) => {
             stats.dense = true;
-            op.apps += DenseJc::APPLICATIONS;
+            op.state.get_mut().apps += DenseJc::APPLICATIONS;
             with_shift_retries(opts, dim, &mut |ks| {
                 dense_shift_invert(d, opts.deflated_pass, ks, dim, &v0, &prep, &mut stats)
             })?
@@ -950,8 +1003,8 @@ pub fn rightmost_eigenvalues(
     stats.restart_deviation = out.deviation;
     stats.converged = out.pairs.iter().all(|p| p.ritz_residual <= opts.tol);
     let (certainty, radius) = (out.certainty.clone(), out.radius);
-    let (eigs, subspace) = eigenpairs(out, &mut op, symmetry, opts)?;
-    stats.mobility_applications = op.apps;
+    let (eigs, subspace) = eigenpairs(out, &op, symmetry, opts)?;
+    stats.mobility_applications = op.apps();
     Ok(Spectrum {
         eigs,
         certainty,
@@ -966,14 +1019,11 @@ pub fn rightmost_eigenvalues(
 /// Refuse options [`rightmost_eigenvalues`] cannot honour at `lp`.
 fn check_options(lp: &LinPoint, opts: &EigOptions) -> Result<(), SimError> {
     if opts.in_plane && lp.x.iter().any(|q| q[2] != 0.0) {
-        return Err(invalid("in-plane eigenvalues need a flat state (every node at z = 0)".into()));
+        return Err(EigError::InPlaneNotFlat.into());
     }
     if opts.threshold.is_nan() || opts.threshold >= opts.sigma || !opts.threshold.is_finite() || !opts.sigma.is_finite()
     {
-        return Err(invalid(format!(
-            "eigenvalues: the threshold {} must be a number left of the shift {}",
-            opts.threshold, opts.sigma
-        )));
+        return Err(EigError::Threshold { threshold: opts.threshold, sigma: opts.sigma }.into());
     }
     Ok(())
 }
@@ -1059,10 +1109,12 @@ fn gmres_shift_invert(
     let lp = op.lp;
     let gopts = GmresOpts { restart: 150, max_iter: 1500, rtol: 1e-10, atol: 0.0 };
     op.sigma = sigma;
-    let pc = SparseLuPrecond::new(op.sys, &lp.x, opts.m0, sigma)
-        .map(|pc| pc.with_coarse(opts.coarse.as_ref(), op.sys, &lp.x, sigma, true))
-        .map_err(|e| invalid(e.to_string()))?;
-    let mut pc = Projected(pc, opts.in_plane);
+    let sys: &System = op.state.get_mut().sys;
+    let pc = SparseLuPrecond::new(sys, &lp.x, opts.m0, sigma)
+        .map(|pc| pc.with_coarse(opts.coarse.as_ref(), sys, &lp.x, sigma, true))
+        .map_err(EigError::from)?;
+    let mut pc = BorderedPrecond::new(ProjectedLu(pc, opts.in_plane), 3 * lp.x.len(), vec![], vec![], vec![]);
+    let op: &Shifted<'_> = op;
     let (mut its, mut solves) = (0usize, 0usize);
     let mut apply = |x: &[f64], w: &mut [f64]| -> Result<Result<(), String>, SimError> {
         w.iter_mut().for_each(|q| *q = 0.0);
@@ -1070,11 +1122,7 @@ fn gmres_shift_invert(
         // space often gets past a restart cycle's stall)
         let mut st = Default::default();
         for _ in 0..3 {
-            st = if linear {
-                gmres_linear(&mut *op, &mut pc, x, w, &gopts)?
-            } else {
-                gmres(&mut *op, &mut pc, x, w, &gopts)?
-            };
+            st = if linear { gmres_linear(op, &mut pc, x, w, &gopts)? } else { gmres(op, &mut pc, x, w, &gopts)? };
             its += st.iters;
             if st.rel_res <= gopts.rtol.max(1e-9) || st.rel_res.is_nan() {
                 break;
@@ -1130,7 +1178,7 @@ fn dense_shift_invert(
 /// and the converged eigenvectors (real and imaginary parts) for the warm-start subspace.
 fn eigenpairs(
     out: KsOutcome,
-    op: &mut Shifted<'_>,
+    op: &Shifted<'_>,
     symmetry: Option<&[f64]>,
     opts: &EigOptions,
 ) -> Result<(Vec<Eig>, Vec<Vec<f64>>), SimError> {
@@ -1294,7 +1342,7 @@ impl FirstPass {
             return Ok((p.xr.clone(), p.xi.clone()));
         }
         let h = faer::Mat::<f64>::from_fn(k, k, |r, c| dot(&w[r], &jw[c]));
-        let evd = h.eigen().map_err(|e| invalid(format!("eigenvalues: deflated pair: {e:?}")))?;
+        let evd = h.eigen().map_err(|e| dense_failed("eigenvalues: deflated pair", e))?;
         let (s, u) = (evd.S(), evd.U());
         let (lr, li) = p.lam;
         let score = |i: usize| {
@@ -1594,7 +1642,7 @@ pub fn dense_eigenvalues(sys: &mut System, lp: &LinPoint) -> Result<Vec<(f64, f6
             m[(i, j)] = c[i] - 1e3 * (ident - e[i]);
         }
     }
-    let ev = m.eigenvalues().map_err(|e| invalid(format!("dense eigenvalues: {e:?}")))?;
+    let ev = m.eigenvalues().map_err(|e| dense_failed("dense eigenvalues", e))?;
     let mut ev: Vec<(f64, f64)> = ev.iter().map(|z| (z.re, z.im)).collect();
     ev.sort_by(|a, b| b.0.total_cmp(&a.0).then(b.1.total_cmp(&a.1)));
     Ok(ev)
@@ -1657,5 +1705,34 @@ mod tests {
         // none computed: unknown, no rotation mode
         let v = Verdict::of(&[]);
         assert!(!v.stable && v.verdict == Label::Unknown && v.rotation_mode.is_none());
+    }
+
+    /// Options the solver cannot honour are refused with a typed [`super::EigError`] (not an
+    /// "invalid mesh" message), which crosses into the model's error type and comes back out
+    /// by downcasting.
+    #[test]
+    fn refused_options_are_typed_eigensolver_errors() {
+        use super::{check_options, EigError, EigOptions};
+        use crate::model::system::SimError;
+        let x = vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 1e-3]];
+        let lp = crate::solve::jacobian::LinPoint {
+            x,
+            force: vec![[0.0; 3]; 3],
+            u: vec![[0.0; 3]; 3],
+            g: vec![[0.0; 3]; 3],
+            diag: Default::default(),
+        };
+        let eigen = |e: SimError| match e {
+            SimError::Eigen(b) => *b.downcast::<EigError>().expect("an EigError"),
+            other => panic!("{other:?}"),
+        };
+        let e = eigen(check_options(&lp, &EigOptions { in_plane: true, ..Default::default() }).unwrap_err());
+        assert!(matches!(e, EigError::InPlaneNotFlat), "{e:?}");
+        assert_eq!(e.to_string(), "in-plane eigenvalues need a flat state (every node at z = 0)");
+        let o = EigOptions { threshold: 1.0, sigma: 0.5, ..Default::default() };
+        let e = eigen(check_options(&lp, &o).unwrap_err());
+        assert!(matches!(e, EigError::Threshold { threshold: 1.0, sigma: 0.5 }), "{e:?}");
+        assert_eq!(e.to_string(), "eigenvalues: the threshold 1 must be a number left of the shift 0.5");
+        assert!(check_options(&lp, &EigOptions::default()).is_ok());
     }
 }

@@ -18,17 +18,6 @@
 pub use super::linop::{Identity, Precond};
 use crate::model::system::SimError;
 
-/// A matrix-free linear operator `y = A x` on `R^dim` applied through `&mut self`: the form of
-/// the operators written before [`super::linop::LinOp`] (applied through `&self`, with its own
-/// error type). [`gmres`] takes either (through [`GmresOperator`]).
-pub trait LinOpMut {
-    fn dim(&self) -> usize;
-    fn apply(&mut self, x: &[f64], y: &mut [f64]) -> Result<(), SimError>;
-}
-
-/// The former name of [`LinOpMut`] (`super::eigs` implements it under this name).
-pub use LinOpMut as LinOp;
-
 /// GMRES met a non-finite update (its only error of its own); an operator's error type takes it
 /// in (`From`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
@@ -41,8 +30,7 @@ impl From<NonFiniteUpdate> for SimError {
     }
 }
 
-/// What [`gmres`] applies: `&A` for a [`super::linop::LinOp`] `A`, or `&mut A` for a
-/// [`LinOpMut`].
+/// What [`gmres`] applies: `&A` for a [`super::linop::LinOp`] `A`.
 pub trait GmresOperator {
     /// The error of an application.
     type Error: From<NonFiniteUpdate>;
@@ -61,16 +49,6 @@ where
         (**self).dim()
     }
     fn apply(&mut self, x: &[f64], y: &mut [f64]) -> Result<(), A::Error> {
-        (**self).apply(x, y)
-    }
-}
-
-impl<A: LinOpMut + ?Sized> GmresOperator for &mut A {
-    type Error = SimError;
-    fn dim(&self) -> usize {
-        (**self).dim()
-    }
-    fn apply(&mut self, x: &[f64], y: &mut [f64]) -> Result<(), SimError> {
         (**self).apply(x, y)
     }
 }
@@ -310,16 +288,19 @@ fn givens(a: f64, b: f64) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::solve::linop::LinOp;
+    use std::cell::Cell;
 
     /// A nonsymmetric tridiagonal test matrix.
     struct Tri {
         n: usize,
     }
     impl LinOp for Tri {
+        type Error = SimError;
         fn dim(&self) -> usize {
             self.n
         }
-        fn apply(&mut self, x: &[f64], y: &mut [f64]) -> Result<(), SimError> {
+        fn apply(&self, x: &[f64], y: &mut [f64]) -> Result<(), SimError> {
             for i in 0..self.n {
                 let mut s = (2.0 + i as f64 * 0.01) * x[i];
                 if i > 0 {
@@ -350,7 +331,7 @@ mod tests {
         for restart in [10, 200] {
             let mut x = vec![0.0; n];
             let opts = GmresOpts { restart, max_iter: 2000, rtol: 1e-12, atol: 0.0 };
-            let st = gmres(&mut Tri { n }, &mut Jac, &b, &mut x, &opts).unwrap();
+            let st = gmres(&Tri { n }, &mut Jac, &b, &mut x, &opts).unwrap();
             assert!(st.converged, "restart {restart}: {st:?}");
             let mut ax = vec![0.0; n];
             Tri { n }.apply(&x, &mut ax).unwrap();
@@ -360,9 +341,9 @@ mod tests {
         // the preconditioner must help: fewer iterations with it
         let mut x = vec![0.0; n];
         let opts = GmresOpts { restart: 200, max_iter: 2000, rtol: 1e-10, atol: 0.0 };
-        let with = gmres(&mut Tri { n }, &mut Jac, &b, &mut x, &opts).unwrap().iters;
+        let with = gmres(&Tri { n }, &mut Jac, &b, &mut x, &opts).unwrap().iters;
         let mut x = vec![0.0; n];
-        let without = gmres(&mut Tri { n }, &mut Identity, &b, &mut x, &opts).unwrap().iters;
+        let without = gmres(&Tri { n }, &mut Identity, &b, &mut x, &opts).unwrap().iters;
         assert!(with <= without, "{with} vs {without}");
     }
 
@@ -370,14 +351,15 @@ mod tests {
     /// the round-off of a Jacobian product by a difference does): no iteration gets below it.
     struct Noisy {
         n: usize,
-        applications: usize,
+        applications: Cell<usize>,
     }
     impl LinOp for Noisy {
+        type Error = SimError;
         fn dim(&self) -> usize {
             self.n
         }
-        fn apply(&mut self, x: &[f64], y: &mut [f64]) -> Result<(), SimError> {
-            self.applications += 1;
+        fn apply(&self, x: &[f64], y: &mut [f64]) -> Result<(), SimError> {
+            self.applications.set(self.applications.get() + 1);
             Tri { n: self.n }.apply(x, y)?;
             let bits = x.iter().fold(0u64, |h, v| h.rotate_left(5) ^ v.to_bits());
             let u = (bits.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 11) as f64 / (1u64 << 53) as f64;
@@ -392,15 +374,15 @@ mod tests {
         let b: Vec<f64> = (0..n).map(|i| ((i * 7) % 13) as f64 - 6.0).collect();
         let opts = GmresOpts { restart: 20, max_iter: 2000, rtol: 1e-14, atol: 0.0 };
         let mut x = vec![0.0; n];
-        let mut a = Noisy { n, applications: 0 };
-        let st = gmres(&mut a, &mut Jac, &b, &mut x, &opts).unwrap();
+        let a = Noisy { n, applications: Cell::new(0) };
+        let st = gmres(&a, &mut Jac, &b, &mut x, &opts).unwrap();
         assert!(!st.converged, "{st:?}");
         // it got as far as the perturbation allows, then stopped long before the cap
         assert!(st.rel_res < 1e-7, "{st:?}");
         assert!(st.iters <= opts.max_iter / 4, "{st:?}: ran on after stagnating");
         // the same system without the perturbation converges to 1e-14
         let mut x = vec![0.0; n];
-        let st = gmres(&mut Tri { n }, &mut Jac, &b, &mut x, &opts).unwrap();
+        let st = gmres(&Tri { n }, &mut Jac, &b, &mut x, &opts).unwrap();
         assert!(st.converged, "{st:?}");
     }
 
@@ -410,19 +392,20 @@ mod tests {
         let b = vec![1.0; n];
         let mut x = vec![0.0; n];
         let opts = GmresOpts { restart: 3, max_iter: 5, rtol: 1e-14, atol: 0.0 };
-        let st = gmres(&mut Tri { n }, &mut Identity, &b, &mut x, &opts).unwrap();
+        let st = gmres(&Tri { n }, &mut Identity, &b, &mut x, &opts).unwrap();
         assert!(!st.converged);
         assert!(st.iters <= 5);
     }
 
     /// Counts applications.
-    struct Counted(Tri, usize);
+    struct Counted(Tri, Cell<usize>);
     impl LinOp for Counted {
+        type Error = SimError;
         fn dim(&self) -> usize {
             self.0.n
         }
-        fn apply(&mut self, x: &[f64], y: &mut [f64]) -> Result<(), SimError> {
-            self.1 += 1;
+        fn apply(&self, x: &[f64], y: &mut [f64]) -> Result<(), SimError> {
+            self.1.set(self.1.get() + 1);
             self.0.apply(x, y)
         }
     }
@@ -434,15 +417,15 @@ mod tests {
         let n = 200;
         let b: Vec<f64> = (0..n).map(|i| ((i * 5) % 11) as f64 - 5.0).collect();
         let opts = GmresOpts { restart: 200, max_iter: 2000, rtol: 1e-10, atol: 0.0 };
-        let mut a1 = Counted(Tri { n }, 0);
+        let a1 = Counted(Tri { n }, Cell::new(0));
         let mut x1 = vec![0.0; n];
-        let s1 = gmres(&mut a1, &mut Jac, &b, &mut x1, &opts).unwrap();
-        let mut a2 = Counted(Tri { n }, 0);
+        let s1 = gmres(&a1, &mut Jac, &b, &mut x1, &opts).unwrap();
+        let a2 = Counted(Tri { n }, Cell::new(0));
         let mut x2 = vec![0.0; n];
-        let s2 = gmres_linear(&mut a2, &mut Jac, &b, &mut x2, &opts).unwrap();
+        let s2 = gmres_linear(&a2, &mut Jac, &b, &mut x2, &opts).unwrap();
         assert!(s1.converged && s2.converged);
-        assert_eq!(a1.1, s1.iters + 1, "gmres: iterations plus one confirming application");
-        assert_eq!(a2.1, s2.iters, "gmres_linear: iterations only");
+        assert_eq!(a1.1.get(), s1.iters + 1, "gmres: iterations plus one confirming application");
+        assert_eq!(a2.1.get(), s2.iters, "gmres_linear: iterations only");
         let mut ax = vec![0.0; n];
         Tri { n }.apply(&x2, &mut ax).unwrap();
         let err: f64 = ax.iter().zip(&b).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();

@@ -23,8 +23,9 @@
 //! summed them in before they shared this operator, so their results did not change.
 //!
 //! The eigensolver's shift-invert operator (`super::eigs`) is a [`LinOp`] of the same kind
-//! (`a I - J` on the mean-free subspace, no border): it can be written as an `A` here, with its
-//! preconditioner as an [`InnerSolve`] under a [`BorderedPrecond`] with no border.
+//! (`sigma I - J_c` on the mean-free subspace, no border; it projects its input and output
+//! itself), with its preconditioner an [`InnerSolve`] (the sparse LU, then the projection) under
+//! a [`BorderedPrecond`] with no border.
 
 use std::cell::RefCell;
 

@@ -13,7 +13,3 @@ pub mod linop;
 pub mod newton;
 pub mod precond;
 pub mod problem;
-
-/// The coarse level's former path (`solve::coarse`), kept for `eigs.rs` until it names
-/// [`precond::coarse`].
-pub use precond::coarse;

@@ -208,7 +208,7 @@ pub struct SteadyOptions {
     pub axis: usize,
     /// Self-mobility of the preconditioner.
     pub m0: f64,
-    /// The coarse-mesh correction of the preconditioner ([`super::coarse`]), if any.
+    /// The coarse-mesh correction of the preconditioner ([`super::precond::coarse`]), if any.
     pub coarse: Option<Arc<CoarseSpace>>,
     /// The preconditioner's local part; `None`: [`LocalPart::default_for`] the system.
     pub local: Option<LocalPart>,
