@@ -177,8 +177,10 @@ fn newton_finds_the_time_stepped_steady_state() {
     assert!(r.residual <= 1e-10);
     let (o, _) = p.measure(&r.x).unwrap();
     assert!((o.l - s.last.l).abs() < 1e-5 * o.l, "newton l {} vs time stepping {}", o.l, s.last.l);
-    // one factorization per step, on one kept symbolic LU (the pattern does not change)
-    assert!(r.factorizations.factorizations >= r.history.len() - 1, "{:?}", r.factorizations);
+    // one linear solve per attempted step, each on a fresh factorization or the kept one, and
+    // one kept symbolic LU (the pattern does not change)
+    let solves: usize = r.history[1..].iter().map(|h| 1 + h.rejected).sum();
+    assert_eq!(r.factorizations.factorizations + r.factorizations.kept, solves, "{:?}", r.factorizations);
     assert_eq!(r.factorizations.symbolic, 1, "{:?}", r.factorizations);
     let _ = std::fs::remove_dir_all(&out);
 }
@@ -699,6 +701,52 @@ fn the_coarse_correction_cuts_gmres_iterations_not_accuracy() {
         runs[1].gmres_iterations,
         runs[0].gmres_iterations
     );
+}
+
+/// Newton keeps the preconditioner's factorization across the late steps (`REUSE_SHIFT`): fewer
+/// factorizations than steps, the same state as refactorizing at every step, and the direct
+/// sum's residual after the pinning shift taken from `G(x + c) = G(x) + L c` (no mobility
+/// application: so fewer applications than one per residual and two per GMRES iteration).
+#[test]
+fn kept_factorizations_reach_the_same_state() {
+    let mut p = prepared(&["ca=0.3", "sheet.resolution=10"]);
+    let x0 = p.x0.clone();
+    let mut runs = Vec::new();
+    for reuse in [true, false] {
+        let so = SteadyOptions {
+            l_rest: p.l_rest,
+            axis: p.axis,
+            m0: p.m0,
+            dt0: p.default_dt0(),
+            coarse: p.coarse.clone(),
+            reuse_factorization: reuse,
+            ..Default::default()
+        };
+        let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
+        assert!(r.converged && r.residual <= 1e-10, "{}", r.reason);
+        runs.push(r);
+    }
+    let (kept, fresh) = (&runs[0], &runs[1]);
+    assert!(kept.factorizations.kept > 0, "{:?}", kept.factorizations);
+    assert_eq!(fresh.factorizations.kept, 0, "{:?}", fresh.factorizations);
+    assert!(kept.factorizations.factorizations < fresh.factorizations.factorizations);
+    let refactorized: Vec<bool> = kept.history[1..].iter().map(|h| h.factorized).collect();
+    assert!(refactorized[0] && refactorized.iter().any(|f| !f), "{refactorized:?}");
+    let d = rel_diff(&kept.x, &fresh.x);
+    assert!(d < 1e-8, "states differ by {d:e}");
+    let l = |x: &[Vec3]| lamina::model::observables::extent(x, p.axis);
+    assert!((l(&kept.x) - l(&fresh.x)).abs() < 1e-10, "l {} vs {}", l(&kept.x), l(&fresh.x));
+    // applications: 2 per GMRES iteration, 1 per residual (the start's and each step's): the
+    // pinning shifts and the final drift cost none with the direct sum
+    for r in &runs {
+        let residuals: usize = 1 + r.history[1..].iter().map(|h| 1 + h.rejected).sum::<usize>();
+        assert!(
+            r.mobility_applications <= 2 * r.gmres_iterations + residuals,
+            "{} applications",
+            r.mobility_applications
+        );
+        assert_eq!(r.history.last().map(|h| h.applications), Some(r.mobility_applications));
+    }
 }
 
 /// Newton with the two-level preconditioner (coarse LU side by side with the local one, the

@@ -42,7 +42,7 @@
 
 use super::eigs::project_mean_free;
 use super::jacobian::{JvpScratch, LinPoint};
-use super::krylov::{gmres, norm, GmresOpts, GmresStats};
+use super::krylov::{gmres, gmres_linear, norm, GmresOpts, GmresStats};
 use super::linop::{Bordered, BorderedPrecond, InnerSolve, LinOp, Subspace};
 use super::precond::coarse::CoarseSpace;
 use super::precond::{LocalPart, ReuseStats, SparseLuPrecond};
@@ -212,6 +212,9 @@ pub struct SteadyOptions {
     pub coarse: Option<Arc<CoarseSpace>>,
     /// The preconditioner's local part; `None`: [`LocalPart::default_for`] the system.
     pub local: Option<LocalPart>,
+    /// Keep the preconditioner's factorization across steps where it still serves
+    /// ([`REUSE_SHIFT`], [`REFACTOR_ITERATIONS`]); `false`: refactorize at every step.
+    pub reuse_factorization: bool,
     /// A flag set (to the signal's number) by SIGINT / SIGTERM: checked before each step, a set
     /// flag ends the solve with `converged: false` and the reason "interrupted by signal N",
     /// keeping the last accepted iterate.
@@ -234,6 +237,7 @@ impl Default for SteadyOptions {
             m0: 1.0,
             coarse: None,
             local: None,
+            reuse_factorization: true,
             interrupt: None,
         }
     }
@@ -255,14 +259,20 @@ pub struct NewtonRecord {
     pub l: f64,
     pub rejected: usize,
     pub wall_s: f64,
+    /// Whether the preconditioner was factorized for this step's (last) linear solve, or kept
+    /// from the step before ([`REUSE_SHIFT`]).
+    pub factorized: bool,
+    /// Mobility applications so far (the whole solve's, up to this step).
+    pub applications: usize,
 }
 
 impl NewtonRecord {
-    pub const CSV_HEADER: &'static str = "iter,residual,gmres_iters,gmres_rel,dt,step,lambda,l,rejected,wall_s";
+    pub const CSV_HEADER: &'static str =
+        "iter,residual,gmres_iters,gmres_rel,dt,step,lambda,l,rejected,wall_s,factorized,applications";
     pub fn csv_row(&self) -> String {
         use crate::io::csv::num;
         format!(
-            "{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{}",
             self.iter,
             num(self.residual),
             self.gmres_iters,
@@ -272,7 +282,9 @@ impl NewtonRecord {
             num(self.lambda),
             num(self.l),
             self.rejected,
-            num(self.wall_s)
+            num(self.wall_s),
+            u8::from(self.factorized),
+            self.applications
         )
     }
 }
@@ -402,6 +414,12 @@ pub fn residual(
     x_ref: &[Vec3],
 ) -> Result<Residual, SimError> {
     let lp = sys.linearize(x)?;
+    Ok(residual_at(sys.flow(), lp, lam, t, x_ref))
+}
+
+/// The shape residual of [`residual`] from the linearization point `lp` (no mobility application).
+fn residual_at(flow: &Flow, lp: LinPoint, lam: f64, t: Option<&[f64]>, x_ref: &[Vec3]) -> Residual {
+    let x = &lp.x;
     let n3 = 3 * x.len();
     let mut r = Vec::with_capacity(n3 + 1);
     r.extend_from_slice(lp.g.as_flattened());
@@ -409,7 +427,7 @@ pub fn residual(
     project_mean_free(&mut r);
     let mut vnorm2 = 0.0;
     for p in x {
-        let v = sys.flow().velocity(*p);
+        let v = flow.velocity(*p);
         vnorm2 += v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
     }
     if let Some(t) = t {
@@ -425,7 +443,27 @@ pub fn residual(
         r.push(phi);
     }
     let rel = norm(&r[..n3]) / vnorm2.sqrt().max(1e-300);
-    Ok(Residual { lp, r, rel, mean })
+    Residual { lp, r, rel, mean }
+}
+
+impl Residual {
+    /// The residual of the state rigidly translated by `c`, without a mobility application:
+    /// `G(x + c) = G(x) + L c` (the forces and `M F` depend on position differences only, the
+    /// imposed flow is linear). Exact up to round-off for the direct sum, whose `M(x + c) F` and
+    /// `M(x) F` differ only by the round-off of the shifted differences `(x_i + c) - (x_j + c)`;
+    /// not for the FMM (its tree, and so its error, moves with the points): see
+    /// [`Mobility::direct_kernel`](crate::model::mobility::Mobility::direct_kernel).
+    pub fn translated(mut self, flow: &Flow, c: Vec3, lam: f64, t: Option<&[f64]>, x_ref: &[Vec3]) -> Residual {
+        let l = flow.gradient();
+        let lc = [0, 1, 2].map(|q| l[q][0] * c[0] + l[q][1] * c[1] + l[q][2] * c[2]);
+        for (p, g) in self.lp.x.iter_mut().zip(self.lp.g.iter_mut()) {
+            for q in 0..3 {
+                p[q] += c[q];
+                g[q] += lc[q];
+            }
+        }
+        residual_at(flow, self.lp, lam, t, x_ref)
+    }
 }
 
 /// The exact rigid shift that stops the mean motion along the flow's stretched and compressed
@@ -454,9 +492,13 @@ pub fn solve_steady(
     on_iter: &mut dyn FnMut(&NewtonRecord),
 ) -> Result<SteadyResult, SimError> {
     let mut r = solve_steady_inner(sys, x0, phase, opts, on_iter)?;
-    if let Ok(lp) = sys.linearize(&r.x) {
-        r.drift = pinning_shift(sys.flow(), centroid(&lp.g)).1;
-        r.mobility_applications += 1;
+    // with the direct sum the last residual's mean is the drift's ([`Residual::translated`]);
+    // the FMM's is evaluated at the final state
+    if sys.mobility().direct_kernel(r.x.len()).is_none() {
+        if let Ok(lp) = sys.linearize(&r.x) {
+            r.drift = pinning_shift(sys.flow(), centroid(&lp.g)).1;
+            r.mobility_applications += 1;
+        }
     }
     Ok(r)
 }
@@ -473,10 +515,55 @@ struct Iterate<'o> {
     applications: usize,
     gmres_total: usize,
     history: Vec<NewtonRecord>,
-    /// The preconditioner, refactorized at each step on its kept pattern and symbolic LU.
+    /// The preconditioner of the last linear step, kept for the next ([`Reuse`]).
     pc_kept: Option<SparseLuPrecond>,
+    reuse: Reuse,
     fact: ReuseStats,
+    /// Whether the mobility is the exact direct sum: then a rigid translation's residual follows
+    /// without a mobility application ([`Residual::translated`]), and GMRES trusts its residual
+    /// estimate ([`gmres_linear`]).
+    direct: bool,
+    flow: Flow,
     wall: Instant,
+}
+
+/// Where the kept preconditioner stands ([`REUSE_SHIFT`], [`REFACTOR_ITERATIONS`]).
+#[derive(Clone, Copy, Debug, Default)]
+struct Reuse {
+    /// The shift `a` it was factorized with.
+    a: f64,
+    /// GMRES iterations per decade of residual reduction in the solve right after that
+    /// factorization.
+    rate: f64,
+    /// The iterations spent on it beyond that rate since, summed over the solves.
+    excess: f64,
+    /// Whether the next step must refactorize.
+    stale: bool,
+}
+
+/// The preconditioner's factorization (local LU, coarse LU, the stiffness assembly behind them)
+/// is kept for the next Newton step, not refactorized at its state, where the shift `a = 1/dt`
+/// moved by at most `REUSE_SHIFT |L|` since the factorization (`|L|` the largest entry of the
+/// imposed velocity gradient, at least 1) and the last solve on it was not slow
+/// ([`REFACTOR_ITERATIONS`]). The Jacobian's slow relaxation rates are of order `|L|` (the slowest
+/// in-plane one of the disc at Ca 0.3: 0.745, validation/newton), so such a shift change
+/// perturbs the preconditioned operator `P(a_f)^-1 (a I - J)` by at most a few percent there; in
+/// the late pseudo-transient steps (`dt >= 20`) and the Newton steps the state moves little. So
+/// the early steps, where `dt` grows from 0.3 by up to 10x a step, refactorize each time, and
+/// the late ones share one factorization. Measured: validation/newton/README.md, "Steady states
+/// fast".
+pub const REUSE_SHIFT: f64 = 0.05;
+
+/// The kept factorization is refactorized ([`REUSE_SHIFT`]) once the linear solves on it have
+/// needed this many GMRES iterations more, in all, than the solve right after the
+/// factorization needed per decade of residual reduction (a "rent or buy" rule: a factorization
+/// costs about as much as this many iterations); or right after a solve on it that did not
+/// converge.
+pub const REFACTOR_ITERATIONS: f64 = 10.0;
+
+/// The decades of relative residual reduction of a GMRES solve (at least 0.1).
+fn decades(st: &GmresStats) -> f64 {
+    (-st.rel_res.max(1e-300).log10()).max(0.1)
 }
 
 impl<'o> Iterate<'o> {
@@ -488,12 +575,17 @@ impl<'o> Iterate<'o> {
         let mut x = x0.to_vec();
         let lam = 0.0;
         let mut applications = 1;
+        let direct = sys.mobility().direct_kernel(x.len()).is_some();
         let mut res = residual(sys, &x, lam, t.as_deref(), &x_ref)?;
         let (c0, _) = pinning_shift(sys.flow(), res.mean);
         if c0 != [0.0; 3] {
             shift(&mut x, c0);
-            res = residual(sys, &x, lam, t.as_deref(), &x_ref)?;
-            applications += 1;
+            if direct {
+                res = res.translated(sys.flow(), c0, lam, t.as_deref(), &x_ref);
+            } else {
+                res = residual(sys, &x, lam, t.as_deref(), &x_ref)?;
+                applications += 1;
+            }
         }
         let rec0 = NewtonRecord {
             iter: 0,
@@ -501,6 +593,7 @@ impl<'o> Iterate<'o> {
             dt: 0.0,
             l: extent(&x, opts.axis),
             wall_s: wall.elapsed().as_secs_f64(),
+            applications,
             ..Default::default()
         };
         Ok(Iterate {
@@ -514,7 +607,10 @@ impl<'o> Iterate<'o> {
             gmres_total: 0,
             history: vec![rec0],
             pc_kept: None,
+            reuse: Reuse::default(),
             fact: ReuseStats::default(),
+            direct,
+            flow: *sys.flow(),
             wall,
         })
     }
@@ -527,7 +623,7 @@ impl<'o> Iterate<'o> {
             reason,
             residual: self.res.rel,
             lambda: self.lam,
-            drift: [0.0; 3],
+            drift: if self.direct { pinning_shift(&self.flow, self.res.mean).1 } else { [0.0; 3] },
             history: self.history,
             mobility_applications: self.applications,
             gmres_iterations: self.gmres_total,
@@ -536,11 +632,19 @@ impl<'o> Iterate<'o> {
     }
 
     /// The bordered linear step `[[a I - J, -t], [t^T, 0]] dz = R` by GMRES to the inexact
-    /// Newton tolerance (module docs), the preconditioner refactorized at the iterate.
-    fn linear_step(&mut self, sys: &mut System, a: f64) -> Result<(Vec<f64>, GmresStats), SimError> {
+    /// Newton tolerance (module docs), the preconditioner refactorized at the iterate or kept
+    /// from the last step ([`REUSE_SHIFT`]). Returns also whether it was factorized here.
+    fn linear_step(&mut self, sys: &mut System, a: f64) -> Result<(Vec<f64>, GmresStats, bool), SimError> {
         let opts = self.opts;
         let x = &self.x;
+        let lnorm = sys.flow().gradient().iter().flatten().fold(1.0f64, |m, v| m.max(v.abs()));
+        let keep = opts.reuse_factorization && !self.reuse.stale && (a - self.reuse.a).abs() <= REUSE_SHIFT * lnorm;
+        let factorized = !(keep && self.pc_kept.is_some());
         let pc = match self.pc_kept.take() {
+            Some(mut pc) if keep => {
+                pc.reuse.kept += 1;
+                Ok(pc)
+            }
             Some(mut pc) => pc.refactor(sys, x, opts.m0, a).map(|_| pc),
             None => match opts.local {
                 Some(local) => SparseLuPrecond::with_local(sys, x, opts.m0, a, local),
@@ -554,14 +658,27 @@ impl<'o> Iterate<'o> {
         let (st, apps, pc) = {
             let op = newton_operator(sys, &self.res.lp, self.t.as_deref(), a);
             let mut bp = BorderedPrecond::of(MeanFreeLu(pc), &op);
-            let st = gmres(&op, &mut bp, &self.res.r, &mut dz, &gopts)?;
+            // the direct sum's product is linear to ~1e-8 (the one-sided difference), far below
+            // the forcing term (>= 1e-4): GMRES's residual estimate is then as good as the true
+            // residual, and the new state's residual checks the step anyway
+            let st = if self.direct {
+                gmres_linear(&op, &mut bp, &self.res.r, &mut dz, &gopts)?
+            } else {
+                gmres(&op, &mut bp, &self.res.r, &mut dz, &gopts)?
+            };
             (st, op.inner.applications(), bp.inner.0)
         };
+        if factorized {
+            self.reuse = Reuse { a, rate: st.iters as f64 / decades(&st), excess: 0.0, stale: false };
+        } else {
+            self.reuse.excess += (st.iters as f64 - self.reuse.rate * decades(&st)).max(0.0);
+            self.reuse.stale = !st.converged || self.reuse.excess >= REFACTOR_ITERATIONS;
+        }
         self.fact = pc.reuse;
         self.pc_kept = Some(pc);
         self.applications += apps;
         self.gmres_total += st.iters;
-        Ok((dz, st))
+        Ok((dz, st, factorized))
     }
 
     /// Try the update `dz` (with backtracking when it is a pure Newton step): the new state,
@@ -607,8 +724,12 @@ impl<'o> Iterate<'o> {
         let (c, _) = pinning_shift(sys.flow(), rn.mean);
         if c != [0.0; 3] {
             shift(&mut xn, c);
-            rn = residual(sys, &xn, lamn, self.t.as_deref(), &self.x_ref)?;
-            self.applications += 1;
+            if self.direct {
+                rn = rn.translated(sys.flow(), c, lamn, self.t.as_deref(), &self.x_ref);
+            } else {
+                rn = residual(sys, &xn, lamn, self.t.as_deref(), &self.x_ref)?;
+                self.applications += 1;
+            }
         }
         self.x = xn;
         self.lam = lamn;
@@ -695,7 +816,7 @@ fn solve_steady_inner(
         loop {
             let newton = pt.dt >= opts.dt_newton;
             let a = if newton { 0.0 } else { 1.0 / pt.dt };
-            let (dz, st) = it.linear_step(sys, a)?;
+            let (dz, st, factorized) = it.linear_step(sys, a)?;
             match it.try_update(sys, &dz, newton)? {
                 Some((xn, lamn, rn, alpha)) => {
                     let step = dz[..n3].iter().fold(0.0f64, |m, v| m.max(v.abs())) * alpha;
@@ -711,6 +832,8 @@ fn solve_steady_inner(
                         l: extent(&it.x, opts.axis),
                         rejected,
                         wall_s: it.wall.elapsed().as_secs_f64(),
+                        factorized,
+                        applications: it.applications,
                     };
                     on_iter(&rec);
                     it.history.push(rec);

@@ -215,6 +215,9 @@ pub struct ReuseStats {
     pub symbolic: usize,
     /// Triplet -> CSC assemblies that had to sort (the first included).
     pub assemblies: usize,
+    /// Linear solves that used the factorization as it was, without refactorizing (the caller
+    /// counts them: `crate::solve::newton::REUSE_SHIFT`).
+    pub kept: usize,
 }
 
 /// The triplets of `a I - L - (m0/Ca) K` at `x`, with the shift adjusted as in the module docs.
@@ -402,7 +405,7 @@ impl SparseLuPrecond {
             numeric_buf,
             local: LocalPart::SelfMobility,
             near: None,
-            reuse: ReuseStats { factorizations: 1, symbolic: 1, assemblies: 1 },
+            reuse: ReuseStats { factorizations: 1, symbolic: 1, assemblies: 1, kept: 0 },
         })
     }
 
