@@ -14,9 +14,11 @@
 //!
 //! with `m0` the self-mobility (the regularized Stokeslet's `G(0) = kappa / (2 pi^1.5)`, also the
 //! Brinkman self term), `a = 1/dt` for pseudo-transient or implicit steps (`a = 0`: Newton), and
-//! `K = dF/dx` assembled from the exact element stiffnesses (dual numbers). `P` is factorized once
-//! per Newton step with a sparse LU with partial pivoting (faer, COLAMD ordering, sequential so the
-//! result does not depend on the thread count) and applied by triangular solves. Refactorizations
+//! `K = dF/dx` assembled from the exact element stiffnesses (dual numbers). `P` is factorized at
+//! most once per Newton step (Newton keeps it across its late steps,
+//! `crate::solve::newton::REUSE_SHIFT`) with a sparse LU with partial pivoting (faer, COLAMD
+//! ordering, sequential so the result does not depend on the thread count) and applied by
+//! triangular solves. Refactorizations
 //! on the same pattern ([`SparseLuPrecond::refactor`]) reuse the assembly order and the symbolic
 //! factorization, with bitwise the same result.
 //!
