@@ -295,7 +295,7 @@ class SteadyState:
         The residual aimed at.
     history : dict of str to 1-d arrays
         One entry per Newton step (``newton.csv``'s columns: iter, residual, gmres_iters,
-        gmres_rel, dt, step, lambda, l, rejected, wall_s).
+        gmres_rel, dt, step, lambda, l, rejected, wall_s, factorized, applications).
     observables : dict of str to 1-d arrays
         ``observables.csv``'s columns, two rows: the start and the state.
     eigenvalues : (k,) complex array or None

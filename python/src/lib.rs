@@ -964,6 +964,8 @@ fn steady<'py>(
     col!(l, |x| x.l);
     col!(rejected, |x| x.rejected as f64);
     col!(wall_s, |x| x.wall_s);
+    col!(factorized, |x| x.factorized as u8 as f64);
+    col!(applications, |x| x.applications as f64);
     d.set_item("history", h)?;
     match r.eigs {
         Some((values, v)) => {
