@@ -358,9 +358,9 @@ impl ManifestSection for RunSection {
 }
 
 /// Any run folder's `manifest.json` as its readers take it (`lamina collect`, `lamina sweep`,
-/// `init.from`, `lamina continue --resume`): `lamina run` writes a [`Manifest`], `lamina steady`
-/// and `lamina continue` more and other fields (their module docs); this is what they share and
-/// what the readers use, typed.
+/// `init.from`, `lamina continue --resume`): every command writes a [`Manifest`], each with its
+/// own section (`lamina run`'s [`RunSection`], the others' in [`crate::run::manifest`]); this is
+/// what they share and what the readers use, typed.
 ///
 /// Every field is optional and unknown fields are ignored, so that the manifests of every
 /// command and of earlier versions read; a field whose value is not of its type (a `null`, an
