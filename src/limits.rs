@@ -50,15 +50,23 @@ fn cgroup_headroom() -> Option<u64> {
     dirs("/sys/fs/cgroup/memory", rel).into_iter().find_map(|d| read(d.join("memory.limit_in_bytes")))
 }
 
+/// Work refused by [`check_memory`]: its estimate is above what is available.
+#[derive(Clone, Debug, thiserror::Error)]
+#[error("{what} needs about {:.1} GB of memory, but only {:.1} GB are available", *.needed as f64 / 1e9, *.available as f64 / 1e9)]
+pub struct MemoryError {
+    /// What was refused, in words.
+    pub what: String,
+    /// The estimate, bytes.
+    pub needed: u128,
+    /// What is available, bytes.
+    pub available: u64,
+}
+
 /// Refuse work whose estimated memory exceeds what is available.
-pub fn check_memory(what: &str, bytes: u128, available: Option<u64>) -> Result<(), String> {
+pub fn check_memory(what: &str, bytes: u128, available: Option<u64>) -> Result<(), MemoryError> {
     if let Some(avail) = available {
         if bytes > avail as u128 {
-            return Err(format!(
-                "{what} needs about {:.1} GB of memory, but only {:.1} GB are available",
-                bytes as f64 / 1e9,
-                avail as f64 / 1e9
-            ));
+            return Err(MemoryError { what: what.to_string(), needed: bytes, available: avail });
         }
     }
     Ok(())

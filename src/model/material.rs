@@ -173,7 +173,7 @@ impl Membrane {
     pub fn new(mesh: &Mesh, law: Law) -> Result<Membrane, MeshError> {
         if let Law::Yeoh { c } = law {
             if !(c.is_finite() && c >= 0.0) {
-                return Err(MeshError::Invalid(format!("Yeoh coefficient c = {c} must be finite and >= 0")));
+                return Err(MeshError::YeohCoefficient { c });
             }
         }
         let n = mesh.nodes.len();

@@ -143,6 +143,13 @@ pub enum MeshError {
     /// The mesh breaks one of the conventions of [`Mesh::validate`].
     #[error("invalid mesh: {0}")]
     Invalid(String),
+    /// The membrane law's Yeoh coefficient is negative or not finite ([`crate::model::material::Membrane::new`]).
+    #[error("Yeoh coefficient c = {c} must be finite and >= 0")]
+    YeohCoefficient { c: f64 },
+    /// Building the mesh would need more memory than is available ([`crate::limits::check_memory`];
+    /// the cause is in the message, not a `source`, so that `{:#}` does not print it twice).
+    #[error("{shape} mesh: resolution {resolution} is not allowed: {err}")]
+    Memory { shape: Shape, resolution: usize, err: crate::limits::MemoryError },
 }
 
 /// Mesh quality report (printed by `lamina mesh`).
@@ -188,7 +195,7 @@ fn check_count(shape: Shape, resolution: usize, n_nodes: u128) -> Result<(), Mes
         n_nodes * MESH_BYTES_PER_NODE as u128,
         crate::limits::available_memory(),
     )
-    .map_err(|reason| MeshError::Resolution { shape, resolution, reason })
+    .map_err(|err| MeshError::Memory { shape, resolution, err })
 }
 
 /// About how many bytes building a generated mesh (with its quality report) takes per node at

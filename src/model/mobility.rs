@@ -364,7 +364,7 @@ pub struct AutoMobility {
 pub const FMM_CROSSOVER: usize = 4100;
 
 /// The measured crossover for a tolerance (`validation/fmm/bench_crossover.csv`, idle 2-core
-/// machine, 2026-12-13: log-interpolated between 1e-3: 2.9k, 1e-4..1e-7: about 4k, 1e-8: 5.2k,
+/// machine: log-interpolated between 1e-3: 2.9k, 1e-4..1e-7: about 4k, 1e-8: 5.2k,
 /// 1e-9: 12.5k, 1e-10: 14.2k; the operator setup of the first evaluation, up to about 15 s at
 /// 1e-10, is not counted).
 pub fn fmm_crossover(tol: f64) -> usize {
@@ -422,8 +422,8 @@ pub fn oneshot_prefers_fmm_cached(n_targets: usize, n_sources: usize, tol: f64, 
 /// `setup(tol) + t_1e5(tol) max(n_t, n_s) / 1e5`, with `t_1e5` the measured time per evaluation
 /// of 1e5 disc points and `setup` the operators' set-up. The set-up table was 1.3 times the
 /// measured first evaluation of 1000 points (SVDs and M2L tables, the factor for the composed
-/// M2M/L2L), then times 0.65 when octants 1-7 became reflections of octant 0; since 2026-12-17
-/// (pseudo-inverses from mirror-symmetry blocks, no composed translations) it is that table times
+/// M2M/L2L), then times 0.65 when octants 1-7 became reflections of octant 0; with the pseudo-inverses
+/// from mirror-symmetry blocks (no composed translations) it is that table times
 /// the measured ratio of the whole operator set-up, new over old, at each order (`cargo run
 /// --release -p lamina-fmm --example setup_cost -- P` of both builds, alternated in one run:
 /// `validation/fmm/setup_mirror.csv`; 0.41, 0.54, 0.25, 0.17, 0.16, 0.118, 0.087 at p 6, 7, 9,

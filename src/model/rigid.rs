@@ -52,8 +52,8 @@ pub enum RigidError {
     #[error("rigid translation: {0}")]
     Input(String),
     /// The dense matrix would not fit in the available memory.
-    #[error("{0}")]
-    Memory(String),
+    #[error(transparent)]
+    Memory(#[from] crate::limits::MemoryError),
     /// Cholesky met a non-positive pivot: the matrix is not numerically positive definite (for the
     /// regularized Stokeslet, a blob so wide against the spacing that mesh-scale force patterns
     /// have mobilities below round-off, `kappa h` below about 0.4).

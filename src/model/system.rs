@@ -31,6 +31,9 @@ pub enum SimError {
     Mobility(#[from] MobilityError),
     #[error(transparent)]
     Mesh(#[from] MeshError),
+    /// A state whose length is not the mesh's node count.
+    #[error("{got} positions for a mesh of {nodes} nodes")]
+    StateLength { got: usize, nodes: usize },
     #[error("unstable step: in one step of {h:.3e} a node's displacement departed from h * (its velocity) by {dist:.3e}, more than a quarter of the shortest rest edge ({l_min:.3e}); reduce time.dt or use an adaptive method (time.method = \"bs32\"); if that step collapses too (bending makes the stable explicit step shrink like l_min^3 once the sheet leaves its plane), use the stiffly stable time.method = \"imex\"")]
     Unstable { dist: f64, h: f64, l_min: f64 },
     #[error("step size fell to {h:.3e} (below {h_min:.1e}): the adaptive stepper cannot make progress; last problem: {last}. If the explicit step collapses on a fine mesh (stiff bending or membrane modes), use the stiffly stable time.method = \"imex\"")]
@@ -216,11 +219,7 @@ impl System {
     /// internal buffer (see [`System::force`]); returns the energies.
     pub fn compute_forces(&mut self, x: &[Vec3]) -> Result<Diagnostics, SimError> {
         if x.len() != self.force.len() {
-            return Err(SimError::Mesh(MeshError::Invalid(format!(
-                "{} positions for a mesh of {} nodes",
-                x.len(),
-                self.force.len()
-            ))));
+            return Err(SimError::StateLength { got: x.len(), nodes: self.force.len() });
         }
         for f in self.force.iter_mut() {
             *f = [0.0; 3];

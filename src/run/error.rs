@@ -21,6 +21,10 @@ pub enum RunError {
     /// The run folder's files (manifest, checkpoint, observables, frames).
     #[error(transparent)]
     Folder(#[from] FolderError),
+    /// The run would need more memory than is available (`sheet.resolution` too large; the
+    /// cause in the message, not a `source`, so that `{:#}` does not print it twice).
+    #[error("sheet.resolution: {err}")]
+    Memory { err: crate::limits::MemoryError },
     /// The initial state (init.*) cannot be run.
     #[error("{0}")]
     Init(String),

@@ -75,7 +75,7 @@ impl Sheet {
                 n * RUN_BYTES_PER_NODE as u128,
                 available_memory(),
             )
-            .map_err(|m| RunError::Scene(crate::scene::SceneError::Invalid(format!("sheet.resolution: {m}"))))?;
+            .map_err(|err| RunError::Memory { err })?;
         }
         let mesh = scene.build_mesh()?;
         let l_min = mesh.l_min();
