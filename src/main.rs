@@ -88,6 +88,10 @@ fn main() {
     if std::env::var_os("LAMINA_FMM_DENSE_TRANSLATIONS").is_some_and(|v| v == "1") {
         lamina_fmm::ops::set_dense_translations(true);
     }
+    // one line per shift-invert solve of the eigenvalue computation, to watch a long one
+    if std::env::var_os("LAMINA_EIG_PROGRESS").is_some_and(|v| v == "1") {
+        lamina::solve::eigs::set_progress(|s| eprintln!("  {s}"));
+    }
     if let Some(v) = std::env::var_os("LAMINA_COARSE") {
         match lamina::run::steady::CoarseChoice::parse(&v.to_string_lossy()) {
             Ok(c) => lamina::run::steady::set_coarse_choice(c),

@@ -1002,6 +1002,17 @@ fn start_vector(n3: usize, opts: &EigOptions, prep: &dyn Fn(&mut [f64]), stats: 
     v0
 }
 
+/// The process-wide sink of [`set_progress`].
+static PROGRESS: std::sync::OnceLock<fn(&str)> = std::sync::OnceLock::new();
+
+/// Install a process-wide sink that receives one line per shift-invert solve of the GMRES path
+/// (its number, GMRES iterations, relative residual, seconds since the Krylov–Schur run began),
+/// to watch a long eigenvalue solve (the library prints nothing itself; `lamina` installs one
+/// under `LAMINA_EIG_PROGRESS=1`). The first call wins. Results are unchanged.
+pub fn set_progress(sink: fn(&str)) {
+    let _ = PROGRESS.set(sink);
+}
+
 /// Inner solves count as good to this relative residual (the floor of round-off times the stiff
 /// operator's norm is about 1e-10).
 const SOLVE_OK: f64 = 1e-7;
@@ -1064,7 +1075,9 @@ fn gmres_shift_invert(
         .map_err(|e| invalid(e.to_string()))?;
     let mut pc = Projected(pc, opts.in_plane);
     let (mut its, mut solves) = (0usize, 0usize);
+    let started = std::time::Instant::now();
     let mut apply = |x: &[f64], w: &mut [f64]| -> Result<Result<(), String>, SimError> {
+        let its0 = its;
         w.iter_mut().for_each(|q| *q = 0.0);
         // a solve that stagnates goes on from its iterate, twice at most (a new Krylov
         // space often gets past a restart cycle's stall)
@@ -1082,6 +1095,14 @@ fn gmres_shift_invert(
         }
         let st: super::krylov::GmresStats = st;
         solves += 1;
+        if let Some(sink) = PROGRESS.get() {
+            sink(&format!(
+                "eigs: solve {solves} at {sigma}: {} GMRES iterations, relative residual {:.1e}, {:.1} s",
+                its - its0,
+                st.rel_res,
+                started.elapsed().as_secs_f64()
+            ));
+        }
         if st.rel_res.is_nan() || st.rel_res > SOLVE_OK {
             return Ok(Err(format!("a shift-invert solve at {sigma} reached only {:.1e}", st.rel_res)));
         }
