@@ -1,10 +1,8 @@
 #!/usr/bin/env python3
 """The scaling table of validation/eig-scale: one row per finished eigenvalue run
-(results/eig-N*/manifest.json and time-v.txt), written to results/scaling.csv, and the power-law
-fits (log-log least squares over the FMM rows) of GMRES iterations per inner solve and of CPU
-seconds per mobility application against the node count, with their values at 100801 nodes
-(224 rings): a prediction, printed, not a measurement."""
-import csv, glob, json, math, os, re
+(results/eig-N*/manifest.json and time-v.txt), written to results/scaling.csv. Runs stopped before
+the end (no eigenvalues in the manifest) are left out; README.md gives their per-solve lines."""
+import csv, glob, json, os, re
 
 here = os.path.dirname(os.path.abspath(__file__))
 rows = []
@@ -50,18 +48,3 @@ with open(os.path.join(here, "results", "scaling.csv"), "w", newline="") as f:
 for r in rows:
     print(r)
 
-
-def fit(xs, ys):
-    lx, ly = [math.log(x) for x in xs], [math.log(y) for y in ys]
-    n = len(xs)
-    mx, my = sum(lx) / n, sum(ly) / n
-    b = sum((a - mx) * (c - my) for a, c in zip(lx, ly)) / sum((a - mx) ** 2 for a in lx)
-    return b, math.exp(my - b * mx)
-
-
-fmm = [r for r in rows if r["backend"] == "fmm"]
-if len(fmm) >= 2:
-    n = [r["nodes"] for r in fmm]
-    for key in ["gmres_per_solve", "cpu_per_mobility_application_s"]:
-        b, a = fit(n, [float(r[key]) for r in fmm])
-        print(f"{key} ~ {a:.3g} N^{b:.3f} over N = {n}: at 100801 nodes {a * 100801 ** b:.4g} (prediction)")
