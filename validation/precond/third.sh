@@ -7,13 +7,19 @@
 #   CASE = NAME:RINGS:FROM:PRECOND:COARSE:SERIES
 #     NAME     run name (results/third/NAME/newton.csv)
 #     FROM     `rest` or the NAME of an earlier run (pure Newton, --dt0 1e6, from its state)
-#     PRECOND  LAMINA_PRECOND (self, near, near:R); COARSE: LAMINA_COARSE (auto, off, N)
-#     SERIES   B (hydro.kappa = 43.684, Ca = 0.3) or B2 (hydro.kappa = 21.842, Ca = 0.25)
+#     PRECOND  LAMINA_PRECOND (self, near, near@R for near:R); COARSE: LAMINA_COARSE (auto, off, N)
+#     SERIES   B (hydro.kappa = 43.684, Ca = 0.3), B2 (hydro.kappa = 21.842, Ca = 0.25) or
+#              KAPPA/CA (e.g. 5.5/0.1: hydro.kappa = 5.5, Ca = 0.1)
 # The cases of README.md ("A third level"), in order:
 #   k20:20:rest:self:auto:B k28:28:k20:near:auto:B k40:40:k28:near:auto:B
 #   k40n20:40:k28:near:20:B k40s20:40:k28:self:20:B k56n20:56:k40:near:20:B
 #   b10:10:rest:self:auto:B2 b14:14:b10:self:auto:B2 b20:20:b14:near:auto:B2 b28:28:b20:near:auto:B2
-#   b40n2:40:b28:near:2:B2 ...
+#   b40n3:40:b28:near:auto:B2 b40n2:40:b28:near@2:auto:B2 b40n15:40:b28:near@1.5:auto:B2
+#   b40n2c20:40:b28:near@2:20:B2
+#   s10k78n:10:rest:near:auto:7.8/0.2 s10k55n:10:rest:near:auto:5.5/0.2
+#   s10k55s:10:rest:self:auto:5.5/0.2 s10k55n1:10:rest:near:auto:5.5/0.1
+#   s10k55s1:10:rest:self:auto:5.5/0.1
+# (the stagnating ones were stopped by hand or by a 200-300 s limit: `timeout` around the call)
 # Environment: LAMINA (binary, default target/release/lamina), RUNS (run folders, default
 # runs/precond-third).
 set -euo pipefail
@@ -25,11 +31,12 @@ mkdir -p "$RUNS" "$R"
 export RAYON_NUM_THREADS=2
 [[ -f $R/timings.csv ]] || echo "name,rings,from,precond,coarse,series,wall_s,user_s,max_rss_kb,load_1min_at_start,start_utc" > "$R/timings.csv"
 for arg in "$@"; do
-  IFS=: read -r name n from pc co series <<< "$arg"
+  IFS=: read -r name n from pc co series <<< "$arg"; pc=${pc//@/:}
   case $series in
     B) set_k=(--set hydro.kappa=43.684 --set ca=0.3) ;;
     B2) set_k=(--set hydro.kappa=21.842 --set ca=0.25) ;;
-    *) echo "unknown series $series (B or B2)"; exit 2 ;;
+    */*) set_k=(--set hydro.kappa="${series%/*}" --set ca="${series#*/}") ;;
+    *) echo "unknown series $series (B, B2 or KAPPA/CA)"; exit 2 ;;
   esac
   b=direct; [[ $n -ge 56 ]] && b=fmm
   start=(); [[ $from != rest ]] && start=(--dt0 1e6 --set init.from="$RUNS/$from")
