@@ -18,7 +18,7 @@
 #   b40n2c20:40:b28:near@2:20:B2
 #   s10k78n:10:rest:near:auto:7.8/0.2 s10k55n:10:rest:near:auto:5.5/0.2
 #   s10k55s:10:rest:self:auto:5.5/0.2 s10k55n1:10:rest:near:auto:5.5/0.1
-#   s10k55s1:10:rest:self:auto:5.5/0.1
+#   s10k55s1:10:rest:self:auto:5.5/0.1 s10k55n1off:10:rest:near:off:5.5/0.1 s10k55s1off:10:rest:self:off:5.5/0.1
 # (the stagnating ones were stopped by hand or by a 200-300 s limit: `timeout` around the call)
 # Environment: LAMINA (binary, default target/release/lamina), RUNS (run folders, default
 # runs/precond-third).
