@@ -315,13 +315,43 @@ pub(crate) trait InvSqrt {
     /// enabled: elsewhere `mul_add` is a slow library call). The exact strategy keeps the
     /// per-pair operations, unfused.
     const FMA: bool = false;
+    /// Whether `1 / sqrt(x)` is a per-value formula ([`InvSqrt::one`]): then [`oseen_chunk`]
+    /// runs each lane's whole pair in one loop body (the intermediate values stay in registers;
+    /// with 4-wide AVX2 vectors, 16-lane arrays between separate loops went through memory), with
+    /// the same operations in the same order as the array form, so bitwise its results.
+    const PER_LANE: bool = false;
     fn lanes(x: &[f64; LANES]) -> [f64; LANES];
+    /// `1 / sqrt(x)` of one value, for [`InvSqrt::PER_LANE`] strategies.
+    #[inline(always)]
+    fn one(x: f64) -> f64 {
+        1.0 / x.sqrt()
+    }
 }
 
 /// `1.0 / x.sqrt()`, correctly rounded square root then division (every CPU).
 pub(crate) struct ExactInvSqrt;
 
 impl InvSqrt for ExactInvSqrt {
+    const PER_LANE: bool = true;
+    #[inline(always)]
+    fn lanes(x: &[f64; LANES]) -> [f64; LANES] {
+        std::array::from_fn(|l| 1.0 / x[l].sqrt())
+    }
+}
+
+/// `1.0 / x.sqrt()` as [`ExactInvSqrt`], with [`oseen_chunk`]'s fused form (FMA contraction and
+/// `a / r^2` shared by both directions of the two-way loop): the AVX2 + FMA loops. The square
+/// root and division are exact; the fused products round once instead of twice, so sums differ
+/// from the unfused ones at round-off (about 1e-16 relative per pair). On the Zen 3 host of
+/// 2026-12-25 it gave the P2P loops more pairs per CPU second than the unfused form
+/// (`validation/fmm/README.md`, "Session 12").
+#[cfg(target_arch = "x86_64")]
+pub(crate) struct ExactInvSqrtFma;
+
+#[cfg(target_arch = "x86_64")]
+impl InvSqrt for ExactInvSqrtFma {
+    const FMA: bool = true;
+    const PER_LANE: bool = true;
     #[inline(always)]
     fn lanes(x: &[f64; LANES]) -> [f64; LANES] {
         std::array::from_fn(|l| 1.0 / x[l].sqrt())
@@ -410,6 +440,16 @@ pub(crate) fn oseen_chunk<P: PairKernel, R: InvSqrt>(
     acc: &mut Lanes,
     back: Option<(Vec3, &mut [f64; LANES], &mut [f64; LANES], &mut [f64; LANES])>,
 ) -> bool {
+    if R::PER_LANE {
+        return match back {
+            None => {
+                let mut unused = [[0.0f64; LANES]; 3];
+                let [ux, uy, uz] = &mut unused;
+                oseen_lanes::<P, R, false>(p, t, c, acc, [0.0; 3], [ux, uy, uz])
+            }
+            Some((g, ox, oy, oz)) => oseen_lanes::<P, R, true>(p, t, c, acc, g, [ox, oy, oz]),
+        };
+    }
     let mut d = [[0.0f64; LANES]; 3];
     let mut r2g = [0.0f64; LANES];
     let mut drop = [false; LANES];
@@ -468,6 +508,57 @@ pub(crate) fn oseen_chunk<P: PairKernel, R: InvSqrt>(
             ox[l] += a[l] * g[0] + b * d[0][l];
             oy[l] += a[l] * g[1] + b * d[1][l];
             oz[l] += a[l] * g[2] + b * d[2][l];
+        }
+    }
+    any
+}
+
+/// [`oseen_chunk`] for a [`InvSqrt::PER_LANE`] strategy: each lane's pair in one loop body (and,
+/// with `BACK`, its second direction `G(d) g` into `ob`), the operations and their order those of
+/// [`oseen_chunk`]'s array form, fused ([`InvSqrt::FMA`]) or not: the same sums bit for bit.
+#[inline(always)]
+fn oseen_lanes<P: PairKernel, R: InvSqrt, const BACK: bool>(
+    p: &P,
+    t: Vec3,
+    c: &Chunk<'_>,
+    acc: &mut Lanes,
+    g: Vec3,
+    ob: [&mut [f64; LANES]; 3],
+) -> bool {
+    let [ox, oy, oz] = ob;
+    let mut any = false;
+    for l in 0..LANES {
+        let (dx, dy, dz) = (t[0] - c.x[l], t[1] - c.y[l], t[2] - c.z[l]);
+        let r2 = dx * dx + dy * dy + dz * dz;
+        let (dr, sp) = p.oseen_guard(r2);
+        any |= sp;
+        let inv = R::one(if dr { 1.0 } else { r2 });
+        let inv_r = if dr { 0.0 } else { inv };
+        let a = crate::INV_8PI * inv_r;
+        let (fx, fy, fz) = (c.fx[l], c.fy[l], c.fz[l]);
+        if R::FMA {
+            let a3 = a * inv_r * inv_r;
+            let b = fz.mul_add(dz, fy.mul_add(dy, fx * dx)) * a3;
+            acc.x[l] = b.mul_add(dx, a.mul_add(fx, acc.x[l]));
+            acc.y[l] = b.mul_add(dy, a.mul_add(fy, acc.y[l]));
+            acc.z[l] = b.mul_add(dz, a.mul_add(fz, acc.z[l]));
+            if BACK {
+                let b = g[2].mul_add(dz, g[1].mul_add(dy, g[0] * dx)) * a3;
+                ox[l] = b.mul_add(dx, a.mul_add(g[0], ox[l]));
+                oy[l] = b.mul_add(dy, a.mul_add(g[1], oy[l]));
+                oz[l] = b.mul_add(dz, a.mul_add(g[2], oz[l]));
+            }
+        } else {
+            let b = (fx * dx + fy * dy + fz * dz) * a * inv_r * inv_r;
+            acc.x[l] += a * fx + b * dx;
+            acc.y[l] += a * fy + b * dy;
+            acc.z[l] += a * fz + b * dz;
+            if BACK {
+                let b = (g[0] * dx + g[1] * dy + g[2] * dz) * a * inv_r * inv_r;
+                ox[l] += a * g[0] + b * dx;
+                oy[l] += a * g[1] + b * dy;
+                oz[l] += a * g[2] + b * dz;
+            }
         }
     }
     any
@@ -601,7 +692,20 @@ unsafe fn block_avx512<P: PairKernel>(p: &P, targets: &[Vec3], s: &Sources<'_>, 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn block_avx2<P: PairKernel>(p: &P, targets: &[Vec3], s: &Sources<'_>, out: &mut [Vec3]) {
-    block_generic::<P, ExactInvSqrt>(p, targets, s, out)
+    if avx2_fma() {
+        block_generic::<P, ExactInvSqrtFma>(p, targets, s, out)
+    } else {
+        block_generic::<P, ExactInvSqrt>(p, targets, s, out)
+    }
+}
+
+/// Whether the AVX2 loops use the fused form ([`ExactInvSqrtFma`], the default) rather than the
+/// unfused per-pair operations; `LAMINA_AVX2_NO_FMA=1` selects the unfused one (for comparisons).
+/// Read once.
+#[cfg(target_arch = "x86_64")]
+fn avx2_fma() -> bool {
+    static FMA: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *FMA.get_or_init(|| std::env::var_os("LAMINA_AVX2_NO_FMA").is_none_or(|v| v.is_empty() || v == "0"))
 }
 
 /// The instruction set the direct sums use on this CPU (`"avx512"`, `"avx2"` or `"baseline"`).
@@ -899,7 +1003,11 @@ unsafe fn mutual_avx512<P: PairKernel>(p: &P, a: &Sources<'_>, b: &Sources<'_>, 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn mutual_avx2<P: PairKernel>(p: &P, a: &Sources<'_>, b: &Sources<'_>, oa: &mut [Vec3], ob: &mut [Vec3]) {
-    mutual_generic::<P, ExactInvSqrt>(p, a, b, oa, ob)
+    if avx2_fma() {
+        mutual_generic::<P, ExactInvSqrtFma>(p, a, b, oa, ob)
+    } else {
+        mutual_generic::<P, ExactInvSqrt>(p, a, b, oa, ob)
+    }
 }
 
 /// [`mutual_generic`], dispatched on CPU features like [`accumulate_pairs`].
