@@ -1233,3 +1233,80 @@ pub fn accumulate_symmetric_blocked<K: Kernel>(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Oseen, Regularized};
+
+    /// The exact `1/sqrt` through [`oseen_chunk`]'s array form (not [`InvSqrt::PER_LANE`]),
+    /// unfused or fused: the reference the per-lane form must reproduce.
+    struct ArrayForm<const F: bool>;
+    impl<const F: bool> InvSqrt for ArrayForm<F> {
+        const FMA: bool = F;
+        fn lanes(x: &[f64; LANES]) -> [f64; LANES] {
+            std::array::from_fn(|l| 1.0 / x[l].sqrt())
+        }
+    }
+
+    /// Fused form of the exact `1/sqrt` on every CPU (`ExactInvSqrtFma` is x86-64 only).
+    struct PerLaneFused;
+    impl InvSqrt for PerLaneFused {
+        const FMA: bool = true;
+        const PER_LANE: bool = true;
+        fn lanes(x: &[f64; LANES]) -> [f64; LANES] {
+            std::array::from_fn(|l| 1.0 / x[l].sqrt())
+        }
+    }
+
+    /// One chunk both ways: the lane sums, the second outputs and the special flag, as bits.
+    fn chunk<P: PairKernel, R: InvSqrt>(p: &P, src: &[[f64; LANES]; 6], t: Vec3, g: Vec3) -> (Vec<u64>, bool) {
+        let c = Chunk { x: &src[0], y: &src[1], z: &src[2], fx: &src[3], fy: &src[4], fz: &src[5] };
+        let mut acc = Lanes { x: [0.25; LANES], y: [-0.5; LANES], z: [1.0; LANES] };
+        let (mut ox, mut oy, mut oz) = ([0.125; LANES], [0.0; LANES], [-2.0; LANES]);
+        let any = oseen_chunk::<P, R>(p, t, &c, &mut acc, Some((g, &mut ox, &mut oy, &mut oz)));
+        let bits = [acc.x, acc.y, acc.z, ox, oy, oz].iter().flatten().map(|v| v.to_bits()).collect();
+        (bits, any)
+    }
+
+    #[test]
+    fn per_lane_form_equals_the_array_form_bit_for_bit() {
+        // a fixed pseudo-random chunk with one coincident point (a dropped lane) and, for the
+        // regularized kernel (kappa 50), close pairs that are special
+        let mut s = 0x2545_f491_4f6c_dd1du64;
+        let mut rnd = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let t = [0.1, -0.2, 0.05];
+        let g = [0.3, 0.7, -1.1];
+        for scale in [1.0, 0.1, 1e-3] {
+            let mut src = [[0.0; LANES]; 6];
+            for l in 0..LANES {
+                for k in 0..6 {
+                    src[k][l] = if k < 3 { t[k] + scale * rnd() } else { rnd() };
+                }
+            }
+            (0..3).for_each(|k| src[k][5] = t[k]);
+            let reg = Regularized::new(50.0);
+            for fused in [false, true] {
+                let (a, b) = if fused {
+                    (chunk::<_, ArrayForm<true>>(&Oseen, &src, t, g), chunk::<_, PerLaneFused>(&Oseen, &src, t, g))
+                } else {
+                    (chunk::<_, ArrayForm<false>>(&Oseen, &src, t, g), chunk::<_, ExactInvSqrt>(&Oseen, &src, t, g))
+                };
+                assert_eq!(a, b, "Oseen, scale {scale}, fused {fused}");
+                assert!(!a.1, "Oseen has no special pairs");
+                let (a, b) = if fused {
+                    (chunk::<_, ArrayForm<true>>(&reg, &src, t, g), chunk::<_, PerLaneFused>(&reg, &src, t, g))
+                } else {
+                    (chunk::<_, ArrayForm<false>>(&reg, &src, t, g), chunk::<_, ExactInvSqrt>(&reg, &src, t, g))
+                };
+                assert_eq!(a, b, "regularized, scale {scale}, fused {fused}");
+                assert!(a.1, "the coincident pair is special for the regularized kernel");
+            }
+        }
+    }
+}
