@@ -27,7 +27,7 @@ run() { # tag binary size repeat
   echo "$1 $3: load $(cat /proc/loadavg); clock ${clk:+$("$clk")}" >> "$out/machine.txt"
   /usr/bin/time -v "$2" bench fmm --threads 2 --sizes "$3" --tols 1e-6,1e-9 --repeat "$4" \
     --fmm-cache off --out "$out/$1_$3.csv" > "$out/$1_$3.log" 2>&1
-  grep -E "fmm |passes" "$out/$1_$3.log"
+  grep -E "^n |passes" "$out/$1_$3.log"
 }
 for n in 100000 1000000; do
   run a "$a" "$n" 3
