@@ -170,8 +170,9 @@ pub(crate) trait PairKernel: Sync {
     /// [`InvSqrt`] strategy for all the chunk's lanes at once (on AVX-512 the 14-bit estimate
     /// and two Newton steps instead of a square root and a division). [`oseen_chunk`] repeats
     /// the operations of these kernels' [`PairKernel::regular`] in the same order, so with
-    /// [`ExactInvSqrt`] (baseline and AVX2 CPUs, or `LAMINA_EXACT_RSQRT=1`) the sums are the
-    /// per-pair ones bit for bit.
+    /// [`ExactInvSqrt`] (baseline CPUs, AVX2 with `LAMINA_AVX2_NO_FMA=1`, AVX-512 with
+    /// `LAMINA_EXACT_RSQRT=1`) the sums are the per-pair ones bit for bit; AVX2's default fused
+    /// form (`ExactInvSqrtFma`) differs from them at round-off.
     const OSEEN_REGULAR: bool = false;
 
     /// For [`PairKernel::OSEEN_REGULAR`] kernels: whether the pair at squared distance `r2`
@@ -312,8 +313,8 @@ pub(crate) fn oseen_pair<P: PairKernel>(p: &P, d: Vec3, f: Vec3) -> (f64, f64, f
 /// How a chunk's lanes get `1 / sqrt(x)` ([`oseen_chunk`]).
 pub(crate) trait InvSqrt {
     /// Whether [`oseen_chunk`] may fuse multiply-adds (only where FMA instructions are
-    /// enabled: elsewhere `mul_add` is a slow library call). The exact strategy keeps the
-    /// per-pair operations, unfused.
+    /// enabled: elsewhere `mul_add` is a slow library call). [`ExactInvSqrt`] keeps the
+    /// per-pair operations, unfused; `ExactInvSqrtFma` (AVX2 + FMA) fuses them.
     const FMA: bool = false;
     /// Whether `1 / sqrt(x)` is a per-value formula ([`InvSqrt::one`]): then [`oseen_chunk`]
     /// runs each lane's whole pair in one loop body (the intermediate values stay in registers;
