@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """The import graph's two rules (ARCHITECTURE.md, "Layers"): no module imports from a higher
-layer, and no two modules import each other, directly or through others.
+layer, and no two modules import each other, directly or through others. And a third: no library
+source reads the environment (`env::var`, `env::var_os`) outside `src/main.rs` and `src/cli/`.
 
 Reads the `crate::` and `super::` paths of every non-test source file of the three crates (the
 part of a file before its first `#[cfg(test)]`, comments removed; grouped `use crate::{a, b}`
@@ -136,9 +137,35 @@ def cycles(edges):
     return out
 
 
+# The library reads no environment (ARCHITECTURE.md): only the binaries' entry points and the
+# CLI layer may (`lamina`'s main.rs and cli/; the examples, benches and the Python module are
+# outside these roots).
+ENV_ALLOWED = ("src/main.rs", "src/cli/")
+
+
+def env_reads():
+    """(path, line number, line) of every `env::var` / `env::var_os` call in library code."""
+    found = []
+    for root in ("src", "kernels/src", "fmm/src"):
+        for dirpath, _, files in os.walk(root):
+            for f in sorted(files):
+                path = os.path.join(dirpath, f)
+                if not f.endswith(".rs") or path.startswith(ENV_ALLOWED):
+                    continue
+                with open(path, encoding="utf-8") as fh:
+                    for n, line in enumerate(fh, 1):
+                        code = line.split("//", 1)[0]
+                        if re.search(r"\benv::var(_os)?\s*\(", code):
+                            found.append((path, n, line.strip()))
+    return found
+
+
 def main():
     os.chdir(os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
     bad = 0
+    for path, n, line in env_reads():
+        print(f"  error: {path}:{n}: the library reads the environment (resolve it in src/main.rs or src/cli/): {line}")
+        bad += 1
     for root, layers in LAYERS.items():
         edges = edges_of(root)
         print(f"{root}:")

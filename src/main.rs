@@ -54,6 +54,9 @@ fn main() {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
     lamina::provenance::mark_start();
+    // the direct sums' code paths (SIMD dispatch, exact 1/sqrt, unfused AVX2), for comparisons;
+    // first, so that `--version` and every provenance name the level in use
+    lamina_kernels::set_code_paths(lamina_kernels::CodePaths::from_lookup(|k| std::env::var_os(k)));
     // `lamina --version`: the version, the commit it was built from and this machine's SIMD level
     let version: &'static str = Box::leak(lamina::provenance::version_text().into_boxed_str());
     let cli = Cli::from_arg_matches(&Cli::command().version(version).get_matches()).unwrap_or_else(|e| e.exit());

@@ -55,6 +55,8 @@ fn run(spec: KernelSpec, n: usize) {
 }
 
 fn main() {
+    // LAMINA_NO_SIMD_DISPATCH, LAMINA_EXACT_RSQRT, LAMINA_AVX2_NO_FMA: the direct sums' code paths
+    lamina_kernels::set_code_paths(lamina_kernels::CodePaths::from_lookup(|k| std::env::var_os(k)));
     let ns: Vec<usize> = std::env::args().skip(1).map(|a| a.parse().expect("n")).collect();
     let ns = if ns.is_empty() { vec![32, 64, 128, 256, 460, 600, 1024, 2048] } else { ns };
     println!("kernel,n,oneway,v0_old_mutual,v1_blocked_1row,v2_blocked_2rows");

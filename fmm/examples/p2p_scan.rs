@@ -8,6 +8,8 @@ use lamina_kernels::{KernelSpec, Vec3};
 use rand::{RngExt, SeedableRng};
 
 fn main() {
+    // LAMINA_NO_SIMD_DISPATCH, LAMINA_EXACT_RSQRT, LAMINA_AVX2_NO_FMA: the direct sums' code paths
+    lamina_kernels::set_code_paths(lamina_kernels::CodePaths::from_lookup(|k| std::env::var_os(k)));
     let a: Vec<String> = std::env::args().collect();
     let n: usize = a.get(1).map(|s| s.parse().unwrap()).unwrap_or(100_000);
     let p: usize = a.get(2).map(|s| s.parse().unwrap()).unwrap_or(9);

@@ -2,6 +2,8 @@ use lamina_fmm::{rel_errors, Fmm, FmmOptions};
 use lamina_kernels::{KernelSpec, SourcesBuf};
 use rand::{RngExt, SeedableRng};
 fn main() {
+    // LAMINA_NO_SIMD_DISPATCH, LAMINA_EXACT_RSQRT, LAMINA_AVX2_NO_FMA: the direct sums' code paths
+    lamina_kernels::set_code_paths(lamina_kernels::CodePaths::from_lookup(|k| std::env::var_os(k)));
     let args: Vec<String> = std::env::args().collect();
     let n: usize = args.get(1).map(|s| s.parse().unwrap()).unwrap_or(5000);
     let p: usize = args.get(2).map(|s| s.parse().unwrap()).unwrap_or(6);

@@ -25,6 +25,8 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn main() {
+    // LAMINA_NO_SIMD_DISPATCH, LAMINA_EXACT_RSQRT, LAMINA_AVX2_NO_FMA: the direct sums' code paths
+    lamina_kernels::set_code_paths(lamina_kernels::CodePaths::from_lookup(|k| std::env::var_os(k)));
     let mut rings = Vec::new();
     let mut kappa = 2.1842 / 0.05;
     let mut blocks = vec![SYM_BLOCK];

@@ -5,6 +5,8 @@ use lamina_kernels::*;
 use rand::{RngExt, SeedableRng};
 
 fn main() {
+    // LAMINA_NO_SIMD_DISPATCH, LAMINA_EXACT_RSQRT, LAMINA_AVX2_NO_FMA: the direct sums' code paths
+    lamina_kernels::set_code_paths(lamina_kernels::CodePaths::from_lookup(|k| std::env::var_os(k)));
     let n: usize = std::env::args().nth(1).map(|s| s.parse().expect("N")).unwrap_or(10_000);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let mut p = Vec::new();

@@ -3,6 +3,7 @@
 
 use crate::{Kernel, Vec3};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 
 /// Sources as a structure of arrays: positions `x, y, z` and forces `fx, fy, fz`, all the same
 /// length. Build one with [`SourcesBuf::from_aos`] or borrow slices you already have.
@@ -700,20 +701,71 @@ unsafe fn block_avx2<P: PairKernel>(p: &P, targets: &[Vec3], s: &Sources<'_>, ou
     }
 }
 
-/// Whether the AVX2 loops use the fused form ([`ExactInvSqrtFma`], the default) rather than the
-/// unfused per-pair operations; `LAMINA_AVX2_NO_FMA=1` selects the unfused one (for comparisons).
-/// Read once.
-#[cfg(target_arch = "x86_64")]
-fn avx2_fma() -> bool {
-    static FMA: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *FMA.get_or_init(|| std::env::var_os("LAMINA_AVX2_NO_FMA").is_none_or(|v| v.is_empty() || v == "0"))
+/// The direct sums' code-path switches, process-wide, for comparisons (none changes a result
+/// beyond round-off). The library reads no environment: `lamina`'s `main` and the examples
+/// resolve them from the variables named in [`CodePaths::VARS`] with [`CodePaths::from_lookup`]
+/// and call [`set_code_paths`] before the first sum.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct CodePaths {
+    /// The portable loops on any CPU (`LAMINA_NO_SIMD_DISPATCH`, set to anything).
+    pub no_simd_dispatch: bool,
+    /// The AVX-512 loops with the exact `1/sqrt` ([`ExactInvSqrt`]) rather than
+    /// `Rsqrt14Newton` (`LAMINA_EXACT_RSQRT=1`).
+    pub exact_rsqrt: bool,
+    /// The AVX2 loops with the unfused per-pair operations rather than [`ExactInvSqrtFma`]
+    /// (`LAMINA_AVX2_NO_FMA=1`).
+    pub avx2_no_fma: bool,
 }
 
-/// The instruction set the direct sums use on this CPU (`"avx512"`, `"avx2"` or `"baseline"`).
+impl CodePaths {
+    /// The environment variables of the three switches, in field order.
+    pub const VARS: [&'static str; 3] = ["LAMINA_NO_SIMD_DISPATCH", "LAMINA_EXACT_RSQRT", "LAMINA_AVX2_NO_FMA"];
+
+    /// The switches from a variable lookup (`|k| std::env::var_os(k)` in a binary): the first
+    /// is on when its variable is set at all, the others when theirs is set, non-empty and not `0`.
+    pub fn from_lookup(get: impl Fn(&str) -> Option<std::ffi::OsString>) -> CodePaths {
+        let on = |k: &str| get(k).is_some_and(|v| !v.is_empty() && v != "0");
+        CodePaths {
+            no_simd_dispatch: get(Self::VARS[0]).is_some(),
+            exact_rsqrt: on(Self::VARS[1]),
+            avx2_no_fma: on(Self::VARS[2]),
+        }
+    }
+}
+
+static NO_SIMD_DISPATCH: AtomicBool = AtomicBool::new(false);
+static EXACT_RSQRT: AtomicBool = AtomicBool::new(false);
+static AVX2_NO_FMA: AtomicBool = AtomicBool::new(false);
+
+/// Choose the direct sums' code paths for the whole process ([`CodePaths`]; all off by default).
+pub fn set_code_paths(c: CodePaths) {
+    NO_SIMD_DISPATCH.store(c.no_simd_dispatch, Relaxed);
+    EXACT_RSQRT.store(c.exact_rsqrt, Relaxed);
+    AVX2_NO_FMA.store(c.avx2_no_fma, Relaxed);
+}
+
+/// Whether the AVX2 loops use the fused form ([`ExactInvSqrtFma`], the default) rather than the
+/// unfused per-pair operations ([`CodePaths::avx2_no_fma`]).
+#[cfg(target_arch = "x86_64")]
+fn avx2_fma() -> bool {
+    !AVX2_NO_FMA.load(Relaxed)
+}
+
+/// The instruction set the direct sums use on this CPU (`"avx512"`, `"avx2"` or `"baseline"`;
+/// `"baseline"` with [`CodePaths::no_simd_dispatch`]).
 pub fn simd_level() -> &'static str {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::env::var_os("LAMINA_NO_SIMD_DISPATCH").is_none() {
+    if NO_SIMD_DISPATCH.load(Relaxed) {
+        return "baseline";
+    }
+    detected_level()
+}
+
+/// The best instruction set of this CPU that the direct sums have loops for (detected once).
+fn detected_level() -> &'static str {
+    static LEVEL: std::sync::OnceLock<&'static str> = std::sync::OnceLock::new();
+    LEVEL.get_or_init(|| {
+        #[cfg(target_arch = "x86_64")]
+        {
             if is_x86_feature_detected!("avx512f")
                 && is_x86_feature_detected!("avx512dq")
                 && is_x86_feature_detected!("avx512vl")
@@ -725,15 +777,14 @@ pub fn simd_level() -> &'static str {
                 return "avx2";
             }
         }
-    }
-    "baseline"
+        "baseline"
+    })
 }
 
 /// Whether the AVX-512 loops take `1/sqrt` from `Rsqrt14Newton` (the default) rather than
-/// `ExactInvSqrt`; `LAMINA_EXACT_RSQRT=1` selects the exact one (for comparisons). Read once.
+/// `ExactInvSqrt` ([`CodePaths::exact_rsqrt`]).
 pub fn fast_inv_sqrt() -> bool {
-    static FAST: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *FAST.get_or_init(|| std::env::var_os("LAMINA_EXACT_RSQRT").is_none_or(|v| v.is_empty() || v == "0"))
+    !EXACT_RSQRT.load(Relaxed)
 }
 
 /// Serial accumulation `out[t] += sum_s G(targets[t] - s) f_s`, dispatched on CPU features.
@@ -742,8 +793,7 @@ pub(crate) fn accumulate_pairs<P: PairKernel>(p: &P, targets: &[Vec3], s: Source
     assert_eq!(targets.len(), out.len(), "one output per target");
     #[cfg(target_arch = "x86_64")]
     {
-        static LEVEL: std::sync::OnceLock<&'static str> = std::sync::OnceLock::new();
-        match *LEVEL.get_or_init(simd_level) {
+        match simd_level() {
             // SAFETY: the features were detected at run time on this CPU.
             "avx512" => return unsafe { block_avx512(p, targets, &s, out) },
             "avx2" => return unsafe { block_avx2(p, targets, &s, out) },
@@ -1024,8 +1074,7 @@ pub(crate) fn mutual_pairs<P: PairKernel>(
     assert!(out_a.len() == a.len() && out_b.len() == b.len(), "one output per point");
     #[cfg(target_arch = "x86_64")]
     {
-        static LEVEL: std::sync::OnceLock<&'static str> = std::sync::OnceLock::new();
-        match *LEVEL.get_or_init(simd_level) {
+        match simd_level() {
             // SAFETY: the features were detected at run time on this CPU.
             "avx512" => return unsafe { mutual_avx512(p, &a, &b, out_a, out_b) },
             "avx2" => return unsafe { mutual_avx2(p, &a, &b, out_a, out_b) },
@@ -1239,6 +1288,23 @@ pub fn accumulate_symmetric_blocked<K: Kernel>(
 mod tests {
     use super::*;
     use crate::{Oseen, Regularized};
+
+    #[test]
+    fn code_paths_are_read_from_a_lookup_as_documented() {
+        use std::ffi::OsString;
+        let env = |pairs: &'static [(&'static str, &'static str)]| {
+            move |k: &str| pairs.iter().find(|(n, _)| *n == k).map(|(_, v)| OsString::from(v))
+        };
+        assert_eq!(CodePaths::from_lookup(env(&[])), CodePaths::default());
+        // the first switch is on when its variable is set at all, even to 0
+        let c = CodePaths::from_lookup(env(&[("LAMINA_NO_SIMD_DISPATCH", "0")]));
+        assert_eq!(c, CodePaths { no_simd_dispatch: true, ..CodePaths::default() });
+        // the others need a value that is not empty and not 0
+        let c = CodePaths::from_lookup(env(&[("LAMINA_EXACT_RSQRT", "0"), ("LAMINA_AVX2_NO_FMA", "")]));
+        assert_eq!(c, CodePaths::default());
+        let c = CodePaths::from_lookup(env(&[("LAMINA_EXACT_RSQRT", "1"), ("LAMINA_AVX2_NO_FMA", "1")]));
+        assert_eq!(c, CodePaths { exact_rsqrt: true, avx2_no_fma: true, ..CodePaths::default() });
+    }
 
     /// The exact `1/sqrt` through [`oseen_chunk`]'s array form (not [`InvSqrt::PER_LANE`]),
     /// unfused or fused: the reference the per-lane form must reproduce.

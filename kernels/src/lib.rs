@@ -43,7 +43,8 @@ pub use brinkman::Brinkman;
 pub use direct::mutual_variant;
 pub use direct::{
     accumulate_dyn, accumulate_symmetric, accumulate_symmetric_blocked, fast_inv_sqrt, inv_sqrt_fast_lanes,
-    morton_order, simd_level as direct_simd_level, Sources, SourcesBuf, SYM_BLOCK, SYM_MIN_POINTS,
+    morton_order, set_code_paths, simd_level as direct_simd_level, CodePaths, Sources, SourcesBuf, SYM_BLOCK,
+    SYM_MIN_POINTS,
 };
 pub use oseen::Oseen;
 pub use regularized::Regularized;

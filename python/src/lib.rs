@@ -1357,6 +1357,8 @@ fn _panic_for_test(py: Python<'_>, long: bool) -> PyResult<()> {
 /// The package's Rust half.
 #[pymodule]
 fn _lamina(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // the direct sums' code paths as `lamina` resolves them (LAMINA_NO_SIMD_DISPATCH, ...)
+    lamina_kernels::set_code_paths(lamina_kernels::CodePaths::from_lookup(|k| std::env::var_os(k)));
     // the FMM operator cache as the command line resolves it (`lamina --fmm-cache`):
     // $LAMINA_FMM_CACHE (`off`: none), else $XDG_CACHE_HOME/lamina/fmm, else ~/.cache/lamina/fmm
     let env = |k: &str| std::env::var_os(k).filter(|v| !v.is_empty());
