@@ -350,7 +350,7 @@ fn resources_are_estimated_before_running() {
     assert_eq!(Shape::Disc.node_count(4) as usize, Mesh::generate(Shape::Disc, 4).unwrap().nodes.len());
     assert_eq!(Shape::Square.node_count(8) as usize, Mesh::generate(Shape::Square, 8).unwrap().nodes.len());
     assert_eq!(Shape::Rectangle.node_count(6) as usize, Mesh::generate(Shape::Rectangle, 6).unwrap().nodes.len());
-    let e = lamina::limits::check_memory("x", 200e9 as u128, Some(24 << 30)).unwrap_err();
+    let e = lamina::limits::check_memory("x", 200e9 as u128, Some(24 << 30)).unwrap_err().to_string();
     assert!(e.contains("200.0 GB") && e.contains("available"), "{e}");
     assert!(lamina::limits::check_memory("x", 1 << 20, Some(24 << 30)).is_ok());
     if let Some(a) = avail {
