@@ -14,6 +14,9 @@ from pathlib import Path
 
 import vtk
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from offscreen import write_png  # noqa: E402
+
 run = Path(sys.argv[1] if len(sys.argv) > 1 else ".")
 field = sys.argv[2] if len(sys.argv) > 2 else "mean_curvature"
 out = sys.argv[3] if len(sys.argv) > 3 else str(run / f"{field}.png")
@@ -76,16 +79,5 @@ cam.SetPosition(0.0, -3.0, 5.0)
 cam.SetFocalPoint(0.0, 0.0, 0.0)
 cam.SetViewUp(0.0, 1.0, 0.0)
 ren.ResetCamera()
-win = vtk.vtkRenderWindow()
-win.SetOffScreenRendering(1)
-win.AddRenderer(ren)
-win.SetSize(1000, 600)
-win.Render()
-grab = vtk.vtkWindowToImageFilter()
-grab.SetInput(win)
-grab.Update()
-png = vtk.vtkPNGWriter()
-png.SetFileName(out)
-png.SetInputConnection(grab.GetOutputPort())
-png.Write()
+write_png(ren, out)
 print(f"{out}: {run / frames[-1]}, {field} in [{lo:.4g}, {hi:.4g}]")

@@ -19,6 +19,9 @@ from pathlib import Path
 
 import numpy as np
 import vtk
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from offscreen import write_png  # noqa: E402
 from vtk.util.numpy_support import vtk_to_numpy
 
 run, k, out = Path(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
@@ -101,16 +104,5 @@ cam.SetFocalPoint(0.0, 0.0, 0.0)
 cam.SetViewUp(0.0, 0.0, 1.0)
 ren.ResetCamera()
 cam.Zoom(1.1)
-win = vtk.vtkRenderWindow()
-win.SetOffScreenRendering(1)
-win.AddRenderer(ren)
-win.SetSize(1000, 600)
-win.Render()
-grab = vtk.vtkWindowToImageFilter()
-grab.SetInput(win)
-grab.Update()
-png = vtk.vtkPNGWriter()
-png.SetFileName(out)
-png.SetInputConnection(grab.GetOutputPort())
-png.Write()
+write_png(ren, out)
 print(f"{out}: {run / frames[-1]}, {name} (eigenvalue {re:.6g}{im:+.4g}i), max |{name}| = {vmax:.4g}, amplitude {amp}")
