@@ -62,6 +62,9 @@ pub enum FmmError {
     TooTight(f64),
     #[error("fmm: {0}")]
     Options(String),
+    /// A kernel parameter out of range (the cause in the message, not a `source`).
+    #[error("fmm: {0}")]
+    Kernel(lamina_kernels::KernelParamError),
     /// Operators could not be built (e.g. an SVD that fails for a box far beyond the kernel's
     /// length scale).
     #[error("fmm: {0}")]
@@ -261,7 +264,7 @@ fn check_finite(what: &'static str, a: &[Vec3]) -> Result<(), FmmError> {
 
 impl Fmm {
     pub fn new(kernel: KernelSpec, opts: FmmOptions) -> Result<Fmm, FmmError> {
-        kernel.validate().map_err(FmmError::Options)?;
+        kernel.validate().map_err(FmmError::Kernel)?;
         validate_tolerance(opts.tol)?;
         if opts.tol < MIN_TOL * (1.0 - 1e-12) && opts.order.is_none() {
             return Err(FmmError::TooTight(opts.tol));

@@ -155,12 +155,22 @@ impl std::fmt::Display for KernelSpec {
     }
 }
 
+/// A kernel parameter that is not finite and positive ([`KernelSpec::validate`]).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("kernel parameter {name} must be finite and > 0, got {value}")]
+pub struct KernelParamError {
+    /// The parameter, as the scene names it.
+    pub name: &'static str,
+    /// Its value.
+    pub value: f64,
+}
+
 impl KernelSpec {
     /// Check the parameters: finite and positive.
-    pub fn validate(&self) -> Result<(), String> {
-        let bad = |name: &str, v: f64| {
-            if !(v.is_finite() && v > 0.0) {
-                Err(format!("kernel parameter {name} must be finite and > 0, got {v}"))
+    pub fn validate(&self) -> Result<(), KernelParamError> {
+        let bad = |name: &'static str, value: f64| {
+            if !(value.is_finite() && value > 0.0) {
+                Err(KernelParamError { name, value })
             } else {
                 Ok(())
             }

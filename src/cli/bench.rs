@@ -196,7 +196,7 @@ pub fn kernel_of(a: &FmmArgs) -> Result<KernelSpec> {
         "brinkman" => KernelSpec::Brinkman { alpha: a.alpha, self_kappa: a.kappa },
         other => bail!("unknown kernel {other:?} (oseen, regularized, brinkman)"),
     };
-    k.validate().map_err(|e| anyhow::anyhow!(e))?;
+    k.validate()?;
     Ok(k)
 }
 

@@ -681,7 +681,7 @@ pub fn write_frame_with(
         ],
         field_data: field.to_vec(),
     };
-    pd.check().map_err(|msg| FolderError::Folder { path: path.to_path_buf(), msg })?;
+    pd.check().map_err(|e| FolderError::Folder { path: path.to_path_buf(), msg: e.to_string() })?;
     write_atomic(path, &pd.to_bytes(format))
 }
 

@@ -195,15 +195,28 @@ pub fn zlib_blocks(raw: &[u8]) -> Vec<u8> {
     out
 }
 
+/// A [`PolyData`] array whose length is not its point or triangle count.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("VTK array '{name}' has {values} values for {n} {what}")]
+pub struct ArrayLengthError {
+    /// The array.
+    pub name: String,
+    /// Its length.
+    pub values: usize,
+    /// The count it should have, and of what (`points`, `triangles`).
+    pub n: usize,
+    pub what: &'static str,
+}
+
 impl PolyData<'_> {
-    /// Array lengths that do not match the point or triangle count, as a message.
-    pub fn check(&self) -> Result<(), String> {
+    /// Array lengths that do not match the point or triangle count.
+    pub fn check(&self) -> Result<(), ArrayLengthError> {
         for (arrays, n, what) in
             [(&self.point_data, self.points.len(), "points"), (&self.cell_data, self.tris.len(), "triangles")]
         {
             for a in arrays.iter() {
                 if a.values.len() != n {
-                    return Err(format!("VTK array '{}' has {} values for {} {what}", a.name, a.values.len(), n));
+                    return Err(ArrayLengthError { name: a.name.to_string(), values: a.values.len(), n, what });
                 }
             }
         }

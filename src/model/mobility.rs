@@ -13,6 +13,9 @@ pub enum MobilityError {
     NonFinite { what: &'static str, index: usize },
     #[error("mobility backend: {0}")]
     Backend(String),
+    /// A kernel parameter out of range (the cause in the message, not a `source`).
+    #[error("mobility backend: {0}")]
+    Kernel(lamina_kernels::KernelParamError),
     /// The FMM failed; its error is the source (so it is printed once, as the cause).
     #[error("FMM evaluation failed")]
     Fmm(#[source] lamina_fmm::FmmError),
@@ -554,7 +557,7 @@ impl Mobility for AutoMobility {
 
 /// Build the mobility operator for a kernel, a backend and (for the FMM) a relative tolerance.
 pub fn build_mobility(kernel: KernelSpec, backend: Backend, tol: f64) -> Result<Box<dyn Mobility>, MobilityError> {
-    kernel.validate().map_err(MobilityError::Backend)?;
+    kernel.validate().map_err(MobilityError::Kernel)?;
     match backend {
         Backend::Direct => Ok(Box::new(DirectMobility::new(kernel))),
         // tighter than the FMM can deliver: auto means the direct sum

@@ -46,8 +46,8 @@ pub enum RigidError {
     )]
     Kernel(KernelSpec),
     /// A kernel parameter out of range.
-    #[error("{0}")]
-    KernelParameter(String),
+    #[error(transparent)]
+    KernelParameter(#[from] lamina_kernels::KernelParamError),
     /// No nodes, or a node that is not finite.
     #[error("rigid translation: {0}")]
     Input(String),

@@ -83,15 +83,20 @@ pub enum CoarseChoice {
     Resolution(usize),
 }
 
+/// A [`CoarseChoice`] that does not parse: the text given.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{0:?}: expected `off`, `auto` or a positive coarse resolution")]
+pub struct CoarseChoiceError(pub String);
+
 impl CoarseChoice {
     /// `off`, `auto` or a positive resolution.
-    pub fn parse(v: &str) -> Result<CoarseChoice, String> {
+    pub fn parse(v: &str) -> Result<CoarseChoice, CoarseChoiceError> {
         match v.trim() {
             "off" => Ok(CoarseChoice::Off),
             "auto" | "" => Ok(CoarseChoice::Auto),
             t => match t.parse::<usize>() {
                 Ok(r) if r > 0 => Ok(CoarseChoice::Resolution(r)),
-                _ => Err(format!("{v:?}: expected `off`, `auto` or a positive coarse resolution")),
+                _ => Err(CoarseChoiceError(v.to_string())),
             },
         }
     }
