@@ -709,10 +709,10 @@ unsafe fn block_avx2<P: PairKernel>(p: &P, targets: &[Vec3], s: &Sources<'_>, ou
 pub struct CodePaths {
     /// The portable loops on any CPU (`LAMINA_NO_SIMD_DISPATCH`, set to anything).
     pub no_simd_dispatch: bool,
-    /// The AVX-512 loops with the exact `1/sqrt` ([`ExactInvSqrt`]) rather than
+    /// The AVX-512 loops with the exact `1/sqrt` (`ExactInvSqrt`) rather than
     /// `Rsqrt14Newton` (`LAMINA_EXACT_RSQRT=1`).
     pub exact_rsqrt: bool,
-    /// The AVX2 loops with the unfused per-pair operations rather than [`ExactInvSqrtFma`]
+    /// The AVX2 loops with the unfused per-pair operations rather than `ExactInvSqrtFma`
     /// (`LAMINA_AVX2_NO_FMA=1`).
     pub avx2_no_fma: bool,
 }
