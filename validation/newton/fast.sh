@@ -6,13 +6,14 @@
 #   2. instruction counts (valgrind callgrind, 1 thread: load-independent) of the three.
 # "before" is a binary built from the commit before the change (LAMINA_BEFORE; skipped if unset).
 # From the repository root:  LAMINA_BEFORE=/path/to/old/lamina bash validation/newton/fast.sh
-# Writes validation/newton/results/fast/{runs.csv,callgrind.csv,env.txt} and the runs' newton.csv.
+# Writes validation/newton/results/fast/{runs.csv,callgrind.csv,env.txt} and the runs' newton.csv
+# (RESULTS=DIR: another folder; CALLGRIND=0: the timed runs only).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 if [ -z "${LAMINA:-}" ]; then cargo build --release --quiet; fi
 A=${LAMINA:-./target/release/lamina}
 BEF=${LAMINA_BEFORE:-}
-R=validation/newton/results/fast
+R=${RESULTS:-validation/newton/results/fast}
 W=${WORK:-runs/newton-fast}
 REPS=${REPS:-3}
 mkdir -p "$R" "$W"
@@ -59,7 +60,7 @@ cg() { # tag binary kind
     "$2" "${args[@]}" --out "$W/cg-$1" --force "${COMMON[@]}" --threads 1 > "$W/cg-$1.log" 2>&1
   echo "$1,$(grep -m1 '^summary:' "$W/cg-$1.out" | awk '{print $2}')" >> "$R/callgrind.csv"
 }
-if command -v valgrind > /dev/null; then
+if [ "${CALLGRIND:-1}" != 0 ] && command -v valgrind > /dev/null; then
   [ -n "$BEF" ] && cg before "$BEF" steady
   cg after "$A" steady
   cg bs32 "$A" bs32
