@@ -811,12 +811,7 @@ fn kept_basis(r: &[Ritz], keep: &[usize], m: usize, tol: f64) -> (Vec<Vec<f64>>,
         for y in parts {
             let mut c = y.clone();
             let n0 = norm(&c);
-            for _pass in 0..2 {
-                for qq in &q {
-                    let d = dot(&c, qq);
-                    axpy(-d, qq, &mut c);
-                }
-            }
+            project_out(&mut c, &q);
             let nc = norm(&c);
             if nc > 1e-8 * n0 && nc > 0.0 {
                 c.iter_mut().for_each(|x| *x /= nc);
@@ -891,12 +886,7 @@ pub fn krylov_schur_deflated(
     }
     let deflate = |v: &mut [f64]| {
         project(v);
-        for _pass in 0..2 {
-            for b in &q {
-                let d = dot(v, b);
-                axpy(-d, b, v);
-            }
-        }
+        project_out(v, &q);
     };
     let mut w = start.to_vec();
     deflate(&mut w);
@@ -1343,12 +1333,7 @@ impl FirstPass {
         let k0 = w.len();
         for part in if complex { vec![&p.xr, &p.xi] } else { vec![&p.xr] } {
             let mut u = part.clone();
-            for _pass in 0..2 {
-                for b in &w {
-                    let d = dot(&u, b);
-                    axpy(-d, b, &mut u);
-                }
-            }
+            project_out(&mut u, &w);
             let nu = norm(&u);
             if nu > 1e-10 {
                 u.iter_mut().for_each(|x| *x /= nu);
@@ -1398,17 +1383,23 @@ impl FirstPass {
     }
 }
 
+/// `u` less its components along the orthonormal `basis`: classical Gram–Schmidt, twice
+/// ("twice is enough": Giraud, Langou & Rozložník 2005), in the basis's order.
+fn project_out(u: &mut [f64], basis: &[Vec<f64>]) {
+    for _pass in 0..2 {
+        for b in basis {
+            let d = dot(u, b);
+            axpy(-d, b, u);
+        }
+    }
+}
+
 /// An orthonormal basis of the span of `vs` (two Gram–Schmidt passes; nearly dependent vectors
 /// dropped).
 fn orthonormal(vs: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
     let mut basis: Vec<Vec<f64>> = Vec::new();
     for mut u in vs {
-        for _pass in 0..2 {
-            for b in &basis {
-                let d = dot(&u, b);
-                axpy(-d, b, &mut u);
-            }
-        }
+        project_out(&mut u, &basis);
         let nu = norm(&u);
         if nu > 1e-8 {
             u.iter_mut().for_each(|q| *q /= nu);
