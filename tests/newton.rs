@@ -147,6 +147,61 @@ fn jacobian_vector_product_matches_central_differences() {
     }
 }
 
+/// The eigensolver's central product forms: the fused one (forces differenced with positions,
+/// two mobility applications) against the three-application one and, on the direct sum, the exact
+/// geometric term; on the FMM (a tree with a far field) against the three-application form of the
+/// same frozen FMM. Both are linear in `w` to about 1e-10 and agree to that level; a wrong sign or
+/// a missing `M K w` term would differ at order 1.
+#[test]
+fn fused_central_product_equals_the_three_application_form() {
+    for fmm in [false, true] {
+        let mut p = prepared(&["flow.kind=planar", "kb=0.01", "c=0.01", "sheet.resolution=8"]);
+        if fmm {
+            // leaves of 16 points: 145 nodes get a tree with M2L passes
+            let opts = lamina_fmm::FmmOptions { tol: 1e-8, leaf_size: Some(16), ..Default::default() };
+            let f = lamina_fmm::Fmm::new(p.scene.kernel(), opts).unwrap();
+            p.sys.set_mobility(Box::new(lamina::model::mobility::FmmMobility::from_fmm(f)));
+        }
+        let backend = if fmm { "fmm" } else { "direct" };
+        let x = deformed(&p);
+        let w = direction(x.len(), 2.0);
+        let lp = p.sys.linearize(&x).unwrap();
+        let jvp = |p: &mut Prepared, w: &[Vec3], s: &mut JvpScratch| {
+            let mut out = vec![[0.0; 3]; w.len()];
+            p.sys.jvp(&lp, w, &mut out, s).unwrap();
+            out
+        };
+        let (mut fused, mut three) = (JvpScratch::central(), JvpScratch::central_unfused());
+        assert_eq!((fused.mobility_applications(), three.mobility_applications()), (2, 3));
+        let jf = jvp(&mut p, &w, &mut fused);
+        let j3 = jvp(&mut p, &w, &mut three);
+        let e = rel_diff(&jf, &j3);
+        assert!(e < 1e-9, "{backend}: fused vs three-application central product: {e:e}");
+        if fmm {
+            let st = p.sys.mobility().fmm_stats().unwrap();
+            assert!(st.m2l_pairs > 0, "the test tree has no far field: {st:?}");
+        }
+        if !fmm {
+            let mut exact = JvpScratch::exact(p.scene.kernel());
+            let je = jvp(&mut p, &w, &mut exact);
+            let e = rel_diff(&jf, &je);
+            assert!(e < 1e-9, "fused central vs exact geometric term: {e:e}");
+        }
+        // linear in w: J (1e3 w) = 1e3 J w, and J (w + w2) = J w + J w2
+        let w3: Vec<Vec3> = w.iter().map(|q| [1e3 * q[0], 1e3 * q[1], 1e3 * q[2]]).collect();
+        let j3s: Vec<Vec3> =
+            jvp(&mut p, &w3, &mut fused).iter().map(|q| [1e-3 * q[0], 1e-3 * q[1], 1e-3 * q[2]]).collect();
+        let e = rel_diff(&j3s, &jf);
+        assert!(e < 1e-10, "{backend}: fused product not homogeneous: {e:e}");
+        let w2 = direction(x.len(), 7.0);
+        let ws: Vec<Vec3> = w.iter().zip(&w2).map(|(a, b)| [a[0] + b[0], a[1] + b[1], a[2] + b[2]]).collect();
+        let (js, j2) = (jvp(&mut p, &ws, &mut fused), jvp(&mut p, &w2, &mut fused));
+        let sum: Vec<Vec3> = jf.iter().zip(&j2).map(|(a, b)| [a[0] + b[0], a[1] + b[1], a[2] + b[2]]).collect();
+        let e = rel_diff(&js, &sum);
+        assert!(e < 1e-9, "{backend}: fused product not additive: {e:e}");
+    }
+}
+
 #[test]
 fn newton_finds_the_time_stepped_steady_state() {
     // time stepping to steady state

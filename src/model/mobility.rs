@@ -287,6 +287,10 @@ impl FmmMobility {
         let fmm = lamina_fmm::Fmm::new(kernel, opts)?;
         Ok(FmmMobility { fmm, last: Default::default() })
     }
+    /// A backend around an FMM built by the caller (its own options: order, leaf size).
+    pub fn from_fmm(fmm: lamina_fmm::Fmm) -> Self {
+        FmmMobility { fmm, last: Default::default() }
+    }
     /// The FMM itself.
     pub fn fmm(&self) -> &lamina_fmm::Fmm {
         &self.fmm

@@ -41,8 +41,9 @@
 //! mobility operator: summed exactly where the mobility is the direct sum (its 3x3 blocks stored
 //! once per solve where they fit, [`super::jacobian::GeometricBlocks`], else
 //! [`super::jacobian::geometric_direct`] per product; [`EigOptions::exact_geometric`]), and by a
-//! central difference of the (frozen) FMM where the scene uses the FMM, linear in `w` to about
-//! 1e-11 relative (the inner solves then use the checked GMRES). A shift whose inner solves fail
+//! central difference of the (frozen) FMM where the scene uses the FMM (the forces differenced
+//! with the positions, so two applications per product: [`super::jacobian`]), linear in `w` to
+//! about 1e-11 relative (the inner solves then use the checked GMRES). A shift whose inner solves fail
 //! (near an eigenvalue, or a difference too nonlinear) is moved right (+0.07, then +0.14) and the
 //! solve started again.
 //!
@@ -172,7 +173,7 @@ pub struct EigOptions {
     pub warm: Option<std::sync::Arc<Vec<Vec<f64>>>>,
     /// Sum the geometric term exactly ([`super::jacobian::geometric_direct`], O(N^2)) where the
     /// mobility is the direct sum (the default), instead of the central difference of the
-    /// mobility operator (module docs, "The geometric term"). The difference costs three
+    /// mobility operator (module docs, "The geometric term"). The difference costs two
     /// mobility applications per product, against one plus the O(N^2) sum, but its inner solves
     /// stalled above 1e-7 on some states (the tilted and the biaxial discs of
     /// tests/eigs_dense.rs: 1e-5 at best).

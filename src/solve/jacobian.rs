@@ -16,9 +16,37 @@
 //!
 //! So a Jacobian-vector product costs two mobility applications and one dual-number pass over
 //! the elements.
+//!
+//! The central form ([`JvpScratch::central`], for the eigensolver's tight inner solves) differences
+//! the forces along with the positions: with `g(s) = M(x + s w) (F + s K w) / Ca`,
+//! `g'(0) = M (K w) / Ca + (dM/dx . w) F / Ca`, so `[g(eps) - g(-eps)] / (2 eps)` is both mobility
+//! terms at once, in **two** applications (the separate `M (K w)` and a central difference of
+//! `M(x) F` took three; [`JvpScratch::central_unfused`] keeps that form as the reference).
+//! * Truncation `eps^2/6 |g'''(0)|`, `g''' = d3M[w,w,w] F + 3 d2M[w,w] K w`: the second term is
+//!   new, and large for a mesh-scale `w` (`K` is stiff); relative to the product it grows like
+//!   `(eps |w|_inf / l_min)^2` (the kernels vary on the node spacing). Round-off `macheps |g| /
+//!   eps` now also falls on `M (K w)`. The optimal step balances the two, `eps ~ (macheps |x|
+//!   l_min^2)^(1/3) / |w|_inf`: it shrinks like `l_min^(2/3)` on finer meshes.
+//! * The step used is `eps = 0.1 macheps^(1/3) max(1, |x|_inf) / |w|_inf` (the unfused form: 1
+//!   instead of 0.1). Measured on the default disc's steady states (`lamina steady --eigs 3`,
+//!   FMM, `validation/eig-scale`), GMRES iterations / mobility applications of the 25 inner
+//!   solves: 20 rings, step 0.1: 957 / 2118, 0.3: 876 / 1890, 1: 890 / 1890, the unfused form
+//!   833 / 2601; 40 rings, step 0.1: 1274 / 2770, unfused 1060 / 3306. Eigenvalues the same to
+//!   3e-11. So the saving is 16-27%, not the third the count suggests: the fused product is less
+//!   linear on rough vectors and GMRES pays for it. 0.1 is below the 20-ring optimum (about 0.3)
+//!   because the optimum moves down as `l_min^(2/3)` (to about 0.06-0.1 at 224 rings).
+//!   A step scaled by the shortest edge alone (0.3 `l_e`) put round-off on top: 1271 iterations
+//!   at 20 rings.
+//! * `tests/newton.rs`, deformed 8-ring disc and a node-by-node random `w`: within 1e-9 of the
+//!   unfused form and of the exact product, additive and homogeneous in `w` to 1e-9.
 
 use crate::model::system::{Diagnostics, SimError, System};
+
 use crate::Vec3;
+
+/// The fused central difference's step, in units of `macheps^(1/3) max(1, |x|_inf) / |w|_inf`
+/// (module docs).
+const FUSED_STEP: f64 = 0.1;
 
 /// A linearization point: the state, its forces (already divided by Ca), `M F` and `G`.
 #[derive(Clone, Debug)]
@@ -40,8 +68,12 @@ pub struct JvpScratch {
     xe: Vec<Vec3>,
     ue: Vec<Vec3>,
     um: Vec<Vec3>,
-    /// Central instead of one-sided difference (one more mobility application).
+    /// Central instead of one-sided difference (module docs).
     pub central: bool,
+    /// With `central`: the three-application form (`M (K w)` applied alone, then a central
+    /// difference of `M(x) F` at fixed forces) instead of the fused two-application one.
+    pub unfused: bool,
+    fe: Vec<Vec3>,
     /// Evaluate the geometric term exactly by the direct O(N^2) sum of the kernel's derivative
     /// ([`geometric_direct`]) instead of a difference of mobility applications.
     pub exact: Option<lamina_kernels::KernelSpec>,
@@ -129,13 +161,22 @@ impl JvpScratch {
         JvpScratch { central: true, ..Default::default() }
     }
 
+    /// The central difference in its three-application form (the reference of the fused one).
+    pub fn central_unfused() -> JvpScratch {
+        JvpScratch { central: true, unfused: true, ..Default::default() }
+    }
+
     /// Mobility applications per product: one for `M (K w)`, plus one (one-sided, `M(x) F`
     /// cached) or two (central) for the geometric term's difference, none for the exact sum.
     pub fn mobility_applications(&self) -> usize {
         if self.exact.is_some() {
             1
         } else if self.central {
-            3
+            if self.unfused {
+                3
+            } else {
+                2
+            }
         } else {
             2
         }
@@ -304,8 +345,11 @@ impl System {
             out.iter_mut().for_each(|o| *o = [0.0; 3]);
             return Ok(());
         }
-        // M (K w) / Ca
         self.force_jvp(&lp.x, w, &mut s.kw);
+        if s.central && !s.unfused && s.exact.is_none() {
+            return self.jvp_central_fused(lp, w, out, s, wmax);
+        }
+        // M (K w) / Ca
         self.mobility_mut().apply(&lp.x, &s.kw, out)?;
         if let Some(k) = s.exact {
             match &s.blocks {
@@ -362,6 +406,51 @@ impl System {
                 let geo =
                     if s.central { 0.5 * (s.ue[i][k] - s.um[i][k]) * inv } else { (s.ue[i][k] - lp.u[i][k]) * inv };
                 out[i][k] += geo + lw;
+            }
+            if !out[i].iter().all(|v| v.is_finite()) {
+                return Err(SimError::NonFinite { what: "Jacobian-vector product", node: i });
+            }
+        }
+        Ok(())
+    }
+
+    /// The fused central form (module docs): `out = [g(eps) - g(-eps)] / (2 eps) + L w` with
+    /// `g(s) = M(x + s w) (F + s K w) / Ca`, two applications of the frozen mobility. `s.kw`
+    /// holds `K w / Ca`.
+    fn jvp_central_fused(
+        &mut self,
+        lp: &LinPoint,
+        w: &[Vec3],
+        out: &mut [Vec3],
+        s: &mut JvpScratch,
+        wmax: f64,
+    ) -> Result<(), SimError> {
+        let n = lp.x.len();
+        s.um.resize(n, [0.0; 3]);
+        s.fe.resize(n, [0.0; 3]);
+        let xmax = lp.x.iter().flatten().fold(1.0f64, |m, v| m.max(v.abs()));
+        let eps = f64::EPSILON.cbrt() * FUSED_STEP * xmax / wmax;
+        self.mobility_mut().set_frozen(true);
+        for (sign, plus) in [(1.0, true), (-1.0, false)] {
+            for i in 0..n {
+                for k in 0..3 {
+                    s.xe[i][k] = lp.x[i][k] + sign * eps * w[i][k];
+                    s.fe[i][k] = lp.force[i][k] + sign * eps * s.kw[i][k];
+                }
+            }
+            let dst = if plus { &mut s.ue } else { &mut s.um };
+            if let Err(e) = self.mobility_mut().apply(&s.xe, &s.fe, dst) {
+                self.mobility_mut().set_frozen(false);
+                return Err(e.into());
+            }
+        }
+        self.mobility_mut().set_frozen(false);
+        let l = self.flow().gradient();
+        let half_inv = 0.5 / eps;
+        for i in 0..n {
+            for k in 0..3 {
+                let lw = l[k][0] * w[i][0] + l[k][1] * w[i][1] + l[k][2] * w[i][2];
+                out[i][k] = (s.ue[i][k] - s.um[i][k]) * half_inv + lw;
             }
             if !out[i].iter().all(|v| v.is_finite()) {
                 return Err(SimError::NonFinite { what: "Jacobian-vector product", node: i });

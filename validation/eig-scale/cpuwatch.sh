@@ -4,7 +4,9 @@
 pat=$1; out=$2; tck=$(getconf CLK_TCK); p=""
 while [[ -z $p ]]; do
   for q in $(pgrep -f -- "$pat"); do
-    [[ $(tr '\0' ' ' < /proc/$q/cmdline 2>/dev/null) == target/release/lamina* ]] && p=$q
+    # the lamina process itself (its program name starts with "lamina"), not time, nice or tee
+    c=$(tr '\0' ' ' < /proc/$q/cmdline 2>/dev/null); c=${c%% *}
+    [[ ${c##*/} == lamina* ]] && p=$q
   done
   sleep 2
 done

@@ -15,6 +15,7 @@
 # direct sum), under /usr/bin/time -v (peak resident memory). The manifest has the eigenvalue
 # solve's wall time and work (inner solves, GMRES iterations, operator applications).
 # PREV=N (states): start the chain from the existing level N (e.g. PREV=80 ... states 160 224).
+# TAG=-x: append -x to the eigenvalue run's case name (another build, kept beside the first).
 # BACKEND=direct: the same with the direct sum (case eig-N-direct; the check that the FMM's
 # eigenvalues are the direct sum's to the FMM's accuracy).
 # Scene: the built-in default (disc, planar extension, Ca = 0.2; ../mesh-convergence used 0.3).
@@ -56,7 +57,7 @@ for n in "$@"; do
       run "seq-$n" "$n" "$b" --eigs 0 "${start[@]}"
       prev=$n ;;
     eigs)
-      b=${BACKEND:-fmm}; c=eig-$n; [[ $b == fmm ]] || c=eig-$n-$b
+      b=${BACKEND:-fmm}; c=eig-$n; [[ $b == fmm ]] || c=eig-$n-$b; c=$c${TAG:-}
       run "$c" "$n" "$b" --eigs 3 --dt0 1e6 --set init.from="$S/seq-$n" ;;
     *) echo "stage: states or eigs" >&2; exit 2 ;;
   esac
