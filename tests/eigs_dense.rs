@@ -205,6 +205,42 @@ fn yeoh_disc() {
 }
 
 /// Too few restarts: the count is a lower bound, and says so (never "stable").
+/// The guard and fill eigenvalues (left of the threshold) need only be located
+/// (`EigOptions::guard_tol`, 1e-5): the certain count is reached in fewer inner solves than with
+/// the wanted ones' `tol` for them too, with the same verdict and the same eigenvalues right of
+/// the threshold to 1e-8; the fill values stay within 1e-6 of the dense ones.
+#[test]
+fn located_guards_give_the_same_certain_count_in_fewer_solves() {
+    let mut p = prepared(&["sheet.resolution=8", "init.rotate=[20,10,0]"]);
+    let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, ..Default::default() };
+    let x0 = p.x0.clone();
+    let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
+    let lp = p.sys.linearize(&r.x).unwrap();
+    let g = p.phase.generator(&r.x);
+    let eo = EigOptions {
+        m0: p.m0,
+        material_rotation: p.material_rotation_generator(&r.x),
+        coarse: p.coarse.clone(),
+        ..Default::default()
+    };
+    let strict = EigOptions { guard_tol: eo.tol, ..eo.clone() };
+    let a = rightmost_eigenvalues(&mut p.sys, &lp, g.as_deref(), &eo).unwrap();
+    let b = rightmost_eigenvalues(&mut p.sys, &lp, g.as_deref(), &strict).unwrap();
+    assert_eq!((a.certainty.clone(), b.certainty.clone()), (Certainty::Certain, Certainty::Certain));
+    assert!(a.stats.solves < b.stats.solves, "located guards: {} solves, resolved: {}", a.stats.solves, b.stats.solves);
+    assert_eq!(Verdict::of_spectrum(&a).unstable, Verdict::of_spectrum(&b).unstable);
+    let dense = dense_eigenvalues(&mut p.sys, &lp).unwrap();
+    for e in &a.eigs {
+        let d = dense.iter().map(|&(re, im)| (e.re - re).hypot(e.im - im)).fold(f64::INFINITY, f64::min);
+        assert!(d < 1e-6 * (1.0 + e.re.hypot(e.im)), "{e:?} is {d:e} from the dense spectrum");
+        if e.re > eo.threshold {
+            assert!(e.converged, "{e:?}");
+            let nb = b.eigs.iter().map(|f| (e.re - f.re).hypot(e.im - f.im)).fold(f64::INFINITY, f64::min);
+            assert!(nb < 1e-8, "{e:?}: {nb:e} from the strict run's");
+        }
+    }
+}
+
 #[test]
 fn an_unfinished_count_is_a_lower_bound() {
     let mut p = prepared(&["sheet.resolution=5", "ca=0.25"]);
@@ -307,6 +343,7 @@ fn krylov_schur_finds_every_eigenvalue_right_of_the_threshold_of_a_known_matrix(
         m_max: 150,
         restarts: 60,
         tol: 1e-10,
+        guard_tol: 1e-10,
         max_wanted: 40,
         need: 3,
         guard: 3,
@@ -535,6 +572,7 @@ fn the_deflated_pass_finds_the_second_copy_of_a_double_eigenvalue() {
         m_max: 120,
         restarts: 60,
         tol: 1e-10,
+        guard_tol: 1e-10,
         max_wanted: 40,
         need: 3,
         guard: 3,

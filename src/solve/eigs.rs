@@ -24,10 +24,11 @@
 //!
 //! # What is certain
 //! The count is **certain** when every Ritz value right of `t` has converged (Krylov residual
-//! `|h y_k| / |mu| <= tol`) *and* so have the `guard` (default 3) Ritz values nearest the shift
-//! among those left of `t`: Arnoldi on `S` resolves eigenvalues in the order of their distance
-//! from `sigma`, so every eigenvalue nearer `sigma` than the farthest of those is among the
-//! converged ones ([`Spectrum::radius`], reported). An eigenvalue right of `t` but farther than
+//! `|h y_k| / |mu| <= tol`) *and* the `guard` (default 3) Ritz values nearest the shift among
+//! those left of `t` are located (`<= guard_tol`, default 1e-5: they bound the reach of the
+//! statement and fill the list, and need not be resolved to `tol`): Arnoldi on `S` resolves
+//! eigenvalues in the order of their distance from `sigma`, so every eigenvalue nearer `sigma`
+//! than the farthest of those is among the converged ones ([`Spectrum::radius`], reported). An eigenvalue right of `t` but farther than
 //! that radius from `sigma` could in principle be missed: the radius says how far the statement
 //! reaches. Otherwise (restarts exhausted, more than `max_wanted` eigenvalues right of `t`, an
 //! inner solve that failed) the count is a **lower bound** ([`Certainty`]). Each reported
@@ -150,6 +151,11 @@ pub struct EigOptions {
     pub restarts: usize,
     /// Convergence of a Ritz pair: `ritz_residual <= tol`.
     pub tol: f64,
+    /// How far the eigenvalues left of `threshold` that a certain count needs (the guard and the
+    /// list's fill) must converge: `ritz_residual <= guard_tol`. They only have to be located,
+    /// not resolved (module docs, "What is certain"); their values are then estimates (`converged`
+    /// false when above `tol`), each with its residual.
+    pub guard_tol: f64,
     /// At most this many eigenvalues right of `threshold` (more: the count is a lower bound).
     pub max_wanted: usize,
     /// Converged eigenvalues left of `threshold` (the nearest the shift) needed for a certain
@@ -198,6 +204,7 @@ impl Default for EigOptions {
             krylov: 40,
             restarts: 40,
             tol: 1e-8,
+            guard_tol: GUARD_TOL,
             max_wanted: 60,
             guard: 3,
             m0: 1.0,
@@ -211,6 +218,11 @@ impl Default for EigOptions {
         }
     }
 }
+
+/// The default [`EigOptions::guard_tol`]. With `1e-8` for these too (the tolerance of the wanted
+/// ones), the 20-ring disc's certain count took 25 inner solves; with `1e-5`, 20, its fill value
+/// -1.40881262 off by 3e-9 relative (`validation/eig-scale`).
+pub const GUARD_TOL: f64 = 1e-5;
 
 /// The default threshold: every eigenvalue with `Re lambda > -0.05` is computed.
 pub const DEFAULT_THRESHOLD: f64 = -0.05;
@@ -513,10 +525,23 @@ pub struct KsSettings {
     pub m_max: usize,
     pub restarts: usize,
     pub tol: f64,
+    /// The convergence needed of the eigenvalues left of the threshold (the guard and fill).
+    pub guard_tol: f64,
     pub max_wanted: usize,
     /// Eigenvalues left of the threshold to converge too (at least `guard`).
     pub need: usize,
     pub guard: usize,
+}
+
+impl KsSettings {
+    /// The convergence a Ritz pair needs: `tol` right of the threshold, `guard_tol` left of it.
+    fn tol_of(&self, r: &Ritz) -> f64 {
+        if r.wanted {
+            self.tol
+        } else {
+            self.guard_tol.max(self.tol)
+        }
+    }
 }
 
 /// One eigenpair of [`krylov_schur`]: `lambda`, its eigenvector `xr + i xi` (unit 2-norm) and
@@ -605,7 +630,7 @@ pub fn krylov_schur(
         n_wanted_all <= ks.max_wanted
             && nw == n_wanted_all
             && no >= need.min(others)
-            && sel.iter().all(|&i| r[i].resid <= ks.tol)
+            && sel.iter().all(|&i| r[i].resid <= ks.tol_of(&r[i]))
     };
     let (ritz, k) = loop {
         let (j, early) = d.expand(m, dim, sigma, t, apply, project, &is_done)?;
@@ -627,8 +652,11 @@ pub fn krylov_schur(
         }
     };
     let certainty = certainty_of(&ritz, ks, need, d.failure.take(), d.invariant, restarts);
-    let radius =
-        ritz.iter().filter(|r| r.resid > ks.tol).map(|r| 1.0 / r.modulus().max(1e-300)).fold(f64::INFINITY, f64::min);
+    let radius = ritz
+        .iter()
+        .filter(|r| r.resid > ks.tol_of(r))
+        .map(|r| 1.0 / r.modulus().max(1e-300))
+        .fold(f64::INFINITY, f64::min);
     let (sel, _, _) = selection(&ritz, need, ks.max_wanted);
     let mut pairs = Vec::new();
     for &i in &sel {
@@ -840,7 +868,7 @@ fn certainty_of(
     let (sel, _, no) = selection(ritz, need, ks.max_wanted);
     let n_wanted_all: usize = ritz.iter().filter(|r| r.wanted).map(|r| r.mult()).sum();
     let others: usize = ritz.iter().filter(|r| !r.wanted).map(|r| r.mult()).sum();
-    let conv = |i: usize| ritz[i].resid <= ks.tol;
+    let conv = |i: usize| ritz[i].resid <= ks.tol_of(&ritz[i]);
     if let Some(f) = failure {
         Certainty::LowerBound { reason: f }
     } else if n_wanted_all > ks.max_wanted {
@@ -992,7 +1020,9 @@ pub fn rightmost_eigenvalues(
     };
     stats.restarts = out.restarts;
     stats.restart_deviation = out.deviation;
-    stats.converged = out.pairs.iter().all(|p| p.ritz_residual <= opts.tol);
+    let guard_tol = opts.guard_tol.max(opts.tol);
+    stats.converged =
+        out.pairs.iter().all(|p| p.ritz_residual <= if p.lam.0 > opts.threshold { opts.tol } else { guard_tol });
     let (certainty, radius) = (out.certainty.clone(), out.radius);
     let (eigs, subspace) = eigenpairs(out, &op, symmetry, opts)?;
     stats.mobility_applications = op.apps();
@@ -1076,6 +1106,7 @@ fn with_shift_retries(
             m_max: dim.min(opts.krylov.max(20) * 5),
             restarts: opts.restarts,
             tol: opts.tol,
+            guard_tol: opts.guard_tol.max(opts.tol),
             max_wanted: opts.max_wanted,
             need: opts.guard.max(opts.count),
             guard: opts.guard,
@@ -1259,7 +1290,8 @@ fn eigenpairs(
             _ => false,
         };
         let converged = e.ritz_residual <= opts.tol;
-        if converged {
+        // the warm start of the next branch point takes the located ones too (a start vector)
+        if e.ritz_residual <= opts.guard_tol.max(opts.tol) {
             subspace.push(xr.clone());
             if complex {
                 subspace.push(xi.clone());

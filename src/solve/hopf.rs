@@ -202,6 +202,7 @@ mod tests {
             m_max: n,
             restarts: 30,
             tol: 1e-12,
+            guard_tol: 1e-12,
             max_wanted: 10,
             need: 2,
             guard: 2,

@@ -449,14 +449,7 @@ impl SparseLuPrecond {
         let mut stats = self.reuse;
         stats.factorizations += 1;
         if n != self.n {
-            let coarse = self.coarse.take();
-            let near = self.near.take();
-            *self = Self::fresh(n, trip)?;
-            self.coarse = coarse;
-            self.local = local;
-            self.near = near;
-            stats.symbolic += 1;
-            stats.assemblies += 1;
+            self.restart_fresh(n, trip, &mut stats)?;
             self.reuse = stats;
             return Ok(());
         }
@@ -482,18 +475,29 @@ impl SparseLuPrecond {
             Ok(()) => {}
             Err(_) if symbolic_reused => {
                 // not expected with faer 0.24 (its symbolic reads only the pattern): start afresh
-                let coarse = self.coarse.take();
-                let near = self.near.take();
-                *self = Self::fresh(n, trip)?;
-                self.coarse = coarse;
-                self.local = local;
-                self.near = near;
-                stats.symbolic += 1;
-                stats.assemblies += 1;
+                self.restart_fresh(n, trip, &mut stats)?;
             }
             Err(e) => return Err(e),
         }
         self.reuse = stats;
+        Ok(())
+    }
+
+    /// A fresh assembly, symbolic and numeric factorization of `trip`, keeping the coarse
+    /// correction, the local part and the near field (counted in `stats`).
+    fn restart_fresh(
+        &mut self,
+        n: usize,
+        trip: Vec<(usize, usize, f64)>,
+        stats: &mut ReuseStats,
+    ) -> Result<(), PrecondError> {
+        let (coarse, near, local) = (self.coarse.take(), self.near.take(), self.local);
+        *self = Self::fresh(n, trip)?;
+        self.coarse = coarse;
+        self.local = local;
+        self.near = near;
+        stats.symbolic += 1;
+        stats.assemblies += 1;
         Ok(())
     }
 
