@@ -241,6 +241,41 @@ fn located_guards_give_the_same_certain_count_in_fewer_solves() {
     }
 }
 
+/// On the FMM the geometric term is a central difference of the frozen FMM: each inner solve's
+/// first GMRES pass by the fused product (two mobility applications), then the unfused one (three)
+/// to the inner tolerance. The eigenvalues are those of the direct sum's exact product, to 1e-7,
+/// with the same certain verdict, and the solves average fewer than three applications per GMRES
+/// iteration (all-unfused products would take at least three).
+#[test]
+fn fmm_eigenvalues_by_fused_then_unfused_solves_match_the_exact_product() {
+    let sets = ["sheet.resolution=8", "init.rotate=[20,10,0]"];
+    let mut p = prepared(&sets);
+    let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, ..Default::default() };
+    let x0 = p.x0.clone();
+    let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
+    let mut q = prepared(&[sets[0], sets[1], "hydro.backend=fmm"]);
+    let mut run = |p: &mut Prepared| {
+        let lp = p.sys.linearize(&r.x).unwrap();
+        let g = p.phase.generator(&r.x);
+        let eo = EigOptions {
+            m0: p.m0,
+            material_rotation: p.material_rotation_generator(&r.x),
+            coarse: p.coarse.clone(),
+            ..Default::default()
+        };
+        rightmost_eigenvalues(&mut p.sys, &lp, g.as_deref(), &eo).unwrap()
+    };
+    let (exact, fmm) = (run(&mut p), run(&mut q));
+    assert_eq!((exact.certainty.clone(), fmm.certainty.clone()), (Certainty::Certain, Certainty::Certain));
+    assert_eq!(Verdict::of_spectrum(&exact).unstable, Verdict::of_spectrum(&fmm).unstable);
+    for e in exact.eigs.iter().filter(|e| e.re > -0.05) {
+        let d = fmm.eigs.iter().map(|f| (e.re - f.re).hypot(e.im - f.im)).fold(f64::INFINITY, f64::min);
+        assert!(d < 1e-7 * (1.0 + e.re.hypot(e.im)), "{e:?}: {d:e} from the FMM's");
+    }
+    let per_iteration = fmm.stats.mobility_applications as f64 / fmm.stats.gmres_iterations as f64;
+    assert!(per_iteration < 2.9, "{per_iteration} mobility applications per GMRES iteration: {:?}", fmm.stats);
+}
+
 #[test]
 fn an_unfinished_count_is_a_lower_bound() {
     let mut p = prepared(&["sheet.resolution=5", "ca=0.25"]);

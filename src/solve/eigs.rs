@@ -42,9 +42,12 @@
 //! mobility operator: summed exactly where the mobility is the direct sum (its 3x3 blocks stored
 //! once per solve where they fit, [`super::jacobian::GeometricBlocks`], else
 //! [`super::jacobian::geometric_direct`] per product; [`EigOptions::exact_geometric`]), and by a
-//! central difference of the (frozen) FMM where the scene uses the FMM (the forces differenced
-//! with the positions, so two applications per product: [`super::jacobian`]), linear in `w` to
-//! about 1e-11 relative (the inner solves then use the checked GMRES). A shift whose inner solves fail
+//! central difference of the (frozen) FMM where the scene uses the FMM, linear in `w` to about
+//! 1e-11 relative on coarse meshes and 5e-10 at 80 rings (three applications per product:
+//! [`super::jacobian`]). Each inner solve's first GMRES cycle uses the fused difference instead
+//! (the forces differenced with the positions, two applications, less linear: its solves stall
+//! near 1e-8 at 80 rings) down to 1e-7, and the unfused product takes the solve on from there to
+//! the inner tolerance, like an iterative refinement (the inner solves then use the checked GMRES). A shift whose inner solves fail
 //! (near an eigenvalue, or a difference too nonlinear) is moved right (+0.07, then +0.14) and the
 //! solve started again.
 //!
@@ -350,6 +353,15 @@ impl Shifted<'_> {
     /// The mobility applications so far.
     fn apps(&self) -> usize {
         self.state.borrow().apps
+    }
+
+    /// Use the fused central difference (`true`) or the unfused one; `false` where the
+    /// geometric term is exact (no difference to choose).
+    fn set_fused(&self, on: bool) -> bool {
+        let mut st = self.state.borrow_mut();
+        let differenced = st.scratch.central && st.scratch.exact.is_none();
+        st.scratch.unfused = !(on && differenced);
+        on && differenced
     }
 }
 
@@ -989,7 +1001,9 @@ pub fn rightmost_eigenvalues(
                     s.blocks = super::jacobian::GeometricBlocks::new(&k, &lp.x, &lp.force).map(std::sync::Arc::new);
                     s
                 }
-                None => JvpScratch::central(),
+                // the most linear difference; each inner solve's first GMRES cycle switches to the
+                // fused one (module docs, "The geometric term")
+                None => JvpScratch::central_unfused(),
             },
             w: vec![[0.0; 3]; n],
             jw: vec![[0.0; 3]; n],
@@ -1125,6 +1139,11 @@ fn with_shift_retries(
     }
 }
 
+/// Where an inner solve's fused GMRES pass stops (module docs, "The geometric term"): above the
+/// fused product's linearity floor on fine meshes (with it alone, solves stalled at 7e-9 to 8e-9
+/// at 80 rings and 1.1e-8 at 224; with the unfused product at 5e-10 at 80 rings).
+const FUSED_RTOL: f64 = 1e-7;
+
 /// One Krylov–Schur run at `ks.sigma` with the inner solves by preconditioned GMRES (module
 /// docs).
 #[allow(clippy::too_many_arguments)]
@@ -1154,15 +1173,21 @@ fn gmres_shift_invert(
         let its0 = its;
         w.iter_mut().for_each(|q| *q = 0.0);
         // a solve that stagnates goes on from its iterate, twice at most (a new Krylov
-        // space often gets past a restart cycle's stall)
+        // space often gets past a restart cycle's stall). With a differenced geometric term the
+        // first cycle uses the fused product (2 mobility applications, less linear: module docs)
+        // down to FUSED_RTOL, the others the unfused one (3) from its iterate
         let mut st = Default::default();
-        for _ in 0..3 {
-            st = if linear { gmres_linear(op, &mut pc, x, w, &gopts)? } else { gmres(op, &mut pc, x, w, &gopts)? };
+        let mut fused = op.set_fused(true);
+        for _ in 0..3 + usize::from(fused) {
+            let g = if fused { GmresOpts { rtol: FUSED_RTOL.max(gopts.rtol), ..gopts } } else { gopts };
+            st = if linear { gmres_linear(op, &mut pc, x, w, &g)? } else { gmres(op, &mut pc, x, w, &g)? };
             its += st.iters;
-            if st.rel_res <= gopts.rtol.max(1e-9) || st.rel_res.is_nan() {
+            if st.rel_res.is_nan() || (!fused && st.rel_res <= gopts.rtol.max(1e-9)) {
                 break;
             }
+            fused = op.set_fused(false);
         }
+        op.set_fused(false);
         let st: super::krylov::GmresStats = st;
         solves += 1;
         if let Some(sink) = PROGRESS.get() {
@@ -1669,7 +1694,7 @@ pub fn dense_eigenvalues(sys: &mut System, lp: &LinPoint) -> Result<Vec<(f64, f6
             s.blocks = super::jacobian::GeometricBlocks::new(&k, &lp.x, &lp.force).map(std::sync::Arc::new);
             s
         }
-        None => JvpScratch::central(),
+        None => JvpScratch::central_unfused(),
     };
     let mut m = faer::Mat::<f64>::zeros(n3, n3);
     let mut w = vec![[0.0; 3]; n];
