@@ -254,7 +254,7 @@ fn fmm_eigenvalues_by_fused_then_unfused_solves_match_the_exact_product() {
     let x0 = p.x0.clone();
     let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
     let mut q = prepared(&[sets[0], sets[1], "hydro.backend=fmm"]);
-    let mut run = |p: &mut Prepared| {
+    let run = |p: &mut Prepared| {
         let lp = p.sys.linearize(&r.x).unwrap();
         let g = p.phase.generator(&r.x);
         let eo = EigOptions {
