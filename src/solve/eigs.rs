@@ -183,7 +183,8 @@ pub struct EigOptions {
     /// Sum the geometric term exactly ([`super::jacobian::geometric_direct`], O(N^2)) where the
     /// mobility is the direct sum (the default), instead of the central difference of the
     /// mobility operator (module docs, "The geometric term"). The difference costs two
-    /// mobility applications per product, against one plus the O(N^2) sum, but its inner solves
+    /// mobility applications per product in an inner solve's first GMRES pass and three after
+    /// it (module docs), against one plus the O(N^2) sum, but its inner solves
     /// stalled above 1e-7 on some states (the tilted and the biaxial discs of
     /// tests/eigs_dense.rs: 1e-5 at best).
     pub exact_geometric: bool,
