@@ -27,12 +27,29 @@ struct Check {
 /// Newton to the steady state of `sets`, then the eigensolver and the dense decomposition;
 /// asserts the agreement (see the module docs) and prints a table row.
 fn check(name: &str, sets: &[&str]) -> Check {
+    let (mut p, x) = steady(name, sets);
+    check_state(name, &mut p, &x)
+}
+
+/// The scene of `sets` and its steady state by Newton from the scene's start.
+fn steady(name: &str, sets: &[&str]) -> (Prepared, Vec<lamina::Vec3>) {
     let mut p = prepared(sets);
     let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, ..Default::default() };
     let x0 = p.x0.clone();
     let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
     assert!(r.converged, "{name}: {}", r.reason);
-    check_state(name, &mut p, &r.x)
+    (p, r.x)
+}
+
+/// The default eigensolver options for the scene's state `x` (its `m0`, material rotation and
+/// coarse level).
+fn default_options(p: &Prepared, x: &[lamina::Vec3]) -> EigOptions {
+    EigOptions {
+        m0: p.m0,
+        material_rotation: p.material_rotation_generator(x),
+        coarse: p.coarse.clone(),
+        ..Default::default()
+    }
 }
 
 fn check_state(name: &str, p: &mut Prepared, x: &[lamina::Vec3]) -> Check {
@@ -204,25 +221,16 @@ fn yeoh_disc() {
     check("disc, Yeoh c 2e-5, Ca 0.3, 5 rings", &["sheet.resolution=5", "c=2e-5", "ca=0.3"]);
 }
 
-/// Too few restarts: the count is a lower bound, and says so (never "stable").
 /// The guard and fill eigenvalues (left of the threshold) need only be located
 /// (`EigOptions::guard_tol`, 1e-5): the certain count is reached in fewer inner solves than with
 /// the wanted ones' `tol` for them too, with the same verdict and the same eigenvalues right of
 /// the threshold to 1e-8; the fill values stay within 1e-6 of the dense ones.
 #[test]
 fn located_guards_give_the_same_certain_count_in_fewer_solves() {
-    let mut p = prepared(&["sheet.resolution=8", "init.rotate=[20,10,0]"]);
-    let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, ..Default::default() };
-    let x0 = p.x0.clone();
-    let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
-    let lp = p.sys.linearize(&r.x).unwrap();
-    let g = p.phase.generator(&r.x);
-    let eo = EigOptions {
-        m0: p.m0,
-        material_rotation: p.material_rotation_generator(&r.x),
-        coarse: p.coarse.clone(),
-        ..Default::default()
-    };
+    let (mut p, x) = steady("tilted disc", &["sheet.resolution=8", "init.rotate=[20,10,0]"]);
+    let lp = p.sys.linearize(&x).unwrap();
+    let g = p.phase.generator(&x);
+    let eo = default_options(&p, &x);
     let strict = EigOptions { guard_tol: eo.tol, ..eo.clone() };
     let a = rightmost_eigenvalues(&mut p.sys, &lp, g.as_deref(), &eo).unwrap();
     let b = rightmost_eigenvalues(&mut p.sys, &lp, g.as_deref(), &strict).unwrap();
@@ -249,20 +257,12 @@ fn located_guards_give_the_same_certain_count_in_fewer_solves() {
 #[test]
 fn fmm_eigenvalues_by_fused_then_unfused_solves_match_the_exact_product() {
     let sets = ["sheet.resolution=8", "init.rotate=[20,10,0]"];
-    let mut p = prepared(&sets);
-    let so = SteadyOptions { l_rest: p.l_rest, axis: p.axis, m0: p.m0, ..Default::default() };
-    let x0 = p.x0.clone();
-    let r = solve_steady(&mut p.sys, &x0, p.phase, &so, &mut |_| {}).unwrap();
+    let (mut p, x) = steady("tilted disc", &sets);
     let mut q = prepared(&[sets[0], sets[1], "hydro.backend=fmm"]);
     let run = |p: &mut Prepared| {
-        let lp = p.sys.linearize(&r.x).unwrap();
-        let g = p.phase.generator(&r.x);
-        let eo = EigOptions {
-            m0: p.m0,
-            material_rotation: p.material_rotation_generator(&r.x),
-            coarse: p.coarse.clone(),
-            ..Default::default()
-        };
+        let lp = p.sys.linearize(&x).unwrap();
+        let g = p.phase.generator(&x);
+        let eo = default_options(p, &x);
         rightmost_eigenvalues(&mut p.sys, &lp, g.as_deref(), &eo).unwrap()
     };
     let (exact, fmm) = (run(&mut p), run(&mut q));
@@ -276,6 +276,7 @@ fn fmm_eigenvalues_by_fused_then_unfused_solves_match_the_exact_product() {
     assert!(per_iteration < 2.9, "{per_iteration} mobility applications per GMRES iteration: {:?}", fmm.stats);
 }
 
+/// Too few restarts: the count is a lower bound, and says so (never "stable").
 #[test]
 fn an_unfinished_count_is_a_lower_bound() {
     let mut p = prepared(&["sheet.resolution=5", "ca=0.25"]);
