@@ -356,17 +356,8 @@ impl System {
                 Some(b) if b.n == n => b.apply(w, &mut s.ue),
                 _ => geometric_direct(&k, &lp.x, w, &lp.force, &mut s.ue),
             }
-            let l = self.flow().gradient();
-            for i in 0..n {
-                for q in 0..3 {
-                    let lw = l[q][0] * w[i][0] + l[q][1] * w[i][1] + l[q][2] * w[i][2];
-                    out[i][q] += s.ue[i][q] + lw;
-                }
-                if !out[i].iter().all(|v| v.is_finite()) {
-                    return Err(SimError::NonFinite { what: "Jacobian-vector product", node: i });
-                }
-            }
-            return Ok(());
+            let ue = &s.ue;
+            return add_gradient_checked(self.flow().gradient(), w, out, true, |i, q| ue[i][q]);
         }
         // (dM/dx . w) F / Ca by a difference at fixed forces
         let xmax = lp.x.iter().flatten().fold(1.0f64, |m, v| m.max(v.abs()));
@@ -398,20 +389,15 @@ impl System {
             }
         }
         self.mobility_mut().set_frozen(false);
-        let l = self.flow().gradient();
         let inv = 1.0 / eps;
-        for i in 0..n {
-            for k in 0..3 {
-                let lw = l[k][0] * w[i][0] + l[k][1] * w[i][1] + l[k][2] * w[i][2];
-                let geo =
-                    if s.central { 0.5 * (s.ue[i][k] - s.um[i][k]) * inv } else { (s.ue[i][k] - lp.u[i][k]) * inv };
-                out[i][k] += geo + lw;
+        let (ue, um, central) = (&s.ue, &s.um, s.central);
+        add_gradient_checked(self.flow().gradient(), w, out, true, |i, k| {
+            if central {
+                0.5 * (ue[i][k] - um[i][k]) * inv
+            } else {
+                (ue[i][k] - lp.u[i][k]) * inv
             }
-            if !out[i].iter().all(|v| v.is_finite()) {
-                return Err(SimError::NonFinite { what: "Jacobian-vector product", node: i });
-            }
-        }
-        Ok(())
+        })
     }
 
     /// The fused central form (module docs): `out = [g(eps) - g(-eps)] / (2 eps) + L w` with
@@ -445,17 +431,33 @@ impl System {
             }
         }
         self.mobility_mut().set_frozen(false);
-        let l = self.flow().gradient();
         let half_inv = 0.5 / eps;
-        for i in 0..n {
-            for k in 0..3 {
-                let lw = l[k][0] * w[i][0] + l[k][1] * w[i][1] + l[k][2] * w[i][2];
-                out[i][k] = (s.ue[i][k] - s.um[i][k]) * half_inv + lw;
-            }
-            if !out[i].iter().all(|v| v.is_finite()) {
-                return Err(SimError::NonFinite { what: "Jacobian-vector product", node: i });
+        let (ue, um) = (&s.ue, &s.um);
+        add_gradient_checked(self.flow().gradient(), w, out, false, |i, k| (ue[i][k] - um[i][k]) * half_inv)
+    }
+}
+
+/// The tail of every product form: `out_ik (+)= term(i, k) + (L w_i)_k` (added to `out` where
+/// `add`, else written), each node's result checked finite.
+fn add_gradient_checked(
+    l: crate::Mat3,
+    w: &[Vec3],
+    out: &mut [Vec3],
+    add: bool,
+    term: impl Fn(usize, usize) -> f64,
+) -> Result<(), SimError> {
+    for i in 0..out.len() {
+        for k in 0..3 {
+            let lw = l[k][0] * w[i][0] + l[k][1] * w[i][1] + l[k][2] * w[i][2];
+            if add {
+                out[i][k] += term(i, k) + lw;
+            } else {
+                out[i][k] = term(i, k) + lw;
             }
         }
-        Ok(())
+        if !out[i].iter().all(|v| v.is_finite()) {
+            return Err(SimError::NonFinite { what: "Jacobian-vector product", node: i });
+        }
     }
+    Ok(())
 }
